@@ -1,0 +1,165 @@
+"""6-DOF rigid-body quadrotor dynamics (paper eqs 1–2) in NED, with motors, drag and ground.
+
+Frames and units:
+- Earth frame: local NED about the vehicle's home, metres; the ground is the plane d = 0.
+- Body frame: FRD (x forward, y right, z down); attitude is the unit quaternion
+  (qw, qx, qy, qz) rotating body vectors into NED; body rates p, q, r in rad/s.
+- Thrust acts along −z_body. m·r̈ = m·g·e_z − T·R·e_z − c·(v − v_wind)  (eq. 1, NED)
+  I·ω̇ + ω × I·ω = τ  (eq. 2)
+
+The step is a pure function of (state, rotor command, frame, wind, dt) written with plain
+floats: at 400 Hz a vehicle process needs tens of thousands of steps per second and tiny numpy
+arrays cost more than they save here. Integration is semi-implicit Euler (velocity first,
+then position; rates first, then attitude), stable at the step sizes used (≤ 1/400 s).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from vehicle_sim.frame import GRAVITY_M_S2, FrameParams
+from vehicle_sim.mixer import Rotors
+
+DEFAULT_RATE_HZ = 400.0
+
+
+class RigidBodyState(NamedTuple):
+    """Full physical state. Positions m (NED about home), velocities m/s (NED), quaternion
+    body→NED, body rates rad/s (FRD), actual rotor speeds rad/s, and ground contact."""
+
+    n_m: float = 0.0
+    e_m: float = 0.0
+    d_m: float = 0.0
+    vn_m_s: float = 0.0
+    ve_m_s: float = 0.0
+    vd_m_s: float = 0.0
+    qw: float = 1.0
+    qx: float = 0.0
+    qy: float = 0.0
+    qz: float = 0.0
+    p_rad_s: float = 0.0
+    q_rad_s: float = 0.0
+    r_rad_s: float = 0.0
+    rotor_rad_s: Rotors = (0.0, 0.0, 0.0, 0.0)
+    on_ground: bool = True
+
+    @property
+    def euler_rad(self) -> tuple[float, float, float]:
+        """(roll, pitch, yaw) in rad, aerospace ZYX convention, yaw in (−π, π]."""
+        return quat_to_euler(self.qw, self.qx, self.qy, self.qz)
+
+
+def quat_to_euler(qw: float, qx: float, qy: float, qz: float) -> tuple[float, float, float]:
+    """Unit quaternion body→NED → (roll, pitch, yaw) rad, ZYX order."""
+    roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+    sp = 2.0 * (qw * qy - qz * qx)
+    pitch = math.asin(1.0 if sp > 1.0 else -1.0 if sp < -1.0 else sp)
+    yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    return roll, pitch, yaw
+
+
+def euler_to_quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """(roll, pitch, yaw) rad, ZYX order → unit quaternion (qw, qx, qy, qz) body→NED."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
+def at_rest(n_m: float = 0.0, e_m: float = 0.0, yaw_rad: float = 0.0) -> RigidBodyState:
+    """A vehicle standing on the ground at (n, e) with the given heading, motors stopped."""
+    qw, qx, qy, qz = euler_to_quat(0.0, 0.0, yaw_rad)
+    return RigidBodyState(n_m=n_m, e_m=e_m, qw=qw, qx=qx, qy=qy, qz=qz)
+
+
+def step(s: RigidBodyState, rotor_cmd_rad_s: Rotors, frame: FrameParams,
+         wind_ned_m_s: tuple[float, float, float], dt_s: float) -> RigidBodyState:
+    """Advance the state by ``dt_s`` seconds with the given rotor speed commands (rad/s)."""
+    # First-order motor lag (backward-Euler form: unconditionally stable).
+    alpha = dt_s / (frame.motor_tau_s + dt_s)
+    w1, w2, w3, w4 = s.rotor_rad_s
+    c1, c2, c3, c4 = rotor_cmd_rad_s
+    w1 += (c1 - w1) * alpha
+    w2 += (c2 - w2) * alpha
+    w3 += (c3 - w3) * alpha
+    w4 += (c4 - w4) * alpha
+    s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
+    k = frame.k_thrust
+    lk = frame.arm_m * k
+    thrust = k * (s1 + s2 + s3 + s4)
+    tau_x = lk * (s4 - s2)
+    tau_y = lk * (s3 - s1)
+    tau_z = frame.k_yaw * (-s1 + s2 - s3 + s4)
+
+    qw, qx, qy, qz = s.qw, s.qx, s.qy, s.qz
+    # Third column of R (body z axis in NED).
+    r02 = 2.0 * (qx * qz + qw * qy)
+    r12 = 2.0 * (qy * qz - qw * qx)
+    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+
+    m = frame.mass_kg
+    wn, we, wd = wind_ned_m_s
+    vn, ve, vd = s.vn_m_s, s.ve_m_s, s.vd_m_s
+    cxy, cz = frame.drag_xy_n_s_m, frame.drag_z_n_s_m
+    an = (-thrust * r02 - cxy * (vn - wn)) / m
+    ae = (-thrust * r12 - cxy * (ve - we)) / m
+    ad = GRAVITY_M_S2 + (-thrust * r22 - cz * (vd - wd)) / m
+
+    p, q, r = s.p_rad_s, s.q_rad_s, s.r_rad_s
+    ixx, iyy, izz = frame.ixx_kg_m2, frame.iyy_kg_m2, frame.izz_kg_m2
+    p += dt_s * (tau_x - (q * izz * r - r * iyy * q)) / ixx
+    q += dt_s * (tau_y - (r * ixx * p - p * izz * r)) / iyy
+    r += dt_s * (tau_z - (p * iyy * q - q * ixx * p)) / izz
+
+    vn += an * dt_s
+    ve += ae * dt_s
+    vd += ad * dt_s
+    n = s.n_m + vn * dt_s
+    e = s.e_m + ve * dt_s
+    d = s.d_m + vd * dt_s
+
+    # q̇ = ½ q ⊗ (0, ω)
+    h = 0.5 * dt_s
+    nqw = qw + h * (-qx * p - qy * q - qz * r)
+    nqx = qx + h * (qw * p + qy * r - qz * q)
+    nqy = qy + h * (qw * q - qx * r + qz * p)
+    nqz = qz + h * (qw * r + qx * q - qy * p)
+    inv = 1.0 / math.sqrt(nqw * nqw + nqx * nqx + nqy * nqy + nqz * nqz)
+    qw, qx, qy, qz = nqw * inv, nqx * inv, nqy * inv, nqz * inv
+
+    on_ground = False
+    if d >= 0.0:
+        # The ground pushes back: no sinking. If thrust cannot lift the weight the vehicle rests,
+        # levelled, with friction holding it (no sliding, no spinning).
+        d = 0.0
+        if vd > 0.0:
+            vd = 0.0
+        if thrust * r22 <= m * GRAVITY_M_S2:
+            on_ground = True
+            vn = ve = vd = 0.0
+            p = q = r = 0.0
+            yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+            qw, qx, qy, qz = math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)
+            n, e = s.n_m, s.e_m
+    return RigidBodyState(n, e, d, vn, ve, vd, qw, qx, qy, qz, p, q, r, (w1, w2, w3, w4), on_ground)
+
+
+def acceleration_ned(s: RigidBodyState, frame: FrameParams,
+                     wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> tuple[float, float, float]:
+    """Specific acceleration of the state as it stands (m/s², NED), for tests and telemetry."""
+    thrust = wrench_thrust(s, frame)
+    qw, qx, qy, qz = s.qw, s.qx, s.qy, s.qz
+    r02 = 2.0 * (qx * qz + qw * qy)
+    r12 = 2.0 * (qy * qz - qw * qx)
+    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    m = frame.mass_kg
+    return ((-thrust * r02 - frame.drag_xy_n_s_m * (s.vn_m_s - wind_ned_m_s[0])) / m,
+            (-thrust * r12 - frame.drag_xy_n_s_m * (s.ve_m_s - wind_ned_m_s[1])) / m,
+            GRAVITY_M_S2 + (-thrust * r22 - frame.drag_z_n_s_m * (s.vd_m_s - wind_ned_m_s[2])) / m)
+
+
+def wrench_thrust(s: RigidBodyState, frame: FrameParams) -> float:
+    """Total rotor thrust of the state, N."""
+    return frame.k_thrust * sum(w * w for w in s.rotor_rad_s)

@@ -1,0 +1,53 @@
+"""Plus-configuration rotor mixing (paper eq. 3) and its inverse with attitude priority.
+
+Rotor numbering and spin directions are documented in :mod:`vehicle_sim.frame`. Work is done
+in squared rotor speed s = Ω² (rad²/s²) where the map is linear.
+"""
+
+from __future__ import annotations
+
+import math
+
+from vehicle_sim.frame import FrameParams
+
+Rotors = tuple[float, float, float, float]
+
+
+def wrench_from_rotors(rotor_rad_s: Rotors, frame: FrameParams) -> tuple[float, float, float, float]:
+    """Forward map (eq. 3): rotor speeds (rad/s) → (thrust N, τ_roll, τ_pitch, τ_yaw N·m), body FRD."""
+    s1, s2, s3, s4 = (w * w for w in rotor_rad_s)
+    k, lk, d = frame.k_thrust, frame.arm_m * frame.k_thrust, frame.k_yaw
+    return (k * (s1 + s2 + s3 + s4), lk * (s4 - s2), lk * (s3 - s1), d * (-s1 + s2 - s3 + s4))
+
+
+def _clamp(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x
+
+
+def rotors_from_wrench(thrust_n: float, tau_roll_n_m: float, tau_pitch_n_m: float, tau_yaw_n_m: float,
+                       frame: FrameParams) -> Rotors:
+    """Inverse map with saturation: returns rotor speeds (rad/s) within [rotor_min, rotor_max].
+
+    When the request cannot be met, roll and pitch torque are kept first, then yaw torque,
+    then collective thrust (like ArduPilot's motor mixer): an attitude the vehicle cannot hold
+    is worse than a little height lost.
+    """
+    s_min, s_max = frame.rotor_min_rad_s**2, frame.rotor_max_rad_s**2
+    span = s_max - s_min
+    # Differences within the two rotor pairs carry roll (2,4) and pitch (1,3).
+    b = _clamp(tau_roll_n_m / (frame.arm_m * frame.k_thrust), -span, span)   # s4 - s2
+    c = _clamp(tau_pitch_n_m / (frame.arm_m * frame.k_thrust), -span, span)  # s3 - s1
+    a = thrust_n / frame.k_thrust                                            # Σ s
+    e = tau_yaw_n_m / frame.k_yaw                                            # s2 + s4 - s1 - s3
+    # Feasible pair means: each pair's mean must leave room for half its difference.
+    lo13, hi13 = s_min + abs(c) / 2, s_max - abs(c) / 2
+    lo24, hi24 = s_min + abs(b) / 2, s_max - abs(b) / 2
+    # Yaw is the difference of the pair means (m24 - m13 = e/2); limit it to what is feasible.
+    half_e = _clamp(e / 2, lo24 - hi13, hi24 - lo13)
+    # Collective: m13 + m24 = a/2, clamped into what both pairs allow with that yaw.
+    m13 = _clamp(a / 4 - half_e / 2, max(lo13, lo24 - half_e), min(hi13, hi24 - half_e))
+    m24 = m13 + half_e
+    s1, s3 = m13 - c / 2, m13 + c / 2
+    s2, s4 = m24 - b / 2, m24 + b / 2
+    sqrt = math.sqrt
+    return (sqrt(max(s1, 0.0)), sqrt(max(s2, 0.0)), sqrt(max(s3, 0.0)), sqrt(max(s4, 0.0)))
