@@ -97,6 +97,8 @@ PARAM_DEFS: tuple[ParamDef, ...] = (
     _p("PSC_VELZ_P", 4.0, REAL32, 0.0, 50.0, "Vertical kd of eq. 10, 1/s"),
     _p("PSC_POSZ_I", 0.5, REAL32, 0.0, 10.0, "Vertical ki of eq. 10, 1/s³"),
     _p("PSC_POSZ_IMAX", 200.0, REAL32, 0.0, 800.0, "Vertical integrator limit (as accel), cm/s²"),
+    _p("PSC_JERK_XY", 5.0, REAL32, 1.0, 50.0, "Horizontal jerk limit of the velocity reference, m/s³"),
+    _p("PSC_JERK_Z", 5.0, REAL32, 1.0, 50.0, "Vertical jerk limit of the velocity reference, m/s³"),
     _p("PSC_LEASH_XY", 2.0, REAL32, 0.1, 20.0, "Max horizontal distance of the reference ahead of the vehicle, m"),
     # Attitude PD, eqs (7)-(9).
     _p("ATC_ANG_RLL_P", 11.5, REAL32, 0.0, 100.0, "Roll kp,φ of eq. 7, N·m/rad"),
@@ -105,6 +107,8 @@ PARAM_DEFS: tuple[ParamDef, ...] = (
     _p("ATC_RAT_PIT_P", 1.8, REAL32, 0.0, 20.0, "Pitch kd,θ of eq. 8, N·m·s/rad"),
     _p("ATC_ANG_YAW_P", 1.9, REAL32, 0.0, 50.0, "Yaw kp,ψ of eq. 9, N·m/rad"),
     _p("ATC_RAT_YAW_P", 0.55, REAL32, 0.0, 10.0, "Yaw kd,ψ of eq. 9, N·m·s/rad"),
+    _p("ATC_ACCEL_RP_MAX", 25000.0, REAL32, 1000.0, 180000.0, "Roll/pitch angular acceleration limit, cdeg/s²"),
+    _p("ATC_RATE_RP_MAX", 120.0, REAL32, 10.0, 720.0, "Roll/pitch rate limit of the shaped attitude, deg/s"),
     _p("ATC_RATE_Y_MAX", 90.0, REAL32, 5.0, 720.0, "Maximum yaw rate, deg/s"),
     # Battery.
     _p("BATT_CAPACITY", 2200, INT32, 100, 100000, "Battery capacity, mAh"),

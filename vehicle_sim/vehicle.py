@@ -9,60 +9,422 @@ Time: ``time_s`` is sim seconds since boot; ``step()`` advances it by exactly ``
 
 Command methods return a ``MAV_RESULT_*`` value (what the COMMAND_ACK must carry) and queue any
 STATUSTEXT the real autopilot would send (``pop_status_texts``).
+
+Flight-mode semantics follow ArduCopter (shared/reference/mavlink-autopilots.md §1):
+- STABILIZE (boot mode): no pilot is connected, so throttle is zero: motors idle.
+- GUIDED: takeoff (NAV_TAKEOFF), then SET_POSITION_TARGET_LOCAL_NED targets; a velocity or
+  acceleration target older than GUID_TIMEOUT is replaced by zero velocity (hover, stay in
+  GUIDED); a setpoint during takeoff abandons the takeoff; setpoints outside GUIDED are dropped.
+- LOITER: stop and hold position. BRAKE: the same with a higher deceleration.
+- LAND: hold horizontal position, descend at WPNAV_SPEED_DN above LAND_ALT_LOW, then at
+  LAND_SPEED; disarm on touchdown.
+- RTL: climb to RTL_ALT (or stay higher), fly home, loiter RTL_LOIT_TIME, land, disarm.
+- Auto-disarm after DISARM_DELAY landed and armed; GCS failsafe per FS_GCS_ENABLE.
 """
 
 from __future__ import annotations
 
+import math
+import random
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from vehicle_sim import autopilot as ap
+from vehicle_sim.battery import BatteryState, battery_step, remaining_pct
+from vehicle_sim.dynamics import RigidBodyState, at_rest, step
+from vehicle_sim.environment import NoiseState, WindState, estimate, wind_step
+from vehicle_sim.frame import GRAVITY_M_S2, FrameParams
+from vehicle_sim.modes import ARMABLE, HAS_USER_TAKEOFF, REQUIRES_GPS, Mode
 from vehicle_sim.params import ParamStore
-from vehicle_sim.setpoint import GuidedCommand, Stop
+from vehicle_sim.setpoint import GuidedCommand, Stop, Yaw, YawMode
 from vehicle_sim.telemetry import Home, Telemetry
+
+ACCEPTED = mavlink2.MAV_RESULT_ACCEPTED
+FAILED = mavlink2.MAV_RESULT_FAILED
+SEV_CRITICAL = mavlink2.MAV_SEVERITY_CRITICAL
+SEV_WARNING = mavlink2.MAV_SEVERITY_WARNING
+SEV_INFO = mavlink2.MAV_SEVERITY_INFO
+
+LAND_DETECT_S = 1.0          # ArduCopter LAND_DETECTOR_TRIGGER_SEC
+BRAKE_ACCEL_SCALE = 2.5      # BRAKE decelerates harder than LOITER
+YAW_FOLLOWS_VEL_FRACTION = 0.05   # WP_YAW_BEHAVIOR: nose along velocity above 5 % of max speed
+WGS84_A_M = 6378137.0
+WGS84_E2 = 6.69437999014e-3
 
 
 class Vehicle:
-    """Public interface (stable; the endpoint and the offline simulator build on it).
-
-    - ``Vehicle(sysid, home=Home(), params=None, seed=0)``
-    - ``sysid``, ``params`` (a ParamStore; changes apply at the next step), ``time_s``, ``dt_s``
-    - ``step()``: one physics + control step; ``run(seconds)``: many.
-    - ``arm(force=False)``, ``disarm(force=False)``, ``set_mode(mode)``, ``takeoff(alt_rel_m)``:
-      return MAV_RESULT_* ints.
-    - ``guided_setpoint(cmd: GuidedCommand | Stop)``: a decoded SET_POSITION_TARGET_LOCAL_NED;
-      ignored outside GUIDED (as ArduCopter drops it).
-    - ``gcs_heartbeat(sysid)``: a HEARTBEAT from a ground station (GCS failsafe input).
-    - ``pop_status_texts() -> list[tuple[int, str]]``: (MAV_SEVERITY_*, text) queued since last call.
-    - ``telemetry() -> Telemetry``; ``truth`` (RigidBodyState) for tests and the offline sim.
-    """
+    """A simulated ArduCopter-like quadrotor (see module docstring)."""
 
     def __init__(self, sysid: int, home: Home | None = None, params: ParamStore | None = None,
-                 seed: int = 0) -> None:
-        raise NotImplementedError
+                 seed: int = 0, frame: FrameParams | None = None) -> None:
+        if not 1 <= sysid <= 250:
+            raise ValueError(f"sysid {sysid} outside 1..250")
+        self.sysid = sysid
+        self.home = home or Home()
+        self.params = params or ParamStore()
+        self.params.force("MAV_SYSID", sysid)
+        self.frame = frame or FrameParams()
+        self.dt_s = 1.0 / self.params["SIM_RATE_HZ"]
+        self._steps = 0
+        self.truth: RigidBodyState = at_rest(yaw_rad=math.radians(self.home.heading_deg))
+        self._rng = random.Random(f"{seed}:{sysid}")
+        self._wind = WindState()
+        self.wind_ned_m_s = (0.0, 0.0, 0.0)
+        self._noise = NoiseState()
+        self._noise, self._est = self._estimate()
+        self._ap = ap.reset(self._est)
+        self._gains = ap.Gains.from_params(self.params)
+        self._gains_version = self.params.version
+        self._battery = BatteryState(voltage_v=self.params["SIM_BATT_VOLTAGE"])
+        self._throttle = 0.0
+        self._thrust_n = 0.0
+        self.mode = Mode.STABILIZE
+        self.armed = False
+        self.landed = True
+        self.failsafe = False
+        self._ground_s = 0.0
+        self._landed_armed_s = 0.0
+        self._taking_off = False
+        self._takeoff_d_m = 0.0
+        self._guided: GuidedCommand | None = None
+        self._guided_t_s = 0.0
+        self._accel_vel: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._rtl_phase = "climb"
+        self._rtl_alt_m = 0.0
+        self._rtl_loiter_until_s = 0.0
+        self._gcs_heard_s: float | None = None
+        self._batt_low_warned = False
+        self._texts: list[tuple[int, str]] = []
 
-    def step(self) -> None:
-        raise NotImplementedError
+    # ------------------------------------------------------------------ time
+    @property
+    def time_s(self) -> float:
+        return self._steps * self.dt_s
 
     def run(self, seconds: float) -> None:
-        raise NotImplementedError
+        for _ in range(round(seconds / self.dt_s)):
+            self.step()
 
-    def arm(self, force: bool = False) -> int:
-        raise NotImplementedError
+    def step(self) -> None:
+        """One physics + control step of ``dt_s``."""
+        p = self.params
+        dt = self.dt_s
+        if p.version != self._gains_version:
+            self._gains = ap.Gains.from_params(p)
+            self._gains_version = p.version
+        if p["SIM_WIND_SPD"] > 0.0 or p["SIM_WIND_TURB"] > 0.0:
+            self._wind, self.wind_ned_m_s = wind_step(self._wind, p["SIM_WIND_SPD"], p["SIM_WIND_DIR"],
+                                                      p["SIM_WIND_TURB"], p["SIM_WIND_T"], self._rng, dt)
+        self._noise, self._est = self._estimate()
+        self._supervise(dt)
+        req = self._request()
+        if req is None:
+            # Disarmed: motors stopped; armed on the ground: spinning at idle. The reference
+            # follows the vehicle so that control starts from where it is.
+            self._ap = ap.reset(self._est)
+            idle = self.frame.rotor_min_rad_s if self.armed else 0.0
+            rotors = (idle, idle, idle, idle)
+            self._throttle = 0.0
+        else:
+            self._ap, rotors, self._throttle = ap.update(self._ap, req, self._est, self._gains, self.frame, dt)
+        self.truth = step(self.truth, rotors, self.frame, self.wind_ned_m_s, dt)
+        self._thrust_n = self.frame.k_thrust * sum(w * w for w in self.truth.rotor_rad_s)
+        self._battery = battery_step(self._battery, self._thrust_n, self.frame.mass_kg * GRAVITY_M_S2, self.armed,
+                                     p["BATT_CAPACITY"], p["SIM_BATT_VOLTAGE"], p["SIM_BATT_RES"], dt)
+        self._steps += 1
 
-    def disarm(self, force: bool = False) -> int:
-        raise NotImplementedError
+    def _estimate(self):
+        p = self.params
+        return estimate(self.truth, self._noise, p["SIM_POS_NOISE"], p["SIM_VEL_NOISE"], p["SIM_ATT_NOISE"],
+                        self._rng, self.time_s)
 
-    def set_mode(self, mode: int) -> int:
-        raise NotImplementedError
+    # ------------------------------------------------------------ supervision
+    def _supervise(self, dt: float) -> None:
+        """Land detector, auto-disarm, GCS failsafe, battery warning."""
+        p = self.params
+        self._ground_s = self._ground_s + dt if self.truth.on_ground else 0.0
+        if self.landed:
+            if not self.truth.on_ground and self.truth.d_m < -0.1:
+                self.landed = False
+        elif self._ground_s >= LAND_DETECT_S or (not self.armed and self.truth.on_ground):
+            self.landed = True
+            self._taking_off = False
+            if self.armed and (self.mode == Mode.LAND or self.mode == Mode.RTL):
+                self._disarm("Landed")
+        if self.armed and self.landed and not self._taking_off:
+            self._landed_armed_s += dt
+            delay = p["DISARM_DELAY"]
+            if delay > 0 and self._landed_armed_s >= delay:
+                self._disarm("Auto disarmed")
+        else:
+            self._landed_armed_s = 0.0
+        fs = int(p["FS_GCS_ENABLE"])
+        if (fs and not self.failsafe and self._gcs_heard_s is not None
+                and self.time_s - self._gcs_heard_s > p["FS_GCS_TIMEOUT"]):
+            self.failsafe = True
+            self._say(SEV_CRITICAL, "GCS Failsafe")
+            if self.armed and self.landed:
+                self._disarm("GCS Failsafe")
+            elif self.armed:
+                action = Mode.LAND if fs in (4, 5) else Mode.RTL
+                if self._enter_mode(action) != ACCEPTED:
+                    self._enter_mode(Mode.LAND)
+        low = p["BATT_LOW_VOLT"]
+        if low > 0 and self._battery.voltage_v < low and not self._batt_low_warned:
+            self._batt_low_warned = True
+            self._say(SEV_CRITICAL, f"Battery 1 is low {self._battery.voltage_v:.2f}V used {self._battery.consumed_mah:.0f} mAh")
 
-    def takeoff(self, alt_rel_m: float) -> int:
-        raise NotImplementedError
-
-    def guided_setpoint(self, cmd: GuidedCommand | Stop) -> None:
-        raise NotImplementedError
-
-    def gcs_heartbeat(self, sysid: int) -> None:
-        raise NotImplementedError
+    def _say(self, severity: int, text: str) -> None:
+        self._texts.append((severity, text[:50]))
 
     def pop_status_texts(self) -> list[tuple[int, str]]:
-        raise NotImplementedError
+        out, self._texts = self._texts, []
+        return out
+
+    # ------------------------------------------------------------ flight modes
+    def _hold(self, yaw_rad: float | None = None, **kw) -> ap.Request:
+        return ap.Request(vel_ne_m_s=(0.0, 0.0), vel_d_m_s=0.0, yaw_rad=yaw_rad, **kw)
+
+    def _request(self) -> ap.Request | None:
+        """What the current mode asks of the autopilot; None = motors off/idle."""
+        if not self.armed or (self.landed and not self._taking_off) or self.mode == Mode.STABILIZE:
+            return None
+        p, est = self.params, self._est
+        if self.mode == Mode.GUIDED:
+            return self._guided_request()
+        if self.mode == Mode.LOITER:
+            return self._hold()
+        if self.mode == Mode.BRAKE:
+            return self._hold(accel_scale=BRAKE_ACCEL_SCALE)
+        if self.mode == Mode.LAND:
+            return self._land_request()
+        if self.mode == Mode.RTL:
+            if self._rtl_phase == "climb":
+                if -est.d_m >= self._rtl_alt_m - 0.5:
+                    self._rtl_phase = "return"
+                return ap.Request(vel_ne_m_s=(0.0, 0.0), pos_d_m=-self._rtl_alt_m)
+            if self._rtl_phase == "return":
+                speed = p["RTL_SPEED"] / 100.0 or None
+                if math.hypot(est.n_m, est.e_m) < 0.5 and math.hypot(self._ap.ref_vn_m_s, self._ap.ref_ve_m_s) < 0.1:
+                    self._rtl_phase = "loiter"
+                    self._rtl_loiter_until_s = self.time_s + p["RTL_LOIT_TIME"] / 1000.0
+                return ap.Request(pos_ne_m=(0.0, 0.0), pos_d_m=-self._rtl_alt_m, speed_xy_m_s=speed)
+            if self._rtl_phase == "loiter":
+                if self.time_s >= self._rtl_loiter_until_s:
+                    self._rtl_phase = "land"
+                return ap.Request(pos_ne_m=(0.0, 0.0), pos_d_m=-self._rtl_alt_m)
+            return self._land_request(pos_ne_m=(0.0, 0.0))
+        return None
+
+    def _land_request(self, pos_ne_m: tuple[float, float] | None = None) -> ap.Request:
+        p = self.params
+        alt = -self._est.d_m
+        rate = p["WPNAV_SPEED_DN"] / 100.0 if alt > p["LAND_ALT_LOW"] / 100.0 else p["LAND_SPEED"] / 100.0
+        return ap.Request(pos_ne_m=pos_ne_m, vel_ne_m_s=(0.0, 0.0), vel_d_m_s=rate)
+
+    def _guided_request(self) -> ap.Request:
+        if self._taking_off:
+            s = self._ap
+            if abs(s.ref_d_m - self._takeoff_d_m) < 0.01 and abs(s.ref_vd_m_s) < 0.05:
+                self._taking_off = False
+                self._guided = GuidedCommand((s.ref_n_m, s.ref_e_m, self._takeoff_d_m), None, (0.0, 0.0, 0.0),
+                                             _HOLD_YAW)
+                self._guided_t_s = self.time_s
+            return ap.Request(vel_ne_m_s=(0.0, 0.0), pos_d_m=self._takeoff_d_m)
+        cmd = self._guided
+        if cmd is None:
+            return self._hold()
+        if cmd.pos_ned_m is None and self.time_s - self._guided_t_s > self.params["GUID_TIMEOUT"]:
+            # ArduCopter: zero the velocity/accel target and hold yaw; stay in GUIDED.
+            self._guided = None
+            return self._hold()
+        yaw_rad, yaw_rate = None, 0.0
+        if cmd.yaw.mode is YawMode.ANGLE:
+            yaw_rad = cmd.yaw.value
+        elif cmd.yaw.mode is YawMode.RATE:
+            yaw_rate = cmd.yaw.value
+        if cmd.pos_ned_m is not None:
+            n, e, d = cmd.pos_ned_m
+            if cmd.yaw.mode is YawMode.DEFAULT:
+                dn, de = n - self._est.n_m, e - self._est.e_m
+                yaw_rad = math.atan2(de, dn) if math.hypot(dn, de) > 2.0 else None
+            return ap.Request(pos_ne_m=(n, e), pos_d_m=d, yaw_rad=yaw_rad, yaw_rate_rad_s=yaw_rate)
+        if cmd.vel_ned_m_s is not None:
+            vn, ve, vd = cmd.vel_ned_m_s
+        else:  # acceleration only: the autopilot flies the integrated velocity
+            a = cmd.acc_ned_m_s2
+            v = self._accel_vel
+            self._accel_vel = v = (v[0] + a[0] * self.dt_s, v[1] + a[1] * self.dt_s, v[2] + a[2] * self.dt_s)
+            vn, ve, vd = v
+        if cmd.yaw.mode is YawMode.DEFAULT and math.hypot(vn, ve) > YAW_FOLLOWS_VEL_FRACTION * self._gains.speed_xy_m_s:
+            yaw_rad = math.atan2(ve, vn)
+        return ap.Request(vel_ne_m_s=(vn, ve), vel_d_m_s=vd, yaw_rad=yaw_rad, yaw_rate_rad_s=yaw_rate)
+
+    # ---------------------------------------------------------------- commands
+    @property
+    def position_ok(self) -> bool:
+        """A position estimate exists (GPS 3D fix after SIM_GPS_LOCK_S)."""
+        return self.time_s >= self.params["SIM_GPS_LOCK_S"]
+
+    def prearm_failures(self) -> list[str]:
+        """Pre-arm check failures (ArduPilot wording), empty when ready to arm."""
+        if not self.params["ARMING_CHECK"]:
+            return []
+        out = []
+        if not self.position_ok:
+            out.append("GPS 1: Bad fix")
+            out.append("Need Position Estimate")
+        arm_v = self.params["BATT_ARM_VOLT"]
+        if arm_v > 0 and self._battery.voltage_v < arm_v:
+            out.append("Battery 1 below minimum arming voltage")
+        return out
+
+    def arm(self, force: bool = False) -> int:
+        if self.armed:
+            return ACCEPTED
+        if not force:
+            if self.mode not in ARMABLE:
+                self._say(SEV_CRITICAL, "Arm: Mode not armable")
+                return FAILED
+            failures = self.prearm_failures()
+            if failures:
+                for f in failures:
+                    self._say(SEV_CRITICAL, f"PreArm: {f}")
+                return FAILED
+        self.armed = True
+        self._landed_armed_s = 0.0
+        self._guided = None
+        return ACCEPTED
+
+    def disarm(self, force: bool = False) -> int:
+        if not self.armed:
+            return ACCEPTED
+        if not self.landed and not force:
+            self._say(SEV_CRITICAL, "Disarm: vehicle is flying")
+            return FAILED
+        self._disarm("Disarming motors")
+        return ACCEPTED
+
+    def _disarm(self, why: str) -> None:
+        self.armed = False
+        self._taking_off = False
+        self._guided = None
+        self._say(SEV_INFO, why)
+
+    def set_mode(self, mode: int) -> int:
+        """DO_SET_MODE / SET_MODE with an ArduCopter mode number."""
+        return self._enter_mode(mode)
+
+    def _enter_mode(self, mode: int) -> int:
+        try:
+            new = Mode(mode)
+        except ValueError:
+            self._say(SEV_WARNING, f"No such mode {mode}")
+            return FAILED
+        if new == self.mode:
+            return ACCEPTED
+        if new in REQUIRES_GPS and not self.position_ok:
+            self._say(SEV_WARNING, f"Mode change failed: {new.name} requires position")
+            return FAILED
+        self.mode = new
+        self._taking_off = False
+        self._guided = None
+        if new == Mode.RTL:
+            self._rtl_phase = "climb"
+            self._rtl_alt_m = max(self.params["RTL_ALT"] / 100.0, -self._est.d_m)
+        self._say(SEV_INFO, f"Mode {new.name}")
+        return ACCEPTED
+
+    def takeoff(self, alt_rel_m: float) -> int:
+        """NAV_TAKEOFF: climb to ``alt_rel_m`` above home (GUIDED or LOITER, armed, landed)."""
+        if (self.mode not in HAS_USER_TAKEOFF or not self.armed or not self.landed
+                or not math.isfinite(alt_rel_m) or alt_rel_m <= -self._est.d_m):
+            return FAILED
+        self._taking_off = True
+        self._takeoff_d_m = -alt_rel_m
+        self._guided = None
+        self._ap = ap.reset(self._est)
+        self._say(SEV_INFO, f"Takeoff to {alt_rel_m:.1f} m")
+        return ACCEPTED
+
+    def guided_setpoint(self, cmd: GuidedCommand | Stop) -> None:
+        """A decoded SET_POSITION_TARGET_LOCAL_NED; dropped unless in GUIDED."""
+        if self.mode != Mode.GUIDED:
+            return
+        self._taking_off = False
+        if isinstance(cmd, Stop):
+            self._guided = None
+            return
+        if cmd.vel_ned_m_s is None and cmd.pos_ned_m is None:
+            if self._guided is None or self._guided.vel_ned_m_s is not None:
+                self._accel_vel = (self._ap.ref_vn_m_s, self._ap.ref_ve_m_s, self._ap.ref_vd_m_s)
+        self._guided = cmd
+        self._guided_t_s = self.time_s
+
+    def gcs_heartbeat(self, sysid: int) -> None:
+        """A HEARTBEAT from a ground station; only MAV_GCS_SYSID feeds the failsafe."""
+        if sysid != int(self.params["MAV_GCS_SYSID"]):
+            return
+        self._gcs_heard_s = self.time_s
+        if self.failsafe:
+            self.failsafe = False
+            self._say(SEV_INFO, "GCS Failsafe Cleared")
+
+    # -------------------------------------------------------------- telemetry
+    @property
+    def estimate(self) -> ap.Estimate:
+        return self._est
+
+    @property
+    def taking_off(self) -> bool:
+        return self._taking_off
+
+    def landed_state(self) -> int:
+        if self.landed and not self._taking_off:
+            return mavlink2.MAV_LANDED_STATE_ON_GROUND
+        if self._taking_off:
+            return mavlink2.MAV_LANDED_STATE_TAKEOFF
+        if self.mode == Mode.LAND or (self.mode == Mode.RTL and self._rtl_phase == "land"):
+            return mavlink2.MAV_LANDED_STATE_LANDING
+        return mavlink2.MAV_LANDED_STATE_IN_AIR
+
+    def geodetic(self, n_m: float, e_m: float, d_m: float) -> tuple[float, float, float]:
+        """Local NED about home → (lat deg, lon deg, alt m MSL), WGS-84 local tangent plane."""
+        h = self.home
+        lat0 = math.radians(h.lat_deg)
+        s2 = math.sin(lat0) ** 2
+        rn = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * s2)
+        rm = rn * (1.0 - WGS84_E2) / (1.0 - WGS84_E2 * s2)
+        lat = h.lat_deg + math.degrees(n_m / (rm + h.alt_msl_m))
+        lon = h.lon_deg + math.degrees(e_m / ((rn + h.alt_msl_m) * math.cos(lat0)))
+        return lat, lon, h.alt_msl_m - d_m
 
     def telemetry(self) -> Telemetry:
-        raise NotImplementedError
+        est = self._est
+        lat, lon, alt = self.geodetic(est.n_m, est.e_m, est.d_m)
+        locked = self.position_ok
+        if not self.armed:
+            status = mavlink2.MAV_STATE_STANDBY
+        elif self.failsafe:
+            status = mavlink2.MAV_STATE_CRITICAL
+        else:
+            status = mavlink2.MAV_STATE_STANDBY if self.landed and not self._taking_off else mavlink2.MAV_STATE_ACTIVE
+        target = None
+        if self.mode == Mode.GUIDED and self.armed and not self.landed:
+            target = (self._ap.ref_vn_m_s, self._ap.ref_ve_m_s, self._ap.ref_vd_m_s)
+        b = self._battery
+        return Telemetry(
+            time_boot_ms=int(self.time_s * 1000.0), mode=int(self.mode), armed=self.armed,
+            landed_state=self.landed_state(), system_status=status, failsafe=self.failsafe,
+            pos_ned_m=(est.n_m, est.e_m, est.d_m), vel_ned_m_s=(est.vn_m_s, est.ve_m_s, est.vd_m_s),
+            attitude_rad=(est.roll_rad, est.pitch_rad, est.yaw_rad), rates_rad_s=(est.p_rad_s, est.q_rad_s, est.r_rad_s),
+            lat_deg=lat, lon_deg=lon, alt_msl_m=alt, rel_alt_m=-est.d_m,
+            gps_fix_type=mavlink2.GPS_FIX_TYPE_3D_FIX if locked else mavlink2.GPS_FIX_TYPE_NO_FIX,
+            satellites=10 if locked else 3, throttle_pct=round(100.0 * self._throttle),
+            battery_voltage_v=b.voltage_v, battery_current_a=b.current_a,
+            battery_remaining_pct=remaining_pct(b, self.params["BATT_CAPACITY"]), battery_consumed_mah=b.consumed_mah,
+            prearm_ok=not self.prearm_failures(), position_ok=locked, target_vel_ned_m_s=target, home=self.home,
+        )
+
+
+_HOLD_YAW = Yaw(YawMode.RATE, 0.0)

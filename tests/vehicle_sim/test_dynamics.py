@@ -36,7 +36,8 @@ def test_mixer_round_trip_inside_limits(thrust, tx, ty, tz):
 
 
 def test_mixer_saturation_keeps_roll_pitch_first():
-    # Far more thrust and yaw than possible: roll torque is still delivered exactly.
+    # Far more thrust and yaw than possible: roll torque is still delivered exactly, and some
+    # yaw (the headroom) survives.
     rotors = rotors_from_wrench(100.0, 0.2, 0.0, 1.0, FRAME)
     assert all(FRAME.rotor_min_rad_s - 1e-9 <= w <= FRAME.rotor_max_rad_s + 1e-9 for w in rotors)
     thrust, tx, ty, tz = wrench_from_rotors(rotors, FRAME)
@@ -103,3 +104,13 @@ def test_pitch_nose_down_accelerates_forward():
     s = RigidBodyState(d_m=-10.0, qw=qw, qx=qx, qy=qy, qz=qz, rotor_rad_s=(w,) * 4, on_ground=False)
     s = step(s, (w,) * 4, FRAME, (0.0, 0.0, 0.0), DT)
     assert s.vn_m_s > 0.0 and abs(s.ve_m_s) < 1e-12
+
+
+def test_mixer_yaw_saturation_keeps_collective():
+    # A yaw demand far beyond authority at hover thrust must not change the total thrust.
+    hover = FRAME.mass_kg * GRAVITY_M_S2
+    for tz in (-1.0, 1.0):
+        thrust, tx, ty, yaw = wrench_from_rotors(rotors_from_wrench(hover, 0.05, -0.05, tz, FRAME), FRAME)
+        assert thrust == pytest.approx(hover, rel=1e-9)
+        assert (tx, ty) == pytest.approx((0.05, -0.05), rel=1e-9)
+        assert yaw * tz > 0.0

@@ -1,0 +1,290 @@
+"""The paper's nested PID autopilot (eqs 7–13) plus what a flyable autopilot needs.
+
+Cascade, run every physics step (pure: ``update(state, request, estimate, gains, dt)``):
+
+1. Motion request → reference. A horizontal velocity request (or a position target turned
+   into one by a square-root controller) is shaped by the acceleration limit into a
+   reference velocity ṙT and acceleration r̈T; the reference position rT integrates ṙT and is
+   kept within a leash of the vehicle. A GUIDED velocity setpoint therefore enters exactly as
+   formation-math.md says: as ṙT, with rT its integral. The vertical axis is the same.
+2. Eq. (10): a_d = r̈T + kd (ṙT − ṙ) + kp (rT − r) + ki ∫(rT − r), integrator clamped.
+3. Tilt limit (ANGLE_MAX) on the horizontal part, then the NED small-angle map (11–12):
+   θd = −(aN cos ψ + aE sin ψ)/g,  φd = (−aN sin ψ + aE cos ψ)/g,
+   and thrust (13) T = m (g − aD)/(cos φ cos θ).
+4. Attitude PD (7–9) on roll, pitch and yaw into body torques; the mixer keeps roll/pitch
+   first when saturated.
+
+Frames: NED metres about home; angles rad; body rates rad/s (FRD).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from vehicle_sim.frame import GRAVITY_M_S2, FrameParams
+from vehicle_sim.mixer import Rotors, rotors_from_wrench
+from vehicle_sim.params import ParamStore
+
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_pi(a: float) -> float:
+    """Wrap an angle to (−π, π]."""
+    a = math.fmod(a + math.pi, TWO_PI)
+    if a <= 0.0:
+        a += TWO_PI
+    return a - math.pi
+
+
+@dataclass(frozen=True, slots=True)
+class Gains:
+    """Controller gains and limits in SI units, built from the parameter table."""
+
+    kp_xy: float
+    kd_xy: float
+    ki_xy: float
+    imax_xy_m_s2: float
+    kp_z: float
+    kd_z: float
+    ki_z: float
+    imax_z_m_s2: float
+    leash_xy_m: float
+    leash_z_m: float
+    kp_roll: float
+    kd_roll: float
+    kp_pitch: float
+    kd_pitch: float
+    kp_yaw: float
+    kd_yaw: float
+    angle_accel_max_rad_s2: float
+    angle_rate_max_rad_s: float
+    angle_max_rad: float
+    speed_xy_m_s: float
+    speed_up_m_s: float
+    speed_dn_m_s: float
+    accel_xy_m_s2: float
+    accel_z_m_s2: float
+    jerk_xy_m_s3: float
+    jerk_z_m_s3: float
+    yaw_rate_max_rad_s: float
+
+    @classmethod
+    def from_params(cls, p: ParamStore) -> Gains:
+        return cls(
+            kp_xy=p["PSC_POSXY_P"], kd_xy=p["PSC_VELXY_P"], ki_xy=p["PSC_POSXY_I"],
+            imax_xy_m_s2=p["PSC_POSXY_IMAX"] / 100.0,
+            kp_z=p["PSC_POSZ_P"], kd_z=p["PSC_VELZ_P"], ki_z=p["PSC_POSZ_I"],
+            imax_z_m_s2=p["PSC_POSZ_IMAX"] / 100.0,
+            leash_xy_m=p["PSC_LEASH_XY"], leash_z_m=1.0,
+            kp_roll=p["ATC_ANG_RLL_P"], kd_roll=p["ATC_RAT_RLL_P"],
+            kp_pitch=p["ATC_ANG_PIT_P"], kd_pitch=p["ATC_RAT_PIT_P"],
+            kp_yaw=p["ATC_ANG_YAW_P"], kd_yaw=p["ATC_RAT_YAW_P"],
+            angle_accel_max_rad_s2=math.radians(p["ATC_ACCEL_RP_MAX"] / 100.0),
+            angle_rate_max_rad_s=math.radians(p["ATC_RATE_RP_MAX"]),
+            angle_max_rad=math.radians(p["ANGLE_MAX"] / 100.0),
+            speed_xy_m_s=p["WPNAV_SPEED"] / 100.0, speed_up_m_s=p["WPNAV_SPEED_UP"] / 100.0,
+            speed_dn_m_s=p["WPNAV_SPEED_DN"] / 100.0,
+            accel_xy_m_s2=p["WPNAV_ACCEL"] / 100.0, accel_z_m_s2=p["WPNAV_ACCEL_Z"] / 100.0,
+            jerk_xy_m_s3=p["PSC_JERK_XY"], jerk_z_m_s3=p["PSC_JERK_Z"],
+            yaw_rate_max_rad_s=math.radians(p["ATC_RATE_Y_MAX"]),
+        )
+
+
+class Request(NamedTuple):
+    """What the flight mode asks of the autopilot this step (NED, SI units).
+
+    Horizontal: ``pos_ne_m`` (a target to fly to and hold) or, if None, ``vel_ne_m_s``.
+    Vertical: ``pos_d_m`` or, if None, ``vel_d_m_s``. ``speed_xy_m_s`` overrides the horizontal
+    speed limit (RTL_SPEED); ``accel_scale`` raises the acceleration limit (BRAKE).
+    Yaw: ``yaw_rad`` holds a heading; otherwise ``yaw_rate_rad_s`` turns (0 holds).
+    """
+
+    pos_ne_m: tuple[float, float] | None = None
+    vel_ne_m_s: tuple[float, float] = (0.0, 0.0)
+    pos_d_m: float | None = None
+    vel_d_m_s: float = 0.0
+    yaw_rad: float | None = None
+    yaw_rate_rad_s: float = 0.0
+    speed_xy_m_s: float | None = None
+    accel_scale: float = 1.0
+
+
+class Estimate(NamedTuple):
+    """The state estimate the autopilot flies on (truth plus sensor noise)."""
+
+    n_m: float
+    e_m: float
+    d_m: float
+    vn_m_s: float
+    ve_m_s: float
+    vd_m_s: float
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    p_rad_s: float
+    q_rad_s: float
+    r_rad_s: float
+
+
+class AutopilotState(NamedTuple):
+    """Reference trajectory and integrators (NED m, m/s; yaw rad)."""
+
+    ref_n_m: float = 0.0
+    ref_e_m: float = 0.0
+    ref_d_m: float = 0.0
+    ref_vn_m_s: float = 0.0
+    ref_ve_m_s: float = 0.0
+    ref_vd_m_s: float = 0.0
+    ref_an_m_s2: float = 0.0
+    ref_ae_m_s2: float = 0.0
+    ref_ad_m_s2: float = 0.0
+    int_n: float = 0.0
+    int_e: float = 0.0
+    int_d: float = 0.0
+    ref_yaw_rad: float = 0.0
+    ref_yaw_rate_rad_s: float = 0.0
+    ref_roll_rad: float = 0.0
+    ref_roll_rate_rad_s: float = 0.0
+    ref_pitch_rad: float = 0.0
+    ref_pitch_rate_rad_s: float = 0.0
+
+
+def reset(est: Estimate) -> AutopilotState:
+    """Reference at the vehicle, at rest: used on takeoff and whenever control (re)starts."""
+    return AutopilotState(est.n_m, est.e_m, est.d_m, est.vn_m_s, est.ve_m_s, est.vd_m_s, 0.0, 0.0, 0.0,
+                          0.0, 0.0, 0.0, est.yaw_rad, 0.0, est.roll_rad, 0.0, est.pitch_rad, 0.0)
+
+
+def _sqrt_speed(err: float, kp: float, accel: float) -> float:
+    """Square-root controller: speed toward a target that can still stop at ``accel``."""
+    a = abs(err)
+    linear = kp * a
+    # Below the crossover the linear law is used; above it, v = sqrt(2 a (|e| − a/2kp²))-like.
+    crossover = accel / (kp * kp) if kp > 0 else math.inf
+    v = linear if a <= crossover else math.sqrt(2.0 * accel * (a - crossover / 2.0))
+    return math.copysign(v, err)
+
+
+VEL_SHAPE_K = 3.0      # 1/s, linear gain of the velocity shaper near its target
+ANGLE_SHAPE_K = 10.0   # 1/s, the same for the attitude shaper
+
+
+def _shape(angle: float, rate: float, target: float, accel_max: float, rate_max: float,
+           dt: float, k: float = ANGLE_SHAPE_K) -> tuple[float, float, float]:
+    """Move (x, ẋ) toward ``target`` within limits on ẍ and ẋ; returns the new x, ẋ and the ẍ
+    used. Used for angles (rad, rad/s, rad/s²) and for velocities (m/s, m/s², m/s³)."""
+    want = _sqrt_speed(target - angle, k, accel_max)
+    want = min(max(want, -rate_max), rate_max)
+    acc = min(max((want - rate) / dt, -accel_max), accel_max)
+    rate += acc * dt
+    return angle + rate * dt, rate, acc
+
+
+def update(s: AutopilotState, req: Request, est: Estimate, g: Gains, frame: FrameParams,
+           dt: float) -> tuple[AutopilotState, Rotors, float]:
+    """One control step. Returns the new state, rotor speed commands (rad/s) and the
+    collective thrust command as a fraction of the maximum (for VFR_HUD throttle)."""
+    # --- 1. horizontal reference ---
+    speed_max = g.speed_xy_m_s if req.speed_xy_m_s is None else req.speed_xy_m_s
+    accel_max = g.accel_xy_m_s2 * req.accel_scale
+    if req.pos_ne_m is not None:
+        en, ee = req.pos_ne_m[0] - s.ref_n_m, req.pos_ne_m[1] - s.ref_e_m
+        dist = math.hypot(en, ee)
+        sp = abs(_sqrt_speed(dist, 1.0, accel_max))
+        vn_req, ve_req = (en / dist * sp, ee / dist * sp) if dist > 1e-9 else (0.0, 0.0)
+    else:
+        vn_req, ve_req = req.vel_ne_m_s
+    sp = math.hypot(vn_req, ve_req)
+    if sp > speed_max:
+        vn_req, ve_req = vn_req * speed_max / sp, ve_req * speed_max / sp
+    # Jerk- and acceleration-limited shaping of the reference velocity (ArduPilot's
+    # shape_vel_accel): the attitude loop can follow a reference whose acceleration ramps.
+    jerk = g.jerk_xy_m_s3 * req.accel_scale
+    ref_vn, acc_ff_n, _ = _shape(s.ref_vn_m_s, s.ref_an_m_s2, vn_req, jerk, accel_max, dt, VEL_SHAPE_K)
+    ref_ve, acc_ff_e, _ = _shape(s.ref_ve_m_s, s.ref_ae_m_s2, ve_req, jerk, accel_max, dt, VEL_SHAPE_K)
+    a_ff = math.hypot(acc_ff_n, acc_ff_e)
+    if a_ff > accel_max:
+        acc_ff_n, acc_ff_e = acc_ff_n * accel_max / a_ff, acc_ff_e * accel_max / a_ff
+    ref_n, ref_e = s.ref_n_m + ref_vn * dt, s.ref_e_m + ref_ve * dt
+    # Leash: the reference may not run away from a vehicle that cannot follow (saturation).
+    ln, le = ref_n - est.n_m, ref_e - est.e_m
+    lxy = math.hypot(ln, le)
+    if lxy > g.leash_xy_m:
+        ref_n, ref_e = est.n_m + ln * g.leash_xy_m / lxy, est.e_m + le * g.leash_xy_m / lxy
+
+    # --- vertical reference ---
+    accel_z = g.accel_z_m_s2 * req.accel_scale
+    if req.pos_d_m is not None:
+        vd_req = _sqrt_speed(req.pos_d_m - s.ref_d_m, 1.0, accel_z)
+    else:
+        vd_req = req.vel_d_m_s
+    vd_req = min(max(vd_req, -g.speed_up_m_s), g.speed_dn_m_s)
+    ref_vd, acc_ff_d, _ = _shape(s.ref_vd_m_s, s.ref_ad_m_s2, vd_req, g.jerk_z_m_s3 * req.accel_scale,
+                                 accel_z, dt, VEL_SHAPE_K)
+    ref_d = s.ref_d_m + ref_vd * dt
+    ref_d = min(max(ref_d, est.d_m - g.leash_z_m), est.d_m + g.leash_z_m)
+
+    # --- 2. eq. (10) ---
+    pen, pee, ped = ref_n - est.n_m, ref_e - est.e_m, ref_d - est.d_m
+    int_n = s.int_n + pen * dt
+    int_e = s.int_e + pee * dt
+    int_d = s.int_d + ped * dt
+    if g.ki_xy > 0.0:
+        lim = g.imax_xy_m_s2 / g.ki_xy
+        int_n, int_e = min(max(int_n, -lim), lim), min(max(int_e, -lim), lim)
+    if g.ki_z > 0.0:
+        lim = g.imax_z_m_s2 / g.ki_z
+        int_d = min(max(int_d, -lim), lim)
+    an = acc_ff_n + g.kd_xy * (ref_vn - est.vn_m_s) + g.kp_xy * pen + g.ki_xy * int_n
+    ae = acc_ff_e + g.kd_xy * (ref_ve - est.ve_m_s) + g.kp_xy * pee + g.ki_xy * int_e
+    ad = acc_ff_d + g.kd_z * (ref_vd - est.vd_m_s) + g.kp_z * ped + g.ki_z * int_d
+
+    # --- 3. tilt limit and the small-angle map (11)-(13) ---
+    a_tilt = GRAVITY_M_S2 * math.tan(g.angle_max_rad)
+    axy = math.hypot(an, ae)
+    if axy > a_tilt:
+        an, ae = an * a_tilt / axy, ae * a_tilt / axy
+    cy, sy = math.cos(est.yaw_rad), math.sin(est.yaw_rad)
+    pitch_d = -(an * cy + ae * sy) / GRAVITY_M_S2
+    roll_d = (-an * sy + ae * cy) / GRAVITY_M_S2
+    lim = g.angle_max_rad
+    pitch_d = min(max(pitch_d, -lim), lim)
+    roll_d = min(max(roll_d, -lim), lim)
+    tilt = max(math.cos(est.roll_rad) * math.cos(est.pitch_rad), 0.5)
+    thrust = frame.mass_kg * (GRAVITY_M_S2 - ad) / tilt
+    thrust = min(max(thrust, 0.0), frame.max_thrust_n)
+
+    # --- yaw reference ---
+    if req.yaw_rad is not None:
+        yerr = wrap_pi(req.yaw_rad - s.ref_yaw_rad)
+        yrate = min(max(2.0 * yerr, -g.yaw_rate_max_rad_s), g.yaw_rate_max_rad_s)
+    else:
+        yrate = min(max(req.yaw_rate_rad_s, -g.yaw_rate_max_rad_s), g.yaw_rate_max_rad_s)
+    ref_yaw = wrap_pi(s.ref_yaw_rad + yrate * dt)
+    # Keep the yaw reference within reach, like the position leash.
+    yoff = wrap_pi(ref_yaw - est.yaw_rad)
+    if abs(yoff) > 0.5:
+        ref_yaw = wrap_pi(est.yaw_rad + math.copysign(0.5, yoff))
+
+    # --- attitude input shaping ---
+    # The paper's airframe has a large inertia for its thrust, so a step in φd or θd would
+    # saturate the rotors (and, with attitude priority, lift the vehicle). As ArduPilot does,
+    # the demanded angles are shaped by an angular acceleration and rate limit; the shaped
+    # angle, rate and acceleration enter eqs 7–8 as φd, φ̇d and a feed-forward I·φ̈d.
+    ref_roll, ref_roll_rate, acc_roll = _shape(s.ref_roll_rad, s.ref_roll_rate_rad_s, roll_d,
+                                               g.angle_accel_max_rad_s2, g.angle_rate_max_rad_s, dt)
+    ref_pitch, ref_pitch_rate, acc_pitch = _shape(s.ref_pitch_rad, s.ref_pitch_rate_rad_s, pitch_d,
+                                                  g.angle_accel_max_rad_s2, g.angle_rate_max_rad_s, dt)
+
+    # --- 4. attitude PD (7)-(9) ---
+    tau_roll = (g.kp_roll * (ref_roll - est.roll_rad) + g.kd_roll * (ref_roll_rate - est.p_rad_s)
+                + frame.ixx_kg_m2 * acc_roll)
+    tau_pitch = (g.kp_pitch * (ref_pitch - est.pitch_rad) + g.kd_pitch * (ref_pitch_rate - est.q_rad_s)
+                 + frame.iyy_kg_m2 * acc_pitch)
+    tau_yaw = g.kp_yaw * wrap_pi(ref_yaw - est.yaw_rad) + g.kd_yaw * (yrate - est.r_rad_s)
+    rotors = rotors_from_wrench(thrust, tau_roll, tau_pitch, tau_yaw, frame)
+    new = AutopilotState(ref_n, ref_e, ref_d, ref_vn, ref_ve, ref_vd, acc_ff_n, acc_ff_e, acc_ff_d, int_n, int_e, int_d, ref_yaw, yrate,
+                         ref_roll, ref_roll_rate, ref_pitch, ref_pitch_rate)
+    return new, rotors, thrust / frame.max_thrust_n

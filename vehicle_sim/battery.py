@@ -1,0 +1,32 @@
+"""A simple battery: charge drawn by the rotors, open-circuit voltage falling with charge,
+and sag under load. Feeds SYS_STATUS and BATTERY_STATUS."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+IDLE_CURRENT_A = 0.3        # flight controller, radio, GPS
+HOVER_CURRENT_A = 6.5       # at hover thrust, for the 0.58 kg airframe on 3S
+EMPTY_FRACTION_V = 0.78     # open-circuit voltage at 0 % as a fraction of full (3.3 V / 4.2 V per cell)
+
+
+class BatteryState(NamedTuple):
+    consumed_mah: float = 0.0
+    voltage_v: float = 12.6
+    current_a: float = 0.0
+
+
+def battery_step(s: BatteryState, thrust_n: float, hover_thrust_n: float, armed: bool,
+                 capacity_mah: float, full_v: float, resistance_ohm: float, dt: float) -> BatteryState:
+    """Advance by ``dt`` seconds. Current grows with thrust^1.5 (momentum theory power)."""
+    current = IDLE_CURRENT_A
+    if armed and hover_thrust_n > 0.0:
+        current += HOVER_CURRENT_A * (max(thrust_n, 0.0) / hover_thrust_n) ** 1.5
+    consumed = s.consumed_mah + current * dt / 3.6
+    frac = max(0.0, 1.0 - consumed / capacity_mah)
+    ocv = full_v * (EMPTY_FRACTION_V + (1.0 - EMPTY_FRACTION_V) * frac)
+    return BatteryState(consumed, ocv - current * resistance_ohm, current)
+
+
+def remaining_pct(s: BatteryState, capacity_mah: float) -> int:
+    return max(0, min(100, round(100.0 * (1.0 - s.consumed_mah / capacity_mah))))

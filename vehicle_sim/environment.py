@@ -1,0 +1,73 @@
+"""Seeded wind and sensor-noise models (off by default, SIM_* parameters).
+
+Both take a ``random.Random`` passed in by the vehicle (seeded from --seed), never the global
+RNG, so a run is reproducible.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from typing import NamedTuple
+
+from vehicle_sim.autopilot import Estimate, wrap_pi
+from vehicle_sim.dynamics import RigidBodyState
+
+
+class WindState(NamedTuple):
+    """Gust components (m/s, NED horizontal) of a first-order Gauss–Markov process."""
+
+    gust_n_m_s: float = 0.0
+    gust_e_m_s: float = 0.0
+
+
+def wind_step(s: WindState, speed_m_s: float, from_deg: float, turb_m_s: float, tau_s: float,
+              rng: random.Random, dt: float) -> tuple[WindState, tuple[float, float, float]]:
+    """Advance the gusts by ``dt`` and return the wind velocity (air motion, m/s NED).
+
+    The mean wind blows *from* ``from_deg`` (meteorological convention, like SIM_WIND_DIR), so a
+    north wind (0°) moves air toward the south: v = −speed·(cos, sin)(from).
+    """
+    gn, ge = s
+    if turb_m_s > 0.0:
+        a = dt / tau_s
+        k = turb_m_s * math.sqrt(2.0 * a)
+        gn += -a * gn + k * rng.gauss(0.0, 1.0)
+        ge += -a * ge + k * rng.gauss(0.0, 1.0)
+    d = math.radians(from_deg)
+    return WindState(gn, ge), (-speed_m_s * math.cos(d) + gn, -speed_m_s * math.sin(d) + ge, 0.0)
+
+
+class NoiseState(NamedTuple):
+    """GPS-like position/velocity errors held between GPS updates (m, m/s NED)."""
+
+    pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    vel: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    next_update_s: float = 0.0
+
+
+GPS_RATE_HZ = 10.0
+
+
+def estimate(truth: RigidBodyState, noise: NoiseState, pos_sigma_m: float, vel_sigma_m_s: float,
+             att_sigma_rad: float, rng: random.Random, now_s: float) -> tuple[NoiseState, Estimate]:
+    """The autopilot's state estimate: truth plus noise.
+
+    Position and velocity errors are drawn at the GPS rate and held in between (white noise at
+    400 Hz would average away and is not what a GPS does); attitude noise is per step.
+    """
+    if (pos_sigma_m > 0.0 or vel_sigma_m_s > 0.0) and now_s >= noise.next_update_s:
+        g = rng.gauss
+        noise = NoiseState((g(0.0, pos_sigma_m), g(0.0, pos_sigma_m), g(0.0, pos_sigma_m)),
+                           (g(0.0, vel_sigma_m_s), g(0.0, vel_sigma_m_s), g(0.0, vel_sigma_m_s)),
+                           now_s + 1.0 / GPS_RATE_HZ)
+    roll, pitch, yaw = truth.euler_rad
+    if att_sigma_rad > 0.0:
+        roll += rng.gauss(0.0, att_sigma_rad)
+        pitch += rng.gauss(0.0, att_sigma_rad)
+        yaw = wrap_pi(yaw + rng.gauss(0.0, att_sigma_rad))
+    pn, pe, pd = noise.pos
+    vn, ve, vd = noise.vel
+    return noise, Estimate(truth.n_m + pn, truth.e_m + pe, truth.d_m + pd,
+                           truth.vn_m_s + vn, truth.ve_m_s + ve, truth.vd_m_s + vd,
+                           roll, pitch, yaw, truth.p_rad_s, truth.q_rad_s, truth.r_rad_s)
