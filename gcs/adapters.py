@@ -1,0 +1,377 @@
+"""Autopilot adapters: how to ask ArduPilot or PX4 for the same thing. Pure, no IO.
+
+An adapter turns intentions (velocity control mode, arm, take off to ``alt_m``, land,
+return, hold) into ``CommandSpec``s, decodes HEARTBEAT.custom_mode into named modes, and
+builds the velocity + yaw-rate setpoint (SET_POSITION_TARGET_LOCAL_NED, type_mask 1479)
+that both autopilots accept in LOCAL_NED and BODY_NED. Pick one with ``adapter_for``.
+
+The mission layer must respect ``setpoint_prestream`` before ``velocity_control_mode``:
+PX4 refuses OFFBOARD unless setpoints are already streaming (≥ 2 Hz, "proof of life").
+"""
+
+from __future__ import annotations
+
+import contextlib
+import enum
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from gcs.codec import Message
+from gcs.commands import CommandSpec
+
+NAN = math.nan
+
+VELOCITY_YAW_RATE_TYPE_MASK = (
+    mavlink2.POSITION_TARGET_TYPEMASK_X_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_Y_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_Z_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_AX_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_AY_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+)
+assert VELOCITY_YAW_RATE_TYPE_MASK == 1479
+
+
+class SetpointFrame(enum.IntEnum):
+    """The two frames both autopilots accept for velocity setpoints."""
+
+    LOCAL_NED = mavlink2.MAV_FRAME_LOCAL_NED
+    BODY_NED = mavlink2.MAV_FRAME_BODY_NED
+
+
+class CopterMode(enum.IntEnum):
+    """ArduCopter HEARTBEAT.custom_mode numbers (pymavlink's COPTER_MODE enum)."""
+
+    STABILIZE = mavlink2.COPTER_MODE_STABILIZE
+    ACRO = mavlink2.COPTER_MODE_ACRO
+    ALT_HOLD = mavlink2.COPTER_MODE_ALT_HOLD
+    AUTO = mavlink2.COPTER_MODE_AUTO
+    GUIDED = mavlink2.COPTER_MODE_GUIDED
+    LOITER = mavlink2.COPTER_MODE_LOITER
+    RTL = mavlink2.COPTER_MODE_RTL
+    CIRCLE = mavlink2.COPTER_MODE_CIRCLE
+    LAND = mavlink2.COPTER_MODE_LAND
+    DRIFT = mavlink2.COPTER_MODE_DRIFT
+    SPORT = mavlink2.COPTER_MODE_SPORT
+    FLIP = mavlink2.COPTER_MODE_FLIP
+    AUTOTUNE = mavlink2.COPTER_MODE_AUTOTUNE
+    POSHOLD = mavlink2.COPTER_MODE_POSHOLD
+    BRAKE = mavlink2.COPTER_MODE_BRAKE
+    THROW = mavlink2.COPTER_MODE_THROW
+    AVOID_ADSB = mavlink2.COPTER_MODE_AVOID_ADSB
+    GUIDED_NOGPS = mavlink2.COPTER_MODE_GUIDED_NOGPS
+    SMART_RTL = mavlink2.COPTER_MODE_SMART_RTL
+    FLOWHOLD = mavlink2.COPTER_MODE_FLOWHOLD
+    FOLLOW = mavlink2.COPTER_MODE_FOLLOW
+    ZIGZAG = mavlink2.COPTER_MODE_ZIGZAG
+    SYSTEMID = mavlink2.COPTER_MODE_SYSTEMID
+    AUTOROTATE = mavlink2.COPTER_MODE_AUTOROTATE
+    AUTO_RTL = mavlink2.COPTER_MODE_AUTO_RTL
+    TURTLE = mavlink2.COPTER_MODE_TURTLE
+
+
+class Px4MainMode(enum.IntEnum):
+    """px4_custom_mode.h main modes."""
+
+    MANUAL = 1
+    ALTCTL = 2
+    POSCTL = 3
+    AUTO = 4
+    ACRO = 5
+    OFFBOARD = 6
+    STABILIZED = 7
+    RATTITUDE_LEGACY = 8
+    SIMPLE = 9
+    TERMINATION = 10
+    ALTITUDE_CRUISE = 11
+
+
+class Px4AutoSubMode(enum.IntEnum):
+    """px4_custom_mode.h AUTO sub modes."""
+
+    READY = 1
+    TAKEOFF = 2
+    LOITER = 3
+    MISSION = 4
+    RTL = 5
+    LAND = 6
+    FOLLOW_TARGET = 8
+    PRECLAND = 9
+    VTOL_TAKEOFF = 10
+
+
+PX4_MAIN_SHIFT = 16
+PX4_SUB_SHIFT = 24
+BYTE_MASK = 0xFF
+
+
+@dataclass(frozen=True)
+class Px4Mode:
+    main: Px4MainMode | int
+    sub: int = 0
+
+    @property
+    def custom_mode(self) -> int:
+        return (int(self.main) << PX4_MAIN_SHIFT) | (int(self.sub) << PX4_SUB_SHIFT)
+
+    @classmethod
+    def from_custom_mode(cls, custom_mode: int) -> Px4Mode:
+        main = (custom_mode >> PX4_MAIN_SHIFT) & BYTE_MASK
+        sub = (custom_mode >> PX4_SUB_SHIFT) & BYTE_MASK
+        with contextlib.suppress(ValueError):
+            main = Px4MainMode(main)
+        return cls(main, sub)
+
+    @property
+    def name(self) -> str:
+        main = self.main.name if isinstance(self.main, Px4MainMode) else f"MAIN_{int(self.main)}"
+        if self.main == Px4MainMode.AUTO:
+            try:
+                return f"AUTO.{Px4AutoSubMode(self.sub).name}"
+            except ValueError:
+                return f"AUTO.SUB_{self.sub}"
+        return main if self.sub == 0 else f"{main}.{self.sub}"
+
+
+PX4_OFFBOARD = Px4Mode(Px4MainMode.OFFBOARD)
+PX4_TAKEOFF = Px4Mode(Px4MainMode.AUTO, Px4AutoSubMode.TAKEOFF)
+PX4_LAND = Px4Mode(Px4MainMode.AUTO, Px4AutoSubMode.LAND)
+PX4_RTL = Px4Mode(Px4MainMode.AUTO, Px4AutoSubMode.RTL)
+PX4_LOITER = Px4Mode(Px4MainMode.AUTO, Px4AutoSubMode.LOITER)
+
+
+@dataclass(frozen=True)
+class SetpointPrestream:
+    """Stream setpoints at ``rate_hz`` for at least ``duration_s`` and ``count`` messages
+    before asking for the velocity-control mode."""
+
+    duration_s: float
+    count: int
+    rate_hz: float
+
+
+DEFAULT_SETPOINT_RATE_HZ = 20.0  # MAVSDK offboard; ArduPilot needs < GUID_TIMEOUT 3 s, PX4 >= 2 Hz
+
+
+def rotate_body_to_ned(forward_m_s: float, right_m_s: float, yaw_rad: float) -> tuple[float, float]:
+    """Rotate a horizontal body (forward, right) velocity by heading into (north, east)."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return (c * forward_m_s - s * right_m_s, s * forward_m_s + c * right_m_s)
+
+
+def is_armed(heartbeat: Message) -> bool:
+    return bool(heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+class AutopilotAdapter(ABC):
+    autopilot: int
+    name: str
+    unused_param: float
+    setpoint_prestream: SetpointPrestream
+
+    def __init__(self, setpoint_frame: SetpointFrame = SetpointFrame.LOCAL_NED) -> None:
+        self.setpoint_frame = setpoint_frame
+
+    # -- commands ----------------------------------------------------------------------------
+    def _cmd(self, command: int, *params: float) -> CommandSpec:
+        return CommandSpec.make(command, *params, fill=self.unused_param)
+
+    def arm(self) -> CommandSpec:
+        return self._cmd(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+
+    def disarm(self) -> CommandSpec:
+        return self._cmd(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+
+    @abstractmethod
+    def velocity_control_mode(self) -> CommandSpec:
+        """Mode in which velocity setpoints are obeyed: GUIDED / OFFBOARD."""
+
+    @abstractmethod
+    def takeoff(self, alt_m: float) -> CommandSpec: ...
+
+    @abstractmethod
+    def land(self) -> CommandSpec: ...
+
+    @abstractmethod
+    def return_to_launch(self) -> CommandSpec: ...
+
+    @abstractmethod
+    def hold(self) -> CommandSpec: ...
+
+    def takeoff_mode(self) -> CommandSpec | None:
+        """Mode to be in before NAV_TAKEOFF, if any (ArduPilot: GUIDED)."""
+        return None
+
+    # -- modes -------------------------------------------------------------------------------
+    @abstractmethod
+    def mode_name(self, custom_mode: int) -> str: ...
+
+    @abstractmethod
+    def in_velocity_control(self, heartbeat: Message) -> bool: ...
+
+    def heartbeat_mode_name(self, heartbeat: Message) -> str:
+        if not heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return "UNKNOWN"
+        return self.mode_name(heartbeat.custom_mode)
+
+    # -- setpoints -----------------------------------------------------------------------------
+    def velocity_setpoint(
+        self,
+        target_system: int,
+        time_boot_ms: int,
+        forward_m_s: float,
+        right_m_s: float,
+        down_m_s: float,
+        yaw_rate_rad_s: float,
+        measured_yaw_rad: float,
+        *,
+        target_component: int = mavlink2.MAV_COMP_ID_AUTOPILOT1,
+    ) -> Message:
+        """Body-frame (forward, right, down) velocity + yaw rate, in the configured frame.
+
+        LOCAL_NED: rotated here by the follower's measured yaw. BODY_NED: sent as is; the
+        autopilot rotates it by its own heading at receipt.
+        """
+        if self.setpoint_frame is SetpointFrame.LOCAL_NED:
+            vx, vy = rotate_body_to_ned(forward_m_s, right_m_s, measured_yaw_rad)
+        else:
+            vx, vy = forward_m_s, right_m_s
+        return self._setpoint(target_system, target_component, time_boot_ms, self.setpoint_frame,
+                              vx, vy, down_m_s, yaw_rate_rad_s)  # fmt: skip
+
+    def velocity_setpoint_ned(
+        self,
+        target_system: int,
+        time_boot_ms: int,
+        north_m_s: float,
+        east_m_s: float,
+        down_m_s: float,
+        yaw_rate_rad_s: float,
+        *,
+        target_component: int = mavlink2.MAV_COMP_ID_AUTOPILOT1,
+    ) -> Message:
+        """NED velocity + yaw rate, always in LOCAL_NED."""
+        return self._setpoint(target_system, target_component, time_boot_ms, SetpointFrame.LOCAL_NED,
+                              north_m_s, east_m_s, down_m_s, yaw_rate_rad_s)  # fmt: skip
+
+    @staticmethod
+    def _setpoint(target_system: int, target_component: int, time_boot_ms: int, frame: SetpointFrame,
+                  vx: float, vy: float, vz: float, yaw_rate_rad_s: float) -> Message:  # fmt: skip
+        return mavlink2.MAVLink_set_position_target_local_ned_message(
+            time_boot_ms, target_system, target_component, int(frame), VELOCITY_YAW_RATE_TYPE_MASK,
+            0.0, 0.0, 0.0, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, yaw_rate_rad_s,
+        )  # fmt: skip
+
+
+class ArduPilotAdapter(AutopilotAdapter):
+    autopilot = mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA
+    name = "ArduPilot"
+    unused_param = 0.0
+    setpoint_prestream = SetpointPrestream(duration_s=0.0, count=0, rate_hz=DEFAULT_SETPOINT_RATE_HZ)
+
+    def set_mode(self, mode: CopterMode) -> CommandSpec:
+        return self._cmd(mavlink2.MAV_CMD_DO_SET_MODE, mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(mode))
+
+    def velocity_control_mode(self) -> CommandSpec:
+        return self.set_mode(CopterMode.GUIDED)
+
+    def takeoff_mode(self) -> CommandSpec:
+        return self.set_mode(CopterMode.GUIDED)
+
+    def takeoff(self, alt_m: float) -> CommandSpec:
+        # param7: altitude above home (COMMAND_LONG is read as GLOBAL_RELATIVE_ALT).
+        return self._cmd(mavlink2.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt_m)
+
+    def land(self) -> CommandSpec:
+        return self.set_mode(CopterMode.LAND)
+
+    def return_to_launch(self) -> CommandSpec:
+        return self.set_mode(CopterMode.RTL)
+
+    def hold(self) -> CommandSpec:
+        return self.set_mode(CopterMode.LOITER)
+
+    def brake(self) -> CommandSpec:
+        return self.set_mode(CopterMode.BRAKE)
+
+    def decode_mode(self, custom_mode: int) -> CopterMode | None:
+        try:
+            return CopterMode(custom_mode)
+        except ValueError:
+            return None
+
+    def mode_name(self, custom_mode: int) -> str:
+        mode = self.decode_mode(custom_mode)
+        return mode.name if mode is not None else f"MODE_{custom_mode}"
+
+    def in_velocity_control(self, heartbeat: Message) -> bool:
+        return self.is_guided(heartbeat)
+
+    def is_guided(self, heartbeat: Message) -> bool:
+        return bool(heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) and (
+            heartbeat.custom_mode == CopterMode.GUIDED
+        )
+
+
+class PX4Adapter(AutopilotAdapter):
+    autopilot = mavlink2.MAV_AUTOPILOT_PX4
+    name = "PX4"
+    unused_param = NAN
+    # PX4 wants a 2 Hz proof of life before OFFBOARD; MAVROS examples stream ~1 s first.
+    setpoint_prestream = SetpointPrestream(duration_s=1.0, count=20, rate_hz=DEFAULT_SETPOINT_RATE_HZ)
+
+    def set_mode(self, mode: Px4Mode) -> CommandSpec:
+        return self._cmd(mavlink2.MAV_CMD_DO_SET_MODE, mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                         int(mode.main), int(mode.sub))  # fmt: skip
+
+    def velocity_control_mode(self) -> CommandSpec:
+        return self.set_mode(PX4_OFFBOARD)
+
+    def takeoff(self, alt_m: float, *, amsl_alt_m: float | None = None) -> CommandSpec:
+        """PX4's NAV_TAKEOFF param7 is AMSL; with ``amsl_alt_m`` unknown it is NaN and PX4
+        climbs to MIS_TAKEOFF_ALT (set that parameter to ``alt_m``, as MAVSDK does)."""
+        return self._cmd(mavlink2.MAV_CMD_NAV_TAKEOFF, NAN, NAN, NAN, NAN, NAN, NAN,
+                         NAN if amsl_alt_m is None else amsl_alt_m)  # fmt: skip
+
+    def land(self) -> CommandSpec:
+        return self.set_mode(PX4_LAND)
+
+    def return_to_launch(self) -> CommandSpec:
+        return self.set_mode(PX4_RTL)
+
+    def hold(self) -> CommandSpec:
+        return self.set_mode(PX4_LOITER)
+
+    def decode_mode(self, custom_mode: int) -> Px4Mode:
+        return Px4Mode.from_custom_mode(custom_mode)
+
+    def mode_name(self, custom_mode: int) -> str:
+        return self.decode_mode(custom_mode).name
+
+    def in_velocity_control(self, heartbeat: Message) -> bool:
+        return bool(heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) and (
+            self.decode_mode(heartbeat.custom_mode).main == Px4MainMode.OFFBOARD
+        )
+
+
+class UnsupportedAutopilotError(ValueError):
+    pass
+
+
+_ADAPTERS: dict[int, type[AutopilotAdapter]] = {
+    mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA: ArduPilotAdapter,
+    mavlink2.MAV_AUTOPILOT_PX4: PX4Adapter,
+}
+
+
+def adapter_for(autopilot: int, setpoint_frame: SetpointFrame = SetpointFrame.LOCAL_NED) -> AutopilotAdapter:
+    """The adapter for HEARTBEAT.autopilot; ``UnsupportedAutopilotError`` names the autopilot."""
+    cls = _ADAPTERS.get(autopilot)
+    if cls is None:
+        entry = mavlink2.enums["MAV_AUTOPILOT"].get(autopilot)
+        raise UnsupportedAutopilotError(f"no adapter for {entry.name if entry else autopilot}")
+    return cls(setpoint_frame)

@@ -1,0 +1,455 @@
+"""The ground station's MAVLink link core: many peers, many vehicles, no IO.
+
+``LinkManager`` is fed ``(peer_id, bytes, now_s)`` by a transport shell and returns the
+messages; ``tick(now_s)`` returns the ``(peer_id, bytes)`` datagrams that are due:
+
+- vehicles are discovered from HEARTBEAT sent by compid 1 (MAV_COMP_ID_AUTOPILOT1), with
+  QGC's rule: sysid 0 and types GCS/ONBOARD_CONTROLLER/GIMBAL/ADSB are not vehicles;
+- the peer that last carried a vehicle's HEARTBEAT owns that sysid; everything addressed
+  to the vehicle goes to that peer only (never broadcast);
+- per-vehicle statistics: message rate, loss from per-(sysid, compid) sequence gaps, last
+  heard, round-trip time from TIMESYNC;
+- our own HEARTBEAT (MAV_TYPE_GCS / MAV_AUTOPILOT_INVALID) at 1 Hz to every peer;
+- stream requests: SET_MESSAGE_INTERVAL per message id, REQUEST_DATA_STREAM for the
+  message's group if the vehicle refuses or does not answer, re-requested when a stream
+  goes quiet for ``stream_stale_factor`` × its interval;
+- command transactions (``gcs.commands``) routed through the owner peer.
+
+``peer_id`` is whatever hashable value the shell uses for an endpoint (an address tuple,
+a connection name).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections import deque
+from collections.abc import Hashable
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from gcs.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, SEQ_MODULO, Message, PeerCodec
+from gcs.commands import CommandQueue, CommandSpec, CommandTransaction
+
+PeerId = Hashable
+
+US_PER_S = 1_000_000
+NS_PER_S = 1_000_000_000
+
+NOT_VEHICLE_TYPES = frozenset(
+    {
+        mavlink2.MAV_TYPE_GCS,
+        mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
+        mavlink2.MAV_TYPE_GIMBAL,
+        mavlink2.MAV_TYPE_ADSB,
+    }
+)
+"""HEARTBEAT types that QGC does not treat as vehicles (MultiVehicleManager)."""
+
+DATA_STREAM_OF_MESSAGE: dict[int, int] = {
+    mavlink2.MAVLINK_MSG_ID_SYS_STATUS: mavlink2.MAV_DATA_STREAM_EXTENDED_STATUS,
+    mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT: mavlink2.MAV_DATA_STREAM_EXTENDED_STATUS,
+    mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: mavlink2.MAV_DATA_STREAM_POSITION,
+    mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: mavlink2.MAV_DATA_STREAM_POSITION,
+    mavlink2.MAVLINK_MSG_ID_ATTITUDE: mavlink2.MAV_DATA_STREAM_EXTRA1,
+    mavlink2.MAVLINK_MSG_ID_VFR_HUD: mavlink2.MAV_DATA_STREAM_EXTRA2,
+    mavlink2.MAVLINK_MSG_ID_SYSTEM_TIME: mavlink2.MAV_DATA_STREAM_EXTRA3,
+    mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS: mavlink2.MAV_DATA_STREAM_EXTRA3,
+    mavlink2.MAVLINK_MSG_ID_EKF_STATUS_REPORT: mavlink2.MAV_DATA_STREAM_EXTRA3,
+}
+"""ArduPilot's REQUEST_DATA_STREAM groups (GCS_Param.cpp); messages not listed have none."""
+
+
+@dataclass(frozen=True)
+class StreamSpec:
+    msg_id: int
+    interval_us: int
+
+    @property
+    def interval_s(self) -> float:
+        return self.interval_us / US_PER_S
+
+    @property
+    def rate_hz(self) -> float:
+        return US_PER_S / self.interval_us
+
+    @property
+    def name(self) -> str:
+        return mavlink2.mavlink_map[self.msg_id].msgname
+
+
+FORMATION_RATE_INTERVAL_US = 50_000  # 20 Hz
+STATUS_RATE_INTERVAL_US = 1_000_000  # 1 Hz
+
+DEFAULT_STREAMS: tuple[StreamSpec, ...] = (
+    # formation frame (position, velocity, heading) and follower yaw for setpoint rotation
+    StreamSpec(mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, FORMATION_RATE_INTERVAL_US),
+    StreamSpec(mavlink2.MAVLINK_MSG_ID_ATTITUDE, FORMATION_RATE_INTERVAL_US),
+    # UI and mission: health, GPS fix, landed state, home (the formation's reference)
+    StreamSpec(mavlink2.MAVLINK_MSG_ID_SYS_STATUS, STATUS_RATE_INTERVAL_US),
+    StreamSpec(mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT, STATUS_RATE_INTERVAL_US),
+    StreamSpec(mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, STATUS_RATE_INTERVAL_US),
+    StreamSpec(mavlink2.MAVLINK_MSG_ID_HOME_POSITION, STATUS_RATE_INTERVAL_US),
+)
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    own_system: int = GCS_SYSTEM_ID
+    own_component: int = GCS_COMPONENT_ID
+    heartbeat_interval_s: float = 1.0
+    heartbeat_timeout_s: float = 3.5  # QGC's comm-lost time
+    timesync_interval_s: float = 1.0
+    timesync_max_age_s: float = 10.0
+    streams: tuple[StreamSpec, ...] = DEFAULT_STREAMS
+    stream_stale_factor: float = 3.0
+    stream_min_stale_s: float = 0.0
+    stream_fallback_after: int = 2  # quiet periods after an ACCEPTED interval before trying the group
+    rate_window_s: float = 2.0
+    rtt_smoothing: float = 0.2
+
+
+class Outgoing(NamedTuple):
+    peer_id: PeerId
+    data: bytes
+
+
+class UnknownVehicleError(KeyError):
+    def __init__(self, sysid: int) -> None:
+        super().__init__(sysid)
+        self.sysid = sysid
+
+    def __str__(self) -> str:
+        return f"no vehicle with sysid {self.sysid} has been heard"
+
+
+class StreamMethod(enum.Enum):
+    MESSAGE_INTERVAL = "SET_MESSAGE_INTERVAL"
+    DATA_STREAM = "REQUEST_DATA_STREAM"
+
+
+class StreamStatus(enum.Enum):
+    IDLE = "idle"  # to be requested at the next tick
+    REQUESTING = "requesting"  # SET_MESSAGE_INTERVAL in flight
+    WATCHING = "watching"  # requested; re-requested if it goes quiet
+
+
+@dataclass
+class StreamState:
+    spec: StreamSpec
+    method: StreamMethod = StreamMethod.MESSAGE_INTERVAL
+    status: StreamStatus = StreamStatus.IDLE
+    requested_at_s: float = -math.inf
+    last_rx_s: float = -math.inf
+    rx_count: int = 0
+    request_count: int = 0
+    quiet_periods: int = 0  # stale periods since the last message of this id
+
+    @property
+    def data_stream(self) -> int | None:
+        return DATA_STREAM_OF_MESSAGE.get(self.spec.msg_id)
+
+
+@dataclass
+class LinkStats:
+    rx_messages: int = 0
+    lost_messages: int = 0
+    last_heard_s: float = -math.inf
+    rtt_s: float | None = None
+    rtt_smoothed_s: float | None = None
+    _rx_times_s: deque[float] = field(default_factory=deque, repr=False)
+
+    @property
+    def loss_ratio(self) -> float:
+        expected = self.rx_messages + self.lost_messages
+        return self.lost_messages / expected if expected else 0.0
+
+    def message_rate_hz(self, now_s: float, window_s: float) -> float:
+        self._trim(now_s, window_s)
+        return len(self._rx_times_s) / window_s
+
+    def _record(self, now_s: float, window_s: float) -> None:
+        self.rx_messages += 1
+        self.last_heard_s = now_s
+        self._rx_times_s.append(now_s)
+        self._trim(now_s, window_s)
+
+    def _trim(self, now_s: float, window_s: float) -> None:
+        times = self._rx_times_s
+        while times and times[0] <= now_s - window_s:
+            times.popleft()
+
+
+@dataclass
+class Vehicle:
+    """What the link knows about one vehicle (sysid)."""
+
+    sysid: int
+    peer_id: PeerId
+    autopilot: int
+    mav_type: int
+    first_heard_s: float
+    last_heartbeat_s: float
+    heartbeat: Message
+    stats: LinkStats = field(default_factory=LinkStats)
+    streams: dict[int, StreamState] = field(default_factory=dict)
+    message_interval_supported: bool | None = None  # learnt from SET_MESSAGE_INTERVAL answers
+    latest: dict[str, Message] = field(default_factory=dict, repr=False)
+
+    def is_connected(self, now_s: float, timeout_s: float) -> bool:
+        return now_s - self.last_heartbeat_s <= timeout_s
+
+
+class LinkManager:
+    def __init__(self, config: LinkConfig | None = None) -> None:
+        self.config = config or LinkConfig()
+        self.vehicles: dict[int, Vehicle] = {}
+        self.commands = CommandQueue()
+        self._codecs: dict[PeerId, PeerCodec] = {}
+        self._last_seq: dict[tuple[int, int], int] = {}
+        self._outbox: list[Outgoing] = []
+        self._next_heartbeat_s = -math.inf
+        self._next_timesync_s = -math.inf
+        self._timesync_sent: dict[int, float] = {}  # ts1 ns -> sent at (s)
+        self._connected: set[int] = set()
+        self._now_s = -math.inf
+        self._handlers = {
+            "HEARTBEAT": self._on_heartbeat,
+            "TIMESYNC": self._on_timesync,
+        }
+
+    # -- peers --------------------------------------------------------------------------------
+    def add_peer(self, peer_id: PeerId) -> PeerCodec:
+        """Register an endpoint before hearing from it (e.g. ``udpout``); returns its codec."""
+        codec = self._codecs.get(peer_id)
+        if codec is None:
+            codec = PeerCodec(src_system=self.config.own_system, src_component=self.config.own_component)
+            self._codecs[peer_id] = codec
+        return codec
+
+    def codec(self, peer_id: PeerId) -> PeerCodec:
+        return self._codecs[peer_id]
+
+    @property
+    def peers(self) -> list[PeerId]:
+        return list(self._codecs)
+
+    # -- receive --------------------------------------------------------------------------------
+    def receive(self, peer_id: PeerId, data: bytes, now_s: float) -> list[Message]:
+        """Decode ``data`` from ``peer_id``; update vehicles and statistics; return the messages."""
+        self._now_s = now_s
+        msgs = self.add_peer(peer_id).decode(data)
+        for msg in msgs:
+            handler = self._handlers.get(msg.get_type())
+            if handler is not None:
+                handler(peer_id, msg, now_s)
+            self._account(msg, now_s)
+            for sysid, reply in self.commands.on_message(msg, now_s):
+                self._queue(sysid, reply)
+        return msgs
+
+    def _account(self, msg: Message, now_s: float) -> None:
+        sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
+        gap = 0
+        key = (sysid, compid)
+        last = self._last_seq.get(key)
+        if last is not None:
+            gap = (msg.get_seq() - last - 1) % SEQ_MODULO
+        self._last_seq[key] = msg.get_seq()
+        vehicle = self.vehicles.get(sysid)
+        if vehicle is None:
+            return
+        vehicle.stats.lost_messages += gap
+        vehicle.stats._record(now_s, self.config.rate_window_s)
+        vehicle.latest[msg.get_type()] = msg
+        stream = vehicle.streams.get(msg.get_msgId())
+        if stream is not None:
+            stream.last_rx_s = now_s
+            stream.rx_count += 1
+            stream.quiet_periods = 0
+
+    def _on_heartbeat(self, peer_id: PeerId, msg: Message, now_s: float) -> None:
+        sysid = msg.get_srcSystem()
+        if sysid == 0 or msg.get_srcComponent() != mavlink2.MAV_COMP_ID_AUTOPILOT1 or msg.type in NOT_VEHICLE_TYPES:
+            return
+        vehicle = self.vehicles.get(sysid)
+        if vehicle is None:
+            vehicle = Vehicle(sysid, peer_id, msg.autopilot, msg.type, now_s, now_s, msg)
+            vehicle.streams = {s.msg_id: StreamState(s) for s in self.config.streams}
+            self.vehicles[sysid] = vehicle
+        elif not vehicle.is_connected(now_s, self.config.heartbeat_timeout_s):
+            # Back after a link loss (maybe rebooted): ask for every stream again.
+            for stream in vehicle.streams.values():
+                stream.status = StreamStatus.IDLE
+                stream.method = StreamMethod.MESSAGE_INTERVAL
+        vehicle.peer_id = peer_id
+        vehicle.autopilot = msg.autopilot
+        vehicle.mav_type = msg.type
+        vehicle.heartbeat = msg
+        vehicle.last_heartbeat_s = now_s
+        self._connected.add(sysid)
+
+    def _on_timesync(self, peer_id: PeerId, msg: Message, now_s: float) -> None:
+        if msg.tc1 == 0:
+            # A request from the vehicle (PX4 sends these): answer on the same peer.
+            reply = mavlink2.MAVLink_timesync_message(_ns(now_s), msg.ts1)
+            self._outbox.append(Outgoing(peer_id, self._codecs[peer_id].pack(reply)))
+            return
+        if msg.ts1 not in self._timesync_sent:
+            return  # a reply to somebody else's request
+        vehicle = self.vehicles.get(msg.get_srcSystem())
+        if vehicle is None:
+            return
+        rtt_s = now_s - msg.ts1 / NS_PER_S
+        if rtt_s < 0:
+            return
+        stats = vehicle.stats
+        stats.rtt_s = rtt_s
+        alpha = self.config.rtt_smoothing
+        stats.rtt_smoothed_s = (
+            rtt_s if stats.rtt_smoothed_s is None else ((1 - alpha) * stats.rtt_smoothed_s + alpha * rtt_s)
+        )
+
+    # -- send -------------------------------------------------------------------------------------
+    def send_to(self, sysid: int, msg: Message) -> Outgoing:
+        """Pack ``msg`` for the peer that owns ``sysid``. Raises ``UnknownVehicleError``."""
+        vehicle = self.vehicles.get(sysid)
+        if vehicle is None:
+            raise UnknownVehicleError(sysid)
+        return Outgoing(vehicle.peer_id, self._codecs[vehicle.peer_id].pack(msg))
+
+    def submit_command(self, sysid: int, spec: CommandSpec, now_s: float, **txn_options: object) -> CommandTransaction:
+        """Start a command transaction; its bytes come out of the next ``tick``/``data_to_send``."""
+        if sysid not in self.vehicles:
+            raise UnknownVehicleError(sysid)
+        txn = CommandTransaction(sysid, spec, own_system=self.config.own_system, **txn_options)  # type: ignore[arg-type]
+        for target, msg in self.commands.submit(txn, now_s):
+            self._queue(target, msg)
+        return txn
+
+    def data_to_send(self) -> list[Outgoing]:
+        """Drain what ``receive``/``submit_command`` queued, without running timers."""
+        out, self._outbox = self._outbox, []
+        return out
+
+    def tick(self, now_s: float) -> list[Outgoing]:
+        """Run the timers (heartbeat, timesync, streams, command retries); return all due datagrams."""
+        self._now_s = now_s
+        cfg = self.config
+        self._check_connections(now_s)
+        if now_s >= self._next_heartbeat_s:
+            self._next_heartbeat_s = now_s + cfg.heartbeat_interval_s
+            heartbeat = mavlink2.MAVLink_heartbeat_message(
+                mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, mavlink2.MAV_STATE_ACTIVE, 3
+            )
+            for peer_id, codec in self._codecs.items():
+                self._outbox.append(Outgoing(peer_id, codec.pack(heartbeat)))
+        if now_s >= self._next_timesync_s and self._connected:
+            self._next_timesync_s = now_s + cfg.timesync_interval_s
+            self._send_timesync(now_s)
+        for sysid in sorted(self._connected):
+            self._service_streams(self.vehicles[sysid], now_s)
+        for sysid, msg in self.commands.poll(now_s):
+            self._queue(sysid, msg)
+        return self.data_to_send()
+
+    # -- queries ------------------------------------------------------------------------------------
+    def vehicle(self, sysid: int) -> Vehicle:
+        try:
+            return self.vehicles[sysid]
+        except KeyError:
+            raise UnknownVehicleError(sysid) from None
+
+    def is_connected(self, sysid: int, now_s: float) -> bool:
+        vehicle = self.vehicles.get(sysid)
+        return vehicle is not None and vehicle.is_connected(now_s, self.config.heartbeat_timeout_s)
+
+    def message_rate_hz(self, sysid: int, now_s: float) -> float:
+        return self.vehicle(sysid).stats.message_rate_hz(now_s, self.config.rate_window_s)
+
+    # -- internals ----------------------------------------------------------------------------------
+    def _queue(self, sysid: int, msg: Message) -> None:
+        if sysid in self.vehicles:
+            self._outbox.append(self.send_to(sysid, msg))
+
+    def _check_connections(self, now_s: float) -> None:
+        for sysid in list(self._connected):
+            if not self.vehicles[sysid].is_connected(now_s, self.config.heartbeat_timeout_s):
+                self._connected.discard(sysid)
+                self.commands.cancel_vehicle(sysid, "link lost (no HEARTBEAT)")
+
+    def _send_timesync(self, now_s: float) -> None:
+        cutoff_s = now_s - self.config.timesync_max_age_s
+        self._timesync_sent = {ts: t for ts, t in self._timesync_sent.items() if t >= cutoff_s}
+        ts1 = _ns(now_s)
+        self._timesync_sent[ts1] = now_s
+        request = mavlink2.MAVLink_timesync_message(0, ts1)
+        for peer_id in sorted({self.vehicles[s].peer_id for s in self._connected}, key=repr):
+            self._outbox.append(Outgoing(peer_id, self._codecs[peer_id].pack(request)))
+
+    def _service_streams(self, vehicle: Vehicle, now_s: float) -> None:
+        cfg = self.config
+        group_rates_hz: dict[int, float] = {}
+        # One SET_MESSAGE_INTERVAL in flight per vehicle (the ACK does not say which id).
+        requesting = any(s.status is StreamStatus.REQUESTING for s in vehicle.streams.values())
+        for stream in vehicle.streams.values():
+            if stream.status is StreamStatus.WATCHING:
+                stale_s = max(cfg.stream_stale_factor * stream.spec.interval_s, cfg.stream_min_stale_s)
+                if now_s - max(stream.last_rx_s, stream.requested_at_s) <= stale_s:
+                    continue
+                stream.quiet_periods += 1
+                if stream.method is StreamMethod.MESSAGE_INTERVAL and stream.quiet_periods >= cfg.stream_fallback_after:
+                    self._fall_back(stream)
+                stream.status = StreamStatus.IDLE
+            if stream.status is not StreamStatus.IDLE:
+                continue
+            if stream.method is StreamMethod.MESSAGE_INTERVAL and vehicle.message_interval_supported is False:
+                self._fall_back(stream)
+            if stream.method is StreamMethod.MESSAGE_INTERVAL:
+                if requesting:
+                    continue
+                requesting = True
+                stream.request_count += 1
+                stream.status = StreamStatus.REQUESTING
+                spec = CommandSpec.make(
+                    mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, stream.spec.msg_id, stream.spec.interval_us
+                )
+                txn = self.submit_command(vehicle.sysid, spec, now_s)
+                txn.add_done_callback(lambda t, v=vehicle, s=stream: self._on_interval_done(v, s, t))
+            else:
+                group = stream.data_stream
+                assert group is not None
+                stream.request_count += 1
+                group_rates_hz[group] = max(group_rates_hz.get(group, 0.0), stream.spec.rate_hz)
+                stream.status = StreamStatus.WATCHING
+                stream.requested_at_s = now_s
+        for group, rate_hz in sorted(group_rates_hz.items()):
+            msg = mavlink2.MAVLink_request_data_stream_message(
+                vehicle.sysid, mavlink2.MAV_COMP_ID_AUTOPILOT1, group, max(1, math.ceil(rate_hz)), 1
+            )
+            self._queue(vehicle.sysid, msg)
+
+    @staticmethod
+    def _fall_back(stream: StreamState) -> None:
+        if stream.data_stream is not None:
+            stream.method = StreamMethod.DATA_STREAM
+
+    def _on_interval_done(self, vehicle: Vehicle, stream: StreamState, txn: CommandTransaction) -> None:
+        stream.status = StreamStatus.WATCHING
+        stream.requested_at_s = self._now_s
+        if txn.accepted:
+            vehicle.message_interval_supported = True
+            return
+        if txn.result in (None, mavlink2.MAV_RESULT_UNSUPPORTED) and not vehicle.message_interval_supported:
+            # No answer or not implemented: every stream of this vehicle uses the groups.
+            vehicle.message_interval_supported = False
+        if stream.data_stream is not None:
+            # UNSUPPORTED / DENIED / FAILED / no answer: fall back to the legacy group request now.
+            self._fall_back(stream)
+            stream.status = StreamStatus.IDLE
+
+
+def _ns(now_s: float) -> int:
+    return round(now_s * NS_PER_S)

@@ -1,0 +1,59 @@
+"""Telemetry log writer in pymavlink's ``.tlog`` format.
+
+Each record is an 8-byte big-endian UNIX timestamp in microseconds followed by one raw
+MAVLink packet, for both directions. ``mavutil.mavlink_connection(path)``, mavlogdump.py
+and MAVExplorer read it. Timestamps are passed in (wall clock or scaled sim clock).
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+from pathlib import Path
+from types import TracebackType
+from typing import BinaryIO
+
+from gcs.codec import Message
+
+US_PER_S = 1_000_000
+_TIMESTAMP = struct.Struct(">Q")
+
+
+class TlogWriter:
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        self._file: BinaryIO | None = open(self.path, "wb")  # noqa: SIM115 (closed in close())
+        self.records = 0
+
+    def write_packet(self, packet: bytes, unix_time_s: float) -> None:
+        """Log one raw packet (one complete MAVLink frame)."""
+        if self._file is None:
+            raise ValueError(f"{self.path}: tlog is closed")
+        self._file.write(_TIMESTAMP.pack(round(unix_time_s * US_PER_S)) + bytes(packet))
+        self.records += 1
+
+    def write_message(self, msg: Message, unix_time_s: float) -> None:
+        """Log a received message by its original bytes."""
+        self.write_packet(bytes(msg.get_msgbuf()), unix_time_s)
+
+    def flush(self) -> None:
+        if self._file is not None:
+            self._file.flush()
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.flush()
+            self._file.close()
+            self._file = None
+
+    @property
+    def closed(self) -> bool:
+        return self._file is None
+
+    def __enter__(self) -> TlogWriter:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()

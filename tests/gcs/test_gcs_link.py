@@ -1,0 +1,214 @@
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+from scripted_peer import ArduPilotPeer
+from wire import decode, decode_all, fake_vehicle, heartbeat, of_type, packet
+
+from gcs.commands import CommandSpec
+from gcs.link import LinkConfig, LinkManager, StreamMethod, StreamSpec, UnknownVehicleError
+
+GPI = mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+ATT = mavlink2.MAVLINK_MSG_ID_ATTITUDE
+
+
+def _quiet_link(**overrides) -> LinkManager:
+    """No stream requests, so the tests below see only what they cause."""
+    return LinkManager(LinkConfig(streams=(), **overrides))
+
+
+# -- discovery and demux ---------------------------------------------------------------------------
+def test_vehicles_discovered_by_sysid_and_owner_peer():
+    link = _quiet_link()
+    v1, v2 = fake_vehicle(1), fake_vehicle(2)
+    link.receive("A", heartbeat(v1), 0.0)
+    link.receive("B", heartbeat(v2, autopilot=mavlink2.MAV_AUTOPILOT_PX4), 0.0)
+    assert sorted(link.vehicles) == [1, 2]
+    assert link.vehicle(1).peer_id == "A" and link.vehicle(2).peer_id == "B"
+    assert link.vehicle(2).autopilot == mavlink2.MAV_AUTOPILOT_PX4
+
+
+@pytest.mark.parametrize(
+    ("sysid", "compid", "mav_type"),
+    [
+        (3, mavlink2.MAV_COMP_ID_CAMERA, mavlink2.MAV_TYPE_QUADROTOR),
+        (3, 1, mavlink2.MAV_TYPE_GCS),
+        (3, 1, mavlink2.MAV_TYPE_ONBOARD_CONTROLLER),
+        (3, 1, mavlink2.MAV_TYPE_GIMBAL),
+        (0, 1, mavlink2.MAV_TYPE_QUADROTOR),
+    ],
+)
+def test_non_vehicle_heartbeats_ignored(sysid, compid, mav_type):
+    link = _quiet_link()
+    msgs = link.receive("A", heartbeat(fake_vehicle(sysid, compid), mav_type=mav_type), 0.0)
+    assert [m.get_type() for m in msgs] == ["HEARTBEAT"]  # still delivered to the caller
+    assert link.vehicles == {}
+
+
+def test_demux_one_peer_carrying_two_vehicles():
+    link = _quiet_link()
+    v1, v2 = fake_vehicle(1), fake_vehicle(2)
+    att = v2.attitude_encode(10, 0.1, 0.2, 0.3, 0, 0, 0)
+    msgs = link.receive("router", heartbeat(v1) + heartbeat(v2) + packet(v2, att), 0.0)
+    assert [(m.get_srcSystem(), m.get_type()) for m in msgs] == [(1, "HEARTBEAT"), (2, "HEARTBEAT"), (2, "ATTITUDE")]
+    assert "ATTITUDE" in link.vehicle(2).latest and "ATTITUDE" not in link.vehicle(1).latest
+
+
+def test_send_to_targets_only_the_owner_peer():
+    link = _quiet_link()
+    link.receive("A", heartbeat(fake_vehicle(1)), 0.0)
+    link.receive("B", heartbeat(fake_vehicle(2)), 0.0)
+    arm = mavlink2.MAVLink_command_long_message(2, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+    peer_id, data = link.send_to(2, arm)
+    assert peer_id == "B"
+    (msg,) = decode(data)
+    assert (msg.target_system, msg.get_srcSystem(), msg.get_srcComponent()) == (2, 255, 190)
+    with pytest.raises(UnknownVehicleError, match="sysid 9"):
+        link.send_to(9, arm)
+
+
+def test_owner_follows_latest_heartbeat_peer():
+    link = _quiet_link()
+    v = fake_vehicle(1)
+    link.receive("A", heartbeat(v), 0.0)
+    link.receive("B", heartbeat(v), 1.0)
+    assert link.send_to(1, mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)).peer_id == "B"
+
+
+def test_each_peer_has_its_own_seq():
+    link = _quiet_link()
+    link.receive("A", heartbeat(fake_vehicle(1)), 0.0)
+    link.receive("B", heartbeat(fake_vehicle(2)), 0.0)
+    hb = mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)
+    seqs = [decode(link.send_to(s, hb).data)[0].get_seq() for s in (1, 2, 1, 2)]
+    assert seqs == [0, 0, 1, 1]
+
+
+# -- statistics --------------------------------------------------------------------------------------
+def test_loss_from_sequence_gaps_per_component():
+    link = _quiet_link()
+    ap, cam = fake_vehicle(1), fake_vehicle(1, mavlink2.MAV_COMP_ID_CAMERA)
+    data = heartbeat(ap)  # seq 0
+    att = ap.attitude_encode(0, 0, 0, 0, 0, 0, 0)
+    data += packet(ap, att) + packet(cam, att) + packet(ap, att) + packet(cam, att)  # interleaved, no loss
+    link.receive("A", data, 0.0)
+    assert link.vehicle(1).stats.lost_messages == 0
+    link.receive("A", packet(ap, att, seq=ap.seq + 3), 0.1)  # 3 lost
+    link.receive("A", packet(ap, att, seq=254) + packet(ap, att) + packet(ap, att), 0.2)  # wrap 254,255,0
+    stats = link.vehicle(1).stats
+    assert stats.rx_messages == 9
+    lost_before_254 = (254 - 6 - 1) % 256
+    assert stats.lost_messages == 3 + lost_before_254
+    assert stats.loss_ratio == pytest.approx(stats.lost_messages / (stats.lost_messages + 9))
+
+
+def test_message_rate_and_last_heard():
+    link = _quiet_link(rate_window_s=1.0)
+    v = fake_vehicle(1)
+    link.receive("A", heartbeat(v), 0.0)
+    att = v.attitude_encode(0, 0, 0, 0, 0, 0, 0)
+    for i in range(1, 41):
+        link.receive("A", packet(v, att), i * 0.05)  # 20 Hz for 2 s
+    assert link.message_rate_hz(1, 2.0) == pytest.approx(20.0)
+    assert link.vehicle(1).stats.last_heard_s == pytest.approx(2.0)
+    assert link.message_rate_hz(1, 10.0) == 0.0
+
+
+def test_heartbeat_1hz_to_every_peer_as_gcs():
+    link = _quiet_link()
+    link.add_peer("udpout")
+    link.receive("A", heartbeat(fake_vehicle(1)), 0.0)
+    sent = link.tick(0.0) + link.tick(0.5) + link.tick(0.99) + link.tick(1.0)
+    hbs = [(o.peer_id, m) for o in sent for m in decode(o.data) if m.get_type() == "HEARTBEAT"]
+    assert sorted(p for p, _ in hbs) == ["A", "A", "udpout", "udpout"]
+    _, msg = hbs[0]
+    assert (msg.type, msg.autopilot) == (mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID)
+
+
+def test_timesync_rtt_and_foreign_replies_ignored():
+    link = _quiet_link()
+    v = fake_vehicle(1)
+    link.receive("A", heartbeat(v), 0.0)
+    (req,) = of_type(decode_all(link.tick(2.0)), "TIMESYNC")
+    assert req.tc1 == 0
+    link.receive("A", packet(v, v.timesync_encode(123, req.ts1 + 7)), 2.01)  # not one of ours
+    assert link.vehicle(1).stats.rtt_s is None
+    link.receive("A", packet(v, v.timesync_encode(123, req.ts1)), 2.04)
+    assert link.vehicle(1).stats.rtt_s == pytest.approx(0.04)
+
+
+def test_vehicle_timesync_request_is_answered_on_its_peer():
+    link = _quiet_link()
+    v = fake_vehicle(1)
+    link.receive("A", heartbeat(v) + packet(v, v.timesync_encode(0, 555)), 3.0)
+    (reply,) = of_type(decode_all(link.data_to_send()), "TIMESYNC")
+    assert (reply.tc1, reply.ts1) == (3_000_000_000, 555)
+
+
+def test_link_loss_cancels_commands():
+    link = _quiet_link()
+    link.receive("A", heartbeat(fake_vehicle(1)), 0.0)
+    txn = link.submit_command(1, CommandSpec.make(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.0,
+                              max_attempts=100)  # fmt: skip
+    link.tick(3.0)
+    assert link.is_connected(1, 3.0) and not txn.done
+    link.tick(3.6)
+    assert not link.is_connected(1, 3.6)
+    assert txn.done and "link lost" in str(txn.error)
+
+
+# -- streams -----------------------------------------------------------------------------------------
+def _stream_link(**overrides) -> LinkManager:
+    return LinkManager(LinkConfig(streams=(StreamSpec(GPI, 100_000), StreamSpec(ATT, 100_000)), **overrides))
+
+
+def test_streams_requested_per_message_id(net):
+    net.link = _stream_link()
+    peer = net.attach("A", ArduPilotPeer(1))
+    net.run(1.0)
+    intervals = [(c.param1, c.param2) for c in peer.received_of("COMMAND_LONG")
+                 if c.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL]  # fmt: skip
+    assert intervals == [(GPI, 100_000), (ATT, 100_000)]
+    assert peer.intervals_us == {GPI: 100_000, ATT: 100_000}
+    assert not peer.received_of("REQUEST_DATA_STREAM")
+    streams = net.link.vehicle(1).streams
+    assert streams[GPI].rx_count >= 5 and streams[ATT].method is StreamMethod.MESSAGE_INTERVAL
+
+
+@pytest.mark.parametrize("refusal", [mavlink2.MAV_RESULT_UNSUPPORTED, mavlink2.MAV_RESULT_DENIED, None])
+def test_fallback_to_request_data_stream(net, refusal):
+    net.link = _stream_link()
+    peer = net.attach("A", ArduPilotPeer(1, interval_result=refusal))
+    net.run(4.0)
+    groups = {r.req_stream_id: r.req_message_rate for r in peer.received_of("REQUEST_DATA_STREAM")}
+    assert groups == {mavlink2.MAV_DATA_STREAM_POSITION: 10, mavlink2.MAV_DATA_STREAM_EXTRA1: 10}
+    assert net.link.vehicle(1).streams[GPI].method is StreamMethod.DATA_STREAM
+    assert net.link.vehicle(1).streams[GPI].rx_count > 0
+
+
+def test_quiet_stream_is_rerequested_after_three_intervals(net):
+    net.link = _stream_link()
+    peer = net.attach("A", ArduPilotPeer(1))
+    net.run(1.0)
+
+    def gpi_requests():
+        return [c for c in peer.received_of("COMMAND_LONG")
+                if c.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL and c.param1 == GPI]  # fmt: skip
+
+    assert len(gpi_requests()) == 1
+    peer.silenced.add(GPI)
+    last_rx_s = net.link.vehicle(1).streams[GPI].last_rx_s
+    net.run(last_rx_s + 0.29)
+    assert len(gpi_requests()) == 1
+    net.run(last_rx_s + 0.32)
+    assert len(gpi_requests()) == 2
+    assert len([c for c in peer.received_of("COMMAND_LONG") if c.param1 == ATT]) == 1  # the live one is left alone
+    peer.silenced.clear()
+    net.run(3.0)
+    assert len(gpi_requests()) == 2
+
+
+def test_accepted_but_never_delivered_falls_back_to_group(net):
+    net.link = _stream_link()
+    peer = net.attach("A", ArduPilotPeer(1))
+    peer.silenced.add(GPI)  # ACKs SET_MESSAGE_INTERVAL but never sends the message
+    net.run(2.0)
+    assert peer.data_streams.get(mavlink2.MAV_DATA_STREAM_POSITION) == 10

@@ -1,0 +1,48 @@
+"""The asyncio UDP shell on loopback against a scripted vehicle on a real socket."""
+
+import asyncio
+import socket
+
+import pytest
+from scripted_peer import ArduPilotPeer
+
+from gcs.adapters import ArduPilotAdapter
+from gcs.commands import CommandError
+from gcs.link import LinkConfig, LinkManager
+from gcs.udp import UdpLink
+
+
+@pytest.mark.e2e
+@pytest.mark.asyncio
+async def test_arm_over_udp_loopback():
+    loop = asyncio.get_running_loop()
+    gcs = await UdpLink.open(LinkManager(LinkConfig(streams=())), "127.0.0.1", 0, tick_s=0.01)
+    gcs_addr = gcs.transport.get_extra_info("sockname")
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.setblocking(False)
+    peer = ArduPilotPeer(2)
+    try:
+        sock.sendto(peer.heartbeat(), gcs_addr)
+
+        async def serve():
+            while True:
+                data = await loop.sock_recv(sock, 2048)
+                reply = peer.receive(data, loop.time())
+                if reply:
+                    sock.sendto(reply, gcs_addr)
+
+        server = loop.create_task(serve())
+        for _ in range(100):
+            if 2 in gcs.link.vehicles:
+                break
+            await asyncio.sleep(0.01)
+        txn = await asyncio.wait_for(gcs.command(2, ArduPilotAdapter().arm()), 2.0)
+        assert txn.accepted and peer.armed
+        peer.prearm_ok = False
+        with pytest.raises(CommandError, match="vehicle 2: MAV_CMD_COMPONENT_ARM_DISARM failed: MAV_RESULT_FAILED"):
+            await asyncio.wait_for(gcs.command(2, ArduPilotAdapter().arm()), 2.0)
+        server.cancel()
+    finally:
+        gcs.close()
+        sock.close()
