@@ -89,8 +89,8 @@ PARAM_DEFS: tuple[ParamDef, ...] = (
     _p("FOLL_POS_P", 0.1, REAL32, 0.01, 1.0, "Follow position gain"),
     _p("FOLL_ALT_TYPE", 1, INT8, 0, 1, "Follow altitude: 0 absolute, 1 relative"),
     # Position/velocity PID, eq. (10).
-    _p("PSC_POSXY_P", 1.6, REAL32, 0.0, 50.0, "Horizontal kp of eq. 10, 1/s²"),
-    _p("PSC_VELXY_P", 2.4, REAL32, 0.0, 50.0, "Horizontal kd of eq. 10, 1/s"),
+    _p("PSC_POSXY_P", 2.0, REAL32, 0.0, 50.0, "Horizontal kp of eq. 10, 1/s²"),
+    _p("PSC_VELXY_P", 2.8, REAL32, 0.0, 50.0, "Horizontal kd of eq. 10, 1/s"),
     _p("PSC_POSXY_I", 0.1, REAL32, 0.0, 10.0, "Horizontal ki of eq. 10, 1/s³"),
     _p("PSC_POSXY_IMAX", 100.0, REAL32, 0.0, 500.0, "Horizontal integrator limit (as accel), cm/s²"),
     _p("PSC_POSZ_P", 4.0, REAL32, 0.0, 50.0, "Vertical kp of eq. 10, 1/s²"),
