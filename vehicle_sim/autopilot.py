@@ -216,10 +216,7 @@ def update(s: AutopilotState, req: Request, est: Estimate, g: Gains, frame: Fram
 
     # --- vertical reference ---
     accel_z = g.accel_z_m_s2 * req.accel_scale
-    if req.pos_d_m is not None:
-        vd_req = _sqrt_speed(req.pos_d_m - s.ref_d_m, 1.0, accel_z)
-    else:
-        vd_req = req.vel_d_m_s
+    vd_req = req.vel_d_m_s if req.pos_d_m is None else _sqrt_speed(req.pos_d_m - s.ref_d_m, 1.0, accel_z)
     vd_req = min(max(vd_req, -g.speed_up_m_s), g.speed_dn_m_s)
     ref_vd, acc_ff_d, _ = _shape(s.ref_vd_m_s, s.ref_ad_m_s2, vd_req, g.jerk_z_m_s3 * req.accel_scale,
                                  accel_z, dt, VEL_SHAPE_K)
@@ -285,6 +282,7 @@ def update(s: AutopilotState, req: Request, est: Estimate, g: Gains, frame: Fram
                  + frame.iyy_kg_m2 * acc_pitch)
     tau_yaw = g.kp_yaw * wrap_pi(ref_yaw - est.yaw_rad) + g.kd_yaw * (yrate - est.r_rad_s)
     rotors = rotors_from_wrench(thrust, tau_roll, tau_pitch, tau_yaw, frame)
-    new = AutopilotState(ref_n, ref_e, ref_d, ref_vn, ref_ve, ref_vd, acc_ff_n, acc_ff_e, acc_ff_d, int_n, int_e, int_d, ref_yaw, yrate,
+    new = AutopilotState(ref_n, ref_e, ref_d, ref_vn, ref_ve, ref_vd, acc_ff_n, acc_ff_e, acc_ff_d,
+                         int_n, int_e, int_d, ref_yaw, yrate,
                          ref_roll, ref_roll_rate, ref_pitch, ref_pitch_rate)
     return new, rotors, thrust / frame.max_thrust_n

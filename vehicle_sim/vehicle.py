@@ -172,7 +172,8 @@ class Vehicle:
         low = p["BATT_LOW_VOLT"]
         if low > 0 and self._battery.voltage_v < low and not self._batt_low_warned:
             self._batt_low_warned = True
-            self._say(SEV_CRITICAL, f"Battery 1 is low {self._battery.voltage_v:.2f}V used {self._battery.consumed_mah:.0f} mAh")
+            b = self._battery
+            self._say(SEV_CRITICAL, f"Battery 1 is low {b.voltage_v:.2f}V used {b.consumed_mah:.0f} mAh")
 
     def _say(self, severity: int, text: str) -> None:
         self._texts.append((severity, text[:50]))
@@ -355,9 +356,10 @@ class Vehicle:
         if isinstance(cmd, Stop):
             self._guided = None
             return
-        if cmd.vel_ned_m_s is None and cmd.pos_ned_m is None:
-            if self._guided is None or self._guided.vel_ned_m_s is not None:
-                self._accel_vel = (self._ap.ref_vn_m_s, self._ap.ref_ve_m_s, self._ap.ref_vd_m_s)
+        accel_only = cmd.vel_ned_m_s is None and cmd.pos_ned_m is None
+        if accel_only and (self._guided is None or self._guided.vel_ned_m_s is not None):
+            # Acceleration control starts from the current reference velocity.
+            self._accel_vel = (self._ap.ref_vn_m_s, self._ap.ref_ve_m_s, self._ap.ref_vd_m_s)
         self._guided = cmd
         self._guided_t_s = self.time_s
 
@@ -417,7 +419,8 @@ class Vehicle:
             time_boot_ms=int(self.time_s * 1000.0), mode=int(self.mode), armed=self.armed,
             landed_state=self.landed_state(), system_status=status, failsafe=self.failsafe,
             pos_ned_m=(est.n_m, est.e_m, est.d_m), vel_ned_m_s=(est.vn_m_s, est.ve_m_s, est.vd_m_s),
-            attitude_rad=(est.roll_rad, est.pitch_rad, est.yaw_rad), rates_rad_s=(est.p_rad_s, est.q_rad_s, est.r_rad_s),
+            attitude_rad=(est.roll_rad, est.pitch_rad, est.yaw_rad),
+            rates_rad_s=(est.p_rad_s, est.q_rad_s, est.r_rad_s),
             lat_deg=lat, lon_deg=lon, alt_msl_m=alt, rel_alt_m=-est.d_m,
             gps_fix_type=mavlink2.GPS_FIX_TYPE_3D_FIX if locked else mavlink2.GPS_FIX_TYPE_NO_FIX,
             satellites=10 if locked else 3, throttle_pct=round(100.0 * self._throttle),
