@@ -75,19 +75,19 @@ class Context:
 
 
 def _i16(x: float) -> int:
-    return max(-0x8000, min(INT16_MAX, int(round(x))))
+    return max(-0x8000, min(INT16_MAX, round(x)))
 
 
 def _i32(x: float) -> int:
-    return max(-0x80000000, min(0x7FFFFFFF, int(round(x))))
+    return max(-0x80000000, min(0x7FFFFFFF, round(x)))
 
 
 def _cdeg_0_36000(rad: float) -> int:
-    return int(round(math.degrees(rad) * 100.0)) % 36000
+    return round(math.degrees(rad) * 100.0) % 36000
 
 
 def _usec(ctx: Context) -> int:
-    return int(round(ctx.time_s * 1e6))
+    return round(ctx.time_s * 1e6)
 
 
 def heartbeat(t: Telemetry, ctx: Context) -> Message:
@@ -113,7 +113,7 @@ def sys_status(t: Telemetry, ctx: Context) -> Message:
         health &= ~S.MAV_SYS_STATUS_SENSOR_BATTERY
     return mavlink2.MAVLink_sys_status_message(
         SENSORS_PRESENT, enabled, health, 150,
-        max(0, min(UINT16_MAX - 1, int(round(t.battery_voltage_v * 1000.0)))),
+        max(0, min(UINT16_MAX - 1, round(t.battery_voltage_v * 1000.0))),
         _i16(t.battery_current_a * 100.0), max(-1, min(100, t.battery_remaining_pct)),
         0, 0, 0, 0, 0, 0, 0, 0, 0)
 
@@ -127,7 +127,7 @@ def gps_raw_int(t: Telemetry, ctx: Context) -> Message:
     return mavlink2.MAVLink_gps_raw_int_message(
         _usec(ctx), t.gps_fix_type, _i32(t.lat_deg * 1e7), _i32(t.lon_deg * 1e7), alt_mm,
         121 if fix else UINT16_MAX, 200 if fix else UINT16_MAX,
-        max(0, min(UINT16_MAX - 1, int(round(ground_speed * 100.0)))), cog, t.satellites,
+        max(0, min(UINT16_MAX - 1, round(ground_speed * 100.0))), cog, t.satellites,
         alt_mm, 300 if fix else 0, 500 if fix else 0, 100 if fix else 0, 0, 0)
 
 
@@ -150,7 +150,7 @@ def attitude(t: Telemetry, ctx: Context) -> Message:
 def vfr_hud(t: Telemetry, ctx: Context) -> Message:
     vn, ve, vd = t.vel_ned_m_s
     speed = math.hypot(vn, ve)
-    heading = int(round(math.degrees(t.attitude_rad[2]))) % 360
+    heading = round(math.degrees(t.attitude_rad[2])) % 360
     return mavlink2.MAVLink_vfr_hud_message(speed, speed, heading, max(0, min(100, t.throttle_pct)),
                                             t.alt_msl_m, -vd)
 
@@ -166,7 +166,7 @@ def system_time(t: Telemetry, ctx: Context) -> Message:
 
 def battery_status(t: Telemetry, ctx: Context) -> Message:
     # No per-cell monitoring: total voltage in cell 0, the rest UINT16_MAX (as ArduPilot).
-    voltages = [max(0, min(UINT16_MAX - 1, int(round(t.battery_voltage_v * 1000.0))))] + [UINT16_MAX] * 9
+    voltages = [max(0, min(UINT16_MAX - 1, round(t.battery_voltage_v * 1000.0)))] + [UINT16_MAX] * 9
     return mavlink2.MAVLink_battery_status_message(
         0, mavlink2.MAV_BATTERY_FUNCTION_ALL, mavlink2.MAV_BATTERY_TYPE_LIPO, INT16_MAX, voltages,
         _i16(t.battery_current_a * 100.0), _i32(t.battery_consumed_mah), -1,

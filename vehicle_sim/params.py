@@ -149,6 +149,11 @@ class ParamStore:
         for name, value in (overrides or {}).items():
             self.force(name, value)
 
+    @property
+    def values(self) -> dict[str, float]:
+        """Canonical name → value; for hot loops (read it, never write it)."""
+        return self._values
+
     def __len__(self) -> int:
         return len(self._names)
 

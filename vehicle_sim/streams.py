@@ -120,7 +120,7 @@ class StreamSchedule:
         return self._intervals_s.get(msg_id, STOPPED)
 
     def next_due_s(self) -> float:
-        return min(self._next_s.values(), default=STOPPED)
+        return self._min_next_s
 
     def due(self, now_s: float) -> list[int]:
         """Message ids due at ``now_s``; advances their deadlines (no bursts after a gap)."""
@@ -131,6 +131,8 @@ class StreamSchedule:
                 out.append(msg_id)
                 nxt = t + self._intervals_s[msg_id]
                 self._next_s[msg_id] = nxt if nxt > now_s else now_s + self._intervals_s[msg_id]
+        if out:
+            self._min_next_s = min(self._next_s.values(), default=STOPPED)
         return out
 
     # --- internals ------------------------------------------------------------------------
@@ -149,3 +151,4 @@ class StreamSchedule:
             # Newly enabled: send now. Changed: never later than one new interval from now.
             nxt[msg_id] = self._now_s if old is None else min(old, self._now_s + interval)
         self._next_s = nxt
+        self._min_next_s = min(nxt.values(), default=STOPPED)

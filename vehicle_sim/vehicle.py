@@ -107,11 +107,12 @@ class Vehicle:
 
     def step(self) -> None:
         """One physics + control step of ``dt_s``."""
-        p = self.params
+        params = self.params
+        p = params.values
         dt = self.dt_s
-        if p.version != self._gains_version:
-            self._gains = ap.Gains.from_params(p)
-            self._gains_version = p.version
+        if params.version != self._gains_version:
+            self._gains = ap.Gains.from_params(params)
+            self._gains_version = params.version
         if p["SIM_WIND_SPD"] > 0.0 or p["SIM_WIND_TURB"] > 0.0:
             self._wind, self.wind_ned_m_s = wind_step(self._wind, p["SIM_WIND_SPD"], p["SIM_WIND_DIR"],
                                                       p["SIM_WIND_TURB"], p["SIM_WIND_T"], self._rng, dt)
@@ -134,14 +135,14 @@ class Vehicle:
         self._steps += 1
 
     def _estimate(self):
-        p = self.params
+        p = self.params.values
         return estimate(self.truth, self._noise, p["SIM_POS_NOISE"], p["SIM_VEL_NOISE"], p["SIM_ATT_NOISE"],
                         self._rng, self.time_s)
 
     # ------------------------------------------------------------ supervision
     def _supervise(self, dt: float) -> None:
         """Land detector, auto-disarm, GCS failsafe, battery warning."""
-        p = self.params
+        p = self.params.values
         self._ground_s = self._ground_s + dt if self.truth.on_ground else 0.0
         if self.landed:
             if not self.truth.on_ground and self.truth.d_m < -0.1:
