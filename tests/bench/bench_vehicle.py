@@ -1,0 +1,199 @@
+"""Benchmark one simulated vehicle: physics+autopilot steps/s and the real-time factor it sustains.
+
+    python tests/bench/bench_vehicle.py [--seconds 60] [--speedup 1000] [--skip-process]
+
+1. In-process, fake clock, as fast as possible: a Vehicle flying GUIDED velocity + yaw-rate
+   setpoints at 10 Hz, with its Endpoint streaming telemetry at QGC-like rates (QGC's ArduPilot
+   stream requests plus HOME_POSITION and EXTENDED_SYS_STATE at 1 Hz) to one peer.
+2. The real process: `vehicle_sim --speedup X` over UDP loopback, same rates requested by a
+   pymavlink client; the real-time factor is sim time (time_boot_ms) / wall time, plus the
+   command round-trip latency percentiles.
+Target: ≥ 50× real time at 400 Hz on one core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import select
+import socket
+import statistics
+import subprocess
+import sys
+import time
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from vehicle_sim.endpoint import Endpoint
+from vehicle_sim.modes import Mode
+from vehicle_sim.vehicle import Vehicle
+
+M = mavlink2
+GCS = ("127.0.0.1", 14550)
+# QGC APMFirmwarePlugin::initializeStreamRates (Hz) + its two SET_MESSAGE_INTERVALs.
+QGC_STREAMS = {M.MAV_DATA_STREAM_RAW_SENSORS: 2, M.MAV_DATA_STREAM_EXTENDED_STATUS: 2,
+               M.MAV_DATA_STREAM_RC_CHANNELS: 2, M.MAV_DATA_STREAM_POSITION: 3, M.MAV_DATA_STREAM_EXTRA1: 10,
+               M.MAV_DATA_STREAM_EXTRA2: 10, M.MAV_DATA_STREAM_EXTRA3: 3}
+QGC_INTERVALS_US = {M.MAVLINK_MSG_ID_HOME_POSITION: 1_000_000, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1_000_000}
+
+
+def qgc_requests(mav: mavlink2.MAVLink) -> list[mavlink2.MAVLink_message]:
+    out = [mav.request_data_stream_encode(1, 1, group, hz, 1) for group, hz in QGC_STREAMS.items()]
+    out += [mav.command_long_encode(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, us, 0, 0, 0, 0, 0)
+            for msg_id, us in QGC_INTERVALS_US.items()]
+    return out
+
+
+def pack(mav: mavlink2.MAVLink, msg) -> bytes:
+    buf = bytes(msg.pack(mav))
+    mav.seq = (mav.seq + 1) % 256
+    return buf
+
+
+def bench_physics(seconds: float) -> float:
+    v = Vehicle(1)
+    v.run(2.5)
+    v.set_mode(Mode.GUIDED)
+    v.arm()
+    v.takeoff(10.0)
+    n = round(seconds / v.dt_s)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        v.step()
+    return n / (time.perf_counter() - t0)
+
+
+def bench_in_process(seconds: float) -> dict[str, float]:
+    v = Vehicle(1)
+    ep = Endpoint(v, 1, outputs=[GCS])
+    gcs = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+    for msg in qgc_requests(gcs):
+        ep.receive(pack(gcs, msg), GCS, v.time_s)
+    v.run(2.5)
+    for msg in (gcs.command_long_encode(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, Mode.GUIDED, 0, 0, 0, 0, 0),
+                gcs.command_long_encode(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0),
+                gcs.command_long_encode(1, 1, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0, 10.0)):
+        ep.receive(pack(gcs, msg), GCS, v.time_s)
+    v.run(10.0)
+    steps = round(seconds / v.dt_s)
+    setpoint_every = round(0.1 / v.dt_s)
+    sent = bytes_sent = 0
+    t0 = time.perf_counter()
+    for k in range(steps):
+        if k % setpoint_every == 0:
+            heading = 0.5 * k * v.dt_s
+            sp = gcs.set_position_target_local_ned_encode(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 1479, 0, 0, 0,
+                                                          2 * math.cos(heading), 2 * math.sin(heading), 0,
+                                                          0, 0, 0, 0, 0.3)
+            ep.receive(pack(gcs, sp), GCS, v.time_s)
+        v.step()
+        out = ep.tick(v.time_s)
+        sent += len(out)
+        bytes_sent += sum(len(b) for b, _ in out)
+    wall = time.perf_counter() - t0
+    assert ep.stats.handler_errors == 0
+    return {"steps_per_s": steps / wall, "rtf": seconds / wall, "msgs_per_sim_s": sent / seconds,
+            "bytes_per_sim_s": bytes_sent / seconds}
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def bench_process(speedup: float, wall_s: float) -> dict[str, float]:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+    proc = subprocess.Popen([sys.executable, "-m", "vehicle_sim.cli", "--port", str(_free_port()), "--gcs",
+                             f"127.0.0.1:{sock.getsockname()[1]}", "--speedup", str(speedup)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    gcs = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+    rx = mavlink2.MAVLink(None)
+    rx.robust_parsing = True
+    addr = None
+    samples: list[tuple[float, int]] = []
+    rtts: list[float] = []
+    received = 0
+    alt_m = 0.0
+    try:
+        deadline = time.monotonic() + 15
+        while addr is None and time.monotonic() < deadline:
+            if select.select([sock], [], [], 0.1)[0]:
+                _, addr = sock.recvfrom(65535)
+        if addr is None:
+            raise RuntimeError("vehicle_sim did not start")
+        for msg in qgc_requests(gcs):
+            sock.sendto(pack(gcs, msg), addr)
+        # Fly: once GPS has locked (sim time > 3 s), GUIDED, arm, take off; then stream setpoints.
+        boot_ms = 0
+        while boot_ms < 3000 and time.monotonic() < deadline:
+            if select.select([sock], [], [], 0.1)[0]:
+                for m in rx.parse_buffer(sock.recvfrom(65535)[0]) or []:
+                    boot_ms = max(boot_ms, getattr(m, "time_boot_ms", 0))
+        for msg in (gcs.command_long_encode(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, Mode.GUIDED, 0, 0, 0, 0, 0),
+                    gcs.command_long_encode(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0),
+                    gcs.command_long_encode(1, 1, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0, 10.0)):
+            sock.sendto(pack(gcs, msg), addr)
+        next_sp = time.monotonic() + 1.0
+        t_end = time.monotonic() + wall_s
+        pending: float | None = None
+        next_cmd = time.monotonic()
+        while time.monotonic() < t_end:
+            now = time.monotonic()
+            if now >= next_sp:   # after the climb: circle at 2 m/s, turning
+                next_sp = now + 0.005
+                sock.sendto(pack(gcs, gcs.set_position_target_local_ned_encode(
+                    0, 1, 1, M.MAV_FRAME_BODY_NED, 1479, 0, 0, 0, 2.0, 0, 0, 0, 0, 0, 0, 0.3)), addr)
+            if pending is None and now >= next_cmd:
+                pending = now
+                sock.sendto(pack(gcs, gcs.command_long_encode(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0,
+                                                              M.MAVLINK_MSG_ID_SYSTEM_TIME, 0, 0, 0, 0, 0, 0)), addr)
+            if not select.select([sock], [], [], 0.01)[0]:
+                continue
+            data, _ = sock.recvfrom(65535)
+            for m in rx.parse_buffer(data) or []:
+                received += 1
+                t = m.get_type()
+                if t == "ATTITUDE":
+                    samples.append((time.monotonic(), m.time_boot_ms))
+                elif t == "GLOBAL_POSITION_INT":
+                    alt_m = m.relative_alt / 1000
+                elif t == "COMMAND_ACK" and pending is not None:
+                    rtts.append(time.monotonic() - pending)
+                    pending = None
+                    next_cmd = time.monotonic() + 0.02
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+        sock.close()
+    (w0, s0), (w1, s1) = samples[len(samples) // 10], samples[-1]
+    rtts.sort()
+    q = statistics.quantiles(rtts, n=100) if len(rtts) >= 2 else [math.nan] * 99
+    return {"rtf": (s1 - s0) / 1000.0 / (w1 - w0), "msgs_per_wall_s": received / wall_s, "alt_m": alt_m,
+            "rtt_p50_ms": 1e3 * q[49], "rtt_p95_ms": 1e3 * q[94], "rtt_p99_ms": 1e3 * q[98], "commands": len(rtts)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seconds", type=float, default=60.0, help="sim seconds for the in-process runs")
+    ap.add_argument("--speedup", type=float, default=1000.0, help="--speedup for the process run")
+    ap.add_argument("--wall", type=float, default=5.0, help="wall seconds for the process run")
+    ap.add_argument("--skip-process", action="store_true")
+    args = ap.parse_args()
+    phys = bench_physics(args.seconds)
+    print(f"physics+autopilot only : {phys:9.0f} steps/s  = {phys / 400:6.1f}x real time at 400 Hz")
+    r = bench_in_process(args.seconds)
+    print(f"in-process + endpoint  : {r['steps_per_s']:9.0f} steps/s  = {r['rtf']:6.1f}x real time at 400 Hz "
+          f"({r['msgs_per_sim_s']:.0f} msgs / {r['bytes_per_sim_s'] / 1000:.1f} kB per sim s, QGC-like rates)")
+    if not args.skip_process:
+        p = bench_process(args.speedup, args.wall)
+        print(f"process --speedup {args.speedup:g} : sustained {p['rtf']:6.1f}x real time, "
+              f"{p['msgs_per_wall_s']:.0f} msgs/s received; command RTT p50 {p['rtt_p50_ms']:.2f} ms, "
+              f"p95 {p['rtt_p95_ms']:.2f} ms, p99 {p['rtt_p99_ms']:.2f} ms ({p['commands']} commands; "
+              f"flying at {p['alt_m']:.1f} m)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,202 @@
+"""``vehicle_sim``: one simulated ArduCopter-like quadrotor speaking MAVLink 2 over UDP.
+
+    vehicle_sim --sysid 2 --home -35.363262,149.165237,584,0 --speedup 5
+
+Bad arguments, a port in use or a bad config file give a one-line error on stderr and exit
+status 2. SIGINT and SIGTERM shut down cleanly (exit 0).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+import time
+import tomllib
+from collections.abc import Sequence
+from pathlib import Path
+
+from vehicle_sim.endpoint import Endpoint
+from vehicle_sim.pacer import Pacer
+from vehicle_sim.params import ParamStore
+from vehicle_sim.telemetry import Home
+from vehicle_sim.udp import UdpSocket, serve
+from vehicle_sim.vehicle import Vehicle
+
+DEFAULT_GCS = "127.0.0.1:14550"
+PORT_BASE = 14560
+SET_BY_FLAGS = {"MAV_SYSID": "--sysid", "SYSID_THISMAV": "--sysid", "SIM_SPEEDUP": "--speedup"}
+
+
+def default_port(sysid: int) -> int:
+    """Local UDP port of vehicle ``sysid`` when --port is not given: 14560 + sysid
+    (14561…14810), clear of QGC/MAVProxy's 14550 and ArduPilot SITL's TCP 5760+10·i."""
+    return PORT_BASE + sysid
+
+
+class UsageError(Exception):
+    """A bad command line or configuration: one line on stderr, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, no usage dump
+        raise UsageError(message)
+
+
+def _host_port(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
+    return host, int(port)
+
+
+def _home(text: str) -> Home:
+    parts = text.split(",")
+    try:
+        lat, lon, alt, hdg = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT,HDG (four numbers), got {text!r}") from None
+    if not all(math.isfinite(v) for v in (lat, lon, alt, hdg)):
+        raise argparse.ArgumentTypeError(f"home values must be finite, got {text!r}")
+    if not -90.0 <= lat <= 90.0 or not -180.0 <= lon <= 180.0:
+        raise argparse.ArgumentTypeError(f"home latitude/longitude out of range in {text!r}")
+    if not -1000.0 <= alt <= 10000.0:
+        raise argparse.ArgumentTypeError(f"home altitude {alt} m outside -1000..10000")
+    if not 0.0 <= hdg < 360.0:
+        raise argparse.ArgumentTypeError(f"home heading {hdg} outside [0, 360)")
+    return Home(lat, lon, alt, hdg)
+
+
+def _param(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    try:
+        if not sep or not name:
+            raise ValueError
+        return name.strip(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE with a number, got {text!r}") from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    d = Home()
+    p = _Parser(
+        prog="vehicle_sim",
+        description="A simulated ArduCopter-like quadrotor (6-DOF model + PID autopilot) speaking MAVLink 2 "
+                    "over UDP: connect QGroundControl, MAVProxy, MAVSDK or skein's gcs to it.",
+        epilog="Telemetry goes to every --gcs output and to every address that has sent the vehicle a valid "
+               "MAVLink packet; replies go to the asker. Channel-0 stream rates come from the SR0_* parameters.")
+    p.add_argument("--sysid", type=int, default=1, metavar="N", help="MAVLink system id, 1-250 (default 1)")
+    p.add_argument("--gcs", type=_host_port, action="append", metavar="HOST:PORT",
+                   help=f"ground-station output, repeatable (default {DEFAULT_GCS})")
+    p.add_argument("--port", type=int, metavar="PORT",
+                   help=f"local UDP port (default {PORT_BASE} + sysid, i.e. {PORT_BASE + 1} for sysid 1)")
+    p.add_argument("--bind", default="0.0.0.0", metavar="HOST", help="local address to bind (default 0.0.0.0)")
+    p.add_argument("--home", type=_home, default=d, metavar="LAT,LON,ALT,HDG",
+                   help=f"home: degrees, m above MSL, heading degrees (default ArduPilot SITL's CMAC: "
+                        f"{d.lat_deg},{d.lon_deg},{d.alt_msl_m:g},{d.heading_deg:g})")
+    p.add_argument("--speedup", type=float, default=1.0, metavar="X",
+                   help="sim time runs X times faster than wall time, like SITL --speedup (default 1; max 1000)")
+    p.add_argument("--config", type=Path, metavar="FILE",
+                   help="TOML file with a [params] table of parameter names and values")
+    p.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
+                   help="set a parameter at start-up, repeatable; applied after --config")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed for noise and wind (default 0)")
+    return p
+
+
+def load_config(path: Path) -> dict[str, float]:
+    """The [params] table of a TOML file; UsageError naming the file and key on any problem."""
+    try:
+        with path.open("rb") as f:
+            doc = tomllib.load(f)
+    except OSError as e:
+        raise UsageError(f"{path}: cannot read: {e.strerror}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise UsageError(f"{path}: invalid TOML: {e}") from None
+    for key in doc:
+        if key != "params":
+            raise UsageError(f"{path}: unknown key {key!r} (only a [params] table is allowed)")
+    table = doc.get("params", {})
+    if not isinstance(table, dict):
+        raise UsageError(f"{path}: 'params' must be a table")
+    out = {}
+    for name, value in table.items():
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise UsageError(f"{path}: params.{name}: expected a number, got {value!r}")
+        out[name] = float(value)
+    return out
+
+
+def build_params(values: list[tuple[str, float, str]], sysid: int, speedup: float) -> ParamStore:
+    """values: (name, value, where) — ``where`` names the file or flag in error messages."""
+    store = ParamStore()
+    for name, value, where in values:
+        if name in SET_BY_FLAGS:
+            raise UsageError(f"{where}: {name} is set by {SET_BY_FLAGS[name]}")
+        if name not in store:
+            raise UsageError(f"{where}: unknown parameter")
+        d = store.definition(name)
+        if not (math.isfinite(value) and d.lo <= value <= d.hi):
+            raise UsageError(f"{where}: value {value:g} outside [{d.lo:g}, {d.hi:g}]")
+        store.force(name, value)
+    store.force("MAV_SYSID", sysid)
+    store.force("SIM_SPEEDUP", speedup)
+    return store
+
+
+def configure(argv: Sequence[str] | None):
+    args = build_parser().parse_args(argv)
+    if not 1 <= args.sysid <= 250:
+        raise UsageError(f"--sysid {args.sysid} outside 1..250")
+    if not (math.isfinite(args.speedup) and 0.01 <= args.speedup <= 1000.0):
+        raise UsageError(f"--speedup {args.speedup} outside 0.01..1000")
+    port = default_port(args.sysid) if args.port is None else args.port
+    if not 0 <= port < 65536:
+        raise UsageError(f"--port {port} outside 0..65535")
+    values: list[tuple[str, float, str]] = []
+    if args.config is not None:
+        values += [(n, v, f"{args.config}: params.{n}") for n, v in load_config(args.config).items()]
+    values += [(n, v, f"--param {n}") for n, v in args.param]
+    params = build_params(values, args.sysid, args.speedup)
+    outputs = args.gcs or [_host_port(DEFAULT_GCS)]
+    return args, port, outputs, params
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        args, port, outputs, params = configure(argv)
+        try:
+            sock = UdpSocket(args.bind, port)
+        except OSError as e:
+            raise UsageError(f"cannot bind UDP {args.bind}:{port}: {e.strerror or e}") from None
+    except UsageError as e:
+        print(f"vehicle_sim: error: {e}", file=sys.stderr, flush=True)
+        return 2
+
+    stop = False
+
+    def on_signal(signum, frame) -> None:
+        nonlocal stop
+        stop = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        vehicle = Vehicle(args.sysid, home=args.home, params=params, seed=args.seed)
+        endpoint = Endpoint(vehicle, args.sysid, outputs=outputs, unix_epoch_s=time.time())
+        pacer = Pacer(vehicle.dt_s, args.speedup, anchor_wall_s=time.monotonic())
+        bound_host, bound_port = sock.address
+        outs = ", ".join(f"{h}:{p}" for h, p in outputs)
+        print(f"vehicle_sim: sysid {args.sysid} on udp {bound_host}:{bound_port} -> {outs} "
+              f"(speedup {args.speedup:g}x, {1.0 / vehicle.dt_s:g} Hz)", flush=True)
+        serve(vehicle, endpoint, sock, pacer, should_stop=lambda: stop)
+        print(f"vehicle_sim: sysid {args.sysid} stopped at sim time {vehicle.time_s:.1f} s", flush=True)
+    finally:
+        sock.close()
+        sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,519 @@
+"""The vehicle's MAVLink 2 endpoint, shaped like ArduCopter's GCS_MAVLINK — without IO.
+
+``Endpoint(vehicle, sysid, outputs=...)`` is a state machine: feed it datagrams with
+``receive(data, addr, now_s)`` and call ``tick(now_s)`` after the vehicle's steps; both return
+``[(bytes, addr), ...]`` to send. ``now_s`` is sim time (the vehicle's ``time_s``), so every
+rate scales with ``--speedup``. The UDP shell is :mod:`vehicle_sim.udp`.
+
+Peers: the configured outputs (stream-rate channel 0, SR0_*) plus every address that has sent
+us a valid packet (channels 1–3 in order of arrival, SR1_*–SR3_*). Telemetry, HEARTBEAT and
+STATUSTEXT go to every peer at that peer's rates; replies (COMMAND_ACK, PARAM_VALUE for a
+read, requested messages, TIMESYNC, mission and FTP answers) go to the asker only.
+
+Parsing: one pymavlink parser per peer address with robust parsing; each UDP datagram is
+framed on its own (a partial packet at its end is dropped, never glued to the next one).
+BAD_DATA, parser exceptions and handler exceptions are counted in ``stats``, never raised.
+Messages whose target_system is neither 0 nor ours, or whose target_component is neither 0
+nor 1, are ignored. Each peer has its own sequence counter, as each ArduPilot channel does.
+
+Behaviour follows shared/reference/mavlink-autopilots.md §1, §2 and §7; the two dispatch
+tables below (messages, commands) are the whole of it.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections import OrderedDict
+from collections.abc import Callable, Hashable, Iterable
+from dataclasses import dataclass, field, fields
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from vehicle_sim import messages
+from vehicle_sim.messages import BUILDERS, Context, Message
+from vehicle_sim.modes import Mode
+from vehicle_sim.paramproto import ALL_PEERS, ParamProtocol
+from vehicle_sim.setpoint import decode_local_ned
+from vehicle_sim.streams import StreamSchedule, group_rates_from_params, interval_from_request_us
+from vehicle_sim.telemetry import Telemetry
+
+M = mavlink2
+Addr = Hashable
+Outgoing = list[tuple[bytes, Addr]]
+
+COMPONENT_ID = M.MAV_COMP_ID_AUTOPILOT1
+FORCE_ARM = 2989            # ARM_DISARM param2: arm without checks
+FORCE_ARM_DISARM = 21196    # ARM_DISARM param2: arm or disarm (also in flight) without checks
+RETRY_WINDOW_S = 5.0        # a retry (confirmation > 0) of the same command within this re-ACKs
+MAX_LEARNED_PEERS = 16
+MAX_STRANGER_PARSERS = 64
+MAX_CHANNEL = 3
+
+# FTP (FILE_TRANSFER_PROTOCOL payload): header offsets and the opcodes we answer.
+FTP_HEADER = struct.Struct("<HBBBBBxI")   # seq, session, opcode, size, req_opcode, burst_complete, offset
+FTP_PAYLOAD_LEN = 251
+FTP_FILE_OPCODES = frozenset({M.MAV_FTP_OPCODE_OPENFILERO, M.MAV_FTP_OPCODE_LISTDIRECTORY})
+
+# Commands that change the vehicle's state: a retry is answered from the cache, not re-run.
+STATEFUL_COMMANDS = frozenset({M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_NAV_TAKEOFF,
+                               M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_CMD_NAV_LOITER_UNLIM})
+
+
+@dataclass(slots=True)
+class EndpointStats:
+    rx_datagrams: int = 0
+    rx_bytes: int = 0
+    rx_packets: int = 0          # valid MAVLink packets
+    bad_data: int = 0            # BAD_DATA from robust parsing (CRC, prefix, unknown id …)
+    parse_errors: int = 0        # exceptions from the parser (parser reset)
+    truncated: int = 0           # datagrams ending in a partial packet
+    ignored_target: int = 0      # addressed to another system or component
+    unhandled: int = 0           # no handler for this message type
+    handler_errors: int = 0      # exceptions in a handler (a bug; tests assert 0)
+    commands: int = 0
+    command_retries: int = 0
+    tx_packets: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def _new_parser() -> mavlink2.MAVLink:
+    p = mavlink2.MAVLink(None)
+    p.robust_parsing = True
+    return p
+
+
+def _drop_partial(parser: mavlink2.MAVLink) -> bool:
+    """Discard bytes of an incomplete packet (UDP: a packet never spans datagrams)."""
+    partial = parser.buf_len() > 0
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = mavlink2.HEADER_LEN_V1 + 2
+    parser.have_prefix_error = False
+    return partial
+
+
+@dataclass(slots=True)
+class Peer:
+    addr: Addr
+    channel: int
+    configured: bool
+    schedule: StreamSchedule
+    parser: mavlink2.MAVLink = field(default_factory=_new_parser)
+    seq: int = 0
+    last_rx_s: float = -math.inf
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """COMMAND_LONG and COMMAND_INT in one shape. For COMMAND_INT, params[4:6] are x, y
+    (as floats of the int32 fields) and params[6] is z; ``frame`` is None for COMMAND_LONG."""
+
+    command: int
+    params: tuple[float, float, float, float, float, float, float]
+    frame: int | None
+    confirmation: int
+    src_system: int
+    src_component: int
+
+    def key(self) -> tuple:
+        # NaN-safe identity of the parameters (NaN means "unused" for PX4-style senders).
+        return (self.command, self.frame, tuple(None if math.isnan(p) else p for p in self.params))
+
+
+Reply = tuple[int, list[Message]]   # (MAV_RESULT, messages to send to the asker after the ACK)
+
+
+class Endpoint:
+    def __init__(self, vehicle, sysid: int, outputs: Iterable[Addr] = (), unix_epoch_s: float | None = None) -> None:
+        self.vehicle = vehicle
+        self.sysid = sysid
+        self.params = vehicle.params
+        self.unix_epoch_s = unix_epoch_s
+        self.stats = EndpointStats()
+        self._tx = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=COMPONENT_ID)
+        self._paramproto = ParamProtocol(self.params)
+        self._params_version = self.params.version
+        self._peers: dict[Addr, Peer] = {}
+        self._strangers: OrderedDict[Addr, mavlink2.MAVLink] = OrderedDict()
+        self._learned = 0
+        self._out: list[tuple[Message, Peer | None]] = []
+        self._recent: dict[tuple[int, int, int], tuple[tuple, int, float]] = {}
+        for addr in outputs:
+            self._add_peer(addr, channel=0, configured=True)
+
+        self._messages: dict[int, Callable[[Message, Peer, float], None]] = {
+            M.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
+            M.MAVLINK_MSG_ID_COMMAND_LONG: self._on_command_long,
+            M.MAVLINK_MSG_ID_COMMAND_INT: self._on_command_int,
+            M.MAVLINK_MSG_ID_SET_MODE: self._on_set_mode,
+            M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: self._on_set_position_target_local_ned,
+            M.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: self._on_param_request_list,
+            M.MAVLINK_MSG_ID_PARAM_REQUEST_READ: self._on_param_request_read,
+            M.MAVLINK_MSG_ID_PARAM_SET: self._on_param_set,
+            M.MAVLINK_MSG_ID_REQUEST_DATA_STREAM: self._on_request_data_stream,
+            M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
+            M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: self._on_ftp,
+            M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: self._on_mission_request_list,
+            M.MAVLINK_MSG_ID_MISSION_REQUEST_INT: self._on_mission_request_int,
+            M.MAVLINK_MSG_ID_MISSION_REQUEST: self._on_mission_request,
+            M.MAVLINK_MSG_ID_MISSION_COUNT: self._on_mission_count,
+            M.MAVLINK_MSG_ID_MISSION_CLEAR_ALL: self._on_mission_clear_all,
+            M.MAVLINK_MSG_ID_MISSION_ACK: self._ignore,
+            M.MAVLINK_MSG_ID_AUTOPILOT_VERSION_REQUEST: self._on_autopilot_version_request,
+        }
+        self._commands: dict[int, Callable[[Command, Peer, float], Reply]] = {
+            M.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm_disarm,
+            M.MAV_CMD_DO_SET_MODE: self._cmd_do_set_mode,
+            M.MAV_CMD_NAV_TAKEOFF: self._cmd_nav_takeoff,
+            M.MAV_CMD_NAV_LAND: self._mode_command(Mode.LAND),
+            M.MAV_CMD_NAV_RETURN_TO_LAUNCH: self._mode_command(Mode.RTL),
+            M.MAV_CMD_NAV_LOITER_UNLIM: self._mode_command(Mode.LOITER),
+            M.MAV_CMD_REQUEST_MESSAGE: self._cmd_request_message,
+            M.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_set_message_interval,
+            M.MAV_CMD_GET_MESSAGE_INTERVAL: self._cmd_get_message_interval,
+            M.MAV_CMD_GET_HOME_POSITION: self._cmd_get_home_position,
+            M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._cmd_request_autopilot_capabilities,
+            M.MAV_CMD_REQUEST_PROTOCOL_VERSION: self._cmd_failed,   # as ArduPilot: no PROTOCOL_VERSION
+        }
+
+    # ================================================================== public API
+    @property
+    def peers(self) -> list[Addr]:
+        return list(self._peers)
+
+    def peer_schedule(self, addr: Addr) -> StreamSchedule:
+        return self._peers[addr].schedule
+
+    def receive(self, data: bytes, addr: Addr, now_s: float) -> Outgoing:
+        """One datagram from ``addr``; returns the replies it causes."""
+        st = self.stats
+        st.rx_datagrams += 1
+        st.rx_bytes += len(data)
+        peer = self._peers.get(addr)
+        parser = peer.parser if peer is not None else self._stranger_parser(addr)
+        try:
+            msgs = parser.parse_buffer(data) or []
+        except Exception:  # pymavlink can still raise on pathological input: never let it out
+            st.parse_errors += 1
+            msgs = []
+        if _drop_partial(parser):
+            st.truncated += 1
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                st.bad_data += 1
+                continue
+            st.rx_packets += 1
+            if msg.get_srcSystem() == self.sysid and msg.get_srcComponent() == COMPONENT_ID:
+                continue  # our own packet looped back
+            if peer is None:
+                peer = self._learn_peer(addr, parser)
+            peer.last_rx_s = now_s
+            self._dispatch(msg, peer, now_s)
+        return self._flush()
+
+    def tick(self, now_s: float) -> Outgoing:
+        """Telemetry, heartbeats, STATUSTEXT and paced parameter downloads due at ``now_s``."""
+        if self.params.version != self._params_version:
+            self._params_version = self.params.version
+            for peer in self._peers.values():
+                peer.schedule.set_defaults(group_rates_from_params(self.params, peer.channel), now_s)
+        for severity, text in self.vehicle.pop_status_texts():
+            self._out.append((messages.statustext(severity, text), ALL_PEERS))
+        if self._paramproto.next_due_s() <= now_s:
+            self._queue_params(self._paramproto.tick(now_s))
+        cache: dict[int, Message | None] = {}
+        telemetry: Telemetry | None = None
+        ctx: Context | None = None
+        for peer in self._peers.values():
+            if now_s < peer.schedule.next_due_s():
+                continue
+            for msg_id in peer.schedule.due(now_s):
+                if msg_id not in cache:
+                    if telemetry is None:
+                        telemetry = self.vehicle.telemetry()
+                        ctx = self._context(now_s)
+                    cache[msg_id] = BUILDERS[msg_id](telemetry, ctx)
+                msg = cache[msg_id]
+                if msg is not None:
+                    self._out.append((msg, peer))
+        return self._flush()
+
+    def next_due_s(self) -> float:
+        """Earliest sim time at which ``tick`` has scheduled work (STATUSTEXT excepted)."""
+        return min(min((p.schedule.next_due_s() for p in self._peers.values()), default=math.inf),
+                   self._paramproto.next_due_s())
+
+    # ================================================================== peers and output
+    def _add_peer(self, addr: Addr, channel: int, configured: bool, parser: mavlink2.MAVLink | None = None) -> Peer:
+        schedule = StreamSchedule(group_rates_from_params(self.params, channel))
+        peer = Peer(addr, channel, configured, schedule, parser or _new_parser())
+        self._peers[addr] = peer
+        return peer
+
+    def _learn_peer(self, addr: Addr, parser: mavlink2.MAVLink) -> Peer:
+        self._strangers.pop(addr, None)
+        learned = [p for p in self._peers.values() if not p.configured]
+        if len(learned) >= MAX_LEARNED_PEERS:
+            oldest = min(learned, key=lambda p: p.last_rx_s)
+            del self._peers[oldest.addr]
+            self._paramproto.forget(oldest.addr)
+        self._learned += 1
+        return self._add_peer(addr, min(self._learned, MAX_CHANNEL), configured=False, parser=parser)
+
+    def _stranger_parser(self, addr: Addr) -> mavlink2.MAVLink:
+        parser = self._strangers.get(addr)
+        if parser is None:
+            parser = self._strangers[addr] = _new_parser()
+            if len(self._strangers) > MAX_STRANGER_PARSERS:
+                self._strangers.popitem(last=False)
+        return parser
+
+    def _reply(self, msg: Message, peer: Peer) -> None:
+        self._out.append((msg, peer))
+
+    def _queue_params(self, items: list[tuple[Message, Addr | None]]) -> None:
+        for msg, dest in items:
+            if dest is ALL_PEERS:
+                self._out.append((msg, ALL_PEERS))
+            elif dest in self._peers:
+                self._out.append((msg, self._peers[dest]))
+
+    def _pack(self, msg: Message, peer: Peer) -> bytes:
+        self._tx.seq = peer.seq
+        buf = msg.pack(self._tx)
+        peer.seq = (peer.seq + 1) & 0xFF
+        return buf
+
+    def _flush(self) -> Outgoing:
+        out: Outgoing = []
+        for msg, dest in self._out:
+            if dest is ALL_PEERS:
+                out.extend((self._pack(msg, p), p.addr) for p in self._peers.values())
+            else:
+                out.append((self._pack(msg, dest), dest.addr))
+        self._out = []
+        self.stats.tx_packets += len(out)
+        return out
+
+    def _context(self, now_s: float) -> Context:
+        return Context(self.sysid, now_s, self.params, self.unix_epoch_s)
+
+    def _build(self, msg_id: int, now_s: float) -> Message | None:
+        return BUILDERS[msg_id](self.vehicle.telemetry(), self._context(now_s))
+
+    # ================================================================== dispatch
+    def _dispatch(self, msg: Message, peer: Peer, now_s: float) -> None:
+        target_system = getattr(msg, "target_system", None)
+        target_component = getattr(msg, "target_component", None)
+        if (target_system is not None and target_system not in (0, self.sysid)) or (
+                target_component is not None and target_component not in (0, COMPONENT_ID)):
+            self.stats.ignored_target += 1
+            return
+        handler = self._messages.get(msg.get_msgId())
+        if handler is None:
+            self.stats.unhandled += 1
+            return
+        try:
+            handler(msg, peer, now_s)
+        except Exception:
+            self.stats.handler_errors += 1
+
+    def _ignore(self, msg: Message, peer: Peer, now_s: float) -> None:
+        pass
+
+    def _on_heartbeat(self, msg: Message, peer: Peer, now_s: float) -> None:
+        if msg.type == M.MAV_TYPE_GCS:
+            self.vehicle.gcs_heartbeat(msg.get_srcSystem())
+
+    def _on_set_mode(self, msg: Message, peer: Peer, now_s: float) -> None:
+        # The SET_MODE message: same rules as DO_SET_MODE, but ArduPilot sends no ACK for it.
+        if msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            self.vehicle.set_mode(msg.custom_mode)
+
+    def _on_set_position_target_local_ned(self, msg: Message, peer: Peer, now_s: float) -> None:
+        t = self.vehicle.telemetry()
+        cmd = decode_local_ned(msg.coordinate_frame, msg.type_mask, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz),
+                               (msg.afx, msg.afy, msg.afz), msg.yaw, msg.yaw_rate, t.pos_ned_m, t.attitude_rad[2])
+        self.vehicle.guided_setpoint(cmd)   # never ACKed
+
+    def _on_param_request_list(self, msg: Message, peer: Peer, now_s: float) -> None:
+        self._queue_params(self._paramproto.on_request_list(peer.addr, now_s))
+
+    def _on_param_request_read(self, msg: Message, peer: Peer, now_s: float) -> None:
+        self._queue_params(self._paramproto.on_request_read(msg, peer.addr))
+
+    def _on_param_set(self, msg: Message, peer: Peer, now_s: float) -> None:
+        self._queue_params(self._paramproto.on_set(msg, peer.addr))
+
+    def _on_request_data_stream(self, msg: Message, peer: Peer, now_s: float) -> None:
+        rate = msg.req_message_rate if msg.start_stop else 0
+        peer.schedule.set_group(msg.req_stream_id, rate, now_s)
+
+    def _on_timesync(self, msg: Message, peer: Peer, now_s: float) -> None:
+        if msg.tc1 == 0:   # a request; tc1 != 0 would be a reply to a request of ours
+            self._reply(M.MAVLink_timesync_message(int(now_s * 1e9), msg.ts1), peer)
+
+    def _on_ftp(self, msg: Message, peer: Peer, now_s: float) -> None:
+        seq, session, opcode, _size, _req, _burst, _offset = FTP_HEADER.unpack_from(bytes(msg.payload))
+        if opcode in (M.MAV_FTP_OPCODE_ACK, M.MAV_FTP_OPCODE_NAK):
+            return  # replies are never answered
+        error = M.MAV_FTP_ERR_FILENOTFOUND if opcode in FTP_FILE_OPCODES else M.MAV_FTP_ERR_UNKNOWNCOMMAND
+        payload = bytearray(FTP_PAYLOAD_LEN)
+        FTP_HEADER.pack_into(payload, 0, (seq + 1) & 0xFFFF, session, M.MAV_FTP_OPCODE_NAK, 1, opcode, 0, 0)
+        payload[FTP_HEADER.size] = error
+        self._reply(M.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(), msg.get_srcComponent(),
+                                                             list(payload)), peer)
+
+    # --- mission protocol: home is item 0 of the mission; fence and rally are empty ------
+    def _mission_count(self, mission_type: int) -> int:
+        return 1 if mission_type == M.MAV_MISSION_TYPE_MISSION else 0
+
+    def _on_mission_request_list(self, msg: Message, peer: Peer, now_s: float) -> None:
+        self._reply(M.MAVLink_mission_count_message(msg.get_srcSystem(), msg.get_srcComponent(),
+                                                    self._mission_count(msg.mission_type), msg.mission_type), peer)
+
+    def _mission_item(self, msg: Message, peer: Peer, as_int: bool) -> None:
+        src, comp = msg.get_srcSystem(), msg.get_srcComponent()
+        if msg.seq >= self._mission_count(msg.mission_type):
+            self._reply(M.MAVLink_mission_ack_message(src, comp, M.MAV_MISSION_INVALID_SEQUENCE, msg.mission_type),
+                        peer)
+            return
+        home = self.vehicle.telemetry().home
+        args = (src, comp, 0, M.MAV_FRAME_GLOBAL, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 0.0, 0.0, 0.0)
+        if as_int:
+            item = M.MAVLink_mission_item_int_message(*args, round(home.lat_deg * 1e7), round(home.lon_deg * 1e7),
+                                                      home.alt_msl_m, msg.mission_type)
+        else:
+            item = M.MAVLink_mission_item_message(*args, home.lat_deg, home.lon_deg, home.alt_msl_m,
+                                                  msg.mission_type)
+        self._reply(item, peer)
+
+    def _on_mission_request_int(self, msg: Message, peer: Peer, now_s: float) -> None:
+        self._mission_item(msg, peer, as_int=True)
+
+    def _on_mission_request(self, msg: Message, peer: Peer, now_s: float) -> None:
+        self._mission_item(msg, peer, as_int=False)
+
+    def _on_mission_count(self, msg: Message, peer: Peer, now_s: float) -> None:
+        # Uploads: a count of 0 clears (accepted); real missions are not simulated.
+        result = M.MAV_MISSION_ACCEPTED if msg.count == 0 else M.MAV_MISSION_UNSUPPORTED
+        self._reply(M.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(), result,
+                                                  msg.mission_type), peer)
+
+    def _on_mission_clear_all(self, msg: Message, peer: Peer, now_s: float) -> None:
+        self._reply(M.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(), M.MAV_MISSION_ACCEPTED,
+                                                  msg.mission_type), peer)
+
+    def _on_autopilot_version_request(self, msg: Message, peer: Peer, now_s: float) -> None:
+        self._reply(self._build(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, now_s), peer)
+
+    # ================================================================== commands
+    def _on_command_long(self, msg: Message, peer: Peer, now_s: float) -> None:
+        self._run_command(Command(msg.command, (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5,
+                                                msg.param6, msg.param7), None, msg.confirmation,
+                                  msg.get_srcSystem(), msg.get_srcComponent()), peer, now_s)
+
+    def _on_command_int(self, msg: Message, peer: Peer, now_s: float) -> None:
+        self._run_command(Command(msg.command, (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x),
+                                                float(msg.y), msg.z), msg.frame, 0,
+                                  msg.get_srcSystem(), msg.get_srcComponent()), peer, now_s)
+
+    def _run_command(self, cmd: Command, peer: Peer, now_s: float) -> None:
+        """Exactly one COMMAND_ACK per command, to the sender; retries are idempotent."""
+        self.stats.commands += 1
+        key = (cmd.src_system, cmd.src_component, cmd.command)
+        recent = self._recent.get(key)
+        followups: list[Message] = []
+        if (cmd.command in STATEFUL_COMMANDS and cmd.confirmation > 0 and recent is not None
+                and recent[0] == cmd.key() and now_s - recent[2] <= RETRY_WINDOW_S):
+            self.stats.command_retries += 1
+            result = recent[1]
+        else:
+            handler = self._commands.get(cmd.command)
+            if handler is None:
+                result = M.MAV_RESULT_UNSUPPORTED
+            else:
+                try:
+                    result, followups = handler(cmd, peer, now_s)
+                except Exception:
+                    self.stats.handler_errors += 1
+                    result, followups = M.MAV_RESULT_FAILED, []
+            if cmd.command in STATEFUL_COMMANDS:
+                self._recent[key] = (cmd.key(), result, now_s)
+        self._reply(M.MAVLink_command_ack_message(cmd.command, result, 0, 0, cmd.src_system, cmd.src_component), peer)
+        for msg in followups:
+            self._reply(msg, peer)
+
+    def _cmd_failed(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
+        return M.MAV_RESULT_FAILED, []
+
+    def _cmd_arm_disarm(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
+        p1, p2 = cmd.params[0], cmd.params[1]
+        if p1 == 1:
+            return self.vehicle.arm(force=p2 in (FORCE_ARM, FORCE_ARM_DISARM)), []
+        if p1 == 0:
+            return self.vehicle.disarm(force=p2 == FORCE_ARM_DISARM), []
+        return M.MAV_RESULT_UNSUPPORTED, []
+
+    def _cmd_do_set_mode(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
+        base_mode, custom_mode = cmd.params[0], cmd.params[1]
+        if not (math.isfinite(base_mode) and math.isfinite(custom_mode)) or custom_mode < 0:
+            return M.MAV_RESULT_DENIED, []
+        if not int(base_mode) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return M.MAV_RESULT_DENIED, []
+        return self.vehicle.set_mode(int(custom_mode)), []
+
+    def _cmd_nav_takeoff(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
+        # COMMAND_LONG is read as COMMAND_INT in GLOBAL_RELATIVE_ALT; param7/z = m above home.
+        if cmd.frame is not None and cmd.frame != M.MAV_FRAME_GLOBAL_RELATIVE_ALT:
+            return M.MAV_RESULT_DENIED, []
+        alt_m = cmd.params[6]
+        if not math.isfinite(alt_m):
+            return M.MAV_RESULT_DENIED, []
+        return self.vehicle.takeoff(alt_m), []
+
+    def _mode_command(self, mode: Mode) -> Callable[[Command, Peer, float], Reply]:
+        def handler(cmd: Command, peer: Peer, now_s: float) -> Reply:
+            ok = self.vehicle.set_mode(mode) == M.MAV_RESULT_ACCEPTED
+            return (M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_FAILED), []
+        return handler
+
+    def _message_id(self, value: float) -> int | None:
+        if not math.isfinite(value) or value < 0 or value != int(value):
+            return None
+        return int(value)
+
+    def _cmd_request_message(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
+        msg_id = self._message_id(cmd.params[0])
+        if msg_id not in BUILDERS:
+            return M.MAV_RESULT_FAILED, []
+        msg = self._build(msg_id, now_s)
+        return M.MAV_RESULT_ACCEPTED, [msg] if msg is not None else []
+
+    def _cmd_set_message_interval(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
+        msg_id = self._message_id(cmd.params[0])
+        interval_us = cmd.params[1]
+        if msg_id not in BUILDERS or cmd.params[2] != 0 or not math.isfinite(interval_us):
+            return M.MAV_RESULT_DENIED, []
+        peer.schedule.set_interval(msg_id, interval_from_request_us(interval_us), now_s)
+        return M.MAV_RESULT_ACCEPTED, []
+
+    def _cmd_get_message_interval(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
+        msg_id = self._message_id(cmd.params[0])
+        if msg_id not in BUILDERS:
+            return M.MAV_RESULT_DENIED, []
+        interval_s = peer.schedule.interval_s(msg_id)
+        interval_us = -1 if interval_s == math.inf else round(interval_s * 1e6)
+        return M.MAV_RESULT_ACCEPTED, [M.MAVLink_message_interval_message(msg_id, interval_us)]
+
+    def _cmd_get_home_position(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
+        return M.MAV_RESULT_ACCEPTED, [self._build(M.MAVLINK_MSG_ID_HOME_POSITION, now_s),
+                                       self._build(M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, now_s)]
+
+    def _cmd_request_autopilot_capabilities(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
+        if cmd.params[0] != 1:   # ArduPilot: param1 must be 1, else FAILED
+            return M.MAV_RESULT_FAILED, []
+        return M.MAV_RESULT_ACCEPTED, [self._build(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, now_s)]

@@ -1,0 +1,84 @@
+"""The vehicle process's IO shell: one UDP socket and a single-threaded select() loop.
+
+The loop runs the vehicle's fixed steps when the :class:`~vehicle_sim.pacer.Pacer` says they
+are due, calls ``endpoint.tick`` after them, feeds received datagrams to
+``endpoint.receive`` and sends whatever either returns. Everything else is sans-IO.
+"""
+
+from __future__ import annotations
+
+import select
+import socket
+import time
+from collections.abc import Callable
+
+from vehicle_sim.endpoint import Endpoint
+from vehicle_sim.pacer import Pacer
+
+MAX_DATAGRAM = 65535
+MAX_RECV_PER_WAKE = 256
+MAX_SELECT_S = 0.05        # wake at least this often to notice a stop request
+
+
+class UdpSocket:
+    """A bound, non-blocking UDP socket. ``OSError`` from bind propagates (port in use)."""
+
+    def __init__(self, host: str, port: int) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind((host, port))
+        except OSError:
+            self.sock.close()
+            raise
+        self.sock.setblocking(False)
+        self.send_errors = 0
+
+    @property
+    def address(self) -> tuple[str, int]:
+        return self.sock.getsockname()
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def recv_all(self) -> list[tuple[bytes, tuple[str, int]]]:
+        out = []
+        for _ in range(MAX_RECV_PER_WAKE):
+            try:
+                data, addr = self.sock.recvfrom(MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:   # e.g. ECONNREFUSED reported for an earlier send: not fatal
+                continue
+            out.append((data, addr))
+        return out
+
+    def send_all(self, packets: list[tuple[bytes, tuple[str, int]]]) -> None:
+        for data, addr in packets:
+            try:
+                self.sock.sendto(data, addr)
+            except OSError:   # unreachable peer, full buffer: drop like a radio would
+                self.send_errors += 1
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def serve(vehicle, endpoint: Endpoint, sock: UdpSocket, pacer: Pacer,
+          should_stop: Callable[[], bool] = lambda: False,
+          clock: Callable[[], float] = time.monotonic) -> None:
+    """Run until ``should_stop()`` is true (checked at least every MAX_SELECT_S)."""
+    while not should_stop():
+        n = pacer.due(clock())
+        if n:
+            for _ in range(n):
+                vehicle.step()
+            pacer.done(n)
+            sock.send_all(endpoint.tick(vehicle.time_s))
+        timeout = min(pacer.seconds_until_next(clock()), MAX_SELECT_S)
+        try:
+            readable, _, _ = select.select([sock], [], [], timeout)
+        except InterruptedError:
+            continue
+        if readable:
+            for data, addr in sock.recv_all():
+                sock.send_all(endpoint.receive(data, addr, vehicle.time_s))
