@@ -174,10 +174,21 @@ ANGLE_SHAPE_K = 10.0   # 1/s, the same for the attitude shaper
 def _shape(angle: float, rate: float, target: float, accel_max: float, rate_max: float,
            dt: float, k: float = ANGLE_SHAPE_K) -> tuple[float, float, float]:
     """Move (x, ẋ) toward ``target`` within limits on ẍ and ẋ; returns the new x, ẋ and the ẍ
-    used. Used for angles (rad, rad/s, rad/s²) and for velocities (m/s, m/s², m/s³)."""
-    want = _sqrt_speed(target - angle, k, accel_max)
-    want = min(max(want, -rate_max), rate_max)
-    acc = min(max((want - rate) / dt, -accel_max), accel_max)
+    used. Used for angles (rad, rad/s, rad/s²) and for velocities (m/s, m/s², m/s³).
+
+    The square-root law of ``_sqrt_speed`` written out inline: this runs five times per step.
+    """
+    err = target - angle
+    a = err if err >= 0.0 else -err
+    crossover = accel_max / (k * k)
+    v = k * a if a <= crossover else math.sqrt(2.0 * accel_max * (a - crossover / 2.0))
+    if v > rate_max:
+        v = rate_max
+    acc = ((v if err >= 0.0 else -v) - rate) / dt
+    if acc > accel_max:
+        acc = accel_max
+    elif acc < -accel_max:
+        acc = -accel_max
     rate += acc * dt
     return angle + rate * dt, rate, acc
 
