@@ -1,0 +1,433 @@
+"""The fleet bus key space and JSON payloads (schema version 1). Pure: no zenoh, no IO.
+
+Key space (``<fleet>`` defaults to ``default``; ``<sysid>`` is the MAVLink system id)::
+
+    skein/<fleet>/vehicle/<sysid>/state     put, 10 Hz   VehicleState
+    skein/<fleet>/formation/status          put, 10 Hz   FormationStatus
+    skein/<fleet>/events                    put, as they happen   Event
+    skein/<fleet>/cmd/<verb>                queryable    CommandRequest -> CommandReply
+    skein/<fleet>/alive/gcs                 liveliness token of the ground station
+    skein/<fleet>/alive/vehicle/<sysid>     liveliness token per vehicle link (while heard)
+
+Every payload is one UTF-8 JSON object with ``"v": 1``. Units are in the field names; the
+position, velocity and attitude are in the formation frame (NED metres about the leader's
+home, yaw from north, clockwise positive). A non-finite number is sent as ``null`` and
+decodes as NaN (unknown). Decoding validates types and required fields and
+raises ``SchemaError`` (a ``ValueError``) naming the offending field; it never returns a
+half-decoded object. Unknown fields are ignored (forward compatible within a version); a
+different ``v`` is an error.
+
+Command verbs: ``arm``, ``disarm``, ``takeoff`` (``alt_m`` optional), ``start_formation``,
+``hold``, ``land``, ``rtl``, ``set_mode`` (``mode`` required), ``set_shape`` (``shape`` and/or
+``offsets`` required). ``sysid`` null means fleet-wide.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import types
+import typing
+from dataclasses import MISSING, asdict, dataclass, field, fields, is_dataclass
+from typing import Any, ClassVar, Union, get_args, get_origin, get_type_hints
+
+SCHEMA_VERSION = 1
+ROOT = "skein"
+DEFAULT_FLEET = "default"
+
+VERBS = ("arm", "disarm", "takeoff", "start_formation", "hold", "land", "rtl", "set_mode", "set_shape")
+
+# MAV_SEVERITY values, for Event.severity
+SEVERITY_EMERGENCY, SEVERITY_ALERT, SEVERITY_CRITICAL, SEVERITY_ERROR = 0, 1, 2, 3
+SEVERITY_WARNING, SEVERITY_NOTICE, SEVERITY_INFO, SEVERITY_DEBUG = 4, 5, 6, 7
+SEVERITY_NAMES = ("EMERG", "ALERT", "CRIT", "ERROR", "WARN", "NOTICE", "INFO", "DEBUG")
+
+EVENT_KINDS = ("statustext", "command", "warning", "info")
+
+
+class SchemaError(ValueError):
+    """A payload that is not valid JSON or does not match the schema."""
+
+
+# ---------------------------------------------------------------------------------------------
+# key space
+
+
+def _check_fleet(fleet: str) -> str:
+    if not fleet or any(c in fleet for c in "/*?#$ "):
+        raise ValueError(f"bad fleet name {fleet!r}: one key chunk without / * ? # $ or spaces")
+    return fleet
+
+
+def state_key(fleet: str, sysid: int) -> str:
+    return f"{ROOT}/{_check_fleet(fleet)}/vehicle/{int(sysid)}/state"
+
+
+def state_key_all(fleet: str) -> str:
+    return f"{ROOT}/{_check_fleet(fleet)}/vehicle/*/state"
+
+
+def formation_key(fleet: str) -> str:
+    return f"{ROOT}/{_check_fleet(fleet)}/formation/status"
+
+
+def events_key(fleet: str) -> str:
+    return f"{ROOT}/{_check_fleet(fleet)}/events"
+
+
+def cmd_key(fleet: str, verb: str) -> str:
+    if verb not in VERBS:
+        raise ValueError(f"unknown command verb {verb!r}; one of {', '.join(VERBS)}")
+    return f"{ROOT}/{_check_fleet(fleet)}/cmd/{verb}"
+
+
+def cmd_key_all(fleet: str) -> str:
+    return f"{ROOT}/{_check_fleet(fleet)}/cmd/*"
+
+
+def alive_gcs_key(fleet: str) -> str:
+    return f"{ROOT}/{_check_fleet(fleet)}/alive/gcs"
+
+
+def alive_vehicle_key(fleet: str, sysid: int) -> str:
+    return f"{ROOT}/{_check_fleet(fleet)}/alive/vehicle/{int(sysid)}"
+
+
+def alive_key_all(fleet: str) -> str:
+    return f"{ROOT}/{_check_fleet(fleet)}/alive/**"
+
+
+def parse_key(key: str) -> tuple[str, str, int | None]:
+    """``skein/f/vehicle/3/state`` -> ("f", "state", 3); ``skein/f/alive/gcs`` -> ("f", "alive_gcs", None).
+
+    Kinds: state, formation, events, cmd:<verb>, alive_gcs, alive_vehicle. Raises SchemaError.
+    """
+    parts = str(key).split("/")
+    if len(parts) < 3 or parts[0] != ROOT:
+        raise SchemaError(f"not a {ROOT} key: {key!r}")
+    fleet, rest = parts[1], parts[2:]
+    try:
+        if len(rest) == 3 and rest[0] == "vehicle" and rest[2] == "state":
+            return fleet, "state", int(rest[1])
+        if rest == ["formation", "status"]:
+            return fleet, "formation", None
+        if rest == ["events"]:
+            return fleet, "events", None
+        if len(rest) == 2 and rest[0] == "cmd":
+            return fleet, f"cmd:{rest[1]}", None
+        if rest == ["alive", "gcs"]:
+            return fleet, "alive_gcs", None
+        if len(rest) == 3 and rest[:2] == ["alive", "vehicle"]:
+            return fleet, "alive_vehicle", int(rest[2])
+    except ValueError as exc:
+        raise SchemaError(f"bad sysid in key {key!r}") from exc
+    raise SchemaError(f"unknown {ROOT} key: {key!r}")
+
+
+# ---------------------------------------------------------------------------------------------
+# generic validating codec for the dataclasses below
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _decode_value(tp: Any, value: Any, where: str) -> Any:
+    origin = get_origin(tp)
+    if origin in (Union, types.UnionType):
+        args = get_args(tp)
+        if value is None:
+            if type(None) in args:
+                return None
+            raise SchemaError(f"{where}: must not be null")
+        (inner,) = [a for a in args if a is not type(None)]
+        return _decode_value(inner, value, where)
+    if tp is Any:
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise SchemaError(f"{where}: expected a boolean, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise SchemaError(f"{where}: expected an integer, got {value!r}")
+        return value
+    if tp is float:
+        if value is None:  # the encoder writes non-finite numbers as null: "unknown"
+            return math.nan
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise SchemaError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise SchemaError(f"{where}: expected a string, got {value!r}")
+        return value
+    if origin in (list, tuple):
+        if not isinstance(value, (list, tuple)):
+            raise SchemaError(f"{where}: expected a list, got {value!r}")
+        args = get_args(tp)
+        if origin is tuple and not (len(args) == 2 and args[1] is Ellipsis):
+            if len(value) != len(args):
+                raise SchemaError(f"{where}: expected {len(args)} items, got {len(value)}")
+            return tuple(_decode_value(a, v, f"{where}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=True)))
+        item = args[0]
+        out = [_decode_value(item, v, f"{where}[{i}]") for i, v in enumerate(value)]
+        return tuple(out) if origin is tuple else out
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise SchemaError(f"{where}: expected an object, got {value!r}")
+        _, vt = get_args(tp)
+        return {str(k): _decode_value(vt, v, f"{where}.{k}") for k, v in value.items()}
+    if isinstance(tp, type) and is_dataclass(tp):
+        return _decode_dataclass(tp, value, where)
+    raise SchemaError(f"{where}: unsupported type {_type_name(tp)}")  # pragma: no cover
+
+
+_HINTS: dict[type, dict[str, Any]] = {}
+
+
+def _decode_dataclass(cls: type, data: Any, where: str) -> Any:
+    if not isinstance(data, dict):
+        raise SchemaError(f"{where}: expected an object, got {type(data).__name__}")
+    hints = _HINTS.get(cls)
+    if hints is None:
+        hints = _HINTS[cls] = get_type_hints(cls)
+    kwargs: dict[str, Any] = {}
+    for f in fields(cls):
+        if not f.init:
+            continue
+        if f.name not in data:
+            has_default = f.default is not MISSING or f.default_factory is not MISSING
+            if has_default:
+                continue
+            raise SchemaError(f"{where}: missing field {f.name!r}")
+        kwargs[f.name] = _decode_value(hints[f.name], data[f.name], f"{where}.{f.name}")
+    try:
+        obj = cls(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise SchemaError(f"{where}: {exc}") from exc
+    return obj
+
+
+
+def _loads(payload: bytes | str, what: str) -> dict[str, Any]:
+    try:
+        text = payload.decode("utf-8") if isinstance(payload, (bytes, bytearray, memoryview)) else payload
+        data = json.loads(text)
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise SchemaError(f"{what}: not valid JSON ({exc})") from exc
+    if not isinstance(data, dict):
+        raise SchemaError(f"{what}: expected a JSON object, got {type(data).__name__}")
+    if "v" not in data:
+        raise SchemaError(f"{what}: missing schema version field 'v'")
+    if data["v"] != SCHEMA_VERSION:
+        raise SchemaError(f"{what}: unsupported schema version {data['v']!r} (this build speaks {SCHEMA_VERSION})")
+    return data
+
+
+def _finite(obj: Any) -> Any:
+    """Strict JSON: NaN and infinities become null (decoded back as NaN: "unknown")."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+class _Payload:
+    """Mixin: ``to_json()`` / ``from_json()`` / ``to_dict()`` / ``from_dict()`` with ``"v": 1``."""
+
+    WHAT: ClassVar[str] = "payload"
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(typing.cast(Any, self))
+        return {"v": SCHEMA_VERSION, **d}
+
+    def to_json(self) -> str:
+        return json.dumps(_finite(self.to_dict()), separators=(",", ":"), allow_nan=False)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Any:
+        if not isinstance(data, dict):
+            raise SchemaError(f"{cls.WHAT}: expected an object")
+        if data.get("v") != SCHEMA_VERSION:
+            raise SchemaError(f"{cls.WHAT}: unsupported or missing schema version {data.get('v')!r}")
+        return _decode_dataclass(cls, data, cls.WHAT)
+
+    @classmethod
+    def from_json(cls, payload: bytes | str) -> Any:
+        return _decode_dataclass(cls, _loads(payload, cls.WHAT), cls.WHAT)
+
+
+# ---------------------------------------------------------------------------------------------
+# payloads
+
+
+@dataclass(frozen=True)
+class LinkInfo:
+    """Link statistics of one vehicle as the ground station sees them."""
+
+    rate_hz: float = 0.0  # messages per second received
+    loss_pct: float = 0.0  # from MAVLink sequence gaps
+    last_heard_s: float | None = None  # seconds since anything was heard (at snapshot time); None: never
+    rtt_ms: float | None = None  # command round trip (last COMMAND_ACK), None if unknown
+
+    def __post_init__(self) -> None:
+        if self.last_heard_s is not None and self.last_heard_s < 0:
+            raise ValueError("last_heard_s must be >= 0")
+
+
+@dataclass(frozen=True)
+class VehicleState(_Payload):
+    """``skein/<fleet>/vehicle/<sysid>/state``: one vehicle, 10 Hz."""
+
+    WHAT: ClassVar[str] = "VehicleState"
+
+    sysid: int
+    t_s: float  # ground-station clock of the snapshot (sim time when simulated)
+    autopilot: str = "unknown"  # "ardupilot" | "px4" | "unknown"
+    mode: str = ""
+    armed: bool = False
+    landed_state: str = "UNDEFINED"  # UNDEFINED | ON_GROUND | IN_AIR | TAKEOFF | LANDING
+    n_m: float = 0.0  # formation frame, NED about the leader's home
+    e_m: float = 0.0
+    d_m: float = 0.0  # altitude is -d_m
+    vn_m_s: float = 0.0
+    ve_m_s: float = 0.0
+    vd_m_s: float = 0.0
+    roll_rad: float = 0.0
+    pitch_rad: float = 0.0
+    yaw_rad: float = 0.0
+    gps_fix: int = 0  # GPS_FIX_TYPE: 0-1 none, 2 2D, 3 3D, 4 DGPS, 5/6 RTK
+    gps_sats: int = 0
+    battery_v: float | None = None
+    battery_pct: float | None = None  # 0..100, None if unknown
+    prearm_ok: bool | None = None  # SYS_STATUS pre-arm check bit, None if not reported
+    failsafe: str = ""  # non-empty: active failsafe ("battery", "gcs", "ekf", ...)
+    link: LinkInfo = field(default_factory=LinkInfo)
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.sysid <= 255:
+            raise ValueError(f"sysid {self.sysid} out of range 1..255")
+
+    @property
+    def alt_m(self) -> float:
+        return -self.d_m
+
+    @property
+    def ground_speed_m_s(self) -> float:
+        return math.hypot(self.vn_m_s, self.ve_m_s)
+
+    @property
+    def heading_deg(self) -> float:
+        return math.degrees(self.yaw_rad) % 360.0
+
+
+@dataclass(frozen=True)
+class FollowerStatus:
+    """Tracking error of one follower in the leader's frame and its desired slot on the map."""
+
+    sysid: int
+    ex_m: float  # along-track error (leader body x)
+    ey_m: float  # cross-track error (leader body y)
+    epsi_rad: float  # heading error
+    converged: bool = False
+    rms_m: float = 0.0  # RMS of the position error since formation start
+    slot_n_m: float | None = None  # desired position, formation frame
+    slot_e_m: float | None = None
+
+
+@dataclass(frozen=True)
+class FormationStatus(_Payload):
+    """``skein/<fleet>/formation/status``: the mission and the formation law, 10 Hz."""
+
+    WHAT: ClassVar[str] = "FormationStatus"
+
+    t_s: float
+    phase: str  # idle | connect | preflight | arm | takeoff | form_up | fly | land | done | aborted
+    leader: int | None = None
+    shape: str = ""
+    elapsed_s: float = 0.0  # since the fly phase started
+    converged: bool = False  # all followers converged
+    rms_m: float = 0.0  # fleet RMS position error so far
+    followers: list[FollowerStatus] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Event(_Payload):
+    """``skein/<fleet>/events``: STATUSTEXT, command results, warnings, as they happen."""
+
+    WHAT: ClassVar[str] = "Event"
+
+    t_s: float
+    kind: str  # statustext | command | warning | info
+    text: str
+    severity: int = SEVERITY_INFO  # MAV_SEVERITY 0 (emergency) .. 7 (debug)
+    sysid: int | None = None  # None: ground station / fleet-wide
+
+    def __post_init__(self) -> None:
+        if self.kind not in EVENT_KINDS:
+            raise ValueError(f"kind {self.kind!r} not one of {', '.join(EVENT_KINDS)}")
+        if not 0 <= self.severity <= 7:
+            raise ValueError(f"severity {self.severity} out of range 0..7")
+
+
+@dataclass(frozen=True)
+class CommandRequest(_Payload):
+    """Query payload on ``skein/<fleet>/cmd/<verb>``. ``sysid`` None means fleet-wide."""
+
+    WHAT: ClassVar[str] = "CommandRequest"
+
+    verb: str
+    sysid: int | None = None
+    alt_m: float | None = None  # takeoff
+    mode: str | None = None  # set_mode
+    shape: str | None = None  # set_shape: a named shape from the config
+    offsets: list[tuple[float, float]] | None = None  # set_shape: follower (x, y) offsets, leader body frame
+    source: str = ""  # who sent it (for the log), e.g. "tui@host"
+
+    def __post_init__(self) -> None:
+        if self.verb not in VERBS:
+            raise ValueError(f"unknown verb {self.verb!r}; one of {', '.join(VERBS)}")
+        if self.sysid is not None and not 1 <= self.sysid <= 255:
+            raise ValueError(f"sysid {self.sysid} out of range 1..255")
+        if self.verb == "takeoff" and self.alt_m is not None and not (0.0 < self.alt_m <= 1000.0):
+            raise ValueError(f"takeoff alt_m {self.alt_m} must be in (0, 1000]")
+        if self.verb == "set_mode" and not self.mode:
+            raise ValueError("set_mode needs 'mode'")
+        if self.verb == "set_shape" and not self.shape and not self.offsets:
+            raise ValueError("set_shape needs 'shape' or 'offsets'")
+
+    def describe(self) -> str:
+        target = "all" if self.sysid is None else f"vehicle {self.sysid}"
+        extra = ""
+        if self.alt_m is not None:
+            extra += f" {self.alt_m:g} m"
+        if self.mode:
+            extra += f" {self.mode}"
+        if self.shape:
+            extra += f" {self.shape}"
+        if self.offsets:
+            extra += " " + " ".join(f"({x:g},{y:g})" for x, y in self.offsets)
+        return f"{self.verb}{extra} → {target}"
+
+
+@dataclass(frozen=True)
+class CommandReply(_Payload):
+    """Reply to a CommandRequest: ``ok`` with a message, or ``ok`` false with an ``error``."""
+
+    WHAT: ClassVar[str] = "CommandReply"
+
+    ok: bool
+    verb: str
+    sysid: int | None = None
+    message: str = ""
+    error: str = ""
+
+    @classmethod
+    def failure(cls, request_or_verb: CommandRequest | str, error: str, sysid: int | None = None) -> CommandReply:
+        if isinstance(request_or_verb, CommandRequest):
+            return cls(ok=False, verb=request_or_verb.verb, sysid=request_or_verb.sysid, error=error)
+        return cls(ok=False, verb=request_or_verb, sysid=sysid, error=error)

@@ -1,0 +1,423 @@
+"""Per-vehicle proxies: telemetry state from the link's messages, and command helpers. No IO.
+
+``VehicleProxy.update(msg, now_s)`` keeps what the mission and the UI need (one explicit
+dispatch table): mode name and armed flag (HEARTBEAT, decoded by the autopilot adapter that
+HEARTBEAT.autopilot selects), landed state (EXTENDED_SYS_STATE), GPS fix (GPS_RAW_INT),
+battery and pre-arm health (SYS_STATUS PREARM_CHECK bit), home (HOME_POSITION, else the
+first GLOBAL_POSITION_INT), attitude (ATTITUDE) and position (GLOBAL_POSITION_INT).
+
+``Fleet`` owns one proxy per sysid and the common formation frame: NED metres about the
+leader's home (``frames.LocalTangentPlane``), so vehicles with different EKF origins fly one
+formation. ``Fleet.state(sysid, now_s)`` gives a vehicle's formation-frame state extrapolated
+to ``now_s`` by its velocity (the telemetry's age is estimated from ``time_boot_ms``), so the
+leader's and a follower's samples refer to the same instant.
+
+The async helpers (``await proxy.arm()`` …) go through a ``Commander`` (``gcs.udp.UdpLink``
+is one): they wait for COMMAND_ACK with the link's retries and raise ``CommandError``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from gcs.adapters import (
+    ArduPilotAdapter,
+    AutopilotAdapter,
+    PX4Adapter,
+    SetpointFrame,
+    UnsupportedAutopilotError,
+    adapter_for,
+    is_armed,
+)
+from gcs.codec import Message
+from gcs.commands import CommandSpec, CommandTransaction
+from gcs.frames import (
+    CM_PER_M,
+    DEG_E7,
+    MM_PER_M,
+    FormationState,
+    LocalTangentPlane,
+    formation_state,
+)
+from gcs.link import LinkManager, LinkStats
+
+MS_PER_S = 1000.0
+PREARM_BIT = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
+MAX_EXTRAPOLATION_S = 0.25  # never push a sample further than this
+OFFSET_RELAX = 0.02  # how fast the telemetry clock offset may grow (drift, pacer slips)
+STATUS_TEXTS_KEPT = 50
+
+LANDED_STATE_NAMES = {
+    mavlink2.MAV_LANDED_STATE_UNDEFINED: "UNDEFINED",
+    mavlink2.MAV_LANDED_STATE_ON_GROUND: "ON_GROUND",
+    mavlink2.MAV_LANDED_STATE_IN_AIR: "IN_AIR",
+    mavlink2.MAV_LANDED_STATE_TAKEOFF: "TAKEOFF",
+    mavlink2.MAV_LANDED_STATE_LANDING: "LANDING",
+}
+
+
+class Commander(Protocol):
+    def command(self, sysid: int, spec: CommandSpec, **txn_options: Any) -> Awaitable[CommandTransaction]: ...
+
+
+@dataclass(frozen=True)
+class Attitude:
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    roll_rate_rad_s: float
+    pitch_rate_rad_s: float
+    yaw_rate_rad_s: float
+
+
+@dataclass(frozen=True)
+class Geodetic:
+    lat_deg: float
+    lon_deg: float
+    alt_m: float  # MSL
+
+
+class VehicleProxy:
+    """What the ground station knows about one vehicle, and what it can ask of it."""
+
+    def __init__(self, sysid: int, setpoint_frame: SetpointFrame = SetpointFrame.LOCAL_NED) -> None:
+        self.sysid = sysid
+        self.setpoint_frame = setpoint_frame
+        self.adapter: AutopilotAdapter | None = None
+        self.adapter_error: str | None = None
+        self.heartbeat: Message | None = None
+        self.last_heartbeat_s = -math.inf
+        self.landed_state: int | None = None
+        self.gps_fix_type: int | None = None
+        self.satellites: int | None = None
+        self.prearm_ok: bool | None = None
+        self.sensors_healthy: bool | None = None
+        self.battery_voltage_v: float | None = None
+        self.battery_remaining_pct: int | None = None
+        self.home_position: Geodetic | None = None
+        self.first_position: Geodetic | None = None
+        self.global_position: Message | None = None
+        self.global_position_rx_s = -math.inf
+        self.attitude: Attitude | None = None
+        self.attitude_time_boot_ms: int | None = None
+        self.status_texts: deque[tuple[float, int, str]] = deque(maxlen=STATUS_TEXTS_KEPT)
+        self.clock_offset_s: float | None = None  # our clock − time_boot_ms, minimum seen
+        self._commander: Commander | None = None
+        self._dispatch: dict[str, Callable[[Message, float], None]] = {
+            "HEARTBEAT": self._on_heartbeat,
+            "GLOBAL_POSITION_INT": self._on_global_position_int,
+            "ATTITUDE": self._on_attitude,
+            "SYS_STATUS": self._on_sys_status,
+            "GPS_RAW_INT": self._on_gps_raw_int,
+            "EXTENDED_SYS_STATE": self._on_extended_sys_state,
+            "HOME_POSITION": self._on_home_position,
+            "BATTERY_STATUS": self._on_battery_status,
+            "STATUSTEXT": self._on_statustext,
+        }
+
+    # -- telemetry --------------------------------------------------------------------------
+    def update(self, msg: Message, now_s: float) -> None:
+        handler = self._dispatch.get(msg.get_type())
+        if handler is not None:
+            handler(msg, now_s)
+
+    def _on_heartbeat(self, msg: Message, now_s: float) -> None:
+        if msg.get_srcComponent() != mavlink2.MAV_COMP_ID_AUTOPILOT1:
+            return
+        if self.adapter is None or self.adapter.autopilot != msg.autopilot:
+            try:
+                self.adapter = adapter_for(msg.autopilot, self.setpoint_frame)
+                self.adapter_error = None
+            except UnsupportedAutopilotError as exc:
+                self.adapter, self.adapter_error = None, str(exc)
+        self.heartbeat = msg
+        self.last_heartbeat_s = now_s
+
+    def _on_global_position_int(self, msg: Message, now_s: float) -> None:
+        self.global_position = msg
+        self.global_position_rx_s = now_s
+        if self.first_position is None:
+            self.first_position = Geodetic(msg.lat / DEG_E7, msg.lon / DEG_E7, msg.alt / MM_PER_M)
+        self._observe_clock(msg.time_boot_ms, now_s)
+
+    def _on_attitude(self, msg: Message, now_s: float) -> None:
+        self.attitude = Attitude(msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
+        self.attitude_time_boot_ms = msg.time_boot_ms
+
+    def _on_sys_status(self, msg: Message, now_s: float) -> None:
+        if msg.onboard_control_sensors_present & PREARM_BIT:
+            # Enabled == ARMING_CHECK on; when disabled the checks are skipped: healthy.
+            enabled = bool(msg.onboard_control_sensors_enabled & PREARM_BIT)
+            self.prearm_ok = (not enabled) or bool(msg.onboard_control_sensors_health & PREARM_BIT)
+        enabled_mask = msg.onboard_control_sensors_enabled & ~PREARM_BIT
+        self.sensors_healthy = (enabled_mask & msg.onboard_control_sensors_health) == enabled_mask
+        if msg.voltage_battery != 65535:
+            self.battery_voltage_v = msg.voltage_battery / MM_PER_M
+        if msg.battery_remaining >= 0:
+            self.battery_remaining_pct = msg.battery_remaining
+
+    def _on_gps_raw_int(self, msg: Message, now_s: float) -> None:
+        self.gps_fix_type = msg.fix_type
+        self.satellites = msg.satellites_visible
+
+    def _on_extended_sys_state(self, msg: Message, now_s: float) -> None:
+        self.landed_state = msg.landed_state
+
+    def _on_home_position(self, msg: Message, now_s: float) -> None:
+        self.home_position = Geodetic(msg.latitude / DEG_E7, msg.longitude / DEG_E7, msg.altitude / MM_PER_M)
+
+    def _on_battery_status(self, msg: Message, now_s: float) -> None:
+        if msg.battery_remaining >= 0:
+            self.battery_remaining_pct = msg.battery_remaining
+
+    def _on_statustext(self, msg: Message, now_s: float) -> None:
+        text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
+        self.status_texts.append((now_s, msg.severity, text.rstrip("\x00")))
+
+    def _observe_clock(self, time_boot_ms: int, now_s: float) -> None:
+        offset = now_s - time_boot_ms / MS_PER_S
+        prev = self.clock_offset_s
+        if prev is None or offset < prev or offset - prev > 1.0:
+            self.clock_offset_s = offset  # smallest delay seen (or the vehicle rebooted)
+        else:
+            self.clock_offset_s = prev + OFFSET_RELAX * (offset - prev)
+
+    # -- derived state ------------------------------------------------------------------------
+    @property
+    def heard(self) -> bool:
+        return self.heartbeat is not None
+
+    @property
+    def armed(self) -> bool:
+        return self.heartbeat is not None and is_armed(self.heartbeat)
+
+    @property
+    def mode_name(self) -> str:
+        if self.heartbeat is None:
+            return "-"
+        if self.adapter is None:
+            return f"MODE_{self.heartbeat.custom_mode}"
+        return self.adapter.heartbeat_mode_name(self.heartbeat)
+
+    @property
+    def landed_state_name(self) -> str:
+        if self.landed_state is None:
+            return "-"
+        return LANDED_STATE_NAMES.get(self.landed_state, str(self.landed_state))
+
+    @property
+    def in_velocity_control(self) -> bool:
+        return self.adapter is not None and self.heartbeat is not None and self.adapter.in_velocity_control(
+            self.heartbeat
+        )
+
+    @property
+    def home(self) -> Geodetic | None:
+        """HOME_POSITION if the vehicle sent one, else where it was first heard."""
+        return self.home_position or self.first_position
+
+    @property
+    def gps_3d_fix(self) -> bool:
+        return self.gps_fix_type is not None and self.gps_fix_type >= mavlink2.GPS_FIX_TYPE_3D_FIX
+
+    @property
+    def relative_alt_m(self) -> float | None:
+        return None if self.global_position is None else self.global_position.relative_alt / MM_PER_M
+
+    @property
+    def time_boot_ms(self) -> int:
+        return 0 if self.global_position is None else self.global_position.time_boot_ms
+
+    @property
+    def yaw_rad(self) -> float | None:
+        return None if self.attitude is None else self.attitude.yaw_rad
+
+    def preflight_problems(self) -> list[str]:
+        """Why this vehicle is not ready to arm (empty: ready)."""
+        out = []
+        if not self.heard:
+            return ["not heard"]
+        if self.adapter is None:
+            out.append(self.adapter_error or "unknown autopilot")
+        if not self.gps_3d_fix:
+            out.append("no GPS 3D fix")
+        if self.prearm_ok is not True:
+            out.append("pre-arm checks failing" if self.prearm_ok is False else "no SYS_STATUS yet")
+        if self.home is None or self.global_position is None:
+            out.append("home/position unknown")
+        if self.attitude is None:
+            out.append("no ATTITUDE yet")
+        return out
+
+    def sample_age_s(self, now_s: float) -> float:
+        """Age of the latest GLOBAL_POSITION_INT at ``now_s`` (from time_boot_ms)."""
+        if self.global_position is None:
+            return math.inf
+        if self.clock_offset_s is None:
+            return max(0.0, now_s - self.global_position_rx_s)
+        return max(0.0, now_s - (self.global_position.time_boot_ms / MS_PER_S + self.clock_offset_s))
+
+    # -- async commands -------------------------------------------------------------------------
+    def bind(self, commander: Commander) -> None:
+        self._commander = commander
+
+    async def command(self, spec: CommandSpec, **txn_options: Any) -> CommandTransaction:
+        """Send ``spec``; wait for an ACCEPTED COMMAND_ACK; raise ``CommandError`` otherwise."""
+        if self._commander is None:
+            raise RuntimeError(f"vehicle {self.sysid}: no commander bound")
+        return await self._commander.command(self.sysid, spec, **txn_options)
+
+    def _need_adapter(self) -> AutopilotAdapter:
+        if self.adapter is None:
+            raise RuntimeError(f"vehicle {self.sysid}: {self.adapter_error or 'autopilot unknown (no HEARTBEAT)'}")
+        return self.adapter
+
+    async def arm(self) -> CommandTransaction:
+        return await self.command(self._need_adapter().arm())
+
+    async def disarm(self) -> CommandTransaction:
+        return await self.command(self._need_adapter().disarm())
+
+    async def velocity_control_mode(self) -> CommandTransaction:
+        return await self.command(self._need_adapter().velocity_control_mode())
+
+    async def takeoff(self, alt_m: float) -> CommandTransaction:
+        adapter = self._need_adapter()
+        mode = adapter.takeoff_mode()
+        if mode is not None:
+            await self.command(mode)
+        return await self.command(takeoff_spec(adapter, alt_m, self.home))
+
+    async def land(self) -> CommandTransaction:
+        return await self.command(self._need_adapter().land())
+
+    async def return_to_launch(self) -> CommandTransaction:
+        return await self.command(self._need_adapter().return_to_launch())
+
+    async def hold(self) -> CommandTransaction:
+        return await self.command(hold_spec(self._need_adapter()))
+
+
+def takeoff_spec(adapter: AutopilotAdapter, alt_m: float, home: Geodetic | None) -> CommandSpec:
+    """NAV_TAKEOFF to ``alt_m`` above home (PX4 wants AMSL in param7)."""
+    if isinstance(adapter, PX4Adapter):
+        return adapter.takeoff(alt_m, amsl_alt_m=None if home is None else home.alt_m + alt_m)
+    return adapter.takeoff(alt_m)
+
+
+def hold_spec(adapter: AutopilotAdapter) -> CommandSpec:
+    """Stop where you are: BRAKE on ArduPilot, hold (AUTO.LOITER) on PX4."""
+    if isinstance(adapter, ArduPilotAdapter):
+        return adapter.brake()
+    return adapter.hold()
+
+
+class Fleet:
+    """The configured vehicles' proxies and the common formation frame (about the leader's home)."""
+
+    def __init__(
+        self,
+        link: LinkManager,
+        sysids: list[int] | tuple[int, ...],
+        leader_sysid: int,
+        setpoint_frame: SetpointFrame = SetpointFrame.LOCAL_NED,
+    ) -> None:
+        if leader_sysid not in sysids:
+            raise ValueError(f"leader {leader_sysid} is not one of the vehicles {list(sysids)}")
+        self.link = link
+        self.leader_sysid = leader_sysid
+        self.proxies: dict[int, VehicleProxy] = {s: VehicleProxy(s, setpoint_frame) for s in sysids}
+        self.plane: LocalTangentPlane | None = None
+        self.reference_locked = False
+        self._plane_from_home = False
+
+    def __getitem__(self, sysid: int) -> VehicleProxy:
+        return self.proxies[sysid]
+
+    def __iter__(self):
+        return iter(self.proxies.values())
+
+    @property
+    def sysids(self) -> list[int]:
+        return list(self.proxies)
+
+    @property
+    def leader(self) -> VehicleProxy:
+        return self.proxies[self.leader_sysid]
+
+    def bind(self, commander: Commander) -> None:
+        for proxy in self.proxies.values():
+            proxy.bind(commander)
+
+    def on_message(self, msg: Message, now_s: float) -> None:
+        proxy = self.proxies.get(msg.get_srcSystem())
+        if proxy is None:
+            return
+        proxy.update(msg, now_s)
+        if proxy.sysid == self.leader_sysid and not self.reference_locked:
+            self._update_reference(proxy)
+
+    def _update_reference(self, leader: VehicleProxy) -> None:
+        # The leader's HOME_POSITION; until it comes, where the leader was first heard.
+        if leader.home_position is not None and not self._plane_from_home:
+            h = leader.home_position
+            self.plane = LocalTangentPlane(h.lat_deg, h.lon_deg, h.alt_m)
+            self._plane_from_home = True
+        elif self.plane is None and leader.first_position is not None:
+            p = leader.first_position
+            self.plane = LocalTangentPlane(p.lat_deg, p.lon_deg, p.alt_m)
+
+    def lock_reference(self) -> None:
+        """Freeze the formation frame (before anything flies in it)."""
+        self.reference_locked = True
+
+    def state(self, sysid: int, now_s: float | None = None) -> FormationState | None:
+        """Formation-frame state of ``sysid``; extrapolated to ``now_s`` by its velocity if given."""
+        proxy = self.proxies[sysid]
+        msg = proxy.global_position
+        if msg is None or self.plane is None:
+            return None
+        st = formation_state(msg, self.plane)
+        if now_s is None:
+            return st
+        age = min(proxy.sample_age_s(now_s), MAX_EXTRAPOLATION_S)
+        return FormationState(
+            time_boot_ms=st.time_boot_ms,
+            north_m=st.north_m + st.vn_m_s * age,
+            east_m=st.east_m + st.ve_m_s * age,
+            down_m=st.down_m + st.vd_m_s * age,
+            vn_m_s=st.vn_m_s,
+            ve_m_s=st.ve_m_s,
+            vd_m_s=st.vd_m_s,
+            heading_rad=st.heading_rad,
+        )
+
+    def yaw(self, sysid: int, now_s: float | None = None) -> float | None:
+        """Measured yaw (ATTITUDE), extrapolated to ``now_s`` by the yaw rate if given."""
+        proxy = self.proxies[sysid]
+        att = proxy.attitude
+        if att is None:
+            return None
+        if now_s is None or proxy.clock_offset_s is None or proxy.attitude_time_boot_ms is None:
+            return att.yaw_rad
+        age = now_s - (proxy.attitude_time_boot_ms / MS_PER_S + proxy.clock_offset_s)
+        return att.yaw_rad + att.yaw_rate_rad_s * max(0.0, min(age, MAX_EXTRAPOLATION_S))
+
+    def velocity_ned(self, sysid: int) -> tuple[float, float, float] | None:
+        msg = self.proxies[sysid].global_position
+        if msg is None:
+            return None
+        return (msg.vx / CM_PER_M, msg.vy / CM_PER_M, msg.vz / CM_PER_M)
+
+    def link_stats(self, sysid: int) -> LinkStats | None:
+        vehicle = self.link.vehicles.get(sysid)
+        return None if vehicle is None else vehicle.stats
+
+    def is_connected(self, sysid: int, now_s: float) -> bool:
+        return self.link.is_connected(sysid, now_s)

@@ -1,0 +1,559 @@
+"""The formation mission as a state machine with named phases. Sans-IO: fed ``now_s``.
+
+    connect → preflight → arm → takeoff → form_up → fly → land → done
+                    any failure → failed (every airborne vehicle holds: BRAKE / AUTO.LOITER)
+
+- connect: every configured sysid heard (HEARTBEAT from compid 1, known autopilot);
+- preflight: GPS 3D fix, pre-arm checks healthy (SYS_STATUS PREARM_CHECK), home and
+  position known on every vehicle; then the formation frame (leader's home) is frozen;
+- arm: velocity-control-capable takeoff mode (ArduPilot GUIDED) and ARM, per vehicle;
+- takeoff: NAV_TAKEOFF to each vehicle's altitude, each after its stagger delay; a vehicle
+  is up when EXTENDED_SYS_STATE says IN_AIR (or, without it, at 95 % of the altitude). No
+  velocity setpoint goes to anybody before everyone is up: on ArduPilot a setpoint during
+  the takeoff abandons it;
+- form_up: the formation starts: the followers run the sliding-mode law while the leader
+  holds the trajectory's start pose (PX4: setpoints are pre-streamed, then OFFBOARD);
+  fly starts when every follower is within ``form_up_tolerance_m`` of its slot;
+- fly: the leader tracks the trajectory (``formation.leader``), the followers run
+  ``formation.sliding_mode`` fed with the leader's MEASURED position, velocity (rotated to
+  its body frame), yaw and yaw rate, as in the paper; ends ``duration`` after formation start;
+- land: LAND (or RTL) on every vehicle; done when all are on the ground or disarmed.
+
+Time is the caller's control clock (sim seconds: the vehicles' time or a clock scaled by
+``--speedup``), never raw wall time. Commands go through ``submit`` (``LinkManager.submit_command``
+with bound options) as ``CommandTransaction``s, polled here; setpoints are returned by ``step``.
+The pure pieces (``preflight_problems``, ``is_up``, ``is_down``, ``formed_up``, ``control``) are
+plain functions of telemetry.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from formation.leader import LeaderParams, leader_command
+from formation.metrics import FollowerMetrics, follower_metrics
+from formation.shapes import Offset
+from formation.sliding_mode import FollowerInput, LawState, LeaderInput, SlidingModeParams, follower_command
+from formation.trajectory import Trajectory, TrajectoryConfig, make_trajectory
+from gcs.codec import Message
+from gcs.commands import CommandSpec, CommandTransaction
+from gcs.config import GcsConfig
+from gcs.fleet import Fleet, VehicleProxy, hold_spec, takeoff_spec
+
+Submit = Callable[[int, CommandSpec, float], CommandTransaction]
+Setpoint = tuple[int, Message]
+
+UP_FRACTION = 0.95  # takeoff done at this fraction of the altitude when no landed state
+HOLD_WAIT_S = 5.0  # after a failure, how long to wait for the hold commands' ACKs
+
+
+class Phase(enum.Enum):
+    CONNECT = "connect"
+    PREFLIGHT = "preflight"
+    ARM = "arm"
+    TAKEOFF = "takeoff"
+    FORM_UP = "form_up"
+    FLY = "fly"
+    LAND = "land"
+    DONE = "done"
+    FAILED = "failed"
+
+
+ACTIVE_CONTROL = (Phase.FORM_UP, Phase.FLY)
+
+
+@dataclass(frozen=True)
+class MissionPlan:
+    """Everything the mission needs from the configuration, flattened."""
+
+    leader: int
+    followers: tuple[int, ...]
+    offsets: dict[int, Offset]
+    takeoff_alt_m: dict[int, float]
+    takeoff_delay_s: dict[int, float]
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    law: SlidingModeParams = field(default_factory=SlidingModeParams)
+    leader_params: LeaderParams = field(default_factory=LeaderParams)
+    duration_s: float = 60.0
+    end_action: str = "land"
+    connect_timeout_s: float = 30.0
+    takeoff_timeout_s: float = 60.0
+    land_timeout_s: float = 120.0
+    form_up_tolerance_m: float = 0.3
+    form_up_min_s: float = 0.0
+    form_up_timeout_s: float = 30.0
+    converge_threshold_m: float = 0.1
+    settle_s: float = 5.0
+
+    @property
+    def sysids(self) -> tuple[int, ...]:
+        return (self.leader, *self.followers)
+
+    @classmethod
+    def from_config(cls, cfg: GcsConfig) -> MissionPlan:
+        fleet, form, g = cfg.fleet, cfg.formation, cfg.gcs
+        return cls(
+            leader=fleet.leader.sysid,
+            followers=tuple(v.sysid for v in fleet.followers),
+            offsets=cfg.offsets,
+            takeoff_alt_m={v.sysid: fleet.takeoff_alt_of(v) for v in fleet.vehicles},
+            takeoff_delay_s={v.sysid: fleet.takeoff_delay_of(v) for v in fleet.vehicles},
+            trajectory=cfg.trajectory,
+            law=form.law,
+            leader_params=cfg.leader,
+            duration_s=cfg.flight_duration_s(),
+            end_action=g.end_action,
+            connect_timeout_s=g.connect_timeout_s,
+            takeoff_timeout_s=g.takeoff_timeout_s,
+            land_timeout_s=g.land_timeout_s,
+            form_up_tolerance_m=form.form_up_tolerance_m,
+            form_up_min_s=form.form_up_min_s,
+            form_up_timeout_s=form.form_up_timeout_s,
+            converge_threshold_m=form.converge_threshold_m,
+            settle_s=form.settle_s,
+        )
+
+
+@dataclass(frozen=True)
+class MissionResult:
+    ok: bool
+    reason: str
+    interrupted: bool = False
+
+
+# -- pure phase predicates ----------------------------------------------------------------------
+def preflight_problems(fleet: Fleet) -> dict[int, list[str]]:
+    """Vehicles that are not ready, with why; empty when all are."""
+    out = {p.sysid: p.preflight_problems() for p in fleet}
+    if fleet.plane is None:
+        out.setdefault(fleet.leader_sysid, []).append("formation frame unknown (leader home)")
+    return {s: why for s, why in out.items() if why}
+
+
+def is_up(proxy: VehicleProxy, alt_m: float) -> bool:
+    """Takeoff complete: IN_AIR (ArduPilot ends TAKEOFF at the altitude), else by altitude."""
+    alt = proxy.relative_alt_m
+    if proxy.landed_state is not None and proxy.landed_state != mavlink2.MAV_LANDED_STATE_UNDEFINED:
+        return proxy.landed_state == mavlink2.MAV_LANDED_STATE_IN_AIR and alt is not None and alt > 0.5 * alt_m
+    return alt is not None and alt >= UP_FRACTION * alt_m
+
+
+def is_down(proxy: VehicleProxy) -> bool:
+    return (not proxy.armed) or proxy.landed_state == mavlink2.MAV_LANDED_STATE_ON_GROUND
+
+
+def formed_up(errors_m: dict[int, float], tolerance_m: float) -> bool:
+    return bool(errors_m) and all(e < tolerance_m for e in errors_m.values())
+
+
+@dataclass
+class ControlOutput:
+    setpoints: list[Setpoint]
+    law_states: dict[int, LawState]
+    errors: dict[int, tuple[float, float, float]]  # follower → (ex, ey, eψ)
+    cmd_body: dict[int, tuple[float, float]]  # follower → commanded (forward, right)
+    positions: dict[int, tuple[float, float, float, float]]  # sysid → (n, e, d, yaw)
+    reference: tuple[float, float, float]
+
+
+def control(
+    plan: MissionPlan,
+    fleet: Fleet,
+    trajectory: Trajectory,
+    t_traj_s: float,
+    law_states: dict[int, LawState],
+    law_time_s: float,
+    now_s: float,
+) -> ControlOutput | None:
+    """One control tick: leader tracking + the followers' law, from telemetry. None if data is missing."""
+    lead = fleet.leader
+    ls = fleet.state(plan.leader, now_s)
+    lyaw = fleet.yaw(plan.leader, now_s)
+    if ls is None or lyaw is None or lead.adapter is None or lead.attitude is None:
+        return None
+    ref = trajectory.sample(t_traj_s)
+    lpos = (ls.north_m, ls.east_m, ls.down_m)
+    lc = leader_command(ref, lpos, lyaw, plan.leader_params)
+    setpoints: list[Setpoint] = [
+        (plan.leader, lead.adapter.velocity_setpoint_ned(plan.leader, lead.time_boot_ms, *lc.vel_ned_m_s,
+                                                         lc.yaw_rate_rad_s))
+    ]
+    # The paper's law is fed the leader's measured velocity and yaw rate.
+    leader_in = LeaderInput.from_ned(lpos, (ls.vn_m_s, ls.ve_m_s, ls.vd_m_s), lyaw, lead.attitude.yaw_rate_rad_s)
+    new_states = dict(law_states)
+    errors: dict[int, tuple[float, float, float]] = {}
+    cmd_body: dict[int, tuple[float, float]] = {}
+    positions = {plan.leader: (*lpos, lyaw)}
+    for sysid in plan.followers:
+        proxy = fleet[sysid]
+        fs = fleet.state(sysid, now_s)
+        fyaw = fleet.yaw(sysid, now_s)
+        if fs is None or fyaw is None or proxy.adapter is None:
+            return None
+        fpos = (fs.north_m, fs.east_m, fs.down_m)
+        cmd, new_states[sysid] = follower_command(
+            law_states.get(sysid, LawState()), leader_in, FollowerInput(fpos, fyaw), plan.offsets[sysid],
+            plan.law, law_time_s,
+        )  # fmt: skip
+        setpoints.append((sysid, proxy.adapter.velocity_setpoint(
+            sysid, proxy.time_boot_ms, cmd.vx_body_m_s, cmd.vy_body_m_s, cmd.vz_ned_m_s, cmd.yaw_rate_rad_s, fyaw)))
+        errors[sysid] = (cmd.ex_m, cmd.ey_m, cmd.epsi_rad)
+        cmd_body[sysid] = (cmd.vx_body_m_s, cmd.vy_body_m_s)
+        positions[sysid] = (*fpos, fyaw)
+    return ControlOutput(setpoints, new_states, errors, cmd_body, positions, ref.pos_ned_m)
+
+
+def hold_setpoints(fleet: Fleet, sysids: Sequence[int]) -> list[Setpoint]:
+    """Zero velocity and yaw rate (PX4 proof of life before OFFBOARD; a stop on ArduPilot)."""
+    out: list[Setpoint] = []
+    for s in sysids:
+        p = fleet[s]
+        if p.adapter is not None:
+            out.append((s, p.adapter.velocity_setpoint_ned(s, p.time_boot_ms, 0.0, 0.0, 0.0, 0.0)))
+    return out
+
+
+# -- the recorded flight ------------------------------------------------------------------------
+@dataclass
+class FlightRecord:
+    """Formation time series from telemetry, sampled at every control tick after formation start."""
+
+    followers: tuple[int, ...]
+    t_s: list[float] = field(default_factory=list)  # seconds since formation start
+    errors: dict[int, list[tuple[float, float, float]]] = field(default_factory=dict)
+    cmd_body: dict[int, list[tuple[float, float]]] = field(default_factory=dict)
+    positions: dict[int, list[tuple[float, float, float, float]]] = field(default_factory=dict)
+    reference: list[tuple[float, float, float]] = field(default_factory=list)
+
+    def add(self, t_s: float, out: ControlOutput) -> None:
+        if self.t_s and t_s <= self.t_s[-1]:
+            return
+        self.t_s.append(t_s)
+        for s, e in out.errors.items():
+            self.errors.setdefault(s, []).append(e)
+            self.cmd_body.setdefault(s, []).append(out.cmd_body[s])
+        for s, p in out.positions.items():
+            self.positions.setdefault(s, []).append(p)
+        self.reference.append(out.reference)
+
+    def metrics(self, *, threshold_m: float = 0.1, settle_s: float = 5.0) -> dict[int, FollowerMetrics]:
+        out = {}
+        for s in self.followers:
+            e = self.errors.get(s, [])
+            if len(e) != len(self.t_s) or not e:
+                continue
+            out[s] = follower_metrics(
+                self.t_s, [x[0] for x in e], [x[1] for x in e], [x[2] for x in e],
+                start_s=0.0, threshold_m=threshold_m, settle_s=settle_s, cmd_vel_body_m_s=self.cmd_body[s],
+            )  # fmt: skip
+        return out
+
+    def latest_error_m(self) -> dict[int, float]:
+        return {s: math.hypot(e[-1][0], e[-1][1]) for s, e in self.errors.items() if e}
+
+
+# -- per-vehicle command chains -----------------------------------------------------------------
+class CommandChain:
+    """Commands to one vehicle, one after another; the first refusal stops the chain."""
+
+    def __init__(self, sysid: int, specs: Sequence[CommandSpec], not_before_s: float = -math.inf) -> None:
+        self.sysid = sysid
+        self.pending = list(specs)
+        self.not_before_s = not_before_s
+        self.current: CommandTransaction | None = None
+        self.error: Exception | None = None
+
+    @property
+    def done(self) -> bool:
+        return self.error is None and not self.pending and (self.current is None or self.current.accepted)
+
+    @property
+    def failed(self) -> bool:
+        return self.error is not None
+
+    def poll(self, submit: Submit, now_s: float) -> None:
+        if self.error is not None or now_s < self.not_before_s:
+            return
+        if self.current is not None:
+            if not self.current.done:
+                return
+            if self.current.error is not None:
+                self.error = self.current.error
+                return
+        if self.pending:
+            spec = self.pending.pop(0)
+            try:
+                self.current = submit(self.sysid, spec, now_s)
+            except Exception as exc:  # e.g. UnknownVehicleError: the chain fails, the mission holds
+                self.error = exc
+
+
+# -- the mission ----------------------------------------------------------------------------------
+class Mission:
+    def __init__(self, plan: MissionPlan, fleet: Fleet, submit: Submit) -> None:
+        self.plan = plan
+        self.fleet = fleet
+        self.submit = submit
+        self.trajectory = make_trajectory(plan.trajectory)
+        self.phase = Phase.CONNECT
+        self.phase_started_s: float | None = None
+        self.started_s: float | None = None
+        self.formation_start_s: float | None = None
+        self.fly_start_s: float | None = None
+        self.result: MissionResult | None = None
+        self.interrupted = False
+        self.events: list[tuple[float, str]] = []
+        self.record = FlightRecord(plan.followers)
+        self.law_states: dict[int, LawState] = {}
+        self.last_control: ControlOutput | None = None
+        self._chains: dict[int, CommandChain] = {}
+        self._up: set[int] = set()
+        self._velocity_mode_at_s: dict[int, float] = {}  # when to ask for GUIDED/OFFBOARD
+        self._hold_until_s = math.inf
+        self._pending_failure: str | None = None
+        self._land_commanded = False
+        self._now_s = -math.inf
+
+    # -- public ---------------------------------------------------------------------------------
+    @property
+    def finished(self) -> bool:
+        return self.result is not None and (self.phase is Phase.DONE or self._holds_settled())
+
+    def request_land(self, reason: str, now_s: float) -> None:
+        """Ctrl-C: land the fleet (or stop if nothing has left the ground yet)."""
+        self.interrupted = True
+        if self.phase in (Phase.CONNECT, Phase.PREFLIGHT):
+            self._finish(MissionResult(False, reason, interrupted=True), now_s, Phase.DONE)
+        elif self.phase is not Phase.LAND and self.phase is not Phase.DONE:
+            self.result = None
+            self._log(now_s, f"{reason}: landing the fleet")
+            self._enter(Phase.LAND, now_s)
+            self._pending_failure = reason
+
+    def fail(self, reason: str, now_s: float) -> None:
+        if self.phase in (Phase.FAILED, Phase.DONE):
+            return
+        self._log(now_s, f"FAILED: {reason}; every vehicle holds")
+        self._enter(Phase.FAILED, now_s)
+        self.result = MissionResult(False, reason, self.interrupted)
+        self._chains = {
+            p.sysid: CommandChain(p.sysid, [hold_spec(p.adapter)])
+            for p in self.fleet
+            if p.adapter is not None and p.armed and self.fleet.link.is_connected(p.sysid, now_s)
+        }
+        self._hold_until_s = now_s + HOLD_WAIT_S
+
+    def step(self, now_s: float) -> list[Setpoint]:
+        """Advance the mission to ``now_s``; return the setpoints to send now."""
+        self._now_s = now_s
+        if self.started_s is None:
+            self.started_s = now_s
+            self._enter(Phase.CONNECT, now_s)
+        for chain in self._chains.values():
+            chain.poll(self.submit, now_s)
+        handler = {
+            Phase.CONNECT: self._connect,
+            Phase.PREFLIGHT: self._preflight,
+            Phase.ARM: self._arm,
+            Phase.TAKEOFF: self._takeoff,
+            Phase.FORM_UP: self._form_up,
+            Phase.FLY: self._fly,
+            Phase.LAND: self._land,
+        }.get(self.phase)
+        if handler is None:
+            return []
+        if self.phase not in (Phase.CONNECT, Phase.LAND):
+            lost = [s for s in self.plan.sysids if not self.fleet.link.is_connected(s, now_s)]
+            if lost:
+                self.fail(f"vehicle {lost[0]}: link lost (no HEARTBEAT)", now_s)
+                return []
+        failed = next((c for c in self._chains.values() if c.failed), None)
+        if failed is not None:
+            self.fail(str(failed.error), now_s)
+            return []
+        return handler(now_s)
+
+    def elapsed_s(self, now_s: float) -> float:
+        return 0.0 if self.phase_started_s is None else now_s - self.phase_started_s
+
+    def status_line(self, now_s: float) -> str:
+        t = 0.0 if self.started_s is None else now_s - self.started_s
+        parts = [f"t={t:7.1f}s", f"{self.phase.value:<9}"]
+        if self.formation_start_s is not None and self.phase in ACTIVE_CONTROL:
+            parts.append(f"formation {now_s - self.formation_start_s:6.1f}s")
+        for s, e in sorted(self.record.latest_error_m().items()) if self.phase in ACTIVE_CONTROL else ():
+            parts.append(f"f{s} |e|={e:6.3f}m")
+        return "  ".join(parts)
+
+    # -- internals -------------------------------------------------------------------------------
+    def _log(self, now_s: float, text: str) -> None:
+        self.events.append((now_s, text))
+
+    def _enter(self, phase: Phase, now_s: float) -> None:
+        self.phase = phase
+        self.phase_started_s = now_s
+        self._log(now_s, f"phase {phase.value}")
+
+    def _finish(self, result: MissionResult, now_s: float, phase: Phase) -> None:
+        self.result = result
+        self._chains = {}
+        self._enter(phase, now_s)
+        self._log(now_s, ("OK: " if result.ok else "stopped: ") + result.reason)
+
+    def _holds_settled(self) -> bool:
+        if self.phase is not Phase.FAILED:
+            return False
+        settled = all(c.done or c.failed for c in self._chains.values())
+        return settled or self._now_s >= self._hold_until_s
+
+    def _connect(self, now_s: float) -> list[Setpoint]:
+        missing = [s for s in self.plan.sysids if not self.fleet[s].heard]
+        unsupported = [p for p in self.fleet if p.heard and p.adapter is None]
+        if unsupported:
+            p = unsupported[0]
+            self.fail(f"vehicle {p.sysid}: {p.adapter_error}", now_s)
+        elif not missing:
+            self._log(now_s, f"all {len(self.plan.sysids)} vehicles heard")
+            self._enter(Phase.PREFLIGHT, now_s)
+        elif self.elapsed_s(now_s) > self.plan.connect_timeout_s:
+            self.fail(f"vehicles {missing} not heard within {self.plan.connect_timeout_s:.0f} s", now_s)
+        return []
+
+    def _preflight(self, now_s: float) -> list[Setpoint]:
+        problems = preflight_problems(self.fleet)
+        if not problems:
+            self.fleet.lock_reference()
+            self._chains = {}
+            for s in self.plan.sysids:
+                adapter = self.fleet[s].adapter
+                assert adapter is not None
+                mode = adapter.takeoff_mode()
+                self._chains[s] = CommandChain(s, ([mode] if mode is not None else []) + [adapter.arm()])
+            self._enter(Phase.ARM, now_s)
+        elif self.started_s is not None and now_s - self.started_s > self.plan.connect_timeout_s:
+            why = "; ".join(f"vehicle {s}: {', '.join(w)}" for s, w in sorted(problems.items()))
+            self.fail(f"preflight not passed within {self.plan.connect_timeout_s:.0f} s: {why}", now_s)
+        return []
+
+    def _arm(self, now_s: float) -> list[Setpoint]:
+        if all(c.done for c in self._chains.values()) and all(self.fleet[s].armed for s in self.plan.sysids):
+            self._chains = {}
+            for s in self.plan.sysids:
+                p = self.fleet[s]
+                assert p.adapter is not None
+                spec = takeoff_spec(p.adapter, self.plan.takeoff_alt_m[s], p.home)
+                self._chains[s] = CommandChain(s, [spec], not_before_s=now_s + self.plan.takeoff_delay_s.get(s, 0.0))
+            self._up = set()
+            self._enter(Phase.TAKEOFF, now_s)
+        elif self.elapsed_s(now_s) > self.plan.takeoff_timeout_s:
+            self.fail("arming did not complete", now_s)
+        return []
+
+    def _takeoff(self, now_s: float) -> list[Setpoint]:
+        for s in self.plan.sysids:
+            if s not in self._up and self._chains[s].done and is_up(self.fleet[s], self.plan.takeoff_alt_m[s]):
+                self._up.add(s)
+                self._log(now_s, f"vehicle {s} up at {self.fleet[s].relative_alt_m:.1f} m")
+        if len(self._up) == len(self.plan.sysids):
+            self._chains = {}
+            self._start_formation(now_s)
+        elif self.elapsed_s(now_s) > self.plan.takeoff_timeout_s:
+            down = sorted(set(self.plan.sysids) - self._up)
+            self.fail(f"takeoff not complete within {self.plan.takeoff_timeout_s:.0f} s: vehicles {down}", now_s)
+        return []
+
+    def _start_formation(self, now_s: float) -> None:
+        self.formation_start_s = now_s
+        self.law_states = {}
+        for s in self.plan.sysids:
+            p = self.fleet[s]
+            if not p.in_velocity_control:
+                assert p.adapter is not None
+                self._velocity_mode_at_s[s] = now_s + p.adapter.setpoint_prestream.duration_s
+        self._enter(Phase.FORM_UP, now_s)
+
+    def _velocity_mode(self, now_s: float) -> None:
+        for s, at in list(self._velocity_mode_at_s.items()):
+            if now_s >= at:
+                adapter = self.fleet[s].adapter
+                assert adapter is not None
+                self._chains[s] = CommandChain(s, [adapter.velocity_control_mode()])
+                del self._velocity_mode_at_s[s]
+
+    def _check_modes(self, now_s: float) -> bool:
+        for s in self.plan.sysids:
+            if s in self._velocity_mode_at_s or (s in self._chains and not self._chains[s].done):
+                continue
+            p = self.fleet[s]
+            if not p.in_velocity_control:
+                self.fail(f"vehicle {s} left velocity control (mode {p.mode_name})", now_s)
+                return False
+        return True
+
+    def _control(self, now_s: float, t_traj_s: float) -> list[Setpoint]:
+        assert self.formation_start_s is not None
+        self._velocity_mode(now_s)
+        if not self._check_modes(now_s):
+            return []
+        out = control(self.plan, self.fleet, self.trajectory, t_traj_s, self.law_states,
+                      now_s - self.formation_start_s, now_s)  # fmt: skip
+        if out is None:
+            return hold_setpoints(self.fleet, self.plan.sysids)
+        self.law_states = out.law_states
+        self.last_control = out
+        self.record.add(now_s - self.formation_start_s, out)
+        return out.setpoints
+
+    def _form_up(self, now_s: float) -> list[Setpoint]:
+        # Before t0 every trajectory holds its start pose at rest.
+        setpoints = self._control(now_s, self.trajectory.t0_s - 1.0)
+        if self.phase is not Phase.FORM_UP:
+            return setpoints
+        elapsed = self.elapsed_s(now_s)
+        errors = self.record.latest_error_m()
+        if elapsed >= self.plan.form_up_min_s and not self._velocity_mode_at_s and formed_up(
+            errors, self.plan.form_up_tolerance_m
+        ):
+            self.fly_start_s = now_s
+            self._enter(Phase.FLY, now_s)
+        elif elapsed > self.plan.form_up_timeout_s:
+            worst = max(errors.items(), key=lambda kv: kv[1]) if errors else (None, math.nan)
+            self.fail(f"form-up not reached within {self.plan.form_up_timeout_s:.0f} s "
+                      f"(vehicle {worst[0]} |e|={worst[1]:.2f} m)", now_s)  # fmt: skip
+        return setpoints
+
+    def _fly(self, now_s: float) -> list[Setpoint]:
+        assert self.fly_start_s is not None and self.formation_start_s is not None
+        setpoints = self._control(now_s, now_s - self.fly_start_s)
+        if self.phase is Phase.FLY and now_s - self.formation_start_s >= self.plan.duration_s:
+            self._log(now_s, f"formation flight of {self.plan.duration_s:.0f} s complete")
+            self._enter(Phase.LAND, now_s)
+        return setpoints
+
+    def _land(self, now_s: float) -> list[Setpoint]:
+        if not self._land_commanded:
+            self._land_commanded = True
+            self._chains = {}
+            for s in self.plan.sysids:
+                p = self.fleet[s]
+                if p.adapter is None or is_down(p):
+                    continue
+                spec = p.adapter.land() if self.plan.end_action == "land" else p.adapter.return_to_launch()
+                self._chains[s] = CommandChain(s, [spec])
+        if all(is_down(self.fleet[s]) for s in self.plan.sysids):
+            reason = self._pending_failure or f"formation flown, {len(self.plan.sysids)} vehicles landed"
+            self._finish(MissionResult(self._pending_failure is None, reason, self.interrupted), now_s, Phase.DONE)
+        elif self.elapsed_s(now_s) > self.plan.land_timeout_s:
+            # Do not hold in the air after a slow landing: report and stop.
+            airborne = [s for s in self.plan.sysids if not is_down(self.fleet[s])]
+            self._finish(MissionResult(False, f"landing not complete: vehicles {airborne}", self.interrupted),
+                         now_s, Phase.DONE)  # fmt: skip
+        return []
+
+    def metrics(self) -> dict[int, FollowerMetrics]:
+        return self.record.metrics(threshold_m=self.plan.converge_threshold_m, settle_s=self.plan.settle_s)

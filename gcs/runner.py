@@ -1,0 +1,207 @@
+"""The headless ground station: the asyncio shell around LinkManager, Fleet and Mission.
+
+One UDP listener (``udpin``), extra ``udpout`` endpoints, optional ``--out`` forwarding,
+a control loop at the configured rate on a clock scaled by ``speedup`` (sim seconds), a
+.tlog of everything in both directions, and the reports at the end. Spawned vehicle_sim
+processes are stopped whatever happens.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import signal
+import socket
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from gcs.adapters import SetpointFrame
+from gcs.codec import Message
+from gcs.commands import DEFAULT_RETRY_INTERVAL_S, CommandSpec, CommandTransaction
+from gcs.config import GcsConfig, parse_endpoint
+from gcs.fleet import Fleet
+from gcs.link import LinkConfig, LinkManager, UnknownVehicleError
+from gcs.mission import Mission, MissionPlan, MissionResult, Phase
+from gcs.report import write_reports
+from gcs.spawn import SpawnedFleet
+from gcs.tlog import TlogWriter
+from gcs.udp import UdpLink
+
+WALL_HEARTBEAT_TIMEOUT_S = 3.5  # QGC's comm-lost time, in wall seconds
+PROGRESS_EVERY_S = 5.0  # sim seconds between status lines
+TLOG_NAME = "flight.tlog"
+
+
+class ScaledClock:
+    """Sim seconds: wall (monotonic) time since start × speedup."""
+
+    def __init__(self, speedup: float) -> None:
+        self.speedup = speedup
+        self._t0 = time.monotonic()
+
+    def __call__(self) -> float:
+        return (time.monotonic() - self._t0) * self.speedup
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    speedup: float
+    log_dir: Path
+    listen: str
+    endpoints: tuple[str, ...] = ()
+    out: tuple[str, ...] = ()
+    spawn: bool = False
+    duration_s: float | None = None
+
+
+def _resolve(host: str, port: int) -> tuple[str, int]:
+    return socket.gethostbyname(host), port
+
+
+class GroundStation:
+    def __init__(self, cfg: GcsConfig, opts: RunOptions, printer: Callable[[str], None] = print) -> None:
+        self.cfg = cfg
+        self.opts = opts
+        self.print = printer
+        self.clock = ScaledClock(opts.speedup)
+        self.link = LinkManager(LinkConfig(own_system=cfg.gcs.sysid,
+                                           heartbeat_timeout_s=WALL_HEARTBEAT_TIMEOUT_S * max(1.0, opts.speedup)))
+        frame = SetpointFrame.LOCAL_NED if cfg.gcs.setpoint_frame == "local_ned" else SetpointFrame.BODY_NED
+        self.fleet = Fleet(self.link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid, frame)
+        plan = MissionPlan.from_config(cfg)
+        if opts.duration_s is not None:
+            from dataclasses import replace
+
+            plan = replace(plan, duration_s=opts.duration_s)
+        self.mission = Mission(plan, self.fleet, self._submit)
+        self.udp: UdpLink | None = None
+        self.tlog: TlogWriter | None = None
+        self.spawned: SpawnedFleet | None = None
+        self._out_addrs: list[tuple[str, int]] = []
+        self._stop_now = False
+        self._signals = 0
+        self._vehicle_log = None
+
+    # -- plumbing --------------------------------------------------------------------------------
+    def _retry_interval_s(self) -> float:
+        return DEFAULT_RETRY_INTERVAL_S * max(1.0, self.opts.speedup)  # 0.5 s of wall time
+
+    def _submit(self, sysid: int, spec: CommandSpec, now_s: float) -> CommandTransaction:
+        txn = self.link.submit_command(sysid, spec, now_s, retry_interval_s=self._retry_interval_s())
+        if self.udp is not None:
+            self.udp.flush(self.link.data_to_send())
+        return txn
+
+    def _on_message(self, msg: Message) -> None:
+        self.fleet.on_message(msg, self.clock())
+        if self._out_addrs and msg.get_srcSystem() in self.fleet.proxies and self.udp and self.udp.transport:
+            buf = bytes(msg.get_msgbuf())
+            for addr in self._out_addrs:
+                self.udp.transport.sendto(buf, addr)
+
+    def _on_signal(self, signum: int) -> None:
+        self._signals += 1
+        name = signal.Signals(signum).name
+        if self._signals > 1 or signum == signal.SIGTERM:
+            self._stop_now = True
+        self.mission.request_land(f"interrupted ({name})", self.clock())
+        self.print(f"[gcs] {name}: landing the fleet" + (" and exiting" if self._stop_now else
+                                                          " (again to exit at once)"))
+
+    # -- run -----------------------------------------------------------------------------------------
+    async def run(self) -> MissionResult:
+        loop = asyncio.get_running_loop()
+        opts = self.opts
+        opts.log_dir.mkdir(parents=True, exist_ok=True)
+        self.tlog = TlogWriter(opts.log_dir / TLOG_NAME)
+        _, host, port = parse_endpoint(opts.listen, allowed=("udpin",))
+        installed = []
+        try:
+            self.udp = await UdpLink.open(self.link, host, port, clock=self.clock, on_message=self._on_message,
+                                          tlog=self.tlog)  # fmt: skip
+            bound_port = self.udp.transport.get_extra_info("sockname")[1]  # type: ignore[union-attr]
+            for e in opts.endpoints:
+                _, h, p = parse_endpoint(e, allowed=("udpout", "udp"))
+                self.link.add_peer(_resolve(h, p))
+            self._out_addrs = [_resolve(h, p) for _, h, p in (parse_endpoint(o, ("udp", "udpout")) for o in opts.out)]
+            self.fleet.bind(self.udp)
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                with contextlib.suppress(NotImplementedError, RuntimeError):
+                    loop.add_signal_handler(sig, self._on_signal, sig)
+                    installed.append(sig)
+            self.print(f"[gcs] listening on {host}:{bound_port}, {len(self.cfg.fleet.vehicles)} vehicles, "
+                       f"speedup {opts.speedup:g}, logs in {opts.log_dir}")  # fmt: skip
+            if opts.spawn:
+                self._vehicle_log = (opts.log_dir / "vehicles.log").open("wb")
+                self.spawned = SpawnedFleet.start(self.cfg, bound_port, opts.speedup, log=self._vehicle_log)
+                self.print(f"[gcs] spawned vehicle_sim for sysids {sorted(self.spawned.processes)}")
+            return await self._control_loop()
+        finally:
+            for sig in installed:
+                loop.remove_signal_handler(sig)
+            if self.spawned is not None:
+                self.spawned.stop()
+            if self._vehicle_log is not None:
+                self._vehicle_log.close()
+            if self.udp is not None:
+                self.udp.close()
+            self.tlog.close()
+            with contextlib.suppress(Exception):
+                written = write_reports(self.mission, opts.log_dir, extra={"config": self.cfg.source,
+                                                                           "speedup": opts.speedup})
+                self.print(f"[gcs] wrote {', '.join(p.name for p in written)} and {TLOG_NAME} to {opts.log_dir}")
+
+    async def _control_loop(self) -> MissionResult:
+        assert self.udp is not None
+        period_wall_s = 1.0 / (self.cfg.gcs.control_rate_hz * self.opts.speedup)
+        next_wall = time.monotonic()
+        shown_events = 0
+        next_progress_s = 0.0
+        mission = self.mission
+        while True:
+            now = self.clock()
+            for sysid, msg in mission.step(now):
+                with contextlib.suppress(UnknownVehicleError):
+                    self.udp.send_to(sysid, msg)
+            self.udp.flush(self.link.data_to_send())
+            if self.spawned is not None and mission.result is None:
+                dead = self.spawned.dead()
+                if dead:
+                    s, rc = next(iter(dead.items()))
+                    mission.fail(f"vehicle_sim {s} exited with status {rc}", now)
+            for t, text in mission.events[shown_events:]:
+                self.print(f"[gcs] t={t - (mission.started_s or 0.0):7.1f}s  {text}")
+            shown_events = len(mission.events)
+            if now >= next_progress_s and mission.phase in (Phase.FORM_UP, Phase.FLY, Phase.LAND, Phase.TAKEOFF):
+                self.print("[gcs] " + mission.status_line(now))
+                next_progress_s = now + PROGRESS_EVERY_S
+            if mission.finished or self._stop_now:
+                if self._stop_now and mission.result is None:
+                    # SIGTERM / second Ctrl-C: give the LAND commands a moment to be acknowledged.
+                    await self._drain(2.0)
+                    return MissionResult(False, "interrupted before the landing finished", interrupted=True)
+                assert mission.result is not None
+                return mission.result
+            next_wall += period_wall_s
+            delay = next_wall - time.monotonic()
+            if delay < -0.5:
+                next_wall = time.monotonic()  # fell far behind: do not try to catch up
+            await asyncio.sleep(max(0.0, delay))
+
+    async def _drain(self, wall_s: float) -> None:
+        end = time.monotonic() + wall_s
+        while time.monotonic() < end and self.link.commands.in_flight():
+            self.mission.step(self.clock())
+            assert self.udp is not None
+            self.udp.flush(self.link.data_to_send())
+            await asyncio.sleep(0.02)
+
+
+def run(cfg: GcsConfig, opts: RunOptions, printer: Callable[[str], None] = print) -> MissionResult:
+    station = GroundStation(cfg, opts, printer)
+    return asyncio.run(station.run())
+
+
+__all__ = ["GroundStation", "RunOptions", "ScaledClock", "run"]

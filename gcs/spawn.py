@@ -1,0 +1,85 @@
+"""``--spawn``: start one vehicle_sim OS process per configured vehicle, and stop them all.
+
+gcs never imports vehicle_sim (it must fly real vehicles); it only runs it as a separate
+program, ``python -m vehicle_sim.cli``. Each process gets its sysid, home, speedup and seed
+from the config, a free local UDP port, and ``--gcs`` pointing at our listener. ``stop()``
+terminates them (SIGTERM, then SIGKILL after a grace period) and is safe to call twice; an
+``atexit`` hook makes sure no process outlives gcs.
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import socket
+import subprocess
+import sys
+from dataclasses import dataclass, field
+
+from gcs.config import GcsConfig
+
+STOP_GRACE_S = 3.0
+
+
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def vehicle_command(cfg: GcsConfig, sysid: int, gcs_host: str, gcs_port: int, port: int, speedup: float) -> list[str]:
+    v = next(v for v in cfg.fleet.vehicles if v.sysid == sysid)
+    lat, lon, alt, hdg = cfg.fleet.home_of(v)
+    return [
+        sys.executable, "-m", "vehicle_sim.cli",
+        "--sysid", str(sysid),
+        "--gcs", f"{gcs_host}:{gcs_port}",
+        "--port", str(port),
+        "--bind", "127.0.0.1",
+        f"--home={lat:.9f},{lon:.9f},{alt:.3f},{hdg % 360.0:.3f}",  # "=": a negative latitude is no flag
+        "--speedup", f"{speedup:g}",
+        "--seed", str(sysid),
+    ]  # fmt: skip
+
+
+@dataclass
+class SpawnedFleet:
+    processes: dict[int, subprocess.Popen[bytes]] = field(default_factory=dict)
+    ports: dict[int, int] = field(default_factory=dict)
+
+    @classmethod
+    def start(cls, cfg: GcsConfig, gcs_port: int, speedup: float, *, gcs_host: str = "127.0.0.1",
+              log=None) -> SpawnedFleet:  # fmt: skip
+        fleet = cls()
+        atexit.register(fleet.stop)
+        try:
+            for v in cfg.fleet.vehicles:
+                port = free_udp_port()
+                cmd = vehicle_command(cfg, v.sysid, gcs_host, gcs_port, port, speedup)
+                # Own session: a terminal's Ctrl-C reaches gcs only; gcs lands, then stops them.
+                proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log or subprocess.DEVNULL,
+                                        stderr=log or subprocess.DEVNULL, start_new_session=True)  # fmt: skip
+                fleet.processes[v.sysid] = proc
+                fleet.ports[v.sysid] = port
+        except BaseException:
+            fleet.stop()
+            raise
+        return fleet
+
+    def dead(self) -> dict[int, int]:
+        """Spawned vehicles that have exited: sysid → return code."""
+        return {s: p.returncode for s, p in self.processes.items() if p.poll() is not None}
+
+    def stop(self) -> None:
+        procs = list(self.processes.values())
+        for p in procs:
+            if p.poll() is None:
+                with contextlib.suppress(ProcessLookupError):
+                    p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=STOP_GRACE_S)
+            except subprocess.TimeoutExpired:
+                with contextlib.suppress(ProcessLookupError):
+                    p.kill()
+                p.wait()

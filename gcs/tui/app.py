@@ -1,0 +1,444 @@
+"""The Textual ground station: renders bus snapshots at a fixed rate, sends commands over the bus.
+
+Data down, messages up: the only input is ``client.snapshot()`` (a ``BusSnapshot``), polled by
+one ``set_interval`` timer at ``ui_hz`` (≤ 10); the only output is ``await client.send(request)``
+run in a worker. Nothing here is touched from zenoh threads. The client's lifetime belongs to
+the caller (``tui_main`` opens and closes the ``BusClient`` around ``app.run()``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections import deque
+from collections.abc import Iterable
+from typing import ClassVar, Protocol
+
+from rich.text import Text
+from textual.app import App, ComposeResult, SystemCommand
+from textual.binding import Binding, BindingType
+from textual.containers import Horizontal, Vertical, VerticalScroll
+from textual.css.query import NoMatches
+from textual.screen import Screen
+from textual.timer import Timer
+from textual.widget import Widget
+from textual.widgets import DataTable, Footer, Header, RichLog, Sparkline, Static
+
+from gcs.bus import BusSnapshot
+from gcs.bus_schema import CommandReply, CommandRequest, FollowerStatus, SchemaError
+from gcs.tui.render import (
+    FLEET_COLUMNS,
+    detail_text,
+    event_text,
+    fleet_row,
+    follower_line,
+    formation_header,
+    render_map,
+    vehicle_health,
+)
+from gcs.tui.screens import AskScreen, ConfirmScreen, HelpScreen
+
+SPARK_POINTS = 60
+MAX_UI_HZ = 10.0
+
+
+class BusClientLike(Protocol):
+    fleet: str
+
+    def snapshot(self) -> BusSnapshot: ...
+
+    async def send(self, request: CommandRequest, timeout_s: float = ...) -> CommandReply: ...
+
+
+class FormationMap(Widget):
+    """Top-down map of the formation, re-rendered from the latest snapshot."""
+
+    DEFAULT_CSS = "FormationMap { height: 1fr; }"
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.snap: BusSnapshot | None = None
+
+    def show(self, snap: BusSnapshot) -> None:
+        self.snap = snap
+        self.refresh()
+
+    def render(self) -> Text:
+        if self.snap is None:
+            return Text("waiting for the ground station…", style="dim")
+        return render_map(self.snap, self.size.width, self.size.height)
+
+
+class FollowerRow(Horizontal):
+    DEFAULT_CSS = """
+    FollowerRow { height: 1; }
+    FollowerRow > Static { width: 62; }
+    FollowerRow > Sparkline { width: 1fr; height: 1; }
+    """
+
+    def __init__(self, sysid: int) -> None:
+        super().__init__(id=f"follower-{sysid}")
+        self.sysid = sysid
+        self.history: deque[float] = deque(maxlen=SPARK_POINTS)
+
+    def compose(self) -> ComposeResult:
+        yield Static(id=f"follower-text-{self.sysid}")
+        yield Sparkline([], summary_function=max, id=f"spark-{self.sysid}")
+
+    def show(self, f: FollowerStatus, new_sample: bool) -> None:
+        if new_sample:
+            self.history.append(math.hypot(f.ex_m, f.ey_m))
+        self.query_one(Static).update(follower_line(f))
+        if new_sample:
+            self.query_one(Sparkline).data = list(self.history)
+
+
+class GroundStationApp(App[None]):
+    """The skein ground station TUI. ``client`` is a ``BusClient`` or anything with the same
+    ``snapshot()`` / ``async send()`` (tests use a scripted one)."""
+
+    TITLE = "skein ground station"
+    AUTO_FOCUS = "#fleet"
+    CSS = """
+    #top { height: 1fr; }
+    #fleet { width: 2fr; border: round $primary; }
+    #map { width: 1fr; border: round $primary; }
+    #mid { height: 14; }
+    #formation { width: 3fr; border: round $secondary; }
+    #formation-header { height: 1; }
+    #followers { height: 1fr; }
+    #detail { width: 2fr; border: round $secondary; padding: 0 1; }
+    #log { height: 9; border: round $panel; }
+    #status { height: 1; background: $boost; padding: 0 1; }
+    #status.nogcs { background: $error; color: $text; text-style: bold; }
+    """
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("a", "arm_all", "Arm"),
+        Binding("t", "takeoff_all", "Takeoff"),
+        Binding("f", "start_formation", "Formation"),
+        Binding("h", "hold_all", "Hold"),
+        Binding("l", "land_all", "Land"),
+        Binding("r", "rtl_all", "RTL!"),
+        Binding("d", "disarm_all", "Disarm!"),
+        Binding("m", "set_mode", "Mode"),
+        Binding("s", "set_shape", "Shape"),
+        Binding("A", "arm_selected", "Arm sel", show=False),
+        Binding("T", "takeoff_selected", "Takeoff sel", show=False),
+        Binding("H", "hold_selected", "Hold sel", show=False),
+        Binding("L", "land_selected", "Land sel", show=False),
+        Binding("R", "rtl_selected", "RTL sel", show=False),
+        Binding("D", "disarm_selected", "Disarm sel", show=False),
+        Binding("question_mark", "help", "Help"),
+        Binding("q", "quit", "Quit"),
+    ]
+
+    def __init__(
+        self,
+        client: BusClientLike,
+        *,
+        ui_hz: float = MAX_UI_HZ,
+        takeoff_alt_m: float = 10.0,
+        command_timeout_s: float = 10.0,
+    ) -> None:
+        super().__init__()
+        self.client = client
+        self.ui_hz = min(float(ui_hz), MAX_UI_HZ)
+        self.takeoff_alt_m = takeoff_alt_m
+        self.command_timeout_s = command_timeout_s
+        self.selected: int | None = None
+        self.snap: BusSnapshot | None = None
+        self.replies: list[CommandReply] = []
+        self._timer: Timer | None = None
+        self._rows: list[int] = []
+        self._cells: dict[tuple[int, str], Text] = {}
+        self._events_seen = 0
+        self._formation_t: float | None = None
+        self.frames = 0
+        self._stopping = False
+
+    # layout ----------------------------------------------------------------------------------
+    def compose(self) -> ComposeResult:
+        yield Header(show_clock=False)
+        with Horizontal(id="top"):
+            table: DataTable = DataTable(id="fleet", cursor_type="row", zebra_stripes=True)
+            table.border_title = "Fleet"
+            yield table
+            fmap = FormationMap(id="map")
+            fmap.border_title = "Map (north up)"
+            yield fmap
+        with Horizontal(id="mid"):
+            with Vertical(id="formation") as form:
+                form.border_title = "Formation"
+                yield Static(id="formation-header")
+                yield VerticalScroll(id="followers")
+            detail = Static(id="detail")
+            detail.border_title = "Vehicle"
+            yield detail
+        log = RichLog(id="log", max_lines=1000, wrap=False, markup=False)
+        log.border_title = "Log"
+        yield log
+        yield Static(id="status")
+        yield Footer()
+
+    def on_mount(self) -> None:
+        table = self.query_one("#fleet", DataTable)
+        for key, label in FLEET_COLUMNS:
+            table.add_column(label, key=key)
+        self._tick()
+        self._timer = self.set_interval(1.0 / self.ui_hz, self._tick)
+
+    def on_unmount(self) -> None:
+        self._stopping = True
+        if self._timer is not None:
+            self._timer.stop()
+            self._timer = None
+
+    # rendering -------------------------------------------------------------------------------
+    def _tick(self) -> None:
+        if self._stopping:
+            return
+        try:
+            self.render_snapshot(self.client.snapshot())
+        except NoMatches:  # the app is tearing down
+            return
+
+    def render_snapshot(self, snap: BusSnapshot) -> None:
+        self.snap = snap
+        self.frames += 1
+        self._render_fleet(snap)
+        self.query_one(FormationMap).show(snap)
+        self._render_formation(snap)
+        self._render_detail(snap)
+        self._render_log(snap)
+        self._render_status(snap)
+
+    def _render_fleet(self, snap: BusSnapshot) -> None:
+        table = self.query_one("#fleet", DataTable)
+        sysids = sorted(snap.vehicles)
+        if sysids != self._rows:
+            keep = self.selected
+            table.clear()
+            self._cells.clear()
+            for sysid in sysids:
+                row = fleet_row(snap, snap.vehicles[sysid])
+                table.add_row(*(row[k] for k, _ in FLEET_COLUMNS), key=str(sysid))
+                for k, _ in FLEET_COLUMNS:
+                    self._cells[(sysid, k)] = row[k]
+            self._rows = sysids
+            if keep in sysids:
+                table.move_cursor(row=sysids.index(keep))
+            if sysids and (self.selected is None or self.selected not in sysids):
+                self.selected = sysids[min(table.cursor_row, len(sysids) - 1)]
+            return
+        for sysid in sysids:
+            row = fleet_row(snap, snap.vehicles[sysid])
+            for k, cell in row.items():
+                if self._cells.get((sysid, k)) != cell:
+                    self._cells[(sysid, k)] = cell
+                    table.update_cell(str(sysid), k, cell, update_width=False)
+
+    def _render_formation(self, snap: BusSnapshot) -> None:
+        status = snap.formation
+        self.query_one("#formation-header", Static).update(formation_header(status))
+        if status is None:
+            return
+        new_sample = status.t_s != self._formation_t
+        self._formation_t = status.t_s
+        box = self.query_one("#followers", VerticalScroll)
+        for f in status.followers:
+            try:
+                row = box.query_one(f"#follower-{f.sysid}", FollowerRow)
+            except NoMatches:
+                row = FollowerRow(f.sysid)
+                box.mount(row)
+                self.call_after_refresh(row.show, f, True)
+                continue
+            row.show(f, new_sample)
+
+    def _render_detail(self, snap: BusSnapshot) -> None:
+        v = snap.vehicles.get(self.selected) if self.selected is not None else None
+        self.query_one("#detail", Static).update(detail_text(snap, v))
+
+    def _render_log(self, snap: BusSnapshot) -> None:
+        new = snap.events_total - self._events_seen
+        if new <= 0:
+            return
+        log = self.query_one("#log", RichLog)
+        for event in snap.events[-min(new, len(snap.events)):] if snap.events else ():
+            log.write(event_text(event))
+        self._events_seen = snap.events_total
+
+    def _render_status(self, snap: BusSnapshot) -> None:
+        bar = self.query_one("#status", Static)
+        n = len(snap.vehicles)
+        bad = sum(1 for v in snap.vehicles.values() if vehicle_health(snap, v).status != "OK")
+        target = f"selected #{self.selected}" if self.selected is not None else "no selection"
+        if snap.gcs_alive:
+            text = f"ground station: connected   fleet '{self.client.fleet}'   {n} vehicles, {bad} need attention"
+            bar.remove_class("nogcs")
+        else:
+            text = f"NO GROUND STATION on the bus (fleet '{self.client.fleet}')   {n} vehicles last seen"
+            bar.add_class("nogcs")
+        if snap.decode_errors:
+            text += f"   {snap.decode_errors} bad payloads"
+        bar.update(f"{text}   [{target}]   ? help")
+
+    def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:
+        if event.row_key is not None and event.row_key.value is not None:
+            self.selected = int(event.row_key.value)
+            if self.snap is not None:
+                self._render_detail(self.snap)
+                self._render_status(self.snap)
+
+    # commands --------------------------------------------------------------------------------
+    def log_line(self, text: str, style: str = "") -> None:
+        with contextlib.suppress(NoMatches):
+            self.query_one("#log", RichLog).write(Text(text, style=style))
+
+    def send(self, request: CommandRequest) -> None:
+        """Send without blocking the UI; the reply is logged and notified."""
+        self.log_line(f"→ {request.describe()}", "cyan")
+        self.run_worker(self._send(request), group="commands")
+
+    async def _send(self, request: CommandRequest) -> CommandReply:
+        try:
+            reply = await self.client.send(request, self.command_timeout_s)
+        except Exception as exc:  # a broken client must not kill the UI
+            reply = CommandReply.failure(request, f"{type(exc).__name__}: {exc}")
+        self.replies.append(reply)
+        if reply.ok:
+            self.log_line(f"✓ {request.describe()}: {reply.message or 'ok'}", "green")
+            self.notify(f"{request.describe()}: {reply.message or 'ok'}", timeout=3)
+        else:
+            self.log_line(f"✗ {request.describe()}: {reply.error}", "bold red")
+            self.notify(f"{request.describe()} failed: {reply.error}", severity="error", timeout=6)
+        return reply
+
+    def _selected_or_warn(self) -> int | None:
+        if self.selected is None:
+            self.notify("no vehicle selected", severity="warning")
+        return self.selected
+
+    def _confirm_then_send(self, request: CommandRequest, question: str) -> None:
+        def answered(yes: bool | None) -> None:
+            if yes:
+                self.send(request)
+            else:
+                self.log_line(f"cancelled: {request.describe()}", "dim")
+
+        self.push_screen(ConfirmScreen(question), answered)
+
+    def _do(self, verb: str, selected: bool, **fields) -> None:
+        sysid = None
+        if selected:
+            sysid = self._selected_or_warn()
+            if sysid is None:
+                return
+        request = CommandRequest(verb, sysid=sysid, **fields)
+        target = "ALL vehicles" if sysid is None else f"vehicle {sysid}"
+        if verb == "disarm":
+            self._confirm_then_send(request, f"DISARM {target}? In the air this stops the motors.")
+        elif verb == "rtl":
+            self._confirm_then_send(request, f"Return to launch: {target}?")
+        else:
+            self.send(request)
+
+    def action_arm_all(self) -> None:
+        self._do("arm", False)
+
+    def action_arm_selected(self) -> None:
+        self._do("arm", True)
+
+    def action_takeoff_all(self) -> None:
+        self._do("takeoff", False, alt_m=self.takeoff_alt_m)
+
+    def action_takeoff_selected(self) -> None:
+        self._do("takeoff", True, alt_m=self.takeoff_alt_m)
+
+    def action_start_formation(self) -> None:
+        self._do("start_formation", False)
+
+    def action_hold_all(self) -> None:
+        self._do("hold", False)
+
+    def action_hold_selected(self) -> None:
+        self._do("hold", True)
+
+    def action_land_all(self) -> None:
+        self._do("land", False)
+
+    def action_land_selected(self) -> None:
+        self._do("land", True)
+
+    def action_rtl_all(self) -> None:
+        self._do("rtl", False)
+
+    def action_rtl_selected(self) -> None:
+        self._do("rtl", True)
+
+    def action_disarm_all(self) -> None:
+        self._do("disarm", False)
+
+    def action_disarm_selected(self) -> None:
+        self._do("disarm", True)
+
+    def action_set_mode(self) -> None:
+        sysid = self._selected_or_warn()
+        if sysid is None:
+            return
+        current = self.snap.vehicles[sysid].mode if self.snap and sysid in self.snap.vehicles else ""
+
+        def got(mode: str | None) -> None:
+            if mode:
+                self.send(CommandRequest("set_mode", sysid=sysid, mode=mode.upper()))
+
+        self.push_screen(AskScreen(f"Flight mode for vehicle {sysid}:", "GUIDED, LOITER, BRAKE, LAND…", current), got)
+
+    def action_set_shape(self) -> None:
+        def got(answer: str | None) -> None:
+            if not answer:
+                return
+            try:
+                request = parse_shape_answer(answer)
+            except (ValueError, SchemaError) as exc:
+                self.notify(f"bad shape: {exc}", severity="error")
+                return
+            self.send(request)
+
+        self.push_screen(AskScreen("Formation shape: a name (line, vee, …) or offsets x,y per follower",
+                                   "vee   or   5,5 -5,-5"), got)
+
+    def action_help(self) -> None:
+        self.push_screen(HelpScreen())
+
+    # command palette -------------------------------------------------------------------------
+    def get_system_commands(self, screen: Screen) -> Iterable[SystemCommand]:
+        yield from super().get_system_commands(screen)
+        yield SystemCommand("Arm all", "Arm every vehicle", self.action_arm_all)
+        yield SystemCommand("Arm selected", "Arm the selected vehicle", self.action_arm_selected)
+        yield SystemCommand("Take off all", f"Take off to {self.takeoff_alt_m:g} m", self.action_takeoff_all)
+        yield SystemCommand("Take off selected", "Take off the selected vehicle", self.action_takeoff_selected)
+        yield SystemCommand("Start formation", "Start the formation mission phase", self.action_start_formation)
+        yield SystemCommand("Hold all", "Every vehicle holds position", self.action_hold_all)
+        yield SystemCommand("Hold selected", "The selected vehicle holds position", self.action_hold_selected)
+        yield SystemCommand("Land all", "Land every vehicle", self.action_land_all)
+        yield SystemCommand("Land selected", "Land the selected vehicle", self.action_land_selected)
+        yield SystemCommand("RTL all", "Return every vehicle to launch (confirm)", self.action_rtl_all)
+        yield SystemCommand("RTL selected", "Return the selected vehicle to launch (confirm)", self.action_rtl_selected)
+        yield SystemCommand("Disarm all", "Disarm every vehicle (confirm)", self.action_disarm_all)
+        yield SystemCommand("Disarm selected", "Disarm the selected vehicle (confirm)", self.action_disarm_selected)
+        yield SystemCommand("Set mode", "Set the flight mode of the selected vehicle", self.action_set_mode)
+        yield SystemCommand("Set shape", "Change the formation shape or offsets", self.action_set_shape)
+        yield SystemCommand("Help", "Keys and symbols", self.action_help)
+
+
+def parse_shape_answer(answer: str) -> CommandRequest:
+    """``vee`` -> shape; ``5,5 -5,-5`` -> offsets [(5, 5), (-5, -5)]."""
+    answer = answer.strip()
+    if any(ch.isdigit() for ch in answer) and "," in answer:
+        offsets = []
+        for pair in answer.replace(";", " ").split():
+            x, y = pair.split(",")
+            offsets.append((float(x), float(y)))
+        return CommandRequest("set_shape", offsets=offsets)
+    return CommandRequest("set_shape", shape=answer)

@@ -1,0 +1,237 @@
+"""Pure formatting for the TUI: snapshot -> cell texts and styles, and the map raster. No Textual.
+
+Kept apart from the widgets so it can be unit-tested and so the widgets stay thin.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from rich.text import Text
+
+from gcs.bus import BusSnapshot
+from gcs.bus_schema import SEVERITY_NAMES, Event, FormationStatus, VehicleState
+
+STALE_S = 1.5  # no fresh state for this long: STALE
+LOST_S = 5.0  # ... this long (or its liveliness token gone): LOST
+LOW_BATTERY_PCT = 20.0
+
+FLEET_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("sysid", "ID"),
+    ("ap", "Autopilot"),
+    ("mode", "Mode"),
+    ("armed", "Armed"),
+    ("alt", "Alt m"),
+    ("spd", "Spd m/s"),
+    ("hdg", "Hdg°"),
+    ("bat", "Battery"),
+    ("gps", "GPS"),
+    ("link", "Link"),
+    ("heard", "Heard"),
+    ("status", "Status"),
+)
+
+GPS_FIX_NAMES = {0: "none", 1: "none", 2: "2D", 3: "3D", 4: "DGPS", 5: "RTKfl", 6: "RTK", 7: "static", 8: "PPP"}
+ARROWS = "↑↗→↘↓↙←↖"
+
+
+@dataclass(frozen=True)
+class Health:
+    status: str  # OK | STALE | LOST | FAILSAFE | NOGPS | LOWBAT | PREARM
+    style: str  # rich style for the row
+    age_s: float
+
+
+def vehicle_health(snap: BusSnapshot, v: VehicleState) -> Health:
+    age = snap.age_s(v.sysid)
+    heard = v.link.last_heard_s
+    if heard is not None and heard == heard:
+        age = max(age, heard)
+    token_gone = snap.gcs_alive and v.sysid not in snap.alive_vehicles
+    if age > LOST_S or token_gone or not snap.gcs_alive:
+        return Health("LOST", "bold red", age)
+    if age > STALE_S:
+        return Health("STALE", "yellow", age)
+    if v.failsafe:
+        return Health(f"FAILSAFE:{v.failsafe}", "bold white on red", age)
+    if v.battery_pct is not None and v.battery_pct == v.battery_pct and v.battery_pct < LOW_BATTERY_PCT:
+        return Health("LOWBAT", "bold magenta", age)
+    if v.gps_fix < 3:
+        return Health("NOGPS", "magenta", age)
+    if v.prearm_ok is False and not v.armed:
+        return Health("PREARM", "dark_orange", age)
+    return Health("OK", "", age)
+
+
+def _num(x: float | None, fmt: str, none: str = "—") -> str:
+    if x is None or x != x:
+        return none
+    return format(x, fmt)
+
+
+def link_quality(v: VehicleState) -> str:
+    return f"{_num(v.link.rate_hz, '3.0f')}Hz {_num(v.link.loss_pct, '3.0f')}%"
+
+
+def fleet_row(snap: BusSnapshot, v: VehicleState) -> dict[str, Text]:
+    """One row of the fleet table: column key -> styled text."""
+    h = vehicle_health(snap, v)
+    bat = f"{_num(v.battery_v, '4.1f')}V {_num(v.battery_pct, '3.0f')}%"
+    heard = "never" if math.isinf(h.age_s) else f"{h.age_s:4.1f}s"
+    cells = {
+        "sysid": str(v.sysid),
+        "ap": v.autopilot,
+        "mode": v.mode or "?",
+        "armed": "ARMED" if v.armed else "disarmed",
+        "alt": _num(v.alt_m, "6.1f"),
+        "spd": _num(v.ground_speed_m_s, "5.1f"),
+        "hdg": _num(v.heading_deg, "3.0f"),
+        "bat": bat,
+        "gps": f"{GPS_FIX_NAMES.get(v.gps_fix, str(v.gps_fix))} {v.gps_sats}",
+        "link": link_quality(v),
+        "heard": heard,
+        "status": h.status,
+    }
+    out = {k: Text(val, style=h.style) for k, val in cells.items()}
+    if h.status == "OK":
+        if v.armed:
+            out["armed"].stylize("bold green")
+        if v.battery_pct is not None and v.battery_pct == v.battery_pct and v.battery_pct < 40:
+            out["bat"].stylize("yellow")
+        if v.link.loss_pct > 10:
+            out["link"].stylize("yellow")
+        out["status"].stylize("green")
+    return out
+
+
+def detail_text(snap: BusSnapshot, v: VehicleState | None) -> Text:
+    if v is None:
+        return Text("no vehicle selected", style="dim")
+    h = vehicle_health(snap, v)
+    lines = [
+        (f"Vehicle {v.sysid}  ({v.autopilot})", "bold"),
+        (f"status   {h.status}", h.style or "green"),
+        (f"mode     {v.mode or '?'}   {'ARMED' if v.armed else 'disarmed'}   {v.landed_state}", ""),
+        (f"pos NED  {v.n_m:+8.2f} {v.e_m:+8.2f} {v.d_m:+8.2f} m", ""),
+        (f"vel NED  {v.vn_m_s:+8.2f} {v.ve_m_s:+8.2f} {v.vd_m_s:+8.2f} m/s", ""),
+        (f"att      roll {math.degrees(v.roll_rad):+6.1f}° pitch {math.degrees(v.pitch_rad):+6.1f}°"
+         f" yaw {v.heading_deg:5.1f}°", ""),
+        (f"gps      fix {GPS_FIX_NAMES.get(v.gps_fix, v.gps_fix)}  sats {v.gps_sats}", ""),
+        (f"battery  {_num(v.battery_v, '.2f')} V  {_num(v.battery_pct, '.0f')} %", ""),
+        (f"prearm   {'ok' if v.prearm_ok else 'unknown' if v.prearm_ok is None else 'FAILING'}", ""),
+        (f"link     {_num(v.link.rate_hz, '.1f')} Hz  loss {_num(v.link.loss_pct, '.1f')} %"
+         f"  rtt {_num(v.link.rtt_ms, '.0f')} ms  heard {_num(v.link.last_heard_s, '.2f')} s ago", ""),
+        (f"failsafe {v.failsafe or 'none'}", "bold white on red" if v.failsafe else ""),
+    ]
+    text = Text()
+    for i, (line, style) in enumerate(lines):
+        if i:
+            text.append("\n")
+        text.append(line, style=style)
+    return text
+
+
+def formation_header(status: FormationStatus | None) -> Text:
+    if status is None:
+        return Text("formation: no status from the ground station", style="dim")
+    conv = Text(" CONVERGED ", style="bold black on green") if status.converged else Text(" forming ", style="yellow")
+    t = Text.assemble(
+        ("phase ", "dim"), (status.phase.upper(), "bold cyan"),
+        ("  leader ", "dim"), (str(status.leader) if status.leader is not None else "—", "bold"),
+        ("  shape ", "dim"), (status.shape or "—", ""),
+        ("  t ", "dim"), (f"{status.elapsed_s:6.1f}s", ""),
+        ("  RMS ", "dim"), (f"{status.rms_m:5.2f}m ", ""),
+    )
+    t.append_text(conv)
+    return t
+
+
+def follower_line(f) -> Text:
+    mark = ("✓", "green") if f.converged else ("…", "yellow")
+    return Text.assemble(
+        (f"#{f.sysid:<3}", "bold"),
+        (f"ex {f.ex_m:+6.2f} ey {f.ey_m:+6.2f} eψ {math.degrees(f.epsi_rad):+5.1f}° rms {f.rms_m:5.2f} ", ""),
+        mark,
+    )
+
+
+def event_text(e: Event) -> Text:
+    sev = SEVERITY_NAMES[e.severity] if 0 <= e.severity < len(SEVERITY_NAMES) else str(e.severity)
+    style = "bold red" if e.severity <= 3 else "yellow" if e.severity == 4 else ""
+    who = "gcs" if e.sysid is None else f"#{e.sysid}"
+    return Text.assemble((f"{e.t_s:9.2f} ", "dim"), (f"{who:>4} ", "cyan"), (f"{sev:<6} ", style),
+                         (f"{e.kind:<10} ", "dim"), (e.text, style))
+
+
+# ---------------------------------------------------------------------------------------------
+# the top-down map
+
+
+def render_map(snap: BusSnapshot, width: int, height: int) -> Text:
+    """North-up raster: vehicles as their sysid, the leader as its heading arrow, desired slots
+    as ``◦``. One row is two columns of distance (terminal cells are about 1:2)."""
+    width, height = max(width, 8), max(height, 3)
+    rows = height - 1  # last line: scale
+    vs = list(snap.vehicles.values())
+    status = snap.formation
+    slots = [(f.slot_n_m, f.slot_e_m, f.sysid) for f in (status.followers if status else [])
+             if f.slot_n_m is not None and f.slot_e_m is not None
+             and f.slot_n_m == f.slot_n_m and f.slot_e_m == f.slot_e_m]
+    pts = [(v.n_m, v.e_m) for v in vs if v.n_m == v.n_m and v.e_m == v.e_m] + [(n, e) for n, e, _ in slots]
+    grid = [[" "] * width for _ in range(rows)]
+    styles: list[list[str]] = [[""] * width for _ in range(rows)]
+    if not pts:
+        text = Text("\n" * (rows // 2) + "no vehicles".center(width), style="dim")
+        return text
+    n_lo, n_hi = min(p[0] for p in pts), max(p[0] for p in pts)
+    e_lo, e_hi = min(p[1] for p in pts), max(p[1] for p in pts)
+    span_e = max(e_hi - e_lo, 4.0) * 1.3
+    span_n = max(n_hi - n_lo, 4.0) * 1.3
+    # metres per column; a row is 2 columns of distance
+    m_per_col = max(span_e / max(width - 1, 1), span_n / max(2 * (rows - 1), 1))
+    c_e, c_n = (e_lo + e_hi) / 2, (n_lo + n_hi) / 2
+
+    def cell(n: float, e: float) -> tuple[int, int] | None:
+        col = round((e - c_e) / m_per_col + (width - 1) / 2)
+        row = round(-(n - c_n) / (2 * m_per_col) + (rows - 1) / 2)
+        if 0 <= row < rows and 0 <= col < width:
+            return row, col
+        return None
+
+    for n, e, _ in slots:
+        rc = cell(n, e)
+        if rc:
+            grid[rc[0]][rc[1]] = "◦"
+            styles[rc[0]][rc[1]] = "dim cyan"
+    leader = status.leader if status else None
+    for v in sorted(vs, key=lambda v: v.sysid == leader):
+        rc = cell(v.n_m, v.e_m)
+        if not rc:
+            continue
+        h = vehicle_health(snap, v)
+        r, c = rc
+        if v.sysid == leader:
+            grid[r][c] = ARROWS[round(v.heading_deg / 45.0) % 8]
+            styles[r][c] = "bold green" if h.status == "OK" else h.style
+            label = "L"
+        else:
+            label = str(v.sysid)
+            grid[r][c] = "●"
+            styles[r][c] = "bold" if h.status == "OK" else h.style
+        for i, ch in enumerate(label):
+            if c + 1 + i < width and grid[r][c + 1 + i] == " ":
+                grid[r][c + 1 + i] = ch
+                styles[r][c + 1 + i] = "bold yellow" if v.sysid == leader else "white"
+    text = Text()
+    for r in range(rows):
+        run_style, run = styles[r][0], []
+        for c in range(width):
+            if styles[r][c] != run_style:
+                text.append("".join(run), style=run_style)
+                run_style, run = styles[r][c], []
+            run.append(grid[r][c])
+        text.append("".join(run), style=run_style)
+        text.append("\n")
+    text.append(f"N↑  1 col = {m_per_col:.2f} m  ◦ slot  ● vehicle  arrow leader"[:width], style="dim")
+    return text

@@ -1,0 +1,345 @@
+"""GcsBus + BusClient over loopback zenoh TCP: state, commands, no-GCS, liveliness, remote process.
+
+Every test picks a free port, closes every session in ``finally`` (async context managers) and
+bounds every wait with a deadline, so a failure can never hang the run.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import math
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import AsyncIterator, Callable
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from gcs.bus import BusClient, BusConfig, BusSnapshot, GcsBus, SnapshotBoard, normalize_result
+from gcs.bus_schema import (
+    CommandReply,
+    CommandRequest,
+    Event,
+    FollowerStatus,
+    FormationStatus,
+    LinkInfo,
+    VehicleState,
+    cmd_key,
+    state_key,
+)
+
+HERE = Path(__file__).parent
+TEST_DEADLINE_S = 20.0
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def vstate(sysid: int, *, mode: str = "GUIDED", heard_s: float = 0.05, t_s: float = 0.0) -> VehicleState:
+    return VehicleState(sysid=sysid, t_s=t_s, autopilot="ardupilot", mode=mode, armed=True, landed_state="IN_AIR",
+                        n_m=float(sysid), e_m=-float(sysid), d_m=-10.0,
+                        link=LinkInfo(rate_hz=30.0, last_heard_s=heard_s))
+
+
+class RecordingSink:
+    """Records requests; replies per verb from ``script`` (a result value, an exception, or a callable)."""
+
+    def __init__(self, script: dict | None = None) -> None:
+        self.requests: list[CommandRequest] = []
+        self.script = script or {}
+        self.threads: list[str] = []
+
+    def __call__(self, request: CommandRequest):
+        import threading
+
+        self.requests.append(request)
+        self.threads.append(threading.current_thread().name)
+        result = self.script.get(request.verb, f"{request.verb} done")
+        if isinstance(result, Exception):
+            raise result
+        if callable(result):
+            return result(request)
+        return result
+
+
+async def until(pred: Callable[[], bool], timeout_s: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        await asyncio.sleep(0.01)
+    return pred()
+
+
+@contextlib.asynccontextmanager
+async def running_gcs(board: SnapshotBoard, sink, port: int, fleet: str = "t", **kw) -> AsyncIterator[GcsBus]:
+    bus = GcsBus(board, sink, BusConfig(fleet=fleet, listen=(f"tcp/127.0.0.1:{port}",)), **kw)
+    bus.open()
+    task = asyncio.create_task(bus.run(0.02))
+    try:
+        yield bus
+    finally:
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+        bus.close()
+
+
+@contextlib.asynccontextmanager
+async def client_for(port: int, fleet: str = "t") -> AsyncIterator[BusClient]:
+    client = BusClient(BusConfig.client(f"tcp/127.0.0.1:{port}", fleet=fleet), source="test")
+    client.open()
+    try:
+        yield client
+    finally:
+        client.close()
+
+
+def with_deadline(fn):
+    """Run the async test body under an overall deadline."""
+    import functools
+
+    @functools.wraps(fn)
+    async def wrapper(*a, **kw):
+        await asyncio.wait_for(fn(*a, **kw), TEST_DEADLINE_S)
+
+    return wrapper
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def test_bus_config_defaults_and_validation():
+    cfg = BusConfig()
+    assert cfg.mode == "peer" and cfg.listen == ("tcp/127.0.0.1:7447",) and not cfg.multicast_scouting
+    zc = cfg.to_zenoh()
+    assert json.loads(zc.get_json("scouting/multicast/enabled")) is False
+    assert json.loads(zc.get_json("listen/endpoints")) == ["tcp/127.0.0.1:7447"]
+    cl = BusConfig.client("tcp/10.0.0.5:7447", fleet="blue", lease_ms=1000)
+    assert cl.listen == () and cl.connect == ("tcp/10.0.0.5:7447",) and cl.fleet == "blue"
+    assert json.loads(cl.to_zenoh().get_json("transport/link/tx/lease")) == 1000
+    routed = BusConfig(mode="client", listen=(), connect=("tcp/router:7447",))
+    assert routed.to_zenoh() is not None
+    with pytest.raises(ValueError, match="endpoint"):
+        BusConfig(listen=("127.0.0.1:7447",))
+    with pytest.raises(ValueError, match="mode"):
+        BusConfig(mode="server")
+    with pytest.raises(ValueError, match="fleet"):
+        BusConfig(fleet="a/b")
+
+
+def test_normalize_result():
+    req = CommandRequest("arm", sysid=1)
+    assert normalize_result(req, None).ok
+    assert normalize_result(req, "armed").message == "armed"
+    assert not normalize_result(req, False).ok
+    assert normalize_result(req, (False, "no GPS")).error == "no GPS"
+    assert normalize_result(req, (True, "fine")).message == "fine"
+    assert not normalize_result(req, 42).ok  # type: ignore[arg-type]
+
+
+@pytest.mark.asyncio
+@with_deadline
+async def test_state_formation_and_events_arrive():
+    port = free_port()
+    board = SnapshotBoard()
+    for i in (1, 2, 3):
+        board.set_vehicle(vstate(i))
+    followers = [FollowerStatus(2, 0.1, 0.2, 0.0), FollowerStatus(3, -0.1, 0.0, 0.0)]
+    board.set_formation(FormationStatus(t_s=1.0, phase="fly", leader=1, followers=followers))
+    board.add_event(Event(t_s=1.0, kind="statustext", text="EKF3 IMU0 is using GPS", sysid=2))
+    async with running_gcs(board, RecordingSink(), port) as bus, client_for(port) as client:
+        assert await until(lambda: len(client.snapshot().vehicles) == 3 and client.snapshot().formation is not None)
+        assert await until(lambda: client.snapshot().events_total >= 1)
+        snap = client.snapshot()
+        assert isinstance(snap, BusSnapshot)
+        assert snap.vehicles[2].mode == "GUIDED" and snap.vehicles[3].n_m == 3.0
+        assert snap.formation.phase == "fly" and [f.sysid for f in snap.formation.followers] == [2, 3]
+        assert snap.events[0].text == "EKF3 IMU0 is using GPS"
+        assert snap.age_s(1) < 1.0 and math.isinf(snap.age_s(9))
+        # updates coalesce: the store holds only the newest state
+        board.set_vehicle(vstate(2, mode="LAND"))
+        assert await until(lambda: client.snapshot().vehicles[2].mode == "LAND")
+        assert bus.published > 0
+        assert client.snapshot().decode_errors == 0
+
+
+@pytest.mark.asyncio
+@with_deadline
+async def test_commands_ok_error_and_async_sink_run_on_the_loop():
+    port = free_port()
+    board = SnapshotBoard()
+
+    async def slow_takeoff(req: CommandRequest):
+        await asyncio.sleep(0.05)
+        return f"climbing to {req.alt_m:g} m"
+
+    sink = RecordingSink({
+        "arm": (False, "PreArm: Need 3D Fix"),
+        "land": RuntimeError("vehicle 9 unknown"),
+        "takeoff": slow_takeoff,
+        "hold": CommandReply(ok=True, verb="hold", message="holding"),
+    })
+    async with running_gcs(board, sink, port) as bus, client_for(port) as client:
+        ok = await client.send(CommandRequest("takeoff", alt_m=12.0))
+        assert ok.ok and ok.message == "climbing to 12 m" and ok.verb == "takeoff"
+        refused = await client.send(CommandRequest("arm", sysid=1))
+        assert not refused.ok and refused.error == "PreArm: Need 3D Fix" and refused.sysid == 1
+        raised = await client.send(CommandRequest("land", sysid=9))
+        assert not raised.ok and "RuntimeError: vehicle 9 unknown" in raised.error
+        held = await client.send(CommandRequest("hold"))
+        assert held.ok and held.message == "holding"
+        shaped = await client.send(CommandRequest("set_shape", offsets=[(5.0, 5.0), (-5.0, -5.0)]))
+        assert shaped.ok
+        assert [r.verb for r in sink.requests] == ["takeoff", "arm", "land", "hold", "set_shape"]
+        assert sink.requests[0].alt_m == 12.0 and sink.requests[0].source == "test"
+        assert sink.requests[4].offsets == [(5.0, 5.0), (-5.0, -5.0)]
+        assert set(sink.threads) == {"MainThread"}  # the sink ran on the event loop, not a zenoh thread
+        # command results are also published as events
+        assert await until(lambda: client.snapshot().events_total >= 5)
+        texts = [e.text for e in client.snapshot().events if e.kind == "command"]
+        assert any("arm → vehicle 1 FAILED: PreArm: Need 3D Fix" in t for t in texts)
+        assert bus.commands_served == 5
+
+
+@pytest.mark.asyncio
+@with_deadline
+async def test_bad_request_payload_gets_clear_error_reply():
+    port = free_port()
+    sink = RecordingSink()
+    async with running_gcs(SnapshotBoard(), sink, port), client_for(port) as client:
+
+        def raw_get(payload: str) -> CommandReply:
+            replies = list(client.session.get(cmd_key("t", "set_mode"), payload=payload, timeout=3.0))
+            assert len(replies) == 1 and replies[0].err is not None
+            return CommandReply.from_json(replies[0].err.payload.to_bytes())
+
+        r1 = await asyncio.to_thread(raw_get, "{not json")
+        assert not r1.ok and "bad command request" in r1.error and "not valid JSON" in r1.error
+        r2 = await asyncio.to_thread(raw_get, '{"v":1,"verb":"set_mode"}')
+        assert "set_mode needs 'mode'" in r2.error
+        r3 = await asyncio.to_thread(raw_get, '{"v":1,"verb":"arm"}')
+        assert "sent to the 'set_mode' key" in r3.error
+        assert sink.requests == []
+
+
+@pytest.mark.asyncio
+@with_deadline
+async def test_sink_slower_than_gcs_timeout_replies_error():
+    port = free_port()
+
+    async def stuck(req):
+        await asyncio.sleep(30)
+
+    async with running_gcs(SnapshotBoard(), RecordingSink({"rtl": stuck}), port, command_timeout_s=0.2), \
+            client_for(port) as client:
+        t0 = time.monotonic()
+        r = await client.send(CommandRequest("rtl"), timeout_s=3.0)
+        assert not r.ok and "timed out after 0.2 s" in r.error
+        assert time.monotonic() - t0 < 2.0
+
+
+@pytest.mark.asyncio
+@with_deadline
+async def test_no_ground_station_is_a_clear_error_quickly():
+    port = free_port()
+    async with client_for(port) as client:
+        t0 = time.monotonic()
+        r = await client.send(CommandRequest("arm"), timeout_s=3.0)
+        assert not r.ok and r.error.startswith("no ground station")
+        assert time.monotonic() - t0 < 1.0
+        assert client.snapshot().gcs_alive is False
+    closed = await client.send(CommandRequest("arm"))
+    assert "closed" in closed.error
+
+
+def test_sync_sink_without_loop_is_served_on_the_zenoh_thread():
+    port = free_port()
+    sink = RecordingSink()
+    bus = GcsBus(SnapshotBoard(), sink, BusConfig(fleet="t", listen=(f"tcp/127.0.0.1:{port}",)))
+    try:
+        bus.open()
+        with BusClient(BusConfig.client(f"tcp/127.0.0.1:{port}", fleet="t")) as client:
+            r = client.command(CommandRequest("disarm", sysid=2), timeout_s=3.0)
+            assert r.ok and r.message == "disarm done"
+            assert sink.threads and sink.threads[0] != "MainThread"
+    finally:
+        bus.close()
+
+
+@pytest.mark.asyncio
+@with_deadline
+async def test_liveliness_gcs_and_vehicles_appear_and_disappear():
+    port = free_port()
+    board = SnapshotBoard()
+    board.set_vehicle(vstate(1))
+    board.set_vehicle(vstate(2))
+    async with client_for(port) as client:
+        async with running_gcs(board, RecordingSink(), port):
+            assert await until(lambda: client.snapshot().gcs_alive and client.snapshot().alive_vehicles == {1, 2})
+            board.set_vehicle(vstate(2, heard_s=9.0))  # link lost: its token goes
+            assert await until(lambda: client.snapshot().alive_vehicles == {1})
+            board.remove_vehicle(1)
+            assert await until(lambda: client.snapshot().alive_vehicles == frozenset())
+            board.set_vehicle(vstate(1))
+            assert await until(lambda: client.snapshot().alive_vehicles == {1})
+        # the ground station closed its session: all tokens vanish
+        assert await until(lambda: not client.snapshot().gcs_alive and not client.snapshot().alive_vehicles)
+
+
+@pytest.mark.asyncio
+@with_deadline
+async def test_late_client_sees_existing_tokens_and_bad_payloads_are_counted():
+    port = free_port()
+    board = SnapshotBoard()
+    board.set_vehicle(vstate(5))
+    async with running_gcs(board, RecordingSink(), port) as bus:
+        await asyncio.sleep(0.1)
+        async with client_for(port) as client:
+            assert await until(lambda: client.snapshot().gcs_alive and 5 in client.snapshot().alive_vehicles)
+            bus.session.put(state_key("t", 6), '{"v": 1, "sysid": "six"}')
+            bus.session.put(state_key("t", 7), b"\x00garbage")
+            assert await until(lambda: client.snapshot().decode_errors >= 2)
+            snap = client.snapshot()
+            assert "sysid" in snap.last_error or "JSON" in snap.last_error
+            assert set(snap.vehicles) == {5}
+
+
+@pytest.mark.asyncio
+@with_deadline
+async def test_remote_client_in_another_process_sees_fleet_and_commands():
+    port = free_port()
+    board = SnapshotBoard()
+    for i in (1, 2, 3):
+        board.set_vehicle(vstate(i, mode="GUIDED"))
+    sink = RecordingSink({"land": lambda req: f"vehicle {req.sysid} landing"})
+    async with running_gcs(board, sink, port, fleet="remote"):
+        proc = await asyncio.create_subprocess_exec(
+            sys.executable, str(HERE / "bus_remote_client.py"), f"tcp/127.0.0.1:{port}", "remote", "3",
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        )
+        try:
+            out, err = await asyncio.wait_for(proc.communicate(), 15.0)
+        finally:
+            if proc.returncode is None:
+                proc.kill()
+                await proc.wait()
+        assert proc.returncode == 0, err.decode()
+        result = json.loads(out.decode().strip().splitlines()[-1])
+        assert result["seen"] is True
+        assert result["sysids"] == [1, 2, 3] and result["alive"] == [1, 2, 3]
+        assert result["modes"] == {"1": "GUIDED", "2": "GUIDED", "3": "GUIDED"}
+        assert result["reply"]["ok"] is True and result["reply"]["message"] == "vehicle 2 landing"
+        assert [(r.verb, r.sysid, r.source) for r in sink.requests] == [("land", 2, "remote-test")]
+
+
+def test_zenoh_is_importable_and_version():
+    assert hasattr(zenoh, "open")

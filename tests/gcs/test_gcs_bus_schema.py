@@ -1,0 +1,151 @@
+"""Schema of the fleet bus: round trips, NaN handling, bad payloads give SchemaError, keys."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from gcs.bus_schema import (
+    SCHEMA_VERSION,
+    VERBS,
+    CommandReply,
+    CommandRequest,
+    Event,
+    FollowerStatus,
+    FormationStatus,
+    LinkInfo,
+    SchemaError,
+    VehicleState,
+    alive_gcs_key,
+    alive_vehicle_key,
+    cmd_key,
+    events_key,
+    formation_key,
+    parse_key,
+    state_key,
+)
+
+
+def vehicle(**kw) -> VehicleState:
+    base = dict(sysid=3, t_s=12.5, autopilot="ardupilot", mode="GUIDED", armed=True, landed_state="IN_AIR",
+                n_m=1.5, e_m=-2.0, d_m=-10.0, vn_m_s=1.0, ve_m_s=0.5, yaw_rad=0.3, gps_fix=3, gps_sats=12,
+                battery_v=15.2, battery_pct=80.0, prearm_ok=True,
+                link=LinkInfo(rate_hz=40.0, loss_pct=1.5, last_heard_s=0.05, rtt_ms=12.0))
+    base.update(kw)
+    return VehicleState(**base)
+
+
+def test_vehicle_state_round_trip_and_version():
+    v = vehicle()
+    data = json.loads(v.to_json())
+    assert data["v"] == SCHEMA_VERSION
+    assert data["link"]["rtt_ms"] == 12.0
+    assert VehicleState.from_json(v.to_json()) == v
+    assert VehicleState.from_json(v.to_json().encode()) == v
+    assert v.alt_m == 10.0
+    assert math.isclose(v.ground_speed_m_s, math.hypot(1.0, 0.5))
+
+
+def test_other_payloads_round_trip():
+    f = FormationStatus(t_s=3.0, phase="fly", leader=1, shape="vee", elapsed_s=2.0, rms_m=0.4,
+                        followers=[FollowerStatus(2, 0.1, -0.2, 0.01, True, 0.3, 5.0, 5.0),
+                                   FollowerStatus(3, 0.5, 0.2, -0.02)])
+    assert FormationStatus.from_json(f.to_json()) == f
+    e = Event(t_s=1.0, kind="statustext", text="PreArm: GPS", severity=4, sysid=2)
+    assert Event.from_json(e.to_json()) == e
+    c = CommandRequest("set_shape", offsets=[(5.0, 5.0), (-5.0, -5.0)], source="tui")
+    c2 = CommandRequest.from_json(c.to_json())
+    assert c2 == c and c2.offsets == [(5.0, 5.0), (-5.0, -5.0)]
+    r = CommandReply(ok=False, verb="arm", sysid=1, error="PreArm failed")
+    assert CommandReply.from_json(r.to_json()) == r
+    for verb in VERBS:
+        extra = {"mode": "GUIDED"} if verb == "set_mode" else {"shape": "line"} if verb == "set_shape" else {}
+        req = CommandRequest(verb, sysid=2, **extra)
+        assert CommandRequest.from_json(req.to_json()) == req
+        assert verb in req.describe()
+
+
+def test_non_finite_numbers_travel_as_null_and_come_back_nan():
+    v = vehicle(n_m=math.nan, battery_v=math.inf)
+    text = v.to_json()
+    assert "NaN" not in text and "Infinity" not in text
+    json.loads(text)  # strict JSON
+    back = VehicleState.from_json(text)
+    assert math.isnan(back.n_m)
+    assert back.battery_v is None  # optional: null stays None
+
+
+def test_unknown_fields_are_ignored_defaults_fill_in():
+    back = VehicleState.from_json('{"v":1,"sysid":4,"t_s":0,"future_field":[1,2]}')
+    assert back.sysid == 4 and back.mode == "" and back.link == LinkInfo()
+
+
+@pytest.mark.parametrize(
+    ("payload", "needle"),
+    [
+        (b"not json", "not valid JSON"),
+        (b"\xff\xfe", "not valid JSON"),
+        ("[1, 2]", "expected a JSON object"),
+        ('{"sysid": 1, "t_s": 0}', "missing schema version"),
+        ('{"v": 2, "sysid": 1, "t_s": 0}', "unsupported schema version 2"),
+        ('{"v": 1, "t_s": 0}', "missing field 'sysid'"),
+        ('{"v": 1, "sysid": "1", "t_s": 0}', "VehicleState.sysid: expected an integer"),
+        ('{"v": 1, "sysid": true, "t_s": 0}', "VehicleState.sysid: expected an integer"),
+        ('{"v": 1, "sysid": 1, "t_s": "x"}', "VehicleState.t_s: expected a number"),
+        ('{"v": 1, "sysid": 300, "t_s": 0}', "out of range"),
+        ('{"v": 1, "sysid": 1, "t_s": 0, "armed": 1}', "VehicleState.armed: expected a boolean"),
+        ('{"v": 1, "sysid": 1, "t_s": 0, "link": {"rate_hz": "fast"}}', "VehicleState.link.rate_hz"),
+        ('{"v": 1, "sysid": 1, "t_s": 0, "link": []}', "VehicleState.link: expected an object"),
+    ],
+)
+def test_bad_vehicle_payloads_raise_schema_error(payload, needle):
+    with pytest.raises(SchemaError) as info:
+        VehicleState.from_json(payload)
+    assert needle in str(info.value)
+    assert isinstance(info.value, ValueError)
+
+
+@pytest.mark.parametrize(
+    ("payload", "needle"),
+    [
+        ('{"v": 1, "verb": "explode"}', "unknown verb"),
+        ('{"v": 1, "verb": "set_mode"}', "set_mode needs 'mode'"),
+        ('{"v": 1, "verb": "set_shape"}', "set_shape needs"),
+        ('{"v": 1, "verb": "takeoff", "alt_m": -3}', "alt_m"),
+        ('{"v": 1, "verb": "set_shape", "offsets": [[1, 2, 3]]}', "expected 2 items"),
+        ('{"v": 1, "verb": "arm", "sysid": 0}', "out of range"),
+    ],
+)
+def test_bad_command_requests(payload, needle):
+    with pytest.raises(SchemaError, match=needle):
+        CommandRequest.from_json(payload)
+
+
+def test_bad_event_and_formation():
+    with pytest.raises(SchemaError, match="kind"):
+        Event.from_json('{"v":1,"t_s":0,"kind":"gossip","text":"x"}')
+    with pytest.raises(SchemaError, match="followers\\[0\\]"):
+        FormationStatus.from_json('{"v":1,"t_s":0,"phase":"fly","followers":[{"sysid":2}]}')
+
+
+def test_key_space():
+    assert state_key("f1", 3) == "skein/f1/vehicle/3/state"
+    assert formation_key("f1") == "skein/f1/formation/status"
+    assert events_key("f1") == "skein/f1/events"
+    assert cmd_key("f1", "takeoff") == "skein/f1/cmd/takeoff"
+    assert alive_gcs_key("f1") == "skein/f1/alive/gcs"
+    assert alive_vehicle_key("f1", 7) == "skein/f1/alive/vehicle/7"
+    assert parse_key("skein/f1/vehicle/3/state") == ("f1", "state", 3)
+    assert parse_key("skein/f1/alive/vehicle/7") == ("f1", "alive_vehicle", 7)
+    assert parse_key("skein/f1/cmd/land") == ("f1", "cmd:land", None)
+    assert parse_key("skein/f1/alive/gcs") == ("f1", "alive_gcs", None)
+    for bad in ("other/f1/events", "skein/f1/vehicle/x/state", "skein/f1/nothing"):
+        with pytest.raises(SchemaError):
+            parse_key(bad)
+    for bad_fleet in ("", "a/b", "a*", "a b"):
+        with pytest.raises(ValueError):
+            state_key(bad_fleet, 1)
+    with pytest.raises(ValueError, match="unknown command verb"):
+        cmd_key("f1", "explode")

@@ -1,0 +1,86 @@
+"""The gcs scenario config: shipped configs load; errors name the key and the file; CLI exit 2."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gcs.cli import main
+from gcs.config import ConfigError, load_config
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+
+
+@pytest.mark.parametrize(("name", "n"), [("paper.toml", 3), ("v5.toml", 5), ("line7.toml", 7)])
+def test_shipped_configs_load_and_start_apart(name, n):
+    cfg = load_config(CONFIGS / name)
+    assert len(cfg.fleet.vehicles) == n
+    assert len({v.home_ne_m for v in cfg.fleet.vehicles}) == n
+    assert cfg.gcs.control_rate_hz == 20.0 and cfg.gcs.sysid == 255
+
+
+def test_paper_offsets_and_duration():
+    cfg = load_config(CONFIGS / "paper.toml")
+    assert [(o.dx_m, o.dy_m) for o in cfg.offsets.values()] == [(5.0, 5.0), (-5.0, -5.0)]
+    assert cfg.trajectory.kind == "s_curve" and cfg.flight_duration_s() == 250.0
+
+
+def test_embedded_default_loads_from_package_data():
+    cfg = load_config(None)
+    assert cfg.source.startswith("<embedded") and len(cfg.fleet.followers) == 2
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    return p
+
+
+BASE = """
+[[fleet.vehicles]]
+sysid = 1
+role = "leader"
+[[fleet.vehicles]]
+sysid = 2
+role = "follower"
+home_ne_m = [0.0, 5.0]
+"""
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        ("[gcs]\nspeedupp = 2\n", "gcs: unknown key 'speedupp'"),
+        ("[formation.law]\nkf = 'x'\n", "formation.law.kf: expected an array"),
+        ("[gcs]\ncontrol_rate_hz = 0\n", "gcs: control_rate_hz must be in [1, 100]"),
+        ("[link]\nlisten = 'tcp:1:2'\n", "link: endpoint 'tcp:1:2'"),
+    ],
+)
+def test_errors_name_the_key_and_the_file(tmp_path, extra, message):
+    p = _write(tmp_path, BASE + extra)
+    with pytest.raises(ConfigError) as exc:
+        load_config(p)
+    assert str(exc.value).startswith(f"{p}: ") and message in str(exc.value)
+
+
+def test_vehicles_at_one_point_are_refused(tmp_path):
+    p = _write(tmp_path, BASE.replace("home_ne_m = [0.0, 5.0]", "home_ne_m = [0.0, 0.5]"))
+    with pytest.raises(ConfigError, match=r"start 0\.5 m apart"):
+        load_config(p)
+
+
+def test_cli_bad_config_is_one_line_exit_2(tmp_path, capsys):
+    p = _write(tmp_path, BASE + "[gcs]\nspeedupp = 2\n")
+    assert main(["--headless", "--config", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "speedupp" in err and str(p) in err and "Traceback" not in err
+
+
+def test_cli_process_bad_config_exit_2(tmp_path):
+    p = _write(tmp_path, "[fleet]\nvehicles = 3\n")
+    r = subprocess.run([sys.executable, "-m", "gcs.cli", "--headless", "--config", str(p)],
+                       capture_output=True, text=True, timeout=30)  # fmt: skip
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "fleet.vehicles" in r.stderr

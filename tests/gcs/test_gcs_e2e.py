@@ -1,0 +1,111 @@
+"""End to end: vehicle_sim processes + the gcs process over real UDP on 127.0.0.1.
+
+The paper scenario at --speedup 5 for 60 s of formation flight (sim time): convergence
+≤ 5 s after formation start, RMS ≤ 0.1 m after settling, and a tlog that pymavlink reads,
+with every vehicle's telemetry and our setpoints. The test starts and stops everything.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gcs.config import load_config
+from gcs.spawn import free_udp_port, vehicle_command
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+SPEEDUP = 5.0
+
+
+def _stop(procs: list[subprocess.Popen]) -> None:
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def _tlog_summary(path: Path) -> tuple[dict[int, set[str]], dict[int, int]]:
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    types: dict[int, set[str]] = {}
+    setpoints: dict[int, int] = {}
+    while (msg := log.recv_match()) is not None:
+        if msg.get_type() == "BAD_DATA":
+            continue
+        types.setdefault(msg.get_srcSystem(), set()).add(msg.get_type())
+        if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and msg.get_srcSystem() == 255:
+            assert msg.type_mask == 1479
+            setpoints[msg.target_system] = setpoints.get(msg.target_system, 0) + 1
+    return types, setpoints
+
+
+@pytest.mark.e2e
+@pytest.mark.slow
+def test_paper_scenario_over_udp(tmp_path):
+    cfg = load_config(CONFIGS / "paper.toml")
+    gcs_port = free_udp_port()
+    log_dir = tmp_path / "logs"
+    procs: list[subprocess.Popen] = []
+    try:
+        gcs = subprocess.Popen(
+            [sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIGS / "paper.toml"),
+             "--speedup", str(SPEEDUP), "--duration", "60", "--log-dir", str(log_dir),
+             "--listen", f"udpin:127.0.0.1:{gcs_port}"],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        )  # fmt: skip
+        procs.append(gcs)
+        for v in cfg.fleet.vehicles:
+            cmd = vehicle_command(cfg, v.sysid, "127.0.0.1", gcs_port, free_udp_port(), SPEEDUP)
+            procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        out, _ = gcs.communicate(timeout=90)
+        assert gcs.returncode == 0, out
+    finally:
+        _stop(procs)
+
+    metrics = json.loads((log_dir / "metrics.json").read_text())
+    assert set(metrics) == {"2", "3"}
+    for sysid, m in metrics.items():
+        assert set(m) == {"convergence_s", "rms_m", "max_m", "yaw_rms_rad", "yaw_max_abs_rad"}
+        assert m["convergence_s"] is not None and m["convergence_s"] <= 5.0, (sysid, m)
+        assert m["rms_m"] <= 0.1, (sysid, m)
+    run = json.loads((log_dir / "run.json").read_text())
+    assert run["ok"] and run["final_phase"] == "done"
+
+    types, setpoints = _tlog_summary(log_dir / "flight.tlog")
+    for sysid in (1, 2, 3):
+        assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE", "SYS_STATUS", "EXTENDED_SYS_STATE"} <= types[sysid]
+        assert setpoints.get(sysid, 0) >= 60 * 20 * 0.9  # 20 Hz for the 60 s formation flight
+    assert "HEARTBEAT" in types[255]
+
+
+@pytest.mark.e2e
+@pytest.mark.slow
+def test_spawn_flies_the_v5_and_leaves_no_process(tmp_path):
+    log_dir = tmp_path / "logs"
+    gcs = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIGS / "v5.toml"), "--spawn",
+         "--speedup", "8", "--duration", "30", "--log-dir", str(log_dir),
+         "--listen", f"udpin:127.0.0.1:{free_udp_port()}"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    try:
+        out, _ = gcs.communicate(timeout=90)
+    finally:
+        _stop([gcs])
+    assert gcs.returncode == 0, out
+    metrics = json.loads((log_dir / "metrics.json").read_text())
+    assert set(metrics) == {"2", "3", "4", "5"}
+    assert all(m["rms_m"] is not None and m["rms_m"] <= 0.1 for m in metrics.values()), metrics
+    # Every spawned vehicle_sim was stopped by gcs (each prints this on SIGTERM).
+    log = (log_dir / "vehicles.log").read_text()
+    assert log.count("stopped at sim time") == 5, log

@@ -1,0 +1,102 @@
+"""VehicleProxy telemetry decoding, the formation frame, and the async command helpers."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+from wire import fake_vehicle
+
+from gcs.adapters import PX4Adapter
+from gcs.commands import CommandError, CommandSpec, CommandTransaction
+from gcs.fleet import Fleet, Geodetic, VehicleProxy, hold_spec, takeoff_spec
+from gcs.link import LinkManager
+
+PREARM = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
+GPS = mavlink2.MAV_SYS_STATUS_SENSOR_GPS
+
+
+def _msgs(sysid: int):
+    mav = fake_vehicle(sysid)
+    return mav, [
+        mav.heartbeat_encode(2, 3, 217, 4, 4),
+        mav.sys_status_encode(GPS | PREARM, GPS | PREARM, GPS, 100, 12300, -1, 77, 0, 0, 0, 0, 0, 0),
+        mav.gps_raw_int_encode(0, 3, 0, 0, 0, 100, 100, 0, 0, 10),
+        mav.extended_sys_state_encode(0, mavlink2.MAV_LANDED_STATE_IN_AIR),
+        mav.home_position_encode(-353632620, 1491652370, 584000, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0),
+        mav.global_position_int_encode(1000, -353632620, 1491652370, 594000, 10000, 100, -50, 0, 9000),
+        mav.attitude_encode(1000, 0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.1),
+    ]
+
+
+
+def test_proxy_decodes_telemetry():
+    mav, msgs = _msgs(1)
+    p = VehicleProxy(1)
+    for m in msgs:
+        m.pack(mav)
+        p.update(m, 1.0)
+    assert p.mode_name == "GUIDED" and p.armed and p.in_velocity_control
+    assert p.landed_state_name == "IN_AIR" and p.gps_3d_fix
+    assert p.prearm_ok is False  # enabled but not healthy
+    assert p.battery_voltage_v == pytest.approx(12.3) and p.battery_remaining_pct == 77
+    assert p.relative_alt_m == pytest.approx(10.0)
+    assert p.yaw_rad == pytest.approx(math.pi / 2)
+    assert p.home == Geodetic(-35.363262, 149.165237, 584.0)
+    assert "pre-arm checks failing" in p.preflight_problems()
+
+
+def test_fleet_frame_is_the_leaders_home_and_states_extrapolate():
+    link = LinkManager()
+    fleet = Fleet(link, [1, 2], 1)
+    mav, msgs = _msgs(1)
+    for m in msgs:
+        m.pack(mav)
+        fleet.on_message(m, 1.0)
+    st = fleet.state(1)
+    assert st.north_m == pytest.approx(0.0, abs=1e-6) and st.down_m == pytest.approx(-10.0, abs=1e-6)
+    assert (st.vn_m_s, st.ve_m_s) == (1.0, -0.5)
+    fleet.lock_reference()
+    later = fleet.state(1, now_s=1.1)  # 0.1 s after the sample
+    assert later.north_m == pytest.approx(0.1, abs=1e-6) and later.east_m == pytest.approx(-0.05, abs=1e-6)
+    assert fleet.yaw(1, now_s=1.1) == pytest.approx(math.pi / 2 + 0.01)
+    assert fleet.state(2) is None
+
+
+def test_specs_for_px4_hold_and_takeoff():
+    px4 = PX4Adapter()
+    assert hold_spec(px4).params[1:3] == (4, 3)  # AUTO.LOITER
+    assert takeoff_spec(px4, 5.0, Geodetic(0, 0, 100.0)).params[6] == 105.0
+
+
+class FakeCommander:
+    def __init__(self, result: int) -> None:
+        self.result = result
+        self.sent: list[tuple[int, CommandSpec]] = []
+
+    async def command(self, sysid, spec, **kw):
+        self.sent.append((sysid, spec))
+        txn = CommandTransaction(sysid, spec)
+        txn.start(0.0)
+        ack = mavlink2.MAVLink_command_ack_message(spec.command, self.result, 0, 0, 255, 190)
+        ack.pack(fake_vehicle(sysid))
+        txn.on_message(ack, 0.1)
+        txn.result_or_raise()
+        return txn
+
+
+def test_async_helpers_wait_for_the_ack_and_raise_command_error():
+    mav, msgs = _msgs(1)
+    p = VehicleProxy(1)
+    for m in msgs:
+        m.pack(mav)
+        p.update(m, 0.0)
+    ok = FakeCommander(mavlink2.MAV_RESULT_ACCEPTED)
+    p.bind(ok)
+    asyncio.run(p.takeoff(5.0))
+    assert [s.command for _, s in ok.sent] == [mavlink2.MAV_CMD_DO_SET_MODE, mavlink2.MAV_CMD_NAV_TAKEOFF]
+    p.bind(FakeCommander(mavlink2.MAV_RESULT_FAILED))
+    with pytest.raises(CommandError, match="vehicle 1: MAV_CMD_COMPONENT_ARM_DISARM failed: MAV_RESULT_FAILED"):
+        asyncio.run(p.arm())

@@ -1,0 +1,354 @@
+"""Textual Pilot tests of the ground station TUI with a scripted in-memory bus client."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import socket
+
+import pytest
+from textual.widgets import DataTable, Input, RichLog, Sparkline, Static
+
+from gcs.bus import BusClient, BusConfig, BusSnapshot, GcsBus, SnapshotBoard
+from gcs.bus_schema import (
+    CommandReply,
+    CommandRequest,
+    Event,
+    FollowerStatus,
+    FormationStatus,
+    LinkInfo,
+    VehicleState,
+)
+from gcs.tui import GroundStationApp
+from gcs.tui.app import parse_shape_answer
+from gcs.tui.render import render_map, vehicle_health
+from gcs.tui.screens import ConfirmScreen, HelpScreen
+
+SIZE = (140, 45)
+
+
+def vs(sysid: int, **kw) -> VehicleState:
+    base = dict(sysid=sysid, t_s=1.0, autopilot="ardupilot", mode="GUIDED", armed=True, landed_state="IN_AIR",
+                n_m=5.0 * (sysid - 1), e_m=-5.0 * (sysid - 1), d_m=-10.0, vn_m_s=2.0, yaw_rad=math.pi / 2,
+                gps_fix=3, gps_sats=14, battery_v=15.8, battery_pct=90.0, prearm_ok=True,
+                link=LinkInfo(rate_hz=45.0, loss_pct=0.0, last_heard_s=0.05, rtt_ms=8.0))
+    base.update(kw)
+    return VehicleState(**base)
+
+
+def formation(t_s: float = 1.0, ex: float = 0.5) -> FormationStatus:
+    return FormationStatus(t_s=t_s, phase="fly", leader=1, shape="vee", elapsed_s=t_s, rms_m=0.3, followers=[
+        FollowerStatus(2, ex, -0.2, 0.02, False, 0.4, slot_n_m=5.0, slot_e_m=-5.0),
+        FollowerStatus(3, 0.1, 0.1, 0.0, True, 0.1, slot_n_m=-5.0, slot_e_m=-5.0),
+    ])
+
+
+class ScriptedClient:
+    """The BusClient surface the TUI uses: ``snapshot()`` and ``async send()``."""
+
+    fleet = "test"
+
+    def __init__(self, n: int = 3) -> None:
+        self.now = 100.0
+        self.vehicles = {i: vs(i) for i in range(1, n + 1)}
+        self.received = {i: self.now for i in self.vehicles}
+        self.formation: FormationStatus | None = formation()
+        self.events: list[Event] = []
+        self.gcs_alive = True
+        self.alive = set(self.vehicles)
+        self.sent: list[CommandRequest] = []
+        self.reply_for = lambda req: CommandReply(ok=True, verb=req.verb, sysid=req.sysid, message="done")
+
+    def snapshot(self) -> BusSnapshot:
+        return BusSnapshot(now_s=self.now, vehicles=dict(self.vehicles), received_s=dict(self.received),
+                           formation=self.formation, events=tuple(self.events), events_total=len(self.events),
+                           gcs_alive=self.gcs_alive, alive_vehicles=frozenset(self.alive))
+
+    async def send(self, request: CommandRequest, timeout_s: float = 5.0) -> CommandReply:
+        self.sent.append(request)
+        await asyncio.sleep(0)
+        return self.reply_for(request)
+
+
+async def settle(app, pilot) -> None:
+    await pilot.pause()
+    await app.workers.wait_for_complete()
+    await pilot.pause()
+
+
+def cell(app, sysid: int, col: str) -> str:
+    return app.query_one("#fleet", DataTable).get_cell(str(sysid), col).plain
+
+
+def sent(client) -> list[tuple]:
+    return [(r.verb, r.sysid) for r in client.sent]
+
+
+@pytest.mark.asyncio
+async def test_table_shows_fleet_state():
+    client = ScriptedClient()
+    app = GroundStationApp(client)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.pause()
+        table = app.query_one("#fleet", DataTable)
+        assert table.row_count == 3
+        assert cell(app, 2, "mode") == "GUIDED" and cell(app, 2, "armed") == "ARMED"
+        assert cell(app, 2, "alt").strip() == "10.0" and cell(app, 2, "hdg").strip() == "90"
+        assert cell(app, 1, "status") == "OK" and cell(app, 1, "gps") == "3D 14"
+        assert cell(app, 1, "ap") == "ardupilot"
+        # new state arrives: the next UI frame shows it
+        client.vehicles[2] = vs(2, mode="LAND", d_m=-3.5, armed=False)
+        await pilot.pause(0.25)
+        assert cell(app, 2, "mode") == "LAND" and cell(app, 2, "alt").strip() == "3.5"
+        assert cell(app, 2, "armed") == "disarmed"
+        # a vehicle appears
+        client.vehicles[4] = vs(4)
+        client.received[4] = client.now
+        client.alive.add(4)
+        await pilot.pause(0.25)
+        assert table.row_count == 4 and cell(app, 4, "status") == "OK"
+        assert app.frames >= 2
+
+
+@pytest.mark.asyncio
+async def test_fleet_keys_send_the_right_commands():
+    client = ScriptedClient()
+    app = GroundStationApp(client, takeoff_alt_m=15.0)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.pause()
+        await pilot.press("a", "t", "f", "h", "l")
+        await settle(app, pilot)
+        assert sent(client) == [("arm", None), ("takeoff", None), ("start_formation", None), ("hold", None),
+                                ("land", None)]
+        assert client.sent[1].alt_m == 15.0
+        # shifted keys act on the selected vehicle (cursor on row 0 -> sysid 1; down -> 2)
+        client.sent.clear()
+        await pilot.press("down", "L", "A", "T", "H")
+        await settle(app, pilot)
+        assert sent(client) == [("land", 2), ("arm", 2), ("takeoff", 2), ("hold", 2)]
+        log = app.query_one("#log", RichLog)
+        assert any("land → vehicle 2: done" in line.text for line in log.lines)
+
+
+@pytest.mark.asyncio
+async def test_emergency_actions_ask_to_confirm():
+    client = ScriptedClient()
+    app = GroundStationApp(client)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.pause()
+        await pilot.press("d")
+        await pilot.pause()
+        assert isinstance(app.screen, ConfirmScreen)
+        assert "DISARM ALL vehicles" in app.screen.question
+        await pilot.press("n")
+        await settle(app, pilot)
+        assert client.sent == [] and not isinstance(app.screen, ConfirmScreen)
+        await pilot.press("d", "y")
+        await settle(app, pilot)
+        assert sent(client) == [("disarm", None)]
+        # RTL of the selected vehicle, confirmed with a mouse click on Yes
+        await pilot.press("down", "down", "R")
+        await pilot.pause()
+        assert isinstance(app.screen, ConfirmScreen) and "vehicle 3" in app.screen.question
+        await pilot.click("#yes")
+        await settle(app, pilot)
+        assert sent(client) == [("disarm", None), ("rtl", 3)]
+        # escape cancels
+        await pilot.press("r", "escape")
+        await settle(app, pilot)
+        assert len(client.sent) == 2
+
+
+@pytest.mark.asyncio
+async def test_click_selects_vehicle_and_detail_view_follows():
+    client = ScriptedClient()
+    app = GroundStationApp(client)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.pause()
+        # border (1) + header row (1): y=2 is the first row, y=4 the third
+        await pilot.click("#fleet", offset=(4, 4))
+        await pilot.pause()
+        assert app.selected == 3
+        detail = str(app.query_one("#detail", Static).render())
+        assert "Vehicle 3" in detail and "GUIDED" in detail
+        await pilot.press("A")
+        await settle(app, pilot)
+        assert sent(client) == [("arm", 3)]
+
+
+@pytest.mark.asyncio
+async def test_stale_lost_and_failsafe_vehicles_stand_out():
+    client = ScriptedClient(4)
+    client.received[2] = client.now - 2.5  # no state for 2.5 s
+    client.alive.discard(3)  # link token gone
+    client.vehicles[4] = vs(4, failsafe="battery", battery_pct=12.0)
+    app = GroundStationApp(client)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.pause()
+        table = app.query_one("#fleet", DataTable)
+        assert cell(app, 1, "status") == "OK"
+        assert cell(app, 2, "status") == "STALE"
+        assert "yellow" in str(table.get_cell("2", "mode").style)
+        assert cell(app, 3, "status") == "LOST"
+        assert "red" in str(table.get_cell("3", "sysid").style)
+        assert cell(app, 4, "status") == "FAILSAFE:battery"
+        assert "on red" in str(table.get_cell("4", "status").style)
+        assert "need attention" in str(app.query_one("#status", Static).render())
+        # it recovers
+        client.received[2] = client.now
+        await pilot.pause(0.25)
+        assert cell(app, 2, "status") == "OK"
+        # the ground station disappears: everything is LOST and the status bar says so
+        client.gcs_alive = False
+        await pilot.pause(0.25)
+        assert {cell(app, i, "status") for i in (1, 2, 3, 4)} == {"LOST"}
+        status = app.query_one("#status", Static)
+        assert "NO GROUND STATION" in str(status.render()) and status.has_class("nogcs")
+
+
+@pytest.mark.asyncio
+async def test_formation_panel_map_and_log():
+    client = ScriptedClient()
+    client.events.append(Event(t_s=1.0, kind="statustext", text="PreArm: Compass not calibrated", severity=4, sysid=2))
+    app = GroundStationApp(client)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.pause(0.3)
+        header = str(app.query_one("#formation-header", Static).render())
+        assert "FLY" in header and "vee" in header
+        assert app.query("#follower-2") and app.query("#follower-3")
+        assert "ex  +0.50" in str(app.query_one("#follower-text-2", Static).render())
+        for k in range(5):
+            client.formation = formation(t_s=2.0 + k, ex=0.5 + k)
+            await pilot.pause(0.12)
+        data = app.query_one("#spark-2", Sparkline).data
+        assert len(data) >= 4 and max(data) > 3.0
+        map_text = str(app.query_one("#map").render())
+        assert "◦" in map_text and "→" in map_text  # slots and the leader heading east
+        log = app.query_one("#log", RichLog)
+        assert any("PreArm: Compass not calibrated" in line.text for line in log.lines)
+        client.events.append(Event(t_s=2.0, kind="command", text="arm FAILED", severity=4))
+        await pilot.pause(0.25)
+        texts = [line.text for line in log.lines]
+        assert sum("PreArm: Compass" in t for t in texts) == 1 and any("arm FAILED" in t for t in texts)
+
+
+@pytest.mark.asyncio
+async def test_failed_reply_is_logged_as_error():
+    client = ScriptedClient()
+    client.reply_for = lambda req: CommandReply.failure(req, "no ground station: nobody serves skein/test/cmd/land")
+    app = GroundStationApp(client)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.pause()
+        await pilot.press("l")
+        await settle(app, pilot)
+        assert app.replies and not app.replies[-1].ok
+        assert any("✗ land → all: no ground station" in line.text for line in app.query_one("#log", RichLog).lines)
+
+
+@pytest.mark.asyncio
+async def test_command_palette_runs_actions():
+    client = ScriptedClient()
+    app = GroundStationApp(client)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.pause()
+        await pilot.press("ctrl+p")
+        await pilot.pause(0.2)
+        await pilot.press(*"Land al")
+        await pilot.pause(0.4)
+        await pilot.press("enter")
+        await settle(app, pilot)
+        assert sent(client) == [("land", None)]
+
+
+@pytest.mark.asyncio
+async def test_help_mode_and_shape_dialogs():
+    client = ScriptedClient()
+    app = GroundStationApp(client)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.pause()
+        await pilot.press("question_mark")
+        await pilot.pause()
+        assert isinstance(app.screen, HelpScreen)
+        assert "start the formation" in str(app.screen.query_one("#help-text", Static).render())
+        await pilot.press("escape")
+        await pilot.pause()
+        assert not isinstance(app.screen, HelpScreen)
+        # set mode of the selected vehicle (1): the dialog is prefilled with its mode
+        await pilot.press("m")
+        await pilot.pause()
+        field = app.screen.query_one(Input)
+        assert field.value == "GUIDED"
+        field.value = "loiter"
+        await pilot.press("enter")
+        await settle(app, pilot)
+        assert client.sent[-1].verb == "set_mode" and client.sent[-1].mode == "LOITER" and client.sent[-1].sysid == 1
+        await pilot.press("s")
+        await pilot.pause()
+        app.screen.query_one(Input).value = "5,5 -5,-5"
+        await pilot.press("enter")
+        await settle(app, pilot)
+        assert client.sent[-1].verb == "set_shape" and client.sent[-1].offsets == [(5.0, 5.0), (-5.0, -5.0)]
+        # escape cancels a dialog without sending
+        n = len(client.sent)
+        await pilot.press("s", "escape")
+        await settle(app, pilot)
+        assert len(client.sent) == n
+
+
+def test_parse_shape_and_health_and_map_units():
+    assert parse_shape_answer("vee").shape == "vee"
+    assert parse_shape_answer("5,5; -5,-5").offsets == [(5.0, 5.0), (-5.0, -5.0)]
+    with pytest.raises(ValueError):
+        parse_shape_answer("5,5,5 1,2")
+    client = ScriptedClient()
+    snap = client.snapshot()
+    assert vehicle_health(snap, snap.vehicles[1]).status == "OK"
+    text = render_map(snap, 40, 12).plain
+    assert text.count("\n") == 11 and "1 col =" in text
+    empty = render_map(BusSnapshot(now_s=0.0), 40, 12).plain
+    assert "no vehicles" in empty
+
+
+@pytest.mark.asyncio
+async def test_tui_over_the_real_bus_in_process():
+    """The same app, fed by a real GcsBus + BusClient over loopback zenoh TCP."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    board = SnapshotBoard()
+    for i in (1, 2, 3):
+        board.set_vehicle(vs(i))
+    board.set_formation(formation())
+    received: list[CommandRequest] = []
+
+    def sink(req: CommandRequest) -> str:
+        received.append(req)
+        return f"{req.verb} ok"
+
+    bus = GcsBus(board, sink, BusConfig(fleet="tui", listen=(f"tcp/127.0.0.1:{port}",)))
+    client = BusClient(BusConfig.client(f"tcp/127.0.0.1:{port}", fleet="tui"), source="tui-test")
+    task = None
+    try:
+        bus.open()
+        task = asyncio.create_task(bus.run(0.05))
+        client.open()
+        app = GroundStationApp(client)
+        async with app.run_test(size=SIZE) as pilot:
+            for _ in range(50):
+                await pilot.pause(0.1)
+                if app.query_one("#fleet", DataTable).row_count == 3 and "OK" in cell(app, 3, "status"):
+                    break
+            assert cell(app, 3, "status") == "OK"
+            await pilot.press("t")
+            await asyncio.wait_for(app.workers.wait_for_complete(), 10)
+            await pilot.pause()
+            assert [(r.verb, r.sysid, r.source) for r in received] == [("takeoff", None, "tui-test")]
+            assert app.replies[-1].ok and app.replies[-1].message == "takeoff ok"
+    finally:
+        if task is not None:
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+        client.close()
+        bus.close()
