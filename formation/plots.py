@@ -1,0 +1,149 @@
+"""PNG figures of a formation run, analogous to the seed paper's Figs 5–8 (needs the [plot] extra).
+
+Data in, PNG path out: every function takes plain arrays keyed by a legend label, so the
+offline simulator and the ground station draw their runs with the same code. matplotlib is
+imported lazily with the Agg backend (no display needed); importing this module is free.
+
+- `trajectories_3d` (Fig 5) and `trajectories_xy` (Fig 6): tracks as (n_m, e_m, d_m) NED
+  arrays; drawn as x = north, y = east, altitude up (m), like the paper's axes.
+- `formation_errors` (Fig 7): ex(t) and ey(t) in the leader's body frame over the first
+  `window_s` seconds after formation start.
+- `yaw_errors` (Fig 8): eψ(t).
+- `command_traces`: commanded velocities, e.g. sign() against the boundary layer (chattering).
+Times are seconds after formation start (the caller subtracts it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+__all__ = ["command_traces", "formation_errors", "trajectories_3d", "trajectories_xy", "yaw_errors"]
+
+Track = tuple[ArrayLike, ArrayLike, ArrayLike]  # n_m, e_m, d_m (NED)
+Series = tuple[ArrayLike, ArrayLike]  # t_s, value
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, path: str | Path) -> Path:
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(p, dpi=110)
+    _plt().close(fig)
+    return p
+
+
+def trajectories_3d(tracks: Mapping[str, Track], path: str | Path, *,
+                    title: str = "Formation trajectories (3-D)") -> Path:
+    """Fig 5: every vehicle's path in 3-D, start marked with a circle and end with a square."""
+    plt = _plt()
+    fig = plt.figure(figsize=(7.5, 6.0))
+    ax = fig.add_subplot(projection="3d")
+    for label, (n, e, d) in tracks.items():
+        n, e, alt = np.asarray(n), np.asarray(e), -np.asarray(d)
+        (line,) = ax.plot(n, e, alt, label=label, linewidth=1.4)
+        if n.size:
+            ax.scatter([n[0]], [e[0]], [alt[0]], color=line.get_color(), marker="o", s=18)
+            ax.scatter([n[-1]], [e[-1]], [alt[-1]], color=line.get_color(), marker="s", s=18)
+    ax.set_xlabel("x north (m)")
+    ax.set_ylabel("y east (m)")
+    ax.set_zlabel("altitude (m)")
+    ax.set_title(title)
+    ax.legend(loc="upper left")
+    return _save(fig, path)
+
+
+def trajectories_xy(tracks: Mapping[str, Track], path: str | Path, *,
+                    title: str = "Formation trajectories, horizontal plane") -> Path:
+    """Fig 6: the horizontal plane (x north up the page is the paper's x axis, drawn horizontal)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.0, 6.0))
+    for label, (n, e, _d) in tracks.items():
+        n, e = np.asarray(n), np.asarray(e)
+        (line,) = ax.plot(n, e, label=label, linewidth=1.4)
+        if n.size:
+            ax.plot(n[0], e[0], "o", color=line.get_color(), markersize=5)
+            ax.plot(n[-1], e[-1], "s", color=line.get_color(), markersize=5)
+    ax.set_xlabel("x north (m)")
+    ax.set_ylabel("y east (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    ax.set_title(title + "  (o start, \u25a0 end)")
+    ax.legend()
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def formation_errors(series: Mapping[str, tuple[ArrayLike, ArrayLike, ArrayLike]], path: str | Path, *,
+                     window_s: float | None = 10.0,
+                     title: str = "Formation errors in the leader's body frame") -> Path:
+    """Fig 7: ex(t) (top) and ey(t) (bottom); `series` maps label → (t_s, ex_m, ey_m)."""
+    plt = _plt()
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7.5, 5.5))
+    for label, (t, ex, ey) in series.items():
+        t, ex, ey = np.asarray(t), np.asarray(ex), np.asarray(ey)
+        keep = t <= window_s if window_s is not None else np.ones(t.shape, bool)
+        axes[0].plot(t[keep], ex[keep], label=label, linewidth=1.3)
+        axes[1].plot(t[keep], ey[keep], label=label, linewidth=1.3)
+    for ax, name in zip(axes, ("$e_x$ (m)", "$e_y$ (m)"), strict=True):
+        ax.axhline(0.0, color="k", linewidth=0.6)
+        ax.set_ylabel(name)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right")
+    axes[1].set_xlabel("time since formation start (s)")
+    span = f", first {window_s:g} s" if window_s is not None else ""
+    axes[0].set_title(title + span)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def yaw_errors(series: Mapping[str, Series], path: str | Path, *, window_s: float | None = None,
+               band_rad: Sequence[float] | None = None, title: str = "Yaw error $e_\\psi = \\psi_F - \\psi_L$") -> Path:
+    """Fig 8: eψ(t); `band_rad` (low, high) draws the paper's reported band as dashed lines."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.5, 4.0))
+    for label, (t, e) in series.items():
+        t, e = np.asarray(t), np.asarray(e)
+        keep = t <= window_s if window_s is not None else np.ones(t.shape, bool)
+        ax.plot(t[keep], e[keep], label=label, linewidth=1.2)
+    if band_rad is not None:
+        for b in band_rad:
+            ax.axhline(b, color="grey", linestyle="--", linewidth=0.8)
+    ax.axhline(0.0, color="k", linewidth=0.6)
+    ax.set_xlabel("time since formation start (s)")
+    ax.set_ylabel("$e_\\psi$ (rad)")
+    ax.grid(True, alpha=0.3)
+    ax.set_title(title)
+    ax.legend(loc="upper right")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def command_traces(series: Mapping[str, Series], path: str | Path, *, ylabel: str = "commanded $v_x$ (m/s)",
+                   window: tuple[float, float] | None = None, title: str = "Follower velocity command") -> Path:
+    """Commanded signals over time (e.g. sign() vs boundary layer); `window` = (t0, t1) s."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.5, 4.0))
+    for label, (t, v) in series.items():
+        t, v = np.asarray(t), np.asarray(v)
+        keep = np.ones(t.shape, bool) if window is None else (t >= window[0]) & (t <= window[1])
+        ax.plot(t[keep], v[keep], label=label, linewidth=1.0, drawstyle="steps-post")
+    ax.set_xlabel("time since formation start (s)")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+    ax.set_title(title)
+    ax.legend(loc="upper right")
+    fig.tight_layout()
+    return _save(fig, path)

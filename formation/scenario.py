@@ -1,0 +1,277 @@
+"""A formation scenario as frozen dataclasses, loaded strictly from the ground station's TOML.
+
+The offline simulator (:mod:`formation.offline`) reads the SAME files as the ground station
+(`configs/paper.toml`, ...). Tables:
+
+- ``[fleet]`` with ``[[fleet.vehicles]]`` (sysid, role, home offset and heading, takeoff
+  altitude/delay), ``[formation]`` (shape, law, form-up and metric thresholds), ``[leader]``
+  and ``[trajectory]``: the same keys, defaults and checks as ``gcs/config.py`` — these
+  dataclasses are the formation-level definition the gcs could import instead of its own;
+- ``[gcs]`` and ``[link]`` belong to the ground station and are validated by its loader; here
+  only ``gcs.control_rate_hz`` (default 20 Hz) and ``gcs.duration_s`` are read (type-checked);
+  every other key in them is ignored;
+- ``[sim]`` (offline only, optional): seed, GPS-like noise, wind, command delay and drops,
+  vehicle parameter overrides, the paper's common start point, recording rate.
+
+Frames: the common formation frame is NED about the fleet origin; a vehicle's home is at
+``home_ne_m`` in it (its own LOCAL_POSITION_NED is about that home); the trajectory is NED
+about the leader's home; the trajectory clock starts when the fly phase starts.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Literal
+
+from formation.config import ConfigError, from_mapping, load_toml
+from formation.leader import LeaderParams
+from formation.shapes import Offset, ShapeConfig, offsets_for
+from formation.sliding_mode import SlidingModeParams
+from formation.trajectory import TrajectoryConfig
+
+__all__ = [
+    "ConfigError",
+    "FleetConfig",
+    "FormationConfig",
+    "Scenario",
+    "SimConfig",
+    "TimingConfig",
+    "VehicleConfig",
+    "load_scenario",
+    "scenario_from_mapping",
+]
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """One ``[[fleet.vehicles]]`` entry (same keys as the gcs)."""
+
+    sysid: int
+    role: Literal["leader", "follower"]
+    home_ne_m: tuple[float, float] = (0.0, 0.0)  # home in the common frame (fleet origin), m
+    home_hdg_deg: float = 0.0
+    takeoff_alt_m: float | None = None  # default: fleet.takeoff_alt_m
+    takeoff_delay_s: float | None = None  # default: index × fleet.takeoff_stagger_s
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.sysid <= 250:
+            raise ValueError(f"sysid must be 1..250, got {self.sysid}")
+        if self.takeoff_alt_m is not None and not self.takeoff_alt_m > 0.0:
+            raise ValueError(f"takeoff_alt_m must be > 0, got {self.takeoff_alt_m}")
+        if self.takeoff_delay_s is not None and self.takeoff_delay_s < 0.0:
+            raise ValueError("takeoff_delay_s must be >= 0")
+        if not 0.0 <= self.home_hdg_deg < 360.0:
+            raise ValueError(f"home_hdg_deg must be in [0, 360), got {self.home_hdg_deg}")
+
+
+@dataclass(frozen=True)
+class FleetConfig:
+    """``[fleet]`` (same keys as the gcs). Follower k (in config order) takes shape slot k."""
+
+    vehicles: tuple[VehicleConfig, ...]
+    origin_lat_deg: float = -35.363262  # ArduPilot SITL's CMAC
+    origin_lon_deg: float = 149.165237
+    origin_alt_m: float = 584.0
+    takeoff_alt_m: float = 5.0
+    takeoff_stagger_s: float = 0.0
+    min_spawn_separation_m: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not -90.0 <= self.origin_lat_deg <= 90.0 or not -180.0 <= self.origin_lon_deg <= 180.0:
+            raise ValueError("origin_lat_deg/origin_lon_deg out of range")
+        if not self.takeoff_alt_m > 0.0:
+            raise ValueError("takeoff_alt_m must be > 0")
+        if self.takeoff_stagger_s < 0.0:
+            raise ValueError("takeoff_stagger_s must be >= 0")
+        sysids = [v.sysid for v in self.vehicles]
+        if len(set(sysids)) != len(sysids):
+            raise ValueError(f"vehicles: duplicate sysid in {sysids}")
+        leaders = [v.sysid for v in self.vehicles if v.role == "leader"]
+        if len(leaders) != 1:
+            raise ValueError(f"vehicles: exactly one leader needed, got {len(leaders)}")
+        if len(self.vehicles) < 2:
+            raise ValueError("vehicles: a formation needs a leader and at least one follower")
+        for i, a in enumerate(self.vehicles):
+            for b in self.vehicles[i + 1 :]:
+                d = math.dist(a.home_ne_m, b.home_ne_m)
+                if d < self.min_spawn_separation_m:
+                    raise ValueError(
+                        f"vehicles {a.sysid} and {b.sysid} start {d:.1f} m apart"
+                        f" (< min_spawn_separation_m {self.min_spawn_separation_m})"
+                    )
+
+    @property
+    def leader(self) -> VehicleConfig:
+        return next(v for v in self.vehicles if v.role == "leader")
+
+    @property
+    def followers(self) -> tuple[VehicleConfig, ...]:
+        return tuple(v for v in self.vehicles if v.role == "follower")
+
+    def takeoff_alt_of(self, v: VehicleConfig) -> float:
+        return self.takeoff_alt_m if v.takeoff_alt_m is None else v.takeoff_alt_m
+
+    def takeoff_delay_of(self, v: VehicleConfig) -> float:
+        if v.takeoff_delay_s is not None:
+            return v.takeoff_delay_s
+        return self.vehicles.index(v) * self.takeoff_stagger_s
+
+
+@dataclass(frozen=True)
+class FormationConfig:
+    """``[formation]`` (same keys as the gcs)."""
+
+    shape: ShapeConfig = field(default_factory=ShapeConfig)
+    law: SlidingModeParams = field(default_factory=SlidingModeParams)
+    converge_threshold_m: float = 0.1  # metrics: |(ex, ey)| below this counts as converged
+    settle_s: float = 5.0  # metrics: RMS/max from formation start + settle_s
+    form_up_tolerance_m: float = 0.3  # fly starts once every follower is this close ...
+    form_up_min_s: float = 0.0  # ... and at least this long after formation start ...
+    form_up_timeout_s: float = 30.0  # ... or fails after this long
+
+    def __post_init__(self) -> None:
+        if not self.converge_threshold_m > 0.0 or not self.form_up_tolerance_m > 0.0:
+            raise ValueError("converge_threshold_m and form_up_tolerance_m must be > 0")
+        if self.settle_s < 0.0 or self.form_up_min_s < 0.0 or not self.form_up_timeout_s > 0.0:
+            raise ValueError("settle_s, form_up_min_s must be >= 0 and form_up_timeout_s > 0")
+
+
+@dataclass(frozen=True)
+class TimingConfig:
+    """The two ``[gcs]`` keys the offline simulator uses (the gcs's loader owns the table)."""
+
+    control_rate_hz: float = 20.0
+    duration_s: float | None = None  # formation flight time; default: the trajectory's
+
+    def __post_init__(self) -> None:
+        if not 1.0 <= self.control_rate_hz <= 100.0:
+            raise ValueError(f"control_rate_hz must be in [1, 100], got {self.control_rate_hz}")
+        if self.duration_s is not None and not self.duration_s > 0.0:
+            raise ValueError(f"duration_s must be > 0, got {self.duration_s}")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """``[sim]``: offline-simulator settings (ideal conditions by default).
+
+    Noise and wind become the vehicles' SIM_* parameters (seeded per vehicle from `seed`);
+    the delay and the drops act on the setpoints between the law and the vehicles.
+    """
+
+    seed: int = 0
+    start: Literal["homes", "common"] = "homes"  # "common": everyone at the leader's home (the paper)
+    pos_noise_m: float = 0.0  # σ of the GPS-like position error (SIM_POS_NOISE), m
+    vel_noise_m_s: float = 0.0  # σ of the velocity error (SIM_VEL_NOISE), m/s
+    att_noise_rad: float = 0.0  # σ of the attitude error (SIM_ATT_NOISE), rad
+    wind_speed_m_s: float = 0.0  # SIM_WIND_SPD
+    wind_from_deg: float = 0.0  # SIM_WIND_DIR
+    wind_turb_m_s: float = 0.0  # SIM_WIND_TURB
+    command_delay_s: float = 0.0  # every setpoint reaches its vehicle this much later
+    drop_probability: float = 0.0  # each setpoint is lost with this probability (seeded)
+    record_rate_hz: float = 20.0  # true-state recording rate (≥ 10 Hz)
+    params: dict[str, float] = field(default_factory=dict)  # vehicle parameter overrides, all vehicles
+
+    def __post_init__(self) -> None:
+        for name in ("pos_noise_m", "vel_noise_m_s", "att_noise_rad", "wind_speed_m_s", "wind_turb_m_s",
+                     "command_delay_s"):
+            if getattr(self, name) < 0.0:
+                raise ValueError(f"{name} must be >= 0")
+        if not 0.0 <= self.drop_probability < 1.0:
+            raise ValueError(f"drop_probability must be in [0, 1), got {self.drop_probability}")
+        if not 10.0 <= self.record_rate_hz <= 400.0:
+            raise ValueError(f"record_rate_hz must be in [10, 400], got {self.record_rate_hz}")
+        self.vehicle_params()  # unknown names / out-of-range values fail at load time
+
+    def vehicle_params(self) -> dict[str, float]:
+        """The parameter overrides every simulated vehicle gets (checked against vehicle_sim)."""
+        from vehicle_sim.params import ParamStore  # local: the dataclasses stay importable alone
+
+        out = dict(self.params)
+        for name, value in (
+            ("SIM_POS_NOISE", self.pos_noise_m),
+            ("SIM_VEL_NOISE", self.vel_noise_m_s),
+            ("SIM_ATT_NOISE", self.att_noise_rad),
+            ("SIM_WIND_SPD", self.wind_speed_m_s),
+            ("SIM_WIND_DIR", self.wind_from_deg),
+            ("SIM_WIND_TURB", self.wind_turb_m_s),
+        ):
+            if value:
+                if name in out:
+                    raise ValueError(f"params.{name}: set it with the [sim] key instead")
+                out[name] = value
+        store = ParamStore()
+        for name, value in out.items():
+            try:
+                store.force(name, value)
+            except KeyError:
+                raise ValueError(f"params.{name}: unknown vehicle parameter") from None
+            except ValueError as exc:
+                raise ValueError(f"params.{name}: {exc}") from None
+        return out
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole scenario; ``gcs`` and ``link`` are the ground station's raw tables."""
+
+    fleet: FleetConfig
+    formation: FormationConfig = field(default_factory=FormationConfig)
+    leader: LeaderParams = field(default_factory=LeaderParams)
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    gcs: dict[str, Any] = field(default_factory=dict)
+    link: dict[str, Any] = field(default_factory=dict)
+    source: str = field(default="<scenario>", compare=False)
+
+    def __post_init__(self) -> None:
+        offsets_for(self.formation.shape, len(self.fleet.followers))
+
+    @property
+    def timing(self) -> TimingConfig:
+        keys = ("control_rate_hz", "duration_s")
+        sub = {k: self.gcs[k] for k in keys if k in self.gcs}
+        return from_mapping(TimingConfig, sub, source=self.source, prefix="gcs")
+
+    @property
+    def offsets(self) -> dict[int, Offset]:
+        """Follower sysid → desired offset in the leader's body frame."""
+        fol = self.fleet.followers
+        return {v.sysid: o for v, o in zip(fol, offsets_for(self.formation.shape, len(fol)), strict=True)}
+
+    def flight_duration_s(self) -> float:
+        """Formation flight time (from formation start), as the gcs computes it."""
+        d = self.timing.duration_s
+        if d is not None:
+            return d
+        if self.trajectory.kind == "s_curve":
+            return self.trajectory.duration_s
+        return 60.0
+
+    def home_ne_of(self, v: VehicleConfig) -> tuple[float, float]:
+        """Where vehicle `v` starts in the common frame (all at the leader's home if "common")."""
+        return self.fleet.leader.home_ne_m if self.sim.start == "common" else v.home_ne_m
+
+    def with_sim(self, **changes: Any) -> Scenario:
+        """A copy with [sim] settings changed (sweeps, tests, CLI overrides)."""
+        return replace(self, sim=replace(self.sim, **changes))
+
+    def with_law(self, **changes: Any) -> Scenario:
+        """A copy with formation-law parameters changed."""
+        return replace(self, formation=replace(self.formation, law=replace(self.formation.law, **changes)))
+
+
+def scenario_from_mapping(data: Any, source: str) -> Scenario:
+    """Build a `Scenario` from a parsed TOML table; errors are `ConfigError` naming file + key."""
+    if isinstance(data, dict) and "source" in data:
+        raise ConfigError(f"{source}: unknown key 'source'")
+    sc = from_mapping(Scenario, data, source=source)
+    sc = replace(sc, source=source)
+    sc.timing  # noqa: B018 - validates gcs.control_rate_hz / gcs.duration_s now
+    return sc
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load a scenario file (the gcs's format plus an optional [sim] table)."""
+    return scenario_from_mapping(load_toml(path), str(path))

@@ -1,0 +1,59 @@
+"""Benchmark: real-time factor of the offline simulator on the paper's scenario (one core).
+
+    /work/.venv/bin/python tests/bench/bench_offline.py [--duration-s 250] [--config configs/paper.toml]
+
+Prints the cost of one bare vehicle physics step (400 Hz, vehicle_sim), the loop's overhead
+on top of it, and the real-time factor of the whole run (takeoff + formation flight), i.e.
+simulated seconds per wall second. The physics rate is not reduced: every vehicle runs its
+full 400 Hz dynamics + autopilot, so the ceiling is 1 / (N · step cost).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from formation.offline import simulate
+from formation.scenario import load_scenario
+from vehicle_sim.modes import Mode
+from vehicle_sim.vehicle import Vehicle
+
+
+def bare_step_us(seconds: float = 5.0) -> float:
+    """Mean wall time of Vehicle.step() while hovering in GUIDED, microseconds."""
+    v = Vehicle(1)
+    v.run(2.5)
+    v.set_mode(Mode.GUIDED)
+    v.arm()
+    v.takeoff(5.0)
+    v.run(8.0)
+    n = round(seconds / v.dt_s)
+    t = time.perf_counter()
+    for _ in range(n):
+        v.step()
+    return (time.perf_counter() - t) / n * 1e6
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", default="configs/paper.toml")
+    ap.add_argument("--duration-s", type=float, default=None, help="formation flight time (default: scenario's)")
+    args = ap.parse_args()
+    sc = load_scenario(args.config).with_sim(start="common")
+    n = len(sc.fleet.vehicles)
+    step_us = bare_step_us()
+    print(f"vehicle step (400 Hz physics + autopilot): {step_us:.1f} us -> ceiling "
+          f"{1e6 / (400.0 * n * step_us):.1f}x real time for {n} vehicles")
+    wall = time.perf_counter()
+    r = simulate(sc, duration_s=args.duration_s)
+    wall = time.perf_counter() - wall
+    steps = round(r.end_s * 400.0) * n
+    print(f"offline run: {r.end_s:.1f} s simulated ({r.end_s - r.formation_start_s:.1f} s formation) "
+          f"in {wall:.2f} s wall")
+    print(f"  {steps / wall:,.0f} vehicle-steps/s, {wall / steps * 1e6:.1f} us per vehicle-step "
+          f"(loop overhead {wall / steps * 1e6 - step_us:+.1f} us)")
+    print(f"  real-time factor: {r.end_s / wall:.1f}x (target >= 100x)")
+
+
+if __name__ == "__main__":
+    main()
