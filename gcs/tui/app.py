@@ -80,16 +80,19 @@ class FollowerRow(Horizontal):
         super().__init__(id=f"follower-{sysid}")
         self.sysid = sysid
         self.history: deque[float] = deque(maxlen=SPARK_POINTS)
+        self._line: Text | None = None
 
     def compose(self) -> ComposeResult:
         yield Static(id=f"follower-text-{self.sysid}")
         yield Sparkline([], summary_function=max, id=f"spark-{self.sysid}")
 
     def show(self, f: FollowerStatus, new_sample: bool) -> None:
+        line = follower_line(f)
+        if line != self._line:
+            self._line = line
+            self.query_one(Static).update(line)
         if new_sample:
             self.history.append(math.hypot(f.ex_m, f.ey_m))
-        self.query_one(Static).update(follower_line(f))
-        if new_sample:
             self.query_one(Sparkline).data = list(self.history)
 
 
@@ -155,6 +158,7 @@ class GroundStationApp(App[None]):
         self._formation_t: float | None = None
         self.frames = 0
         self._stopping = False
+        self._static_cache: dict[str, Text | str] = {}
 
     # layout ----------------------------------------------------------------------------------
     def compose(self) -> ComposeResult:
@@ -237,9 +241,15 @@ class GroundStationApp(App[None]):
                     self._cells[(sysid, k)] = cell
                     table.update_cell(str(sysid), k, cell, update_width=False)
 
+    def _set(self, selector: str, content: Text | str) -> None:
+        """Static.update only when the content changed (an update re-lays out the widget)."""
+        if self._static_cache.get(selector) != content:
+            self._static_cache[selector] = content
+            self.query_one(selector, Static).update(content)
+
     def _render_formation(self, snap: BusSnapshot) -> None:
         status = snap.formation
-        self.query_one("#formation-header", Static).update(formation_header(status))
+        self._set("#formation-header", formation_header(status))
         if status is None:
             return
         new_sample = status.t_s != self._formation_t
@@ -257,7 +267,7 @@ class GroundStationApp(App[None]):
 
     def _render_detail(self, snap: BusSnapshot) -> None:
         v = snap.vehicles.get(self.selected) if self.selected is not None else None
-        self.query_one("#detail", Static).update(detail_text(snap, v))
+        self._set("#detail", detail_text(snap, v))
 
     def _render_log(self, snap: BusSnapshot) -> None:
         new = snap.events_total - self._events_seen
@@ -281,7 +291,7 @@ class GroundStationApp(App[None]):
             bar.add_class("nogcs")
         if snap.decode_errors:
             text += f"   {snap.decode_errors} bad payloads"
-        bar.update(f"{text}   [{target}]   ? help")
+        self._set("#status", f"{text}   [{target}]   ? help")
 
     def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:
         if event.row_key is not None and event.row_key.value is not None:
