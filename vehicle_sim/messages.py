@@ -103,7 +103,9 @@ def sys_status(t: Telemetry, ctx: Context) -> Message:
         enabled |= S.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
     if ctx.params["ARMING_CHECK"] != 0:
         enabled |= S.MAV_SYS_STATUS_PREARM_CHECK
-    health = SENSORS_PRESENT
+    # ArduPilot reports the fence healthy whenever it is not breached, present or not; an
+    # unhealthy absent fence reads as "fence breach" in MAVProxy.
+    health = SENSORS_PRESENT | S.MAV_SYS_STATUS_GEOFENCE
     if t.gps_fix_type < mavlink2.GPS_FIX_TYPE_3D_FIX:
         health &= ~S.MAV_SYS_STATUS_SENSOR_GPS
     if not (t.prearm_ok or t.armed):

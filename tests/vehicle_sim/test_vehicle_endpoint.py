@@ -401,6 +401,9 @@ def test_telemetry_consistent_while_flying() -> None:
     sys_status = of_type(msgs, "SYS_STATUS")[-1]
     prearm = M.MAV_SYS_STATUS_PREARM_CHECK
     assert sys_status.onboard_control_sensors_health & prearm
+    # No fence is present, and it reads healthy (not breached), as on ArduPilot.
+    assert not sys_status.onboard_control_sensors_present & M.MAV_SYS_STATUS_GEOFENCE
+    assert sys_status.onboard_control_sensors_health & M.MAV_SYS_STATUS_GEOFENCE
     assert sys_status.voltage_battery > 9000
     assert of_type(msgs, "EXTENDED_SYS_STATE")[-1].landed_state == M.MAV_LANDED_STATE_IN_AIR
     assert of_type(msgs, "HEARTBEAT")[-1].system_status == M.MAV_STATE_ACTIVE
