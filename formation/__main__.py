@@ -110,7 +110,7 @@ def write_figures(result: OfflineResult, out: Path) -> list[Path]:
         plots.trajectories_3d(tracks, out / "fig5_trajectories_3d.png"),
         plots.trajectories_xy(tracks, out / "fig6_trajectories_xy.png"),
         plots.formation_errors(errs, out / "fig7_errors_xy.png", window_s=10.0),
-        plots.yaw_errors(yaws, out / "fig8_yaw_error.png", band_rad=PAPER_YAW_BAND_RAD,
+        plots.yaw_errors(yaws, out / "fig8_yaw_error.png", band_rad=PAPER_YAW_BAND_RAD, detail_s=10.0,
                          title=f"Yaw error $e_\\psi$ (dashed: the paper's first-5-s band), law {law}"),
         plots.command_traces(cmds, out / "commands_vx.png",
                              title=f"Follower forward-velocity command, switching = {law}"),

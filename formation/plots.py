@@ -8,7 +8,7 @@ imported lazily with the Agg backend (no display needed); importing this module 
   arrays; drawn as x = north, y = east, altitude up (m), like the paper's axes.
 - `formation_errors` (Fig 7): ex(t) and ey(t) in the leader's body frame over the first
   `window_s` seconds after formation start.
-- `yaw_errors` (Fig 8): eψ(t).
+- `yaw_errors` (Fig 8): eψ(t), whole run and the first seconds.
 - `command_traces`: commanded velocities, e.g. sign() against the boundary layer (chattering).
 Times are seconds after formation start (the caller subtracts it).
 """
@@ -26,6 +26,7 @@ __all__ = ["command_traces", "formation_errors", "trajectories_3d", "trajectorie
 
 Track = tuple[ArrayLike, ArrayLike, ArrayLike]  # n_m, e_m, d_m (NED)
 Series = tuple[ArrayLike, ArrayLike]  # t_s, value
+_STYLES = ("-", "--", ":", "-.")  # so that identical curves (symmetric followers) stay visible
 
 
 def _plt() -> Any:
@@ -92,11 +93,12 @@ def formation_errors(series: Mapping[str, tuple[ArrayLike, ArrayLike, ArrayLike]
     """Fig 7: ex(t) (top) and ey(t) (bottom); `series` maps label → (t_s, ex_m, ey_m)."""
     plt = _plt()
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7.5, 5.5))
-    for label, (t, ex, ey) in series.items():
+    for k, (label, (t, ex, ey)) in enumerate(series.items()):
         t, ex, ey = np.asarray(t), np.asarray(ex), np.asarray(ey)
         keep = t <= window_s if window_s is not None else np.ones(t.shape, bool)
-        axes[0].plot(t[keep], ex[keep], label=label, linewidth=1.3)
-        axes[1].plot(t[keep], ey[keep], label=label, linewidth=1.3)
+        ls = _STYLES[k % len(_STYLES)]
+        axes[0].plot(t[keep], ex[keep], label=label, linewidth=1.3, linestyle=ls)
+        axes[1].plot(t[keep], ey[keep], label=label, linewidth=1.3, linestyle=ls)
     for ax, name in zip(axes, ("$e_x$ (m)", "$e_y$ (m)"), strict=True):
         ax.axhline(0.0, color="k", linewidth=0.6)
         ax.set_ylabel(name)
@@ -109,24 +111,32 @@ def formation_errors(series: Mapping[str, tuple[ArrayLike, ArrayLike, ArrayLike]
     return _save(fig, path)
 
 
-def yaw_errors(series: Mapping[str, Series], path: str | Path, *, window_s: float | None = None,
+def yaw_errors(series: Mapping[str, Series], path: str | Path, *, detail_s: float | None = 10.0,
                band_rad: Sequence[float] | None = None, title: str = "Yaw error $e_\\psi = \\psi_F - \\psi_L$") -> Path:
-    """Fig 8: eψ(t); `band_rad` (low, high) draws the paper's reported band as dashed lines."""
+    """Fig 8: eψ(t) over the whole run and (if `detail_s`) zoomed on the first `detail_s` s.
+
+    `band_rad` (low, high) draws the paper's reported first-5-s band as dashed lines.
+    """
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7.5, 4.0))
-    for label, (t, e) in series.items():
-        t, e = np.asarray(t), np.asarray(e)
-        keep = t <= window_s if window_s is not None else np.ones(t.shape, bool)
-        ax.plot(t[keep], e[keep], label=label, linewidth=1.2)
-    if band_rad is not None:
-        for b in band_rad:
-            ax.axhline(b, color="grey", linestyle="--", linewidth=0.8)
-    ax.axhline(0.0, color="k", linewidth=0.6)
-    ax.set_xlabel("time since formation start (s)")
-    ax.set_ylabel("$e_\\psi$ (rad)")
-    ax.grid(True, alpha=0.3)
-    ax.set_title(title)
-    ax.legend(loc="upper right")
+    rows = 1 if detail_s is None else 2
+    fig, axes = plt.subplots(rows, 1, figsize=(7.5, 3.2 * rows + 0.6), squeeze=False)
+    for r in range(rows):
+        ax = axes[r][0]
+        for k, (label, (t, e)) in enumerate(series.items()):
+            t, e = np.asarray(t), np.asarray(e)
+            keep = t <= detail_s if r == 1 else np.ones(t.shape, bool)
+            ax.plot(t[keep], e[keep], label=label, linewidth=1.2, linestyle=_STYLES[k % len(_STYLES)])
+        if band_rad is not None:
+            for b in band_rad:
+                ax.axhline(b, color="grey", linestyle="--", linewidth=0.8)
+        ax.axhline(0.0, color="k", linewidth=0.6)
+        ax.set_ylabel("$e_\\psi$ (rad)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right")
+        ax.set_xlabel("time since formation start (s)")
+    axes[0][0].set_title(title)
+    if rows == 2:
+        axes[1][0].set_title(f"first {detail_s:g} s", fontsize=10)
     fig.tight_layout()
     return _save(fig, path)
 

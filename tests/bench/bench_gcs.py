@@ -33,12 +33,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "gcs"))  # mission_peer, scripted_peer
 
-from mission_peer import KinematicCopter  # noqa: E402
+from mission_peer import KinematicCopter
 
-from gcs.config import default_config_text, load_config  # noqa: E402
-from gcs.fleet import Fleet  # noqa: E402
-from gcs.link import LinkConfig, LinkManager  # noqa: E402
-from gcs.mission import Mission, MissionPlan, Phase  # noqa: E402
+from gcs.config import default_config_text, load_config
+from gcs.fleet import Fleet
+from gcs.link import LinkConfig, LinkManager
+from gcs.mission import Mission, MissionPlan, Phase
 
 CONTROL_DT_S = 0.05
 VEHICLE_DT_S = 0.005  # the scripted vehicles' loop (200 Hz)
