@@ -15,7 +15,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from gcs.config import ConfigError, load_config, parse_endpoint
+from gcs.config import ENDPOINT_KINDS, ConfigError, load_config, parse_endpoint
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -52,7 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--listen", metavar="udpin:HOST:PORT",
                    help="the vehicle listener (default: the config's link.listen, udpin:0.0.0.0:14550)")
     p.add_argument("--endpoint", action="append", default=[], metavar="udpout:HOST:PORT",
-                   help="another vehicle link to talk to, repeatable")
+                   help="another vehicle link, repeatable: udpout:HOST:PORT, tcp:HOST:PORT (client, e.g. "
+                        "ArduPilot SITL's 5760) or serial:DEVICE:BAUD")
     p.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
                    help="forward all vehicle traffic to another ground station (QGC, MAVProxy), repeatable")
     return p
@@ -73,7 +74,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             parse_endpoint(listen, allowed=("udpin",))
             for e in args.endpoint:
-                parse_endpoint(e, allowed=("udpout", "udp"))
+                parse_endpoint(e, allowed=ENDPOINT_KINDS)
             for o in args.out:
                 parse_endpoint(o, allowed=("udp", "udpout"))
         except ValueError as exc:

@@ -78,15 +78,19 @@ class GcsSection:
 @dataclass(frozen=True)
 class LinkSection:
     listen: str = "udpin:0.0.0.0:14550"
-    endpoints: tuple[str, ...] = ()  # more vehicle links: udpout:HOST:PORT
+    endpoints: tuple[str, ...] = ()  # more vehicle links: udpout:HOST:PORT, tcp:HOST:PORT, serial:DEV:BAUD
     out: tuple[str, ...] = ()  # forward all vehicle traffic to: udp:HOST:PORT (QGC, MAVProxy)
 
     def __post_init__(self) -> None:
         parse_endpoint(self.listen, allowed=("udpin",))
         for e in self.endpoints:
-            parse_endpoint(e, allowed=("udpout", "udp"))
+            parse_endpoint(e, allowed=ENDPOINT_KINDS)
         for e in self.out:
             parse_endpoint(e, allowed=("udp", "udpout"))
+
+
+ENDPOINT_KINDS = ("udpout", "udp", "tcp", "serial")
+"""Vehicle links besides the listener: ``udpout:HOST:PORT``, ``tcp:HOST:PORT``, ``serial:DEVICE:BAUD``."""
 
 
 def parse_endpoint(text: str, allowed: tuple[str, ...]) -> tuple[str, str, int]:
@@ -98,7 +102,7 @@ def parse_endpoint(text: str, allowed: tuple[str, ...]) -> tuple[str, str, int]:
         port = int(parts[2])
     except ValueError:
         raise ValueError(f"endpoint {text!r}: port is not a number") from None
-    if not 0 <= port <= 65535:
+    if not 0 <= port <= 65535 and parts[0] != "serial":  # serial: the number is a baud rate
         raise ValueError(f"endpoint {text!r}: port out of range")
     return parts[0], parts[1], port
 

@@ -1,6 +1,6 @@
 """The headless ground station: the asyncio shell around LinkManager, Fleet and Mission.
 
-One UDP listener (``udpin``), extra ``udpout`` endpoints, optional ``--out`` forwarding,
+One UDP listener (``udpin``), extra ``udpout``/``tcp``/``serial`` endpoints, optional ``--out`` forwarding,
 a control loop at the configured rate on a clock scaled by ``speedup`` (sim seconds), a
 .tlog of everything in both directions, and the reports at the end. Spawned vehicle_sim
 processes are stopped whatever happens.
@@ -20,7 +20,7 @@ from pathlib import Path
 from gcs.adapters import SetpointFrame
 from gcs.codec import Message
 from gcs.commands import DEFAULT_RETRY_INTERVAL_S, CommandSpec, CommandTransaction
-from gcs.config import GcsConfig, parse_endpoint
+from gcs.config import ENDPOINT_KINDS, GcsConfig, parse_endpoint
 from gcs.fleet import Fleet
 from gcs.link import LinkConfig, LinkManager, UnknownVehicleError
 from gcs.mission import Mission, MissionPlan, MissionResult, Phase
@@ -123,8 +123,11 @@ class GroundStation:
                                           tlog=self.tlog)  # fmt: skip
             bound_port = self.udp.transport.get_extra_info("sockname")[1]  # type: ignore[union-attr]
             for e in opts.endpoints:
-                _, h, p = parse_endpoint(e, allowed=("udpout", "udp"))
-                self.link.add_peer(_resolve(h, p))
+                kind, h, p = parse_endpoint(e, allowed=ENDPOINT_KINDS)
+                if kind in ("tcp", "serial"):
+                    self.udp.add_stream(kind, h, p)
+                else:
+                    self.link.add_peer(_resolve(h, p))
             self._out_addrs = [_resolve(h, p) for _, h, p in (parse_endpoint(o, ("udp", "udpout")) for o in opts.out)]
             self.fleet.bind(self.udp)
             for sig in (signal.SIGINT, signal.SIGTERM):

@@ -1,0 +1,94 @@
+"""The same formation flown offline and over the network agrees: the network path adds no hidden error.
+
+tests/gcs/configs/agreement.toml (3-vehicle V flying north, ideal conditions) is flown by
+``formation.offline.simulate`` and by gcs + three vehicle_sim processes over UDP on 127.0.0.1
+(``--spawn --speedup 10``, 35 s of formation flight). After settling (from formation start +
+``SETTLED_S``, past both runs' convergence at ~7 s), per follower: the formation-error RMS of
+the two runs, and the follower trajectories (aligned on the trajectory clock, i.e. fly start),
+agree within 0.05 m.
+
+During form-up the two runs differ by up to ~1 m: they enter the formation from slightly
+different post-takeoff states and the trajectory clock starts ~0.4 s apart (form-up tolerance
+reached at a different control tick). That is timing, not error, so it is outside the window.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from formation.kinematics import formation_error
+from formation.offline import simulate
+from formation.scenario import load_scenario
+
+CONFIG = Path(__file__).resolve().parent / "configs" / "agreement.toml"
+DURATION_S = 35.0
+SPEEDUP = 10.0
+SETTLED_S = 10.0  # since formation start
+TOLERANCE_M = 0.05
+
+
+def _gcs_run(log_dir: Path) -> tuple[dict, dict[int, np.ndarray]]:
+    proc = subprocess.run(
+        [sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIG), "--spawn",
+         "--speedup", str(SPEEDUP), "--duration", str(DURATION_S), "--log-dir", str(log_dir),
+         "--listen", "udpin:127.0.0.1:0"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout
+    run = json.loads((log_dir / "run.json").read_text())
+    rows: dict[int, list[list[float]]] = {}
+    with (log_dir / "trajectory.csv").open() as f:
+        for row in csv.DictReader(f):
+            rows.setdefault(int(row["sysid"]), []).append(
+                [float(row[k]) for k in ("t_s", "n_m", "e_m", "d_m", "yaw_rad")])  # fmt: skip
+    return run, {s: np.asarray(v) for s, v in rows.items()}
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+@pytest.mark.e2e
+@pytest.mark.slow
+def test_offline_and_gcs_over_udp_agree(tmp_path):
+    sc = load_scenario(CONFIG)
+    off = simulate(sc, duration_s=DURATION_S)
+    run, g = _gcs_run(tmp_path / "logs")
+    assert run["ok"], run["reason"]
+    gcs_fly_s = run["fly_start_s"] - run["formation_start_s"]  # trajectory.csv t_s: since formation start
+    leader = g[sc.fleet.leader.sysid]
+    followers = sorted(off.followers)
+    assert followers == sorted(s for s in g if s != sc.fleet.leader.sysid)
+    for sysid in followers:
+        gf = g[sysid]
+        assert len(gf) == len(leader)
+        t_g = gf[:, 0]
+        err_g = np.array([math.hypot(*formation_error((ld[1], ld[2]), ld[4], (f[1], f[2]), f[4],
+                                                      sc.offsets[sysid].xy)[:2])
+                          for ld, f in zip(leader, gf, strict=True)])  # fmt: skip
+        fs = off.followers[sysid]
+        t_o = fs.t_s - off.formation_start_s
+        err_o = np.hypot(fs.ex_m, fs.ey_m)
+        rms_g, rms_o = _rms(err_g[t_g >= SETTLED_S]), _rms(err_o[t_o >= SETTLED_S])
+        assert abs(rms_g - rms_o) <= TOLERANCE_M, (sysid, rms_g, rms_o)
+        assert rms_g <= 0.1 and rms_o <= 0.1, (sysid, rms_g, rms_o)
+
+        # Trajectories on the trajectory clock (both runs fly the same reference from fly start).
+        vo = off.vehicles[sysid]
+        tv_o = vo.t_s - off.fly_start_s
+        tf_g = t_g - gcs_fly_s
+        window = (t_g >= SETTLED_S) & (tf_g <= tv_o[-1])
+        assert window.sum() >= (DURATION_S - SETTLED_S - 2.0) * 20 * 0.8  # 20 Hz samples
+        n_o = np.interp(tf_g[window], tv_o, vo.n_m)
+        e_o = np.interp(tf_g[window], tv_o, vo.e_m)
+        d_o = np.interp(tf_g[window], tv_o, vo.d_m)
+        dist = np.sqrt((gf[window, 1] - n_o) ** 2 + (gf[window, 2] - e_o) ** 2 + (gf[window, 3] - d_o) ** 2)
+        assert _rms(dist) <= TOLERANCE_M, (sysid, _rms(dist), float(dist.max()))
