@@ -190,15 +190,23 @@ class _Sim:
                 self._pending -= 1
 
     def advance(self, n: int) -> None:
-        """Step every vehicle `n` physics steps, delivering due setpoints and recording truth."""
+        """Step every vehicle `n` physics steps, delivering due setpoints and recording truth.
+
+        Vehicles do not interact between events (a setpoint delivery or a recording), so each
+        is advanced to the next event in one call: the same result as stepping them in turn.
+        """
         order = self._order
         every = self.record_every
-        for _ in range(n):
+        while n > 0:
             if self._pending:
                 self._deliver()
+            k = min(n, every - self.steps % every)
+            if self._pending:
+                k = min(k, max(1, min(q[0][0] for q in self.fifos.values() if q) - self.steps))
             for v in order:
-                v.step()
-            self.steps += 1
+                v.advance(k)
+            self.steps += k
+            n -= k
             if self.steps % every == 0:
                 self._record()
 

@@ -61,6 +61,7 @@ class Gains:
     angle_accel_max_rad_s2: float
     angle_rate_max_rad_s: float
     angle_max_rad: float
+    accel_tilt_max_m_s2: float
     speed_xy_m_s: float
     speed_up_m_s: float
     speed_dn_m_s: float
@@ -84,6 +85,7 @@ class Gains:
             angle_accel_max_rad_s2=math.radians(p["ATC_ACCEL_RP_MAX"] / 100.0),
             angle_rate_max_rad_s=math.radians(p["ATC_RATE_RP_MAX"]),
             angle_max_rad=math.radians(p["ANGLE_MAX"] / 100.0),
+            accel_tilt_max_m_s2=GRAVITY_M_S2 * math.tan(math.radians(p["ANGLE_MAX"] / 100.0)),
             speed_xy_m_s=p["WPNAV_SPEED"] / 100.0, speed_up_m_s=p["WPNAV_SPEED_UP"] / 100.0,
             speed_dn_m_s=p["WPNAV_SPEED_DN"] / 100.0,
             accel_xy_m_s2=p["WPNAV_ACCEL"] / 100.0, accel_z_m_s2=p["WPNAV_ACCEL_Z"] / 100.0,
@@ -228,11 +230,17 @@ def update(s: AutopilotState, req: Request, est: Estimate, g: Gains, frame: Fram
     # --- vertical reference ---
     accel_z = g.accel_z_m_s2 * req.accel_scale
     vd_req = req.vel_d_m_s if req.pos_d_m is None else _sqrt_speed(req.pos_d_m - s.ref_d_m, 1.0, accel_z)
-    vd_req = min(max(vd_req, -g.speed_up_m_s), g.speed_dn_m_s)
+    if vd_req < -g.speed_up_m_s:
+        vd_req = -g.speed_up_m_s
+    elif vd_req > g.speed_dn_m_s:
+        vd_req = g.speed_dn_m_s
     ref_vd, acc_ff_d, _ = _shape(s.ref_vd_m_s, s.ref_ad_m_s2, vd_req, g.jerk_z_m_s3 * req.accel_scale,
                                  accel_z, dt, VEL_SHAPE_K)
     ref_d = s.ref_d_m + ref_vd * dt
-    ref_d = min(max(ref_d, est.d_m - g.leash_z_m), est.d_m + g.leash_z_m)
+    if ref_d < est.d_m - g.leash_z_m:
+        ref_d = est.d_m - g.leash_z_m
+    elif ref_d > est.d_m + g.leash_z_m:
+        ref_d = est.d_m + g.leash_z_m
 
     # --- 2. eq. (10) ---
     pen, pee, ped = ref_n - est.n_m, ref_e - est.e_m, ref_d - est.d_m
@@ -241,16 +249,17 @@ def update(s: AutopilotState, req: Request, est: Estimate, g: Gains, frame: Fram
     int_d = s.int_d + ped * dt
     if g.ki_xy > 0.0:
         lim = g.imax_xy_m_s2 / g.ki_xy
-        int_n, int_e = min(max(int_n, -lim), lim), min(max(int_e, -lim), lim)
+        int_n = -lim if int_n < -lim else lim if int_n > lim else int_n
+        int_e = -lim if int_e < -lim else lim if int_e > lim else int_e
     if g.ki_z > 0.0:
         lim = g.imax_z_m_s2 / g.ki_z
-        int_d = min(max(int_d, -lim), lim)
+        int_d = -lim if int_d < -lim else lim if int_d > lim else int_d
     an = acc_ff_n + g.kd_xy * (ref_vn - est.vn_m_s) + g.kp_xy * pen + g.ki_xy * int_n
     ae = acc_ff_e + g.kd_xy * (ref_ve - est.ve_m_s) + g.kp_xy * pee + g.ki_xy * int_e
     ad = acc_ff_d + g.kd_z * (ref_vd - est.vd_m_s) + g.kp_z * ped + g.ki_z * int_d
 
     # --- 3. tilt limit and the small-angle map (11)-(13) ---
-    a_tilt = GRAVITY_M_S2 * math.tan(g.angle_max_rad)
+    a_tilt = g.accel_tilt_max_m_s2
     axy = math.hypot(an, ae)
     if axy > a_tilt:
         an, ae = an * a_tilt / axy, ae * a_tilt / axy
@@ -258,18 +267,23 @@ def update(s: AutopilotState, req: Request, est: Estimate, g: Gains, frame: Fram
     pitch_d = -(an * cy + ae * sy) / GRAVITY_M_S2
     roll_d = (-an * sy + ae * cy) / GRAVITY_M_S2
     lim = g.angle_max_rad
-    pitch_d = min(max(pitch_d, -lim), lim)
-    roll_d = min(max(roll_d, -lim), lim)
-    tilt = max(math.cos(est.roll_rad) * math.cos(est.pitch_rad), 0.5)
+    pitch_d = -lim if pitch_d < -lim else lim if pitch_d > lim else pitch_d
+    roll_d = -lim if roll_d < -lim else lim if roll_d > lim else roll_d
+    tilt = math.cos(est.roll_rad) * math.cos(est.pitch_rad)
+    if tilt < 0.5:
+        tilt = 0.5
     thrust = frame.mass_kg * (GRAVITY_M_S2 - ad) / tilt
-    thrust = min(max(thrust, 0.0), frame.max_thrust_n)
+    max_thrust = frame.max_thrust_n
+    thrust = 0.0 if thrust < 0.0 else max_thrust if thrust > max_thrust else thrust
 
     # --- yaw reference ---
     if req.yaw_rad is not None:
         yerr = wrap_pi(req.yaw_rad - s.ref_yaw_rad)
-        yrate = min(max(2.0 * yerr, -g.yaw_rate_max_rad_s), g.yaw_rate_max_rad_s)
+        yrate = 2.0 * yerr
     else:
-        yrate = min(max(req.yaw_rate_rad_s, -g.yaw_rate_max_rad_s), g.yaw_rate_max_rad_s)
+        yrate = req.yaw_rate_rad_s
+    ymax = g.yaw_rate_max_rad_s
+    yrate = -ymax if yrate < -ymax else ymax if yrate > ymax else yrate
     ref_yaw = wrap_pi(s.ref_yaw_rad + yrate * dt)
     # Keep the yaw reference within reach, like the position leash.
     yoff = wrap_pi(ref_yaw - est.yaw_rad)
@@ -296,4 +310,4 @@ def update(s: AutopilotState, req: Request, est: Estimate, g: Gains, frame: Fram
     new = AutopilotState(ref_n, ref_e, ref_d, ref_vn, ref_ve, ref_vd, acc_ff_n, acc_ff_e, acc_ff_d,
                          int_n, int_e, int_d, ref_yaw, yrate,
                          ref_roll, ref_roll_rate, ref_pitch, ref_pitch_rate)
-    return new, rotors, thrust / frame.max_thrust_n
+    return new, rotors, thrust / max_thrust

@@ -8,7 +8,10 @@ here once:
   radius of gyration of ~0.44 m, i.e. a large, light frame.
 - thrust factor ``k_thrust`` k = 3.0e-6 N/(rad/s)²; with ``rotor_max_rad_s`` = 1090 rad/s
   (~10 400 rpm) one rotor gives at most ~3.56 N, so the thrust-to-weight ratio is ~2.5.
-- yaw-moment factor ``k_yaw`` d = 4.8e-8 N·m/(rad/s)² (d/k = 0.016 m, typical of 10" props).
+- yaw-moment factor ``k_yaw`` d = 9.0e-8 N·m/(rad/s)² (d/k = 0.030 m, the upper end for the
+  14–15" propellers such a frame carries). With d/k = 0.016 (10" props) the yaw authority
+  (~0.2 rad/s² once roll and pitch take their share of the rotor range) is too weak to hold a
+  follower's heading under GPS-like noise: measured, the yaw error ran away to > 2 rad.
 - rotor idle ``rotor_min_rad_s`` = 100 rad/s when armed; the motors do not reverse.
 - first-order motor lag ``motor_tau_s`` = 0.02 s.
 - linear drag ``drag_xy_n_s_m`` = 0.10 N/(m/s) horizontally, ``drag_z_n_s_m`` = 0.15 N/(m/s)
@@ -37,7 +40,7 @@ class FrameParams:
     izz_kg_m2: float = 0.0522
     arm_m: float = 0.30
     k_thrust: float = 3.0e-6
-    k_yaw: float = 4.8e-8
+    k_yaw: float = 9.0e-8
     rotor_min_rad_s: float = 100.0
     rotor_max_rad_s: float = 1090.0
     motor_tau_s: float = 0.02

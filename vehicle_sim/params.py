@@ -116,7 +116,10 @@ PARAM_DEFS: tuple[ParamDef, ...] = (
     _p("BATT_LOW_VOLT", 10.5, REAL32, 0.0, 100.0, "Low-battery warning voltage, V"),
     # Simulation knobs (SITL style). Noise and wind are off by default.
     _p("SIM_SPEEDUP", 1.0, REAL32, 0.01, 1000.0, "Sim time / wall time (set by --speedup)", readonly=True),
-    _p("SIM_RATE_HZ", 400, INT16, 400, 2000, "Physics and control step rate, Hz", readonly=True),
+    _p("SIM_RATE_HZ", 400, INT16, 400, 2000, "Physics integration rate, Hz", readonly=True),
+    _p("SCHED_LOOP_RATE", 100, INT16, 50, 400,
+       "Autopilot main-loop rate, Hz (physics always runs at SIM_RATE_HZ; the rotor command is held between "
+       "control steps)", readonly=True),
     _p("SIM_GPS_LOCK_S", 2.0, REAL32, 0.0, 120.0, "Sim seconds after boot before GPS has a 3D fix"),
     _p("SIM_POS_NOISE", 0.0, REAL32, 0.0, 10.0, "Position noise σ on estimate and telemetry, m (held at 10 Hz)"),
     _p("SIM_VEL_NOISE", 0.0, REAL32, 0.0, 5.0, "Velocity noise σ, m/s (held at 10 Hz)"),

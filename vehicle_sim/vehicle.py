@@ -65,6 +65,9 @@ class Vehicle:
         self.params.force("MAV_SYSID", sysid)
         self.frame = frame or FrameParams()
         self.dt_s = 1.0 / self.params["SIM_RATE_HZ"]
+        # Control steps happen every `control_every` physics steps (SCHED_LOOP_RATE).
+        self.control_every = max(1, round(self.params["SIM_RATE_HZ"] / self.params["SCHED_LOOP_RATE"]))
+        self._rotors = (0.0, 0.0, 0.0, 0.0)
         self._steps = 0
         self.truth: RigidBodyState = at_rest(yaw_rad=math.radians(self.home.heading_deg))
         self._rng = random.Random(f"{seed}:{sysid}")
@@ -102,20 +105,38 @@ class Vehicle:
         return self._steps * self.dt_s
 
     def run(self, seconds: float) -> None:
-        for _ in range(round(seconds / self.dt_s)):
-            self.step()
+        self.advance(round(seconds / self.dt_s))
 
     def step(self) -> None:
-        """One physics + control step of ``dt_s``."""
-        params = self.params
-        p = params.values
+        """One physics step of ``dt_s`` (see ``advance``)."""
+        self.advance(1)
+
+    def advance(self, n: int) -> None:
+        """``n`` physics steps of ``dt_s``; every ``control_every`` steps also a control step.
+
+        Physics runs at SIM_RATE_HZ (400 Hz); the autopilot, like a flight controller's main
+        loop, runs at SCHED_LOOP_RATE and its rotor command is held in between. Nothing outside
+        can change the vehicle during the call, so parameters are read once (hot loop).
+        """
+        p = self.params.values
         dt = self.dt_s
-        if params.version != self._gains_version:
-            self._gains = ap.Gains.from_params(params)
-            self._gains_version = params.version
-        if p["SIM_WIND_SPD"] > 0.0 or p["SIM_WIND_TURB"] > 0.0:
-            self._wind, self.wind_ned_m_s = wind_step(self._wind, p["SIM_WIND_SPD"], p["SIM_WIND_DIR"],
-                                                      p["SIM_WIND_TURB"], p["SIM_WIND_T"], self._rng, dt)
+        every = self.control_every
+        frame = self.frame
+        windy = p["SIM_WIND_SPD"] > 0.0 or p["SIM_WIND_TURB"] > 0.0
+        for _ in range(n):
+            if self._steps % every == 0:
+                self._control(p, dt * every)
+            if windy:
+                self._wind, self.wind_ned_m_s = wind_step(self._wind, p["SIM_WIND_SPD"], p["SIM_WIND_DIR"],
+                                                          p["SIM_WIND_TURB"], p["SIM_WIND_T"], self._rng, dt)
+            self.truth = step(self.truth, self._rotors, frame, self.wind_ned_m_s, dt)
+            self._steps += 1
+
+    def _control(self, p: dict[str, float], dt: float) -> None:
+        """Estimator, supervision, flight mode and autopilot: one main-loop iteration of ``dt``."""
+        if self.params.version != self._gains_version:
+            self._gains = ap.Gains.from_params(self.params)
+            self._gains_version = self.params.version
         self._noise, self._est = self._estimate()
         self._supervise(dt)
         req = self._request()
@@ -124,15 +145,14 @@ class Vehicle:
             # follows the vehicle so that control starts from where it is.
             self._ap = ap.reset(self._est)
             idle = self.frame.rotor_min_rad_s if self.armed else 0.0
-            rotors = (idle, idle, idle, idle)
+            self._rotors = (idle, idle, idle, idle)
             self._throttle = 0.0
         else:
-            self._ap, rotors, self._throttle = ap.update(self._ap, req, self._est, self._gains, self.frame, dt)
-        self.truth = step(self.truth, rotors, self.frame, self.wind_ned_m_s, dt)
-        self._thrust_n = self.frame.k_thrust * sum(w * w for w in self.truth.rotor_rad_s)
+            self._ap, self._rotors, self._throttle = ap.update(self._ap, req, self._est, self._gains, self.frame, dt)
+        w1, w2, w3, w4 = self.truth.rotor_rad_s
+        self._thrust_n = self.frame.k_thrust * (w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4)
         self._battery = battery_step(self._battery, self._thrust_n, self.frame.mass_kg * GRAVITY_M_S2, self.armed,
                                      p["BATT_CAPACITY"], p["SIM_BATT_VOLTAGE"], p["SIM_BATT_RES"], dt)
-        self._steps += 1
 
     def _estimate(self):
         p = self.params.values

@@ -386,7 +386,7 @@ def test_telemetry_consistent_while_flying() -> None:
     for _ in range(80):                      # 8 s north at 3 m/s, turning at 0.2 rad/s
         gcs.velocity(3.0, 0.0, 0.0, yaw_rate=0.2)
         sim.run(0.1)
-    msgs = decode(sim.run(0.5), GCS_ADDR)
+    msgs = decode(sim.run(1.0), GCS_ADDR)  # ≥ one period of every default stream (EXT_STAT is 2 Hz)
     gpi, lpn = of_type(msgs, "GLOBAL_POSITION_INT")[-1], of_type(msgs, "LOCAL_POSITION_NED")[-1]
     assert lpn.x > 15.0 and abs(lpn.y) < 1.0
     home = sim.vehicle.telemetry().home
