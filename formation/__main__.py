@@ -25,7 +25,7 @@ from typing import Any
 
 from formation.config import ConfigError
 from formation.metrics import PAPER_YAW_BAND_RAD
-from formation.offline import OfflineError, OfflineResult, simulate
+from formation.offline import OfflineError, OfflineResult, simulate, vehicle_params
 from formation.scenario import load_scenario
 
 
@@ -136,6 +136,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ConfigError(f"command line: {exc}") from None
         if args.duration_s is not None and not args.duration_s > 0.0:
             raise ConfigError("command line: --duration-s must be > 0")
+        vehicle_params(sc)  # [fleet.params] against vehicle_sim's table, before anything runs
     except ConfigError as exc:
         print(f"python -m formation: {exc}", file=sys.stderr)
         return 2

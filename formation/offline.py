@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from formation.config import ConfigError
 from formation.kinematics import formation_error
 from formation.leader import leader_command
 from formation.metrics import FollowerMetrics, follower_metrics
@@ -123,6 +124,26 @@ class OfflineResult:
         }
 
 
+def vehicle_params(sc: Scenario) -> dict[str, float]:
+    """Parameter overrides for every simulated vehicle: ``[fleet.params]`` plus the SIM_*
+    noise/wind settings of ``[sim]``, checked against vehicle_sim's parameter table.
+    Raises ConfigError naming the key and the scenario file."""
+    out = dict(sc.fleet.params)
+    for name, value in sc.sim.sim_params().items():
+        if name in out:
+            raise ConfigError(f"{sc.source}: fleet.params.{name}: set it with the [sim] key instead")
+        out[name] = value
+    store = ParamStore()
+    for name, value in out.items():
+        try:
+            store.force(name, value)
+        except KeyError:
+            raise ConfigError(f"{sc.source}: fleet.params.{name}: unknown vehicle parameter") from None
+        except ValueError as exc:
+            raise ConfigError(f"{sc.source}: fleet.params.{name}: {exc}") from None
+    return out
+
+
 def _home(sc: Scenario, ne: tuple[float, float], hdg_deg: float) -> Home:
     f = sc.fleet
     lat0 = math.radians(f.origin_lat_deg)
@@ -142,7 +163,7 @@ class _Sim:
     def __init__(self, sc: Scenario) -> None:
         self.sc = sc
         sim = sc.sim
-        overrides = sim.vehicle_params()
+        overrides = vehicle_params(sc)
         self.cfgs = list(sc.fleet.vehicles)
         self.homes = {v.sysid: sc.home_ne_of(v) for v in self.cfgs}
         self.vehicles = {

@@ -5,13 +5,15 @@ The offline simulator (:mod:`formation.offline`) reads the SAME files as the gro
 
 - ``[fleet]`` with ``[[fleet.vehicles]]`` (sysid, role, home offset and heading, takeoff
   altitude/delay), ``[formation]`` (shape, law, form-up and metric thresholds), ``[leader]``
-  and ``[trajectory]``: the same keys, defaults and checks as ``gcs/config.py`` — these
-  dataclasses are the formation-level definition the gcs could import instead of its own;
+  and ``[trajectory]``;
 - ``[gcs]`` and ``[link]`` belong to the ground station and are validated by its loader; here
   only ``gcs.control_rate_hz`` (default 20 Hz) and ``gcs.duration_s`` are read (type-checked);
   every other key in them is ignored;
 - ``[sim]`` (offline only, optional): seed, GPS-like noise, wind, command delay and drops,
-  vehicle parameter overrides, the paper's common start point, recording rate.
+  the paper's common start point, recording rate. Vehicle parameter overrides are
+  ``[fleet.params]``, shared with the gcs (it passes them to the vehicles it spawns).
+
+The fleet and formation dataclasses here are THE definition: ``gcs/config.py`` imports them.
 
 Frames: the common formation frame is NED about the fleet origin; a vehicle's home is at
 ``home_ne_m`` in it (its own LOCAL_POSITION_NED is about that home); the trajectory is NED
@@ -77,6 +79,11 @@ class FleetConfig:
     takeoff_alt_m: float = 5.0
     takeoff_stagger_s: float = 0.0
     min_spawn_separation_m: float = 2.0
+    # [fleet.params]: vehicle parameter overrides for every simulated vehicle (ArduPilot names,
+    # e.g. WPNAV_ACCEL). The gcs passes them to the vehicle_sim processes it spawns
+    # (--param NAME=VALUE), the offline simulator to its in-process vehicles; real vehicles
+    # keep their own parameters.
+    params: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not -90.0 <= self.origin_lat_deg <= 90.0 or not -180.0 <= self.origin_lon_deg <= 180.0:
@@ -171,7 +178,6 @@ class SimConfig:
     command_delay_s: float = 0.0  # every setpoint reaches its vehicle this much later
     drop_probability: float = 0.0  # each setpoint is lost with this probability (seeded)
     record_rate_hz: float = 20.0  # true-state recording rate (≥ 10 Hz)
-    params: dict[str, float] = field(default_factory=dict)  # vehicle parameter overrides, all vehicles
 
     def __post_init__(self) -> None:
         for name in ("pos_noise_m", "vel_noise_m_s", "att_noise_rad", "wind_speed_m_s", "wind_turb_m_s",
@@ -182,34 +188,13 @@ class SimConfig:
             raise ValueError(f"drop_probability must be in [0, 1), got {self.drop_probability}")
         if not 10.0 <= self.record_rate_hz <= 400.0:
             raise ValueError(f"record_rate_hz must be in [10, 400], got {self.record_rate_hz}")
-        self.vehicle_params()  # unknown names / out-of-range values fail at load time
 
-    def vehicle_params(self) -> dict[str, float]:
-        """The parameter overrides every simulated vehicle gets (checked against vehicle_sim)."""
-        from vehicle_sim.params import ParamStore  # local: the dataclasses stay importable alone
-
-        out = dict(self.params)
-        for name, value in (
-            ("SIM_POS_NOISE", self.pos_noise_m),
-            ("SIM_VEL_NOISE", self.vel_noise_m_s),
-            ("SIM_ATT_NOISE", self.att_noise_rad),
-            ("SIM_WIND_SPD", self.wind_speed_m_s),
-            ("SIM_WIND_DIR", self.wind_from_deg),
-            ("SIM_WIND_TURB", self.wind_turb_m_s),
-        ):
-            if value:
-                if name in out:
-                    raise ValueError(f"params.{name}: set it with the [sim] key instead")
-                out[name] = value
-        store = ParamStore()
-        for name, value in out.items():
-            try:
-                store.force(name, value)
-            except KeyError:
-                raise ValueError(f"params.{name}: unknown vehicle parameter") from None
-            except ValueError as exc:
-                raise ValueError(f"params.{name}: {exc}") from None
-        return out
+    def sim_params(self) -> dict[str, float]:
+        """The vehicles' SIM_* parameters for the noise and wind settings (non-zero ones)."""
+        pairs = (("SIM_POS_NOISE", self.pos_noise_m), ("SIM_VEL_NOISE", self.vel_noise_m_s),
+                 ("SIM_ATT_NOISE", self.att_noise_rad), ("SIM_WIND_SPD", self.wind_speed_m_s),
+                 ("SIM_WIND_DIR", self.wind_from_deg), ("SIM_WIND_TURB", self.wind_turb_m_s))
+        return {name: value for name, value in pairs if value}
 
 
 @dataclass(frozen=True)

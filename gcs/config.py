@@ -8,9 +8,11 @@ are ``ConfigError``s naming the file and the dotted key. Tables:
 - ``[link]``: the listener (``udpin:0.0.0.0:14550``) and extra endpoints (``udpout:``) /
   forwarding outputs;
 - ``[fleet]``: the origin used to place ``--spawn`` homes, default takeoff altitude and
-  stagger, and ``[[fleet.vehicles]]`` (sysid, role, home offset and heading, takeoff alt);
-- ``[formation]``: shape (``formation.shapes.ShapeConfig``), law
-  (``formation.sliding_mode.SlidingModeParams``), form-up and metric thresholds;
+  stagger, ``[[fleet.vehicles]]`` (sysid, role, home offset and heading, takeoff alt) and
+  ``[fleet.params]`` (parameters for spawned vehicles);
+- ``[formation]``: shape, law, form-up and metric thresholds.
+  ``[fleet]`` and ``[formation]`` are ``formation.scenario``'s dataclasses, shared with the
+  offline simulator so both read the same files the same way;
 - ``[leader]``: ``formation.leader.LeaderParams``;
 - ``[trajectory]``: ``formation.trajectory.TrajectoryConfig`` (NED metres about the leader's
   home; the trajectory clock starts when the fly phase starts).
@@ -20,7 +22,6 @@ are ``ConfigError``s naming the file and the dotted key. Tables:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -28,8 +29,8 @@ from typing import Any, Literal
 
 from formation.config import ConfigError, from_mapping, load_toml
 from formation.leader import LeaderParams
-from formation.shapes import Offset, ShapeConfig, offsets_for
-from formation.sliding_mode import SlidingModeParams
+from formation.scenario import FleetConfig, FormationConfig, VehicleConfig
+from formation.shapes import Offset, offsets_for
 from formation.trajectory import TrajectoryConfig
 from gcs.frames import LocalTangentPlane
 
@@ -107,97 +108,12 @@ def parse_endpoint(text: str, allowed: tuple[str, ...]) -> tuple[str, str, int]:
     return parts[0], parts[1], port
 
 
-@dataclass(frozen=True)
-class VehicleConfig:
-    sysid: int
-    role: Literal["leader", "follower"]
-    home_ne_m: tuple[float, float] = (0.0, 0.0)  # spawn position from the fleet origin, metres
-    home_hdg_deg: float = 0.0
-    takeoff_alt_m: float | None = None  # default: fleet.takeoff_alt_m
-    takeoff_delay_s: float | None = None  # default: index × fleet.takeoff_stagger_s
-
-    def __post_init__(self) -> None:
-        if not 1 <= self.sysid <= 250:
-            raise ValueError(f"sysid must be 1..250, got {self.sysid}")
-        if self.takeoff_alt_m is not None and not self.takeoff_alt_m > 0.0:
-            raise ValueError(f"takeoff_alt_m must be > 0, got {self.takeoff_alt_m}")
-        if self.takeoff_delay_s is not None and self.takeoff_delay_s < 0.0:
-            raise ValueError("takeoff_delay_s must be >= 0")
-
-
-@dataclass(frozen=True)
-class FleetConfig:
-    vehicles: tuple[VehicleConfig, ...]
-    origin_lat_deg: float = -35.363262  # ArduPilot SITL's CMAC
-    origin_lon_deg: float = 149.165237
-    origin_alt_m: float = 584.0
-    takeoff_alt_m: float = 5.0
-    takeoff_stagger_s: float = 0.0
-    min_spawn_separation_m: float = 2.0
-
-    def __post_init__(self) -> None:
-        if not -90.0 <= self.origin_lat_deg <= 90.0 or not -180.0 <= self.origin_lon_deg <= 180.0:
-            raise ValueError("origin_lat_deg/origin_lon_deg out of range")
-        if not self.takeoff_alt_m > 0.0:
-            raise ValueError("takeoff_alt_m must be > 0")
-        if self.takeoff_stagger_s < 0.0:
-            raise ValueError("takeoff_stagger_s must be >= 0")
-        sysids = [v.sysid for v in self.vehicles]
-        if len(set(sysids)) != len(sysids):
-            raise ValueError(f"vehicles: duplicate sysid in {sysids}")
-        leaders = [v.sysid for v in self.vehicles if v.role == "leader"]
-        if len(leaders) != 1:
-            raise ValueError(f"vehicles: exactly one leader needed, got {len(leaders)}")
-        if len(self.vehicles) < 2:
-            raise ValueError("vehicles: a formation needs a leader and at least one follower")
-        for i, a in enumerate(self.vehicles):
-            for b in self.vehicles[i + 1 :]:
-                d = math.dist(a.home_ne_m, b.home_ne_m)
-                if d < self.min_spawn_separation_m:
-                    raise ValueError(
-                        f"vehicles {a.sysid} and {b.sysid} start {d:.1f} m apart"
-                        f" (< min_spawn_separation_m {self.min_spawn_separation_m})"
-                    )
-
-    @property
-    def leader(self) -> VehicleConfig:
-        return next(v for v in self.vehicles if v.role == "leader")
-
-    @property
-    def followers(self) -> tuple[VehicleConfig, ...]:
-        """In config order: follower k takes shape slot k."""
-        return tuple(v for v in self.vehicles if v.role == "follower")
-
-    def takeoff_alt_of(self, v: VehicleConfig) -> float:
-        return self.takeoff_alt_m if v.takeoff_alt_m is None else v.takeoff_alt_m
-
-    def takeoff_delay_of(self, v: VehicleConfig) -> float:
-        if v.takeoff_delay_s is not None:
-            return v.takeoff_delay_s
-        return self.vehicles.index(v) * self.takeoff_stagger_s
-
-    def home_of(self, v: VehicleConfig) -> tuple[float, float, float, float]:
-        """(lat deg, lon deg, alt m MSL, heading deg) for ``vehicle_sim --home``."""
-        plane = LocalTangentPlane(self.origin_lat_deg, self.origin_lon_deg, self.origin_alt_m)
-        lat, lon, _ = plane.to_geodetic(v.home_ne_m[0], v.home_ne_m[1], 0.0)
-        return (lat, lon, self.origin_alt_m, v.home_hdg_deg)
-
-
-@dataclass(frozen=True)
-class FormationConfig:
-    shape: ShapeConfig = field(default_factory=ShapeConfig)
-    law: SlidingModeParams = field(default_factory=SlidingModeParams)
-    converge_threshold_m: float = 0.1  # metrics: |(ex, ey)| below this counts as converged
-    settle_s: float = 5.0  # metrics: RMS/max from formation start + settle_s
-    form_up_tolerance_m: float = 0.3  # fly starts once every follower is this close ...
-    form_up_min_s: float = 0.0  # ... and at least this long after formation start ...
-    form_up_timeout_s: float = 30.0  # ... or fails after this long
-
-    def __post_init__(self) -> None:
-        if not self.converge_threshold_m > 0.0 or not self.form_up_tolerance_m > 0.0:
-            raise ValueError("converge_threshold_m and form_up_tolerance_m must be > 0")
-        if self.settle_s < 0.0 or self.form_up_min_s < 0.0 or not self.form_up_timeout_s > 0.0:
-            raise ValueError("settle_s, form_up_min_s must be >= 0 and form_up_timeout_s > 0")
+def spawn_home(fleet: FleetConfig, v: VehicleConfig) -> tuple[float, float, float, float]:
+    """(lat deg, lon deg, alt m MSL, heading deg) of vehicle ``v`` for ``vehicle_sim --home``:
+    its ``home_ne_m`` about the fleet origin on the WGS-84 tangent plane."""
+    plane = LocalTangentPlane(fleet.origin_lat_deg, fleet.origin_lon_deg, fleet.origin_alt_m)
+    lat, lon, _ = plane.to_geodetic(v.home_ne_m[0], v.home_ne_m[1], 0.0)
+    return (lat, lon, fleet.origin_alt_m, v.home_hdg_deg)
 
 
 @dataclass(frozen=True)

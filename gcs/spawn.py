@@ -2,7 +2,8 @@
 
 gcs never imports vehicle_sim (it must fly real vehicles); it only runs it as a separate
 program, ``python -m vehicle_sim.cli``. Each process gets its sysid, home, speedup and seed
-from the config, a free local UDP port, and ``--gcs`` pointing at our listener. ``stop()``
+from the config, the ``[fleet.params]`` parameter overrides, a free local UDP port, and
+``--gcs`` pointing at our listener. ``stop()``
 terminates them (SIGTERM, then SIGKILL after a grace period) and is safe to call twice; an
 ``atexit`` hook makes sure no process outlives gcs.
 """
@@ -16,7 +17,7 @@ import subprocess
 import sys
 from dataclasses import dataclass, field
 
-from gcs.config import GcsConfig
+from gcs.config import GcsConfig, spawn_home
 
 STOP_GRACE_S = 3.0
 
@@ -29,7 +30,7 @@ def free_udp_port(host: str = "127.0.0.1") -> int:
 
 def vehicle_command(cfg: GcsConfig, sysid: int, gcs_host: str, gcs_port: int, port: int, speedup: float) -> list[str]:
     v = next(v for v in cfg.fleet.vehicles if v.sysid == sysid)
-    lat, lon, alt, hdg = cfg.fleet.home_of(v)
+    lat, lon, alt, hdg = spawn_home(cfg.fleet, v)
     return [
         sys.executable, "-m", "vehicle_sim.cli",
         "--sysid", str(sysid),
@@ -39,6 +40,8 @@ def vehicle_command(cfg: GcsConfig, sysid: int, gcs_host: str, gcs_port: int, po
         f"--home={lat:.9f},{lon:.9f},{alt:.3f},{hdg % 360.0:.3f}",  # "=": a negative latitude is no flag
         "--speedup", f"{speedup:g}",
         "--seed", str(sysid),
+        # [fleet.params]: the simulated airframe's tuning (vehicle_sim checks the names).
+        *(f"--param={name}={value:g}" for name, value in cfg.fleet.params.items()),
     ]  # fmt: skip
 
 

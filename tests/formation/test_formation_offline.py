@@ -16,7 +16,7 @@ import pytest
 
 from formation.__main__ import main
 from formation.metrics import chatter_rms
-from formation.offline import OfflineResult, simulate
+from formation.offline import OfflineResult, simulate, vehicle_params
 from formation.scenario import ConfigError, Scenario, load_scenario, scenario_from_mapping
 
 PAPER = Path(__file__).resolve().parents[2] / "configs" / "paper.toml"
@@ -118,10 +118,14 @@ def test_bad_config_names_key_and_file(tmp_path: Path) -> None:
     p.write_text(text)
     with pytest.raises(ConfigError, match=r"bad\.toml: sim: drop_probability"):
         load_scenario(p)
-    with pytest.raises(ConfigError, match=r"x\.toml: sim: params\.NOPE: unknown vehicle parameter"):
-        scenario_from_mapping({"fleet": {"vehicles": [{"sysid": 1, "role": "leader"},
-                                                      {"sysid": 2, "role": "follower", "home_ne_m": [0, 4]}]},
-                               "sim": {"params": {"NOPE": 1.0}}}, "x.toml")
+    fleet = {"vehicles": [{"sysid": 1, "role": "leader"}, {"sysid": 2, "role": "follower", "home_ne_m": [0, 4]}]}
+    with pytest.raises(ConfigError, match=r"x\.toml: fleet\.params\.NOPE: unknown vehicle parameter"):
+        vehicle_params(scenario_from_mapping({"fleet": {**fleet, "params": {"NOPE": 1.0}}}, "x.toml"))
+    with pytest.raises(ConfigError, match=r"x\.toml: fleet\.params\.WPNAV_ACCEL: .*outside"):
+        vehicle_params(scenario_from_mapping({"fleet": {**fleet, "params": {"WPNAV_ACCEL": 1e9}}}, "x.toml"))
+    bad = tmp_path / "badparam.toml"
+    bad.write_text(PAPER.read_text().replace("WPNAV_ACCEL = 350.0", "WPNAV_ACCELL = 350.0"))
+    assert main([str(bad), "--out", str(tmp_path / "o")]) == 2
     with pytest.raises(ConfigError, match=r"x\.toml: gcs: control_rate_hz"):
         scenario_from_mapping({"fleet": {"vehicles": [{"sysid": 1, "role": "leader"},
                                                       {"sysid": 2, "role": "follower", "home_ne_m": [0, 4]}]},
