@@ -197,6 +197,21 @@ class SimConfig:
         return {name: value for name, value in pairs if value}
 
 
+def follower_offsets(fleet: FleetConfig, formation: FormationConfig) -> dict[int, Offset]:
+    """Follower sysid → desired offset in the leader's body frame (follower k takes slot k).
+    Raises ValueError if the shape has too few slots (explicit offsets may run short)."""
+    fol = fleet.followers
+    return {v.sysid: o for v, o in zip(fol, offsets_for(formation.shape, len(fol)), strict=True)}
+
+
+def flight_duration_s(duration_s: float | None, trajectory: TrajectoryConfig) -> float:
+    """Formation flight time from formation start: the configured one, else the S-curve's own
+    length, else 60 s."""
+    if duration_s is not None:
+        return duration_s
+    return trajectory.duration_s if trajectory.kind == "s_curve" else 60.0
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A whole scenario; ``gcs`` and ``link`` are the ground station's raw tables."""
@@ -211,7 +226,7 @@ class Scenario:
     source: str = field(default="<scenario>", compare=False)
 
     def __post_init__(self) -> None:
-        offsets_for(self.formation.shape, len(self.fleet.followers))
+        follower_offsets(self.fleet, self.formation)
 
     @property
     def timing(self) -> TimingConfig:
@@ -221,18 +236,11 @@ class Scenario:
 
     @property
     def offsets(self) -> dict[int, Offset]:
-        """Follower sysid → desired offset in the leader's body frame."""
-        fol = self.fleet.followers
-        return {v.sysid: o for v, o in zip(fol, offsets_for(self.formation.shape, len(fol)), strict=True)}
+        return follower_offsets(self.fleet, self.formation)
 
     def flight_duration_s(self) -> float:
         """Formation flight time (from formation start), as the gcs computes it."""
-        d = self.timing.duration_s
-        if d is not None:
-            return d
-        if self.trajectory.kind == "s_curve":
-            return self.trajectory.duration_s
-        return 60.0
+        return flight_duration_s(self.timing.duration_s, self.trajectory)
 
     def home_ne_of(self, v: VehicleConfig) -> tuple[float, float]:
         """Where vehicle `v` starts in the common frame (all at the leader's home if "common")."""

@@ -29,8 +29,8 @@ from typing import Any, Literal
 
 from formation.config import ConfigError, from_mapping, load_toml
 from formation.leader import LeaderParams
-from formation.scenario import FleetConfig, FormationConfig, VehicleConfig
-from formation.shapes import Offset, offsets_for
+from formation.scenario import FleetConfig, FormationConfig, VehicleConfig, flight_duration_s, follower_offsets
+from formation.shapes import Offset
 from formation.trajectory import TrajectoryConfig
 from gcs.frames import LocalTangentPlane
 
@@ -129,22 +129,16 @@ class GcsConfig:
     source: str = field(default="<config>", compare=False, init=False)
 
     def __post_init__(self) -> None:
-        # Every follower needs a slot (explicit offsets may run short).
-        offsets_for(self.formation.shape, len(self.fleet.followers))
+        follower_offsets(self.fleet, self.formation)  # every follower needs a slot
 
     @property
     def offsets(self) -> dict[int, Offset]:
         """Follower sysid → desired offset in the leader's body frame."""
-        followers = self.fleet.followers
-        return {v.sysid: o for v, o in zip(followers, offsets_for(self.formation.shape, len(followers)), strict=True)}
+        return follower_offsets(self.fleet, self.formation)
 
     def flight_duration_s(self) -> float:
         """Formation flight time (from formation start) before landing."""
-        if self.gcs.duration_s is not None:
-            return self.gcs.duration_s
-        if self.trajectory.kind == "s_curve":
-            return self.trajectory.duration_s
-        return 60.0
+        return flight_duration_s(self.gcs.duration_s, self.trajectory)
 
 
 def _from_mapping(data: object, source: str) -> GcsConfig:
