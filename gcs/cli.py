@@ -1,7 +1,14 @@
 """``gcs``: the skein ground station.
 
-    gcs --headless --config configs/paper.toml --spawn --speedup 5
-    gcs                      # no terminal: headless on the embedded default config
+    gcs --spawn                          # a terminal: the ground station with its TUI, one process
+    gcs tui --connect tcp/HOST:7447      # only the TUI, for a ground station elsewhere
+    gcs --headless --config configs/paper.toml --spawn --speedup 5 [--bus]
+    gcs                                  # no terminal: headless on the embedded default config
+
+With the TUI the mission is operator-driven (keys: arm, take off, formation, hold, land, RTL);
+headless it runs every phase by itself. The TUI talks to the station only over the zenoh fleet
+bus (``--bus-listen``, default tcp/127.0.0.1:7447), so an in-process and a remote TUI are the
+same code; ``--bus`` opens the bus in headless mode too, for observers on other machines.
 
 Exit status: 0 the mission was flown and the fleet landed; 1 the mission failed (the reason
 is printed; the fleet was told to hold); 2 bad command line or configuration (one line, no
@@ -15,6 +22,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from gcs.bus import DEFAULT_ENDPOINT, BusConfig
+from gcs.bus_schema import DEFAULT_FLEET
 from gcs.config import ENDPOINT_KINDS, ConfigError, load_config, parse_endpoint
 
 EXIT_OK = 0
@@ -36,11 +45,16 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="gcs",
         description="skein ground station: flies a leader-follower quadrotor formation over MAVLink "
-                    "(vehicle_sim processes, ArduPilot or PX4).",
+                    "(vehicle_sim processes, ArduPilot or PX4). In a terminal it opens the TUI (operator-driven "
+                    "mission: a arm, t take off, f formation, h hold, l land, r RTL, ? help, q quit); without a "
+                    "terminal, or with --headless, it flies the whole mission by itself. "
+                    "'gcs tui --connect tcp/HOST:PORT' starts only the TUI, against a ground station elsewhere "
+                    "(see 'gcs tui --help').",
         epilog="Every run writes flight.tlog (all MAVLink traffic), metrics.json, run.json, trajectory.csv and, "
-               "with matplotlib, PNG figures to its log directory.")  # fmt: skip
+               "with matplotlib, PNG figures to its log directory (with the TUI, also gcs.log).")  # fmt: skip
     p.add_argument("--headless", action="store_true",
-                   help="run without a UI, printing progress (the TUI is not built yet: this is the only mode)")
+                   help="run without a UI, printing progress: every phase runs automatically (the default "
+                        "when stdin/stdout is not a terminal)")
     p.add_argument("--config", type=Path, metavar="FILE",
                    help="scenario TOML (default: the embedded default, a small 3-vehicle V)")
     p.add_argument("--spawn", action="store_true",
@@ -56,14 +70,34 @@ def build_parser() -> argparse.ArgumentParser:
                         "ArduPilot SITL's 5760) or serial:DEVICE:BAUD")
     p.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
                    help="forward all vehicle traffic to another ground station (QGC, MAVProxy), repeatable")
+    b = p.add_argument_group("fleet bus (zenoh; always on with the TUI)")
+    b.add_argument("--bus", action="store_true",
+                   help="headless: open the fleet bus too, so TUIs and observers elsewhere can watch and command")
+    b.add_argument("--bus-listen", action="append", metavar="ENDPOINT",
+                   help=f"zenoh endpoint to listen on, repeatable (default {DEFAULT_ENDPOINT}; "
+                        "e.g. tcp/0.0.0.0:7447 for other machines)")
+    b.add_argument("--bus-connect", action="append", default=[], metavar="ENDPOINT",
+                   help="zenoh endpoint to connect to (a router or another peer), repeatable")
+    b.add_argument("--fleet", default=DEFAULT_FLEET, help="fleet name: the <fleet> in skein/<fleet>/... "
+                                                          "(default %(default)s)")
     return p
 
 
+def _wants_tui(args: argparse.Namespace) -> bool:
+    return not args.headless and sys.stdin.isatty() and sys.stdout.isatty()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    from gcs.runner import RunOptions, run
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["tui"]:
+        from gcs.tui.__main__ import tui_main
+
+        return tui_main(argv[1:])
+    from gcs.runner import RunOptions, run, run_with_tui
 
     try:
         args = build_parser().parse_args(argv)
+        tui = _wants_tui(args)
         cfg = load_config(args.config)
         speedup = cfg.gcs.speedup if args.speedup is None else args.speedup
         if not speedup > 0 or speedup > 1000:
@@ -79,6 +113,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 parse_endpoint(o, allowed=("udp", "udpout"))
         except ValueError as exc:
             raise UsageError(str(exc)) from None
+        bus = None
+        if tui or args.bus or args.bus_listen or args.bus_connect:
+            try:
+                bus = BusConfig(fleet=args.fleet, listen=tuple(args.bus_listen or [DEFAULT_ENDPOINT]),
+                                connect=tuple(args.bus_connect))  # fmt: skip
+            except ValueError as exc:
+                raise UsageError(str(exc)) from None
         opts = RunOptions(
             speedup=speedup,
             log_dir=args.log_dir or Path(cfg.gcs.log_dir),
@@ -87,19 +128,28 @@ def main(argv: Sequence[str] | None = None) -> int:
             out=tuple(cfg.link.out) + tuple(args.out),
             spawn=args.spawn,
             duration_s=args.duration,
+            bus=bus,
+            operator=tui,
         )
     except (UsageError, ConfigError) as exc:
         print(f"gcs: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    if not args.headless:
-        print("[gcs] note: the TUI is not available yet; running headless", file=sys.stderr)
     try:
-        result = run(cfg, opts, printer=lambda s: print(s, flush=True))
+        if tui:
+            opts.log_dir.mkdir(parents=True, exist_ok=True)
+            with (opts.log_dir / "gcs.log").open("a", encoding="utf-8") as log:
+                # The terminal belongs to the TUI: progress goes to gcs.log (and the bus's events).
+                result = run_with_tui(cfg, opts, printer=lambda s: print(s, file=log, flush=True))
+        else:
+            result = run(cfg, opts, printer=lambda s: print(s, flush=True))
     except OSError as exc:  # e.g. the listener's port is in use
         print(f"gcs: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
+    except Exception as exc:  # zenoh refused the bus config or the endpoint is taken, etc.
+        print(f"gcs: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     if result.ok:
         print(f"[gcs] OK: {result.reason}", flush=True)
         return EXIT_OK

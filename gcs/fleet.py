@@ -107,6 +107,7 @@ class VehicleProxy:
         self.attitude: Attitude | None = None
         self.attitude_time_boot_ms: int | None = None
         self.status_texts: deque[tuple[float, int, str]] = deque(maxlen=STATUS_TEXTS_KEPT)
+        self.status_text_count = 0  # ever received (status_texts keeps the newest)
         self.clock_offset_s: float | None = None  # our clock − time_boot_ms, minimum seen
         self._commander: Commander | None = None
         self._dispatch: dict[str, Callable[[Message, float], None]] = {
@@ -179,6 +180,7 @@ class VehicleProxy:
     def _on_statustext(self, msg: Message, now_s: float) -> None:
         text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
         self.status_texts.append((now_s, msg.severity, text.rstrip("\x00")))
+        self.status_text_count += 1
 
     def _observe_clock(self, time_boot_ms: int, now_s: float) -> None:
         offset = now_s - time_boot_ms / MS_PER_S

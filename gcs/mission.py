@@ -19,6 +19,17 @@
   its body frame), yaw and yaw rate, as in the paper; ends ``duration`` after formation start;
 - land: LAND (or RTL) on every vehicle; done when all are on the ground or disarmed.
 
+Operator-driven mode (``Mission(..., operator=True)``, the TUI's): connect and preflight still
+run by themselves, then the mission waits in ``ready`` and advances only on the ``operator_*``
+requests: ``operator_arm`` (ready → arm → armed), ``operator_takeoff`` (arms if needed →
+takeoff → airborne: hovering, no setpoints), ``operator_start_formation`` (airborne/hold →
+form_up → fly; when the flight time is over the formation holds), ``operator_hold`` (→ hold:
+BRAKE / AUTO.LOITER), ``operator_land`` (LAND or RTL → land → ready again). A refused request
+raises ``MissionRequestError`` saying why. Failures hold the fleet as in the automatic mode;
+from ``failed`` the operator can land, RTL or hold, or arm again once everyone is down. The
+operator mission never finishes by itself (the operator quits). In the automatic mode
+``operator_land`` lands early and ``operator_hold`` fails the mission (the fleet holds).
+
 Time is the caller's control clock (sim seconds: the vehicles' time or a clock scaled by
 ``--speedup``), never raw wall time. Commands go through ``submit`` (``LinkManager.submit_command``
 with bound options) as ``CommandTransaction``s, polled here; setpoints are returned by ``step``.
@@ -62,9 +73,21 @@ class Phase(enum.Enum):
     LAND = "land"
     DONE = "done"
     FAILED = "failed"
+    # operator-driven mode only: waiting for the operator
+    READY = "ready"  # preflight passed, on the ground
+    ARMED = "armed"  # armed on the ground
+    AIRBORNE = "airborne"  # everyone up, hovering (GUIDED holds position), no setpoints
+    HOLD = "hold"  # told to hold (BRAKE / AUTO.LOITER)
 
 
 ACTIVE_CONTROL = (Phase.FORM_UP, Phase.FLY)
+OPERATOR_WAITING = (Phase.READY, Phase.ARMED, Phase.AIRBORNE, Phase.HOLD)
+LANDABLE = (Phase.ARM, Phase.ARMED, Phase.TAKEOFF, Phase.AIRBORNE, Phase.FORM_UP, Phase.FLY, Phase.HOLD,
+            Phase.FAILED, Phase.LAND)
+
+
+class MissionRequestError(Exception):
+    """An operator request the mission cannot carry out now (the text says why)."""
 
 
 @dataclass(frozen=True)
@@ -295,8 +318,9 @@ class CommandChain:
 
 # -- the mission ----------------------------------------------------------------------------------
 class Mission:
-    def __init__(self, plan: MissionPlan, fleet: Fleet, submit: Submit) -> None:
+    def __init__(self, plan: MissionPlan, fleet: Fleet, submit: Submit, *, operator: bool = False) -> None:
         self.plan = plan
+        self.operator = operator
         self.fleet = fleet
         self.submit = submit
         self.trajectory = make_trajectory(plan.trajectory)
@@ -318,10 +342,15 @@ class Mission:
         self._pending_failure: str | None = None
         self._land_commanded = False
         self._now_s = -math.inf
+        self._end_action = plan.end_action
+        self._takeoff_alt_m = dict(plan.takeoff_alt_m)
+        self._takeoff_requested = False
 
     # -- public ---------------------------------------------------------------------------------
     @property
     def finished(self) -> bool:
+        if self.operator:
+            return False  # the operator decides when to stop
         return self.result is not None and (self.phase is Phase.DONE or self._holds_settled())
 
     def request_land(self, reason: str, now_s: float) -> None:
@@ -335,7 +364,8 @@ class Mission:
             self._enter(Phase.LAND, now_s)
             self._pending_failure = reason
 
-    def fail(self, reason: str, now_s: float) -> None:
+    def fail(self, reason: str, now_s: float, exclude: Sequence[int] = ()) -> None:
+        """Stop: every airborne vehicle (but ``exclude``, e.g. one the operator took over) holds."""
         if self.phase in (Phase.FAILED, Phase.DONE):
             return
         self._log(now_s, f"FAILED: {reason}; every vehicle holds")
@@ -344,8 +374,9 @@ class Mission:
         self._chains = {
             p.sysid: CommandChain(p.sysid, [hold_spec(p.adapter)])
             for p in self.fleet
-            if p.adapter is not None and p.armed and self.fleet.link.is_connected(p.sysid, now_s)
-        }
+            if p.adapter is not None and p.armed and p.sysid not in exclude
+            and self.fleet.link.is_connected(p.sysid, now_s)
+        }  # fmt: skip
         self._hold_until_s = now_s + HOLD_WAIT_S
 
     def step(self, now_s: float) -> list[Setpoint]:
@@ -364,11 +395,19 @@ class Mission:
             Phase.FORM_UP: self._form_up,
             Phase.FLY: self._fly,
             Phase.LAND: self._land,
+            Phase.READY: self._ready,
+            Phase.ARMED: self._armed,
+            Phase.AIRBORNE: self._idle,
+            Phase.HOLD: self._idle,
         }.get(self.phase)
         if handler is None:
             return []
         if self.phase not in (Phase.CONNECT, Phase.LAND):
             lost = [s for s in self.plan.sysids if not self.fleet.link.is_connected(s, now_s)]
+            if lost and self.phase is Phase.READY:
+                self._log(now_s, f"vehicle {lost[0]}: link lost (no HEARTBEAT); waiting for the fleet")
+                self._enter(Phase.CONNECT, now_s)
+                return []
             if lost:
                 self.fail(f"vehicle {lost[0]}: link lost (no HEARTBEAT)", now_s)
                 return []
@@ -428,40 +467,60 @@ class Mission:
         problems = preflight_problems(self.fleet)
         if not problems:
             self.fleet.lock_reference()
-            self._chains = {}
-            for s in self.plan.sysids:
-                adapter = self.fleet[s].adapter
-                assert adapter is not None
-                mode = adapter.takeoff_mode()
-                self._chains[s] = CommandChain(s, ([mode] if mode is not None else []) + [adapter.arm()])
-            self._enter(Phase.ARM, now_s)
+            if self.operator:
+                self._log(now_s, "preflight passed: ready (arm, take off)")
+                self._enter(Phase.READY, now_s)
+            else:
+                self._begin_arm(now_s)
         elif self.started_s is not None and now_s - self.started_s > self.plan.connect_timeout_s:
             why = "; ".join(f"vehicle {s}: {', '.join(w)}" for s, w in sorted(problems.items()))
             self.fail(f"preflight not passed within {self.plan.connect_timeout_s:.0f} s: {why}", now_s)
         return []
 
+    def _begin_arm(self, now_s: float) -> None:
+        self._chains = {}
+        for s in self.plan.sysids:
+            adapter = self.fleet[s].adapter
+            assert adapter is not None
+            mode = adapter.takeoff_mode()
+            self._chains[s] = CommandChain(s, ([mode] if mode is not None else []) + [adapter.arm()])
+        self._enter(Phase.ARM, now_s)
+
+    def _begin_takeoff(self, now_s: float) -> None:
+        self._chains = {}
+        for s in self.plan.sysids:
+            p = self.fleet[s]
+            assert p.adapter is not None
+            spec = takeoff_spec(p.adapter, self._takeoff_alt_m[s], p.home)
+            self._chains[s] = CommandChain(s, [spec], not_before_s=now_s + self.plan.takeoff_delay_s.get(s, 0.0))
+        self._up = set()
+        self._takeoff_requested = False
+        self._enter(Phase.TAKEOFF, now_s)
+
     def _arm(self, now_s: float) -> list[Setpoint]:
         if all(c.done for c in self._chains.values()) and all(self.fleet[s].armed for s in self.plan.sysids):
-            self._chains = {}
-            for s in self.plan.sysids:
-                p = self.fleet[s]
-                assert p.adapter is not None
-                spec = takeoff_spec(p.adapter, self.plan.takeoff_alt_m[s], p.home)
-                self._chains[s] = CommandChain(s, [spec], not_before_s=now_s + self.plan.takeoff_delay_s.get(s, 0.0))
-            self._up = set()
-            self._enter(Phase.TAKEOFF, now_s)
+            if self.operator and not self._takeoff_requested:
+                self._chains = {}
+                self._log(now_s, f"all {len(self.plan.sysids)} vehicles armed")
+                self._enter(Phase.ARMED, now_s)
+            else:
+                self._begin_takeoff(now_s)
         elif self.elapsed_s(now_s) > self.plan.takeoff_timeout_s:
             self.fail("arming did not complete", now_s)
         return []
 
     def _takeoff(self, now_s: float) -> list[Setpoint]:
         for s in self.plan.sysids:
-            if s not in self._up and self._chains[s].done and is_up(self.fleet[s], self.plan.takeoff_alt_m[s]):
+            if s not in self._up and self._chains[s].done and is_up(self.fleet[s], self._takeoff_alt_m[s]):
                 self._up.add(s)
                 self._log(now_s, f"vehicle {s} up at {self.fleet[s].relative_alt_m:.1f} m")
         if len(self._up) == len(self.plan.sysids):
             self._chains = {}
-            self._start_formation(now_s)
+            if self.operator:
+                self._log(now_s, "all vehicles up: airborne (start formation, hold, land)")
+                self._enter(Phase.AIRBORNE, now_s)
+            else:
+                self._start_formation(now_s)
         elif self.elapsed_s(now_s) > self.plan.takeoff_timeout_s:
             down = sorted(set(self.plan.sysids) - self._up)
             self.fail(f"takeoff not complete within {self.plan.takeoff_timeout_s:.0f} s: vehicles {down}", now_s)
@@ -532,7 +591,10 @@ class Mission:
         setpoints = self._control(now_s, now_s - self.fly_start_s)
         if self.phase is Phase.FLY and now_s - self.formation_start_s >= self.plan.duration_s:
             self._log(now_s, f"formation flight of {self.plan.duration_s:.0f} s complete")
-            self._enter(Phase.LAND, now_s)
+            if self.operator:
+                self._begin_hold(now_s, "the formation holds (land, RTL or start again)")
+            else:
+                self._enter(Phase.LAND, now_s)
         return setpoints
 
     def _land(self, now_s: float) -> list[Setpoint]:
@@ -543,9 +605,20 @@ class Mission:
                 p = self.fleet[s]
                 if p.adapter is None or is_down(p):
                     continue
-                spec = p.adapter.land() if self.plan.end_action == "land" else p.adapter.return_to_launch()
+                spec = p.adapter.land() if self._end_action == "land" else p.adapter.return_to_launch()
                 self._chains[s] = CommandChain(s, [spec])
-        if all(is_down(self.fleet[s]) for s in self.plan.sysids):
+        if all(is_down(self.fleet[s]) for s in self.plan.sysids) and self.operator:
+            self._log(now_s, f"all {len(self.plan.sysids)} vehicles down: ready")
+            self._chains = {}
+            self._land_commanded = False
+            self._pending_failure = None
+            self.result = None
+            self._enter(Phase.READY, now_s)
+        elif self.operator and self.elapsed_s(now_s) > self.plan.land_timeout_s:
+            airborne = [s for s in self.plan.sysids if not is_down(self.fleet[s])]
+            self._land_commanded = False
+            self.fail(f"landing not complete within {self.plan.land_timeout_s:.0f} s: vehicles {airborne}", now_s)
+        elif all(is_down(self.fleet[s]) for s in self.plan.sysids):
             reason = self._pending_failure or f"formation flown, {len(self.plan.sysids)} vehicles landed"
             self._finish(MissionResult(self._pending_failure is None, reason, self.interrupted), now_s, Phase.DONE)
         elif self.elapsed_s(now_s) > self.plan.land_timeout_s:
@@ -554,6 +627,144 @@ class Mission:
             self._finish(MissionResult(False, f"landing not complete: vehicles {airborne}", self.interrupted),
                          now_s, Phase.DONE)  # fmt: skip
         return []
+
+    # -- operator mode ---------------------------------------------------------------------------
+    def _ready(self, now_s: float) -> list[Setpoint]:
+        return []
+
+    def _armed(self, now_s: float) -> list[Setpoint]:
+        disarmed = [s for s in self.plan.sysids if not self.fleet[s].armed]
+        if disarmed:
+            self._log(now_s, f"vehicles {disarmed} disarmed on the ground: ready")
+            self._enter(Phase.READY, now_s)
+        return []
+
+    def _idle(self, now_s: float) -> list[Setpoint]:
+        return []
+
+    def _all_down(self) -> bool:
+        return all(is_down(self.fleet[s]) for s in self.plan.sysids)
+
+    def _begin_hold(self, now_s: float, why: str, exclude: Sequence[int] = ()) -> None:
+        self._chains = {
+            p.sysid: CommandChain(p.sysid, [hold_spec(p.adapter)])
+            for p in self.fleet
+            if p.adapter is not None and p.armed and p.sysid not in exclude and not is_down(p)
+            and self.fleet.link.is_connected(p.sysid, now_s)
+        }  # fmt: skip
+        self._velocity_mode_at_s = {}
+        self._log(now_s, f"hold: {why}")
+        self._enter(Phase.HOLD, now_s)
+
+    def _check_ground_start(self, what: str) -> None:
+        if not self.operator:
+            raise MissionRequestError(f"{what}: the mission runs automatically (headless); "
+                                      "start gcs with the TUI for an operator-driven mission")  # fmt: skip
+        if self.phase in (Phase.CONNECT, Phase.PREFLIGHT):
+            problems = preflight_problems(self.fleet)
+            missing = [s for s in self.plan.sysids if not self.fleet[s].heard]
+            why = (f"vehicles {missing} not heard" if missing else
+                   "; ".join(f"vehicle {s}: {', '.join(w)}" for s, w in sorted(problems.items())) or "preflight")
+            raise MissionRequestError(f"{what}: not ready ({why})")
+        if self.phase is Phase.FAILED and not self._all_down():
+            raise MissionRequestError(f"{what}: the mission failed with vehicles in the air; land or RTL first")
+
+    def operator_arm(self, now_s: float) -> str:
+        """Arm every vehicle (in its takeoff mode); the mission waits in ``armed``."""
+        self._check_ground_start("arm")
+        if self.phase is Phase.ARMED or (self.phase is Phase.ARM and not self._takeoff_requested):
+            return "already armed" if self.phase is Phase.ARMED else "arming already"
+        if self.phase not in (Phase.READY, Phase.FAILED):
+            raise MissionRequestError(f"arm: not on the ground and ready (phase {self.phase.value})")
+        self.result = None
+        self._begin_arm(now_s)
+        return f"arming {len(self.plan.sysids)} vehicles"
+
+    def operator_takeoff(self, now_s: float, alt_m: float | None = None) -> str:
+        """Take off every vehicle (arming first if needed) to ``alt_m`` (default: the config's)."""
+        self._check_ground_start("takeoff")
+        if self.phase not in (Phase.READY, Phase.FAILED, Phase.ARM, Phase.ARMED):
+            raise MissionRequestError(f"takeoff: the fleet is not on the ground (phase {self.phase.value})")
+        self._takeoff_alt_m = dict(self.plan.takeoff_alt_m) if alt_m is None else dict.fromkeys(self.plan.sysids, alt_m)
+        self._takeoff_requested = True
+        self.result = None
+        if self.phase in (Phase.READY, Phase.FAILED):
+            self._begin_arm(now_s)
+        elif self.phase is Phase.ARMED:
+            self._begin_takeoff(now_s)
+        alts = sorted(set(self._takeoff_alt_m.values()))
+        return f"taking off {len(self.plan.sysids)} vehicles to {'/'.join(f'{a:g}' for a in alts)} m"
+
+    def operator_start_formation(self, now_s: float) -> str:
+        """Start the formation (form_up, then fly) from the hover."""
+        if not self.operator:
+            raise MissionRequestError("start_formation: the mission runs automatically (headless)")
+        if self.phase in ACTIVE_CONTROL:
+            raise MissionRequestError(f"start_formation: already flying in formation (phase {self.phase.value})")
+        if self.phase not in (Phase.AIRBORNE, Phase.HOLD):
+            raise MissionRequestError(f"start_formation: take off first (phase {self.phase.value})")
+        down = [s for s in self.plan.sysids if is_down(self.fleet[s])]
+        if down:
+            raise MissionRequestError(f"start_formation: vehicles {down} are not flying")
+        self._chains = {}
+        self.record = FlightRecord(self.plan.followers)
+        self.fly_start_s = None
+        self.last_control = None
+        self._start_formation(now_s)
+        return f"formation started: {len(self.plan.followers)} followers forming up on leader {self.plan.leader}"
+
+    def operator_hold(
+        self, now_s: float, reason: str = "requested by the operator", exclude: Sequence[int] = ()
+    ) -> str:
+        """Every flying vehicle (but ``exclude``) holds where it is."""
+        if not self.operator:
+            if self.phase in (Phase.DONE, Phase.FAILED):
+                raise MissionRequestError(f"hold: the mission is over (phase {self.phase.value})")
+            self.fail(f"hold {reason}", now_s, exclude)
+            return "the mission stopped; every vehicle holds"
+        if self.phase not in (Phase.TAKEOFF, Phase.AIRBORNE, Phase.FORM_UP, Phase.FLY, Phase.LAND, Phase.HOLD,
+                              Phase.FAILED):  # fmt: skip
+            raise MissionRequestError(f"hold: nothing is flying (phase {self.phase.value})")
+        self._begin_hold(now_s, reason, exclude)
+        return f"holding {len(self._chains)} vehicles"
+
+    def operator_land(self, now_s: float, *, rtl: bool = False, reason: str = "requested by the operator") -> str:
+        """LAND (or RTL) every vehicle; the operator mission is ``ready`` again when all are down."""
+        what = "RTL" if rtl else "land"
+        if self.phase not in LANDABLE:
+            raise MissionRequestError(f"{what}: nothing to land (phase {self.phase.value})")
+        action = "rtl" if rtl else "land"
+        if self.phase is Phase.LAND and self._land_commanded and action == self._end_action:
+            return "landing already" if not rtl else "returning already"
+        self._end_action = action
+        self._land_commanded = False
+        self._velocity_mode_at_s = {}
+        if not self.operator:
+            self._pending_failure = f"{what} {reason} before the formation flight ended"
+        self.result = None
+        self._log(now_s, f"{what} {reason}")
+        self._enter(Phase.LAND, now_s)
+        return f"{'returning' if rtl else 'landing'} {len(self.plan.sysids)} vehicles"
+
+    def set_offsets(self, offsets: dict[int, Offset], now_s: float) -> None:
+        """Change the followers' desired offsets (in flight too); every follower needs one."""
+        missing = [s for s in self.plan.followers if s not in offsets]
+        if missing:
+            raise MissionRequestError(f"set_shape: no offset for followers {missing}")
+        from dataclasses import replace
+
+        self.plan = replace(self.plan, offsets={s: offsets[s] for s in self.plan.followers})
+        self._log(now_s, "offsets now " + ", ".join(f"{s}: ({o.dx_m:g}, {o.dy_m:g})" for s, o in
+                                                    sorted(self.plan.offsets.items())))  # fmt: skip
+
+    @property
+    def land_commanded(self) -> bool:
+        return self._land_commanded
+
+    @property
+    def chains(self) -> dict[int, CommandChain]:
+        """The commands the mission has in progress, per vehicle (read-only use)."""
+        return self._chains
 
     def metrics(self) -> dict[int, FollowerMetrics]:
         return self.record.metrics(threshold_m=self.plan.converge_threshold_m, settle_s=self.plan.settle_s)

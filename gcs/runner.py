@@ -4,6 +4,13 @@ One UDP listener (``udpin``), extra ``udpout``/``tcp``/``serial`` endpoints, opt
 a control loop at the configured rate on a clock scaled by ``speedup`` (sim seconds), a
 .tlog of everything in both directions, and the reports at the end. Spawned vehicle_sim
 processes are stopped whatever happens.
+
+With ``RunOptions.bus`` the station also opens the zenoh fleet bus (``gcs.bus.GcsBus`` over a
+``gcs.bus_bridge.StationBridge``) on its own loop: ``bus.run()`` publishes at 10 Hz as a task
+and the bus is closed in ``finally``. With ``RunOptions.operator`` the mission is operator-driven
+(the TUI's): it waits for commands and runs until ``stop()``. ``run_with_tui`` runs the station
+and the Textual TUI in one process and one loop; the TUI sees the station only through a
+``BusClient`` over the bus, exactly as a remote ``gcs tui --connect`` does.
 """
 
 from __future__ import annotations
@@ -18,12 +25,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gcs.adapters import SetpointFrame
+from gcs.bus import BusClient, BusConfig, GcsBus
+from gcs.bus_bridge import StationBridge
 from gcs.codec import Message
 from gcs.commands import DEFAULT_RETRY_INTERVAL_S, CommandSpec, CommandTransaction
 from gcs.config import ENDPOINT_KINDS, GcsConfig, parse_endpoint
 from gcs.fleet import Fleet
 from gcs.link import LinkConfig, LinkManager, UnknownVehicleError
-from gcs.mission import Mission, MissionPlan, MissionResult, Phase
+from gcs.mission import Mission, MissionPlan, MissionResult, Phase, is_down
 from gcs.report import write_reports
 from gcs.spawn import SpawnedFleet
 from gcs.tlog import TlogWriter
@@ -54,6 +63,8 @@ class RunOptions:
     out: tuple[str, ...] = ()
     spawn: bool = False
     duration_s: float | None = None
+    bus: BusConfig | None = None  # open the zenoh fleet bus with this config
+    operator: bool = False  # operator-driven mission (the TUI's) instead of the automatic one
 
 
 def _resolve(host: str, port: int) -> tuple[str, int]:
@@ -75,7 +86,11 @@ class GroundStation:
             from dataclasses import replace
 
             plan = replace(plan, duration_s=opts.duration_s)
-        self.mission = Mission(plan, self.fleet, self._submit)
+        self.mission = Mission(plan, self.fleet, self._submit, operator=opts.operator)
+        self.bus: GcsBus | None = None
+        self.bridge: StationBridge | None = None
+        self.bus_ready = asyncio.Event()  # set once the bus is open (or failed to open: see bus_error)
+        self.bus_error: BaseException | None = None
         self.udp: UdpLink | None = None
         self.tlog: TlogWriter | None = None
         self.spawned: SpawnedFleet | None = None
@@ -110,6 +125,29 @@ class GroundStation:
         self.print(f"[gcs] {name}: landing the fleet" + (" and exiting" if self._stop_now else
                                                           " (again to exit at once)"))
 
+    def stop(self, reason: str = "operator quit") -> None:
+        """Stop the station (the TUI quit): anything still flying is told to land first."""
+        if not self._stop_now and not all(is_down(self.fleet[s]) for s in self.fleet.sysids if self.fleet[s].heard):
+            self.mission.request_land(reason, self.clock())
+            self.print(f"[gcs] {reason}: landing the fleet and exiting")
+        self._stop_now = True
+
+    def _open_bus(self, loop: asyncio.AbstractEventLoop) -> asyncio.Task[None] | None:
+        if self.opts.bus is None:
+            return None
+        try:
+            self.bridge = StationBridge.for_station(self)
+            self.bus = GcsBus(self.bridge, self.bridge, self.opts.bus, loop=loop, clock=self.clock).open()
+        except BaseException as exc:
+            self.bus_error = exc
+            raise
+        finally:
+            self.bus_ready.set()
+        where = ", ".join(self.opts.bus.listen) or "nowhere"
+        self.print(f"[gcs] fleet bus '{self.opts.bus.fleet}': listening on {where}"
+                   + (f", connected to {', '.join(self.opts.bus.connect)}" if self.opts.bus.connect else ""))
+        return loop.create_task(self.bus.run())
+
     # -- run -----------------------------------------------------------------------------------------
     async def run(self) -> MissionResult:
         loop = asyncio.get_running_loop()
@@ -118,6 +156,7 @@ class GroundStation:
         self.tlog = TlogWriter(opts.log_dir / TLOG_NAME)
         _, host, port = parse_endpoint(opts.listen, allowed=("udpin",))
         installed = []
+        bus_task: asyncio.Task[None] | None = None
         try:
             self.udp = await UdpLink.open(self.link, host, port, clock=self.clock, on_message=self._on_message,
                                           tlog=self.tlog)  # fmt: skip
@@ -140,8 +179,18 @@ class GroundStation:
                 self._vehicle_log = (opts.log_dir / "vehicles.log").open("wb")
                 self.spawned = SpawnedFleet.start(self.cfg, bound_port, opts.speedup, log=self._vehicle_log)
                 self.print(f"[gcs] spawned vehicle_sim for sysids {sorted(self.spawned.processes)}")
+            bus_task = self._open_bus(loop)
             return await self._control_loop()
         finally:
+            self.bus_ready.set()
+            if bus_task is not None:
+                bus_task.cancel()
+                with contextlib.suppress(asyncio.CancelledError, Exception):
+                    await bus_task
+            if self.bus is not None:
+                with contextlib.suppress(Exception):
+                    self.bus.publish_once()  # the last events (landing, stop)
+                self.bus.close()
             for sig in installed:
                 loop.remove_signal_handler(sig)
             if self.spawned is not None:
@@ -181,6 +230,8 @@ class GroundStation:
                 self.print("[gcs] " + mission.status_line(now))
                 next_progress_s = now + PROGRESS_EVERY_S
             if mission.finished or self._stop_now:
+                if self._stop_now and self.opts.operator and mission.phase not in (Phase.LAND, Phase.FAILED):
+                    return MissionResult(True, f"operator quit in phase {mission.phase.value}")
                 if self._stop_now and mission.result is None:
                     # SIGTERM / second Ctrl-C: give the LAND commands a moment to be acknowledged.
                     await self._drain(2.0)
@@ -207,4 +258,64 @@ def run(cfg: GcsConfig, opts: RunOptions, printer: Callable[[str], None] = print
     return asyncio.run(station.run())
 
 
-__all__ = ["GroundStation", "RunOptions", "ScaledClock", "run"]
+def local_client_config(bus: BusConfig) -> BusConfig:
+    """How a client on this machine reaches a station with config ``bus`` (its listen endpoints,
+    with wildcard hosts made loopback; else the same endpoints it connects to)."""
+    eps = []
+    for ep in bus.listen:
+        proto, _, addr = ep.partition("/")
+        host, _, port = addr.rpartition(":")
+        if host in ("0.0.0.0", "[::]", "::", ""):
+            host = "127.0.0.1"
+        eps.append(f"{proto}/{host}:{port}")
+    return BusConfig.client(eps or bus.connect, fleet=bus.fleet, lease_ms=bus.lease_ms)
+
+
+async def run_station_with_app(station: GroundStation, make_app: Callable[[BusClient], object],
+                               run_app: Callable[[object], object], *, bus_timeout_s: float = 10.0) -> MissionResult:
+    """Run ``station`` and an app fed by a ``BusClient`` on this loop; either ending stops the other.
+
+    ``run_app(app)`` is awaited (``app.run_async()``, or a test's Pilot script)."""
+    assert station.opts.bus is not None, "the TUI needs the bus"
+    task = asyncio.ensure_future(station.run())
+    client: BusClient | None = None
+    app = None
+    try:
+        await asyncio.wait_for(station.bus_ready.wait(), bus_timeout_s)
+        if station.bus is None:
+            return await task  # the station failed before the bus opened: its exception or result
+        client = BusClient(local_client_config(station.opts.bus), source="tui@local").open()
+        app = make_app(client)
+        if hasattr(app, "exit"):
+            task.add_done_callback(lambda _t: app.exit())  # type: ignore[attr-defined]
+        await run_app(app)
+        station.stop()
+        return await asyncio.wait_for(task, 30.0)
+    finally:
+        if not task.done():
+            station.stop()
+            with contextlib.suppress(asyncio.TimeoutError):
+                await asyncio.wait_for(asyncio.shield(task), 30.0)
+            if not task.done():
+                task.cancel()
+        if client is not None:
+            client.close()
+
+
+def run_with_tui(cfg: GcsConfig, opts: RunOptions, printer: Callable[[str], None], *,
+                 takeoff_alt_m: float | None = None) -> MissionResult:  # fmt: skip
+    """``gcs`` with a terminal: the station and the TUI in one process."""
+    from gcs.tui.app import GroundStationApp
+
+    alt = takeoff_alt_m if takeoff_alt_m is not None else cfg.fleet.takeoff_alt_m
+
+    async def main() -> MissionResult:
+        station = GroundStation(cfg, opts, printer)
+        return await run_station_with_app(station, lambda c: GroundStationApp(c, takeoff_alt_m=alt),
+                                          lambda app: app.run_async())  # type: ignore[attr-defined]
+
+    return asyncio.run(main())
+
+
+__all__ = ["GroundStation", "RunOptions", "ScaledClock", "local_client_config", "run", "run_station_with_app",
+           "run_with_tui"]

@@ -27,6 +27,7 @@ from textual.widgets import DataTable, Footer, Header, RichLog, Sparkline, Stati
 from gcs.bus import BusSnapshot
 from gcs.bus_schema import CommandReply, CommandRequest, FollowerStatus, SchemaError
 from gcs.tui.render import (
+    FLEET_COLUMN_WIDTHS,
     FLEET_COLUMNS,
     detail_text,
     event_text,
@@ -91,8 +92,9 @@ class FollowerRow(Horizontal):
         if line != self._line:
             self._line = line
             self.query_one(Static).update(line)
-        if new_sample:
-            self.history.append(math.hypot(f.ex_m, f.ey_m))
+        err = math.hypot(f.ex_m, f.ey_m)
+        if new_sample and math.isfinite(err):  # NaN: no error yet (not in formation)
+            self.history.append(err)
             self.query_one(Sparkline).data = list(self.history)
 
 
@@ -187,7 +189,8 @@ class GroundStationApp(App[None]):
     def on_mount(self) -> None:
         table = self.query_one("#fleet", DataTable)
         for key, label in FLEET_COLUMNS:
-            table.add_column(label, key=key)
+            # Fixed widths: the first rows may hold placeholders ("—") narrower than live values.
+            table.add_column(label, key=key, width=max(len(label), FLEET_COLUMN_WIDTHS.get(key, 6)))
         self._tick()
         self._timer = self.set_interval(1.0 / self.ui_hz, self._tick)
 

@@ -32,6 +32,11 @@ FLEET_COLUMNS: tuple[tuple[str, str], ...] = (
     ("status", "Status"),
 )
 
+FLEET_COLUMN_WIDTHS: dict[str, int] = {
+    "sysid": 3, "ap": 9, "mode": 9, "armed": 8, "alt": 6, "spd": 7, "hdg": 4, "bat": 10, "gps": 7,
+    "link": 10, "heard": 6, "status": 12,
+}
+
 GPS_FIX_NAMES = {0: "none", 1: "none", 2: "2D", 3: "3D", 4: "DGPS", 5: "RTKfl", 6: "RTK", 7: "static", 8: "PPP"}
 ARROWS = "↑↗→↘↓↙←↖"
 
@@ -151,7 +156,8 @@ def follower_line(f) -> Text:
     mark = ("✓", "green") if f.converged else ("…", "yellow")
     return Text.assemble(
         (f"#{f.sysid:<3}", "bold"),
-        (f"ex {f.ex_m:+6.2f} ey {f.ey_m:+6.2f} eψ {math.degrees(f.epsi_rad):+5.1f}° rms {f.rms_m:5.2f} ", ""),
+        (f"ex {_num(f.ex_m, '+6.2f', '     —')} ey {_num(f.ey_m, '+6.2f', '     —')} "
+         f"eψ {_num(math.degrees(f.epsi_rad), '+5.1f', '    —')}° rms {f.rms_m:5.2f} ", ""),
         mark,
     )
 
@@ -206,13 +212,16 @@ def render_map(snap: BusSnapshot, width: int, height: int) -> Text:
             styles[rc[0]][rc[1]] = "dim cyan"
     leader = status.leader if status else None
     for v in sorted(vs, key=lambda v: v.sysid == leader):
+        if v.n_m != v.n_m or v.e_m != v.e_m:  # position unknown (NaN): not on the map
+            continue
         rc = cell(v.n_m, v.e_m)
         if not rc:
             continue
         h = vehicle_health(snap, v)
         r, c = rc
         if v.sysid == leader:
-            grid[r][c] = ARROWS[round(v.heading_deg / 45.0) % 8]
+            hdg = v.heading_deg
+            grid[r][c] = ARROWS[round(hdg / 45.0) % 8] if hdg == hdg else "◆"  # NaN: yaw not known yet
             styles[r][c] = "bold green" if h.status == "OK" else h.style
             label = "L"
         else:

@@ -1,0 +1,264 @@
+"""End to end: the real ground station with its bus and TUI, real vehicle_sim processes.
+
+(a) the station + TUI in one process and loop (what plain ``gcs --spawn`` runs), driven from the
+    TUI's keys under ``run_test``: take off, start formation, land; the vehicles really fly;
+(b) ``gcs --headless --bus --spawn`` as a process, watched and commanded from another process
+    over zenoh TCP (and by the README's plain-zenoh snippet);
+(c) the real ``gcs`` command in a real terminal (tmux): the fleet table appears, ``q`` quits
+    cleanly and no vehicle_sim process is left.
+
+Ports are picked per test; every wait has a deadline; processes are stopped in ``finally``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import math
+import os
+import re
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+from textual.widgets import DataTable
+
+from gcs.bus import BusConfig
+from gcs.config import load_config
+from gcs.runner import GroundStation, RunOptions, run_station_with_app
+from gcs.spawn import free_udp_port
+from gcs.tui.app import GroundStationApp
+
+HERE = Path(__file__).parent
+SPEEDUP = 5.0
+SIZE = (150, 45)
+
+
+def free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def vehicle_sims_of(pid: int) -> list[int]:
+    """vehicle_sim processes whose parent is ``pid`` (spawned ones start their own session)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ")
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        if ppid == pid and b"vehicle_sim" in cmd:
+            out.append(int(d.name))
+    return out
+
+
+def wait_tcp(port: int, timeout_s: float) -> None:
+    """Until something listens on 127.0.0.1:port (the station's bus)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.05)
+    raise AssertionError(f"nothing listens on port {port} after {timeout_s} s")
+
+
+async def wait_for(app, pred, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        snap = app.snap
+        if snap is not None and pred(snap):
+            return
+        await asyncio.sleep(0.1)
+    snap = app.snap
+    phase = snap.formation.phase if snap and snap.formation else None
+    events = [e.text for e in snap.events[-8:]] if snap else []
+    raise AssertionError(f"timed out waiting for {what}: phase {phase}, events {events}")
+
+
+def phase_is(*phases: str):
+    return lambda s: s.formation is not None and s.formation.phase in phases
+
+
+@pytest.mark.e2e
+@pytest.mark.asyncio
+async def test_tui_keys_fly_three_spawned_vehicles(tmp_path):
+    cfg = load_config(None)  # leader 1, followers 2 and 3 in a V (slots (-4, ±4) m)
+    port = free_tcp_port()
+    opts = RunOptions(speedup=SPEEDUP, log_dir=tmp_path, listen=f"udpin:127.0.0.1:{free_udp_port()}", spawn=True,
+                      duration_s=60.0, bus=BusConfig(fleet="e2e", listen=(f"tcp/127.0.0.1:{port}",)),
+                      operator=True)  # fmt: skip
+    lines: list[str] = []
+    station = GroundStation(cfg, opts, printer=lines.append)
+
+    async def script(app: GroundStationApp) -> None:
+        async with app.run_test(size=SIZE) as pilot:
+            await wait_for(app, lambda s: phase_is("ready")(s) and len(s.vehicles) == 3, 15, "ready")
+            table = app.query_one("#fleet", DataTable)
+            assert table.row_count == 3 and [str(k.value) for k in table.rows] == ["1", "2", "3"]
+            await pilot.press("t")
+            await wait_for(app, phase_is("airborne"), 20, "airborne")
+            snap = app.snap
+            assert all(v.alt_m > 4.0 and v.armed for v in snap.vehicles.values()), snap.vehicles
+            assert float(table.get_cell("1", "alt").plain) > 4.0  # the screen shows it
+            await pilot.press("f")
+            await wait_for(app, lambda s: phase_is("fly")(s) and s.formation.elapsed_s > 5.0, 25, "formation flight")
+            snap = app.snap
+            lead, f2, f3 = (snap.vehicles[i] for i in (1, 2, 3))
+            assert lead.n_m > 2.0  # the leader flies north at 1 m/s
+            assert math.hypot(f2.n_m - (lead.n_m - 4.0), f2.e_m - (lead.e_m + 4.0)) < 1.0, (lead, f2)
+            assert math.hypot(f3.n_m - (lead.n_m - 4.0), f3.e_m - (lead.e_m - 4.0)) < 1.0, (lead, f3)
+            assert all(math.hypot(f.ex_m, f.ey_m) < 0.5 and 0.0 < f.rms_m < 4.0 for f in snap.formation.followers), (
+                snap.formation)
+            await pilot.press("l")
+            await wait_for(app, phase_is("ready"), 30, "landed")
+            snap = app.snap
+            assert all(not v.armed and v.alt_m < 1.0 for v in snap.vehicles.values()), [
+                (v.sysid, v.armed, v.alt_m, v.landed_state) for v in snap.vehicles.values()]
+            replies = [(r.verb, r.ok) for r in app.replies]
+            assert replies == [("takeoff", True), ("start_formation", True), ("land", True)], app.replies
+            await pilot.press("q")
+
+    result = await asyncio.wait_for(
+        run_station_with_app(station, lambda c: GroundStationApp(c, takeoff_alt_m=5.0), script), 90
+    )
+    assert result.ok, (result, lines[-10:])
+    assert station.spawned is not None and not any(p.poll() is None for p in station.spawned.processes.values())
+    assert station.bus is not None and station.bus.commands_served == 3
+
+
+@pytest.mark.e2e
+def test_headless_bus_remote_process_commands_and_plain_zenoh_watch(tmp_path):
+    port = free_tcp_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    gcs = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", str(SPEEDUP), "--duration", "60",
+         "--log-dir", str(tmp_path), "--listen", f"udpin:127.0.0.1:{free_udp_port()}",
+         "--bus", "--bus-listen", endpoint, "--fleet", "remote"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    procs = [gcs]
+    try:
+        wait_tcp(port, 15.0)
+        watch = subprocess.Popen([sys.executable, str(HERE / "watch_fleet.py"), endpoint, "10"],
+                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
+        procs.append(watch)
+        remote = subprocess.run(
+            [sys.executable, str(HERE / "bus_remote_commander.py"), endpoint, "remote", "3", "3.0", "land"],
+            capture_output=True, text=True, timeout=45,
+        )  # fmt: skip
+        seen = json.loads(remote.stdout.strip().splitlines()[-1])
+        assert seen["seen"] and seen["sysids"] == [1, 2, 3] and seen["alive"] == [1, 2, 3], seen
+        assert seen["reply"]["ok"], seen
+        assert "LAND accepted by every vehicle" in seen["reply"]["message"], seen
+        out, _ = gcs.communicate(timeout=40)
+        # The headless mission landed early on the remote request: not "flown", so exit status 1.
+        assert gcs.returncode == 1, out
+        assert "land requested by the operator" in out, out
+        wout, _ = watch.communicate(timeout=10)
+        assert watch.returncode == 0, wout
+        assert "skein/remote/vehicle/1/state" in wout and "armed=True" in wout, wout[-2000:]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+                try:
+                    p.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+
+
+def table_sysids(screen: str) -> list[int]:
+    """The sysids in the fleet table's rows of a captured screen."""
+    return sorted(int(m.group(1)) for m in re.finditer(r"^│ (\d+)\s+ardupilot\s", screen, re.MULTILINE))
+
+
+def _tmux(sock: str, *args: str) -> str:
+    return subprocess.run(["tmux", "-L", sock, *args], capture_output=True, text=True, timeout=10).stdout
+
+
+@pytest.mark.e2e
+@pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is not installed")
+def test_real_gcs_command_in_tmux(tmp_path):
+    sock = f"skein-{uuid.uuid4().hex[:8]}"
+    gcs_bin = shutil.which("gcs", path=str(Path(sys.executable).parent)) or "gcs"
+    done = tmp_path / "exit_status"
+    cmd = (f"{gcs_bin} --spawn --speedup {SPEEDUP:g} --log-dir {tmp_path} --listen udpin:127.0.0.1:{free_udp_port()} "
+           f"--bus-listen tcp/127.0.0.1:{free_tcp_port()}; echo $? > {done}; sleep 30")
+    env = {**os.environ, "TERM": "xterm-256color"}
+    subprocess.run(["tmux", "-L", sock, "new-session", "-d", "-x", "160", "-y", "48", "-s", "gcs", cmd],
+                   check=True, env=env, timeout=10)  # fmt: skip
+    try:
+        pane_pid = int(_tmux(sock, "display-message", "-p", "-t", "gcs", "#{pane_pid}").strip())
+        deadline = time.monotonic() + 25
+        screen = ""
+        while time.monotonic() < deadline:
+            screen = _tmux(sock, "capture-pane", "-p", "-t", "gcs")
+            if table_sysids(screen) == [1, 2, 3] and "phase READY" in screen:
+                break
+            time.sleep(0.3)
+        (tmp_path / "capture.txt").write_text(screen)
+        assert "skein ground station" in screen and "phase READY" in screen, screen
+        assert table_sysids(screen) == [1, 2, 3], screen
+        gcs_pids = [int(p) for p in subprocess.run(["pgrep", "-P", str(pane_pid)], capture_output=True,
+                                                   text=True).stdout.split()]  # fmt: skip
+        _tmux(sock, "send-keys", "-t", "gcs", "q")
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not done.exists():
+            time.sleep(0.2)
+        assert done.exists(), _tmux(sock, "capture-pane", "-p", "-t", "gcs")
+        assert done.read_text().strip() == "0", _tmux(sock, "capture-pane", "-p", "-t", "gcs")
+        assert not any(vehicle_sims_of(p) for p in gcs_pids)
+        log = (tmp_path / "vehicles.log").read_text()
+        assert log.count("stopped at sim time") == 3, log
+    finally:
+        subprocess.run(["tmux", "-L", sock, "kill-server"], capture_output=True, timeout=10)
+
+
+@pytest.mark.e2e
+@pytest.mark.asyncio
+async def test_readme_plain_zenoh_snippet_sees_the_fleet():
+    """The README's watch snippet, run verbatim (endpoint and duration swapped) in another process."""
+    from gcs.bus import GcsBus, SnapshotBoard
+    from gcs.bus_schema import LinkInfo, VehicleState
+
+    readme = (HERE.parents[1] / "README.md").read_text()
+    block = readme.split("Watching the fleet from plain zenoh Python", 1)[1].split("```python\n", 1)[1]
+    code = block.split("```", 1)[0]
+    port = free_tcp_port()
+    code = code.replace("tcp/127.0.0.1:7447", f"tcp/127.0.0.1:{port}").replace("time.sleep(10)", "time.sleep(2)")
+    board = SnapshotBoard()
+    board.set_vehicle(VehicleState(sysid=2, t_s=0.0, mode="GUIDED", armed=True, d_m=-7.5,
+                                   link=LinkInfo(last_heard_s=0.1)))  # fmt: skip
+    bus = GcsBus(board, lambda req: "ok", BusConfig(fleet="readme", listen=(f"tcp/127.0.0.1:{port}",)))
+    bus.open()
+    task = asyncio.create_task(bus.run(0.05))
+    try:
+        proc = await asyncio.create_subprocess_exec(sys.executable, "-c", code, stdout=asyncio.subprocess.PIPE,
+                                                    stderr=asyncio.subprocess.STDOUT)  # fmt: skip
+        try:
+            out, _ = await asyncio.wait_for(proc.communicate(), 20)
+        finally:
+            if proc.returncode is None:
+                proc.kill()
+                await proc.wait()
+    finally:
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+        bus.close()
+    text = out.decode()
+    assert proc.returncode == 0, text
+    assert "skein/readme/vehicle/2/state  GUIDED  armed=True  alt=  7.5 m" in text, text
