@@ -72,7 +72,9 @@ def vehicle_health(snap: BusSnapshot, v: VehicleState) -> Health:
 def _num(x: float | None, fmt: str, none: str = "—") -> str:
     if x is None or x != x:
         return none
-    return format(x, fmt)
+    text = format(x, fmt)
+    # No "-0.0": a value that rounds to zero shows as zero.
+    return format(0.0, fmt) if text.lstrip(" -").strip("0.") == "" else text
 
 
 def link_quality(v: VehicleState) -> str:
@@ -91,7 +93,7 @@ def fleet_row(snap: BusSnapshot, v: VehicleState) -> dict[str, Text]:
         "armed": "ARMED" if v.armed else "disarmed",
         "alt": _num(v.alt_m, "6.1f"),
         "spd": _num(v.ground_speed_m_s, "5.1f"),
-        "hdg": _num(v.heading_deg, "3.0f"),
+        "hdg": _num(round(v.heading_deg) % 360, "3.0f"),  # 359.6° reads 0, not 360
         "bat": bat,
         "gps": f"{GPS_FIX_NAMES.get(v.gps_fix, str(v.gps_fix))} {v.gps_sats}",
         "link": link_quality(v),
