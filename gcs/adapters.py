@@ -172,6 +172,7 @@ class AutopilotAdapter(ABC):
     name: str
     unused_param: float
     setpoint_prestream: SetpointPrestream
+    velocity_mode_name: str  # the mode ``velocity_control_mode`` asks for, for messages
 
     def __init__(self, setpoint_frame: SetpointFrame = SetpointFrame.LOCAL_NED) -> None:
         self.setpoint_frame = setpoint_frame
@@ -271,6 +272,7 @@ class ArduPilotAdapter(AutopilotAdapter):
     autopilot = mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA
     name = "ArduPilot"
     unused_param = 0.0
+    velocity_mode_name = "GUIDED"
     setpoint_prestream = SetpointPrestream(duration_s=0.0, count=0, rate_hz=DEFAULT_SETPOINT_RATE_HZ)
 
     def set_mode(self, mode: CopterMode) -> CommandSpec:
@@ -321,6 +323,7 @@ class PX4Adapter(AutopilotAdapter):
     autopilot = mavlink2.MAV_AUTOPILOT_PX4
     name = "PX4"
     unused_param = NAN
+    velocity_mode_name = "OFFBOARD"
     # PX4 wants a 2 Hz proof of life before OFFBOARD; MAVROS examples stream ~1 s first.
     setpoint_prestream = SetpointPrestream(duration_s=1.0, count=20, rate_hz=DEFAULT_SETPOINT_RATE_HZ)
 

@@ -65,6 +65,11 @@ class PeerCodec:
         """The pymavlink object whose ``*_encode`` methods build messages (never ``*_send``)."""
         return self._tx
 
+    def reset_rx(self) -> None:
+        """Forget a partly received packet (a byte stream reconnected: its bytes start afresh)."""
+        self._rx = mavlink2.MAVLink(None)
+        self._rx.robust_parsing = True
+
     def decode(self, data: bytes) -> list[Message]:
         """Feed raw bytes; return the complete, valid messages they finish."""
         self.stats.rx_bytes += len(data)

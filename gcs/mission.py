@@ -19,6 +19,26 @@
   its body frame), yaw and yaw rate, as in the paper; ends ``duration`` after formation start;
 - land: LAND (or RTL) on every vehicle; done when all are on the ground or disarmed.
 
+Losing a vehicle (the checks run in every phase after connect, and in form_up/fly for modes):
+
+- the leader's link is lost (no HEARTBEAT for the link's ``heartbeat_timeout_s``): the run
+  fails with "leader N lost" and every follower holds: zero-velocity setpoints at once, then
+  BRAKE (ArduPilot) / AUTO.LOITER (PX4). The followers' law is fed the leader's telemetry, so
+  without it there is nothing to follow;
+- the leader leaves GUIDED/OFFBOARD during the formation ("leader N left GUIDED (now LAND)"):
+  the same; the leader itself is not commanded, since a mode change the mission did not ask
+  for is a pilot's or an autopilot failsafe's decision (RC takeover, battery LAND, PX4's
+  offboard-loss hold) and the ground station must not fight it;
+- a follower's link is lost: the whole fleet holds (our choice, and the safe default). A
+  real operator cannot see or command that follower, which keeps its last setpoint until
+  GUID_TIMEOUT (ArduPilot, 3 s) or COM_OF_LOSS_T (PX4, 1 s) stops it somewhere near its slot;
+  flying the formation on next to it is how collisions happen. The operator then decides
+  (land, RTL, or restart the formation once the link is back). Holding only that follower
+  would mean holding nothing at all: it cannot be reached;
+- a follower leaves GUIDED/OFFBOARD (e.g. PX4's COM_OF_LOSS_T failsafe): the fleet holds and
+  the reason names the follower, its new mode and its latest STATUSTEXT; that follower is
+  not commanded (as for the leader).
+
 Operator-driven mode (``Mission(..., operator=True)``, the TUI's): connect and preflight still
 run by themselves, then the mission waits in ``ready`` and advances only on the ``operator_*``
 requests: ``operator_arm`` (ready → arm → armed), ``operator_takeoff`` (arms if needed →
@@ -61,6 +81,7 @@ Setpoint = tuple[int, Message]
 
 UP_FRACTION = 0.95  # takeoff done at this fraction of the altitude when no landed state
 HOLD_WAIT_S = 5.0  # after a failure, how long to wait for the hold commands' ACKs
+STATUS_TEXT_RECENT_S = 5.0  # a STATUSTEXT this recent is quoted when a vehicle leaves its mode
 
 
 class Phase(enum.Enum):
@@ -81,6 +102,7 @@ class Phase(enum.Enum):
 
 
 ACTIVE_CONTROL = (Phase.FORM_UP, Phase.FLY)
+ALTITUDE_PHASES = (Phase.ARM, Phase.TAKEOFF, Phase.LAND, Phase.AIRBORNE, Phase.HOLD, Phase.FAILED)
 OPERATOR_WAITING = (Phase.READY, Phase.ARMED, Phase.AIRBORNE, Phase.HOLD)
 LANDABLE = (Phase.ARM, Phase.ARMED, Phase.TAKEOFF, Phase.AIRBORNE, Phase.FORM_UP, Phase.FLY, Phase.HOLD,
             Phase.FAILED, Phase.LAND)
@@ -241,6 +263,15 @@ def hold_setpoints(fleet: Fleet, sysids: Sequence[int]) -> list[Setpoint]:
     return out
 
 
+def altitudes_text(fleet: Fleet, sysids: Sequence[int]) -> str:
+    """Per-vehicle altitude above home for progress lines: ``v1 3.2m v2 3.0m v3 -``."""
+    out = []
+    for s in sysids:
+        alt = fleet[s].relative_alt_m
+        out.append(f"v{s} -" if alt is None else f"v{s} {max(alt, 0.0) + 0.0:.1f}m")
+    return " ".join(out)
+
+
 # -- the recorded flight ------------------------------------------------------------------------
 @dataclass
 class FlightRecord:
@@ -290,6 +321,7 @@ class CommandChain:
         self.not_before_s = not_before_s
         self.current: CommandTransaction | None = None
         self.error: Exception | None = None
+        self.done_at_s: float | None = None  # when ``poll`` first saw the last command accepted
 
     @property
     def done(self) -> bool:
@@ -308,6 +340,8 @@ class CommandChain:
             if self.current.error is not None:
                 self.error = self.current.error
                 return
+            if not self.pending and self.done_at_s is None:
+                self.done_at_s = now_s
         if self.pending:
             spec = self.pending.pop(0)
             try:
@@ -339,6 +373,7 @@ class Mission:
         self._up: set[int] = set()
         self._velocity_mode_at_s: dict[int, float] = {}  # when to ask for GUIDED/OFFBOARD
         self._hold_until_s = math.inf
+        self._stop_setpoints: list[Setpoint] = []  # sent once by the next step after a failure
         self._pending_failure: str | None = None
         self._land_commanded = False
         self._now_s = -math.inf
@@ -368,15 +403,20 @@ class Mission:
         """Stop: every airborne vehicle (but ``exclude``, e.g. one the operator took over) holds."""
         if self.phase in (Phase.FAILED, Phase.DONE):
             return
-        self._log(now_s, f"FAILED: {reason}; every vehicle holds")
+        self._log(now_s, f"FAILED: {reason}" + ("" if "hold" in reason else "; every vehicle holds"))
+        was_controlling = self.phase in ACTIVE_CONTROL
         self._enter(Phase.FAILED, now_s)
         self.result = MissionResult(False, reason, self.interrupted)
-        self._chains = {
-            p.sysid: CommandChain(p.sysid, [hold_spec(p.adapter)])
-            for p in self.fleet
+        holders = [
+            p for p in self.fleet
             if p.adapter is not None and p.armed and p.sysid not in exclude
             and self.fleet.link.is_connected(p.sysid, now_s)
-        }  # fmt: skip
+        ]  # fmt: skip
+        self._chains = {p.sysid: CommandChain(p.sysid, [hold_spec(p.adapter)]) for p in holders}
+        if was_controlling:
+            # Stop at once (the hold modes follow when acknowledged): zero velocity and yaw rate.
+            self._stop_setpoints = hold_setpoints(self.fleet, [p.sysid for p in holders if p.in_velocity_control])
+        self._velocity_mode_at_s = {}
         self._hold_until_s = now_s + HOLD_WAIT_S
 
     def step(self, now_s: float) -> list[Setpoint]:
@@ -401,7 +441,7 @@ class Mission:
             Phase.HOLD: self._idle,
         }.get(self.phase)
         if handler is None:
-            return []
+            return self._take_stop_setpoints()
         if self.phase not in (Phase.CONNECT, Phase.LAND):
             lost = [s for s in self.plan.sysids if not self.fleet.link.is_connected(s, now_s)]
             if lost and self.phase is Phase.READY:
@@ -409,13 +449,13 @@ class Mission:
                 self._enter(Phase.CONNECT, now_s)
                 return []
             if lost:
-                self.fail(f"vehicle {lost[0]}: link lost (no HEARTBEAT)", now_s)
-                return []
+                self.fail(self._link_lost_reason(lost), now_s, exclude=lost)
+                return self._take_stop_setpoints()
         failed = next((c for c in self._chains.values() if c.failed), None)
         if failed is not None:
             self.fail(str(failed.error), now_s)
-            return []
-        return handler(now_s)
+            return self._take_stop_setpoints()
+        return handler(now_s) + self._take_stop_setpoints()
 
     def elapsed_s(self, now_s: float) -> float:
         return 0.0 if self.phase_started_s is None else now_s - self.phase_started_s
@@ -427,9 +467,36 @@ class Mission:
             parts.append(f"formation {now_s - self.formation_start_s:6.1f}s")
         for s, e in sorted(self.record.latest_error_m().items()) if self.phase in ACTIVE_CONTROL else ():
             parts.append(f"f{s} |e|={e:6.3f}m")
+        if self.phase in ALTITUDE_PHASES:
+            parts.append(altitudes_text(self.fleet, self.plan.sysids))
         return "  ".join(parts)
 
     # -- internals -------------------------------------------------------------------------------
+    def _take_stop_setpoints(self) -> list[Setpoint]:
+        out, self._stop_setpoints = self._stop_setpoints, []
+        return out
+
+    def _role(self, sysid: int) -> str:
+        return "leader" if sysid == self.plan.leader else "follower"
+
+    def _link_lost_reason(self, lost: Sequence[int]) -> str:
+        timeout = self.fleet.link.config.heartbeat_timeout_s
+        if self.plan.leader in lost:
+            return f"leader {self.plan.leader} lost (no HEARTBEAT for {timeout:.1f} s); every follower holds"
+        s = lost[0]
+        return (f"vehicle {s}: link lost (no HEARTBEAT for {timeout:.1f} s); "
+                f"follower {s} cannot be commanded, the whole fleet holds")  # fmt: skip
+
+    def _left_mode_reason(self, proxy: VehicleProxy, now_s: float) -> str:
+        s = proxy.sysid
+        wanted = proxy.adapter.velocity_mode_name if proxy.adapter is not None else "velocity control"
+        who = "every follower holds" if s == self.plan.leader else "the fleet holds"
+        text = f"{self._role(s)} {s} left {wanted} (now {proxy.mode_name}); {who}"
+        recent = [t for t in proxy.status_texts if now_s - t[0] <= STATUS_TEXT_RECENT_S]
+        if recent:
+            text += f'; vehicle {s} said "{recent[-1][2]}"'
+        return text
+
     def _log(self, now_s: float, text: str) -> None:
         self.events.append((now_s, text))
 
@@ -546,11 +613,15 @@ class Mission:
 
     def _check_modes(self, now_s: float) -> bool:
         for s in self.plan.sysids:
-            if s in self._velocity_mode_at_s or (s in self._chains and not self._chains[s].done):
+            if s in self._velocity_mode_at_s:
                 continue
             p = self.fleet[s]
+            chain = self._chains.get(s)
+            if chain is not None and (not chain.done or chain.done_at_s is None
+                                      or p.last_heartbeat_s <= chain.done_at_s):
+                continue  # the mode was just acknowledged: the next HEARTBEAT shows it (1 Hz)
             if not p.in_velocity_control:
-                self.fail(f"vehicle {s} left velocity control (mode {p.mode_name})", now_s)
+                self.fail(self._left_mode_reason(p, now_s), now_s, exclude=[s])
                 return False
         return True
 
@@ -575,9 +646,8 @@ class Mission:
             return setpoints
         elapsed = self.elapsed_s(now_s)
         errors = self.record.latest_error_m()
-        if elapsed >= self.plan.form_up_min_s and not self._velocity_mode_at_s and formed_up(
-            errors, self.plan.form_up_tolerance_m
-        ):
+        in_control = not self._velocity_mode_at_s and all(self.fleet[s].in_velocity_control for s in self.plan.sysids)
+        if elapsed >= self.plan.form_up_min_s and in_control and formed_up(errors, self.plan.form_up_tolerance_m):
             self.fly_start_s = now_s
             self._enter(Phase.FLY, now_s)
         elif elapsed > self.plan.form_up_timeout_s:

@@ -116,6 +116,9 @@ class GroundStation:
             for addr in self._out_addrs:
                 self.udp.transport.sendto(buf, addr)
 
+    def _on_link_event(self, text: str) -> None:
+        self.print(f"[gcs] {text}")  # a stream link (tcp) went down or came back
+
     def _on_signal(self, signum: int) -> None:
         self._signals += 1
         name = signal.Signals(signum).name
@@ -159,7 +162,7 @@ class GroundStation:
         bus_task: asyncio.Task[None] | None = None
         try:
             self.udp = await UdpLink.open(self.link, host, port, clock=self.clock, on_message=self._on_message,
-                                          tlog=self.tlog)  # fmt: skip
+                                          tlog=self.tlog, on_event=self._on_link_event)  # fmt: skip
             bound_port = self.udp.transport.get_extra_info("sockname")[1]  # type: ignore[union-attr]
             for e in opts.endpoints:
                 kind, h, p = parse_endpoint(e, allowed=ENDPOINT_KINDS)

@@ -1,15 +1,18 @@
 """Thin asyncio UDP shell around ``LinkManager`` (the only IO in this part of gcs).
 
 One datagram socket (``udpin``-style: bind and answer whoever speaks), peer id = the sender
-address, targeted ``sendto`` per vehicle; plus optional byte-stream links (``tcp``, ``serial``)
-opened with mavutil, peer id ``(kind, target, number)``. A timer task calls ``tick`` every ``tick_s``.
-``clock`` supplies ``now_s`` (pass a scaled sim clock when running with ``--speedup``).
+address, targeted ``sendto`` per vehicle; plus optional byte-stream links, peer id
+``(kind, target, number)``: ``tcp`` (an asyncio client that reconnects by itself, see
+``TcpStream``) and ``serial`` (opened with mavutil, read by an event-loop reader). A timer task
+calls ``tick`` every ``tick_s``. ``clock`` supplies ``now_s`` (pass a scaled sim clock when
+running with ``--speedup``). ``on_event`` hears about stream links going down and up.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import socket
 import time
 from collections.abc import Callable
 
@@ -19,6 +22,87 @@ from gcs.link import LinkManager, Outgoing
 from gcs.tlog import TlogWriter
 
 DEFAULT_TICK_S = 0.02
+TCP_RECONNECT_S = 1.0  # between connection attempts (mavutil's reconnect_delay; MAVProxy retries too)
+TCP_MAX_BUFFERED_BYTES = 1 << 20  # a peer that stops reading loses our bytes past this, like a datagram
+
+
+class TcpStream:
+    """A TCP client link that reconnects: connect, read until EOF or error, wait, connect again.
+
+    Nothing blocks the event loop (pymavlink's ``mavtcp`` reconnects with ``time.sleep`` inside
+    ``recv`` and gives up after a few tries). The peer id stays the same across reconnects, so
+    the vehicle behind it is the same vehicle: its link-loss timer simply stops when HEARTBEATs
+    come again. While it is down, ``write`` drops the bytes (commands are retried by their
+    transactions; setpoints are a stream). ``connects`` counts successful connections.
+    """
+
+    def __init__(self, owner: UdpLink, peer_id: object, host: str, port: int, *,
+                 reconnect_s: float = TCP_RECONNECT_S) -> None:  # fmt: skip
+        self.owner = owner
+        self.peer_id = peer_id
+        self.host, self.port = host, port
+        self.reconnect_s = reconnect_s
+        self.connects = 0
+        self.dropped_bytes = 0
+        self._writer: asyncio.StreamWriter | None = None
+        self._task = asyncio.get_running_loop().create_task(self._run())
+
+    @property
+    def name(self) -> str:
+        return f"tcp:{self.host}:{self.port}"
+
+    @property
+    def connected(self) -> bool:
+        return self._writer is not None and not self._writer.is_closing()
+
+    def write(self, data: bytes) -> None:
+        w = self._writer
+        if w is None or w.is_closing() or w.transport.get_write_buffer_size() > TCP_MAX_BUFFERED_BYTES:
+            self.dropped_bytes += len(data)
+            return
+        w.write(data)
+
+    async def _run(self) -> None:
+        said_down = False
+        while True:
+            try:
+                reader, writer = await asyncio.open_connection(self.host, self.port)
+            except OSError as exc:
+                if not said_down:
+                    self.owner.event(f"{self.name}: cannot connect ({exc.strerror or exc}); "
+                                     f"retrying every {self.reconnect_s:g} s")  # fmt: skip
+                    said_down = True
+                await asyncio.sleep(self.reconnect_s)
+                continue
+            sock = writer.get_extra_info("socket")
+            if sock is not None:
+                with contextlib.suppress(OSError):
+                    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            self.owner.link.add_peer(self.peer_id).reset_rx()
+            self._writer = writer
+            self.connects += 1
+            said_down = False
+            self.owner.event(f"{self.name}: {'connected' if self.connects == 1 else 'reconnected'}")
+            why = "closed by the peer"
+            try:
+                while True:
+                    data = await reader.read(4096)
+                    if not data:
+                        break
+                    self.owner._ingest(self.peer_id, data)
+            except OSError as exc:
+                why = exc.strerror or str(exc)
+            finally:
+                self._writer = None
+                writer.close()
+            self.owner.event(f"{self.name}: connection lost ({why}); reconnecting")
+            await asyncio.sleep(self.reconnect_s)
+
+    def close(self) -> None:
+        self._task.cancel()
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
 
 
 class UdpLink(asyncio.DatagramProtocol):
@@ -29,10 +113,14 @@ class UdpLink(asyncio.DatagramProtocol):
         clock: Callable[[], float] = time.monotonic,
         on_message: Callable[[Message], None] | None = None,
         tlog: TlogWriter | None = None,
+        on_event: Callable[[str], None] | None = None,
+        tcp_reconnect_s: float = TCP_RECONNECT_S,
     ) -> None:
         self.link = link
         self.clock = clock
         self.on_message = on_message
+        self.on_event = on_event
+        self.tcp_reconnect_s = tcp_reconnect_s
         self.tlog = tlog
         self.transport: asyncio.DatagramTransport | None = None
         self._ticker: asyncio.Task[None] | None = None
@@ -53,6 +141,10 @@ class UdpLink(asyncio.DatagramProtocol):
 
     def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
         self._ingest(addr, data)
+
+    def event(self, text: str) -> None:
+        if self.on_event is not None:
+            self.on_event(text)
 
     def _ingest(self, peer_id: object, data: bytes) -> None:
         for msg in self.link.receive(peer_id, data, self.clock()):
@@ -76,19 +168,20 @@ class UdpLink(asyncio.DatagramProtocol):
 
     def add_stream(self, kind: str, target: str, number: int) -> tuple[str, str, int]:
         """Open a byte-stream vehicle link: ``tcp`` (client to HOST:PORT, e.g. ArduPilot SITL's
-        5760) or ``serial`` (DEVICE at BAUD). pymavlink's mavutil only opens the port; the bytes go
-        through this link's own codec. Returns the peer id."""
+        5760; connects in the background and reconnects whenever the peer drops, see
+        ``TcpStream``) or ``serial`` (DEVICE at BAUD, opened with pymavlink's mavutil). The bytes
+        go through this link's own codec. Returns the peer id. Needs a running event loop."""
+        peer_id = (kind, target, number)
+        if kind == "tcp":
+            self.link.add_peer(peer_id)
+            self.streams[peer_id] = TcpStream(self, peer_id, target, number, reconnect_s=self.tcp_reconnect_s)
+            return peer_id
+        if kind != "serial":
+            raise ValueError(f"not a stream endpoint: {kind!r}")
         from pymavlink import mavutil
 
-        if kind == "tcp":
-            conn = mavutil.mavlink_connection(f"tcp:{target}:{number}", autoreconnect=True)
-            fd = conn.port.fileno()
-        elif kind == "serial":
-            conn = mavutil.mavlink_connection(target, baud=number)
-            fd = conn.fd
-        else:
-            raise ValueError(f"not a stream endpoint: {kind!r}")
-        peer_id = (kind, target, number)
+        conn = mavutil.mavlink_connection(target, baud=number)
+        fd = conn.fd
         self.streams[peer_id] = conn
         self.link.add_peer(peer_id)
 

@@ -50,17 +50,33 @@ class KinematicCopter(ArduPilotPeer):
 
     def setpoint(self, msg, now_s):
         super().setpoint(msg, now_s)
-        if self.custom_mode != mavlink2.COPTER_MODE_GUIDED:
+        if not self.in_velocity_mode():
             return
         if self.taking_off:
             self.setpoints_during_takeoff += 1
             self.taking_off = False  # ArduCopter: the takeoff is abandoned
+        self.follow_setpoint(msg)
+
+    def follow_setpoint(self, msg) -> None:
         vx, vy = msg.vx, msg.vy
         if msg.coordinate_frame == mavlink2.MAV_FRAME_BODY_NED:
             c, s = math.cos(self.yaw), math.sin(self.yaw)
             vx, vy = c * msg.vx - s * msg.vy, s * msg.vx + c * msg.vy
         self.vel = (vx, vy, msg.vz)
         self.yaw_rate = msg.yaw_rate
+
+    # -- modes (the PX4 peer overrides these) -----------------------------------------------------
+    def in_velocity_mode(self) -> bool:
+        return self.custom_mode == mavlink2.COPTER_MODE_GUIDED
+
+    def landing(self) -> bool:
+        return self.custom_mode == mavlink2.COPTER_MODE_LAND
+
+    def holding(self) -> bool:
+        return self.custom_mode in (mavlink2.COPTER_MODE_BRAKE, mavlink2.COPTER_MODE_LOITER)
+
+    def takeoff_done(self, now_s: float) -> None:
+        """The climb reached the target altitude (ArduCopter stays in GUIDED)."""
 
     # -- motion -----------------------------------------------------------------------------------
     @property
@@ -70,20 +86,20 @@ class KinematicCopter(ArduPilotPeer):
     def tick(self, now_s):
         dt = max(0.0, now_s - self.last_t)
         self.last_t = now_s
-        mode = self.custom_mode
         if not self.armed:
             self.vel, self.yaw_rate = (0.0, 0.0, 0.0), 0.0
         elif self.taking_off:
             self.d = max(self.target_d, self.d - CLIMB_M_S * dt)
             if self.d <= self.target_d + 1e-6:
                 self.taking_off = False
-        elif mode == mavlink2.COPTER_MODE_LAND:
+                self.takeoff_done(now_s)
+        elif self.landing():
             self.d = min(0.0, self.d + 1.0 * dt)
             if self.d >= 0.0:
                 self.armed = False
-        elif mode in (mavlink2.COPTER_MODE_BRAKE, mavlink2.COPTER_MODE_LOITER):
+        elif self.holding():
             pass
-        elif mode == mavlink2.COPTER_MODE_GUIDED and not self.landed:
+        elif self.in_velocity_mode() and not self.landed:
             self.n += self.vel[0] * dt
             self.e += self.vel[1] * dt
             self.d = min(0.0, self.d + self.vel[2] * dt)
@@ -93,7 +109,7 @@ class KinematicCopter(ArduPilotPeer):
     def telemetry(self, msg_id, now_s):
         t_ms = int(now_s * 1000)
         mav = self.mav
-        moving = self.armed and self.custom_mode == mavlink2.COPTER_MODE_GUIDED and not self.taking_off
+        moving = self.armed and self.in_velocity_mode() and not self.taking_off
         vn, ve, vd = self.vel if moving else (0.0, 0.0, 0.0)
         if msg_id == mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
             lat = REF_LAT_DEG + self.n / M_PER_DEG_LAT

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from scripted_peer import ScriptedVehicle
+from scripted_peer import REF_ALT_M, ScriptedVehicle
 
 MAIN_SHIFT, SUB_SHIFT = 16, 24
 MAIN_POSCTL, MAIN_AUTO, MAIN_OFFBOARD = 3, 4, 6
@@ -75,3 +75,119 @@ class PX4Peer(ScriptedVehicle):
             self.custom_mode = px4_custom_mode(MAIN_AUTO, SUB_TAKEOFF)
             return mavlink2.MAV_RESULT_ACCEPTED
         return super().command(msg, now_s)
+
+
+# -- a kinematic PX4-like vehicle for mission tests -------------------------------------------------
+from mission_peer import KinematicCopter  # noqa: E402
+
+MIS_TAKEOFF_ALT_M = 2.5  # PX4's default takeoff altitude when NAV_TAKEOFF param7 is NaN
+COM_OF_LOSS_T_S = 1.0  # PX4's default offboard-loss timeout
+
+
+class KinematicPX4(KinematicCopter):
+    """A PX4-like kinematic multicopter (autopilot 12), the same motion as ``KinematicCopter``.
+
+    - custom_mode is PX4's main/sub encoding; on the ground it is in POSCTL;
+    - NAV_TAKEOFF (armed) → AUTO.TAKEOFF: climbs to param7 (AMSL) above home, or to
+      MIS_TAKEOFF_ALT when param7 is NaN, then switches to AUTO.LOITER (as PX4 does);
+    - DO_SET_MODE OFFBOARD is FAILED unless setpoints have been streaming at ≥ 2 Hz for ≥ 0.5 s;
+    - in OFFBOARD it follows the velocity setpoints (LOCAL_NED / BODY_NED only); if they stop
+      for more than COM_OF_LOSS_T it leaves OFFBOARD for AUTO.LOITER and says so (STATUSTEXT);
+    - AUTO.LAND / AUTO.RTL descend and disarm on the ground; AUTO.LOITER holds.
+
+    ``deaf_to_setpoints`` makes it ignore setpoints (a link that drops them).
+    """
+
+    autopilot = mavlink2.MAV_AUTOPILOT_PX4
+
+    def __init__(self, sysid: int, **kw) -> None:
+        super().__init__(sysid, **kw)
+        self.custom_mode = px4_custom_mode(MAIN_POSCTL)
+        self.mis_takeoff_alt_m = MIS_TAKEOFF_ALT_M
+        self.offboard_loss_s = COM_OF_LOSS_T_S
+        self.setpoint_times_s: list[float] = []
+        self.rejected_frames: list[int] = []
+        self.commands_seen: list[mavlink2.MAVLink_message] = []
+        self.offboard_requests: list[tuple[float, int, int]] = []  # (now, result, setpoints so far)
+        self.deaf_to_setpoints = False
+        self.left_offboard_at_s: float | None = None
+        self._texts: list[tuple[int, str]] = []
+
+    main_mode = PX4Peer.main_mode
+    sub_mode = PX4Peer.sub_mode
+    offboard_ready = PX4Peer.offboard_ready
+
+    # -- modes -----------------------------------------------------------------------------------
+    def in_velocity_mode(self) -> bool:
+        return self.main_mode == MAIN_OFFBOARD
+
+    def landing(self) -> bool:
+        return self.main_mode == MAIN_AUTO and self.sub_mode in (SUB_LAND, SUB_RTL)
+
+    def holding(self) -> bool:
+        return not self.in_velocity_mode() and not self.landing()
+
+    def takeoff_done(self, now_s: float) -> None:
+        self.custom_mode = px4_custom_mode(MAIN_AUTO, SUB_LOITER)
+        self.mode_changes.append(self.custom_mode)
+
+    # -- commands --------------------------------------------------------------------------------
+    def command(self, msg, now_s):
+        self.commands_seen.append(msg)
+        cmd = msg.command
+        if cmd == mavlink2.MAV_CMD_DO_SET_MODE:
+            if not int(msg.param1) & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+                return mavlink2.MAV_RESULT_DENIED
+            main, sub = int(msg.param2), 0 if math.isnan(msg.param3) else int(msg.param3)
+            if main == MAIN_OFFBOARD:
+                result = mavlink2.MAV_RESULT_ACCEPTED if self.offboard_ready(now_s) else mavlink2.MAV_RESULT_FAILED
+                self.offboard_requests.append((now_s, result, len(self.setpoint_times_s)))
+                if result != mavlink2.MAV_RESULT_ACCEPTED:
+                    return result
+            self.custom_mode = px4_custom_mode(main, sub)
+            self.mode_changes.append(self.custom_mode)
+            self.taking_off = False
+            self.vel, self.yaw_rate = (0.0, 0.0, 0.0), 0.0
+            return mavlink2.MAV_RESULT_ACCEPTED
+        if cmd == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
+            if msg.param1 == 1 and not self.prearm_ok:
+                return mavlink2.MAV_RESULT_FAILED
+            self.armed = msg.param1 == 1
+            return mavlink2.MAV_RESULT_ACCEPTED
+        if cmd == mavlink2.MAV_CMD_NAV_TAKEOFF:
+            if not self.armed or not self.landed:
+                return mavlink2.MAV_RESULT_DENIED
+            alt_m = self.mis_takeoff_alt_m if math.isnan(msg.param7) else msg.param7 - REF_ALT_M
+            self.custom_mode = px4_custom_mode(MAIN_AUTO, SUB_TAKEOFF)
+            self.mode_changes.append(self.custom_mode)
+            self.takeoff_alt_m = alt_m
+            self.taking_off = True
+            self.target_d = -alt_m
+            return mavlink2.MAV_RESULT_ACCEPTED
+        return ScriptedVehicle.command(self, msg, now_s)
+
+    def setpoint(self, msg, now_s):
+        if msg.coordinate_frame not in SUPPORTED_FRAMES:
+            self.rejected_frames.append(msg.coordinate_frame)
+            return
+        if self.deaf_to_setpoints:
+            return
+        self.setpoint_times_s.append(now_s)  # proof of life in any mode
+        if self.in_velocity_mode():
+            self.setpoints.append(msg)
+            self.follow_setpoint(msg)
+
+    # -- motion ------------------------------------------------------------------------------------
+    def tick(self, now_s):
+        last = self.setpoint_times_s[-1] if self.setpoint_times_s else -math.inf
+        if self.armed and self.in_velocity_mode() and now_s - last > self.offboard_loss_s:
+            self.custom_mode = px4_custom_mode(MAIN_AUTO, SUB_LOITER)  # COM_OBL_RC_ACT-like hold
+            self.mode_changes.append(self.custom_mode)
+            self.vel, self.yaw_rate = (0.0, 0.0, 0.0), 0.0
+            self.left_offboard_at_s = now_s
+            self._texts.append((mavlink2.MAV_SEVERITY_WARNING, "Failsafe: no offboard signal, holding"))
+        out = b""
+        while self._texts:
+            severity, text = self._texts.pop(0)
+            out += self.pack(self.mav.statustext_encode(severity, text.encode()))
+        return out + super().tick(now_s)

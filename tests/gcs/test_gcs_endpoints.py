@@ -97,3 +97,77 @@ def test_out_forwards_every_vehicles_traffic(tmp_path):
         assert {"GLOBAL_POSITION_INT", "ATTITUDE"} <= types
     finally:
         watcher.close()
+
+
+@pytest.mark.e2e
+@pytest.mark.asyncio
+async def test_tcp_endpoint_reconnects_after_the_peer_drops_without_blocking_the_loop():
+    loop = asyncio.get_running_loop()
+    accepted: asyncio.Queue = asyncio.Queue()
+
+    async def on_client(reader, writer):
+        await accepted.put((reader, writer))
+
+    server = await asyncio.start_server(on_client, "127.0.0.1", 0)
+    port = server.sockets[0].getsockname()[1]
+    link = LinkManager(LinkConfig(streams=()))
+    events: list[str] = []
+    gcs = await UdpLink.open(link, "127.0.0.1", 0, tick_s=0.01, on_event=events.append, tcp_reconnect_s=0.05)
+    peer = ArduPilotPeer(7)
+    rx = mavlink2.MAVLink(None)
+
+    async def wait_for(predicate, what: str, timeout_s: float = 5.0) -> None:
+        end = loop.time() + timeout_s
+        while not predicate():
+            assert loop.time() < end, f"timed out waiting for {what}; events {events}"
+            await asyncio.sleep(0.01)
+
+    async def command_arrives(reader) -> bool:
+        gcs.send_to(7, mavlink2.MAVLink_command_long_message(7, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+        for _ in range(50):
+            try:
+                data = await asyncio.wait_for(reader.read(4096), 0.1)
+            except TimeoutError:
+                continue
+            if any(m.get_type() == "COMMAND_LONG" for m in rx.parse_buffer(data) or []):
+                return True
+        return False
+
+    try:
+        peer_id = gcs.add_stream("tcp", "127.0.0.1", port)
+        stream = gcs.streams[peer_id]
+        reader, writer = await asyncio.wait_for(accepted.get(), 5)
+        writer.write(peer.heartbeat())
+        await wait_for(lambda: 7 in link.vehicles, "vehicle 7")
+        assert await command_arrives(reader)
+        # The peer drops the connection and stops listening (a SITL restarting).
+        writer.write(peer.heartbeat()[:7])  # half a packet, then gone
+        await writer.drain()
+        writer.close()
+        server.close()
+        await server.wait_closed()
+        await wait_for(lambda: not stream.connected, "the drop")
+        # While it is down (connection refused every 50 ms), the loop keeps running on time.
+        worst_lag = 0.0
+        for _ in range(20):
+            t = loop.time()
+            await asyncio.sleep(0.01)
+            worst_lag = max(worst_lag, loop.time() - t - 0.01)
+        assert worst_lag < 0.05, worst_lag
+        gcs.send_to(7, mavlink2.MAVLink_command_long_message(7, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))  # dropped, no error
+        assert stream.dropped_bytes > 0
+        # The peer is back on the same port: the link reconnects by itself, same peer id, same vehicle.
+        server = await asyncio.start_server(on_client, "127.0.0.1", port)
+        reader, writer = await asyncio.wait_for(accepted.get(), 5)
+        heard_before = link.vehicles[7].last_heartbeat_s
+        writer.write(peer.heartbeat())
+        await wait_for(lambda: link.vehicles[7].last_heartbeat_s > heard_before, "a HEARTBEAT after reconnect")
+        assert link.vehicles[7].peer_id == peer_id and stream.connects == 2
+        assert await command_arrives(reader)
+        assert [e.split(": ")[1].split(" (")[0] for e in events if "cannot connect" not in e] == [
+            "connected", "connection lost", "reconnected"], events
+        assert sum("cannot connect" in e for e in events) == 1, events  # said once, not every retry
+        writer.close()
+    finally:
+        gcs.close()
+        server.close()

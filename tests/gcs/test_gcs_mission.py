@@ -18,13 +18,14 @@ CONTROL_DT_S = 0.05
 
 
 class World:
-    def __init__(self, *, duration_s: float = 12.0, peer_kw: dict[int, dict] | None = None, **plan_changes) -> None:
+    def __init__(self, *, duration_s: float = 12.0, peer_kw: dict[int, dict] | None = None,
+                 peer_cls: dict[int, type[KinematicCopter]] | None = None, **plan_changes) -> None:  # fmt: skip
         cfg = load_config(None)
         self.link = LinkManager(LinkConfig())
         self.net = Net(self.link)
         self.peers = {
-            v.sysid: self.net.attach(("veh", v.sysid), KinematicCopter(v.sysid, home_ne_m=v.home_ne_m,
-                                                                       **(peer_kw or {}).get(v.sysid, {})))
+            v.sysid: self.net.attach(("veh", v.sysid), (peer_cls or {}).get(v.sysid, KinematicCopter)(
+                v.sysid, home_ne_m=v.home_ne_m, **(peer_kw or {}).get(v.sysid, {})))
             for v in cfg.fleet.vehicles
         }  # fmt: skip
         self.fleet = Fleet(self.link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid)
@@ -152,3 +153,34 @@ def test_pure_predicates():
     assert is_up(leader, 5.0) and not is_down(leader)
     leader.landed_state = mavlink2.MAV_LANDED_STATE_TAKEOFF  # still climbing: not up whatever the altitude
     assert not is_up(leader, 5.0)
+
+
+def test_status_line_shows_each_vehicles_altitude_during_takeoff_and_land():
+    import re
+
+    w = World()
+    w.run(60.0, stop_at=Phase.TAKEOFF)
+    w.run(w.net.now_s + 2.0)  # climbing (2 m/s; vehicle 1 starts first)
+    line = w.mission.status_line(w.net.now_s)
+    m = re.search(r"takeoff\s+v1 (\d+\.\d)m v2 (\d+\.\d)m v3 (\d+\.\d)m$", line)
+    assert m, line
+    alts = [float(a) for a in m.groups()]
+    assert all(0.5 < a < 5.0 for a in alts), line  # on the way up
+    assert max(abs(a + w.peers[s].d) for a, s in zip(alts, (1, 2, 3), strict=True)) < 0.6  # telemetry lags
+    w.run(60.0, stop_at=Phase.LAND)
+    w.run(w.net.now_s + 2.0)
+    line = w.mission.status_line(w.net.now_s)
+    assert re.search(r"land\s+v1 \d+\.\dm v2 \d+\.\dm v3 \d+\.\dm$", line), line
+    w.run(w.net.now_s + 60.0)
+    assert w.mission.phase is Phase.DONE
+
+
+def test_altitudes_text_unknown_and_no_negative_zero():
+    from gcs.mission import altitudes_text
+
+    w = World()
+    assert altitudes_text(w.fleet, (1, 2, 3)) == "v1 - v2 - v3 -"  # nothing heard yet
+    w.net.run(1.5)  # telemetry only, no mission: on the ground
+    w.peers[2].d = 0.03  # a little below home (baro noise): shown as 0.0, not -0.0
+    w.net.run(2.5)
+    assert altitudes_text(w.fleet, (1, 2, 3)) == "v1 0.0m v2 0.0m v3 0.0m"

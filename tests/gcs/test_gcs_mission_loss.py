@@ -1,0 +1,97 @@
+"""Losing the leader (link or mode) or a follower during the formation: who holds, and the reason."""
+
+from __future__ import annotations
+
+import pytest
+from mission_peer import KinematicCopter
+from px4_peer import MAIN_AUTO, SUB_LOITER, KinematicPX4, px4_custom_mode
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+from test_gcs_mission import World
+
+from gcs.mission import Phase
+
+PX4_LOITER = px4_custom_mode(MAIN_AUTO, SUB_LOITER)
+ARDUPILOT = {1: KinematicCopter, 2: KinematicCopter, 3: KinematicCopter}
+ALL_PX4 = {1: KinematicPX4, 2: KinematicPX4, 3: KinematicPX4}
+
+
+def flying(peer_cls) -> World:
+    w = World(duration_s=60.0, peer_cls=peer_cls)
+    w.run(90.0, stop_at=Phase.FLY)
+    assert w.mission.phase is Phase.FLY, w.mission.events
+    w.run(w.net.now_s + 2.0)
+    return w
+
+
+def holding(peer: KinematicCopter) -> bool:
+    if isinstance(peer, KinematicPX4):
+        return peer.custom_mode == PX4_LOITER
+    return peer.mode_changes[-1] == mavlink2.COPTER_MODE_BRAKE
+
+
+def stopped_first(peer: KinematicCopter) -> bool:
+    last = peer.setpoints[-1]  # the last setpoint obeyed: zero velocity and yaw rate
+    return (last.vx, last.vy, last.vz, last.yaw_rate) == (0.0, 0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("peer_cls", [ARDUPILOT, ALL_PX4], ids=["ardupilot", "px4"])
+def test_leader_link_lost_every_follower_holds(peer_cls):
+    w = flying(peer_cls)
+    lost_at = w.net.now_s
+    del w.net.peers[("veh", 1)]  # the leader goes silent (no HEARTBEAT, no telemetry)
+    w.run(w.net.now_s + 10.0)
+    r = w.mission.result
+    assert r is not None and not r.ok and w.mission.phase is Phase.FAILED
+    assert r.reason == "leader 1 lost (no HEARTBEAT for 3.5 s); every follower holds"
+    failed_at = next(t for t, text in w.mission.events if text.startswith("FAILED"))
+    assert 3.5 - 1.0 <= failed_at - lost_at <= 3.5 + 0.1  # the timeout after the last (1 Hz) HEARTBEAT
+    for s in (2, 3):
+        assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
+        assert w.peers[s].armed  # holding in the air, not landing
+
+
+@pytest.mark.parametrize("peer_cls", [ARDUPILOT, ALL_PX4], ids=["ardupilot", "px4"])
+def test_leader_leaving_its_mode_holds_the_followers_and_not_the_leader(peer_cls):
+    w = flying(peer_cls)
+    leader = w.peers[1]
+    px4 = isinstance(leader, KinematicPX4)
+    leader.custom_mode = PX4_LOITER if px4 else mavlink2.COPTER_MODE_LOITER  # e.g. the pilot took over
+    commands_before = len(leader.received_of("COMMAND_LONG"))
+    w.run(w.net.now_s + 5.0)
+    r = w.mission.result
+    assert r is not None and not r.ok
+    expected = "leader 1 left OFFBOARD (now AUTO.LOITER)" if px4 else "leader 1 left GUIDED (now LOITER)"
+    assert r.reason == expected + "; every follower holds"
+    for s in (2, 3):
+        assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
+    # The leader is left to whoever changed its mode: no command, no more setpoints.
+    assert len(leader.received_of("COMMAND_LONG")) == commands_before
+    assert leader.custom_mode == (PX4_LOITER if px4 else mavlink2.COPTER_MODE_LOITER)
+
+
+def test_follower_link_lost_holds_the_whole_fleet():
+    w = flying(ARDUPILOT)
+    del w.net.peers[("veh", 3)]
+    w.run(w.net.now_s + 10.0)
+    r = w.mission.result
+    assert r is not None and not r.ok
+    assert r.reason == ("vehicle 3: link lost (no HEARTBEAT for 3.5 s); follower 3 cannot be commanded, "
+                        "the whole fleet holds")  # fmt: skip
+    for s in (1, 2):
+        assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
+
+
+def test_operator_mission_holds_on_leader_loss_too():
+    from test_gcs_mission_operator import operator_world, wait_phase
+
+    w = operator_world(duration_s=60.0)
+    wait_phase(w, Phase.READY, 20.0)
+    w.mission.operator_takeoff(w.net.now_s)
+    wait_phase(w, Phase.AIRBORNE, 40.0)
+    w.mission.operator_start_formation(w.net.now_s)
+    wait_phase(w, Phase.FLY, 30.0)
+    del w.net.peers[("veh", 1)]
+    wait_phase(w, Phase.FAILED, 10.0)
+    assert w.mission.result is not None and w.mission.result.reason.startswith("leader 1 lost")
+    w.run(w.net.now_s + 1.0)
+    assert holding(w.peers[2]) and holding(w.peers[3])

@@ -1,0 +1,122 @@
+"""The automatic mission flying PX4-like vehicles (all PX4, and mixed with ArduPilot) on a fake clock."""
+
+from __future__ import annotations
+
+import itertools
+
+import pytest
+from mission_peer import KinematicCopter
+from px4_peer import (
+    MAIN_AUTO,
+    MAIN_OFFBOARD,
+    SUB_LAND,
+    SUB_LOITER,
+    SUB_TAKEOFF,
+    KinematicPX4,
+    px4_custom_mode,
+)
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+from test_gcs_mission import World
+
+from gcs.adapters import PX4Adapter, SetpointPrestream
+from gcs.mission import Phase
+
+OFFBOARD = px4_custom_mode(MAIN_OFFBOARD)
+LOITER = px4_custom_mode(MAIN_AUTO, SUB_LOITER)
+TAKEOFF = px4_custom_mode(MAIN_AUTO, SUB_TAKEOFF)
+LAND = px4_custom_mode(MAIN_AUTO, SUB_LAND)
+ALL_PX4 = {1: KinematicPX4, 2: KinematicPX4, 3: KinematicPX4}
+MIXED = {1: KinematicPX4, 2: KinematicCopter, 3: KinematicPX4}  # a PX4 leader, one ArduPilot follower
+
+
+def phases_of(w: World) -> list[Phase]:
+    return [Phase(text.split()[1]) for _, text in w.mission.events if text.startswith("phase ")]
+
+
+def assert_prestreamed_then_offboard(peer: KinematicPX4) -> None:
+    """Exactly one OFFBOARD request, accepted, after ≥ 0.5 s of ≥ 2 Hz setpoints."""
+    assert len(peer.offboard_requests) == 1, peer.offboard_requests
+    at_s, result, count = peer.offboard_requests[0]
+    assert result == mavlink2.MAV_RESULT_ACCEPTED
+    before = [t for t in peer.setpoint_times_s[:count] if t <= at_s]
+    assert before and at_s - before[0] >= 0.5
+    gaps = [b - a for a, b in itertools.pairwise(before)]
+    assert max(gaps) <= 0.5  # ≥ 2 Hz all along
+
+
+@pytest.mark.parametrize("peer_cls", [ALL_PX4, MIXED], ids=["all_px4", "mixed"])
+def test_mission_flies_px4_vehicles_takeoff_offboard_formation_land(peer_cls):
+    w = World(duration_s=20.0, peer_cls=peer_cls)  # PX4 adds ~2 s: the pre-stream, then OFFBOARD
+    w.run(150.0)
+    r = w.mission.result
+    assert r is not None and r.ok, w.mission.events
+    assert phases_of(w) == [Phase.CONNECT, Phase.PREFLIGHT, Phase.ARM, Phase.TAKEOFF, Phase.FORM_UP, Phase.FLY,
+                            Phase.LAND, Phase.DONE]  # fmt: skip
+    for s, peer in w.peers.items():
+        assert w.fleet[s].adapter is not None
+        assert w.fleet[s].adapter.name == ("PX4" if isinstance(peer, KinematicPX4) else "ArduPilot")
+        assert not peer.armed and peer.d >= 0.0
+        if isinstance(peer, KinematicPX4):
+            # AUTO.TAKEOFF (to 5 m: param7 is home AMSL + 5), AUTO.LOITER at the top, OFFBOARD, AUTO.LAND.
+            assert peer.mode_changes == [TAKEOFF, LOITER, OFFBOARD, LAND], [hex(m) for m in peer.mode_changes]
+            assert peer.takeoff_alt_m == pytest.approx(5.0)
+            assert_prestreamed_then_offboard(peer)
+            assert peer.rejected_frames == []
+        else:
+            assert peer.setpoints_during_takeoff == 0
+    metrics = w.mission.metrics()
+    assert set(metrics) == {2, 3}
+    for m in metrics.values():
+        assert m.convergence_s is not None and m.convergence_s < 8.0
+        assert m.rms_m is not None and m.rms_m < 0.05
+    leader = w.peers[1]
+    assert leader.n > 3.0  # the PX4 leader flew the trajectory in OFFBOARD
+    assert w.peers[3].n == pytest.approx(leader.n - 4.0, abs=0.15)
+    assert w.peers[3].e == pytest.approx(leader.e - 4.0, abs=0.15)
+
+
+def test_no_setpoint_reaches_px4_before_everyone_is_up():
+    w = World(peer_cls=ALL_PX4)
+    w.run(60.0, stop_at=Phase.FORM_UP)
+    assert all(p.setpoint_times_s == [] for p in w.peers.values())  # none during AUTO.TAKEOFF
+    assert all(p.custom_mode == LOITER for p in w.peers.values())
+
+
+def test_px4_refusing_offboard_without_prestream_fails_the_mission_and_holds(monkeypatch):
+    # A mission that asked for OFFBOARD at once (no pre-stream) would be refused: the reason says so.
+    monkeypatch.setattr(PX4Adapter, "setpoint_prestream", SetpointPrestream(duration_s=0.0, count=0, rate_hz=20.0))
+    w = World(peer_cls=ALL_PX4)
+    w.run(90.0)
+    r = w.mission.result
+    assert r is not None and not r.ok
+    assert "MAV_CMD_DO_SET_MODE" in r.reason and "MAV_RESULT_FAILED" in r.reason, r.reason
+    assert w.mission.phase is Phase.FAILED
+    for p in w.peers.values():
+        assert p.offboard_requests and p.offboard_requests[0][1] == mavlink2.MAV_RESULT_FAILED
+        assert p.custom_mode == LOITER and p.armed  # holding in the air
+
+
+def test_px4_follower_falling_out_of_offboard_holds_the_fleet_and_says_why():
+    w = World(duration_s=60.0, peer_cls=MIXED)
+    w.run(90.0, stop_at=Phase.FLY)
+    w.run(w.net.now_s + 2.0)
+    follower = w.peers[3]
+    follower.deaf_to_setpoints = True  # its setpoints are lost: COM_OF_LOSS_T → AUTO.LOITER
+    w.run(w.net.now_s + 10.0)
+    assert follower.left_offboard_at_s is not None
+    r = w.mission.result
+    assert r is not None and not r.ok
+    assert r.reason.startswith("follower 3 left OFFBOARD (now AUTO.LOITER); the fleet holds"), r.reason
+    assert "no offboard signal" in r.reason  # the vehicle's own STATUSTEXT is quoted
+    assert w.mission.phase is Phase.FAILED
+    # The others hold: the PX4 leader in AUTO.LOITER, the ArduPilot follower in BRAKE; both got
+    # a zero-velocity setpoint first.
+    assert w.peers[1].custom_mode == LOITER
+    assert w.peers[2].mode_changes[-1] == mavlink2.COPTER_MODE_BRAKE
+    for s in (1, 2):
+        last = w.peers[s].setpoints[-1]
+        assert (last.vx, last.vy, last.vz, last.yaw_rate) == (0.0, 0.0, 0.0, 0.0)
+    # The follower that fell out is not commanded: its own failsafe decides (only OFFBOARD was asked).
+    set_modes = [c for c in follower.commands_seen if c.command == mavlink2.MAV_CMD_DO_SET_MODE]
+    assert [int(c.param2) for c in set_modes] == [MAIN_OFFBOARD]
+    assert follower.custom_mode == LOITER and follower.armed
