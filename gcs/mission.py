@@ -35,6 +35,11 @@ Losing a vehicle (the checks run in every phase after connect, and in form_up/fl
   flying the formation on next to it is how collisions happen. The operator then decides
   (land, RTL, or restart the formation once the link is back). Holding only that follower
   would mean holding nothing at all: it cannot be reached;
+- a vehicle's position telemetry stops while its HEARTBEAT goes on (a stream the autopilot
+  no longer sends, a saturated radio): in form_up/fly, once its newest GLOBAL_POSITION_INT
+  is older than POSITION_STALE_S the fleet holds ("leader 1 position telemetry stale ...");
+  the link re-requests a stopped stream long before that, so only a real outage trips it.
+  The law would otherwise steer the followers toward where the leader was;
 - a follower leaves GUIDED/OFFBOARD (e.g. PX4's COM_OF_LOSS_T failsafe): the fleet holds and
   the reason names the follower, its new mode and its latest STATUSTEXT; that follower is
   not commanded (as for the leader).
@@ -81,6 +86,7 @@ Setpoint = tuple[int, Message]
 
 UP_FRACTION = 0.95  # takeoff done at this fraction of the altitude when no landed state
 HOLD_WAIT_S = 5.0  # after a failure, how long to wait for the hold commands' ACKs
+POSITION_STALE_S = 1.0  # form_up/fly: newest GLOBAL_POSITION_INT older than this holds the fleet
 STATUS_TEXT_RECENT_S = 5.0  # a STATUSTEXT this recent is quoted when a vehicle leaves its mode
 
 
@@ -451,6 +457,22 @@ class Mission:
             if lost:
                 self.fail(self._link_lost_reason(lost), now_s, exclude=lost)
                 return self._take_stop_setpoints()
+        if self.phase in ACTIVE_CONTROL:
+            stale = [s for s in self.plan.sysids if self.fleet[s].sample_age_s(now_s) > POSITION_STALE_S]
+            if stale:
+                s = stale[0]
+                age = self.fleet[s].sample_age_s(now_s)
+                link = self.fleet.link.vehicle(s)
+                heard = link.last_heartbeat_s if link is not None else None
+                if heard is None or now_s - heard > POSITION_STALE_S:
+                    # Silent altogether: the link is gone; say so (and do not command it).
+                    self.fail(self._link_lost_reason([s], f"no HEARTBEAT or position for {age:.1f} s"), now_s,
+                              exclude=[s])
+                else:
+                    who = "every follower holds" if s == self.plan.leader else "the fleet holds"
+                    self.fail(f"{self._role(s)} {s} position telemetry stale (no GLOBAL_POSITION_INT for "
+                              f"{age:.1f} s); {who}", now_s)
+                return self._take_stop_setpoints()
         failed = next((c for c in self._chains.values() if c.failed), None)
         if failed is not None:
             self.fail(str(failed.error), now_s)
@@ -479,12 +501,12 @@ class Mission:
     def _role(self, sysid: int) -> str:
         return "leader" if sysid == self.plan.leader else "follower"
 
-    def _link_lost_reason(self, lost: Sequence[int]) -> str:
-        timeout = self.fleet.link.config.heartbeat_timeout_s
+    def _link_lost_reason(self, lost: Sequence[int], why: str | None = None) -> str:
+        why = why or f"no HEARTBEAT for {self.fleet.link.config.heartbeat_timeout_s:.1f} s"
         if self.plan.leader in lost:
-            return f"leader {self.plan.leader} lost (no HEARTBEAT for {timeout:.1f} s); every follower holds"
+            return f"leader {self.plan.leader} lost ({why}); every follower holds"
         s = lost[0]
-        return (f"vehicle {s}: link lost (no HEARTBEAT for {timeout:.1f} s); "
+        return (f"vehicle {s}: link lost ({why}); "
                 f"follower {s} cannot be commanded, the whole fleet holds")  # fmt: skip
 
     def _left_mode_reason(self, proxy: VehicleProxy, now_s: float) -> str:

@@ -42,9 +42,12 @@ def test_leader_link_lost_every_follower_holds(peer_cls):
     w.run(w.net.now_s + 10.0)
     r = w.mission.result
     assert r is not None and not r.ok and w.mission.phase is Phase.FAILED
-    assert r.reason == "leader 1 lost (no HEARTBEAT for 3.5 s); every follower holds"
+    # In the formation, silence trips the position-staleness check, long before the 3.5 s
+    # HEARTBEAT timeout: the followers must not chase a leader nobody hears.
+    assert r.reason.startswith("leader 1 lost (no HEARTBEAT or position for 1.")
+    assert r.reason.endswith("s); every follower holds")
     failed_at = next(t for t, text in w.mission.events if text.startswith("FAILED"))
-    assert 3.5 - 1.0 <= failed_at - lost_at <= 3.5 + 0.1  # the timeout after the last (1 Hz) HEARTBEAT
+    assert 1.0 <= failed_at - lost_at <= 1.0 + 0.2
     for s in (2, 3):
         assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
         assert w.peers[s].armed  # holding in the air, not landing
@@ -75,8 +78,8 @@ def test_follower_link_lost_holds_the_whole_fleet():
     w.run(w.net.now_s + 10.0)
     r = w.mission.result
     assert r is not None and not r.ok
-    assert r.reason == ("vehicle 3: link lost (no HEARTBEAT for 3.5 s); follower 3 cannot be commanded, "
-                        "the whole fleet holds")  # fmt: skip
+    assert r.reason.startswith("vehicle 3: link lost (no HEARTBEAT or position for 1.")
+    assert r.reason.endswith("s); follower 3 cannot be commanded, the whole fleet holds")
     for s in (1, 2):
         assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
 
@@ -95,3 +98,44 @@ def test_operator_mission_holds_on_leader_loss_too():
     assert w.mission.result is not None and w.mission.result.reason.startswith("leader 1 lost")
     w.run(w.net.now_s + 1.0)
     assert holding(w.peers[2]) and holding(w.peers[3])
+
+
+def test_leader_position_stream_stopping_holds_the_followers():
+    # HEARTBEATs go on, GLOBAL_POSITION_INT stops (and re-requests do not bring it back).
+    w = flying(ARDUPILOT)
+    stopped_at = w.net.now_s
+    w.peers[1].silenced.add(mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
+    w.run(w.net.now_s + 5.0)
+    r = w.mission.result
+    assert r is not None and not r.ok
+    assert r.reason.startswith("leader 1 position telemetry stale (no GLOBAL_POSITION_INT for 1.")
+    assert r.reason.endswith("; every follower holds")
+    failed_at = next(t for t, text in w.mission.events if text.startswith("FAILED"))
+    assert 1.0 <= failed_at - stopped_at <= 1.0 + 0.2
+    for s in (2, 3):
+        assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
+
+
+def test_a_short_position_gap_is_ridden_out():
+    w = flying(ARDUPILOT)
+    w.peers[2].silenced.add(mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
+    w.run(w.net.now_s + 0.5)
+    w.peers[2].silenced.discard(mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
+    w.run(w.net.now_s + 3.0)
+    assert w.mission.phase is Phase.FLY and w.mission.result is None
+
+
+def test_heartbeat_timeout_outside_the_formation():
+    # Hovering before the formation (operator mode): the HEARTBEAT timeout is what trips.
+    from test_gcs_mission_operator import operator_world, wait_phase
+
+    w = operator_world(duration_s=60.0)
+    wait_phase(w, Phase.READY, 20.0)
+    w.mission.operator_takeoff(w.net.now_s)
+    wait_phase(w, Phase.AIRBORNE, 40.0)
+    lost_at = w.net.now_s
+    del w.net.peers[("veh", 1)]
+    wait_phase(w, Phase.FAILED, 10.0)
+    assert w.mission.result.reason == "leader 1 lost (no HEARTBEAT for 3.5 s); every follower holds"
+    failed_at = next(t for t, text in w.mission.events if text.startswith("FAILED"))
+    assert 3.5 - 1.0 <= failed_at - lost_at <= 3.5 + 0.1  # the timeout after the last (1 Hz) HEARTBEAT
