@@ -17,27 +17,25 @@ from typing import ClassVar, Protocol
 from rich.text import Text
 from textual.app import App, ComposeResult, SystemCommand
 from textual.binding import Binding, BindingType
-from textual.containers import Horizontal, Vertical, VerticalScroll
+from textual.containers import Horizontal, Vertical
 from textual.css.query import NoMatches
 from textual.screen import Screen
 from textual.timer import Timer
-from textual.widget import Widget
-from textual.widgets import DataTable, Footer, Header, RichLog, Sparkline, Static
+from textual.widgets import Footer, Header, RichLog, Static
 
 from gcs.bus import BusSnapshot
-from gcs.bus_schema import CommandReply, CommandRequest, FollowerStatus, SchemaError
+from gcs.bus_schema import CommandReply, CommandRequest, FormationStatus, SchemaError
 from gcs.tui.render import (
-    FLEET_COLUMN_WIDTHS,
-    FLEET_COLUMNS,
     detail_text,
     event_text,
-    fleet_row,
-    follower_line,
+    fleet_cells,
+    follower_panel_line,
     formation_header,
-    render_map,
+    map_lines,
     vehicle_health,
 )
 from gcs.tui.screens import AskScreen, ConfirmScreen, HelpScreen
+from gcs.tui.widgets import FleetTable, LinesView
 
 SPARK_POINTS = 60
 MAX_UI_HZ = 10.0
@@ -51,51 +49,46 @@ class BusClientLike(Protocol):
     async def send(self, request: CommandRequest, timeout_s: float = ...) -> CommandReply: ...
 
 
-class FormationMap(Widget):
-    """Top-down map of the formation, re-rendered from the latest snapshot."""
+class FormationMap(LinesView):
+    """Top-down map of the formation from the latest snapshot; only changed lines are redrawn."""
 
-    DEFAULT_CSS = "FormationMap { height: 1fr; }"
+    DEFAULT_CSS = "FormationMap { height: 1fr; overflow: hidden hidden; }"  # sized to fit: never scrolls
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("waiting for the ground station…", **kwargs)
+        self.snap: BusSnapshot | None = None
+
+    def show_snapshot(self, snap: BusSnapshot) -> None:
+        self.snap = snap
+        self.show(map_lines(snap, self.size.width, self.size.height))
+
+    def on_resize(self) -> None:
+        if self.snap is not None:
+            self.show_snapshot(self.snap)
+
+
+class FollowerPanel(LinesView):
+    """One line per follower: its errors and a sparkline of its position error (last
+    ``SPARK_POINTS`` formation samples)."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        self.snap: BusSnapshot | None = None
+        self.sysids: list[int] = []
+        self.history: dict[int, deque[float]] = {}
 
-    def show(self, snap: BusSnapshot) -> None:
-        self.snap = snap
-        self.refresh()
+    def show_status(self, status: FormationStatus, new_sample: bool) -> None:
+        self.sysids = [f.sysid for f in status.followers]
+        for f in status.followers:
+            history = self.history.setdefault(f.sysid, deque(maxlen=SPARK_POINTS))
+            err = math.hypot(f.ex_m, f.ey_m)
+            if new_sample and math.isfinite(err):  # NaN: no error yet (not in formation)
+                history.append(err)
+        width = self.scrollable_content_region.width
+        self.show([follower_panel_line(f, self.history[f.sysid], width) for f in status.followers])
 
-    def render(self) -> Text:
-        if self.snap is None:
-            return Text("waiting for the ground station…", style="dim")
-        return render_map(self.snap, self.size.width, self.size.height)
-
-
-class FollowerRow(Horizontal):
-    DEFAULT_CSS = """
-    FollowerRow { height: 1; }
-    FollowerRow > Static { width: 62; }
-    FollowerRow > Sparkline { width: 1fr; height: 1; }
-    """
-
-    def __init__(self, sysid: int) -> None:
-        super().__init__(id=f"follower-{sysid}")
-        self.sysid = sysid
-        self.history: deque[float] = deque(maxlen=SPARK_POINTS)
-        self._line: Text | None = None
-
-    def compose(self) -> ComposeResult:
-        yield Static(id=f"follower-text-{self.sysid}")
-        yield Sparkline([], summary_function=max, id=f"spark-{self.sysid}")
-
-    def show(self, f: FollowerStatus, new_sample: bool) -> None:
-        line = follower_line(f)
-        if line != self._line:
-            self._line = line
-            self.query_one(Static).update(line)
-        err = math.hypot(f.ex_m, f.ey_m)
-        if new_sample and math.isfinite(err):  # NaN: no error yet (not in formation)
-            self.history.append(err)
-            self.query_one(Sparkline).data = list(self.history)
+    def follower_text(self, sysid: int) -> str:
+        """The line of follower ``sysid`` as it reads on screen."""
+        return self.line_text(self.sysids.index(sysid))
 
 
 class GroundStationApp(App[None]):
@@ -154,8 +147,6 @@ class GroundStationApp(App[None]):
         self.snap: BusSnapshot | None = None
         self.replies: list[CommandReply] = []
         self._timer: Timer | None = None
-        self._rows: list[int] = []
-        self._cells: dict[tuple[int, str], Text] = {}
         self._events_seen = 0
         self._formation_t: float | None = None
         self.frames = 0
@@ -166,7 +157,7 @@ class GroundStationApp(App[None]):
     def compose(self) -> ComposeResult:
         yield Header(show_clock=False)
         with Horizontal(id="top"):
-            table: DataTable = DataTable(id="fleet", cursor_type="row", zebra_stripes=True)
+            table = FleetTable(id="fleet")
             table.border_title = "Fleet"
             yield table
             fmap = FormationMap(id="map")
@@ -176,7 +167,7 @@ class GroundStationApp(App[None]):
             with Vertical(id="formation") as form:
                 form.border_title = "Formation"
                 yield Static(id="formation-header")
-                yield VerticalScroll(id="followers")
+                yield FollowerPanel(id="followers")
             detail = Static(id="detail")
             detail.border_title = "Vehicle"
             yield detail
@@ -187,10 +178,6 @@ class GroundStationApp(App[None]):
         yield Footer()
 
     def on_mount(self) -> None:
-        table = self.query_one("#fleet", DataTable)
-        for key, label in FLEET_COLUMNS:
-            # Fixed widths: the first rows may hold placeholders ("—") narrower than live values.
-            table.add_column(label, key=key, width=max(len(label), FLEET_COLUMN_WIDTHS.get(key, 6)))
         self._tick()
         self._timer = self.set_interval(1.0 / self.ui_hz, self._tick)
 
@@ -213,42 +200,24 @@ class GroundStationApp(App[None]):
         self.snap = snap
         self.frames += 1
         self._render_fleet(snap)
-        self.query_one(FormationMap).show(snap)
+        self.query_one(FormationMap).show_snapshot(snap)
         self._render_formation(snap)
         self._render_detail(snap)
         self._render_log(snap)
         self._render_status(snap)
 
     def _render_fleet(self, snap: BusSnapshot) -> None:
-        table = self.query_one("#fleet", DataTable)
-        sysids = sorted(snap.vehicles)
-        if sysids != self._rows:
-            keep = self.selected
-            table.clear()
-            self._cells.clear()
-            for sysid in sysids:
-                row = fleet_row(snap, snap.vehicles[sysid])
-                table.add_row(*(row[k] for k, _ in FLEET_COLUMNS), key=str(sysid))
-                for k, _ in FLEET_COLUMNS:
-                    self._cells[(sysid, k)] = row[k]
-            self._rows = sysids
-            if keep in sysids:
-                table.move_cursor(row=sysids.index(keep))
-            if sysids and (self.selected is None or self.selected not in sysids):
-                self.selected = sysids[min(table.cursor_row, len(sysids) - 1)]
-            return
-        for sysid in sysids:
-            row = fleet_row(snap, snap.vehicles[sysid])
-            for k, cell in row.items():
-                if self._cells.get((sysid, k)) != cell:
-                    self._cells[(sysid, k)] = cell
-                    table.update_cell(str(sysid), k, cell, update_width=False)
+        table = self.query_one("#fleet", FleetTable)
+        table.update_rows({sysid: fleet_cells(snap, snap.vehicles[sysid]) for sysid in sorted(snap.vehicles)})
+        if table.selected is not None and self.selected not in table.row_keys:
+            self.selected = table.selected
 
     def _set(self, selector: str, content: Text | str) -> None:
         """Static.update only when the content changed (an update re-lays out the widget)."""
         if self._static_cache.get(selector) != content:
             self._static_cache[selector] = content
-            self.query_one(selector, Static).update(content)
+            # the panels have fixed sizes: no re-layout of the screen for new text
+            self.query_one(selector, Static).update(content, layout=False)
 
     def _render_formation(self, snap: BusSnapshot) -> None:
         status = snap.formation
@@ -257,16 +226,7 @@ class GroundStationApp(App[None]):
             return
         new_sample = status.t_s != self._formation_t
         self._formation_t = status.t_s
-        box = self.query_one("#followers", VerticalScroll)
-        for f in status.followers:
-            try:
-                row = box.query_one(f"#follower-{f.sysid}", FollowerRow)
-            except NoMatches:
-                row = FollowerRow(f.sysid)
-                box.mount(row)
-                self.call_after_refresh(row.show, f, True)
-                continue
-            row.show(f, new_sample)
+        self.query_one("#followers", FollowerPanel).show_status(status, new_sample)
 
     def _render_detail(self, snap: BusSnapshot) -> None:
         v = snap.vehicles.get(self.selected) if self.selected is not None else None
@@ -296,12 +256,11 @@ class GroundStationApp(App[None]):
             text += f"   {snap.decode_errors} bad payloads"
         self._set("#status", f"{text}   [{target}]   ? help")
 
-    def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:
-        if event.row_key is not None and event.row_key.value is not None:
-            self.selected = int(event.row_key.value)
-            if self.snap is not None:
-                self._render_detail(self.snap)
-                self._render_status(self.snap)
+    def on_fleet_table_row_highlighted(self, event: FleetTable.RowHighlighted) -> None:
+        self.selected = event.sysid
+        if self.snap is not None:
+            self._render_detail(self.snap)
+            self._render_status(self.snap)
 
     # commands --------------------------------------------------------------------------------
     def log_line(self, text: str, style: str = "") -> None:

@@ -6,6 +6,7 @@ Kept apart from the widgets so it can be unit-tested and so the widgets stay thi
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from rich.text import Text
@@ -34,7 +35,7 @@ FLEET_COLUMNS: tuple[tuple[str, str], ...] = (
 
 FLEET_COLUMN_WIDTHS: dict[str, int] = {
     "sysid": 3, "ap": 9, "mode": 9, "armed": 8, "alt": 6, "spd": 7, "hdg": 4, "bat": 10, "gps": 7,
-    "link": 10, "heard": 6, "status": 12,
+    "link": 10, "heard": 6, "status": 16,
 }
 
 GPS_FIX_NAMES = {0: "none", 1: "none", 2: "2D", 3: "3D", 4: "DGPS", 5: "RTKfl", 6: "RTK", 7: "static", 8: "PPP"}
@@ -77,39 +78,77 @@ def _num(x: float | None, fmt: str, none: str = "—") -> str:
     return format(0.0, fmt) if text.lstrip(" -").strip("0.") == "" else text
 
 
+def _heading_deg_0_359(hdg: float) -> float:
+    """Whole degrees 0–359 (359.6° reads 0, not 360); NaN (no ATTITUDE yet) stays NaN."""
+    return round(hdg) % 360 if hdg == hdg else hdg
+
+
 def link_quality(v: VehicleState) -> str:
     return f"{_num(v.link.rate_hz, '3.0f')}Hz {_num(v.link.loss_pct, '3.0f')}%"
 
 
-def fleet_row(snap: BusSnapshot, v: VehicleState) -> dict[str, Text]:
-    """One row of the fleet table: column key -> styled text."""
+FleetCell = tuple[str, str]  # (text, rich style string)
+
+
+def fleet_cells(snap: BusSnapshot, v: VehicleState) -> dict[str, FleetCell]:
+    """One row of the fleet table: column key -> (text, style). Plain strings, so a row compares
+    cheaply with the previous frame's and the widget redraws only rows that changed."""
     h = vehicle_health(snap, v)
     bat = f"{_num(v.battery_v, '4.1f')}V {_num(v.battery_pct, '3.0f')}%"
     heard = "never" if math.isinf(h.age_s) else f"{h.age_s:4.1f}s"
-    cells = {
-        "sysid": str(v.sysid),
-        "ap": v.autopilot,
-        "mode": v.mode or "?",
-        "armed": "ARMED" if v.armed else "disarmed",
-        "alt": _num(v.alt_m, "6.1f"),
-        "spd": _num(v.ground_speed_m_s, "5.1f"),
-        "hdg": _num(round(v.heading_deg) % 360, "3.0f"),  # 359.6° reads 0, not 360
-        "bat": bat,
-        "gps": f"{GPS_FIX_NAMES.get(v.gps_fix, str(v.gps_fix))} {v.gps_sats}",
-        "link": link_quality(v),
-        "heard": heard,
-        "status": h.status,
+    row = h.style
+    ok = h.status == "OK"
+
+    def extra(cond: bool, style: str) -> str:
+        return style if ok and cond else row
+
+    low_bat = v.battery_pct is not None and v.battery_pct == v.battery_pct and v.battery_pct < 40
+    return {
+        "sysid": (str(v.sysid), row),
+        "ap": (v.autopilot, row),
+        "mode": (v.mode or "?", row),
+        "armed": ("ARMED" if v.armed else "disarmed", extra(v.armed, "bold green")),
+        "alt": (_num(v.alt_m, "6.1f"), row),
+        "spd": (_num(v.ground_speed_m_s, "5.1f"), row),
+        "hdg": (_num(_heading_deg_0_359(v.heading_deg), "3.0f"), row),
+        "bat": (bat, extra(low_bat, "yellow")),
+        "gps": (f"{GPS_FIX_NAMES.get(v.gps_fix, str(v.gps_fix))} {v.gps_sats}", row),
+        "link": (link_quality(v), extra(v.link.loss_pct > 10, "yellow")),
+        "heard": (heard, row),
+        "status": (h.status, "green" if ok else row),
     }
-    out = {k: Text(val, style=h.style) for k, val in cells.items()}
-    if h.status == "OK":
-        if v.armed:
-            out["armed"].stylize("bold green")
-        if v.battery_pct is not None and v.battery_pct == v.battery_pct and v.battery_pct < 40:
-            out["bat"].stylize("yellow")
-        if v.link.loss_pct > 10:
-            out["link"].stylize("yellow")
-        out["status"].stylize("green")
-    return out
+
+
+def fleet_row(snap: BusSnapshot, v: VehicleState) -> dict[str, Text]:
+    """One row of the fleet table: column key -> styled text."""
+    return {k: Text(text, style=style) for k, (text, style) in fleet_cells(snap, v).items()}
+
+
+def fleet_column_width(key: str, label: str) -> int:
+    return max(len(label), FLEET_COLUMN_WIDTHS.get(key, 6))
+
+
+FLEET_LAYOUT: tuple[tuple[str, str, int], ...] = tuple((k, label, fleet_column_width(k, label))
+                                                       for k, label in FLEET_COLUMNS)
+FLEET_CELL_PAD = 1  # blank columns each side of a cell
+
+
+def fit(text: str, width: int) -> str:
+    """Exactly ``width`` columns: padded on the right, or cut with an ellipsis."""
+    if len(text) <= width:
+        return text.ljust(width)
+    return text[: max(width - 1, 0)] + "…"
+
+
+def fleet_line(cells: dict[str, FleetCell]) -> tuple[FleetCell, ...]:
+    """A fleet-table row as fixed-width runs of (text, style), one per column, padded."""
+    pad = " " * FLEET_CELL_PAD
+    return tuple((pad + fit(cells[k][0], w) + pad, cells[k][1]) for k, _, w in FLEET_LAYOUT)
+
+
+def fleet_header_line() -> str:
+    pad = " " * FLEET_CELL_PAD
+    return "".join(pad + fit(label, w) + pad for _, label, w in FLEET_LAYOUT)
 
 
 def detail_text(snap: BusSnapshot, v: VehicleState | None) -> Text:
@@ -154,14 +193,65 @@ def formation_header(status: FormationStatus | None) -> Text:
     return t
 
 
-def follower_line(f) -> Text:
+FOLLOWER_TEXT_WIDTH = 62  # columns of a follower line before its sparkline
+
+
+def follower_runs(f) -> tuple[tuple[str, str], ...]:
+    """A follower's errors as styled runs: ``#2  ex  +0.50 ey  -0.20 eψ  +1.1° rms  0.40 …``."""
     mark = ("✓", "green") if f.converged else ("…", "yellow")
-    return Text.assemble(
+    return (
         (f"#{f.sysid:<3}", "bold"),
         (f"ex {_num(f.ex_m, '+6.2f', '     —')} ey {_num(f.ey_m, '+6.2f', '     —')} "
          f"eψ {_num(math.degrees(f.epsi_rad), '+5.1f', '    —')}° rms {f.rms_m:5.2f} ", ""),
         mark,
     )
+
+
+def follower_line(f) -> Text:
+    return Text.assemble(*follower_runs(f))
+
+
+SPARK_BARS = "▁▂▃▄▅▆▇█"
+SPARK_STYLES = ("green", "green", "yellow", "yellow", "dark_orange", "dark_orange", "red", "red")
+
+
+def sparkline_runs(values: Sequence[float], width: int) -> tuple[tuple[str, str], ...]:
+    """A one-line sparkline of ``values`` in ``width`` columns: the values in ``width`` buckets
+    (max of each), scaled from the smallest to the largest; higher bars are redder."""
+    if width <= 0:
+        return ()
+    if not values:
+        return (("▁" * width, SPARK_STYLES[0]),)
+    if len(values) == 1:
+        return (("█" * width, SPARK_STYLES[-1]),)
+    data = list(values)
+    n = len(data)
+    buckets = []
+    for b in range(width):  # as textual's Sparkline: up to `width` buckets, then stretched
+        part = data[b * n // width:(b + 1) * n // width]
+        if part:
+            buckets.append(max(part))
+    lo, hi = min(data), max(data)
+    extent = (hi - lo) or 1.0
+    runs: list[tuple[str, str]] = []
+    for col in range(width):
+        v = buckets[col * len(buckets) // width]
+        level = min(len(SPARK_BARS) - 1, int((v - lo) / extent * (len(SPARK_BARS) - 1) + 0.5))
+        style = SPARK_STYLES[level]
+        if runs and runs[-1][1] == style:
+            runs[-1] = (runs[-1][0] + SPARK_BARS[level], style)
+        else:
+            runs.append((SPARK_BARS[level], style))
+    return tuple(runs)
+
+
+def follower_panel_line(f, history: Sequence[float], width: int) -> tuple[tuple[str, str], ...]:
+    """One line of the formation panel: the follower's errors, then the sparkline of its
+    position error history in the rest of the ``width``."""
+    runs = follower_runs(f)
+    used = sum(len(t) for t, _ in runs)
+    pad = (" " * max(FOLLOWER_TEXT_WIDTH - used, 1), "")
+    return (*runs, pad, *sparkline_runs(history, width - max(used + 1, FOLLOWER_TEXT_WIDTH)))
 
 
 def event_text(e: Event) -> Text:
@@ -179,6 +269,20 @@ def event_text(e: Event) -> Text:
 def render_map(snap: BusSnapshot, width: int, height: int) -> Text:
     """North-up raster: vehicles as their sysid, the leader as its heading arrow, desired slots
     as ``◦``. One row is two columns of distance (terminal cells are about 1:2)."""
+    text = Text()
+    for i, line in enumerate(map_lines(snap, width, height)):
+        if i:
+            text.append("\n")
+        for run, style in line:
+            text.append(run, style=style)
+    return text
+
+
+MapLine = tuple[tuple[str, str], ...]  # runs of (text, rich style)
+
+
+def map_lines(snap: BusSnapshot, width: int, height: int) -> list[MapLine]:
+    """The map of ``render_map`` as lines of styled runs (what the map widget draws)."""
     width, height = max(width, 8), max(height, 3)
     rows = height - 1  # last line: scale
     vs = list(snap.vehicles.values())
@@ -190,8 +294,7 @@ def render_map(snap: BusSnapshot, width: int, height: int) -> Text:
     grid = [[" "] * width for _ in range(rows)]
     styles: list[list[str]] = [[""] * width for _ in range(rows)]
     if not pts:
-        text = Text("\n" * (rows // 2) + "no vehicles".center(width), style="dim")
-        return text
+        return [(("", "dim"),)] * (rows // 2) + [(("no vehicles".center(width), "dim"),)]
     n_lo, n_hi = min(p[0] for p in pts), max(p[0] for p in pts)
     e_lo, e_hi = min(p[1] for p in pts), max(p[1] for p in pts)
     span_e = max(e_hi - e_lo, 4.0) * 1.3
@@ -234,15 +337,16 @@ def render_map(snap: BusSnapshot, width: int, height: int) -> Text:
             if c + 1 + i < width and grid[r][c + 1 + i] == " ":
                 grid[r][c + 1 + i] = ch
                 styles[r][c + 1 + i] = "bold yellow" if v.sysid == leader else "white"
-    text = Text()
+    lines: list[MapLine] = []
     for r in range(rows):
+        runs: list[tuple[str, str]] = []
         run_style, run = styles[r][0], []
         for c in range(width):
             if styles[r][c] != run_style:
-                text.append("".join(run), style=run_style)
+                runs.append(("".join(run), run_style))
                 run_style, run = styles[r][c], []
             run.append(grid[r][c])
-        text.append("".join(run), style=run_style)
-        text.append("\n")
-    text.append(f"N↑  1 col = {m_per_col:.2f} m  ◦ slot  ● vehicle  arrow leader"[:width], style="dim")
-    return text
+        runs.append(("".join(run), run_style))
+        lines.append(tuple(run for run in runs if run[0]))
+    lines.append(((f"N↑  1 col = {m_per_col:.2f} m  ◦ slot  ● vehicle  arrow leader"[:width], "dim"),))
+    return lines

@@ -8,7 +8,7 @@ import math
 import socket
 
 import pytest
-from textual.widgets import DataTable, Input, RichLog, Sparkline, Static
+from textual.widgets import Input, RichLog, Static
 
 from gcs.bus import BusClient, BusConfig, BusSnapshot, GcsBus, SnapshotBoard
 from gcs.bus_schema import (
@@ -21,9 +21,10 @@ from gcs.bus_schema import (
     VehicleState,
 )
 from gcs.tui import GroundStationApp
-from gcs.tui.app import parse_shape_answer
+from gcs.tui.app import FollowerPanel, FormationMap, parse_shape_answer
 from gcs.tui.render import render_map, vehicle_health
 from gcs.tui.screens import ConfirmScreen, HelpScreen
+from gcs.tui.widgets import FleetTable
 
 SIZE = (140, 45)
 
@@ -78,7 +79,7 @@ async def settle(app, pilot) -> None:
 
 
 def cell(app, sysid: int, col: str) -> str:
-    return app.query_one("#fleet", DataTable).get_cell(str(sysid), col).plain
+    return app.query_one("#fleet", FleetTable).get_cell(sysid, col).plain
 
 
 def sent(client) -> list[tuple]:
@@ -91,7 +92,7 @@ async def test_table_shows_fleet_state():
     app = GroundStationApp(client)
     async with app.run_test(size=SIZE) as pilot:
         await pilot.pause()
-        table = app.query_one("#fleet", DataTable)
+        table = app.query_one("#fleet", FleetTable)
         assert table.row_count == 3
         assert cell(app, 2, "mode") == "GUIDED" and cell(app, 2, "armed") == "ARMED"
         assert cell(app, 2, "alt").strip() == "10.0" and cell(app, 2, "hdg").strip() == "90"
@@ -186,14 +187,14 @@ async def test_stale_lost_and_failsafe_vehicles_stand_out():
     app = GroundStationApp(client)
     async with app.run_test(size=SIZE) as pilot:
         await pilot.pause()
-        table = app.query_one("#fleet", DataTable)
+        table = app.query_one("#fleet", FleetTable)
         assert cell(app, 1, "status") == "OK"
         assert cell(app, 2, "status") == "STALE"
-        assert "yellow" in str(table.get_cell("2", "mode").style)
+        assert "yellow" in str(table.get_cell(2, "mode").style)
         assert cell(app, 3, "status") == "LOST"
-        assert "red" in str(table.get_cell("3", "sysid").style)
+        assert "red" in str(table.get_cell(3, "sysid").style)
         assert cell(app, 4, "status") == "FAILSAFE:battery"
-        assert "on red" in str(table.get_cell("4", "status").style)
+        assert "on red" in str(table.get_cell(4, "status").style)
         assert "need attention" in str(app.query_one("#status", Static).render())
         # it recovers
         client.received[2] = client.now
@@ -216,14 +217,19 @@ async def test_formation_panel_map_and_log():
         await pilot.pause(0.3)
         header = str(app.query_one("#formation-header", Static).render())
         assert "FLY" in header and "vee" in header
-        assert app.query("#follower-2") and app.query("#follower-3")
-        assert "ex  +0.50" in str(app.query_one("#follower-text-2", Static).render())
+        followers = app.query_one("#followers", FollowerPanel)
+        assert followers.sysids == [2, 3]
+        assert followers.follower_text(2).startswith("#2  ex  +0.50 ey  -0.20")
+        assert followers.follower_text(3).rstrip("▁▂▃▄▅▆▇█").rstrip().endswith("✓")
         for k in range(5):
             client.formation = formation(t_s=2.0 + k, ex=0.5 + k)
             await pilot.pause(0.12)
-        data = app.query_one("#spark-2", Sparkline).data
+        data = list(followers.history[2])
         assert len(data) >= 4 and max(data) > 3.0
-        map_text = str(app.query_one("#map").render())
+        # the sparkline on screen: the growing error ends in a full bar
+        assert followers.follower_text(2).rstrip().endswith("█") and "▁" in followers.follower_text(2)
+        assert "ex  +4.50" in followers.follower_text(2)
+        map_text = app.query_one("#map", FormationMap).plain
         assert "◦" in map_text and "→" in map_text  # slots and the leader heading east
         log = app.query_one("#log", RichLog)
         assert any("PreArm: Compass not calibrated" in line.text for line in log.lines)
@@ -337,7 +343,7 @@ async def test_tui_over_the_real_bus_in_process():
         async with app.run_test(size=SIZE) as pilot:
             for _ in range(50):
                 await pilot.pause(0.1)
-                if app.query_one("#fleet", DataTable).row_count == 3 and "OK" in cell(app, 3, "status"):
+                if app.query_one("#fleet", FleetTable).row_count == 3 and "OK" in cell(app, 3, "status"):
                     break
             assert cell(app, 3, "status") == "OK"
             await pilot.press("t")
@@ -352,3 +358,87 @@ async def test_tui_over_the_real_bus_in_process():
                 await task
         client.close()
         bus.close()
+
+
+def screen_row(table: FleetTable, y: int) -> tuple[str, list[str]]:
+    """Line ``y`` of the fleet table's content as drawn: its text and its segment styles."""
+    strip = table.render_line(y)
+    return strip.text, [str(seg.style) for seg in strip if seg.text.strip()]
+
+
+@pytest.mark.asyncio
+async def test_fleet_table_draws_rows_cursor_and_highlights():
+    client = ScriptedClient(4)
+    client.received[2] = client.now - 2.5  # STALE
+    client.vehicles[4] = vs(4, failsafe="battery", battery_pct=12.0)
+    app = GroundStationApp(client)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.pause()
+        table = app.query_one("#fleet", FleetTable)
+        header, _ = screen_row(table, 0)
+        assert header.startswith(" ID   Autopilot  Mode       Armed ")
+        text, styles = screen_row(table, 1)
+        assert text.startswith(" 1    ardupilot  GUIDED     ARMED ") and table.row_text(0).startswith(text.rstrip())
+        cursor_bg = styles[0].split(" on ")[1]
+        text2, styles2 = screen_row(table, 2)
+        assert text2.startswith(" 2    ardupilot  GUIDED ") and "STALE" in table.row_text(1)
+        assert all(s.startswith("yellow") for s in styles2) and cursor_bg not in styles2[0]
+        _, styles4 = screen_row(table, 4)
+        assert all("white on red" in s for s in styles4)
+        # the cursor moves with ↓: row 2 is drawn with the cursor background, row 1 is not
+        await pilot.press("down")
+        await pilot.pause()
+        assert table.cursor_row == 1 and app.selected == 2
+        assert screen_row(table, 2)[1][0].endswith(cursor_bg) and not screen_row(table, 1)[1][0].endswith(cursor_bg)
+        assert "yellow" in screen_row(table, 2)[1][0]  # the health colour stays readable under the cursor
+        # new values are drawn in the next frame
+        client.vehicles[3] = vs(3, mode="LOITER")
+        await pilot.pause(0.25)
+        assert screen_row(table, 3)[0].startswith(" 3    ardupilot  LOITER ")
+        # a vehicle disappears: the cursor stays on the same vehicle
+        await pilot.press("down")
+        await pilot.pause()
+        assert app.selected == 3
+        del client.vehicles[1]
+        await pilot.pause(0.25)
+        assert table.row_keys == [2, 3, 4] and table.cursor_row == 1 and app.selected == 3
+        assert screen_row(table, 1)[0].startswith(" 2 ")
+
+
+@pytest.mark.asyncio
+async def test_twenty_vehicles_scroll_keys_and_click():
+    client = ScriptedClient(20)
+    app = GroundStationApp(client)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.pause()
+        table = app.query_one("#fleet", FleetTable)
+        assert table.row_count == 20
+        visible = table.scrollable_content_region.height - 1  # below the header (and above a scrollbar)
+        assert visible < 20  # the table scrolls
+        for _ in range(19):
+            await pilot.press("down")
+        await pilot.pause()
+        assert app.selected == 20 and table.cursor_row == 19
+        # the cursor row is on screen, the header stays on top
+        assert screen_row(table, 0)[0].startswith(" ID ")
+        drawn = [screen_row(table, y)[0].split()[0] for y in range(1, visible + 1)]
+        assert drawn[-1] == "20" and drawn[0] == str(20 - visible + 1)
+        await pilot.press("D")
+        await pilot.pause()
+        assert isinstance(app.screen, ConfirmScreen) and "vehicle 20" in app.screen.question
+        await pilot.press("y")
+        await settle(app, pilot)
+        # a click on the first drawn row (border + header: y=2) selects what is drawn there
+        await pilot.click("#fleet", offset=(4, 2))
+        await pilot.pause()
+        assert app.selected == int(drawn[0])
+        assert f"Vehicle {drawn[0]} " in str(app.query_one("#detail", Static).render())
+        await pilot.press("home")
+        await pilot.pause()
+        assert app.selected == 1 and screen_row(table, 1)[0].split()[0] == "1"
+        await pilot.press("H")
+        await settle(app, pilot)
+        assert sent(client) == [("disarm", 20), ("hold", 1)]
+        # the follower panel lists every follower (scrolling too)
+        followers = app.query_one("#followers", FollowerPanel)
+        assert followers.sysids == [2, 3]  # the scripted formation has two followers

@@ -27,13 +27,13 @@ import uuid
 from pathlib import Path
 
 import pytest
-from textual.widgets import DataTable
 
 from gcs.bus import BusConfig
 from gcs.config import load_config
 from gcs.runner import GroundStation, RunOptions, run_station_with_app
 from gcs.spawn import free_udp_port
 from gcs.tui.app import GroundStationApp
+from gcs.tui.widgets import FleetTable
 
 HERE = Path(__file__).parent
 SPEEDUP = 5.0
@@ -105,13 +105,13 @@ async def test_tui_keys_fly_three_spawned_vehicles(tmp_path):
     async def script(app: GroundStationApp) -> None:
         async with app.run_test(size=SIZE) as pilot:
             await wait_for(app, lambda s: phase_is("ready")(s) and len(s.vehicles) == 3, 15, "ready")
-            table = app.query_one("#fleet", DataTable)
-            assert table.row_count == 3 and [str(k.value) for k in table.rows] == ["1", "2", "3"]
+            table = app.query_one("#fleet", FleetTable)
+            assert table.row_count == 3 and table.row_keys == [1, 2, 3]
             await pilot.press("t")
             await wait_for(app, phase_is("airborne"), 20, "airborne")
             snap = app.snap
             assert all(v.alt_m > 4.0 and v.armed for v in snap.vehicles.values()), snap.vehicles
-            assert float(table.get_cell("1", "alt").plain) > 4.0  # the screen shows it
+            assert float(table.get_cell(1, "alt").plain) > 4.0  # the screen shows it
             await pilot.press("f")
             await wait_for(app, lambda s: phase_is("fly")(s) and s.formation.elapsed_s > 5.0, 25, "formation flight")
             snap = app.snap
