@@ -123,9 +123,10 @@ async def test_tui_keys_fly_three_spawned_vehicles(tmp_path):
                 snap.formation)
             await pilot.press("l")
             await wait_for(app, phase_is("ready"), 30, "landed")
-            snap = app.snap
-            assert all(not v.armed and v.alt_m < 1.0 for v in snap.vehicles.values()), [
-                (v.sysid, v.armed, v.alt_m, v.landed_state) for v in snap.vehicles.values()]
+            # "ready" follows the landed state (EXTENDED_SYS_STATE); the disarm shows in the next
+            # 1 Hz HEARTBEAT, so the table may say ARMED for up to a second more.
+            await wait_for(app, lambda snap: all(not v.armed and v.alt_m < 0.3 for v in snap.vehicles.values()),
+                           5, "all vehicles disarmed on the ground")
             replies = [(r.verb, r.ok) for r in app.replies]
             assert replies == [("takeoff", True), ("start_formation", True), ("land", True)], app.replies
             await pilot.press("q")
