@@ -1,6 +1,7 @@
 """The paper's nested PID autopilot (eqs 7–13) plus what a flyable autopilot needs.
 
-Cascade, run every physics step (pure: ``update(state, request, estimate, gains, dt)``):
+Cascade, run every control step (pure: ``update(state, request, estimate, gains, airframe, dt)``, with
+the airframe's constants precomputed once by ``airframe_constants``):
 
 1. Motion request → reference. A horizontal velocity request (or a position target turned
    into one by a square-root controller) is shaped by the acceleration limit into a
@@ -24,10 +25,11 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from vehicle_sim.frame import GRAVITY_M_S2, FrameParams
-from vehicle_sim.mixer import Rotors, rotors_from_wrench
+from vehicle_sim.mixer import MixerConstants, Rotors, mix, mixer_constants
 from vehicle_sim.params import ParamStore
 
 TWO_PI = 2.0 * math.pi
+_tuple_new = tuple.__new__
 
 
 def wrap_pi(a: float) -> float:
@@ -195,119 +197,147 @@ def _shape(angle: float, rate: float, target: float, accel_max: float, rate_max:
     return angle + rate * dt, rate, acc
 
 
-def update(s: AutopilotState, req: Request, est: Estimate, g: Gains, frame: FrameParams,
+class AirframeConstants(NamedTuple):
+    """What ``update`` needs of the airframe, computed once per frame by
+    ``airframe_constants`` (the control step runs at 100 Hz per vehicle). SI units."""
+
+    mass_kg: float
+    max_thrust_n: float
+    ixx_kg_m2: float
+    iyy_kg_m2: float
+    mixer: MixerConstants
+
+
+def airframe_constants(frame: FrameParams) -> AirframeConstants:
+    """The per-frame constants of ``update``."""
+    return AirframeConstants(frame.mass_kg, frame.max_thrust_n, frame.ixx_kg_m2, frame.iyy_kg_m2,
+                             mixer_constants(frame))
+
+
+def update(s: AutopilotState, req: Request, est: Estimate, g: Gains, c: AirframeConstants,
            dt: float) -> tuple[AutopilotState, Rotors, float]:
     """One control step. Returns the new state, rotor speed commands (rad/s) and the
-    collective thrust command as a fraction of the maximum (for VFR_HUD throttle)."""
+    collective thrust command as a fraction of the maximum (for VFR_HUD throttle).
+
+    Written for speed: state, request and estimate are unpacked into locals once.
+    """
+    (ref_n, ref_e, ref_d, ref_vn, ref_ve, ref_vd, ref_an, ref_ae, ref_ad, int_n, int_e, int_d,
+     ref_yaw, _, ref_roll, ref_roll_rate, ref_pitch, ref_pitch_rate) = s
+    pos_ne, vel_ne, pos_d, vel_d, yaw_req, yaw_rate_req, speed_req, accel_scale = req
+    n, e, d, vn, ve, vd, roll, pitch, yaw, p, q, r = est
+    hypot = math.hypot
+
     # --- 1. horizontal reference ---
-    speed_max = g.speed_xy_m_s if req.speed_xy_m_s is None else req.speed_xy_m_s
-    accel_max = g.accel_xy_m_s2 * req.accel_scale
-    if req.pos_ne_m is not None:
-        en, ee = req.pos_ne_m[0] - s.ref_n_m, req.pos_ne_m[1] - s.ref_e_m
-        dist = math.hypot(en, ee)
+    speed_max = g.speed_xy_m_s if speed_req is None else speed_req
+    accel_max = g.accel_xy_m_s2 * accel_scale
+    if pos_ne is not None:
+        en, ee = pos_ne[0] - ref_n, pos_ne[1] - ref_e
+        dist = hypot(en, ee)
         sp = abs(_sqrt_speed(dist, 1.0, accel_max))
         vn_req, ve_req = (en / dist * sp, ee / dist * sp) if dist > 1e-9 else (0.0, 0.0)
     else:
-        vn_req, ve_req = req.vel_ne_m_s
-    sp = math.hypot(vn_req, ve_req)
+        vn_req, ve_req = vel_ne
+    sp = hypot(vn_req, ve_req)
     if sp > speed_max:
         vn_req, ve_req = vn_req * speed_max / sp, ve_req * speed_max / sp
     # Jerk- and acceleration-limited shaping of the reference velocity (ArduPilot's
     # shape_vel_accel): the attitude loop can follow a reference whose acceleration ramps.
-    jerk = g.jerk_xy_m_s3 * req.accel_scale
-    ref_vn, acc_ff_n, _ = _shape(s.ref_vn_m_s, s.ref_an_m_s2, vn_req, jerk, accel_max, dt, VEL_SHAPE_K)
-    ref_ve, acc_ff_e, _ = _shape(s.ref_ve_m_s, s.ref_ae_m_s2, ve_req, jerk, accel_max, dt, VEL_SHAPE_K)
-    a_ff = math.hypot(acc_ff_n, acc_ff_e)
+    jerk = g.jerk_xy_m_s3 * accel_scale
+    ref_vn, acc_ff_n, _ = _shape(ref_vn, ref_an, vn_req, jerk, accel_max, dt, VEL_SHAPE_K)
+    ref_ve, acc_ff_e, _ = _shape(ref_ve, ref_ae, ve_req, jerk, accel_max, dt, VEL_SHAPE_K)
+    a_ff = hypot(acc_ff_n, acc_ff_e)
     if a_ff > accel_max:
         acc_ff_n, acc_ff_e = acc_ff_n * accel_max / a_ff, acc_ff_e * accel_max / a_ff
-    ref_n, ref_e = s.ref_n_m + ref_vn * dt, s.ref_e_m + ref_ve * dt
+    ref_n, ref_e = ref_n + ref_vn * dt, ref_e + ref_ve * dt
     # Leash: the reference may not run away from a vehicle that cannot follow (saturation).
-    ln, le = ref_n - est.n_m, ref_e - est.e_m
-    lxy = math.hypot(ln, le)
-    if lxy > g.leash_xy_m:
-        ref_n, ref_e = est.n_m + ln * g.leash_xy_m / lxy, est.e_m + le * g.leash_xy_m / lxy
+    ln, le = ref_n - n, ref_e - e
+    lxy = hypot(ln, le)
+    leash = g.leash_xy_m
+    if lxy > leash:
+        ref_n, ref_e = n + ln * leash / lxy, e + le * leash / lxy
 
     # --- vertical reference ---
-    accel_z = g.accel_z_m_s2 * req.accel_scale
-    vd_req = req.vel_d_m_s if req.pos_d_m is None else _sqrt_speed(req.pos_d_m - s.ref_d_m, 1.0, accel_z)
-    if vd_req < -g.speed_up_m_s:
-        vd_req = -g.speed_up_m_s
-    elif vd_req > g.speed_dn_m_s:
-        vd_req = g.speed_dn_m_s
-    ref_vd, acc_ff_d, _ = _shape(s.ref_vd_m_s, s.ref_ad_m_s2, vd_req, g.jerk_z_m_s3 * req.accel_scale,
-                                 accel_z, dt, VEL_SHAPE_K)
-    ref_d = s.ref_d_m + ref_vd * dt
-    if ref_d < est.d_m - g.leash_z_m:
-        ref_d = est.d_m - g.leash_z_m
-    elif ref_d > est.d_m + g.leash_z_m:
-        ref_d = est.d_m + g.leash_z_m
+    accel_z = g.accel_z_m_s2 * accel_scale
+    vd_req = vel_d if pos_d is None else _sqrt_speed(pos_d - ref_d, 1.0, accel_z)
+    up, dn = g.speed_up_m_s, g.speed_dn_m_s
+    if vd_req < -up:
+        vd_req = -up
+    elif vd_req > dn:
+        vd_req = dn
+    ref_vd, acc_ff_d, _ = _shape(ref_vd, ref_ad, vd_req, g.jerk_z_m_s3 * accel_scale, accel_z, dt, VEL_SHAPE_K)
+    ref_d = ref_d + ref_vd * dt
+    leash = g.leash_z_m
+    if ref_d < d - leash:
+        ref_d = d - leash
+    elif ref_d > d + leash:
+        ref_d = d + leash
 
     # --- 2. eq. (10) ---
-    pen, pee, ped = ref_n - est.n_m, ref_e - est.e_m, ref_d - est.d_m
-    int_n = s.int_n + pen * dt
-    int_e = s.int_e + pee * dt
-    int_d = s.int_d + ped * dt
-    if g.ki_xy > 0.0:
-        lim = g.imax_xy_m_s2 / g.ki_xy
+    pen, pee, ped = ref_n - n, ref_e - e, ref_d - d
+    int_n = int_n + pen * dt
+    int_e = int_e + pee * dt
+    int_d = int_d + ped * dt
+    ki_xy, ki_z = g.ki_xy, g.ki_z
+    if ki_xy > 0.0:
+        lim = g.imax_xy_m_s2 / ki_xy
         int_n = -lim if int_n < -lim else lim if int_n > lim else int_n
         int_e = -lim if int_e < -lim else lim if int_e > lim else int_e
-    if g.ki_z > 0.0:
-        lim = g.imax_z_m_s2 / g.ki_z
+    if ki_z > 0.0:
+        lim = g.imax_z_m_s2 / ki_z
         int_d = -lim if int_d < -lim else lim if int_d > lim else int_d
-    an = acc_ff_n + g.kd_xy * (ref_vn - est.vn_m_s) + g.kp_xy * pen + g.ki_xy * int_n
-    ae = acc_ff_e + g.kd_xy * (ref_ve - est.ve_m_s) + g.kp_xy * pee + g.ki_xy * int_e
-    ad = acc_ff_d + g.kd_z * (ref_vd - est.vd_m_s) + g.kp_z * ped + g.ki_z * int_d
+    kd_xy, kp_xy = g.kd_xy, g.kp_xy
+    an = acc_ff_n + kd_xy * (ref_vn - vn) + kp_xy * pen + ki_xy * int_n
+    ae = acc_ff_e + kd_xy * (ref_ve - ve) + kp_xy * pee + ki_xy * int_e
+    ad = acc_ff_d + g.kd_z * (ref_vd - vd) + g.kp_z * ped + ki_z * int_d
 
     # --- 3. tilt limit and the small-angle map (11)-(13) ---
     a_tilt = g.accel_tilt_max_m_s2
-    axy = math.hypot(an, ae)
+    axy = hypot(an, ae)
     if axy > a_tilt:
         an, ae = an * a_tilt / axy, ae * a_tilt / axy
-    cy, sy = math.cos(est.yaw_rad), math.sin(est.yaw_rad)
+    cy, sy = math.cos(yaw), math.sin(yaw)
     pitch_d = -(an * cy + ae * sy) / GRAVITY_M_S2
     roll_d = (-an * sy + ae * cy) / GRAVITY_M_S2
     lim = g.angle_max_rad
     pitch_d = -lim if pitch_d < -lim else lim if pitch_d > lim else pitch_d
     roll_d = -lim if roll_d < -lim else lim if roll_d > lim else roll_d
-    tilt = math.cos(est.roll_rad) * math.cos(est.pitch_rad)
+    tilt = math.cos(roll) * math.cos(pitch)
     if tilt < 0.5:
         tilt = 0.5
-    thrust = frame.mass_kg * (GRAVITY_M_S2 - ad) / tilt
-    max_thrust = frame.max_thrust_n
+    mass_kg, max_thrust, ixx, iyy, mixer = c
+    thrust = mass_kg * (GRAVITY_M_S2 - ad) / tilt
     thrust = 0.0 if thrust < 0.0 else max_thrust if thrust > max_thrust else thrust
 
     # --- yaw reference ---
-    if req.yaw_rad is not None:
-        yerr = wrap_pi(req.yaw_rad - s.ref_yaw_rad)
+    if yaw_req is not None:
+        yerr = wrap_pi(yaw_req - ref_yaw)
         yrate = 2.0 * yerr
     else:
-        yrate = req.yaw_rate_rad_s
+        yrate = yaw_rate_req
     ymax = g.yaw_rate_max_rad_s
     yrate = -ymax if yrate < -ymax else ymax if yrate > ymax else yrate
-    ref_yaw = wrap_pi(s.ref_yaw_rad + yrate * dt)
+    ref_yaw = wrap_pi(ref_yaw + yrate * dt)
     # Keep the yaw reference within reach, like the position leash.
-    yoff = wrap_pi(ref_yaw - est.yaw_rad)
+    yoff = wrap_pi(ref_yaw - yaw)
     if abs(yoff) > 0.5:
-        ref_yaw = wrap_pi(est.yaw_rad + math.copysign(0.5, yoff))
+        ref_yaw = wrap_pi(yaw + math.copysign(0.5, yoff))
 
     # --- attitude input shaping ---
     # The paper's airframe has a large inertia for its thrust, so a step in φd or θd would
     # saturate the rotors (and, with attitude priority, lift the vehicle). As ArduPilot does,
     # the demanded angles are shaped by an angular acceleration and rate limit; the shaped
     # angle, rate and acceleration enter eqs 7–8 as φd, φ̇d and a feed-forward I·φ̈d.
-    ref_roll, ref_roll_rate, acc_roll = _shape(s.ref_roll_rad, s.ref_roll_rate_rad_s, roll_d,
-                                               g.angle_accel_max_rad_s2, g.angle_rate_max_rad_s, dt)
-    ref_pitch, ref_pitch_rate, acc_pitch = _shape(s.ref_pitch_rad, s.ref_pitch_rate_rad_s, pitch_d,
-                                                  g.angle_accel_max_rad_s2, g.angle_rate_max_rad_s, dt)
+    acc_max, rate_max = g.angle_accel_max_rad_s2, g.angle_rate_max_rad_s
+    ref_roll, ref_roll_rate, acc_roll = _shape(ref_roll, ref_roll_rate, roll_d, acc_max, rate_max, dt)
+    ref_pitch, ref_pitch_rate, acc_pitch = _shape(ref_pitch, ref_pitch_rate, pitch_d, acc_max, rate_max, dt)
 
     # --- 4. attitude PD (7)-(9) ---
-    tau_roll = (g.kp_roll * (ref_roll - est.roll_rad) + g.kd_roll * (ref_roll_rate - est.p_rad_s)
-                + frame.ixx_kg_m2 * acc_roll)
-    tau_pitch = (g.kp_pitch * (ref_pitch - est.pitch_rad) + g.kd_pitch * (ref_pitch_rate - est.q_rad_s)
-                 + frame.iyy_kg_m2 * acc_pitch)
-    tau_yaw = g.kp_yaw * wrap_pi(ref_yaw - est.yaw_rad) + g.kd_yaw * (yrate - est.r_rad_s)
-    rotors = rotors_from_wrench(thrust, tau_roll, tau_pitch, tau_yaw, frame)
-    new = AutopilotState(ref_n, ref_e, ref_d, ref_vn, ref_ve, ref_vd, acc_ff_n, acc_ff_e, acc_ff_d,
-                         int_n, int_e, int_d, ref_yaw, yrate,
-                         ref_roll, ref_roll_rate, ref_pitch, ref_pitch_rate)
+    tau_roll = g.kp_roll * (ref_roll - roll) + g.kd_roll * (ref_roll_rate - p) + ixx * acc_roll
+    tau_pitch = g.kp_pitch * (ref_pitch - pitch) + g.kd_pitch * (ref_pitch_rate - q) + iyy * acc_pitch
+    tau_yaw = g.kp_yaw * wrap_pi(ref_yaw - yaw) + g.kd_yaw * (yrate - r)
+    rotors = mix(thrust, tau_roll, tau_pitch, tau_yaw, mixer)
+    # tuple.__new__ builds the NamedTuple without its Python-level __new__ (hot path).
+    new = _tuple_new(AutopilotState, (ref_n, ref_e, ref_d, ref_vn, ref_ve, ref_vd, acc_ff_n, acc_ff_e, acc_ff_d,
+                                      int_n, int_e, int_d, ref_yaw, yrate,
+                                      ref_roll, ref_roll_rate, ref_pitch, ref_pitch_rate))
     return new, rotors, thrust / max_thrust

@@ -8,6 +8,7 @@ from typing import NamedTuple
 IDLE_CURRENT_A = 0.3        # flight controller, radio, GPS
 HOVER_CURRENT_A = 6.5       # at hover thrust, for the 0.58 kg airframe on 3S
 EMPTY_FRACTION_V = 0.78     # open-circuit voltage at 0 % as a fraction of full (3.3 V / 4.2 V per cell)
+_tuple_new = tuple.__new__
 
 
 class BatteryState(NamedTuple):
@@ -21,11 +22,13 @@ def battery_step(s: BatteryState, thrust_n: float, hover_thrust_n: float, armed:
     """Advance by ``dt`` seconds. Current grows with thrust^1.5 (momentum theory power)."""
     current = IDLE_CURRENT_A
     if armed and hover_thrust_n > 0.0:
-        current += HOVER_CURRENT_A * (max(thrust_n, 0.0) / hover_thrust_n) ** 1.5
+        current += HOVER_CURRENT_A * ((0.0 if thrust_n < 0.0 else thrust_n) / hover_thrust_n) ** 1.5
     consumed = s.consumed_mah + current * dt / 3.6
-    frac = max(0.0, 1.0 - consumed / capacity_mah)
+    frac = 1.0 - consumed / capacity_mah
+    frac = frac if frac > 0.0 else 0.0
     ocv = full_v * (EMPTY_FRACTION_V + (1.0 - EMPTY_FRACTION_V) * frac)
-    return BatteryState(consumed, ocv - current * resistance_ohm, current)
+    # tuple.__new__ builds the NamedTuple without its Python-level __new__ (every control step).
+    return _tuple_new(BatteryState, (consumed, ocv - current * resistance_ohm, current))
 
 
 def remaining_pct(s: BatteryState, capacity_mah: float) -> int:

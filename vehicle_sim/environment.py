@@ -11,7 +11,7 @@ import random
 from typing import NamedTuple
 
 from vehicle_sim.autopilot import Estimate, wrap_pi
-from vehicle_sim.dynamics import RigidBodyState
+from vehicle_sim.dynamics import RigidBodyState, quat_to_euler
 
 
 class WindState(NamedTuple):
@@ -47,6 +47,7 @@ class NoiseState(NamedTuple):
 
 
 GPS_RATE_HZ = 10.0
+_tuple_new = tuple.__new__
 
 
 def estimate(truth: RigidBodyState, noise: NoiseState, pos_sigma_m: float, vel_sigma_m_s: float,
@@ -61,13 +62,14 @@ def estimate(truth: RigidBodyState, noise: NoiseState, pos_sigma_m: float, vel_s
         noise = NoiseState((g(0.0, pos_sigma_m), g(0.0, pos_sigma_m), g(0.0, pos_sigma_m)),
                            (g(0.0, vel_sigma_m_s), g(0.0, vel_sigma_m_s), g(0.0, vel_sigma_m_s)),
                            now_s + 1.0 / GPS_RATE_HZ)
-    roll, pitch, yaw = truth.euler_rad
+    n, e, d, vn, ve, vd, qw, qx, qy, qz, p, q, r, _, _ = truth
+    roll, pitch, yaw = quat_to_euler(qw, qx, qy, qz)
     if att_sigma_rad > 0.0:
         roll += rng.gauss(0.0, att_sigma_rad)
         pitch += rng.gauss(0.0, att_sigma_rad)
         yaw = wrap_pi(yaw + rng.gauss(0.0, att_sigma_rad))
     pn, pe, pd = noise.pos
-    vn, ve, vd = noise.vel
-    return noise, Estimate(truth.n_m + pn, truth.e_m + pe, truth.d_m + pd,
-                           truth.vn_m_s + vn, truth.ve_m_s + ve, truth.vd_m_s + vd,
-                           roll, pitch, yaw, truth.p_rad_s, truth.q_rad_s, truth.r_rad_s)
+    nvn, nve, nvd = noise.vel
+    # tuple.__new__ builds the NamedTuple without its Python-level __new__ (every control step).
+    return noise, _tuple_new(Estimate, (n + pn, e + pe, d + pd, vn + nvn, ve + nve, vd + nvd,
+                                        roll, pitch, yaw, p, q, r))

@@ -7,6 +7,7 @@ in squared rotor speed s = Ω² (rad²/s²) where the map is linear.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 from vehicle_sim.frame import FrameParams
 
@@ -22,8 +23,25 @@ def wrench_from_rotors(rotor_rad_s: Rotors, frame: FrameParams) -> tuple[float, 
     return (k * (s1 + s2 + s3 + s4), lk * (s4 - s2), lk * (s3 - s1), d * (-s1 + s2 - s3 + s4))
 
 
-def _clamp(x: float, lo: float, hi: float) -> float:
-    return lo if x < lo else hi if x > hi else x
+class MixerConstants(NamedTuple):
+    """What ``mix`` needs of the airframe, computed once per frame by ``mixer_constants``.
+    Squared rotor speeds in rad²/s²."""
+
+    s_min: float        # rotor_min²
+    s_max: float        # rotor_max²
+    span: float         # s_max − s_min
+    yaw_keep: float     # YAW_HEADROOM · span
+    lk: float           # arm · k_thrust, N·m/(rad/s)²
+    k_thrust: float     # N/(rad/s)²
+    k_yaw: float        # N·m/(rad/s)²
+
+
+def mixer_constants(frame: FrameParams) -> MixerConstants:
+    """The per-frame constants of ``mix``."""
+    s_min, s_max = frame.rotor_min_rad_s**2, frame.rotor_max_rad_s**2
+    span = s_max - s_min
+    return MixerConstants(s_min, s_max, span, YAW_HEADROOM * span, frame.arm_m * frame.k_thrust,
+                          frame.k_thrust, frame.k_yaw)
 
 
 def rotors_from_wrench(thrust_n: float, tau_roll_n_m: float, tau_pitch_n_m: float, tau_yaw_n_m: float,
@@ -35,26 +53,48 @@ def rotors_from_wrench(thrust_n: float, tau_roll_n_m: float, tau_pitch_n_m: floa
     yaw torque: an attitude the vehicle cannot hold is worse than a little height lost, and a
     yaw demand must not throw the vehicle up or down.
     """
-    s_min, s_max = frame.rotor_min_rad_s**2, frame.rotor_max_rad_s**2
-    span = s_max - s_min
+    return mix(thrust_n, tau_roll_n_m, tau_pitch_n_m, tau_yaw_n_m, mixer_constants(frame))
+
+
+def mix(thrust_n: float, tau_roll_n_m: float, tau_pitch_n_m: float, tau_yaw_n_m: float,
+        c: MixerConstants) -> Rotors:
+    """``rotors_from_wrench`` with the frame's constants precomputed (the control-step form).
+
+    Clamps and min/max are written as conditional expressions: this runs every control step.
+    """
+    s_min, s_max, span, yaw_keep, lk, k, k_yaw = c
     # Differences within the two rotor pairs carry roll (2,4) and pitch (1,3).
-    b = _clamp(tau_roll_n_m / (frame.arm_m * frame.k_thrust), -span, span)   # s4 - s2
-    c = _clamp(tau_pitch_n_m / (frame.arm_m * frame.k_thrust), -span, span)  # s3 - s1
-    col_req = thrust_n / frame.k_thrust / 2.0                                 # m13 + m24 = Σs / 2
-    h_req = tau_yaw_n_m / frame.k_yaw / 2.0                                   # m24 - m13
+    b = tau_roll_n_m / lk                                                     # s4 - s2
+    b = -span if b < -span else span if b > span else b
+    c_ = tau_pitch_n_m / lk                                                   # s3 - s1
+    c_ = -span if c_ < -span else span if c_ > span else c_
+    col_req = thrust_n / k / 2.0                                              # m13 + m24 = Σs / 2
+    h_req = tau_yaw_n_m / k_yaw / 2.0                                         # m24 - m13
     # Feasible pair means: each pair's mean must leave room for half its difference.
-    lo13, hi13 = s_min + abs(c) / 2, s_max - abs(c) / 2
-    lo24, hi24 = s_min + abs(b) / 2, s_max - abs(b) / 2
+    half_c, half_b = abs(c_) / 2, abs(b) / 2
+    lo13, hi13 = s_min + half_c, s_max - half_c
+    lo24, hi24 = s_min + half_b, s_max - half_b
     # Collective, chosen so that at least a small yaw authority remains.
-    h_keep = _clamp(h_req, -YAW_HEADROOM * span, YAW_HEADROOM * span)
-    col_lo, col_hi = max(2 * lo13 + h_keep, 2 * lo24 - h_keep), min(2 * hi13 + h_keep, 2 * hi24 - h_keep)
+    h_keep = -yaw_keep if h_req < -yaw_keep else yaw_keep if h_req > yaw_keep else h_req
+    x, y = 2 * lo13 + h_keep, 2 * lo24 - h_keep
+    col_lo = x if x >= y else y
+    x, y = 2 * hi13 + h_keep, 2 * hi24 - h_keep
+    col_hi = x if x <= y else y
     if col_lo > col_hi:
-        col_lo, col_hi = max(2 * lo13, 2 * lo24), min(2 * hi13, 2 * hi24)
-    col = _clamp(col_req, col_lo, min(col_hi, max(col_lo, col_hi)))
+        x, y = 2 * lo13, 2 * lo24
+        col_lo = x if x >= y else y
+        x, y = 2 * hi13, 2 * hi24
+        col_hi = x if x <= y else y
+    col = col_lo if col_req < col_lo else col_hi if col_req > col_hi else col_req
     # Then as much of the yaw as that collective allows.
-    h = _clamp(h_req, max(col - 2 * hi13, 2 * lo24 - col), min(col - 2 * lo13, 2 * hi24 - col))
+    x, y = col - 2 * hi13, 2 * lo24 - col
+    h_lo = x if x >= y else y
+    x, y = col - 2 * lo13, 2 * hi24 - col
+    h_hi = x if x <= y else y
+    h = h_lo if h_req < h_lo else h_hi if h_req > h_hi else h_req
     m13, m24 = (col - h) / 2, (col + h) / 2
-    s1, s3 = m13 - c / 2, m13 + c / 2
+    s1, s3 = m13 - c_ / 2, m13 + c_ / 2
     s2, s4 = m24 - b / 2, m24 + b / 2
     sqrt = math.sqrt
-    return (sqrt(max(s1, 0.0)), sqrt(max(s2, 0.0)), sqrt(max(s3, 0.0)), sqrt(max(s4, 0.0)))
+    return (sqrt(s1 if s1 >= 0.0 else 0.0), sqrt(s2 if s2 >= 0.0 else 0.0),
+            sqrt(s3 if s3 >= 0.0 else 0.0), sqrt(s4 if s4 >= 0.0 else 0.0))

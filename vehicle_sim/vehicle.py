@@ -31,7 +31,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from vehicle_sim import autopilot as ap
 from vehicle_sim.battery import BatteryState, battery_step, remaining_pct
-from vehicle_sim.dynamics import RigidBodyState, at_rest, step
+from vehicle_sim.dynamics import RigidBodyState, at_rest, integrate, step_constants
 from vehicle_sim.environment import NoiseState, WindState, estimate, wind_step
 from vehicle_sim.frame import GRAVITY_M_S2, FrameParams
 from vehicle_sim.modes import ARMABLE, HAS_USER_TAKEOFF, REQUIRES_GPS, Mode
@@ -65,6 +65,10 @@ class Vehicle:
         self.params.force("MAV_SYSID", sysid)
         self.frame = frame or FrameParams()
         self.dt_s = 1.0 / self.params["SIM_RATE_HZ"]
+        self._step_consts = step_constants(self.frame, self.dt_s)
+        self._airframe = ap.airframe_constants(self.frame)
+        self._k_thrust = self.frame.k_thrust
+        self._hover_thrust_n = self.frame.mass_kg * GRAVITY_M_S2
         # Control steps happen every `control_every` physics steps (SCHED_LOOP_RATE).
         self.control_every = max(1, round(self.params["SIM_RATE_HZ"] / self.params["SCHED_LOOP_RATE"]))
         self._rotors = (0.0, 0.0, 0.0, 0.0)
@@ -91,6 +95,9 @@ class Vehicle:
         self._takeoff_d_m = 0.0
         self._guided: GuidedCommand | None = None
         self._guided_t_s = 0.0
+        # (velocity command, the Request it maps to): rebuilt only when the command or the
+        # gains change (see _guided_request).
+        self._guided_req: tuple[GuidedCommand | None, ap.Request | None] = (None, None)
         self._accel_vel: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._rtl_phase = "climb"
         self._rtl_alt_m = 0.0
@@ -121,25 +128,39 @@ class Vehicle:
         p = self.params.values
         dt = self.dt_s
         every = self.control_every
-        frame = self.frame
+        consts = self._step_consts
         windy = p["SIM_WIND_SPD"] > 0.0 or p["SIM_WIND_TURB"] > 0.0
-        for _ in range(n):
-            if self._steps % every == 0:
+        while n > 0:
+            phase = self._steps % every
+            if phase == 0:
                 self._control(p, dt * every)
+            # Physics up to the next control step (the rotor command is held) in one call.
+            k = every - phase
+            if k > n:
+                k = n
             if windy:
-                self._wind, self.wind_ned_m_s = wind_step(self._wind, p["SIM_WIND_SPD"], p["SIM_WIND_DIR"],
-                                                          p["SIM_WIND_TURB"], p["SIM_WIND_T"], self._rng, dt)
-            self.truth = step(self.truth, self._rotors, frame, self.wind_ned_m_s, dt)
-            self._steps += 1
+                truth = self.truth
+                for _ in range(k):
+                    self._wind, self.wind_ned_m_s = wind_step(self._wind, p["SIM_WIND_SPD"], p["SIM_WIND_DIR"],
+                                                              p["SIM_WIND_TURB"], p["SIM_WIND_T"], self._rng, dt)
+                    truth = integrate(truth, self._rotors, consts, self.wind_ned_m_s, 1)
+                self.truth = truth
+            else:
+                self.truth = integrate(self.truth, self._rotors, consts, self.wind_ned_m_s, k)
+            self._steps += k
+            n -= k
 
     def _control(self, p: dict[str, float], dt: float) -> None:
         """Estimator, supervision, flight mode and autopilot: one main-loop iteration of ``dt``."""
         if self.params.version != self._gains_version:
             self._gains = ap.Gains.from_params(self.params)
             self._gains_version = self.params.version
-        self._noise, self._est = self._estimate()
-        self._supervise(dt)
-        req = self._request()
+            self._guided_req = (None, None)
+        truth = self.truth
+        self._noise, self._est = estimate(truth, self._noise, p["SIM_POS_NOISE"], p["SIM_VEL_NOISE"],
+                                          p["SIM_ATT_NOISE"], self._rng, self._steps * self.dt_s)
+        self._supervise(p, dt)
+        req = self._request(p)
         if req is None:
             # Disarmed: motors stopped; armed on the ground: spinning at idle. The reference
             # follows the vehicle so that control starts from where it is.
@@ -148,10 +169,11 @@ class Vehicle:
             self._rotors = (idle, idle, idle, idle)
             self._throttle = 0.0
         else:
-            self._ap, self._rotors, self._throttle = ap.update(self._ap, req, self._est, self._gains, self.frame, dt)
-        w1, w2, w3, w4 = self.truth.rotor_rad_s
-        self._thrust_n = self.frame.k_thrust * (w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4)
-        self._battery = battery_step(self._battery, self._thrust_n, self.frame.mass_kg * GRAVITY_M_S2, self.armed,
+            self._ap, self._rotors, self._throttle = ap.update(self._ap, req, self._est, self._gains,
+                                                               self._airframe, dt)
+        w1, w2, w3, w4 = truth.rotor_rad_s
+        self._thrust_n = self._k_thrust * (w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4)
+        self._battery = battery_step(self._battery, self._thrust_n, self._hover_thrust_n, self.armed,
                                      p["BATT_CAPACITY"], p["SIM_BATT_VOLTAGE"], p["SIM_BATT_RES"], dt)
 
     def _estimate(self):
@@ -160,14 +182,14 @@ class Vehicle:
                         self._rng, self.time_s)
 
     # ------------------------------------------------------------ supervision
-    def _supervise(self, dt: float) -> None:
-        """Land detector, auto-disarm, GCS failsafe, battery warning."""
-        p = self.params.values
-        self._ground_s = self._ground_s + dt if self.truth.on_ground else 0.0
+    def _supervise(self, p: dict[str, float], dt: float) -> None:
+        """Land detector, auto-disarm, GCS failsafe, battery warning (``p``: parameter values)."""
+        on_ground = self.truth.on_ground
+        self._ground_s = self._ground_s + dt if on_ground else 0.0
         if self.landed:
-            if not self.truth.on_ground and self.truth.d_m < -0.1:
+            if not on_ground and self.truth.d_m < -0.1:
                 self.landed = False
-        elif self._ground_s >= LAND_DETECT_S or (not self.armed and self.truth.on_ground):
+        elif self._ground_s >= LAND_DETECT_S or (not self.armed and on_ground):
             self.landed = True
             self._taking_off = False
             if self.armed and (self.mode == Mode.LAND or self.mode == Mode.RTL):
@@ -207,20 +229,22 @@ class Vehicle:
     def _hold(self, yaw_rad: float | None = None, **kw) -> ap.Request:
         return ap.Request(vel_ne_m_s=(0.0, 0.0), vel_d_m_s=0.0, yaw_rad=yaw_rad, **kw)
 
-    def _request(self) -> ap.Request | None:
-        """What the current mode asks of the autopilot; None = motors off/idle."""
-        if not self.armed or (self.landed and not self._taking_off) or self.mode == Mode.STABILIZE:
+    def _request(self, p: dict[str, float]) -> ap.Request | None:
+        """What the current mode asks of the autopilot (``p``: parameter values); None = motors
+        off/idle."""
+        mode = self.mode
+        if not self.armed or (self.landed and not self._taking_off) or mode == Mode.STABILIZE:
             return None
-        p, est = self.params, self._est
-        if self.mode == Mode.GUIDED:
-            return self._guided_request()
-        if self.mode == Mode.LOITER:
+        est = self._est
+        if mode == Mode.GUIDED:
+            return self._guided_request(p)
+        if mode == Mode.LOITER:
             return self._hold()
-        if self.mode == Mode.BRAKE:
+        if mode == Mode.BRAKE:
             return self._hold(accel_scale=BRAKE_ACCEL_SCALE)
-        if self.mode == Mode.LAND:
+        if mode == Mode.LAND:
             return self._land_request()
-        if self.mode == Mode.RTL:
+        if mode == Mode.RTL:
             if self._rtl_phase == "climb":
                 if -est.d_m >= self._rtl_alt_m - 0.5:
                     self._rtl_phase = "return"
@@ -244,7 +268,7 @@ class Vehicle:
         rate = p["WPNAV_SPEED_DN"] / 100.0 if alt > p["LAND_ALT_LOW"] / 100.0 else p["LAND_SPEED"] / 100.0
         return ap.Request(pos_ne_m=pos_ne_m, vel_ne_m_s=(0.0, 0.0), vel_d_m_s=rate)
 
-    def _guided_request(self) -> ap.Request:
+    def _guided_request(self, p: dict[str, float]) -> ap.Request:
         if self._taking_off:
             s = self._ap
             if abs(s.ref_d_m - self._takeoff_d_m) < 0.01 and abs(s.ref_vd_m_s) < 0.05:
@@ -256,10 +280,13 @@ class Vehicle:
         cmd = self._guided
         if cmd is None:
             return self._hold()
-        if cmd.pos_ned_m is None and self.time_s - self._guided_t_s > self.params["GUID_TIMEOUT"]:
+        if cmd.pos_ned_m is None and self._steps * self.dt_s - self._guided_t_s > p["GUID_TIMEOUT"]:
             # ArduCopter: zero the velocity/accel target and hold yaw; stay in GUIDED.
             self._guided = None
             return self._hold()
+        cached_cmd, cached_req = self._guided_req
+        if cmd is cached_cmd:
+            return cached_req  # the same velocity command and gains give the same Request
         yaw_rad, yaw_rate = None, 0.0
         if cmd.yaw.mode is YawMode.ANGLE:
             yaw_rad = cmd.yaw.value
@@ -280,7 +307,10 @@ class Vehicle:
             vn, ve, vd = v
         if cmd.yaw.mode is YawMode.DEFAULT and math.hypot(vn, ve) > YAW_FOLLOWS_VEL_FRACTION * self._gains.speed_xy_m_s:
             yaw_rad = math.atan2(ve, vn)
-        return ap.Request(vel_ne_m_s=(vn, ve), vel_d_m_s=vd, yaw_rad=yaw_rad, yaw_rate_rad_s=yaw_rate)
+        req = ap.Request(vel_ne_m_s=(vn, ve), vel_d_m_s=vd, yaw_rad=yaw_rad, yaw_rate_rad_s=yaw_rate)
+        if cmd.vel_ned_m_s is not None:  # a function of cmd and gains only: keep it
+            self._guided_req = (cmd, req)
+        return req
 
     # ---------------------------------------------------------------- commands
     @property
