@@ -303,7 +303,8 @@ class Vehicle:
         else:  # acceleration only: the autopilot flies the integrated velocity
             a = cmd.acc_ned_m_s2
             v = self._accel_vel
-            self._accel_vel = v = (v[0] + a[0] * self.dt_s, v[1] + a[1] * self.dt_s, v[2] + a[2] * self.dt_s)
+            dt = self.dt_s * self.control_every  # this runs once per control step
+            self._accel_vel = v = (v[0] + a[0] * dt, v[1] + a[1] * dt, v[2] + a[2] * dt)
             vn, ve, vd = v
         if cmd.yaw.mode is YawMode.DEFAULT and math.hypot(vn, ve) > YAW_FOLLOWS_VEL_FRACTION * self._gains.speed_xy_m_s:
             yaw_rad = math.atan2(ve, vn)

@@ -230,3 +230,14 @@ def test_battery_discharges_in_flight():
     assert t1.battery_consumed_mah > t0.battery_consumed_mah + 30.0
     assert 4.0 < t1.battery_current_a < 10.0
     assert t1.battery_voltage_v < 12.6
+
+
+def test_acceleration_only_setpoint_accelerates_at_the_commanded_rate():
+    v = airborne(10.0)
+    t = v.telemetry()
+    accel = decode_local_ned(mavlink2.MAV_FRAME_LOCAL_NED, 3135, (0, 0, 0), (0, 0, 0), (0.5, 0.0, 0.0), 0.0, 0.0,
+                             t.pos_ned_m, t.attitude_rad[2])
+    fly(v, 4.0, cmd=accel)
+    # 0.5 m/s² for 4 s: the target velocity is 2 m/s; the vehicle lags it by its shaping.
+    assert v._accel_vel[0] == pytest.approx(2.0, abs=0.06)
+    assert 1.4 < v.truth.vn_m_s < 2.1
