@@ -36,8 +36,9 @@ Losing a vehicle (the checks run in every phase after connect, and in form_up/fl
   (land, RTL, or restart the formation once the link is back). Holding only that follower
   would mean holding nothing at all: it cannot be reached;
 - a vehicle's position telemetry stops while its HEARTBEAT goes on (a stream the autopilot
-  no longer sends, a saturated radio): in form_up/fly, once its newest GLOBAL_POSITION_INT
-  is older than POSITION_STALE_S the fleet holds ("leader 1 position telemetry stale ...");
+  no longer sends, a saturated radio): in form_up/fly, once no GLOBAL_POSITION_INT has arrived
+  for ``position_stale_s`` the fleet holds ("leader 1 position telemetry stale ..."), and a
+  vehicle silent altogether is reported lost without waiting for the HEARTBEAT timeout;
   the link re-requests a stopped stream long before that, so only a real outage trips it.
   The law would otherwise steer the followers toward where the leader was;
 - a follower leaves GUIDED/OFFBOARD (e.g. PX4's COM_OF_LOSS_T failsafe): the fleet holds and
@@ -86,7 +87,8 @@ Setpoint = tuple[int, Message]
 
 UP_FRACTION = 0.95  # takeoff done at this fraction of the altitude when no landed state
 HOLD_WAIT_S = 5.0  # after a failure, how long to wait for the hold commands' ACKs
-POSITION_STALE_S = 1.0  # form_up/fly: newest GLOBAL_POSITION_INT older than this holds the fleet
+POSITION_STALE_S = 1.0  # default MissionPlan.position_stale_s (sim s)
+HEARTBEAT_SILENT_S = 2.0  # two missed 1 Hz HEARTBEATs: the vehicle is silent, not just its position stream
 STATUS_TEXT_RECENT_S = 5.0  # a STATUSTEXT this recent is quoted when a vehicle leaves its mode
 
 
@@ -140,6 +142,10 @@ class MissionPlan:
     form_up_timeout_s: float = 30.0
     converge_threshold_m: float = 0.1
     settle_s: float = 5.0
+    # form_up/fly: no GLOBAL_POSITION_INT *received* for this long holds the fleet. The runner
+    # scales it with --speedup like the link timeout (it is a property of the radio link, and a
+    # loaded machine delays simulated vehicles in wall time).
+    position_stale_s: float = POSITION_STALE_S
 
     @property
     def sysids(self) -> tuple[int, ...]:
@@ -458,20 +464,25 @@ class Mission:
                 self.fail(self._link_lost_reason(lost), now_s, exclude=lost)
                 return self._take_stop_setpoints()
         if self.phase in ACTIVE_CONTROL:
-            stale = [s for s in self.plan.sysids if self.fleet[s].sample_age_s(now_s) > POSITION_STALE_S]
+            limit = self.plan.position_stale_s
+            # Receipt time, not time_boot_ms: a vehicle whose clock runs late is not silent.
+            stale = [s for s in self.plan.sysids if now_s - self.fleet[s].global_position_rx_s > limit]
             if stale:
                 s = stale[0]
-                age = self.fleet[s].sample_age_s(now_s)
+                age = now_s - self.fleet[s].global_position_rx_s
                 link = self.fleet.link.vehicle(s)
                 heard = link.last_heartbeat_s if link is not None else None
-                if heard is None or now_s - heard > POSITION_STALE_S:
+                if heard is None or now_s - heard > max(limit, HEARTBEAT_SILENT_S):
                     # Silent altogether: the link is gone; say so (and do not command it).
                     self.fail(self._link_lost_reason([s], f"no HEARTBEAT or position for {age:.1f} s"), now_s,
                               exclude=[s])
                 else:
+                    # HEARTBEATs come at 1 Hz: too soon to tell a dead link from a dead stream, so
+                    # report what is known and hold now rather than wait for the link timeout.
                     who = "every follower holds" if s == self.plan.leader else "the fleet holds"
+                    hb = f"last HEARTBEAT {now_s - heard:.1f} s ago" if heard is not None else "no HEARTBEAT"
                     self.fail(f"{self._role(s)} {s} position telemetry stale (no GLOBAL_POSITION_INT for "
-                              f"{age:.1f} s); {who}", now_s)
+                              f"{age:.1f} s, {hb}); {who}", now_s)
                 return self._take_stop_setpoints()
         failed = next((c for c in self._chains.values() if c.failed), None)
         if failed is not None:

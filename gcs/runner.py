@@ -32,7 +32,7 @@ from gcs.commands import DEFAULT_RETRY_INTERVAL_S, CommandSpec, CommandTransacti
 from gcs.config import ENDPOINT_KINDS, GcsConfig, parse_endpoint
 from gcs.fleet import Fleet
 from gcs.link import LinkConfig, LinkManager, UnknownVehicleError
-from gcs.mission import Mission, MissionPlan, MissionResult, Phase, is_down
+from gcs.mission import POSITION_STALE_S, Mission, MissionPlan, MissionResult, Phase, is_down
 from gcs.report import write_reports
 from gcs.spawn import SpawnedFleet
 from gcs.tlog import TlogWriter
@@ -81,10 +81,12 @@ class GroundStation:
                                            heartbeat_timeout_s=WALL_HEARTBEAT_TIMEOUT_S * max(1.0, opts.speedup)))
         frame = SetpointFrame.LOCAL_NED if cfg.gcs.setpoint_frame == "local_ned" else SetpointFrame.BODY_NED
         self.fleet = Fleet(self.link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid, frame)
-        plan = MissionPlan.from_config(cfg)
-        if opts.duration_s is not None:
-            from dataclasses import replace
+        from dataclasses import replace
 
+        # Link-health limits are wall-clock properties of the radio link: scale them like the
+        # HEARTBEAT timeout so a loaded machine at --speedup does not look like a lost vehicle.
+        plan = replace(MissionPlan.from_config(cfg), position_stale_s=POSITION_STALE_S * max(1.0, opts.speedup))
+        if opts.duration_s is not None:
             plan = replace(plan, duration_s=opts.duration_s)
         self.mission = Mission(plan, self.fleet, self._submit, operator=opts.operator)
         self.bus: GcsBus | None = None

@@ -109,7 +109,8 @@ def test_link_loss_in_flight_holds_the_others():
     del w.net.peers[("veh", 2)]  # vehicle 2 goes silent
     w.run(w.net.now_s + 10.0)
     r = w.mission.result
-    assert r is not None and not r.ok and "vehicle 2: link lost" in r.reason
+    # Silence is noticed by the position check (1 s), before the HEARTBEAT timeout (3.5 s).
+    assert r is not None and not r.ok and r.reason.startswith("follower 2 position telemetry stale"), r
     assert w.peers[1].mode_changes[-1] == mavlink2.COPTER_MODE_BRAKE
     assert w.peers[3].mode_changes[-1] == mavlink2.COPTER_MODE_BRAKE
 

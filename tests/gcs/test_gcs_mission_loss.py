@@ -44,8 +44,8 @@ def test_leader_link_lost_every_follower_holds(peer_cls):
     assert r is not None and not r.ok and w.mission.phase is Phase.FAILED
     # In the formation, silence trips the position-staleness check, long before the 3.5 s
     # HEARTBEAT timeout: the followers must not chase a leader nobody hears.
-    assert r.reason.startswith("leader 1 lost (no HEARTBEAT or position for 1.")
-    assert r.reason.endswith("s); every follower holds")
+    assert r.reason.startswith("leader 1 position telemetry stale (no GLOBAL_POSITION_INT for 1.")
+    assert "s, last HEARTBEAT " in r.reason and r.reason.endswith(" s ago); every follower holds")
     failed_at = next(t for t, text in w.mission.events if text.startswith("FAILED"))
     assert 1.0 <= failed_at - lost_at <= 1.0 + 0.2
     for s in (2, 3):
@@ -78,8 +78,8 @@ def test_follower_link_lost_holds_the_whole_fleet():
     w.run(w.net.now_s + 10.0)
     r = w.mission.result
     assert r is not None and not r.ok
-    assert r.reason.startswith("vehicle 3: link lost (no HEARTBEAT or position for 1.")
-    assert r.reason.endswith("s); follower 3 cannot be commanded, the whole fleet holds")
+    assert r.reason.startswith("follower 3 position telemetry stale (no GLOBAL_POSITION_INT for 1.")
+    assert r.reason.endswith(" s ago); the fleet holds")
     for s in (1, 2):
         assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
 
@@ -95,7 +95,7 @@ def test_operator_mission_holds_on_leader_loss_too():
     wait_phase(w, Phase.FLY, 30.0)
     del w.net.peers[("veh", 1)]
     wait_phase(w, Phase.FAILED, 10.0)
-    assert w.mission.result is not None and w.mission.result.reason.startswith("leader 1 lost")
+    assert w.mission.result is not None and w.mission.result.reason.startswith("leader 1 position telemetry stale")
     w.run(w.net.now_s + 1.0)
     assert holding(w.peers[2]) and holding(w.peers[3])
 
@@ -109,7 +109,7 @@ def test_leader_position_stream_stopping_holds_the_followers():
     r = w.mission.result
     assert r is not None and not r.ok
     assert r.reason.startswith("leader 1 position telemetry stale (no GLOBAL_POSITION_INT for 1.")
-    assert r.reason.endswith("; every follower holds")
+    assert r.reason.endswith(" s ago); every follower holds")  # its HEARTBEATs still come
     failed_at = next(t for t, text in w.mission.events if text.startswith("FAILED"))
     assert 1.0 <= failed_at - stopped_at <= 1.0 + 0.2
     for s in (2, 3):
@@ -139,3 +139,21 @@ def test_heartbeat_timeout_outside_the_formation():
     assert w.mission.result.reason == "leader 1 lost (no HEARTBEAT for 3.5 s); every follower holds"
     failed_at = next(t for t, text in w.mission.events if text.startswith("FAILED"))
     assert 3.5 - 1.0 <= failed_at - lost_at <= 3.5 + 0.1  # the timeout after the last (1 Hz) HEARTBEAT
+
+
+def test_silent_vehicle_reported_lost_when_the_stale_limit_is_longer_than_two_heartbeats():
+    # At --speedup the runner scales position_stale_s (here 2.2 s, still inside the 3.5 s
+    # HEARTBEAT timeout): by then two 1 Hz HEARTBEATs are missing too, so the vehicle is lost.
+    w = World(duration_s=60.0, peer_cls=ARDUPILOT, position_stale_s=2.2)
+    w.run(90.0, stop_at=Phase.FLY)
+    w.run(w.net.now_s + 2.0)
+    lost_at = w.net.now_s
+    del w.net.peers[("veh", 1)]
+    w.run(w.net.now_s + 6.0)
+    r = w.mission.result
+    assert r is not None and r.reason.startswith("leader 1 lost (no HEARTBEAT or position for 2.2")
+    assert r.reason.endswith("; every follower holds")
+    failed_at = next(t for t, text in w.mission.events if text.startswith("FAILED"))
+    assert 2.2 <= failed_at - lost_at <= 2.2 + 0.2
+    for s in (2, 3):
+        assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
