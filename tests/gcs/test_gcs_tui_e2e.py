@@ -263,3 +263,52 @@ async def test_readme_plain_zenoh_snippet_sees_the_fleet():
     text = out.decode()
     assert proc.returncode == 0, text
     assert "skein/readme/vehicle/2/state  GUIDED  armed=True  alt=  7.5 m" in text, text
+
+
+@pytest.mark.e2e
+@pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is not installed")
+def test_remote_tui_process_in_tmux_sees_the_fleet_and_lands_it(tmp_path):
+    """`gcs tui --connect` in its own process and terminal, against a headless station."""
+    port = free_tcp_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    station = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", str(SPEEDUP), "--duration", "120",
+         "--log-dir", str(tmp_path), "--listen", f"udpin:127.0.0.1:{free_udp_port()}",
+         "--bus", "--bus-listen", endpoint],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    sock = f"skein-{uuid.uuid4().hex[:8]}"
+    gcs_bin = shutil.which("gcs", path=str(Path(sys.executable).parent)) or "gcs"
+    done = tmp_path / "tui_exit_status"
+    env = {**os.environ, "TERM": "xterm-256color"}
+    try:
+        wait_tcp(port, 15.0)
+        cmd = f"{gcs_bin} tui --connect {endpoint}; echo $? > {done}; sleep 30"
+        subprocess.run(["tmux", "-L", sock, "new-session", "-d", "-x", "160", "-y", "48", "-s", "tui", cmd],
+                       check=True, env=env, timeout=10)  # fmt: skip
+        deadline = time.monotonic() + 40
+        screen = ""
+        while time.monotonic() < deadline:
+            screen = _tmux(sock, "capture-pane", "-p", "-t", "tui")
+            if table_sysids(screen) == [1, 2, 3] and "ARMED" in screen:  # the automatic mission is flying
+                break
+            time.sleep(0.3)
+        assert table_sysids(screen) == [1, 2, 3] and "ARMED" in screen, screen
+        _tmux(sock, "send-keys", "-t", "tui", "l")  # land the fleet, from the remote terminal
+        out, _ = station.communicate(timeout=60)
+        assert "land requested by the operator" in out, out[-3000:]
+        assert station.returncode == 1, out[-3000:]  # landed early on request: not "flown"
+        _tmux(sock, "send-keys", "-t", "tui", "q")
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline and not done.exists():
+            time.sleep(0.2)
+        assert done.exists() and done.read_text().strip() == "0", _tmux(sock, "capture-pane", "-p", "-t", "tui")
+    finally:
+        subprocess.run(["tmux", "-L", sock, "kill-server"], capture_output=True, timeout=10)
+        if station.poll() is None:
+            station.terminate()
+            try:
+                station.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                station.kill()
+                station.wait()
