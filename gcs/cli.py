@@ -18,12 +18,14 @@ traceback); 130 interrupted (Ctrl-C / SIGTERM: the fleet was told to land).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from gcs.bus import DEFAULT_ENDPOINT, BusConfig
 from gcs.bus_schema import DEFAULT_FLEET
+from gcs.codec import key_from_passphrase
 from gcs.config import ENDPOINT_KINDS, ConfigError, load_config, parse_endpoint
 
 EXIT_OK = 0
@@ -70,6 +72,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "ArduPilot SITL's 5760) or serial:DEVICE:BAUD")
     p.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
                    help="forward all vehicle traffic to another ground station (QGC, MAVProxy), repeatable")
+    p.add_argument("--signing-key", metavar="PASSPHRASE",
+                   help="MAVLink 2 signing with key SHA-256(PASSPHRASE) (MAVProxy's 'signing setup'): sign "
+                        "everything sent, drop unsigned and badly signed vehicle packets; overrides the "
+                        "config's gcs.signing_passphrase_env (an environment variable holding the passphrase)")
     b = p.add_argument_group("fleet bus (zenoh; always on with the TUI)")
     b.add_argument("--bus", action="store_true",
                    help="headless: open the fleet bus too, so TUIs and observers elsewhere can watch and command")
@@ -105,6 +111,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.duration is not None and not args.duration > 0:
             raise UsageError(f"--duration must be > 0, got {args.duration:g}")
         listen = args.listen or cfg.link.listen
+        passphrase = args.signing_key
+        if passphrase is None and cfg.gcs.signing_passphrase_env is not None:
+            passphrase = os.environ.get(cfg.gcs.signing_passphrase_env)
+            if not passphrase:
+                raise UsageError(f"gcs.signing_passphrase_env: environment variable "
+                                 f"{cfg.gcs.signing_passphrase_env} is not set or empty")
+        if passphrase is not None and not passphrase:
+            raise UsageError("--signing-key needs a non-empty passphrase")
         try:
             parse_endpoint(listen, allowed=("udpin",))
             for e in args.endpoint:
@@ -130,6 +144,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             duration_s=args.duration,
             bus=bus,
             operator=tui,
+            signing_key=None if passphrase is None else key_from_passphrase(passphrase),
+            signing_passphrase=passphrase,
         )
     except (UsageError, ConfigError) as exc:
         print(f"gcs: error: {exc}", file=sys.stderr)

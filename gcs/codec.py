@@ -4,10 +4,20 @@ A *peer* is one transport endpoint (a UDP address, a TCP connection, a serial po
 Each peer gets its own pymavlink parser, because the parser keeps framing state, and its
 own outgoing sequence counter, so that every vehicle sees a gap-free ``seq`` from us
 (the receiver's loss counter is per (sysid, compid) stream).
+
+MAVLink 2 signing (``signing=Signing(key)``, one state shared by all peers of a link manager):
+outgoing packets are signed with the peer's ``link_id``; incoming unsigned (except RADIO_STATUS
+and RADIO, as ArduPilot and MAVProxy accept), badly signed and replayed packets are dropped,
+counted in ``stats`` and kept in ``rejects`` for the caller to report. The check is ours, not
+pymavlink's: pymavlink records a stream's timestamp before it verifies the signature, so one
+forged packet could lock a real sender out. The key never appears in a repr.
 """
 
 from __future__ import annotations
 
+import hashlib
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -22,6 +32,70 @@ Message = mavlink2.MAVLink_message
 BAD_DATA_TYPE = "BAD_DATA"
 
 
+UNIX_OFFSET_S = 1_420_070_400  # signing timestamps: 10 µs units since 2015-01-01
+TICKS_PER_S = 100_000
+NEW_STREAM_MAX_BEHIND = 6_000_000  # a new stream may start at most 1 minute behind our timestamp
+SIGNING_KEY_LEN = 32
+ACCEPT_UNSIGNED = frozenset({mavlink2.MAVLINK_MSG_ID_RADIO_STATUS, mavlink2.MAVLINK_MSG_ID_RADIO})
+
+REJECT_UNSIGNED = "unsigned"
+REJECT_BAD_SIGNATURE = "bad signature"
+REJECT_REPLAY = "replayed or stale timestamp"
+
+
+def key_from_passphrase(passphrase: str) -> bytes:
+    """SHA-256 of the passphrase: MAVProxy's ``signing setup <passphrase>``."""
+    return hashlib.sha256(passphrase.encode("utf-8")).digest()
+
+
+def wall_timestamp(unix_s: float) -> int:
+    return max(0, int((unix_s - UNIX_OFFSET_S) * TICKS_PER_S))
+
+
+class Signing:
+    """One signing key and timestamp; per-stream timestamps of what we accepted."""
+
+    def __init__(self, key: bytes, *, clock: Callable[[], float] = time.time, timestamp: int | None = None) -> None:
+        if len(key) != SIGNING_KEY_LEN:
+            raise ValueError(f"a signing key is {SIGNING_KEY_LEN} bytes")
+        self._key = bytes(key)
+        self._clock = clock
+        self.timestamp = wall_timestamp(clock()) if timestamp is None else timestamp
+        self.streams: dict[tuple[int, int, int], int] = {}
+
+    def __repr__(self) -> str:
+        return f"Signing(timestamp={self.timestamp}, streams={len(self.streams)})"
+
+    def _now(self) -> int:
+        self.timestamp = max(self.timestamp, wall_timestamp(self._clock()))
+        return self.timestamp
+
+    def pack(self, msg: Message, tx: mavlink2.MAVLink, link_id: int) -> bytes:
+        s = tx.signing
+        s.secret_key, s.sign_outgoing, s.link_id, s.timestamp = self._key, True, link_id & 0xFF, self._now()
+        try:
+            return bytes(msg.pack(tx))
+        finally:
+            self.timestamp = s.timestamp  # pack() used it and added 1
+            s.secret_key, s.sign_outgoing = None, False
+
+    def check(self, msg: Message) -> str | None:
+        """None if ``msg`` may be accepted, else why it must be dropped."""
+        buf = msg.get_msgbuf()
+        if not (len(buf) > 13 and buf[0] == mavlink2.PROTOCOL_MARKER_V2 and buf[2] & mavlink2.MAVLINK_IFLAG_SIGNED):
+            return None if msg.get_msgId() in ACCEPT_UNSIGNED else REJECT_UNSIGNED
+        if hashlib.sha256(self._key + bytes(buf[:-6])).digest()[:6] != bytes(buf[-6:]):
+            return REJECT_BAD_SIGNATURE
+        stamp = int.from_bytes(bytes(buf[-12:-6]), "little")
+        stream = (buf[-13], msg.get_srcSystem(), msg.get_srcComponent())
+        last = self.streams.get(stream)
+        if (stamp <= last) if last is not None else (stamp + NEW_STREAM_MAX_BEHIND < self._now()):
+            return REJECT_REPLAY
+        self.streams[stream] = stamp
+        self.timestamp = max(self.timestamp, stamp)
+        return None
+
+
 @dataclass
 class CodecStats:
     """Counters of one peer codec (bytes and packets, both directions)."""
@@ -31,6 +105,13 @@ class CodecStats:
     rx_bad_data: int = 0
     tx_messages: int = 0
     tx_bytes: int = 0
+    rx_unsigned: int = 0  # signing on: dropped, not signed
+    rx_bad_signature: int = 0  # signing on: dropped, wrong key or tampered
+    rx_replayed: int = 0  # signing on: dropped, timestamp not newer than its stream's
+
+    @property
+    def rx_signing_rejects(self) -> int:
+        return self.rx_unsigned + self.rx_bad_signature + self.rx_replayed
 
 
 class PeerCodec:
@@ -41,7 +122,11 @@ class PeerCodec:
     dropped and counted in ``stats.rx_bad_data``.
     """
 
-    def __init__(self, *, src_system: int = GCS_SYSTEM_ID, src_component: int = GCS_COMPONENT_ID) -> None:
+    def __init__(self, *, src_system: int = GCS_SYSTEM_ID, src_component: int = GCS_COMPONENT_ID,
+                 signing: Signing | None = None, link_id: int = 0) -> None:
+        self.signing = signing
+        self.link_id = link_id
+        self.rejects: list[tuple[str, Message]] = []  # signing rejects since the caller last cleared it
         self._rx = mavlink2.MAVLink(None)
         self._rx.robust_parsing = True
         self._tx = mavlink2.MAVLink(None, srcSystem=src_system, srcComponent=src_component)
@@ -85,13 +170,24 @@ class PeerCodec:
             if msg.get_type() == BAD_DATA_TYPE:
                 self.stats.rx_bad_data += 1
                 continue
+            if self.signing is not None:
+                reason = self.signing.check(msg)
+                if reason is not None:
+                    if reason == REJECT_UNSIGNED:
+                        self.stats.rx_unsigned += 1
+                    elif reason == REJECT_BAD_SIGNATURE:
+                        self.stats.rx_bad_signature += 1
+                    else:
+                        self.stats.rx_replayed += 1
+                    self.rejects.append((reason, msg))
+                    continue
             self.stats.rx_messages += 1
             out.append(msg)
         return out
 
     def pack(self, msg: Message) -> bytes:
         """Serialise ``msg`` with our sysid/compid and the next sequence number."""
-        buf = bytes(msg.pack(self._tx))
+        buf = bytes(msg.pack(self._tx)) if self.signing is None else self.signing.pack(msg, self._tx, self.link_id)
         self._tx.seq = (self._tx.seq + 1) % SEQ_MODULO  # pack() does not advance seq
         self.stats.tx_messages += 1
         self.stats.tx_bytes += len(buf)

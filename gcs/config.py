@@ -4,7 +4,8 @@ Loaded with ``formation.config``'s strict loader, so unknown keys, missing keys 
 are ``ConfigError``s naming the file and the dotted key. Tables:
 
 - ``[gcs]``: our identity (sysid 255), control rate (20 Hz), setpoint frame, end action,
-  speedup, duration, log directory;
+  speedup, duration, log directory, ``signing_passphrase_env`` (the name of an environment
+  variable holding the MAVLink 2 signing passphrase: the secret itself is never in a file);
 - ``[link]``: the listener (``udpin:0.0.0.0:14550``) and extra endpoints (``udpout:``) /
   forwarding outputs;
 - ``[fleet]``: the origin used to place ``--spawn`` homes, default takeoff altitude and
@@ -61,6 +62,7 @@ class GcsSection:
     connect_timeout_s: float = 30.0  # sim seconds to hear every vehicle and pass preflight
     takeoff_timeout_s: float = 60.0
     land_timeout_s: float = 120.0
+    signing_passphrase_env: str | None = None  # env var with the signing passphrase (like --signing-key)
 
     def __post_init__(self) -> None:
         if not 1 <= self.sysid <= 255:
@@ -74,6 +76,9 @@ class GcsSection:
         for name in ("connect_timeout_s", "takeoff_timeout_s", "land_timeout_s"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be > 0")
+        env = self.signing_passphrase_env
+        if env is not None and (not env or "=" in env or "\0" in env):
+            raise ValueError(f"signing_passphrase_env must name an environment variable, got {env!r}")
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,11 @@ messages; ``tick(now_s)`` returns the ``(peer_id, bytes)`` datagrams that are du
 - stream requests: SET_MESSAGE_INTERVAL per message id, REQUEST_DATA_STREAM for the
   message's group if the vehicle refuses or does not answer, re-requested when a stream
   goes quiet for ``stream_stale_factor`` × its interval;
-- command transactions (``gcs.commands``) routed through the owner peer.
+- command transactions (``gcs.commands``) routed through the owner peer;
+- MAVLink 2 signing when ``LinkConfig.signing_key`` is set: everything sent is signed (one
+  timestamp for all peers, link_id = the peer's index), incoming unsigned, badly signed and
+  replayed packets are dropped and counted in the peer codec's stats, so such a vehicle is
+  never discovered; the first drop of each kind per peer adds a line to ``pop_warnings()``.
 
 ``peer_id`` is whatever hashable value the shell uses for an endpoint (an address tuple,
 a connection name).
@@ -23,14 +27,15 @@ from __future__ import annotations
 
 import enum
 import math
+import time
 from collections import deque
-from collections.abc import Hashable
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from gcs.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, SEQ_MODULO, Message, PeerCodec
+from gcs.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, SEQ_MODULO, Message, PeerCodec, Signing
 from gcs.commands import CommandQueue, CommandSpec, CommandTransaction
 
 PeerId = Hashable
@@ -109,6 +114,7 @@ class LinkConfig:
     stream_fallback_after: int = 2  # quiet periods after an ACCEPTED interval before trying the group
     rate_window_s: float = 2.0
     rtt_smoothing: float = 0.2
+    signing_key: bytes | None = field(default=None, repr=False)  # 32 bytes: sign and verify (never printed)
 
 
 class Outgoing(NamedTuple):
@@ -203,8 +209,12 @@ class Vehicle:
 
 
 class LinkManager:
-    def __init__(self, config: LinkConfig | None = None) -> None:
+    def __init__(self, config: LinkConfig | None = None, *, signing_clock: Callable[[], float] = time.time) -> None:
         self.config = config or LinkConfig()
+        key = self.config.signing_key
+        self.signing: Signing | None = None if key is None else Signing(key, clock=signing_clock)
+        self._warnings: list[str] = []
+        self._warned: set[tuple[PeerId, str]] = set()
         self.vehicles: dict[int, Vehicle] = {}
         self.commands = CommandQueue()
         self._codecs: dict[PeerId, PeerCodec] = {}
@@ -225,7 +235,8 @@ class LinkManager:
         """Register an endpoint before hearing from it (e.g. ``udpout``); returns its codec."""
         codec = self._codecs.get(peer_id)
         if codec is None:
-            codec = PeerCodec(src_system=self.config.own_system, src_component=self.config.own_component)
+            codec = PeerCodec(src_system=self.config.own_system, src_component=self.config.own_component,
+                              signing=self.signing, link_id=len(self._codecs) & 0xFF)
             self._codecs[peer_id] = codec
         return codec
 
@@ -236,11 +247,29 @@ class LinkManager:
     def peers(self) -> list[PeerId]:
         return list(self._codecs)
 
+    def pop_warnings(self) -> list[str]:
+        """Lines for the operator since the last call (a signing mismatch, once per peer and kind)."""
+        out, self._warnings = self._warnings, []
+        return out
+
+    def _note_rejects(self, peer_id: PeerId, codec: PeerCodec) -> None:
+        for reason, msg in codec.rejects:
+            if (peer_id, reason) in self._warned:
+                continue
+            self._warned.add((peer_id, reason))
+            self._warnings.append(
+                f"signing: dropping {reason} packets from {peer_id!r} (first: {msg.get_type()} from sysid "
+                f"{msg.get_srcSystem()}); a vehicle there is ignored until it signs with our key")
+        codec.rejects.clear()
+
     # -- receive --------------------------------------------------------------------------------
     def receive(self, peer_id: PeerId, data: bytes, now_s: float) -> list[Message]:
         """Decode ``data`` from ``peer_id``; update vehicles and statistics; return the messages."""
         self._now_s = now_s
-        msgs = self.add_peer(peer_id).decode(data)
+        codec = self.add_peer(peer_id)
+        msgs = codec.decode(data)
+        if codec.rejects:
+            self._note_rejects(peer_id, codec)
         for msg in msgs:
             handler = self._handlers.get(msg.get_type())
             if handler is not None:

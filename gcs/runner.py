@@ -21,7 +21,7 @@ import signal
 import socket
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from gcs.adapters import SetpointFrame
@@ -65,6 +65,8 @@ class RunOptions:
     duration_s: float | None = None
     bus: BusConfig | None = None  # open the zenoh fleet bus with this config
     operator: bool = False  # operator-driven mission (the TUI's) instead of the automatic one
+    signing_key: bytes | None = field(default=None, repr=False)  # MAVLink 2 signing key (32 bytes), never printed
+    signing_passphrase: str | None = field(default=None, repr=False)  # for --spawn's vehicles (environment)
 
 
 def _resolve(host: str, port: int) -> tuple[str, int]:
@@ -78,7 +80,8 @@ class GroundStation:
         self.print = printer
         self.clock = ScaledClock(opts.speedup)
         self.link = LinkManager(LinkConfig(own_system=cfg.gcs.sysid,
-                                           heartbeat_timeout_s=WALL_HEARTBEAT_TIMEOUT_S * max(1.0, opts.speedup)))
+                                           heartbeat_timeout_s=WALL_HEARTBEAT_TIMEOUT_S * max(1.0, opts.speedup),
+                                           signing_key=opts.signing_key))
         frame = SetpointFrame.LOCAL_NED if cfg.gcs.setpoint_frame == "local_ned" else SetpointFrame.BODY_NED
         self.fleet = Fleet(self.link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid, frame)
         from dataclasses import replace
@@ -179,10 +182,12 @@ class GroundStation:
                     loop.add_signal_handler(sig, self._on_signal, sig)
                     installed.append(sig)
             self.print(f"[gcs] listening on {host}:{bound_port}, {len(self.cfg.fleet.vehicles)} vehicles, "
-                       f"speedup {opts.speedup:g}, logs in {opts.log_dir}")  # fmt: skip
+                       f"speedup {opts.speedup:g}, logs in {opts.log_dir}"
+                       + (", MAVLink signing on" if opts.signing_key is not None else ""))  # fmt: skip
             if opts.spawn:
                 self._vehicle_log = (opts.log_dir / "vehicles.log").open("wb")
-                self.spawned = SpawnedFleet.start(self.cfg, bound_port, opts.speedup, log=self._vehicle_log)
+                self.spawned = SpawnedFleet.start(self.cfg, bound_port, opts.speedup, log=self._vehicle_log,
+                                                  signing_passphrase=opts.signing_passphrase)
                 self.print(f"[gcs] spawned vehicle_sim for sysids {sorted(self.spawned.processes)}")
             bus_task = self._open_bus(loop)
             return await self._control_loop()
@@ -223,6 +228,8 @@ class GroundStation:
                 with contextlib.suppress(UnknownVehicleError):
                     self.udp.send_to(sysid, msg)
             self.udp.flush(self.link.data_to_send())
+            for text in self.link.pop_warnings():
+                self.print(f"[gcs] warning: {text}")
             if self.spawned is not None and mission.result is None:
                 dead = self.spawned.dead()
                 if dead:

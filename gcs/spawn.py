@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import os
 import socket
 import subprocess
 import sys
@@ -20,6 +21,7 @@ from dataclasses import dataclass, field
 from gcs.config import GcsConfig, spawn_home
 
 STOP_GRACE_S = 3.0
+SIGNING_ENV = "SKEIN_SIGNING_PASSPHRASE"  # how a spawned vehicle gets the passphrase (not argv: ps shows argv)
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:
@@ -52,16 +54,22 @@ class SpawnedFleet:
 
     @classmethod
     def start(cls, cfg: GcsConfig, gcs_port: int, speedup: float, *, gcs_host: str = "127.0.0.1",
-              log=None) -> SpawnedFleet:  # fmt: skip
+              log=None, signing_passphrase: str | None = None) -> SpawnedFleet:  # fmt: skip
         fleet = cls()
+        env = None
+        if signing_passphrase is not None:
+            env = {**os.environ, SIGNING_ENV: signing_passphrase}
         atexit.register(fleet.stop)
         try:
             for v in cfg.fleet.vehicles:
                 port = free_udp_port()
                 cmd = vehicle_command(cfg, v.sysid, gcs_host, gcs_port, port, speedup)
+                if env is not None:
+                    cmd += ["--signing-key-env", SIGNING_ENV]
                 # Own session: a terminal's Ctrl-C reaches gcs only; gcs lands, then stops them.
                 proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log or subprocess.DEVNULL,
-                                        stderr=log or subprocess.DEVNULL, start_new_session=True)  # fmt: skip
+                                        stderr=log or subprocess.DEVNULL, start_new_session=True,
+                                        env=env)  # fmt: skip
                 fleet.processes[v.sysid] = proc
                 fleet.ports[v.sysid] = port
         except BaseException:

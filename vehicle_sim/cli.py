@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import signal
 import sys
 import time
@@ -20,6 +21,7 @@ from pathlib import Path
 from vehicle_sim.endpoint import Endpoint
 from vehicle_sim.pacer import Pacer
 from vehicle_sim.params import ParamStore
+from vehicle_sim.signing import Signing, key_from_passphrase
 from vehicle_sim.telemetry import Home
 from vehicle_sim.udp import UdpSocket, serve
 from vehicle_sim.vehicle import Vehicle
@@ -102,6 +104,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
                    help="set a parameter at start-up, repeatable; applied after --config")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed for noise and wind (default 0)")
+    p.add_argument("--signing-key", metavar="PASSPHRASE",
+                   help="MAVLink 2 signing with key SHA-256(PASSPHRASE), as MAVProxy's 'signing setup': sign "
+                        "everything sent, drop unsigned (except RADIO_STATUS) and badly signed packets")
+    p.add_argument("--signing-key-env", metavar="VAR",
+                   help="as --signing-key, with the passphrase taken from environment variable VAR (not "
+                        "visible in ps; gcs --spawn uses this)")
     return p
 
 
@@ -159,6 +167,14 @@ def configure(argv: Sequence[str] | None):
         values += [(n, v, f"{args.config}: params.{n}") for n, v in load_config(args.config).items()]
     values += [(n, v, f"--param {n}") for n, v in args.param]
     params = build_params(values, args.sysid, args.speedup)
+    if args.signing_key_env is not None:
+        if args.signing_key is not None:
+            raise UsageError("--signing-key and --signing-key-env: give one")
+        args.signing_key = os.environ.get(args.signing_key_env)
+        if not args.signing_key:
+            raise UsageError(f"--signing-key-env: environment variable {args.signing_key_env} is not set or empty")
+    if args.signing_key is not None and not args.signing_key:
+        raise UsageError("--signing-key needs a non-empty passphrase")
     outputs = args.gcs or [_host_port(DEFAULT_GCS)]
     return args, port, outputs, params
 
@@ -184,14 +200,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     try:
         vehicle = Vehicle(args.sysid, home=args.home, params=params, seed=args.seed)
-        endpoint = Endpoint(vehicle, args.sysid, outputs=outputs, unix_epoch_s=time.time())
+        signing = None if args.signing_key is None else Signing(key_from_passphrase(args.signing_key))
+        endpoint = Endpoint(vehicle, args.sysid, outputs=outputs, unix_epoch_s=time.time(), signing=signing)
         pacer = Pacer(vehicle.dt_s, args.speedup, anchor_wall_s=time.monotonic())
         bound_host, bound_port = sock.address
         outs = ", ".join(f"{h}:{p}" for h, p in outputs)
         print(f"vehicle_sim: sysid {args.sysid} on udp {bound_host}:{bound_port} -> {outs} "
-              f"(speedup {args.speedup:g}x, {1.0 / vehicle.dt_s:g} Hz)", flush=True)
+              f"(speedup {args.speedup:g}x, {1.0 / vehicle.dt_s:g} Hz"
+              f"{', signing on' if signing is not None else ''})", flush=True)
         serve(vehicle, endpoint, sock, pacer, should_stop=lambda: stop)
-        print(f"vehicle_sim: sysid {args.sysid} stopped at sim time {vehicle.time_s:.1f} s", flush=True)
+        st = endpoint.stats
+        rejected = (f", dropped {st.rx_unsigned} unsigned, {st.rx_bad_signature} badly signed, "
+                    f"{st.rx_replayed} replayed packets") if signing is not None or endpoint.signing is not None else ""
+        print(f"vehicle_sim: sysid {args.sysid} stopped at sim time {vehicle.time_s:.1f} s{rejected}", flush=True)
     finally:
         sock.close()
         sys.stdout.flush()

@@ -16,6 +16,12 @@ BAD_DATA, parser exceptions and handler exceptions are counted in ``stats``, nev
 Messages whose target_system is neither 0 nor ours, or whose target_component is neither 0
 nor 1, are ignored. Each peer has its own sequence counter, as each ArduPilot channel does.
 
+Signing (``signing=Signing(key)``, :mod:`vehicle_sim.signing`): every packet we send is signed
+(link_id = the peer's channel); incoming unsigned packets (RADIO_STATUS and RADIO excepted),
+badly signed ones and replays are dropped and counted, and never make an address a peer.
+SETUP_SIGNING is handled like ArduPilot: refused while armed, an all-zero key with timestamp 0
+turns signing off, any other key (and timestamp) applies to every peer at once.
+
 Behaviour follows shared/reference/mavlink-autopilots.md §1, §2 and §7; the two dispatch
 tables below (messages, commands) are the whole of it.
 """
@@ -24,6 +30,7 @@ from __future__ import annotations
 
 import math
 import struct
+import time
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Iterable
 from dataclasses import dataclass, field, fields
@@ -35,6 +42,7 @@ from vehicle_sim.messages import BUILDERS, Context, Message
 from vehicle_sim.modes import Mode
 from vehicle_sim.paramproto import ALL_PEERS, ParamProtocol
 from vehicle_sim.setpoint import decode_local_ned
+from vehicle_sim.signing import BAD_SIGNATURE, UNSIGNED, Signing, setup_signing_key
 from vehicle_sim.streams import StreamSchedule, group_rates_from_params, interval_from_request_us
 from vehicle_sim.telemetry import Telemetry
 
@@ -71,6 +79,10 @@ class EndpointStats:
     ignored_target: int = 0      # addressed to another system or component
     unhandled: int = 0           # no handler for this message type
     handler_errors: int = 0      # exceptions in a handler (a bug; tests assert 0)
+    rx_unsigned: int = 0         # signing on: unsigned packets dropped
+    rx_bad_signature: int = 0    # signing on: wrong signature (wrong key, tampered)
+    rx_replayed: int = 0         # signing on: timestamp not newer than the stream's (replay) or too old
+    signing_setups: int = 0      # SETUP_SIGNING applied
     commands: int = 0
     command_retries: int = 0
     tx_packets: int = 0
@@ -127,8 +139,11 @@ Reply = tuple[int, list[Message]]   # (MAV_RESULT, messages to send to the asker
 
 
 class Endpoint:
-    def __init__(self, vehicle, sysid: int, outputs: Iterable[Addr] = (), unix_epoch_s: float | None = None) -> None:
+    def __init__(self, vehicle, sysid: int, outputs: Iterable[Addr] = (), unix_epoch_s: float | None = None,
+                 signing: Signing | None = None, signing_clock: Callable[[], float] = time.time) -> None:
         self.vehicle = vehicle
+        self.signing = signing
+        self._signing_clock = signing_clock   # wall clock (unix s) for timestamps of a key set by SETUP_SIGNING
         self.sysid = sysid
         self.params = vehicle.params
         self.unix_epoch_s = unix_epoch_s
@@ -163,6 +178,7 @@ class Endpoint:
             M.MAVLINK_MSG_ID_MISSION_CLEAR_ALL: self._on_mission_clear_all,
             M.MAVLINK_MSG_ID_MISSION_ACK: self._ignore,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION_REQUEST: self._on_autopilot_version_request,
+            M.MAVLINK_MSG_ID_SETUP_SIGNING: self._on_setup_signing,
         }
         self._commands: dict[int, Callable[[Command, Peer, float], Reply]] = {
             M.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm_disarm,
@@ -205,6 +221,16 @@ class Endpoint:
             if msg.get_type() == "BAD_DATA":
                 st.bad_data += 1
                 continue
+            if self.signing is not None:
+                reason = self.signing.check(msg)
+                if reason is not None:
+                    if reason == UNSIGNED:
+                        st.rx_unsigned += 1
+                    elif reason == BAD_SIGNATURE:
+                        st.rx_bad_signature += 1
+                    else:
+                        st.rx_replayed += 1
+                    continue
             st.rx_packets += 1
             if msg.get_srcSystem() == self.sysid and msg.get_srcComponent() == COMPONENT_ID:
                 continue  # our own packet looped back
@@ -283,7 +309,7 @@ class Endpoint:
 
     def _pack(self, msg: Message, peer: Peer) -> bytes:
         self._tx.seq = peer.seq
-        buf = msg.pack(self._tx)
+        buf = msg.pack(self._tx) if self.signing is None else self.signing.pack(msg, self._tx, peer.channel)
         peer.seq = (peer.seq + 1) & 0xFF
         return buf
 
@@ -409,6 +435,21 @@ class Endpoint:
 
     def _on_autopilot_version_request(self, msg: Message, peer: Peer, now_s: float) -> None:
         self._reply(self._build(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, now_s), peer)
+
+    def _on_setup_signing(self, msg: Message, peer: Peer, now_s: float) -> None:
+        # AP: GCS_Signing.cpp handle_setup_signing; no ACK either way. Never log the key.
+        if self.vehicle.armed:
+            self._reply(messages.statustext(M.MAV_SEVERITY_WARNING, "Won't setup signing when armed"), peer)
+            return
+        key = setup_signing_key(msg)
+        self.stats.signing_setups += 1
+        if key == bytes(len(key)) and msg.initial_timestamp == 0:
+            self.signing = None
+        elif self.signing is not None and self.signing.same_key(key):
+            self.signing.timestamp = max(self.signing.timestamp, msg.initial_timestamp)
+        else:
+            old = self.signing.timestamp if self.signing is not None else 0
+            self.signing = Signing(key, clock=self._signing_clock, timestamp=max(old, msg.initial_timestamp))
 
     # ================================================================== commands
     def _on_command_long(self, msg: Message, peer: Peer, now_s: float) -> None:

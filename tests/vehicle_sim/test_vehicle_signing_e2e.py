@@ -1,0 +1,86 @@
+"""End to end: ``vehicle_sim --signing-key`` over real UDP, pymavlink clients with and without the key."""
+
+from __future__ import annotations
+
+import hashlib
+import select
+import subprocess
+import sys
+import time
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+from test_vehicle_e2e import Client, free_udp_port, start_vehicle
+
+M = mavlink2
+PASSPHRASE = "k"
+pytestmark = pytest.mark.e2e
+
+
+def test_signed_client_arms_unsigned_client_gets_no_ack() -> None:
+    signed = Client()
+    unsigned = Client()
+    key = hashlib.sha256(PASSPHRASE.encode()).digest()
+    s = signed.mav.signing
+    s.secret_key, s.sign_outgoing, s.link_id = key, True, 0
+    s.timestamp = int((time.time() - 1_420_070_400) * 100_000)
+    # The signed client checks what it receives too: a vehicle sending unsigned would be dropped.
+    signed.rx.signing.secret_key = key
+    signed.rx.signing.timestamp = s.timestamp
+    proc = start_vehicle("--sysid", "1", "--port", str(free_udp_port()), "--gcs", f"127.0.0.1:{signed.port}",
+                         "--speedup", "10", "--signing-key", PASSPHRASE)
+    try:
+        signed.wait("first signed HEARTBEAT", lambda: "HEARTBEAT" in signed.latest, timeout=15.0)
+        assert signed.latest["HEARTBEAT"].get_signed()
+        signed.wait("GPS fix", lambda: "GPS_RAW_INT" in signed.latest and signed.latest["GPS_RAW_INT"].fix_type >= 3)
+
+        # Without the key: commands go to the vehicle's port, nothing comes back.
+        unsigned.vehicle_addr = signed.vehicle_addr
+        for confirmation in range(3):
+            unsigned.send(unsigned.mav.command_long_encode(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, confirmation,
+                                                           1, 0, 0, 0, 0, 0, 0))
+        deadline = time.monotonic() + 1.5
+        while time.monotonic() < deadline:
+            r, _, _ = select.select([unsigned.sock], [], [], 0.05)
+            assert not r, "the vehicle answered an unsigned client"
+            signed.pump(0.0)
+        assert signed.latest["HEARTBEAT"].base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED == 0
+
+        # With the key: armed.
+        assert signed.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4) == M.MAV_RESULT_ACCEPTED
+        assert signed.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+        signed.wait("armed HEARTBEAT", lambda: signed.latest["HEARTBEAT"].base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+    finally:
+        proc.terminate()
+        out, err = proc.communicate(timeout=10)
+        signed.close()
+        unsigned.close()
+    assert proc.returncode == 0, err
+    assert key.hex() not in out + err
+    assert "signing on" in out
+    assert "dropped 3 unsigned" in out
+
+
+def test_empty_signing_key_is_a_usage_error() -> None:
+    r = subprocess.run([sys.executable, "-m", "vehicle_sim.cli", "--signing-key", ""], capture_output=True,
+                       text=True, timeout=20)
+    assert r.returncode == 2 and "--signing-key" in r.stderr
+
+
+def test_help_documents_signing_key() -> None:
+    out = subprocess.run([sys.executable, "-m", "vehicle_sim.cli", "--help"], capture_output=True, text=True,
+                         timeout=20, check=True).stdout
+    assert "--signing-key" in out
+
+
+def test_signing_key_env_unset_is_a_usage_error():
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "SKEIN_NO_SUCH_VAR"}
+    r = subprocess.run([sys.executable, "-m", "vehicle_sim.cli", "--sysid", "7", "--signing-key-env",
+                        "SKEIN_NO_SUCH_VAR"], capture_output=True, text=True, timeout=30, env=env)  # fmt: skip
+    assert r.returncode == 2
+    assert r.stderr.strip() == ("vehicle_sim: error: --signing-key-env: environment variable SKEIN_NO_SUCH_VAR "
+                                "is not set or empty")

@@ -1,0 +1,100 @@
+"""MAVLink 2 message signing for the vehicle, as ArduPilot does it (shared/reference/mavlink-autopilots.md §5).
+
+One ``Signing`` state serves every peer, as ArduPilot's one key serves every channel: a 32-byte
+key, one outgoing timestamp (10 µs units since 2015-01-01, never behind the wall clock, +1 per
+packet) and the last timestamp of every incoming ``(link_id, sysid, compid)`` stream.
+
+Incoming packets are checked here rather than by pymavlink: pymavlink records a stream's
+timestamp *before* it checks the signature, so one forged packet with a huge timestamp would
+lock the real sender out. Here a packet only counts once its signature is right.
+
+The key never appears in ``repr`` or in any message we print.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import struct
+import time
+from collections.abc import Callable
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+UNIX_OFFSET_S = 1_420_070_400        # 2015-01-01T00:00:00Z
+TICKS_PER_S = 100_000                # 10 µs units
+NEW_STREAM_MAX_BEHIND = 6_000_000    # a new stream may start at most 1 minute behind our timestamp
+KEY_LEN = 32
+SIGNATURE_BLOCK_LEN = 13             # link_id (1) + timestamp (6) + signature (6)
+
+# Unsigned packets ArduPilot accepts while signing is on (GCS_Signing.cpp accept_list).
+ACCEPT_UNSIGNED = frozenset({mavlink2.MAVLINK_MSG_ID_RADIO_STATUS, mavlink2.MAVLINK_MSG_ID_RADIO})
+
+UNSIGNED = "unsigned"
+BAD_SIGNATURE = "bad signature"
+REPLAY = "replayed or stale timestamp"
+
+
+def key_from_passphrase(passphrase: str) -> bytes:
+    """SHA-256 of the passphrase: MAVProxy's ``signing setup <passphrase>``."""
+    return hashlib.sha256(passphrase.encode("utf-8")).digest()
+
+
+def wall_timestamp(unix_s: float) -> int:
+    return max(0, int((unix_s - UNIX_OFFSET_S) * TICKS_PER_S))
+
+
+class Signing:
+    """Sign outgoing packets and verify incoming ones with one shared key."""
+
+    def __init__(self, key: bytes, *, clock: Callable[[], float] = time.time, timestamp: int | None = None) -> None:
+        if len(key) != KEY_LEN:
+            raise ValueError(f"a signing key is {KEY_LEN} bytes")
+        self._key = bytes(key)
+        self._clock = clock
+        self.timestamp = wall_timestamp(clock()) if timestamp is None else timestamp
+        self.streams: dict[tuple[int, int, int], int] = {}
+
+    def __repr__(self) -> str:
+        return f"Signing(timestamp={self.timestamp}, streams={len(self.streams)})"
+
+    def same_key(self, key: bytes) -> bool:
+        return bytes(key) == self._key
+
+    def _now(self) -> int:
+        self.timestamp = max(self.timestamp, wall_timestamp(self._clock()))
+        return self.timestamp
+
+    def pack(self, msg: mavlink2.MAVLink_message, tx: mavlink2.MAVLink, link_id: int) -> bytes:
+        """``msg.pack(tx)`` signed with our key, ``link_id`` and the next timestamp."""
+        s = tx.signing
+        s.secret_key, s.sign_outgoing, s.link_id, s.timestamp = self._key, True, link_id & 0xFF, self._now()
+        try:
+            return msg.pack(tx)
+        finally:
+            self.timestamp = s.timestamp   # pack() used it and added 1
+            s.secret_key, s.sign_outgoing = None, False
+
+    def check(self, msg: mavlink2.MAVLink_message) -> str | None:
+        """None if ``msg`` may be accepted, else the reason it must be dropped."""
+        buf = msg.get_msgbuf()
+        signed = len(buf) > SIGNATURE_BLOCK_LEN and buf[0] == mavlink2.PROTOCOL_MARKER_V2 and buf[2] & 0x01
+        if not signed:
+            return None if msg.get_msgId() in ACCEPT_UNSIGNED else UNSIGNED
+        if hashlib.sha256(self._key + bytes(buf[:-6])).digest()[:6] != bytes(buf[-6:]):
+            return BAD_SIGNATURE
+        link_id = buf[-13]
+        stamp = int.from_bytes(bytes(buf[-12:-6]), "little")
+        key = (link_id, msg.get_srcSystem(), msg.get_srcComponent())
+        last = self.streams.get(key)
+        if last is not None:
+            if stamp <= last:
+                return REPLAY
+        elif stamp + NEW_STREAM_MAX_BEHIND < self._now():
+            return REPLAY
+        self.streams[key] = stamp
+        self.timestamp = max(self.timestamp, stamp)
+        return None
+
+
+def setup_signing_key(msg: mavlink2.MAVLink_message) -> bytes:
+    return struct.pack(f"{KEY_LEN}B", *msg.secret_key)
