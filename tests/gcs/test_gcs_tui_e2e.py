@@ -63,6 +63,17 @@ def vehicle_sims_of(pid: int) -> list[int]:
     return out
 
 
+def stop_process(p: subprocess.Popen) -> None:
+    """SIGTERM, then SIGKILL after 10 s: nothing a test started outlives it."""
+    if p.poll() is None:
+        p.terminate()
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
 def wait_tcp(port: int, timeout_s: float) -> None:
     """Until something listens on 127.0.0.1:port (the station's bus)."""
     deadline = time.monotonic() + timeout_s
@@ -172,13 +183,7 @@ def test_headless_bus_remote_process_commands_and_plain_zenoh_watch(tmp_path):
         assert "skein/remote/vehicle/1/state" in wout and "armed=True" in wout, wout[-2000:]
     finally:
         for p in procs:
-            if p.poll() is None:
-                p.terminate()
-                try:
-                    p.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.wait()
+            stop_process(p)
 
 
 def table_sysids(screen: str) -> list[int]:
@@ -305,10 +310,4 @@ def test_remote_tui_process_in_tmux_sees_the_fleet_and_lands_it(tmp_path):
         assert done.exists() and done.read_text().strip() == "0", _tmux(sock, "capture-pane", "-p", "-t", "tui")
     finally:
         subprocess.run(["tmux", "-L", sock, "kill-server"], capture_output=True, timeout=10)
-        if station.poll() is None:
-            station.terminate()
-            try:
-                station.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                station.kill()
-                station.wait()
+        stop_process(station)
