@@ -16,6 +16,10 @@ BAD_DATA, parser exceptions and handler exceptions are counted in ``stats``, nev
 Messages whose target_system is neither 0 nor ours, or whose target_component is neither 0
 nor 1, are ignored. Each peer has its own sequence counter, as each ArduPilot channel does.
 
+Other systems: every GLOBAL_POSITION_INT and FOLLOW_TARGET not from our own sysid goes to
+``vehicle.follow_target`` (FOLLOW mode's leader estimate, §4.3), as ArduCopter passes every
+message to AP_Follow.
+
 Signing (``signing=Signing(key)``, :mod:`vehicle_sim.signing`): every packet we send is signed
 (link_id = the peer's channel); incoming unsigned packets (RADIO_STATUS and RADIO excepted),
 badly signed ones and replays are dropped and counted, and never make an address a peer.
@@ -179,6 +183,8 @@ class Endpoint:
             M.MAVLINK_MSG_ID_MISSION_ACK: self._ignore,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION_REQUEST: self._on_autopilot_version_request,
             M.MAVLINK_MSG_ID_SETUP_SIGNING: self._on_setup_signing,
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._on_global_position_int,
+            M.MAVLINK_MSG_ID_FOLLOW_TARGET: self._on_follow_target,
         }
         self._commands: dict[int, Callable[[Command, Peer, float], Reply]] = {
             M.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm_disarm,
@@ -364,6 +370,27 @@ class Endpoint:
         cmd = decode_local_ned(msg.coordinate_frame, msg.type_mask, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz),
                                (msg.afx, msg.afy, msg.afz), msg.yaw, msg.yaw_rate, t.pos_ned_m, t.attitude_rad[2])
         self.vehicle.guided_setpoint(cmd)   # never ACKed
+
+    # --- FOLLOW mode: other systems' positions go to the vehicle (AP_Follow::handle_msg) ---
+    def _on_global_position_int(self, msg: Message, peer: Peer, now_s: float) -> None:
+        if msg.get_srcSystem() == self.sysid:
+            return
+        hdg = math.radians(msg.hdg / 100.0) if msg.hdg <= 36000 else None   # UINT16_MAX: unknown
+        self.vehicle.follow_target(msg.get_srcSystem(), msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0,
+                                   msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0, hdg, now_s,
+                                   rel_alt_m=msg.relative_alt / 1000.0)
+
+    def _on_follow_target(self, msg: Message, peer: Peer, now_s: float) -> None:
+        caps = msg.est_capabilities
+        if msg.get_srcSystem() == self.sysid or not caps & 1:   # bit 0: position, required
+            return
+        vn, ve, vd = msg.vel if caps & 2 else (0.0, 0.0, 0.0)
+        hdg = None
+        if caps & 8:   # bit 3: attitude quaternion (w, x, y, z)
+            w, x, y, z = msg.attitude_q
+            hdg = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        self.vehicle.follow_target(msg.get_srcSystem(), msg.lat / 1e7, msg.lon / 1e7, msg.alt,
+                                   vn, ve, vd, hdg, now_s)
 
     def _on_param_request_list(self, msg: Message, peer: Peer, now_s: float) -> None:
         self._queue_params(self._paramproto.on_request_list(peer.addr, now_s))

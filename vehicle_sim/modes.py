@@ -14,13 +14,14 @@ class Mode(IntEnum):
     RTL = 6
     LAND = 9
     BRAKE = 17
+    FOLLOW = 23
 
 
 # Modes whose NE position controller is active (HEARTBEAT base_mode GUIDED_ENABLED bit).
-POSITION_MODES = frozenset({Mode.GUIDED, Mode.LOITER, Mode.RTL, Mode.LAND, Mode.BRAKE})
+POSITION_MODES = frozenset({Mode.GUIDED, Mode.LOITER, Mode.RTL, Mode.LAND, Mode.BRAKE, Mode.FOLLOW})
 # Modes that need a position estimate (GPS) to be entered or armed in.
-REQUIRES_GPS = frozenset({Mode.GUIDED, Mode.LOITER, Mode.RTL, Mode.BRAKE})
-# Modes ArduCopter lets you arm in.
+REQUIRES_GPS = frozenset({Mode.GUIDED, Mode.LOITER, Mode.RTL, Mode.BRAKE, Mode.FOLLOW})
+# Modes ArduCopter lets you arm in (not FOLLOW: ModeFollow::allows_arming is false).
 ARMABLE = frozenset({Mode.STABILIZE, Mode.GUIDED, Mode.LOITER, Mode.BRAKE})
 # Modes with a user takeoff (NAV_TAKEOFF with param3 = 0, as MAVProxy and MAVSDK send).
 HAS_USER_TAKEOFF = frozenset({Mode.GUIDED, Mode.LOITER})

@@ -19,6 +19,13 @@ Flight-mode semantics follow ArduCopter (shared/reference/mavlink-autopilots.md 
 - LAND: hold horizontal position, descend at WPNAV_SPEED_DN above LAND_ALT_LOW, then at
   LAND_SPEED; disarm on touchdown.
 - RTL: climb to RTL_ALT (or stay higher), fly home, loiter RTL_LOIT_TIME, land, disarm.
+- FOLLOW (§4.3, AP_Follow + mode_follow.cpp): needs FOLL_ENABLE = 1 and a position; the
+  leader is FOLL_SYSID (0: the first sysid heard, forgotten after 10 s of silence), fed by
+  ``follow_target``; its estimate is extrapolated by velocity and times out after 3 s. The
+  velocity request is the leader's velocity plus FOLL_POS_P times the error to leader + offset
+  (FOLL_OFS_*, NED or rotated by the leader's heading; all zero at entry: the offset at the first
+  valid estimate is captured and kept until the mode is left). No valid estimate, or a leader
+  beyond FOLL_DIST_MAX: hold position. Not armable (as ArduCopter).
 - Auto-disarm after DISARM_DELAY landed and armed; GCS failsafe per FS_GCS_ENABLE.
 """
 
@@ -26,6 +33,7 @@ from __future__ import annotations
 
 import math
 import random
+from typing import NamedTuple
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -50,6 +58,23 @@ BRAKE_ACCEL_SCALE = 2.5      # BRAKE decelerates harder than LOITER
 YAW_FOLLOWS_VEL_FRACTION = 0.05   # WP_YAW_BEHAVIOR: nose along velocity above 5 % of max speed
 WGS84_A_M = 6378137.0
 WGS84_E2 = 6.69437999014e-3
+FOLLOW_TIMEOUT_S = 3.0       # AP_FOLLOW_TIMEOUT_MS: the leader's estimate is stale after this
+FOLLOW_SYSID_TIMEOUT_S = 10.0   # AP_FOLLOW_SYSID_TIMEOUT_MS: forget an automatically chosen leader
+FOLLOW_YAW_MIN_DIST_M = 1.0     # FOLL_YAW_BEHAVE 1: face the leader only when farther than this
+FOLLOW_YAW_MIN_SPEED_M_S = 1.0  # FOLL_YAW_BEHAVE 3: nose along the velocity only above this
+
+
+class _Leader(NamedTuple):
+    """The last position report of the leader, in our local NED, and when it arrived."""
+
+    sysid: int
+    n_m: float
+    e_m: float
+    d_m: float
+    vn_m_s: float
+    ve_m_s: float
+    vd_m_s: float
+    t_s: float
 
 
 class Vehicle:
@@ -105,6 +130,11 @@ class Vehicle:
         self._gcs_heard_s: float | None = None
         self._batt_low_warned = False
         self._texts: list[tuple[int, str]] = []
+        self._leader: _Leader | None = None
+        self._leader_hdg: tuple[float, float] | None = None   # (heading rad, arrival time s)
+        self._foll_auto_sysid = 0          # FOLL_SYSID = 0: the sysid latched on first hearing
+        self._follow_ofs: tuple[float, float, float] | None = None   # offsets captured at entry
+        self._follow_capture = False
 
     # ------------------------------------------------------------------ time
     @property
@@ -260,6 +290,8 @@ class Vehicle:
                     self._rtl_phase = "land"
                 return ap.Request(pos_ne_m=(0.0, 0.0), pos_d_m=-self._rtl_alt_m)
             return self._land_request(pos_ne_m=(0.0, 0.0))
+        if mode == Mode.FOLLOW:
+            return self._follow_request(p)
         return None
 
     def _land_request(self, pos_ne_m: tuple[float, float] | None = None) -> ap.Request:
@@ -312,6 +344,102 @@ class Vehicle:
         if cmd.vel_ned_m_s is not None:  # a function of cmd and gains only: keep it
             self._guided_req = (cmd, req)
         return req
+
+    def _follow_request(self, p: dict[str, float]) -> ap.Request:
+        """ModeFollow::run: guided velocity = leader velocity + FOLL_POS_P × (leader + offset − us)."""
+        lead = self.leader_estimate()
+        if lead is None:
+            return self._hold()
+        est = self._est
+        ln, le, ld, lvn, lve, lvd = lead
+        dn, de, dd = ln - est.n_m, le - est.e_m, ld - est.d_m     # us → leader
+        dist_max = p["FOLL_DIST_MAX"]
+        if dist_max > 0.0 and math.sqrt(dn * dn + de * de + dd * dd) > dist_max:
+            return self._hold()
+        hdg = self._leader_heading()
+        relative = int(p["FOLL_OFS_TYPE"]) == 1
+        if self._follow_capture:   # AP_Follow::init_offsets_if_required
+            if relative and hdg is None:
+                return self._hold()
+            on, oe = -dn, -de
+            if relative:
+                on, oe = _rotate(on, oe, -hdg)
+            self._follow_ofs = (on, oe, -dd)
+            self._follow_capture = False
+        ox, oy, oz = self._follow_ofs if self._follow_ofs is not None else (
+            p["FOLL_OFS_X"], p["FOLL_OFS_Y"], p["FOLL_OFS_Z"])
+        if relative and (ox or oy or oz):   # AP_Follow::get_offsets_ned: needs the leader's heading
+            if hdg is None:
+                return self._hold()
+            ox, oy = _rotate(ox, oy, hdg)
+        en, ee, ed = dn + ox, de + oy, dd + oz   # us → target
+        kp = p["FOLL_POS_P"]
+        vn, ve, vd = lvn + kp * en, lve + kp * ee, lvd + kp * ed
+        speed, speed_max = math.hypot(vn, ve), p["WPNAV_SPEED"] / 100.0
+        if speed > speed_max:
+            vn, ve = vn * speed_max / speed, ve * speed_max / speed
+        vd = min(max(vd, -p["WPNAV_SPEED_UP"] / 100.0), p["WPNAV_SPEED_DN"] / 100.0)
+        behave = int(p["FOLL_YAW_BEHAVE"])
+        yaw_rad = None
+        if behave == 1 and math.hypot(dn, de) > FOLLOW_YAW_MIN_DIST_M:
+            yaw_rad = math.atan2(de, dn)
+        elif behave == 2:
+            yaw_rad = hdg
+        elif behave == 3 and math.hypot(vn, ve) > FOLLOW_YAW_MIN_SPEED_M_S:
+            yaw_rad = math.atan2(ve, vn)
+        return ap.Request(vel_ne_m_s=(vn, ve), vel_d_m_s=vd, yaw_rad=yaw_rad)
+
+    # ------------------------------------------------------------------ follow
+    def _leader_sysid(self) -> int:
+        return int(self.params["FOLL_SYSID"]) or self._foll_auto_sysid
+
+    def follow_target(self, sysid: int, lat_deg: float, lon_deg: float, alt_msl_m: float, vn_m_s: float,
+                      ve_m_s: float, vd_m_s: float, hdg_rad: float | None, now_s: float,
+                      rel_alt_m: float | None = None) -> None:
+        """A position report (GLOBAL_POSITION_INT / FOLLOW_TARGET) from system ``sysid``,
+        received at sim time ``now_s`` (AP_Follow::handle_msg). ``hdg_rad`` None: heading unknown.
+        ``rel_alt_m`` (GLOBAL_POSITION_INT relative_alt) is used instead of the MSL altitude when
+        FOLL_ALT_TYPE = 1: the leader's height above its home becomes ours above our home."""
+        p = self.params
+        if not p["FOLL_ENABLE"] or sysid == self.sysid or (lat_deg == 0.0 and lon_deg == 0.0):
+            return
+        if not int(p["FOLL_SYSID"]):
+            last = self._leader
+            if self._foll_auto_sysid and (last is None or now_s - last.t_s > FOLLOW_SYSID_TIMEOUT_S):
+                self._foll_auto_sysid = 0
+            if not self._foll_auto_sysid:
+                self._foll_auto_sysid = sysid
+        if sysid != self._leader_sysid():
+            return
+        n, e, d = self.local_ned(lat_deg, lon_deg, alt_msl_m)
+        if rel_alt_m is not None and int(p["FOLL_ALT_TYPE"]) == 1:
+            d = -rel_alt_m
+        if not all(math.isfinite(x) for x in (n, e, d, vn_m_s, ve_m_s, vd_m_s)):
+            return
+        if self._leader is not None and self._leader.sysid != sysid:
+            self._leader_hdg = None
+        self._leader = _Leader(sysid, n, e, d, vn_m_s, ve_m_s, vd_m_s, now_s)
+        if hdg_rad is not None and math.isfinite(hdg_rad):
+            self._leader_hdg = (hdg_rad, now_s)
+
+    def leader_estimate(self) -> tuple[float, float, float, float, float, float] | None:
+        """The leader's position (local NED, extrapolated to now) and velocity, or None when never
+        heard, from another sysid than FOLL_SYSID, or older than 3 s."""
+        lead = self._leader
+        if lead is None or lead.sysid != self._leader_sysid():
+            return None
+        dt = self.time_s - lead.t_s
+        if dt > FOLLOW_TIMEOUT_S:
+            return None
+        dt = max(dt, 0.0)
+        return (lead.n_m + lead.vn_m_s * dt, lead.e_m + lead.ve_m_s * dt, lead.d_m + lead.vd_m_s * dt,
+                lead.vn_m_s, lead.ve_m_s, lead.vd_m_s)
+
+    def _leader_heading(self) -> float | None:
+        h = self._leader_hdg
+        if h is None or self.time_s - h[1] > FOLLOW_TIMEOUT_S:
+            return None
+        return h[0]
 
     # ---------------------------------------------------------------- commands
     @property
@@ -379,9 +507,16 @@ class Vehicle:
         if new in REQUIRES_GPS and not self.position_ok:
             self._say(SEV_WARNING, f"Mode change failed: {new.name} requires position")
             return FAILED
+        if new == Mode.FOLLOW and not self.params["FOLL_ENABLE"]:
+            self._say(SEV_WARNING, "Set FOLL_ENABLE = 1")   # ModeFollow::init
+            return FAILED
         self.mode = new
         self._taking_off = False
         self._guided = None
+        # Offsets captured in FOLLOW are reset when it is left (AP_Follow::clear_offsets_if_required).
+        self._follow_ofs = None
+        self._follow_capture = new == Mode.FOLLOW and not any(
+            self.params[k] for k in ("FOLL_OFS_X", "FOLL_OFS_Y", "FOLL_OFS_Z"))
         if new == Mode.RTL:
             self._rtl_phase = "climb"
             self._rtl_alt_m = max(self.params["RTL_ALT"] / 100.0, -self._est.d_m)
@@ -453,6 +588,17 @@ class Vehicle:
         lon = h.lon_deg + math.degrees(e_m / ((rn + h.alt_msl_m) * math.cos(lat0)))
         return lat, lon, h.alt_msl_m - d_m
 
+    def local_ned(self, lat_deg: float, lon_deg: float, alt_msl_m: float) -> tuple[float, float, float]:
+        """The inverse of ``geodetic``: (lat deg, lon deg, alt m MSL) → local NED about home."""
+        h = self.home
+        lat0 = math.radians(h.lat_deg)
+        s2 = math.sin(lat0) ** 2
+        rn = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * s2)
+        rm = rn * (1.0 - WGS84_E2) / (1.0 - WGS84_E2 * s2)
+        n = math.radians(lat_deg - h.lat_deg) * (rm + h.alt_msl_m)
+        e = math.radians(lon_deg - h.lon_deg) * ((rn + h.alt_msl_m) * math.cos(lat0))
+        return n, e, h.alt_msl_m - alt_msl_m
+
     def telemetry(self) -> Telemetry:
         est = self._est
         lat, lon, alt = self.geodetic(est.n_m, est.e_m, est.d_m)
@@ -483,3 +629,9 @@ class Vehicle:
 
 
 _HOLD_YAW = Yaw(YawMode.RATE, 0.0)
+
+
+def _rotate(x: float, y: float, yaw: float) -> tuple[float, float]:
+    """(forward, right) of a body at heading ``yaw`` → (north, east)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return x * c - y * s, x * s + y * c
