@@ -4,6 +4,7 @@ import math
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+from vsim_wire import take_off
 
 from vehicle_sim.modes import Mode
 from vehicle_sim.params import ParamStore
@@ -21,18 +22,7 @@ def vel_cmd(v, vn=0.0, ve=0.0, vd=0.0, yaw_rate=0.0, frame=mavlink2.MAV_FRAME_LO
 
 
 def airborne(alt_m=10.0, **params) -> Vehicle:
-    v = Vehicle(1, params=ParamStore(params))
-    v.run(2.5)  # GPS lock
-    assert v.set_mode(Mode.GUIDED) == ACCEPTED
-    assert v.arm() == ACCEPTED
-    assert v.takeoff(alt_m) == ACCEPTED
-    for _ in range(40):
-        v.run(0.5)
-        if not v.taking_off:
-            break
-    assert not v.taking_off and not v.landed
-    v.run(3.0)
-    return v
+    return take_off(1, alt_m=alt_m, settle_s=3.0, **params)
 
 
 def fly(v: Vehicle, seconds: float, cmd=None, every_s=0.05, probe=None):

@@ -7,7 +7,7 @@ import math
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from vsim_wire import Sim
+from vsim_wire import Sim, take_off
 
 from vehicle_sim import messages
 from vehicle_sim.messages import Context
@@ -25,17 +25,7 @@ FOLLOWER_EAST_M = 15.0   # the follower's home is this far east of the leader's
 
 
 def airborne(sysid: int, home: Home | None = None, alt_m: float = 10.0, **params) -> Vehicle:
-    v = Vehicle(sysid, home=home, params=ParamStore(params))
-    v.run(2.5)  # GPS lock
-    assert v.set_mode(Mode.GUIDED) == ACCEPTED
-    assert v.arm() == ACCEPTED
-    assert v.takeoff(alt_m) == ACCEPTED
-    for _ in range(40):
-        v.run(0.5)
-        if not v.taking_off:
-            break
-    assert not v.taking_off and not v.landed
-    return v
+    return take_off(sysid, home=home, alt_m=alt_m, **params)
 
 
 def follower_home() -> Home:

@@ -5,6 +5,8 @@ from __future__ import annotations
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from vehicle_sim.endpoint import Endpoint
+from vehicle_sim.modes import Mode
+from vehicle_sim.params import ParamStore
 from vehicle_sim.vehicle import Vehicle
 
 M = mavlink2
@@ -121,3 +123,21 @@ def airborne(alt_m: float = 5.0) -> tuple[Sim, Gcs]:
             break
     assert sim.vehicle.telemetry().landed_state == M.MAV_LANDED_STATE_IN_AIR
     return sim, gcs
+
+
+def take_off(sysid: int = 1, home=None, alt_m: float = 10.0, settle_s: float = 0.0, **params):
+    """An in-process Vehicle (no MAVLink) in GUIDED, armed and hovering at ``alt_m``: GPS lock,
+    GUIDED, arm, NAV_TAKEOFF until the takeoff completes, then ``settle_s`` more of hover."""
+    ok = mavlink2.MAV_RESULT_ACCEPTED
+    v = Vehicle(sysid, home=home, params=ParamStore(params))
+    v.run(2.5)  # GPS lock
+    assert v.set_mode(Mode.GUIDED) == ok
+    assert v.arm() == ok
+    assert v.takeoff(alt_m) == ok
+    for _ in range(40):
+        v.run(0.5)
+        if not v.taking_off:
+            break
+    assert not v.taking_off and not v.landed
+    v.run(settle_s)
+    return v
