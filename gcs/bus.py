@@ -196,6 +196,20 @@ def _error_text(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
+
+def _undeclare_and_close(entities: list, session: zenoh.Session | None) -> None:
+    """Undeclare subscribers, queryables and tokens (best effort), then close the session we
+    own: an unclosed session with callback entities keeps the process from exiting."""
+    try:
+        for ent in entities:
+            if ent is not None:
+                with contextlib.suppress(Exception):
+                    ent.undeclare()
+    finally:
+        if session is not None:
+            session.close()
+
+
 class GcsBus:
     """The ground station's end of the bus (see the module docstring)."""
 
@@ -259,19 +273,10 @@ class GcsBus:
         self._closed = True
         for task in list(self._tasks):
             task.cancel()
-        try:
-            for q in self._queryables:
-                with contextlib.suppress(Exception):
-                    q.undeclare()
-            for tok in [*self._vehicle_tokens.values(), self._gcs_token]:
-                if tok is not None:
-                    with contextlib.suppress(Exception):
-                        tok.undeclare()
-        finally:
-            self._queryables.clear()
-            self._vehicle_tokens.clear()
-            if self._owns_session and self._session is not None:
-                self._session.close()
+        entities = [*self._queryables, *self._vehicle_tokens.values(), self._gcs_token]
+        self._queryables.clear()
+        self._vehicle_tokens.clear()
+        _undeclare_and_close(entities, self._session if self._owns_session else None)
 
     def __enter__(self) -> GcsBus:
         return self.open()
@@ -557,14 +562,9 @@ class BusClient:
         if self._closed:
             return
         self._closed = True
-        try:
-            for ent in self._entities:
-                with contextlib.suppress(Exception):
-                    ent.undeclare()
-        finally:
-            self._entities.clear()
-            if self._owns_session and self._session is not None:
-                self._session.close()
+        entities = list(self._entities)
+        self._entities.clear()
+        _undeclare_and_close(entities, self._session if self._owns_session else None)
 
     def __enter__(self) -> BusClient:
         return self.open()
