@@ -24,7 +24,6 @@ from typing import NamedTuple
 from vehicle_sim.frame import GRAVITY_M_S2, FrameParams
 from vehicle_sim.mixer import Rotors
 
-DEFAULT_RATE_HZ = 400.0
 _tuple_new = tuple.__new__
 
 
@@ -188,22 +187,3 @@ def integrate(s: RigidBodyState, rotor_cmd_rad_s: Rotors, c: StepConstants,
     # tuple.__new__ builds the NamedTuple without its Python-level __new__ (hot path).
     return _tuple_new(RigidBodyState, (n_m, e_m, d, vn, ve, vd, qw, qx, qy, qz, p, q, r, (w1, w2, w3, w4),
                                        on_ground))
-
-
-def acceleration_ned(s: RigidBodyState, frame: FrameParams,
-                     wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> tuple[float, float, float]:
-    """Specific acceleration of the state as it stands (m/s², NED), for tests and telemetry."""
-    thrust = wrench_thrust(s, frame)
-    qw, qx, qy, qz = s.qw, s.qx, s.qy, s.qz
-    r02 = 2.0 * (qx * qz + qw * qy)
-    r12 = 2.0 * (qy * qz - qw * qx)
-    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
-    m = frame.mass_kg
-    return ((-thrust * r02 - frame.drag_xy_n_s_m * (s.vn_m_s - wind_ned_m_s[0])) / m,
-            (-thrust * r12 - frame.drag_xy_n_s_m * (s.ve_m_s - wind_ned_m_s[1])) / m,
-            GRAVITY_M_S2 + (-thrust * r22 - frame.drag_z_n_s_m * (s.vd_m_s - wind_ned_m_s[2])) / m)
-
-
-def wrench_thrust(s: RigidBodyState, frame: FrameParams) -> float:
-    """Total rotor thrust of the state, N."""
-    return frame.k_thrust * sum(w * w for w in s.rotor_rad_s)
