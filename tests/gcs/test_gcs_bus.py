@@ -10,7 +10,6 @@ import asyncio
 import contextlib
 import json
 import math
-import socket
 import subprocess
 import sys
 import time
@@ -19,6 +18,7 @@ from pathlib import Path
 
 import pytest
 import zenoh
+from wire import free_tcp_port
 
 from gcs.bus import BusClient, BusConfig, BusSnapshot, GcsBus, SnapshotBoard, normalize_result
 from gcs.bus_schema import (
@@ -35,12 +35,6 @@ from gcs.bus_schema import (
 
 HERE = Path(__file__).parent
 TEST_DEADLINE_S = 20.0
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def vstate(sysid: int, *, mode: str = "GUIDED", heard_s: float = 0.05, t_s: float = 0.0) -> VehicleState:
@@ -149,7 +143,7 @@ def test_normalize_result():
 @pytest.mark.asyncio
 @with_deadline
 async def test_state_formation_and_events_arrive():
-    port = free_port()
+    port = free_tcp_port()
     board = SnapshotBoard()
     for i in (1, 2, 3):
         board.set_vehicle(vstate(i))
@@ -175,7 +169,7 @@ async def test_state_formation_and_events_arrive():
 @pytest.mark.asyncio
 @with_deadline
 async def test_commands_ok_error_and_async_sink_run_on_the_loop():
-    port = free_port()
+    port = free_tcp_port()
     board = SnapshotBoard()
 
     async def slow_takeoff(req: CommandRequest):
@@ -213,7 +207,7 @@ async def test_commands_ok_error_and_async_sink_run_on_the_loop():
 @pytest.mark.asyncio
 @with_deadline
 async def test_bad_request_payload_gets_clear_error_reply():
-    port = free_port()
+    port = free_tcp_port()
     sink = RecordingSink()
     async with running_gcs(SnapshotBoard(), sink, port), client_for(port) as client:
 
@@ -234,7 +228,7 @@ async def test_bad_request_payload_gets_clear_error_reply():
 @pytest.mark.asyncio
 @with_deadline
 async def test_sink_slower_than_gcs_timeout_replies_error():
-    port = free_port()
+    port = free_tcp_port()
 
     async def stuck(req):
         await asyncio.sleep(30)
@@ -250,7 +244,7 @@ async def test_sink_slower_than_gcs_timeout_replies_error():
 @pytest.mark.asyncio
 @with_deadline
 async def test_no_ground_station_is_a_clear_error_quickly():
-    port = free_port()
+    port = free_tcp_port()
     async with client_for(port) as client:
         t0 = time.monotonic()
         r = await client.send(CommandRequest("arm"), timeout_s=3.0)
@@ -262,7 +256,7 @@ async def test_no_ground_station_is_a_clear_error_quickly():
 
 
 def test_sync_sink_without_loop_is_served_on_the_zenoh_thread():
-    port = free_port()
+    port = free_tcp_port()
     sink = RecordingSink()
     bus = GcsBus(SnapshotBoard(), sink, BusConfig(fleet="t", listen=(f"tcp/127.0.0.1:{port}",)))
     try:
@@ -278,7 +272,7 @@ def test_sync_sink_without_loop_is_served_on_the_zenoh_thread():
 @pytest.mark.asyncio
 @with_deadline
 async def test_liveliness_gcs_and_vehicles_appear_and_disappear():
-    port = free_port()
+    port = free_tcp_port()
     board = SnapshotBoard()
     board.set_vehicle(vstate(1))
     board.set_vehicle(vstate(2))
@@ -298,7 +292,7 @@ async def test_liveliness_gcs_and_vehicles_appear_and_disappear():
 @pytest.mark.asyncio
 @with_deadline
 async def test_late_client_sees_existing_tokens_and_bad_payloads_are_counted():
-    port = free_port()
+    port = free_tcp_port()
     board = SnapshotBoard()
     board.set_vehicle(vstate(5))
     async with running_gcs(board, RecordingSink(), port) as bus:
@@ -316,7 +310,7 @@ async def test_late_client_sees_existing_tokens_and_bad_payloads_are_counted():
 @pytest.mark.asyncio
 @with_deadline
 async def test_remote_client_in_another_process_sees_fleet_and_commands():
-    port = free_port()
+    port = free_tcp_port()
     board = SnapshotBoard()
     for i in (1, 2, 3):
         board.set_vehicle(vstate(i, mode="GUIDED"))

@@ -27,6 +27,7 @@ import uuid
 from pathlib import Path
 
 import pytest
+from wire import free_tcp_port
 
 from gcs.bus import BusConfig
 from gcs.config import load_config
@@ -38,12 +39,6 @@ from gcs.tui.widgets import FleetTable
 HERE = Path(__file__).parent
 SPEEDUP = 5.0
 SIZE = (150, 45)
-
-
-def free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def vehicle_sims_of(pid: int) -> list[int]:
