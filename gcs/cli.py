@@ -23,10 +23,10 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from gcs.bus import DEFAULT_ENDPOINT, BusConfig
-from gcs.bus_schema import DEFAULT_FLEET
-from gcs.codec import key_from_passphrase
+from gcs.bus.node import DEFAULT_ENDPOINT, BusConfig
+from gcs.bus.schema import DEFAULT_FLEET
 from gcs.config import ENDPOINT_KINDS, ConfigError, load_config, parse_endpoint
+from gcs.mavlink.codec import key_from_passphrase
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -99,7 +99,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         from gcs.tui.__main__ import tui_main
 
         return tui_main(argv[1:])
-    from gcs.runner import RunOptions, run, run_with_tui
+    from gcs.shell.station import RunOptions, run, run_with_tui
 
     try:
         args = build_parser().parse_args(argv)

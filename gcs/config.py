@@ -33,7 +33,7 @@ from formation.leader import LeaderParams
 from formation.scenario import FleetConfig, FormationConfig, VehicleConfig, flight_duration_s, follower_offsets
 from formation.shapes import Offset
 from formation.trajectory import TrajectoryConfig
-from gcs.frames import LocalTangentPlane
+from gcs.mavlink.frames import LocalTangentPlane
 
 __all__ = [
     "ConfigError",

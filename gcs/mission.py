@@ -77,10 +77,10 @@ from formation.metrics import FollowerMetrics, follower_metrics
 from formation.shapes import Offset
 from formation.sliding_mode import FollowerInput, LawState, LeaderInput, SlidingModeParams, follower_command
 from formation.trajectory import Trajectory, TrajectoryConfig, make_trajectory
-from gcs.codec import Message
-from gcs.commands import CommandSpec, CommandTransaction
 from gcs.config import GcsConfig
-from gcs.fleet import Fleet, VehicleProxy, hold_spec, takeoff_spec
+from gcs.mavlink.codec import Message
+from gcs.mavlink.commands import CommandSpec, CommandTransaction
+from gcs.mavlink.fleet import Fleet, VehicleProxy, hold_spec, takeoff_spec
 
 Submit = Callable[[int, CommandSpec, float], CommandTransaction]
 Setpoint = tuple[int, Message]

@@ -1,4 +1,4 @@
-"""Textual ground station UI over the fleet bus (``gcs.bus``)."""
+"""Textual ground station UI over the fleet bus (``gcs.bus.node``)."""
 
 from gcs.tui.app import BusClientLike, GroundStationApp
 

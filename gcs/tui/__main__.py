@@ -11,8 +11,8 @@ import socket
 import sys
 from collections.abc import Sequence
 
-from gcs.bus import DEFAULT_ENDPOINT, BusClient, BusConfig
-from gcs.bus_schema import DEFAULT_FLEET
+from gcs.bus.node import DEFAULT_ENDPOINT, BusClient, BusConfig
+from gcs.bus.schema import DEFAULT_FLEET
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -23,8 +23,8 @@ from textual.screen import Screen
 from textual.timer import Timer
 from textual.widgets import Footer, Header, RichLog, Static
 
-from gcs.bus import BusSnapshot
-from gcs.bus_schema import CommandReply, CommandRequest, FormationStatus, SchemaError
+from gcs.bus.node import BusSnapshot
+from gcs.bus.schema import CommandReply, CommandRequest, FormationStatus, SchemaError
 from gcs.tui.render import (
     detail_text,
     event_text,

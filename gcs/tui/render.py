@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 from rich.text import Text
 
-from gcs.bus import BusSnapshot
-from gcs.bus_schema import SEVERITY_NAMES, Event, FormationStatus, VehicleState
+from gcs.bus.node import BusSnapshot
+from gcs.bus.schema import SEVERITY_NAMES, Event, FormationStatus, VehicleState
 
 STALE_S = 1.5  # no fresh state for this long: STALE
 LOST_S = 5.0  # ... this long (or its liveliness token gone): LOST

@@ -3,7 +3,7 @@
     python tests/bench/bench_gcs.py [--fly-s 10] [--sizes 3 20]
 
 One process, one thread, wall clock (no speedup), real UDP sockets on 127.0.0.1: the gcs
-core (LinkManager + Fleet + Mission, exactly as gcs.runner wires them) on one socket, and N
+core (LinkManager + Fleet + Mission, exactly as gcs.shell.station wires them) on one socket, and N
 kinematic scripted ArduCopters (tests/gcs/mission_peer.py) on their own sockets, each
 streaming what the gcs requests (GLOBAL_POSITION_INT and ATTITUDE at 20 Hz, SYS_STATUS,
 GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION at 1 Hz) plus HEARTBEAT at 1 Hz, one
@@ -36,8 +36,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "gcs"))  # mission_
 from mission_peer import KinematicCopter
 
 from gcs.config import default_config_text, load_config
-from gcs.fleet import Fleet
-from gcs.link import LinkConfig, LinkManager
+from gcs.mavlink.fleet import Fleet
+from gcs.mavlink.link import LinkConfig, LinkManager
 from gcs.mission import Mission, MissionPlan, Phase
 
 CONTROL_DT_S = 0.05

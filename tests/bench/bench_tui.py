@@ -21,8 +21,8 @@ import asyncio
 import math
 import time
 
-from gcs.bus import BusSnapshot
-from gcs.bus_schema import CommandReply, CommandRequest, Event, FollowerStatus, FormationStatus, LinkInfo, VehicleState
+from gcs.bus.node import BusSnapshot
+from gcs.bus.schema import CommandReply, CommandRequest, Event, FollowerStatus, FormationStatus, LinkInfo, VehicleState
 from gcs.tui import GroundStationApp
 
 

@@ -10,8 +10,8 @@ from __future__ import annotations
 import json
 import sys
 
-from gcs.bus import BusClient, BusConfig
-from gcs.bus_schema import CommandRequest
+from gcs.bus.node import BusClient, BusConfig
+from gcs.bus.schema import CommandRequest
 
 
 def main() -> int:

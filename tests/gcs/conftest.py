@@ -12,7 +12,7 @@ sys.path.insert(0, str(Path(__file__).parent))  # scripted_peer, px4_peer
 
 from scripted_peer import ScriptedVehicle
 
-from gcs.link import LinkConfig, LinkManager, Outgoing
+from gcs.mavlink.link import LinkConfig, LinkManager, Outgoing
 
 
 class Net:

@@ -6,7 +6,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from scripted_peer import ArduPilotPeer
 from wire import fake_vehicle, heartbeat
 
-from gcs.adapters import (
+from gcs.mavlink.adapters import (
     VELOCITY_YAW_RATE_TYPE_MASK,
     ArduPilotAdapter,
     CopterMode,
@@ -17,8 +17,8 @@ from gcs.adapters import (
     UnsupportedAutopilotError,
     adapter_for,
 )
-from gcs.commands import CommandError
-from gcs.link import LinkConfig, LinkManager
+from gcs.mavlink.commands import CommandError
+from gcs.mavlink.link import LinkConfig, LinkManager
 
 
 def _run_command(net, sysid, spec, *, until_extra_s=2.0):

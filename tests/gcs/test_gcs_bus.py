@@ -20,8 +20,8 @@ import pytest
 import zenoh
 from wire import free_tcp_port
 
-from gcs.bus import BusClient, BusConfig, BusSnapshot, GcsBus, SnapshotBoard, normalize_result
-from gcs.bus_schema import (
+from gcs.bus.node import BusClient, BusConfig, BusSnapshot, GcsBus, SnapshotBoard, normalize_result
+from gcs.bus.schema import (
     CommandReply,
     CommandRequest,
     Event,

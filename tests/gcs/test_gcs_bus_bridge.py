@@ -9,10 +9,10 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from test_gcs_mission import World
 
 from formation.shapes import Offset, ShapeConfig
-from gcs.adapters import ArduPilotAdapter, CopterMode, PX4Adapter
-from gcs.bus_bridge import BridgeError, StationBridge, mode_spec, shape_offsets, slot_ne
-from gcs.bus_schema import CommandRequest, Event, FormationStatus, VehicleState
-from gcs.commands import CommandError
+from gcs.bus.bridge import BridgeError, StationBridge, mode_spec, shape_offsets, slot_ne
+from gcs.bus.schema import CommandRequest, Event, FormationStatus, VehicleState
+from gcs.mavlink.adapters import ArduPilotAdapter, CopterMode, PX4Adapter
+from gcs.mavlink.commands import CommandError
 from gcs.mission import Mission, Phase
 
 

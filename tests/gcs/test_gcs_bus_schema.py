@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from gcs.bus_schema import (
+from gcs.bus.schema import (
     SCHEMA_VERSION,
     VERBS,
     CommandReply,

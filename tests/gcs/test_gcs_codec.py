@@ -1,7 +1,7 @@
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from wire import decode, fake_vehicle, packet
 
-from gcs.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, PeerCodec
+from gcs.mavlink.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, PeerCodec
 
 
 def _heartbeat_bytes(sysid: int = 1) -> bytes:

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from gcs.config import load_config
-from gcs.spawn import free_udp_port, vehicle_command
+from gcs.shell.spawn import free_udp_port, vehicle_command
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 SPEEDUP = 5.0

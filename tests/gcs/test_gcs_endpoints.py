@@ -12,9 +12,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from scripted_peer import ArduPilotPeer
 
 from gcs.config import ENDPOINT_KINDS, parse_endpoint
-from gcs.link import LinkConfig, LinkManager
-from gcs.spawn import free_udp_port
-from gcs.udp import UdpLink
+from gcs.mavlink.link import LinkConfig, LinkManager
+from gcs.shell.spawn import free_udp_port
+from gcs.shell.udp import UdpLink
 
 
 def test_parse_stream_endpoints():

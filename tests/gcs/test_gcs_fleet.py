@@ -9,10 +9,10 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from wire import fake_vehicle
 
-from gcs.adapters import PX4Adapter
-from gcs.commands import CommandError, CommandSpec, CommandTransaction
-from gcs.fleet import Fleet, Geodetic, VehicleProxy, hold_spec, takeoff_spec
-from gcs.link import LinkManager
+from gcs.mavlink.adapters import PX4Adapter
+from gcs.mavlink.commands import CommandError, CommandSpec, CommandTransaction
+from gcs.mavlink.fleet import Fleet, Geodetic, VehicleProxy, hold_spec, takeoff_spec
+from gcs.mavlink.link import LinkManager
 
 PREARM = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
 GPS = mavlink2.MAV_SYS_STATUS_SENSOR_GPS

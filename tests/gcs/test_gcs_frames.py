@@ -5,7 +5,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from gcs.frames import (
+from gcs.mavlink.frames import (
     WGS84_A_M,
     WGS84_B_M,
     WGS84_E2,

@@ -3,8 +3,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from scripted_peer import ArduPilotPeer
 from wire import decode, decode_all, fake_vehicle, heartbeat, of_type, packet
 
-from gcs.commands import CommandSpec
-from gcs.link import LinkConfig, LinkManager, StreamMethod, StreamSpec, UnknownVehicleError
+from gcs.mavlink.commands import CommandSpec
+from gcs.mavlink.link import LinkConfig, LinkManager, StreamMethod, StreamSpec, UnknownVehicleError
 
 GPI = mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
 ATT = mavlink2.MAVLINK_MSG_ID_ATTITUDE

@@ -10,8 +10,8 @@ from mission_peer import KinematicCopter
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs.config import load_config
-from gcs.fleet import Fleet
-from gcs.link import LinkConfig, LinkManager
+from gcs.mavlink.fleet import Fleet
+from gcs.mavlink.link import LinkConfig, LinkManager
 from gcs.mission import Mission, MissionPlan, Phase, formed_up, is_down, is_up, preflight_problems
 
 CONTROL_DT_S = 0.05

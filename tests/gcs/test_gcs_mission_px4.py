@@ -18,7 +18,7 @@ from px4_peer import (
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from test_gcs_mission import World
 
-from gcs.adapters import PX4Adapter, SetpointPrestream
+from gcs.mavlink.adapters import PX4Adapter, SetpointPrestream
 from gcs.mission import Phase
 
 OFFBOARD = px4_custom_mode(MAIN_OFFBOARD)

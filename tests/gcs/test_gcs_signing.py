@@ -11,11 +11,11 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs import cli
-from gcs.codec import NEW_STREAM_MAX_BEHIND, PeerCodec, Signing, key_from_passphrase, wall_timestamp
-from gcs.commands import CommandSpec
 from gcs.config import ConfigError, GcsSection, default_config_text, load_config
-from gcs.link import LinkConfig, LinkManager
-from gcs.spawn import free_udp_port
+from gcs.mavlink.codec import NEW_STREAM_MAX_BEHIND, PeerCodec, Signing, key_from_passphrase, wall_timestamp
+from gcs.mavlink.commands import CommandSpec
+from gcs.mavlink.link import LinkConfig, LinkManager
+from gcs.shell.spawn import free_udp_port
 
 M = mavlink2
 KEY = key_from_passphrase("swarm-passphrase")
@@ -153,7 +153,7 @@ def test_config_signing_passphrase_env(tmp_path) -> None:
 
 
 def _captured_options(monkeypatch, argv):
-    import gcs.runner as runner
+    import gcs.shell.station as runner
 
     seen = {}
 

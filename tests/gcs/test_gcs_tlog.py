@@ -3,8 +3,8 @@ import struct
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from wire import decode, fake_vehicle, heartbeat
 
-from gcs.codec import PeerCodec
-from gcs.tlog import TlogWriter
+from gcs.mavlink.codec import PeerCodec
+from gcs.shell.tlog import TlogWriter
 
 T0_S = 1_700_000_000.25
 

@@ -10,8 +10,8 @@ import socket
 import pytest
 from textual.widgets import Input, RichLog, Static
 
-from gcs.bus import BusClient, BusConfig, BusSnapshot, GcsBus, SnapshotBoard
-from gcs.bus_schema import (
+from gcs.bus.node import BusClient, BusConfig, BusSnapshot, GcsBus, SnapshotBoard
+from gcs.bus.schema import (
     CommandReply,
     CommandRequest,
     Event,

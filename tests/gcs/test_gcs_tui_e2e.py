@@ -29,10 +29,10 @@ from pathlib import Path
 import pytest
 from wire import free_tcp_port
 
-from gcs.bus import BusConfig
+from gcs.bus.node import BusConfig
 from gcs.config import load_config
-from gcs.runner import GroundStation, RunOptions, run_station_with_app
-from gcs.spawn import free_udp_port
+from gcs.shell.spawn import free_udp_port
+from gcs.shell.station import GroundStation, RunOptions, run_station_with_app
 from gcs.tui.app import GroundStationApp
 from gcs.tui.widgets import FleetTable
 
@@ -232,8 +232,8 @@ def test_real_gcs_command_in_tmux(tmp_path):
 @pytest.mark.asyncio
 async def test_readme_plain_zenoh_snippet_sees_the_fleet():
     """The README's watch snippet, run verbatim (endpoint and duration swapped) in another process."""
-    from gcs.bus import GcsBus, SnapshotBoard
-    from gcs.bus_schema import LinkInfo, VehicleState
+    from gcs.bus.node import GcsBus, SnapshotBoard
+    from gcs.bus.schema import LinkInfo, VehicleState
 
     readme = (HERE.parents[1] / "README.md").read_text()
     block = readme.split("Watching the fleet from plain zenoh Python", 1)[1].split("```python\n", 1)[1]

@@ -4,8 +4,8 @@ import math
 
 from rich.cells import cell_len
 
-from gcs.bus import BusSnapshot
-from gcs.bus_schema import FollowerStatus, LinkInfo, VehicleState
+from gcs.bus.node import BusSnapshot
+from gcs.bus.schema import FollowerStatus, LinkInfo, VehicleState
 from gcs.tui.render import (
     FLEET_CELL_PAD,
     FLEET_COLUMNS,

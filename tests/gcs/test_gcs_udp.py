@@ -6,10 +6,10 @@ import socket
 import pytest
 from scripted_peer import ArduPilotPeer
 
-from gcs.adapters import ArduPilotAdapter
-from gcs.commands import CommandError
-from gcs.link import LinkConfig, LinkManager
-from gcs.udp import UdpLink
+from gcs.mavlink.adapters import ArduPilotAdapter
+from gcs.mavlink.commands import CommandError
+from gcs.mavlink.link import LinkConfig, LinkManager
+from gcs.shell.udp import UdpLink
 
 
 @pytest.mark.e2e

@@ -7,7 +7,7 @@ from collections.abc import Iterable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from gcs.link import Outgoing
+from gcs.mavlink.link import Outgoing
 
 
 def free_tcp_port() -> int:

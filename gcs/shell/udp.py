@@ -16,10 +16,10 @@ import socket
 import time
 from collections.abc import Callable
 
-from gcs.codec import Message
-from gcs.commands import CommandSpec, CommandTransaction
-from gcs.link import LinkManager, Outgoing
-from gcs.tlog import TlogWriter
+from gcs.mavlink.codec import Message
+from gcs.mavlink.commands import CommandSpec, CommandTransaction
+from gcs.mavlink.link import LinkManager, Outgoing
+from gcs.shell.tlog import TlogWriter
 
 DEFAULT_TICK_S = 0.02
 TCP_RECONNECT_S = 1.0  # between connection attempts (mavutil's reconnect_delay; MAVProxy retries too)

@@ -13,7 +13,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import BinaryIO
 
-from gcs.codec import Message
+from gcs.mavlink.codec import Message
 
 US_PER_S = 1_000_000
 _TIMESTAMP = struct.Struct(">Q")

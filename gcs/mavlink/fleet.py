@@ -12,7 +12,7 @@ formation. ``Fleet.state(sysid, now_s)`` gives a vehicle's formation-frame state
 to ``now_s`` by its velocity (the telemetry's age is estimated from ``time_boot_ms``), so the
 leader's and a follower's samples refer to the same instant.
 
-The async helpers (``await proxy.arm()`` …) go through a ``Commander`` (``gcs.udp.UdpLink``
+The async helpers (``await proxy.arm()`` …) go through a ``Commander`` (``gcs.shell.udp.UdpLink``
 is one): they wait for COMMAND_ACK with the link's retries and raise ``CommandError``.
 """
 
@@ -26,7 +26,7 @@ from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from gcs.adapters import (
+from gcs.mavlink.adapters import (
     ArduPilotAdapter,
     AutopilotAdapter,
     PX4Adapter,
@@ -35,9 +35,9 @@ from gcs.adapters import (
     adapter_for,
     is_armed,
 )
-from gcs.codec import Message
-from gcs.commands import CommandSpec, CommandTransaction
-from gcs.frames import (
+from gcs.mavlink.codec import Message
+from gcs.mavlink.commands import CommandSpec, CommandTransaction
+from gcs.mavlink.frames import (
     CM_PER_M,
     DEG_E7,
     MM_PER_M,
@@ -45,7 +45,7 @@ from gcs.frames import (
     LocalTangentPlane,
     formation_state,
 )
-from gcs.link import LinkManager, LinkStats
+from gcs.mavlink.link import LinkManager, LinkStats
 
 MS_PER_S = 1000.0
 PREARM_BIT = mavlink2.MAV_SYS_STATUS_PREARM_CHECK

@@ -6,7 +6,7 @@ a control loop at the configured rate on a clock scaled by ``speedup`` (sim seco
 processes are stopped whatever happens.
 
 With ``RunOptions.bus`` the station also opens the zenoh fleet bus (``gcs.bus.GcsBus`` over a
-``gcs.bus_bridge.StationBridge``) on its own loop: ``bus.run()`` publishes at 10 Hz as a task
+``gcs.bus.bridge.StationBridge``) on its own loop: ``bus.run()`` publishes at 10 Hz as a task
 and the bus is closed in ``finally``. With ``RunOptions.operator`` the mission is operator-driven
 (the TUI's): it waits for commands and runs until ``stop()``. ``run_with_tui`` runs the station
 and the Textual TUI in one process and one loop; the TUI sees the station only through a
@@ -24,19 +24,19 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from gcs.adapters import SetpointFrame
-from gcs.bus import BusClient, BusConfig, GcsBus
-from gcs.bus_bridge import StationBridge
-from gcs.codec import Message
-from gcs.commands import DEFAULT_RETRY_INTERVAL_S, CommandSpec, CommandTransaction
+from gcs.bus.bridge import StationBridge
+from gcs.bus.node import BusClient, BusConfig, GcsBus
 from gcs.config import ENDPOINT_KINDS, GcsConfig, parse_endpoint
-from gcs.fleet import Fleet
-from gcs.link import LinkConfig, LinkManager, UnknownVehicleError
+from gcs.mavlink.adapters import SetpointFrame
+from gcs.mavlink.codec import Message
+from gcs.mavlink.commands import DEFAULT_RETRY_INTERVAL_S, CommandSpec, CommandTransaction
+from gcs.mavlink.fleet import Fleet
+from gcs.mavlink.link import LinkConfig, LinkManager, UnknownVehicleError
 from gcs.mission import POSITION_STALE_S, Mission, MissionPlan, MissionResult, Phase, is_down
 from gcs.report import write_reports
-from gcs.spawn import SpawnedFleet
-from gcs.tlog import TlogWriter
-from gcs.udp import UdpLink
+from gcs.shell.spawn import SpawnedFleet
+from gcs.shell.tlog import TlogWriter
+from gcs.shell.udp import UdpLink
 
 WALL_HEARTBEAT_TIMEOUT_S = 3.5  # QGC's comm-lost time, in wall seconds
 PROGRESS_EVERY_S = 5.0  # sim seconds between status lines

@@ -30,15 +30,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.shapes import Offset, ShapeConfig, offsets_for
-from gcs.adapters import (
-    ArduPilotAdapter,
-    AutopilotAdapter,
-    CopterMode,
-    Px4AutoSubMode,
-    Px4MainMode,
-    Px4Mode,
-)
-from gcs.bus_schema import (
+from gcs.bus.schema import (
     SEVERITY_ERROR,
     SEVERITY_INFO,
     SEVERITY_WARNING,
@@ -50,8 +42,16 @@ from gcs.bus_schema import (
     LinkInfo,
     VehicleState,
 )
-from gcs.commands import CommandError, CommandSpec
-from gcs.fleet import Fleet, VehicleProxy, hold_spec, takeoff_spec
+from gcs.mavlink.adapters import (
+    ArduPilotAdapter,
+    AutopilotAdapter,
+    CopterMode,
+    Px4AutoSubMode,
+    Px4MainMode,
+    Px4Mode,
+)
+from gcs.mavlink.commands import CommandError, CommandSpec
+from gcs.mavlink.fleet import Fleet, VehicleProxy, hold_spec, takeoff_spec
 from gcs.mission import ACTIVE_CONTROL, Mission, MissionRequestError, Phase
 
 NAN = math.nan
@@ -257,7 +257,7 @@ class StationBridge:
 
     @classmethod
     def for_station(cls, station: Any, **kwargs: Any) -> StationBridge:
-        """Bridge a ``gcs.runner.GroundStation``."""
+        """Bridge a ``gcs.shell.station.GroundStation``."""
         return cls(
             station.fleet, station.mission, station.clock, speedup=station.opts.speedup,
             shape=station.cfg.formation.shape, command_options={"retry_interval_s": station._retry_interval_s()},

@@ -1,6 +1,6 @@
 """The fleet bus on Eclipse Zenoh: the ground station publishes, observers subscribe and command.
 
-Key space and payloads: ``gcs.bus_schema``. Two ends:
+Key space and payloads: ``gcs.bus.schema``. Two ends:
 
 * ``GcsBus(source, sink, config)``: inside the ground station. ``publish_once()`` (or the
   ``run()`` task, 10 Hz) takes a snapshot from a ``StateSource`` and puts it on the bus; the
@@ -35,7 +35,7 @@ from typing import Any, Protocol
 
 import zenoh
 
-from gcs.bus_schema import (
+from gcs.bus.schema import (
     DEFAULT_FLEET,
     SEVERITY_INFO,
     SEVERITY_WARNING,

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from gcs.codec import Message
-from gcs.commands import CommandSpec
+from gcs.mavlink.codec import Message
+from gcs.mavlink.commands import CommandSpec
 
 NAN = math.nan
 

@@ -4,7 +4,7 @@ A transaction is a small state machine fed ``now``: ``start`` gives the first me
 ``on_message`` matches the ACK, ``poll`` gives a resend when one is due or finishes it with
 a timeout. Like MAVSDK it resends every 0.5 s, three attempts in all, with ``confirmation``
 incremented on each resend. Transactions produce *messages*, not bytes: packing belongs to
-the per-peer codec, which owns the sequence number (see ``gcs.link.LinkManager``).
+the per-peer codec, which owns the sequence number (see ``gcs.mavlink.link.LinkManager``).
 
 The ACK does not carry the command's parameters, so only one transaction per
 (target sysid, command) may be in flight; ``CommandQueue`` queues the others.
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from gcs.codec import GCS_SYSTEM_ID, Message
+from gcs.mavlink.codec import GCS_SYSTEM_ID, Message
 
 PARAM_COUNT = 7
 DEFAULT_RETRY_INTERVAL_S = 0.5

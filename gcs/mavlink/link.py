@@ -13,7 +13,7 @@ messages; ``tick(now_s)`` returns the ``(peer_id, bytes)`` datagrams that are du
 - stream requests: SET_MESSAGE_INTERVAL per message id, REQUEST_DATA_STREAM for the
   message's group if the vehicle refuses or does not answer, re-requested when a stream
   goes quiet for ``stream_stale_factor`` × its interval;
-- command transactions (``gcs.commands``) routed through the owner peer;
+- command transactions (``gcs.mavlink.commands``) routed through the owner peer;
 - MAVLink 2 signing when ``LinkConfig.signing_key`` is set: everything sent is signed (one
   timestamp for all peers, link_id = the peer's index), incoming unsigned, badly signed and
   replayed packets are dropped and counted in the peer codec's stats, so such a vehicle is
@@ -35,8 +35,8 @@ from typing import NamedTuple
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from gcs.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, SEQ_MODULO, Message, PeerCodec, Signing
-from gcs.commands import CommandQueue, CommandSpec, CommandTransaction
+from gcs.mavlink.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, SEQ_MODULO, Message, PeerCodec, Signing
+from gcs.mavlink.commands import CommandQueue, CommandSpec, CommandTransaction
 
 PeerId = Hashable
 
