@@ -57,7 +57,7 @@ def from_mapping(cls: type[T], mapping: Any, *, source: str, prefix: str = "") -
     """
     if not (isinstance(cls, type) and dataclasses.is_dataclass(cls)):
         raise TypeError(f"from_mapping needs a dataclass type, got {cls!r}")
-    return _convert(cls, mapping, source, prefix)
+    return _build_dataclass(cls, mapping, source, prefix)
 
 
 # ---------------------------------------------------------------------------------------
@@ -162,7 +162,8 @@ def _convert_dict(args: tuple[Any, ...], value: Any, source: str, key: str) -> d
 def _build_dataclass(cls: type[T], value: Any, source: str, key: str) -> T:
     if not isinstance(value, Mapping):
         raise _fail(source, key, f"expected a table, got {_show(value)}")
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
+    assert dataclasses.is_dataclass(cls)  # both callers checked; this narrows the type for `fields`
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     for k in value:
         if k not in fields:
             raise _fail(source, key, f"unknown key {k!r}")

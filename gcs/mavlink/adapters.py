@@ -242,7 +242,7 @@ class AutopilotAdapter(ABC):
         else:
             vx, vy = forward_m_s, right_m_s
         return self._setpoint(target_system, target_component, time_boot_ms, self.setpoint_frame,
-                              vx, vy, down_m_s, yaw_rate_rad_s)  # fmt: skip
+                              vx, vy, down_m_s, yaw_rate_rad_s)
 
     def velocity_setpoint_ned(
         self,
@@ -257,15 +257,15 @@ class AutopilotAdapter(ABC):
     ) -> Message:
         """NED velocity + yaw rate, always in LOCAL_NED."""
         return self._setpoint(target_system, target_component, time_boot_ms, SetpointFrame.LOCAL_NED,
-                              north_m_s, east_m_s, down_m_s, yaw_rate_rad_s)  # fmt: skip
+                              north_m_s, east_m_s, down_m_s, yaw_rate_rad_s)
 
     @staticmethod
     def _setpoint(target_system: int, target_component: int, time_boot_ms: int, frame: SetpointFrame,
-                  vx: float, vy: float, vz: float, yaw_rate_rad_s: float) -> Message:  # fmt: skip
+                  vx: float, vy: float, vz: float, yaw_rate_rad_s: float) -> Message:
         return mavlink2.MAVLink_set_position_target_local_ned_message(
             time_boot_ms, target_system, target_component, int(frame), VELOCITY_YAW_RATE_TYPE_MASK,
             0.0, 0.0, 0.0, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, yaw_rate_rad_s,
-        )  # fmt: skip
+        )
 
 
 class ArduPilotAdapter(AutopilotAdapter):
@@ -329,7 +329,7 @@ class PX4Adapter(AutopilotAdapter):
 
     def set_mode(self, mode: Px4Mode) -> CommandSpec:
         return self._cmd(mavlink2.MAV_CMD_DO_SET_MODE, mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                         int(mode.main), int(mode.sub))  # fmt: skip
+                         int(mode.main), int(mode.sub))
 
     def velocity_control_mode(self) -> CommandSpec:
         return self.set_mode(PX4_OFFBOARD)
@@ -338,7 +338,7 @@ class PX4Adapter(AutopilotAdapter):
         """PX4's NAV_TAKEOFF param7 is AMSL; with ``amsl_alt_m`` unknown it is NaN and PX4
         climbs to MIS_TAKEOFF_ALT (set that parameter to ``alt_m``, as MAVSDK does)."""
         return self._cmd(mavlink2.MAV_CMD_NAV_TAKEOFF, NAN, NAN, NAN, NAN, NAN, NAN,
-                         NAN if amsl_alt_m is None else amsl_alt_m)  # fmt: skip
+                         NAN if amsl_alt_m is None else amsl_alt_m)
 
     def land(self) -> CommandSpec:
         return self.set_mode(PX4_LAND)

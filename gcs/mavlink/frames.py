@@ -13,7 +13,7 @@ height shifts the whole frame vertically and does not distort it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 WGS84_A_M = 6_378_137.0
@@ -58,6 +58,9 @@ class LocalTangentPlane:
     ref_lat_deg: float
     ref_lon_deg: float
     ref_alt_m: float
+    # Derived once in __post_init__; not part of the value (repr, ==, hash).
+    _ref_ecef: tuple[float, float, float] = field(init=False, repr=False, compare=False)
+    _trig: tuple[float, float, float, float] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_ref_ecef", geodetic_to_ecef(self.ref_lat_deg, self.ref_lon_deg, self.ref_alt_m))
@@ -65,14 +68,14 @@ class LocalTangentPlane:
         object.__setattr__(self, "_trig", (math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)))
 
     def ecef_delta_to_ned(self, dx: float, dy: float, dz: float) -> tuple[float, float, float]:
-        sl, cl, so, co = self._trig  # type: ignore[attr-defined]
+        sl, cl, so, co = self._trig
         north = -sl * co * dx - sl * so * dy + cl * dz
         east = -so * dx + co * dy
         down = -cl * co * dx - cl * so * dy - sl * dz
         return north, east, down
 
     def ned_to_ecef_delta(self, north: float, east: float, down: float) -> tuple[float, float, float]:
-        sl, cl, so, co = self._trig  # type: ignore[attr-defined]
+        sl, cl, so, co = self._trig
         dx = -sl * co * north - so * east - cl * co * down
         dy = -sl * so * north + co * east - cl * so * down
         dz = cl * north - sl * down
@@ -80,12 +83,12 @@ class LocalTangentPlane:
 
     def to_ned(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
         x, y, z = geodetic_to_ecef(lat_deg, lon_deg, alt_m)
-        rx, ry, rz = self._ref_ecef  # type: ignore[attr-defined]
+        rx, ry, rz = self._ref_ecef
         return self.ecef_delta_to_ned(x - rx, y - ry, z - rz)
 
     def to_geodetic(self, north_m: float, east_m: float, down_m: float) -> tuple[float, float, float]:
         dx, dy, dz = self.ned_to_ecef_delta(north_m, east_m, down_m)
-        rx, ry, rz = self._ref_ecef  # type: ignore[attr-defined]
+        rx, ry, rz = self._ref_ecef
         return ecef_to_geodetic(rx + dx, ry + dy, rz + dz)
 
 
