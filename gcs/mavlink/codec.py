@@ -11,14 +11,20 @@ and RADIO, as ArduPilot and MAVProxy accept), badly signed and replayed packets 
 counted in ``stats`` and kept in ``rejects`` for the caller to report. The check is ours, not
 pymavlink's: pymavlink records a stream's timestamp before it verifies the signature, so one
 forged packet could lock a real sender out. The key never appears in a repr.
+
+Every dropped packet is counted twice: in ``stats`` (totals since the codec was made) and in the
+pending drops that ``pop_drops()`` hands to the caller (the link manager turns those into
+rate-limited log lines). Drop kinds are the ``DROP_*`` and ``REJECT_*`` strings below.
 """
 
 from __future__ import annotations
 
 import hashlib
+import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeAlias
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -28,7 +34,7 @@ GCS_COMPONENT_ID = mavlink2.MAV_COMP_ID_MISSIONPLANNER  # 190
 
 SEQ_MODULO = 256
 
-Message = mavlink2.MAVLink_message
+Message: TypeAlias = mavlink2.MAVLink_message
 BAD_DATA_TYPE = "BAD_DATA"
 
 
@@ -41,6 +47,22 @@ ACCEPT_UNSIGNED = frozenset({mavlink2.MAVLINK_MSG_ID_RADIO_STATUS, mavlink2.MAVL
 REJECT_UNSIGNED = "unsigned"
 REJECT_BAD_SIGNATURE = "bad signature"
 REJECT_REPLAY = "replayed or stale timestamp"
+
+DROP_BAD_CRC = "bad CRC"
+DROP_BAD_DATA = "bad data"  # bad prefix, bad length, anything else pymavlink calls BAD_DATA
+DROP_UNKNOWN_ID = "unknown message id"  # not in the ardupilotmega dialect: its CRC cannot be checked
+DROP_TRUNCATED = "truncated"  # a datagram that ends inside a packet
+DROP_DECODE_ERROR = "decode error"  # pymavlink raised while parsing (the rest of that chunk is lost)
+
+
+@dataclass(frozen=True)
+class Drop:
+    """Packets of one kind dropped since the caller last asked (``PeerCodec.pop_drops``)."""
+
+    kind: str
+    count: int
+    detail: str = ""  # about the last one, e.g. pymavlink's reason or the signing reject's message
+    error: BaseException | None = None  # the last exception, for DROP_DECODE_ERROR
 
 
 def key_from_passphrase(passphrase: str) -> bytes:
@@ -108,6 +130,11 @@ class CodecStats:
     rx_unsigned: int = 0  # signing on: dropped, not signed
     rx_bad_signature: int = 0  # signing on: dropped, wrong key or tampered
     rx_replayed: int = 0  # signing on: dropped, timestamp not newer than its stream's
+    # The parts of rx_bad_data:
+    rx_bad_crc: int = 0
+    rx_unknown_id: int = 0
+    rx_truncated: int = 0
+    rx_decode_errors: int = 0
 
     @property
     def rx_signing_rejects(self) -> int:
@@ -118,8 +145,9 @@ class PeerCodec:
     """Decode bytes from one peer; pack messages to it with our identity.
 
     ``decode`` never raises on malformed input: with robust parsing pymavlink turns bad
-    CRCs, bad prefixes and unknown frames into ``BAD_DATA`` pseudo-messages; those are
-    dropped and counted in ``stats.rx_bad_data``.
+    CRCs and bad prefixes into ``BAD_DATA`` pseudo-messages and frames of message ids outside
+    the dialect into ``UNKNOWN_<id>`` ones; all are dropped and counted in ``stats.rx_bad_data``
+    (and by kind: ``rx_bad_crc``, ``rx_unknown_id``, ...) and in the pending ``pop_drops()``.
     """
 
     def __init__(self, *, src_system: int = GCS_SYSTEM_ID, src_component: int = GCS_COMPONENT_ID,
@@ -127,23 +155,29 @@ class PeerCodec:
         self.signing = signing
         self.link_id = link_id
         self.rejects: list[tuple[str, Message]] = []  # signing rejects since the caller last cleared it
-        self._rx = mavlink2.MAVLink(None)
-        self._rx.robust_parsing = True
+        self._rx = self._new_parser()
         self._tx = mavlink2.MAVLink(None, srcSystem=src_system, srcComponent=src_component)
         self.stats = CodecStats()
+        self._drops: dict[str, Drop] = {}
+
+    @staticmethod
+    def _new_parser() -> mavlink2.MAVLink:
+        rx = mavlink2.MAVLink(None)
+        rx.robust_parsing = True
+        return rx
 
     @property
     def src_system(self) -> int:
-        return self._tx.srcSystem
+        return int(self._tx.srcSystem)
 
     @property
     def src_component(self) -> int:
-        return self._tx.srcComponent
+        return int(self._tx.srcComponent)
 
     @property
     def next_seq(self) -> int:
         """The sequence number the next packed message will carry."""
-        return self._tx.seq
+        return int(self._tx.seq)
 
     @property
     def factory(self) -> mavlink2.MAVLink:
@@ -152,23 +186,50 @@ class PeerCodec:
 
     def reset_rx(self) -> None:
         """Forget a partly received packet (a byte stream reconnected: its bytes start afresh)."""
-        self._rx = mavlink2.MAVLink(None)
-        self._rx.robust_parsing = True
+        self._rx = self._new_parser()
 
-    def decode(self, data: bytes) -> list[Message]:
-        """Feed raw bytes; return the complete, valid messages they finish."""
+    def pop_drops(self) -> list[Drop]:
+        """The drops since the last call, one entry per kind (bounded: a handful of kinds)."""
+        out = list(self._drops.values())
+        self._drops.clear()
+        return out
+
+    def _drop(self, kind: str, detail: str = "", error: BaseException | None = None) -> None:
+        prev = self._drops.get(kind)
+        self._drops[kind] = Drop(kind, 1 if prev is None else prev.count + 1, detail, error)
+
+    def decode(self, data: bytes, *, datagram: bool = False) -> list[Message]:
+        """Feed raw bytes; return the complete, valid messages they finish.
+
+        ``datagram``: ``data`` is one whole datagram (UDP), so a packet cut short at its end is
+        dropped as truncated instead of waiting for the next datagram to complete it.
+        """
         self.stats.rx_bytes += len(data)
         out: list[Message] = []
         try:
             parsed = self._rx.parse_buffer(data) or []
-        except (mavlink2.MAVError, ValueError, IndexError, TypeError):
+        except (mavlink2.MAVError, ValueError, IndexError, TypeError, struct.error) as exc:
             # Robust parsing should not raise; if a corner of pymavlink still does, the rest
             # of this chunk is lost but the parser carries on with the next one.
             self.stats.rx_bad_data += 1
+            self.stats.rx_decode_errors += 1
+            self._drop(DROP_DECODE_ERROR, f"{type(exc).__name__}: {exc}", exc)
+            self.reset_rx()
             return out
         for msg in parsed:
             if msg.get_type() == BAD_DATA_TYPE:
                 self.stats.rx_bad_data += 1
+                why = str(getattr(msg, "reason", ""))
+                if "CRC" in why:
+                    self.stats.rx_bad_crc += 1
+                    self._drop(DROP_BAD_CRC, why)
+                else:
+                    self._drop(DROP_BAD_DATA, why)
+                continue
+            if isinstance(msg, mavlink2.MAVLink_unknown):
+                self.stats.rx_bad_data += 1
+                self.stats.rx_unknown_id += 1
+                self._drop(DROP_UNKNOWN_ID, f"{msg.get_type()} from sysid {msg.get_srcSystem()}")
                 continue
             if self.signing is not None:
                 reason = self.signing.check(msg)
@@ -180,9 +241,15 @@ class PeerCodec:
                     else:
                         self.stats.rx_replayed += 1
                     self.rejects.append((reason, msg))
+                    self._drop(reason, f"{msg.get_type()} from sysid {msg.get_srcSystem()}")
                     continue
             self.stats.rx_messages += 1
             out.append(msg)
+        if datagram and self._rx.buf_len() > 0:
+            self.stats.rx_bad_data += 1
+            self.stats.rx_truncated += 1
+            self._drop(DROP_TRUNCATED, f"{self._rx.buf_len()} bytes left at the end of a {len(data)}-byte datagram")
+            self.reset_rx()
         return out
 
     def pack(self, msg: Message) -> bytes:

@@ -13,6 +13,7 @@ The ACK does not carry the command's parameters, so only one transaction per
 from __future__ import annotations
 
 import enum
+import logging
 import math
 from collections import deque
 from collections.abc import Callable
@@ -21,6 +22,8 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs.mavlink.codec import GCS_SYSTEM_ID, Message
+
+logger = logging.getLogger(__name__)
 
 PARAM_COUNT = 7
 DEFAULT_RETRY_INTERVAL_S = 0.5
@@ -31,14 +34,17 @@ Outgoing = tuple[int, Message]
 """(target sysid, message to send to it)."""
 
 
+Params = tuple[float, float, float, float, float, float, float]
+
+
 def command_name(command: int) -> str:
     entry = mavlink2.enums["MAV_CMD"].get(command)
-    return entry.name if entry is not None else f"MAV_CMD({command})"
+    return str(entry.name) if entry is not None else f"MAV_CMD({command})"
 
 
 def result_name(result: int) -> str:
     entry = mavlink2.enums["MAV_RESULT"].get(result)
-    return entry.name if entry is not None else f"MAV_RESULT({result})"
+    return str(entry.name) if entry is not None else f"MAV_RESULT({result})"
 
 
 @dataclass(frozen=True)
@@ -50,7 +56,7 @@ class CommandSpec:
     """
 
     command: int
-    params: tuple[float, float, float, float, float, float, float] = (0.0,) * PARAM_COUNT
+    params: Params = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     use_int: bool = False
     frame: int = mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT
 
@@ -63,12 +69,13 @@ class CommandSpec:
         return command_name(self.command)
 
     @classmethod
-    def make(cls, command: int, *params: float, fill: float = 0.0, **kwargs: object) -> CommandSpec:
+    def make(cls, command: int, *params: float, fill: float = 0.0, use_int: bool = False,
+             frame: int = mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT) -> CommandSpec:
         """Build a spec from leading params; the rest are ``fill`` (0 for ArduPilot, NaN for PX4)."""
         if len(params) > PARAM_COUNT:
             raise ValueError(f"{command_name(command)}: at most {PARAM_COUNT} params")
-        padded = tuple(float(p) for p in params) + (fill,) * (PARAM_COUNT - len(params))
-        return cls(command, padded, **kwargs)  # type: ignore[arg-type]
+        p = [float(x) for x in params] + [fill] * (PARAM_COUNT - len(params))
+        return cls(command, (p[0], p[1], p[2], p[3], p[4], p[5], p[6]), use_int=use_int, frame=frame)
 
 
 class CommandError(Exception):
@@ -221,7 +228,7 @@ class CommandTransaction:
             return mavlink2.MAVLink_command_int_message(
                 self.target_system, self.target_component, self.spec.frame, self.spec.command,
                 0, 0, p[0], p[1], p[2], p[3], _int_coord(p[4]), _int_coord(p[5]), p[6],
-            )  # fmt: skip
+            )
         return mavlink2.MAVLink_command_long_message(
             self.target_system, self.target_component, self.spec.command, confirmation, *p
         )
@@ -234,7 +241,12 @@ class CommandTransaction:
             self.error = CommandError(self.target_system, self.spec.command, result, self.attempts, reason)
         callbacks, self._callbacks = self._callbacks, []
         for fn in callbacks:
-            fn(self)
+            # One failing callback must not stop the others nor the queue that called _finish.
+            try:
+                fn(self)
+            except Exception as exc:
+                logger.error("%r: a done callback raised %s: %s", self, type(exc).__name__, exc,
+                             exc_info=exc if logger.isEnabledFor(logging.DEBUG) else None)
 
 
 def _int_coord(value: float) -> int:

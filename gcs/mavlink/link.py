@@ -17,7 +17,12 @@ messages; ``tick(now_s)`` returns the ``(peer_id, bytes)`` datagrams that are du
 - MAVLink 2 signing when ``LinkConfig.signing_key`` is set: everything sent is signed (one
   timestamp for all peers, link_id = the peer's index), incoming unsigned, badly signed and
   replayed packets are dropped and counted in the peer codec's stats, so such a vehicle is
-  never discovered; the first drop of each kind per peer adds a line to ``pop_warnings()``.
+  never discovered; the first drop of each kind per peer adds a line to ``pop_warnings()``;
+- dropped and failing packets are logged, rate-limited (``DropLog``): codec rejects (bad CRC,
+  bad data, unknown message id, truncated datagram, decode error, signing rejects) and
+  exceptions raised by message handlers give at most one line per (peer, kind) per
+  ``LinkConfig.drop_log_interval_s`` of ``now_s``, with the count since the previous line; the
+  totals are in ``LinkManager.drop_log.totals``. A failing handler never stops the others.
 
 ``peer_id`` is whatever hashable value the shell uses for an endpoint (an address tuple,
 a connection name).
@@ -26,19 +31,43 @@ a connection name).
 from __future__ import annotations
 
 import enum
+import functools
+import logging
 import math
 import time
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from gcs.mavlink.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, SEQ_MODULO, Message, PeerCodec, Signing
-from gcs.mavlink.commands import CommandQueue, CommandSpec, CommandTransaction
+from gcs.mavlink.codec import (
+    DROP_UNKNOWN_ID,
+    GCS_COMPONENT_ID,
+    GCS_SYSTEM_ID,
+    SEQ_MODULO,
+    Message,
+    PeerCodec,
+    Signing,
+)
+from gcs.mavlink.commands import (
+    DEFAULT_IN_PROGRESS_TIMEOUT_S,
+    DEFAULT_MAX_ATTEMPTS,
+    DEFAULT_RETRY_INTERVAL_S,
+    CommandQueue,
+    CommandSpec,
+    CommandTransaction,
+)
+
+logger = logging.getLogger(__name__)
 
 PeerId = Hashable
+
+DROP_HANDLER_ERROR = "handler error"  # a message handler (or a command's done callback) raised
+DROP_LOG_INTERVAL_S = 5.0
+DROP_LOG_LEVELS: dict[str, int] = {DROP_UNKNOWN_ID: logging.INFO, DROP_HANDLER_ERROR: logging.ERROR}
+"""Log level of a drop-log line by kind (``note(level=...)`` overrides it); WARNING for the others."""
 
 US_PER_S = 1_000_000
 NS_PER_S = 1_000_000_000
@@ -82,7 +111,7 @@ class StreamSpec:
 
     @property
     def name(self) -> str:
-        return mavlink2.mavlink_map[self.msg_id].msgname
+        return str(mavlink2.mavlink_map[self.msg_id].msgname)
 
 
 FORMATION_RATE_INTERVAL_US = 50_000  # 20 Hz
@@ -115,6 +144,74 @@ class LinkConfig:
     rate_window_s: float = 2.0
     rtt_smoothing: float = 0.2
     signing_key: bytes | None = field(default=None, repr=False)  # 32 bytes: sign and verify (never printed)
+    drop_log_interval_s: float = DROP_LOG_INTERVAL_S  # at most one log line per (peer, kind) this often
+
+
+@dataclass
+class _PendingDrops:
+    count: int = 0
+    level: int = logging.WARNING
+    detail: str = ""
+    error: BaseException | None = None
+
+
+class DropLog:
+    """Rate-limited log lines for dropped or failing packets, keyed by (peer, kind). Sans-IO.
+
+    ``note`` counts; a line is logged at once for the first of a (peer, kind), then at most once
+    per ``interval_s`` of ``now_s``, saying how many there were since the previous line. Counts
+    that wait when the traffic stops come out of ``flush(now_s)`` (the link calls it in ``tick``)
+    once their interval has passed. A kind whose name ends in "error" is a failure (a handler or
+    the parser raised), the others are dropped packets; a failure's traceback is attached when
+    DEBUG is enabled. ``totals`` counts everything noted, logged or not.
+    """
+
+    def __init__(self, interval_s: float = DROP_LOG_INTERVAL_S, log: logging.Logger = logger) -> None:
+        self.interval_s = interval_s
+        self.log = log
+        self.totals: Counter[tuple[PeerId, str]] = Counter()
+        self.lines = 0
+        self._pending: dict[tuple[PeerId, str], _PendingDrops] = {}
+        self._last_line_s: dict[tuple[PeerId, str], float] = {}
+
+    def note(self, peer_id: PeerId, kind: str, now_s: float, *, count: int = 1, detail: str = "",
+             error: BaseException | None = None, level: int | None = None) -> None:
+        key = (peer_id, kind)
+        self.totals[key] += count
+        pending = self._pending.get(key)
+        if pending is None:
+            pending = self._pending[key] = _PendingDrops(level=DROP_LOG_LEVELS.get(kind, logging.WARNING))
+        pending.count += count
+        if level is not None:
+            pending.level = level
+        pending.detail = detail or pending.detail
+        pending.error = error or pending.error
+        self._emit_if_due(key, now_s)
+
+    def flush(self, now_s: float) -> None:
+        """Log the waiting counts whose interval has passed."""
+        for key in list(self._pending):
+            self._emit_if_due(key, now_s)
+
+    def _emit_if_due(self, key: tuple[PeerId, str], now_s: float) -> None:
+        last_s = self._last_line_s.get(key)
+        if last_s is not None and last_s <= now_s < last_s + self.interval_s:
+            return
+        pending = self._pending.pop(key)
+        self._last_line_s[key] = now_s
+        if not self.log.isEnabledFor(pending.level):
+            return
+        peer_id, kind = key
+        n = pending.count
+        if kind.endswith("error"):
+            what = f"{n} failure{'s' if n != 1 else ''} on"
+        else:
+            what = f"{n} packet{'s' if n != 1 else ''} dropped from"
+        since = "" if last_s is None else f" in the last {now_s - last_s:.1f} s"
+        detail = f" (last: {pending.detail})" if pending.detail else ""
+        exc_info = pending.error if pending.error is not None and self.log.isEnabledFor(logging.DEBUG) else None
+        self.log.log(pending.level, "%s: %s %r%s%s", kind, what, peer_id, since, detail, exc_info=exc_info)
+        self.lines += 1
 
 
 class Outgoing(NamedTuple):
@@ -215,6 +312,7 @@ class LinkManager:
         self.signing: Signing | None = None if key is None else Signing(key, clock=signing_clock)
         self._warnings: list[str] = []
         self._warned: set[tuple[PeerId, str]] = set()
+        self.drop_log = DropLog(self.config.drop_log_interval_s)
         self.vehicles: dict[int, Vehicle] = {}
         self.commands = CommandQueue()
         self._codecs: dict[PeerId, PeerCodec] = {}
@@ -225,7 +323,7 @@ class LinkManager:
         self._timesync_sent: dict[int, float] = {}  # ts1 ns -> sent at (s)
         self._connected: set[int] = set()
         self._now_s = -math.inf
-        self._handlers = {
+        self._handlers: dict[str, Callable[[PeerId, Message, float], None]] = {
             "HEARTBEAT": self._on_heartbeat,
             "TIMESYNC": self._on_timesync,
         }
@@ -262,20 +360,38 @@ class LinkManager:
                 f"{msg.get_srcSystem()}); a vehicle there is ignored until it signs with our key")
         codec.rejects.clear()
 
+    def note_drop(self, peer_id: PeerId, kind: str, now_s: float, *, count: int = 1, detail: str = "",
+                  error: BaseException | None = None, level: int | None = None) -> None:
+        """Count a dropped or failing packet (or a shell's own failure, e.g. a message callback
+        that raised) in the rate-limited drop log (``DropLog``)."""
+        self.drop_log.note(peer_id, kind, now_s, count=count, detail=detail, error=error, level=level)
+
     # -- receive --------------------------------------------------------------------------------
-    def receive(self, peer_id: PeerId, data: bytes, now_s: float) -> list[Message]:
-        """Decode ``data`` from ``peer_id``; update vehicles and statistics; return the messages."""
+    def receive(self, peer_id: PeerId, data: bytes, now_s: float, *, datagram: bool = False) -> list[Message]:
+        """Decode ``data`` from ``peer_id``; update vehicles and statistics; return the messages.
+
+        ``datagram``: ``data`` is one whole UDP datagram (a packet cut short is dropped). A handler
+        that raises is logged and counted (``DROP_HANDLER_ERROR``); the message is still returned.
+        """
         self._now_s = now_s
         codec = self.add_peer(peer_id)
-        msgs = codec.decode(data)
+        msgs = codec.decode(data, datagram=datagram)
         if codec.rejects:
             self._note_rejects(peer_id, codec)
+        for drop in codec.pop_drops():
+            self.drop_log.note(peer_id, drop.kind, now_s, count=drop.count, detail=drop.detail, error=drop.error)
         for msg in msgs:
             handler = self._handlers.get(msg.get_type())
-            if handler is not None:
-                handler(peer_id, msg, now_s)
-            self._account(msg, now_s)
-            for sysid, reply in self.commands.on_message(msg, now_s):
+            try:
+                if handler is not None:
+                    handler(peer_id, msg, now_s)
+                self._account(msg, now_s)
+                replies = self.commands.on_message(msg, now_s)
+            except Exception as exc:
+                self.note_drop(peer_id, DROP_HANDLER_ERROR, now_s, error=exc,
+                               detail=f"{msg.get_type()} from sysid {msg.get_srcSystem()}: {type(exc).__name__}: {exc}")
+                continue
+            for sysid, reply in replies:
                 self._queue(sysid, reply)
         return msgs
 
@@ -349,11 +465,23 @@ class LinkManager:
             raise UnknownVehicleError(sysid)
         return Outgoing(vehicle.peer_id, self._codecs[vehicle.peer_id].pack(msg))
 
-    def submit_command(self, sysid: int, spec: CommandSpec, now_s: float, **txn_options: object) -> CommandTransaction:
+    def submit_command(
+        self,
+        sysid: int,
+        spec: CommandSpec,
+        now_s: float,
+        *,
+        target_component: int = mavlink2.MAV_COMP_ID_AUTOPILOT1,
+        retry_interval_s: float = DEFAULT_RETRY_INTERVAL_S,
+        max_attempts: int = DEFAULT_MAX_ATTEMPTS,
+        in_progress_timeout_s: float = DEFAULT_IN_PROGRESS_TIMEOUT_S,
+    ) -> CommandTransaction:
         """Start a command transaction; its bytes come out of the next ``tick``/``data_to_send``."""
         if sysid not in self.vehicles:
             raise UnknownVehicleError(sysid)
-        txn = CommandTransaction(sysid, spec, own_system=self.config.own_system, **txn_options)  # type: ignore[arg-type]
+        txn = CommandTransaction(sysid, spec, target_component=target_component, own_system=self.config.own_system,
+                                 retry_interval_s=retry_interval_s, max_attempts=max_attempts,
+                                 in_progress_timeout_s=in_progress_timeout_s)
         for target, msg in self.commands.submit(txn, now_s):
             self._queue(target, msg)
         return txn
@@ -382,6 +510,7 @@ class LinkManager:
             self._service_streams(self.vehicles[sysid], now_s)
         for sysid, msg in self.commands.poll(now_s):
             self._queue(sysid, msg)
+        self.drop_log.flush(now_s)
         return self.data_to_send()
 
     # -- queries ------------------------------------------------------------------------------------
@@ -446,7 +575,7 @@ class LinkManager:
                     mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, stream.spec.msg_id, stream.spec.interval_us
                 )
                 txn = self.submit_command(vehicle.sysid, spec, now_s)
-                txn.add_done_callback(lambda t, v=vehicle, s=stream: self._on_interval_done(v, s, t))
+                txn.add_done_callback(functools.partial(self._on_interval_done, vehicle, stream))
             else:
                 group = stream.data_stream
                 assert group is not None

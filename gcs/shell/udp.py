@@ -6,24 +6,56 @@ address, targeted ``sendto`` per vehicle; plus optional byte-stream links, peer 
 ``TcpStream``) and ``serial`` (opened with mavutil, read by an event-loop reader). A timer task
 calls ``tick`` every ``tick_s``. ``clock`` supplies ``now_s`` (pass a scaled sim clock when
 running with ``--speedup``). ``on_event`` hears about stream links going down and up.
+
+Nothing here fails silently: an exception from ``on_message`` or the tlog, a socket error, a
+serial read error or a failing timer tick is counted in the link's rate-limited drop log
+(``LinkManager.note_drop``: one line per (peer, kind) per ~5 s) and the link carries on.
 """
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
+import logging
 import socket
 import time
 from collections.abc import Callable
+from typing import Any, Protocol, cast
 
 from gcs.mavlink.codec import Message
 from gcs.mavlink.commands import CommandSpec, CommandTransaction
-from gcs.mavlink.link import LinkManager, Outgoing
+from gcs.mavlink.link import DROP_HANDLER_ERROR, LinkManager, Outgoing, PeerId
 from gcs.shell.tlog import TlogWriter
+
+logger = logging.getLogger(__name__)
 
 DEFAULT_TICK_S = 0.02
 TCP_RECONNECT_S = 1.0  # between connection attempts (mavutil's reconnect_delay; MAVProxy retries too)
 TCP_MAX_BUFFERED_BYTES = 1 << 20  # a peer that stops reading loses our bytes past this, like a datagram
+
+# Drop-log kinds of this shell (the codec's and the link's are in gcs.mavlink).
+DROP_SOCKET_ERROR = "socket error"  # the UDP socket reported an error (e.g. ICMP port unreachable)
+DROP_READ_ERROR = "read error"  # a serial port read failed
+DROP_TICK_ERROR = "tick error"  # LinkManager.tick raised: the timers carry on at the next tick
+TIMER_PEER = "timer"  # the peer id under which tick errors are counted
+UDP_SOCKET_PEER = "udp socket"
+
+
+class ByteStream(Protocol):
+    """A byte-stream vehicle link: ``TcpStream`` or a mavutil serial connection."""
+
+    def write(self, data: bytes) -> object: ...
+
+    def close(self) -> None: ...
+
+
+def _log_task_death(task: asyncio.Task[None]) -> None:
+    """A background task must not die unseen: log why it ended (not for a cancel)."""
+    if task.cancelled():
+        return
+    exc = task.exception()
+    if exc is not None:
+        logger.error("%s stopped: %s: %s", task.get_name(), type(exc).__name__, exc,
+                     exc_info=exc if logger.isEnabledFor(logging.DEBUG) else None)
 
 
 class TcpStream:
@@ -36,8 +68,8 @@ class TcpStream:
     transactions; setpoints are a stream). ``connects`` counts successful connections.
     """
 
-    def __init__(self, owner: UdpLink, peer_id: object, host: str, port: int, *,
-                 reconnect_s: float = TCP_RECONNECT_S) -> None:  # fmt: skip
+    def __init__(self, owner: UdpLink, peer_id: PeerId, host: str, port: int, *,
+                 reconnect_s: float = TCP_RECONNECT_S) -> None:
         self.owner = owner
         self.peer_id = peer_id
         self.host, self.port = host, port
@@ -45,7 +77,8 @@ class TcpStream:
         self.connects = 0
         self.dropped_bytes = 0
         self._writer: asyncio.StreamWriter | None = None
-        self._task = asyncio.get_running_loop().create_task(self._run())
+        self._task = asyncio.get_running_loop().create_task(self._run(), name=f"tcp link {host}:{port}")
+        self._task.add_done_callback(_log_task_death)
 
     @property
     def name(self) -> str:
@@ -70,14 +103,16 @@ class TcpStream:
             except OSError as exc:
                 if not said_down:
                     self.owner.event(f"{self.name}: cannot connect ({exc.strerror or exc}); "
-                                     f"retrying every {self.reconnect_s:g} s")  # fmt: skip
+                                     f"retrying every {self.reconnect_s:g} s")
                     said_down = True
                 await asyncio.sleep(self.reconnect_s)
                 continue
             sock = writer.get_extra_info("socket")
             if sock is not None:
-                with contextlib.suppress(OSError):
+                try:
                     sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                except OSError as exc:  # not fatal: only latency
+                    logger.debug("%s: cannot set TCP_NODELAY: %s", self.name, exc)
             self.owner.link.add_peer(self.peer_id).reset_rx()
             self._writer = writer
             self.connects += 1
@@ -95,6 +130,7 @@ class TcpStream:
             finally:
                 self._writer = None
                 writer.close()
+            logger.info("%s: connection lost (%s)", self.name, why)
             self.owner.event(f"{self.name}: connection lost ({why}); reconnecting")
             await asyncio.sleep(self.reconnect_s)
 
@@ -124,34 +160,47 @@ class UdpLink(asyncio.DatagramProtocol):
         self.tlog = tlog
         self.transport: asyncio.DatagramTransport | None = None
         self._ticker: asyncio.Task[None] | None = None
-        self.streams: dict[object, object] = {}  # peer id -> mavutil connection (tcp, serial)
+        self.streams: dict[PeerId, ByteStream] = {}  # peer id -> TcpStream or mavutil serial connection
         self._stream_fds: list[int] = []
 
     @classmethod
     async def open(
-        cls, link: LinkManager, host: str = "0.0.0.0", port: int = 14550, *, tick_s: float = DEFAULT_TICK_S, **kw
+        cls, link: LinkManager, host: str = "0.0.0.0", port: int = 14550, *, tick_s: float = DEFAULT_TICK_S,
+        **kw: Any,
     ) -> UdpLink:
         loop = asyncio.get_running_loop()
         _, proto = await loop.create_datagram_endpoint(lambda: cls(link, **kw), local_addr=(host, port))
-        proto._ticker = loop.create_task(proto._tick_forever(tick_s))
+        proto._ticker = loop.create_task(proto._tick_forever(tick_s), name="gcs link ticker")
+        proto._ticker.add_done_callback(_log_task_death)
         return proto
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        self.transport = transport  # type: ignore[assignment]
+        self.transport = cast(asyncio.DatagramTransport, transport)
 
     def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
-        self._ingest(addr, data)
+        self._ingest(addr, data, datagram=True)
+
+    def error_received(self, exc: Exception) -> None:
+        # e.g. ICMP port unreachable for a vehicle that is not up yet: counted, rate-limited.
+        self.link.note_drop(UDP_SOCKET_PEER, DROP_SOCKET_ERROR, self.clock(), detail=f"{type(exc).__name__}: {exc}",
+                            level=logging.INFO)
 
     def event(self, text: str) -> None:
         if self.on_event is not None:
             self.on_event(text)
 
-    def _ingest(self, peer_id: object, data: bytes) -> None:
-        for msg in self.link.receive(peer_id, data, self.clock()):
-            if self.tlog is not None:
-                self.tlog.write_message(msg, time.time())
-            if self.on_message is not None:
-                self.on_message(msg)
+    def _ingest(self, peer_id: PeerId, data: bytes, *, datagram: bool = False) -> None:
+        now_s = self.clock()
+        for msg in self.link.receive(peer_id, data, now_s, datagram=datagram):
+            try:
+                if self.tlog is not None:
+                    self.tlog.write_message(msg, time.time())
+                if self.on_message is not None:
+                    self.on_message(msg)
+            except Exception as exc:  # a bug in a callback: the other messages and the link carry on
+                self.link.note_drop(peer_id, DROP_HANDLER_ERROR, now_s, error=exc,
+                                    detail=f"{msg.get_type()} from sysid {msg.get_srcSystem()}: "
+                                           f"{type(exc).__name__}: {exc}")
         self.flush(self.link.data_to_send())
 
     def flush(self, outgoing: list[Outgoing]) -> None:
@@ -164,7 +213,7 @@ class UdpLink(asyncio.DatagramProtocol):
             if stream is not None:
                 stream.write(data)
             else:
-                self.transport.sendto(data, peer_id)  # type: ignore[arg-type]
+                self.transport.sendto(data, cast(tuple[str, int], peer_id))
 
     def add_stream(self, kind: str, target: str, number: int) -> tuple[str, str, int]:
         """Open a byte-stream vehicle link: ``tcp`` (client to HOST:PORT, e.g. ArduPilot SITL's
@@ -188,8 +237,9 @@ class UdpLink(asyncio.DatagramProtocol):
         def readable() -> None:
             try:
                 data = conn.recv(4096)
-            except OSError:
-                data = b""
+            except OSError as exc:
+                self.link.note_drop(peer_id, DROP_READ_ERROR, self.clock(), detail=f"{type(exc).__name__}: {exc}")
+                return
             if data:
                 self._ingest(peer_id, bytes(data))
 
@@ -200,7 +250,7 @@ class UdpLink(asyncio.DatagramProtocol):
     def send_to(self, sysid: int, msg: Message) -> None:
         self.flush([self.link.send_to(sysid, msg)])
 
-    def command(self, sysid: int, spec: CommandSpec, **txn_options: object) -> asyncio.Future[CommandTransaction]:
+    def command(self, sysid: int, spec: CommandSpec, **txn_options: Any) -> asyncio.Future[CommandTransaction]:
         """Submit a command; the future resolves with the transaction or raises ``CommandError``."""
         fut: asyncio.Future[CommandTransaction] = asyncio.get_running_loop().create_future()
         txn = self.link.submit_command(sysid, spec, self.clock(), **txn_options)
@@ -219,7 +269,12 @@ class UdpLink(asyncio.DatagramProtocol):
 
     async def _tick_forever(self, tick_s: float) -> None:
         while True:
-            self.flush(self.link.tick(self.clock()))
+            now_s = self.clock()
+            try:
+                self.flush(self.link.tick(now_s))
+            except Exception as exc:  # a bug in a timer or a callback: the heartbeats must go on
+                self.link.note_drop(TIMER_PEER, DROP_TICK_ERROR, now_s, detail=f"{type(exc).__name__}: {exc}",
+                                    error=exc, level=logging.ERROR)
             await asyncio.sleep(tick_s)
 
     def close(self) -> None:
@@ -229,8 +284,10 @@ class UdpLink(asyncio.DatagramProtocol):
         for fd in self._stream_fds:
             loop.remove_reader(fd)
         self._stream_fds.clear()
-        for conn in self.streams.values():
-            with contextlib.suppress(Exception):
-                conn.close()  # type: ignore[attr-defined]
+        for peer_id, conn in self.streams.items():
+            try:
+                conn.close()
+            except Exception as exc:  # closing is best effort; say what failed
+                logger.debug("closing the stream link %r failed: %s", peer_id, exc, exc_info=True)
         if self.transport is not None:
             self.transport.close()
