@@ -3,12 +3,15 @@
     vehicle_sim --sysid 2 --home -35.363262,149.165237,584,0 --speedup 5
 
 Bad arguments, a port in use or a bad config file give a one-line error on stderr and exit
-status 2. SIGINT and SIGTERM shut down cleanly (exit 0).
+status 2; any other fatal error a one-line error and exit status 1. ``--debug`` adds the
+traceback to either (and sets the log level to DEBUG). SIGINT and SIGTERM shut down cleanly
+(exit 0). Log lines (stdlib ``logging``, default level WARNING, ``--log-level``) go to stderr.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import os
 import signal
@@ -17,6 +20,8 @@ import time
 import tomllib
 from collections.abc import Sequence
 from pathlib import Path
+from types import FrameType
+from typing import NoReturn
 
 from vehicle_sim.endpoint import Endpoint
 from vehicle_sim.pacer import Pacer
@@ -26,7 +31,11 @@ from vehicle_sim.telemetry import Home
 from vehicle_sim.udp import UdpSocket, serve
 from vehicle_sim.vehicle import Vehicle
 
+logger = logging.getLogger(__name__)
+
 DEFAULT_GCS = "127.0.0.1:14550"
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
+LOG_FORMAT = "%(asctime)s vehicle_sim[{sysid}] %(levelname)s %(name)s: %(message)s"
 PORT_BASE = 14560
 SET_BY_FLAGS = {"MAV_SYSID": "--sysid", "SYSID_THISMAV": "--sysid", "SIM_SPEEDUP": "--speedup"}
 
@@ -42,8 +51,15 @@ class UsageError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, no usage dump
+    def error(self, message: str) -> NoReturn:  # one line, no usage dump
         raise UsageError(message)
+
+
+def _log_level(text: str) -> str:
+    level = text.upper()
+    if level not in LOG_LEVELS:
+        raise argparse.ArgumentTypeError(f"expected one of {', '.join(LOG_LEVELS)}, got {text!r}")
+    return level
 
 
 def _host_port(text: str) -> tuple[str, int]:
@@ -110,6 +126,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key-env", metavar="VAR",
                    help="as --signing-key, with the passphrase taken from environment variable VAR (not "
                         "visible in ps; gcs --spawn uses this)")
+    p.add_argument("--log-level", type=_log_level, default="WARNING", metavar="LEVEL",
+                   help=f"log to stderr at LEVEL and above: {', '.join(LOG_LEVELS)} (case-insensitive; default "
+                        "WARNING). INFO adds each STATUSTEXT and UDP send/receive errors; dropped, malformed and "
+                        "badly signed packets are WARNINGs (at most one line per kind per 5 s)")
+    p.add_argument("--debug", action="store_true",
+                   help="log at DEBUG (handler tracebacks, ignored and unhandled messages) and show the traceback "
+                        "of a fatal error")
     return p
 
 
@@ -128,7 +151,7 @@ def load_config(path: Path) -> dict[str, float]:
     table = doc.get("params", {})
     if not isinstance(table, dict):
         raise UsageError(f"{path}: 'params' must be a table")
-    out = {}
+    out: dict[str, float] = {}
     for name, value in table.items():
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise UsageError(f"{path}: params.{name}: expected a number, got {value!r}")
@@ -153,7 +176,7 @@ def build_params(values: list[tuple[str, float, str]], sysid: int, speedup: floa
     return store
 
 
-def configure(argv: Sequence[str] | None):
+def configure(argv: Sequence[str] | None) -> tuple[argparse.Namespace, int, list[tuple[str, int]], ParamStore]:
     args = build_parser().parse_args(argv)
     if not 1 <= args.sysid <= 250:
         raise UsageError(f"--sysid {args.sysid} outside 1..250")
@@ -179,20 +202,53 @@ def configure(argv: Sequence[str] | None):
     return args, port, outputs, params
 
 
+_handler: logging.Handler | None = None
+
+
+def setup_logging(level: str, sysid: int | None = None) -> None:
+    """Log records of the ``vehicle_sim`` package at ``level`` and above to stderr (replacing the
+    handler of an earlier call in the same process)."""
+    global _handler
+    root = logging.getLogger("vehicle_sim")
+    if _handler is not None:
+        root.removeHandler(_handler)
+    _handler = logging.StreamHandler(sys.stderr)
+    _handler.setFormatter(logging.Formatter(LOG_FORMAT.replace("{sysid}", "-" if sysid is None else str(sysid))))
+    root.addHandler(_handler)
+    root.setLevel(level)
+
+
+def _fatal(message: str, debug: bool, status: int) -> int:
+    """One line on stderr (the traceback too with --debug); returns the exit status."""
+    if debug:
+        import traceback
+        traceback.print_exc(file=sys.stderr)
+    print(f"vehicle_sim: error: {message}", file=sys.stderr, flush=True)
+    return status
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv   # known before parsing, so that a bad command line can show its traceback
     try:
         args, port, outputs, params = configure(argv)
+        setup_logging("DEBUG" if args.debug else args.log_level, args.sysid)
         try:
             sock = UdpSocket(args.bind, port)
         except OSError as e:
-            raise UsageError(f"cannot bind UDP {args.bind}:{port}: {e.strerror or e}") from None
+            raise UsageError(f"cannot bind UDP {args.bind}:{port}: {e.strerror or e}") from e
     except UsageError as e:
-        print(f"vehicle_sim: error: {e}", file=sys.stderr, flush=True)
-        return 2
+        return _fatal(str(e), debug, 2)
+    try:
+        return _run(args, sock, outputs, params)
+    except Exception as e:
+        return _fatal(f"{type(e).__name__}: {e}" + ("" if debug else " (--debug shows the traceback)"), debug, 1)
 
+
+def _run(args: argparse.Namespace, sock: UdpSocket, outputs: list[tuple[str, int]], params: ParamStore) -> int:
     stop = False
 
-    def on_signal(signum, frame) -> None:
+    def on_signal(signum: int, frame: FrameType | None) -> None:
         nonlocal stop
         stop = True
 
@@ -209,7 +265,12 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"(speedup {args.speedup:g}x, {1.0 / vehicle.dt_s:g} Hz"
               f"{', signing on' if signing is not None else ''})", flush=True)
         serve(vehicle, endpoint, sock, pacer, should_stop=lambda: stop)
+        endpoint.drop_log.flush()
+        sock.log.flush()
         st = endpoint.stats
+        if st.handler_errors:
+            logger.error("sysid %d: %d handler errors (bugs; --debug shows their tracebacks)", args.sysid,
+                         st.handler_errors)
         rejected = (f", dropped {st.rx_unsigned} unsigned, {st.rx_bad_signature} badly signed, "
                     f"{st.rx_replayed} replayed packets") if signing is not None or endpoint.signing is not None else ""
         print(f"vehicle_sim: sysid {args.sysid} stopped at sim time {vehicle.time_s:.1f} s{rejected}", flush=True)

@@ -12,7 +12,9 @@ read, requested messages, TIMESYNC, mission and FTP answers) go to the asker onl
 
 Parsing: one pymavlink parser per peer address with robust parsing; each UDP datagram is
 framed on its own (a partial packet at its end is dropped, never glued to the next one).
-BAD_DATA, parser exceptions and handler exceptions are counted in ``stats``, never raised.
+BAD_DATA, parser exceptions and handler exceptions are counted in ``stats``, never raised, and
+logged (module logger; at most one line per kind per 5 s of wall time, with the count since the
+last line; a handler's traceback at DEBUG).
 Messages whose target_system is neither 0 nor ours, or whose target_component is neither 0
 nor 1, are ignored. Each peer has its own sequence counter, as each ArduPilot channel does.
 
@@ -26,18 +28,23 @@ badly signed ones and replays are dropped and counted, and never make an address
 SETUP_SIGNING is handled like ArduPilot: refused while armed, an all-zero key with timestamp 0
 turns signing off, any other key (and timestamp) applies to every peer at once.
 
+The vehicle is anything with the :class:`EndpointVehicle` protocol's methods (what the endpoint
+needs of it, no more); :class:`~vehicle_sim.vehicle.Vehicle` is one.
+
 Behaviour follows shared/reference/mavlink-autopilots.md §1, §2 and §7; the two dispatch
 tables below (messages, commands) are the whole of it.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import struct
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Iterable
 from dataclasses import dataclass, field, fields
+from typing import Protocol, runtime_checkable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -45,10 +52,14 @@ from vehicle_sim import messages
 from vehicle_sim.messages import BUILDERS, Context, Message
 from vehicle_sim.modes import Mode
 from vehicle_sim.paramproto import ALL_PEERS, ParamProtocol
-from vehicle_sim.setpoint import decode_local_ned
+from vehicle_sim.params import ParamStore
+from vehicle_sim.ratelog import RateLimitedLog
+from vehicle_sim.setpoint import GuidedCommand, Stop, decode_local_ned
 from vehicle_sim.signing import BAD_SIGNATURE, UNSIGNED, Signing, setup_signing_key
 from vehicle_sim.streams import StreamSchedule, group_rates_from_params, interval_from_request_us
 from vehicle_sim.telemetry import Telemetry
+
+logger = logging.getLogger(__name__)
 
 M = mavlink2
 Addr = Hashable
@@ -70,6 +81,38 @@ FTP_FILE_OPCODES = frozenset({M.MAV_FTP_OPCODE_OPENFILERO, M.MAV_FTP_OPCODE_LIST
 # Commands that change the vehicle's state: a retry is answered from the cache, not re-run.
 STATEFUL_COMMANDS = frozenset({M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_NAV_TAKEOFF,
                                M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_CMD_NAV_LOITER_UNLIM})
+
+
+@runtime_checkable
+class EndpointVehicle(Protocol):
+    """What the endpoint needs of a vehicle: its parameters, a telemetry snapshot, its queued
+    STATUSTEXTs, and the commands a ground station can give (results are MAV_RESULT_*)."""
+
+    @property
+    def params(self) -> ParamStore: ...
+
+    @property
+    def armed(self) -> bool: ...
+
+    def telemetry(self) -> Telemetry: ...
+
+    def pop_status_texts(self) -> list[tuple[int, str]]: ...
+
+    def gcs_heartbeat(self, sysid: int) -> None: ...
+
+    def arm(self, force: bool = False) -> int: ...
+
+    def disarm(self, force: bool = False) -> int: ...
+
+    def set_mode(self, mode: int) -> int: ...
+
+    def takeoff(self, alt_rel_m: float) -> int: ...
+
+    def guided_setpoint(self, cmd: GuidedCommand | Stop) -> None: ...
+
+    def follow_target(self, sysid: int, lat_deg: float, lon_deg: float, alt_msl_m: float, vn_m_s: float,
+                      ve_m_s: float, vd_m_s: float, hdg_rad: float | None, now_s: float,
+                      rel_alt_m: float | None = None) -> None: ...
 
 
 @dataclass(slots=True)
@@ -143,9 +186,13 @@ Reply = tuple[int, list[Message]]   # (MAV_RESULT, messages to send to the asker
 
 
 class Endpoint:
-    def __init__(self, vehicle, sysid: int, outputs: Iterable[Addr] = (), unix_epoch_s: float | None = None,
-                 signing: Signing | None = None, signing_clock: Callable[[], float] = time.time) -> None:
+    def __init__(self, vehicle: EndpointVehicle, sysid: int, outputs: Iterable[Addr] = (),
+                 unix_epoch_s: float | None = None, signing: Signing | None = None,
+                 signing_clock: Callable[[], float] = time.time,
+                 log_clock: Callable[[], float] = time.monotonic) -> None:
         self.vehicle = vehicle
+        # Dropped and failing packets: one log line per kind per 5 s of wall time (log_clock).
+        self.drop_log = RateLimitedLog(logger, clock=log_clock)
         self.signing = signing
         self._signing_clock = signing_clock   # wall clock (unix s) for timestamps of a key set by SETUP_SIGNING
         self.sysid = sysid
@@ -216,26 +263,39 @@ class Endpoint:
         st.rx_bytes += len(data)
         peer = self._peers.get(addr)
         parser = peer.parser if peer is not None else self._stranger_parser(addr)
+        log = self.drop_log
         try:
             msgs = parser.parse_buffer(data) or []
-        except Exception:  # pymavlink can still raise on pathological input: never let it out
+        except Exception as e:  # pymavlink can still raise on pathological input: never let it out
             st.parse_errors += 1
+            log.event("parse_error", logging.WARNING, "MAVLink parser raised %s on a datagram from %s: %s",
+                      type(e).__name__, addr, e)
+            logger.debug("parser exception on a datagram from %s", addr, exc_info=True)
             msgs = []
         if _drop_partial(parser):
             st.truncated += 1
+            log.event("truncated", logging.WARNING, "dropped a partial packet at the end of a datagram from %s",
+                      addr)
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
                 st.bad_data += 1
+                log.event("bad_data", logging.WARNING, "dropped malformed MAVLink data from %s: %s", addr,
+                          getattr(msg, "reason", "bad data"))
                 continue
             if self.signing is not None:
                 reason = self.signing.check(msg)
                 if reason is not None:
                     if reason == UNSIGNED:
                         st.rx_unsigned += 1
+                        kind, what = "unsigned", "an unsigned"
                     elif reason == BAD_SIGNATURE:
                         st.rx_bad_signature += 1
+                        kind, what = "bad_signature", "a badly signed"
                     else:
                         st.rx_replayed += 1
+                        kind, what = "replayed", "a replayed or stale"
+                    log.event(kind, logging.WARNING, "dropped %s %s from %s (signing on)", what, msg.get_type(),
+                              addr)
                     continue
             st.rx_packets += 1
             if msg.get_srcSystem() == self.sysid and msg.get_srcComponent() == COMPONENT_ID:
@@ -343,15 +403,25 @@ class Endpoint:
         if (target_system is not None and target_system not in (0, self.sysid)) or (
                 target_component is not None and target_component not in (0, COMPONENT_ID)):
             self.stats.ignored_target += 1
+            self.drop_log.event("ignored_target", logging.DEBUG, "ignored %s for system %s component %s",
+                                msg.get_type(), target_system, target_component)
             return
         handler = self._messages.get(msg.get_msgId())
         if handler is None:
             self.stats.unhandled += 1
+            self.drop_log.event("unhandled", logging.DEBUG, "no handler for %s", msg.get_type())
             return
         try:
             handler(msg, peer, now_s)
-        except Exception:
-            self.stats.handler_errors += 1
+        except Exception as e:
+            self._handler_failed(msg.get_type(), peer, e)
+
+    def _handler_failed(self, what: str, peer: Peer, e: Exception) -> None:
+        """A handler raised (a bug): counted, logged (rate-limited), traceback at DEBUG."""
+        self.stats.handler_errors += 1
+        self.drop_log.event("handler_error", logging.ERROR, "handler for %s from %s raised %s: %s", what,
+                            peer.addr, type(e).__name__, e)
+        logger.debug("handler for %s from %s raised", what, peer.addr, exc_info=e)
 
     def _ignore(self, msg: Message, peer: Peer, now_s: float) -> None:
         pass
@@ -506,8 +576,8 @@ class Endpoint:
             else:
                 try:
                     result, followups = handler(cmd, peer, now_s)
-                except Exception:
-                    self.stats.handler_errors += 1
+                except Exception as e:
+                    self._handler_failed(f"command {cmd.command}", peer, e)
                     result, followups = M.MAV_RESULT_FAILED, []
             if cmd.command in STATEFUL_COMMANDS:
                 self._recent[key] = (cmd.key(), result, now_s)

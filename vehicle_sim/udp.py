@@ -1,29 +1,44 @@
 """The vehicle process's IO shell: one UDP socket and a single-threaded select() loop.
 
-The loop runs the vehicle's fixed steps when the :class:`~vehicle_sim.pacer.Pacer` says they
-are due, calls ``endpoint.tick`` after them, feeds received datagrams to
-``endpoint.receive`` and sends whatever either returns. Everything else is sans-IO.
+The loop advances the vehicle by the fixed steps the :class:`~vehicle_sim.pacer.Pacer` says are
+due, in one batched ``advance(n)`` (the vehicle cannot change between network events), calls
+``endpoint.tick`` after them, feeds received datagrams to ``endpoint.receive`` and sends whatever
+either returns. Everything else is sans-IO. Socket errors are counted and logged (rate-limited).
 """
 
 from __future__ import annotations
 
+import logging
 import select
 import socket
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Hashable
+from typing import Protocol
 
 from vehicle_sim.endpoint import Endpoint
 from vehicle_sim.pacer import Pacer
+from vehicle_sim.ratelog import RateLimitedLog
+
+logger = logging.getLogger(__name__)
 
 MAX_DATAGRAM = 65535
 MAX_RECV_PER_WAKE = 256
 MAX_SELECT_S = 0.05        # wake at least this often to notice a stop request
 
 
+class Steppable(Protocol):
+    """What the loop needs of the vehicle: its sim time and the batched step."""
+
+    @property
+    def time_s(self) -> float: ...
+
+    def advance(self, n: int) -> None: ...
+
+
 class UdpSocket:
     """A bound, non-blocking UDP socket. ``OSError`` from bind propagates (port in use)."""
 
-    def __init__(self, host: str, port: int) -> None:
+    def __init__(self, host: str, port: int, log_clock: Callable[[], float] = time.monotonic) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self.sock.bind((host, port))
@@ -32,10 +47,13 @@ class UdpSocket:
             raise
         self.sock.setblocking(False)
         self.send_errors = 0
+        self.recv_errors = 0
+        self.log = RateLimitedLog(logger, clock=log_clock)
 
     @property
     def address(self) -> tuple[str, int]:
-        return self.sock.getsockname()
+        host, port = self.sock.getsockname()[:2]
+        return str(host), int(port)
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -47,31 +65,33 @@ class UdpSocket:
                 data, addr = self.sock.recvfrom(MAX_DATAGRAM)
             except (BlockingIOError, InterruptedError):
                 break
-            except OSError:   # e.g. ECONNREFUSED reported for an earlier send: not fatal
+            except OSError as e:   # e.g. ECONNREFUSED reported for an earlier send: not fatal
+                self.recv_errors += 1
+                self.log.event("recv_error", logging.INFO, "UDP receive error (an earlier send was refused?): %s", e)
                 continue
             out.append((data, addr))
         return out
 
-    def send_all(self, packets: list[tuple[bytes, tuple[str, int]]]) -> None:
+    def send_all(self, packets: list[tuple[bytes, Hashable]]) -> None:
         for data, addr in packets:
             try:
                 self.sock.sendto(data, addr)
-            except OSError:   # unreachable peer, full buffer: drop like a radio would
+            except OSError as e:   # unreachable peer, full buffer: drop like a radio would
                 self.send_errors += 1
+                self.log.event("send_error", logging.INFO, "dropped a packet to %s: %s", addr, e)
 
     def close(self) -> None:
         self.sock.close()
 
 
-def serve(vehicle, endpoint: Endpoint, sock: UdpSocket, pacer: Pacer,
+def serve(vehicle: Steppable, endpoint: Endpoint, sock: UdpSocket, pacer: Pacer,
           should_stop: Callable[[], bool] = lambda: False,
           clock: Callable[[], float] = time.monotonic) -> None:
     """Run until ``should_stop()`` is true (checked at least every MAX_SELECT_S)."""
     while not should_stop():
         n = pacer.due(clock())
         if n:
-            for _ in range(n):
-                vehicle.step()
+            vehicle.advance(n)   # bit-identical to n single steps, without the per-step overhead
             pacer.done(n)
             sock.send_all(endpoint.tick(vehicle.time_s))
         timeout = min(pacer.seconds_until_next(clock()), MAX_SELECT_S)

@@ -10,7 +10,8 @@ Time: ``time_s`` is sim seconds since boot; ``step()`` advances it by exactly ``
 Command methods return a ``MAV_RESULT_*`` value (what the COMMAND_ACK must carry) and queue any
 STATUSTEXT the real autopilot would send (``pop_status_texts``).
 
-Flight-mode semantics follow ArduCopter (shared/reference/mavlink-autopilots.md §1):
+Flight-mode semantics follow ArduCopter (shared/reference/mavlink-autopilots.md §1); each mode is a
+small pure unit in :mod:`vehicle_sim.flight_modes`, picked from one dispatch table here:
 - STABILIZE (boot mode): no pilot is connected, so throttle is zero: motors idle.
 - GUIDED: takeoff (NAV_TAKEOFF), then SET_POSITION_TARGET_LOCAL_NED targets; a velocity or
   acceleration target older than GUID_TIMEOUT is replaced by zero velocity (hover, stay in
@@ -31,9 +32,10 @@ Flight-mode semantics follow ArduCopter (shared/reference/mavlink-autopilots.md 
 
 from __future__ import annotations
 
+import logging
 import math
 import random
-from typing import NamedTuple
+from collections.abc import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -41,40 +43,40 @@ from vehicle_sim import autopilot as ap
 from vehicle_sim.battery import BatteryState, battery_step, remaining_pct
 from vehicle_sim.dynamics import RigidBodyState, at_rest, integrate, step_constants
 from vehicle_sim.environment import NoiseState, WindState, estimate, wind_step
+from vehicle_sim.flight_modes import follow, guided, land, loiter, rtl
+from vehicle_sim.flight_modes.common import Inputs
+from vehicle_sim.flight_modes.follow import FollowState, LeaderEstimate
+from vehicle_sim.flight_modes.guided import GuidedState
+from vehicle_sim.flight_modes.rtl import RtlPhase, RtlState
 from vehicle_sim.frame import GRAVITY_M_S2, FrameParams
 from vehicle_sim.modes import ARMABLE, HAS_USER_TAKEOFF, REQUIRES_GPS, Mode
 from vehicle_sim.params import ParamStore
-from vehicle_sim.setpoint import GuidedCommand, Stop, Yaw, YawMode
+from vehicle_sim.setpoint import GuidedCommand, Stop
 from vehicle_sim.telemetry import Home, Telemetry
 
-ACCEPTED = mavlink2.MAV_RESULT_ACCEPTED
-FAILED = mavlink2.MAV_RESULT_FAILED
-SEV_CRITICAL = mavlink2.MAV_SEVERITY_CRITICAL
-SEV_WARNING = mavlink2.MAV_SEVERITY_WARNING
-SEV_INFO = mavlink2.MAV_SEVERITY_INFO
+logger = logging.getLogger(__name__)
+
+ACCEPTED: int = mavlink2.MAV_RESULT_ACCEPTED
+FAILED: int = mavlink2.MAV_RESULT_FAILED
+SEV_CRITICAL: int = mavlink2.MAV_SEVERITY_CRITICAL
+SEV_WARNING: int = mavlink2.MAV_SEVERITY_WARNING
+SEV_INFO: int = mavlink2.MAV_SEVERITY_INFO
+LANDED_ON_GROUND: int = mavlink2.MAV_LANDED_STATE_ON_GROUND
+LANDED_TAKEOFF: int = mavlink2.MAV_LANDED_STATE_TAKEOFF
+LANDED_LANDING: int = mavlink2.MAV_LANDED_STATE_LANDING
+LANDED_IN_AIR: int = mavlink2.MAV_LANDED_STATE_IN_AIR
+STATE_STANDBY: int = mavlink2.MAV_STATE_STANDBY
+STATE_ACTIVE: int = mavlink2.MAV_STATE_ACTIVE
+STATE_CRITICAL: int = mavlink2.MAV_STATE_CRITICAL
+FIX_3D: int = mavlink2.GPS_FIX_TYPE_3D_FIX
+FIX_NONE: int = mavlink2.GPS_FIX_TYPE_NO_FIX
 
 LAND_DETECT_S = 1.0          # ArduCopter LAND_DETECTOR_TRIGGER_SEC
-BRAKE_ACCEL_SCALE = 2.5      # BRAKE decelerates harder than LOITER
-YAW_FOLLOWS_VEL_FRACTION = 0.05   # WP_YAW_BEHAVIOR: nose along velocity above 5 % of max speed
 WGS84_A_M = 6378137.0
 WGS84_E2 = 6.69437999014e-3
-FOLLOW_TIMEOUT_S = 3.0       # AP_FOLLOW_TIMEOUT_MS: the leader's estimate is stale after this
-FOLLOW_SYSID_TIMEOUT_S = 10.0   # AP_FOLLOW_SYSID_TIMEOUT_MS: forget an automatically chosen leader
-FOLLOW_YAW_MIN_DIST_M = 1.0     # FOLL_YAW_BEHAVE 1: face the leader only when farther than this
-FOLLOW_YAW_MIN_SPEED_M_S = 1.0  # FOLL_YAW_BEHAVE 3: nose along the velocity only above this
 
-
-class _Leader(NamedTuple):
-    """The last position report of the leader, in our local NED, and when it arrived."""
-
-    sysid: int
-    n_m: float
-    e_m: float
-    d_m: float
-    vn_m_s: float
-    ve_m_s: float
-    vd_m_s: float
-    t_s: float
+Rotors = tuple[float, float, float, float]
+_tuple_new = tuple.__new__
 
 
 class Vehicle:
@@ -96,7 +98,7 @@ class Vehicle:
         self._hover_thrust_n = self.frame.mass_kg * GRAVITY_M_S2
         # Control steps happen every `control_every` physics steps (SCHED_LOOP_RATE).
         self.control_every = max(1, round(self.params["SIM_RATE_HZ"] / self.params["SCHED_LOOP_RATE"]))
-        self._rotors = (0.0, 0.0, 0.0, 0.0)
+        self._rotors: Rotors = (0.0, 0.0, 0.0, 0.0)
         self._steps = 0
         self.truth: RigidBodyState = at_rest(yaw_rad=math.radians(self.home.heading_deg))
         self._rng = random.Random(f"{seed}:{sysid}")
@@ -116,25 +118,24 @@ class Vehicle:
         self.failsafe = False
         self._ground_s = 0.0
         self._landed_armed_s = 0.0
-        self._taking_off = False
-        self._takeoff_d_m = 0.0
-        self._guided: GuidedCommand | None = None
-        self._guided_t_s = 0.0
-        # (velocity command, the Request it maps to): rebuilt only when the command or the
-        # gains change (see _guided_request).
-        self._guided_req: tuple[GuidedCommand | None, ap.Request | None] = (None, None)
-        self._accel_vel: tuple[float, float, float] = (0.0, 0.0, 0.0)
-        self._rtl_phase = "climb"
-        self._rtl_alt_m = 0.0
-        self._rtl_loiter_until_s = 0.0
         self._gcs_heard_s: float | None = None
         self._batt_low_warned = False
         self._texts: list[tuple[int, str]] = []
-        self._leader: _Leader | None = None
-        self._leader_hdg: tuple[float, float] | None = None   # (heading rad, arrival time s)
-        self._foll_auto_sysid = 0          # FOLL_SYSID = 0: the sysid latched on first hearing
-        self._follow_ofs: tuple[float, float, float] | None = None   # offsets captured at entry
-        self._follow_capture = False
+        # Flight-mode states (vehicle_sim.flight_modes): each mode's unit returns its new state.
+        self._takeoff_d_m: float | None = None     # a user takeoff's target height (NED d); None: none
+        self._guided = GuidedState()
+        self._rtl = RtlState()
+        self._follow = FollowState()
+        # What each mode asks of the autopilot (armed, flying or taking off); STABILIZE: nothing.
+        self._mode_requests: dict[Mode, Callable[[Inputs], ap.Request | None]] = {
+            Mode.STABILIZE: _no_request,
+            Mode.GUIDED: self._guided_request,
+            Mode.LOITER: loiter.loiter,
+            Mode.BRAKE: loiter.brake,
+            Mode.LAND: land.request,
+            Mode.RTL: self._rtl_request,
+            Mode.FOLLOW: self._follow_request,
+        }
 
     # ------------------------------------------------------------------ time
     @property
@@ -185,12 +186,13 @@ class Vehicle:
         if self.params.version != self._gains_version:
             self._gains = ap.Gains.from_params(self.params)
             self._gains_version = self.params.version
-            self._guided_req = (None, None)
+            self._guided = self._guided._replace(cache=None)
         truth = self.truth
+        now_s = self._steps * self.dt_s
         self._noise, self._est = estimate(truth, self._noise, p["SIM_POS_NOISE"], p["SIM_VEL_NOISE"],
-                                          p["SIM_ATT_NOISE"], self._rng, self._steps * self.dt_s)
+                                          p["SIM_ATT_NOISE"], self._rng, now_s)
         self._supervise(p, dt)
-        req = self._request(p)
+        req = self._request(p, now_s, dt)
         if req is None:
             # Disarmed: motors stopped; armed on the ground: spinning at idle. The reference
             # follows the vehicle so that control starts from where it is.
@@ -206,7 +208,7 @@ class Vehicle:
         self._battery = battery_step(self._battery, self._thrust_n, self._hover_thrust_n, self.armed,
                                      p["BATT_CAPACITY"], p["SIM_BATT_VOLTAGE"], p["SIM_BATT_RES"], dt)
 
-    def _estimate(self):
+    def _estimate(self) -> tuple[NoiseState, ap.Estimate]:
         p = self.params.values
         return estimate(self.truth, self._noise, p["SIM_POS_NOISE"], p["SIM_VEL_NOISE"], p["SIM_ATT_NOISE"],
                         self._rng, self.time_s)
@@ -221,10 +223,10 @@ class Vehicle:
                 self.landed = False
         elif self._ground_s >= LAND_DETECT_S or (not self.armed and on_ground):
             self.landed = True
-            self._taking_off = False
+            self._takeoff_d_m = None
             if self.armed and (self.mode == Mode.LAND or self.mode == Mode.RTL):
                 self._disarm("Landed")
-        if self.armed and self.landed and not self._taking_off:
+        if self.armed and self.landed and self._takeoff_d_m is None:
             self._landed_armed_s += dt
             delay = p["DISARM_DELAY"]
             if delay > 0 and self._landed_armed_s >= delay:
@@ -249,6 +251,7 @@ class Vehicle:
             self._say(SEV_CRITICAL, f"Battery 1 is low {b.voltage_v:.2f}V used {b.consumed_mah:.0f} mAh")
 
     def _say(self, severity: int, text: str) -> None:
+        logger.info("sysid %d: %s", self.sysid, text)
         self._texts.append((severity, text[:50]))
 
     def pop_status_texts(self) -> list[tuple[int, str]]:
@@ -256,143 +259,43 @@ class Vehicle:
         return out
 
     # ------------------------------------------------------------ flight modes
-    def _hold(self, yaw_rad: float | None = None, **kw) -> ap.Request:
-        return ap.Request(vel_ne_m_s=(0.0, 0.0), vel_d_m_s=0.0, yaw_rad=yaw_rad, **kw)
-
-    def _request(self, p: dict[str, float]) -> ap.Request | None:
-        """What the current mode asks of the autopilot (``p``: parameter values); None = motors
-        off/idle."""
-        mode = self.mode
-        if not self.armed or (self.landed and not self._taking_off) or mode == Mode.STABILIZE:
+    def _request(self, p: dict[str, float], now_s: float, dt: float) -> ap.Request | None:
+        """What the current mode asks of the autopilot (``p``: parameter values; ``dt``: the
+        control period); None = motors off/idle. Each mode's unit is in vehicle_sim.flight_modes."""
+        if not self.armed or (self.landed and self._takeoff_d_m is None):
             return None
-        est = self._est
-        if mode == Mode.GUIDED:
-            return self._guided_request(p)
-        if mode == Mode.LOITER:
-            return self._hold()
-        if mode == Mode.BRAKE:
-            return self._hold(accel_scale=BRAKE_ACCEL_SCALE)
-        if mode == Mode.LAND:
-            return self._land_request()
-        if mode == Mode.RTL:
-            if self._rtl_phase == "climb":
-                if -est.d_m >= self._rtl_alt_m - 0.5:
-                    self._rtl_phase = "return"
-                return ap.Request(vel_ne_m_s=(0.0, 0.0), pos_d_m=-self._rtl_alt_m)
-            if self._rtl_phase == "return":
-                speed = p["RTL_SPEED"] / 100.0 or None
-                if math.hypot(est.n_m, est.e_m) < 0.5 and math.hypot(self._ap.ref_vn_m_s, self._ap.ref_ve_m_s) < 0.1:
-                    self._rtl_phase = "loiter"
-                    self._rtl_loiter_until_s = self.time_s + p["RTL_LOIT_TIME"] / 1000.0
-                return ap.Request(pos_ne_m=(0.0, 0.0), pos_d_m=-self._rtl_alt_m, speed_xy_m_s=speed)
-            if self._rtl_phase == "loiter":
-                if self.time_s >= self._rtl_loiter_until_s:
-                    self._rtl_phase = "land"
-                return ap.Request(pos_ne_m=(0.0, 0.0), pos_d_m=-self._rtl_alt_m)
-            return self._land_request(pos_ne_m=(0.0, 0.0))
-        if mode == Mode.FOLLOW:
-            return self._follow_request(p)
-        return None
+        # tuple.__new__ builds the NamedTuple without its Python-level __new__ (every control step).
+        inp = _tuple_new(Inputs, (self._est, self._ap, p, self._gains, now_s, dt))
+        return self._mode_requests[self.mode](inp)
 
-    def _land_request(self, pos_ne_m: tuple[float, float] | None = None) -> ap.Request:
-        p = self.params
-        alt = -self._est.d_m
-        rate = p["WPNAV_SPEED_DN"] / 100.0 if alt > p["LAND_ALT_LOW"] / 100.0 else p["LAND_SPEED"] / 100.0
-        return ap.Request(pos_ne_m=pos_ne_m, vel_ne_m_s=(0.0, 0.0), vel_d_m_s=rate)
-
-    def _guided_request(self, p: dict[str, float]) -> ap.Request:
-        if self._taking_off:
-            s = self._ap
-            if abs(s.ref_d_m - self._takeoff_d_m) < 0.01 and abs(s.ref_vd_m_s) < 0.05:
-                self._taking_off = False
-                self._guided = GuidedCommand((s.ref_n_m, s.ref_e_m, self._takeoff_d_m), None, (0.0, 0.0, 0.0),
-                                             _HOLD_YAW)
-                self._guided_t_s = self.time_s
-            return ap.Request(vel_ne_m_s=(0.0, 0.0), pos_d_m=self._takeoff_d_m)
-        cmd = self._guided
-        if cmd is None:
-            return self._hold()
-        if cmd.pos_ned_m is None and self._steps * self.dt_s - self._guided_t_s > p["GUID_TIMEOUT"]:
-            # ArduCopter: zero the velocity/accel target and hold yaw; stay in GUIDED.
-            self._guided = None
-            return self._hold()
-        cached_cmd, cached_req = self._guided_req
-        if cmd is cached_cmd:
-            return cached_req  # the same velocity command and gains give the same Request
-        yaw_rad, yaw_rate = None, 0.0
-        if cmd.yaw.mode is YawMode.ANGLE:
-            yaw_rad = cmd.yaw.value
-        elif cmd.yaw.mode is YawMode.RATE:
-            yaw_rate = cmd.yaw.value
-        if cmd.pos_ned_m is not None:
-            n, e, d = cmd.pos_ned_m
-            if cmd.yaw.mode is YawMode.DEFAULT:
-                dn, de = n - self._est.n_m, e - self._est.e_m
-                yaw_rad = math.atan2(de, dn) if math.hypot(dn, de) > 2.0 else None
-            return ap.Request(pos_ne_m=(n, e), pos_d_m=d, yaw_rad=yaw_rad, yaw_rate_rad_s=yaw_rate)
-        if cmd.vel_ned_m_s is not None:
-            vn, ve, vd = cmd.vel_ned_m_s
-        else:  # acceleration only: the autopilot flies the integrated velocity
-            a = cmd.acc_ned_m_s2
-            v = self._accel_vel
-            dt = self.dt_s * self.control_every  # this runs once per control step
-            self._accel_vel = v = (v[0] + a[0] * dt, v[1] + a[1] * dt, v[2] + a[2] * dt)
-            vn, ve, vd = v
-        if cmd.yaw.mode is YawMode.DEFAULT and math.hypot(vn, ve) > YAW_FOLLOWS_VEL_FRACTION * self._gains.speed_xy_m_s:
-            yaw_rad = math.atan2(ve, vn)
-        req = ap.Request(vel_ne_m_s=(vn, ve), vel_d_m_s=vd, yaw_rad=yaw_rad, yaw_rate_rad_s=yaw_rate)
-        if cmd.vel_ned_m_s is not None:  # a function of cmd and gains only: keep it
-            self._guided_req = (cmd, req)
+    def _guided_request(self, inp: Inputs) -> ap.Request:
+        if self._takeoff_d_m is not None:
+            self._guided, done, req = guided.takeoff(self._guided, self._takeoff_d_m, inp.ref, inp.now_s)
+            if done:
+                self._takeoff_d_m = None
+            return req
+        self._guided, req = guided.request(self._guided, inp)
         return req
 
-    def _follow_request(self, p: dict[str, float]) -> ap.Request:
-        """ModeFollow::run: guided velocity = leader velocity + FOLL_POS_P × (leader + offset − us)."""
-        lead = self.leader_estimate()
-        if lead is None:
-            return self._hold()
-        est = self._est
-        ln, le, ld, lvn, lve, lvd = lead
-        dn, de, dd = ln - est.n_m, le - est.e_m, ld - est.d_m     # us → leader
-        dist_max = p["FOLL_DIST_MAX"]
-        if dist_max > 0.0 and math.sqrt(dn * dn + de * de + dd * dd) > dist_max:
-            return self._hold()
-        hdg = self._leader_heading()
-        relative = int(p["FOLL_OFS_TYPE"]) == 1
-        if self._follow_capture:   # AP_Follow::init_offsets_if_required
-            if relative and hdg is None:
-                return self._hold()
-            on, oe = -dn, -de
-            if relative:
-                on, oe = _rotate(on, oe, -hdg)
-            self._follow_ofs = (on, oe, -dd)
-            self._follow_capture = False
-        ox, oy, oz = self._follow_ofs if self._follow_ofs is not None else (
-            p["FOLL_OFS_X"], p["FOLL_OFS_Y"], p["FOLL_OFS_Z"])
-        if relative and (ox or oy or oz):   # AP_Follow::get_offsets_ned: needs the leader's heading
-            if hdg is None:
-                return self._hold()
-            ox, oy = _rotate(ox, oy, hdg)
-        en, ee, ed = dn + ox, de + oy, dd + oz   # us → target
-        kp = p["FOLL_POS_P"]
-        vn, ve, vd = lvn + kp * en, lve + kp * ee, lvd + kp * ed
-        speed, speed_max = math.hypot(vn, ve), p["WPNAV_SPEED"] / 100.0
-        if speed > speed_max:
-            vn, ve = vn * speed_max / speed, ve * speed_max / speed
-        vd = min(max(vd, -p["WPNAV_SPEED_UP"] / 100.0), p["WPNAV_SPEED_DN"] / 100.0)
-        behave = int(p["FOLL_YAW_BEHAVE"])
-        yaw_rad = None
-        if behave == 1 and math.hypot(dn, de) > FOLLOW_YAW_MIN_DIST_M:
-            yaw_rad = math.atan2(de, dn)
-        elif behave == 2:
-            yaw_rad = hdg
-        elif behave == 3 and math.hypot(vn, ve) > FOLLOW_YAW_MIN_SPEED_M_S:
-            yaw_rad = math.atan2(ve, vn)
-        return ap.Request(vel_ne_m_s=(vn, ve), vel_d_m_s=vd, yaw_rad=yaw_rad)
+    def _rtl_request(self, inp: Inputs) -> ap.Request:
+        self._rtl, req = rtl.request(self._rtl, inp)
+        return req
+
+    def _follow_request(self, inp: Inputs) -> ap.Request:
+        self._follow, req = follow.request(self._follow, inp)
+        return req
+
+    @property
+    def rtl_phase(self) -> RtlPhase | None:
+        """RTL's current sub-phase, None outside RTL."""
+        return self._rtl.phase if self.mode == Mode.RTL else None
+
+    @property
+    def guided_state(self) -> GuidedState:
+        """GUIDED's current target and its bookkeeping (read-only snapshot)."""
+        return self._guided
 
     # ------------------------------------------------------------------ follow
-    def _leader_sysid(self) -> int:
-        return int(self.params["FOLL_SYSID"]) or self._foll_auto_sysid
-
     def follow_target(self, sysid: int, lat_deg: float, lon_deg: float, alt_msl_m: float, vn_m_s: float,
                       ve_m_s: float, vd_m_s: float, hdg_rad: float | None, now_s: float,
                       rel_alt_m: float | None = None) -> None:
@@ -400,46 +303,22 @@ class Vehicle:
         received at sim time ``now_s`` (AP_Follow::handle_msg). ``hdg_rad`` None: heading unknown.
         ``rel_alt_m`` (GLOBAL_POSITION_INT relative_alt) is used instead of the MSL altitude when
         FOLL_ALT_TYPE = 1: the leader's height above its home becomes ours above our home."""
-        p = self.params
+        p = self.params.values
         if not p["FOLL_ENABLE"] or sysid == self.sysid or (lat_deg == 0.0 and lon_deg == 0.0):
             return
-        if not int(p["FOLL_SYSID"]):
-            last = self._leader
-            if self._foll_auto_sysid and (last is None or now_s - last.t_s > FOLLOW_SYSID_TIMEOUT_S):
-                self._foll_auto_sysid = 0
-            if not self._foll_auto_sysid:
-                self._foll_auto_sysid = sysid
-        if sysid != self._leader_sysid():
+        s = follow.latch_leader(self._follow, p, sysid, now_s)
+        if sysid != follow.leader_sysid(s, p):
+            self._follow = s
             return
         n, e, d = self.local_ned(lat_deg, lon_deg, alt_msl_m)
         if rel_alt_m is not None and int(p["FOLL_ALT_TYPE"]) == 1:
             d = -rel_alt_m
-        if not all(math.isfinite(x) for x in (n, e, d, vn_m_s, ve_m_s, vd_m_s)):
-            return
-        if self._leader is not None and self._leader.sysid != sysid:
-            self._leader_hdg = None
-        self._leader = _Leader(sysid, n, e, d, vn_m_s, ve_m_s, vd_m_s, now_s)
-        if hdg_rad is not None and math.isfinite(hdg_rad):
-            self._leader_hdg = (hdg_rad, now_s)
+        self._follow = follow.on_report(s, sysid, (n, e, d), (vn_m_s, ve_m_s, vd_m_s), hdg_rad, now_s)
 
-    def leader_estimate(self) -> tuple[float, float, float, float, float, float] | None:
+    def leader_estimate(self) -> LeaderEstimate | None:
         """The leader's position (local NED, extrapolated to now) and velocity, or None when never
         heard, from another sysid than FOLL_SYSID, or older than 3 s."""
-        lead = self._leader
-        if lead is None or lead.sysid != self._leader_sysid():
-            return None
-        dt = self.time_s - lead.t_s
-        if dt > FOLLOW_TIMEOUT_S:
-            return None
-        dt = max(dt, 0.0)
-        return (lead.n_m + lead.vn_m_s * dt, lead.e_m + lead.ve_m_s * dt, lead.d_m + lead.vd_m_s * dt,
-                lead.vn_m_s, lead.ve_m_s, lead.vd_m_s)
-
-    def _leader_heading(self) -> float | None:
-        h = self._leader_hdg
-        if h is None or self.time_s - h[1] > FOLLOW_TIMEOUT_S:
-            return None
-        return h[0]
+        return follow.leader_estimate(self._follow, self.params.values, self.time_s)
 
     # ---------------------------------------------------------------- commands
     @property
@@ -474,7 +353,7 @@ class Vehicle:
                 return FAILED
         self.armed = True
         self._landed_armed_s = 0.0
-        self._guided = None
+        self._guided = self._guided._replace(cmd=None)
         return ACCEPTED
 
     def disarm(self, force: bool = False) -> int:
@@ -488,8 +367,8 @@ class Vehicle:
 
     def _disarm(self, why: str) -> None:
         self.armed = False
-        self._taking_off = False
-        self._guided = None
+        self._takeoff_d_m = None
+        self._guided = self._guided._replace(cmd=None)
         self._say(SEV_INFO, why)
 
     def set_mode(self, mode: int) -> int:
@@ -511,15 +390,11 @@ class Vehicle:
             self._say(SEV_WARNING, "Set FOLL_ENABLE = 1")   # ModeFollow::init
             return FAILED
         self.mode = new
-        self._taking_off = False
-        self._guided = None
-        # Offsets captured in FOLLOW are reset when it is left (AP_Follow::clear_offsets_if_required).
-        self._follow_ofs = None
-        self._follow_capture = new == Mode.FOLLOW and not any(
-            self.params[k] for k in ("FOLL_OFS_X", "FOLL_OFS_Y", "FOLL_OFS_Z"))
+        self._takeoff_d_m = None
+        self._guided = self._guided._replace(cmd=None)
+        self._follow = follow.on_mode_change(self._follow, new == Mode.FOLLOW, self.params.values)
         if new == Mode.RTL:
-            self._rtl_phase = "climb"
-            self._rtl_alt_m = max(self.params["RTL_ALT"] / 100.0, -self._est.d_m)
+            self._rtl = rtl.enter(self.params.values, self._est)
         self._say(SEV_INFO, f"Mode {new.name}")
         return ACCEPTED
 
@@ -528,9 +403,8 @@ class Vehicle:
         if (self.mode not in HAS_USER_TAKEOFF or not self.armed or not self.landed
                 or not math.isfinite(alt_rel_m) or alt_rel_m <= -self._est.d_m):
             return FAILED
-        self._taking_off = True
         self._takeoff_d_m = -alt_rel_m
-        self._guided = None
+        self._guided = self._guided._replace(cmd=None)
         self._ap = ap.reset(self._est)
         self._say(SEV_INFO, f"Takeoff to {alt_rel_m:.1f} m")
         return ACCEPTED
@@ -539,16 +413,11 @@ class Vehicle:
         """A decoded SET_POSITION_TARGET_LOCAL_NED; dropped unless in GUIDED."""
         if self.mode != Mode.GUIDED:
             return
-        self._taking_off = False
+        self._takeoff_d_m = None
         if isinstance(cmd, Stop):
-            self._guided = None
+            self._guided = self._guided._replace(cmd=None)
             return
-        accel_only = cmd.vel_ned_m_s is None and cmd.pos_ned_m is None
-        if accel_only and (self._guided is None or self._guided.vel_ned_m_s is not None):
-            # Acceleration control starts from the current reference velocity.
-            self._accel_vel = (self._ap.ref_vn_m_s, self._ap.ref_ve_m_s, self._ap.ref_vd_m_s)
-        self._guided = cmd
-        self._guided_t_s = self.time_s
+        self._guided = guided.on_setpoint(self._guided, cmd, self._ap, self.time_s)
 
     def gcs_heartbeat(self, sysid: int) -> None:
         """A HEARTBEAT from a ground station; only MAV_GCS_SYSID feeds the failsafe."""
@@ -566,16 +435,18 @@ class Vehicle:
 
     @property
     def taking_off(self) -> bool:
-        return self._taking_off
+        return self._takeoff_d_m is not None
 
     def landed_state(self) -> int:
-        if self.landed and not self._taking_off:
-            return mavlink2.MAV_LANDED_STATE_ON_GROUND
-        if self._taking_off:
-            return mavlink2.MAV_LANDED_STATE_TAKEOFF
-        if self.mode == Mode.LAND or (self.mode == Mode.RTL and self._rtl_phase == "land"):
-            return mavlink2.MAV_LANDED_STATE_LANDING
-        return mavlink2.MAV_LANDED_STATE_IN_AIR
+        """MAV_LANDED_STATE_*."""
+        taking_off = self._takeoff_d_m is not None
+        if self.landed and not taking_off:
+            return LANDED_ON_GROUND
+        if taking_off:
+            return LANDED_TAKEOFF
+        if self.mode == Mode.LAND or (self.mode == Mode.RTL and self._rtl.phase is RtlPhase.LAND):
+            return LANDED_LANDING
+        return LANDED_IN_AIR
 
     def geodetic(self, n_m: float, e_m: float, d_m: float) -> tuple[float, float, float]:
         """Local NED about home → (lat deg, lon deg, alt m MSL), WGS-84 local tangent plane."""
@@ -604,11 +475,11 @@ class Vehicle:
         lat, lon, alt = self.geodetic(est.n_m, est.e_m, est.d_m)
         locked = self.position_ok
         if not self.armed:
-            status = mavlink2.MAV_STATE_STANDBY
+            status = STATE_STANDBY
         elif self.failsafe:
-            status = mavlink2.MAV_STATE_CRITICAL
+            status = STATE_CRITICAL
         else:
-            status = mavlink2.MAV_STATE_STANDBY if self.landed and not self._taking_off else mavlink2.MAV_STATE_ACTIVE
+            status = STATE_STANDBY if self.landed and self._takeoff_d_m is None else STATE_ACTIVE
         target = None
         if self.mode == Mode.GUIDED and self.armed and not self.landed:
             target = (self._ap.ref_vn_m_s, self._ap.ref_ve_m_s, self._ap.ref_vd_m_s)
@@ -620,7 +491,7 @@ class Vehicle:
             attitude_rad=(est.roll_rad, est.pitch_rad, est.yaw_rad),
             rates_rad_s=(est.p_rad_s, est.q_rad_s, est.r_rad_s),
             lat_deg=lat, lon_deg=lon, alt_msl_m=alt, rel_alt_m=-est.d_m,
-            gps_fix_type=mavlink2.GPS_FIX_TYPE_3D_FIX if locked else mavlink2.GPS_FIX_TYPE_NO_FIX,
+            gps_fix_type=FIX_3D if locked else FIX_NONE,
             satellites=10 if locked else 3, throttle_pct=round(100.0 * self._throttle),
             battery_voltage_v=b.voltage_v, battery_current_a=b.current_a,
             battery_remaining_pct=remaining_pct(b, self.params["BATT_CAPACITY"]), battery_consumed_mah=b.consumed_mah,
@@ -628,10 +499,6 @@ class Vehicle:
         )
 
 
-_HOLD_YAW = Yaw(YawMode.RATE, 0.0)
-
-
-def _rotate(x: float, y: float, yaw: float) -> tuple[float, float]:
-    """(forward, right) of a body at heading ``yaw`` → (north, east)."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    return x * c - y * s, x * s + y * c
+def _no_request(inp: Inputs) -> None:
+    """STABILIZE with no pilot: zero throttle, motors idle."""
+    return None

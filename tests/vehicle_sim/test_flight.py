@@ -229,5 +229,5 @@ def test_acceleration_only_setpoint_accelerates_at_the_commanded_rate():
                              t.pos_ned_m, t.attitude_rad[2])
     fly(v, 4.0, cmd=accel)
     # 0.5 m/s² for 4 s: the target velocity is 2 m/s; the vehicle lags it by its shaping.
-    assert v._accel_vel[0] == pytest.approx(2.0, abs=0.06)
+    assert v.guided_state.accel_vel_ned_m_s[0] == pytest.approx(2.0, abs=0.06)
     assert 1.4 < v.truth.vn_m_s < 2.1
