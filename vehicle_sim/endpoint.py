@@ -146,7 +146,7 @@ def _new_parser() -> mavlink2.MAVLink:
 
 def _drop_partial(parser: mavlink2.MAVLink) -> bool:
     """Discard bytes of an incomplete packet (UDP: a packet never spans datagrams)."""
-    partial = parser.buf_len() > 0
+    partial: bool = parser.buf_len() > 0
     parser.buf = bytearray()
     parser.buf_index = 0
     parser.expected_length = mavlink2.HEADER_LEN_V1 + 2
@@ -177,7 +177,7 @@ class Command:
     src_system: int
     src_component: int
 
-    def key(self) -> tuple:
+    def key(self) -> tuple[object, ...]:
         # NaN-safe identity of the parameters (NaN means "unused" for PX4-style senders).
         return (self.command, self.frame, tuple(None if math.isnan(p) else p for p in self.params))
 
@@ -206,7 +206,7 @@ class Endpoint:
         self._strangers: OrderedDict[Addr, mavlink2.MAVLink] = OrderedDict()
         self._learned = 0
         self._out: list[tuple[Message, Peer | None]] = []
-        self._recent: dict[tuple[int, int, int], tuple[tuple, int, float]] = {}
+        self._recent: dict[tuple[int, int, int], tuple[tuple[object, ...], int, float]] = {}
         for addr in outputs:
             self._add_peer(addr, channel=0, configured=True)
 
@@ -317,17 +317,15 @@ class Endpoint:
         if self._paramproto.next_due_s() <= now_s:
             self._queue_params(self._paramproto.tick(now_s))
         cache: dict[int, Message | None] = {}
-        telemetry: Telemetry | None = None
-        ctx: Context | None = None
+        snapshot: tuple[Telemetry, Context] | None = None   # built once, when the first message is due
         for peer in self._peers.values():
             if now_s < peer.schedule.next_due_s():
                 continue
             for msg_id in peer.schedule.due(now_s):
                 if msg_id not in cache:
-                    if telemetry is None:
-                        telemetry = self.vehicle.telemetry()
-                        ctx = self._context(now_s)
-                    cache[msg_id] = BUILDERS[msg_id](telemetry, ctx)
+                    if snapshot is None:
+                        snapshot = (self.vehicle.telemetry(), self._context(now_s))
+                    cache[msg_id] = BUILDERS[msg_id](*snapshot)
                 msg = cache[msg_id]
                 if msg is not None:
                     self._out.append((msg, peer))

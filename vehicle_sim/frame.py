@@ -63,4 +63,4 @@ class FrameParams:
     @property
     def hover_rotor_rad_s(self) -> float:
         """Rotor speed at which four rotors carry the weight, rad/s."""
-        return (self.mass_kg * GRAVITY_M_S2 / (4.0 * self.k_thrust)) ** 0.5
+        return float((self.mass_kg * GRAVITY_M_S2 / (4.0 * self.k_thrust)) ** 0.5)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeAlias
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -20,7 +21,7 @@ from vehicle_sim.modes import Mode
 from vehicle_sim.params import ParamStore
 from vehicle_sim.telemetry import Home, Telemetry
 
-Message = mavlink2.MAVLink_message
+Message: TypeAlias = mavlink2.MAVLink_message   # pymavlink ships no types: Any to mypy
 
 UINT16_MAX = 0xFFFF
 INT16_MAX = 0x7FFF

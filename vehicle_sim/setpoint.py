@@ -117,12 +117,12 @@ def decode_local_ned(coordinate_frame: int, type_mask: int, pos: Vec3, vel: Vec3
     if vel_used:
         if not _sane(vel, MAX_SANE_M_S):
             return Stop("velocity not sane")
-        vel_ned = (*_rotate(vel[0], vel[1], current_yaw_rad), vel[2]) if body else tuple(vel)  # type: ignore[assignment]
+        vel_ned = (*_rotate(vel[0], vel[1], current_yaw_rad), vel[2]) if body else (vel[0], vel[1], vel[2])
     acc_ned: Vec3 = (0.0, 0.0, 0.0)
     if acc_used:
         if not _sane(acc, MAX_SANE_M_S):
             return Stop("acceleration not sane")
-        acc_ned = (*_rotate(acc[0], acc[1], current_yaw_rad), acc[2]) if body else tuple(acc)  # type: ignore[assignment]
+        acc_ned = (*_rotate(acc[0], acc[1], current_yaw_rad), acc[2]) if body else (acc[0], acc[1], acc[2])
 
     if not (pos_used or vel_used or acc_used):
         return Stop("yaw or yaw rate alone is not supported")

@@ -69,7 +69,8 @@ class Signing:
         s = tx.signing
         s.secret_key, s.sign_outgoing, s.link_id, s.timestamp = self._key, True, link_id & 0xFF, self._now()
         try:
-            return msg.pack(tx)
+            buf: bytes = msg.pack(tx)
+            return buf
         finally:
             self.timestamp = s.timestamp   # pack() used it and added 1
             s.secret_key, s.sign_outgoing = None, False

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -57,10 +58,15 @@ MAX_INTERVAL_US = 60_000_000  # and slower ones 60 s
 STOPPED = math.inf
 
 
-def group_rates_from_params(params: Mapping[str, float] | object, channel: int) -> dict[int, float]:
+class ParamLookup(Protocol):
+    """Parameter values by name: a ParamStore or a plain mapping."""
+
+    def __getitem__(self, name: str, /) -> float: ...
+
+
+def group_rates_from_params(params: ParamLookup, channel: int) -> dict[int, float]:
     """The SRn_* parameters of ``channel`` as {group: Hz}."""
-    return {group: float(params[f"SR{channel}_{suffix}"])  # type: ignore[index]
-            for suffix, group in GROUP_OF_PARAM.items()}
+    return {group: float(params[f"SR{channel}_{suffix}"]) for suffix, group in GROUP_OF_PARAM.items()}
 
 
 def interval_from_request_us(interval_us: float) -> float | None:

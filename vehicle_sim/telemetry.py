@@ -57,7 +57,7 @@ class Telemetry:
         """HEARTBEAT.base_mode as ArduCopter fills it (81 / 89 / 217 pattern)."""
         from vehicle_sim.modes import POSITION_MODES  # local: keeps this module dependency-free
 
-        bm = (mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink2.MAV_MODE_FLAG_STABILIZE_ENABLED
+        bm: int = (mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink2.MAV_MODE_FLAG_STABILIZE_ENABLED
               | mavlink2.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED)
         if self.mode in POSITION_MODES:
             bm |= mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED

@@ -13,7 +13,7 @@ import select
 import socket
 import time
 from collections.abc import Callable, Hashable
-from typing import Protocol
+from typing import Protocol, cast
 
 from vehicle_sim.endpoint import Endpoint
 from vehicle_sim.pacer import Pacer
@@ -73,9 +73,10 @@ class UdpSocket:
         return out
 
     def send_all(self, packets: list[tuple[bytes, Hashable]]) -> None:
+        """Send each packet; the endpoint's addresses are the (host, port) pairs ``recv_all`` gave it."""
         for data, addr in packets:
             try:
-                self.sock.sendto(data, addr)
+                self.sock.sendto(data, cast(tuple[str, int], addr))
             except OSError as e:   # unreachable peer, full buffer: drop like a radio would
                 self.send_errors += 1
                 self.log.event("send_error", logging.INFO, "dropped a packet to %s: %s", addr, e)
