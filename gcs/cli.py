@@ -13,20 +13,32 @@ same code; ``--bus`` opens the bus in headless mode too, for observers on other 
 Exit status: 0 the mission was flown and the fleet landed; 1 the mission failed (the reason
 is printed; the fleet was told to hold); 2 bad command line or configuration (one line, no
 traceback); 130 interrupted (Ctrl-C / SIGTERM: the fleet was told to land).
+
+Logging (``gcs.shell.logs``) is configured once, right after the command line is parsed:
+records of ``--log-level`` (default WARNING) and above go to stderr, or to ``gcs.log`` in the
+log directory while the TUI owns the terminal. ``--debug`` is ``--log-level DEBUG`` and makes a
+fatal error print its full traceback instead of the one ``gcs: error: ...`` line (the exit
+status is the same).
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import sys
+import traceback
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from gcs.bus.node import DEFAULT_ENDPOINT, BusConfig
 from gcs.bus.schema import DEFAULT_FLEET
 from gcs.config import ENDPOINT_KINDS, ConfigError, load_config, parse_endpoint
 from gcs.mavlink.codec import key_from_passphrase
+from gcs.shell.logs import add_logging_arguments, configure_logging, level_of, logging_to
+
+logger = logging.getLogger(__name__)
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -39,7 +51,7 @@ class UsageError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, no usage dump
+    def error(self, message: str) -> NoReturn:  # one line, no usage dump
         raise UsageError(message)
 
 
@@ -53,7 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "'gcs tui --connect tcp/HOST:PORT' starts only the TUI, against a ground station elsewhere "
                     "(see 'gcs tui --help').",
         epilog="Every run writes flight.tlog (all MAVLink traffic), metrics.json, run.json, trajectory.csv and, "
-               "with matplotlib, PNG figures to its log directory (with the TUI, also gcs.log).")  # fmt: skip
+               "with matplotlib, PNG figures to its log directory (with the TUI, also gcs.log).")
     p.add_argument("--headless", action="store_true",
                    help="run without a UI, printing progress: every phase runs automatically (the default "
                         "when stdin/stdout is not a terminal)")
@@ -86,11 +98,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help="zenoh endpoint to connect to (a router or another peer), repeatable")
     b.add_argument("--fleet", default=DEFAULT_FLEET, help="fleet name: the <fleet> in skein/<fleet>/... "
                                                           "(default %(default)s)")
+    add_logging_arguments(p)
     return p
 
 
 def _wants_tui(args: argparse.Namespace) -> bool:
     return not args.headless and sys.stdin.isatty() and sys.stdout.isatty()
+
+
+def _fatal(line: str, debug: bool) -> None:
+    """The one-line error, or with ``--debug`` the full traceback of the exception being handled."""
+    if debug:
+        traceback.print_exc(file=sys.stderr)
+    else:
+        print(line, file=sys.stderr)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -101,8 +122,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return tui_main(argv[1:])
     from gcs.shell.station import RunOptions, run, run_with_tui
 
+    debug = False
     try:
         args = build_parser().parse_args(argv)
+        debug = args.debug
+        configure_logging(level_of(args))
         tui = _wants_tui(args)
         cfg = load_config(args.config)
         speedup = cfg.gcs.speedup if args.speedup is None else args.speedup
@@ -131,7 +155,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if tui or args.bus or args.bus_listen or args.bus_connect:
             try:
                 bus = BusConfig(fleet=args.fleet, listen=tuple(args.bus_listen or [DEFAULT_ENDPOINT]),
-                                connect=tuple(args.bus_connect))  # fmt: skip
+                                connect=tuple(args.bus_connect))
             except ValueError as exc:
                 raise UsageError(str(exc)) from None
         opts = RunOptions(
@@ -147,24 +171,26 @@ def main(argv: Sequence[str] | None = None) -> int:
             signing_key=None if passphrase is None else key_from_passphrase(passphrase),
             signing_passphrase=passphrase,
         )
-    except (UsageError, ConfigError) as exc:
+    except (UsageError, ConfigError) as exc:  # the user's input: one line, even with --debug
         print(f"gcs: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    logger.debug("run options: %s", opts)
     try:
         if tui:
             opts.log_dir.mkdir(parents=True, exist_ok=True)
-            with (opts.log_dir / "gcs.log").open("a", encoding="utf-8") as log:
-                # The terminal belongs to the TUI: progress goes to gcs.log (and the bus's events).
+            with (opts.log_dir / "gcs.log").open("a", encoding="utf-8") as log, logging_to(log):
+                # The terminal belongs to the TUI: progress and log records go to gcs.log (and
+                # the bus's events).
                 result = run_with_tui(cfg, opts, printer=lambda s: print(s, file=log, flush=True))
         else:
             result = run(cfg, opts, printer=lambda s: print(s, flush=True))
     except OSError as exc:  # e.g. the listener's port is in use
-        print(f"gcs: error: {exc}", file=sys.stderr)
+        _fatal(f"gcs: error: {exc}", debug)
         return EXIT_USAGE
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
     except Exception as exc:  # zenoh refused the bus config or the endpoint is taken, etc.
-        print(f"gcs: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        _fatal(f"gcs: error: {type(exc).__name__}: {exc}", debug)
         return EXIT_FAILED
     if result.ok:
         print(f"[gcs] OK: {result.reason}", flush=True)

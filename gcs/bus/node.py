@@ -17,6 +17,11 @@ Key space and payloads: ``gcs.bus.schema``. Two ends:
 
 Both own their zenoh session and close it in ``close()`` / ``__exit__`` (a zenoh session left
 open with callback subscribers keeps the interpreter from exiting).
+
+Failures are logged (``logging.getLogger(__name__)``), never dropped silently: best-effort
+teardown steps and replies to a querier that has gone log at DEBUG with the traceback; a
+command sink that raises is answered with the error and logged at INFO (the traceback at
+DEBUG); a publishing round that raises is logged (rate-limited) and the next round runs.
 """
 
 from __future__ import annotations
@@ -26,10 +31,11 @@ import contextlib
 import dataclasses
 import inspect
 import json
+import logging
 import threading
 import time
 from collections import deque
-from collections.abc import Awaitable, Callable, Iterable
+from collections.abc import Awaitable, Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -57,9 +63,12 @@ from gcs.bus.schema import (
     state_key_all,
 )
 
+logger = logging.getLogger(__name__)
+
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 PUBLISH_PERIOD_S = 0.1
 VEHICLE_LOST_S = 5.0  # no token for a vehicle not heard for this long
+PUBLISH_ERROR_LOG_S = 5.0  # at most one log line per this many seconds for failing publish rounds
 EVENTS_KEPT = 500
 JSON = zenoh.Encoding.APPLICATION_JSON
 
@@ -196,14 +205,27 @@ def _error_text(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
+def _exc_info(exc: BaseException) -> BaseException | None:
+    """Attach a traceback only when DEBUG is on (a WARNING line stays one line)."""
+    return exc if logger.isEnabledFor(logging.DEBUG) else None
 
-def _undeclare_and_close(entities: list, session: zenoh.Session | None) -> None:
+
+@contextlib.contextmanager
+def _best_effort(what: str) -> Iterator[None]:
+    """For teardown steps that may fail when the other side is gone: log at DEBUG, carry on."""
+    try:
+        yield
+    except Exception:
+        logger.debug("%s failed (ignored)", what, exc_info=True)
+
+
+def _undeclare_and_close(entities: Iterable[Any], session: zenoh.Session | None) -> None:
     """Undeclare subscribers, queryables and tokens (best effort), then close the session we
     own: an unclosed session with callback entities keeps the process from exiting."""
     try:
         for ent in entities:
             if ent is not None:
-                with contextlib.suppress(Exception):
+                with _best_effort(f"undeclaring {ent!r}"):
                     ent.undeclare()
     finally:
         if session is not None:
@@ -245,6 +267,9 @@ class GcsBus:
         self._closed = False
         self.commands_served = 0
         self.published = 0
+        self.publish_errors = 0
+        self._publish_errors_logged = 0
+        self._publish_error_logged_s = -float("inf")
 
     # lifecycle --------------------------------------------------------------------------------
     def open(self) -> GcsBus:
@@ -324,13 +349,26 @@ class GcsBus:
         loop = asyncio.get_running_loop()
         next_t = loop.time()
         while not self._closed:
-            self.publish_once()
+            try:
+                self.publish_once()
+            except Exception as exc:  # a broken source or a closing session: the next round may work
+                self._publish_failed(exc, loop.time())
             next_t += period_s
             delay = next_t - loop.time()
             if delay < -period_s:  # fell behind (a long stall): don't burst to catch up
                 next_t = loop.time()
                 delay = 0.0
             await asyncio.sleep(max(0.0, delay))
+
+    def _publish_failed(self, exc: Exception, now_s: float) -> None:
+        self.publish_errors += 1
+        if now_s - self._publish_error_logged_s < PUBLISH_ERROR_LOG_S:
+            return
+        n = self.publish_errors - self._publish_errors_logged
+        self._publish_errors_logged = self.publish_errors
+        self._publish_error_logged_s = now_s
+        logger.warning("fleet bus: %d publishing round(s) failed, the last with %s", n, _error_text(exc),
+                       exc_info=_exc_info(exc))
 
     # commands --------------------------------------------------------------------------------
     def _on_query(self, query: zenoh.Query) -> None:
@@ -346,12 +384,14 @@ class GcsBus:
             try:
                 result = self.sink(request)
                 if inspect.isawaitable(result):
-                    with contextlib.suppress(Exception):
-                        result.close()  # type: ignore[union-attr]
+                    if inspect.iscoroutine(result):
+                        result.close()  # never awaited: no "was never awaited" warning
+                    logger.error("fleet bus: the command sink is async but the bus has no event loop")
                     reply = CommandReply.failure(request, "ground station misconfigured: async sink without a loop")
                 else:
                     reply = normalize_result(request, result)
             except Exception as exc:
+                self._sink_failed(request, exc)
                 reply = CommandReply.failure(request, _error_text(exc))
             self._finish(query, reply)
             return
@@ -393,25 +433,30 @@ class GcsBus:
             reply = CommandReply.failure(request, "ground station is shutting down")
             raise
         except Exception as exc:
+            self._sink_failed(request, exc)
             reply = CommandReply.failure(request, _error_text(exc))
         finally:
             self._finish(query, reply or CommandReply.failure(request, "internal error"))
 
+    @staticmethod
+    def _sink_failed(request: CommandRequest, exc: Exception) -> None:
+        # The querier gets the error in its reply; here it is logged for whoever reads the station's log.
+        logger.info("fleet bus: command %s raised %s", request.describe(), _error_text(exc), exc_info=_exc_info(exc))
+
     def _finish(self, query: zenoh.Query, reply: CommandReply) -> None:
         try:
-            if reply.ok:
-                query.reply(query.key_expr, reply.to_json(), encoding=JSON)
-            else:
-                query.reply_err(reply.to_json(), encoding=JSON)
-        except Exception:  # the querier may be gone, or the session closed
-            pass
+            with _best_effort(f"replying to {reply.verb}"):  # the querier may be gone, or the session closed
+                if reply.ok:
+                    query.reply(query.key_expr, reply.to_json(), encoding=JSON)
+                else:
+                    query.reply_err(reply.to_json(), encoding=JSON)
         finally:
-            with contextlib.suppress(Exception):
+            with _best_effort("finalizing the query"):
                 query.drop()
         self.commands_served += 1
         req_text = reply.verb if reply.sysid is None else f"{reply.verb} → vehicle {reply.sysid}"
         text = f"{req_text}: {reply.message or 'ok'}" if reply.ok else f"{req_text} FAILED: {reply.error}"
-        with contextlib.suppress(Exception):
+        with _best_effort("publishing the command event"):
             self.publish_event(
                 Event(
                     t_s=self.clock(),
@@ -464,6 +509,7 @@ class LatestStore:
     def _bad(self, key: str, exc: Exception) -> None:
         self.decode_errors += 1
         self.last_error = f"{key}: {exc}"
+        logger.debug("fleet bus: bad payload on %s: %s", key, exc)  # counted in snapshots (decode_errors)
 
     def on_state(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -590,12 +636,19 @@ class BusClient:
         t0 = time.monotonic()
         try:
             replies = list(self.session.get(key, payload=request.to_json(), encoding=JSON, timeout=timeout_s))
-        except Exception as exc:
+        except Exception as exc:  # zenoh.ZError, a closed session: the caller gets it as a failed reply
+            logger.debug("fleet bus: query %s failed", key, exc_info=True)
             return CommandReply.failure(request, f"bus error: {_error_text(exc)}")
         elapsed = time.monotonic() - t0
         for reply in replies:
             sample = reply.ok
-            raw = sample.payload.to_bytes() if sample is not None else reply.err.payload.to_bytes()
+            err = reply.err
+            if sample is not None:
+                raw = sample.payload.to_bytes()
+            elif err is not None:
+                raw = err.payload.to_bytes()
+            else:
+                continue
             try:
                 return CommandReply.from_json(raw)
             except SchemaError as exc:

@@ -29,7 +29,7 @@ import math
 import types
 import typing
 from dataclasses import MISSING, asdict, dataclass, field, fields, is_dataclass
-from typing import Any, ClassVar, Union, get_args, get_origin, get_type_hints
+from typing import Any, ClassVar, Self, Union, get_args, get_origin, get_type_hints
 
 SCHEMA_VERSION = 1
 ROOT = "skein"
@@ -249,16 +249,16 @@ class _Payload:
         return json.dumps(_finite(self.to_dict()), separators=(",", ":"), allow_nan=False)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> Any:
+    def from_dict(cls, data: dict[str, Any]) -> Self:
         if not isinstance(data, dict):
             raise SchemaError(f"{cls.WHAT}: expected an object")
         if data.get("v") != SCHEMA_VERSION:
             raise SchemaError(f"{cls.WHAT}: unsupported or missing schema version {data.get('v')!r}")
-        return _decode_dataclass(cls, data, cls.WHAT)
+        return typing.cast(Self, _decode_dataclass(cls, data, cls.WHAT))
 
     @classmethod
-    def from_json(cls, payload: bytes | str) -> Any:
-        return _decode_dataclass(cls, _loads(payload, cls.WHAT), cls.WHAT)
+    def from_json(cls, payload: bytes | str) -> Self:
+        return typing.cast(Self, _decode_dataclass(cls, _loads(payload, cls.WHAT), cls.WHAT))
 
 
 # ---------------------------------------------------------------------------------------------

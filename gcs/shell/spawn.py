@@ -12,13 +12,17 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import logging
 import os
 import socket
 import subprocess
 import sys
 from dataclasses import dataclass, field
+from typing import IO
 
 from gcs.config import GcsConfig, spawn_home
+
+logger = logging.getLogger(__name__)
 
 STOP_GRACE_S = 3.0
 SIGNING_ENV = "SKEIN_SIGNING_PASSPHRASE"  # how a spawned vehicle gets the passphrase (not argv: ps shows argv)
@@ -27,7 +31,8 @@ SIGNING_ENV = "SKEIN_SIGNING_PASSPHRASE"  # how a spawned vehicle gets the passp
 def free_udp_port(host: str = "127.0.0.1") -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind((host, 0))
-        return s.getsockname()[1]
+        port: int = s.getsockname()[1]
+        return port
 
 
 def vehicle_command(cfg: GcsConfig, sysid: int, gcs_host: str, gcs_port: int, port: int, speedup: float) -> list[str]:
@@ -44,7 +49,7 @@ def vehicle_command(cfg: GcsConfig, sysid: int, gcs_host: str, gcs_port: int, po
         "--seed", str(sysid),
         # [fleet.params]: the simulated airframe's tuning (vehicle_sim checks the names).
         *(f"--param={name}={value:g}" for name, value in cfg.fleet.params.items()),
-    ]  # fmt: skip
+    ]
 
 
 @dataclass
@@ -54,7 +59,7 @@ class SpawnedFleet:
 
     @classmethod
     def start(cls, cfg: GcsConfig, gcs_port: int, speedup: float, *, gcs_host: str = "127.0.0.1",
-              log=None, signing_passphrase: str | None = None) -> SpawnedFleet:  # fmt: skip
+              log: IO[bytes] | None = None, signing_passphrase: str | None = None) -> SpawnedFleet:
         fleet = cls()
         env = None
         if signing_passphrase is not None:
@@ -67,9 +72,11 @@ class SpawnedFleet:
                 if env is not None:
                     cmd += ["--signing-key-env", SIGNING_ENV]
                 # Own session: a terminal's Ctrl-C reaches gcs only; gcs lands, then stops them.
+                logger.debug("spawning vehicle %d: %s", v.sysid, " ".join(cmd))  # argv never holds the key
                 proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log or subprocess.DEVNULL,
                                         stderr=log or subprocess.DEVNULL, start_new_session=True,
-                                        env=env)  # fmt: skip
+                                        env=env)
+                logger.info("vehicle_sim %d started: pid %d, UDP port %d", v.sysid, proc.pid, port)
                 fleet.processes[v.sysid] = proc
                 fleet.ports[v.sysid] = port
         except BaseException:
@@ -91,6 +98,7 @@ class SpawnedFleet:
             try:
                 p.wait(timeout=STOP_GRACE_S)
             except subprocess.TimeoutExpired:
+                logger.warning("vehicle_sim pid %d ignored SIGTERM for %g s: killing it", p.pid, STOP_GRACE_S)
                 with contextlib.suppress(ProcessLookupError):
                     p.kill()
                 p.wait()

@@ -7,6 +7,7 @@ and MAVExplorer read it. Timestamps are passed in (wall clock or scaled sim cloc
 
 from __future__ import annotations
 
+import logging
 import os
 import struct
 from pathlib import Path
@@ -14,6 +15,8 @@ from types import TracebackType
 from typing import BinaryIO
 
 from gcs.mavlink.codec import Message
+
+logger = logging.getLogger(__name__)
 
 US_PER_S = 1_000_000
 _TIMESTAMP = struct.Struct(">Q")
@@ -45,6 +48,7 @@ class TlogWriter:
             self._file.flush()
             self._file.close()
             self._file = None
+            logger.debug("%s: %d records", self.path, self.records)
 
     @property
     def closed(self) -> bool:

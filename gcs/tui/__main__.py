@@ -2,17 +2,39 @@
 
 ``tui_main(argv)`` is the entry point (``python -m gcs.tui`` runs it too). The BusClient is
 opened before the app runs and closed in ``finally``, so the process always exits.
+
+Logging: ``--log-level`` (default WARNING) and ``--debug`` as for ``gcs``. The terminal belongs
+to Textual while the app runs, so records go to ``--log-file`` if given; otherwise they are held
+(the newest ``HELD_RECORDS``) and written to stderr once the terminal is restored. (This module
+may not import ``gcs.shell.logs``: the TUI reaches nothing of the station's shell.)
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import socket
 import sys
+import traceback
+from collections import deque
 from collections.abc import Sequence
+from pathlib import Path
 
 from gcs.bus.node import DEFAULT_ENDPOINT, BusClient, BusConfig
 from gcs.bus.schema import DEFAULT_FLEET
+
+logger = logging.getLogger(__name__)
+
+LEVEL_NAMES = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
+LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
+HELD_RECORDS = 1000
+
+
+def _level(text: str) -> int:
+    name = text.strip().upper()
+    if name not in LEVEL_NAMES:
+        raise argparse.ArgumentTypeError(f"invalid log level {text!r}: one of {', '.join(LEVEL_NAMES)}")
+    return int(logging.getLevelName(name))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -30,11 +52,68 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--takeoff-alt-m", type=float, default=10.0,
                    help="altitude for the takeoff key (default %(default)s)")
     p.add_argument("--lease-ms", type=int, default=None, help="zenoh transport lease in ms (default zenoh's 10000)")
+    g = p.add_argument_group("logging")
+    g.add_argument("--log-level", type=_level, default=logging.WARNING, metavar="LEVEL",
+                   help="log records of this level and above: DEBUG, INFO, WARNING, ERROR or CRITICAL (default "
+                        "WARNING); while the TUI runs they go to --log-file, or to stderr after it has exited")
+    g.add_argument("--debug", action="store_true",
+                   help="--log-level DEBUG, and a fatal error prints its full traceback instead of one line")
+    g.add_argument("--log-file", type=Path, metavar="FILE", help="append log records to FILE (default: stderr)")
     return p
+
+
+class HeldRecords(logging.Handler):
+    """Keeps the newest formatted records while the terminal is Textual's; ``release`` writes them."""
+
+    def __init__(self, capacity: int = HELD_RECORDS) -> None:
+        super().__init__()
+        self.lines: deque[str] = deque(maxlen=capacity)
+        self.seen = 0
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            self.lines.append(self.format(record))
+            self.seen += 1
+        except Exception:
+            self.handleError(record)
+
+    def release(self) -> None:
+        if self.seen > len(self.lines):
+            print(f"gcs tui: ({self.seen - len(self.lines)} earlier log records not kept)", file=sys.stderr)
+        for line in self.lines:
+            print(line, file=sys.stderr)
+        self.lines.clear()
+
+
+def _configure_logging(level: int, log_file: Path | None) -> tuple[logging.Handler, HeldRecords | None]:
+    """One handler on the root logger (replacing one of an earlier call): the file, or a holder."""
+    root = logging.getLogger()
+    for old in [h for h in root.handlers if h.get_name() == "skein-gcs-tui"]:
+        root.removeHandler(old)
+        old.close()
+    held = None
+    handler: logging.Handler
+    if log_file is not None:
+        handler = logging.FileHandler(log_file, encoding="utf-8")
+    else:
+        handler = held = HeldRecords()
+    handler.set_name("skein-gcs-tui")
+    handler.setFormatter(logging.Formatter(LOG_FORMAT))
+    handler.setLevel(level)
+    root.addHandler(handler)
+    root.setLevel(level)
+    for name in ("asyncio", "PIL", "matplotlib"):
+        logging.getLogger(name).setLevel(max(level, logging.WARNING))
+    return handler, held
 
 
 def tui_main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    try:
+        handler, held = _configure_logging(logging.DEBUG if args.debug else args.log_level, args.log_file)
+    except OSError as exc:
+        print(f"gcs tui: --log-file: {exc}", file=sys.stderr)
+        return 2
     from gcs.tui.app import GroundStationApp  # textual import only when we really start
 
     try:
@@ -46,12 +125,21 @@ def tui_main(argv: Sequence[str] | None = None) -> int:
     client = BusClient(config, source=f"tui@{socket.gethostname()}")
     try:
         client.open()
+        logger.debug("bus client open: %s", config)
         GroundStationApp(client, ui_hz=args.ui_hz, takeoff_alt_m=args.takeoff_alt_m).run()
     except Exception as exc:  # zenoh refused the config, etc.
-        print(f"gcs tui: {exc}", file=sys.stderr)
+        if held is not None:
+            held.release()
+        if args.debug:
+            traceback.print_exc(file=sys.stderr)
+        else:
+            print(f"gcs tui: {exc}", file=sys.stderr)
         return 1
     finally:
         client.close()
+        if held is not None:
+            held.release()
+        handler.flush()
     return 0
 
 

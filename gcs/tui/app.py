@@ -12,7 +12,7 @@ import contextlib
 import math
 from collections import deque
 from collections.abc import Iterable
-from typing import ClassVar, Protocol
+from typing import Any, ClassVar, Protocol
 
 from rich.text import Text
 from textual.app import App, ComposeResult, SystemCommand
@@ -54,7 +54,7 @@ class FormationMap(LinesView):
 
     DEFAULT_CSS = "FormationMap { height: 1fr; overflow: hidden hidden; }"  # sized to fit: never scrolls
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__("waiting for the ground station…", **kwargs)
         self.snap: BusSnapshot | None = None
 
@@ -71,7 +71,7 @@ class FollowerPanel(LinesView):
     """One line per follower: its errors and a sparkline of its position error (last
     ``SPARK_POINTS`` formation samples)."""
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.sysids: list[int] = []
         self.history: dict[int, deque[float]] = {}
@@ -300,7 +300,7 @@ class GroundStationApp(App[None]):
 
         self.push_screen(ConfirmScreen(question), answered)
 
-    def _do(self, verb: str, selected: bool, **fields) -> None:
+    def _do(self, verb: str, selected: bool, **fields: Any) -> None:
         sysid = None
         if selected:
             sysid = self._selected_or_warn()
@@ -384,7 +384,7 @@ class GroundStationApp(App[None]):
         self.push_screen(HelpScreen())
 
     # command palette -------------------------------------------------------------------------
-    def get_system_commands(self, screen: Screen) -> Iterable[SystemCommand]:
+    def get_system_commands(self, screen: Screen[Any]) -> Iterable[SystemCommand]:
         yield from super().get_system_commands(screen)
         yield SystemCommand("Arm all", "Arm every vehicle", self.action_arm_all)
         yield SystemCommand("Arm selected", "Arm the selected vehicle", self.action_arm_selected)

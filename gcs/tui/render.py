@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from rich.text import Text
 
 from gcs.bus.node import BusSnapshot
-from gcs.bus.schema import SEVERITY_NAMES, Event, FormationStatus, VehicleState
+from gcs.bus.schema import SEVERITY_NAMES, Event, FollowerStatus, FormationStatus, VehicleState
 
 STALE_S = 1.5  # no fresh state for this long: STALE
 LOST_S = 5.0  # ... this long (or its liveliness token gone): LOST
@@ -196,7 +196,7 @@ def formation_header(status: FormationStatus | None) -> Text:
 FOLLOWER_TEXT_WIDTH = 62  # columns of a follower line before its sparkline
 
 
-def follower_runs(f) -> tuple[tuple[str, str], ...]:
+def follower_runs(f: FollowerStatus) -> tuple[tuple[str, str], ...]:
     """A follower's errors as styled runs: ``#2  ex  +0.50 ey  -0.20 eψ  +1.1° rms  0.40 …``."""
     mark = ("✓", "green") if f.converged else ("…", "yellow")
     return (
@@ -207,7 +207,7 @@ def follower_runs(f) -> tuple[tuple[str, str], ...]:
     )
 
 
-def follower_line(f) -> Text:
+def follower_line(f: FollowerStatus) -> Text:
     return Text.assemble(*follower_runs(f))
 
 
@@ -245,7 +245,7 @@ def sparkline_runs(values: Sequence[float], width: int) -> tuple[tuple[str, str]
     return tuple(runs)
 
 
-def follower_panel_line(f, history: Sequence[float], width: int) -> tuple[tuple[str, str], ...]:
+def follower_panel_line(f: FollowerStatus, history: Sequence[float], width: int) -> tuple[tuple[str, str], ...]:
     """One line of the formation panel: the follower's errors, then the sparkline of its
     position error history in the rest of the ``width``."""
     runs = follower_runs(f)
@@ -294,7 +294,8 @@ def map_lines(snap: BusSnapshot, width: int, height: int) -> list[MapLine]:
     grid = [[" "] * width for _ in range(rows)]
     styles: list[list[str]] = [[""] * width for _ in range(rows)]
     if not pts:
-        return [(("", "dim"),)] * (rows // 2) + [(("no vehicles".center(width), "dim"),)]
+        blank: MapLine = (("", "dim"),)
+        return [blank] * (rows // 2) + [(("no vehicles".center(width), "dim"),)]
     n_lo, n_hi = min(p[0] for p in pts), max(p[0] for p in pts)
     e_lo, e_hi = min(p[1] for p in pts), max(p[1] for p in pts)
     span_e = max(e_hi - e_lo, 4.0) * 1.3
@@ -340,7 +341,7 @@ def map_lines(snap: BusSnapshot, width: int, height: int) -> list[MapLine]:
     lines: list[MapLine] = []
     for r in range(rows):
         runs: list[tuple[str, str]] = []
-        run_style, run = styles[r][0], []
+        run_style, run = styles[r][0], list[str]()
         for c in range(width):
             if styles[r][c] != run_style:
                 runs.append(("".join(run), run_style))

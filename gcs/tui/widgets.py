@@ -8,7 +8,7 @@ whole tables (``DataTable``) or ``Text`` (``Static``) each frame was most of the
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import ClassVar
+from typing import Any, ClassVar
 
 from rich.cells import cell_len
 from rich.segment import Segment
@@ -83,7 +83,7 @@ class FleetTable(ScrollView, can_focus=True):
         def control(self) -> FleetTable:
             return self.table
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.row_keys: list[int] = []  # sysids, top to bottom
         self._cells: dict[int, dict[str, FleetCell]] = {}
@@ -188,7 +188,7 @@ class FleetTable(ScrollView, can_focus=True):
         index = y - 1 + round(self.scroll_y)
         return index if index < len(self.row_keys) else None
 
-    def _on_click(self, event: events.Click) -> None:
+    async def _on_click(self, event: events.Click) -> None:
         offset = event.get_content_offset(self)
         if offset is None:
             return
@@ -249,7 +249,7 @@ class LinesView(ScrollView):
 
     DEFAULT_CSS = "LinesView { overflow-x: hidden; }"
 
-    def __init__(self, placeholder: str = "", **kwargs) -> None:
+    def __init__(self, placeholder: str = "", **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.lines: list[Runs] = [((placeholder, "dim"),)] if placeholder else []
         self._strips: dict[int, Strip] = {}
@@ -261,8 +261,8 @@ class LinesView(ScrollView):
     def line_text(self, y: int) -> str:
         return "".join(t for t, _ in self.lines[y])
 
-    def show(self, lines: list[Runs]) -> None:
-        old = self.lines
+    def show(self, lines: Sequence[Runs]) -> None:
+        old, lines = self.lines, list(lines)
         if lines == old:
             return
         self.lines = lines
