@@ -1,27 +1,27 @@
-"""The offline formation simulator: N simulated ArduCopters and the formation law in one process.
+"""The offline formation simulator: the ground station's own mission, flown in-process.
 
-It flies a `Scenario` exactly as the ground station would, but in-process and deterministic:
-
-1. preflight — wait for every vehicle's position estimate (GPS lock), GUIDED, arm;
-2. takeoff — NAV_TAKEOFF to the fleet's takeoff altitude (per-vehicle delay), wait until done;
-3. formation — every control tick (default 20 Hz) read each vehicle's *estimated* state (what
-   its telemetry reports; noisy with `[sim]` noise), command the leader along the trajectory
-   with `leader_command` and each follower with `follower_command` from the leader's measured
-   position, body-frame velocity, yaw and yaw rate, and send each vehicle the same velocity +
-   yaw-rate setpoint the gcs sends (SET_POSITION_TARGET_LOCAL_NED, type_mask 1479, decoded by
-   `vehicle_sim.setpoint.decode_local_ned`). The trajectory clock is held at 0 during form-up
-   and runs once every follower is within `form_up_tolerance_m` (the gcs's rule).
+``simulate(scenario)`` flies the pure mission (``formation.mission``: connect → preflight →
+arm → takeoff → form_up → fly → land, the same machine, plan and rules as ``gcs``) against N
+simulated ArduCopters (vehicle_sim's model and autopilot) in one process, deterministic and
+faster than real time. ``InProcessLink`` is its shell: it observes each vehicle as its
+telemetry would report it (the *estimated* state: noisy with ``[sim]`` noise) and turns the
+mission's effects into calls on the vehicles: actions into mode changes / arm / takeoff (with
+the MAV_RESULT each returns), setpoints into GUIDED velocity + yaw-rate targets
+(SET_POSITION_TARGET_LOCAL_NED type_mask 1479 decoded by ``vehicle_sim.setpoint``).
 
 Between the law and the vehicles, setpoints can be delayed (a FIFO delivering each one
-`command_delay_s` later, at physics-step resolution) and dropped (seeded Bernoulli).
-Physics runs at the vehicles' own rate (SIM_RATE_HZ, 400 Hz), all vehicles in lockstep.
+`command_delay_s` later, at physics-step resolution) and dropped (seeded Bernoulli); commands
+are not. Physics runs at the vehicles' own rate (SIM_RATE_HZ, 400 Hz), all vehicles in
+lockstep; the mission ticks at the control rate (20 Hz) like the gcs.
 
-Frames: the common formation frame is NED about the fleet origin; each vehicle's local NED is
-about its home, which sits at a known `home_ne_m` offset in it (offline, this is exact).
+Frames: the formation frame is NED about the leader's home (as in the gcs); each vehicle's
+local NED is about its own home, which sits at a known offset in it (offline, this is exact).
+Recorded series (``VehicleSeries``, ``FollowerSeries``) are in the fleet-origin frame of the
+scenario (``home_ne_m``), times in seconds since boot.
 
-Recorded: the true state of every vehicle at `record_rate_hz`, and per follower at every
-control tick the true and the measured formation errors (ex, ey, eψ) and the commands.
-Metrics use the true errors.
+Recorded: the true state of every vehicle at `record_rate_hz` until the formation flight ends,
+and per follower at every control tick of the formation the true and the measured formation
+errors (ex, ey, eψ) and the commands. Metrics use the true errors.
 """
 
 from __future__ import annotations
@@ -31,32 +31,49 @@ import random
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.config import ConfigError
 from formation.kinematics import formation_error
-from formation.leader import leader_command
 from formation.metrics import FollowerMetrics, follower_metrics
+from formation.mission import AUTOMATIC, Mission, MissionPlan, Phase
+from formation.mission.actions import Action, ActionKind
+from formation.mission.effects import Command, Effect, Notice, Setpoint, SetpointFrame, TimedNotice
+from formation.mission.events import CommandResult, Tick
+from formation.mission.observation import FleetObs, LandedState, NotReady, Pose, VehicleObs
+from formation.report import ErrorSeries, FlightReport, Track, report_events
 from formation.scenario import Scenario
-from formation.sliding_mode import FollowerInput, LawState, LeaderInput, follower_command
-from formation.trajectory import TrajectorySample, make_trajectory
 from vehicle_sim.modes import Mode
 from vehicle_sim.params import ParamStore
 from vehicle_sim.setpoint import decode_local_ned
 from vehicle_sim.telemetry import Home
 from vehicle_sim.vehicle import Vehicle
 
-__all__ = ["FollowerSeries", "OfflineError", "OfflineResult", "VehicleSeries", "simulate"]
+__all__ = ["FollowerSeries", "InProcessLink", "OfflineError", "OfflineResult", "VehicleSeries", "offline_report",
+           "simulate"]
 
 TYPE_MASK_VEL_YAW_RATE = 1479  # velocity + yaw rate, as the gcs sends (ignore pos, accel, yaw)
 FRAME = mavlink2.MAV_FRAME_LOCAL_NED
-PREFLIGHT_TIMEOUT_S = 30.0
-TAKEOFF_TIMEOUT_S = 60.0
 EARTH_RADIUS_M = 6378137.0
+STATUS_TEXT_RECENT_S = 5.0
 
 Progress = Callable[[float, float], None]
+
+_ACTION_MODE = {
+    ActionKind.TAKEOFF_MODE: Mode.GUIDED,
+    ActionKind.VELOCITY_MODE: Mode.GUIDED,
+    ActionKind.HOLD: Mode.BRAKE,
+    ActionKind.LAND: Mode.LAND,
+    ActionKind.RTL: Mode.RTL,
+}
+_ACTION_COMMAND = {
+    ActionKind.ARM: "MAV_CMD_COMPONENT_ARM_DISARM",
+    ActionKind.DISARM: "MAV_CMD_COMPONENT_ARM_DISARM",
+    ActionKind.TAKEOFF: "MAV_CMD_NAV_TAKEOFF",
+}
 
 
 class OfflineError(RuntimeError):
@@ -104,12 +121,14 @@ class OfflineResult:
     scenario: Scenario
     formation_start_s: float  # law switched on (sim s since boot)
     fly_start_s: float  # trajectory clock started
-    end_s: float
+    end_s: float  # the formation flight ended
     vehicles: dict[int, VehicleSeries]
     followers: dict[int, FollowerSeries]
     setpoints_sent: int = 0
     setpoints_dropped: int = 0
-    extras: dict[str, float] = field(default_factory=dict)
+    mission: Mission | None = field(default=None, repr=False, compare=False)  # the mission as flown
+    events: tuple[TimedNotice, ...] = field(default=(), repr=False, compare=False)  # its notices
+    sim_time_s: float = 0.0  # simulated in all (boot to the end of the mission)
 
     def metrics(self, *, settle_s: float | None = None) -> dict[int, FollowerMetrics]:
         """Per follower sysid, from formation start (`settle_s` defaults to the scenario's)."""
@@ -144,6 +163,19 @@ def vehicle_params(sc: Scenario) -> dict[str, float]:
     return out
 
 
+def mission_plan(sc: Scenario, duration_s: float | None = None) -> MissionPlan:
+    """The gcs's plan for scenario `sc` (its [gcs] table's end action and timeouts if given)."""
+    g = sc.gcs
+    end_action: Literal["land", "rtl"] = "rtl" if g.get("end_action") == "rtl" else "land"
+    return MissionPlan.build(
+        sc.fleet, sc.formation, leader=sc.leader, trajectory=sc.trajectory,
+        duration_s=sc.flight_duration_s() if duration_s is None else duration_s, end_action=end_action,
+        connect_timeout_s=float(g.get("connect_timeout_s", 30.0)),
+        takeoff_timeout_s=float(g.get("takeoff_timeout_s", 60.0)),
+        land_timeout_s=float(g.get("land_timeout_s", 120.0)),
+    )
+
+
 def _home(sc: Scenario, ne: tuple[float, float], hdg_deg: float) -> Home:
     f = sc.fleet
     lat0 = math.radians(f.origin_lat_deg)
@@ -152,13 +184,8 @@ def _home(sc: Scenario, ne: tuple[float, float], hdg_deg: float) -> Home:
     return Home(lat, lon, f.origin_alt_m, hdg_deg)
 
 
-def _euler_yaw_rate(roll: float, pitch: float, q: float, r: float) -> float:
-    """ψ̇ from body rates: (q sin φ + r cos φ) / cos θ."""
-    return (q * math.sin(roll) + r * math.cos(roll)) / math.cos(pitch)
-
-
 class _Sim:
-    """The lockstep physics of all vehicles plus the command link (delay FIFO, drops)."""
+    """The lockstep physics of all vehicles plus the setpoint link (delay FIFO, drops)."""
 
     def __init__(self, sc: Scenario) -> None:
         self.sc = sc
@@ -174,11 +201,12 @@ class _Sim:
         self.dt_s = self._order[0].dt_s
         self.steps = 0
         self.delay_steps = round(sim.command_delay_s / self.dt_s)
-        self.fifos: dict[int, deque] = {s: deque() for s in self.vehicles}
+        self.fifos: dict[int, deque[tuple[int, object]]] = {s: deque() for s in self.vehicles}
         self._pending = 0
         self.link_rng = random.Random(f"{sim.seed}:link")
         self.sent = 0
         self.dropped = 0
+        self.recording = True
         self.record_every = max(1, round(1.0 / (sim.record_rate_hz * self.dt_s)))
         self.truth: dict[int, list[tuple[float, float, float, float, float]]] = {s: [] for s in self.vehicles}
 
@@ -207,7 +235,7 @@ class _Sim:
         now = self.steps
         for sysid, q in self.fifos.items():
             while q and q[0][0] <= now:
-                self.vehicles[sysid].guided_setpoint(q.popleft()[1])
+                self.vehicles[sysid].guided_setpoint(q.popleft()[1])  # type: ignore[arg-type]
                 self._pending -= 1
 
     def advance(self, n: int) -> None:
@@ -228,7 +256,7 @@ class _Sim:
                 v.advance(k)
             self.steps += k
             n -= k
-            if self.steps % every == 0:
+            if self.recording and self.steps % every == 0:
                 self._record()
 
     def _record(self) -> None:
@@ -238,105 +266,134 @@ class _Sim:
             hn, he = self.homes[sysid]
             self.truth[sysid].append((t, s.n_m + hn, s.e_m + he, s.d_m, s.euler_rad[2]))
 
-    def measured(self, sysid: int) -> tuple[tuple[float, float, float], tuple[float, float, float], float, float]:
-        """(NED position in the common frame, NED velocity, yaw, yaw rate) as telemetry reports."""
-        est = self.vehicles[sysid].estimate
-        hn, he = self.homes[sysid]
-        rate = _euler_yaw_rate(est.roll_rad, est.pitch_rad, est.q_rad_s, est.r_rad_s)
-        return (est.n_m + hn, est.e_m + he, est.d_m), (est.vn_m_s, est.ve_m_s, est.vd_m_s), est.yaw_rad, rate
-
     def true_pose(self, sysid: int) -> tuple[float, float, float, float]:
         s = self.vehicles[sysid].truth
         hn, he = self.homes[sysid]
         return s.n_m + hn, s.e_m + he, s.d_m, s.euler_rad[2]
 
 
-def _check(result: int, what: str, sysid: int) -> None:
-    if result != mavlink2.MAV_RESULT_ACCEPTED:
-        raise OfflineError(f"vehicle {sysid}: {what} refused (MAV_RESULT {result})")
+class InProcessLink:
+    """The offline shell of the mission: observations from in-process vehicles, effects into calls.
 
+    Command results are held until the next tick (as the gcs feeds its ACKs), so both shells
+    present the mission with the same sequence of events."""
 
-def _shift(ref: TrajectorySample, ne: tuple[float, float]) -> TrajectorySample:
-    p = ref.pos_ned_m
-    return TrajectorySample((p[0] + ne[0], p[1] + ne[1], p[2]), ref.vel_ned_m_s, ref.acc_ned_m_s2, ref.yaw_rad,
-                            ref.yaw_rate_rad_s)
+    def __init__(self, sim: _Sim, leader: int) -> None:
+        self.sim = sim
+        self.origin = sim.homes[leader]  # the formation frame: NED about the leader's home
+        self.results: list[CommandResult] = []
+        self._texts: dict[int, deque[tuple[float, str]]] = {s: deque(maxlen=8) for s in sim.vehicles}
+
+    def observe(self, now_s: float) -> FleetObs:
+        return FleetObs({s: self._observe(s, v, now_s) for s, v in self.sim.vehicles.items()})
+
+    def _observe(self, sysid: int, v: Vehicle, now_s: float) -> VehicleObs:
+        for _sev, text in v.pop_status_texts():
+            self._texts[sysid].append((now_s, text))
+        recent = [t for at, t in self._texts[sysid] if now_s - at <= STATUS_TEXT_RECENT_S]
+        est = v.estimate
+        hn, he = self.sim.homes[sysid]
+        on, oe = self.origin
+        ok = v.position_ok
+        pose = None
+        if ok:
+            pose = Pose(est.n_m + hn - on, est.e_m + he - oe, est.d_m, est.vn_m_s, est.ve_m_s, est.vd_m_s,
+                        est.yaw_rad, est.r_rad_s)
+        not_ready: tuple[NotReady, ...] = ()
+        if not ok:
+            not_ready = (NotReady.NO_GPS_FIX, NotReady.NO_POSITION)
+        elif v.prearm_failures():
+            not_ready = (NotReady.PREARM_FAILING,)
+        return VehicleObs(
+            sysid=sysid, heard=True, connected=True, armed=v.armed, mode_name=Mode(v.mode).name,
+            in_velocity_control=v.mode == Mode.GUIDED, velocity_mode_name="GUIDED",
+            landed_state=LandedState(v.landed_state()), relative_alt_m=-est.d_m if ok else None, pose=pose,
+            not_ready=not_ready, last_heartbeat_s=now_s, position_rx_s=now_s if ok else -math.inf,
+            recent_status_text=recent[-1] if recent else None,
+        )
+
+    def apply(self, effects: list[Effect]) -> None:
+        for e in effects:
+            if isinstance(e, Setpoint):
+                self._setpoint(e)
+            elif isinstance(e, Command):
+                self._command(e)
+
+    def _setpoint(self, sp: Setpoint) -> None:
+        if sp.frame is SetpointFrame.NED:
+            vel = (sp.vx_m_s, sp.vy_m_s, sp.vz_m_s)
+        else:  # body → NED by the measured yaw, as the gcs's LOCAL_NED setpoints
+            c, s = math.cos(sp.yaw_rad), math.sin(sp.yaw_rad)
+            vel = (c * sp.vx_m_s - s * sp.vy_m_s, s * sp.vx_m_s + c * sp.vy_m_s, sp.vz_m_s)
+        self.sim.send(sp.sysid, vel, sp.yaw_rate_rad_s)
+
+    def _command(self, cmd: Command) -> None:
+        v = self.sim.vehicles[cmd.sysid]
+        a: Action = cmd.action
+        k = a.kind
+        if k in _ACTION_MODE:
+            result, name = v.set_mode(_ACTION_MODE[k]), "MAV_CMD_DO_SET_MODE"
+        elif k is ActionKind.SET_MODE:
+            assert a.mode is not None
+            try:
+                result, name = v.set_mode(Mode[a.mode.upper()]), "MAV_CMD_DO_SET_MODE"
+            except KeyError:
+                result, name = mavlink2.MAV_RESULT_DENIED, "MAV_CMD_DO_SET_MODE"
+        elif k is ActionKind.ARM:
+            result, name = v.arm(), _ACTION_COMMAND[k]
+        elif k is ActionKind.DISARM:
+            result, name = v.disarm(), _ACTION_COMMAND[k]
+        else:
+            assert k is ActionKind.TAKEOFF and a.alt_m is not None
+            result, name = v.takeoff(a.alt_m), _ACTION_COMMAND[k]
+        entry = mavlink2.enums["MAV_RESULT"].get(result)
+        detail = entry.name if entry is not None else f"MAV_RESULT({result})"
+        accepted = result == mavlink2.MAV_RESULT_ACCEPTED
+        self.results.append(CommandResult(cmd.cmd_id, cmd.sysid, a, accepted, name, "" if accepted else detail,
+                                          result))
 
 
 def simulate(sc: Scenario, *, duration_s: float | None = None, progress: Progress | None = None,
-             progress_every_s: float = 10.0) -> OfflineResult:
-    """Fly scenario `sc` offline; `duration_s` overrides the formation flight time."""
+             progress_every_s: float = 10.0, land: bool = True) -> OfflineResult:
+    """Fly scenario `sc` offline through the gcs's mission; `duration_s` overrides the formation
+    flight time. With ``land=False`` the run stops when the formation flight ends (no landing)."""
+    plan = mission_plan(sc, duration_s)
+    mission = Mission(plan, AUTOMATIC)
     sim = _Sim(sc)
-    fleet = sc.fleet
-    leader_cfg = fleet.leader
-    lid = leader_cfg.sysid
-    offsets = sc.offsets
-    law = sc.formation.law
-    traj = make_trajectory(sc.trajectory)
-    lhome = sim.homes[lid]
-    flight_s = sc.flight_duration_s() if duration_s is None else duration_s
-
-    # 1. preflight: GPS lock, GUIDED, arm.
-    while not all(v.position_ok for v in sim.vehicles.values()):
-        if sim.time_s > PREFLIGHT_TIMEOUT_S:
-            raise OfflineError("no position estimate (GPS lock) within the preflight timeout")
-        sim.advance(1)
-    for sysid, v in sim.vehicles.items():
-        _check(v.set_mode(Mode.GUIDED), "GUIDED", sysid)
-        _check(v.arm(), "arm", sysid)
-
-    # 2. takeoff, each vehicle after its delay; done when none is still taking off.
-    t_pre = sim.time_s
-    pending = {v.sysid: t_pre + fleet.takeoff_delay_of(v) for v in fleet.vehicles}
-    while True:
-        for sysid, t_go in list(pending.items()):
-            if sim.time_s >= t_go:
-                cfg = next(c for c in fleet.vehicles if c.sysid == sysid)
-                _check(sim.vehicles[sysid].takeoff(fleet.takeoff_alt_of(cfg)), "takeoff", sysid)
-                del pending[sysid]
-        if not pending and all(not v.taking_off and not v.landed for v in sim.vehicles.values()):
-            break
-        if sim.time_s - t_pre > TAKEOFF_TIMEOUT_S:
-            raise OfflineError("takeoff did not complete within the takeoff timeout")
-        sim.advance(1)
-
-    # 3. formation: form-up (trajectory clock held at 0), then fly.
+    link = InProcessLink(sim, plan.leader)
     n_ctrl = max(1, round(1.0 / (sc.timing.control_rate_hz * sim.dt_s)))
-    t_form = sim.time_s
-    t_fly: float | None = None
-    states = {s: LawState() for s in offsets}
-    rows: dict[int, list[tuple[float, ...]]] = {s: [] for s in offsets}
+    rows: dict[int, list[tuple[float, ...]]] = {s: [] for s in plan.followers}
     next_progress = progress_every_s
-    f_cfg = sc.formation
-    while True:
+    end_s: float | None = None
+    recorded = 0
+    notices: list[TimedNotice] = []
+    while not mission.finished:
         now = sim.time_s
-        elapsed = now - t_form
-        if elapsed >= flight_s - 1e-9:
-            break
-        if t_fly is None and elapsed > f_cfg.form_up_timeout_s:
-            raise OfflineError(f"form-up did not complete within {f_cfg.form_up_timeout_s:g} s")
-        ref = _shift(traj.sample(0.0 if t_fly is None else now - t_fly), lhome)
-        lpos, lvel, lyaw, lrate = sim.measured(lid)
-        lcmd = leader_command(ref, lpos, lyaw, sc.leader)
-        leader_in = LeaderInput.from_ned(lpos, lvel, lyaw, lrate)
-        tl = sim.true_pose(lid)
-        worst = 0.0
-        for sysid, off in offsets.items():
-            fpos, _fvel, fyaw, _ = sim.measured(sysid)
-            cmd, states[sysid] = follower_command(states[sysid], leader_in, FollowerInput(fpos, fyaw), off, law, now)
-            sim.send(sysid, cmd.vel_ned_m_s(fyaw), cmd.yaw_rate_rad_s)
-            tf = sim.true_pose(sysid)
-            ex, ey, ep = formation_error((tl[0], tl[1]), tl[3], (tf[0], tf[1]), tf[3], off.xy)
-            rows[sysid].append((now, ex, ey, ep, cmd.ex_m, cmd.ey_m, cmd.epsi_rad, cmd.vx_body_m_s,
-                                cmd.vy_body_m_s, cmd.yaw_rate_rad_s, cmd.vz_ned_m_s))
-            worst = max(worst, math.hypot(cmd.ex_m, cmd.ey_m))
-        sim.send(lid, lcmd.vel_ned_m_s, lcmd.yaw_rate_rad_s)
-        if t_fly is None and worst <= f_cfg.form_up_tolerance_m and elapsed >= f_cfg.form_up_min_s:
-            t_fly = now  # the trajectory starts at the next tick
-        if progress is not None and elapsed >= next_progress:
-            progress(elapsed, flight_s)
-            next_progress += progress_every_s
+        results, link.results = link.results, []
+        effects = [e for r in results for e in mission.handle(r, now)]
+        effects += mission.handle(Tick(link.observe(now)), now)
+        link.apply(effects)
+        notices += [TimedNotice(now, e) for e in effects if isinstance(e, Notice)]
+        if len(mission.record.t_s) > recorded and mission.last_control is not None:
+            recorded = len(mission.record.t_s)
+            _record_tick(rows, sim, mission, now)
+            assert mission.formation_start_s is not None
+            elapsed = now - mission.formation_start_s
+            if progress is not None and elapsed >= next_progress:
+                progress(elapsed, plan.duration_s)
+                next_progress += progress_every_s
+        if end_s is None and mission.formation_start_s is not None and mission.phase not in (Phase.FORM_UP,
+                                                                                              Phase.FLY):
+            end_s = now
+            sim.recording = False
+            if not land:
+                break
         sim.advance(n_ctrl)
-
+    result = mission.result
+    if result is not None and not result.ok:
+        raise OfflineError(result.reason)
+    if mission.formation_start_s is None or mission.fly_start_s is None:
+        raise OfflineError("the formation never started")  # pragma: no cover - a failure says why first
     vehicles = {}
     for sysid, rec in sim.truth.items():
         a = np.asarray(rec, dtype=float).reshape(-1, 5)
@@ -346,6 +403,49 @@ def simulate(sc: Scenario, *, duration_s: float | None = None, progress: Progres
         a = np.asarray(rec, dtype=float).reshape(-1, 11)
         followers[sysid] = FollowerSeries(*(a[:, i] for i in range(11)))
     return OfflineResult(
-        scenario=sc, formation_start_s=t_form, fly_start_s=t_form if t_fly is None else t_fly, end_s=sim.time_s,
-        vehicles=vehicles, followers=followers, setpoints_sent=sim.sent, setpoints_dropped=sim.dropped,
+        scenario=sc, formation_start_s=mission.formation_start_s, fly_start_s=mission.fly_start_s,
+        end_s=sim.time_s if end_s is None else end_s, vehicles=vehicles, followers=followers,
+        setpoints_sent=sim.sent, setpoints_dropped=sim.dropped, mission=mission, events=tuple(notices),
+        sim_time_s=sim.time_s,
+    )
+
+
+def _record_tick(rows: dict[int, list[tuple[float, ...]]], sim: _Sim, mission: Mission, now: float) -> None:
+    """The true errors at this control tick, beside what the law measured and commanded."""
+    out = mission.last_control
+    assert out is not None
+    tl = sim.true_pose(mission.plan.leader)
+    sps = {sp.sysid: sp for sp in out.setpoints}
+    for sysid, (mx, my, mpsi) in out.errors.items():
+        tf = sim.true_pose(sysid)
+        ex, ey, ep = formation_error((tl[0], tl[1]), tl[3], (tf[0], tf[1]), tf[3], mission.plan.offsets[sysid].xy)
+        sp = sps[sysid]
+        rows[sysid].append((now, ex, ey, ep, mx, my, mpsi, sp.vx_m_s, sp.vy_m_s, sp.yaw_rate_rad_s, sp.vz_m_s))
+
+
+
+
+def offline_report(r: OfflineResult) -> FlightReport:
+    """The run as ``formation.report`` writes it: true states from formation start, formation frame."""
+    sc = r.scenario
+    lid = sc.fleet.leader.sysid
+    on, oe = sc.home_ne_of(sc.fleet.leader)
+    t0 = r.formation_start_s
+    tracks = {}
+    for s, v in r.vehicles.items():
+        keep = v.t_s >= t0 - 1e-9
+        tracks[s] = Track(v.t_s[keep] - t0, v.n_m[keep] - on, v.e_m[keep] - oe, v.d_m[keep], v.yaw_rad[keep])
+    errors = {s: ErrorSeries(f.t_s - t0, f.ex_m, f.ey_m, f.epsi_rad, f.vx_cmd_m_s, f.vy_cmd_m_s,
+                             measured=(f.ex_meas_m, f.ey_meas_m, f.epsi_meas_rad))
+              for s, f in r.followers.items()}
+    m = r.mission
+    events = report_events(r.events, m.started_s if m is not None else 0.0)
+    return FlightReport(
+        leader=lid, followers=tuple(v.sysid for v in sc.fleet.followers), ok=True,
+        reason=m.result.reason if m is not None and m.result is not None else "flown",
+        interrupted=False, final_phase=m.phase.value if m is not None else "done",
+        formation_start_s=r.formation_start_s, fly_start_s=r.fly_start_s, end_s=r.end_s,
+        metrics=r.metrics(), tracks=tracks, errors=errors, law=sc.formation.law.switching, events=events,
+        extras={"setpoints_sent": r.setpoints_sent, "setpoints_dropped": r.setpoints_dropped,
+                "settle_s": sc.formation.settle_s, "source": sc.source},
     )

@@ -5,7 +5,8 @@ offline simulator and the ground station draw their runs with the same code. mat
 imported lazily with the Agg backend (no display needed); importing this module is free.
 
 - `trajectories_3d` (Fig 5) and `trajectories_xy` (Fig 6): tracks as (n_m, e_m, d_m) NED
-  arrays; drawn as x = north, y = east, altitude up (m), like the paper's axes.
+  arrays; drawn as a map is: east to the right, north up, altitude up (m), the same
+  orientation as the TUI's map.
 - `formation_errors` (Fig 7): ex(t) and ey(t) in the leader's body frame over the first
   `window_s` seconds after formation start.
 - `yaw_errors` (Fig 8): eψ(t), whole run and the first seconds.
@@ -54,12 +55,12 @@ def trajectories_3d(tracks: Mapping[str, Track], path: str | Path, *,
     ax = fig.add_subplot(projection="3d")
     for label, (n, e, d) in tracks.items():
         n, e, alt = np.asarray(n), np.asarray(e), -np.asarray(d)
-        (line,) = ax.plot(n, e, alt, label=label, linewidth=1.4)
+        (line,) = ax.plot(e, n, alt, label=label, linewidth=1.4)
         if n.size:
-            ax.scatter([n[0]], [e[0]], [alt[0]], color=line.get_color(), marker="o", s=18)
-            ax.scatter([n[-1]], [e[-1]], [alt[-1]], color=line.get_color(), marker="s", s=18)
-    ax.set_xlabel("x north (m)")
-    ax.set_ylabel("y east (m)")
+            ax.scatter([e[0]], [n[0]], [alt[0]], color=line.get_color(), marker="o", s=18)
+            ax.scatter([e[-1]], [n[-1]], [alt[-1]], color=line.get_color(), marker="s", s=18)
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
     ax.set_zlabel("altitude (m)")
     ax.set_title(title)
     ax.legend(loc="upper left")
@@ -68,17 +69,17 @@ def trajectories_3d(tracks: Mapping[str, Track], path: str | Path, *,
 
 def trajectories_xy(tracks: Mapping[str, Track], path: str | Path, *,
                     title: str = "Formation trajectories, horizontal plane") -> Path:
-    """Fig 6: the horizontal plane (x north up the page is the paper's x axis, drawn horizontal)."""
+    """Fig 6: the horizontal plane as a map: east to the right, north up."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7.0, 6.0))
     for label, (n, e, _d) in tracks.items():
         n, e = np.asarray(n), np.asarray(e)
-        (line,) = ax.plot(n, e, label=label, linewidth=1.4)
+        (line,) = ax.plot(e, n, label=label, linewidth=1.4)
         if n.size:
-            ax.plot(n[0], e[0], "o", color=line.get_color(), markersize=5)
-            ax.plot(n[-1], e[-1], "s", color=line.get_color(), markersize=5)
-    ax.set_xlabel("x north (m)")
-    ax.set_ylabel("y east (m)")
+            ax.plot(e[0], n[0], "o", color=line.get_color(), markersize=5)
+            ax.plot(e[-1], n[-1], "s", color=line.get_color(), markersize=5)
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, alpha=0.3)
     ax.set_title(title + "  (o start, \u25a0 end)")

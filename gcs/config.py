@@ -30,6 +30,7 @@ from typing import Any, Literal
 
 from formation.config import ConfigError, from_mapping, load_toml
 from formation.leader import LeaderParams
+from formation.mission.plan import MissionPlan
 from formation.scenario import FleetConfig, FormationConfig, VehicleConfig, flight_duration_s, follower_offsets
 from formation.shapes import Offset
 from formation.trajectory import TrajectoryConfig
@@ -144,6 +145,14 @@ class GcsConfig:
     def flight_duration_s(self) -> float:
         """Formation flight time (from formation start) before landing."""
         return flight_duration_s(self.gcs.duration_s, self.trajectory)
+
+    def mission_plan(self) -> MissionPlan:
+        """What the mission needs from this configuration."""
+        g = self.gcs
+        return MissionPlan.build(self.fleet, self.formation, leader=self.leader, trajectory=self.trajectory,
+                                 duration_s=self.flight_duration_s(), end_action=g.end_action,
+                                 connect_timeout_s=g.connect_timeout_s, takeoff_timeout_s=g.takeoff_timeout_s,
+                                 land_timeout_s=g.land_timeout_s)
 
 
 def _from_mapping(data: object, source: str) -> GcsConfig:

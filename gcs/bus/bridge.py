@@ -8,32 +8,36 @@
   wall second, loss from sequence gaps, TIMESYNC round trip); the mission as a
   ``FormationStatus`` (phase, each follower's ex, ey, eψ, convergence, RMS so far and desired
   slot); STATUSTEXT, the mission log and warnings as ``Event``\\ s;
-* commands: fleet-wide verbs drive the mission (``Mission.operator_*``: arm, takeoff,
-  start_formation, hold, land, RTL, set_shape); per-vehicle verbs (``sysid`` given) go to that
-  vehicle's proxy as MAVLink commands. A vehicle taken over while the formation flies makes
-  the mission hold the others first (so the formation law does not fight the operator).
-  Replies carry the result or a clear error such as
-  ``vehicle 3: MAV_CMD_NAV_TAKEOFF failed: MAV_RESULT_FAILED``.
+* commands: THIS is where a bus command enters the ground station. Every verb becomes a request
+  of the mission (``formation.mission.events``): fleet-wide verbs the mission's own (arm,
+  takeoff, start_formation, hold, land, RTL, set_shape), per-vehicle verbs (``sysid`` given)
+  ``VehicleCommands``; the mission runs them as commands through the one command path
+  (``gcs.mavlink.driver.MissionDriver``) and answers with a ``Reply``, which the bridge awaits
+  (a future, no polling). A vehicle taken over while the formation flies makes the mission hold
+  the others first (so the formation law does not fight the operator). Replies carry the result
+  or a clear error such as ``vehicle 3: MAV_CMD_NAV_TAKEOFF failed: MAV_RESULT_FAILED``.
 
-The formatting pieces (``vehicle_state``, ``formation_status``, ``mode_spec``, ``shape_offsets``)
-are plain functions of the fleet and mission.
+The formatting pieces (``vehicle_state``, ``formation_status``, ``shape_offsets``) are plain
+functions of the fleet and mission.
 """
 
 from __future__ import annotations
 
 import asyncio
 import math
-import time
 from collections.abc import Callable
-from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from formation.mission import actions as act
+from formation.mission import events as mev
+from formation.mission.effects import Reply, Severity
+from formation.mission.machine import Mission
+from formation.mission.phases import ACTIVE_CONTROL, Phase
+from formation.mission.text import describe
 from formation.shapes import Offset, ShapeConfig, offsets_for
 from gcs.bus.schema import (
-    SEVERITY_ERROR,
     SEVERITY_INFO,
-    SEVERITY_WARNING,
     CommandReply,
     CommandRequest,
     Event,
@@ -42,21 +46,13 @@ from gcs.bus.schema import (
     LinkInfo,
     VehicleState,
 )
-from gcs.mavlink.adapters import (
-    ArduPilotAdapter,
-    AutopilotAdapter,
-    CopterMode,
-    Px4AutoSubMode,
-    Px4MainMode,
-    Px4Mode,
-)
-from gcs.mavlink.commands import CommandError, CommandSpec
-from gcs.mavlink.fleet import Fleet, VehicleProxy, hold_spec, takeoff_spec
-from gcs.mission import ACTIVE_CONTROL, Mission, MissionRequestError, Phase
+from gcs.mavlink.actions import UnknownModeError, mode_spec
+from gcs.mavlink.adapters import ArduPilotAdapter
+from gcs.mavlink.driver import MissionDriver
+from gcs.mavlink.fleet import Fleet, VehicleProxy
 
 NAN = math.nan
 COMMAND_WAIT_S = 8.0  # wall seconds a fleet-wide command waits for its ACKs before replying "in progress"
-POLL_S = 0.02
 SHAPE_ALIASES = {"vee": "v", "wedge": "v", "line": "line_abreast", "abreast": "line_abreast", "file": "column"}
 SHAPE_KINDS = ("paper", "v", "line_abreast", "column", "diamond")
 FAILSAFE_STATES = {mavlink2.MAV_STATE_CRITICAL: "critical", mavlink2.MAV_STATE_EMERGENCY: "emergency"}
@@ -179,33 +175,6 @@ def formation_status(mission: Mission, fleet: Fleet, now_s: float, shape: str,
     )
 
 
-def _px4_modes() -> dict[str, Px4Mode]:
-    out = {m.name: Px4Mode(m) for m in Px4MainMode if m is not Px4MainMode.AUTO}
-    out.update({Px4Mode(Px4MainMode.AUTO, sub).name: Px4Mode(Px4MainMode.AUTO, sub) for sub in Px4AutoSubMode})
-    for alias, sub in (("HOLD", "LOITER"), ("LOITER", "LOITER"), ("LAND", "LAND"), ("RTL", "RTL"),
-                       ("TAKEOFF", "TAKEOFF"), ("MISSION", "MISSION")):  # fmt: skip
-        out.setdefault(alias, out[f"AUTO.{sub}"])
-    return out
-
-
-PX4_MODES = _px4_modes()
-
-
-def mode_spec(adapter: AutopilotAdapter, name: str) -> CommandSpec:
-    """DO_SET_MODE for a mode name (ArduCopter: GUIDED, LOITER, …; PX4: OFFBOARD, AUTO.LOITER, HOLD, …)."""
-    key = name.strip().upper()
-    if isinstance(adapter, ArduPilotAdapter):
-        try:
-            return adapter.set_mode(CopterMode[key])
-        except KeyError:
-            names = ", ".join(m.name for m in CopterMode)
-            raise BridgeError(f"unknown ArduCopter mode {name!r}; one of {names}") from None
-    mode = PX4_MODES.get(key)
-    if mode is None:
-        raise BridgeError(f"unknown PX4 mode {name!r}; one of {', '.join(sorted(PX4_MODES))}")
-    return adapter.set_mode(mode)  # type: ignore[attr-defined]
-
-
 def shape_offsets(request: CommandRequest, base: ShapeConfig, n_followers: int,
                   current: list[Offset]) -> tuple[str, list[Offset]]:  # fmt: skip
     """(shape label, offsets per follower slot) for a set_shape request."""
@@ -231,23 +200,20 @@ class StationBridge:
 
     def __init__(
         self,
-        fleet: Fleet,
-        mission: Mission,
+        driver: MissionDriver,
         clock: Callable[[], float],
         *,
         speedup: float = 1.0,
         shape: ShapeConfig | None = None,
-        command_options: dict[str, Any] | None = None,
         command_wait_s: float = COMMAND_WAIT_S,
         rate_window_s: float = 2.0,
     ) -> None:
-        self.fleet = fleet
-        self.mission = mission
+        self.driver = driver
+        self.fleet: Fleet = driver.fleet
         self.clock = clock
         self.speedup = speedup
         self.base_shape = shape or ShapeConfig()
         self.shape = self.base_shape.kind
-        self.command_options = command_options or {}
         self.command_wait_s = command_wait_s
         self.rate_window_s = rate_window_s
         self._rms = RmsTracker()
@@ -255,14 +221,9 @@ class StationBridge:
         self._texts_seen: dict[int, int] = {}
         self._pending: list[Event] = []
 
-    @classmethod
-    def for_station(cls, station: Any, **kwargs: Any) -> StationBridge:
-        """Bridge a ``gcs.shell.station.GroundStation``."""
-        return cls(
-            station.fleet, station.mission, station.clock, speedup=station.opts.speedup,
-            shape=station.cfg.formation.shape, command_options={"retry_interval_s": station._retry_interval_s()},
-            rate_window_s=station.link.config.rate_window_s, **kwargs,
-        )  # fmt: skip
+    @property
+    def mission(self) -> Mission:
+        return self.driver.mission
 
     # StateSource -----------------------------------------------------------------------------
     def vehicle_states(self) -> list[VehicleState]:
@@ -274,36 +235,59 @@ class StationBridge:
 
     def drain_events(self) -> list[Event]:
         out, self._pending = self._pending, []
-        events = self.mission.events
-        for t, text in events[self._mission_events_seen:]:
-            bad = text.startswith(("FAILED", "stopped:")) or "lost" in text or "not complete" in text
-            out.append(Event(t_s=t, kind="warning" if bad else "info", text=text,
-                             severity=SEVERITY_ERROR if text.startswith("FAILED") else
-                             SEVERITY_WARNING if bad else SEVERITY_INFO))  # fmt: skip
+        events = self.driver.events
+        for e in events[self._mission_events_seen:]:
+            n = e.notice
+            warn = n.severity <= Severity.WARNING
+            out.append(Event(t_s=e.t_s, kind="warning" if warn else "info", text=describe(n),
+                             severity=int(n.severity), sysid=n.sysid))
         self._mission_events_seen = len(events)
         for p in self.fleet:
             new = p.status_text_count - self._texts_seen.get(p.sysid, 0)
             if new > 0:
                 for t, severity, text in list(p.status_texts)[-min(new, len(p.status_texts)):]:
                     out.append(Event(t_s=t, kind="statustext", text=text,
-                                     severity=min(max(int(severity), 0), 7), sysid=p.sysid))  # fmt: skip
+                                     severity=min(max(int(severity), 0), 7), sysid=p.sysid))
             self._texts_seen[p.sysid] = p.status_text_count
         return out
 
     def note(self, text: str, severity: int = SEVERITY_INFO, sysid: int | None = None) -> None:
         self._pending.append(Event(t_s=self.clock(), kind="info" if severity >= SEVERITY_INFO else "warning",
-                                   text=text, severity=severity, sysid=sysid))  # fmt: skip
+                                   text=text, severity=severity, sysid=sysid))
 
     # CommandSink -----------------------------------------------------------------------------
     async def __call__(self, request: CommandRequest) -> CommandReply:
         try:
-            if request.sysid is not None:
-                message = await self._vehicle_command(request)
-            else:
-                message = await self._fleet_command(request)
-        except (CommandError, MissionRequestError, BridgeError, RuntimeError, ValueError) as exc:
+            event = self._event(request)
+        except BridgeError as exc:
             return CommandReply.failure(request, str(exc))
-        return CommandReply(ok=True, verb=request.verb, sysid=request.sysid, message=message)
+        if isinstance(event, str):
+            return CommandReply(ok=True, verb=request.verb, sysid=request.sysid, message=event)
+        reply = await self._ask(event, request.verb)
+        if not reply.ok:
+            return CommandReply.failure(request, reply.text)
+        return CommandReply(ok=True, verb=request.verb, sysid=request.sysid, message=self._message(request, reply))
+
+    async def _ask(self, make: Callable[[int], mev.Request], verb: str) -> Reply:
+        """Hand the request to the mission and await its reply (or say it is still in progress)."""
+        fut: asyncio.Future[Reply] = asyncio.get_running_loop().create_future()
+
+        def answered(reply: Reply) -> None:
+            if not fut.done():
+                fut.set_result(reply)
+
+        self.driver.request(make, self.clock(), answered)
+        try:
+            return await asyncio.wait_for(asyncio.shield(fut), self.command_wait_s)
+        except TimeoutError:
+            return Reply(0, True, f"{verb} (in progress)")
+
+    def _message(self, req: CommandRequest, reply: Reply) -> str:
+        if req.verb == "set_shape":
+            m = self.mission
+            return f"shape {self.shape}: " + ", ".join(f"{s}→({m.plan.offsets[s].dx_m:g}, {m.plan.offsets[s].dy_m:g})"
+                                                       for s in m.plan.followers)
+        return reply.text
 
     def _proxy(self, sysid: int) -> VehicleProxy:
         if sysid not in self.fleet.proxies:
@@ -318,110 +302,72 @@ class StationBridge:
             raise BridgeError(f"vehicle {sysid}: link lost (no HEARTBEAT)")
         return p
 
-    async def _send(self, p: VehicleProxy, spec: CommandSpec) -> None:
-        await p.command(spec, **self.command_options)
+    def _event(self, req: CommandRequest) -> Callable[[int], mev.Request] | str:
+        """The mission request for ``req`` (or the reply text when nothing needs the mission)."""
+        if req.sysid is not None:
+            return self._vehicle_event(req)
+        m = self.mission
+        verb = req.verb
+        if verb == "arm":
+            return lambda rid: mev.Arm(request_id=rid)
+        if verb == "takeoff":
+            return lambda rid: mev.Takeoff(req.alt_m, request_id=rid)
+        if verb == "start_formation":
+            return lambda rid: mev.StartFormation(request_id=rid)
+        if verb == "hold":
+            return lambda rid: mev.Hold(request_id=rid)
+        if verb in ("land", "rtl"):
+            return lambda rid: mev.Land(rtl=verb == "rtl", request_id=rid)
+        if verb == "set_shape":
+            current = [m.plan.offsets[s] for s in m.plan.followers]
+            label, offsets = shape_offsets(req, self.base_shape, len(m.plan.followers), current)
+            self.shape = label
+            table = dict(zip(m.plan.followers, offsets, strict=True))
+            return lambda rid: mev.SetOffsets(table, request_id=rid)
+        if verb in ("disarm", "set_mode"):
+            heard = [p.sysid for p in self.fleet if p.heard]
+            if not heard:
+                raise BridgeError(f"{verb}: no vehicle heard yet")
+            return self._vehicle_commands(req, heard, f"{verb} accepted by vehicles {', '.join(map(str, heard))}")
+        raise BridgeError(f"verb {verb!r} not handled")  # pragma: no cover
 
-    async def _vehicle_command(self, req: CommandRequest) -> str:
+    def _vehicle_event(self, req: CommandRequest) -> Callable[[int], mev.Request]:
         assert req.sysid is not None
         if req.verb in ("start_formation", "set_shape"):
             raise BridgeError(f"{req.verb} is fleet-wide: send it without a sysid")
         p = self._proxy(req.sysid)
-        adapter = p.adapter
-        assert adapter is not None
-        if req.verb in TAKEOVER_VERBS and self.mission.phase in ACTIVE_CONTROL:
-            self.mission.operator_hold(self.clock(), f"vehicle {p.sysid} taken over by the operator ({req.verb})",
-                                       exclude=[p.sysid])  # fmt: skip
-        if req.verb == "arm":
-            if (mode := adapter.takeoff_mode()) is not None:
-                await self._send(p, mode)
-            await self._send(p, adapter.arm())
-            return "armed"
-        if req.verb == "disarm":
-            await self._send(p, adapter.disarm())
-            return "disarmed"
+        texts = {"arm": "armed", "disarm": "disarmed", "hold": "holding", "land": "landing",
+                 "rtl": "returning to launch", "set_mode": f"mode {(req.mode or '').upper()}"}
         if req.verb == "takeoff":
             alt = req.alt_m if req.alt_m is not None else self.mission.plan.takeoff_alt_m.get(p.sysid, 5.0)
-            if (mode := adapter.takeoff_mode()) is not None:
-                await self._send(p, mode)
-            if not p.armed:
-                await self._send(p, adapter.arm())
-            await self._send(p, takeoff_spec(adapter, alt, p.home))
-            return f"taking off to {alt:g} m"
-        if req.verb == "hold":
-            await self._send(p, hold_spec(adapter))
-            return "holding"
-        if req.verb == "land":
-            await self._send(p, adapter.land())
-            return "landing"
-        if req.verb == "rtl":
-            await self._send(p, adapter.return_to_launch())
-            return "returning to launch"
-        if req.verb == "set_mode":
+            return self._vehicle_commands(req, [p.sysid], f"taking off to {alt:g} m", alt_m=alt)
+        return self._vehicle_commands(req, [p.sysid], texts[req.verb])
+
+    def _vehicle_commands(self, req: CommandRequest, sysids: list[int], done_text: str,
+                          alt_m: float | None = None) -> Callable[[int], mev.Request]:
+        verb = req.verb
+        skip: tuple[act.Action, ...] = ()
+        if verb == "arm":
+            actions: tuple[act.Action, ...] = (act.TAKEOFF_MODE, act.ARM)
+        elif verb == "takeoff":
+            assert alt_m is not None
+            actions, skip = (act.TAKEOFF_MODE, act.ARM, act.takeoff(alt_m)), (act.ARM,)
+        elif verb == "set_mode":
             assert req.mode is not None
-            await self._send(p, mode_spec(adapter, req.mode))
-            return f"mode {req.mode.upper()}"
-        raise BridgeError(f"verb {req.verb!r} not handled")  # pragma: no cover
+            for s in sysids:  # an unknown mode name is refused before anything is sent
+                adapter = self.fleet[s].adapter
+                if adapter is not None:
+                    try:
+                        mode_spec(adapter, req.mode)
+                    except UnknownModeError as exc:
+                        raise BridgeError(str(exc)) from None
+            actions = (act.set_mode(req.mode.strip().upper()),)
+        else:
+            actions = ({"disarm": act.DISARM, "hold": act.HOLD, "land": act.LAND, "rtl": act.RTL}[verb],)
+        take_over = verb in TAKEOVER_VERBS
+        return lambda rid: mev.VehicleCommands(tuple(sysids), actions, verb, take_over=take_over,
+                                               done_text=done_text, request_id=rid, skip_if_armed=skip)
 
-    async def _fleet_command(self, req: CommandRequest) -> str:
-        m = self.mission
-        now = self.clock()
-        if req.verb == "arm":
-            msg = m.operator_arm(now)
-            return await self._wait(msg, lambda: m.phase is not Phase.ARM, done_text="all vehicles armed")
-        if req.verb == "takeoff":
-            msg = m.operator_takeoff(now, req.alt_m)
-            return await self._wait(msg, lambda: (m.phase is Phase.TAKEOFF and self._chains_done())
-                                    or m.phase is Phase.AIRBORNE, done_text="NAV_TAKEOFF accepted by every vehicle")
-        if req.verb == "start_formation":
-            return m.operator_start_formation(now)
-        if req.verb == "hold":
-            msg = m.operator_hold(now)
-            return await self._wait(msg, self._chains_done, done_text="every vehicle holds")
-        if req.verb in ("land", "rtl"):
-            msg = m.operator_land(now, rtl=req.verb == "rtl")
-            landed = lambda: m.phase is not Phase.LAND or (m.land_commanded and self._chains_done())  # noqa: E731
-            return await self._wait(msg, landed,
-                                    done_text=f"{'RTL' if req.verb == 'rtl' else 'LAND'} accepted by every vehicle")
-        if req.verb == "set_shape":
-            current = [m.plan.offsets[s] for s in m.plan.followers]
-            label, offsets = shape_offsets(req, self.base_shape, len(m.plan.followers), current)
-            m.set_offsets(dict(zip(m.plan.followers, offsets, strict=True)), now)
-            self.shape = label
-            return f"shape {label}: " + ", ".join(f"{s}→({o.dx_m:g}, {o.dy_m:g})"
-                                                   for s, o in zip(m.plan.followers, offsets, strict=True))
-        if req.verb in ("disarm", "set_mode"):
-            return await self._each_vehicle(req)
-        raise BridgeError(f"verb {req.verb!r} not handled")  # pragma: no cover
 
-    async def _each_vehicle(self, req: CommandRequest) -> str:
-        heard = [p.sysid for p in self.fleet if p.heard]
-        if not heard:
-            raise BridgeError(f"{req.verb}: no vehicle heard yet")
-        if self.mission.phase in ACTIVE_CONTROL:
-            self.mission.operator_hold(self.clock(), f"{req.verb} for every vehicle by the operator", exclude=heard)
-        results = await asyncio.gather(*(self._vehicle_command(CommandRequest(
-            req.verb, sysid=s, mode=req.mode, source=req.source)) for s in heard), return_exceptions=True)  # fmt: skip
-        errors = [str(r) for r in results if isinstance(r, BaseException)]
-        if errors:
-            raise BridgeError("; ".join(errors))
-        return f"{req.verb} accepted by vehicles {', '.join(map(str, heard))}"
-
-    def _chains_done(self) -> bool:
-        return all(c.done for c in self.mission.chains.values())
-
-    async def _wait(self, started: str, done: Callable[[], bool], *, done_text: str) -> str:
-        """Wait (wall clock) until ``done()`` or the mission fails; the reply's text."""
-        deadline = time.monotonic() + self.command_wait_s
-        await asyncio.sleep(0)
-        while time.monotonic() < deadline:
-            if self.mission.phase is Phase.FAILED:
-                r = self.mission.result
-                raise BridgeError(r.reason if r is not None else "the mission failed")
-            failed = next((c for c in self.mission.chains.values() if c.failed), None)
-            if failed is not None:
-                raise BridgeError(str(failed.error))
-            if done():
-                return f"{started}: {done_text}"
-            await asyncio.sleep(POLL_S)
-        return f"{started} (in progress)"
-
+__all__ = ["BridgeError", "StationBridge", "autopilot_name", "formation_status", "shape_offsets",
+           "slot_ne", "vehicle_state"]

@@ -12,31 +12,29 @@ formation. ``Fleet.state(sysid, now_s)`` gives a vehicle's formation-frame state
 to ``now_s`` by its velocity (the telemetry's age is estimated from ``time_boot_ms``), so the
 leader's and a follower's samples refer to the same instant.
 
-The async helpers (``await proxy.arm()`` …) go through a ``Commander`` (``gcs.shell.udp.UdpLink``
-is one): they wait for COMMAND_ACK with the link's retries and raise ``CommandError``.
+Commands do not go through the proxies: every command (the mission's, the operator's, the
+bus's) is an action of the mission (``formation.mission``), translated by ``gcs.mavlink.actions``
+and run as a transaction of the link by ``gcs.mavlink.driver``.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Awaitable, Callable
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from formation.mission.observation import NotReady
 from gcs.mavlink.adapters import (
-    ArduPilotAdapter,
     AutopilotAdapter,
-    PX4Adapter,
     SetpointFrame,
     UnsupportedAutopilotError,
     adapter_for,
     is_armed,
 )
 from gcs.mavlink.codec import Message
-from gcs.mavlink.commands import CommandSpec, CommandTransaction
 from gcs.mavlink.frames import (
     CM_PER_M,
     DEG_E7,
@@ -60,10 +58,6 @@ LANDED_STATE_NAMES = {
     mavlink2.MAV_LANDED_STATE_TAKEOFF: "TAKEOFF",
     mavlink2.MAV_LANDED_STATE_LANDING: "LANDING",
 }
-
-
-class Commander(Protocol):
-    def command(self, sysid: int, spec: CommandSpec, **txn_options: Any) -> Awaitable[CommandTransaction]: ...
 
 
 @dataclass(frozen=True)
@@ -109,7 +103,6 @@ class VehicleProxy:
         self.status_texts: deque[tuple[float, int, str]] = deque(maxlen=STATUS_TEXTS_KEPT)
         self.status_text_count = 0  # ever received (status_texts keeps the newest)
         self.clock_offset_s: float | None = None  # our clock − time_boot_ms, minimum seen
-        self._commander: Commander | None = None
         self._dispatch: dict[str, Callable[[Message, float], None]] = {
             "HEARTBEAT": self._on_heartbeat,
             "GLOBAL_POSITION_INT": self._on_global_position_int,
@@ -240,22 +233,22 @@ class VehicleProxy:
     def yaw_rad(self) -> float | None:
         return None if self.attitude is None else self.attitude.yaw_rad
 
-    def preflight_problems(self) -> list[str]:
+    def not_ready(self) -> tuple[NotReady, ...]:
         """Why this vehicle is not ready to arm (empty: ready)."""
-        out = []
         if not self.heard:
-            return ["not heard"]
+            return (NotReady.NOT_HEARD,)
+        out = []
         if self.adapter is None:
-            out.append(self.adapter_error or "unknown autopilot")
+            out.append(NotReady.UNKNOWN_AUTOPILOT)
         if not self.gps_3d_fix:
-            out.append("no GPS 3D fix")
+            out.append(NotReady.NO_GPS_FIX)
         if self.prearm_ok is not True:
-            out.append("pre-arm checks failing" if self.prearm_ok is False else "no SYS_STATUS yet")
+            out.append(NotReady.PREARM_FAILING if self.prearm_ok is False else NotReady.NO_SYS_STATUS)
         if self.home is None or self.global_position is None:
-            out.append("home/position unknown")
+            out.append(NotReady.NO_POSITION)
         if self.attitude is None:
-            out.append("no ATTITUDE yet")
-        return out
+            out.append(NotReady.NO_ATTITUDE)
+        return tuple(out)
 
     def sample_age_s(self, now_s: float) -> float:
         """Age of the latest GLOBAL_POSITION_INT at ``now_s`` (from time_boot_ms)."""
@@ -264,61 +257,6 @@ class VehicleProxy:
         if self.clock_offset_s is None:
             return max(0.0, now_s - self.global_position_rx_s)
         return max(0.0, now_s - (self.global_position.time_boot_ms / MS_PER_S + self.clock_offset_s))
-
-    # -- async commands -------------------------------------------------------------------------
-    def bind(self, commander: Commander) -> None:
-        self._commander = commander
-
-    async def command(self, spec: CommandSpec, **txn_options: Any) -> CommandTransaction:
-        """Send ``spec``; wait for an ACCEPTED COMMAND_ACK; raise ``CommandError`` otherwise."""
-        if self._commander is None:
-            raise RuntimeError(f"vehicle {self.sysid}: no commander bound")
-        return await self._commander.command(self.sysid, spec, **txn_options)
-
-    def _need_adapter(self) -> AutopilotAdapter:
-        if self.adapter is None:
-            raise RuntimeError(f"vehicle {self.sysid}: {self.adapter_error or 'autopilot unknown (no HEARTBEAT)'}")
-        return self.adapter
-
-    async def arm(self) -> CommandTransaction:
-        return await self.command(self._need_adapter().arm())
-
-    async def disarm(self) -> CommandTransaction:
-        return await self.command(self._need_adapter().disarm())
-
-    async def velocity_control_mode(self) -> CommandTransaction:
-        return await self.command(self._need_adapter().velocity_control_mode())
-
-    async def takeoff(self, alt_m: float) -> CommandTransaction:
-        adapter = self._need_adapter()
-        mode = adapter.takeoff_mode()
-        if mode is not None:
-            await self.command(mode)
-        return await self.command(takeoff_spec(adapter, alt_m, self.home))
-
-    async def land(self) -> CommandTransaction:
-        return await self.command(self._need_adapter().land())
-
-    async def return_to_launch(self) -> CommandTransaction:
-        return await self.command(self._need_adapter().return_to_launch())
-
-    async def hold(self) -> CommandTransaction:
-        return await self.command(hold_spec(self._need_adapter()))
-
-
-def takeoff_spec(adapter: AutopilotAdapter, alt_m: float, home: Geodetic | None) -> CommandSpec:
-    """NAV_TAKEOFF to ``alt_m`` above home (PX4 wants AMSL in param7)."""
-    if isinstance(adapter, PX4Adapter):
-        return adapter.takeoff(alt_m, amsl_alt_m=None if home is None else home.alt_m + alt_m)
-    return adapter.takeoff(alt_m)
-
-
-def hold_spec(adapter: AutopilotAdapter) -> CommandSpec:
-    """Stop where you are: BRAKE on ArduPilot, hold (AUTO.LOITER) on PX4."""
-    if isinstance(adapter, ArduPilotAdapter):
-        return adapter.brake()
-    return adapter.hold()
-
 
 class Fleet:
     """The configured vehicles' proxies and the common formation frame (about the leader's home)."""
@@ -352,10 +290,6 @@ class Fleet:
     @property
     def leader(self) -> VehicleProxy:
         return self.proxies[self.leader_sysid]
-
-    def bind(self, commander: Commander) -> None:
-        for proxy in self.proxies.values():
-            proxy.bind(commander)
 
     def on_message(self, msg: Message, now_s: float) -> None:
         proxy = self.proxies.get(msg.get_srcSystem())

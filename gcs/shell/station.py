@@ -24,16 +24,19 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from formation.mission import OPERATOR, POSITION_STALE_S, Interrupt, Mission, MissionResult, Phase, VehicleExited
+from formation.mission.effects import Failure, FailureKind
+from formation.mission.text import describe, status_line
+from formation.report import report_from_mission, write_reports
 from gcs.bus.bridge import StationBridge
 from gcs.bus.node import BusClient, BusConfig, GcsBus
 from gcs.config import ENDPOINT_KINDS, GcsConfig, parse_endpoint
 from gcs.mavlink.adapters import SetpointFrame
 from gcs.mavlink.codec import Message
-from gcs.mavlink.commands import DEFAULT_RETRY_INTERVAL_S, CommandSpec, CommandTransaction
+from gcs.mavlink.commands import DEFAULT_RETRY_INTERVAL_S
+from gcs.mavlink.driver import MissionDriver
 from gcs.mavlink.fleet import Fleet
 from gcs.mavlink.link import LinkConfig, LinkManager, UnknownVehicleError
-from gcs.mission import POSITION_STALE_S, Mission, MissionPlan, MissionResult, Phase, is_down
-from gcs.report import write_reports
 from gcs.shell.spawn import SpawnedFleet
 from gcs.shell.tlog import TlogWriter
 from gcs.shell.udp import UdpLink
@@ -88,10 +91,12 @@ class GroundStation:
 
         # Link-health limits are wall-clock properties of the radio link: scale them like the
         # HEARTBEAT timeout so a loaded machine at --speedup does not look like a lost vehicle.
-        plan = replace(MissionPlan.from_config(cfg), position_stale_s=POSITION_STALE_S * max(1.0, opts.speedup))
+        plan = replace(cfg.mission_plan(), position_stale_s=POSITION_STALE_S * max(1.0, opts.speedup))
         if opts.duration_s is not None:
             plan = replace(plan, duration_s=opts.duration_s)
-        self.mission = Mission(plan, self.fleet, self._submit, operator=opts.operator)
+        self.mission = Mission(plan, OPERATOR) if opts.operator else Mission(plan)
+        self.driver = MissionDriver(self.mission, self.fleet, retry_interval_s=self._retry_interval_s(),
+                                    after_effects=self._flush)
         self.bus: GcsBus | None = None
         self.bridge: StationBridge | None = None
         self.bus_ready = asyncio.Event()  # set once the bus is open (or failed to open: see bus_error)
@@ -108,11 +113,18 @@ class GroundStation:
     def _retry_interval_s(self) -> float:
         return DEFAULT_RETRY_INTERVAL_S * max(1.0, self.opts.speedup)  # 0.5 s of wall time
 
-    def _submit(self, sysid: int, spec: CommandSpec, now_s: float) -> CommandTransaction:
-        txn = self.link.submit_command(sysid, spec, now_s, retry_interval_s=self._retry_interval_s())
-        if self.udp is not None:
-            self.udp.flush(self.link.data_to_send())
-        return txn
+    def _flush(self) -> None:
+        """Send what the mission produced outside a tick (a request's commands and setpoints)."""
+        if self.udp is None:
+            return
+        self._send_setpoints(self.driver.pop_setpoints())
+        self.udp.flush(self.link.data_to_send())
+
+    def _send_setpoints(self, setpoints: list[tuple[int, Message]]) -> None:
+        assert self.udp is not None
+        for sysid, msg in setpoints:
+            with contextlib.suppress(UnknownVehicleError):
+                self.udp.send_to(sysid, msg)
 
     def _on_message(self, msg: Message) -> None:
         self.fleet.on_message(msg, self.clock())
@@ -129,14 +141,15 @@ class GroundStation:
         name = signal.Signals(signum).name
         if self._signals > 1 or signum == signal.SIGTERM:
             self._stop_now = True
-        self.mission.request_land(f"interrupted ({name})", self.clock())
+        self.driver.send(Interrupt(f"interrupted ({name})"), self.clock())
         self.print(f"[gcs] {name}: landing the fleet" + (" and exiting" if self._stop_now else
                                                           " (again to exit at once)"))
 
     def stop(self, reason: str = "operator quit") -> None:
         """Stop the station (the TUI quit): anything still flying is told to land first."""
-        if not self._stop_now and not all(is_down(self.fleet[s]) for s in self.fleet.sysids if self.fleet[s].heard):
-            self.mission.request_land(reason, self.clock())
+        if not self._stop_now and not all(self.mission.obs[s].is_down for s in self.fleet.sysids
+                                          if self.fleet[s].heard):
+            self.driver.send(Interrupt(reason), self.clock())
             self.print(f"[gcs] {reason}: landing the fleet and exiting")
         self._stop_now = True
 
@@ -144,7 +157,8 @@ class GroundStation:
         if self.opts.bus is None:
             return None
         try:
-            self.bridge = StationBridge.for_station(self)
+            self.bridge = StationBridge(self.driver, self.clock, speedup=self.opts.speedup,
+                                        shape=self.cfg.formation.shape, rate_window_s=self.link.config.rate_window_s)
             self.bus = GcsBus(self.bridge, self.bridge, self.opts.bus, loop=loop, clock=self.clock).open()
         except BaseException as exc:
             self.bus_error = exc
@@ -176,7 +190,6 @@ class GroundStation:
                 else:
                     self.link.add_peer(_resolve(h, p))
             self._out_addrs = [_resolve(h, p) for _, h, p in (parse_endpoint(o, ("udp", "udpout")) for o in opts.out)]
-            self.fleet.bind(self.udp)
             for sig in (signal.SIGINT, signal.SIGTERM):
                 with contextlib.suppress(NotImplementedError, RuntimeError):
                     loop.add_signal_handler(sig, self._on_signal, sig)
@@ -210,23 +223,21 @@ class GroundStation:
             if self.udp is not None:
                 self.udp.close()
             self.tlog.close()
-            with contextlib.suppress(Exception):
-                written = write_reports(self.mission, opts.log_dir, extra={"config": self.cfg.source,
-                                                                           "speedup": opts.speedup})
-                self.print(f"[gcs] wrote {', '.join(p.name for p in written)} and {TLOG_NAME} to {opts.log_dir}")
+            written = write_reports(report_from_mission(self.mission, self.driver.events), opts.log_dir,
+                                    extra={"config": self.cfg.source, "speedup": opts.speedup})
+            self.print(f"[gcs] wrote {', '.join(p.name for p in written)} and {TLOG_NAME} to {opts.log_dir}")
 
     async def _control_loop(self) -> MissionResult:
         assert self.udp is not None
         period_wall_s = 1.0 / (self.cfg.gcs.control_rate_hz * self.opts.speedup)
         next_wall = time.monotonic()
         shown_events = 0
+        driver = self.driver
         next_progress_s = 0.0
         mission = self.mission
         while True:
             now = self.clock()
-            for sysid, msg in mission.step(now):
-                with contextlib.suppress(UnknownVehicleError):
-                    self.udp.send_to(sysid, msg)
+            self._send_setpoints(driver.tick(now))
             self.udp.flush(self.link.data_to_send())
             for text in self.link.pop_warnings():
                 self.print(f"[gcs] warning: {text}")
@@ -234,20 +245,23 @@ class GroundStation:
                 dead = self.spawned.dead()
                 if dead:
                     s, rc = next(iter(dead.items()))
-                    mission.fail(f"vehicle_sim {s} exited with status {rc}", now)
-            for t, text in mission.events[shown_events:]:
-                self.print(f"[gcs] t={t - (mission.started_s or 0.0):7.1f}s  {text}")
-            shown_events = len(mission.events)
+                    driver.send(VehicleExited(s, rc), now)
+            for e in driver.events[shown_events:]:
+                self.print(f"[gcs] t={e.t_s - (mission.started_s or 0.0):7.1f}s  {describe(e.notice)}")
+            shown_events = len(driver.events)
             if now >= next_progress_s and mission.phase in (Phase.FORM_UP, Phase.FLY, Phase.LAND, Phase.TAKEOFF):
-                self.print("[gcs] " + mission.status_line(now))
+                self.print("[gcs] " + status_line(mission, now))
                 next_progress_s = now + PROGRESS_EVERY_S
             if mission.finished or self._stop_now:
                 if self._stop_now and self.opts.operator and mission.phase not in (Phase.LAND, Phase.FAILED):
-                    return MissionResult(True, f"operator quit in phase {mission.phase.value}")
+                    quit_phase = f"operator quit in phase {mission.phase.value}"
+                    return MissionResult(True, Failure(FailureKind.INTERRUPTED, data={"reason": quit_phase}))
                 if self._stop_now and mission.result is None:
                     # SIGTERM / second Ctrl-C: give the LAND commands a moment to be acknowledged.
                     await self._drain(2.0)
-                    return MissionResult(False, "interrupted before the landing finished", interrupted=True)
+                    return MissionResult(False, Failure(FailureKind.INTERRUPTED,
+                                                        data={"reason": "interrupted before the landing finished"}),
+                                         interrupted=True)
                 assert mission.result is not None
                 return mission.result
             next_wall += period_wall_s
@@ -259,8 +273,8 @@ class GroundStation:
     async def _drain(self, wall_s: float) -> None:
         end = time.monotonic() + wall_s
         while time.monotonic() < end and self.link.commands.in_flight():
-            self.mission.step(self.clock())
             assert self.udp is not None
+            self._send_setpoints(self.driver.tick(self.clock()))
             self.udp.flush(self.link.data_to_send())
             await asyncio.sleep(0.02)
 

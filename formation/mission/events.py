@@ -1,0 +1,107 @@
+"""What happens to the mission: typed events in. ``Mission.handle(event, now_s)`` takes these.
+
+- ``Tick``: the control clock ticked; here is what the fleet looks like now;
+- ``CommandResult``: a command the mission asked for (``effects.Command``) was answered;
+- operator requests (``Arm``, ``Takeoff``, ``StartFormation``, ``Hold``, ``Land``,
+  ``SetOffsets``, ``VehicleCommands``) and ``Interrupt`` (Ctrl-C / SIGTERM / quit);
+- ``VehicleExited``: a vehicle process the shell started is gone.
+
+A request with a non-zero ``request_id`` is answered by exactly one ``effects.Reply`` with that
+id: at once when it is refused or done, or later when what it started has completed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+from formation.mission.actions import Action
+from formation.mission.observation import FleetObs
+from formation.shapes import Offset
+
+
+@dataclass(frozen=True)
+class Tick:
+    obs: FleetObs
+
+
+@dataclass(frozen=True)
+class CommandResult:
+    """The answer to ``effects.Command`` ``cmd_id``: accepted, or why not.
+
+    ``command`` names what went on the wire (``MAV_CMD_NAV_TAKEOFF``); ``detail`` says how it
+    failed (``MAV_RESULT_FAILED``, ``no COMMAND_ACK after 3 attempt(s)``, the vehicle's reason).
+    """
+
+    cmd_id: int
+    sysid: int
+    action: Action
+    accepted: bool
+    command: str = ""
+    detail: str = ""
+    result: int | None = None  # MAV_RESULT, None when never acknowledged
+
+
+@dataclass(frozen=True)
+class Arm:
+    request_id: int = 0
+
+
+@dataclass(frozen=True)
+class Takeoff:
+    alt_m: float | None = None  # None: each vehicle's configured altitude
+    request_id: int = 0
+
+
+@dataclass(frozen=True)
+class StartFormation:
+    request_id: int = 0
+
+
+@dataclass(frozen=True)
+class Hold:
+    reason: str = "requested by the operator"
+    exclude: tuple[int, ...] = ()  # vehicles not to command (e.g. one the operator took over)
+    request_id: int = 0
+
+
+@dataclass(frozen=True)
+class Land:
+    rtl: bool = False
+    reason: str = "requested by the operator"
+    request_id: int = 0
+
+
+@dataclass(frozen=True)
+class SetOffsets:
+    offsets: Mapping[int, Offset]
+    request_id: int = 0
+
+
+@dataclass(frozen=True)
+class VehicleCommands:
+    """The operator commands vehicles directly (``arm vehicle 2``): each of ``sysids`` gets
+    ``actions`` one after another. ``take_over``: the formation holds first (without them)."""
+
+    sysids: tuple[int, ...]
+    actions: tuple[Action, ...]
+    verb: str
+    take_over: bool = True
+    done_text: str = "done"
+    request_id: int = 0
+    skip_if_armed: tuple[Action, ...] = field(default=())  # actions dropped for a vehicle already armed
+
+
+@dataclass(frozen=True)
+class Interrupt:
+    reason: str
+
+
+@dataclass(frozen=True)
+class VehicleExited:
+    sysid: int
+    returncode: int
+
+
+Request = Arm | Takeoff | StartFormation | Hold | Land | SetOffsets | VehicleCommands
+Event = Tick | CommandResult | Request | Interrupt | VehicleExited

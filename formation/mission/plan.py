@@ -1,0 +1,83 @@
+"""``MissionPlan``: everything the mission needs from a scenario, flattened and frozen."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Literal
+
+from formation.leader import LeaderParams
+from formation.scenario import FleetConfig, FormationConfig, follower_offsets
+from formation.shapes import Offset
+from formation.sliding_mode import SlidingModeParams
+from formation.trajectory import TrajectoryConfig
+
+POSITION_STALE_S = 1.0  # default MissionPlan.position_stale_s (sim s)
+
+
+@dataclass(frozen=True)
+class MissionPlan:
+    leader: int
+    followers: tuple[int, ...]
+    offsets: Mapping[int, Offset]
+    takeoff_alt_m: Mapping[int, float]
+    takeoff_delay_s: Mapping[int, float]
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    law: SlidingModeParams = field(default_factory=SlidingModeParams)
+    leader_params: LeaderParams = field(default_factory=LeaderParams)
+    duration_s: float = 60.0  # formation flight time from formation start
+    end_action: Literal["land", "rtl"] = "land"
+    connect_timeout_s: float = 30.0  # hear everyone and pass preflight
+    takeoff_timeout_s: float = 60.0  # arm, and take off
+    land_timeout_s: float = 120.0
+    form_up_tolerance_m: float = 0.3
+    form_up_min_s: float = 0.0
+    form_up_timeout_s: float = 30.0
+    converge_threshold_m: float = 0.1
+    settle_s: float = 5.0
+    # form_up/fly: no position *received* for this long holds the fleet. A property of the radio
+    # link: the ground station scales it with --speedup like the link timeout.
+    position_stale_s: float = POSITION_STALE_S
+
+    @property
+    def sysids(self) -> tuple[int, ...]:
+        return (self.leader, *self.followers)
+
+    def role(self, sysid: int) -> str:
+        return "leader" if sysid == self.leader else "follower"
+
+    @classmethod
+    def build(
+        cls,
+        fleet: FleetConfig,
+        formation: FormationConfig,
+        *,
+        leader: LeaderParams,
+        trajectory: TrajectoryConfig,
+        duration_s: float,
+        end_action: Literal["land", "rtl"] = "land",
+        connect_timeout_s: float = 30.0,
+        takeoff_timeout_s: float = 60.0,
+        land_timeout_s: float = 120.0,
+    ) -> MissionPlan:
+        """The plan of a scenario (the gcs's config and the offline scenario share these tables)."""
+        return cls(
+            leader=fleet.leader.sysid,
+            followers=tuple(v.sysid for v in fleet.followers),
+            offsets=follower_offsets(fleet, formation),
+            takeoff_alt_m={v.sysid: fleet.takeoff_alt_of(v) for v in fleet.vehicles},
+            takeoff_delay_s={v.sysid: fleet.takeoff_delay_of(v) for v in fleet.vehicles},
+            trajectory=trajectory,
+            law=formation.law,
+            leader_params=leader,
+            duration_s=duration_s,
+            end_action=end_action,
+            connect_timeout_s=connect_timeout_s,
+            takeoff_timeout_s=takeoff_timeout_s,
+            land_timeout_s=land_timeout_s,
+            form_up_tolerance_m=formation.form_up_tolerance_m,
+            form_up_min_s=formation.form_up_min_s,
+            form_up_timeout_s=formation.form_up_timeout_s,
+            converge_threshold_m=formation.converge_threshold_m,
+            settle_s=formation.settle_s,
+        )

@@ -1,0 +1,70 @@
+"""Supervision: is every vehicle still there, reporting, and in the mode the mission needs?
+
+Pure functions of the plan and the fleet's observations; each returns the typed failure to act
+on (the first found) or None. Which checks run in which phase is the machine's business.
+
+- link: a vehicle whose HEARTBEAT stopped (the link's timeout) is lost; the leader first, since
+  without its telemetry nobody can follow. A lost vehicle cannot be commanded, so the hold
+  leaves it out;
+- position: in the formation, no position received for ``position_stale_s`` holds the fleet;
+  a vehicle silent altogether (no HEARTBEAT either for two 1 Hz periods) is reported lost at
+  once instead of waiting for the link's timeout. The law would otherwise steer the followers
+  toward where the leader was;
+- mode: a vehicle that left the velocity-control mode during the formation (RC takeover, a
+  failsafe, PX4's offboard loss) holds the fleet; that vehicle is not commanded (the ground
+  station must not fight a pilot's or an autopilot's decision).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection
+
+from formation.mission.effects import Failure, FailureKind
+from formation.mission.observation import FleetObs
+from formation.mission.plan import MissionPlan
+
+HEARTBEAT_SILENT_S = 2.0  # two missed 1 Hz HEARTBEATs: the vehicle is silent, not just its position stream
+
+
+def link_lost(plan: MissionPlan, obs: FleetObs, why: str | None = None) -> Failure | None:
+    lost = [s for s in plan.sysids if not obs[s].connected]
+    if not lost:
+        return None
+    return _lost(plan, lost, why or f"no HEARTBEAT for {obs.heartbeat_timeout_s:.1f} s")
+
+
+def _lost(plan: MissionPlan, lost: list[int], why: str) -> Failure:
+    s = plan.leader if plan.leader in lost else lost[0]
+    return Failure(FailureKind.LINK_LOST, s, {"leader": s == plan.leader, "why": why}, uncommanded=tuple(lost))
+
+
+def position_stale(plan: MissionPlan, obs: FleetObs, now_s: float) -> Failure | None:
+    limit = plan.position_stale_s
+    # Receipt time, not the vehicle's clock: a vehicle whose clock runs late is not silent.
+    stale = [s for s in plan.sysids if now_s - obs[s].position_rx_s > limit]
+    if not stale:
+        return None
+    s = stale[0]
+    v = obs[s]
+    age = now_s - v.position_rx_s
+    hb_age = now_s - v.last_heartbeat_s
+    if hb_age > max(limit, HEARTBEAT_SILENT_S):
+        return _lost(plan, [s], f"no HEARTBEAT or position for {age:.1f} s")
+    # HEARTBEATs come at 1 Hz: too soon to tell a dead link from a dead stream, so report what
+    # is known and hold now rather than wait for the link timeout.
+    return Failure(FailureKind.POSITION_STALE, s, {"role": plan.role(s), "age_s": age, "heartbeat_age_s": hb_age,
+                                                   "leader": s == plan.leader})
+
+
+def left_mode(plan: MissionPlan, obs: FleetObs, settling: Collection[int]) -> Failure | None:
+    """The first vehicle not in velocity control, but those in ``settling`` (their mode command
+    is still in flight or was just accepted: the next HEARTBEAT shows it)."""
+    for s in plan.sysids:
+        if s in settling:
+            continue
+        v = obs[s]
+        if not v.in_velocity_control:
+            return Failure(FailureKind.LEFT_MODE, s, {"role": plan.role(s), "wanted": v.velocity_mode_name,
+                                                      "mode": v.mode_name, "said": v.recent_status_text,
+                                                      "leader": s == plan.leader}, uncommanded=(s,))
+    return None

@@ -1,0 +1,203 @@
+"""One report for both paths: what a flight leaves in its output directory.
+
+The ground station (from telemetry) and the offline simulator (from the true states) each turn
+their run into a ``FlightReport``; ``write_reports`` writes the same files with the same schema:
+
+- ``metrics.json``: per follower sysid exactly ``convergence_s, rms_m, max_m, yaw_rms_rad,
+  yaw_max_abs_rad`` (``formation.metrics``), nothing else at that level;
+- ``run.json``: the outcome (``ok``, ``reason``, ``interrupted``, ``final_phase``), the times
+  (``formation_start_s``, ``fly_start_s``, ``end_s``), the per-follower extra figures (yaw band,
+  chattering), the mission's events (typed: ``t_s, kind, severity, sysid, text``) and the run's
+  own extras (speedup, config, setpoints sent/dropped...);
+- ``trajectory.csv``: ``t_s,sysid,n_m,e_m,d_m,yaw_rad``, formation frame (NED about the leader's
+  home), ``t_s`` in seconds since formation start;
+- ``errors.csv``: ``t_s,sysid,ex_m,ey_m,epsi_rad,vx_cmd_m_s,vy_cmd_m_s`` per follower and control
+  tick (plus the law's own measured errors when they differ from the reported ones);
+- with matplotlib: the paper's Figs 5–8 (``fig5_trajectories_3d.png``, ``fig6_trajectories_xy.png``,
+  ``fig7_errors_xy.png``, ``fig8_yaw_error.png``) and ``commands_vx.png`` (``formation.plots``:
+  east right, north up, altitude up).
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from formation.metrics import PAPER_YAW_BAND_RAD, FollowerMetrics
+from formation.mission.effects import TimedNotice
+from formation.mission.machine import Mission
+from formation.mission.text import describe
+
+
+@dataclass(frozen=True)
+class Track:
+    """One vehicle's pose over time: ``t_s`` since formation start, formation frame NED m, yaw rad."""
+
+    t_s: np.ndarray
+    n_m: np.ndarray
+    e_m: np.ndarray
+    d_m: np.ndarray
+    yaw_rad: np.ndarray
+
+
+@dataclass(frozen=True)
+class ErrorSeries:
+    """One follower per control tick: ``t_s`` since formation start, errors (m, m, rad), commands (m/s)."""
+
+    t_s: np.ndarray
+    ex_m: np.ndarray
+    ey_m: np.ndarray
+    epsi_rad: np.ndarray
+    vx_cmd_m_s: np.ndarray
+    vy_cmd_m_s: np.ndarray
+    measured: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # the law's own (ex, ey, eψ)
+
+
+@dataclass(frozen=True)
+class ReportEvent:
+    t_s: float  # since the mission started
+    kind: str
+    severity: int
+    sysid: int | None
+    text: str
+
+
+@dataclass(frozen=True)
+class FlightReport:
+    leader: int
+    followers: tuple[int, ...]
+    ok: bool
+    reason: str
+    interrupted: bool
+    final_phase: str
+    formation_start_s: float | None
+    fly_start_s: float | None
+    end_s: float | None
+    metrics: Mapping[int, FollowerMetrics]
+    tracks: Mapping[int, Track]
+    errors: Mapping[int, ErrorSeries]
+    law: str = ""
+    events: Sequence[ReportEvent] = ()
+    extras: Mapping[str, Any] = field(default_factory=dict)
+
+    def label(self, sysid: int) -> str:
+        return f"{'leader' if sysid == self.leader else 'follower'} {sysid}"
+
+
+def _a(values: Sequence[float]) -> np.ndarray:
+    return np.asarray(values, dtype=float)
+
+
+def report_events(events: Sequence[TimedNotice], started_s: float | None) -> list[ReportEvent]:
+    t0 = started_s or 0.0
+    return [ReportEvent(e.t_s - t0, e.notice.kind.value, int(e.notice.severity), e.notice.sysid, describe(e.notice))
+            for e in events]
+
+
+def report_from_mission(mission: Mission, events: Sequence[TimedNotice] = (), *,
+                        extras: Mapping[str, Any] | None = None) -> FlightReport:
+    """The report of a mission flown from telemetry (the law's own measurements)."""
+    rec = mission.record
+    t = _a(rec.t_s)
+    tracks = {}
+    for s, rows in sorted(rec.positions.items()):
+        a = np.asarray(rows, dtype=float).reshape(-1, 4)
+        tracks[s] = Track(t[: len(a)], a[:, 0], a[:, 1], a[:, 2], a[:, 3])
+    errors = {}
+    for s, e in sorted(rec.errors.items()):
+        a = np.asarray(e, dtype=float).reshape(-1, 3)
+        c = np.asarray(rec.cmd_body[s], dtype=float).reshape(-1, 2)
+        errors[s] = ErrorSeries(t[: len(a)], a[:, 0], a[:, 1], a[:, 2], c[:, 0], c[:, 1])
+    result = mission.result
+    end = None if not rec.t_s or mission.formation_start_s is None else mission.formation_start_s + rec.t_s[-1]
+    return FlightReport(
+        leader=mission.plan.leader, followers=mission.plan.followers, ok=bool(result and result.ok),
+        reason=result.reason if result else "not finished", interrupted=mission.interrupted,
+        final_phase=mission.phase.value, formation_start_s=mission.formation_start_s,
+        fly_start_s=mission.fly_start_s, end_s=end, metrics=mission.metrics(), tracks=tracks, errors=errors,
+        law=mission.plan.law.switching, events=report_events(events, mission.started_s), extras=dict(extras or {}),
+    )
+
+
+def write_reports(report: FlightReport, out: Path, *, extra: Mapping[str, Any] | None = None,
+                  plots: bool = True) -> list[Path]:
+    """Write every file of ``report`` into ``out`` (created); the figures if matplotlib is there."""
+    out.mkdir(parents=True, exist_ok=True)
+    written = [_metrics(report, out / "metrics.json"), _run(report, out / "run.json", extra),
+               _trajectory(report, out / "trajectory.csv"), _errors(report, out / "errors.csv")]
+    if plots and importlib.util.find_spec("matplotlib") is not None and report.errors:
+        written += write_figures(report, out)
+    return written
+
+
+def _metrics(r: FlightReport, path: Path) -> Path:
+    path.write_text(json.dumps({str(s): m.to_json_dict() for s, m in sorted(r.metrics.items())}, indent=2) + "\n")
+    return path
+
+
+def _run(r: FlightReport, path: Path, extra: Mapping[str, Any] | None) -> Path:
+    doc = {
+        "ok": r.ok, "reason": r.reason, "interrupted": r.interrupted, "final_phase": r.final_phase,
+        "formation_start_s": r.formation_start_s, "fly_start_s": r.fly_start_s, "end_s": r.end_s,
+        "followers": {str(s): m.extras_json_dict() for s, m in sorted(r.metrics.items())},
+        "events": [{"t_s": e.t_s, "kind": e.kind, "severity": e.severity, "sysid": e.sysid, "text": e.text}
+                   for e in r.events],
+        "extras": {**r.extras, **(extra or {})},
+    }
+    path.write_text(json.dumps(doc, indent=2, default=str) + "\n")
+    return path
+
+
+def _trajectory(r: FlightReport, path: Path) -> Path:
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t_s", "sysid", "n_m", "e_m", "d_m", "yaw_rad"])
+        tracks = sorted(r.tracks.items())
+        n = min((len(tr.t_s) for _, tr in tracks), default=0)
+        for i in range(n):  # time-major: one row per vehicle at each instant
+            for s, tr in tracks:
+                w.writerow([f"{tr.t_s[i]:.4f}", s, f"{tr.n_m[i]:.4f}", f"{tr.e_m[i]:.4f}", f"{tr.d_m[i]:.4f}",
+                            f"{tr.yaw_rad[i]:.5f}"])
+    return path
+
+
+def _errors(r: FlightReport, path: Path) -> Path:
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        measured = any(e.measured is not None for e in r.errors.values())
+        w.writerow(["t_s", "sysid", "ex_m", "ey_m", "epsi_rad", "vx_cmd_m_s", "vy_cmd_m_s"]
+                   + (["ex_meas_m", "ey_meas_m", "epsi_meas_rad"] if measured else []))
+        for s, e in sorted(r.errors.items()):
+            cols = [e.ex_m, e.ey_m, e.epsi_rad, e.vx_cmd_m_s, e.vy_cmd_m_s] + (list(e.measured or ()) if measured
+                                                                                 else [])
+            for i in range(len(e.t_s)):
+                w.writerow([f"{e.t_s[i]:.4f}", s, *(f"{c[i]:.5f}" if i < len(c) else "" for c in cols)])
+    return path
+
+
+def write_figures(r: FlightReport, out: Path) -> list[Path]:
+    """The paper's Figs 5–8 for one run (plus the commanded forward velocity)."""
+    from formation import plots
+
+    tracks = {r.label(s): (tr.n_m, tr.e_m, tr.d_m) for s, tr in sorted(r.tracks.items())}
+    errs = {r.label(s): (e.t_s, e.ex_m, e.ey_m) for s, e in sorted(r.errors.items())}
+    yaws = {r.label(s): (e.t_s, e.epsi_rad) for s, e in sorted(r.errors.items())}
+    cmds = {r.label(s): (e.t_s, e.vx_cmd_m_s) for s, e in sorted(r.errors.items())}
+    law = f", law {r.law}" if r.law else ""
+    return [
+        plots.trajectories_3d(tracks, out / "fig5_trajectories_3d.png"),
+        plots.trajectories_xy(tracks, out / "fig6_trajectories_xy.png"),
+        plots.formation_errors(errs, out / "fig7_errors_xy.png", window_s=10.0),
+        plots.yaw_errors(yaws, out / "fig8_yaw_error.png", band_rad=PAPER_YAW_BAND_RAD, detail_s=10.0,
+                         title=f"Yaw error $e_\\psi$ (dashed: the paper's first-5-s band){law}"),
+        plots.command_traces(cmds, out / "commands_vx.png", title=f"Follower forward-velocity command{law}"),
+    ]
+
+

@@ -1,0 +1,134 @@
+"""The pure mission (``formation.mission``) driven over the ground station's MAVLink side. Sans-IO.
+
+``MissionDriver`` is the one command path of the ground station: the mission's own commands,
+the operator's requests from the TUI or the bus and a script's all become mission events;
+every ``Command`` effect becomes a ``CommandTransaction`` of the link (retries, ACK matching),
+and its outcome comes back to the mission as a typed ``CommandResult`` on the next tick.
+
+- ``tick(now_s)``: feed the results that arrived since the last tick, then a ``Tick`` with the
+  fleet's observations; returns the setpoints to send now as ``(sysid, message)``;
+- ``request(make, now_s, on_reply)``: an operator request; ``make(request_id)`` builds the event,
+  ``on_reply(reply)`` is called once with the answer (at once or on a later tick);
+- ``send(event, now_s)``: an event nobody awaits (``Interrupt``, ``VehicleExited``);
+- ``events``: every mission ``Notice`` with its time; ``after_effects``, if set, is called after
+  a request or event produced output, so a shell can flush its sockets without waiting for a tick.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+
+from formation.mission import events as ev
+from formation.mission.effects import Command, Effect, LockFrame, Notice, Reply, Setpoint, TimedNotice
+from formation.mission.events import CommandResult, Tick
+from formation.mission.machine import Mission
+from gcs.mavlink.actions import UnknownModeError, command_spec, setpoint_message
+from gcs.mavlink.codec import Message
+from gcs.mavlink.commands import DEFAULT_RETRY_INTERVAL_S, CommandTransaction
+from gcs.mavlink.fleet import Fleet
+from gcs.mavlink.link import UnknownVehicleError
+from gcs.mavlink.observe import observe
+
+logger = logging.getLogger(__name__)
+
+Outgoing = tuple[int, Message]
+
+
+def _detail(txn: CommandTransaction) -> str:
+    """How a finished transaction failed, without the ``vehicle N: CMD failed:`` prefix."""
+    err = txn.error
+    if err is None:
+        return ""
+    text = str(err)
+    return text.partition(" failed: ")[2] or text
+
+
+class MissionDriver:
+    def __init__(self, mission: Mission, fleet: Fleet, *, retry_interval_s: float = DEFAULT_RETRY_INTERVAL_S,
+                 after_effects: Callable[[], None] | None = None) -> None:
+        self.mission = mission
+        self.fleet = fleet
+        self.link = fleet.link
+        self.retry_interval_s = retry_interval_s
+        self.after_effects = after_effects
+        self.events: list[TimedNotice] = []
+        self._results: list[CommandResult] = []
+        self._setpoints: list[Outgoing] = []
+        self._replies: dict[int, Callable[[Reply], None]] = {}
+        self._next_request = 1
+
+    # -- inputs ------------------------------------------------------------------------------------
+    def tick(self, now_s: float) -> list[Outgoing]:
+        results, self._results = self._results, []
+        for r in results:
+            self._run(self.mission.handle(r, now_s), now_s)
+        self._run(self.mission.handle(Tick(observe(self.fleet, now_s)), now_s), now_s)
+        return self.pop_setpoints()
+
+    def request(self, make: Callable[[int], ev.Request], now_s: float,
+                on_reply: Callable[[Reply], None] | None = None) -> int:
+        """Hand an operator request to the mission; ``on_reply`` hears its answer. Returns its id."""
+        rid = self._next_request
+        self._next_request += 1
+        if on_reply is not None:
+            self._replies[rid] = on_reply
+        self._run(self.mission.handle(make(rid), now_s), now_s)
+        self._after()
+        return rid
+
+    def send(self, event: ev.Event, now_s: float) -> None:
+        self._run(self.mission.handle(event, now_s), now_s)
+        self._after()
+
+    def pop_setpoints(self) -> list[Outgoing]:
+        out, self._setpoints = self._setpoints, []
+        return out
+
+    # -- effects -----------------------------------------------------------------------------------
+    def _after(self) -> None:
+        if self.after_effects is not None:
+            self.after_effects()
+
+    def _run(self, effects: list[Effect], now_s: float) -> None:
+        for e in effects:
+            if isinstance(e, Setpoint):
+                msg = setpoint_message(self.fleet[e.sysid], e)
+                if msg is not None:
+                    self._setpoints.append((e.sysid, msg))
+            elif isinstance(e, Command):
+                self._submit(e, now_s)
+            elif isinstance(e, Notice):
+                self.events.append(TimedNotice(now_s, e))
+            elif isinstance(e, Reply):
+                cb = self._replies.pop(e.request_id, None)
+                if cb is not None:
+                    cb(e)
+            elif isinstance(e, LockFrame):
+                self.fleet.lock_reference()
+
+    def _submit(self, cmd: Command, now_s: float) -> None:
+        proxy = self.fleet[cmd.sysid]
+
+        def result(accepted: bool, command: str, detail: str = "", code: int | None = None) -> None:
+            self._results.append(CommandResult(cmd.cmd_id, cmd.sysid, cmd.action, accepted, command, detail, code))
+
+        adapter = proxy.adapter
+        if adapter is None:
+            result(False, str(cmd.action), proxy.adapter_error or "autopilot unknown (no HEARTBEAT)")
+            return
+        try:
+            spec = command_spec(adapter, cmd.action, proxy.home)
+        except UnknownModeError as exc:
+            result(False, str(cmd.action), str(exc))
+            return
+        if spec is None:
+            result(True, str(cmd.action))  # nothing to send for this autopilot
+            return
+        try:
+            txn = self.link.submit_command(cmd.sysid, spec, now_s, retry_interval_s=self.retry_interval_s)
+        except UnknownVehicleError as exc:
+            result(False, spec.name, str(exc))
+            return
+        logger.debug("vehicle %d: %s (%s) sent", cmd.sysid, spec.name, cmd.action)
+        txn.add_done_callback(lambda t: result(t.accepted, spec.name, _detail(t), t.result))

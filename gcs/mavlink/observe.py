@@ -1,0 +1,54 @@
+"""The mission's view of the fleet from MAVLink telemetry: ``observe(fleet, now_s) -> FleetObs``.
+
+Positions in the formation frame (NED about the leader's home), extrapolated to ``now_s`` by
+each vehicle's velocity (``Fleet.state``); yaw from ATTITUDE; readiness as ``NotReady`` reasons.
+"""
+
+from __future__ import annotations
+
+import math
+
+from formation.mission.observation import FleetObs, LandedState, Pose, VehicleObs
+from gcs.mavlink.fleet import Fleet, VehicleProxy
+
+STATUS_TEXT_RECENT_S = 5.0  # a STATUSTEXT this recent is quoted when a vehicle leaves its mode
+_LANDED = {int(s): s for s in LandedState}
+
+
+def _pose(fleet: Fleet, p: VehicleProxy, now_s: float) -> Pose | None:
+    if p.adapter is None or p.attitude is None:
+        return None
+    st = fleet.state(p.sysid, now_s)
+    yaw = fleet.yaw(p.sysid, now_s)
+    if st is None or yaw is None:
+        return None
+    return Pose(st.north_m, st.east_m, st.down_m, st.vn_m_s, st.ve_m_s, st.vd_m_s, yaw, p.attitude.yaw_rate_rad_s)
+
+
+def observe_vehicle(fleet: Fleet, p: VehicleProxy, now_s: float) -> VehicleObs:
+    link = fleet.link.vehicles.get(p.sysid)
+    recent = [t for t in p.status_texts if now_s - t[0] <= STATUS_TEXT_RECENT_S]
+    adapter = p.adapter
+    return VehicleObs(
+        sysid=p.sysid,
+        heard=p.heard,
+        connected=fleet.is_connected(p.sysid, now_s),
+        autopilot_error=None if adapter is not None or not p.heard else (p.adapter_error or "unknown autopilot"),
+        armed=p.armed,
+        mode_name=p.mode_name,
+        in_velocity_control=p.in_velocity_control,
+        velocity_mode_name=adapter.velocity_mode_name if adapter is not None else "velocity control",
+        prestream_s=adapter.setpoint_prestream.duration_s if adapter is not None else 0.0,
+        landed_state=None if p.landed_state is None else _LANDED.get(p.landed_state, LandedState.UNDEFINED),
+        relative_alt_m=p.relative_alt_m,
+        pose=_pose(fleet, p, now_s),
+        not_ready=p.not_ready(),
+        last_heartbeat_s=link.last_heartbeat_s if link is not None else -math.inf,
+        position_rx_s=p.global_position_rx_s,
+        recent_status_text=recent[-1][2] if recent else None,
+    )
+
+
+def observe(fleet: Fleet, now_s: float) -> FleetObs:
+    return FleetObs({p.sysid: observe_vehicle(fleet, p, now_s) for p in fleet}, frame_known=fleet.plane is not None,
+                    heartbeat_timeout_s=fleet.link.config.heartbeat_timeout_s)
