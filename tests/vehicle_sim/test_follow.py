@@ -7,7 +7,7 @@ import math
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from vsim_wire import Sim, take_off
+from vsim_wire import RecordingVehicle, Sim, take_off
 
 from vehicle_sim import messages
 from vehicle_sim.messages import Context
@@ -198,10 +198,9 @@ def test_leader_selection() -> None:
     assert v.leader_estimate() is None
 
 
-def test_endpoint_passes_other_systems_positions(monkeypatch: pytest.MonkeyPatch) -> None:
-    sim = Sim(params=ParamStore({"FOLL_ENABLE": 1}))
-    calls = []
-    monkeypatch.setattr(sim.vehicle, "follow_target", lambda *a, **kw: calls.append((a, kw)))
+def test_endpoint_passes_other_systems_positions() -> None:
+    sim = Sim(wrap=RecordingVehicle, params=ParamStore({"FOLL_ENABLE": 1}))
+    assert isinstance(sim.link_vehicle, RecordingVehicle)
     lat, lon = -35.3632621, 149.1652374
 
     def send(sysid: int, compid: int, msg) -> None:
@@ -212,16 +211,19 @@ def test_endpoint_passes_other_systems_positions(monkeypatch: pytest.MonkeyPatch
                                                 200, -100, 50, 9000)
     send(7, 1, gpi)
     send(1, 2, gpi)   # our own sysid (another component): not a leader
+    calls = sim.link_vehicle.of("follow_target")
     assert len(calls) == 1
     args, kw = calls[0]
     assert args[0] == 7
     assert args[1:8] == pytest.approx((lat, lon, 594.0, 2.0, -1.0, 0.5, math.pi / 2))
     assert args[8] == sim.now and kw == {"rel_alt_m": pytest.approx(10.0)}
     send(7, 1, M.MAVLink_global_position_int_message(1, 1, 1, 0, 0, 0, 0, 0, 65535))
+    calls = sim.link_vehicle.of("follow_target")
     assert calls[-1][0][7] is None   # hdg UINT16_MAX: unknown
     q = (math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4))   # yaw 90°
     send(7, 1, M.MAVLink_follow_target_message(0, 1 | 2 | 8, round(lat * 1e7), round(lon * 1e7), 600.0,
                                                [1.0, 2.0, 3.0], [0, 0, 0], q, [0, 0, 0], [0, 0, 0], 0))
+    calls = sim.link_vehicle.of("follow_target")
     args, kw = calls[-1]
     assert args[:8] == pytest.approx((7, lat, lon, 600.0, 1.0, 2.0, 3.0, math.pi / 2)) and kw == {}
     assert len(calls) == 3

@@ -18,16 +18,6 @@ OTHER_ADDR = ("10.0.0.2", 40000)
 PROTOCOL_VERSION_ID = 300   # not in the ardupilotmega dialect; ArduPilot cannot send it either
 
 
-@pytest.fixture
-def sim() -> Sim:
-    return Sim()
-
-
-@pytest.fixture
-def gcs(sim: Sim) -> Gcs:
-    return Gcs(sim)
-
-
 def test_heartbeat_content_and_rate(sim: Sim) -> None:
     sim.run(0.5)
     msgs = decode(sim.run(10.0), GCS_ADDR)
@@ -259,12 +249,11 @@ def test_status_texts_go_to_all_peers(sim: Sim, gcs: Gcs) -> None:
         assert "Mode GUIDED" in [m.text for m in of_type(decode(out, addr), "STATUSTEXT")]
 
 
-def test_gcs_heartbeat_reaches_vehicle(sim: Sim, gcs: Gcs, monkeypatch) -> None:
-    seen = []
-    monkeypatch.setattr(sim.vehicle, "gcs_heartbeat", seen.append)
+def test_gcs_heartbeat_reaches_vehicle(recording_sim: Sim) -> None:
+    gcs = Gcs(recording_sim)
     gcs.heartbeat()
-    Gcs(sim, addr=OTHER_ADDR, sysid=7).send(gcs.mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, 3, 0, 0, 0))
-    assert seen == [255]
+    Gcs(recording_sim, addr=OTHER_ADDR, sysid=7).send(gcs.mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, 3, 0, 0, 0))
+    assert recording_sim.link_vehicle.of("gcs_heartbeat") == [((255,), {})]
 
 
 def test_learned_peers_get_telemetry_and_replies_go_to_asker(sim: Sim, gcs: Gcs) -> None:

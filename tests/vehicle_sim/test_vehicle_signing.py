@@ -11,7 +11,7 @@ import itertools
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from vsim_wire import GCS_ADDR, Gcs, Sim, decode, of_type
+from vsim_wire import GCS_ADDR, FakeClock, Gcs, Sim, decode, of_type
 
 from vehicle_sim.endpoint import Endpoint
 from vehicle_sim.signing import NEW_STREAM_MAX_BEHIND, Signing, key_from_passphrase, wall_timestamp
@@ -23,17 +23,9 @@ OTHER_ADDR = ("10.0.0.2", 40000)
 WALL_T0 = 1_800_000_000.0   # 2027-01-15, unix seconds
 
 
-class FakeClock:
-    def __init__(self, t: float = WALL_T0) -> None:
-        self.t = t
-
-    def __call__(self) -> float:
-        return self.t
-
-
 def signing_sim(key: bytes | None = KEY, clock: FakeClock | None = None) -> Sim:
     sim = Sim()
-    clock = clock or FakeClock()
+    clock = clock or FakeClock(WALL_T0)
     sim.clock = clock
     signing = None if key is None else Signing(key, clock=clock)
     sim.endpoint = Endpoint(sim.vehicle, 1, outputs=[GCS_ADDR], signing=signing, signing_clock=clock)
@@ -91,7 +83,7 @@ def test_signed_exchange_every_packet_signed_and_verifiable() -> None:
 
 
 def test_timestamps_monotonic_even_if_the_wall_clock_steps_back() -> None:
-    clock = FakeClock()
+    clock = FakeClock(WALL_T0)
     sim = signing_sim(clock=clock)
     sim.run(1.0)
     last = max(int.from_bytes(bytes(d[-12:-6]), "little") for d, _ in sim.sent)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import os
 import select
 import subprocess
 import sys
@@ -10,7 +11,7 @@ import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from test_vehicle_e2e import Client, free_udp_port, start_vehicle
+from vsim_wire import Client, free_udp_port, start_vehicle
 
 M = mavlink2
 PASSPHRASE = "k"
@@ -73,14 +74,10 @@ def test_help_documents_signing_key() -> None:
     assert "--signing-key" in out
 
 
-def test_signing_key_env_unset_is_a_usage_error():
-    import os
-    import subprocess
-    import sys
-
+def test_signing_key_env_unset_is_a_usage_error() -> None:
     env = {k: v for k, v in os.environ.items() if k != "SKEIN_NO_SUCH_VAR"}
     r = subprocess.run([sys.executable, "-m", "vehicle_sim.cli", "--sysid", "7", "--signing-key-env",
-                        "SKEIN_NO_SUCH_VAR"], capture_output=True, text=True, timeout=30, env=env)  # fmt: skip
+                        "SKEIN_NO_SUCH_VAR"], capture_output=True, text=True, timeout=30, env=env)
     assert r.returncode == 2
     assert r.stderr.strip() == ("vehicle_sim: error: --signing-key-env: environment variable SKEIN_NO_SUCH_VAR "
                                 "is not set or empty")

@@ -1,16 +1,108 @@
-"""Byte-level helpers for the vehicle endpoint tests: a scripted ground station, a fake clock."""
+"""Helpers for the vehicle tests (imported by test modules and conftest.py; never a test module).
+
+- In process, byte level: ``Sim`` (a real Vehicle + Endpoint in sim time), ``Gcs`` (a scripted
+  ground station), ``RecordingVehicle`` (an EndpointVehicle that records what the endpoint calls).
+- Over real UDP: ``start_vehicle`` (a ``vehicle_sim`` process), ``Client`` (a raw pymavlink GCS),
+  ``free_udp_port``.
+- ``FakeClock`` for anything that takes a clock.
+"""
 
 from __future__ import annotations
 
+import select
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from vehicle_sim.endpoint import Endpoint
+from vehicle_sim.endpoint import Endpoint, EndpointVehicle
 from vehicle_sim.modes import Mode
 from vehicle_sim.params import ParamStore
+from vehicle_sim.setpoint import GuidedCommand, Stop
+from vehicle_sim.telemetry import Home, Telemetry
 from vehicle_sim.vehicle import Vehicle
 
 M = mavlink2
 GCS_ADDR = ("10.0.0.1", 14550)
+SPEEDUP = 10.0      # --speedup of the e2e vehicle processes
+
+
+class FakeClock:
+    """A clock that moves only when told: ``clock()`` returns ``t``; ``advance(dt)``."""
+
+    def __init__(self, t: float = 1_000.0) -> None:
+        self.t = t
+
+    def __call__(self) -> float:
+        return self.t
+
+    def advance(self, dt: float) -> None:
+        self.t += dt
+
+
+class RecordingVehicle:
+    """An :class:`~vehicle_sim.endpoint.EndpointVehicle` that passes every call to a real Vehicle
+    and records the commands and reports the endpoint makes (name, args, kwargs)."""
+
+    def __init__(self, inner: Vehicle) -> None:
+        self.inner = inner
+        self.calls: list[tuple[str, tuple[Any, ...], dict[str, Any]]] = []
+
+    def of(self, name: str) -> list[tuple[tuple[Any, ...], dict[str, Any]]]:
+        return [(a, kw) for n, a, kw in self.calls if n == name]
+
+    def _record(self, name: str, *args: Any, **kw: Any) -> None:
+        self.calls.append((name, args, kw))
+
+    @property
+    def params(self) -> ParamStore:
+        return self.inner.params
+
+    @property
+    def armed(self) -> bool:
+        return self.inner.armed
+
+    def telemetry(self) -> Telemetry:
+        return self.inner.telemetry()
+
+    def pop_status_texts(self) -> list[tuple[int, str]]:
+        return self.inner.pop_status_texts()
+
+    def gcs_heartbeat(self, sysid: int) -> None:
+        self._record("gcs_heartbeat", sysid)
+        self.inner.gcs_heartbeat(sysid)
+
+    def arm(self, force: bool = False) -> int:
+        self._record("arm", force=force)
+        return self.inner.arm(force=force)
+
+    def disarm(self, force: bool = False) -> int:
+        self._record("disarm", force=force)
+        return self.inner.disarm(force=force)
+
+    def set_mode(self, mode: int) -> int:
+        self._record("set_mode", mode)
+        return self.inner.set_mode(mode)
+
+    def takeoff(self, alt_rel_m: float) -> int:
+        self._record("takeoff", alt_rel_m)
+        return self.inner.takeoff(alt_rel_m)
+
+    def guided_setpoint(self, cmd: GuidedCommand | Stop) -> None:
+        self._record("guided_setpoint", cmd)
+        self.inner.guided_setpoint(cmd)
+
+    def follow_target(self, sysid: int, lat_deg: float, lon_deg: float, alt_msl_m: float, vn_m_s: float,
+                      ve_m_s: float, vd_m_s: float, hdg_rad: float | None, now_s: float,
+                      rel_alt_m: float | None = None) -> None:
+        args = (sysid, lat_deg, lon_deg, alt_msl_m, vn_m_s, ve_m_s, vd_m_s, hdg_rad, now_s)
+        kw = {} if rel_alt_m is None else {"rel_alt_m": rel_alt_m}
+        self._record("follow_target", *args, **kw)
+        self.inner.follow_target(*args, rel_alt_m=rel_alt_m)
 
 
 def decode(packets: list[tuple[bytes, object]], addr: object) -> list[mavlink2.MAVLink_message]:
@@ -31,11 +123,16 @@ def of_type(msgs, name: str) -> list:
 
 
 class Sim:
-    """A real Vehicle + Endpoint stepped in sim time; every packet sent is recorded."""
+    """A real Vehicle + Endpoint stepped in sim time; every packet sent is recorded.
 
-    def __init__(self, sysid: int = 1, **vehicle_kw) -> None:
+    ``wrap`` puts something between the endpoint and the vehicle (e.g. ``RecordingVehicle``):
+    the endpoint talks to ``sim.link_vehicle``; the sim steps ``sim.vehicle``."""
+
+    def __init__(self, sysid: int = 1, wrap: Callable[[Vehicle], EndpointVehicle] | None = None,
+                 log_clock: Callable[[], float] = time.monotonic, **vehicle_kw: Any) -> None:
         self.vehicle = Vehicle(sysid, **vehicle_kw)
-        self.endpoint = Endpoint(self.vehicle, sysid, outputs=[GCS_ADDR])
+        self.link_vehicle = self.vehicle if wrap is None else wrap(self.vehicle)
+        self.endpoint = Endpoint(self.link_vehicle, sysid, outputs=[GCS_ADDR], log_clock=log_clock)
         self.sent: list[tuple[bytes, object]] = []
 
     @property
@@ -125,7 +222,8 @@ def airborne(alt_m: float = 5.0) -> tuple[Sim, Gcs]:
     return sim, gcs
 
 
-def take_off(sysid: int = 1, home=None, alt_m: float = 10.0, settle_s: float = 0.0, **params):
+def take_off(sysid: int = 1, home: Home | None = None, alt_m: float = 10.0, settle_s: float = 0.0,
+             **params: float) -> Vehicle:
     """An in-process Vehicle (no MAVLink) in GUIDED, armed and hovering at ``alt_m``: GPS lock,
     GUIDED, arm, NAV_TAKEOFF until the takeoff completes, then ``settle_s`` more of hover."""
     ok = mavlink2.MAV_RESULT_ACCEPTED
@@ -141,3 +239,94 @@ def take_off(sysid: int = 1, home=None, alt_m: float = 10.0, settle_s: float = 0
     assert not v.taking_off and not v.landed
     v.run(settle_s)
     return v
+
+
+# ---------------------------------------------------------------- real processes over UDP
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_vehicle(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "vehicle_sim.cli", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+class Client:
+    """A GCS (255/190) on its own UDP socket; the vehicle is started with --gcs pointing here."""
+
+    def __init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.port = self.sock.getsockname()[1]
+        self.mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+        self.rx = mavlink2.MAVLink(None)
+        self.rx.robust_parsing = True
+        self.latest: dict[str, mavlink2.MAVLink_message] = {}
+        self.acks: list[mavlink2.MAVLink_message] = []
+        self.texts: list[str] = []
+        self.vehicle_addr: tuple[str, int] | None = None
+        self._last_hb = 0.0
+
+    def close(self) -> None:
+        self.sock.close()
+
+    def send(self, msg) -> None:
+        assert self.vehicle_addr is not None
+        self.sock.sendto(bytes(msg.pack(self.mav)), self.vehicle_addr)
+        self.mav.seq = (self.mav.seq + 1) % 256
+
+    def pump(self, timeout: float = 0.02) -> None:
+        """Receive whatever arrives within ``timeout``; send our 1 Hz heartbeat."""
+        if self.vehicle_addr and time.monotonic() - self._last_hb > 1.0:
+            self._last_hb = time.monotonic()
+            self.send(self.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE))
+        end = time.monotonic() + timeout
+        while True:
+            r, _, _ = select.select([self.sock], [], [], max(0.0, end - time.monotonic()))
+            if not r:
+                return
+            data, addr = self.sock.recvfrom(65535)
+            for m in self.rx.parse_buffer(data) or []:
+                if m.get_type() == "BAD_DATA" or m.get_srcSystem() != 1:
+                    continue
+                self.vehicle_addr = addr
+                self.latest[m.get_type()] = m
+                if m.get_type() == "COMMAND_ACK":
+                    self.acks.append(m)
+                elif m.get_type() == "STATUSTEXT":
+                    self.texts.append(m.text)
+
+    def wait(self, what: str, pred: Callable[[], bool], timeout: float = 10.0,
+             every: Callable[[], None] | None = None) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.pump()
+            if pred():
+                return
+            if every:
+                every()
+        raise AssertionError(f"timed out waiting for {what}; latest={sorted(self.latest)} texts={self.texts[-5:]}")
+
+    def command(self, command: int, *params: float, timeout: float = 5.0) -> int:
+        """COMMAND_LONG with MAVSDK-style retries (confirmation += 1); returns the ACK result."""
+        p = list(params) + [0.0] * (7 - len(params))
+        for confirmation in range(5):
+            self.acks.clear()
+            self.send(self.mav.command_long_encode(1, 1, command, confirmation, *p))
+            deadline = time.monotonic() + timeout / 5
+            while time.monotonic() < deadline:
+                self.pump()
+                for a in self.acks:
+                    if a.command == command:
+                        return a.result
+        raise AssertionError(f"no COMMAND_ACK for {command}")
+
+    def velocity(self, vn: float, ve: float, vd: float, yaw_rate: float) -> None:
+        self.send(self.mav.set_position_target_local_ned_encode(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 1479, 0, 0, 0,
+                                                                vn, ve, vd, 0, 0, 0, 0, yaw_rate))
+
+    def rel_alt_m(self) -> float:
+        g = self.latest.get("GLOBAL_POSITION_INT")
+        return g.relative_alt / 1000 if g else -1.0
