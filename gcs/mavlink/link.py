@@ -317,7 +317,9 @@ class LinkManager:
         self.commands = CommandQueue()
         self._codecs: dict[PeerId, PeerCodec] = {}
         self._last_seq: dict[tuple[int, int], int] = {}
-        self._outbox: list[Outgoing] = []
+        # Messages are packed when drained, not when queued: the signing timestamp and the seq then
+        # follow the order of sending even when the shell sends other messages (send_to) in between.
+        self._outbox: list[tuple[PeerId, Message]] = []
         self._next_heartbeat_s = -math.inf
         self._next_timesync_s = -math.inf
         self._timesync_sent: dict[int, float] = {}  # ts1 ns -> sent at (s)
@@ -440,7 +442,7 @@ class LinkManager:
         if msg.tc1 == 0:
             # A request from the vehicle (PX4 sends these): answer on the same peer.
             reply = mavlink2.MAVLink_timesync_message(_ns(now_s), msg.ts1)
-            self._outbox.append(Outgoing(peer_id, self._codecs[peer_id].pack(reply)))
+            self._outbox.append((peer_id, reply))
             return
         if msg.ts1 not in self._timesync_sent:
             return  # a reply to somebody else's request
@@ -489,7 +491,7 @@ class LinkManager:
     def data_to_send(self) -> list[Outgoing]:
         """Drain what ``receive``/``submit_command`` queued, without running timers."""
         out, self._outbox = self._outbox, []
-        return out
+        return [Outgoing(peer_id, self._codecs[peer_id].pack(msg)) for peer_id, msg in out]
 
     def tick(self, now_s: float) -> list[Outgoing]:
         """Run the timers (heartbeat, timesync, streams, command retries); return all due datagrams."""
@@ -501,8 +503,8 @@ class LinkManager:
             heartbeat = mavlink2.MAVLink_heartbeat_message(
                 mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, mavlink2.MAV_STATE_ACTIVE, 3
             )
-            for peer_id, codec in self._codecs.items():
-                self._outbox.append(Outgoing(peer_id, codec.pack(heartbeat)))
+            for peer_id in self._codecs:
+                self._outbox.append((peer_id, heartbeat))
         if now_s >= self._next_timesync_s and self._connected:
             self._next_timesync_s = now_s + cfg.timesync_interval_s
             self._send_timesync(now_s)
@@ -520,6 +522,13 @@ class LinkManager:
         except KeyError:
             raise UnknownVehicleError(sysid) from None
 
+    def forget_vehicle(self, sysid: int, reason: str = "vehicle forgotten") -> None:
+        """Drop what the link knows of ``sysid`` (as after a ground station restart); its commands
+        fail with ``reason``. A HEARTBEAT from it discovers it again."""
+        self.vehicles.pop(sysid, None)
+        self._connected.discard(sysid)
+        self.commands.cancel_vehicle(sysid, reason)
+
     def is_connected(self, sysid: int, now_s: float) -> bool:
         vehicle = self.vehicles.get(sysid)
         return vehicle is not None and vehicle.is_connected(now_s, self.config.heartbeat_timeout_s)
@@ -529,12 +538,14 @@ class LinkManager:
 
     # -- internals ----------------------------------------------------------------------------------
     def _queue(self, sysid: int, msg: Message) -> None:
-        if sysid in self.vehicles:
-            self._outbox.append(self.send_to(sysid, msg))
+        vehicle = self.vehicles.get(sysid)
+        if vehicle is not None:
+            self._outbox.append((vehicle.peer_id, msg))
 
     def _check_connections(self, now_s: float) -> None:
         for sysid in list(self._connected):
-            if not self.vehicles[sysid].is_connected(now_s, self.config.heartbeat_timeout_s):
+            vehicle = self.vehicles.get(sysid)  # None: removed from ``vehicles`` by its owner
+            if vehicle is None or not vehicle.is_connected(now_s, self.config.heartbeat_timeout_s):
                 self._connected.discard(sysid)
                 self.commands.cancel_vehicle(sysid, "link lost (no HEARTBEAT)")
 
@@ -545,7 +556,7 @@ class LinkManager:
         self._timesync_sent[ts1] = now_s
         request = mavlink2.MAVLink_timesync_message(0, ts1)
         for peer_id in sorted({self.vehicles[s].peer_id for s in self._connected}, key=repr):
-            self._outbox.append(Outgoing(peer_id, self._codecs[peer_id].pack(request)))
+            self._outbox.append((peer_id, request))
 
     def _service_streams(self, vehicle: Vehicle, now_s: float) -> None:
         cfg = self.config

@@ -63,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 class HeldRecords(logging.Handler):
-    """Keeps the newest formatted records while the terminal is Textual's; ``release`` writes them."""
+    """Keeps the newest formatted records while the terminal is Textual's; ``write_out`` writes them to stderr."""
 
     def __init__(self, capacity: int = HELD_RECORDS) -> None:
         super().__init__()
@@ -77,7 +77,7 @@ class HeldRecords(logging.Handler):
         except Exception:
             self.handleError(record)
 
-    def release(self) -> None:
+    def write_out(self) -> None:
         if self.seen > len(self.lines):
             print(f"gcs tui: ({self.seen - len(self.lines)} earlier log records not kept)", file=sys.stderr)
         for line in self.lines:
@@ -129,7 +129,7 @@ def tui_main(argv: Sequence[str] | None = None) -> int:
         GroundStationApp(client, ui_hz=args.ui_hz, takeoff_alt_m=args.takeoff_alt_m).run()
     except Exception as exc:  # zenoh refused the config, etc.
         if held is not None:
-            held.release()
+            held.write_out()
         if args.debug:
             traceback.print_exc(file=sys.stderr)
         else:
@@ -138,7 +138,7 @@ def tui_main(argv: Sequence[str] | None = None) -> int:
     finally:
         client.close()
         if held is not None:
-            held.release()
+            held.write_out()
         handler.flush()
     return 0
 

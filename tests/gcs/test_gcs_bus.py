@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import logging
 import math
 import subprocess
 import sys
@@ -140,6 +141,7 @@ def test_normalize_result():
     assert not normalize_result(req, 42).ok  # type: ignore[arg-type]
 
 
+@pytest.mark.e2e
 @pytest.mark.asyncio
 @with_deadline
 async def test_state_formation_and_events_arrive():
@@ -166,6 +168,7 @@ async def test_state_formation_and_events_arrive():
         assert client.snapshot().decode_errors == 0
 
 
+@pytest.mark.e2e
 @pytest.mark.asyncio
 @with_deadline
 async def test_commands_ok_error_and_async_sink_run_on_the_loop():
@@ -204,6 +207,7 @@ async def test_commands_ok_error_and_async_sink_run_on_the_loop():
         assert bus.commands_served == 5
 
 
+@pytest.mark.e2e
 @pytest.mark.asyncio
 @with_deadline
 async def test_bad_request_payload_gets_clear_error_reply():
@@ -225,6 +229,7 @@ async def test_bad_request_payload_gets_clear_error_reply():
         assert sink.requests == []
 
 
+@pytest.mark.e2e
 @pytest.mark.asyncio
 @with_deadline
 async def test_sink_slower_than_gcs_timeout_replies_error():
@@ -241,6 +246,7 @@ async def test_sink_slower_than_gcs_timeout_replies_error():
         assert time.monotonic() - t0 < 2.0
 
 
+@pytest.mark.e2e
 @pytest.mark.asyncio
 @with_deadline
 async def test_no_ground_station_is_a_clear_error_quickly():
@@ -255,6 +261,7 @@ async def test_no_ground_station_is_a_clear_error_quickly():
     assert "closed" in closed.error
 
 
+@pytest.mark.e2e
 def test_sync_sink_without_loop_is_served_on_the_zenoh_thread():
     port = free_tcp_port()
     sink = RecordingSink()
@@ -269,6 +276,7 @@ def test_sync_sink_without_loop_is_served_on_the_zenoh_thread():
         bus.close()
 
 
+@pytest.mark.e2e
 @pytest.mark.asyncio
 @with_deadline
 async def test_liveliness_gcs_and_vehicles_appear_and_disappear():
@@ -289,6 +297,7 @@ async def test_liveliness_gcs_and_vehicles_appear_and_disappear():
         assert await until(lambda: not client.snapshot().gcs_alive and not client.snapshot().alive_vehicles)
 
 
+@pytest.mark.e2e
 @pytest.mark.asyncio
 @with_deadline
 async def test_late_client_sees_existing_tokens_and_bad_payloads_are_counted():
@@ -307,6 +316,7 @@ async def test_late_client_sees_existing_tokens_and_bad_payloads_are_counted():
             assert set(snap.vehicles) == {5}
 
 
+@pytest.mark.e2e
 @pytest.mark.asyncio
 @with_deadline
 async def test_remote_client_in_another_process_sees_fleet_and_commands():
@@ -333,6 +343,32 @@ async def test_remote_client_in_another_process_sees_fleet_and_commands():
         assert result["modes"] == {"1": "GUIDED", "2": "GUIDED", "3": "GUIDED"}
         assert result["reply"]["ok"] is True and result["reply"]["message"] == "vehicle 2 landing"
         assert [(r.verb, r.sysid, r.source) for r in sink.requests] == [("land", 2, "remote-test")]
+
+
+class _FailingSource(SnapshotBoard):
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls = 0
+
+    def vehicle_states(self):
+        self.calls += 1
+        raise RuntimeError("source bug")
+
+
+@pytest.mark.asyncio
+@with_deadline
+async def test_a_failing_publish_round_is_logged_rate_limited_and_publishing_goes_on(caplog):
+    """No zenoh: the source fails before the session is used (a stand-in session object)."""
+    caplog.set_level(logging.WARNING, logger="gcs.bus.node")
+    source = _FailingSource()
+    bus = GcsBus(source, RecordingSink(), session=object())  # type: ignore[arg-type]
+    task = asyncio.create_task(bus.run(0.005))
+    assert await until(lambda: source.calls >= 5)
+    bus.close()
+    await asyncio.wait_for(task, 5.0)  # run() ends when the bus is closed, not with the first error
+    assert bus.publish_errors >= 5
+    (record,) = [r for r in caplog.records if r.name == "gcs.bus.node"]
+    assert "1 publishing round(s) failed, the last with RuntimeError: source bug" in record.getMessage()
 
 
 def test_zenoh_is_importable_and_version():

@@ -1,7 +1,7 @@
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from wire import decode, fake_vehicle, packet
 
-from gcs.mavlink.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, PeerCodec
+from gcs.mavlink.codec import DROP_BAD_CRC, DROP_TRUNCATED, DROP_UNKNOWN_ID, GCS_COMPONENT_ID, GCS_SYSTEM_ID, PeerCodec
 
 
 def _heartbeat_bytes(sysid: int = 1) -> bytes:
@@ -47,3 +47,31 @@ def test_seq_wraps_at_256():
     last, wrapped = decode(codec.pack(hb) + codec.pack(hb))
     assert (last.get_seq(), wrapped.get_seq()) == (255, 0)
     assert last.get_srcSystem() == 42
+
+
+def test_drops_are_counted_by_kind_and_popped_once():
+    codec = PeerCodec()
+    bad_crc = bytearray(_heartbeat_bytes())
+    bad_crc[-1] ^= 0xFF
+    unknown = bytearray(_heartbeat_bytes())
+    unknown[7:10] = (0xEE, 0xEE, 0x0E)  # a message id outside the dialect: its CRC cannot be checked
+    assert codec.decode(bytes(bad_crc) + bytes(bad_crc)) == []
+    assert codec.decode(bytes(unknown)) == []
+    s = codec.stats
+    assert (s.rx_bad_crc, s.rx_unknown_id, s.rx_bad_data, s.rx_messages) == (2, 1, 3, 0)
+    drops = {d.kind: d for d in codec.pop_drops()}
+    assert drops[DROP_BAD_CRC].count == 2 and "CRC" in drops[DROP_BAD_CRC].detail
+    assert drops[DROP_UNKNOWN_ID].count == 1 and drops[DROP_UNKNOWN_ID].detail.startswith("UNKNOWN_")
+    assert codec.pop_drops() == []
+
+
+def test_a_datagram_cut_short_is_dropped_but_a_stream_waits_for_the_rest():
+    data = _heartbeat_bytes()
+    udp = PeerCodec()
+    assert udp.decode(data[:9], datagram=True) == []
+    assert [m.get_type() for m in udp.decode(data, datagram=True)] == ["HEARTBEAT"]  # not joined to the stub
+    assert udp.stats.rx_truncated == 1 and [d.kind for d in udp.pop_drops()] == [DROP_TRUNCATED]
+    tcp = PeerCodec()
+    assert tcp.decode(data[:9]) == []
+    assert [m.get_type() for m in tcp.decode(data[9:])] == ["HEARTBEAT"]
+    assert tcp.stats.rx_truncated == 0 and tcp.pop_drops() == []

@@ -1,3 +1,4 @@
+import logging
 import math
 
 import pytest
@@ -94,6 +95,18 @@ def test_done_callback_fires_once():
     txn.on_message(ack(1, 22, mavlink2.MAV_RESULT_ACCEPTED), 0.1)
     txn.on_message(ack(1, 22, mavlink2.MAV_RESULT_ACCEPTED), 0.2)
     assert seen == [txn]
+
+
+def test_a_raising_done_callback_is_logged_and_the_others_still_run(caplog):
+    seen = []
+    txn = CommandTransaction(1, TAKEOFF)
+    txn.add_done_callback(lambda t: [][0])
+    txn.add_done_callback(seen.append)
+    txn.start(0.0)
+    assert txn.on_message(ack(1, 22, mavlink2.MAV_RESULT_ACCEPTED), 0.1)
+    assert seen == [txn] and txn.accepted
+    (record,) = [r for r in caplog.records if r.name == "gcs.mavlink.commands"]
+    assert record.levelno == logging.ERROR and "done callback raised IndexError" in record.getMessage()
 
 
 def test_command_int_encoding():

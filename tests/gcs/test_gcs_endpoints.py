@@ -79,7 +79,7 @@ def test_out_forwards_every_vehicles_traffic(tmp_path):
              "--log-dir", str(tmp_path), "--listen", f"udpin:127.0.0.1:{free_udp_port()}",
              "--out", f"udp:127.0.0.1:{port}"],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60,
-        )  # fmt: skip
+        )
         assert proc.returncode == 0, proc.stdout
         rx = mavlink2.MAVLink(None)
         heartbeats: set[int] = set()

@@ -147,7 +147,7 @@ def test_link_loss_cancels_commands():
     link = _quiet_link()
     link.receive("A", heartbeat(fake_vehicle(1)), 0.0)
     txn = link.submit_command(1, CommandSpec.make(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.0,
-                              max_attempts=100)  # fmt: skip
+                              max_attempts=100)
     link.tick(3.0)
     assert link.is_connected(1, 3.0) and not txn.done
     link.tick(3.6)
@@ -165,7 +165,7 @@ def test_streams_requested_per_message_id(net):
     peer = net.attach("A", ArduPilotPeer(1))
     net.run(1.0)
     intervals = [(c.param1, c.param2) for c in peer.received_of("COMMAND_LONG")
-                 if c.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL]  # fmt: skip
+                 if c.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL]
     assert intervals == [(GPI, 100_000), (ATT, 100_000)]
     assert peer.intervals_us == {GPI: 100_000, ATT: 100_000}
     assert not peer.received_of("REQUEST_DATA_STREAM")
@@ -191,7 +191,7 @@ def test_quiet_stream_is_rerequested_after_three_intervals(net):
 
     def gpi_requests():
         return [c for c in peer.received_of("COMMAND_LONG")
-                if c.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL and c.param1 == GPI]  # fmt: skip
+                if c.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL and c.param1 == GPI]
 
     assert len(gpi_requests()) == 1
     peer.silenced.add(GPI)
@@ -212,3 +212,26 @@ def test_accepted_but_never_delivered_falls_back_to_group(net):
     peer.silenced.add(GPI)  # ACKs SET_MESSAGE_INTERVAL but never sends the message
     net.run(2.0)
     assert peer.data_streams.get(mavlink2.MAV_DATA_STREAM_POSITION) == 10
+
+
+def test_a_forgotten_vehicle_fails_its_commands_and_is_rediscovered():
+    link = _quiet_link()
+    v = fake_vehicle(1)
+    link.receive("A", heartbeat(v), 0.0)
+    txn = link.submit_command(1, CommandSpec.make(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.0)
+    link.forget_vehicle(1, "gone")
+    assert txn.done and not txn.accepted and "gone" in str(txn.error)
+    assert link.vehicles == {} and not link.is_connected(1, 0.1)
+    with pytest.raises(UnknownVehicleError):
+        link.submit_command(1, CommandSpec.make(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.1)
+    link.tick(0.2)
+    link.receive("A", heartbeat(v), 0.3)
+    assert link.is_connected(1, 0.3)
+
+
+def test_a_vehicle_removed_from_the_table_does_not_break_tick():
+    link = _quiet_link()
+    link.receive("A", heartbeat(fake_vehicle(1)), 0.0)
+    del link.vehicles[1]
+    link.tick(0.1)  # no KeyError: it counts as lost
+    assert not link.is_connected(1, 0.1)

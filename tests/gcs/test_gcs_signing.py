@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import os
+import re
 import tomllib
 
 import pytest
@@ -126,6 +127,21 @@ def test_link_without_key_accepts_signed_packets() -> None:
     assert link.signing is None
 
 
+def test_signing_timestamps_follow_the_order_of_sending() -> None:
+    """A command queued (data_to_send) while setpoints go out at once (send_to) must not carry an
+    older timestamp than they do when it is finally sent: the vehicle would drop it as a replay."""
+    link = signing_link()
+    v = Vehicle(KEY)
+    link.receive(PEER, v.heartbeat(), 0.0)
+    link.data_to_send()
+    link.submit_command(1, CommandSpec.make(M.MAV_CMD_COMPONENT_ARM_DISARM, 1), 0.0)
+    sent = [link.send_to(1, M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)) for _ in range(3)]
+    sent += link.data_to_send()
+    stamps = [int.from_bytes(o.data[-12:-6], "little") for o in sent]
+    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+    assert [m.get_type() for o in sent for m in v.parse(o.data)] == ["HEARTBEAT"] * 3 + ["COMMAND_LONG"]
+
+
 def test_key_never_in_reprs() -> None:
     link = signing_link()
     codec = PeerCodec(signing=Signing(KEY))
@@ -159,7 +175,7 @@ def _captured_options(monkeypatch, argv):
 
     def fake_run(cfg, opts, printer):
         seen["opts"] = opts
-        return runner.MissionResult(True, "fake")
+        return runner.MissionResult(True)
 
     monkeypatch.setattr(runner, "run", fake_run)
     rc = cli.main(["--headless", *argv])
@@ -195,9 +211,10 @@ def test_spawned_signed_fleet_flies(tmp_path):
         [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", "10", "--duration", "10",
          "--log-dir", str(tmp_path), "--listen", f"udpin:127.0.0.1:{port}", "--signing-key", "swarm passphrase"],
         capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+    )
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
     assert "MAVLink signing on" in r.stdout
     log = (tmp_path / "vehicles.log").read_text()
-    assert log.count("signing on") == 3, log
+    assert len(re.findall(r"vehicle_sim: sysid \d+ on udp .*signing on", log)) == 3, log
+    assert re.findall(r"(\d+) replayed packets", log) == ["0"] * 3, log  # we sign in the order we send
     assert "swarm passphrase" not in r.stdout + r.stderr + log

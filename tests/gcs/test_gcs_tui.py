@@ -316,6 +316,7 @@ def test_parse_shape_and_health_and_map_units():
     assert "no vehicles" in empty
 
 
+@pytest.mark.e2e
 @pytest.mark.asyncio
 async def test_tui_over_the_real_bus_in_process():
     """The same app, fed by a real GcsBus + BusClient over loopback zenoh TCP."""

@@ -104,7 +104,7 @@ async def test_tui_keys_fly_three_spawned_vehicles(tmp_path):
     port = free_tcp_port()
     opts = RunOptions(speedup=SPEEDUP, log_dir=tmp_path, listen=f"udpin:127.0.0.1:{free_udp_port()}", spawn=True,
                       duration_s=60.0, bus=BusConfig(fleet="e2e", listen=(f"tcp/127.0.0.1:{port}",)),
-                      operator=True)  # fmt: skip
+                      operator=True)
     lines: list[str] = []
     station = GroundStation(cfg, opts, printer=lines.append)
 
@@ -154,17 +154,17 @@ def test_headless_bus_remote_process_commands_and_plain_zenoh_watch(tmp_path):
          "--log-dir", str(tmp_path), "--listen", f"udpin:127.0.0.1:{free_udp_port()}",
          "--bus", "--bus-listen", endpoint, "--fleet", "remote"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
+    )
     procs = [gcs]
     try:
         wait_tcp(port, 15.0)
         watch = subprocess.Popen([sys.executable, str(HERE / "watch_fleet.py"), endpoint, "10"],
-                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
+                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         procs.append(watch)
         remote = subprocess.run(
             [sys.executable, str(HERE / "bus_remote_commander.py"), endpoint, "remote", "3", "3.0", "land"],
             capture_output=True, text=True, timeout=45,
-        )  # fmt: skip
+        )
         seen = json.loads(remote.stdout.strip().splitlines()[-1])
         assert seen["seen"] and seen["sysids"] == [1, 2, 3] and seen["alive"] == [1, 2, 3], seen
         assert seen["reply"]["ok"], seen
@@ -200,7 +200,7 @@ def test_real_gcs_command_in_tmux(tmp_path):
            f"--bus-listen tcp/127.0.0.1:{free_tcp_port()}; echo $? > {done}; sleep 30")
     env = {**os.environ, "TERM": "xterm-256color"}
     subprocess.run(["tmux", "-L", sock, "new-session", "-d", "-x", "160", "-y", "48", "-s", "gcs", cmd],
-                   check=True, env=env, timeout=10)  # fmt: skip
+                   check=True, env=env, timeout=10)
     try:
         pane_pid = int(_tmux(sock, "display-message", "-p", "-t", "gcs", "#{pane_pid}").strip())
         deadline = time.monotonic() + 25
@@ -214,7 +214,7 @@ def test_real_gcs_command_in_tmux(tmp_path):
         assert "skein ground station" in screen and "phase READY" in screen, screen
         assert table_sysids(screen) == [1, 2, 3], screen
         gcs_pids = [int(p) for p in subprocess.run(["pgrep", "-P", str(pane_pid)], capture_output=True,
-                                                   text=True).stdout.split()]  # fmt: skip
+                                                   text=True).stdout.split()]
         _tmux(sock, "send-keys", "-t", "gcs", "q")
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline and not done.exists():
@@ -242,13 +242,13 @@ async def test_readme_plain_zenoh_snippet_sees_the_fleet():
     code = code.replace("tcp/127.0.0.1:7447", f"tcp/127.0.0.1:{port}").replace("time.sleep(10)", "time.sleep(2)")
     board = SnapshotBoard()
     board.set_vehicle(VehicleState(sysid=2, t_s=0.0, mode="GUIDED", armed=True, d_m=-7.5,
-                                   link=LinkInfo(last_heard_s=0.1)))  # fmt: skip
+                                   link=LinkInfo(last_heard_s=0.1)))
     bus = GcsBus(board, lambda req: "ok", BusConfig(fleet="readme", listen=(f"tcp/127.0.0.1:{port}",)))
     bus.open()
     task = asyncio.create_task(bus.run(0.05))
     try:
         proc = await asyncio.create_subprocess_exec(sys.executable, "-c", code, stdout=asyncio.subprocess.PIPE,
-                                                    stderr=asyncio.subprocess.STDOUT)  # fmt: skip
+                                                    stderr=asyncio.subprocess.STDOUT)
         try:
             out, _ = await asyncio.wait_for(proc.communicate(), 20)
         finally:
@@ -276,7 +276,7 @@ def test_remote_tui_process_in_tmux_sees_the_fleet_and_lands_it(tmp_path):
          "--log-dir", str(tmp_path), "--listen", f"udpin:127.0.0.1:{free_udp_port()}",
          "--bus", "--bus-listen", endpoint],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
+    )
     sock = f"skein-{uuid.uuid4().hex[:8]}"
     gcs_bin = shutil.which("gcs", path=str(Path(sys.executable).parent)) or "gcs"
     done = tmp_path / "tui_exit_status"
@@ -285,7 +285,7 @@ def test_remote_tui_process_in_tmux_sees_the_fleet_and_lands_it(tmp_path):
         wait_tcp(port, 15.0)
         cmd = f"{gcs_bin} tui --connect {endpoint}; echo $? > {done}; sleep 30"
         subprocess.run(["tmux", "-L", sock, "new-session", "-d", "-x", "160", "-y", "48", "-s", "tui", cmd],
-                       check=True, env=env, timeout=10)  # fmt: skip
+                       check=True, env=env, timeout=10)
         deadline = time.monotonic() + 40
         screen = ""
         while time.monotonic() < deadline:
