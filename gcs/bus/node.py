@@ -229,7 +229,8 @@ def _undeclare_and_close(entities: Iterable[Any], session: zenoh.Session | None)
                     ent.undeclare()
     finally:
         if session is not None:
-            session.close()
+            untyped: Any = session  # zenoh's stub leaves close() unannotated
+            untyped.close()
 
 
 class GcsBus:
@@ -452,7 +453,8 @@ class GcsBus:
                     query.reply_err(reply.to_json(), encoding=JSON)
         finally:
             with _best_effort("finalizing the query"):
-                query.drop()
+                untyped: Any = query  # zenoh's stub leaves drop() unannotated
+                untyped.drop()
         self.commands_served += 1
         req_text = reply.verb if reply.sysid is None else f"{reply.verb} → vehicle {reply.sysid}"
         text = f"{req_text}: {reply.message or 'ok'}" if reply.ok else f"{req_text} FAILED: {reply.error}"
