@@ -117,8 +117,10 @@ class GroundStation:
         """Send what the mission produced outside a tick (a request's commands and setpoints)."""
         if self.udp is None:
             return
-        self._send_setpoints(self.driver.pop_setpoints())
+        # Commands were packed (and signed) when submitted: send them before the setpoints packed
+        # now, so a signing peer never sees an older timestamp after a newer one (a "replay").
         self.udp.flush(self.link.data_to_send())
+        self._send_setpoints(self.driver.pop_setpoints())
 
     def _send_setpoints(self, setpoints: list[tuple[int, Message]]) -> None:
         assert self.udp is not None
@@ -237,8 +239,9 @@ class GroundStation:
         mission = self.mission
         while True:
             now = self.clock()
-            self._send_setpoints(driver.tick(now))
-            self.udp.flush(self.link.data_to_send())
+            setpoints = driver.tick(now)
+            self.udp.flush(self.link.data_to_send())  # packed first (see _flush)
+            self._send_setpoints(setpoints)
             for text in self.link.pop_warnings():
                 self.print(f"[gcs] warning: {text}")
             if self.spawned is not None and mission.result is None:
@@ -274,8 +277,9 @@ class GroundStation:
         end = time.monotonic() + wall_s
         while time.monotonic() < end and self.link.commands.in_flight():
             assert self.udp is not None
-            self._send_setpoints(self.driver.tick(self.clock()))
+            setpoints = self.driver.tick(self.clock())
             self.udp.flush(self.link.data_to_send())
+            self._send_setpoints(setpoints)
             await asyncio.sleep(0.02)
 
 

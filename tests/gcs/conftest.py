@@ -1,64 +1,18 @@
-"""Fixtures for the gcs byte-level tests: a fake clock-driven network of scripted vehicles."""
+"""Fixtures for the gcs tests: a fake clock-driven network of scripted vehicles (``net``) and the
+mission over it (``make_world``)."""
 
 from __future__ import annotations
 
 import sys
-from collections.abc import Hashable
 from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))  # scripted_peer, px4_peer
+sys.path.insert(0, str(Path(__file__).parent))  # fake_net, scripted_peer, px4_peer, mission_peer, mission_world
 
-from scripted_peer import ScriptedVehicle
+from fake_net import Net
 
-from gcs.mavlink.link import LinkConfig, LinkManager, Outgoing
-
-
-class Net:
-    """Connects a LinkManager to scripted vehicles by peer id; time only moves in ``run``."""
-
-    def __init__(self, link: LinkManager) -> None:
-        self.link = link
-        self.peers: dict[Hashable, list[ScriptedVehicle]] = {}
-        self.sent: list[Outgoing] = []
-        self.now_s = 0.0
-        self.heartbeats = True
-        self._last_heartbeat_s = -1e9
-
-    def attach(self, peer_id: Hashable, vehicle: ScriptedVehicle) -> ScriptedVehicle:
-        self.peers.setdefault(peer_id, []).append(vehicle)
-        return vehicle
-
-    def deliver(self, outgoing: list[Outgoing]) -> None:
-        self.sent.extend(outgoing)
-        for peer_id, data in outgoing:
-            for vehicle in self.peers.get(peer_id, []):
-                reply = vehicle.receive(data, self.now_s)
-                if reply:
-                    self.link.receive(peer_id, reply, self.now_s)
-
-    def step(self, now_s: float, *, heartbeat: bool = False) -> None:
-        self.now_s = now_s
-        for peer_id, vehicles in self.peers.items():
-            for vehicle in vehicles:
-                data = (vehicle.heartbeat() if heartbeat and self.heartbeats else b"") + vehicle.tick(now_s)
-                if data:
-                    self.link.receive(peer_id, data, now_s)
-        self.deliver(self.link.tick(now_s))
-        self.deliver(self.link.data_to_send())
-
-    def run(self, until_s: float, dt_s: float = 0.01) -> None:
-        """Advance the fake clock by ``dt_s`` steps; vehicles send HEARTBEAT at 1 Hz."""
-        while self.now_s + dt_s <= until_s + 1e-9:
-            t = round(self.now_s + dt_s, 6)
-            beat = t - self._last_heartbeat_s >= 1.0 - 1e-9
-            if beat:
-                self._last_heartbeat_s = t
-            self.step(t, heartbeat=beat)
-
-    def sent_to(self, peer_id: Hashable) -> list[Outgoing]:
-        return [o for o in self.sent if o.peer_id == peer_id]
+from gcs.mavlink.link import LinkConfig, LinkManager
 
 
 @pytest.fixture
@@ -69,3 +23,11 @@ def link() -> LinkManager:
 @pytest.fixture
 def net(link: LinkManager) -> Net:
     return Net(link)
+
+
+@pytest.fixture
+def make_world():
+    """``make_world(**kw)``: a ``mission_world.World`` (the mission over scripted copters)."""
+    from mission_world import World
+
+    return World

@@ -139,3 +139,12 @@ class KinematicCopter(ArduPilotPeer):
             return mav.home_position_encode(round(lat * 1e7), round(lon * 1e7), int(REF_ALT_M * 1000),
                                             0, 0, 0, [1, 0, 0, 0], 0, 0, 0)  # fmt: skip
         return super().telemetry(msg_id, now_s)
+
+
+class NoTakeoffCopter(KinematicCopter):
+    """Refuses NAV_TAKEOFF (COMMAND_ACK MAV_RESULT_FAILED), like a vehicle that is not ready."""
+
+    def command(self, msg, now_s):
+        if msg.command == mavlink2.MAV_CMD_NAV_TAKEOFF:
+            return mavlink2.MAV_RESULT_FAILED
+        return super().command(msg, now_s)

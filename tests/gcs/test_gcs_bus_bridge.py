@@ -2,39 +2,27 @@
 
 from __future__ import annotations
 
+import asyncio
 import math
 
 import pytest
+from mission_peer import NoTakeoffCopter
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from test_gcs_mission import World
 
+from formation.mission import Phase
 from formation.shapes import Offset, ShapeConfig
-from gcs.bus.bridge import BridgeError, StationBridge, mode_spec, shape_offsets, slot_ne
+from gcs.bus.bridge import BridgeError, StationBridge, shape_offsets, slot_ne
 from gcs.bus.schema import CommandRequest, Event, FormationStatus, VehicleState
+from gcs.mavlink.actions import UnknownModeError, mode_spec
 from gcs.mavlink.adapters import ArduPilotAdapter, CopterMode, PX4Adapter
-from gcs.mavlink.commands import CommandError
-from gcs.mission import Mission, Phase
 
 
-class FailingCommander:
-    """Refuses NAV_TAKEOFF like a vehicle would (COMMAND_ACK MAV_RESULT_FAILED); accepts the rest."""
-
-    def __init__(self) -> None:
-        self.sent: list[tuple[int, int]] = []
-
-    async def command(self, sysid, spec, **options):
-        self.sent.append((sysid, spec.command))
-        if spec.command == mavlink2.MAV_CMD_NAV_TAKEOFF:
-            raise CommandError(sysid, spec.command, mavlink2.MAV_RESULT_FAILED, 1)
-        return None
+def bridge_for(w, **kw) -> StationBridge:
+    return StationBridge(w.driver, lambda: w.net.now_s, shape=ShapeConfig(kind="v", spacing_m=4.0), **kw)
 
 
-def bridge_for(w: World, **kw) -> StationBridge:
-    return StationBridge(w.fleet, w.mission, lambda: w.net.now_s, shape=ShapeConfig(kind="v", spacing_m=4.0), **kw)
-
-
-def test_state_and_formation_status_in_flight_are_valid_payloads():
-    w = World(duration_s=30.0)
+def test_state_and_formation_status_in_flight_are_valid_payloads(make_world):
+    w = make_world(duration_s=30.0)
     b = bridge_for(w)
     w.run(60.0, stop_at=Phase.FLY)
     w.run(w.net.now_s + 5.0)
@@ -54,8 +42,8 @@ def test_state_and_formation_status_in_flight_are_valid_payloads():
     assert status.converged and status.rms_m > 0.0
 
 
-def test_events_carry_mission_log_and_statustext_once():
-    w = World()
+def test_events_carry_mission_log_and_statustext_once(make_world):
+    w = make_world()
     b = bridge_for(w)
     w.run(3.0)
     w.fleet[2].update(mavlink2.MAVLink_statustext_message(mavlink2.MAV_SEVERITY_WARNING, b"PreArm: test"), 3.0)
@@ -68,28 +56,47 @@ def test_events_carry_mission_log_and_statustext_once():
 
 
 @pytest.mark.asyncio
-async def test_commands_give_clear_errors():
-    w = World()
-    commander = FailingCommander()
-    w.fleet.bind(commander)
+async def test_commands_give_clear_errors(make_world):
+    w = make_world(peer_cls={3: NoTakeoffCopter})
     b = bridge_for(w)
     w.run(5.0)
-    r = await b(CommandRequest("takeoff", sysid=3, alt_m=5.0))
-    assert not r.ok and r.error == "vehicle 3: MAV_CMD_NAV_TAKEOFF failed: MAV_RESULT_FAILED"
-    r = await b(CommandRequest("land", sysid=7))
-    assert not r.ok and r.error == "vehicle 7 is not in this fleet (vehicles 1, 2, 3)"
-    r = await b(CommandRequest("start_formation"))  # the automatic mission
-    assert not r.ok and "automatically" in r.error
-    r = await b(CommandRequest("set_mode", sysid=2, mode="loiter"))
-    assert r.ok and r.message == "mode LOITER" and commander.sent[-1] == (2, mavlink2.MAV_CMD_DO_SET_MODE)
-    r = await b(CommandRequest("set_mode", sysid=2, mode="WARP"))
-    assert not r.ok and "unknown ArduCopter mode 'WARP'" in r.error
+    pump = asyncio.ensure_future(w.pump())
+    try:
+        r = await b(CommandRequest("takeoff", sysid=3, alt_m=5.0))
+        assert not r.ok and r.error == "vehicle 3: MAV_CMD_NAV_TAKEOFF failed: MAV_RESULT_FAILED"
+        r = await b(CommandRequest("land", sysid=7))
+        assert not r.ok and r.error == "vehicle 7 is not in this fleet (vehicles 1, 2, 3)"
+        r = await b(CommandRequest("start_formation"))  # the automatic mission
+        assert not r.ok and "automatically" in r.error
+        r = await b(CommandRequest("set_mode", sysid=2, mode="loiter"))
+        assert r.ok and r.message == "mode LOITER" and w.peers[2].mode_changes[-1] == mavlink2.COPTER_MODE_LOITER
+        r = await b(CommandRequest("set_mode", sysid=2, mode="WARP"))
+        assert not r.ok and "unknown ArduCopter mode 'WARP'" in r.error
+    finally:
+        pump.cancel()
 
 
 @pytest.mark.asyncio
-async def test_operator_start_formation_and_set_shape_through_the_sink():
-    w = World()
-    w.mission = Mission(w.mission.plan, w.fleet, w.mission.submit, operator=True)
+async def test_fleet_commands_wait_for_every_vehicle_then_reply(make_world):
+    w = make_world(operator=True)
+    b = bridge_for(w)
+    w.run(20.0, stop_at=Phase.READY)
+    pump = asyncio.ensure_future(w.pump())
+    try:
+        r = await b(CommandRequest("arm"))
+        assert r.ok and r.message == "arming 3 vehicles: all vehicles armed", r
+        assert all(p.armed for p in w.peers.values()) and w.mission.phase is Phase.ARMED
+        r = await b(CommandRequest("takeoff", alt_m=3.0))
+        assert r.ok and r.message.endswith("NAV_TAKEOFF accepted by every vehicle"), r
+        r = await b(CommandRequest("disarm", sysid=2))  # in flight: the vehicle refuses or obeys, the reply says
+        assert r.error or r.message == "disarmed"
+    finally:
+        pump.cancel()
+
+
+@pytest.mark.asyncio
+async def test_operator_start_formation_and_set_shape_through_the_sink(make_world):
+    w = make_world(operator=True)
     b = bridge_for(w)
     w.run(20.0, stop_at=Phase.READY)
     r = await b(CommandRequest("start_formation"))
@@ -105,7 +112,7 @@ def test_pure_helpers():
     assert mode_spec(ArduPilotAdapter(), "brake").params[1] == CopterMode.BRAKE
     px4 = mode_spec(PX4Adapter(), "hold")
     assert px4.params[1:3] == (4.0, 3.0)  # AUTO.LOITER
-    with pytest.raises(BridgeError):
+    with pytest.raises(UnknownModeError):
         mode_spec(PX4Adapter(), "nope")
     label, offs = shape_offsets(CommandRequest("set_shape", offsets=[(-3, 3), (-3, -3)]), ShapeConfig(), 2,
                                 [Offset(-4, 4, 1.0), Offset(-4, -4, 1.0)])  # fmt: skip

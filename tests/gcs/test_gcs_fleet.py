@@ -1,17 +1,15 @@
-"""VehicleProxy telemetry decoding, the formation frame, and the async command helpers."""
+"""VehicleProxy telemetry decoding and readiness, and the formation frame."""
 
 from __future__ import annotations
 
-import asyncio
 import math
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from wire import fake_vehicle
 
-from gcs.mavlink.adapters import PX4Adapter
-from gcs.mavlink.commands import CommandError, CommandSpec, CommandTransaction
-from gcs.mavlink.fleet import Fleet, Geodetic, VehicleProxy, hold_spec, takeoff_spec
+from formation.mission import NotReady
+from gcs.mavlink.fleet import Fleet, Geodetic, VehicleProxy
 from gcs.mavlink.link import LinkManager
 
 PREARM = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
@@ -45,7 +43,8 @@ def test_proxy_decodes_telemetry():
     assert p.relative_alt_m == pytest.approx(10.0)
     assert p.yaw_rad == pytest.approx(math.pi / 2)
     assert p.home == Geodetic(-35.363262, 149.165237, 584.0)
-    assert "pre-arm checks failing" in p.preflight_problems()
+    assert p.not_ready() == (NotReady.PREARM_FAILING,)
+    assert VehicleProxy(2).not_ready() == (NotReady.NOT_HEARD,)
 
 
 def test_fleet_frame_is_the_leaders_home_and_states_extrapolate():
@@ -63,40 +62,3 @@ def test_fleet_frame_is_the_leaders_home_and_states_extrapolate():
     assert later.north_m == pytest.approx(0.1, abs=1e-6) and later.east_m == pytest.approx(-0.05, abs=1e-6)
     assert fleet.yaw(1, now_s=1.1) == pytest.approx(math.pi / 2 + 0.01)
     assert fleet.state(2) is None
-
-
-def test_specs_for_px4_hold_and_takeoff():
-    px4 = PX4Adapter()
-    assert hold_spec(px4).params[1:3] == (4, 3)  # AUTO.LOITER
-    assert takeoff_spec(px4, 5.0, Geodetic(0, 0, 100.0)).params[6] == 105.0
-
-
-class FakeCommander:
-    def __init__(self, result: int) -> None:
-        self.result = result
-        self.sent: list[tuple[int, CommandSpec]] = []
-
-    async def command(self, sysid, spec, **kw):
-        self.sent.append((sysid, spec))
-        txn = CommandTransaction(sysid, spec)
-        txn.start(0.0)
-        ack = mavlink2.MAVLink_command_ack_message(spec.command, self.result, 0, 0, 255, 190)
-        ack.pack(fake_vehicle(sysid))
-        txn.on_message(ack, 0.1)
-        txn.result_or_raise()
-        return txn
-
-
-def test_async_helpers_wait_for_the_ack_and_raise_command_error():
-    mav, msgs = _msgs(1)
-    p = VehicleProxy(1)
-    for m in msgs:
-        m.pack(mav)
-        p.update(m, 0.0)
-    ok = FakeCommander(mavlink2.MAV_RESULT_ACCEPTED)
-    p.bind(ok)
-    asyncio.run(p.takeoff(5.0))
-    assert [s.command for _, s in ok.sent] == [mavlink2.MAV_CMD_DO_SET_MODE, mavlink2.MAV_CMD_NAV_TAKEOFF]
-    p.bind(FakeCommander(mavlink2.MAV_RESULT_FAILED))
-    with pytest.raises(CommandError, match="vehicle 1: MAV_CMD_COMPONENT_ARM_DISARM failed: MAV_RESULT_FAILED"):
-        asyncio.run(p.arm())

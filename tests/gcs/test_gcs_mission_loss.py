@@ -6,21 +6,25 @@ import pytest
 from mission_peer import KinematicCopter
 from px4_peer import MAIN_AUTO, SUB_LOITER, KinematicPX4, px4_custom_mode
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from test_gcs_mission import World
 
-from gcs.mission import Phase
+from formation.mission import FailureKind, Phase, StartFormation, Takeoff
 
 PX4_LOITER = px4_custom_mode(MAIN_AUTO, SUB_LOITER)
 ARDUPILOT = {1: KinematicCopter, 2: KinematicCopter, 3: KinematicCopter}
 ALL_PX4 = {1: KinematicPX4, 2: KinematicPX4, 3: KinematicPX4}
 
 
-def flying(peer_cls) -> World:
-    w = World(duration_s=60.0, peer_cls=peer_cls)
+def flying(make_world, peer_cls):
+    w = make_world(duration_s=60.0, peer_cls=peer_cls)
     w.run(90.0, stop_at=Phase.FLY)
-    assert w.mission.phase is Phase.FLY, w.mission.events
+    assert w.mission.phase is Phase.FLY, w.log()
     w.run(w.net.now_s + 2.0)
     return w
+
+
+def wait_phase(w, phase: Phase, within_s: float = 60.0) -> None:
+    w.run(w.net.now_s + within_s, stop_at=phase)
+    assert w.mission.phase is phase, (w.mission.phase, w.log()[-5:])
 
 
 def holding(peer: KinematicCopter) -> bool:
@@ -35,8 +39,8 @@ def stopped_first(peer: KinematicCopter) -> bool:
 
 
 @pytest.mark.parametrize("peer_cls", [ARDUPILOT, ALL_PX4], ids=["ardupilot", "px4"])
-def test_leader_link_lost_every_follower_holds(peer_cls):
-    w = flying(peer_cls)
+def test_leader_link_lost_every_follower_holds(make_world, peer_cls):
+    w = flying(make_world, peer_cls)
     lost_at = w.net.now_s
     del w.net.peers[("veh", 1)]  # the leader goes silent (no HEARTBEAT, no telemetry)
     w.run(w.net.now_s + 10.0)
@@ -44,9 +48,11 @@ def test_leader_link_lost_every_follower_holds(peer_cls):
     assert r is not None and not r.ok and w.mission.phase is Phase.FAILED
     # In the formation, silence trips the position-staleness check, long before the 3.5 s
     # HEARTBEAT timeout: the followers must not chase a leader nobody hears.
+    assert r.failure.kind is FailureKind.POSITION_STALE and r.failure.sysid == 1
+    assert r.failure.uncommanded == () and 1.0 <= r.failure.data["age_s"] <= 1.2
     assert r.reason.startswith("leader 1 position telemetry stale (no GLOBAL_POSITION_INT for 1.")
     assert "s, last HEARTBEAT " in r.reason and r.reason.endswith(" s ago); every follower holds")
-    failed_at = next(t for t, text in w.mission.events if text.startswith("FAILED"))
+    failed_at = w.failed_at()
     assert 1.0 <= failed_at - lost_at <= 1.0 + 0.2
     for s in (2, 3):
         assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
@@ -54,8 +60,8 @@ def test_leader_link_lost_every_follower_holds(peer_cls):
 
 
 @pytest.mark.parametrize("peer_cls", [ARDUPILOT, ALL_PX4], ids=["ardupilot", "px4"])
-def test_leader_leaving_its_mode_holds_the_followers_and_not_the_leader(peer_cls):
-    w = flying(peer_cls)
+def test_leader_leaving_its_mode_holds_the_followers_and_not_the_leader(make_world, peer_cls):
+    w = flying(make_world, peer_cls)
     leader = w.peers[1]
     px4 = isinstance(leader, KinematicPX4)
     leader.custom_mode = PX4_LOITER if px4 else mavlink2.COPTER_MODE_LOITER  # e.g. the pilot took over
@@ -64,6 +70,7 @@ def test_leader_leaving_its_mode_holds_the_followers_and_not_the_leader(peer_cls
     r = w.mission.result
     assert r is not None and not r.ok
     expected = "leader 1 left OFFBOARD (now AUTO.LOITER)" if px4 else "leader 1 left GUIDED (now LOITER)"
+    assert r.failure.kind is FailureKind.LEFT_MODE and r.failure.uncommanded == (1,)
     assert r.reason == expected + "; every follower holds"
     for s in (2, 3):
         assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
@@ -72,8 +79,8 @@ def test_leader_leaving_its_mode_holds_the_followers_and_not_the_leader(peer_cls
     assert leader.custom_mode == (PX4_LOITER if px4 else mavlink2.COPTER_MODE_LOITER)
 
 
-def test_follower_link_lost_holds_the_whole_fleet():
-    w = flying(ARDUPILOT)
+def test_follower_link_lost_holds_the_whole_fleet(make_world):
+    w = flying(make_world, ARDUPILOT)
     del w.net.peers[("veh", 3)]
     w.run(w.net.now_s + 10.0)
     r = w.mission.result
@@ -84,14 +91,12 @@ def test_follower_link_lost_holds_the_whole_fleet():
         assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
 
 
-def test_operator_mission_holds_on_leader_loss_too():
-    from test_gcs_mission_operator import operator_world, wait_phase
-
-    w = operator_world(duration_s=60.0)
+def test_operator_mission_holds_on_leader_loss_too(make_world):
+    w = make_world(duration_s=60.0, operator=True)
     wait_phase(w, Phase.READY, 20.0)
-    w.mission.operator_takeoff(w.net.now_s)
+    w.request(Takeoff)
     wait_phase(w, Phase.AIRBORNE, 40.0)
-    w.mission.operator_start_formation(w.net.now_s)
+    assert w.request(StartFormation).ok
     wait_phase(w, Phase.FLY, 30.0)
     del w.net.peers[("veh", 1)]
     wait_phase(w, Phase.FAILED, 10.0)
@@ -100,9 +105,9 @@ def test_operator_mission_holds_on_leader_loss_too():
     assert holding(w.peers[2]) and holding(w.peers[3])
 
 
-def test_leader_position_stream_stopping_holds_the_followers():
+def test_leader_position_stream_stopping_holds_the_followers(make_world):
     # HEARTBEATs go on, GLOBAL_POSITION_INT stops (and re-requests do not bring it back).
-    w = flying(ARDUPILOT)
+    w = flying(make_world, ARDUPILOT)
     stopped_at = w.net.now_s
     w.peers[1].silenced.add(mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
     w.run(w.net.now_s + 5.0)
@@ -110,14 +115,14 @@ def test_leader_position_stream_stopping_holds_the_followers():
     assert r is not None and not r.ok
     assert r.reason.startswith("leader 1 position telemetry stale (no GLOBAL_POSITION_INT for 1.")
     assert r.reason.endswith(" s ago); every follower holds")  # its HEARTBEATs still come
-    failed_at = next(t for t, text in w.mission.events if text.startswith("FAILED"))
+    failed_at = w.failed_at()
     assert 1.0 <= failed_at - stopped_at <= 1.0 + 0.2
     for s in (2, 3):
         assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
 
 
-def test_a_short_position_gap_is_ridden_out():
-    w = flying(ARDUPILOT)
+def test_a_short_position_gap_is_ridden_out(make_world):
+    w = flying(make_world, ARDUPILOT)
     w.peers[2].silenced.add(mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
     w.run(w.net.now_s + 0.5)
     w.peers[2].silenced.discard(mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
@@ -125,26 +130,26 @@ def test_a_short_position_gap_is_ridden_out():
     assert w.mission.phase is Phase.FLY and w.mission.result is None
 
 
-def test_heartbeat_timeout_outside_the_formation():
+def test_heartbeat_timeout_outside_the_formation(make_world):
     # Hovering before the formation (operator mode): the HEARTBEAT timeout is what trips.
-    from test_gcs_mission_operator import operator_world, wait_phase
-
-    w = operator_world(duration_s=60.0)
+    w = make_world(duration_s=60.0, operator=True)
     wait_phase(w, Phase.READY, 20.0)
-    w.mission.operator_takeoff(w.net.now_s)
+    w.request(Takeoff)
     wait_phase(w, Phase.AIRBORNE, 40.0)
     lost_at = w.net.now_s
     del w.net.peers[("veh", 1)]
     wait_phase(w, Phase.FAILED, 10.0)
+    f = w.mission.result.failure
+    assert f.kind is FailureKind.LINK_LOST and f.sysid == 1 and f.data["leader"] and f.uncommanded == (1,)
     assert w.mission.result.reason == "leader 1 lost (no HEARTBEAT for 3.5 s); every follower holds"
-    failed_at = next(t for t, text in w.mission.events if text.startswith("FAILED"))
+    failed_at = w.failed_at()
     assert 3.5 - 1.0 <= failed_at - lost_at <= 3.5 + 0.1  # the timeout after the last (1 Hz) HEARTBEAT
 
 
-def test_silent_vehicle_reported_lost_when_the_stale_limit_is_longer_than_two_heartbeats():
+def test_silent_vehicle_reported_lost_when_the_stale_limit_is_longer_than_two_heartbeats(make_world):
     # At --speedup the runner scales position_stale_s (here 2.2 s, still inside the 3.5 s
     # HEARTBEAT timeout): by then two 1 Hz HEARTBEATs are missing too, so the vehicle is lost.
-    w = World(duration_s=60.0, peer_cls=ARDUPILOT, position_stale_s=2.2)
+    w = make_world(duration_s=60.0, peer_cls=ARDUPILOT, position_stale_s=2.2)
     w.run(90.0, stop_at=Phase.FLY)
     w.run(w.net.now_s + 2.0)
     lost_at = w.net.now_s
@@ -153,7 +158,7 @@ def test_silent_vehicle_reported_lost_when_the_stale_limit_is_longer_than_two_he
     r = w.mission.result
     assert r is not None and r.reason.startswith("leader 1 lost (no HEARTBEAT or position for 2.2")
     assert r.reason.endswith("; every follower holds")
-    failed_at = next(t for t, text in w.mission.events if text.startswith("FAILED"))
+    failed_at = w.failed_at()
     assert 2.2 <= failed_at - lost_at <= 2.2 + 0.2
     for s in (2, 3):
         assert holding(w.peers[s]) and stopped_first(w.peers[s]), s

@@ -16,10 +16,9 @@ from px4_peer import (
     px4_custom_mode,
 )
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from test_gcs_mission import World
 
+from formation.mission import Phase
 from gcs.mavlink.adapters import PX4Adapter, SetpointPrestream
-from gcs.mission import Phase
 
 OFFBOARD = px4_custom_mode(MAIN_OFFBOARD)
 LOITER = px4_custom_mode(MAIN_AUTO, SUB_LOITER)
@@ -29,8 +28,8 @@ ALL_PX4 = {1: KinematicPX4, 2: KinematicPX4, 3: KinematicPX4}
 MIXED = {1: KinematicPX4, 2: KinematicCopter, 3: KinematicPX4}  # a PX4 leader, one ArduPilot follower
 
 
-def phases_of(w: World) -> list[Phase]:
-    return [Phase(text.split()[1]) for _, text in w.mission.events if text.startswith("phase ")]
+def phases_of(w) -> list[Phase]:
+    return w.entered()
 
 
 def assert_prestreamed_then_offboard(peer: KinematicPX4) -> None:
@@ -45,17 +44,17 @@ def assert_prestreamed_then_offboard(peer: KinematicPX4) -> None:
 
 
 @pytest.mark.parametrize("peer_cls", [ALL_PX4, MIXED], ids=["all_px4", "mixed"])
-def test_mission_flies_px4_vehicles_takeoff_offboard_formation_land(peer_cls):
-    w = World(duration_s=20.0, peer_cls=peer_cls)  # PX4 adds ~2 s: the pre-stream, then OFFBOARD
+def test_mission_flies_px4_vehicles_takeoff_offboard_formation_land(make_world, peer_cls):
+    w = make_world(duration_s=20.0, peer_cls=peer_cls)  # PX4 adds ~2 s: the pre-stream, then OFFBOARD
     w.run(150.0)
     r = w.mission.result
-    assert r is not None and r.ok, w.mission.events
+    assert r is not None and r.ok, w.log()
     assert phases_of(w) == [Phase.CONNECT, Phase.PREFLIGHT, Phase.ARM, Phase.TAKEOFF, Phase.FORM_UP, Phase.FLY,
                             Phase.LAND, Phase.DONE]  # fmt: skip
     for s, peer in w.peers.items():
         assert w.fleet[s].adapter is not None
         assert w.fleet[s].adapter.name == ("PX4" if isinstance(peer, KinematicPX4) else "ArduPilot")
-        assert not peer.armed and peer.d >= 0.0
+        assert peer.landed  # on the ground (ON_GROUND is down; PX4 disarms a moment later)
         if isinstance(peer, KinematicPX4):
             # AUTO.TAKEOFF (to 5 m: param7 is home AMSL + 5), AUTO.LOITER at the top, OFFBOARD, AUTO.LAND.
             assert peer.mode_changes == [TAKEOFF, LOITER, OFFBOARD, LAND], [hex(m) for m in peer.mode_changes]
@@ -75,17 +74,17 @@ def test_mission_flies_px4_vehicles_takeoff_offboard_formation_land(peer_cls):
     assert w.peers[3].e == pytest.approx(leader.e - 4.0, abs=0.15)
 
 
-def test_no_setpoint_reaches_px4_before_everyone_is_up():
-    w = World(peer_cls=ALL_PX4)
+def test_no_setpoint_reaches_px4_before_everyone_is_up(make_world):
+    w = make_world(peer_cls=ALL_PX4)
     w.run(60.0, stop_at=Phase.FORM_UP)
     assert all(p.setpoint_times_s == [] for p in w.peers.values())  # none during AUTO.TAKEOFF
     assert all(p.custom_mode == LOITER for p in w.peers.values())
 
 
-def test_px4_refusing_offboard_without_prestream_fails_the_mission_and_holds(monkeypatch):
+def test_px4_refusing_offboard_without_prestream_fails_the_mission_and_holds(make_world, monkeypatch):
     # A mission that asked for OFFBOARD at once (no pre-stream) would be refused: the reason says so.
     monkeypatch.setattr(PX4Adapter, "setpoint_prestream", SetpointPrestream(duration_s=0.0, count=0, rate_hz=20.0))
-    w = World(peer_cls=ALL_PX4)
+    w = make_world(peer_cls=ALL_PX4)
     w.run(90.0)
     r = w.mission.result
     assert r is not None and not r.ok
@@ -96,8 +95,8 @@ def test_px4_refusing_offboard_without_prestream_fails_the_mission_and_holds(mon
         assert p.custom_mode == LOITER and p.armed  # holding in the air
 
 
-def test_px4_follower_falling_out_of_offboard_holds_the_fleet_and_says_why():
-    w = World(duration_s=60.0, peer_cls=MIXED)
+def test_px4_follower_falling_out_of_offboard_holds_the_fleet_and_says_why(make_world):
+    w = make_world(duration_s=60.0, peer_cls=MIXED)
     w.run(90.0, stop_at=Phase.FLY)
     w.run(w.net.now_s + 2.0)
     follower = w.peers[3]
