@@ -72,6 +72,8 @@ FIX_3D: int = mavlink2.GPS_FIX_TYPE_3D_FIX
 FIX_NONE: int = mavlink2.GPS_FIX_TYPE_NO_FIX
 
 LAND_DETECT_S = 1.0          # ArduCopter LAND_DETECTOR_TRIGGER_SEC
+TOUCHING_HEIGHT_M = 0.02     # within this of the ground, slower than TOUCHING_SPEED: touching down
+TOUCHING_SPEED_M_S = 0.2     # (hops of a few mm under a noisy estimate do not reset the detector)
 WGS84_A_M = 6378137.0
 WGS84_E2 = 6.69437999014e-3
 
@@ -216,8 +218,13 @@ class Vehicle:
     # ------------------------------------------------------------ supervision
     def _supervise(self, p: dict[str, float], dt: float) -> None:
         """Land detector, auto-disarm, GCS failsafe, battery warning (``p``: parameter values)."""
-        on_ground = self.truth.on_ground
-        self._ground_s = self._ground_s + dt if on_ground else 0.0
+        truth = self.truth
+        on_ground = truth.on_ground
+        # ArduCopter's detector does not need unbroken ground contact (it looks at the throttle
+        # at its lower limit, accel and climb rate): a vehicle skipping on the ground under a
+        # noisy estimate is landed, so resting on or hovering a few mm above it counts.
+        touching = on_ground or (truth.d_m >= -TOUCHING_HEIGHT_M and abs(truth.vd_m_s) < TOUCHING_SPEED_M_S)
+        self._ground_s = self._ground_s + dt if touching else 0.0
         if self.landed:
             if not on_ground and self.truth.d_m < -0.1:
                 self.landed = False
