@@ -9,6 +9,7 @@ the caller (``tui_main`` opens and closes the ``BusClient`` around ``app.run()``
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 from collections import deque
 from collections.abc import Iterable
@@ -36,6 +37,8 @@ from gcs.tui.render import (
 )
 from gcs.tui.screens import AskScreen, ConfirmScreen, HelpScreen
 from gcs.tui.widgets import FleetTable, LinesView
+
+logger = logging.getLogger(__name__)
 
 SPARK_POINTS = 60
 MAX_UI_HZ = 10.0
@@ -275,7 +278,8 @@ class GroundStationApp(App[None]):
     async def _send(self, request: CommandRequest) -> CommandReply:
         try:
             reply = await self.client.send(request, self.command_timeout_s)
-        except Exception as exc:  # a broken client must not kill the UI
+        except Exception as exc:  # a broken client must not kill the UI: the reply says what failed
+            logger.debug("sending %s raised", request.describe(), exc_info=True)
             reply = CommandReply.failure(request, f"{type(exc).__name__}: {exc}")
         self.replies.append(reply)
         if reply.ok:
