@@ -48,7 +48,7 @@ from formation.report import ErrorSeries, FlightReport, Track, report_events
 from formation.scenario import Scenario
 from vehicle_sim.modes import Mode
 from vehicle_sim.params import ParamStore
-from vehicle_sim.setpoint import decode_local_ned
+from vehicle_sim.setpoint import GuidedCommand, Stop, decode_local_ned
 from vehicle_sim.telemetry import Home
 from vehicle_sim.vehicle import Vehicle
 
@@ -201,7 +201,7 @@ class _Sim:
         self.dt_s = self._order[0].dt_s
         self.steps = 0
         self.delay_steps = round(sim.command_delay_s / self.dt_s)
-        self.fifos: dict[int, deque[tuple[int, object]]] = {s: deque() for s in self.vehicles}
+        self.fifos: dict[int, deque[tuple[int, GuidedCommand | Stop]]] = {s: deque() for s in self.vehicles}
         self._pending = 0
         self.link_rng = random.Random(f"{sim.seed}:link")
         self.sent = 0
@@ -235,7 +235,7 @@ class _Sim:
         now = self.steps
         for sysid, q in self.fifos.items():
             while q and q[0][0] <= now:
-                self.vehicles[sysid].guided_setpoint(q.popleft()[1])  # type: ignore[arg-type]
+                self.vehicles[sysid].guided_setpoint(q.popleft()[1])
                 self._pending -= 1
 
     def advance(self, n: int) -> None:
@@ -399,8 +399,8 @@ def simulate(sc: Scenario, *, duration_s: float | None = None, progress: Progres
         a = np.asarray(rec, dtype=float).reshape(-1, 5)
         vehicles[sysid] = VehicleSeries(a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4])
     followers = {}
-    for sysid, rec in rows.items():
-        a = np.asarray(rec, dtype=float).reshape(-1, 11)
+    for sysid, frows in rows.items():
+        a = np.asarray(frows, dtype=float).reshape(-1, 11)
         followers[sysid] = FollowerSeries(*(a[:, i] for i in range(11)))
     return OfflineResult(
         scenario=sc, formation_start_s=mission.formation_start_s, fly_start_s=mission.fly_start_s,

@@ -40,7 +40,8 @@ class TrajectorySample:
 
 
 class Trajectory(Protocol):
-    t0_s: float
+    @property
+    def t0_s(self) -> float: ...  # before t0 the trajectory holds its start pose at rest
 
     def sample(self, t_s: float) -> TrajectorySample: ...
 

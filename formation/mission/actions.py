@@ -35,7 +35,7 @@ class Action:
             return f"takeoff to {self.alt_m:g} m"
         if self.kind is ActionKind.SET_MODE:
             return f"mode {self.mode}"
-        return self.kind.value
+        return str(self.kind.value)
 
 
 TAKEOFF_MODE = Action(ActionKind.TAKEOFF_MODE)

@@ -74,7 +74,7 @@ from formation.mission.supervision import left_mode, link_lost, position_stale
 from formation.mission.text import failure_text
 from formation.shapes import Offset
 from formation.sliding_mode import LawState
-from formation.trajectory import make_trajectory
+from formation.trajectory import Trajectory, make_trajectory
 
 UP_FRACTION = 0.95  # take-off done at this fraction of the altitude when there is no landed state
 HOLD_WAIT_S = 5.0  # after a failure, how long to wait for the holds' acknowledgements
@@ -164,7 +164,7 @@ class Mission:
     _active_before: bool = False  # the formation was flying when the current failure or hold began
 
     def __post_init__(self) -> None:
-        self.trajectory = make_trajectory(self.plan.trajectory)
+        self.trajectory: Trajectory = make_trajectory(self.plan.trajectory)
         self.record = FlightRecord(self.plan.followers)
         self._takeoff_alt_m = dict(self.plan.takeoff_alt_m)
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 import asyncio
 import math
 from collections.abc import Callable
+from typing import cast
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -35,7 +36,7 @@ from formation.mission.effects import Reply, Severity
 from formation.mission.machine import Mission
 from formation.mission.phases import ACTIVE_CONTROL, Phase
 from formation.mission.text import describe
-from formation.shapes import Offset, ShapeConfig, offsets_for
+from formation.shapes import Offset, ShapeConfig, ShapeKind, offsets_for
 from gcs.bus.schema import (
     SEVERITY_INFO,
     CommandReply,
@@ -71,11 +72,12 @@ def autopilot_name(proxy: VehicleProxy) -> str:
 
 
 def vehicle_state(fleet: Fleet, sysid: int, now_s: float, speedup: float = 1.0,
-                  rate_window_s: float = 2.0) -> VehicleState:  # fmt: skip
+                  rate_window_s: float = 2.0) -> VehicleState:
     """One vehicle's bus state at ``now_s`` (sim seconds); link times and rates per wall second."""
     p = fleet[sysid]
     st = fleet.state(sysid, now_s)
     att = p.attitude
+    yaw = fleet.yaw(sysid, now_s)
     stats = fleet.link_stats(sysid)
     link = LinkInfo()
     if stats is not None:
@@ -103,7 +105,7 @@ def vehicle_state(fleet: Fleet, sysid: int, now_s: float, speedup: float = 1.0,
         vd_m_s=st.vd_m_s if st else NAN,
         roll_rad=att.roll_rad if att else NAN,
         pitch_rad=att.pitch_rad if att else NAN,
-        yaw_rad=fleet.yaw(sysid, now_s) if att else NAN,  # type: ignore[arg-type]
+        yaw_rad=yaw if yaw is not None else NAN,
         gps_fix=p.gps_fix_type or 0,
         gps_sats=p.satellites or 0,
         battery_v=p.battery_voltage_v,
@@ -145,7 +147,7 @@ class RmsTracker:
 
 
 def formation_status(mission: Mission, fleet: Fleet, now_s: float, shape: str,
-                     rms: dict[int, float]) -> FormationStatus:  # fmt: skip
+                     rms: dict[int, float]) -> FormationStatus:
     plan = mission.plan
     active = mission.phase in ACTIVE_CONTROL or mission.phase is Phase.HOLD
     leader_st = fleet.state(plan.leader, now_s)
@@ -154,14 +156,14 @@ def formation_status(mission: Mission, fleet: Fleet, now_s: float, shape: str,
     for s in plan.followers:
         errs = mission.record.errors.get(s)
         ex, ey, epsi = errs[-1] if errs and active else (NAN, NAN, NAN)
-        slot = (None, None)
+        slot: tuple[float | None, float | None] = (None, None)
         if leader_st is not None and leader_yaw is not None:
             slot = slot_ne((leader_st.north_m, leader_st.east_m), leader_yaw, plan.offsets[s])
         err = math.hypot(ex, ey)
         followers.append(FollowerStatus(
             sysid=s, ex_m=ex, ey_m=ey, epsi_rad=epsi, converged=err < plan.converge_threshold_m,
             rms_m=rms.get(s, 0.0), slot_n_m=slot[0], slot_e_m=slot[1],
-        ))  # fmt: skip
+        ))
     fleet_rms = math.sqrt(sum(r * r for r in rms.values()) / len(rms)) if rms else 0.0
     return FormationStatus(
         t_s=now_s,
@@ -176,7 +178,7 @@ def formation_status(mission: Mission, fleet: Fleet, now_s: float, shape: str,
 
 
 def shape_offsets(request: CommandRequest, base: ShapeConfig, n_followers: int,
-                  current: list[Offset]) -> tuple[str, list[Offset]]:  # fmt: skip
+                  current: list[Offset]) -> tuple[str, list[Offset]]:
     """(shape label, offsets per follower slot) for a set_shape request."""
     if request.offsets:
         if len(request.offsets) != n_followers:
@@ -189,8 +191,8 @@ def shape_offsets(request: CommandRequest, base: ShapeConfig, n_followers: int,
     kind = SHAPE_ALIASES.get(name, name)
     if kind not in SHAPE_KINDS:
         raise BridgeError(f"set_shape: unknown shape {request.shape!r}; one of {', '.join(SHAPE_KINDS)} "
-                          f"(or offsets x,y per follower)")  # fmt: skip
-    cfg = ShapeConfig(kind=kind, spacing_m=base.spacing_m, dalt_m=base.dalt_m)  # type: ignore[arg-type]
+                          f"(or offsets x,y per follower)")
+    cfg = ShapeConfig(kind=cast(ShapeKind, kind), spacing_m=base.spacing_m, dalt_m=base.dalt_m)
     return kind, offsets_for(cfg, n_followers)
 
 
@@ -213,7 +215,7 @@ class StationBridge:
         self.clock = clock
         self.speedup = speedup
         self.base_shape = shape or ShapeConfig()
-        self.shape = self.base_shape.kind
+        self.shape: str = self.base_shape.kind
         self.command_wait_s = command_wait_s
         self.rate_window_s = rate_window_s
         self._rms = RmsTracker()

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -256,7 +256,8 @@ class VehicleProxy:
             return math.inf
         if self.clock_offset_s is None:
             return max(0.0, now_s - self.global_position_rx_s)
-        return max(0.0, now_s - (self.global_position.time_boot_ms / MS_PER_S + self.clock_offset_s))
+        sent_s: float = self.global_position.time_boot_ms / MS_PER_S + self.clock_offset_s
+        return max(0.0, now_s - sent_s)
 
 class Fleet:
     """The configured vehicles' proxies and the common formation frame (about the leader's home)."""
@@ -280,7 +281,7 @@ class Fleet:
     def __getitem__(self, sysid: int) -> VehicleProxy:
         return self.proxies[sysid]
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[VehicleProxy]:
         return iter(self.proxies.values())
 
     @property

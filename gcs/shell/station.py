@@ -20,9 +20,10 @@ import contextlib
 import signal
 import socket
 import time
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, BinaryIO
 
 from formation.mission import OPERATOR, POSITION_STALE_S, Interrupt, Mission, MissionResult, Phase, VehicleExited
 from formation.mission.effects import Failure, FailureKind
@@ -107,7 +108,7 @@ class GroundStation:
         self._out_addrs: list[tuple[str, int]] = []
         self._stop_now = False
         self._signals = 0
-        self._vehicle_log = None
+        self._vehicle_log: BinaryIO | None = None
 
     # -- plumbing --------------------------------------------------------------------------------
     def _retry_interval_s(self) -> float:
@@ -183,8 +184,9 @@ class GroundStation:
         bus_task: asyncio.Task[None] | None = None
         try:
             self.udp = await UdpLink.open(self.link, host, port, clock=self.clock, on_message=self._on_message,
-                                          tlog=self.tlog, on_event=self._on_link_event)  # fmt: skip
-            bound_port = self.udp.transport.get_extra_info("sockname")[1]  # type: ignore[union-attr]
+                                          tlog=self.tlog, on_event=self._on_link_event)
+            assert self.udp.transport is not None
+            bound_port = self.udp.transport.get_extra_info("sockname")[1]
             for e in opts.endpoints:
                 kind, h, p = parse_endpoint(e, allowed=ENDPOINT_KINDS)
                 if kind in ("tcp", "serial"):
@@ -198,7 +200,7 @@ class GroundStation:
                     installed.append(sig)
             self.print(f"[gcs] listening on {host}:{bound_port}, {len(self.cfg.fleet.vehicles)} vehicles, "
                        f"speedup {opts.speedup:g}, logs in {opts.log_dir}"
-                       + (", MAVLink signing on" if opts.signing_key is not None else ""))  # fmt: skip
+                       + (", MAVLink signing on" if opts.signing_key is not None else ""))
             if opts.spawn:
                 self._vehicle_log = (opts.log_dir / "vehicles.log").open("wb")
                 self.spawned = SpawnedFleet.start(self.cfg, bound_port, opts.speedup, log=self._vehicle_log,
@@ -301,8 +303,9 @@ def local_client_config(bus: BusConfig) -> BusConfig:
     return BusConfig.client(eps or bus.connect, fleet=bus.fleet, lease_ms=bus.lease_ms)
 
 
-async def run_station_with_app(station: GroundStation, make_app: Callable[[BusClient], object],
-                               run_app: Callable[[object], object], *, bus_timeout_s: float = 10.0) -> MissionResult:
+async def run_station_with_app(station: GroundStation, make_app: Callable[[BusClient], Any],
+                               run_app: Callable[[Any], Awaitable[Any]], *,
+                               bus_timeout_s: float = 10.0) -> MissionResult:
     """Run ``station`` and an app fed by a ``BusClient`` on this loop; either ending stops the other.
 
     ``run_app(app)`` is awaited (``app.run_async()``, or a test's Pilot script)."""
@@ -317,7 +320,7 @@ async def run_station_with_app(station: GroundStation, make_app: Callable[[BusCl
         client = BusClient(local_client_config(station.opts.bus), source="tui@local").open()
         app = make_app(client)
         if hasattr(app, "exit"):
-            task.add_done_callback(lambda _t: app.exit())  # type: ignore[attr-defined]
+            task.add_done_callback(lambda _t: app.exit())
         await run_app(app)
         station.stop()
         return await asyncio.wait_for(task, 30.0)
@@ -333,7 +336,7 @@ async def run_station_with_app(station: GroundStation, make_app: Callable[[BusCl
 
 
 def run_with_tui(cfg: GcsConfig, opts: RunOptions, printer: Callable[[str], None], *,
-                 takeoff_alt_m: float | None = None) -> MissionResult:  # fmt: skip
+                 takeoff_alt_m: float | None = None) -> MissionResult:
     """``gcs`` with a terminal: the station and the TUI in one process."""
     from gcs.tui.app import GroundStationApp
 
@@ -342,7 +345,7 @@ def run_with_tui(cfg: GcsConfig, opts: RunOptions, printer: Callable[[str], None
     async def main() -> MissionResult:
         station = GroundStation(cfg, opts, printer)
         return await run_station_with_app(station, lambda c: GroundStationApp(c, takeoff_alt_m=alt),
-                                          lambda app: app.run_async())  # type: ignore[attr-defined]
+                                          lambda app: app.run_async())
 
     return asyncio.run(main())
 

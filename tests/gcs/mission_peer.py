@@ -117,7 +117,7 @@ class KinematicCopter(ArduPilotPeer):
             return mav.global_position_int_encode(t_ms, round(lat * 1e7), round(lon * 1e7),
                                                   int((REF_ALT_M - self.d) * 1000), int(-self.d * 1000),
                                                   int(vn * 100), int(ve * 100), int(vd * 100),
-                                                  int(math.degrees(self.yaw) % 360 * 100))  # fmt: skip
+                                                  int(math.degrees(self.yaw) % 360 * 100))
         if msg_id == mavlink2.MAVLINK_MSG_ID_ATTITUDE:
             return mav.attitude_encode(t_ms, 0.0, 0.0, self.yaw, 0.0, 0.0, self.yaw_rate if moving else 0.0)
         if msg_id == mavlink2.MAVLINK_MSG_ID_SYS_STATUS:
@@ -137,7 +137,7 @@ class KinematicCopter(ArduPilotPeer):
             lat = REF_LAT_DEG + self.home_ne_m[0] / M_PER_DEG_LAT
             lon = REF_LON_DEG + self.home_ne_m[1] / (M_PER_DEG_LAT * math.cos(math.radians(REF_LAT_DEG)))
             return mav.home_position_encode(round(lat * 1e7), round(lon * 1e7), int(REF_ALT_M * 1000),
-                                            0, 0, 0, [1, 0, 0, 0], 0, 0, 0)  # fmt: skip
+                                            0, 0, 0, [1, 0, 0, 0], 0, 0, 0)
         return super().telemetry(msg_id, now_s)
 
 

@@ -41,14 +41,14 @@ def _gcs_run(log_dir: Path) -> tuple[dict, dict[int, np.ndarray]]:
          "--speedup", str(SPEEDUP), "--duration", str(DURATION_S), "--log-dir", str(log_dir),
          "--listen", "udpin:127.0.0.1:0"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60,
-    )  # fmt: skip
+    )
     assert proc.returncode == 0, proc.stdout
     run = json.loads((log_dir / "run.json").read_text())
     rows: dict[int, list[list[float]]] = {}
     with (log_dir / "trajectory.csv").open() as f:
         for row in csv.DictReader(f):
             rows.setdefault(int(row["sysid"]), []).append(
-                [float(row[k]) for k in ("t_s", "n_m", "e_m", "d_m", "yaw_rad")])  # fmt: skip
+                [float(row[k]) for k in ("t_s", "n_m", "e_m", "d_m", "yaw_rad")])
     return run, {s: np.asarray(v) for s, v in rows.items()}
 
 
@@ -73,7 +73,7 @@ def test_offline_and_gcs_over_udp_agree(tmp_path):
         t_g = gf[:, 0]
         err_g = np.array([math.hypot(*formation_error((ld[1], ld[2]), ld[4], (f[1], f[2]), f[4],
                                                       sc.offsets[sysid].xy)[:2])
-                          for ld, f in zip(leader, gf, strict=True)])  # fmt: skip
+                          for ld, f in zip(leader, gf, strict=True)])
         fs = off.followers[sysid]
         t_o = fs.t_s - off.formation_start_s
         err_o = np.hypot(fs.ex_m, fs.ey_m)

@@ -115,7 +115,7 @@ def test_pure_helpers():
     with pytest.raises(UnknownModeError):
         mode_spec(PX4Adapter(), "nope")
     label, offs = shape_offsets(CommandRequest("set_shape", offsets=[(-3, 3), (-3, -3)]), ShapeConfig(), 2,
-                                [Offset(-4, 4, 1.0), Offset(-4, -4, 1.0)])  # fmt: skip
+                                [Offset(-4, 4, 1.0), Offset(-4, -4, 1.0)])
     assert label == "explicit" and offs == [Offset(-3, 3, 1.0), Offset(-3, -3, 1.0)]
     with pytest.raises(BridgeError, match="unknown shape"):
         shape_offsets(CommandRequest("set_shape", shape="blob"), ShapeConfig(), 2, [])

@@ -62,7 +62,7 @@ def test_paper_scenario_over_udp(tmp_path):
              "--speedup", str(SPEEDUP), "--duration", "60", "--log-dir", str(log_dir),
              "--listen", f"udpin:127.0.0.1:{gcs_port}"],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        )  # fmt: skip
+        )
         procs.append(gcs)
         for v in cfg.fleet.vehicles:
             cmd = vehicle_command(cfg, v.sysid, "127.0.0.1", gcs_port, free_udp_port(), SPEEDUP)
@@ -97,7 +97,7 @@ def test_spawn_flies_the_v5_and_leaves_no_process(tmp_path):
          "--speedup", "8", "--duration", "30", "--log-dir", str(log_dir),
          "--listen", f"udpin:127.0.0.1:{free_udp_port()}"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
+    )
     try:
         out, _ = gcs.communicate(timeout=90)
     finally:

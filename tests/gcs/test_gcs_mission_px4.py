@@ -50,7 +50,7 @@ def test_mission_flies_px4_vehicles_takeoff_offboard_formation_land(make_world, 
     r = w.mission.result
     assert r is not None and r.ok, w.log()
     assert phases_of(w) == [Phase.CONNECT, Phase.PREFLIGHT, Phase.ARM, Phase.TAKEOFF, Phase.FORM_UP, Phase.FLY,
-                            Phase.LAND, Phase.DONE]  # fmt: skip
+                            Phase.LAND, Phase.DONE]
     for s, peer in w.peers.items():
         assert w.fleet[s].adapter is not None
         assert w.fleet[s].adapter.name == ("PX4" if isinstance(peer, KinematicPX4) else "ArduPilot")
