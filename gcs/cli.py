@@ -170,6 +170,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             operator=tui,
             signing_key=None if passphrase is None else key_from_passphrase(passphrase),
             signing_passphrase=passphrase,
+            log_level=level_of(args),
         )
     except (UsageError, ConfigError) as exc:  # the user's input: one line, even with --debug
         print(f"gcs: error: {exc}", file=sys.stderr)

@@ -59,7 +59,8 @@ class SpawnedFleet:
 
     @classmethod
     def start(cls, cfg: GcsConfig, gcs_port: int, speedup: float, *, gcs_host: str = "127.0.0.1",
-              log: IO[bytes] | None = None, signing_passphrase: str | None = None) -> SpawnedFleet:
+              log: IO[bytes] | None = None, signing_passphrase: str | None = None,
+              log_level: str | None = None) -> SpawnedFleet:
         fleet = cls()
         env = None
         if signing_passphrase is not None:
@@ -71,6 +72,8 @@ class SpawnedFleet:
                 cmd = vehicle_command(cfg, v.sysid, gcs_host, gcs_port, port, speedup)
                 if env is not None:
                     cmd += ["--signing-key-env", SIGNING_ENV]
+                if log_level is not None:
+                    cmd += ["--log-level", log_level]
                 # Own session: a terminal's Ctrl-C reaches gcs only; gcs lands, then stops them.
                 logger.debug("spawning vehicle %d: %s", v.sysid, " ".join(cmd))  # argv never holds the key
                 proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log or subprocess.DEVNULL,

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import logging
 import signal
 import socket
 import time
@@ -37,10 +38,12 @@ from gcs.mavlink.codec import Message
 from gcs.mavlink.commands import DEFAULT_RETRY_INTERVAL_S
 from gcs.mavlink.driver import MissionDriver
 from gcs.mavlink.fleet import Fleet
-from gcs.mavlink.link import LinkConfig, LinkManager, UnknownVehicleError
+from gcs.mavlink.link import DROP_LOG_INTERVAL_S, LinkConfig, LinkManager, UnknownVehicleError
 from gcs.shell.spawn import SpawnedFleet
 from gcs.shell.tlog import TlogWriter
 from gcs.shell.udp import UdpLink
+
+logger = logging.getLogger(__name__)
 
 WALL_HEARTBEAT_TIMEOUT_S = 3.5  # QGC's comm-lost time, in wall seconds
 PROGRESS_EVERY_S = 5.0  # sim seconds between status lines
@@ -71,6 +74,7 @@ class RunOptions:
     operator: bool = False  # operator-driven mission (the TUI's) instead of the automatic one
     signing_key: bytes | None = field(default=None, repr=False)  # MAVLink 2 signing key (32 bytes), never printed
     signing_passphrase: str | None = field(default=None, repr=False)  # for --spawn's vehicles (environment)
+    log_level: int = logging.WARNING  # also given to --spawn's vehicles
 
 
 def _resolve(host: str, port: int) -> tuple[str, int]:
@@ -85,6 +89,7 @@ class GroundStation:
         self.clock = ScaledClock(opts.speedup)
         self.link = LinkManager(LinkConfig(own_system=cfg.gcs.sysid,
                                            heartbeat_timeout_s=WALL_HEARTBEAT_TIMEOUT_S * max(1.0, opts.speedup),
+                                           drop_log_interval_s=DROP_LOG_INTERVAL_S * max(1.0, opts.speedup),
                                            signing_key=opts.signing_key))
         frame = SetpointFrame.LOCAL_NED if cfg.gcs.setpoint_frame == "local_ned" else SetpointFrame.BODY_NED
         self.fleet = Fleet(self.link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid, frame)
@@ -204,7 +209,8 @@ class GroundStation:
             if opts.spawn:
                 self._vehicle_log = (opts.log_dir / "vehicles.log").open("wb")
                 self.spawned = SpawnedFleet.start(self.cfg, bound_port, opts.speedup, log=self._vehicle_log,
-                                                  signing_passphrase=opts.signing_passphrase)
+                                                  signing_passphrase=opts.signing_passphrase,
+                                                  log_level=logging.getLevelName(opts.log_level))
                 self.print(f"[gcs] spawned vehicle_sim for sysids {sorted(self.spawned.processes)}")
             bus_task = self._open_bus(loop)
             return await self._control_loop()
@@ -212,11 +218,17 @@ class GroundStation:
             self.bus_ready.set()
             if bus_task is not None:
                 bus_task.cancel()
-                with contextlib.suppress(asyncio.CancelledError, Exception):
+                try:
                     await bus_task
+                except asyncio.CancelledError:
+                    pass
+                except Exception:
+                    logger.exception("fleet bus publisher failed")
             if self.bus is not None:
-                with contextlib.suppress(Exception):
+                try:
                     self.bus.publish_once()  # the last events (landing, stop)
+                except Exception:
+                    logger.exception("fleet bus: the last publish failed")
                 self.bus.close()
             for sig in installed:
                 loop.remove_signal_handler(sig)
@@ -227,9 +239,18 @@ class GroundStation:
             if self.udp is not None:
                 self.udp.close()
             self.tlog.close()
+            self._write_reports()
+
+    def _write_reports(self) -> None:
+        opts = self.opts
+        try:
             written = write_reports(report_from_mission(self.mission, self.driver.events), opts.log_dir,
                                     extra={"config": self.cfg.source, "speedup": opts.speedup})
-            self.print(f"[gcs] wrote {', '.join(p.name for p in written)} and {TLOG_NAME} to {opts.log_dir}")
+        except OSError as exc:  # a full disk must not hide why the run ended; the tlog is already closed
+            logger.debug("writing the reports failed", exc_info=True)
+            self.print(f"[gcs] could not write the reports to {opts.log_dir}: {exc}")
+            return
+        self.print(f"[gcs] wrote {', '.join(p.name for p in written)} and {TLOG_NAME} to {opts.log_dir}")
 
     async def _control_loop(self) -> MissionResult:
         assert self.udp is not None

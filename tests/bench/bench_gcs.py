@@ -3,7 +3,7 @@
     python tests/bench/bench_gcs.py [--fly-s 10] [--sizes 3 20]
 
 One process, one thread, wall clock (no speedup), real UDP sockets on 127.0.0.1: the gcs
-core (LinkManager + Fleet + Mission, exactly as gcs.shell.station wires them) on one socket, and N
+core (LinkManager + Fleet + Mission + MissionDriver, exactly as gcs.shell.station wires them) on one socket, and N
 kinematic scripted ArduCopters (tests/gcs/mission_peer.py) on their own sockets, each
 streaming what the gcs requests (GLOBAL_POSITION_INT and ATTITUDE at 20 Hz, SYS_STATUS,
 GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION at 1 Hz) plus HEARTBEAT at 1 Hz, one
@@ -14,7 +14,7 @@ Figures (wall time):
 - latency: for every setpoint sent to a vehicle, sendto() time minus the receive time of the
   newest GLOBAL_POSITION_INT of that vehicle the law used — includes the wait for the next
   20 Hz control tick (telemetry and control are not phase-locked, so ~U(0, 50 ms));
-- step: the control tick's own cost (mission.step + pack + sendto for the whole fleet);
+- step: the control tick's own cost (driver.tick: observe, mission, pack, sendto for the whole fleet);
 - msgs/s: messages the gcs decoded per wall second, and per second of CPU time spent in the
   gcs receive path (decode + link accounting + fleet update), i.e. its capacity.
 The scripted vehicles share the CPU with the gcs, so these are pessimistic.
@@ -35,10 +35,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "gcs"))  # mission_
 
 from mission_peer import KinematicCopter
 
+from formation.mission import Mission, Phase
 from gcs.config import default_config_text, load_config
+from gcs.mavlink.driver import MissionDriver
 from gcs.mavlink.fleet import Fleet
 from gcs.mavlink.link import LinkConfig, LinkManager
-from gcs.mission import Mission, MissionPlan, Phase
 
 CONTROL_DT_S = 0.05
 VEHICLE_DT_S = 0.005  # the scripted vehicles' loop (200 Hz)
@@ -68,7 +69,7 @@ def bench(n: int, fly_s: float, tmp: Path) -> dict[str, float]:
     cfg = fleet_config(n, tmp)
     link = LinkManager(LinkConfig(own_system=cfg.gcs.sysid))
     fleet = Fleet(link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid)
-    plan = replace(MissionPlan.from_config(cfg), duration_s=fly_s + 30.0)
+    plan = replace(cfg.mission_plan(), duration_s=fly_s + 30.0)
 
     gsock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     gsock.bind(("127.0.0.1", 0))
@@ -92,7 +93,8 @@ def bench(n: int, fly_s: float, tmp: Path) -> dict[str, float]:
         for peer_id, data in out:
             gsock.sendto(data, peer_id)
 
-    mission = Mission(plan, fleet, lambda s, spec, t: link.submit_command(s, spec, t))
+    mission = Mission(plan)
+    driver = MissionDriver(mission, fleet)
     last_gpi_rx: dict[int, float] = {}
     latencies: list[float] = []
     steps: list[float] = []
@@ -163,7 +165,8 @@ def bench(n: int, fly_s: float, tmp: Path) -> dict[str, float]:
         if t >= next_control:
             next_control += CONTROL_DT_S
             c0 = time.perf_counter()
-            setpoints = mission.step(t)
+            setpoints = driver.tick(t)
+            gcs_send(link.data_to_send())
             for sysid, msg in setpoints:
                 peer_id, data = link.send_to(sysid, msg)
                 gsock.sendto(data, peer_id)

@@ -151,7 +151,7 @@ def test_a_command_to_an_unheard_vehicle_comes_back_as_a_typed_failure(make_worl
 
     w = make_world()
     w.run(1.5)
-    del w.link.vehicles[2]  # the link forgets it (as after a restart): submit_command must fail, not raise
+    w.link.forget_vehicle(2, "test")  # the link forgets it: submit_command must fail, not raise
     r = w.request(lambda rid: VehicleCommands((2,), (act.LAND,), "land", take_over=False, request_id=rid))
     assert r is None  # answered on the next tick, as an ACK would be
     w.step()
