@@ -16,6 +16,7 @@ A bad configuration prints one line naming the file and key and exits with statu
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 import time
 from collections.abc import Sequence
@@ -26,6 +27,8 @@ from formation.config import ConfigError
 from formation.offline import OfflineError, offline_report, simulate, vehicle_params
 from formation.report import write_reports
 from formation.scenario import load_scenario
+
+LEVEL_NAMES = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -49,7 +52,19 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--drop", type=float, help="probability of dropping each setpoint, [0, 1)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--log-level", type=_level, default=logging.WARNING, metavar="LEVEL",
+                   help="log records of this level and above to stderr: DEBUG, INFO, WARNING, ERROR, CRITICAL "
+                        "(default WARNING; INFO shows the mission's events)")
+    p.add_argument("--debug", action="store_true",
+                   help="--log-level DEBUG, and an unexpected error prints its traceback instead of one line")
     return p
+
+
+def _level(text: str) -> int:
+    name = text.strip().upper()
+    if name not in LEVEL_NAMES:
+        raise argparse.ArgumentTypeError(f"invalid log level {text!r}: one of {', '.join(LEVEL_NAMES)}")
+    return int(logging.getLevelName(name))
 
 
 def _progress(elapsed: float, total: float) -> None:
@@ -58,6 +73,21 @@ def _progress(elapsed: float, total: float) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    level = logging.DEBUG if args.debug else args.log_level
+    logging.basicConfig(level=level, stream=sys.stderr, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    for quiet in ("matplotlib", "PIL"):
+        logging.getLogger(quiet).setLevel(max(level, logging.WARNING))
+    try:
+        return _run(args)
+    except Exception as exc:  # not the user's input (that is exit 2 below): a bug or the machine
+        if args.debug:
+            raise
+        print(f"python -m formation: error: {type(exc).__name__}: {exc} (--debug shows the traceback)",
+              file=sys.stderr)
+        return 1
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         sc = load_scenario(args.config)
         sim_changes: dict[str, Any] = {}

@@ -26,6 +26,7 @@ errors (ex, ey, eψ) and the commands. Metrics use the true errors.
 
 from __future__ import annotations
 
+import logging
 import math
 import random
 from collections import deque
@@ -44,6 +45,7 @@ from formation.mission.actions import Action, ActionKind
 from formation.mission.effects import Command, Effect, Notice, Setpoint, SetpointFrame, TimedNotice
 from formation.mission.events import CommandResult, Tick
 from formation.mission.observation import FleetObs, LandedState, NotReady, Pose, VehicleObs
+from formation.mission.text import describe
 from formation.report import ErrorSeries, FlightReport, Track, report_events
 from formation.scenario import Scenario
 from vehicle_sim.modes import Mode
@@ -51,6 +53,8 @@ from vehicle_sim.params import ParamStore
 from vehicle_sim.setpoint import GuidedCommand, Stop, decode_local_ned
 from vehicle_sim.telemetry import Home
 from vehicle_sim.vehicle import Vehicle
+
+logger = logging.getLogger(__name__)
 
 __all__ = ["FollowerSeries", "InProcessLink", "OfflineError", "OfflineResult", "VehicleSeries", "offline_report",
            "simulate"]
@@ -373,7 +377,10 @@ def simulate(sc: Scenario, *, duration_s: float | None = None, progress: Progres
         effects = [e for r in results for e in mission.handle(r, now)]
         effects += mission.handle(Tick(link.observe(now)), now)
         link.apply(effects)
-        notices += [TimedNotice(now, e) for e in effects if isinstance(e, Notice)]
+        for e in effects:
+            if isinstance(e, Notice):
+                notices.append(TimedNotice(now, e))
+                logger.info("t=%.2fs %s", now, describe(e))
         if len(mission.record.t_s) > recorded and mission.last_control is not None:
             recorded = len(mission.record.t_s)
             _record_tick(rows, sim, mission, now)

@@ -14,7 +14,7 @@ Exit status: 0 the mission was flown and the fleet landed; 1 the mission failed 
 is printed; the fleet was told to hold); 2 bad command line or configuration (one line, no
 traceback); 130 interrupted (Ctrl-C / SIGTERM: the fleet was told to land).
 
-Logging (``gcs.shell.logs``) is configured once, right after the command line is parsed:
+Logging (``gcs.logs``) is configured once, right after the command line is parsed:
 records of ``--log-level`` (default WARNING) and above go to stderr, or to ``gcs.log`` in the
 log directory while the TUI owns the terminal. ``--debug`` is ``--log-level DEBUG`` and makes a
 fatal error print its full traceback instead of the one ``gcs: error: ...`` line (the exit
@@ -35,8 +35,8 @@ from typing import NoReturn
 from gcs.bus.node import DEFAULT_ENDPOINT, BusConfig
 from gcs.bus.schema import DEFAULT_FLEET
 from gcs.config import ENDPOINT_KINDS, ConfigError, load_config, parse_endpoint
+from gcs.logs import add_logging_arguments, configure_logging, level_of, logging_to
 from gcs.mavlink.codec import key_from_passphrase
-from gcs.shell.logs import add_logging_arguments, configure_logging, level_of, logging_to
 
 logger = logging.getLogger(__name__)
 

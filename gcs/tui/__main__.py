@@ -5,8 +5,8 @@ opened before the app runs and closed in ``finally``, so the process always exit
 
 Logging: ``--log-level`` (default WARNING) and ``--debug`` as for ``gcs``. The terminal belongs
 to Textual while the app runs, so records go to ``--log-file`` if given; otherwise they are held
-(the newest ``HELD_RECORDS``) and written to stderr once the terminal is restored. (This module
-may not import ``gcs.shell.logs``: the TUI reaches nothing of the station's shell.)
+(the newest ``HELD_RECORDS``) and written to stderr once the terminal is restored. Level
+parsing, format and the quiet libraries are ``gcs.logs``'s, shared with the station.
 """
 
 from __future__ import annotations
@@ -22,19 +22,11 @@ from pathlib import Path
 
 from gcs.bus.node import DEFAULT_ENDPOINT, BusClient, BusConfig
 from gcs.bus.schema import DEFAULT_FLEET
+from gcs.logs import FORMAT, QUIET_LIBRARIES, parse_level
 
 logger = logging.getLogger(__name__)
 
-LEVEL_NAMES = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
-LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
 HELD_RECORDS = 1000
-
-
-def _level(text: str) -> int:
-    name = text.strip().upper()
-    if name not in LEVEL_NAMES:
-        raise argparse.ArgumentTypeError(f"invalid log level {text!r}: one of {', '.join(LEVEL_NAMES)}")
-    return int(logging.getLevelName(name))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -53,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="altitude for the takeoff key (default %(default)s)")
     p.add_argument("--lease-ms", type=int, default=None, help="zenoh transport lease in ms (default zenoh's 10000)")
     g = p.add_argument_group("logging")
-    g.add_argument("--log-level", type=_level, default=logging.WARNING, metavar="LEVEL",
+    g.add_argument("--log-level", type=parse_level, default=logging.WARNING, metavar="LEVEL",
                    help="log records of this level and above: DEBUG, INFO, WARNING, ERROR or CRITICAL (default "
                         "WARNING); while the TUI runs they go to --log-file, or to stderr after it has exited")
     g.add_argument("--debug", action="store_true",
@@ -98,11 +90,11 @@ def _configure_logging(level: int, log_file: Path | None) -> tuple[logging.Handl
     else:
         handler = held = HeldRecords()
     handler.set_name("skein-gcs-tui")
-    handler.setFormatter(logging.Formatter(LOG_FORMAT))
+    handler.setFormatter(logging.Formatter(FORMAT))
     handler.setLevel(level)
     root.addHandler(handler)
     root.setLevel(level)
-    for name in ("asyncio", "PIL", "matplotlib"):
+    for name in QUIET_LIBRARIES:
         logging.getLogger(name).setLevel(max(level, logging.WARNING))
     return handler, held
 

@@ -2,14 +2,17 @@
 
 tests/gcs/configs/agreement.toml (3-vehicle V flying north, ideal conditions) is flown by
 ``formation.offline.simulate`` and by gcs + three vehicle_sim processes over UDP on 127.0.0.1
-(``--spawn --speedup 10``, 35 s of formation flight). After settling (from formation start +
-``SETTLED_S``, past both runs' convergence at ~7 s), per follower: the formation-error RMS of
-the two runs, and the follower trajectories (aligned on the trajectory clock, i.e. fly start),
-agree within 0.05 m.
+(``--spawn --speedup 10``, 35 s of formation flight). Both fly the same mission
+(``formation.mission``), so they form up by the same rule: the trajectory clock starts within
+``FLY_START_TOLERANCE_S`` of formation start in both. From fly start on, per follower, the
+trajectories (aligned on the trajectory clock) never differ by more than ``PATH_MAX_M``; after
+settling (formation start + ``SETTLED_S``) the formation-error RMS of the two runs and the RMS
+distance between the paths agree within ``TOLERANCE_M``.
 
-During form-up the two runs differ by up to ~1 m: they enter the formation from slightly
-different post-takeoff states and the trajectory clock starts ~0.4 s apart (form-up tolerance
-reached at a different control tick). That is timing, not error, so it is outside the window.
+Measured when this was written: fly start 2.248 s vs 2.25 s after formation start; path RMS
+0.012–0.013 m (max 0.024 m) after settling, max 0.06–0.11 m from fly start; RMS difference 0.005 m.
+(Before the two shells shared the mission, form-up differed by ~1 m and the fly start by ~0.4 s,
+and the tolerance was 0.05 m after settling only.)
 """
 
 from __future__ import annotations
@@ -32,7 +35,9 @@ CONFIG = Path(__file__).resolve().parent / "configs" / "agreement.toml"
 DURATION_S = 35.0
 SPEEDUP = 10.0
 SETTLED_S = 10.0  # since formation start
-TOLERANCE_M = 0.05
+TOLERANCE_M = 0.025
+PATH_MAX_M = 0.25
+FLY_START_TOLERANCE_S = 0.15
 
 
 def _gcs_run(log_dir: Path) -> tuple[dict, dict[int, np.ndarray]]:
@@ -64,6 +69,7 @@ def test_offline_and_gcs_over_udp_agree(tmp_path):
     run, g = _gcs_run(tmp_path / "logs")
     assert run["ok"], run["reason"]
     gcs_fly_s = run["fly_start_s"] - run["formation_start_s"]  # trajectory.csv t_s: since formation start
+    assert abs(gcs_fly_s - (off.fly_start_s - off.formation_start_s)) <= FLY_START_TOLERANCE_S
     leader = g[sc.fleet.leader.sysid]
     followers = sorted(off.followers)
     assert followers == sorted(s for s in g if s != sc.fleet.leader.sysid)
@@ -92,3 +98,9 @@ def test_offline_and_gcs_over_udp_agree(tmp_path):
         d_o = np.interp(tf_g[window], tv_o, vo.d_m)
         dist = np.sqrt((gf[window, 1] - n_o) ** 2 + (gf[window, 2] - e_o) ** 2 + (gf[window, 3] - d_o) ** 2)
         assert _rms(dist) <= TOLERANCE_M, (sysid, _rms(dist), float(dist.max()))
+
+        # From fly start on (form-up included), the two paths stay together too.
+        flying = (tf_g >= 0.0) & (tf_g <= tv_o[-1])
+        dn = gf[flying, 1] - np.interp(tf_g[flying], tv_o, vo.n_m)
+        de = gf[flying, 2] - np.interp(tf_g[flying], tv_o, vo.e_m)
+        assert float(np.hypot(dn, de).max()) <= PATH_MAX_M, (sysid, float(np.hypot(dn, de).max()))

@@ -1,4 +1,5 @@
-"""Logging for the ``gcs`` program: stdlib ``logging``, configured once at start by the CLI.
+"""Logging for the ``gcs`` programs (station and ``gcs tui``): stdlib ``logging``, configured once
+at start by the CLI.
 
 Every module logs through ``logging.getLogger(__name__)``; only the program's entry point
 decides where records go. ``configure_logging`` installs one handler on the root logger
