@@ -51,5 +51,15 @@ def takeoff(alt_m: float) -> Action:
     return Action(ActionKind.TAKEOFF, alt_m=alt_m)
 
 
+ARM_STEPS = (TAKEOFF_MODE, ARM)
+"""How a vehicle is armed for flight: its take-off mode first (ArduPilot arms in GUIDED)."""
+
+
+def takeoff_steps(alt_m: float, *, armed: bool) -> tuple[Action, ...]:
+    """Take off to ``alt_m`` from the ground: take-off mode, arm (unless ``armed``), NAV_TAKEOFF.
+    The mission arms in its own phase first; the operator's per-vehicle takeoff does it all."""
+    return (TAKEOFF_MODE, *(() if armed else (ARM,)), takeoff(alt_m))
+
+
 def set_mode(name: str) -> Action:
     return Action(ActionKind.SET_MODE, mode=name)

@@ -13,7 +13,7 @@ id: at once when it is refused or done, or later when what it started has comple
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from formation.mission.actions import Action
 from formation.mission.observation import FleetObs
@@ -81,7 +81,8 @@ class SetOffsets:
 @dataclass(frozen=True)
 class VehicleCommands:
     """The operator commands vehicles directly (``arm vehicle 2``): each of ``sysids`` gets
-    ``actions`` one after another. ``take_over``: the formation holds first (without them)."""
+    ``actions`` one after another (``takeoff_alt_m`` instead: ``actions.takeoff_steps``, arming
+    only a vehicle that is not armed yet). ``take_over``: the formation holds first (without them)."""
 
     sysids: tuple[int, ...]
     actions: tuple[Action, ...]
@@ -89,7 +90,7 @@ class VehicleCommands:
     take_over: bool = True
     done_text: str = "done"
     request_id: int = 0
-    skip_if_armed: tuple[Action, ...] = field(default=())  # actions dropped for a vehicle already armed
+    takeoff_alt_m: float | None = None
 
 
 @dataclass(frozen=True)

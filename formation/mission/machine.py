@@ -272,7 +272,7 @@ class Mission:
 
     def _enter_arm(self, now_s: float) -> None:
         self.result = None
-        self._set_chains({s: (act.TAKEOFF_MODE, act.ARM) for s in self.plan.sysids}, now_s)
+        self._set_chains({s: act.ARM_STEPS for s in self.plan.sysids}, now_s)
 
     def _enter_waiting(self, now_s: float) -> None:
         self.chains = {}
@@ -280,6 +280,7 @@ class Mission:
     def _enter_takeoff(self, now_s: float) -> None:
         self._takeoff_after_arm = False
         self._up = set()
+        # Armed, in the take-off mode (ARM_STEPS): only NAV_TAKEOFF is left of act.takeoff_steps.
         self._set_chains({s: (act.takeoff(self._takeoff_alt_m[s]),) for s in self.plan.sysids}, now_s,
                          {s: now_s + self.plan.takeoff_delay_s.get(s, 0.0) for s in self.plan.sysids})
 
@@ -725,8 +726,9 @@ class Mission:
             self._on_hold(Hold(reason, exclude=ev.sysids), now_s)
         chains = []
         for s in ev.sysids:
-            steps = [a for a in ev.actions if not (self.obs[s].armed and a in ev.skip_if_armed)]
-            chains.append(Chain(s, steps))
+            alt = ev.takeoff_alt_m
+            steps = ev.actions if alt is None else act.takeoff_steps(alt, armed=self.obs[s].armed)
+            chains.append(Chain(s, list(steps)))
         for c in chains:
             self._requests[id(c)] = c
         self._advance_chains(chains, now_s)

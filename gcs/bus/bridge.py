@@ -348,12 +348,11 @@ class StationBridge:
     def _vehicle_commands(self, req: CommandRequest, sysids: list[int], done_text: str,
                           alt_m: float | None = None) -> Callable[[int], mev.Request]:
         verb = req.verb
-        skip: tuple[act.Action, ...] = ()
+        actions: tuple[act.Action, ...] = ()
         if verb == "arm":
-            actions: tuple[act.Action, ...] = (act.TAKEOFF_MODE, act.ARM)
+            actions = act.ARM_STEPS
         elif verb == "takeoff":
-            assert alt_m is not None
-            actions, skip = (act.TAKEOFF_MODE, act.ARM, act.takeoff(alt_m)), (act.ARM,)
+            assert alt_m is not None  # the mission builds the steps per vehicle (armed or not)
         elif verb == "set_mode":
             assert req.mode is not None
             for s in sysids:  # an unknown mode name is refused before anything is sent
@@ -368,7 +367,7 @@ class StationBridge:
             actions = ({"disarm": act.DISARM, "hold": act.HOLD, "land": act.LAND, "rtl": act.RTL}[verb],)
         take_over = verb in TAKEOVER_VERBS
         return lambda rid: mev.VehicleCommands(tuple(sysids), actions, verb, take_over=take_over,
-                                               done_text=done_text, request_id=rid, skip_if_armed=skip)
+                                               done_text=done_text, request_id=rid, takeoff_alt_m=alt_m)
 
 
 __all__ = ["BridgeError", "StationBridge", "autopilot_name", "formation_status", "shape_offsets",

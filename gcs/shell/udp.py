@@ -22,7 +22,6 @@ from collections.abc import Callable
 from typing import Any, Protocol, cast
 
 from gcs.mavlink.codec import Message
-from gcs.mavlink.commands import CommandSpec, CommandTransaction
 from gcs.mavlink.link import DROP_HANDLER_ERROR, LinkManager, Outgoing, PeerId
 from gcs.shell.tlog import TlogWriter
 
@@ -249,23 +248,6 @@ class UdpLink(asyncio.DatagramProtocol):
 
     def send_to(self, sysid: int, msg: Message) -> None:
         self.flush([self.link.send_to(sysid, msg)])
-
-    def command(self, sysid: int, spec: CommandSpec, **txn_options: Any) -> asyncio.Future[CommandTransaction]:
-        """Submit a command; the future resolves with the transaction or raises ``CommandError``."""
-        fut: asyncio.Future[CommandTransaction] = asyncio.get_running_loop().create_future()
-        txn = self.link.submit_command(sysid, spec, self.clock(), **txn_options)
-
-        def done(t: CommandTransaction) -> None:
-            if fut.done():
-                return
-            if t.error is not None:
-                fut.set_exception(t.error)
-            else:
-                fut.set_result(t)
-
-        txn.add_done_callback(done)
-        self.flush(self.link.data_to_send())
-        return fut
 
     async def _tick_forever(self, tick_s: float) -> None:
         while True:

@@ -4,10 +4,11 @@ import asyncio
 import socket
 
 import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from scripted_peer import ArduPilotPeer
 
 from gcs.mavlink.adapters import ArduPilotAdapter
-from gcs.mavlink.commands import CommandError
+from gcs.mavlink.commands import CommandTransaction
 from gcs.mavlink.link import LinkConfig, LinkManager
 from gcs.shell.udp import UdpLink
 
@@ -37,11 +38,19 @@ async def test_arm_over_udp_loopback():
             if 2 in gcs.link.vehicles:
                 break
             await asyncio.sleep(0.01)
-        txn = await asyncio.wait_for(gcs.command(2, ArduPilotAdapter().arm()), 2.0)
+        async def command() -> CommandTransaction:  # the link's transaction, its ACK over real UDP
+            done: asyncio.Future[CommandTransaction] = loop.create_future()
+            txn = gcs.link.submit_command(2, ArduPilotAdapter().arm(), gcs.clock())
+            txn.add_done_callback(lambda t: done.done() or done.set_result(t))
+            gcs.flush(gcs.link.data_to_send())
+            return await asyncio.wait_for(done, 2.0)
+
+        txn = await command()
         assert txn.accepted and peer.armed
         peer.prearm_ok = False
-        with pytest.raises(CommandError, match="vehicle 2: MAV_CMD_COMPONENT_ARM_DISARM failed: MAV_RESULT_FAILED"):
-            await asyncio.wait_for(gcs.command(2, ArduPilotAdapter().arm()), 2.0)
+        txn = await command()
+        assert not txn.accepted and txn.result == mavlink2.MAV_RESULT_FAILED
+        assert str(txn.error) == "vehicle 2: MAV_CMD_COMPONENT_ARM_DISARM failed: MAV_RESULT_FAILED"
         server.cancel()
     finally:
         gcs.close()
