@@ -3,7 +3,7 @@ CLI's progress lines, the bus's events, reports). Nothing decides anything from 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 from formation.mission.effects import Failure, FailureKind, Notice, NoticeKind
@@ -20,47 +20,55 @@ def _who(leader: bool) -> str:
     return "every follower holds" if leader else "the fleet holds"
 
 
+def _link_lost(f: Failure) -> str:
+    s, d = f.sysid, f.data
+    if d["leader"]:
+        return f"leader {s} lost ({d['why']}); every follower holds"
+    return f"vehicle {s}: link lost ({d['why']}); follower {s} cannot be commanded, the whole fleet holds"
+
+
+def _stale(f: Failure) -> str:
+    d, hb = f.data, f.data["heartbeat_age_s"]
+    heard = f"last HEARTBEAT {hb:.1f} s ago" if hb != float("inf") else "no HEARTBEAT"
+    return (f"{d['role']} {f.sysid} position telemetry stale (no GLOBAL_POSITION_INT for {d['age_s']:.1f} s, "
+            f"{heard}); {_who(d['leader'])}")
+
+
+def _left_mode(f: Failure) -> str:
+    d = f.data
+    text = f"{d['role']} {f.sysid} left {d['wanted']} (now {d['mode']}); {_who(d['leader'])}"
+    return text + (f'; vehicle {f.sysid} said "{d["said"]}"' if d.get("said") else "")
+
+
+def _land_timeout(f: Failure) -> str:
+    within = f" within {f.data['timeout_s']:.0f} s" if f.data.get("timeout_s") is not None else ""
+    return f"landing not complete{within}: vehicles {list(f.data['airborne'])}"
+
+
+FAILURE_TEXT: dict[FailureKind, Callable[[Failure], str]] = {
+    FailureKind.NOT_HEARD: lambda f: f"vehicles {list(f.data['missing'])} not heard within {f.data['timeout_s']:.0f} s",
+    FailureKind.UNSUPPORTED_AUTOPILOT: lambda f: f"vehicle {f.sysid}: {f.data['error']}",
+    FailureKind.PREFLIGHT_TIMEOUT: lambda f: (f"preflight not passed within {f.data['timeout_s']:.0f} s: "
+                                              f"{problems_text(f.data['problems'])}"),
+    FailureKind.ARM_TIMEOUT: lambda f: "arming did not complete",
+    FailureKind.TAKEOFF_TIMEOUT: lambda f: (f"takeoff not complete within {f.data['timeout_s']:.0f} s: "
+                                            f"vehicles {list(f.data['down'])}"),
+    FailureKind.FORM_UP_TIMEOUT: lambda f: (f"form-up not reached within {f.data['timeout_s']:.0f} s "
+                                            f"(vehicle {f.sysid} |e|={f.data['error_m']:.2f} m)"),
+    FailureKind.LAND_TIMEOUT: _land_timeout,
+    FailureKind.COMMAND_FAILED: lambda f: f"vehicle {f.sysid}: {f.data['command']} failed: {f.data['detail']}",
+    FailureKind.LINK_LOST: _link_lost,
+    FailureKind.POSITION_STALE: _stale,
+    FailureKind.LEFT_MODE: _left_mode,
+    FailureKind.VEHICLE_EXITED: lambda f: f"vehicle_sim {f.sysid} exited with status {f.data['returncode']}",
+    FailureKind.OPERATOR_HOLD: lambda f: f"hold {f.data['reason']}",
+    FailureKind.OPERATOR_LAND: lambda f: f"{f.data['what']} {f.data['reason']} before the formation flight ended",
+    FailureKind.INTERRUPTED: lambda f: str(f.data["reason"]),
+}
+
+
 def failure_text(f: Failure) -> str:
-    d, s = f.data, f.sysid
-    k = f.kind
-    if k is FailureKind.NOT_HEARD:
-        return f"vehicles {list(d['missing'])} not heard within {d['timeout_s']:.0f} s"
-    if k is FailureKind.UNSUPPORTED_AUTOPILOT:
-        return f"vehicle {s}: {d['error']}"
-    if k is FailureKind.PREFLIGHT_TIMEOUT:
-        return f"preflight not passed within {d['timeout_s']:.0f} s: {problems_text(d['problems'])}"
-    if k is FailureKind.ARM_TIMEOUT:
-        return "arming did not complete"
-    if k is FailureKind.TAKEOFF_TIMEOUT:
-        return f"takeoff not complete within {d['timeout_s']:.0f} s: vehicles {list(d['down'])}"
-    if k is FailureKind.FORM_UP_TIMEOUT:
-        return f"form-up not reached within {d['timeout_s']:.0f} s (vehicle {s} |e|={d['error_m']:.2f} m)"
-    if k is FailureKind.LAND_TIMEOUT:
-        within = f" within {d['timeout_s']:.0f} s" if d.get("timeout_s") is not None else ""
-        return f"landing not complete{within}: vehicles {list(d['airborne'])}"
-    if k is FailureKind.COMMAND_FAILED:
-        return f"vehicle {s}: {d['command']} failed: {d['detail']}"
-    if k is FailureKind.LINK_LOST:
-        if d["leader"]:
-            return f"leader {s} lost ({d['why']}); every follower holds"
-        return f"vehicle {s}: link lost ({d['why']}); follower {s} cannot be commanded, the whole fleet holds"
-    if k is FailureKind.POSITION_STALE:
-        hb = d["heartbeat_age_s"]
-        heard = f"last HEARTBEAT {hb:.1f} s ago" if hb != float("inf") else "no HEARTBEAT"
-        return (f"{d['role']} {s} position telemetry stale (no GLOBAL_POSITION_INT for {d['age_s']:.1f} s, "
-                f"{heard}); {_who(d['leader'])}")
-    if k is FailureKind.LEFT_MODE:
-        text = f"{d['role']} {s} left {d['wanted']} (now {d['mode']}); {_who(d['leader'])}"
-        return text + (f'; vehicle {s} said "{d["said"]}"' if d.get("said") else "")
-    if k is FailureKind.VEHICLE_EXITED:
-        return f"vehicle_sim {s} exited with status {d['returncode']}"
-    if k is FailureKind.OPERATOR_HOLD:
-        return f"hold {d['reason']}"
-    if k is FailureKind.OPERATOR_LAND:
-        return f"{d['what']} {d['reason']} before the formation flight ended"
-    if k is FailureKind.INTERRUPTED:
-        return str(d["reason"])
-    raise AssertionError(k)  # pragma: no cover
+    return FAILURE_TEXT[f.kind](f)
 
 
 def problems_text(problems: dict[int, Sequence[object]]) -> str:
@@ -69,44 +77,41 @@ def problems_text(problems: dict[int, Sequence[object]]) -> str:
                      for s, why in sorted(problems.items()))
 
 
+def _failed(n: Notice) -> str:
+    assert n.failure is not None
+    suffix = "" if n.failure.kind in HOLD_SAYING else "; every vehicle holds"
+    return f"FAILED: {failure_text(n.failure)}{suffix}"
+
+
+def _offsets(n: Notice) -> str:
+    return "offsets now " + ", ".join(f"{s}: ({dx:g}, {dy:g})" for s, (dx, dy) in sorted(n.data["offsets"].items()))
+
+
+NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
+    NoticeKind.PHASE: lambda n: f"phase {n.data['phase']}",
+    NoticeKind.ALL_HEARD: lambda n: f"all {n.data['n']} vehicles heard",
+    NoticeKind.PREFLIGHT_PASSED: lambda n: ("preflight passed: ready (arm, take off)" if n.data.get("waiting")
+                                            else "preflight passed"),
+    NoticeKind.ALL_ARMED: lambda n: f"all {n.data['n']} vehicles armed",
+    NoticeKind.VEHICLE_UP: lambda n: f"vehicle {n.sysid} up at {n.data['alt_m']:.1f} m",
+    NoticeKind.ALL_UP: lambda n: ("all vehicles up: airborne (start formation, hold, land)" if n.data.get("waiting")
+                                  else "all vehicles up"),
+    NoticeKind.FLIGHT_COMPLETE: lambda n: f"formation flight of {n.data['duration_s']:.0f} s complete",
+    NoticeKind.ALL_DOWN: lambda n: f"all {n.data['n']} vehicles down: ready",
+    NoticeKind.DISARMED_ON_GROUND: lambda n: f"vehicles {list(n.data['sysids'])} disarmed on the ground: ready",
+    NoticeKind.LINK_LOST_WAITING: lambda n: f"vehicle {n.sysid}: link lost (no HEARTBEAT); waiting for the fleet",
+    NoticeKind.HOLD: lambda n: f"hold: {n.data['why']}",
+    NoticeKind.LANDING: lambda n: f"{n.data['what']} {n.data['reason']}",
+    NoticeKind.INTERRUPTED: lambda n: f"{n.data['reason']}: landing the fleet",
+    NoticeKind.OFFSETS: _offsets,
+    NoticeKind.FAILED: _failed,
+    NoticeKind.FINISHED: lambda n: ("OK: " if n.data["ok"] else "stopped: ") + str(n.data["reason"]),
+}
+
+
 def describe(n: Notice) -> str:
     """One line for a mission event."""
-    d, k = n.data, n.kind
-    if k is NoticeKind.PHASE:
-        return f"phase {d['phase']}"
-    if k is NoticeKind.ALL_HEARD:
-        return f"all {d['n']} vehicles heard"
-    if k is NoticeKind.PREFLIGHT_PASSED:
-        return "preflight passed: ready (arm, take off)" if d.get("waiting") else "preflight passed"
-    if k is NoticeKind.ALL_ARMED:
-        return f"all {d['n']} vehicles armed"
-    if k is NoticeKind.VEHICLE_UP:
-        return f"vehicle {n.sysid} up at {d['alt_m']:.1f} m"
-    if k is NoticeKind.ALL_UP:
-        return "all vehicles up: airborne (start formation, hold, land)" if d.get("waiting") else "all vehicles up"
-    if k is NoticeKind.FLIGHT_COMPLETE:
-        return f"formation flight of {d['duration_s']:.0f} s complete"
-    if k is NoticeKind.ALL_DOWN:
-        return f"all {d['n']} vehicles down: ready"
-    if k is NoticeKind.DISARMED_ON_GROUND:
-        return f"vehicles {list(d['sysids'])} disarmed on the ground: ready"
-    if k is NoticeKind.LINK_LOST_WAITING:
-        return f"vehicle {n.sysid}: link lost (no HEARTBEAT); waiting for the fleet"
-    if k is NoticeKind.HOLD:
-        return f"hold: {d['why']}"
-    if k is NoticeKind.LANDING:
-        return f"{d['what']} {d['reason']}"
-    if k is NoticeKind.INTERRUPTED:
-        return f"{d['reason']}: landing the fleet"
-    if k is NoticeKind.OFFSETS:
-        return "offsets now " + ", ".join(f"{s}: ({dx:g}, {dy:g})" for s, (dx, dy) in sorted(d["offsets"].items()))
-    if k is NoticeKind.FAILED:
-        assert n.failure is not None
-        reason = failure_text(n.failure)
-        return f"FAILED: {reason}" + ("" if n.failure.kind in HOLD_SAYING else "; every vehicle holds")
-    if k is NoticeKind.FINISHED:
-        return ("OK: " if d["ok"] else "stopped: ") + str(d["reason"])
-    raise AssertionError(k)  # pragma: no cover
+    return NOTICE_TEXT[n.kind](n)
 
 
 def altitudes_text(mission: Mission) -> str:

@@ -1,0 +1,146 @@
+"""The mission machine alone: synthetic observations in, typed effects out (no MAVLink, no sim)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from formation.mission import (
+    AUTOMATIC,
+    OPERATOR,
+    TRANSITIONS,
+    Arm,
+    Command,
+    CommandResult,
+    FailureKind,
+    FleetObs,
+    LandedState,
+    LockFrame,
+    Mission,
+    MissionPlan,
+    Notice,
+    NoticeKind,
+    Phase,
+    Pose,
+    Reply,
+    Setpoint,
+    Tick,
+    VehicleObs,
+)
+from formation.mission import actions as act
+from formation.mission.effects import SetpointFrame
+from formation.mission.phases import Trigger
+from formation.mission.text import FAILURE_TEXT, NOTICE_TEXT
+from formation.shapes import Offset
+
+PLAN = MissionPlan(leader=1, followers=(2, 3), offsets={2: Offset(-4, 4), 3: Offset(-4, -4)},
+                   takeoff_alt_m={1: 5.0, 2: 5.0, 3: 5.0}, takeoff_delay_s={1: 0.0, 2: 0.0, 3: 0.0}, duration_s=10.0)
+
+
+def vehicle(sysid: int, now_s: float, **kw: object) -> VehicleObs:
+    base = VehicleObs(sysid, heard=True, connected=True, mode_name="GUIDED", velocity_mode_name="GUIDED",
+                      landed_state=LandedState.ON_GROUND, relative_alt_m=0.0, last_heartbeat_s=now_s,
+                      position_rx_s=now_s, pose=Pose(0.0, 4.0 * (sysid - 2), 0.0, 0, 0, 0, 0.0, 0.0))
+    return replace(base, **kw)  # type: ignore[arg-type]
+
+
+def fleet(now_s: float, **per: dict[str, object]) -> FleetObs:
+    return FleetObs({s: vehicle(s, now_s, **per.get(f"v{s}", {})) for s in (1, 2, 3)})
+
+
+def commands(effects: list[object]) -> list[Command]:
+    return [e for e in effects if isinstance(e, Command)]
+
+
+def accept_all(m: Mission, effects: list[object], now_s: float) -> list[object]:
+    out: list[object] = []
+    for c in commands(effects):
+        out += m.handle(CommandResult(c.cmd_id, c.sysid, c.action, True, "CMD"), now_s)
+    return out
+
+
+def test_from_ground_to_formation_the_effects_are_typed_and_in_order() -> None:
+    m = Mission(PLAN, AUTOMATIC)
+    out = m.handle(Tick(fleet(0.0)), 0.0)
+    assert [n.data["phase"] for n in out if isinstance(n, Notice) and n.kind is NoticeKind.PHASE] == [
+        "connect", "preflight"]
+    out = m.handle(Tick(fleet(0.05)), 0.05)
+    assert any(isinstance(e, LockFrame) for e in out) and m.phase is Phase.ARM
+    assert [(c.sysid, c.action) for c in commands(out)] == [(s, act.TAKEOFF_MODE) for s in (1, 2, 3)]
+    accept_all(m, out, 0.1)
+    out = m.handle(Tick(fleet(0.1)), 0.1)
+    assert [(c.sysid, c.action) for c in commands(out)] == [(s, act.ARM) for s in (1, 2, 3)]
+    accept_all(m, out, 0.15)
+    out = m.handle(Tick(fleet(0.15, v1={"armed": True}, v2={"armed": True}, v3={"armed": True})), 0.15)
+    assert m.phase is Phase.TAKEOFF and [c.action for c in commands(out)] == [act.takeoff(5.0)] * 3
+    assert not any(isinstance(e, Setpoint) for e in out)
+    accept_all(m, out, 0.2)
+    up = {"armed": True, "landed_state": LandedState.IN_AIR, "relative_alt_m": 5.0}
+    out = m.handle(Tick(fleet(0.2, v1=up, v2=up, v3=up)), 0.2)
+    assert m.phase is Phase.FORM_UP
+    out = m.handle(Tick(fleet(0.25, v1=up, v2=up, v3=up)), 0.25)
+    sps = [e for e in out if isinstance(e, Setpoint)]
+    assert [(s.sysid, s.frame) for s in sps] == [(1, SetpointFrame.NED), (2, SetpointFrame.BODY),
+                                                 (3, SetpointFrame.BODY)]
+
+
+def flying(policy=AUTOMATIC) -> tuple[Mission, dict[str, object]]:
+    m = Mission(PLAN, policy)
+    up = {"armed": True, "landed_state": LandedState.IN_AIR, "relative_alt_m": 5.0, "in_velocity_control": True}
+    t = 0.0
+    for _ in range(12):
+        out = m.handle(Tick(fleet(t, v1=up, v2=up, v3=up)), t)
+        t += 0.05
+        accept_all(m, out, t)
+        if policy is OPERATOR and m.phase is Phase.READY:
+            accept_all(m, m.handle(Arm(request_id=0), t), t)
+    return m, up
+
+
+def test_a_lost_leader_holds_the_followers_and_stops_them_at_once() -> None:
+    m, up = flying()
+    assert m.phase in (Phase.FORM_UP, Phase.FLY), m.phase
+    t = 1.0
+    out = m.handle(Tick(fleet(t, v1={**up, "connected": False}, v2=up, v3=up)), t)
+    assert m.phase is Phase.FAILED
+    f = m.result.failure
+    assert f.kind is FailureKind.LINK_LOST and f.sysid == 1 and f.uncommanded == (1,)
+    assert [(e.sysid, e.vx_m_s, e.vy_m_s) for e in out if isinstance(e, Setpoint)] == [(2, 0.0, 0.0), (3, 0.0, 0.0)]
+    assert [(c.sysid, c.action) for c in commands(out)] == [(2, act.HOLD), (3, act.HOLD)]
+    failed = [e for e in out if isinstance(e, Notice) and e.kind is NoticeKind.FAILED]
+    assert len(failed) == 1 and failed[0].failure is f
+    accept_all(m, out, t + 0.05)
+    assert m.finished
+
+
+def test_a_refused_command_is_a_typed_failure_naming_the_command() -> None:
+    m = Mission(PLAN, AUTOMATIC)
+    m.handle(Tick(fleet(0.0)), 0.0)
+    out = m.handle(Tick(fleet(0.05)), 0.05)
+    c = commands(out)[1]
+    m.handle(CommandResult(c.cmd_id, c.sysid, c.action, False, "MAV_CMD_DO_SET_MODE", "MAV_RESULT_DENIED", 2), 0.1)
+    m.handle(Tick(fleet(0.1)), 0.1)
+    assert m.phase is Phase.FAILED
+    assert m.result.reason == "vehicle 2: MAV_CMD_DO_SET_MODE failed: MAV_RESULT_DENIED"
+
+
+def test_operator_requests_get_exactly_one_reply() -> None:
+    m = Mission(PLAN, OPERATOR)
+    m.handle(Tick(fleet(0.0)), 0.0)
+    m.handle(Tick(fleet(0.05)), 0.05)
+    assert m.phase is Phase.READY
+    out = m.handle(Arm(request_id=7), 0.05)
+    assert m.phase is Phase.ARM and not [e for e in out if isinstance(e, Reply)]  # answered when armed
+    out = accept_all(m, out, 0.1)
+    out += accept_all(m, m.handle(Tick(fleet(0.1)), 0.1), 0.15)
+    armed = {"armed": True}
+    out += m.handle(Tick(fleet(0.15, v1=armed, v2=armed, v3=armed)), 0.15)
+    replies = [e for e in out if isinstance(e, Reply)]
+    assert replies == [Reply(7, True, "arming 3 vehicles: all vehicles armed")] and m.phase is Phase.ARMED
+
+
+def test_the_table_and_the_texts_cover_everything() -> None:
+    for (phase, trigger), target in TRANSITIONS.items():
+        assert isinstance(phase, Phase) and isinstance(trigger, Trigger), (phase, trigger, target)
+    assert set(FAILURE_TEXT) == set(FailureKind) and set(NOTICE_TEXT) == set(NoticeKind)
+    # A failure can happen in every phase but the two final ones.
+    assert {p for (p, t) in TRANSITIONS if t is Trigger.FAILURE} == set(Phase) - {Phase.FAILED, Phase.DONE}
