@@ -177,6 +177,7 @@ def mission_plan(sc: Scenario, duration_s: float | None = None) -> MissionPlan:
         connect_timeout_s=float(g.get("connect_timeout_s", 30.0)),
         takeoff_timeout_s=float(g.get("takeoff_timeout_s", 60.0)),
         land_timeout_s=float(g.get("land_timeout_s", 120.0)),
+        hold_timeout_s=float(g.get("hold_timeout_s", 60.0)),
     )
 
 

@@ -63,6 +63,7 @@ class GcsSection:
     connect_timeout_s: float = 30.0  # sim seconds to hear every vehicle and pass preflight
     takeoff_timeout_s: float = 60.0
     land_timeout_s: float = 120.0
+    hold_timeout_s: float = 60.0  # a headless mission held this long with no command lands (end_action)
     signing_passphrase_env: str | None = None  # env var with the signing passphrase (like --signing-key)
 
     def __post_init__(self) -> None:
@@ -74,7 +75,7 @@ class GcsSection:
             raise ValueError(f"speedup must be > 0, got {self.speedup}")
         if self.duration_s is not None and not self.duration_s > 0.0:
             raise ValueError(f"duration_s must be > 0, got {self.duration_s}")
-        for name in ("connect_timeout_s", "takeoff_timeout_s", "land_timeout_s"):
+        for name in ("connect_timeout_s", "takeoff_timeout_s", "land_timeout_s", "hold_timeout_s"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be > 0")
         env = self.signing_passphrase_env
@@ -152,7 +153,7 @@ class GcsConfig:
         return MissionPlan.build(self.fleet, self.formation, leader=self.leader, trajectory=self.trajectory,
                                  duration_s=self.flight_duration_s(), end_action=g.end_action,
                                  connect_timeout_s=g.connect_timeout_s, takeoff_timeout_s=g.takeoff_timeout_s,
-                                 land_timeout_s=g.land_timeout_s)
+                                 land_timeout_s=g.land_timeout_s, hold_timeout_s=g.hold_timeout_s)
 
 
 def _from_mapping(data: object, source: str) -> GcsConfig:

@@ -90,6 +90,7 @@ class FailureKind(enum.Enum):
     OPERATOR_HOLD = "operator_hold"  # reason
     OPERATOR_LAND = "operator_land"  # what, reason (the automatic mission landed early)
     INTERRUPTED = "interrupted"  # reason
+    HOLD_TIMEOUT = "hold_timeout"  # timeout_s: held that long with no word (the automatic run lands)
 
 
 @dataclass(frozen=True)

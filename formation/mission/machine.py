@@ -74,7 +74,7 @@ from formation.mission.supervision import left_mode, link_lost, position_stale
 from formation.mission.text import failure_text
 from formation.shapes import Offset
 from formation.sliding_mode import LawState
-from formation.trajectory import Trajectory, make_trajectory
+from formation.trajectory import Trajectory, TrajectorySample, make_trajectory
 
 UP_FRACTION = 0.95  # take-off done at this fraction of the altitude when there is no landed state
 HOLD_WAIT_S = 5.0  # after a failure, how long to wait for the holds' acknowledgements
@@ -122,6 +122,27 @@ class _Waiter:
     check: Callable[[], Reply | None]
 
 
+@dataclass(frozen=True)
+class _Pause:
+    """A formation flight held mid-way: where its trajectory was, and since when."""
+
+    traj_t_s: float
+    since_s: float
+    flying: bool  # the trajectory had started (fly), or not yet (form_up)
+
+
+class _AtRest:
+    """A trajectory frozen at one instant, at rest: a resumed flight forms up on this."""
+
+    def __init__(self, inner: Trajectory, t_s: float) -> None:
+        self.t0_s = inner.t0_s
+        s = inner.sample(t_s)
+        self._sample = TrajectorySample(s.pos_ned_m, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), s.yaw_rad, 0.0)
+
+    def sample(self, t_s: float) -> TrajectorySample:
+        return self._sample
+
+
 @dataclass
 class _Land:
     """The land phase's data: LAND or RTL, and why (a failure the automatic run ends with)."""
@@ -155,6 +176,10 @@ class Mission:
     _takeoff_alt_m: dict[int, float] = field(default_factory=dict)
     _hold_why: str = ""
     _hold_exclude: tuple[int, ...] = ()
+    _paused: _Pause | None = None  # the hold phase's data: a formation flight to resume
+    _resume: _Pause | None = None  # the form_up phase's data: the flight it resumes
+    _traj_t0_s: float = 0.0  # trajectory time at fly start (0, or where a resumed flight was)
+    _held_s: float = 0.0  # formation time spent held (not flight time)
     _failure: Failure | None = None  # entering FAILED: why
     _waiters: list[_Waiter] = field(default_factory=list)
     _next_cmd_id: int = 1
@@ -220,6 +245,8 @@ class Mission:
             target = self.policy.decisions[target]
             if trigger is Trigger.ARMED and self._takeoff_after_arm:
                 target = Phase.TAKEOFF
+            if target is STAY:
+                return True
         assert isinstance(target, Phase)
         self._enter(target, now_s)
         return True
@@ -286,21 +313,31 @@ class Mission:
 
     def _enter_form_up(self, now_s: float) -> None:
         self.chains = {}
-        self.formation_start_s = now_s
         self.fly_start_s = None
         self.law_states = {}
         self.last_control = None
-        self.record = FlightRecord(self.plan.followers)
+        resume = self._resume
+        if resume is not None:  # the same flight goes on: same record, same clock, the held time not counted
+            self._held_s += now_s - resume.since_s
+            self._traj_t0_s = resume.traj_t_s
+        else:
+            self.formation_start_s = now_s
+            self.record = FlightRecord(self.plan.followers)
+            self._held_s, self._traj_t0_s = 0.0, 0.0
         self._velocity_mode_at_s = {s: now_s + self.obs[s].prestream_s for s in self.plan.sysids
                                     if not self.obs[s].in_velocity_control}
 
     def _enter_fly(self, now_s: float) -> None:
         self.fly_start_s = now_s
+        if self._resume is not None and not self._resume.flying:
+            self._traj_t0_s = 0.0  # held during the first form-up: the trajectory starts now
+        self._resume = None
 
     def _enter_hold(self, now_s: float) -> None:
         self._velocity_mode_at_s = {}
         self._set_chains({s: (act.HOLD,) for s in self._flying_reachable(self._hold_exclude)}, now_s)
-        self._notice(NoticeKind.HOLD, why=self._hold_why)
+        lands = self.policy.decisions[Decision.ON_HOLD_TIMEOUT] is Phase.LAND
+        self._notice(NoticeKind.HOLD, why=self._hold_why, timeout_s=self.plan.hold_timeout_s if lands else None)
 
     def _enter_land(self, now_s: float) -> None:
         self._velocity_mode_at_s = {}
@@ -466,7 +503,7 @@ class Mission:
             self._fail(Failure(FailureKind.TAKEOFF_TIMEOUT, data={"down": down,
                                                                   "timeout_s": self.plan.takeoff_timeout_s}), now_s)
 
-    def _control(self, now_s: float, t_traj_s: float) -> None:
+    def _control(self, now_s: float, t_traj_s: float, trajectory: Trajectory | None = None) -> None:
         assert self.formation_start_s is not None
         for s, at in list(self._velocity_mode_at_s.items()):
             if now_s >= at:
@@ -481,7 +518,7 @@ class Mission:
         if left is not None:
             self._fail(left, now_s)
             return
-        out = control(self.plan, self.obs, self.trajectory, t_traj_s, self.law_states,
+        out = control(self.plan, self.obs, trajectory or self.trajectory, t_traj_s, self.law_states,
                       now_s - self.formation_start_s)
         if out is None:
             self._emit(*stop_setpoints(s for s in self.plan.sysids if self.obs[s].autopilot_error is None))
@@ -492,8 +529,12 @@ class Mission:
         self._emit(*out.setpoints)
 
     def _tick_form_up(self, now_s: float) -> None:
-        # Before t0 every trajectory holds its start pose at rest.
-        self._control(now_s, self.trajectory.t0_s - 1.0)
+        if self._resume is not None and self._resume.flying:
+            # A resumed flight forms up where its trajectory was, at rest.
+            self._control(now_s, 0.0, _AtRest(self.trajectory, self._resume.traj_t_s))
+        else:
+            # Before t0 every trajectory holds its start pose at rest.
+            self._control(now_s, self.trajectory.t0_s - 1.0)
         if self.phase is not Phase.FORM_UP:
             return
         elapsed = self.elapsed_s(now_s)
@@ -507,12 +548,20 @@ class Mission:
                                                                        "timeout_s": self.plan.form_up_timeout_s}),
                        now_s)
 
+    def _flown_s(self, now_s: float) -> float:
+        """Formation flight time so far (held time does not count)."""
+        return 0.0 if self.formation_start_s is None else now_s - self.formation_start_s - self._held_s
+
+    def _traj_time_s(self, now_s: float) -> float:
+        return self._traj_t0_s + (0.0 if self.fly_start_s is None else now_s - self.fly_start_s)
+
     def _tick_fly(self, now_s: float) -> None:
         assert self.fly_start_s is not None and self.formation_start_s is not None
-        self._control(now_s, now_s - self.fly_start_s)
-        if self.phase is Phase.FLY and now_s - self.formation_start_s >= self.plan.duration_s:
+        self._control(now_s, self._traj_time_s(now_s))
+        if self.phase is Phase.FLY and self._flown_s(now_s) >= self.plan.duration_s:
             self._notice(NoticeKind.FLIGHT_COMPLETE, duration_s=self.plan.duration_s)
             self._hold_why, self._hold_exclude = "the formation holds (land, RTL or start again)", ()
+            self._paused = None
             self._fire(Trigger.FLIGHT_COMPLETE, now_s)
 
     def _tick_land(self, now_s: float) -> None:
@@ -534,6 +583,16 @@ class Mission:
     def _tick_idle(self, now_s: float) -> None:
         pass
 
+    def _tick_hold(self, now_s: float) -> None:
+        if self.elapsed_s(now_s) > self.plan.hold_timeout_s and (Phase.HOLD, Trigger.HOLD_TIMEOUT) in TRANSITIONS:
+            if self.policy.decisions[Decision.ON_HOLD_TIMEOUT] is Phase.LAND:
+                self._land = _Land(self.plan.end_action == "rtl",
+                                   Failure(FailureKind.HOLD_TIMEOUT, data={"timeout_s": self.plan.hold_timeout_s}))
+                self._notice(NoticeKind.LANDING, severity=Severity.WARNING, what="RTL" if self._land.rtl else "land",
+                             reason=f"after {self.plan.hold_timeout_s:.0f} s held with no command")
+            self._paused = None
+            self._fire(Trigger.HOLD_TIMEOUT, now_s)
+
     _TICKS: ClassVar[dict[Phase, Callable[[Mission, float], None]]] = {
         Phase.CONNECT: _tick_connect,
         Phase.PREFLIGHT: _tick_preflight,
@@ -544,7 +603,7 @@ class Mission:
         Phase.AIRBORNE: _tick_idle,
         Phase.FORM_UP: _tick_form_up,
         Phase.FLY: _tick_fly,
-        Phase.HOLD: _tick_idle,
+        Phase.HOLD: _tick_hold,
         Phase.LAND: _tick_land,
     }
 
@@ -583,7 +642,7 @@ class Mission:
 
     def _gate(self, what: str, trigger: Trigger, request_id: int, *, on_ground: bool = False) -> bool:
         """Refuse a request the policy does not take, or a ground start that is not possible."""
-        if trigger not in self.policy.requests:
+        if not self.policy.takes(trigger, self.phase):
             self._refuse(request_id, f"{what}: the mission runs automatically (headless); "
                                      "start gcs with the TUI for an operator-driven mission")
             return False
@@ -645,8 +704,11 @@ class Mission:
         if down:
             self._refuse(ev.request_id, f"start_formation: vehicles {down} are not flying")
             return
+        self._resume, self._paused = (self._paused if self.phase is Phase.HOLD else None), None
+        resumed = self._resume is not None
         self._fire(Trigger.REQ_START, now_s)
-        self._reply(ev.request_id, True, f"formation started: {len(self.plan.followers)} followers forming up "
+        what = "formation resumed" if resumed else "formation started"
+        self._reply(ev.request_id, True, f"{what}: {len(self.plan.followers)} followers forming up "
                                          f"on leader {self.plan.leader}")
 
     def _on_hold(self, ev: Hold, now_s: float) -> None:
@@ -660,6 +722,8 @@ class Mission:
         self._hold_why, self._hold_exclude = ev.reason, tuple(ev.exclude)
         self._failure = Failure(FailureKind.OPERATOR_HOLD, data={"reason": ev.reason}, uncommanded=tuple(ev.exclude))
         self._active_before = self.phase in ACTIVE_CONTROL
+        if self.phase in ACTIVE_CONTROL:
+            self._paused = _Pause(self._traj_time_s(now_s), now_s, flying=self.phase is Phase.FLY)
         target = self.policy.decisions[Decision.ON_HOLD_REQUEST]
         if self.phase is Phase.FAILED and target is Phase.FAILED:
             self._refuse(ev.request_id, f"hold: the mission is over (phase {self.phase.value})")

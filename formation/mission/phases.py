@@ -7,7 +7,7 @@
 
 ``TRANSITIONS[(phase, trigger)]`` is either the next phase, ``STAY`` (the request changes the
 phase's data, not the phase) or a ``Decision``: one of the few points where the automatic and
-the operator-driven missions differ; a ``policy.Policy`` maps each decision to a phase. A
+the operator-driven missions differ; a ``policy.Policy`` maps each decision to a phase (or STAY). A
 request whose ``(phase, trigger)`` is not in the table is refused.
 """
 
@@ -54,6 +54,7 @@ class Trigger(enum.Enum):
     DISARMED = "disarmed"
     LINK_LOST = "link_lost"
     LAND_TIMEOUT = "land_timeout"
+    HOLD_TIMEOUT = "hold_timeout"
     FAILURE = "failure"
     INTERRUPT = "interrupt"
     REQ_ARM = "arm"
@@ -70,7 +71,8 @@ class Decision(enum.Enum):
     AFTER_FLIGHT = "after_flight"  # automatic: land; operator: hold
     AFTER_LANDING = "after_landing"  # automatic: done; operator: ready
     ON_LAND_TIMEOUT = "on_land_timeout"  # automatic: done (failed); operator: failed (holds)
-    ON_HOLD_REQUEST = "on_hold_request"  # automatic: failed (the run stops); operator: hold
+    ON_HOLD_REQUEST = "on_hold_request"  # both: hold (the automatic run pauses, it does not fail)
+    ON_HOLD_TIMEOUT = "on_hold_timeout"  # automatic: land (nobody said anything); operator: stay
 
 
 class Stay(enum.Enum):
@@ -105,6 +107,7 @@ def _table() -> dict[tuple[Phase, Trigger], Target]:
         (Phase.FLY, Trigger.FLIGHT_COMPLETE): Decision.AFTER_FLIGHT,
         (Phase.LAND, Trigger.ALL_DOWN): Decision.AFTER_LANDING,
         (Phase.LAND, Trigger.LAND_TIMEOUT): Decision.ON_LAND_TIMEOUT,
+        (Phase.HOLD, Trigger.HOLD_TIMEOUT): Decision.ON_HOLD_TIMEOUT,
         (Phase.CONNECT, Trigger.INTERRUPT): Phase.DONE,
         (Phase.PREFLIGHT, Trigger.INTERRUPT): Phase.DONE,
     }

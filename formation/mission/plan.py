@@ -30,6 +30,7 @@ class MissionPlan:
     connect_timeout_s: float = 30.0  # hear everyone and pass preflight
     takeoff_timeout_s: float = 60.0  # arm, and take off
     land_timeout_s: float = 120.0
+    hold_timeout_s: float = 60.0  # an automatic mission held this long with no command lands
     form_up_tolerance_m: float = 0.3
     form_up_min_s: float = 0.0
     form_up_timeout_s: float = 30.0
@@ -59,6 +60,7 @@ class MissionPlan:
         connect_timeout_s: float = 30.0,
         takeoff_timeout_s: float = 60.0,
         land_timeout_s: float = 120.0,
+        hold_timeout_s: float = 60.0,
     ) -> MissionPlan:
         """The plan of a scenario (the gcs's config and the offline scenario share these tables)."""
         return cls(
@@ -75,6 +77,7 @@ class MissionPlan:
             connect_timeout_s=connect_timeout_s,
             takeoff_timeout_s=takeoff_timeout_s,
             land_timeout_s=land_timeout_s,
+            hold_timeout_s=hold_timeout_s,
             form_up_tolerance_m=formation.form_up_tolerance_m,
             form_up_min_s=formation.form_up_min_s,
             form_up_timeout_s=formation.form_up_timeout_s,

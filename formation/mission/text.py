@@ -64,6 +64,7 @@ FAILURE_TEXT: dict[FailureKind, Callable[[Failure], str]] = {
     FailureKind.OPERATOR_HOLD: lambda f: f"hold {f.data['reason']}",
     FailureKind.OPERATOR_LAND: lambda f: f"{f.data['what']} {f.data['reason']} before the formation flight ended",
     FailureKind.INTERRUPTED: lambda f: str(f.data["reason"]),
+    FailureKind.HOLD_TIMEOUT: lambda f: f"held {f.data['timeout_s']:.0f} s with no command: landed",
 }
 
 
@@ -100,7 +101,9 @@ NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
     NoticeKind.ALL_DOWN: lambda n: f"all {n.data['n']} vehicles down: ready",
     NoticeKind.DISARMED_ON_GROUND: lambda n: f"vehicles {list(n.data['sysids'])} disarmed on the ground: ready",
     NoticeKind.LINK_LOST_WAITING: lambda n: f"vehicle {n.sysid}: link lost (no HEARTBEAT); waiting for the fleet",
-    NoticeKind.HOLD: lambda n: f"hold: {n.data['why']}",
+    NoticeKind.HOLD: lambda n: f"hold: {n.data['why']}" + (
+        f"; landing in {n.data['timeout_s']:.0f} s unless told (start_formation resumes, land lands)"
+        if n.data.get("timeout_s") is not None else ""),
     NoticeKind.LANDING: lambda n: f"{n.data['what']} {n.data['reason']}",
     NoticeKind.INTERRUPTED: lambda n: f"{n.data['reason']}: landing the fleet",
     NoticeKind.OFFSETS: _offsets,

@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from formation.mission import Arm, FailureKind, Hold, Land, Phase, StartFormation, Takeoff
+from formation.mission import Arm, FailureKind, Hold, Land, NoticeKind, Phase, StartFormation, Takeoff
+from formation.mission.text import describe
 
 
 def wait_phase(w, phase: Phase, within_s: float = 60.0) -> None:
@@ -88,5 +89,55 @@ def test_every_transition_is_in_the_table_and_each_policy_decides_every_decision
     for policy in (AUTOMATIC, OPERATOR):
         assert set(policy.decisions) == set(Decision)
     reachable = {t for t in TRANSITIONS.values() if isinstance(t, Phase)}
-    reachable |= {p for policy in (AUTOMATIC, OPERATOR) for p in policy.decisions.values()}
+    reachable |= {p for policy in (AUTOMATIC, OPERATOR) for p in policy.decisions.values() if isinstance(p, Phase)}
     assert reachable | {Phase.CONNECT} == set(Phase)  # every phase is entered from the table
+
+
+def test_a_hold_pauses_the_automatic_mission_and_start_formation_resumes_where_it_was(make_world):
+    w = make_world(duration_s=20.0)
+    w.run(60.0, stop_at=Phase.FLY)
+    w.run(w.net.now_s + 4.0)
+    north_at_hold = w.peers[1].n
+    r = w.request(Hold)
+    assert w.mission.phase is Phase.HOLD and w.mission.result is None  # a pause, not a failure
+    w.run(w.net.now_s + 5.0)
+    assert all(p.mode_changes[-1] == mavlink2.COPTER_MODE_BRAKE for p in w.peers.values())
+    assert w.mission.phase is Phase.HOLD and not w.mission.finished
+    r = w.request(StartFormation)
+    assert r.ok and r.text.startswith("formation resumed"), r
+    w.run(w.net.now_s + 60.0)
+    r = w.mission.result
+    assert r is not None and r.ok and w.mission.phase is Phase.DONE, w.log()[-6:]
+    # It flew on from where it was: the leader never went back south toward the start.
+    assert w.peers[1].n > north_at_hold
+    entered = w.entered()
+    assert entered[entered.index(Phase.HOLD):] == [Phase.HOLD, Phase.FORM_UP, Phase.FLY, Phase.LAND, Phase.DONE]
+    # The flight time excludes the hold: 20 s flown in all, then the landing.
+    assert any(n.kind is NoticeKind.FLIGHT_COMPLETE for n in w.notices)
+
+
+def test_an_automatic_mission_held_with_no_command_lands_after_the_hold_timeout(make_world):
+    w = make_world(duration_s=60.0, hold_timeout_s=5.0)
+    w.run(60.0, stop_at=Phase.FLY)
+    held_at = w.net.now_s
+    w.request(Hold)
+    hold = next(n for n in w.notices if n.kind is NoticeKind.HOLD)
+    assert hold.data["timeout_s"] == 5.0 and "landing in 5 s unless told" in describe(hold)
+    w.run(w.net.now_s + 60.0)
+    r = w.mission.result
+    assert w.mission.phase is Phase.DONE and r is not None and not r.ok
+    assert r.failure.kind is FailureKind.HOLD_TIMEOUT and r.reason == "held 5 s with no command: landed"
+    land_at = next(e.t_s for e in w.driver.events if e.notice.kind is NoticeKind.PHASE
+                   and e.notice.data["phase"] == "land")
+    assert 5.0 <= land_at - held_at <= 5.2
+    assert all(not p.armed for p in w.peers.values())
+
+
+def test_the_operator_mission_hovers_past_the_hold_timeout(make_world):
+    w = make_world(operator=True, hold_timeout_s=2.0)
+    wait_phase(w, Phase.READY, 20.0)
+    w.request(Takeoff)
+    wait_phase(w, Phase.AIRBORNE, 40.0)
+    w.request(Hold)
+    w.run(w.net.now_s + 10.0)
+    assert w.mission.phase is Phase.HOLD  # somebody is in charge: no landing by itself
