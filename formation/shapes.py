@@ -9,13 +9,63 @@ step between neighbouring slots, so the paper's shape with spacing 5 m gives (5,
 from __future__ import annotations
 
 import math
+import typing
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
-__all__ = ["Offset", "ShapeConfig", "ShapeKind", "min_separation_m", "offsets_for"]
+__all__ = [
+    "GENERATED_SHAPES",
+    "SHAPE_ALIASES",
+    "SHAPE_KINDS",
+    "Offset",
+    "ShapeConfig",
+    "ShapeKind",
+    "min_separation_m",
+    "offsets_for",
+    "shape_kind",
+    "shape_names_text",
+]
 
 ShapeKind = Literal["paper", "v", "line_abreast", "column", "diamond", "explicit"]
+SHAPE_KINDS: tuple[ShapeKind, ...] = typing.get_args(ShapeKind)
+GENERATED_SHAPES: tuple[ShapeKind, ...] = tuple(k for k in SHAPE_KINDS if k != "explicit")
+"""The shapes made from a spacing alone (a name is enough: config, bus ``set_shape``, TUI)."""
+
+# THE one vocabulary of shape names: every place that reads a shape name (the scenario config,
+# the bus verb ``set_shape``, the TUI's shape dialog) goes through ``shape_kind``.
+SHAPE_ALIASES: dict[str, ShapeKind] = {
+    "vee": "v",
+    "wedge": "v",
+    "line": "line_abreast",
+    "abreast": "line_abreast",
+    "line-abreast": "line_abreast",
+    "file": "column",
+    "single_file": "column",
+}
+
+
+def shape_names_text(kinds: tuple[ShapeKind, ...] = SHAPE_KINDS) -> str:
+    """``paper, v (vee, wedge), line_abreast (line, abreast, …), …``: the names and their aliases."""
+    parts = []
+    for k in kinds:
+        aliases = [a for a, kind in SHAPE_ALIASES.items() if kind == k]
+        parts.append(f"{k} ({', '.join(aliases)})" if aliases else k)
+    return ", ".join(parts)
+
+
+def shape_kind(name: str, *, allow_explicit: bool = True) -> ShapeKind:
+    """The shape kind for ``name`` (a kind or an alias, any case, surrounding blanks ignored).
+
+    Raises ValueError listing the names when ``name`` is none of them (``explicit`` only counts
+    when ``allow_explicit``: a bare name cannot carry offsets)."""
+    key = str(name).strip().lower()
+    kinds = SHAPE_KINDS if allow_explicit else GENERATED_SHAPES
+    kind = SHAPE_ALIASES.get(key, key)
+    for k in kinds:
+        if k == kind:
+            return k
+    raise ValueError(f"unknown shape {name!r}; one of {shape_names_text(kinds)}")
 
 
 @dataclass(frozen=True)
@@ -44,14 +94,17 @@ class ShapeConfig:
     row: (−s, s), (−s, −s), (−2s, 0), (−2s, 2s), … (three followers make the classic diamond);
     `explicit` — `offsets` as [dx_m, dy_m, dalt_m] triples, one per follower.
     `dalt_m` is added to every generated slot (explicit triples carry their own).
+    `kind` may be any name of ``shape_kind`` (an alias such as `line` or `vee`); it is stored as
+    the kind it names (`line_abreast`, `v`), so an alias means exactly what its kind means.
     """
 
-    kind: ShapeKind = "paper"
+    kind: str = "paper"  # a ShapeKind after __post_init__ (aliases are resolved there)
     spacing_m: float = 5.0
     dalt_m: float = 0.0
     offsets: tuple[tuple[float, float, float], ...] = ()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "kind", shape_kind(self.kind))
         if not self.spacing_m > 0.0:
             raise ValueError(f"spacing_m must be > 0, got {self.spacing_m}")
         if self.kind == "explicit":

@@ -26,7 +26,6 @@ from __future__ import annotations
 import asyncio
 import math
 from collections.abc import Callable
-from typing import cast
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -36,7 +35,7 @@ from formation.mission.effects import Reply, Severity
 from formation.mission.machine import Mission
 from formation.mission.phases import ACTIVE_CONTROL, Phase
 from formation.mission.text import describe
-from formation.shapes import Offset, ShapeConfig, ShapeKind, offsets_for
+from formation.shapes import GENERATED_SHAPES, SHAPE_ALIASES, Offset, ShapeConfig, offsets_for, shape_kind
 from gcs.bus.schema import (
     SEVERITY_INFO,
     CommandReply,
@@ -54,8 +53,7 @@ from gcs.mavlink.fleet import Fleet, VehicleProxy
 
 NAN = math.nan
 COMMAND_WAIT_S = 8.0  # wall seconds a fleet-wide command waits for its ACKs before replying "in progress"
-SHAPE_ALIASES = {"vee": "v", "wedge": "v", "line": "line_abreast", "abreast": "line_abreast", "file": "column"}
-SHAPE_KINDS = ("paper", "v", "line_abreast", "column", "diamond")
+SHAPE_KINDS = GENERATED_SHAPES  # the names set_shape takes, with formation.shapes.SHAPE_ALIASES (one vocabulary)
 FAILSAFE_STATES = {mavlink2.MAV_STATE_CRITICAL: "critical", mavlink2.MAV_STATE_EMERGENCY: "emergency"}
 TAKEOVER_VERBS = ("land", "rtl", "hold", "set_mode", "disarm")
 
@@ -123,32 +121,73 @@ def slot_ne(leader_ne: tuple[float, float], leader_yaw_rad: float, offset: Offse
 
 
 class RmsTracker:
-    """Running RMS of each follower's position error over a FlightRecord (incremental)."""
+    """Running RMS of each follower's position error over a FlightRecord (incremental), in the
+    two definitions the operator sees: since formation start (``update``'s result) and, as
+    ``formation.metrics`` computes metrics.json's ``rms_m``, from formation start + ``settle_s``
+    on (``settled``, filled by ``update``; a follower is absent until it has such samples)."""
 
-    def __init__(self) -> None:
+    def __init__(self, settle_s: float | None = None) -> None:
+        self.settle_s = settle_s  # None: the mission plan's
+        self.settled: dict[int, float] = {}
         self._record: object | None = None
         self._n: dict[int, int] = {}
         self._sum_sq: dict[int, float] = {}
+        self._n_late: dict[int, int] = {}
+        self._sum_sq_late: dict[int, float] = {}
 
     def update(self, mission: Mission) -> dict[int, float]:
         rec = mission.record
+        settle_s = mission.plan.settle_s if self.settle_s is None else self.settle_s
         if rec is not self._record:  # a new formation flight
             self._record, self._n, self._sum_sq = rec, {}, {}
+            self._n_late, self._sum_sq_late, self.settled = {}, {}, {}
         out = {}
+        times = rec.t_s
         for s, errs in rec.errors.items():
             n = self._n.get(s, 0)
             acc = self._sum_sq.get(s, 0.0)
-            for ex, ey, _ in errs[n:]:
-                acc += ex * ex + ey * ey
+            n_late = self._n_late.get(s, 0)
+            acc_late = self._sum_sq_late.get(s, 0.0)
+            aligned = len(errs) == len(times)  # as FlightRecord.metrics: only a complete series counts
+            for i in range(n, len(errs)):
+                ex, ey, _ = errs[i]
+                sq = ex * ex + ey * ey
+                acc += sq
+                if aligned and times[i] >= settle_s:
+                    acc_late += sq
+                    n_late += 1
             self._n[s], self._sum_sq[s] = len(errs), acc
+            self._n_late[s], self._sum_sq_late[s] = n_late, acc_late
             if errs:
                 out[s] = math.sqrt(acc / len(errs))
+            if n_late:
+                self.settled[s] = math.sqrt(acc_late / n_late)
         return out
 
 
+def _fleet_rms(rms: dict[int, float]) -> float | None:
+    return math.sqrt(sum(r * r for r in rms.values()) / len(rms)) if rms else None
+
+
+def fly_elapsed_s(mission: Mission, now_s: float) -> float:
+    """Seconds of formation flight: counts while the fly phase runs, then stays at the last
+    control tick (it does not go on counting through a hold or the landing)."""
+    if mission.fly_start_s is None:
+        return 0.0
+    if mission.phase is Phase.FLY:
+        return max(0.0, now_s - mission.fly_start_s)
+    rec = mission.record
+    if not rec.t_s or mission.formation_start_s is None:
+        return 0.0
+    return max(0.0, mission.formation_start_s + rec.t_s[-1] - mission.fly_start_s)
+
+
 def formation_status(mission: Mission, fleet: Fleet, now_s: float, shape: str,
-                     rms: dict[int, float]) -> FormationStatus:
+                     rms: dict[int, float], rms_settled: dict[int, float] | None = None) -> FormationStatus:
+    """The mission as a FormationStatus. ``rms``: per follower since formation start;
+    ``rms_settled``: after the plan's ``settle_s`` (``RmsTracker.settled``)."""
     plan = mission.plan
+    settled = rms_settled or {}
     active = mission.phase in ACTIVE_CONTROL or mission.phase is Phase.HOLD
     leader_st = fleet.state(plan.leader, now_s)
     leader_yaw = fleet.yaw(plan.leader, now_s)
@@ -162,18 +201,19 @@ def formation_status(mission: Mission, fleet: Fleet, now_s: float, shape: str,
         err = math.hypot(ex, ey)
         followers.append(FollowerStatus(
             sysid=s, ex_m=ex, ey_m=ey, epsi_rad=epsi, converged=err < plan.converge_threshold_m,
-            rms_m=rms.get(s, 0.0), slot_n_m=slot[0], slot_e_m=slot[1],
+            rms_m=rms.get(s, 0.0), slot_n_m=slot[0], slot_e_m=slot[1], rms_settled_m=settled.get(s),
         ))
-    fleet_rms = math.sqrt(sum(r * r for r in rms.values()) / len(rms)) if rms else 0.0
     return FormationStatus(
         t_s=now_s,
         phase=mission.phase.value,
         leader=plan.leader,
         shape=shape,
-        elapsed_s=0.0 if mission.fly_start_s is None else now_s - mission.fly_start_s,
+        elapsed_s=fly_elapsed_s(mission, now_s),
         converged=active and bool(followers) and all(f.converged for f in followers),
-        rms_m=fleet_rms,
+        rms_m=_fleet_rms(rms) or 0.0,
         followers=followers,
+        settle_s=plan.settle_s,
+        rms_settled_m=_fleet_rms(settled),
     )
 
 
@@ -187,12 +227,11 @@ def shape_offsets(request: CommandRequest, base: ShapeConfig, n_followers: int,
         if any(o.dx_m == 0.0 and o.dy_m == 0.0 for o in offs):
             raise BridgeError("set_shape: an offset of (0, 0) puts a follower on the leader")
         return "explicit", offs
-    name = (request.shape or "").strip().lower()
-    kind = SHAPE_ALIASES.get(name, name)
-    if kind not in SHAPE_KINDS:
-        raise BridgeError(f"set_shape: unknown shape {request.shape!r}; one of {', '.join(SHAPE_KINDS)} "
-                          f"(or offsets x,y per follower)")
-    cfg = ShapeConfig(kind=cast(ShapeKind, kind), spacing_m=base.spacing_m, dalt_m=base.dalt_m)
+    try:
+        kind = shape_kind(request.shape or "", allow_explicit=False)
+    except ValueError as exc:
+        raise BridgeError(f"set_shape: {exc} (or offsets x,y per follower)") from None
+    cfg = ShapeConfig(kind=kind, spacing_m=base.spacing_m, dalt_m=base.dalt_m)
     return kind, offsets_for(cfg, n_followers)
 
 
@@ -233,7 +272,8 @@ class StationBridge:
         return [vehicle_state(self.fleet, s, now, self.speedup, self.rate_window_s) for s in self.fleet.sysids]
 
     def formation_status(self) -> FormationStatus:
-        return formation_status(self.mission, self.fleet, self.clock(), self.shape, self._rms.update(self.mission))
+        rms = self._rms.update(self.mission)
+        return formation_status(self.mission, self.fleet, self.clock(), self.shape, rms, self._rms.settled)
 
     def drain_events(self) -> list[Event]:
         out, self._pending = self._pending, []
@@ -370,5 +410,5 @@ class StationBridge:
                                                done_text=done_text, request_id=rid, takeoff_alt_m=alt_m)
 
 
-__all__ = ["BridgeError", "StationBridge", "autopilot_name", "formation_status", "shape_offsets",
-           "slot_ne", "vehicle_state"]
+__all__ = ["SHAPE_ALIASES", "SHAPE_KINDS", "BridgeError", "RmsTracker", "StationBridge", "autopilot_name",
+           "fly_elapsed_s", "formation_status", "shape_offsets", "slot_ne", "vehicle_state"]

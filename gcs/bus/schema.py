@@ -334,9 +334,12 @@ class FollowerStatus:
     ey_m: float  # cross-track error (leader body y)
     epsi_rad: float  # heading error
     converged: bool = False
-    rms_m: float = 0.0  # RMS of the position error since formation start
+    rms_m: float = 0.0  # RMS of the position error since formation start (form-up included)
     slot_n_m: float | None = None  # desired position, formation frame
     slot_e_m: float | None = None
+    # RMS of the position error from formation start + settle_s on: metrics.json's rms_m
+    # (formation.metrics). None until settle_s has passed.
+    rms_settled_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -349,10 +352,12 @@ class FormationStatus(_Payload):
     phase: str  # idle | connect | preflight | arm | takeoff | form_up | fly | land | done | aborted
     leader: int | None = None
     shape: str = ""
-    elapsed_s: float = 0.0  # since the fly phase started
+    elapsed_s: float = 0.0  # since the fly phase started; stops when it ends (hold, land)
     converged: bool = False  # all followers converged
-    rms_m: float = 0.0  # fleet RMS position error so far
+    rms_m: float = 0.0  # fleet RMS position error since formation start (form-up included)
     followers: list[FollowerStatus] = field(default_factory=list)
+    settle_s: float = 5.0  # the metrics' settling time after formation start
+    rms_settled_m: float | None = None  # fleet RMS from formation start + settle_s (metrics.json); None before
 
 
 @dataclass(frozen=True)

@@ -94,3 +94,47 @@ def test_shape_config_validation(kwargs, match) -> None:
 def test_negative_count_rejected() -> None:
     with pytest.raises(ValueError):
         offsets_for(ShapeConfig(), -1)
+
+
+# -- one vocabulary: names and aliases, everywhere ------------------------------------------------
+def test_shape_kind_names_and_aliases() -> None:
+    from formation.shapes import GENERATED_SHAPES, SHAPE_ALIASES, SHAPE_KINDS, shape_kind
+
+    assert all(shape_kind(k) == k for k in SHAPE_KINDS)
+    assert shape_kind(" Line ") == "line_abreast" and shape_kind("vee") == "v" and shape_kind("FILE") == "column"
+    assert all(kind in GENERATED_SHAPES for kind in SHAPE_ALIASES.values())
+    with pytest.raises(ValueError) as err:
+        shape_kind("lin")
+    text = str(err.value)
+    assert text.startswith("unknown shape 'lin'; one of paper, v (vee, wedge), line_abreast (line, abreast")
+    assert "column (file" in text and "diamond" in text and "explicit" in text
+    with pytest.raises(ValueError, match="unknown shape 'explicit'") as err:
+        shape_kind("explicit", allow_explicit=False)
+    assert "explicit" not in str(err.value).split(";", 1)[1]
+
+
+def test_alias_means_what_its_kind_means() -> None:
+    for alias, kind in [("line", "line_abreast"), ("vee", "v"), ("wedge", "v"), ("file", "column")]:
+        cfg = ShapeConfig(kind=alias, spacing_m=3.0)
+        assert cfg.kind == kind and cfg == ShapeConfig(kind=kind, spacing_m=3.0)
+        assert offsets_for(cfg, 4) == offsets_for(ShapeConfig(kind=kind, spacing_m=3.0), 4)
+
+
+def test_config_loader_takes_aliases_and_lists_the_names(tmp_path) -> None:
+    from formation.config import ConfigError, from_mapping
+
+    assert from_mapping(ShapeConfig, {"kind": "line"}, source="x.toml", prefix="formation.shape").kind == "line_abreast"
+    with pytest.raises(ConfigError) as err:
+        from_mapping(ShapeConfig, {"kind": "blob"}, source="x.toml", prefix="formation.shape")
+    assert "x.toml" in str(err.value) and "formation.shape" in str(err.value)
+    assert "unknown shape 'blob'; one of paper, v (vee, wedge), line_abreast (line" in str(err.value)
+
+
+def test_existing_configs_keep_their_meaning() -> None:
+    from pathlib import Path
+
+    from formation.scenario import load_scenario
+
+    root = Path(__file__).parents[2] / "configs"
+    kinds = {p.name: load_scenario(p).formation.shape.kind for p in sorted(root.glob("*.toml"))}
+    assert kinds == {"line7.toml": "line_abreast", "paper.toml": "paper", "v5.toml": "v"}
