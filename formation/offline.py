@@ -354,8 +354,18 @@ class InProcessLink:
         entry = mavlink2.enums["MAV_RESULT"].get(result)
         detail = entry.name if entry is not None else f"MAV_RESULT({result})"
         accepted = result == mavlink2.MAV_RESULT_ACCEPTED
-        self.results.append(CommandResult(cmd.cmd_id, cmd.sysid, a, accepted, name, "" if accepted else detail,
-                                          result))
+        said = self._said(cmd.sysid, v)
+        self.results.append(CommandResult(
+            cmd.cmd_id, cmd.sysid, a, accepted, name, "" if accepted else detail, result,
+            said=None if accepted else said,
+            retryable=result in (mavlink2.MAV_RESULT_FAILED, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED)))
+
+    def _said(self, sysid: int, v: Vehicle) -> str | None:
+        """What the vehicle just said (its reason for a refusal), kept for the observations too."""
+        texts = v.pop_status_texts()
+        for _sev, text in texts:
+            self._texts[sysid].append((self.sim.time_s, text))
+        return min(texts)[1] if texts else None
 
 
 def simulate(sc: Scenario, *, duration_s: float | None = None, progress: Progress | None = None,

@@ -70,6 +70,7 @@ class NoticeKind(enum.Enum):
     LANDING = "landing"  # what ("land"/"RTL"), reason
     INTERRUPTED = "interrupted"  # reason
     OFFSETS = "offsets"  # offsets: {sysid: (dx, dy)}
+    REFUSED = "refused"  # sysid, refusal (a COMMAND_FAILED failure), retry_in_s: a start-up refusal, retried
     FAILED = "failed"  # failure
     FINISHED = "finished"  # ok, reason
 

@@ -40,6 +40,8 @@ class CommandResult:
     command: str = ""
     detail: str = ""
     result: int | None = None  # MAV_RESULT, None when never acknowledged
+    said: str | None = None  # the vehicle's own reason (its STATUSTEXT with the refusal)
+    retryable: bool = False  # a refusal that may pass later (FAILED / TEMPORARILY_REJECTED: still starting up)
 
 
 @dataclass(frozen=True)

@@ -77,6 +77,9 @@ from formation.sliding_mode import LawState
 from formation.trajectory import Trajectory, TrajectorySample, make_trajectory
 
 UP_FRACTION = 0.95  # take-off done at this fraction of the altitude when there is no landed state
+RETRY_FIRST_S = 1.0  # a start-up refusal is retried after this, doubling up to RETRY_MAX_S
+RETRY_MAX_S = 4.0
+RETRYING_PHASES = frozenset({Phase.ARM, Phase.TAKEOFF})  # start-up: the vehicle may still be initialising
 HOLD_WAIT_S = 5.0  # after a failure, how long to wait for the holds' acknowledgements
 
 
@@ -104,6 +107,8 @@ class Chain:
     current: int | None = None  # cmd id in flight
     error: CommandResult | None = None
     done_at_s: float | None = None  # when the last command was seen accepted
+    refusal: CommandResult | None = None  # the latest refusal being retried
+    retries: int = 0
 
     @property
     def done(self) -> bool:
@@ -420,7 +425,17 @@ class Mission:
         if chain is None or chain.current != ev.cmd_id:
             return  # a chain the mission has since replaced
         chain.current = None
-        if not ev.accepted:
+        if not ev.accepted and ev.retryable and self.phase in RETRYING_PHASES and chain in self.chains.values():
+            # Starting up (EKF still converging, GPS not yet good): ask again, with backoff, until
+            # the phase's own timeout; the vehicle's reason is reported each time.
+            delay = min(RETRY_MAX_S, RETRY_FIRST_S * 2 ** chain.retries)
+            chain.retries += 1
+            chain.refusal = ev
+            chain.pending.insert(0, ev.action)
+            chain.not_before_s = now_s + delay
+            self._notice(NoticeKind.REFUSED, ev.sysid, Severity.WARNING, retry_in_s=delay,
+                         refusal=_command_failure(ev))
+        elif not ev.accepted:
             chain.error = ev
             chain.pending.clear()
         elif not chain.pending:
@@ -481,7 +496,12 @@ class Mission:
             self._notice(NoticeKind.ALL_ARMED, n=len(self.plan.sysids))
             self._fire(Trigger.ARMED, now_s)
         elif self.elapsed_s(now_s) > self.plan.takeoff_timeout_s:
-            self._fail(Failure(FailureKind.ARM_TIMEOUT), now_s)
+            self._fail(Failure(FailureKind.ARM_TIMEOUT, data={"timeout_s": self.plan.takeoff_timeout_s,
+                                                              "refusals": self._refusals()}), now_s)
+
+    def _refusals(self) -> list[Failure]:
+        """The refusals still being retried, for a timeout's reason."""
+        return [_command_failure(c.refusal) for c in self.chains.values() if c.refusal is not None and not c.done]
 
     def _tick_armed(self, now_s: float) -> None:
         disarmed = [s for s in self.plan.sysids if not self.obs[s].armed]
@@ -500,7 +520,7 @@ class Mission:
             self._fire(Trigger.ALL_UP, now_s)
         elif self.elapsed_s(now_s) > self.plan.takeoff_timeout_s:
             down = sorted(set(self.plan.sysids) - self._up)
-            self._fail(Failure(FailureKind.TAKEOFF_TIMEOUT, data={"down": down,
+            self._fail(Failure(FailureKind.TAKEOFF_TIMEOUT, data={"down": down, "refusals": self._refusals(),
                                                                   "timeout_s": self.plan.takeoff_timeout_s}), now_s)
 
     def _control(self, now_s: float, t_traj_s: float, trajectory: Trajectory | None = None) -> None:
@@ -829,7 +849,8 @@ class Mission:
 
 def _command_failure(r: CommandResult) -> Failure:
     return Failure(FailureKind.COMMAND_FAILED, r.sysid, {"command": r.command or str(r.action), "detail": r.detail,
-                                                         "action": r.action.kind.value, "result": r.result})
+                                                         "action": r.action.kind.value, "result": r.result,
+                                                         "said": r.said})
 
 
 # -- pure predicates ----------------------------------------------------------------------------------

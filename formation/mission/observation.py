@@ -33,6 +33,8 @@ class NotReady(enum.Enum):
     PREARM_FAILING = "pre-arm checks failing"
     NO_SYS_STATUS = "no SYS_STATUS yet"
     NO_POSITION = "home/position unknown"
+    NO_POSITION_ESTIMATE = "no EKF position estimate yet"
+    BOOTING = "autopilot still booting"
     NO_ATTITUDE = "no ATTITUDE yet"
     NO_FRAME = "formation frame unknown (leader home)"
 

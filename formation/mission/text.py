@@ -20,6 +20,24 @@ def _who(leader: bool) -> str:
     return "every follower holds" if leader else "the fleet holds"
 
 
+VERBS = {"arm": "arm", "disarm": "disarm", "takeoff": "take off", "takeoff_mode": "switch to its take-off mode",
+         "velocity_mode": "switch to velocity control", "hold": "hold", "land": "land", "rtl": "return to launch",
+         "set_mode": "change mode"}
+
+
+def _command_failed(f: Failure) -> str:
+    d = f.data
+    if d.get("said"):  # the vehicle's own reason first: that is what the operator can act on
+        verb = VERBS.get(str(d.get("action")), "do it")
+        return f"vehicle {f.sysid} refused to {verb}: {d['said']} ({d['command']}: {d['detail']})"
+    return f"vehicle {f.sysid}: {d['command']} failed: {d['detail']}"
+
+
+def _still(f: Failure) -> str:
+    refusals = f.data.get("refusals") or []
+    return "".join(f"; {_command_failed(r)}" for r in refusals)
+
+
 def _link_lost(f: Failure) -> str:
     s, d = f.sysid, f.data
     if d["leader"]:
@@ -50,13 +68,14 @@ FAILURE_TEXT: dict[FailureKind, Callable[[Failure], str]] = {
     FailureKind.UNSUPPORTED_AUTOPILOT: lambda f: f"vehicle {f.sysid}: {f.data['error']}",
     FailureKind.PREFLIGHT_TIMEOUT: lambda f: (f"preflight not passed within {f.data['timeout_s']:.0f} s: "
                                               f"{problems_text(f.data['problems'])}"),
-    FailureKind.ARM_TIMEOUT: lambda f: "arming did not complete",
+    FailureKind.ARM_TIMEOUT: lambda f: "arming did not complete" + (
+        f" within {f.data['timeout_s']:.0f} s" if f.data.get("timeout_s") is not None else "") + _still(f),
     FailureKind.TAKEOFF_TIMEOUT: lambda f: (f"takeoff not complete within {f.data['timeout_s']:.0f} s: "
-                                            f"vehicles {list(f.data['down'])}"),
+                                            f"vehicles {list(f.data['down'])}{_still(f)}"),
     FailureKind.FORM_UP_TIMEOUT: lambda f: (f"form-up not reached within {f.data['timeout_s']:.0f} s "
                                             f"(vehicle {f.sysid} |e|={f.data['error_m']:.2f} m)"),
     FailureKind.LAND_TIMEOUT: _land_timeout,
-    FailureKind.COMMAND_FAILED: lambda f: f"vehicle {f.sysid}: {f.data['command']} failed: {f.data['detail']}",
+    FailureKind.COMMAND_FAILED: lambda f: _command_failed(f),
     FailureKind.LINK_LOST: _link_lost,
     FailureKind.POSITION_STALE: _stale,
     FailureKind.LEFT_MODE: _left_mode,
@@ -107,6 +126,7 @@ NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
     NoticeKind.LANDING: lambda n: f"{n.data['what']} {n.data['reason']}",
     NoticeKind.INTERRUPTED: lambda n: f"{n.data['reason']}: landing the fleet",
     NoticeKind.OFFSETS: _offsets,
+    NoticeKind.REFUSED: lambda n: f"{_command_failed(n.data['refusal'])}; retrying in {n.data['retry_in_s']:g} s",
     NoticeKind.FAILED: _failed,
     NoticeKind.FINISHED: lambda n: ("OK: " if n.data["ok"] else "stopped: ") + str(n.data["reason"]),
 }

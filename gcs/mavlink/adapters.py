@@ -23,6 +23,7 @@ from gcs.mavlink.codec import Message
 from gcs.mavlink.commands import CommandSpec
 
 NAN = math.nan
+PREARM_BIT = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
 
 VELOCITY_YAW_RATE_TYPE_MASK = (
     mavlink2.POSITION_TARGET_TYPEMASK_X_IGNORE
@@ -214,6 +215,25 @@ class AutopilotAdapter(ABC):
     @abstractmethod
     def in_velocity_control(self, heartbeat: Message) -> bool: ...
 
+    # -- readiness -----------------------------------------------------------------------------
+    def prearm_ok(self, sys_status: Message) -> bool | None:
+        """SYS_STATUS's MAV_SYS_STATUS_PREARM_CHECK as this autopilot reports it (None: not reported)."""
+        present = sys_status.onboard_control_sensors_present & PREARM_BIT
+        if not present:
+            return None
+        # Enabled == ARMING_CHECK on; when disabled the checks are skipped: healthy.
+        enabled = bool(sys_status.onboard_control_sensors_enabled & PREARM_BIT)
+        return (not enabled) or bool(sys_status.onboard_control_sensors_health & PREARM_BIT)
+
+    def position_estimate_ok(self, ekf_flags: int | None) -> bool | None:
+        """Whether the autopilot's own estimator has the position it needs to arm and take off in
+        the mission's mode (None: this autopilot does not report it that way)."""
+        return None
+
+    def system_ready(self, heartbeat: Message) -> bool:
+        """HEARTBEAT.system_status says the autopilot has finished booting."""
+        return True
+
     def heartbeat_mode_name(self, heartbeat: Message) -> str:
         if not heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return "UNKNOWN"
@@ -275,6 +295,15 @@ class ArduPilotAdapter(AutopilotAdapter):
     velocity_mode_name = "GUIDED"
     setpoint_prestream = SetpointPrestream(duration_s=0.0, count=0, rate_hz=DEFAULT_SETPOINT_RATE_HZ)
 
+    def position_estimate_ok(self, ekf_flags: int | None) -> bool | None:
+        """GUIDED requires a position estimate to arm (``Arm: Need Position Estimate``):
+        ``Copter::ekf_has_absolute_position`` accepts, disarmed, a current or predicted absolute
+        horizontal position; armed (the take-off right after) a current one outside constant
+        position mode. The ground station waits for the stricter one, from EKF_STATUS_REPORT."""
+        if ekf_flags is None:
+            return False  # ArduPilot sends EKF_STATUS_REPORT when asked: none yet is not ready
+        return bool(ekf_flags & mavlink2.EKF_POS_HORIZ_ABS) and not ekf_flags & mavlink2.EKF_CONST_POS_MODE
+
     def set_mode(self, mode: CopterMode) -> CommandSpec:
         return self._cmd(mavlink2.MAV_CMD_DO_SET_MODE, mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(mode))
 
@@ -324,6 +353,15 @@ class PX4Adapter(AutopilotAdapter):
     name = "PX4"
     unused_param = NAN
     velocity_mode_name = "OFFBOARD"
+
+    def prearm_ok(self, sys_status: Message) -> bool | None:
+        """PX4 (mavlink streams/SYS_STATUS.hpp) sets PREARM_CHECK only in ``_health``, never in
+        ``_present``/``_enabled``: healthy = it can arm in the current navigation state."""
+        return bool(sys_status.onboard_control_sensors_health & PREARM_BIT)
+
+    def system_ready(self, heartbeat: Message) -> bool:
+        """PX4 reports BOOT/UNINIT until its commander runs, then STANDBY on the ground."""
+        return int(heartbeat.system_status) not in (mavlink2.MAV_STATE_UNINIT, mavlink2.MAV_STATE_BOOT)
     # PX4 wants a 2 Hz proof of life before OFFBOARD; MAVROS examples stream ~1 s first.
     setpoint_prestream = SetpointPrestream(duration_s=1.0, count=20, rate_hz=DEFAULT_SETPOINT_RATE_HZ)
 

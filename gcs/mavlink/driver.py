@@ -19,6 +19,8 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
 from formation.mission import events as ev
 from formation.mission.effects import Command, Effect, LockFrame, Notice, Reply, Setpoint, TimedNotice
 from formation.mission.events import CommandResult, Tick
@@ -33,6 +35,8 @@ from gcs.mavlink.observe import observe
 logger = logging.getLogger(__name__)
 
 Outgoing = tuple[int, Message]
+RETRYABLE_RESULTS = frozenset({mavlink2.MAV_RESULT_FAILED, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED})
+"""Refusals that may pass later: the vehicle is still initialising (DENIED / UNSUPPORTED will not)."""
 
 
 def _detail(txn: CommandTransaction) -> str:
@@ -53,7 +57,7 @@ class MissionDriver:
         self.retry_interval_s = retry_interval_s
         self.after_effects = after_effects
         self.events: list[TimedNotice] = []
-        self._results: list[CommandResult] = []
+        self._results: list[Callable[[], CommandResult]] = []
         self._setpoints: list[Outgoing] = []
         self._replies: dict[int, Callable[[Reply], None]] = {}
         self._next_request = 1
@@ -61,8 +65,8 @@ class MissionDriver:
     # -- inputs ------------------------------------------------------------------------------------
     def tick(self, now_s: float) -> list[Outgoing]:
         results, self._results = self._results, []
-        for r in results:
-            self._run(self.mission.handle(r, now_s), now_s)
+        for build in results:
+            self._run(self.mission.handle(build(), now_s), now_s)
         self._run(self.mission.handle(Tick(observe(self.fleet, now_s)), now_s), now_s)
         return self.pop_setpoints()
 
@@ -107,11 +111,30 @@ class MissionDriver:
             elif isinstance(e, LockFrame):
                 self.fleet.lock_reference()
 
+    def _said_since(self, sysid: int, count_before: int) -> str | None:
+        """The vehicle's reason for a refusal: the most serious STATUSTEXT since the command went
+        out (ArduPilot sends ``Arm: Need Position Estimate`` / ``PreArm: ...`` just before the ACK)."""
+        p = self.fleet[sysid]
+        new = min(p.status_text_count - count_before, len(p.status_texts))
+        if new <= 0:
+            return None
+        texts = list(p.status_texts)[-new:]
+        return min(texts, key=lambda t: (t[1], -t[0]))[2]  # lowest severity number = most serious; newest
+
     def _submit(self, cmd: Command, now_s: float) -> None:
         proxy = self.fleet[cmd.sysid]
 
+        texts_before = proxy.status_text_count
+
         def result(accepted: bool, command: str, detail: str = "", code: int | None = None) -> None:
-            self._results.append(CommandResult(cmd.cmd_id, cmd.sysid, cmd.action, accepted, command, detail, code))
+            # Built at the next tick: by then the fleet has seen the STATUSTEXT that came with the ACK
+            # (the ACK completes the transaction inside LinkManager.receive, before the fleet's turn).
+            def build() -> CommandResult:
+                said = None if accepted or code is None else self._said_since(cmd.sysid, texts_before)
+                return CommandResult(cmd.cmd_id, cmd.sysid, cmd.action, accepted, command, detail, code,
+                                     said=said, retryable=code in RETRYABLE_RESULTS)
+
+            self._results.append(build)
 
         adapter = proxy.adapter
         if adapter is None:

@@ -91,6 +91,7 @@ class VehicleProxy:
         self.gps_fix_type: int | None = None
         self.satellites: int | None = None
         self.prearm_ok: bool | None = None
+        self.ekf_flags: int | None = None  # EKF_STATUS_REPORT.flags (ArduPilot)
         self.sensors_healthy: bool | None = None
         self.battery_voltage_v: float | None = None
         self.battery_remaining_pct: int | None = None
@@ -113,6 +114,7 @@ class VehicleProxy:
             "HOME_POSITION": self._on_home_position,
             "BATTERY_STATUS": self._on_battery_status,
             "STATUSTEXT": self._on_statustext,
+            "EKF_STATUS_REPORT": self._on_ekf_status_report,
         }
 
     # -- telemetry --------------------------------------------------------------------------
@@ -145,16 +147,19 @@ class VehicleProxy:
         self.attitude_time_boot_ms = msg.time_boot_ms
 
     def _on_sys_status(self, msg: Message, now_s: float) -> None:
-        if msg.onboard_control_sensors_present & PREARM_BIT:
-            # Enabled == ARMING_CHECK on; when disabled the checks are skipped: healthy.
-            enabled = bool(msg.onboard_control_sensors_enabled & PREARM_BIT)
-            self.prearm_ok = (not enabled) or bool(msg.onboard_control_sensors_health & PREARM_BIT)
+        if self.adapter is not None:
+            reported = self.adapter.prearm_ok(msg)  # each autopilot reports the bit its own way
+            if reported is not None:
+                self.prearm_ok = reported
         enabled_mask = msg.onboard_control_sensors_enabled & ~PREARM_BIT
         self.sensors_healthy = (enabled_mask & msg.onboard_control_sensors_health) == enabled_mask
         if msg.voltage_battery != 65535:
             self.battery_voltage_v = msg.voltage_battery / MM_PER_M
         if msg.battery_remaining >= 0:
             self.battery_remaining_pct = msg.battery_remaining
+
+    def _on_ekf_status_report(self, msg: Message, now_s: float) -> None:
+        self.ekf_flags = int(msg.flags)
 
     def _on_gps_raw_int(self, msg: Message, now_s: float) -> None:
         self.gps_fix_type = msg.fix_type
@@ -238,14 +243,19 @@ class VehicleProxy:
         if not self.heard:
             return (NotReady.NOT_HEARD,)
         out = []
-        if self.adapter is None:
+        adapter = self.adapter
+        if adapter is None:
             out.append(NotReady.UNKNOWN_AUTOPILOT)
+        elif self.heartbeat is not None and not adapter.system_ready(self.heartbeat):
+            out.append(NotReady.BOOTING)
         if not self.gps_3d_fix:
             out.append(NotReady.NO_GPS_FIX)
         if self.prearm_ok is not True:
             out.append(NotReady.PREARM_FAILING if self.prearm_ok is False else NotReady.NO_SYS_STATUS)
         if self.home is None or self.global_position is None:
             out.append(NotReady.NO_POSITION)
+        if adapter is not None and adapter.position_estimate_ok(self.ekf_flags) is False:
+            out.append(NotReady.NO_POSITION_ESTIMATE)
         if self.attitude is None:
             out.append(NotReady.NO_ATTITUDE)
         return tuple(out)

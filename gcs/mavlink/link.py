@@ -100,6 +100,10 @@ DATA_STREAM_OF_MESSAGE: dict[int, int] = {
 class StreamSpec:
     msg_id: int
     interval_us: int
+    autopilots: frozenset[int] | None = None  # only requested from these (None: from every vehicle)
+
+    def wanted_from(self, autopilot: int) -> bool:
+        return self.autopilots is None or autopilot in self.autopilots
 
     @property
     def interval_s(self) -> float:
@@ -126,6 +130,9 @@ DEFAULT_STREAMS: tuple[StreamSpec, ...] = (
     StreamSpec(mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT, STATUS_RATE_INTERVAL_US),
     StreamSpec(mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, STATUS_RATE_INTERVAL_US),
     StreamSpec(mavlink2.MAVLINK_MSG_ID_HOME_POSITION, STATUS_RATE_INTERVAL_US),
+    # ArduPilot's position estimate (readiness to arm in GUIDED); PX4 does not send it
+    StreamSpec(mavlink2.MAVLINK_MSG_ID_EKF_STATUS_REPORT, STATUS_RATE_INTERVAL_US,
+               frozenset({mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA})),
 )
 
 
@@ -424,7 +431,7 @@ class LinkManager:
         vehicle = self.vehicles.get(sysid)
         if vehicle is None:
             vehicle = Vehicle(sysid, peer_id, msg.autopilot, msg.type, now_s, now_s, msg)
-            vehicle.streams = {s.msg_id: StreamState(s) for s in self.config.streams}
+            vehicle.streams = {s.msg_id: StreamState(s) for s in self.config.streams if s.wanted_from(msg.autopilot)}
             self.vehicles[sysid] = vehicle
         elif not vehicle.is_connected(now_s, self.config.heartbeat_timeout_s):
             # Back after a link loss (maybe rebooted): ask for every stream again.

@@ -18,6 +18,9 @@ M_PER_DEG_LAT = 111_320.0
 CLIMB_M_S = 2.0
 PREARM = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
 GPS = mavlink2.MAV_SYS_STATUS_SENSOR_GPS
+EKF_GOOD = (mavlink2.EKF_ATTITUDE | mavlink2.EKF_VELOCITY_HORIZ | mavlink2.EKF_VELOCITY_VERT | mavlink2.EKF_POS_HORIZ_REL
+            | mavlink2.EKF_POS_HORIZ_ABS | mavlink2.EKF_POS_VERT_ABS | mavlink2.EKF_PRED_POS_HORIZ_ABS)
+EKF_NO_POSITION = mavlink2.EKF_ATTITUDE | mavlink2.EKF_VELOCITY_VERT | mavlink2.EKF_POS_VERT_ABS | mavlink2.EKF_CONST_POS_MODE
 
 
 class KinematicCopter(ArduPilotPeer):
@@ -33,6 +36,7 @@ class KinematicCopter(ArduPilotPeer):
         self.last_t = 0.0
         self.setpoints_during_takeoff = 0
         self.gps_fix = mavlink2.GPS_FIX_TYPE_3D_FIX
+        self.ekf_position_ok = True  # EKF_STATUS_REPORT says so (ArduPilot's "position estimate")
         self.mode_changes: list[int] = []
 
     # -- commands ---------------------------------------------------------------------------------
@@ -133,6 +137,11 @@ class KinematicCopter(ArduPilotPeer):
             else:
                 state = mavlink2.MAV_LANDED_STATE_IN_AIR
             return mav.extended_sys_state_encode(0, state)
+        if msg_id == mavlink2.MAVLINK_MSG_ID_EKF_STATUS_REPORT:
+            # ArduPilot's estimate: a horizontal absolute position once the GPS has a 3D fix.
+            good = self.gps_fix >= mavlink2.GPS_FIX_TYPE_3D_FIX and self.ekf_position_ok
+            flags = EKF_GOOD if good else EKF_NO_POSITION
+            return mav.ekf_status_report_encode(flags, 0.1, 0.1, 0.1, 0.1, 0.0)
         if msg_id == mavlink2.MAVLINK_MSG_ID_HOME_POSITION:
             lat = REF_LAT_DEG + self.home_ne_m[0] / M_PER_DEG_LAT
             lon = REF_LON_DEG + self.home_ne_m[1] / (M_PER_DEG_LAT * math.cos(math.radians(REF_LAT_DEG)))

@@ -117,6 +117,14 @@ class KinematicPX4(KinematicCopter):
     sub_mode = PX4Peer.sub_mode
     offboard_ready = PX4Peer.offboard_ready
 
+    def telemetry(self, msg_id, now_s):
+        if msg_id == mavlink2.MAVLINK_MSG_ID_SYS_STATUS:
+            # As PX4's SYS_STATUS stream: PREARM_CHECK only in _health (can arm in this nav state).
+            gps = mavlink2.MAV_SYS_STATUS_SENSOR_GPS
+            health = gps | (mavlink2.MAV_SYS_STATUS_PREARM_CHECK if self.prearm_ok or self.armed else 0)
+            return self.mav.sys_status_encode(gps, gps, health, 100, 12600, -1, 90, 0, 0, 0, 0, 0, 0)
+        return super().telemetry(msg_id, now_s)
+
     # -- modes -----------------------------------------------------------------------------------
     def in_velocity_mode(self) -> bool:
         return self.main_mode == MAIN_OFFBOARD

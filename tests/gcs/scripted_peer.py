@@ -48,6 +48,10 @@ class ScriptedVehicle:
         return self.pack(self.mav.heartbeat_encode(self.mav_type, self.autopilot, self.base_mode,
                                                    self.custom_mode, mavlink2.MAV_STATE_STANDBY))  # fmt: skip
 
+    def say(self, severity: int, text: str) -> None:
+        """A STATUSTEXT sent with the answer to the command being handled."""
+        self._said.append((severity, text))
+
     def received_of(self, msg_type: str) -> list[mavlink2.MAVLink_message]:
         return [m for m in self.received if m.get_type() == msg_type]
 
@@ -70,12 +74,15 @@ class ScriptedVehicle:
             if self.drop_acks > 0:
                 self.drop_acks -= 1
                 return b""
+            self._said: list[tuple[int, str]] = []
             result = self.command(msg, now_s)
+            # What the command made the vehicle say goes out first, as ArduPilot's "Arm: ..." does.
+            said = b"".join(self.pack(self.mav.statustext_encode(sev, text.encode())) for sev, text in self._said)
             if result is None:
-                return b""
+                return said
             self.acks_sent.append((msg.command, result))
-            return self.pack(self.mav.command_ack_encode(msg.command, result, 0, 0,
-                                                         msg.get_srcSystem(), msg.get_srcComponent()))  # fmt: skip
+            return said + self.pack(self.mav.command_ack_encode(msg.command, result, 0, 0,
+                                                                msg.get_srcSystem(), msg.get_srcComponent()))  # fmt: skip
         if kind == "TIMESYNC" and msg.tc1 == 0:
             return self.pack(self.mav.timesync_encode(int(now_s * 1e9) + 12345, msg.ts1))
         if kind == "SET_POSITION_TARGET_LOCAL_NED":

@@ -43,8 +43,29 @@ def test_proxy_decodes_telemetry():
     assert p.relative_alt_m == pytest.approx(10.0)
     assert p.yaw_rad == pytest.approx(math.pi / 2)
     assert p.home == Geodetic(-35.363262, 149.165237, 584.0)
-    assert p.not_ready() == (NotReady.PREARM_FAILING,)
+    # ArduPilot: no EKF_STATUS_REPORT yet is no position estimate (GUIDED needs one to arm).
+    assert p.not_ready() == (NotReady.PREARM_FAILING, NotReady.NO_POSITION_ESTIMATE)
     assert VehicleProxy(2).not_ready() == (NotReady.NOT_HEARD,)
+
+
+def test_readiness_as_each_autopilot_reports_it():
+    from gcs.mavlink.adapters import ArduPilotAdapter, PX4Adapter
+
+    ap, px4 = ArduPilotAdapter(), PX4Adapter()
+    prearm, gps = mavlink2.MAV_SYS_STATUS_PREARM_CHECK, mavlink2.MAV_SYS_STATUS_SENSOR_GPS
+    px4_style = mavlink2.MAVLink_sys_status_message(gps, gps, gps | prearm, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    ap_style = mavlink2.MAVLink_sys_status_message(gps | prearm, gps | prearm, gps, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    # PX4 sets the bit only in _health: healthy there is ready (the real PX4 SITL finding).
+    assert px4.prearm_ok(px4_style) is True and ap.prearm_ok(px4_style) is None
+    assert ap.prearm_ok(ap_style) is False and px4.prearm_ok(ap_style) is False
+    # ArduPilot's position estimate: absolute horizontal position, not in constant-position mode.
+    good = mavlink2.EKF_ATTITUDE | mavlink2.EKF_POS_HORIZ_ABS | mavlink2.EKF_PRED_POS_HORIZ_ABS
+    assert ap.position_estimate_ok(good) is True
+    assert ap.position_estimate_ok(good | mavlink2.EKF_CONST_POS_MODE) is False
+    assert ap.position_estimate_ok(mavlink2.EKF_ATTITUDE | mavlink2.EKF_PRED_POS_HORIZ_ABS) is False
+    assert ap.position_estimate_ok(None) is False and px4.position_estimate_ok(None) is None
+    booting = mavlink2.MAVLink_heartbeat_message(2, 12, 0, 0, mavlink2.MAV_STATE_BOOT, 3)
+    assert not px4.system_ready(booting) and ap.system_ready(booting)
 
 
 def test_fleet_frame_is_the_leaders_home_and_states_extrapolate():

@@ -5,11 +5,11 @@ from __future__ import annotations
 import re
 
 import pytest
-from mission_peer import NoTakeoffCopter
+from mission_peer import KinematicCopter, NoTakeoffCopter
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from formation.mission import FailureKind, Interrupt, NotReady, Phase, formed_up, is_up
-from formation.mission.text import altitudes_text, status_line
+from formation.mission import FailureKind, Interrupt, NoticeKind, NotReady, Phase, formed_up, is_up
+from formation.mission.text import altitudes_text, describe, status_line
 from gcs.mavlink.observe import observe
 
 
@@ -43,15 +43,20 @@ def test_setpoints_use_type_mask_1479_in_local_ned(make_world):
     assert sp.target_system == 2
 
 
-def test_refused_takeoff_fails_the_mission_and_every_vehicle_brakes(make_world):
-    w = make_world(peer_cls={3: NoTakeoffCopter})
+def test_refused_takeoff_is_retried_then_fails_the_mission_and_every_vehicle_brakes(make_world):
+    w = make_world(peer_cls={3: NoTakeoffCopter}, takeoff_timeout_s=10.0)
     w.run(60.0)
     r = w.mission.result
     assert r is not None and not r.ok
     f = r.failure
-    assert f.kind is FailureKind.COMMAND_FAILED and f.sysid == 3
-    assert f.data["command"] == "MAV_CMD_NAV_TAKEOFF" and f.data["result"] == mavlink2.MAV_RESULT_FAILED
-    assert r.reason == "vehicle 3: MAV_CMD_NAV_TAKEOFF failed: MAV_RESULT_FAILED"
+    assert f.kind is FailureKind.TAKEOFF_TIMEOUT and f.data["down"] == [3]
+    (refusal,) = f.data["refusals"]
+    assert refusal.data["command"] == "MAV_CMD_NAV_TAKEOFF" and refusal.data["result"] == mavlink2.MAV_RESULT_FAILED
+    assert r.reason == ("takeoff not complete within 10 s: vehicles [3]; "
+                        "vehicle 3: MAV_CMD_NAV_TAKEOFF failed: MAV_RESULT_FAILED")
+    # Retried with backoff (1, 2, 4, 4 s) while the phase lasted, each refusal reported.
+    refused = [n for n in w.notices if n.kind is NoticeKind.REFUSED]
+    assert [n.data["retry_in_s"] for n in refused][:4] == [1.0, 2.0, 4.0, 4.0]
     assert w.mission.phase is Phase.FAILED
     for p in w.peers.values():
         assert p.mode_changes[-1] == mavlink2.COPTER_MODE_BRAKE  # everyone armed holds
@@ -157,3 +162,38 @@ def test_a_command_to_an_unheard_vehicle_comes_back_as_a_typed_failure(make_worl
     w.step()
     r = w.replies[max(w.replies)]
     assert not r.ok and r.text == "vehicle 2: MAV_CMD_DO_SET_MODE failed: no vehicle with sysid 2 has been heard"
+
+
+class SlowEkfCopter(KinematicCopter):
+    """ArduCopter still converging: SYS_STATUS pre-arm healthy and a 3D fix, but ARM refused with
+    ``Arm: Need Position Estimate`` (STATUSTEXT, then MAV_RESULT_FAILED) until ``ready_at_s``."""
+
+    ready_at_s = 6.0
+
+    def command(self, msg, now_s):
+        if msg.command == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM and msg.param1 == 1 and now_s < self.ready_at_s:
+            self.say(mavlink2.MAV_SEVERITY_CRITICAL, "Arm: Need Position Estimate")
+            return mavlink2.MAV_RESULT_FAILED
+        return super().command(msg, now_s)
+
+
+def test_an_arm_refused_while_the_vehicle_initialises_is_retried_with_its_reason(make_world):
+    w = make_world(peer_cls={1: SlowEkfCopter})
+    w.run(120.0)
+    r = w.mission.result
+    assert r is not None and r.ok, w.log()
+    refused = [n for n in w.notices if n.kind is NoticeKind.REFUSED]
+    assert refused and all(n.sysid == 1 for n in refused)
+    line = describe(refused[0])
+    assert line.startswith("vehicle 1 refused to arm: Arm: Need Position Estimate"), line
+    assert "retrying in 1 s" in line
+
+
+def test_ardupilot_readiness_waits_for_the_ekf_position_estimate(make_world):
+    w = make_world(peer_kw={2: {}}, connect_timeout_s=3.0)
+    w.peers[2].ekf_position_ok = False  # GPS 3D fix and pre-arm healthy, but no position estimate yet
+    w.run(20.0)
+    r = w.mission.result
+    assert r is not None and r.failure.kind is FailureKind.PREFLIGHT_TIMEOUT
+    assert r.failure.data["problems"] == {2: (NotReady.NO_POSITION_ESTIMATE,)}
+    assert "vehicle 2: no EKF position estimate yet" in r.reason
