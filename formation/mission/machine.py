@@ -425,9 +425,13 @@ class Mission:
         if chain is None or chain.current != ev.cmd_id:
             return  # a chain the mission has since replaced
         chain.current = None
-        if not ev.accepted and ev.retryable and self.phase in RETRYING_PHASES and chain in self.chains.values():
+        landing = self.phase is Phase.LAND and not self.obs[ev.sysid].is_down
+        if not ev.accepted and chain in self.chains.values() and (
+                (ev.retryable and self.phase in RETRYING_PHASES) or landing):
             # Starting up (EKF still converging, GPS not yet good): ask again, with backoff, until
-            # the phase's own timeout; the vehicle's reason is reported each time.
+            # the phase's own timeout; the vehicle's reason is reported each time. A LAND/RTL that
+            # failed (or whose ACK was lost) is sent again until the vehicle is down: a landing
+            # fleet must never be turned into a hovering one.
             delay = min(RETRY_MAX_S, RETRY_FIRST_S * 2 ** chain.retries)
             chain.retries += 1
             chain.refusal = ev

@@ -197,3 +197,14 @@ def test_ardupilot_readiness_waits_for_the_ekf_position_estimate(make_world):
     assert r is not None and r.failure.kind is FailureKind.PREFLIGHT_TIMEOUT
     assert r.failure.data["problems"] == {2: (NotReady.NO_POSITION_ESTIMATE,)}
     assert "vehicle 2: no EKF position estimate yet" in r.reason
+
+
+def test_a_land_whose_acks_are_lost_is_sent_again_and_never_becomes_a_hold(make_world):
+    w = make_world(duration_s=5.0)
+    w.run(60.0, stop_at=Phase.FLY)
+    w.peers[2].drop_acks = 3  # the first LAND and its two resends are lost: no answer at all
+    w.run(120.0)
+    r = w.mission.result
+    assert r is not None and r.ok and w.mission.phase is Phase.DONE, w.log()[-5:]
+    assert mavlink2.COPTER_MODE_BRAKE not in w.peers[2].mode_changes
+    assert any(n.kind is NoticeKind.REFUSED and n.sysid == 2 for n in w.notices)
