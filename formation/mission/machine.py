@@ -70,7 +70,7 @@ from formation.mission.phases import ACTIVE_CONTROL, LINK_CHECKED, STAY, TRANSIT
 from formation.mission.plan import MissionPlan
 from formation.mission.policy import AUTOMATIC, Policy
 from formation.mission.record import ControlOutput, FlightRecord
-from formation.mission.supervision import left_mode, link_lost, position_stale
+from formation.mission.supervision import fell_out, left_mode, link_lost, position_stale
 from formation.mission.text import failure_text
 from formation.shapes import Offset
 from formation.sliding_mode import LawState
@@ -538,9 +538,9 @@ class Mission:
         for s, c in self.chains.items():
             if not c.done or c.done_at_s is None or self.obs[s].last_heartbeat_s <= c.done_at_s:
                 settling.add(s)  # the mode was just acknowledged: the next HEARTBEAT shows it (1 Hz)
-        left = left_mode(self.plan, self.obs, settling)
-        if left is not None:
-            self._fail(left, now_s)
+        out_of_it = fell_out(self.plan, self.obs, settling) or left_mode(self.plan, self.obs, settling)
+        if out_of_it is not None:
+            self._fail(out_of_it, now_s)
             return
         out = control(self.plan, self.obs, trajectory or self.trajectory, t_traj_s, self.law_states,
                       now_s - self.formation_start_s)

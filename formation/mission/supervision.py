@@ -12,7 +12,9 @@ on (the first found) or None. Which checks run in which phase is the machine's b
   toward where the leader was;
 - mode: a vehicle that left the velocity-control mode during the formation (RC takeover, a
   failsafe, PX4's offboard loss) holds the fleet; that vehicle is not commanded (the ground
-  station must not fight a pilot's or an autopilot's decision).
+  station must not fight a pilot's or an autopilot's decision);
+- fell out: a vehicle that disarmed (a force-disarm leaves the mode as it was), lands, is on the
+  ground or falls during the formation holds the fleet too, whatever its mode says.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from __future__ import annotations
 from collections.abc import Collection
 
 from formation.mission.effects import Failure, FailureKind
-from formation.mission.observation import FleetObs
+from formation.mission.observation import FleetObs, LandedState
 from formation.mission.plan import MissionPlan
 
 HEARTBEAT_SILENT_S = 2.0  # two missed 1 Hz HEARTBEATs: the vehicle is silent, not just its position stream
@@ -54,6 +56,29 @@ def position_stale(plan: MissionPlan, obs: FleetObs, now_s: float) -> Failure | 
     # is known and hold now rather than wait for the link timeout.
     return Failure(FailureKind.POSITION_STALE, s, {"role": plan.role(s), "age_s": age, "heartbeat_age_s": hb_age,
                                                    "leader": s == plan.leader})
+
+
+FALLING_M_S = 3.0  # descending faster than this in the formation is not flying it (the law never asks for it)
+
+
+def fell_out(plan: MissionPlan, obs: FleetObs, settling: Collection[int]) -> Failure | None:
+    """The first vehicle that stopped flying the formation: disarmed (a force-disarm keeps the
+    mode), landing or on the ground, or falling. Every time, whatever its mode says."""
+    for s in plan.sysids:
+        if s in settling:
+            continue
+        v = obs[s]
+        what = None
+        if not v.armed:
+            what = "disarmed"
+        elif v.landed_state in (LandedState.ON_GROUND, LandedState.LANDING):
+            what = "on the ground" if v.landed_state is LandedState.ON_GROUND else "landing"
+        elif v.pose is not None and v.pose.vd_m_s > FALLING_M_S:
+            what = f"falling ({v.pose.vd_m_s:.1f} m/s down)"
+        if what is not None:
+            return Failure(FailureKind.FELL_OUT, s, {"role": plan.role(s), "what": what, "said": v.recent_status_text,
+                                                     "leader": s == plan.leader}, uncommanded=(s,))
+    return None
 
 
 def left_mode(plan: MissionPlan, obs: FleetObs, settling: Collection[int]) -> Failure | None:

@@ -11,7 +11,7 @@ from formation.mission.effects import Failure, FailureKind, Notice, NoticeKind
 if TYPE_CHECKING:
     from formation.mission.machine import Mission
 
-HOLD_SAYING = frozenset({FailureKind.LINK_LOST, FailureKind.POSITION_STALE, FailureKind.LEFT_MODE,
+HOLD_SAYING = frozenset({FailureKind.LINK_LOST, FailureKind.POSITION_STALE, FailureKind.LEFT_MODE, FailureKind.FELL_OUT,
                          FailureKind.OPERATOR_HOLD})
 """Failures whose own text already says who holds."""
 
@@ -79,6 +79,9 @@ FAILURE_TEXT: dict[FailureKind, Callable[[Failure], str]] = {
     FailureKind.LINK_LOST: _link_lost,
     FailureKind.POSITION_STALE: _stale,
     FailureKind.LEFT_MODE: _left_mode,
+    FailureKind.FELL_OUT: lambda f: (f"{f.data['role']} {f.sysid} {f.data['what']} in the formation; "
+                                     f"{_who(f.data['leader'])}"
+                                     + (f'; vehicle {f.sysid} said "{f.data["said"]}"' if f.data.get("said") else "")),
     FailureKind.VEHICLE_EXITED: lambda f: f"vehicle_sim {f.sysid} exited with status {f.data['returncode']}",
     FailureKind.OPERATOR_HOLD: lambda f: f"hold {f.data['reason']}",
     FailureKind.OPERATOR_LAND: lambda f: f"{f.data['what']} {f.data['reason']} before the formation flight ended",

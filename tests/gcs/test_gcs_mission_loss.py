@@ -162,3 +162,18 @@ def test_silent_vehicle_reported_lost_when_the_stale_limit_is_longer_than_two_he
     assert 2.2 <= failed_at - lost_at <= 2.2 + 0.2
     for s in (2, 3):
         assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
+
+
+def test_a_follower_force_disarmed_in_the_formation_holds_the_fleet_at_once(make_world):
+    # The attack: a forged force-disarm; ArduCopter stays in GUIDED, so the mode says nothing.
+    w = flying(make_world, ARDUPILOT)
+    victim = w.peers[3]
+    victim.armed = False  # motors off at altitude (it keeps its mode)
+    disarmed_at = w.net.now_s
+    w.run(w.net.now_s + 3.0)
+    r = w.mission.result
+    assert r is not None and not r.ok and r.failure.kind is FailureKind.FELL_OUT and r.failure.sysid == 3
+    assert r.reason.startswith("follower 3 disarmed in the formation; the fleet holds"), r.reason
+    assert w.failed_at() - disarmed_at <= 1.2  # the next HEARTBEAT (1 Hz) shows it
+    for s in (1, 2):
+        assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
