@@ -10,9 +10,15 @@ headless it runs every phase by itself. The TUI talks to the station only over t
 bus (``--bus-listen``, default tcp/127.0.0.1:7447), so an in-process and a remote TUI are the
 same code; ``--bus`` opens the bus in headless mode too, for observers on other machines.
 
-Exit status: 0 the mission was flown and the fleet landed; 1 the mission failed (the reason
-is printed; the fleet was told to hold); 2 bad command line or configuration (one line, no
-traceback); 130 interrupted (Ctrl-C / SIGTERM: the fleet was told to land).
+Exit status (``EXIT_CODES``, also in ``--help``): 0 the mission was flown and the fleet landed,
+or the TUI quit; 1 the mission failed (the reason is printed; the fleet was told to hold), or an
+unexpected error; 2 bad input: command line, configuration, or the station cannot start (a port
+in use, a host that does not resolve, a log directory in use; one line, no traceback); 130
+interrupted (Ctrl-C / SIGTERM: the fleet was told to land first).
+
+Log directory: ``--log-dir DIR`` is used as given (and refused while another gcs holds
+``DIR/gcs.lock``); without it each run gets ``<gcs.log_dir>/<UTC time>-<pid>/`` and
+``<gcs.log_dir>/latest`` points to it (``gcs.shell.rundir``).
 
 Logging (``gcs.logs``) is configured once, right after the command line is parsed:
 records of ``--log-level`` (default WARNING) and above go to stderr, or to ``gcs.log`` in the
@@ -27,16 +33,20 @@ import argparse
 import logging
 import os
 import sys
+import textwrap
 import traceback
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import TYPE_CHECKING, NoReturn
 
 from gcs.bus.node import DEFAULT_ENDPOINT, BusConfig
 from gcs.bus.schema import DEFAULT_FLEET
-from gcs.config import ENDPOINT_KINDS, ConfigError, load_config, parse_endpoint
-from gcs.logs import add_logging_arguments, configure_logging, level_of, logging_to
+from gcs.config import ENDPOINT_KINDS, ConfigError, GcsConfig, load_config, parse_endpoint
+from gcs.logs import add_logging_arguments, configure_logging, level_of
 from gcs.mavlink.codec import key_from_passphrase
+
+if TYPE_CHECKING:
+    from gcs.shell.station import RunOptions
 
 logger = logging.getLogger(__name__)
 
@@ -50,22 +60,51 @@ class UsageError(Exception):
     pass
 
 
+EXIT_CODES = (
+    (EXIT_OK, "the mission was flown and the fleet landed (or the TUI quit)"),
+    (EXIT_FAILED, "the mission failed (the reason is printed; the fleet was told to hold), or an unexpected error"),
+    (EXIT_USAGE, "bad input: command line, configuration, or the station cannot start (a port in use, a host "
+                 "that does not resolve, a log directory another gcs holds)"),
+    (EXIT_INTERRUPTED, "interrupted (Ctrl-C, SIGTERM): the fleet was told to land first"),
+)
+
+DESCRIPTION = """\
+skein ground station: flies a leader-follower quadrotor formation over MAVLink (vehicle_sim
+processes, ArduPilot or PX4). In a terminal it opens the TUI (operator-driven mission: a arm,
+t take off, f formation, h hold, l land, r RTL, ? help, q quit); without a terminal, or with
+--headless, it flies the whole mission by itself. 'gcs tui --connect tcp/HOST:PORT' starts only
+the TUI, against a ground station elsewhere (see 'gcs tui --help')."""
+
+EPILOG = """\
+log directory:
+  Each run writes flight.tlog (all MAVLink traffic), metrics.json, run.json, trajectory.csv,
+  errors.csv, with --spawn vehicles.log, with the TUI gcs.log and, with matplotlib, PNG figures.
+  --log-dir DIR: exactly DIR (a later run replaces the files; refused while another gcs holds
+  DIR/gcs.lock). Without --log-dir: a new directory per run, <gcs.log_dir>/<UTC time>-<pid>/
+  (gcs.log_dir is e.g. logs/default), and <gcs.log_dir>/latest links to the newest run.
+
+quitting:
+  Ctrl-C (or SIGTERM) lands the fleet and exits once it is down; a second Ctrl-C exits at once.
+  The TUI's q asks first when vehicles are airborne: land and quit, or quit and leave them flying.
+  A spawned vehicle_sim is never killed in the air: it is left running, and gcs prints its pid
+  and UDP port and how to take it over.
+
+exit status:
+""" + "\n".join(textwrap.fill(text, 94, initial_indent=f"  {code:<5}", subsequent_indent=" " * 7)
+                for code, text in EXIT_CODES)
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:  # one line, no usage dump
         raise UsageError(message)
 
 
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """Keeps the hand-wrapped description and epilog; the options are wrapped as usual."""
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(
-        prog="gcs",
-        description="skein ground station: flies a leader-follower quadrotor formation over MAVLink "
-                    "(vehicle_sim processes, ArduPilot or PX4). In a terminal it opens the TUI (operator-driven "
-                    "mission: a arm, t take off, f formation, h hold, l land, r RTL, ? help, q quit); without a "
-                    "terminal, or with --headless, it flies the whole mission by itself. "
-                    "'gcs tui --connect tcp/HOST:PORT' starts only the TUI, against a ground station elsewhere "
-                    "(see 'gcs tui --help').",
-        epilog="Every run writes flight.tlog (all MAVLink traffic), metrics.json, run.json, trajectory.csv and, "
-               "with matplotlib, PNG figures to its log directory (with the TUI, also gcs.log).")
+    p = _Parser(prog="gcs", description=DESCRIPTION, epilog=EPILOG, formatter_class=_Formatter)
     p.add_argument("--headless", action="store_true",
                    help="run without a UI, printing progress: every phase runs automatically (the default "
                         "when stdin/stdout is not a terminal)")
@@ -76,7 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speedup", type=float, metavar="X", help="sim time / wall time (default: the config's)")
     p.add_argument("--duration", type=float, metavar="S",
                    help="formation flight time in sim seconds from formation start, then land")
-    p.add_argument("--log-dir", type=Path, metavar="DIR", help="where logs go (default: the config's gcs.log_dir)")
+    p.add_argument("--log-dir", type=Path, metavar="DIR",
+                   help="write this run's files to DIR exactly (refused while another gcs uses it); default: a "
+                        "new <gcs.log_dir>/<UTC time>-<pid>/ per run, with <gcs.log_dir>/latest pointing to it")
     p.add_argument("--listen", metavar="udpin:HOST:PORT",
                    help="the vehicle listener (default: the config's link.listen, udpin:0.0.0.0:14550)")
     p.add_argument("--endpoint", action="append", default=[], metavar="udpout:HOST:PORT",
@@ -99,6 +140,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--fleet", default=DEFAULT_FLEET, help="fleet name: the <fleet> in skein/<fleet>/... "
                                                           "(default %(default)s)")
     add_logging_arguments(p)
+    # The usage line names the subcommand too (argparse cannot: `tui` has its own parser).
+    own = p.format_usage().removeprefix("usage: ").rstrip()
+    p.usage = own + "\n       gcs tui [--connect ENDPOINT] [--fleet NAME] [...]   (see 'gcs tui --help')"
     return p
 
 
@@ -114,83 +158,92 @@ def _fatal(line: str, debug: bool) -> None:
         print(line, file=sys.stderr)
 
 
+def parse_options(argv: Sequence[str]) -> tuple[GcsConfig, RunOptions, bool]:
+    """The command line and the config, checked: (config, run options, with the TUI?).
+
+    Raises ``UsageError``/``ConfigError`` (exit status 2); runs nothing, opens nothing for
+    writing (the README's examples are checked through this)."""
+    from gcs.shell.station import RunOptions
+
+    args = build_parser().parse_args(list(argv))
+    configure_logging(level_of(args))
+    tui = _wants_tui(args)
+    cfg = load_config(args.config)
+    speedup = cfg.gcs.speedup if args.speedup is None else args.speedup
+    if not speedup > 0 or speedup > 1000:
+        raise UsageError(f"--speedup must be in (0, 1000], got {speedup:g}")
+    if args.duration is not None and not args.duration > 0:
+        raise UsageError(f"--duration must be > 0, got {args.duration:g}")
+    listen = args.listen or cfg.link.listen
+    passphrase = args.signing_key
+    if passphrase is None and cfg.gcs.signing_passphrase_env is not None:
+        passphrase = os.environ.get(cfg.gcs.signing_passphrase_env)
+        if not passphrase:
+            raise UsageError(f"gcs.signing_passphrase_env: environment variable "
+                             f"{cfg.gcs.signing_passphrase_env} is not set or empty")
+    if passphrase is not None and not passphrase:
+        raise UsageError("--signing-key needs a non-empty passphrase")
+    try:
+        parse_endpoint(listen, allowed=("udpin",))
+        for e in args.endpoint:
+            parse_endpoint(e, allowed=ENDPOINT_KINDS)
+        for o in args.out:
+            parse_endpoint(o, allowed=("udp", "udpout"))
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    bus = None
+    if tui or args.bus or args.bus_listen or args.bus_connect:
+        try:
+            bus = BusConfig(fleet=args.fleet, listen=tuple(args.bus_listen or [DEFAULT_ENDPOINT]),
+                            connect=tuple(args.bus_connect))
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+    opts = RunOptions(
+        speedup=speedup,
+        log_dir=args.log_dir or Path(cfg.gcs.log_dir),
+        per_run_dir=args.log_dir is None,
+        listen=listen,
+        endpoints=tuple(cfg.link.endpoints) + tuple(args.endpoint),
+        out=tuple(cfg.link.out) + tuple(args.out),
+        spawn=args.spawn,
+        duration_s=args.duration,
+        bus=bus,
+        operator=tui,
+        signing_key=None if passphrase is None else key_from_passphrase(passphrase),
+        signing_passphrase=passphrase,
+        log_level=level_of(args),
+    )
+    return cfg, opts, tui
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["tui"]:
         from gcs.tui.__main__ import tui_main
 
         return tui_main(argv[1:])
-    from gcs.shell.station import RunOptions, run, run_with_tui
+    from gcs.shell.station import StartupError, run, run_with_tui
 
-    debug = False
+    debug = "--debug" in argv
     try:
-        args = build_parser().parse_args(argv)
-        debug = args.debug
-        configure_logging(level_of(args))
-        tui = _wants_tui(args)
-        cfg = load_config(args.config)
-        speedup = cfg.gcs.speedup if args.speedup is None else args.speedup
-        if not speedup > 0 or speedup > 1000:
-            raise UsageError(f"--speedup must be in (0, 1000], got {speedup:g}")
-        if args.duration is not None and not args.duration > 0:
-            raise UsageError(f"--duration must be > 0, got {args.duration:g}")
-        listen = args.listen or cfg.link.listen
-        passphrase = args.signing_key
-        if passphrase is None and cfg.gcs.signing_passphrase_env is not None:
-            passphrase = os.environ.get(cfg.gcs.signing_passphrase_env)
-            if not passphrase:
-                raise UsageError(f"gcs.signing_passphrase_env: environment variable "
-                                 f"{cfg.gcs.signing_passphrase_env} is not set or empty")
-        if passphrase is not None and not passphrase:
-            raise UsageError("--signing-key needs a non-empty passphrase")
-        try:
-            parse_endpoint(listen, allowed=("udpin",))
-            for e in args.endpoint:
-                parse_endpoint(e, allowed=ENDPOINT_KINDS)
-            for o in args.out:
-                parse_endpoint(o, allowed=("udp", "udpout"))
-        except ValueError as exc:
-            raise UsageError(str(exc)) from None
-        bus = None
-        if tui or args.bus or args.bus_listen or args.bus_connect:
-            try:
-                bus = BusConfig(fleet=args.fleet, listen=tuple(args.bus_listen or [DEFAULT_ENDPOINT]),
-                                connect=tuple(args.bus_connect))
-            except ValueError as exc:
-                raise UsageError(str(exc)) from None
-        opts = RunOptions(
-            speedup=speedup,
-            log_dir=args.log_dir or Path(cfg.gcs.log_dir),
-            listen=listen,
-            endpoints=tuple(cfg.link.endpoints) + tuple(args.endpoint),
-            out=tuple(cfg.link.out) + tuple(args.out),
-            spawn=args.spawn,
-            duration_s=args.duration,
-            bus=bus,
-            operator=tui,
-            signing_key=None if passphrase is None else key_from_passphrase(passphrase),
-            signing_passphrase=passphrase,
-            log_level=level_of(args),
-        )
+        cfg, opts, tui = parse_options(argv)
     except (UsageError, ConfigError) as exc:  # the user's input: one line, even with --debug
         print(f"gcs: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     logger.debug("run options: %s", opts)
     try:
-        if tui:
-            opts.log_dir.mkdir(parents=True, exist_ok=True)
-            with (opts.log_dir / "gcs.log").open("a", encoding="utf-8") as log, logging_to(log):
-                # The terminal belongs to the TUI: progress and log records go to gcs.log (and
-                # the bus's events).
-                result = run_with_tui(cfg, opts, printer=lambda s: print(s, file=log, flush=True))
-        else:
-            result = run(cfg, opts, printer=lambda s: print(s, flush=True))
-    except OSError as exc:  # e.g. the listener's port is in use
+        # With the TUI the terminal is the TUI's: progress and log records go to gcs.log in the run
+        # directory (claimed once the station has started) and the bus's events.
+        result = run_with_tui(cfg, opts) if tui else run(cfg, opts, printer=lambda s: print(s, flush=True))
+    except StartupError as exc:  # cannot run (port in use, unresolvable host, log dir in use): nothing written
+        _fatal(f"gcs: error: {exc}", debug)
+        return EXIT_USAGE
+    except OSError as exc:
         _fatal(f"gcs: error: {exc}", debug)
         return EXIT_USAGE
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
-    except Exception as exc:  # zenoh refused the bus config or the endpoint is taken, etc.
+    except Exception as exc:  # zenoh refused the bus config, etc.
         _fatal(f"gcs: error: {type(exc).__name__}: {exc}", debug)
         return EXIT_FAILED
     if result.ok:

@@ -29,9 +29,11 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
+import errno
 import inspect
 import json
 import logging
+import re
 import threading
 import time
 from collections import deque
@@ -121,6 +123,40 @@ class BusConfig:
         if self.lease_ms is not None:
             conf.insert_json5("transport/link/tx/lease", str(int(self.lease_ms)))
         return conf
+
+
+class BusEndpointInUse(OSError):
+    """A listen endpoint of the bus is taken (zenoh's own error names Rust source files)."""
+
+    def __init__(self, endpoint: str, detail: str) -> None:
+        super().__init__(errno.EADDRINUSE, f"fleet bus endpoint {endpoint} is in use")
+        self.endpoint = endpoint
+        self.detail = detail  # zenoh's text, for --debug
+
+    @property
+    def suggestion(self) -> str:
+        """The same endpoint with ``PORT`` for the port: what to pass to ``--bus-listen`` instead."""
+        head, _, _ = self.endpoint.rpartition(":")
+        return f"{head}:PORT" if head else "tcp/127.0.0.1:PORT"
+
+    def __str__(self) -> str:
+        return str(self.strerror)
+
+
+_IN_USE = re.compile(r"bound to (\S+?):\s*\[.*?(?:Address already in use|os error 98)", re.IGNORECASE)
+
+
+def _open_listening(config: BusConfig) -> zenoh.Session:
+    """``zenoh.open``, with a taken listen port as ``BusEndpointInUse`` (one line for the user)."""
+    try:
+        return zenoh.open(config.to_zenoh())
+    except zenoh.ZError as exc:
+        text = str(exc)
+        m = _IN_USE.search(text)
+        if m is None and "address already in use" not in text.lower():
+            raise
+        endpoint = m.group(1) if m else (config.listen[0] if config.listen else "?")
+        raise BusEndpointInUse(endpoint, text) from exc
 
 
 # ---------------------------------------------------------------------------------------------
@@ -278,7 +314,7 @@ class GcsBus:
             with contextlib.suppress(RuntimeError):
                 self._loop = asyncio.get_running_loop()
         if self._session is None:
-            self._session = zenoh.open(self.config.to_zenoh())
+            self._session = _open_listening(self.config)
         try:
             s = self._session
             self._formation_pub = s.declare_publisher(formation_key(self.fleet), encoding=JSON)

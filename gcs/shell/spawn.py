@@ -5,7 +5,8 @@ program, ``python -m vehicle_sim.cli``. Each process gets its sysid, home, speed
 from the config, the ``[fleet.params]`` parameter overrides, a free local UDP port, and
 ``--gcs`` pointing at our listener. ``stop()``
 terminates them (SIGTERM, then SIGKILL after a grace period) and is safe to call twice; an
-``atexit`` hook makes sure no process outlives gcs.
+``atexit`` hook makes sure no process outlives gcs, except those ``detach``ed on purpose (the
+station never kills a vehicle in the air: it leaves it running and says how to reach it).
 """
 
 from __future__ import annotations
@@ -86,6 +87,20 @@ class SpawnedFleet:
             fleet.stop()
             raise
         return fleet
+
+    def alive(self) -> list[int]:
+        """Sysids of the spawned vehicles still running."""
+        return [s for s, p in self.processes.items() if p.poll() is None]
+
+    def detach(self, sysids: list[int]) -> dict[int, tuple[int, int]]:
+        """Stop managing these vehicles: ``stop()`` (and the exit hook) will not touch them, so they
+        outlive gcs (vehicles left in the air). Returns sysid -> (pid, UDP port)."""
+        left = {}
+        for s in sysids:
+            proc = self.processes.pop(s)
+            left[s] = (proc.pid, self.ports.pop(s))
+            logger.info("vehicle_sim %d (pid %d) left running", s, proc.pid)
+        return left
 
     def dead(self) -> dict[int, int]:
         """Spawned vehicles that have exited: sysid → return code."""

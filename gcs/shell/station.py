@@ -2,8 +2,18 @@
 
 One UDP listener (``udpin``), extra ``udpout``/``tcp``/``serial`` endpoints, optional ``--out`` forwarding,
 a control loop at the configured rate on a clock scaled by ``speedup`` (sim seconds), a
-.tlog of everything in both directions, and the reports at the end. Spawned vehicle_sim
-processes are stopped whatever happens.
+.tlog of everything in both directions, and the reports at the end.
+
+Start-up order: bind the listener, resolve the endpoints, open the bus, and only then claim the
+run directory (``gcs.shell.rundir``: locked, per run unless ``RunOptions.per_run_dir`` is off)
+and open the tlog, then spawn: a station that cannot run (``StartupError``: a port in use, a
+host that does not resolve, a directory another gcs holds) has written nothing.
+
+Quitting never kills a spawned vehicle in the air. ``stop(how)``: ``"land"`` lands the fleet
+and exits once every heard vehicle is down (bounded by the land timeout); ``"leave"`` exits at
+once without commanding anything. The first SIGINT/SIGTERM lands (and waits), a second one
+leaves. Spawned vehicles on the ground are stopped at exit; those still airborne are left
+running, and the station prints their pids and ports and how to take them over.
 
 With ``RunOptions.bus`` the station also opens the zenoh fleet bus (``gcs.bus.GcsBus`` over a
 ``gcs.bus.bridge.StationBridge``) on its own loop: ``bus.run()`` publishes at 10 Hz as a task
@@ -17,28 +27,32 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import errno
 import logging
+import os
 import signal
 import socket
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any, BinaryIO, TextIO
 
 from formation.mission import OPERATOR, POSITION_STALE_S, Interrupt, Mission, MissionResult, Phase, VehicleExited
-from formation.mission.effects import Failure, FailureKind
+from formation.mission.effects import Failure, FailureKind, NoticeKind
 from formation.mission.text import describe, status_line
 from formation.report import report_from_mission, write_reports
 from gcs.bus.bridge import StationBridge
-from gcs.bus.node import BusClient, BusConfig, GcsBus
+from gcs.bus.node import BusClient, BusConfig, BusEndpointInUse, GcsBus
 from gcs.config import ENDPOINT_KINDS, GcsConfig, parse_endpoint
+from gcs.logs import logging_to
 from gcs.mavlink.adapters import SetpointFrame
 from gcs.mavlink.codec import Message
 from gcs.mavlink.commands import DEFAULT_RETRY_INTERVAL_S
 from gcs.mavlink.driver import MissionDriver
 from gcs.mavlink.fleet import Fleet
 from gcs.mavlink.link import DROP_LOG_INTERVAL_S, LinkConfig, LinkManager, UnknownVehicleError
+from gcs.shell.rundir import RunDir, RunDirInUse, claim_run_dir
 from gcs.shell.spawn import SpawnedFleet
 from gcs.shell.tlog import TlogWriter
 from gcs.shell.udp import UdpLink
@@ -48,6 +62,14 @@ logger = logging.getLogger(__name__)
 WALL_HEARTBEAT_TIMEOUT_S = 3.5  # QGC's comm-lost time, in wall seconds
 PROGRESS_EVERY_S = 5.0  # sim seconds between status lines
 TLOG_NAME = "flight.tlog"
+QUIT_LAND = "land"  # the TUI's "land and quit" (App.exit("land")); also the default with anything airborne
+QUIT_LEAVE = "leave"  # the TUI's "quit and leave them flying" (App.exit("leave"))
+QUIT_MARGIN_S = 10.0  # sim seconds past the land timeout before a landing quit gives up waiting
+
+
+class StartupError(Exception):
+    """The station cannot run (a port in use, a host that does not resolve, a log directory
+    another gcs holds): nothing has been written. One line for the user; exit status 2."""
 
 
 class ScaledClock:
@@ -75,10 +97,14 @@ class RunOptions:
     signing_key: bytes | None = field(default=None, repr=False)  # MAVLink 2 signing key (32 bytes), never printed
     signing_passphrase: str | None = field(default=None, repr=False)  # for --spawn's vehicles (environment)
     log_level: int = logging.WARNING  # also given to --spawn's vehicles
+    per_run_dir: bool = False  # log_dir is a base: each run writes to its own log_dir/<UTC time>-<pid>/
 
 
-def _resolve(host: str, port: int) -> tuple[str, int]:
-    return socket.gethostbyname(host), port
+def _resolve(host: str, port: int, what: str) -> tuple[str, int]:
+    try:
+        return socket.gethostbyname(host), port
+    except OSError as exc:
+        raise StartupError(f"{what}: cannot resolve host {host!r} ({exc.strerror or exc})") from None
 
 
 class GroundStation:
@@ -110,8 +136,16 @@ class GroundStation:
         self.udp: UdpLink | None = None
         self.tlog: TlogWriter | None = None
         self.spawned: SpawnedFleet | None = None
+        self.run_dir: RunDir | None = None
+        self.log_dir: Path | None = None  # where this run writes, once claimed
+        self.started = asyncio.Event()  # start-up is over: running, or failed (then run() raises)
+        self.on_log_dir: Callable[[Path], None] | None = None  # called once the run directory is claimed
+        self.listen_addr: tuple[str, int] | None = None  # bound host and port of the listener
+        self.left_flying: dict[int, tuple[int, int]] = {}  # sysid -> (pid, UDP port) of spawned vehicles left running
         self._out_addrs: list[tuple[str, int]] = []
-        self._stop_now = False
+        self._quit: str | None = None  # QUIT_LAND or QUIT_LEAVE once the station is asked to stop
+        self._quit_reason = ""
+        self._quit_started_s = 0.0
         self._signals = 0
         self._vehicle_log: BinaryIO | None = None
 
@@ -144,22 +178,42 @@ class GroundStation:
     def _on_link_event(self, text: str) -> None:
         self.print(f"[gcs] {text}")  # a stream link (tcp) went down or came back
 
+    def airborne(self) -> list[int]:
+        """Heard vehicles that are not on the ground (by their last telemetry)."""
+        return [s for s in self.fleet.sysids if self.fleet[s].heard and not self.mission.obs[s].is_down]
+
     def _on_signal(self, signum: int) -> None:
         self._signals += 1
         name = signal.Signals(signum).name
-        if self._signals > 1 or signum == signal.SIGTERM:
-            self._stop_now = True
+        if self._signals > 1:
+            self.print(f"[gcs] {name} again: exiting now; anything still airborne is left running")
+            self.stop(f"interrupted ({name})", QUIT_LEAVE)
+            return
+        hint = f" (again to exit at once, leaving airborne vehicles running; pid {os.getpid()})"
+        if self.opts.operator:
+            self.stop(f"interrupted ({name})", QUIT_LAND)
+            self.print(f"[gcs] {name}: exiting when the fleet is down{hint}")
+            return
+        up = self.airborne()
         self.driver.send(Interrupt(f"interrupted ({name})"), self.clock())
-        self.print(f"[gcs] {name}: landing the fleet" + (" and exiting" if self._stop_now else
-                                                          " (again to exit at once)"))
+        self.print(f"[gcs] {name}: landing the fleet; exiting when it is down{hint}" if up else
+                   f"[gcs] {name}: nothing airborne: stopping")
 
-    def stop(self, reason: str = "operator quit") -> None:
-        """Stop the station (the TUI quit): anything still flying is told to land first."""
-        if not self._stop_now and not all(self.mission.obs[s].is_down for s in self.fleet.sysids
-                                          if self.fleet[s].heard):
-            self.driver.send(Interrupt(reason), self.clock())
-            self.print(f"[gcs] {reason}: landing the fleet and exiting")
-        self._stop_now = True
+    def stop(self, reason: str = "operator quit", how: str | None = QUIT_LAND) -> None:
+        """Stop the station (the TUI quit, ``how`` from ``App.exit``; ``None`` is ``"land"``).
+
+        ``"land"``: anything airborne is told to land and the station exits once every heard
+        vehicle is down (or the land timeout passed: what is still up is left running).
+        ``"leave"``: exit now, commanding nothing; airborne spawned vehicles are left running."""
+        how = QUIT_LAND if how is None else how
+        if how not in (QUIT_LAND, QUIT_LEAVE):
+            raise ValueError(f"unknown quit {how!r}: {QUIT_LAND!r} or {QUIT_LEAVE!r}")
+        if self._quit == QUIT_LEAVE or self._quit == how:
+            return
+        self._quit, self._quit_reason, self._quit_started_s = how, reason, self.clock()
+        if how == QUIT_LAND and self.airborne():
+            self.driver.send(Interrupt(reason), self._quit_started_s)
+            self.print(f"[gcs] {reason}: landing the fleet, exiting when it is down")
 
     def _open_bus(self, loop: asyncio.AbstractEventLoop) -> asyncio.Task[None] | None:
         if self.opts.bus is None:
@@ -168,6 +222,10 @@ class GroundStation:
             self.bridge = StationBridge(self.driver, self.clock, speedup=self.opts.speedup,
                                         shape=self.cfg.formation.shape, rate_window_s=self.link.config.rate_window_s)
             self.bus = GcsBus(self.bridge, self.bridge, self.opts.bus, loop=loop, clock=self.clock).open()
+        except BusEndpointInUse as exc:
+            self.bus_error = exc
+            raise StartupError(f"fleet bus endpoint {exc.endpoint} is in use — another gcs (with its TUI or "
+                               f"--bus)? use --bus-listen {exc.suggestion}") from exc
         except BaseException as exc:
             self.bus_error = exc
             raise
@@ -179,42 +237,70 @@ class GroundStation:
         return loop.create_task(self.bus.run())
 
     # -- run -----------------------------------------------------------------------------------------
+    async def _open_listener(self, host: str, port: int) -> UdpLink:
+        try:
+            return await UdpLink.open(self.link, host, port, clock=self.clock, on_message=self._on_message,
+                                      on_event=self._on_link_event)
+        except OSError as exc:
+            where = f"udpin:{host}:{port}"
+            if exc.errno == errno.EADDRINUSE:
+                raise StartupError(f"{where} is in use — another gcs, QGC or MAVProxy? "
+                                   f"use --listen udpin:{host}:PORT") from exc
+            raise StartupError(f"cannot listen on {where}: {exc.strerror or exc}") from exc
+
+    def _claim_log_dir(self) -> Path:
+        try:
+            self.run_dir = claim_run_dir(self.opts.log_dir, per_run=self.opts.per_run_dir)
+        except RunDirInUse as exc:
+            raise StartupError(str(exc)) from exc
+        except OSError as exc:
+            raise StartupError(f"cannot use the log directory {self.opts.log_dir}: {exc.strerror or exc}") from exc
+        self.log_dir = self.run_dir.path
+        if self.on_log_dir is not None:
+            self.on_log_dir(self.log_dir)
+        return self.log_dir
+
     async def run(self) -> MissionResult:
         loop = asyncio.get_running_loop()
         opts = self.opts
-        opts.log_dir.mkdir(parents=True, exist_ok=True)
-        self.tlog = TlogWriter(opts.log_dir / TLOG_NAME)
         _, host, port = parse_endpoint(opts.listen, allowed=("udpin",))
         installed = []
         bus_task: asyncio.Task[None] | None = None
         try:
-            self.udp = await UdpLink.open(self.link, host, port, clock=self.clock, on_message=self._on_message,
-                                          tlog=self.tlog, on_event=self._on_link_event)
+            # Everything that may refuse to run comes first; nothing is written until it has passed.
+            self.udp = await self._open_listener(host, port)
             assert self.udp.transport is not None
             bound_port = self.udp.transport.get_extra_info("sockname")[1]
+            self.listen_addr = (host, bound_port)
             for e in opts.endpoints:
                 kind, h, p = parse_endpoint(e, allowed=ENDPOINT_KINDS)
                 if kind in ("tcp", "serial"):
                     self.udp.add_stream(kind, h, p)
                 else:
-                    self.link.add_peer(_resolve(h, p))
-            self._out_addrs = [_resolve(h, p) for _, h, p in (parse_endpoint(o, ("udp", "udpout")) for o in opts.out)]
+                    self.link.add_peer(_resolve(h, p, f"--endpoint {e}"))
+            self._out_addrs = [_resolve(h, p, f"--out {o}")
+                               for o, (_, h, p) in ((o, parse_endpoint(o, ("udp", "udpout"))) for o in opts.out)]
+            bus_task = self._open_bus(loop)
+            log_dir = self._claim_log_dir()
+            self.tlog = TlogWriter(log_dir / TLOG_NAME)
+            self.udp.tlog = self.tlog
             for sig in (signal.SIGINT, signal.SIGTERM):
                 with contextlib.suppress(NotImplementedError, RuntimeError):
                     loop.add_signal_handler(sig, self._on_signal, sig)
                     installed.append(sig)
             self.print(f"[gcs] listening on {host}:{bound_port}, {len(self.cfg.fleet.vehicles)} vehicles, "
-                       f"speedup {opts.speedup:g}, logs in {opts.log_dir}"
+                       f"speedup {opts.speedup:g}, logs in {log_dir}"
                        + (", MAVLink signing on" if opts.signing_key is not None else ""))
             if opts.spawn:
-                self._vehicle_log = (opts.log_dir / "vehicles.log").open("wb")
+                self._vehicle_log = (log_dir / "vehicles.log").open("wb")
                 self.spawned = SpawnedFleet.start(self.cfg, bound_port, opts.speedup, log=self._vehicle_log,
                                                   signing_passphrase=opts.signing_passphrase,
                                                   log_level=logging.getLevelName(opts.log_level))
                 self.print(f"[gcs] spawned vehicle_sim for sysids {sorted(self.spawned.processes)}")
-            bus_task = self._open_bus(loop)
+            self.started.set()
             return await self._control_loop()
         finally:
+            self.started.set()
             self.bus_ready.set()
             if bus_task is not None:
                 bus_task.cancel()
@@ -233,24 +319,49 @@ class GroundStation:
             for sig in installed:
                 loop.remove_signal_handler(sig)
             if self.spawned is not None:
-                self.spawned.stop()
+                self._stop_spawned()
             if self._vehicle_log is not None:
                 self._vehicle_log.close()
             if self.udp is not None:
                 self.udp.close()
-            self.tlog.close()
-            self._write_reports()
+            if self.tlog is not None:
+                self.tlog.close()
+            if self.log_dir is not None:
+                self._write_reports(self.log_dir)
+            if self.run_dir is not None:
+                self.run_dir.release()
 
-    def _write_reports(self) -> None:
+    def _stop_spawned(self) -> None:
+        """Stop the spawned vehicles on the ground; leave those in the air running, and say how to reach them."""
+        assert self.spawned is not None
+        up = set(self.airborne())
+        self.left_flying = self.spawned.detach([s for s in self.spawned.alive() if s in up])
+        self.spawned.stop()
+        if not self.left_flying:
+            return
+        host, port = self.listen_addr or ("127.0.0.1", 14550)
+        listen = f"udpin:{host}:{port}"
+        mav_host = "127.0.0.1" if host in ("0.0.0.0", "") else host
+        self.print("[gcs] left running in the air (never killed while flying): " + ", ".join(
+            f"vehicle {s} (vehicle_sim pid {pid}, UDP 127.0.0.1:{vport})"
+            for s, (pid, vport) in sorted(self.left_flying.items())))
+        doing = ("were told to land and land by themselves" if self.mission.interrupted else
+                 "hover in GUIDED (zero velocity after GUID_TIMEOUT; no GCS failsafe unless FS_GCS_ENABLE is set)")
+        self.print(f"[gcs] they keep sending telemetry to UDP {mav_host}:{port} and {doing}; "
+                   f"take them over with 'gcs --listen {listen} --config ...' (the TUI: l lands them) or "
+                   f"'mavproxy.py --master=udpin:{mav_host}:{port}' (then 'mode LAND'); "
+                   f"stop them with 'kill {' '.join(str(pid) for pid, _ in self.left_flying.values())}'")
+
+    def _write_reports(self, log_dir: Path) -> None:
         opts = self.opts
         try:
-            written = write_reports(report_from_mission(self.mission, self.driver.events), opts.log_dir,
+            written = write_reports(report_from_mission(self.mission, self.driver.events), log_dir,
                                     extra={"config": self.cfg.source, "speedup": opts.speedup})
         except OSError as exc:  # a full disk must not hide why the run ended; the tlog is already closed
             logger.debug("writing the reports failed", exc_info=True)
-            self.print(f"[gcs] could not write the reports to {opts.log_dir}: {exc}")
+            self.print(f"[gcs] could not write the reports to {log_dir}: {exc}")
             return
-        self.print(f"[gcs] wrote {', '.join(p.name for p in written)} and {TLOG_NAME} to {opts.log_dir}")
+        self.print(f"[gcs] wrote {', '.join(p.name for p in written)} and {TLOG_NAME} to {log_dir}")
 
     async def _control_loop(self) -> MissionResult:
         assert self.udp is not None
@@ -273,21 +384,17 @@ class GroundStation:
                     s, rc = next(iter(dead.items()))
                     driver.send(VehicleExited(s, rc), now)
             for e in driver.events[shown_events:]:
+                if e.notice.kind is NoticeKind.FINISHED:
+                    continue  # the final "OK: ..." is the CLI's last line (once)
                 self.print(f"[gcs] t={e.t_s - (mission.started_s or 0.0):7.1f}s  {describe(e.notice)}")
             shown_events = len(driver.events)
             if now >= next_progress_s and mission.phase in (Phase.FORM_UP, Phase.FLY, Phase.LAND, Phase.TAKEOFF):
                 self.print("[gcs] " + status_line(mission, now))
                 next_progress_s = now + PROGRESS_EVERY_S
-            if mission.finished or self._stop_now:
-                if self._stop_now and self.opts.operator and mission.phase not in (Phase.LAND, Phase.FAILED):
-                    quit_phase = f"operator quit in phase {mission.phase.value}"
-                    return MissionResult(True, Failure(FailureKind.INTERRUPTED, data={"reason": quit_phase}))
-                if self._stop_now and mission.result is None:
-                    # SIGTERM / second Ctrl-C: give the LAND commands a moment to be acknowledged.
-                    await self._drain(2.0)
-                    return MissionResult(False, Failure(FailureKind.INTERRUPTED,
-                                                        data={"reason": "interrupted before the landing finished"}),
-                                         interrupted=True)
+            ended = await self._quit_result(now)
+            if ended is not None:
+                return ended
+            if mission.finished:
                 assert mission.result is not None
                 return mission.result
             next_wall += period_wall_s
@@ -295,6 +402,45 @@ class GroundStation:
             if delay < -0.5:
                 next_wall = time.monotonic()  # fell far behind: do not try to catch up
             await asyncio.sleep(max(0.0, delay))
+
+    async def _quit_result(self, now: float) -> MissionResult | None:
+        """How a requested stop ends the run now, or None to keep running (landing)."""
+        if self._quit is None:
+            return None
+        mission = self.mission
+
+        def interrupted(ok: bool, reason: str, flag: bool) -> MissionResult:
+            return MissionResult(ok, Failure(FailureKind.INTERRUPTED, data={"reason": reason}), interrupted=flag)
+
+        up = self.airborne()
+        if self._quit == QUIT_LEAVE:
+            by_signal = self._signals > 1
+            if by_signal and mission.result is None:
+                await self._drain(2.0)  # the LAND commands of the first signal: a moment to be acknowledged
+            up = self.airborne()
+            what = f"{len(up)} vehicle{'s' if len(up) != 1 else ''} left in the air" if up else "nothing airborne"
+            if by_signal:
+                return interrupted(False, f"interrupted before the landing finished ({what})", True)
+            return interrupted(True, f"operator quit in phase {mission.phase.value} ({what})", False)
+        if not self.opts.operator:
+            return None  # the automatic mission lands and finishes by itself (bounded by its land timeout)
+        phase = mission.phase.value
+        if not up:
+            landed = ": the fleet landed first" if mission.interrupted else ""
+            return interrupted(True, f"{self._quit_reason} in phase {phase}{landed}", self._signals > 0)
+        waited = now - self._quit_started_s
+        if waited > self.plan_land_timeout_s() + QUIT_MARGIN_S:
+            names = ", ".join(str(s) for s in up)
+            return interrupted(False, f"{self._quit_reason}: vehicle(s) {names} still airborne after {waited:.0f} s "
+                                      "of landing", False)
+        return None
+
+    def plan_land_timeout_s(self) -> float:
+        return float(self.mission.plan.land_timeout_s)
+
+    def quit_wall_timeout_s(self) -> float:
+        """Wall seconds a landing quit may take at most (the land timeout at this speedup, and a margin)."""
+        return (self.plan_land_timeout_s() + 2 * QUIT_MARGIN_S) / self.opts.speedup + 30.0
 
     async def _drain(self, wall_s: float) -> None:
         end = time.monotonic() + wall_s
@@ -325,51 +471,112 @@ def local_client_config(bus: BusConfig) -> BusConfig:
 
 
 async def run_station_with_app(station: GroundStation, make_app: Callable[[BusClient], Any],
-                               run_app: Callable[[Any], Awaitable[Any]], *,
-                               bus_timeout_s: float = 10.0) -> MissionResult:
+                               run_app: Callable[[Any], Awaitable[Any]], *, bus_timeout_s: float = 10.0,
+                               printer_after_app: Callable[[str], None] | None = None) -> MissionResult:
     """Run ``station`` and an app fed by a ``BusClient`` on this loop; either ending stops the other.
 
-    ``run_app(app)`` is awaited (``app.run_async()``, or a test's Pilot script)."""
+    ``run_app(app)`` is awaited (``app.run_async()``, or a test's Pilot script). The app starts
+    once the station has started (bound, bus open, run directory claimed, vehicles spawned). When
+    it ends, ``app.return_value`` says how to quit (``station.stop``): ``"land"`` (land, wait until
+    down, exit), ``"leave"`` (exit at once, leave the airborne ones flying) or ``None`` (nothing
+    was flying; if something is after all, ``"land"``). From then on the station's lines also go
+    to ``printer_after_app`` (the terminal is no longer the app's)."""
     assert station.opts.bus is not None, "the TUI needs the bus"
     task = asyncio.ensure_future(station.run())
     client: BusClient | None = None
     app = None
     try:
-        await asyncio.wait_for(station.bus_ready.wait(), bus_timeout_s)
-        if station.bus is None:
-            return await task  # the station failed before the bus opened: its exception or result
+        started = asyncio.ensure_future(station.started.wait())
+        await asyncio.wait({task, started}, timeout=bus_timeout_s, return_when=asyncio.FIRST_COMPLETED)
+        started.cancel()
+        if task.done() or station.bus is None:
+            return await task  # the station failed to start: its exception
         client = BusClient(local_client_config(station.opts.bus), source="tui@local").open()
         app = make_app(client)
         if hasattr(app, "exit"):
             task.add_done_callback(lambda _t: app.exit())
         await run_app(app)
-        station.stop()
-        return await asyncio.wait_for(task, 30.0)
+        if printer_after_app is not None:
+            station.print = printer_after_app
+        how = getattr(app, "return_value", None)
+        station.stop("operator quit", how if how in (QUIT_LAND, QUIT_LEAVE) else None)
+        return await asyncio.wait_for(task, station.quit_wall_timeout_s())
     finally:
-        if not task.done():
-            station.stop()
+        if not task.done():  # the app failed: land what flies, bounded; a cancel leaves it flying
+            if printer_after_app is not None:
+                station.print = printer_after_app
+            station.stop("the TUI stopped", QUIT_LAND)
             with contextlib.suppress(asyncio.TimeoutError):
-                await asyncio.wait_for(asyncio.shield(task), 30.0)
+                await asyncio.wait_for(asyncio.shield(task), station.quit_wall_timeout_s())
             if not task.done():
                 task.cancel()
         if client is not None:
             client.close()
 
 
-def run_with_tui(cfg: GcsConfig, opts: RunOptions, printer: Callable[[str], None], *,
+class RunLog:
+    """The TUI run's progress lines and log records, to ``gcs.log`` in the run directory.
+
+    The directory exists only once the station has started (nothing is written before it knows
+    it can run), so lines printed before are held and written when ``open(run_dir)`` is called;
+    log records go to the file from then on (``gcs.logs.logging_to``) until ``close()``."""
+
+    NAME = "gcs.log"
+
+    def __init__(self) -> None:
+        self.held: list[str] = []
+        self.file: TextIO | None = None
+        self._stack = contextlib.ExitStack()
+
+    def __call__(self, line: str) -> None:
+        if self.file is None:
+            self.held.append(line)
+        else:
+            print(line, file=self.file, flush=True)
+
+    def open(self, run_dir: Path) -> None:
+        self.file = self._stack.enter_context((run_dir / self.NAME).open("a", encoding="utf-8"))
+        self._stack.enter_context(logging_to(self.file))
+        for line in self.held:
+            print(line, file=self.file)
+        self.held.clear()
+        self.file.flush()
+
+    def close(self) -> None:
+        self._stack.close()
+        self.file = None
+
+
+def run_with_tui(cfg: GcsConfig, opts: RunOptions, printer: Callable[[str], None] | None = None, *,
                  takeoff_alt_m: float | None = None) -> MissionResult:
-    """``gcs`` with a terminal: the station and the TUI in one process."""
+    """``gcs`` with a terminal: the station and the TUI in one process.
+
+    While the TUI runs, the station's lines and the log records go to ``gcs.log`` in the run
+    directory; after it has exited (a landing quit waits for the fleet), also to ``printer``
+    (default: stdout)."""
     from gcs.tui.app import GroundStationApp
 
     alt = takeoff_alt_m if takeoff_alt_m is not None else cfg.fleet.takeoff_alt_m
+    log = RunLog()
+    out = printer or (lambda s: print(s, flush=True))
+
+    def after_app(line: str) -> None:
+        log(line)
+        out(line)
 
     async def main() -> MissionResult:
-        station = GroundStation(cfg, opts, printer)
+        station = GroundStation(cfg, opts, log)
+        station.on_log_dir = log.open
         return await run_station_with_app(station, lambda c: GroundStationApp(c, takeoff_alt_m=alt),
-                                          lambda app: app.run_async())
+                                          lambda app: app.run_async(), printer_after_app=after_app)
 
-    return asyncio.run(main())
+    try:
+        return asyncio.run(main())
+    finally:
+        log.close()
+        for line in log.held:  # the station never started: its lines were never shown
+            out(line)
 
 
-__all__ = ["GroundStation", "RunOptions", "ScaledClock", "local_client_config", "run", "run_station_with_app",
-           "run_with_tui"]
+__all__ = ["QUIT_LAND", "QUIT_LEAVE", "GroundStation", "RunLog", "RunOptions", "ScaledClock", "StartupError",
+           "local_client_config", "run", "run_station_with_app", "run_with_tui"]

@@ -256,18 +256,30 @@ def test_a_fatal_error_is_one_line_and_with_debug_a_traceback(monkeypatch, capsy
 
 @pytest.mark.usefixtures("restore_logging")
 def test_with_the_tui_log_records_go_to_gcs_log_not_the_terminal(monkeypatch, capsys, tmp_path):
-    def fake_run_with_tui(cfg, opts, printer):
-        printer("[gcs] a progress line")
+    """The TUI run's lines are held until the run directory exists (claimed only after the station
+    started), then written to its gcs.log with the log records; afterwards records go to stderr."""
+    seen = {}
+
+    def fake_run_with_tui(cfg, opts):
+        seen["opts"] = opts
+        log = station.RunLog()
+        log("[gcs] a progress line before the run directory exists")
+        assert not (tmp_path / "gcs.log").exists()
+        log.open(tmp_path)
+        log("[gcs] a progress line")
         logging.getLogger("gcs.shell.station").warning("a warning while the TUI runs")
+        log.close()
         return station.MissionResult(True)
 
     monkeypatch.setattr(cli, "_wants_tui", lambda args: True)
     monkeypatch.setattr(station, "run_with_tui", fake_run_with_tui)
     assert cli.main(["--log-dir", str(tmp_path)]) == 0
+    assert seen["opts"].operator and seen["opts"].bus is not None and not seen["opts"].per_run_dir
     err = capsys.readouterr().err
     assert "a warning while the TUI runs" not in err
     text = (tmp_path / "gcs.log").read_text()
-    assert "[gcs] a progress line" in text and "WARNING gcs.shell.station: a warning while the TUI runs" in text
+    assert text.index("before the run directory exists") < text.index("[gcs] a progress line\n")
+    assert "WARNING gcs.shell.station: a warning while the TUI runs" in text
     logging.getLogger("gcs.shell.station").warning("after the TUI")
     assert "after the TUI" in capsys.readouterr().err  # the terminal is ours again
 
