@@ -14,7 +14,9 @@ import argparse
 import logging
 import math
 import os
+import re
 import signal
+import socket
 import sys
 import time
 import tomllib
@@ -86,6 +88,40 @@ def _home(text: str) -> Home:
     return Home(lat, lon, alt, hdg)
 
 
+_NEGATIVE_LIST = re.compile(r"^-\d|^-\.\d")  # "-35.36,149.16,584,0": a value, not a flag
+
+
+def _join_negative_values(argv: Sequence[str], options: tuple[str, ...] = ("--home",)) -> list[str]:
+    """``--home -35.36,...`` as ``--home=-35.36,...``: argparse takes a value that starts with '-'
+    for an unknown flag ("expected one argument"), so a negative latitude is joined to its option."""
+    out: list[str] = []
+    it = iter(argv)
+    for arg in it:
+        if arg in options:
+            value = next(it, None)
+            if value is not None and _NEGATIVE_LIST.match(value):
+                out.append(f"{arg}={value}")
+                continue
+            out.append(arg)
+            if value is not None:
+                out.append(value)
+            continue
+        out.append(arg)
+        if arg == "--":
+            out.extend(it)
+    return out
+
+
+def resolve_output(host: str, port: int) -> tuple[str, int]:
+    """A --gcs output as a numeric IPv4 address (resolved once, at start): a host that does not
+    resolve is a usage error, not a vehicle that silently sends nowhere."""
+    try:
+        infos = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
+    except OSError as e:
+        raise UsageError(f"--gcs {host}:{port}: cannot resolve host {host!r} ({e.strerror or e})") from None
+    return str(infos[0][4][0]), port
+
+
 def _param(text: str) -> tuple[str, float]:
     name, sep, value = text.partition("=")
     try:
@@ -106,13 +142,15 @@ def build_parser() -> argparse.ArgumentParser:
                "MAVLink packet; replies go to the asker. Channel-0 stream rates come from the SR0_* parameters.")
     p.add_argument("--sysid", type=int, default=1, metavar="N", help="MAVLink system id, 1-250 (default 1)")
     p.add_argument("--gcs", type=_host_port, action="append", metavar="HOST:PORT",
-                   help=f"ground-station output, repeatable (default {DEFAULT_GCS})")
+                   help=f"ground-station output, repeatable (default {DEFAULT_GCS}); the host is resolved at "
+                        "start (a name that does not resolve is an error)")
     p.add_argument("--port", type=int, metavar="PORT",
                    help=f"local UDP port (default {PORT_BASE} + sysid, i.e. {PORT_BASE + 1} for sysid 1)")
     p.add_argument("--bind", default="0.0.0.0", metavar="HOST", help="local address to bind (default 0.0.0.0)")
     p.add_argument("--home", type=_home, default=d, metavar="LAT,LON,ALT,HDG",
                    help=f"home: degrees, m above MSL, heading degrees (default ArduPilot SITL's CMAC: "
-                        f"{d.lat_deg},{d.lon_deg},{d.alt_msl_m:g},{d.heading_deg:g})")
+                        f"{d.lat_deg},{d.lon_deg},{d.alt_msl_m:g},{d.heading_deg:g}); a negative latitude "
+                        "works as --home -35.36,... and as --home=-35.36,...")
     p.add_argument("--speedup", type=float, default=1.0, metavar="X",
                    help="sim time runs X times faster than wall time, like SITL --speedup (default 1; max 1000)")
     p.add_argument("--config", type=Path, metavar="FILE",
@@ -177,7 +215,7 @@ def build_params(values: list[tuple[str, float, str]], sysid: int, speedup: floa
 
 
 def configure(argv: Sequence[str] | None) -> tuple[argparse.Namespace, int, list[tuple[str, int]], ParamStore]:
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(_join_negative_values(sys.argv[1:] if argv is None else argv))
     if not 1 <= args.sysid <= 250:
         raise UsageError(f"--sysid {args.sysid} outside 1..250")
     if not (math.isfinite(args.speedup) and 0.01 <= args.speedup <= 1000.0):
@@ -198,7 +236,7 @@ def configure(argv: Sequence[str] | None) -> tuple[argparse.Namespace, int, list
             raise UsageError(f"--signing-key-env: environment variable {args.signing_key_env} is not set or empty")
     if args.signing_key is not None and not args.signing_key:
         raise UsageError("--signing-key needs a non-empty passphrase")
-    outputs = args.gcs or [_host_port(DEFAULT_GCS)]
+    outputs = [resolve_output(h, p) for h, p in (args.gcs or [_host_port(DEFAULT_GCS)])]
     return args, port, outputs, params
 
 

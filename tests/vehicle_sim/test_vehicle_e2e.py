@@ -148,3 +148,28 @@ def test_config_file_applies_parameters(client: Client, tmp_path) -> None:
     finally:
         proc.kill()
         proc.communicate(timeout=10)
+
+
+def test_readme_home_with_a_negative_latitude_and_a_gcs_host_name() -> None:
+    """The README's `vehicle_sim --sysid 2 --home -35.363262,149.165300,584,0` (no '='; sysid 1 here,
+    the one the test client hears), sending to `localhost`, a name resolved at start: the vehicle
+    is where --home says."""
+    client = Client()
+    proc = start_vehicle("--sysid", "1", "--home", "-35.363262,149.165300,584,0", "--gcs", f"localhost:{client.port}",
+                         "--port", str(free_udp_port()), "--bind", "127.0.0.1")
+    try:
+        client.wait("position", lambda: "GLOBAL_POSITION_INT" in client.latest, timeout=15.0)
+        pos = client.latest["GLOBAL_POSITION_INT"]
+        assert abs(pos.lat - (-353632620)) < 20 and abs(pos.lon - 1491653000) < 20, pos
+    finally:
+        proc.terminate()
+        out, err = proc.communicate(timeout=20)
+        client.close()
+    assert proc.returncode == 0, err
+    assert "-> 127.0.0.1:" in out, out  # the output as resolved at start
+
+
+def test_gcs_host_that_does_not_resolve_exits_2() -> None:
+    line = _one_line_error("--gcs", "nosuchhost.invalid:14550", "--port", "0")
+    assert "--gcs nosuchhost.invalid:14550: cannot resolve host" in line, line
+    assert "latitude" in _one_line_error("--home", "-95,0,0,0")  # a negative value still reaches the check
