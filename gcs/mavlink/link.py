@@ -65,7 +65,10 @@ logger = logging.getLogger(__name__)
 PeerId = Hashable
 
 DROP_HANDLER_ERROR = "handler error"  # a message handler (or a command's done callback) raised
+DROP_NOT_OURS = "unconfigured sysid"  # a HEARTBEAT from a sysid that is not one of our vehicles
+DROP_CLAIM = "address claim"  # a live vehicle's sysid from another source address
 DROP_LOG_INTERVAL_S = 5.0
+MAX_STRANGERS = 1024  # unconfigured sysids counted one by one (beyond: only the drop log counts them)
 DROP_LOG_LEVELS: dict[str, int] = {DROP_UNKNOWN_ID: logging.INFO, DROP_HANDLER_ERROR: logging.ERROR}
 """Log level of a drop-log line by kind (``note(level=...)`` overrides it); WARNING for the others."""
 
@@ -152,6 +155,14 @@ class LinkConfig:
     rtt_smoothing: float = 0.2
     signing_key: bytes | None = field(default=None, repr=False)  # 32 bytes: sign and verify (never printed)
     drop_log_interval_s: float = DROP_LOG_INTERVAL_S  # at most one log line per (peer, kind) this often
+    # Discovery that cannot be flooded: only these sysids become vehicles (None: any, as QGC);
+    # others are counted and logged, and get nothing back.
+    vehicle_sysids: frozenset[int] | None = None
+    max_peers: int = 256  # source addresses remembered at once (endpoints and vehicle owners are kept)
+    # A live vehicle keeps its address: its packets from another source are dropped (a HEARTBEAT
+    # relayed or spoofed from elsewhere cannot divert its setpoints); the address moves only once
+    # the vehicle has been silent for heartbeat_timeout_s at the old one.
+    keep_address_while_alive: bool = True
 
 
 @dataclass
@@ -323,6 +334,11 @@ class LinkManager:
         self.vehicles: dict[int, Vehicle] = {}
         self.commands = CommandQueue()
         self._codecs: dict[PeerId, PeerCodec] = {}
+        self._pinned: set[PeerId] = set()  # endpoints registered by the shell: never evicted
+        self._peer_seen_s: dict[PeerId, float] = {}
+        self._next_link_id = 0
+        self.strangers: dict[int, int] = {}  # unconfigured sysid -> HEARTBEATs (bounded)
+        self.evicted_peers = 0
         self._last_seq: dict[tuple[int, int], int] = {}
         # Messages are packed when drained, not when queued: the signing timestamp and the seq then
         # follow the order of sending even when the shell sends other messages (send_to) in between.
@@ -339,13 +355,36 @@ class LinkManager:
 
     # -- peers --------------------------------------------------------------------------------
     def add_peer(self, peer_id: PeerId) -> PeerCodec:
-        """Register an endpoint before hearing from it (e.g. ``udpout``); returns its codec."""
+        """Register an endpoint before hearing from it (e.g. ``udpout``); returns its codec.
+        Registered endpoints are kept for good and get our HEARTBEAT."""
+        self._pinned.add(peer_id)
+        return self._peer(peer_id)
+
+    def _peer(self, peer_id: PeerId) -> PeerCodec:
         codec = self._codecs.get(peer_id)
         if codec is None:
+            if len(self._codecs) >= self.config.max_peers:
+                self._evict_one()
             codec = PeerCodec(src_system=self.config.own_system, src_component=self.config.own_component,
-                              signing=self.signing, link_id=len(self._codecs) & 0xFF)
+                              signing=self.signing, link_id=self._next_link_id & 0xFF)
+            self._next_link_id += 1
             self._codecs[peer_id] = codec
+        self._peer_seen_s[peer_id] = self._now_s
         return codec
+
+    def _owners(self) -> set[PeerId]:
+        return {v.peer_id for v in self.vehicles.values()}
+
+    def _evict_one(self) -> None:
+        """Forget the least recently heard source that is neither an endpoint nor a vehicle's."""
+        keep = self._pinned | self._owners()
+        candidates = [p for p in self._codecs if p not in keep]
+        if not candidates:
+            return
+        victim = min(candidates, key=lambda p: self._peer_seen_s.get(p, -math.inf))
+        del self._codecs[victim]
+        self._peer_seen_s.pop(victim, None)
+        self.evicted_peers += 1
 
     def codec(self, peer_id: PeerId) -> PeerCodec:
         return self._codecs[peer_id]
@@ -383,8 +422,8 @@ class LinkManager:
         that raises is logged and counted (``DROP_HANDLER_ERROR``); the message is still returned.
         """
         self._now_s = now_s
-        codec = self.add_peer(peer_id)
-        msgs = codec.decode(data, datagram=datagram)
+        codec = self._peer(peer_id)
+        msgs = [m for m in codec.decode(data, datagram=datagram) if self._from_owner(peer_id, m, now_s)]
         if codec.rejects:
             self._note_rejects(peer_id, codec)
         for drop in codec.pop_drops():
@@ -404,17 +443,27 @@ class LinkManager:
                 self._queue(sysid, reply)
         return msgs
 
+    def _from_owner(self, peer_id: PeerId, msg: Message, now_s: float) -> bool:
+        """False for a live vehicle's packet from another source (dropped, counted, logged)."""
+        vehicle = self.vehicles.get(msg.get_srcSystem())
+        if (vehicle is None or vehicle.peer_id == peer_id or not self.config.keep_address_while_alive
+                or not vehicle.is_connected(now_s, self.config.heartbeat_timeout_s)):
+            return True
+        self.drop_log.note(peer_id, DROP_CLAIM, now_s, detail=f"{msg.get_type()} as sysid {vehicle.sysid}, "
+                                                               f"which is alive at {vehicle.peer_id!r}")
+        return False
+
     def _account(self, msg: Message, now_s: float) -> None:
         sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
+        vehicle = self.vehicles.get(sysid)
+        if vehicle is None:
+            return  # only our vehicles' sequence numbers are kept (spoofed sysids cannot grow this)
         gap = 0
         key = (sysid, compid)
         last = self._last_seq.get(key)
         if last is not None:
             gap = (msg.get_seq() - last - 1) % SEQ_MODULO
         self._last_seq[key] = msg.get_seq()
-        vehicle = self.vehicles.get(sysid)
-        if vehicle is None:
-            return
         vehicle.stats.lost_messages += gap
         vehicle.stats._record(now_s, self.config.rate_window_s)
         vehicle.latest[msg.get_type()] = msg
@@ -427,6 +476,13 @@ class LinkManager:
     def _on_heartbeat(self, peer_id: PeerId, msg: Message, now_s: float) -> None:
         sysid = msg.get_srcSystem()
         if sysid == 0 or msg.get_srcComponent() != mavlink2.MAV_COMP_ID_AUTOPILOT1 or msg.type in NOT_VEHICLE_TYPES:
+            return
+        allowed = self.config.vehicle_sysids
+        if allowed is not None and sysid not in allowed:
+            if sysid in self.strangers or len(self.strangers) < MAX_STRANGERS:
+                self.strangers[sysid] = self.strangers.get(sysid, 0) + 1
+            self.drop_log.note(peer_id, DROP_NOT_OURS, now_s, detail=f"HEARTBEAT from sysid {sysid}, not a "
+                                                                      "configured vehicle: ignored")
             return
         vehicle = self.vehicles.get(sysid)
         if vehicle is None:
@@ -447,6 +503,9 @@ class LinkManager:
 
     def _on_timesync(self, peer_id: PeerId, msg: Message, now_s: float) -> None:
         if msg.tc1 == 0:
+            allowed = self.config.vehicle_sysids
+            if allowed is not None and msg.get_srcSystem() not in allowed:
+                return  # a stranger gets nothing back
             # A request from the vehicle (PX4 sends these): answer on the same peer.
             reply = mavlink2.MAVLink_timesync_message(_ns(now_s), msg.ts1)
             self._outbox.append((peer_id, reply))
@@ -510,8 +569,10 @@ class LinkManager:
             heartbeat = mavlink2.MAVLink_heartbeat_message(
                 mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, mavlink2.MAV_STATE_ACTIVE, 3
             )
-            for peer_id in self._codecs:
-                self._outbox.append((peer_id, heartbeat))
+            # To our endpoints and vehicles only: a stranger's source gets nothing (no amplification).
+            for peer_id in sorted(self._pinned | self._owners(), key=repr):
+                if peer_id in self._codecs:
+                    self._outbox.append((peer_id, heartbeat))
         if now_s >= self._next_timesync_s and self._connected:
             self._next_timesync_s = now_s + cfg.timesync_interval_s
             self._send_timesync(now_s)

@@ -4,7 +4,15 @@ from scripted_peer import ArduPilotPeer
 from wire import decode, decode_all, fake_vehicle, heartbeat, of_type, packet
 
 from gcs.mavlink.commands import CommandSpec
-from gcs.mavlink.link import LinkConfig, LinkManager, StreamMethod, StreamSpec, UnknownVehicleError
+from gcs.mavlink.link import (
+    DEFAULT_STREAMS,
+    DROP_CLAIM,
+    LinkConfig,
+    LinkManager,
+    StreamMethod,
+    StreamSpec,
+    UnknownVehicleError,
+)
 
 GPI = mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
 ATT = mavlink2.MAVLINK_MSG_ID_ATTITUDE
@@ -65,12 +73,36 @@ def test_send_to_targets_only_the_owner_peer():
         link.send_to(9, arm)
 
 
-def test_owner_follows_latest_heartbeat_peer():
+def test_a_live_vehicle_keeps_its_address_and_moves_only_after_a_silence():
     link = _quiet_link()
+    v = fake_vehicle(1)
+    hb = mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)
+    link.receive("A", heartbeat(v), 0.0)
+    # The same sysid from elsewhere while it is alive (a spoofed or relayed HEARTBEAT): dropped.
+    assert link.receive("B", heartbeat(v), 1.0) == []
+    assert link.send_to(1, hb).peer_id == "A" and link.drop_log.totals[("B", DROP_CLAIM)] == 1
+    # Silent at A for longer than the link timeout: B is where it is now.
+    assert link.receive("B", heartbeat(v), 1.0 + link.config.heartbeat_timeout_s + 0.1)
+    assert link.send_to(1, hb).peer_id == "B"
+
+
+def test_owner_follows_the_latest_heartbeat_when_configured_to():
+    link = LinkManager(LinkConfig(streams=(), keep_address_while_alive=False))
     v = fake_vehicle(1)
     link.receive("A", heartbeat(v), 0.0)
     link.receive("B", heartbeat(v), 1.0)
     assert link.send_to(1, mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)).peer_id == "B"
+
+
+def test_only_configured_sysids_become_vehicles_and_strangers_get_nothing_back():
+    link = LinkManager(LinkConfig(streams=DEFAULT_STREAMS, vehicle_sysids=frozenset({1, 2}), max_peers=8))
+    link.receive("A", heartbeat(fake_vehicle(1)), 0.0)
+    for i in range(100):  # 100 spoofed sysids from 100 source addresses
+        link.receive(("spoof", i), heartbeat(fake_vehicle(10 + i)), 0.1)
+    assert set(link.vehicles) == {1} and len(link.strangers) == 100
+    assert len(link.peers) <= 8 and "A" in link.peers and link.evicted_peers >= 92  # bounded state
+    out = link.tick(1.0)
+    assert {o.peer_id for o in out} == {"A"}  # our HEARTBEAT and stream requests go to our vehicle only
 
 
 def test_each_peer_has_its_own_seq():
