@@ -1,0 +1,176 @@
+"""A gcs that cannot start writes nothing; every run has its own, locked log directory.
+
+Real ``gcs`` processes on 127.0.0.1 (free ports per test; every process is stopped in ``finally``;
+every wait has a deadline). The first station waits for vehicles that never come (phase
+connect), which is all a second one needs to collide with.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from gcs.shell.rundir import LATEST_NAME, LOCK_NAME, RunDirInUse, claim_run_dir, run_name
+from gcs.shell.spawn import free_udp_port
+
+GCS = [sys.executable, "-m", "gcs.cli", "--headless"]
+
+
+class Proc:
+    """A gcs process whose output lines are collected by a thread (waits poll with a deadline)."""
+
+    def __init__(self, args: list[str], cwd: Path) -> None:
+        self.p = subprocess.Popen([*GCS, *args], cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                  text=True)
+        self.lines: list[str] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.p.stdout is not None
+        for line in self.p.stdout:
+            self.lines.append(line.rstrip("\n"))
+
+    def wait_line(self, pattern: str, timeout_s: float = 20.0) -> re.Match[str]:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for line in list(self.lines):
+                if m := re.search(pattern, line):
+                    return m
+            if self.p.poll() is not None and not self._reader.is_alive():
+                break
+            time.sleep(0.05)
+        raise AssertionError(f"no line matching {pattern!r}: {self.lines}")
+
+    def finish(self, timeout_s: float = 30.0) -> int:
+        rc = self.p.wait(timeout=timeout_s)
+        self._reader.join(timeout=5)
+        return rc
+
+    def stop(self) -> None:
+        if self.p.poll() is None:
+            self.p.kill()
+            self.p.wait(timeout=10)
+
+
+def _refused(args: list[str], cwd: Path) -> str:
+    r = subprocess.run([*GCS, *args], cwd=cwd, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("gcs: error: "), r.stderr
+    assert ".rs" not in r.stderr and "Traceback" not in r.stderr, r.stderr
+    return lines[0]
+
+
+def _snapshot(d: Path) -> dict[str, tuple[int, int]]:
+    return {p.name: (p.stat().st_size, p.stat().st_mtime_ns) for p in sorted(d.iterdir())}
+
+
+@pytest.mark.e2e
+def test_a_second_gcs_that_cannot_start_leaves_the_first_runs_files_alone(tmp_path):
+    port = free_udp_port()
+    first = Proc(["--listen", f"udpin:127.0.0.1:{port}"], cwd=tmp_path)  # the default log dir: logs/default
+    try:
+        run_dir = tmp_path / first.wait_line(r"logs in (\S+)").group(1)
+        assert run_dir.parent == tmp_path / "logs" / "default"
+        assert (tmp_path / "logs" / "default" / LATEST_NAME).resolve() == run_dir.resolve()
+        assert (run_dir / LOCK_NAME).read_text().split() == [str(first.p.pid)]
+        before = _snapshot(run_dir)
+
+        # The same listener: refused before anything is opened for writing.
+        line = _refused(["--listen", f"udpin:127.0.0.1:{port}"], cwd=tmp_path)
+        assert line == (f"gcs: error: udpin:127.0.0.1:{port} is in use — another gcs, QGC or MAVProxy? "
+                        "use --listen udpin:127.0.0.1:PORT")
+        # Its log directory, explicitly: refused by the lock.
+        line = _refused(["--listen", f"udpin:127.0.0.1:{free_udp_port()}", "--log-dir", str(run_dir)], cwd=tmp_path)
+        assert f"log directory {run_dir} is in use by another gcs (pid {first.p.pid})" in line
+        # A taken bus port: one line, not zenoh's text with Rust source paths.
+        with socket.socket() as taken:
+            taken.bind(("127.0.0.1", 0))
+            taken.listen()
+            bus_port = taken.getsockname()[1]
+            line = _refused(["--listen", f"udpin:127.0.0.1:{free_udp_port()}", "--bus",
+                             "--bus-listen", f"tcp/127.0.0.1:{bus_port}"], cwd=tmp_path)
+        assert line == (f"gcs: error: fleet bus endpoint tcp/127.0.0.1:{bus_port} is in use — another gcs "
+                        "(with its TUI or --bus)? use --bus-listen tcp/127.0.0.1:PORT")
+        assert _snapshot(run_dir) == before
+        assert sorted(p.name for p in (tmp_path / "logs" / "default").iterdir()) == sorted([LATEST_NAME, run_dir.name])
+
+        # A second station that can run gets its own directory, and `latest` follows it.
+        second = Proc(["--listen", f"udpin:127.0.0.1:{free_udp_port()}"], cwd=tmp_path)
+        try:
+            run_dir2 = tmp_path / second.wait_line(r"logs in (\S+)").group(1)
+            assert run_dir2 != run_dir and run_dir2.parent == run_dir.parent
+            assert (tmp_path / "logs" / "default" / LATEST_NAME).resolve() == run_dir2.resolve()
+            second.p.send_signal(signal.SIGINT)
+            assert second.finish() == 130, second.lines
+        finally:
+            second.stop()
+        assert _snapshot(run_dir) == before
+        first.p.send_signal(signal.SIGINT)
+        assert first.finish() == 130, first.lines
+    finally:
+        first.stop()
+    for d in (run_dir, run_dir2):
+        assert {"flight.tlog", "metrics.json", "run.json", "trajectory.csv", "errors.csv"} <= set(os.listdir(d))
+
+
+@pytest.mark.e2e
+def test_explicit_log_dir_is_used_as_given_and_free_again_after_the_run(tmp_path):
+    log_dir = tmp_path / "mine"
+    for _ in range(2):  # the lock dies with its process: the same directory works for the next run
+        proc = Proc(["--listen", f"udpin:127.0.0.1:{free_udp_port()}", "--log-dir", str(log_dir)], cwd=tmp_path)
+        try:
+            assert Path(proc.wait_line(r"logs in (\S+)").group(1)) == log_dir
+            proc.p.send_signal(signal.SIGINT)
+            assert proc.finish() == 130, proc.lines
+        finally:
+            proc.stop()
+        assert (log_dir / "metrics.json").is_file() and not (log_dir / LATEST_NAME).exists()
+
+
+def test_claim_run_dir_rules(tmp_path):
+    a = claim_run_dir(tmp_path / "base", per_run=True, now_unix_s=0.0)
+    b = claim_run_dir(tmp_path / "base", per_run=True, now_unix_s=0.0)  # same second, same pid: still fresh
+    assert a.path.name == run_name(0.0, os.getpid()) == f"19700101T000000Z-{os.getpid()}"
+    assert b.path != a.path and (tmp_path / "base" / LATEST_NAME).resolve() == b.path.resolve()
+    assert os.readlink(tmp_path / "base" / LATEST_NAME) == b.path.name  # relative: the tree can move
+    given = claim_run_dir(tmp_path / "given", per_run=False)
+    assert given.path == tmp_path / "given"
+    given.release()
+    again = claim_run_dir(tmp_path / "given", per_run=False)  # released: free again
+    again.release()
+    for r in (a, b):
+        r.release()
+
+
+@pytest.mark.e2e
+def test_a_lock_held_by_another_process_refuses_and_names_its_pid(tmp_path):
+    code = ("import sys; from pathlib import Path; from gcs.shell.rundir import claim_run_dir; "
+            "claim_run_dir(Path(sys.argv[1]), per_run=False); print('held', flush=True); sys.stdin.read()")
+    holder = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+        with pytest.raises(RunDirInUse, match=f"pid {holder.pid}"):
+            claim_run_dir(tmp_path, per_run=False)
+    finally:
+        holder.kill()
+        holder.wait(timeout=10)
+    claim_run_dir(tmp_path, per_run=False).release()  # the kernel dropped the dead holder's lock
+
+
+def test_bus_port_suggestion_keeps_the_host():
+    from gcs.bus.node import BusEndpointInUse
+
+    assert BusEndpointInUse("tcp/0.0.0.0:7447", "").suggestion == "tcp/0.0.0.0:PORT"
+    assert str(BusEndpointInUse("tcp/0.0.0.0:7447", "zenoh text")) == "fleet bus endpoint tcp/0.0.0.0:7447 is in use"
