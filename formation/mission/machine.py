@@ -426,12 +426,15 @@ class Mission:
             return  # a chain the mission has since replaced
         chain.current = None
         landing = self.phase is Phase.LAND and not self.obs[ev.sysid].is_down
+        unanswered = ev.result is None  # lost on a bad link (the shell already retried and checked telemetry)
         if not ev.accepted and chain in self.chains.values() and (
-                (ev.retryable and self.phase in RETRYING_PHASES) or landing):
+                (ev.retryable and self.phase in RETRYING_PHASES) or landing
+                or (unanswered and self.phase in RETRYING_PHASES | ACTIVE_CONTROL)):
             # Starting up (EKF still converging, GPS not yet good): ask again, with backoff, until
             # the phase's own timeout; the vehicle's reason is reported each time. A LAND/RTL that
             # failed (or whose ACK was lost) is sent again until the vehicle is down: a landing
-            # fleet must never be turned into a hovering one.
+            # fleet must never be turned into a hovering one. A command nobody answered is sent again
+            # too (a lossy link), in start-up and in the formation's mode switches.
             delay = min(RETRY_MAX_S, RETRY_FIRST_S * 2 ** chain.retries)
             chain.retries += 1
             chain.refusal = ev

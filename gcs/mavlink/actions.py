@@ -8,6 +8,8 @@ SET_POSITION_TARGET_LOCAL_NED (type_mask 1479); ``mode_spec`` sets a mode by nam
 
 from __future__ import annotations
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
 from formation.mission.actions import Action, ActionKind
 from formation.mission.effects import Setpoint, SetpointFrame
 from gcs.mavlink.adapters import (
@@ -91,6 +93,27 @@ def command_spec(adapter: AutopilotAdapter, action: Action, home: Geodetic | Non
         return adapter.return_to_launch()
     assert k is ActionKind.SET_MODE and action.mode is not None
     return mode_spec(adapter, action.mode)
+
+
+def confirmed_by_telemetry(proxy: VehicleProxy, action: Action, spec: CommandSpec) -> bool:
+    """Whether the vehicle's own telemetry shows ``action`` done (its COMMAND_ACK was lost, not
+    the command): armed/disarmed from HEARTBEAT, a mode from HEARTBEAT.custom_mode, a take-off
+    from EXTENDED_SYS_STATE (taking off or in the air)."""
+    k = action.kind
+    if k is ActionKind.ARM:
+        return proxy.armed
+    if k is ActionKind.DISARM:
+        return proxy.heard and not proxy.armed
+    if k is ActionKind.TAKEOFF:
+        return proxy.landed_state in (mavlink2.MAV_LANDED_STATE_TAKEOFF, mavlink2.MAV_LANDED_STATE_IN_AIR)
+    hb, adapter = proxy.heartbeat, proxy.adapter
+    if spec.command != mavlink2.MAV_CMD_DO_SET_MODE or hb is None or adapter is None:
+        return False
+    if isinstance(adapter, PX4Adapter):
+        mode = Px4Mode.from_custom_mode(int(hb.custom_mode))
+        return int(mode.main) == int(spec.params[1]) and (int(spec.params[1]) != Px4MainMode.AUTO
+                                                          or mode.sub == int(spec.params[2]))
+    return int(hb.custom_mode) == int(spec.params[1])
 
 
 def setpoint_message(proxy: VehicleProxy, sp: Setpoint) -> Message | None:

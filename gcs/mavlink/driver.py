@@ -25,9 +25,9 @@ from formation.mission import events as ev
 from formation.mission.effects import Command, Effect, LockFrame, Notice, Reply, Setpoint, TimedNotice
 from formation.mission.events import CommandResult, Tick
 from formation.mission.machine import Mission
-from gcs.mavlink.actions import UnknownModeError, command_spec, setpoint_message
+from gcs.mavlink.actions import UnknownModeError, command_spec, confirmed_by_telemetry, setpoint_message
 from gcs.mavlink.codec import Message
-from gcs.mavlink.commands import DEFAULT_RETRY_INTERVAL_S, CommandTransaction
+from gcs.mavlink.commands import DEFAULT_RETRY_INTERVAL_S, CommandSpec, CommandTransaction
 from gcs.mavlink.fleet import Fleet
 from gcs.mavlink.link import UnknownVehicleError
 from gcs.mavlink.observe import observe
@@ -36,6 +36,7 @@ logger = logging.getLogger(__name__)
 
 Outgoing = tuple[int, Message]
 RETRYABLE_RESULTS = frozenset({mavlink2.MAV_RESULT_FAILED, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED})
+CONFIRM_WAIT_S = 1.5  # an unacknowledged command waits this long for a HEARTBEAT showing it done
 """Refusals that may pass later: the vehicle is still initialising (DENIED / UNSUPPORTED will not)."""
 
 
@@ -57,16 +58,22 @@ class MissionDriver:
         self.retry_interval_s = retry_interval_s
         self.after_effects = after_effects
         self.events: list[TimedNotice] = []
-        self._results: list[Callable[[], CommandResult]] = []
+        self._results: list[Callable[[float], CommandResult | None]] = []
+        self._now_s = 0.0
         self._setpoints: list[Outgoing] = []
         self._replies: dict[int, Callable[[Reply], None]] = {}
         self._next_request = 1
 
     # -- inputs ------------------------------------------------------------------------------------
     def tick(self, now_s: float) -> list[Outgoing]:
+        self._now_s = now_s
         results, self._results = self._results, []
         for build in results:
-            self._run(self.mission.handle(build(), now_s), now_s)
+            r = build(now_s)
+            if r is None:
+                self._results.append(build)  # not decidable yet
+            else:
+                self._run(self.mission.handle(r, now_s), now_s)
         self._run(self.mission.handle(Tick(observe(self.fleet, now_s)), now_s), now_s)
         return self.pop_setpoints()
 
@@ -123,13 +130,22 @@ class MissionDriver:
 
     def _submit(self, cmd: Command, now_s: float) -> None:
         proxy = self.fleet[cmd.sysid]
-
         texts_before = proxy.status_text_count
 
-        def result(accepted: bool, command: str, detail: str = "", code: int | None = None) -> None:
-            # Built at the next tick: by then the fleet has seen the STATUSTEXT that came with the ACK
-            # (the ACK completes the transaction inside LinkManager.receive, before the fleet's turn).
-            def build() -> CommandResult:
+        def result(accepted: bool, command: str, detail: str = "", code: int | None = None,
+                   spec: CommandSpec | None = None) -> None:
+            finished_s = self._now_s
+
+            # Built at a later tick: by then the fleet has seen the STATUSTEXT that came with the ACK
+            # (the ACK completes the transaction inside LinkManager.receive, before the fleet's turn),
+            # and, for a command never acknowledged, the HEARTBEAT that shows whether it took effect.
+            def build(now: float) -> CommandResult | None:
+                if not accepted and code is None and spec is not None:
+                    if confirmed_by_telemetry(proxy, cmd.action, spec):
+                        return CommandResult(cmd.cmd_id, cmd.sysid, cmd.action, True, command,
+                                             "no COMMAND_ACK, but the vehicle's telemetry shows it done")
+                    if proxy.last_heartbeat_s <= finished_s and now - finished_s < CONFIRM_WAIT_S:
+                        return None  # wait for the next HEARTBEAT before calling it lost
                 said = None if accepted or code is None else self._said_since(cmd.sysid, texts_before)
                 return CommandResult(cmd.cmd_id, cmd.sysid, cmd.action, accepted, command, detail, code,
                                      said=said, retryable=code in RETRYABLE_RESULTS)
@@ -154,4 +170,4 @@ class MissionDriver:
             result(False, spec.name, str(exc))
             return
         logger.debug("vehicle %d: %s (%s) sent", cmd.sysid, spec.name, cmd.action)
-        txn.add_done_callback(lambda t: result(t.accepted, spec.name, _detail(t), t.result))
+        txn.add_done_callback(lambda t: result(t.accepted, spec.name, _detail(t), t.result, spec))

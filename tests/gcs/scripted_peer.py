@@ -31,6 +31,7 @@ class ScriptedVehicle:
         self._next_emit_s: dict[int, float] = {}
         self.silenced: set[int] = set()
         self.drop_acks = 0  # swallow this many commands without answering
+        self.lose_acks = 0  # carry out this many commands but lose their ACKs (a lossy downlink)
         self.acks_sent: list[tuple[int, int]] = []
 
     # -- wire helpers --------------------------------------------------------------------------
@@ -79,6 +80,9 @@ class ScriptedVehicle:
             # What the command made the vehicle say goes out first, as ArduPilot's "Arm: ..." does.
             said = b"".join(self.pack(self.mav.statustext_encode(sev, text.encode())) for sev, text in self._said)
             if result is None:
+                return said
+            if self.lose_acks > 0:
+                self.lose_acks -= 1
                 return said
             self.acks_sent.append((msg.command, result))
             return said + self.pack(self.mav.command_ack_encode(msg.command, result, 0, 0,

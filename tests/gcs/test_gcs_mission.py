@@ -208,3 +208,14 @@ def test_a_land_whose_acks_are_lost_is_sent_again_and_never_becomes_a_hold(make_
     assert r is not None and r.ok and w.mission.phase is Phase.DONE, w.log()[-5:]
     assert mavlink2.COPTER_MODE_BRAKE not in w.peers[2].mode_changes
     assert any(n.kind is NoticeKind.REFUSED and n.sysid == 2 for n in w.notices)
+
+
+def test_a_command_whose_acks_are_all_lost_is_confirmed_by_telemetry(make_world):
+    w = make_world(duration_s=5.0)
+    w.run(2.0, stop_at=Phase.ARM)
+    w.peers[2].lose_acks = 10  # it arms (and switches mode), but no COMMAND_ACK ever comes back
+    w.run(120.0)
+    r = w.mission.result
+    assert r is not None and r.ok, w.log()[-5:]
+    assert not any(n.kind is NoticeKind.REFUSED for n in w.notices)
+    assert w.peers[2].lose_acks < 10  # the ACKs were really lost
