@@ -1,0 +1,202 @@
+"""Quitting with the fleet airborne: never kill a spawned vehicle in the air.
+
+(a) the station + an app in one loop, as plain ``gcs`` runs them (the app stands in for the TUI:
+    it commands over the bus and ends with ``App.exit("land")`` / ``App.exit("leave")``, read as
+    ``app.return_value``), real vehicle_sim processes;
+(b) ``gcs --headless --spawn`` as a process: SIGTERM lands and waits; a second SIGINT exits at
+    once and leaves the airborne vehicles running, with their pids and ports printed.
+
+Ports are picked per test; every wait has a deadline; vehicles left running are stopped in ``finally``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from wire import free_tcp_port
+
+from gcs.bus.node import BusClient, BusConfig
+from gcs.bus.schema import CommandRequest
+from gcs.config import load_config
+from gcs.shell.spawn import free_udp_port
+from gcs.shell.station import QUIT_LAND, QUIT_LEAVE, GroundStation, RunOptions, run_station_with_app
+
+SPEEDUP = 5.0
+pytestmark = pytest.mark.e2e
+
+
+def _alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def _stop_pids(pids: list[int]) -> None:
+    """SIGTERM what is left running, then wait (with a deadline) until it has gone."""
+    for pid in pids:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGTERM)
+    deadline = time.monotonic() + 10
+    for pid in pids:
+        with contextlib.suppress(ChildProcessError):
+            while time.monotonic() < deadline and os.waitpid(pid, os.WNOHANG) == (0, 0):
+                time.sleep(0.05)
+        while time.monotonic() < deadline and _alive(pid):
+            time.sleep(0.05)
+        if _alive(pid):
+            os.kill(pid, signal.SIGKILL)
+
+
+class FakeApp:
+    """What run_station_with_app needs of the TUI: ``exit(result)`` and ``return_value``."""
+
+    def __init__(self, client: BusClient) -> None:
+        self.client = client
+        self.return_value: str | None = None
+
+    def exit(self, result: str | None = None) -> None:
+        self.return_value = result
+
+
+async def _wait(client: BusClient, pred, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if pred(client.snapshot()):
+            return
+        await asyncio.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}: {client.snapshot().vehicles}")
+
+
+def _airborne(snap) -> bool:
+    return len(snap.vehicles) == 3 and all(v.armed and v.alt_m > 2.5 for v in snap.vehicles.values())
+
+
+async def _fly_then_quit(tmp_path: Path, how: str) -> tuple[GroundStation, object, list[str]]:
+    opts = RunOptions(speedup=SPEEDUP, log_dir=tmp_path, listen=f"udpin:127.0.0.1:{free_udp_port()}", spawn=True,
+                      bus=BusConfig(fleet="quit", listen=(f"tcp/127.0.0.1:{free_tcp_port()}",)), operator=True)
+    lines: list[str] = []
+    after: list[str] = []
+    station = GroundStation(load_config(None), opts, printer=lines.append)
+
+    async def script(app: FakeApp) -> None:
+        await _wait(app.client, lambda s: s.formation is not None and s.formation.phase == "ready", 20, "ready")
+        reply = await app.client.send(CommandRequest(verb="takeoff", alt_m=3.0), timeout_s=20)
+        assert reply.ok, reply
+        await _wait(app.client, _airborne, 20, "all airborne")
+        app.exit(how)
+
+    result = await asyncio.wait_for(run_station_with_app(station, FakeApp, script, printer_after_app=after.append),
+                                    90)
+    return station, result, lines + after
+
+
+@pytest.mark.asyncio
+async def test_quit_and_leave_them_flying_keeps_the_vehicles_running_and_says_how_to_reach_them(tmp_path):
+    station, result, lines = await _fly_then_quit(tmp_path, QUIT_LEAVE)
+    left = station.left_flying
+    try:
+        assert result.ok and "left in the air" in result.reason, result
+        assert sorted(left) == [1, 2, 3], lines
+        assert all(_alive(pid) for pid, _ in left.values()), left
+        text = "\n".join(lines)
+        for sysid, (pid, port) in left.items():
+            assert f"vehicle {sysid} (vehicle_sim pid {pid}, UDP 127.0.0.1:{port})" in text, text
+        assert f"kill {' '.join(str(pid) for pid, _ in left.values())}" in text
+        assert "--listen udpin:127.0.0.1:" in text and "mavproxy.py --master=udpin:127.0.0.1:" in text
+        assert "landing the fleet" not in text  # nothing was commanded
+        assert "stopped at sim time" not in (tmp_path / "vehicles.log").read_text()
+    finally:
+        _stop_pids([pid for pid, _ in left.values()])
+
+
+@pytest.mark.asyncio
+async def test_land_and_quit_waits_until_the_fleet_is_down(tmp_path):
+    station, result, lines = await _fly_then_quit(tmp_path, QUIT_LAND)
+    assert result.ok and "the fleet landed first" in result.reason, (result, lines[-8:])
+    assert station.left_flying == {}
+    assert all(not station.fleet[s].heard or station.mission.obs[s].is_down for s in (1, 2, 3))
+    assert station.spawned is not None and not station.spawned.alive()
+    assert (tmp_path / "vehicles.log").read_text().count("stopped at sim time") == 3
+    assert any("landing the fleet, exiting when it is down" in line for line in lines), lines
+
+
+class Headless:
+    def __init__(self, tmp_path: Path, *extra: str) -> None:
+        self.p = subprocess.Popen(
+            [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", str(SPEEDUP), "--log-dir",
+             str(tmp_path), "--listen", f"udpin:127.0.0.1:{free_udp_port()}", *extra],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.lines: list[str] = []
+        self.reader = threading.Thread(target=self._read, daemon=True)
+        self.reader.start()
+
+    def finish(self, timeout_s: float) -> int:
+        rc = self.p.wait(timeout=timeout_s)
+        self.reader.join(timeout=5)  # the last lines
+        return rc
+
+    def _read(self) -> None:
+        assert self.p.stdout is not None
+        for line in self.p.stdout:
+            self.lines.append(line.rstrip("\n"))
+
+    def wait_line(self, text: str, timeout_s: float = 30.0) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if any(text in line for line in self.lines):
+                return
+            if self.p.poll() is not None:
+                break
+            time.sleep(0.05)
+        raise AssertionError(f"no line with {text!r}: {self.lines}")
+
+    def stop(self) -> None:
+        if self.p.poll() is None:
+            self.p.kill()
+            self.p.wait(timeout=10)
+
+
+def test_headless_second_ctrl_c_leaves_the_airborne_vehicles_running(tmp_path):
+    gcs = Headless(tmp_path)
+    pids: list[int] = []
+    try:
+        gcs.wait_line("all vehicles up")
+        gcs.p.send_signal(signal.SIGINT)
+        gcs.wait_line("phase land")
+        gcs.p.send_signal(signal.SIGINT)
+        assert gcs.finish(30) == 130, gcs.lines
+        text = "\n".join(gcs.lines)
+        pids = [int(p) for p in re.findall(r"vehicle_sim pid (\d+)", text)]
+        assert len(pids) == 3, text
+        assert all(_alive(pid) for pid in pids), text  # still flying (landing by themselves)
+        assert "were told to land and land by themselves" in text, text
+        assert "gcs: interrupted: interrupted before the landing finished (3 vehicles left in the air)" in text
+    finally:
+        gcs.stop()
+        _stop_pids(pids)
+
+
+def test_headless_sigterm_lands_first_and_then_stops_the_vehicles(tmp_path):
+    gcs = Headless(tmp_path, "--duration", "60")
+    try:
+        gcs.wait_line("all vehicles up")
+        gcs.p.send_signal(signal.SIGTERM)
+        assert gcs.finish(60) == 130, gcs.lines
+    finally:
+        gcs.stop()
+    text = "\n".join(gcs.lines)
+    assert "SIGTERM: landing the fleet; exiting when it is down" in text, text
+    assert "left running" not in text, text
+    assert (tmp_path / "vehicles.log").read_text().count("stopped at sim time") == 3
