@@ -1,6 +1,6 @@
 """``python -m formation CONFIG --out DIR``: fly a scenario offline and write its results.
 
-    python -m formation configs/paper.toml --out runs/paper --start common
+    python -m formation configs/paper.toml --out out/paper --start common
 
 Flies the ground station's own mission (``formation.mission``) against in-process simulated
 vehicles and writes the same files as ``gcs`` (``formation.report``): DIR/metrics.json (per
@@ -11,6 +11,8 @@ follower and control tick: true and measured errors, commands) and, when matplot
 (the [plot] extra), PNG figures like the paper's Figs 5–8.
 The command-line options override the file's [sim] table and law switching.
 A bad configuration prints one line naming the file and key and exits with status 2.
+Progress goes to stderr: a progress bar updated in place when stderr is a terminal, a line every
+10 s of formation flight otherwise (``--quiet``: none).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any, NoReturn, TextIO
 
 from formation.config import ConfigError
 from formation.offline import OfflineError, offline_report, simulate, vehicle_params
@@ -67,8 +69,44 @@ def _level(text: str) -> int:
     return int(logging.getLevelName(name))
 
 
+BAR_WIDTH = 30
+BAR_EVERY_S = 1.0  # formation seconds between bar updates (the plain lines: every 10 s)
+LINES_EVERY_S = 10.0
+
+
 def _progress(elapsed: float, total: float) -> None:
     print(f"  formation t = {elapsed:6.1f} / {total:.0f} s", file=sys.stderr, flush=True)
+
+
+def bar_text(elapsed: float, total: float, width: int = BAR_WIDTH) -> str:
+    """``  formation [#########.....................]  30%   75.0 / 250 s`` (plain ASCII)."""
+    frac = 0.0 if not total > 0 else min(1.0, max(0.0, elapsed / total))
+    filled = round(frac * width)
+    return f"  formation [{'#' * filled}{'.' * (width - filled)}] {frac:4.0%} {elapsed:6.1f} / {total:.0f} s"
+
+
+class ProgressBar:
+    """One carriage-return-updated line on a terminal; ``done()`` ends it with a newline."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream = stream
+        self.drawn = False
+        self.total = 0.0
+
+    def __call__(self, elapsed: float, total: float) -> None:
+        self.total = total
+        self.stream.write("\r" + bar_text(elapsed, total))
+        self.stream.flush()
+        self.drawn = True
+
+    def done(self, completed: bool) -> None:
+        if not self.drawn:
+            return
+        if completed:
+            self.stream.write("\r" + bar_text(self.total, self.total))
+        self.stream.write("\n")
+        self.stream.flush()
+        self.drawn = False
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -114,11 +152,23 @@ def _run(args: argparse.Namespace) -> int:
         print(f"{sc.source}: {len(sc.fleet.vehicles)} vehicles, {duration:g} s of formation flight, "
               f"law {sc.formation.law.switching}, start {sc.sim.start}", file=sys.stderr, flush=True)
     wall = time.perf_counter()
+    # A terminal gets a progress bar (carriage return, stderr); a pipe or file the plain lines.
+    bar = ProgressBar(sys.stderr) if not args.quiet and sys.stderr.isatty() else None
+    progress = None if args.quiet else bar or _progress
     try:
-        result = simulate(sc, duration_s=args.duration_s, progress=None if args.quiet else _progress)
+        result = simulate(sc, duration_s=args.duration_s, progress=progress,
+                          progress_every_s=BAR_EVERY_S if bar is not None else LINES_EVERY_S)
     except OfflineError as exc:
+        if bar is not None:
+            bar.done(completed=False)
         print(f"python -m formation: {exc}", file=sys.stderr)
         return 1
+    except BaseException:
+        if bar is not None:
+            bar.done(completed=False)
+        raise
+    if bar is not None:
+        bar.done(completed=True)
     wall = time.perf_counter() - wall
     written = write_reports(offline_report(result), Path(args.out), plots=not args.no_plots)
     if not args.quiet:

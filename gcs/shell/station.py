@@ -11,8 +11,8 @@ host that does not resolve, a directory another gcs holds) has written nothing.
 
 Quitting never kills a spawned vehicle in the air. ``stop(how)``: ``"land"`` lands the fleet
 and exits once every heard vehicle is down (bounded by the land timeout); ``"leave"`` exits at
-once without commanding anything. The first SIGINT/SIGTERM lands (and waits), a second one
-leaves. Spawned vehicles on the ground are stopped at exit; those still airborne are left
+once without commanding anything. The first SIGINT/SIGTERM/SIGHUP lands (and waits), a second
+one leaves. Spawned vehicles on the ground are stopped at exit; those still airborne are left
 running, and the station prints their pids and ports and how to take them over.
 
 With ``RunOptions.bus`` the station also opens the zenoh fleet bus (``gcs.bus.GcsBus`` over a
@@ -111,7 +111,7 @@ class GroundStation:
     def __init__(self, cfg: GcsConfig, opts: RunOptions, printer: Callable[[str], None] = print) -> None:
         self.cfg = cfg
         self.opts = opts
-        self.print = printer
+        self._printer = printer
         self.clock = ScaledClock(opts.speedup)
         self.link = LinkManager(LinkConfig(own_system=cfg.gcs.sysid,
                                            heartbeat_timeout_s=WALL_HEARTBEAT_TIMEOUT_S * max(1.0, opts.speedup),
@@ -150,6 +150,20 @@ class GroundStation:
         self._vehicle_log: BinaryIO | None = None
 
     # -- plumbing --------------------------------------------------------------------------------
+    @property
+    def print(self) -> Callable[[str], None]:
+        """The station's progress printer; a terminal that went away (SIGHUP, EIO) never stops the station."""
+        return self._print_safely
+
+    @print.setter
+    def print(self, printer: Callable[[str], None]) -> None:
+        self._printer = printer
+
+    def _print_safely(self, line: str) -> None:
+        try:
+            self._printer(line)
+        except (OSError, ValueError) as exc:  # EIO / EPIPE / a closed file
+            logger.debug("progress line not printed (%s): %s", exc, line)
     def _retry_interval_s(self) -> float:
         return DEFAULT_RETRY_INTERVAL_S * max(1.0, self.opts.speedup)  # 0.5 s of wall time
 
@@ -284,7 +298,7 @@ class GroundStation:
             log_dir = self._claim_log_dir()
             self.tlog = TlogWriter(log_dir / TLOG_NAME)
             self.udp.tlog = self.tlog
-            for sig in (signal.SIGINT, signal.SIGTERM):
+            for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # SIGHUP: the terminal went away
                 with contextlib.suppress(NotImplementedError, RuntimeError):
                     loop.add_signal_handler(sig, self._on_signal, sig)
                     installed.append(sig)

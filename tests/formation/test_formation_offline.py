@@ -7,14 +7,19 @@ Scenario: configs/paper.toml (three paper quadrotors, all starting at the leader
 from __future__ import annotations
 
 import functools
+import io
 import json
 import math
+import os
+import pty
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from formation.__main__ import main
+from formation.__main__ import ProgressBar, bar_text, main
 from formation.metrics import chatter_rms
 from formation.offline import OfflineResult, simulate, vehicle_params
 from formation.scenario import ConfigError, Scenario, load_scenario, scenario_from_mapping
@@ -169,3 +174,56 @@ def test_offsets_are_in_the_leader_frame_at_the_end() -> None:
         de = math.sin(psi) * dx + math.cos(psi) * dy
         assert v.n_m[-1] - lead.n_m[-1] == pytest.approx(dn, abs=0.1)
         assert v.e_m[-1] - lead.e_m[-1] == pytest.approx(de, abs=0.1)
+
+
+def test_progress_bar_text_and_line() -> None:
+    assert bar_text(75.0, 250.0, width=10) == "  formation [###.......]  30%   75.0 / 250 s"
+    assert bar_text(300.0, 250.0, width=4) == "  formation [####] 100%  300.0 / 250 s"
+    stream = io.StringIO()
+    bar = ProgressBar(stream)
+    bar.done(completed=True)  # never drawn: nothing to end
+    assert stream.getvalue() == ""
+    bar(10.0, 20.0)
+    bar(20.0, 20.0)
+    bar.done(completed=True)
+    text = stream.getvalue()
+    assert text.count("\r") == 3 and text.endswith("100%   20.0 / 20 s\n") and text.count("\n") == 1
+
+
+def _run_formation(tmp_path: Path, stderr_tty: bool) -> str:
+    """`python -m formation` as a process, its stderr a pseudo-terminal or a pipe; returns stderr."""
+    argv = [sys.executable, "-m", "formation", str(PAPER), "--out", str(tmp_path / "o"), "--duration-s", "12",
+            "--no-plots"]
+    if not stderr_tty:
+        return subprocess.run(argv, capture_output=True, text=True, timeout=120, check=True).stderr
+    master, slave = pty.openpty()
+    try:
+        proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=slave, stdin=subprocess.DEVNULL)
+        os.close(slave)
+        slave = -1
+        chunks = []
+        while True:
+            try:
+                data = os.read(master, 4096)  # EIO once the process has exited and closed the pty
+            except OSError:
+                break
+            if not data:
+                break
+            chunks.append(data)
+        assert proc.wait(timeout=120) == 0
+    finally:
+        if slave >= 0:
+            os.close(slave)
+        os.close(master)
+    return b"".join(chunks).decode()
+
+
+@pytest.mark.e2e
+def test_offline_cli_shows_a_progress_bar_on_a_terminal_and_lines_otherwise(tmp_path: Path) -> None:
+    tty = _run_formation(tmp_path, stderr_tty=True)
+    assert "\r  formation [" in tty and "100%   12.0 / 12 s" in tty, tty
+    assert "formation t =" not in tty
+    bar_line = tty.split("\r  formation [", 1)[1].split("\n", 1)[0]
+    assert bar_line.count("\r") >= 5, bar_line  # updated in place, then ended by one newline
+    piped = _run_formation(tmp_path, stderr_tty=False)
+    assert "\r" not in piped and "  formation t =   10.0 / 12 s\n" in piped, piped
