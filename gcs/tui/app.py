@@ -16,6 +16,7 @@ from collections.abc import Iterable
 from typing import Any, ClassVar, Protocol
 
 from rich.text import Text
+from textual import events
 from textual.app import App, ComposeResult, SystemCommand
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical
@@ -35,13 +36,21 @@ from gcs.tui.render import (
     map_lines,
     vehicle_health,
 )
-from gcs.tui.screens import AskScreen, ConfirmScreen, HelpScreen
+from gcs.tui.screens import SHAPE_NAMES_TEXT, AskScreen, ConfirmScreen, HelpScreen, QuitScreen
+from gcs.tui.watch import DISARM_DELAY_S, QUIT_LAND, QUIT_LEAVE, DisarmWatch, StationWait, airborne
 from gcs.tui.widgets import FleetTable, LinesView
 
 logger = logging.getLogger(__name__)
 
 SPARK_POINTS = 60
 MAX_UI_HZ = 10.0
+QUIT_NO_STATION = "no-station"  # App.return_value: no ground station answered within station_timeout_s
+
+# Layout (the screen must fit 120×40 and degrade below it; nothing is cut mid-value):
+MAP_MIN_W, MAP_MAX_W = 34, 60  # the map's width; hidden when the terminal is narrower than MAP_HIDE_BELOW_W
+MAP_HIDE_BELOW_W = 110
+COMPACT_BELOW_H = 36  # shorter terminals: no title bar, a shorter log
+FULL_FLEET_W = 129  # every fleet column + the border (render.layout_width(FLEET_LAYOUT) + 2)
 
 
 class BusClientLike(Protocol):
@@ -60,9 +69,14 @@ class FormationMap(LinesView):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("waiting for the ground station…", **kwargs)
         self.snap: BusSnapshot | None = None
+        self.waiting_text = ""  # no station: what the map says instead of a map
 
     def show_snapshot(self, snap: BusSnapshot) -> None:
         self.snap = snap
+        if self.waiting_text and not snap.vehicles:
+            rows = max(self.size.height, 1)
+            self.show([(("", ""),)] * ((rows - 1) // 2) + [((self.waiting_text.center(self.size.width), "bold"),)])
+            return
         self.show(map_lines(snap, self.size.width, self.size.height))
 
     def on_resize(self) -> None:
@@ -94,22 +108,33 @@ class FollowerPanel(LinesView):
         return self.line_text(self.sysids.index(sysid))
 
 
-class GroundStationApp(App[None]):
+class GroundStationApp(App[str | None]):
     """The skein ground station TUI. ``client`` is a ``BusClient`` or anything with the same
-    ``snapshot()`` / ``async send()`` (tests use a scripted one)."""
+    ``snapshot()`` / ``async send()`` (tests use a scripted one).
+
+    It ends with ``App.return_value``: None (an ordinary quit, nothing airborne), ``"land"``
+    (the operator chose "land and quit"), ``"leave"`` ("quit and leave them flying"), or
+    ``"no-station"`` (no ground station answered within ``station_timeout_s``). The caller acts
+    on it: the in-process station lands and waits, or leaves the vehicles running; ``gcs tui
+    --connect`` sends the fleet-wide land over the bus for "land" and nothing otherwise.
+    ``endpoint`` names where the station is expected (default: the client's connect endpoints);
+    ``remote`` words the quit question for a TUI whose station runs elsewhere."""
 
     TITLE = "skein ground station"
     AUTO_FOCUS = "#fleet"
     CSS = """
     #top { height: 1fr; }
-    #fleet { width: 2fr; border: round $primary; }
-    #map { width: 1fr; border: round $primary; }
-    #mid { height: 14; }
-    #formation { width: 3fr; border: round $secondary; }
-    #formation-header { height: 1; }
+    #fleet { width: 1fr; border: round $primary; }
+    #map { width: 34; border: round $primary; }
+    #mid { height: 12; }
+    #formation { width: 1fr; border: round $secondary; }
+    #formation-header { height: auto; }
     #followers { height: 1fr; }
-    #detail { width: 2fr; border: round $secondary; padding: 0 1; }
+    #detail { width: 42; border: round $secondary; padding: 0 1; }
     #log { height: 9; border: round $panel; }
+    #banner { height: auto; display: none; padding: 0 1; background: $warning 30%; text-style: bold; }
+    #banner.show { display: block; }
+    #banner.nogcs { background: $error; color: $text; }
     #status { height: 1; background: $boost; padding: 0 1; }
     #status.nogcs { background: $error; color: $text; text-style: bold; }
     """
@@ -140,9 +165,21 @@ class GroundStationApp(App[None]):
         ui_hz: float = MAX_UI_HZ,
         takeoff_alt_m: float = 10.0,
         command_timeout_s: float = 10.0,
+        endpoint: str | None = None,
+        remote: bool = False,
+        station_timeout_s: float | None = None,
+        disarm_delay_s: float = DISARM_DELAY_S,
     ) -> None:
         super().__init__()
         self.client = client
+        if endpoint is None:
+            connect = getattr(getattr(client, "config", None), "connect", ())
+            endpoint = ", ".join(connect) if connect else "the fleet bus"
+        self.endpoint = endpoint
+        self.remote = remote
+        self.station_timeout_s = station_timeout_s
+        self.disarm = DisarmWatch(disarm_delay_s)
+        self.station_wait = StationWait(endpoint)
         self.ui_hz = min(float(ui_hz), MAX_UI_HZ)
         self.takeoff_alt_m = takeoff_alt_m
         self.command_timeout_s = command_timeout_s
@@ -174,13 +211,33 @@ class GroundStationApp(App[None]):
             detail = Static(id="detail")
             detail.border_title = "Vehicle"
             yield detail
-        log = RichLog(id="log", max_lines=1000, wrap=False, markup=False)
+        log = RichLog(id="log", max_lines=1000, wrap=True, markup=False)
         log.border_title = "Log"
         yield log
+        yield Static(id="banner")
         yield Static(id="status")
         yield Footer()
 
+    def on_resize(self, event: events.Resize) -> None:
+        self.fit_layout(event.size.width, event.size.height)
+
+    def fit_layout(self, width: int, height: int) -> None:
+        """Size the panes for a ``width``×``height`` terminal: the map takes what the fleet table
+        leaves (within MAP_MIN_W..MAP_MAX_W) or is hidden when narrow; short: compact."""
+        with contextlib.suppress(NoMatches):
+            fmap = self.query_one("#map", FormationMap)
+            if width < MAP_HIDE_BELOW_W:
+                fmap.display = False
+            else:
+                fmap.display = True
+                fmap.styles.width = max(MAP_MIN_W, min(MAP_MAX_W, width - FULL_FLEET_W))
+            compact = height < COMPACT_BELOW_H
+            self.query_one(Header).display = not compact
+            self.query_one("#log", RichLog).styles.height = 6 if compact else 9
+            self.query_one(Footer).compact = width < 120
+
     def on_mount(self) -> None:
+        self.fit_layout(self.size.width, self.size.height)
         self._tick()
         self._timer = self.set_interval(1.0 / self.ui_hz, self._tick)
 
@@ -207,7 +264,9 @@ class GroundStationApp(App[None]):
         self._render_formation(snap)
         self._render_detail(snap)
         self._render_log(snap)
+        self._render_banner(snap)
         self._render_status(snap)
+        self._check_station_timeout(snap)
 
     def _render_fleet(self, snap: BusSnapshot) -> None:
         table = self.query_one("#fleet", FleetTable)
@@ -242,7 +301,37 @@ class GroundStationApp(App[None]):
         log = self.query_one("#log", RichLog)
         for event in snap.events[-min(new, len(snap.events)):] if snap.events else ():
             log.write(event_text(event))
+            if event.kind == "statustext":
+                self.disarm.note_statustext(event.sysid, event.text, snap.now_s)
         self._events_seen = snap.events_total
+
+    def _render_banner(self, snap: BusSnapshot) -> None:
+        """One line above the status bar when something needs the operator: no ground station
+        (where, and that it retries), or the auto-disarm countdown; the auto-disarm itself is
+        logged."""
+        self.station_wait.update(snap)
+        self.disarm.update(snap)
+        line = self.disarm.pop_log_line(snap.now_s)
+        if line:
+            self.log_line(line, "bold yellow")
+        waiting = self.station_wait.text(snap)
+        text = waiting or self.disarm.countdown_text(snap)
+        self.query_one(FormationMap).waiting_text = waiting
+        banner = self.query_one("#banner", Static)
+        banner.set_class(bool(text), "show")
+        banner.set_class(bool(waiting), "nogcs")
+        if self._static_cache.get("#banner") != text:
+            self._static_cache["#banner"] = text
+            banner.update(text)  # may change the height (shown/hidden): a re-layout
+
+    def _check_station_timeout(self, snap: BusSnapshot) -> None:
+        if (self.station_timeout_s is not None and not self.station_wait.seen
+                and self.station_wait.waited_s(snap) >= self.station_timeout_s):
+            self.exit(QUIT_NO_STATION)
+
+    @property
+    def banner_text(self) -> str:
+        return str(self._static_cache.get("#banner", ""))
 
     def _render_status(self, snap: BusSnapshot) -> None:
         bar = self.query_one("#status", Static)
@@ -250,14 +339,14 @@ class GroundStationApp(App[None]):
         bad = sum(1 for v in snap.vehicles.values() if vehicle_health(snap, v).status != "OK")
         target = f"selected #{self.selected}" if self.selected is not None else "no selection"
         if snap.gcs_alive:
-            text = f"ground station: connected   fleet '{self.client.fleet}'   {n} vehicles, {bad} need attention"
+            text = f"station connected · fleet '{self.client.fleet}' · {n} vehicles, {bad} need attention"
             bar.remove_class("nogcs")
         else:
-            text = f"NO GROUND STATION on the bus (fleet '{self.client.fleet}')   {n} vehicles last seen"
+            text = f"NO GROUND STATION · fleet '{self.client.fleet}' · {n} vehicles last seen"
             bar.add_class("nogcs")
         if snap.decode_errors:
-            text += f"   {snap.decode_errors} bad payloads"
-        self._set("#status", f"{text}   [{target}]   ? help")
+            text += f" · {snap.decode_errors} bad payloads"
+        self._set("#status", f"{text} · {target} · ? help")
 
     def on_fleet_table_row_highlighted(self, event: FleetTable.RowHighlighted) -> None:
         self.selected = event.sysid
@@ -381,11 +470,30 @@ class GroundStationApp(App[None]):
                 return
             self.send(request)
 
-        self.push_screen(AskScreen("Formation shape: a name (line, vee, …) or offsets x,y per follower",
-                                   "vee   or   5,5 -5,-5"), got)
+        self.push_screen(AskScreen(f"Formation shape: {SHAPE_NAMES_TEXT}, or offsets x,y per follower",
+                                   "v   or   5,5 -5,-5"), got)
 
     def action_help(self) -> None:
         self.push_screen(HelpScreen())
+
+    async def action_quit(self) -> None:
+        """Quit; with vehicles airborne ask first: land and quit, leave them flying, or cancel."""
+        up = airborne(self.snap)
+        if not up:
+            self.exit(None)
+            return
+        if isinstance(self.screen, QuitScreen):
+            return
+        hint = (f"leave: the ground station at {self.endpoint} keeps flying them" if self.remote
+                else "leave: this ground station exits; the vehicles (and spawned vehicle_sim processes) keep running")
+
+        def answered(answer: str | None) -> None:
+            if answer in (QUIT_LAND, QUIT_LEAVE):
+                self.exit(answer)
+            else:
+                self.log_line("quit cancelled", "dim")
+
+        self.push_screen(QuitScreen(up, hint), answered)
 
     # command palette -------------------------------------------------------------------------
     def get_system_commands(self, screen: Screen[Any]) -> Iterable[SystemCommand]:

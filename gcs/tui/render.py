@@ -33,10 +33,16 @@ FLEET_COLUMNS: tuple[tuple[str, str], ...] = (
     ("status", "Status"),
 )
 
+# Wide enough for every value the column can show (a value is never cut): modes up to
+# "GUIDED_NOGPS"/"AUTO.MISSION", "FAILSAFE:emergency", "RTKfl 12", "1200Hz 100%", "1234s".
 FLEET_COLUMN_WIDTHS: dict[str, int] = {
-    "sysid": 3, "ap": 9, "mode": 9, "armed": 8, "alt": 6, "spd": 7, "hdg": 4, "bat": 10, "gps": 7,
-    "link": 10, "heard": 6, "status": 16,
+    "sysid": 3, "ap": 9, "mode": 12, "armed": 8, "alt": 6, "spd": 7, "hdg": 4, "bat": 10, "gps": 9,
+    "link": 11, "heard": 6, "status": 18,
 }
+# Narrower than the whole table: columns are dropped in this order (last first), never cut.
+# What goes first is also in the detail pane (heading, GPS, link, heard, autopilot).
+FLEET_COLUMN_PRIORITY: tuple[str, ...] = ("sysid", "mode", "armed", "alt", "status", "bat", "spd", "hdg", "gps",
+                                          "link", "heard", "ap")
 
 GPS_FIX_NAMES = {0: "none", 1: "none", 2: "2D", 3: "3D", 4: "DGPS", 5: "RTKfl", 6: "RTK", 7: "static", 8: "PPP"}
 ARROWS = "↑↗→↘↓↙←↖"
@@ -84,7 +90,20 @@ def _heading_deg_0_359(hdg: float) -> float:
 
 
 def link_quality(v: VehicleState) -> str:
-    return f"{_num(v.link.rate_hz, '3.0f')}Hz {_num(v.link.loss_pct, '3.0f')}%"
+    rate = v.link.rate_hz
+    rate_text = _num(rate, '4.0f') if rate != rate or rate < 10_000 else "9999"
+    return f"{rate_text}Hz {_num(v.link.loss_pct, '3.0f')}%"
+
+
+def age_text(age_s: float) -> str:
+    """At most 6 columns: ``never``, ``12.3s``, ``1234s``, ``12h``."""
+    if math.isinf(age_s) or age_s != age_s:
+        return "never"
+    if age_s < 100.0:
+        return f"{age_s:4.1f}s"
+    if age_s < 10_000.0:
+        return f"{age_s:4.0f}s"
+    return f"{min(age_s / 3600.0, 99999):.0f}h"[:6]
 
 
 FleetCell = tuple[str, str]  # (text, rich style string)
@@ -95,7 +114,7 @@ def fleet_cells(snap: BusSnapshot, v: VehicleState) -> dict[str, FleetCell]:
     cheaply with the previous frame's and the widget redraws only rows that changed."""
     h = vehicle_health(snap, v)
     bat = f"{_num(v.battery_v, '4.1f')}V {_num(v.battery_pct, '3.0f')}%"
-    heard = "never" if math.isinf(h.age_s) else f"{h.age_s:4.1f}s"
+    heard = age_text(h.age_s)
     row = h.style
     ok = h.status == "OK"
 
@@ -128,9 +147,27 @@ def fleet_column_width(key: str, label: str) -> int:
     return max(len(label), FLEET_COLUMN_WIDTHS.get(key, 6))
 
 
-FLEET_LAYOUT: tuple[tuple[str, str, int], ...] = tuple((k, label, fleet_column_width(k, label))
-                                                       for k, label in FLEET_COLUMNS)
+FleetLayout = tuple[tuple[str, str, int], ...]  # (column key, label, width) in display order
+FLEET_LAYOUT: FleetLayout = tuple((k, label, fleet_column_width(k, label)) for k, label in FLEET_COLUMNS)
 FLEET_CELL_PAD = 1  # blank columns each side of a cell
+
+
+def layout_width(layout: FleetLayout) -> int:
+    return sum(w + 2 * FLEET_CELL_PAD for _, _, w in layout)
+
+
+def fleet_layout_for(width: int) -> FleetLayout:
+    """The columns that fit in ``width`` terminal columns, whole: the most important ones
+    (``FLEET_COLUMN_PRIORITY``), in the table's order. ID, mode and armed are always there."""
+    chosen: set[str] = set()
+    used = 0
+    widths = {k: w + 2 * FLEET_CELL_PAD for k, _, w in FLEET_LAYOUT}
+    for i, key in enumerate(FLEET_COLUMN_PRIORITY):
+        if used + widths[key] > width and i >= 3:
+            continue  # a later, narrower column may still fit
+        chosen.add(key)
+        used += widths[key]
+    return tuple(c for c in FLEET_LAYOUT if c[0] in chosen)
 
 
 def fit(text: str, width: int) -> str:
@@ -140,45 +177,60 @@ def fit(text: str, width: int) -> str:
     return text[: max(width - 1, 0)] + "…"
 
 
-def fleet_line(cells: dict[str, FleetCell]) -> tuple[FleetCell, ...]:
+def fleet_line(cells: dict[str, FleetCell], layout: FleetLayout = FLEET_LAYOUT) -> tuple[FleetCell, ...]:
     """A fleet-table row as fixed-width runs of (text, style), one per column, padded."""
     pad = " " * FLEET_CELL_PAD
-    return tuple((pad + fit(cells[k][0], w) + pad, cells[k][1]) for k, _, w in FLEET_LAYOUT)
+    return tuple((pad + fit(cells[k][0], w) + pad, cells[k][1]) for k, _, w in layout)
 
 
-def fleet_header_line() -> str:
+def fleet_header_line(layout: FleetLayout = FLEET_LAYOUT) -> str:
     pad = " " * FLEET_CELL_PAD
-    return "".join(pad + fit(label, w) + pad for _, label, w in FLEET_LAYOUT)
+    return "".join(pad + fit(label, w) + pad for _, label, w in layout)
+
+
+DETAIL_WIDTH = 38  # the detail pane's lines fit this many columns (the pane is sized for it)
 
 
 def detail_text(snap: BusSnapshot, v: VehicleState | None) -> Text:
+    """The selected vehicle, ten lines of at most ``DETAIL_WIDTH`` columns; heading 0–359°."""
     if v is None:
         return Text("no vehicle selected", style="dim")
     h = vehicle_health(snap, v)
-    lines = [
-        (f"Vehicle {v.sysid}  ({v.autopilot})", "bold"),
-        (f"status   {h.status}", h.style or "green"),
-        (f"mode     {v.mode or '?'}   {'ARMED' if v.armed else 'disarmed'}   {v.landed_state}", ""),
-        (f"pos NED  {v.n_m:+8.2f} {v.e_m:+8.2f} {v.d_m:+8.2f} m", ""),
-        (f"vel NED  {v.vn_m_s:+8.2f} {v.ve_m_s:+8.2f} {v.vd_m_s:+8.2f} m/s", ""),
-        (f"att      roll {math.degrees(v.roll_rad):+6.1f}° pitch {math.degrees(v.pitch_rad):+6.1f}°"
-         f" yaw {v.heading_deg:5.1f}°", ""),
-        (f"gps      fix {GPS_FIX_NAMES.get(v.gps_fix, v.gps_fix)}  sats {v.gps_sats}", ""),
-        (f"battery  {_num(v.battery_v, '.2f')} V  {_num(v.battery_pct, '.0f')} %", ""),
-        (f"prearm   {'ok' if v.prearm_ok else 'unknown' if v.prearm_ok is None else 'FAILING'}", ""),
-        (f"link     {_num(v.link.rate_hz, '.1f')} Hz  loss {_num(v.link.loss_pct, '.1f')} %"
-         f"  rtt {_num(v.link.rtt_ms, '.0f')} ms  heard {_num(v.link.last_heard_s, '.2f')} s ago", ""),
-        (f"failsafe {v.failsafe or 'none'}", "bold white on red" if v.failsafe else ""),
+    deg = math.degrees
+    lines: list[tuple[tuple[str, str], ...]] = [
+        ((f"Vehicle {v.sysid}  ({v.autopilot})", "bold"),),
+        (("status   ", ""), (h.status, h.style or "green"), (f"  {v.landed_state}", "")),
+        ((f"mode     {v.mode or '?'}  {'ARMED' if v.armed else 'disarmed'}", ""),),
+        ((f"pos NED {_num(v.n_m, '+8.2f', '       —')}{_num(v.e_m, '+8.2f', '       —')}"
+          f"{_num(v.d_m, '+8.2f', '       —')} m", ""),),
+        ((f"vel NED {_num(v.vn_m_s, '+8.2f', '       —')}{_num(v.ve_m_s, '+8.2f', '       —')}"
+          f"{_num(v.vd_m_s, '+8.2f', '       —')} m/s", ""),),
+        ((f"att   roll {_num(deg(v.roll_rad), '+5.1f')}° pitch {_num(deg(v.pitch_rad), '+5.1f')}°", ""),),
+        ((f"hdg      {_num(_heading_deg_0_359(v.heading_deg), '3.0f')}°   gps {GPS_FIX_NAMES.get(v.gps_fix, v.gps_fix)}"
+          f" {v.gps_sats} sats", ""),),
+        ((f"battery  {_num(v.battery_v, '.2f')} V  {_num(v.battery_pct, '.0f')} %   prearm "
+          f"{'ok' if v.prearm_ok else '?' if v.prearm_ok is None else 'FAIL'}", ""),),
+        ((f"link     {_num(v.link.rate_hz, '.0f')} Hz  loss {_num(v.link.loss_pct, '.1f')} %"
+          f"  rtt {_num(v.link.rtt_ms, '.0f')} ms", ""),),
+        ((f"heard    {_num(v.link.last_heard_s, '.2f')} s ago   failsafe ", ""),
+         (v.failsafe or "none", "bold white on red" if v.failsafe else "")),
     ]
     text = Text()
-    for i, (line, style) in enumerate(lines):
+    for i, runs in enumerate(lines):
         if i:
             text.append("\n")
-        text.append(line, style=style)
+        for run, style in runs:
+            text.append(run, style=style)
     return text
 
 
+def _rms_text(x: float | None) -> str:
+    return _num(x, "5.2f", "    —")
+
+
 def formation_header(status: FormationStatus | None) -> Text:
+    """Two lines: phase, leader, shape, formation timer, convergence; then the two RMS figures,
+    labelled (since formation start; after ``settle_s``, as metrics.json computes ``rms_m``)."""
     if status is None:
         return Text("formation: no status from the ground station", style="dim")
     conv = Text(" CONVERGED ", style="bold black on green") if status.converged else Text(" forming ", style="yellow")
@@ -186,23 +238,28 @@ def formation_header(status: FormationStatus | None) -> Text:
         ("phase ", "dim"), (status.phase.upper(), "bold cyan"),
         ("  leader ", "dim"), (str(status.leader) if status.leader is not None else "—", "bold"),
         ("  shape ", "dim"), (status.shape or "—", ""),
-        ("  t ", "dim"), (f"{status.elapsed_s:6.1f}s", ""),
-        ("  RMS ", "dim"), (f"{status.rms_m:5.2f}m ", ""),
+        ("  t ", "dim"), (f"{status.elapsed_s:6.1f}s ", ""),
     )
     t.append_text(conv)
+    t.append_text(Text.assemble(
+        ("\nRMS since start ", "dim"), (f"{_rms_text(status.rms_m)} m", ""),
+        (f"   RMS settled (after {status.settle_s:g} s) ", "dim"), (f"{_rms_text(status.rms_settled_m)} m", "bold"),
+    ))
     return t
 
 
-FOLLOWER_TEXT_WIDTH = 62  # columns of a follower line before its sparkline
+FOLLOWER_TEXT_WIDTH = 54  # columns of a follower line before its sparkline
 
 
 def follower_runs(f: FollowerStatus) -> tuple[tuple[str, str], ...]:
-    """A follower's errors as styled runs: ``#2  ex  +0.50 ey  -0.20 eψ  +1.1° rms  0.40 …``."""
+    """A follower's errors as styled runs: ``#2  ex  +0.50 ey  -0.20 eψ  +1.1° rms  0.40|0.10 …``
+    (rms: since formation start | settled, as in the header)."""
     mark = ("✓", "green") if f.converged else ("…", "yellow")
     return (
         (f"#{f.sysid:<3}", "bold"),
         (f"ex {_num(f.ex_m, '+6.2f', '     —')} ey {_num(f.ey_m, '+6.2f', '     —')} "
-         f"eψ {_num(math.degrees(f.epsi_rad), '+5.1f', '    —')}° rms {f.rms_m:5.2f} ", ""),
+         f"eψ {_num(math.degrees(f.epsi_rad), '+5.1f', '    —')}° rms {_rms_text(f.rms_m)}|"
+         f"{_rms_text(f.rms_settled_m)} ", ""),
         mark,
     )
 
@@ -349,5 +406,18 @@ def map_lines(snap: BusSnapshot, width: int, height: int) -> list[MapLine]:
             run.append(grid[r][c])
         runs.append(("".join(run), run_style))
         lines.append(tuple(run for run in runs if run[0]))
-    lines.append(((f"N↑  1 col = {m_per_col:.2f} m  ◦ slot  ● vehicle  arrow leader"[:width], "dim"),))
+    lines.append(((map_legend(m_per_col, width), "dim"),))
     return lines
+
+
+def map_legend(m_per_col: float, width: int) -> str:
+    """The longest legend that fits ``width`` whole (nothing cut mid-word)."""
+    scale = f"{m_per_col:.2f} m"
+    for text in (f"N↑  1 col = {scale}  ◦ slot  ● vehicle  arrow leader",
+                 f"N↑ 1 col={scale} ◦ slot ● vehicle ↑ leader",
+                 f"N↑ {m_per_col:.2f}m/col ◦slot ●veh ↑lead",
+                 f"N↑ {scale}/col",
+                 "N↑"):
+        if len(text) <= width:
+            return text
+    return ""

@@ -21,7 +21,15 @@ from textual.message import Message
 from textual.scroll_view import ScrollView
 from textual.strip import Strip
 
-from gcs.tui.render import FLEET_LAYOUT, FleetCell, fleet_header_line, fleet_line
+from gcs.tui.render import (
+    FLEET_LAYOUT,
+    FleetCell,
+    FleetLayout,
+    fleet_header_line,
+    fleet_layout_for,
+    fleet_line,
+    layout_width,
+)
 
 Runs = Sequence[tuple[str, str]]
 
@@ -34,7 +42,8 @@ def _strip(runs: Runs, base: Style) -> Strip:
 
 class FleetTable(ScrollView, can_focus=True):
     """The fleet table: a fixed header row and one row per vehicle, a row cursor (↑/↓, click),
-    zebra stripes, per-cell health styles from ``render.fleet_cells``."""
+    zebra stripes, per-cell health styles from ``render.fleet_cells``. It shows the columns that
+    fit its width whole (``render.fleet_layout_for``): narrower, it drops columns, never cuts one."""
 
     COMPONENT_CLASSES: ClassVar[set[str]] = {
         "fleet-table--header", "fleet-table--cursor", "fleet-table--even-row", "fleet-table--odd-row",
@@ -91,7 +100,8 @@ class FleetTable(ScrollView, can_focus=True):
         self._strips: dict[int, Strip] = {}  # row index -> uncropped strip
         self._header: Strip | None = None
         self.cursor_row = 0
-        self._width = cell_len(fleet_header_line())
+        self.columns: FleetLayout = FLEET_LAYOUT
+        self._width = layout_width(self.columns)
         self.virtual_size = Size(self._width, 1)
 
     # data ------------------------------------------------------------------------------------
@@ -108,11 +118,29 @@ class FleetTable(ScrollView, can_focus=True):
         return Text(text, style=style)
 
     def row_text(self, index: int) -> str:
-        """The row at ``index`` as it reads on screen (all columns, unscrolled)."""
+        """The row at ``index`` as it reads on screen (the columns shown, unscrolled)."""
         return "".join(text for text, _ in self._lines[self.row_keys[index]])
 
     def header_text(self) -> str:
-        return fleet_header_line()
+        return fleet_header_line(self.columns)
+
+    @property
+    def column_keys(self) -> list[str]:
+        return [k for k, _, _ in self.columns]
+
+    def set_columns(self, columns: FleetLayout) -> None:
+        if columns == self.columns:
+            return
+        self.columns = columns
+        self._width = layout_width(columns)
+        self._lines = {k: fleet_line(c, columns) for k, c in self._cells.items()}
+        self._strips.clear()
+        self._header = None
+        self.virtual_size = Size(self._width, len(self.row_keys) + 1)
+        self.refresh()
+
+    def on_resize(self) -> None:
+        self.set_columns(fleet_layout_for(self.scrollable_content_region.width))
 
     def update_rows(self, rows: dict[int, dict[str, FleetCell]]) -> None:
         """Show ``rows`` (sysid -> cells, in display order). Redraws only the rows that changed;
@@ -122,7 +150,7 @@ class FleetTable(ScrollView, can_focus=True):
             keep = self.selected
             self.row_keys = keys
             self._cells = dict(rows)
-            self._lines = {k: fleet_line(c) for k, c in rows.items()}
+            self._lines = {k: fleet_line(c, self.columns) for k, c in rows.items()}
             self._strips.clear()
             self.virtual_size = Size(self._width, len(keys) + 1)
             if keep in keys:
@@ -136,7 +164,7 @@ class FleetTable(ScrollView, can_focus=True):
             cells = rows[key]
             if cells != self._cells[key]:
                 self._cells[key] = cells
-                line = fleet_line(cells)
+                line = fleet_line(cells, self.columns)
                 if line != self._lines[key]:
                     self._lines[key] = line
                     self._refresh_row(i)
@@ -233,7 +261,7 @@ class FleetTable(ScrollView, can_focus=True):
         if y == 0:
             if self._header is None:
                 style = base + self.get_component_rich_style("fleet-table--header", partial=True)
-                self._header = Strip([Segment(fleet_header_line(), style)], self._width)
+                self._header = Strip([Segment(fleet_header_line(self.columns), style)], self._width)
             strip = self._header
         else:
             index = y - 1 + round(self.scroll_y)

@@ -27,6 +27,7 @@ from gcs.tui.screens import ConfirmScreen, HelpScreen
 from gcs.tui.widgets import FleetTable
 
 SIZE = (140, 45)
+WIDE = (180, 45)  # wide enough for every fleet column and the map
 
 
 def vs(sysid: int, **kw) -> VehicleState:
@@ -311,7 +312,8 @@ def test_parse_shape_and_health_and_map_units():
     snap = client.snapshot()
     assert vehicle_health(snap, snap.vehicles[1]).status == "OK"
     text = render_map(snap, 40, 12).plain
-    assert text.count("\n") == 11 and "1 col =" in text
+    assert text.count("\n") == 11 and "m/col" in text  # the legend's short form: it fits 40 columns
+    assert "1 col = " in render_map(snap, 60, 12).plain
     empty = render_map(BusSnapshot(now_s=0.0), 40, 12).plain
     assert "no vehicles" in empty
 
@@ -373,13 +375,13 @@ async def test_fleet_table_draws_rows_cursor_and_highlights():
     client.received[2] = client.now - 2.5  # STALE
     client.vehicles[4] = vs(4, failsafe="battery", battery_pct=12.0)
     app = GroundStationApp(client)
-    async with app.run_test(size=SIZE) as pilot:
+    async with app.run_test(size=WIDE) as pilot:  # every column
         await pilot.pause()
         table = app.query_one("#fleet", FleetTable)
         header, _ = screen_row(table, 0)
-        assert header.startswith(" ID   Autopilot  Mode       Armed ")
+        assert header.startswith(" ID   Autopilot  Mode          Armed ")
         text, styles = screen_row(table, 1)
-        assert text.startswith(" 1    ardupilot  GUIDED     ARMED ") and table.row_text(0).startswith(text.rstrip())
+        assert text.startswith(" 1    ardupilot  GUIDED        ARMED ") and table.row_text(0).startswith(text.rstrip())
         cursor_bg = styles[0].split(" on ")[1]
         text2, styles2 = screen_row(table, 2)
         assert text2.startswith(" 2    ardupilot  GUIDED ") and "STALE" in table.row_text(1)

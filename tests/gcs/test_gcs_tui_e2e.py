@@ -183,7 +183,9 @@ def test_headless_bus_remote_process_commands_and_plain_zenoh_watch(tmp_path):
 
 def table_sysids(screen: str) -> list[int]:
     """The sysids in the fleet table's rows of a captured screen."""
-    return sorted(int(m.group(1)) for m in re.finditer(r"^│ (\d+)\s+ardupilot\s", screen, re.MULTILINE))
+    # the Autopilot column may be dropped when narrow: ID, then (autopilot and) an upper-case mode
+    return sorted(int(m.group(1)) for m in re.finditer(r"^│ (\d+)\s+(?:ardupilot\s+)?[A-Z][A-Z_.]+\s",
+                                                       screen, re.MULTILINE))
 
 
 def _tmux(sock: str, *args: str) -> str:

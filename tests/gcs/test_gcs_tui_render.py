@@ -56,7 +56,7 @@ def test_fleet_cells_text_and_health_styles():
     assert cells["sysid"] == ("2", "") and cells["mode"] == ("GUIDED", "")
     assert cells["armed"] == ("ARMED", "bold green") and cells["status"] == ("OK", "green")
     assert cells["alt"] == ("  10.0", "") and cells["hdg"] == (" 90", "") and cells["gps"] == ("3D 14", "")
-    assert cells["bat"] == ("15.8V  30%", "yellow") and cells["link"] == (" 45Hz  15%", "yellow")
+    assert cells["bat"] == ("15.8V  30%", "yellow") and cells["link"] == ("  45Hz  15%", "yellow")
     # the Text form (what get_cell shows) is the same text and style
     row = fleet_row(snap_of(v), v)
     assert row["bat"].plain == "15.8V  30%" and str(row["bat"].style) == "yellow"
@@ -77,7 +77,7 @@ def test_fleet_line_is_fixed_width_columns():
     assert cell_len(header) == sum(cell_len(t) for t, _ in line)
     assert header.startswith(" ID   Autopilot  Mode ") and "Status" in header
     text = "".join(t for t, _ in line)
-    assert text.startswith(" 2    ardupilot  GUIDED     ARMED  ")
+    assert text.startswith(" 2    ardupilot  GUIDED        ARMED  ")
     # the column starts line up with the header labels
     for (_, label, _), start in zip(FLEET_LAYOUT, _starts(line), strict=True):
         assert header[start + FLEET_CELL_PAD:].startswith(label)
@@ -114,7 +114,9 @@ def test_follower_panel_line_text_then_sparkline():
     f = FollowerStatus(3, 0.5, -0.2, 0.02, False, 0.4)
     line = follower_panel_line(f, [0.1, 0.5, 0.9], 80)
     text = "".join(t for t, _ in line)
-    assert text.startswith("#3  ex  +0.50 ey  -0.20 eψ  +1.1° rms  0.40 …")
+    assert text.startswith("#3  ex  +0.50 ey  -0.20 eψ  +1.1° rms  0.40|    — …")
+    settled = FollowerStatus(3, 0.5, -0.2, 0.02, True, 0.4, rms_settled_m=0.04)
+    assert "rms  0.40| 0.04 ✓" in "".join(t for t, _ in follower_panel_line(settled, [], 80))
     assert cell_len(text) == 80 and text[FOLLOWER_TEXT_WIDTH:].strip("▁▂▃▄▅▆▇█") == ""
     assert text.endswith("█")
     done = FollowerStatus(3, math.nan, math.nan, math.nan, True, 0.1)
