@@ -31,7 +31,7 @@ import math
 import random
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -287,10 +287,25 @@ class InProcessLink:
         self.sim = sim
         self.origin = sim.homes[leader]  # the formation frame: NED about the leader's home
         self.results: list[CommandResult] = []
+        cfg = sim.sc.sim
+        self.telemetry_delay_s = cfg.telemetry_delay_s
+        # What a ground station would measure as the round trip (TIMESYNC): up + down.
+        self.latency_s = cfg.telemetry_delay_s + cfg.command_delay_s
+        self._seen: deque[tuple[float, FleetObs]] = deque()
         self._texts: dict[int, deque[tuple[float, str]]] = {s: deque(maxlen=8) for s in sim.vehicles}
 
     def observe(self, now_s: float) -> FleetObs:
-        return FleetObs({s: self._observe(s, v, now_s) for s, v in self.sim.vehicles.items()})
+        """The fleet as the ground station sees it now: ``telemetry_delay_s`` late (a sample of
+        the control ticks, so the delay is resolved to the control period), received now."""
+        fresh = FleetObs({s: self._observe(s, v, now_s) for s, v in self.sim.vehicles.items()})
+        if self.telemetry_delay_s <= 0.0:
+            return fresh
+        self._seen.append((now_s, fresh))
+        while len(self._seen) > 1 and self._seen[1][0] <= now_s - self.telemetry_delay_s + 1e-9:
+            self._seen.popleft()
+        late = self._seen[0][1]
+        return FleetObs({s: replace(v, last_heartbeat_s=now_s, position_rx_s=now_s if v.pose is not None
+                                    else v.position_rx_s) for s, v in late.vehicles.items()})
 
     def _observe(self, sysid: int, v: Vehicle, now_s: float) -> VehicleObs:
         for _sev, text in v.pop_status_texts():
@@ -314,7 +329,7 @@ class InProcessLink:
             in_velocity_control=v.mode == Mode.GUIDED, velocity_mode_name="GUIDED",
             landed_state=LandedState(v.landed_state()), relative_alt_m=-est.d_m if ok else None, pose=pose,
             not_ready=not_ready, last_heartbeat_s=now_s, position_rx_s=now_s if ok else -math.inf,
-            recent_status_text=recent[-1] if recent else None,
+            recent_status_text=recent[-1] if recent else None, latency_s=self.latency_s,
         )
 
     def apply(self, effects: list[Effect]) -> None:

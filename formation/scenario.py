@@ -137,8 +137,14 @@ class FormationConfig:
     form_up_tolerance_m: float = 0.3  # fly starts once every follower is this close ...
     form_up_min_s: float = 0.0  # ... and at least this long after formation start ...
     form_up_timeout_s: float = 30.0  # ... or fails after this long
+    # The law sees the vehicles late (telemetry) and acts late (setpoints): predict each vehicle's
+    # pose to when its setpoint will act, by the link's measured latency (round trip), up to this.
+    latency_compensation: bool = True
+    latency_max_s: float = 0.5
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.latency_max_s <= 2.0:
+            raise ValueError(f"latency_max_s must be in [0, 2], got {self.latency_max_s}")
         if not self.converge_threshold_m > 0.0 or not self.form_up_tolerance_m > 0.0:
             raise ValueError("converge_threshold_m and form_up_tolerance_m must be > 0")
         if self.settle_s < 0.0 or self.form_up_min_s < 0.0 or not self.form_up_timeout_s > 0.0:
@@ -175,13 +181,14 @@ class SimConfig:
     wind_speed_m_s: float = 0.0  # SIM_WIND_SPD
     wind_from_deg: float = 0.0  # SIM_WIND_DIR
     wind_turb_m_s: float = 0.0  # SIM_WIND_TURB
-    command_delay_s: float = 0.0  # every setpoint reaches its vehicle this much later
+    command_delay_s: float = 0.0  # every setpoint reaches its vehicle this much later (downlink)
+    telemetry_delay_s: float = 0.0  # the ground station sees each vehicle this much late (uplink)
     drop_probability: float = 0.0  # each setpoint is lost with this probability (seeded)
     record_rate_hz: float = 20.0  # true-state recording rate (≥ 10 Hz)
 
     def __post_init__(self) -> None:
         for name in ("pos_noise_m", "vel_noise_m_s", "att_noise_rad", "wind_speed_m_s", "wind_turb_m_s",
-                     "command_delay_s"):
+                     "command_delay_s", "telemetry_delay_s"):
             if getattr(self, name) < 0.0:
                 raise ValueError(f"{name} must be >= 0")
         if not 0.0 <= self.drop_probability < 1.0:

@@ -8,11 +8,27 @@ from collections.abc import Iterable, Mapping
 
 from formation.leader import leader_command
 from formation.mission.effects import Setpoint, SetpointFrame
-from formation.mission.observation import FleetObs
+from formation.mission.observation import FleetObs, Pose
 from formation.mission.plan import MissionPlan
 from formation.mission.record import ControlOutput, Pose4
 from formation.sliding_mode import FollowerInput, LawState, LeaderInput, follower_command
 from formation.trajectory import Trajectory
+
+
+def predicted(p: Pose, horizon_s: float) -> Pose:
+    """``p`` carried forward ``horizon_s`` by its own velocity and yaw rate (constant-rate model)."""
+    if horizon_s <= 0.0:
+        return p
+    return Pose(p.n_m + p.vn_m_s * horizon_s, p.e_m + p.ve_m_s * horizon_s, p.d_m + p.vd_m_s * horizon_s,
+                p.vn_m_s, p.ve_m_s, p.vd_m_s, p.yaw_rad + p.yaw_rate_rad_s * horizon_s, p.yaw_rate_rad_s)
+
+
+def horizon_s(plan: MissionPlan, latency_s: float | None) -> float:
+    """How far ahead to predict a vehicle's pose: its link's round trip (telemetry late + setpoint
+    late), capped; 0 without compensation or measurement."""
+    if not plan.latency_compensation or latency_s is None:
+        return 0.0
+    return max(0.0, min(latency_s, plan.latency_max_s))
 
 
 def control(
@@ -24,29 +40,38 @@ def control(
     law_time_s: float,
 ) -> ControlOutput | None:
     """Setpoints for every vehicle at trajectory time ``t_traj_s``; None if a pose is missing."""
-    lp = obs[plan.leader].pose
+    lobs = obs[plan.leader]
+    lp = lobs.pose
     if lp is None:
         return None
+    lead_h = horizon_s(plan, lobs.latency_s)
     ref = trajectory.sample(t_traj_s)
-    lpos = lp.pos_ned_m
-    lc = leader_command(ref, lpos, lp.yaw_rad, plan.leader_params)
+    lpos = lp.pos_ned_m  # recorded as measured
+    lnow = predicted(lp, lead_h)
+    lc = leader_command(ref, lnow.pos_ned_m, lnow.yaw_rad, plan.leader_params)
     setpoints = [Setpoint(plan.leader, SetpointFrame.NED, *lc.vel_ned_m_s, lc.yaw_rate_rad_s)]
-    leader_in = LeaderInput.from_ned(lpos, lp.vel_ned_m_s, lp.yaw_rad, lp.yaw_rate_rad_s)
     new_states = dict(law_states)
     errors: dict[int, tuple[float, float, float]] = {}
     cmd_body: dict[int, tuple[float, float]] = {}
     positions: dict[int, Pose4] = {plan.leader: (*lpos, lp.yaw_rad)}
     for sysid in plan.followers:
-        fp = obs[sysid].pose
+        fobs = obs[sysid]
+        fp = fobs.pose
         if fp is None:
             return None
         fpos = fp.pos_ned_m
+        # Both poses as they will be when this follower's setpoint acts: the leader seen late by
+        # its own link and acted on late by the follower's; the follower by its own round trip.
+        h = horizon_s(plan, fobs.latency_s)
+        lh = (lead_h + h) / 2.0 if lobs.latency_s is not None else h
+        la, fa = predicted(lp, lh), predicted(fp, h)
+        leader_in = LeaderInput.from_ned(la.pos_ned_m, la.vel_ned_m_s, la.yaw_rad, la.yaw_rate_rad_s)
         cmd, new_states[sysid] = follower_command(
-            law_states.get(sysid, LawState()), leader_in, FollowerInput(fpos, fp.yaw_rad), plan.offsets[sysid],
-            plan.law, law_time_s,
+            law_states.get(sysid, LawState()), leader_in, FollowerInput(fa.pos_ned_m, fa.yaw_rad),
+            plan.offsets[sysid], plan.law, law_time_s,
         )
         setpoints.append(Setpoint(sysid, SetpointFrame.BODY, cmd.vx_body_m_s, cmd.vy_body_m_s, cmd.vz_ned_m_s,
-                                  cmd.yaw_rate_rad_s, yaw_rad=fp.yaw_rad))
+                                  cmd.yaw_rate_rad_s, yaw_rad=fa.yaw_rad))
         errors[sysid] = (cmd.ex_m, cmd.ey_m, cmd.epsi_rad)
         cmd_body[sysid] = (cmd.vx_body_m_s, cmd.vy_body_m_s)
         positions[sysid] = (*fpos, fp.yaw_rad)

@@ -81,6 +81,7 @@ class VehicleObs:
     last_heartbeat_s: float = -math.inf  # receipt time
     position_rx_s: float = -math.inf  # receipt time of the latest position
     recent_status_text: str | None = None  # the latest STATUSTEXT of the last few seconds
+    latency_s: float | None = None  # measured round trip of its link: telemetry age + setpoint delay
 
     @property
     def is_down(self) -> bool:

@@ -39,6 +39,8 @@ class MissionPlan:
     # form_up/fly: no position *received* for this long holds the fleet. A property of the radio
     # link: the ground station scales it with --speedup like the link timeout.
     position_stale_s: float = POSITION_STALE_S
+    latency_compensation: bool = True  # predict poses to when the setpoints act (see control)
+    latency_max_s: float = 0.5
 
     @property
     def sysids(self) -> tuple[int, ...]:
@@ -83,4 +85,6 @@ class MissionPlan:
             form_up_timeout_s=formation.form_up_timeout_s,
             converge_threshold_m=formation.converge_threshold_m,
             settle_s=formation.settle_s,
+            latency_compensation=formation.latency_compensation,
+            latency_max_s=formation.latency_max_s,
         )

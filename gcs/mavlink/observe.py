@@ -46,6 +46,7 @@ def observe_vehicle(fleet: Fleet, p: VehicleProxy, now_s: float) -> VehicleObs:
         last_heartbeat_s=link.last_heartbeat_s if link is not None else -math.inf,
         position_rx_s=p.global_position_rx_s,
         recent_status_text=recent[-1][2] if recent else None,
+        latency_s=None if link is None else link.stats.rtt_smoothed_s,  # TIMESYNC round trip, sim s
     )
 
 

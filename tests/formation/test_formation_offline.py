@@ -227,3 +227,25 @@ def test_offline_cli_shows_a_progress_bar_on_a_terminal_and_lines_otherwise(tmp_
     assert bar_line.count("\r") >= 5, bar_line  # updated in place, then ended by one newline
     piped = _run_formation(tmp_path, stderr_tty=False)
     assert "\r" not in piped and "  formation t =   10.0 / 12 s\n" in piped, piped
+
+
+def test_link_latency_makes_the_law_oscillate_and_the_prediction_removes_it() -> None:
+    # 100 ms each way (telemetry late, setpoints late): the radio link. Uncompensated the
+    # loop limit-cycles (~0.8 m RMS); predicting each pose by the round trip holds ~mm.
+    from dataclasses import replace
+
+    sc = paper().with_sim(telemetry_delay_s=0.1, command_delay_s=0.1)
+    raw = simulate(replace(sc, formation=replace(sc.formation, latency_compensation=False)), duration_s=40.0,
+                   land=False)
+    comp = simulate(sc, duration_s=40.0, land=False)
+    assert min(m.rms_m for m in raw.metrics(settle_s=20.0).values()) > 0.3
+    for m in comp.metrics(settle_s=20.0).values():
+        assert m.rms_m < 0.05 and m.max_m < 0.1, m
+
+
+def test_telemetry_delay_shows_the_vehicles_late() -> None:
+    sc = paper().with_sim(telemetry_delay_s=0.2)
+    r = simulate(sc, duration_s=5.0, land=False)
+    f = r.followers[2]
+    # The law's measured error lags the true one: early in the form-up they differ.
+    assert np.max(np.abs(f.ex_meas_m - f.ex_m)) > 0.05
