@@ -149,3 +149,17 @@ def test_key_space():
             state_key(bad_fleet, 1)
     with pytest.raises(ValueError, match="unknown command verb"):
         cmd_key("f1", "explode")
+
+
+def test_formation_status_settled_rms_and_settle_s():
+    st = FormationStatus(t_s=3.0, phase="fly", rms_m=1.5, settle_s=5.0, rms_settled_m=0.04,
+                         followers=[FollowerStatus(2, 0.1, 0.0, 0.0, True, 1.5, rms_settled_m=0.04)])
+    assert FormationStatus.from_json(st.to_json()) == st
+    early = FormationStatus(t_s=1.0, phase="form_up", followers=[FollowerStatus(2, 0.1, 0.0, 0.0)])
+    data = json.loads(early.to_json())
+    assert data["rms_settled_m"] is None and data["followers"][0]["rms_settled_m"] is None  # not settled yet
+    assert FormationStatus.from_json(early.to_json()) == early
+    # a payload from before these fields still decodes (defaults: settle 5 s, nothing settled)
+    del data["rms_settled_m"], data["settle_s"], data["followers"][0]["rms_settled_m"]
+    old = FormationStatus.from_json(json.dumps(data))
+    assert old.rms_settled_m is None and old.settle_s == 5.0 and old.followers[0].rms_settled_m is None
