@@ -105,16 +105,15 @@ def report_from_mission(mission: Mission, events: Sequence[TimedNotice] = (), *,
                         extras: Mapping[str, Any] | None = None) -> FlightReport:
     """The report of a mission flown from telemetry (the law's own measurements)."""
     rec = mission.record
-    t = _a(rec.t_s)
     tracks = {}
     for s, rows in sorted(rec.positions.items()):
         a = np.asarray(rows, dtype=float).reshape(-1, 4)
-        tracks[s] = Track(t[: len(a)], a[:, 0], a[:, 1], a[:, 2], a[:, 3])
+        tracks[s] = Track(_a(rec.t_of[s]), a[:, 0], a[:, 1], a[:, 2], a[:, 3])
     errors = {}
     for s, e in sorted(rec.errors.items()):
         a = np.asarray(e, dtype=float).reshape(-1, 3)
         c = np.asarray(rec.cmd_body[s], dtype=float).reshape(-1, 2)
-        errors[s] = ErrorSeries(t[: len(a)], a[:, 0], a[:, 1], a[:, 2], c[:, 0], c[:, 1])
+        errors[s] = ErrorSeries(_a(rec.t_of[s][-len(a):]), a[:, 0], a[:, 1], a[:, 2], c[:, 0], c[:, 1])
     result = mission.result
     end = None if not rec.t_s or mission.formation_start_s is None else mission.formation_start_s + rec.t_s[-1]
     return FlightReport(
@@ -159,12 +158,13 @@ def _trajectory(r: FlightReport, path: Path) -> Path:
     with path.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["t_s", "sysid", "n_m", "e_m", "d_m", "yaw_rad"])
-        tracks = sorted(r.tracks.items())
-        n = min((len(tr.t_s) for _, tr in tracks), default=0)
-        for i in range(n):  # time-major: one row per vehicle at each instant
-            for s, tr in tracks:
-                w.writerow([f"{tr.t_s[i]:.4f}", s, f"{tr.n_m[i]:.4f}", f"{tr.e_m[i]:.4f}", f"{tr.d_m[i]:.4f}",
-                            f"{tr.yaw_rad[i]:.5f}"])
+        # Time-major, one row per vehicle at each instant it was recorded (after a failover or a
+        # dropped follower the vehicles recorded change).
+        rows = sorted((float(tr.t_s[i]), s, i) for s, tr in r.tracks.items() for i in range(len(tr.t_s)))
+        for t, s, i in rows:
+            tr = r.tracks[s]
+            w.writerow([f"{t:.4f}", s, f"{tr.n_m[i]:.4f}", f"{tr.e_m[i]:.4f}", f"{tr.d_m[i]:.4f}",
+                        f"{tr.yaw_rad[i]:.5f}"])
     return path
 
 

@@ -141,6 +141,11 @@ class FormationConfig:
     # pose to when its setpoint will act, by the link's measured latency (round trip), up to this.
     latency_compensation: bool = True
     latency_max_s: float = 0.5
+    # Leader failover: when the leader is lost in the formation, the first of these still flying
+    # leads and the formation re-forms around it (slots recomputed); empty: the fleet holds.
+    successors: tuple[int, ...] = ()
+    # A follower lost in the formation leaves its slot empty and the others fly on (else: hold).
+    drop_lost_followers: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.latency_max_s <= 2.0:
@@ -206,8 +211,12 @@ class SimConfig:
 
 def follower_offsets(fleet: FleetConfig, formation: FormationConfig) -> dict[int, Offset]:
     """Follower sysid → desired offset in the leader's body frame (follower k takes slot k).
-    Raises ValueError if the shape has too few slots (explicit offsets may run short)."""
+    Raises ValueError if the shape has too few slots (explicit offsets may run short), or if a
+    successor is not one of the followers."""
     fol = fleet.followers
+    strangers = [s for s in formation.successors if s not in {v.sysid for v in fol}]
+    if strangers or len(set(formation.successors)) != len(formation.successors):
+        raise ValueError(f"formation.successors must be distinct follower sysids, got {list(formation.successors)}")
     return {v.sysid: o for v, o in zip(fol, offsets_for(formation.shape, len(fol)), strict=True)}
 
 

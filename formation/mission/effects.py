@@ -70,6 +70,8 @@ class NoticeKind(enum.Enum):
     LANDING = "landing"  # what ("land"/"RTL"), reason
     INTERRUPTED = "interrupted"  # reason
     OFFSETS = "offsets"  # offsets: {sysid: (dx, dy)}
+    LEADER_CHANGED = "leader_changed"  # old, new, failure, followers: a failover
+    FOLLOWER_DROPPED = "follower_dropped"  # sysid, failure, followers: its slot is left empty
     REFUSED = "refused"  # sysid, refusal (a COMMAND_FAILED failure), retry_in_s: a start-up refusal, retried
     FAILED = "failed"  # failure
     FINISHED = "finished"  # ok, reason

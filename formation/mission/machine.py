@@ -72,7 +72,7 @@ from formation.mission.policy import AUTOMATIC, Policy
 from formation.mission.record import ControlOutput, FlightRecord
 from formation.mission.supervision import fell_out, left_mode, link_lost, position_stale
 from formation.mission.text import failure_text
-from formation.shapes import Offset
+from formation.shapes import Offset, offsets_for
 from formation.sliding_mode import LawState
 from formation.trajectory import Trajectory, TrajectorySample, make_trajectory
 
@@ -136,6 +136,20 @@ class _Pause:
     flying: bool  # the trajectory had started (fly), or not yet (form_up)
 
 
+class _Shifted:
+    """A trajectory moved by a fixed NED offset (a failover re-anchors it on the new leader)."""
+
+    def __init__(self, inner: Trajectory, shift_ned_m: tuple[float, float, float]) -> None:
+        self.t0_s = inner.t0_s
+        self._inner, self._shift = inner, shift_ned_m
+
+    def sample(self, t_s: float) -> TrajectorySample:
+        s = self._inner.sample(t_s)
+        p, d = s.pos_ned_m, self._shift
+        return TrajectorySample((p[0] + d[0], p[1] + d[1], p[2] + d[2]), s.vel_ned_m_s, s.acc_ned_m_s2, s.yaw_rad,
+                                s.yaw_rate_rad_s)
+
+
 class _AtRest:
     """A trajectory frozen at one instant, at rest: a resumed flight forms up on this."""
 
@@ -185,6 +199,7 @@ class Mission:
     _resume: _Pause | None = None  # the form_up phase's data: the flight it resumes
     _traj_t0_s: float = 0.0  # trajectory time at fly start (0, or where a resumed flight was)
     _held_s: float = 0.0  # formation time spent held (not flight time)
+    _lost: tuple[int, ...] = ()  # vehicles the formation went on without (failover, dropped followers)
     _failure: Failure | None = None  # entering FAILED: why
     _waiters: list[_Waiter] = field(default_factory=list)
     _next_cmd_id: int = 1
@@ -405,13 +420,14 @@ class Mission:
                 if self.phase is Phase.READY:
                     self._notice(NoticeKind.LINK_LOST_WAITING, lost.sysid, Severity.WARNING)
                     self._fire(Trigger.LINK_LOST, now_s)
-                else:
+                elif not self._degrade(lost, now_s):
                     self._fail(lost, now_s)
                 return
         if self.phase in ACTIVE_CONTROL:
             stale = position_stale(self.plan, self.obs, now_s)
             if stale is not None:
-                self._fail(stale, now_s)
+                if not self._degrade(stale, now_s):
+                    self._fail(stale, now_s)
                 return
         failed = next((c for c in self.chains.values() if c.failed), None)
         if failed is not None:
@@ -543,7 +559,8 @@ class Mission:
                 settling.add(s)  # the mode was just acknowledged: the next HEARTBEAT shows it (1 Hz)
         out_of_it = fell_out(self.plan, self.obs, settling) or left_mode(self.plan, self.obs, settling)
         if out_of_it is not None:
-            self._fail(out_of_it, now_s)
+            if not self._degrade(out_of_it, now_s):
+                self._fail(out_of_it, now_s)
             return
         out = control(self.plan, self.obs, trajectory or self.trajectory, t_traj_s, self.law_states,
                       now_s - self.formation_start_s)
@@ -555,6 +572,55 @@ class Mission:
         self.record.add(now_s - self.formation_start_s, out)
         self._emit(*out.setpoints)
 
+    # -- losing a vehicle in the formation: failover and gaps ---------------------------------------
+    def _can_lead(self, sysid: int, failure: Failure) -> bool:
+        v = self.obs[sysid]
+        return (sysid in self.plan.followers and sysid not in failure.uncommanded and v.connected and v.armed
+                and v.in_velocity_control and v.pose is not None and not v.is_down)
+
+    def _degrade(self, failure: Failure, now_s: float) -> bool:
+        """In the formation, a lost leader is replaced by its successor and a lost follower leaves
+        its slot empty, when the plan says so; False: nothing to do but fail (the fleet holds)."""
+        s = failure.sysid
+        if self.phase not in ACTIVE_CONTROL or s is None:
+            return False
+        if s == self.plan.leader:
+            successor = next((c for c in self.plan.successors if self._can_lead(c, failure)), None)
+            if successor is None:
+                return False
+            self._failover(s, successor, failure, now_s)
+            return True
+        if s in self.plan.followers and self.plan.drop_lost_followers and len(self.plan.followers) > 1:
+            self.plan = replace(self.plan, followers=tuple(f for f in self.plan.followers if f != s),
+                                successors=tuple(c for c in self.plan.successors if c != s))
+            self._lost = (*self._lost, s)
+            self._notice(NoticeKind.FOLLOWER_DROPPED, s, Severity.WARNING, failure=failure,
+                         followers=list(self.plan.followers))
+            return True
+        return False
+
+    def _failover(self, old: int, new: int, failure: Failure, now_s: float) -> None:
+        """The successor leads from where it is: the trajectory is re-anchored on it (nobody flies
+        to where the lost leader was, perhaps still hovering) and the slots are recomputed for the
+        remaining followers, in their order; the formation forms up again, then flies on."""
+        flying = self.phase is Phase.FLY
+        traj_t = self._traj_time_s(now_s) if flying else self.trajectory.t0_s - 1.0
+        ref = self.trajectory.sample(traj_t)
+        pose = self.obs[new].pose
+        assert pose is not None
+        self.trajectory = _Shifted(self.trajectory, (pose.n_m - ref.pos_ned_m[0], pose.e_m - ref.pos_ned_m[1],
+                                                     pose.d_m - ref.pos_ned_m[2]))
+        followers = tuple(f for f in self.plan.followers if f != new)
+        slots = dict(zip(followers, offsets_for(self.plan.shape, len(followers)), strict=True))
+        self.plan = replace(self.plan, leader=new, followers=followers, offsets=slots,
+                            successors=tuple(c for c in self.plan.successors if c != new))
+        self._lost = (*self._lost, old)
+        self._notice(NoticeKind.LEADER_CHANGED, new, Severity.WARNING, old=old, new=new, failure=failure,
+                     followers=list(followers))
+        self._emit(*stop_setpoints(s for s in self.plan.sysids))  # everyone stops while the slots change
+        self._resume = _Pause(traj_t, now_s, flying=flying)
+        self._fire(Trigger.FAILOVER, now_s)
+
     def _tick_form_up(self, now_s: float) -> None:
         if self._resume is not None and self._resume.flying:
             # A resumed flight forms up where its trajectory was, at rest.
@@ -565,7 +631,7 @@ class Mission:
         if self.phase is not Phase.FORM_UP:
             return
         elapsed = self.elapsed_s(now_s)
-        errors = self.record.latest_error_m()
+        errors = self.record.latest_error_m(self.plan.followers)
         in_control = not self._velocity_mode_at_s and all(self.obs[s].in_velocity_control for s in self.plan.sysids)
         if elapsed >= self.plan.form_up_min_s and in_control and formed_up(errors, self.plan.form_up_tolerance_m):
             self._fire(Trigger.FORMED, now_s)

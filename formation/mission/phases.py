@@ -55,6 +55,7 @@ class Trigger(enum.Enum):
     LINK_LOST = "link_lost"
     LAND_TIMEOUT = "land_timeout"
     HOLD_TIMEOUT = "hold_timeout"
+    FAILOVER = "failover"  # the leader was lost and a successor leads: form up again around it
     FAILURE = "failure"
     INTERRUPT = "interrupt"
     REQ_ARM = "arm"
@@ -104,6 +105,8 @@ def _table() -> dict[tuple[Phase, Trigger], Target]:
         (Phase.AIRBORNE, Trigger.REQ_START): Phase.FORM_UP,
         (Phase.HOLD, Trigger.REQ_START): Phase.FORM_UP,
         (Phase.FORM_UP, Trigger.FORMED): Phase.FLY,
+        (Phase.FORM_UP, Trigger.FAILOVER): Phase.FORM_UP,
+        (Phase.FLY, Trigger.FAILOVER): Phase.FORM_UP,
         (Phase.FLY, Trigger.FLIGHT_COMPLETE): Decision.AFTER_FLIGHT,
         (Phase.LAND, Trigger.ALL_DOWN): Decision.AFTER_LANDING,
         (Phase.LAND, Trigger.LAND_TIMEOUT): Decision.ON_LAND_TIMEOUT,

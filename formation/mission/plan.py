@@ -8,7 +8,7 @@ from typing import Literal
 
 from formation.leader import LeaderParams
 from formation.scenario import FleetConfig, FormationConfig, follower_offsets
-from formation.shapes import Offset
+from formation.shapes import Offset, ShapeConfig
 from formation.sliding_mode import SlidingModeParams
 from formation.trajectory import TrajectoryConfig
 
@@ -41,6 +41,9 @@ class MissionPlan:
     position_stale_s: float = POSITION_STALE_S
     latency_compensation: bool = True  # predict poses to when the setpoints act (see control)
     latency_max_s: float = 0.5
+    successors: tuple[int, ...] = ()  # who leads if the leader is lost in the formation, in order
+    drop_lost_followers: bool = False  # a lost follower leaves its slot empty (else the fleet holds)
+    shape: ShapeConfig = field(default_factory=ShapeConfig)  # to recompute the slots after a failover
 
     @property
     def sysids(self) -> tuple[int, ...]:
@@ -87,4 +90,7 @@ class MissionPlan:
             settle_s=formation.settle_s,
             latency_compensation=formation.latency_compensation,
             latency_max_s=formation.latency_max_s,
+            successors=tuple(formation.successors),
+            drop_lost_followers=formation.drop_lost_followers,
+            shape=formation.shape,
         )

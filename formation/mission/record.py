@@ -27,10 +27,12 @@ class ControlOutput:
 @dataclass
 class FlightRecord:
     """Formation time series from the law's own measurements, one row per control tick
-    after formation start (``t_s``: seconds since formation start)."""
+    after formation start (``t_s``: seconds since formation start). Each vehicle's series has its
+    own times (``t_of``): after a leader failover or a dropped follower the set of vehicles changes."""
 
     followers: tuple[int, ...]
     t_s: list[float] = field(default_factory=list)
+    t_of: dict[int, list[float]] = field(default_factory=dict)  # sysid -> its rows' times
     errors: dict[int, list[tuple[float, float, float]]] = field(default_factory=dict)
     cmd_body: dict[int, list[tuple[float, float]]] = field(default_factory=dict)
     positions: dict[int, list[Pose4]] = field(default_factory=dict)
@@ -46,6 +48,10 @@ class FlightRecord:
             self.cmd_body.setdefault(s, []).append(out.cmd_body[s])
         for s, p in out.positions.items():
             self.positions.setdefault(s, []).append(p)
+            self.t_of.setdefault(s, []).append(t_s)
+        for s in out.errors:
+            if s not in self.followers:
+                self.followers = (*self.followers, s)
         self.reference.append(out.reference)
         return True
 
@@ -53,13 +59,16 @@ class FlightRecord:
         out = {}
         for s in self.followers:
             e = self.errors.get(s, [])
-            if len(e) != len(self.t_s) or not e:
+            if not e:
                 continue
+            t = self.t_of[s][-len(e):] if len(self.t_of.get(s, ())) >= len(e) else self.t_s[:len(e)]
             out[s] = follower_metrics(
-                self.t_s, [x[0] for x in e], [x[1] for x in e], [x[2] for x in e],
+                t, [x[0] for x in e], [x[1] for x in e], [x[2] for x in e],
                 start_s=0.0, threshold_m=threshold_m, settle_s=settle_s, cmd_vel_body_m_s=self.cmd_body[s],
             )
         return out
 
-    def latest_error_m(self) -> dict[int, float]:
-        return {s: math.hypot(e[-1][0], e[-1][1]) for s, e in self.errors.items() if e}
+    def latest_error_m(self, followers: tuple[int, ...] | None = None) -> dict[int, float]:
+        """Each follower's last |(ex, ey)| (only ``followers``: those still in the formation)."""
+        return {s: math.hypot(e[-1][0], e[-1][1]) for s, e in self.errors.items()
+                if e and (followers is None or s in followers)}

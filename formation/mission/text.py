@@ -130,6 +130,12 @@ NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
     NoticeKind.INTERRUPTED: lambda n: f"{n.data['reason']}: landing the fleet",
     NoticeKind.OFFSETS: _offsets,
     NoticeKind.REFUSED: lambda n: f"{_command_failed(n.data['refusal'])}; retrying in {n.data['retry_in_s']:g} s",
+    NoticeKind.LEADER_CHANGED: lambda n: (f"leader {n.data['old']} out of the formation "
+                                          f"({n.data['failure'].kind.value.replace('_', ' ')}): vehicle "
+                                          f"{n.data['new']} leads, followers {n.data['followers']} form up around it"),
+    NoticeKind.FOLLOWER_DROPPED: lambda n: (f"follower {n.sysid} out of the formation "
+                                            f"({n.data['failure'].kind.value.replace('_', ' ')}): its slot stays "
+                                            f"empty, followers {n.data['followers']} fly on"),
     NoticeKind.FAILED: _failed,
     NoticeKind.FINISHED: lambda n: ("OK: " if n.data["ok"] else "stopped: ") + str(n.data["reason"]),
 }
@@ -158,7 +164,7 @@ def status_line(mission: Mission, now_s: float) -> str:
     active = mission.phase in ACTIVE_CONTROL
     if mission.formation_start_s is not None and active:
         parts.append(f"formation {now_s - mission.formation_start_s:6.1f}s")
-    for s, e in sorted(mission.record.latest_error_m().items()) if active else ():
+    for s, e in sorted(mission.record.latest_error_m(mission.plan.followers).items()) if active else ():
         parts.append(f"f{s} |e|={e:6.3f}m")
     if mission.phase in ALTITUDE_PHASES:
         parts.append(altitudes_text(mission))

@@ -7,7 +7,7 @@ from mission_peer import KinematicCopter
 from px4_peer import MAIN_AUTO, SUB_LOITER, KinematicPX4, px4_custom_mode
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from formation.mission import FailureKind, Phase, StartFormation, Takeoff
+from formation.mission import FailureKind, NoticeKind, Phase, StartFormation, Takeoff
 
 PX4_LOITER = px4_custom_mode(MAIN_AUTO, SUB_LOITER)
 ARDUPILOT = {1: KinematicCopter, 2: KinematicCopter, 3: KinematicCopter}
@@ -177,3 +177,37 @@ def test_a_follower_force_disarmed_in_the_formation_holds_the_fleet_at_once(make
     assert w.failed_at() - disarmed_at <= 1.2  # the next HEARTBEAT (1 Hz) shows it
     for s in (1, 2):
         assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
+
+
+def test_with_successors_a_lost_leader_is_replaced_and_the_formation_reforms_around_the_next(make_world):
+    w = make_world(duration_s=60.0, peer_cls=ARDUPILOT, successors=(2, 3))
+    w.run(90.0, stop_at=Phase.FLY)
+    w.run(w.net.now_s + 3.0)
+    lost_at = w.net.now_s
+    del w.net.peers[("veh", 1)]  # the leader goes silent (killed)
+    w.run(w.net.now_s + 12.0)
+    assert w.mission.result is None and w.mission.phase is Phase.FLY, w.log()[-6:]
+    changed = next(n for n in w.notices if n.kind is NoticeKind.LEADER_CHANGED)
+    assert (changed.data["old"], changed.data["new"], changed.data["followers"]) == (1, 2, [3])
+    assert w.mission.plan.leader == 2 and w.mission.plan.followers == (3,)
+    changed_at = next(e.t_s for e in w.driver.events if e.notice is changed)
+    assert changed_at - lost_at <= 1.2  # noticed by the position check
+    # Within 10 s of the loss follower 3 sits in its new slot behind vehicle 2.
+    err = w.mission.record.latest_error_m((3,))[3]
+    assert err < 0.5, err
+    w.run(w.net.now_s + 120.0)
+    r = w.mission.result
+    assert r is not None and r.ok and w.mission.phase is Phase.DONE  # flown to the end, landed (but 1)
+    assert w.peers[2].landed and w.peers[3].landed
+
+
+def test_a_lost_follower_can_leave_its_slot_empty(make_world):
+    w = make_world(duration_s=30.0, peer_cls=ARDUPILOT, drop_lost_followers=True)
+    w.run(90.0, stop_at=Phase.FLY)
+    w.run(w.net.now_s + 3.0)
+    del w.net.peers[("veh", 3)]
+    w.run(w.net.now_s + 5.0)
+    assert w.mission.phase is Phase.FLY and w.mission.plan.followers == (2,)
+    dropped = next(n for n in w.notices if n.kind is NoticeKind.FOLLOWER_DROPPED)
+    assert dropped.sysid == 3 and dropped.data["followers"] == [2]
+    assert w.mission.plan.offsets[2] == w.cfg.offsets[2]  # the others keep their slots
