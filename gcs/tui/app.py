@@ -283,7 +283,8 @@ class GroundStationApp(App[str | None]):
 
     def _render_formation(self, snap: BusSnapshot) -> None:
         status = snap.formation
-        self._set("#formation-header", formation_header(status))
+        header = self.query_one("#formation-header", Static)
+        self._set("#formation-header", formation_header(status, header.content_region.width or 200))
         if status is None:
             return
         new_sample = status.t_s != self._formation_t

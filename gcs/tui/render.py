@@ -9,6 +9,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from rich.cells import cell_len
 from rich.text import Text
 
 from gcs.bus.node import BusSnapshot
@@ -228,24 +229,54 @@ def _rms_text(x: float | None) -> str:
     return _num(x, "5.2f", "    —")
 
 
-def formation_header(status: FormationStatus | None) -> Text:
-    """Two lines: phase, leader, shape, formation timer, convergence; then the two RMS figures,
-    labelled (since formation start; after ``settle_s``, as metrics.json computes ``rms_m``)."""
+Runs = tuple[tuple[str, str], ...]
+
+
+def _pack(groups: list[list[Runs]], width: int) -> Text:
+    """Fields (each a few styled runs, never split) packed into lines of at most ``width``
+    columns, two spaces apart; each group starts a new line."""
+    text = Text()
+    first_line = True
+    for fields in groups:
+        used = 0
+        for runs in fields:
+            n = sum(cell_len(t) for t, _ in runs)
+            if used and used + 2 + n > width:
+                text.append("\n")
+                used = 0
+            elif used:
+                text.append("  ")
+                used += 2
+            elif not first_line:
+                text.append("\n")
+            first_line = False
+            for t, style in runs:
+                text.append(t, style=style)
+            used += n
+    return text
+
+
+def formation_header(status: FormationStatus | None, width: int = 200) -> Text:
+    """Phase, leader, shape, formation timer, convergence; then the two RMS figures, labelled
+    (since formation start; after ``settle_s``, as metrics.json computes ``rms_m``). Packed into
+    lines of ``width`` columns (the pane's), a field never split."""
     if status is None:
         return Text("formation: no status from the ground station", style="dim")
-    conv = Text(" CONVERGED ", style="bold black on green") if status.converged else Text(" forming ", style="yellow")
-    t = Text.assemble(
-        ("phase ", "dim"), (status.phase.upper(), "bold cyan"),
-        ("  leader ", "dim"), (str(status.leader) if status.leader is not None else "—", "bold"),
-        ("  shape ", "dim"), (status.shape or "—", ""),
-        ("  t ", "dim"), (f"{status.elapsed_s:6.1f}s ", ""),
-    )
-    t.append_text(conv)
-    t.append_text(Text.assemble(
-        ("\nRMS since start ", "dim"), (f"{_rms_text(status.rms_m)} m", ""),
-        (f"   RMS settled (after {status.settle_s:g} s) ", "dim"), (f"{_rms_text(status.rms_settled_m)} m", "bold"),
-    ))
-    return t
+    conv: Runs = (("CONVERGED", "bold black on green"),) if status.converged else (("forming", "yellow"),)
+    fields: list[Runs] = [
+        (("phase ", "dim"), (status.phase.upper(), "bold cyan")),
+        (("leader ", "dim"), (str(status.leader) if status.leader is not None else "—", "bold")),
+        (("shape ", "dim"), (status.shape or "—", "")),
+        (("t ", "dim"), (f"{status.elapsed_s:.1f}s", "")),
+        conv,
+    ]
+    rms: list[Runs] = [
+        (("RMS since start ", "dim"), (f"{_num(status.rms_m, '.2f')} m", "")),
+        ((f"RMS settled (after {status.settle_s:g} s) ", "dim"), (f"{_num(status.rms_settled_m, '.2f')} m", "bold")),
+    ]
+    return _pack([fields, rms], width)
+
+
 
 
 FOLLOWER_TEXT_WIDTH = 54  # columns of a follower line before its sparkline

@@ -233,9 +233,9 @@ def test_formation_header_shows_both_rms_labelled():
                          rms_settled_m=0.04, followers=[FollowerStatus(2, 0.1, 0.0, 0.0, True, 1.5,
                                                                        rms_settled_m=0.04)])
     text = formation_header(st).plain
-    assert "RMS since start  1.50 m" in text and "RMS settled (after 5 s)  0.04 m" in text
+    assert "RMS since start 1.50 m  RMS settled (after 5 s) 0.04 m" in text
     early = formation_header(FormationStatus(t_s=1.0, phase="form_up", rms_m=2.0)).plain
-    assert "RMS settled (after 5 s)     — m" in early
+    assert "RMS settled (after 5 s) — m" in early
 
 
 def test_detail_heading_is_0_to_359():
@@ -268,13 +268,29 @@ def fits_whole(app, width: int, height: int) -> None:
     if fmap.display:
         legend = fmap.line_text(len(fmap.lines) - 1)
         assert legend.startswith("N↑") and cell_len(legend) <= fmap.size.width
+    header = app.query_one("#formation-header", Static)
+    snap = app.snap
+    assert snap is not None and snap.formation is not None
+    lines = formation_header(snap.formation, header.content_region.width).plain.splitlines()
+    assert str(header.render()).splitlines() == lines  # what is drawn
+    for line in lines:  # no line wraps (a value from its unit)
+        assert cell_len(line) <= header.content_region.width, (line, header.content_region.width)
     status = str(app.query_one("#status", Static).render())
     assert cell_len(status) <= app.query_one("#status").content_region.width, status
+
+
+def worst_case_formation() -> FormationStatus:
+    """The widest formation texts: a long phase and shape, two-digit RMS figures and errors."""
+    return FormationStatus(t_s=1.0, phase="form_up", leader=1, shape="line_abreast", elapsed_s=1234.5, rms_m=12.34,
+                           settle_s=12.5, rms_settled_m=10.05, followers=[
+                               FollowerStatus(2, -12.34, -12.34, -3.1, False, 12.34, -5.0, -5.0, rms_settled_m=10.05),
+                               FollowerStatus(3, 0.1, 0.1, 0.0, True, 0.1, slot_n_m=-5.0, slot_e_m=-5.0)])
 
 
 @pytest.mark.asyncio
 async def test_layout_at_120x40_shows_table_map_and_legend_whole():
     client = ScriptedClient()
+    client.formation = worst_case_formation()
     app = GroundStationApp(client)
     async with app.run_test(size=(120, 40)) as pilot:
         await settle(app, pilot)
@@ -291,6 +307,7 @@ async def test_layout_at_120x40_shows_table_map_and_legend_whole():
 @pytest.mark.asyncio
 async def test_layout_at_100x30_drops_the_map_and_columns_never_cuts():
     client = ScriptedClient()
+    client.formation = worst_case_formation()
     app = GroundStationApp(client)
     async with app.run_test(size=(100, 30)) as pilot:
         await settle(app, pilot)
