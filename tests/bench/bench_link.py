@@ -1,0 +1,209 @@
+"""The bad-link table of issue 12, measured: the gcs and three vehicle_sim processes at real time
+with the link emulator (``python -m gcs.shell.linkem``) between them.
+
+    python tests/bench/bench_link.py [--config configs/paper.toml] [--duration S] [--rows NAME ...]
+                                     [--seed N] [--speedup X] [--out DIR]
+
+Rows (each impairment both ways, seeded):
+
+- ``baseline``: the proxy, transparent;
+- ``dup+reorder``: 5 % duplication + 5 % reordering (+50 ms);
+- ``delay``: 100 ± 30 ms delay (uniform jitter; like netem, a jitter larger than the gap
+  between two datagrams reorders them);
+- ``loss+delay``: 20 % loss + 100 ± 30 ms delay.
+
+Per row: ``gcs --headless --config ... --listen udpin:127.0.0.1:G --log-dir DIR/<row>``, a linkem
+listening on a free port ``P`` with ``--to 127.0.0.1:G``, and one ``vehicle_sim`` per configured
+vehicle started by hand from ``gcs.shell.spawn.vehicle_command`` with ``--gcs 127.0.0.1:P`` (``gcs
+--spawn`` points its vehicles at the gcs itself, so it cannot be used through a proxy). Printed per
+row: completed? (run.json's ``ok``), the reason if not, the formation RMS after settling and the
+max (the worst follower's ``rms_m`` / ``max_m`` from metrics.json), the gcs's exit status, the
+wall time and the proxy's counters.
+
+Some rows are EXPECTED TO FAIL today (issue 12: commands do not survive 20 % loss, the law as
+tuned oscillates with 100 ms of delay): the point of this script is the measurement, not a
+pass/fail. It exits 0 when every row ran (whatever its outcome), 1 if the harness itself broke.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import re
+import select
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO))
+
+from gcs.config import load_config  # noqa: E402
+from gcs.shell.spawn import free_udp_port, vehicle_command  # noqa: E402
+
+ROWS: dict[str, list[str]] = {
+    "baseline": [],
+    "dup+reorder": ["--duplicate", "0.05", "--reorder", "0.05", "--reorder-ms", "50"],
+    "delay": ["--delay-ms", "100", "--jitter-ms", "30"],
+    "loss+delay": ["--loss", "0.2", "--delay-ms", "100", "--jitter-ms", "30"],
+}
+DESCRIBE = {
+    "baseline": "baseline (proxy, no impairment)",
+    "dup+reorder": "5 % duplication + reordering",
+    "delay": "100 ± 30 ms delay, no loss",
+    "loss+delay": "20 % loss + 100 ± 30 ms delay",
+}
+MARGIN_S = 180.0  # connect, preflight, take-off, form-up, landing, on top of the flight
+
+
+@dataclass
+class Result:
+    row: str
+    completed: bool | None
+    reason: str
+    rms_m: float | None
+    max_m: float | None
+    gcs_rc: int | None
+    wall_s: float
+    proxy: str
+
+
+def stop(procs: list[subprocess.Popen[bytes]], sig: int = signal.SIGTERM) -> None:
+    for p in procs:
+        if p.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                p.send_signal(sig)
+    for p in procs:
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def start_proxy(gcs_port: int, flags: list[str], seed: int, log: Path) -> tuple[subprocess.Popen[bytes], int]:
+    proc = subprocess.Popen([sys.executable, "-m", "gcs.shell.linkem", "--listen", "127.0.0.1:0",
+                             "--to", f"127.0.0.1:{gcs_port}", "--seed", str(seed), *flags],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=REPO)
+    assert proc.stdout is not None
+    fd = proc.stdout.fileno()
+    buf = b""
+    deadline = time.monotonic() + 20.0
+    while b"\n" not in buf:
+        if not select.select([fd], [], [], max(0.0, deadline - time.monotonic()))[0]:
+            stop([proc])
+            raise RuntimeError("linkem did not start")
+        chunk = os.read(fd, 4096)
+        if not chunk:
+            raise RuntimeError(f"linkem exited: {buf.decode(errors='replace')}")
+        buf += chunk
+    m = re.match(rb"linkem: listening on 127\.0\.0\.1:(\d+) ", buf)
+    if not m:
+        stop([proc])
+        raise RuntimeError(f"linkem said {buf!r}")
+    log.write_bytes(buf)
+    return proc, int(m.group(1))
+
+
+def run_row(row: str, args: argparse.Namespace) -> Result:
+    cfg = load_config(args.config)
+    out = args.out / row.replace("+", "_")
+    out.mkdir(parents=True, exist_ok=True)
+    flight_s = args.duration if args.duration is not None else cfg.trajectory.duration_s
+    gcs_port = free_udp_port()
+    procs: list[subprocess.Popen[bytes]] = []
+    t0 = time.monotonic()
+    gcs_rc: int | None = None
+    proxy_text = ""
+    with open(out / "gcs.out", "wb") as gcs_log, open(out / "vehicles.out", "wb") as vlog:
+        try:
+            cmd = [sys.executable, "-m", "gcs.cli", "--headless", "--config", str(args.config),
+                   "--speedup", f"{args.speedup:g}", "--log-dir", str(out / "logs"),
+                   "--listen", f"udpin:127.0.0.1:{gcs_port}"]
+            if args.duration is not None:
+                cmd += ["--duration", f"{args.duration:g}"]
+            gcs = subprocess.Popen(cmd, stdout=gcs_log, stderr=subprocess.STDOUT, cwd=REPO)
+            procs.append(gcs)
+            proxy, proxy_port = start_proxy(gcs_port, ROWS[row], args.seed, out / "linkem.out")
+            procs.append(proxy)
+            for v in cfg.fleet.vehicles:
+                cmd = vehicle_command(cfg, v.sysid, "127.0.0.1", proxy_port, free_udp_port(), args.speedup)
+                procs.append(subprocess.Popen(cmd, stdout=vlog, stderr=subprocess.STDOUT, cwd=REPO))
+            try:
+                gcs_rc = gcs.wait(timeout=flight_s / args.speedup + MARGIN_S)
+            except subprocess.TimeoutExpired:
+                gcs.send_signal(signal.SIGINT)  # lands the fleet, writes the report
+                try:
+                    gcs_rc = gcs.wait(timeout=60)
+                except subprocess.TimeoutExpired:
+                    gcs.kill()
+            proxy.send_signal(signal.SIGTERM)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                rest, _ = proxy.communicate(timeout=10)
+                with open(out / "linkem.out", "ab") as f:
+                    f.write(rest)
+                proxy_text = rest.decode(errors="replace")
+        finally:
+            stop(procs)
+    wall_s = time.monotonic() - t0
+
+    completed: bool | None = None
+    reason = "no run.json"
+    with contextlib.suppress(OSError, ValueError):
+        run = json.loads((out / "logs" / "run.json").read_text())
+        completed = bool(run.get("ok"))
+        reason = str(run.get("reason", ""))
+    rms = mx = None
+    with contextlib.suppress(OSError, ValueError):
+        metrics = json.loads((out / "logs" / "metrics.json").read_text())
+        rmss = [m["rms_m"] for m in metrics.values() if m.get("rms_m") is not None]
+        maxs = [m["max_m"] for m in metrics.values() if m.get("max_m") is not None]
+        rms = max(rmss) if rmss else None
+        mx = max(maxs) if maxs else None
+    counters = " | ".join(line.split(": ", 1)[1] for line in proxy_text.splitlines()
+                          if line.startswith(("linkem up (", "linkem down (")))
+    return Result(row, completed, reason, rms, mx, gcs_rc, wall_s, counters)
+
+
+def fmt(x: float | None) -> str:
+    return "-" if x is None else f"{x:.3f}"
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--config", type=Path, default=REPO / "configs" / "paper.toml",
+                   help="scenario (default configs/paper.toml, 250 s of flight)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="formation flight time in sim seconds (gcs --duration; default the whole trajectory)")
+    p.add_argument("--rows", nargs="+", choices=list(ROWS), default=list(ROWS), help="rows to run (default all)")
+    p.add_argument("--seed", type=int, default=1, help="linkem --seed (default 1)")
+    p.add_argument("--speedup", type=float, default=1.0, help="gcs and vehicle --speedup (default 1: real time)")
+    p.add_argument("--out", type=Path, default=Path("/tmp/skein-bench-link"),
+                   help="one directory per row with the gcs log dir and outputs (default /tmp/skein-bench-link)")
+    args = p.parse_args()
+    results = []
+    for row in args.rows:
+        print(f"running {row}: {DESCRIBE[row]} ...", flush=True)
+        r = run_row(row, args)
+        results.append(r)
+        print(f"  completed={r.completed} rms={fmt(r.rms_m)} max={fmt(r.max_m)} rc={r.gcs_rc} "
+              f"wall={r.wall_s:.0f}s reason={r.reason!r}\n  linkem: {r.proxy}", flush=True)
+    print()
+    print(f"scenario {args.config.name}, duration {args.duration or 'full'}, speedup {args.speedup:g}, "
+          f"seed {args.seed}; RMS/max: worst follower, after settling (metrics.json)")
+    print("| row | completed? | reason if not | RMS after settling (m) | max (m) | gcs exit |")
+    print("|---|---|---|---|---|---|")
+    for r in results:
+        done = {True: "yes", False: "**no**", None: "no report"}[r.completed]
+        print(f"| {DESCRIBE[r.row]} | {done} | {'' if r.completed else r.reason} | {fmt(r.rms_m)} | "
+              f"{fmt(r.max_m)} | {r.gcs_rc} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
