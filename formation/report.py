@@ -23,6 +23,7 @@ from __future__ import annotations
 import csv
 import importlib.util
 import json
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -136,8 +137,20 @@ def write_reports(report: FlightReport, out: Path, *, extra: Mapping[str, Any] |
     return written
 
 
+def _json_safe(x: Any) -> Any:
+    """NaN and infinities as null: JSON has no such numbers (readers choke on them)."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_json_safe(v) for v in x]
+    return x
+
+
 def _metrics(r: FlightReport, path: Path) -> Path:
-    path.write_text(json.dumps({str(s): m.to_json_dict() for s, m in sorted(r.metrics.items())}, indent=2) + "\n")
+    doc = {str(s): m.to_json_dict() for s, m in sorted(r.metrics.items())}
+    path.write_text(json.dumps(_json_safe(doc), indent=2, allow_nan=False) + "\n")
     return path
 
 
@@ -150,7 +163,7 @@ def _run(r: FlightReport, path: Path, extra: Mapping[str, Any] | None) -> Path:
                    for e in r.events],
         "extras": {**r.extras, **(extra or {})},
     }
-    path.write_text(json.dumps(doc, indent=2, default=str) + "\n")
+    path.write_text(json.dumps(_json_safe(doc), indent=2, default=str, allow_nan=False) + "\n")
     return path
 
 

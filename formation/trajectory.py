@@ -227,7 +227,7 @@ class TrajectoryConfig:
 
     kind: Literal["hover", "line", "circle", "s_curve"] = "s_curve"
     t0_s: float = 0.0
-    start_ned_m: Vec3 = (0.0, 0.0, 0.0)  # hover point / line start / S-curve start
+    start_ned_m: Vec3 = (0.0, 0.0, -5.0)  # hover point / line start / S-curve start (5 m up: never the ground)
     yaw_deg: float = 0.0  # hover
     heading_deg: float = -67.5  # line, s_curve
     speed_m_s: float = 1.0  # line, circle
@@ -247,7 +247,22 @@ class TrajectoryConfig:
         for name, f in defaults.items():
             if name not in used and getattr(self, name) != f.default:
                 raise ValueError(f"{name} is not a parameter of kind {self.kind!r}")
-        make_trajectory(self)  # let the trajectory's own checks run at load time
+        traj = make_trajectory(self)  # let the trajectory's own checks run at load time
+        lowest = lowest_altitude_m(traj)
+        if lowest < MIN_ALTITUDE_M:
+            raise ValueError(f"the trajectory goes down to {lowest:.1f} m above home; it must stay at least "
+                             f"{MIN_ALTITUDE_M:g} m up (NED: down is positive, so start_ned_m z = -5.0 is 5 m up)")
+
+
+MIN_ALTITUDE_M = 2.0  # the lowest a trajectory may go above the leader's home
+CHECK_HORIZON_S = 600.0  # how much of an endless trajectory the altitude check samples
+
+
+def lowest_altitude_m(traj: Trajectory) -> float:
+    """The trajectory's lowest altitude above home (m; NED down negated), at rest and over its
+    first CHECK_HORIZON_S (every trajectory here is monotone in altitude or periodic)."""
+    times = [traj.t0_s - 1.0] + [traj.t0_s + 0.5 * k for k in range(int(CHECK_HORIZON_S / 0.5) + 1)]
+    return min(-traj.sample(t).pos_ned_m[2] for t in times)
 
 
 # Which TrajectoryConfig fields each kind reads (strictness: others must stay default).

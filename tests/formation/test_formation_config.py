@@ -176,3 +176,23 @@ def test_load_toml_errors(tmp_path: Path) -> None:
     good = tmp_path / "good.toml"
     good.write_text("[a]\nb = 1\n")
     assert load_toml(good) == {"a": {"b": 1}}
+
+
+def test_a_trajectory_at_or_below_the_ground_is_refused_naming_the_key(tmp_path):
+    import pytest as _pytest
+
+    from formation.config import ConfigError as _ConfigError
+    from formation.scenario import load_scenario as _load
+
+    base = ('[fleet]\n[[fleet.vehicles]]\nsysid = 1\nrole = "leader"\n'
+            '[[fleet.vehicles]]\nsysid = 2\nrole = "follower"\nhome_ne_m = [0.0, 4.0]\n')
+    p = tmp_path / "ground.toml"
+    p.write_text(base + '[trajectory]\nkind = "line"\nstart_ned_m = [0.0, 0.0, 0.0]\n')
+    with _pytest.raises(_ConfigError, match=r"ground\.toml: trajectory: .*0\.0 m above home.*at least 2 m up"):
+        _load(p)
+    p.write_text(base + '[trajectory]\nkind = "line"\n')  # the default is 5 m up, not the ground
+    assert _load(p).trajectory.start_ned_m[2] == -5.0
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(b"\xff\xfe\x00garbage\x80")
+    with _pytest.raises(_ConfigError, match=r"binary\.toml: not a TOML text file \(not UTF-8\)"):
+        _load(binary)

@@ -99,3 +99,14 @@ def test_bad_series_rejected() -> None:
         convergence_time(T, T[:-1], T)
     with pytest.raises(ValueError, match="increasing"):
         convergence_time(T[::-1], T, T)
+
+
+def test_reports_never_write_nan(tmp_path):
+    import json as _json
+
+    from formation.report import _json_safe
+
+    assert _json_safe({"a": float("nan"), "b": [1.0, float("inf")], "c": "x"}) == {"a": None, "b": [1.0, None],
+                                                                                   "c": "x"}
+    (tmp_path / "m.json").write_text(_json.dumps(_json_safe({"rms_m": float("nan")}), allow_nan=False))
+    assert _json.loads((tmp_path / "m.json").read_text()) == {"rms_m": None}
