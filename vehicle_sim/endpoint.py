@@ -56,7 +56,7 @@ from vehicle_sim.params import ParamStore
 from vehicle_sim.ratelog import RateLimitedLog
 from vehicle_sim.setpoint import GuidedCommand, Stop, decode_local_ned
 from vehicle_sim.signing import BAD_SIGNATURE, UNSIGNED, Signing, setup_signing_key
-from vehicle_sim.streams import StreamSchedule, group_rates_from_params, interval_from_request_us
+from vehicle_sim.streams import EPS_S, StreamSchedule, group_rates_from_params, interval_from_request_us
 from vehicle_sim.telemetry import Telemetry
 
 logger = logging.getLogger(__name__)
@@ -318,8 +318,9 @@ class Endpoint:
             self._queue_params(self._paramproto.tick(now_s))
         cache: dict[int, Message | None] = {}
         snapshot: tuple[Telemetry, Context] | None = None   # built once, when the first message is due
+        reached = now_s + EPS_S
         for peer in self._peers.values():
-            if now_s < peer.schedule.next_due_s():
+            if reached < peer.schedule.next_due_s():
                 continue
             for msg_id in peer.schedule.due(now_s):
                 if msg_id not in cache:

@@ -1,19 +1,43 @@
-"""Sim-time pacing: when may the next fixed step run?
+"""Sim-time pacing: when may the next fixed step run, and when must the process wake?
 
 Sim time advances in integer steps of ``dt_s``; step k is due at wall time
 ``anchor_wall_s + (k − anchor_step) · dt_s / speedup`` (``speedup`` = inf: as fast as
 possible). ``steps_due`` is the pure rule; :class:`Pacer` keeps the anchor.
 
 Catch-up: after a stall (a slow host, a debugger, a suspended process) at most
-``max_burst`` steps run per call, and a backlog larger than ``max_lag_s`` of wall time is
-forgiven by moving the anchor: sim time then runs late rather than racing to catch up,
-which is what ArduPilot SITL does too. Steps are never skipped or shortened.
+``max_burst`` steps run per call, and a backlog larger than ``max_lag_s`` of wall time (the
+first step not yet run is that late) is forgiven by moving the anchor: sim time then runs late
+rather than racing to catch up, which is what ArduPilot SITL does too. Steps are never
+skipped or shortened.
+
+:class:`Runner` is the process loop's decisions without IO (the shell is
+:mod:`vehicle_sim.udp`). Nothing outside can change the vehicle between two network events,
+so the loop does not wake per step: it sleeps until the next event that matters — the step
+at which the endpoint has telemetry (or a parameter burst) due, or a datagram — and then runs
+every step due by then in one batched ``advance(n)``, split only at the endpoint's deadlines
+so that every message is built at exactly the sim time it is due. A datagram is handled after
+the steps due at its arrival, so a setpoint takes effect at the first step after it arrived;
+COMMAND_ACKs go out at once.
+
+At high speedups the endpoint is ticked at most once per ``MIN_TICK_WALL_S`` of wall time,
+counted in sim time (``MIN_TICK_WALL_S · speedup``) so that it stays deterministic: requested
+rates hold up to ``1 / (MIN_TICK_WALL_S · speedup)`` Hz (50 Hz at --speedup 10, 20 Hz at 25);
+beyond that each message goes out once per tick, with the newest state — as a real autopilot
+whose link cannot carry the rates drops stream messages rather than queueing them.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
+from typing import Protocol
+
+EPS_S = 1e-9               # sim-time tolerance: a deadline within 1 ns of a step counts as reached
+NEVER = 1 << 62            # "no step count": nothing scheduled
+MIN_TICK_WALL_S = 0.002    # at most 500 endpoint ticks per wall second, whatever the speedup
+
+Outgoing = list[tuple[bytes, Hashable]]
 
 
 def steps_due(steps_done: int, anchor_step: int, anchor_wall_s: float, wall_now_s: float,
@@ -23,6 +47,16 @@ def steps_due(steps_done: int, anchor_step: int, anchor_wall_s: float, wall_now_
         return max_burst
     target = anchor_step + math.floor((wall_now_s - anchor_wall_s) * speedup / dt_s + 1e-9)
     return max(0, min(max_burst, target - steps_done))
+
+
+def steps_to(time_s: float, target_s: float, dt_s: float) -> int:
+    """Fixed steps from sim time ``time_s`` until sim time reaches ``target_s`` (within EPS_S):
+    0 if it already has, NEVER if ``target_s`` is infinite."""
+    if target_s <= time_s + EPS_S:
+        return 0
+    if math.isinf(target_s):
+        return NEVER
+    return max(1, math.ceil((target_s - time_s - EPS_S) / dt_s - 1e-6))
 
 
 @dataclass(slots=True)
@@ -39,7 +73,7 @@ class Pacer:
     def due(self, wall_now_s: float) -> int:
         """Steps to run now; call ``done(n)`` after running them."""
         if not math.isinf(self.speedup):
-            lag_s = wall_now_s - self.wall_time_of(self.steps_done)
+            lag_s = wall_now_s - self.wall_time_of(self.steps_done + 1)
             if lag_s > self.max_lag_s:
                 self.anchor_step, self.anchor_wall_s = self.steps_done, wall_now_s
                 self.slips += 1
@@ -58,3 +92,97 @@ class Pacer:
         if math.isinf(self.speedup):
             return 0.0
         return max(0.0, self.wall_time_of(self.steps_done + 1) - wall_now_s)
+
+
+class Steppable(Protocol):
+    """What the loop needs of the vehicle: its sim time and the batched step."""
+
+    @property
+    def time_s(self) -> float: ...
+
+    def advance(self, n: int) -> None: ...
+
+
+class Tickable(Protocol):
+    """What the loop needs of the endpoint (:class:`~vehicle_sim.endpoint.Endpoint` is one)."""
+
+    def tick(self, now_s: float) -> Outgoing: ...
+
+    def receive(self, data: bytes, addr: Hashable, now_s: float) -> Outgoing: ...
+
+    def next_due_s(self) -> float: ...
+
+
+class Runner:
+    """Which steps to run and when to tick the endpoint; when to wake next. Pure: wall time is
+    an argument. The vehicle must be at step ``pacer.steps_done`` (both start at 0). The caller
+    wakes at ``wake_at()``, on datagrams, and at least every ``pacer.max_lag_s`` (a longer
+    silence is taken for a stall and forgiven)."""
+
+    def __init__(self, vehicle: Steppable, endpoint: Tickable, pacer: Pacer,
+                 min_tick_wall_s: float = MIN_TICK_WALL_S) -> None:
+        self.vehicle = vehicle
+        self.endpoint = endpoint
+        self.pacer = pacer
+        self.dt_s = pacer.dt_s
+        speedup = pacer.speedup
+        # In whole steps: at real time the spacing is below one step, i.e. none at all.
+        spacing_steps = 0 if math.isinf(speedup) else math.floor(min_tick_wall_s * speedup / self.dt_s + 1e-9)
+        self.min_tick_sim_s = spacing_steps * self.dt_s
+        self._last_tick_s = -math.inf
+        self.ticks = 0          # endpoint ticks
+        self.advances = 0       # advance(n) calls
+        self.steps = 0
+
+    def _next_tick_s(self) -> float:
+        """Sim time of the next tick that has work: the endpoint's deadline, spaced by min_tick_sim_s."""
+        return max(self.endpoint.next_due_s(), self._last_tick_s + self.min_tick_sim_s)
+
+    def _tick(self, out: Outgoing) -> None:
+        now_s = self.vehicle.time_s
+        sent = self.endpoint.tick(now_s)
+        if sent:   # a tick that sent nothing does not hold the next one back
+            out += sent
+            self._last_tick_s = now_s
+        self.ticks += 1
+
+    def catch_up(self, wall_now_s: float) -> Outgoing:
+        """Run the steps due by ``wall_now_s``, ticking the endpoint at the step of each deadline."""
+        out: Outgoing = []
+        n = self.pacer.due(wall_now_s)
+        vehicle, dt = self.vehicle, self.dt_s
+        ticked = False
+        while True:
+            k = steps_to(vehicle.time_s, self._next_tick_s(), dt)
+            if k == 0 and not ticked:
+                self._tick(out)
+                ticked = True   # at least one step before the next tick: never spins on a deadline
+                continue
+            if n == 0:
+                return out
+            k = min(n, max(k, 1))
+            vehicle.advance(k)
+            self.pacer.done(k)
+            self.advances += 1
+            self.steps += k
+            n -= k
+            ticked = False
+
+    def on_datagrams(self, datagrams: Sequence[tuple[bytes, Hashable]], wall_now_s: float) -> Outgoing:
+        """Datagrams that arrived by ``wall_now_s``: the steps due first, then each datagram at the
+        vehicle's new sim time, then one tick (replies' STATUSTEXTs, newly enabled streams)."""
+        out = self.catch_up(wall_now_s)
+        now_s = self.vehicle.time_s
+        for data, addr in datagrams:
+            out += self.endpoint.receive(data, addr, now_s)
+        if now_s + EPS_S >= self._last_tick_s + self.min_tick_sim_s:
+            self._tick(out)
+        return out
+
+    def wake_at(self) -> float:
+        """Wall time at which the next step with endpoint work is due (inf: nothing scheduled);
+        in the past when steps are still due (a burst was cut at max_burst)."""
+        k = steps_to(self.vehicle.time_s, self._next_tick_s(), self.dt_s)
+        if k >= NEVER:
+            return math.inf
+        return self.pacer.wall_time_of(self.pacer.steps_done + max(k, 1))

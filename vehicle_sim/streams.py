@@ -9,6 +9,12 @@ Two ways set a rate, exactly as on ArduPilot:
   group, 0 restores the default, −1 stops the message.
 
 HEARTBEAT is not in a group; it goes out at 1 Hz unless its interval is set.
+
+Timing: a newly enabled message goes out at once; after that, a message of interval T is due at
+the multiples of T in sim time (k·T), so messages of the same rate leave together and slower
+rates coincide with faster ones (20, 4, 2 and 1 Hz share the 1 Hz instants) — one wake-up of
+the process for all of them, like ArduPilot's deferred-message buckets. A message is never sent
+twice for one instant, and never in a burst after a gap.
 """
 
 from __future__ import annotations
@@ -56,6 +62,12 @@ MAX_GROUP_HZ = 50.0
 MIN_INTERVAL_US = 1_000      # ArduPilot: faster requests become 1 ms
 MAX_INTERVAL_US = 60_000_000  # and slower ones 60 s
 STOPPED = math.inf
+EPS_S = 1e-9                 # a deadline within 1 ns of ``now_s`` is due (k·T vs. steps of dt)
+
+
+def next_slot(now_s: float, interval_s: float) -> float:
+    """The first multiple of ``interval_s`` after ``now_s`` (that rate's instants in sim time)."""
+    return (math.floor((now_s + EPS_S) / interval_s) + 1) * interval_s
 
 
 class ParamLookup(Protocol):
@@ -132,11 +144,12 @@ class StreamSchedule:
         """Message ids due at ``now_s``; advances their deadlines (no bursts after a gap)."""
         self._now_s = now_s
         out = []
-        for msg_id, t in self._next_s.items():
-            if now_s >= t:
+        reached = now_s + EPS_S
+        nxt = self._next_s
+        for msg_id, t in nxt.items():
+            if reached >= t:
                 out.append(msg_id)
-                nxt = t + self._intervals_s[msg_id]
-                self._next_s[msg_id] = nxt if nxt > now_s else now_s + self._intervals_s[msg_id]
+                nxt[msg_id] = next_slot(now_s, self._intervals_s[msg_id])
         if out:
             self._min_next_s = min(self._next_s.values(), default=STOPPED)
         return out
@@ -154,7 +167,7 @@ class StreamSchedule:
         nxt = {}
         for msg_id, interval in self._intervals_s.items():
             old = self._next_s.get(msg_id)
-            # Newly enabled: send now. Changed: never later than one new interval from now.
-            nxt[msg_id] = self._now_s if old is None else min(old, self._now_s + interval)
+            # Newly enabled: send now. Changed: never later than the new rate's next instant.
+            nxt[msg_id] = self._now_s if old is None else min(old, next_slot(self._now_s, interval))
         self._next_s = nxt
         self._min_next_s = min(nxt.values(), default=STOPPED)

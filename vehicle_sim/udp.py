@@ -1,9 +1,12 @@
 """The vehicle process's IO shell: one UDP socket and a single-threaded select() loop.
 
-The loop advances the vehicle by the fixed steps the :class:`~vehicle_sim.pacer.Pacer` says are
-due, in one batched ``advance(n)`` (the vehicle cannot change between network events), calls
-``endpoint.tick`` after them, feeds received datagrams to ``endpoint.receive`` and sends whatever
-either returns. Everything else is sans-IO. Socket errors are counted and logged (rate-limited).
+The loop sleeps in select() until the next event that matters — the wall time of the step at
+which the endpoint has work due, or a datagram — and lets the :class:`~vehicle_sim.pacer.Runner`
+decide the rest: the steps due by then in batched ``advance(n)`` calls, ``endpoint.tick`` at each
+deadline, received datagrams to ``endpoint.receive`` after the steps due at their arrival; it
+sends whatever they return. At real time with a ground station's usual rates that is a few
+dozen wake-ups per second, not one per physics step. Everything else is sans-IO. Socket errors
+are counted and logged (rate-limited).
 """
 
 from __future__ import annotations
@@ -13,26 +16,17 @@ import select
 import socket
 import time
 from collections.abc import Callable, Hashable
-from typing import Protocol, cast
+from typing import cast
 
 from vehicle_sim.endpoint import Endpoint
-from vehicle_sim.pacer import Pacer
+from vehicle_sim.pacer import Pacer, Runner, Steppable
 from vehicle_sim.ratelog import RateLimitedLog
 
 logger = logging.getLogger(__name__)
 
 MAX_DATAGRAM = 65535
 MAX_RECV_PER_WAKE = 256
-MAX_SELECT_S = 0.05        # wake at least this often to notice a stop request
-
-
-class Steppable(Protocol):
-    """What the loop needs of the vehicle: its sim time and the batched step."""
-
-    @property
-    def time_s(self) -> float: ...
-
-    def advance(self, n: int) -> None: ...
+MAX_SELECT_S = 0.1         # wake at least this often to notice a stop request (< Pacer.max_lag_s)
 
 
 class UdpSocket:
@@ -87,19 +81,19 @@ class UdpSocket:
 
 def serve(vehicle: Steppable, endpoint: Endpoint, sock: UdpSocket, pacer: Pacer,
           should_stop: Callable[[], bool] = lambda: False,
-          clock: Callable[[], float] = time.monotonic) -> None:
-    """Run until ``should_stop()`` is true (checked at least every MAX_SELECT_S)."""
+          clock: Callable[[], float] = time.monotonic) -> Runner:
+    """Run until ``should_stop()`` is true (checked at least every MAX_SELECT_S); returns the
+    :class:`~vehicle_sim.pacer.Runner` (its counters say how the time was spent)."""
+    runner = Runner(vehicle, endpoint, pacer)
+    fd = sock.sock
     while not should_stop():
-        n = pacer.due(clock())
-        if n:
-            vehicle.advance(n)   # bit-identical to n single steps, without the per-step overhead
-            pacer.done(n)
-            sock.send_all(endpoint.tick(vehicle.time_s))
-        timeout = min(pacer.seconds_until_next(clock()), MAX_SELECT_S)
+        sock.send_all(runner.catch_up(clock()))
+        timeout = min(max(0.0, runner.wake_at() - clock()), MAX_SELECT_S)
         try:
-            readable, _, _ = select.select([sock], [], [], timeout)
+            readable, _, _ = select.select([fd], [], [], timeout)
         except InterruptedError:
             continue
         if readable:
-            for data, addr in sock.recv_all():
-                sock.send_all(endpoint.receive(data, addr, vehicle.time_s))
+            datagrams = sock.recv_all()
+            sock.send_all(runner.on_datagrams(datagrams, clock()))
+    return runner

@@ -1,14 +1,18 @@
-"""Sim-time pacing and rate scheduling: pure functions, fake clocks."""
+"""Sim-time pacing, the process loop's decisions (Runner) and rate scheduling: pure, fake clocks."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from vehicle_sim.pacer import Pacer, steps_due
-from vehicle_sim.streams import STOPPED, StreamSchedule, interval_from_request_us
+from vehicle_sim.endpoint import Endpoint
+from vehicle_sim.modes import Mode
+from vehicle_sim.pacer import EPS_S, MIN_TICK_WALL_S, NEVER, Pacer, Runner, steps_due, steps_to
+from vehicle_sim.streams import STOPPED, StreamSchedule, interval_from_request_us, next_slot
+from vehicle_sim.vehicle import Vehicle
 
 DT = 1.0 / 400
 
@@ -68,3 +72,173 @@ def test_interval_request_limits() -> None:
     assert interval_from_request_us(-1) == STOPPED
     assert interval_from_request_us(10) == 0.001
     assert interval_from_request_us(1e9) == 60.0
+
+
+# --- the process loop's decisions (Runner), fake wall clock ---------------------------------
+
+GCS = ("10.0.0.1", 14550)
+GCS_STREAMS_US = {mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 50_000, mavlink2.MAVLINK_MSG_ID_ATTITUDE: 50_000,
+                  mavlink2.MAVLINK_MSG_ID_SYS_STATUS: 1_000_000, mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT: 1_000_000,
+                  mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1_000_000,
+                  mavlink2.MAVLINK_MSG_ID_HOME_POSITION: 1_000_000}
+
+
+class _Station:
+    """A scripted ground station: pre-packed datagrams at given wall times (speedup 1: = sim times)."""
+
+    def __init__(self) -> None:
+        self.mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+
+    def pack(self, msg: mavlink2.MAVLink_message) -> bytes:
+        buf = bytes(msg.pack(self.mav))
+        self.mav.seq = (self.mav.seq + 1) & 0xFF
+        return buf
+
+    def script(self, fly_s: float, setpoint_phase_s: float = 0.0173) -> list[tuple[float, bytes]]:
+        """Stream requests at 0.01 s, GUIDED/arm/takeoff at 3 s, 20 Hz setpoints from 8 s, HEARTBEAT 1 Hz."""
+        m, M = self.mav, mavlink2
+        out = [(0.01 + 0.001 * i, self.pack(m.command_long_encode(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, us,
+                                                                  0, 0, 0, 0, 0)))
+               for i, (mid, us) in enumerate(GCS_STREAMS_US.items())]
+        out += [(3.0 + 0.01 * i, self.pack(msg)) for i, msg in enumerate((
+            m.command_long_encode(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, Mode.GUIDED, 0, 0, 0, 0, 0),
+            m.command_long_encode(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0),
+            m.command_long_encode(1, 1, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0, 10.0)))]
+        hb = self.pack(m.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE))
+        out += [(0.3 + i, hb) for i in range(int(8.0 + fly_s))]
+        for i in range(int(fly_s * 20)):
+            t = 8.0 + setpoint_phase_s + 0.05 * i
+            out.append((t, self.pack(m.set_position_target_local_ned_encode(
+                0, 1, 1, M.MAV_FRAME_LOCAL_NED, 1479, 0, 0, 0, 2 * math.cos(0.3 * t), 2 * math.sin(0.3 * t), 0,
+                0, 0, 0, 0, 0.2))))
+        return sorted(out, key=lambda e: e[0])
+
+
+def _fly_runner(script: list[tuple[float, bytes]], end_s: float, speedup: float = 1.0,
+                late_s: float = 30e-6) -> tuple[Vehicle, Runner, list[tuple[float, bytes]], int, list[int]]:
+    """Drive a Runner as udp.serve does: sleep until wake_at() or the next datagram (woken ``late_s``
+    after the deadline, as a real select() is); returns vehicle, runner, (wall, packet) sent, wake-ups
+    and the step at which each datagram was handled."""
+    v = Vehicle(1)
+    runner = Runner(v, Endpoint(v, 1, outputs=[GCS]), Pacer(v.dt_s, speedup, anchor_wall_s=0.0))
+    wall, wakes, i = 0.0, 0, 0
+    sent: list[tuple[float, bytes]] = []
+    handled_at: list[int] = []
+    while wall < end_s:
+        sent += [(wall, b) for b, _ in runner.catch_up(wall)]
+        nxt = min(runner.wake_at() + late_s, wall + 0.1)
+        if i < len(script) and script[i][0] <= nxt:
+            wall = script[i][0]
+            batch = []
+            while i < len(script) and script[i][0] <= wall:
+                batch.append((script[i][1], GCS))
+                i += 1
+            out = runner.on_datagrams(batch, wall)
+            handled_at += [runner.pacer.steps_done] * len(batch)
+            sent += [(wall, b) for b, _ in out]
+        else:
+            wall = max(nxt, wall)
+        wakes += 1
+    sent += [(wall, b) for b, _ in runner.catch_up(wall)]
+    return v, runner, sent, wakes, handled_at
+
+
+def _decode_all(sent: list[tuple[float, bytes]]) -> list[tuple[float, mavlink2.MAVLink_message]]:
+    p = mavlink2.MAVLink(None)
+    return [(w, m) for w, b in sent for m in (p.parse_buffer(b) or [])]
+
+
+def test_runner_flight_is_bit_identical_to_stepping_once_per_step() -> None:
+    """Batched steps between network events fly exactly the flight of one step per wake-up with
+    each datagram handled at the step it arrived after (what the loop did before batching)."""
+    script = _Station().script(fly_s=6.0)
+    v, runner, _sent, _wakes, handled_at = _fly_runner(script, end_s=14.0)
+    ref = Vehicle(1)
+    ep = Endpoint(ref, 1, outputs=[GCS])
+    for (_t, data), step in zip(script, handled_at, strict=True):
+        ref.advance(step - round(ref.time_s / ref.dt_s))
+        ep.receive(data, GCS, ref.time_s)
+    ref.advance(runner.pacer.steps_done - round(ref.time_s / ref.dt_s))
+    assert ref.time_s == v.time_s and ref.truth == v.truth and ref.estimate == v.estimate
+    for (t, _), step in zip(script, handled_at, strict=True):   # handled at the step due at its arrival
+        assert step == math.floor(t / DT + 1e-9)
+    assert v.armed and -v.truth.d_m > 5.0
+
+
+def test_runner_wakes_for_deadlines_and_datagrams_not_for_steps() -> None:
+    script = _Station().script(fly_s=10.0)
+    v, runner, sent, wakes, _ = _fly_runner(script, end_s=18.0)
+    datagrams = len(script)
+    per_s = (wakes - datagrams) / 18.0
+    assert per_s <= 21.0, f"{per_s:.1f} wake-ups per second besides datagrams (deadlines are 20 Hz)"
+    assert runner.advances < 2 * wakes and runner.steps == round(v.time_s / DT)
+    msgs = _decode_all(sent)
+    gpi = [(w, m) for w, m in msgs if m.get_type() == "GLOBAL_POSITION_INT"]
+    later = [(w, m) for w, m in gpi if w > 1.0]
+    assert 20 * 16 <= len(later) <= 20 * 17 + 1
+    # Built at exactly its instant (a multiple of 50 ms of sim time), sent when that step was due.
+    assert all(min(m.time_boot_ms % 50, 50 - m.time_boot_ms % 50) <= 1 for _, m in later)   # int(ms) truncates
+    assert all(0 <= w - m.time_boot_ms / 1000 <= 1.5e-3 for w, m in later)
+    # 1 Hz messages ride on the same instants (one wake-up for all of them).
+    sys_status = [w for w, m in msgs if m.get_type() == "SYS_STATUS" and w > 1.0]
+    assert len(sys_status) >= 16 and all(0 <= w - round(w) <= 1.5e-3 for w in sys_status)
+
+
+def test_runner_acks_commands_at_once_with_their_statustext() -> None:
+    st = _Station()
+    v = Vehicle(1)
+    runner = Runner(v, Endpoint(v, 1, outputs=[GCS]), Pacer(v.dt_s, 1.0, anchor_wall_s=0.0))
+    for k in range(5):   # the loop wakes at least every MAX_SELECT_S
+        runner.catch_up(0.1 * k)
+    arm = st.pack(st.mav.command_long_encode(1, 1, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+    out = _decode_all([(0.5, b) for b, _ in runner.on_datagrams([(arm, GCS)], 0.5)])
+    kinds = [m.get_type() for _, m in out]
+    assert "COMMAND_ACK" in kinds and "STATUSTEXT" in kinds   # refused (no GPS yet), and why, in one go
+    assert v.time_s == pytest.approx(0.5)                     # the steps due were run first
+
+
+def test_runner_spaces_ticks_at_high_speedup() -> None:
+    script = [(t / 100.0, b) for t, b in _Station().script(fly_s=0.0)[:6]]   # the stream requests
+    v, _, sent, _, _ = _fly_runner(script, end_s=0.1, speedup=100.0, late_s=0.0)
+    times = sorted({m.time_boot_ms for _, m in _decode_all(sent) if m.get_type() == "ATTITUDE"})
+    gaps = [b - a for a, b in itertools.pairwise(times)]
+    assert v.time_s == pytest.approx(10.0, abs=0.01)
+    assert gaps and min(gaps) >= 1000 * MIN_TICK_WALL_S * 100.0 - 1e-6 and max(gaps) <= 250
+
+
+def test_pacer_at_a_slow_speedup_does_not_slip() -> None:
+    pacer = Pacer(DT, 0.01, anchor_wall_s=0.0)     # one step per 0.25 s of wall time
+    wall = 0.0
+    while wall < 5.01:
+        pacer.done(pacer.due(wall))
+        wall += min(pacer.seconds_until_next(wall), 0.1) or 1e-4
+    assert pacer.slips == 0 and pacer.steps_done == 20
+
+
+def test_steps_to() -> None:
+    assert steps_to(0.0, 0.0, DT) == 0
+    assert steps_to(1.0, 1.0 - 1e-12, DT) == 0
+    assert steps_to(0.0, 0.05, DT) == 20
+    assert steps_to(0.0, 0.0501, DT) == 21
+    assert steps_to(0.0, math.inf, DT) == NEVER
+    for k in range(1, 2000):   # k·dt reached after exactly the steps computed, despite rounding
+        assert steps_to(0.0, k * 0.05, DT) == 20 * k
+        assert 20 * k * DT + EPS_S >= k * 0.05
+
+
+def test_schedule_aligns_rates_on_sim_time_instants() -> None:
+    M = mavlink2
+    s = StreamSchedule({})
+    s.set_interval(M.MAVLINK_MSG_ID_ATTITUDE, 0.05, 0.0123)
+    s.set_interval(M.MAVLINK_MSG_ID_SYS_STATUS, 1.0, 0.0171)
+    assert s.due(0.0171) == [M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_SYS_STATUS]
+    sent: dict[int, list[float]] = {}
+    t = 0.02
+    while t < 3.0:
+        for msg_id in s.due(t):
+            sent.setdefault(msg_id, []).append(t)
+        t = round(t + DT, 10)
+    assert all(round(x / 0.05, 6).is_integer() for x in sent[M.MAVLINK_MSG_ID_ATTITUDE])
+    assert sent[M.MAVLINK_MSG_ID_SYS_STATUS] == [1.0, 2.0] == sent[M.MAVLINK_MSG_ID_HEARTBEAT]
+    assert len(sent[M.MAVLINK_MSG_ID_ATTITUDE]) == 59
+    assert next_slot(1.0 - 1e-12, 0.05) == pytest.approx(1.05)
