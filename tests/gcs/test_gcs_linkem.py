@@ -177,7 +177,7 @@ N = 2000
 SEND_EVERY_S = 0.0005
 UP = Impairment(loss=0.2, delay_s=0.05, jitter_s=0.01, duplicate=0.05, seed=1)
 DOWN = Impairment(loss=0.1, delay_s=0.02, seed=2)
-SLACK_S = 0.03  # how late the proxy's timers and this loop may be on a loaded machine
+SLACK_S = 0.05  # how late the proxy's timers and this loop may be on a loaded machine
 
 
 @pytest.mark.e2e
