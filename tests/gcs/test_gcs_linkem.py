@@ -111,9 +111,9 @@ class Proxy:
         line, self._buf = self._buf.split(b"\n", 1)
         return line.decode()
 
-    def stop(self) -> str:
-        """SIGTERM; what it printed since (it must exit 0)."""
-        self.proc.terminate()
+    def stop(self, sig: int = signal.SIGTERM) -> str:
+        """SIGTERM (or ``sig``); what it printed since (it must exit 0)."""
+        self.proc.send_signal(sig)
         out, _ = self.proc.communicate(timeout=10)
         assert self.proc.returncode == 0, out
         return (self._buf + out).decode()
@@ -271,7 +271,7 @@ def test_each_vehicle_gets_its_own_upstream_and_the_oldest_is_evicted(start_prox
     assert exchange(0) == peer_of[0]
     assert exchange(1) not in peer_of.values()  # it comes back on a new upstream
     assert not any(list(drain(v)) for v in vehicles)  # nobody heard anybody else's reply
-    out = proxy.stop()
+    out = proxy.stop(signal.SIGINT)
     assert "linkem sources: 2 active, 4 seen, 2 evicted (max 2)" in out, out
 
 
