@@ -359,10 +359,12 @@ class GroundStation:
         self.print("[gcs] left running in the air (never killed while flying): " + ", ".join(
             f"vehicle {s} (vehicle_sim pid {pid}, UDP 127.0.0.1:{vport})"
             for s, (pid, vport) in sorted(self.left_flying.items())))
+        again = ("" if self.cfg.source.startswith("<") else f" --config {self.cfg.source}") + (
+            f" --speedup {self.opts.speedup:g}" if self.opts.speedup != 1.0 else "")
         doing = ("were told to land and land by themselves" if self.mission.interrupted else
                  "hover in GUIDED (zero velocity after GUID_TIMEOUT; no GCS failsafe unless FS_GCS_ENABLE is set)")
         self.print(f"[gcs] they keep sending telemetry to UDP {mav_host}:{port} and {doing}; "
-                   f"take them over with 'gcs --listen {listen} --config ...' (the TUI: l lands them) or "
+                   f"take them over with 'gcs --listen {listen}{again}' (the TUI: select each, L lands it) or "
                    f"'mavproxy.py --master=udpin:{mav_host}:{port}' (then 'mode LAND'); "
                    f"stop them with 'kill {' '.join(str(pid) for pid, _ in self.left_flying.values())}'")
 
