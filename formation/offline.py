@@ -171,6 +171,8 @@ def mission_plan(sc: Scenario, duration_s: float | None = None) -> MissionPlan:
     """The gcs's plan for scenario `sc` (its [gcs] table's end action and timeouts if given)."""
     g = sc.gcs
     end_action: Literal["land", "rtl"] = "rtl" if g.get("end_action") == "rtl" else "land"
+    if sc.sim.start == "common":  # the paper's start: everyone at one point (they overlap, offline only)
+        sc = replace(sc, formation=replace(sc.formation, min_separation_m=0.0))
     return MissionPlan.build(
         sc.fleet, sc.formation, leader=sc.leader, trajectory=sc.trajectory,
         duration_s=sc.flight_duration_s() if duration_s is None else duration_s, end_action=end_action,

@@ -23,6 +23,7 @@ about the leader's home; the trajectory clock starts when the fly phase starts.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -30,6 +31,7 @@ from typing import Any, Literal
 from formation.config import ConfigError, from_mapping, load_toml
 from formation.leader import LeaderParams
 from formation.shapes import Offset, ShapeConfig, offsets_for
+from formation.shapes import min_separation_m as min_separation_m_of
 from formation.sliding_mode import SlidingModeParams
 from formation.trajectory import TrajectoryConfig
 
@@ -146,8 +148,16 @@ class FormationConfig:
     successors: tuple[int, ...] = ()
     # A follower lost in the formation leaves its slot empty and the others fly on (else: hold).
     drop_lost_followers: bool = False
+    # No two vehicles closer than this (3-D), ever: slots closer are refused, and in the formation
+    # two vehicles getting this close (or about to) hold the fleet. 0 turns the guard off.
+    min_separation_m: float = 1.5
+    max_offset_m: float = 100.0  # a slot farther than this from the leader is refused
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.min_separation_m <= 50.0:
+            raise ValueError(f"min_separation_m must be in [0, 50], got {self.min_separation_m}")
+        if not 0.0 < self.max_offset_m <= 1000.0:
+            raise ValueError(f"max_offset_m must be in (0, 1000], got {self.max_offset_m}")
         if not 0.0 <= self.latency_max_s <= 2.0:
             raise ValueError(f"latency_max_s must be in [0, 2], got {self.latency_max_s}")
         if not self.converge_threshold_m > 0.0 or not self.form_up_tolerance_m > 0.0:
@@ -217,7 +227,26 @@ def follower_offsets(fleet: FleetConfig, formation: FormationConfig) -> dict[int
     strangers = [s for s in formation.successors if s not in {v.sysid for v in fol}]
     if strangers or len(set(formation.successors)) != len(formation.successors):
         raise ValueError(f"formation.successors must be distinct follower sysids, got {list(formation.successors)}")
+    slots = offsets_for(formation.shape, len(fol))
+    problem = slot_problem(slots, formation.min_separation_m, formation.max_offset_m)
+    if problem is not None:
+        raise ValueError(f"formation.shape: {problem}")
     return {v.sysid: o for v, o in zip(fol, offsets_for(formation.shape, len(fol)), strict=True)}
+
+
+def slot_problem(offsets: Sequence[Offset], min_separation_m: float, max_offset_m: float) -> str | None:
+    """Why these slots cannot be flown (None: they can): not finite, too far, or closer to each
+    other or to the leader than ``min_separation_m``."""
+    for k, o in enumerate(offsets, start=1):
+        vals = (o.dx_m, o.dy_m, o.dalt_m)
+        if not all(math.isfinite(v) for v in vals):
+            return f"slot {k} is not finite: {vals}"
+        if math.hypot(o.dx_m, o.dy_m) > max_offset_m:
+            return f"slot {k} is {math.hypot(o.dx_m, o.dy_m):.1f} m from the leader (max_offset_m {max_offset_m:g})"
+    sep = min_separation_m_of(list(offsets))
+    if sep < min_separation_m:
+        return f"two slots (or a slot and the leader) are {sep:.2f} m apart (min_separation_m {min_separation_m:g})"
+    return None
 
 
 def flight_duration_s(duration_s: float | None, trajectory: TrajectoryConfig) -> float:

@@ -89,6 +89,7 @@ class FailureKind(enum.Enum):
     LINK_LOST = "link_lost"  # sysid, leader, why
     POSITION_STALE = "position_stale"  # sysid, role, age_s, heartbeat_age_s
     LEFT_MODE = "left_mode"  # sysid, role, wanted, mode, said
+    TOO_CLOSE = "too_close"  # sysid, other, distance_m, soon_m, limit_m: the separation guard
     FELL_OUT = "fell_out"  # sysid, role, what (disarmed / landing / on the ground / falling), said
     VEHICLE_EXITED = "vehicle_exited"  # sysid, returncode
     OPERATOR_HOLD = "operator_hold"  # reason

@@ -70,8 +70,9 @@ from formation.mission.phases import ACTIVE_CONTROL, LINK_CHECKED, STAY, TRANSIT
 from formation.mission.plan import MissionPlan
 from formation.mission.policy import AUTOMATIC, Policy
 from formation.mission.record import ControlOutput, FlightRecord
-from formation.mission.supervision import fell_out, left_mode, link_lost, position_stale
+from formation.mission.supervision import fell_out, left_mode, link_lost, position_stale, too_close
 from formation.mission.text import failure_text
+from formation.scenario import slot_problem
 from formation.shapes import Offset, offsets_for
 from formation.sliding_mode import LawState
 from formation.trajectory import Trajectory, TrajectorySample, make_trajectory
@@ -557,6 +558,10 @@ class Mission:
         for s, c in self.chains.items():
             if not c.done or c.done_at_s is None or self.obs[s].last_heartbeat_s <= c.done_at_s:
                 settling.add(s)  # the mode was just acknowledged: the next HEARTBEAT shows it (1 Hz)
+        close = too_close(self.plan, self.obs)
+        if close is not None:
+            self._fail(close, now_s)  # never degraded: nobody may fly on into a collision
+            return
         out_of_it = fell_out(self.plan, self.obs, settling) or left_mode(self.plan, self.obs, settling)
         if out_of_it is not None:
             if not self._degrade(out_of_it, now_s):
@@ -856,6 +861,10 @@ class Mission:
             self._refuse(ev.request_id, f"set_shape: no offset for followers {missing}")
             return
         offsets: dict[int, Offset] = {s: ev.offsets[s] for s in self.plan.followers}
+        problem = slot_problem(list(offsets.values()), self.plan.min_separation_m, self.plan.max_offset_m)
+        if problem is not None:
+            self._refuse(ev.request_id, f"set_shape: {problem}")
+            return
         self.plan = replace(self.plan, offsets=offsets)
         self._notice(NoticeKind.OFFSETS, offsets={s: (o.dx_m, o.dy_m) for s, o in offsets.items()})
         self._reply(ev.request_id, True, "offsets set")

@@ -44,6 +44,8 @@ class MissionPlan:
     successors: tuple[int, ...] = ()  # who leads if the leader is lost in the formation, in order
     drop_lost_followers: bool = False  # a lost follower leaves its slot empty (else the fleet holds)
     shape: ShapeConfig = field(default_factory=ShapeConfig)  # to recompute the slots after a failover
+    min_separation_m: float = 1.5  # no two vehicles closer (3-D); 0: no guard
+    max_offset_m: float = 100.0
 
     @property
     def sysids(self) -> tuple[int, ...]:
@@ -93,4 +95,6 @@ class MissionPlan:
             successors=tuple(formation.successors),
             drop_lost_followers=formation.drop_lost_followers,
             shape=formation.shape,
+            min_separation_m=formation.min_separation_m,
+            max_offset_m=formation.max_offset_m,
         )

@@ -19,6 +19,7 @@ on (the first found) or None. Which checks run in which phase is the machine's b
 
 from __future__ import annotations
 
+import math
 from collections.abc import Collection
 
 from formation.mission.effects import Failure, FailureKind
@@ -78,6 +79,30 @@ def fell_out(plan: MissionPlan, obs: FleetObs, settling: Collection[int]) -> Fai
         if what is not None:
             return Failure(FailureKind.FELL_OUT, s, {"role": plan.role(s), "what": what, "said": v.recent_status_text,
                                                      "leader": s == plan.leader}, uncommanded=(s,))
+    return None
+
+
+SEPARATION_LOOKAHEAD_S = 0.5  # closing vehicles are stopped this long before they would be too close
+
+
+def too_close(plan: MissionPlan, obs: FleetObs) -> Failure | None:
+    """Two vehicles of the formation closer than ``min_separation_m`` (3-D), or closing so fast
+    they will be within ``SEPARATION_LOOKAHEAD_S``: the fleet holds before they touch."""
+    limit = plan.min_separation_m
+    if limit <= 0.0:
+        return None
+    poses = [(s, obs[s].pose) for s in plan.sysids]
+    known = [(s, p) for s, p in poses if p is not None]
+    h = SEPARATION_LOOKAHEAD_S
+    for i, (a, pa) in enumerate(known):
+        for b, pb in known[i + 1:]:
+            now_m = math.dist(pa.pos_ned_m, pb.pos_ned_m)
+            ahead = [(pa.pos_ned_m[k] + pa.vel_ned_m_s[k] * h) - (pb.pos_ned_m[k] + pb.vel_ned_m_s[k] * h)
+                     for k in range(3)]
+            soon_m = math.hypot(*ahead)
+            if now_m < limit or soon_m < limit:
+                return Failure(FailureKind.TOO_CLOSE, a, {"other": b, "distance_m": now_m, "soon_m": soon_m,
+                                                          "limit_m": limit})
     return None
 
 

@@ -12,6 +12,7 @@ if TYPE_CHECKING:
     from formation.mission.machine import Mission
 
 HOLD_SAYING = frozenset({FailureKind.LINK_LOST, FailureKind.POSITION_STALE, FailureKind.LEFT_MODE, FailureKind.FELL_OUT,
+                         FailureKind.TOO_CLOSE,
                          FailureKind.OPERATOR_HOLD})
 """Failures whose own text already says who holds."""
 
@@ -79,6 +80,9 @@ FAILURE_TEXT: dict[FailureKind, Callable[[Failure], str]] = {
     FailureKind.LINK_LOST: _link_lost,
     FailureKind.POSITION_STALE: _stale,
     FailureKind.LEFT_MODE: _left_mode,
+    FailureKind.TOO_CLOSE: lambda f: (f"vehicles {f.sysid} and {f.data['other']} {f.data['distance_m']:.2f} m apart "
+                                      f"({f.data['soon_m']:.2f} m in 0.5 s; min_separation_m "
+                                      f"{f.data['limit_m']:g}): the fleet holds"),
     FailureKind.FELL_OUT: lambda f: (f"{f.data['role']} {f.sysid} {f.data['what']} in the formation; "
                                      f"{_who(f.data['leader'])}"
                                      + (f'; vehicle {f.sysid} said "{f.data["said"]}"' if f.data.get("said") else "")),

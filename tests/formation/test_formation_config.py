@@ -196,3 +196,17 @@ def test_a_trajectory_at_or_below_the_ground_is_refused_naming_the_key(tmp_path)
     binary.write_bytes(b"\xff\xfe\x00garbage\x80")
     with _pytest.raises(_ConfigError, match=r"binary\.toml: not a TOML text file \(not UTF-8\)"):
         _load(binary)
+
+
+def test_slots_closer_than_the_separation_guard_are_refused(tmp_path):
+    import pytest as _pytest
+
+    from formation.config import ConfigError as _ConfigError
+    from formation.scenario import load_scenario as _load
+
+    p = tmp_path / "tight.toml"
+    p.write_text('[fleet]\n[[fleet.vehicles]]\nsysid = 1\nrole = "leader"\n'
+                 '[[fleet.vehicles]]\nsysid = 2\nrole = "follower"\nhome_ne_m = [0.0, 4.0]\n'
+                 '[formation.shape]\nkind = "v"\nspacing_m = 1.0\n')
+    with _pytest.raises(_ConfigError, match=r"tight\.toml: formation\.shape: .*1\.41 m apart \(min_separation_m 1\.5\)"):
+        _load(p)

@@ -144,3 +144,21 @@ def test_the_table_and_the_texts_cover_everything() -> None:
     assert set(FAILURE_TEXT) == set(FailureKind) and set(NOTICE_TEXT) == set(NoticeKind)
     # A failure can happen in every phase but the two final ones.
     assert {p for (p, t) in TRANSITIONS if t is Trigger.FAILURE} == set(Phase) - {Phase.FAILED, Phase.DONE}
+
+
+def test_two_vehicles_too_close_hold_the_fleet_and_close_slots_are_refused() -> None:
+    from formation.mission import SetOffsets
+
+    m, up = flying()
+    assert m.phase in (Phase.FORM_UP, Phase.FLY)
+    near = {**up, "pose": Pose(0.0, 1.0, -5.0, 0, 0, 0, 0.0, 0.0)}  # follower 3 1 m from the leader
+    out = m.handle(Tick(fleet(1.0, v1={**up, "pose": Pose(0.0, 0.0, -5.0, 0, 0, 0, 0.0, 0.0)}, v2=up, v3=near)), 1.0)
+    assert m.phase is Phase.FAILED and m.result.failure.kind is FailureKind.TOO_CLOSE
+    assert {m.result.failure.sysid, m.result.failure.data["other"]} == {1, 3}
+    assert "1.00 m apart" in m.result.reason and any(isinstance(e, Setpoint) for e in out)
+    m2 = Mission(PLAN, OPERATOR)
+    out = m2.handle(SetOffsets({2: Offset(-4, 4), 3: Offset(-4, 4.5)}, request_id=3), 0.0)
+    (reply,) = [e for e in out if isinstance(e, Reply)]
+    assert not reply.ok and "0.50 m apart (min_separation_m 1.5)" in reply.text
+    out = m2.handle(SetOffsets({2: Offset(-4, 4), 3: Offset(float("nan"), 1)}, request_id=4), 0.0)
+    assert "not finite" in [e for e in out if isinstance(e, Reply)][0].text
