@@ -125,7 +125,8 @@ NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
                                   else "all vehicles up"),
     NoticeKind.FLIGHT_COMPLETE: lambda n: f"formation flight of {n.data['duration_s']:.0f} s complete",
     NoticeKind.ALL_DOWN: lambda n: f"all {n.data['n']} vehicles down: ready",
-    NoticeKind.DISARMED_ON_GROUND: lambda n: f"vehicles {list(n.data['sysids'])} disarmed on the ground: ready",
+    NoticeKind.DISARMED_ON_GROUND: lambda n: (f"vehicle{'s' if len(n.data['sysids']) > 1 else ''} "
+                                              f"{', '.join(map(str, n.data['sysids']))} disarmed on the ground: ready"),
     NoticeKind.LINK_LOST_WAITING: lambda n: f"vehicle {n.sysid}: link lost (no HEARTBEAT); waiting for the fleet",
     NoticeKind.HOLD: lambda n: f"hold: {n.data['why']}" + (
         f"; landing in {n.data['timeout_s']:.0f} s unless told (start_formation resumes, land lands)"

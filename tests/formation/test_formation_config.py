@@ -208,5 +208,5 @@ def test_slots_closer_than_the_separation_guard_are_refused(tmp_path):
     p.write_text('[fleet]\n[[fleet.vehicles]]\nsysid = 1\nrole = "leader"\n'
                  '[[fleet.vehicles]]\nsysid = 2\nrole = "follower"\nhome_ne_m = [0.0, 4.0]\n'
                  '[formation.shape]\nkind = "v"\nspacing_m = 1.0\n')
-    with _pytest.raises(_ConfigError, match=r"tight\.toml: formation\.shape: .*1\.41 m apart \(min_separation_m 1\.5\)"):
+    with _pytest.raises(_ConfigError, match=r"tight\.toml: formation\.shape: .*1\.41 m apart \(min_separation_m 1\.5"):
         _load(p)

@@ -161,4 +161,4 @@ def test_two_vehicles_too_close_hold_the_fleet_and_close_slots_are_refused() -> 
     (reply,) = [e for e in out if isinstance(e, Reply)]
     assert not reply.ok and "0.50 m apart (min_separation_m 1.5)" in reply.text
     out = m2.handle(SetOffsets({2: Offset(-4, 4), 3: Offset(float("nan"), 1)}, request_id=4), 0.0)
-    assert "not finite" in [e for e in out if isinstance(e, Reply)][0].text
+    assert "not finite" in next(e for e in out if isinstance(e, Reply)).text

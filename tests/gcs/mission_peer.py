@@ -18,9 +18,11 @@ M_PER_DEG_LAT = 111_320.0
 CLIMB_M_S = 2.0
 PREARM = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
 GPS = mavlink2.MAV_SYS_STATUS_SENSOR_GPS
-EKF_GOOD = (mavlink2.EKF_ATTITUDE | mavlink2.EKF_VELOCITY_HORIZ | mavlink2.EKF_VELOCITY_VERT | mavlink2.EKF_POS_HORIZ_REL
-            | mavlink2.EKF_POS_HORIZ_ABS | mavlink2.EKF_POS_VERT_ABS | mavlink2.EKF_PRED_POS_HORIZ_ABS)
-EKF_NO_POSITION = mavlink2.EKF_ATTITUDE | mavlink2.EKF_VELOCITY_VERT | mavlink2.EKF_POS_VERT_ABS | mavlink2.EKF_CONST_POS_MODE
+EKF_GOOD = (mavlink2.EKF_ATTITUDE | mavlink2.EKF_VELOCITY_HORIZ | mavlink2.EKF_VELOCITY_VERT
+            | mavlink2.EKF_POS_HORIZ_REL | mavlink2.EKF_POS_HORIZ_ABS | mavlink2.EKF_POS_VERT_ABS
+            | mavlink2.EKF_PRED_POS_HORIZ_ABS)
+EKF_NO_POSITION = (mavlink2.EKF_ATTITUDE | mavlink2.EKF_VELOCITY_VERT | mavlink2.EKF_POS_VERT_ABS
+                   | mavlink2.EKF_CONST_POS_MODE)
 
 
 class KinematicCopter(ArduPilotPeer):

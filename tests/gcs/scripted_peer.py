@@ -18,7 +18,7 @@ class ScriptedVehicle:
     autopilot = mavlink2.MAV_AUTOPILOT_GENERIC
 
     def __init__(self, sysid: int, *, mav_type: int = mavlink2.MAV_TYPE_QUADROTOR,
-                 compid: int = mavlink2.MAV_COMP_ID_AUTOPILOT1) -> None:  # fmt: skip
+                 compid: int = mavlink2.MAV_COMP_ID_AUTOPILOT1) -> None:
         self.sysid = sysid
         self.mav_type = mav_type
         self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
@@ -47,7 +47,7 @@ class ScriptedVehicle:
 
     def heartbeat(self) -> bytes:
         return self.pack(self.mav.heartbeat_encode(self.mav_type, self.autopilot, self.base_mode,
-                                                   self.custom_mode, mavlink2.MAV_STATE_STANDBY))  # fmt: skip
+                                                   self.custom_mode, mavlink2.MAV_STATE_STANDBY))
 
     def say(self, severity: int, text: str) -> None:
         """A STATUSTEXT sent with the answer to the command being handled."""
@@ -85,8 +85,8 @@ class ScriptedVehicle:
                 self.lose_acks -= 1
                 return said
             self.acks_sent.append((msg.command, result))
-            return said + self.pack(self.mav.command_ack_encode(msg.command, result, 0, 0,
-                                                                msg.get_srcSystem(), msg.get_srcComponent()))  # fmt: skip
+            ack = self.mav.command_ack_encode(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+            return said + self.pack(ack)
         if kind == "TIMESYNC" and msg.tc1 == 0:
             return self.pack(self.mav.timesync_encode(int(now_s * 1e9) + 12345, msg.ts1))
         if kind == "SET_POSITION_TARGET_LOCAL_NED":
@@ -122,7 +122,7 @@ class ScriptedVehicle:
         t_ms = int(now_s * 1000)
         if msg_id == mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
             return self.mav.global_position_int_encode(t_ms, int(REF_LAT_DEG * 1e7), int(REF_LON_DEG * 1e7),
-                                                       int(REF_ALT_M * 1000), 0, 0, 0, 0, 0)  # fmt: skip
+                                                       int(REF_ALT_M * 1000), 0, 0, 0, 0, 0)
         if msg_id == mavlink2.MAVLINK_MSG_ID_ATTITUDE:
             return self.mav.attitude_encode(t_ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         if msg_id == mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
@@ -136,7 +136,7 @@ class ArduPilotPeer(ScriptedVehicle):
     autopilot = mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA
 
     def __init__(self, sysid: int, *, interval_result: int | None = mavlink2.MAV_RESULT_ACCEPTED,
-                 prearm_ok: bool = True) -> None:  # fmt: skip
+                 prearm_ok: bool = True) -> None:
         super().__init__(sysid)
         self.custom_mode = mavlink2.COPTER_MODE_STABILIZE
         self.interval_result = interval_result  # None = never answer SET_MESSAGE_INTERVAL
@@ -149,7 +149,7 @@ class ArduPilotPeer(ScriptedVehicle):
         if msg.get_type() == "REQUEST_DATA_STREAM":
             self.data_streams[msg.req_stream_id] = msg.req_message_rate
             groups = {mavlink2.MAV_DATA_STREAM_POSITION: [mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT],
-                      mavlink2.MAV_DATA_STREAM_EXTRA1: [mavlink2.MAVLINK_MSG_ID_ATTITUDE]}  # fmt: skip
+                      mavlink2.MAV_DATA_STREAM_EXTRA1: [mavlink2.MAVLINK_MSG_ID_ATTITUDE]}
             for msg_id in groups.get(msg.req_stream_id, []):
                 super().set_message_interval(msg_id, int(1e6 / max(1, msg.req_message_rate)))
             return b""
