@@ -64,6 +64,7 @@ class GcsSection:
     takeoff_timeout_s: float = 60.0
     land_timeout_s: float = 120.0
     hold_timeout_s: float = 60.0  # a headless mission held this long with no command lands (end_action)
+    reacquire: Literal["hold", "land", "formation"] = "hold"  # started with the fleet flying: then what
     signing_passphrase_env: str | None = None  # env var with the signing passphrase (like --signing-key)
 
     def __post_init__(self) -> None:
@@ -153,7 +154,8 @@ class GcsConfig:
         return MissionPlan.build(self.fleet, self.formation, leader=self.leader, trajectory=self.trajectory,
                                  duration_s=self.flight_duration_s(), end_action=g.end_action,
                                  connect_timeout_s=g.connect_timeout_s, takeoff_timeout_s=g.takeoff_timeout_s,
-                                 land_timeout_s=g.land_timeout_s, hold_timeout_s=g.hold_timeout_s)
+                                 land_timeout_s=g.land_timeout_s, hold_timeout_s=g.hold_timeout_s,
+                                 reacquire=g.reacquire)
 
 
 def _from_mapping(data: object, source: str) -> GcsConfig:

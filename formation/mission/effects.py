@@ -70,6 +70,7 @@ class NoticeKind(enum.Enum):
     LANDING = "landing"  # what ("land"/"RTL"), reason
     INTERRUPTED = "interrupted"  # reason
     OFFSETS = "offsets"  # offsets: {sysid: (dx, dy)}
+    REACQUIRED = "reacquired"  # airborne: vehicles found already flying (taken over, nothing commanded yet)
     LEADER_CHANGED = "leader_changed"  # old, new, failure, followers: a failover
     FOLLOWER_DROPPED = "follower_dropped"  # sysid, failure, followers: its slot is left empty
     REFUSED = "refused"  # sysid, refusal (a COMMAND_FAILED failure), retry_in_s: a start-up refusal, retried

@@ -506,7 +506,10 @@ class Mission:
 
     def _tick_preflight(self, now_s: float) -> None:
         problems = self.preflight_problems()
-        if not problems:
+        airborne = [s for s in self.plan.sysids if self.obs[s].heard and not self.obs[s].is_down]
+        if airborne and not [s for s in self.plan.sysids if not self.obs[s].heard] and self.obs.frame_known:
+            self._reacquire(airborne, now_s)
+        elif not problems:
             self._emit(LockFrame())
             self._notice(NoticeKind.PREFLIGHT_PASSED,
                          waiting=self.policy.decisions[Decision.AFTER_PREFLIGHT] is Phase.READY)
@@ -514,6 +517,24 @@ class Mission:
         elif self.started_s is not None and now_s - self.started_s > self.plan.connect_timeout_s:
             self._fail(Failure(FailureKind.PREFLIGHT_TIMEOUT, data={"problems": problems,
                                                                     "timeout_s": self.plan.connect_timeout_s}), now_s)
+
+    def _reacquire(self, airborne: list[int], now_s: float) -> None:
+        """A fleet already in the air (the ground station restarted): nothing is armed, taken off or
+        moved; the operator mission waits airborne, the automatic one holds, then does what the plan
+        says (hold until told or the hold timeout, land, or fly the formation)."""
+        self._emit(LockFrame())
+        to_hold = self.policy.decisions[Decision.AFTER_REACQUIRE] is Phase.HOLD
+        then = self.plan.reacquire if to_hold else "start formation, hold or land"
+        self._notice(NoticeKind.REACQUIRED, severity=Severity.WARNING, airborne=airborne, then=then)
+        fly_on = to_hold and self.plan.reacquire == "formation" and len(airborne) == len(self.plan.sysids)
+        # On to the formation at once: nobody is braked first (that would leave the mode it needs).
+        self._hold_why = "vehicles found flying when the ground station started"
+        self._hold_exclude = tuple(self.plan.sysids) if fly_on else ()
+        self._fire(Trigger.FOUND_AIRBORNE, now_s)
+        if to_hold and self.plan.reacquire == "land":
+            self._on_land(Land(reason="after taking over a flying fleet"), now_s)
+        elif fly_on:
+            self._on_start(StartFormation(), now_s)
 
     def _tick_arm(self, now_s: float) -> None:
         if all(c.done for c in self.chains.values()) and all(self.obs[s].armed for s in self.plan.sysids):

@@ -55,6 +55,7 @@ class Trigger(enum.Enum):
     LINK_LOST = "link_lost"
     LAND_TIMEOUT = "land_timeout"
     HOLD_TIMEOUT = "hold_timeout"
+    FOUND_AIRBORNE = "found_airborne"  # preflight found vehicles already flying (a restarted gcs)
     FAILOVER = "failover"  # the leader was lost and a successor leads: form up again around it
     FAILURE = "failure"
     INTERRUPT = "interrupt"
@@ -73,6 +74,7 @@ class Decision(enum.Enum):
     AFTER_LANDING = "after_landing"  # automatic: done; operator: ready
     ON_LAND_TIMEOUT = "on_land_timeout"  # automatic: done (failed); operator: failed (holds)
     ON_HOLD_REQUEST = "on_hold_request"  # both: hold (the automatic run pauses, it does not fail)
+    AFTER_REACQUIRE = "after_reacquire"  # found flying: automatic: hold (then plan.reacquire); operator: airborne
     ON_HOLD_TIMEOUT = "on_hold_timeout"  # automatic: land (nobody said anything); operator: stay
 
 
@@ -92,6 +94,7 @@ def _table() -> dict[tuple[Phase, Trigger], Target]:
     t: dict[tuple[Phase, Trigger], Target] = {
         (Phase.CONNECT, Trigger.ALL_HEARD): Phase.PREFLIGHT,
         (Phase.PREFLIGHT, Trigger.PREFLIGHT_PASSED): Decision.AFTER_PREFLIGHT,
+        (Phase.PREFLIGHT, Trigger.FOUND_AIRBORNE): Decision.AFTER_REACQUIRE,
         (Phase.READY, Trigger.LINK_LOST): Phase.CONNECT,
         (Phase.READY, Trigger.REQ_ARM): Phase.ARM,
         (Phase.FAILED, Trigger.REQ_ARM): Phase.ARM,

@@ -45,6 +45,9 @@ class MissionPlan:
     drop_lost_followers: bool = False  # a lost follower leaves its slot empty (else the fleet holds)
     shape: ShapeConfig = field(default_factory=ShapeConfig)  # to recompute the slots after a failover
     min_separation_m: float = 1.5  # no two vehicles closer (3-D); 0: no guard
+    # A ground station (re)started with vehicles already flying takes them over without arming,
+    # taking off or moving them, then (automatic mission): "hold", "land" or "formation".
+    reacquire: Literal["hold", "land", "formation"] = "hold"
     max_offset_m: float = 100.0
 
     @property
@@ -68,6 +71,7 @@ class MissionPlan:
         takeoff_timeout_s: float = 60.0,
         land_timeout_s: float = 120.0,
         hold_timeout_s: float = 60.0,
+        reacquire: Literal["hold", "land", "formation"] = "hold",
     ) -> MissionPlan:
         """The plan of a scenario (the gcs's config and the offline scenario share these tables)."""
         return cls(
@@ -85,6 +89,7 @@ class MissionPlan:
             takeoff_timeout_s=takeoff_timeout_s,
             land_timeout_s=land_timeout_s,
             hold_timeout_s=hold_timeout_s,
+            reacquire=reacquire,
             form_up_tolerance_m=formation.form_up_tolerance_m,
             form_up_min_s=formation.form_up_min_s,
             form_up_timeout_s=formation.form_up_timeout_s,

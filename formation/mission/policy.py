@@ -39,6 +39,7 @@ AUTOMATIC = Policy(
         Decision.ON_LAND_TIMEOUT: Phase.DONE,  # do not hold in the air after a slow landing: report and stop
         Decision.ON_HOLD_REQUEST: Phase.HOLD,
         Decision.ON_HOLD_TIMEOUT: Phase.LAND,  # a hold is never the end state with nobody in charge
+        Decision.AFTER_REACQUIRE: Phase.HOLD,  # then what plan.reacquire says
     },
     frozenset({Trigger.REQ_HOLD, Trigger.REQ_LAND, Trigger.REQ_START}),
     finishes=True,
@@ -56,6 +57,7 @@ OPERATOR = Policy(
         Decision.ON_LAND_TIMEOUT: Phase.FAILED,
         Decision.ON_HOLD_REQUEST: Phase.HOLD,
         Decision.ON_HOLD_TIMEOUT: STAY,  # the operator is there: hover until told
+        Decision.AFTER_REACQUIRE: Phase.AIRBORNE,  # start formation, hold or land: the operator's call
     },
     frozenset({Trigger.REQ_ARM, Trigger.REQ_TAKEOFF, Trigger.REQ_START, Trigger.REQ_HOLD, Trigger.REQ_LAND}),
     finishes=False,

@@ -135,6 +135,8 @@ NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
     NoticeKind.INTERRUPTED: lambda n: f"{n.data['reason']}: landing the fleet",
     NoticeKind.OFFSETS: _offsets,
     NoticeKind.REFUSED: lambda n: f"{_command_failed(n.data['refusal'])}; retrying in {n.data['retry_in_s']:g} s",
+    NoticeKind.REACQUIRED: lambda n: (f"found vehicles {', '.join(map(str, n.data['airborne']))} already flying: "
+                                      f"taken over as they are ({n.data['then']})"),
     NoticeKind.LEADER_CHANGED: lambda n: (f"leader {n.data['old']} out of the formation "
                                           f"({n.data['failure'].kind.value.replace('_', ' ')}): vehicle "
                                           f"{n.data['new']} leads, followers {n.data['followers']} form up around it"),

@@ -116,6 +116,9 @@ class GroundStation:
         self.link = LinkManager(LinkConfig(own_system=cfg.gcs.sysid,
                                            heartbeat_timeout_s=WALL_HEARTBEAT_TIMEOUT_S * max(1.0, opts.speedup),
                                            drop_log_interval_s=DROP_LOG_INTERVAL_S * max(1.0, opts.speedup),
+                                           # Only the configured vehicles are vehicles: a stranger
+                                           # (spoofed sysid, another fleet) gets nothing back.
+                                           vehicle_sysids=frozenset(v.sysid for v in cfg.fleet.vehicles),
                                            signing_key=opts.signing_key))
         frame = SetpointFrame.LOCAL_NED if cfg.gcs.setpoint_frame == "local_ned" else SetpointFrame.BODY_NED
         self.fleet = Fleet(self.link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid, frame)

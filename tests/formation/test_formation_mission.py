@@ -88,7 +88,11 @@ def flying(policy=AUTOMATIC) -> tuple[Mission, dict[str, object]]:
     up = {"armed": True, "landed_state": LandedState.IN_AIR, "relative_alt_m": 5.0, "in_velocity_control": True}
     t = 0.0
     for _ in range(12):
-        out = m.handle(Tick(fleet(t, v1=up, v2=up, v3=up)), t)
+        # On the ground until the mission has armed and sent the take-off (a fleet already flying
+        # at the first look would be taken over as it is instead).
+        state = up if m.phase in (Phase.TAKEOFF, Phase.FORM_UP, Phase.FLY) else (
+            {"armed": True} if m.phase is Phase.ARM else {})
+        out = m.handle(Tick(fleet(t, v1=state, v2=state, v3=state)), t)
         t += 0.05
         accept_all(m, out, t)
         if policy is OPERATOR and m.phase is Phase.READY:

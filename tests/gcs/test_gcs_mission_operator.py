@@ -141,3 +141,39 @@ def test_the_operator_mission_hovers_past_the_hold_timeout(make_world):
     w.request(Hold)
     w.run(w.net.now_s + 10.0)
     assert w.mission.phase is Phase.HOLD  # somebody is in charge: no landing by itself
+
+
+def _airborne(w) -> None:
+    """The fleet is already flying when this ground station starts (the previous one died)."""
+    for p in w.peers.values():
+        p.armed, p.d, p.custom_mode = True, -5.0, mavlink2.COPTER_MODE_GUIDED
+
+
+def test_a_restarted_operator_station_takes_a_flying_fleet_over_without_commanding_it(make_world):
+    w = make_world(operator=True)
+    _airborne(w)
+    wait_phase(w, Phase.AIRBORNE, 20.0)
+    assert any(n.kind is NoticeKind.REACQUIRED for n in w.notices)
+    w.run(w.net.now_s + 3.0)
+    for p in w.peers.values():  # nothing armed, taken off or moved: no command went out at all
+        assert p.received_of("COMMAND_LONG") == [] or all(
+            c.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL for c in p.received_of("COMMAND_LONG"))
+        assert p.armed and p.d == -5.0
+    w.request(Land)  # and the operator can land it (or start the formation)
+    wait_phase(w, Phase.READY, 60.0)
+    assert all(p.landed for p in w.peers.values())
+
+
+@pytest.mark.parametrize("then", ["land", "formation"])
+def test_a_restarted_headless_station_lands_or_flies_the_fleet_it_found(make_world, then):
+    w = make_world(duration_s=10.0, reacquire=then)
+    _airborne(w)
+    w.run(120.0)
+    entered = w.entered()
+    assert Phase.ARM not in entered and Phase.TAKEOFF not in entered, entered
+    r = w.mission.result
+    if then == "land":
+        assert entered[-2:] == [Phase.LAND, Phase.DONE] and Phase.FLY not in entered
+    else:
+        assert Phase.FLY in entered and r is not None and r.ok, w.log()[-5:]
+    assert all(p.landed for p in w.peers.values())
