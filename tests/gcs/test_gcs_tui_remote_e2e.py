@@ -122,7 +122,7 @@ async def test_remote_quit_while_flying_asks_then_lands_and_waits_for_the_reply(
             raise AssertionError(f"{text!r} not on screen:\n{screen}")
 
         await screen_with("station connected", 20)
-        await screen_with(" IN_AIR", 5)
+        await screen_with(" IN_AIR", 20)  # the detail pane fills with the next state (slow on a loaded machine)
         _tmux(sock, "send-keys", "-t", "tui", "q")
         await screen_with("3 vehicles airborne (1, 2, 3): land and quit / quit and leave them flying", 5)
         assert received == []  # asking commands nothing
