@@ -49,6 +49,7 @@ from typing import Protocol, runtime_checkable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from vehicle_sim import messages
+from vehicle_sim.autopilot import Estimate
 from vehicle_sim.messages import BUILDERS, Context, Message
 from vehicle_sim.modes import Mode
 from vehicle_sim.paramproto import ALL_PEERS, ParamProtocol
@@ -78,6 +79,12 @@ FTP_HEADER = struct.Struct("<HBBBBBxI")   # seq, session, opcode, size, req_opco
 FTP_PAYLOAD_LEN = 251
 FTP_FILE_OPCODES = frozenset({M.MAV_FTP_OPCODE_OPENFILERO, M.MAV_FTP_OPCODE_LISTDIRECTORY})
 
+# Messages that are never answered (no ACK, no reply, no STATUSTEXT of their own): the process
+# loop may handle them at its next wake-up, at the sim time they arrived (pacer.Runner).
+DEFERRABLE = frozenset({M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED, M.MAVLINK_MSG_ID_HEARTBEAT,
+                        M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_FOLLOW_TARGET})
+SIGNATURE_LEN = 13
+
 # Commands that change the vehicle's state: a retry is answered from the cache, not re-run.
 STATEFUL_COMMANDS = frozenset({M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_NAV_TAKEOFF,
                                M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_CMD_NAV_LOITER_UNLIM})
@@ -85,14 +92,18 @@ STATEFUL_COMMANDS = frozenset({M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_DO_SET_
 
 @runtime_checkable
 class EndpointVehicle(Protocol):
-    """What the endpoint needs of a vehicle: its parameters, a telemetry snapshot, its queued
-    STATUSTEXTs, and the commands a ground station can give (results are MAV_RESULT_*)."""
+    """What the endpoint needs of a vehicle: its parameters, a telemetry snapshot (and the state
+    estimate alone, for setpoints relative to the vehicle), its queued STATUSTEXTs, and the
+    commands a ground station can give (results are MAV_RESULT_*)."""
 
     @property
     def params(self) -> ParamStore: ...
 
     @property
     def armed(self) -> bool: ...
+
+    @property
+    def estimate(self) -> Estimate: ...
 
     def telemetry(self) -> Telemetry: ...
 
@@ -332,6 +343,19 @@ class Endpoint:
                     self._out.append((msg, peer))
         return self._flush()
 
+    def deferrable(self, data: bytes) -> bool:
+        """True if ``data`` is exactly one MAVLink packet of a kind that is never answered
+        (DEFERRABLE): handling it later, at the sim time it arrived, is the same to everyone."""
+        n = len(data)
+        if n >= 12 and data[0] == mavlink2.PROTOCOL_MARKER_V2:
+            size = 12 + data[1] + (SIGNATURE_LEN if data[2] & 0x01 else 0)
+            msg_id = data[7] | data[8] << 8 | data[9] << 16
+        elif n >= 8 and data[0] == mavlink2.PROTOCOL_MARKER_V1:
+            size, msg_id = 8 + data[1], data[5]
+        else:
+            return False
+        return size == n and msg_id in DEFERRABLE
+
     def next_due_s(self) -> float:
         """Earliest sim time at which ``tick`` has scheduled work (STATUSTEXT excepted)."""
         return min(min((p.schedule.next_due_s() for p in self._peers.values()), default=math.inf),
@@ -435,9 +459,10 @@ class Endpoint:
             self.vehicle.set_mode(msg.custom_mode)
 
     def _on_set_position_target_local_ned(self, msg: Message, peer: Peer, now_s: float) -> None:
-        t = self.vehicle.telemetry()
+        est = self.vehicle.estimate   # what telemetry() would report, without building all of it
         cmd = decode_local_ned(msg.coordinate_frame, msg.type_mask, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz),
-                               (msg.afx, msg.afy, msg.afz), msg.yaw, msg.yaw_rate, t.pos_ned_m, t.attitude_rad[2])
+                               (msg.afx, msg.afy, msg.afz), msg.yaw, msg.yaw_rate, (est.n_m, est.e_m, est.d_m),
+                               est.yaw_rad)
         self.vehicle.guided_setpoint(cmd)   # never ACKed
 
     # --- FOLLOW mode: other systems' positions go to the vehicle (AP_Follow::handle_msg) ---

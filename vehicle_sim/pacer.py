@@ -17,7 +17,9 @@ at which the endpoint has telemetry (or a parameter burst) due, or a datagram �
 every step due by then in one batched ``advance(n)``, split only at the endpoint's deadlines
 so that every message is built at exactly the sim time it is due. A datagram is handled after
 the steps due at its arrival, so a setpoint takes effect at the first step after it arrived;
-COMMAND_ACKs go out at once.
+COMMAND_ACKs go out at once. Datagrams that need no answer (setpoints, heartbeats, other
+vehicles' positions) are noted with their arrival step and handled at the next wake-up, at
+that step: nothing is sent in between, so no one can tell, and the flight is the same.
 
 At high speedups the endpoint is ticked at most once per ``MIN_TICK_WALL_S`` of wall time,
 counted in sim time (``MIN_TICK_WALL_S · speedup``) so that it stays deterministic: requested
@@ -112,6 +114,8 @@ class Tickable(Protocol):
 
     def next_due_s(self) -> float: ...
 
+    def deferrable(self, data: bytes) -> bool: ...
+
 
 class Runner:
     """Which steps to run and when to tick the endpoint; when to wake next. Pure: wall time is
@@ -120,7 +124,7 @@ class Runner:
     silence is taken for a stall and forgiven)."""
 
     def __init__(self, vehicle: Steppable, endpoint: Tickable, pacer: Pacer,
-                 min_tick_wall_s: float = MIN_TICK_WALL_S) -> None:
+                 min_tick_wall_s: float = MIN_TICK_WALL_S, defer: bool = True) -> None:
         self.vehicle = vehicle
         self.endpoint = endpoint
         self.pacer = pacer
@@ -130,9 +134,12 @@ class Runner:
         spacing_steps = 0 if math.isinf(speedup) else math.floor(min_tick_wall_s * speedup / self.dt_s + 1e-9)
         self.min_tick_sim_s = spacing_steps * self.dt_s
         self._last_tick_s = -math.inf
+        self.defer = defer
+        self._deferred: list[tuple[int, bytes, Hashable]] = []   # (arrival step, datagram, sender)
         self.ticks = 0          # endpoint ticks
         self.advances = 0       # advance(n) calls
         self.steps = 0
+        self.deferred = 0       # datagrams handled at the next wake-up
 
     def _next_tick_s(self) -> float:
         """Sim time of the next tick that has work: the endpoint's deadline, spaced by min_tick_sim_s."""
@@ -147,9 +154,21 @@ class Runner:
         self.ticks += 1
 
     def catch_up(self, wall_now_s: float) -> Outgoing:
-        """Run the steps due by ``wall_now_s``, ticking the endpoint at the step of each deadline."""
+        """Run the steps due by ``wall_now_s``, ticking the endpoint at the step of each deadline;
+        deferred datagrams are handled on the way, each at the step it arrived at."""
         out: Outgoing = []
-        n = self.pacer.due(wall_now_s)
+        pacer = self.pacer
+        target = pacer.steps_done + pacer.due(wall_now_s)
+        if self._deferred:
+            pending, self._deferred = self._deferred, []
+            for step, data, addr in pending:
+                self._run(step - pacer.steps_done, out)
+                out += self.endpoint.receive(data, addr, self.vehicle.time_s)
+        self._run(target - pacer.steps_done, out)
+        return out
+
+    def _run(self, n: int, out: Outgoing) -> None:
+        """``n`` steps (none if n <= 0), split at the endpoint's deadlines, ticking at each."""
         vehicle, dt = self.vehicle, self.dt_s
         ticked = False
         while True:
@@ -158,8 +177,8 @@ class Runner:
                 self._tick(out)
                 ticked = True   # at least one step before the next tick: never spins on a deadline
                 continue
-            if n == 0:
-                return out
+            if n <= 0:
+                return
             k = min(n, max(k, 1))
             vehicle.advance(k)
             self.pacer.done(k)
@@ -169,8 +188,18 @@ class Runner:
             ticked = False
 
     def on_datagrams(self, datagrams: Sequence[tuple[bytes, Hashable]], wall_now_s: float) -> Outgoing:
-        """Datagrams that arrived by ``wall_now_s``: the steps due first, then each datagram at the
-        vehicle's new sim time, then one tick (replies' STATUSTEXTs, newly enabled streams)."""
+        """Datagrams that arrived by ``wall_now_s``. If every one is deferrable (the endpoint would
+        send nothing back: setpoints, heartbeats, other vehicles' positions) they are only noted
+        with the step they arrived at and handled at the next wake-up, at that step — the same
+        flight, without running the physics and the endpoint on a wake-up of their own.
+        Otherwise (a command, a request): the steps due first, then each datagram at the new sim
+        time (deferred ones before, in order), then one tick (replies' STATUSTEXTs, newly enabled
+        streams)."""
+        if self.defer and all(self.endpoint.deferrable(data) for data, _ in datagrams):
+            step = self.pacer.steps_done + self.pacer.due(wall_now_s)
+            self._deferred += [(step, data, addr) for data, addr in datagrams]
+            self.deferred += len(datagrams)
+            return []
         out = self.catch_up(wall_now_s)
         now_s = self.vehicle.time_s
         for data, addr in datagrams:

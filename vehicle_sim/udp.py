@@ -85,15 +85,18 @@ def serve(vehicle: Steppable, endpoint: Endpoint, sock: UdpSocket, pacer: Pacer,
     """Run until ``should_stop()`` is true (checked at least every MAX_SELECT_S); returns the
     :class:`~vehicle_sim.pacer.Runner` (its counters say how the time was spent)."""
     runner = Runner(vehicle, endpoint, pacer)
-    fd = sock.sock
+    fds = [sock.sock]
+    sock.send_all(runner.catch_up(clock()))
     while not should_stop():
-        sock.send_all(runner.catch_up(clock()))
-        timeout = min(max(0.0, runner.wake_at() - clock()), MAX_SELECT_S)
+        wake_s = runner.wake_at()
+        timeout = min(max(0.0, wake_s - clock()), MAX_SELECT_S)
         try:
-            readable, _, _ = select.select([fd], [], [], timeout)
+            readable, _, _ = select.select(fds, [], [], timeout)
         except InterruptedError:
             continue
+        now = clock()
         if readable:
-            datagrams = sock.recv_all()
-            sock.send_all(runner.on_datagrams(datagrams, clock()))
+            sock.send_all(runner.on_datagrams(sock.recv_all(), now))
+        if not readable or now >= wake_s:   # a deadline, or the stop check: deferred datagrams too
+            sock.send_all(runner.catch_up(now))
     return runner

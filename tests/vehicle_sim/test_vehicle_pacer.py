@@ -114,33 +114,30 @@ class _Station:
         return sorted(out, key=lambda e: e[0])
 
 
-def _fly_runner(script: list[tuple[float, bytes]], end_s: float, speedup: float = 1.0,
-                late_s: float = 30e-6) -> tuple[Vehicle, Runner, list[tuple[float, bytes]], int, list[int]]:
-    """Drive a Runner as udp.serve does: sleep until wake_at() or the next datagram (woken ``late_s``
-    after the deadline, as a real select() is); returns vehicle, runner, (wall, packet) sent, wake-ups
-    and the step at which each datagram was handled."""
+def _fly_runner(script: list[tuple[float, bytes]], end_s: float, speedup: float = 1.0, late_s: float = 30e-6,
+                defer: bool = True) -> tuple[Vehicle, Runner, list[tuple[float, bytes]], int]:
+    """Drive a Runner as udp.serve does: sleep until wake_at() (woken ``late_s`` after it, as a real
+    select() is), at most 0.1 s, or the next datagram; returns the vehicle, the runner, the
+    (wall, packet)s sent and the number of wake-ups."""
     v = Vehicle(1)
-    runner = Runner(v, Endpoint(v, 1, outputs=[GCS]), Pacer(v.dt_s, speedup, anchor_wall_s=0.0))
+    runner = Runner(v, Endpoint(v, 1, outputs=[GCS]), Pacer(v.dt_s, speedup, anchor_wall_s=0.0), defer=defer)
     wall, wakes, i = 0.0, 0, 0
-    sent: list[tuple[float, bytes]] = []
-    handled_at: list[int] = []
+    sent = [(wall, b) for b, _ in runner.catch_up(wall)]
     while wall < end_s:
-        sent += [(wall, b) for b, _ in runner.catch_up(wall)]
-        nxt = min(runner.wake_at() + late_s, wall + 0.1)
-        if i < len(script) and script[i][0] <= nxt:
-            wall = script[i][0]
+        wake_s = runner.wake_at()
+        nxt = max(wall, min(wake_s + late_s, wall + 0.1))
+        readable = i < len(script) and script[i][0] <= nxt
+        wall = script[i][0] if readable else nxt
+        wakes += 1
+        if readable:
             batch = []
             while i < len(script) and script[i][0] <= wall:
                 batch.append((script[i][1], GCS))
                 i += 1
-            out = runner.on_datagrams(batch, wall)
-            handled_at += [runner.pacer.steps_done] * len(batch)
-            sent += [(wall, b) for b, _ in out]
-        else:
-            wall = max(nxt, wall)
-        wakes += 1
-    sent += [(wall, b) for b, _ in runner.catch_up(wall)]
-    return v, runner, sent, wakes, handled_at
+            sent += [(wall, b) for b, _ in runner.on_datagrams(batch, wall)]
+        if not readable or wall >= wake_s:
+            sent += [(wall, b) for b, _ in runner.catch_up(wall)]
+    return v, runner, sent, wakes
 
 
 def _decode_all(sent: list[tuple[float, bytes]]) -> list[tuple[float, mavlink2.MAVLink_message]]:
@@ -148,26 +145,27 @@ def _decode_all(sent: list[tuple[float, bytes]]) -> list[tuple[float, mavlink2.M
     return [(w, m) for w, b in sent for m in (p.parse_buffer(b) or [])]
 
 
-def test_runner_flight_is_bit_identical_to_stepping_once_per_step() -> None:
+@pytest.mark.parametrize("defer", [True, False])
+def test_runner_flight_is_bit_identical_to_stepping_once_per_step(defer: bool) -> None:
     """Batched steps between network events fly exactly the flight of one step per wake-up with
-    each datagram handled at the step it arrived after (what the loop did before batching)."""
+    each datagram handled at the step due when it arrived (what the loop did before batching),
+    whether the setpoints are handled at once or at the next wake-up."""
     script = _Station().script(fly_s=6.0)
-    v, runner, _sent, _wakes, handled_at = _fly_runner(script, end_s=14.0)
+    v, runner, _sent, _wakes = _fly_runner(script, end_s=14.0, defer=defer)
+    assert (runner.deferred > 100) is defer
     ref = Vehicle(1)
     ep = Endpoint(ref, 1, outputs=[GCS])
-    for (_t, data), step in zip(script, handled_at, strict=True):
-        ref.advance(step - round(ref.time_s / ref.dt_s))
+    for t, data in script:
+        ref.advance(math.floor(t / DT + 1e-9) - round(ref.time_s / ref.dt_s))
         ep.receive(data, GCS, ref.time_s)
     ref.advance(runner.pacer.steps_done - round(ref.time_s / ref.dt_s))
     assert ref.time_s == v.time_s and ref.truth == v.truth and ref.estimate == v.estimate
-    for (t, _), step in zip(script, handled_at, strict=True):   # handled at the step due at its arrival
-        assert step == math.floor(t / DT + 1e-9)
     assert v.armed and -v.truth.d_m > 5.0
 
 
 def test_runner_wakes_for_deadlines_and_datagrams_not_for_steps() -> None:
     script = _Station().script(fly_s=10.0)
-    v, runner, sent, wakes, _ = _fly_runner(script, end_s=18.0)
+    v, runner, sent, wakes = _fly_runner(script, end_s=18.0)
     datagrams = len(script)
     per_s = (wakes - datagrams) / 18.0
     assert per_s <= 21.0, f"{per_s:.1f} wake-ups per second besides datagrams (deadlines are 20 Hz)"
@@ -197,9 +195,31 @@ def test_runner_acks_commands_at_once_with_their_statustext() -> None:
     assert v.time_s == pytest.approx(0.5)                     # the steps due were run first
 
 
+def test_runner_defers_only_what_is_never_answered() -> None:
+    st = _Station()
+    m, M = st.mav, mavlink2
+    v = Vehicle(1)
+    runner = Runner(v, Endpoint(v, 1, outputs=[GCS]), Pacer(v.dt_s, 1.0, anchor_wall_s=0.0))
+    runner.catch_up(0.0)
+    setpoint = st.pack(m.set_position_target_local_ned_encode(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 1479, 0, 0, 0,
+                                                                1, 0, 0, 0, 0, 0, 0, 0))
+    hb = st.pack(m.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE))
+    ping = st.pack(m.command_long_encode(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_SYSTEM_TIME,
+                                         0, 0, 0, 0, 0, 0))
+    ep = runner.endpoint
+    assert ep.deferrable(setpoint) and ep.deferrable(hb)
+    assert not ep.deferrable(ping) and not ep.deferrable(setpoint + hb) and not ep.deferrable(setpoint[:-1])
+    assert runner.on_datagrams([(setpoint, GCS), (hb, GCS)], 0.0101) == [] and runner.deferred == 2
+    assert v.time_s == 0.0 and ep.stats.rx_packets == 0                # noted, not handled yet
+    out = _decode_all([(0.02, b) for b, _ in runner.on_datagrams([(ping, GCS)], 0.02)])
+    assert [msg.get_type() for _, msg in out][:2] == ["COMMAND_ACK", "SYSTEM_TIME"]   # answered at once
+    assert ep.stats.rx_packets == 3 and v.time_s == pytest.approx(0.02)   # the earlier two first, in order
+    assert runner.deferred == 2
+
+
 def test_runner_spaces_ticks_at_high_speedup() -> None:
     script = [(t / 100.0, b) for t, b in _Station().script(fly_s=0.0)[:6]]   # the stream requests
-    v, _, sent, _, _ = _fly_runner(script, end_s=0.1, speedup=100.0, late_s=0.0)
+    v, _, sent, _ = _fly_runner(script, end_s=0.1, speedup=100.0, late_s=0.0)
     times = sorted({m.time_boot_ms for _, m in _decode_all(sent) if m.get_type() == "ATTITUDE"})
     gaps = [b - a for a, b in itertools.pairwise(times)]
     assert v.time_s == pytest.approx(10.0, abs=0.01)

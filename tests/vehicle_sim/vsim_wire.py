@@ -19,6 +19,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from vehicle_sim.autopilot import Estimate
 from vehicle_sim.endpoint import Endpoint, EndpointVehicle
 from vehicle_sim.modes import Mode
 from vehicle_sim.params import ParamStore
@@ -65,6 +66,10 @@ class RecordingVehicle:
     @property
     def armed(self) -> bool:
         return self.inner.armed
+
+    @property
+    def estimate(self) -> Estimate:
+        return self.inner.estimate
 
     def telemetry(self) -> Telemetry:
         return self.inner.telemetry()
