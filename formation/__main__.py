@@ -50,7 +50,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="override sim.seed")
     p.add_argument("--pos-noise-m", type=float, help="GPS-like position noise σ, m")
     p.add_argument("--vel-noise-m-s", type=float, help="velocity noise σ, m/s")
-    p.add_argument("--delay-s", type=float, help="command delay, s")
+    p.add_argument("--delay-s", type=float, help="setpoint delay (downlink: the law's command acts this late), s")
+    p.add_argument("--telemetry-delay-s", type=float,
+                   help="telemetry delay (uplink: the law sees the vehicles this late), s")
     p.add_argument("--drop", type=float, help="probability of dropping each setpoint, [0, 1)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress output")
@@ -131,6 +133,7 @@ def _run(args: argparse.Namespace) -> int:
         sim_changes: dict[str, Any] = {}
         for opt, key in (("start", "start"), ("seed", "seed"), ("pos_noise_m", "pos_noise_m"),
                          ("vel_noise_m_s", "vel_noise_m_s"), ("delay_s", "command_delay_s"),
+                         ("telemetry_delay_s", "telemetry_delay_s"),
                          ("drop", "drop_probability")):
             if getattr(args, opt) is not None:
                 sim_changes[key] = getattr(args, opt)
