@@ -302,7 +302,10 @@ def _run(args: argparse.Namespace, sock: UdpSocket, outputs: list[tuple[str, int
         print(f"vehicle_sim: sysid {args.sysid} on udp {bound_host}:{bound_port} -> {outs} "
               f"(speedup {args.speedup:g}x, {1.0 / vehicle.dt_s:g} Hz"
               f"{', signing on' if signing is not None else ''})", flush=True)
-        serve(vehicle, endpoint, sock, pacer, should_stop=lambda: stop)
+        runner = serve(vehicle, endpoint, sock, pacer, should_stop=lambda: stop)
+        logger.info("sysid %d: %d wake-ups, %d steps in %d advance() calls, %d endpoint ticks, %d datagrams "
+                    "handled at the next wake-up, %d pacer slips", args.sysid, runner.wakeups, runner.steps,
+                    runner.advances, runner.ticks, runner.deferred, pacer.slips)
         endpoint.drop_log.flush()
         sock.log.flush()
         st = endpoint.stats

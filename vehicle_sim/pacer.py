@@ -140,6 +140,7 @@ class Runner:
         self.advances = 0       # advance(n) calls
         self.steps = 0
         self.deferred = 0       # datagrams handled at the next wake-up
+        self.wakeups = 0        # counted by the shell
 
     def _next_tick_s(self) -> float:
         """Sim time of the next tick that has work: the endpoint's deadline, spaced by min_tick_sim_s."""

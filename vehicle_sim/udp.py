@@ -95,6 +95,7 @@ def serve(vehicle: Steppable, endpoint: Endpoint, sock: UdpSocket, pacer: Pacer,
         except InterruptedError:
             continue
         now = clock()
+        runner.wakeups += 1
         if readable:
             sock.send_all(runner.on_datagrams(sock.recv_all(), now))
         if not readable or now >= wake_s:   # a deadline, or the stop check: deferred datagrams too
