@@ -210,12 +210,23 @@ def _decode_dataclass(cls: type, data: Any, where: str) -> Any:
 
 
 
+MAX_PAYLOAD_BYTES = 1 << 16  # no payload of ours is anywhere near this; a bigger one is refused unread
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a JSON number")
+
+
 def _loads(payload: bytes | str, what: str) -> dict[str, Any]:
+    if len(payload) > MAX_PAYLOAD_BYTES:
+        raise SchemaError(f"{what}: payload of {len(payload)} bytes (at most {MAX_PAYLOAD_BYTES})")
     try:
         text = payload.decode("utf-8") if isinstance(payload, (bytes, bytearray, memoryview)) else payload
-        data = json.loads(text)
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        data = json.loads(text, parse_constant=_no_constant)  # NaN / Infinity are not JSON
+    except (UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError is a ValueError
         raise SchemaError(f"{what}: not valid JSON ({exc})") from exc
+    except RecursionError:
+        raise SchemaError(f"{what}: JSON nested too deep") from None
     if not isinstance(data, dict):
         raise SchemaError(f"{what}: expected a JSON object, got {type(data).__name__}")
     if "v" not in data:
@@ -379,6 +390,11 @@ class Event(_Payload):
             raise ValueError(f"severity {self.severity} out of range 0..7")
 
 
+MAX_OFFSET_M = 1000.0
+MAX_OFFSETS = 255
+MAX_TEXT = 64
+
+
 @dataclass(frozen=True)
 class CommandRequest(_Payload):
     """Query payload on ``skein/<fleet>/cmd/<verb>``. ``sysid`` None means fleet-wide."""
@@ -404,6 +420,17 @@ class CommandRequest(_Payload):
             raise ValueError("set_mode needs 'mode'")
         if self.verb == "set_shape" and not self.shape and not self.offsets:
             raise ValueError("set_shape needs 'shape' or 'offsets'")
+        for x, y in self.offsets or ():
+            if not (math.isfinite(x) and math.isfinite(y)) or max(abs(x), abs(y)) > MAX_OFFSET_M:
+                raise ValueError(f"set_shape offset ({x}, {y}) must be finite and within ±{MAX_OFFSET_M:g} m")
+        if self.offsets is not None and len(self.offsets) > MAX_OFFSETS:
+            raise ValueError(f"set_shape: {len(self.offsets)} offsets (at most {MAX_OFFSETS})")
+        if self.alt_m is not None and not math.isfinite(self.alt_m):
+            raise ValueError("alt_m must be a finite number")
+        for name in ("mode", "shape", "source"):
+            value = getattr(self, name)
+            if value is not None and len(value) > MAX_TEXT:
+                raise ValueError(f"{name} longer than {MAX_TEXT} characters")
 
     def describe(self) -> str:
         target = "all" if self.sysid is None else f"vehicle {self.sysid}"

@@ -163,3 +163,26 @@ def test_formation_status_settled_rms_and_settle_s():
     del data["rms_settled_m"], data["settle_s"], data["followers"][0]["rms_settled_m"]
     old = FormationStatus.from_json(json.dumps(data))
     assert old.rms_settled_m is None and old.settle_s == 5.0 and old.followers[0].rms_settled_m is None
+
+
+def test_hostile_command_payloads_get_a_clear_error_never_a_traceback():
+    import json as _json
+
+    import pytest as _pytest
+
+    from gcs.bus.schema import CommandRequest as _Req
+    from gcs.bus.schema import SchemaError as _SchemaError
+
+    huge = '{"v": 1, "verb": "land", "source": ' + "[" * 100_000 + "]" * 100_000 + "}"
+    with _pytest.raises(_SchemaError, match="at most"):  # refused unread
+        _Req.from_json(huge)
+    deep = '{"v": 1, "verb": "land", "source": ' + "[" * 30_000 + "]" * 30_000 + "}"
+    with _pytest.raises(_SchemaError, match="nested too deep"):
+        _Req.from_json(deep)
+    with _pytest.raises(_SchemaError, match="not a JSON number"):
+        _Req.from_json('{"v": 1, "verb": "takeoff", "alt_m": NaN}')
+    bad = {"v": 1, "verb": "set_shape", "offsets": [[1e9, 0.0]]}
+    with _pytest.raises(_SchemaError, match="finite and within"):
+        _Req.from_json(_json.dumps(bad))
+    with _pytest.raises(_SchemaError, match="longer than"):
+        _Req.from_json(_json.dumps({"v": 1, "verb": "set_mode", "mode": "x" * 1000}))
