@@ -33,7 +33,7 @@ from vehicle_sim.telemetry import Home
 from vehicle_sim.udp import UdpSocket, serve
 from vehicle_sim.vehicle import Vehicle
 
-logger = logging.getLogger(__name__)
+logger = logging.getLogger("vehicle_sim.cli")   # not __name__: that is "__main__" under python -m
 
 DEFAULT_GCS = "127.0.0.1:14550"
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")

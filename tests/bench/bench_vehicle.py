@@ -1,20 +1,28 @@
 """Benchmark one simulated vehicle: physics+autopilot steps/s and the real-time factor it sustains.
 
-    python tests/bench/bench_vehicle.py [--seconds 60] [--speedup 1000] [--skip-process]
+    python tests/bench/bench_vehicle.py [--seconds 60] [--speedups 400 600 1000] [--wall 5]
+                                        [--rt-window 20] [--skip-process]
 
-1. In-process, fake clock, as fast as possible: a Vehicle flying GUIDED velocity + yaw-rate
-   setpoints at 10 Hz, with its Endpoint streaming telemetry at QGC-like rates (QGC's ArduPilot
-   stream requests plus HOME_POSITION and EXTENDED_SYS_STATE at 1 Hz) to one peer.
-2. The real process: `vehicle_sim --speedup X` over UDP loopback, same rates requested by a
-   pymavlink client; the real-time factor is sim time (time_boot_ms) / wall time, plus the
-   command round-trip latency percentiles.
-Target: ≥ 50× real time at 400 Hz on one core.
+1. In-process, as fast as possible: the physics + autopilot alone (one step per call, and
+   batched ``advance(400)``: the ceiling of any process), then a Vehicle flying GUIDED velocity +
+   yaw-rate setpoints at 10 Hz with its Endpoint streaming telemetry at QGC-like rates (QGC's
+   ArduPilot stream requests plus HOME_POSITION and EXTENDED_SYS_STATE at 1 Hz) to one peer.
+2. The real process at ``--speedup X`` for each X of ``--speedups``, over UDP loopback, the same
+   rates requested by a pymavlink client, setpoints at 20 Hz of sim time (at most 200 per wall
+   second): the real-time factor it sustains (sim time from time_boot_ms / wall time) against the
+   one asked, its CPU (utime + stime from /proc over the window), messages received per second,
+   the command round-trip latency percentiles, and the loop's own counters (wake-ups, pacer slips).
+3. The real process at real time with the gcs's stream rates and 20 Hz setpoints (bench_fleet's
+   load generator with N = 1): CPU % of one core, real-time factor, telemetry gaps, ACK round trip.
+Targets (issue 11): ≥ 1000× real time sustained within 5 %; ≤ 1.5 % of a core at real time.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
+import re
 import select
 import socket
 import statistics
@@ -27,6 +35,11 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from vehicle_sim.endpoint import Endpoint
 from vehicle_sim.modes import Mode
 from vehicle_sim.vehicle import Vehicle
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import bench_fleet  # the load generator and the /proc CPU reader, next to this file
+
+REPO = bench_fleet.REPO
 
 M = mavlink2
 GCS = ("127.0.0.1", 14550)
@@ -50,17 +63,18 @@ def pack(mav: mavlink2.MAVLink, msg) -> bytes:
     return buf
 
 
-def bench_physics(seconds: float) -> float:
+def bench_physics(seconds: float, batch: int = 1) -> float:
+    """Steps per second of the physics + autopilot flying a take-off, ``batch`` steps per call."""
     v = Vehicle(1)
     v.run(2.5)
     v.set_mode(Mode.GUIDED)
     v.arm()
     v.takeoff(10.0)
-    n = round(seconds / v.dt_s)
+    calls = max(1, round(seconds / v.dt_s / batch))
     t0 = time.perf_counter()
-    for _ in range(n):
-        v.step()
-    return n / (time.perf_counter() - t0)
+    for _ in range(calls):
+        v.advance(batch)
+    return calls * batch / (time.perf_counter() - t0)
 
 
 def bench_in_process(seconds: float) -> dict[str, float]:
@@ -107,8 +121,8 @@ def bench_process(speedup: float, wall_s: float) -> dict[str, float]:
     sock.bind(("127.0.0.1", 0))
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
     proc = subprocess.Popen([sys.executable, "-m", "vehicle_sim.cli", "--port", str(_free_port()), "--gcs",
-                             f"127.0.0.1:{sock.getsockname()[1]}", "--speedup", str(speedup)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                             f"127.0.0.1:{sock.getsockname()[1]}", "--speedup", f"{speedup:g}", "--log-level", "INFO"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=REPO)
     gcs = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
     rx = mavlink2.MAVLink(None)
     rx.robust_parsing = True
@@ -137,13 +151,16 @@ def bench_process(speedup: float, wall_s: float) -> dict[str, float]:
                     gcs.command_long_encode(1, 1, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0, 10.0)):
             sock.sendto(pack(gcs, msg), addr)
         next_sp = time.monotonic() + 1.0
-        t_end = time.monotonic() + wall_s
+        sp_period = max(1.0 / (20.0 * speedup), 1.0 / 200.0)
+        t_start = time.monotonic()
+        cpu0 = bench_fleet.cpu_ticks(proc.pid)
+        t_end = t_start + wall_s
         pending: float | None = None
         next_cmd = time.monotonic()
         while time.monotonic() < t_end:
             now = time.monotonic()
             if now >= next_sp:   # after the climb: circle at 2 m/s, turning
-                next_sp = now + 0.005
+                next_sp = now + sp_period
                 sock.sendto(pack(gcs, gcs.set_position_target_local_ned_encode(
                     0, 1, 1, M.MAV_FRAME_BODY_NED, 1479, 0, 0, 0, 2.0, 0, 0, 0, 0, 0, 0, 0.3)), addr)
             if pending is None and now >= next_cmd:
@@ -164,35 +181,55 @@ def bench_process(speedup: float, wall_s: float) -> dict[str, float]:
                     rtts.append(time.monotonic() - pending)
                     pending = None
                     next_cmd = time.monotonic() + 0.02
+        cpu_pct = 100.0 * (bench_fleet.cpu_ticks(proc.pid) - cpu0) / bench_fleet.CLK_TCK / (time.monotonic() - t_start)
     finally:
         proc.terminate()
-        proc.wait(timeout=10)
+        err = proc.communicate(timeout=10)[1] or ""
         sock.close()
+    m = re.search(r"(\d+) wake-ups, (\d+) steps .* (\d+) pacer slips", err)
+    wakeups, slips = (int(m.group(1)), int(m.group(3))) if m else (-1, -1)
     (w0, s0), (w1, s1) = samples[len(samples) // 10], samples[-1]
     rtts.sort()
     q = statistics.quantiles(rtts, n=100) if len(rtts) >= 2 else [math.nan] * 99
     return {"rtf": (s1 - s0) / 1000.0 / (w1 - w0), "msgs_per_wall_s": received / wall_s, "alt_m": alt_m,
+            "cpu_pct": cpu_pct, "wakeups": wakeups, "slips": slips,
             "rtt_p50_ms": 1e3 * q[49], "rtt_p95_ms": 1e3 * q[94], "rtt_p99_ms": 1e3 * q[98], "commands": len(rtts)}
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="sim seconds for the in-process runs")
-    ap.add_argument("--speedup", type=float, default=1000.0, help="--speedup for the process run")
-    ap.add_argument("--wall", type=float, default=5.0, help="wall seconds for the process run")
-    ap.add_argument("--skip-process", action="store_true")
-    args = ap.parse_args()
-    phys = bench_physics(args.seconds)
-    print(f"physics+autopilot only : {phys:9.0f} steps/s  = {phys / 400:6.1f}x real time at 400 Hz")
+    ap.add_argument("--speedups", type=float, nargs="*", default=[400.0, 600.0, 1000.0],
+                    help="--speedup of the process runs (default 400 600 1000; none: skip)")
+    ap.add_argument("--wall", type=float, default=5.0, help="wall seconds for each process run")
+    ap.add_argument("--rt-window", type=float, default=20.0, help="wall seconds of the real-time CPU run (0: skip)")
+    ap.add_argument("--skip-process", action="store_true", help="in-process figures only")
+    args = ap.parse_args(argv)
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs", flush=True)
+    for batch in (1, 400):
+        phys = bench_physics(args.seconds, batch)
+        print(f"physics+autopilot only : {phys:9.0f} steps/s  = {phys / 400:6.1f}x real time at 400 Hz "
+              f"({'one step per call' if batch == 1 else f'advance({batch}): the ceiling of the process'})",
+              flush=True)
     r = bench_in_process(args.seconds)
     print(f"in-process + endpoint  : {r['steps_per_s']:9.0f} steps/s  = {r['rtf']:6.1f}x real time at 400 Hz "
-          f"({r['msgs_per_sim_s']:.0f} msgs / {r['bytes_per_sim_s'] / 1000:.1f} kB per sim s, QGC-like rates)")
-    if not args.skip_process:
-        p = bench_process(args.speedup, args.wall)
-        print(f"process --speedup {args.speedup:g} : sustained {p['rtf']:6.1f}x real time, "
-              f"{p['msgs_per_wall_s']:.0f} msgs/s received; command RTT p50 {p['rtt_p50_ms']:.2f} ms, "
-              f"p95 {p['rtt_p95_ms']:.2f} ms, p99 {p['rtt_p99_ms']:.2f} ms ({p['commands']} commands; "
-              f"flying at {p['alt_m']:.1f} m)")
+          f"({r['msgs_per_sim_s']:.0f} msgs / {r['bytes_per_sim_s'] / 1000:.1f} kB per sim s, QGC-like rates, "
+          f"endpoint ticked after every step)", flush=True)
+    if args.skip_process:
+        return
+    for speedup in args.speedups:
+        p = bench_process(speedup, args.wall)
+        print(f"process --speedup {speedup:<5g}: sustained {p['rtf']:6.1f}x ({100 * p['rtf'] / speedup:5.1f} % of "
+              f"asked), CPU {p['cpu_pct']:5.1f} %, {p['msgs_per_wall_s']:.0f} msgs/s received; command RTT p50 "
+              f"{p['rtt_p50_ms']:.2f} ms, p95 {p['rtt_p95_ms']:.2f} ms, p99 {p['rtt_p99_ms']:.2f} ms "
+              f"({p['commands']} commands); {p['wakeups']} wake-ups, {p['slips']} pacer slips; "
+              f"flying at {p['alt_m']:.1f} m", flush=True)
+    if args.rt_window > 0:
+        f = bench_fleet.run_fleet(1, args.rt_window)
+        print(f"process at real time, gcs stream rates + 20 Hz setpoints: CPU {f['cpu_mean']:.2f} % of a core, "
+              f"RTF {f['rtf_min']:.4f}, GLOBAL_POSITION_INT {f['gpi_hz_mean']:.1f} Hz (p99 gap "
+              f"{f['gap_p99_ms_worst']:.1f} ms), ACK RTT p50 {f['rtt_p50_ms']:.2f} ms p99 {f['rtt_p99_ms']:.2f} ms",
+              flush=True)
 
 
 if __name__ == "__main__":
