@@ -177,6 +177,7 @@ def mission_plan(sc: Scenario, duration_s: float | None = None) -> MissionPlan:
         sc.fleet, sc.formation, leader=sc.leader, trajectory=sc.trajectory,
         duration_s=sc.flight_duration_s() if duration_s is None else duration_s, end_action=end_action,
         connect_timeout_s=float(g.get("connect_timeout_s", 30.0)),
+        preflight_timeout_s=float(g.get("preflight_timeout_s", 90.0)),
         takeoff_timeout_s=float(g.get("takeoff_timeout_s", 60.0)),
         land_timeout_s=float(g.get("land_timeout_s", 120.0)),
         hold_timeout_s=float(g.get("hold_timeout_s", 60.0)),

@@ -60,7 +60,8 @@ class GcsSection:
     speedup: float = 1.0
     duration_s: float | None = None  # formation flight time; default: the trajectory's
     log_dir: str = "logs"
-    connect_timeout_s: float = 30.0  # sim seconds to hear every vehicle and pass preflight
+    connect_timeout_s: float = 30.0  # sim seconds to hear every vehicle
+    preflight_timeout_s: float = 90.0  # ... and for every vehicle to be ready to arm (a cold ArduCopter: ~42 s)
     takeoff_timeout_s: float = 60.0
     land_timeout_s: float = 120.0
     hold_timeout_s: float = 60.0  # a headless mission held this long with no command lands (end_action)
@@ -76,7 +77,8 @@ class GcsSection:
             raise ValueError(f"speedup must be > 0, got {self.speedup}")
         if self.duration_s is not None and not self.duration_s > 0.0:
             raise ValueError(f"duration_s must be > 0, got {self.duration_s}")
-        for name in ("connect_timeout_s", "takeoff_timeout_s", "land_timeout_s", "hold_timeout_s"):
+        for name in ("connect_timeout_s", "preflight_timeout_s", "takeoff_timeout_s", "land_timeout_s",
+                     "hold_timeout_s"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be > 0")
         env = self.signing_passphrase_env
@@ -153,7 +155,8 @@ class GcsConfig:
         g = self.gcs
         return MissionPlan.build(self.fleet, self.formation, leader=self.leader, trajectory=self.trajectory,
                                  duration_s=self.flight_duration_s(), end_action=g.end_action,
-                                 connect_timeout_s=g.connect_timeout_s, takeoff_timeout_s=g.takeoff_timeout_s,
+                                 connect_timeout_s=g.connect_timeout_s, preflight_timeout_s=g.preflight_timeout_s,
+                                 takeoff_timeout_s=g.takeoff_timeout_s,
                                  land_timeout_s=g.land_timeout_s, hold_timeout_s=g.hold_timeout_s,
                                  reacquire=g.reacquire)
 

@@ -201,6 +201,7 @@ class Mission:
     _traj_t0_s: float = 0.0  # trajectory time at fly start (0, or where a resumed flight was)
     _held_s: float = 0.0  # formation time spent held (not flight time)
     _lost: tuple[int, ...] = ()  # vehicles the formation went on without (failover, dropped followers)
+    _waiting_for: dict[int, tuple[NotReady, ...]] = field(default_factory=dict)  # preflight's latest
     _failure: Failure | None = None  # entering FAILED: why
     _waiters: list[_Waiter] = field(default_factory=list)
     _next_cmd_id: int = 1
@@ -370,9 +371,9 @@ class Mission:
     def _enter_failed(self, now_s: float) -> None:
         failure = self._failure
         assert failure is not None
-        self._emit(Notice(NoticeKind.FAILED, Severity.ERROR, failure.sysid, failure=failure))
-        self.result = MissionResult(False, failure, self.interrupted)
         holders = self._flying_reachable(failure.uncommanded, need_down_check=False)
+        self._emit(Notice(NoticeKind.FAILED, Severity.ERROR, failure.sysid, {"holding": holders}, failure=failure))
+        self.result = MissionResult(False, failure, self.interrupted)
         was_controlling = self._active_before
         self._set_chains({s: (act.HOLD,) for s in holders}, now_s)
         if was_controlling:
@@ -514,9 +515,14 @@ class Mission:
             self._notice(NoticeKind.PREFLIGHT_PASSED,
                          waiting=self.policy.decisions[Decision.AFTER_PREFLIGHT] is Phase.READY)
             self._fire(Trigger.PREFLIGHT_PASSED, now_s)
-        elif self.started_s is not None and now_s - self.started_s > self.plan.connect_timeout_s:
+        elif self.started_s is not None and now_s - self.started_s > self.plan.preflight_timeout_s:
             self._fail(Failure(FailureKind.PREFLIGHT_TIMEOUT, data={"problems": problems,
-                                                                    "timeout_s": self.plan.connect_timeout_s}), now_s)
+                                                                    "timeout_s": self.plan.preflight_timeout_s}),
+                       now_s)
+        elif problems != self._waiting_for:
+            # Say what the fleet is waiting for whenever it changes (a cold start takes ~40 s).
+            self._notice(NoticeKind.WAITING, problems=problems)
+        self._waiting_for = problems
 
     def _reacquire(self, airborne: list[int], now_s: float) -> None:
         """A fleet already in the air (the ground station restarted): nothing is armed, taken off or

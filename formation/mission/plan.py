@@ -27,7 +27,10 @@ class MissionPlan:
     leader_params: LeaderParams = field(default_factory=LeaderParams)
     duration_s: float = 60.0  # formation flight time from formation start
     end_action: Literal["land", "rtl"] = "land"
-    connect_timeout_s: float = 30.0  # hear everyone and pass preflight
+    connect_timeout_s: float = 30.0  # hear everyone
+    # ... and be ready to arm, from the mission's start: a cold-started real ArduCopter has its EKF
+    # position estimate ~42 s after boot (measured on ArduCopter 4.7 SITL), so allow 90 s.
+    preflight_timeout_s: float = 90.0
     takeoff_timeout_s: float = 60.0  # arm, and take off
     land_timeout_s: float = 120.0
     hold_timeout_s: float = 60.0  # an automatic mission held this long with no command lands
@@ -68,6 +71,7 @@ class MissionPlan:
         duration_s: float,
         end_action: Literal["land", "rtl"] = "land",
         connect_timeout_s: float = 30.0,
+        preflight_timeout_s: float = 90.0,
         takeoff_timeout_s: float = 60.0,
         land_timeout_s: float = 120.0,
         hold_timeout_s: float = 60.0,
@@ -86,6 +90,7 @@ class MissionPlan:
             duration_s=duration_s,
             end_action=end_action,
             connect_timeout_s=connect_timeout_s,
+            preflight_timeout_s=max(preflight_timeout_s, connect_timeout_s),
             takeoff_timeout_s=takeoff_timeout_s,
             land_timeout_s=land_timeout_s,
             hold_timeout_s=hold_timeout_s,

@@ -106,8 +106,8 @@ def problems_text(problems: dict[int, Sequence[object]]) -> str:
 
 def _failed(n: Notice) -> str:
     assert n.failure is not None
-    suffix = "" if n.failure.kind in HOLD_SAYING else "; every vehicle holds"
-    return f"FAILED: {failure_text(n.failure)}{suffix}"
+    quiet = n.failure.kind in HOLD_SAYING or n.data.get("holding") == []  # said, or nothing flies to hold
+    return f"FAILED: {failure_text(n.failure)}" + ("" if quiet else "; every vehicle holds")
 
 
 def _offsets(n: Notice) -> str:
@@ -134,6 +134,7 @@ NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
     NoticeKind.LANDING: lambda n: f"{n.data['what']} {n.data['reason']}",
     NoticeKind.INTERRUPTED: lambda n: f"{n.data['reason']}: landing the fleet",
     NoticeKind.OFFSETS: _offsets,
+    NoticeKind.WAITING: lambda n: "waiting: " + (problems_text(n.data["problems"]) or "nothing"),
     NoticeKind.REFUSED: lambda n: f"{_command_failed(n.data['refusal'])}; retrying in {n.data['retry_in_s']:g} s",
     NoticeKind.REACQUIRED: lambda n: (f"found vehicles {', '.join(map(str, n.data['airborne']))} already flying: "
                                       f"taken over as they are ({n.data['then']})"),

@@ -77,7 +77,7 @@ def test_link_loss_in_flight_holds_the_others(make_world):
 
 
 def test_failing_prearm_stops_in_preflight_naming_the_vehicle(make_world):
-    w = make_world(peer_kw={2: {"prearm_ok": False}}, connect_timeout_s=5.0)
+    w = make_world(peer_kw={2: {"prearm_ok": False}}, preflight_timeout_s=5.0)
     w.run(20.0)
     r = w.mission.result
     assert r is not None and not r.ok and r.failure.kind is FailureKind.PREFLIGHT_TIMEOUT
@@ -190,7 +190,7 @@ def test_an_arm_refused_while_the_vehicle_initialises_is_retried_with_its_reason
 
 
 def test_ardupilot_readiness_waits_for_the_ekf_position_estimate(make_world):
-    w = make_world(peer_kw={2: {}}, connect_timeout_s=3.0)
+    w = make_world(peer_kw={2: {}}, preflight_timeout_s=3.0)
     w.peers[2].ekf_position_ok = False  # GPS 3D fix and pre-arm healthy, but no position estimate yet
     w.run(20.0)
     r = w.mission.result
@@ -219,3 +219,13 @@ def test_a_command_whose_acks_are_all_lost_is_confirmed_by_telemetry(make_world)
     assert r is not None and r.ok, w.log()[-5:]
     assert not any(n.kind is NoticeKind.REFUSED for n in w.notices)
     assert w.peers[2].lose_acks < 10  # the ACKs were really lost
+
+
+def test_preflight_says_what_it_waits_for_and_a_failure_on_the_ground_holds_nobody(make_world):
+    w = make_world(peer_kw={2: {}}, preflight_timeout_s=3.0)
+    w.peers[2].ekf_position_ok = False
+    w.run(20.0)
+    waiting = [describe(n) for n in w.notices if n.kind is NoticeKind.WAITING]
+    assert "waiting: vehicle 2: no EKF position estimate yet" in waiting, waiting
+    failed = next(describe(n) for n in w.notices if n.kind is NoticeKind.FAILED)
+    assert not failed.endswith("every vehicle holds"), failed  # nothing is flying
