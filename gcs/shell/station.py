@@ -51,7 +51,7 @@ from gcs.mavlink.codec import Message
 from gcs.mavlink.commands import DEFAULT_RETRY_INTERVAL_S
 from gcs.mavlink.driver import MissionDriver
 from gcs.mavlink.fleet import Fleet
-from gcs.mavlink.link import DROP_LOG_INTERVAL_S, LinkConfig, LinkManager, UnknownVehicleError
+from gcs.mavlink.link import DROP_LOG_INTERVAL_S, LinkConfig, LinkManager, Outgoing, UnknownVehicleError
 from gcs.shell.rundir import RunDir, RunDirInUse, claim_run_dir
 from gcs.shell.spawn import SpawnedFleet
 from gcs.shell.tlog import TlogWriter
@@ -192,6 +192,23 @@ class GroundStation:
             for addr in self._out_addrs:
                 self.udp.transport.sendto(buf, addr)
 
+    def _route_from_out(self, peer_id: object, msg: Message) -> None:
+        """``--out`` routes both ways, as MAVProxy's outputs do: what a QGC or MAVProxy there sends
+        to a vehicle (parameters, commands, missions) goes to that vehicle's link, unmodified;
+        broadcast (target 0 or none) to every vehicle. The formation goes on; a vehicle the other
+        station takes over leaves its mode, and the mission holds the others as for any such change.
+        With signing on only what that station signed with the key gets here (the link drops the
+        rest, with a warning), so an output cannot command the fleet without the key."""
+        if peer_id not in self._out_addrs or msg.get_srcSystem() in self.fleet.proxies or self.udp is None:
+            return
+        target = getattr(msg, "target_system", 0)
+        sysids = [target] if target else list(self.fleet.sysids)
+        buf = bytes(msg.get_msgbuf())
+        for s in sysids:
+            vehicle = self.link.vehicles.get(s)
+            if vehicle is not None:
+                self.udp.flush([Outgoing(vehicle.peer_id, buf)])
+
     def _on_link_event(self, text: str) -> None:
         self.print(f"[gcs] {text}")  # a stream link (tcp) went down or came back
 
@@ -257,7 +274,7 @@ class GroundStation:
     async def _open_listener(self, host: str, port: int) -> UdpLink:
         try:
             return await UdpLink.open(self.link, host, port, clock=self.clock, on_message=self._on_message,
-                                      on_event=self._on_link_event)
+                                      on_event=self._on_link_event, on_message_from=self._route_from_out)
         except OSError as exc:
             where = f"udpin:{host}:{port}"
             if exc.errno == errno.EADDRINUSE:

@@ -150,10 +150,12 @@ class UdpLink(asyncio.DatagramProtocol):
         tlog: TlogWriter | None = None,
         on_event: Callable[[str], None] | None = None,
         tcp_reconnect_s: float = TCP_RECONNECT_S,
+        on_message_from: Callable[[PeerId, Message], None] | None = None,
     ) -> None:
         self.link = link
         self.clock = clock
         self.on_message = on_message
+        self.on_message_from = on_message_from  # the same, with the peer it came from (for routing)
         self.on_event = on_event
         self.tcp_reconnect_s = tcp_reconnect_s
         self.tlog = tlog
@@ -196,6 +198,8 @@ class UdpLink(asyncio.DatagramProtocol):
                     self.tlog.write_message(msg, time.time())
                 if self.on_message is not None:
                     self.on_message(msg)
+                if self.on_message_from is not None:
+                    self.on_message_from(peer_id, msg)
             except Exception as exc:  # a bug in a callback: the other messages and the link carry on
                 self.link.note_drop(peer_id, DROP_HANDLER_ERROR, now_s, error=exc,
                                     detail=f"{msg.get_type()} from sysid {msg.get_srcSystem()}: "

@@ -171,3 +171,47 @@ async def test_tcp_endpoint_reconnects_after_the_peer_drops_without_blocking_the
     finally:
         gcs.close()
         server.close()
+
+
+@pytest.mark.e2e
+def test_out_routes_both_ways_a_station_there_reads_a_vehicles_parameter(tmp_path):
+    """As MAVProxy's outputs: a QGC on --out can talk to a vehicle through the gcs."""
+    import time
+
+    qgc = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    qgc.bind(("127.0.0.1", 0))
+    qgc.settimeout(0.2)
+    gcs_port = free_udp_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", "5", "--duration", "20",
+         "--log-dir", str(tmp_path), "--listen", f"udpin:127.0.0.1:{gcs_port}",
+         "--out", f"udp:127.0.0.1:{qgc.getsockname()[1]}"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        mav = mavlink2.MAVLink(None, srcSystem=250, srcComponent=190)  # another station, not the gcs
+        rx = mavlink2.MAVLink(None)
+        got = None
+        deadline = time.monotonic() + 40
+        next_ask = 0.0
+        while got is None and time.monotonic() < deadline:
+            if time.monotonic() >= next_ask:
+                next_ask = time.monotonic() + 0.5
+                req = mav.param_request_read_encode(2, 1, b"WPNAV_SPEED", -1)
+                qgc.sendto(req.pack(mav), ("127.0.0.1", gcs_port))
+            try:
+                data = qgc.recv(65536)
+            except TimeoutError:
+                continue
+            for m in rx.parse_buffer(data) or []:
+                if m.get_type() == "PARAM_VALUE" and m.get_srcSystem() == 2 and m.param_id == "WPNAV_SPEED":
+                    got = m
+        assert got is not None, "no PARAM_VALUE from vehicle 2 came back through --out"
+        assert got.param_value > 0
+    finally:
+        proc.terminate()  # lands what flies, then stops its vehicles (a kill would orphan them)
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=10)
+        qgc.close()
