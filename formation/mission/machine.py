@@ -78,6 +78,7 @@ from formation.sliding_mode import LawState
 from formation.trajectory import Trajectory, TrajectorySample, make_trajectory
 
 UP_FRACTION = 0.95  # take-off done at this fraction of the altitude when there is no landed state
+WAITING_EVERY_S = 1.0  # preflight says what it waits for at most this often
 RETRY_FIRST_S = 1.0  # a start-up refusal is retried after this, doubling up to RETRY_MAX_S
 RETRY_MAX_S = 4.0
 RETRYING_PHASES = frozenset({Phase.ARM, Phase.TAKEOFF})  # start-up: the vehicle may still be initialising
@@ -201,7 +202,8 @@ class Mission:
     _traj_t0_s: float = 0.0  # trajectory time at fly start (0, or where a resumed flight was)
     _held_s: float = 0.0  # formation time spent held (not flight time)
     _lost: tuple[int, ...] = ()  # vehicles the formation went on without (failover, dropped followers)
-    _waiting_for: dict[int, tuple[NotReady, ...]] = field(default_factory=dict)  # preflight's latest
+    _waiting_for: dict[int, tuple[NotReady, ...]] = field(default_factory=dict)  # preflight's latest said
+    _waiting_said_s: float = -math.inf
     _failure: Failure | None = None  # entering FAILED: why
     _waiters: list[_Waiter] = field(default_factory=list)
     _next_cmd_id: int = 1
@@ -519,10 +521,11 @@ class Mission:
             self._fail(Failure(FailureKind.PREFLIGHT_TIMEOUT, data={"problems": problems,
                                                                     "timeout_s": self.plan.preflight_timeout_s}),
                        now_s)
-        elif problems != self._waiting_for:
-            # Say what the fleet is waiting for whenever it changes (a cold start takes ~40 s).
+        elif problems != self._waiting_for and now_s - self._waiting_said_s >= WAITING_EVERY_S:
+            # Say what the fleet is waiting for when it changes (a cold start takes ~40 s); at most
+            # once a second, so vehicles a tick apart do not print the same line twice.
             self._notice(NoticeKind.WAITING, problems=problems)
-        self._waiting_for = problems
+            self._waiting_for, self._waiting_said_s = problems, now_s
 
     def _reacquire(self, airborne: list[int], now_s: float) -> None:
         """A fleet already in the air (the ground station restarted): nothing is armed, taken off or
