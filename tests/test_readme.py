@@ -112,6 +112,11 @@ def _check(argv: list[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> 
         args = _parser().parse_args(argv[3:])
         load_scenario(ROOT / args.config)
         return "parsed, scenario loaded"
+    if prog in ("python", "python3") and argv[1:3] == ["-m", "gcs.shell.linkem"]:
+        from gcs.shell.linkem import build_parser as linkem_parser
+
+        linkem_parser().parse_args(argv[3:])
+        return "parsed (the link emulator: a long-running proxy)"
     if prog == "vehicle_sim":
         from vehicle_sim.cli import configure
 
