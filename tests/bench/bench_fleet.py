@@ -33,9 +33,11 @@ import statistics
 import struct
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import IO
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -106,6 +108,8 @@ class Peer:
     acks: dict[int, int] = field(default_factory=dict)               # command -> last result
     cpu0: int = 0
     cpu1: int = 0
+    retries: int = 0
+    log: IO[bytes] | None = None
 
     def pack(self, msg: mavlink2.MAVLink_message) -> bytes:
         buf = bytes(msg.pack(self.mav))
@@ -132,9 +136,11 @@ class LoadGen:
             cmd = [sys.executable, "-m", "vehicle_sim.cli", "--sysid", str(sysid), "--port", str(ports[i]),
                    "--bind", "127.0.0.1", "--gcs", f"127.0.0.1:{gcs_port}", "--speedup", f"{speedup:g}",
                    "--seed", str(sysid)]
-            proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, cwd=REPO)
+            log = tempfile.TemporaryFile()  # noqa: SIM115  (closed in close(); shown if the vehicle does not fly)
+            proc = subprocess.Popen([*cmd, "--log-level", "INFO"], stdout=subprocess.DEVNULL, stderr=log, env=env,
+                                    cwd=REPO)
             mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
-            self.peers[sysid] = Peer(sysid, ports[i], proc, mav)
+            self.peers[sysid] = Peer(sysid, ports[i], proc, mav, log=log)
         hb = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
         self.heartbeat = bytes(hb.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
                                                    M.MAV_STATE_ACTIVE).pack(hb))
@@ -196,9 +202,11 @@ class LoadGen:
                 peer.probe = peer.pack(peer.mav.command_long_encode(
                     peer.sysid, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_SYSTEM_TIME, 0, 0, 0, 0, 0, 0))
                 peer.stage, peer.stage_s = 3, now
-            elif now - peer.stage_s > 3.0 and peer.acks.get(M.MAV_CMD_NAV_TAKEOFF) != M.MAV_RESULT_ACCEPTED:
+            elif ((now - peer.stage_s > 3.0 and peer.acks.get(M.MAV_CMD_NAV_TAKEOFF) != M.MAV_RESULT_ACCEPTED)
+                  or now - peer.stage_s > 20.0):
                 self._takeoff(peer)   # retry: a command was lost or refused (e.g. not yet locked)
                 peer.stage_s = now
+                peer.retries += 1
 
     def _takeoff(self, peer: Peer) -> None:
         for cmd, p1, p2, p7 in ((M.MAV_CMD_DO_SET_MODE, 1, GUIDED, 0), (M.MAV_CMD_COMPONENT_ARM_DISARM, 1, 0, 0),
@@ -216,8 +224,11 @@ class LoadGen:
         while not done():
             now = time.monotonic()
             if now > t_end:
+                stuck = [p for p in peers if p.stage < 3]
                 raise RuntimeError(f"timed out waiting for {what}: " + ", ".join(
-                    f"{p.sysid}:stage{p.stage}" for p in peers if p.stage < 3)[:400])
+                    f"{p.sysid}:stage{p.stage}" for p in stuck)[:400] + "".join(
+                    f"\n--- vehicle {p.sysid} (stage {p.stage}, boot {p.boot_ms} ms, alt {p.alt_mm} mm, "
+                    f"acks {p.acks}, {p.retries} retries):\n{self.log_tail(p)}" for p in stuck[:3]))
             if now >= next_script:
                 next_script = now + 0.1
                 for p in peers:
@@ -279,7 +290,14 @@ class LoadGen:
                 "speed_worst_err": max(abs(s - CRUISE_N_M_S) for s in speeds),
                 "rtt_p50_ms": percentile(rtts, 50), "rtt_p99_ms": percentile(rtts, 99),
                 "rtt_max_ms": max(rtts, default=math.nan), "probes": len(rtts),
-                "rx_per_s": self.rx_packets / wall}
+                "rx_per_s": self.rx_packets / wall, "retries": sum(p.retries for p in self.peers.values())}
+
+    @staticmethod
+    def log_tail(p: Peer, n: int = 1500) -> str:
+        if p.log is None:
+            return ""
+        p.log.seek(0)
+        return p.log.read().decode(errors="replace")[-n:]
 
     def close(self) -> None:
         for p in self.peers.values():
@@ -291,6 +309,8 @@ class LoadGen:
             except subprocess.TimeoutExpired:
                 p.proc.kill()
                 p.proc.wait()
+            if p.log is not None:
+                p.log.close()
         self.sock.close()
 
 
@@ -315,7 +335,7 @@ def print_row(r: dict[str, float]) -> None:
           f"GPI {r['gpi_hz_min']:4.1f}-{r['gpi_hz_mean']:4.1f} Hz, worst p99 gap {r['gap_p99_ms_worst']:5.1f} ms  "
           f"speed err {r['speed_worst_err']:.3f} m/s  "
           f"ACK RTT p50 {r['rtt_p50_ms']:.2f} p99 {r['rtt_p99_ms']:.2f} max {r['rtt_max_ms']:.2f} ms "
-          f"({r['probes']:.0f})", flush=True)
+          f"({r['probes']:.0f}); {r['retries']:.0f} take-off retries", flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
