@@ -128,6 +128,7 @@ class LoadGen:
         self.peers: dict[int, Peer] = {}
         self.measuring = False
         self.rx_packets = 0
+        self.max_late_s = 0.0
         gcs_port = self.sock.getsockname()[1]
         ports = free_udp_ports(n)
         env = dict(os.environ, PYTHONPATH=REPO + os.pathsep + os.environ.get("PYTHONPATH", ""))
@@ -252,8 +253,12 @@ class LoadGen:
                     p.probe_sent_s = time.monotonic()
                     self.send(p, p.probe)
             timeout = max(0.0, min(next_sp, next_hb, next_script, next_probe) - time.monotonic())
+            t_sel = time.monotonic()
             select.select([self.sock], [], [], timeout)
-            self.drain(time.monotonic())
+            t_woke = time.monotonic()
+            if self.measuring:   # the load generator's own lateness: it is one process among the vehicles
+                self.max_late_s = max(self.max_late_s, t_woke - t_sel - timeout)
+            self.drain(t_woke)
 
     def measure(self, window_s: float) -> dict[str, float]:
         for p in self.peers.values():
@@ -290,7 +295,8 @@ class LoadGen:
                 "speed_worst_err": max(abs(s - CRUISE_N_M_S) for s in speeds),
                 "rtt_p50_ms": percentile(rtts, 50), "rtt_p99_ms": percentile(rtts, 99),
                 "rtt_max_ms": max(rtts, default=math.nan), "probes": len(rtts),
-                "rx_per_s": self.rx_packets / wall, "retries": sum(p.retries for p in self.peers.values())}
+                "rx_per_s": self.rx_packets / wall, "retries": sum(p.retries for p in self.peers.values()),
+                "loadgen_late_ms": 1e3 * self.max_late_s}
 
     @staticmethod
     def log_tail(p: Peer, n: int = 1500) -> str:
@@ -335,7 +341,8 @@ def print_row(r: dict[str, float]) -> None:
           f"GPI {r['gpi_hz_min']:4.1f}-{r['gpi_hz_mean']:4.1f} Hz, worst p99 gap {r['gap_p99_ms_worst']:5.1f} ms  "
           f"speed err {r['speed_worst_err']:.3f} m/s  "
           f"ACK RTT p50 {r['rtt_p50_ms']:.2f} p99 {r['rtt_p99_ms']:.2f} max {r['rtt_max_ms']:.2f} ms "
-          f"({r['probes']:.0f}); {r['retries']:.0f} take-off retries", flush=True)
+          f"({r['probes']:.0f}); {r['retries']:.0f} take-off retries; load generator woke up to "
+          f"{r['loadgen_late_ms']:.0f} ms late", flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
