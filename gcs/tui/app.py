@@ -130,7 +130,7 @@ class GroundStationApp(App[str | None]):
     #formation { width: 1fr; border: round $secondary; }
     #formation-header { height: auto; }
     #followers { height: 1fr; }
-    #detail { width: 42; border: round $secondary; padding: 0 1; }
+    #detail { width: 42; height: 1fr; border: round $secondary; padding: 0 1; }
     #log { height: 9; border: round $panel; }
     #banner { height: auto; display: none; padding: 0 1; background: $warning 30%; text-style: bold; }
     #banner.show { display: block; }

@@ -98,7 +98,8 @@ async def test_remote_quit_while_flying_asks_then_lands_and_waits_for_the_reply(
         await asyncio.sleep(0.5)  # the TUI waits for the reply, not just for the send
         return "LAND accepted by every vehicle"
 
-    bus = GcsBus(board, sink, BusConfig(fleet="quit", listen=(ep,)))
+    fleet = f"quit-{uuid.uuid4().hex[:6]}"  # its own fleet name: no other test's station can be seen
+    bus = GcsBus(board, sink, BusConfig(fleet=fleet, listen=(ep,)))
     sock = f"skein-{uuid.uuid4().hex[:8]}"
     done = tmp_path / "status"
     task = None
@@ -106,7 +107,8 @@ async def test_remote_quit_while_flying_asks_then_lands_and_waits_for_the_reply(
         bus.open()
         task = asyncio.create_task(bus.run(0.05))
         # the line printed after the TUI exits is read from the pane
-        cmd = f"{GCS} tui --connect {ep} --fleet quit; echo $? > {done}; sleep 30"
+        tui_log = tmp_path / "tui.log"
+        cmd = f"{GCS} tui --connect {ep} --fleet {fleet} --log-file {tui_log}; echo $? > {done}; sleep 30"
         env = {**os.environ, "TERM": "xterm-256color"}
         subprocess.run(["tmux", "-L", sock, "new-session", "-d", "-x", "120", "-y", "40", "-s", "tui", cmd],
                        check=True, env=env, timeout=10)
@@ -119,7 +121,8 @@ async def test_remote_quit_while_flying_asks_then_lands_and_waits_for_the_reply(
                 if text in screen:
                     return screen
                 await asyncio.sleep(0.2)
-            raise AssertionError(f"{text!r} not on screen:\n{screen}")
+            log = tui_log.read_text() if tui_log.exists() else "(no TUI log)"
+            raise AssertionError(f"{text!r} not on screen:\n{screen}\nTUI log:\n{log[-3000:]}")
 
         await screen_with("station connected", 20)
         await screen_with(" IN_AIR", 20)  # the detail pane fills with the next state (slow on a loaded machine)
