@@ -331,8 +331,10 @@ class Mission:
     def _enter_takeoff(self, now_s: float) -> None:
         self._takeoff_after_arm = False
         self._up = set()
-        # Armed, in the take-off mode (ARM_STEPS): only NAV_TAKEOFF is left of act.takeoff_steps.
-        self._set_chains({s: (act.takeoff(self._takeoff_alt_m[s]),) for s in self.plan.sysids}, now_s,
+        # Armed, in the take-off mode (ARM_STEPS). ARM again right before NAV_TAKEOFF (accepted at
+        # once when still armed): with a long stagger a vehicle may have auto-disarmed meanwhile
+        # (DISARM_DELAY, 10 s on ArduCopter), and its take-off would be refused.
+        self._set_chains({s: (act.ARM, act.takeoff(self._takeoff_alt_m[s])) for s in self.plan.sysids}, now_s,
                          {s: now_s + self.plan.takeoff_delay_s.get(s, 0.0) for s in self.plan.sysids})
 
     def _enter_form_up(self, now_s: float) -> None:

@@ -70,8 +70,13 @@ def test_from_ground_to_formation_the_effects_are_typed_and_in_order() -> None:
     out = m.handle(Tick(fleet(0.1)), 0.1)
     assert [(c.sysid, c.action) for c in commands(out)] == [(s, act.ARM) for s in (1, 2, 3)]
     accept_all(m, out, 0.15)
-    out = m.handle(Tick(fleet(0.15, v1={"armed": True}, v2={"armed": True}, v3={"armed": True})), 0.15)
-    assert m.phase is Phase.TAKEOFF and [c.action for c in commands(out)] == [act.takeoff(5.0)] * 3
+    armed = {"armed": True}
+    out = m.handle(Tick(fleet(0.15, v1=armed, v2=armed, v3=armed)), 0.15)
+    # ARM again right before each take-off (a vehicle may have auto-disarmed during a long stagger).
+    assert m.phase is Phase.TAKEOFF and [c.action for c in commands(out)] == [act.ARM] * 3
+    accept_all(m, out, 0.17)
+    out = m.handle(Tick(fleet(0.17, v1=armed, v2=armed, v3=armed)), 0.17)
+    assert [c.action for c in commands(out)] == [act.takeoff(5.0)] * 3
     assert not any(isinstance(e, Setpoint) for e in out)
     accept_all(m, out, 0.2)
     up = {"armed": True, "landed_state": LandedState.IN_AIR, "relative_alt_m": 5.0}

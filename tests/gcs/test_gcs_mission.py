@@ -229,3 +229,14 @@ def test_preflight_says_what_it_waits_for_and_a_failure_on_the_ground_holds_nobo
     assert "waiting: vehicle 2: no EKF position estimate yet" in waiting, waiting
     failed = next(describe(n) for n in w.notices if n.kind is NoticeKind.FAILED)
     assert not failed.endswith("every vehicle holds"), failed  # nothing is flying
+
+
+def test_a_vehicle_that_auto_disarmed_during_a_long_stagger_is_armed_again_before_its_takeoff(make_world):
+    # 100 vehicles at 0.2 s stagger: the last waits 20 s armed on the ground, past DISARM_DELAY.
+    w = make_world(takeoff_delay_s={1: 0.0, 2: 0.0, 3: 12.0})
+    w.run(4.0, stop_at=Phase.TAKEOFF)
+    w.run(w.net.now_s + 2.0)
+    w.peers[3].armed = False  # ArduCopter's auto-disarm after 10 s on the ground
+    w.run(120.0)
+    r = w.mission.result
+    assert r is not None and r.ok, w.log()[-5:]
