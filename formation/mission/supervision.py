@@ -33,7 +33,7 @@ def link_lost(plan: MissionPlan, obs: FleetObs, why: str | None = None) -> Failu
     lost = [s for s in plan.sysids if not obs[s].connected]
     if not lost:
         return None
-    return _lost(plan, lost, why or f"no HEARTBEAT for {obs.heartbeat_timeout_s:.1f} s")
+    return _lost(plan, lost, why or f"nothing heard for {obs.heartbeat_timeout_s:.1f} s")
 
 
 def _lost(plan: MissionPlan, lost: list[int], why: str) -> Failure:

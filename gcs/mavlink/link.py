@@ -320,7 +320,9 @@ class Vehicle:
     latest: dict[str, Message] = field(default_factory=dict, repr=False)
 
     def is_connected(self, now_s: float, timeout_s: float) -> bool:
-        return now_s - self.last_heartbeat_s <= timeout_s
+        """Heard within ``timeout_s``: its HEARTBEAT or any other message. On a lossy radio a few
+        HEARTBEATs in a row can be lost while 20 Hz telemetry still flows: that is not a lost link."""
+        return now_s - max(self.last_heartbeat_s, self.stats.last_heard_s) <= timeout_s
 
 
 class LinkManager:

@@ -267,3 +267,13 @@ def test_a_vehicle_removed_from_the_table_does_not_break_tick():
     del link.vehicles[1]
     link.tick(0.1)  # no KeyError: it counts as lost
     assert not link.is_connected(1, 0.1)
+
+
+def test_a_vehicle_whose_heartbeats_are_lost_but_whose_telemetry_flows_is_still_connected():
+    link = _quiet_link()
+    v = fake_vehicle(1)
+    link.receive("A", heartbeat(v), 0.0)
+    for k in range(1, 100):  # 5 s of 20 Hz telemetry, no HEARTBEAT (lost on a bad radio)
+        link.receive("A", packet(v, v.attitude_encode(k * 50, 0, 0, 0, 0, 0, 0)), k * 0.05)
+    assert link.is_connected(1, 5.0)
+    assert not link.is_connected(1, 5.0 + link.config.heartbeat_timeout_s + 0.1)  # then silence: lost

@@ -141,7 +141,7 @@ def test_heartbeat_timeout_outside_the_formation(make_world):
     wait_phase(w, Phase.FAILED, 10.0)
     f = w.mission.result.failure
     assert f.kind is FailureKind.LINK_LOST and f.sysid == 1 and f.data["leader"] and f.uncommanded == (1,)
-    assert w.mission.result.reason == "leader 1 lost (no HEARTBEAT for 3.5 s); every follower holds"
+    assert w.mission.result.reason == "leader 1 lost (nothing heard for 3.5 s); every follower holds"
     failed_at = w.failed_at()
     assert 3.5 - 1.0 <= failed_at - lost_at <= 3.5 + 0.1  # the timeout after the last (1 Hz) HEARTBEAT
 
