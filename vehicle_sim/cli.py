@@ -139,7 +139,15 @@ def build_parser() -> argparse.ArgumentParser:
         description="A simulated ArduCopter-like quadrotor (6-DOF model + PID autopilot) speaking MAVLink 2 "
                     "over UDP: connect QGroundControl, MAVProxy, MAVSDK or skein's gcs to it.",
         epilog="Telemetry goes to every --gcs output and to every address that has sent the vehicle a valid "
-               "MAVLink packet; replies go to the asker. Channel-0 stream rates come from the SR0_* parameters.")
+               "MAVLink packet; replies go to the asker. Channel-0 stream rates come from the SR0_* parameters. "
+               "Start-up as ArduCopter's: HEARTBEAT BOOT then STANDBY, EKF attitude alignment (EKF_STATUS_REPORT "
+               "0x0400 then 0x00a7, constant-position mode), GPS detected and 3D fix, EKF origin set (only then "
+               "HOME_POSITION), pre-arm checks pass, then the position estimate ('EKF3 IMU0 is using GPS', flags "
+               "0x033f), each with ArduCopter's STATUSTEXTs; before it, arming in GUIDED/LOITER/BRAKE is refused "
+               "(MAV_RESULT_FAILED after 'Arm: Need Position Estimate'). --param SIM_EKF_WARMUP_S=S sets the sim "
+               "time to the position estimate, the earlier stages at ArduCopter's proportions: default 2 s, "
+               "41.6 = ArduCopter 4.7 SITL as measured (attitude 5.9 s, GPS 9.8 s, origin 20 s, pre-arm 24 s). "
+               "Not modelled: sensor calibration, the 30 s PreArm reminders, GPS glitches, EKF lane switches.")
     p.add_argument("--sysid", type=int, default=1, metavar="N", help="MAVLink system id, 1-250 (default 1)")
     p.add_argument("--gcs", type=_host_port, action="append", metavar="HOST:PORT",
                    help=f"ground-station output, repeatable (default {DEFAULT_GCS}); the host is resolved at "

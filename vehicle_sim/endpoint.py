@@ -218,6 +218,7 @@ class Endpoint:
         self._learned = 0
         self._out: list[tuple[Message, Peer | None]] = []
         self._recent: dict[tuple[int, int, int], tuple[tuple[object, ...], int, float]] = {}
+        self._home_announced = False
         for addr in outputs:
             self._add_peer(addr, channel=0, configured=True)
 
@@ -323,8 +324,8 @@ class Endpoint:
             self._params_version = self.params.version
             for peer in self._peers.values():
                 peer.schedule.set_defaults(group_rates_from_params(self.params, peer.channel), now_s)
-        for severity, text in self.vehicle.pop_status_texts():
-            self._out.append((messages.statustext(severity, text), ALL_PEERS))
+        self._queue_status_texts()
+        self._announce_home(now_s)
         if self._paramproto.next_due_s() <= now_s:
             self._queue_params(self._paramproto.tick(now_s))
         cache: dict[int, Message | None] = {}
@@ -605,6 +606,9 @@ class Endpoint:
                     result, followups = M.MAV_RESULT_FAILED, []
             if cmd.command in STATEFUL_COMMANDS:
                 self._recent[key] = (cmd.key(), result, now_s)
+        # What the command made the vehicle say (e.g. "Arm: Need Position Estimate") goes out just
+        # before its COMMAND_ACK, so that a ground station has the reason when the ACK arrives.
+        self._queue_status_texts()
         self._reply(M.MAVLink_command_ack_message(cmd.command, result, 0, 0, cmd.src_system, cmd.src_component), peer)
         for msg in followups:
             self._reply(msg, peer)
@@ -671,7 +675,25 @@ class Endpoint:
         interval_us = -1 if interval_s == math.inf else round(interval_s * 1e6)
         return M.MAV_RESULT_ACCEPTED, [M.MAVLink_message_interval_message(msg_id, interval_us)]
 
+    def _queue_status_texts(self) -> None:
+        for severity, text in self.vehicle.pop_status_texts():
+            self._out.append((messages.statustext(severity, text), ALL_PEERS))
+
+    def _announce_home(self, now_s: float) -> None:
+        """Once the EKF origin is set, HOME_POSITION and GPS_GLOBAL_ORIGIN to everyone, once
+        (ArduPilot's send_home_all when home is first set)."""
+        if self._home_announced:
+            return
+        home = self._build(M.MAVLINK_MSG_ID_HOME_POSITION, now_s)
+        if home is None:
+            return
+        self._home_announced = True
+        self._out.append((home, ALL_PEERS))
+        self._out.append((self._build(M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, now_s), ALL_PEERS))
+
     def _cmd_get_home_position(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
+        if self._build(M.MAVLINK_MSG_ID_HOME_POSITION, now_s) is None:
+            return M.MAV_RESULT_FAILED, []   # ArduPilot: no home yet
         return M.MAV_RESULT_ACCEPTED, [self._build(M.MAVLINK_MSG_ID_HOME_POSITION, now_s),
                                        self._build(M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, now_s)]
 

@@ -56,9 +56,6 @@ ALWAYS_ENABLED = (S.MAV_SYS_STATUS_SENSOR_3D_GYRO | S.MAV_SYS_STATUS_SENSOR_3D_A
 XY_MODES = frozenset({Mode.GUIDED, Mode.LOITER, Mode.RTL, Mode.LAND, Mode.BRAKE, Mode.FOLLOW})
 Z_MODES = XY_MODES  # every implemented mode except STABILIZE runs the altitude controller
 
-EKF_GOOD = (S.EKF_ATTITUDE | S.EKF_VELOCITY_HORIZ | S.EKF_VELOCITY_VERT | S.EKF_POS_HORIZ_REL | S.EKF_POS_HORIZ_ABS
-            | S.EKF_POS_VERT_ABS | S.EKF_PRED_POS_HORIZ_REL | S.EKF_PRED_POS_HORIZ_ABS)
-EKF_NO_POSITION = S.EKF_ATTITUDE | S.EKF_VELOCITY_VERT | S.EKF_POS_VERT_ABS | S.EKF_CONST_POS_MODE
 
 # POSITION_TARGET_LOCAL_NED type_mask ArduCopter reports for velocity targets (0x0FC7).
 VELOCITY_TARGET_MASK = 0x0FC7
@@ -126,6 +123,9 @@ def gps_raw_int(t: Telemetry, ctx: Context) -> Message:
     vn, ve, _ = t.vel_ned_m_s
     ground_speed = math.hypot(vn, ve)
     cog = _cdeg_0_36000(math.atan2(ve, vn)) if ground_speed > 0.2 else _cdeg_0_36000(t.attitude_rad[2])
+    if not fix:   # no fix yet: ArduPilot reports zeros (and no accuracy)
+        return mavlink2.MAVLink_gps_raw_int_message(_usec(ctx), t.gps_fix_type, 0, 0, 0, UINT16_MAX, UINT16_MAX,
+                                                    0, 0, t.satellites, 0, 0, 0, 0, 0, 0)
     alt_mm = _i32(t.alt_msl_m * 1000.0)
     return mavlink2.MAVLink_gps_raw_int_message(
         _usec(ctx), t.gps_fix_type, _i32(t.lat_deg * 1e7), _i32(t.lon_deg * 1e7), alt_mm,
@@ -136,13 +136,19 @@ def gps_raw_int(t: Telemetry, ctx: Context) -> Message:
 
 def global_position_int(t: Telemetry, ctx: Context) -> Message:
     vn, ve, vd = t.vel_ned_m_s
+    if not t.origin_set:   # ArduPilot: no EKF origin, no location (lat, lon, alt 0)
+        return mavlink2.MAVLink_global_position_int_message(t.time_boot_ms, 0, 0, 0, 0, _i16(vn * 100.0),
+                                                            _i16(ve * 100.0), _i16(vd * 100.0),
+                                                            _cdeg_0_36000(t.attitude_rad[2]))
     return mavlink2.MAVLink_global_position_int_message(
         t.time_boot_ms, _i32(t.lat_deg * 1e7), _i32(t.lon_deg * 1e7), _i32(t.alt_msl_m * 1000.0),
         _i32(t.rel_alt_m * 1000.0), _i16(vn * 100.0), _i16(ve * 100.0), _i16(vd * 100.0),
         _cdeg_0_36000(t.attitude_rad[2]))
 
 
-def local_position_ned(t: Telemetry, ctx: Context) -> Message:
+def local_position_ned(t: Telemetry, ctx: Context) -> Message | None:
+    if not t.position_ok:   # ArduPilot sends it once the EKF has a horizontal position
+        return None
     return mavlink2.MAVLink_local_position_ned_message(t.time_boot_ms, *t.pos_ned_m, *t.vel_ned_m_s)
 
 
@@ -178,8 +184,10 @@ def battery_status(t: Telemetry, ctx: Context) -> Message:
 
 
 def ekf_status_report(t: Telemetry, ctx: Context) -> Message:
-    flags = EKF_GOOD if t.position_ok else EKF_NO_POSITION
-    return mavlink2.MAVLink_ekf_status_report_message(flags, 0.05, 0.05, 0.05, 0.02, 0.0, 0.0)
+    """Flags by start-up stage (vehicle_sim.startup); uninitialised, every variance is 0 (as measured)."""
+    if t.ekf_flags & S.EKF_UNINITIALIZED:
+        return mavlink2.MAVLink_ekf_status_report_message(t.ekf_flags, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    return mavlink2.MAVLink_ekf_status_report_message(t.ekf_flags, 0.05, 0.05, 0.05, 0.02, 0.0, 0.0)
 
 
 def position_target_local_ned(t: Telemetry, ctx: Context) -> Message | None:
@@ -194,13 +202,17 @@ def _home_lla(home: Home) -> tuple[int, int, int]:
     return _i32(home.lat_deg * 1e7), _i32(home.lon_deg * 1e7), _i32(home.alt_msl_m * 1000.0)
 
 
-def home_position(t: Telemetry, ctx: Context) -> Message:
+def home_position(t: Telemetry, ctx: Context) -> Message | None:
+    if not t.origin_set:   # ArduPilot sends no HOME_POSITION before home is set
+        return None
     lat, lon, alt = _home_lla(t.home)
     return mavlink2.MAVLink_home_position_message(lat, lon, alt, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
                                                   0.0, 0.0, 0.0, _usec(ctx))
 
 
-def gps_global_origin(t: Telemetry, ctx: Context) -> Message:
+def gps_global_origin(t: Telemetry, ctx: Context) -> Message | None:
+    if not t.origin_set:
+        return None
     lat, lon, alt = _home_lla(t.home)
     return mavlink2.MAVLink_gps_global_origin_message(lat, lon, alt, _usec(ctx))
 

@@ -120,7 +120,9 @@ PARAM_DEFS: tuple[ParamDef, ...] = (
     _p("SCHED_LOOP_RATE", 100, INT16, 50, 400,
        "Autopilot main-loop rate, Hz (physics always runs at SIM_RATE_HZ; the rotor command is held between "
        "control steps)", readonly=True),
-    _p("SIM_GPS_LOCK_S", 2.0, REAL32, 0.0, 120.0, "Sim seconds after boot before GPS has a 3D fix"),
+    _p("SIM_EKF_WARMUP_S", 2.0, REAL32, 0.0, 120.0,
+       "Start-up: sim s from boot to the EKF position estimate; the earlier stages (attitude, GPS fix, EKF "
+       "origin + home, pre-arm checks) at ArduCopter's proportions (41.6 = ArduCopter 4.7 SITL, as measured)"),
     _p("SIM_POS_NOISE", 0.0, REAL32, 0.0, 10.0, "Position noise σ on estimate and telemetry, m (held at 10 Hz)"),
     _p("SIM_VEL_NOISE", 0.0, REAL32, 0.0, 5.0, "Velocity noise σ, m/s (held at 10 Hz)"),
     _p("SIM_ATT_NOISE", 0.0, REAL32, 0.0, 0.2, "Attitude noise σ, rad (per control step)"),
@@ -133,8 +135,9 @@ PARAM_DEFS: tuple[ParamDef, ...] = (
     *_stream_params(),
 )
 
-# Older ArduPilot names still answered by name (4.7 renamed them).
-ALIASES = {"SYSID_THISMAV": "MAV_SYSID", "SYSID_MYGCS": "MAV_GCS_SYSID"}
+# Older names still answered by name (ArduPilot 4.7 renamed the SYSID ones).
+# SIM_GPS_LOCK_S is this simulator's former name of SIM_EKF_WARMUP_S (GPS lock = position, then).
+ALIASES = {"SYSID_THISMAV": "MAV_SYSID", "SYSID_MYGCS": "MAV_GCS_SYSID", "SIM_GPS_LOCK_S": "SIM_EKF_WARMUP_S"}
 
 
 class ParamStore:

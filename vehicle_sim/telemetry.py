@@ -51,6 +51,8 @@ class Telemetry:
     position_ok: bool               # a position estimate exists (EKF/GPS ready)
     target_vel_ned_m_s: tuple[float, float, float] | None   # current velocity target in GUIDED
     home: Home
+    ekf_flags: int = 0x033F         # EKF_STATUS_REPORT.flags (vehicle_sim.startup)
+    origin_set: bool = True         # EKF origin and home set: HOME_POSITION / GPS_GLOBAL_ORIGIN exist
 
     @property
     def base_mode(self) -> int:

@@ -40,6 +40,7 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from vehicle_sim import autopilot as ap
+from vehicle_sim import startup
 from vehicle_sim.battery import BatteryState, battery_step, remaining_pct
 from vehicle_sim.dynamics import RigidBodyState, at_rest, integrate, step_constants
 from vehicle_sim.environment import NoiseState, WindState, estimate, wind_step
@@ -52,6 +53,7 @@ from vehicle_sim.frame import GRAVITY_M_S2, FrameParams
 from vehicle_sim.modes import ARMABLE, HAS_USER_TAKEOFF, REQUIRES_GPS, Mode
 from vehicle_sim.params import ParamStore
 from vehicle_sim.setpoint import GuidedCommand, Stop
+from vehicle_sim.startup import Stage
 from vehicle_sim.telemetry import Home, Telemetry
 
 logger = logging.getLogger(__name__)
@@ -65,17 +67,21 @@ LANDED_ON_GROUND: int = mavlink2.MAV_LANDED_STATE_ON_GROUND
 LANDED_TAKEOFF: int = mavlink2.MAV_LANDED_STATE_TAKEOFF
 LANDED_LANDING: int = mavlink2.MAV_LANDED_STATE_LANDING
 LANDED_IN_AIR: int = mavlink2.MAV_LANDED_STATE_IN_AIR
+STATE_BOOT: int = mavlink2.MAV_STATE_BOOT
 STATE_STANDBY: int = mavlink2.MAV_STATE_STANDBY
 STATE_ACTIVE: int = mavlink2.MAV_STATE_ACTIVE
 STATE_CRITICAL: int = mavlink2.MAV_STATE_CRITICAL
 FIX_3D: int = mavlink2.GPS_FIX_TYPE_3D_FIX
 FIX_NONE: int = mavlink2.GPS_FIX_TYPE_NO_FIX
+FIX_NO_GPS: int = mavlink2.GPS_FIX_TYPE_NO_GPS
 
 LAND_DETECT_S = 1.0          # ArduCopter LAND_DETECTOR_TRIGGER_SEC
 TOUCHING_HEIGHT_M = 0.02     # within this of the ground, slower than TOUCHING_SPEED: touching down
 TOUCHING_SPEED_M_S = 0.2     # (hops of a few mm under a noisy estimate do not reset the detector)
 WGS84_A_M = 6378137.0
 WGS84_E2 = 6.69437999014e-3
+
+N_STARTUP_EVENTS = len(startup.EVENTS)
 
 Rotors = tuple[float, float, float, float]
 _tuple_new = tuple.__new__
@@ -123,6 +129,7 @@ class Vehicle:
         self._gcs_heard_s: float | None = None
         self._batt_low_warned = False
         self._texts: list[tuple[int, str]] = []
+        self._startup_next = 0    # index of the next start-up event to announce (vehicle_sim.startup)
         # Flight-mode states (vehicle_sim.flight_modes): each mode's unit returns its new state.
         self._takeoff_d_m: float | None = None     # a user takeoff's target height (NED d); None: none
         self._guided = GuidedState()
@@ -193,6 +200,11 @@ class Vehicle:
         now_s = self._steps * self.dt_s
         self._noise, self._est = estimate(truth, self._noise, p["SIM_POS_NOISE"], p["SIM_VEL_NOISE"],
                                           p["SIM_ATT_NOISE"], self._rng, now_s)
+        if self._startup_next < N_STARTUP_EVENTS:
+            self._startup_next, texts = startup.due(self._startup_next, now_s, p["SIM_EKF_WARMUP_S"],
+                                                    self.home.alt_msl_m)
+            for text in texts:
+                self._say(SEV_INFO, text)
         self._supervise(p, dt)
         req = self._request(p, now_s, dt)
         if req is None:
@@ -329,17 +341,29 @@ class Vehicle:
 
     # ---------------------------------------------------------------- commands
     @property
+    def startup_stage(self) -> Stage:
+        """How far the start-up has come (vehicle_sim.startup; SIM_EKF_WARMUP_S sets the pace)."""
+        return startup.stage_at(self.time_s, self.params["SIM_EKF_WARMUP_S"])
+
+    @property
     def position_ok(self) -> bool:
-        """A position estimate exists (GPS 3D fix after SIM_GPS_LOCK_S)."""
-        return self.time_s >= self.params["SIM_GPS_LOCK_S"]
+        """The EKF has a position estimate ("EKF3 IMU0 is using GPS", SIM_EKF_WARMUP_S after boot)."""
+        return self.time_s >= self.params["SIM_EKF_WARMUP_S"]
 
     def prearm_failures(self) -> list[str]:
-        """Pre-arm check failures (ArduPilot wording), empty when ready to arm."""
+        """Pre-arm check failures in the current mode (ArduCopter's wording, without the
+        "PreArm: " / "Arm: " prefix), empty when ready to arm. As on ArduCopter the position
+        estimate is checked only in modes that need one: in STABILIZE the checks pass once the
+        EKF has its origin and the sensors settled, before the position estimate."""
         if not self.params["ARMING_CHECK"]:
             return []
         out = []
-        if not self.position_ok:
-            out.append("GPS 1: Bad fix")
+        stage = self.startup_stage
+        if stage < Stage.ORIGIN:
+            out.append("AHRS: waiting for home")
+        if stage < Stage.CHECKS_PASS:
+            out.append("Gyros inconsistent")
+        if self.mode in REQUIRES_GPS and not self.position_ok:
             out.append("Need Position Estimate")
         arm_v = self.params["BATT_ARM_VOLT"]
         if arm_v > 0 and self._battery.voltage_v < arm_v:
@@ -355,8 +379,9 @@ class Vehicle:
                 return FAILED
             failures = self.prearm_failures()
             if failures:
+                # While arming, ArduPilot reports its pre-arm failures with "Arm: " (AP_Arming).
                 for f in failures:
-                    self._say(SEV_CRITICAL, f"PreArm: {f}")
+                    self._say(SEV_CRITICAL, f"Arm: {f}")
                 return FAILED
         self.armed = True
         self._landed_armed_s = 0.0
@@ -390,7 +415,8 @@ class Vehicle:
             return FAILED
         if new == self.mode:
             return ACCEPTED
-        if new in REQUIRES_GPS and not self.position_ok:
+        if new in REQUIRES_GPS and self.armed and not self.position_ok:
+            # Copter::set_mode: disarmed, any mode may be entered (arming then needs a position).
             self._say(SEV_WARNING, f"Mode change failed: {new.name} requires position")
             return FAILED
         if new == Mode.FOLLOW and not self.params["FOLL_ENABLE"]:
@@ -480,8 +506,12 @@ class Vehicle:
     def telemetry(self) -> Telemetry:
         est = self._est
         lat, lon, alt = self.geodetic(est.n_m, est.e_m, est.d_m)
-        locked = self.position_ok
-        if not self.armed:
+        stage = self.startup_stage
+        locked = stage >= Stage.POSITION
+        fix = stage >= Stage.GPS_FIX
+        if stage < Stage.BOOTED:
+            status = STATE_BOOT
+        elif not self.armed:
             status = STATE_STANDBY
         elif self.failsafe:
             status = STATE_CRITICAL
@@ -498,11 +528,12 @@ class Vehicle:
             attitude_rad=(est.roll_rad, est.pitch_rad, est.yaw_rad),
             rates_rad_s=(est.p_rad_s, est.q_rad_s, est.r_rad_s),
             lat_deg=lat, lon_deg=lon, alt_msl_m=alt, rel_alt_m=-est.d_m,
-            gps_fix_type=FIX_3D if locked else FIX_NONE,
-            satellites=10 if locked else 3, throttle_pct=round(100.0 * self._throttle),
+            gps_fix_type=FIX_3D if fix else FIX_NONE if stage >= Stage.GPS_DETECTED else FIX_NO_GPS,
+            satellites=10 if fix else 0, throttle_pct=round(100.0 * self._throttle),
             battery_voltage_v=b.voltage_v, battery_current_a=b.current_a,
             battery_remaining_pct=remaining_pct(b, self.params["BATT_CAPACITY"]), battery_consumed_mah=b.consumed_mah,
             prearm_ok=not self.prearm_failures(), position_ok=locked, target_vel_ned_m_s=target, home=self.home,
+            ekf_flags=startup.ekf_flags(stage), origin_set=stage >= Stage.ORIGIN,
         )
 
 

@@ -147,12 +147,18 @@ def test_setpoint_during_takeoff_abandons_it():
 
 def test_arming_rules_and_prearm_messages():
     v = Vehicle(3)
-    assert v.set_mode(Mode.GUIDED) == FAILED  # no position yet
+    assert v.arm(force=True) == ACCEPTED
+    assert v.set_mode(Mode.GUIDED) == FAILED  # armed, no position yet
     assert any("requires position" in t for _, t in v.pop_status_texts())
+    assert v.disarm() == ACCEPTED
+    assert v.set_mode(Mode.GUIDED) == ACCEPTED  # disarmed: any mode (Copter::set_mode)
+    v.pop_status_texts()
     assert v.arm() == FAILED
     texts = [t for _, t in v.pop_status_texts()]
-    assert texts and all(t.startswith("PreArm: ") for t in texts)
+    assert texts and all(t.startswith("Arm: ") for t in texts)  # pre-arm failures while arming
+    assert "Arm: Need Position Estimate" in texts
     assert v.telemetry().prearm_ok is False
+    assert v.set_mode(Mode.STABILIZE) == ACCEPTED
     v.run(2.5)
     assert v.telemetry().prearm_ok is True
     assert v.takeoff(10.0) == FAILED  # not armed, and STABILIZE has no user takeoff

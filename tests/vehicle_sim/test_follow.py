@@ -137,8 +137,10 @@ def test_foll_enable_0_fails_with_text() -> None:
 
 def test_follow_needs_position_and_is_not_armable() -> None:
     v = Vehicle(2, params=ParamStore({"FOLL_ENABLE": 1}))
-    assert v.set_mode(Mode.FOLLOW) == FAILED   # no GPS yet
+    assert v.arm(force=True) == ACCEPTED
+    assert v.set_mode(Mode.FOLLOW) == FAILED   # armed, no position yet (disarmed any mode is allowed)
     assert any("requires position" in t for _, t in v.pop_status_texts())
+    assert v.disarm() == ACCEPTED
     v.run(2.5)
     assert v.set_mode(Mode.FOLLOW) == ACCEPTED
     assert v.arm() == FAILED

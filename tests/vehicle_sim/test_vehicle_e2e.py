@@ -15,7 +15,7 @@ import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from vsim_wire import Client, free_udp_port, start_vehicle
+from vsim_wire import Client, free_udp_port, has_position_estimate, start_vehicle
 
 M = mavlink2
 pytestmark = pytest.mark.e2e
@@ -24,7 +24,7 @@ pytestmark = pytest.mark.e2e
 def test_guided_flight_over_udp(client: Client, vehicle_proc: subprocess.Popen) -> None:
     hb = client.latest["HEARTBEAT"]
     assert (hb.type, hb.autopilot, hb.custom_mode) == (M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_ARDUPILOTMEGA, 0)
-    client.wait("GPS fix", lambda: "GPS_RAW_INT" in client.latest and client.latest["GPS_RAW_INT"].fix_type >= 3)
+    client.wait("EKF position estimate", lambda: has_position_estimate(client.latest))
     assert client.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4) == M.MAV_RESULT_ACCEPTED
     assert client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
     assert client.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10.0) == M.MAV_RESULT_ACCEPTED
@@ -158,7 +158,9 @@ def test_readme_home_with_a_negative_latitude_and_a_gcs_host_name() -> None:
     proc = start_vehicle("--sysid", "1", "--home", "-35.363262,149.165300,584,0", "--gcs", f"localhost:{client.port}",
                          "--port", str(free_udp_port()), "--bind", "127.0.0.1")
     try:
-        client.wait("position", lambda: "GLOBAL_POSITION_INT" in client.latest, timeout=15.0)
+        # Before the EKF origin is set (start-up) ArduCopter reports lat = lon = 0.
+        client.wait("position", lambda: "GLOBAL_POSITION_INT" in client.latest
+                    and client.latest["GLOBAL_POSITION_INT"].lat != 0, timeout=15.0)
         pos = client.latest["GLOBAL_POSITION_INT"]
         assert abs(pos.lat - (-353632620)) < 20 and abs(pos.lon - 1491653000) < 20, pos
     finally:

@@ -57,9 +57,10 @@ def test_unknown_command_is_unsupported_with_one_ack(gcs: Gcs) -> None:
 
 
 def test_arm_disarm(sim: Sim, gcs: Gcs) -> None:
-    assert gcs.arm() == M.MAV_RESULT_FAILED          # no GPS fix yet
-    texts = [m.text for m in of_type(decode(sim.run(0.01), GCS_ADDR), "STATUSTEXT")]
-    assert any(t.startswith("PreArm:") for t in texts)
+    replies = gcs.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)   # still starting up
+    assert gcs.ack(replies, M.MAV_CMD_COMPONENT_ARM_DISARM) == M.MAV_RESULT_FAILED
+    texts = [m.text for m in of_type(replies, "STATUSTEXT")]
+    assert texts and all(t.startswith("Arm: ") for t in texts)
     assert gcs.arm(force=True) == M.MAV_RESULT_ACCEPTED
     assert sim.vehicle.armed
     assert gcs.ack(gcs.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, 0), M.MAV_CMD_COMPONENT_ARM_DISARM) == 0
@@ -175,6 +176,9 @@ def test_autopilot_capabilities_and_legacy_request(gcs: Gcs) -> None:
 
 
 def test_get_home_position(sim: Sim, gcs: Gcs) -> None:
+    replies = gcs.command_long(M.MAV_CMD_GET_HOME_POSITION)   # no EKF origin yet: no home (ArduPilot)
+    assert [m.get_type() for m in replies] == ["COMMAND_ACK"] and replies[0].result == M.MAV_RESULT_FAILED
+    sim.run(1.5)
     replies = gcs.command_long(M.MAV_CMD_GET_HOME_POSITION)
     assert [m.get_type() for m in replies] == ["COMMAND_ACK", "HOME_POSITION", "GPS_GLOBAL_ORIGIN"]
     home = sim.vehicle.telemetry().home
@@ -243,8 +247,9 @@ def test_status_texts_go_to_all_peers(sim: Sim, gcs: Gcs) -> None:
     other = Gcs(sim, addr=OTHER_ADDR, sysid=254)
     other.heartbeat()
     sim.run(2.5)
-    assert gcs.set_mode(Mode.GUIDED) == M.MAV_RESULT_ACCEPTED
-    out = sim.run(0.01)
+    out = sim.receive(gcs.pack(gcs.mav.command_long_encode(1, 1, M.MAV_CMD_DO_SET_MODE, 0,
+                                                           M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, Mode.GUIDED,
+                                                           0, 0, 0, 0, 0)))
     for addr in (GCS_ADDR, OTHER_ADDR):
         assert "Mode GUIDED" in [m.text for m in of_type(decode(out, addr), "STATUSTEXT")]
 
@@ -401,7 +406,7 @@ def test_telemetry_consistent_while_flying() -> None:
 
 
 def test_prearm_bit_and_gps_fix(sim: Sim) -> None:
-    msgs = decode(sim.run(1.0), GCS_ADDR)
+    msgs = decode(sim.run(0.4), GCS_ADDR)   # before the GPS fix (0.48 s by default)
     prearm = M.MAV_SYS_STATUS_PREARM_CHECK
     s = of_type(msgs, "SYS_STATUS")[-1]
     assert s.onboard_control_sensors_present & prearm and s.onboard_control_sensors_enabled & prearm

@@ -60,9 +60,10 @@ async def test_mavsdk_arm_takeoff_offboard(mavsdk_port: int) -> None:
         action, tel, offboard = ActionAsync(system), TelemetryAsync(system), OffboardAsync(system)
 
         async def gps_ok() -> bool:
-            return (await tel.gps_info()).fix_type.value >= 3 or (await tel.health()).is_global_position_ok
+            h = await tel.health()   # the position estimate, not only the GPS fix (ArduCopter's start-up)
+            return h.is_global_position_ok and h.is_home_position_ok and h.is_armable
 
-        await _until("GPS fix", gps_ok)
+        await _until("position estimate", gps_ok)
         await action.set_takeoff_altitude(5.0)
         await action.arm()
         await action.takeoff()

@@ -11,7 +11,7 @@ import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from vsim_wire import Client, free_udp_port, start_vehicle
+from vsim_wire import Client, free_udp_port, has_position_estimate, start_vehicle
 
 M = mavlink2
 PASSPHRASE = "k"
@@ -33,7 +33,7 @@ def test_signed_client_arms_unsigned_client_gets_no_ack() -> None:
     try:
         signed.wait("first signed HEARTBEAT", lambda: "HEARTBEAT" in signed.latest, timeout=15.0)
         assert signed.latest["HEARTBEAT"].get_signed()
-        signed.wait("GPS fix", lambda: "GPS_RAW_INT" in signed.latest and signed.latest["GPS_RAW_INT"].fix_type >= 3)
+        signed.wait("EKF position estimate", lambda: has_position_estimate(signed.latest))
 
         # Without the key: commands go to the vehicle's port, nothing comes back.
         unsigned.vehicle_addr = signed.vehicle_addr

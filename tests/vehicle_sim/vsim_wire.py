@@ -123,6 +123,13 @@ def decode(packets: list[tuple[bytes, object]], addr: object) -> list[mavlink2.M
     return out
 
 
+def has_position_estimate(latest: dict[str, Any]) -> bool:
+    """The latest EKF_STATUS_REPORT shows an absolute horizontal position, not in constant-position
+    mode (what ArduCopter needs to arm in GUIDED; the GPS fix comes earlier)."""
+    ekf = latest.get("EKF_STATUS_REPORT")
+    return ekf is not None and bool(ekf.flags & M.EKF_POS_HORIZ_ABS) and not ekf.flags & M.EKF_CONST_POS_MODE
+
+
 def of_type(msgs, name: str) -> list:
     return [m for m in msgs if m.get_type() == name]
 
