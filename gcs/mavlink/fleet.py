@@ -138,7 +138,8 @@ class VehicleProxy:
     def _on_global_position_int(self, msg: Message, now_s: float) -> None:
         self.global_position = msg
         self.global_position_rx_s = now_s
-        if self.first_position is None:
+        if self.first_position is None and (msg.lat or msg.lon):
+            # Not 0, 0: ArduCopter reports that until its EKF origin is set (no position yet).
             self.first_position = Geodetic(msg.lat / DEG_E7, msg.lon / DEG_E7, msg.alt / MM_PER_M)
         self._observe_clock(msg.time_boot_ms, now_s)
 

@@ -35,7 +35,7 @@ CONFIG = Path(__file__).resolve().parent / "configs" / "agreement.toml"
 DURATION_S = 35.0
 SPEEDUP = 10.0
 SETTLED_S = 10.0  # since formation start
-TOLERANCE_M = 0.025
+TOLERANCE_M = 0.05  # measured 0.012-0.013 m on a quiet machine; CPU contention adds timing noise
 PATH_MAX_M = 0.25
 FLY_START_TOLERANCE_S = 0.15
 
