@@ -275,11 +275,13 @@ class GroundStationApp(App[str | None]):
             self.selected = table.selected
 
     def _set(self, selector: str, content: Text | str) -> None:
-        """Static.update only when the content changed (an update re-lays out the widget)."""
-        if self._static_cache.get(selector) != content:
+        """Static.update only when the content changed; the screen is laid out again only when the
+        number of lines changed (an auto-height pane must grow or shrink with it)."""
+        old = self._static_cache.get(selector)
+        if old != content:
             self._static_cache[selector] = content
-            # the panels have fixed sizes: no re-layout of the screen for new text
-            self.query_one(selector, Static).update(content, layout=False)
+            relayout = old is None or _line_count(old) != _line_count(content)
+            self.query_one(selector, Static).update(content, layout=relayout)
 
     def _render_formation(self, snap: BusSnapshot) -> None:
         status = snap.formation
@@ -527,3 +529,7 @@ def parse_shape_answer(answer: str) -> CommandRequest:
             offsets.append((float(x), float(y)))
         return CommandRequest("set_shape", offsets=offsets)
     return CommandRequest("set_shape", shape=answer)
+
+
+def _line_count(content: Text | str) -> int:
+    return (content.plain if isinstance(content, Text) else content).count("\n") + 1
