@@ -297,24 +297,23 @@ def probability(text: str) -> float:
     return value
 
 
-def milliseconds(text: str) -> float:
+def _at_least(text: str, minimum: float, noun: str, unit: str) -> float:
+    """A finite number >= ``minimum`` (``noun`` and ``unit`` name it in the error)."""
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number of milliseconds") from None
-    if not (math.isfinite(value) and value >= 0.0):
-        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0 ms")
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of {noun}") from None
+    if not (math.isfinite(value) and value >= minimum):
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= {minimum:g} {unit}")
     return value
+
+
+def milliseconds(text: str) -> float:
+    return _at_least(text, 0.0, "milliseconds", "ms")
 
 
 def burst_length(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number of datagrams") from None
-    if not (math.isfinite(value) and value >= 1.0):
-        raise argparse.ArgumentTypeError(f"{text!r} must be >= 1 datagram")
-    return value
+    return _at_least(text, 1.0, "datagrams", "datagram")
 
 
 def blackout(text: str) -> tuple[float, float]:
