@@ -307,7 +307,9 @@ async def test_late_client_sees_existing_tokens_and_bad_payloads_are_counted():
     async with running_gcs(board, RecordingSink(), port) as bus:
         await asyncio.sleep(0.1)
         async with client_for(port) as client:
-            assert await until(lambda: client.snapshot().gcs_alive and 5 in client.snapshot().alive_vehicles)
+            # alive (liveliness token) and its state received (the 10 Hz put): both, before the junk
+            assert await until(lambda: client.snapshot().gcs_alive and 5 in client.snapshot().alive_vehicles
+                               and 5 in client.snapshot().vehicles)
             bus.session.put(state_key("t", 6), '{"v": 1, "sysid": "six"}')
             bus.session.put(state_key("t", 7), b"\x00garbage")
             assert await until(lambda: client.snapshot().decode_errors >= 2)
