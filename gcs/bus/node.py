@@ -39,7 +39,7 @@ import time
 from collections import deque
 from collections.abc import Awaitable, Callable, Iterable, Iterator
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Protocol, Self
 
 import zenoh
 
@@ -269,7 +269,30 @@ def _undeclare_and_close(entities: Iterable[Any], session: zenoh.Session | None)
             untyped.close()
 
 
-class GcsBus:
+class _SessionUser:
+    """A zenoh session's user: ``with`` opens and closes it; ``session`` once open."""
+
+    _session: zenoh.Session | None
+
+    def open(self) -> Self:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self.open()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def session(self) -> zenoh.Session:
+        assert self._session is not None, f"{type(self).__name__} not open"
+        return self._session
+
+
+class GcsBus(_SessionUser):
     """The ground station's end of the bus (see the module docstring)."""
 
     def __init__(
@@ -309,7 +332,7 @@ class GcsBus:
         self._publish_error_logged_s = -float("inf")
 
     # lifecycle --------------------------------------------------------------------------------
-    def open(self) -> GcsBus:
+    def open(self) -> Self:
         if self._loop is None:
             with contextlib.suppress(RuntimeError):
                 self._loop = asyncio.get_running_loop()
@@ -339,17 +362,6 @@ class GcsBus:
         self._queryables.clear()
         self._vehicle_tokens.clear()
         _undeclare_and_close(entities, self._session if self._owns_session else None)
-
-    def __enter__(self) -> GcsBus:
-        return self.open()
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    @property
-    def session(self) -> zenoh.Session:
-        assert self._session is not None, "GcsBus not open"
-        return self._session
 
     # publishing ------------------------------------------------------------------------------
     def publish_once(self) -> None:
@@ -606,7 +618,7 @@ class LatestStore:
         )
 
 
-class BusClient:
+class BusClient(_SessionUser):
     """An observer/commander of one fleet (see the module docstring)."""
 
     def __init__(
@@ -626,7 +638,7 @@ class BusClient:
         self._entities: list[Any] = []
         self._closed = False
 
-    def open(self) -> BusClient:
+    def open(self) -> Self:
         if self._session is None:
             self._session = zenoh.open(self.config.to_zenoh())
         try:
@@ -649,17 +661,6 @@ class BusClient:
         entities = list(self._entities)
         self._entities.clear()
         _undeclare_and_close(entities, self._session if self._owns_session else None)
-
-    def __enter__(self) -> BusClient:
-        return self.open()
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    @property
-    def session(self) -> zenoh.Session:
-        assert self._session is not None, "BusClient not open"
-        return self._session
 
     def snapshot(self) -> BusSnapshot:
         return self.store.snapshot(self.fleet)
