@@ -43,7 +43,7 @@ from gcs.bus.node import DEFAULT_ENDPOINT, BusConfig
 from gcs.bus.schema import DEFAULT_FLEET
 from gcs.config import ENDPOINT_KINDS, ConfigError, GcsConfig, load_config, parse_endpoint
 from gcs.logs import add_logging_arguments, configure_logging, level_of
-from gcs.mavlink.codec import key_from_passphrase
+from mavsign import key_from_passphrase
 
 if TYPE_CHECKING:
     from gcs.shell.station import RunOptions

@@ -25,10 +25,10 @@ from pathlib import Path
 from types import FrameType
 from typing import NoReturn
 
+from mavsign import Signing, key_from_passphrase
 from vehicle_sim.endpoint import Endpoint
 from vehicle_sim.pacer import Pacer
 from vehicle_sim.params import ParamStore
-from vehicle_sim.signing import Signing, key_from_passphrase
 from vehicle_sim.telemetry import Home
 from vehicle_sim.udp import UdpSocket, serve
 from vehicle_sim.vehicle import Vehicle

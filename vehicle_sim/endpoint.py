@@ -22,7 +22,7 @@ Other systems: every GLOBAL_POSITION_INT and FOLLOW_TARGET not from our own sysi
 ``vehicle.follow_target`` (FOLLOW mode's leader estimate, §4.3), as ArduCopter passes every
 message to AP_Follow.
 
-Signing (``signing=Signing(key)``, :mod:`vehicle_sim.signing`): every packet we send is signed
+Signing (``signing=Signing(key)``, :mod:`mavsign`, shared with the gcs): every packet we send is signed
 (link_id = the peer's channel); incoming unsigned packets (RADIO_STATUS and RADIO excepted),
 badly signed ones and replays are dropped and counted, and never make an address a peer.
 SETUP_SIGNING is handled like ArduPilot: refused while armed, an all-zero key with timestamp 0
@@ -48,6 +48,7 @@ from typing import Protocol, runtime_checkable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from mavsign import BAD_SIGNATURE, KEY_LEN, UNSIGNED, Signing
 from vehicle_sim import messages
 from vehicle_sim.autopilot import Estimate
 from vehicle_sim.messages import BUILDERS, Context, Message
@@ -56,7 +57,6 @@ from vehicle_sim.paramproto import ALL_PEERS, ParamProtocol
 from vehicle_sim.params import ParamStore
 from vehicle_sim.ratelog import RateLimitedLog
 from vehicle_sim.setpoint import GuidedCommand, Stop, decode_local_ned
-from vehicle_sim.signing import BAD_SIGNATURE, UNSIGNED, Signing, setup_signing_key
 from vehicle_sim.streams import EPS_S, StreamSchedule, group_rates_from_params, interval_from_request_us
 from vehicle_sim.telemetry import Telemetry
 
@@ -563,7 +563,7 @@ class Endpoint:
         if self.vehicle.armed:
             self._reply(messages.statustext(M.MAV_SEVERITY_WARNING, "Won't setup signing when armed"), peer)
             return
-        key = setup_signing_key(msg)
+        key = struct.pack(f"{KEY_LEN}B", *msg.secret_key)
         self.stats.signing_setups += 1
         if key == bytes(len(key)) and msg.initial_timestamp == 0:
             self.signing = None

@@ -5,7 +5,8 @@ Each peer gets its own pymavlink parser, because the parser keeps framing state,
 own outgoing sequence counter, so that every vehicle sees a gap-free ``seq`` from us
 (the receiver's loss counter is per (sysid, compid) stream).
 
-MAVLink 2 signing (``signing=Signing(key)``, one state shared by all peers of a link manager):
+MAVLink 2 signing (``signing=Signing(key)``, :mod:`mavsign`'s, shared with vehicle_sim;
+one state shared by all peers of a link manager):
 outgoing packets are signed with the peer's ``link_id``; incoming unsigned (except RADIO_STATUS
 and RADIO, as ArduPilot and MAVProxy accept), badly signed and replayed packets are dropped,
 counted in ``stats`` and kept in ``rejects`` for the caller to report. The check is ours, not
@@ -19,14 +20,13 @@ rate-limited log lines). Drop kinds are the ``DROP_*`` and ``REJECT_*`` strings 
 
 from __future__ import annotations
 
-import hashlib
 import struct
-import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TypeAlias
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from mavsign import BAD_SIGNATURE, REPLAY, UNSIGNED, Signing
 
 GCS_SYSTEM_ID = 255
 """QGC/Mission Planner convention; ArduPilot's MAV_GCS_SYSID defaults to it."""
@@ -38,15 +38,9 @@ Message: TypeAlias = mavlink2.MAVLink_message
 BAD_DATA_TYPE = "BAD_DATA"
 
 
-UNIX_OFFSET_S = 1_420_070_400  # signing timestamps: 10 µs units since 2015-01-01
-TICKS_PER_S = 100_000
-NEW_STREAM_MAX_BEHIND = 6_000_000  # a new stream may start at most 1 minute behind our timestamp
-SIGNING_KEY_LEN = 32
-ACCEPT_UNSIGNED = frozenset({mavlink2.MAVLINK_MSG_ID_RADIO_STATUS, mavlink2.MAVLINK_MSG_ID_RADIO})
-
-REJECT_UNSIGNED = "unsigned"
-REJECT_BAD_SIGNATURE = "bad signature"
-REJECT_REPLAY = "replayed or stale timestamp"
+REJECT_UNSIGNED = UNSIGNED
+REJECT_BAD_SIGNATURE = BAD_SIGNATURE
+REJECT_REPLAY = REPLAY
 
 DROP_BAD_CRC = "bad CRC"
 DROP_BAD_DATA = "bad data"  # bad prefix, bad length, anything else pymavlink calls BAD_DATA
@@ -63,59 +57,6 @@ class Drop:
     count: int
     detail: str = ""  # about the last one, e.g. pymavlink's reason or the signing reject's message
     error: BaseException | None = None  # the last exception, for DROP_DECODE_ERROR
-
-
-def key_from_passphrase(passphrase: str) -> bytes:
-    """SHA-256 of the passphrase: MAVProxy's ``signing setup <passphrase>``."""
-    return hashlib.sha256(passphrase.encode("utf-8")).digest()
-
-
-def wall_timestamp(unix_s: float) -> int:
-    return max(0, int((unix_s - UNIX_OFFSET_S) * TICKS_PER_S))
-
-
-class Signing:
-    """One signing key and timestamp; per-stream timestamps of what we accepted."""
-
-    def __init__(self, key: bytes, *, clock: Callable[[], float] = time.time, timestamp: int | None = None) -> None:
-        if len(key) != SIGNING_KEY_LEN:
-            raise ValueError(f"a signing key is {SIGNING_KEY_LEN} bytes")
-        self._key = bytes(key)
-        self._clock = clock
-        self.timestamp = wall_timestamp(clock()) if timestamp is None else timestamp
-        self.streams: dict[tuple[int, int, int], int] = {}
-
-    def __repr__(self) -> str:
-        return f"Signing(timestamp={self.timestamp}, streams={len(self.streams)})"
-
-    def _now(self) -> int:
-        self.timestamp = max(self.timestamp, wall_timestamp(self._clock()))
-        return self.timestamp
-
-    def pack(self, msg: Message, tx: mavlink2.MAVLink, link_id: int) -> bytes:
-        s = tx.signing
-        s.secret_key, s.sign_outgoing, s.link_id, s.timestamp = self._key, True, link_id & 0xFF, self._now()
-        try:
-            return bytes(msg.pack(tx))
-        finally:
-            self.timestamp = s.timestamp  # pack() used it and added 1
-            s.secret_key, s.sign_outgoing = None, False
-
-    def check(self, msg: Message) -> str | None:
-        """None if ``msg`` may be accepted, else why it must be dropped."""
-        buf = msg.get_msgbuf()
-        if not (len(buf) > 13 and buf[0] == mavlink2.PROTOCOL_MARKER_V2 and buf[2] & mavlink2.MAVLINK_IFLAG_SIGNED):
-            return None if msg.get_msgId() in ACCEPT_UNSIGNED else REJECT_UNSIGNED
-        if hashlib.sha256(self._key + bytes(buf[:-6])).digest()[:6] != bytes(buf[-6:]):
-            return REJECT_BAD_SIGNATURE
-        stamp = int.from_bytes(bytes(buf[-12:-6]), "little")
-        stream = (buf[-13], msg.get_srcSystem(), msg.get_srcComponent())
-        last = self.streams.get(stream)
-        if (stamp <= last) if last is not None else (stamp + NEW_STREAM_MAX_BEHIND < self._now()):
-            return REJECT_REPLAY
-        self.streams[stream] = stamp
-        self.timestamp = max(self.timestamp, stamp)
-        return None
 
 
 @dataclass

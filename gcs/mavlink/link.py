@@ -49,7 +49,6 @@ from gcs.mavlink.codec import (
     SEQ_MODULO,
     Message,
     PeerCodec,
-    Signing,
 )
 from gcs.mavlink.commands import (
     DEFAULT_IN_PROGRESS_TIMEOUT_S,
@@ -59,6 +58,7 @@ from gcs.mavlink.commands import (
     CommandSpec,
     CommandTransaction,
 )
+from mavsign import Signing
 
 logger = logging.getLogger(__name__)
 

@@ -18,11 +18,12 @@ from wire import fake_vehicle, free_tcp_port, heartbeat, packet
 import gcs.shell.station as station
 from gcs import cli
 from gcs.logs import QUIET_LIBRARIES, configure_logging, logging_to
-from gcs.mavlink.codec import DROP_BAD_CRC, DROP_TRUNCATED, DROP_UNKNOWN_ID, REJECT_UNSIGNED, key_from_passphrase
+from gcs.mavlink.codec import DROP_BAD_CRC, DROP_TRUNCATED, DROP_UNKNOWN_ID, REJECT_UNSIGNED
 from gcs.mavlink.commands import CommandSpec
 from gcs.mavlink.link import DROP_HANDLER_ERROR, LinkConfig, LinkManager
 from gcs.shell.udp import DROP_TICK_ERROR, TIMER_PEER, UdpLink
 from gcs.tui.__main__ import HeldRecords, tui_main
+from mavsign import key_from_passphrase
 
 LINK_LOGGER = "gcs.mavlink.link"
 PEER = ("10.0.0.5", 14561)

@@ -13,10 +13,11 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs import cli
 from gcs.config import ConfigError, GcsSection, default_config_text, load_config
-from gcs.mavlink.codec import NEW_STREAM_MAX_BEHIND, PeerCodec, Signing, key_from_passphrase, wall_timestamp
+from gcs.mavlink.codec import PeerCodec
 from gcs.mavlink.commands import CommandSpec
 from gcs.mavlink.link import LinkConfig, LinkManager
 from gcs.shell.spawn import free_udp_port
+from mavsign import NEW_STREAM_MAX_BEHIND, Signing, key_from_passphrase, wall_timestamp
 
 M = mavlink2
 KEY = key_from_passphrase("swarm-passphrase")

@@ -13,8 +13,8 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from vsim_wire import GCS_ADDR, FakeClock, Gcs, Sim, decode, of_type
 
+from mavsign import NEW_STREAM_MAX_BEHIND, Signing, key_from_passphrase, wall_timestamp
 from vehicle_sim.endpoint import Endpoint
-from vehicle_sim.signing import NEW_STREAM_MAX_BEHIND, Signing, key_from_passphrase, wall_timestamp
 
 M = mavlink2
 KEY = key_from_passphrase("swarm-passphrase")

@@ -1,9 +1,17 @@
-"""MAVLink 2 message signing for the vehicle, as ArduPilot does it (shared/reference/mavlink-autopilots.md §5).
+"""MAVLink 2 message signing, shared by the vehicle and the ground station (no IO).
 
-One ``Signing`` state serves every peer, as ArduPilot's one key serves every channel: a 32-byte
-key, one outgoing timestamp (10 µs units since 2015-01-01, never behind the wall clock, +1 per
-packet) and the last timestamp of every incoming ``(link_id, sysid, compid)`` stream.
+The rules are the MAVLink spec's (mavlink.io "Message signing") as ArduPilot applies them
+(``GCS_Signing.cpp``; shared/reference/mavlink-autopilots.md §5):
 
+- the key is 32 bytes; from a passphrase it is SHA-256(passphrase) (MAVProxy's ``signing setup``);
+- a signature is the first 6 bytes of SHA-256(key + header + payload + CRC + link_id + timestamp);
+- the timestamp counts 10 µs units since 2015-01-01T00:00:00Z; ours never falls behind the wall
+  clock and grows by one per packet;
+- every ``(link_id, sysid, compid)`` stream must carry a strictly growing timestamp; a stream we
+  have not seen yet may start at most one minute behind our own timestamp;
+- while signing is on, the only unsigned packets accepted are RADIO_STATUS and RADIO.
+
+One ``Signing`` state serves every peer of its owner (ArduPilot's one key serves every channel).
 Incoming packets are checked here rather than by pymavlink: pymavlink records a stream's
 timestamp *before* it checks the signature, so one forged packet with a huge timestamp would
 lock the real sender out. Here a packet only counts once its signature is right.
@@ -14,7 +22,6 @@ The key never appears in ``repr`` or in any message we print.
 from __future__ import annotations
 
 import hashlib
-import struct
 import time
 from collections.abc import Callable
 
@@ -40,6 +47,7 @@ def key_from_passphrase(passphrase: str) -> bytes:
 
 
 def wall_timestamp(unix_s: float) -> int:
+    """A signing timestamp (10 µs units since 2015-01-01) from unix seconds."""
     return max(0, int((unix_s - UNIX_OFFSET_S) * TICKS_PER_S))
 
 
@@ -69,33 +77,25 @@ class Signing:
         s = tx.signing
         s.secret_key, s.sign_outgoing, s.link_id, s.timestamp = self._key, True, link_id & 0xFF, self._now()
         try:
-            buf: bytes = msg.pack(tx)
-            return buf
+            return bytes(msg.pack(tx))
         finally:
             self.timestamp = s.timestamp   # pack() used it and added 1
             s.secret_key, s.sign_outgoing = None, False
 
     def check(self, msg: mavlink2.MAVLink_message) -> str | None:
-        """None if ``msg`` may be accepted, else the reason it must be dropped."""
+        """None if ``msg`` may be accepted, else the reason it must be dropped (UNSIGNED, BAD_SIGNATURE, REPLAY)."""
         buf = msg.get_msgbuf()
-        signed = len(buf) > SIGNATURE_BLOCK_LEN and buf[0] == mavlink2.PROTOCOL_MARKER_V2 and buf[2] & 0x01
+        signed = (len(buf) > SIGNATURE_BLOCK_LEN and buf[0] == mavlink2.PROTOCOL_MARKER_V2
+                  and buf[2] & mavlink2.MAVLINK_IFLAG_SIGNED)
         if not signed:
             return None if msg.get_msgId() in ACCEPT_UNSIGNED else UNSIGNED
         if hashlib.sha256(self._key + bytes(buf[:-6])).digest()[:6] != bytes(buf[-6:]):
             return BAD_SIGNATURE
-        link_id = buf[-13]
         stamp = int.from_bytes(bytes(buf[-12:-6]), "little")
-        key = (link_id, msg.get_srcSystem(), msg.get_srcComponent())
-        last = self.streams.get(key)
-        if last is not None:
-            if stamp <= last:
-                return REPLAY
-        elif stamp + NEW_STREAM_MAX_BEHIND < self._now():
+        stream = (buf[-SIGNATURE_BLOCK_LEN], msg.get_srcSystem(), msg.get_srcComponent())
+        last = self.streams.get(stream)
+        if (stamp <= last) if last is not None else (stamp + NEW_STREAM_MAX_BEHIND < self._now()):
             return REPLAY
-        self.streams[key] = stamp
+        self.streams[stream] = stamp
         self.timestamp = max(self.timestamp, stamp)
         return None
-
-
-def setup_signing_key(msg: mavlink2.MAVLink_message) -> bytes:
-    return struct.pack(f"{KEY_LEN}B", *msg.secret_key)
