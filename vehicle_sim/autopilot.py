@@ -29,6 +29,7 @@ from vehicle_sim.mixer import MixerConstants, Rotors, mix, mixer_constants
 from vehicle_sim.params import ParamStore
 
 TWO_PI = 2.0 * math.pi
+INV_G = 1.0 / GRAVITY_M_S2
 _tuple_new = tuple.__new__
 
 
@@ -72,6 +73,8 @@ class Gains:
     jerk_xy_m_s3: float
     jerk_z_m_s3: float
     yaw_rate_max_rad_s: float
+    int_lim_xy: float = math.inf    # integrator limits (imax / ki; inf without an integrator),
+    int_lim_z: float = math.inf     # derived in from_params
 
     @classmethod
     def from_params(cls, p: ParamStore) -> Gains:
@@ -93,6 +96,8 @@ class Gains:
             accel_xy_m_s2=p["WPNAV_ACCEL"] / 100.0, accel_z_m_s2=p["WPNAV_ACCEL_Z"] / 100.0,
             jerk_xy_m_s3=p["PSC_JERK_XY"], jerk_z_m_s3=p["PSC_JERK_Z"],
             yaw_rate_max_rad_s=math.radians(p["ATC_RATE_Y_MAX"]),
+            int_lim_xy=p["PSC_POSXY_IMAX"] / 100.0 / p["PSC_POSXY_I"] if p["PSC_POSXY_I"] > 0.0 else math.inf,
+            int_lim_z=p["PSC_POSZ_IMAX"] / 100.0 / p["PSC_POSZ_I"] if p["PSC_POSZ_I"] > 0.0 else math.inf,
         )
 
 
@@ -278,13 +283,11 @@ def update(s: AutopilotState, req: Request, est: Estimate, g: Gains, c: Airframe
     int_e = int_e + pee * dt
     int_d = int_d + ped * dt
     ki_xy, ki_z = g.ki_xy, g.ki_z
-    if ki_xy > 0.0:
-        lim = g.imax_xy_m_s2 / ki_xy
-        int_n = -lim if int_n < -lim else lim if int_n > lim else int_n
-        int_e = -lim if int_e < -lim else lim if int_e > lim else int_e
-    if ki_z > 0.0:
-        lim = g.imax_z_m_s2 / ki_z
-        int_d = -lim if int_d < -lim else lim if int_d > lim else int_d
+    lim = g.int_lim_xy
+    int_n = -lim if int_n < -lim else lim if int_n > lim else int_n
+    int_e = -lim if int_e < -lim else lim if int_e > lim else int_e
+    lim = g.int_lim_z
+    int_d = -lim if int_d < -lim else lim if int_d > lim else int_d
     kd_xy, kp_xy = g.kd_xy, g.kp_xy
     an = acc_ff_n + kd_xy * (ref_vn - vn) + kp_xy * pen + ki_xy * int_n
     ae = acc_ff_e + kd_xy * (ref_ve - ve) + kp_xy * pee + ki_xy * int_e
@@ -296,8 +299,8 @@ def update(s: AutopilotState, req: Request, est: Estimate, g: Gains, c: Airframe
     if axy > a_tilt:
         an, ae = an * a_tilt / axy, ae * a_tilt / axy
     cy, sy = math.cos(yaw), math.sin(yaw)
-    pitch_d = -(an * cy + ae * sy) / GRAVITY_M_S2
-    roll_d = (-an * sy + ae * cy) / GRAVITY_M_S2
+    pitch_d = -(an * cy + ae * sy) * INV_G
+    roll_d = (ae * cy - an * sy) * INV_G
     lim = g.angle_max_rad
     pitch_d = -lim if pitch_d < -lim else lim if pitch_d > lim else pitch_d
     roll_d = -lim if roll_d < -lim else lim if roll_d > lim else roll_d

@@ -3,6 +3,7 @@ and sag under load. Feeds SYS_STATUS and BATTERY_STATUS."""
 
 from __future__ import annotations
 
+from math import sqrt
 from typing import NamedTuple
 
 IDLE_CURRENT_A = 0.3        # flight controller, radio, GPS
@@ -21,8 +22,9 @@ def battery_step(s: BatteryState, thrust_n: float, hover_thrust_n: float, armed:
                  capacity_mah: float, full_v: float, resistance_ohm: float, dt: float) -> BatteryState:
     """Advance by ``dt`` seconds. Current grows with thrust^1.5 (momentum theory power)."""
     current = IDLE_CURRENT_A
-    if armed and hover_thrust_n > 0.0:
-        current += HOVER_CURRENT_A * ((0.0 if thrust_n < 0.0 else thrust_n) / hover_thrust_n) ** 1.5
+    if armed and hover_thrust_n > 0.0 and thrust_n > 0.0:
+        x = thrust_n / hover_thrust_n
+        current += HOVER_CURRENT_A * x * sqrt(x)    # x ** 1.5
     consumed = s.consumed_mah + current * dt / 3.6
     frac = 1.0 - consumed / capacity_mah
     frac = frac if frac > 0.0 else 0.0

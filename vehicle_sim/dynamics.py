@@ -79,27 +79,39 @@ def at_rest(n_m: float = 0.0, e_m: float = 0.0, yaw_rad: float = 0.0) -> RigidBo
 
 class StepConstants(NamedTuple):
     """What ``integrate`` needs of the airframe and the step size, computed once per
-    (frame, dt) by ``step_constants`` so the hot loop does no attribute lookups. SI units."""
+    (frame, dt) by ``step_constants`` so that the hot loop does no attribute lookup and no
+    division: every factor of eqs 1–2 that does not change within a step is folded in here.
+    SI units; "per step" = multiplied by ``dt_s``."""
 
     alpha: float        # motor lag factor dt / (tau + dt)
-    k_thrust: float     # N/(rad/s)²
-    lk: float           # arm · k_thrust, N·m/(rad/s)²
-    k_yaw: float        # N·m/(rad/s)²
-    mass_kg: float
-    weight_n: float     # m · g
-    drag_xy_n_s_m: float
-    drag_z_n_s_m: float
-    ixx_kg_m2: float
-    iyy_kg_m2: float
-    izz_kg_m2: float
+    beta: float         # 1 − alpha
+    thrust_dv: float    # 2 · k_thrust · dt / m: Δv per step per Σ Ω² (the 2 of the rotation matrix folded in)
+    roll_dp: float      # dt · l · k / Ixx: Δp per step per (Ω4² − Ω2²)
+    pitch_dq: float     # dt · l · k / Iyy: Δq per step per (Ω3² − Ω1²)
+    yaw_dr: float       # dt · d / Izz: Δr per step per (−Ω1² + Ω2² − Ω3² + Ω4²)
+    gyro_p: float       # dt · (Izz − Iyy) / Ixx (eq. 2's ω × Iω, per step)
+    gyro_q: float       # dt · (Ixx − Izz) / Iyy
+    gyro_r: float       # dt · (Iyy − Ixx) / Izz
+    keep_xy: float      # 1 − dt · c_xy / m: the velocity kept per step against horizontal drag
+    keep_z: float       # 1 − dt · c_z / m
+    drag_xy_dv: float   # dt · c_xy / m: Δv per step per m/s of wind
+    drag_z_dv: float    # dt · c_z / m
+    gravity_dv: float   # g · dt
+    lift_off: float     # m · g / k_thrust: the Σ Ω² · R22 at which thrust carries the weight
     dt_s: float
 
 
 def step_constants(frame: FrameParams, dt_s: float) -> StepConstants:
     """The per-(frame, dt) constants of ``integrate``."""
-    return StepConstants(dt_s / (frame.motor_tau_s + dt_s), frame.k_thrust, frame.arm_m * frame.k_thrust,
-                         frame.k_yaw, frame.mass_kg, frame.mass_kg * GRAVITY_M_S2, frame.drag_xy_n_s_m,
-                         frame.drag_z_n_s_m, frame.ixx_kg_m2, frame.iyy_kg_m2, frame.izz_kg_m2, dt_s)
+    f = frame
+    m, lk = f.mass_kg, f.arm_m * f.k_thrust
+    alpha = dt_s / (f.motor_tau_s + dt_s)
+    return StepConstants(
+        alpha, 1.0 - alpha, 2.0 * f.k_thrust * dt_s / m, dt_s * lk / f.ixx_kg_m2, dt_s * lk / f.iyy_kg_m2,
+        dt_s * f.k_yaw / f.izz_kg_m2, dt_s * (f.izz_kg_m2 - f.iyy_kg_m2) / f.ixx_kg_m2,
+        dt_s * (f.ixx_kg_m2 - f.izz_kg_m2) / f.iyy_kg_m2, dt_s * (f.iyy_kg_m2 - f.ixx_kg_m2) / f.izz_kg_m2,
+        1.0 - dt_s * f.drag_xy_n_s_m / m, 1.0 - dt_s * f.drag_z_n_s_m / m, dt_s * f.drag_xy_n_s_m / m,
+        dt_s * f.drag_z_n_s_m / m, GRAVITY_M_S2 * dt_s, m * GRAVITY_M_S2 / f.k_thrust, dt_s)
 
 
 def step(s: RigidBodyState, rotor_cmd_rad_s: Rotors, frame: FrameParams,
@@ -114,56 +126,65 @@ def integrate(s: RigidBodyState, rotor_cmd_rad_s: Rotors, c: StepConstants,
     (m/s, NED) held constant: the same arithmetic as ``n`` calls of ``step``.
 
     Written for speed (400 Hz per vehicle): the state lives in local floats for the ``n``
-    steps and one RigidBodyState is built at the end.
+    steps, one RigidBodyState is built at the end, and eqs 1–2 are written with the constants
+    of ``StepConstants`` so that a step is ~100 float operations:
+      Ω ← β Ω + α Ω_cmd;  s = Ω²
+      ω ← ω + dt I⁻¹ (τ(s) − ω × I ω)          (each axis with the rates already updated)
+      v ← v (1 − dt c/m) + dt c/m v_wind + g dt e_z − dt T(s)/m · R e_z;   r ← r + v dt
+      q ← normalise(q + ½ dt q ⊗ (0, ω))
     """
-    alpha, k, lk, k_yaw, m, weight, cxy, cz, ixx, iyy, izz, dt_s = c
+    alpha, beta, thrust_dv, roll_dp, pitch_dq, yaw_dr, gyro_p, gyro_q, gyro_r, keep_xy, keep_z, \
+        drag_xy_dv, drag_z_dv, gravity_dv, lift_off, dt_s = c
     c1, c2, c3, c4 = rotor_cmd_rad_s
+    c1 *= alpha
+    c2 *= alpha
+    c3 *= alpha
+    c4 *= alpha
     wn, we, wd = wind_ned_m_s
+    fn = drag_xy_dv * wn
+    fe = drag_xy_dv * we
+    fd = drag_z_dv * wd + gravity_dv
     h = 0.5 * dt_s
     w1, w2, w3, w4 = s.rotor_rad_s
     n_m, e_m, d, vn, ve, vd, qw, qx, qy, qz, p, q, r, _, on_ground = s
     sqrt, atan2, cos, sin = math.sqrt, math.atan2, math.cos, math.sin
     for _ in range(n):
         # First-order motor lag (backward-Euler form: unconditionally stable).
-        w1 += (c1 - w1) * alpha
-        w2 += (c2 - w2) * alpha
-        w3 += (c3 - w3) * alpha
-        w4 += (c4 - w4) * alpha
+        w1 = w1 * beta + c1
+        w2 = w2 * beta + c2
+        w3 = w3 * beta + c3
+        w4 = w4 * beta + c4
         s1 = w1 * w1  # one name per line: a 4-tuple assignment would build a tuple
         s2 = w2 * w2
         s3 = w3 * w3
         s4 = w4 * w4
-        thrust = k * (s1 + s2 + s3 + s4)
-        tau_x = lk * (s4 - s2)
-        tau_y = lk * (s3 - s1)
-        tau_z = k_yaw * (-s1 + s2 - s3 + s4)
+        ssum = s1 + s2 + s3 + s4
+        t = thrust_dv * ssum
 
-        # Third column of R (body z axis in NED).
-        r02 = 2.0 * (qx * qz + qw * qy)
-        r12 = 2.0 * (qy * qz - qw * qx)
-        r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+        # Eq. 2, semi-implicit: rates first.
+        p += roll_dp * (s4 - s2) - gyro_p * q * r
+        q += pitch_dq * (s3 - s1) - gyro_q * r * p
+        r += yaw_dr * (s2 + s4 - s1 - s3) - gyro_r * p * q
 
-        an = (-thrust * r02 - cxy * (vn - wn)) / m
-        ae = (-thrust * r12 - cxy * (ve - we)) / m
-        ad = GRAVITY_M_S2 + (-thrust * r22 - cz * (vd - wd)) / m
-
-        p += dt_s * (tau_x - (q * izz * r - r * iyy * q)) / ixx
-        q += dt_s * (tau_y - (r * ixx * p - p * izz * r)) / iyy
-        r += dt_s * (tau_z - (p * iyy * q - q * ixx * p)) / izz
-
-        vn += an * dt_s
-        ve += ae * dt_s
-        vd += ad * dt_s
-        n_prev, e_prev = n_m, e_m
+        # Eq. 1 with the body z axis in NED (R's third column) of the attitude at the step's start.
+        xy = qx * qx + qy * qy       # R22 = 1 − 2 xy
+        vn = vn * keep_xy + fn - t * (qx * qz + qw * qy)
+        ve = ve * keep_xy + fe - t * (qy * qz - qw * qx)
+        vd = vd * keep_z + fd - 0.5 * t + t * xy
+        n_prev = n_m
+        e_prev = e_m
         n_m += vn * dt_s
         e_m += ve * dt_s
         d += vd * dt_s
 
         # q̇ = ½ q ⊗ (0, ω)
-        nqw = qw + h * (-qx * p - qy * q - qz * r)
-        nqx = qx + h * (qw * p + qy * r - qz * q)
-        nqy = qy + h * (qw * q - qx * r + qz * p)
-        nqz = qz + h * (qw * r + qx * q - qy * p)
+        hp = h * p
+        hq = h * q
+        hr = h * r
+        nqw = qw - qx * hp - qy * hq - qz * hr
+        nqx = qx + qw * hp + qy * hr - qz * hq
+        nqy = qy + qw * hq - qx * hr + qz * hp
+        nqz = qz + qw * hr + qx * hq - qy * hp
         inv = 1.0 / sqrt(nqw * nqw + nqx * nqx + nqy * nqy + nqz * nqz)
         qw = nqw * inv
         qx = nqx * inv
@@ -177,7 +198,7 @@ def integrate(s: RigidBodyState, rotor_cmd_rad_s: Rotors, c: StepConstants,
             d = 0.0
             if vd > 0.0:
                 vd = 0.0
-            if thrust * r22 <= weight:
+            if ssum * (1.0 - 2.0 * xy) <= lift_off:
                 on_ground = True
                 vn = ve = vd = 0.0
                 p = q = r = 0.0

@@ -11,7 +11,7 @@ import random
 from typing import NamedTuple
 
 from vehicle_sim.autopilot import Estimate, wrap_pi
-from vehicle_sim.dynamics import RigidBodyState, quat_to_euler
+from vehicle_sim.dynamics import RigidBodyState
 
 
 class WindState(NamedTuple):
@@ -47,7 +47,9 @@ class NoiseState(NamedTuple):
 
 
 GPS_RATE_HZ = 10.0
+NO_NOISE = NoiseState()   # without position/velocity noise the state stays this one (no additions)
 _tuple_new = tuple.__new__
+atan2, asin = math.atan2, math.asin
 
 
 def estimate(truth: RigidBodyState, noise: NoiseState, pos_sigma_m: float, vel_sigma_m_s: float,
@@ -63,13 +65,23 @@ def estimate(truth: RigidBodyState, noise: NoiseState, pos_sigma_m: float, vel_s
                            (g(0.0, vel_sigma_m_s), g(0.0, vel_sigma_m_s), g(0.0, vel_sigma_m_s)),
                            now_s + 1.0 / GPS_RATE_HZ)
     n, e, d, vn, ve, vd, qw, qx, qy, qz, p, q, r, _, _ = truth
-    roll, pitch, yaw = quat_to_euler(qw, qx, qy, qz)
+    # quat_to_euler written out (this runs every control step).
+    roll = atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+    sp = 2.0 * (qw * qy - qz * qx)
+    pitch = asin(1.0 if sp > 1.0 else -1.0 if sp < -1.0 else sp)
+    yaw = atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
     if att_sigma_rad > 0.0:
         roll += rng.gauss(0.0, att_sigma_rad)
         pitch += rng.gauss(0.0, att_sigma_rad)
         yaw = wrap_pi(yaw + rng.gauss(0.0, att_sigma_rad))
-    pn, pe, pd = noise.pos
-    nvn, nve, nvd = noise.vel
+    if noise is not NO_NOISE:
+        pn, pe, pd = noise.pos
+        nvn, nve, nvd = noise.vel
+        n += pn
+        e += pe
+        d += pd
+        vn += nvn
+        ve += nve
+        vd += nvd
     # tuple.__new__ builds the NamedTuple without its Python-level __new__ (every control step).
-    return noise, _tuple_new(Estimate, (n + pn, e + pe, d + pd, vn + nvn, ve + nve, vd + nvd,
-                                        roll, pitch, yaw, p, q, r))
+    return noise, _tuple_new(Estimate, (n, e, d, vn, ve, vd, roll, pitch, yaw, p, q, r))

@@ -31,17 +31,17 @@ class MixerConstants(NamedTuple):
     s_max: float        # rotor_max²
     span: float         # s_max − s_min
     yaw_keep: float     # YAW_HEADROOM · span
-    lk: float           # arm · k_thrust, N·m/(rad/s)²
-    k_thrust: float     # N/(rad/s)²
-    k_yaw: float        # N·m/(rad/s)²
+    inv_lk: float       # 1 / (arm · k_thrust), (rad/s)²/(N·m): torque → pair difference
+    half_inv_k: float   # 1 / (2 k_thrust), (rad/s)²/N: thrust → collective (pair-mean sum)
+    half_inv_d: float   # 1 / (2 k_yaw), (rad/s)²/(N·m): yaw torque → pair-mean difference
 
 
 def mixer_constants(frame: FrameParams) -> MixerConstants:
     """The per-frame constants of ``mix``."""
     s_min, s_max = frame.rotor_min_rad_s**2, frame.rotor_max_rad_s**2
     span = s_max - s_min
-    return MixerConstants(s_min, s_max, span, YAW_HEADROOM * span, frame.arm_m * frame.k_thrust,
-                          frame.k_thrust, frame.k_yaw)
+    return MixerConstants(s_min, s_max, span, YAW_HEADROOM * span, 1.0 / (frame.arm_m * frame.k_thrust),
+                          0.5 / frame.k_thrust, 0.5 / frame.k_yaw)
 
 
 def rotors_from_wrench(thrust_n: float, tau_roll_n_m: float, tau_pitch_n_m: float, tau_yaw_n_m: float,
@@ -62,16 +62,17 @@ def mix(thrust_n: float, tau_roll_n_m: float, tau_pitch_n_m: float, tau_yaw_n_m:
 
     Clamps and min/max are written as conditional expressions: this runs every control step.
     """
-    s_min, s_max, span, yaw_keep, lk, k, k_yaw = c
+    s_min, s_max, span, yaw_keep, inv_lk, half_inv_k, half_inv_d = c
     # Differences within the two rotor pairs carry roll (2,4) and pitch (1,3).
-    b = tau_roll_n_m / lk                                                     # s4 - s2
+    b = tau_roll_n_m * inv_lk                                                 # s4 - s2
     b = -span if b < -span else span if b > span else b
-    c_ = tau_pitch_n_m / lk                                                   # s3 - s1
+    c_ = tau_pitch_n_m * inv_lk                                               # s3 - s1
     c_ = -span if c_ < -span else span if c_ > span else c_
-    col_req = thrust_n / k / 2.0                                              # m13 + m24 = Σs / 2
-    h_req = tau_yaw_n_m / k_yaw / 2.0                                         # m24 - m13
+    col_req = thrust_n * half_inv_k                                           # m13 + m24 = Σs / 2
+    h_req = tau_yaw_n_m * half_inv_d                                          # m24 - m13
     # Feasible pair means: each pair's mean must leave room for half its difference.
-    half_c, half_b = abs(c_) / 2, abs(b) / 2
+    half_c = 0.5 * c_ if c_ >= 0.0 else -0.5 * c_
+    half_b = 0.5 * b if b >= 0.0 else -0.5 * b
     lo13, hi13 = s_min + half_c, s_max - half_c
     lo24, hi24 = s_min + half_b, s_max - half_b
     # Collective, chosen so that at least a small yaw authority remains.
@@ -92,9 +93,14 @@ def mix(thrust_n: float, tau_roll_n_m: float, tau_pitch_n_m: float, tau_yaw_n_m:
     x, y = col - 2 * lo13, 2 * hi24 - col
     h_hi = x if x <= y else y
     h = h_lo if h_req < h_lo else h_hi if h_req > h_hi else h_req
-    m13, m24 = (col - h) / 2, (col + h) / 2
-    s1, s3 = m13 - c_ / 2, m13 + c_ / 2
-    s2, s4 = m24 - b / 2, m24 + b / 2
+    m13 = 0.5 * (col - h)
+    m24 = 0.5 * (col + h)
+    c_ *= 0.5
+    b *= 0.5
+    s1 = m13 - c_
+    s3 = m13 + c_
+    s2 = m24 - b
+    s4 = m24 + b
     sqrt = math.sqrt
     return (sqrt(s1 if s1 >= 0.0 else 0.0), sqrt(s2 if s2 >= 0.0 else 0.0),
             sqrt(s3 if s3 >= 0.0 else 0.0), sqrt(s4 if s4 >= 0.0 else 0.0))

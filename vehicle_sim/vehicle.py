@@ -43,7 +43,7 @@ from vehicle_sim import autopilot as ap
 from vehicle_sim import startup
 from vehicle_sim.battery import BatteryState, battery_step, remaining_pct
 from vehicle_sim.dynamics import RigidBodyState, at_rest, integrate, step_constants
-from vehicle_sim.environment import NoiseState, WindState, estimate, wind_step
+from vehicle_sim.environment import NO_NOISE, NoiseState, WindState, estimate, wind_step
 from vehicle_sim.flight_modes import follow, guided, land, loiter, rtl
 from vehicle_sim.flight_modes.common import Inputs
 from vehicle_sim.flight_modes.follow import FollowState, LeaderEstimate
@@ -112,7 +112,7 @@ class Vehicle:
         self._rng = random.Random(f"{seed}:{sysid}")
         self._wind = WindState()
         self.wind_ned_m_s = (0.0, 0.0, 0.0)
-        self._noise = NoiseState()
+        self._noise = NO_NOISE
         self._noise, self._est = self._estimate()
         self._ap = ap.reset(self._est)
         self._gains = ap.Gains.from_params(self.params)
