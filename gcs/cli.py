@@ -4,6 +4,7 @@
     gcs tui --connect tcp/HOST:7447      # only the TUI, for a ground station elsewhere
     gcs --headless --config configs/paper.toml --spawn --speedup 5 [--bus]
     gcs                                  # no terminal: headless on the embedded default config
+    gcs rebuild logs/default/latest      # a killed run's reports, rebuilt from its flight.tlog
 
 With the TUI the mission is operator-driven (keys: arm, take off, formation, hold, land, RTL);
 headless it runs every phase by itself. The TUI talks to the station only over the zenoh fleet
@@ -82,6 +83,8 @@ log directory:
   --log-dir DIR: exactly DIR (a later run replaces the files; refused while another gcs holds
   DIR/gcs.lock). Without --log-dir: a new directory per run, <gcs.log_dir>/<UTC time>-<pid>/
   (gcs.log_dir is e.g. logs/default), and <gcs.log_dir>/latest links to the newest run.
+  start.json, config.toml and requests.jsonl (written as the run goes) let 'gcs rebuild DIR'
+  write the reports again from flight.tlog, e.g. after the gcs was killed with SIGKILL.
 
 quitting:
   Ctrl-C (or SIGTERM) lands the fleet and exits once it is down; a second Ctrl-C exits at once.
@@ -222,6 +225,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from gcs.tui.__main__ import tui_main
 
         return tui_main(argv[1:])
+    if argv[:1] == ["rebuild"]:
+        from gcs.shell.rebuild import rebuild_main
+
+        return rebuild_main(argv[1:])
     from gcs.shell.station import StartupError, run, run_with_tui
 
     debug = "--debug" in argv

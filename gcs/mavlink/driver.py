@@ -51,8 +51,13 @@ def _detail(txn: CommandTransaction) -> str:
 
 class MissionDriver:
     def __init__(self, mission: Mission, fleet: Fleet, *, retry_interval_s: float = DEFAULT_RETRY_INTERVAL_S,
-                 after_effects: Callable[[], None] | None = None) -> None:
+                 after_effects: Callable[[], None] | None = None,
+                 journal: Callable[[float, ev.Event | None], None] | None = None) -> None:
         self.mission = mission
+        # Hears every control tick (as None) and every event from outside the link (requests,
+        # interrupts, exits): with the tlog, all a replay needs to fly the mission again
+        # exactly (gcs.shell.rebuild).
+        self.journal = journal
         self.fleet = fleet
         self.link = fleet.link
         self.retry_interval_s = retry_interval_s
@@ -67,6 +72,8 @@ class MissionDriver:
     # -- inputs ------------------------------------------------------------------------------------
     def tick(self, now_s: float) -> list[Outgoing]:
         self._now_s = now_s
+        if self.journal is not None:
+            self.journal(now_s, None)
         results, self._results = self._results, []
         for build in results:
             r = build(now_s)
@@ -84,11 +91,16 @@ class MissionDriver:
         self._next_request += 1
         if on_reply is not None:
             self._replies[rid] = on_reply
-        self._run(self.mission.handle(make(rid), now_s), now_s)
+        request = make(rid)
+        if self.journal is not None:
+            self.journal(now_s, request)
+        self._run(self.mission.handle(request, now_s), now_s)
         self._after()
         return rid
 
     def send(self, event: ev.Event, now_s: float) -> None:
+        if self.journal is not None and not isinstance(event, ev.Tick | ev.CommandResult):
+            self.journal(now_s, event)
         self._run(self.mission.handle(event, now_s), now_s)
         self._after()
 

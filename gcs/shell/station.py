@@ -34,7 +34,7 @@ import signal
 import socket
 import time
 from collections.abc import Awaitable, Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, BinaryIO, TextIO
 
@@ -44,7 +44,7 @@ from formation.mission.text import describe, status_line
 from formation.report import report_from_mission, write_reports
 from gcs.bus.bridge import StationBridge
 from gcs.bus.node import BusClient, BusConfig, BusEndpointInUse, GcsBus
-from gcs.config import ENDPOINT_KINDS, GcsConfig, parse_endpoint
+from gcs.config import ENDPOINT_KINDS, GcsConfig, default_config_text, parse_endpoint
 from gcs.logs import logging_to
 from gcs.mavlink.adapters import SetpointFrame
 from gcs.mavlink.codec import Message
@@ -52,6 +52,7 @@ from gcs.mavlink.commands import DEFAULT_RETRY_INTERVAL_S
 from gcs.mavlink.driver import MissionDriver
 from gcs.mavlink.fleet import Fleet
 from gcs.mavlink.link import DROP_LOG_INTERVAL_S, LinkConfig, LinkManager, Outgoing, UnknownVehicleError
+from gcs.shell.journal import Journal, RunStart
 from gcs.shell.rundir import RunDir, RunDirInUse, claim_run_dir
 from gcs.shell.spawn import SpawnedFleet
 from gcs.shell.tlog import TlogWriter
@@ -73,11 +74,13 @@ class StartupError(Exception):
 
 
 class ScaledClock:
-    """Sim seconds: wall (monotonic) time since start × speedup."""
+    """Sim seconds: wall (monotonic) time since start × speedup. ``t0_unix_s`` is the UNIX time of
+    sim time 0 (the tlog stamps records with UNIX time)."""
 
     def __init__(self, speedup: float) -> None:
         self.speedup = speedup
         self._t0 = time.monotonic()
+        self.t0_unix_s = time.time()
 
     def __call__(self) -> float:
         return (time.monotonic() - self._t0) * self.speedup
@@ -100,6 +103,38 @@ class RunOptions:
     per_run_dir: bool = False  # log_dir is a base: each run writes to its own log_dir/<UTC time>-<pid>/
 
 
+@dataclass(frozen=True)
+class MissionStack:
+    """The sans-IO core of a ground station: link, fleet and mission, as the station flies them
+    (and as ``gcs.shell.rebuild`` flies them again over a recorded tlog)."""
+
+    link: LinkManager
+    fleet: Fleet
+    mission: Mission
+    retry_interval_s: float
+
+    @classmethod
+    def build(cls, cfg: GcsConfig, *, speedup: float, operator: bool, duration_s: float | None = None,
+              signing_key: bytes | None = None) -> MissionStack:
+        slow = max(1.0, speedup)
+        link = LinkManager(LinkConfig(own_system=cfg.gcs.sysid,
+                                      heartbeat_timeout_s=WALL_HEARTBEAT_TIMEOUT_S * slow,
+                                      drop_log_interval_s=DROP_LOG_INTERVAL_S * slow,
+                                      # Only the configured vehicles are vehicles: a stranger
+                                      # (spoofed sysid, another fleet) gets nothing back.
+                                      vehicle_sysids=frozenset(v.sysid for v in cfg.fleet.vehicles),
+                                      signing_key=signing_key))
+        frame = SetpointFrame.LOCAL_NED if cfg.gcs.setpoint_frame == "local_ned" else SetpointFrame.BODY_NED
+        fleet = Fleet(link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid, frame)
+        # Link-health limits are wall-clock properties of the radio link: scale them like the
+        # HEARTBEAT timeout so a loaded machine at --speedup does not look like a lost vehicle.
+        plan = replace(cfg.mission_plan(), position_stale_s=POSITION_STALE_S * slow)
+        if duration_s is not None:
+            plan = replace(plan, duration_s=duration_s)
+        mission = Mission(plan, OPERATOR) if operator else Mission(plan)
+        return cls(link, fleet, mission, DEFAULT_RETRY_INTERVAL_S * slow)  # retries every 0.5 s of wall time
+
+
 def _resolve(host: str, port: int, what: str) -> tuple[str, int]:
     try:
         return socket.gethostbyname(host), port
@@ -113,25 +148,12 @@ class GroundStation:
         self.opts = opts
         self._printer = printer
         self.clock = ScaledClock(opts.speedup)
-        self.link = LinkManager(LinkConfig(own_system=cfg.gcs.sysid,
-                                           heartbeat_timeout_s=WALL_HEARTBEAT_TIMEOUT_S * max(1.0, opts.speedup),
-                                           drop_log_interval_s=DROP_LOG_INTERVAL_S * max(1.0, opts.speedup),
-                                           # Only the configured vehicles are vehicles: a stranger
-                                           # (spoofed sysid, another fleet) gets nothing back.
-                                           vehicle_sysids=frozenset(v.sysid for v in cfg.fleet.vehicles),
-                                           signing_key=opts.signing_key))
-        frame = SetpointFrame.LOCAL_NED if cfg.gcs.setpoint_frame == "local_ned" else SetpointFrame.BODY_NED
-        self.fleet = Fleet(self.link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid, frame)
-        from dataclasses import replace
-
-        # Link-health limits are wall-clock properties of the radio link: scale them like the
-        # HEARTBEAT timeout so a loaded machine at --speedup does not look like a lost vehicle.
-        plan = replace(cfg.mission_plan(), position_stale_s=POSITION_STALE_S * max(1.0, opts.speedup))
-        if opts.duration_s is not None:
-            plan = replace(plan, duration_s=opts.duration_s)
-        self.mission = Mission(plan, OPERATOR) if opts.operator else Mission(plan)
-        self.driver = MissionDriver(self.mission, self.fleet, retry_interval_s=self._retry_interval_s(),
+        stack = MissionStack.build(cfg, speedup=opts.speedup, operator=opts.operator, duration_s=opts.duration_s,
+                                   signing_key=opts.signing_key)
+        self.link, self.fleet, self.mission = stack.link, stack.fleet, stack.mission
+        self.driver = MissionDriver(self.mission, self.fleet, retry_interval_s=stack.retry_interval_s,
                                     after_effects=self._flush)
+        self.journal: Journal | None = None
         self.bus: GcsBus | None = None
         self.bridge: StationBridge | None = None
         self.bus_ready = asyncio.Event()  # set once the bus is open (or failed to open: see bus_error)
@@ -167,9 +189,6 @@ class GroundStation:
             self._printer(line)
         except (OSError, ValueError) as exc:  # EIO / EPIPE / a closed file
             logger.debug("progress line not printed (%s): %s", exc, line)
-    def _retry_interval_s(self) -> float:
-        return DEFAULT_RETRY_INTERVAL_S * max(1.0, self.opts.speedup)  # 0.5 s of wall time
-
     def _flush(self) -> None:
         """Send what the mission produced outside a tick (a request's commands and setpoints)."""
         if self.udp is None:
@@ -318,6 +337,7 @@ class GroundStation:
             log_dir = self._claim_log_dir()
             self.tlog = TlogWriter(log_dir / TLOG_NAME)
             self.udp.tlog = self.tlog
+            self._open_journal(log_dir)
             for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # SIGHUP: the terminal went away
                 with contextlib.suppress(NotImplementedError, RuntimeError):
                     loop.add_signal_handler(sig, self._on_signal, sig)
@@ -360,10 +380,25 @@ class GroundStation:
                 self.udp.close()
             if self.tlog is not None:
                 self.tlog.close()
+            if self.journal is not None:
+                self.journal.close()
             if self.log_dir is not None:
                 self._write_reports(self.log_dir)
             if self.run_dir is not None:
                 self.run_dir.release()
+
+    def _open_journal(self, log_dir: Path) -> None:
+        """start.json, config.toml and requests.jsonl: with the tlog, what ``gcs rebuild`` needs."""
+        try:
+            text = (default_config_text() if self.cfg.source.startswith("<")
+                    else Path(self.cfg.source).read_text(encoding="utf-8"))
+        except OSError as exc:  # the file went away since it was loaded: the rebuild needs --config then
+            logger.warning("config %s not copied to the run directory: %s", self.cfg.source, exc)
+            text = None
+        start = RunStart(self.clock.t0_unix_s, self.opts.speedup, self.opts.operator, self.opts.duration_s,
+                         self.cfg.gcs.sysid)
+        self.journal = Journal(log_dir, start, text)
+        self.driver.journal = self.journal
 
     def _stop_spawned(self) -> None:
         """Stop the spawned vehicles on the ground; leave those in the air running, and say how to reach them."""
@@ -412,6 +447,10 @@ class GroundStation:
             setpoints = driver.tick(now)
             self.udp.flush(self.link.data_to_send())  # packed first (see _flush)
             self._send_setpoints(setpoints)
+            if self.tlog is not None:
+                self.tlog.flush()  # a SIGKILL loses at most this tick: `gcs rebuild` replays up to here
+            if self.journal is not None:
+                self.journal.flush()
             for text in self.link.pop_warnings():
                 self.print(f"[gcs] warning: {text}")
             if self.spawned is not None and mission.result is None:

@@ -87,6 +87,20 @@ def test_paper_scenario_over_udp(tmp_path):
         assert setpoints.get(sysid, 0) >= 60 * 20 * 0.9  # 20 Hz for the 60 s formation flight
     assert "HEARTBEAT" in types[255]
 
+    # The same reports rebuilt from the tlog and the journal alone (what a SIGKILLed run needs).
+    again = tmp_path / "rebuilt"
+    r = subprocess.run([sys.executable, "-m", "gcs.cli", "rebuild", str(log_dir), "--out", str(again)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    rebuilt = json.loads((again / "metrics.json").read_text())
+    assert set(rebuilt) == set(metrics), r.stdout
+    for sysid, m in metrics.items():  # the same mission over the same telemetry: the same figures
+        assert abs(rebuilt[sysid]["rms_m"] - m["rms_m"]) <= 0.1 * m["rms_m"] + 0.005, (sysid, m, rebuilt[sysid])
+        assert abs(rebuilt[sysid]["max_m"] - m["max_m"]) <= 0.1 * m["max_m"] + 0.01, (sysid, m, rebuilt[sysid])
+    rerun = json.loads((again / "run.json").read_text())
+    assert rerun["ok"] and rerun["final_phase"] == "done" and rerun["extras"]["rebuilt_from"] == "flight.tlog", rerun
+    assert abs(rerun["formation_start_s"] - run["formation_start_s"]) <= 0.3, (rerun, run)
+
 
 @pytest.mark.e2e
 @pytest.mark.slow

@@ -4,8 +4,7 @@ shipped configs set the vehicles' own GCS failsafe (FS_GCS_ENABLE = 5), so each 
 from __future__ import annotations
 
 import contextlib
-import os
-import signal
+import json
 import socket
 import subprocess
 import sys
@@ -15,6 +14,7 @@ from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+from wire import stop_pids
 
 from gcs.shell.spawn import free_udp_port
 
@@ -48,7 +48,11 @@ def test_sigkill_of_the_gcs_mid_formation_lands_every_vehicle_by_its_own_failsaf
     sock = None
     try:
         deadline = time.monotonic() + 60
-        while not any("phase fly" in line for line in lines):
+        def flying_for(n: int) -> bool:  # n status lines (5 s of sim time apart) since the formation flies
+            return any("phase fly" in line for line in lines) and sum(
+                " fly " in line for line in lines[next(i for i, t in enumerate(lines) if "phase fly" in t):]) >= n
+
+        while not flying_for(3):  # long enough for settled metrics in the rebuilt reports
             assert gcs.poll() is None and time.monotonic() < deadline, lines
             time.sleep(0.05)
         pids = _vehicle_pids(port)
@@ -75,14 +79,20 @@ def test_sigkill_of_the_gcs_mid_formation_lands_every_vehicle_by_its_own_failsaf
                     if s in landed_mode and not msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED:
                         disarmed.add(s)
         assert landed_mode == {1, 2, 3} and disarmed == {1, 2, 3}, (landed_mode, disarmed)
+        # The killed gcs wrote no reports; its tlog and journal rebuild them.
+        assert not (tmp_path / "metrics.json").exists()
+        r = subprocess.run([sys.executable, "-m", "gcs.cli", "rebuild", str(tmp_path)],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0 and "not finished (phase fly)" in r.stdout, r.stdout + r.stderr
+        metrics = json.loads((tmp_path / "metrics.json").read_text())
+        assert set(metrics) == {"2", "3"} and all(m["rms_m"] is not None for m in metrics.values()), metrics
+        run = json.loads((tmp_path / "run.json").read_text())
+        assert run["final_phase"] == "fly" and run["extras"]["rebuilt_from"] == "flight.tlog" and not run["ok"], run
+        rows = (tmp_path / "trajectory.csv").read_text().splitlines()
+        assert rows[0] == "t_s,sysid,n_m,e_m,d_m,yaw_rad" and len(rows) > 3 * 20, rows[:3]
     finally:
         if gcs.poll() is None:
             gcs.kill()
         if sock is not None:
             sock.close()
-        for pid in pids:
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, signal.SIGTERM)
-        for pid in pids:
-            with contextlib.suppress(ChildProcessError, ProcessLookupError):
-                os.waitpid(pid, 0)
+        stop_pids(pids)

@@ -12,8 +12,6 @@ Ports are picked per test; every wait has a deadline; vehicles left running are 
 from __future__ import annotations
 
 import asyncio
-import contextlib
-import os
 import re
 import signal
 import subprocess
@@ -23,7 +21,9 @@ import time
 from pathlib import Path
 
 import pytest
+from wire import alive as _alive
 from wire import free_tcp_port
+from wire import stop_pids as _stop_pids
 
 from gcs.bus.node import BusClient, BusConfig
 from gcs.bus.schema import CommandRequest
@@ -33,30 +33,6 @@ from gcs.shell.station import QUIT_LAND, QUIT_LEAVE, GroundStation, RunOptions, 
 
 SPEEDUP = 5.0
 pytestmark = pytest.mark.e2e
-
-
-def _alive(pid: int) -> bool:
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat.rsplit(")", 1)[1].split()[0] != "Z"
-
-
-def _stop_pids(pids: list[int]) -> None:
-    """SIGTERM what is left running, then wait (with a deadline) until it has gone."""
-    for pid in pids:
-        with contextlib.suppress(ProcessLookupError):
-            os.kill(pid, signal.SIGTERM)
-    deadline = time.monotonic() + 10
-    for pid in pids:
-        with contextlib.suppress(ChildProcessError):
-            while time.monotonic() < deadline and os.waitpid(pid, os.WNOHANG) == (0, 0):
-                time.sleep(0.05)
-        while time.monotonic() < deadline and _alive(pid):
-            time.sleep(0.05)
-        if _alive(pid):
-            os.kill(pid, signal.SIGKILL)
 
 
 class FakeApp:
