@@ -40,6 +40,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
+from gcs.bus import auth as bus_auth
 from gcs.bus.node import DEFAULT_ENDPOINT, BusConfig
 from gcs.bus.schema import DEFAULT_FLEET
 from gcs.config import ENDPOINT_KINDS, ConfigError, GcsConfig, load_config, parse_endpoint
@@ -142,6 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="zenoh endpoint to connect to (a router or another peer), repeatable")
     b.add_argument("--fleet", default=DEFAULT_FLEET, help="fleet name: the <fleet> in skein/<fleet>/... "
                                                           "(default %(default)s)")
+    bus_auth.add_arguments(p, station=True)
     add_logging_arguments(p)
     # The usage line names the subcommand too (argparse cannot: `tui` has its own parser).
     own = p.format_usage().removeprefix("usage: ").rstrip()
@@ -197,8 +199,9 @@ def parse_options(argv: Sequence[str]) -> tuple[GcsConfig, RunOptions, bool]:
     bus = None
     if tui or args.bus or args.bus_listen or args.bus_connect:
         try:
+            base_dir = None if args.config is None else Path(args.config).parent
             bus = BusConfig(fleet=args.fleet, listen=tuple(args.bus_listen or [DEFAULT_ENDPOINT]),
-                            connect=tuple(args.bus_connect))
+                            connect=tuple(args.bus_connect), auth=bus_auth.from_arguments(args, cfg.bus, base_dir))
         except ValueError as exc:
             raise UsageError(str(exc)) from None
     opts = RunOptions(

@@ -8,6 +8,11 @@ are ``ConfigError``s naming the file and the dotted key. Tables:
   variable holding the MAVLink 2 signing passphrase: the secret itself is never in a file);
 - ``[link]``: the listener (``udpin:0.0.0.0:14550``) and extra endpoints (``udpout:``) /
   forwarding outputs;
+- ``[bus]``: fleet-bus security, all from files (README "Securing the bus and the links"):
+  ``users_file`` (zenoh user:password lines), ``credentials_file``, ``tls_ca_file``,
+  ``tls_cert_file``, ``tls_key_file`` (relative paths are relative to the config file), and the
+  identities (usernames or certificate CNs) that may command (``commanders``) or only watch
+  (``observers``); the ``--bus-*`` flags override them;
 - ``[fleet]``: the origin used to place ``--spawn`` homes, default takeoff altitude and
   stagger, ``[[fleet.vehicles]]`` (sysid, role, home offset and heading, takeoff alt) and
   ``[fleet.params]`` (parameters for spawned vehicles);
@@ -37,6 +42,7 @@ from formation.trajectory import TrajectoryConfig
 from gcs.mavlink.frames import LocalTangentPlane
 
 __all__ = [
+    "BusSection",
     "ConfigError",
     "FleetConfig",
     "FormationConfig",
@@ -100,6 +106,29 @@ class LinkSection:
             parse_endpoint(e, allowed=("udp", "udpout"))
 
 
+@dataclass(frozen=True)
+class BusSection:
+    """Fleet-bus authentication and roles (paths to files; the secrets stay in those files)."""
+
+    users_file: str | None = None
+    credentials_file: str | None = None
+    tls_ca_file: str | None = None
+    tls_cert_file: str | None = None
+    tls_key_file: str | None = None
+    commanders: tuple[str, ...] = ()
+    observers: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        for name in ("users_file", "credentials_file", "tls_ca_file", "tls_cert_file", "tls_key_file"):
+            v = getattr(self, name)
+            if v is not None and (not v or "\0" in v):
+                raise ValueError(f"{name} must be a file path, got {v!r}")
+        for name in ("commanders", "observers"):
+            for ident in getattr(self, name):
+                if not ident or not ident.strip() or ":" in ident:
+                    raise ValueError(f"{name}: {ident!r} is not a user name or certificate common name")
+
+
 ENDPOINT_KINDS = ("udpout", "udp", "tcp", "serial")
 """Vehicle links besides the listener: ``udpout:HOST:PORT``, ``tcp:HOST:PORT``, ``serial:DEVICE:BAUD``."""
 
@@ -131,6 +160,7 @@ class GcsConfig:
     fleet: FleetConfig
     gcs: GcsSection = field(default_factory=GcsSection)
     link: LinkSection = field(default_factory=LinkSection)
+    bus: BusSection = field(default_factory=BusSection)
     formation: FormationConfig = field(default_factory=FormationConfig)
     leader: LeaderParams = field(default_factory=LeaderParams)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)

@@ -82,6 +82,19 @@ def keep_logging() -> Iterator[None]:
     root.setLevel(level)
 
 
+# The README's own secret files (users, credentials, certificates, keys): placeholders of the right form.
+PLACEHOLDER_FILES = {"--bus-users": "ops:x\nviewer:y\n", "--bus-credentials": "ops:x\n", "--bus-tls-ca": "",
+                     "--bus-tls-cert": "", "--bus-tls-key": "", "--signing-key-file": "a passphrase\n"}
+
+
+def _placeholder_files(args: list[str], tmp_path: Path) -> None:
+    for i, a in enumerate(args[:-1]):
+        if a in PLACEHOLDER_FILES and not (ROOT / args[i + 1]).exists():
+            f = tmp_path / Path(args[i + 1]).name
+            f.write_text(PLACEHOLDER_FILES[a])
+            args[i + 1] = str(f)
+
+
 def _check(argv: list[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
     """Check one README command with the program's own parsing; returns what was done (for the report)."""
     env = {}
@@ -147,6 +160,7 @@ def _check(argv: list[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> 
                 args[i] = str(cfg)
             else:
                 args[i] = str(ROOT / args[i])
+        _placeholder_files(args, tmp_path)
         monkeypatch.chdir(ROOT)
         # As in a terminal (the README's TUI examples): without --headless the TUI and its bus.
         monkeypatch.setattr("gcs.cli._wants_tui", lambda a: not a.headless)

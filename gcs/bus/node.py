@@ -43,6 +43,7 @@ from typing import Any, Protocol, Self
 
 import zenoh
 
+from gcs.bus.auth import BusAuth, check_listen
 from gcs.bus.schema import (
     DEFAULT_FLEET,
     SEVERITY_INFO,
@@ -97,6 +98,7 @@ class BusConfig:
     connect: tuple[str, ...] = ()
     multicast_scouting: bool = False
     lease_ms: int | None = None  # transport lease; lower (e.g. 1000) to detect frozen peers faster
+    auth: BusAuth = field(default_factory=BusAuth)  # authentication and (station) access control
 
     def __post_init__(self) -> None:
         if self.mode not in ("peer", "client", "router"):
@@ -106,6 +108,8 @@ class BusConfig:
         state_key(self.fleet, 1)  # validates the fleet name
         if self.lease_ms is not None and self.lease_ms <= 0:
             raise ValueError("lease_ms must be > 0")
+        if self.listen:
+            check_listen(self.listen, self.auth)  # BusAuthError (a ValueError): one line
 
     @classmethod
     def client(cls, connect: str | Iterable[str] = DEFAULT_ENDPOINT, *, fleet: str = DEFAULT_FLEET,
@@ -122,7 +126,14 @@ class BusConfig:
         conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         if self.lease_ms is not None:
             conf.insert_json5("transport/link/tx/lease", str(int(self.lease_ms)))
+        for path, value in self.auth.zenoh_fragments(self.fleet).items():
+            conf.insert_json5(path, json.dumps(value))
         return conf
+
+    @property
+    def secured(self) -> bool:
+        """Does this end authenticate its peers (so that a local client must share its session)?"""
+        return self.auth.authenticates
 
 
 class BusEndpointInUse(OSError):
@@ -347,10 +358,30 @@ class GcsBus(_SessionUser):
             for verb in VERBS:
                 self._queryables.append(s.declare_queryable(cmd_key(self.fleet, verb), self._on_query))
             self._gcs_token = s.liveliness().declare_token(alive_gcs_key(self.fleet))
+            if self.config.secured:
+                self._queryables.append(s.info.declare_link_events_listener(self._on_link_event))
         except BaseException:
             self.close()
             raise
         return self
+
+    def _on_link_event(self, event: Any) -> None:
+        """Log who joins and leaves a secured bus, with the role its identity has (zenoh thread)."""
+        with _best_effort("link event"):
+            link = event.link
+            ident = link.auth_identifier  # a TLS peer's certificate CN; None for user/password
+            if event.kind == zenoh.SampleKind.DELETE:
+                logger.info("fleet bus: peer %s (%s) left", link.dst, ident or link.zid)
+                return
+            if ident is None:
+                logger.info("fleet bus: peer %s (zid %s) joined with a user/password (its role is its user's)",
+                            link.dst, link.zid)
+                return
+            role = self.config.auth.role_of(str(ident))
+            level = logging.INFO if role != "none" else logging.WARNING
+            what = {"commander": "may command", "observer": "watch only: its commands are refused",
+                    "none": "no role: it sees nothing and commands nothing"}[role]
+            logger.log(level, "fleet bus: peer %s joined as %r (%s)", link.dst, str(ident), what)
 
     def close(self) -> None:
         if self._closed:
@@ -697,6 +728,9 @@ class BusClient(_SessionUser):
                 return CommandReply.failure(request, f"bad reply from the ground station: {exc}")
         if elapsed >= 0.9 * timeout_s:
             return CommandReply.failure(request, f"no reply from the ground station within {timeout_s:g} s ({key})")
+        if self.snapshot().gcs_alive:  # the station is there, but its access control serves us no command
+            return CommandReply.failure(request, f"refused: the ground station serves no {key} to this bus "
+                                                 f"identity (read-only observer?)")
         return CommandReply.failure(request, f"no ground station: nobody serves {key} (is gcs running and reachable?)")
 
     async def send(self, request: CommandRequest, timeout_s: float = 5.0) -> CommandReply:

@@ -566,7 +566,9 @@ async def run_station_with_app(station: GroundStation, make_app: Callable[[BusCl
         started.cancel()
         if task.done() or station.bus is None:
             return await task  # the station failed to start: its exception
-        client = BusClient(local_client_config(station.opts.bus), source="tui@local").open()
+        # A secured bus admits only authenticated peers: the in-process TUI shares the station's session.
+        shared = station.bus.session if station.opts.bus.secured else None
+        client = BusClient(local_client_config(station.opts.bus), session=shared, source="tui@local").open()
         app = make_app(client)
         if hasattr(app, "exit"):
             task.add_done_callback(lambda _t: app.exit())

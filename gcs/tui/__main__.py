@@ -33,6 +33,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Protocol
 
+from gcs.bus import auth as bus_auth
 from gcs.bus.node import DEFAULT_ENDPOINT, BusClient, BusConfig
 from gcs.bus.schema import DEFAULT_FLEET, CommandReply, CommandRequest
 from gcs.logs import FORMAT, QUIET_LIBRARIES, parse_level
@@ -64,6 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="give up with an error (exit status 1) when no ground station answers within S seconds "
                         f"(default: retry for ever in a terminal, {NONINTERACTIVE_TIMEOUT_S:g} s when stdout is not "
                         "a terminal)")
+    bus_auth.add_arguments(p, station=False)
     g = p.add_argument_group("logging")
     g.add_argument("--log-level", type=parse_level, default=logging.WARNING, metavar="LEVEL",
                    help="log records of this level and above: DEBUG, INFO, WARNING, ERROR or CRITICAL (default "
@@ -168,7 +170,8 @@ def tui_main(argv: Sequence[str] | None = None) -> int:
 
     try:
         connect = tuple(args.connect or [DEFAULT_ENDPOINT])
-        config = BusConfig(fleet=args.fleet, mode=args.mode, listen=(), connect=connect, lease_ms=args.lease_ms)
+        config = BusConfig(fleet=args.fleet, mode=args.mode, listen=(), connect=connect, lease_ms=args.lease_ms,
+                           auth=bus_auth.from_arguments(args))
     except ValueError as exc:
         print(f"gcs tui: {exc}", file=sys.stderr)
         return 2
