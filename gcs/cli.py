@@ -45,7 +45,7 @@ from gcs.bus.node import DEFAULT_ENDPOINT, BusConfig
 from gcs.bus.schema import DEFAULT_FLEET
 from gcs.config import ENDPOINT_KINDS, ConfigError, GcsConfig, load_config, parse_endpoint
 from gcs.logs import add_logging_arguments, configure_logging, level_of
-from mavsign import key_from_passphrase
+from mavsign import CMDLINE_WARNING, ENV_VAR, key_from_passphrase, read_passphrase_file
 
 if TYPE_CHECKING:
     from gcs.shell.station import RunOptions
@@ -129,10 +129,14 @@ def build_parser() -> argparse.ArgumentParser:
                         "ArduPilot SITL's 5760) or serial:DEVICE:BAUD")
     p.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
                    help="forward all vehicle traffic to another ground station (QGC, MAVProxy), repeatable")
+    p.add_argument("--signing-key-file", metavar="FILE",
+                   help="MAVLink 2 signing with key SHA-256(passphrase) (MAVProxy's 'signing setup'), the "
+                        "passphrase on FILE's first line: sign everything sent (and forwarded to --out), drop "
+                        "unsigned, badly signed and replayed packets from vehicles and --out stations. Without "
+                        f"it: --signing-key, then ${ENV_VAR}, then the config's gcs.signing_key_file, then "
+                        "gcs.signing_passphrase_env")
     p.add_argument("--signing-key", metavar="PASSPHRASE",
-                   help="MAVLink 2 signing with key SHA-256(PASSPHRASE) (MAVProxy's 'signing setup'): sign "
-                        "everything sent, drop unsigned and badly signed vehicle packets; overrides the "
-                        "config's gcs.signing_passphrase_env (an environment variable holding the passphrase)")
+                   help="as --signing-key-file, with the passphrase itself (visible in ps: warns)")
     b = p.add_argument_group("fleet bus (zenoh; always on with the TUI)")
     b.add_argument("--bus", action="store_true",
                    help="headless: open the fleet bus too, so TUIs and observers elsewhere can watch and command")
@@ -163,6 +167,42 @@ def _fatal(line: str, debug: bool) -> None:
         print(line, file=sys.stderr)
 
 
+def signing_passphrase(args: argparse.Namespace, cfg: GcsConfig) -> str | None:
+    """The MAVLink signing passphrase, from the first source given: --signing-key-file,
+    --signing-key (warns: ps shows it), $SKEIN_SIGNING_KEY, the config's gcs.signing_key_file
+    (relative to the config file), the variable the config's gcs.signing_passphrase_env names."""
+    if args.signing_key_file is not None and args.signing_key is not None:
+        raise UsageError("--signing-key and --signing-key-file: give one")
+    try:
+        if args.signing_key_file is not None:
+            return read_passphrase_file(args.signing_key_file)
+    except ValueError as exc:
+        raise UsageError(f"--signing-key-file: {exc}") from None
+    if args.signing_key is not None:
+        if not args.signing_key:
+            raise UsageError("--signing-key needs a non-empty passphrase")
+        print(f"gcs: warning: {CMDLINE_WARNING}", file=sys.stderr)
+        return str(args.signing_key)
+    if os.environ.get(ENV_VAR):
+        return os.environ[ENV_VAR]
+    g = cfg.gcs
+    if g.signing_key_file is not None:
+        path = Path(g.signing_key_file)
+        if not path.is_absolute() and args.config is not None:
+            path = Path(args.config).parent / path
+        try:
+            return read_passphrase_file(str(path))
+        except ValueError as exc:
+            raise UsageError(f"gcs.signing_key_file: {exc}") from None
+    if g.signing_passphrase_env is not None:
+        passphrase = os.environ.get(g.signing_passphrase_env)
+        if not passphrase:
+            raise UsageError(f"gcs.signing_passphrase_env: environment variable "
+                             f"{g.signing_passphrase_env} is not set or empty")
+        return passphrase
+    return None
+
+
 def parse_options(argv: Sequence[str]) -> tuple[GcsConfig, RunOptions, bool]:
     """The command line and the config, checked: (config, run options, with the TUI?).
 
@@ -180,14 +220,7 @@ def parse_options(argv: Sequence[str]) -> tuple[GcsConfig, RunOptions, bool]:
     if args.duration is not None and not args.duration > 0:
         raise UsageError(f"--duration must be > 0, got {args.duration:g}")
     listen = args.listen or cfg.link.listen
-    passphrase = args.signing_key
-    if passphrase is None and cfg.gcs.signing_passphrase_env is not None:
-        passphrase = os.environ.get(cfg.gcs.signing_passphrase_env)
-        if not passphrase:
-            raise UsageError(f"gcs.signing_passphrase_env: environment variable "
-                             f"{cfg.gcs.signing_passphrase_env} is not set or empty")
-    if passphrase is not None and not passphrase:
-        raise UsageError("--signing-key needs a non-empty passphrase")
+    passphrase = signing_passphrase(args, cfg)
     try:
         parse_endpoint(listen, allowed=("udpin",))
         for e in args.endpoint:

@@ -4,8 +4,9 @@ Loaded with ``formation.config``'s strict loader, so unknown keys, missing keys 
 are ``ConfigError``s naming the file and the dotted key. Tables:
 
 - ``[gcs]``: our identity (sysid 255), control rate (20 Hz), setpoint frame, end action,
-  speedup, duration, log directory, ``signing_passphrase_env`` (the name of an environment
-  variable holding the MAVLink 2 signing passphrase: the secret itself is never in a file);
+  speedup, duration, log directory, ``signing_key_file`` (a file whose first line is the MAVLink 2
+  signing passphrase) or ``signing_passphrase_env`` (the name of an environment variable holding it):
+  the secret itself is never in the config;
 - ``[link]``: the listener (``udpin:0.0.0.0:14550``) and extra endpoints (``udpout:``) /
   forwarding outputs;
 - ``[bus]``: fleet-bus security, all from files (README "Securing the bus and the links"):
@@ -73,6 +74,7 @@ class GcsSection:
     hold_timeout_s: float = 60.0  # a headless mission held this long with no command lands (end_action)
     reacquire: Literal["hold", "land", "formation"] = "hold"  # started with the fleet flying: then what
     signing_passphrase_env: str | None = None  # env var with the signing passphrase (like --signing-key)
+    signing_key_file: str | None = None  # file whose first line is the passphrase (relative: to the config)
 
     def __post_init__(self) -> None:
         if not 1 <= self.sysid <= 255:
@@ -90,6 +92,8 @@ class GcsSection:
         env = self.signing_passphrase_env
         if env is not None and (not env or "=" in env or "\0" in env):
             raise ValueError(f"signing_passphrase_env must name an environment variable, got {env!r}")
+        if self.signing_key_file is not None and (not self.signing_key_file or "\0" in self.signing_key_file):
+            raise ValueError(f"signing_key_file must be a file path, got {self.signing_key_file!r}")
 
 
 @dataclass(frozen=True)

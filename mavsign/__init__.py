@@ -99,3 +99,27 @@ class Signing:
         self.streams[stream] = stamp
         self.timestamp = max(self.timestamp, stamp)
         return None
+
+
+ENV_VAR = "SKEIN_SIGNING_KEY"
+"""The environment variable both programs read a signing passphrase from when no flag names one."""
+
+CMDLINE_WARNING = ("--signing-key puts the passphrase in the process list (ps) and the shell history; "
+                   f"prefer --signing-key-file FILE or the {ENV_VAR} environment variable")
+
+
+def read_passphrase_file(path: str) -> str:
+    """The passphrase on the first line of ``path`` (its line break removed). ValueError: one line
+    naming the file (missing, unreadable, not UTF-8, empty). The only IO in this module."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            line = f.readline().rstrip("\r\n")
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such file") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not UTF-8 text") from None
+    except OSError as exc:
+        raise ValueError(f"{path}: {exc.strerror or exc}") from None
+    if not line:
+        raise ValueError(f"{path}: the first line (the passphrase) is empty")
+    return line

@@ -133,6 +133,7 @@ def _check(argv: list[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> 
     if prog == "vehicle_sim":
         from vehicle_sim.cli import configure
 
+        _placeholder_files(argv, tmp_path)
         configure(argv[1:])
         return "parsed (configure: flags, parameters, --gcs resolved)"
     if prog == "gcs" and argv[1:2] == ["tui"]:

@@ -25,7 +25,7 @@ from pathlib import Path
 from types import FrameType
 from typing import NoReturn
 
-from mavsign import Signing, key_from_passphrase
+from mavsign import CMDLINE_WARNING, ENV_VAR, Signing, key_from_passphrase, read_passphrase_file
 from vehicle_sim.endpoint import Endpoint
 from vehicle_sim.pacer import Pacer
 from vehicle_sim.params import ParamStore
@@ -172,6 +172,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key-env", metavar="VAR",
                    help="as --signing-key, with the passphrase taken from environment variable VAR (not "
                         "visible in ps; gcs --spawn uses this)")
+    p.add_argument("--signing-key-file", metavar="FILE",
+                   help=f"as --signing-key, with the passphrase on FILE's first line. With none of the three: "
+                        f"${ENV_VAR} if set (--signing-key itself is visible in ps: warns)")
     p.add_argument("--log-level", type=_log_level, default="WARNING", metavar="LEVEL",
                    help=f"log to stderr at LEVEL and above: {', '.join(LOG_LEVELS)} (case-insensitive; default "
                         "WARNING). INFO adds each STATUSTEXT and UDP send/receive errors; dropped, malformed and "
@@ -236,14 +239,25 @@ def configure(argv: Sequence[str] | None) -> tuple[argparse.Namespace, int, list
         values += [(n, v, f"{args.config}: params.{n}") for n, v in load_config(args.config).items()]
     values += [(n, v, f"--param {n}") for n, v in args.param]
     params = build_params(values, args.sysid, args.speedup)
-    if args.signing_key_env is not None:
-        if args.signing_key is not None:
-            raise UsageError("--signing-key and --signing-key-env: give one")
+    given = [f for f, v in (("--signing-key", args.signing_key), ("--signing-key-env", args.signing_key_env),
+                            ("--signing-key-file", args.signing_key_file)) if v is not None]
+    if len(given) > 1:
+        raise UsageError(f"{' and '.join(given)}: give one")
+    if args.signing_key is not None:
+        if not args.signing_key:
+            raise UsageError("--signing-key needs a non-empty passphrase")
+        print(f"vehicle_sim: warning: {CMDLINE_WARNING}", file=sys.stderr)
+    elif args.signing_key_env is not None:
         args.signing_key = os.environ.get(args.signing_key_env)
         if not args.signing_key:
             raise UsageError(f"--signing-key-env: environment variable {args.signing_key_env} is not set or empty")
-    if args.signing_key is not None and not args.signing_key:
-        raise UsageError("--signing-key needs a non-empty passphrase")
+    elif args.signing_key_file is not None:
+        try:
+            args.signing_key = read_passphrase_file(args.signing_key_file)
+        except ValueError as exc:
+            raise UsageError(f"--signing-key-file: {exc}") from None
+    elif os.environ.get(ENV_VAR):
+        args.signing_key = os.environ[ENV_VAR]
     outputs = [resolve_output(h, p) for h, p in (args.gcs or [_host_port(DEFAULT_GCS)])]
     return args, port, outputs, params
 

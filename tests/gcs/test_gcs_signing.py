@@ -219,3 +219,32 @@ def test_spawned_signed_fleet_flies(tmp_path):
     assert len(re.findall(r"vehicle_sim: sysid \d+ on udp .*signing on", log)) == 3, log
     assert re.findall(r"(\d+) replayed packets", log) == ["0"] * 3, log  # we sign in the order we send
     assert "swarm passphrase" not in r.stdout + r.stderr + log
+
+
+def test_cli_signing_key_file_env_and_config_key(monkeypatch, tmp_path, capsys) -> None:
+    """Keys from a file or the environment (not in ps); the passphrase on the command line warns."""
+    monkeypatch.delenv("SKEIN_SIGNING_KEY", raising=False)
+    keyfile = tmp_path / "key.txt"
+    keyfile.write_text("swarm-passphrase\n")
+    rc, opts = _captured_options(monkeypatch, ["--signing-key-file", str(keyfile)])
+    assert rc == 0 and opts.signing_key == KEY and opts.signing_passphrase == "swarm-passphrase"
+    assert "warning" not in capsys.readouterr().err
+    rc, _ = _captured_options(monkeypatch, ["--signing-key", "swarm-passphrase"])
+    assert rc == 0 and "warning: --signing-key puts the passphrase in the process list" in capsys.readouterr().err
+    monkeypatch.setenv("SKEIN_SIGNING_KEY", "swarm-passphrase")
+    rc, opts = _captured_options(monkeypatch, [])
+    assert rc == 0 and opts.signing_key == KEY
+    monkeypatch.delenv("SKEIN_SIGNING_KEY")
+    cfg = tmp_path / "c.toml"  # the config's key file, relative to the config
+    cfg.write_text(default_config_text().replace("[gcs]\n", '[gcs]\nsigning_key_file = "key.txt"\n', 1))
+    rc, opts = _captured_options(monkeypatch, ["--config", str(cfg)])
+    assert rc == 0 and opts.signing_key == KEY
+    for argv, message in (
+            (["--signing-key-file", str(tmp_path / "none.txt")], "--signing-key-file: .*none.txt: no such file"),
+            (["--signing-key-file", str(keyfile), "--signing-key", "x"], "give one")):
+        rc, opts = _captured_options(monkeypatch, argv)
+        err = capsys.readouterr().err
+        assert rc == 2 and opts is None and re.search(message, err) and len(err.strip().splitlines()) == 1, err
+    keyfile.write_text("\n")
+    rc, _ = _captured_options(monkeypatch, ["--signing-key-file", str(keyfile)])
+    assert rc == 2 and "is empty" in capsys.readouterr().err

@@ -81,3 +81,26 @@ def test_signing_key_env_unset_is_a_usage_error() -> None:
     assert r.returncode == 2
     assert r.stderr.strip() == ("vehicle_sim: error: --signing-key-env: environment variable SKEIN_NO_SUCH_VAR "
                                 "is not set or empty")
+
+
+def test_signing_key_from_a_file_or_the_environment(tmp_path) -> None:
+    from vehicle_sim.cli import configure
+
+    keyfile = tmp_path / "key"
+    keyfile.write_text("k\n")
+    args, *_ = configure(["--sysid", "7", "--signing-key-file", str(keyfile)])
+    assert args.signing_key == "k"
+    old = os.environ.get("SKEIN_SIGNING_KEY")
+    os.environ["SKEIN_SIGNING_KEY"] = "from-env"
+    try:
+        args, *_ = configure(["--sysid", "7"])
+        assert args.signing_key == "from-env"
+    finally:
+        if old is None:
+            del os.environ["SKEIN_SIGNING_KEY"]
+        else:
+            os.environ["SKEIN_SIGNING_KEY"] = old
+    r = subprocess.run([sys.executable, "-m", "vehicle_sim.cli", "--sysid", "7", "--signing-key-file",
+                        str(tmp_path / "none")], capture_output=True, text=True, timeout=30)
+    assert r.returncode == 2 and "--signing-key-file" in r.stderr and "no such file" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
