@@ -87,23 +87,44 @@ SEPARATION_LOOKAHEAD_S = 0.5  # closing vehicles are stopped this long before th
 
 def too_close(plan: MissionPlan, obs: FleetObs) -> Failure | None:
     """Two vehicles of the formation closer than ``min_separation_m`` (3-D), or closing so fast
-    they will be within ``SEPARATION_LOOKAHEAD_S``: the fleet holds before they touch."""
+    they will be within ``SEPARATION_LOOKAHEAD_S``: the fleet holds before they touch.
+
+    The first such pair in the plan's order is reported (as a check of every pair would find it);
+    only pairs that a grid of ``min_separation_m`` cells puts side by side, now or ahead, are
+    measured, so a fleet of a hundred costs ~N, not N²/2, distance checks."""
     limit = plan.min_separation_m
     if limit <= 0.0:
         return None
-    poses = [(s, obs[s].pose) for s in plan.sysids]
-    known = [(s, p) for s, p in poses if p is not None]
     h = SEPARATION_LOOKAHEAD_S
-    for i, (a, pa) in enumerate(known):
-        for b, pb in known[i + 1:]:
-            now_m = math.dist(pa.pos_ned_m, pb.pos_ned_m)
-            ahead = [(pa.pos_ned_m[k] + pa.vel_ned_m_s[k] * h) - (pb.pos_ned_m[k] + pb.vel_ned_m_s[k] * h)
-                     for k in range(3)]
-            soon_m = math.hypot(*ahead)
-            if now_m < limit or soon_m < limit:
-                return Failure(FailureKind.TOO_CLOSE, a, {"other": b, "distance_m": now_m, "soon_m": soon_m,
-                                                          "limit_m": limit})
+    known = [(s, p) for s in plan.sysids if (p := obs[s].pose) is not None]
+    now_pts = [p.pos_ned_m for _, p in known]
+    ahead_pts = [(p.n_m + p.vn_m_s * h, p.e_m + p.ve_m_s * h, p.d_m + p.vd_m_s * h) for _, p in known]
+    for i, j in sorted(_neighbours(now_pts, limit) | _neighbours(ahead_pts, limit)):
+        now_m = math.dist(now_pts[i], now_pts[j])
+        soon_m = math.dist(ahead_pts[i], ahead_pts[j])
+        if now_m < limit or soon_m < limit:
+            return Failure(FailureKind.TOO_CLOSE, known[i][0], {"other": known[j][0], "distance_m": now_m,
+                                                                "soon_m": soon_m, "limit_m": limit})
     return None
+
+
+def _neighbours(points: list[tuple[float, float, float]], cell_m: float) -> set[tuple[int, int]]:
+    """Index pairs ``(i, j)``, ``i < j``, of points in the same or adjacent north-east cells of
+    ``cell_m``: every pair closer than ``cell_m`` is among them. Points that are not finite are
+    never close to anything (their distances are NaN) and are left out."""
+    cells: dict[tuple[int, int], list[int]] = {}
+    for i, (n, e, d) in enumerate(points):
+        if math.isfinite(n) and math.isfinite(e) and math.isfinite(d):
+            cells.setdefault((math.floor(n / cell_m), math.floor(e / cell_m)), []).append(i)
+    pairs: set[tuple[int, int]] = set()
+    for (cn, ce), members in cells.items():
+        for dn in (-1, 0, 1):
+            for de in (-1, 0, 1):
+                others = cells.get((cn + dn, ce + de))
+                if others is None:
+                    continue
+                pairs.update((i, j) for i in members for j in others if i < j)
+    return pairs
 
 
 def left_mode(plan: MissionPlan, obs: FleetObs, settling: Collection[int]) -> Failure | None:

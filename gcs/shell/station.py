@@ -1,8 +1,10 @@
 """The headless ground station: the asyncio shell around LinkManager, Fleet and Mission.
 
 One UDP listener (``udpin``), extra ``udpout``/``tcp``/``serial`` endpoints, optional ``--out`` forwarding,
-a control loop at the configured rate on a clock scaled by ``speedup`` (sim seconds), a
-.tlog of everything in both directions, and the reports at the end.
+a control loop on a clock scaled by ``speedup`` (sim seconds), a .tlog of everything in both
+directions, and the reports at the end. The control tick runs as soon as the leader's fresh
+GLOBAL_POSITION_INT has been decoded, at most at the configured rate, with a timer as the fallback
+when that telemetry is late or missing (``gcs.mavlink.trigger.ControlTrigger``).
 
 Start-up order: bind the listener, resolve the endpoints, open the bus, and only then claim the
 run directory (``gcs.shell.rundir``: locked, per run unless ``RunOptions.per_run_dir`` is off)
@@ -38,6 +40,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, BinaryIO, TextIO
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
 from formation.mission import OPERATOR, POSITION_STALE_S, Interrupt, Mission, MissionResult, Phase, VehicleExited
 from formation.mission.effects import Failure, FailureKind, NoticeKind
 from formation.mission.text import describe, status_line
@@ -52,6 +56,7 @@ from gcs.mavlink.commands import DEFAULT_RETRY_INTERVAL_S
 from gcs.mavlink.driver import MissionDriver
 from gcs.mavlink.fleet import Fleet
 from gcs.mavlink.link import DROP_LOG_INTERVAL_S, LinkConfig, LinkManager, Outgoing, UnknownVehicleError
+from gcs.mavlink.trigger import ControlTrigger
 from gcs.shell.journal import Journal, RunStart
 from gcs.shell.rundir import RunDir, RunDirInUse, claim_run_dir
 from gcs.shell.spawn import SpawnedFleet
@@ -66,6 +71,14 @@ TLOG_NAME = "flight.tlog"
 QUIT_LAND = "land"  # the TUI's "land and quit" (App.exit("land")); also the default with anything airborne
 QUIT_LEAVE = "leave"  # the TUI's "quit and leave them flying" (App.exit("leave"))
 QUIT_MARGIN_S = 10.0  # sim seconds past the land timeout before a landing quit gives up waiting
+
+
+GLOBAL_POSITION_INT_ID = mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT  # the leader's fresh position triggers the tick
+
+
+def _settle(fut: asyncio.Future[bool], value: bool) -> None:
+    if not fut.done():
+        fut.set_result(value)
 
 
 class StartupError(Exception):
@@ -154,6 +167,10 @@ class GroundStation:
         self.driver = MissionDriver(self.mission, self.fleet, retry_interval_s=stack.retry_interval_s,
                                     after_effects=self._flush)
         self.journal: Journal | None = None
+        # When the control tick runs (sim seconds): on the leader's fresh position, the timer as fallback.
+        self.trigger = ControlTrigger(1.0 / cfg.gcs.control_rate_hz)
+        self._leader = cfg.fleet.leader.sysid
+        self._wake: asyncio.Future[bool] | None = None  # the control loop's wait; set by fresh leader telemetry
         self.bus: GcsBus | None = None
         self.bridge: StationBridge | None = None
         self.bus_ready = asyncio.Event()  # set once the bus is open (or failed to open: see bus_error)
@@ -205,7 +222,11 @@ class GroundStation:
                 self.udp.send_to(sysid, msg)
 
     def _on_message(self, msg: Message) -> None:
-        self.fleet.on_message(msg, self.clock())
+        now = self.clock()
+        self.fleet.on_message(msg, now)
+        if (msg.get_msgId() == GLOBAL_POSITION_INT_ID and msg.get_srcSystem() == self._leader
+                and self.trigger.fresh(now, msg.time_boot_ms) and self._wake is not None):
+            _settle(self._wake, True)  # the control loop runs the tick on the loop's next turn
         if self._out_addrs and msg.get_srcSystem() in self.fleet.proxies and self.udp and self.udp.transport:
             buf = bytes(msg.get_msgbuf())
             for addr in self._out_addrs:
@@ -436,14 +457,17 @@ class GroundStation:
 
     async def _control_loop(self) -> MissionResult:
         assert self.udp is not None
-        period_wall_s = 1.0 / (self.cfg.gcs.control_rate_hz * self.opts.speedup)
-        next_wall = time.monotonic()
+        loop = asyncio.get_running_loop()
+        trigger = self.trigger
+        speedup = self.opts.speedup
         shown_events = 0
         driver = self.driver
         next_progress_s = 0.0
         mission = self.mission
+        by_telemetry = False
         while True:
             now = self.clock()
+            trigger.ran(now, by_telemetry=by_telemetry)
             setpoints = driver.tick(now)
             self.udp.flush(self.link.data_to_send())  # packed first (see _flush)
             self._send_setpoints(setpoints)
@@ -472,11 +496,23 @@ class GroundStation:
             if mission.finished:
                 assert mission.result is not None
                 return mission.result
-            next_wall += period_wall_s
-            delay = next_wall - time.monotonic()
-            if delay < -0.5:
-                next_wall = time.monotonic()  # fell far behind: do not try to catch up
-            await asyncio.sleep(max(0.0, delay))
+            by_telemetry = await self._wait_for_tick(loop, trigger, speedup)
+
+    async def _wait_for_tick(self, loop: asyncio.AbstractEventLoop, trigger: ControlTrigger, speedup: float) -> bool:
+        """Until the leader's fresh telemetry triggers the next tick (True) or the fallback timer does."""
+        delay_wall_s = (trigger.deadline_s() - self.clock()) / speedup
+        if delay_wall_s <= 0.0:
+            await asyncio.sleep(0)  # let the loop breathe (IO, the bus) between back-to-back ticks
+            return False
+        wake: asyncio.Future[bool] = loop.create_future()
+        self._wake = wake
+        timer = loop.call_later(delay_wall_s, _settle, wake, False)
+        try:
+            await wake
+        finally:
+            timer.cancel()
+            self._wake = None
+        return wake.result()
 
     async def _quit_result(self, now: float) -> MissionResult | None:
         """How a requested stop ends the run now, or None to keep running (landing)."""

@@ -1,25 +1,30 @@
-"""Benchmark the gcs core: control-loop latency and MAVLink messages handled per second.
+"""Benchmark the gcs core: telemetry -> setpoint latency, control step, receive-path capacity.
 
-    python tests/bench/bench_gcs.py [--fly-s 10] [--sizes 3 20]
+    python tests/bench/bench_gcs.py [--fly-s 10] [--sizes 3 20 100] [--timer]
 
 One process, one thread, wall clock (no speedup), real UDP sockets on 127.0.0.1: the gcs
-core (LinkManager + Fleet + Mission + MissionDriver, exactly as gcs.shell.station wires them) on one socket, and N
-kinematic scripted ArduCopters (tests/gcs/mission_peer.py) on their own sockets, each
-streaming what the gcs requests (GLOBAL_POSITION_INT and ATTITUDE at 20 Hz, SYS_STATUS,
-GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION at 1 Hz) plus HEARTBEAT at 1 Hz, one
-datagram per message. The mission runs connect → … → fly at 20 Hz; measurements are taken
-during FLY only.
+core (LinkManager + Fleet + Mission + MissionDriver + ControlTrigger, as gcs.shell.station wires
+them) on one socket, and N kinematic scripted ArduCopters (tests/gcs/mission_peer.py) on their
+own sockets, each streaming what the gcs requests (GLOBAL_POSITION_INT and ATTITUDE at 20 Hz,
+SYS_STATUS, GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION at 1 Hz) plus HEARTBEAT at 1 Hz, one
+datagram per message. The fleet is a line abreast 4 m apart (they start in their slots). The
+mission runs connect → … → fly at 20 Hz; measurements are taken during FLY only.
+
+Control is triggered as in the station: the tick runs right after the leader's fresh
+GLOBAL_POSITION_INT has been decoded (bounded by the 20 Hz rate), the timer as the fallback;
+``--timer`` runs the old timer-only loop for comparison.
 
 Figures (wall time):
-- latency: for every setpoint sent to a vehicle, sendto() time minus the receive time of the
-  newest GLOBAL_POSITION_INT of that vehicle the law used — includes the wait for the next
-  20 Hz control tick (telemetry and control are not phase-locked, so ~U(0, 50 ms));
+- latency: for every setpoint sent, sendto() time minus the receive time of the leader's newest
+  GLOBAL_POSITION_INT (the sample the law used for the leader: the one that triggered the tick);
+  ``own age``: the same for a follower's own newest sample (its phase is not the leader's: it
+  is carried forward by its velocity);
 - step: the control tick's own cost (driver.tick: observe, mission, pack, sendto for the whole fleet);
+- setpoint rate per vehicle and the worst vehicle's p99 gap between two setpoints;
 - msgs/s: messages the gcs decoded per wall second, and per second of CPU time spent in the
-  gcs receive path (decode + link accounting + fleet update), i.e. its capacity.
+  gcs receive path (decode + link accounting + fleet update + trigger), i.e. its capacity.
 The scripted vehicles share the CPU with the gcs, so these are pessimistic.
 """
-
 from __future__ import annotations
 
 import argparse
@@ -34,22 +39,27 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "gcs"))  # mission_peer, scripted_peer
 
 from mission_peer import KinematicCopter
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.mission import Mission, Phase
 from gcs.config import default_config_text, load_config
 from gcs.mavlink.driver import MissionDriver
 from gcs.mavlink.fleet import Fleet
 from gcs.mavlink.link import LinkConfig, LinkManager
+from gcs.mavlink.trigger import ControlTrigger
 
 CONTROL_DT_S = 0.05
 VEHICLE_DT_S = 0.005  # the scripted vehicles' loop (200 Hz)
 LINK_TICK_S = 0.02
+GPI_ID = mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
 
 
 def fleet_config(n: int, tmp: Path):
-    """The embedded default (a V flying north) with ``n`` vehicles 4 m apart on an east-west line."""
+    """The embedded default (flying north) with ``n`` vehicles in a line abreast, 4 m apart, in their slots."""
     head, _, rest = default_config_text().partition("[[fleet.vehicles]]")
     tail = rest[rest.index("[formation]"):]
+    tail = tail.replace("[formation]\n", f"[formation]\nmax_offset_m = {4.0 * n + 10.0}\n", 1)
+    tail = tail.replace('kind = "v"', 'kind = "line_abreast"', 1)
     vehicles = "".join(
         f'[[fleet.vehicles]]\nsysid = {i}\nrole = "{"leader" if i == 1 else "follower"}"\n'
         f"home_ne_m = [0.0, {4.0 * ((i // 2) if i % 2 == 0 else -(i // 2))}]\n\n"
@@ -61,17 +71,21 @@ def fleet_config(n: int, tmp: Path):
 
 
 def pct(values: list[float], q: float) -> float:
+    if not values:
+        return float("nan")
     s = sorted(values)
     return s[min(len(s) - 1, int(q * len(s)))]
 
 
-def bench(n: int, fly_s: float, tmp: Path) -> dict[str, float]:
+def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False) -> dict[str, float]:
     cfg = fleet_config(n, tmp)
     link = LinkManager(LinkConfig(own_system=cfg.gcs.sysid))
     fleet = Fleet(link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid)
-    plan = replace(cfg.mission_plan(), duration_s=fly_s + 30.0)
+    plan = replace(cfg.mission_plan(), duration_s=fly_s + 60.0)
+    leader = cfg.fleet.leader.sysid
 
     gsock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gsock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
     gsock.bind(("127.0.0.1", 0))
     gsock.setblocking(False)
     gaddr = gsock.getsockname()
@@ -83,6 +97,7 @@ def bench(n: int, fly_s: float, tmp: Path) -> dict[str, float]:
         s.setblocking(False)
         peers[v.sysid] = (KinematicCopter(v.sysid, home_ne_m=v.home_ne_m), s)
         by_fd[s.fileno()] = v.sysid
+    socks = [gsock, *(s for _, s in peers.values())]
 
     t0 = time.monotonic()
 
@@ -95,27 +110,53 @@ def bench(n: int, fly_s: float, tmp: Path) -> dict[str, float]:
 
     mission = Mission(plan)
     driver = MissionDriver(mission, fleet)
+    trigger = ControlTrigger(CONTROL_DT_S)
     last_gpi_rx: dict[int, float] = {}
     latencies: list[float] = []
+    own_ages: list[float] = []
     steps: list[float] = []
+    last_sp: dict[int, float] = {}
+    sp_gaps: dict[int, list[float]] = {s: [] for s in peers}
     rx_msgs = 0
     rx_cpu_s = 0.0
     fly_t0: float | None = None
-    next_vehicle = next_control = next_tick = next_beat = 0.0
+    ticks_by = {"telemetry": 0, "timer": 0}
+    next_vehicle = next_tick = next_beat = 0.0
+    next_control = 0.0  # timer-only mode
+
+    def control(t: float, by_telemetry: bool) -> None:
+        trigger.ran(t, by_telemetry=by_telemetry)
+        c0 = time.perf_counter()
+        setpoints = driver.tick(t)
+        gcs_send(link.data_to_send())
+        measuring = fly_t0 is not None
+        for sysid, msg in setpoints:
+            peer_id, data = link.send_to(sysid, msg)
+            gsock.sendto(data, peer_id)
+            if measuring and msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and leader in last_gpi_rx:
+                ts = now()
+                latencies.append(ts - last_gpi_rx[leader])
+                if sysid != leader and sysid in last_gpi_rx:
+                    own_ages.append(ts - last_gpi_rx[sysid])
+                if sysid in last_sp:
+                    sp_gaps[sysid].append(ts - last_sp[sysid])
+                last_sp[sysid] = ts
+        gcs_send(link.data_to_send())
+        if measuring:
+            steps.append(time.perf_counter() - c0)
+            ticks_by["telemetry" if by_telemetry else "timer"] += 1
 
     while True:
         t = now()
         if mission.phase is Phase.FLY and fly_t0 is None:
             fly_t0 = t
             rx_msgs, rx_cpu_s = 0, 0.0
-            latencies.clear()
-            steps.clear()
         if fly_t0 is not None and t - fly_t0 >= fly_s:
             break
         if mission.finished:
             raise SystemExit(f"{n} vehicles: mission ended early: {mission.result}")
-        if t > 90.0:
-            raise SystemExit(f"{n} vehicles: no FLY phase after 90 s ({mission.phase})")
+        if t > 120.0:
+            raise SystemExit(f"{n} vehicles: no FLY phase after 120 s ({mission.phase})")
         # vehicles: telemetry, one datagram per message
         if t >= next_vehicle:
             next_vehicle += VEHICLE_DT_S
@@ -129,11 +170,11 @@ def bench(n: int, fly_s: float, tmp: Path) -> dict[str, float]:
                     chunks.extend(_split(data))
                 for c in chunks:
                     s.sendto(c, gaddr)
-        # gcs: drain its socket, then the vehicles' sockets
-        ready, _, _ = select.select([gsock, *(s for _, s in peers.values())], [], [], 0.001)
+        wait = 0.001 if timer_only else max(0.0, min(0.001, trigger.deadline_s() - now()))
+        ready, _, _ = select.select(socks, [], [], wait)
         for r in ready:
             if r is gsock:
-                while True:
+                while True:  # one datagram at a time, as asyncio's datagram transport reads them
                     try:
                         data, addr = gsock.recvfrom(65536)
                     except BlockingIOError:
@@ -141,13 +182,19 @@ def bench(n: int, fly_s: float, tmp: Path) -> dict[str, float]:
                     c0 = time.perf_counter()
                     t_rx = now()
                     msgs = link.receive(addr, data, t_rx)
+                    fire = False
                     for m in msgs:
                         fleet.on_message(m, t_rx)
-                        if m.get_type() == "GLOBAL_POSITION_INT":
-                            last_gpi_rx[m.get_srcSystem()] = t_rx
+                        if m.get_msgId() == GPI_ID:
+                            src = m.get_srcSystem()
+                            last_gpi_rx[src] = t_rx
+                            if src == leader and trigger.fresh(t_rx, m.time_boot_ms):
+                                fire = not timer_only
                     gcs_send(link.data_to_send())
                     rx_cpu_s += time.perf_counter() - c0
                     rx_msgs += len(msgs)
+                    if fire:
+                        control(now(), True)
             else:
                 peer, s = peers[by_fd[r.fileno()]]
                 while True:
@@ -162,30 +209,30 @@ def bench(n: int, fly_s: float, tmp: Path) -> dict[str, float]:
         if t >= next_tick:
             next_tick = t + LINK_TICK_S
             gcs_send(link.tick(t))
-        if t >= next_control:
-            next_control += CONTROL_DT_S
-            c0 = time.perf_counter()
-            setpoints = driver.tick(t)
-            gcs_send(link.data_to_send())
-            for sysid, msg in setpoints:
-                peer_id, data = link.send_to(sysid, msg)
-                gsock.sendto(data, peer_id)
-                if fly_t0 is not None and msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and sysid in last_gpi_rx:
-                    latencies.append(now() - last_gpi_rx[sysid])
-            gcs_send(link.data_to_send())
-            if fly_t0 is not None:
-                steps.append(time.perf_counter() - c0)
+        if timer_only:
+            if t >= next_control:
+                next_control += CONTROL_DT_S
+                control(t, False)
+        elif t >= trigger.deadline_s():
+            control(t, False)
 
     wall = now() - fly_t0
     for _, s in peers.values():
         s.close()
     gsock.close()
+    worst_gap = max((pct(g, 0.99) for g in sp_gaps.values() if g), default=float("nan"))
+    n_sp = sum(len(g) for g in sp_gaps.values())
     return {
         "n": n,
         "lat_p50_ms": pct(latencies, 0.5) * 1e3,
         "lat_p99_ms": pct(latencies, 0.99) * 1e3,
+        "own_age_p50_ms": pct(own_ages, 0.5) * 1e3,
         "step_p50_ms": pct(steps, 0.5) * 1e3,
         "step_p99_ms": pct(steps, 0.99) * 1e3,
+        "sp_rate_hz": n_sp / (len(sp_gaps) * wall),
+        "worst_gap_p99_ms": worst_gap * 1e3,
+        "by_telemetry": ticks_by["telemetry"],
+        "by_timer": ticks_by["timer"],
         "msgs_per_s": rx_msgs / wall,
         "capacity_msgs_per_cpu_s": rx_msgs / rx_cpu_s if rx_cpu_s else float("nan"),
         "setpoints": len(latencies),
@@ -208,26 +255,36 @@ def _split(data: bytes) -> list[bytes]:
     return out
 
 
-def main() -> None:
+def table(rows: list[dict[str, float]], fly_s: float, timer_only: bool) -> str:
+    how = ("timer-only 20 Hz control" if timer_only
+           else "control on the leader's fresh telemetry (20 Hz max, timer fallback)")
+    lines = [f"gcs core over UDP loopback, {fly_s:g} s of FLY per row (wall clock, {how})",
+             f"{'vehicles':>8} {'lat p50':>8} {'lat p99':>8} {'own age':>8} {'step p50':>9} {'step p99':>9} "
+             f"{'sp rate':>8} {'gap p99':>8} {'ticks':>11} {'msgs/s':>8} {'capacity':>11}",
+             f"{'':>8} {'ms':>8} {'ms':>8} {'p50 ms':>8} {'ms':>9} {'ms':>9} {'Hz':>8} {'worst ms':>8} "
+             f"{'tel/timer':>11} {'handled':>8} {'msgs/CPU-s':>11}"]
+    for r in rows:
+        lines.append(f"{r['n']:>8} {r['lat_p50_ms']:>8.2f} {r['lat_p99_ms']:>8.2f} {r['own_age_p50_ms']:>8.1f} "
+                     f"{r['step_p50_ms']:>9.3f} {r['step_p99_ms']:>9.3f} {r['sp_rate_hz']:>8.2f} "
+                     f"{r['worst_gap_p99_ms']:>8.1f} {r['by_telemetry']:>5}/{r['by_timer']:<5} "
+                     f"{r['msgs_per_s']:>8.0f} {r['capacity_msgs_per_cpu_s']:>11.0f}")
+    lines.append("lat = setpoint sendto() − receipt of the leader's newest GLOBAL_POSITION_INT; own age = the same "
+                 "for a follower's own sample; step = one control tick for the whole fleet; gap p99 = the worst "
+                 "vehicle's p99 gap between setpoints; capacity = messages per CPU second of the gcs receive path.")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fly-s", type=float, default=10.0, help="wall seconds measured in the FLY phase")
-    ap.add_argument("--sizes", type=int, nargs="+", default=[3, 20])
-    args = ap.parse_args()
+    ap.add_argument("--sizes", type=int, nargs="+", default=[3, 20, 100])
+    ap.add_argument("--timer", action="store_true", help="timer-only control (the loop before issue 11)")
+    args = ap.parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.sizes:
-            rows.append(bench(n, args.fly_s, Path(tmp)))
-    print(f"gcs core over UDP loopback, {args.fly_s:g} s of FLY per row (wall clock, 20 Hz control)")
-    print(f"{'vehicles':>8} {'lat p50':>9} {'lat p99':>9} {'step p50':>9} {'step p99':>9} "
-          f"{'msgs/s':>8} {'capacity':>12} {'setpoints':>9}")  # fmt: skip
-    print(f"{'':>8} {'ms':>9} {'ms':>9} {'ms':>9} {'ms':>9} {'handled':>8} {'msgs/CPU-s':>12} {'':>9}")
-    for r in rows:
-        print(f"{r['n']:>8} {r['lat_p50_ms']:>9.2f} {r['lat_p99_ms']:>9.2f} {r['step_p50_ms']:>9.3f} "
-              f"{r['step_p99_ms']:>9.3f} {r['msgs_per_s']:>8.0f} {r['capacity_msgs_per_cpu_s']:>12.0f} "
-              f"{r['setpoints']:>9}")  # fmt: skip
-    print("lat = setpoint sendto() − receipt of the newest GLOBAL_POSITION_INT it used (includes the wait "
-          "for the next 20 Hz tick); step = one control tick for the whole fleet; capacity = messages per "
-          "CPU second of the gcs receive path (decode + link + fleet).")
+            rows.append(bench(n, args.fly_s, Path(tmp), timer_only=args.timer))
+    print(table(rows, args.fly_s, args.timer))
 
 
 if __name__ == "__main__":
