@@ -1,0 +1,273 @@
+"""Benchmark the real thing: ``gcs --headless --spawn`` flying N vehicle_sim processes at real time.
+
+    python tests/bench/bench_station.py [--sizes 10 25 50 100] [--duration 60] [--bus] [--speedup 1]
+
+For each N the first N vehicles of ``configs/line100.toml`` (line abreast, 5 m slots, starting
+4 m apart; settle_s scaled to N) are flown by the gcs as a user would start it, with
+``--spawn`` (each vehicle its own OS process). From outside, every second, the CPU (utime +
+stime from /proc) of the gcs and of each of its vehicle_sim children; the gcs's progress lines
+mark the FLY phase (``phase fly`` .. the end of the formation flight), the measurement window.
+After the run, from the run's own files:
+
+- per-vehicle real-time factor: sim time (GLOBAL_POSITION_INT.time_boot_ms) / wall time over
+  the window, from the flight.tlog (the gcs stamps every message it logs with its wall clock);
+- setpoints: the rate per vehicle and the worst vehicle's p99 (and max) gap between two
+  SET_POSITION_TARGET_LOCAL_NED sent to it;
+- latency: each setpoint's send time minus the receipt of the leader's newest GLOBAL_POSITION_INT
+  (the sample that triggers the control tick), p50/p99;
+- formation: the worst follower's RMS and max error after settling (metrics.json).
+
+``--bus`` opens the zenoh fleet bus as well (its 10 Hz publisher is part of the gcs's CPU).
+``--py-spy FILE`` records the gcs with py-spy (``--format raw``: collapsed stacks) if installed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+import re
+import shutil
+import struct
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import itertools
+
+from bench_fleet import cpu_ticks, free_udp_ports, percentile
+
+REPO = Path(__file__).resolve().parents[2]
+LINE100 = REPO / "configs" / "line100.toml"
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+GCS_SYSID = 255
+ID_GPI = 33  # GLOBAL_POSITION_INT
+ID_SETPOINT = 84  # SET_POSITION_TARGET_LOCAL_NED
+TLOG_STAMP = struct.Struct(">Q")
+
+
+def config_text(n: int, duration_s: float) -> str:
+    """configs/line100.toml cut to its first ``n`` vehicles, settle and form-up times scaled to n."""
+    text = LINE100.read_text()
+    head, *blocks = text.split("[[fleet.vehicles]]")
+    last = blocks[-1]
+    cut = last.index("[fleet.params]")
+    blocks[-1], tail = last[:cut], last[cut:]
+    if not 2 <= n <= len(blocks):
+        raise SystemExit(f"--sizes: 2..{len(blocks)} vehicles")
+    settle_s = 8.0 + 0.32 * n  # the outermost slot is ~n/2 m from where it starts (3 m/s, then settling)
+    tail = re.sub(r"(?m)^settle_s = .*$", f"settle_s = {settle_s:.0f}", tail)
+    head = re.sub(r"(?m)^duration_s = .*$", f"duration_s = {max(duration_s, settle_s + 15.0):.0f}", head)
+    head = re.sub(r'(?m)^log_dir = .*$', 'log_dir = "logs/bench_station"', head)
+    return head + "[[fleet.vehicles]]".join(["", *blocks[:n]]) + tail
+
+
+def gcs_command() -> list[str]:
+    exe = Path(sys.executable).with_name("gcs")
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "gcs.cli"]
+
+
+def children(pid: int) -> list[int]:
+    out = []
+    with contextlib.suppress(OSError):
+        for tid in os.listdir(f"/proc/{pid}/task"):
+            with open(f"/proc/{pid}/task/{tid}/children") as f:
+                out += [int(p) for p in f.read().split()]
+    return out
+
+
+class Sampler(threading.Thread):
+    """CPU ticks of the gcs and its children, once a second, with the wall time."""
+
+    def __init__(self, pid: int, every_s: float = 1.0) -> None:
+        super().__init__(daemon=True)
+        self.pid, self.every_s = pid, every_s
+        self.samples: list[tuple[float, dict[int, int]]] = []
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        while not self.stop.is_set():
+            t = time.time()
+            ticks = {self.pid: cpu_ticks(self.pid)}
+            for c in children(self.pid):
+                ticks[c] = cpu_ticks(c)
+            self.samples.append((t, ticks))
+            self.stop.wait(self.every_s)
+
+    def cpu(self, t0: float, t1: float) -> tuple[float, list[float]]:
+        """Mean CPU (fraction of a core) of the gcs and of each child over [t0, t1]."""
+        inside = [s for s in self.samples if t0 <= s[0] <= t1]
+        if len(inside) < 2:
+            return math.nan, []
+        (ta, a), (tb, b) = inside[0], inside[-1]
+        wall = tb - ta
+        gcs = (b[self.pid] - a[self.pid]) / CLK_TCK / wall
+        kids = [(b[p] - a[p]) / CLK_TCK / wall for p in b if p != self.pid and p in a and b[p] > 0]
+        return gcs, kids
+
+
+def read_tlog(path: Path) -> tuple[dict[int, list[tuple[float, int]]], dict[int, list[float]]]:
+    """GLOBAL_POSITION_INT (wall s, time_boot_ms) per vehicle and setpoint send times per target."""
+    data = path.read_bytes()
+    gpi: dict[int, list[tuple[float, int]]] = {}
+    sps: dict[int, list[float]] = {}
+    i, n = 0, len(data)
+    while i + 8 + 12 <= n:
+        t = TLOG_STAMP.unpack_from(data, i)[0] / 1e6
+        j = i + 8
+        if data[j] == 0xFD:
+            length, incompat, sysid = data[j + 1], data[j + 2], data[j + 5]
+            msgid = data[j + 7] | data[j + 8] << 8 | data[j + 9] << 16
+            payload = data[j + 10:j + 10 + length]
+            size = 12 + length + (13 if incompat & 1 else 0)
+            if msgid == ID_GPI and sysid != GCS_SYSID:
+                gpi.setdefault(sysid, []).append((t, int.from_bytes(payload[:4].ljust(4, b"\0"), "little")))
+            elif msgid == ID_SETPOINT and sysid == GCS_SYSID and length > 50:
+                sps.setdefault(payload[50], []).append(t)
+        elif data[j] == 0xFE:
+            size = 8 + data[j + 1]
+        else:
+            break  # not a packet: the log is cut here
+        i = j + size
+    return gpi, sps
+
+
+def analyse(tlog: Path, t0: float, t1: float, leader: int) -> dict[str, float]:
+    gpi, sps = read_tlog(tlog)
+    rtfs = []
+    for rows in gpi.values():
+        w = [r for r in rows if t0 <= r[0] <= t1]
+        if len(w) >= 2 and w[-1][0] > w[0][0]:
+            rtfs.append((w[-1][1] - w[0][1]) / 1000.0 / (w[-1][0] - w[0][0]))
+    rates, gaps_p99, gaps_max, lat = [], [], [], []
+    lead = [t for t, _ in gpi.get(leader, []) if t0 - 1.0 <= t <= t1]
+    for times in sps.values():
+        w = [t for t in times if t0 <= t <= t1]
+        if len(w) < 2:
+            continue
+        rates.append((len(w) - 1) / (w[-1] - w[0]))
+        g = [b - a for a, b in itertools.pairwise(w)]
+        gaps_p99.append(percentile(g, 99))
+        gaps_max.append(max(g))
+        k = 0
+        for t in w:
+            while k + 1 < len(lead) and lead[k + 1] <= t:
+                k += 1
+            if lead and lead[k] <= t:
+                lat.append(t - lead[k])
+    return {
+        "rtf_min": min(rtfs, default=math.nan), "rtf_mean": sum(rtfs) / len(rtfs) if rtfs else math.nan,
+        "sp_rate_min_hz": min(rates, default=math.nan), "gap_p99_worst_ms": max(gaps_p99, default=math.nan) * 1e3,
+        "gap_max_ms": max(gaps_max, default=math.nan) * 1e3,
+        "lat_p50_ms": percentile(lat, 50) * 1e3, "lat_p99_ms": percentile(lat, 99) * 1e3,
+    }
+
+
+def run_station(n: int, duration_s: float, *, bus: bool = False, speedup: float = 1.0,
+                py_spy: str | None = None, keep: Path | None = None, quiet: bool = True) -> dict[str, float]:
+    with tempfile.TemporaryDirectory(prefix="bench_station") as tmpd:
+        tmp = Path(tmpd)
+        cfg = tmp / f"line{n}.toml"
+        cfg.write_text(config_text(n, duration_s))
+        log_dir = (keep or tmp) / f"run{n}"
+        port = free_udp_ports(1)[0]
+        cmd = [*gcs_command(), "--headless", "--spawn", "--config", str(cfg), "--log-dir", str(log_dir),
+               "--listen", f"udpin:127.0.0.1:{port}", "--speedup", f"{speedup:g}"]
+        if bus:
+            bport = free_udp_ports(1)[0]  # a free number; zenoh listens on TCP
+            cmd += ["--bus", "--bus-listen", f"tcp/127.0.0.1:{bport}", "--fleet", f"bench{os.getpid()}"]
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp,
+                                start_new_session=True)
+        spy = None
+        if py_spy:
+            exe = shutil.which("py-spy") or str(Path(sys.executable).with_name("py-spy"))
+            spy = subprocess.Popen([exe, "record", "--pid", str(proc.pid), "--format", "raw", "--rate", "100",
+                                    "--nonblocking", "-o", py_spy], stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.DEVNULL)
+        sampler = Sampler(proc.pid)
+        sampler.start()
+        fly_t = end_t = None
+        lines = []
+        assert proc.stdout is not None
+        try:
+            for line in proc.stdout:
+                now = time.time()
+                lines.append(line.rstrip())
+                if not quiet:
+                    print(f"  {line.rstrip()}", flush=True)
+                if fly_t is None and re.search(r"\bphase fly\b", line):
+                    fly_t = now
+                elif fly_t is not None and end_t is None and re.search(r"formation flight of .* complete|"
+                                                                          r"\bphase (land|hold|failed)\b", line):
+                    end_t = now
+            rc = proc.wait(timeout=600)
+        finally:
+            if proc.poll() is None:
+                proc.terminate()
+                proc.wait(timeout=60)
+            sampler.stop.set()
+            sampler.join()
+            if spy is not None:
+                spy.wait(timeout=60)
+        if fly_t is None or end_t is None:
+            tail = "\n".join(lines[-15:])
+            raise RuntimeError(f"{n} vehicles: no FLY phase seen (gcs exit {rc}):\n{tail}")
+        gcs_cpu, kids = sampler.cpu(fly_t, end_t)
+        metrics = json.loads((log_dir / "metrics.json").read_text())
+        rms = [m["rms_m"] for m in metrics.values() if m.get("rms_m") is not None]
+        mx = [m["max_m"] for m in metrics.values() if m.get("max_m") is not None]
+        row = {"n": n, "bus": bus, "rc": rc, "window_s": end_t - fly_t, "gcs_cpu": gcs_cpu,
+               "veh_cpu_mean": sum(kids) / len(kids) if kids else math.nan, "veh_cpu_max": max(kids, default=math.nan),
+               "processes": len(kids), "rms_worst_m": max(rms, default=math.nan),
+               "max_worst_m": max(mx, default=math.nan)}
+        row.update(analyse(log_dir / "flight.tlog", fly_t, end_t, leader=1))
+        return row
+
+
+HEADER = (f"{'vehicles':>8} {'bus':>4} {'window':>7} {'RTF min':>8} {'veh CPU':>8} {'veh max':>8} {'gcs CPU':>8} "
+          f"{'sp rate':>8} {'gap p99':>8} {'gap max':>8} {'lat p50':>8} {'lat p99':>8} {'RMS':>7} {'max':>7}")
+UNITS = (f"{'':>8} {'':>4} {'s':>7} {'':>8} {'% core':>8} {'% core':>8} {'% core':>8} {'min Hz':>8} "
+         f"{'worst ms':>8} {'ms':>8} {'ms':>8} {'ms':>8} {'worst m':>7} {'worst m':>7}")
+
+
+def format_row(r: dict[str, float]) -> str:
+    return (f"{r['n']:>8} {'on' if r['bus'] else 'off':>4} {r['window_s']:>7.1f} {r['rtf_min']:>8.3f} "
+            f"{100 * r['veh_cpu_mean']:>8.2f} {100 * r['veh_cpu_max']:>8.2f} {100 * r['gcs_cpu']:>8.1f} "
+            f"{r['sp_rate_min_hz']:>8.2f} {r['gap_p99_worst_ms']:>8.1f} {r['gap_max_ms']:>8.1f} "
+            f"{r['lat_p50_ms']:>8.2f} {r['lat_p99_ms']:>8.2f} {r['rms_worst_m']:>7.3f} {r['max_worst_m']:>7.3f}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[10, 25, 50, 100])
+    ap.add_argument("--duration", type=float, default=60.0, help="formation flight, sim s (at least settle + 15 s)")
+    ap.add_argument("--speedup", type=float, default=1.0)
+    ap.add_argument("--bus", action="store_true", help="open the zenoh fleet bus too")
+    ap.add_argument("--py-spy", metavar="FILE", help="record the gcs with py-spy (raw collapsed stacks) to FILE")
+    ap.add_argument("--keep", type=Path, help="keep the runs' directories under this directory")
+    ap.add_argument("-v", "--verbose", action="store_true", help="show the gcs's lines")
+    args = ap.parse_args(argv)
+    print(f"gcs --headless --spawn, line abreast (configs/line100.toml cut to N), speedup {args.speedup:g}, "
+          f"CPU over the FLY phase; load: {os.getloadavg()[0]:.2f}")
+    print(HEADER)
+    print(UNITS)
+    for n in args.sizes:
+        spy = f"{args.py_spy}.{n}" if args.py_spy and len(args.sizes) > 1 else args.py_spy
+        r = run_station(n, args.duration, bus=args.bus, speedup=args.speedup, py_spy=spy, keep=args.keep,
+                        quiet=not args.verbose)
+        print(format_row(r), flush=True)
+    print("RTF = sim time / wall time per vehicle (worst); CPU from /proc over the FLY phase; sp = setpoints "
+          "per vehicle (worst rate, worst vehicle's p99 gap, largest gap); lat = setpoint sent − the leader's "
+          "newest GLOBAL_POSITION_INT received (gcs wall clock, from the tlog); RMS/max after settling "
+          "(metrics.json, worst follower).")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
