@@ -18,6 +18,7 @@ import re
 import signal
 import socket
 import sys
+import textwrap
 import time
 import tomllib
 from collections.abc import Sequence
@@ -29,6 +30,9 @@ from mavsign import CMDLINE_WARNING, ENV_VAR, Signing, key_from_passphrase, read
 from vehicle_sim.endpoint import Endpoint
 from vehicle_sim.pacer import Pacer
 from vehicle_sim.params import ParamStore
+from vehicle_sim.px4.endpoint import Px4Endpoint
+from vehicle_sim.px4.params import px4_store
+from vehicle_sim.px4.vehicle import Px4Vehicle
 from vehicle_sim.telemetry import Home
 from vehicle_sim.udp import UdpSocket, serve
 from vehicle_sim.vehicle import Vehicle
@@ -39,7 +43,36 @@ DEFAULT_GCS = "127.0.0.1:14550"
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
 LOG_FORMAT = "%(asctime)s vehicle_sim[{sysid}] %(levelname)s %(name)s: %(message)s"
 PORT_BASE = 14560
-SET_BY_FLAGS = {"MAV_SYSID": "--sysid", "SYSID_THISMAV": "--sysid", "SIM_SPEEDUP": "--speedup"}
+SET_BY_FLAGS = {"MAV_SYSID": "--sysid", "SYSID_THISMAV": "--sysid", "MAV_SYS_ID": "--sysid", "SIM_SPEEDUP": "--speedup"}
+AUTOPILOTS = ("ardupilot", "px4")
+
+ARDUPILOT_HELP = (
+    "--autopilot ardupilot (default): an ArduCopter 4.7 (HEARTBEAT autopilot 3, ArduCopter mode numbers, GUIDED "
+    "velocity setpoints, ArduPilot's parameter names, SRn_* stream groups). Start-up as ArduCopter's: HEARTBEAT "
+    "BOOT then STANDBY, EKF attitude alignment (EKF_STATUS_REPORT 0x0400 then 0x00a7, constant-position mode), GPS "
+    "detected and 3D fix, EKF origin set (only then HOME_POSITION), pre-arm checks pass, then the position estimate "
+    "('EKF3 IMU0 is using GPS', flags 0x033f), each with ArduCopter's STATUSTEXTs; before it, arming in "
+    "GUIDED/LOITER/BRAKE is refused (MAV_RESULT_FAILED after 'Arm: Need Position Estimate'). --param "
+    "SIM_EKF_WARMUP_S=S sets the sim time to the position estimate, the earlier stages at ArduCopter's proportions: "
+    "default 2 s, 41.6 = ArduCopter 4.7 SITL as measured (attitude 5.9 s, GPS 9.8 s, origin 20 s, pre-arm 24 s). "
+    "Not modelled: sensor calibration, the 30 s PreArm reminders, GPS glitches, EKF lane switches.")
+PX4_HELP = (
+    "--autopilot px4: a PX4 SITL SIH quadrotor (HEARTBEAT autopilot 12, PX4 custom modes: main mode in byte 2, sub "
+    "mode in byte 3; PX4's parameter names, INT32 values bytewise; MAVLINK_MODE_NORMAL stream rates; no "
+    "EKF_STATUS_REPORT but ESTIMATOR_STATUS and ALTITUDE). Start-up as measured on PX4 SITL: nothing on the wire "
+    "until 1.6 s, then HEARTBEAT system_status UNINIT in AUTO.LOITER and HOME_POSITION, the position "
+    "(GLOBAL_POSITION_INT) at 3.2 s, STANDBY with the SYS_STATUS pre-arm bit (only in _health) at 4.85 s; --param "
+    "SIM_EKF_WARMUP_S=S scales it (default 4.85). Commander rules: mode changes always allowed disarmed, armed only "
+    "into a mode that can run; DO_SET_MODE answered twice (ACCEPTED at once by the MAVLink receiver, then the "
+    "commander's result); refusals TEMPORARILY_REJECTED with PX4's texts ('Arming denied: Resolve system health "
+    "failures first', 'Switching to Offboard is currently not available'; STATUSTEXTs end in a tab, come in "
+    "50-character chunks, only once a GCS HEARTBEAT was heard); OFFBOARD needs a setpoint within COM_OF_LOSS_T, "
+    "its loss is a failsafe per COM_OBL_RC_ACT (no RC: NAV_RCL_ACT, Return by default; 'Failsafe activated'); "
+    "NAV_TAKEOFF param7 AMSL (NaN: MIS_TAKEOFF_ALT) then Hold; NAV_LAND, RTL (cone altitude); auto-disarm "
+    "COM_DISARM_LAND / COM_DISARM_PRFLT; GCS loss NAV_DLL_ACT. The flight itself is this simulator's airframe and "
+    "the paper's cascade (MPC_* limits map onto it; PX4's controllers and their gains are not modelled), nor are "
+    "RC, missions, geofence, battery failsafes, SIH's sensor noise, the land detector's stages or the events "
+    "protocol.")
 
 
 def default_port(sysid: int) -> int:
@@ -138,17 +171,14 @@ def build_parser() -> argparse.ArgumentParser:
         prog="vehicle_sim",
         description="A simulated ArduCopter-like quadrotor (6-DOF model + PID autopilot) speaking MAVLink 2 "
                     "over UDP: connect QGroundControl, MAVProxy, MAVSDK or skein's gcs to it.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="Telemetry goes to every --gcs output and to every address that has sent the vehicle a valid "
-               "MAVLink packet; replies go to the asker. Channel-0 stream rates come from the SR0_* parameters. "
-               "Start-up as ArduCopter's: HEARTBEAT BOOT then STANDBY, EKF attitude alignment (EKF_STATUS_REPORT "
-               "0x0400 then 0x00a7, constant-position mode), GPS detected and 3D fix, EKF origin set (only then "
-               "HOME_POSITION), pre-arm checks pass, then the position estimate ('EKF3 IMU0 is using GPS', flags "
-               "0x033f), each with ArduCopter's STATUSTEXTs; before it, arming in GUIDED/LOITER/BRAKE is refused "
-               "(MAV_RESULT_FAILED after 'Arm: Need Position Estimate'). --param SIM_EKF_WARMUP_S=S sets the sim "
-               "time to the position estimate, the earlier stages at ArduCopter's proportions: default 2 s, "
-               "41.6 = ArduCopter 4.7 SITL as measured (attitude 5.9 s, GPS 9.8 s, origin 20 s, pre-arm 24 s). "
-               "Not modelled: sensor calibration, the 30 s PreArm reminders, GPS glitches, EKF lane switches.")
+               "MAVLink packet; replies go to the asker.\n\n" + "\n\n".join(
+                   textwrap.fill(t, 100) for t in (ARDUPILOT_HELP, PX4_HELP)))
     p.add_argument("--sysid", type=int, default=1, metavar="N", help="MAVLink system id, 1-250 (default 1)")
+    p.add_argument("--autopilot", choices=AUTOPILOTS, default="ardupilot",
+                   help="which autopilot the vehicle speaks as: ardupilot (ArduCopter 4.7, default) or px4 (PX4 SITL "
+                        "SIH); same airframe and cascade, see below for what each models")
     p.add_argument("--gcs", type=_host_port, action="append", metavar="HOST:PORT",
                    help=f"ground-station output, repeatable (default {DEFAULT_GCS}); the host is resolved at "
                         "start (a name that does not resolve is an error)")
@@ -208,19 +238,21 @@ def load_config(path: Path) -> dict[str, float]:
     return out
 
 
-def build_params(values: list[tuple[str, float, str]], sysid: int, speedup: float) -> ParamStore:
-    """values: (name, value, where) — ``where`` names the file or flag in error messages."""
-    store = ParamStore()
+def build_params(values: list[tuple[str, float, str]], sysid: int, speedup: float,
+                 autopilot: str = "ardupilot") -> ParamStore:
+    """values: (name, value, where) — ``where`` names the file or flag in error messages. Names are the
+    personality's (ArduPilot's or PX4's table)."""
+    store = px4_store() if autopilot == "px4" else ParamStore()
     for name, value, where in values:
         if name in SET_BY_FLAGS:
             raise UsageError(f"{where}: {name} is set by {SET_BY_FLAGS[name]}")
         if name not in store:
-            raise UsageError(f"{where}: unknown parameter")
+            raise UsageError(f"{where}: unknown parameter (not in the {autopilot} personality's table)")
         d = store.definition(name)
         if not (math.isfinite(value) and d.lo <= value <= d.hi):
             raise UsageError(f"{where}: value {value:g} outside [{d.lo:g}, {d.hi:g}]")
         store.force(name, value)
-    store.force("MAV_SYSID", sysid)
+    store.force("MAV_SYS_ID" if autopilot == "px4" else "MAV_SYSID", sysid)
     store.force("SIM_SPEEDUP", speedup)
     return store
 
@@ -238,7 +270,7 @@ def configure(argv: Sequence[str] | None) -> tuple[argparse.Namespace, int, list
     if args.config is not None:
         values += [(n, v, f"{args.config}: params.{n}") for n, v in load_config(args.config).items()]
     values += [(n, v, f"--param {n}") for n, v in args.param]
-    params = build_params(values, args.sysid, args.speedup)
+    params = build_params(values, args.sysid, args.speedup, args.autopilot)
     given = [f for f, v in (("--signing-key", args.signing_key), ("--signing-key-env", args.signing_key_env),
                             ("--signing-key-file", args.signing_key_file)) if v is not None]
     if len(given) > 1:
@@ -315,13 +347,19 @@ def _run(args: argparse.Namespace, sock: UdpSocket, outputs: list[tuple[str, int
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     try:
-        vehicle = Vehicle(args.sysid, home=args.home, params=params, seed=args.seed)
         signing = None if args.signing_key is None else Signing(key_from_passphrase(args.signing_key))
-        endpoint = Endpoint(vehicle, args.sysid, outputs=outputs, unix_epoch_s=time.time(), signing=signing)
+        vehicle: Vehicle | Px4Vehicle
+        endpoint: Endpoint
+        if args.autopilot == "px4":
+            vehicle = Px4Vehicle(args.sysid, home=args.home, params=params, seed=args.seed)
+            endpoint = Px4Endpoint(vehicle, args.sysid, outputs=outputs, unix_epoch_s=time.time(), signing=signing)
+        else:
+            vehicle = Vehicle(args.sysid, home=args.home, params=params, seed=args.seed)
+            endpoint = Endpoint(vehicle, args.sysid, outputs=outputs, unix_epoch_s=time.time(), signing=signing)
         pacer = Pacer(vehicle.dt_s, args.speedup, anchor_wall_s=time.monotonic())
         bound_host, bound_port = sock.address
         outs = ", ".join(f"{h}:{p}" for h, p in outputs)
-        print(f"vehicle_sim: sysid {args.sysid} on udp {bound_host}:{bound_port} -> {outs} "
+        print(f"vehicle_sim: sysid {args.sysid} ({args.autopilot}) on udp {bound_host}:{bound_port} -> {outs} "
               f"(speedup {args.speedup:g}x, {1.0 / vehicle.dt_s:g} Hz"
               f"{', signing on' if signing is not None else ''})", flush=True)
         runner = serve(vehicle, endpoint, sock, pacer, should_stop=lambda: stop)

@@ -51,7 +51,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from mavsign import BAD_SIGNATURE, KEY_LEN, UNSIGNED, Signing
 from vehicle_sim import messages
 from vehicle_sim.autopilot import Estimate
-from vehicle_sim.messages import BUILDERS, Context, Message
+from vehicle_sim.messages import BUILDERS, Builder, Context, Message
 from vehicle_sim.modes import Mode
 from vehicle_sim.paramproto import ALL_PEERS, ParamProtocol
 from vehicle_sim.params import ParamStore
@@ -197,6 +197,11 @@ Reply = tuple[int, list[Message]]   # (MAV_RESULT, messages to send to the asker
 
 
 class Endpoint:
+    # What a personality (vehicle_sim.px4.endpoint) replaces: the message builders, the
+    # parameter protocol, how STATUSTEXT is framed and each channel's default streams.
+    builders: dict[int, Builder] = BUILDERS
+    param_protocol: Callable[[ParamStore], ParamProtocol] = ParamProtocol
+
     def __init__(self, vehicle: EndpointVehicle, sysid: int, outputs: Iterable[Addr] = (),
                  unix_epoch_s: float | None = None, signing: Signing | None = None,
                  signing_clock: Callable[[], float] = time.time,
@@ -211,7 +216,8 @@ class Endpoint:
         self.unix_epoch_s = unix_epoch_s
         self.stats = EndpointStats()
         self._tx = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=COMPONENT_ID)
-        self._paramproto = ParamProtocol(self.params)
+        self._builders: dict[int, Builder] = self.builders
+        self._paramproto = self.param_protocol(self.params)
         self._params_version = self.params.version
         self._peers: dict[Addr, Peer] = {}
         self._strangers: OrderedDict[Addr, mavlink2.MAVLink] = OrderedDict()
@@ -323,7 +329,7 @@ class Endpoint:
         if self.params.version != self._params_version:
             self._params_version = self.params.version
             for peer in self._peers.values():
-                peer.schedule.set_defaults(group_rates_from_params(self.params, peer.channel), now_s)
+                self._refresh_defaults(peer, now_s)
         self._queue_status_texts()
         self._announce_home(now_s)
         if self._paramproto.next_due_s() <= now_s:
@@ -338,7 +344,7 @@ class Endpoint:
                 if msg_id not in cache:
                     if snapshot is None:
                         snapshot = (self.vehicle.telemetry(), self._context(now_s))
-                    cache[msg_id] = BUILDERS[msg_id](*snapshot)
+                    cache[msg_id] = self._builders[msg_id](*snapshot)
                 msg = cache[msg_id]
                 if msg is not None:
                     self._out.append((msg, peer))
@@ -363,8 +369,19 @@ class Endpoint:
                    self._paramproto.next_due_s())
 
     # ================================================================== peers and output
+    def _new_schedule(self, channel: int) -> StreamSchedule:
+        """A new peer's stream schedule (ArduPilot: the channel's SRn_* groups)."""
+        return StreamSchedule(group_rates_from_params(self.params, channel))
+
+    def _refresh_defaults(self, peer: Peer, now_s: float) -> None:
+        """The parameters changed: the channel's default rates may have."""
+        peer.schedule.set_defaults(group_rates_from_params(self.params, peer.channel), now_s)
+
+    def _statustext(self, severity: int, text: str) -> Message:
+        return messages.statustext(severity, text)
+
     def _add_peer(self, addr: Addr, channel: int, configured: bool, parser: mavlink2.MAVLink | None = None) -> Peer:
-        schedule = StreamSchedule(group_rates_from_params(self.params, channel))
+        schedule = self._new_schedule(channel)
         peer = Peer(addr, channel, configured, schedule, parser or _new_parser())
         self._peers[addr] = peer
         return peer
@@ -418,7 +435,7 @@ class Endpoint:
         return Context(self.sysid, now_s, self.params, self.unix_epoch_s)
 
     def _build(self, msg_id: int, now_s: float) -> Message | None:
-        return BUILDERS[msg_id](self.vehicle.telemetry(), self._context(now_s))
+        return self._builders[msg_id](self.vehicle.telemetry(), self._context(now_s))
 
     # ================================================================== dispatch
     def _dispatch(self, msg: Message, peer: Peer, now_s: float) -> None:
@@ -654,7 +671,7 @@ class Endpoint:
 
     def _cmd_request_message(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
         msg_id = self._message_id(cmd.params[0])
-        if msg_id not in BUILDERS:
+        if msg_id not in self._builders:
             return M.MAV_RESULT_FAILED, []
         msg = self._build(msg_id, now_s)
         return M.MAV_RESULT_ACCEPTED, [msg] if msg is not None else []
@@ -662,14 +679,14 @@ class Endpoint:
     def _cmd_set_message_interval(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
         msg_id = self._message_id(cmd.params[0])
         interval_us = cmd.params[1]
-        if msg_id not in BUILDERS or cmd.params[2] != 0 or not math.isfinite(interval_us):
+        if msg_id not in self._builders or cmd.params[2] != 0 or not math.isfinite(interval_us):
             return M.MAV_RESULT_DENIED, []
         peer.schedule.set_interval(msg_id, interval_from_request_us(interval_us), now_s)
         return M.MAV_RESULT_ACCEPTED, []
 
     def _cmd_get_message_interval(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
         msg_id = self._message_id(cmd.params[0])
-        if msg_id not in BUILDERS:
+        if msg_id not in self._builders:
             return M.MAV_RESULT_DENIED, []
         interval_s = peer.schedule.interval_s(msg_id)
         interval_us = -1 if interval_s == math.inf else round(interval_s * 1e6)
@@ -677,7 +694,7 @@ class Endpoint:
 
     def _queue_status_texts(self) -> None:
         for severity, text in self.vehicle.pop_status_texts():
-            self._out.append((messages.statustext(severity, text), ALL_PEERS))
+            self._out.append((self._statustext(severity, text), ALL_PEERS))
 
     def _announce_home(self, now_s: float) -> None:
         """Once the EKF origin is set, HOME_POSITION and GPS_GLOBAL_ORIGIN to everyone, once

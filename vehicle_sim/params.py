@@ -144,13 +144,17 @@ class ParamStore:
     """Ordered parameter values with ArduPilot's set semantics.
 
     ``index`` order is the table order and stable for the life of the process. ``version``
-    increments on every change so readers can cache derived values.
+    increments on every change so readers can cache derived values. ``defs`` and ``aliases``
+    are the table (default: ArduCopter's, above; the PX4 personality has its own,
+    :mod:`vehicle_sim.px4.params`).
     """
 
-    def __init__(self, overrides: dict[str, float] | None = None) -> None:
-        self._defs = {d.name: d for d in PARAM_DEFS}
-        self._names = [d.name for d in PARAM_DEFS]
-        self._values: dict[str, float] = {d.name: d.default for d in PARAM_DEFS}
+    def __init__(self, overrides: dict[str, float] | None = None, *,
+                 defs: tuple[ParamDef, ...] = PARAM_DEFS, aliases: dict[str, str] | None = None) -> None:
+        self._defs = {d.name: d for d in defs}
+        self._names = [d.name for d in defs]
+        self._values: dict[str, float] = {d.name: d.default for d in defs}
+        self._aliases = ALIASES if aliases is None else aliases
         self.version = 0
         for name, value in (overrides or {}).items():
             self.force(name, value)
@@ -164,19 +168,19 @@ class ParamStore:
         return len(self._names)
 
     def __getitem__(self, name: str) -> float:
-        return self._values[ALIASES.get(name, name)]
+        return self._values[self._aliases.get(name, name)]
 
     def __contains__(self, name: object) -> bool:
-        return isinstance(name, str) and ALIASES.get(name, name) in self._values
+        return isinstance(name, str) and self._aliases.get(name, name) in self._values
 
     def names(self) -> list[str]:
         return list(self._names)
 
     def definition(self, name: str) -> ParamDef:
-        return self._defs[ALIASES.get(name, name)]
+        return self._defs[self._aliases.get(name, name)]
 
     def index_of(self, name: str) -> int:
-        return self._names.index(ALIASES.get(name, name))
+        return self._names.index(self._aliases.get(name, name))
 
     def name_at(self, index: int) -> str | None:
         return self._names[index] if 0 <= index < len(self._names) else None
@@ -187,7 +191,7 @@ class ParamStore:
         Values are clamped into the parameter's range and rounded for integer types, as the
         float-on-the-wire encoding requires.
         """
-        name = ALIASES.get(name, name)
+        name = self._aliases.get(name, name)
         d = self._defs.get(name)
         if d is None or d.readonly or not math.isfinite(value):
             return False
@@ -197,7 +201,7 @@ class ParamStore:
     def force(self, name: str, value: float) -> None:
         """Set any parameter, read-only included (start-up configuration). KeyError if unknown,
         ValueError if out of range or not finite."""
-        name = ALIASES.get(name, name)
+        name = self._aliases.get(name, name)
         d = self._defs[name]
         if not math.isfinite(value) or not d.lo <= value <= d.hi:
             raise ValueError(f"{name} = {value} is outside [{d.lo:g}, {d.hi:g}]")

@@ -97,8 +97,11 @@ class StreamSchedule:
     ``set_interval`` record this peer's own requests, which take precedence.
     """
 
-    def __init__(self, defaults_hz: Mapping[int, float] | None = None) -> None:
+    def __init__(self, defaults_hz: Mapping[int, float] | None = None,
+                 fixed_defaults_s: Mapping[int, float] | None = None) -> None:
         self._defaults_hz: dict[int, float] = dict(defaults_hz or {})
+        # Per-message default intervals outside the groups (HEARTBEAT; every stream of a PX4).
+        self._fixed_s: dict[int, float] = dict(FIXED_DEFAULTS_S if fixed_defaults_s is None else fixed_defaults_s)
         self._group_hz: dict[int, float] = {}
         self._overrides_s: dict[int, float] = {}
         self._intervals_s: dict[int, float] = {}
@@ -156,7 +159,7 @@ class StreamSchedule:
 
     # --- internals ------------------------------------------------------------------------
     def _recompute(self) -> None:
-        intervals: dict[int, float] = dict(FIXED_DEFAULTS_S)
+        intervals: dict[int, float] = dict(self._fixed_s)
         for group, ids in GROUP_MESSAGES.items():
             hz = self._group_hz.get(group, self._defaults_hz.get(group, 0.0))
             if hz > 0:

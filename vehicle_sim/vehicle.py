@@ -124,6 +124,9 @@ class Vehicle:
         self.armed = False
         self.landed = True
         self.failsafe = False
+        # ArduCopter disarms the moment LAND/RTL touches down; a personality with its own rule
+        # (PX4: COM_DISARM_LAND after the land detector) turns this off and disarms itself.
+        self.disarm_on_landing = True
         self._ground_s = 0.0
         self._landed_armed_s = 0.0
         self._gcs_heard_s: float | None = None
@@ -243,7 +246,7 @@ class Vehicle:
         elif self._ground_s >= LAND_DETECT_S or (not self.armed and on_ground):
             self.landed = True
             self._takeoff_d_m = None
-            if self.armed and (self.mode == Mode.LAND or self.mode == Mode.RTL):
+            if self.armed and self.disarm_on_landing and (self.mode == Mode.LAND or self.mode == Mode.RTL):
                 self._disarm("Landed")
         if self.armed and self.landed and self._takeoff_d_m is None:
             self._landed_armed_s += dt

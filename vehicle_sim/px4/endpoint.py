@@ -1,0 +1,226 @@
+"""The PX4 personality's MAVLink endpoint: :class:`~vehicle_sim.endpoint.Endpoint` with PX4's rules.
+
+What changes from the ArduCopter endpoint (PX4: ``src/modules/mavlink/mavlink_receiver.cpp``,
+``mavlink_parameters.cpp``, ``mavlink_main.cpp``, ``streams/STATUSTEXT.hpp``; commander for the
+commands):
+- nothing is sent or heard before PX4's MAVLink module starts (:mod:`vehicle_sim.px4.startup`);
+- default streams are MAVLINK_MODE_NORMAL's rates (no SRn_* groups, REQUEST_DATA_STREAM is ignored;
+  SET_MESSAGE_INTERVAL as usual);
+- commands: ARM_DISARM (checks run even when forced; disarm in the air only with 21196),
+  DO_SET_MODE with main mode in param2 and sub mode in param3 (two ACKs: ACCEPTED at once, then
+  the commander's result), NAV_TAKEOFF with param7 AMSL,
+  NAV_LAND, NAV_RETURN_TO_LAUNCH; refusals are TEMPORARILY_REJECTED with PX4's STATUSTEXT;
+  REQUEST_PROTOCOL_VERSION is answered; NAV_LOITER_UNLIM is not a commander command (UNSUPPORTED);
+  SET_MESSAGE_INTERVAL for a message it cannot send: FAILED (measured: EKF_STATUS_REPORT);
+- SET_POSITION_TARGET_LOCAL_NED: LOCAL_NED and BODY_NED only (else "SET_POSITION_TARGET_LOCAL_NED
+  coordinate frame N unsupported"), no FORCE with acceleration, something to control; every valid
+  one is offboard proof of life, flown only in OFFBOARD;
+- STATUSTEXT: an id per text, chunks of 50, only once a ground station's HEARTBEAT was heard
+  (``is_gcs_connected``), texts older than 5 s dropped;
+- parameters: PX4's names, INT32 values encoded bytewise in the float field (as PX4's
+  MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE), no banner before a list;
+- missions: an empty mission (PX4 has no home item 0).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Hashable
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from vehicle_sim.endpoint import FORCE_ARM_DISARM, Command, Endpoint, Outgoing, Peer, Reply
+from vehicle_sim.messages import Message
+from vehicle_sim.paramproto import INDEX_NONE, ParamProtocol
+from vehicle_sim.params import INT32
+from vehicle_sim.px4 import messages as px4_messages
+from vehicle_sim.px4.startup import Stage
+from vehicle_sim.px4.vehicle import Px4Vehicle
+from vehicle_sim.setpoint import ACC_BITS, FORCE_SET, POS_BITS, VEL_BITS, decode_local_ned
+from vehicle_sim.streams import StreamSchedule
+
+M = mavlink2
+MISSION_PLANNER_COMPONENT = M.MAV_COMP_ID_MISSIONPLANNER   # printRejectMode speaks only to this one
+STATUSTEXT_MAX_AGE_S = 5.0
+PX4_FRAMES = (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_NED)
+_I32 = struct.Struct("<i")
+_F32 = struct.Struct("<f")
+
+
+def bytewise(value: float) -> float:
+    """An INT32 parameter value as PX4 puts it on the wire: its 4 bytes read as a float."""
+    return float(_F32.unpack(_I32.pack(int(value)))[0])
+
+
+def from_bytewise(wire: float) -> int:
+    return int(_I32.unpack(_F32.pack(wire))[0])
+
+
+class Px4ParamProtocol(ParamProtocol):
+    """PX4's parameter protocol: bytewise INT32, no banner, unknown names and type mismatches
+    ignored (PX4 answers those with PARAM_ERROR, which pymavlink's dialect does not have)."""
+
+    def value_message(self, name: str, index: int, reply_name: str | None = None) -> Message:
+        d = self.store.definition(name)
+        value = self.store[d.name]
+        wire = bytewise(value) if d.ptype == INT32 else float(value)
+        return M.MAVLink_param_value_message((reply_name or d.name).encode("ascii")[:16], wire, d.ptype,
+                                             len(self.store), index)
+
+    def on_request_read(self, msg: Message, asker: Hashable) -> list[tuple[Message, Hashable | None]]:
+        """By name, PX4 answers with the parameter's own index (not 65535: measured)."""
+        if msg.param_index == -1:
+            name = msg.param_id
+            if name not in self.store:
+                return []
+            return [(self.value_message(name, self.store.index_of(name)), asker)]
+        return super().on_request_read(msg, asker)
+
+    def on_request_list(self, asker: Hashable, now_s: float) -> list[tuple[Message, Hashable | None]]:
+        super().on_request_list(asker, now_s)
+        return []
+
+    def on_set(self, msg: Message, asker: Hashable) -> list[tuple[Message, Hashable | None]]:
+        name = msg.param_id
+        if name not in self.store:
+            return []
+        d = self.store.definition(name)
+        if msg.param_type != d.ptype:
+            return []
+        if d.ptype == INT32:
+            msg.param_value = float(from_bytewise(msg.param_value))
+        if d.readonly:
+            return [(self.value_message(name, INDEX_NONE, reply_name=name), asker)]
+        return super().on_set(msg, asker)
+
+
+class Px4Endpoint(Endpoint):
+    builders = px4_messages.BUILDERS
+    param_protocol = Px4ParamProtocol
+
+    def __init__(self, vehicle: Px4Vehicle, sysid: int, **kw: object) -> None:
+        super().__init__(vehicle, sysid, **kw)  # type: ignore[arg-type]
+        self.px4 = vehicle
+        self._texts = px4_messages.StatusTexts()
+        self._pending: list[tuple[float, int, str]] = []
+        self._gcs_connected = False
+        self._commands.pop(M.MAV_CMD_NAV_LOITER_UNLIM, None)
+        self._commands.update({
+            M.MAV_CMD_COMPONENT_ARM_DISARM: self._px4_arm_disarm,
+            M.MAV_CMD_DO_SET_MODE: self._px4_set_mode,
+            M.MAV_CMD_NAV_TAKEOFF: self._px4_takeoff,
+            M.MAV_CMD_NAV_LAND: lambda c, p, t: (self.px4.land(), []),
+            M.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda c, p, t: (self.px4.return_to_launch(), []),
+            M.MAV_CMD_REQUEST_PROTOCOL_VERSION: self._px4_protocol_version,
+        })
+        self._messages[M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED] = self._px4_setpoint
+        del self._messages[M.MAVLINK_MSG_ID_REQUEST_DATA_STREAM]   # PX4 has no stream groups: ignored
+
+    # --- start-up: PX4's MAVLink module is not running yet ----------------------------------
+    def _mavlink_up(self) -> bool:
+        return self.px4.stage >= Stage.MAVLINK
+
+    def receive(self, data: bytes, addr: Hashable, now_s: float) -> Outgoing:
+        if not self._mavlink_up():
+            return []   # no socket yet: the datagram is lost
+        return super().receive(data, addr, now_s)
+
+    def tick(self, now_s: float) -> Outgoing:
+        if not self._mavlink_up():
+            self.px4.pop_status_texts()
+            return []
+        return super().tick(now_s)
+
+    # --- streams, texts, missions -------------------------------------------------------------
+    def _new_schedule(self, channel: int) -> StreamSchedule:
+        return StreamSchedule({}, fixed_defaults_s=px4_messages.DEFAULT_INTERVALS_S)
+
+    def _refresh_defaults(self, peer: Peer, now_s: float) -> None:
+        pass   # no stream-rate parameters
+
+    def _queue_status_texts(self) -> None:
+        now = self.px4.time_s
+        self._pending += [(now, sev, text) for sev, text in self.vehicle.pop_status_texts()]
+        if not self._gcs_connected:
+            self._pending = [x for x in self._pending if now - x[0] < STATUSTEXT_MAX_AGE_S]
+            return
+        for _t, severity, text in self._pending:
+            for msg in self._texts.messages(severity, text):
+                self._out.append((msg, None))
+        self._pending = []
+
+    def _statustext(self, severity: int, text: str) -> Message:
+        return self._texts.messages(severity, text)[0]
+
+    def _mission_count(self, mission_type: int) -> int:
+        return 0
+
+    def _on_heartbeat(self, msg: Message, peer: Peer, now_s: float) -> None:
+        if msg.type == M.MAV_TYPE_GCS:
+            self._gcs_connected = True
+            self.px4.gcs_heartbeat(msg.get_srcSystem())
+
+    # --- setpoints ----------------------------------------------------------------------------
+    def _px4_setpoint(self, msg: Message, peer: Peer, now_s: float) -> None:
+        frame, mask = msg.coordinate_frame, msg.type_mask
+        if frame not in PX4_FRAMES:
+            self.px4._say(M.MAV_SEVERITY_CRITICAL,
+                          f"SET_POSITION_TARGET_LOCAL_NED coordinate frame {frame} unsupported")
+            return
+        acc = (mask & ACC_BITS) != ACC_BITS
+        if acc and mask & FORCE_SET:
+            self.px4._say(M.MAV_SEVERITY_CRITICAL, "SET_POSITION_TARGET_LOCAL_NED force not supported")
+            return
+        if (mask & POS_BITS) == POS_BITS and (mask & VEL_BITS) == VEL_BITS and not acc:
+            self.px4._say(M.MAV_SEVERITY_CRITICAL, "SET_POSITION_TARGET_LOCAL_NED invalid")
+            return
+        est = self.px4.estimate
+        cmd = decode_local_ned(frame, mask, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz),
+                               (msg.afx, msg.afy, msg.afz), msg.yaw, msg.yaw_rate, (est.n_m, est.e_m, est.d_m),
+                               est.yaw_rad)
+        self.px4.guided_setpoint(cmd)
+
+    # --- commands -----------------------------------------------------------------------------
+    def _run_command(self, cmd: Command, peer: Peer, now_s: float) -> None:
+        """DO_SET_MODE is acknowledged twice, as PX4 does (measured): the MAVLink receiver ACCEPTs
+        it at once (mavlink_receiver.cpp: DO_SET_MODE is published with ``send_ack`` left true),
+        then the commander sends its own result (e.g. TEMPORARILY_REJECTED)."""
+        if cmd.command == M.MAV_CMD_DO_SET_MODE:
+            self._reply(M.MAVLink_command_ack_message(cmd.command, M.MAV_RESULT_ACCEPTED, 0, 0, cmd.src_system,
+                                                      cmd.src_component), peer)
+        super()._run_command(cmd, peer, now_s)
+
+    def _cmd_set_message_interval(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
+        result, out = super()._cmd_set_message_interval(cmd, peer, now_s)
+        return (M.MAV_RESULT_FAILED if result == M.MAV_RESULT_DENIED else result), out   # PX4: FAILED
+
+    def _px4_arm_disarm(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
+        p1, p2 = cmd.params[0], cmd.params[1]
+        action = round(p1) if math.isfinite(p1) else -1
+        if action == 1:
+            return self.px4.arm(), []
+        if action == 0:
+            return self.px4.disarm(force=math.isfinite(p2) and round(p2) == FORCE_ARM_DISARM), []
+        self.px4._say(M.MAV_SEVERITY_CRITICAL, f"Unsupported ARM_DISARM param: {p1:.3f}")
+        return M.MAV_RESULT_UNSUPPORTED, []
+
+    def _px4_set_mode(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
+        base, main, sub = (int(x) & 0xFF if math.isfinite(x) else 0 for x in cmd.params[:3])
+        announce = cmd.src_component == MISSION_PLANNER_COMPONENT
+        if base & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return self.px4.set_px4_mode(main, sub, announce), []
+        # Base mode only (Commander::handle_command): AUTO → Mission, manual flags → stick modes.
+        if base & M.MAV_MODE_FLAG_AUTO_ENABLED:
+            return self.px4.set_px4_mode(4, 4, announce), []
+        if base & M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED:
+            main = 3 if base & M.MAV_MODE_FLAG_GUIDED_ENABLED else 7 if base & M.MAV_MODE_FLAG_STABILIZE_ENABLED else 1
+            return self.px4.set_px4_mode(main, 0, announce), []
+        self.px4._say(M.MAV_SEVERITY_CRITICAL, "Unsupported base mode")
+        return M.MAV_RESULT_TEMPORARILY_REJECTED, []
+
+    def _px4_takeoff(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
+        return self.px4.takeoff_amsl(cmd.params[6]), []
+
+    def _px4_protocol_version(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
+        return M.MAV_RESULT_ACCEPTED, [M.MAVLink_protocol_version_message(200, 100, 200, [0] * 8, [0] * 8)]

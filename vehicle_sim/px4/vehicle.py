@@ -1,0 +1,471 @@
+"""A PX4 multicopter: PX4's commander and navigator rules over the same airframe and cascade.
+
+:class:`Px4Vehicle` owns a :class:`~vehicle_sim.vehicle.Vehicle` (the 6-DOF airframe, the paper's
+PID cascade and the flight-mode units) and decides, as PX4's commander does, which nav state it is
+in and which unit flies it (:data:`vehicle_sim.px4.modes.FLIGHT_MODE`). Nothing here reads a clock:
+``time_s`` is the airframe's sim time; ``advance(n)`` runs the airframe and, every control step,
+PX4's supervision. Command methods return MAV_RESULT_* and queue PX4's STATUSTEXTs (with PX4's
+trailing tab: ``mavlink_log_*`` strings end in ``\\t`` on the wire).
+
+Modelled after PX4 (src/modules/commander: Commander.cpp, UserModeIntention.cpp,
+failsafe/failsafe.cpp, framework.cpp; navigator/takeoff.cpp):
+- mode changes are always allowed while disarmed; armed, only into a nav state that can run
+  (position, home, offboard signal; never a stick mode: there is no RC); refusals are
+  TEMPORARILY_REJECTED with "Switching to <mode> is currently not available"; AUTO.LAND always;
+- arming: "Arming denied: Resolve system health failures first" (TEMPORARILY_REJECTED) until the
+  pre-flight checks pass and the current nav state can run and does not prevent arming (Land,
+  Return); checks run for MAVLink arming even when forced (PX4: ``cmd.from_external || !forced``);
+- OFFBOARD: proof of life = any position/velocity/acceleration setpoint within COM_OF_LOSS_T (in any
+  mode); when it stops while armed in OFFBOARD: failsafe per COM_OBL_RC_ACT (Position/Altitude/
+  Stabilized need RC: NAV_RCL_ACT instead: Return by default), at once ("Failsafe activated";
+  COM_FAIL_ACT_T's Hold is for a pilot to take over: none here); the failsafe clears (back to
+  OFFBOARD) when the setpoints come back;
+- NAV_TAKEOFF: AUTO.TAKEOFF to param7 (AMSL; NaN: MIS_TAKEOFF_ALT above the current altitude), then
+  AUTO.LOITER (COM_TAKEOFF_ACT 0); NAV_LAND: AUTO.LAND; RTL: AUTO.RTL (RTL_RETURN_ALT, RTL_LAND_DELAY);
+- auto-disarm COM_DISARM_LAND after landing, COM_DISARM_PRFLT without a takeoff; after a disarm the
+  nav state returns to the last one chosen that does not prevent arming;
+- GCS link loss (NAV_DLL_ACT, COM_DL_LOSS_T): "Connection to ground station lost", then its action.
+Not modelled: RC/manual control, missions, geofence, battery failsafes, PX4's own controllers
+(MPC_*/MC_* gains), the land detector's stages (maybe-landed), the events interface.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from vehicle_sim import autopilot as ap
+from vehicle_sim.flight_modes.rtl import RtlPhase
+from vehicle_sim.frame import FrameParams
+from vehicle_sim.modes import Mode
+from vehicle_sim.params import ParamStore
+from vehicle_sim.px4 import startup
+from vehicle_sim.px4.modes import (
+    FLIGHT_MODE,
+    MANUAL_CONTROL,
+    NAMES,
+    NEEDS_HOME,
+    NEEDS_MISSION,
+    NEEDS_OFFBOARD,
+    NEEDS_POSITION,
+    PREVENTS_ARMING,
+    Nav,
+    UnsupportedMode,
+    custom_mode,
+    requested_nav,
+)
+from vehicle_sim.px4.params import inner_values, px4_store, sync_inner
+from vehicle_sim.px4.startup import Stage
+from vehicle_sim.setpoint import GuidedCommand, Stop, Yaw, YawMode
+from vehicle_sim.telemetry import Home, Telemetry
+from vehicle_sim.vehicle import Vehicle
+
+M = mavlink2
+ACCEPTED: int = M.MAV_RESULT_ACCEPTED
+REJECTED: int = M.MAV_RESULT_TEMPORARILY_REJECTED
+INFO: int = M.MAV_SEVERITY_INFO
+CRITICAL: int = M.MAV_SEVERITY_CRITICAL
+TAKEOFF_ALT_RAD_M = 0.8        # NAV_MC_ALT_RAD: an in-air takeoff is done this close to its altitude
+REJECT_TEXT_INTERVAL_S = 1.0   # printRejectMode: at most one "Switching to ..." per second
+
+
+@dataclass(frozen=True, slots=True)
+class Failsafe:
+    """An active failsafe: why, and what it ended in (a nav state, or None: disarmed)."""
+
+    cause: str                 # "offboard" | "datalink"
+    action: Nav | None
+
+
+class Px4Vehicle:
+    """A PX4-shaped quadrotor (see module docstring)."""
+
+    def __init__(self, sysid: int, home: Home | None = None, params: ParamStore | None = None,
+                 seed: int = 0, frame: FrameParams | None = None) -> None:
+        self.params = params or px4_store()
+        self.params.force("MAV_SYS_ID", sysid)
+        self.inner = Vehicle(sysid, home, ParamStore(inner_values(self.params)), seed, frame)
+        self.inner.disarm_on_landing = False
+        self._params_version = self.params.version
+        self.sysid = sysid
+        self.home = self.inner.home
+        self.dt_s = self.inner.dt_s
+        self.nav = Nav.AUTO_LOITER          # what HEARTBEAT shows (UserModeIntention's initial state)
+        self.intent = Nav.AUTO_LOITER       # the user's choice (differs during a failsafe)
+        self._after_disarm = Nav.AUTO_LOITER
+        self.failsafe: Failsafe | None = None
+        self._texts: list[tuple[int, str]] = []
+        self._setpoint_s = -math.inf        # last offboard proof of life
+        self._takeoff_amsl_m = math.nan     # NAV_TAKEOFF param7 for the next activation
+        self._takeoff_d_m: float | None = None   # an in-air takeoff's target (NED d)
+        self._was_landed = True
+        self._taken_off = False             # since arming
+        self._armed_s = 0.0
+        self._landed_s = 0.0
+        self._gcs_heard_s: float | None = None
+        self._gcs_lost = False
+        self._reject_text_s = -math.inf
+        self._stage = Stage.POWER_ON
+        self._rtl_landing = False
+        self.inner.set_mode(FLIGHT_MODE[self.nav])
+        self.inner.pop_status_texts()
+
+    # ------------------------------------------------------------------ time
+    @property
+    def time_s(self) -> float:
+        return self.inner.time_s
+
+    def run(self, seconds: float) -> None:
+        self.advance(round(seconds / self.dt_s))
+
+    def step(self) -> None:
+        self.advance(1)
+
+    def advance(self, n: int) -> None:
+        """``n`` physics steps; PX4's supervision after every control step of the airframe."""
+        if self.params.version != self._params_version:
+            sync_inner(self.params, self.inner.params)
+            self._params_version = self.params.version
+        every = self.inner.control_every
+        while n > 0:
+            steps = round(self.inner.time_s / self.dt_s)
+            k = min(n, every - steps % every)
+            self.inner.advance(k)
+            n -= k
+            self._supervise(self.inner.time_s)
+        self.inner.pop_status_texts()   # ArduCopter's wording never reaches the wire here
+
+    # ------------------------------------------------------------------ state
+    @property
+    def stage(self) -> Stage:
+        return startup.stage_at(self.time_s, self.params["SIM_EKF_WARMUP_S"])
+
+    @property
+    def armed(self) -> bool:
+        return self.inner.armed
+
+    @property
+    def landed(self) -> bool:
+        return self.inner.landed
+
+    @property
+    def estimate(self) -> ap.Estimate:
+        return self.inner.estimate
+
+    def offboard_signal(self, now_s: float | None = None) -> bool:
+        """A setpoint arrived within COM_OF_LOSS_T (OffboardChecks: ``now < timestamp + COM_OF_LOSS_T``)."""
+        now = self.time_s if now_s is None else now_s
+        return now < self._setpoint_s + self.params["COM_OF_LOSS_T"]
+
+    def can_run(self, nav: Nav) -> bool:
+        """Whether ``nav``'s requirements are met now (mode_requirements.cpp, reduced)."""
+        if nav in MANUAL_CONTROL or nav in NEEDS_MISSION:
+            return False   # no RC, no missions in this simulator
+        have_position = self.stage >= Stage.POSITION
+        if nav in NEEDS_POSITION and not have_position:
+            return False
+        if nav in NEEDS_HOME and not have_position:
+            return False
+        return not (nav in NEEDS_OFFBOARD and not self.offboard_signal())
+
+    def can_arm(self) -> bool:
+        return self.stage >= Stage.CHECKS_PASS and self.nav not in PREVENTS_ARMING and self.can_run(self.nav)
+
+    def _say(self, severity: int, text: str) -> None:
+        self._texts.append((severity, text + "\t"))   # PX4's mavlink_log strings end in a tab
+
+    def pop_status_texts(self) -> list[tuple[int, str]]:
+        out, self._texts = self._texts, []
+        return out
+
+    # ------------------------------------------------------------ supervision
+    def _supervise(self, now: float) -> None:
+        p = self.params.values
+        self._stage = self.stage
+        inner = self.inner
+        landed = inner.landed
+        if landed != self._was_landed:
+            self._was_landed = landed
+            if landed:
+                self._say(INFO, "Landing detected")
+            else:
+                self._taken_off = True
+                self._say(INFO, "Takeoff detected")
+        if inner.armed:
+            self._armed_s += self.dt_s * inner.control_every
+            self._landed_s = self._landed_s + self.dt_s * inner.control_every if landed else 0.0
+            if self._taken_off and p["COM_DISARM_LAND"] > 0 and self._landed_s >= p["COM_DISARM_LAND"]:
+                self._disarmed("landing")
+            elif (not self._taken_off and p["COM_DISARM_PRFLT"] > 0 and self._armed_s >= p["COM_DISARM_PRFLT"]
+                  and self.nav is not Nav.AUTO_TAKEOFF):
+                self._disarmed("auto preflight disarming")
+        if self.nav is Nav.AUTO_TAKEOFF and inner.armed:
+            self._takeoff_progress()
+        rtl_landing = inner.rtl_phase is RtlPhase.LAND
+        if rtl_landing and not self._rtl_landing:
+            self._say(INFO, "RTL: land at destination")
+        self._rtl_landing = rtl_landing
+        self._supervise_links(now, p)
+
+    def _supervise_links(self, now: float, p: dict[str, float]) -> None:
+        fs = self.failsafe
+        if fs is not None:
+            if fs.cause == "offboard" and self.intent is Nav.OFFBOARD and self.offboard_signal(now):
+                self.failsafe = None                     # WhenConditionClears: back to the user's mode
+                self._enter(Nav.OFFBOARD)
+            return
+        if not self.inner.armed:
+            return
+        if self.intent is Nav.OFFBOARD and not self.offboard_signal(now):
+            act = int(p["COM_OBL_RC_ACT"])
+            if act in (0, 1, 2):   # Position / Altitude / Stabilized need RC: there is none → NAV_RCL_ACT
+                action = _link_loss_action(int(p["NAV_RCL_ACT"]))
+            else:
+                action = {3: Nav.AUTO_RTL, 4: Nav.AUTO_LAND, 5: Nav.AUTO_LOITER}.get(act)
+            self._start_failsafe("offboard", action, now, p)
+        if self._gcs_heard_s is not None and not self._gcs_lost and now - self._gcs_heard_s > p["COM_DL_LOSS_T"]:
+            self._gcs_lost = True
+            self._say(INFO, "Connection to ground station lost")
+            dll = int(p["NAV_DLL_ACT"])
+            if dll and self.inner.armed and not self.landed:
+                self._start_failsafe("datalink", _link_loss_action(dll), now, p)
+
+    def _start_failsafe(self, cause: str, action: Nav | None, now: float, p: dict[str, float]) -> None:
+        # COM_FAIL_ACT_T's Hold first ("Failsafe activated: entering Hold for N seconds") is for a pilot
+        # who can take over; with no RC PX4 acts at once (measured: "Failsafe activated", Return).
+        self.failsafe = Failsafe(cause, action)
+        self._say(CRITICAL, "Failsafe activated")
+        self._act(action)
+
+    def _act(self, action: Nav | None) -> None:
+        if action is None:
+            self._disarmed("failsafe", force=True)
+        else:
+            self._enter(action)
+
+    def _takeoff_progress(self) -> None:
+        inner = self.inner
+        if self._takeoff_d_m is not None:   # in-air takeoff: a position target
+            if abs(inner.estimate.d_m - self._takeoff_d_m) < TAKEOFF_ALT_RAD_M:
+                self._takeoff_done()
+        elif not inner.taking_off and not inner.landed:
+            self._takeoff_done()
+
+    def _takeoff_done(self) -> None:
+        self._takeoff_d_m = None
+        self._change(Nav.AUTO_LOITER)   # COM_TAKEOFF_ACT 0: Hold
+
+    # ------------------------------------------------------------- nav states
+    def _enter(self, nav: Nav) -> None:
+        """Fly ``nav`` now (HEARTBEAT shows it); its flight-mode unit takes over."""
+        was = self.nav
+        self.nav = nav
+        self._takeoff_d_m = None if nav is not Nav.AUTO_TAKEOFF else self._takeoff_d_m
+        unit = FLIGHT_MODE[nav]
+        if unit == Mode.RTL and self.inner.mode != Mode.RTL:
+            self._enter_rtl_unit()
+        if unit == self.inner.mode == Mode.GUIDED and was is not nav:
+            self.inner.set_mode(int(Mode.LOITER))   # OFFBOARD <-> TAKEOFF: the GUIDED unit starts afresh
+        self.inner.set_mode(int(unit))
+        if nav is Nav.AUTO_TAKEOFF and self.inner.armed:
+            self._begin_takeoff()
+
+    def _enter_rtl_unit(self) -> None:
+        """RTL::computeReturnAltitude (multicopter, cone), then the airframe's RTL unit to it."""
+        p = self.params.values
+        est = self.inner.estimate
+        dist = math.hypot(est.n_m, est.e_m)
+        height = -est.d_m
+        top = p["RTL_RETURN_ALT"]
+        acc = p["NAV_ACC_RAD"]
+        if p["RTL_CONE_ANG"] <= 0:
+            ret = max(height, top)
+        else:
+            if dist <= acc:
+                ret = 2.0 * dist
+            else:
+                ret = top
+                if dist <= p["RTL_MIN_DIST"]:
+                    ret = min(dist / math.tan(math.radians(min(max(p["RTL_CONE_ANG"], 1.0), 89.0))), ret)
+                ret = max(ret, 2.0 * acc)
+            ret = height if ret < height else top if ret > top else ret
+        self.inner.params.force("RTL_ALT", min(max(ret * 100.0, 200.0), 300000.0))
+        self._say(INFO, f"RTL: start return at {math.ceil(self.home.alt_msl_m + ret)} m "
+                        f"({math.ceil(ret)} m above destination)")
+
+    def _change(self, nav: Nav) -> None:
+        """The user's intention becomes ``nav`` (UserModeIntention::change, accepted)."""
+        self.intent = nav
+        self.failsafe = None
+        if nav not in PREVENTS_ARMING and nav is not Nav.AUTO_TAKEOFF:
+            self._after_disarm = nav
+        self._enter(nav)
+
+    def _begin_takeoff(self) -> None:
+        """navigator Takeoff::set_takeoff_position, then the climb."""
+        est = self.inner.estimate
+        alt = self.home.alt_msl_m - est.d_m
+        target = self._takeoff_amsl_m
+        self._takeoff_amsl_m = math.nan
+        if not math.isfinite(target):
+            default = self.params["MIS_TAKEOFF_ALT"]
+            target = alt + default
+            self._say(INFO, f"Using default takeoff altitude: {default:.1f} m")
+        if target < alt:
+            target = alt
+            self._say(CRITICAL, "Already higher than takeoff altitude")
+        height = target - self.home.alt_msl_m
+        if self.inner.landed and self.inner.takeoff(height) == ACCEPTED:
+            return
+        self._takeoff_d_m = -height
+        self.inner.guided_setpoint(GuidedCommand((est.n_m, est.e_m, -height), None, (0.0, 0.0, 0.0),
+                                                 Yaw(YawMode.RATE, 0.0)))
+
+    # ---------------------------------------------------------------- commands
+    def arm(self, force: bool = False) -> int:
+        """MAV_CMD_COMPONENT_ARM_DISARM arm from MAVLink (the checks run even when forced)."""
+        if self.inner.armed:
+            return ACCEPTED
+        if not self.can_arm():
+            self._say(CRITICAL, "Arming denied: Resolve system health failures first")
+            return REJECTED
+        self.inner.arm(force=True)
+        self._armed_s = self._landed_s = 0.0
+        self._taken_off = False
+        self._say(INFO, "Armed by external command")
+        if self.nav is Nav.AUTO_TAKEOFF:
+            self._begin_takeoff()
+        return ACCEPTED
+
+    def disarm(self, force: bool = False) -> int:
+        if not self.inner.armed:
+            return ACCEPTED
+        if not force and not self.inner.landed:
+            self._say(CRITICAL, "Disarming denied: not landed")
+            return REJECTED
+        self._disarmed("external command", force=True)
+        return ACCEPTED
+
+    def _disarmed(self, reason: str, force: bool = False) -> None:
+        self.inner.disarm(force=True)
+        self.inner.pop_status_texts()
+        self._taken_off = False
+        self.failsafe = None
+        self._say(INFO, f"Disarmed by {reason}")
+        self.intent = self._after_disarm
+        self._enter(self.intent)
+
+    def set_mode(self, mode: int) -> int:
+        """SET_MODE / a HEARTBEAT-style custom_mode (main in byte 2, sub in byte 3)."""
+        return self.set_px4_mode((mode >> 16) & 0xFF, (mode >> 24) & 0xFF)
+
+    def set_px4_mode(self, main: int, sub: int, announce: bool = True) -> int:
+        """DO_SET_MODE with the custom-mode flag: ``main``/``sub`` as param2/param3. ``announce``:
+        say why a refusal (PX4 does so for Mission Planner's component id 190 only, which is ours)."""
+        try:
+            nav = requested_nav(main, sub)
+        except UnsupportedMode as e:
+            self._say(CRITICAL, str(e))
+            return REJECTED
+        return self._request(nav, announce)
+
+    def _request(self, nav: Nav, announce: bool = True) -> int:
+        force = nav is Nav.AUTO_LAND
+        if self.inner.armed and not force and not self.can_run(nav):
+            if announce:
+                self._reject_text(nav)
+            return REJECTED
+        self._change(nav)
+        return ACCEPTED
+
+    def _reject_text(self, nav: Nav) -> None:
+        now = self.time_s
+        if now - self._reject_text_s > REJECT_TEXT_INTERVAL_S:
+            self._reject_text_s = now
+            self._say(CRITICAL, f"Switching to {NAMES[nav]} is currently not available")
+
+    def takeoff_amsl(self, alt_amsl_m: float) -> int:
+        """MAV_CMD_NAV_TAKEOFF: param7 AMSL (NaN: MIS_TAKEOFF_ALT)."""
+        if self.inner.armed and not self.can_run(Nav.AUTO_TAKEOFF):
+            self._reject_text(Nav.AUTO_TAKEOFF)
+            return REJECTED
+        self._takeoff_amsl_m = alt_amsl_m
+        if self.nav is Nav.AUTO_TAKEOFF and self.inner.armed:
+            self._begin_takeoff()
+            return ACCEPTED
+        self._change(Nav.AUTO_TAKEOFF)
+        return ACCEPTED
+
+    def takeoff(self, alt_rel_m: float) -> int:
+        """EndpointVehicle's takeoff (height above home) as PX4's AMSL one."""
+        return self.takeoff_amsl(self.home.alt_msl_m + alt_rel_m)
+
+    def land(self) -> int:
+        self._change(Nav.AUTO_LAND)   # always allowed
+        self._say(INFO, "Landing at current position")
+        return ACCEPTED
+
+    def return_to_launch(self) -> int:
+        if self.inner.armed and not self.can_run(Nav.AUTO_RTL):
+            self._reject_text(Nav.AUTO_RTL)
+            return REJECTED
+        self._change(Nav.AUTO_RTL)
+        self._say(INFO, "Returning to launch")
+        return ACCEPTED
+
+    def hold(self) -> int:
+        return self._request(Nav.AUTO_LOITER)
+
+    def guided_setpoint(self, cmd: GuidedCommand | Stop) -> None:
+        """A valid SET_POSITION_TARGET_LOCAL_NED (LOCAL_NED / BODY_NED): proof of life in any mode,
+        flown only in OFFBOARD. Neither yaw nor yaw rate: the heading is held."""
+        if isinstance(cmd, Stop):
+            return
+        self._setpoint_s = self.time_s
+        if self.nav is not Nav.OFFBOARD:
+            return
+        if cmd.yaw.mode is YawMode.DEFAULT:
+            cmd = GuidedCommand(cmd.pos_ned_m, cmd.vel_ned_m_s, cmd.acc_ned_m_s2, Yaw(YawMode.RATE, 0.0))
+        self.inner.guided_setpoint(cmd)
+
+    def gcs_heartbeat(self, sysid: int) -> None:
+        """A HEARTBEAT of type GCS (from any system, as PX4's telemetry status)."""
+        self._gcs_heard_s = self.time_s
+        if self._gcs_lost:
+            self._gcs_lost = False
+            self._say(INFO, "GCS connection regained")
+
+    def follow_target(self, sysid: int, lat_deg: float, lon_deg: float, alt_msl_m: float, vn_m_s: float,
+                      ve_m_s: float, vd_m_s: float, hdg_rad: float | None, now_s: float,
+                      rel_alt_m: float | None = None) -> None:
+        """PX4's FOLLOW_TARGET mode is not simulated: other systems' positions are ignored."""
+
+    # -------------------------------------------------------------- telemetry
+    def telemetry(self) -> Telemetry:
+        """The airframe's snapshot with PX4's view: ``mode`` is the custom_mode of the nav state,
+        system_status UNINIT → STANDBY (checks pass) → ACTIVE (armed) / CRITICAL (failsafe)."""
+        t = self.inner.telemetry()
+        stage = self.stage
+        if self.inner.armed:
+            status = M.MAV_STATE_CRITICAL if self.failsafe is not None else M.MAV_STATE_ACTIVE
+        else:
+            status = M.MAV_STATE_STANDBY if stage >= Stage.CHECKS_PASS and self.can_arm() else M.MAV_STATE_UNINIT
+        position = stage >= Stage.POSITION
+        return _replace_telemetry(
+            t, mode=custom_mode(self.nav), system_status=status, failsafe=self.failsafe is not None,
+            prearm_ok=stage >= Stage.READY and self.can_arm(), position_ok=position, origin_set=stage >= Stage.MAVLINK,
+            gps_fix_type=M.GPS_FIX_TYPE_3D_FIX if position else M.GPS_FIX_TYPE_NO_FIX,
+            satellites=t.satellites if position else 0,
+            target_vel_ned_m_s=t.target_vel_ned_m_s if self.nav is Nav.OFFBOARD else None)
+
+
+def _link_loss_action(value: int) -> Nav | None:
+    """NAV_DLL_ACT / NAV_RCL_ACT → the nav state it ends in (None: disarm; Disarm and Terminate)."""
+    return {1: Nav.AUTO_LOITER, 2: Nav.AUTO_RTL, 3: Nav.AUTO_LAND}.get(value)
+
+
+def _replace_telemetry(t: Telemetry, **changes: object) -> Telemetry:
+    from dataclasses import replace
+    return replace(t, **changes)  # type: ignore[arg-type]
