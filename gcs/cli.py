@@ -5,6 +5,7 @@
     gcs --headless --config configs/paper.toml --spawn --speedup 5 [--bus]
     gcs                                  # no terminal: headless on the embedded default config
     gcs rebuild logs/default/latest      # a killed run's reports, rebuilt from its flight.tlog
+    gcs router --listen tcp/0.0.0.0:7447 # a zenoh router for a bus across hosts (README: several hosts)
 
 With the TUI the mission is operator-driven (keys: arm, take off, formation, hold, land, RTL);
 headless it runs every phase by itself. The TUI talks to the station only over the zenoh fleet
@@ -261,6 +262,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from gcs.tui.__main__ import tui_main
 
         return tui_main(argv[1:])
+    if argv[:1] == ["router"]:
+        from gcs.bus.router import router_main
+
+        return router_main(argv[1:])
     if argv[:1] == ["rebuild"]:
         from gcs.shell.rebuild import rebuild_main
 

@@ -141,6 +141,18 @@ def _check(argv: list[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> 
 
         build_parser().parse_args(argv[2:])
         return "parsed (gcs tui)"
+    if prog == "gcs" and argv[1:2] == ["router"]:
+        from gcs.bus.router import build_parser as router_parser
+        from gcs.bus.router import router_config
+
+        args = router_parser().parse_args(argv[2:])
+        router_config(args.listen or [], args.connect)
+        return "parsed (gcs router: long-running)"
+    if prog == "gcs" and argv[1:2] == ["rebuild"]:
+        from gcs.shell.rebuild import build_parser as rebuild_parser
+
+        rebuild_parser().parse_args(argv[2:])
+        return "parsed (gcs rebuild)"
     if prog == "gcs" and argv[1:] == ["--help"]:
         out = subprocess.run([sys.executable, "-m", "gcs.cli", "--help"], capture_output=True, text=True,
                              timeout=30, check=True).stdout

@@ -92,7 +92,7 @@ def rebuild(run_dir: Path, out: Path | None = None, *, config: Path | None = Non
     return written
 
 
-def rebuild_main(argv: Sequence[str]) -> int:
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gcs rebuild", description=(
         "Rebuild a run's reports (metrics.json, run.json, trajectory.csv, errors.csv, figures) from its "
         "flight.tlog and journal, e.g. after the gcs was killed (SIGKILL) before it could write them."))
@@ -100,7 +100,11 @@ def rebuild_main(argv: Sequence[str]) -> int:
     p.add_argument("--out", type=Path, metavar="DIR", help="write the reports here (default: RUN_DIR)")
     p.add_argument("--config", type=Path, metavar="FILE",
                    help="the config the run flew (default: RUN_DIR/config.toml, copied there at start)")
-    args = p.parse_args(list(argv))
+    return p
+
+
+def rebuild_main(argv: Sequence[str]) -> int:
+    args = build_parser().parse_args(list(argv))
     missing = [n for n in (TLOG_NAME, "start.json") if not (args.run_dir / n).is_file()]
     if missing:
         print(f"gcs rebuild: error: {args.run_dir}: no {' or '.join(missing)} (not a gcs run directory?)",
@@ -117,4 +121,4 @@ def rebuild_main(argv: Sequence[str]) -> int:
     return 0
 
 
-__all__ = ["rebuild", "rebuild_main", "replay"]
+__all__ = ["build_parser", "rebuild", "rebuild_main", "replay"]

@@ -36,7 +36,8 @@ def free_udp_port(host: str = "127.0.0.1") -> int:
         return port
 
 
-def vehicle_command(cfg: GcsConfig, sysid: int, gcs_host: str, gcs_port: int, port: int, speedup: float) -> list[str]:
+def vehicle_command(cfg: GcsConfig, sysid: int, gcs_host: str, gcs_port: int, port: int, speedup: float, *,
+                    bind_host: str = "127.0.0.1") -> list[str]:
     v = next(v for v in cfg.fleet.vehicles if v.sysid == sysid)
     lat, lon, alt, hdg = spawn_home(cfg.fleet, v)
     return [
@@ -44,7 +45,7 @@ def vehicle_command(cfg: GcsConfig, sysid: int, gcs_host: str, gcs_port: int, po
         "--sysid", str(sysid),
         "--gcs", f"{gcs_host}:{gcs_port}",
         "--port", str(port),
-        "--bind", "127.0.0.1",
+        "--bind", bind_host,
         f"--home={lat:.9f},{lon:.9f},{alt:.3f},{hdg % 360.0:.3f}",  # "=": a negative latitude is no flag
         "--speedup", f"{speedup:g}",
         "--seed", str(sysid),

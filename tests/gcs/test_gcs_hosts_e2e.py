@@ -1,0 +1,165 @@
+"""A fleet across several hosts: four test hosts made of network namespaces on one bridge.
+
+    vehicles-a  10.R.0.1   vehicle_sim sysids 1, 2, 3   (MAVLink/UDP to the gcs host)
+    vehicles-b  10.R.0.2   vehicle_sim sysids 4, 5
+    gcs         10.R.0.3   gcs --headless --bus --bus-connect tcp/10.R.0.4:7447 (v5 formation)
+    observer    10.R.0.4   gcs router (zenoh's router) + a plain zenoh observer connected to it
+
+Nothing is on loopback between hosts: MAVLink crosses the bridge as UDP, fleet state as zenoh
+through the router. The namespaces, veth pairs and the bridge (in a fifth, "switch" namespace,
+so the machine's own network is untouched) are made here and deleted afterwards; the test
+skips with the reason where namespaces cannot be made (not root, no iproute2, no CAP_NET_ADMIN).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from gcs.config import load_config
+from gcs.shell.spawn import vehicle_command
+
+pytestmark = [pytest.mark.e2e, pytest.mark.slow]
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+WATCH = Path(__file__).with_name("watch_fleet.py")
+SPEEDUP = 5.0
+HOSTS = ("va", "vb", "gc", "ob")  # vehicles-a, vehicles-b, gcs, observer: host i has 10.R.0.(i+1)
+
+
+def _ip(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(["ip", *args], capture_output=True, text=True, timeout=20)
+
+
+class HostNet:
+    """Namespaces ``sk<tag><host>`` joined by veth pairs to a bridge in ``sk<tag>sw``."""
+
+    def __init__(self) -> None:
+        self.tag = f"{os.getpid() % 10000:04d}"
+        self.subnet = 100 + os.getpid() % 100  # 10.<subnet>.0.0/24
+        self.made: list[str] = []
+
+    def ns(self, host: str) -> str:
+        return f"sk{self.tag}{host}"
+
+    def addr(self, host: str) -> str:
+        return f"10.{self.subnet}.0.{HOSTS.index(host) + 1}"
+
+    def make(self) -> None:
+        sw = self.ns("sw")
+        self._ok("netns", "add", sw)
+        self.made.append(sw)
+        self._ok("-n", sw, "link", "add", "br0", "type", "bridge")
+        self._ok("-n", sw, "link", "set", "br0", "up")
+        for host in HOSTS:
+            ns = self.ns(host)
+            self._ok("netns", "add", ns)
+            self.made.append(ns)
+            # Both ends are made in the host's namespace, then one moves to the switch.
+            self._ok("-n", ns, "link", "add", "eth0", "type", "veth", "peer", "name", f"p{host}")
+            self._ok("-n", ns, "link", "set", f"p{host}", "netns", sw)
+            self._ok("-n", sw, "link", "set", f"p{host}", "master", "br0", "up")
+            self._ok("-n", ns, "addr", "add", f"{self.addr(host)}/24", "dev", "eth0")
+            self._ok("-n", ns, "link", "set", "eth0", "up")
+            self._ok("-n", ns, "link", "set", "lo", "up")
+
+    def _ok(self, *args: str) -> None:
+        r = _ip(*args)
+        if r.returncode != 0:
+            raise OSError(f"ip {' '.join(args)}: {r.stderr.strip()}")
+
+    def delete(self) -> None:
+        for ns in reversed(self.made):  # deleting a namespace deletes its veth ends
+            _ip("netns", "del", ns)
+        self.made.clear()
+
+    def popen(self, host: str, cmd: list[str], **kw: object) -> subprocess.Popen[str]:
+        return subprocess.Popen(["ip", "netns", "exec", self.ns(host), *cmd], text=True, **kw)  # type: ignore[call-overload]
+
+
+@pytest.fixture
+def net() -> Iterator[HostNet]:
+    if shutil.which("ip") is None:
+        pytest.skip("no `ip` command (iproute2) to make test hosts")
+    if os.geteuid() != 0:
+        pytest.skip("network namespaces need root")
+    n = HostNet()
+    try:
+        n.make()
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        n.delete()
+        pytest.skip(f"cannot make test hosts from network namespaces here: {exc}")
+    try:
+        yield n
+    finally:
+        n.delete()
+
+
+def _stop(procs: list[subprocess.Popen[str]]) -> None:
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def _wait_line(p: subprocess.Popen[str], text: str, timeout_s: float) -> str:
+    assert p.stdout is not None
+    deadline = time.monotonic() + timeout_s
+    seen = []
+    while time.monotonic() < deadline:
+        line = p.stdout.readline()
+        if not line:
+            break
+        seen.append(line)
+        if text in line:
+            return line
+    raise AssertionError(f"no {text!r} from {p.args}: {seen}")
+
+
+def test_v5_formation_across_four_hosts_with_an_observer_through_a_router(net: HostNet, tmp_path: Path) -> None:
+    cfg = load_config(CONFIGS / "v5.toml")
+    gcs_addr, router = net.addr("gc"), f"tcp/{net.addr('ob')}:7447"
+    procs: list[subprocess.Popen[str]] = []
+    try:
+        r = net.popen("ob", [sys.executable, "-m", "gcs.cli", "router", "--listen", router],
+                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        procs.append(r)
+        _wait_line(r, "routing on", 20)
+        gcs = net.popen("gc", [sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIGS / "v5.toml"),
+                               "--speedup", str(SPEEDUP), "--duration", "20", "--log-dir", str(tmp_path / "logs"),
+                               "--listen", f"udpin:{gcs_addr}:14550", "--bus", "--bus-connect", router],
+                        stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        procs.append(gcs)
+        watched = (tmp_path / "observer.txt").open("w")
+        watch = net.popen("ob", [sys.executable, str(WATCH), router, "120"],
+                          stdout=watched, stderr=subprocess.STDOUT)
+        procs.append(watch)
+        for v in cfg.fleet.vehicles:
+            host = "va" if v.sysid <= 3 else "vb"
+            cmd = vehicle_command(cfg, v.sysid, gcs_addr, 14550, 14560 + v.sysid, SPEEDUP, bind_host=net.addr(host))
+            procs.append(net.popen(host, cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        out, _ = gcs.communicate(timeout=150)
+        assert gcs.returncode == 0, out
+    finally:
+        _stop(procs)
+    seen = (tmp_path / "observer.txt").read_text()
+    metrics = json.loads((tmp_path / "logs" / "metrics.json").read_text())
+    assert set(metrics) == {"2", "3", "4", "5"}
+    assert all(m["rms_m"] is not None and m["rms_m"] <= 0.1 for m in metrics.values()), metrics
+    # The observer, on another host, saw every vehicle armed and airborne through the router.
+    armed_up = {line.split("/vehicle/")[1].split("/")[0] for line in seen.splitlines()
+                if "armed=True" in line and float(line.split("alt=")[1].split()[0]) > 2.0}
+    assert armed_up == {"1", "2", "3", "4", "5"}, seen[-2000:]
+    assert "vehicles" in out and f"{gcs_addr}:14550" in out, out
