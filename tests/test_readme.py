@@ -83,7 +83,7 @@ def keep_logging() -> Iterator[None]:
 
 
 # The README's own secret files (users, credentials, certificates, keys): placeholders of the right form.
-PLACEHOLDER_FILES = {"--bus-users": "ops:x\nviewer:y\n", "--bus-credentials": "ops:x\n", "--bus-tls-ca": "",
+PLACEHOLDER_FILES = {"--bus-users": "ops:x\nviewer:y\ngcs:z\n", "--bus-credentials": "ops:x\n", "--bus-tls-ca": "",
                      "--bus-tls-cert": "", "--bus-tls-key": "", "--signing-key-file": "a passphrase\n"}
 
 
@@ -142,11 +142,13 @@ def _check(argv: list[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> 
         build_parser().parse_args(argv[2:])
         return "parsed (gcs tui)"
     if prog == "gcs" and argv[1:2] == ["router"]:
+        from gcs.bus.router import auth_from_arguments, router_config
         from gcs.bus.router import build_parser as router_parser
-        from gcs.bus.router import router_config
 
-        args = router_parser().parse_args(argv[2:])
-        router_config(args.listen or [], args.connect)
+        rest = list(argv[2:])
+        _placeholder_files(rest, tmp_path)
+        args = router_parser().parse_args(rest)
+        router_config(args.listen or [], args.connect, fleet=args.fleet, auth=auth_from_arguments(args))
         return "parsed (gcs router: long-running)"
     if prog == "gcs" and argv[1:2] == ["rebuild"]:
         from gcs.shell.rebuild import build_parser as rebuild_parser

@@ -118,11 +118,13 @@ class BusAuth:
     tls_key_file: str | None = None  # ... and its private key (PEM)
     commanders: tuple[str, ...] = ()  # usernames / certificate CNs that may command
     observers: tuple[str, ...] = ()  # usernames / certificate CNs that may only watch
+    stations: tuple[str, ...] = ()  # a router's: usernames / CNs of ground stations (publish, serve commands)
 
     def __post_init__(self) -> None:
         if self.users_file is not None:
             users = read_users(self.users_file, "--bus-users")
-            unknown = [u for u in (*self.commanders, *self.observers) if u not in users and not self.mutual_tls]
+            unknown = [u for u in (*self.commanders, *self.observers, *self.stations)
+                       if u not in users and not self.mutual_tls]
             if unknown:
                 raise BusAuthError(f"--bus-users: {self.users_file}: no user {unknown[0]!r} "
                                    f"(named by --bus-commander/--bus-observer)")
@@ -137,6 +139,9 @@ class BusAuth:
         both = set(self.commanders) & set(self.observers)
         if both:
             raise BusAuthError(f"{sorted(both)[0]!r} is both a commander and an observer of the bus")
+        both = set(self.stations) & (set(self.commanders) | set(self.observers))
+        if both:
+            raise BusAuthError(f"{sorted(both)[0]!r} is both a ground station and a commander/observer of the bus")
 
     @property
     def mutual_tls(self) -> bool:
@@ -173,14 +178,23 @@ class BusAuth:
                 "connect_certificate": cert, "connect_private_key": key,
                 "enable_mtls": True,
             }
-        if self.commanders or self.observers:
-            out["access_control"] = access_control(fleet, self.commanders, self.observers)
+        if self.commanders or self.observers or self.stations:
+            out["access_control"] = access_control(fleet, self.commanders, self.observers, self.stations)
         return out
 
 
-def access_control(fleet: str, commanders: tuple[str, ...], observers: tuple[str, ...]) -> dict[str, Any]:
-    """The station's zenoh ACL: default deny; watchers see ``skein/<fleet>/**``, commanders also
-    query ``skein/<fleet>/cmd/**``. An identity is matched as a username or as a certificate CN."""
+ALL_MESSAGES = ("put", "delete", "declare_subscriber", "query", "reply", "declare_queryable", "liveliness_token",
+                "liveliness_query", "declare_liveliness_subscriber")
+
+
+def access_control(fleet: str, commanders: tuple[str, ...], observers: tuple[str, ...],
+                   stations: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The zenoh ACL of the bus's gate, default deny: the station's own session, or a ``gcs
+    router`` between hosts (the flows are the same seen from either: ingress is what a peer sends
+    in). Watchers see ``skein/<fleet>/**``, commanders also query ``skein/<fleet>/cmd/**``;
+    ``stations`` (a router's only) are ground stations: they publish the fleet and serve the
+    commands, everything on ``skein/<fleet>/**`` both ways. An identity is matched as a username
+    or as a certificate CN."""
     everything = [f"skein/{fleet}/**"]
     commands = [f"skein/{fleet}/cmd/**"]
     rules = [
@@ -193,10 +207,14 @@ def access_control(fleet: str, commanders: tuple[str, ...], observers: tuple[str
         {"id": "command-out", "permission": "allow", "flows": ["egress"], "key_exprs": commands,
          "messages": ["declare_queryable", "reply"]},
     ]
+    if stations:
+        rules.append({"id": "station", "permission": "allow", "flows": ["ingress", "egress"], "key_exprs": everything,
+                      "messages": list(ALL_MESSAGES)})
     subjects: list[dict[str, Any]] = []
     policies: list[dict[str, Any]] = []
     for role, names, granted in (("commanders", commanders, ["watch-in", "watch-out", "command-in", "command-out"]),
-                                 ("observers", observers, ["watch-in", "watch-out"])):
+                                 ("observers", observers, ["watch-in", "watch-out"]),
+                                 ("stations", stations, ["station"])):
         if not names:
             continue
         subjects += [{"id": f"{role}-users", "usernames": list(names)},
@@ -210,10 +228,10 @@ def check_listen(listen: tuple[str, ...], auth: BusAuth) -> None:
     """The station's checks: refuse a listen endpoint beyond loopback that nobody has to
     authenticate to, a TLS endpoint without certificates, and authentication without roles (or
     roles without authentication): one line naming the endpoint or the flags."""
-    if auth.authenticates and not (auth.commanders or auth.observers):
+    if auth.authenticates and not (auth.commanders or auth.observers or auth.stations):
         raise BusAuthError("bus authentication is on: name who may command (--bus-commander NAME) "
                            "and who may only watch (--bus-observer NAME)")
-    if (auth.commanders or auth.observers) and not auth.authenticates:
+    if (auth.commanders or auth.observers or auth.stations) and not auth.authenticates:
         raise BusAuthError("--bus-commander/--bus-observer need bus authentication (--bus-users FILE or "
                            "--bus-tls-ca/--bus-tls-cert/--bus-tls-key)")
     for ep in listen:

@@ -9,8 +9,15 @@ station and every observer at it::
     gcs tui --connect tcp/ROUTER:7447                          # an observer anywhere
 
 This is zenoh's own router (a session in ``router`` mode: the same engine as ``zenohd``, which
-is not on the package index), not a relay of ours: it routes every key expression, with
-multicast scouting off as everywhere in skein. It runs until SIGINT/SIGTERM.
+is not on the package index), not a relay of ours, with multicast scouting off as everywhere in
+skein. It runs until SIGINT/SIGTERM.
+
+Listening beyond loopback, the router is the bus's gate and must authenticate (as the station
+must, ``gcs.bus.auth``): ``--bus-users FILE`` or mutual TLS, and roles by user name or CN —
+``--bus-station NAME`` for the ground station(s) (they publish the fleet and serve commands;
+they log in with ``--bus-credentials`` or their certificate), ``--bus-commander`` and
+``--bus-observer`` as on the station. zenoh's access control in the router enforces them, so a
+read-only observer behind the router still cannot command, and a stranger sees nothing.
 """
 
 from __future__ import annotations
@@ -20,12 +27,19 @@ import signal
 import sys
 import threading
 from collections.abc import Sequence
+from typing import Any
 
+from gcs.bus import auth as bus_auth
 from gcs.bus.node import BusConfig
+from gcs.bus.schema import DEFAULT_FLEET
 
 
-def router_config(listen: Sequence[str], connect: Sequence[str] = ()) -> BusConfig:
-    return BusConfig(mode="router", listen=tuple(listen), connect=tuple(connect))
+def router_config(listen: Sequence[str], connect: Sequence[str] = (), *, fleet: str = DEFAULT_FLEET,
+                  auth: bus_auth.BusAuth | None = None) -> BusConfig:
+    """The router's zenoh config; a listener beyond loopback without authentication is refused
+    (``BusAuthError``, one line)."""
+    return BusConfig(mode="router", fleet=fleet, listen=tuple(listen), connect=tuple(connect),
+                     auth=auth or bus_auth.BusAuth())
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -36,14 +50,26 @@ def build_parser() -> argparse.ArgumentParser:
                    help="zenoh endpoint to listen on (repeatable; default tcp/0.0.0.0:7447)")
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="another router to join (repeatable)")
+    p.add_argument("--fleet", default=DEFAULT_FLEET, help="the fleet whose keys the access control names")
+    bus_auth.add_arguments(p, station=True)
+    p.add_argument("--bus-station", action="append", metavar="NAME",
+                   help="a user name or certificate CN of a ground station (publishes the fleet, serves "
+                        "commands), repeatable")
     return p
+
+
+def auth_from_arguments(args: argparse.Namespace) -> bus_auth.BusAuth:
+    from dataclasses import replace
+
+    return replace(bus_auth.from_arguments(args), stations=tuple(args.bus_station or ()))
 
 
 def router_main(argv: Sequence[str]) -> int:
     args = build_parser().parse_args(list(argv))
     try:
-        cfg = router_config(args.listen or ["tcp/0.0.0.0:7447"], args.connect)
-    except ValueError as exc:
+        cfg = router_config(args.listen or ["tcp/0.0.0.0:7447"], args.connect, fleet=args.fleet,
+                            auth=auth_from_arguments(args))
+    except ValueError as exc:  # BusAuthError included
         print(f"gcs router: error: {exc}", file=sys.stderr)
         return 2
     import zenoh
@@ -61,8 +87,9 @@ def router_main(argv: Sequence[str]) -> int:
         print(f"gcs router: routing on {', '.join(cfg.listen)} (zid {session.zid()})", flush=True)
         stop.wait()
     finally:
-        session.close()
+        untyped: Any = session  # zenoh's stub leaves close() unannotated
+        untyped.close()
     return 0
 
 
-__all__ = ["build_parser", "router_config", "router_main"]
+__all__ = ["auth_from_arguments", "build_parser", "router_config", "router_main"]

@@ -1,6 +1,6 @@
 """Run as a separate process by test_gcs_bus_auth.py: one bus peer with (or without) credentials.
 
-usage: python bus_auth_client.py ENDPOINT FLEET WAIT_S [--bus-credentials FILE] [--bus-tls-ca FILE ...]
+usage: python bus_auth_client.py ENDPOINT FLEET WAIT_S [--mode client] [--bus-credentials FILE] [--bus-tls-ca FILE ...]
 Watches for up to WAIT_S seconds (until it has seen a vehicle and the gcs token), then sends
 ``land`` to vehicle 1 and prints one JSON line: what it saw and the reply. A session that zenoh
 refuses to open is reported as ``open_error`` (exit 0: the test decides).
@@ -22,9 +22,10 @@ def main() -> int:
     p.add_argument("endpoint")
     p.add_argument("fleet")
     p.add_argument("wait_s", type=float)
+    p.add_argument("--mode", default="peer", help="zenoh mode (client: through a router)")
     bus_auth.add_arguments(p, station=False)
     args = p.parse_args()
-    config = BusConfig.client(args.endpoint, fleet=args.fleet, auth=bus_auth.from_arguments(args))
+    config = BusConfig.client(args.endpoint, fleet=args.fleet, mode=args.mode, auth=bus_auth.from_arguments(args))
     try:
         client = BusClient(config, source="auth-test").open()
     except Exception as exc:

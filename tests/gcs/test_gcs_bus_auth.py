@@ -125,11 +125,12 @@ def test_cli_and_config_build_the_auth(tmp_path: Path) -> None:
 
 
 @contextlib.asynccontextmanager
-async def station_bus(listen: str, auth: BusAuth) -> AsyncIterator[tuple[GcsBus, RecordingSink]]:
+async def station_bus(listen: str, auth: BusAuth,
+                      connect: tuple[str, ...] = ()) -> AsyncIterator[tuple[GcsBus, RecordingSink]]:
     board = SnapshotBoard()
     board.set_vehicle(vstate(1))
     sink = RecordingSink()
-    bus = GcsBus(board, sink, BusConfig(fleet=FLEET, listen=(listen,), auth=auth))
+    bus = GcsBus(board, sink, BusConfig(fleet=FLEET, listen=(listen,), connect=connect, auth=auth))
     bus.open()
     task = asyncio.create_task(bus.run(0.05))
     try:

@@ -3,10 +3,12 @@
     vehicles-a  10.R.0.1   vehicle_sim sysids 1, 2, 3   (MAVLink/UDP to the gcs host)
     vehicles-b  10.R.0.2   vehicle_sim sysids 4, 5
     gcs         10.R.0.3   gcs --headless --bus --bus-connect tcp/10.R.0.4:7447 (v5 formation)
-    observer    10.R.0.4   gcs router (zenoh's router) + a plain zenoh observer connected to it
+    observer    10.R.0.4   gcs router (zenoh's router, users file, roles) + a read-only observer
 
 Nothing is on loopback between hosts: MAVLink crosses the bridge as UDP, fleet state as zenoh
-through the router. The namespaces, veth pairs and the bridge (in a fifth, "switch" namespace,
+through the router. The router listens beyond loopback, so it authenticates: the gcs logs in as
+a station, the observer as a read-only observer (it sees every vehicle airborne; its command is
+refused by the router's access control). The namespaces, veth pairs and the bridge (in a fifth, "switch" namespace,
 so the machine's own network is untouched) are made here and deleted afterwards; the test
 skips with the reason where namespaces cannot be made (not root, no iproute2, no CAP_NET_ADMIN).
 """
@@ -29,7 +31,7 @@ from gcs.shell.spawn import vehicle_command
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
-WATCH = Path(__file__).with_name("watch_fleet.py")
+WATCH = Path(__file__).with_name("watch_airborne.py")
 SPEEDUP = 5.0
 HOSTS = ("va", "vb", "gc", "ob")  # vehicles-a, vehicles-b, gcs, observer: host i has 10.R.0.(i+1)
 
@@ -131,20 +133,26 @@ def _wait_line(p: subprocess.Popen[str], text: str, timeout_s: float) -> str:
 def test_v5_formation_across_four_hosts_with_an_observer_through_a_router(net: HostNet, tmp_path: Path) -> None:
     cfg = load_config(CONFIGS / "v5.toml")
     gcs_addr, router = net.addr("gc"), f"tcp/{net.addr('ob')}:7447"
+    (tmp_path / "users.txt").write_text("gcs:station-secret\nviewer:viewer-secret\n")
+    (tmp_path / "gcs.txt").write_text("gcs:station-secret\n")
+    (tmp_path / "viewer.txt").write_text("viewer:viewer-secret\n")
     procs: list[subprocess.Popen[str]] = []
     try:
-        r = net.popen("ob", [sys.executable, "-m", "gcs.cli", "router", "--listen", router],
+        r = net.popen("ob", [sys.executable, "-m", "gcs.cli", "router", "--listen", router,
+                             "--bus-users", str(tmp_path / "users.txt"), "--bus-station", "gcs",
+                             "--bus-observer", "viewer"],
                       stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         procs.append(r)
         _wait_line(r, "routing on", 20)
         gcs = net.popen("gc", [sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIGS / "v5.toml"),
                                "--speedup", str(SPEEDUP), "--duration", "20", "--log-dir", str(tmp_path / "logs"),
-                               "--listen", f"udpin:{gcs_addr}:14550", "--bus", "--bus-connect", router],
+                               "--listen", f"udpin:{gcs_addr}:14550", "--bus", "--bus-connect", router,
+                               "--bus-credentials", str(tmp_path / "gcs.txt")],
                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         procs.append(gcs)
-        watched = (tmp_path / "observer.txt").open("w")
-        watch = net.popen("ob", [sys.executable, str(WATCH), router, "120"],
-                          stdout=watched, stderr=subprocess.STDOUT)
+        watch = net.popen("ob", [sys.executable, str(WATCH), router, "5", "120",
+                                 "--bus-credentials", str(tmp_path / "viewer.txt")],
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         procs.append(watch)
         for v in cfg.fleet.vehicles:
             host = "va" if v.sysid <= 3 else "vb"
@@ -152,14 +160,15 @@ def test_v5_formation_across_four_hosts_with_an_observer_through_a_router(net: H
             procs.append(net.popen(host, cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         out, _ = gcs.communicate(timeout=150)
         assert gcs.returncode == 0, out
+        seen, _ = watch.communicate(timeout=30)
     finally:
         _stop(procs)
-    seen = (tmp_path / "observer.txt").read_text()
     metrics = json.loads((tmp_path / "logs" / "metrics.json").read_text())
     assert set(metrics) == {"2", "3", "4", "5"}
     assert all(m["rms_m"] is not None and m["rms_m"] <= 0.1 for m in metrics.values()), metrics
-    # The observer, on another host, saw every vehicle armed and airborne through the router.
-    armed_up = {line.split("/vehicle/")[1].split("/")[0] for line in seen.splitlines()
-                if "armed=True" in line and float(line.split("alt=")[1].split()[0]) > 2.0}
-    assert armed_up == {"1", "2", "3", "4", "5"}, seen[-2000:]
-    assert "vehicles" in out and f"{gcs_addr}:14550" in out, out
+    # The observer, on another host, saw every vehicle armed and airborne through the router, and
+    # could not command: the router's access control dropped its query (no station answered).
+    obs = json.loads(seen.strip().splitlines()[-1])
+    assert obs["ok"] and obs["airborne"] == [1, 2, 3, 4, 5], seen
+    assert not obs["reply"]["ok"] and obs["reply"]["error"].startswith("refused:"), obs
+    assert "vehicles" in out and f"{gcs_addr}:14550" in out and "phase hold" not in out, out

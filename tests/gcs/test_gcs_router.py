@@ -3,6 +3,7 @@ through a router, never to each other) exchange a sample through it; a bad endpo
 
 from __future__ import annotations
 
+import asyncio
 import subprocess
 import sys
 import threading
@@ -39,7 +40,58 @@ def test_two_clients_talk_through_the_router():
 
 
 def test_a_router_that_cannot_listen_is_one_line_and_status_2():
-    r = subprocess.run([sys.executable, "-m", "gcs.cli", "router", "--listen", "tcp/10.255.255.1:7447"],
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        ep = f"tcp/127.0.0.1:{taken.getsockname()[1]}"
+        r = subprocess.run([sys.executable, "-m", "gcs.cli", "router", "--listen", ep],
+                           capture_output=True, text=True, timeout=30)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert f"cannot start on {ep}" in r.stderr and ".rs:" not in r.stderr, r.stderr
+
+
+def test_a_router_beyond_loopback_without_authentication_is_refused():
+    r = subprocess.run([sys.executable, "-m", "gcs.cli", "router", "--listen", "tcp/0.0.0.0:7447"],
                        capture_output=True, text=True, timeout=30)
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
-    assert "cannot start on tcp/10.255.255.1:7447" in r.stderr and ".rs:" not in r.stderr, r.stderr
+    assert "is not loopback: refusing to listen without authentication" in r.stderr, r.stderr
+
+
+@pytest.mark.asyncio
+async def test_behind_an_authenticating_router_observers_only_watch_and_strangers_see_nothing(tmp_path):
+    from test_gcs_bus_auth import FLEET, assert_commands, assert_sees_nothing, assert_watches_only, peer, station_bus
+
+    from gcs.bus.auth import BusAuth
+
+    (tmp_path / "users.txt").write_text("gcs:g-secret\nops:o-secret\nviewer:v-secret\nidle:i-secret\n")
+    creds = {}
+    for user in ("gcs", "ops", "viewer", "idle"):
+        creds[user] = tmp_path / f"{user}.txt"
+        creds[user].write_text(f"{user}:{user[0]}-secret\n")
+    port = free_tcp_port()
+    router = f"tcp/127.0.0.1:{port}"
+    r = subprocess.Popen([sys.executable, "-m", "gcs.cli", "router", "--listen", f"tcp/0.0.0.0:{port}",
+                          "--fleet", FLEET, "--bus-users", str(tmp_path / "users.txt"), "--bus-station", "gcs",
+                          "--bus-commander", "ops", "--bus-observer", "viewer"],
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert r.stdout is not None
+        assert "routing on" in r.stdout.readline()
+        # The station: its own bus on loopback (no auth there), logged in to the router as "gcs".
+        station_auth = BusAuth(credentials_file=str(creds["gcs"]))
+        async with station_bus(f"tcp/127.0.0.1:{free_tcp_port()}", station_auth, connect=(router,)) as (_bus, sink):
+            observer, stranger, idle = await asyncio.gather(
+                peer(router, "--mode", "client", "--bus-credentials", str(creds["viewer"]), wait_s=6.0),
+                peer(router, "--mode", "client", wait_s=2.0),
+                peer(router, "--mode", "client", "--bus-credentials", str(creds["idle"]), wait_s=2.0))
+            assert_watches_only(observer)
+            for out in (stranger, idle):
+                assert_sees_nothing(out)
+            assert sink.requests == []
+            assert_commands(await peer(router, "--mode", "client", "--bus-credentials", str(creds["ops"]), wait_s=6.0))
+            assert [(q.verb, q.sysid) for q in sink.requests] == [("land", 1)]
+    finally:
+        r.terminate()
+        r.wait(timeout=10)
