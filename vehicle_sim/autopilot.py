@@ -28,13 +28,16 @@ from vehicle_sim.frame import GRAVITY_M_S2, FrameParams
 from vehicle_sim.mixer import MixerConstants, Rotors, mix, mixer_constants
 from vehicle_sim.params import ParamStore
 
+PI = math.pi
 TWO_PI = 2.0 * math.pi
 INV_G = 1.0 / GRAVITY_M_S2
 _tuple_new = tuple.__new__
 
 
 def wrap_pi(a: float) -> float:
-    """Wrap an angle to (−π, π]."""
+    """Wrap an angle to (−π, π] (one already there is returned as it is)."""
+    if -PI < a <= PI:
+        return a
     a = math.fmod(a + math.pi, TWO_PI)
     if a <= 0.0:
         a += TWO_PI

@@ -132,7 +132,15 @@ def integrate(s: RigidBodyState, rotor_cmd_rad_s: Rotors, c: StepConstants,
       ω ← ω + dt I⁻¹ (τ(s) − ω × I ω)          (each axis with the rates already updated)
       v ← v (1 − dt c/m) + dt c/m v_wind + g dt e_z − dt T(s)/m · R e_z;   r ← r + v dt
       q ← normalise(q + ½ dt q ⊗ (0, ω))
+    On the ground, a state that one step leaves unchanged is returned as it is.
     """
+    if n > 1 and s.on_ground:
+        # Resting on the ground (motors stopped or idling, no wind) the state is often a fixed
+        # point of the step: then n steps are that one, and exactly so (the step is deterministic).
+        once = integrate(s, rotor_cmd_rad_s, c, wind_ned_m_s, 1)
+        if once == s:
+            return s
+        s, n = once, n - 1
     alpha, beta, thrust_dv, roll_dp, pitch_dq, yaw_dr, gyro_p, gyro_q, gyro_r, keep_xy, keep_z, \
         drag_xy_dv, drag_z_dv, gravity_dv, lift_off, dt_s = c
     c1, c2, c3, c4 = rotor_cmd_rad_s

@@ -62,14 +62,38 @@ def mix(thrust_n: float, tau_roll_n_m: float, tau_pitch_n_m: float, tau_yaw_n_m:
 
     Clamps and min/max are written as conditional expressions: this runs every control step.
     """
-    s_min, s_max, span, yaw_keep, inv_lk, half_inv_k, half_inv_d = c
+    s_min, s_max, _span, yaw_keep, inv_lk, half_inv_k, half_inv_d = c
     # Differences within the two rotor pairs carry roll (2,4) and pitch (1,3).
     b = tau_roll_n_m * inv_lk                                                 # s4 - s2
-    b = -span if b < -span else span if b > span else b
     c_ = tau_pitch_n_m * inv_lk                                               # s3 - s1
-    c_ = -span if c_ < -span else span if c_ > span else c_
     col_req = thrust_n * half_inv_k                                           # m13 + m24 = Σs / 2
     h_req = tau_yaw_n_m * half_inv_d                                          # m24 - m13
+    sqrt = math.sqrt
+    if -yaw_keep <= h_req <= yaw_keep:
+        # Nothing saturates (the usual case): every rotor inside its range with the whole
+        # request and the yaw within its headroom. The limits below would then keep the request
+        # as it is, so this is the same result without computing them.
+        m13 = 0.5 * (col_req - h_req)
+        m24 = 0.5 * (col_req + h_req)
+        s1 = m13 - 0.5 * c_
+        s3 = m13 + 0.5 * c_
+        s2 = m24 - 0.5 * b
+        s4 = m24 + 0.5 * b
+        if (s_min <= s1 <= s_max and s_min <= s2 <= s_max and s_min <= s3 <= s_max
+                and s_min <= s4 <= s_max):
+            return sqrt(s1), sqrt(s2), sqrt(s3), sqrt(s4)
+    return limited(b, c_, col_req, h_req, c)
+
+
+def limited(b: float, c_: float, col_req: float, h_req: float, c: MixerConstants) -> Rotors:
+    """The inverse map with its limits, from the requested pair differences ``b`` = s4 − s2
+    (roll) and ``c_`` = s3 − s1 (pitch), collective ``col_req`` = Σs / 2 and yaw ``h_req`` =
+    m24 − m13 (squared rotor speeds, rad²/s²): roll and pitch first, then the collective with
+    the yaw headroom, then the rest of the yaw (see ``rotors_from_wrench``)."""
+    s_min, s_max, span, yaw_keep = c.s_min, c.s_max, c.span, c.yaw_keep
+    sqrt = math.sqrt
+    b = -span if b < -span else span if b > span else b
+    c_ = -span if c_ < -span else span if c_ > span else c_
     # Feasible pair means: each pair's mean must leave room for half its difference.
     half_c = 0.5 * c_ if c_ >= 0.0 else -0.5 * c_
     half_b = 0.5 * b if b >= 0.0 else -0.5 * b
@@ -101,6 +125,5 @@ def mix(thrust_n: float, tau_roll_n_m: float, tau_pitch_n_m: float, tau_yaw_n_m:
     s3 = m13 + c_
     s2 = m24 - b
     s4 = m24 + b
-    sqrt = math.sqrt
     return (sqrt(s1 if s1 >= 0.0 else 0.0), sqrt(s2 if s2 >= 0.0 else 0.0),
             sqrt(s3 if s3 >= 0.0 else 0.0), sqrt(s4 if s4 >= 0.0 else 0.0))

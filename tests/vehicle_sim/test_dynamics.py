@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 
 from vehicle_sim.dynamics import RigidBodyState, at_rest, euler_to_quat, quat_to_euler, step
 from vehicle_sim.frame import GRAVITY_M_S2, FrameParams
-from vehicle_sim.mixer import rotors_from_wrench, wrench_from_rotors
+from vehicle_sim.mixer import limited, mix, mixer_constants, rotors_from_wrench, wrench_from_rotors
 
 FRAME = FrameParams()
 DT = 1.0 / 400.0
@@ -114,3 +114,13 @@ def test_mixer_yaw_saturation_keeps_collective():
         assert thrust == pytest.approx(hover, rel=1e-9)
         assert (tx, ty) == pytest.approx((0.05, -0.05), rel=1e-9)
         assert yaw * tz > 0.0
+
+
+@given(thrust=st.floats(0.0, 16.0), tx=st.floats(-0.5, 0.5), ty=st.floats(-0.5, 0.5), tz=st.floats(-0.1, 0.1))
+def test_mixer_shortcut_is_the_limited_map_when_nothing_saturates(thrust, tx, ty, tz):
+    # mix() skips the limit computation when every rotor is inside its range and the yaw inside
+    # its headroom; the full limited map must then give the same rotor speeds.
+    c = mixer_constants(FRAME)
+    rotors = mix(thrust, tx, ty, tz, c)
+    full = limited(tx * c.inv_lk, ty * c.inv_lk, thrust * c.half_inv_k, tz * c.half_inv_d, c)
+    assert rotors == pytest.approx(full, rel=1e-12, abs=1e-9)
