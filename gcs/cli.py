@@ -130,6 +130,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "ArduPilot SITL's 5760) or serial:DEVICE:BAUD")
     p.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
                    help="forward all vehicle traffic to another ground station (QGC, MAVProxy), repeatable")
+    p.add_argument("--out-commands", choices=("signed", "none", "any"),
+                   help="what --out stations may send the vehicles: 'signed' (the default: with signing on, only "
+                        "what they signed with the key; the rest is dropped and reported), 'none' (nothing: "
+                        "watch-only outputs), 'any' (unsigned too, signed by gcs on the way: trusts their address); "
+                        "default: the config's link.out_commands")
     p.add_argument("--signing-key-file", metavar="FILE",
                    help="MAVLink 2 signing with key SHA-256(passphrase) (MAVProxy's 'signing setup'), the "
                         "passphrase on FILE's first line: sign everything sent (and forwarded to --out), drop "
@@ -245,6 +250,7 @@ def parse_options(argv: Sequence[str]) -> tuple[GcsConfig, RunOptions, bool]:
         listen=listen,
         endpoints=tuple(cfg.link.endpoints) + tuple(args.endpoint),
         out=tuple(cfg.link.out) + tuple(args.out),
+        out_commands=args.out_commands or cfg.link.out_commands,
         spawn=args.spawn,
         duration_s=args.duration,
         bus=bus,

@@ -101,6 +101,11 @@ class LinkSection:
     listen: str = "udpin:0.0.0.0:14550"
     endpoints: tuple[str, ...] = ()  # more vehicle links: udpout:HOST:PORT, tcp:HOST:PORT, serial:DEV:BAUD
     out: tuple[str, ...] = ()  # forward all vehicle traffic to: udp:HOST:PORT (QGC, MAVProxy)
+    # What an --out station sends, forwarded to the vehicles: "signed" (with signing on, only what
+    # it signed with the key; unsigned packets are dropped, counted and reported once), "none"
+    # (nothing: a watch-only output) or "any" (also unsigned, signed by us on the way: a station
+    # trusted by its address alone).
+    out_commands: Literal["signed", "none", "any"] = "signed"
 
     def __post_init__(self) -> None:
         parse_endpoint(self.listen, allowed=("udpin",))

@@ -337,6 +337,8 @@ class LinkManager:
         self.commands = CommandQueue()
         self._codecs: dict[PeerId, PeerCodec] = {}
         self._pinned: set[PeerId] = set()  # endpoints registered by the shell: never evicted
+        self._unsigned_ok: set[PeerId] = set()  # trusted peers whose packets skip the signing check
+        self._forward_tx: dict[tuple[int, int], mavlink2.MAVLink] = {}  # (sysid, compid) -> packer for signed_copy
         self._peer_seen_s: dict[PeerId, float] = {}
         self._next_link_id = 0
         self.strangers: dict[int, int] = {}  # unconfigured sysid -> HEARTBEATs (bounded)
@@ -367,8 +369,9 @@ class LinkManager:
         if codec is None:
             if len(self._codecs) >= self.config.max_peers:
                 self._evict_one()
+            signing = None if peer_id in self._unsigned_ok else self.signing
             codec = PeerCodec(src_system=self.config.own_system, src_component=self.config.own_component,
-                              signing=self.signing, link_id=self._next_link_id & 0xFF)
+                              signing=signing, link_id=self._next_link_id & 0xFF)
             self._next_link_id += 1
             self._codecs[peer_id] = codec
         self._peer_seen_s[peer_id] = self._now_s
@@ -387,6 +390,28 @@ class LinkManager:
         del self._codecs[victim]
         self._peer_seen_s.pop(victim, None)
         self.evicted_peers += 1
+
+    def accept_unsigned_from(self, peer_id: PeerId) -> None:
+        """With signing on, take ``peer_id``'s packets without the signing check (an ``--out``
+        station the operator trusts though it cannot sign: ``link.out_commands = "any"``)."""
+        self._unsigned_ok.add(peer_id)
+        codec = self._codecs.get(peer_id)
+        if codec is not None:
+            codec.signing = None
+
+    def signed_copy(self, msg: Message, via: PeerId) -> bytes:
+        """``msg`` packed again and signed with our key on ``via``'s link id, keeping its source
+        sysid/compid: what a trusted unsigned ``--out`` station sends, for signing vehicles.
+        Without signing: ``msg``'s own bytes."""
+        if self.signing is None:
+            return bytes(msg.get_msgbuf())
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        tx = self._forward_tx.get(src)
+        if tx is None:
+            if len(self._forward_tx) >= 16:  # a handful of stations; never unbounded
+                self._forward_tx.clear()
+            tx = self._forward_tx[src] = mavlink2.MAVLink(None, srcSystem=src[0], srcComponent=src[1])
+        return self.signing.pack(msg, tx, self._peer(via).link_id)
 
     def codec(self, peer_id: PeerId) -> PeerCodec:
         return self._codecs[peer_id]

@@ -106,6 +106,7 @@ class RunOptions:
     listen: str
     endpoints: tuple[str, ...] = ()
     out: tuple[str, ...] = ()
+    out_commands: str = "signed"  # what --out stations may send the vehicles: signed | none | any
     spawn: bool = False
     duration_s: float | None = None
     bus: BusConfig | None = None  # open the zenoh fleet bus with this config
@@ -185,6 +186,7 @@ class GroundStation:
         self.listen_addr: tuple[str, int] | None = None  # bound host and port of the listener
         self.left_flying: dict[int, tuple[int, int]] = {}  # sysid -> (pid, UDP port) of spawned vehicles left running
         self._out_addrs: list[tuple[str, int]] = []
+        self._out_ignored: set[object] = set()  # --out stations told once that nothing they send is forwarded
         self._quit: str | None = None  # QUIT_LAND or QUIT_LEAVE once the station is asked to stop
         self._quit_reason = ""
         self._quit_started_s = 0.0
@@ -241,9 +243,16 @@ class GroundStation:
         rest, with a warning), so an output cannot command the fleet without the key."""
         if peer_id not in self._out_addrs or msg.get_srcSystem() in self.fleet.proxies or self.udp is None:
             return
+        if self.opts.out_commands == "none":  # a watch-only output
+            if peer_id not in self._out_ignored:
+                self._out_ignored.add(peer_id)
+                self.print(f"[gcs] warning: --out {peer_id!r} sends {msg.get_type()}: not forwarded "
+                           f"(link.out_commands = none)")
+            return
         target = getattr(msg, "target_system", 0)
         sysids = [target] if target else list(self.fleet.sysids)
-        buf = bytes(msg.get_msgbuf())
+        buf = (self.link.signed_copy(msg, peer_id) if self.opts.out_commands == "any"
+               else bytes(msg.get_msgbuf()))
         for s in sysids:
             vehicle = self.link.vehicles.get(s)
             if vehicle is not None:
@@ -354,6 +363,9 @@ class GroundStation:
                     self.link.add_peer(_resolve(h, p, f"--endpoint {e}"))
             self._out_addrs = [_resolve(h, p, f"--out {o}")
                                for o, (_, h, p) in ((o, parse_endpoint(o, ("udp", "udpout"))) for o in opts.out)]
+            if opts.out_commands == "any":
+                for addr in self._out_addrs:
+                    self.link.accept_unsigned_from(addr)
             bus_task = self._open_bus(loop)
             log_dir = self._claim_log_dir()
             self.tlog = TlogWriter(log_dir / TLOG_NAME)

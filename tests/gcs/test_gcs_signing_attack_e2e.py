@@ -245,3 +245,60 @@ def test_relayed_and_replayed_signed_packets_divert_nothing_and_command_nothing(
     # What was forwarded to the out station was signed with the key; its LANDs did nothing.
     assert out.got["signed"] > 100 and not [k for k in out.got if k.startswith("unsigned")], out.got
     assert out.got["lands sent"] >= 5
+
+
+@pytest.mark.parametrize(("mode", "signing", "answered", "said"), [
+    ("signed", True, False, "dropping unsigned packets"),
+    ("none", True, False, "dropping unsigned packets"),  # dropped as unsigned before it could be routed
+    ("any", True, True, None),
+    ("none", False, False, "not forwarded (link.out_commands = none)"),
+])
+def test_what_an_unsigned_out_station_may_send_is_configured(tmp_path: Path, mode: str, signing: bool,
+                                                             answered: bool, said: str | None) -> None:
+    """``--out-commands``: an --out station without the key asks vehicle 1 for a parameter. Only
+    ``any`` forwards it (signed by the gcs on the way, so the signing vehicle takes it); ``signed``
+    and ``none`` drop it as unsigned and say so once; without signing ``none`` still forwards nothing."""
+    keyfile = tmp_path / "swarm.key"
+    keyfile.write_text(PASSPHRASE + "\n")
+    station = udp()
+    port = station.getsockname()[1]
+    mav = mavlink2.MAVLink(None, srcSystem=250, srcComponent=190)
+    ask = mav.param_request_read_encode(1, 1, b"FOLL_DIST_MAX", -1)
+    got: Counter[str] = Counter()
+    gcs = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--listen", f"udpin:{LOOP}:{free_udp_port()}",
+         "--speedup", f"{SPEEDUP:g}", "--duration", "5", "--log-dir", str(tmp_path / "run"),
+         *(["--signing-key-file", str(keyfile)] if signing else []),
+         "--out", f"udp:{LOOP}:{port}", "--out-commands", mode],
+        text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 120
+        gcs_addr = None
+        last = 0.0
+        while gcs.poll() is None and time.monotonic() < deadline:
+            r, _, _ = select.select([station], [], [], 0.05)
+            if r:
+                data, gcs_addr = station.recvfrom(65535)
+                for m in parse(data):
+                    if m.get_type() == "PARAM_VALUE" and m.param_id == "FOLL_DIST_MAX":
+                        got["answer"] += 1
+                    got["signed" if signed_with_key(m) else "unsigned"] += 1
+            if gcs_addr is not None and time.monotonic() - last > 0.5:
+                last = time.monotonic()
+                station.sendto(ask.pack(mav), gcs_addr)
+                got["asked"] += 1
+        out, err = gcs.communicate(timeout=60)
+    finally:
+        if gcs.poll() is None:
+            gcs.kill()
+            gcs.communicate()
+        station.close()
+    assert gcs.returncode == 0, out[-3000:] + err[-2000:]
+    assert got["asked"] >= 5, got
+    assert (got["signed"] > 100 and got["unsigned"] == 0) if signing else got["unsigned"] > 100, got
+    assert (got["answer"] > 0) is answered, got
+    lines = [ln for ln in out.splitlines() if f"('127.0.0.1', {port})" in ln]
+    if said is None:
+        assert lines == [], lines
+    else:
+        assert len(lines) == 1 and said in lines[0], lines
