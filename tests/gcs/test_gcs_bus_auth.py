@@ -244,3 +244,48 @@ async def test_mutual_tls_bus(tmp_path: Path, caplog: pytest.LogCaptureFixture) 
     joined = [r.getMessage() for r in caplog.records if "joined as" in r.getMessage()]
     assert any("'viewer' (watch only: its commands are refused)" in m for m in joined), joined
     assert any("'ops' (may command)" in m for m in joined), joined
+
+
+@pytest.mark.e2e
+@pytest.mark.asyncio
+async def test_the_in_process_tui_needs_no_credentials_on_a_secured_bus(tmp_path: Path) -> None:
+    """Plain ``gcs`` with an authenticated bus: its own TUI shares the station's session, so it
+    sees the fleet and its commands are answered, while the bus admits only logged-in peers."""
+    from gcs.bus.schema import CommandRequest
+    from gcs.config import load_config
+    from gcs.shell.spawn import free_udp_port
+    from gcs.shell.station import GroundStation, RunOptions, run_station_with_app
+
+    auth = BusAuth(users_file=users_file(tmp_path), commanders=("alice",))
+    bus = BusConfig(fleet=FLEET, listen=(f"tcp/0.0.0.0:{free_tcp_port()}",), auth=auth)
+    opts = RunOptions(speedup=5.0, log_dir=tmp_path / "run", listen=f"udpin:127.0.0.1:{free_udp_port()}",
+                      spawn=True, bus=bus, operator=True)
+    station = GroundStation(load_config(None), opts, printer=lambda _line: None)
+    seen: dict = {}
+
+    class App:
+        def __init__(self, client) -> None:
+            self.client = client
+            self.return_value = None
+
+        def exit(self, result=None) -> None:
+            self.return_value = result
+
+    async def script(app: App) -> None:
+        deadline = asyncio.get_running_loop().time() + 30
+        while asyncio.get_running_loop().time() < deadline:
+            snap = app.client.snapshot()
+            if snap.gcs_alive and len(snap.vehicles) == 3:
+                break
+            await asyncio.sleep(0.05)
+        seen["vehicles"] = sorted(app.client.snapshot().vehicles)
+        seen["reply"] = await app.client.send(CommandRequest(verb="start_formation"), timeout_s=10)
+        app.exit(None)
+
+    result = await asyncio.wait_for(run_station_with_app(station, App, script), 90)
+    assert result is not None
+    assert seen["vehicles"] == [1, 2, 3], seen
+    reply = seen["reply"]
+    # The mission itself answered (the fleet is on the ground: no formation yet), not the bus.
+    assert not reply.ok and reply.error and not reply.error.startswith(("refused:", "no ground station", "no reply",
+                                                                        "bus error")), reply
