@@ -146,6 +146,9 @@ def _run(args: argparse.Namespace) -> int:
             raise ConfigError(f"command line: {exc}") from None
         if args.duration_s is not None and not args.duration_s > 0.0:
             raise ConfigError("command line: --duration-s must be > 0")
+        if sc.fleet.autopilot != "ardupilot":
+            raise ConfigError(f"{sc.source}: fleet.autopilot: the offline simulator flies the ArduPilot "
+                              f"personality only, got {sc.fleet.autopilot!r} (gcs --spawn flies it)")
         vehicle_params(sc)  # [fleet.params] against vehicle_sim's table, before anything runs
     except ConfigError as exc:
         print(f"python -m formation: {exc}", file=sys.stderr)

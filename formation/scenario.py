@@ -81,6 +81,10 @@ class FleetConfig:
     takeoff_alt_m: float = 5.0
     takeoff_stagger_s: float = 0.0
     min_spawn_separation_m: float = 2.0
+    # Which autopilot gcs --spawn's vehicle_sim processes speak as (vehicle_sim --autopilot): the
+    # same airframe either way; [fleet.params] then uses that personality's parameter names
+    # (PX4's, e.g. MPC_ACC_HOR, NAV_DLL_ACT). The offline simulator flies "ardupilot" only.
+    autopilot: Literal["ardupilot", "px4"] = "ardupilot"
     # [fleet.params]: vehicle parameter overrides for every simulated vehicle (ArduPilot names,
     # e.g. WPNAV_ACCEL). The gcs passes them to the vehicle_sim processes it spawns
     # (--param NAME=VALUE), the offline simulator to its in-process vehicles; real vehicles

@@ -173,6 +173,8 @@ class AutopilotAdapter(ABC):
     name: str
     unused_param: float
     setpoint_prestream: SetpointPrestream
+    # The first COMMAND_ACK of DO_SET_MODE is provisional: the autopilot's own result may follow.
+    provisional_mode_ack: bool = False
     velocity_mode_name: str  # the mode ``velocity_control_mode`` asks for, for messages
 
     def __init__(self, setpoint_frame: SetpointFrame = SetpointFrame.LOCAL_NED) -> None:
@@ -353,6 +355,10 @@ class PX4Adapter(AutopilotAdapter):
     name = "PX4"
     unused_param = NAN
     velocity_mode_name = "OFFBOARD"
+    # PX4's MAVLink receiver ACCEPTs DO_SET_MODE at once (mavlink_receiver.cpp publishes it with
+    # send_ack left true), then the commander sends its own result, e.g. TEMPORARILY_REJECTED with
+    # "Switching to Offboard is currently not available" (both seen on PX4 SITL's wire).
+    provisional_mode_ack = True
 
     def prearm_ok(self, sys_status: Message) -> bool | None:
         """PX4 (mavlink streams/SYS_STATUS.hpp) sets PREARM_CHECK only in ``_health``, never in

@@ -27,8 +27,8 @@ from formation.mission.events import CommandResult, Tick
 from formation.mission.machine import Mission
 from gcs.mavlink.actions import UnknownModeError, command_spec, confirmed_by_telemetry, setpoint_message
 from gcs.mavlink.codec import Message
-from gcs.mavlink.commands import DEFAULT_RETRY_INTERVAL_S, CommandSpec, CommandTransaction
-from gcs.mavlink.fleet import Fleet
+from gcs.mavlink.commands import DEFAULT_RETRY_INTERVAL_S, CommandSpec, CommandTransaction, result_name
+from gcs.mavlink.fleet import Fleet, VehicleProxy
 from gcs.mavlink.link import UnknownVehicleError
 from gcs.mavlink.observe import observe
 
@@ -37,6 +37,8 @@ logger = logging.getLogger(__name__)
 Outgoing = tuple[int, Message]
 RETRYABLE_RESULTS = frozenset({mavlink2.MAV_RESULT_FAILED, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED})
 CONFIRM_WAIT_S = 1.5  # an unacknowledged command waits this long for a HEARTBEAT showing it done
+MAX_REASONS = 3  # at most this many of a refusal's texts are quoted
+MODE_CONFIRM_WAIT_S = 2.5  # a provisional mode ACK (PX4) waits this long for the HEARTBEAT or the real ACK
 """Refusals that may pass later: the vehicle is still initialising (DENIED / UNSUPPORTED will not)."""
 
 
@@ -131,14 +133,24 @@ class MissionDriver:
                 self.fleet.lock_reference()
 
     def _said_since(self, sysid: int, count_before: int) -> str | None:
-        """The vehicle's reason for a refusal: the most serious STATUSTEXT since the command went
-        out (ArduPilot sends ``Arm: Need Position Estimate`` / ``PreArm: ...`` just before the ACK)."""
+        """The vehicle's reason for a refusal: the most serious STATUSTEXTs since the command went
+        out, in the order said (ArduPilot sends ``Arm: Need Position Estimate`` just before the ACK;
+        PX4 its specific reason, e.g. ``Arm auth: No response``, then ``Arming denied: Resolve system
+        health failures first``)."""
         p = self.fleet[sysid]
         new = min(p.status_text_count - count_before, len(p.status_texts))
         if new <= 0:
             return None
         texts = list(p.status_texts)[-new:]
-        return min(texts, key=lambda t: (t[1], -t[0]))[2]  # lowest severity number = most serious; newest
+        worst = min(t[1] for t in texts)   # lowest severity number = most serious
+        said = list(dict.fromkeys(t[2] for t in texts if t[1] == worst))
+        return "; ".join(said[-MAX_REASONS:])
+
+    @staticmethod
+    def _provisional(proxy: VehicleProxy, spec: CommandSpec) -> bool:
+        adapter = proxy.adapter
+        return (adapter is not None and adapter.provisional_mode_ack
+                and spec.command == mavlink2.MAV_CMD_DO_SET_MODE)
 
     def _submit(self, cmd: Command, now_s: float) -> None:
         proxy = self.fleet[cmd.sysid]
@@ -147,11 +159,24 @@ class MissionDriver:
         def result(accepted: bool, command: str, detail: str = "", code: int | None = None,
                    spec: CommandSpec | None = None) -> None:
             finished_s = self._now_s
+            acks_before = proxy.ack_count   # the fleet has not seen the ACK that finished the transaction yet
 
             # Built at a later tick: by then the fleet has seen the STATUSTEXT that came with the ACK
             # (the ACK completes the transaction inside LinkManager.receive, before the fleet's turn),
             # and, for a command never acknowledged, the HEARTBEAT that shows whether it took effect.
             def build(now: float) -> CommandResult | None:
+                if accepted and spec is not None and self._provisional(proxy, spec):
+                    # PX4: the first ACK of DO_SET_MODE is its MAVLink receiver's; the commander's follows.
+                    refused = [r for r in proxy.acks_after(acks_before + 1, spec.command)
+                               if r != mavlink2.MAV_RESULT_ACCEPTED]
+                    if refused:
+                        return CommandResult(cmd.cmd_id, cmd.sysid, cmd.action, False, command,
+                                             result_name(refused[0]), refused[0],
+                                             said=self._said_since(cmd.sysid, texts_before),
+                                             retryable=refused[0] in RETRYABLE_RESULTS)
+                    if (not confirmed_by_telemetry(proxy, cmd.action, spec)
+                            and now - finished_s < MODE_CONFIRM_WAIT_S):
+                        return None   # neither the HEARTBEAT nor the commander's answer yet
                 if not accepted and code is None and spec is not None:
                     if confirmed_by_telemetry(proxy, cmd.action, spec):
                         return CommandResult(cmd.cmd_id, cmd.sysid, cmd.action, True, command,

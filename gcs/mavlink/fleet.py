@@ -103,6 +103,10 @@ class VehicleProxy:
         self.attitude_time_boot_ms: int | None = None
         self.status_texts: deque[tuple[float, int, str]] = deque(maxlen=STATUS_TEXTS_KEPT)
         self.status_text_count = 0  # ever received (status_texts keeps the newest)
+        self._status_text_id: int | None = None  # the last text's id (PX4 sends long texts in chunks of one id)
+        # Every COMMAND_ACK heard, numbered: PX4 answers DO_SET_MODE twice (ACCEPTED at once, then its result).
+        self.command_acks: deque[tuple[int, int, int]] = deque(maxlen=STATUS_TEXTS_KEPT)  # (n, command, result)
+        self.ack_count = 0
         self.clock_offset_s: float | None = None  # our clock − time_boot_ms, minimum seen
         self._dispatch: dict[str, Callable[[Message, float], None]] = {
             "HEARTBEAT": self._on_heartbeat,
@@ -115,6 +119,7 @@ class VehicleProxy:
             "BATTERY_STATUS": self._on_battery_status,
             "STATUSTEXT": self._on_statustext,
             "EKF_STATUS_REPORT": self._on_ekf_status_report,
+            "COMMAND_ACK": self._on_command_ack,
         }
 
     # -- telemetry --------------------------------------------------------------------------
@@ -178,8 +183,24 @@ class VehicleProxy:
 
     def _on_statustext(self, msg: Message, now_s: float) -> None:
         text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
-        self.status_texts.append((now_s, msg.severity, text.rstrip("\x00")))
+        text = text.rstrip("\x00")
+        text_id = getattr(msg, "id", 0)
+        if text_id and getattr(msg, "chunk_seq", 0) > 0 and text_id == self._status_text_id and self.status_texts:
+            t, severity, head = self.status_texts.pop()   # the next chunk of the same text
+            self.status_texts.append((t, severity, (head + text).rstrip()))
+            return
+        self._status_text_id = text_id
+        # PX4's texts end in a tab (mavlink_log strings): not part of what the vehicle says.
+        self.status_texts.append((now_s, msg.severity, text.rstrip()))
         self.status_text_count += 1
+
+    def _on_command_ack(self, msg: Message, now_s: float) -> None:
+        self.ack_count += 1
+        self.command_acks.append((self.ack_count, int(msg.command), int(msg.result)))
+
+    def acks_after(self, count: int, command: int) -> list[int]:
+        """Results of the COMMAND_ACKs for ``command`` heard after the ``count``-th ACK."""
+        return [r for n, c, r in self.command_acks if n > count and c == command]
 
     def _observe_clock(self, time_boot_ms: int, now_s: float) -> None:
         offset = now_s - time_boot_ms / MS_PER_S

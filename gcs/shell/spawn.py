@@ -49,6 +49,7 @@ def vehicle_command(cfg: GcsConfig, sysid: int, gcs_host: str, gcs_port: int, po
         f"--home={lat:.9f},{lon:.9f},{alt:.3f},{hdg % 360.0:.3f}",  # "=": a negative latitude is no flag
         "--speedup", f"{speedup:g}",
         "--seed", str(sysid),
+        "--autopilot", cfg.fleet.autopilot,   # [fleet] autopilot: which personality
         # [fleet.params]: the simulated airframe's tuning (vehicle_sim checks the names).
         *(f"--param={name}={value:g}" for name, value in cfg.fleet.params.items()),
     ]

@@ -50,13 +50,18 @@ PX4_DEFS: tuple[ParamDef, ...] = (
     _p("COM_DL_LOSS_T", 10, INT32, 5, 300, "GCS connection loss timeout (no GCS HEARTBEAT), s"),
     _p("COM_DISARM_LAND", 2.0, REAL32, -1.0, 20.0, "Auto-disarm this long after landing, s (< 0: never)"),
     _p("COM_DISARM_PRFLT", 10.0, REAL32, -1.0, 20.0, "No takeoff this long after arming, s (< 0: never)"),
+    _p("COM_ARM_AUTH_REQ", 0, INT32, 0, 1,
+       "Arming needs an external authorizer's answer (ARM_AUTHORIZATION_REQUEST): none is simulated, so 1 "
+       "refuses every arm with 'Arm auth: No response' (a refusal the pre-arm bit does not show)"),
     _p("COM_TAKEOFF_ACT", 0, INT32, 0, 0, "After a takeoff: 0 Hold (missions are not simulated)"),
     _p("MIS_TAKEOFF_ALT", 2.5, REAL32, 0.0, 10000.0, "Takeoff altitude above home when NAV_TAKEOFF param7 is NaN, m"),
     _p("MPC_XY_VEL_MAX", 12.0, REAL32, 0.2, 20.0, "Maximum horizontal velocity, m/s"),
     _p("MPC_Z_VEL_MAX_UP", 3.0, REAL32, 0.5, 8.0, "Maximum ascent velocity, m/s"),
     _p("MPC_Z_VEL_MAX_DN", 1.5, REAL32, 0.5, 4.0, "Maximum descent velocity, m/s"),
     _p("MPC_ACC_HOR", 3.0, REAL32, 2.0, 10.0, "Horizontal acceleration limit (auto and offboard), m/s²"),
-    _p("MPC_TILTMAX_AIR", 45.0, REAL32, 20.0, 80.0, "Maximum tilt in the air, deg"),
+    # PX4's default is 45°; this airframe's cascade is tuned at 30° (ANGLE_MAX 3000): at 45° the
+    # paper's 7 m form-up limit-cycles (tried: followers 9-12 m off). 30 here, a deviation on purpose.
+    _p("MPC_TILTMAX_AIR", 30.0, REAL32, 20.0, 80.0, "Maximum tilt in the air, deg (PX4's default: 45)"),
     _p("MPC_LAND_SPEED", 0.7, REAL32, 0.3, 2.0, "Landing descent speed below MPC_LAND_ALT2, m/s"),
     _p("MPC_LAND_ALT2", 5.0, REAL32, 1.0, 100.0, "Below this height the landing descends at MPC_LAND_SPEED, m"),
     _p("RTL_RETURN_ALT", 60.0, REAL32, 2.0, 3000.0, "Return altitude above home, m"),

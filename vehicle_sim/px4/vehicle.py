@@ -24,7 +24,9 @@ failsafe/failsafe.cpp, framework.cpp; navigator/takeoff.cpp):
   AUTO.LOITER (COM_TAKEOFF_ACT 0); NAV_LAND: AUTO.LAND; RTL: AUTO.RTL (RTL_RETURN_ALT, RTL_LAND_DELAY);
 - auto-disarm COM_DISARM_LAND after landing, COM_DISARM_PRFLT without a takeoff; after a disarm the
   nav state returns to the last one chosen that does not prevent arming;
-- GCS link loss (NAV_DLL_ACT, COM_DL_LOSS_T): "Connection to ground station lost", then its action.
+- GCS link loss (NAV_DLL_ACT, COM_DL_LOSS_T): "Connection to ground station lost", then its action;
+- COM_ARM_AUTH_REQ = 1: the arm authorization (checked only when arming, so the pre-arm bit stays
+  healthy) never gets an answer: "Arm auth: No response", then the arming denial.
 Not modelled: RC/manual control, missions, geofence, battery failsafes, PX4's own controllers
 (MPC_*/MC_* gains), the land detector's stages (maybe-landed), the events interface.
 """
@@ -328,7 +330,10 @@ class Px4Vehicle:
         """MAV_CMD_COMPONENT_ARM_DISARM arm from MAVLink (the checks run even when forced)."""
         if self.inner.armed:
             return ACCEPTED
-        if not self.can_arm():
+        auth_missing = bool(self.params["COM_ARM_AUTH_REQ"])   # systemCheck: only on an arming request
+        if not self.can_arm() or auth_missing:
+            if auth_missing and self.can_arm():
+                self._say(CRITICAL, "Arm auth: No response")   # no authorizer answers (ArmAuthorization.cpp)
             self._say(CRITICAL, "Arming denied: Resolve system health failures first")
             return REJECTED
         self.inner.arm(force=True)

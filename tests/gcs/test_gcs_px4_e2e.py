@@ -1,0 +1,93 @@
+"""End to end: `gcs --headless --spawn` flying three PX4-personality vehicles (real processes).
+
+The paper scenario (configs/paper.toml with ``[fleet] autopilot = "px4"`` and PX4 parameter
+names: tests/gcs/configs/paper_px4.toml) at --speedup 10: the gcs waits for PX4's readiness
+(STANDBY, the pre-arm bit in ``_health``), arms, takes off with NAV_TAKEOFF param7 AMSL, streams
+setpoints before asking for OFFBOARD, flies the formation and lands; exit 0. And a PX4 that
+refuses to arm for a reason its pre-arm bit does not show (COM_ARM_AUTH_REQ with no authorizer)
+fails the mission with the vehicle's own words.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+CONFIG = Path(__file__).resolve().parent / "configs" / "paper_px4.toml"
+SPEEDUP = 10.0
+OFFBOARD = 6 << 16
+HOME_ALT_M = 584.0
+
+
+def _gcs(config: Path, log_dir: Path, timeout_s: float) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--config", str(config),
+         "--speedup", str(SPEEDUP), "--log-dir", str(log_dir), "--listen", "udpin:127.0.0.1:0"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=timeout_s,
+    )
+
+
+def _tlog(path: Path) -> tuple[dict[int, set[int]], list]:
+    """Per vehicle the custom modes its PX4 HEARTBEATs showed; the gcs's NAV_TAKEOFF commands."""
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    modes: dict[int, set[int]] = {}
+    takeoffs = []
+    while (msg := log.recv_match()) is not None:
+        t = msg.get_type()
+        if t == "HEARTBEAT" and msg.get_srcSystem() != 255 and msg.get_srcComponent() == 1:
+            assert msg.autopilot == 12, msg
+            modes.setdefault(msg.get_srcSystem(), set()).add(msg.custom_mode)
+        elif t == "COMMAND_LONG" and msg.get_srcSystem() == 255 and msg.command == 22:
+            takeoffs.append(msg)
+    return modes, takeoffs
+
+
+@pytest.mark.e2e
+@pytest.mark.slow
+def test_paper_scenario_flown_on_three_px4_vehicles(tmp_path: Path) -> None:
+    log_dir = tmp_path / "logs"
+    proc = _gcs(CONFIG, log_dir, timeout_s=150)
+    out = proc.stdout
+    assert proc.returncode == 0, out
+    assert "OK: formation flown, 3 vehicles landed" in out, out
+    metrics = json.loads((log_dir / "metrics.json").read_text())
+    assert set(metrics) == {"2", "3"}, metrics
+    for sysid, m in metrics.items():
+        # RMS after settling; no convergence-time bound: at --speedup 10 on a loaded machine a stalled
+        # process can leave one late spike (seen once: max 1.5 m, RMS 0.03 m), which resets it.
+        assert m["rms_m"] is not None and m["rms_m"] < 0.1, (sysid, m)
+        assert m["max_m"] < 3.0, (sysid, m)
+    modes, takeoffs = _tlog(log_dir / "flight.tlog")
+    assert set(modes) == {1, 2, 3}
+    for sysid, seen in modes.items():
+        assert OFFBOARD in seen, (sysid, [hex(m) for m in seen])
+    assert {t.target_system for t in takeoffs} == {1, 2, 3}
+    for t in takeoffs:
+        assert t.param7 == pytest.approx(HOME_ALT_M + 5.0, abs=0.5)   # AMSL, not above home
+        assert math.isnan(t.param1)                                    # PX4 style: unused params NaN
+
+
+@pytest.mark.e2e
+def test_a_px4_refusing_to_arm_is_quoted_in_the_gcs_error(tmp_path: Path) -> None:
+    text = CONFIG.read_text()
+    text = text.replace("NAV_DLL_ACT = 3\n", "NAV_DLL_ACT = 3\nCOM_ARM_AUTH_REQ = 1\n")
+    text = text.replace('log_dir = "logs/paper_px4"\n',
+                        'log_dir = "logs/paper_px4"\npreflight_timeout_s = 20.0\ntakeoff_timeout_s = 20.0\n')
+    assert "COM_ARM_AUTH_REQ" in text and "takeoff_timeout_s = 20.0" in text
+    config = tmp_path / "refuse.toml"
+    config.write_text(text)
+    proc = _gcs(config, tmp_path / "logs", timeout_s=90)
+    out = proc.stdout
+    assert proc.returncode != 0, out
+    error = out.strip().splitlines()[-1]
+    assert error.startswith("gcs: mission failed:"), out
+    assert ("vehicle 1 refused to arm: Arm auth: No response; Arming denied: Resolve system health failures "
+            "first (MAV_CMD_COMPONENT_ARM_DISARM: MAV_RESULT_TEMPORARILY_REJECTED)") in error, error
+    assert "retrying in" in out   # refused during start-up: retried first, as PX4 says TEMPORARILY_REJECTED
