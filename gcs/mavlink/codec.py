@@ -36,6 +36,7 @@ SEQ_MODULO = 256
 
 Message: TypeAlias = mavlink2.MAVLink_message
 BAD_DATA_TYPE = "BAD_DATA"
+V2_MIN_FRAME = mavlink2.HEADER_LEN_V2 + 2  # a MAVLink 2 frame without payload or signature: header + CRC
 
 
 REJECT_UNSIGNED = UNSIGNED
@@ -148,7 +149,9 @@ class PeerCodec:
         self.stats.rx_bytes += len(data)
         out: list[Message] = []
         try:
-            parsed = self._rx.parse_buffer(data) or []
+            parsed = self._one_frame(data) if datagram else None
+            if parsed is None:
+                parsed = self._rx.parse_buffer(data) or []
         except (mavlink2.MAVError, ValueError, IndexError, TypeError, struct.error) as exc:
             # Robust parsing should not raise; if a corner of pymavlink still does, the rest
             # of this chunk is lost but the parser carries on with the next one.
@@ -192,6 +195,31 @@ class PeerCodec:
             self._drop(DROP_TRUNCATED, f"{self._rx.buf_len()} bytes left at the end of a {len(data)}-byte datagram")
             self.reset_rx()
         return out
+
+    def _one_frame(self, data: bytes) -> list[Message] | None:
+        """A datagram that is exactly one MAVLink 2 frame (what a vehicle sends: one message per
+        datagram), decoded without pymavlink's byte-stream parser: the same messages, bad-data
+        reasons and counters as ``parse_buffer``, at about half the cost. None: not such a
+        datagram (or a stream's bytes are pending): the caller parses it."""
+        rx = self._rx
+        n = len(data)
+        if n < V2_MIN_FRAME or data[0] != mavlink2.PROTOCOL_MARKER_V2 or rx.buf_len() != 0:
+            return None
+        incompat = data[2]
+        if incompat & ~mavlink2.MAVLINK_IFLAG_SIGNED:
+            return None  # unknown flags: the parser's bad-data path says so
+        signed = incompat & mavlink2.MAVLINK_IFLAG_SIGNED
+        if n != V2_MIN_FRAME + data[1] + (mavlink2.MAVLINK_SIGNATURE_BLOCK_LEN if signed else 0):
+            return None
+        buf = bytearray(data)
+        rx.total_bytes_received += n
+        rx.total_packets_received += 1
+        try:
+            msg: Message = rx.decode(buf)
+        except mavlink2.MAVError as reason:
+            rx.total_receive_errors += 1
+            msg = mavlink2.MAVLink_bad_data(buf, reason.message)
+        return [msg]
 
     def pack(self, msg: Message) -> bytes:
         """Serialise ``msg`` with our sysid/compid and the next sequence number."""

@@ -108,6 +108,7 @@ class VehicleProxy:
         self.command_acks: deque[tuple[int, int, int]] = deque(maxlen=STATUS_TEXTS_KEPT)  # (n, command, result)
         self.ack_count = 0
         self.clock_offset_s: float | None = None  # our clock − time_boot_ms, minimum seen
+        self.state_cache: tuple[Message, LocalTangentPlane, FormationState] | None = None  # Fleet.state's
         self._dispatch: dict[str, Callable[[Message, float], None]] = {
             "HEARTBEAT": self._on_heartbeat,
             "GLOBAL_POSITION_INT": self._on_global_position_int,
@@ -352,7 +353,12 @@ class Fleet:
         msg = proxy.global_position
         if msg is None or self.plane is None:
             return None
-        st = formation_state(msg, self.plane)
+        cached = proxy.state_cache
+        if cached is not None and cached[0] is msg and cached[1] is self.plane:
+            st = cached[2]
+        else:
+            st = formation_state(msg, self.plane)
+            proxy.state_cache = (msg, self.plane, st)  # one conversion per sample (the tick, the bus, the UI)
         if now_s is None:
             return st
         age = min(proxy.sample_age_s(now_s), MAX_EXTRAPOLATION_S)

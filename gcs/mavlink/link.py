@@ -318,6 +318,9 @@ class Vehicle:
     streams: dict[int, StreamState] = field(default_factory=dict)
     message_interval_supported: bool | None = None  # learnt from SET_MESSAGE_INTERVAL answers
     latest: dict[str, Message] = field(default_factory=dict, repr=False)
+    # Until then no stream can be stale (each one's last message only gets newer): the link's
+    # 50 Hz tick skips the vehicle's streams. -inf: look at them on the next tick.
+    streams_quiet_until_s: float = field(default=-math.inf, repr=False)
 
     def is_connected(self, now_s: float, timeout_s: float) -> bool:
         """Heard within ``timeout_s``: its HEARTBEAT or any other message. On a lossy radio a few
@@ -521,6 +524,7 @@ class LinkManager:
             for stream in vehicle.streams.values():
                 stream.status = StreamStatus.IDLE
                 stream.method = StreamMethod.MESSAGE_INTERVAL
+            vehicle.streams_quiet_until_s = -math.inf
         vehicle.peer_id = peer_id
         vehicle.autopilot = msg.autopilot
         vehicle.mav_type = msg.type
@@ -654,6 +658,21 @@ class LinkManager:
             self._outbox.append((peer_id, request))
 
     def _service_streams(self, vehicle: Vehicle, now_s: float) -> None:
+        if now_s <= vehicle.streams_quiet_until_s:
+            return
+        self._service_streams_now(vehicle, now_s)
+        # Every stream watched: the next one can go stale only after its own staleness limit.
+        cfg = self.config
+        quiet = math.inf
+        for stream in vehicle.streams.values():
+            if stream.status is not StreamStatus.WATCHING:
+                quiet = -math.inf
+                break
+            stale_s = max(cfg.stream_stale_factor * stream.spec.interval_s, cfg.stream_min_stale_s)
+            quiet = min(quiet, max(stream.last_rx_s, stream.requested_at_s) + stale_s)
+        vehicle.streams_quiet_until_s = quiet
+
+    def _service_streams_now(self, vehicle: Vehicle, now_s: float) -> None:
         cfg = self.config
         group_rates_hz: dict[int, float] = {}
         # One SET_MESSAGE_INTERVAL in flight per vehicle (the ACK does not say which id).
@@ -701,6 +720,7 @@ class LinkManager:
             stream.method = StreamMethod.DATA_STREAM
 
     def _on_interval_done(self, vehicle: Vehicle, stream: StreamState, txn: CommandTransaction) -> None:
+        vehicle.streams_quiet_until_s = -math.inf
         stream.status = StreamStatus.WATCHING
         stream.requested_at_s = self._now_s
         if txn.accepted:

@@ -27,7 +27,8 @@ def _pose(fleet: Fleet, p: VehicleProxy, now_s: float) -> Pose | None:
 
 def observe_vehicle(fleet: Fleet, p: VehicleProxy, now_s: float) -> VehicleObs:
     link = fleet.link.vehicles.get(p.sysid)
-    recent = [t for t in p.status_texts if now_s - t[0] <= STATUS_TEXT_RECENT_S]
+    texts = p.status_texts  # oldest first: the newest recent one is the last, if it is recent
+    recent = texts[-1][2] if texts and now_s - texts[-1][0] <= STATUS_TEXT_RECENT_S else None
     adapter = p.adapter
     return VehicleObs(
         sysid=p.sysid,
@@ -45,7 +46,7 @@ def observe_vehicle(fleet: Fleet, p: VehicleProxy, now_s: float) -> VehicleObs:
         not_ready=p.not_ready(),
         last_heartbeat_s=link.last_heartbeat_s if link is not None else -math.inf,
         position_rx_s=p.global_position_rx_s,
-        recent_status_text=recent[-1][2] if recent else None,
+        recent_status_text=recent,
         latency_s=None if link is None else link.stats.rtt_smoothed_s,  # TIMESYNC round trip, sim s
     )
 

@@ -36,6 +36,21 @@ def free_udp_port(host: str = "127.0.0.1") -> int:
         return port
 
 
+def _hold_udp_ports(n: int, host: str = "127.0.0.1") -> list[socket.socket]:
+    """``n`` bound UDP sockets on distinct free ports (the caller closes them)."""
+    held: list[socket.socket] = []
+    try:
+        for _ in range(n):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            held.append(s)
+            s.bind((host, 0))
+    except BaseException:
+        for s in held:
+            s.close()
+        raise
+    return held
+
+
 def vehicle_command(cfg: GcsConfig, sysid: int, gcs_host: str, gcs_port: int, port: int, speedup: float, *,
                     bind_host: str = "127.0.0.1") -> list[str]:
     v = next(v for v in cfg.fleet.vehicles if v.sysid == sysid)
@@ -69,9 +84,15 @@ class SpawnedFleet:
         if signing_passphrase is not None:
             env = {**os.environ, SIGNING_ENV: signing_passphrase}
         atexit.register(fleet.stop)
+        # Every vehicle's port is chosen while the others' are still held: a port closed and handed
+        # over at once can be chosen again by the next pick (random ephemeral ports: with 100
+        # vehicles two picks collided about once in five fleets); each is let go just before its
+        # vehicle starts.
+        held = _hold_udp_ports(len(cfg.fleet.vehicles))
         try:
-            for v in cfg.fleet.vehicles:
-                port = free_udp_port()
+            for v, sock in zip(cfg.fleet.vehicles, held, strict=True):
+                port = sock.getsockname()[1]
+                sock.close()
                 cmd = vehicle_command(cfg, v.sysid, gcs_host, gcs_port, port, speedup)
                 if env is not None:
                     cmd += ["--signing-key-env", SIGNING_ENV]
@@ -88,6 +109,9 @@ class SpawnedFleet:
         except BaseException:
             fleet.stop()
             raise
+        finally:
+            for sock in held:
+                sock.close()
         return fleet
 
     def alive(self) -> list[int]:

@@ -75,3 +75,44 @@ def test_a_datagram_cut_short_is_dropped_but_a_stream_waits_for_the_rest():
     assert tcp.decode(data[:9]) == []
     assert [m.get_type() for m in tcp.decode(data[9:])] == ["HEARTBEAT"]
     assert tcp.stats.rx_truncated == 0 and tcp.pop_drops() == []
+
+
+def _frames() -> list[bytes]:
+    mav = fake_vehicle(3)
+    signed = fake_vehicle(4)
+    signed.signing.secret_key = bytes(range(32))
+    signed.signing.link_id = 1
+    signed.signing.sign_outgoing = True
+    signed.signing.timestamp = 1_000_000
+    msgs = [mav.heartbeat_encode(2, 3, 81, 4, 3), mav.global_position_int_encode(1000, 1, 2, 3, 4, 5, 6, 7, 8),
+            mav.attitude_encode(10, 0.1, 0.2, 0.3, 0.0, 0.0, 0.5), mav.statustext_encode(6, b"PreArm: hello"),
+            mav.sys_status_encode(1, 1, 1, 100, 12600, -1, 90, 0, 0, 0, 0, 0, 0)]
+    return [packet(mav, m) for m in msgs] + [packet(signed, signed.heartbeat_encode(2, 3, 81, 4, 3))]
+
+
+def _seen(codec: PeerCodec, data: bytes) -> tuple[object, ...]:
+    msgs = codec.decode(data, datagram=True)
+    return (tuple((m.get_type(), m.get_srcSystem(), m.get_seq(), bytes(m.get_msgbuf()), m.to_dict().__repr__())
+                  for m in msgs), codec.stats, sorted((d.kind, d.count, d.detail) for d in codec.pop_drops()))
+
+
+def test_a_datagram_of_one_frame_decodes_as_the_stream_parser_decodes_it():
+    """The one-frame fast path (PeerCodec._one_frame) against pymavlink's byte parser: valid,
+    signed, corrupted and cut datagrams give the same messages, counters and drop reasons."""
+    import random
+
+    rng = random.Random(11)
+    cases: list[bytes] = []
+    for f in _frames():
+        cases.append(f)
+        cases.append(f + f)  # two frames in one datagram: the parser's path
+        cases.append(f[:-3])  # cut short
+        for _ in range(40):
+            b = bytearray(f)
+            b[rng.randrange(len(b))] ^= 1 << rng.randrange(8)  # one flipped bit anywhere (CRC, length, id, flags)
+            cases.append(bytes(b))
+    fast, slow = PeerCodec(), PeerCodec()
+    slow._one_frame = lambda data: None  # type: ignore[method-assign]  # always the byte parser
+    for data in cases:
+        assert _seen(fast, data) == _seen(slow, data), data.hex()
+    assert fast.stats.rx_messages > 10 and fast.stats.rx_bad_crc > 10
