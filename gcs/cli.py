@@ -117,6 +117,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scenario TOML (default: the embedded default, a small 3-vehicle V)")
     p.add_argument("--spawn", action="store_true",
                    help="start one vehicle_sim process per configured vehicle; stop them all at exit")
+    p.add_argument("--link-emulator", metavar="FLAGS",
+                   help="with --spawn: put the link emulator between the spawned vehicles and the gcs, with these "
+                        "'python -m gcs.shell.linkem' flags, e.g. '--loss 0.2 --delay-ms 100 --jitter-ms 30 --seed 1' "
+                        "(its delays are wall-clock)")
     p.add_argument("--speedup", type=float, metavar="X", help="sim time / wall time (default: the config's)")
     p.add_argument("--duration", type=float, metavar="S",
                    help="formation flight time in sim seconds from formation start, then land")
@@ -209,6 +213,36 @@ def signing_passphrase(args: argparse.Namespace, cfg: GcsConfig) -> str | None:
     return None
 
 
+def _link_emulator_flags(args: argparse.Namespace) -> tuple[str, ...] | None:
+    """``--link-emulator FLAGS`` checked by the emulator's own parser (one line on an error)."""
+    if args.link_emulator is None:
+        return None
+    if not args.spawn:
+        raise UsageError("--link-emulator needs --spawn (else put 'python -m gcs.shell.linkem' before the vehicles)")
+    import shlex
+
+    from gcs.shell.linkem import build_parser as linkem_parser
+    from gcs.shell.linkem import impairments
+
+    try:
+        flags = tuple(shlex.split(args.link_emulator))
+    except ValueError as exc:
+        raise UsageError(f"--link-emulator: {exc}") from None
+    if any(f.split("=", 1)[0] in ("--listen", "--to") for f in flags):
+        raise UsageError("--link-emulator: --listen and --to are the gcs's to choose")
+    parser = linkem_parser()
+
+    def fail(message: str) -> NoReturn:
+        raise UsageError(f"--link-emulator: {message}")
+
+    parser.error = fail  # type: ignore[method-assign]  # one line, no usage dump
+    try:
+        impairments(parser.parse_args(list(flags)))
+    except ValueError as exc:
+        raise UsageError(f"--link-emulator: {exc}") from None
+    return flags
+
+
 def parse_options(argv: Sequence[str]) -> tuple[GcsConfig, RunOptions, bool]:
     """The command line and the config, checked: (config, run options, with the TUI?).
 
@@ -252,6 +286,7 @@ def parse_options(argv: Sequence[str]) -> tuple[GcsConfig, RunOptions, bool]:
         out=tuple(cfg.link.out) + tuple(args.out),
         out_commands=args.out_commands or cfg.link.out_commands,
         spawn=args.spawn,
+        link_emulator=_link_emulator_flags(args),
         duration_s=args.duration,
         bus=bus,
         operator=tui,

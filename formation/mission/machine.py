@@ -37,7 +37,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
 
 from formation.mission import actions as act
-from formation.mission.actions import Action
+from formation.mission.actions import ARM, Action, ActionKind
 from formation.mission.control import control, stop_setpoints
 from formation.mission.effects import (
     Command,
@@ -111,6 +111,7 @@ class Chain:
     done_at_s: float | None = None  # when the last command was seen accepted
     refusal: CommandResult | None = None  # the latest refusal being retried
     retries: int = 0
+    rearmed_at_retry: int = 0  # the retry for which an ARM was put before a take-off (once each)
 
     @property
     def done(self) -> bool:
@@ -292,7 +293,15 @@ class Mission:
     def _advance_chains(self, chains: Iterable[Chain], now_s: float) -> None:
         for c in chains:
             if c.error is None and c.current is None and c.pending and now_s >= c.not_before_s:
-                self._command(c.sysid, c.pending.pop(0), c)
+                if (c.retries > c.rearmed_at_retry and c.pending[0].kind is ActionKind.TAKEOFF
+                        and not self.obs[c.sysid].armed):
+                    # A take-off being retried to a vehicle that is no longer armed (the autopilot
+                    # disarms on the ground after DISARM_DELAY / COM_DISARM_PRFLT when the first
+                    # take-off was lost): arm it again first, the take-off stays next.
+                    c.rearmed_at_retry = c.retries
+                    self._command(c.sysid, ARM, c)
+                else:
+                    self._command(c.sysid, c.pending.pop(0), c)
 
     def _set_chains(self, chains: Mapping[int, Sequence[Action]], now_s: float,
                     not_before_s: Mapping[int, float] | None = None) -> None:

@@ -183,6 +183,12 @@ class MissionDriver:
                                              "no COMMAND_ACK, but the vehicle's telemetry shows it done")
                     if proxy.last_heartbeat_s <= finished_s and now - finished_s < CONFIRM_WAIT_S:
                         return None  # wait for the next HEARTBEAT before calling it lost
+                if (not accepted and code in RETRYABLE_RESULTS and spec is not None
+                        and confirmed_by_telemetry(proxy, cmd.action, spec)):
+                    # Refused because it is already done: the ACK of an earlier attempt was lost on a
+                    # bad link (ArduPilot answers FAILED to a take-off when already flying).
+                    return CommandResult(cmd.cmd_id, cmd.sysid, cmd.action, True, command,
+                                         f"{detail}, but the vehicle's telemetry shows it done")
                 said = None if accepted or code is None else self._said_since(cmd.sysid, texts_before)
                 return CommandResult(cmd.cmd_id, cmd.sysid, cmd.action, accepted, command, detail, code,
                                      said=said, retryable=code in RETRYABLE_RESULTS)

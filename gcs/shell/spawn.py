@@ -15,9 +15,13 @@ import atexit
 import contextlib
 import logging
 import os
+import re
+import select
 import socket
 import subprocess
 import sys
+import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import IO
 
@@ -146,3 +150,50 @@ class SpawnedFleet:
                 with contextlib.suppress(ProcessLookupError):
                     p.kill()
                 p.wait()
+
+
+@dataclass
+class SpawnedEmulator:
+    """``gcs --spawn --link-emulator FLAGS``: one ``python -m gcs.shell.linkem`` between the spawned
+    vehicles and the gcs (vehicles → ``port`` → the gcs's listener), in its own session."""
+
+    process: subprocess.Popen[str]
+    port: int
+    flags: tuple[str, ...]
+
+    @classmethod
+    def start(cls, flags: Sequence[str], gcs_port: int, *, host: str = "127.0.0.1",
+              timeout_s: float = 20.0) -> SpawnedEmulator:
+        cmd = [sys.executable, "-m", "gcs.shell.linkem", "--listen", f"{host}:0", "--to", f"{host}:{gcs_port}",
+               *flags]
+        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True, start_new_session=True)
+        assert proc.stdout is not None
+        deadline = time.monotonic() + timeout_s
+        seen = []
+        while time.monotonic() < deadline:  # its first line names the port it bound (port 0: any free)
+            if not select.select([proc.stdout], [], [], max(0.0, deadline - time.monotonic()))[0]:
+                break
+            line = proc.stdout.readline()
+            if not line:
+                break
+            seen.append(line.strip())
+            m = re.match(r"linkem: listening on [^ ]*:(\d+) ", line)
+            if m:
+                return cls(proc, int(m.group(1)), tuple(flags))
+        with contextlib.suppress(ProcessLookupError):
+            proc.kill()
+        proc.wait()
+        raise OSError(f"the link emulator did not start: {' / '.join(seen) or 'no output'}")
+
+    def stop(self) -> str:
+        """SIGTERM; returns its counters (what it printed at exit)."""
+        if self.process.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                self.process.terminate()
+        try:
+            out, _ = self.process.communicate(timeout=STOP_GRACE_S)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            out, _ = self.process.communicate()
+        return out or ""

@@ -59,7 +59,7 @@ from gcs.mavlink.link import DROP_LOG_INTERVAL_S, LinkConfig, LinkManager, Outgo
 from gcs.mavlink.trigger import ControlTrigger
 from gcs.shell.journal import Journal, RunStart
 from gcs.shell.rundir import RunDir, RunDirInUse, claim_run_dir
-from gcs.shell.spawn import SpawnedFleet
+from gcs.shell.spawn import SpawnedEmulator, SpawnedFleet
 from gcs.shell.tlog import TlogWriter
 from gcs.shell.udp import UdpLink
 
@@ -115,6 +115,7 @@ class RunOptions:
     signing_passphrase: str | None = field(default=None, repr=False)  # for --spawn's vehicles (environment)
     log_level: int = logging.WARNING  # also given to --spawn's vehicles
     per_run_dir: bool = False  # log_dir is a base: each run writes to its own log_dir/<UTC time>-<pid>/
+    link_emulator: tuple[str, ...] | None = None  # with spawn: linkem flags, a link emulator before the vehicles
 
 
 @dataclass(frozen=True)
@@ -179,6 +180,7 @@ class GroundStation:
         self.udp: UdpLink | None = None
         self.tlog: TlogWriter | None = None
         self.spawned: SpawnedFleet | None = None
+        self.emulator: SpawnedEmulator | None = None  # --link-emulator: between spawned vehicles and us
         self.run_dir: RunDir | None = None
         self.log_dir: Path | None = None  # where this run writes, once claimed
         self.started = asyncio.Event()  # start-up is over: running, or failed (then run() raises)
@@ -380,7 +382,14 @@ class GroundStation:
                        + (", MAVLink signing on" if opts.signing_key is not None else ""))
             if opts.spawn:
                 self._vehicle_log = (log_dir / "vehicles.log").open("wb")
-                self.spawned = SpawnedFleet.start(self.cfg, bound_port, opts.speedup, log=self._vehicle_log,
+                vehicles_port = bound_port
+                if opts.link_emulator is not None:
+                    self.emulator = SpawnedEmulator.start(opts.link_emulator, bound_port)
+                    vehicles_port = self.emulator.port
+                    self.print(f"[gcs] link emulator between the vehicles and the gcs: UDP 127.0.0.1:"
+                               f"{vehicles_port} -> {bound_port} ({' '.join(opts.link_emulator) or 'transparent'}; "
+                               f"its delays are wall-clock)")
+                self.spawned = SpawnedFleet.start(self.cfg, vehicles_port, opts.speedup, log=self._vehicle_log,
                                                   signing_passphrase=opts.signing_passphrase,
                                                   log_level=logging.getLevelName(opts.log_level))
                 self.print(f"[gcs] spawned vehicle_sim for sysids {sorted(self.spawned.processes)}")
@@ -407,6 +416,8 @@ class GroundStation:
                 loop.remove_signal_handler(sig)
             if self.spawned is not None:
                 self._stop_spawned()
+            if self.emulator is not None:
+                self._stop_emulator()
             if self._vehicle_log is not None:
                 self._vehicle_log.close()
             if self.udp is not None:
@@ -419,6 +430,18 @@ class GroundStation:
                 self._write_reports(self.log_dir)
             if self.run_dir is not None:
                 self.run_dir.release()
+
+    def _stop_emulator(self) -> None:
+        """Stop the link emulator with the vehicles, its counters into vehicles.log; left running
+        while vehicles it carries are left flying (their only way to the next gcs)."""
+        assert self.emulator is not None
+        if self.left_flying:
+            self.print(f"[gcs] the link emulator (pid {self.emulator.process.pid}) is left running too: the vehicles "
+                       f"left flying send to it (UDP 127.0.0.1:{self.emulator.port})")
+            return
+        counters = self.emulator.stop()
+        if self._vehicle_log is not None and not self._vehicle_log.closed:
+            self._vehicle_log.write(counters.encode())
 
     def _open_journal(self, log_dir: Path) -> None:
         """start.json, config.toml and requests.jsonl: with the tlog, what ``gcs rebuild`` needs."""

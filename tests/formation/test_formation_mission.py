@@ -88,6 +88,39 @@ def test_from_ground_to_formation_the_effects_are_typed_and_in_order() -> None:
                                                  (3, SetpointFrame.BODY)]
 
 
+def test_a_take_off_refused_because_the_vehicle_auto_disarmed_arms_it_again_first() -> None:
+    """Its take-off lost on a bad link, a vehicle auto-disarms on the ground (DISARM_DELAY); the
+    retries are refused (FAILED, not armed): the retry must arm it again, not ask for ever."""
+    m = Mission(PLAN, AUTOMATIC)
+    armed = {"armed": True}
+    t = 0.0
+    while m.phase is not Phase.TAKEOFF:
+        out = m.handle(Tick(fleet(t, v1=armed, v2=armed, v3=armed) if m.phase is Phase.ARM else fleet(t)), t)
+        accept_all(m, out, t)
+        t += 0.05
+    out = []
+    while not any(c.action.kind is act.ActionKind.TAKEOFF for c in commands(out)):
+        out = m.handle(Tick(fleet(t, v1=armed, v2=armed, v3=armed)), t)
+        accept_all(m, [e for e in out if isinstance(e, Command) and e.action == act.ARM], t)
+        t += 0.05
+    take = next(c for c in commands(out) if c.sysid == 1 and c.action.kind is act.ActionKind.TAKEOFF)
+    accept_all(m, [c for c in commands(out) if c.sysid != 1], t)
+    # vehicle 1 has disarmed by itself; its take-off comes back refused
+    m.handle(CommandResult(take.cmd_id, 1, take.action, False, "MAV_CMD_NAV_TAKEOFF", "MAV_RESULT_FAILED", 4,
+                           retryable=True), t)
+    v1: dict[str, object] = {}  # disarmed
+    sent = []
+    for _ in range(60):  # 3 s: past the 1 s backoff
+        t += 0.05
+        out = m.handle(Tick(fleet(t, v1=v1, v2=armed, v3=armed)), t)
+        sent += [c.action for c in commands(out) if c.sysid == 1]
+        if any(c.sysid == 1 and c.action == act.ARM for c in commands(out)):
+            accept_all(m, [c for c in commands(out) if c.sysid == 1], t)
+            v1 = armed  # its HEARTBEAT says armed a little later
+    assert sent == [act.ARM, act.takeoff(5.0)], sent
+    assert m.phase is Phase.TAKEOFF
+
+
 def flying(policy=AUTOMATIC) -> tuple[Mission, dict[str, object]]:
     m = Mission(PLAN, policy)
     up = {"armed": True, "landed_state": LandedState.IN_AIR, "relative_alt_m": 5.0, "in_velocity_control": True}

@@ -43,6 +43,8 @@ class KinematicCopter(ArduPilotPeer):
 
     # -- commands ---------------------------------------------------------------------------------
     def command(self, msg, now_s):
+        if msg.command == mavlink2.MAV_CMD_NAV_TAKEOFF and self.armed and not self.landed:
+            return mavlink2.MAV_RESULT_FAILED  # ArduCopter's Mode::do_user_takeoff: "can't takeoff again"
         result = super().command(msg, now_s)
         if msg.command == mavlink2.MAV_CMD_NAV_TAKEOFF and result == mavlink2.MAV_RESULT_ACCEPTED:
             self.taking_off = True

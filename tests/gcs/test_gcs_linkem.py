@@ -348,3 +348,36 @@ def test_vehicle_sim_through_20_percent_loss_still_heartbeats_and_arms(start_pro
     up, down = counters(out, "up"), counters(out, "down")
     assert up["dropped"] > 0 and up["delivered"] > 0 and down["received"] >= attempts
     assert "1 active, 1 seen" in out
+
+
+@pytest.mark.e2e
+def test_spawn_puts_the_emulator_between_its_vehicles_and_the_gcs(tmp_path):
+    """``gcs --spawn --link-emulator FLAGS``: the spawned vehicles reach the gcs only through the
+    emulator (it dropped some of their datagrams), the mission flies through 10 % loss, and the
+    emulator's counters end up in vehicles.log."""
+    from gcs.shell.spawn import free_udp_port
+
+    r = subprocess.run(
+        [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", "5", "--duration", "15",
+         "--log-dir", str(tmp_path), "--listen", f"udpin:127.0.0.1:{free_udp_port()}",
+         "--link-emulator", "--loss 0.1 --delay-ms 10 --jitter-ms 3 --seed 2"],
+        capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr
+    assert "[gcs] link emulator between the vehicles and the gcs: UDP 127.0.0.1:" in r.stdout
+    log = (tmp_path / "vehicles.log").read_text()
+    up = re.search(r"linkem up \(vehicles -> gcs\): received (\d+), delivered (\d+), dropped (\d+)", log)
+    assert up is not None, log[-2000:]
+    received, delivered, dropped = map(int, up.groups())
+    assert received > 1000 and dropped > 0.05 * received and delivered + dropped == received, up.group(0)
+    assert log.count("stopped at sim time") == 3
+
+
+def test_link_emulator_flags_are_checked_before_anything_starts(capsys):
+    from gcs.cli import main
+
+    assert main(["--headless", "--spawn", "--link-emulator", "--loss 1.5"]) == 2
+    assert "--link-emulator: argument --loss" in capsys.readouterr().err
+    assert main(["--headless", "--link-emulator", "--loss 0.1"]) == 2
+    assert "--link-emulator needs --spawn" in capsys.readouterr().err
+    assert main(["--headless", "--spawn", "--link-emulator", "--to 127.0.0.1:1"]) == 2
+    assert "--listen and --to are the gcs's to choose" in capsys.readouterr().err

@@ -221,6 +221,19 @@ def test_a_command_whose_acks_are_all_lost_is_confirmed_by_telemetry(make_world)
     assert w.peers[2].lose_acks < 10  # the ACKs were really lost
 
 
+def test_a_take_off_whose_ack_is_lost_and_whose_resend_is_refused_as_already_flying_counts_as_done(make_world):
+    # 20 % loss: the take-off ACK is lost; the resend finds the vehicle climbing, and ArduCopter
+    # answers FAILED ("can't takeoff again"): the telemetry shows it done, so it is not a refusal.
+    w = make_world(duration_s=5.0)
+    w.run(4.0, stop_at=Phase.TAKEOFF)
+    w.peers[2].lose_acks = 1
+    w.run(120.0)
+    r = w.mission.result
+    assert r is not None and r.ok, w.log()[-5:]
+    assert w.peers[2].lose_acks == 0
+    assert not any(n.kind is NoticeKind.REFUSED and n.sysid == 2 for n in w.notices), w.log()[-8:]
+
+
 def test_preflight_says_what_it_waits_for_and_a_failure_on_the_ground_holds_nobody(make_world):
     w = make_world(peer_kw={2: {}}, preflight_timeout_s=3.0)
     w.peers[2].ekf_position_ok = False
