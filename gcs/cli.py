@@ -46,7 +46,7 @@ from gcs.bus.node import DEFAULT_ENDPOINT, BusConfig
 from gcs.bus.schema import DEFAULT_FLEET
 from gcs.config import ENDPOINT_KINDS, ConfigError, GcsConfig, load_config, parse_endpoint
 from gcs.logs import add_logging_arguments, configure_logging, level_of
-from mavsign import CMDLINE_WARNING, ENV_VAR, key_from_passphrase, read_passphrase_file
+from mavsign import CMDLINE_WARNING, ENV_VAR, key_from_passphrase, loose_permissions, read_passphrase_file
 
 if TYPE_CHECKING:
     from gcs.shell.station import RunOptions
@@ -177,6 +177,14 @@ def _fatal(line: str, debug: bool) -> None:
         print(line, file=sys.stderr)
 
 
+def _secret_file(path: str) -> str:
+    passphrase = read_passphrase_file(path)
+    loose = loose_permissions(path)
+    if loose is not None:
+        print(f"gcs: warning: {loose}", file=sys.stderr)
+    return passphrase
+
+
 def signing_passphrase(args: argparse.Namespace, cfg: GcsConfig) -> str | None:
     """The MAVLink signing passphrase, from the first source given: --signing-key-file,
     --signing-key (warns: ps shows it), $SKEIN_SIGNING_KEY, the config's gcs.signing_key_file
@@ -185,7 +193,7 @@ def signing_passphrase(args: argparse.Namespace, cfg: GcsConfig) -> str | None:
         raise UsageError("--signing-key and --signing-key-file: give one")
     try:
         if args.signing_key_file is not None:
-            return read_passphrase_file(args.signing_key_file)
+            return _secret_file(args.signing_key_file)
     except ValueError as exc:
         raise UsageError(f"--signing-key-file: {exc}") from None
     if args.signing_key is not None:
@@ -201,7 +209,7 @@ def signing_passphrase(args: argparse.Namespace, cfg: GcsConfig) -> str | None:
         if not path.is_absolute() and args.config is not None:
             path = Path(args.config).parent / path
         try:
-            return read_passphrase_file(str(path))
+            return _secret_file(str(path))
         except ValueError as exc:
             raise UsageError(f"gcs.signing_key_file: {exc}") from None
     if g.signing_passphrase_env is not None:

@@ -123,3 +123,17 @@ def read_passphrase_file(path: str) -> str:
     if not line:
         raise ValueError(f"{path}: the first line (the passphrase) is empty")
     return line
+
+
+def loose_permissions(path: str) -> str | None:
+    """A warning if the secret file ``path`` may be read or written by others than its owner."""
+    import os
+    import stat
+
+    try:
+        mode = stat.S_IMODE(os.stat(path).st_mode)
+    except OSError:
+        return None
+    if mode & 0o077:
+        return f"{path} is accessible to other users (mode {mode:04o}): chmod 600 {path}"
+    return None

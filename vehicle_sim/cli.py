@@ -26,7 +26,7 @@ from pathlib import Path
 from types import FrameType
 from typing import NoReturn
 
-from mavsign import CMDLINE_WARNING, ENV_VAR, Signing, key_from_passphrase, read_passphrase_file
+from mavsign import CMDLINE_WARNING, ENV_VAR, Signing, key_from_passphrase, loose_permissions, read_passphrase_file
 from vehicle_sim.endpoint import Endpoint
 from vehicle_sim.pacer import Pacer
 from vehicle_sim.params import ParamStore
@@ -286,6 +286,9 @@ def configure(argv: Sequence[str] | None) -> tuple[argparse.Namespace, int, list
     elif args.signing_key_file is not None:
         try:
             args.signing_key = read_passphrase_file(args.signing_key_file)
+            loose = loose_permissions(args.signing_key_file)
+            if loose is not None:
+                print(f"vehicle_sim: warning: {loose}", file=sys.stderr)
         except ValueError as exc:
             raise UsageError(f"--signing-key-file: {exc}") from None
     elif os.environ.get(ENV_VAR):

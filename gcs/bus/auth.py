@@ -27,9 +27,14 @@ return JSON-able fragments for ``gcs.bus.node.BusConfig.to_zenoh``.
 from __future__ import annotations
 
 import ipaddress
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from mavsign import loose_permissions
+
+logger = logging.getLogger(__name__)
 
 LOOPBACK_NAMES = frozenset({"localhost", "ip6-localhost"})
 TLS_PROTOCOLS = frozenset({"tls", "quic"})
@@ -121,6 +126,10 @@ class BusAuth:
     stations: tuple[str, ...] = ()  # a router's: usernames / CNs of ground stations (publish, serve commands)
 
     def __post_init__(self) -> None:
+        for secret in (self.users_file, self.credentials_file, self.tls_key_file):
+            loose = None if secret is None else loose_permissions(secret)
+            if loose is not None:
+                logger.warning("fleet bus: %s", loose)
         if self.users_file is not None:
             users = read_users(self.users_file, "--bus-users")
             unknown = [u for u in (*self.commanders, *self.observers, *self.stations)

@@ -216,7 +216,7 @@ def test_spawned_signed_fleet_flies(tmp_path):
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
     assert "MAVLink signing on" in r.stdout
     log = (tmp_path / "vehicles.log").read_text()
-    assert len(re.findall(r"vehicle_sim: sysid \d+ on udp .*signing on", log)) == 3, log
+    assert len(re.findall(r"vehicle_sim: sysid \d+ (?:\(\w+\) )?on udp .*signing on", log)) == 3, log
     assert re.findall(r"(\d+) replayed packets", log) == ["0"] * 3, log  # we sign in the order we send
     assert "swarm passphrase" not in r.stdout + r.stderr + log
 
@@ -226,8 +226,13 @@ def test_cli_signing_key_file_env_and_config_key(monkeypatch, tmp_path, capsys) 
     monkeypatch.delenv("SKEIN_SIGNING_KEY", raising=False)
     keyfile = tmp_path / "key.txt"
     keyfile.write_text("swarm-passphrase\n")
+    keyfile.chmod(0o644)
     rc, opts = _captured_options(monkeypatch, ["--signing-key-file", str(keyfile)])
     assert rc == 0 and opts.signing_key == KEY and opts.signing_passphrase == "swarm-passphrase"
+    assert f"warning: {keyfile} is accessible to other users (mode 0644): chmod 600" in capsys.readouterr().err
+    keyfile.chmod(0o600)
+    rc, opts = _captured_options(monkeypatch, ["--signing-key-file", str(keyfile)])
+    assert rc == 0 and opts.signing_key == KEY
     assert "warning" not in capsys.readouterr().err
     rc, _ = _captured_options(monkeypatch, ["--signing-key", "swarm-passphrase"])
     assert rc == 0 and "warning: --signing-key puts the passphrase in the process list" in capsys.readouterr().err
