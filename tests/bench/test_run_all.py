@@ -1,0 +1,28 @@
+"""The benchmark entry point runs every benchmark at a tiny size and prints one table with a row
+for each (CI's smoke test: the figures are not checked, a timing means nothing here)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+RUN_ALL = Path(__file__).resolve().parent / "run_all.py"
+
+
+@pytest.mark.e2e
+def test_run_all_smoke_prints_a_row_for_every_benchmark():
+    proc = subprocess.run([sys.executable, str(RUN_ALL), "--smoke"], capture_output=True, text=True, timeout=600,
+                          cwd=RUN_ALL.parents[2])
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    lines = proc.stdout.splitlines()
+    head = next(i for i, line in enumerate(lines) if line.startswith("benchmark"))
+    rows = [line.split() for line in lines[head + 2:] if line and not line.startswith(("RTF:", "load average"))]
+    got = [(r[0] if r[0] != "gcs" else "gcs core", r[1] if r[0] != "gcs" else r[2]) for r in rows]
+    assert got == [("vehicle", "1"), ("fleet", "2"), ("gcs core", "3"), ("offline", "3"), ("offline", "4"),
+                   ("tui", "3")], proc.stdout
+    fleet = next(line for line in lines[head:] if line.startswith("fleet"))
+    assert "FAILED" not in fleet, fleet  # two vehicles flew the formation and landed
+    assert "2 processes" in fleet
