@@ -87,13 +87,19 @@ COM_OF_LOSS_T_S = 1.0  # PX4's default offboard-loss timeout
 class KinematicPX4(KinematicCopter):
     """A PX4-like kinematic multicopter (autopilot 12), the same motion as ``KinematicCopter``.
 
+    Checked against the PX4 personality (vehicle_sim --autopilot px4) and what PX4 SITL was measured
+    to answer (vehicle_sim/px4/startup.py, tests/vehicle_sim/test_px4_personality.py):
     - custom_mode is PX4's main/sub encoding; on the ground it is in POSCTL;
     - NAV_TAKEOFF (armed) → AUTO.TAKEOFF: climbs to param7 (AMSL) above home, or to
       MIS_TAKEOFF_ALT when param7 is NaN, then switches to AUTO.LOITER (as PX4 does);
-    - DO_SET_MODE OFFBOARD is FAILED unless setpoints have been streaming at ≥ 2 Hz for ≥ 0.5 s;
+    - DO_SET_MODE is acknowledged twice: ACCEPTED at once (PX4's MAVLink receiver), then the
+      commander's result; OFFBOARD is TEMPORARILY_REJECTED ("Switching to Offboard is currently not
+      available") unless a setpoint arrived within COM_OF_LOSS_T;
+    - arming before pre-arm: TEMPORARILY_REJECTED with "Arming denied: Resolve system health failures first";
     - in OFFBOARD it follows the velocity setpoints (LOCAL_NED / BODY_NED only); if they stop
-      for more than COM_OF_LOSS_T it leaves OFFBOARD for AUTO.LOITER and says so (STATUSTEXT);
+      for more than COM_OF_LOSS_T: "Failsafe activated" and AUTO.RTL (no RC: NAV_RCL_ACT, Return);
     - AUTO.LAND / AUTO.RTL descend and disarm on the ground; AUTO.LOITER holds.
+    STATUSTEXTs end in a tab, as PX4's do.
 
     ``deaf_to_setpoints`` makes it ignore setpoints (a link that drops them).
     """
@@ -115,7 +121,18 @@ class KinematicPX4(KinematicCopter):
 
     main_mode = PX4Peer.main_mode
     sub_mode = PX4Peer.sub_mode
-    offboard_ready = PX4Peer.offboard_ready
+
+    def offboard_ready(self, now_s: float) -> bool:
+        """PX4's OffboardChecks: a setpoint within COM_OF_LOSS_T."""
+        return bool(self.setpoint_times_s) and now_s - self.setpoint_times_s[-1] < self.offboard_loss_s
+
+    def handle(self, msg, now_s):
+        first = b""
+        if (msg.get_type() == "COMMAND_LONG" and msg.command == mavlink2.MAV_CMD_DO_SET_MODE
+                and not self.drop_acks and not self.lose_acks):
+            first = self.pack(self.mav.command_ack_encode(msg.command, mavlink2.MAV_RESULT_ACCEPTED, 0, 0,
+                                                          msg.get_srcSystem(), msg.get_srcComponent()))
+        return first + super().handle(msg, now_s)
 
     def telemetry(self, msg_id, now_s):
         if msg_id == mavlink2.MAVLINK_MSG_ID_SYS_STATUS:
@@ -148,9 +165,11 @@ class KinematicPX4(KinematicCopter):
                 return mavlink2.MAV_RESULT_DENIED
             main, sub = int(msg.param2), 0 if math.isnan(msg.param3) else int(msg.param3)
             if main == MAIN_OFFBOARD:
-                result = mavlink2.MAV_RESULT_ACCEPTED if self.offboard_ready(now_s) else mavlink2.MAV_RESULT_FAILED
+                ready = self.offboard_ready(now_s)
+                result = mavlink2.MAV_RESULT_ACCEPTED if ready else mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
                 self.offboard_requests.append((now_s, result, len(self.setpoint_times_s)))
                 if result != mavlink2.MAV_RESULT_ACCEPTED:
+                    self.say(mavlink2.MAV_SEVERITY_CRITICAL, "Switching to Offboard is currently not available\t")
                     return result
             self.custom_mode = px4_custom_mode(main, sub)
             self.mode_changes.append(self.custom_mode)
@@ -159,7 +178,8 @@ class KinematicPX4(KinematicCopter):
             return mavlink2.MAV_RESULT_ACCEPTED
         if cmd == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
             if msg.param1 == 1 and not self.prearm_ok:
-                return mavlink2.MAV_RESULT_FAILED
+                self.say(mavlink2.MAV_SEVERITY_CRITICAL, "Arming denied: Resolve system health failures first\t")
+                return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
             self.armed = msg.param1 == 1
             return mavlink2.MAV_RESULT_ACCEPTED
         if cmd == mavlink2.MAV_CMD_NAV_TAKEOFF:
@@ -189,11 +209,11 @@ class KinematicPX4(KinematicCopter):
     def tick(self, now_s):
         last = self.setpoint_times_s[-1] if self.setpoint_times_s else -math.inf
         if self.armed and self.in_velocity_mode() and now_s - last > self.offboard_loss_s:
-            self.custom_mode = px4_custom_mode(MAIN_AUTO, SUB_LOITER)  # COM_OBL_RC_ACT-like hold
+            self.custom_mode = px4_custom_mode(MAIN_AUTO, SUB_RTL)  # COM_OBL_RC_ACT 0, no RC: NAV_RCL_ACT Return
             self.mode_changes.append(self.custom_mode)
             self.vel, self.yaw_rate = (0.0, 0.0, 0.0), 0.0
             self.left_offboard_at_s = now_s
-            self._texts.append((mavlink2.MAV_SEVERITY_WARNING, "Failsafe: no offboard signal, holding"))
+            self._texts.append((mavlink2.MAV_SEVERITY_CRITICAL, "Failsafe activated\t"))
         out = b""
         while self._texts:
             severity, text = self._texts.pop(0)

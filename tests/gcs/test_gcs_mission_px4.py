@@ -11,6 +11,7 @@ from px4_peer import (
     MAIN_OFFBOARD,
     SUB_LAND,
     SUB_LOITER,
+    SUB_RTL,
     SUB_TAKEOFF,
     KinematicPX4,
     px4_custom_mode,
@@ -18,7 +19,6 @@ from px4_peer import (
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.mission import Phase
-from gcs.mavlink.adapters import PX4Adapter, SetpointPrestream
 
 OFFBOARD = px4_custom_mode(MAIN_OFFBOARD)
 LOITER = px4_custom_mode(MAIN_AUTO, SUB_LOITER)
@@ -81,18 +81,20 @@ def test_no_setpoint_reaches_px4_before_everyone_is_up(make_world):
     assert all(p.custom_mode == LOITER for p in w.peers.values())
 
 
-def test_px4_refusing_offboard_without_prestream_fails_the_mission_and_holds(make_world, monkeypatch):
-    # A mission that asked for OFFBOARD at once (no pre-stream) would be refused: the reason says so.
-    monkeypatch.setattr(PX4Adapter, "setpoint_prestream", SetpointPrestream(duration_s=0.0, count=0, rate_hz=20.0))
-    w = make_world(peer_cls=ALL_PX4)
-    w.run(90.0)
+def test_px4_refusing_offboard_is_not_taken_for_its_first_ack(make_world):
+    # Vehicle 2 never gets a setpoint (a link that drops them): PX4 ACCEPTs DO_SET_MODE at once (its
+    # MAVLink receiver), then the commander says TEMPORARILY_REJECTED with its text. The gcs must not
+    # take the first ACK for the answer: the refusal, in the vehicle's words, ends the mission.
+    w = make_world(duration_s=10.0, peer_cls=ALL_PX4)
+    w.peers[2].deaf_to_setpoints = True
+    w.run(150.0)
     r = w.mission.result
-    assert r is not None and not r.ok
-    assert "MAV_CMD_DO_SET_MODE" in r.reason and "MAV_RESULT_FAILED" in r.reason, r.reason
-    assert w.mission.phase is Phase.FAILED
-    for p in w.peers.values():
-        assert p.offboard_requests and p.offboard_requests[0][1] == mavlink2.MAV_RESULT_FAILED
-        assert p.custom_mode == LOITER and p.armed  # holding in the air
+    assert r is not None and not r.ok, w.log()
+    assert "Switching to Offboard is currently not available" in r.reason, r.reason
+    assert "MAV_RESULT_TEMPORARILY_REJECTED" in r.reason, r.reason
+    results = [res for _t, res, _n in w.peers[2].offboard_requests]
+    assert results and set(results) == {mavlink2.MAV_RESULT_TEMPORARILY_REJECTED}, results
+    assert w.peers[2].custom_mode != px4_custom_mode(MAIN_OFFBOARD)
 
 
 def test_px4_follower_falling_out_of_offboard_holds_the_fleet_and_says_why(make_world):
@@ -105,8 +107,8 @@ def test_px4_follower_falling_out_of_offboard_holds_the_fleet_and_says_why(make_
     assert follower.left_offboard_at_s is not None
     r = w.mission.result
     assert r is not None and not r.ok
-    assert r.reason.startswith("follower 3 left OFFBOARD (now AUTO.LOITER); the fleet holds"), r.reason
-    assert "no offboard signal" in r.reason  # the vehicle's own STATUSTEXT is quoted
+    assert r.reason.startswith("follower 3 left OFFBOARD (now AUTO.RTL); the fleet holds"), r.reason
+    assert "Failsafe activated" in r.reason  # the vehicle's own STATUSTEXT is quoted
     assert w.mission.phase is Phase.FAILED
     # The others hold: the PX4 leader in AUTO.LOITER, the ArduPilot follower in BRAKE; both got
     # a zero-velocity setpoint first.
@@ -115,7 +117,8 @@ def test_px4_follower_falling_out_of_offboard_holds_the_fleet_and_says_why(make_
     for s in (1, 2):
         last = w.peers[s].setpoints[-1]
         assert (last.vx, last.vy, last.vz, last.yaw_rate) == (0.0, 0.0, 0.0, 0.0)
-    # The follower that fell out is not commanded: its own failsafe decides (only OFFBOARD was asked).
+    # The follower that fell out is not commanded: its own failsafe decides (only OFFBOARD was asked):
+    # PX4 without RC returns (NAV_RCL_ACT) and lands.
     set_modes = [c for c in follower.commands_seen if c.command == mavlink2.MAV_CMD_DO_SET_MODE]
     assert [int(c.param2) for c in set_modes] == [MAIN_OFFBOARD]
-    assert follower.custom_mode == LOITER and follower.armed
+    assert follower.custom_mode == px4_custom_mode(MAIN_AUTO, SUB_RTL)
