@@ -80,6 +80,9 @@ _ACTION_COMMAND = {
 }
 
 
+_LANDED = {int(s): s for s in LandedState}   # MAV_LANDED_STATE_* -> LandedState without the enum call
+
+
 class OfflineError(RuntimeError):
     """The scenario could not be flown (a command refused, a phase timed out)."""
 
@@ -328,9 +331,9 @@ class InProcessLink:
         elif v.prearm_failures():
             not_ready = (NotReady.PREARM_FAILING,)
         return VehicleObs(
-            sysid=sysid, heard=True, connected=True, armed=v.armed, mode_name=Mode(v.mode).name,
+            sysid=sysid, heard=True, connected=True, armed=v.armed, mode_name=v.mode.name,
             in_velocity_control=v.mode == Mode.GUIDED, velocity_mode_name="GUIDED",
-            landed_state=LandedState(v.landed_state()), relative_alt_m=-est.d_m if ok else None, pose=pose,
+            landed_state=_LANDED[v.landed_state()], relative_alt_m=-est.d_m if ok else None, pose=pose,
             not_ready=not_ready, last_heartbeat_s=now_s, position_rx_s=now_s if ok else -math.inf,
             recent_status_text=recent[-1] if recent else None, latency_s=self.latency_s,
         )

@@ -3,9 +3,10 @@
     /work/.venv/bin/python tests/bench/bench_offline.py [--duration-s 250] [--config configs/paper.toml]
 
 Prints the cost of one bare vehicle physics step (400 Hz, vehicle_sim), the loop's overhead
-on top of it, and the real-time factor of the whole run (takeoff + formation flight), i.e.
-simulated seconds per wall second. The physics rate is not reduced: every vehicle runs its
-full 400 Hz dynamics + autopilot, so the ceiling is 1 / (N · step cost).
+on top of it, and the real-time factor of the whole run (boot, preflight, take-off, formation
+flight and landing: every simulated second over the wall time of ``simulate``). The physics
+rate is not reduced: every vehicle runs its full 400 Hz dynamics + autopilot, so the ceiling
+is 1 / (N · step cost). Targets (issue 11): paper (3 vehicles) >= 300x, line100 >= 10x.
 """
 
 from __future__ import annotations
@@ -47,12 +48,14 @@ def main() -> None:
     wall = time.perf_counter()
     r = simulate(sc, duration_s=args.duration_s)
     wall = time.perf_counter() - wall
-    steps = round(r.end_s * 400.0) * n
-    print(f"offline run: {r.end_s:.1f} s simulated ({r.end_s - r.formation_start_s:.1f} s formation) "
-          f"in {wall:.2f} s wall")
+    steps = round(r.sim_time_s * 400.0) * n
+    target = 300.0 if n <= 3 else 10.0
+    print(f"offline run: {r.sim_time_s:.1f} s simulated ({r.end_s - r.formation_start_s:.1f} s formation, "
+          f"landed at {r.sim_time_s:.1f} s) in {wall:.2f} s wall")
     print(f"  {steps / wall:,.0f} vehicle-steps/s, {wall / steps * 1e6:.1f} us per vehicle-step "
           f"(loop overhead {wall / steps * 1e6 - step_us:+.1f} us)")
-    print(f"  real-time factor: {r.end_s / wall:.1f}x (target >= 100x)")
+    print(f"  real-time factor: {r.sim_time_s / wall:.1f}x boot to landed (target >= {target:g}x for "
+          f"{n} vehicles)")
 
 
 if __name__ == "__main__":
