@@ -17,7 +17,6 @@ The law keeps no hidden state: `LawState` goes in and a new one comes out, one p
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Literal
 
@@ -147,19 +146,26 @@ def switching(kind: Switching, sigma: float, phi: float) -> float:
     return math.tanh(sigma / phi)
 
 
-def _vec3(items: Iterable[float]) -> Vec3:
-    a, b, c = items
-    return (a, b, c)
-
-
 def _raw_control(e: Vec3, integral: Vec3, f: Vec3, params: SlidingModeParams) -> tuple[Vec3, Vec3]:
-    kf, gl, phi = params.kf, params.gain_L, params.boundary_phi
-    sigma = (e[0] + kf[0] * integral[0], e[1] + kf[1] * integral[1], e[2] + kf[2] * integral[2])
+    """u = G⁻¹(−F − kf·e − L·s(σ)) and σ = e + kf∫e (eq 42), written out per axis (20 Hz per
+    follower; at 100 vehicles the gcs and the offline simulator run it 2000 times a second)."""
+    k0, k1, k2 = params.kf
+    g0, g1, g2 = params.gain_L
+    p0, p1, p2 = params.boundary_phi
+    kind = params.switching
+    e0, e1, e2 = e
+    i0, i1, i2 = integral
+    s0, s1, s2 = e0 + k0 * i0, e1 + k1 * i1, e2 + k2 * i2
     # r = −F − kf·e − L·s(σ) is the error rate we ask for; u = G⁻¹ r.
-    r = [-f[i] - kf[i] * e[i] - gl[i] * switching(params.switching, sigma[i], phi[i]) for i in range(3)]
-    gi = input_matrix_inverse(e[2])
-    u = (gi[0][0] * r[0] + gi[0][1] * r[1], gi[1][0] * r[0] + gi[1][1] * r[1], r[2])
-    return u, sigma
+    r0 = -f[0] - k0 * e0 - g0 * switching(kind, s0, p0)
+    r1 = -f[1] - k1 * e1 - g1 * switching(kind, s1, p1)
+    r2 = -f[2] - k2 * e2 - g2 * switching(kind, s2, p2)
+    (a, b, _), (c, d, _), _ = input_matrix_inverse(e2)
+    return (a * r0 + b * r1, c * r0 + d * r1, r2), (s0, s1, s2)
+
+
+def _clamp(x: float, lim: float) -> float:
+    return -lim if x < -lim else lim if x > lim else x
 
 
 def follower_command(
@@ -185,9 +191,10 @@ def follower_command(
     f = error_drift(e, offset.xy, leader.vel_body_m_s, leader.yaw_rate_rad_s)
     dt = 0.0 if state.t_prev_s is None else max(0.0, now_s - state.t_prev_s)
 
-    lim = params.integral_limit
+    l0, l1, l2 = params.integral_limit
     old = state.integral_e
-    cand = _vec3(max(-lim[i], min(lim[i], old[i] + e[i] * dt)) for i in range(3))
+    e0, e1, e2 = e
+    cand = (_clamp(old[0] + e0 * dt, l0), _clamp(old[1] + e1 * dt, l1), _clamp(old[2] + e2 * dt, l2))
     u, sigma = _raw_control(e, cand, f, params)
 
     # Anti-windup by conditional integration: where a limit clips the command, keep the old
@@ -195,8 +202,9 @@ def follower_command(
     sat_h = math.hypot(u[0], u[1]) > params.max_speed_m_s
     sat_w = abs(u[2]) > params.max_yaw_rate_rad_s
     if sat_h or sat_w:
-        blocked = (sat_h, sat_h, sat_w)
-        cand = _vec3(old[i] if blocked[i] and e[i] * sigma[i] > 0.0 else cand[i] for i in range(3))
+        cand = (old[0] if sat_h and e0 * sigma[0] > 0.0 else cand[0],
+                old[1] if sat_h and e1 * sigma[1] > 0.0 else cand[1],
+                old[2] if sat_w and e2 * sigma[2] > 0.0 else cand[2])
         u, sigma = _raw_control(e, cand, f, params)
 
     vx, vy, wz = u
