@@ -73,6 +73,7 @@ class NoticeKind(enum.Enum):
     REACQUIRED = "reacquired"  # airborne: vehicles found already flying (taken over, nothing commanded yet)
     LEADER_CHANGED = "leader_changed"  # old, new, failure, followers: a failover
     FOLLOWER_DROPPED = "follower_dropped"  # sysid, failure, followers: its slot is left empty
+    FOLLOWER_READMITTED = "follower_readmitted"  # sysid, slot (dx, dy), followers: back in, flying to its slot
     WAITING = "waiting"  # problems: {sysid: (NotReady, ...)}: what preflight still waits for
     REFUSED = "refused"  # sysid, refusal (a COMMAND_FAILED failure), retry_in_s: a start-up refusal, retried
     FAILED = "failed"  # failure

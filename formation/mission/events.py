@@ -3,7 +3,7 @@
 - ``Tick``: the control clock ticked; here is what the fleet looks like now;
 - ``CommandResult``: a command the mission asked for (``effects.Command``) was answered;
 - operator requests (``Arm``, ``Takeoff``, ``StartFormation``, ``Hold``, ``Land``,
-  ``SetOffsets``, ``VehicleCommands``) and ``Interrupt`` (Ctrl-C / SIGTERM / quit);
+  ``SetOffsets``, ``VehicleCommands``, ``Readmit``) and ``Interrupt`` (Ctrl-C / SIGTERM / quit);
 - ``VehicleExited``: a vehicle process the shell started is gone.
 
 A request with a non-zero ``request_id`` is answered by exactly one ``effects.Reply`` with that
@@ -96,6 +96,16 @@ class VehicleCommands:
 
 
 @dataclass(frozen=True)
+class Readmit:
+    """The operator takes a vehicle the formation went on without (a dropped follower, a replaced
+    leader) back in as a follower: it must be heard and flying; it gets its slot back (or the
+    shape's slots are recomputed for the larger set) and flies there."""
+
+    sysid: int
+    request_id: int = 0
+
+
+@dataclass(frozen=True)
 class Interrupt:
     reason: str
 
@@ -106,5 +116,5 @@ class VehicleExited:
     returncode: int
 
 
-Request = Arm | Takeoff | StartFormation | Hold | Land | SetOffsets | VehicleCommands
+Request = Arm | Takeoff | StartFormation | Hold | Land | SetOffsets | VehicleCommands | Readmit
 Event = Tick | CommandResult | Request | Interrupt | VehicleExited

@@ -58,6 +58,7 @@ from formation.mission.events import (
     Hold,
     Interrupt,
     Land,
+    Readmit,
     SetOffsets,
     StartFormation,
     Takeoff,
@@ -910,6 +911,46 @@ class Mission:
         self._notice(NoticeKind.OFFSETS, offsets={s: (o.dx_m, o.dy_m) for s, o in offsets.items()})
         self._reply(ev.request_id, True, "offsets set")
 
+    def _on_readmit(self, ev: Readmit, now_s: float) -> None:
+        s, v = ev.sysid, self.obs[ev.sysid]
+        if s in self.plan.sysids:
+            self._refuse(ev.request_id, f"readmit: vehicle {s} is in the formation")
+            return
+        if s not in self._lost:
+            self._refuse(ev.request_id, f"readmit: vehicle {s} never flew in this formation")
+            return
+        if self.phase not in ACTIVE_CONTROL and self.phase is not Phase.HOLD:
+            self._refuse(ev.request_id, f"readmit: the formation is not flying (phase {self.phase.value})")
+            return
+        if not v.connected or v.autopilot_error is not None:
+            self._refuse(ev.request_id, f"readmit: vehicle {s}: {v.autopilot_error or 'link lost (no HEARTBEAT)'}")
+            return
+        if v.is_down or v.pose is None:
+            self._refuse(ev.request_id, f"readmit: vehicle {s} is not flying (take it off first: takeoff for "
+                                        f"vehicle {s})")
+            return
+        followers = (*self.plan.followers, s)
+        offsets = {f: self.plan.offsets[f] for f in self.plan.followers if f in self.plan.offsets}
+        if s in self.plan.offsets:
+            offsets[s] = self.plan.offsets[s]
+        if set(offsets) != set(followers) or slot_problem(list(offsets.values()), self.plan.min_separation_m,
+                                                          self.plan.max_offset_m) is not None:
+            # Its old slot is gone (the slots were recomputed after a failover) or now too close to
+            # another: the shape's slots for the larger set, in the followers' order.
+            offsets = dict(zip(followers, offsets_for(self.plan.shape, len(followers)), strict=True))
+        problem = slot_problem(list(offsets.values()), self.plan.min_separation_m, self.plan.max_offset_m)
+        if problem is not None:
+            self._refuse(ev.request_id, f"readmit: vehicle {s}: {problem}")
+            return
+        self.plan = replace(self.plan, followers=followers, offsets=offsets)
+        self._lost = tuple(x for x in self._lost if x != s)
+        self.law_states.pop(s, None)
+        if self.phase in ACTIVE_CONTROL:  # (a held formation asks for the mode when it resumes)
+            self._velocity_mode_at_s[s] = now_s + v.prestream_s
+        slot = offsets[s]
+        self._notice(NoticeKind.FOLLOWER_READMITTED, s, slot=(slot.dx_m, slot.dy_m), followers=list(followers))
+        self._reply(ev.request_id, True, f"vehicle {s} re-admitted: flying to its slot ({slot.dx_m:g}, {slot.dy_m:g}) m")
+
     def _on_vehicle_commands(self, ev: VehicleCommands, now_s: float) -> None:
         for s in ev.sysids:
             v = self.obs[s]
@@ -966,6 +1007,7 @@ class Mission:
         Hold: _on_hold,
         Land: _on_land,
         SetOffsets: _on_offsets,
+        Readmit: _on_readmit,
         VehicleCommands: _on_vehicle_commands,
     }
 

@@ -144,6 +144,9 @@ NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
     NoticeKind.FOLLOWER_DROPPED: lambda n: (f"follower {n.sysid} out of the formation "
                                             f"({n.data['failure'].kind.value.replace('_', ' ')}): its slot stays "
                                             f"empty, followers {n.data['followers']} fly on"),
+    NoticeKind.FOLLOWER_READMITTED: lambda n: (f"vehicle {n.sysid} re-admitted as a follower: its slot is "
+                                               f"({n.data['slot'][0]:g}, {n.data['slot'][1]:g}) m, followers "
+                                               f"{n.data['followers']}"),
     NoticeKind.FAILED: _failed,
     NoticeKind.FINISHED: lambda n: ("OK: " if n.data["ok"] else "stopped: ") + str(n.data["reason"]),
 }

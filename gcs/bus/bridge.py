@@ -378,6 +378,8 @@ class StationBridge:
         if req.verb in ("start_formation", "set_shape"):
             raise BridgeError(f"{req.verb} is fleet-wide: send it without a sysid")
         p = self._proxy(req.sysid)
+        if req.verb == "readmit":
+            return lambda rid: mev.Readmit(p.sysid, request_id=rid)
         texts = {"arm": "armed", "disarm": "disarmed", "hold": "holding", "land": "landing",
                  "rtl": "returning to launch", "set_mode": f"mode {(req.mode or '').upper()}"}
         if req.verb == "takeoff":

@@ -35,7 +35,7 @@ SCHEMA_VERSION = 1
 ROOT = "skein"
 DEFAULT_FLEET = "default"
 
-VERBS = ("arm", "disarm", "takeoff", "start_formation", "hold", "land", "rtl", "set_mode", "set_shape")
+VERBS = ("arm", "disarm", "takeoff", "start_formation", "hold", "land", "rtl", "set_mode", "set_shape", "readmit")
 
 # MAV_SEVERITY values, for Event.severity
 SEVERITY_EMERGENCY, SEVERITY_ALERT, SEVERITY_CRITICAL, SEVERITY_ERROR = 0, 1, 2, 3
@@ -420,6 +420,8 @@ class CommandRequest(_Payload):
             raise ValueError("set_mode needs 'mode'")
         if self.verb == "set_shape" and not self.shape and not self.offsets:
             raise ValueError("set_shape needs 'shape' or 'offsets'")
+        if self.verb == "readmit" and self.sysid is None:
+            raise ValueError("readmit needs 'sysid': the vehicle to take back into the formation")
         for x, y in self.offsets or ():
             if not (math.isfinite(x) and math.isfinite(y)) or max(abs(x), abs(y)) > MAX_OFFSET_M:
                 raise ValueError(f"set_shape offset ({x}, {y}) must be finite and within ±{MAX_OFFSET_M:g} m")

@@ -23,7 +23,7 @@ import struct
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, BinaryIO, TextIO
+from typing import Any, BinaryIO, TextIO, get_args
 
 from formation.mission import events as ev
 from formation.mission.actions import Action, ActionKind
@@ -35,9 +35,7 @@ REQUESTS_NAME = "requests.jsonl"
 TICKS_NAME = "ticks.f64"
 _F64 = struct.Struct("<d")
 
-_TYPES: dict[str, type] = {t.__name__: t for t in (ev.Arm, ev.Takeoff, ev.StartFormation, ev.Hold, ev.Land,
-                                                    ev.SetOffsets, ev.VehicleCommands, ev.Interrupt,
-                                                    ev.VehicleExited)}
+_TYPES: dict[str, type] = {t.__name__: t for t in (*get_args(ev.Request), ev.Interrupt, ev.VehicleExited)}
 
 
 @dataclass(frozen=True)

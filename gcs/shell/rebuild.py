@@ -64,8 +64,7 @@ def replay(run_dir: Path, *, config: Path | None = None) -> tuple[MissionDriver,
         elif kind == 1:
             driver.tick(t_s)
             link.data_to_send()  # nowhere to send: the original already did
-        elif isinstance(payload, ev.Arm | ev.Takeoff | ev.StartFormation | ev.Hold | ev.Land | ev.SetOffsets
-                        | ev.VehicleCommands):
+        elif isinstance(payload, ev.Request):
             driver.request(partial(_with_id, payload), t_s)
         else:
             driver.send(payload, t_s)  # type: ignore[arg-type]

@@ -154,6 +154,7 @@ class GroundStationApp(App[str | None]):
         Binding("L", "land_selected", "Land sel", show=False),
         Binding("R", "rtl_selected", "RTL sel", show=False),
         Binding("D", "disarm_selected", "Disarm sel", show=False),
+        Binding("J", "readmit_selected", "Rejoin sel", show=False),
         Binding("question_mark", "help", "Help"),
         Binding("q", "quit", "Quit"),
     ]
@@ -438,6 +439,9 @@ class GroundStationApp(App[str | None]):
     def action_land_selected(self) -> None:
         self._do("land", True)
 
+    def action_readmit_selected(self) -> None:
+        self._do("readmit", True)
+
     def action_rtl_all(self) -> None:
         self._do("rtl", False)
 
@@ -514,6 +518,8 @@ class GroundStationApp(App[str | None]):
         yield SystemCommand("RTL selected", "Return the selected vehicle to launch (confirm)", self.action_rtl_selected)
         yield SystemCommand("Disarm all", "Disarm every vehicle (confirm)", self.action_disarm_all)
         yield SystemCommand("Disarm selected", "Disarm the selected vehicle (confirm)", self.action_disarm_selected)
+        yield SystemCommand("Rejoin selected", "Take the selected vehicle (dropped from the formation, flying) back in",
+                            self.action_readmit_selected)
         yield SystemCommand("Set mode", "Set the flight mode of the selected vehicle", self.action_set_mode)
         yield SystemCommand("Set shape", "Change the formation shape or offsets", self.action_set_shape)
         yield SystemCommand("Help", "Keys and symbols", self.action_help)

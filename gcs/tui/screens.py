@@ -139,6 +139,7 @@ Lower-case keys act on the [b]whole fleet[/b]; Shift acts on the [b]selected veh
   [b]f[/b]       start the formation        [b]h[/b] / [b]H[/b]   hold position (brake / loiter)
   [b]l[/b] / [b]L[/b]   land                    [b]r[/b] / [b]R[/b]   return to launch  [red](asks to confirm)[/red]
   [b]d[/b] / [b]D[/b]   disarm  [red](asks to confirm; in the air this stops the motors)[/red]
+  [b]J[/b]       rejoin: take the selected vehicle, dropped from the formation and flying, back in
   [b]m[/b]       set the flight mode of the selected vehicle (e.g. GUIDED, LOITER)
   [b]s[/b]       set the formation shape: {shapes}
           or offsets "5,5 -5,-5" (x forward, y right, m, one pair per follower)

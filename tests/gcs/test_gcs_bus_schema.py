@@ -113,6 +113,7 @@ def test_bad_vehicle_payloads_raise_schema_error(payload, needle):
         ('{"v": 1, "verb": "explode"}', "unknown verb"),
         ('{"v": 1, "verb": "set_mode"}', "set_mode needs 'mode'"),
         ('{"v": 1, "verb": "set_shape"}', "set_shape needs"),
+        ('{"v": 1, "verb": "readmit"}', "readmit needs 'sysid'"),
         ('{"v": 1, "verb": "takeoff", "alt_m": -3}', "alt_m"),
         ('{"v": 1, "verb": "set_shape", "offsets": [[1, 2, 3]]}', "expected 2 items"),
         ('{"v": 1, "verb": "arm", "sysid": 0}', "out of range"),

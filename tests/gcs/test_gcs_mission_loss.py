@@ -8,6 +8,7 @@ from px4_peer import MAIN_AUTO, SUB_LOITER, KinematicPX4, px4_custom_mode
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.mission import FailureKind, NoticeKind, Phase, StartFormation, Takeoff
+from formation.mission import events as ev
 
 PX4_LOITER = px4_custom_mode(MAIN_AUTO, SUB_LOITER)
 ARDUPILOT = {1: KinematicCopter, 2: KinematicCopter, 3: KinematicCopter}
@@ -211,3 +212,30 @@ def test_a_lost_follower_can_leave_its_slot_empty(make_world):
     dropped = next(n for n in w.notices if n.kind is NoticeKind.FOLLOWER_DROPPED)
     assert dropped.sysid == 3 and dropped.data["followers"] == [2]
     assert w.mission.plan.offsets[2] == w.cfg.offsets[2]  # the others keep their slots
+
+
+def test_a_returned_follower_is_readmitted_on_operator_command_and_flies_to_its_slot(make_world):
+    w = make_world(duration_s=60.0, peer_cls=ARDUPILOT, drop_lost_followers=True)
+    w.run(90.0, stop_at=Phase.FLY)
+    w.run(w.net.now_s + 3.0)
+    gone = w.net.peers.pop(("veh", 3))  # silent: dropped, its slot left empty
+    w.run(w.net.now_s + 5.0)
+    assert w.mission.plan.followers == (2,)
+    refused = w.request(lambda rid: ev.Readmit(3, request_id=rid))
+    assert refused is not None and not refused.ok and "link lost" in refused.text, refused
+    in_it = w.request(lambda rid: ev.Readmit(2, request_id=rid))
+    assert in_it is not None and not in_it.ok and "vehicle 2 is in the formation" in in_it.text, in_it
+    w.net.peers[("veh", 3)] = gone  # it comes back (link restored)
+    w.run(w.net.now_s + 3.0)
+    assert w.mission.plan.followers == (2,)  # never re-admitted by itself
+    reply = w.request(lambda rid: ev.Readmit(3, request_id=rid))
+    assert reply is not None and reply.ok and "vehicle 3 re-admitted" in reply.text, reply
+    assert w.mission.plan.followers == (2, 3) and w.mission.plan.offsets[3] == w.cfg.offsets[3]
+    assert any(n.kind is NoticeKind.FOLLOWER_READMITTED and n.sysid == 3 for n in w.notices)
+    w.run(w.net.now_s + 15.0)
+    assert w.mission.result is None and w.mission.phase is Phase.FLY, w.log()[-5:]
+    assert w.mission.record.latest_error_m((3,))[3] < 0.3
+    w.run(w.net.now_s + 120.0)
+    r = w.mission.result
+    assert r is not None and r.ok and w.mission.phase is Phase.DONE, w.log()[-5:]
+    assert all(w.peers[s].landed for s in (1, 2, 3))

@@ -21,7 +21,7 @@ EVENTS = [
     ev.Hold(reason="op", exclude=(2, 3)), ev.Land(rtl=True, reason="x"),
     ev.SetOffsets({2: Offset(-3.0, 2.5), 3: Offset(-3.0, -2.5, 1.0)}, request_id=9),
     ev.VehicleCommands((2,), (ARM, takeoff(3.0), LAND), "land", take_over=False, done_text="d", takeoff_alt_m=2.0),
-    ev.Interrupt("interrupted (SIGTERM)"), ev.VehicleExited(3, -9),
+    ev.Readmit(3, request_id=4), ev.Interrupt("interrupted (SIGTERM)"), ev.VehicleExited(3, -9),
 ]
 
 
