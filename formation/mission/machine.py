@@ -949,7 +949,8 @@ class Mission:
             self._velocity_mode_at_s[s] = now_s + v.prestream_s
         slot = offsets[s]
         self._notice(NoticeKind.FOLLOWER_READMITTED, s, slot=(slot.dx_m, slot.dy_m), followers=list(followers))
-        self._reply(ev.request_id, True, f"vehicle {s} re-admitted: flying to its slot ({slot.dx_m:g}, {slot.dy_m:g}) m")
+        self._reply(ev.request_id, True,
+                    f"vehicle {s} re-admitted: flying to its slot ({slot.dx_m:g}, {slot.dy_m:g}) m")
 
     def _on_vehicle_commands(self, ev: VehicleCommands, now_s: float) -> None:
         for s in ev.sysids:
