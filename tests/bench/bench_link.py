@@ -2,7 +2,11 @@
 with the link emulator (``python -m gcs.shell.linkem``) between them.
 
     python tests/bench/bench_link.py [--config configs/paper.toml] [--duration S] [--rows NAME ...]
-                                     [--seed N] [--speedup X] [--out DIR]
+                                     [--seeds N ...] [--parallel K] [--speedup X] [--out DIR]
+
+``--seeds 1 2 ... 10 --parallel 5`` runs each row once per seed, K runs at a time (each run is a gcs,
+three vehicles and a linkem: about 15 % of a core at real time), and adds a per-row summary:
+completed runs out of all, and the worst RMS among them.
 
 Rows (each impairment both ways, seeded):
 
@@ -64,6 +68,7 @@ MARGIN_S = 180.0  # connect, preflight, take-off, form-up, landing, on top of th
 @dataclass
 class Result:
     row: str
+    seed: int
     completed: bool | None
     reason: str
     rms_m: float | None
@@ -110,9 +115,9 @@ def start_proxy(gcs_port: int, flags: list[str], seed: int, log: Path) -> tuple[
     return proc, int(m.group(1))
 
 
-def run_row(row: str, args: argparse.Namespace) -> Result:
+def run_row(row: str, seed: int, args: argparse.Namespace) -> Result:
     cfg = load_config(args.config)
-    out = args.out / row.replace("+", "_")
+    out = args.out / f"{row.replace('+', '_')}-seed{seed}"
     out.mkdir(parents=True, exist_ok=True)
     flight_s = args.duration if args.duration is not None else cfg.trajectory.duration_s
     gcs_port = free_udp_port()
@@ -129,7 +134,7 @@ def run_row(row: str, args: argparse.Namespace) -> Result:
                 cmd += ["--duration", f"{args.duration:g}"]
             gcs = subprocess.Popen(cmd, stdout=gcs_log, stderr=subprocess.STDOUT, cwd=REPO)
             procs.append(gcs)
-            proxy, proxy_port = start_proxy(gcs_port, ROWS[row], args.seed, out / "linkem.out")
+            proxy, proxy_port = start_proxy(gcs_port, ROWS[row], seed, out / "linkem.out")
             procs.append(proxy)
             for v in cfg.fleet.vehicles:
                 cmd = vehicle_command(cfg, v.sysid, "127.0.0.1", proxy_port, free_udp_port(), args.speedup)
@@ -167,7 +172,7 @@ def run_row(row: str, args: argparse.Namespace) -> Result:
         mx = max(maxs) if maxs else None
     counters = " | ".join(line.split(": ", 1)[1] for line in proxy_text.splitlines()
                           if line.startswith(("linkem up (", "linkem down (")))
-    return Result(row, completed, reason, rms, mx, gcs_rc, wall_s, counters)
+    return Result(row, seed, completed, reason, rms, mx, gcs_rc, wall_s, counters)
 
 
 def fmt(x: float | None) -> str:
@@ -181,27 +186,47 @@ def main() -> int:
     p.add_argument("--duration", type=float, default=None,
                    help="formation flight time in sim seconds (gcs --duration; default the whole trajectory)")
     p.add_argument("--rows", nargs="+", choices=list(ROWS), default=list(ROWS), help="rows to run (default all)")
-    p.add_argument("--seed", type=int, default=1, help="linkem --seed (default 1)")
+    p.add_argument("--seed", type=int, default=None, help="linkem --seed (default 1); same as --seeds N")
+    p.add_argument("--seeds", type=int, nargs="+", default=None, help="run each row once per seed")
+    p.add_argument("--parallel", type=int, default=1, help="runs at a time (default 1)")
     p.add_argument("--speedup", type=float, default=1.0, help="gcs and vehicle --speedup (default 1: real time)")
     p.add_argument("--out", type=Path, default=Path("/tmp/skein-bench-link"),
-                   help="one directory per row with the gcs log dir and outputs (default /tmp/skein-bench-link)")
+                   help="one directory per row and seed: the gcs log dir and outputs (default /tmp/skein-bench-link)")
     args = p.parse_args()
-    results = []
-    for row in args.rows:
-        print(f"running {row}: {DESCRIBE[row]} ...", flush=True)
-        r = run_row(row, args)
-        results.append(r)
-        print(f"  completed={r.completed} rms={fmt(r.rms_m)} max={fmt(r.max_m)} rc={r.gcs_rc} "
+    seeds = args.seeds or [args.seed if args.seed is not None else 1]
+    jobs = [(row, seed) for row in args.rows for seed in seeds]
+
+    def one(job: tuple[str, int]) -> Result:
+        row, seed = job
+        print(f"running {row} seed {seed}: {DESCRIBE[row]} ...", flush=True)
+        r = run_row(row, seed, args)
+        print(f"  {row} seed {seed}: completed={r.completed} rms={fmt(r.rms_m)} max={fmt(r.max_m)} rc={r.gcs_rc} "
               f"wall={r.wall_s:.0f}s reason={r.reason!r}\n  linkem: {r.proxy}", flush=True)
+        return r
+
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=max(1, args.parallel)) as pool:
+        results = list(pool.map(one, jobs))
     print()
     print(f"scenario {args.config.name}, duration {args.duration or 'full'}, speedup {args.speedup:g}, "
-          f"seed {args.seed}; RMS/max: worst follower, after settling (metrics.json)")
-    print("| row | completed? | reason if not | RMS after settling (m) | max (m) | gcs exit |")
-    print("|---|---|---|---|---|---|")
+          f"{args.parallel} at a time; RMS/max: worst follower, after settling (metrics.json)")
+    print("| row | seed | completed? | reason if not | RMS after settling (m) | max (m) | gcs exit |")
+    print("|---|---|---|---|---|---|---|")
     for r in results:
         done = {True: "yes", False: "**no**", None: "no report"}[r.completed]
-        print(f"| {DESCRIBE[r.row]} | {done} | {'' if r.completed else r.reason} | {fmt(r.rms_m)} | "
+        print(f"| {DESCRIBE[r.row]} | {r.seed} | {done} | {'' if r.completed else r.reason} | {fmt(r.rms_m)} | "
               f"{fmt(r.max_m)} | {r.gcs_rc} |")
+    if len(seeds) > 1:
+        print()
+        print("| row | completed | worst RMS of the completed (m) | worst max (m) |")
+        print("|---|---|---|---|")
+        for row in args.rows:
+            rs = [r for r in results if r.row == row]
+            ok = [r for r in rs if r.completed]
+            worst = max((r.rms_m for r in ok if r.rms_m is not None), default=None)
+            worst_max = max((r.max_m for r in ok if r.max_m is not None), default=None)
+            print(f"| {DESCRIBE[row]} | {len(ok)}/{len(rs)} | {fmt(worst)} | {fmt(worst_max)} |")
     return 0
 
 
