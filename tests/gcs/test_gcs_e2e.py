@@ -13,24 +13,13 @@ import sys
 from pathlib import Path
 
 import pytest
+from wire import stop_procs
 
 from gcs.config import load_config
 from gcs.shell.spawn import free_udp_port, vehicle_command
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 SPEEDUP = 5.0
-
-
-def _stop(procs: list[subprocess.Popen]) -> None:
-    for p in procs:
-        if p.poll() is None:
-            p.terminate()
-    for p in procs:
-        try:
-            p.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
 
 
 def _tlog_summary(path: Path) -> tuple[dict[int, set[str]], dict[int, int]]:
@@ -70,7 +59,7 @@ def test_paper_scenario_over_udp(tmp_path):
         out, _ = gcs.communicate(timeout=90)
         assert gcs.returncode == 0, out
     finally:
-        _stop(procs)
+        stop_procs(procs)
 
     metrics = json.loads((log_dir / "metrics.json").read_text())
     assert set(metrics) == {"2", "3"}
@@ -115,7 +104,7 @@ def test_spawn_flies_the_v5_and_leaves_no_process(tmp_path):
     try:
         out, _ = gcs.communicate(timeout=90)
     finally:
-        _stop([gcs])
+        stop_procs([gcs])
     assert gcs.returncode == 0, out
     metrics = json.loads((log_dir / "metrics.json").read_text())
     assert set(metrics) == {"2", "3", "4", "5"}

@@ -25,6 +25,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from wire import stop_procs
 
 from gcs.config import load_config
 from gcs.shell.spawn import vehicle_command
@@ -104,18 +105,6 @@ def net() -> Iterator[HostNet]:
         n.delete()
 
 
-def _stop(procs: list[subprocess.Popen[str]]) -> None:
-    for p in procs:
-        if p.poll() is None:
-            p.terminate()
-    for p in procs:
-        try:
-            p.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
-
-
 def _wait_line(p: subprocess.Popen[str], text: str, timeout_s: float) -> str:
     assert p.stdout is not None
     deadline = time.monotonic() + timeout_s
@@ -162,7 +151,7 @@ def test_v5_formation_across_four_hosts_with_an_observer_through_a_router(net: H
         assert gcs.returncode == 0, out
         seen, _ = watch.communicate(timeout=30)
     finally:
-        _stop(procs)
+        stop_procs(procs)
     metrics = json.loads((tmp_path / "logs" / "metrics.json").read_text())
     assert set(metrics) == {"2", "3", "4", "5"}
     assert all(m["rms_m"] is not None and m["rms_m"] <= 0.1 for m in metrics.values()), metrics

@@ -12,6 +12,7 @@ Ports are picked per test; every wait has a deadline; vehicles left running are 
 from __future__ import annotations
 
 import asyncio
+import json
 import re
 import signal
 import subprocess
@@ -106,6 +107,14 @@ async def test_land_and_quit_waits_until_the_fleet_is_down(tmp_path):
     assert station.spawned is not None and not station.spawned.alive()
     assert (tmp_path / "vehicles.log").read_text().count("stopped at sim time") == 3
     assert any("landing the fleet, exiting when it is down" in line for line in lines), lines
+    # An operator's run replays too: its requests (the take-off) and the quit are in the journal.
+    from gcs.shell.rebuild import replay
+
+    driver, _, _ = replay(tmp_path)
+    original = json.loads((tmp_path / "run.json").read_text())
+    assert driver.mission.phase.value == original["final_phase"], (driver.mission.phase, original["final_phase"])
+    kinds = [e.notice.kind.value for e in driver.events]
+    assert kinds == [e["kind"] for e in original["events"]], (kinds, [e["kind"] for e in original["events"]])
 
 
 class Headless:

@@ -6,6 +6,7 @@ import contextlib
 import os
 import signal
 import socket
+import subprocess
 import time
 from collections.abc import Iterable
 from pathlib import Path
@@ -77,3 +78,17 @@ def stop_pids(pids: list[int]) -> None:
             time.sleep(0.05)
         if alive(pid):
             os.kill(pid, signal.SIGKILL)
+
+
+def stop_procs(procs: Iterable[subprocess.Popen]) -> None:  # type: ignore[type-arg]
+    """Terminate our child processes, wait for each (5 s), then kill what is left."""
+    procs = list(procs)
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
