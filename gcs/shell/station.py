@@ -472,8 +472,13 @@ class GroundStation:
             for s, (pid, vport) in sorted(self.left_flying.items())))
         again = ("" if self.cfg.source.startswith("<") else f" --config {self.cfg.source}") + (
             f" --speedup {self.opts.speedup:g}" if self.opts.speedup != 1.0 else "")
-        doing = ("were told to land and land by themselves" if self.mission.interrupted else
-                 "hover in GUIDED (zero velocity after GUID_TIMEOUT; no GCS failsafe unless FS_GCS_ENABLE is set)")
+        if self.mission.interrupted:
+            doing = "were told to land and land by themselves"
+        elif self.cfg.fleet.autopilot == "px4":
+            doing = ("hold (AUTO.LOITER; in OFFBOARD without setpoints for COM_OF_LOSS_T they fail safe: "
+                     "NAV_RCL_ACT, Return by default)")
+        else:
+            doing = "hover in GUIDED (zero velocity after GUID_TIMEOUT; no GCS failsafe unless FS_GCS_ENABLE is set)"
         self.print(f"[gcs] they keep sending telemetry to UDP {mav_host}:{port} and {doing}; "
                    f"take them over with 'gcs --listen {listen}{again}' (the TUI: select each, L lands it) or "
                    f"'mavproxy.py --master=udpin:{mav_host}:{port}' (then 'mode LAND'); "

@@ -175,8 +175,10 @@ class Px4Vehicle:
     def can_arm(self) -> bool:
         return self.stage >= Stage.CHECKS_PASS and self.nav not in PREVENTS_ARMING and self.can_run(self.nav)
 
-    def _say(self, severity: int, text: str) -> None:
-        self._texts.append((severity, text + "\t"))   # PX4's mavlink_log strings end in a tab
+    def _say(self, severity: int, text: str, tab: bool = True) -> None:
+        """Queue a STATUSTEXT; most of PX4's mavlink_log strings end in a tab, the health checks'
+        legacy ones ("Preflight Fail: ...", "Arm auth: ...") do not (as measured)."""
+        self._texts.append((severity, text + "\t" if tab else text))
 
     def pop_status_texts(self) -> list[tuple[int, str]]:
         out, self._texts = self._texts, []
@@ -185,7 +187,11 @@ class Px4Vehicle:
     # ------------------------------------------------------------ supervision
     def _supervise(self, now: float) -> None:
         p = self.params.values
-        self._stage = self.stage
+        stage = self.stage
+        if stage >= Stage.MAVLINK > self._stage:
+            # The health report's legacy text at boot (measured: sent once a GCS is heard).
+            self._say(CRITICAL, "Preflight Fail: heading estimate not stable", tab=False)
+        self._stage = stage
         inner = self.inner
         landed = inner.landed
         if landed != self._was_landed:
@@ -333,7 +339,7 @@ class Px4Vehicle:
         auth_missing = bool(self.params["COM_ARM_AUTH_REQ"])   # systemCheck: only on an arming request
         if not self.can_arm() or auth_missing:
             if auth_missing and self.can_arm():
-                self._say(CRITICAL, "Arm auth: No response")   # no authorizer answers (ArmAuthorization.cpp)
+                self._say(CRITICAL, "Arm auth: No response", tab=False)   # no authorizer (ArmAuthorization.cpp)
             self._say(CRITICAL, "Arming denied: Resolve system health failures first")
             return REJECTED
         self.inner.arm(force=True)
