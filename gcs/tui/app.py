@@ -49,6 +49,7 @@ QUIT_NO_STATION = "no-station"  # App.return_value: no ground station answered w
 # Layout (the screen must fit 120×40 and degrade below it; nothing is cut mid-value):
 MAP_MIN_W, MAP_MAX_W = 34, 60  # the map's width; hidden when the terminal is narrower than MAP_HIDE_BELOW_W
 MAP_HIDE_BELOW_W = 110
+BIG_FLEET = 20  # more vehicles: the fleet table and the map + follower list are redrawn on alternate frames
 COMPACT_BELOW_H = 36  # shorter terminals: no title bar, a shorter log
 FULL_FLEET_W = 129  # every fleet column + the border (render.layout_width(FLEET_LAYOUT) + 2)
 
@@ -92,16 +93,31 @@ class FollowerPanel(LinesView):
         super().__init__(**kwargs)
         self.sysids: list[int] = []
         self.history: dict[int, deque[float]] = {}
+        self._width = -1
+        self._drawn: list[int] = []  # the followers of the lines shown, in order
 
-    def show_status(self, status: FormationStatus, new_sample: bool) -> None:
-        self.sysids = [f.sysid for f in status.followers]
+    def show_status(self, status: FormationStatus, new_sample: bool, *, draw: bool = True) -> None:
+        """Add the new sample to each follower's history; redraw the lines (if ``draw``)."""
+        self.sysids = sysids = [f.sysid for f in status.followers]
         for f in status.followers:
             history = self.history.setdefault(f.sysid, deque(maxlen=SPARK_POINTS))
             err = math.hypot(f.ex_m, f.ey_m)
             if new_sample and math.isfinite(err):  # NaN: no error yet (not in formation)
                 history.append(err)
+        if not draw:
+            return
         width = self.scrollable_content_region.width
-        self.show([follower_panel_line(f, self.history[f.sysid], width) for f in status.followers])
+        old = self.lines
+        if sysids != self._drawn or width != self._width:
+            self._width, self._drawn = width, sysids
+            self.show([follower_panel_line(f, self.history[f.sysid], width) for f in status.followers])
+            return
+        # Only the lines on screen (and a couple either side) are drawn again: 99 followers' lines
+        # and sparklines each frame were a third of the TUI's CPU.
+        top = round(self.scroll_y)
+        lo, hi = top - 2, top + self.scrollable_content_region.height + 2
+        self.show([follower_panel_line(f, self.history[f.sysid], width) if lo <= i < hi else old[i]
+                   for i, f in enumerate(status.followers)])
 
     def follower_text(self, sysid: int) -> str:
         """The line of follower ``sysid`` as it reads on screen."""
@@ -260,9 +276,14 @@ class GroundStationApp(App[str | None]):
     def render_snapshot(self, snap: BusSnapshot) -> None:
         self.snap = snap
         self.frames += 1
-        self._render_fleet(snap)
-        self.query_one(FormationMap).show_snapshot(snap)
-        self._render_formation(snap)
+        # A big fleet changes most rows of the table, the map and the follower list every frame:
+        # they take turns (each at half the UI rate), so a frame draws half as many lines.
+        big = len(snap.vehicles) > BIG_FLEET
+        if not big or self.frames % 2 == 0:
+            self._render_fleet(snap)
+        if not big or self.frames % 2 == 1:
+            self.query_one(FormationMap).show_snapshot(snap)
+        self._render_formation(snap, followers=not big or self.frames % 2 == 1)
         self._render_detail(snap)
         self._render_log(snap)
         self._render_banner(snap)
@@ -271,7 +292,13 @@ class GroundStationApp(App[str | None]):
 
     def _render_fleet(self, snap: BusSnapshot) -> None:
         table = self.query_one("#fleet", FleetTable)
-        table.update_rows({sysid: fleet_cells(snap, snap.vehicles[sysid]) for sysid in sorted(snap.vehicles)})
+        keys = sorted(snap.vehicles)
+        if keys != table.row_keys:
+            table.update_rows({sysid: fleet_cells(snap, snap.vehicles[sysid]) for sysid in keys})
+        else:  # only the rows on screen are worth their cells (100 vehicles: ~30 of them)
+            view = table.keys_in_view()
+            table.update_rows({s: fleet_cells(snap, snap.vehicles[s]) if s in view or (old := table.cells_of(s)) is None
+                               else old for s in keys})
         if table.selected is not None and self.selected not in table.row_keys:
             self.selected = table.selected
 
@@ -284,7 +311,7 @@ class GroundStationApp(App[str | None]):
             relayout = old is None or _line_count(old) != _line_count(content)
             self.query_one(selector, Static).update(content, layout=relayout)
 
-    def _render_formation(self, snap: BusSnapshot) -> None:
+    def _render_formation(self, snap: BusSnapshot, *, followers: bool = True) -> None:
         status = snap.formation
         header = self.query_one("#formation-header", Static)
         self._set("#formation-header", formation_header(status, header.content_region.width or 200))
@@ -292,7 +319,7 @@ class GroundStationApp(App[str | None]):
             return
         new_sample = status.t_s != self._formation_t
         self._formation_t = status.t_s
-        self.query_one("#followers", FollowerPanel).show_status(status, new_sample)
+        self.query_one("#followers", FollowerPanel).show_status(status, new_sample, draw=followers)
 
     def _render_detail(self, snap: BusSnapshot) -> None:
         v = snap.vehicles.get(self.selected) if self.selected is not None else None

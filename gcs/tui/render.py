@@ -47,6 +47,7 @@ FLEET_COLUMN_PRIORITY: tuple[str, ...] = ("sysid", "mode", "armed", "alt", "stat
 
 GPS_FIX_NAMES = {0: "none", 1: "none", 2: "2D", 3: "3D", 4: "DGPS", 5: "RTKfl", 6: "RTK", 7: "static", 8: "PPP"}
 ARROWS = "↑↗→↘↓↙←↖"
+MAP_LABELS_MAX = 12  # more vehicles than this: the map labels only the leader
 
 
 @dataclass(frozen=True)
@@ -405,6 +406,10 @@ def map_lines(snap: BusSnapshot, width: int, height: int) -> list[MapLine]:
             grid[rc[0]][rc[1]] = "◦"
             styles[rc[0]][rc[1]] = "dim cyan"
     leader = status.leader if status else None
+    # A big fleet shares cells: a cell shows how many are in it (2-9, + for more), in the style of
+    # the least healthy one, and only the leader keeps its label (numbers would cover the map).
+    label_all = len(vs) <= MAP_LABELS_MAX
+    count: dict[tuple[int, int], int] = {}
     for v in sorted(vs, key=lambda v: v.sysid == leader):
         if v.n_m != v.n_m or v.e_m != v.e_m:  # position unknown (NaN): not on the map
             continue
@@ -413,15 +418,17 @@ def map_lines(snap: BusSnapshot, width: int, height: int) -> list[MapLine]:
             continue
         h = vehicle_health(snap, v)
         r, c = rc
+        k = count[rc] = count.get(rc, 0) + 1
         if v.sysid == leader:
             hdg = v.heading_deg
             grid[r][c] = ARROWS[round(hdg / 45.0) % 8] if hdg == hdg else "◆"  # NaN: yaw not known yet
             styles[r][c] = "bold green" if h.status == "OK" else h.style
             label = "L"
         else:
-            label = str(v.sysid)
-            grid[r][c] = "●"
-            styles[r][c] = "bold" if h.status == "OK" else h.style
+            label = str(v.sysid) if label_all else ""
+            grid[r][c] = "●" if k == 1 else str(k) if k < 10 else "+"
+            if k == 1 or h.status != "OK":
+                styles[r][c] = "bold" if h.status == "OK" else h.style
         for i, ch in enumerate(label):
             if c + 1 + i < width and grid[r][c + 1 + i] == " ":
                 grid[r][c + 1 + i] = ch

@@ -124,6 +124,19 @@ class FleetTable(ScrollView, can_focus=True):
     def header_text(self) -> str:
         return fleet_header_line(self.columns)
 
+    def cells_of(self, sysid: int) -> dict[str, FleetCell] | None:
+        return self._cells.get(sysid)
+
+    def keys_in_view(self, margin: int = 2) -> set[int]:
+        """The sysids of the rows on screen (and ``margin`` rows either side), and the cursor's:
+        the rows worth computing this frame (the others are brought up to date when scrolled to)."""
+        top = round(self.scroll_y)
+        lo, hi = max(0, top - margin), min(len(self.row_keys), top + self._visible_rows() + margin)
+        keys = set(self.row_keys[lo:hi])
+        if self.selected is not None:
+            keys.add(self.selected)
+        return keys
+
     @property
     def column_keys(self) -> list[str]:
         return [k for k, _, _ in self.columns]

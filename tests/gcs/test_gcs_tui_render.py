@@ -138,3 +138,27 @@ def test_heading_whole_degrees_and_unknown():
     assert _heading_deg_0_359(359.6) == 0 and _heading_deg_0_359(12.4) == 12
     assert math.isnan(_heading_deg_0_359(math.nan))
     assert _num(_heading_deg_0_359(math.nan), "3.0f") == "—"
+
+
+def test_a_hundred_in_a_line_share_cells_the_map_counts_them_and_labels_only_the_leader():
+    from gcs.bus.schema import FormationStatus
+
+    vs = [vehicle(i, n_m=0.0, e_m=5.0 * ((i // 2) if i % 2 == 0 else -(i // 2))) for i in range(1, 101)]
+    vs[57] = vehicle(58, n_m=0.0, e_m=vs[57].e_m, prearm_ok=False, armed=False)  # one unhealthy vehicle
+    status = FormationStatus(t_s=1.0, phase="fly", leader=1, shape="line", elapsed_s=1.0, rms_m=0.1, followers=[])
+    snap = snap_of(*vs)
+    snap = BusSnapshot(now_s=snap.now_s, vehicles=snap.vehicles, received_s=snap.received_s, formation=status,
+                       gcs_alive=True, alive_vehicles=snap.alive_vehicles)
+    lines = map_lines(snap, 34, 12)
+    text = "".join(t for line in lines[:-1] for t, _ in line)
+    assert sum(text.count(a) for a in "↑↗→↘↓↙←↖◆") == 1  # the leader's arrow, once
+    assert not any(str(n) in text for n in (10, 23, 99))  # no sysid labels over the counts
+    digits = [int(ch) for ch in text if ch.isdigit()]
+    assert digits and max(digits) >= 3  # cells ~20 m wide: 3-4 vehicles 5 m apart in one
+    # every vehicle is drawn: counted cells + single dots + the leader's arrow = 100
+    total = sum(digits) + text.count("●") + text.count("+") * 10 + sum(text.count(a) for a in "↑↗→↘↓↙←↖◆")
+    assert 90 <= total <= 100  # a cell with the leader shows its arrow, not its count
+    styled = [s for line in lines[:-1] for t, s in line if any(ch.isdigit() or ch == "●" for ch in t)]
+    assert any(s and s != "bold" for s in styled)  # the unhealthy one's style shows in its cell
+    small = map_lines(snap_of(vehicle(1, n_m=0.0, e_m=0.0), vehicle(2, n_m=0.0, e_m=8.0)), 34, 12)
+    assert "●2" in "".join(t for line in small for t, _ in line)  # a small fleet keeps its labels
