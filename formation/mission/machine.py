@@ -192,6 +192,7 @@ class Mission:
     chains: dict[int, Chain] = field(default_factory=dict)  # the phase's commands, per vehicle
     _requests: dict[int, Chain] = field(default_factory=dict)  # operator's per-vehicle commands, by cmd id
     _up: set[int] = field(default_factory=set)
+    _left_ground: set[int] = field(default_factory=set)  # the take-off phase's data: seen taking off
     _velocity_mode_at_s: dict[int, float] = field(default_factory=dict)  # when to ask for GUIDED/OFFBOARD
     _hold_until_s: float = math.inf
     _land: _Land = field(default_factory=_Land)
@@ -341,6 +342,7 @@ class Mission:
     def _enter_takeoff(self, now_s: float) -> None:
         self._takeoff_after_arm = False
         self._up = set()
+        self._left_ground = set()
         # Armed, in the take-off mode (ARM_STEPS). ARM again right before NAV_TAKEOFF (accepted at
         # once when still armed): with a long stagger a vehicle may have auto-disarmed meanwhile
         # (DISARM_DELAY, 10 s on ArduCopter), and its take-off would be refused.
@@ -578,6 +580,20 @@ class Mission:
     def _tick_takeoff(self, now_s: float) -> None:
         for s in self.plan.sysids:
             chain = self.chains.get(s)
+            v = self.obs[s]
+            if chain is not None and chain.done:
+                if v.armed and v.landed_state in (LandedState.TAKEOFF, LandedState.IN_AIR):
+                    self._left_ground.add(s)
+                elif s in self._left_ground and (not v.armed or v.landed_state is LandedState.LANDING):
+                    # Up and then down again (a failsafe, a pilot, a force-disarm): say so now,
+                    # not after the take-off timeout.
+                    what = "disarmed" if not v.armed else "landing"
+                    self._fail(Failure(FailureKind.FELL_OUT, s, {"role": self.plan.role(s), "what": what,
+                                                                 "where": "in the take-off",
+                                                                 "said": v.recent_status_text,
+                                                                 "leader": s == self.plan.leader},
+                                       uncommanded=(s,)), now_s)
+                    return
             if s not in self._up and chain is not None and chain.done and is_up(self.obs[s], self._takeoff_alt_m[s]):
                 self._up.add(s)
                 self._notice(NoticeKind.VEHICLE_UP, s, alt_m=self.obs[s].relative_alt_m)

@@ -83,7 +83,8 @@ FAILURE_TEXT: dict[FailureKind, Callable[[Failure], str]] = {
     FailureKind.TOO_CLOSE: lambda f: (f"vehicles {f.sysid} and {f.data['other']} {f.data['distance_m']:.2f} m apart "
                                       f"({f.data['soon_m']:.2f} m in 0.5 s; min_separation_m "
                                       f"{f.data['limit_m']:g}): the fleet holds"),
-    FailureKind.FELL_OUT: lambda f: (f"{f.data['role']} {f.sysid} {f.data['what']} in the formation; "
+    FailureKind.FELL_OUT: lambda f: (f"{f.data['role']} {f.sysid} {f.data['what']} "
+                                     f"{f.data.get('where', 'in the formation')}; "
                                      f"{_who(f.data['leader'])}"
                                      + (f'; vehicle {f.sysid} said "{f.data["said"]}"' if f.data.get("said") else "")),
     FailureKind.VEHICLE_EXITED: lambda f: f"vehicle_sim {f.sysid} exited with status {f.data['returncode']}",

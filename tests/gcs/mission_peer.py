@@ -138,6 +138,8 @@ class KinematicCopter(ArduPilotPeer):
                 state = mavlink2.MAV_LANDED_STATE_TAKEOFF
             elif self.landed:
                 state = mavlink2.MAV_LANDED_STATE_ON_GROUND
+            elif self.armed and self.landing():  # ArduCopter: LAND (or RTL's descent) says LANDING
+                state = mavlink2.MAV_LANDED_STATE_LANDING
             else:
                 state = mavlink2.MAV_LANDED_STATE_IN_AIR
             return mav.extended_sys_state_encode(0, state)

@@ -33,6 +33,7 @@ class ScriptedVehicle:
         self.drop_acks = 0  # swallow this many commands without answering
         self.lose_acks = 0  # carry out this many commands but lose their ACKs (a lossy downlink)
         self.acks_sent: list[tuple[int, int]] = []
+        self.announcements: list[tuple[int, str]] = []  # STATUSTEXTs to send unasked at the next tick
 
     # -- wire helpers --------------------------------------------------------------------------
     def pack(self, msg: mavlink2.MAVLink_message) -> bytes:
@@ -108,7 +109,8 @@ class ScriptedVehicle:
 
     # -- streams ---------------------------------------------------------------------------------
     def tick(self, now_s: float) -> bytes:
-        out = b""
+        out = b"".join(self.pack(self.mav.statustext_encode(sev, text.encode())) for sev, text in self.announcements)
+        self.announcements = []
         for msg_id, interval_us in self.intervals_us.items():
             if interval_us <= 0 or msg_id in self.silenced:
                 continue

@@ -239,3 +239,23 @@ def test_a_returned_follower_is_readmitted_on_operator_command_and_flies_to_its_
     r = w.mission.result
     assert r is not None and r.ok and w.mission.phase is Phase.DONE, w.log()[-5:]
     assert all(w.peers[s].landed for s in (1, 2, 3))
+
+
+def test_a_vehicle_that_lands_during_the_take_off_fails_it_at_once_with_what_it_said(make_world):
+    # 20 % loss on a loaded machine: a vehicle's GCS failsafe (FS_GCS_ENABLE=5) lands it while it
+    # climbs. The take-off must not wait 60 s for it: the reason now, with its STATUSTEXT.
+    w = make_world(duration_s=10.0, peer_cls=ARDUPILOT)
+    w.run(30.0, stop_at=Phase.TAKEOFF)
+    peer = w.peers[2]
+    w.run(w.net.now_s + 1.5)  # it is climbing
+    assert not peer.landed
+    peer.custom_mode = mavlink2.COPTER_MODE_LAND  # its failsafe: LAND, right where it is
+    peer.taking_off = False
+    peer.announcements.append((mavlink2.MAV_SEVERITY_CRITICAL, "GCS Failsafe"))
+    t = w.net.now_s
+    w.run(t + 5.0)
+    r = w.mission.result
+    assert r is not None and not r.ok and r.failure.kind is FailureKind.FELL_OUT, w.log()[-4:]
+    assert r.reason.startswith("follower 2 landing in the take-off"), r.reason
+    assert 'vehicle 2 said "GCS Failsafe"' in r.reason, r.reason
+    assert w.failed_at() - t < 2.0
