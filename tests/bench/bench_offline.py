@@ -6,7 +6,9 @@ Prints the cost of one bare vehicle physics step (400 Hz, vehicle_sim), the loop
 on top of it, and the real-time factor of the whole run (boot, preflight, take-off, formation
 flight and landing: every simulated second over the wall time of ``simulate``). The physics
 rate is not reduced: every vehicle runs its full 400 Hz dynamics + autopilot, so the ceiling
-is 1 / (N · step cost). Targets (issue 11): paper (3 vehicles) >= 300x, line100 >= 10x.
+is 1 / (N · step cost). Also printed per CPU-second of the process (what one whole core would
+give on a machine shared with other jobs). Targets (issue 11): paper (3 vehicles) >= 300x,
+line100 >= 10x.
 """
 
 from __future__ import annotations
@@ -29,10 +31,10 @@ def bare_step_us(seconds: float = 5.0) -> float:
     v.takeoff(5.0)
     v.run(8.0)
     n = round(seconds / v.dt_s)
-    t = time.perf_counter()
+    t = time.process_time()
     for _ in range(n):
         v.step()
-    return (time.perf_counter() - t) / n * 1e6
+    return (time.process_time() - t) / n * 1e6
 
 
 def main() -> None:
@@ -45,9 +47,9 @@ def main() -> None:
     step_us = bare_step_us()
     print(f"vehicle step (400 Hz physics + autopilot): {step_us:.1f} us -> ceiling "
           f"{1e6 / (400.0 * n * step_us):.1f}x real time for {n} vehicles")
-    wall = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     r = simulate(sc, duration_s=args.duration_s)
-    wall = time.perf_counter() - wall
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     steps = round(r.sim_time_s * 400.0) * n
     target = 300.0 if n <= 3 else 10.0
     print(f"offline run: {r.sim_time_s:.1f} s simulated ({r.end_s - r.formation_start_s:.1f} s formation, "
@@ -55,7 +57,8 @@ def main() -> None:
     print(f"  {steps / wall:,.0f} vehicle-steps/s, {wall / steps * 1e6:.1f} us per vehicle-step "
           f"(loop overhead {wall / steps * 1e6 - step_us:+.1f} us)")
     print(f"  real-time factor: {r.sim_time_s / wall:.1f}x boot to landed (target >= {target:g}x for "
-          f"{n} vehicles)")
+          f"{n} vehicles); per CPU-second of this process {r.sim_time_s / cpu:.1f}x "
+          f"({cpu / wall:.0%} of a core was ours: the machine's other jobs)")
 
 
 if __name__ == "__main__":

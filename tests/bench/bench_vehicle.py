@@ -14,7 +14,11 @@
    the command round-trip latency percentiles, and the loop's own counters (wake-ups, pacer slips).
 3. The real process at real time with the gcs's stream rates and 20 Hz setpoints (bench_fleet's
    load generator with N = 1): CPU % of one core, real-time factor, telemetry gaps, ACK round trip.
-Targets (issue 11): ≥ 1000× real time sustained within 5 %; ≤ 1.5 % of a core at real time.
+The in-process figures are per CPU-second of this process (process_time), and each process run
+also prints its real-time factor per CPU-second of the vehicle process (RTF / CPU share): on a
+machine shared with other jobs the process may not get a whole core, and that figure is what
+one core would give it. Targets (issue 11): ≥ 1000× real time sustained within 5 %; ≤ 1.5 % of
+a core at real time.
 """
 
 from __future__ import annotations
@@ -71,10 +75,10 @@ def bench_physics(seconds: float, batch: int = 1) -> float:
     v.arm()
     v.takeoff(10.0)
     calls = max(1, round(seconds / v.dt_s / batch))
-    t0 = time.perf_counter()
+    t0 = time.process_time()   # CPU time: on a shared machine wall time also counts the others' jobs
     for _ in range(calls):
         v.advance(batch)
-    return calls * batch / (time.perf_counter() - t0)
+    return calls * batch / (time.process_time() - t0)
 
 
 def bench_in_process(seconds: float) -> dict[str, float]:
@@ -92,7 +96,7 @@ def bench_in_process(seconds: float) -> dict[str, float]:
     steps = round(seconds / v.dt_s)
     setpoint_every = round(0.1 / v.dt_s)
     sent = bytes_sent = 0
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for k in range(steps):
         if k % setpoint_every == 0:
             heading = 0.5 * k * v.dt_s
@@ -104,7 +108,7 @@ def bench_in_process(seconds: float) -> dict[str, float]:
         out = ep.tick(v.time_s)
         sent += len(out)
         bytes_sent += sum(len(b) for b, _ in out)
-    wall = time.perf_counter() - t0
+    wall = time.process_time() - t0
     assert ep.stats.handler_errors == 0
     return {"steps_per_s": steps / wall, "rtf": seconds / wall, "msgs_per_sim_s": sent / seconds,
             "bytes_per_sim_s": bytes_sent / seconds}
@@ -191,7 +195,9 @@ def bench_process(speedup: float, wall_s: float) -> dict[str, float]:
     (w0, s0), (w1, s1) = samples[len(samples) // 10], samples[-1]
     rtts.sort()
     q = statistics.quantiles(rtts, n=100) if len(rtts) >= 2 else [math.nan] * 99
-    return {"rtf": (s1 - s0) / 1000.0 / (w1 - w0), "msgs_per_wall_s": received / wall_s, "alt_m": alt_m,
+    rtf = (s1 - s0) / 1000.0 / (w1 - w0)
+    return {"rtf": rtf, "rtf_per_cpu": rtf / (cpu_pct / 100.0) if cpu_pct > 0 else math.nan,
+            "msgs_per_wall_s": received / wall_s, "alt_m": alt_m,
             "cpu_pct": cpu_pct, "wakeups": wakeups, "slips": slips,
             "rtt_p50_ms": 1e3 * q[49], "rtt_p95_ms": 1e3 * q[94], "rtt_p99_ms": 1e3 * q[98], "commands": len(rtts)}
 
@@ -208,11 +214,11 @@ def main(argv: list[str] | None = None) -> None:
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs", flush=True)
     for batch in (1, 400):
         phys = bench_physics(args.seconds, batch)
-        print(f"physics+autopilot only : {phys:9.0f} steps/s  = {phys / 400:6.1f}x real time at 400 Hz "
+        print(f"physics+autopilot only : {phys:9.0f} steps/CPU-s = {phys / 400:6.1f}x real time at 400 Hz "
               f"({'one step per call' if batch == 1 else f'advance({batch}): the ceiling of the process'})",
               flush=True)
     r = bench_in_process(args.seconds)
-    print(f"in-process + endpoint  : {r['steps_per_s']:9.0f} steps/s  = {r['rtf']:6.1f}x real time at 400 Hz "
+    print(f"in-process + endpoint  : {r['steps_per_s']:9.0f} steps/CPU-s = {r['rtf']:6.1f}x real time at 400 Hz "
           f"({r['msgs_per_sim_s']:.0f} msgs / {r['bytes_per_sim_s'] / 1000:.1f} kB per sim s, QGC-like rates, "
           f"endpoint ticked after every step)", flush=True)
     if args.skip_process:
@@ -220,7 +226,8 @@ def main(argv: list[str] | None = None) -> None:
     for speedup in args.speedups:
         p = bench_process(speedup, args.wall)
         print(f"process --speedup {speedup:<5g}: sustained {p['rtf']:6.1f}x ({100 * p['rtf'] / speedup:5.1f} % of "
-              f"asked), CPU {p['cpu_pct']:5.1f} %, {p['msgs_per_wall_s']:.0f} msgs/s received; command RTT p50 "
+              f"asked), CPU {p['cpu_pct']:5.1f} % ({p['rtf_per_cpu']:.0f}x per CPU-second), "
+              f"{p['msgs_per_wall_s']:.0f} msgs/s received; command RTT p50 "
               f"{p['rtt_p50_ms']:.2f} ms, p95 {p['rtt_p95_ms']:.2f} ms, p99 {p['rtt_p99_ms']:.2f} ms "
               f"({p['commands']} commands); {p['wakeups']} wake-ups, {p['slips']} pacer slips; "
               f"flying at {p['alt_m']:.1f} m", flush=True)
