@@ -316,7 +316,8 @@ class InProcessLink:
     def _observe(self, sysid: int, v: Vehicle, now_s: float) -> VehicleObs:
         for _sev, text in v.pop_status_texts():
             self._texts[sysid].append((now_s, text))
-        recent = [t for at, t in self._texts[sysid] if now_s - at <= STATUS_TEXT_RECENT_S]
+        texts = self._texts[sysid]   # in time order: the newest recent one is the last, if recent
+        recent = texts[-1][1] if texts and now_s - texts[-1][0] <= STATUS_TEXT_RECENT_S else None
         est = v.estimate
         hn, he = self.sim.homes[sysid]
         on, oe = self.origin
@@ -335,7 +336,7 @@ class InProcessLink:
             in_velocity_control=v.mode == Mode.GUIDED, velocity_mode_name="GUIDED",
             landed_state=_LANDED[v.landed_state()], relative_alt_m=-est.d_m if ok else None, pose=pose,
             not_ready=not_ready, last_heartbeat_s=now_s, position_rx_s=now_s if ok else -math.inf,
-            recent_status_text=recent[-1] if recent else None, latency_s=self.latency_s,
+            recent_status_text=recent, latency_s=self.latency_s,
         )
 
     def apply(self, effects: list[Effect]) -> None:
