@@ -209,6 +209,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"log to stderr at LEVEL and above: {', '.join(LOG_LEVELS)} (case-insensitive; default "
                         "WARNING). INFO adds each STATUSTEXT and UDP send/receive errors; dropped, malformed and "
                         "badly signed packets are WARNINGs (at most one line per kind per 5 s)")
+    p.add_argument("--check", action="store_true",
+                   help="only check the command line and the parameters (names in the personality's table, "
+                        "ranges): exit 0, or 2 with the one-line error; nothing is started or bound "
+                        "(gcs --spawn runs this before spawning)")
     p.add_argument("--debug", action="store_true",
                    help="log at DEBUG (handler tracebacks, ignored and unhandled messages) and show the traceback "
                         "of a fatal error")
@@ -327,6 +331,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     debug = "--debug" in argv   # known before parsing, so that a bad command line can show its traceback
     try:
         args, port, outputs, params = configure(argv)
+        if args.check:
+            return 0   # the command line and the parameters are valid; nothing is started
         setup_logging("DEBUG" if args.debug else args.log_level, args.sysid)
         try:
             sock = UdpSocket(args.bind, port)

@@ -74,6 +74,28 @@ def vehicle_command(cfg: GcsConfig, sysid: int, gcs_host: str, gcs_port: int, po
     ]
 
 
+class SpawnConfigError(ValueError):
+    """The configuration would make every spawned vehicle_sim refuse to start (its one-line reason)."""
+
+
+def check_vehicle_config(cfg: GcsConfig, timeout_s: float = 30.0) -> None:
+    """Run ``vehicle_sim --check`` with what the first vehicle would get ([fleet] autopilot,
+    [fleet.params]): a parameter the personality does not have is an error naming the key and the
+    config file before anything is spawned (gcs may not import vehicle_sim: it asks the program)."""
+    v = cfg.fleet.vehicles[0]
+    cmd = [*vehicle_command(cfg, v.sysid, "127.0.0.1", 14550, 0, 1.0), "--check"]
+    proc = subprocess.run(cmd, stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=timeout_s)
+    if proc.returncode == 0:
+        return
+    reason = (proc.stderr.strip().splitlines() or [f"exit status {proc.returncode}"])[-1]
+    reason = reason.removeprefix("vehicle_sim: error: ")
+    name = reason.split(":")[0].removeprefix("--param").strip().split("=")[0]
+    if name and " " not in name:
+        raise SpawnConfigError(f"{cfg.source}: fleet.params.{name}: {reason.partition(': ')[2] or reason} "
+                               f"(fleet.autopilot = {cfg.fleet.autopilot!r})")
+    raise SpawnConfigError(f"{cfg.source}: vehicle_sim would not start: {reason}")
+
+
 @dataclass
 class SpawnedFleet:
     processes: dict[int, subprocess.Popen[bytes]] = field(default_factory=dict)

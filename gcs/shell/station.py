@@ -59,7 +59,7 @@ from gcs.mavlink.link import DROP_LOG_INTERVAL_S, LinkConfig, LinkManager, Outgo
 from gcs.mavlink.trigger import ControlTrigger
 from gcs.shell.journal import Journal, RunStart
 from gcs.shell.rundir import RunDir, RunDirInUse, claim_run_dir
-from gcs.shell.spawn import SpawnedEmulator, SpawnedFleet
+from gcs.shell.spawn import SpawnConfigError, SpawnedEmulator, SpawnedFleet, check_vehicle_config
 from gcs.shell.tlog import TlogWriter
 from gcs.shell.udp import UdpLink
 
@@ -368,6 +368,11 @@ class GroundStation:
             if opts.out_commands == "any":
                 for addr in self._out_addrs:
                     self.link.accept_unsigned_from(addr)
+            if opts.spawn:
+                try:   # a bad [fleet.params] name is refused before anything is spawned or written
+                    check_vehicle_config(self.cfg)
+                except SpawnConfigError as exc:
+                    raise StartupError(str(exc)) from exc
             bus_task = self._open_bus(loop)
             log_dir = self._claim_log_dir()
             self.tlog = TlogWriter(log_dir / TLOG_NAME)

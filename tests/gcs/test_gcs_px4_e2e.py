@@ -91,3 +91,16 @@ def test_a_px4_refusing_to_arm_is_quoted_in_the_gcs_error(tmp_path: Path) -> Non
     assert ("vehicle 1 refused to arm: Arm auth: No response; Arming denied: Resolve system health failures "
             "first (MAV_CMD_COMPONENT_ARM_DISARM: MAV_RESULT_TEMPORARILY_REJECTED)") in error, error
     assert "retrying in" in out   # refused during start-up: retried first, as PX4 says TEMPORARILY_REJECTED
+
+
+@pytest.mark.e2e
+def test_an_ardupilot_parameter_for_px4_vehicles_fails_before_anything_is_spawned(tmp_path: Path) -> None:
+    config = tmp_path / "ardupilot_names.toml"
+    config.write_text(CONFIG.read_text().replace("MPC_ACC_HOR = 3.5", "WPNAV_ACCEL = 350.0"))
+    log_dir = tmp_path / "logs"
+    proc = _gcs(config, log_dir, timeout_s=60)
+    assert proc.returncode == 2, proc.stdout
+    last = proc.stdout.strip().splitlines()[-1]
+    assert last.startswith(f"gcs: error: {config}: fleet.params.WPNAV_ACCEL: unknown parameter"), proc.stdout
+    assert "px4" in last and "Traceback" not in proc.stdout
+    assert not log_dir.exists()   # nothing spawned, nothing written
