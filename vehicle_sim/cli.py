@@ -69,7 +69,8 @@ PX4_HELP = (
     "50-character chunks, only once a GCS HEARTBEAT was heard); OFFBOARD needs a setpoint within COM_OF_LOSS_T, "
     "its loss is a failsafe per COM_OBL_RC_ACT (no RC: NAV_RCL_ACT, Return by default; 'Failsafe activated'); "
     "NAV_TAKEOFF param7 AMSL (NaN: MIS_TAKEOFF_ALT) then Hold; NAV_LAND, RTL (cone altitude); auto-disarm "
-    "COM_DISARM_LAND / COM_DISARM_PRFLT; GCS loss NAV_DLL_ACT. The flight itself is this simulator's airframe and "
+    "COM_DISARM_LAND / COM_DISARM_PRFLT; GCS loss NAV_DLL_ACT after COM_DL_LOSS_T (Hold for COM_FAIL_ACT_T "
+    "first). The flight itself is this simulator's airframe and "
     "the paper's cascade (MPC_* limits map onto it; PX4's controllers and their gains are not modelled), nor are "
     "RC, missions, geofence, battery failsafes, SIH's sensor noise, the land detector's stages or the events "
     "protocol.")

@@ -36,6 +36,7 @@ class Px4Sim:
         self.mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
         self.got: list[M.MAVLink_message] = []
         self.streaming = False
+        self.gcs_alive = True
 
     def run(self, seconds: float) -> list[M.MAVLink_message]:
         out = []
@@ -47,7 +48,7 @@ class Px4Sim:
                 if self.streaming and i % 20 == 0:
                     self.send(self.mav.set_position_target_local_ned_encode(
                         0, 1, 1, M.MAV_FRAME_LOCAL_NED, 1479, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0))
-            if i % 400 == 0:
+            if i % 400 == 0 and self.gcs_alive:
                 self.send(self.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0))
         msgs = decode(out, GCS_ADDR)
         self.got += msgs
@@ -249,3 +250,27 @@ def test_cli_refuses_ardupilot_names_for_a_px4(tmp_path):
     assert r.returncode == 2
     assert "FS_GCS_ENABLE" in r.stderr and "px4" in r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_losing_the_ground_station_holds_then_lands_with_nav_dll_act():
+    s = Px4Sim(NAV_DLL_ACT=3)
+    s.airborne()
+    s.gcs_alive = False
+    s.run(10.5)                                   # COM_DL_LOSS_T 10 s
+    assert s.vehicle.nav is Nav.AUTO_LOITER and s.vehicle.failsafe is not None
+    s.run(3.0)
+    assert s.vehicle.nav is Nav.AUTO_LOITER       # Hold for COM_FAIL_ACT_T (5 s) first, as measured
+    s.run(3.0)
+    assert s.vehicle.nav is Nav.AUTO_LAND
+    assert s.vehicle.telemetry().system_status == M.MAV_STATE_CRITICAL
+
+
+def test_with_nav_dll_act_arming_needs_a_ground_station_heard():
+    s = Px4Sim(NAV_DLL_ACT=3)
+    s.gcs_alive = False
+    s.run(5.5)
+    assert s.heartbeat().system_status == M.MAV_STATE_UNINIT   # not ready without a GCS
+    r = s.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert s.results(r, 400) == [M.MAV_RESULT_TEMPORARILY_REJECTED]
+    s.hello()
+    assert s.results(s.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1), 400) == [M.MAV_RESULT_ACCEPTED]

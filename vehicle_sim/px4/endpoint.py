@@ -15,8 +15,8 @@ commands):
 - SET_POSITION_TARGET_LOCAL_NED: LOCAL_NED and BODY_NED only (else "SET_POSITION_TARGET_LOCAL_NED
   coordinate frame N unsupported"), no FORCE with acceleration, something to control; every valid
   one is offboard proof of life, flown only in OFFBOARD;
-- STATUSTEXT: an id per text, chunks of 50, only once a ground station's HEARTBEAT was heard
-  (``is_gcs_connected``), texts older than 5 s dropped;
+- STATUSTEXT: an id per text, chunks of 50, only while a ground station's HEARTBEAT is heard
+  (``is_gcs_connected``; here: within 5 s), texts older than 5 s dropped;
 - parameters: PX4's names, INT32 values encoded bytewise in the float field (as PX4's
   MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE), no banner before a list;
 - missions: an empty mission (PX4 has no home item 0).
@@ -43,6 +43,7 @@ from vehicle_sim.streams import StreamSchedule
 M = mavlink2
 MISSION_PLANNER_COMPONENT = M.MAV_COMP_ID_MISSIONPLANNER   # printRejectMode speaks only to this one
 STATUSTEXT_MAX_AGE_S = 5.0
+GCS_TIMEOUT_S = 5.0   # without a GCS HEARTBEAT for this long, texts are held (and dropped after 5 s)
 PX4_FRAMES = (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_NED)
 _I32 = struct.Struct("<i")
 _F32 = struct.Struct("<f")
@@ -104,7 +105,7 @@ class Px4Endpoint(Endpoint):
         self.px4 = vehicle
         self._texts = px4_messages.StatusTexts()
         self._pending: list[tuple[float, int, str]] = []
-        self._gcs_connected = False
+        self._gcs_heard_s = -math.inf   # is_gcs_connected: a GCS HEARTBEAT within GCS_TIMEOUT_S
         self._commands.pop(M.MAV_CMD_NAV_LOITER_UNLIM, None)
         self._commands.update({
             M.MAV_CMD_COMPONENT_ARM_DISARM: self._px4_arm_disarm,
@@ -142,7 +143,7 @@ class Px4Endpoint(Endpoint):
     def _queue_status_texts(self) -> None:
         now = self.px4.time_s
         self._pending += [(now, sev, text) for sev, text in self.vehicle.pop_status_texts()]
-        if not self._gcs_connected:
+        if now - self._gcs_heard_s > GCS_TIMEOUT_S:
             self._pending = [x for x in self._pending if now - x[0] < STATUSTEXT_MAX_AGE_S]
             return
         for _t, severity, text in self._pending:
@@ -158,7 +159,7 @@ class Px4Endpoint(Endpoint):
 
     def _on_heartbeat(self, msg: Message, peer: Peer, now_s: float) -> None:
         if msg.type == M.MAV_TYPE_GCS:
-            self._gcs_connected = True
+            self._gcs_heard_s = self.px4.time_s
             self.px4.gcs_heartbeat(msg.get_srcSystem())
 
     # --- setpoints ----------------------------------------------------------------------------

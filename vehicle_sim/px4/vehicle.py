@@ -17,14 +17,16 @@ failsafe/failsafe.cpp, framework.cpp; navigator/takeoff.cpp):
   Return); checks run for MAVLink arming even when forced (PX4: ``cmd.from_external || !forced``);
 - OFFBOARD: proof of life = any position/velocity/acceleration setpoint within COM_OF_LOSS_T (in any
   mode); when it stops while armed in OFFBOARD: failsafe per COM_OBL_RC_ACT (Position/Altitude/
-  Stabilized need RC: NAV_RCL_ACT instead: Return by default), at once ("Failsafe activated";
-  COM_FAIL_ACT_T's Hold is for a pilot to take over: none here); the failsafe clears (back to
-  OFFBOARD) when the setpoints come back;
+  Stabilized need RC: NAV_RCL_ACT instead: Return by default), at once ("Failsafe activated": a
+  mode fallback, no COM_FAIL_ACT_T Hold, as measured); the failsafe clears (back to OFFBOARD) when
+  the setpoints come back;
 - NAV_TAKEOFF: AUTO.TAKEOFF to param7 (AMSL; NaN: MIS_TAKEOFF_ALT above the current altitude), then
   AUTO.LOITER (COM_TAKEOFF_ACT 0); NAV_LAND: AUTO.LAND; RTL: AUTO.RTL (RTL_RETURN_ALT, RTL_LAND_DELAY);
 - auto-disarm COM_DISARM_LAND after landing, COM_DISARM_PRFLT without a takeoff; after a disarm the
   nav state returns to the last one chosen that does not prevent arming;
-- GCS link loss (NAV_DLL_ACT, COM_DL_LOSS_T): "Connection to ground station lost", then its action;
+- GCS link loss (NAV_DLL_ACT, COM_DL_LOSS_T): "Connection to ground station lost", Hold (CRITICAL)
+  for COM_FAIL_ACT_T, then its action (measured: Land 5 s after the Hold began); with NAV_DLL_ACT
+  set, arming needs a GCS heard first ("Preflight Fail: No connection to the GCS");
 - COM_ARM_AUTH_REQ = 1: the arm authorization (checked only when arming, so the pre-arm bit stays
   healthy) never gets an answer: "Arm auth: No response", then the arming denial.
 Not modelled: RC/manual control, missions, geofence, battery failsafes, PX4's own controllers
@@ -68,6 +70,7 @@ M = mavlink2
 ACCEPTED: int = M.MAV_RESULT_ACCEPTED
 REJECTED: int = M.MAV_RESULT_TEMPORARILY_REJECTED
 INFO: int = M.MAV_SEVERITY_INFO
+WARNING: int = M.MAV_SEVERITY_WARNING
 CRITICAL: int = M.MAV_SEVERITY_CRITICAL
 TAKEOFF_ALT_RAD_M = 0.8        # NAV_MC_ALT_RAD: an in-air takeoff is done this close to its altitude
 REJECT_TEXT_INTERVAL_S = 1.0   # printRejectMode: at most one "Switching to ..." per second
@@ -75,10 +78,12 @@ REJECT_TEXT_INTERVAL_S = 1.0   # printRejectMode: at most one "Switching to ..."
 
 @dataclass(frozen=True, slots=True)
 class Failsafe:
-    """An active failsafe: why, and what it ended in (a nav state, or None: disarmed)."""
+    """An active failsafe: why, what it ends in (a nav state, or None: disarmed), and when (before
+    that it holds: the datalink loss's COM_FAIL_ACT_T)."""
 
     cause: str                 # "offboard" | "datalink"
     action: Nav | None
+    act_at_s: float = -math.inf
 
 
 class Px4Vehicle:
@@ -173,6 +178,8 @@ class Px4Vehicle:
         return not (nav in NEEDS_OFFBOARD and not self.offboard_signal())
 
     def can_arm(self) -> bool:
+        if self.params["NAV_DLL_ACT"] and (self._gcs_heard_s is None or self._gcs_lost):
+            return False   # rcAndDataLinkCheck: "Preflight Fail: No connection to the GCS"
         return self.stage >= Stage.CHECKS_PASS and self.nav not in PREVENTS_ARMING and self.can_run(self.nav)
 
     def _say(self, severity: int, text: str, tab: bool = True) -> None:
@@ -223,6 +230,10 @@ class Px4Vehicle:
             if fs.cause == "offboard" and self.intent is Nav.OFFBOARD and self.offboard_signal(now):
                 self.failsafe = None                     # WhenConditionClears: back to the user's mode
                 self._enter(Nav.OFFBOARD)
+            elif fs.act_at_s != -math.inf and now >= fs.act_at_s:
+                self.failsafe = Failsafe(fs.cause, fs.action)
+                self._say(CRITICAL, "Failsafe activated")
+                self._act(fs.action)
             return
         if not self.inner.armed:
             return
@@ -238,11 +249,19 @@ class Px4Vehicle:
             self._say(INFO, "Connection to ground station lost")
             dll = int(p["NAV_DLL_ACT"])
             if dll and self.inner.armed and not self.landed:
-                self._start_failsafe("datalink", _link_loss_action(dll), now, p)
+                action = _link_loss_action(dll)
+                delay = p["COM_FAIL_ACT_T"]
+                if action is not Nav.AUTO_LOITER and delay > 0:
+                    # Measured (NAV_DLL_ACT 3): CRITICAL in Hold for COM_FAIL_ACT_T, then AUTO.LAND.
+                    self.failsafe = Failsafe("datalink", action, now + delay)
+                    self._say(CRITICAL, f"Failsafe activated: entering Hold for {round(delay)} seconds")
+                    self._enter(Nav.AUTO_LOITER)
+                else:
+                    self._start_failsafe("datalink", action, now, p)
 
     def _start_failsafe(self, cause: str, action: Nav | None, now: float, p: dict[str, float]) -> None:
-        # COM_FAIL_ACT_T's Hold first ("Failsafe activated: entering Hold for N seconds") is for a pilot
-        # who can take over; with no RC PX4 acts at once (measured: "Failsafe activated", Return).
+        # The offboard loss is a mode fallback: no COM_FAIL_ACT_T Hold first (measured: "Failsafe
+        # activated" and Return at once); the datalink loss has it (above).
         self.failsafe = Failsafe(cause, action)
         self._say(CRITICAL, "Failsafe activated")
         self._act(action)
@@ -338,6 +357,8 @@ class Px4Vehicle:
             return ACCEPTED
         auth_missing = bool(self.params["COM_ARM_AUTH_REQ"])   # systemCheck: only on an arming request
         if not self.can_arm() or auth_missing:
+            if self.params["NAV_DLL_ACT"] and (self._gcs_heard_s is None or self._gcs_lost):
+                self._say(WARNING, "Preflight Fail: No connection to the GCS", tab=False)
             if auth_missing and self.can_arm():
                 self._say(CRITICAL, "Arm auth: No response", tab=False)   # no authorizer (ArmAuthorization.cpp)
             self._say(CRITICAL, "Arming denied: Resolve system health failures first")
