@@ -247,6 +247,30 @@ def _finite(obj: Any) -> Any:
     return obj
 
 
+_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
+
+
+def _json_value(obj: Any) -> Any:
+    """``_finite(asdict(obj))`` in one pass without copies (what ``to_json`` serialises): a
+    dataclass becomes a dict of its fields, tuples lists, NaN and infinities null. At 100
+    vehicles and 10 Hz, ``asdict``'s deep copies were most of the bus publisher's CPU."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if obj is None or isinstance(obj, (str, int)):
+        return obj
+    cls = type(obj)
+    names = _FIELD_NAMES.get(cls)
+    if names is None and is_dataclass(obj) and not isinstance(obj, type):
+        names = _FIELD_NAMES[cls] = tuple(f.name for f in fields(obj))
+    if names is not None:
+        return {n: _json_value(getattr(obj, n)) for n in names}
+    if isinstance(obj, dict):
+        return {k: _json_value(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_value(v) for v in obj]
+    return obj
+
+
 class _Payload:
     """Mixin: ``to_json()`` / ``from_json()`` / ``to_dict()`` / ``from_dict()`` with ``"v": 1``."""
 
@@ -257,7 +281,7 @@ class _Payload:
         return {"v": SCHEMA_VERSION, **d}
 
     def to_json(self) -> str:
-        return json.dumps(_finite(self.to_dict()), separators=(",", ":"), allow_nan=False)
+        return json.dumps({"v": SCHEMA_VERSION, **_json_value(self)}, separators=(",", ":"), allow_nan=False)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Self:

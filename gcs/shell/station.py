@@ -66,6 +66,7 @@ from gcs.shell.udp import UdpLink
 logger = logging.getLogger(__name__)
 
 WALL_HEARTBEAT_TIMEOUT_S = 3.5  # QGC's comm-lost time, in wall seconds
+STREAM_MIN_STALE_S = 1.0  # wall seconds without a requested message before it is requested again
 PROGRESS_EVERY_S = 5.0  # sim seconds between status lines
 TLOG_NAME = "flight.tlog"
 QUIT_LAND = "land"  # the TUI's "land and quit" (App.exit("land")); also the default with anything airborne
@@ -135,6 +136,11 @@ class MissionStack:
         link = LinkManager(LinkConfig(own_system=cfg.gcs.sysid,
                                       heartbeat_timeout_s=WALL_HEARTBEAT_TIMEOUT_S * slow,
                                       drop_log_interval_s=DROP_LOG_INTERVAL_S * slow,
+                                      # A stream is asked for again only after a quiet second: on a
+                                      # loaded machine 3 periods (150 ms at 20 Hz) pass without a
+                                      # message often, and 100 vehicles' re-requests (~500/s) and
+                                      # their ACKs then crowded out the telemetry.
+                                      stream_min_stale_s=STREAM_MIN_STALE_S * slow,
                                       # Only the configured vehicles are vehicles: a stranger
                                       # (spoofed sysid, another fleet) gets nothing back.
                                       vehicle_sysids=frozenset(v.sysid for v in cfg.fleet.vehicles),

@@ -187,3 +187,24 @@ def test_hostile_command_payloads_get_a_clear_error_never_a_traceback():
         _Req.from_json(_json.dumps(bad))
     with _pytest.raises(_SchemaError, match="longer than"):
         _Req.from_json(_json.dumps({"v": 1, "verb": "set_mode", "mode": "x" * 1000}))
+
+
+def test_to_json_is_the_finite_asdict_it_always_was():
+    """``to_json`` serialises in one pass (no ``asdict`` copies): byte for byte what
+    ``_finite(to_dict())`` gives, NaN and infinities as null, tuples as lists, nested payloads."""
+    from gcs.bus.schema import _finite
+
+    nan, inf = float("nan"), float("inf")
+    payloads = [
+        vehicle(), vehicle(n_m=nan, battery_pct=inf, link=LinkInfo(rate_hz=nan, loss_pct=-inf, last_heard_s=None,
+                                                                     rtt_ms=nan)),
+        FormationStatus(t_s=3.0, phase="fly", leader=1, shape="vee", elapsed_s=nan, rms_m=inf,
+                        followers=[FollowerStatus(2, nan, -0.2, 0.01, True, 0.3, 5.0, nan),
+                                   FollowerStatus(3, 0.5, 0.2, 0)]),
+        Event(t_s=1.0, kind="statustext", text="PreArm: GPS", severity=4, sysid=2),
+        CommandRequest("set_shape", offsets=[(5.0, 5.0), (-5.0, -5.0)], source="tui"),
+        CommandReply(ok=False, verb="arm", sysid=1, error="PreArm failed"),
+    ]
+    for p in payloads:
+        old = json.dumps(_finite(p.to_dict()), separators=(",", ":"), allow_nan=False)
+        assert p.to_json() == old
