@@ -29,6 +29,8 @@ logger = logging.getLogger(__name__)
 
 DEFAULT_TICK_S = 0.02
 TCP_RECONNECT_S = 1.0  # between connection attempts (mavutil's reconnect_delay; MAVProxy retries too)
+RCVBUF_BYTES = 4 << 20  # the listener's receive buffer (the kernel caps it at net.core.rmem_max): 100 vehicles
+# send ~4000 datagrams/s, ~1 KB of buffer each; the default 208 KB overflowed in a 50 ms stall
 TCP_MAX_BUFFERED_BYTES = 1 << 20  # a peer that stops reading loses our bytes past this, like a datagram
 
 # Drop-log kinds of this shell (the codec's and the link's are in gcs.mavlink).
@@ -171,6 +173,12 @@ class UdpLink(asyncio.DatagramProtocol):
     ) -> UdpLink:
         loop = asyncio.get_running_loop()
         _, proto = await loop.create_datagram_endpoint(lambda: cls(link, **kw), local_addr=(host, port))
+        sock = proto.transport.get_extra_info("socket") if proto.transport is not None else None
+        if sock is not None:
+            try:  # a fleet's burst while the loop is busy must wait in the kernel, not be dropped there
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+            except OSError as exc:  # not fatal: the default buffer
+                logger.debug("cannot set SO_RCVBUF to %d: %s", RCVBUF_BYTES, exc)
         proto._ticker = loop.create_task(proto._tick_forever(tick_s), name="gcs link ticker")
         proto._ticker.add_done_callback(_log_task_death)
         return proto
