@@ -3,7 +3,8 @@
 Each test runs with ``SKEIN_TEST_TOKEN`` set to a value of its own; the processes it starts (and
 theirs: a gcs's spawned ``vehicle_sim``, which run in their own sessions and outlive a SIGKILLed
 gcs) inherit it. After the test, any process still carrying the token is sent SIGTERM, then
-SIGKILL, and the test gets a ``LeftRunning`` warning naming them (listed by ``-ra``), so a leak
+SIGKILL, and the test gets a ``LeftRunning`` warning (a process that exits by itself within
+``GRACE_S`` is not one) naming them (listed by ``-ra``), so a leak
 is seen and never piles up over a suite run.
 """
 
@@ -21,6 +22,7 @@ from pathlib import Path
 import pytest
 
 TOKEN_ENV = "SKEIN_TEST_TOKEN"
+GRACE_S = 2.0  # a process still exiting when the test ends is not a leak
 
 
 class LeftRunning(UserWarning):
@@ -82,6 +84,10 @@ def _own_processes(request: pytest.FixtureRequest) -> Iterator[None]:
         else:
             os.environ[TOKEN_ENV] = before
         left = _carrying(token)
+        deadline = time.monotonic() + GRACE_S  # what the test just told to stop (tmux kill-server) may still be exiting
+        while left and time.monotonic() < deadline:
+            time.sleep(0.05)
+            left = _carrying(token)
         if left:
             _stop(sorted(left))
             warnings.warn(LeftRunning(f"{request.node.nodeid} left {len(left)} process(es) running, stopped now: "
