@@ -35,7 +35,7 @@ import functools
 import logging
 import math
 import time
-from collections import Counter, deque
+from collections import Counter, OrderedDict, deque
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -173,6 +173,9 @@ class _PendingDrops:
     error: BaseException | None = None
 
 
+OTHER_SOURCES = "other sources"  # the DropLog key of peers beyond its cap (a flood of addresses)
+
+
 class DropLog:
     """Rate-limited log lines for dropped or failing packets, keyed by (peer, kind). Sans-IO.
 
@@ -182,19 +185,40 @@ class DropLog:
     once their interval has passed. A kind whose name ends in "error" is a failure (a handler or
     the parser raised), the others are dropped packets; a failure's traceback is attached when
     DEBUG is enabled. ``totals`` counts everything noted, logged or not.
+
+    Bounded against a flood of source addresses: at most ``max_keys`` (peer, kind) pairs are
+    tracked (the most recent); the rest count under ``(OTHER_SOURCES, kind)``; and at most
+    ``max_lines`` lines are logged per ``interval_s`` in all: the lines over that budget are
+    counted and said in one line when the interval has passed.
     """
 
-    def __init__(self, interval_s: float = DROP_LOG_INTERVAL_S, log: logging.Logger = logger) -> None:
+    def __init__(self, interval_s: float = DROP_LOG_INTERVAL_S, log: logging.Logger = logger, *,
+                 max_keys: int = 1024, max_lines: int = 20) -> None:
         self.interval_s = interval_s
         self.log = log
+        self.max_keys = max_keys
+        self.max_lines = max_lines
         self.totals: Counter[tuple[PeerId, str]] = Counter()
         self.lines = 0
+        self.suppressed = 0  # lines not logged because of the budget, in all
         self._pending: dict[tuple[PeerId, str], _PendingDrops] = {}
-        self._last_line_s: dict[tuple[PeerId, str], float] = {}
+        self._last_line_s: OrderedDict[tuple[PeerId, str], float] = OrderedDict()
+        self._budget_since_s = -math.inf
+        self._budget_used = 0
+        self._budget_skipped = 0
+        self._budget_skipped_keys: set[tuple[PeerId, str]] = set()
+
+    def _key(self, peer_id: PeerId, kind: str) -> tuple[PeerId, str]:
+        key = (peer_id, kind)
+        if key in self._last_line_s or key in self._pending:
+            return key
+        if len(self._last_line_s) + len(self._pending) >= self.max_keys:
+            return (OTHER_SOURCES, kind)
+        return key
 
     def note(self, peer_id: PeerId, kind: str, now_s: float, *, count: int = 1, detail: str = "",
              error: BaseException | None = None, level: int | None = None) -> None:
-        key = (peer_id, kind)
+        key = self._key(peer_id, kind)
         self.totals[key] += count
         pending = self._pending.get(key)
         if pending is None:
@@ -207,9 +231,38 @@ class DropLog:
         self._emit_if_due(key, now_s)
 
     def flush(self, now_s: float) -> None:
-        """Log the waiting counts whose interval has passed."""
+        """Log the waiting counts whose interval has passed (and forget the quiet peers' times)."""
         for key in list(self._pending):
             self._emit_if_due(key, now_s)
+        self._spend(now_s, 0)
+        while self._last_line_s:  # the oldest first: a line older than the interval changes nothing
+            key, t = next(iter(self._last_line_s.items()))
+            if now_s - t < self.interval_s or key in self._pending:
+                break
+            del self._last_line_s[key]
+        if len(self.totals) > 4 * self.max_keys:  # fold the totals of forgotten sources
+            for key in [k for k in self.totals if k not in self._last_line_s and k[0] != OTHER_SOURCES]:
+                self.totals[(OTHER_SOURCES, key[1])] += self.totals.pop(key)
+
+    def _spend(self, now_s: float, lines: int) -> bool:
+        """Take ``lines`` from this interval's budget; False if over it. A new interval first says
+        what the last one suppressed."""
+        if now_s - self._budget_since_s >= self.interval_s:
+            if self._budget_skipped:
+                self.log.warning("drop log: %d more line%s suppressed in the last %.1f s (%d source/kind pairs; "
+                                 "counted in the totals)", self._budget_skipped, "s" if self._budget_skipped != 1
+                                 else "", now_s - self._budget_since_s, len(self._budget_skipped_keys))
+                self.lines += 1
+            self._budget_since_s, self._budget_used, self._budget_skipped = now_s, 0, 0
+            self._budget_skipped_keys = set()
+        if lines == 0:
+            return True
+        if self._budget_used + lines > self.max_lines:
+            self._budget_skipped += lines
+            self.suppressed += lines
+            return False
+        self._budget_used += lines
+        return True
 
     def _emit_if_due(self, key: tuple[PeerId, str], now_s: float) -> None:
         last_s = self._last_line_s.get(key)
@@ -217,7 +270,11 @@ class DropLog:
             return
         pending = self._pending.pop(key)
         self._last_line_s[key] = now_s
+        self._last_line_s.move_to_end(key)
         if not self.log.isEnabledFor(pending.level):
+            return
+        if not self._spend(now_s, 1):
+            self._budget_skipped_keys.add(key)
             return
         peer_id, kind = key
         n = pending.count
