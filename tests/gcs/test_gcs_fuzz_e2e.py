@@ -12,7 +12,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 
-from bench_fuzz import fuzz  # noqa: E402
+from bench_fuzz import fuzz
 
 pytestmark = pytest.mark.e2e
 

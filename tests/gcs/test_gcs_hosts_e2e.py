@@ -33,7 +33,7 @@ from gcs.shell.spawn import vehicle_command
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 WATCH = Path(__file__).with_name("watch_airborne.py")
-SPEEDUP = 5.0
+SPEEDUP = 4.0
 HOSTS = ("va", "vb", "gc", "ob")  # vehicles-a, vehicles-b, gcs, observer: host i has 10.R.0.(i+1)
 
 
@@ -125,6 +125,8 @@ def test_v5_formation_across_four_hosts_with_an_observer_through_a_router(net: H
     (tmp_path / "users.txt").write_text("gcs:station-secret\nviewer:viewer-secret\n")
     (tmp_path / "gcs.txt").write_text("gcs:station-secret\n")
     (tmp_path / "viewer.txt").write_text("viewer:viewer-secret\n")
+    for secret in ("users.txt", "gcs.txt", "viewer.txt"):
+        (tmp_path / secret).chmod(0o600)
     procs: list[subprocess.Popen[str]] = []
     try:
         r = net.popen("ob", [sys.executable, "-m", "gcs.cli", "router", "--listen", router,

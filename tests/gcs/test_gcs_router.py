@@ -66,10 +66,12 @@ async def test_behind_an_authenticating_router_observers_only_watch_and_stranger
     from gcs.bus.auth import BusAuth
 
     (tmp_path / "users.txt").write_text("gcs:g-secret\nops:o-secret\nviewer:v-secret\nidle:i-secret\n")
+    (tmp_path / "users.txt").chmod(0o600)
     creds = {}
     for user in ("gcs", "ops", "viewer", "idle"):
         creds[user] = tmp_path / f"{user}.txt"
         creds[user].write_text(f"{user}:{user[0]}-secret\n")
+        creds[user].chmod(0o600)
     port = free_tcp_port()
     router = f"tcp/127.0.0.1:{port}"
     r = subprocess.Popen([sys.executable, "-m", "gcs.cli", "router", "--listen", f"tcp/0.0.0.0:{port}",
@@ -78,7 +80,8 @@ async def test_behind_an_authenticating_router_observers_only_watch_and_stranger
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         assert r.stdout is not None
-        assert "routing on" in r.stdout.readline()
+        first = r.stdout.readline()
+        assert "routing on" in first, first
         # The station: its own bus on loopback (no auth there), logged in to the router as "gcs".
         station_auth = BusAuth(credentials_file=str(creds["gcs"]))
         async with station_bus(f"tcp/127.0.0.1:{free_tcp_port()}", station_auth, connect=(router,)) as (_bus, sink):

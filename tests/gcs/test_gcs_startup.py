@@ -72,7 +72,8 @@ def _refused(args: list[str], cwd: Path) -> str:
 
 
 def _snapshot(d: Path) -> dict[str, tuple[int, int]]:
-    return {p.name: (p.stat().st_size, p.stat().st_mtime_ns) for p in sorted(d.iterdir())}
+    # ticks.f64 is the live first run's own: it grows with every control tick (gcs.shell.journal)
+    return {p.name: (p.stat().st_size, p.stat().st_mtime_ns) for p in sorted(d.iterdir()) if p.name != "ticks.f64"}
 
 
 @pytest.mark.e2e
