@@ -485,8 +485,19 @@ class Px4Vehicle:
         else:
             status = M.MAV_STATE_STANDBY if stage >= Stage.CHECKS_PASS and self.can_arm() else M.MAV_STATE_UNINIT
         position = stage >= Stage.POSITION
+        # EXTENDED_SYS_STATE.hpp: ON_GROUND while the land detector says landed (a take-off spooling up
+        # too), TAKEOFF / LANDING only in the air with that kind of setpoint, else IN_AIR.
+        if self.inner.landed:
+            landed_state = M.MAV_LANDED_STATE_ON_GROUND
+        elif self.nav is Nav.AUTO_TAKEOFF:
+            landed_state = M.MAV_LANDED_STATE_TAKEOFF
+        elif self.nav in (Nav.AUTO_LAND, Nav.DESCEND, Nav.AUTO_PRECLAND) or self._rtl_landing:
+            landed_state = M.MAV_LANDED_STATE_LANDING
+        else:
+            landed_state = M.MAV_LANDED_STATE_IN_AIR
         return _replace_telemetry(
-            t, mode=custom_mode(self.nav), system_status=status, failsafe=self.failsafe is not None,
+            t, landed_state=landed_state, mode=custom_mode(self.nav), system_status=status,
+            failsafe=self.failsafe is not None,
             prearm_ok=stage >= Stage.READY and self.can_arm(), position_ok=position, origin_set=stage >= Stage.MAVLINK,
             gps_fix_type=M.GPS_FIX_TYPE_3D_FIX if position else M.GPS_FIX_TYPE_NO_FIX,
             satellites=t.satellites if position else 0,
