@@ -109,6 +109,7 @@ class VehicleProxy:
         self.ack_count = 0
         self.clock_offset_s: float | None = None  # our clock − time_boot_ms, minimum seen
         self.state_cache: tuple[Message, LocalTangentPlane, FormationState] | None = None  # Fleet.state's
+        self._hb_cache: tuple[Message | None, AutopilotAdapter | None, tuple[str, bool]] | None = None
         self._dispatch: dict[str, Callable[[Message, float], None]] = {
             "HEARTBEAT": self._on_heartbeat,
             "GLOBAL_POSITION_INT": self._on_global_position_int,
@@ -222,11 +223,23 @@ class VehicleProxy:
 
     @property
     def mode_name(self) -> str:
-        if self.heartbeat is None:
-            return "-"
-        if self.adapter is None:
-            return f"MODE_{self.heartbeat.custom_mode}"
-        return self.adapter.heartbeat_mode_name(self.heartbeat)
+        return self._heartbeat_decoded()[0]
+
+    def _heartbeat_decoded(self) -> tuple[str, bool]:
+        """(mode name, in velocity control) of the last HEARTBEAT, decoded once per HEARTBEAT
+        (the control tick asks for them for every vehicle 20 times a second)."""
+        hb, adapter = self.heartbeat, self.adapter
+        cached = self._hb_cache
+        if cached is not None and cached[0] is hb and cached[1] is adapter:
+            return cached[2]
+        if hb is None:
+            out = ("-", False)
+        elif adapter is None:
+            out = (f"MODE_{hb.custom_mode}", False)
+        else:
+            out = (adapter.heartbeat_mode_name(hb), bool(adapter.in_velocity_control(hb)))
+        self._hb_cache = (hb, adapter, out)
+        return out
 
     @property
     def landed_state_name(self) -> str:
@@ -236,9 +249,7 @@ class VehicleProxy:
 
     @property
     def in_velocity_control(self) -> bool:
-        return self.adapter is not None and self.heartbeat is not None and self.adapter.in_velocity_control(
-            self.heartbeat
-        )
+        return self._heartbeat_decoded()[1]
 
     @property
     def home(self) -> Geodetic | None:
@@ -332,6 +343,10 @@ class Fleet:
         proxy.update(msg, now_s)
         if proxy.sysid == self.leader_sysid and not self.reference_locked:
             self._update_reference(proxy)
+        if msg is proxy.global_position and self.plane is not None:
+            # Converted to the formation frame as it arrives, not in the control tick: the tick
+            # (run the moment the leader's sample is in) then only reads it.
+            self.state(proxy.sysid)
 
     def _update_reference(self, leader: VehicleProxy) -> None:
         # The leader's HOME_POSITION; until it comes, where the leader was first heard.

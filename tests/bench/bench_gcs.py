@@ -115,6 +115,7 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False) -> dict[
     latencies: list[float] = []
     own_ages: list[float] = []
     steps: list[float] = []
+    steps_cpu: list[float] = []  # the same in CPU time (what other load on the machine does not inflate)
     last_sp: dict[int, float] = {}
     sp_gaps: dict[int, list[float]] = {s: [] for s in peers}
     rx_msgs = 0
@@ -126,7 +127,7 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False) -> dict[
 
     def control(t: float, by_telemetry: bool) -> None:
         trigger.ran(t, by_telemetry=by_telemetry)
-        c0 = time.perf_counter()
+        c0, k0 = time.perf_counter(), time.thread_time()
         setpoints = driver.tick(t)
         gcs_send(link.data_to_send())
         measuring = fly_t0 is not None
@@ -144,6 +145,7 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False) -> dict[
         gcs_send(link.data_to_send())
         if measuring:
             steps.append(time.perf_counter() - c0)
+            steps_cpu.append(time.thread_time() - k0)
             ticks_by["telemetry" if by_telemetry else "timer"] += 1
 
     while True:
@@ -229,6 +231,7 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False) -> dict[
         "own_age_p50_ms": pct(own_ages, 0.5) * 1e3,
         "step_p50_ms": pct(steps, 0.5) * 1e3,
         "step_p99_ms": pct(steps, 0.99) * 1e3,
+        "step_cpu_p50_ms": pct(steps_cpu, 0.5) * 1e3,
         "sp_rate_hz": n_sp / (len(sp_gaps) * wall),
         "worst_gap_p99_ms": worst_gap * 1e3,
         "by_telemetry": ticks_by["telemetry"],
@@ -260,12 +263,13 @@ def table(rows: list[dict[str, float]], fly_s: float, timer_only: bool) -> str:
            else "control on the leader's fresh telemetry (20 Hz max, timer fallback)")
     lines = [f"gcs core over UDP loopback, {fly_s:g} s of FLY per row (wall clock, {how})",
              f"{'vehicles':>8} {'lat p50':>8} {'lat p99':>8} {'own age':>8} {'step p50':>9} {'step p99':>9} "
-             f"{'sp rate':>8} {'gap p99':>8} {'ticks':>11} {'msgs/s':>8} {'capacity':>11}",
-             f"{'':>8} {'ms':>8} {'ms':>8} {'p50 ms':>8} {'ms':>9} {'ms':>9} {'Hz':>8} {'worst ms':>8} "
+             f"{'step CPU':>9} {'sp rate':>8} {'gap p99':>8} {'ticks':>11} {'msgs/s':>8} {'capacity':>11}",
+             f"{'':>8} {'ms':>8} {'ms':>8} {'p50 ms':>8} {'ms':>9} {'ms':>9} {'p50 ms':>9} {'Hz':>8} {'worst ms':>8} "
              f"{'tel/timer':>11} {'handled':>8} {'msgs/CPU-s':>11}"]
     for r in rows:
         lines.append(f"{r['n']:>8} {r['lat_p50_ms']:>8.2f} {r['lat_p99_ms']:>8.2f} {r['own_age_p50_ms']:>8.1f} "
-                     f"{r['step_p50_ms']:>9.3f} {r['step_p99_ms']:>9.3f} {r['sp_rate_hz']:>8.2f} "
+                     f"{r['step_p50_ms']:>9.3f} {r['step_p99_ms']:>9.3f} {r['step_cpu_p50_ms']:>9.3f} "
+                     f"{r['sp_rate_hz']:>8.2f} "
                      f"{r['worst_gap_p99_ms']:>8.1f} {r['by_telemetry']:>5}/{r['by_timer']:<5} "
                      f"{r['msgs_per_s']:>8.0f} {r['capacity_msgs_per_cpu_s']:>11.0f}")
     lines.append("lat = setpoint sendto() − receipt of the leader's newest GLOBAL_POSITION_INT; own age = the same "
