@@ -144,13 +144,19 @@ def test_message_rate_and_last_heard():
     assert link.message_rate_hz(1, 10.0) == 0.0
 
 
-def test_heartbeat_1hz_to_every_peer_as_gcs():
+def test_heartbeat_2hz_to_every_peer_as_gcs_on_a_grid_that_does_not_drift():
     link = _quiet_link()
     link.add_peer("udpout")
     link.receive("A", heartbeat(fake_vehicle(1)), 0.0)
-    sent = link.tick(0.0) + link.tick(0.5) + link.tick(0.99) + link.tick(1.0)
+    sent = link.tick(0.0) + link.tick(0.25) + link.tick(0.49) + link.tick(0.5)
     hbs = [(o.peer_id, m) for o in sent for m in decode(o.data) if m.get_type() == "HEARTBEAT"]
     assert sorted(p for p, _ in hbs) == ["A", "A", "udpout", "udpout"]
+    # Ticks at 20 Hz that come a little late do not push the grid: 20 s give 40 HEARTBEATs each.
+    t, n = 0.5, 0
+    while t < 20.45:
+        t += 0.05 + 0.004  # late ticks
+        n += sum(1 for o in link.tick(t) for m in decode(o.data) if m.get_type() == "HEARTBEAT" and o.peer_id == "A")
+    assert n in (round((t - 0.5) / 0.5) - 1, round((t - 0.5) / 0.5)), (n, t)
     _, msg = hbs[0]
     assert (msg.type, msg.autopilot) == (mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID)
 
