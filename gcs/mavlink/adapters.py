@@ -175,6 +175,8 @@ class AutopilotAdapter(ABC):
     setpoint_prestream: SetpointPrestream
     # The first COMMAND_ACK of DO_SET_MODE is provisional: the autopilot's own result may follow.
     provisional_mode_ack: bool = False
+    # The autopilot may answer a command after the ground station's retries gave up.
+    late_acks: bool = False
     velocity_mode_name: str  # the mode ``velocity_control_mode`` asks for, for messages
 
     def __init__(self, setpoint_frame: SetpointFrame = SetpointFrame.LOCAL_NED) -> None:
@@ -359,6 +361,9 @@ class PX4Adapter(AutopilotAdapter):
     # send_ack left true), then the commander sends its own result, e.g. TEMPORARILY_REJECTED with
     # "Switching to Offboard is currently not available" (both seen on PX4 SITL's wire).
     provisional_mode_ack = True
+    # PX4 queues commands: with arm authorization (COM_ARM_AUTH_REQ) each ARM is answered ~2 s later
+    # (after COM_ARM_AUTH_TO), one after the other (measured on SITL): wait for such a late answer.
+    late_acks = True
 
     def prearm_ok(self, sys_status: Message) -> bool | None:
         """PX4 (mavlink streams/SYS_STATUS.hpp) sets PREARM_CHECK only in ``_health``, never in

@@ -165,7 +165,8 @@ class MissionDriver:
             # (the ACK completes the transaction inside LinkManager.receive, before the fleet's turn),
             # and, for a command never acknowledged, the HEARTBEAT that shows whether it took effect.
             def build(now: float) -> CommandResult | None:
-                if accepted and spec is not None and self._provisional(proxy, spec):
+                ok, result_code, why = accepted, code, detail
+                if ok and spec is not None and self._provisional(proxy, spec):
                     # PX4: the first ACK of DO_SET_MODE is its MAVLink receiver's; the commander's follows.
                     refused = [r for r in proxy.acks_after(acks_before + 1, spec.command)
                                if r != mavlink2.MAV_RESULT_ACCEPTED]
@@ -177,21 +178,31 @@ class MissionDriver:
                     if (not confirmed_by_telemetry(proxy, cmd.action, spec)
                             and now - finished_s < MODE_CONFIRM_WAIT_S):
                         return None   # neither the HEARTBEAT nor the commander's answer yet
-                if not accepted and code is None and spec is not None:
+                if not ok and result_code is None and spec is not None:
                     if confirmed_by_telemetry(proxy, cmd.action, spec):
                         return CommandResult(cmd.cmd_id, cmd.sysid, cmd.action, True, command,
                                              "no COMMAND_ACK, but the vehicle's telemetry shows it done")
-                    if proxy.last_heartbeat_s <= finished_s and now - finished_s < CONFIRM_WAIT_S:
-                        return None  # wait for the next HEARTBEAT before calling it lost
-                if (not accepted and code in RETRYABLE_RESULTS and spec is not None
+                    late = proxy.acks_after(acks_before, spec.command)
+                    if late:
+                        # Answered after the transaction gave up: PX4 queues commands and answers an
+                        # ARM only after its arm authorization's timeout (~2 s, measured on SITL).
+                        result_code = late[0]
+                        ok = result_code == mavlink2.MAV_RESULT_ACCEPTED
+                        why = f"{result_name(result_code)} (after the retries)"
+                    elif ((proxy.last_heartbeat_s <= finished_s or (proxy.adapter is not None
+                                                                     and proxy.adapter.late_acks))
+                          and now - finished_s < CONFIRM_WAIT_S):
+                        return None  # wait for the next HEARTBEAT (or a late COMMAND_ACK) before calling it lost
+                if (not ok and result_code in RETRYABLE_RESULTS and spec is not None
                         and confirmed_by_telemetry(proxy, cmd.action, spec)):
                     # Refused because it is already done: the ACK of an earlier attempt was lost on a
                     # bad link (ArduPilot answers FAILED to a take-off when already flying).
                     return CommandResult(cmd.cmd_id, cmd.sysid, cmd.action, True, command,
-                                         f"{detail}, but the vehicle's telemetry shows it done")
-                said = None if accepted or code is None else self._said_since(cmd.sysid, texts_before)
-                return CommandResult(cmd.cmd_id, cmd.sysid, cmd.action, accepted, command, detail, code,
-                                     said=said, retryable=code in RETRYABLE_RESULTS)
+                                         f"{why}, but the vehicle's telemetry shows it done")
+                # The vehicle's reason, also for a command it never answered (it may have said why).
+                said = None if ok else self._said_since(cmd.sysid, texts_before)
+                return CommandResult(cmd.cmd_id, cmd.sysid, cmd.action, ok, command, why, result_code,
+                                     said=said, retryable=result_code in RETRYABLE_RESULTS)
 
             self._results.append(build)
 

@@ -12,6 +12,8 @@ commands):
   NAV_LAND, NAV_RETURN_TO_LAUNCH; refusals are TEMPORARILY_REJECTED with PX4's STATUSTEXT;
   REQUEST_PROTOCOL_VERSION is answered; NAV_LOITER_UNLIM is not a commander command (UNSUPPORTED);
   SET_MESSAGE_INTERVAL for a message it cannot send: FAILED (measured: EKF_STATUS_REPORT);
+- COM_ARM_AUTH_REQ = 1 (no authorizer): each ARM answered TEMPORARILY_REJECTED 2 × COM_ARM_AUTH_TO
+  later, one after the other, with "Arm auth: No response" (as measured);
 - SET_POSITION_TARGET_LOCAL_NED: LOCAL_NED and BODY_NED only (else "SET_POSITION_TARGET_LOCAL_NED
   coordinate frame N unsupported"), no FORCE with acceleration, something to control; every valid
   one is offboard proof of life, flown only in OFFBOARD;
@@ -43,6 +45,7 @@ from vehicle_sim.streams import StreamSchedule
 M = mavlink2
 MISSION_PLANNER_COMPONENT = M.MAV_COMP_ID_MISSIONPLANNER   # printRejectMode speaks only to this one
 STATUSTEXT_MAX_AGE_S = 5.0
+DENIED = "Arming denied: Resolve system health failures first"
 GCS_TIMEOUT_S = 5.0   # without a GCS HEARTBEAT for this long, texts are held (and dropped after 5 s)
 PX4_FRAMES = (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_NED)
 _I32 = struct.Struct("<i")
@@ -106,6 +109,8 @@ class Px4Endpoint(Endpoint):
         self._texts = px4_messages.StatusTexts()
         self._pending: list[tuple[float, int, str]] = []
         self._gcs_heard_s = -math.inf   # is_gcs_connected: a GCS HEARTBEAT within GCS_TIMEOUT_S
+        self._scheduled: list[tuple[float, Message | None, tuple[int, str] | None, Peer]] = []
+        self._arm_busy_until_s = -math.inf
         self._commands.pop(M.MAV_CMD_NAV_LOITER_UNLIM, None)
         self._commands.update({
             M.MAV_CMD_COMPONENT_ARM_DISARM: self._px4_arm_disarm,
@@ -131,7 +136,19 @@ class Px4Endpoint(Endpoint):
         if not self._mavlink_up():
             self.px4.pop_status_texts()
             return []
+        due = [x for x in self._scheduled if x[0] <= now_s + 1e-9]
+        if due:
+            self._scheduled = [x for x in self._scheduled if x[0] > now_s + 1e-9]
+            for _t, msg, text, peer in due:
+                if text is not None:
+                    self.px4._say(text[0], text[1], tab=text[1].startswith("Arming"))
+                    self._queue_status_texts()
+                if msg is not None:
+                    self._reply(msg, peer)
         return super().tick(now_s)
+
+    def next_due_s(self) -> float:
+        return min(super().next_due_s(), min((x[0] for x in self._scheduled), default=math.inf))
 
     # --- streams, texts, missions -------------------------------------------------------------
     def _new_schedule(self, channel: int) -> StreamSchedule:
@@ -184,6 +201,30 @@ class Px4Endpoint(Endpoint):
 
     # --- commands -----------------------------------------------------------------------------
     def _run_command(self, cmd: Command, peer: Peer, now_s: float) -> None:
+        if (cmd.command == M.MAV_CMD_COMPONENT_ARM_DISARM and cmd.params[0] == 1
+                and self.px4.params["COM_ARM_AUTH_REQ"] and not self.px4.armed and self.px4.can_arm()):
+            self._arm_without_authorizer(cmd, peer, now_s)
+            return
+        self._run_mode_or_other(cmd, peer, now_s)
+
+    def _arm_without_authorizer(self, cmd: Command, peer: Peer, now_s: float) -> None:
+        """COM_ARM_AUTH_REQ with no authorizer, as measured on PX4 SITL: each arm (retries too, one
+        after the other) waits COM_ARM_AUTH_TO, says "Arm auth: No response", waits again, says it
+        again and is answered TEMPORARILY_REJECTED, then "Arming denied: Resolve system health
+        failures first"."""
+        self.stats.commands += 1
+        t = self.px4.params["COM_ARM_AUTH_TO"]
+        start = max(now_s, self._arm_busy_until_s)
+        self._arm_busy_until_s = start + 2.0 * t
+        crit = M.MAV_SEVERITY_CRITICAL
+        ack = M.MAVLink_command_ack_message(cmd.command, M.MAV_RESULT_TEMPORARILY_REJECTED, 0, 0, cmd.src_system,
+                                            cmd.src_component)
+        self._scheduled += [(start + t, None, (crit, "Arm auth: No response"), peer),
+                            (start + 2.0 * t, None, (crit, "Arm auth: No response"), peer),
+                            (start + 2.0 * t, ack, None, peer),
+                            (start + 2.0 * t + 0.05, None, (crit, DENIED), peer)]
+
+    def _run_mode_or_other(self, cmd: Command, peer: Peer, now_s: float) -> None:
         """DO_SET_MODE is acknowledged twice, as PX4 does (measured): the MAVLink receiver ACCEPTs
         it at once (mavlink_receiver.cpp: DO_SET_MODE is published with ``send_ack`` left true),
         then the commander sends its own result (e.g. TEMPORARILY_REJECTED)."""

@@ -53,6 +53,8 @@ PX4_DEFS: tuple[ParamDef, ...] = (
     _p("COM_ARM_AUTH_REQ", 0, INT32, 0, 1,
        "Arming needs an external authorizer's answer (ARM_AUTHORIZATION_REQUEST): none is simulated, so 1 "
        "refuses every arm with 'Arm auth: No response' (a refusal the pre-arm bit does not show)"),
+    _p("COM_ARM_AUTH_TO", 1.0, REAL32, 0.1, 10.0,
+       "Arm authorization timeout, s: each arm is answered 2 × this later, one after the other (measured)"),
     _p("COM_TAKEOFF_ACT", 0, INT32, 0, 0, "After a takeoff: 0 Hold (missions are not simulated)"),
     _p("MIS_TAKEOFF_ALT", 2.5, REAL32, 0.0, 10000.0, "Takeoff altitude above home when NAV_TAKEOFF param7 is NaN, m"),
     _p("MPC_XY_VEL_MAX", 12.0, REAL32, 0.2, 20.0, "Maximum horizontal velocity, m/s"),

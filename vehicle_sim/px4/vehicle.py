@@ -28,7 +28,8 @@ failsafe/failsafe.cpp, framework.cpp; navigator/takeoff.cpp):
   for COM_FAIL_ACT_T, then its action (measured: Land 5 s after the Hold began); with NAV_DLL_ACT
   set, arming needs a GCS heard first ("Preflight Fail: No connection to the GCS");
 - COM_ARM_AUTH_REQ = 1: the arm authorization (checked only when arming, so the pre-arm bit stays
-  healthy) never gets an answer: "Arm auth: No response", then the arming denial.
+  healthy) never gets an answer: "Arm auth: No response", then the arming denial (the endpoint
+  answers that ARM late, as PX4 does: :mod:`vehicle_sim.px4.endpoint`).
 Not modelled: RC/manual control, missions, geofence, battery failsafes, PX4's own controllers
 (MPC_*/MC_* gains), the land detector's stages (maybe-landed), the events interface.
 """
