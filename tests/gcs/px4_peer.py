@@ -101,7 +101,10 @@ class KinematicPX4(KinematicCopter):
     - AUTO.LAND / AUTO.RTL descend and disarm on the ground; AUTO.LOITER holds.
     STATUSTEXTs end in a tab, as PX4's do.
 
-    ``deaf_to_setpoints`` makes it ignore setpoints (a link that drops them).
+    ``deaf_to_setpoints`` makes it ignore setpoints (a link that drops them). ``arm_auth_timeout_s``
+    set: arm authorization with no authorizer (COM_ARM_AUTH_REQ 1): each ARM is answered
+    TEMPORARILY_REJECTED 2 × that later, one after the other, with "Arm auth: No response" before
+    the ACK and "Arming denied: ..." after it (as PX4 SITL does).
     """
 
     autopilot = mavlink2.MAV_AUTOPILOT_PX4
@@ -118,6 +121,9 @@ class KinematicPX4(KinematicCopter):
         self.deaf_to_setpoints = False
         self.left_offboard_at_s: float | None = None
         self._texts: list[tuple[int, str]] = []
+        self.arm_auth_timeout_s: float | None = None
+        self._late: list[tuple[float, bytes]] = []   # (due, packets) answered later
+        self._arm_busy_until_s = -math.inf
 
     main_mode = PX4Peer.main_mode
     sub_mode = PX4Peer.sub_mode
@@ -177,6 +183,17 @@ class KinematicPX4(KinematicCopter):
             self.vel, self.yaw_rate = (0.0, 0.0, 0.0), 0.0
             return mavlink2.MAV_RESULT_ACCEPTED
         if cmd == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
+            if msg.param1 == 1 and self.prearm_ok and self.arm_auth_timeout_s is not None and not self.armed:
+                t = self.arm_auth_timeout_s
+                start = max(now_s, self._arm_busy_until_s)
+                self._arm_busy_until_s = start + 2 * t
+                crit = mavlink2.MAV_SEVERITY_CRITICAL
+                self._late.append((start + t, self.pack(self.mav.statustext_encode(crit, b"Arm auth: No response"))))
+                ack = self.mav.command_ack_encode(msg.command, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED, 0, 0,
+                                                  msg.get_srcSystem(), msg.get_srcComponent())
+                self._late.append((start + 2 * t, self.pack(ack) + self.pack(self.mav.statustext_encode(
+                    crit, b"Arming denied: Resolve system health failures first\t"[:50]))))
+                return None
             if msg.param1 == 1 and not self.prearm_ok:
                 self.say(mavlink2.MAV_SEVERITY_CRITICAL, "Arming denied: Resolve system health failures first\t")
                 return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
@@ -215,6 +232,10 @@ class KinematicPX4(KinematicCopter):
             self.left_offboard_at_s = now_s
             self._texts.append((mavlink2.MAV_SEVERITY_CRITICAL, "Failsafe activated\t"))
         out = b""
+        due = [x for x in self._late if x[0] <= now_s]
+        self._late = [x for x in self._late if x[0] > now_s]
+        for _t, data in due:
+            out += data
         while self._texts:
             severity, text = self._texts.pop(0)
             out += self.pack(self.mav.statustext_encode(severity, text.encode()))

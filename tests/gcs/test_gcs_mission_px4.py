@@ -122,3 +122,18 @@ def test_px4_follower_falling_out_of_offboard_holds_the_fleet_and_says_why(make_
     set_modes = [c for c in follower.commands_seen if c.command == mavlink2.MAV_CMD_DO_SET_MODE]
     assert [int(c.param2) for c in set_modes] == [MAIN_OFFBOARD]
     assert follower.custom_mode == px4_custom_mode(MAIN_AUTO, SUB_RTL)
+
+
+def test_a_px4_that_answers_arm_late_is_heard_and_quoted(make_world):
+    # PX4 with arm authorization and no authorizer answers each ARM ~2 s later, after the gcs's own
+    # retries (3 × 0.5 s) gave up: that late TEMPORARILY_REJECTED is the answer, and its reason is quoted
+    # (against PX4 SITL the gcs used to say "no COMMAND_ACK after 3 attempt(s)").
+    w = make_world(peer_cls=ALL_PX4, takeoff_timeout_s=15.0)
+    for p in w.peers.values():
+        p.arm_auth_timeout_s = 1.0
+    w.run(60.0)
+    r = w.mission.result
+    assert r is not None and not r.ok, w.log()
+    assert "vehicle 1 refused to arm: Arm auth: No response" in r.reason, r.reason
+    assert "TEMPORARILY_REJECTED" in r.reason and "no COMMAND_ACK" not in r.reason, r.reason
+    assert not any(p.armed for p in w.peers.values())
