@@ -147,6 +147,14 @@ class FormationConfig:
     # pose to when its setpoint will act, by the link's measured latency (round trip), up to this.
     latency_compensation: bool = True
     latency_max_s: float = 0.5
+    # A slow link (a follower's measured round trip at least slow_link_rtt_s) flies that follower
+    # with the law's boundary layer widened to slow_link_boundary_phi: the fast gains that meet the
+    # paper's 5 s convergence on a good link fall into a ~4 s, ±1–2 m limit cycle once delay
+    # (≥ ~60 ms each way), noise and loss add up (the vehicle's jerk limit is the rate limit).
+    # Measured offline (paper, homes, 5 cm / 5 cm/s noise, 20 % drops, 120 ms each way): Φxy = 1
+    # RMS 1.1–1.3 m in 6 of 6 seeds, Φxy = 2 0.08–0.10 m. 0 turns the schedule off.
+    slow_link_rtt_s: float = 0.1
+    slow_link_boundary_phi: tuple[float, float, float] = (2.0, 2.0, 0.5)
     # Leader failover: when the leader is lost in the formation, the first of these still flying
     # leads and the formation re-forms around it (slots recomputed); empty: the fleet holds.
     successors: tuple[int, ...] = ()
@@ -164,6 +172,10 @@ class FormationConfig:
             raise ValueError(f"max_offset_m must be in (0, 1000], got {self.max_offset_m}")
         if not 0.0 <= self.latency_max_s <= 2.0:
             raise ValueError(f"latency_max_s must be in [0, 2], got {self.latency_max_s}")
+        if not 0.0 <= self.slow_link_rtt_s <= 5.0:
+            raise ValueError(f"slow_link_rtt_s must be in [0, 5], got {self.slow_link_rtt_s}")
+        if not all(math.isfinite(x) and x > 0.0 for x in self.slow_link_boundary_phi):
+            raise ValueError(f"slow_link_boundary_phi must be three numbers > 0, got {self.slow_link_boundary_phi}")
         if not self.converge_threshold_m > 0.0 or not self.form_up_tolerance_m > 0.0:
             raise ValueError("converge_threshold_m and form_up_tolerance_m must be > 0")
         if self.settle_s < 0.0 or self.form_up_min_s < 0.0 or not self.form_up_timeout_s > 0.0:

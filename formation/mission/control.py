@@ -11,7 +11,7 @@ from formation.mission.effects import Setpoint, SetpointFrame
 from formation.mission.observation import FleetObs, Pose
 from formation.mission.plan import MissionPlan
 from formation.mission.record import ControlOutput, Pose4
-from formation.sliding_mode import FollowerInput, LawState, LeaderInput, follower_command
+from formation.sliding_mode import FollowerInput, LawState, LeaderInput, SlidingModeParams, follower_command
 from formation.trajectory import Trajectory
 
 
@@ -29,6 +29,15 @@ def horizon_s(plan: MissionPlan, latency_s: float | None) -> float:
     if not plan.latency_compensation or latency_s is None:
         return 0.0
     return max(0.0, min(latency_s, plan.latency_max_s))
+
+
+def law_for(plan: MissionPlan, latency_s: float | None) -> SlidingModeParams:
+    """The follower's law: the plan's, or on a slow link (measured round trip at least
+    ``slow_link_rtt_s``) the robust variant with the wider boundary layer (see FormationConfig)."""
+    slow = plan.slow_law
+    if slow is not None and plan.slow_link_rtt_s > 0.0 and latency_s is not None and latency_s >= plan.slow_link_rtt_s:
+        return slow
+    return plan.law
 
 
 def control(
@@ -68,7 +77,7 @@ def control(
         leader_in = LeaderInput.from_ned(la.pos_ned_m, la.vel_ned_m_s, la.yaw_rad, la.yaw_rate_rad_s)
         cmd, new_states[sysid] = follower_command(
             law_states.get(sysid, LawState()), leader_in, FollowerInput(fa.pos_ned_m, fa.yaw_rad),
-            plan.offsets[sysid], plan.law, law_time_s,
+            plan.offsets[sysid], law_for(plan, fobs.latency_s), law_time_s,
         )
         setpoints.append(Setpoint(sysid, SetpointFrame.BODY, cmd.vx_body_m_s, cmd.vy_body_m_s, cmd.vz_ned_m_s,
                                   cmd.yaw_rate_rad_s, yaw_rad=fa.yaw_rad))

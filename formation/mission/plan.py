@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 from formation.leader import LeaderParams
@@ -44,6 +44,8 @@ class MissionPlan:
     position_stale_s: float = POSITION_STALE_S
     latency_compensation: bool = True  # predict poses to when the setpoints act (see control)
     latency_max_s: float = 0.5
+    slow_link_rtt_s: float = 0.0  # a follower whose round trip is at least this flies with slow_law (0: never)
+    slow_law: SlidingModeParams | None = None
     successors: tuple[int, ...] = ()  # who leads if the leader is lost in the formation, in order
     drop_lost_followers: bool = False  # a lost follower leaves its slot empty (else the fleet holds)
     shape: ShapeConfig = field(default_factory=ShapeConfig)  # to recompute the slots after a failover
@@ -102,6 +104,8 @@ class MissionPlan:
             settle_s=formation.settle_s,
             latency_compensation=formation.latency_compensation,
             latency_max_s=formation.latency_max_s,
+            slow_link_rtt_s=formation.slow_link_rtt_s,
+            slow_law=replace(formation.law, boundary_phi=formation.slow_link_boundary_phi),
             successors=tuple(formation.successors),
             drop_lost_followers=formation.drop_lost_followers,
             shape=formation.shape,

@@ -4,7 +4,9 @@ Each row flies configs/paper.toml (ideal vehicles, `start = "homes"` as the gcs 
 `--duration-s` of formation flight with the telemetry seen `up` ms late and the setpoints acting
 `down` ms late (``[sim] telemetry_delay_s`` / ``command_delay_s``), with and without the latency
 compensation (``[formation] latency_compensation``: each pose predicted by the round trip), and
-prints the worst follower's RMS and max formation error after `--settle-s`. A limit cycle shows
+prints the worst follower's RMS and max formation error after `--settle-s`. "Compensation" here
+is both of the law's defences: the prediction and the slow-link gain schedule
+(``[formation] slow_link_rtt_s`` / ``slow_link_boundary_phi``); off is neither. A limit cycle shows
 as an RMS of tens of centimetres or more.
 
     .venv/bin/python tests/bench/bench_latency.py [--duration-s 60] [--settle-s 20]
@@ -34,7 +36,9 @@ def main() -> None:
     for up, down in DELAYS_MS:
         for comp in (False, True):
             s = sc.with_sim(telemetry_delay_s=up / 1000.0, command_delay_s=down / 1000.0)
-            s = replace(s, formation=replace(s.formation, latency_compensation=comp))
+            # off: no prediction and no slow-link gain schedule (the law as the paper tunes it)
+            s = replace(s, formation=replace(s.formation, latency_compensation=comp,
+                                             slow_link_rtt_s=s.formation.slow_link_rtt_s if comp else 0.0))
             m = simulate(s, duration_s=args.duration_s, land=False).metrics(settle_s=args.settle_s).values()
             rms = max(x.rms_m or 0.0 for x in m)
             worst = max(x.max_m or 0.0 for x in m)

@@ -14,6 +14,7 @@ import os
 import pty
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -84,10 +85,14 @@ def test_noise_delay_and_drops_250_s_no_divergence() -> None:
         assert m.yaw_max_abs_rad < 0.15
 
 
-def test_paper_gains_limit_cycle_under_noise_documented() -> None:
-    # Why the noisy case uses the wider boundary layer: the paper-tuned gains oscillate.
-    r = simulate(paper().with_sim(**NOISY), duration_s=40.0)
+def test_paper_gains_limit_cycle_under_noise_and_the_slow_link_schedule_prevents_it() -> None:
+    # Why a slow link flies with the wider boundary layer: the paper-tuned gains oscillate.
+    sc = paper().with_sim(**NOISY)
+    fixed = replace(sc, formation=replace(sc.formation, slow_link_rtt_s=0.0))  # the schedule off
+    r = simulate(fixed, duration_s=40.0)
     assert max(m.rms_m for m in r.metrics(settle_s=10.0).values()) > 0.3
+    scheduled = simulate(sc, duration_s=40.0)  # 100 ms of delay: a slow link, Φ 2 m
+    assert max(m.rms_m for m in scheduled.metrics(settle_s=10.0).values()) < 0.3
 
 
 def test_sign_chatters_and_the_boundary_layer_does_not() -> None:
@@ -232,11 +237,10 @@ def test_offline_cli_shows_a_progress_bar_on_a_terminal_and_lines_otherwise(tmp_
 def test_link_latency_makes_the_law_oscillate_and_the_prediction_removes_it() -> None:
     # 100 ms each way (telemetry late, setpoints late): the radio link. Uncompensated the
     # loop limit-cycles (~0.8 m RMS); predicting each pose by the round trip holds ~mm.
-    from dataclasses import replace
-
     sc = paper().with_sim(telemetry_delay_s=0.1, command_delay_s=0.1)
-    raw = simulate(replace(sc, formation=replace(sc.formation, latency_compensation=False)), duration_s=40.0,
-                   land=False)
+    # (the slow-link schedule off too: alone it also removes this cycle, see the test above)
+    raw = simulate(replace(sc, formation=replace(sc.formation, latency_compensation=False, slow_link_rtt_s=0.0)),
+                   duration_s=40.0, land=False)
     comp = simulate(sc, duration_s=40.0, land=False)
     assert min(m.rms_m for m in raw.metrics(settle_s=20.0).values()) > 0.3
     for m in comp.metrics(settle_s=20.0).values():
