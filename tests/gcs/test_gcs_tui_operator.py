@@ -178,6 +178,15 @@ def test_disarm_watch_by_state_alone_and_takeoff_cancels():
 
 
 # -- 3. no ground station ------------------------------------------------------------------------
+async def _until(pilot, predicate, timeout_s: float = 5.0) -> None:
+    """Let the app run until ``predicate()`` holds (its refresh is a 10 Hz timer), with a deadline."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while not predicate() and time.monotonic() < deadline:
+        await pilot.pause(0.05)
+
+
 @pytest.mark.asyncio
 async def test_no_ground_station_says_where_and_retries_then_times_out():
     client = ScriptedClient(0)
@@ -185,13 +194,13 @@ async def test_no_ground_station_says_where_and_retries_then_times_out():
     client.formation = None
     app = GroundStationApp(client, endpoint="tcp/127.0.0.1:1", station_timeout_s=5.0)
     async with app.run_test(size=SIZE) as pilot:
-        await pilot.pause(0.15)
+        await _until(pilot, lambda: app.banner_text.startswith("no ground station"))
         assert app.banner_text == "no ground station answers at tcp/127.0.0.1:1 — retrying (0 s)"
         status = str(app.query_one("#status", Static).render())
         assert status.startswith("NO GROUND STATION") and app.query_one("#status").has_class("nogcs")
         assert "no ground station answers at tcp/127.0.0.1:1" in app.query_one(FormationMap).plain
         client.now += 3.0
-        await pilot.pause(0.15)
+        await _until(pilot, lambda: "(3 s)" in app.banner_text)  # the next UI refresh (10 Hz)
         assert app.banner_text == "no ground station answers at tcp/127.0.0.1:1 — retrying (3 s)"
         client.now += 2.5
         await pilot.pause(0.3)
