@@ -17,7 +17,8 @@ Rows (each impairment both ways, seeded):
 - ``loss+delay``: 20 % loss + 100 ± 30 ms delay.
 
 Per row: ``gcs --headless --config ... --listen udpin:127.0.0.1:G --log-dir DIR/<row>``, a linkem
-listening on a free port ``P`` with ``--to 127.0.0.1:G``, and one ``vehicle_sim`` per configured
+listening on a free port ``P`` with ``--to 127.0.0.1:G`` (started as ``gcs --link-emulator`` starts
+it: ``gcs.shell.spawn.SpawnedEmulator``), and one ``vehicle_sim`` per configured
 vehicle started by hand from ``gcs.shell.spawn.vehicle_command`` with ``--gcs 127.0.0.1:P`` (``gcs
 --spawn`` points its vehicles at the gcs itself, so it cannot be used through a proxy). Printed per
 row: completed? (run.json's ``ok``), the reason if not, the formation RMS after settling and the
@@ -34,21 +35,19 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import os
-import re
-import select
 import signal
 import subprocess
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
 from gcs.config import load_config  # noqa: E402
-from gcs.shell.spawn import free_udp_port, vehicle_command  # noqa: E402
+from gcs.shell.spawn import SpawnedEmulator, free_udp_port, vehicle_command  # noqa: E402
 
 ROWS: dict[str, list[str]] = {
     "baseline": [],
@@ -91,37 +90,13 @@ def stop(procs: list[subprocess.Popen[bytes]], sig: int = signal.SIGTERM) -> Non
             p.wait()
 
 
-def start_proxy(gcs_port: int, flags: list[str], seed: int, log: Path) -> tuple[subprocess.Popen[bytes], int]:
-    proc = subprocess.Popen([sys.executable, "-m", "gcs.shell.linkem", "--listen", "127.0.0.1:0",
-                             "--to", f"127.0.0.1:{gcs_port}", "--seed", str(seed), *flags],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=REPO)
-    assert proc.stdout is not None
-    fd = proc.stdout.fileno()
-    buf = b""
-    deadline = time.monotonic() + 20.0
-    while b"\n" not in buf:
-        if not select.select([fd], [], [], max(0.0, deadline - time.monotonic()))[0]:
-            stop([proc])
-            raise RuntimeError("linkem did not start")
-        chunk = os.read(fd, 4096)
-        if not chunk:
-            raise RuntimeError(f"linkem exited: {buf.decode(errors='replace')}")
-        buf += chunk
-    m = re.match(rb"linkem: listening on 127\.0\.0\.1:(\d+) ", buf)
-    if not m:
-        stop([proc])
-        raise RuntimeError(f"linkem said {buf!r}")
-    log.write_bytes(buf)
-    return proc, int(m.group(1))
-
-
 def run_row(row: str, seed: int, args: argparse.Namespace) -> Result:
     cfg = load_config(args.config)
     out = args.out / f"{row.replace('+', '_')}-seed{seed}"
     out.mkdir(parents=True, exist_ok=True)
     flight_s = args.duration if args.duration is not None else cfg.trajectory.duration_s
     gcs_port = free_udp_port()
-    procs: list[subprocess.Popen[bytes]] = []
+    procs: list[subprocess.Popen[Any]] = []
     t0 = time.monotonic()
     gcs_rc: int | None = None
     proxy_text = ""
@@ -134,10 +109,10 @@ def run_row(row: str, seed: int, args: argparse.Namespace) -> Result:
                 cmd += ["--duration", f"{args.duration:g}"]
             gcs = subprocess.Popen(cmd, stdout=gcs_log, stderr=subprocess.STDOUT, cwd=REPO)
             procs.append(gcs)
-            proxy, proxy_port = start_proxy(gcs_port, ROWS[row], seed, out / "linkem.out")
-            procs.append(proxy)
+            proxy = SpawnedEmulator.start(["--seed", str(seed), *ROWS[row]], gcs_port)  # as gcs --link-emulator
+            procs.append(proxy.process)
             for v in cfg.fleet.vehicles:
-                cmd = vehicle_command(cfg, v.sysid, "127.0.0.1", proxy_port, free_udp_port(), args.speedup)
+                cmd = vehicle_command(cfg, v.sysid, "127.0.0.1", proxy.port, free_udp_port(), args.speedup)
                 procs.append(subprocess.Popen(cmd, stdout=vlog, stderr=subprocess.STDOUT, cwd=REPO))
             try:
                 gcs_rc = gcs.wait(timeout=flight_s / args.speedup + MARGIN_S)
@@ -147,12 +122,8 @@ def run_row(row: str, seed: int, args: argparse.Namespace) -> Result:
                     gcs_rc = gcs.wait(timeout=60)
                 except subprocess.TimeoutExpired:
                     gcs.kill()
-            proxy.send_signal(signal.SIGTERM)
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                rest, _ = proxy.communicate(timeout=10)
-                with open(out / "linkem.out", "ab") as f:
-                    f.write(rest)
-                proxy_text = rest.decode(errors="replace")
+            proxy_text = proxy.stop()  # its counters
+            (out / "linkem.out").write_text(proxy_text)
         finally:
             stop(procs)
     wall_s = time.monotonic() - t0
