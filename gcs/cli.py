@@ -161,7 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_logging_arguments(p)
     # The usage line names the subcommand too (argparse cannot: `tui` has its own parser).
     own = p.format_usage().removeprefix("usage: ").rstrip()
-    p.usage = own + "\n       gcs tui [--connect ENDPOINT] [--fleet NAME] [...]   (see 'gcs tui --help')"
+    p.usage = (own + "\n       gcs tui [--connect ENDPOINT] [--fleet NAME] [...]   (see 'gcs tui --help')"
+               "\n       gcs router [--listen ENDPOINT] [...]              (see 'gcs router --help')"
+               "\n       gcs rebuild RUN_DIR [--out DIR]                   (see 'gcs rebuild --help')")
     return p
 
 
