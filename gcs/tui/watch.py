@@ -24,6 +24,10 @@ COALESCE_S = 1.5  # client seconds to gather the vehicles of one auto-disarm int
 
 
 def is_airborne(v: VehicleState) -> bool:
+    """As the mission's ``VehicleObs.is_down`` has it: a disarmed vehicle is down (its
+    EXTENDED_SYS_STATE, 1 Hz, may still say LANDING for a moment after the disarm)."""
+    if not v.armed:
+        return False
     if v.landed_state in AIRBORNE_STATES:
         return True
     if v.landed_state == "ON_GROUND":
