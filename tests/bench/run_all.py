@@ -1,7 +1,7 @@
 """Every benchmark of issue 11 in one run, one table.
 
     python tests/bench/run_all.py                      # the full set (~15 min on 2 cores)
-    python tests/bench/run_all.py --smoke              # a tiny size of each (CI's smoke test, ~1.5 min)
+    python tests/bench/run_all.py --smoke              # a tiny size of each (CI's smoke test, ~40 s)
     python tests/bench/run_all.py --fleet 10 25 --flight-s 40 --skip tui
 
 Rows (each is one of the benchmark scripts next to this file, called as a function):
@@ -93,13 +93,13 @@ def vehicle_rows(speedups: list[float], wall_s: float) -> list[Row]:
     return rows
 
 
-def fleet_rows(sizes: list[int], flight_s: float, bus: bool) -> list[Row]:
+def fleet_rows(sizes: list[int], flight_s: float, bus: bool, speedup: float = 1.0) -> list[Row]:
     import bench_station
 
     rows = []
     for n in sizes:
         try:
-            r = bench_station.run_station(n, flight_s, bus=bus)
+            r = bench_station.run_station(n, flight_s, bus=bus, speedup=speedup)
         except RuntimeError as exc:  # the mission failed: say so in the table, go on with the others
             rows.append(Row("fleet", n, notes=f"FAILED: {str(exc).splitlines()[-1][:100]}"))
             continue
@@ -107,7 +107,8 @@ def fleet_rows(sizes: list[int], flight_s: float, bus: bool) -> list[Row]:
                         sp_hz=r["sp_rate_min_hz"], gap_p99_ms=r["gap_p99_worst_ms"], lat_p50_ms=r["lat_p50_ms"],
                         lat_p99_ms=r["lat_p99_ms"], rms_m=r["rms_worst_m"],
                         notes=f"{r['processes']} processes, vehicle CPU max {100 * r['veh_cpu_max']:.2f} %, "
-                              f"{r['window_s']:.0f} s of FLY" + (", bus on" if bus else "")))
+                              f"{r['window_s']:.0f} s of FLY" + (", bus on" if bus else "")
+                              + (f", at --speedup {speedup:g}" if speedup != 1.0 else "")))
     return rows
 
 
@@ -162,7 +163,7 @@ def tui_rows(sizes: list[int], seconds: float) -> list[Row]:
 def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> list[Row]:
     plan: list[tuple[str, Callable[[], list[Row]]]] = [
         ("vehicle", lambda: vehicle_rows(args.speedups, args.vehicle_wall_s)),
-        ("fleet", lambda: fleet_rows(args.fleet, args.flight_s, args.bus)),
+        ("fleet", lambda: fleet_rows(args.fleet, args.flight_s, args.bus, args.fleet_speedup)),
         ("gcs", lambda: gcs_rows(args.gcs, args.gcs_fly_s)),
         ("offline", lambda: offline_rows(args.offline, args.offline_s)),
         ("tui", lambda: tui_rows(args.tui, args.tui_s)),
@@ -187,6 +188,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--fleet", type=int, nargs="*", default=[10, 25, 50, 100], help="fleet sizes (real processes)")
     ap.add_argument("--flight-s", type=float, default=60.0, help="fleet: formation flight, sim s")
     ap.add_argument("--bus", action="store_true", help="fleet: open the zenoh fleet bus too")
+    ap.add_argument("--fleet-speedup", type=float, default=1.0,
+                    help="fleet: --speedup of the gcs and its vehicles (default 1: the real-time figures)")
     ap.add_argument("--gcs", type=int, nargs="*", default=[3, 20, 100], help="gcs core: sizes")
     ap.add_argument("--gcs-fly-s", type=float, default=10.0, help="gcs core: wall seconds of FLY per size")
     ap.add_argument("--offline", type=int, nargs="*", default=[3, 100], help="offline simulator: sizes (3 = paper)")
@@ -197,7 +200,8 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
-SMOKE = {"speedups": [50.0], "vehicle_wall_s": 2.0, "fleet": [2], "flight_s": 12.0, "gcs": [3], "gcs_fly_s": 2.0,
+SMOKE = {"speedups": [50.0], "vehicle_wall_s": 2.0, "fleet": [2], "flight_s": 12.0, "fleet_speedup": 4.0,
+         "gcs": [3], "gcs_fly_s": 2.0,
          "offline": [3, 4], "offline_s": 3.0, "tui": [3], "tui_s": 1.0}
 
 
