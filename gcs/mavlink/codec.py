@@ -26,6 +26,7 @@ from typing import TypeAlias
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from gcs.mavlink.fastdecode import decode_frame
 from mavsign import BAD_SIGNATURE, REPLAY, UNSIGNED, Signing
 
 GCS_SYSTEM_ID = 255
@@ -37,6 +38,10 @@ SEQ_MODULO = 256
 Message: TypeAlias = mavlink2.MAVLink_message
 BAD_DATA_TYPE = "BAD_DATA"
 V2_MIN_FRAME = mavlink2.HEADER_LEN_V2 + 2  # a MAVLink 2 frame without payload or signature: header + CRC
+_V2_MAGIC = mavlink2.PROTOCOL_MARKER_V2
+_SIGNED = mavlink2.MAVLINK_IFLAG_SIGNED
+_SIGNATURE_LEN = mavlink2.MAVLINK_SIGNATURE_BLOCK_LEN
+_NOT_MESSAGES = (mavlink2.MAVLink_bad_data, mavlink2.MAVLink_unknown)  # what robust parsing makes of bad bytes
 
 
 REJECT_UNSIGNED = UNSIGNED
@@ -130,6 +135,11 @@ class PeerCodec:
         """Forget a partly received packet (a byte stream reconnected: its bytes start afresh)."""
         self._rx = self._new_parser()
 
+    @property
+    def has_drops(self) -> bool:
+        """Drops are waiting for ``pop_drops``."""
+        return bool(self._drops)
+
     def pop_drops(self) -> list[Drop]:
         """The drops since the last call, one entry per kind (bounded: a handful of kinds)."""
         out = list(self._drops.values())
@@ -146,80 +156,100 @@ class PeerCodec:
         ``datagram``: ``data`` is one whole datagram (UDP), so a packet cut short at its end is
         dropped as truncated instead of waiting for the next datagram to complete it.
         """
-        self.stats.rx_bytes += len(data)
+        stats = self.stats
+        stats.rx_bytes += len(data)
         out: list[Message] = []
         try:
-            parsed = self._one_frame(data) if datagram else None
+            parsed = self._frames(data) if datagram else None
             if parsed is None:
                 parsed = self._rx.parse_buffer(data) or []
         except (mavlink2.MAVError, ValueError, IndexError, TypeError, struct.error) as exc:
             # Robust parsing should not raise; if a corner of pymavlink still does, the rest
             # of this chunk is lost but the parser carries on with the next one.
-            self.stats.rx_bad_data += 1
-            self.stats.rx_decode_errors += 1
+            stats.rx_bad_data += 1
+            stats.rx_decode_errors += 1
             self._drop(DROP_DECODE_ERROR, f"{type(exc).__name__}: {exc}", exc)
             self.reset_rx()
             return out
+        signing = self.signing
         for msg in parsed:
-            if msg.get_type() == BAD_DATA_TYPE:
-                self.stats.rx_bad_data += 1
-                why = str(getattr(msg, "reason", ""))
-                if "CRC" in why:
-                    self.stats.rx_bad_crc += 1
-                    self._drop(DROP_BAD_CRC, why)
-                else:
-                    self._drop(DROP_BAD_DATA, why)
+            if isinstance(msg, _NOT_MESSAGES):
+                self._drop_bad(msg)
                 continue
-            if isinstance(msg, mavlink2.MAVLink_unknown):
-                self.stats.rx_bad_data += 1
-                self.stats.rx_unknown_id += 1
-                self._drop(DROP_UNKNOWN_ID, f"{msg.get_type()} from sysid {msg.get_srcSystem()}")
-                continue
-            if self.signing is not None:
-                reason = self.signing.check(msg)
+            if signing is not None:
+                reason = signing.check(msg)
                 if reason is not None:
                     if reason == REJECT_UNSIGNED:
-                        self.stats.rx_unsigned += 1
+                        stats.rx_unsigned += 1
                     elif reason == REJECT_BAD_SIGNATURE:
-                        self.stats.rx_bad_signature += 1
+                        stats.rx_bad_signature += 1
                     else:
-                        self.stats.rx_replayed += 1
+                        stats.rx_replayed += 1
                     self.rejects.append((reason, msg))
                     self._drop(reason, f"{msg.get_type()} from sysid {msg.get_srcSystem()}")
                     continue
-            self.stats.rx_messages += 1
             out.append(msg)
-        if datagram and self._rx.buf_len() > 0:
-            self.stats.rx_bad_data += 1
-            self.stats.rx_truncated += 1
-            self._drop(DROP_TRUNCATED, f"{self._rx.buf_len()} bytes left at the end of a {len(data)}-byte datagram")
+        stats.rx_messages += len(out)
+        rx = self._rx
+        if datagram and rx.buf and rx.buf_len() > 0:
+            stats.rx_bad_data += 1
+            stats.rx_truncated += 1
+            self._drop(DROP_TRUNCATED, f"{rx.buf_len()} bytes left at the end of a {len(data)}-byte datagram")
             self.reset_rx()
         return out
 
-    def _one_frame(self, data: bytes) -> list[Message] | None:
-        """A datagram that is exactly one MAVLink 2 frame (what a vehicle sends: one message per
-        datagram), decoded without pymavlink's byte-stream parser: the same messages, bad-data
-        reasons and counters as ``parse_buffer``, at about half the cost. None: not such a
-        datagram (or a stream's bytes are pending): the caller parses it."""
+    def _drop_bad(self, msg: Message) -> None:
+        """Count a BAD_DATA or UNKNOWN_<id> pseudo-message of pymavlink's."""
+        stats = self.stats
+        stats.rx_bad_data += 1
+        if msg.get_type() == BAD_DATA_TYPE:
+            why = str(getattr(msg, "reason", ""))
+            if "CRC" in why:
+                stats.rx_bad_crc += 1
+                self._drop(DROP_BAD_CRC, why)
+            else:
+                self._drop(DROP_BAD_DATA, why)
+        else:
+            stats.rx_unknown_id += 1
+            self._drop(DROP_UNKNOWN_ID, f"{msg.get_type()} from sysid {msg.get_srcSystem()}")
+
+    def _frames(self, data: bytes) -> list[Message] | None:
+        """A datagram split into its MAVLink 2 frames by their length bytes (a vehicle may pack all
+        the messages due at one instant into one datagram, as ArduPilot SITL does over UDP), each
+        decoded without pymavlink's byte-stream parser (``gcs.mavlink.fastdecode``; a frame it
+        cannot answer exactly, e.g. a bad CRC, goes to pymavlink's ``decode``): the same messages,
+        bad-data reasons and counters as ``parse_buffer``. Whatever does not start with a complete
+        MAVLink 2 frame with known flags (a MAVLink 1 frame, garbage, a frame cut short) is left to
+        the parser from there on, as it would have parsed it. None: a stream's bytes are pending
+        (the caller parses it all)."""
         rx = self._rx
+        if rx.buf and rx.buf_len() != 0:
+            return None
         n = len(data)
-        if n < V2_MIN_FRAME or data[0] != mavlink2.PROTOCOL_MARKER_V2 or rx.buf_len() != 0:
-            return None
-        incompat = data[2]
-        if incompat & ~mavlink2.MAVLINK_IFLAG_SIGNED:
-            return None  # unknown flags: the parser's bad-data path says so
-        signed = incompat & mavlink2.MAVLINK_IFLAG_SIGNED
-        if n != V2_MIN_FRAME + data[1] + (mavlink2.MAVLINK_SIGNATURE_BLOCK_LEN if signed else 0):
-            return None
-        buf = bytearray(data)
-        rx.total_bytes_received += n
-        rx.total_packets_received += 1
-        try:
-            msg: Message = rx.decode(buf)
-        except mavlink2.MAVError as reason:
-            rx.total_receive_errors += 1
-            msg = mavlink2.MAVLink_bad_data(buf, reason.message)
-        return [msg]
+        out: list[Message] = []
+        i = 0
+        while n - i >= V2_MIN_FRAME and data[i] == _V2_MAGIC:
+            incompat = data[i + 2]
+            if incompat & ~_SIGNED:
+                break  # unknown flags: the parser's bad-data path says so
+            size = V2_MIN_FRAME + data[i + 1] + (_SIGNATURE_LEN if incompat else 0)
+            if i + size > n:
+                break  # cut short: the parser keeps it, the caller drops it as truncated
+            msg = decode_frame(data, i, size)
+            if msg is None:
+                buf = bytearray(data[i:i + size])
+                try:
+                    msg = rx.decode(buf)
+                except mavlink2.MAVError as reason:
+                    rx.total_receive_errors += 1
+                    msg = mavlink2.MAVLink_bad_data(buf, reason.message)
+            rx.total_packets_received += 1
+            out.append(msg)
+            i += size
+        rx.total_bytes_received += i
+        if i < n:
+            out.extend(rx.parse_buffer(data[i:] if i else data) or ())
+        return out
 
     def pack(self, msg: Message) -> bytes:
         """Serialise ``msg`` with our sysid/compid and the next sequence number."""

@@ -514,51 +514,66 @@ class LinkManager:
         """
         self._now_s = now_s
         codec = self._peer(peer_id)
-        msgs = [m for m in codec.decode(data, datagram=datagram) if self._from_owner(peer_id, m, now_s)]
+        msgs = codec.decode(data, datagram=datagram)
         if codec.rejects:
             self._note_rejects(peer_id, codec)
-        for drop in codec.pop_drops():
-            self.drop_log.note(peer_id, drop.kind, now_s, count=drop.count, detail=drop.detail, error=drop.error)
+        if codec.has_drops:
+            for drop in codec.pop_drops():
+                self.drop_log.note(peer_id, drop.kind, now_s, count=drop.count, detail=drop.detail, error=drop.error)
+        if not msgs:
+            return msgs
+        vehicles = self.vehicles
+        keep_address = self.config.keep_address_while_alive
+        handlers = self._handlers
+        out: list[Message] = []
         for msg in msgs:
-            handler = self._handlers.get(msg.get_type())
+            header = msg.get_header()
+            vehicle = vehicles.get(header.srcSystem)
+            if vehicle is not None and vehicle.peer_id != peer_id and keep_address and not self._may_move(
+                    vehicle, peer_id, msg, now_s):
+                continue
+            out.append(msg)
+            mtype = msg.get_type()
+            handler = handlers.get(mtype)
             try:
                 if handler is not None:
                     handler(peer_id, msg, now_s)
-                self._account(msg, now_s)
-                replies = self.commands.on_message(msg, now_s)
+                    vehicle = vehicles.get(header.srcSystem)  # a HEARTBEAT may have discovered it
+                if vehicle is not None:
+                    self._account(vehicle, header, mtype, msg, now_s)
+                replies = self.commands.on_message(msg, now_s) if mtype == "COMMAND_ACK" else None
             except Exception as exc:
                 self.note_drop(peer_id, DROP_HANDLER_ERROR, now_s, error=exc,
-                               detail=f"{msg.get_type()} from sysid {msg.get_srcSystem()}: {type(exc).__name__}: {exc}")
+                               detail=f"{mtype} from sysid {header.srcSystem}: {type(exc).__name__}: {exc}")
                 continue
-            for sysid, reply in replies:
-                self._queue(sysid, reply)
-        return msgs
+            if replies:
+                for sysid, reply in replies:
+                    self._queue(sysid, reply)
+        return out
 
-    def _from_owner(self, peer_id: PeerId, msg: Message, now_s: float) -> bool:
-        """False for a live vehicle's packet from another source (dropped, counted, logged)."""
-        vehicle = self.vehicles.get(msg.get_srcSystem())
-        if (vehicle is None or vehicle.peer_id == peer_id or not self.config.keep_address_while_alive
-                or not vehicle.is_connected(now_s, self.config.heartbeat_timeout_s)):
+    def _may_move(self, vehicle: Vehicle, peer_id: PeerId, msg: Message, now_s: float) -> bool:
+        """A live vehicle's packet from another source: False (dropped, counted, logged) unless
+        the vehicle has been silent long enough at its address to move."""
+        if not vehicle.is_connected(now_s, self.config.heartbeat_timeout_s):
             return True
         self.drop_log.note(peer_id, DROP_CLAIM, now_s, detail=f"{msg.get_type()} as sysid {vehicle.sysid}, "
                                                                f"which is alive at {vehicle.peer_id!r}")
         return False
 
-    def _account(self, msg: Message, now_s: float) -> None:
-        sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
-        vehicle = self.vehicles.get(sysid)
-        if vehicle is None:
-            return  # only our vehicles' sequence numbers are kept (spoofed sysids cannot grow this)
-        gap = 0
-        key = (sysid, compid)
-        last = self._last_seq.get(key)
+    def _account(self, vehicle: Vehicle, header: mavlink2.MAVLink_header, mtype: str, msg: Message,
+                 now_s: float) -> None:
+        """Sequence gaps, rate, last heard, latest message, stream freshness: only our vehicles'
+        (spoofed sysids cannot grow these)."""
+        seq = header.seq
+        key = (header.srcSystem, header.srcComponent)
+        last_seq = self._last_seq
+        last = last_seq.get(key)
         if last is not None:
-            gap = (msg.get_seq() - last - 1) % SEQ_MODULO
-        self._last_seq[key] = msg.get_seq()
-        vehicle.stats.lost_messages += gap
+            vehicle.stats.lost_messages += (seq - last - 1) % SEQ_MODULO
+        last_seq[key] = seq
         vehicle.stats._record(now_s, self.config.rate_window_s)
-        vehicle.latest[msg.get_type()] = msg
-        stream = vehicle.streams.get(msg.get_msgId())
+        vehicle.latest[mtype] = msg
+        stream = vehicle.streams.get(header.msgId)
         if stream is not None:
             stream.last_rx_s = now_s
             stream.rx_count += 1

@@ -181,7 +181,7 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False) -> dict[
                         data, addr = gsock.recvfrom(65536)
                     except BlockingIOError:
                         break
-                    c0 = time.perf_counter()
+                    c0 = time.thread_time()
                     t_rx = now()
                     msgs = link.receive(addr, data, t_rx)
                     fire = False
@@ -193,7 +193,7 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False) -> dict[
                             if src == leader and trigger.fresh(t_rx, m.time_boot_ms):
                                 fire = not timer_only
                     gcs_send(link.data_to_send())
-                    rx_cpu_s += time.perf_counter() - c0
+                    rx_cpu_s += time.thread_time() - c0
                     rx_msgs += len(msgs)
                     if fire:
                         control(now(), True)

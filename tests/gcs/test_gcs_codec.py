@@ -96,8 +96,8 @@ def _seen(codec: PeerCodec, data: bytes) -> tuple[object, ...]:
                   for m in msgs), codec.stats, sorted((d.kind, d.count, d.detail) for d in codec.pop_drops()))
 
 
-def test_a_datagram_of_one_frame_decodes_as_the_stream_parser_decodes_it():
-    """The one-frame fast path (PeerCodec._one_frame) against pymavlink's byte parser: valid,
+def test_a_datagram_decodes_as_the_stream_parser_decodes_it():
+    """The datagram fast path (PeerCodec._frames) against pymavlink's byte parser: valid,
     signed, corrupted and cut datagrams give the same messages, counters and drop reasons."""
     import random
 
@@ -112,7 +112,7 @@ def test_a_datagram_of_one_frame_decodes_as_the_stream_parser_decodes_it():
             b[rng.randrange(len(b))] ^= 1 << rng.randrange(8)  # one flipped bit anywhere (CRC, length, id, flags)
             cases.append(bytes(b))
     fast, slow = PeerCodec(), PeerCodec()
-    slow._one_frame = lambda data: None  # type: ignore[method-assign]  # always the byte parser
+    slow._frames = lambda data: None  # type: ignore[method-assign]  # always the byte parser
     for data in cases:
         assert _seen(fast, data) == _seen(slow, data), data.hex()
     assert fast.stats.rx_messages > 10 and fast.stats.rx_bad_crc > 10
