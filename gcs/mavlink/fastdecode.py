@@ -21,12 +21,12 @@ from __future__ import annotations
 import struct
 from collections.abc import Callable
 from operator import itemgetter
-from typing import Any
+from typing import Any, TypeAlias
 
 from fastcrc import crc16
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-Message = mavlink2.MAVLink_message
+Message: TypeAlias = mavlink2.MAVLink_message
 
 HEADER_LEN = mavlink2.HEADER_LEN_V2  # 10: magic, len, incompat, compat, seq, sysid, compid, msgid (3)
 CRC_LEN = 2
@@ -45,7 +45,7 @@ class MessageLayout:
 
     __slots__ = ("_values", "crc_extra", "fieldnames", "msg_class", "size", "template", "unpack")
 
-    def __init__(self, msg_class: type[Message]) -> None:
+    def __init__(self, msg_class: Any) -> None:  # a pymavlink MAVLink_*_message class
         self.msg_class = msg_class
         self.unpack: Callable[[bytes], tuple[Any, ...]] = msg_class.unpacker.unpack
         self.size: int = msg_class.unpacker.size

@@ -1,13 +1,14 @@
 """Benchmark the gcs core: telemetry -> setpoint latency, control step, receive-path capacity.
 
-    python tests/bench/bench_gcs.py [--fly-s 10] [--sizes 3 20 100] [--timer]
+    python tests/bench/bench_gcs.py [--fly-s 10] [--sizes 3 20 100] [--timer] [--coalesce {no,yes,both}]
 
 One process, one thread, wall clock (no speedup), real UDP sockets on 127.0.0.1: the gcs
 core (LinkManager + Fleet + Mission + MissionDriver + ControlTrigger, as gcs.shell.station wires
 them) on one socket, and N kinematic scripted ArduCopters (tests/gcs/mission_peer.py) on their
 own sockets, each streaming what the gcs requests (GLOBAL_POSITION_INT and ATTITUDE at 20 Hz,
 SYS_STATUS, GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION at 1 Hz) plus HEARTBEAT at 1 Hz, one
-datagram per message. The fleet is a line abreast 4 m apart (they start in their slots). The
+datagram per message, or (``--coalesce yes``) all the messages due at one instant in one datagram
+(as ArduPilot SITL sends over UDP); ``both`` runs each size both ways. The fleet is a line abreast 4 m apart (they start in their slots). The
 mission runs connect → … → fly at 20 Hz; measurements are taken during FLY only.
 
 Control is triggered as in the station: the tick runs right after the leader's fresh
@@ -21,8 +22,9 @@ Figures (wall time):
   is carried forward by its velocity);
 - step: the control tick's own cost (driver.tick: observe, mission, pack, sendto for the whole fleet);
 - setpoint rate per vehicle and the worst vehicle's p99 gap between two setpoints;
-- msgs/s: messages the gcs decoded per wall second, and per second of CPU time spent in the
-  gcs receive path (decode + link accounting + fleet update + trigger), i.e. its capacity.
+- msgs/s: messages the gcs decoded per wall second, and per second of CPU time (the thread's,
+  ``time.thread_time``) spent in the gcs receive path (decode + link accounting + fleet update +
+  trigger), i.e. its capacity.
 The scripted vehicles share the CPU with the gcs, so these are pessimistic.
 """
 from __future__ import annotations
@@ -77,7 +79,7 @@ def pct(values: list[float], q: float) -> float:
     return s[min(len(s) - 1, int(q * len(s)))]
 
 
-def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False) -> dict[str, float]:
+def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False, coalesce: bool = False) -> dict[str, float]:
     cfg = fleet_config(n, tmp)
     link = LinkManager(LinkConfig(own_system=cfg.gcs.sysid))
     fleet = Fleet(link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid)
@@ -159,18 +161,15 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False) -> dict[
             raise SystemExit(f"{n} vehicles: mission ended early: {mission.result}")
         if t > 120.0:
             raise SystemExit(f"{n} vehicles: no FLY phase after 120 s ({mission.phase})")
-        # vehicles: telemetry, one datagram per message
+        # vehicles: telemetry, one datagram per message (or all that is due in one)
         if t >= next_vehicle:
             next_vehicle += VEHICLE_DT_S
             beat = t >= next_beat
             if beat:
                 next_beat += 1.0
             for peer, s in peers.values():
-                chunks = [peer.heartbeat()] if beat else []
-                data = peer.tick(t)
-                if data:
-                    chunks.extend(_split(data))
-                for c in chunks:
+                data = (peer.heartbeat() if beat else b"") + peer.tick(t)
+                for c in ([data] if coalesce else _split(data)) if data else ():
                     s.sendto(c, gaddr)
         wait = 0.001 if timer_only else max(0.0, min(0.001, trigger.deadline_s() - now()))
         ready, _, _ = select.select(socks, [], [], wait)
@@ -183,7 +182,7 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False) -> dict[
                         break
                     c0 = time.thread_time()
                     t_rx = now()
-                    msgs = link.receive(addr, data, t_rx)
+                    msgs = link.receive(addr, data, t_rx, datagram=True)  # as gcs.shell.udp feeds it
                     fire = False
                     for m in msgs:
                         fleet.on_message(m, t_rx)
@@ -205,7 +204,7 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False) -> dict[
                     except BlockingIOError:
                         break
                     reply = peer.receive(data, now())
-                    for c in _split(reply) if reply else ():
+                    for c in ([reply] if coalesce else _split(reply)) if reply else ():
                         s.sendto(c, gaddr)
         t = now()
         if t >= next_tick:
@@ -226,6 +225,7 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False) -> dict[
     n_sp = sum(len(g) for g in sp_gaps.values())
     return {
         "n": n,
+        "coalesce": coalesce,
         "lat_p50_ms": pct(latencies, 0.5) * 1e3,
         "lat_p99_ms": pct(latencies, 0.99) * 1e3,
         "own_age_p50_ms": pct(own_ages, 0.5) * 1e3,
@@ -262,19 +262,20 @@ def table(rows: list[dict[str, float]], fly_s: float, timer_only: bool) -> str:
     how = ("timer-only 20 Hz control" if timer_only
            else "control on the leader's fresh telemetry (20 Hz max, timer fallback)")
     lines = [f"gcs core over UDP loopback, {fly_s:g} s of FLY per row (wall clock, {how})",
-             f"{'vehicles':>8} {'lat p50':>8} {'lat p99':>8} {'own age':>8} {'step p50':>9} {'step p99':>9} "
+             f"{'vehicles':>8} {'dgrams':>7} {'lat p50':>8} {'lat p99':>8} {'own age':>8} {'step p50':>9} {'step p99':>9} "
              f"{'step CPU':>9} {'sp rate':>8} {'gap p99':>8} {'ticks':>11} {'msgs/s':>8} {'capacity':>11}",
-             f"{'':>8} {'ms':>8} {'ms':>8} {'p50 ms':>8} {'ms':>9} {'ms':>9} {'p50 ms':>9} {'Hz':>8} {'worst ms':>8} "
+             f"{'':>8} {'':>7} {'ms':>8} {'ms':>8} {'p50 ms':>8} {'ms':>9} {'ms':>9} {'p50 ms':>9} {'Hz':>8} {'worst ms':>8} "
              f"{'tel/timer':>11} {'handled':>8} {'msgs/CPU-s':>11}"]
     for r in rows:
-        lines.append(f"{r['n']:>8} {r['lat_p50_ms']:>8.2f} {r['lat_p99_ms']:>8.2f} {r['own_age_p50_ms']:>8.1f} "
+        lines.append(f"{r['n']:>8} {'coal.' if r['coalesce'] else 'frame':>7} {r['lat_p50_ms']:>8.2f} {r['lat_p99_ms']:>8.2f} {r['own_age_p50_ms']:>8.1f} "
                      f"{r['step_p50_ms']:>9.3f} {r['step_p99_ms']:>9.3f} {r['step_cpu_p50_ms']:>9.3f} "
                      f"{r['sp_rate_hz']:>8.2f} "
                      f"{r['worst_gap_p99_ms']:>8.1f} {r['by_telemetry']:>5}/{r['by_timer']:<5} "
                      f"{r['msgs_per_s']:>8.0f} {r['capacity_msgs_per_cpu_s']:>11.0f}")
     lines.append("lat = setpoint sendto() − receipt of the leader's newest GLOBAL_POSITION_INT; own age = the same "
                  "for a follower's own sample; step = one control tick for the whole fleet; gap p99 = the worst "
-                 "vehicle's p99 gap between setpoints; capacity = messages per CPU second of the gcs receive path.")
+                 "vehicle's p99 gap between setpoints; capacity = messages per CPU second of the gcs receive path; "
+                 "dgrams: one frame per datagram, or coalesced (all messages due at one instant in one).")
     return "\n".join(lines)
 
 
@@ -283,11 +284,16 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--fly-s", type=float, default=10.0, help="wall seconds measured in the FLY phase")
     ap.add_argument("--sizes", type=int, nargs="+", default=[3, 20, 100])
     ap.add_argument("--timer", action="store_true", help="timer-only control (the loop before issue 11)")
+    ap.add_argument("--coalesce", choices=("no", "yes", "both"), default="no",
+                    help="the vehicles send all the messages due at one instant in one datagram (yes), one per "
+                         "message (no), or each size both ways")
     args = ap.parse_args(argv)
+    ways = {"no": (False,), "yes": (True,), "both": (False, True)}[args.coalesce]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.sizes:
-            rows.append(bench(n, args.fly_s, Path(tmp), timer_only=args.timer))
+            for coalesce in ways:
+                rows.append(bench(n, args.fly_s, Path(tmp), timer_only=args.timer, coalesce=coalesce))
     print(table(rows, args.fly_s, args.timer))
 
 

@@ -17,10 +17,9 @@ from gcs.mavlink.fastdecode import decode_frame, layout
 
 ALL_IDS = sorted(mavlink2.mavlink_map)
 FAST_IDS = [i for i in ALL_IDS if layout(i) is not None]
-HOT = [mavlink2.MAVLINK_MSG_ID_HEARTBEAT, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink2.MAVLINK_MSG_ID_ATTITUDE,
-       mavlink2.MAVLINK_MSG_ID_SYS_STATUS, mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT, mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
-       mavlink2.MAVLINK_MSG_ID_HOME_POSITION, mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS, mavlink2.MAVLINK_MSG_ID_COMMAND_ACK,
-       mavlink2.MAVLINK_MSG_ID_TIMESYNC, mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink2.MAVLINK_MSG_ID_VFR_HUD]
+HOT = [getattr(mavlink2, f"MAVLINK_MSG_ID_{name}") for name in (
+    "HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE", "SYS_STATUS", "GPS_RAW_INT", "EXTENDED_SYS_STATE", "HOME_POSITION",
+    "BATTERY_STATUS", "COMMAND_ACK", "TIMESYNC", "LOCAL_POSITION_NED", "VFR_HUD")]
 
 
 def frame(msg_id: int, payload: bytes, *, seq: int = 0, sysid: int = 1, compid: int = 1, compat: int = 0,
