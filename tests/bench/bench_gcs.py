@@ -8,8 +8,9 @@ them) on one socket, and N kinematic scripted ArduCopters (tests/gcs/mission_pee
 own sockets, each streaming what the gcs requests (GLOBAL_POSITION_INT and ATTITUDE at 20 Hz,
 SYS_STATUS, GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION at 1 Hz) plus HEARTBEAT at 1 Hz, one
 datagram per message, or (``--coalesce yes``) all the messages due at one instant in one datagram
-(as ArduPilot SITL sends over UDP); ``both`` runs each size both ways. The fleet is a line abreast 4 m apart (they start in their slots). The
-mission runs connect → … → fly at 20 Hz; measurements are taken during FLY only.
+(as ArduPilot SITL sends over UDP); ``both`` runs each size both ways. The fleet is a line
+abreast 4 m apart (they start in their slots). The mission runs connect → … → fly at 20 Hz;
+measurements are taken during FLY only.
 
 Control is triggered as in the station: the tick runs right after the leader's fresh
 GLOBAL_POSITION_INT has been decoded (bounded by the 20 Hz rate), the timer as the fallback;
@@ -262,12 +263,14 @@ def table(rows: list[dict[str, float]], fly_s: float, timer_only: bool) -> str:
     how = ("timer-only 20 Hz control" if timer_only
            else "control on the leader's fresh telemetry (20 Hz max, timer fallback)")
     lines = [f"gcs core over UDP loopback, {fly_s:g} s of FLY per row (wall clock, {how})",
-             f"{'vehicles':>8} {'dgrams':>7} {'lat p50':>8} {'lat p99':>8} {'own age':>8} {'step p50':>9} {'step p99':>9} "
-             f"{'step CPU':>9} {'sp rate':>8} {'gap p99':>8} {'ticks':>11} {'msgs/s':>8} {'capacity':>11}",
-             f"{'':>8} {'':>7} {'ms':>8} {'ms':>8} {'p50 ms':>8} {'ms':>9} {'ms':>9} {'p50 ms':>9} {'Hz':>8} {'worst ms':>8} "
-             f"{'tel/timer':>11} {'handled':>8} {'msgs/CPU-s':>11}"]
+             f"{'vehicles':>8} {'dgrams':>7} {'lat p50':>8} {'lat p99':>8} {'own age':>8} {'step p50':>9} "
+             f"{'step p99':>9} {'step CPU':>9} {'sp rate':>8} {'gap p99':>8} {'ticks':>11} {'msgs/s':>8} "
+             f"{'capacity':>11}",
+             f"{'':>8} {'':>7} {'ms':>8} {'ms':>8} {'p50 ms':>8} {'ms':>9} {'ms':>9} {'p50 ms':>9} {'Hz':>8} "
+             f"{'worst ms':>8} {'tel/timer':>11} {'handled':>8} {'msgs/CPU-s':>11}"]
     for r in rows:
-        lines.append(f"{r['n']:>8} {'coal.' if r['coalesce'] else 'frame':>7} {r['lat_p50_ms']:>8.2f} {r['lat_p99_ms']:>8.2f} {r['own_age_p50_ms']:>8.1f} "
+        lines.append(f"{r['n']:>8} {'coal.' if r['coalesce'] else 'frame':>7} {r['lat_p50_ms']:>8.2f} "
+                     f"{r['lat_p99_ms']:>8.2f} {r['own_age_p50_ms']:>8.1f} "
                      f"{r['step_p50_ms']:>9.3f} {r['step_p99_ms']:>9.3f} {r['step_cpu_p50_ms']:>9.3f} "
                      f"{r['sp_rate_hz']:>8.2f} "
                      f"{r['worst_gap_p99_ms']:>8.1f} {r['by_telemetry']:>5}/{r['by_timer']:<5} "
