@@ -48,6 +48,7 @@ from formation.mission.observation import FleetObs, LandedState, NotReady, Pose,
 from formation.mission.text import describe
 from formation.report import ErrorSeries, FlightReport, Track, report_events
 from formation.scenario import Scenario
+from vehicle_sim import kernels
 from vehicle_sim.modes import Mode
 from vehicle_sim.params import ParamStore
 from vehicle_sim.setpoint import GuidedCommand, Stop, decode_local_ned
@@ -204,8 +205,11 @@ class _Sim:
         overrides = vehicle_params(sc)
         self.cfgs = list(sc.fleet.vehicles)
         self.homes = {v.sysid: sc.home_ne_of(v) for v in self.cfgs}
+        # Compiled physics and autopilot where numba is installed (SKEIN_JIT=0: pure Python; same flight).
+        k = kernels.select(True)
         self.vehicles = {
-            v.sysid: Vehicle(v.sysid, _home(sc, self.homes[v.sysid], v.home_hdg_deg), ParamStore(overrides), sim.seed)
+            v.sysid: Vehicle(v.sysid, _home(sc, self.homes[v.sysid], v.home_hdg_deg), ParamStore(overrides), sim.seed,
+                             kernels=k)
             for v in self.cfgs
         }
         self._order = [self.vehicles[v.sysid] for v in self.cfgs]

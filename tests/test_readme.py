@@ -33,7 +33,7 @@ PLACEHOLDER = re.compile(r"…|\.\.\.|\b[A-Z]{3,}\b")
 PROGRAM = re.compile(r"^(\.venv/bin/)?(vehicle_sim|gcs|python3? -m formation|mavproxy\.py)\s+-")
 
 # Not run and not parsed, and why (each still has to be what the README says it is).
-INSTALL = ("python3 -m venv .venv", ".venv/bin/pip install -q -e .")  # the test runs inside that install
+INSTALL = ("python3 -m venv .venv", ".venv/bin/pip install -q -e .[fast]")  # the test runs inside that install
 EXTERNAL = ("mavproxy.py",)  # another project's program: its options are its own
 
 

@@ -38,15 +38,17 @@ def wrap_pi(a: float) -> float:
     """Wrap an angle to (−π, π] (one already there is returned as it is)."""
     if -PI < a <= PI:
         return a
-    a = math.fmod(a + math.pi, TWO_PI)
+    a = (a + PI) % TWO_PI   # float % is fmod with the divisor's sign (CPython and numba alike)
     if a <= 0.0:
         a += TWO_PI
-    return a - math.pi
+    return a - PI
 
 
 @dataclass(frozen=True, slots=True)
 class Gains:
-    """Controller gains and limits in SI units, built from the parameter table."""
+    """Controller gains and limits in SI units, built from the parameter table. (A slots
+    dataclass: its fields are read fastest in Python; the compiled kernel gets the same fields as
+    a NamedTuple, see vehicle_sim.kernels.)"""
 
     kp_xy: float
     kd_xy: float
@@ -227,25 +229,30 @@ def update(s: AutopilotState, req: Request, est: Estimate, g: Gains, c: Airframe
     """One control step. Returns the new state, rotor speed commands (rad/s) and the
     collective thrust command as a fraction of the maximum (for VFR_HUD throttle).
 
-    Written for speed: state, request and estimate are unpacked into locals once.
+    Written for speed: state, request and estimate are unpacked into locals once. A kernel
+    (vehicle_sim.kernels): it also runs compiled, so an optional request field is unpacked
+    before use, never indexed, and the state is built by ``_tuple_new``. Norms are sqrt(x² + y²),
+    not math.hypot: CPython's hypot has its own algorithm (changed between versions) and differs
+    from the C library's, compiled code's, in the last bit; sqrt is exact everywhere.
     """
     (ref_n, ref_e, ref_d, ref_vn, ref_ve, ref_vd, ref_an, ref_ae, ref_ad, int_n, int_e, int_d,
      ref_yaw, _, ref_roll, ref_roll_rate, ref_pitch, ref_pitch_rate) = s
     pos_ne, vel_ne, pos_d, vel_d, yaw_req, yaw_rate_req, speed_req, accel_scale = req
     n, e, d, vn, ve, vd, roll, pitch, yaw, p, q, r = est
-    hypot = math.hypot
+    sqrt = math.sqrt
 
     # --- 1. horizontal reference ---
     speed_max = g.speed_xy_m_s if speed_req is None else speed_req
     accel_max = g.accel_xy_m_s2 * accel_scale
     if pos_ne is not None:
-        en, ee = pos_ne[0] - ref_n, pos_ne[1] - ref_e
-        dist = hypot(en, ee)
+        pn, pe = pos_ne
+        en, ee = pn - ref_n, pe - ref_e
+        dist = sqrt(en * en + ee * ee)
         sp = abs(_sqrt_speed(dist, 1.0, accel_max))
         vn_req, ve_req = (en / dist * sp, ee / dist * sp) if dist > 1e-9 else (0.0, 0.0)
     else:
         vn_req, ve_req = vel_ne
-    sp = hypot(vn_req, ve_req)
+    sp = sqrt(vn_req * vn_req + ve_req * ve_req)
     if sp > speed_max:
         vn_req, ve_req = vn_req * speed_max / sp, ve_req * speed_max / sp
     # Jerk- and acceleration-limited shaping of the reference velocity (ArduPilot's
@@ -253,13 +260,13 @@ def update(s: AutopilotState, req: Request, est: Estimate, g: Gains, c: Airframe
     jerk = g.jerk_xy_m_s3 * accel_scale
     ref_vn, acc_ff_n, _ = _shape(ref_vn, ref_an, vn_req, jerk, accel_max, dt, VEL_SHAPE_K)
     ref_ve, acc_ff_e, _ = _shape(ref_ve, ref_ae, ve_req, jerk, accel_max, dt, VEL_SHAPE_K)
-    a_ff = hypot(acc_ff_n, acc_ff_e)
+    a_ff = sqrt(acc_ff_n * acc_ff_n + acc_ff_e * acc_ff_e)
     if a_ff > accel_max:
         acc_ff_n, acc_ff_e = acc_ff_n * accel_max / a_ff, acc_ff_e * accel_max / a_ff
     ref_n, ref_e = ref_n + ref_vn * dt, ref_e + ref_ve * dt
     # Leash: the reference may not run away from a vehicle that cannot follow (saturation).
     ln, le = ref_n - n, ref_e - e
-    lxy = hypot(ln, le)
+    lxy = sqrt(ln * ln + le * le)
     leash = g.leash_xy_m
     if lxy > leash:
         ref_n, ref_e = n + ln * leash / lxy, e + le * leash / lxy
@@ -298,7 +305,7 @@ def update(s: AutopilotState, req: Request, est: Estimate, g: Gains, c: Airframe
 
     # --- 3. tilt limit and the small-angle map (11)-(13) ---
     a_tilt = g.accel_tilt_max_m_s2
-    axy = hypot(an, ae)
+    axy = sqrt(an * an + ae * ae)
     if axy > a_tilt:
         an, ae = an * a_tilt / axy, ae * a_tilt / axy
     cy, sy = math.cos(yaw), math.sin(yaw)

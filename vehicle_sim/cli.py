@@ -27,6 +27,7 @@ from types import FrameType
 from typing import NoReturn
 
 from mavsign import CMDLINE_WARNING, ENV_VAR, Signing, key_from_passphrase, loose_permissions, read_passphrase_file
+from vehicle_sim import kernels
 from vehicle_sim.endpoint import Endpoint
 from vehicle_sim.pacer import Pacer
 from vehicle_sim.params import ParamStore
@@ -191,7 +192,10 @@ def build_parser() -> argparse.ArgumentParser:
                         f"{d.lat_deg},{d.lon_deg},{d.alt_msl_m:g},{d.heading_deg:g}); a negative latitude "
                         "works as --home -35.36,... and as --home=-35.36,...")
     p.add_argument("--speedup", type=float, default=1.0, metavar="X",
-                   help="sim time runs X times faster than wall time, like SITL --speedup (default 1; max 1000)")
+                   help="sim time runs X times faster than wall time, like SITL --speedup (default 1; max 1000). "
+                        f"From {kernels.JIT_SPEEDUP:g} on the physics and autopilot run compiled by numba (if "
+                        "installed: the skein[fast] extra; the flight is the same); "
+                        f"{kernels.ENV_VAR}=1 or 0 forces compiled or pure Python at any speedup")
     p.add_argument("--config", type=Path, metavar="FILE",
                    help="TOML file with a [params] table of parameter names and values")
     p.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
@@ -268,6 +272,10 @@ def configure(argv: Sequence[str] | None) -> tuple[argparse.Namespace, int, list
         raise UsageError(f"--sysid {args.sysid} outside 1..250")
     if not (math.isfinite(args.speedup) and 0.01 <= args.speedup <= 1000.0):
         raise UsageError(f"--speedup {args.speedup} outside 0.01..1000")
+    try:
+        kernels.forced()
+    except ValueError as e:
+        raise UsageError(str(e)) from None
     port = default_port(args.sysid) if args.port is None else args.port
     if not 0 <= port < 65536:
         raise UsageError(f"--port {port} outside 0..65535")
@@ -360,18 +368,21 @@ def _run(args: argparse.Namespace, sock: UdpSocket, outputs: list[tuple[str, int
         signing = None if args.signing_key is None else Signing(key_from_passphrase(args.signing_key))
         vehicle: Vehicle | Px4Vehicle
         endpoint: Endpoint
+        # At real time the vehicle stays pure Python and never imports numba (memory, start-up).
+        k = kernels.select(args.speedup >= kernels.JIT_SPEEDUP)
         if args.autopilot == "px4":
-            vehicle = Px4Vehicle(args.sysid, home=args.home, params=params, seed=args.seed)
+            vehicle = Px4Vehicle(args.sysid, home=args.home, params=params, seed=args.seed, kernels=k)
             endpoint = Px4Endpoint(vehicle, args.sysid, outputs=outputs, unix_epoch_s=time.time(), signing=signing)
         else:
-            vehicle = Vehicle(args.sysid, home=args.home, params=params, seed=args.seed)
+            vehicle = Vehicle(args.sysid, home=args.home, params=params, seed=args.seed, kernels=k)
             endpoint = Endpoint(vehicle, args.sysid, outputs=outputs, unix_epoch_s=time.time(), signing=signing)
         pacer = Pacer(vehicle.dt_s, args.speedup, anchor_wall_s=time.monotonic())
         bound_host, bound_port = sock.address
         outs = ", ".join(f"{h}:{p}" for h, p in outputs)
         print(f"vehicle_sim: sysid {args.sysid} ({args.autopilot}) on udp {bound_host}:{bound_port} -> {outs} "
               f"(speedup {args.speedup:g}x, {1.0 / vehicle.dt_s:g} Hz"
-              f"{', signing on' if signing is not None else ''})", flush=True)
+              f"{', compiled kernels' if k.compiled else ''}{', signing on' if signing is not None else ''})",
+              flush=True)
         runner = serve(vehicle, endpoint, sock, pacer, should_stop=lambda: stop)
         logger.info("sysid %d: %d wake-ups, %d steps in %d advance() calls, %d endpoint ticks, %d datagrams "
                     "handled at the next wake-up, %d pacer slips", args.sysid, runner.wakeups, runner.steps,

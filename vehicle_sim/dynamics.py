@@ -133,14 +133,15 @@ def integrate(s: RigidBodyState, rotor_cmd_rad_s: Rotors, c: StepConstants,
       v ← v (1 − dt c/m) + dt c/m v_wind + g dt e_z − dt T(s)/m · R e_z;   r ← r + v dt
       q ← normalise(q + ½ dt q ⊗ (0, ω))
     On the ground, a state that one step leaves unchanged is returned as it is.
+
+    A kernel (vehicle_sim.kernels): it also runs compiled, so ``s`` is only unpacked (no field
+    access by name) and the result is built by ``_tuple_new``.
     """
-    if n > 1 and s.on_ground:
-        # Resting on the ground (motors stopped or idling, no wind) the state is often a fixed
-        # point of the step: then n steps are that one, and exactly so (the step is deterministic).
-        once = integrate(s, rotor_cmd_rad_s, c, wind_ned_m_s, 1)
-        if once == s:
-            return s
-        s, n = once, n - 1
+    n_m, e_m, d, vn, ve, vd, qw, qx, qy, qz, p, q, r, (w1, w2, w3, w4), on_ground = s
+    # Resting on the ground (motors stopped or idling, no wind) the state is often a fixed point
+    # of the step: then one step is checked first, and if it changed nothing n steps are that one,
+    # exactly so (the step is deterministic).
+    k = 1 if n > 1 and on_ground else n   # steps of this pass
     alpha, beta, thrust_dv, roll_dp, pitch_dq, yaw_dr, gyro_p, gyro_q, gyro_r, keep_xy, keep_z, \
         drag_xy_dv, drag_z_dv, gravity_dv, lift_off, dt_s = c
     c1, c2, c3, c4 = rotor_cmd_rad_s
@@ -153,66 +154,70 @@ def integrate(s: RigidBodyState, rotor_cmd_rad_s: Rotors, c: StepConstants,
     fe = drag_xy_dv * we
     fd = drag_z_dv * wd + gravity_dv
     h = 0.5 * dt_s
-    w1, w2, w3, w4 = s.rotor_rad_s
-    n_m, e_m, d, vn, ve, vd, qw, qx, qy, qz, p, q, r, _, on_ground = s
     sqrt, atan2, cos, sin = math.sqrt, math.atan2, math.cos, math.sin
-    for _ in range(n):
-        # First-order motor lag (backward-Euler form: unconditionally stable).
-        w1 = w1 * beta + c1
-        w2 = w2 * beta + c2
-        w3 = w3 * beta + c3
-        w4 = w4 * beta + c4
-        s1 = w1 * w1  # one name per line: a 4-tuple assignment would build a tuple
-        s2 = w2 * w2
-        s3 = w3 * w3
-        s4 = w4 * w4
-        ssum = s1 + s2 + s3 + s4
-        t = thrust_dv * ssum
+    while True:
+        for _ in range(k):
+            # First-order motor lag (backward-Euler form: unconditionally stable).
+            w1 = w1 * beta + c1
+            w2 = w2 * beta + c2
+            w3 = w3 * beta + c3
+            w4 = w4 * beta + c4
+            s1 = w1 * w1  # one name per line: a 4-tuple assignment would build a tuple
+            s2 = w2 * w2
+            s3 = w3 * w3
+            s4 = w4 * w4
+            ssum = s1 + s2 + s3 + s4
+            t = thrust_dv * ssum
 
-        # Eq. 2, semi-implicit: rates first.
-        p += roll_dp * (s4 - s2) - gyro_p * q * r
-        q += pitch_dq * (s3 - s1) - gyro_q * r * p
-        r += yaw_dr * (s2 + s4 - s1 - s3) - gyro_r * p * q
+            # Eq. 2, semi-implicit: rates first.
+            p += roll_dp * (s4 - s2) - gyro_p * q * r
+            q += pitch_dq * (s3 - s1) - gyro_q * r * p
+            r += yaw_dr * (s2 + s4 - s1 - s3) - gyro_r * p * q
 
-        # Eq. 1 with the body z axis in NED (R's third column) of the attitude at the step's start.
-        xy = qx * qx + qy * qy       # R22 = 1 − 2 xy
-        vn = vn * keep_xy + fn - t * (qx * qz + qw * qy)
-        ve = ve * keep_xy + fe - t * (qy * qz - qw * qx)
-        vd = vd * keep_z + fd - 0.5 * t + t * xy
-        n_prev = n_m
-        e_prev = e_m
-        n_m += vn * dt_s
-        e_m += ve * dt_s
-        d += vd * dt_s
+            # Eq. 1 with the body z axis in NED (R's third column) of the attitude at the step's start.
+            xy = qx * qx + qy * qy       # R22 = 1 − 2 xy
+            vn = vn * keep_xy + fn - t * (qx * qz + qw * qy)
+            ve = ve * keep_xy + fe - t * (qy * qz - qw * qx)
+            vd = vd * keep_z + fd - 0.5 * t + t * xy
+            n_prev = n_m
+            e_prev = e_m
+            n_m += vn * dt_s
+            e_m += ve * dt_s
+            d += vd * dt_s
 
-        # q̇ = ½ q ⊗ (0, ω)
-        hp = h * p
-        hq = h * q
-        hr = h * r
-        nqw = qw - qx * hp - qy * hq - qz * hr
-        nqx = qx + qw * hp + qy * hr - qz * hq
-        nqy = qy + qw * hq - qx * hr + qz * hp
-        nqz = qz + qw * hr + qx * hq - qy * hp
-        inv = 1.0 / sqrt(nqw * nqw + nqx * nqx + nqy * nqy + nqz * nqz)
-        qw = nqw * inv
-        qx = nqx * inv
-        qy = nqy * inv
-        qz = nqz * inv
+            # q̇ = ½ q ⊗ (0, ω)
+            hp = h * p
+            hq = h * q
+            hr = h * r
+            nqw = qw - qx * hp - qy * hq - qz * hr
+            nqx = qx + qw * hp + qy * hr - qz * hq
+            nqy = qy + qw * hq - qx * hr + qz * hp
+            nqz = qz + qw * hr + qx * hq - qy * hp
+            inv = 1.0 / sqrt(nqw * nqw + nqx * nqx + nqy * nqy + nqz * nqz)
+            qw = nqw * inv
+            qx = nqx * inv
+            qy = nqy * inv
+            qz = nqz * inv
 
-        on_ground = False
-        if d >= 0.0:
-            # The ground pushes back: no sinking. If thrust cannot lift the weight the vehicle
-            # rests, levelled, with friction holding it (no sliding, no spinning).
-            d = 0.0
-            if vd > 0.0:
-                vd = 0.0
-            if ssum * (1.0 - 2.0 * xy) <= lift_off:
-                on_ground = True
-                vn = ve = vd = 0.0
-                p = q = r = 0.0
-                yaw = atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-                qw, qx, qy, qz = cos(yaw / 2), 0.0, 0.0, sin(yaw / 2)
-                n_m, e_m = n_prev, e_prev
+            on_ground = False
+            if d >= 0.0:
+                # The ground pushes back: no sinking. If thrust cannot lift the weight the vehicle
+                # rests, levelled, with friction holding it (no sliding, no spinning).
+                d = 0.0
+                if vd > 0.0:
+                    vd = 0.0
+                if ssum * (1.0 - 2.0 * xy) <= lift_off:
+                    on_ground = True
+                    vn = ve = vd = 0.0
+                    p = q = r = 0.0
+                    yaw = atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+                    qw, qx, qy, qz = cos(yaw / 2), 0.0, 0.0, sin(yaw / 2)
+                    n_m, e_m = n_prev, e_prev
+        if k == n:
+            break
+        if (n_m, e_m, d, vn, ve, vd, qw, qx, qy, qz, p, q, r, (w1, w2, w3, w4), on_ground) == s:
+            return s
+        k = n = n - 1
     # tuple.__new__ builds the NamedTuple without its Python-level __new__ (hot path).
     return _tuple_new(RigidBodyState, (n_m, e_m, d, vn, ve, vd, qw, qx, qy, qz, p, q, r, (w1, w2, w3, w4),
                                        on_ground))

@@ -42,7 +42,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from vehicle_sim import autopilot as ap
 from vehicle_sim import startup
 from vehicle_sim.battery import BatteryState, battery_step, remaining_pct
-from vehicle_sim.dynamics import RigidBodyState, at_rest, integrate, step_constants
+from vehicle_sim.dynamics import RigidBodyState, at_rest, step_constants
 from vehicle_sim.environment import NO_NOISE, NoiseState, WindState, estimate, wind_step
 from vehicle_sim.flight_modes import follow, guided, land, loiter, rtl
 from vehicle_sim.flight_modes.common import Inputs
@@ -50,6 +50,7 @@ from vehicle_sim.flight_modes.follow import FollowState, LeaderEstimate
 from vehicle_sim.flight_modes.guided import GuidedState
 from vehicle_sim.flight_modes.rtl import RtlPhase, RtlState
 from vehicle_sim.frame import GRAVITY_M_S2, FrameParams
+from vehicle_sim.kernels import PURE, Kernels
 from vehicle_sim.modes import ARMABLE, HAS_USER_TAKEOFF, REQUIRES_GPS, Mode
 from vehicle_sim.params import ParamStore
 from vehicle_sim.setpoint import GuidedCommand, Stop
@@ -91,7 +92,9 @@ class Vehicle:
     """A simulated ArduCopter-like quadrotor (see module docstring)."""
 
     def __init__(self, sysid: int, home: Home | None = None, params: ParamStore | None = None,
-                 seed: int = 0, frame: FrameParams | None = None) -> None:
+                 seed: int = 0, frame: FrameParams | None = None, kernels: Kernels = PURE) -> None:
+        """``kernels``: how the physics and autopilot run (vehicle_sim.kernels: pure Python by
+        default, or compiled; the flight is the same)."""
         if not 1 <= sysid <= 250:
             raise ValueError(f"sysid {sysid} outside 1..250")
         self.sysid = sysid
@@ -102,6 +105,9 @@ class Vehicle:
         self.dt_s = 1.0 / self.params["SIM_RATE_HZ"]
         self._step_consts = step_constants(self.frame, self.dt_s)
         self._airframe = ap.airframe_constants(self.frame)
+        self.kernels = kernels
+        self._integrate = kernels.integrate
+        self._update = kernels.update
         self._k_thrust = self.frame.k_thrust
         self._hover_thrust_n = self.frame.mass_kg * GRAVITY_M_S2
         # Control steps happen every `control_every` physics steps (SCHED_LOOP_RATE).
@@ -116,6 +122,7 @@ class Vehicle:
         self._noise, self._est = self._estimate()
         self._ap = ap.reset(self._est)
         self._gains = ap.Gains.from_params(self.params)
+        self._kernel_gains = kernels.gains(self._gains)
         self._gains_version = self.params.version
         self._battery = BatteryState(voltage_v=self.params["SIM_BATT_VOLTAGE"])
         self._throttle = 0.0
@@ -172,6 +179,7 @@ class Vehicle:
         dt = self.dt_s
         every = self.control_every
         consts = self._step_consts
+        integrate = self._integrate   # a local: a call of an instance attribute is not specialised
         windy = p["SIM_WIND_SPD"] > 0.0 or p["SIM_WIND_TURB"] > 0.0
         while n > 0:
             phase = self._steps % every
@@ -197,6 +205,7 @@ class Vehicle:
         """Estimator, supervision, flight mode and autopilot: one main-loop iteration of ``dt``."""
         if self.params.version != self._gains_version:
             self._gains = ap.Gains.from_params(self.params)
+            self._kernel_gains = self.kernels.gains(self._gains)
             self._gains_version = self.params.version
             self._guided = self._guided._replace(cache=None)
         truth = self.truth
@@ -218,8 +227,9 @@ class Vehicle:
             self._rotors = (idle, idle, idle, idle)
             self._throttle = 0.0
         else:
-            self._ap, self._rotors, self._throttle = ap.update(self._ap, req, self._est, self._gains,
-                                                               self._airframe, dt)
+            update = self._update
+            self._ap, self._rotors, self._throttle = update(self._ap, req, self._est, self._kernel_gains,
+                                                            self._airframe, dt)
         w1, w2, w3, w4 = truth.rotor_rad_s
         self._thrust_n = self._k_thrust * (w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4)
         self._battery = battery_step(self._battery, self._thrust_n, self._hover_thrust_n, self.armed,

@@ -7,8 +7,9 @@ on top of it, and the real-time factor of the whole run (boot, preflight, take-o
 flight and landing: every simulated second over the wall time of ``simulate``). The physics
 rate is not reduced: every vehicle runs its full 400 Hz dynamics + autopilot, so the ceiling
 is 1 / (N · step cost). Also printed per CPU-second of the process (what one whole core would
-give on a machine shared with other jobs). Targets (issue 11): paper (3 vehicles) >= 300x,
-line100 >= 10x.
+give on a machine shared with other jobs). The vehicles' kernels are compiled by numba where it is
+installed (vehicle_sim.kernels; SKEIN_JIT=0 forces pure Python). Targets (issue 11): paper (3
+vehicles) >= 300x, line100 >= 10x.
 """
 
 from __future__ import annotations
@@ -18,13 +19,14 @@ import time
 
 from formation.offline import simulate
 from formation.scenario import load_scenario
+from vehicle_sim import kernels
 from vehicle_sim.modes import Mode
 from vehicle_sim.vehicle import Vehicle
 
 
-def bare_step_us(seconds: float = 5.0) -> float:
-    """Mean wall time of Vehicle.step() while hovering in GUIDED, microseconds."""
-    v = Vehicle(1)
+def bare_step_us(k: kernels.Kernels, seconds: float = 5.0) -> float:
+    """Mean CPU time of Vehicle.step() while hovering in GUIDED, microseconds."""
+    v = Vehicle(1, kernels=k)
     v.run(2.5)
     v.set_mode(Mode.GUIDED)
     v.arm()
@@ -44,7 +46,11 @@ def main() -> None:
     args = ap.parse_args()
     sc = load_scenario(args.config).with_sim(start="common")
     n = len(sc.fleet.vehicles)
-    step_us = bare_step_us()
+    t0 = time.perf_counter()
+    k = kernels.select(True)   # what simulate uses (SKEIN_JIT=0: pure Python); loaded here, outside the timing
+    print(f"kernels: {'compiled by numba' if k.compiled else 'pure Python'} (ready in "
+          f"{time.perf_counter() - t0:.2f} s)")
+    step_us = bare_step_us(k)
     print(f"vehicle step (400 Hz physics + autopilot): {step_us:.1f} us -> ceiling "
           f"{1e6 / (400.0 * n * step_us):.1f}x real time for {n} vehicles")
     wall, cpu = time.perf_counter(), time.process_time()

@@ -14,6 +14,9 @@
    the command round-trip latency percentiles, and the loop's own counters (wake-ups, pacer slips).
 3. The real process at real time with the gcs's stream rates and 20 Hz setpoints (bench_fleet's
    load generator with N = 1): CPU % of one core, real-time factor, telemetry gaps, ACK round trip.
+In-process figures are printed for the pure-Python kernels and, where numba is installed, the
+compiled ones (vehicle_sim.kernels); the process runs use what vehicle_sim picks at that speedup
+(compiled from --speedup 50 on; SKEIN_JIT=0/1 forces either, here and in the vehicle process).
 The in-process figures are per CPU-second of this process (process_time), and each process run
 also prints its real-time factor per CPU-second of the vehicle process (RTF / CPU share): on a
 machine shared with other jobs the process may not get a whole core, and that figure is what
@@ -36,6 +39,7 @@ import time
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from vehicle_sim import kernels
 from vehicle_sim.endpoint import Endpoint
 from vehicle_sim.modes import Mode
 from vehicle_sim.vehicle import Vehicle
@@ -67,9 +71,9 @@ def pack(mav: mavlink2.MAVLink, msg) -> bytes:
     return buf
 
 
-def bench_physics(seconds: float, batch: int = 1) -> float:
+def bench_physics(seconds: float, batch: int = 1, k: kernels.Kernels = kernels.PURE) -> float:
     """Steps per second of the physics + autopilot flying a take-off, ``batch`` steps per call."""
-    v = Vehicle(1)
+    v = Vehicle(1, kernels=k)
     v.run(2.5)
     v.set_mode(Mode.GUIDED)
     v.arm()
@@ -81,8 +85,8 @@ def bench_physics(seconds: float, batch: int = 1) -> float:
     return calls * batch / (time.process_time() - t0)
 
 
-def bench_in_process(seconds: float) -> dict[str, float]:
-    v = Vehicle(1)
+def bench_in_process(seconds: float, k: kernels.Kernels = kernels.PURE) -> dict[str, float]:
+    v = Vehicle(1, kernels=k)
     ep = Endpoint(v, 1, outputs=[GCS])
     gcs = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
     for msg in qgc_requests(gcs):
@@ -212,15 +216,23 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--skip-process", action="store_true", help="in-process figures only")
     args = ap.parse_args(argv)
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs", flush=True)
-    for batch in (1, 400):
-        phys = bench_physics(args.seconds, batch)
-        print(f"physics+autopilot only : {phys:9.0f} steps/CPU-s = {phys / 400:6.1f}x real time at 400 Hz "
-              f"({'one step per call' if batch == 1 else f'advance({batch}): the ceiling of the process'})",
-              flush=True)
-    r = bench_in_process(args.seconds)
-    print(f"in-process + endpoint  : {r['steps_per_s']:9.0f} steps/CPU-s = {r['rtf']:6.1f}x real time at 400 Hz "
-          f"({r['msgs_per_sim_s']:.0f} msgs / {r['bytes_per_sim_s'] / 1000:.1f} kB per sim s, QGC-like rates, "
-          f"endpoint ticked after every step)", flush=True)
+    t0 = time.perf_counter()
+    fast = kernels.compiled()
+    sets = [("pure", kernels.PURE)]
+    if fast.compiled:
+        sets.append(("compiled", fast))
+        print(f"numba kernels ready in {time.perf_counter() - t0:.2f} s (import + JIT or cache load)", flush=True)
+    for name, k in sets:
+        for batch in (1, 4, 400):
+            phys = bench_physics(args.seconds, batch, k)
+            what = {1: "one step per call", 4: "advance(4): one control period per call"}.get(
+                batch, f"advance({batch}): the ceiling of the process")
+            print(f"physics+autopilot {name:<8}: {phys:9.0f} steps/CPU-s = {phys / 400:6.1f}x real time at 400 Hz, "
+                  f"{4e6 / phys:5.2f} us per 10 ms control period ({what})", flush=True)
+        r = bench_in_process(args.seconds, k)
+        print(f"in-process + endpoint {name:<8}: {r['steps_per_s']:9.0f} steps/CPU-s = {r['rtf']:6.1f}x real time at "
+              f"400 Hz ({r['msgs_per_sim_s']:.0f} msgs / {r['bytes_per_sim_s'] / 1000:.1f} kB per sim s, QGC-like "
+              f"rates, endpoint ticked after every step)", flush=True)
     if args.skip_process:
         return
     for speedup in args.speedups:

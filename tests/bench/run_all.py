@@ -131,7 +131,9 @@ def offline_rows(sizes: list[int], duration_s: float | None) -> list[Row]:
 
     from formation.offline import simulate
     from formation.scenario import load_scenario
+    from vehicle_sim import kernels
 
+    k = kernels.select(True)   # what simulate uses; loaded (or compiled) here, outside the timing
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in sizes:
@@ -145,7 +147,8 @@ def offline_rows(sizes: list[int], duration_s: float | None) -> list[Row]:
             res = simulate(sc, duration_s=duration_s)
             wall = time.perf_counter() - t0
             rows.append(Row("offline", n, rtf=res.sim_time_s / wall,
-                            notes=f"{what}: {res.sim_time_s:.0f} sim s in {wall:.1f} s"))
+                            notes=f"{what}: {res.sim_time_s:.0f} sim s in {wall:.1f} s, "
+                                  f"{'compiled' if k.compiled else 'pure-Python'} kernels"))
     return rows
 
 

@@ -32,6 +32,6 @@ def test_bench_fleet_runs_and_prints_its_figures() -> None:
 @pytest.mark.e2e
 def test_bench_vehicle_runs_and_prints_its_figures() -> None:
     out = _run("bench_vehicle.py", "--seconds", "0.5", "--speedups", "20", "--wall", "1.5", "--rt-window", "0")
-    assert "physics+autopilot only" in out and "in-process + endpoint" in out
+    assert "physics+autopilot pure" in out and "in-process + endpoint pure" in out
     line = next(ln for ln in out.splitlines() if ln.startswith("process --speedup 20"))
     assert "% of asked" in line and "CPU" in line and "pacer slips" in line and "-1 wake-ups" not in line

@@ -44,6 +44,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from vehicle_sim import autopilot as ap
 from vehicle_sim.flight_modes.rtl import RtlPhase
 from vehicle_sim.frame import FrameParams
+from vehicle_sim.kernels import PURE, Kernels
 from vehicle_sim.modes import Mode
 from vehicle_sim.params import ParamStore
 from vehicle_sim.px4 import startup
@@ -91,10 +92,10 @@ class Px4Vehicle:
     """A PX4-shaped quadrotor (see module docstring)."""
 
     def __init__(self, sysid: int, home: Home | None = None, params: ParamStore | None = None,
-                 seed: int = 0, frame: FrameParams | None = None) -> None:
+                 seed: int = 0, frame: FrameParams | None = None, kernels: Kernels = PURE) -> None:
         self.params = params or px4_store()
         self.params.force("MAV_SYS_ID", sysid)
-        self.inner = Vehicle(sysid, home, ParamStore(inner_values(self.params)), seed, frame)
+        self.inner = Vehicle(sysid, home, ParamStore(inner_values(self.params)), seed, frame, kernels)
         self.inner.disarm_on_landing = False
         self._params_version = self.params.version
         self.sysid = sysid

@@ -1,0 +1,190 @@
+"""The vehicle's hot kernels and the two ways they run: pure Python, or compiled by numba.
+
+A kernel is written once, as a plain function of floats and tuples: the physics
+(``dynamics.integrate``: n steps of eqs 1–2) and the control cascade (``autopilot.update`` with
+the mixer ``mixer.mix``/``limited`` and its helpers). ``PURE`` runs them as they are;
+``compiled()`` hands the very same functions to ``numba.njit`` (no fastmath: the same IEEE
+arithmetic and libm calls, so a flight is bit-identical) and returns wrappers with the same
+signatures. A vehicle is given one ``Kernels`` at construction (``Vehicle(kernels=...)``).
+
+When to compile (``select``): a vehicle at real time stays pure Python and never imports numba
+(100 processes on one machine: numba adds ~65 MB resident and ~0.3 s of import per process);
+the offline simulator and a vehicle_sim at ``--speedup`` >= ``JIT_SPEEDUP`` compile. The
+environment variable ``SKEIN_JIT`` forces either way (``1``: compile, ``0``: pure Python), for
+tests and benchmarks. Without numba (the ``fast`` extra) the code runs pure Python after one
+warning.
+
+Compiled code is cached (``cache=True``: numba's cache files beside the sources, or in its
+user cache directory), so the JIT (~1–2 s) is paid once per machine and source version. numba's
+cache does not notice a change in a callee's file (``update`` inlines ``mix``), so the compiled
+functions are named after a digest of every kernel module's source: any edit compiles afresh.
+
+The compiled functions are called through their compiled overload's entry point, which skips
+numba's per-call type dispatch (~0.4 µs for these arguments); the signature is fixed here.
+"""
+
+from __future__ import annotations
+
+import collections
+import hashlib
+import logging
+import os
+import types
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from vehicle_sim import autopilot, dynamics, frame, mixer
+from vehicle_sim.autopilot import AirframeConstants, AutopilotState, Estimate, Gains, Request
+from vehicle_sim.dynamics import RigidBodyState, StepConstants
+from vehicle_sim.mixer import Rotors
+
+logger = logging.getLogger(__name__)
+
+ENV_VAR = "SKEIN_JIT"
+JIT_SPEEDUP = 50.0   # vehicle_sim compiles from this --speedup on (below it, pure Python costs < ~10 % of a core)
+
+Vec3 = tuple[float, float, float]
+Integrate = Callable[[RigidBodyState, Rotors, StepConstants, Vec3, int], RigidBodyState]
+Update = Callable[[AutopilotState, Request, Estimate, Any, AirframeConstants, float],
+                  tuple[AutopilotState, Rotors, float]]
+
+
+class Kernels(NamedTuple):
+    """The kernels a vehicle calls: ``integrate`` as ``dynamics.integrate``, ``update`` as
+    ``autopilot.update`` (same arguments, same results) but with the gains in the form that
+    ``gains`` makes of a ``Gains`` (made once per parameter change), and whether they are compiled."""
+
+    integrate: Integrate
+    update: Update
+    gains: Callable[[Gains], Any]
+    compiled: bool
+
+
+def _same(g: Gains) -> Gains:
+    return g
+
+
+PURE = Kernels(dynamics.integrate, autopilot.update, _same, False)
+# The compiled kernel reads the gains as a namedtuple of the same fields (numba has no dataclasses;
+# in Python a slots dataclass is read faster, so Gains stays one). A module attribute: numba's cache
+# keys the compiled code on this class.
+GAINS_FIELDS = tuple(Gains.__dataclass_fields__)
+GainsTuple = collections.namedtuple("GainsTuple", GAINS_FIELDS)  # type: ignore[misc]
+_compiled: Kernels | None = None
+_warned = False
+
+
+def forced() -> bool | None:
+    """``SKEIN_JIT`` read: True (``1``), False (``0``) or None (unset or empty: the caller decides).
+
+    Any other value is a usage error (ValueError naming the variable)."""
+    value = os.environ.get(ENV_VAR, "").strip()
+    if value in ("", "auto"):
+        return None
+    if value in ("0", "1"):
+        return value == "1"
+    raise ValueError(f"{ENV_VAR}={value!r}: expected 0, 1 or auto")
+
+
+def select(default: bool) -> Kernels:
+    """The kernels to use: compiled if ``SKEIN_JIT`` says so or, unset, if ``default``."""
+    want = forced()
+    return compiled() if (default if want is None else want) else PURE
+
+
+def compiled() -> Kernels:
+    """The kernels compiled by numba (once per process); ``PURE`` after one warning if numba
+    is not installed."""
+    global _compiled, _warned
+    if _compiled is None:
+        try:
+            import numba  # noqa: F401  (imported here only: a vehicle at real time never loads it)
+        except ImportError:
+            if not _warned:
+                _warned = True
+                logger.warning("numba is not installed (pip install 'skein[fast]'): the vehicle kernels run as "
+                               "pure Python")
+            return PURE
+        _compiled = _compile()
+    return _compiled
+
+
+def _digest() -> str:
+    """A digest of the kernel modules' sources (the compiled functions' names carry it)."""
+    h = hashlib.sha256()
+    for path in (dynamics.__file__, autopilot.__file__, mixer.__file__, frame.__file__, __file__):
+        h.update(Path(str(path)).read_bytes())   # frame: GRAVITY_M_S2 is compiled in
+    return h.hexdigest()[:12]
+
+
+def _plain(cls: Any, values: tuple[Any, ...]) -> tuple[Any, ...]:
+    """Stands in for ``tuple.__new__(cls, values)`` in compiled code: a plain tuple (the wrapper
+    makes it the NamedTuple again)."""
+    return values
+
+
+def _compile() -> Kernels:
+    import numba
+    from numba import types as nt
+
+    digest = _digest()
+    jitted: dict[str, Any] = {}
+
+    def jit(fn: Callable[..., Any], signature: Any = None) -> Any:
+        """numba.njit of a copy of ``fn`` whose globals see the compiled kernels by name."""
+        namespace = dict(fn.__globals__)
+        namespace.update(jitted)
+        namespace.update(_tuple_new=jitted["_plain"], RigidBodyState=0, AutopilotState=0)
+        copy = types.FunctionType(fn.__code__, namespace, fn.__name__, fn.__defaults__)
+        copy.__qualname__ = f"{fn.__qualname__}_{digest}"
+        copy.__module__ = fn.__module__
+        dispatcher = numba.njit(cache=True)(copy)
+        jitted[fn.__name__] = dispatcher
+        if signature is not None:
+            dispatcher.compile(signature)
+        return dispatcher
+
+    jitted["_plain"] = numba.njit(cache=True)(_plain)
+    for helper in (autopilot.wrap_pi, autopilot._sqrt_speed, autopilot._shape, mixer.limited, mixer.mix):
+        jit(helper)
+    f8 = nt.float64
+    state = nt.Tuple([f8] * 13 + [nt.UniTuple(f8, 4), nt.boolean])
+    rotors = nt.UniTuple(f8, 4)
+    vec3 = nt.UniTuple(f8, 3)
+    integrate_sig = state(state, rotors, nt.UniTuple(f8, len(StepConstants._fields)), vec3, nt.intp)
+    request = nt.Tuple([nt.Optional(nt.UniTuple(f8, 2)), nt.UniTuple(f8, 2), nt.Optional(f8), f8, nt.Optional(f8),
+                        f8, nt.Optional(f8), f8])
+    reference = nt.UniTuple(f8, len(AutopilotState._fields))
+    gains_t = numba.typeof(GainsTuple(*([0.0] * len(GAINS_FIELDS))))
+    airframe_t = numba.typeof(autopilot.airframe_constants(frame.FrameParams()))
+    update_sig = nt.Tuple([reference, rotors, f8])(reference, request, nt.UniTuple(f8, len(Estimate._fields)),
+                                                   gains_t, airframe_t, f8)
+    integrate_entry = _entry(jit(dynamics.integrate, integrate_sig), integrate_sig)
+    update_entry = _entry(jit(autopilot.update, update_sig), update_sig)
+    tuple_new = tuple.__new__
+
+    def integrate(s: RigidBodyState, rotor_cmd_rad_s: Rotors, c: StepConstants, wind_ned_m_s: Vec3,
+                  n: int) -> RigidBodyState:
+        return tuple_new(RigidBodyState, integrate_entry(s, rotor_cmd_rad_s, c, wind_ned_m_s, n))
+
+    def update(s: AutopilotState, req: Request, est: Estimate, g: Any, c: AirframeConstants,
+               dt: float) -> tuple[AutopilotState, Rotors, float]:
+        new, rotor_cmd, throttle = update_entry(s, req, est, g, c, dt)
+        return tuple_new(AutopilotState, new), rotor_cmd, throttle
+
+    def gains(g: Gains) -> Any:
+        return GainsTuple(*[getattr(g, f) for f in GAINS_FIELDS])
+
+    integrate.__doc__ = dynamics.integrate.__doc__
+    update.__doc__ = autopilot.update.__doc__
+    return Kernels(integrate, update, gains, True)
+
+
+def _entry(dispatcher: Any, signature: Any) -> Callable[..., Any]:
+    """The compiled overload's entry point (no per-call type dispatch); the dispatcher itself
+    if this numba has none."""
+    try:
+        return dispatcher.overloads[signature.args].entry_point  # type: ignore[no-any-return]
+    except (AttributeError, KeyError):
+        return dispatcher  # type: ignore[no-any-return]
