@@ -12,7 +12,11 @@ messages; ``tick(now_s)`` returns the ``(peer_id, bytes)`` datagrams that are du
 - our own HEARTBEAT (MAV_TYPE_GCS / MAV_AUTOPILOT_INVALID) at 1 Hz to every peer;
 - stream requests: SET_MESSAGE_INTERVAL per message id, REQUEST_DATA_STREAM for the
   message's group if the vehicle refuses or does not answer, re-requested when a stream
-  goes quiet for ``stream_stale_factor`` × its interval;
+  goes quiet for ``stream_stale_factor`` × its interval; a stream nobody here reads can be
+  turned off (``StreamSpec(id, STREAM_OFF)``: SET_MESSAGE_INTERVAL −1, which ArduPilot and PX4
+  both take as "stop sending"), asked again if it keeps coming (a rebooted vehicle, another
+  station's REQUEST_DATA_STREAM), at most ``stream_off_attempts`` times in a row; there is no
+  group fallback for it (a group request cannot stop one message of the group);
 - command transactions (``gcs.mavlink.commands``) routed through the owner peer;
 - MAVLink 2 signing when ``LinkConfig.signing_key`` is set: everything sent is signed (one
   timestamp for all peers, link_id = the peer's index), incoming unsigned, badly signed and
@@ -99,14 +103,23 @@ DATA_STREAM_OF_MESSAGE: dict[int, int] = {
 """ArduPilot's REQUEST_DATA_STREAM groups (GCS_Param.cpp); messages not listed have none."""
 
 
+STREAM_OFF = -1
+"""SET_MESSAGE_INTERVAL's interval for "stop sending it" (ArduPilot GCS_Common.cpp set_message_interval:
+−1 → interval 0 = off; PX4 MavlinkReceiver::set_message_interval: interval < 0 → rate 0)."""
+
+
 @dataclass(frozen=True)
 class StreamSpec:
     msg_id: int
-    interval_us: int
+    interval_us: int  # STREAM_OFF: turn the message off
     autopilots: frozenset[int] | None = None  # only requested from these (None: from every vehicle)
 
     def wanted_from(self, autopilot: int) -> bool:
         return self.autopilots is None or autopilot in self.autopilots
+
+    @property
+    def off(self) -> bool:
+        return self.interval_us < 0
 
     @property
     def interval_s(self) -> float:
@@ -138,6 +151,17 @@ DEFAULT_STREAMS: tuple[StreamSpec, ...] = (
                frozenset({mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA})),
 )
 
+UNUSED_STREAMS: tuple[StreamSpec, ...] = tuple(StreamSpec(msg_id, STREAM_OFF) for msg_id in (
+    # What the autopilots' default stream rates send and nothing in the gcs reads (not the fleet,
+    # the mission, the bus or the TUI; SYS_STATUS carries the battery): at 100 vehicles ~30 % of all
+    # it receives. Turned off when no --out station (a QGC would want them) is served.
+    mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    mavlink2.MAVLINK_MSG_ID_VFR_HUD,
+    mavlink2.MAVLINK_MSG_ID_SYSTEM_TIME,
+    mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS,
+    mavlink2.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
+))
+
 
 @dataclass(frozen=True)
 class LinkConfig:
@@ -155,6 +179,8 @@ class LinkConfig:
     stream_stale_factor: float = 3.0
     stream_min_stale_s: float = 0.0
     stream_fallback_after: int = 2  # quiet periods after an ACCEPTED interval before trying the group
+    stream_off_grace_s: float = 1.0  # an off stream's message this long after the request: ask again
+    stream_off_attempts: int = 3  # requests in a row that did not stop a message: then it is left on
     rate_window_s: float = 2.0
     rtt_smoothing: float = 0.2
     signing_key: bytes | None = field(default=None, repr=False)  # 32 bytes: sign and verify (never printed)
@@ -328,6 +354,8 @@ class StreamState:
     rx_count: int = 0
     request_count: int = 0
     quiet_periods: int = 0  # stale periods since the last message of this id
+    off_attempts: int = 0  # an off stream: requests in a row that have not stopped it
+    given_up: bool = False  # an off stream the vehicle refused (or kept sending): left alone
 
     @property
     def data_stream(self) -> int | None:
@@ -578,6 +606,8 @@ class LinkManager:
             stream.last_rx_s = now_s
             stream.rx_count += 1
             stream.quiet_periods = 0
+            if stream.spec.off and not stream.given_up:
+                vehicle.streams_quiet_until_s = -math.inf  # still coming: the next tick looks at it
 
     def _on_heartbeat(self, peer_id: PeerId, msg: Message, now_s: float) -> None:
         sysid = msg.get_srcSystem()
@@ -600,6 +630,7 @@ class LinkManager:
             for stream in vehicle.streams.values():
                 stream.status = StreamStatus.IDLE
                 stream.method = StreamMethod.MESSAGE_INTERVAL
+                stream.off_attempts, stream.given_up = 0, False
             vehicle.streams_quiet_until_s = -math.inf
         vehicle.peer_id = peer_id
         vehicle.autopilot = msg.autopilot
@@ -747,6 +778,11 @@ class LinkManager:
             if stream.status is not StreamStatus.WATCHING:
                 quiet = -math.inf
                 break
+            if stream.spec.off:
+                if not stream.given_up and stream.last_rx_s > stream.requested_at_s + cfg.stream_off_grace_s:
+                    quiet = -math.inf  # still heard well after the request: ask again
+                    break
+                continue  # otherwise only a message of it (``_account``) wakes it
             stale_s = max(cfg.stream_stale_factor * stream.spec.interval_s, cfg.stream_min_stale_s)
             quiet = min(quiet, max(stream.last_rx_s, stream.requested_at_s) + stale_s)
         vehicle.streams_quiet_until_s = quiet
@@ -757,6 +793,9 @@ class LinkManager:
         # One SET_MESSAGE_INTERVAL in flight per vehicle (the ACK does not say which id).
         requesting = any(s.status is StreamStatus.REQUESTING for s in vehicle.streams.values())
         for stream in vehicle.streams.values():
+            if stream.spec.off:
+                requesting = self._service_off_stream(vehicle, stream, now_s, requesting)
+                continue
             if stream.status is StreamStatus.WATCHING:
                 stale_s = max(cfg.stream_stale_factor * stream.spec.interval_s, cfg.stream_min_stale_s)
                 if now_s - max(stream.last_rx_s, stream.requested_at_s) <= stale_s:
@@ -793,6 +832,35 @@ class LinkManager:
             )
             self._queue(vehicle.sysid, msg)
 
+    def _service_off_stream(self, vehicle: Vehicle, stream: StreamState, now_s: float, requesting: bool) -> bool:
+        """Ask (again) for an off stream to stop; returns whether a SET_MESSAGE_INTERVAL is in flight."""
+        cfg = self.config
+        if stream.given_up:
+            return requesting
+        if stream.status is StreamStatus.WATCHING:
+            # A message of it after the request's grace: it is on again (a reboot, another station).
+            if stream.last_rx_s <= stream.requested_at_s + cfg.stream_off_grace_s:
+                return requesting  # silent since (or only what was under way when it was asked)
+            if stream.off_attempts >= cfg.stream_off_attempts:
+                stream.given_up = True  # it does not stop: leave it on rather than ask forever
+                logger.info("vehicle %d: %s still streams after %d requests to stop it: left on",
+                            vehicle.sysid, stream.spec.name, stream.off_attempts)
+                return requesting
+            stream.status = StreamStatus.IDLE
+        if stream.status is not StreamStatus.IDLE or requesting:
+            return requesting
+        if vehicle.message_interval_supported is False:
+            stream.given_up = True  # only groups work here, and a group cannot stop one message
+            stream.status = StreamStatus.WATCHING
+            return requesting
+        stream.request_count += 1
+        stream.off_attempts += 1
+        stream.status = StreamStatus.REQUESTING
+        spec = CommandSpec.make(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, stream.spec.msg_id, STREAM_OFF)
+        txn = self.submit_command(vehicle.sysid, spec, now_s)
+        txn.add_done_callback(functools.partial(self._on_interval_done, vehicle, stream))
+        return True
+
     @staticmethod
     def _fall_back(stream: StreamState) -> None:
         if stream.data_stream is not None:
@@ -804,6 +872,9 @@ class LinkManager:
         stream.requested_at_s = self._now_s
         if txn.accepted:
             vehicle.message_interval_supported = True
+            return
+        if stream.spec.off:
+            stream.given_up = True  # refused or unanswered: it stays on (no group can stop it alone)
             return
         if txn.result in (None, mavlink2.MAV_RESULT_UNSUPPORTED) and not vehicle.message_interval_supported:
             # No answer or not implemented: every stream of this vehicle uses the groups.

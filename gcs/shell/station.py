@@ -55,7 +55,15 @@ from gcs.mavlink.codec import Message
 from gcs.mavlink.commands import DEFAULT_RETRY_INTERVAL_S
 from gcs.mavlink.driver import MissionDriver
 from gcs.mavlink.fleet import Fleet
-from gcs.mavlink.link import DROP_LOG_INTERVAL_S, LinkConfig, LinkManager, Outgoing, UnknownVehicleError
+from gcs.mavlink.link import (
+    DEFAULT_STREAMS,
+    DROP_LOG_INTERVAL_S,
+    UNUSED_STREAMS,
+    LinkConfig,
+    LinkManager,
+    Outgoing,
+    UnknownVehicleError,
+)
 from gcs.mavlink.trigger import ControlTrigger
 from gcs.shell.journal import Journal, RunStart
 from gcs.shell.rundir import RunDir, RunDirInUse, claim_run_dir
@@ -131,9 +139,12 @@ class MissionStack:
 
     @classmethod
     def build(cls, cfg: GcsConfig, *, speedup: float, operator: bool, duration_s: float | None = None,
-              signing_key: bytes | None = None) -> MissionStack:
+              signing_key: bytes | None = None, unused_streams_off: bool = True) -> MissionStack:
+        """``unused_streams_off``: ask every vehicle to stop the default streams nothing here reads
+        (``UNUSED_STREAMS``); off when ``--out`` stations (QGC, MAVProxy) get the telemetry too."""
         slow = max(1.0, speedup)
         link = LinkManager(LinkConfig(own_system=cfg.gcs.sysid,
+                                      streams=DEFAULT_STREAMS + (UNUSED_STREAMS if unused_streams_off else ()),
                                       heartbeat_timeout_s=WALL_HEARTBEAT_TIMEOUT_S * slow,
                                       drop_log_interval_s=DROP_LOG_INTERVAL_S * slow,
                                       # A stream is asked for again only after a quiet second: on a
@@ -170,7 +181,7 @@ class GroundStation:
         self._printer = printer
         self.clock = ScaledClock(opts.speedup)
         stack = MissionStack.build(cfg, speedup=opts.speedup, operator=opts.operator, duration_s=opts.duration_s,
-                                   signing_key=opts.signing_key)
+                                   signing_key=opts.signing_key, unused_streams_off=not opts.out)
         self.link, self.fleet, self.mission = stack.link, stack.fleet, stack.mission
         self.driver = MissionDriver(self.mission, self.fleet, retry_interval_s=stack.retry_interval_s,
                                     after_effects=self._flush)

@@ -129,6 +129,10 @@ class ScriptedVehicle:
             return self.mav.attitude_encode(t_ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         if msg_id == mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
             return self.mav.extended_sys_state_encode(0, mavlink2.MAV_LANDED_STATE_ON_GROUND)
+        if msg_id == mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            return self.mav.local_position_ned_encode(t_ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        if msg_id == mavlink2.MAVLINK_MSG_ID_VFR_HUD:
+            return self.mav.vfr_hud_encode(0.0, 0.0, 0, 0, 0.0, 0.0)
         return self.mav.system_time_encode(0, t_ms)  # anything else: a small placeholder
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from collections import Counter
 from pathlib import Path
 
 import pytest
@@ -22,16 +23,17 @@ CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 SPEEDUP = 5.0
 
 
-def _tlog_summary(path: Path) -> tuple[dict[int, set[str]], dict[int, int]]:
+def _tlog_summary(path: Path) -> tuple[dict[int, Counter[str]], dict[int, int]]:
+    """Records per (sysid, message type), and our setpoints per target."""
     from pymavlink import mavutil
 
     log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
-    types: dict[int, set[str]] = {}
+    types: dict[int, Counter[str]] = {}
     setpoints: dict[int, int] = {}
     while (msg := log.recv_match()) is not None:
         if msg.get_type() == "BAD_DATA":
             continue
-        types.setdefault(msg.get_srcSystem(), set()).add(msg.get_type())
+        types.setdefault(msg.get_srcSystem(), Counter())[msg.get_type()] += 1
         if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and msg.get_srcSystem() == 255:
             assert msg.type_mask == 1479
             setpoints[msg.target_system] = setpoints.get(msg.target_system, 0) + 1
@@ -72,8 +74,11 @@ def test_paper_scenario_over_udp(tmp_path):
 
     types, setpoints = _tlog_summary(log_dir / "flight.tlog")
     for sysid in (1, 2, 3):
-        assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE", "SYS_STATUS", "EXTENDED_SYS_STATE"} <= types[sysid]
+        assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE", "SYS_STATUS", "EXTENDED_SYS_STATE"} <= set(types[sysid])
         assert setpoints.get(sysid, 0) >= 60 * 20 * 0.9  # 20 Hz for the 60 s formation flight
+        # Streams nothing here reads were turned off (no --out): only what came before the request.
+        for unused in ("LOCAL_POSITION_NED", "VFR_HUD", "BATTERY_STATUS", "SYSTEM_TIME"):
+            assert types[sysid][unused] <= 0.02 * types[sysid]["GLOBAL_POSITION_INT"], (sysid, types[sysid])
     assert "HEARTBEAT" in types[255]
 
     # The same reports rebuilt from the tlog and the journal alone (what a SIGKILLed run needs).

@@ -7,6 +7,7 @@ from gcs.mavlink.commands import CommandSpec
 from gcs.mavlink.link import (
     DEFAULT_STREAMS,
     DROP_CLAIM,
+    STREAM_OFF,
     LinkConfig,
     LinkManager,
     StreamMethod,
@@ -283,3 +284,92 @@ def test_a_vehicle_whose_heartbeats_are_lost_but_whose_telemetry_flows_is_still_
         link.receive("A", packet(v, v.attitude_encode(k * 50, 0, 0, 0, 0, 0, 0)), k * 0.05)
     assert link.is_connected(1, 5.0)
     assert not link.is_connected(1, 5.0 + link.config.heartbeat_timeout_s + 0.1)  # then silence: lost
+
+
+# -- streams nobody reads: turned off ----------------------------------------------------------------
+LPN = mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+VFR = mavlink2.MAVLINK_MSG_ID_VFR_HUD
+
+
+def _off_link(**overrides) -> LinkManager:
+    return LinkManager(LinkConfig(streams=(StreamSpec(GPI, 100_000), StreamSpec(LPN, STREAM_OFF),
+                                           StreamSpec(VFR, STREAM_OFF)), **overrides))
+
+
+def _defaults_on(peer: ArduPilotPeer) -> ArduPilotPeer:
+    """As a vehicle's SR0_* rates stream them before anyone asks."""
+    peer.intervals_us.update({LPN: 100_000, VFR: 250_000})
+    return peer
+
+
+def _interval_requests(peer, msg_id: int) -> list[int]:
+    return [int(c.param2) for c in peer.received_of("COMMAND_LONG")
+            if c.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL and c.param1 == msg_id]
+
+
+def test_streams_nobody_reads_are_turned_off_with_set_message_interval_minus_one(net):
+    net.link = _off_link()
+    peer = net.attach("A", _defaults_on(ArduPilotPeer(1)))
+    net.run(2.0)
+    assert _interval_requests(peer, GPI) == [100_000]
+    assert _interval_requests(peer, LPN) == [STREAM_OFF] and _interval_requests(peer, VFR) == [STREAM_OFF]
+    assert peer.intervals_us[LPN] == STREAM_OFF and peer.intervals_us[VFR] == STREAM_OFF
+    assert not peer.received_of("REQUEST_DATA_STREAM")  # no group request: it could not stop one message
+    streams = net.link.vehicle(1).streams
+    heard = streams[LPN].rx_count
+    assert heard >= 1  # it came until it was asked to stop
+    net.run(5.0)
+    assert streams[LPN].rx_count == heard and streams[VFR].rx_count <= 2  # stopped
+    assert streams[GPI].rx_count > 30  # what the gcs reads still comes
+    assert len(_interval_requests(peer, LPN)) == 1  # and it is not asked again while quiet
+
+
+@pytest.mark.parametrize("refusal", [mavlink2.MAV_RESULT_DENIED, mavlink2.MAV_RESULT_FAILED, None])
+def test_a_refused_stop_leaves_the_stream_on_and_is_not_asked_again(net, refusal):
+    net.link = _off_link()
+    peer = net.attach("A", _defaults_on(ArduPilotPeer(1, interval_result=refusal)))
+    net.run(6.0)
+    streams = net.link.vehicle(1).streams
+    assert len(_interval_requests(peer, LPN)) <= 1 and streams[LPN].given_up
+    assert streams[LPN].rx_count > 30  # still comes: nothing lost but bandwidth
+    groups = {r.req_stream_id for r in peer.received_of("REQUEST_DATA_STREAM")}
+    assert mavlink2.MAV_DATA_STREAM_EXTRA2 not in groups  # VFR_HUD's group is never asked for
+
+
+def test_a_stream_that_comes_back_is_turned_off_again_but_not_forever(net):
+    net.link = _off_link()
+    peer = net.attach("A", _defaults_on(ArduPilotPeer(1)))
+    net.run(2.0)
+    assert peer.intervals_us[LPN] == STREAM_OFF
+    peer.intervals_us[LPN] = 100_000  # on again (another station's REQUEST_DATA_STREAM, a reboot)
+    net.run(5.0)
+    assert _interval_requests(peer, LPN) == [STREAM_OFF, STREAM_OFF] and peer.intervals_us[LPN] == STREAM_OFF
+
+    # A vehicle that ACKs the stop but keeps sending: asked stream_off_attempts times in a row, then left on.
+    stubborn = _defaults_on(ArduPilotPeer(2))
+    stubborn.set_message_interval = lambda msg_id, interval_us: (  # type: ignore[method-assign]
+        mavlink2.MAV_RESULT_ACCEPTED if interval_us < 0 else ArduPilotPeer.set_message_interval(
+            stubborn, msg_id, interval_us))
+    net.attach("B", stubborn)
+    net.run(20.0)
+    attempts = net.link.config.stream_off_attempts
+    assert len(_interval_requests(stubborn, LPN)) == attempts and net.link.vehicle(2).streams[LPN].given_up
+    net.run(25.0)
+    assert len(_interval_requests(stubborn, LPN)) == attempts
+
+
+def test_the_station_turns_unused_streams_off_unless_out_stations_get_the_telemetry(tmp_path):
+    from gcs.config import load_config
+    from gcs.mavlink.link import UNUSED_STREAMS
+    from gcs.shell.station import GroundStation, RunOptions
+
+    cfg = load_config()
+    alone = GroundStation(cfg, RunOptions(speedup=1.0, log_dir=tmp_path, listen="udpin:127.0.0.1:0"))
+    assert alone.link.config.streams == DEFAULT_STREAMS + UNUSED_STREAMS
+    assert {s.msg_id for s in UNUSED_STREAMS} == {LPN, VFR, mavlink2.MAVLINK_MSG_ID_SYSTEM_TIME,
+                                                  mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS,
+                                                  mavlink2.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED}
+    assert all(s.off for s in UNUSED_STREAMS) and not any(s.off for s in DEFAULT_STREAMS)
+    observed = GroundStation(cfg, RunOptions(speedup=1.0, log_dir=tmp_path, listen="udpin:127.0.0.1:0",
+                                             out=("udp:127.0.0.1:14551",)))
+    assert observed.link.config.streams == DEFAULT_STREAMS  # a QGC there wants them
