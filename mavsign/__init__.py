@@ -82,6 +82,14 @@ class Signing:
             self.timestamp = s.timestamp   # pack() used it and added 1
             s.secret_key, s.sign_outgoing = None, False
 
+    def sign(self, frame: bytes, link_id: int) -> bytes:
+        """``frame`` (a whole MAVLink 2 frame, CRC included, with MAVLINK_IFLAG_SIGNED set) followed
+        by its signature block: link_id, the next timestamp, the signature. The bytes ``pack`` makes."""
+        stamp = self._now()
+        self.timestamp = stamp + 1
+        block = frame + bytes((link_id & 0xFF,)) + (stamp & 0xFFFF_FFFF_FFFF).to_bytes(6, "little")
+        return block + hashlib.sha256(self._key + block).digest()[:6]
+
     def check(self, msg: mavlink2.MAVLink_message) -> str | None:
         """None if ``msg`` may be accepted, else the reason it must be dropped (UNSIGNED, BAD_SIGNATURE, REPLAY)."""
         buf = msg.get_msgbuf()

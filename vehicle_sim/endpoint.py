@@ -11,7 +11,9 @@ STATUSTEXT go to every peer at that peer's rates; replies (COMMAND_ACK, PARAM_VA
 read, requested messages, TIMESYNC, mission and FTP answers) go to the asker only.
 
 Parsing: one pymavlink parser per peer address with robust parsing; each UDP datagram is
-framed on its own (a partial packet at its end is dropped, never glued to the next one).
+framed on its own (a partial packet at its end is dropped, never glued to the next one); a
+datagram that is exactly one frame (the usual case) goes straight to the parser's ``decode``.
+Framing out: :class:`~vehicle_sim.framing.Framer` (pymavlink's bytes, without its per-frame objects).
 BAD_DATA, parser exceptions and handler exceptions are counted in ``stats``, never raised, and
 logged (module logger; at most one line per kind per 5 s of wall time, with the count since the
 last line; a handler's traceback at DEBUG).
@@ -51,6 +53,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from mavsign import BAD_SIGNATURE, KEY_LEN, UNSIGNED, Signing
 from vehicle_sim import messages
 from vehicle_sim.autopilot import Estimate
+from vehicle_sim.framing import Framer
 from vehicle_sim.messages import BUILDERS, Builder, Context, Message
 from vehicle_sim.modes import Mode
 from vehicle_sim.paramproto import ALL_PEERS, ParamProtocol
@@ -165,6 +168,24 @@ def _drop_partial(parser: mavlink2.MAVLink) -> bool:
     return partial
 
 
+def _frame_size(data: bytes) -> int:
+    """Length of the MAVLink frame ``data`` starts with, from its header (0: not a frame start)."""
+    n = len(data)
+    if n >= 12 and data[0] == mavlink2.PROTOCOL_MARKER_V2:
+        return 12 + data[1] + (SIGNATURE_LEN if data[2] & mavlink2.MAVLINK_IFLAG_SIGNED else 0)
+    if n >= 8 and data[0] == mavlink2.PROTOCOL_MARKER_V1:
+        return 8 + data[1]
+    return 0
+
+
+def _one_frame(data: bytes) -> bool:
+    """``data`` is exactly one MAVLink frame with no incompat flag but signing (what an autopilot
+    and a ground station send: ArduPilot puts one frame in each UDP datagram)."""
+    size = _frame_size(data)
+    return size > 0 and size == len(data) and (data[0] != mavlink2.PROTOCOL_MARKER_V2
+                                               or not data[2] & ~mavlink2.MAVLINK_IFLAG_SIGNED)
+
+
 @dataclass(slots=True)
 class Peer:
     addr: Addr
@@ -215,7 +236,7 @@ class Endpoint:
         self.params = vehicle.params
         self.unix_epoch_s = unix_epoch_s
         self.stats = EndpointStats()
-        self._tx = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=COMPONENT_ID)
+        self._framer = Framer(sysid, COMPONENT_ID)   # pymavlink's pack, byte for byte, for less
         self._builders: dict[int, Builder] = self.builders
         self._paramproto = self.param_protocol(self.params)
         self._params_version = self.params.version
@@ -282,18 +303,25 @@ class Endpoint:
         peer = self._peers.get(addr)
         parser = peer.parser if peer is not None else self._stranger_parser(addr)
         log = self.drop_log
-        try:
-            msgs = parser.parse_buffer(data) or []
-        except Exception as e:  # pymavlink can still raise on pathological input: never let it out
-            st.parse_errors += 1
-            log.event("parse_error", logging.WARNING, "MAVLink parser raised %s on a datagram from %s: %s",
-                      type(e).__name__, addr, e)
-            logger.debug("parser exception on a datagram from %s", addr, exc_info=True)
-            msgs = []
-        if _drop_partial(parser):
-            st.truncated += 1
-            log.event("truncated", logging.WARNING, "dropped a partial packet at the end of a datagram from %s",
-                      addr)
+        msgs = None
+        if _one_frame(data):   # the usual datagram: decoded directly, without pymavlink's byte-wise framing
+            try:
+                msgs = [parser.decode(bytearray(data))]
+            except Exception:  # a bad CRC, signature …: the general path below gives the same verdict
+                msgs = None
+        if msgs is None:
+            try:
+                msgs = parser.parse_buffer(data) or []
+            except Exception as e:  # pymavlink can still raise on pathological input: never let it out
+                st.parse_errors += 1
+                log.event("parse_error", logging.WARNING, "MAVLink parser raised %s on a datagram from %s: %s",
+                          type(e).__name__, addr, e)
+                logger.debug("parser exception on a datagram from %s", addr, exc_info=True)
+                msgs = []
+            if _drop_partial(parser):
+                st.truncated += 1
+                log.event("truncated", logging.WARNING, "dropped a partial packet at the end of a datagram from %s",
+                          addr)
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
                 st.bad_data += 1
@@ -353,15 +381,11 @@ class Endpoint:
     def deferrable(self, data: bytes) -> bool:
         """True if ``data`` is exactly one MAVLink packet of a kind that is never answered
         (DEFERRABLE): handling it later, at the sim time it arrived, is the same to everyone."""
-        n = len(data)
-        if n >= 12 and data[0] == mavlink2.PROTOCOL_MARKER_V2:
-            size = 12 + data[1] + (SIGNATURE_LEN if data[2] & 0x01 else 0)
-            msg_id = data[7] | data[8] << 8 | data[9] << 16
-        elif n >= 8 and data[0] == mavlink2.PROTOCOL_MARKER_V1:
-            size, msg_id = 8 + data[1], data[5]
-        else:
+        size = _frame_size(data)
+        if size == 0 or size != len(data):
             return False
-        return size == n and msg_id in DEFERRABLE
+        msg_id = data[7] | data[8] << 8 | data[9] << 16 if data[0] == mavlink2.PROTOCOL_MARKER_V2 else data[5]
+        return msg_id in DEFERRABLE
 
     def next_due_s(self) -> float:
         """Earliest sim time at which ``tick`` has scheduled work (STATUSTEXT excepted)."""
@@ -415,8 +439,7 @@ class Endpoint:
                 self._out.append((msg, self._peers[dest]))
 
     def _pack(self, msg: Message, peer: Peer) -> bytes:
-        self._tx.seq = peer.seq
-        buf = msg.pack(self._tx) if self.signing is None else self.signing.pack(msg, self._tx, peer.channel)
+        buf = self._framer.frame(msg, peer.seq, self.signing, peer.channel)
         peer.seq = (peer.seq + 1) & 0xFF
         return buf
 
