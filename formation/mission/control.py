@@ -63,27 +63,41 @@ def control(
     errors: dict[int, tuple[float, float, float]] = {}
     cmd_body: dict[int, tuple[float, float]] = {}
     positions: dict[int, Pose4] = {plan.leader: (*lpos, lp.yaw_rad)}
+    # The leader's pose as numbers, carried forward per follower below exactly as ``predicted``
+    # does (same expressions, so the same floats), without a Pose per follower: at 100 vehicles
+    # this loop runs 2000 times a second.
+    ln, le, ld, lvn, lve, lvd, lyaw, lrate = lp.n_m, lp.e_m, lp.d_m, lp.vn_m_s, lp.ve_m_s, lp.vd_m_s, lp.yaw_rad, \
+        lp.yaw_rate_rad_s
+    lead_measured = lobs.latency_s is not None
     for sysid in plan.followers:
         fobs = obs[sysid]
         fp = fobs.pose
         if fp is None:
             return None
-        fpos = fp.pos_ned_m
         # Both poses as they will be when this follower's setpoint acts: the leader seen late by
         # its own link and acted on late by the follower's; the follower by its own round trip.
         h = horizon_s(plan, fobs.latency_s)
-        lh = (lead_h + h) / 2.0 if lobs.latency_s is not None else h
-        la, fa = predicted(lp, lh), predicted(fp, h)
-        leader_in = LeaderInput.from_ned(la.pos_ned_m, la.vel_ned_m_s, la.yaw_rad, la.yaw_rate_rad_s)
+        lh = (lead_h + h) / 2.0 if lead_measured else h
+        if lh > 0.0:
+            la_pos = (ln + lvn * lh, le + lve * lh, ld + lvd * lh)
+            la_yaw = lyaw + lrate * lh
+        else:
+            la_pos, la_yaw = (ln, le, ld), lyaw
+        if h > 0.0:
+            fa_pos = (fp.n_m + fp.vn_m_s * h, fp.e_m + fp.ve_m_s * h, fp.d_m + fp.vd_m_s * h)
+            fa_yaw = fp.yaw_rad + fp.yaw_rate_rad_s * h
+        else:
+            fa_pos, fa_yaw = (fp.n_m, fp.e_m, fp.d_m), fp.yaw_rad
+        leader_in = LeaderInput.from_ned(la_pos, (lvn, lve, lvd), la_yaw, lrate)
         cmd, new_states[sysid] = follower_command(
-            law_states.get(sysid, LawState()), leader_in, FollowerInput(fa.pos_ned_m, fa.yaw_rad),
+            law_states.get(sysid, LawState()), leader_in, FollowerInput(fa_pos, fa_yaw),
             plan.offsets[sysid], law_for(plan, fobs.latency_s), law_time_s,
         )
         setpoints.append(Setpoint(sysid, SetpointFrame.BODY, cmd.vx_body_m_s, cmd.vy_body_m_s, cmd.vz_ned_m_s,
-                                  cmd.yaw_rate_rad_s, yaw_rad=fa.yaw_rad))
+                                  cmd.yaw_rate_rad_s, yaw_rad=fa_yaw))
         errors[sysid] = (cmd.ex_m, cmd.ey_m, cmd.epsi_rad)
         cmd_body[sysid] = (cmd.vx_body_m_s, cmd.vy_body_m_s)
-        positions[sysid] = (*fpos, fp.yaw_rad)
+        positions[sysid] = (fp.n_m, fp.e_m, fp.d_m, fp.yaw_rad)
     return ControlOutput(setpoints, new_states, errors, cmd_body, positions, ref.pos_ned_m)
 
 

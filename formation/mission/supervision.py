@@ -113,17 +113,19 @@ def _neighbours(points: list[tuple[float, float, float]], cell_m: float) -> set[
     ``cell_m``: every pair closer than ``cell_m`` is among them. Points that are not finite are
     never close to anything (their distances are NaN) and are left out."""
     cells: dict[tuple[int, int], list[int]] = {}
+    isfinite, floor = math.isfinite, math.floor
     for i, (n, e, d) in enumerate(points):
-        if math.isfinite(n) and math.isfinite(e) and math.isfinite(d):
-            cells.setdefault((math.floor(n / cell_m), math.floor(e / cell_m)), []).append(i)
+        if isfinite(n) and isfinite(e) and isfinite(d):
+            cells.setdefault((floor(n / cell_m), floor(e / cell_m)), []).append(i)
     pairs: set[tuple[int, int]] = set()
     for (cn, ce), members in cells.items():
-        for dn in (-1, 0, 1):
-            for de in (-1, 0, 1):
-                others = cells.get((cn + dn, ce + de))
-                if others is None:
-                    continue
-                pairs.update((i, j) for i in members for j in others if i < j)
+        if len(members) > 1:
+            pairs.update((i, j) for k, i in enumerate(members) for j in members[k + 1:])  # indices ascend
+        # Half of the 8 neighbouring cells: each pair of cells is visited once.
+        for key in ((cn, ce + 1), (cn + 1, ce - 1), (cn + 1, ce), (cn + 1, ce + 1)):
+            others = cells.get(key)
+            if others is not None:
+                pairs.update((i, j) if i < j else (j, i) for i in members for j in others)
     return pairs
 
 

@@ -9,20 +9,25 @@ from __future__ import annotations
 import math
 
 from formation.mission.observation import FleetObs, LandedState, Pose, VehicleObs
-from gcs.mavlink.fleet import Fleet, VehicleProxy
+from gcs.mavlink.adapters import is_armed
+from gcs.mavlink.fleet import MAX_EXTRAPOLATION_S, Fleet, VehicleProxy
+from gcs.mavlink.frames import MM_PER_M
 
 STATUS_TEXT_RECENT_S = 5.0  # a STATUSTEXT this recent is quoted when a vehicle leaves its mode
 _LANDED = {int(s): s for s in LandedState}
 
 
 def _pose(fleet: Fleet, p: VehicleProxy, now_s: float) -> Pose | None:
-    if p.adapter is None or p.attitude is None:
+    att = p.attitude
+    if p.adapter is None or att is None:
         return None
-    st = fleet.state(p.sysid, now_s)
+    st = fleet.state(p.sysid)  # converted once per sample; carried forward here, as Fleet.state(sysid, now_s)
     yaw = fleet.yaw(p.sysid, now_s)
     if st is None or yaw is None:
         return None
-    return Pose(st.north_m, st.east_m, st.down_m, st.vn_m_s, st.ve_m_s, st.vd_m_s, yaw, p.attitude.yaw_rate_rad_s)
+    age = min(p.sample_age_s(now_s), MAX_EXTRAPOLATION_S)
+    return Pose(st.north_m + st.vn_m_s * age, st.east_m + st.ve_m_s * age, st.down_m + st.vd_m_s * age,
+                st.vn_m_s, st.ve_m_s, st.vd_m_s, yaw, att.yaw_rate_rad_s)
 
 
 def observe_vehicle(fleet: Fleet, p: VehicleProxy, now_s: float) -> VehicleObs:
@@ -30,18 +35,23 @@ def observe_vehicle(fleet: Fleet, p: VehicleProxy, now_s: float) -> VehicleObs:
     texts = p.status_texts  # oldest first: the newest recent one is the last, if it is recent
     recent = texts[-1][2] if texts and now_s - texts[-1][0] <= STATUS_TEXT_RECENT_S else None
     adapter = p.adapter
+    hb = p.heartbeat
+    heard = hb is not None
+    mode_name, in_velocity_control = p._heartbeat_decoded()
+    landed = p.landed_state
+    gpi = p.global_position
     return VehicleObs(
         sysid=p.sysid,
-        heard=p.heard,
-        connected=fleet.is_connected(p.sysid, now_s),
-        autopilot_error=None if adapter is not None or not p.heard else (p.adapter_error or "unknown autopilot"),
-        armed=p.armed,
-        mode_name=p.mode_name,
-        in_velocity_control=p.in_velocity_control,
+        heard=heard,
+        connected=link is not None and link.is_connected(now_s, fleet.link.config.heartbeat_timeout_s),
+        autopilot_error=None if adapter is not None or not heard else (p.adapter_error or "unknown autopilot"),
+        armed=heard and is_armed(hb),
+        mode_name=mode_name,
+        in_velocity_control=in_velocity_control,
         velocity_mode_name=adapter.velocity_mode_name if adapter is not None else "velocity control",
         prestream_s=adapter.setpoint_prestream.duration_s if adapter is not None else 0.0,
-        landed_state=None if p.landed_state is None else _LANDED.get(p.landed_state, LandedState.UNDEFINED),
-        relative_alt_m=p.relative_alt_m,
+        landed_state=None if landed is None else _LANDED.get(landed, LandedState.UNDEFINED),
+        relative_alt_m=None if gpi is None else gpi.relative_alt / MM_PER_M,
         pose=_pose(fleet, p, now_s),
         not_ready=p.not_ready(),
         last_heartbeat_s=link.last_heartbeat_s if link is not None else -math.inf,
