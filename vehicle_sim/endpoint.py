@@ -389,8 +389,12 @@ class Endpoint:
 
     def next_due_s(self) -> float:
         """Earliest sim time at which ``tick`` has scheduled work (STATUSTEXT excepted)."""
-        return min(min((p.schedule.next_due_s() for p in self._peers.values()), default=math.inf),
-                   self._paramproto.next_due_s())
+        t = self._paramproto.next_due_s()
+        for p in self._peers.values():   # a plain loop: asked several times per wake-up
+            d = p.schedule.next_due_s()
+            if d < t:
+                t = d
+        return t
 
     # ================================================================== peers and output
     def _new_schedule(self, channel: int) -> StreamSchedule:

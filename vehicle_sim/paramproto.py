@@ -82,7 +82,7 @@ class ParamProtocol:
 
     # --- pacing ---------------------------------------------------------------------------
     def next_due_s(self) -> float:
-        return min(self._next_burst_s.values(), default=math.inf)
+        return min(self._next_burst_s.values()) if self._next_burst_s else math.inf
 
     def tick(self, now_s: float) -> Outgoing:
         out: Outgoing = []
