@@ -71,8 +71,7 @@ PURE = Kernels(dynamics.integrate, autopilot.update, _same, False)
 # keys the compiled code on this class.
 GAINS_FIELDS = tuple(Gains.__dataclass_fields__)
 GainsTuple = collections.namedtuple("GainsTuple", GAINS_FIELDS)  # type: ignore[misc]
-_compiled: Kernels | None = None
-_warned = False
+_compiled: Kernels | None = None   # once tried: the compiled kernels, or PURE
 
 
 def forced() -> bool | None:
@@ -94,19 +93,23 @@ def select(default: bool) -> Kernels:
 
 
 def compiled() -> Kernels:
-    """The kernels compiled by numba (once per process); ``PURE`` after one warning if numba
-    is not installed."""
-    global _compiled, _warned
+    """The kernels compiled by numba (once per process); ``PURE``, after one warning, if numba
+    is not installed or cannot compile them."""
+    global _compiled
     if _compiled is None:
         try:
             import numba  # noqa: F401  (imported here only: a vehicle at real time never loads it)
         except ImportError:
-            if not _warned:
-                _warned = True
-                logger.warning("numba is not installed (pip install 'skein[fast]'): the vehicle kernels run as "
-                               "pure Python")
+            logger.warning("numba is not installed (pip install 'skein[fast]'): the vehicle kernels run as "
+                           "pure Python")
+            _compiled = PURE
             return PURE
-        _compiled = _compile()
+        try:
+            _compiled = _compile()
+        except Exception as e:   # e.g. no writable cache directory: the flight is the same without it
+            logger.warning("numba could not compile the vehicle kernels (%s: %s): they run as pure Python",
+                           type(e).__name__, e)
+            _compiled = PURE
     return _compiled
 
 

@@ -72,7 +72,9 @@ def _fly(k: kernels.Kernels, noisy: bool) -> list[tuple[object, ...]]:
 @numba_missing
 @pytest.mark.parametrize("noisy", [False, True], ids=["calm", "wind-and-noise"])
 def test_a_compiled_flight_is_bit_identical_to_the_pure_one(noisy: bool) -> None:
-    pure, comp = _fly(kernels.PURE, noisy), _fly(kernels.compiled(), noisy)
+    k = kernels.compiled()
+    assert k.compiled, "numba is installed but the kernels did not compile (see the warning logged)"
+    pure, comp = _fly(kernels.PURE, noisy), _fly(k, noisy)
     assert len(pure) == len(comp)
     first = next((i for i, (a, b) in enumerate(zip(pure, comp, strict=True)) if a != b), None)
     assert first is None, f"period {first}: {pure[first]} != {comp[first]}"
@@ -136,7 +138,6 @@ def test_without_numba_the_kernels_are_pure_after_one_warning(monkeypatch: pytes
                                                               caplog: pytest.LogCaptureFixture) -> None:
     monkeypatch.setitem(sys.modules, "numba", None)    # import numba raises ImportError
     monkeypatch.setattr(kernels, "_compiled", None)
-    monkeypatch.setattr(kernels, "_warned", False)
     with caplog.at_level(logging.WARNING, logger="vehicle_sim.kernels"):
         assert kernels.compiled() is kernels.PURE
         assert kernels.select(True) is kernels.PURE
@@ -177,3 +178,16 @@ def test_vehicle_sim_at_real_time_never_loads_numba() -> None:
     if HAVE_NUMBA:
         line, loaded = _start_line_and_numba(f"{kernels.JIT_SPEEDUP:g}")
         assert "compiled kernels" in line and loaded, line
+
+
+def test_a_failed_compilation_falls_back_to_pure_python(monkeypatch: pytest.MonkeyPatch,
+                                                        caplog: pytest.LogCaptureFixture) -> None:
+    def fail() -> kernels.Kernels:
+        raise RuntimeError("cannot cache function: no locator available")
+
+    monkeypatch.setattr(kernels, "_compile", fail)
+    monkeypatch.setattr(kernels, "_compiled", None)
+    with caplog.at_level(logging.WARNING, logger="vehicle_sim.kernels"):
+        assert kernels.compiled() is kernels.PURE
+        assert kernels.compiled() is kernels.PURE
+    assert len(caplog.records) == 1 and "RuntimeError: cannot cache function" in caplog.records[0].getMessage()
