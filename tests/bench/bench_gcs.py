@@ -233,6 +233,7 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False, coalesce
         "step_p50_ms": pct(steps, 0.5) * 1e3,
         "step_p99_ms": pct(steps, 0.99) * 1e3,
         "step_cpu_p50_ms": pct(steps_cpu, 0.5) * 1e3,
+        "step_cpu_p99_ms": pct(steps_cpu, 0.99) * 1e3,
         "sp_rate_hz": n_sp / (len(sp_gaps) * wall),
         "worst_gap_p99_ms": worst_gap * 1e3,
         "by_telemetry": ticks_by["telemetry"],
@@ -264,14 +265,15 @@ def table(rows: list[dict[str, float]], fly_s: float, timer_only: bool) -> str:
            else "control on the leader's fresh telemetry (20 Hz max, timer fallback)")
     lines = [f"gcs core over UDP loopback, {fly_s:g} s of FLY per row (wall clock, {how})",
              f"{'vehicles':>8} {'dgrams':>7} {'lat p50':>8} {'lat p99':>8} {'own age':>8} {'step p50':>9} "
-             f"{'step p99':>9} {'step CPU':>9} {'sp rate':>8} {'gap p99':>8} {'ticks':>11} {'msgs/s':>8} "
-             f"{'capacity':>11}",
-             f"{'':>8} {'':>7} {'ms':>8} {'ms':>8} {'p50 ms':>8} {'ms':>9} {'ms':>9} {'p50 ms':>9} {'Hz':>8} "
+             f"{'step p99':>9} {'step CPU':>9} {'CPU p99':>8} {'sp rate':>8} {'gap p99':>8} {'ticks':>11} "
+             f"{'msgs/s':>8} {'capacity':>11}",
+             f"{'':>8} {'':>7} {'ms':>8} {'ms':>8} {'p50 ms':>8} {'ms':>9} {'ms':>9} {'p50 ms':>9} {'ms':>8} {'Hz':>8} "
              f"{'worst ms':>8} {'tel/timer':>11} {'handled':>8} {'msgs/CPU-s':>11}"]
     for r in rows:
         lines.append(f"{r['n']:>8} {'coal.' if r['coalesce'] else 'frame':>7} {r['lat_p50_ms']:>8.2f} "
                      f"{r['lat_p99_ms']:>8.2f} {r['own_age_p50_ms']:>8.1f} "
                      f"{r['step_p50_ms']:>9.3f} {r['step_p99_ms']:>9.3f} {r['step_cpu_p50_ms']:>9.3f} "
+                     f"{r['step_cpu_p99_ms']:>8.3f} "
                      f"{r['sp_rate_hz']:>8.2f} "
                      f"{r['worst_gap_p99_ms']:>8.1f} {r['by_telemetry']:>5}/{r['by_timer']:<5} "
                      f"{r['msgs_per_s']:>8.0f} {r['capacity_msgs_per_cpu_s']:>11.0f}")
