@@ -217,7 +217,7 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs", flush=True)
     t0 = time.perf_counter()
-    fast = kernels.compiled()
+    fast = kernels.select(True)   # SKEIN_JIT=0: the pure-Python figures only
     sets = [("pure", kernels.PURE)]
     if fast.compiled:
         sets.append(("compiled", fast))
