@@ -28,7 +28,7 @@ from typing import NoReturn
 
 from mavsign import CMDLINE_WARNING, ENV_VAR, Signing, key_from_passphrase, loose_permissions, read_passphrase_file
 from vehicle_sim import kernels
-from vehicle_sim.endpoint import Endpoint
+from vehicle_sim.endpoint import DEFERRABLE, Endpoint
 from vehicle_sim.pacer import Pacer
 from vehicle_sim.params import ParamStore
 from vehicle_sim.px4.endpoint import Px4Endpoint
@@ -344,7 +344,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 0   # the command line and the parameters are valid; nothing is started
         setup_logging("DEBUG" if args.debug else args.log_level, args.sysid)
         try:
-            sock = UdpSocket(args.bind, port)
+            sock = UdpSocket(args.bind, port, quiet_ids=DEFERRABLE)
         except OSError as e:
             raise UsageError(f"cannot bind UDP {args.bind}:{port}: {e.strerror or e}") from e
     except UsageError as e:

@@ -19,7 +19,11 @@ so that every message is built at exactly the sim time it is due. A datagram is 
 the steps due at its arrival, so a setpoint takes effect at the first step after it arrived;
 COMMAND_ACKs go out at once. Datagrams that need no answer (setpoints, heartbeats, other
 vehicles' positions) are noted with their arrival step and handled at the next wake-up, at
-that step: nothing is sent in between, so no one can tell, and the flight is the same.
+that step: nothing is sent in between, so no one can tell, and the flight is the same. Where the
+kernel steers those to a socket the loop does not wait on (:mod:`vehicle_sim.steer`), they do not
+even wake it: ``note`` takes them at the next wake-up with their kernel receive times. Commands
+still wake the loop at once; a noted datagram waits at most until the next deadline (or the
+loop's MAX_SELECT_S), as before.
 
 At high speedups the endpoint is ticked at most once per ``MIN_TICK_WALL_S`` of wall time,
 counted in sim time (``MIN_TICK_WALL_S · speedup``) so that it stays deterministic: requested
@@ -88,6 +92,13 @@ class Pacer:
     def wall_time_of(self, step: int) -> float:
         """Wall time at which ``step`` is due."""
         return self.anchor_wall_s + (step - self.anchor_step) * self.dt_s / self.speedup
+
+    def steps_by(self, wall_s: float) -> int:
+        """How many steps are due by wall time ``wall_s`` (not capped; the current count at an
+        infinite speedup, where wall time does not say)."""
+        if math.isinf(self.speedup):
+            return self.steps_done
+        return self.anchor_step + math.floor((wall_s - self.anchor_wall_s) * self.speedup / self.dt_s + 1e-9)
 
     def seconds_until_next(self, wall_now_s: float) -> float:
         """Wall seconds until the next step is due (0 if it already is)."""
@@ -208,6 +219,24 @@ class Runner:
         if now_s + EPS_S >= self._last_tick_s + self.min_tick_sim_s:
             self._tick(out)
         return out
+
+    def note(self, datagrams: Sequence[tuple[bytes, Hashable, float]], wall_now_s: float) -> Outgoing:
+        """Deferrable datagrams read late, each with the wall time it arrived (the kernel's receive
+        time, on the caller's clock; :mod:`vehicle_sim.steer`): noted with the step due at its
+        arrival — not before a step already run, not after the steps due now — and handled at the
+        next wake-up, as ``on_datagrams`` would have had each woken the loop. Returns what to send
+        (nothing, unless deferring is off or a datagram is not deferrable after all: then at once)."""
+        if not datagrams:
+            return []
+        if not (self.defer and all(self.endpoint.deferrable(data) for data, _, _ in datagrams)):
+            return self.on_datagrams([(data, addr) for data, addr, _ in datagrams], wall_now_s)
+        pacer = self.pacer
+        first = pacer.steps_done
+        last = first + pacer.due(wall_now_s)
+        self._deferred += [(min(last, max(first, pacer.steps_by(arrived))), data, addr)
+                           for data, addr, arrived in datagrams]
+        self.deferred += len(datagrams)
+        return []
 
     def wake_at(self) -> float:
         """Wall time at which the next step with endpoint work is due (inf: nothing scheduled);

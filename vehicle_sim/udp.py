@@ -1,4 +1,4 @@
-"""The vehicle process's IO shell: one UDP socket and a single-threaded select() loop.
+"""The vehicle process's IO shell: one UDP port and a single-threaded select() loop.
 
 The loop sleeps in select() until the next event that matters — the wall time of the step at
 which the endpoint has work due, or a datagram — and lets the :class:`~vehicle_sim.pacer.Runner`
@@ -7,6 +7,11 @@ deadline, received datagrams to ``endpoint.receive`` after the steps due at thei
 sends whatever they return. At real time with a ground station's usual rates that is a few
 dozen wake-ups per second, not one per physics step. Everything else is sans-IO. Socket errors
 are counted and logged (rate-limited).
+
+On Linux the port is two sockets (:mod:`vehicle_sim.steer`): datagrams that need no answer go
+to a *quiet* socket the loop does not wait on; it reads them at every wake-up, with the kernel's
+receive time of each, and the Runner handles each at the step it arrived at. Commands and
+requests still wake the loop at once. Elsewhere (or ``quiet_ids`` empty) it is one socket.
 """
 
 from __future__ import annotations
@@ -15,9 +20,10 @@ import logging
 import select
 import socket
 import time
-from collections.abc import Callable, Hashable
+from collections.abc import Callable, Collection, Hashable
 from typing import cast
 
+from vehicle_sim import steer
 from vehicle_sim.endpoint import Endpoint
 from vehicle_sim.pacer import Pacer, Runner, Steppable
 from vehicle_sim.ratelog import RateLimitedLog
@@ -27,22 +33,61 @@ logger = logging.getLogger(__name__)
 MAX_DATAGRAM = 65535
 MAX_RECV_PER_WAKE = 256
 MAX_SELECT_S = 0.1         # wake at least this often to notice a stop request (< Pacer.max_lag_s)
+ANC_SIZE = socket.CMSG_SPACE(steer.TIMESPEC.size)
 
 
 class UdpSocket:
-    """A bound, non-blocking UDP socket. ``OSError`` from bind propagates (port in use)."""
+    """A bound, non-blocking UDP port. ``OSError`` from bind propagates (port in use).
 
-    def __init__(self, host: str, port: int, log_clock: Callable[[], float] = time.monotonic) -> None:
+    With ``quiet_ids`` (the endpoint's DEFERRABLE message ids) and a kernel that can steer
+    (Linux), single-frame datagrams of those ids arrive on ``quiet`` instead (:mod:`vehicle_sim.steer`);
+    otherwise ``quiet`` is None and everything arrives on ``sock``."""
+
+    def __init__(self, host: str, port: int, log_clock: Callable[[], float] = time.monotonic,
+                 quiet_ids: Collection[int] = ()) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self.sock.bind((host, port))
         except OSError:
             self.sock.close()
             raise
+        self.quiet: socket.socket | None = None
+        if quiet_ids:
+            self._steer(host, quiet_ids)
         self.sock.setblocking(False)
         self.send_errors = 0
         self.recv_errors = 0
         self.log = RateLimitedLog(logger, clock=log_clock)
+
+    def _steer(self, host: str, quiet_ids: Collection[int]) -> None:
+        """Replace the socket by a steered pair on the same port; keep it as it is if the kernel
+        cannot. The plain bind above already proved the port free (no one else shares it)."""
+        port = self.address[1]
+        pair: list[socket.socket] = []
+        try:
+            for kind in (steer.MAIN, steer.QUIET):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                pair.append(s)
+                s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
+                keep = steer.keep_filter(quiet_ids, quiet=kind == steer.QUIET)   # alive while the kernel copies it
+                s.setsockopt(socket.SOL_SOCKET, steer.SO_ATTACH_FILTER, keep.fprog)
+                if kind == steer.MAIN:
+                    self.sock.close()   # free the port for the pair (bound in index order: MAIN first)
+                s.bind((host, port))
+            main, quiet = pair
+            choose = steer.reuseport_program(quiet_ids)
+            main.setsockopt(socket.SOL_SOCKET, steer.SO_ATTACH_REUSEPORT_CBPF, choose.fprog)
+            quiet.setsockopt(socket.SOL_SOCKET, steer.SO_TIMESTAMPNS, 1)
+        except (OSError, AttributeError) as e:   # not Linux, an old kernel, or the port was taken meanwhile
+            for s in pair:
+                s.close()
+            if self.sock.fileno() == -1:          # already given up: bind the plain socket again
+                self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                self.sock.bind((host, port))
+            logger.debug("no kernel-side steering of deferrable datagrams: %s", e)
+            return
+        quiet.setblocking(False)
+        self.sock, self.quiet = main, quiet
 
     @property
     def address(self) -> tuple[str, int]:
@@ -66,6 +111,34 @@ class UdpSocket:
             out.append((data, addr))
         return out
 
+    def recv_quiet(self, clock: Callable[[], float] = time.monotonic) -> list[tuple[bytes, tuple[str, int], float]]:
+        """The datagrams waiting on the quiet socket, each with its kernel receive time on ``clock``
+        (in the first moments after the machine's first socket asked for receive times, the kernel
+        may stamp a datagram when it is read instead: it is then handled as if it arrived then)."""
+        quiet = self.quiet
+        if quiet is None:
+            return []
+        out = []
+        offset = None
+        for _ in range(MAX_RECV_PER_WAKE):
+            try:
+                data, anc, _flags, addr = quiet.recvmsg(MAX_DATAGRAM, ANC_SIZE)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError as e:
+                self.recv_errors += 1
+                self.log.event("recv_error", logging.INFO, "UDP receive error (an earlier send was refused?): %s", e)
+                continue
+            if offset is None:
+                offset = time.time() - clock()
+            arrived = None
+            for level, kind, value in anc:
+                if level == socket.SOL_SOCKET and kind == steer.SCM_TIMESTAMPNS and len(value) >= steer.TIMESPEC.size:
+                    sec, nsec = steer.TIMESPEC.unpack_from(value)
+                    arrived = sec + nsec * 1e-9 - offset
+            out.append((data, addr, clock() if arrived is None else arrived))
+        return out
+
     def send_all(self, packets: list[tuple[bytes, Hashable]]) -> None:
         """Send each packet; the endpoint's addresses are the (host, port) pairs ``recv_all`` gave it."""
         for data, addr in packets:
@@ -77,6 +150,8 @@ class UdpSocket:
 
     def close(self) -> None:
         self.sock.close()
+        if self.quiet is not None:
+            self.quiet.close()
 
 
 def serve(vehicle: Steppable, endpoint: Endpoint, sock: UdpSocket, pacer: Pacer,
@@ -96,6 +171,8 @@ def serve(vehicle: Steppable, endpoint: Endpoint, sock: UdpSocket, pacer: Pacer,
             continue
         now = clock()
         runner.wakeups += 1
+        if sock.quiet is not None:   # first: they arrived before anything read below
+            sock.send_all(runner.note(sock.recv_quiet(clock), now))
         if readable:
             sock.send_all(runner.on_datagrams(sock.recv_all(), now))
         if not readable or now >= wake_s:   # a deadline, or the stop check: deferred datagrams too

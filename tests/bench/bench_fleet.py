@@ -13,8 +13,9 @@ every 2 s (its ACK round trip shows how soon a datagram is handled). Incoming pa
 from the MAVLink 2 header by hand (no CRC, no pymavlink decode): cheap enough for 100 vehicles.
 
 Figures, over a measurement window of ``--window`` wall seconds after every vehicle has climbed:
-- CPU per vehicle process: utime + stime from /proc/<pid>/stat, from outside, over the window
-  (mean, max), and the load generator's own CPU;
+- CPU per vehicle process: its threads' run time from /proc/<pid>/task/*/schedstat (ns; the clock
+  ticks of /proc/<pid>/stat where that is missing), from outside, over the window (mean, max), and
+  the load generator's own CPU;
 - real-time factor per vehicle: sim time (time_boot_ms of GLOBAL_POSITION_INT) / wall time;
 - GLOBAL_POSITION_INT rate per vehicle and the worst p99 gap between two of them (wall ms);
 - setpoint → telemetry: how well the vehicles fly the setpoints (north speed in telemetry vs the
@@ -68,6 +69,20 @@ def cpu_ticks(pid: int) -> int:
     return int(fields[11]) + int(fields[12])
 
 
+def cpu_s(pid: int) -> float:
+    """CPU seconds of every thread of ``pid`` so far, to the ns (sum_exec_runtime from
+    /proc/<pid>/task/*/schedstat); from the clock ticks of /proc/<pid>/stat where that is missing."""
+    try:
+        tasks = os.listdir(f"/proc/{pid}/task")
+        total = 0
+        for tid in tasks:
+            with open(f"/proc/{pid}/task/{tid}/schedstat", "rb") as f:
+                total += int(f.read().split()[0])
+        return total / 1e9
+    except (OSError, ValueError, IndexError):
+        return cpu_ticks(pid) / CLK_TCK
+
+
 def free_udp_ports(n: int) -> list[int]:
     socks = []
     for _ in range(n):
@@ -106,8 +121,8 @@ class Peer:
     rtts_s: list[float] = field(default_factory=list)
     gpi: list[tuple[float, int, int]] = field(default_factory=list)   # (wall, boot_ms, vx_cm_s) in the window
     acks: dict[int, int] = field(default_factory=dict)               # command -> last result
-    cpu0: int = 0
-    cpu1: int = 0
+    cpu0: float = 0.0     # CPU seconds (cpu_s) at the window's start and end
+    cpu1: float = 0.0
     retries: int = 0
     log: IO[bytes] | None = None
 
@@ -262,7 +277,7 @@ class LoadGen:
 
     def measure(self, window_s: float) -> dict[str, float]:
         for p in self.peers.values():
-            p.cpu0 = cpu_ticks(p.proc.pid)
+            p.cpu0 = cpu_s(p.proc.pid)
         me0 = os.times()
         t0 = time.monotonic()
         self.measuring = True
@@ -271,8 +286,8 @@ class LoadGen:
         wall = time.monotonic() - t0
         me1 = os.times()
         for p in self.peers.values():
-            p.cpu1 = cpu_ticks(p.proc.pid)
-        cpus = [100.0 * (p.cpu1 - p.cpu0) / CLK_TCK / wall for p in self.peers.values()]
+            p.cpu1 = cpu_s(p.proc.pid)
+        cpus = [100.0 * (p.cpu1 - p.cpu0) / wall for p in self.peers.values()]
         rtfs, rates, gaps, speeds = [], [], [], []
         for p in self.peers.values():
             if len(p.gpi) < 3:

@@ -115,13 +115,16 @@ class _Station:
 
 
 def _fly_runner(script: list[tuple[float, bytes]], end_s: float, speedup: float = 1.0, late_s: float = 30e-6,
-                defer: bool = True) -> tuple[Vehicle, Runner, list[tuple[float, bytes]], int]:
+                defer: bool = True, quiet: bool = False) -> tuple[Vehicle, Runner, list[tuple[float, bytes]], int]:
     """Drive a Runner as udp.serve does: sleep until wake_at() (woken ``late_s`` after it, as a real
     select() is), at most 0.1 s, or the next datagram; returns the vehicle, the runner, the
-    (wall, packet)s sent and the number of wake-ups."""
+    (wall, packet)s sent and the number of wake-ups. ``quiet``: deferrable datagrams do not wake
+    the loop but are read at the next wake-up with their arrival times (as steered by the kernel)."""
     v = Vehicle(1)
     runner = Runner(v, Endpoint(v, 1, outputs=[GCS]), Pacer(v.dt_s, speedup, anchor_wall_s=0.0), defer=defer)
-    wall, wakes, i = 0.0, 0, 0
+    quiet_script = [(t, b) for t, b in script if quiet and runner.endpoint.deferrable(b)]
+    script = [(t, b) for t, b in script if not (quiet and runner.endpoint.deferrable(b))]
+    wall, wakes, i, q = 0.0, 0, 0, 0
     sent = [(wall, b) for b, _ in runner.catch_up(wall)]
     while wall < end_s:
         wake_s = runner.wake_at()
@@ -129,6 +132,11 @@ def _fly_runner(script: list[tuple[float, bytes]], end_s: float, speedup: float 
         readable = i < len(script) and script[i][0] <= nxt
         wall = script[i][0] if readable else nxt
         wakes += 1
+        noted = []
+        while q < len(quiet_script) and quiet_script[q][0] <= wall:
+            noted.append((quiet_script[q][1], GCS, quiet_script[q][0]))
+            q += 1
+        sent += [(wall, b) for b, _ in runner.note(noted, wall)]
         if readable:
             batch = []
             while i < len(script) and script[i][0] <= wall:
@@ -215,6 +223,19 @@ def test_runner_defers_only_what_is_never_answered() -> None:
     assert [msg.get_type() for _, msg in out][:2] == ["COMMAND_ACK", "SYSTEM_TIME"]   # answered at once
     assert ep.stats.rx_packets == 3 and v.time_s == pytest.approx(0.02)   # the earlier two first, in order
     assert runner.deferred == 2
+
+
+def test_runner_flies_the_same_when_deferrable_datagrams_do_not_wake_it() -> None:
+    """Setpoints and heartbeats read at the next deadline with their arrival times (the kernel
+    steering them to a quiet socket, vehicle_sim.steer): the same bytes sent at the same times,
+    the same flight, far fewer wake-ups."""
+    script = _Station().script(fly_s=6.0)
+    v1, r1, sent1, wakes1 = _fly_runner(script, end_s=14.0)
+    v2, r2, sent2, wakes2 = _fly_runner(script, end_s=14.0, quiet=True)
+    assert [b for _, b in sent2] == [b for _, b in sent1]          # (a datagram may wake the loop a bit
+    assert [round(w, 3) for w, _ in sent2] == [round(w, 3) for w, _ in sent1]   # before its late select)
+    assert v2.truth == v1.truth and v2.estimate == v1.estimate
+    assert r2.deferred == r1.deferred > 100 and wakes1 - wakes2 > 100   # one wake-up fewer for (nearly) each
 
 
 def test_runner_spaces_ticks_at_high_speedup() -> None:
