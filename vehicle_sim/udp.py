@@ -83,7 +83,11 @@ class UdpSocket:
                 s.close()
             if self.sock.fileno() == -1:          # already given up: bind the plain socket again
                 self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                self.sock.bind((host, port))
+                try:
+                    self.sock.bind((host, port))
+                except OSError:
+                    self.sock.close()
+                    raise
             logger.debug("no kernel-side steering of deferrable datagrams: %s", e)
             return
         quiet.setblocking(False)
