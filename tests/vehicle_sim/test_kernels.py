@@ -13,6 +13,7 @@ import math
 import os
 import subprocess
 import sys
+import types
 from pathlib import Path
 
 import pytest
@@ -187,6 +188,8 @@ def test_a_failed_compilation_falls_back_to_pure_python(monkeypatch: pytest.Monk
 
     monkeypatch.setattr(kernels, "_compile", fail)
     monkeypatch.setattr(kernels, "_compiled", None)
+    if not HAVE_NUMBA:  # the import must succeed for the compilation to be tried (and fail)
+        monkeypatch.setitem(sys.modules, "numba", types.ModuleType("numba"))
     with caplog.at_level(logging.WARNING, logger="vehicle_sim.kernels"):
         assert kernels.compiled() is kernels.PURE
         assert kernels.compiled() is kernels.PURE
