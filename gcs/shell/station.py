@@ -65,6 +65,7 @@ from gcs.mavlink.link import (
     UnknownVehicleError,
 )
 from gcs.mavlink.trigger import ControlTrigger
+from gcs.shell.collector import no_collection, release_heap, settle_heap
 from gcs.shell.journal import Journal, RunStart
 from gcs.shell.rundir import RunDir, RunDirInUse, claim_run_dir
 from gcs.shell.spawn import SpawnConfigError, SpawnedEmulator, SpawnedFleet, check_vehicle_config
@@ -416,8 +417,10 @@ class GroundStation:
                                                   log_level=logging.getLevelName(opts.log_level))
                 self.print(f"[gcs] spawned vehicle_sim for sysids {sorted(self.spawned.processes)}")
             self.started.set()
+            settle_heap()  # start-up's objects are never walked by the collector again
             return await self._control_loop()
         finally:
+            release_heap()  # a process that runs several stations (the tests) frees each one's objects
             self.started.set()
             self.bus_ready.set()
             if bus_task is not None:
@@ -530,9 +533,10 @@ class GroundStation:
         while True:
             now = self.clock()
             trigger.ran(now, by_telemetry=by_telemetry)
-            setpoints = driver.tick(now)
-            self.udp.flush(self.link.data_to_send())  # packed first (see _flush)
-            self._send_setpoints(setpoints)
+            with no_collection():  # a collection inside the tick would delay all its setpoints
+                setpoints = driver.tick(now)
+                self.udp.flush(self.link.data_to_send())  # packed first (see _flush)
+                self._send_setpoints(setpoints)
             if self.tlog is not None:
                 self.tlog.flush()  # a SIGKILL loses at most this tick: `gcs rebuild` replays up to here
             if self.journal is not None:

@@ -1,6 +1,7 @@
 """Benchmark the gcs core: telemetry -> setpoint latency, control step, receive-path capacity.
 
     python tests/bench/bench_gcs.py [--fly-s 10] [--sizes 3 20 100] [--timer] [--coalesce {no,yes,both}]
+                                       [--no-gc-policy]
 
 One process, one thread, wall clock (no speedup), real UDP sockets on 127.0.0.1: the gcs
 core (LinkManager + Fleet + Mission + MissionDriver + ControlTrigger, as gcs.shell.station wires
@@ -14,7 +15,9 @@ measurements are taken during FLY only.
 
 Control is triggered as in the station: the tick runs right after the leader's fresh
 GLOBAL_POSITION_INT has been decoded (bounded by the 20 Hz rate), the timer as the fallback;
-``--timer`` runs the old timer-only loop for comparison.
+``--timer`` runs the old timer-only loop for comparison. The garbage collector runs as in the
+station (``gcs.shell.collector``: the heap frozen after start-up, no collection inside a tick);
+``--no-gc-policy`` lets it run anywhere.
 
 Figures (wall time):
 - latency: for every setpoint sent, sendto() time minus the receive time of the leader's newest
@@ -31,6 +34,8 @@ The scripted vehicles share the CPU with the gcs, so these are pessimistic.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import gc
 import select
 import socket
 import sys
@@ -50,6 +55,7 @@ from gcs.mavlink.driver import MissionDriver
 from gcs.mavlink.fleet import Fleet
 from gcs.mavlink.link import LinkConfig, LinkManager
 from gcs.mavlink.trigger import ControlTrigger
+from gcs.shell.collector import no_collection, settle_heap
 
 CONTROL_DT_S = 0.05
 VEHICLE_DT_S = 0.005  # the scripted vehicles' loop (200 Hz)
@@ -80,7 +86,8 @@ def pct(values: list[float], q: float) -> float:
     return s[min(len(s) - 1, int(q * len(s)))]
 
 
-def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False, coalesce: bool = False) -> dict[str, float]:
+def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False, coalesce: bool = False,
+          gc_policy: bool = True) -> dict[str, float]:
     cfg = fleet_config(n, tmp)
     link = LinkManager(LinkConfig(own_system=cfg.gcs.sysid))
     fleet = Fleet(link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid)
@@ -102,6 +109,8 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False, coalesce
         by_fd[s.fileno()] = v.sysid
     socks = [gsock, *(s for _, s in peers.values())]
 
+    if gc_policy:
+        settle_heap()  # as the station does before its control loop
     t0 = time.monotonic()
 
     def now() -> float:
@@ -130,6 +139,12 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False, coalesce
 
     def control(t: float, by_telemetry: bool) -> None:
         trigger.ran(t, by_telemetry=by_telemetry)
+        with no_collection() if gc_policy else contextlib.nullcontext():
+            _control(t)
+        if fly_t0 is not None:
+            ticks_by["telemetry" if by_telemetry else "timer"] += 1
+
+    def _control(t: float) -> None:
         c0, k0 = time.perf_counter(), time.thread_time()
         setpoints = driver.tick(t)
         gcs_send(link.data_to_send())
@@ -149,7 +164,6 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False, coalesce
         if measuring:
             steps.append(time.perf_counter() - c0)
             steps_cpu.append(time.thread_time() - k0)
-            ticks_by["telemetry" if by_telemetry else "timer"] += 1
 
     while True:
         t = now()
@@ -219,6 +233,8 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False, coalesce
             control(t, False)
 
     wall = now() - fly_t0
+    if gc_policy:
+        gc.unfreeze()
     for _, s in peers.values():
         s.close()
     gsock.close()
@@ -292,13 +308,17 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--coalesce", choices=("no", "yes", "both"), default="no",
                     help="the vehicles send all the messages due at one instant in one datagram (yes), one per "
                          "message (no), or each size both ways")
+    ap.add_argument("--no-gc-policy", action="store_true",
+                    help="let the garbage collector run anywhere (the station freezes the heap after start-up and "
+                         "holds collections off inside a control tick: gcs.shell.collector)")
     args = ap.parse_args(argv)
     ways = {"no": (False,), "yes": (True,), "both": (False, True)}[args.coalesce]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.sizes:
             for coalesce in ways:
-                rows.append(bench(n, args.fly_s, Path(tmp), timer_only=args.timer, coalesce=coalesce))
+                rows.append(bench(n, args.fly_s, Path(tmp), timer_only=args.timer, coalesce=coalesce,
+                                  gc_policy=not args.no_gc_policy))
     print(table(rows, args.fly_s, args.timer))
 
 
