@@ -314,7 +314,7 @@ class InProcessLink:
         while len(self._seen) > 1 and self._seen[1][0] <= now_s - self.telemetry_delay_s + 1e-9:
             self._seen.popleft()
         late = self._seen[0][1]
-        return FleetObs({s: replace(v, last_heartbeat_s=now_s, position_rx_s=now_s if v.pose is not None
+        return FleetObs({s: v._replace(last_heartbeat_s=now_s, position_rx_s=now_s if v.pose is not None
                                     else v.position_rx_s) for s, v in late.vehicles.items()})
 
     def _observe(self, sysid: int, v: Vehicle, now_s: float) -> VehicleObs:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 from formation.kinematics import (
     Vec2,
@@ -75,16 +75,14 @@ class SlidingModeParams:
             raise ValueError("alt_gain_1_s must be >= 0")
 
 
-@dataclass(frozen=True)
-class LawState:
+class LawState(NamedTuple):
     """Per-follower memory of the law: ∫e dt (m·s, m·s, rad·s) and the last call's time."""
 
     integral_e: Vec3 = (0.0, 0.0, 0.0)
     t_prev_s: float | None = None
 
 
-@dataclass(frozen=True)
-class LeaderInput:
+class LeaderInput(NamedTuple):
     """What the followers are told about the leader (the paper broadcasts its velocity).
 
     pos_ned_m: NED position; vel_body_m_s: (vLx forward, vLy right); yaw_rad from north;
@@ -104,16 +102,14 @@ class LeaderInput:
         return cls(pos_ned_m, vb, yaw_rad, yaw_rate_rad_s, vel_ned_m_s[2])
 
 
-@dataclass(frozen=True)
-class FollowerInput:
+class FollowerInput(NamedTuple):
     """The follower's measured NED position (m) and yaw (rad)."""
 
     pos_ned_m: Vec3
     yaw_rad: float
 
 
-@dataclass(frozen=True)
-class FollowerCommand:
+class FollowerCommand(NamedTuple):
     """Velocity + yaw-rate setpoint for one follower, plus the law's internals for telemetry.
 
     vx/vy are in the follower's body frame (forward, right); vz is NED (down positive).

@@ -14,7 +14,7 @@ from __future__ import annotations
 import enum
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 from formation.mission.actions import Action
 
@@ -24,8 +24,9 @@ class SetpointFrame(enum.Enum):
     BODY = "body"  # (forward, right, down) m/s: the follower law's frame; ``yaw_rad`` rotates it
 
 
-@dataclass(frozen=True)
-class Setpoint:
+class Setpoint(NamedTuple):
+    """One velocity setpoint (a named tuple: one per vehicle per tick on the control path)."""
+
     sysid: int
     frame: SetpointFrame
     vx_m_s: float

@@ -12,6 +12,7 @@ import enum
 import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 
 class LandedState(enum.IntEnum):
@@ -39,9 +40,10 @@ class NotReady(enum.Enum):
     NO_FRAME = "formation frame unknown (leader home)"
 
 
-@dataclass(frozen=True)
-class Pose:
-    """Position (m, formation frame NED), velocity (m/s NED), yaw (rad) and yaw rate (rad/s)."""
+class Pose(NamedTuple):
+    """Position (m, formation frame NED), velocity (m/s NED), yaw (rad) and yaw rate (rad/s).
+
+    Immutable (a named tuple: the cheapest value to build on the control path)."""
 
     n_m: float
     e_m: float
@@ -61,9 +63,9 @@ class Pose:
         return (self.vn_m_s, self.ve_m_s, self.vd_m_s)
 
 
-@dataclass(frozen=True)
-class VehicleObs:
-    """One vehicle as the mission sees it at one instant."""
+class VehicleObs(NamedTuple):
+    """One vehicle as the mission sees it at one instant (a named tuple, as ``Pose``: one of each
+    per vehicle per tick, at 100 vehicles 2000 a second, and a frozen dataclass costs 3× more to build)."""
 
     sysid: int
     heard: bool = False

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 from formation.mission import (
     AUTOMATIC,
     OPERATOR,
@@ -40,7 +38,7 @@ def vehicle(sysid: int, now_s: float, **kw: object) -> VehicleObs:
     base = VehicleObs(sysid, heard=True, connected=True, mode_name="GUIDED", velocity_mode_name="GUIDED",
                       landed_state=LandedState.ON_GROUND, relative_alt_m=0.0, last_heartbeat_s=now_s,
                       position_rx_s=now_s, pose=Pose(0.0, 4.0 * (sysid - 2), 0.0, 0, 0, 0, 0.0, 0.0))
-    return replace(base, **kw)  # type: ignore[arg-type]
+    return base._replace(**kw)  # type: ignore[arg-type]
 
 
 def fleet(now_s: float, **per: dict[str, object]) -> FleetObs:
