@@ -38,7 +38,7 @@ from gcs.tui.render import (
 )
 from gcs.tui.screens import SHAPE_NAMES_TEXT, AskScreen, ConfirmScreen, HelpScreen, QuitScreen
 from gcs.tui.watch import DISARM_DELAY_S, QUIT_LAND, QUIT_LEAVE, DisarmWatch, StationWait, airborne
-from gcs.tui.widgets import FleetTable, LinesView
+from gcs.tui.widgets import EventLog, FleetTable, LinesView
 
 logger = logging.getLogger(__name__)
 
@@ -228,7 +228,7 @@ class GroundStationApp(App[str | None]):
             detail = Static(id="detail")
             detail.border_title = "Vehicle"
             yield detail
-        log = RichLog(id="log", max_lines=1000, wrap=True, markup=False)
+        log = EventLog(id="log", max_lines=1000, wrap=True, markup=False)
         log.border_title = "Log"
         yield log
         yield Static(id="banner")
@@ -277,14 +277,17 @@ class GroundStationApp(App[str | None]):
         self.snap = snap
         self.frames += 1
         # A big fleet changes most rows of the table, the map and the follower list every frame:
-        # they take turns (each at half the UI rate), so a frame draws half as many lines.
+        # they take turns (each at half the UI rate), so a frame draws half as many lines; the
+        # vehicle pane goes with the table, the formation header with the map and the follower list
+        # (each Static redrawn is a Rich render, and every pane a frame touches is composited).
         big = len(snap.vehicles) > BIG_FLEET
-        if not big or self.frames % 2 == 0:
+        odd = not big or self.frames % 2 == 1
+        if not big or not odd:
             self._render_fleet(snap)
-        if not big or self.frames % 2 == 1:
+            self._render_detail(snap)
+        if odd:
             self.query_one(FormationMap).show_snapshot(snap)
-        self._render_formation(snap, followers=not big or self.frames % 2 == 1)
-        self._render_detail(snap)
+        self._render_formation(snap, draw=odd)
         self._render_log(snap)
         self._render_banner(snap)
         self._render_status(snap)
@@ -311,15 +314,17 @@ class GroundStationApp(App[str | None]):
             relayout = old is None or _line_count(old) != _line_count(content)
             self.query_one(selector, Static).update(content, layout=relayout)
 
-    def _render_formation(self, snap: BusSnapshot, *, followers: bool = True) -> None:
+    def _render_formation(self, snap: BusSnapshot, *, draw: bool = True) -> None:
+        """The formation header and the follower list (if ``draw``); the followers' histories always."""
         status = snap.formation
-        header = self.query_one("#formation-header", Static)
-        self._set("#formation-header", formation_header(status, header.content_region.width or 200))
+        if draw:
+            header = self.query_one("#formation-header", Static)
+            self._set("#formation-header", formation_header(status, header.content_region.width or 200))
         if status is None:
             return
         new_sample = status.t_s != self._formation_t
         self._formation_t = status.t_s
-        self.query_one("#followers", FollowerPanel).show_status(status, new_sample, draw=followers)
+        self.query_one("#followers", FollowerPanel).show_status(status, new_sample, draw=draw)
 
     def _render_detail(self, snap: BusSnapshot) -> None:
         v = snap.vehicles.get(self.selected) if self.selected is not None else None

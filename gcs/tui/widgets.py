@@ -18,8 +18,10 @@ from textual import events
 from textual.binding import Binding, BindingType
 from textual.geometry import Region, Size
 from textual.message import Message
+from textual.reactive import Reactive
 from textual.scroll_view import ScrollView
 from textual.strip import Strip
+from textual.widgets import RichLog
 
 from gcs.tui.render import (
     FLEET_LAYOUT,
@@ -332,4 +334,18 @@ class LinesView(ScrollView):
         return strip.crop_extend(0, width, base)
 
 
-__all__ = ["FLEET_LAYOUT", "FleetTable", "LinesView"]
+class EventLog(RichLog):
+    """The log pane: a ``RichLog`` whose growth by a line does not lay the whole screen out again.
+
+    ``Widget.virtual_size`` is a layout reactive: each line written re-arranged and repainted every
+    widget on screen (at 100 vehicles, ~20 ms for one event). Here it only repaints the log and its
+    scroll bar; when the scroll bar appears (``show_vertical_scrollbar``, a layout reactive) the
+    screen is laid out again as before."""
+
+    virtual_size: Reactive[Size] = Reactive(Size(0, 0), repaint=True)
+
+    def watch_virtual_size(self, old: Size, new: Size) -> None:
+        self._scroll_update(new)
+
+
+__all__ = ["FLEET_LAYOUT", "EventLog", "FleetTable", "LinesView"]

@@ -445,3 +445,24 @@ async def test_twenty_vehicles_scroll_keys_and_click():
         # the follower panel lists every follower (scrolling too)
         followers = app.query_one("#followers", FollowerPanel)
         assert followers.sysids == [2, 3]  # the scripted formation has two followers
+
+
+@pytest.mark.asyncio
+async def test_the_log_follows_its_newest_line_and_its_scroll_bar_keeps_up():
+    """The log pane grows without laying the screen out again (widgets.EventLog): it still scrolls
+    to the newest line, and its scroll bar appears and tracks the number of lines."""
+    client = ScriptedClient()
+    app = GroundStationApp(client)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.pause(0.2)
+        log = app.query_one("#log", RichLog)
+        for k in range(30):
+            client.events.append(Event(t_s=2.0 + k, kind="statustext", text=f"line {k}", sysid=1))
+            await pilot.pause(0.12 if k % 10 == 9 else 0.0)
+        await pilot.pause(0.3)
+        assert any("line 29" in line.text for line in log.lines)
+        assert log.show_vertical_scrollbar
+        assert log.vertical_scrollbar.window_virtual_size == len(log.lines) > log.scrollable_content_region.height
+        assert log.max_scroll_y > 0 and log.scroll_y == log.max_scroll_y  # the newest line is on screen
+        bottom = log.render_line(log.scrollable_content_region.height - 1).text
+        assert "line 29" in bottom
