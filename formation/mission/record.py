@@ -49,9 +49,10 @@ class FlightRecord:
         for s, p in out.positions.items():
             self.positions.setdefault(s, []).append(p)
             self.t_of.setdefault(s, []).append(t_s)
-        for s in out.errors:
-            if s not in self.followers:
-                self.followers = (*self.followers, s)
+        known = set(self.followers)  # (a tuple's `in` for each of 100 followers was ~N²/2 compares a tick)
+        new = [s for s in out.errors if s not in known]
+        if new:
+            self.followers = (*self.followers, *new)
         self.reference.append(out.reference)
         return True
 

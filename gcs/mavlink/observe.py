@@ -30,8 +30,11 @@ def _pose(fleet: Fleet, p: VehicleProxy, now_s: float) -> Pose | None:
                 st.vn_m_s, st.ve_m_s, st.vd_m_s, yaw, att.yaw_rate_rad_s)
 
 
-def observe_vehicle(fleet: Fleet, p: VehicleProxy, now_s: float) -> VehicleObs:
+def observe_vehicle(fleet: Fleet, p: VehicleProxy, now_s: float, timeout_s: float | None = None) -> VehicleObs:
+    """``timeout_s``: the link's heartbeat timeout (looked up if not given; ``observe`` passes it once)."""
     link = fleet.link.vehicles.get(p.sysid)
+    if timeout_s is None:
+        timeout_s = fleet.link.config.heartbeat_timeout_s
     texts = p.status_texts  # oldest first: the newest recent one is the last, if it is recent
     recent = texts[-1][2] if texts and now_s - texts[-1][0] <= STATUS_TEXT_RECENT_S else None
     adapter = p.adapter
@@ -43,7 +46,7 @@ def observe_vehicle(fleet: Fleet, p: VehicleProxy, now_s: float) -> VehicleObs:
     return VehicleObs(
         sysid=p.sysid,
         heard=heard,
-        connected=link is not None and link.is_connected(now_s, fleet.link.config.heartbeat_timeout_s),
+        connected=link is not None and link.is_connected(now_s, timeout_s),
         autopilot_error=None if adapter is not None or not heard else (p.adapter_error or "unknown autopilot"),
         armed=heard and is_armed(hb),
         mode_name=mode_name,
@@ -62,5 +65,6 @@ def observe_vehicle(fleet: Fleet, p: VehicleProxy, now_s: float) -> VehicleObs:
 
 
 def observe(fleet: Fleet, now_s: float) -> FleetObs:
-    return FleetObs({p.sysid: observe_vehicle(fleet, p, now_s) for p in fleet}, frame_known=fleet.plane is not None,
-                    heartbeat_timeout_s=fleet.link.config.heartbeat_timeout_s)
+    timeout_s = fleet.link.config.heartbeat_timeout_s
+    return FleetObs({p.sysid: observe_vehicle(fleet, p, now_s, timeout_s) for p in fleet},
+                    frame_known=fleet.plane is not None, heartbeat_timeout_s=timeout_s)
