@@ -85,6 +85,12 @@ class FleetConfig:
     # same airframe either way; [fleet.params] then uses that personality's parameter names
     # (PX4's, e.g. MPC_ACC_HOR, NAV_DLL_ACT). The offline simulator flies "ardupilot" only.
     autopilot: Literal["ardupilot", "px4"] = "ardupilot"
+    # gcs --spawn runs its vehicle_sim processes this much nicer (lower CPU priority, as nice(1))
+    # than itself, 0..19: on a machine the fleet fills, the station's control loop stays on time.
+    # The vehicles' physics is paced in sim time and only needs its share; a station held up is
+    # late for every vehicle at once (100 vehicles on 2 cores: worst setpoint gap p99 83 -> 74 ms,
+    # RMS 0.019 -> 0.010 m). 0: the same priority as the gcs.
+    spawn_nice: int = 5
     # [fleet.params]: vehicle parameter overrides for every simulated vehicle (ArduPilot names,
     # e.g. WPNAV_ACCEL). The gcs passes them to the vehicle_sim processes it spawns
     # (--param NAME=VALUE), the offline simulator to its in-process vehicles; real vehicles
@@ -98,6 +104,8 @@ class FleetConfig:
             raise ValueError("takeoff_alt_m must be > 0")
         if self.takeoff_stagger_s < 0.0:
             raise ValueError("takeoff_stagger_s must be >= 0")
+        if not 0 <= self.spawn_nice <= 19:
+            raise ValueError(f"spawn_nice must be 0..19, got {self.spawn_nice}")
         sysids = [v.sysid for v in self.vehicles]
         if len(set(sysids)) != len(sysids):
             raise ValueError(f"vehicles: duplicate sysid in {sysids}")

@@ -74,6 +74,19 @@ def vehicle_command(cfg: GcsConfig, sysid: int, gcs_host: str, gcs_port: int, po
     ]
 
 
+def _lower_priority(pid: int, increment: int) -> None:
+    """Make process ``pid`` ``increment`` nicer than this one (``[fleet] spawn_nice``), capped at
+    19. Set from here, right after the start, rather than in the child (a pre-exec hook is not
+    safe in a process with threads: zenoh's); a vehicle that runs a few ms at our priority first
+    loses nothing. Raising niceness needs no privilege; where it fails the vehicle keeps ours."""
+    if increment <= 0 or not hasattr(os, "setpriority"):
+        return
+    try:
+        os.setpriority(os.PRIO_PROCESS, pid, min(19, os.getpriority(os.PRIO_PROCESS, 0) + increment))
+    except OSError as e:  # the process already exited (it reports that itself), or a sandbox forbids it
+        logger.info("could not lower the CPU priority of pid %d: %s", pid, e)
+
+
 class SpawnConfigError(ValueError):
     """The configuration would make every spawned vehicle_sim refuse to start (its one-line reason)."""
 
@@ -129,6 +142,7 @@ class SpawnedFleet:
                 proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log or subprocess.DEVNULL,
                                         stderr=log or subprocess.DEVNULL, start_new_session=True,
                                         env=env)
+                _lower_priority(proc.pid, cfg.fleet.spawn_nice)
                 logger.info("vehicle_sim %d started: pid %d, UDP port %d", v.sysid, proc.pid, port)
                 fleet.processes[v.sysid] = proc
                 fleet.ports[v.sysid] = port

@@ -57,6 +57,7 @@ home_ne_m = [0.0, 5.0]
         ("[formation.law]\nkf = 'x'\n", "formation.law.kf: expected an array"),
         ("[gcs]\ncontrol_rate_hz = 0\n", "gcs: control_rate_hz must be in [1, 100]"),
         ("[link]\nlisten = 'tcp:1:2'\n", "link: endpoint 'tcp:1:2'"),
+        ("[fleet]\nspawn_nice = 25\n", "fleet: spawn_nice must be 0..19, got 25"),
     ],
 )
 def test_errors_name_the_key_and_the_file(tmp_path, extra, message):
