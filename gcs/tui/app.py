@@ -277,17 +277,18 @@ class GroundStationApp(App[str | None]):
         self.snap = snap
         self.frames += 1
         # A big fleet changes most rows of the table, the map and the follower list every frame:
-        # they take turns (each at half the UI rate), so a frame draws half as many lines; the
-        # vehicle pane goes with the table, the formation header with the map and the follower list
-        # (each Static redrawn is a Rich render, and every pane a frame touches is composited).
+        # the top of the screen (table and map) and the middle (formation and vehicle panes) take
+        # turns, each at half the UI rate. Textual composites the box around everything a frame
+        # changed, every widget in it: one band a frame is half the widgets and half the lines.
         big = len(snap.vehicles) > BIG_FLEET
-        odd = not big or self.frames % 2 == 1
-        if not big or not odd:
+        top = not big or self.frames % 2 == 0
+        mid = not big or self.frames % 2 == 1
+        if top:
             self._render_fleet(snap)
-            self._render_detail(snap)
-        if odd:
             self.query_one(FormationMap).show_snapshot(snap)
-        self._render_formation(snap, draw=odd)
+        if mid:
+            self._render_detail(snap)
+        self._render_formation(snap, draw=mid)
         self._render_log(snap)
         self._render_banner(snap)
         self._render_status(snap)

@@ -466,3 +466,28 @@ async def test_the_log_follows_its_newest_line_and_its_scroll_bar_keeps_up():
         assert log.max_scroll_y > 0 and log.scroll_y == log.max_scroll_y  # the newest line is on screen
         bottom = log.render_line(log.scrollable_content_region.height - 1).text
         assert "line 29" in bottom
+
+
+@pytest.mark.asyncio
+async def test_a_big_fleet_draws_its_panes_in_turns_and_every_pane_keeps_up():
+    """Above BIG_FLEET vehicles the table and map, then the formation and vehicle panes, are drawn
+    on alternate frames: each is at most a frame behind, and the followers' error history still
+    gets every formation sample."""
+    client = ScriptedClient(30)
+    app = GroundStationApp(client)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.pause(0.3)
+        followers = app.query_one("#followers", FollowerPanel)
+        before = len(followers.history[2])
+        for k in range(6):  # one new formation sample (and a moved vehicle 1) per UI frame
+            client.formation = formation(t_s=10.0 + k, ex=1.0 + k)
+            client.vehicles[1] = vs(1, n_m=100.0 + k, d_m=-10.0 - k)
+            frames = app.frames
+            while app.frames == frames:
+                await pilot.pause(0.01)
+        await pilot.pause(0.25)  # two more frames: every pane has had its turn
+        assert len(followers.history[2]) - before == 6  # no sample was skipped on the frames not drawn
+        assert "ex  +6.00" in followers.follower_text(2)
+        assert cell(app, 1, "alt").strip() == "15.0"  # the table
+        assert "+105.00" in str(app.query_one("#detail", Static).render())  # the vehicle pane
+        assert "t 15.0s" in str(app.query_one("#formation-header", Static).render())  # the formation header
