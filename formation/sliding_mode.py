@@ -26,7 +26,6 @@ from formation.kinematics import (
     body_to_ned,
     error_drift,
     formation_error,
-    input_matrix_inverse,
     ned_to_body,
 )
 from formation.shapes import Offset
@@ -153,11 +152,16 @@ def _raw_control(e: Vec3, integral: Vec3, f: Vec3, params: SlidingModeParams) ->
     i0, i1, i2 = integral
     s0, s1, s2 = e0 + k0 * i0, e1 + k1 * i1, e2 + k2 * i2
     # r = −F − kf·e − L·s(σ) is the error rate we ask for; u = G⁻¹ r.
-    r0 = -f[0] - k0 * e0 - g0 * switching(kind, s0, p0)
-    r1 = -f[1] - k1 * e1 - g1 * switching(kind, s1, p1)
-    r2 = -f[2] - k2 * e2 - g2 * switching(kind, s2, p2)
-    (a, b, _), (c, d, _), _ = input_matrix_inverse(e2)
-    return (a * r0 + b * r1, c * r0 + d * r1, r2), (s0, s1, s2)
+    if kind == "sat":  # ``switching`` written out for the default (the same expressions, so the same floats)
+        w0, w1, w2 = max(-1.0, min(1.0, s0 / p0)), max(-1.0, min(1.0, s1 / p1)), max(-1.0, min(1.0, s2 / p2))
+    else:
+        w0, w1, w2 = switching(kind, s0, p0), switching(kind, s1, p1), switching(kind, s2, p2)
+    r0 = -f[0] - k0 * e0 - g0 * w0
+    r1 = -f[1] - k1 * e1 - g1 * w1
+    r2 = -f[2] - k2 * e2 - g2 * w2
+    # G⁻¹ = input_matrix_inverse(eψ): the 2×2 block −R(eψ)ᵀ = ((−c, −s), (s, −c)), written out.
+    c, s = math.cos(e2), math.sin(e2)
+    return (-c * r0 + -s * r1, s * r0 + -c * r1, r2), (s0, s1, s2)
 
 
 def _clamp(x: float, lim: float) -> float:
