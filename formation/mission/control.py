@@ -14,6 +14,8 @@ from formation.mission.record import ControlOutput, Pose4
 from formation.sliding_mode import FollowerInput, LawState, LeaderInput, SlidingModeParams, follower_command
 from formation.trajectory import Trajectory
 
+FRESH_LAW_STATE = LawState()  # immutable: one for every follower without a state yet
+
 
 def predicted(p: Pose, horizon_s: float) -> Pose:
     """``p`` carried forward ``horizon_s`` by its own velocity and yaw rate (constant-rate model)."""
@@ -90,7 +92,7 @@ def control(
             fa_pos, fa_yaw = (fp.n_m, fp.e_m, fp.d_m), fp.yaw_rad
         leader_in = LeaderInput.from_ned(la_pos, (lvn, lve, lvd), la_yaw, lrate)
         cmd, new_states[sysid] = follower_command(
-            law_states.get(sysid, LawState()), leader_in, FollowerInput(fa_pos, fa_yaw),
+            law_states.get(sysid, FRESH_LAW_STATE), leader_in, FollowerInput(fa_pos, fa_yaw),
             plan.offsets[sysid], law_for(plan, fobs.latency_s), law_time_s,
         )
         setpoints.append(Setpoint(sysid, SetpointFrame.BODY, cmd.vx_body_m_s, cmd.vy_body_m_s, cmd.vz_ned_m_s,

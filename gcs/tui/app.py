@@ -286,12 +286,12 @@ class GroundStationApp(App[str | None]):
         if top:
             self._render_fleet(snap)
             self.query_one(FormationMap).show_snapshot(snap)
+            self._render_status(snap)  # the fleet's health count, with the table
         if mid:
             self._render_detail(snap)
         self._render_formation(snap, draw=mid)
         self._render_log(snap)
         self._render_banner(snap)
-        self._render_status(snap)
         self._check_station_timeout(snap)
 
     def _render_fleet(self, snap: BusSnapshot) -> None:
