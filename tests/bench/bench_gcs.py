@@ -61,6 +61,7 @@ CONTROL_DT_S = 0.05
 VEHICLE_DT_S = 0.005  # the scripted vehicles' loop (200 Hz)
 LINK_TICK_S = 0.02
 GPI_ID = mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+SETPOINT_ID = mavlink2.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED
 
 
 def fleet_config(n: int, tmp: Path):
@@ -112,6 +113,7 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False, coalesce
     if gc_policy:
         settle_heap()  # as the station does before its control loop
     t0 = time.monotonic()
+    mono = time.monotonic
 
     def now() -> float:
         return time.monotonic() - t0
@@ -148,22 +150,28 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False, coalesce
         c0, k0 = time.perf_counter(), time.thread_time()
         setpoints = driver.tick(t)
         gcs_send(link.data_to_send())
-        measuring = fly_t0 is not None
+        stamps: list[float] = []  # sendto() times; the bookkeeping waits until the tick is done
+        stamp = stamps.append
         for sysid, msg in setpoints:
             peer_id, data = link.send_to(sysid, msg)
             gsock.sendto(data, peer_id)
-            if measuring and msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and leader in last_gpi_rx:
-                ts = now()
-                latencies.append(ts - last_gpi_rx[leader])
-                if sysid != leader and sysid in last_gpi_rx:
-                    own_ages.append(ts - last_gpi_rx[sysid])
-                if sysid in last_sp:
-                    sp_gaps[sysid].append(ts - last_sp[sysid])
-                last_sp[sysid] = ts
+            stamp(mono())
         gcs_send(link.data_to_send())
-        if measuring:
-            steps.append(time.perf_counter() - c0)
-            steps_cpu.append(time.thread_time() - k0)
+        if fly_t0 is None:
+            return
+        steps.append(time.perf_counter() - c0)
+        steps_cpu.append(time.thread_time() - k0)
+        lead_rx = last_gpi_rx.get(leader)
+        for (sysid, msg), ts in zip(setpoints, stamps, strict=True):
+            if lead_rx is None or msg.get_msgId() != SETPOINT_ID:
+                continue
+            ts -= t0
+            latencies.append(ts - lead_rx)
+            if sysid != leader and sysid in last_gpi_rx:
+                own_ages.append(ts - last_gpi_rx[sysid])
+            if sysid in last_sp:
+                sp_gaps[sysid].append(ts - last_sp[sysid])
+            last_sp[sysid] = ts
 
     while True:
         t = now()
