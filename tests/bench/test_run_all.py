@@ -26,3 +26,11 @@ def test_run_all_smoke_prints_a_row_for_every_benchmark():
     fleet = next(line for line in lines[head:] if line.startswith("fleet"))
     assert "FAILED" not in fleet, fleet  # two vehicles flew the formation and landed
     assert "2 processes" in fleet
+
+
+def test_the_tick_benchmark_flies_to_the_formation_and_times_its_ticks():
+    bench = RUN_ALL.parent / "bench_tick.py"
+    proc = subprocess.run([sys.executable, str(bench), "--vehicles", "3", "--ticks", "5"], capture_output=True,
+                          text=True, timeout=300, cwd=RUN_ALL.parents[2])
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "3 vehicles, 5 FLY ticks on a fake clock" in proc.stdout, proc.stdout
