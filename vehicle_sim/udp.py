@@ -30,6 +30,8 @@ from vehicle_sim.ratelog import RateLimitedLog
 
 logger = logging.getLogger(__name__)
 
+Stamped = tuple[bytes, tuple[str, int], float]   # a datagram, its sender, when it arrived (wall clock)
+
 MAX_DATAGRAM = 65535
 MAX_RECV_PER_WAKE = 256
 MAX_SELECT_S = 0.1         # wake at least this often to notice a stop request (< Pacer.max_lag_s)
@@ -77,7 +79,8 @@ class UdpSocket:
             main, quiet = pair
             choose = steer.reuseport_program(quiet_ids)
             main.setsockopt(socket.SOL_SOCKET, steer.SO_ATTACH_REUSEPORT_CBPF, choose.fprog)
-            quiet.setsockopt(socket.SOL_SOCKET, steer.SO_TIMESTAMPNS, 1)
+            for s in pair:   # both: what arrived on the two is handled in arrival order (serve)
+                s.setsockopt(socket.SOL_SOCKET, steer.SO_TIMESTAMPNS, 1)
         except (OSError, AttributeError) as e:   # not Linux, an old kernel, or the port was taken meanwhile
             for s in pair:
                 s.close()
@@ -115,18 +118,22 @@ class UdpSocket:
             out.append((data, addr))
         return out
 
-    def recv_quiet(self, clock: Callable[[], float] = time.monotonic) -> list[tuple[bytes, tuple[str, int], float]]:
+    def recv_quiet(self, clock: Callable[[], float] = time.monotonic) -> list[Stamped]:
         """The datagrams waiting on the quiet socket, each with its kernel receive time on ``clock``
         (in the first moments after the machine's first socket asked for receive times, the kernel
         may stamp a datagram when it is read instead: it is then handled as if it arrived then)."""
-        quiet = self.quiet
-        if quiet is None:
-            return []
+        return [] if self.quiet is None else self._recv_stamped(self.quiet, clock)
+
+    def recv_main(self, clock: Callable[[], float] = time.monotonic) -> list[Stamped]:
+        """As ``recv_quiet``, from the main socket (steered pairs only: it asks for receive times)."""
+        return self._recv_stamped(self.sock, clock)
+
+    def _recv_stamped(self, sock: socket.socket, clock: Callable[[], float]) -> list[Stamped]:
         out = []
         offset = None
         for _ in range(MAX_RECV_PER_WAKE):
             try:
-                data, anc, _flags, addr = quiet.recvmsg(MAX_DATAGRAM, ANC_SIZE)
+                data, anc, _flags, addr = sock.recvmsg(MAX_DATAGRAM, ANC_SIZE)
             except (BlockingIOError, InterruptedError):
                 break
             except OSError as e:
@@ -165,6 +172,7 @@ def serve(vehicle: Steppable, endpoint: Endpoint, sock: UdpSocket, pacer: Pacer,
     :class:`~vehicle_sim.pacer.Runner` (its counters say how the time was spent)."""
     runner = Runner(vehicle, endpoint, pacer)
     fds = [sock.sock]
+    held: list[Stamped] = []
     sock.send_all(runner.catch_up(clock()))
     while not should_stop():
         wake_s = runner.wake_at()
@@ -175,10 +183,37 @@ def serve(vehicle: Steppable, endpoint: Endpoint, sock: UdpSocket, pacer: Pacer,
             continue
         now = clock()
         runner.wakeups += 1
-        if sock.quiet is not None:   # first: they arrived before anything read below
-            sock.send_all(runner.note(sock.recv_quiet(clock), now))
-        if readable:
+        if sock.quiet is not None:
+            held = _serve_in_arrival_order(runner, sock, held, bool(readable), now, clock)
+        elif readable:
             sock.send_all(runner.on_datagrams(sock.recv_all(), now))
         if not readable or now >= wake_s:   # a deadline, or the stop check: deferred datagrams too
             sock.send_all(runner.catch_up(now))
     return runner
+
+
+def _serve_in_arrival_order(runner: Runner, sock: UdpSocket, held: list[Stamped], readable: bool, now: float,
+                            clock: Callable[[], float]) -> list[Stamped]:
+    """Hand the steered pair's datagrams to the runner in the order they arrived (kernel receive
+    times): a signed link's timestamps only grow, so a setpoint handled before a command that
+    arrived earlier made the command a "replay" (and it was dropped). The main socket is read
+    first; quiet datagrams that arrived after that read are held for the next wake-up (a command
+    may be arriving on the main socket right now). Returns the datagrams held."""
+    main = sock.recv_main(clock) if readable else []
+    read_s = clock()
+    quiet = held + sock.recv_quiet(clock)
+    held = [q for q in quiet if q[2] > read_s]
+    merged = sorted([(t, 1, d, a) for d, a, t in main] + [(t, 0, d, a) for d, a, t in quiet if t <= read_s],
+                    key=lambda x: (x[0], x[1]))
+    i = 0
+    while i < len(merged):   # runs of one socket's datagrams, in arrival order
+        j = i
+        while j < len(merged) and merged[j][1] == merged[i][1]:
+            j += 1
+        run = merged[i:j]
+        if run[0][1]:
+            sock.send_all(runner.on_datagrams([(d, a) for _, _, d, a in run], now))
+        else:
+            sock.send_all(runner.note([(d, a, t) for t, _, d, a in run], now))
+        i = j
+    return held

@@ -131,3 +131,53 @@ def test_socket_filters_keep_one_kind_each() -> None:
 def test_a_steered_port_in_use_is_still_refused(steered: UdpSocket) -> None:
     with pytest.raises(OSError):
         UdpSocket("127.0.0.1", steered.address[1], quiet_ids=DEFERRABLE)
+
+
+class _Pair:
+    """A steered pair's two queues with chosen arrival times; the clock reads ``read_s``."""
+
+    def __init__(self, main: list, quiet: list) -> None:
+        self.main, self.quiet, self.sent = main, quiet, []
+
+    def recv_main(self, clock):
+        out, self.main = self.main, []
+        return out
+
+    def recv_quiet(self, clock):
+        out, self.quiet = self.quiet, []
+        return out
+
+    def send_all(self, packets):
+        self.sent += packets
+
+
+class _Runner:
+    def __init__(self) -> None:
+        self.calls: list[tuple[str, list[bytes]]] = []
+
+    def on_datagrams(self, datagrams, now):
+        self.calls.append(("handled", [d for d, _ in datagrams]))
+        return []
+
+    def note(self, datagrams, now):
+        self.calls.append(("noted", [d for d, _, _ in datagrams]))
+        return []
+
+
+def test_the_two_sockets_are_handed_over_in_arrival_order() -> None:
+    """Signed links only accept growing timestamps: a setpoint handled before a command that came
+    first made the command a replay (seen in CI: a dropped COMMAND_LONG). Quiet datagrams that came
+    after the main socket was read wait for the next wake-up."""
+    from vehicle_sim.udp import _serve_in_arrival_order
+
+    a = ("127.0.0.1", 1)
+    pair = _Pair(main=[(b"C1", a, 1.0), (b"C2", a, 3.0)],
+                 quiet=[(b"S0", a, 0.5), (b"S1", a, 2.0), (b"S2", a, 3.5), (b"late", a, 9.0)])
+    runner = _Runner()
+    held = _serve_in_arrival_order(runner, pair, [], True, 5.0, clock=lambda: 5.0)  # type: ignore[arg-type]
+    assert runner.calls == [("noted", [b"S0"]), ("handled", [b"C1"]), ("noted", [b"S1"]), ("handled", [b"C2"]),
+                            ("noted", [b"S2"])]
+    assert held == [(b"late", a, 9.0)]
+    runner.calls.clear()
+    held = _serve_in_arrival_order(runner, pair, held, False, 10.0, clock=lambda: 10.0)  # type: ignore[arg-type]
+    assert runner.calls == [("noted", [b"late"])] and held == []
