@@ -24,6 +24,7 @@ import subprocess
 import sys
 import time
 import uuid
+import warnings
 from pathlib import Path
 
 import pytest
@@ -300,6 +301,8 @@ def test_remote_tui_process_in_tmux_sees_the_fleet_and_lands_it(tmp_path):
         out, _ = station.communicate(timeout=60)
         assert "land requested by the operator" in out, out[-3000:]
         assert station.returncode == 1, out[-3000:]  # landed early on request: not "flown"
+        if "left running in the air" in out:  # seen in CI 2 runs in ~6 (a LeftRunning warning); not diagnosed yet
+            warnings.warn(f"the station left landed vehicles running; its last lines: {out[-2500:]}", stacklevel=1)
         _tmux(sock, "send-keys", "-t", "tui", "q")
         deadline = time.monotonic() + 15
         while time.monotonic() < deadline and not done.exists():
