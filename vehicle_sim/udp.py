@@ -38,6 +38,17 @@ MAX_SELECT_S = 0.1         # wake at least this often to notice a stop request (
 ANC_SIZE = socket.CMSG_SPACE(steer.TIMESPEC.size)
 
 
+def _bound(host: str, port: int) -> socket.socket:
+    """A UDP socket bound to (host, port); ``OSError`` propagates (port in use), nothing leaks."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.bind((host, port))
+    except OSError:
+        sock.close()
+        raise
+    return sock
+
+
 class UdpSocket:
     """A bound, non-blocking UDP port. ``OSError`` from bind propagates (port in use).
 
@@ -47,12 +58,7 @@ class UdpSocket:
 
     def __init__(self, host: str, port: int, log_clock: Callable[[], float] = time.monotonic,
                  quiet_ids: Collection[int] = ()) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            self.sock.bind((host, port))
-        except OSError:
-            self.sock.close()
-            raise
+        self.sock = _bound(host, port)
         self.quiet: socket.socket | None = None
         if quiet_ids:
             self._steer(host, quiet_ids)
@@ -85,12 +91,7 @@ class UdpSocket:
             for s in pair:
                 s.close()
             if self.sock.fileno() == -1:          # already given up: bind the plain socket again
-                self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                try:
-                    self.sock.bind((host, port))
-                except OSError:
-                    self.sock.close()
-                    raise
+                self.sock = _bound(host, port)
             logger.debug("no kernel-side steering of deferrable datagrams: %s", e)
             return
         quiet.setblocking(False)
