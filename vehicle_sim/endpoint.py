@@ -13,7 +13,7 @@ read, requested messages, TIMESYNC, mission and FTP answers) go to the asker onl
 Parsing: one pymavlink parser per peer address with robust parsing; each UDP datagram is
 framed on its own (a partial packet at its end is dropped, never glued to the next one); a
 datagram that is exactly one frame (the usual case) goes straight to the parser's ``decode``.
-Framing out: :class:`~vehicle_sim.framing.Framer` (pymavlink's bytes, without its per-frame objects).
+Framing out: :class:`~mavsign.framing.Framer` (pymavlink's bytes, without its per-frame objects).
 BAD_DATA, parser exceptions and handler exceptions are counted in ``stats``, never raised, and
 logged (module logger; at most one line per kind per 5 s of wall time, with the count since the
 last line; a handler's traceback at DEBUG).
@@ -51,9 +51,9 @@ from typing import Protocol, runtime_checkable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from mavsign import BAD_SIGNATURE, KEY_LEN, UNSIGNED, Signing
+from mavsign.framing import Framer
 from vehicle_sim import messages
 from vehicle_sim.autopilot import Estimate
-from vehicle_sim.framing import Framer
 from vehicle_sim.messages import BUILDERS, Builder, Context, Message
 from vehicle_sim.modes import Mode
 from vehicle_sim.paramproto import ALL_PEERS, ParamProtocol

@@ -27,8 +27,8 @@ from typing import TypeAlias
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs.mavlink.fastdecode import decode_frame
-from gcs.mavlink.fastencode import encode_frame
 from mavsign import BAD_SIGNATURE, REPLAY, UNSIGNED, Signing
+from mavsign.framing import Framer
 
 GCS_SYSTEM_ID = 255
 """QGC/Mission Planner convention; ArduPilot's MAV_GCS_SYSID defaults to it."""
@@ -105,6 +105,7 @@ class PeerCodec:
         self.rejects: list[tuple[str, Message]] = []  # signing rejects since the caller last cleared it
         self._rx = self._new_parser()
         self._tx = mavlink2.MAVLink(None, srcSystem=src_system, srcComponent=src_component)
+        self._framer = Framer(src_system, src_component)   # pymavlink's pack, byte for byte, for less
         self.stats = CodecStats()
         self._drops: dict[str, Drop] = {}
 
@@ -254,11 +255,7 @@ class PeerCodec:
 
     def pack(self, msg: Message) -> bytes:
         """Serialise ``msg`` with our sysid/compid and the next sequence number."""
-        tx = self._tx
-        if self.signing is not None:
-            buf = self.signing.pack(msg, tx, self.link_id)
-        else:  # the same bytes as msg.pack(tx), at a third of the cost (gcs.mavlink.fastencode)
-            buf = encode_frame(msg, tx.seq, tx.srcSystem, tx.srcComponent) or bytes(msg.pack(tx))
+        buf = self._framer.frame(msg, self._tx.seq, self.signing, self.link_id)
         self._tx.seq = (self._tx.seq + 1) % SEQ_MODULO  # pack() does not advance seq
         self.stats.tx_messages += 1
         self.stats.tx_bytes += len(buf)

@@ -148,8 +148,8 @@ def test_a_coalesced_datagram_gives_every_frame_and_a_bad_one_drops_only_itself(
     assert [m.get_type() for m in got] == ["HEARTBEAT"] and codec.stats.rx_truncated == 1
 
 
-# -- the other way: frames packed from a message's fields (gcs.mavlink.fastencode) -----------------
-from gcs.mavlink.fastencode import encode_frame  # noqa: E402
+# -- the other way: the frames the codec packs (mavsign.framing, shared with vehicle_sim) ---------
+from mavsign.framing import Framer  # noqa: E402
 
 _INT_RANGES = {"int8_t": (-128, 127), "uint8_t": (0, 255), "int16_t": (-2**15, 2**15 - 1), "uint16_t": (0, 2**16 - 1),
                "int32_t": (-2**31, 2**31 - 1), "uint32_t": (0, 2**32 - 1), "int64_t": (-2**63, 2**63 - 1),
@@ -175,7 +175,7 @@ def scalar_messages(draw):
 @settings(max_examples=600, suppress_health_check=[HealthCheck.too_slow])
 @given(msg=scalar_messages(), seq=st.integers(0, 255), sysid=st.integers(0, 255), compid=st.integers(0, 255))
 def test_a_frame_packed_here_is_the_frame_pymavlink_packs(msg, seq, sysid, compid):
-    ours = encode_frame(msg, seq, sysid, compid)
+    ours = Framer(sysid, compid).frame(msg, seq)
     theirs = bytes(msg.pack(_at_seq(mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid), seq)))
     assert ours == theirs
 
@@ -185,10 +185,10 @@ def _at_seq(mav, seq):
     return mav
 
 
-def test_messages_with_arrays_or_text_are_left_to_pymavlink():
-    assert encode_frame(mavlink2.MAVLink_statustext_message(6, b"hi"), 0, 1, 1) is None
+def test_the_codec_packs_text_arrays_and_setpoints_as_pymavlink_does():
+    codec = PeerCodec(src_system=255, src_component=190)
     home = mavlink2.MAVLink_home_position_message(1, 2, 3, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0)
-    assert encode_frame(home, 0, 1, 1) is None
     setpoint = mavlink2.MAVLink_set_position_target_local_ned_message(
         10, 1, 1, mavlink2.MAV_FRAME_BODY_NED, 1479, 0, 0, 0, 1.0, 0.5, 0.0, 0, 0, 0, 0, 0.1)
-    assert encode_frame(setpoint, 7, 255, 190) == bytes(setpoint.pack(_at_seq(mavlink2.MAVLink(None, 255, 190), 7)))
+    for seq, msg in enumerate((mavlink2.MAVLink_statustext_message(6, b"hi"), home, setpoint)):
+        assert codec.pack(msg) == bytes(msg.pack(_at_seq(mavlink2.MAVLink(None, 255, 190), seq)))

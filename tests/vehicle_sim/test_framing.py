@@ -1,4 +1,4 @@
-"""vehicle_sim.framing: byte-identical to pymavlink's pack for every message of the dialect."""
+"""mavsign.framing: byte-identical to pymavlink's pack for every message of the dialect."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from mavsign import Signing
+from mavsign.framing import Framer
 from vehicle_sim.endpoint import COMPONENT_ID, Endpoint
-from vehicle_sim.framing import Framer
 from vehicle_sim.vehicle import Vehicle
 
 INT_RANGES = {"uint8_t": (0, 0xFF), "int8_t": (-0x80, 0x7F), "uint16_t": (0, 0xFFFF), "int16_t": (-0x8000, 0x7FFF),

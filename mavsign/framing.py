@@ -9,7 +9,7 @@ kept) and CRC-16/MCRF4XX with the message's CRC extra in one go; the message is 
 A signed frame gets its signature block from :meth:`mavsign.Signing.sign`.
 
 Byte-identical to pymavlink's ``pack`` for every message (tests/vehicle_sim/test_framing.py).
-Pure: no IO.
+Pure: no IO. Shared by vehicle_sim's endpoint and the gcs's codec (neither imports the other).
 """
 
 from __future__ import annotations
