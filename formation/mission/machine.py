@@ -380,8 +380,11 @@ class Mission:
     def _enter_land(self, now_s: float) -> None:
         self._velocity_mode_at_s = {}
         action = act.RTL if self._land.rtl else act.LAND
+        # Every armed vehicle, on the ground too: one that was told to take off may still be on the
+        # ground (a land asked for a moment after NAV_TAKEOFF), and would climb and hover after it
+        # (seen in CI: two vehicles at 5 m for the whole land timeout). LAND on the ground lands at once.
         self._set_chains({s: (action,) for s in self.plan.sysids
-                          if self.obs[s].autopilot_error is None and self.obs[s].heard and not self.obs[s].is_down},
+                          if self.obs[s].autopilot_error is None and self.obs[s].heard and self.obs[s].armed},
                          now_s)
 
     def _enter_failed(self, now_s: float) -> None:
@@ -721,7 +724,8 @@ class Mission:
             self._fire(Trigger.FLIGHT_COMPLETE, now_s)
 
     def _tick_land(self, now_s: float) -> None:
-        if self._all_down():
+        # Down, and every armed vehicle's LAND/RTL taken (an armed one on the ground may be taking off).
+        if self._all_down() and all(c.done or not self.obs[c.sysid].armed for c in self.chains.values()):
             if self.policy.decisions[Decision.AFTER_LANDING] is Phase.READY:
                 self._notice(NoticeKind.ALL_DOWN, n=len(self.plan.sysids))
             self._fire(Trigger.ALL_DOWN, now_s)

@@ -202,3 +202,30 @@ def test_two_vehicles_too_close_hold_the_fleet_and_close_slots_are_refused() -> 
     assert not reply.ok and "0.50 m apart (min_separation_m 1.5)" in reply.text
     out = m2.handle(SetOffsets({2: Offset(-4, 4), 3: Offset(float("nan"), 1)}, request_id=4), 0.0)
     assert "not finite" in next(e for e in out if isinstance(e, Reply)).text
+
+
+def test_a_land_asked_for_while_the_fleet_is_still_on_the_ground_taking_off_lands_every_armed_vehicle() -> None:
+    """Seen in CI: the operator's land came 0.8 s after NAV_TAKEOFF, while the vehicles were armed
+    and still on the ground; they got no LAND, climbed to 5 m and hovered for the land timeout."""
+    from formation.mission import Land
+
+    m = Mission(PLAN, AUTOMATIC)
+    armed = {"armed": True}
+    t = 0.0
+    out: list[object] = []
+    while not any(c.action.kind is act.ActionKind.TAKEOFF for c in commands(out)):
+        out = m.handle(Tick(fleet(t, v1=armed, v2=armed, v3=armed) if m.phase is not Phase.PREFLIGHT
+                            else fleet(t)), t)
+        accept_all(m, out, t)
+        t += 0.05
+    out = m.handle(Land(request_id=7), t)
+    out += m.handle(Tick(fleet(t, v1=armed, v2=armed, v3=armed)), t)
+    lands = [c for c in commands(out) if c.action == act.LAND]
+    assert m.phase is Phase.LAND and sorted(c.sysid for c in lands) == [1, 2, 3]
+    t += 0.05
+    m.handle(Tick(fleet(t, v1=armed, v2=armed, v3=armed)), t)   # all on the ground, LAND not yet taken
+    assert m.phase is Phase.LAND
+    accept_all(m, lands, t)
+    t += 0.05
+    m.handle(Tick(fleet(t)), t)                                  # landed: disarmed
+    assert m.phase is Phase.DONE
