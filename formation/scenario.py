@@ -85,12 +85,14 @@ class FleetConfig:
     # same airframe either way; [fleet.params] then uses that personality's parameter names
     # (PX4's, e.g. MPC_ACC_HOR, NAV_DLL_ACT). The offline simulator flies "ardupilot" only.
     autopilot: Literal["ardupilot", "px4"] = "ardupilot"
-    # gcs --spawn runs its vehicle_sim processes this much nicer (lower CPU priority, as nice(1))
-    # than itself, 0..19: on a machine the fleet fills, the station's control loop stays on time.
-    # The vehicles' physics is paced in sim time and only needs its share; a station held up is
-    # late for every vehicle at once (100 vehicles on 2 cores: worst setpoint gap p99 83 -> 74 ms,
-    # RMS 0.019 -> 0.010 m). 0: the same priority as the gcs.
-    spawn_nice: int = 5
+    # gcs --spawn runs its vehicle_sim processes this much nicer (lower CPU priority, as nice(1),
+    # and their Linux autogroups too) than itself, 0..19: on a machine the fleet fills, the
+    # station's control loop stays on time. The vehicles' physics is paced in sim time and only
+    # needs its share; a station held up is late for every vehicle at once. The leader keeps the
+    # gcs's priority: its telemetry triggers every control tick. 100 vehicles on 2 cores (the
+    # gcs waiting for a CPU / worst setpoint gap p99): 0: 34 % / 76 ms; 10: 14 % / 66 ms; 19: 7 % /
+    # 53-55 ms (configs/line100.toml). 0: the same priority as the gcs.
+    spawn_nice: int = 10
     # [fleet.params]: vehicle parameter overrides for every simulated vehicle (ArduPilot names,
     # e.g. WPNAV_ACCEL). The gcs passes them to the vehicle_sim processes it spawns
     # (--param NAME=VALUE), the offline simulator to its in-process vehicles; real vehicles

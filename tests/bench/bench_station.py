@@ -52,7 +52,7 @@ ID_SETPOINT = 84  # SET_POSITION_TARGET_LOCAL_NED
 TLOG_STAMP = struct.Struct(">Q")
 
 
-def config_text(n: int, duration_s: float) -> str:
+def config_text(n: int, duration_s: float, spawn_nice: int | None = None) -> str:
     """configs/line100.toml cut to its first ``n`` vehicles, settle and form-up times scaled to n."""
     text = LINE100.read_text()
     head, *blocks = text.split("[[fleet.vehicles]]")
@@ -65,6 +65,9 @@ def config_text(n: int, duration_s: float) -> str:
     tail = re.sub(r"(?m)^settle_s = .*$", f"settle_s = {settle_s:.0f}", tail)
     head = re.sub(r"(?m)^duration_s = .*$", f"duration_s = {max(duration_s, settle_s + 15.0):.0f}", head)
     head = re.sub(r'(?m)^log_dir = .*$', 'log_dir = "logs/bench_station"', head)
+    if spawn_nice is not None:
+        head = re.sub(r"(?m)^spawn_nice = .*\n", "", head)
+        head = head.replace("[fleet]\n", f"[fleet]\nspawn_nice = {spawn_nice}\n", 1)
     return head + "[[fleet.vehicles]]".join(["", *blocks[:n]]) + tail
 
 
@@ -83,12 +86,15 @@ def children(pid: int) -> list[int]:
 
 
 class Sampler(threading.Thread):
-    """CPU ticks of the gcs and its children, once a second, with the wall time."""
+    """CPU ticks of the gcs and its children, once a second, with the wall time; and the gcs's
+    time spent runnable but waiting for a CPU (``/proc/PID/schedstat``, ns), which is what delays
+    its reads and ticks when the vehicles fill the machine."""
 
     def __init__(self, pid: int, every_s: float = 1.0) -> None:
         super().__init__(daemon=True)
         self.pid, self.every_s = pid, every_s
         self.samples: list[tuple[float, dict[int, int]]] = []
+        self.waits: list[tuple[float, int]] = []
         self.stop = threading.Event()
 
     def run(self) -> None:
@@ -98,6 +104,8 @@ class Sampler(threading.Thread):
             for c in children(self.pid):
                 ticks[c] = cpu_ticks(c)
             self.samples.append((t, ticks))
+            with contextlib.suppress(OSError, IndexError, ValueError), open(f"/proc/{self.pid}/schedstat") as f:
+                self.waits.append((t, int(f.read().split()[1])))
             self.stop.wait(self.every_s)
 
     def cpu(self, t0: float, t1: float) -> tuple[float, list[float]]:
@@ -110,6 +118,14 @@ class Sampler(threading.Thread):
         gcs = (b[self.pid] - a[self.pid]) / CLK_TCK / wall
         kids = [(b[p] - a[p]) / CLK_TCK / wall for p in b if p != self.pid and p in a and b[p] > 0]
         return gcs, kids
+
+    def wait(self, t0: float, t1: float) -> float:
+        """The gcs's run-queue wait over [t0, t1], a fraction of the wall time (nan without schedstat)."""
+        inside = [s for s in self.waits if t0 <= s[0] <= t1]
+        if len(inside) < 2:
+            return math.nan
+        (ta, a), (tb, b) = inside[0], inside[-1]
+        return (b - a) / 1e9 / (tb - ta)
 
 
 def read_tlog(path: Path) -> tuple[dict[int, list[tuple[float, int]]], dict[int, list[float]]]:
@@ -170,11 +186,12 @@ def analyse(tlog: Path, t0: float, t1: float, leader: int) -> dict[str, float]:
 
 
 def run_station(n: int, duration_s: float, *, bus: bool = False, speedup: float = 1.0,
-                py_spy: str | None = None, keep: Path | None = None, quiet: bool = True) -> dict[str, float]:
+                py_spy: str | None = None, keep: Path | None = None, quiet: bool = True,
+                spawn_nice: int | None = None) -> dict[str, float]:
     with tempfile.TemporaryDirectory(prefix="bench_station") as tmpd:
         tmp = Path(tmpd)
         cfg = tmp / f"line{n}.toml"
-        cfg.write_text(config_text(n, duration_s))
+        cfg.write_text(config_text(n, duration_s, spawn_nice))
         log_dir = (keep or tmp) / f"run{n}"
         port = free_udp_ports(1)[0]
         cmd = [*gcs_command(), "--headless", "--spawn", "--config", str(cfg), "--log-dir", str(log_dir),
@@ -223,6 +240,7 @@ def run_station(n: int, duration_s: float, *, bus: bool = False, speedup: float 
         rms = [m["rms_m"] for m in metrics.values() if m.get("rms_m") is not None]
         mx = [m["max_m"] for m in metrics.values() if m.get("max_m") is not None]
         row = {"n": n, "bus": bus, "rc": rc, "window_s": end_t - fly_t, "gcs_cpu": gcs_cpu,
+               "gcs_wait": sampler.wait(fly_t, end_t),
                "veh_cpu_mean": sum(kids) / len(kids) if kids else math.nan, "veh_cpu_max": max(kids, default=math.nan),
                "processes": len(kids), "rms_worst_m": max(rms, default=math.nan),
                "max_worst_m": max(mx, default=math.nan)}
@@ -231,15 +249,17 @@ def run_station(n: int, duration_s: float, *, bus: bool = False, speedup: float 
 
 
 HEADER = (f"{'vehicles':>8} {'bus':>4} {'window':>7} {'RTF min':>8} {'veh CPU':>8} {'veh max':>8} {'gcs CPU':>8} "
-          f"{'sp rate':>8} {'gap p99':>8} {'gap max':>8} {'lat p50':>8} {'lat p99':>8} {'RMS':>7} {'max':>7}")
-UNITS = (f"{'':>8} {'':>4} {'s':>7} {'':>8} {'% core':>8} {'% core':>8} {'% core':>8} {'min Hz':>8} "
+          f"{'gcs wait':>8} {'sp rate':>8} {'gap p99':>8} "
+          f"{'gap max':>8} {'lat p50':>8} {'lat p99':>8} {'RMS':>7} {'max':>7}")
+UNITS = (f"{'':>8} {'':>4} {'s':>7} {'':>8} {'% core':>8} {'% core':>8} {'% core':>8} {'% wall':>8} {'min Hz':>8} "
          f"{'worst ms':>8} {'ms':>8} {'ms':>8} {'ms':>8} {'worst m':>7} {'worst m':>7}")
 
 
 def format_row(r: dict[str, float]) -> str:
     return (f"{r['n']:>8} {'on' if r['bus'] else 'off':>4} {r['window_s']:>7.1f} {r['rtf_min']:>8.3f} "
             f"{100 * r['veh_cpu_mean']:>8.2f} {100 * r['veh_cpu_max']:>8.2f} {100 * r['gcs_cpu']:>8.1f} "
-            f"{r['sp_rate_min_hz']:>8.2f} {r['gap_p99_worst_ms']:>8.1f} {r['gap_max_ms']:>8.1f} "
+            f"{100 * r['gcs_wait']:>8.1f} {r['sp_rate_min_hz']:>8.2f} {r['gap_p99_worst_ms']:>8.1f} "
+            f"{r['gap_max_ms']:>8.1f} "
             f"{r['lat_p50_ms']:>8.2f} {r['lat_p99_ms']:>8.2f} {r['rms_worst_m']:>7.3f} {r['max_worst_m']:>7.3f}")
 
 
@@ -251,6 +271,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--bus", action="store_true", help="open the zenoh fleet bus too")
     ap.add_argument("--py-spy", metavar="FILE", help="record the gcs with py-spy (raw collapsed stacks) to FILE")
     ap.add_argument("--keep", type=Path, help="keep the runs' directories under this directory")
+    ap.add_argument("--spawn-nice", type=int, help="[fleet] spawn_nice for the run (default: the config's)")
     ap.add_argument("-v", "--verbose", action="store_true", help="show the gcs's lines")
     args = ap.parse_args(argv)
     print(f"gcs --headless --spawn, line abreast (configs/line100.toml cut to N), speedup {args.speedup:g}, "
@@ -260,9 +281,10 @@ def main(argv: list[str] | None = None) -> int:
     for n in args.sizes:
         spy = f"{args.py_spy}.{n}" if args.py_spy and len(args.sizes) > 1 else args.py_spy
         r = run_station(n, args.duration, bus=args.bus, speedup=args.speedup, py_spy=spy, keep=args.keep,
-                        quiet=not args.verbose)
+                        quiet=not args.verbose, spawn_nice=args.spawn_nice)
         print(format_row(r), flush=True)
-    print("RTF = sim time / wall time per vehicle (worst); CPU from /proc over the FLY phase; sp = setpoints "
+    print("RTF = sim time / wall time per vehicle (worst); CPU from /proc over the FLY phase; gcs wait = the "
+          "gcs runnable but waiting for a CPU (schedstat); sp = setpoints "
           "per vehicle (worst rate, worst vehicle's p99 gap, largest gap); lat = setpoint sent − the leader's "
           "newest GLOBAL_POSITION_INT received (gcs wall clock, from the tlog); RMS/max after settling "
           "(metrics.json, worst follower).")
