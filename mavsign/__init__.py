@@ -72,19 +72,10 @@ class Signing:
         self.timestamp = max(self.timestamp, wall_timestamp(self._clock()))
         return self.timestamp
 
-    def pack(self, msg: mavlink2.MAVLink_message, tx: mavlink2.MAVLink, link_id: int) -> bytes:
-        """``msg.pack(tx)`` signed with our key, ``link_id`` and the next timestamp."""
-        s = tx.signing
-        s.secret_key, s.sign_outgoing, s.link_id, s.timestamp = self._key, True, link_id & 0xFF, self._now()
-        try:
-            return bytes(msg.pack(tx))
-        finally:
-            self.timestamp = s.timestamp   # pack() used it and added 1
-            s.secret_key, s.sign_outgoing = None, False
-
     def sign(self, frame: bytes, link_id: int) -> bytes:
         """``frame`` (a whole MAVLink 2 frame, CRC included, with MAVLINK_IFLAG_SIGNED set) followed
-        by its signature block: link_id, the next timestamp, the signature. The bytes ``pack`` makes."""
+        by its signature block: link_id, the next timestamp, the signature: the bytes pymavlink's
+        signing ``pack`` makes (tests/vehicle_sim/test_framing.py)."""
         stamp = self._now()
         self.timestamp = stamp + 1
         block = frame + bytes((link_id & 0xFF,)) + (stamp & 0xFFFF_FFFF_FFFF).to_bytes(6, "little")

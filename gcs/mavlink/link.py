@@ -36,11 +36,12 @@ from __future__ import annotations
 
 import enum
 import functools
+import itertools
 import logging
 import math
 import time
 from collections import Counter, OrderedDict, deque
-from collections.abc import Callable, Hashable
+from collections.abc import Callable, Hashable, Iterator
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -63,6 +64,7 @@ from gcs.mavlink.commands import (
     CommandTransaction,
 )
 from mavsign import Signing
+from mavsign.framing import Framer
 
 logger = logging.getLogger(__name__)
 
@@ -430,7 +432,8 @@ class LinkManager:
         self._codecs: dict[PeerId, PeerCodec] = {}
         self._pinned: set[PeerId] = set()  # endpoints registered by the shell: never evicted
         self._unsigned_ok: set[PeerId] = set()  # trusted peers whose packets skip the signing check
-        self._forward_tx: dict[tuple[int, int], mavlink2.MAVLink] = {}  # (sysid, compid) -> packer for signed_copy
+        # (sysid, compid) -> framer and sequence numbers for signed_copy
+        self._forward: dict[tuple[int, int], tuple[Framer, Iterator[int]]] = {}
         self._peer_seen_s: dict[PeerId, float] = {}
         self._next_link_id = 0
         self.strangers: dict[int, int] = {}  # unconfigured sysid -> HEARTBEATs (bounded)
@@ -498,12 +501,13 @@ class LinkManager:
         if self.signing is None:
             return bytes(msg.get_msgbuf())
         src = (msg.get_srcSystem(), msg.get_srcComponent())
-        tx = self._forward_tx.get(src)
-        if tx is None:
-            if len(self._forward_tx) >= 16:  # a handful of stations; never unbounded
-                self._forward_tx.clear()
-            tx = self._forward_tx[src] = mavlink2.MAVLink(None, srcSystem=src[0], srcComponent=src[1])
-        return self.signing.pack(msg, tx, self._peer(via).link_id)
+        fwd = self._forward.get(src)
+        if fwd is None:
+            if len(self._forward) >= 16:  # a handful of stations; never unbounded
+                self._forward.clear()
+            fwd = self._forward[src] = (Framer(*src), itertools.count())
+        framer, seq = fwd
+        return framer.frame(msg, next(seq), self.signing, self._peer(via).link_id)
 
     def codec(self, peer_id: PeerId) -> PeerCodec:
         return self._codecs[peer_id]

@@ -8,7 +8,7 @@ import struct
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from mavsign import Signing
+from mavsign import Signing, wall_timestamp
 from mavsign.framing import Framer
 from vehicle_sim.endpoint import COMPONENT_ID, Endpoint
 from vehicle_sim.vehicle import Vehicle
@@ -64,14 +64,16 @@ def test_frames_are_pymavlinks_bytes(cls: type[mavlink2.MAVLink_message]) -> Non
 def test_signed_frames_are_pymavlinks_bytes(cls: type[mavlink2.MAVLink_message]) -> None:
     rng = random.Random(cls.id)
     key = bytes(range(32))
-    ours, theirs = (Signing(key, clock=lambda: 1.7e9, timestamp=10_000) for _ in range(2))
+    stamp = wall_timestamp(1.7e9)
+    ours = Signing(key, clock=lambda: 1.7e9, timestamp=stamp)
     tx = mavlink2.MAVLink(None, srcSystem=7, srcComponent=COMPONENT_ID)
+    tx.signing.secret_key, tx.signing.sign_outgoing, tx.signing.timestamp = key, True, stamp  # pymavlink signs
     framer = Framer(7, COMPONENT_ID)
     for link_id in (0, 3):
         msg = cls(*_args(cls, rng, len(cls.fieldnames) // 2))
-        tx.seq = 9
-        assert framer.frame(msg, 9, ours, link_id) == theirs.pack(msg, tx, link_id)
-    assert ours.timestamp == theirs.timestamp
+        tx.seq, tx.signing.link_id = 9, link_id
+        assert framer.frame(msg, 9, ours, link_id) == bytes(msg.pack(tx))
+    assert ours.timestamp == tx.signing.timestamp  # both used the next timestamp and moved on by one
 
 
 def test_framing_leaves_the_message_alone_and_pymavlink_parses_it() -> None:
