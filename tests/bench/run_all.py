@@ -107,6 +107,7 @@ def fleet_rows(sizes: list[int], flight_s: float, bus: bool, speedup: float = 1.
                         sp_hz=r["sp_rate_min_hz"], gap_p99_ms=r["gap_p99_worst_ms"], lat_p50_ms=r["lat_p50_ms"],
                         lat_p99_ms=r["lat_p99_ms"], rms_m=r["rms_worst_m"],
                         notes=f"{r['processes']} processes, vehicle CPU max {100 * r['veh_cpu_max']:.2f} %, "
+                              f"gcs waiting for a CPU {100 * r['gcs_wait']:.0f} % of the time, "
                               f"{r['window_s']:.0f} s of FLY" + (", bus on" if bus else "")
                               + (f", at --speedup {speedup:g}" if speedup != 1.0 else "")))
     return rows
