@@ -85,8 +85,8 @@ class FleetConfig:
     # same airframe either way; [fleet.params] then uses that personality's parameter names
     # (PX4's, e.g. MPC_ACC_HOR, NAV_DLL_ACT). The offline simulator flies "ardupilot" only.
     autopilot: Literal["ardupilot", "px4"] = "ardupilot"
-    # gcs --spawn runs its vehicle_sim processes this much nicer (lower CPU priority, as nice(1),
-    # and their Linux autogroups too) than itself, 0..19: on a machine the fleet fills, the
+    # gcs --spawn runs its vehicle_sim processes this much nicer (lower CPU priority, as nice(1))
+    # than itself, 0..19: on a machine the fleet fills, the
     # station's control loop stays on time. The vehicles' physics is paced in sim time and only
     # needs its share; a station held up is late for every vehicle at once. The leader keeps the
     # gcs's priority: its telemetry triggers every control tick. 100 vehicles on 2 cores (the

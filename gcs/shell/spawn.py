@@ -80,34 +80,16 @@ def _lower_priority(pid: int, increment: int) -> None:
     safe in a process with threads: zenoh's); a vehicle that runs a few ms at our priority first
     loses nothing. Raising niceness needs no privilege; where it fails the vehicle keeps ours.
 
-    Each vehicle is a session leader (``start_new_session``: a Ctrl-C at the terminal reaches the
-    gcs, which lands the fleet, not the vehicles), and where Linux's autogroup scheduling is on
-    (``/proc/sys/kernel/sched_autogroup_enabled``, the default of most desktop kernels) a new
-    session is a scheduling group of its own: a nice value then only ranks the threads inside that
-    group and every vehicle still weighs as much as the whole gcs. So the vehicle's autogroup gets
-    the same nice value (``/proc/PID/autogroup``, sched(7)); without it 100 vehicles kept the gcs
-    waiting for a CPU a third of the time whatever ``spawn_nice`` said."""
+    This works because the vehicles stay in our session (see ``SpawnedFleet.start``): where
+    Linux's autogroup scheduling is on (``/proc/sys/kernel/sched_autogroup_enabled``, the default
+    of most kernels) every session is a scheduling group of its own, and a nice value only ranks
+    the processes inside one group."""
     if increment <= 0 or not hasattr(os, "setpriority"):
         return
-    nice = min(19, os.getpriority(os.PRIO_PROCESS, 0) + increment)
     try:
-        os.setpriority(os.PRIO_PROCESS, pid, nice)
+        os.setpriority(os.PRIO_PROCESS, pid, min(19, os.getpriority(os.PRIO_PROCESS, 0) + increment))
     except OSError as e:  # the process already exited (it reports that itself), or a sandbox forbids it
         logger.info("could not lower the CPU priority of pid %d: %s", pid, e)
-        return
-    _set_autogroup_nice(pid, nice)
-
-
-def _set_autogroup_nice(pid: int, nice: int) -> None:
-    """Give ``pid``'s autogroup the nice value ``nice`` where the kernel has autogroups (Linux)."""
-    path = f"/proc/{pid}/autogroup"
-    try:
-        with open(path, "w") as f:
-            f.write(f"{nice}\n")
-    except FileNotFoundError:  # no autogroups (not Linux, or a kernel without them), or it exited
-        return
-    except OSError as e:  # a kernel or sandbox that refuses it: the vehicle keeps its group's weight
-        logger.info("could not set the autogroup nice value of pid %d: %s", pid, e)
 
 
 class SpawnConfigError(ValueError):
@@ -160,10 +142,13 @@ class SpawnedFleet:
                     cmd += ["--signing-key-env", SIGNING_ENV]
                 if log_level is not None:
                     cmd += ["--log-level", log_level]
-                # Own session: a terminal's Ctrl-C reaches gcs only; gcs lands, then stops them.
+                # Own process group: a terminal's Ctrl-C reaches gcs only; gcs lands, then stops
+                # them. Not a session of its own: with Linux autogroups each session weighs as
+                # much as the whole gcs whatever its nice value (100 vehicles kept the gcs waiting
+                # for a CPU a third of the time), and only root may renice an autogroup in a loop.
                 logger.debug("spawning vehicle %d: %s", v.sysid, " ".join(cmd))  # argv never holds the key
                 proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log or subprocess.DEVNULL,
-                                        stderr=log or subprocess.DEVNULL, start_new_session=True,
+                                        stderr=log or subprocess.DEVNULL, process_group=0,
                                         env=env)
                 # The leader's telemetry clocks every follower's setpoint (it triggers the control
                 # tick): a late leader sample delays the whole formation, so it keeps our priority.

@@ -1,6 +1,7 @@
 """``gcs --spawn``'s processes: each follower's vehicle_sim runs ``[fleet] spawn_nice`` nicer than
-the gcs, and so does its Linux autogroup (each vehicle is a session of its own); the leader keeps
-the gcs's priority."""
+the gcs, the leader at the gcs's priority; each is a process group of its own (a terminal's Ctrl-C
+reaches only the gcs) but in the gcs's session, hence in its Linux autogroup, where a nice value
+counts."""
 
 from __future__ import annotations
 
@@ -14,12 +15,10 @@ from gcs.config import load_config
 from gcs.shell.spawn import SpawnedFleet, free_udp_port
 
 
-def autogroup_nice(pid: int) -> int | None:
-    """The nice value of ``pid``'s autogroup (``/autogroup-N nice K``), None without autogroups."""
+def autogroup(pid: int) -> str | None:
+    """``pid``'s autogroup (``/autogroup-N nice K``), None without autogroups."""
     path = Path(f"/proc/{pid}/autogroup")
-    if not path.exists():
-        return None
-    return int(path.read_text().split()[-1])
+    return path.read_text() if path.exists() else None
 
 
 @pytest.mark.parametrize("increment", [5, 0])
@@ -34,11 +33,8 @@ def test_spawned_vehicles_run_at_the_configured_lower_priority(increment: int) -
         for sysid, proc in fleet.processes.items():
             want = ours if sysid == leader else min(19, ours + increment)
             assert os.getpriority(os.PRIO_PROCESS, proc.pid) == want, sysid
-            group = autogroup_nice(proc.pid)
-            lowered = increment > 0 and sysid != leader
-            assert group in (None, want if lowered else 0), sysid  # a new autogroup starts at nice 0
-            if group is not None:  # a session of its own: not the test's autogroup
-                assert Path(f"/proc/{proc.pid}/autogroup").read_text() != Path("/proc/self/autogroup").read_text()
+            assert autogroup(proc.pid) == autogroup(os.getpid()), sysid  # our session's scheduling group
+            assert os.getpgid(proc.pid) == proc.pid != os.getpgid(0), sysid  # not our process group
     finally:
         fleet.stop()
     assert not fleet.alive()
