@@ -20,12 +20,15 @@ class BatteryState(NamedTuple):
 
 def battery_step(s: BatteryState, thrust_n: float, hover_thrust_n: float, armed: bool,
                  capacity_mah: float, full_v: float, resistance_ohm: float, dt: float) -> BatteryState:
-    """Advance by ``dt`` seconds. Current grows with thrust^1.5 (momentum theory power)."""
+    """Advance by ``dt`` seconds. Current grows with thrust^1.5 (momentum theory power).
+
+    A kernel (vehicle_sim.kernels, called by ``control_period.run``): it also runs compiled, so
+    ``s`` is indexed (no field access by name) and the result is built by ``_tuple_new``."""
     current = IDLE_CURRENT_A
     if armed and hover_thrust_n > 0.0 and thrust_n > 0.0:
         x = thrust_n / hover_thrust_n
         current += HOVER_CURRENT_A * x * sqrt(x)    # x ** 1.5
-    consumed = s.consumed_mah + current * dt / 3.6
+    consumed = s[0] + current * dt / 3.6
     frac = 1.0 - consumed / capacity_mah
     frac = frac if frac > 0.0 else 0.0
     ocv = full_v * (EMPTY_FRACTION_V + (1.0 - EMPTY_FRACTION_V) * frac)

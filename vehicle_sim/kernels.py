@@ -1,8 +1,10 @@
 """The vehicle's hot kernels and the two ways they run: pure Python, or compiled by numba.
 
 A kernel is written once, as a plain function of floats and tuples: the physics
-(``dynamics.integrate``: n steps of eqs 1–2) and the control cascade (``autopilot.update`` with
-the mixer ``mixer.mix``/``limited`` and its helpers). ``PURE`` runs them as they are;
+(``dynamics.integrate``: n steps of eqs 1–2), the control cascade (``autopilot.update`` with
+the mixer ``mixer.mix``/``limited`` and its helpers), and the control period that chains them
+with the battery (``control_period.run``: one call per period of a flying vehicle, so that
+compiled it crosses into compiled code once). ``PURE`` runs them as they are;
 ``compiled()`` hands the very same functions to ``numba.njit`` (no fastmath: the same IEEE
 arithmetic and libm calls, so a flight is bit-identical) and returns wrappers with the same
 signatures. A vehicle is given one ``Kernels`` at construction (``Vehicle(kernels=...)``).
@@ -34,8 +36,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from vehicle_sim import autopilot, dynamics, frame, mixer
+from vehicle_sim import autopilot, battery, control_period, dynamics, frame, mixer
 from vehicle_sim.autopilot import AirframeConstants, AutopilotState, Estimate, Gains, Request
+from vehicle_sim.battery import BatteryState
 from vehicle_sim.dynamics import RigidBodyState, StepConstants
 from vehicle_sim.mixer import Rotors
 
@@ -48,24 +51,29 @@ Vec3 = tuple[float, float, float]
 Integrate = Callable[[RigidBodyState, Rotors, StepConstants, Vec3, int], RigidBodyState]
 Update = Callable[[AutopilotState, Request, Estimate, Any, AirframeConstants, float],
                   tuple[AutopilotState, Rotors, float]]
+Period = Callable[[AutopilotState, Request, Estimate, Any, AirframeConstants, float, RigidBodyState, StepConstants,
+                   Vec3, int, BatteryState, bool, float, float, float, float, float],
+                  tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState]]
 
 
 class Kernels(NamedTuple):
     """The kernels a vehicle calls: ``integrate`` as ``dynamics.integrate``, ``update`` as
-    ``autopilot.update`` (same arguments, same results) but with the gains in the form that
-    ``gains`` makes of a ``Gains`` (made once per parameter change), and whether they are compiled."""
+    ``autopilot.update`` and ``period`` as ``control_period.run`` (same arguments, same results)
+    but with the gains in the form that ``gains`` makes of a ``Gains`` (made once per parameter
+    change), and whether they are compiled."""
 
     integrate: Integrate
     update: Update
     gains: Callable[[Gains], Any]
     compiled: bool
+    period: Period
 
 
 def _same(g: Gains) -> Gains:
     return g
 
 
-PURE = Kernels(dynamics.integrate, autopilot.update, _same, False)
+PURE = Kernels(dynamics.integrate, autopilot.update, _same, False, control_period.run)
 # The compiled kernel reads the gains as a namedtuple of the same fields (numba has no dataclasses;
 # in Python a slots dataclass is read faster, so Gains stays one). A module attribute: numba's cache
 # keys the compiled code on this class.
@@ -116,7 +124,8 @@ def compiled() -> Kernels:
 def _digest() -> str:
     """A digest of the kernel modules' sources (the compiled functions' names carry it)."""
     h = hashlib.sha256()
-    for path in (dynamics.__file__, autopilot.__file__, mixer.__file__, frame.__file__, __file__):
+    for path in (dynamics.__file__, autopilot.__file__, mixer.__file__, battery.__file__, control_period.__file__,
+                 frame.__file__, __file__):
         h.update(Path(str(path)).read_bytes())   # frame: GRAVITY_M_S2 is compiled in
     return h.hexdigest()[:12]
 
@@ -138,7 +147,7 @@ def _compile() -> Kernels:
         """numba.njit of a copy of ``fn`` whose globals see the compiled kernels by name."""
         namespace = dict(fn.__globals__)
         namespace.update(jitted)
-        namespace.update(_tuple_new=jitted["_plain"], RigidBodyState=0, AutopilotState=0)
+        namespace.update(_tuple_new=jitted["_plain"], RigidBodyState=0, AutopilotState=0, BatteryState=0)
         copy = types.FunctionType(fn.__code__, namespace, fn.__name__, fn.__defaults__)
         copy.__qualname__ = f"{fn.__qualname__}_{digest}"
         copy.__module__ = fn.__module__
@@ -149,7 +158,8 @@ def _compile() -> Kernels:
         return dispatcher
 
     jitted["_plain"] = numba.njit(cache=True)(_plain)
-    for helper in (autopilot.wrap_pi, autopilot._sqrt_speed, autopilot._shape, mixer.limited, mixer.mix):
+    for helper in (autopilot.wrap_pi, autopilot._sqrt_speed, autopilot._shape, mixer.limited, mixer.mix,
+                   battery.battery_step):
         jit(helper)
     f8 = nt.float64
     state = nt.Tuple([f8] * 13 + [nt.UniTuple(f8, 4), nt.boolean])
@@ -165,6 +175,10 @@ def _compile() -> Kernels:
                                                    gains_t, airframe_t, f8)
     integrate_entry = _entry(jit(dynamics.integrate, integrate_sig), integrate_sig)
     update_entry = _entry(jit(autopilot.update, update_sig), update_sig)
+    battery_t = nt.UniTuple(f8, len(BatteryState._fields))
+    period_sig = nt.Tuple([reference, rotors, f8, battery_t, state])(
+        *update_sig.args, state, integrate_sig.args[2], vec3, nt.intp, battery_t, nt.boolean, f8, f8, f8, f8, f8)
+    period_entry = _entry(jit(control_period.run, period_sig), period_sig)
     tuple_new = tuple.__new__
 
     def integrate(s: RigidBodyState, rotor_cmd_rad_s: Rotors, c: StepConstants, wind_ned_m_s: Vec3,
@@ -176,12 +190,23 @@ def _compile() -> Kernels:
         new, rotor_cmd, throttle = update_entry(s, req, est, g, c, dt)
         return tuple_new(AutopilotState, new), rotor_cmd, throttle
 
+    def period(s: AutopilotState, req: Request, est: Estimate, g: Any, c: AirframeConstants, dt: float,
+               truth: RigidBodyState, consts: StepConstants, wind_ned_m_s: Vec3, n: int, batt: BatteryState,
+               armed: bool, k_thrust: float, hover_thrust_n: float, capacity_mah: float, full_v: float,
+               resistance_ohm: float) -> tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState]:
+        new, rotor_cmd, throttle, b, t = period_entry(s, req, est, g, c, dt, truth, consts, wind_ned_m_s, n, batt,
+                                                      armed, k_thrust, hover_thrust_n, capacity_mah, full_v,
+                                                      resistance_ohm)
+        return (tuple_new(AutopilotState, new), rotor_cmd, throttle, tuple_new(BatteryState, b),
+                tuple_new(RigidBodyState, t))
+
     def gains(g: Gains) -> Any:
         return GainsTuple(*[getattr(g, f) for f in GAINS_FIELDS])
 
     integrate.__doc__ = dynamics.integrate.__doc__
     update.__doc__ = autopilot.update.__doc__
-    return Kernels(integrate, update, gains, True)
+    period.__doc__ = control_period.run.__doc__
+    return Kernels(integrate, update, gains, True, period)
 
 
 def _entry(dispatcher: Any, signature: Any) -> Callable[..., Any]:

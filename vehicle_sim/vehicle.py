@@ -107,7 +107,7 @@ class Vehicle:
         self._airframe = ap.airframe_constants(self.frame)
         self.kernels = kernels
         self._integrate = kernels.integrate
-        self._update = kernels.update
+        self._period = kernels.period
         self._k_thrust = self.frame.k_thrust
         self._hover_thrust_n = self.frame.mass_kg * GRAVITY_M_S2
         # Control steps happen every `control_every` physics steps (SCHED_LOOP_RATE).
@@ -126,7 +126,6 @@ class Vehicle:
         self._gains_version = self.params.version
         self._battery = BatteryState(voltage_v=self.params["SIM_BATT_VOLTAGE"])
         self._throttle = 0.0
-        self._thrust_n = 0.0
         self.mode = Mode.STABILIZE
         self.armed = False
         self.landed = True
@@ -183,12 +182,15 @@ class Vehicle:
         windy = p["SIM_WIND_SPD"] > 0.0 or p["SIM_WIND_TURB"] > 0.0
         while n > 0:
             phase = self._steps % every
-            if phase == 0:
-                self._control(p, dt * every)
-            # Physics up to the next control step (the rotor command is held) in one call.
+            # Physics up to the next control step (the rotor command is held) in one call: the
+            # control step's own when calm (wind changes every physics step).
             k = every - phase
             if k > n:
                 k = n
+            if phase == 0:
+                self._control(p, dt * every, 0 if windy else k)
+            elif not windy:
+                self.truth = integrate(self.truth, self._rotors, consts, self.wind_ned_m_s, k)
             if windy:
                 truth = self.truth
                 for _ in range(k):
@@ -196,13 +198,12 @@ class Vehicle:
                                                               p["SIM_WIND_TURB"], p["SIM_WIND_T"], self._rng, dt)
                     truth = integrate(truth, self._rotors, consts, self.wind_ned_m_s, 1)
                 self.truth = truth
-            else:
-                self.truth = integrate(self.truth, self._rotors, consts, self.wind_ned_m_s, k)
             self._steps += k
             n -= k
 
-    def _control(self, p: dict[str, float], dt: float) -> None:
-        """Estimator, supervision, flight mode and autopilot: one main-loop iteration of ``dt``."""
+    def _control(self, p: dict[str, float], dt: float, n: int) -> None:
+        """Estimator, supervision, flight mode and autopilot: one main-loop iteration of ``dt``,
+        then ``n`` physics steps with its rotor command."""
         if self.params.version != self._gains_version:
             self._gains = ap.Gains.from_params(self.params)
             self._kernel_gains = self.kernels.gains(self._gains)
@@ -219,21 +220,25 @@ class Vehicle:
                 self._say(SEV_INFO, text)
         self._supervise(p, dt)
         req = self._request(p, now_s, dt)
-        if req is None:
-            # Disarmed: motors stopped; armed on the ground: spinning at idle. The reference
-            # follows the vehicle so that control starts from where it is.
-            self._ap = ap.reset(self._est)
-            idle = self.frame.rotor_min_rad_s if self.armed else 0.0
-            self._rotors = (idle, idle, idle, idle)
-            self._throttle = 0.0
-        else:
-            update = self._update
-            self._ap, self._rotors, self._throttle = update(self._ap, req, self._est, self._kernel_gains,
-                                                            self._airframe, dt)
+        if req is not None:
+            period = self._period   # update, battery, physics (vehicle_sim.control_period)
+            self._ap, self._rotors, self._throttle, self._battery, self.truth = period(
+                self._ap, req, self._est, self._kernel_gains, self._airframe, dt, truth, self._step_consts,
+                self.wind_ned_m_s, n, self._battery, self.armed, self._k_thrust, self._hover_thrust_n,
+                p["BATT_CAPACITY"], p["SIM_BATT_VOLTAGE"], p["SIM_BATT_RES"])
+            return
+        # Disarmed: motors stopped; armed on the ground: spinning at idle. The reference
+        # follows the vehicle so that control starts from where it is.
+        self._ap = ap.reset(self._est)
+        idle = self.frame.rotor_min_rad_s if self.armed else 0.0
+        self._rotors = rotors = (idle, idle, idle, idle)
+        self._throttle = 0.0
         w1, w2, w3, w4 = truth.rotor_rad_s
-        self._thrust_n = self._k_thrust * (w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4)
-        self._battery = battery_step(self._battery, self._thrust_n, self._hover_thrust_n, self.armed,
-                                     p["BATT_CAPACITY"], p["SIM_BATT_VOLTAGE"], p["SIM_BATT_RES"], dt)
+        self._battery = battery_step(self._battery, self._k_thrust * (w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4),
+                                     self._hover_thrust_n, self.armed, p["BATT_CAPACITY"], p["SIM_BATT_VOLTAGE"],
+                                     p["SIM_BATT_RES"], dt)
+        if n > 0:
+            self.truth = self._integrate(truth, rotors, self._step_consts, self.wind_ned_m_s, n)
 
     def _estimate(self) -> tuple[NoiseState, ap.Estimate]:
         p = self.params.values
