@@ -82,6 +82,15 @@ _ACTION_COMMAND = {
 
 
 _LANDED = {int(s): s for s in LandedState}   # MAV_LANDED_STATE_* -> LandedState without the enum call
+_MODE_NAME = {m: m.name for m in Mode}   # without the enum's name property, every tick
+_NO_POSITION = (NotReady.NO_GPS_FIX, NotReady.NO_POSITION)
+_PREARM_FAILING = (NotReady.PREARM_FAILING,)
+_tuple_new = tuple.__new__   # a NamedTuple without its Python-level __new__ (per vehicle per tick)
+# The fields _observe gives, in this order (the rest keep their defaults).
+_OBS_FIELDS = ("sysid", "heard", "connected", "autopilot_error", "armed", "mode_name", "in_velocity_control",
+               "velocity_mode_name", "prestream_s", "landed_state", "relative_alt_m", "pose", "not_ready",
+               "last_heartbeat_s", "position_rx_s", "recent_status_text", "latency_s")
+assert VehicleObs._fields == _OBS_FIELDS, "formation.offline._observe builds VehicleObs by position: update it"
 
 
 class OfflineError(RuntimeError):
@@ -279,12 +288,16 @@ class _Sim:
         for sysid, v in self.vehicles.items():
             s = v.truth
             hn, he = self.homes[sysid]
-            self.truth[sysid].append((t, s.n_m + hn, s.e_m + he, s.d_m, s.euler_rad[2]))
+            self.truth[sysid].append((t, s.n_m + hn, s.e_m + he, s.d_m, s.yaw_rad))
 
-    def true_pose(self, sysid: int) -> tuple[float, float, float, float]:
+    def true_pose(self, sysid: int) -> tuple[float, ...]:
+        """(n, e, d, yaw) now: common frame m, rad (the row recorded now, if one was)."""
+        rows = self.truth[sysid]
+        if rows and rows[-1][0] == self.time_s:
+            return rows[-1][1:]
         s = self.vehicles[sysid].truth
         hn, he = self.homes[sysid]
-        return s.n_m + hn, s.e_m + he, s.d_m, s.euler_rad[2]
+        return s.n_m + hn, s.e_m + he, s.d_m, s.yaw_rad
 
 
 class InProcessLink:
@@ -318,30 +331,25 @@ class InProcessLink:
                                     else v.position_rx_s) for s, v in late.vehicles.items()})
 
     def _observe(self, sysid: int, v: Vehicle, now_s: float) -> VehicleObs:
-        for _sev, text in v.pop_status_texts():
-            self._texts[sysid].append((now_s, text))
         texts = self._texts[sysid]   # in time order: the newest recent one is the last, if recent
+        for _sev, text in v.pop_status_texts():
+            texts.append((now_s, text))
         recent = texts[-1][1] if texts and now_s - texts[-1][0] <= STATUS_TEXT_RECENT_S else None
+        mode = v.mode
+        landed = _LANDED[v.landed_state()]
+        if not v.position_ok:
+            return _tuple_new(VehicleObs, (sysid, True, True, None, v.armed, _MODE_NAME[mode], mode == Mode.GUIDED,
+                                           "GUIDED", 0.0, landed, None, None, _NO_POSITION, now_s, -math.inf,
+                                           recent, self.latency_s))
         est = v.estimate
         hn, he = self.sim.homes[sysid]
         on, oe = self.origin
-        ok = v.position_ok
-        pose = None
-        if ok:
-            pose = Pose(est.n_m + hn - on, est.e_m + he - oe, est.d_m, est.vn_m_s, est.ve_m_s, est.vd_m_s,
-                        est.yaw_rad, est.r_rad_s)
-        not_ready: tuple[NotReady, ...] = ()
-        if not ok:
-            not_ready = (NotReady.NO_GPS_FIX, NotReady.NO_POSITION)
-        elif v.prearm_failures():
-            not_ready = (NotReady.PREARM_FAILING,)
-        return VehicleObs(
-            sysid=sysid, heard=True, connected=True, armed=v.armed, mode_name=v.mode.name,
-            in_velocity_control=v.mode == Mode.GUIDED, velocity_mode_name="GUIDED",
-            landed_state=_LANDED[v.landed_state()], relative_alt_m=-est.d_m if ok else None, pose=pose,
-            not_ready=not_ready, last_heartbeat_s=now_s, position_rx_s=now_s if ok else -math.inf,
-            recent_status_text=recent, latency_s=self.latency_s,
-        )
+        pose = _tuple_new(Pose, (est.n_m + hn - on, est.e_m + he - oe, est.d_m, est.vn_m_s, est.ve_m_s, est.vd_m_s,
+                                 est.yaw_rad, est.r_rad_s))
+        return _tuple_new(VehicleObs, (sysid, True, True, None, v.armed, _MODE_NAME[mode], mode == Mode.GUIDED,
+                                       "GUIDED", 0.0, landed, -est.d_m, pose,
+                                       _PREARM_FAILING if v.prearm_failures() else (), now_s, now_s, recent,
+                                       self.latency_s))
 
     def apply(self, effects: list[Effect]) -> None:
         for e in effects:

@@ -52,6 +52,12 @@ class RigidBodyState(NamedTuple):
         """(roll, pitch, yaw) in rad, aerospace ZYX convention, yaw in (−π, π]."""
         return quat_to_euler(self.qw, self.qx, self.qy, self.qz)
 
+    @property
+    def yaw_rad(self) -> float:
+        """``euler_rad[2]`` (the same expression) without roll and pitch."""
+        qw, qx, qy, qz = self.qw, self.qx, self.qy, self.qz
+        return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
 
 def quat_to_euler(qw: float, qx: float, qy: float, qz: float) -> tuple[float, float, float]:
     """Unit quaternion body→NED → (roll, pitch, yaw) rad, ZYX order."""

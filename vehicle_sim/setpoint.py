@@ -85,7 +85,8 @@ def _rotate(x: float, y: float, yaw: float) -> tuple[float, float]:
 
 
 def _sane(v: Vec3, limit: float) -> bool:
-    return all(math.isfinite(c) and abs(c) <= limit for c in v)
+    """Every component finite and within ``limit`` (finite): NaN and ±inf fail the comparison."""
+    return abs(v[0]) <= limit and abs(v[1]) <= limit and abs(v[2]) <= limit
 
 
 def decode_local_ned(coordinate_frame: int, type_mask: int, pos: Vec3, vel: Vec3, acc: Vec3,
