@@ -5,10 +5,14 @@ airframe does until the next iteration: ``autopilot.update`` turns the request i
 commands, the battery draws the current of the rotors' thrust at the start of the period
 (``battery.battery_step``), and ``dynamics.integrate`` advances the physics ``n`` steps with the
 command held. A kernel (vehicle_sim.kernels): one call instead of three, so that compiled it
-crosses from Python into compiled code once per period; the arithmetic is that of the three calls.
+crosses from Python into compiled code once per period, and what changes only with the
+parameters comes as one value (``PeriodConstants``, made once per parameter change); the
+arithmetic is that of the three calls.
 """
 
 from __future__ import annotations
+
+from typing import Any, NamedTuple
 
 from vehicle_sim.autopilot import AirframeConstants, AutopilotState, Estimate, Request, update
 from vehicle_sim.battery import BatteryState, battery_step
@@ -16,15 +20,26 @@ from vehicle_sim.dynamics import RigidBodyState, StepConstants, integrate
 from vehicle_sim.mixer import Rotors
 
 
-def run(s: AutopilotState, req: Request, est: Estimate, g: object, c: AirframeConstants, dt: float,
-        truth: RigidBodyState, consts: StepConstants, wind_ned_m_s: tuple[float, float, float], n: int,
-        battery: BatteryState, armed: bool, k_thrust: float, hover_thrust_n: float, capacity_mah: float,
-        full_v: float, resistance_ohm: float) -> tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState]:
-    """``update(s, req, est, g, c, dt)``, then the battery over ``dt`` at the thrust of
-    ``truth``'s rotor speeds (``k_thrust`` N/(rad/s)², ``hover_thrust_n`` N, the battery's
-    capacity mAh, full voltage V and resistance Ω), then ``integrate(truth, rotors, consts,
-    wind_ned_m_s, n)``: (autopilot state, rotor commands rad/s, throttle fraction, battery,
-    physical state). ``g``: the gains in the form the kernels take (vehicle_sim.kernels)."""
+class PeriodConstants(NamedTuple):
+    """What ``run`` needs that changes only with the parameters or the airframe (SI units)."""
+
+    gains: Any                     # autopilot.Gains, or its kernel form (vehicle_sim.kernels)
+    airframe: AirframeConstants
+    step: StepConstants
+    k_thrust: float                # N/(rad/s)²
+    hover_thrust_n: float          # the weight, N
+    capacity_mah: float            # BATT_CAPACITY
+    full_v: float                  # SIM_BATT_VOLTAGE
+    resistance_ohm: float          # SIM_BATT_RES
+
+
+def run(s: AutopilotState, req: Request, est: Estimate, k: PeriodConstants, dt: float, truth: RigidBodyState,
+        wind_ned_m_s: tuple[float, float, float], n: int, battery: BatteryState,
+        armed: bool) -> tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState]:
+    """``update(s, req, est, k.gains, k.airframe, dt)``, then the battery over ``dt`` at the
+    thrust of ``truth``'s rotor speeds, then ``integrate(truth, rotors, k.step, wind_ned_m_s,
+    n)``: (autopilot state, rotor commands rad/s, throttle fraction, battery, physical state)."""
+    g, c, consts, k_thrust, hover_thrust_n, capacity_mah, full_v, resistance_ohm = k   # unpacked, never read by name
     s, rotors, throttle = update(s, req, est, g, c, dt)
     w1, w2, w3, w4 = truth[13]   # rotor_rad_s (a kernel indexes, never reads a field by name)
     thrust_n = k_thrust * (w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4)

@@ -22,7 +22,10 @@ cache does not notice a change in a callee's file (``update`` inlines ``mix``), 
 functions are named after a digest of every kernel module's source: any edit compiles afresh.
 
 The compiled functions are called through their compiled overload's entry point, which skips
-numba's per-call type dispatch (~0.4 µs for these arguments); the signature is fixed here.
+numba's per-call type dispatch (~0.4 µs for these arguments); the signature is fixed here. What
+crosses into compiled code costs by the value (~10 ns a float), so the control period's
+constants (~60 floats, made once per parameter change) cross as one float array that compiled
+code turns back into the tuples (``constants``, ``_unflatten``).
 """
 
 from __future__ import annotations
@@ -39,10 +42,13 @@ from typing import Any, NamedTuple
 from vehicle_sim import autopilot, battery, control_period, dynamics, frame, mixer
 from vehicle_sim.autopilot import AirframeConstants, AutopilotState, Estimate, Gains, Request
 from vehicle_sim.battery import BatteryState
+from vehicle_sim.control_period import PeriodConstants
+from vehicle_sim.control_period import run as _period_run
 from vehicle_sim.dynamics import RigidBodyState, StepConstants
-from vehicle_sim.mixer import Rotors
+from vehicle_sim.mixer import MixerConstants, Rotors
 
 logger = logging.getLogger(__name__)
+_tuple_new = tuple.__new__
 
 ENV_VAR = "SKEIN_JIT"
 JIT_SPEEDUP = 50.0   # vehicle_sim compiles from this --speedup on (below it, pure Python costs < ~10 % of a core)
@@ -51,35 +57,75 @@ Vec3 = tuple[float, float, float]
 Integrate = Callable[[RigidBodyState, Rotors, StepConstants, Vec3, int], RigidBodyState]
 Update = Callable[[AutopilotState, Request, Estimate, Any, AirframeConstants, float],
                   tuple[AutopilotState, Rotors, float]]
-Period = Callable[[AutopilotState, Request, Estimate, Any, AirframeConstants, float, RigidBodyState, StepConstants,
-                   Vec3, int, BatteryState, bool, float, float, float, float, float],
+Period = Callable[[AutopilotState, Request, Estimate, Any, float, RigidBodyState, Vec3, int, BatteryState, bool],
                   tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState]]
 
 
 class Kernels(NamedTuple):
     """The kernels a vehicle calls: ``integrate`` as ``dynamics.integrate``, ``update`` as
     ``autopilot.update`` and ``period`` as ``control_period.run`` (same arguments, same results)
-    but with the gains in the form that ``gains`` makes of a ``Gains`` (made once per parameter
-    change), and whether they are compiled."""
+    but with the gains in the form that ``gains`` makes of a ``Gains`` and the period's
+    constants in the form that ``constants`` makes of a ``PeriodConstants`` (both made once per
+    parameter change), and whether they are compiled."""
 
     integrate: Integrate
     update: Update
     gains: Callable[[Gains], Any]
     compiled: bool
     period: Period
+    constants: Callable[[PeriodConstants], Any]
 
 
-def _same(g: Gains) -> Gains:
+def _same(g: Any) -> Any:
     return g
 
 
-PURE = Kernels(dynamics.integrate, autopilot.update, _same, False, control_period.run)
+PURE = Kernels(dynamics.integrate, autopilot.update, _same, False, control_period.run, _same)
 # The compiled kernel reads the gains as a namedtuple of the same fields (numba has no dataclasses;
 # in Python a slots dataclass is read faster, so Gains stays one). A module attribute: numba's cache
 # keys the compiled code on this class.
 GAINS_FIELDS = tuple(Gains.__dataclass_fields__)
 GainsTuple = collections.namedtuple("GainsTuple", GAINS_FIELDS)  # type: ignore[misc]
 _compiled: Kernels | None = None   # once tried: the compiled kernels, or PURE
+# The flat form of PeriodConstants (``constants``): gains, airframe (4 floats + mixer), step, then
+# the five floats, in field order. Module attributes: compiled code reads them as constants.
+N_GAINS = len(GAINS_FIELDS)
+N_MIXER = len(MixerConstants._fields)
+N_STEP = len(StepConstants._fields)
+AT_MIXER = N_GAINS + 4
+AT_STEP = AT_MIXER + N_MIXER
+AT_FLOATS = AT_STEP + N_STEP
+N_FLAT = AT_FLOATS + 5
+
+
+def flat_constants(k: PeriodConstants) -> list[float]:
+    """``k`` as the floats of its flat form (``_unflatten`` reads them back)."""
+    c = k.airframe
+    return [*(getattr(k.gains, f) for f in GAINS_FIELDS), c.mass_kg, c.max_thrust_n, c.ixx_kg_m2, c.iyy_kg_m2,
+            *c.mixer, *k.step, *k[3:]]
+
+
+def _to_fixed_tuple(a: Any, n: int) -> tuple[float, ...]:
+    """The first ``n`` values of ``a`` as a tuple (compiled: numba's to_fixed_tuple, ``n`` a constant)."""
+    return tuple(float(x) for x in a[:n])
+
+
+def _unflatten(a: Any) -> PeriodConstants:
+    """The PeriodConstants (gains as ``GainsTuple``) that ``flat_constants`` made ``a`` of; run
+    compiled, as the glue of the compiled ``period`` (plain Python too, for the tests)."""
+    g = GainsTuple(*_to_fixed_tuple(a[:N_GAINS], N_GAINS))
+    c = AirframeConstants(a[N_GAINS], a[N_GAINS + 1], a[N_GAINS + 2], a[N_GAINS + 3],
+                          MixerConstants(*_to_fixed_tuple(a[AT_MIXER:AT_STEP], N_MIXER)))
+    return _tuple_new(PeriodConstants, (g, c, _to_fixed_tuple(a[AT_STEP:AT_FLOATS], N_STEP), a[AT_FLOATS],
+                                        a[AT_FLOATS + 1], a[AT_FLOATS + 2], a[AT_FLOATS + 3], a[AT_FLOATS + 4]))
+
+
+def _period_flat(s: AutopilotState, req: Request, est: Estimate, a: Any, dt: float, truth: RigidBodyState,
+                 wind_ned_m_s: Vec3, n: int, batt: BatteryState,
+                 armed: bool) -> tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState]:
+    """``control_period.run`` with its constants in their flat form (the compiled ``period``)."""
+    return _period_run(s, req, est, _unflatten(a), dt, truth, wind_ned_m_s, n, batt, armed)
+
 
 
 def forced() -> bool | None:
@@ -138,7 +184,9 @@ def _plain(cls: Any, values: tuple[Any, ...]) -> tuple[Any, ...]:
 
 def _compile() -> Kernels:
     import numba
+    import numpy as np
     from numba import types as nt
+    from numba.np.unsafe.ndarray import to_fixed_tuple
 
     digest = _digest()
     jitted: dict[str, Any] = {}
@@ -147,7 +195,8 @@ def _compile() -> Kernels:
         """numba.njit of a copy of ``fn`` whose globals see the compiled kernels by name."""
         namespace = dict(fn.__globals__)
         namespace.update(jitted)
-        namespace.update(_tuple_new=jitted["_plain"], RigidBodyState=0, AutopilotState=0, BatteryState=0)
+        namespace.update(_tuple_new=jitted["_plain"], RigidBodyState=0, AutopilotState=0, BatteryState=0,
+                         PeriodConstants=0)
         copy = types.FunctionType(fn.__code__, namespace, fn.__name__, fn.__defaults__)
         copy.__qualname__ = f"{fn.__qualname__}_{digest}"
         copy.__module__ = fn.__module__
@@ -175,10 +224,15 @@ def _compile() -> Kernels:
                                                    gains_t, airframe_t, f8)
     integrate_entry = _entry(jit(dynamics.integrate, integrate_sig), integrate_sig)
     update_entry = _entry(jit(autopilot.update, update_sig), update_sig)
+    jit(control_period.run)
+    jitted["_period_run"] = jitted["run"]
+    jitted["_to_fixed_tuple"] = to_fixed_tuple
+    jit(_unflatten)
     battery_t = nt.UniTuple(f8, len(BatteryState._fields))
     period_sig = nt.Tuple([reference, rotors, f8, battery_t, state])(
-        *update_sig.args, state, integrate_sig.args[2], vec3, nt.intp, battery_t, nt.boolean, f8, f8, f8, f8, f8)
-    period_entry = _entry(jit(control_period.run, period_sig), period_sig)
+        *update_sig.args[:3], nt.float64[::1], f8, state, vec3, nt.intp, battery_t, nt.boolean)
+    period_entry = _entry(jit(_period_flat, period_sig), period_sig)
+    array = np.array
     tuple_new = tuple.__new__
 
     def integrate(s: RigidBodyState, rotor_cmd_rad_s: Rotors, c: StepConstants, wind_ned_m_s: Vec3,
@@ -190,15 +244,15 @@ def _compile() -> Kernels:
         new, rotor_cmd, throttle = update_entry(s, req, est, g, c, dt)
         return tuple_new(AutopilotState, new), rotor_cmd, throttle
 
-    def period(s: AutopilotState, req: Request, est: Estimate, g: Any, c: AirframeConstants, dt: float,
-               truth: RigidBodyState, consts: StepConstants, wind_ned_m_s: Vec3, n: int, batt: BatteryState,
-               armed: bool, k_thrust: float, hover_thrust_n: float, capacity_mah: float, full_v: float,
-               resistance_ohm: float) -> tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState]:
-        new, rotor_cmd, throttle, b, t = period_entry(s, req, est, g, c, dt, truth, consts, wind_ned_m_s, n, batt,
-                                                      armed, k_thrust, hover_thrust_n, capacity_mah, full_v,
-                                                      resistance_ohm)
+    def period(s: AutopilotState, req: Request, est: Estimate, k: Any, dt: float, truth: RigidBodyState,
+               wind_ned_m_s: Vec3, n: int, batt: BatteryState,
+               armed: bool) -> tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState]:
+        new, rotor_cmd, throttle, b, t = period_entry(s, req, est, k, dt, truth, wind_ned_m_s, n, batt, armed)
         return (tuple_new(AutopilotState, new), rotor_cmd, throttle, tuple_new(BatteryState, b),
                 tuple_new(RigidBodyState, t))
+
+    def constants(k: PeriodConstants) -> Any:
+        return array(flat_constants(k), dtype=np.float64)
 
     def gains(g: Gains) -> Any:
         return GainsTuple(*[getattr(g, f) for f in GAINS_FIELDS])
@@ -206,7 +260,7 @@ def _compile() -> Kernels:
     integrate.__doc__ = dynamics.integrate.__doc__
     update.__doc__ = autopilot.update.__doc__
     period.__doc__ = control_period.run.__doc__
-    return Kernels(integrate, update, gains, True, period)
+    return Kernels(integrate, update, gains, True, period, constants)
 
 
 def _entry(dispatcher: Any, signature: Any) -> Callable[..., Any]:

@@ -42,6 +42,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from vehicle_sim import autopilot as ap
 from vehicle_sim import startup
 from vehicle_sim.battery import BatteryState, battery_step, remaining_pct
+from vehicle_sim.control_period import PeriodConstants
 from vehicle_sim.dynamics import RigidBodyState, at_rest, step_constants
 from vehicle_sim.environment import NO_NOISE, NoiseState, WindState, estimate, wind_step
 from vehicle_sim.flight_modes import follow, guided, land, loiter, rtl
@@ -122,7 +123,7 @@ class Vehicle:
         self._noise, self._est = self._estimate()
         self._ap = ap.reset(self._est)
         self._gains = ap.Gains.from_params(self.params)
-        self._kernel_gains = kernels.gains(self._gains)
+        self._period_consts = self._period_constants()
         self._gains_version = self.params.version
         self._battery = BatteryState(voltage_v=self.params["SIM_BATT_VOLTAGE"])
         self._throttle = 0.0
@@ -206,7 +207,7 @@ class Vehicle:
         then ``n`` physics steps with its rotor command."""
         if self.params.version != self._gains_version:
             self._gains = ap.Gains.from_params(self.params)
-            self._kernel_gains = self.kernels.gains(self._gains)
+            self._period_consts = self._period_constants()
             self._gains_version = self.params.version
             self._guided = self._guided._replace(cache=None)
         truth = self.truth
@@ -223,9 +224,8 @@ class Vehicle:
         if req is not None:
             period = self._period   # update, battery, physics (vehicle_sim.control_period)
             self._ap, self._rotors, self._throttle, self._battery, self.truth = period(
-                self._ap, req, self._est, self._kernel_gains, self._airframe, dt, truth, self._step_consts,
-                self.wind_ned_m_s, n, self._battery, self.armed, self._k_thrust, self._hover_thrust_n,
-                p["BATT_CAPACITY"], p["SIM_BATT_VOLTAGE"], p["SIM_BATT_RES"])
+                self._ap, req, self._est, self._period_consts, dt, truth, self.wind_ned_m_s, n, self._battery,
+                self.armed)
             return
         # Disarmed: motors stopped; armed on the ground: spinning at idle. The reference
         # follows the vehicle so that control starts from where it is.
@@ -239,6 +239,13 @@ class Vehicle:
                                      p["SIM_BATT_RES"], dt)
         if n > 0:
             self.truth = self._integrate(truth, rotors, self._step_consts, self.wind_ned_m_s, n)
+
+    def _period_constants(self) -> object:
+        """What the control period needs of the parameters and airframe, in the kernels' form."""
+        p = self.params
+        return self.kernels.constants(PeriodConstants(
+            self._gains, self._airframe, self._step_consts, self._k_thrust, self._hover_thrust_n,
+            p["BATT_CAPACITY"], p["SIM_BATT_VOLTAGE"], p["SIM_BATT_RES"]))
 
     def _estimate(self) -> tuple[NoiseState, ap.Estimate]:
         p = self.params.values
