@@ -4,7 +4,8 @@ What a flight controller's main loop does once the flight mode has made its requ
 airframe does until the next iteration: ``autopilot.update`` turns the request into rotor
 commands, the battery draws the current of the rotors' thrust at the start of the period
 (``battery.battery_step``), and ``dynamics.integrate`` advances the physics ``n`` steps with the
-command held. A kernel (vehicle_sim.kernels): one call instead of three, so that compiled it
+command held, and the noise-free estimate of the state it ends in is made
+(``environment.clean_estimate``: the next period's estimator starts from it). A kernel (vehicle_sim.kernels): one call instead of three, so that compiled it
 crosses from Python into compiled code once per period, and what changes only with the
 parameters comes as one value (``PeriodConstants``, made once per parameter change); the
 arithmetic is that of the three calls.
@@ -17,7 +18,10 @@ from typing import Any, NamedTuple
 from vehicle_sim.autopilot import AirframeConstants, AutopilotState, Estimate, Request, update
 from vehicle_sim.battery import BatteryState, battery_step
 from vehicle_sim.dynamics import RigidBodyState, StepConstants, integrate
+from vehicle_sim.environment import clean_estimate
 from vehicle_sim.mixer import Rotors
+
+NOT_ADVANCED = (0.0,) * 12   # the estimate returned when no physics step was made (n = 0)
 
 
 class PeriodConstants(NamedTuple):
@@ -35,15 +39,17 @@ class PeriodConstants(NamedTuple):
 
 def run(s: AutopilotState, req: Request, est: Estimate, k: PeriodConstants, dt: float, truth: RigidBodyState,
         wind_ned_m_s: tuple[float, float, float], n: int, battery: BatteryState,
-        armed: bool) -> tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState]:
+        armed: bool) -> tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState, tuple[float, ...]]:
     """``update(s, req, est, k.gains, k.airframe, dt)``, then the battery over ``dt`` at the
     thrust of ``truth``'s rotor speeds, then ``integrate(truth, rotors, k.step, wind_ned_m_s,
-    n)``: (autopilot state, rotor commands rad/s, throttle fraction, battery, physical state)."""
+    n)``: (autopilot state, rotor commands rad/s, throttle fraction, battery, physical state, its
+    ``clean_estimate``; with ``n`` = 0 the state as it was and ``NOT_ADVANCED`` instead)."""
     g, c, consts, k_thrust, hover_thrust_n, capacity_mah, full_v, resistance_ohm = k   # unpacked, never read by name
     s, rotors, throttle = update(s, req, est, g, c, dt)
     w1, w2, w3, w4 = truth[13]   # rotor_rad_s (a kernel indexes, never reads a field by name)
     thrust_n = k_thrust * (w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4)
     battery = battery_step(battery, thrust_n, hover_thrust_n, armed, capacity_mah, full_v, resistance_ohm, dt)
-    if n > 0:
-        truth = integrate(truth, rotors, consts, wind_ned_m_s, n)
-    return s, rotors, throttle, battery, truth
+    if n <= 0:
+        return s, rotors, throttle, battery, truth, NOT_ADVANCED
+    truth = integrate(truth, rotors, consts, wind_ned_m_s, n)
+    return s, rotors, throttle, battery, truth, clean_estimate(truth)

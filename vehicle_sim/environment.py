@@ -52,9 +52,23 @@ _tuple_new = tuple.__new__
 atan2, asin = math.atan2, math.asin
 
 
-def estimate(truth: RigidBodyState, noise: NoiseState, pos_sigma_m: float, vel_sigma_m_s: float,
+def clean_estimate(truth: RigidBodyState) -> Estimate:
+    """The estimate without sensor noise: the true position, velocity and body rates, and the
+    attitude as Euler angles (``dynamics.quat_to_euler`` written out). A kernel
+    (vehicle_sim.kernels: ``control_period.run`` returns it for the state it ends in), so ``truth``
+    is only unpacked and the result is built by ``_tuple_new``."""
+    n, e, d, vn, ve, vd, qw, qx, qy, qz, p, q, r, _, _ = truth
+    roll = atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+    sp = 2.0 * (qw * qy - qz * qx)
+    pitch = asin(1.0 if sp > 1.0 else -1.0 if sp < -1.0 else sp)
+    yaw = atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    # tuple.__new__ builds the NamedTuple without its Python-level __new__ (every control step).
+    return _tuple_new(Estimate, (n, e, d, vn, ve, vd, roll, pitch, yaw, p, q, r))
+
+
+def estimate(clean: Estimate, noise: NoiseState, pos_sigma_m: float, vel_sigma_m_s: float,
              att_sigma_rad: float, rng: random.Random, now_s: float) -> tuple[NoiseState, Estimate]:
-    """The autopilot's state estimate: truth plus noise.
+    """The autopilot's state estimate: the truth (``clean``: its ``clean_estimate``) plus noise.
 
     Position and velocity errors are drawn at the GPS rate and held in between (white noise at
     400 Hz would average away and is not what a GPS does); attitude noise is per step.
@@ -64,12 +78,9 @@ def estimate(truth: RigidBodyState, noise: NoiseState, pos_sigma_m: float, vel_s
         noise = NoiseState((g(0.0, pos_sigma_m), g(0.0, pos_sigma_m), g(0.0, pos_sigma_m)),
                            (g(0.0, vel_sigma_m_s), g(0.0, vel_sigma_m_s), g(0.0, vel_sigma_m_s)),
                            now_s + 1.0 / GPS_RATE_HZ)
-    n, e, d, vn, ve, vd, qw, qx, qy, qz, p, q, r, _, _ = truth
-    # quat_to_euler written out (this runs every control step).
-    roll = atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
-    sp = 2.0 * (qw * qy - qz * qx)
-    pitch = asin(1.0 if sp > 1.0 else -1.0 if sp < -1.0 else sp)
-    yaw = atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    if noise is NO_NOISE and not att_sigma_rad > 0.0:
+        return noise, clean
+    n, e, d, vn, ve, vd, roll, pitch, yaw, p, q, r = clean
     if att_sigma_rad > 0.0:
         roll += rng.gauss(0.0, att_sigma_rad)
         pitch += rng.gauss(0.0, att_sigma_rad)
@@ -83,5 +94,4 @@ def estimate(truth: RigidBodyState, noise: NoiseState, pos_sigma_m: float, vel_s
         vn += nvn
         ve += nve
         vd += nvd
-    # tuple.__new__ builds the NamedTuple without its Python-level __new__ (every control step).
     return noise, _tuple_new(Estimate, (n, e, d, vn, ve, vd, roll, pitch, yaw, p, q, r))

@@ -39,7 +39,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from vehicle_sim import autopilot, battery, control_period, dynamics, frame, mixer
+from vehicle_sim import autopilot, battery, control_period, dynamics, environment, frame, mixer
 from vehicle_sim.autopilot import AirframeConstants, AutopilotState, Estimate, Gains, Request
 from vehicle_sim.battery import BatteryState
 from vehicle_sim.control_period import PeriodConstants
@@ -58,7 +58,7 @@ Integrate = Callable[[RigidBodyState, Rotors, StepConstants, Vec3, int], RigidBo
 Update = Callable[[AutopilotState, Request, Estimate, Any, AirframeConstants, float],
                   tuple[AutopilotState, Rotors, float]]
 Period = Callable[[AutopilotState, Request, Estimate, Any, float, RigidBodyState, Vec3, int, BatteryState, bool],
-                  tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState]]
+                  tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState, tuple[float, ...]]]
 
 
 class Kernels(NamedTuple):
@@ -122,7 +122,7 @@ def _unflatten(a: Any) -> PeriodConstants:
 
 def _period_flat(s: AutopilotState, req: Request, est: Estimate, a: Any, dt: float, truth: RigidBodyState,
                  wind_ned_m_s: Vec3, n: int, batt: BatteryState,
-                 armed: bool) -> tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState]:
+                 armed: bool) -> tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState, tuple[float, ...]]:
     """``control_period.run`` with its constants in their flat form (the compiled ``period``)."""
     return _period_run(s, req, est, _unflatten(a), dt, truth, wind_ned_m_s, n, batt, armed)
 
@@ -170,8 +170,8 @@ def compiled() -> Kernels:
 def _digest() -> str:
     """A digest of the kernel modules' sources (the compiled functions' names carry it)."""
     h = hashlib.sha256()
-    for path in (dynamics.__file__, autopilot.__file__, mixer.__file__, battery.__file__, control_period.__file__,
-                 frame.__file__, __file__):
+    for path in (dynamics.__file__, autopilot.__file__, mixer.__file__, battery.__file__, environment.__file__,
+                 control_period.__file__, frame.__file__, __file__):
         h.update(Path(str(path)).read_bytes())   # frame: GRAVITY_M_S2 is compiled in
     return h.hexdigest()[:12]
 
@@ -196,7 +196,7 @@ def _compile() -> Kernels:
         namespace = dict(fn.__globals__)
         namespace.update(jitted)
         namespace.update(_tuple_new=jitted["_plain"], RigidBodyState=0, AutopilotState=0, BatteryState=0,
-                         PeriodConstants=0)
+                         PeriodConstants=0, Estimate=0)
         copy = types.FunctionType(fn.__code__, namespace, fn.__name__, fn.__defaults__)
         copy.__qualname__ = f"{fn.__qualname__}_{digest}"
         copy.__module__ = fn.__module__
@@ -208,7 +208,7 @@ def _compile() -> Kernels:
 
     jitted["_plain"] = numba.njit(cache=True)(_plain)
     for helper in (autopilot.wrap_pi, autopilot._sqrt_speed, autopilot._shape, mixer.limited, mixer.mix,
-                   battery.battery_step):
+                   battery.battery_step, environment.clean_estimate):
         jit(helper)
     f8 = nt.float64
     state = nt.Tuple([f8] * 13 + [nt.UniTuple(f8, 4), nt.boolean])
@@ -229,7 +229,8 @@ def _compile() -> Kernels:
     jitted["_to_fixed_tuple"] = to_fixed_tuple
     jit(_unflatten)
     battery_t = nt.UniTuple(f8, len(BatteryState._fields))
-    period_sig = nt.Tuple([reference, rotors, f8, battery_t, state])(
+    est_t = nt.UniTuple(f8, len(Estimate._fields))
+    period_sig = nt.Tuple([reference, rotors, f8, battery_t, state, est_t])(
         *update_sig.args[:3], nt.float64[::1], f8, state, vec3, nt.intp, battery_t, nt.boolean)
     period_entry = _entry(jit(_period_flat, period_sig), period_sig)
     array = np.array
@@ -246,10 +247,10 @@ def _compile() -> Kernels:
 
     def period(s: AutopilotState, req: Request, est: Estimate, k: Any, dt: float, truth: RigidBodyState,
                wind_ned_m_s: Vec3, n: int, batt: BatteryState,
-               armed: bool) -> tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState]:
-        new, rotor_cmd, throttle, b, t = period_entry(s, req, est, k, dt, truth, wind_ned_m_s, n, batt, armed)
+               armed: bool) -> tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState, tuple[float, ...]]:
+        new, rotor_cmd, throttle, b, t, clean = period_entry(s, req, est, k, dt, truth, wind_ned_m_s, n, batt, armed)
         return (tuple_new(AutopilotState, new), rotor_cmd, throttle, tuple_new(BatteryState, b),
-                tuple_new(RigidBodyState, t))
+                tuple_new(RigidBodyState, t), tuple_new(Estimate, clean))
 
     def constants(k: PeriodConstants) -> Any:
         return array(flat_constants(k), dtype=np.float64)

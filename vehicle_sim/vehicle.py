@@ -44,7 +44,7 @@ from vehicle_sim import startup
 from vehicle_sim.battery import BatteryState, battery_step, remaining_pct
 from vehicle_sim.control_period import PeriodConstants
 from vehicle_sim.dynamics import RigidBodyState, at_rest, step_constants
-from vehicle_sim.environment import NO_NOISE, NoiseState, WindState, estimate, wind_step
+from vehicle_sim.environment import NO_NOISE, NoiseState, WindState, clean_estimate, estimate, wind_step
 from vehicle_sim.flight_modes import follow, guided, land, loiter, rtl
 from vehicle_sim.flight_modes.common import Inputs
 from vehicle_sim.flight_modes.follow import FollowState, LeaderEstimate
@@ -120,6 +120,8 @@ class Vehicle:
         self._wind = WindState()
         self.wind_ned_m_s = (0.0, 0.0, 0.0)
         self._noise = NO_NOISE
+        self._clean_of: RigidBodyState | None = None   # the state whose clean_estimate is _clean
+        self._clean: ap.Estimate | tuple[float, ...] = ()
         self._noise, self._est = self._estimate()
         self._ap = ap.reset(self._est)
         self._gains = ap.Gains.from_params(self.params)
@@ -212,7 +214,10 @@ class Vehicle:
             self._guided = self._guided._replace(cache=None)
         truth = self.truth
         now_s = self._steps * self.dt_s
-        self._noise, self._est = estimate(truth, self._noise, p["SIM_POS_NOISE"], p["SIM_VEL_NOISE"],
+        # The control period that ended in this state made its clean estimate (unless the state has
+        # moved on since: wind, or an advance that stopped within a period).
+        clean = self._clean if self._clean_of is truth else clean_estimate(truth)
+        self._noise, self._est = estimate(clean, self._noise, p["SIM_POS_NOISE"], p["SIM_VEL_NOISE"],
                                           p["SIM_ATT_NOISE"], self._rng, now_s)
         if self._startup_next < N_STARTUP_EVENTS:
             self._startup_next, texts = startup.due(self._startup_next, now_s, p["SIM_EKF_WARMUP_S"],
@@ -223,9 +228,10 @@ class Vehicle:
         req = self._request(p, now_s, dt)
         if req is not None:
             period = self._period   # update, battery, physics (vehicle_sim.control_period)
-            self._ap, self._rotors, self._throttle, self._battery, self.truth = period(
+            self._ap, self._rotors, self._throttle, self._battery, self.truth, self._clean = period(
                 self._ap, req, self._est, self._period_consts, dt, truth, self.wind_ned_m_s, n, self._battery,
                 self.armed)
+            self._clean_of = self.truth if n > 0 else None
             return
         # Disarmed: motors stopped; armed on the ground: spinning at idle. The reference
         # follows the vehicle so that control starts from where it is.
@@ -249,7 +255,7 @@ class Vehicle:
 
     def _estimate(self) -> tuple[NoiseState, ap.Estimate]:
         p = self.params.values
-        return estimate(self.truth, self._noise, p["SIM_POS_NOISE"], p["SIM_VEL_NOISE"], p["SIM_ATT_NOISE"],
+        return estimate(clean_estimate(self.truth), self._noise, p["SIM_POS_NOISE"], p["SIM_VEL_NOISE"], p["SIM_ATT_NOISE"],
                         self._rng, self.time_s)
 
     # ------------------------------------------------------------ supervision

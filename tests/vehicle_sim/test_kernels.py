@@ -23,8 +23,11 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from vsim_wire import free_udp_port
 
 from vehicle_sim import autopilot as ap
-from vehicle_sim import cli, kernels
+from vehicle_sim import cli, control_period, kernels
+from vehicle_sim.battery import battery_step
+from vehicle_sim.control_period import PeriodConstants
 from vehicle_sim.dynamics import RigidBodyState, integrate, step_constants
+from vehicle_sim.environment import clean_estimate
 from vehicle_sim.frame import FrameParams
 from vehicle_sim.modes import Mode
 from vehicle_sim.params import ParamStore
@@ -52,7 +55,7 @@ def _fly(k: kernels.Kernels, noisy: bool) -> list[tuple[object, ...]]:
     def run(periods: int, steps: int) -> None:
         for _ in range(periods):
             v.advance(steps)   # not a multiple of the control period: the command is held across calls
-            out.append((v.truth, v._ap, v._rotors, v._throttle))
+            out.append((v.truth, v._ap, v._rotors, v._throttle, v._est, v._battery))
 
     run(100, 25)
     v.set_mode(Mode.GUIDED)
@@ -62,6 +65,7 @@ def _fly(k: kernels.Kernels, noisy: bool) -> list[tuple[object, ...]]:
     v.guided_setpoint(decode_local_ned(mavlink2.MAV_FRAME_LOCAL_NED, 1479, (0, 0, 0), (3.0, -1.0, 0.5), (0, 0, 0),
                                        0.0, 0.4, (0, 0, 0), 0.0))
     run(600, 7)
+    run(100, 20)   # whole control periods (as the offline simulator): each starts from the last one's estimate
     v.set_mode(Mode.RTL)
     run(2400, 10)
     v.set_mode(Mode.LAND)
@@ -80,6 +84,37 @@ def test_a_compiled_flight_is_bit_identical_to_the_pure_one(noisy: bool) -> None
     first = next((i for i, (a, b) in enumerate(zip(pure, comp, strict=True)) if a != b), None)
     assert first is None, f"period {first}: {pure[first]} != {comp[first]}"
     assert isinstance(comp[-1][0], RigidBodyState) and isinstance(comp[-1][1], ap.AutopilotState)
+
+
+def test_the_period_constants_cross_flat_and_back() -> None:
+    """The compiled control period reads its constants from one float array (kernels.constants)."""
+    p = ParamStore()
+    k = PeriodConstants(GAINS, AIRFRAME, CONSTS, FRAME.k_thrust, 5.7, p["BATT_CAPACITY"], p["SIM_BATT_VOLTAGE"],
+                        p["SIM_BATT_RES"])
+    back = kernels._unflatten(kernels.flat_constants(k))
+    assert back[1:] == k[1:]
+    assert tuple(back.gains) == tuple(getattr(GAINS, f) for f in kernels.GAINS_FIELDS)
+
+
+def test_the_control_period_is_update_battery_integrate() -> None:
+    """control_period.run is the three kernels chained, and the clean estimate of where it ends."""
+    v = Vehicle(1)
+    v.run(3.0)
+    v.set_mode(Mode.GUIDED)
+    assert v.arm() == mavlink2.MAV_RESULT_ACCEPTED and v.takeoff(3.0) == mavlink2.MAV_RESULT_ACCEPTED
+    v.run(2.0)
+    req = ap.Request(vel_ne_m_s=(1.0, -0.5), vel_d_m_s=-0.2, yaw_rate_rad_s=0.1)
+    s, est, truth, batt = v._ap, v._est, v.truth, v._battery
+    k = v._period_consts
+    new, rotors, throttle, b, t, clean = control_period.run(s, req, est, k, 0.01, truth, (0.5, 0.0, 0.0), 4, batt,
+                                                            True)
+    assert (new, rotors, throttle) == ap.update(s, req, est, GAINS, AIRFRAME, 0.01)
+    w = truth.rotor_rad_s
+    assert b == battery_step(batt, FRAME.k_thrust * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2] + w[3] * w[3]),
+                             k.hover_thrust_n, True, k.capacity_mah, k.full_v, k.resistance_ohm, 0.01)
+    assert t == integrate(truth, rotors, CONSTS, (0.5, 0.0, 0.0), 4) and clean == clean_estimate(t)
+    assert control_period.run(s, req, est, k, 0.01, truth, (0.5, 0.0, 0.0), 0, batt, True)[4:] == \
+        (truth, control_period.NOT_ADVANCED)
 
 
 finite = st.floats(-50.0, 50.0, allow_nan=False)
