@@ -126,6 +126,7 @@ class Vehicle:
         self._ap = ap.reset(self._est)
         self._gains = ap.Gains.from_params(self.params)
         self._period_consts = self._period_constants()
+        self._noiseless = self._no_noise_params()
         self._gains_version = self.params.version
         self._battery = BatteryState(voltage_v=self.params["SIM_BATT_VOLTAGE"])
         self._throttle = 0.0
@@ -210,6 +211,7 @@ class Vehicle:
         if self.params.version != self._gains_version:
             self._gains = ap.Gains.from_params(self.params)
             self._period_consts = self._period_constants()
+            self._noiseless = self._no_noise_params()
             self._gains_version = self.params.version
             self._guided = self._guided._replace(cache=None)
         truth = self.truth
@@ -217,8 +219,11 @@ class Vehicle:
         # The control period that ended in this state made its clean estimate (unless the state has
         # moved on since: wind, or an advance that stopped within a period).
         clean = self._clean if self._clean_of is truth else clean_estimate(truth)
-        self._noise, self._est = estimate(clean, self._noise, p["SIM_POS_NOISE"], p["SIM_VEL_NOISE"],
-                                          p["SIM_ATT_NOISE"], self._rng, now_s)
+        if self._noiseless and self._noise is NO_NOISE:
+            self._est = clean   # what estimate returns without noise, without the call
+        else:
+            self._noise, self._est = estimate(clean, self._noise, p["SIM_POS_NOISE"], p["SIM_VEL_NOISE"],
+                                              p["SIM_ATT_NOISE"], self._rng, now_s)
         if self._startup_next < N_STARTUP_EVENTS:
             self._startup_next, texts = startup.due(self._startup_next, now_s, p["SIM_EKF_WARMUP_S"],
                                                     self.home.alt_msl_m)
@@ -252,6 +257,11 @@ class Vehicle:
         return self.kernels.constants(PeriodConstants(
             self._gains, self._airframe, self._step_consts, self._k_thrust, self._hover_thrust_n,
             p["BATT_CAPACITY"], p["SIM_BATT_VOLTAGE"], p["SIM_BATT_RES"]))
+
+    def _no_noise_params(self) -> bool:
+        """No SIM_*_NOISE: ``estimate`` adds nothing to a clean estimate (while no noise is held)."""
+        p = self.params.values
+        return not (p["SIM_POS_NOISE"] > 0.0 or p["SIM_VEL_NOISE"] > 0.0 or p["SIM_ATT_NOISE"] > 0.0)
 
     def _estimate(self) -> tuple[NoiseState, ap.Estimate]:
         p = self.params.values
