@@ -293,7 +293,7 @@ class Vehicle:
                 self._disarm("Auto disarmed")
         else:
             self._landed_armed_s = 0.0
-        fs = int(p["FS_GCS_ENABLE"])
+        fs = p["FS_GCS_ENABLE"]   # an integer parameter (whole values)
         if (fs and not self.failsafe and self._gcs_heard_s is not None
                 and self.time_s - self._gcs_heard_s > p["FS_GCS_TIMEOUT"]):
             self.failsafe = True
