@@ -3,17 +3,17 @@
 What a flight controller's main loop does once the flight mode has made its request, and the
 airframe does until the next iteration: ``autopilot.update`` turns the request into rotor
 commands, the battery draws the current of the rotors' thrust at the start of the period
-(``battery.battery_step``), and ``dynamics.integrate`` advances the physics ``n`` steps with the
+(``battery.battery_step``), ``dynamics.integrate`` advances the physics ``n`` steps with the
 command held, and the noise-free estimate of the state it ends in is made
-(``environment.clean_estimate``: the next period's estimator starts from it). A kernel (vehicle_sim.kernels): one call instead of three, so that compiled it
-crosses from Python into compiled code once per period, and what changes only with the
-parameters comes as one value (``PeriodConstants``, made once per parameter change); the
-arithmetic is that of the three calls.
+(``environment.clean_estimate``: the next period's estimator starts from it). A kernel
+(vehicle_sim.kernels): one call instead of four, so that compiled it crosses from Python into
+compiled code once per period, and what changes only with the parameters comes as one value
+(``PeriodConstants``, made once per parameter change); the arithmetic is that of the four calls.
 """
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 from vehicle_sim.autopilot import AirframeConstants, AutopilotState, Estimate, Request, update
 from vehicle_sim.battery import BatteryState, battery_step
@@ -21,7 +21,9 @@ from vehicle_sim.dynamics import RigidBodyState, StepConstants, integrate
 from vehicle_sim.environment import clean_estimate
 from vehicle_sim.mixer import Rotors
 
-NOT_ADVANCED = (0.0,) * 12   # the estimate returned when no physics step was made (n = 0)
+# What ``run`` returns for the estimate when it made no physics step (n = 0): zeros, a plain tuple
+# (compiled code returns plain tuples; the wrapper makes them the NamedTuple again).
+NOT_ADVANCED = cast(Estimate, (0.0,) * len(Estimate._fields))
 
 
 class PeriodConstants(NamedTuple):
@@ -39,7 +41,7 @@ class PeriodConstants(NamedTuple):
 
 def run(s: AutopilotState, req: Request, est: Estimate, k: PeriodConstants, dt: float, truth: RigidBodyState,
         wind_ned_m_s: tuple[float, float, float], n: int, battery: BatteryState,
-        armed: bool) -> tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState, tuple[float, ...]]:
+        armed: bool) -> tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState, Estimate]:
     """``update(s, req, est, k.gains, k.airframe, dt)``, then the battery over ``dt`` at the
     thrust of ``truth``'s rotor speeds, then ``integrate(truth, rotors, k.step, wind_ned_m_s,
     n)``: (autopilot state, rotor commands rad/s, throttle fraction, battery, physical state, its

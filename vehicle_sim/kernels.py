@@ -58,7 +58,7 @@ Integrate = Callable[[RigidBodyState, Rotors, StepConstants, Vec3, int], RigidBo
 Update = Callable[[AutopilotState, Request, Estimate, Any, AirframeConstants, float],
                   tuple[AutopilotState, Rotors, float]]
 Period = Callable[[AutopilotState, Request, Estimate, Any, float, RigidBodyState, Vec3, int, BatteryState, bool],
-                  tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState, tuple[float, ...]]]
+                  tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState, Estimate]]
 
 
 class Kernels(NamedTuple):
@@ -122,7 +122,7 @@ def _unflatten(a: Any) -> PeriodConstants:
 
 def _period_flat(s: AutopilotState, req: Request, est: Estimate, a: Any, dt: float, truth: RigidBodyState,
                  wind_ned_m_s: Vec3, n: int, batt: BatteryState,
-                 armed: bool) -> tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState, tuple[float, ...]]:
+                 armed: bool) -> tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState, Estimate]:
     """``control_period.run`` with its constants in their flat form (the compiled ``period``)."""
     return _period_run(s, req, est, _unflatten(a), dt, truth, wind_ned_m_s, n, batt, armed)
 
@@ -247,7 +247,7 @@ def _compile() -> Kernels:
 
     def period(s: AutopilotState, req: Request, est: Estimate, k: Any, dt: float, truth: RigidBodyState,
                wind_ned_m_s: Vec3, n: int, batt: BatteryState,
-               armed: bool) -> tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState, tuple[float, ...]]:
+               armed: bool) -> tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState, Estimate]:
         new, rotor_cmd, throttle, b, t, clean = period_entry(s, req, est, k, dt, truth, wind_ned_m_s, n, batt, armed)
         return (tuple_new(AutopilotState, new), rotor_cmd, throttle, tuple_new(BatteryState, b),
                 tuple_new(RigidBodyState, t), tuple_new(Estimate, clean))

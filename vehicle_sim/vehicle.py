@@ -42,7 +42,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from vehicle_sim import autopilot as ap
 from vehicle_sim import startup
 from vehicle_sim.battery import BatteryState, battery_step, remaining_pct
-from vehicle_sim.control_period import PeriodConstants
+from vehicle_sim.control_period import NOT_ADVANCED, PeriodConstants
 from vehicle_sim.dynamics import RigidBodyState, at_rest, step_constants
 from vehicle_sim.environment import NO_NOISE, NoiseState, WindState, clean_estimate, estimate, wind_step
 from vehicle_sim.flight_modes import follow, guided, land, loiter, rtl
@@ -121,7 +121,7 @@ class Vehicle:
         self.wind_ned_m_s = (0.0, 0.0, 0.0)
         self._noise = NO_NOISE
         self._clean_of: RigidBodyState | None = None   # the state whose clean_estimate is _clean
-        self._clean: ap.Estimate | tuple[float, ...] = ()
+        self._clean = NOT_ADVANCED
         self._noise, self._est = self._estimate()
         self._ap = ap.reset(self._est)
         self._gains = ap.Gains.from_params(self.params)
@@ -265,8 +265,8 @@ class Vehicle:
 
     def _estimate(self) -> tuple[NoiseState, ap.Estimate]:
         p = self.params.values
-        return estimate(clean_estimate(self.truth), self._noise, p["SIM_POS_NOISE"], p["SIM_VEL_NOISE"], p["SIM_ATT_NOISE"],
-                        self._rng, self.time_s)
+        return estimate(clean_estimate(self.truth), self._noise, p["SIM_POS_NOISE"], p["SIM_VEL_NOISE"],
+                        p["SIM_ATT_NOISE"], self._rng, self.time_s)
 
     # ------------------------------------------------------------ supervision
     def _supervise(self, p: dict[str, float], dt: float) -> None:
