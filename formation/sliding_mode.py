@@ -74,6 +74,9 @@ class SlidingModeParams:
             raise ValueError("alt_gain_1_s must be >= 0")
 
 
+_tuple_new = tuple.__new__
+
+
 class LawState(NamedTuple):
     """Per-follower memory of the law: ∫e dt (m·s, m·s, rad·s) and the last call's time."""
 
@@ -220,15 +223,7 @@ def follower_command(
     vz = leader.vz_ned_m_s + params.alt_gain_1_s * (z_target - follower.pos_ned_m[2])
     vz = max(-params.max_vz_m_s, min(params.max_vz_m_s, vz))
 
-    cmd = FollowerCommand(
-        vx_body_m_s=vx,
-        vy_body_m_s=vy,
-        vz_ned_m_s=vz,
-        yaw_rate_rad_s=wz_c,
-        ex_m=e[0],
-        ey_m=e[1],
-        epsi_rad=e[2],
-        sigma=sigma,
-        saturated=saturated,
-    )
-    return cmd, LawState(integral_e=cand, t_prev_s=now_s)
+    # tuple.__new__ builds the NamedTuples without their Python-level __new__ (per follower per tick),
+    # every field in order (FollowerCommand: vx, vy, vz, yaw rate, ex, ey, eψ, σ, saturated).
+    cmd = _tuple_new(FollowerCommand, (vx, vy, vz, wz_c, e[0], e[1], e[2], sigma, saturated))
+    return cmd, _tuple_new(LawState, (cand, now_s))

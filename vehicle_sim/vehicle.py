@@ -384,19 +384,20 @@ class Vehicle:
     @property
     def startup_stage(self) -> Stage:
         """How far the start-up has come (vehicle_sim.startup; SIM_EKF_WARMUP_S sets the pace)."""
-        return startup.stage_at(self.time_s, self.params["SIM_EKF_WARMUP_S"])
+        return startup.stage_at(self._steps * self.dt_s, self.params.values["SIM_EKF_WARMUP_S"])
 
     @property
     def position_ok(self) -> bool:
         """The EKF has a position estimate ("EKF3 IMU0 is using GPS", SIM_EKF_WARMUP_S after boot)."""
-        return self.time_s >= self.params["SIM_EKF_WARMUP_S"]
+        return self._steps * self.dt_s >= self.params.values["SIM_EKF_WARMUP_S"]   # time_s, read every tick
 
     def prearm_failures(self) -> list[str]:
         """Pre-arm check failures in the current mode (ArduCopter's wording, without the
         "PreArm: " / "Arm: " prefix), empty when ready to arm. As on ArduCopter the position
         estimate is checked only in modes that need one: in STABILIZE the checks pass once the
         EKF has its origin and the sensors settled, before the position estimate."""
-        if not self.params["ARMING_CHECK"]:
+        p = self.params.values
+        if not p["ARMING_CHECK"]:
             return []
         out = []
         stage = self.startup_stage
@@ -406,7 +407,7 @@ class Vehicle:
             out.append("Gyros inconsistent")
         if self.mode in REQUIRES_GPS and not self.position_ok:
             out.append("Need Position Estimate")
-        arm_v = self.params["BATT_ARM_VOLT"]
+        arm_v = p["BATT_ARM_VOLT"]
         if arm_v > 0 and self._battery.voltage_v < arm_v:
             out.append("Battery 1 below minimum arming voltage")
         return out

@@ -15,6 +15,7 @@ from formation.sliding_mode import FollowerInput, LawState, LeaderInput, Sliding
 from formation.trajectory import Trajectory
 
 FRESH_LAW_STATE = LawState()  # immutable: one for every follower without a state yet
+_tuple_new = tuple.__new__
 
 
 def predicted(p: Pose, horizon_s: float) -> Pose:
@@ -95,8 +96,9 @@ def control(
             law_states.get(sysid, FRESH_LAW_STATE), leader_in, FollowerInput(fa_pos, fa_yaw),
             plan.offsets[sysid], law_for(plan, fobs.latency_s), law_time_s,
         )
-        setpoints.append(Setpoint(sysid, SetpointFrame.BODY, cmd.vx_body_m_s, cmd.vy_body_m_s, cmd.vz_ned_m_s,
-                                  cmd.yaw_rate_rad_s, yaw_rad=fa_yaw))
+        # tuple.__new__: the NamedTuple without its Python-level __new__, every field in order.
+        setpoints.append(_tuple_new(Setpoint, (sysid, SetpointFrame.BODY, cmd.vx_body_m_s, cmd.vy_body_m_s,
+                                               cmd.vz_ned_m_s, cmd.yaw_rate_rad_s, fa_yaw)))
         errors[sysid] = (cmd.ex_m, cmd.ey_m, cmd.epsi_rad)
         cmd_body[sysid] = (cmd.vx_body_m_s, cmd.vy_body_m_s)
         positions[sysid] = (fp.n_m, fp.e_m, fp.d_m, fp.yaw_rad)
