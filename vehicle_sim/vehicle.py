@@ -186,15 +186,20 @@ class Vehicle:
         windy = p["SIM_WIND_SPD"] > 0.0 or p["SIM_WIND_TURB"] > 0.0
         while n > 0:
             phase = self._steps % every
-            # Physics up to the next control step (the rotor command is held) in one call: the
-            # control step's own when calm (wind changes every physics step).
+            # Physics up to the next control step (the rotor command is held) in one call.
             k = every - phase
             if k > n:
                 k = n
             if phase == 0:
-                self._control(p, dt * every, 0 if windy else k)
-            elif not windy:
-                self.truth = integrate(self.truth, self._rotors, consts, self.wind_ned_m_s, k)
+                # A whole period when calm is the control step's own kernel call (which also makes
+                # the next period's clean estimate); wind changes every physics step, and a period
+                # cut short here is finished by the next call.
+                whole = k if k == every and not windy else 0
+                self._control(p, dt * every, whole)
+                if whole:
+                    self._steps += k
+                    n -= k
+                    continue
             if windy:
                 truth = self.truth
                 for _ in range(k):
@@ -202,6 +207,8 @@ class Vehicle:
                                                               p["SIM_WIND_TURB"], p["SIM_WIND_T"], self._rng, dt)
                     truth = integrate(truth, self._rotors, consts, self.wind_ned_m_s, 1)
                 self.truth = truth
+            else:
+                self.truth = integrate(self.truth, self._rotors, consts, self.wind_ned_m_s, k)
             self._steps += k
             n -= k
 
