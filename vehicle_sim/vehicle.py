@@ -124,10 +124,7 @@ class Vehicle:
         self._clean = NOT_ADVANCED
         self._noise, self._est = self._estimate()
         self._ap = ap.reset(self._est)
-        self._gains = ap.Gains.from_params(self.params)
-        self._period_consts = self._period_constants()
-        self._noiseless = self._no_noise_params()
-        self._gains_version = self.params.version
+        self._refresh_params()
         self._battery = BatteryState(voltage_v=self.params["SIM_BATT_VOLTAGE"])
         self._throttle = 0.0
         self.mode = Mode.STABILIZE
@@ -183,7 +180,10 @@ class Vehicle:
         every = self.control_every
         consts = self._step_consts
         integrate = self._integrate   # a local: a call of an instance attribute is not specialised
-        windy = p["SIM_WIND_SPD"] > 0.0 or p["SIM_WIND_TURB"] > 0.0
+        if self.params.version != self._gains_version:
+            self._refresh_params()
+            self._guided = self._guided._replace(cache=None)
+        windy = self._windy
         while n > 0:
             phase = self._steps % every
             # Physics up to the next control step (the rotor command is held) in one call.
@@ -215,12 +215,6 @@ class Vehicle:
     def _control(self, p: dict[str, float], dt: float, n: int) -> None:
         """Estimator, supervision, flight mode and autopilot: one main-loop iteration of ``dt``,
         then ``n`` physics steps with its rotor command."""
-        if self.params.version != self._gains_version:
-            self._gains = ap.Gains.from_params(self.params)
-            self._period_consts = self._period_constants()
-            self._noiseless = self._no_noise_params()
-            self._gains_version = self.params.version
-            self._guided = self._guided._replace(cache=None)
         truth = self.truth
         now_s = self._steps * self.dt_s
         # The control period that ended in this state made its clean estimate (unless the state has
@@ -265,10 +259,16 @@ class Vehicle:
             self._gains, self._airframe, self._step_consts, self._k_thrust, self._hover_thrust_n,
             p["BATT_CAPACITY"], p["SIM_BATT_VOLTAGE"], p["SIM_BATT_RES"]))
 
-    def _no_noise_params(self) -> bool:
-        """No SIM_*_NOISE: ``estimate`` adds nothing to a clean estimate (while no noise is held)."""
+    def _refresh_params(self) -> None:
+        """What the control loop derives from the parameters, made again after any change
+        (``params.version``; checked as ``advance`` starts: nothing changes them during it)."""
         p = self.params.values
-        return not (p["SIM_POS_NOISE"] > 0.0 or p["SIM_VEL_NOISE"] > 0.0 or p["SIM_ATT_NOISE"] > 0.0)
+        self._gains = ap.Gains.from_params(self.params)
+        self._period_consts = self._period_constants()
+        # No SIM_*_NOISE: ``estimate`` adds nothing to a clean estimate (while no noise is held).
+        self._noiseless = not (p["SIM_POS_NOISE"] > 0.0 or p["SIM_VEL_NOISE"] > 0.0 or p["SIM_ATT_NOISE"] > 0.0)
+        self._windy = p["SIM_WIND_SPD"] > 0.0 or p["SIM_WIND_TURB"] > 0.0
+        self._gains_version = self.params.version
 
     def _estimate(self) -> tuple[NoiseState, ap.Estimate]:
         p = self.params.values
