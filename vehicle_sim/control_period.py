@@ -13,17 +13,13 @@ compiled code once per period, and what changes only with the parameters comes a
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple, cast
+from typing import Any, NamedTuple
 
 from vehicle_sim.autopilot import AirframeConstants, AutopilotState, Estimate, Request, update
 from vehicle_sim.battery import BatteryState, battery_step
 from vehicle_sim.dynamics import RigidBodyState, StepConstants, integrate
 from vehicle_sim.environment import clean_estimate
 from vehicle_sim.mixer import Rotors
-
-# What ``run`` returns for the estimate when it made no physics step (n = 0): zeros, a plain tuple
-# (compiled code returns plain tuples; the wrapper makes them the NamedTuple again).
-NOT_ADVANCED = cast(Estimate, (0.0,) * len(Estimate._fields))
 
 
 class PeriodConstants(NamedTuple):
@@ -44,14 +40,12 @@ def run(s: AutopilotState, req: Request, est: Estimate, k: PeriodConstants, dt: 
         armed: bool) -> tuple[AutopilotState, Rotors, float, BatteryState, RigidBodyState, Estimate]:
     """``update(s, req, est, k.gains, k.airframe, dt)``, then the battery over ``dt`` at the
     thrust of ``truth``'s rotor speeds, then ``integrate(truth, rotors, k.step, wind_ned_m_s,
-    n)``: (autopilot state, rotor commands rad/s, throttle fraction, battery, physical state, its
-    ``clean_estimate``; with ``n`` = 0 the state as it was and ``NOT_ADVANCED`` instead)."""
+    n)`` (``n`` >= 1): (autopilot state, rotor commands rad/s, throttle fraction, battery, physical
+    state, its ``clean_estimate``)."""
     g, c, consts, k_thrust, hover_thrust_n, capacity_mah, full_v, resistance_ohm = k   # unpacked, never read by name
     s, rotors, throttle = update(s, req, est, g, c, dt)
     w1, w2, w3, w4 = truth[13]   # rotor_rad_s (a kernel indexes, never reads a field by name)
     thrust_n = k_thrust * (w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4)
     battery = battery_step(battery, thrust_n, hover_thrust_n, armed, capacity_mah, full_v, resistance_ohm, dt)
-    if n <= 0:
-        return s, rotors, throttle, battery, truth, NOT_ADVANCED
     truth = integrate(truth, rotors, consts, wind_ned_m_s, n)
     return s, rotors, throttle, battery, truth, clean_estimate(truth)

@@ -42,7 +42,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from vehicle_sim import autopilot as ap
 from vehicle_sim import startup
 from vehicle_sim.battery import BatteryState, battery_step, remaining_pct
-from vehicle_sim.control_period import NOT_ADVANCED, PeriodConstants
+from vehicle_sim.control_period import PeriodConstants
 from vehicle_sim.dynamics import RigidBodyState, at_rest, step_constants
 from vehicle_sim.environment import NO_NOISE, NoiseState, WindState, clean_estimate, estimate, wind_step
 from vehicle_sim.flight_modes import follow, guided, land, loiter, rtl
@@ -108,6 +108,7 @@ class Vehicle:
         self._airframe = ap.airframe_constants(self.frame)
         self.kernels = kernels
         self._integrate = kernels.integrate
+        self._update = kernels.update
         self._period = kernels.period
         self._k_thrust = self.frame.k_thrust
         self._hover_thrust_n = self.frame.mass_kg * GRAVITY_M_S2
@@ -120,8 +121,8 @@ class Vehicle:
         self._wind = WindState()
         self.wind_ned_m_s = (0.0, 0.0, 0.0)
         self._noise = NO_NOISE
-        self._clean_of: RigidBodyState | None = None   # the state whose clean_estimate is _clean
-        self._clean = NOT_ADVANCED
+        self._clean_of: RigidBodyState | None = self.truth   # the state whose clean_estimate is _clean
+        self._clean = clean_estimate(self.truth)
         self._noise, self._est = self._estimate()
         self._ap = ap.reset(self._est)
         self._refresh_params()
@@ -232,25 +233,30 @@ class Vehicle:
                 self._say(SEV_INFO, text)
         self._supervise(p, dt)
         req = self._request(p, now_s, dt)
-        if req is not None:
-            period = self._period   # update, battery, physics (vehicle_sim.control_period)
+        if req is not None and n > 0:
+            period = self._period   # update, battery, physics, clean estimate (vehicle_sim.control_period)
             self._ap, self._rotors, self._throttle, self._battery, self.truth, self._clean = period(
                 self._ap, req, self._est, self._period_consts, dt, truth, self.wind_ned_m_s, n, self._battery,
                 self.armed)
-            self._clean_of = self.truth if n > 0 else None
+            self._clean_of = self.truth
             return
-        # Disarmed: motors stopped; armed on the ground: spinning at idle. The reference
-        # follows the vehicle so that control starts from where it is.
-        self._ap = ap.reset(self._est)
-        idle = self.frame.rotor_min_rad_s if self.armed else 0.0
-        self._rotors = rotors = (idle, idle, idle, idle)
-        self._throttle = 0.0
+        if req is not None:   # the physics is stepped by the caller (wind, or a period cut short)
+            update = self._update
+            self._ap, self._rotors, self._throttle = update(self._ap, req, self._est, self._kernel_gains,
+                                                            self._airframe, dt)
+        else:
+            # Disarmed: motors stopped; armed on the ground: spinning at idle. The reference
+            # follows the vehicle so that control starts from where it is.
+            self._ap = ap.reset(self._est)
+            idle = self.frame.rotor_min_rad_s if self.armed else 0.0
+            self._rotors = (idle, idle, idle, idle)
+            self._throttle = 0.0
         w1, w2, w3, w4 = truth.rotor_rad_s
         self._battery = battery_step(self._battery, self._k_thrust * (w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4),
                                      self._hover_thrust_n, self.armed, p["BATT_CAPACITY"], p["SIM_BATT_VOLTAGE"],
                                      p["SIM_BATT_RES"], dt)
         if n > 0:
-            self.truth = self._integrate(truth, rotors, self._step_consts, self.wind_ned_m_s, n)
+            self.truth = self._integrate(truth, self._rotors, self._step_consts, self.wind_ned_m_s, n)
 
     def _period_constants(self) -> object:
         """What the control period needs of the parameters and airframe, in the kernels' form."""
@@ -264,6 +270,7 @@ class Vehicle:
         (``params.version``; checked as ``advance`` starts: nothing changes them during it)."""
         p = self.params.values
         self._gains = ap.Gains.from_params(self.params)
+        self._kernel_gains = self.kernels.gains(self._gains)
         self._period_consts = self._period_constants()
         # No SIM_*_NOISE: ``estimate`` adds nothing to a clean estimate (while no noise is held).
         self._noiseless = not (p["SIM_POS_NOISE"] > 0.0 or p["SIM_VEL_NOISE"] > 0.0 or p["SIM_ATT_NOISE"] > 0.0)

@@ -113,8 +113,6 @@ def test_the_control_period_is_update_battery_integrate() -> None:
     assert b == battery_step(batt, FRAME.k_thrust * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2] + w[3] * w[3]),
                              k.hover_thrust_n, True, k.capacity_mah, k.full_v, k.resistance_ohm, 0.01)
     assert t == integrate(truth, rotors, CONSTS, (0.5, 0.0, 0.0), 4) and clean == clean_estimate(t)
-    assert control_period.run(s, req, est, k, 0.01, truth, (0.5, 0.0, 0.0), 0, batt, True)[4:] == \
-        (truth, control_period.NOT_ADVANCED)
 
 
 finite = st.floats(-50.0, 50.0, allow_nan=False)
