@@ -335,21 +335,22 @@ class InProcessLink:
         for _sev, text in v.pop_status_texts():
             texts.append((now_s, text))
         recent = texts[-1][1] if texts and now_s - texts[-1][0] <= STATUS_TEXT_RECENT_S else None
+        if v.position_ok:
+            est = v.estimate
+            hn, he = self.sim.homes[sysid]
+            on, oe = self.origin
+            pose: Pose | None = _tuple_new(Pose, (est.n_m + hn - on, est.e_m + he - oe, est.d_m, est.vn_m_s,
+                                                  est.ve_m_s, est.vd_m_s, est.yaw_rad, est.r_rad_s))
+            alt_m: float | None = -est.d_m
+            not_ready: tuple[NotReady, ...] = _PREARM_FAILING if v.prearm_failures() else ()
+            position_rx_s = now_s
+        else:
+            pose = alt_m = None
+            not_ready, position_rx_s = _NO_POSITION, -math.inf
         mode = v.mode
-        landed = _LANDED[v.landed_state()]
-        if not v.position_ok:
-            return _tuple_new(VehicleObs, (sysid, True, True, None, v.armed, _MODE_NAME[mode], mode == Mode.GUIDED,
-                                           "GUIDED", 0.0, landed, None, None, _NO_POSITION, now_s, -math.inf,
-                                           recent, self.latency_s))
-        est = v.estimate
-        hn, he = self.sim.homes[sysid]
-        on, oe = self.origin
-        pose = _tuple_new(Pose, (est.n_m + hn - on, est.e_m + he - oe, est.d_m, est.vn_m_s, est.ve_m_s, est.vd_m_s,
-                                 est.yaw_rad, est.r_rad_s))
         return _tuple_new(VehicleObs, (sysid, True, True, None, v.armed, _MODE_NAME[mode], mode == Mode.GUIDED,
-                                       "GUIDED", 0.0, landed, -est.d_m, pose,
-                                       _PREARM_FAILING if v.prearm_failures() else (), now_s, now_s, recent,
-                                       self.latency_s))
+                                       "GUIDED", 0.0, _LANDED[v.landed_state()], alt_m, pose, not_ready, now_s,
+                                       position_rx_s, recent, self.latency_s))
 
     def apply(self, effects: list[Effect]) -> None:
         for e in effects:
