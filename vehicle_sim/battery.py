@@ -36,5 +36,15 @@ def battery_step(s: BatteryState, thrust_n: float, hover_thrust_n: float, armed:
     return _tuple_new(BatteryState, (consumed, ocv - current * resistance_ohm, current))
 
 
+def battery_step_at_rotors(s: BatteryState, rotor_rad_s: tuple[float, float, float, float], k_thrust: float,
+                           hover_thrust_n: float, armed: bool, capacity_mah: float, full_v: float,
+                           resistance_ohm: float, dt: float) -> BatteryState:
+    """``battery_step`` at the thrust of the rotors turning at ``rotor_rad_s`` (rad/s; each
+    rotor's thrust is ``k_thrust`` ω², N). A kernel, like ``battery_step``."""
+    w1, w2, w3, w4 = rotor_rad_s
+    thrust_n = k_thrust * (w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4)
+    return battery_step(s, thrust_n, hover_thrust_n, armed, capacity_mah, full_v, resistance_ohm, dt)
+
+
 def remaining_pct(s: BatteryState, capacity_mah: float) -> int:
     return max(0, min(100, round(100.0 * (1.0 - s.consumed_mah / capacity_mah))))

@@ -3,7 +3,7 @@
 What a flight controller's main loop does once the flight mode has made its request, and the
 airframe does until the next iteration: ``autopilot.update`` turns the request into rotor
 commands, the battery draws the current of the rotors' thrust at the start of the period
-(``battery.battery_step``), ``dynamics.integrate`` advances the physics ``n`` steps with the
+(``battery.battery_step_at_rotors``), ``dynamics.integrate`` advances the physics ``n`` steps with the
 command held, and the noise-free estimate of the state it ends in is made
 (``environment.clean_estimate``: the next period's estimator starts from it). A kernel
 (vehicle_sim.kernels): one call instead of four, so that compiled it crosses from Python into
@@ -16,7 +16,7 @@ from __future__ import annotations
 from typing import Any, NamedTuple
 
 from vehicle_sim.autopilot import AirframeConstants, AutopilotState, Estimate, Request, update
-from vehicle_sim.battery import BatteryState, battery_step
+from vehicle_sim.battery import BatteryState, battery_step_at_rotors
 from vehicle_sim.dynamics import RigidBodyState, StepConstants, integrate
 from vehicle_sim.environment import clean_estimate
 from vehicle_sim.mixer import Rotors
@@ -44,8 +44,8 @@ def run(s: AutopilotState, req: Request, est: Estimate, k: PeriodConstants, dt: 
     state, its ``clean_estimate``)."""
     g, c, consts, k_thrust, hover_thrust_n, capacity_mah, full_v, resistance_ohm = k   # unpacked, never read by name
     s, rotors, throttle = update(s, req, est, g, c, dt)
-    w1, w2, w3, w4 = truth[13]   # rotor_rad_s (a kernel indexes, never reads a field by name)
-    thrust_n = k_thrust * (w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4)
-    battery = battery_step(battery, thrust_n, hover_thrust_n, armed, capacity_mah, full_v, resistance_ohm, dt)
+    # truth[13]: rotor_rad_s (a kernel indexes, never reads a field by name)
+    battery = battery_step_at_rotors(battery, truth[13], k_thrust, hover_thrust_n, armed, capacity_mah, full_v,
+                                     resistance_ohm, dt)
     truth = integrate(truth, rotors, consts, wind_ned_m_s, n)
     return s, rotors, throttle, battery, truth, clean_estimate(truth)

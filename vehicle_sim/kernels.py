@@ -208,7 +208,7 @@ def _compile() -> Kernels:
 
     jitted["_plain"] = numba.njit(cache=True)(_plain)
     for helper in (autopilot.wrap_pi, autopilot._sqrt_speed, autopilot._shape, mixer.limited, mixer.mix,
-                   battery.battery_step, environment.clean_estimate):
+                   battery.battery_step, battery.battery_step_at_rotors, environment.clean_estimate):
         jit(helper)
     f8 = nt.float64
     state = nt.Tuple([f8] * 13 + [nt.UniTuple(f8, 4), nt.boolean])

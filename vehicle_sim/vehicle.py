@@ -41,7 +41,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from vehicle_sim import autopilot as ap
 from vehicle_sim import startup
-from vehicle_sim.battery import BatteryState, battery_step, remaining_pct
+from vehicle_sim.battery import BatteryState, battery_step_at_rotors, remaining_pct
 from vehicle_sim.control_period import PeriodConstants
 from vehicle_sim.dynamics import RigidBodyState, at_rest, step_constants
 from vehicle_sim.environment import NO_NOISE, NoiseState, WindState, clean_estimate, estimate, wind_step
@@ -251,10 +251,9 @@ class Vehicle:
             idle = self.frame.rotor_min_rad_s if self.armed else 0.0
             self._rotors = (idle, idle, idle, idle)
             self._throttle = 0.0
-        w1, w2, w3, w4 = truth.rotor_rad_s
-        self._battery = battery_step(self._battery, self._k_thrust * (w1 * w1 + w2 * w2 + w3 * w3 + w4 * w4),
-                                     self._hover_thrust_n, self.armed, p["BATT_CAPACITY"], p["SIM_BATT_VOLTAGE"],
-                                     p["SIM_BATT_RES"], dt)
+        self._battery = battery_step_at_rotors(self._battery, truth.rotor_rad_s, self._k_thrust, self._hover_thrust_n,
+                                               self.armed, p["BATT_CAPACITY"], p["SIM_BATT_VOLTAGE"],
+                                               p["SIM_BATT_RES"], dt)
         if n > 0:
             self.truth = self._integrate(truth, self._rotors, self._step_consts, self.wind_ned_m_s, n)
 
@@ -398,12 +397,12 @@ class Vehicle:
     @property
     def startup_stage(self) -> Stage:
         """How far the start-up has come (vehicle_sim.startup; SIM_EKF_WARMUP_S sets the pace)."""
-        return startup.stage_at(self._steps * self.dt_s, self.params.values["SIM_EKF_WARMUP_S"])
+        return startup.stage_at(self.time_s, self.params.values["SIM_EKF_WARMUP_S"])
 
     @property
     def position_ok(self) -> bool:
         """The EKF has a position estimate ("EKF3 IMU0 is using GPS", SIM_EKF_WARMUP_S after boot)."""
-        return self._steps * self.dt_s >= self.params.values["SIM_EKF_WARMUP_S"]   # time_s, read every tick
+        return self.time_s >= self.params.values["SIM_EKF_WARMUP_S"]
 
     def prearm_failures(self) -> list[str]:
         """Pre-arm check failures in the current mode (ArduCopter's wording, without the
