@@ -135,18 +135,19 @@ async def test_armed_on_the_ground_shows_the_countdown_then_logs_the_auto_disarm
     on_ground(client, 20.0, armed=True)
     app = GroundStationApp(client)
     async with app.run_test(size=SIZE) as pilot:
-        await pilot.pause(0.15)
+        await _next_frame(pilot, app)
         assert app.banner_text == "armed on the ground: auto-disarm in 10 s — take off (t) or disarm (d)"
         assert app.query_one("#banner", Static).display
         on_ground(client, 23.0, armed=True)  # station time runs (sim seconds)
-        await pilot.pause(0.15)
+        await _next_frame(pilot, app)
         assert app.banner_text == "armed on the ground: auto-disarm in 7 s — take off (t) or disarm (d)"
         # the vehicles say so (STATUSTEXT), then their state shows it
         client.events += [Event(t_s=30.0, kind="statustext", text="Auto disarmed", severity=6, sysid=i)
                           for i in (1, 2, 3)]
-        await pilot.pause(0.15)
+        await _next_frame(pilot, app)
         on_ground(client, 30.5, armed=False)
-        await pilot.pause(0.3)
+        await _next_frame(pilot, app)
+        await _next_frame(pilot, app)  # and one more: nothing is logged twice
         assert app.banner_text == "" and not app.query_one("#banner", Static).display
         log = log_text(app)
         assert log.count("vehicles 1, 2, 3 disarmed on the ground (auto-disarm after 10 s)") == 1, log
@@ -187,6 +188,12 @@ async def _until(pilot, predicate, timeout_s: float = 5.0) -> None:
         await pilot.pause(0.05)
 
 
+async def _next_frame(pilot, app) -> None:
+    """Until the app has drawn a frame from what the client holds now (its 10 Hz refresh)."""
+    frames = app.frames
+    await _until(pilot, lambda: app.frames > frames)
+
+
 @pytest.mark.asyncio
 async def test_no_ground_station_says_where_and_retries_then_times_out():
     client = ScriptedClient(0)
@@ -203,7 +210,7 @@ async def test_no_ground_station_says_where_and_retries_then_times_out():
         await _until(pilot, lambda: "(3 s)" in app.banner_text)  # the next UI refresh (10 Hz)
         assert app.banner_text == "no ground station answers at tcp/127.0.0.1:1 — retrying (3 s)"
         client.now += 2.5
-        await pilot.pause(0.3)
+        await _until(pilot, lambda: app.return_value is not None)
     assert app.return_value == QUIT_NO_STATION
 
 
@@ -212,13 +219,13 @@ async def test_station_lost_later_is_said_and_does_not_time_out():
     client = ScriptedClient()
     app = GroundStationApp(client, endpoint="tcp/10.0.0.5:7447", station_timeout_s=1.0)
     async with app.run_test(size=SIZE) as pilot:
-        await pilot.pause(0.15)
+        await _next_frame(pilot, app)
         assert app.banner_text == ""
         client.gcs_alive = False
         client.now += 30.0
-        await pilot.pause(0.15)
+        await _next_frame(pilot, app)
         client.now += 2.0
-        await pilot.pause(0.15)
+        await _next_frame(pilot, app)
         assert app.banner_text == "ground station at tcp/10.0.0.5:7447 lost — retrying (2 s)"
         assert app.is_running  # the timeout is for the first answer only
         await pilot.press("q")  # no station: nothing could be commanded, so no question
