@@ -15,7 +15,7 @@ forged packet could lock a real sender out. The key never appears in a repr.
 
 Every dropped packet is counted twice: in ``stats`` (totals since the codec was made) and in the
 pending drops that ``pop_drops()`` hands to the caller (the link manager turns those into
-rate-limited log lines). Drop kinds are the ``DROP_*`` and ``REJECT_*`` strings below.
+rate-limited log lines). Drop kinds are ``gcs.mavlink.drops.DropKind``s.
 """
 
 from __future__ import annotations
@@ -26,8 +26,9 @@ from typing import TypeAlias
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from gcs.mavlink.drops import SIGNING_REJECTS, DropKind
 from gcs.mavlink.fastdecode import decode_frame
-from mavsign import BAD_SIGNATURE, REPLAY, UNSIGNED, Signing
+from mavsign import Signing
 from mavsign.framing import Framer
 
 GCS_SYSTEM_ID = 255
@@ -45,25 +46,14 @@ _SIGNATURE_LEN = mavlink2.MAVLINK_SIGNATURE_BLOCK_LEN
 _NOT_MESSAGES = (mavlink2.MAVLink_bad_data, mavlink2.MAVLink_unknown)  # what robust parsing makes of bad bytes
 
 
-REJECT_UNSIGNED = UNSIGNED
-REJECT_BAD_SIGNATURE = BAD_SIGNATURE
-REJECT_REPLAY = REPLAY
-
-DROP_BAD_CRC = "bad CRC"
-DROP_BAD_DATA = "bad data"  # bad prefix, bad length, anything else pymavlink calls BAD_DATA
-DROP_UNKNOWN_ID = "unknown message id"  # not in the ardupilotmega dialect: its CRC cannot be checked
-DROP_TRUNCATED = "truncated"  # a datagram that ends inside a packet
-DROP_DECODE_ERROR = "decode error"  # pymavlink raised while parsing (the rest of that chunk is lost)
-
-
 @dataclass(frozen=True)
 class Drop:
     """Packets of one kind dropped since the caller last asked (``PeerCodec.pop_drops``)."""
 
-    kind: str
+    kind: DropKind
     count: int
     detail: str = ""  # about the last one, e.g. pymavlink's reason or the signing reject's message
-    error: BaseException | None = None  # the last exception, for DROP_DECODE_ERROR
+    error: BaseException | None = None  # the last exception, for DropKind.DECODE_ERROR
 
 
 @dataclass
@@ -102,12 +92,12 @@ class PeerCodec:
                  signing: Signing | None = None, link_id: int = 0) -> None:
         self.signing = signing
         self.link_id = link_id
-        self.rejects: list[tuple[str, Message]] = []  # signing rejects since the caller last cleared it
+        self.rejects: list[tuple[DropKind, Message]] = []  # signing rejects since the caller last cleared it
         self._rx = self._new_parser()
         self._tx = mavlink2.MAVLink(None, srcSystem=src_system, srcComponent=src_component)
         self._framer = Framer(src_system, src_component)   # pymavlink's pack, byte for byte, for less
         self.stats = CodecStats()
-        self._drops: dict[str, Drop] = {}
+        self._drops: dict[DropKind, Drop] = {}
 
     @staticmethod
     def _new_parser() -> mavlink2.MAVLink:
@@ -148,7 +138,7 @@ class PeerCodec:
         self._drops.clear()
         return out
 
-    def _drop(self, kind: str, detail: str = "", error: BaseException | None = None) -> None:
+    def _drop(self, kind: DropKind, detail: str = "", error: BaseException | None = None) -> None:
         prev = self._drops.get(kind)
         self._drops[kind] = Drop(kind, 1 if prev is None else prev.count + 1, detail, error)
 
@@ -170,7 +160,7 @@ class PeerCodec:
             # of this chunk is lost but the parser carries on with the next one.
             stats.rx_bad_data += 1
             stats.rx_decode_errors += 1
-            self._drop(DROP_DECODE_ERROR, f"{type(exc).__name__}: {exc}", exc)
+            self._drop(DropKind.DECODE_ERROR, f"{type(exc).__name__}: {exc}", exc)
             self.reset_rx()
             return out
         signing = self.signing
@@ -181,14 +171,15 @@ class PeerCodec:
             if signing is not None:
                 reason = signing.check(msg)
                 if reason is not None:
-                    if reason == REJECT_UNSIGNED:
+                    kind = SIGNING_REJECTS[reason]
+                    if kind is DropKind.UNSIGNED:
                         stats.rx_unsigned += 1
-                    elif reason == REJECT_BAD_SIGNATURE:
+                    elif kind is DropKind.BAD_SIGNATURE:
                         stats.rx_bad_signature += 1
                     else:
                         stats.rx_replayed += 1
-                    self.rejects.append((reason, msg))
-                    self._drop(reason, f"{msg.get_type()} from sysid {msg.get_srcSystem()}")
+                    self.rejects.append((kind, msg))
+                    self._drop(kind, f"{msg.get_type()} from sysid {msg.get_srcSystem()}")
                     continue
             out.append(msg)
         stats.rx_messages += len(out)
@@ -196,7 +187,7 @@ class PeerCodec:
         if datagram and rx.buf and rx.buf_len() > 0:
             stats.rx_bad_data += 1
             stats.rx_truncated += 1
-            self._drop(DROP_TRUNCATED, f"{rx.buf_len()} bytes left at the end of a {len(data)}-byte datagram")
+            self._drop(DropKind.TRUNCATED, f"{rx.buf_len()} bytes left at the end of a {len(data)}-byte datagram")
             self.reset_rx()
         return out
 
@@ -208,12 +199,12 @@ class PeerCodec:
             why = str(getattr(msg, "reason", ""))
             if "CRC" in why:
                 stats.rx_bad_crc += 1
-                self._drop(DROP_BAD_CRC, why)
+                self._drop(DropKind.BAD_CRC, why)
             else:
-                self._drop(DROP_BAD_DATA, why)
+                self._drop(DropKind.BAD_DATA, why)
         else:
             stats.rx_unknown_id += 1
-            self._drop(DROP_UNKNOWN_ID, f"{msg.get_type()} from sysid {msg.get_srcSystem()}")
+            self._drop(DropKind.UNKNOWN_ID, f"{msg.get_type()} from sysid {msg.get_srcSystem()}")
 
     def _frames(self, data: bytes) -> list[Message] | None:
         """A datagram split into its MAVLink 2 frames by their length bytes (a vehicle may pack all

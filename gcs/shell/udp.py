@@ -22,7 +22,8 @@ from collections.abc import Callable
 from typing import Any, Protocol, cast
 
 from gcs.mavlink.codec import Message
-from gcs.mavlink.link import DROP_HANDLER_ERROR, LinkManager, Outgoing, PeerId
+from gcs.mavlink.drops import DropKind, PeerId
+from gcs.mavlink.link import LinkManager, Outgoing
 from gcs.shell.tlog import TlogWriter
 
 logger = logging.getLogger(__name__)
@@ -33,10 +34,6 @@ RCVBUF_BYTES = 4 << 20  # the listener's receive buffer (the kernel caps it at n
 # send ~4000 datagrams/s, ~1 KB of buffer each; the default 208 KB overflowed in a 50 ms stall
 TCP_MAX_BUFFERED_BYTES = 1 << 20  # a peer that stops reading loses our bytes past this, like a datagram
 
-# Drop-log kinds of this shell (the codec's and the link's are in gcs.mavlink).
-DROP_SOCKET_ERROR = "socket error"  # the UDP socket reported an error (e.g. ICMP port unreachable)
-DROP_READ_ERROR = "read error"  # a serial port read failed
-DROP_TICK_ERROR = "tick error"  # LinkManager.tick raised: the timers carry on at the next tick
 TIMER_PEER = "timer"  # the peer id under which tick errors are counted
 UDP_SOCKET_PEER = "udp socket"
 
@@ -191,7 +188,7 @@ class UdpLink(asyncio.DatagramProtocol):
 
     def error_received(self, exc: Exception) -> None:
         # e.g. ICMP port unreachable for a vehicle that is not up yet: counted, rate-limited.
-        self.link.note_drop(UDP_SOCKET_PEER, DROP_SOCKET_ERROR, self.clock(), detail=f"{type(exc).__name__}: {exc}",
+        self.link.note_drop(UDP_SOCKET_PEER, DropKind.SOCKET_ERROR, self.clock(), detail=f"{type(exc).__name__}: {exc}",
                             level=logging.INFO)
 
     def event(self, text: str) -> None:
@@ -209,7 +206,7 @@ class UdpLink(asyncio.DatagramProtocol):
                 if self.on_message_from is not None:
                     self.on_message_from(peer_id, msg)
             except Exception as exc:  # a bug in a callback: the other messages and the link carry on
-                self.link.note_drop(peer_id, DROP_HANDLER_ERROR, now_s, error=exc,
+                self.link.note_drop(peer_id, DropKind.HANDLER_ERROR, now_s, error=exc,
                                     detail=f"{msg.get_type()} from sysid {msg.get_srcSystem()}: "
                                            f"{type(exc).__name__}: {exc}")
         self.flush(self.link.data_to_send())
@@ -249,7 +246,7 @@ class UdpLink(asyncio.DatagramProtocol):
             try:
                 data = conn.recv(4096)
             except OSError as exc:
-                self.link.note_drop(peer_id, DROP_READ_ERROR, self.clock(), detail=f"{type(exc).__name__}: {exc}")
+                self.link.note_drop(peer_id, DropKind.READ_ERROR, self.clock(), detail=f"{type(exc).__name__}: {exc}")
                 return
             if data:
                 self._ingest(peer_id, bytes(data))
@@ -267,7 +264,7 @@ class UdpLink(asyncio.DatagramProtocol):
             try:
                 self.flush(self.link.tick(now_s))
             except Exception as exc:  # a bug in a timer or a callback: the heartbeats must go on
-                self.link.note_drop(TIMER_PEER, DROP_TICK_ERROR, now_s, detail=f"{type(exc).__name__}: {exc}",
+                self.link.note_drop(TIMER_PEER, DropKind.TICK_ERROR, now_s, detail=f"{type(exc).__name__}: {exc}",
                                     error=exc, level=logging.ERROR)
             await asyncio.sleep(tick_s)
 

@@ -1,7 +1,8 @@
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from wire import decode, fake_vehicle, packet
 
-from gcs.mavlink.codec import DROP_BAD_CRC, DROP_TRUNCATED, DROP_UNKNOWN_ID, GCS_COMPONENT_ID, GCS_SYSTEM_ID, PeerCodec
+from gcs.mavlink.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, PeerCodec
+from gcs.mavlink.drops import DropKind
 
 
 def _heartbeat_bytes(sysid: int = 1) -> bytes:
@@ -60,8 +61,8 @@ def test_drops_are_counted_by_kind_and_popped_once():
     s = codec.stats
     assert (s.rx_bad_crc, s.rx_unknown_id, s.rx_bad_data, s.rx_messages) == (2, 1, 3, 0)
     drops = {d.kind: d for d in codec.pop_drops()}
-    assert drops[DROP_BAD_CRC].count == 2 and "CRC" in drops[DROP_BAD_CRC].detail
-    assert drops[DROP_UNKNOWN_ID].count == 1 and drops[DROP_UNKNOWN_ID].detail.startswith("UNKNOWN_")
+    assert drops[DropKind.BAD_CRC].count == 2 and "CRC" in drops[DropKind.BAD_CRC].detail
+    assert drops[DropKind.UNKNOWN_ID].count == 1 and drops[DropKind.UNKNOWN_ID].detail.startswith("UNKNOWN_")
     assert codec.pop_drops() == []
 
 
@@ -70,7 +71,7 @@ def test_a_datagram_cut_short_is_dropped_but_a_stream_waits_for_the_rest():
     udp = PeerCodec()
     assert udp.decode(data[:9], datagram=True) == []
     assert [m.get_type() for m in udp.decode(data, datagram=True)] == ["HEARTBEAT"]  # not joined to the stub
-    assert udp.stats.rx_truncated == 1 and [d.kind for d in udp.pop_drops()] == [DROP_TRUNCATED]
+    assert udp.stats.rx_truncated == 1 and [d.kind for d in udp.pop_drops()] == [DropKind.TRUNCATED]
     tcp = PeerCodec()
     assert tcp.decode(data[:9]) == []
     assert [m.get_type() for m in tcp.decode(data[9:])] == ["HEARTBEAT"]

@@ -4,16 +4,9 @@ from scripted_peer import ArduPilotPeer
 from wire import decode, decode_all, fake_vehicle, heartbeat, of_type, packet
 
 from gcs.mavlink.commands import CommandSpec
-from gcs.mavlink.link import (
-    DEFAULT_STREAMS,
-    DROP_CLAIM,
-    STREAM_OFF,
-    LinkConfig,
-    LinkManager,
-    StreamMethod,
-    StreamSpec,
-    UnknownVehicleError,
-)
+from gcs.mavlink.drops import DropKind
+from gcs.mavlink.link import LinkConfig, LinkManager, UnknownVehicleError
+from gcs.mavlink.streams import DEFAULT_STREAMS, STREAM_OFF, UNUSED_STREAMS, StreamMethod, StreamSpec
 
 GPI = mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
 ATT = mavlink2.MAVLINK_MSG_ID_ATTITUDE
@@ -81,7 +74,7 @@ def test_a_live_vehicle_keeps_its_address_and_moves_only_after_a_silence():
     link.receive("A", heartbeat(v), 0.0)
     # The same sysid from elsewhere while it is alive (a spoofed or relayed HEARTBEAT): dropped.
     assert link.receive("B", heartbeat(v), 1.0) == []
-    assert link.send_to(1, hb).peer_id == "A" and link.drop_log.totals[("B", DROP_CLAIM)] == 1
+    assert link.send_to(1, hb).peer_id == "A" and link.drop_log.totals[("B", DropKind.CLAIM)] == 1
     # Silent at A for longer than the link timeout: B is where it is now.
     assert link.receive("B", heartbeat(v), 1.0 + link.config.heartbeat_timeout_s + 0.1)
     assert link.send_to(1, hb).peer_id == "B"
@@ -360,7 +353,6 @@ def test_a_stream_that_comes_back_is_turned_off_again_but_not_forever(net):
 
 def test_the_station_turns_unused_streams_off_unless_out_stations_get_the_telemetry(tmp_path):
     from gcs.config import load_config
-    from gcs.mavlink.link import UNUSED_STREAMS
     from gcs.shell.station import GroundStation, RunOptions
 
     cfg = load_config()

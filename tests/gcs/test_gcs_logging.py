@@ -18,10 +18,10 @@ from wire import fake_vehicle, free_tcp_port, heartbeat, packet
 import gcs.shell.station as station
 from gcs import cli
 from gcs.logs import QUIET_LIBRARIES, configure_logging, logging_to
-from gcs.mavlink.codec import DROP_BAD_CRC, DROP_TRUNCATED, DROP_UNKNOWN_ID, REJECT_UNSIGNED
 from gcs.mavlink.commands import CommandSpec
-from gcs.mavlink.link import DROP_HANDLER_ERROR, LinkConfig, LinkManager
-from gcs.shell.udp import DROP_TICK_ERROR, TIMER_PEER, UdpLink
+from gcs.mavlink.drops import DropKind
+from gcs.mavlink.link import LinkConfig, LinkManager
+from gcs.shell.udp import TIMER_PEER, UdpLink
 from gcs.tui.__main__ import HeldRecords, tui_main
 from mavsign import key_from_passphrase
 
@@ -60,15 +60,15 @@ def test_a_flood_of_bad_datagrams_gives_one_line_then_one_with_the_count(caplog)
         assert link.receive(PEER, _bad_crc(), i * 0.05, datagram=True) == []
     (first,) = _link_records(caplog)
     assert first.levelno == logging.WARNING
-    assert first.getMessage().startswith(f"{DROP_BAD_CRC}: 1 packet dropped from {PEER!r}")
+    assert first.getMessage().startswith(f"{DropKind.BAD_CRC}: 1 packet dropped from {PEER!r}")
     caplog.clear()
     link.tick(4.99)
     assert _link_records(caplog) == []  # not yet 5 s since the first line
     link.tick(5.0)  # the traffic stopped: the waiting count still comes out
     (second,) = _link_records(caplog)
-    assert f"{DROP_BAD_CRC}: 99 packets dropped from {PEER!r} in the last 5.0 s" in second.getMessage()
+    assert f"{DropKind.BAD_CRC}: 99 packets dropped from {PEER!r} in the last 5.0 s" in second.getMessage()
     assert "invalid MAVLink CRC" in second.getMessage()
-    assert link.drop_log.totals[(PEER, DROP_BAD_CRC)] == 100
+    assert link.drop_log.totals[(PEER, DropKind.BAD_CRC)] == 100
     assert link.codec(PEER).stats.rx_bad_crc == 100 and link.codec(PEER).stats.rx_bad_data == 100
     caplog.clear()
     link.tick(60.0)
@@ -86,11 +86,12 @@ def test_lines_are_per_peer_and_kind(caplog):
         link.receive("B", _bad_crc(), t, datagram=True)
         link.receive(PEER, bytes(unknown), t, datagram=True)
         link.receive(PEER, heartbeat(v)[:9], t, datagram=True)  # cut short
-    kinds = {(r.getMessage().split(":")[0], r.args[2]) for r in _link_records(caplog)}  # args: kind, what, peer
-    assert kinds == {(DROP_BAD_CRC, PEER), (DROP_BAD_CRC, "B"), (DROP_UNKNOWN_ID, PEER), (DROP_TRUNCATED, PEER)}
+    kinds = {(r.args[0], r.args[2]) for r in _link_records(caplog)}  # args: kind, what, peer
+    assert kinds == {(DropKind.BAD_CRC, PEER), (DropKind.BAD_CRC, "B"), (DropKind.UNKNOWN_ID, PEER),
+                     (DropKind.TRUNCATED, PEER)}
     assert len(_link_records(caplog)) == 4  # three of each, one line each
-    levels = {r.getMessage().split(":")[0]: r.levelno for r in _link_records(caplog)}
-    assert levels[DROP_UNKNOWN_ID] == logging.INFO  # maybe another dialect's message, not an error
+    levels = {r.args[0]: r.levelno for r in _link_records(caplog)}
+    assert levels[DropKind.UNKNOWN_ID] == logging.INFO  # maybe another dialect's message, not an error
     # A truncated datagram does not swallow the next one: its packet still decodes.
     assert [m.get_type() for m in link.receive(PEER, heartbeat(v), 0.3, datagram=True)] == ["HEARTBEAT"]
 
@@ -104,10 +105,10 @@ def test_signing_rejects_are_rate_limited_and_still_warned_once(caplog):
     (warning,) = link.pop_warnings()  # the operator's line, once per peer and kind
     assert "unsigned" in warning
     (line,) = _link_records(caplog)
-    assert line.getMessage().startswith(f"{REJECT_UNSIGNED}: 1 packet dropped")
+    assert line.getMessage().startswith(f"{DropKind.UNSIGNED}: 1 packet dropped")
     link.tick(6.0)
     assert "49 packets dropped" in _link_records(caplog)[-1].getMessage()
-    assert link.drop_log.totals[(PEER, REJECT_UNSIGNED)] == 50
+    assert link.drop_log.totals[(PEER, DropKind.UNSIGNED)] == 50
 
 
 # -- failing handlers -----------------------------------------------------------------------------
@@ -129,9 +130,9 @@ def test_a_link_handler_exception_is_logged_and_counted_not_raised(caplog):
     assert "ATTITUDE" in link.vehicle(1).latest  # the messages after the failing one were handled
     (line,) = _link_records(caplog)
     assert line.levelno == logging.ERROR and line.exc_info is None  # traceback only at DEBUG
-    assert line.getMessage().startswith(f"{DROP_HANDLER_ERROR}: 1 failure on {PEER!r}")
+    assert line.getMessage().startswith(f"{DropKind.HANDLER_ERROR}: 1 failure on {PEER!r}")
     assert "TIMESYNC from sysid 1: ZeroDivisionError: bug in the handler" in line.getMessage()
-    assert link.drop_log.totals[(PEER, DROP_HANDLER_ERROR)] == 3
+    assert link.drop_log.totals[(PEER, DropKind.HANDLER_ERROR)] == 3
 
 
 def test_with_debug_the_handler_line_carries_the_traceback(caplog):
@@ -177,7 +178,7 @@ def test_udp_shell_counts_a_raising_on_message_and_carries_on(caplog):
         now[0] = i * 0.1
         udp.datagram_received(heartbeat(v) + packet(v, v.attitude_encode(1, 0, 0, 0, 0, 0, 0)), PEER)
     assert got == ["ATTITUDE"] * 20
-    assert link.drop_log.totals[(PEER, DROP_HANDLER_ERROR)] == 20
+    assert link.drop_log.totals[(PEER, DropKind.HANDLER_ERROR)] == 20
     (line,) = _link_records(caplog)
     assert "HEARTBEAT from sysid 1: KeyError" in line.getMessage()
 
@@ -197,7 +198,7 @@ def test_udp_ticker_survives_a_failing_tick(caplog):
     for _ in range(5):  # asyncio.sleep(0) only yields: the coroutine runs without a loop
         ticker.send(None)
     ticker.close()
-    assert link.ticks == 5 and link.drop_log.totals[(TIMER_PEER, DROP_TICK_ERROR)] == 5
+    assert link.ticks == 5 and link.drop_log.totals[(TIMER_PEER, DropKind.TICK_ERROR)] == 5
     (line,) = _link_records(caplog)  # one line for all of them (fake clock: the same 5 s)
     assert line.levelno == logging.ERROR and "RuntimeError: timer bug" in line.getMessage()
 
