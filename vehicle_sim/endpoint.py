@@ -33,8 +33,9 @@ turns signing off, any other key (and timestamp) applies to every peer at once.
 The vehicle is anything with the :class:`EndpointVehicle` protocol's methods (what the endpoint
 needs of it, no more); :class:`~vehicle_sim.vehicle.Vehicle` is one.
 
-Behaviour follows shared/reference/mavlink-autopilots.md §1, §2 and §7; the two dispatch
-tables below (messages, commands) are the whole of it.
+Behaviour follows shared/reference/mavlink-autopilots.md §1, §2 and §7; the message dispatch
+table below and the command table (:mod:`vehicle_sim.commands`) are the whole of it; the
+mission protocol and FTP are answered by :mod:`vehicle_sim.missionproto`.
 """
 
 from __future__ import annotations
@@ -52,15 +53,15 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from mavsign import BAD_SIGNATURE, KEY_LEN, UNSIGNED, Signing
 from mavsign.framing import Framer
-from vehicle_sim import messages
+from vehicle_sim import messages, missionproto
 from vehicle_sim.autopilot import Estimate
+from vehicle_sim.commands import Command, CommandedVehicle, CommandSet, RecentCommands
 from vehicle_sim.messages import BUILDERS, Builder, Context, Message
-from vehicle_sim.modes import Mode
 from vehicle_sim.paramproto import ALL_PEERS, ParamProtocol
 from vehicle_sim.params import ParamStore
 from vehicle_sim.ratelog import RateLimitedLog
 from vehicle_sim.setpoint import GuidedCommand, Stop, decode_local_ned
-from vehicle_sim.streams import EPS_S, StreamSchedule, group_rates_from_params, interval_from_request_us
+from vehicle_sim.streams import EPS_S, StreamSchedule, group_rates_from_params
 from vehicle_sim.telemetry import Telemetry
 
 logger = logging.getLogger(__name__)
@@ -70,17 +71,9 @@ Addr = Hashable
 Outgoing = list[tuple[bytes, Addr]]
 
 COMPONENT_ID = M.MAV_COMP_ID_AUTOPILOT1
-FORCE_ARM = 2989            # ARM_DISARM param2: arm without checks
-FORCE_ARM_DISARM = 21196    # ARM_DISARM param2: arm or disarm (also in flight) without checks
-RETRY_WINDOW_S = 5.0        # a retry (confirmation > 0) of the same command within this re-ACKs
 MAX_LEARNED_PEERS = 16
 MAX_STRANGER_PARSERS = 64
 MAX_CHANNEL = 3
-
-# FTP (FILE_TRANSFER_PROTOCOL payload): header offsets and the opcodes we answer.
-FTP_HEADER = struct.Struct("<HBBBBBxI")   # seq, session, opcode, size, req_opcode, burst_complete, offset
-FTP_PAYLOAD_LEN = 251
-FTP_FILE_OPCODES = frozenset({M.MAV_FTP_OPCODE_OPENFILERO, M.MAV_FTP_OPCODE_LISTDIRECTORY})
 
 # Messages that are never answered (no ACK, no reply, no STATUSTEXT of their own): the process
 # loop may handle them at its next wake-up, at the sim time they arrived (pacer.Runner).
@@ -88,16 +81,13 @@ DEFERRABLE = frozenset({M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED, M.MAVLIN
                         M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_FOLLOW_TARGET})
 SIGNATURE_LEN = 13
 
-# Commands that change the vehicle's state: a retry is answered from the cache, not re-run.
-STATEFUL_COMMANDS = frozenset({M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_NAV_TAKEOFF,
-                               M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_CMD_NAV_LOITER_UNLIM})
-
 
 @runtime_checkable
-class EndpointVehicle(Protocol):
+class EndpointVehicle(CommandedVehicle, Protocol):
     """What the endpoint needs of a vehicle: its parameters, a telemetry snapshot (and the state
     estimate alone, for setpoints relative to the vehicle), its queued STATUSTEXTs, and the
-    commands a ground station can give (results are MAV_RESULT_*)."""
+    commands a ground station can give (:class:`~vehicle_sim.commands.CommandedVehicle`: arm,
+    disarm, set_mode, takeoff; results are MAV_RESULT_*)."""
 
     @property
     def params(self) -> ParamStore: ...
@@ -113,14 +103,6 @@ class EndpointVehicle(Protocol):
     def pop_status_texts(self) -> list[tuple[int, str]]: ...
 
     def gcs_heartbeat(self, sysid: int) -> None: ...
-
-    def arm(self, force: bool = False) -> int: ...
-
-    def disarm(self, force: bool = False) -> int: ...
-
-    def set_mode(self, mode: int) -> int: ...
-
-    def takeoff(self, alt_rel_m: float) -> int: ...
 
     def guided_setpoint(self, cmd: GuidedCommand | Stop) -> None: ...
 
@@ -197,31 +179,14 @@ class Peer:
     last_rx_s: float = -math.inf
 
 
-@dataclass(frozen=True, slots=True)
-class Command:
-    """COMMAND_LONG and COMMAND_INT in one shape. For COMMAND_INT, params[4:6] are x, y
-    (as floats of the int32 fields) and params[6] is z; ``frame`` is None for COMMAND_LONG."""
-
-    command: int
-    params: tuple[float, float, float, float, float, float, float]
-    frame: int | None
-    confirmation: int
-    src_system: int
-    src_component: int
-
-    def key(self) -> tuple[object, ...]:
-        # NaN-safe identity of the parameters (NaN means "unused" for PX4-style senders).
-        return (self.command, self.frame, tuple(None if math.isnan(p) else p for p in self.params))
-
-
-Reply = tuple[int, list[Message]]   # (MAV_RESULT, messages to send to the asker after the ACK)
-
-
 class Endpoint:
     # What a personality (vehicle_sim.px4.endpoint) replaces: the message builders, the
-    # parameter protocol, how STATUSTEXT is framed and each channel's default streams.
+    # parameter protocol, the command handlers, whether home is mission item 0, how STATUSTEXT
+    # is framed and each channel's default streams.
     builders: dict[int, Builder] = BUILDERS
     param_protocol: Callable[[ParamStore], ParamProtocol] = ParamProtocol
+    command_set: type[CommandSet] = CommandSet
+    home_is_mission_item = True
 
     def __init__(self, vehicle: EndpointVehicle, sysid: int, outputs: Iterable[Addr] = (),
                  unix_epoch_s: float | None = None, signing: Signing | None = None,
@@ -244,7 +209,8 @@ class Endpoint:
         self._strangers: OrderedDict[Addr, mavlink2.MAVLink] = OrderedDict()
         self._learned = 0
         self._out: list[tuple[Message, Peer | None]] = []
-        self._recent: dict[tuple[int, int, int], tuple[tuple[object, ...], int, float]] = {}
+        self._recent = RecentCommands()
+        self._commands = self.command_set(vehicle, self._build, self._builders)
         self._home_announced = False
         for addr in outputs:
             self._add_peer(addr, channel=0, configured=True)
@@ -261,31 +227,13 @@ class Endpoint:
             M.MAVLINK_MSG_ID_REQUEST_DATA_STREAM: self._on_request_data_stream,
             M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
             M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: self._on_ftp,
-            M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: self._on_mission_request_list,
-            M.MAVLINK_MSG_ID_MISSION_REQUEST_INT: self._on_mission_request_int,
-            M.MAVLINK_MSG_ID_MISSION_REQUEST: self._on_mission_request,
-            M.MAVLINK_MSG_ID_MISSION_COUNT: self._on_mission_count,
-            M.MAVLINK_MSG_ID_MISSION_CLEAR_ALL: self._on_mission_clear_all,
             M.MAVLINK_MSG_ID_MISSION_ACK: self._ignore,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION_REQUEST: self._on_autopilot_version_request,
             M.MAVLINK_MSG_ID_SETUP_SIGNING: self._on_setup_signing,
             M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._on_global_position_int,
             M.MAVLINK_MSG_ID_FOLLOW_TARGET: self._on_follow_target,
         }
-        self._commands: dict[int, Callable[[Command, Peer, float], Reply]] = {
-            M.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm_disarm,
-            M.MAV_CMD_DO_SET_MODE: self._cmd_do_set_mode,
-            M.MAV_CMD_NAV_TAKEOFF: self._cmd_nav_takeoff,
-            M.MAV_CMD_NAV_LAND: self._mode_command(Mode.LAND),
-            M.MAV_CMD_NAV_RETURN_TO_LAUNCH: self._mode_command(Mode.RTL),
-            M.MAV_CMD_NAV_LOITER_UNLIM: self._mode_command(Mode.LOITER),
-            M.MAV_CMD_REQUEST_MESSAGE: self._cmd_request_message,
-            M.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_set_message_interval,
-            M.MAV_CMD_GET_MESSAGE_INTERVAL: self._cmd_get_message_interval,
-            M.MAV_CMD_GET_HOME_POSITION: self._cmd_get_home_position,
-            M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._cmd_request_autopilot_capabilities,
-            M.MAV_CMD_REQUEST_PROTOCOL_VERSION: self._cmd_failed,   # as ArduPilot: no PROTOCOL_VERSION
-        }
+        self._messages.update(dict.fromkeys(missionproto.MISSION_REQUESTS, self._on_mission))
 
     # ================================================================== public API
     @property
@@ -549,55 +497,13 @@ class Endpoint:
             self._reply(M.MAVLink_timesync_message(int(now_s * 1e9), msg.ts1), peer)
 
     def _on_ftp(self, msg: Message, peer: Peer, now_s: float) -> None:
-        seq, session, opcode, _size, _req, _burst, _offset = FTP_HEADER.unpack_from(bytes(msg.payload))
-        if opcode in (M.MAV_FTP_OPCODE_ACK, M.MAV_FTP_OPCODE_NAK):
-            return  # replies are never answered
-        error = M.MAV_FTP_ERR_FILENOTFOUND if opcode in FTP_FILE_OPCODES else M.MAV_FTP_ERR_UNKNOWNCOMMAND
-        payload = bytearray(FTP_PAYLOAD_LEN)
-        FTP_HEADER.pack_into(payload, 0, (seq + 1) & 0xFFFF, session, M.MAV_FTP_OPCODE_NAK, 1, opcode, 0, 0)
-        payload[FTP_HEADER.size] = error
-        self._reply(M.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(), msg.get_srcComponent(),
-                                                             list(payload)), peer)
+        reply = missionproto.ftp_answer(msg)
+        if reply is not None:
+            self._reply(reply, peer)
 
-    # --- mission protocol: home is item 0 of the mission; fence and rally are empty ------
-    def _mission_count(self, mission_type: int) -> int:
-        return 1 if mission_type == M.MAV_MISSION_TYPE_MISSION else 0
-
-    def _on_mission_request_list(self, msg: Message, peer: Peer, now_s: float) -> None:
-        self._reply(M.MAVLink_mission_count_message(msg.get_srcSystem(), msg.get_srcComponent(),
-                                                    self._mission_count(msg.mission_type), msg.mission_type), peer)
-
-    def _mission_item(self, msg: Message, peer: Peer, as_int: bool) -> None:
-        src, comp = msg.get_srcSystem(), msg.get_srcComponent()
-        if msg.seq >= self._mission_count(msg.mission_type):
-            self._reply(M.MAVLink_mission_ack_message(src, comp, M.MAV_MISSION_INVALID_SEQUENCE, msg.mission_type),
-                        peer)
-            return
-        home = self.vehicle.telemetry().home
-        args = (src, comp, 0, M.MAV_FRAME_GLOBAL, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 0.0, 0.0, 0.0)
-        if as_int:
-            item = M.MAVLink_mission_item_int_message(*args, round(home.lat_deg * 1e7), round(home.lon_deg * 1e7),
-                                                      home.alt_msl_m, msg.mission_type)
-        else:
-            item = M.MAVLink_mission_item_message(*args, home.lat_deg, home.lon_deg, home.alt_msl_m,
-                                                  msg.mission_type)
-        self._reply(item, peer)
-
-    def _on_mission_request_int(self, msg: Message, peer: Peer, now_s: float) -> None:
-        self._mission_item(msg, peer, as_int=True)
-
-    def _on_mission_request(self, msg: Message, peer: Peer, now_s: float) -> None:
-        self._mission_item(msg, peer, as_int=False)
-
-    def _on_mission_count(self, msg: Message, peer: Peer, now_s: float) -> None:
-        # Uploads: a count of 0 clears (accepted); real missions are not simulated.
-        result = M.MAV_MISSION_ACCEPTED if msg.count == 0 else M.MAV_MISSION_UNSUPPORTED
-        self._reply(M.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(), result,
-                                                  msg.mission_type), peer)
-
-    def _on_mission_clear_all(self, msg: Message, peer: Peer, now_s: float) -> None:
-        self._reply(M.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(), M.MAV_MISSION_ACCEPTED,
-                                                  msg.mission_type), peer)
+    def _on_mission(self, msg: Message, peer: Peer, now_s: float) -> None:
+        home = (lambda: self.vehicle.telemetry().home) if self.home_is_mission_item else None
+        self._reply(missionproto.answer(msg, home), peer)
 
     def _on_autopilot_version_request(self, msg: Message, peer: Peer, now_s: float) -> None:
         self._reply(self._build(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, now_s), peer)
@@ -619,105 +525,32 @@ class Endpoint:
 
     # ================================================================== commands
     def _on_command_long(self, msg: Message, peer: Peer, now_s: float) -> None:
-        self._run_command(Command(msg.command, (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5,
-                                                msg.param6, msg.param7), None, msg.confirmation,
-                                  msg.get_srcSystem(), msg.get_srcComponent()), peer, now_s)
+        self._run_command(Command.from_long(msg), peer, now_s)
 
     def _on_command_int(self, msg: Message, peer: Peer, now_s: float) -> None:
-        self._run_command(Command(msg.command, (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x),
-                                                float(msg.y), msg.z), msg.frame, 0,
-                                  msg.get_srcSystem(), msg.get_srcComponent()), peer, now_s)
+        self._run_command(Command.from_int(msg), peer, now_s)
 
     def _run_command(self, cmd: Command, peer: Peer, now_s: float) -> None:
         """Exactly one COMMAND_ACK per command, to the sender; retries are idempotent."""
         self.stats.commands += 1
-        key = (cmd.src_system, cmd.src_component, cmd.command)
-        recent = self._recent.get(key)
         followups: list[Message] = []
-        if (cmd.command in STATEFUL_COMMANDS and cmd.confirmation > 0 and recent is not None
-                and recent[0] == cmd.key() and now_s - recent[2] <= RETRY_WINDOW_S):
+        retried = self._recent.retried(cmd, now_s)
+        if retried is not None:
             self.stats.command_retries += 1
-            result = recent[1]
+            result = retried
         else:
-            handler = self._commands.get(cmd.command)
-            if handler is None:
-                result = M.MAV_RESULT_UNSUPPORTED
-            else:
-                try:
-                    result, followups = handler(cmd, peer, now_s)
-                except Exception as e:
-                    self._handler_failed(f"command {cmd.command}", peer, e)
-                    result, followups = M.MAV_RESULT_FAILED, []
-            if cmd.command in STATEFUL_COMMANDS:
-                self._recent[key] = (cmd.key(), result, now_s)
+            try:
+                result, followups = self._commands.handle(cmd, peer.schedule, now_s)
+            except Exception as e:
+                self._handler_failed(f"command {cmd.command}", peer, e)
+                result, followups = M.MAV_RESULT_FAILED, []
+            self._recent.remember(cmd, result, now_s)
         # What the command made the vehicle say (e.g. "Arm: Need Position Estimate") goes out just
         # before its COMMAND_ACK, so that a ground station has the reason when the ACK arrives.
         self._queue_status_texts()
         self._reply(M.MAVLink_command_ack_message(cmd.command, result, 0, 0, cmd.src_system, cmd.src_component), peer)
         for msg in followups:
             self._reply(msg, peer)
-
-    def _cmd_failed(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
-        return M.MAV_RESULT_FAILED, []
-
-    def _cmd_arm_disarm(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
-        p1, p2 = cmd.params[0], cmd.params[1]
-        if p1 == 1:
-            return self.vehicle.arm(force=p2 in (FORCE_ARM, FORCE_ARM_DISARM)), []
-        if p1 == 0:
-            return self.vehicle.disarm(force=p2 == FORCE_ARM_DISARM), []
-        return M.MAV_RESULT_UNSUPPORTED, []
-
-    def _cmd_do_set_mode(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
-        base_mode, custom_mode = cmd.params[0], cmd.params[1]
-        if not (math.isfinite(base_mode) and math.isfinite(custom_mode)) or custom_mode < 0:
-            return M.MAV_RESULT_DENIED, []
-        if not int(base_mode) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            return M.MAV_RESULT_DENIED, []
-        return self.vehicle.set_mode(int(custom_mode)), []
-
-    def _cmd_nav_takeoff(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
-        # COMMAND_LONG is read as COMMAND_INT in GLOBAL_RELATIVE_ALT; param7/z = m above home.
-        if cmd.frame is not None and cmd.frame != M.MAV_FRAME_GLOBAL_RELATIVE_ALT:
-            return M.MAV_RESULT_DENIED, []
-        alt_m = cmd.params[6]
-        if not math.isfinite(alt_m):
-            return M.MAV_RESULT_DENIED, []
-        return self.vehicle.takeoff(alt_m), []
-
-    def _mode_command(self, mode: Mode) -> Callable[[Command, Peer, float], Reply]:
-        def handler(cmd: Command, peer: Peer, now_s: float) -> Reply:
-            ok = self.vehicle.set_mode(mode) == M.MAV_RESULT_ACCEPTED
-            return (M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_FAILED), []
-        return handler
-
-    def _message_id(self, value: float) -> int | None:
-        if not math.isfinite(value) or value < 0 or value != int(value):
-            return None
-        return int(value)
-
-    def _cmd_request_message(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
-        msg_id = self._message_id(cmd.params[0])
-        if msg_id not in self._builders:
-            return M.MAV_RESULT_FAILED, []
-        msg = self._build(msg_id, now_s)
-        return M.MAV_RESULT_ACCEPTED, [msg] if msg is not None else []
-
-    def _cmd_set_message_interval(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
-        msg_id = self._message_id(cmd.params[0])
-        interval_us = cmd.params[1]
-        if msg_id not in self._builders or cmd.params[2] != 0 or not math.isfinite(interval_us):
-            return M.MAV_RESULT_DENIED, []
-        peer.schedule.set_interval(msg_id, interval_from_request_us(interval_us), now_s)
-        return M.MAV_RESULT_ACCEPTED, []
-
-    def _cmd_get_message_interval(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
-        msg_id = self._message_id(cmd.params[0])
-        if msg_id not in self._builders:
-            return M.MAV_RESULT_DENIED, []
-        interval_s = peer.schedule.interval_s(msg_id)
-        interval_us = -1 if interval_s == math.inf else round(interval_s * 1e6)
-        return M.MAV_RESULT_ACCEPTED, [M.MAVLink_message_interval_message(msg_id, interval_us)]
 
     def _queue_status_texts(self) -> None:
         for severity, text in self.vehicle.pop_status_texts():
@@ -734,14 +567,3 @@ class Endpoint:
         self._home_announced = True
         self._out.append((home, ALL_PEERS))
         self._out.append((self._build(M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, now_s), ALL_PEERS))
-
-    def _cmd_get_home_position(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
-        if self._build(M.MAVLINK_MSG_ID_HOME_POSITION, now_s) is None:
-            return M.MAV_RESULT_FAILED, []   # ArduPilot: no home yet
-        return M.MAV_RESULT_ACCEPTED, [self._build(M.MAVLINK_MSG_ID_HOME_POSITION, now_s),
-                                       self._build(M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, now_s)]
-
-    def _cmd_request_autopilot_capabilities(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
-        if cmd.params[0] != 1:   # ArduPilot: param1 must be 1, else FAILED
-            return M.MAV_RESULT_FAILED, []
-        return M.MAV_RESULT_ACCEPTED, [self._build(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, now_s)]

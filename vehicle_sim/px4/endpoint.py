@@ -6,12 +6,9 @@ commands):
 - nothing is sent or heard before PX4's MAVLink module starts (:mod:`vehicle_sim.px4.startup`);
 - default streams are MAVLINK_MODE_NORMAL's rates (no SRn_* groups, REQUEST_DATA_STREAM is ignored;
   SET_MESSAGE_INTERVAL as usual);
-- commands: ARM_DISARM (checks run even when forced; disarm in the air only with 21196),
-  DO_SET_MODE with main mode in param2 and sub mode in param3 (two ACKs: ACCEPTED at once, then
-  the commander's result), NAV_TAKEOFF with param7 AMSL,
-  NAV_LAND, NAV_RETURN_TO_LAUNCH; refusals are TEMPORARILY_REJECTED with PX4's STATUSTEXT;
-  REQUEST_PROTOCOL_VERSION is answered; NAV_LOITER_UNLIM is not a commander command (UNSUPPORTED);
-  SET_MESSAGE_INTERVAL for a message it cannot send: FAILED (measured: EKF_STATUS_REPORT);
+- commands: the commander's handlers (:mod:`vehicle_sim.px4.commands`); refusals are
+  TEMPORARILY_REJECTED with PX4's STATUSTEXT; DO_SET_MODE is ACKed twice (ACCEPTED at once, then
+  the commander's result);
 - COM_ARM_AUTH_REQ = 1 (no authorizer): each ARM answered TEMPORARILY_REJECTED 2 × COM_ARM_AUTH_TO
   later, one after the other, with "Arm auth: No response" (as measured);
 - SET_POSITION_TARGET_LOCAL_NED: LOCAL_NED and BODY_NED only (else "SET_POSITION_TARGET_LOCAL_NED
@@ -32,18 +29,19 @@ from collections.abc import Hashable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from vehicle_sim.endpoint import FORCE_ARM_DISARM, Command, Endpoint, Outgoing, Peer, Reply
+from vehicle_sim.commands import Command
+from vehicle_sim.endpoint import Endpoint, Outgoing, Peer
 from vehicle_sim.messages import Message
 from vehicle_sim.paramproto import INDEX_NONE, ParamProtocol
 from vehicle_sim.params import INT32
 from vehicle_sim.px4 import messages as px4_messages
+from vehicle_sim.px4.commands import Px4CommandSet
 from vehicle_sim.px4.startup import Stage
 from vehicle_sim.px4.vehicle import Px4Vehicle
 from vehicle_sim.setpoint import ACC_BITS, FORCE_SET, POS_BITS, VEL_BITS, decode_local_ned
 from vehicle_sim.streams import StreamSchedule
 
 M = mavlink2
-MISSION_PLANNER_COMPONENT = M.MAV_COMP_ID_MISSIONPLANNER   # printRejectMode speaks only to this one
 STATUSTEXT_MAX_AGE_S = 5.0
 DENIED = "Arming denied: Resolve system health failures first"
 GCS_TIMEOUT_S = 5.0   # without a GCS HEARTBEAT for this long, texts are held (and dropped after 5 s)
@@ -102,6 +100,8 @@ class Px4ParamProtocol(ParamProtocol):
 class Px4Endpoint(Endpoint):
     builders = px4_messages.BUILDERS
     param_protocol = Px4ParamProtocol
+    command_set = Px4CommandSet
+    home_is_mission_item = False   # PX4 has no home item 0: an empty mission
 
     def __init__(self, vehicle: Px4Vehicle, sysid: int, **kw: object) -> None:
         super().__init__(vehicle, sysid, **kw)  # type: ignore[arg-type]
@@ -111,15 +111,6 @@ class Px4Endpoint(Endpoint):
         self._gcs_heard_s = -math.inf   # is_gcs_connected: a GCS HEARTBEAT within GCS_TIMEOUT_S
         self._scheduled: list[tuple[float, Message | None, tuple[int, str] | None, Peer]] = []
         self._arm_busy_until_s = -math.inf
-        self._commands.pop(M.MAV_CMD_NAV_LOITER_UNLIM, None)
-        self._commands.update({
-            M.MAV_CMD_COMPONENT_ARM_DISARM: self._px4_arm_disarm,
-            M.MAV_CMD_DO_SET_MODE: self._px4_set_mode,
-            M.MAV_CMD_NAV_TAKEOFF: self._px4_takeoff,
-            M.MAV_CMD_NAV_LAND: lambda c, p, t: (self.px4.land(), []),
-            M.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda c, p, t: (self.px4.return_to_launch(), []),
-            M.MAV_CMD_REQUEST_PROTOCOL_VERSION: self._px4_protocol_version,
-        })
         self._messages[M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED] = self._px4_setpoint
         del self._messages[M.MAVLINK_MSG_ID_REQUEST_DATA_STREAM]   # PX4 has no stream groups: ignored
 
@@ -170,9 +161,6 @@ class Px4Endpoint(Endpoint):
 
     def _statustext(self, severity: int, text: str) -> Message:
         return self._texts.messages(severity, text)[0]
-
-    def _mission_count(self, mission_type: int) -> int:
-        return 0
 
     def _on_heartbeat(self, msg: Message, peer: Peer, now_s: float) -> None:
         if msg.type == M.MAV_TYPE_GCS:
@@ -232,37 +220,3 @@ class Px4Endpoint(Endpoint):
             self._reply(M.MAVLink_command_ack_message(cmd.command, M.MAV_RESULT_ACCEPTED, 0, 0, cmd.src_system,
                                                       cmd.src_component), peer)
         super()._run_command(cmd, peer, now_s)
-
-    def _cmd_set_message_interval(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
-        result, out = super()._cmd_set_message_interval(cmd, peer, now_s)
-        return (M.MAV_RESULT_FAILED if result == M.MAV_RESULT_DENIED else result), out   # PX4: FAILED
-
-    def _px4_arm_disarm(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
-        p1, p2 = cmd.params[0], cmd.params[1]
-        action = round(p1) if math.isfinite(p1) else -1
-        if action == 1:
-            return self.px4.arm(), []
-        if action == 0:
-            return self.px4.disarm(force=math.isfinite(p2) and round(p2) == FORCE_ARM_DISARM), []
-        self.px4._say(M.MAV_SEVERITY_CRITICAL, f"Unsupported ARM_DISARM param: {p1:.3f}")
-        return M.MAV_RESULT_UNSUPPORTED, []
-
-    def _px4_set_mode(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
-        base, main, sub = (int(x) & 0xFF if math.isfinite(x) else 0 for x in cmd.params[:3])
-        announce = cmd.src_component == MISSION_PLANNER_COMPONENT
-        if base & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            return self.px4.set_px4_mode(main, sub, announce), []
-        # Base mode only (Commander::handle_command): AUTO → Mission, manual flags → stick modes.
-        if base & M.MAV_MODE_FLAG_AUTO_ENABLED:
-            return self.px4.set_px4_mode(4, 4, announce), []
-        if base & M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED:
-            main = 3 if base & M.MAV_MODE_FLAG_GUIDED_ENABLED else 7 if base & M.MAV_MODE_FLAG_STABILIZE_ENABLED else 1
-            return self.px4.set_px4_mode(main, 0, announce), []
-        self.px4._say(M.MAV_SEVERITY_CRITICAL, "Unsupported base mode")
-        return M.MAV_RESULT_TEMPORARILY_REJECTED, []
-
-    def _px4_takeoff(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
-        return self.px4.takeoff_amsl(cmd.params[6]), []
-
-    def _px4_protocol_version(self, cmd: Command, peer: Peer, now_s: float) -> Reply:
-        return M.MAV_RESULT_ACCEPTED, [M.MAVLink_protocol_version_message(200, 100, 200, [0] * 8, [0] * 8)]
