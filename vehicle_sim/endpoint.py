@@ -44,9 +44,8 @@ import logging
 import math
 import struct
 import time
-from collections import OrderedDict
-from collections.abc import Callable, Hashable, Iterable
-from dataclasses import dataclass, field, fields
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, fields
 from typing import Protocol, runtime_checkable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -59,6 +58,7 @@ from vehicle_sim.commands import Command, CommandedVehicle, CommandSet, RecentCo
 from vehicle_sim.messages import BUILDERS, Builder, Context, Message
 from vehicle_sim.paramproto import ALL_PEERS, ParamProtocol
 from vehicle_sim.params import ParamStore
+from vehicle_sim.peers import Addr, Peer, Peers
 from vehicle_sim.ratelog import RateLimitedLog
 from vehicle_sim.setpoint import GuidedCommand, Stop, decode_local_ned
 from vehicle_sim.streams import EPS_S, StreamSchedule, group_rates_from_params
@@ -67,13 +67,9 @@ from vehicle_sim.telemetry import Telemetry
 logger = logging.getLogger(__name__)
 
 M = mavlink2
-Addr = Hashable
 Outgoing = list[tuple[bytes, Addr]]
 
 COMPONENT_ID = M.MAV_COMP_ID_AUTOPILOT1
-MAX_LEARNED_PEERS = 16
-MAX_STRANGER_PARSERS = 64
-MAX_CHANNEL = 3
 
 # Messages that are never answered (no ACK, no reply, no STATUSTEXT of their own): the process
 # loop may handle them at its next wake-up, at the sim time they arrived (pacer.Runner).
@@ -134,12 +130,6 @@ class EndpointStats:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-def _new_parser() -> mavlink2.MAVLink:
-    p = mavlink2.MAVLink(None)
-    p.robust_parsing = True
-    return p
-
-
 def _drop_partial(parser: mavlink2.MAVLink) -> bool:
     """Discard bytes of an incomplete packet (UDP: a packet never spans datagrams)."""
     partial: bool = parser.buf_len() > 0
@@ -168,17 +158,6 @@ def _one_frame(data: bytes) -> bool:
                                                or not data[2] & ~mavlink2.MAVLINK_IFLAG_SIGNED)
 
 
-@dataclass(slots=True)
-class Peer:
-    addr: Addr
-    channel: int
-    configured: bool
-    schedule: StreamSchedule
-    parser: mavlink2.MAVLink = field(default_factory=_new_parser)
-    seq: int = 0
-    last_rx_s: float = -math.inf
-
-
 class Endpoint:
     # What a personality (vehicle_sim.px4.endpoint) replaces: the message builders, the
     # parameter protocol, the command handlers, whether home is mission item 0, how STATUSTEXT
@@ -205,15 +184,13 @@ class Endpoint:
         self._builders: dict[int, Builder] = self.builders
         self._paramproto = self.param_protocol(self.params)
         self._params_version = self.params.version
-        self._peers: dict[Addr, Peer] = {}
-        self._strangers: OrderedDict[Addr, mavlink2.MAVLink] = OrderedDict()
-        self._learned = 0
+        self._peers = Peers(self._new_schedule, self._paramproto.forget)
         self._out: list[tuple[Message, Peer | None]] = []
         self._recent = RecentCommands()
         self._commands = self.command_set(vehicle, self._build, self._builders)
         self._home_announced = False
         for addr in outputs:
-            self._add_peer(addr, channel=0, configured=True)
+            self._peers.add(addr, channel=0, configured=True)
 
         self._messages: dict[int, Callable[[Message, Peer, float], None]] = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
@@ -249,7 +226,7 @@ class Endpoint:
         st.rx_datagrams += 1
         st.rx_bytes += len(data)
         peer = self._peers.get(addr)
-        parser = peer.parser if peer is not None else self._stranger_parser(addr)
+        parser = peer.parser if peer is not None else self._peers.stranger_parser(addr)
         log = self.drop_log
         msgs = None
         if _one_frame(data):   # the usual datagram: decoded directly, without pymavlink's byte-wise framing
@@ -295,7 +272,7 @@ class Endpoint:
             if msg.get_srcSystem() == self.sysid and msg.get_srcComponent() == COMPONENT_ID:
                 continue  # our own packet looped back
             if peer is None:
-                peer = self._learn_peer(addr, parser)
+                peer = self._peers.learn(addr, parser)
             peer.last_rx_s = now_s
             self._dispatch(msg, peer, now_s)
         return self._flush()
@@ -355,30 +332,6 @@ class Endpoint:
 
     def _statustext(self, severity: int, text: str) -> Message:
         return messages.statustext(severity, text)
-
-    def _add_peer(self, addr: Addr, channel: int, configured: bool, parser: mavlink2.MAVLink | None = None) -> Peer:
-        schedule = self._new_schedule(channel)
-        peer = Peer(addr, channel, configured, schedule, parser or _new_parser())
-        self._peers[addr] = peer
-        return peer
-
-    def _learn_peer(self, addr: Addr, parser: mavlink2.MAVLink) -> Peer:
-        self._strangers.pop(addr, None)
-        learned = [p for p in self._peers.values() if not p.configured]
-        if len(learned) >= MAX_LEARNED_PEERS:
-            oldest = min(learned, key=lambda p: p.last_rx_s)
-            del self._peers[oldest.addr]
-            self._paramproto.forget(oldest.addr)
-        self._learned += 1
-        return self._add_peer(addr, min(self._learned, MAX_CHANNEL), configured=False, parser=parser)
-
-    def _stranger_parser(self, addr: Addr) -> mavlink2.MAVLink:
-        parser = self._strangers.get(addr)
-        if parser is None:
-            parser = self._strangers[addr] = _new_parser()
-            if len(self._strangers) > MAX_STRANGER_PARSERS:
-                self._strangers.popitem(last=False)
-        return parser
 
     def _reply(self, msg: Message, peer: Peer) -> None:
         self._out.append((msg, peer))
@@ -452,11 +405,14 @@ class Endpoint:
             self.vehicle.set_mode(msg.custom_mode)
 
     def _on_set_position_target_local_ned(self, msg: Message, peer: Peer, now_s: float) -> None:
+        self.vehicle.guided_setpoint(self._setpoint(msg))   # never ACKed
+
+    def _setpoint(self, msg: Message) -> GuidedCommand | Stop:
+        """A SET_POSITION_TARGET_LOCAL_NED decoded against the vehicle's state estimate."""
         est = self.vehicle.estimate   # what telemetry() would report, without building all of it
-        cmd = decode_local_ned(msg.coordinate_frame, msg.type_mask, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz),
-                               (msg.afx, msg.afy, msg.afz), msg.yaw, msg.yaw_rate, (est.n_m, est.e_m, est.d_m),
-                               est.yaw_rad)
-        self.vehicle.guided_setpoint(cmd)   # never ACKed
+        return decode_local_ned(msg.coordinate_frame, msg.type_mask, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz),
+                                (msg.afx, msg.afy, msg.afz), msg.yaw, msg.yaw_rate, (est.n_m, est.e_m, est.d_m),
+                                est.yaw_rad)
 
     # --- FOLLOW mode: other systems' positions go to the vehicle (AP_Follow::handle_msg) ---
     def _on_global_position_int(self, msg: Message, peer: Peer, now_s: float) -> None:

@@ -30,15 +30,16 @@ from collections.abc import Hashable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from vehicle_sim.commands import Command
-from vehicle_sim.endpoint import Endpoint, Outgoing, Peer
+from vehicle_sim.endpoint import Endpoint, Outgoing
 from vehicle_sim.messages import Message
 from vehicle_sim.paramproto import INDEX_NONE, ParamProtocol
 from vehicle_sim.params import INT32
+from vehicle_sim.peers import Peer
 from vehicle_sim.px4 import messages as px4_messages
 from vehicle_sim.px4.commands import Px4CommandSet
 from vehicle_sim.px4.startup import Stage
 from vehicle_sim.px4.vehicle import Px4Vehicle
-from vehicle_sim.setpoint import ACC_BITS, FORCE_SET, POS_BITS, VEL_BITS, decode_local_ned
+from vehicle_sim.setpoint import ACC_BITS, FORCE_SET, POS_BITS, VEL_BITS
 from vehicle_sim.streams import StreamSchedule
 
 M = mavlink2
@@ -165,7 +166,7 @@ class Px4Endpoint(Endpoint):
     def _on_heartbeat(self, msg: Message, peer: Peer, now_s: float) -> None:
         if msg.type == M.MAV_TYPE_GCS:
             self._gcs_heard_s = self.px4.time_s
-            self.px4.gcs_heartbeat(msg.get_srcSystem())
+        super()._on_heartbeat(msg, peer, now_s)
 
     # --- setpoints ----------------------------------------------------------------------------
     def _px4_setpoint(self, msg: Message, peer: Peer, now_s: float) -> None:
@@ -181,11 +182,7 @@ class Px4Endpoint(Endpoint):
         if (mask & POS_BITS) == POS_BITS and (mask & VEL_BITS) == VEL_BITS and not acc:
             self.px4._say(M.MAV_SEVERITY_CRITICAL, "SET_POSITION_TARGET_LOCAL_NED invalid")
             return
-        est = self.px4.estimate
-        cmd = decode_local_ned(frame, mask, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz),
-                               (msg.afx, msg.afy, msg.afz), msg.yaw, msg.yaw_rate, (est.n_m, est.e_m, est.d_m),
-                               est.yaw_rad)
-        self.px4.guided_setpoint(cmd)
+        self.px4.guided_setpoint(self._setpoint(msg))
 
     # --- commands -----------------------------------------------------------------------------
     def _run_command(self, cmd: Command, peer: Peer, now_s: float) -> None:
