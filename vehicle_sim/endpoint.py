@@ -52,6 +52,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from mavsign import BAD_SIGNATURE, KEY_LEN, UNSIGNED, Signing
 from mavsign.framing import Framer
+from mavsign.header import frame_length, message_id
 from vehicle_sim import messages, missionproto
 from vehicle_sim.autopilot import Estimate
 from vehicle_sim.commands import Command, CommandedVehicle, CommandSet, RecentCommands
@@ -75,7 +76,6 @@ COMPONENT_ID = M.MAV_COMP_ID_AUTOPILOT1
 # loop may handle them at its next wake-up, at the sim time they arrived (pacer.Runner).
 DEFERRABLE = frozenset({M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED, M.MAVLINK_MSG_ID_HEARTBEAT,
                         M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_FOLLOW_TARGET})
-SIGNATURE_LEN = 13
 
 
 @runtime_checkable
@@ -140,20 +140,10 @@ def _drop_partial(parser: mavlink2.MAVLink) -> bool:
     return partial
 
 
-def _frame_size(data: bytes) -> int:
-    """Length of the MAVLink frame ``data`` starts with, from its header (0: not a frame start)."""
-    n = len(data)
-    if n >= 12 and data[0] == mavlink2.PROTOCOL_MARKER_V2:
-        return 12 + data[1] + (SIGNATURE_LEN if data[2] & mavlink2.MAVLINK_IFLAG_SIGNED else 0)
-    if n >= 8 and data[0] == mavlink2.PROTOCOL_MARKER_V1:
-        return 8 + data[1]
-    return 0
-
-
 def _one_frame(data: bytes) -> bool:
     """``data`` is exactly one MAVLink frame with no incompat flag but signing (what an autopilot
     and a ground station send: ArduPilot puts one frame in each UDP datagram)."""
-    size = _frame_size(data)
+    size = frame_length(data)
     return size > 0 and size == len(data) and (data[0] != mavlink2.PROTOCOL_MARKER_V2
                                                or not data[2] & ~mavlink2.MAVLINK_IFLAG_SIGNED)
 
@@ -306,11 +296,10 @@ class Endpoint:
     def deferrable(self, data: bytes) -> bool:
         """True if ``data`` is exactly one MAVLink packet of a kind that is never answered
         (DEFERRABLE): handling it later, at the sim time it arrived, is the same to everyone."""
-        size = _frame_size(data)
+        size = frame_length(data)
         if size == 0 or size != len(data):
             return False
-        msg_id = data[7] | data[8] << 8 | data[9] << 16 if data[0] == mavlink2.PROTOCOL_MARKER_V2 else data[5]
-        return msg_id in DEFERRABLE
+        return message_id(data) in DEFERRABLE
 
     def next_due_s(self) -> float:
         """Earliest sim time at which ``tick`` has scheduled work (STATUSTEXT excepted)."""

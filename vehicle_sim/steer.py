@@ -12,9 +12,10 @@ quiet socket is read at every wake-up with the kernel's receive timestamp of eac
 
 A datagram delivered to every socket of the port (broadcast, multicast) must still be handled
 once: each socket also gets a plain socket filter (``SO_ATTACH_FILTER``) that keeps only its own
-kind. The test is the same as :meth:`vehicle_sim.endpoint.Endpoint.deferrable`: MAVLink 2 —
-length = 12 + payload length (+ 13 if signed), id from bytes 7–9; MAVLink 1 — length =
-8 + payload length, id from byte 5. Pure: builds the programs; :mod:`vehicle_sim.udp` attaches them.
+kind. The test is the same as :meth:`vehicle_sim.endpoint.Endpoint.deferrable`, with the header
+facts of :mod:`mavsign.header`: MAVLink 2 — length = 12 + payload length (+ 13 if signed), id from
+bytes 7–9; MAVLink 1 — length = 8 + payload length, id from byte 5. Pure: builds the programs;
+:mod:`vehicle_sim.udp` attaches them.
 """
 
 from __future__ import annotations
@@ -23,6 +24,19 @@ import ctypes
 import struct
 from collections.abc import Collection
 from dataclasses import dataclass
+
+from mavsign.header import (
+    IFLAG_SIGNED,
+    INCOMPAT_OFFSET,
+    LEN_OFFSET,
+    MAGIC_V1,
+    MAGIC_V2,
+    MIN_FRAME_V1,
+    MIN_FRAME_V2,
+    MSGID_OFFSET_V1,
+    MSGID_OFFSET_V2,
+    SIGNATURE_LEN,
+)
 
 # Linux socket options (asm-generic values, x86 and arm alike); Python's socket module lacks them.
 SO_ATTACH_FILTER = 26
@@ -39,7 +53,6 @@ _LD, _LDX, _ALU, _JMP, _RET, _MISC = 0x00, 0x01, 0x04, 0x05, 0x06, 0x07
 _W, _B, _ABS, _LEN, _K, _X = 0x00, 0x10, 0x20, 0x80, 0x00, 0x08
 _ADD, _OR, _AND, _LSH = 0x00, 0x40, 0x50, 0x60
 _JA, _JEQ, _JGE = 0x00, 0x10, 0x30
-MIN_FRAME_LEN = 8            # no MAVLink frame is shorter (v1, empty payload)
 _TAX = 0x00
 _INSN = struct.Struct("=HBBI")
 
@@ -83,35 +96,35 @@ def classifier(deferrable_ids: Collection[int], base: int, if_quiet: int, otherw
         _Op(_LD | _W | _LEN),                       # A = length seen
         _Op(_ALU | _ADD | _K, (-b) & 0xFFFFFFFF),   # A = payload length
         _Op(_MISC | _TAX),                          # X = A
-        _Op(_JMP | _JGE | _K, MIN_FRAME_LEN, jf="no"),   # no load below may fail (a failed load returns 0)
+        _Op(_JMP | _JGE | _K, MIN_FRAME_V1, jf="no"),   # no load below may fail (a failed load returns 0)
         _Op(_LD | _B | _ABS, b + 0),
-        _Op(_JMP | _JEQ | _K, 0xFD, jt="v2", jf="v1?"),
-        _Op(_JMP | _JEQ | _K, 0xFE, jt="v1", jf="no", label="v1?"),
+        _Op(_JMP | _JEQ | _K, MAGIC_V2, jt="v2", jf="v1?"),
+        _Op(_JMP | _JEQ | _K, MAGIC_V1, jt="v1", jf="no", label="v1?"),
         # MAVLink 2: 12 + len (+ 13 signed) must be the whole datagram; id = b7 | b8 << 8 | b9 << 16
-        _Op(_LD | _B | _ABS, b + 2, label="v2"),
-        _Op(_ALU | _AND | _K, 1),
+        _Op(_LD | _B | _ABS, b + INCOMPAT_OFFSET, label="v2"),
+        _Op(_ALU | _AND | _K, IFLAG_SIGNED),
         _Op(_JMP | _JEQ | _K, 0, jt="v2u", jf="v2s"),
-        _Op(_LD | _B | _ABS, b + 1, label="v2u"),
-        _Op(_ALU | _ADD | _K, 12),
+        _Op(_LD | _B | _ABS, b + LEN_OFFSET, label="v2u"),
+        _Op(_ALU | _ADD | _K, MIN_FRAME_V2),
         _Op(_JMP | _JA, jt="v2len"),
-        _Op(_LD | _B | _ABS, b + 1, label="v2s"),
-        _Op(_ALU | _ADD | _K, 12 + 13),
+        _Op(_LD | _B | _ABS, b + LEN_OFFSET, label="v2s"),
+        _Op(_ALU | _ADD | _K, MIN_FRAME_V2 + SIGNATURE_LEN),
         _Op(_JMP | _JEQ | _X, jt="v2id", jf="no", label="v2len"),
-        _Op(_LD | _B | _ABS, b + 9, label="v2id"),
+        _Op(_LD | _B | _ABS, b + MSGID_OFFSET_V2 + 2, label="v2id"),
         _Op(_ALU | _LSH | _K, 8),
         _Op(_MISC | _TAX),
-        _Op(_LD | _B | _ABS, b + 8),
+        _Op(_LD | _B | _ABS, b + MSGID_OFFSET_V2 + 1),
         _Op(_ALU | _OR | _X),
         _Op(_ALU | _LSH | _K, 8),
         _Op(_MISC | _TAX),
-        _Op(_LD | _B | _ABS, b + 7),
+        _Op(_LD | _B | _ABS, b + MSGID_OFFSET_V2),
         _Op(_ALU | _OR | _X),
         _Op(_JMP | _JA, jt="id"),
         # MAVLink 1: 8 + len must be the whole datagram; id = b5
-        _Op(_LD | _B | _ABS, b + 1, label="v1"),
-        _Op(_ALU | _ADD | _K, 8),
+        _Op(_LD | _B | _ABS, b + LEN_OFFSET, label="v1"),
+        _Op(_ALU | _ADD | _K, MIN_FRAME_V1),
         _Op(_JMP | _JEQ | _X, jt="v1id", jf="no"),
-        _Op(_LD | _B | _ABS, b + 5, label="v1id"),
+        _Op(_LD | _B | _ABS, b + MSGID_OFFSET_V1, label="v1id"),
     ]
     ids = sorted(deferrable_ids)
     for i, msg_id in enumerate(ids):

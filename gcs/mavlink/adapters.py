@@ -21,6 +21,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs.mavlink.codec import Message
 from gcs.mavlink.commands import CommandSpec
+from mavsign import px4mode
 
 NAN = math.nan
 PREARM_BIT = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
@@ -105,11 +106,6 @@ class Px4AutoSubMode(enum.IntEnum):
     VTOL_TAKEOFF = 10
 
 
-PX4_MAIN_SHIFT = 16
-PX4_SUB_SHIFT = 24
-BYTE_MASK = 0xFF
-
-
 @dataclass(frozen=True)
 class Px4Mode:
     main: Px4MainMode | int
@@ -117,12 +113,11 @@ class Px4Mode:
 
     @property
     def custom_mode(self) -> int:
-        return (int(self.main) << PX4_MAIN_SHIFT) | (int(self.sub) << PX4_SUB_SHIFT)
+        return px4mode.custom_mode(self.main, self.sub)
 
     @classmethod
     def from_custom_mode(cls, custom_mode: int) -> Px4Mode:
-        main = (custom_mode >> PX4_MAIN_SHIFT) & BYTE_MASK
-        sub = (custom_mode >> PX4_SUB_SHIFT) & BYTE_MASK
+        main, sub = px4mode.main_sub(custom_mode)
         with contextlib.suppress(ValueError):
             main = Px4MainMode(main)
         return cls(main, sub)

@@ -30,6 +30,7 @@ from gcs.mavlink.drops import SIGNING_REJECTS, DropKind
 from gcs.mavlink.fastdecode import decode_frame
 from mavsign import Signing
 from mavsign.framing import Framer
+from mavsign.header import IFLAG_SIGNED, INCOMPAT_OFFSET, MAGIC_V2, MIN_FRAME_V2, frame_length
 
 GCS_SYSTEM_ID = 255
 """QGC/Mission Planner convention; ArduPilot's MAV_GCS_SYSID defaults to it."""
@@ -39,10 +40,6 @@ SEQ_MODULO = 256
 
 Message: TypeAlias = mavlink2.MAVLink_message
 BAD_DATA_TYPE = "BAD_DATA"
-V2_MIN_FRAME = mavlink2.HEADER_LEN_V2 + 2  # a MAVLink 2 frame without payload or signature: header + CRC
-_V2_MAGIC = mavlink2.PROTOCOL_MARKER_V2
-_SIGNED = mavlink2.MAVLINK_IFLAG_SIGNED
-_SIGNATURE_LEN = mavlink2.MAVLINK_SIGNATURE_BLOCK_LEN
 _NOT_MESSAGES = (mavlink2.MAVLink_bad_data, mavlink2.MAVLink_unknown)  # what robust parsing makes of bad bytes
 
 
@@ -221,11 +218,10 @@ class PeerCodec:
         n = len(data)
         out: list[Message] = []
         i = 0
-        while n - i >= V2_MIN_FRAME and data[i] == _V2_MAGIC:
-            incompat = data[i + 2]
-            if incompat & ~_SIGNED:
+        while n - i >= MIN_FRAME_V2 and data[i] == MAGIC_V2:
+            if data[i + INCOMPAT_OFFSET] & ~IFLAG_SIGNED:
                 break  # unknown flags: the parser's bad-data path says so
-            size = V2_MIN_FRAME + data[i + 1] + (_SIGNATURE_LEN if incompat else 0)
+            size = frame_length(data, i)
             if i + size > n:
                 break  # cut short: the parser keeps it, the caller drops it as truncated
             msg = decode_frame(data, i, size)

@@ -18,7 +18,6 @@ decodes them without a key (``_signed`` False); the signature is checked by the 
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Callable
 from operator import itemgetter
 from typing import Any, TypeAlias
@@ -26,18 +25,18 @@ from typing import Any, TypeAlias
 from fastcrc import crc16
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from mavsign.framing import HEADER
+from mavsign.header import HEADER_LEN_V2, message_id
+
 Message: TypeAlias = mavlink2.MAVLink_message
 
-HEADER_LEN = mavlink2.HEADER_LEN_V2  # 10: magic, len, incompat, compat, seq, sysid, compid, msgid (3)
-CRC_LEN = 2
-SIGNATURE_LEN = mavlink2.MAVLINK_SIGNATURE_BLOCK_LEN  # 13
+HEADER_LEN = HEADER_LEN_V2  # 10: magic, len, incompat, compat, seq, sysid, compid, msgid (3)
 PAYLOAD_OFFSET_QUIRK = 6  # pymavlink's ``_payload`` is ``msgbuf[6:-2]`` also for MAVLink 2 (a v1 offset)
 CRC_INIT = 0xFFFF
 
 _mcrf4xx: Callable[[bytes, int], int] = crc16.mcrf4xx
 _new = object.__new__
 _Header = mavlink2.MAVLink_header
-_HEADER = struct.Struct("<xBBBBBBHB")  # after the magic: len, incompat, compat, seq, sysid, compid, id lo16, id hi8
 
 
 class MessageLayout:
@@ -74,7 +73,7 @@ class MessageLayout:
             payload = payload[:self.size] if len(payload) > self.size else payload + bytes(self.size - len(payload))
         d = self.template.copy()
         d.update(zip(self.fieldnames, self._values(self.unpack(payload)), strict=True))
-        mlen, incompat, compat, seq, sysid, compid, id_lo, id_hi = _HEADER.unpack_from(data, start)
+        _, mlen, incompat, compat, seq, sysid, compid, id_lo, id_hi = HEADER.unpack_from(data, start)
         header = _new(_Header)
         header.__dict__ = {"mlen": mlen, "seq": seq, "srcSystem": sysid, "srcComponent": compid,
                            "msgId": id_lo | id_hi << 16, "incompat_flags": incompat, "compat_flags": compat}
@@ -112,7 +111,7 @@ def decode_frame(data: bytes, start: int, size: int) -> Message | None:
     known incompat flags, ``size`` = header + payload + CRC [+ signature]); None if its CRC is wrong
     or its id is not one this module decodes (pymavlink's decode then says what it is)."""
     mlen = data[start + 1]
-    msg_id = data[start + 7] | data[start + 8] << 8 | data[start + 9] << 16
+    msg_id = message_id(data, start)
     spec = _LAYOUTS[msg_id] if msg_id in _LAYOUTS else layout(msg_id)
     if spec is None:
         return None

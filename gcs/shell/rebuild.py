@@ -27,7 +27,8 @@ from gcs.config import ConfigError, load_config
 from gcs.mavlink.driver import MissionDriver
 from gcs.shell.journal import CONFIG_NAME, RunStart, read_requests, read_start, read_ticks
 from gcs.shell.station import TLOG_NAME, MissionStack
-from gcs.shell.tlog import read_tlog, source_system
+from gcs.shell.tlog import read_tlog
+from mavsign.header import source_system
 
 
 def replay(run_dir: Path, *, config: Path | None = None) -> tuple[MissionDriver, RunStart, float]:

@@ -16,33 +16,12 @@ from types import TracebackType
 from typing import BinaryIO
 
 from gcs.mavlink.codec import Message
+from mavsign.header import frame_length
 
 logger = logging.getLogger(__name__)
 
 US_PER_S = 1_000_000
 _TIMESTAMP = struct.Struct(">Q")
-_V1, _V2 = 0xFE, 0xFD
-_SIGNED = 0x01  # MAVLink 2 incompat flag: a 13-byte signature follows the checksum
-
-
-def frame_length(buf: bytes, at: int = 0) -> int | None:
-    """The length of the MAVLink frame starting at ``buf[at]``; None if it is not a frame start
-    or the header is cut off."""
-    if len(buf) - at < 3:
-        return None
-    magic, n = buf[at], buf[at + 1]
-    if magic == _V1:
-        return 6 + n + 2
-    if magic == _V2:
-        return 10 + n + 2 + (13 if buf[at + 2] & _SIGNED else 0)
-    return None
-
-
-def source_system(frame: bytes) -> int:
-    """The sender's sysid of one complete frame (MAVLink 1 or 2)."""
-    return frame[3] if frame[0] == _V1 else frame[5]
-
-
 def read_tlog(path: str | os.PathLike[str]) -> Iterator[tuple[float, bytes]]:
     """(UNIX time s, one raw frame) per record, in file order. A torn last record (the writer
     killed mid-write) ends the iteration; bytes that are not a record are skipped to the next
@@ -51,7 +30,7 @@ def read_tlog(path: str | os.PathLike[str]) -> Iterator[tuple[float, bytes]]:
     i, end = 0, len(data)
     while i + 8 < end:
         n = frame_length(data, i + 8)
-        if n is None:  # not a record here: resynchronise on the next plausible frame start
+        if not n:  # not a record here: resynchronise on the next plausible frame start
             i += 1
             continue
         if i + 8 + n > end:

@@ -42,6 +42,8 @@ from typing import IO
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from mavsign.header import message_id
+
 M = mavlink2
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 GUIDED = 4
@@ -175,7 +177,7 @@ class LoadGen:
             peer = self.peers.get(data[5])
             if peer is None:
                 continue
-            msgid = data[7] | data[8] << 8 | data[9] << 16
+            msgid = message_id(data)
             if peer.addr is None:
                 peer.addr = addr
             if msgid == ID_GPI:

@@ -56,6 +56,7 @@ from gcs.mavlink.fleet import Fleet
 from gcs.mavlink.link import LinkConfig, LinkManager
 from gcs.mavlink.trigger import ControlTrigger
 from gcs.shell.collector import no_collection, settle_heap
+from mavsign.header import MAGIC_V2, frame_length
 
 CONTROL_DT_S = 0.05
 VEHICLE_DT_S = 0.005  # the scripted vehicles' loop (200 Hz)
@@ -273,12 +274,10 @@ def _split(data: bytes) -> list[bytes]:
     out = []
     i = 0
     while i < len(data):
-        if data[i] != 0xFD:
+        size = frame_length(data, i)
+        if data[i] != MAGIC_V2 or not size:
             out.append(data[i:])
             break
-        length = data[i + 1]
-        signed = data[i + 2] & 0x01
-        size = 10 + length + 2 + (13 if signed else 0)
         out.append(data[i:i + size])
         i += size
     return out

@@ -43,6 +43,8 @@ import itertools
 
 from bench_fleet import cpu_ticks, free_udp_ports, percentile
 
+from mavsign.header import HEADER_LEN_V2, MAGIC_V2, frame_length, message_id, source_system
+
 REPO = Path(__file__).resolve().parents[2]
 LINE100 = REPO / "configs" / "line100.toml"
 CLK_TCK = os.sysconf("SC_CLK_TCK")
@@ -137,18 +139,15 @@ def read_tlog(path: Path) -> tuple[dict[int, list[tuple[float, int]]], dict[int,
     while i + 8 + 12 <= n:
         t = TLOG_STAMP.unpack_from(data, i)[0] / 1e6
         j = i + 8
-        if data[j] == 0xFD:
-            length, incompat, sysid = data[j + 1], data[j + 2], data[j + 5]
-            msgid = data[j + 7] | data[j + 8] << 8 | data[j + 9] << 16
-            payload = data[j + 10:j + 10 + length]
-            size = 12 + length + (13 if incompat & 1 else 0)
+        size = frame_length(data, j)
+        if data[j] == MAGIC_V2:
+            length, sysid, msgid = data[j + 1], source_system(data, j), message_id(data, j)
+            payload = data[j + HEADER_LEN_V2:j + HEADER_LEN_V2 + length]
             if msgid == ID_GPI and sysid != GCS_SYSID:
                 gpi.setdefault(sysid, []).append((t, int.from_bytes(payload[:4].ljust(4, b"\0"), "little")))
             elif msgid == ID_SETPOINT and sysid == GCS_SYSID and length > 50:
                 sps.setdefault(payload[50], []).append(t)
-        elif data[j] == 0xFE:
-            size = 8 + data[j + 1]
-        else:
+        elif not size:
             break  # not a packet: the log is cut here
         i = j + size
     return gpi, sps

@@ -7,17 +7,18 @@ import math
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from scripted_peer import REF_ALT_M, ScriptedVehicle
 
-MAIN_SHIFT, SUB_SHIFT = 16, 24
-MAIN_POSCTL, MAIN_AUTO, MAIN_OFFBOARD = 3, 4, 6
-SUB_TAKEOFF, SUB_LOITER, SUB_RTL, SUB_LAND = 2, 3, 5, 6
+from gcs.mavlink.adapters import Px4AutoSubMode, Px4MainMode
+from mavsign.px4mode import custom_mode as px4_custom_mode
+from mavsign.px4mode import main_sub
+
+# The gcs's PX4 mode table (checked against the reference by tests/test_mode_tables.py), not a copy.
+MAIN_POSCTL, MAIN_AUTO, MAIN_OFFBOARD = Px4MainMode.POSCTL, Px4MainMode.AUTO, Px4MainMode.OFFBOARD
+SUB_TAKEOFF, SUB_LOITER = Px4AutoSubMode.TAKEOFF, Px4AutoSubMode.LOITER
+SUB_RTL, SUB_LAND = Px4AutoSubMode.RTL, Px4AutoSubMode.LAND
 SUPPORTED_FRAMES = (mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_BODY_NED)
 
 PROOF_OF_LIFE_MAX_GAP_S = 0.5  # >= 2 Hz
 PROOF_OF_LIFE_MIN_SPAN_S = 0.5
-
-
-def px4_custom_mode(main: int, sub: int = 0) -> int:
-    return (main << MAIN_SHIFT) | (sub << SUB_SHIFT)
 
 
 class PX4Peer(ScriptedVehicle):
@@ -32,11 +33,11 @@ class PX4Peer(ScriptedVehicle):
 
     @property
     def main_mode(self) -> int:
-        return (self.custom_mode >> MAIN_SHIFT) & 0xFF
+        return main_sub(self.custom_mode)[0]
 
     @property
     def sub_mode(self) -> int:
-        return (self.custom_mode >> SUB_SHIFT) & 0xFF
+        return main_sub(self.custom_mode)[1]
 
     def setpoint(self, msg: mavlink2.MAVLink_message, now_s: float) -> None:
         if msg.coordinate_frame not in SUPPORTED_FRAMES:

@@ -18,9 +18,11 @@ from pathlib import Path
 
 import pytest
 
+from gcs.mavlink.adapters import Px4MainMode, Px4Mode
+
 CONFIG = Path(__file__).resolve().parent / "configs" / "paper_px4.toml"
 SPEEDUP = 10.0
-OFFBOARD = 6 << 16
+OFFBOARD = Px4Mode(Px4MainMode.OFFBOARD).custom_mode
 HOME_ALT_M = 584.0
 
 

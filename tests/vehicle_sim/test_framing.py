@@ -89,3 +89,30 @@ def test_framing_leaves_the_message_alone_and_pymavlink_parses_it() -> None:
     got = parsed[0]
     assert got.get_type() == "GLOBAL_POSITION_INT" and got.get_seq() == 42 and got.get_srcSystem() == 3
     assert got.time_boot_ms == msg.time_boot_ms and got.lat == msg.lat and got.hdg == msg.hdg
+
+
+# -- what the header says (mavsign.header, read by both sides) ---------------------------------------
+@pytest.mark.parametrize("signed", [False, True])
+def test_header_reads_length_id_and_sender_of_pymavlinks_frames(signed: bool) -> None:
+    from mavsign.header import frame_length, message_id, source_system
+
+    v2 = mavlink2.MAVLink(None, srcSystem=42, srcComponent=1)
+    if signed:
+        v2.signing.secret_key = bytes(32)
+        v2.signing.sign_outgoing = True
+    msgs = [mavlink2.MAVLink_heartbeat_message(2, 3, 81, 4, 3, 3),
+            mavlink2.MAVLink_airlink_auth_response_message(1),   # id 52001: two id bytes
+            mavlink2.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)]
+    stream = b"".join(bytes(m.pack(v2)) for m in msgs)
+    at = 0
+    for msg in msgs:
+        n = frame_length(stream, at)
+        assert mavlink2.MAVLink(None).parse_char(stream[at:at + n]).get_msgId() == msg.id
+        assert message_id(stream, at) == msg.id and source_system(stream, at) == 42
+        at += n
+    assert at == len(stream)
+    v1 = mavlink2.MAVLink(None, srcSystem=7, srcComponent=1)
+    v1.WIRE_PROTOCOL_VERSION = "1.0"
+    frame = bytes(msgs[0].pack(v1, force_mavlink1=True))
+    assert (frame_length(frame), message_id(frame), source_system(frame)) == (len(frame), 0, 7)
+    assert frame_length(b"\x00" * 20) == 0 and frame_length(frame[:2]) == 0

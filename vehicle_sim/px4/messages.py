@@ -19,9 +19,10 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from mavsign import px4mode
 from vehicle_sim import messages as ap
 from vehicle_sim.messages import Builder, Context, Message
-from vehicle_sim.px4.modes import MAIN_SHIFT, SUB_SHIFT, Nav, base_mode, requested_nav
+from vehicle_sim.px4.modes import Nav, base_mode, requested_nav
 from vehicle_sim.telemetry import Telemetry
 
 M = mavlink2
@@ -52,7 +53,7 @@ ESTIMATOR_ATTITUDE_ONLY = M.ESTIMATOR_ATTITUDE | M.ESTIMATOR_VELOCITY_VERT | M.E
 
 
 def nav_of(t: Telemetry) -> Nav:
-    return requested_nav((t.mode >> MAIN_SHIFT) & 0xFF, (t.mode >> SUB_SHIFT) & 0xFF)
+    return requested_nav(*px4mode.main_sub(t.mode))
 
 
 def heartbeat(t: Telemetry, ctx: Context) -> Message:

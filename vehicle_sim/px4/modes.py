@@ -1,8 +1,8 @@
 """PX4's navigation states, their HEARTBEAT custom modes and what each needs. Pure tables.
 
 Numbers and names are PX4's (``msg/VehicleStatus.msg`` NAVIGATION_STATE_*, ``src/lib/modes/ui.hpp``
-``nav_state_names``); the custom-mode encoding is ``commander/px4_custom_mode.h``: main mode in byte
-2, sub mode in byte 3 of HEARTBEAT.custom_mode (``main << 16 | sub << 24``). Requirements follow
+``nav_state_names``); the custom-mode encoding (main mode in byte 2, sub mode in byte 3 of
+HEARTBEAT.custom_mode) is :mod:`mavsign.px4mode`, shared with the gcs. Requirements follow
 ``commander/ModeUtil/mode_requirements.cpp`` for a multicopter, reduced to what this simulator
 has: a position estimate, a home, an offboard signal, manual control (never: no RC here), a
 mission (never: missions are not simulated); base_mode flags follow ``mavlink/streams/HEARTBEAT.hpp``
@@ -15,10 +15,10 @@ from enum import IntEnum
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from mavsign import px4mode
 from vehicle_sim.modes import Mode
 
 M = mavlink2
-MAIN_SHIFT, SUB_SHIFT = 16, 24
 
 
 class Main(IntEnum):
@@ -108,7 +108,7 @@ class UnsupportedMode(ValueError):
 
 def custom_mode(nav: Nav) -> int:
     main, sub = _CUSTOM[nav]
-    return (int(main) << MAIN_SHIFT) | (int(sub) << SUB_SHIFT)
+    return px4mode.custom_mode(main, sub)
 
 
 def requested_nav(main: int, sub: int) -> Nav:
