@@ -38,18 +38,26 @@ from formation.mission.text import describe
 from formation.shapes import GENERATED_SHAPES, SHAPE_ALIASES, Offset, ShapeConfig, offsets_for, shape_kind
 from gcs.bus.schema import (
     SEVERITY_INFO,
+    SEVERITY_NOTICE,
+    Autopilot,
     CommandReply,
     CommandRequest,
     Event,
+    EventKind,
     FollowerStatus,
     FormationStatus,
+    LandedState,
     LinkInfo,
+    MissionPhase,
+    ReplyKind,
     VehicleState,
 )
 from gcs.mavlink.actions import UnknownModeError, mode_spec
 from gcs.mavlink.adapters import ArduPilotAdapter
+from gcs.mavlink.disarm import AutoDisarmWatch
 from gcs.mavlink.driver import MissionDriver
 from gcs.mavlink.fleet import Fleet, VehicleProxy
+from gcs.mavlink.observe import is_airborne, landed_state
 
 NAN = math.nan
 COMMAND_WAIT_S = 8.0  # wall seconds a fleet-wide command waits for its ACKs before replying "in progress"
@@ -63,15 +71,21 @@ class BridgeError(Exception):
 
 
 # -- pure pieces ---------------------------------------------------------------------------------
-def autopilot_name(proxy: VehicleProxy) -> str:
+def autopilot_name(proxy: VehicleProxy) -> Autopilot:
     if proxy.adapter is None:
-        return "unknown"
-    return "ardupilot" if isinstance(proxy.adapter, ArduPilotAdapter) else "px4"
+        return Autopilot.UNKNOWN
+    return Autopilot.ARDUPILOT if isinstance(proxy.adapter, ArduPilotAdapter) else Autopilot.PX4
+
+
+def bus_landed_state(proxy: VehicleProxy) -> LandedState:
+    landed = landed_state(proxy)
+    return LandedState.UNDEFINED if landed is None else LandedState[landed.name]
 
 
 def vehicle_state(fleet: Fleet, sysid: int, now_s: float, speedup: float = 1.0,
-                  rate_window_s: float = 2.0) -> VehicleState:
-    """One vehicle's bus state at ``now_s`` (sim seconds); link times and rates per wall second."""
+                  rate_window_s: float = 2.0, auto_disarm_in_s: float | None = None) -> VehicleState:
+    """One vehicle's bus state at ``now_s`` (sim seconds); link times and rates per wall second.
+    ``auto_disarm_in_s``: the station's countdown (``AutoDisarmWatch``), sim seconds."""
     p = fleet[sysid]
     st = fleet.state(sysid, now_s)
     att = p.attitude
@@ -94,7 +108,8 @@ def vehicle_state(fleet: Fleet, sysid: int, now_s: float, speedup: float = 1.0,
         autopilot=autopilot_name(p),
         mode=p.mode_name if p.heard else "",
         armed=p.armed,
-        landed_state=p.landed_state_name if p.landed_state is not None else "UNDEFINED",
+        landed_state=bus_landed_state(p),
+        airborne=is_airborne(p),
         n_m=st.north_m if st else NAN,
         e_m=st.east_m if st else NAN,
         d_m=st.down_m if st else NAN,
@@ -111,6 +126,8 @@ def vehicle_state(fleet: Fleet, sysid: int, now_s: float, speedup: float = 1.0,
         prearm_ok=p.prearm_ok,
         failsafe=FAILSAFE_STATES.get(system_status, "") if system_status is not None else "",
         link=link,
+        auto_disarm_in_s=auto_disarm_in_s,
+        auto_disarm_delay_s=None if p.adapter is None else p.adapter.auto_disarm_delay_s,
     )
 
 
@@ -205,7 +222,7 @@ def formation_status(mission: Mission, fleet: Fleet, now_s: float, shape: str,
         ))
     return FormationStatus(
         t_s=now_s,
-        phase=mission.phase.value,
+        phase=MissionPhase(mission.phase.value),
         leader=plan.leader,
         shape=shape,
         elapsed_s=fly_elapsed_s(mission, now_s),
@@ -258,6 +275,7 @@ class StationBridge:
         self.command_wait_s = command_wait_s
         self.rate_window_s = rate_window_s
         self._rms = RmsTracker()
+        self._disarms = AutoDisarmWatch()
         self._mission_events_seen = 0
         self._texts_seen: dict[int, int] = {}
         self._pending: list[Event] = []
@@ -269,7 +287,17 @@ class StationBridge:
     # StateSource -----------------------------------------------------------------------------
     def vehicle_states(self) -> list[VehicleState]:
         now = self.clock()
-        return [vehicle_state(self.fleet, s, now, self.speedup, self.rate_window_s) for s in self.fleet.sysids]
+        out = []
+        for s in self.fleet.sysids:
+            p = self.fleet[s]
+            delay_s = None if p.adapter is None else p.adapter.auto_disarm_delay_s
+            on_ground = bus_landed_state(p) is LandedState.ON_GROUND
+            countdown = self._disarms.update(s, now, armed=p.armed, on_ground=on_ground, delay_s=delay_s)
+            if countdown.auto_disarmed:
+                self._pending.append(Event(t_s=now, kind=EventKind.AUTO_DISARM, severity=SEVERITY_NOTICE, sysid=s,
+                                           text=f"disarmed itself on the ground (auto-disarm after {delay_s:g} s)"))
+            out.append(vehicle_state(self.fleet, s, now, self.speedup, self.rate_window_s, countdown.remaining_s))
+        return out
 
     def formation_status(self) -> FormationStatus:
         rms = self._rms.update(self.mission)
@@ -281,28 +309,28 @@ class StationBridge:
         for e in events[self._mission_events_seen:]:
             n = e.notice
             warn = n.severity <= Severity.WARNING
-            out.append(Event(t_s=e.t_s, kind="warning" if warn else "info", text=describe(n),
+            out.append(Event(t_s=e.t_s, kind=EventKind.WARNING if warn else EventKind.INFO, text=describe(n),
                              severity=int(n.severity), sysid=n.sysid))
         self._mission_events_seen = len(events)
         for p in self.fleet:
             new = p.status_text_count - self._texts_seen.get(p.sysid, 0)
             if new > 0:
                 for t, severity, text in list(p.status_texts)[-min(new, len(p.status_texts)):]:
-                    out.append(Event(t_s=t, kind="statustext", text=text,
+                    out.append(Event(t_s=t, kind=EventKind.STATUSTEXT, text=text,
                                      severity=min(max(int(severity), 0), 7), sysid=p.sysid))
             self._texts_seen[p.sysid] = p.status_text_count
         return out
 
     def note(self, text: str, severity: int = SEVERITY_INFO, sysid: int | None = None) -> None:
-        self._pending.append(Event(t_s=self.clock(), kind="info" if severity >= SEVERITY_INFO else "warning",
-                                   text=text, severity=severity, sysid=sysid))
+        kind = EventKind.INFO if severity >= SEVERITY_INFO else EventKind.WARNING
+        self._pending.append(Event(t_s=self.clock(), kind=kind, text=text, severity=severity, sysid=sysid))
 
     # CommandSink -----------------------------------------------------------------------------
     async def __call__(self, request: CommandRequest) -> CommandReply:
         try:
             event = self._event(request)
         except BridgeError as exc:
-            return CommandReply.failure(request, str(exc))
+            return CommandReply.failure(request, str(exc), kind=ReplyKind.REFUSED)
         if isinstance(event, str):
             return CommandReply(ok=True, verb=request.verb, sysid=request.sysid, message=event)
         reply = await self._ask(event, request.verb)

@@ -19,11 +19,20 @@ different ``v`` is an error.
 
 Command verbs: ``arm``, ``disarm``, ``takeoff`` (``alt_m`` optional), ``start_formation``,
 ``hold``, ``land``, ``rtl``, ``set_mode`` (``mode`` required), ``set_shape`` (``shape`` and/or
-``offsets`` required). ``sysid`` null means fleet-wide.
+``offsets`` required), ``readmit`` (``sysid`` required). ``sysid`` null means fleet-wide. Every
+request gets a ``CommandReply`` whose ``kind`` (``ReplyKind``) says what happened; a request on
+an unknown ``cmd/<verb>`` key too (``ReplyKind.UNKNOWN_VERB``).
+
+What the observers read is typed: the landed state (``LandedState``), the autopilot
+(``Autopilot``), the mission phase (``MissionPhase``), whether a vehicle is airborne (decided by
+the station, with the mission's one definition) and its auto-disarm countdown, and the event
+kinds (``EventKind``, among them ``AUTO_DISARM``, which the station detects). Enums travel as
+their string values; the flight mode is the autopilot's own name for it (an open vocabulary).
 """
 
 from __future__ import annotations
 
+import enum
 import json
 import math
 import types
@@ -42,7 +51,66 @@ SEVERITY_EMERGENCY, SEVERITY_ALERT, SEVERITY_CRITICAL, SEVERITY_ERROR = 0, 1, 2,
 SEVERITY_WARNING, SEVERITY_NOTICE, SEVERITY_INFO, SEVERITY_DEBUG = 4, 5, 6, 7
 SEVERITY_NAMES = ("EMERG", "ALERT", "CRIT", "ERROR", "WARN", "NOTICE", "INFO", "DEBUG")
 
-EVENT_KINDS = ("statustext", "command", "warning", "info")
+
+
+class EventKind(enum.StrEnum):
+    STATUSTEXT = "statustext"  # a vehicle's STATUSTEXT, as it sent it
+    COMMAND = "command"  # a command's result (every CommandReply the station gives)
+    WARNING = "warning"  # the mission's warnings and failures
+    INFO = "info"  # the mission's progress
+    AUTO_DISARM = "auto_disarm"  # the station saw a vehicle disarm by itself, armed on the ground too long
+
+
+EVENT_KINDS = tuple(EventKind)
+
+
+class LandedState(enum.StrEnum):
+    """MAV_LANDED_STATE by name (EXTENDED_SYS_STATE.landed_state; UNDEFINED: not reported)."""
+
+    UNDEFINED = "UNDEFINED"
+    ON_GROUND = "ON_GROUND"
+    IN_AIR = "IN_AIR"
+    TAKEOFF = "TAKEOFF"
+    LANDING = "LANDING"
+
+
+class Autopilot(enum.StrEnum):
+    ARDUPILOT = "ardupilot"
+    PX4 = "px4"
+    UNKNOWN = "unknown"  # not heard yet, or no adapter speaks it
+
+
+class MissionPhase(enum.StrEnum):
+    """The mission's phase (``formation.mission.phases.Phase``'s values: a test keeps them equal)."""
+
+    CONNECT = "connect"
+    PREFLIGHT = "preflight"
+    READY = "ready"
+    ARM = "arm"
+    ARMED = "armed"
+    TAKEOFF = "takeoff"
+    AIRBORNE = "airborne"
+    FORM_UP = "form_up"
+    FLY = "fly"
+    HOLD = "hold"
+    LAND = "land"
+    DONE = "done"
+    FAILED = "failed"
+
+
+class ReplyKind(enum.StrEnum):
+    """What became of a command request (``CommandReply.kind``)."""
+
+    OK = "ok"
+    BAD_REQUEST = "bad_request"  # the payload does not decode, or its verb is not its key's
+    UNKNOWN_VERB = "unknown_verb"  # a cmd/<verb> key that names no verb
+    REFUSED = "refused"  # the station refused it before anything was sent
+    FAILED = "failed"  # it was tried and failed (a vehicle's answer, the station raised)
+    TIMEOUT = "timeout"  # the station gave up waiting for it
+    SHUTTING_DOWN = "shutting_down"  # the station is closing
+    NO_STATION = "no_station"  # (client) nobody serves the key
+    NOT_SERVED = "not_served"  # (client) a station is there but serves this bus identity no commands
+    BUS_ERROR = "bus_error"  # (client) the query itself failed, or the reply did not decode
 
 
 class SchemaError(ValueError):
@@ -82,7 +150,8 @@ def cmd_key(fleet: str, verb: str) -> str:
 
 
 def cmd_key_all(fleet: str) -> str:
-    return f"{ROOT}/{_check_fleet(fleet)}/cmd/*"
+    """Every command key (the station's one queryable: an unknown verb is answered too)."""
+    return f"{ROOT}/{_check_fleet(fleet)}/cmd/**"
 
 
 def alive_gcs_key(fleet: str) -> str:
@@ -158,6 +227,13 @@ def _decode_value(tp: Any, value: Any, where: str) -> Any:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise SchemaError(f"{where}: expected a number, got {value!r}")
         return float(value)
+    if isinstance(tp, type) and issubclass(tp, enum.StrEnum):
+        if not isinstance(value, str):
+            raise SchemaError(f"{where}: expected a string, got {value!r}")
+        try:
+            return tp(value)
+        except ValueError:
+            raise SchemaError(f"{where}: {value!r} is not one of {', '.join(tp)}") from None
     if tp is str:
         if not isinstance(value, str):
             raise SchemaError(f"{where}: expected a string, got {value!r}")
@@ -300,6 +376,17 @@ class _Payload:
 # payloads
 
 
+_E = typing.TypeVar("_E", bound=enum.StrEnum)
+
+
+def _coerce(obj: object, name: str, kind: type[_E]) -> None:
+    """A frozen payload's enum field given as its string value (as code and tests may write it):
+    stored as the member (an unknown value is a ValueError)."""
+    value = getattr(obj, name)
+    if not isinstance(value, kind):
+        object.__setattr__(obj, name, kind(value))
+
+
 @dataclass(frozen=True)
 class LinkInfo:
     """Link statistics of one vehicle as the ground station sees them."""
@@ -322,10 +409,11 @@ class VehicleState(_Payload):
 
     sysid: int
     t_s: float  # ground-station clock of the snapshot (sim time when simulated)
-    autopilot: str = "unknown"  # "ardupilot" | "px4" | "unknown"
-    mode: str = ""
+    autopilot: Autopilot = Autopilot.UNKNOWN
+    mode: str = ""  # the autopilot's name for its flight mode ("" before the first HEARTBEAT)
     armed: bool = False
-    landed_state: str = "UNDEFINED"  # UNDEFINED | ON_GROUND | IN_AIR | TAKEOFF | LANDING
+    landed_state: LandedState = LandedState.UNDEFINED
+    airborne: bool = False  # heard, armed and not on the ground: the mission's definition, decided by the station
     n_m: float = 0.0  # formation frame, NED about the leader's home
     e_m: float = 0.0
     d_m: float = 0.0  # altitude is -d_m
@@ -342,10 +430,16 @@ class VehicleState(_Payload):
     prearm_ok: bool | None = None  # SYS_STATUS pre-arm check bit, None if not reported
     failsafe: str = ""  # non-empty: active failsafe ("battery", "gcs", "ekf", ...)
     link: LinkInfo = field(default_factory=LinkInfo)
+    # Armed on the ground: station seconds until the autopilot disarms itself (its auto-disarm
+    # delay, e.g. ArduPilot's DISARM_DELAY, less the time it has been so); None otherwise.
+    auto_disarm_in_s: float | None = None
+    auto_disarm_delay_s: float | None = None  # the autopilot's auto-disarm delay; None: unknown
 
     def __post_init__(self) -> None:
         if not 1 <= self.sysid <= 255:
             raise ValueError(f"sysid {self.sysid} out of range 1..255")
+        _coerce(self, "autopilot", Autopilot)
+        _coerce(self, "landed_state", LandedState)
 
     @property
     def alt_m(self) -> float:
@@ -384,7 +478,7 @@ class FormationStatus(_Payload):
     WHAT: ClassVar[str] = "FormationStatus"
 
     t_s: float
-    phase: str  # idle | connect | preflight | arm | takeoff | form_up | fly | land | done | aborted
+    phase: MissionPhase
     leader: int | None = None
     shape: str = ""
     elapsed_s: float = 0.0  # since the fly phase started; stops when it ends (hold, land)
@@ -394,6 +488,9 @@ class FormationStatus(_Payload):
     settle_s: float = 5.0  # the metrics' settling time after formation start
     rms_settled_m: float | None = None  # fleet RMS from formation start + settle_s (metrics.json); None before
 
+    def __post_init__(self) -> None:
+        _coerce(self, "phase", MissionPhase)
+
 
 @dataclass(frozen=True)
 class Event(_Payload):
@@ -402,14 +499,13 @@ class Event(_Payload):
     WHAT: ClassVar[str] = "Event"
 
     t_s: float
-    kind: str  # statustext | command | warning | info
+    kind: EventKind
     text: str
     severity: int = SEVERITY_INFO  # MAV_SEVERITY 0 (emergency) .. 7 (debug)
     sysid: int | None = None  # None: ground station / fleet-wide
 
     def __post_init__(self) -> None:
-        if self.kind not in EVENT_KINDS:
-            raise ValueError(f"kind {self.kind!r} not one of {', '.join(EVENT_KINDS)}")
+        _coerce(self, "kind", EventKind)
         if not 0 <= self.severity <= 7:
             raise ValueError(f"severity {self.severity} out of range 0..7")
 
@@ -474,18 +570,28 @@ class CommandRequest(_Payload):
 
 @dataclass(frozen=True)
 class CommandReply(_Payload):
-    """Reply to a CommandRequest: ``ok`` with a message, or ``ok`` false with an ``error``."""
+    """Reply to a CommandRequest: ``ok`` with a message, or ``ok`` false with an ``error``; ``kind``
+    says which failure (``ReplyKind.OK`` exactly when ``ok``; a failure without a kind is FAILED)."""
 
     WHAT: ClassVar[str] = "CommandReply"
 
     ok: bool
-    verb: str
+    verb: str  # the request's verb (an unknown one as it was sent)
     sysid: int | None = None
     message: str = ""
     error: str = ""
+    kind: ReplyKind = ReplyKind.OK
+
+    def __post_init__(self) -> None:
+        _coerce(self, "kind", ReplyKind)
+        if self.ok != (self.kind is ReplyKind.OK):
+            if self.ok:
+                raise ValueError(f"an ok reply of kind {self.kind}")
+            object.__setattr__(self, "kind", ReplyKind.FAILED)
 
     @classmethod
-    def failure(cls, request_or_verb: CommandRequest | str, error: str, sysid: int | None = None) -> CommandReply:
+    def failure(cls, request_or_verb: CommandRequest | str, error: str, sysid: int | None = None,
+                kind: ReplyKind = ReplyKind.FAILED) -> CommandReply:
         if isinstance(request_or_verb, CommandRequest):
-            return cls(ok=False, verb=request_or_verb.verb, sysid=request_or_verb.sysid, error=error)
-        return cls(ok=False, verb=request_or_verb, sysid=sysid, error=error)
+            return cls(ok=False, verb=request_or_verb.verb, sysid=request_or_verb.sysid, error=error, kind=kind)
+        return cls(ok=False, verb=request_or_verb, sysid=sysid, error=error, kind=kind)

@@ -173,6 +173,9 @@ class AutopilotAdapter(ABC):
     # The autopilot may answer a command after the ground station's retries gave up.
     late_acks: bool = False
     velocity_mode_name: str  # the mode ``velocity_control_mode`` asks for, for messages
+    # Armed on the ground without taking off this long, the autopilot disarms itself (its default;
+    # a vehicle may be configured otherwise). ArduPilot: DISARM_DELAY; PX4: COM_DISARM_PRFLT.
+    auto_disarm_delay_s: float = 10.0
 
     def __init__(self, setpoint_frame: SetpointFrame = SetpointFrame.LOCAL_NED) -> None:
         self.setpoint_frame = setpoint_frame

@@ -30,6 +30,21 @@ def _pose(fleet: Fleet, p: VehicleProxy, now_s: float) -> Pose | None:
                 st.vn_m_s, st.ve_m_s, st.vd_m_s, yaw, att.yaw_rate_rad_s)
 
 
+def landed_state(p: VehicleProxy) -> LandedState | None:
+    """EXTENDED_SYS_STATE's landed state (an unknown number: UNDEFINED); None before the first."""
+    landed = p.landed_state
+    return None if landed is None else _LANDED.get(landed, LandedState.UNDEFINED)
+
+
+def is_airborne(p: VehicleProxy) -> bool:
+    """Heard and not down, as the mission counts a vehicle airborne: ``VehicleObs.is_down``, the
+    one definition, on what the vehicle reports (its HEARTBEAT's armed flag and landed state)."""
+    hb = p.heartbeat
+    if hb is None:
+        return False
+    return not VehicleObs(p.sysid, heard=True, armed=is_armed(hb), landed_state=landed_state(p)).is_down
+
+
 def observe_vehicle(fleet: Fleet, p: VehicleProxy, now_s: float, timeout_s: float | None = None) -> VehicleObs:
     """``timeout_s``: the link's heartbeat timeout (looked up if not given; ``observe`` passes it once)."""
     link = fleet.link.vehicles.get(p.sysid)
@@ -41,7 +56,6 @@ def observe_vehicle(fleet: Fleet, p: VehicleProxy, now_s: float, timeout_s: floa
     hb = p.heartbeat
     heard = hb is not None
     mode_name, in_velocity_control = p._heartbeat_decoded()
-    landed = p.landed_state
     gpi = p.global_position
     return VehicleObs(
         sysid=p.sysid,
@@ -53,7 +67,7 @@ def observe_vehicle(fleet: Fleet, p: VehicleProxy, now_s: float, timeout_s: floa
         in_velocity_control=in_velocity_control,
         velocity_mode_name=adapter.velocity_mode_name if adapter is not None else "velocity control",
         prestream_s=adapter.setpoint_prestream.duration_s if adapter is not None else 0.0,
-        landed_state=None if landed is None else _LANDED.get(landed, LandedState.UNDEFINED),
+        landed_state=landed_state(p),
         relative_alt_m=None if gpi is None else gpi.relative_alt / MM_PER_M,
         pose=_pose(fleet, p, now_s),
         not_ready=p.not_ready(),

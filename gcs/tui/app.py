@@ -26,7 +26,7 @@ from textual.timer import Timer
 from textual.widgets import Footer, Header, RichLog, Static
 
 from gcs.bus.node import BusSnapshot
-from gcs.bus.schema import CommandReply, CommandRequest, FormationStatus, SchemaError
+from gcs.bus.schema import CommandReply, CommandRequest, EventKind, FormationStatus, SchemaError
 from gcs.tui.render import (
     detail_text,
     event_text,
@@ -37,7 +37,7 @@ from gcs.tui.render import (
     vehicle_health,
 )
 from gcs.tui.screens import SHAPE_NAMES_TEXT, AskScreen, ConfirmScreen, HelpScreen, QuitScreen
-from gcs.tui.watch import DISARM_DELAY_S, QUIT_LAND, QUIT_LEAVE, DisarmWatch, StationWait, airborne
+from gcs.tui.watch import QUIT_LAND, QUIT_LEAVE, DisarmWatch, StationWait, airborne
 from gcs.tui.widgets import EventLog, FleetTable, LinesView
 
 logger = logging.getLogger(__name__)
@@ -185,7 +185,6 @@ class GroundStationApp(App[str | None]):
         endpoint: str | None = None,
         remote: bool = False,
         station_timeout_s: float | None = None,
-        disarm_delay_s: float = DISARM_DELAY_S,
     ) -> None:
         super().__init__()
         self.client = client
@@ -195,7 +194,7 @@ class GroundStationApp(App[str | None]):
         self.endpoint = endpoint
         self.remote = remote
         self.station_timeout_s = station_timeout_s
-        self.disarm = DisarmWatch(disarm_delay_s)
+        self.disarm = DisarmWatch()
         self.station_wait = StationWait(endpoint)
         self.ui_hz = min(float(ui_hz), MAX_UI_HZ)
         self.takeoff_alt_m = takeoff_alt_m
@@ -337,9 +336,10 @@ class GroundStationApp(App[str | None]):
             return
         log = self.query_one("#log", RichLog)
         for event in snap.events[-min(new, len(snap.events)):] if snap.events else ():
-            log.write(event_text(event))
-            if event.kind == "statustext":
-                self.disarm.note_statustext(event.sysid, event.text, snap.now_s)
+            if event.kind is EventKind.AUTO_DISARM:  # gathered into one line for all (DisarmWatch)
+                self.disarm.note_event(event, snap.now_s)
+            else:
+                log.write(event_text(event))
         self._events_seen = snap.events_total
 
     def _render_banner(self, snap: BusSnapshot) -> None:

@@ -29,6 +29,7 @@ from gcs.bus.schema import (
     FollowerStatus,
     FormationStatus,
     LinkInfo,
+    ReplyKind,
     VehicleState,
     cmd_key,
     state_key,
@@ -221,12 +222,36 @@ async def test_bad_request_payload_gets_clear_error_reply():
             return CommandReply.from_json(replies[0].err.payload.to_bytes())
 
         r1 = await asyncio.to_thread(raw_get, "{not json")
-        assert not r1.ok and "bad command request" in r1.error and "not valid JSON" in r1.error
+        assert not r1.ok and r1.kind is ReplyKind.BAD_REQUEST and "not valid JSON" in r1.error
         r2 = await asyncio.to_thread(raw_get, '{"v":1,"verb":"set_mode"}')
-        assert "set_mode needs 'mode'" in r2.error
+        assert r2.kind is ReplyKind.BAD_REQUEST and "set_mode needs 'mode'" in r2.error
         r3 = await asyncio.to_thread(raw_get, '{"v":1,"verb":"arm"}')
-        assert "sent to the 'set_mode' key" in r3.error
+        assert r3.kind is ReplyKind.BAD_REQUEST and "sent to the 'set_mode' key" in r3.error
         assert sink.requests == []
+
+
+@pytest.mark.e2e
+@pytest.mark.asyncio
+@with_deadline
+async def test_a_request_with_an_unknown_verb_gets_a_typed_answer_not_silence():
+    port = free_tcp_port()
+    sink = RecordingSink()
+    async with running_gcs(SnapshotBoard(), sink, port), client_for(port) as client:
+
+        def raw_get(key: str, payload: str) -> list[CommandReply]:
+            replies = list(client.session.get(key, payload=payload, timeout=3.0))
+            return [CommandReply.from_json((r.err or r.ok).payload.to_bytes()) for r in replies]
+
+        payload = '{"v": 1, "verb": "selfdestruct"}'
+        t0 = time.monotonic()
+        (reply,) = await asyncio.to_thread(raw_get, "skein/t/cmd/selfdestruct", payload)
+        assert not reply.ok and reply.kind is ReplyKind.UNKNOWN_VERB and reply.verb == "selfdestruct"
+        assert time.monotonic() - t0 < 2.0  # answered, not waited out
+        (on_known,) = await asyncio.to_thread(raw_get, cmd_key("t", "arm"), payload)  # the verb only in the body
+        assert on_known.kind is ReplyKind.BAD_REQUEST
+        ok = await client.send(CommandRequest("hold"))  # one queryable for every verb: one answer each
+        assert ok.ok and ok.kind is ReplyKind.OK
+        assert [r.verb for r in sink.requests] == ["hold"]
 
 
 @pytest.mark.e2e
@@ -361,7 +386,7 @@ class _FailingSource(SnapshotBoard):
 @with_deadline
 async def test_a_failing_publish_round_is_logged_rate_limited_and_publishing_goes_on(caplog):
     """No zenoh: the source fails before the session is used (a stand-in session object)."""
-    caplog.set_level(logging.WARNING, logger="gcs.bus.node")
+    caplog.set_level(logging.WARNING, logger="gcs.bus.server")
     source = _FailingSource()
     bus = GcsBus(source, RecordingSink(), session=object())  # type: ignore[arg-type]
     task = asyncio.create_task(bus.run(0.005))
@@ -369,7 +394,7 @@ async def test_a_failing_publish_round_is_logged_rate_limited_and_publishing_goe
     bus.close()
     await asyncio.wait_for(task, 5.0)  # run() ends when the bus is closed, not with the first error
     assert bus.publish_errors >= 5
-    (record,) = [r for r in caplog.records if r.name == "gcs.bus.node"]
+    (record,) = [r for r in caplog.records if r.name == "gcs.bus.server"]
     assert "1 publishing round(s) failed, the last with RuntimeError: source bug" in record.getMessage()
 
 

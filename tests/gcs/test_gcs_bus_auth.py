@@ -229,7 +229,7 @@ async def test_mutual_tls_bus(tmp_path: Path, caplog: pytest.LogCaptureFixture) 
     def tls(who: str) -> list[str]:
         return ["--bus-tls-ca", ca, "--bus-tls-cert", certs[who][0], "--bus-tls-key", certs[who][1]]
 
-    caplog.set_level(logging.INFO, logger="gcs.bus.node")
+    caplog.set_level(logging.INFO, logger="gcs.bus.server")
     async with station_bus(f"tls/0.0.0.0:{port}", auth) as (_bus, sink):
         observer, impostor, plain = await asyncio.gather(
             peer(ep, *tls("viewer")), peer(ep, *tls("impostor"), wait_s=2.0),

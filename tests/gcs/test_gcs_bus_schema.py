@@ -208,3 +208,19 @@ def test_to_json_is_the_finite_asdict_it_always_was():
     for p in payloads:
         old = json.dumps(_finite(p.to_dict()), separators=(",", ":"), allow_nan=False)
         assert p.to_json() == old
+
+
+def test_the_typed_fields_decode_as_their_enums_and_refuse_unknown_values():
+    from formation.mission.phases import Phase
+    from gcs.bus.schema import Autopilot, EventKind, LandedState, MissionPhase, ReplyKind
+
+    assert {p.value for p in MissionPhase} == {p.value for p in Phase}  # the bus says every phase the mission has
+    v = VehicleState.from_json(VehicleState(sysid=1, t_s=0.0, autopilot="px4", landed_state="IN_AIR").to_json())
+    assert v.autopilot is Autopilot.PX4 and v.landed_state is LandedState.IN_AIR
+    with pytest.raises(SchemaError, match="landed_state"):
+        VehicleState.from_json('{"v":1,"sysid":1,"t_s":0,"landed_state":"HOVERING"}')
+    assert Event.from_json(Event(t_s=0.0, kind="auto_disarm", text="").to_json()).kind is EventKind.AUTO_DISARM
+    assert CommandReply(ok=False, verb="arm").kind is ReplyKind.FAILED  # a failure without a kind (older station)
+    assert CommandReply.from_json('{"v":1,"ok":true,"verb":"arm"}').kind is ReplyKind.OK
+    with pytest.raises(ValueError):
+        CommandReply(ok=True, verb="arm", kind=ReplyKind.TIMEOUT)

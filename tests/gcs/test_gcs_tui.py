@@ -32,6 +32,7 @@ WIDE = (180, 45)  # wide enough for every fleet column and the map
 
 def vs(sysid: int, **kw) -> VehicleState:
     base = dict(sysid=sysid, t_s=1.0, autopilot="ardupilot", mode="GUIDED", armed=True, landed_state="IN_AIR",
+                airborne=True,
                 n_m=5.0 * (sysid - 1), e_m=-5.0 * (sysid - 1), d_m=-10.0, vn_m_s=2.0, yaw_rad=math.pi / 2,
                 gps_fix=3, gps_sats=14, battery_v=15.8, battery_pct=90.0, prearm_ok=True,
                 link=LinkInfo(rate_hz=45.0, loss_pct=0.0, last_heard_s=0.05, rtt_ms=8.0))

@@ -12,7 +12,7 @@ from test_gcs_tui import ScriptedClient, settle, vs
 from textual.widgets import Footer, Header, RichLog, Static
 
 from gcs.bus.node import BusSnapshot
-from gcs.bus.schema import CommandReply, CommandRequest, Event, FollowerStatus, FormationStatus
+from gcs.bus.schema import CommandReply, CommandRequest, Event, EventKind, FollowerStatus, FormationStatus
 from gcs.tui import GroundStationApp
 from gcs.tui.__main__ import finish_quit
 from gcs.tui.app import QUIT_NO_STATION, FollowerPanel, FormationMap
@@ -33,7 +33,7 @@ def log_text(app) -> str:
 async def test_quit_with_nothing_airborne_just_quits():
     client = ScriptedClient()
     for i in client.vehicles:
-        client.vehicles[i] = vs(i, armed=False, landed_state="ON_GROUND", d_m=0.0)
+        client.vehicles[i] = vs(i, armed=False, landed_state="ON_GROUND", airborne=False, d_m=0.0)
     app = GroundStationApp(client)
     async with app.run_test(size=SIZE) as pilot:
         await pilot.pause()
@@ -75,10 +75,10 @@ async def test_quit_while_flying_asks_land_leave_or_cancel(answer, result):
     assert client.sent == []  # the app never commands the fleet on quit: its caller does
 
 
-def test_airborne_needs_a_station_and_a_vehicle_off_the_ground():
+def test_airborne_is_what_the_station_says_and_needs_a_station():
     client = ScriptedClient()
-    client.vehicles[2] = vs(2, landed_state="ON_GROUND", armed=True, d_m=0.0)
-    client.vehicles[3] = vs(3, landed_state="UNDEFINED", armed=True, d_m=-3.0)  # no landed state: by altitude
+    client.vehicles[2] = vs(2, landed_state="ON_GROUND", armed=True, airborne=False, d_m=0.0)
+    client.vehicles[3] = vs(3, landed_state="UNDEFINED", armed=True, airborne=True, d_m=-0.2)  # not read by the TUI
     assert airborne(client.snapshot()) == [1, 3]
     client.gcs_alive = False  # nothing could be commanded: quitting asks nothing
     assert airborne(client.snapshot()) == []
@@ -124,33 +124,35 @@ async def test_help_says_what_quit_does():
 
 
 # -- 2. auto-disarm ------------------------------------------------------------------------------
-def on_ground(client: ScriptedClient, t_s: float, armed: bool) -> None:
+def on_ground(client: ScriptedClient, armed: bool, disarm_in_s: float | None = None) -> None:
     for i in client.vehicles:
-        client.vehicles[i] = vs(i, t_s=t_s, armed=armed, landed_state="ON_GROUND", d_m=0.0, vn_m_s=0.0)
+        client.vehicles[i] = vs(i, armed=armed, landed_state="ON_GROUND", airborne=False, d_m=0.0, vn_m_s=0.0,
+                                auto_disarm_in_s=disarm_in_s, auto_disarm_delay_s=10.0)
 
 
 @pytest.mark.asyncio
-async def test_armed_on_the_ground_shows_the_countdown_then_logs_the_auto_disarm():
+async def test_armed_on_the_ground_shows_the_stations_countdown_then_logs_its_auto_disarm_events_once():
     client = ScriptedClient()
-    on_ground(client, 20.0, armed=True)
+    on_ground(client, armed=True, disarm_in_s=10.0)
     app = GroundStationApp(client)
     async with app.run_test(size=SIZE) as pilot:
         await _next_frame(pilot, app)
         assert app.banner_text == "armed on the ground: auto-disarm in 10 s — take off (t) or disarm (d)"
         assert app.query_one("#banner", Static).display
-        on_ground(client, 23.0, armed=True)  # station time runs (sim seconds)
+        on_ground(client, armed=True, disarm_in_s=7.0)  # the station counts (sim seconds)
         await _next_frame(pilot, app)
         assert app.banner_text == "armed on the ground: auto-disarm in 7 s — take off (t) or disarm (d)"
-        # the vehicles say so (STATUSTEXT), then their state shows it
-        client.events += [Event(t_s=30.0, kind="statustext", text="Auto disarmed", severity=6, sysid=i)
+        # the station saw them disarm by themselves; a STATUSTEXT saying so is only logged as such
+        on_ground(client, armed=False)
+        client.events += [Event(t_s=30.0, kind=EventKind.AUTO_DISARM, text="disarmed itself", severity=5, sysid=i)
                           for i in (1, 2, 3)]
-        await _next_frame(pilot, app)
-        on_ground(client, 30.5, armed=False)
+        client.events += [Event(t_s=30.0, kind=EventKind.STATUSTEXT, text="Auto disarmed", severity=6, sysid=1)]
         await _next_frame(pilot, app)
         await _next_frame(pilot, app)  # and one more: nothing is logged twice
         assert app.banner_text == "" and not app.query_one("#banner", Static).display
         log = log_text(app)
         assert log.count("vehicles 1, 2, 3 disarmed on the ground (auto-disarm after 10 s)") == 1, log
+        assert "disarmed itself" not in log  # the events come out as the one line
 
 
 def snap_at(vehicles, now_s: float) -> BusSnapshot:
@@ -158,24 +160,21 @@ def snap_at(vehicles, now_s: float) -> BusSnapshot:
                        alive_vehicles=frozenset(v.sysid for v in vehicles))
 
 
-def test_disarm_watch_by_state_alone_and_takeoff_cancels():
-    w = DisarmWatch(10.0)
-    w.update(snap_at([vs(1, t_s=0.0, armed=True, landed_state="ON_GROUND"),
-                      vs(2, t_s=0.0, armed=True, landed_state="ON_GROUND")], 0.0))
-    assert w.remaining_s(snap_at([vs(1, t_s=4.0), vs(2, t_s=4.0)], 0.0)) == 6.0
-    # vehicle 2 takes off: no countdown for it, no auto-disarm line later
-    w.update(snap_at([vs(1, t_s=5.0, armed=True, landed_state="ON_GROUND"),
-                      vs(2, t_s=5.0, armed=True, landed_state="TAKEOFF")], 1.0))
-    assert w.countdown_text(snap_at([vs(1, t_s=5.0), vs(2, t_s=5.0)], 1.0)).startswith(
-        "vehicle 1 armed on the ground: auto-disarm in 5 s")
-    # no STATUSTEXT (lost): the state shows the disarm at the delay
-    w.update(snap_at([vs(1, t_s=10.2, armed=False, landed_state="ON_GROUND"), vs(2, t_s=10.2)], 2.0))
-    assert w.pop_log_line(2.0) == "vehicle 1 disarmed on the ground (auto-disarm after 10 s)"
+def test_disarm_watch_gathers_the_vehicles_of_one_auto_disarm_until_none_counts_down():
+    w = DisarmWatch()
+    counting = [vs(1, auto_disarm_in_s=0.4, auto_disarm_delay_s=10.0), vs(2, auto_disarm_in_s=0.5,
+                                                                          auto_disarm_delay_s=10.0)]
+    w.update(snap_at(counting, 0.0))
+    assert w.remaining_s(snap_at(counting, 0.0)) == 0.4
+    w.note_event(Event(t_s=10.0, kind=EventKind.AUTO_DISARM, text="", sysid=1), 0.5)
+    w.update(snap_at([vs(1, auto_disarm_delay_s=10.0), counting[1]], 0.5))
+    assert w.pop_log_line(0.5) is None  # vehicle 2 still counts down: wait for it (a while)
+    w.note_event(Event(t_s=10.1, kind=EventKind.AUTO_DISARM, text="", sysid=2), 0.6)
+    w.update(snap_at([vs(1, auto_disarm_delay_s=10.0), vs(2, auto_disarm_delay_s=10.0)], 0.6))
+    assert w.pop_log_line(0.6) == "vehicles 1, 2 disarmed on the ground (auto-disarm after 10 s)"
     assert w.pop_log_line(3.0) is None
-    # an operator disarm after 2 s is not an auto-disarm
-    w.update(snap_at([vs(3, t_s=20.0, armed=True, landed_state="ON_GROUND")], 4.0))
-    w.update(snap_at([vs(3, t_s=22.0, armed=False, landed_state="ON_GROUND")], 5.0))
-    assert w.pop_log_line(9.0) is None
+    w.note_event(Event(t_s=20.0, kind=EventKind.STATUSTEXT, text="Auto disarmed", sysid=3), 4.0)
+    assert w.pop_log_line(9.0) is None  # only the station's event counts
 
 
 # -- 3. no ground station ------------------------------------------------------------------------
