@@ -77,7 +77,7 @@ def test_no_station_in_a_terminal_says_where_retries_then_times_out(tmp_path):
 
 
 def flying(sysid: int) -> VehicleState:
-    return VehicleState(sysid=sysid, t_s=1.0, autopilot="ardupilot", mode="GUIDED", armed=True,
+    return VehicleState(sysid=sysid, t_s=1.0, autopilot="ardupilot", mode="GUIDED", armed=True, airborne=True,
                         landed_state="IN_AIR", n_m=4.0 * sysid, d_m=-5.0, gps_fix=3, gps_sats=10, battery_pct=90.0,
                         battery_v=12.4, prearm_ok=True, link=LinkInfo(rate_hz=50.0, last_heard_s=0.05))
 
