@@ -208,24 +208,29 @@ async def test_commands_ok_error_and_async_sink_run_on_the_loop():
         assert bus.commands_served == 5
 
 
+async def raw_query(client: BusClient, key: str, payload: str) -> list[CommandReply]:
+    """Every reply to a hand-made query (no CommandRequest: its checks would refuse these)."""
+
+    def get() -> list[CommandReply]:
+        replies = list(client.session.get(key, payload=payload, timeout=3.0))
+        return [CommandReply.from_json((r.err or r.ok).payload.to_bytes()) for r in replies]
+
+    return await asyncio.to_thread(get)
+
+
 @pytest.mark.e2e
 @pytest.mark.asyncio
 @with_deadline
 async def test_bad_request_payload_gets_clear_error_reply():
     port = free_tcp_port()
     sink = RecordingSink()
+    key = cmd_key("t", "set_mode")
     async with running_gcs(SnapshotBoard(), sink, port), client_for(port) as client:
-
-        def raw_get(payload: str) -> CommandReply:
-            replies = list(client.session.get(cmd_key("t", "set_mode"), payload=payload, timeout=3.0))
-            assert len(replies) == 1 and replies[0].err is not None
-            return CommandReply.from_json(replies[0].err.payload.to_bytes())
-
-        r1 = await asyncio.to_thread(raw_get, "{not json")
+        (r1,) = await raw_query(client, key, "{not json")
         assert not r1.ok and r1.kind is ReplyKind.BAD_REQUEST and "not valid JSON" in r1.error
-        r2 = await asyncio.to_thread(raw_get, '{"v":1,"verb":"set_mode"}')
+        (r2,) = await raw_query(client, key, '{"v":1,"verb":"set_mode"}')
         assert r2.kind is ReplyKind.BAD_REQUEST and "set_mode needs 'mode'" in r2.error
-        r3 = await asyncio.to_thread(raw_get, '{"v":1,"verb":"arm"}')
+        (r3,) = await raw_query(client, key, '{"v":1,"verb":"arm"}')
         assert r3.kind is ReplyKind.BAD_REQUEST and "sent to the 'set_mode' key" in r3.error
         assert sink.requests == []
 
@@ -237,17 +242,12 @@ async def test_a_request_with_an_unknown_verb_gets_a_typed_answer_not_silence():
     port = free_tcp_port()
     sink = RecordingSink()
     async with running_gcs(SnapshotBoard(), sink, port), client_for(port) as client:
-
-        def raw_get(key: str, payload: str) -> list[CommandReply]:
-            replies = list(client.session.get(key, payload=payload, timeout=3.0))
-            return [CommandReply.from_json((r.err or r.ok).payload.to_bytes()) for r in replies]
-
         payload = '{"v": 1, "verb": "selfdestruct"}'
         t0 = time.monotonic()
-        (reply,) = await asyncio.to_thread(raw_get, "skein/t/cmd/selfdestruct", payload)
+        (reply,) = await raw_query(client, "skein/t/cmd/selfdestruct", payload)
         assert not reply.ok and reply.kind is ReplyKind.UNKNOWN_VERB and reply.verb == "selfdestruct"
         assert time.monotonic() - t0 < 2.0  # answered, not waited out
-        (on_known,) = await asyncio.to_thread(raw_get, cmd_key("t", "arm"), payload)  # the verb only in the body
+        (on_known,) = await raw_query(client, cmd_key("t", "arm"), payload)  # the verb only in the body
         assert on_known.kind is ReplyKind.BAD_REQUEST
         ok = await client.send(CommandRequest("hold"))  # one queryable for every verb: one answer each
         assert ok.ok and ok.kind is ReplyKind.OK
