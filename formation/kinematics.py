@@ -60,10 +60,7 @@ def ned_to_body(vn: float, ve: float, yaw_rad: float) -> Vec2:
 
 def relative_position(leader_xy: Vec2, leader_yaw_rad: float, follower_xy: Vec2) -> Vec2:
     """Follower position in the leader's body frame, δ = R(ψL)ᵀ(pF − pL), metres (eqs 20–21)."""
-    dxl = leader_xy[0] - follower_xy[0]
-    dyl = leader_xy[1] - follower_xy[1]
-    c, s = math.cos(leader_yaw_rad), math.sin(leader_yaw_rad)
-    return (-dxl * c - dyl * s, dxl * s - dyl * c)
+    return ned_to_body(follower_xy[0] - leader_xy[0], follower_xy[1] - leader_xy[1], leader_yaw_rad)
 
 
 def formation_error(

@@ -38,7 +38,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.config import ConfigError
-from formation.kinematics import formation_error
+from formation.kinematics import body_to_ned, formation_error
 from formation.metrics import FollowerMetrics, follower_metrics
 from formation.mission import AUTOMATIC, Mission, MissionPlan, Phase
 from formation.mission.actions import Action, ActionKind
@@ -62,7 +62,6 @@ __all__ = ["FollowerSeries", "InProcessLink", "OfflineError", "OfflineResult", "
 
 TYPE_MASK_VEL_YAW_RATE = 1479  # velocity + yaw rate, as the gcs sends (ignore pos, accel, yaw)
 FRAME = mavlink2.MAV_FRAME_LOCAL_NED
-EARTH_RADIUS_M = 6378137.0
 STATUS_TEXT_RECENT_S = 5.0
 
 Progress = Callable[[float, float], None]
@@ -198,11 +197,8 @@ def mission_plan(sc: Scenario, duration_s: float | None = None) -> MissionPlan:
 
 
 def _home(sc: Scenario, ne: tuple[float, float], hdg_deg: float) -> Home:
-    f = sc.fleet
-    lat0 = math.radians(f.origin_lat_deg)
-    lat = f.origin_lat_deg + math.degrees(ne[0] / EARTH_RADIUS_M)
-    lon = f.origin_lon_deg + math.degrees(ne[1] / (EARTH_RADIUS_M * math.cos(lat0)))
-    return Home(lat, lon, f.origin_alt_m, hdg_deg)
+    lat, lon = sc.fleet.home_lat_lon(ne)
+    return Home(lat, lon, sc.fleet.origin_alt_m, hdg_deg)
 
 
 class _Sim:
@@ -363,8 +359,7 @@ class InProcessLink:
         if sp.frame is SetpointFrame.NED:
             vel = (sp.vx_m_s, sp.vy_m_s, sp.vz_m_s)
         else:  # body → NED by the measured yaw, as the gcs's LOCAL_NED setpoints
-            c, s = math.cos(sp.yaw_rad), math.sin(sp.yaw_rad)
-            vel = (c * sp.vx_m_s - s * sp.vy_m_s, s * sp.vx_m_s + c * sp.vy_m_s, sp.vz_m_s)
+            vel = (*body_to_ned(sp.vx_m_s, sp.vy_m_s, sp.yaw_rad), sp.vz_m_s)
         self.sim.send(sp.sysid, vel, sp.yaw_rate_rad_s)
 
     def _command(self, cmd: Command) -> None:

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from formation.config import ConfigError, from_mapping, load_toml
+from formation.geodesy import LocalTangentPlane
 from formation.leader import LeaderParams
 from formation.shapes import Offset, ShapeConfig, offsets_for
 from formation.shapes import min_separation_m as min_separation_m_of
@@ -140,6 +141,14 @@ class FleetConfig:
         if v.takeoff_delay_s is not None:
             return v.takeoff_delay_s
         return self.vehicles.index(v) * self.takeoff_stagger_s
+
+    def home_lat_lon(self, home_ne_m: tuple[float, float]) -> tuple[float, float]:
+        """(lat deg, lon deg) of the point ``home_ne_m`` (north, east m) about the fleet origin, on
+        the WGS-84 tangent plane at the origin's height (where gcs --spawn and the offline
+        simulator put a vehicle's home; its altitude is the origin's)."""
+        plane = LocalTangentPlane(self.origin_lat_deg, self.origin_lon_deg, self.origin_alt_m)
+        lat, lon, _ = plane.to_geodetic(home_ne_m[0], home_ne_m[1], 0.0)
+        return lat, lon
 
 
 @dataclass(frozen=True)

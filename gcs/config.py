@@ -40,7 +40,6 @@ from formation.mission.plan import MissionPlan
 from formation.scenario import FleetConfig, FormationConfig, VehicleConfig, flight_duration_s, follower_offsets
 from formation.shapes import Offset
 from formation.trajectory import TrajectoryConfig
-from gcs.mavlink.frames import LocalTangentPlane
 
 __all__ = [
     "BusSection",
@@ -159,8 +158,7 @@ def parse_endpoint(text: str, allowed: tuple[str, ...]) -> tuple[str, str, int]:
 def spawn_home(fleet: FleetConfig, v: VehicleConfig) -> tuple[float, float, float, float]:
     """(lat deg, lon deg, alt m MSL, heading deg) of vehicle ``v`` for ``vehicle_sim --home``:
     its ``home_ne_m`` about the fleet origin on the WGS-84 tangent plane."""
-    plane = LocalTangentPlane(fleet.origin_lat_deg, fleet.origin_lon_deg, fleet.origin_alt_m)
-    lat, lon, _ = plane.to_geodetic(v.home_ne_m[0], v.home_ne_m[1], 0.0)
+    lat, lon = fleet.home_lat_lon(v.home_ne_m)
     return (lat, lon, fleet.origin_alt_m, v.home_hdg_deg)
 
 

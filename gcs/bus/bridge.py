@@ -29,6 +29,7 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from formation.kinematics import body_to_ned
 from formation.mission import actions as act
 from formation.mission import events as mev
 from formation.mission.effects import Reply, Severity
@@ -133,8 +134,8 @@ def vehicle_state(fleet: Fleet, sysid: int, now_s: float, speedup: float = 1.0,
 
 def slot_ne(leader_ne: tuple[float, float], leader_yaw_rad: float, offset: Offset) -> tuple[float, float]:
     """A follower's desired position: the leader plus its body-frame offset rotated by the leader's yaw."""
-    c, s = math.cos(leader_yaw_rad), math.sin(leader_yaw_rad)
-    return (leader_ne[0] + offset.dx_m * c - offset.dy_m * s, leader_ne[1] + offset.dx_m * s + offset.dy_m * c)
+    dn, de = body_to_ned(offset.dx_m, offset.dy_m, leader_yaw_rad)
+    return (leader_ne[0] + dn, leader_ne[1] + de)
 
 
 class RmsTracker:

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from formation.kinematics import body_to_ned
 from gcs.mavlink.codec import Message
 from gcs.mavlink.commands import CommandSpec
 from mavsign import px4mode
@@ -153,12 +154,6 @@ class SetpointPrestream:
 DEFAULT_SETPOINT_RATE_HZ = 20.0  # MAVSDK offboard; ArduPilot needs < GUID_TIMEOUT 3 s, PX4 >= 2 Hz
 
 
-def rotate_body_to_ned(forward_m_s: float, right_m_s: float, yaw_rad: float) -> tuple[float, float]:
-    """Rotate a horizontal body (forward, right) velocity by heading into (north, east)."""
-    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-    return (c * forward_m_s - s * right_m_s, s * forward_m_s + c * right_m_s)
-
-
 def is_armed(heartbeat: Message) -> bool:
     return bool(heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
 
@@ -260,7 +255,7 @@ class AutopilotAdapter(ABC):
         autopilot rotates it by its own heading at receipt.
         """
         if self.setpoint_frame is SetpointFrame.LOCAL_NED:
-            vx, vy = rotate_body_to_ned(forward_m_s, right_m_s, measured_yaw_rad)
+            vx, vy = body_to_ned(forward_m_s, right_m_s, measured_yaw_rad)
         else:
             vx, vy = forward_m_s, right_m_s
         return self._setpoint(target_system, target_component, time_boot_ms, self.setpoint_frame,

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from formation.geodesy import LocalTangentPlane
 from formation.mission.observation import NotReady
 from gcs.mavlink.adapters import (
     AutopilotAdapter,
@@ -40,7 +41,6 @@ from gcs.mavlink.frames import (
     DEG_E7,
     MM_PER_M,
     FormationState,
-    LocalTangentPlane,
     formation_state,
 )
 from gcs.mavlink.link import LinkManager, LinkStats

@@ -5,17 +5,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from gcs.mavlink.frames import (
-    WGS84_A_M,
-    WGS84_B_M,
-    WGS84_E2,
-    LocalTangentPlane,
-    ecef_to_geodetic,
-    formation_state,
-    geodetic_to_ecef,
-    heading_cdeg_to_rad,
-    plane_from_global_position_int,
-)
+from formation.geodesy import WGS84_A_M, WGS84_B_M, WGS84_E2, LocalTangentPlane, ecef_to_geodetic, geodetic_to_ecef
+from gcs.mavlink.frames import formation_state, heading_cdeg_to_rad, plane_from_global_position_int
 
 REF = (47.397742, 8.545594, 488.0)
 
@@ -88,3 +79,25 @@ def test_heading_conversion():
     assert heading_cdeg_to_rad(18000) == pytest.approx(math.pi)
     assert heading_cdeg_to_rad(36000) == pytest.approx(0.0)
     assert heading_cdeg_to_rad(65535) is None
+
+
+def test_the_gcs_and_the_offline_simulator_put_each_home_at_its_configured_point():
+    """One WGS-84 placement (FleetConfig.home_lat_lon) for gcs --spawn and the offline simulator:
+    each home is its home_ne_m in the formation frame to float rounding (a sphere was 1.2 ‰ off:
+    14.6 mm at 12 m east at CMAC)."""
+    from pathlib import Path
+
+    from formation.offline import _home
+    from formation.scenario import load_scenario
+    from gcs.config import spawn_home
+
+    sc = load_scenario(Path(__file__).resolve().parents[2] / "configs" / "line7.toml")
+    f = sc.fleet
+    plane = LocalTangentPlane(f.origin_lat_deg, f.origin_lon_deg, f.origin_alt_m)
+    assert max(abs(e) for v in f.vehicles for e in v.home_ne_m) >= 12.0
+    for v in f.vehicles:
+        lat, lon, alt, _ = spawn_home(f, v)
+        n, e, d = plane.to_ned(lat, lon, alt)
+        assert (n, e) == pytest.approx(v.home_ne_m, abs=1e-6) and abs(d) < 1e-4   # d: the plane's curvature
+        home = _home(sc, v.home_ne_m, v.home_hdg_deg)
+        assert (home.lat_deg, home.lon_deg, home.alt_msl_m) == (lat, lon, alt)
