@@ -37,7 +37,6 @@ Not modelled: RC/manual control, missions, geofence, battery failsafes, PX4's ow
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -47,7 +46,8 @@ from vehicle_sim.frame import FrameParams
 from vehicle_sim.kernels import PURE, Kernels
 from vehicle_sim.modes import Mode
 from vehicle_sim.params import ParamStore
-from vehicle_sim.px4 import startup
+from vehicle_sim.px4 import navigator, startup
+from vehicle_sim.px4.failsafe import Cause, Failsafe, link_loss_action, offboard_loss_action
 from vehicle_sim.px4.modes import (
     FLIGHT_MODE,
     MANUAL_CONTROL,
@@ -76,16 +76,6 @@ WARNING: int = M.MAV_SEVERITY_WARNING
 CRITICAL: int = M.MAV_SEVERITY_CRITICAL
 TAKEOFF_ALT_RAD_M = 0.8        # NAV_MC_ALT_RAD: an in-air takeoff is done this close to its altitude
 REJECT_TEXT_INTERVAL_S = 1.0   # printRejectMode: at most one "Switching to ..." per second
-
-
-@dataclass(frozen=True, slots=True)
-class Failsafe:
-    """An active failsafe: why, what it ends in (a nav state, or None: disarmed), and when (before
-    that it holds: the datalink loss's COM_FAIL_ACT_T)."""
-
-    cause: str                 # "offboard" | "datalink"
-    action: Nav | None
-    act_at_s: float = -math.inf
 
 
 class Px4Vehicle:
@@ -229,7 +219,7 @@ class Px4Vehicle:
     def _supervise_links(self, now: float, p: dict[str, float]) -> None:
         fs = self.failsafe
         if fs is not None:
-            if fs.cause == "offboard" and self.intent is Nav.OFFBOARD and self.offboard_signal(now):
+            if fs.cause is Cause.OFFBOARD and self.intent is Nav.OFFBOARD and self.offboard_signal(now):
                 self.failsafe = None                     # WhenConditionClears: back to the user's mode
                 self._enter(Nav.OFFBOARD)
             elif fs.act_at_s != -math.inf and now >= fs.act_at_s:
@@ -240,28 +230,23 @@ class Px4Vehicle:
         if not self.inner.armed:
             return
         if self.intent is Nav.OFFBOARD and not self.offboard_signal(now):
-            act = int(p["COM_OBL_RC_ACT"])
-            if act in (0, 1, 2):   # Position / Altitude / Stabilized need RC: there is none → NAV_RCL_ACT
-                action = _link_loss_action(int(p["NAV_RCL_ACT"]))
-            else:
-                action = {3: Nav.AUTO_RTL, 4: Nav.AUTO_LAND, 5: Nav.AUTO_LOITER}.get(act)
-            self._start_failsafe("offboard", action, now, p)
+            self._start_failsafe(Cause.OFFBOARD, offboard_loss_action(p))
         if self._gcs_heard_s is not None and not self._gcs_lost and now - self._gcs_heard_s > p["COM_DL_LOSS_T"]:
             self._gcs_lost = True
             self._say(INFO, "Connection to ground station lost")
             dll = int(p["NAV_DLL_ACT"])
             if dll and self.inner.armed and not self.landed:
-                action = _link_loss_action(dll)
+                action = link_loss_action(dll)
                 delay = p["COM_FAIL_ACT_T"]
                 if action is not Nav.AUTO_LOITER and delay > 0:
                     # Measured (NAV_DLL_ACT 3): CRITICAL in Hold for COM_FAIL_ACT_T, then AUTO.LAND.
-                    self.failsafe = Failsafe("datalink", action, now + delay)
+                    self.failsafe = Failsafe(Cause.DATALINK, action, now + delay)
                     self._say(CRITICAL, f"Failsafe activated: entering Hold for {round(delay)} seconds")
                     self._enter(Nav.AUTO_LOITER)
                 else:
-                    self._start_failsafe("datalink", action, now, p)
+                    self._start_failsafe(Cause.DATALINK, action)
 
-    def _start_failsafe(self, cause: str, action: Nav | None, now: float, p: dict[str, float]) -> None:
+    def _start_failsafe(self, cause: Cause, action: Nav | None) -> None:
         # The offboard loss is a mode fallback: no COM_FAIL_ACT_T Hold first (measured: "Failsafe
         # activated" and Return at once); the datalink loss has it (above).
         self.failsafe = Failsafe(cause, action)
@@ -302,24 +287,8 @@ class Px4Vehicle:
             self._begin_takeoff()
 
     def _enter_rtl_unit(self) -> None:
-        """RTL::computeReturnAltitude (multicopter, cone), then the airframe's RTL unit to it."""
-        p = self.params.values
-        est = self.inner.estimate
-        dist = math.hypot(est.n_m, est.e_m)
-        height = -est.d_m
-        top = p["RTL_RETURN_ALT"]
-        acc = p["NAV_ACC_RAD"]
-        if p["RTL_CONE_ANG"] <= 0:
-            ret = max(height, top)
-        else:
-            if dist <= acc:
-                ret = 2.0 * dist
-            else:
-                ret = top
-                if dist <= p["RTL_MIN_DIST"]:
-                    ret = min(dist / math.tan(math.radians(min(max(p["RTL_CONE_ANG"], 1.0), 89.0))), ret)
-                ret = max(ret, 2.0 * acc)
-            ret = height if ret < height else top if ret > top else ret
+        """The airframe's RTL unit to PX4's return altitude (vehicle_sim.px4.navigator)."""
+        ret = navigator.return_height_m(self.params.values, self.inner.estimate)
         self.inner.params.force("RTL_ALT", min(max(ret * 100.0, 200.0), 300000.0))
         self._say(INFO, f"RTL: start return at {math.ceil(self.home.alt_msl_m + ret)} m "
                         f"({math.ceil(ret)} m above destination)")
@@ -335,16 +304,11 @@ class Px4Vehicle:
     def _begin_takeoff(self) -> None:
         """navigator Takeoff::set_takeoff_position, then the climb."""
         est = self.inner.estimate
-        alt = self.home.alt_msl_m - est.d_m
-        target = self._takeoff_amsl_m
+        target, texts = navigator.takeoff_target_amsl_m(self._takeoff_amsl_m, self.home.alt_msl_m - est.d_m,
+                                                        self.params["MIS_TAKEOFF_ALT"])
         self._takeoff_amsl_m = math.nan
-        if not math.isfinite(target):
-            default = self.params["MIS_TAKEOFF_ALT"]
-            target = alt + default
-            self._say(INFO, f"Using default takeoff altitude: {default:.1f} m")
-        if target < alt:
-            target = alt
-            self._say(CRITICAL, "Already higher than takeoff altitude")
+        for severity, text in texts:
+            self._say(severity, text)
         height = target - self.home.alt_msl_m
         if self.inner.landed and self.inner.takeoff(height) == ACCEPTED:
             return
@@ -504,11 +468,6 @@ class Px4Vehicle:
             gps_fix_type=M.GPS_FIX_TYPE_3D_FIX if position else M.GPS_FIX_TYPE_NO_FIX,
             satellites=t.satellites if position else 0,
             target_vel_ned_m_s=t.target_vel_ned_m_s if self.nav is Nav.OFFBOARD else None)
-
-
-def _link_loss_action(value: int) -> Nav | None:
-    """NAV_DLL_ACT / NAV_RCL_ACT → the nav state it ends in (None: disarm; Disarm and Terminate)."""
-    return {1: Nav.AUTO_LOITER, 2: Nav.AUTO_RTL, 3: Nav.AUTO_LAND}.get(value)
 
 
 def _replace_telemetry(t: Telemetry, **changes: object) -> Telemetry:
