@@ -1,11 +1,13 @@
-"""One simulated quadrotor: airframe + sensors + autopilot + flight modes, stepped in sim time.
+"""One simulated quadrotor: ArduCopter's rules (flight modes, arming, supervision, commands,
+telemetry) on the main loop (:mod:`vehicle_sim.mainloop`: airframe + sensors + autopilot).
 
 This is "the drone" without its radio: no sockets, no MAVLink framing. The MAVLink endpoint
 (:mod:`vehicle_sim.endpoint`) calls the command methods below and reads ``telemetry()``; the
 offline formation simulator uses it directly.
 
 Time: ``time_s`` is sim seconds since boot; ``step()`` advances it by exactly ``dt_s``
-(1 / SIM_RATE_HZ). Nothing here reads the wall clock.
+(1 / SIM_RATE_HZ). Nothing here reads the wall clock. The checks before arming, a mode change
+or a takeoff are :mod:`vehicle_sim.checks`; the land detector :mod:`vehicle_sim.land_detector`.
 
 Command methods return a ``MAV_RESULT_*`` value (what the COMMAND_ACK must carry) and queue any
 STATUSTEXT the real autopilot would send (``pop_status_texts``).
@@ -40,19 +42,17 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from vehicle_sim import autopilot as ap
-from vehicle_sim import startup
-from vehicle_sim.battery import BatteryState, battery_step_at_rotors, remaining_pct
-from vehicle_sim.control_period import PeriodConstants
-from vehicle_sim.dynamics import RigidBodyState, at_rest, step_constants
-from vehicle_sim.environment import NO_NOISE, NoiseState, WindState, clean_estimate, estimate, wind_step
+from vehicle_sim import checks, geodesy, land_detector, startup
+from vehicle_sim.battery import remaining_pct
 from vehicle_sim.flight_modes import follow, guided, land, loiter, rtl
 from vehicle_sim.flight_modes.common import Inputs
 from vehicle_sim.flight_modes.follow import FollowState, LeaderEstimate
 from vehicle_sim.flight_modes.guided import GuidedState
 from vehicle_sim.flight_modes.rtl import RtlPhase, RtlState
-from vehicle_sim.frame import GRAVITY_M_S2, FrameParams
+from vehicle_sim.frame import FrameParams
 from vehicle_sim.kernels import PURE, Kernels
-from vehicle_sim.modes import ARMABLE, HAS_USER_TAKEOFF, REQUIRES_GPS, Mode
+from vehicle_sim.mainloop import MainLoop
+from vehicle_sim.modes import Mode
 from vehicle_sim.params import ParamStore
 from vehicle_sim.setpoint import GuidedCommand, Stop
 from vehicle_sim.startup import Stage
@@ -77,20 +77,14 @@ FIX_3D: int = mavlink2.GPS_FIX_TYPE_3D_FIX
 FIX_NONE: int = mavlink2.GPS_FIX_TYPE_NO_FIX
 FIX_NO_GPS: int = mavlink2.GPS_FIX_TYPE_NO_GPS
 
-LAND_DETECT_S = 1.0          # ArduCopter LAND_DETECTOR_TRIGGER_SEC
-TOUCHING_HEIGHT_M = 0.02     # within this of the ground, slower than TOUCHING_SPEED: touching down
-TOUCHING_SPEED_M_S = 0.2     # (hops of a few mm under a noisy estimate do not reset the detector)
-WGS84_A_M = 6378137.0
-WGS84_E2 = 6.69437999014e-3
-
 N_STARTUP_EVENTS = len(startup.EVENTS)
 
-Rotors = tuple[float, float, float, float]
 _tuple_new = tuple.__new__
 
 
-class Vehicle:
-    """A simulated ArduCopter-like quadrotor (see module docstring)."""
+class Vehicle(MainLoop):
+    """A simulated ArduCopter-like quadrotor (see module docstring): ArduCopter's rules on the
+    main loop (vehicle_sim.mainloop: physics, sensors, battery, the cascade)."""
 
     def __init__(self, sysid: int, home: Home | None = None, params: ParamStore | None = None,
                  seed: int = 0, frame: FrameParams | None = None, kernels: Kernels = PURE) -> None:
@@ -100,34 +94,10 @@ class Vehicle:
             raise ValueError(f"sysid {sysid} outside 1..250")
         self.sysid = sysid
         self.home = home or Home()
-        self.params = params or ParamStore()
-        self.params.force("MAV_SYSID", sysid)
-        self.frame = frame or FrameParams()
-        self.dt_s = 1.0 / self.params["SIM_RATE_HZ"]
-        self._step_consts = step_constants(self.frame, self.dt_s)
-        self._airframe = ap.airframe_constants(self.frame)
-        self.kernels = kernels
-        self._integrate = kernels.integrate
-        self._update = kernels.update
-        self._period = kernels.period
-        self._k_thrust = self.frame.k_thrust
-        self._hover_thrust_n = self.frame.mass_kg * GRAVITY_M_S2
-        # Control steps happen every `control_every` physics steps (SCHED_LOOP_RATE).
-        self.control_every = max(1, round(self.params["SIM_RATE_HZ"] / self.params["SCHED_LOOP_RATE"]))
-        self._rotors: Rotors = (0.0, 0.0, 0.0, 0.0)
-        self._steps = 0
-        self.truth: RigidBodyState = at_rest(yaw_rad=math.radians(self.home.heading_deg))
-        self._rng = random.Random(f"{seed}:{sysid}")
-        self._wind = WindState()
-        self.wind_ned_m_s = (0.0, 0.0, 0.0)
-        self._noise = NO_NOISE
-        self._clean_of: RigidBodyState | None = self.truth   # the state whose clean_estimate is _clean
-        self._clean = clean_estimate(self.truth)
-        self._noise, self._est = self._estimate()
-        self._ap = ap.reset(self._est)
-        self._refresh_params()
-        self._battery = BatteryState(voltage_v=self.params["SIM_BATT_VOLTAGE"])
-        self._throttle = 0.0
+        params = params or ParamStore()
+        params.force("MAV_SYSID", sysid)
+        super().__init__(params, random.Random(f"{seed}:{sysid}"), math.radians(self.home.heading_deg), frame,
+                         kernels)
         self.mode = Mode.STABILIZE
         self.armed = False
         self.landed = True
@@ -157,145 +127,30 @@ class Vehicle:
             Mode.FOLLOW: self._follow_request,
         }
 
-    # ------------------------------------------------------------------ time
-    @property
-    def time_s(self) -> float:
-        return self._steps * self.dt_s
-
-    def run(self, seconds: float) -> None:
-        self.advance(round(seconds / self.dt_s))
-
-    def step(self) -> None:
-        """One physics step of ``dt_s`` (see ``advance``)."""
-        self.advance(1)
-
-    def advance(self, n: int) -> None:
-        """``n`` physics steps of ``dt_s``; every ``control_every`` steps also a control step.
-
-        Physics runs at SIM_RATE_HZ (400 Hz); the autopilot, like a flight controller's main
-        loop, runs at SCHED_LOOP_RATE and its rotor command is held in between. Nothing outside
-        can change the vehicle during the call, so parameters are read once (hot loop).
-        """
-        p = self.params.values
-        dt = self.dt_s
-        every = self.control_every
-        consts = self._step_consts
-        integrate = self._integrate   # a local: a call of an instance attribute is not specialised
-        if self.params.version != self._gains_version:
-            self._refresh_params()
-            self._guided = self._guided._replace(cache=None)
-        windy = self._windy
-        while n > 0:
-            phase = self._steps % every
-            # Physics up to the next control step (the rotor command is held) in one call.
-            k = every - phase
-            if k > n:
-                k = n
-            if phase == 0:
-                # A whole period when calm is the control step's own kernel call (which also makes
-                # the next period's clean estimate); wind changes every physics step, and a period
-                # cut short here is finished by the next call.
-                whole = k if k == every and not windy else 0
-                self._control(p, dt * every, whole)
-                if whole:
-                    self._steps += k
-                    n -= k
-                    continue
-            if windy:
-                truth = self.truth
-                for _ in range(k):
-                    self._wind, self.wind_ned_m_s = wind_step(self._wind, p["SIM_WIND_SPD"], p["SIM_WIND_DIR"],
-                                                              p["SIM_WIND_TURB"], p["SIM_WIND_T"], self._rng, dt)
-                    truth = integrate(truth, self._rotors, consts, self.wind_ned_m_s, 1)
-                self.truth = truth
-            else:
-                self.truth = integrate(self.truth, self._rotors, consts, self.wind_ned_m_s, k)
-            self._steps += k
-            n -= k
-
-    def _control(self, p: dict[str, float], dt: float, n: int) -> None:
-        """Estimator, supervision, flight mode and autopilot: one main-loop iteration of ``dt``,
-        then ``n`` physics steps with its rotor command."""
-        truth = self.truth
-        now_s = self._steps * self.dt_s
-        # The control period that ended in this state made its clean estimate (unless the state has
-        # moved on since: wind, or an advance that stopped within a period).
-        clean = self._clean if self._clean_of is truth else clean_estimate(truth)
-        if self._noiseless and self._noise is NO_NOISE:
-            self._est = clean   # what estimate returns without noise, without the call
-        else:
-            self._noise, self._est = estimate(clean, self._noise, p["SIM_POS_NOISE"], p["SIM_VEL_NOISE"],
-                                              p["SIM_ATT_NOISE"], self._rng, now_s)
+    # ------------------------------------------------------------ the main loop's decision
+    def _decide(self, p: dict[str, float], now_s: float, dt: float) -> ap.Request | None:
+        """Start-up texts, supervision, then what the current mode asks of the autopilot; None =
+        motors off/idle. Each mode's unit is in vehicle_sim.flight_modes."""
         if self._startup_next < N_STARTUP_EVENTS:
             self._startup_next, texts = startup.due(self._startup_next, now_s, p["SIM_EKF_WARMUP_S"],
                                                     self.home.alt_msl_m)
             for text in texts:
                 self._say(SEV_INFO, text)
         self._supervise(p, dt)
-        req = self._request(p, now_s, dt)
-        if req is not None and n > 0:
-            period = self._period   # update, battery, physics, clean estimate (vehicle_sim.control_period)
-            self._ap, self._rotors, self._throttle, self._battery, self.truth, self._clean = period(
-                self._ap, req, self._est, self._period_consts, dt, truth, self.wind_ned_m_s, n, self._battery,
-                self.armed)
-            self._clean_of = self.truth
-            return
-        if req is not None:   # the physics is stepped by the caller (wind, or a period cut short)
-            update = self._update
-            self._ap, self._rotors, self._throttle = update(self._ap, req, self._est, self._kernel_gains,
-                                                            self._airframe, dt)
-        else:
-            # Disarmed: motors stopped; armed on the ground: spinning at idle. The reference
-            # follows the vehicle so that control starts from where it is.
-            self._ap = ap.reset(self._est)
-            idle = self.frame.rotor_min_rad_s if self.armed else 0.0
-            self._rotors = (idle, idle, idle, idle)
-            self._throttle = 0.0
-        self._battery = battery_step_at_rotors(self._battery, truth.rotor_rad_s, self._k_thrust, self._hover_thrust_n,
-                                               self.armed, p["BATT_CAPACITY"], p["SIM_BATT_VOLTAGE"],
-                                               p["SIM_BATT_RES"], dt)
-        if n > 0:
-            self.truth = self._integrate(truth, self._rotors, self._step_consts, self.wind_ned_m_s, n)
+        if not self.armed or (self.landed and self._takeoff_d_m is None):
+            return None
+        # tuple.__new__ builds the NamedTuple without its Python-level __new__ (every control step).
+        inp = _tuple_new(Inputs, (self._est, self._ap, p, self._gains, now_s, dt))
+        return self._mode_requests[self.mode](inp)
 
-    def _period_constants(self) -> object:
-        """What the control period needs of the parameters and airframe, in the kernels' form."""
-        p = self.params
-        return self.kernels.constants(PeriodConstants(
-            self._gains, self._airframe, self._step_consts, self._k_thrust, self._hover_thrust_n,
-            p["BATT_CAPACITY"], p["SIM_BATT_VOLTAGE"], p["SIM_BATT_RES"]))
+    def _params_changed(self) -> None:
+        self._guided = self._guided._replace(cache=None)
 
-    def _refresh_params(self) -> None:
-        """What the control loop derives from the parameters, made again after any change
-        (``params.version``; checked as ``advance`` starts: nothing changes them during it)."""
-        p = self.params.values
-        self._gains = ap.Gains.from_params(self.params)
-        self._kernel_gains = self.kernels.gains(self._gains)
-        self._period_consts = self._period_constants()
-        # No SIM_*_NOISE: ``estimate`` adds nothing to a clean estimate (while no noise is held).
-        self._noiseless = not (p["SIM_POS_NOISE"] > 0.0 or p["SIM_VEL_NOISE"] > 0.0 or p["SIM_ATT_NOISE"] > 0.0)
-        self._windy = p["SIM_WIND_SPD"] > 0.0 or p["SIM_WIND_TURB"] > 0.0
-        self._gains_version = self.params.version
-
-    def _estimate(self) -> tuple[NoiseState, ap.Estimate]:
-        p = self.params.values
-        return estimate(clean_estimate(self.truth), self._noise, p["SIM_POS_NOISE"], p["SIM_VEL_NOISE"],
-                        p["SIM_ATT_NOISE"], self._rng, self.time_s)
-
-    # ------------------------------------------------------------ supervision
     def _supervise(self, p: dict[str, float], dt: float) -> None:
         """Land detector, auto-disarm, GCS failsafe, battery warning (``p``: parameter values)."""
-        truth = self.truth
-        on_ground = truth.on_ground
-        # ArduCopter's detector does not need unbroken ground contact (it looks at the throttle
-        # at its lower limit, accel and climb rate): a vehicle skipping on the ground under a
-        # noisy estimate is landed, so resting on or hovering a few mm above it counts.
-        touching = on_ground or (truth.d_m >= -TOUCHING_HEIGHT_M and abs(truth.vd_m_s) < TOUCHING_SPEED_M_S)
-        self._ground_s = self._ground_s + dt if touching else 0.0
-        if self.landed:
-            if not on_ground and self.truth.d_m < -0.1:
-                self.landed = False
-        elif self._ground_s >= LAND_DETECT_S or (not self.armed and on_ground):
-            self.landed = True
+        was_landed = self.landed
+        self._ground_s, self.landed = land_detector.detect(self._ground_s, was_landed, self.truth, self.armed, dt)
+        if self.landed and not was_landed:
             self._takeoff_d_m = None
             if self.armed and self.disarm_on_landing and (self.mode == Mode.LAND or self.mode == Mode.RTL):
                 self._disarm("Landed")
@@ -332,15 +187,6 @@ class Vehicle:
         return out
 
     # ------------------------------------------------------------ flight modes
-    def _request(self, p: dict[str, float], now_s: float, dt: float) -> ap.Request | None:
-        """What the current mode asks of the autopilot (``p``: parameter values; ``dt``: the
-        control period); None = motors off/idle. Each mode's unit is in vehicle_sim.flight_modes."""
-        if not self.armed or (self.landed and self._takeoff_d_m is None):
-            return None
-        # tuple.__new__ builds the NamedTuple without its Python-level __new__ (every control step).
-        inp = _tuple_new(Inputs, (self._est, self._ap, p, self._gains, now_s, dt))
-        return self._mode_requests[self.mode](inp)
-
     def _guided_request(self, inp: Inputs) -> ap.Request:
         if self._takeoff_d_m is not None:
             self._guided, done, req = guided.takeoff(self._guided, self._takeoff_d_m, inp.ref, inp.now_s)
@@ -405,38 +251,19 @@ class Vehicle:
         return self.time_s >= self.params.values["SIM_EKF_WARMUP_S"]
 
     def prearm_failures(self) -> list[str]:
-        """Pre-arm check failures in the current mode (ArduCopter's wording, without the
-        "PreArm: " / "Arm: " prefix), empty when ready to arm. As on ArduCopter the position
-        estimate is checked only in modes that need one: in STABILIZE the checks pass once the
-        EKF has its origin and the sensors settled, before the position estimate."""
-        p = self.params.values
-        if not p["ARMING_CHECK"]:
-            return []
-        out = []
-        stage = self.startup_stage
-        if stage < Stage.ORIGIN:
-            out.append("AHRS: waiting for home")
-        if stage < Stage.CHECKS_PASS:
-            out.append("Gyros inconsistent")
-        if self.mode in REQUIRES_GPS and not self.position_ok:
-            out.append("Need Position Estimate")
-        arm_v = p["BATT_ARM_VOLT"]
-        if arm_v > 0 and self._battery.voltage_v < arm_v:
-            out.append("Battery 1 below minimum arming voltage")
-        return out
+        """Pre-arm check failures in the current mode (vehicle_sim.checks), empty when ready to arm."""
+        return checks.prearm_failures(self.params.values, self.startup_stage, self.mode, self.position_ok,
+                                      self._battery.voltage_v)
 
     def arm(self, force: bool = False) -> int:
         if self.armed:
             return ACCEPTED
         if not force:
-            if self.mode not in ARMABLE:
-                self._say(SEV_CRITICAL, "Arm: Mode not armable")
-                return FAILED
-            failures = self.prearm_failures()
-            if failures:
-                # While arming, ArduPilot reports its pre-arm failures with "Arm: " (AP_Arming).
-                for f in failures:
-                    self._say(SEV_CRITICAL, f"Arm: {f}")
+            refusals = checks.arm_refusals(self.params.values, self.startup_stage, self.mode, self.position_ok,
+                                           self._battery.voltage_v)
+            for text in refusals:
+                self._say(SEV_CRITICAL, text)
+            if refusals:
                 return FAILED
         self.armed = True
         self._landed_armed_s = 0.0
@@ -470,12 +297,9 @@ class Vehicle:
             return FAILED
         if new == self.mode:
             return ACCEPTED
-        if new in REQUIRES_GPS and self.armed and not self.position_ok:
-            # Copter::set_mode: disarmed, any mode may be entered (arming then needs a position).
-            self._say(SEV_WARNING, f"Mode change failed: {new.name} requires position")
-            return FAILED
-        if new == Mode.FOLLOW and not self.params["FOLL_ENABLE"]:
-            self._say(SEV_WARNING, "Set FOLL_ENABLE = 1")   # ModeFollow::init
+        refusal = checks.mode_refusal(new, self.armed, self.position_ok, self.params.values)
+        if refusal is not None:
+            self._say(SEV_WARNING, refusal)
             return FAILED
         self.mode = new
         self._takeoff_d_m = None
@@ -488,8 +312,7 @@ class Vehicle:
 
     def takeoff(self, alt_rel_m: float) -> int:
         """NAV_TAKEOFF: climb to ``alt_rel_m`` above home (GUIDED or LOITER, armed, landed)."""
-        if (self.mode not in HAS_USER_TAKEOFF or not self.armed or not self.landed
-                or not math.isfinite(alt_rel_m) or alt_rel_m <= -self._est.d_m):
+        if not checks.takeoff_allowed(self.mode, self.armed, self.landed, alt_rel_m, -self._est.d_m):
             return FAILED
         self._takeoff_d_m = -alt_rel_m
         self._guided = self._guided._replace(cmd=None)
@@ -518,10 +341,6 @@ class Vehicle:
 
     # -------------------------------------------------------------- telemetry
     @property
-    def estimate(self) -> ap.Estimate:
-        return self._est
-
-    @property
     def taking_off(self) -> bool:
         return self._takeoff_d_m is not None
 
@@ -537,26 +356,12 @@ class Vehicle:
         return LANDED_IN_AIR
 
     def geodetic(self, n_m: float, e_m: float, d_m: float) -> tuple[float, float, float]:
-        """Local NED about home → (lat deg, lon deg, alt m MSL), WGS-84 local tangent plane."""
-        h = self.home
-        lat0 = math.radians(h.lat_deg)
-        s2 = math.sin(lat0) ** 2
-        rn = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * s2)
-        rm = rn * (1.0 - WGS84_E2) / (1.0 - WGS84_E2 * s2)
-        lat = h.lat_deg + math.degrees(n_m / (rm + h.alt_msl_m))
-        lon = h.lon_deg + math.degrees(e_m / ((rn + h.alt_msl_m) * math.cos(lat0)))
-        return lat, lon, h.alt_msl_m - d_m
+        """Local NED about home → (lat deg, lon deg, alt m MSL) (vehicle_sim.geodesy)."""
+        return geodesy.geodetic(self.home, n_m, e_m, d_m)
 
     def local_ned(self, lat_deg: float, lon_deg: float, alt_msl_m: float) -> tuple[float, float, float]:
-        """The inverse of ``geodetic``: (lat deg, lon deg, alt m MSL) → local NED about home."""
-        h = self.home
-        lat0 = math.radians(h.lat_deg)
-        s2 = math.sin(lat0) ** 2
-        rn = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * s2)
-        rm = rn * (1.0 - WGS84_E2) / (1.0 - WGS84_E2 * s2)
-        n = math.radians(lat_deg - h.lat_deg) * (rm + h.alt_msl_m)
-        e = math.radians(lon_deg - h.lon_deg) * ((rn + h.alt_msl_m) * math.cos(lat0))
-        return n, e, h.alt_msl_m - alt_msl_m
+        """(lat deg, lon deg, alt m MSL) → local NED about home (vehicle_sim.geodesy)."""
+        return geodesy.local_ned(self.home, lat_deg, lon_deg, alt_msl_m)
 
     def telemetry(self) -> Telemetry:
         est = self._est
