@@ -6,13 +6,15 @@ gcs) inherit it. After the test, any process still carrying the token is sent SI
 SIGKILL, and the test gets a ``LeftRunning`` warning (a process that exits by itself within
 ``GRACE_S`` is not one) naming them (listed by ``-ra``), so a leak
 is seen and never piles up over a suite run.
+
+A test not marked ``e2e`` may start no process and open no network socket (the README's promise
+for ``-m "not e2e"``; ``tests.support.fast_set``): trying fails it with ``NotMarkedE2e``.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
-import signal
 import time
 import uuid
 import warnings
@@ -21,12 +23,21 @@ from pathlib import Path
 
 import pytest
 
+from tests.support.fast_set import forbid_processes_and_sockets
+from tests.support.procs import stop
+
 TOKEN_ENV = "SKEIN_TEST_TOKEN"
 GRACE_S = 2.0  # a process still exiting when the test ends is not a leak
 
 
 class LeftRunning(UserWarning):
     """A test left processes running (they were stopped)."""
+
+
+@pytest.fixture(autouse=True)
+def _fast_set_spawns_nothing(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> None:
+    if request.node.get_closest_marker("e2e") is None:
+        forbid_processes_and_sockets(monkeypatch)
 
 
 def _carrying(token: str) -> dict[int, str]:
@@ -44,31 +55,6 @@ def _carrying(token: str) -> dict[int, str]:
                 continue  # a zombie: its parent (the test) reaps it
             found[int(d.name)] = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode("utf-8", "replace")[:160]
     return found
-
-
-def _stop(pids: list[int], grace_s: float = 5.0) -> None:
-    for pid in pids:
-        with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.kill(pid, signal.SIGTERM)
-    deadline = time.monotonic() + grace_s
-    left = set(pids)
-    while left and time.monotonic() < deadline:
-        for pid in list(left):
-            with contextlib.suppress(ChildProcessError):
-                os.waitpid(pid, os.WNOHANG)  # our own child: reap it
-            if not Path(f"/proc/{pid}").exists() or _zombie(pid):
-                left.discard(pid)
-        time.sleep(0.05)
-    for pid in left:
-        with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.kill(pid, signal.SIGKILL)
-
-
-def _zombie(pid: int) -> bool:
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
-    except OSError:
-        return True
 
 
 @pytest.fixture(autouse=True)
@@ -89,7 +75,7 @@ def _own_processes(request: pytest.FixtureRequest) -> Iterator[None]:
             time.sleep(0.05)
             left = _carrying(token)
         if left:
-            _stop(sorted(left))
+            stop(sorted(left))
             warnings.warn(LeftRunning(f"{request.node.nodeid} left {len(left)} process(es) running, stopped now: "
                                       + "; ".join(f"{pid}: {cmd}" for pid, cmd in sorted(left.items()))),
                           stacklevel=1)

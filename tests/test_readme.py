@@ -16,6 +16,8 @@ README example needs a rule here.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import logging
 import re
@@ -156,10 +158,15 @@ def _check(argv: list[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> 
         rebuild_parser().parse_args(argv[2:])
         return "parsed (gcs rebuild)"
     if prog == "gcs" and argv[1:] == ["--help"]:
-        out = subprocess.run([sys.executable, "-m", "gcs.cli", "--help"], capture_output=True, text=True,
-                             timeout=30, check=True).stdout
+        from gcs.cli import parse_options
+
+        printed = io.StringIO()
+        with contextlib.redirect_stdout(printed), pytest.raises(SystemExit) as exited:
+            parse_options(["--help"])
+        out = printed.getvalue()
+        assert exited.value.code == 0, out
         assert "gcs tui" in out.split("\n\n", 1)[0] and "exit status:" in out and "130" in out, out
-        return "run (--help)"
+        return "parsed (--help printed)"
     if prog == "gcs":
         from gcs.cli import parse_options
 

@@ -28,6 +28,7 @@ def test_run_all_smoke_prints_a_row_for_every_benchmark():
     assert "2 processes" in fleet
 
 
+@pytest.mark.e2e
 def test_the_tick_benchmark_flies_to_the_formation_and_times_its_ticks():
     bench = RUN_ALL.parent / "bench_tick.py"
     proc = subprocess.run([sys.executable, str(bench), "--vehicles", "3", "--ticks", "5"], capture_output=True,

@@ -80,6 +80,7 @@ def test_cli_bad_config_is_one_line_exit_2(tmp_path, capsys):
     assert err.count("\n") == 1 and "speedupp" in err and str(p) in err and "Traceback" not in err
 
 
+@pytest.mark.e2e
 def test_cli_process_bad_config_exit_2(tmp_path):
     p = _write(tmp_path, "[fleet]\nvehicles = 3\n")
     r = subprocess.run([sys.executable, "-m", "gcs.cli", "--headless", "--config", str(p)],

@@ -14,10 +14,10 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
-from wire import stop_procs
 
 from gcs.config import load_config
 from gcs.shell.spawn import free_udp_port, vehicle_command
+from tests.support.procs import stop
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 SPEEDUP = 5.0
@@ -61,7 +61,7 @@ def test_paper_scenario_over_udp(tmp_path):
         out, _ = gcs.communicate(timeout=90)
         assert gcs.returncode == 0, out
     finally:
-        stop_procs(procs)
+        stop(procs)
 
     metrics = json.loads((log_dir / "metrics.json").read_text())
     assert set(metrics) == {"2", "3"}
@@ -109,7 +109,7 @@ def test_spawn_flies_the_v5_and_leaves_no_process(tmp_path):
     try:
         out, _ = gcs.communicate(timeout=90)
     finally:
-        stop_procs([gcs])
+        stop(gcs)
     assert gcs.returncode == 0, out
     metrics = json.loads((log_dir / "metrics.json").read_text())
     assert set(metrics) == {"2", "3", "4", "5"}

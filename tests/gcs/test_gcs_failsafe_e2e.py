@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from wire import stop_pids
 
 from gcs.shell.spawn import free_udp_port
+from tests.support.procs import stop
 
 pytestmark = pytest.mark.e2e
 SPEEDUP = 5.0
@@ -95,4 +95,4 @@ def test_sigkill_of_the_gcs_mid_formation_lands_every_vehicle_by_its_own_failsaf
             gcs.kill()
         if sock is not None:
             sock.close()
-        stop_pids(pids)
+        stop(pids, grace_s=10)

@@ -25,10 +25,10 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from wire import stop_procs
 
 from gcs.config import load_config
 from gcs.shell.spawn import vehicle_command
+from tests.support.procs import stop
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -153,7 +153,7 @@ def test_v5_formation_across_four_hosts_with_an_observer_through_a_router(net: H
         assert gcs.returncode == 0, out
         seen, _ = watch.communicate(timeout=30)
     finally:
-        stop_procs(procs)
+        stop(procs)
     metrics = json.loads((tmp_path / "logs" / "metrics.json").read_text())
     assert set(metrics) == {"2", "3", "4", "5"}
     assert all(m["rms_m"] is not None and m["rms_m"] <= 0.1 for m in metrics.values()), metrics

@@ -59,6 +59,7 @@ def test_bad_input_is_one_line_and_exit_2(argv, capsys):
     assert "Traceback" not in err
 
 
+@pytest.mark.e2e
 def test_a_port_in_use_is_one_line_and_exit_2(capsys):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind((LOOPBACK, 0))

@@ -22,15 +22,14 @@ import time
 from pathlib import Path
 
 import pytest
-from wire import alive as _alive
 from wire import free_tcp_port
-from wire import stop_pids as _stop_pids
 
 from gcs.bus.node import BusClient, BusConfig
 from gcs.bus.schema import CommandRequest
 from gcs.config import load_config
 from gcs.shell.spawn import free_udp_port
 from gcs.shell.station import QUIT_LAND, QUIT_LEAVE, GroundStation, RunOptions, run_station_with_app
+from tests.support.procs import alive, stop
 
 SPEEDUP = 5.0
 pytestmark = pytest.mark.e2e
@@ -86,7 +85,7 @@ async def test_quit_and_leave_them_flying_keeps_the_vehicles_running_and_says_ho
     try:
         assert result.ok and "left in the air" in result.reason, result
         assert sorted(left) == [1, 2, 3], lines
-        assert all(_alive(pid) for pid, _ in left.values()), left
+        assert all(alive(pid) for pid, _ in left.values()), left
         text = "\n".join(lines)
         for sysid, (pid, port) in left.items():
             assert f"vehicle {sysid} (vehicle_sim pid {pid}, UDP 127.0.0.1:{port})" in text, text
@@ -95,7 +94,7 @@ async def test_quit_and_leave_them_flying_keeps_the_vehicles_running_and_says_ho
         assert "landing the fleet" not in text  # nothing was commanded
         assert "stopped at sim time" not in (tmp_path / "vehicles.log").read_text()
     finally:
-        _stop_pids([pid for pid, _ in left.values()])
+        stop([pid for pid, _ in left.values()])
 
 
 @pytest.mark.asyncio
@@ -165,12 +164,12 @@ def test_headless_second_ctrl_c_leaves_the_airborne_vehicles_running(tmp_path):
         text = "\n".join(gcs.lines)
         pids = [int(p) for p in re.findall(r"vehicle_sim pid (\d+)", text)]
         assert len(pids) == 3, text
-        assert all(_alive(pid) for pid in pids), text  # still flying (landing by themselves)
+        assert all(alive(pid) for pid in pids), text  # still flying (landing by themselves)
         assert "were told to land and land by themselves" in text, text
         assert "gcs: interrupted: interrupted before the landing finished (3 vehicles left in the air)" in text
     finally:
         gcs.stop()
-        _stop_pids(pids)
+        stop(pids)
 
 
 def test_headless_sigterm_lands_first_and_then_stops_the_vehicles(tmp_path):

@@ -21,6 +21,7 @@ def autogroup(pid: int) -> str | None:
     return path.read_text() if path.exists() else None
 
 
+@pytest.mark.e2e
 @pytest.mark.parametrize("increment", [5, 0])
 def test_spawned_vehicles_run_at_the_configured_lower_priority(increment: int) -> None:
     cfg = load_config(None)

@@ -2,14 +2,8 @@
 
 from __future__ import annotations
 
-import contextlib
-import os
-import signal
 import socket
-import subprocess
-import time
 from collections.abc import Iterable
-from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -53,42 +47,3 @@ def decode_all(outgoing: Iterable[Outgoing]) -> list[mavlink2.MAVLink_message]:
 
 def of_type(msgs: Iterable[mavlink2.MAVLink_message], msg_type: str) -> list[mavlink2.MAVLink_message]:
     return [m for m in msgs if m.get_type() == msg_type]
-
-
-def alive(pid: int) -> bool:
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat.rsplit(")", 1)[1].split()[0] != "Z"
-
-
-def stop_pids(pids: list[int]) -> None:
-    """SIGTERM what is left running (children or not), wait with a deadline until it has gone,
-    SIGKILL what stays."""
-    for pid in pids:
-        with contextlib.suppress(ProcessLookupError):
-            os.kill(pid, signal.SIGTERM)
-    deadline = time.monotonic() + 10
-    for pid in pids:
-        with contextlib.suppress(ChildProcessError):
-            while time.monotonic() < deadline and os.waitpid(pid, os.WNOHANG) == (0, 0):
-                time.sleep(0.05)
-        while time.monotonic() < deadline and alive(pid):
-            time.sleep(0.05)
-        if alive(pid):
-            os.kill(pid, signal.SIGKILL)
-
-
-def stop_procs(procs: Iterable[subprocess.Popen]) -> None:  # type: ignore[type-arg]
-    """Terminate our child processes, wait for each (5 s), then kill what is left."""
-    procs = list(procs)
-    for p in procs:
-        if p.poll() is None:
-            p.terminate()
-    for p in procs:
-        try:
-            p.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()

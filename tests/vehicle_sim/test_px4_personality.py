@@ -244,6 +244,7 @@ def test_parameters_are_px4s_with_int32_bytewise():
     assert s.vehicle.inner.params["WPNAV_ACCEL"] == pytest.approx(350.0)   # linked onto the cascade
 
 
+@pytest.mark.e2e
 def test_cli_refuses_ardupilot_names_for_a_px4(tmp_path):
     r = subprocess.run([sys.executable, "-m", "vehicle_sim.cli", "--autopilot", "px4", "--param", "FS_GCS_ENABLE=5"],
                        capture_output=True, text=True, timeout=30)

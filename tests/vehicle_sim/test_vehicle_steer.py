@@ -68,6 +68,7 @@ def _wait_for(sock: UdpSocket, n: int) -> tuple[list[tuple[bytes, Addr]], list[t
     return main, quiet
 
 
+@pytest.mark.e2e
 def test_kernel_steers_exactly_the_deferrable_frames_to_the_quiet_socket(steered: UdpSocket) -> None:
     ep = Endpoint(Vehicle(1), 1)
     samples = _samples()
@@ -89,6 +90,7 @@ def test_kernel_steers_exactly_the_deferrable_frames_to_the_quiet_socket(steered
     assert arrivals == sorted(arrivals) and before - 0.01 <= arrivals[0] and arrivals[-1] <= after + 0.01
 
 
+@pytest.mark.e2e
 def test_socket_filters_keep_one_kind_each() -> None:
     """What a datagram delivered to both sockets (broadcast, multicast) meets: one of them keeps it."""
     ep = Endpoint(Vehicle(1), 1)
@@ -128,6 +130,7 @@ def test_socket_filters_keep_one_kind_each() -> None:
     assert got[False] == [d for d in samples if not ep.deferrable(d)]
 
 
+@pytest.mark.e2e
 def test_a_steered_port_in_use_is_still_refused(steered: UdpSocket) -> None:
     with pytest.raises(OSError):
         UdpSocket("127.0.0.1", steered.address[1], quiet_ids=DEFERRABLE)
