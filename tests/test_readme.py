@@ -17,6 +17,7 @@ README example needs a rule here.
 from __future__ import annotations
 
 import contextlib
+import importlib
 import io
 import json
 import logging
@@ -116,10 +117,9 @@ def _check(argv: list[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> 
         return "CI (not run: it runs this test suite)"
     if prog in ("python", "python3") and argv[1:3] == ["-m", "pytest"]:
         return "this test suite (not run)"
-    if prog in ("python", "python3") and argv[1].startswith("tests/bench/"):
-        script = ROOT / argv[1]
-        compile(script.read_text(encoding="utf-8"), str(script), "exec")
-        return "benchmark (compiled, not run: minutes long, prints figures)"
+    if prog in ("python", "python3") and argv[1] == "-m" and argv[2].startswith("tests.bench."):
+        importlib.import_module(argv[2])  # its imports resolve as the README runs it (from the repository)
+        return "benchmark (imported, not run: minutes long, prints figures)"
     if prog in ("python", "python3") and argv[1:3] == ["-m", "formation"]:
         from formation.__main__ import _parser
         from formation.scenario import load_scenario

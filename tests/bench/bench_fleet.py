@@ -1,6 +1,6 @@
 """Benchmark N vehicle_sim processes at real time, driven like the gcs drives them.
 
-    python tests/bench/bench_fleet.py [--sizes 10 25 50 100] [--window 20] [--speedup 1]
+    python -m tests.bench.bench_fleet [--sizes 10 25 50 100] [--window 20] [--speedup 1]
 
 For each N: N ``vehicle_sim`` OS processes (``--speedup`` 1 unless told), all sending to one UDP
 socket of this script — a lightweight load generator standing in for the gcs. Per vehicle it

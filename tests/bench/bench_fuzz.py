@@ -1,6 +1,6 @@
 """Strangers on the link (issue 12): fuzzed datagrams and spoofed sysids/addresses at a flying fleet.
 
-    python tests/bench/bench_fuzz.py [--datagrams 1000000] [--addresses 10000] [--speedup 1] [--rate HZ]
+    python -m tests.bench.bench_fuzz [--datagrams 1000000] [--addresses 10000] [--speedup 1] [--rate HZ]
 
 ``gcs --headless --spawn`` flies the default 3-vehicle formation; meanwhile attacker sockets on
 many loopback addresses (127.a.b.c, each its own source) send, to the gcs's port and to vehicle
@@ -35,12 +35,11 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from gcs.shell.spawn import free_udp_port
+
 REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO))
-
-from pymavlink.dialects.v20 import ardupilotmega as mavlink2  # noqa: E402
-
-from gcs.shell.spawn import free_udp_port  # noqa: E402
 
 
 @dataclass

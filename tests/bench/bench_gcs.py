@@ -1,6 +1,6 @@
 """Benchmark the gcs core: telemetry -> setpoint latency, control step, receive-path capacity.
 
-    python tests/bench/bench_gcs.py [--fly-s 10] [--sizes 3 20 100] [--timer] [--coalesce {no,yes,both}]
+    python -m tests.bench.bench_gcs [--fly-s 10] [--sizes 3 20 100] [--timer] [--coalesce {no,yes,both}]
                                        [--no-gc-policy]
 
 One process, one thread, wall clock (no speedup), real UDP sockets on 127.0.0.1: the gcs
@@ -38,15 +38,11 @@ import contextlib
 import gc
 import select
 import socket
-import sys
 import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "gcs"))  # mission_peer, scripted_peer
-
-from mission_peer import KinematicCopter
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.mission import Mission, Phase
@@ -57,6 +53,7 @@ from gcs.mavlink.link import LinkConfig, LinkManager
 from gcs.mavlink.trigger import ControlTrigger
 from gcs.shell.collector import no_collection, settle_heap
 from mavsign.header import MAGIC_V2, frame_length
+from tests.support.mission_peer import KinematicCopter
 
 CONTROL_DT_S = 0.05
 VEHICLE_DT_S = 0.005  # the scripted vehicles' loop (200 Hz)

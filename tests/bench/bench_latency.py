@@ -9,7 +9,7 @@ is both of the law's defences: the prediction and the slow-link gain schedule
 (``[formation] slow_link_rtt_s`` / ``slow_link_boundary_phi``); off is neither. A limit cycle shows
 as an RMS of tens of centimetres or more.
 
-    .venv/bin/python tests/bench/bench_latency.py [--duration-s 60] [--settle-s 20]
+    .venv/bin/python -m tests.bench.bench_latency [--duration-s 60] [--settle-s 20]
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The bad-link table of issue 12, measured: the gcs and three vehicle_sim processes at real time
 with the link emulator (``python -m gcs.shell.linkem``) between them.
 
-    python tests/bench/bench_link.py [--config configs/paper.toml] [--duration S] [--rows NAME ...]
+    python -m tests.bench.bench_link [--config configs/paper.toml] [--duration S] [--rows NAME ...]
                                      [--seeds N ...] [--parallel K] [--speedup X] [--out DIR]
 
 ``--seeds 1 2 ... 10 --parallel 5`` runs each row once per seed, K runs at a time (each run is a gcs,
@@ -43,11 +43,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO))
+from gcs.config import load_config
+from gcs.shell.spawn import SpawnedEmulator, free_udp_port, vehicle_command
 
-from gcs.config import load_config  # noqa: E402
-from gcs.shell.spawn import SpawnedEmulator, free_udp_port, vehicle_command  # noqa: E402
+REPO = Path(__file__).resolve().parents[2]
 
 ROWS: dict[str, list[str]] = {
     "baseline": [],

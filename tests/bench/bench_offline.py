@@ -1,6 +1,6 @@
 """Benchmark: real-time factor of the offline simulator on the paper's scenario (one core).
 
-    /work/.venv/bin/python tests/bench/bench_offline.py [--duration-s 250] [--config configs/paper.toml]
+    /work/.venv/bin/python -m tests.bench.bench_offline [--duration-s 250] [--config configs/paper.toml]
 
 Prints the cost of one bare vehicle physics step (400 Hz, vehicle_sim), the loop's overhead
 on top of it, and the real-time factor of the whole run (boot, preflight, take-off, formation

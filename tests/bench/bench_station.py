@@ -1,6 +1,6 @@
 """Benchmark the real thing: ``gcs --headless --spawn`` flying N vehicle_sim processes at real time.
 
-    python tests/bench/bench_station.py [--sizes 10 25 50 100] [--duration 60] [--bus] [--speedup 1]
+    python -m tests.bench.bench_station [--sizes 10 25 50 100] [--duration 60] [--bus] [--speedup 1]
 
 For each N the first N vehicles of ``configs/line100.toml`` (line abreast, 5 m slots, starting
 4 m apart; settle_s scaled to N) are flown by the gcs as a user would start it, with
@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import itertools
 import json
 import math
 import os
@@ -38,12 +39,8 @@ import threading
 import time
 from pathlib import Path
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import itertools
-
-from bench_fleet import cpu_ticks, free_udp_ports, percentile
-
 from mavsign.header import HEADER_LEN_V2, MAGIC_V2, frame_length, message_id, source_system
+from tests.bench.bench_fleet import cpu_ticks, free_udp_ports, percentile
 
 REPO = Path(__file__).resolve().parents[2]
 LINE100 = REPO / "configs" / "line100.toml"

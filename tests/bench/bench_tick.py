@@ -1,7 +1,7 @@
 """The gcs control tick's own cost, deterministic: N scripted copters on a fake clock.
 
-    python tests/bench/bench_tick.py [--vehicles 100] [--ticks 200]
-    valgrind --tool=callgrind --instr-atstart=no python tests/bench/bench_tick.py --ticks 20 --callgrind
+    python -m tests.bench.bench_tick [--vehicles 100] [--ticks 200]
+    valgrind --tool=callgrind --instr-atstart=no python -m tests.bench.bench_tick --ticks 20 --callgrind
 
 ``tests/gcs/mission_world.World`` (LinkManager + Fleet + MissionDriver as the station wires them,
 kinematic ArduCopters, no sockets, simulated time) flies a line abreast (bench_gcs.fleet_config)
@@ -19,19 +19,14 @@ import argparse
 import gc
 import os
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "gcs"))  # mission_world, mission_peer, fake_net
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench_gcs
-
-import bench_gcs
-from mission_world import World
-
 from formation.mission import Phase
 from gcs.shell.collector import settle_heap
+from tests.bench import bench_gcs
+from tests.gcs.mission_world import World
 
 
 def main(argv: list[str] | None = None) -> None:

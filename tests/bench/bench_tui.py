@@ -1,6 +1,6 @@
 """TUI CPU use at 3 and 20 vehicles: process CPU time over a fixed wall interval under run_test.
 
-usage: python tests/bench/bench_tui.py [--seconds S] [--sizes 3,20] [--repeat N]
+usage: python -m tests.bench.bench_tui [--seconds S] [--sizes 3,20] [--repeat N]
 
 A synthetic in-memory client moves every vehicle on a circle, changes every formation error
 and adds an event every second, so every frame has fresh numbers in every cell (the worst

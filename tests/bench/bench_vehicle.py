@@ -1,6 +1,6 @@
 """Benchmark one simulated vehicle: physics+autopilot steps/s and the real-time factor it sustains.
 
-    python tests/bench/bench_vehicle.py [--seconds 60] [--speedups 400 600 1000] [--wall 5]
+    python -m tests.bench.bench_vehicle [--seconds 60] [--speedups 400 600 1000] [--wall 5]
                                         [--rt-window 20] [--skip-process]
 
 1. In-process, as fast as possible: the physics + autopilot alone (one step per call, and
@@ -39,13 +39,11 @@ import time
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from tests.bench import bench_fleet  # the load generator and the /proc CPU reader, next to this file
 from vehicle_sim import kernels
 from vehicle_sim.endpoint import Endpoint
 from vehicle_sim.modes import Mode
 from vehicle_sim.vehicle import Vehicle
-
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import bench_fleet  # the load generator and the /proc CPU reader, next to this file
 
 REPO = bench_fleet.REPO
 

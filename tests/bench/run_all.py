@@ -1,8 +1,8 @@
 """Every benchmark of issue 11 in one run, one table.
 
-    python tests/bench/run_all.py                      # the full set (~15 min on 2 cores)
-    python tests/bench/run_all.py --smoke              # a tiny size of each (CI's smoke test, ~40 s)
-    python tests/bench/run_all.py --fleet 10 25 --flight-s 40 --skip tui
+    python -m tests.bench.run_all                      # the full set (~15 min on 2 cores)
+    python -m tests.bench.run_all --smoke              # a tiny size of each (CI's smoke test, ~40 s)
+    python -m tests.bench.run_all --fleet 10 25 --flight-s 40 --skip tui
 
 Rows (each is one of the benchmark scripts next to this file, called as a function):
 - ``vehicle``: one vehicle_sim process at ``--speedup X`` (bench_vehicle.bench_process): the
@@ -36,7 +36,6 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
-sys.path.insert(0, str(HERE))
 
 SECTIONS = ("vehicle", "fleet", "gcs", "offline", "tui")
 
@@ -82,7 +81,7 @@ def format_table(rows: list[Row]) -> str:
 
 
 def vehicle_rows(speedups: list[float], wall_s: float) -> list[Row]:
-    import bench_vehicle
+    from tests.bench import bench_vehicle
 
     rows = []
     for x in speedups:
@@ -94,7 +93,7 @@ def vehicle_rows(speedups: list[float], wall_s: float) -> list[Row]:
 
 
 def fleet_rows(sizes: list[int], flight_s: float, bus: bool, speedup: float = 1.0) -> list[Row]:
-    import bench_station
+    from tests.bench import bench_station
 
     rows = []
     for n in sizes:
@@ -114,7 +113,7 @@ def fleet_rows(sizes: list[int], flight_s: float, bus: bool, speedup: float = 1.
 
 
 def gcs_rows(sizes: list[int], fly_s: float) -> list[Row]:
-    import bench_gcs
+    from tests.bench import bench_gcs
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -128,10 +127,9 @@ def gcs_rows(sizes: list[int], fly_s: float) -> list[Row]:
 
 
 def offline_rows(sizes: list[int], duration_s: float | None) -> list[Row]:
-    import bench_station
-
     from formation.offline import simulate
     from formation.scenario import load_scenario
+    from tests.bench import bench_station
     from vehicle_sim import kernels
 
     k = kernels.select(True)   # what simulate uses; loaded (or compiled) here, outside the timing
@@ -154,7 +152,7 @@ def offline_rows(sizes: list[int], duration_s: float | None) -> list[Row]:
 
 
 def tui_rows(sizes: list[int], seconds: float) -> list[Row]:
-    import bench_tui
+    from tests.bench import bench_tui
 
     rows = []
     for n in sizes:

@@ -9,13 +9,13 @@ from pathlib import Path
 
 import pytest
 
-RUN_ALL = Path(__file__).resolve().parent / "run_all.py"
+REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.e2e
 def test_run_all_smoke_prints_a_row_for_every_benchmark():
-    proc = subprocess.run([sys.executable, str(RUN_ALL), "--smoke"], capture_output=True, text=True, timeout=600,
-                          cwd=RUN_ALL.parents[2])
+    proc = subprocess.run([sys.executable, "-m", "tests.bench.run_all", "--smoke"], capture_output=True, text=True,
+                          timeout=600, cwd=REPO)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     lines = proc.stdout.splitlines()
     head = next(i for i, line in enumerate(lines) if line.startswith("benchmark"))
@@ -30,8 +30,7 @@ def test_run_all_smoke_prints_a_row_for_every_benchmark():
 
 @pytest.mark.e2e
 def test_the_tick_benchmark_flies_to_the_formation_and_times_its_ticks():
-    bench = RUN_ALL.parent / "bench_tick.py"
-    proc = subprocess.run([sys.executable, str(bench), "--vehicles", "3", "--ticks", "5"], capture_output=True,
-                          text=True, timeout=300, cwd=RUN_ALL.parents[2])
+    proc = subprocess.run([sys.executable, "-m", "tests.bench.bench_tick", "--vehicles", "3", "--ticks", "5"],
+                          capture_output=True, text=True, timeout=300, cwd=REPO)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert "3 vehicles, 5 FLY ticks on a fake clock" in proc.stdout, proc.stdout

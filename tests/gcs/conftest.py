@@ -3,16 +3,10 @@ mission over it (``make_world``)."""
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))  # fake_net, scripted_peer, px4_peer, mission_peer, mission_world
-
-from fake_net import Net
-
 from gcs.mavlink.link import LinkConfig, LinkManager
+from tests.support.fake_net import Net
 
 
 @pytest.fixture
@@ -28,6 +22,6 @@ def net(link: LinkManager) -> Net:
 @pytest.fixture
 def make_world():
     """``make_world(**kw)``: a ``mission_world.World`` (the mission over scripted copters)."""
-    from mission_world import World
+    from tests.gcs.mission_world import World
 
     return World

@@ -7,9 +7,6 @@ import asyncio
 from dataclasses import replace
 from typing import Any
 
-from fake_net import Net
-from mission_peer import KinematicCopter
-
 from formation.mission import AUTOMATIC, OPERATOR, Mission, NoticeKind, Phase, Reply
 from formation.mission import events as ev
 from formation.mission.effects import Notice
@@ -18,6 +15,8 @@ from gcs.config import load_config
 from gcs.mavlink.driver import MissionDriver
 from gcs.mavlink.fleet import Fleet
 from gcs.mavlink.link import LinkConfig, LinkManager
+from tests.support.fake_net import Net
+from tests.support.mission_peer import KinematicCopter
 
 CONTROL_DT_S = 0.05
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from scripted_peer import REF_ALT_M, ScriptedVehicle
 
 from gcs.mavlink.adapters import Px4AutoSubMode, Px4MainMode
 from mavsign.px4mode import custom_mode as px4_custom_mode
 from mavsign.px4mode import main_sub
+from tests.support.scripted_peer import REF_ALT_M, ScriptedVehicle
 
 # The gcs's PX4 mode table (checked against the reference by tests/test_mode_tables.py), not a copy.
 MAIN_POSCTL, MAIN_AUTO, MAIN_OFFBOARD = Px4MainMode.POSCTL, Px4MainMode.AUTO, Px4MainMode.OFFBOARD
@@ -79,7 +79,7 @@ class PX4Peer(ScriptedVehicle):
 
 
 # -- a kinematic PX4-like vehicle for mission tests -------------------------------------------------
-from mission_peer import KinematicCopter  # noqa: E402
+from tests.support.mission_peer import KinematicCopter  # noqa: E402
 
 MIS_TAKEOFF_ALT_M = 2.5  # PX4's default takeoff altitude when NAV_TAKEOFF param7 is NaN
 COM_OF_LOSS_T_S = 1.0  # PX4's default offboard-loss timeout

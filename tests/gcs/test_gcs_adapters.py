@@ -1,10 +1,7 @@
 import math
 
 import pytest
-from px4_peer import MAIN_AUTO, MAIN_OFFBOARD, SUB_LAND, SUB_LOITER, SUB_RTL, SUB_TAKEOFF, PX4Peer
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from scripted_peer import ArduPilotPeer
-from wire import fake_vehicle, heartbeat
 
 from gcs.mavlink.adapters import (
     VELOCITY_YAW_RATE_TYPE_MASK,
@@ -19,6 +16,9 @@ from gcs.mavlink.adapters import (
 )
 from gcs.mavlink.commands import CommandError
 from gcs.mavlink.link import LinkConfig, LinkManager
+from tests.gcs.px4_peer import MAIN_AUTO, MAIN_OFFBOARD, SUB_LAND, SUB_LOITER, SUB_RTL, SUB_TAKEOFF, PX4Peer
+from tests.support.scripted_peer import ArduPilotPeer
+from tests.support.wire import fake_vehicle, heartbeat
 
 
 def _run_command(net, sysid, spec, *, until_extra_s=2.0):

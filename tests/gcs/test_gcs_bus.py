@@ -19,7 +19,6 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from wire import free_tcp_port
 
 from gcs.bus.node import BusClient, BusConfig, BusSnapshot, GcsBus, SnapshotBoard, normalize_result
 from gcs.bus.schema import (
@@ -34,6 +33,7 @@ from gcs.bus.schema import (
     cmd_key,
     state_key,
 )
+from tests.support.wire import free_tcp_port
 
 HERE = Path(__file__).parent
 TEST_DEADLINE_S = 20.0

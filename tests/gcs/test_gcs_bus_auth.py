@@ -21,13 +21,13 @@ from collections.abc import AsyncIterator
 from pathlib import Path
 
 import pytest
-from test_gcs_bus import RecordingSink, vstate
-from wire import free_tcp_port
 
 from gcs.bus.auth import BusAuth, BusAuthError, access_control, check_listen, is_loopback
 from gcs.bus.node import BusConfig, GcsBus, SnapshotBoard
 from gcs.cli import main as gcs_main
 from gcs.cli import parse_options
+from tests.gcs.test_gcs_bus import RecordingSink, vstate
+from tests.support.wire import free_tcp_port
 
 HERE = Path(__file__).parent
 FLEET = "sec"

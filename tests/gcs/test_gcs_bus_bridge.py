@@ -6,7 +6,6 @@ import asyncio
 import math
 
 import pytest
-from mission_peer import NoTakeoffCopter
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.mission import Phase
@@ -15,6 +14,7 @@ from gcs.bus.bridge import BridgeError, StationBridge, shape_offsets, slot_ne
 from gcs.bus.schema import CommandRequest, Event, FormationStatus, VehicleState
 from gcs.mavlink.actions import UnknownModeError, mode_spec
 from gcs.mavlink.adapters import ArduPilotAdapter, CopterMode, PX4Adapter
+from tests.support.mission_peer import NoTakeoffCopter
 
 
 def bridge_for(w, **kw) -> StationBridge:

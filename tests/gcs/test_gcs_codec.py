@@ -1,8 +1,8 @@
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from wire import decode, fake_vehicle, packet
 
 from gcs.mavlink.codec import GCS_COMPONENT_ID, GCS_SYSTEM_ID, PeerCodec
 from gcs.mavlink.drops import DropKind
+from tests.support.wire import decode, fake_vehicle, packet
 
 
 def _heartbeat_bytes(sysid: int = 1) -> bytes:

@@ -3,9 +3,9 @@ import math
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from wire import decode, fake_vehicle, packet
 
 from gcs.mavlink.commands import CommandError, CommandQueue, CommandSpec, CommandState, CommandTransaction
+from tests.support.wire import decode, fake_vehicle, packet
 
 TAKEOFF = CommandSpec.make(mavlink2.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10.0)
 

@@ -9,12 +9,12 @@ import sys
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from scripted_peer import ArduPilotPeer
 
 from gcs.config import ENDPOINT_KINDS, parse_endpoint
 from gcs.mavlink.link import LinkConfig, LinkManager
 from gcs.shell.spawn import free_udp_port
 from gcs.shell.udp import UdpLink
+from tests.support.scripted_peer import ArduPilotPeer
 
 
 def test_parse_stream_endpoints():

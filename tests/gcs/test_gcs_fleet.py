@@ -6,11 +6,11 @@ import math
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from wire import fake_vehicle
 
 from formation.mission import NotReady
 from gcs.mavlink.fleet import Fleet, Geodetic, VehicleProxy
 from gcs.mavlink.link import LinkManager
+from tests.support.wire import fake_vehicle
 
 PREARM = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
 GPS = mavlink2.MAV_SYS_STATUS_SENSOR_GPS

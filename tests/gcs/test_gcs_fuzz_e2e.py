@@ -5,14 +5,9 @@ mission is flown to the end."""
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
-
-from bench_fuzz import fuzz
+from tests.bench.bench_fuzz import fuzz
 
 pytestmark = pytest.mark.e2e
 

@@ -1,12 +1,12 @@
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from scripted_peer import ArduPilotPeer
-from wire import decode, decode_all, fake_vehicle, heartbeat, of_type, packet
 
 from gcs.mavlink.commands import CommandSpec
 from gcs.mavlink.drops import DropKind
 from gcs.mavlink.link import LinkConfig, LinkManager, UnknownVehicleError
 from gcs.mavlink.streams import DEFAULT_STREAMS, STREAM_OFF, UNUSED_STREAMS, StreamMethod, StreamSpec
+from tests.support.scripted_peer import ArduPilotPeer
+from tests.support.wire import decode, decode_all, fake_vehicle, heartbeat, of_type, packet
 
 GPI = mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
 ATT = mavlink2.MAVLINK_MSG_ID_ATTITUDE

@@ -13,7 +13,6 @@ import sys
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from wire import fake_vehicle, free_tcp_port, heartbeat, packet
 
 import gcs.shell.station as station
 from gcs import cli
@@ -24,6 +23,7 @@ from gcs.mavlink.link import LinkConfig, LinkManager
 from gcs.shell.udp import TIMER_PEER, UdpLink
 from gcs.tui.__main__ import HeldRecords, tui_main
 from mavsign import key_from_passphrase
+from tests.support.wire import fake_vehicle, free_tcp_port, heartbeat, packet
 
 LINK_LOGGER = "gcs.mavlink.link"
 PEER = ("10.0.0.5", 14561)

@@ -5,12 +5,12 @@ from __future__ import annotations
 import re
 
 import pytest
-from mission_peer import KinematicCopter, NoTakeoffCopter
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.mission import FailureKind, Interrupt, NoticeKind, NotReady, Phase, formed_up, is_up
 from formation.mission.text import altitudes_text, describe, status_line
 from gcs.mavlink.observe import observe
+from tests.support.mission_peer import KinematicCopter, NoTakeoffCopter
 
 
 def test_mission_flies_every_phase_in_order_and_lands(make_world):

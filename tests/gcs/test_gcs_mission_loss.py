@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import pytest
-from mission_peer import KinematicCopter
-from px4_peer import MAIN_AUTO, SUB_LOITER, KinematicPX4, px4_custom_mode
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.mission import FailureKind, NoticeKind, Phase, StartFormation, Takeoff
 from formation.mission import events as ev
+from tests.gcs.px4_peer import MAIN_AUTO, SUB_LOITER, KinematicPX4, px4_custom_mode
+from tests.support.mission_peer import KinematicCopter
 
 PX4_LOITER = px4_custom_mode(MAIN_AUTO, SUB_LOITER)
 ARDUPILOT = {1: KinematicCopter, 2: KinematicCopter, 3: KinematicCopter}

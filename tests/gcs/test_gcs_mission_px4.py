@@ -5,8 +5,10 @@ from __future__ import annotations
 import itertools
 
 import pytest
-from mission_peer import KinematicCopter
-from px4_peer import (
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from formation.mission import Phase
+from tests.gcs.px4_peer import (
     MAIN_AUTO,
     MAIN_OFFBOARD,
     SUB_LAND,
@@ -16,9 +18,7 @@ from px4_peer import (
     KinematicPX4,
     px4_custom_mode,
 )
-from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-
-from formation.mission import Phase
+from tests.support.mission_peer import KinematicCopter
 
 OFFBOARD = px4_custom_mode(MAIN_OFFBOARD)
 LOITER = px4_custom_mode(MAIN_AUTO, SUB_LOITER)

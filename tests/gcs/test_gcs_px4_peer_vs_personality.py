@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import math
 
-from px4_peer import KinematicPX4
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from tests.gcs.px4_peer import KinematicPX4
 from vehicle_sim.px4.endpoint import Px4Endpoint
 from vehicle_sim.px4.vehicle import Px4Vehicle
 

@@ -22,7 +22,6 @@ import time
 from pathlib import Path
 
 import pytest
-from wire import free_tcp_port
 
 from gcs.bus.node import BusClient, BusConfig
 from gcs.bus.schema import CommandRequest
@@ -30,6 +29,7 @@ from gcs.config import load_config
 from gcs.shell.spawn import free_udp_port
 from gcs.shell.station import QUIT_LAND, QUIT_LEAVE, GroundStation, RunOptions, run_station_with_app
 from tests.support.procs import alive, stop
+from tests.support.wire import free_tcp_port
 
 SPEEDUP = 5.0
 pytestmark = pytest.mark.e2e

@@ -10,9 +10,9 @@ import threading
 
 import pytest
 import zenoh
-from wire import free_tcp_port
 
 from gcs.bus.node import BusConfig
+from tests.support.wire import free_tcp_port
 
 pytestmark = pytest.mark.e2e
 
@@ -61,7 +61,7 @@ def test_a_router_beyond_loopback_without_authentication_is_refused():
 
 @pytest.mark.asyncio
 async def test_behind_an_authenticating_router_observers_only_watch_and_strangers_see_nothing(tmp_path):
-    from test_gcs_bus_auth import FLEET, assert_commands, assert_sees_nothing, assert_watches_only, peer, station_bus
+    from tests.gcs.test_gcs_bus_auth import FLEET, assert_commands, assert_sees_nothing, assert_watches_only, peer, station_bus
 
     from gcs.bus.auth import BusAuth
 

@@ -1,10 +1,10 @@
 import struct
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from wire import decode, fake_vehicle, heartbeat
 
 from gcs.mavlink.codec import PeerCodec
 from gcs.shell.tlog import TlogWriter
+from tests.support.wire import decode, fake_vehicle, heartbeat
 
 T0_S = 1_700_000_000.25
 

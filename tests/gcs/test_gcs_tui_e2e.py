@@ -28,7 +28,6 @@ import warnings
 from pathlib import Path
 
 import pytest
-from wire import free_tcp_port
 
 from gcs.bus.node import BusConfig
 from gcs.config import load_config
@@ -36,6 +35,7 @@ from gcs.shell.spawn import free_udp_port
 from gcs.shell.station import GroundStation, RunOptions, run_station_with_app
 from gcs.tui.app import GroundStationApp
 from gcs.tui.widgets import FleetTable
+from tests.support.wire import free_tcp_port
 
 HERE = Path(__file__).parent
 SPEEDUP = 5.0

@@ -8,7 +8,6 @@ import math
 
 import pytest
 from rich.cells import cell_len
-from test_gcs_tui import ScriptedClient, settle, vs
 from textual.widgets import Footer, Header, RichLog, Static
 
 from gcs.bus.node import BusSnapshot
@@ -20,6 +19,7 @@ from gcs.tui.render import detail_text, formation_header
 from gcs.tui.screens import SHAPE_NAMES_TEXT, HelpScreen, QuitScreen, help_text
 from gcs.tui.watch import DisarmWatch, airborne
 from gcs.tui.widgets import FleetTable
+from tests.gcs.test_gcs_tui import ScriptedClient, settle, vs
 
 SIZE = (120, 40)
 

@@ -19,10 +19,10 @@ import uuid
 from pathlib import Path
 
 import pytest
-from wire import free_tcp_port
 
 from gcs.bus.node import BusConfig, GcsBus, SnapshotBoard
 from gcs.bus.schema import CommandRequest, LinkInfo, VehicleState
+from tests.support.wire import free_tcp_port
 
 GCS = shutil.which("gcs", path=str(Path(sys.executable).parent)) or "gcs"
 needs_tmux = pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is not installed")

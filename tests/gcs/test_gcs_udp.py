@@ -5,12 +5,12 @@ import socket
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from scripted_peer import ArduPilotPeer
 
 from gcs.mavlink.adapters import ArduPilotAdapter
 from gcs.mavlink.commands import CommandTransaction
 from gcs.mavlink.link import LinkConfig, LinkManager
 from gcs.shell.udp import UdpLink
+from tests.support.scripted_peer import ArduPilotPeer
 
 
 @pytest.mark.e2e

@@ -114,6 +114,10 @@ class Child:
     def output(self) -> str:
         return "\n".join(self.out_lines + self.err_lines)
 
+    @property
+    def returncode(self) -> int | None:
+        return self.proc.returncode
+
     def poll(self) -> int | None:
         return self.proc.poll()
 

@@ -8,11 +8,12 @@ GCS socket) and ``vehicle_proc`` (a ``vehicle_sim`` process streaming to it, fir
 
 from __future__ import annotations
 
-import subprocess
 from collections.abc import Iterator
 
 import pytest
-from vsim_wire import SPEEDUP, Client, FakeClock, Gcs, RecordingVehicle, Sim, free_udp_port, start_vehicle
+
+from tests.support.procs import Child
+from tests.support.vsim_wire import SPEEDUP, Client, FakeClock, Gcs, RecordingVehicle, Sim, start_vehicle
 
 
 @pytest.fixture
@@ -43,13 +44,8 @@ def client() -> Iterator[Client]:
 
 
 @pytest.fixture
-def vehicle_proc(client: Client) -> Iterator[subprocess.Popen[str]]:
-    proc = start_vehicle("--sysid", "1", "--port", str(free_udp_port()), "--gcs", f"127.0.0.1:{client.port}",
-                         "--speedup", str(SPEEDUP))
-    try:
+def vehicle_proc(client: Client) -> Iterator[Child]:
+    with start_vehicle("--sysid", "1", "--port", "0", "--gcs", f"127.0.0.1:{client.port}",
+                       "--speedup", str(SPEEDUP)) as proc:
         client.wait("first HEARTBEAT", lambda: "HEARTBEAT" in client.latest, timeout=15.0)
         yield proc
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        proc.communicate(timeout=10)

@@ -4,8 +4,8 @@ import math
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from vsim_wire import take_off
 
+from tests.support.vsim_wire import take_off
 from vehicle_sim.modes import Mode
 from vehicle_sim.params import ParamStore
 from vehicle_sim.setpoint import decode_local_ned

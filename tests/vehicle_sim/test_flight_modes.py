@@ -7,8 +7,8 @@ import math
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from vsim_wire import RecordingVehicle, take_off
 
+from tests.support.vsim_wire import RecordingVehicle, take_off
 from vehicle_sim import autopilot as ap
 from vehicle_sim.endpoint import EndpointVehicle
 from vehicle_sim.flight_modes import Inputs, LandStage, RtlPhase, RtlState, land, rtl

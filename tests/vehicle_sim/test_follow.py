@@ -7,8 +7,8 @@ import math
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from vsim_wire import RecordingVehicle, Sim, take_off
 
+from tests.support.vsim_wire import RecordingVehicle, Sim, take_off
 from vehicle_sim import messages
 from vehicle_sim.messages import Context
 from vehicle_sim.modes import Mode

@@ -11,7 +11,7 @@ import importlib.util
 import logging
 import math
 import os
-import subprocess
+import socket
 import sys
 import types
 from pathlib import Path
@@ -20,8 +20,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from vsim_wire import free_udp_port
 
+from tests.support.procs import free_port
+from tests.support.vsim_wire import start_vehicle
 from vehicle_sim import autopilot as ap
 from vehicle_sim import cli, control_period, kernels
 from vehicle_sim.battery import battery_step
@@ -191,17 +192,12 @@ def test_the_compiled_code_is_named_after_every_kernel_source(monkeypatch: pytes
 
 def _start_line_and_numba(speedup: str) -> tuple[str, bool]:
     env = {k: v for k, v in os.environ.items() if k != kernels.ENV_VAR}
-    proc = subprocess.Popen([sys.executable, "-m", "vehicle_sim.cli", "--port", str(free_udp_port()), "--gcs",
-                             f"127.0.0.1:{free_udp_port()}", "--speedup", speedup], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env)
-    try:
-        assert proc.stdout is not None
-        line = proc.stdout.readline()   # printed once the vehicle (and its kernels) exist
+    # --gcs: a port nobody listens on (what the vehicle sends there is lost: not read here)
+    with start_vehicle("--port", "0", "--gcs", f"127.0.0.1:{free_port(socket.SOCK_DGRAM)}", "--speedup", speedup,
+                       env=env) as proc:
+        line = proc.wait_line(r"^vehicle_sim: sysid").string   # printed once the vehicle (and its kernels) exist
         maps = Path(f"/proc/{proc.pid}/maps").read_text()
         return line, "llvmlite" in maps
-    finally:
-        proc.terminate()
-        proc.communicate(timeout=10)
 
 
 @pytest.mark.e2e

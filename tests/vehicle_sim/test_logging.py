@@ -12,8 +12,8 @@ import sys
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from vsim_wire import FakeClock, Gcs, RecordingVehicle, Sim
 
+from tests.support.vsim_wire import FakeClock, Gcs, RecordingVehicle, Sim
 from vehicle_sim import cli
 from vehicle_sim.ratelog import RateLimitedLog
 

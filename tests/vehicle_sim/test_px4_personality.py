@@ -12,8 +12,8 @@ import sys
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from vsim_wire import GCS_ADDR, decode, of_type
 
+from tests.support.vsim_wire import GCS_ADDR, decode, of_type
 from vehicle_sim.px4.endpoint import Px4Endpoint, bytewise
 from vehicle_sim.px4.modes import Nav, custom_mode
 from vehicle_sim.px4.params import px4_store

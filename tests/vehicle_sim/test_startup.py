@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from vsim_wire import GCS_ADDR, Gcs, Sim, decode
 
+from tests.support.vsim_wire import GCS_ADDR, Gcs, Sim, decode
 from vehicle_sim import startup
 from vehicle_sim.modes import Mode
 from vehicle_sim.params import ParamStore

@@ -9,19 +9,19 @@ from pathlib import Path
 
 import pytest
 
-BENCH = Path(__file__).resolve().parents[1] / "bench"
+REPO = Path(__file__).resolve().parents[2]
 
 
-def _run(script: str, *args: str, timeout: float = 120.0) -> str:
-    proc = subprocess.run([sys.executable, str(BENCH / script), *args], capture_output=True, text=True,
-                          timeout=timeout)
+def _run(bench: str, *args: str, timeout: float = 120.0) -> str:
+    proc = subprocess.run([sys.executable, "-m", f"tests.bench.{bench}", *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=REPO)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return proc.stdout
 
 
 @pytest.mark.e2e
 def test_bench_fleet_runs_and_prints_its_figures() -> None:
-    out = _run("bench_fleet.py", "--sizes", "2", "--window", "1", "--settle", "0.2", "--speedup", "5")
+    out = _run("bench_fleet", "--sizes", "2", "--window", "1", "--settle", "0.2", "--speedup", "5")
     row = [line for line in out.splitlines() if line.startswith("N=")]
     assert len(row) == 1, out
     for figure in ("CPU/vehicle", "RTF min", "GPI", "p99 gap", "ACK RTT"):
@@ -31,7 +31,7 @@ def test_bench_fleet_runs_and_prints_its_figures() -> None:
 
 @pytest.mark.e2e
 def test_bench_vehicle_runs_and_prints_its_figures() -> None:
-    out = _run("bench_vehicle.py", "--seconds", "0.5", "--speedups", "20", "--wall", "1.5", "--rt-window", "0")
+    out = _run("bench_vehicle", "--seconds", "0.5", "--speedups", "20", "--wall", "1.5", "--rt-window", "0")
     assert "physics+autopilot pure" in out and "in-process + endpoint pure" in out
     line = next(ln for ln in out.splitlines() if ln.startswith("process --speedup 20"))
     assert "% of asked" in line and "CPU" in line and "pacer slips" in line and "-1 wake-ups" not in line

@@ -15,13 +15,15 @@ import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from vsim_wire import Client, free_udp_port, has_position_estimate, start_vehicle
+
+from tests.support.procs import Child
+from tests.support.vsim_wire import Client, has_position_estimate, start_vehicle
 
 M = mavlink2
 pytestmark = pytest.mark.e2e
 
 
-def test_guided_flight_over_udp(client: Client, vehicle_proc: subprocess.Popen) -> None:
+def test_guided_flight_over_udp(client: Client, vehicle_proc: Child) -> None:
     hb = client.latest["HEARTBEAT"]
     assert (hb.type, hb.autopilot, hb.custom_mode) == (M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_ARDUPILOTMEGA, 0)
     client.wait("EKF position estimate", lambda: has_position_estimate(client.latest))
@@ -56,7 +58,7 @@ def test_guided_flight_over_udp(client: Client, vehicle_proc: subprocess.Popen) 
     assert vehicle_proc.poll() is None
 
 
-def test_garbage_over_udp_then_still_answers(client: Client, vehicle_proc: subprocess.Popen) -> None:
+def test_garbage_over_udp_then_still_answers(client: Client, vehicle_proc: Child) -> None:
     assert client.command(31337) == M.MAV_RESULT_UNSUPPORTED
     rng = random.Random(7)
     hb = bytes(client.mav.heartbeat_encode(6, 8, 0, 0, 0).pack(client.mav))
@@ -77,18 +79,18 @@ def test_garbage_over_udp_then_still_answers(client: Client, vehicle_proc: subpr
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-def test_signal_shuts_down_cleanly(client: Client, vehicle_proc: subprocess.Popen, sig: int) -> None:
+def test_signal_shuts_down_cleanly(client: Client, vehicle_proc: Child, sig: int) -> None:
     vehicle_proc.send_signal(sig)
-    out, err = vehicle_proc.communicate(timeout=10)
-    assert vehicle_proc.returncode == 0
+    assert vehicle_proc.finish(10) == 0, vehicle_proc.err
+    out, err = vehicle_proc.out, vehicle_proc.err
     assert "stopped" in out and "sysid 1" in out
     assert "Traceback" not in err
 
 
 def _one_line_error(*args: str) -> str:
-    proc = start_vehicle(*args)
-    out, err = proc.communicate(timeout=20)
-    assert proc.returncode == 2, (out, err)
+    with start_vehicle(*args) as proc:
+        assert proc.finish(20) == 2, proc.output
+    err = proc.err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("vehicle_sim: error:"), err
     return lines[0]
@@ -135,9 +137,8 @@ def test_help_documents_every_flag() -> None:
 def test_config_file_applies_parameters(client: Client, tmp_path) -> None:
     cfg = tmp_path / "v.toml"
     cfg.write_text("[params]\nFOLL_SYSID = 3\nGUID_TIMEOUT = 1.5\n")
-    proc = start_vehicle("--sysid", "1", "--port", str(free_udp_port()), "--gcs", f"127.0.0.1:{client.port}",
-                         "--config", str(cfg), "--param", "GUID_TIMEOUT=2.5")
-    try:
+    with start_vehicle("--sysid", "1", "--port", "0", "--gcs", f"127.0.0.1:{client.port}",
+                       "--config", str(cfg), "--param", "GUID_TIMEOUT=2.5"):
         client.wait("HEARTBEAT", lambda: "HEARTBEAT" in client.latest, timeout=15.0)
         values: dict[str, float] = {}
         for name in ("FOLL_SYSID", "GUID_TIMEOUT"):
@@ -145,9 +146,6 @@ def test_config_file_applies_parameters(client: Client, tmp_path) -> None:
             client.wait(name, lambda n=name: (v := client.latest.get("PARAM_VALUE")) is not None and v.param_id == n)
             values[name] = client.latest["PARAM_VALUE"].param_value
         assert values == {"FOLL_SYSID": 3.0, "GUID_TIMEOUT": 2.5}
-    finally:
-        proc.kill()
-        proc.communicate(timeout=10)
 
 
 def test_readme_home_with_a_negative_latitude_and_a_gcs_host_name() -> None:
@@ -156,7 +154,7 @@ def test_readme_home_with_a_negative_latitude_and_a_gcs_host_name() -> None:
     is where --home says."""
     client = Client()
     proc = start_vehicle("--sysid", "1", "--home", "-35.363262,149.165300,584,0", "--gcs", f"localhost:{client.port}",
-                         "--port", str(free_udp_port()), "--bind", "127.0.0.1")
+                         "--port", "0", "--bind", "127.0.0.1")
     try:
         # Before the EKF origin is set (start-up) ArduCopter reports lat = lon = 0.
         client.wait("position", lambda: "GLOBAL_POSITION_INT" in client.latest
@@ -164,11 +162,10 @@ def test_readme_home_with_a_negative_latitude_and_a_gcs_host_name() -> None:
         pos = client.latest["GLOBAL_POSITION_INT"]
         assert abs(pos.lat - (-353632620)) < 20 and abs(pos.lon - 1491653000) < 20, pos
     finally:
-        proc.terminate()
-        out, err = proc.communicate(timeout=20)
+        proc.stop(grace_s=20)  # SIGTERM: a clean exit
         client.close()
-    assert proc.returncode == 0, err
-    assert "-> 127.0.0.1:" in out, out  # the output as resolved at start
+    assert proc.returncode == 0, proc.err
+    assert "-> 127.0.0.1:" in proc.out, proc.out  # the output as resolved at start
 
 
 def test_gcs_host_that_does_not_resolve_exits_2() -> None:

@@ -8,8 +8,8 @@ import struct
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from vsim_wire import GCS_ADDR, Gcs, Sim, airborne, decode, of_type
 
+from tests.support.vsim_wire import GCS_ADDR, Gcs, Sim, airborne, decode, of_type
 from vehicle_sim.messages import CAPABILITIES
 from vehicle_sim.modes import Mode
 

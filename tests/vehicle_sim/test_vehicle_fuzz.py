@@ -7,7 +7,8 @@ import random
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from vsim_wire import GCS_ADDR, Gcs, Sim, decode, of_type
+
+from tests.support.vsim_wire import GCS_ADDR, Gcs, Sim, decode, of_type
 
 M = mavlink2
 

@@ -2,11 +2,7 @@
 
 from __future__ import annotations
 
-import asyncio
 import socket
-import subprocess
-import sys
-import time
 
 import pytest
 
@@ -18,36 +14,19 @@ from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, VelocityNedYaw  # noqa: E402
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
 
+from tests.support.procs import free_port  # noqa: E402
+from tests.support.vsim_wire import start_vehicle  # noqa: E402
+from tests.support.wait import eventually_async  # noqa: E402
+
 pytestmark = [pytest.mark.e2e, pytest.mark.asyncio]
 SPEEDUP = 4.0
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-async def _until(what: str, pred, timeout_s: float = 20.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if await pred():
-            return
-        await asyncio.sleep(0.05)   # polling interval only; correctness comes from the predicate
-    raise AssertionError(f"timed out waiting for {what}")
-
-
 @pytest.fixture
 def mavsdk_port():
-    port = _free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "vehicle_sim.cli", "--sysid", "1", "--port", str(_free_port()),
-                             "--gcs", f"127.0.0.1:{port}", "--speedup", str(SPEEDUP)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
+    port = free_port(socket.SOCK_DGRAM)  # MAVSDK's udpin port (MAVSDK binds it, in this process)
+    with start_vehicle("--sysid", "1", "--port", "0", "--gcs", f"127.0.0.1:{port}", "--speedup", str(SPEEDUP)):
         yield port
-    finally:
-        proc.kill()
-        proc.communicate(timeout=10)
 
 
 async def test_mavsdk_arm_takeoff_offboard(mavsdk_port: int) -> None:
@@ -63,7 +42,7 @@ async def test_mavsdk_arm_takeoff_offboard(mavsdk_port: int) -> None:
             h = await tel.health()   # the position estimate, not only the GPS fix (ArduCopter's start-up)
             return h.is_global_position_ok and h.is_home_position_ok and h.is_armable
 
-        await _until("position estimate", gps_ok)
+        await eventually_async(gps_ok, 20.0, "position estimate")
         await action.set_takeoff_altitude(5.0)
         await action.arm()
         await action.takeoff()
@@ -71,12 +50,12 @@ async def test_mavsdk_arm_takeoff_offboard(mavsdk_port: int) -> None:
         async def at_altitude() -> bool:
             return (await tel.position()).relative_altitude_m > 4.5
 
-        await _until("takeoff altitude", at_altitude)
+        await eventually_async(at_altitude, 20.0, "takeoff altitude")
 
         async def in_air() -> bool:
             return (await tel.landed_state()).name == "IN_AIR"
 
-        await _until("IN_AIR", in_air)
+        await eventually_async(in_air, 20.0, "IN_AIR")
         n0 = (await tel.position_velocity_ned()).position.north_m
         await offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
         await offboard.start()
@@ -85,11 +64,11 @@ async def test_mavsdk_arm_takeoff_offboard(mavsdk_port: int) -> None:
         async def moved_north() -> bool:
             return (await tel.position_velocity_ned()).position.north_m - n0 > 5.0
 
-        await _until("offboard velocity north", moved_north)
+        await eventually_async(moved_north, 20.0, "offboard velocity north")
         await offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
         await action.land()
 
         async def landed() -> bool:
             return not await tel.armed()
 
-        await _until("landed and disarmed", landed, timeout_s=40.0)
+        await eventually_async(landed, 40.0, "landed and disarmed")

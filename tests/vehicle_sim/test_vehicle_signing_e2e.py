@@ -11,7 +11,8 @@ import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from vsim_wire import Client, free_udp_port, has_position_estimate, start_vehicle
+
+from tests.support.vsim_wire import Client, has_position_estimate, start_vehicle
 
 M = mavlink2
 PASSPHRASE = "k"
@@ -28,7 +29,7 @@ def test_signed_client_arms_unsigned_client_gets_no_ack() -> None:
     # The signed client checks what it receives too: a vehicle sending unsigned would be dropped.
     signed.rx.signing.secret_key = key
     signed.rx.signing.timestamp = s.timestamp
-    proc = start_vehicle("--sysid", "1", "--port", str(free_udp_port()), "--gcs", f"127.0.0.1:{signed.port}",
+    proc = start_vehicle("--sysid", "1", "--port", "0", "--gcs", f"127.0.0.1:{signed.port}",
                          "--speedup", "10", "--signing-key", PASSPHRASE)
     try:
         signed.wait("first signed HEARTBEAT", lambda: "HEARTBEAT" in signed.latest, timeout=15.0)
@@ -40,11 +41,11 @@ def test_signed_client_arms_unsigned_client_gets_no_ack() -> None:
         for confirmation in range(3):
             unsigned.send(unsigned.mav.command_long_encode(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, confirmation,
                                                            1, 0, 0, 0, 0, 0, 0))
-        deadline = time.monotonic() + 1.5
-        while time.monotonic() < deadline:
-            r, _, _ = select.select([unsigned.sock], [], [], 0.05)
-            assert not r, "the vehicle answered an unsigned client"
-            signed.pump(0.0)
+        # A signed command sent after them is answered: the vehicle has read the three (commands
+        # are read in arrival order) and had its chance to answer them, on loopback already queued.
+        assert signed.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == M.MAV_RESULT_ACCEPTED
+        r, _, _ = select.select([unsigned.sock], [], [], 0.0)
+        assert not r, "the vehicle answered an unsigned client"
         assert signed.latest["HEARTBEAT"].base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED == 0
 
         # With the key: armed.
@@ -52,10 +53,10 @@ def test_signed_client_arms_unsigned_client_gets_no_ack() -> None:
         assert signed.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
         signed.wait("armed HEARTBEAT", lambda: signed.latest["HEARTBEAT"].base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
     finally:
-        proc.terminate()
-        out, err = proc.communicate(timeout=10)
+        proc.stop(grace_s=10)  # SIGTERM: a clean exit, its counters printed
         signed.close()
         unsigned.close()
+    out, err = proc.out, proc.err
     assert proc.returncode == 0, err
     assert key.hex() not in out + err
     assert "signing on" in out

@@ -12,7 +12,8 @@ from __future__ import annotations
 import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from scripted_peer import REF_ALT_M, REF_LAT_DEG, REF_LON_DEG, ArduPilotPeer
+
+from tests.support.scripted_peer import REF_ALT_M, REF_LAT_DEG, REF_LON_DEG, ArduPilotPeer
 
 M_PER_DEG_LAT = 111_320.0
 CLIMB_M_S = 2.0

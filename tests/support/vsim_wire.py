@@ -2,8 +2,9 @@
 
 - In process, byte level: ``Sim`` (a real Vehicle + Endpoint in sim time), ``Gcs`` (a scripted
   ground station), ``RecordingVehicle`` (an EndpointVehicle that records what the endpoint calls).
-- Over real UDP: ``start_vehicle`` (a ``vehicle_sim`` process), ``Client`` (a raw pymavlink GCS),
-  ``free_udp_port``.
+- Over real UDP: ``start_vehicle`` (a ``vehicle_sim`` process: a ``tests.support.procs.Child``;
+  give it ``--port 0``, the client learns its address from the first datagram), ``Client`` (a raw
+  pymavlink GCS).
 - ``FakeClock`` for anything that takes a clock.
 """
 
@@ -11,7 +12,6 @@ from __future__ import annotations
 
 import select
 import socket
-import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -19,6 +19,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from tests.support.procs import Child
+from tests.support.wait import eventually
 from vehicle_sim.autopilot import Estimate
 from vehicle_sim.endpoint import Endpoint, EndpointVehicle
 from vehicle_sim.modes import Mode
@@ -254,15 +256,9 @@ def take_off(sysid: int = 1, home: Home | None = None, alt_m: float = 10.0, sett
 
 
 # ---------------------------------------------------------------- real processes over UDP
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def start_vehicle(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "vehicle_sim.cli", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+def start_vehicle(*args: str, **popen: Any) -> Child:
+    """A ``vehicle_sim`` process (stdout and stderr read as they come; ``stop`` it when done)."""
+    return Child([sys.executable, "-m", "vehicle_sim.cli", *args], **popen)
 
 
 class Client:
@@ -312,14 +308,14 @@ class Client:
 
     def wait(self, what: str, pred: Callable[[], bool], timeout: float = 10.0,
              every: Callable[[], None] | None = None) -> None:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
+        """Until ``pred()``, pumping the socket (and calling ``every``) between tries."""
+        def between() -> None:
             self.pump()
-            if pred():
-                return
             if every:
                 every()
-        raise AssertionError(f"timed out waiting for {what}; latest={sorted(self.latest)} texts={self.texts[-5:]}")
+        self.pump()
+        eventually(pred, timeout, what, between=between,
+                   detail=lambda: f"latest={sorted(self.latest)} texts={self.texts[-5:]}")
 
     def command(self, command: int, *params: float, timeout: float = 5.0) -> int:
         """COMMAND_LONG with MAVSDK-style retries (confirmation += 1); returns the ACK result."""

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 from collections.abc import Callable, Hashable
 
-from scripted_peer import ScriptedVehicle
-
 from gcs.mavlink.codec import Message
 from gcs.mavlink.link import LinkManager, Outgoing
+from tests.support.scripted_peer import ScriptedVehicle
 
 
 class Net:
