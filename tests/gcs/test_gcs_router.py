@@ -61,9 +61,15 @@ def test_a_router_beyond_loopback_without_authentication_is_refused():
 
 @pytest.mark.asyncio
 async def test_behind_an_authenticating_router_observers_only_watch_and_strangers_see_nothing(tmp_path):
-    from tests.gcs.test_gcs_bus_auth import FLEET, assert_commands, assert_sees_nothing, assert_watches_only, peer, station_bus
-
     from gcs.bus.auth import BusAuth
+    from tests.gcs.test_gcs_bus_auth import (
+        FLEET,
+        assert_commands,
+        assert_sees_nothing,
+        assert_watches_only,
+        peer,
+        station_bus,
+    )
 
     (tmp_path / "users.txt").write_text("gcs:g-secret\nops:o-secret\nviewer:v-secret\nidle:i-secret\n")
     (tmp_path / "users.txt").chmod(0o600)
