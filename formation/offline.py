@@ -32,7 +32,6 @@ import random
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Literal
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -45,6 +44,7 @@ from formation.mission.actions import Action, ActionKind
 from formation.mission.effects import Command, Effect, Notice, Setpoint, SetpointFrame, TimedNotice
 from formation.mission.events import CommandResult, Tick
 from formation.mission.observation import FleetObs, LandedState, NotReady, Pose, VehicleObs
+from formation.mission.plan import MissionSection
 from formation.mission.text import describe
 from formation.report import ErrorSeries, FlightReport, Track, report_events
 from formation.scenario import Scenario
@@ -181,18 +181,12 @@ def vehicle_params(sc: Scenario) -> dict[str, float]:
 
 def mission_plan(sc: Scenario, duration_s: float | None = None) -> MissionPlan:
     """The gcs's plan for scenario `sc` (its [gcs] table's end action and timeouts if given)."""
-    g = sc.gcs
-    end_action: Literal["land", "rtl"] = "rtl" if g.get("end_action") == "rtl" else "land"
+    mission = MissionSection.from_table(sc.gcs, source=sc.source)
     if sc.sim.start == "common":  # the paper's start: everyone at one point (they overlap, offline only)
         sc = replace(sc, formation=replace(sc.formation, min_separation_m=0.0))
     return MissionPlan.build(
         sc.fleet, sc.formation, leader=sc.leader, trajectory=sc.trajectory,
-        duration_s=sc.flight_duration_s() if duration_s is None else duration_s, end_action=end_action,
-        connect_timeout_s=float(g.get("connect_timeout_s", 30.0)),
-        preflight_timeout_s=float(g.get("preflight_timeout_s", 90.0)),
-        takeoff_timeout_s=float(g.get("takeoff_timeout_s", 60.0)),
-        land_timeout_s=float(g.get("land_timeout_s", 120.0)),
-        hold_timeout_s=float(g.get("hold_timeout_s", 60.0)),
+        duration_s=sc.flight_duration_s() if duration_s is None else duration_s, mission=mission,
     )
 
 

@@ -36,7 +36,7 @@ from typing import Any, Literal
 
 from formation.config import ConfigError, from_mapping, load_toml
 from formation.leader import LeaderParams
-from formation.mission.plan import MissionPlan
+from formation.mission.plan import MissionPlan, MissionSection
 from formation.scenario import FleetConfig, FormationConfig, VehicleConfig, flight_duration_s, follower_offsets
 from formation.shapes import Offset
 from formation.trajectory import TrajectoryConfig
@@ -58,24 +58,20 @@ DEFAULT_CONFIG_RESOURCE = "default.toml"
 
 
 @dataclass(frozen=True)
-class GcsSection:
+class GcsSection(MissionSection):
+    """``[gcs]``: the mission's own keys (MissionSection: end action, timeouts, reacquire) and the station's."""
+
     sysid: int = 255
     control_rate_hz: float = 20.0
     setpoint_frame: Literal["local_ned", "body_ned"] = "local_ned"
-    end_action: Literal["land", "rtl"] = "land"
     speedup: float = 1.0
     duration_s: float | None = None  # formation flight time; default: the trajectory's
     log_dir: str = "logs"
-    connect_timeout_s: float = 30.0  # sim seconds to hear every vehicle
-    preflight_timeout_s: float = 90.0  # ... and for every vehicle to be ready to arm (a cold ArduCopter: ~42 s)
-    takeoff_timeout_s: float = 60.0
-    land_timeout_s: float = 120.0
-    hold_timeout_s: float = 60.0  # a headless mission held this long with no command lands (end_action)
-    reacquire: Literal["hold", "land", "formation"] = "hold"  # started with the fleet flying: then what
     signing_passphrase_env: str | None = None  # env var with the signing passphrase (like --signing-key)
     signing_key_file: str | None = None  # file whose first line is the passphrase (relative: to the config)
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if not 1 <= self.sysid <= 255:
             raise ValueError(f"sysid must be 1..255, got {self.sysid}")
         if not 1.0 <= self.control_rate_hz <= 100.0:
@@ -84,10 +80,6 @@ class GcsSection:
             raise ValueError(f"speedup must be > 0, got {self.speedup}")
         if self.duration_s is not None and not self.duration_s > 0.0:
             raise ValueError(f"duration_s must be > 0, got {self.duration_s}")
-        for name in ("connect_timeout_s", "preflight_timeout_s", "takeoff_timeout_s", "land_timeout_s",
-                     "hold_timeout_s"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"{name} must be > 0")
         env = self.signing_passphrase_env
         if env is not None and (not env or "=" in env or "\0" in env):
             raise ValueError(f"signing_passphrase_env must name an environment variable, got {env!r}")
@@ -189,13 +181,8 @@ class GcsConfig:
 
     def mission_plan(self) -> MissionPlan:
         """What the mission needs from this configuration."""
-        g = self.gcs
         return MissionPlan.build(self.fleet, self.formation, leader=self.leader, trajectory=self.trajectory,
-                                 duration_s=self.flight_duration_s(), end_action=g.end_action,
-                                 connect_timeout_s=g.connect_timeout_s, preflight_timeout_s=g.preflight_timeout_s,
-                                 takeoff_timeout_s=g.takeoff_timeout_s,
-                                 land_timeout_s=g.land_timeout_s, hold_timeout_s=g.hold_timeout_s,
-                                 reacquire=g.reacquire)
+                                 duration_s=self.flight_duration_s(), mission=self.gcs)
 
 
 def _from_mapping(data: object, source: str) -> GcsConfig:

@@ -1,11 +1,14 @@
-"""``MissionPlan``: everything the mission needs from a scenario, flattened and frozen."""
+"""``MissionPlan``: everything the mission needs from a scenario, flattened and frozen; and
+``MissionSection``, the ``[gcs]`` keys of the mission itself (end action, phase timeouts), loaded
+alike by the gcs (``gcs.config.GcsSection`` extends it) and the offline simulator."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
-from typing import Literal
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Literal
 
+from formation.config import from_mapping
 from formation.leader import LeaderParams
 from formation.scenario import FleetConfig, FormationConfig, follower_offsets
 from formation.shapes import Offset, ShapeConfig
@@ -13,6 +16,39 @@ from formation.sliding_mode import SlidingModeParams
 from formation.trajectory import TrajectoryConfig
 
 POSITION_STALE_S = 1.0  # default MissionPlan.position_stale_s (sim s)
+TIMEOUT_NAMES = ("connect_timeout_s", "preflight_timeout_s", "takeoff_timeout_s", "land_timeout_s", "hold_timeout_s")
+
+
+@dataclass(frozen=True)
+class MissionSection:
+    """How the mission ends and how long each phase may take (sim seconds): keys of ``[gcs]``."""
+
+    end_action: Literal["land", "rtl"] = "land"
+    connect_timeout_s: float = 30.0  # hear every vehicle
+    # ... and every vehicle ready to arm, from the mission's start: a cold-started real ArduCopter
+    # has its EKF position estimate ~42 s after boot (measured on ArduCopter 4.7 SITL), so 90 s.
+    preflight_timeout_s: float = 90.0
+    takeoff_timeout_s: float = 60.0  # arm, and take off
+    land_timeout_s: float = 120.0
+    hold_timeout_s: float = 60.0  # an automatic mission held this long with no command lands (end_action)
+    # A ground station (re)started with vehicles already flying takes them over without arming,
+    # taking off or moving them, then (automatic mission): "hold", "land" or "formation".
+    reacquire: Literal["hold", "land", "formation"] = "hold"
+
+    def __post_init__(self) -> None:
+        for name in TIMEOUT_NAMES:
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"{name} must be > 0")
+
+    @classmethod
+    def from_table(cls, table: Mapping[str, Any], *, source: str, prefix: str = "gcs") -> MissionSection:
+        """The mission's keys of a whole ``[gcs]`` table (the station's own keys are left to the gcs),
+        strictly: a bad value is a ConfigError, as when the gcs loads it."""
+        names = {f.name for f in fields(cls)}
+        return from_mapping(cls, {k: v for k, v in table.items() if k in names}, source=source, prefix=prefix)
+
+
+_MISSION = MissionSection()
 
 
 @dataclass(frozen=True)
@@ -26,14 +62,13 @@ class MissionPlan:
     law: SlidingModeParams = field(default_factory=SlidingModeParams)
     leader_params: LeaderParams = field(default_factory=LeaderParams)
     duration_s: float = 60.0  # formation flight time from formation start
-    end_action: Literal["land", "rtl"] = "land"
-    connect_timeout_s: float = 30.0  # hear everyone
-    # ... and be ready to arm, from the mission's start: a cold-started real ArduCopter has its EKF
-    # position estimate ~42 s after boot (measured on ArduCopter 4.7 SITL), so allow 90 s.
-    preflight_timeout_s: float = 90.0
-    takeoff_timeout_s: float = 60.0  # arm, and take off
-    land_timeout_s: float = 120.0
-    hold_timeout_s: float = 60.0  # an automatic mission held this long with no command lands
+    # MissionSection's, flat (what the mission reads); build() fills them from one.
+    end_action: Literal["land", "rtl"] = _MISSION.end_action
+    connect_timeout_s: float = _MISSION.connect_timeout_s
+    preflight_timeout_s: float = _MISSION.preflight_timeout_s
+    takeoff_timeout_s: float = _MISSION.takeoff_timeout_s
+    land_timeout_s: float = _MISSION.land_timeout_s
+    hold_timeout_s: float = _MISSION.hold_timeout_s
     form_up_tolerance_m: float = 0.3
     form_up_min_s: float = 0.0
     form_up_timeout_s: float = 30.0
@@ -50,9 +85,7 @@ class MissionPlan:
     drop_lost_followers: bool = False  # a lost follower leaves its slot empty (else the fleet holds)
     shape: ShapeConfig = field(default_factory=ShapeConfig)  # to recompute the slots after a failover
     min_separation_m: float = 1.5  # no two vehicles closer (3-D); 0: no guard
-    # A ground station (re)started with vehicles already flying takes them over without arming,
-    # taking off or moving them, then (automatic mission): "hold", "land" or "formation".
-    reacquire: Literal["hold", "land", "formation"] = "hold"
+    reacquire: Literal["hold", "land", "formation"] = _MISSION.reacquire
     max_offset_m: float = 100.0
 
     @property
@@ -71,15 +104,11 @@ class MissionPlan:
         leader: LeaderParams,
         trajectory: TrajectoryConfig,
         duration_s: float,
-        end_action: Literal["land", "rtl"] = "land",
-        connect_timeout_s: float = 30.0,
-        preflight_timeout_s: float = 90.0,
-        takeoff_timeout_s: float = 60.0,
-        land_timeout_s: float = 120.0,
-        hold_timeout_s: float = 60.0,
-        reacquire: Literal["hold", "land", "formation"] = "hold",
+        mission: MissionSection = _MISSION,
     ) -> MissionPlan:
-        """The plan of a scenario (the gcs's config and the offline scenario share these tables)."""
+        """The plan of a scenario (the gcs's config and the offline scenario share these tables).
+        The preflight timeout is at least the connect timeout (both count from the start)."""
+        m = mission
         return cls(
             leader=fleet.leader.sysid,
             followers=tuple(v.sysid for v in fleet.followers),
@@ -90,13 +119,13 @@ class MissionPlan:
             law=formation.law,
             leader_params=leader,
             duration_s=duration_s,
-            end_action=end_action,
-            connect_timeout_s=connect_timeout_s,
-            preflight_timeout_s=max(preflight_timeout_s, connect_timeout_s),
-            takeoff_timeout_s=takeoff_timeout_s,
-            land_timeout_s=land_timeout_s,
-            hold_timeout_s=hold_timeout_s,
-            reacquire=reacquire,
+            end_action=m.end_action,
+            connect_timeout_s=m.connect_timeout_s,
+            preflight_timeout_s=max(m.preflight_timeout_s, m.connect_timeout_s),
+            takeoff_timeout_s=m.takeoff_timeout_s,
+            land_timeout_s=m.land_timeout_s,
+            hold_timeout_s=m.hold_timeout_s,
+            reacquire=m.reacquire,
             form_up_tolerance_m=formation.form_up_tolerance_m,
             form_up_min_s=formation.form_up_min_s,
             form_up_timeout_s=formation.form_up_timeout_s,

@@ -67,6 +67,24 @@ def test_errors_name_the_key_and_the_file(tmp_path, extra, message):
     assert str(exc.value).startswith(f"{p}: ") and message in str(exc.value)
 
 
+def test_the_gcs_and_the_offline_simulator_load_the_same_mission_section(tmp_path):
+    """[gcs]'s end action and timeouts are one type (MissionSection): both shells' plans get them,
+    and both refuse a bad one with the same words."""
+    from formation.mission.plan import TIMEOUT_NAMES
+    from formation.offline import mission_plan
+    from formation.scenario import load_scenario
+
+    p = _write(tmp_path, BASE + "[gcs]\nend_action = 'rtl'\nconnect_timeout_s = 7.0\npreflight_timeout_s = 8.0\n"
+               "takeoff_timeout_s = 9.0\nland_timeout_s = 10.0\nhold_timeout_s = 11.0\nsysid = 200\n")
+    gcs, offline = load_config(p).mission_plan(), mission_plan(load_scenario(p))
+    keys = ("end_action", *TIMEOUT_NAMES)
+    assert [getattr(offline, k) for k in keys] == [getattr(gcs, k) for k in keys] == ["rtl", 7.0, 8.0, 9.0, 10.0, 11.0]
+    bad = _write(tmp_path, BASE + "[gcs]\nland_timeout_s = 0\n")
+    for load in (load_config, lambda q: mission_plan(load_scenario(q))):
+        with pytest.raises(ConfigError, match="gcs: land_timeout_s must be > 0"):
+            load(bad)
+
+
 def test_vehicles_at_one_point_are_refused(tmp_path):
     p = _write(tmp_path, BASE.replace("home_ne_m = [0.0, 5.0]", "home_ne_m = [0.0, 0.5]"))
     with pytest.raises(ConfigError, match=r"start 0\.5 m apart"):
