@@ -1,5 +1,6 @@
 """Textual ground station UI over the fleet bus (``gcs.bus.node``)."""
 
-from gcs.tui.app import BusClientLike, GroundStationApp
+from gcs.tui.app import GroundStationApp
+from gcs.tui.operator import BusClientLike
 
 __all__ = ["BusClientLike", "GroundStationApp"]

@@ -2,47 +2,31 @@
 
 Data down, messages up: the only input is ``client.snapshot()`` (a ``BusSnapshot``), polled by
 one ``set_interval`` timer at ``ui_hz`` (≤ 10); the only output is ``await client.send(request)``
-run in a worker. Nothing here is touched from zenoh threads. The client's lifetime belongs to
+run in a worker (the keys and commands: ``gcs.tui.operator.OperatorApp``, which this extends
+with the screen). Nothing here is touched from zenoh threads. The client's lifetime belongs to
 the caller (``tui_main`` opens and closes the ``BusClient`` around ``app.run()``).
 """
 
 from __future__ import annotations
 
 import contextlib
-import logging
-import math
-from collections import deque
-from collections.abc import Iterable
-from typing import Any, ClassVar, Protocol
 
 from rich.text import Text
 from textual import events
-from textual.app import App, ComposeResult, SystemCommand
-from textual.binding import Binding, BindingType
+from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
 from textual.css.query import NoMatches
-from textual.screen import Screen
 from textual.timer import Timer
 from textual.widgets import Footer, Header, RichLog, Static
 
 from gcs.bus.node import BusSnapshot
-from gcs.bus.schema import CommandReply, CommandRequest, EventKind, FormationStatus, SchemaError
-from gcs.tui.render import (
-    detail_text,
-    event_text,
-    fleet_cells,
-    follower_panel_line,
-    formation_header,
-    map_lines,
-    vehicle_health,
-)
-from gcs.tui.screens import SHAPE_NAMES_TEXT, AskScreen, ConfirmScreen, HelpScreen, QuitScreen
-from gcs.tui.watch import QUIT_LAND, QUIT_LEAVE, DisarmWatch, StationWait, airborne
-from gcs.tui.widgets import EventLog, FleetTable, LinesView
+from gcs.bus.schema import EventKind
+from gcs.tui.operator import BusClientLike, OperatorApp
+from gcs.tui.panes import FollowerPanel, FormationMap
+from gcs.tui.render import detail_text, event_text, fleet_cells, formation_header, vehicle_health
+from gcs.tui.watch import DisarmWatch, StationWait
+from gcs.tui.widgets import EventLog, FleetTable
 
-logger = logging.getLogger(__name__)
-
-SPARK_POINTS = 60
 MAX_UI_HZ = 10.0
 QUIT_NO_STATION = "no-station"  # App.return_value: no ground station answered within station_timeout_s
 
@@ -54,77 +38,7 @@ COMPACT_BELOW_H = 36  # shorter terminals: no title bar, a shorter log
 FULL_FLEET_W = 129  # every fleet column + the border (render.layout_width(FLEET_LAYOUT) + 2)
 
 
-class BusClientLike(Protocol):
-    fleet: str
-
-    def snapshot(self) -> BusSnapshot: ...
-
-    async def send(self, request: CommandRequest, timeout_s: float = ...) -> CommandReply: ...
-
-
-class FormationMap(LinesView):
-    """Top-down map of the formation from the latest snapshot; only changed lines are redrawn."""
-
-    DEFAULT_CSS = "FormationMap { height: 1fr; overflow: hidden hidden; }"  # sized to fit: never scrolls
-
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__("waiting for the ground station…", **kwargs)
-        self.snap: BusSnapshot | None = None
-        self.waiting_text = ""  # no station: what the map says instead of a map
-
-    def show_snapshot(self, snap: BusSnapshot) -> None:
-        self.snap = snap
-        if self.waiting_text and not snap.vehicles:
-            rows = max(self.size.height, 1)
-            self.show([(("", ""),)] * ((rows - 1) // 2) + [((self.waiting_text.center(self.size.width), "bold"),)])
-            return
-        self.show(map_lines(snap, self.size.width, self.size.height))
-
-    def on_resize(self) -> None:
-        if self.snap is not None:
-            self.show_snapshot(self.snap)
-
-
-class FollowerPanel(LinesView):
-    """One line per follower: its errors and a sparkline of its position error (last
-    ``SPARK_POINTS`` formation samples)."""
-
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
-        self.sysids: list[int] = []
-        self.history: dict[int, deque[float]] = {}
-        self._width = -1
-        self._drawn: list[int] = []  # the followers of the lines shown, in order
-
-    def show_status(self, status: FormationStatus, new_sample: bool, *, draw: bool = True) -> None:
-        """Add the new sample to each follower's history; redraw the lines (if ``draw``)."""
-        self.sysids = sysids = [f.sysid for f in status.followers]
-        for f in status.followers:
-            history = self.history.setdefault(f.sysid, deque(maxlen=SPARK_POINTS))
-            err = math.hypot(f.ex_m, f.ey_m)
-            if new_sample and math.isfinite(err):  # NaN: no error yet (not in formation)
-                history.append(err)
-        if not draw:
-            return
-        width = self.scrollable_content_region.width
-        old = self.lines
-        if sysids != self._drawn or width != self._width:
-            self._width, self._drawn = width, sysids
-            self.show([follower_panel_line(f, self.history[f.sysid], width) for f in status.followers])
-            return
-        # Only the lines on screen (and a couple either side) are drawn again: 99 followers' lines
-        # and sparklines each frame were a third of the TUI's CPU.
-        top = round(self.scroll_y)
-        lo, hi = top - 2, top + self.scrollable_content_region.height + 2
-        self.show([follower_panel_line(f, self.history[f.sysid], width) if lo <= i < hi else old[i]
-                   for i, f in enumerate(status.followers)])
-
-    def follower_text(self, sysid: int) -> str:
-        """The line of follower ``sysid`` as it reads on screen."""
-        return self.line_text(self.sysids.index(sysid))
-
-
-class GroundStationApp(App[str | None]):
+class GroundStationApp(OperatorApp):
     """The skein ground station TUI. ``client`` is a ``BusClient`` or anything with the same
     ``snapshot()`` / ``async send()`` (tests use a scripted one).
 
@@ -154,26 +68,6 @@ class GroundStationApp(App[str | None]):
     #status { height: 1; background: $boost; padding: 0 1; }
     #status.nogcs { background: $error; color: $text; text-style: bold; }
     """
-    BINDINGS: ClassVar[list[BindingType]] = [
-        Binding("a", "arm_all", "Arm"),
-        Binding("t", "takeoff_all", "Takeoff"),
-        Binding("f", "start_formation", "Formation"),
-        Binding("h", "hold_all", "Hold"),
-        Binding("l", "land_all", "Land"),
-        Binding("r", "rtl_all", "RTL!"),
-        Binding("d", "disarm_all", "Disarm!"),
-        Binding("m", "set_mode", "Mode"),
-        Binding("s", "set_shape", "Shape"),
-        Binding("A", "arm_selected", "Arm sel", show=False),
-        Binding("T", "takeoff_selected", "Takeoff sel", show=False),
-        Binding("H", "hold_selected", "Hold sel", show=False),
-        Binding("L", "land_selected", "Land sel", show=False),
-        Binding("R", "rtl_selected", "RTL sel", show=False),
-        Binding("D", "disarm_selected", "Disarm sel", show=False),
-        Binding("J", "readmit_selected", "Rejoin sel", show=False),
-        Binding("question_mark", "help", "Help"),
-        Binding("q", "quit", "Quit"),
-    ]
 
     def __init__(
         self,
@@ -186,22 +80,15 @@ class GroundStationApp(App[str | None]):
         remote: bool = False,
         station_timeout_s: float | None = None,
     ) -> None:
-        super().__init__()
-        self.client = client
         if endpoint is None:
             connect = getattr(getattr(client, "config", None), "connect", ())
             endpoint = ", ".join(connect) if connect else "the fleet bus"
-        self.endpoint = endpoint
-        self.remote = remote
+        super().__init__(client, takeoff_alt_m=takeoff_alt_m, command_timeout_s=command_timeout_s,
+                         endpoint=endpoint, remote=remote)
         self.station_timeout_s = station_timeout_s
         self.disarm = DisarmWatch()
         self.station_wait = StationWait(endpoint)
         self.ui_hz = min(float(ui_hz), MAX_UI_HZ)
-        self.takeoff_alt_m = takeoff_alt_m
-        self.command_timeout_s = command_timeout_s
-        self.selected: int | None = None
-        self.snap: BusSnapshot | None = None
-        self.replies: list[CommandReply] = []
         self._timer: Timer | None = None
         self._events_seen = 0
         self._formation_t: float | None = None
@@ -391,184 +278,7 @@ class GroundStationApp(App[str | None]):
             self._render_detail(self.snap)
             self._render_status(self.snap)
 
-    # commands --------------------------------------------------------------------------------
-    def log_line(self, text: str, style: str = "") -> None:
-        with contextlib.suppress(NoMatches):
-            self.query_one("#log", RichLog).write(Text(text, style=style))
-
-    def send(self, request: CommandRequest) -> None:
-        """Send without blocking the UI; the reply is logged and notified."""
-        self.log_line(f"→ {request.describe()}", "cyan")
-        self.run_worker(self._send(request), group="commands")
-
-    async def _send(self, request: CommandRequest) -> CommandReply:
-        try:
-            reply = await self.client.send(request, self.command_timeout_s)
-        except Exception as exc:  # a broken client must not kill the UI: the reply says what failed
-            logger.debug("sending %s raised", request.describe(), exc_info=True)
-            reply = CommandReply.failure(request, f"{type(exc).__name__}: {exc}")
-        self.replies.append(reply)
-        if reply.ok:
-            self.log_line(f"✓ {request.describe()}: {reply.message or 'ok'}", "green")
-            self.notify(f"{request.describe()}: {reply.message or 'ok'}", timeout=3)
-        else:
-            self.log_line(f"✗ {request.describe()}: {reply.error}", "bold red")
-            self.notify(f"{request.describe()} failed: {reply.error}", severity="error", timeout=6)
-        return reply
-
-    def _selected_or_warn(self) -> int | None:
-        if self.selected is None:
-            self.notify("no vehicle selected", severity="warning")
-        return self.selected
-
-    def _confirm_then_send(self, request: CommandRequest, question: str) -> None:
-        def answered(yes: bool | None) -> None:
-            if yes:
-                self.send(request)
-            else:
-                self.log_line(f"cancelled: {request.describe()}", "dim")
-
-        self.push_screen(ConfirmScreen(question), answered)
-
-    def _do(self, verb: str, selected: bool, **fields: Any) -> None:
-        sysid = None
-        if selected:
-            sysid = self._selected_or_warn()
-            if sysid is None:
-                return
-        request = CommandRequest(verb, sysid=sysid, **fields)
-        target = "ALL vehicles" if sysid is None else f"vehicle {sysid}"
-        if verb == "disarm":
-            self._confirm_then_send(request, f"DISARM {target}? In the air this stops the motors.")
-        elif verb == "rtl":
-            self._confirm_then_send(request, f"Return to launch: {target}?")
-        else:
-            self.send(request)
-
-    def action_arm_all(self) -> None:
-        self._do("arm", False)
-
-    def action_arm_selected(self) -> None:
-        self._do("arm", True)
-
-    def action_takeoff_all(self) -> None:
-        self._do("takeoff", False, alt_m=self.takeoff_alt_m)
-
-    def action_takeoff_selected(self) -> None:
-        self._do("takeoff", True, alt_m=self.takeoff_alt_m)
-
-    def action_start_formation(self) -> None:
-        self._do("start_formation", False)
-
-    def action_hold_all(self) -> None:
-        self._do("hold", False)
-
-    def action_hold_selected(self) -> None:
-        self._do("hold", True)
-
-    def action_land_all(self) -> None:
-        self._do("land", False)
-
-    def action_land_selected(self) -> None:
-        self._do("land", True)
-
-    def action_readmit_selected(self) -> None:
-        self._do("readmit", True)
-
-    def action_rtl_all(self) -> None:
-        self._do("rtl", False)
-
-    def action_rtl_selected(self) -> None:
-        self._do("rtl", True)
-
-    def action_disarm_all(self) -> None:
-        self._do("disarm", False)
-
-    def action_disarm_selected(self) -> None:
-        self._do("disarm", True)
-
-    def action_set_mode(self) -> None:
-        sysid = self._selected_or_warn()
-        if sysid is None:
-            return
-        current = self.snap.vehicles[sysid].mode if self.snap and sysid in self.snap.vehicles else ""
-
-        def got(mode: str | None) -> None:
-            if mode:
-                self.send(CommandRequest("set_mode", sysid=sysid, mode=mode.upper()))
-
-        self.push_screen(AskScreen(f"Flight mode for vehicle {sysid}:", "GUIDED, LOITER, BRAKE, LAND…", current), got)
-
-    def action_set_shape(self) -> None:
-        def got(answer: str | None) -> None:
-            if not answer:
-                return
-            try:
-                request = parse_shape_answer(answer)
-            except (ValueError, SchemaError) as exc:
-                self.notify(f"bad shape: {exc}", severity="error")
-                return
-            self.send(request)
-
-        self.push_screen(AskScreen(f"Formation shape: {SHAPE_NAMES_TEXT}, or offsets x,y per follower",
-                                   "v   or   5,5 -5,-5"), got)
-
-    def action_help(self) -> None:
-        self.push_screen(HelpScreen())
-
-    async def action_quit(self) -> None:
-        """Quit; with vehicles airborne ask first: land and quit, leave them flying, or cancel."""
-        up = airborne(self.snap)
-        if not up:
-            self.exit(None)
-            return
-        if isinstance(self.screen, QuitScreen):
-            return
-        hint = (f"leave: the ground station at {self.endpoint} keeps flying them" if self.remote
-                else "leave: this ground station exits; the vehicles (and spawned vehicle_sim processes) keep running")
-
-        def answered(answer: str | None) -> None:
-            if answer in (QUIT_LAND, QUIT_LEAVE):
-                self.exit(answer)
-            else:
-                self.log_line("quit cancelled", "dim")
-
-        self.push_screen(QuitScreen(up, hint), answered)
-
-    # command palette -------------------------------------------------------------------------
-    def get_system_commands(self, screen: Screen[Any]) -> Iterable[SystemCommand]:
-        yield from super().get_system_commands(screen)
-        yield SystemCommand("Arm all", "Arm every vehicle", self.action_arm_all)
-        yield SystemCommand("Arm selected", "Arm the selected vehicle", self.action_arm_selected)
-        yield SystemCommand("Take off all", f"Take off to {self.takeoff_alt_m:g} m", self.action_takeoff_all)
-        yield SystemCommand("Take off selected", "Take off the selected vehicle", self.action_takeoff_selected)
-        yield SystemCommand("Start formation", "Start the formation mission phase", self.action_start_formation)
-        yield SystemCommand("Hold all", "Every vehicle holds position", self.action_hold_all)
-        yield SystemCommand("Hold selected", "The selected vehicle holds position", self.action_hold_selected)
-        yield SystemCommand("Land all", "Land every vehicle", self.action_land_all)
-        yield SystemCommand("Land selected", "Land the selected vehicle", self.action_land_selected)
-        yield SystemCommand("RTL all", "Return every vehicle to launch (confirm)", self.action_rtl_all)
-        yield SystemCommand("RTL selected", "Return the selected vehicle to launch (confirm)", self.action_rtl_selected)
-        yield SystemCommand("Disarm all", "Disarm every vehicle (confirm)", self.action_disarm_all)
-        yield SystemCommand("Disarm selected", "Disarm the selected vehicle (confirm)", self.action_disarm_selected)
-        yield SystemCommand("Rejoin selected", "Take the selected vehicle (dropped from the formation, flying) back in",
-                            self.action_readmit_selected)
-        yield SystemCommand("Set mode", "Set the flight mode of the selected vehicle", self.action_set_mode)
-        yield SystemCommand("Set shape", "Change the formation shape or offsets", self.action_set_shape)
-        yield SystemCommand("Help", "Keys and symbols", self.action_help)
-
-
-def parse_shape_answer(answer: str) -> CommandRequest:
-    """``vee`` -> shape; ``5,5 -5,-5`` -> offsets [(5, 5), (-5, -5)]."""
-    answer = answer.strip()
-    if any(ch.isdigit() for ch in answer) and "," in answer:
-        offsets = []
-        for pair in answer.replace(";", " ").split():
-            x, y = pair.split(",")
-            offsets.append((float(x), float(y)))
-        return CommandRequest("set_shape", offsets=offsets)
-    return CommandRequest("set_shape", shape=answer)
-
 
 def _line_count(content: Text | str) -> int:
     return (content.plain if isinstance(content, Text) else content).count("\n") + 1
+

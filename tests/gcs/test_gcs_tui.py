@@ -21,7 +21,8 @@ from gcs.bus.schema import (
     VehicleState,
 )
 from gcs.tui import GroundStationApp
-from gcs.tui.app import FollowerPanel, FormationMap, parse_shape_answer
+from gcs.tui.operator import parse_shape_answer
+from gcs.tui.panes import FollowerPanel, FormationMap
 from gcs.tui.render import render_map, vehicle_health
 from gcs.tui.screens import ConfirmScreen, HelpScreen
 from gcs.tui.widgets import FleetTable

@@ -14,7 +14,8 @@ from gcs.bus.node import BusSnapshot
 from gcs.bus.schema import CommandReply, CommandRequest, Event, EventKind, FollowerStatus, FormationStatus
 from gcs.tui import GroundStationApp
 from gcs.tui.__main__ import finish_quit
-from gcs.tui.app import QUIT_NO_STATION, FollowerPanel, FormationMap
+from gcs.tui.app import QUIT_NO_STATION
+from gcs.tui.panes import FollowerPanel, FormationMap
 from gcs.tui.render import detail_text, formation_header
 from gcs.tui.screens import SHAPE_NAMES_TEXT, HelpScreen, QuitScreen, help_text
 from gcs.tui.watch import DisarmWatch, airborne
