@@ -11,11 +11,12 @@
 * commands: THIS is where a bus command enters the ground station. Every verb becomes a request
   of the mission (``formation.mission.events``): fleet-wide verbs the mission's own (arm,
   takeoff, start_formation, hold, land, RTL, set_shape), per-vehicle verbs (``sysid`` given)
-  ``VehicleCommands``; the mission runs them as commands through the one command path
-  (``gcs.mavlink.driver.MissionDriver``) and answers with a ``Reply``, which the bridge awaits
-  (a future, no polling). A vehicle taken over while the formation flies makes the mission hold
-  the others first (so the formation law does not fight the operator). Replies carry the result
-  or a clear error such as ``vehicle 3: MAV_CMD_NAV_TAKEOFF failed: MAV_RESULT_FAILED``.
+  ``VehicleCommands``; the station hands them to its core (``gcs.core.station.StationCore``),
+  whose mission runs them as commands through the one command path and answers with a
+  ``Reply``, which the bridge awaits (a future, no polling). A vehicle taken over while the
+  formation flies makes the mission hold the others first (so the formation law does not fight
+  the operator). Replies carry the result or a clear error such as
+  ``vehicle 3: MAV_CMD_NAV_TAKEOFF failed: MAV_RESULT_FAILED``.
 
 The formatting pieces (``vehicle_state``, ``formation_status``, ``shape_offsets``) are plain
 functions of the fleet and mission.
@@ -53,10 +54,10 @@ from gcs.bus.schema import (
     ReplyKind,
     VehicleState,
 )
+from gcs.core.station import StationCore
 from gcs.mavlink.actions import UnknownModeError, mode_spec
 from gcs.mavlink.adapters import ArduPilotAdapter
 from gcs.mavlink.disarm import AutoDisarmWatch
-from gcs.mavlink.driver import MissionDriver
 from gcs.mavlink.fleet import Fleet, VehicleProxy
 from gcs.mavlink.observe import is_airborne, landed_state
 
@@ -259,16 +260,18 @@ class StationBridge:
 
     def __init__(
         self,
-        driver: MissionDriver,
+        core: StationCore,
         clock: Callable[[], float],
         *,
+        request: Callable[[Callable[[int], mev.Request], float, Callable[[Reply], None]], None],
         speedup: float = 1.0,
         shape: ShapeConfig | None = None,
         command_wait_s: float = COMMAND_WAIT_S,
         rate_window_s: float = 2.0,
     ) -> None:
-        self.driver = driver
-        self.fleet: Fleet = driver.fleet
+        self.core = core
+        self.request = request  # hands a request to the core and sends what it commands at once
+        self.fleet: Fleet = core.fleet
         self.clock = clock
         self.speedup = speedup
         self.base_shape = shape or ShapeConfig()
@@ -283,7 +286,7 @@ class StationBridge:
 
     @property
     def mission(self) -> Mission:
-        return self.driver.mission
+        return self.core.mission
 
     # StateSource -----------------------------------------------------------------------------
     def vehicle_states(self) -> list[VehicleState]:
@@ -306,7 +309,7 @@ class StationBridge:
 
     def drain_events(self) -> list[Event]:
         out, self._pending = self._pending, []
-        events = self.driver.events
+        events = self.core.events
         for e in events[self._mission_events_seen:]:
             n = e.notice
             warn = n.severity <= Severity.WARNING
@@ -347,7 +350,7 @@ class StationBridge:
             if not fut.done():
                 fut.set_result(reply)
 
-        self.driver.request(make, self.clock(), answered)
+        self.request(make, self.clock(), answered)
         try:
             return await asyncio.wait_for(asyncio.shield(fut), self.command_wait_s)
         except TimeoutError:

@@ -79,21 +79,28 @@ class CommandSpec:
 
 
 class CommandError(Exception):
-    """A command was refused or never acknowledged. Names the vehicle, command and result."""
+    """A command was refused or never acknowledged: the vehicle, the command and how, as typed
+    parts (``result``: the refusal's MAV_RESULT, None when never acknowledged; ``reason``: why it
+    finished without an ACK, e.g. the link was lost; ``attempts``: how often it was sent)."""
 
     def __init__(self, sysid: int, command: int, result: int | None, attempts: int, reason: str = "") -> None:
         self.sysid = sysid
         self.command = command
         self.result = result
         self.attempts = attempts
+        self.reason = reason
         self.timed_out = result is None
-        if reason:
-            text = reason
-        elif result is None:
-            text = f"no COMMAND_ACK after {attempts} attempt(s)"
-        else:
-            text = result_name(result)
-        super().__init__(f"vehicle {sysid}: {command_name(command)} failed: {text}")
+        super().__init__(f"vehicle {sysid}: {command_name(command)} failed: {self.detail}")
+
+    @property
+    def detail(self) -> str:
+        """How it failed, without the vehicle and the command: the reason, the result's name, or
+        the unanswered attempts."""
+        if self.reason:
+            return self.reason
+        if self.result is None:
+            return f"no COMMAND_ACK after {self.attempts} attempt(s)"
+        return result_name(self.result)
 
     @property
     def result_name(self) -> str | None:

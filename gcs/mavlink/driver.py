@@ -6,12 +6,14 @@ every ``Command`` effect becomes a ``CommandTransaction`` of the link (retries, 
 and its outcome comes back to the mission as a typed ``CommandResult`` on the next tick.
 
 - ``tick(now_s)``: feed the results that arrived since the last tick, then a ``Tick`` with the
-  fleet's observations; returns the setpoints to send now as ``(sysid, message)``;
+  fleet's observations;
 - ``request(make, now_s, on_reply)``: an operator request; ``make(request_id)`` builds the event,
   ``on_reply(reply)`` is called once with the answer (at once or on a later tick);
 - ``send(event, now_s)``: an event nobody awaits (``Interrupt``, ``VehicleExited``);
-- ``events``: every mission ``Notice`` with its time; ``after_effects``, if set, is called after
-  a request or event produced output, so a shell can flush its sockets without waiting for a tick.
+- ``take_setpoints()``: the one exit of the setpoints these produced, as ``(sysid, message)``;
+  their commands went to the link's queue. ``gcs.core.station.StationCore`` packs both in the
+  order they must leave;
+- ``events``: every mission ``Notice`` with its time.
 """
 
 from __future__ import annotations
@@ -34,7 +36,8 @@ from gcs.mavlink.observe import observe
 
 logger = logging.getLogger(__name__)
 
-Outgoing = tuple[int, Message]
+ToVehicle = tuple[int, Message]
+"""A setpoint for one vehicle: (sysid, message)."""
 RETRYABLE_RESULTS = frozenset({mavlink2.MAV_RESULT_FAILED, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED})
 CONFIRM_WAIT_S = 1.5  # an unacknowledged command waits this long for a HEARTBEAT showing it done
 MAX_REASONS = 3  # at most this many of a refusal's texts are quoted
@@ -43,17 +46,12 @@ MODE_CONFIRM_WAIT_S = 2.5  # a provisional mode ACK (PX4) waits this long for th
 
 
 def _detail(txn: CommandTransaction) -> str:
-    """How a finished transaction failed, without the ``vehicle N: CMD failed:`` prefix."""
-    err = txn.error
-    if err is None:
-        return ""
-    text = str(err)
-    return text.partition(" failed: ")[2] or text
+    """How a finished transaction failed (its error's own words, without the vehicle and command)."""
+    return "" if txn.error is None else txn.error.detail
 
 
 class MissionDriver:
     def __init__(self, mission: Mission, fleet: Fleet, *, retry_interval_s: float = DEFAULT_RETRY_INTERVAL_S,
-                 after_effects: Callable[[], None] | None = None,
                  journal: Callable[[float, ev.Event | None], None] | None = None) -> None:
         self.mission = mission
         # Hears every control tick (as None) and every event from outside the link (requests,
@@ -63,16 +61,15 @@ class MissionDriver:
         self.fleet = fleet
         self.link = fleet.link
         self.retry_interval_s = retry_interval_s
-        self.after_effects = after_effects
         self.events: list[TimedNotice] = []
         self._results: list[Callable[[float], CommandResult | None]] = []
         self._now_s = 0.0
-        self._setpoints: list[Outgoing] = []
+        self._setpoints: list[ToVehicle] = []
         self._replies: dict[int, Callable[[Reply], None]] = {}
         self._next_request = 1
 
     # -- inputs ------------------------------------------------------------------------------------
-    def tick(self, now_s: float) -> list[Outgoing]:
+    def tick(self, now_s: float) -> None:
         self._now_s = now_s
         if self.journal is not None:
             self.journal(now_s, None)
@@ -84,7 +81,6 @@ class MissionDriver:
             else:
                 self._run(self.mission.handle(r, now_s), now_s)
         self._run(self.mission.handle(Tick(observe(self.fleet, now_s)), now_s), now_s)
-        return self.pop_setpoints()
 
     def request(self, make: Callable[[int], ev.Request], now_s: float,
                 on_reply: Callable[[Reply], None] | None = None) -> int:
@@ -97,23 +93,19 @@ class MissionDriver:
         if self.journal is not None:
             self.journal(now_s, request)
         self._run(self.mission.handle(request, now_s), now_s)
-        self._after()
         return rid
 
     def send(self, event: ev.Event, now_s: float) -> None:
         if self.journal is not None and not isinstance(event, ev.Tick | ev.CommandResult):
             self.journal(now_s, event)
         self._run(self.mission.handle(event, now_s), now_s)
-        self._after()
 
-    def pop_setpoints(self) -> list[Outgoing]:
+    def take_setpoints(self) -> list[ToVehicle]:
+        """The setpoints produced since the last call (to each vehicle, in the mission's order)."""
         out, self._setpoints = self._setpoints, []
         return out
 
     # -- effects -----------------------------------------------------------------------------------
-    def _after(self) -> None:
-        if self.after_effects is not None:
-            self.after_effects()
 
     def _run(self, effects: list[Effect], now_s: float) -> None:
         for e in effects:

@@ -3,11 +3,12 @@
 A gcs killed without warning leaves ``flight.tlog`` (every packet, both directions, flushed as
 it goes) and the journal (``gcs.shell.journal``: the clock, the config as flown, the operator's
 requests) but no ``metrics.json``. This flies the same mission again, offline and sans-IO, over
-what was recorded: every received packet goes through the same ``LinkManager``/``Fleet`` at its
-recorded sim time, the journal's requests reach the mission when they did, and the mission ticks
-when the original did. Nothing is sent anywhere. The mission's record then gives the same
-``metrics.json``, ``run.json``, ``trajectory.csv``, ``errors.csv`` (and figures) as a run that
-ended normally; ``run.json`` says ``"rebuilt_from": "flight.tlog"`` and how far the record goes.
+what was recorded: every received packet goes through the same station core
+(``gcs.core.station.StationCore``, built as the station builds it) at its recorded sim time, the
+journal's requests reach the mission when they did, and the mission ticks when the original did.
+Nothing is sent anywhere. The mission's record then gives the same ``metrics.json``, ``run.json``,
+``trajectory.csv``, ``errors.csv`` (and figures) as a run that ended normally; ``run.json`` says
+``"rebuilt_from": "flight.tlog"`` and how far the record goes.
 
 The journal records every control tick's time (``ticks.f64``), so the replayed mission ticks
 exactly where the original did and decides as it did from the same packets in the same order.
@@ -24,23 +25,22 @@ from pathlib import Path
 from formation.mission import events as ev
 from formation.report import report_from_mission, write_reports
 from gcs.config import ConfigError, load_config
-from gcs.mavlink.driver import MissionDriver
+from gcs.core.station import StationCore
 from gcs.shell.journal import CONFIG_NAME, RunStart, read_requests, read_start, read_ticks
-from gcs.shell.station import TLOG_NAME, MissionStack
+from gcs.shell.station import TLOG_NAME
 from gcs.shell.tlog import read_tlog
 from mavsign.header import source_system
 
 
-def replay(run_dir: Path, *, config: Path | None = None) -> tuple[MissionDriver, RunStart, float]:
-    """Fly the run's mission again over its tlog; (driver, start, sim time of the last record).
+def replay(run_dir: Path, *, config: Path | None = None) -> tuple[StationCore, RunStart, float]:
+    """Fly the run's mission again over its tlog; (core, start, sim time of the last record).
 
     The three recorded streams (received packets, control ticks, outside events) are merged by
     sim time, so the mission sees what it saw, in the order it saw it."""
     start = read_start(run_dir)
     cfg = load_config(config or run_dir / CONFIG_NAME)
-    stack = MissionStack.build(cfg, speedup=start.speedup, operator=start.operator, duration_s=start.duration_s)
-    driver = MissionDriver(stack.mission, stack.fleet, retry_interval_s=stack.retry_interval_s)
-    link, fleet, mission = stack.link, stack.fleet, stack.mission
+    core = StationCore.build(cfg, speedup=start.speedup, operator=start.operator, duration_s=start.duration_s)
+    mission = core.mission
     records = [(start.sim_time_s(u), f) for u, f in read_tlog(run_dir / TLOG_NAME)
                if source_system(f) != start.gcs_sysid]  # what the gcs sent: the replay sends its own (nowhere)
     last_s = records[-1][0] if records else 0.0
@@ -50,7 +50,8 @@ def replay(run_dir: Path, *, config: Path | None = None) -> tuple[MissionDriver,
         ticks = [i * period_s for i in range(int(last_s / period_s) + 2)]
     requests = read_requests(run_dir)
     # One time line: (t, order, kind, payload); at equal times packets come first (they were
-    # read before the clock that stamped the tick or request).
+    # read before the clock that stamped the tick or request). What the core returns goes nowhere:
+    # the original sent it.
     timeline: list[tuple[float, int, int, object]] = [(t, 0, i, f) for i, (t, f) in enumerate(records)]
     timeline += [(t, 1, i, None) for i, t in enumerate(ticks)]
     timeline += [(t, 2, i, e) for i, (t, e) in enumerate(requests)]
@@ -60,16 +61,14 @@ def replay(run_dir: Path, *, config: Path | None = None) -> tuple[MissionDriver,
             break
         if kind == 0:
             assert isinstance(payload, bytes)
-            for msg in link.receive(("tlog", source_system(payload)), payload, t_s, datagram=True):
-                fleet.on_message(msg, t_s)
+            core.receive(("tlog", source_system(payload)), payload, t_s, datagram=True)
         elif kind == 1:
-            driver.tick(t_s)
-            link.data_to_send()  # nowhere to send: the original already did
+            core.tick(t_s)
         elif isinstance(payload, ev.Request):
-            driver.request(partial(_with_id, payload), t_s)
+            core.request(partial(_with_id, payload), t_s)
         else:
-            driver.send(payload, t_s)  # type: ignore[arg-type]
-    return driver, start, last_s
+            core.send(payload, t_s)  # type: ignore[arg-type]
+    return core, start, last_s
 
 
 def _with_id(event: ev.Request, rid: int) -> ev.Request:
@@ -81,11 +80,11 @@ def _with_id(event: ev.Request, rid: int) -> ev.Request:
 def rebuild(run_dir: Path, out: Path | None = None, *, config: Path | None = None,
             printer: Callable[[str], None] = print) -> list[Path]:
     """Replay ``run_dir`` and write its reports into ``out`` (default: ``run_dir``)."""
-    driver, start, last_s = replay(run_dir, config=config)
-    mission = driver.mission
+    core, start, last_s = replay(run_dir, config=config)
+    mission = core.mission
     extras = {"rebuilt_from": TLOG_NAME, "recorded_until_s": last_s, "speedup": start.speedup,
               "config": str(config or run_dir / CONFIG_NAME)}
-    written = write_reports(report_from_mission(mission, driver.events), out or run_dir, extra=extras)
+    written = write_reports(report_from_mission(mission, core.events), out or run_dir, extra=extras)
     outcome = mission.result.reason if mission.result else f"not finished (phase {mission.phase.value})"
     printer(f"[gcs] rebuilt from {run_dir / TLOG_NAME} up to sim time {last_s:.1f} s: {outcome}; "
             f"wrote {', '.join(p.name for p in written)} to {out or run_dir}")

@@ -36,35 +36,22 @@ import signal
 import socket
 import time
 from collections.abc import Awaitable, Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO, TextIO
 
-from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-
-from formation.mission import OPERATOR, POSITION_STALE_S, Interrupt, Mission, MissionResult, Phase, VehicleExited
-from formation.mission.effects import Failure, FailureKind, NoticeKind
+from formation.mission import Interrupt, MissionResult, Phase, VehicleExited
+from formation.mission import events as ev
+from formation.mission.effects import Failure, FailureKind, NoticeKind, Reply
 from formation.mission.text import describe, status_line
 from formation.report import report_from_mission, write_reports
 from gcs.bus.bridge import StationBridge
 from gcs.bus.node import BusClient, BusConfig, BusEndpointInUse, GcsBus
 from gcs.config import ENDPOINT_KINDS, GcsConfig, default_config_text, parse_endpoint
+from gcs.core.station import StationCore
 from gcs.logs import logging_to
-from gcs.mavlink.adapters import SetpointFrame
 from gcs.mavlink.codec import Message
-from gcs.mavlink.commands import DEFAULT_RETRY_INTERVAL_S
-from gcs.mavlink.driver import MissionDriver
-from gcs.mavlink.fleet import Fleet
-from gcs.mavlink.link import (
-    DEFAULT_STREAMS,
-    DROP_LOG_INTERVAL_S,
-    UNUSED_STREAMS,
-    LinkConfig,
-    LinkManager,
-    Outgoing,
-    UnknownVehicleError,
-)
-from gcs.mavlink.trigger import ControlTrigger
+from gcs.mavlink.link import Outgoing
 from gcs.shell.collector import no_collection, release_heap, settle_heap
 from gcs.shell.journal import Journal, RunStart
 from gcs.shell.rundir import RunDir, RunDirInUse, claim_run_dir
@@ -74,16 +61,11 @@ from gcs.shell.udp import UdpLink
 
 logger = logging.getLogger(__name__)
 
-WALL_HEARTBEAT_TIMEOUT_S = 3.5  # QGC's comm-lost time, in wall seconds
-STREAM_MIN_STALE_S = 1.0  # wall seconds without a requested message before it is requested again
 PROGRESS_EVERY_S = 5.0  # sim seconds between status lines
 TLOG_NAME = "flight.tlog"
 QUIT_LAND = "land"  # the TUI's "land and quit" (App.exit("land")); also the default with anything airborne
 QUIT_LEAVE = "leave"  # the TUI's "quit and leave them flying" (App.exit("leave"))
 QUIT_MARGIN_S = 10.0  # sim seconds past the land timeout before a landing quit gives up waiting
-
-
-GLOBAL_POSITION_INT_ID = mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT  # the leader's fresh position triggers the tick
 
 
 def _settle(fut: asyncio.Future[bool], value: bool) -> None:
@@ -128,46 +110,6 @@ class RunOptions:
     link_emulator: tuple[str, ...] | None = None  # with spawn: linkem flags, a link emulator before the vehicles
 
 
-@dataclass(frozen=True)
-class MissionStack:
-    """The sans-IO core of a ground station: link, fleet and mission, as the station flies them
-    (and as ``gcs.shell.rebuild`` flies them again over a recorded tlog)."""
-
-    link: LinkManager
-    fleet: Fleet
-    mission: Mission
-    retry_interval_s: float
-
-    @classmethod
-    def build(cls, cfg: GcsConfig, *, speedup: float, operator: bool, duration_s: float | None = None,
-              signing_key: bytes | None = None, unused_streams_off: bool = True) -> MissionStack:
-        """``unused_streams_off``: ask every vehicle to stop the default streams nothing here reads
-        (``UNUSED_STREAMS``); off when ``--out`` stations (QGC, MAVProxy) get the telemetry too."""
-        slow = max(1.0, speedup)
-        link = LinkManager(LinkConfig(own_system=cfg.gcs.sysid,
-                                      streams=DEFAULT_STREAMS + (UNUSED_STREAMS if unused_streams_off else ()),
-                                      heartbeat_timeout_s=WALL_HEARTBEAT_TIMEOUT_S * slow,
-                                      drop_log_interval_s=DROP_LOG_INTERVAL_S * slow,
-                                      # A stream is asked for again only after a quiet second: on a
-                                      # loaded machine 3 periods (150 ms at 20 Hz) pass without a
-                                      # message often, and 100 vehicles' re-requests (~500/s) and
-                                      # their ACKs then crowded out the telemetry.
-                                      stream_min_stale_s=STREAM_MIN_STALE_S * slow,
-                                      # Only the configured vehicles are vehicles: a stranger
-                                      # (spoofed sysid, another fleet) gets nothing back.
-                                      vehicle_sysids=frozenset(v.sysid for v in cfg.fleet.vehicles),
-                                      signing_key=signing_key))
-        frame = SetpointFrame.LOCAL_NED if cfg.gcs.setpoint_frame == "local_ned" else SetpointFrame.BODY_NED
-        fleet = Fleet(link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid, frame)
-        # Link-health limits are wall-clock properties of the radio link: scale them like the
-        # HEARTBEAT timeout so a loaded machine at --speedup does not look like a lost vehicle.
-        plan = replace(cfg.mission_plan(), position_stale_s=POSITION_STALE_S * slow)
-        if duration_s is not None:
-            plan = replace(plan, duration_s=duration_s)
-        mission = Mission(plan, OPERATOR) if operator else Mission(plan)
-        return cls(link, fleet, mission, DEFAULT_RETRY_INTERVAL_S * slow)  # retries every 0.5 s of wall time
-
-
 def _resolve(host: str, port: int, what: str) -> tuple[str, int]:
     try:
         return socket.gethostbyname(host), port
@@ -181,15 +123,10 @@ class GroundStation:
         self.opts = opts
         self._printer = printer
         self.clock = ScaledClock(opts.speedup)
-        stack = MissionStack.build(cfg, speedup=opts.speedup, operator=opts.operator, duration_s=opts.duration_s,
-                                   signing_key=opts.signing_key, unused_streams_off=not opts.out)
-        self.link, self.fleet, self.mission = stack.link, stack.fleet, stack.mission
-        self.driver = MissionDriver(self.mission, self.fleet, retry_interval_s=stack.retry_interval_s,
-                                    after_effects=self._flush)
+        self.core = StationCore.build(cfg, speedup=opts.speedup, operator=opts.operator, duration_s=opts.duration_s,
+                                      signing_key=opts.signing_key, unused_streams_off=not opts.out)
+        self.link, self.fleet, self.mission = self.core.link, self.core.fleet, self.core.mission
         self.journal: Journal | None = None
-        # When the control tick runs (sim seconds): on the leader's fresh position, the timer as fallback.
-        self.trigger = ControlTrigger(1.0 / cfg.gcs.control_rate_hz)
-        self._leader = cfg.fleet.leader.sysid
         self._wake: asyncio.Future[bool] | None = None  # the control loop's wait; set by fresh leader telemetry
         self.bus: GcsBus | None = None
         self.bridge: StationBridge | None = None
@@ -228,26 +165,19 @@ class GroundStation:
             self._printer(line)
         except (OSError, ValueError) as exc:  # EIO / EPIPE / a closed file
             logger.debug("progress line not printed (%s): %s", exc, line)
-    def _flush(self) -> None:
-        """Send what the mission produced outside a tick (a request's commands and setpoints)."""
-        if self.udp is None:
-            return
-        # Commands were packed (and signed) when submitted: send them before the setpoints packed
-        # now, so a signing peer never sees an older timestamp after a newer one (a "replay").
-        self.udp.flush(self.link.data_to_send())
-        self._send_setpoints(self.driver.pop_setpoints())
 
-    def _send_setpoints(self, setpoints: list[tuple[int, Message]]) -> None:
-        assert self.udp is not None
-        for sysid, msg in setpoints:
-            with contextlib.suppress(UnknownVehicleError):
-                self.udp.send_to(sysid, msg)
+    def _send(self, out: list[Outgoing]) -> None:
+        """Send what the core returned, in its order (see ``gcs.core.station``)."""
+        if self.udp is not None:
+            self.udp.flush(out)
+
+    def request(self, make: Callable[[int], ev.Request], now_s: float,
+                on_reply: Callable[[Reply], None] | None = None) -> None:
+        """An operator request (the bus's): to the mission, and what it commands out at once."""
+        self._send(self.core.request(make, now_s, on_reply))
 
     def _on_message(self, msg: Message) -> None:
-        now = self.clock()
-        self.fleet.on_message(msg, now)
-        if (msg.get_msgId() == GLOBAL_POSITION_INT_ID and msg.get_srcSystem() == self._leader
-                and self.trigger.fresh(now, msg.time_boot_ms) and self._wake is not None):
+        if self.core.heard(msg, self.clock()) and self._wake is not None:
             _settle(self._wake, True)  # the control loop runs the tick on the loop's next turn
         if self._out_addrs and msg.get_srcSystem() in self.fleet.proxies and self.udp and self.udp.transport:
             buf = bytes(msg.get_msgbuf())
@@ -283,7 +213,7 @@ class GroundStation:
 
     def airborne(self) -> list[int]:
         """Heard vehicles that are not on the ground (by their last telemetry)."""
-        return [s for s in self.fleet.sysids if self.fleet[s].heard and not self.mission.obs[s].is_down]
+        return self.core.airborne()
 
     def _on_signal(self, signum: int) -> None:
         self._signals += 1
@@ -298,7 +228,7 @@ class GroundStation:
             self.print(f"[gcs] {name}: exiting when the fleet is down{hint}")
             return
         up = self.airborne()
-        self.driver.send(Interrupt(f"interrupted ({name})"), self.clock())
+        self._send(self.core.send(Interrupt(f"interrupted ({name})"), self.clock()))
         self.print(f"[gcs] {name}: landing the fleet; exiting when it is down{hint}" if up else
                    f"[gcs] {name}: nothing airborne: stopping")
 
@@ -315,14 +245,14 @@ class GroundStation:
             return
         self._quit, self._quit_reason, self._quit_started_s = how, reason, self.clock()
         if how == QUIT_LAND and self.airborne():
-            self.driver.send(Interrupt(reason), self._quit_started_s)
+            self._send(self.core.send(Interrupt(reason), self._quit_started_s))
             self.print(f"[gcs] {reason}: landing the fleet, exiting when it is down")
 
     def _open_bus(self, loop: asyncio.AbstractEventLoop) -> asyncio.Task[None] | None:
         if self.opts.bus is None:
             return None
         try:
-            self.bridge = StationBridge(self.driver, self.clock, speedup=self.opts.speedup,
+            self.bridge = StationBridge(self.core, self.clock, request=self.request, speedup=self.opts.speedup,
                                         shape=self.cfg.formation.shape, rate_window_s=self.link.config.rate_window_s)
             self.bus = GcsBus(self.bridge, self.bridge, self.opts.bus, loop=loop, clock=self.clock).open()
         except BusEndpointInUse as exc:
@@ -479,7 +409,7 @@ class GroundStation:
         start = RunStart(self.clock.t0_unix_s, self.opts.speedup, self.opts.operator, self.opts.duration_s,
                          self.cfg.gcs.sysid)
         self.journal = Journal(log_dir, start, text)
-        self.driver.journal = self.journal
+        self.core.driver.journal = self.journal
 
     def _stop_spawned(self) -> None:
         """Stop the spawned vehicles on the ground; leave those in the air running, and say how to reach them."""
@@ -512,7 +442,7 @@ class GroundStation:
     def _write_reports(self, log_dir: Path) -> None:
         opts = self.opts
         try:
-            written = write_reports(report_from_mission(self.mission, self.driver.events), log_dir,
+            written = write_reports(report_from_mission(self.mission, self.core.events), log_dir,
                                     extra={"config": self.cfg.source, "speedup": opts.speedup})
         except OSError as exc:  # a full disk must not hide why the run ended; the tlog is already closed
             logger.debug("writing the reports failed", exc_info=True)
@@ -523,20 +453,16 @@ class GroundStation:
     async def _control_loop(self) -> MissionResult:
         assert self.udp is not None
         loop = asyncio.get_running_loop()
-        trigger = self.trigger
         speedup = self.opts.speedup
         shown_events = 0
-        driver = self.driver
+        core = self.core
         next_progress_s = 0.0
         mission = self.mission
         by_telemetry = False
         while True:
             now = self.clock()
-            trigger.ran(now, by_telemetry=by_telemetry)
             with no_collection():  # a collection inside the tick would delay all its setpoints
-                setpoints = driver.tick(now)
-                self.udp.flush(self.link.data_to_send())  # packed first (see _flush)
-                self._send_setpoints(setpoints)
+                self.udp.flush(core.tick(now, by_telemetry=by_telemetry))
             if self.tlog is not None:
                 self.tlog.flush()  # a SIGKILL loses at most this tick: `gcs rebuild` replays up to here
             if self.journal is not None:
@@ -547,12 +473,12 @@ class GroundStation:
                 dead = self.spawned.dead()
                 if dead:
                     s, rc = next(iter(dead.items()))
-                    driver.send(VehicleExited(s, rc), now)
-            for e in driver.events[shown_events:]:
+                    self._send(core.send(VehicleExited(s, rc), now))
+            for e in core.events[shown_events:]:
                 if e.notice.kind is NoticeKind.FINISHED:
                     continue  # the final "OK: ..." is the CLI's last line (once)
                 self.print(f"[gcs] t={e.t_s - (mission.started_s or 0.0):7.1f}s  {describe(e.notice)}")
-            shown_events = len(driver.events)
+            shown_events = len(core.events)
             if now >= next_progress_s and mission.phase in (Phase.FORM_UP, Phase.FLY, Phase.LAND, Phase.TAKEOFF):
                 self.print("[gcs] " + status_line(mission, now))
                 next_progress_s = now + PROGRESS_EVERY_S
@@ -562,11 +488,11 @@ class GroundStation:
             if mission.finished:
                 assert mission.result is not None
                 return mission.result
-            by_telemetry = await self._wait_for_tick(loop, trigger, speedup)
+            by_telemetry = await self._wait_for_tick(loop, speedup)
 
-    async def _wait_for_tick(self, loop: asyncio.AbstractEventLoop, trigger: ControlTrigger, speedup: float) -> bool:
+    async def _wait_for_tick(self, loop: asyncio.AbstractEventLoop, speedup: float) -> bool:
         """Until the leader's fresh telemetry triggers the next tick (True) or the fallback timer does."""
-        delay_wall_s = (trigger.deadline_s() - self.clock()) / speedup
+        delay_wall_s = (self.core.deadline_s() - self.clock()) / speedup
         if delay_wall_s <= 0.0:
             await asyncio.sleep(0)  # let the loop breathe (IO, the bus) between back-to-back ticks
             return False
@@ -622,10 +548,7 @@ class GroundStation:
     async def _drain(self, wall_s: float) -> None:
         end = time.monotonic() + wall_s
         while time.monotonic() < end and self.link.commands.in_flight():
-            assert self.udp is not None
-            setpoints = self.driver.tick(self.clock())
-            self.udp.flush(self.link.data_to_send())
-            self._send_setpoints(setpoints)
+            self._send(self.core.tick(self.clock()))
             await asyncio.sleep(0.02)
 
 

@@ -4,8 +4,8 @@
                                        [--no-gc-policy]
 
 One process, one thread, wall clock (no speedup), real UDP sockets on 127.0.0.1: the gcs
-core (LinkManager + Fleet + Mission + MissionDriver + ControlTrigger, as gcs.shell.station wires
-them) on one socket, and N kinematic scripted ArduCopters (tests/gcs/mission_peer.py) on their
+core (``gcs.core.station.StationCore``, built from the config as gcs.shell.station builds it) on
+one socket, and N kinematic scripted ArduCopters (tests/gcs/mission_peer.py) on their
 own sockets, each streaming what the gcs requests (GLOBAL_POSITION_INT and ATTITUDE at 20 Hz,
 SYS_STATUS, GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION at 1 Hz) plus HEARTBEAT at 1 Hz, one
 datagram per message, or (``--coalesce yes``) all the messages due at one instant in one datagram
@@ -20,11 +20,12 @@ station (``gcs.shell.collector``: the heap frozen after start-up, no collection 
 ``--no-gc-policy`` lets it run anywhere.
 
 Figures (wall time):
-- latency: for every setpoint sent, sendto() time minus the receive time of the leader's newest
+- latency: for every setpoint sent (every datagram a FLY tick sends to a vehicle: the mission
+  commands nothing in FLY here), sendto() time minus the receive time of the leader's newest
   GLOBAL_POSITION_INT (the sample the law used for the leader: the one that triggered the tick);
   ``own age``: the same for a follower's own newest sample (its phase is not the leader's: it
   is carried forward by its velocity);
-- step: the control tick's own cost (driver.tick: observe, mission, pack, sendto for the whole fleet);
+- step: the control tick's own cost (StationCore.tick: observe, mission, pack, and sendto for the whole fleet);
 - setpoint rate per vehicle and the worst vehicle's p99 gap between two setpoints;
 - msgs/s: messages the gcs decoded per wall second, and per second of CPU time (the thread's,
   ``time.thread_time``) spent in the gcs receive path (decode + link accounting + fleet update +
@@ -40,17 +41,13 @@ import select
 import socket
 import tempfile
 import time
-from dataclasses import replace
 from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from formation.mission import Mission, Phase
+from formation.mission import Phase
 from gcs.config import default_config_text, load_config
-from gcs.mavlink.driver import MissionDriver
-from gcs.mavlink.fleet import Fleet
-from gcs.mavlink.link import LinkConfig, LinkManager
-from gcs.mavlink.trigger import ControlTrigger
+from gcs.core.station import StationCore
 from gcs.shell.collector import no_collection, settle_heap
 from mavsign.header import MAGIC_V2, frame_length
 from tests.support.mission_peer import KinematicCopter
@@ -59,7 +56,6 @@ CONTROL_DT_S = 0.05
 VEHICLE_DT_S = 0.005  # the scripted vehicles' loop (200 Hz)
 LINK_TICK_S = 0.02
 GPI_ID = mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
-SETPOINT_ID = mavlink2.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED
 
 
 def fleet_config(n: int, tmp: Path):
@@ -88,9 +84,8 @@ def pct(values: list[float], q: float) -> float:
 def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False, coalesce: bool = False,
           gc_policy: bool = True) -> dict[str, float]:
     cfg = fleet_config(n, tmp)
-    link = LinkManager(LinkConfig(own_system=cfg.gcs.sysid))
-    fleet = Fleet(link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid)
-    plan = replace(cfg.mission_plan(), duration_s=fly_s + 60.0)
+    core = StationCore.build(cfg, duration_s=fly_s + 60.0)
+    mission = core.mission
     leader = cfg.fleet.leader.sysid
 
     gsock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -100,12 +95,14 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False, coalesce
     gaddr = gsock.getsockname()
     peers: dict[int, tuple[KinematicCopter, socket.socket]] = {}
     by_fd = {}
+    sysid_at: dict[object, int] = {}  # the gcs's peer id (the vehicle's address) -> sysid
     for v in cfg.fleet.vehicles:
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         s.bind(("127.0.0.1", 0))
         s.setblocking(False)
         peers[v.sysid] = (KinematicCopter(v.sysid, home_ne_m=v.home_ne_m), s)
         by_fd[s.fileno()] = v.sysid
+        sysid_at[s.getsockname()] = v.sysid
     socks = [gsock, *(s for _, s in peers.values())]
 
     if gc_policy:
@@ -120,9 +117,6 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False, coalesce
         for peer_id, data in out:
             gsock.sendto(data, peer_id)
 
-    mission = Mission(plan)
-    driver = MissionDriver(mission, fleet)
-    trigger = ControlTrigger(CONTROL_DT_S)
     last_gpi_rx: dict[int, float] = {}
     latencies: list[float] = []
     own_ages: list[float] = []
@@ -138,30 +132,27 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False, coalesce
     next_control = 0.0  # timer-only mode
 
     def control(t: float, by_telemetry: bool) -> None:
-        trigger.ran(t, by_telemetry=by_telemetry)
         with no_collection() if gc_policy else contextlib.nullcontext():
-            _control(t)
+            _control(t, by_telemetry)
         if fly_t0 is not None:
             ticks_by["telemetry" if by_telemetry else "timer"] += 1
 
-    def _control(t: float) -> None:
+    def _control(t: float, by_telemetry: bool) -> None:
         c0, k0 = time.perf_counter(), time.thread_time()
-        setpoints = driver.tick(t)
-        gcs_send(link.data_to_send())
+        out = core.tick(t, by_telemetry=by_telemetry)
         stamps: list[float] = []  # sendto() times; the bookkeeping waits until the tick is done
         stamp = stamps.append
-        for sysid, msg in setpoints:
-            peer_id, data = link.send_to(sysid, msg)
+        for peer_id, data in out:
             gsock.sendto(data, peer_id)
             stamp(mono())
-        gcs_send(link.data_to_send())
         if fly_t0 is None:
             return
         steps.append(time.perf_counter() - c0)
         steps_cpu.append(time.thread_time() - k0)
         lead_rx = last_gpi_rx.get(leader)
-        for (sysid, msg), ts in zip(setpoints, stamps, strict=True):
-            if lead_rx is None or msg.get_msgId() != SETPOINT_ID:
+        for (peer_id, _), ts in zip(out, stamps, strict=True):
+            sysid = sysid_at.get(peer_id)
+            if lead_rx is None or sysid is None:
                 continue
             ts -= t0
             latencies.append(ts - lead_rx)
@@ -192,7 +183,7 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False, coalesce
                 data = (peer.heartbeat() if beat else b"") + peer.tick(t)
                 for c in ([data] if coalesce else _split(data)) if data else ():
                     s.sendto(c, gaddr)
-        wait = 0.001 if timer_only else max(0.0, min(0.001, trigger.deadline_s() - now()))
+        wait = 0.001 if timer_only else max(0.0, min(0.001, core.deadline_s() - now()))
         ready, _, _ = select.select(socks, [], [], wait)
         for r in ready:
             if r is gsock:
@@ -203,16 +194,12 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False, coalesce
                         break
                     c0 = time.thread_time()
                     t_rx = now()
-                    msgs = link.receive(addr, data, t_rx, datagram=True)  # as gcs.shell.udp feeds it
-                    fire = False
-                    for m in msgs:
-                        fleet.on_message(m, t_rx)
+                    msgs = core.receive(addr, data, t_rx, datagram=True)  # as gcs.shell.udp feeds it
+                    fire = core.due and not timer_only
+                    for m in msgs:  # the bench's own record (timed with the receive path: pessimistic)
                         if m.get_msgId() == GPI_ID:
-                            src = m.get_srcSystem()
-                            last_gpi_rx[src] = t_rx
-                            if src == leader and trigger.fresh(t_rx, m.time_boot_ms):
-                                fire = not timer_only
-                    gcs_send(link.data_to_send())
+                            last_gpi_rx[m.get_srcSystem()] = t_rx
+                    gcs_send(core.flush())
                     rx_cpu_s += time.thread_time() - c0
                     rx_msgs += len(msgs)
                     if fire:
@@ -230,12 +217,12 @@ def bench(n: int, fly_s: float, tmp: Path, *, timer_only: bool = False, coalesce
         t = now()
         if t >= next_tick:
             next_tick = t + LINK_TICK_S
-            gcs_send(link.tick(t))
+            gcs_send(core.timers(t))
         if timer_only:
             if t >= next_control:
                 next_control += CONTROL_DT_S
                 control(t, False)
-        elif t >= trigger.deadline_s():
+        elif t >= core.deadline_s():
             control(t, False)
 
     wall = now() - fly_t0

@@ -3,7 +3,7 @@
     python -m tests.bench.bench_tick [--vehicles 100] [--ticks 200]
     valgrind --tool=callgrind --instr-atstart=no python -m tests.bench.bench_tick --ticks 20 --callgrind
 
-``tests/gcs/mission_world.World`` (LinkManager + Fleet + MissionDriver as the station wires them,
+``tests/gcs/mission_world.World`` (the station's core, ``gcs.core.station.StationCore``,
 kinematic ArduCopters, no sockets, simulated time) flies a line abreast (bench_gcs.fleet_config)
 to FLY; then ``--ticks`` control ticks (``MissionDriver.tick``: observe, mission and law, setpoint
 messages; packing and sending are not in it) are timed in thread CPU time, with the collector
@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> None:
         world.step()
     settle_heap()
     gc.disable()
-    tick = world.driver.tick
+    tick = world.core.driver.tick
     cpu: list[float] = []
 
     def toggle(on: bool) -> None:
@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> None:
             if args.callgrind:
                 toggle(False)
 
-    world.driver.tick = timed  # type: ignore[method-assign]
+    world.core.driver.tick = timed  # type: ignore[method-assign]
     for _ in range(args.ticks):
         world.step()
     cpu.sort()

@@ -1,20 +1,18 @@
 """The ground station's mission driven over MAVLink against kinematic scripted copters, on a
-fake clock: ``World`` wires LinkManager + Fleet + MissionDriver as the station does."""
+fake clock: ``World`` flies the station's own core (``gcs.core.station.StationCore``, built from
+the config as the station builds it) and sends what it returns, in its order."""
 
 from __future__ import annotations
 
 import asyncio
-from dataclasses import replace
 from typing import Any
 
-from formation.mission import AUTOMATIC, OPERATOR, Mission, NoticeKind, Phase, Reply
+from formation.mission import NoticeKind, Phase, Reply
 from formation.mission import events as ev
 from formation.mission.effects import Notice
 from formation.mission.text import describe
 from gcs.config import load_config
-from gcs.mavlink.driver import MissionDriver
-from gcs.mavlink.fleet import Fleet
-from gcs.mavlink.link import LinkConfig, LinkManager
+from gcs.core.station import StationCore
 from tests.support.fake_net import Net
 from tests.support.mission_peer import KinematicCopter
 
@@ -27,29 +25,22 @@ class World:
                  **plan_changes: Any) -> None:
         cfg = load_config(config)
         self.cfg = cfg
-        self.link = LinkManager(LinkConfig())
-        self.fleet = Fleet(self.link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid)
-        self.net = Net(self.link, on_message=self.fleet.on_message)
+        self.core = StationCore.build(cfg, operator=operator, duration_s=duration_s, plan_changes=plan_changes)
+        self.link, self.fleet, self.mission = self.core.link, self.core.fleet, self.core.mission
+        self.net = Net(self.link, on_message=self.core.heard)
         self.peers = {
             v.sysid: self.net.attach(("veh", v.sysid), (peer_cls or {}).get(v.sysid, KinematicCopter)(
                 v.sysid, home_ne_m=v.home_ne_m, **(peer_kw or {}).get(v.sysid, {})))
             for v in cfg.fleet.vehicles
         }
-        plan = replace(cfg.mission_plan(), duration_s=duration_s, **plan_changes)
-        self.mission = Mission(plan, OPERATOR if operator else AUTOMATIC)
-        self.driver = MissionDriver(self.mission, self.fleet, after_effects=self._flush)
         self.phases: list[Phase] = []
         self.replies: dict[int, Reply] = {}
-
-    def _flush(self) -> None:
-        out = [self.link.send_to(s, m) for s, m in self.driver.pop_setpoints()]
-        self.net.deliver(out + self.link.data_to_send())
+        self.last_request_id = 0
 
     def step(self) -> None:
         """One control period: the vehicles, then the station's tick."""
         self.net.run(self.net.now_s + CONTROL_DT_S, dt_s=CONTROL_DT_S / 2)
-        out = [self.link.send_to(s, m) for s, m in self.driver.tick(self.net.now_s)]
-        self.net.deliver(out + self.link.data_to_send())
+        self.net.deliver(self.core.tick(self.net.now_s))
 
     def run(self, until_s: float, *, stop_at: Phase | None = None) -> None:
         while self.net.now_s < until_s and not self.mission.finished:
@@ -61,10 +52,19 @@ class World:
 
     def request(self, make: Any) -> Reply | None:
         """An operator request (``lambda rid: Arm(request_id=rid)``, or the event class itself);
-        returns its reply if it came at once (else it lands in ``replies`` later)."""
-        factory = make if not isinstance(make, type) else (lambda rid: make(request_id=rid))
-        rid = self.driver.request(factory, self.net.now_s, lambda r: self.replies.__setitem__(r.request_id, r))
-        return self.replies.get(rid)
+        returns its reply if it came at once (else it lands in ``replies[last_request_id]`` later)."""
+        build = make if not isinstance(make, type) else (lambda rid: make(request_id=rid))
+
+        def factory(rid: int) -> ev.Request:
+            self.last_request_id = rid
+            return build(rid)
+
+        self.ask(factory, self.net.now_s, lambda r: self.replies.__setitem__(r.request_id, r))
+        return self.replies.get(self.last_request_id)
+
+    def ask(self, make: Any, now_s: float, on_reply: Any = None) -> None:
+        """A request as the station makes it for the bus bridge: to the core, its output sent at once."""
+        self.net.deliver(self.core.request(make, now_s, on_reply))
 
     async def pump(self) -> None:
         """Keep the world running (as the station's control loop does) while a test awaits."""
@@ -73,11 +73,11 @@ class World:
             await asyncio.sleep(0)
 
     def send(self, event: ev.Event) -> None:
-        self.driver.send(event, self.net.now_s)
+        self.net.deliver(self.core.send(event, self.net.now_s))
 
     @property
     def notices(self) -> list[Notice]:
-        return [e.notice for e in self.driver.events]
+        return [e.notice for e in self.core.events]
 
     def entered(self) -> list[Phase]:
         """The phases the mission entered, in order (from its typed PHASE notices)."""
@@ -87,4 +87,4 @@ class World:
         return [describe(n) for n in self.notices]
 
     def failed_at(self) -> float:
-        return next(e.t_s for e in self.driver.events if e.notice.kind is NoticeKind.FAILED)
+        return next(e.t_s for e in self.core.events if e.notice.kind is NoticeKind.FAILED)

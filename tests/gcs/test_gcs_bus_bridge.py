@@ -18,7 +18,7 @@ from tests.support.mission_peer import NoTakeoffCopter
 
 
 def bridge_for(w, **kw) -> StationBridge:
-    return StationBridge(w.driver, lambda: w.net.now_s, shape=ShapeConfig(kind="v", spacing_m=4.0), **kw)
+    return StationBridge(w.core, lambda: w.net.now_s, request=w.ask, shape=ShapeConfig(kind="v", spacing_m=4.0), **kw)
 
 
 def test_state_and_formation_status_in_flight_are_valid_payloads(make_world):

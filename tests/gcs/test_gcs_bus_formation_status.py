@@ -14,7 +14,7 @@ from gcs.bus.schema import FormationStatus
 
 
 def bridge_for(w) -> StationBridge:
-    return StationBridge(w.driver, lambda: w.net.now_s, shape=ShapeConfig(kind="v", spacing_m=4.0))
+    return StationBridge(w.core, lambda: w.net.now_s, request=w.ask, shape=ShapeConfig(kind="v", spacing_m=4.0))
 
 
 def test_settled_rms_is_the_metrics_rms_and_the_timer_stops_after_the_flight(make_world):

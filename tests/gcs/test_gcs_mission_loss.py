@@ -191,7 +191,7 @@ def test_with_successors_a_lost_leader_is_replaced_and_the_formation_reforms_aro
     changed = next(n for n in w.notices if n.kind is NoticeKind.LEADER_CHANGED)
     assert (changed.data["old"], changed.data["new"], changed.data["followers"]) == (1, 2, [3])
     assert w.mission.plan.leader == 2 and w.mission.plan.followers == (3,)
-    changed_at = next(e.t_s for e in w.driver.events if e.notice is changed)
+    changed_at = next(e.t_s for e in w.core.events if e.notice is changed)
     assert changed_at - lost_at <= 1.2  # noticed by the position check
     # Within 10 s of the loss follower 3 sits in its new slot behind vehicle 2.
     err = w.mission.record.latest_error_m((3,))[3]

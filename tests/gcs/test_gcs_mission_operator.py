@@ -19,9 +19,8 @@ def test_operator_mission_waits_then_arms_takes_off_flies_holds_lands_and_is_rea
     wait_phase(w, Phase.READY, 20.0)
     w.run(w.net.now_s + 5.0)  # nothing happens by itself
     assert w.mission.phase is Phase.READY and not any(p.armed for p in w.peers.values())
-    rid = w.driver.request(lambda rid: Arm(request_id=rid), w.net.now_s,
-                           lambda r: w.replies.__setitem__(r.request_id, r))
-    assert rid not in w.replies  # answered once every vehicle is armed
+    assert w.request(Arm) is None  # answered once every vehicle is armed
+    rid = w.last_request_id
     wait_phase(w, Phase.ARMED, 10.0)
     assert w.replies[rid].ok and w.replies[rid].text == "arming 3 vehicles: all vehicles armed"
     assert all(p.armed for p in w.peers.values())
@@ -127,7 +126,7 @@ def test_an_automatic_mission_held_with_no_command_lands_after_the_hold_timeout(
     r = w.mission.result
     assert w.mission.phase is Phase.DONE and r is not None and not r.ok
     assert r.failure.kind is FailureKind.HOLD_TIMEOUT and r.reason == "held 5 s with no command: landed"
-    land_at = next(e.t_s for e in w.driver.events if e.notice.kind is NoticeKind.PHASE
+    land_at = next(e.t_s for e in w.core.events if e.notice.kind is NoticeKind.PHASE
                    and e.notice.data["phase"] == "land")
     assert 5.0 <= land_at - held_at <= 5.2
     assert all(not p.armed for p in w.peers.values())

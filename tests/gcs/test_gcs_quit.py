@@ -109,10 +109,10 @@ async def test_land_and_quit_waits_until_the_fleet_is_down(tmp_path):
     # An operator's run replays too: its requests (the take-off) and the quit are in the journal.
     from gcs.shell.rebuild import replay
 
-    driver, _, _ = replay(tmp_path)
+    core, _, _ = replay(tmp_path)
     original = json.loads((tmp_path / "run.json").read_text())
-    assert driver.mission.phase.value == original["final_phase"], (driver.mission.phase, original["final_phase"])
-    kinds = [e.notice.kind.value for e in driver.events]
+    assert core.mission.phase.value == original["final_phase"], (core.mission.phase, original["final_phase"])
+    kinds = [e.notice.kind.value for e in core.events]
     assert kinds == [e["kind"] for e in original["events"]], (kinds, [e["kind"] for e in original["events"]])
 
 
