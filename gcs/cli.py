@@ -321,7 +321,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         from gcs.shell.rebuild import rebuild_main
 
         return rebuild_main(argv[1:])
-    from gcs.shell.station import StartupError, run, run_with_tui
+    from gcs.shell.station import StartupError, run
+    from gcs.shell.with_app import run_with_tui
 
     debug = "--debug" in argv
     try:

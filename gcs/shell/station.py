@@ -1,28 +1,29 @@
-"""The headless ground station: the asyncio shell around LinkManager, Fleet and Mission.
+"""The headless ground station: the asyncio shell around the station core (``gcs.core.station``).
 
 One UDP listener (``udpin``), extra ``udpout``/``tcp``/``serial`` endpoints, optional ``--out`` forwarding,
 a control loop on a clock scaled by ``speedup`` (sim seconds), a .tlog of everything in both
 directions, and the reports at the end. The control tick runs as soon as the leader's fresh
 GLOBAL_POSITION_INT has been decoded, at most at the configured rate, with a timer as the fallback
-when that telemetry is late or missing (``gcs.mavlink.trigger.ControlTrigger``).
+when that telemetry is late or missing (``gcs.mavlink.trigger.ControlTrigger``). What the core
+returns is sent as it returns it, in its order (the order rule is the core's).
 
 Start-up order: bind the listener, resolve the endpoints, open the bus, and only then claim the
 run directory (``gcs.shell.rundir``: locked, per run unless ``RunOptions.per_run_dir`` is off)
 and open the tlog, then spawn: a station that cannot run (``StartupError``: a port in use, a
 host that does not resolve, a directory another gcs holds) has written nothing.
 
-Quitting never kills a spawned vehicle in the air. ``stop(how)``: ``"land"`` lands the fleet
-and exits once every heard vehicle is down (bounded by the land timeout); ``"leave"`` exits at
-once without commanding anything. The first SIGINT/SIGTERM/SIGHUP lands (and waits), a second
-one leaves. Spawned vehicles on the ground are stopped at exit; those still airborne are left
-running, and the station prints their pids and ports and how to take them over.
+Quitting never kills a spawned vehicle in the air (``stop(how)``, ``gcs.shell.quitting``):
+``"land"`` lands the fleet and exits once every heard vehicle is down; ``"leave"`` exits at once
+without commanding anything. The first SIGINT/SIGTERM/SIGHUP lands (and waits), a second one
+leaves. Spawned vehicles on the ground are stopped at exit; those still airborne are left
+running, and the station prints their pids and ports and how to take them over. ``--out``
+stations are served both ways by ``gcs.shell.outputs``.
 
 With ``RunOptions.bus`` the station also opens the zenoh fleet bus (``gcs.bus.GcsBus`` over a
 ``gcs.bus.bridge.StationBridge``) on its own loop: ``bus.run()`` publishes at 10 Hz as a task
 and the bus is closed in ``finally``. With ``RunOptions.operator`` the mission is operator-driven
-(the TUI's): it waits for commands and runs until ``stop()``. ``run_with_tui`` runs the station
-and the Textual TUI in one process and one loop; the TUI sees the station only through a
-``BusClient`` over the bus, exactly as a remote ``gcs tui --connect`` does.
+(the TUI's): it waits for commands and runs until ``stop()``. ``gcs.shell.with_app`` runs the
+station and the Textual TUI in one process and one loop.
 """
 
 from __future__ import annotations
@@ -35,25 +36,26 @@ import os
 import signal
 import socket
 import time
-from collections.abc import Awaitable, Callable
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO, TextIO
+from typing import BinaryIO
 
 from formation.mission import Interrupt, MissionResult, Phase, VehicleExited
 from formation.mission import events as ev
-from formation.mission.effects import Failure, FailureKind, NoticeKind, Reply
+from formation.mission.effects import NoticeKind, Reply
 from formation.mission.text import describe, status_line
 from formation.report import report_from_mission, write_reports
 from gcs.bus.bridge import StationBridge
-from gcs.bus.node import BusClient, BusConfig, BusEndpointInUse, GcsBus
+from gcs.bus.node import BusConfig, BusEndpointInUse, GcsBus
 from gcs.config import ENDPOINT_KINDS, GcsConfig, default_config_text, parse_endpoint
 from gcs.core.station import StationCore
-from gcs.logs import logging_to
 from gcs.mavlink.codec import Message
 from gcs.mavlink.link import Outgoing
 from gcs.shell.collector import no_collection, release_heap, settle_heap
 from gcs.shell.journal import Journal, RunStart
+from gcs.shell.outputs import OutStations
+from gcs.shell.quitting import QUIT_LAND, QUIT_LEAVE, QUIT_MARGIN_S, Quit, left_flying_lines
 from gcs.shell.rundir import RunDir, RunDirInUse, claim_run_dir
 from gcs.shell.spawn import SpawnConfigError, SpawnedEmulator, SpawnedFleet, check_vehicle_config
 from gcs.shell.tlog import TlogWriter
@@ -63,9 +65,6 @@ logger = logging.getLogger(__name__)
 
 PROGRESS_EVERY_S = 5.0  # sim seconds between status lines
 TLOG_NAME = "flight.tlog"
-QUIT_LAND = "land"  # the TUI's "land and quit" (App.exit("land")); also the default with anything airborne
-QUIT_LEAVE = "leave"  # the TUI's "quit and leave them flying" (App.exit("leave"))
-QUIT_MARGIN_S = 10.0  # sim seconds past the land timeout before a landing quit gives up waiting
 
 
 def _settle(fut: asyncio.Future[bool], value: bool) -> None:
@@ -142,12 +141,8 @@ class GroundStation:
         self.on_log_dir: Callable[[Path], None] | None = None  # called once the run directory is claimed
         self.listen_addr: tuple[str, int] | None = None  # bound host and port of the listener
         self.left_flying: dict[int, tuple[int, int]] = {}  # sysid -> (pid, UDP port) of spawned vehicles left running
-        self._out_addrs: list[tuple[str, int]] = []
-        self._out_ignored: set[object] = set()  # --out stations told once that nothing they send is forwarded
-        self._quit: str | None = None  # QUIT_LAND or QUIT_LEAVE once the station is asked to stop
-        self._quit_reason = ""
-        self._quit_started_s = 0.0
-        self._signals = 0
+        self.outs: OutStations | None = None  # --out: other ground stations served both ways
+        self.quit = Quit()
         self._vehicle_log: BinaryIO | None = None
 
     # -- plumbing --------------------------------------------------------------------------------
@@ -179,34 +174,12 @@ class GroundStation:
     def _on_message(self, msg: Message) -> None:
         if self.core.heard(msg, self.clock()) and self._wake is not None:
             _settle(self._wake, True)  # the control loop runs the tick on the loop's next turn
-        if self._out_addrs and msg.get_srcSystem() in self.fleet.proxies and self.udp and self.udp.transport:
-            buf = bytes(msg.get_msgbuf())
-            for addr in self._out_addrs:
-                self.udp.transport.sendto(buf, addr)
+        if self.outs is not None:
+            self.outs.forward(msg)
 
-    def _route_from_out(self, peer_id: object, msg: Message) -> None:
-        """``--out`` routes both ways, as MAVProxy's outputs do: what a QGC or MAVProxy there sends
-        to a vehicle (parameters, commands, missions) goes to that vehicle's link, unmodified;
-        broadcast (target 0 or none) to every vehicle. The formation goes on; a vehicle the other
-        station takes over leaves its mode, and the mission holds the others as for any such change.
-        With signing on only what that station signed with the key gets here (the link drops the
-        rest, with a warning), so an output cannot command the fleet without the key."""
-        if peer_id not in self._out_addrs or msg.get_srcSystem() in self.fleet.proxies or self.udp is None:
-            return
-        if self.opts.out_commands == "none":  # a watch-only output
-            if peer_id not in self._out_ignored:
-                self._out_ignored.add(peer_id)
-                self.print(f"[gcs] warning: --out {peer_id!r} sends {msg.get_type()}: not forwarded "
-                           f"(link.out_commands = none)")
-            return
-        target = getattr(msg, "target_system", 0)
-        sysids = [target] if target else list(self.fleet.sysids)
-        buf = (self.link.signed_copy(msg, peer_id) if self.opts.out_commands == "any"
-               else bytes(msg.get_msgbuf()))
-        for s in sysids:
-            vehicle = self.link.vehicles.get(s)
-            if vehicle is not None:
-                self.udp.flush([Outgoing(vehicle.peer_id, buf)])
+    def _route_from_out(self, peer_id: Hashable, msg: Message) -> None:
+        if self.outs is not None:
+            self.outs.route(peer_id, msg)
 
     def _on_link_event(self, text: str) -> None:
         self.print(f"[gcs] {text}")  # a stream link (tcp) went down or came back
@@ -216,9 +189,9 @@ class GroundStation:
         return self.core.airborne()
 
     def _on_signal(self, signum: int) -> None:
-        self._signals += 1
+        self.quit.signals += 1
         name = signal.Signals(signum).name
-        if self._signals > 1:
+        if self.quit.signals > 1:
             self.print(f"[gcs] {name} again: exiting now; anything still airborne is left running")
             self.stop(f"interrupted ({name})", QUIT_LEAVE)
             return
@@ -238,14 +211,10 @@ class GroundStation:
         ``"land"``: anything airborne is told to land and the station exits once every heard
         vehicle is down (or the land timeout passed: what is still up is left running).
         ``"leave"``: exit now, commanding nothing; airborne spawned vehicles are left running."""
-        how = QUIT_LAND if how is None else how
-        if how not in (QUIT_LAND, QUIT_LEAVE):
-            raise ValueError(f"unknown quit {how!r}: {QUIT_LAND!r} or {QUIT_LEAVE!r}")
-        if self._quit == QUIT_LEAVE or self._quit == how:
+        if not self.quit.ask(how, reason, self.clock()):
             return
-        self._quit, self._quit_reason, self._quit_started_s = how, reason, self.clock()
-        if how == QUIT_LAND and self.airborne():
-            self._send(self.core.send(Interrupt(reason), self._quit_started_s))
+        if self.quit.how == QUIT_LAND and self.airborne():
+            self._send(self.core.send(Interrupt(reason), self.quit.started_s))
             self.print(f"[gcs] {reason}: landing the fleet, exiting when it is down")
 
     def _open_bus(self, loop: asyncio.AbstractEventLoop) -> asyncio.Task[None] | None:
@@ -311,11 +280,10 @@ class GroundStation:
                     self.udp.add_stream(kind, h, p)
                 else:
                     self.link.add_peer(_resolve(h, p, f"--endpoint {e}"))
-            self._out_addrs = [_resolve(h, p, f"--out {o}")
-                               for o, (_, h, p) in ((o, parse_endpoint(o, ("udp", "udpout"))) for o in opts.out)]
-            if opts.out_commands == "any":
-                for addr in self._out_addrs:
-                    self.link.accept_unsigned_from(addr)
+            if opts.out:
+                addrs = [_resolve(h, p, f"--out {o}")
+                         for o, (_, h, p) in ((o, parse_endpoint(o, ("udp", "udpout"))) for o in opts.out)]
+                self.outs = OutStations(addrs, opts.out_commands, self.link, self.fleet, self.udp, self.print)
             if opts.spawn:
                 try:   # a bad [fleet.params] name is refused before anything is spawned or written
                     check_vehicle_config(self.cfg)
@@ -417,27 +385,10 @@ class GroundStation:
         up = set(self.airborne())
         self.left_flying = self.spawned.detach([s for s in self.spawned.alive() if s in up])
         self.spawned.stop()
-        if not self.left_flying:
-            return
-        host, port = self.listen_addr or ("127.0.0.1", 14550)
-        listen = f"udpin:{host}:{port}"
-        mav_host = "127.0.0.1" if host in ("0.0.0.0", "") else host
-        self.print("[gcs] left running in the air (never killed while flying): " + ", ".join(
-            f"vehicle {s} (vehicle_sim pid {pid}, UDP 127.0.0.1:{vport})"
-            for s, (pid, vport) in sorted(self.left_flying.items())))
-        again = ("" if self.cfg.source.startswith("<") else f" --config {self.cfg.source}") + (
-            f" --speedup {self.opts.speedup:g}" if self.opts.speedup != 1.0 else "")
-        if self.mission.interrupted:
-            doing = "were told to land and land by themselves"
-        elif self.cfg.fleet.autopilot == "px4":
-            doing = ("hold (AUTO.LOITER; in OFFBOARD without setpoints for COM_OF_LOSS_T they fail safe: "
-                     "NAV_RCL_ACT, Return by default)")
-        else:
-            doing = "hover in GUIDED (zero velocity after GUID_TIMEOUT; no GCS failsafe unless FS_GCS_ENABLE is set)"
-        self.print(f"[gcs] they keep sending telemetry to UDP {mav_host}:{port} and {doing}; "
-                   f"take them over with 'gcs --listen {listen}{again}' (the TUI: select each, L lands it) or "
-                   f"'mavproxy.py --master=udpin:{mav_host}:{port}' (then 'mode LAND'); "
-                   f"stop them with 'kill {' '.join(str(pid) for pid, _ in self.left_flying.values())}'")
+        for line in left_flying_lines(self.left_flying, self.listen_addr, config_source=self.cfg.source,
+                                      speedup=self.opts.speedup, autopilot=self.cfg.fleet.autopilot,
+                                      told_to_land=self.mission.interrupted):
+            self.print(line)
 
     def _write_reports(self, log_dir: Path) -> None:
         opts = self.opts
@@ -508,35 +459,9 @@ class GroundStation:
 
     async def _quit_result(self, now: float) -> MissionResult | None:
         """How a requested stop ends the run now, or None to keep running (landing)."""
-        if self._quit is None:
-            return None
-        mission = self.mission
-
-        def interrupted(ok: bool, reason: str, flag: bool) -> MissionResult:
-            return MissionResult(ok, Failure(FailureKind.INTERRUPTED, data={"reason": reason}), interrupted=flag)
-
-        up = self.airborne()
-        if self._quit == QUIT_LEAVE:
-            by_signal = self._signals > 1
-            if by_signal and mission.result is None:
-                await self._drain(2.0)  # the LAND commands of the first signal: a moment to be acknowledged
-            up = self.airborne()
-            what = f"{len(up)} vehicle{'s' if len(up) != 1 else ''} left in the air" if up else "nothing airborne"
-            if by_signal:
-                return interrupted(False, f"interrupted before the landing finished ({what})", True)
-            return interrupted(True, f"operator quit in phase {mission.phase.value} ({what})", False)
-        if not self.opts.operator:
-            return None  # the automatic mission lands and finishes by itself (bounded by its land timeout)
-        phase = mission.phase.value
-        if not up:
-            landed = ": the fleet landed first" if mission.interrupted else ""
-            return interrupted(True, f"{self._quit_reason} in phase {phase}{landed}", self._signals > 0)
-        waited = now - self._quit_started_s
-        if waited > self.plan_land_timeout_s() + QUIT_MARGIN_S:
-            names = ", ".join(str(s) for s in up)
-            return interrupted(False, f"{self._quit_reason}: vehicle(s) {names} still airborne after {waited:.0f} s "
-                                      "of landing", False)
-        return None
+        if self.quit.leaving_by_signal and self.mission.result is None:
+            await self._drain(2.0)  # the LAND commands of the first signal: a moment to be acknowledged
+        return self.quit.outcome(now, self.airborne(), self.mission, operator=self.opts.operator)
 
     def plan_land_timeout_s(self) -> float:
         return float(self.mission.plan.land_timeout_s)
@@ -557,128 +482,4 @@ def run(cfg: GcsConfig, opts: RunOptions, printer: Callable[[str], None] = print
     return asyncio.run(station.run())
 
 
-def local_client_config(bus: BusConfig) -> BusConfig:
-    """How a client on this machine reaches a station with config ``bus`` (its listen endpoints,
-    with wildcard hosts made loopback; else the same endpoints it connects to)."""
-    eps = []
-    for ep in bus.listen:
-        proto, _, addr = ep.partition("/")
-        host, _, port = addr.rpartition(":")
-        if host in ("0.0.0.0", "[::]", "::", ""):
-            host = "127.0.0.1"
-        eps.append(f"{proto}/{host}:{port}")
-    return BusConfig.client(eps or bus.connect, fleet=bus.fleet, lease_ms=bus.lease_ms)
-
-
-async def run_station_with_app(station: GroundStation, make_app: Callable[[BusClient], Any],
-                               run_app: Callable[[Any], Awaitable[Any]], *, bus_timeout_s: float = 10.0,
-                               printer_after_app: Callable[[str], None] | None = None) -> MissionResult:
-    """Run ``station`` and an app fed by a ``BusClient`` on this loop; either ending stops the other.
-
-    ``run_app(app)`` is awaited (``app.run_async()``, or a test's Pilot script). The app starts
-    once the station has started (bound, bus open, run directory claimed, vehicles spawned). When
-    it ends, ``app.return_value`` says how to quit (``station.stop``): ``"land"`` (land, wait until
-    down, exit), ``"leave"`` (exit at once, leave the airborne ones flying) or ``None`` (nothing
-    was flying; if something is after all, ``"land"``). From then on the station's lines also go
-    to ``printer_after_app`` (the terminal is no longer the app's)."""
-    assert station.opts.bus is not None, "the TUI needs the bus"
-    task = asyncio.ensure_future(station.run())
-    client: BusClient | None = None
-    app = None
-    try:
-        started = asyncio.ensure_future(station.started.wait())
-        await asyncio.wait({task, started}, timeout=bus_timeout_s, return_when=asyncio.FIRST_COMPLETED)
-        started.cancel()
-        if task.done() or station.bus is None:
-            return await task  # the station failed to start: its exception
-        # A secured bus admits only authenticated peers: the in-process TUI shares the station's session.
-        shared = station.bus.session if station.opts.bus.secured else None
-        client = BusClient(local_client_config(station.opts.bus), session=shared, source="tui@local").open()
-        app = make_app(client)
-        if hasattr(app, "exit"):
-            task.add_done_callback(lambda _t: app.exit())
-        await run_app(app)
-        if printer_after_app is not None:
-            station.print = printer_after_app
-        how = getattr(app, "return_value", None)
-        station.stop("operator quit", how if how in (QUIT_LAND, QUIT_LEAVE) else None)
-        return await asyncio.wait_for(task, station.quit_wall_timeout_s())
-    finally:
-        if not task.done():  # the app failed: land what flies, bounded; a cancel leaves it flying
-            if printer_after_app is not None:
-                station.print = printer_after_app
-            station.stop("the TUI stopped", QUIT_LAND)
-            with contextlib.suppress(asyncio.TimeoutError):
-                await asyncio.wait_for(asyncio.shield(task), station.quit_wall_timeout_s())
-            if not task.done():
-                task.cancel()
-        if client is not None:
-            client.close()
-
-
-class RunLog:
-    """The TUI run's progress lines and log records, to ``gcs.log`` in the run directory.
-
-    The directory exists only once the station has started (nothing is written before it knows
-    it can run), so lines printed before are held and written when ``open(run_dir)`` is called;
-    log records go to the file from then on (``gcs.logs.logging_to``) until ``close()``."""
-
-    NAME = "gcs.log"
-
-    def __init__(self) -> None:
-        self.held: list[str] = []
-        self.file: TextIO | None = None
-        self._stack = contextlib.ExitStack()
-
-    def __call__(self, line: str) -> None:
-        if self.file is None:
-            self.held.append(line)
-        else:
-            print(line, file=self.file, flush=True)
-
-    def open(self, run_dir: Path) -> None:
-        self.file = self._stack.enter_context((run_dir / self.NAME).open("a", encoding="utf-8"))
-        self._stack.enter_context(logging_to(self.file))
-        for line in self.held:
-            print(line, file=self.file)
-        self.held.clear()
-        self.file.flush()
-
-    def close(self) -> None:
-        self._stack.close()
-        self.file = None
-
-
-def run_with_tui(cfg: GcsConfig, opts: RunOptions, printer: Callable[[str], None] | None = None, *,
-                 takeoff_alt_m: float | None = None) -> MissionResult:
-    """``gcs`` with a terminal: the station and the TUI in one process.
-
-    While the TUI runs, the station's lines and the log records go to ``gcs.log`` in the run
-    directory; after it has exited (a landing quit waits for the fleet), also to ``printer``
-    (default: stdout)."""
-    from gcs.tui.app import GroundStationApp
-
-    alt = takeoff_alt_m if takeoff_alt_m is not None else cfg.fleet.takeoff_alt_m
-    log = RunLog()
-    out = printer or (lambda s: print(s, flush=True))
-
-    def after_app(line: str) -> None:
-        log(line)
-        out(line)
-
-    async def main() -> MissionResult:
-        station = GroundStation(cfg, opts, log)
-        station.on_log_dir = log.open
-        return await run_station_with_app(station, lambda c: GroundStationApp(c, takeoff_alt_m=alt),
-                                          lambda app: app.run_async(), printer_after_app=after_app)
-
-    try:
-        return asyncio.run(main())
-    finally:
-        log.close()
-        for line in log.held:  # the station never started: its lines were never shown
-            out(line)
-
-
-__all__ = ["QUIT_LAND", "QUIT_LEAVE", "GroundStation", "RunLog", "RunOptions", "ScaledClock", "StartupError",
-           "local_client_config", "run", "run_station_with_app", "run_with_tui"]
+__all__ = ["QUIT_LAND", "QUIT_LEAVE", "GroundStation", "RunOptions", "ScaledClock", "StartupError", "run"]

@@ -254,7 +254,8 @@ async def test_the_in_process_tui_needs_no_credentials_on_a_secured_bus(tmp_path
     from gcs.bus.schema import CommandRequest
     from gcs.config import load_config
     from gcs.shell.spawn import free_udp_port
-    from gcs.shell.station import GroundStation, RunOptions, run_station_with_app
+    from gcs.shell.station import GroundStation, RunOptions
+    from gcs.shell.with_app import run_station_with_app
 
     auth = BusAuth(users_file=users_file(tmp_path), commanders=("alice",))
     bus = BusConfig(fleet=FLEET, listen=(f"tcp/0.0.0.0:{free_tcp_port()}",), auth=auth)

@@ -15,6 +15,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 import gcs.shell.station as station
+import gcs.shell.with_app as with_app
 from gcs import cli
 from gcs.logs import QUIET_LIBRARIES, configure_logging, logging_to
 from gcs.mavlink.commands import CommandSpec
@@ -264,7 +265,7 @@ def test_with_the_tui_log_records_go_to_gcs_log_not_the_terminal(monkeypatch, ca
 
     def fake_run_with_tui(cfg, opts):
         seen["opts"] = opts
-        log = station.RunLog()
+        log = with_app.RunLog()
         log("[gcs] a progress line before the run directory exists")
         assert not (tmp_path / "gcs.log").exists()
         log.open(tmp_path)
@@ -274,7 +275,7 @@ def test_with_the_tui_log_records_go_to_gcs_log_not_the_terminal(monkeypatch, ca
         return station.MissionResult(True)
 
     monkeypatch.setattr(cli, "_wants_tui", lambda args: True)
-    monkeypatch.setattr(station, "run_with_tui", fake_run_with_tui)
+    monkeypatch.setattr(with_app, "run_with_tui", fake_run_with_tui)
     assert cli.main(["--log-dir", str(tmp_path)]) == 0
     assert seen["opts"].operator and seen["opts"].bus is not None and not seen["opts"].per_run_dir
     err = capsys.readouterr().err

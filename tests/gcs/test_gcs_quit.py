@@ -27,7 +27,8 @@ from gcs.bus.node import BusClient, BusConfig
 from gcs.bus.schema import CommandRequest
 from gcs.config import load_config
 from gcs.shell.spawn import free_udp_port
-from gcs.shell.station import QUIT_LAND, QUIT_LEAVE, GroundStation, RunOptions, run_station_with_app
+from gcs.shell.station import QUIT_LAND, QUIT_LEAVE, GroundStation, RunOptions
+from gcs.shell.with_app import run_station_with_app
 from tests.support.procs import alive, stop
 from tests.support.wire import free_tcp_port
 

@@ -32,7 +32,8 @@ import pytest
 from gcs.bus.node import BusConfig
 from gcs.config import load_config
 from gcs.shell.spawn import free_udp_port
-from gcs.shell.station import GroundStation, RunOptions, run_station_with_app
+from gcs.shell.station import GroundStation, RunOptions
+from gcs.shell.with_app import run_station_with_app
 from gcs.tui.app import GroundStationApp
 from gcs.tui.widgets import FleetTable
 from tests.support.wire import free_tcp_port
