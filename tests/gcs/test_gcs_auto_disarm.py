@@ -33,7 +33,7 @@ def _states(b: StationBridge) -> dict[int, VehicleState]:
 
 def test_the_bridge_publishes_airborne_the_countdown_and_an_auto_disarm_event(make_world):
     w = make_world(operator=True)
-    b = StationBridge(w.driver, lambda: w.net.now_s, shape=ShapeConfig(kind="v", spacing_m=4.0))
+    b = StationBridge(w.core, lambda: w.net.now_s, request=w.ask, shape=ShapeConfig(kind="v", spacing_m=4.0))
     w.run(20.0, stop_at=Phase.READY)
     states = _states(b)
     assert all(v.landed_state is LandedState.ON_GROUND and not v.airborne for v in states.values())
