@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from mission_world import CONTROL_DT_S
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.mission import Arm, FailureKind, Phase
 from gcs.mavlink.commands import CommandError
+from tests.gcs.mission_world import CONTROL_DT_S
 
 SETPOINT = "SET_POSITION_TARGET_LOCAL_NED"
 
