@@ -10,9 +10,10 @@ us a valid packet (channels 1–3 in order of arrival, SR1_*–SR3_*). Telemetry
 STATUSTEXT go to every peer at that peer's rates; replies (COMMAND_ACK, PARAM_VALUE for a
 read, requested messages, TIMESYNC, mission and FTP answers) go to the asker only.
 
-Parsing: one pymavlink parser per peer address with robust parsing; each UDP datagram is
-framed on its own (a partial packet at its end is dropped, never glued to the next one); a
-datagram that is exactly one frame (the usual case) goes straight to the parser's ``decode``.
+Parsing (:mod:`vehicle_sim.inbound`, the receive path): one pymavlink parser per peer address
+(:mod:`vehicle_sim.peers`) with robust parsing; each UDP datagram is framed on its own (a
+partial packet at its end is dropped, never glued to the next one); a datagram that is exactly
+one frame (the usual case) goes straight to the parser's ``decode``.
 Framing out: :class:`~mavsign.framing.Framer` (pymavlink's bytes, without its per-frame objects).
 BAD_DATA, parser exceptions and handler exceptions are counted in ``stats``, never raised, and
 logged (module logger; at most one line per kind per 5 s of wall time, with the count since the
@@ -50,10 +51,10 @@ from typing import Protocol, runtime_checkable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from mavsign import BAD_SIGNATURE, KEY_LEN, UNSIGNED, Signing
+from mavsign import KEY_LEN, Signing
 from mavsign.framing import Framer
 from mavsign.header import frame_length, message_id
-from vehicle_sim import messages, missionproto
+from vehicle_sim import inbound, messages, missionproto
 from vehicle_sim.autopilot import Estimate
 from vehicle_sim.commands import Command, CommandedVehicle, CommandSet, RecentCommands
 from vehicle_sim.messages import BUILDERS, Builder, Context, Message
@@ -130,24 +131,6 @@ class EndpointStats:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-def _drop_partial(parser: mavlink2.MAVLink) -> bool:
-    """Discard bytes of an incomplete packet (UDP: a packet never spans datagrams)."""
-    partial: bool = parser.buf_len() > 0
-    parser.buf = bytearray()
-    parser.buf_index = 0
-    parser.expected_length = mavlink2.HEADER_LEN_V1 + 2
-    parser.have_prefix_error = False
-    return partial
-
-
-def _one_frame(data: bytes) -> bool:
-    """``data`` is exactly one MAVLink frame with no incompat flag but signing (what an autopilot
-    and a ground station send: ArduPilot puts one frame in each UDP datagram)."""
-    size = frame_length(data)
-    return size > 0 and size == len(data) and (data[0] != mavlink2.PROTOCOL_MARKER_V2
-                                               or not data[2] & ~mavlink2.MAVLINK_IFLAG_SIGNED)
-
-
 class Endpoint:
     # What a personality (vehicle_sim.px4.endpoint) replaces: the message builders, the
     # parameter protocol, the command handlers, whether home is mission item 0, how STATUSTEXT
@@ -218,46 +201,9 @@ class Endpoint:
         peer = self._peers.get(addr)
         parser = peer.parser if peer is not None else self._peers.stranger_parser(addr)
         log = self.drop_log
-        msgs = None
-        if _one_frame(data):   # the usual datagram: decoded directly, without pymavlink's byte-wise framing
-            try:
-                msgs = [parser.decode(bytearray(data))]
-            except Exception:  # a bad CRC, signature …: the general path below gives the same verdict
-                msgs = None
-        if msgs is None:
-            try:
-                msgs = parser.parse_buffer(data) or []
-            except Exception as e:  # pymavlink can still raise on pathological input: never let it out
-                st.parse_errors += 1
-                log.event("parse_error", logging.WARNING, "MAVLink parser raised %s on a datagram from %s: %s",
-                          type(e).__name__, addr, e)
-                logger.debug("parser exception on a datagram from %s", addr, exc_info=True)
-                msgs = []
-            if _drop_partial(parser):
-                st.truncated += 1
-                log.event("truncated", logging.WARNING, "dropped a partial packet at the end of a datagram from %s",
-                          addr)
-        for msg in msgs:
-            if msg.get_type() == "BAD_DATA":
-                st.bad_data += 1
-                log.event("bad_data", logging.WARNING, "dropped malformed MAVLink data from %s: %s", addr,
-                          getattr(msg, "reason", "bad data"))
+        for msg in inbound.frames(data, addr, parser, st, log):
+            if self.signing is not None and not inbound.signed(msg, addr, self.signing, st, log):
                 continue
-            if self.signing is not None:
-                reason = self.signing.check(msg)
-                if reason is not None:
-                    if reason == UNSIGNED:
-                        st.rx_unsigned += 1
-                        kind, what = "unsigned", "an unsigned"
-                    elif reason == BAD_SIGNATURE:
-                        st.rx_bad_signature += 1
-                        kind, what = "bad_signature", "a badly signed"
-                    else:
-                        st.rx_replayed += 1
-                        kind, what = "replayed", "a replayed or stale"
-                    log.event(kind, logging.WARNING, "dropped %s %s from %s (signing on)", what, msg.get_type(),
-                              addr)
-                    continue
             st.rx_packets += 1
             if msg.get_srcSystem() == self.sysid and msg.get_srcComponent() == COMPONENT_ID:
                 continue  # our own packet looped back
