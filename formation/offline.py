@@ -45,7 +45,7 @@ from formation.mission.effects import Command, Effect, Notice, Setpoint, Setpoin
 from formation.mission.events import CommandResult, Tick
 from formation.mission.observation import FleetObs, LandedState, NotReady, Pose, VehicleObs
 from formation.mission.plan import MissionSection
-from formation.mission.text import describe
+from formation.mission.text import describe, result_text
 from formation.report import ErrorSeries, FlightReport, Track, report_events
 from formation.scenario import Scenario
 from vehicle_sim import kernels
@@ -433,7 +433,7 @@ def simulate(sc: Scenario, *, duration_s: float | None = None, progress: Progres
         sim.advance(n_ctrl)
     result = mission.result
     if result is not None and not result.ok:
-        raise OfflineError(result.reason)
+        raise OfflineError(result_text(result))
     if mission.formation_start_s is None or mission.fly_start_s is None:
         raise OfflineError("the formation never started")  # pragma: no cover - a failure says why first
     vehicles = {}
@@ -456,11 +456,11 @@ def _record_tick(rows: dict[int, list[tuple[float, ...]]], sim: _Sim, mission: M
     """The true errors at this control tick, beside what the law measured and commanded."""
     out = mission.last_control
     assert out is not None
-    tl = sim.true_pose(mission.plan.leader)
+    tl = sim.true_pose(mission.roster.leader)
     sps = {sp.sysid: sp for sp in out.setpoints}
     for sysid, (mx, my, mpsi) in out.errors.items():
         tf = sim.true_pose(sysid)
-        ex, ey, ep = formation_error((tl[0], tl[1]), tl[3], (tf[0], tf[1]), tf[3], mission.plan.offsets[sysid].xy)
+        ex, ey, ep = formation_error((tl[0], tl[1]), tl[3], (tf[0], tf[1]), tf[3], mission.roster.offsets[sysid].xy)
         sp = sps[sysid]
         rows[sysid].append((now, ex, ey, ep, mx, my, mpsi, sp.vx_m_s, sp.vy_m_s, sp.yaw_rate_rad_s, sp.vz_m_s))
 
@@ -484,7 +484,7 @@ def offline_report(r: OfflineResult) -> FlightReport:
     events = report_events(r.events, m.started_s if m is not None else 0.0)
     return FlightReport(
         leader=lid, followers=tuple(v.sysid for v in sc.fleet.followers), ok=True,
-        reason=m.result.reason if m is not None and m.result is not None else "flown",
+        reason=result_text(m.result) if m is not None and m.result is not None else "flown",
         interrupted=False, final_phase=m.phase.value if m is not None else "done",
         formation_start_s=r.formation_start_s, fly_start_s=r.fly_start_s, end_s=r.end_s,
         metrics=r.metrics(), tracks=tracks, errors=errors, law=sc.formation.law.switching, events=events,

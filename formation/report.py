@@ -34,7 +34,7 @@ import numpy as np
 from formation.metrics import PAPER_YAW_BAND_RAD, FollowerMetrics
 from formation.mission.effects import TimedNotice
 from formation.mission.machine import Mission
-from formation.mission.text import describe
+from formation.mission.text import describe, result_text
 
 
 @dataclass(frozen=True)
@@ -118,8 +118,8 @@ def report_from_mission(mission: Mission, events: Sequence[TimedNotice] = (), *,
     result = mission.result
     end = None if not rec.t_s or mission.formation_start_s is None else mission.formation_start_s + rec.t_s[-1]
     return FlightReport(
-        leader=mission.plan.leader, followers=mission.plan.followers, ok=bool(result and result.ok),
-        reason=result.reason if result else "not finished", interrupted=mission.interrupted,
+        leader=mission.roster.leader, followers=mission.roster.followers, ok=bool(result and result.ok),
+        reason=result_text(result) if result else "not finished", interrupted=mission.interrupted,
         final_phase=mission.phase.value, formation_start_s=mission.formation_start_s,
         fly_start_s=mission.fly_start_s, end_s=end, metrics=mission.metrics(), tracks=tracks, errors=errors,
         law=mission.plan.law.switching, events=report_events(events, mission.started_s), extras=dict(extras or {}),

@@ -321,6 +321,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         from gcs.shell.rebuild import rebuild_main
 
         return rebuild_main(argv[1:])
+    from formation.mission.text import result_text
     from gcs.shell.station import StartupError, run
     from gcs.shell.with_app import run_with_tui
 
@@ -347,9 +348,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         _fatal(f"gcs: error: {type(exc).__name__}: {exc}", debug)
         return EXIT_FAILED
     if result.ok:
-        print(f"[gcs] OK: {result.reason}", flush=True)
+        print(f"[gcs] OK: {result_text(result)}", flush=True)
         return EXIT_OK
-    print(f"gcs: {'interrupted' if result.interrupted else 'mission failed'}: {result.reason}", file=sys.stderr)
+    print(f"gcs: {'interrupted' if result.interrupted else 'mission failed'}: {result_text(result)}", file=sys.stderr)
     return EXIT_INTERRUPTED if result.interrupted else EXIT_FAILED
 
 

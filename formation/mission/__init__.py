@@ -2,7 +2,13 @@
 simulator both drive.
 
 - ``phases``: the phases and THE transition table; ``policy``: automatic vs operator-driven;
-- ``machine``: ``Mission.handle(event, now_s) -> [Effect]``, what each phase does;
+- ``machine``: ``Mission.handle(event, now_s) -> [Effect]``: takes the table's transitions and runs
+  the tick; ``context``: what the parts share (the narrow ``Ctx``, a transition's ``Entry``, the
+  formation ``Flight``); the phases' units: ``ground`` (connect, preflight, arm, take-off, the
+  operator's waits), ``flying`` (form-up, fly, the control step: THE place between the law and
+  the setpoints; failover), ``ending`` (hold, land, failed, done); ``requests``: the operator's
+  requests and their typed replies; ``commands``: command chains and retries; ``roster``: who
+  flies which slot now (apart from the configured ``plan``);
 - ``events`` in, ``effects`` out; ``actions``: autopilot-neutral commands;
 - ``observation``: what the mission sees of each vehicle per tick;
 - ``supervision``: link, position and mode checks as pure functions returning typed failures;
@@ -10,7 +16,17 @@ simulator both drive.
 - ``record``: the recorded flight; ``text``: English for the edges.
 """
 
-from formation.mission.effects import Command, Failure, FailureKind, LockFrame, Notice, NoticeKind, Reply, Setpoint
+from formation.mission.effects import (
+    Command,
+    Failure,
+    FailureKind,
+    LockFrame,
+    Notice,
+    NoticeKind,
+    Reply,
+    ReplyKind,
+    Setpoint,
+)
 from formation.mission.events import (
     Arm,
     CommandResult,
@@ -30,6 +46,7 @@ from formation.mission.observation import FleetObs, LandedState, NotReady, Pose,
 from formation.mission.phases import ACTIVE_CONTROL, TRANSITIONS, Phase
 from formation.mission.plan import POSITION_STALE_S, MissionPlan
 from formation.mission.policy import AUTOMATIC, OPERATOR, Policy
+from formation.mission.roster import Roster
 
 __all__ = [
     "ACTIVE_CONTROL",
@@ -59,6 +76,8 @@ __all__ = [
     "Pose",
     "Readmit",
     "Reply",
+    "ReplyKind",
+    "Roster",
     "SetOffsets",
     "Setpoint",
     "StartFormation",

@@ -11,6 +11,7 @@ from formation.mission.effects import Setpoint, SetpointFrame
 from formation.mission.observation import FleetObs, Pose
 from formation.mission.plan import MissionPlan
 from formation.mission.record import ControlOutput, Pose4
+from formation.mission.roster import Roster
 from formation.sliding_mode import FollowerInput, LawState, LeaderInput, SlidingModeParams, follower_command
 from formation.trajectory import Trajectory
 
@@ -45,14 +46,16 @@ def law_for(plan: MissionPlan, latency_s: float | None) -> SlidingModeParams:
 
 def control(
     plan: MissionPlan,
+    roster: Roster,
     obs: FleetObs,
     trajectory: Trajectory,
     t_traj_s: float,
     law_states: Mapping[int, LawState],
     law_time_s: float,
 ) -> ControlOutput | None:
-    """Setpoints for every vehicle at trajectory time ``t_traj_s``; None if a pose is missing."""
-    lobs = obs[plan.leader]
+    """Setpoints for every vehicle of ``roster`` at trajectory time ``t_traj_s`` (the plan's law and
+    latency settings); None if a pose is missing."""
+    lobs = obs[roster.leader]
     lp = lobs.pose
     if lp is None:
         return None
@@ -61,18 +64,19 @@ def control(
     lpos = lp.pos_ned_m  # recorded as measured
     lnow = predicted(lp, lead_h)
     lc = leader_command(ref, lnow.pos_ned_m, lnow.yaw_rad, plan.leader_params)
-    setpoints = [Setpoint(plan.leader, SetpointFrame.NED, *lc.vel_ned_m_s, lc.yaw_rate_rad_s)]
+    setpoints = [Setpoint(roster.leader, SetpointFrame.NED, *lc.vel_ned_m_s, lc.yaw_rate_rad_s)]
     new_states = dict(law_states)
     errors: dict[int, tuple[float, float, float]] = {}
     cmd_body: dict[int, tuple[float, float]] = {}
-    positions: dict[int, Pose4] = {plan.leader: (*lpos, lp.yaw_rad)}
+    positions: dict[int, Pose4] = {roster.leader: (*lpos, lp.yaw_rad)}
     # The leader's pose as numbers, carried forward per follower below exactly as ``predicted``
     # does (same expressions, so the same floats), without a Pose per follower: at 100 vehicles
     # this loop runs 2000 times a second.
     ln, le, ld, lvn, lve, lvd, lyaw, lrate = lp.n_m, lp.e_m, lp.d_m, lp.vn_m_s, lp.ve_m_s, lp.vd_m_s, lp.yaw_rad, \
         lp.yaw_rate_rad_s
     lead_measured = lobs.latency_s is not None
-    for sysid in plan.followers:
+    offsets = roster.offsets
+    for sysid in roster.followers:
         fobs = obs[sysid]
         fp = fobs.pose
         if fp is None:
@@ -94,7 +98,7 @@ def control(
         leader_in = LeaderInput.from_ned(la_pos, (lvn, lve, lvd), la_yaw, lrate)
         cmd, new_states[sysid] = follower_command(
             law_states.get(sysid, FRESH_LAW_STATE), leader_in, FollowerInput(fa_pos, fa_yaw),
-            plan.offsets[sysid], law_for(plan, fobs.latency_s), law_time_s,
+            offsets[sysid], law_for(plan, fobs.latency_s), law_time_s,
         )
         # tuple.__new__: the NamedTuple without its Python-level __new__, every field in order.
         setpoints.append(_tuple_new(Setpoint, (sysid, SetpointFrame.BODY, cmd.vx_body_m_s, cmd.vy_body_m_s,

@@ -5,7 +5,8 @@
   comes back as ``events.CommandResult`` with the same ``cmd_id``;
 - ``Notice``: a typed mission event (kind, severity, vehicle, data) for logs, the bus and the
   TUI; ``text.describe`` renders it;
-- ``Reply``: the answer to an operator request;
+- ``Reply``: the answer to an operator request: a ``ReplyKind`` with its data (``text.reply_text``
+  renders it);
 - ``LockFrame``: freeze the formation frame (the leader's home) before anything flies in it.
 """
 
@@ -67,11 +68,11 @@ class NoticeKind(enum.Enum):
     ALL_DOWN = "all_down"  # n
     DISARMED_ON_GROUND = "disarmed_on_ground"  # sysids
     LINK_LOST_WAITING = "link_lost_waiting"  # sysid
-    HOLD = "hold"  # why
-    LANDING = "landing"  # what ("land"/"RTL"), reason
-    INTERRUPTED = "interrupted"  # reason
+    HOLD = "hold"  # cause (HoldCause), sysids, action (TAKEN_OVER), timeout_s (None: holds until told)
+    LANDING = "landing"  # rtl, cause (LandCause), timeout_s (HOLD_TIMEOUT)
+    INTERRUPTED = "interrupted"  # cause (InterruptCause), signal
     OFFSETS = "offsets"  # offsets: {sysid: (dx, dy)}
-    REACQUIRED = "reacquired"  # airborne: vehicles found already flying (taken over, nothing commanded yet)
+    REACQUIRED = "reacquired"  # airborne, then (Phase): vehicles found already flying (taken over as they are)
     LEADER_CHANGED = "leader_changed"  # old, new, failure, followers: a failover
     FOLLOWER_DROPPED = "follower_dropped"  # sysid, failure, followers: its slot is left empty
     FOLLOWER_READMITTED = "follower_readmitted"  # sysid, slot (dx, dy), followers: back in, flying to its slot
@@ -96,10 +97,43 @@ class FailureKind(enum.Enum):
     TOO_CLOSE = "too_close"  # sysid, other, distance_m, soon_m, limit_m: the separation guard
     FELL_OUT = "fell_out"  # sysid, role, what (disarmed / landing / on the ground / falling), said
     VEHICLE_EXITED = "vehicle_exited"  # sysid, returncode
-    OPERATOR_HOLD = "operator_hold"  # reason
-    OPERATOR_LAND = "operator_land"  # what, reason (the automatic mission landed early)
-    INTERRUPTED = "interrupted"  # reason
+    OPERATOR_LAND = "operator_land"  # rtl, cause (LandCause): the automatic mission landed early
+    INTERRUPTED = "interrupted"  # cause (InterruptCause), signal
     HOLD_TIMEOUT = "hold_timeout"  # timeout_s: held that long with no word (the automatic run lands)
+    QUIT = "quit"  # the ground station stopped on request (its shell's): cause, signal, phase, airborne,
+    #                leave (nothing commanded), landed_first, waited_s (still airborne after that long)
+
+
+class FellOut(enum.Enum):
+    """How a vehicle stopped flying (``FailureKind.FELL_OUT``'s ``what``)."""
+
+    DISARMED = "disarmed"
+    ON_GROUND = "on_ground"
+    LANDING = "landing"
+    FALLING = "falling"  # descending faster than supervision.FALLING_M_S (data ``down_m_s``)
+
+
+class HoldCause(enum.Enum):
+    """Why the fleet holds (``NoticeKind.HOLD``'s ``cause``)."""
+
+    OPERATOR = "operator"  # a hold request
+    TAKEN_OVER = "taken_over"  # the operator commands vehicles directly (data: sysids, action)
+    FLIGHT_COMPLETE = "flight_complete"  # the operator's mission after the formation flight
+    REACQUIRED = "reacquired"  # vehicles found flying when the ground station started
+
+
+class LandCause(enum.Enum):
+    """Why the fleet lands early (``NoticeKind.LANDING``, ``FailureKind.OPERATOR_LAND``)."""
+
+    OPERATOR = "operator"  # a land / RTL request
+    REACQUIRED = "reacquired"  # the plan lands a fleet found flying
+    HOLD_TIMEOUT = "hold_timeout"  # held ``timeout_s`` with no command (the automatic mission)
+
+
+class InterruptCause(enum.Enum):
+    SIGNAL = "signal"  # SIGINT / SIGTERM (data: signal name)
+    QUIT = "quit"  # the operator quit the ground station
+    UI_STOPPED = "ui_stopped"  # the TUI stopped (its window closed) under a running station
 
 
 @dataclass(frozen=True)
@@ -129,11 +163,56 @@ class TimedNotice:
     notice: Notice
 
 
+class ReplyKind(enum.Enum):
+    """What an operator request was answered (``Reply.data`` per kind in the comments)."""
+
+    # accepted
+    DONE = "done"  # request (the verb), n: what it started has completed (for n vehicles)
+    STARTED = "started"  # request: accepted, still going (the bus's answer when the wait runs out)
+    ALREADY = "already"  # request, phase: already so (arming, armed, landing, returning)
+    FORMATION_STARTED = "formation_started"  # resumed, followers, leader
+    OFFSETS_SET = "offsets_set"
+    READMITTED = "readmitted"  # sysid, slot (dx, dy)
+    STOPPED = "stopped"  # the mission stopped on the hold (it was over)
+    # refused
+    AUTOMATIC = "automatic"  # request: the automatic mission does not take it
+    NOT_READY = "not_ready"  # request, missing (not heard) or problems {sysid: (NotReady, ...)}
+    FAILED_AIRBORNE = "failed_airborne"  # request: the mission failed with vehicles in the air
+    WRONG_PHASE = "wrong_phase"  # request, phase, why (PhaseRefusal)
+    VEHICLES_DOWN = "vehicles_down"  # request, sysids: not flying
+    NO_OFFSETS = "no_offsets"  # missing (followers without an offset)
+    BAD_SLOTS = "bad_slots"  # request, problem (scenario.slot_problem), sysid (readmit)
+    IN_FORMATION = "in_formation"  # sysid
+    NEVER_FLEW = "never_flew"  # sysid
+    NOT_IN_FLEET = "not_in_fleet"  # sysid, fleet
+    NOT_HEARD = "not_heard"  # sysid
+    NO_AUTOPILOT = "no_autopilot"  # sysid, error
+    LINK_LOST = "link_lost"  # sysid
+    NOT_FLYING = "not_flying"  # sysid: take it off first
+    COMMAND_FAILED = "command_failed"  # failures (COMMAND_FAILED failures)
+    MISSION_FAILED = "mission_failed"  # failure (None: failed)
+
+
+class PhaseRefusal(enum.Enum):
+    """Why a request does not fit the phase (``ReplyKind.WRONG_PHASE``'s ``why``)."""
+
+    NOT_ON_GROUND = "not_on_ground"  # arm / takeoff
+    FLYING_FORMATION = "flying_formation"  # start_formation: already flying it
+    NOT_AIRBORNE = "not_airborne"  # start_formation: take off first
+    OVER = "over"  # hold: the mission is over
+    NOTHING_FLYING = "nothing_flying"  # hold
+    NOTHING_TO_LAND = "nothing_to_land"  # land / RTL
+    NOT_IN_FORMATION = "not_in_formation"  # readmit: the formation is not flying
+
+
 @dataclass(frozen=True)
 class Reply:
+    """The one answer to a request with a non-zero id: typed; ``text.reply_text`` renders it."""
+
     request_id: int
     ok: bool
-    text: str
+    kind: ReplyKind
+    data: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

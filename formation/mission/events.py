@@ -16,6 +16,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from formation.mission.actions import Action
+from formation.mission.effects import InterruptCause
 from formation.mission.observation import FleetObs
 from formation.shapes import Offset
 
@@ -62,15 +63,14 @@ class StartFormation:
 
 @dataclass(frozen=True)
 class Hold:
-    reason: str = "requested by the operator"
-    exclude: tuple[int, ...] = ()  # vehicles not to command (e.g. one the operator took over)
+    """The operator's hold: every flying vehicle stops (BRAKE / AUTO.LOITER)."""
+
     request_id: int = 0
 
 
 @dataclass(frozen=True)
 class Land:
     rtl: bool = False
-    reason: str = "requested by the operator"
     request_id: int = 0
 
 
@@ -84,13 +84,12 @@ class SetOffsets:
 class VehicleCommands:
     """The operator commands vehicles directly (``arm vehicle 2``): each of ``sysids`` gets
     ``actions`` one after another (``takeoff_alt_m`` instead: ``actions.takeoff_steps``, arming
-    only a vehicle that is not armed yet). ``take_over``: the formation holds first (without them)."""
+    only a vehicle that is not armed yet). ``take_over``: the formation holds first (without them).
+    Any configured vehicle may be commanded, in the formation or not (a replaced leader, say)."""
 
     sysids: tuple[int, ...]
     actions: tuple[Action, ...]
-    verb: str
     take_over: bool = True
-    done_text: str = "done"
     request_id: int = 0
     takeoff_alt_m: float | None = None
 
@@ -107,7 +106,10 @@ class Readmit:
 
 @dataclass(frozen=True)
 class Interrupt:
-    reason: str
+    """Ctrl-C / SIGTERM (``signal``: its name) or the operator quit: land the fleet."""
+
+    cause: InterruptCause = InterruptCause.QUIT
+    signal: str | None = None
 
 
 @dataclass(frozen=True)

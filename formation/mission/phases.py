@@ -47,6 +47,7 @@ class Trigger(enum.Enum):
     ALL_HEARD = "all_heard"
     PREFLIGHT_PASSED = "preflight_passed"
     ARMED = "armed"
+    ARMED_FOR_TAKEOFF = "armed_for_takeoff"  # armed, and the operator asked to take off meanwhile
     ALL_UP = "all_up"
     FORMED = "formed"
     FLIGHT_COMPLETE = "flight_complete"
@@ -55,7 +56,9 @@ class Trigger(enum.Enum):
     LINK_LOST = "link_lost"
     LAND_TIMEOUT = "land_timeout"
     HOLD_TIMEOUT = "hold_timeout"
-    FOUND_AIRBORNE = "found_airborne"  # preflight found vehicles already flying (a restarted gcs)
+    FOUND_AIRBORNE = "found_airborne"  # preflight found vehicles already flying (a restarted gcs): hold them
+    FOUND_AIRBORNE_LAND = "found_airborne_land"  # ... and the plan lands them
+    FOUND_AIRBORNE_FLY = "found_airborne_fly"  # ... all of them, and the plan flies the formation
     FAILOVER = "failover"  # the leader was lost and a successor leads: form up again around it
     FAILURE = "failure"
     INTERRUPT = "interrupt"
@@ -74,7 +77,9 @@ class Decision(enum.Enum):
     AFTER_LANDING = "after_landing"  # automatic: done; operator: ready
     ON_LAND_TIMEOUT = "on_land_timeout"  # automatic: done (failed); operator: failed (holds)
     ON_HOLD_REQUEST = "on_hold_request"  # both: hold (the automatic run pauses, it does not fail)
-    AFTER_REACQUIRE = "after_reacquire"  # found flying: automatic: hold (then plan.reacquire); operator: airborne
+    AFTER_REACQUIRE = "after_reacquire"  # found flying: automatic: hold; operator: airborne
+    AFTER_REACQUIRE_LAND = "after_reacquire_land"  # found flying, the plan lands: automatic: land; operator: airborne
+    AFTER_REACQUIRE_FLY = "after_reacquire_fly"  # found flying, the plan flies: automatic: form up; operator: airborne
     ON_HOLD_TIMEOUT = "on_hold_timeout"  # automatic: land (nobody said anything); operator: stay
 
 
@@ -95,6 +100,8 @@ def _table() -> dict[tuple[Phase, Trigger], Target]:
         (Phase.CONNECT, Trigger.ALL_HEARD): Phase.PREFLIGHT,
         (Phase.PREFLIGHT, Trigger.PREFLIGHT_PASSED): Decision.AFTER_PREFLIGHT,
         (Phase.PREFLIGHT, Trigger.FOUND_AIRBORNE): Decision.AFTER_REACQUIRE,
+        (Phase.PREFLIGHT, Trigger.FOUND_AIRBORNE_LAND): Decision.AFTER_REACQUIRE_LAND,
+        (Phase.PREFLIGHT, Trigger.FOUND_AIRBORNE_FLY): Decision.AFTER_REACQUIRE_FLY,
         (Phase.READY, Trigger.LINK_LOST): Phase.CONNECT,
         (Phase.READY, Trigger.REQ_ARM): Phase.ARM,
         (Phase.FAILED, Trigger.REQ_ARM): Phase.ARM,
@@ -102,6 +109,7 @@ def _table() -> dict[tuple[Phase, Trigger], Target]:
         (Phase.FAILED, Trigger.REQ_TAKEOFF): Phase.ARM,
         (Phase.ARM, Trigger.REQ_TAKEOFF): STAY,  # arming already: take off once armed
         (Phase.ARM, Trigger.ARMED): Decision.AFTER_ARM,
+        (Phase.ARM, Trigger.ARMED_FOR_TAKEOFF): Phase.TAKEOFF,
         (Phase.ARMED, Trigger.REQ_TAKEOFF): Phase.TAKEOFF,
         (Phase.ARMED, Trigger.DISARMED): Phase.READY,
         (Phase.TAKEOFF, Trigger.ALL_UP): Decision.AFTER_TAKEOFF,

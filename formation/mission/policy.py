@@ -39,7 +39,9 @@ AUTOMATIC = Policy(
         Decision.ON_LAND_TIMEOUT: Phase.DONE,  # do not hold in the air after a slow landing: report and stop
         Decision.ON_HOLD_REQUEST: Phase.HOLD,
         Decision.ON_HOLD_TIMEOUT: Phase.LAND,  # a hold is never the end state with nobody in charge
-        Decision.AFTER_REACQUIRE: Phase.HOLD,  # then what plan.reacquire says
+        Decision.AFTER_REACQUIRE: Phase.HOLD,  # plan.reacquire "hold" (or "formation" with a vehicle down)
+        Decision.AFTER_REACQUIRE_LAND: Phase.LAND,
+        Decision.AFTER_REACQUIRE_FLY: Phase.FORM_UP,  # on to the formation at once: nobody is braked first
     },
     frozenset({Trigger.REQ_HOLD, Trigger.REQ_LAND, Trigger.REQ_START}),
     finishes=True,
@@ -58,6 +60,8 @@ OPERATOR = Policy(
         Decision.ON_HOLD_REQUEST: Phase.HOLD,
         Decision.ON_HOLD_TIMEOUT: STAY,  # the operator is there: hover until told
         Decision.AFTER_REACQUIRE: Phase.AIRBORNE,  # start formation, hold or land: the operator's call
+        Decision.AFTER_REACQUIRE_LAND: Phase.AIRBORNE,
+        Decision.AFTER_REACQUIRE_FLY: Phase.AIRBORNE,
     },
     frozenset({Trigger.REQ_ARM, Trigger.REQ_TAKEOFF, Trigger.REQ_START, Trigger.REQ_HOLD, Trigger.REQ_LAND}),
     finishes=False,

@@ -1,6 +1,7 @@
 """Supervision: is every vehicle still there, reporting, and in the mode the mission needs?
 
-Pure functions of the plan and the fleet's observations; each returns the typed failure to act
+Pure functions of the plan (its limits), the roster (who flies the formation now) and the fleet's
+observations; each returns the typed failure to act
 on (the first found) or None. Which checks run in which phase is the machine's business.
 
 - link: a vehicle whose HEARTBEAT stopped (the link's timeout) is lost; the leader first, since
@@ -22,29 +23,32 @@ from __future__ import annotations
 import math
 from collections.abc import Collection
 
-from formation.mission.effects import Failure, FailureKind
+from formation.mission.effects import Failure, FailureKind, FellOut
 from formation.mission.observation import FleetObs, LandedState
 from formation.mission.plan import MissionPlan
+from formation.mission.roster import Roster
 
 HEARTBEAT_SILENT_S = 2.0  # two missed 1 Hz HEARTBEATs: the vehicle is silent, not just its position stream
 
 
-def link_lost(plan: MissionPlan, obs: FleetObs, why: str | None = None) -> Failure | None:
-    lost = [s for s in plan.sysids if not obs[s].connected]
+def link_lost(roster: Roster, obs: FleetObs) -> Failure | None:
+    lost = [s for s in roster.sysids if not obs[s].connected]
     if not lost:
         return None
-    return _lost(plan, lost, why or f"nothing heard for {obs.heartbeat_timeout_s:.1f} s")
+    return _lost(roster, lost, obs.heartbeat_timeout_s, position_too=False)
 
 
-def _lost(plan: MissionPlan, lost: list[int], why: str) -> Failure:
-    s = plan.leader if plan.leader in lost else lost[0]
-    return Failure(FailureKind.LINK_LOST, s, {"leader": s == plan.leader, "why": why}, uncommanded=tuple(lost))
+def _lost(roster: Roster, lost: list[int], silent_s: float, *, position_too: bool) -> Failure:
+    """``silent_s``: nothing heard for that long (``position_too``: no position either)."""
+    s = roster.leader if roster.leader in lost else lost[0]
+    return Failure(FailureKind.LINK_LOST, s, {"leader": s == roster.leader, "silent_s": silent_s,
+                                              "position_too": position_too}, uncommanded=tuple(lost))
 
 
-def position_stale(plan: MissionPlan, obs: FleetObs, now_s: float) -> Failure | None:
+def position_stale(plan: MissionPlan, roster: Roster, obs: FleetObs, now_s: float) -> Failure | None:
     limit = plan.position_stale_s
     # Receipt time, not the vehicle's clock: a vehicle whose clock runs late is not silent.
-    stale = [s for s in plan.sysids if now_s - obs[s].position_rx_s > limit]
+    stale = [s for s in roster.sysids if now_s - obs[s].position_rx_s > limit]
     if not stale:
         return None
     s = stale[0]
@@ -52,40 +56,48 @@ def position_stale(plan: MissionPlan, obs: FleetObs, now_s: float) -> Failure | 
     age = now_s - v.position_rx_s
     hb_age = now_s - v.last_heartbeat_s
     if hb_age > max(limit, HEARTBEAT_SILENT_S):
-        return _lost(plan, [s], f"no HEARTBEAT or position for {age:.1f} s")
+        return _lost(roster, [s], age, position_too=True)
     # HEARTBEATs come at 1 Hz: too soon to tell a dead link from a dead stream, so report what
     # is known and hold now rather than wait for the link timeout.
-    return Failure(FailureKind.POSITION_STALE, s, {"role": plan.role(s), "age_s": age, "heartbeat_age_s": hb_age,
-                                                   "leader": s == plan.leader})
+    return Failure(FailureKind.POSITION_STALE, s, {"role": roster.role(s), "age_s": age, "heartbeat_age_s": hb_age,
+                                                   "leader": s == roster.leader})
 
 
 FALLING_M_S = 3.0  # descending faster than this in the formation is not flying it (the law never asks for it)
 
 
-def fell_out(plan: MissionPlan, obs: FleetObs, settling: Collection[int]) -> Failure | None:
+def fell_out(roster: Roster, obs: FleetObs, settling: Collection[int]) -> Failure | None:
     """The first vehicle that stopped flying the formation: disarmed (a force-disarm keeps the
     mode), landing or on the ground, or falling. Every time, whatever its mode says."""
-    for s in plan.sysids:
+    for s in roster.sysids:
         if s in settling:
             continue
         v = obs[s]
         what = None
         if not v.armed:
-            what = "disarmed"
+            what = FellOut.DISARMED
         elif v.landed_state in (LandedState.ON_GROUND, LandedState.LANDING):
-            what = "on the ground" if v.landed_state is LandedState.ON_GROUND else "landing"
+            what = FellOut.ON_GROUND if v.landed_state is LandedState.ON_GROUND else FellOut.LANDING
         elif v.pose is not None and v.pose.vd_m_s > FALLING_M_S:
-            what = f"falling ({v.pose.vd_m_s:.1f} m/s down)"
+            what = FellOut.FALLING
         if what is not None:
-            return Failure(FailureKind.FELL_OUT, s, {"role": plan.role(s), "what": what, "said": v.recent_status_text,
-                                                     "leader": s == plan.leader}, uncommanded=(s,))
+            return fell_out_failure(roster, s, what, obs, in_takeoff=False)
     return None
+
+
+def fell_out_failure(roster: Roster, sysid: int, what: FellOut, obs: FleetObs, *, in_takeoff: bool) -> Failure:
+    """``sysid`` stopped flying (``in_takeoff``: during the take-off, not the formation)."""
+    v = obs[sysid]
+    down = v.pose.vd_m_s if v.pose is not None else None
+    return Failure(FailureKind.FELL_OUT, sysid, {"role": roster.role(sysid), "what": what, "down_m_s": down,
+                                                 "in_takeoff": in_takeoff, "said": v.recent_status_text,
+                                                 "leader": sysid == roster.leader}, uncommanded=(sysid,))
 
 
 SEPARATION_LOOKAHEAD_S = 0.5  # closing vehicles are stopped this long before they would be too close
 
 
-def too_close(plan: MissionPlan, obs: FleetObs) -> Failure | None:
+def too_close(plan: MissionPlan, roster: Roster, obs: FleetObs) -> Failure | None:
     """Two vehicles of the formation closer than ``min_separation_m`` (3-D), or closing so fast
     they will be within ``SEPARATION_LOOKAHEAD_S``: the fleet holds before they touch.
 
@@ -96,7 +108,7 @@ def too_close(plan: MissionPlan, obs: FleetObs) -> Failure | None:
     if limit <= 0.0:
         return None
     h = SEPARATION_LOOKAHEAD_S
-    known = [(s, p) for s in plan.sysids if (p := obs[s].pose) is not None]
+    known = [(s, p) for s in roster.sysids if (p := obs[s].pose) is not None]
     now_pts = [p.pos_ned_m for _, p in known]
     ahead_pts = [(p.n_m + p.vn_m_s * h, p.e_m + p.ve_m_s * h, p.d_m + p.vd_m_s * h) for _, p in known]
     for i, j in sorted(_neighbours(now_pts, limit) | _neighbours(ahead_pts, limit)):
@@ -129,15 +141,15 @@ def _neighbours(points: list[tuple[float, float, float]], cell_m: float) -> set[
     return pairs
 
 
-def left_mode(plan: MissionPlan, obs: FleetObs, settling: Collection[int]) -> Failure | None:
+def left_mode(roster: Roster, obs: FleetObs, settling: Collection[int]) -> Failure | None:
     """The first vehicle not in velocity control, but those in ``settling`` (their mode command
     is still in flight or was just accepted: the next HEARTBEAT shows it)."""
-    for s in plan.sysids:
+    for s in roster.sysids:
         if s in settling:
             continue
         v = obs[s]
         if not v.in_velocity_control:
-            return Failure(FailureKind.LEFT_MODE, s, {"role": plan.role(s), "wanted": v.velocity_mode_name,
+            return Failure(FailureKind.LEFT_MODE, s, {"role": roster.role(s), "wanted": v.velocity_mode_name,
                                                       "mode": v.mode_name, "said": v.recent_status_text,
-                                                      "leader": s == plan.leader}, uncommanded=(s,))
+                                                      "leader": s == roster.leader}, uncommanded=(s,))
     return None

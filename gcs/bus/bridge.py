@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import asyncio
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -34,9 +34,10 @@ from formation.kinematics import body_to_ned
 from formation.mission import actions as act
 from formation.mission import events as mev
 from formation.mission.effects import Reply, Severity
+from formation.mission.effects import ReplyKind as Answer
 from formation.mission.machine import Mission
 from formation.mission.phases import ACTIVE_CONTROL, Phase
-from formation.mission.text import describe
+from formation.mission.text import describe, reply_text
 from formation.shapes import GENERATED_SHAPES, SHAPE_ALIASES, Offset, ShapeConfig, offsets_for, shape_kind
 from gcs.bus.schema import (
     SEVERITY_INFO,
@@ -205,18 +206,18 @@ def formation_status(mission: Mission, fleet: Fleet, now_s: float, shape: str,
                      rms: dict[int, float], rms_settled: dict[int, float] | None = None) -> FormationStatus:
     """The mission as a FormationStatus. ``rms``: per follower since formation start;
     ``rms_settled``: after the plan's ``settle_s`` (``RmsTracker.settled``)."""
-    plan = mission.plan
+    plan, roster = mission.plan, mission.roster
     settled = rms_settled or {}
     active = mission.phase in ACTIVE_CONTROL or mission.phase is Phase.HOLD
-    leader_st = fleet.state(plan.leader, now_s)
-    leader_yaw = fleet.yaw(plan.leader, now_s)
+    leader_st = fleet.state(roster.leader, now_s)
+    leader_yaw = fleet.yaw(roster.leader, now_s)
     followers = []
-    for s in plan.followers:
+    for s in roster.followers:
         errs = mission.record.errors.get(s)
         ex, ey, epsi = errs[-1] if errs and active else (NAN, NAN, NAN)
         slot: tuple[float | None, float | None] = (None, None)
         if leader_st is not None and leader_yaw is not None:
-            slot = slot_ne((leader_st.north_m, leader_st.east_m), leader_yaw, plan.offsets[s])
+            slot = slot_ne((leader_st.north_m, leader_st.east_m), leader_yaw, roster.offsets[s])
         err = math.hypot(ex, ey)
         followers.append(FollowerStatus(
             sysid=s, ex_m=ex, ey_m=ey, epsi_rad=epsi, converged=err < plan.converge_threshold_m,
@@ -225,7 +226,7 @@ def formation_status(mission: Mission, fleet: Fleet, now_s: float, shape: str,
     return FormationStatus(
         t_s=now_s,
         phase=MissionPhase(mission.phase.value),
-        leader=plan.leader,
+        leader=roster.leader,
         shape=shape,
         elapsed_s=fly_elapsed_s(mission, now_s),
         converged=active and bool(followers) and all(f.converged for f in followers),
@@ -339,7 +340,9 @@ class StationBridge:
             return CommandReply(ok=True, verb=request.verb, sysid=request.sysid, message=event)
         reply = await self._ask(event, request.verb)
         if not reply.ok:
-            return CommandReply.failure(request, reply.text)
+            # The mission refused it (nothing sent), or what it sent failed.
+            tried = reply.kind in (Answer.COMMAND_FAILED, Answer.MISSION_FAILED)
+            return CommandReply.failure(request, reply_text(reply), kind=ReplyKind.FAILED if tried else ReplyKind.REFUSED)
         return CommandReply(ok=True, verb=request.verb, sysid=request.sysid, message=self._message(request, reply))
 
     async def _ask(self, make: Callable[[int], mev.Request], verb: str) -> Reply:
@@ -354,14 +357,29 @@ class StationBridge:
         try:
             return await asyncio.wait_for(asyncio.shield(fut), self.command_wait_s)
         except TimeoutError:
-            return Reply(0, True, f"{verb} (in progress)")
+            return Reply(0, True, Answer.STARTED, {"request": verb})
 
     def _message(self, req: CommandRequest, reply: Reply) -> str:
         if req.verb == "set_shape":
             m = self.mission
-            return f"shape {self.shape}: " + ", ".join(f"{s}→({m.plan.offsets[s].dx_m:g}, {m.plan.offsets[s].dy_m:g})"
-                                                       for s in m.plan.followers)
-        return reply.text
+            r = m.roster
+            return f"shape {self.shape}: " + ", ".join(f"{s}→({r.offsets[s].dx_m:g}, {r.offsets[s].dy_m:g})"
+                                                       for s in r.followers)
+        if reply.kind is Answer.DONE and reply.data.get("request") == "vehicle_commands":
+            return self._done_text(req, reply.data["sysids"])
+        return reply_text(reply)
+
+    def _done_text(self, req: CommandRequest, sysids: Sequence[int]) -> str:
+        """What the operator's per-vehicle command did, said the way the bus says it."""
+        if req.sysid is None:
+            return f"{req.verb} accepted by vehicles {', '.join(map(str, sysids))}"
+        if req.verb == "takeoff":
+            alt = req.alt_m if req.alt_m is not None else self.mission.plan.takeoff_alt_m.get(req.sysid, 5.0)
+            return f"taking off to {alt:g} m"
+        if req.verb == "set_mode":
+            return f"mode {(req.mode or '').upper()}"
+        return {"arm": "armed", "disarm": "disarmed", "hold": "holding", "land": "landing",
+                "rtl": "returning to launch"}[req.verb]
 
     def _proxy(self, sysid: int) -> VehicleProxy:
         if sysid not in self.fleet.proxies:
@@ -393,16 +411,16 @@ class StationBridge:
         if verb in ("land", "rtl"):
             return lambda rid: mev.Land(rtl=verb == "rtl", request_id=rid)
         if verb == "set_shape":
-            current = [m.plan.offsets[s] for s in m.plan.followers]
-            label, offsets = shape_offsets(req, self.base_shape, len(m.plan.followers), current)
+            current = [m.roster.offsets[s] for s in m.roster.followers]
+            label, offsets = shape_offsets(req, self.base_shape, len(m.roster.followers), current)
             self.shape = label
-            table = dict(zip(m.plan.followers, offsets, strict=True))
+            table = dict(zip(m.roster.followers, offsets, strict=True))
             return lambda rid: mev.SetOffsets(table, request_id=rid)
         if verb in ("disarm", "set_mode"):
             heard = [p.sysid for p in self.fleet if p.heard]
             if not heard:
                 raise BridgeError(f"{verb}: no vehicle heard yet")
-            return self._vehicle_commands(req, heard, f"{verb} accepted by vehicles {', '.join(map(str, heard))}")
+            return self._vehicle_commands(req, heard)
         raise BridgeError(f"verb {verb!r} not handled")  # pragma: no cover
 
     def _vehicle_event(self, req: CommandRequest) -> Callable[[int], mev.Request]:
@@ -412,14 +430,12 @@ class StationBridge:
         p = self._proxy(req.sysid)
         if req.verb == "readmit":
             return lambda rid: mev.Readmit(p.sysid, request_id=rid)
-        texts = {"arm": "armed", "disarm": "disarmed", "hold": "holding", "land": "landing",
-                 "rtl": "returning to launch", "set_mode": f"mode {(req.mode or '').upper()}"}
         if req.verb == "takeoff":
             alt = req.alt_m if req.alt_m is not None else self.mission.plan.takeoff_alt_m.get(p.sysid, 5.0)
-            return self._vehicle_commands(req, [p.sysid], f"taking off to {alt:g} m", alt_m=alt)
-        return self._vehicle_commands(req, [p.sysid], texts[req.verb])
+            return self._vehicle_commands(req, [p.sysid], alt_m=alt)
+        return self._vehicle_commands(req, [p.sysid])
 
-    def _vehicle_commands(self, req: CommandRequest, sysids: list[int], done_text: str,
+    def _vehicle_commands(self, req: CommandRequest, sysids: list[int],
                           alt_m: float | None = None) -> Callable[[int], mev.Request]:
         verb = req.verb
         actions: tuple[act.Action, ...] = ()
@@ -440,8 +456,8 @@ class StationBridge:
         else:
             actions = ({"disarm": act.DISARM, "hold": act.HOLD, "land": act.LAND, "rtl": act.RTL}[verb],)
         take_over = verb in TAKEOVER_VERBS
-        return lambda rid: mev.VehicleCommands(tuple(sysids), actions, verb, take_over=take_over,
-                                               done_text=done_text, request_id=rid, takeoff_alt_m=alt_m)
+        return lambda rid: mev.VehicleCommands(tuple(sysids), actions, take_over=take_over, request_id=rid,
+                                               takeoff_alt_m=alt_m)
 
 
 __all__ = ["SHAPE_ALIASES", "SHAPE_KINDS", "BridgeError", "RmsTracker", "StationBridge", "autopilot_name",

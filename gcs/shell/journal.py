@@ -27,6 +27,7 @@ from typing import Any, BinaryIO, TextIO, get_args
 
 from formation.mission import events as ev
 from formation.mission.actions import Action, ActionKind
+from formation.mission.effects import InterruptCause
 from formation.shapes import Offset
 
 START_NAME = "start.json"
@@ -62,6 +63,8 @@ def encode_event(t_s: float, event: ev.Event) -> str:
         body["offsets"] = {str(s): asdict(o) for s, o in event.offsets.items()}
     if isinstance(event, ev.VehicleCommands):
         body["actions"] = [{"kind": a.kind.value, "alt_m": a.alt_m, "mode": a.mode} for a in event.actions]
+    if isinstance(event, ev.Interrupt):
+        body["cause"] = event.cause.value
     return json.dumps({"t_s": t_s, "type": name, "event": body}, allow_nan=False)
 
 
@@ -81,8 +84,8 @@ def decode_event(line: str) -> tuple[float, ev.Event]:
             body["actions"] = tuple(Action(ActionKind(a["kind"]), a.get("alt_m"), a.get("mode"))
                                     for a in body["actions"])
             body["sysids"] = tuple(body["sysids"])
-        if cls is ev.Hold:
-            body["exclude"] = tuple(body["exclude"])
+        if cls is ev.Interrupt:
+            body["cause"] = InterruptCause(body["cause"])
         return t_s, cls(**body)
     except (ValueError, KeyError, TypeError) as exc:
         raise ValueError(f"bad {d['type']} in the journal: {exc}") from exc

@@ -11,9 +11,9 @@ take it over.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-from formation.mission import Mission, MissionResult
+from formation.mission import Interrupt, Mission, MissionResult
 from formation.mission.effects import Failure, FailureKind
 
 QUIT_LAND = "land"  # the TUI's "land and quit" (App.exit("land")); also the default with anything airborne
@@ -21,18 +21,14 @@ QUIT_LEAVE = "leave"  # the TUI's "quit and leave them flying" (App.exit("leave"
 QUIT_MARGIN_S = 10.0  # sim seconds past the land timeout before a landing quit gives up waiting
 
 
-def _interrupted(ok: bool, reason: str, flag: bool) -> MissionResult:
-    return MissionResult(ok, Failure(FailureKind.INTERRUPTED, data={"reason": reason}), interrupted=flag)
-
-
 @dataclass
 class Quit:
     how: str | None = None  # QUIT_LAND or QUIT_LEAVE once the station is asked to stop
-    reason: str = ""
+    why: Interrupt = field(default_factory=Interrupt)  # the operator's quit, a signal, the TUI stopping
     started_s: float = 0.0
     signals: int = 0  # SIGINT/SIGTERM/SIGHUP received
 
-    def ask(self, how: str | None, reason: str, now_s: float) -> bool:
+    def ask(self, how: str | None, why: Interrupt, now_s: float) -> bool:
         """Ask to stop (``None`` is ``"land"``); False if that changes nothing (asked already, or
         asked to land after being asked to leave)."""
         how = QUIT_LAND if how is None else how
@@ -40,8 +36,13 @@ class Quit:
             raise ValueError(f"unknown quit {how!r}: {QUIT_LAND!r} or {QUIT_LEAVE!r}")
         if self.how == QUIT_LEAVE or self.how == how:
             return False
-        self.how, self.reason, self.started_s = how, reason, now_s
+        self.how, self.why, self.started_s = how, why, now_s
         return True
+
+    def _result(self, ok: bool, mission: Mission, flag: bool, **data: object) -> MissionResult:
+        """``FailureKind.QUIT``: how the stop ended the run (``text`` words it)."""
+        return MissionResult(ok, Failure(FailureKind.QUIT, data={
+            "cause": self.why.cause, "signal": self.why.signal, "phase": mission.phase, **data}), interrupted=flag)
 
     @property
     def leaving_by_signal(self) -> bool:
@@ -53,21 +54,15 @@ class Quit:
         if self.how is None:
             return None
         if self.how == QUIT_LEAVE:
-            what = f"{len(up)} vehicle{'s' if len(up) != 1 else ''} left in the air" if up else "nothing airborne"
-            if self.signals > 1:
-                return _interrupted(False, f"interrupted before the landing finished ({what})", True)
-            return _interrupted(True, f"operator quit in phase {mission.phase.value} ({what})", False)
+            by_signal = self.signals > 1
+            return self._result(not by_signal, mission, by_signal, leave=True, by_signal=by_signal, airborne=up)
         if not operator:
             return None  # the automatic mission lands and finishes by itself (bounded by its land timeout)
-        phase = mission.phase.value
         if not up:
-            landed = ": the fleet landed first" if mission.interrupted else ""
-            return _interrupted(True, f"{self.reason} in phase {phase}{landed}", self.signals > 0)
+            return self._result(True, mission, self.signals > 0, landed_first=mission.interrupted)
         waited = now_s - self.started_s
         if waited > mission.plan.land_timeout_s + QUIT_MARGIN_S:
-            names = ", ".join(str(s) for s in up)
-            return _interrupted(False, f"{self.reason}: vehicle(s) {names} still airborne after {waited:.0f} s "
-                                       "of landing", False)
+            return self._result(False, mission, False, airborne=up, waited_s=waited)
         return None
 
 

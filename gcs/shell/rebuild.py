@@ -23,6 +23,7 @@ from functools import partial
 from pathlib import Path
 
 from formation.mission import events as ev
+from formation.mission.text import result_text
 from formation.report import report_from_mission, write_reports
 from gcs.config import ConfigError, load_config
 from gcs.core.station import StationCore
@@ -85,7 +86,7 @@ def rebuild(run_dir: Path, out: Path | None = None, *, config: Path | None = Non
     extras = {"rebuilt_from": TLOG_NAME, "recorded_until_s": last_s, "speedup": start.speedup,
               "config": str(config or run_dir / CONFIG_NAME)}
     written = write_reports(report_from_mission(mission, core.events), out or run_dir, extra=extras)
-    outcome = mission.result.reason if mission.result else f"not finished (phase {mission.phase.value})"
+    outcome = result_text(mission.result) if mission.result else f"not finished (phase {mission.phase.value})"
     printer(f"[gcs] rebuilt from {run_dir / TLOG_NAME} up to sim time {last_s:.1f} s: {outcome}; "
             f"wrote {', '.join(p.name for p in written)} to {out or run_dir}")
     return written

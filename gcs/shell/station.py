@@ -43,7 +43,7 @@ from typing import BinaryIO
 
 from formation.mission import Interrupt, MissionResult, Phase, VehicleExited
 from formation.mission import events as ev
-from formation.mission.effects import NoticeKind, Reply
+from formation.mission.effects import InterruptCause, Notice, NoticeKind, Reply
 from formation.mission.text import describe, status_line
 from formation.report import report_from_mission, write_reports
 from gcs.bus.bridge import StationBridge
@@ -193,29 +193,32 @@ class GroundStation:
         name = signal.Signals(signum).name
         if self.quit.signals > 1:
             self.print(f"[gcs] {name} again: exiting now; anything still airborne is left running")
-            self.stop(f"interrupted ({name})", QUIT_LEAVE)
+            self.stop(QUIT_LEAVE, InterruptCause.SIGNAL, name)
             return
         hint = f" (again to exit at once, leaving airborne vehicles running; pid {os.getpid()})"
         if self.opts.operator:
-            self.stop(f"interrupted ({name})", QUIT_LAND)
+            self.stop(QUIT_LAND, InterruptCause.SIGNAL, name)
             self.print(f"[gcs] {name}: exiting when the fleet is down{hint}")
             return
         up = self.airborne()
-        self._send(self.core.send(Interrupt(f"interrupted ({name})"), self.clock()))
+        self._send(self.core.send(Interrupt(InterruptCause.SIGNAL, name), self.clock()))
         self.print(f"[gcs] {name}: landing the fleet; exiting when it is down{hint}" if up else
                    f"[gcs] {name}: nothing airborne: stopping")
 
-    def stop(self, reason: str = "operator quit", how: str | None = QUIT_LAND) -> None:
+    def stop(self, how: str | None = QUIT_LAND, cause: InterruptCause = InterruptCause.QUIT,
+             signal_name: str | None = None) -> None:
         """Stop the station (the TUI quit, ``how`` from ``App.exit``; ``None`` is ``"land"``).
 
         ``"land"``: anything airborne is told to land and the station exits once every heard
         vehicle is down (or the land timeout passed: what is still up is left running).
         ``"leave"``: exit now, commanding nothing; airborne spawned vehicles are left running."""
-        if not self.quit.ask(how, reason, self.clock()):
+        interrupt = Interrupt(cause, signal_name)
+        if not self.quit.ask(how, interrupt, self.clock()):
             return
         if self.quit.how == QUIT_LAND and self.airborne():
-            self._send(self.core.send(Interrupt(reason), self.quit.started_s))
-            self.print(f"[gcs] {reason}: landing the fleet, exiting when it is down")
+            self._send(self.core.send(interrupt, self.quit.started_s))
+            said = describe(Notice(NoticeKind.INTERRUPTED, data={"cause": cause, "signal": signal_name}))
+            self.print(f"[gcs] {said}, exiting when it is down")
 
     def _open_bus(self, loop: asyncio.AbstractEventLoop) -> asyncio.Task[None] | None:
         if self.opts.bus is None:

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from formation.mission import MissionResult
+from formation.mission.effects import InterruptCause
 from gcs.bus.node import BusClient, BusConfig
 from gcs.config import GcsConfig
 from gcs.logs import logging_to
@@ -66,13 +67,13 @@ async def run_station_with_app(station: GroundStation, make_app: Callable[[BusCl
         if printer_after_app is not None:
             station.print = printer_after_app
         how = getattr(app, "return_value", None)
-        station.stop("operator quit", how if how in (QUIT_LAND, QUIT_LEAVE) else None)
+        station.stop(how if how in (QUIT_LAND, QUIT_LEAVE) else None)
         return await asyncio.wait_for(task, station.quit_wall_timeout_s())
     finally:
         if not task.done():  # the app failed: land what flies, bounded; a cancel leaves it flying
             if printer_after_app is not None:
                 station.print = printer_after_app
-            station.stop("the TUI stopped", QUIT_LAND)
+            station.stop(QUIT_LAND, InterruptCause.UI_STOPPED)
             with contextlib.suppress(asyncio.TimeoutError):
                 await asyncio.wait_for(asyncio.shield(task), station.quit_wall_timeout_s())
             if not task.done():

@@ -20,6 +20,7 @@ from formation.mission import (
     Phase,
     Pose,
     Reply,
+    ReplyKind,
     Setpoint,
     Tick,
     VehicleObs,
@@ -160,7 +161,9 @@ def test_a_refused_command_is_a_typed_failure_naming_the_command() -> None:
     m.handle(CommandResult(c.cmd_id, c.sysid, c.action, False, "MAV_CMD_DO_SET_MODE", "MAV_RESULT_DENIED", 2), 0.1)
     m.handle(Tick(fleet(0.1)), 0.1)
     assert m.phase is Phase.FAILED
-    assert m.result.reason == "vehicle 2: MAV_CMD_DO_SET_MODE failed: MAV_RESULT_DENIED"
+    f = m.result.failure
+    assert f.kind is FailureKind.COMMAND_FAILED and f.sysid == 2
+    assert (f.data["command"], f.data["detail"], f.data["result"]) == ("MAV_CMD_DO_SET_MODE", "MAV_RESULT_DENIED", 2)
 
 
 def test_operator_requests_get_exactly_one_reply() -> None:
@@ -175,7 +178,7 @@ def test_operator_requests_get_exactly_one_reply() -> None:
     armed = {"armed": True}
     out += m.handle(Tick(fleet(0.15, v1=armed, v2=armed, v3=armed)), 0.15)
     replies = [e for e in out if isinstance(e, Reply)]
-    assert replies == [Reply(7, True, "arming 3 vehicles: all vehicles armed")] and m.phase is Phase.ARMED
+    assert replies == [Reply(7, True, ReplyKind.DONE, {"request": "arm", "n": 3})] and m.phase is Phase.ARMED
 
 
 def test_the_table_and_the_texts_cover_everything() -> None:
@@ -195,13 +198,13 @@ def test_two_vehicles_too_close_hold_the_fleet_and_close_slots_are_refused() -> 
     out = m.handle(Tick(fleet(1.0, v1={**up, "pose": Pose(0.0, 0.0, -5.0, 0, 0, 0, 0.0, 0.0)}, v2=up, v3=near)), 1.0)
     assert m.phase is Phase.FAILED and m.result.failure.kind is FailureKind.TOO_CLOSE
     assert {m.result.failure.sysid, m.result.failure.data["other"]} == {1, 3}
-    assert "1.00 m apart" in m.result.reason and any(isinstance(e, Setpoint) for e in out)
+    assert m.result.failure.data["distance_m"] == 1.0 and any(isinstance(e, Setpoint) for e in out)
     m2 = Mission(PLAN, OPERATOR)
     out = m2.handle(SetOffsets({2: Offset(-4, 4), 3: Offset(-4, 4.5)}, request_id=3), 0.0)
     (reply,) = [e for e in out if isinstance(e, Reply)]
-    assert not reply.ok and "0.50 m apart (min_separation_m 1.5)" in reply.text
+    assert not reply.ok and reply.kind is ReplyKind.BAD_SLOTS and "0.50 m apart" in reply.data["problem"]
     out = m2.handle(SetOffsets({2: Offset(-4, 4), 3: Offset(float("nan"), 1)}, request_id=4), 0.0)
-    assert "not finite" in next(e for e in out if isinstance(e, Reply)).text
+    assert "not finite" in next(e for e in out if isinstance(e, Reply)).data["problem"]
 
 
 def test_a_land_asked_for_while_the_fleet_is_still_on_the_ground_taking_off_lands_every_armed_vehicle() -> None:
@@ -229,3 +232,35 @@ def test_a_land_asked_for_while_the_fleet_is_still_on_the_ground_taking_off_land
     t += 0.05
     m.handle(Tick(fleet(t)), t)                                  # landed: disarmed
     assert m.phase is Phase.DONE
+
+
+def test_after_a_failover_the_lost_leader_can_still_be_commanded_by_the_operator() -> None:
+    """The roster shrinks after a failover; the configured fleet does not: the operator must
+    still be able to land (or take over) the vehicle the formation went on without."""
+    from dataclasses import replace
+
+    from formation.mission import VehicleCommands
+
+    plan = replace(PLAN, successors=(2, 3))
+    m = Mission(plan, AUTOMATIC)
+    up = {"armed": True, "landed_state": LandedState.IN_AIR, "relative_alt_m": 5.0, "in_velocity_control": True}
+    t = 0.0
+    while m.phase is not Phase.FORM_UP and t < 5.0:
+        state = up if m.phase in (Phase.TAKEOFF, Phase.FORM_UP, Phase.FLY) else (
+            {"armed": True} if m.phase is Phase.ARM else {})
+        accept_all(m, m.handle(Tick(fleet(t, v1=state, v2=state, v3=state)), t), t)
+        t += 0.05
+    assert m.phase is Phase.FORM_UP
+    t += 0.05
+    out_of_it = {**up, "in_velocity_control": False}  # its pilot took it over (LOITER, say)
+    out = m.handle(Tick(fleet(t, v1=out_of_it, v2=up, v3=up)), t)
+    assert any(isinstance(e, Notice) and e.kind is NoticeKind.LEADER_CHANGED for e in out)
+    assert m.roster.leader == 2 and m.roster.lost == (1,) and m.plan.sysids == (1, 2, 3)
+    t += 0.05
+    out = m.handle(VehicleCommands((1,), (act.LAND,), take_over=False, request_id=9), t)
+    assert [(c.sysid, c.action) for c in commands(out)] == [(1, act.LAND)]
+    assert not [e for e in out if isinstance(e, Reply)]  # answered once the LAND is accepted
+    out = accept_all(m, out, t)
+    out += m.handle(Tick(fleet(t, v1=out_of_it, v2=up, v3=up)), t)
+    (reply,) = [e for e in out if isinstance(e, Reply)]
+    assert reply.request_id == 9 and reply.ok

@@ -9,7 +9,9 @@ from hypothesis import strategies as st
 
 from formation.mission import FleetObs, MissionPlan, Pose, VehicleObs
 from formation.mission.effects import Failure, FailureKind
-from formation.mission.supervision import SEPARATION_LOOKAHEAD_S, too_close
+from formation.mission.roster import Roster
+from formation.mission.supervision import SEPARATION_LOOKAHEAD_S
+from formation.mission.supervision import too_close as too_close_of_roster
 from formation.shapes import Offset
 
 
@@ -19,6 +21,11 @@ def plan(n: int, limit_m: float) -> MissionPlan:
                        takeoff_alt_m=dict.fromkeys(range(1, n + 1), 5.0),
                        takeoff_delay_s=dict.fromkeys(range(1, n + 1), 0.0), duration_s=10.0,
                        min_separation_m=limit_m)
+
+
+def too_close(p: MissionPlan, obs: FleetObs) -> Failure | None:
+    """The guard over the plan's whole fleet (the roster as configured)."""
+    return too_close_of_roster(p, Roster(p.leader, p.followers, p.offsets), obs)
 
 
 def every_pair(p: MissionPlan, obs: FleetObs) -> Failure | None:

@@ -103,7 +103,7 @@ async def test_operator_start_formation_and_set_shape_through_the_sink(make_worl
     assert not r.ok and "take off first" in r.error
     r = await b(CommandRequest("set_shape", shape="line"))
     assert r.ok and r.message.startswith("shape line_abreast")
-    assert w.mission.plan.offsets[2] == Offset(0.0, 4.0) and b.formation_status().shape == "line_abreast"
+    assert w.mission.roster.offsets[2] == Offset(0.0, 4.0) and b.formation_status().shape == "line_abreast"
     r = await b(CommandRequest("set_shape", offsets=[(1.0, 2.0)]))
     assert not r.ok and "1 offsets for 2 followers" in r.error
 

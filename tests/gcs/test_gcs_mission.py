@@ -8,7 +8,8 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.mission import FailureKind, Interrupt, NoticeKind, NotReady, Phase, formed_up, is_up
-from formation.mission.text import altitudes_text, describe, status_line
+from formation.mission.effects import InterruptCause
+from formation.mission.text import altitudes_text, describe, reply_text, result_text, status_line
 from gcs.mavlink.observe import observe
 from tests.support.mission_peer import KinematicCopter, NoTakeoffCopter
 
@@ -52,7 +53,7 @@ def test_refused_takeoff_is_retried_then_fails_the_mission_and_every_vehicle_bra
     assert f.kind is FailureKind.TAKEOFF_TIMEOUT and f.data["down"] == [3]
     (refusal,) = f.data["refusals"]
     assert refusal.data["command"] == "MAV_CMD_NAV_TAKEOFF" and refusal.data["result"] == mavlink2.MAV_RESULT_FAILED
-    assert r.reason == ("takeoff not complete within 10 s: vehicles [3]; "
+    assert result_text(r) == ("takeoff not complete within 10 s: vehicles [3]; "
                         "vehicle 3: MAV_CMD_NAV_TAKEOFF failed: MAV_RESULT_FAILED")
     # Retried with backoff (1, 2, 4, 4 s) while the phase lasted, each refusal reported.
     refused = [n for n in w.notices if n.kind is NoticeKind.REFUSED]
@@ -71,7 +72,7 @@ def test_link_loss_in_flight_holds_the_others(make_world):
     r = w.mission.result
     # Silence is noticed by the position check (1 s), before the HEARTBEAT timeout (3.5 s).
     assert r is not None and not r.ok and r.failure.kind is FailureKind.POSITION_STALE and r.failure.sysid == 2
-    assert r.reason.startswith("follower 2 position telemetry stale"), r
+    assert result_text(r).startswith("follower 2 position telemetry stale"), r
     assert w.peers[1].mode_changes[-1] == mavlink2.COPTER_MODE_BRAKE
     assert w.peers[3].mode_changes[-1] == mavlink2.COPTER_MODE_BRAKE
 
@@ -82,18 +83,18 @@ def test_failing_prearm_stops_in_preflight_naming_the_vehicle(make_world):
     r = w.mission.result
     assert r is not None and not r.ok and r.failure.kind is FailureKind.PREFLIGHT_TIMEOUT
     assert r.failure.data["problems"] == {2: (NotReady.PREARM_FAILING,)}
-    assert "preflight" in r.reason and "vehicle 2: pre-arm checks failing" in r.reason
+    assert "preflight" in result_text(r) and "vehicle 2: pre-arm checks failing" in result_text(r)
     assert not any(p.armed for p in w.peers.values())
 
 
 def test_interrupt_lands_the_fleet(make_world):
     w = make_world(duration_s=60.0)
     w.run(60.0, stop_at=Phase.FLY)
-    w.send(Interrupt("interrupted (SIGINT)"))
+    w.send(Interrupt(InterruptCause.SIGNAL, "SIGINT"))
     w.run(w.net.now_s + 60.0)
     r = w.mission.result
     assert r is not None and not r.ok and r.interrupted and r.failure.kind is FailureKind.INTERRUPTED
-    assert "SIGINT" in r.reason
+    assert "SIGINT" in result_text(r)
     assert w.mission.phase is Phase.DONE
     assert all(p.mode_changes[-1] == mavlink2.COPTER_MODE_LAND and not p.armed for p in w.peers.values())
 
@@ -101,7 +102,7 @@ def test_interrupt_lands_the_fleet(make_world):
 def test_interrupt_before_arming_just_stops(make_world):
     w = make_world()
     w.run(5.0, stop_at=Phase.PREFLIGHT)
-    w.send(Interrupt("interrupted (SIGINT)"))
+    w.send(Interrupt(InterruptCause.SIGNAL, "SIGINT"))
     assert w.mission.finished and w.mission.result.interrupted and w.mission.phase is Phase.DONE
 
 
@@ -157,11 +158,11 @@ def test_a_command_to_an_unheard_vehicle_comes_back_as_a_typed_failure(make_worl
     w = make_world()
     w.run(1.5)
     w.link.forget_vehicle(2, "test")  # the link forgets it: submit_command must fail, not raise
-    r = w.request(lambda rid: VehicleCommands((2,), (act.LAND,), "land", take_over=False, request_id=rid))
+    r = w.request(lambda rid: VehicleCommands((2,), (act.LAND,), take_over=False, request_id=rid))
     assert r is None  # answered on the next tick, as an ACK would be
     w.step()
     r = w.replies[max(w.replies)]
-    assert not r.ok and r.text == "vehicle 2: MAV_CMD_DO_SET_MODE failed: no vehicle with sysid 2 has been heard"
+    assert not r.ok and reply_text(r) == "vehicle 2: MAV_CMD_DO_SET_MODE failed: no vehicle with sysid 2 has been heard"
 
 
 class SlowEkfCopter(KinematicCopter):
@@ -196,7 +197,7 @@ def test_ardupilot_readiness_waits_for_the_ekf_position_estimate(make_world):
     r = w.mission.result
     assert r is not None and r.failure.kind is FailureKind.PREFLIGHT_TIMEOUT
     assert r.failure.data["problems"] == {2: (NotReady.NO_POSITION_ESTIMATE,)}
-    assert "vehicle 2: no EKF position estimate yet" in r.reason
+    assert "vehicle 2: no EKF position estimate yet" in result_text(r)
 
 
 def test_a_land_whose_acks_are_lost_is_sent_again_and_never_becomes_a_hold(make_world):

@@ -7,6 +7,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.mission import FailureKind, NoticeKind, Phase, StartFormation, Takeoff
 from formation.mission import events as ev
+from formation.mission.text import reply_text, result_text
 from tests.gcs.px4_peer import MAIN_AUTO, SUB_LOITER, KinematicPX4, px4_custom_mode
 from tests.support.mission_peer import KinematicCopter
 
@@ -51,8 +52,8 @@ def test_leader_link_lost_every_follower_holds(make_world, peer_cls):
     # HEARTBEAT timeout: the followers must not chase a leader nobody hears.
     assert r.failure.kind is FailureKind.POSITION_STALE and r.failure.sysid == 1
     assert r.failure.uncommanded == () and 1.0 <= r.failure.data["age_s"] <= 1.2
-    assert r.reason.startswith("leader 1 position telemetry stale (no GLOBAL_POSITION_INT for 1.")
-    assert "s, last HEARTBEAT " in r.reason and r.reason.endswith(" s ago); every follower holds")
+    assert result_text(r).startswith("leader 1 position telemetry stale (no GLOBAL_POSITION_INT for 1.")
+    assert "s, last HEARTBEAT " in result_text(r) and result_text(r).endswith(" s ago); every follower holds")
     failed_at = w.failed_at()
     assert 1.0 <= failed_at - lost_at <= 1.0 + 0.2
     for s in (2, 3):
@@ -72,7 +73,7 @@ def test_leader_leaving_its_mode_holds_the_followers_and_not_the_leader(make_wor
     assert r is not None and not r.ok
     expected = "leader 1 left OFFBOARD (now AUTO.LOITER)" if px4 else "leader 1 left GUIDED (now LOITER)"
     assert r.failure.kind is FailureKind.LEFT_MODE and r.failure.uncommanded == (1,)
-    assert r.reason == expected + "; every follower holds"
+    assert result_text(r) == expected + "; every follower holds"
     for s in (2, 3):
         assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
     # The leader is left to whoever changed its mode: no command, no more setpoints.
@@ -86,8 +87,8 @@ def test_follower_link_lost_holds_the_whole_fleet(make_world):
     w.run(w.net.now_s + 10.0)
     r = w.mission.result
     assert r is not None and not r.ok
-    assert r.reason.startswith("follower 3 position telemetry stale (no GLOBAL_POSITION_INT for 1.")
-    assert r.reason.endswith(" s ago); the fleet holds")
+    assert result_text(r).startswith("follower 3 position telemetry stale (no GLOBAL_POSITION_INT for 1.")
+    assert result_text(r).endswith(" s ago); the fleet holds")
     for s in (1, 2):
         assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
 
@@ -101,7 +102,8 @@ def test_operator_mission_holds_on_leader_loss_too(make_world):
     wait_phase(w, Phase.FLY, 30.0)
     del w.net.peers[("veh", 1)]
     wait_phase(w, Phase.FAILED, 10.0)
-    assert w.mission.result is not None and w.mission.result.reason.startswith("leader 1 position telemetry stale")
+    r = w.mission.result
+    assert r is not None and r.failure.kind is FailureKind.POSITION_STALE and r.failure.sysid == 1
     w.run(w.net.now_s + 1.0)
     assert holding(w.peers[2]) and holding(w.peers[3])
 
@@ -114,8 +116,8 @@ def test_leader_position_stream_stopping_holds_the_followers(make_world):
     w.run(w.net.now_s + 5.0)
     r = w.mission.result
     assert r is not None and not r.ok
-    assert r.reason.startswith("leader 1 position telemetry stale (no GLOBAL_POSITION_INT for 1.")
-    assert r.reason.endswith(" s ago); every follower holds")  # its HEARTBEATs still come
+    assert result_text(r).startswith("leader 1 position telemetry stale (no GLOBAL_POSITION_INT for 1.")
+    assert result_text(r).endswith(" s ago); every follower holds")  # its HEARTBEATs still come
     failed_at = w.failed_at()
     assert 1.0 <= failed_at - stopped_at <= 1.0 + 0.2
     for s in (2, 3):
@@ -142,7 +144,7 @@ def test_heartbeat_timeout_outside_the_formation(make_world):
     wait_phase(w, Phase.FAILED, 10.0)
     f = w.mission.result.failure
     assert f.kind is FailureKind.LINK_LOST and f.sysid == 1 and f.data["leader"] and f.uncommanded == (1,)
-    assert w.mission.result.reason == "leader 1 lost (nothing heard for 3.5 s); every follower holds"
+    assert result_text(w.mission.result) == "leader 1 lost (nothing heard for 3.5 s); every follower holds"
     failed_at = w.failed_at()
     assert 3.5 - 1.0 <= failed_at - lost_at <= 3.5 + 0.1  # the timeout after the last (1 Hz) HEARTBEAT
 
@@ -157,8 +159,8 @@ def test_silent_vehicle_reported_lost_when_the_stale_limit_is_longer_than_two_he
     del w.net.peers[("veh", 1)]
     w.run(w.net.now_s + 6.0)
     r = w.mission.result
-    assert r is not None and r.reason.startswith("leader 1 lost (no HEARTBEAT or position for 2.2")
-    assert r.reason.endswith("; every follower holds")
+    assert r is not None and result_text(r).startswith("leader 1 lost (no HEARTBEAT or position for 2.2")
+    assert result_text(r).endswith("; every follower holds")
     failed_at = w.failed_at()
     assert 2.2 <= failed_at - lost_at <= 2.2 + 0.2
     for s in (2, 3):
@@ -174,7 +176,7 @@ def test_a_follower_force_disarmed_in_the_formation_holds_the_fleet_at_once(make
     w.run(w.net.now_s + 3.0)
     r = w.mission.result
     assert r is not None and not r.ok and r.failure.kind is FailureKind.FELL_OUT and r.failure.sysid == 3
-    assert r.reason.startswith("follower 3 disarmed in the formation; the fleet holds"), r.reason
+    assert result_text(r).startswith("follower 3 disarmed in the formation; the fleet holds"), result_text(r)
     assert w.failed_at() - disarmed_at <= 1.2  # the next HEARTBEAT (1 Hz) shows it
     for s in (1, 2):
         assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
@@ -190,7 +192,7 @@ def test_with_successors_a_lost_leader_is_replaced_and_the_formation_reforms_aro
     assert w.mission.result is None and w.mission.phase is Phase.FLY, w.log()[-6:]
     changed = next(n for n in w.notices if n.kind is NoticeKind.LEADER_CHANGED)
     assert (changed.data["old"], changed.data["new"], changed.data["followers"]) == (1, 2, [3])
-    assert w.mission.plan.leader == 2 and w.mission.plan.followers == (3,)
+    assert w.mission.roster.leader == 2 and w.mission.roster.followers == (3,)
     changed_at = next(e.t_s for e in w.core.events if e.notice is changed)
     assert changed_at - lost_at <= 1.2  # noticed by the position check
     # Within 10 s of the loss follower 3 sits in its new slot behind vehicle 2.
@@ -208,10 +210,10 @@ def test_a_lost_follower_can_leave_its_slot_empty(make_world):
     w.run(w.net.now_s + 3.0)
     del w.net.peers[("veh", 3)]
     w.run(w.net.now_s + 5.0)
-    assert w.mission.phase is Phase.FLY and w.mission.plan.followers == (2,)
+    assert w.mission.phase is Phase.FLY and w.mission.roster.followers == (2,)
     dropped = next(n for n in w.notices if n.kind is NoticeKind.FOLLOWER_DROPPED)
     assert dropped.sysid == 3 and dropped.data["followers"] == [2]
-    assert w.mission.plan.offsets[2] == w.cfg.offsets[2]  # the others keep their slots
+    assert w.mission.roster.offsets[2] == w.cfg.offsets[2]  # the others keep their slots
 
 
 def test_a_returned_follower_is_readmitted_on_operator_command_and_flies_to_its_slot(make_world):
@@ -220,17 +222,17 @@ def test_a_returned_follower_is_readmitted_on_operator_command_and_flies_to_its_
     w.run(w.net.now_s + 3.0)
     gone = w.net.peers.pop(("veh", 3))  # silent: dropped, its slot left empty
     w.run(w.net.now_s + 5.0)
-    assert w.mission.plan.followers == (2,)
+    assert w.mission.roster.followers == (2,)
     refused = w.request(lambda rid: ev.Readmit(3, request_id=rid))
-    assert refused is not None and not refused.ok and "link lost" in refused.text, refused
+    assert refused is not None and not refused.ok and "link lost" in reply_text(refused), refused
     in_it = w.request(lambda rid: ev.Readmit(2, request_id=rid))
-    assert in_it is not None and not in_it.ok and "vehicle 2 is in the formation" in in_it.text, in_it
+    assert in_it is not None and not in_it.ok and "vehicle 2 is in the formation" in reply_text(in_it), in_it
     w.net.peers[("veh", 3)] = gone  # it comes back (link restored)
     w.run(w.net.now_s + 3.0)
-    assert w.mission.plan.followers == (2,)  # never re-admitted by itself
+    assert w.mission.roster.followers == (2,)  # never re-admitted by itself
     reply = w.request(lambda rid: ev.Readmit(3, request_id=rid))
-    assert reply is not None and reply.ok and "vehicle 3 re-admitted" in reply.text, reply
-    assert w.mission.plan.followers == (2, 3) and w.mission.plan.offsets[3] == w.cfg.offsets[3]
+    assert reply is not None and reply.ok and "vehicle 3 re-admitted" in reply_text(reply), reply
+    assert w.mission.roster.followers == (2, 3) and w.mission.roster.offsets[3] == w.cfg.offsets[3]
     assert any(n.kind is NoticeKind.FOLLOWER_READMITTED and n.sysid == 3 for n in w.notices)
     w.run(w.net.now_s + 15.0)
     assert w.mission.result is None and w.mission.phase is Phase.FLY, w.log()[-5:]
@@ -256,6 +258,6 @@ def test_a_vehicle_that_lands_during_the_take_off_fails_it_at_once_with_what_it_
     w.run(t + 5.0)
     r = w.mission.result
     assert r is not None and not r.ok and r.failure.kind is FailureKind.FELL_OUT, w.log()[-4:]
-    assert r.reason.startswith("follower 2 landing in the take-off"), r.reason
-    assert 'vehicle 2 said "GCS Failsafe"' in r.reason, r.reason
+    assert result_text(r).startswith("follower 2 landing in the take-off"), result_text(r)
+    assert 'vehicle 2 said "GCS Failsafe"' in result_text(r), result_text(r)
     assert w.failed_at() - t < 2.0

@@ -8,6 +8,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.mission import Phase
+from formation.mission.text import result_text
 from tests.gcs.px4_peer import (
     MAIN_AUTO,
     MAIN_OFFBOARD,
@@ -90,8 +91,8 @@ def test_px4_refusing_offboard_is_not_taken_for_its_first_ack(make_world):
     w.run(150.0)
     r = w.mission.result
     assert r is not None and not r.ok, w.log()
-    assert "Switching to Offboard is currently not available" in r.reason, r.reason
-    assert "MAV_RESULT_TEMPORARILY_REJECTED" in r.reason, r.reason
+    assert "Switching to Offboard is currently not available" in result_text(r), result_text(r)
+    assert "MAV_RESULT_TEMPORARILY_REJECTED" in result_text(r), result_text(r)
     results = [res for _t, res, _n in w.peers[2].offboard_requests]
     assert results and set(results) == {mavlink2.MAV_RESULT_TEMPORARILY_REJECTED}, results
     assert w.peers[2].custom_mode != px4_custom_mode(MAIN_OFFBOARD)
@@ -107,8 +108,8 @@ def test_px4_follower_falling_out_of_offboard_holds_the_fleet_and_says_why(make_
     assert follower.left_offboard_at_s is not None
     r = w.mission.result
     assert r is not None and not r.ok
-    assert r.reason.startswith("follower 3 left OFFBOARD (now AUTO.RTL); the fleet holds"), r.reason
-    assert "Failsafe activated" in r.reason  # the vehicle's own STATUSTEXT is quoted
+    assert result_text(r).startswith("follower 3 left OFFBOARD (now AUTO.RTL); the fleet holds"), result_text(r)
+    assert "Failsafe activated" in result_text(r)  # the vehicle's own STATUSTEXT is quoted
     assert w.mission.phase is Phase.FAILED
     # The others hold: the PX4 leader in AUTO.LOITER, the ArduPilot follower in BRAKE; both got
     # a zero-velocity setpoint first.
@@ -134,6 +135,6 @@ def test_a_px4_that_answers_arm_late_is_heard_and_quoted(make_world):
     w.run(60.0)
     r = w.mission.result
     assert r is not None and not r.ok, w.log()
-    assert "vehicle 1 refused to arm: Arm auth: No response" in r.reason, r.reason
-    assert "TEMPORARILY_REJECTED" in r.reason and "no COMMAND_ACK" not in r.reason, r.reason
+    assert "vehicle 1 refused to arm: Arm auth: No response" in result_text(r), result_text(r)
+    assert "TEMPORARILY_REJECTED" in result_text(r) and "no COMMAND_ACK" not in result_text(r), result_text(r)
     assert not any(p.armed for p in w.peers.values())

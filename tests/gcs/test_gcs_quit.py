@@ -23,6 +23,7 @@ from pathlib import Path
 
 import pytest
 
+from formation.mission.text import result_text
 from gcs.bus.node import BusClient, BusConfig
 from gcs.bus.schema import CommandRequest
 from gcs.config import load_config
@@ -84,7 +85,7 @@ async def test_quit_and_leave_them_flying_keeps_the_vehicles_running_and_says_ho
     station, result, lines = await _fly_then_quit(tmp_path, QUIT_LEAVE)
     left = station.left_flying
     try:
-        assert result.ok and "left in the air" in result.reason, result
+        assert result.ok and "left in the air" in result_text(result), result
         assert sorted(left) == [1, 2, 3], lines
         assert all(alive(pid) for pid, _ in left.values()), left
         text = "\n".join(lines)
@@ -101,7 +102,7 @@ async def test_quit_and_leave_them_flying_keeps_the_vehicles_running_and_says_ho
 @pytest.mark.asyncio
 async def test_land_and_quit_waits_until_the_fleet_is_down(tmp_path):
     station, result, lines = await _fly_then_quit(tmp_path, QUIT_LAND)
-    assert result.ok and "the fleet landed first" in result.reason, (result, lines[-8:])
+    assert result.ok and "the fleet landed first" in result_text(result), (result, lines[-8:])
     assert station.left_flying == {}
     assert all(not station.fleet[s].heard or station.mission.obs[s].is_down for s in (1, 2, 3))
     assert station.spawned is not None and not station.spawned.alive()

@@ -11,6 +11,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.mission import events as ev
 from formation.mission.actions import ARM, LAND, takeoff
+from formation.mission.effects import InterruptCause
 from formation.shapes import Offset
 from gcs.cli import main
 from gcs.shell.journal import Journal, RunStart, decode_event, encode_event, read_requests, read_start, read_ticks
@@ -19,10 +20,11 @@ from mavsign.header import source_system
 
 EVENTS = [
     ev.Arm(request_id=3), ev.Takeoff(alt_m=4.5), ev.Takeoff(), ev.StartFormation(7),
-    ev.Hold(reason="op", exclude=(2, 3)), ev.Land(rtl=True, reason="x"),
+    ev.Hold(request_id=5), ev.Land(rtl=True),
     ev.SetOffsets({2: Offset(-3.0, 2.5), 3: Offset(-3.0, -2.5, 1.0)}, request_id=9),
-    ev.VehicleCommands((2,), (ARM, takeoff(3.0), LAND), "land", take_over=False, done_text="d", takeoff_alt_m=2.0),
-    ev.Readmit(3, request_id=4), ev.Interrupt("interrupted (SIGTERM)"), ev.VehicleExited(3, -9),
+    ev.VehicleCommands((2,), (ARM, takeoff(3.0), LAND), take_over=False, takeoff_alt_m=2.0),
+    ev.Readmit(3, request_id=4), ev.Interrupt(InterruptCause.SIGNAL, "SIGTERM"), ev.Interrupt(),
+    ev.VehicleExited(3, -9),
 ]
 
 

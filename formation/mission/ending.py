@@ -1,0 +1,105 @@
+"""The ending phases: hold, land, failed, done.
+
+- hold: every flying vehicle of the formation that can be reached stops (BRAKE / AUTO.LOITER); a
+  held formation flight can be resumed where it was; the automatic mission lands after
+  ``hold_timeout_s`` with no word;
+- land: LAND (or RTL) on every armed vehicle of the formation, sent again until it is down; then
+  done (or, in the operator's mission, ready again);
+- failed: every airborne vehicle that can be reached holds (zero-velocity setpoints at once when
+  the formation was flying, then BRAKE / AUTO.LOITER); the automatic mission ends once the holds
+  are acknowledged (or after ``HOLD_WAIT_S``);
+- done: the result.
+"""
+
+from __future__ import annotations
+
+from formation.mission import actions as act
+from formation.mission.commands import Retry
+from formation.mission.context import Ctx, Entry, Go, LandOrder, MissionResult, Unit
+from formation.mission.control import stop_setpoints
+from formation.mission.effects import Failure, FailureKind, LandCause, Notice, NoticeKind, Severity
+from formation.mission.phases import ACTIVE_CONTROL, Phase, Trigger
+
+HOLD_WAIT_S = 5.0  # after a failure, how long to wait for the holds' acknowledgements
+
+
+class Hold(Unit):
+    def __init__(self, m: Ctx, entry: Entry, now_s: float) -> None:
+        self.order = entry.hold
+        self.paused = entry.pause  # the formation flight to resume (start_formation), if any
+        m.flight.velocity_mode_at_s = {}
+        m.commands.set_phase({s: (act.HOLD,) for s in m.flying_reachable(self.order.exclude)}, m.obs, now_s)
+        lands = m.target(Trigger.HOLD_TIMEOUT) is Phase.LAND
+        m.notice(NoticeKind.HOLD, cause=self.order.cause, **self.order.data,
+                 timeout_s=m.plan.hold_timeout_s if lands else None)
+
+    def tick(self, m: Ctx, now_s: float) -> Go | None:
+        if m.elapsed_s(now_s) <= m.plan.hold_timeout_s:
+            return None
+        self.paused = None  # held too long to resume: a start is a new formation
+        timeout_s = m.plan.hold_timeout_s
+        rtl = m.plan.end_action == "rtl"
+        cause = Failure(FailureKind.HOLD_TIMEOUT, data={"timeout_s": timeout_s})
+        announce = Notice(NoticeKind.LANDING, Severity.WARNING, None,
+                          {"rtl": rtl, "cause": LandCause.HOLD_TIMEOUT, "timeout_s": timeout_s})
+        return Go(Trigger.HOLD_TIMEOUT, Entry(land=LandOrder(rtl, cause), announce=announce))
+
+
+class Land(Unit):
+    retry = Retry.UNTIL_DOWN
+
+    def __init__(self, m: Ctx, entry: Entry, now_s: float) -> None:
+        self.order = entry.land
+        m.flight.velocity_mode_at_s = {}
+        action = act.RTL if self.order.rtl else act.LAND
+        # Every armed vehicle, on the ground too: one that was told to take off may still be on the
+        # ground (a land asked for a moment after NAV_TAKEOFF), and would climb and hover after it
+        # (seen in CI: two vehicles at 5 m for the whole land timeout). LAND on the ground lands at once.
+        m.commands.set_phase({s: (action,) for s in m.roster.sysids
+                              if m.obs[s].autopilot_error is None and m.obs[s].heard and m.obs[s].armed},
+                             m.obs, now_s)
+
+    def tick(self, m: Ctx, now_s: float) -> Go | None:
+        # Down, and every armed vehicle's LAND/RTL taken (an armed one on the ground may be taking off).
+        if m.all_down() and all(c.done or not m.obs[c.sysid].armed for c in m.commands.phase.values()):
+            if m.target(Trigger.ALL_DOWN) is Phase.READY:
+                m.notice(NoticeKind.ALL_DOWN, n=len(m.roster.sysids))
+            return Go(Trigger.ALL_DOWN, Entry(land=self.order))
+        if m.elapsed_s(now_s) > m.plan.land_timeout_s:
+            airborne = [s for s in m.roster.sysids if not m.obs[s].is_down]
+            stays = m.target(Trigger.LAND_TIMEOUT) is Phase.FAILED  # the operator's: held, not over
+            return Go(Trigger.LAND_TIMEOUT, Entry(failure=Failure(FailureKind.LAND_TIMEOUT, data={
+                "airborne": airborne, "timeout_s": m.plan.land_timeout_s if stays else None})))
+        return None
+
+
+class Failed(Unit):
+    ticks = False
+
+    def __init__(self, m: Ctx, entry: Entry, now_s: float) -> None:
+        failure = entry.failure
+        assert failure is not None
+        holders = m.flying_reachable(failure.uncommanded, need_down_check=False)
+        m.emit(Notice(NoticeKind.FAILED, Severity.ERROR, failure.sysid, {"holding": holders}, failure=failure))
+        m.result = MissionResult(False, failure, m.interrupted)
+        m.commands.set_phase({s: (act.HOLD,) for s in holders}, m.obs, now_s)
+        if entry.previous in ACTIVE_CONTROL:
+            # Stop at once (the hold modes follow when acknowledged): zero velocity and yaw rate.
+            m.emit(*stop_setpoints(s for s in holders if m.obs[s].in_velocity_control))
+        m.flight.velocity_mode_at_s = {}
+        self.hold_until_s = now_s + HOLD_WAIT_S
+
+
+class Done(Unit):
+    ticks = False
+
+    def __init__(self, m: Ctx, entry: Entry, now_s: float) -> None:
+        m.commands.set_phase({}, m.obs, now_s)
+        if entry.failure is not None:  # a land timeout, an interrupt before anything flew
+            m.result = MissionResult(False, entry.failure, m.interrupted)
+        elif m.result is None:
+            cause = entry.land.cause
+            m.result = MissionResult(cause is None, cause, m.interrupted, landed=len(m.roster.sysids))
+        r = m.result
+        m.emit(Notice(NoticeKind.FINISHED, Severity.INFO if r.ok else Severity.WARNING, None,
+                      {"ok": r.ok, "landed": r.landed}, failure=r.failure))

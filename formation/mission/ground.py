@@ -1,0 +1,197 @@
+"""The ground phases: connect, preflight (and reacquiring a fleet already flying), ready, arm,
+armed, take-off, airborne. Each is a ``context.Unit``: made on entering its phase, dropped on
+leaving it, its data its own.
+
+- connect: every configured vehicle heard, with an autopilot the shell can speak;
+- preflight: every vehicle ready to arm (``observation.NotReady``) and the formation frame
+  known; then the frame is frozen (``LockFrame``). A fleet found already flying (the ground station
+  restarted) is taken over as it is: nothing is armed, taken off or moved;
+- arm: take-off mode and ARM, per vehicle (a ``commands.Chain`` each);
+- takeoff: take off to each vehicle's altitude after its stagger delay; a vehicle is up when it
+  says IN_AIR (ArduPilot ends its take-off at the altitude) or, without a landed state, at 95 % of
+  the altitude. No setpoint goes to anybody before everyone is up: on ArduPilot a setpoint during
+  the take-off abandons it;
+- ready / armed / airborne: the operator's mission waits there for a request.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+from formation.mission import actions as act
+from formation.mission.commands import Retry
+from formation.mission.context import Ctx, Entry, Go, HoldOrder, LandOrder, Unit, failed
+from formation.mission.effects import (
+    Failure,
+    FailureKind,
+    FellOut,
+    HoldCause,
+    LandCause,
+    LockFrame,
+    Notice,
+    NoticeKind,
+    Severity,
+)
+from formation.mission.observation import LandedState, NotReady, VehicleObs
+from formation.mission.phases import Phase, Trigger
+from formation.mission.supervision import fell_out_failure
+
+UP_FRACTION = 0.95  # take-off done at this fraction of the altitude when there is no landed state
+WAITING_EVERY_S = 1.0  # preflight says what it waits for at most this often
+
+
+def is_up(v: VehicleObs, alt_m: float) -> bool:
+    """Take-off complete: IN_AIR (ArduPilot ends TAKEOFF at the altitude), else by altitude."""
+    alt = v.relative_alt_m
+    if v.landed_state is not None and v.landed_state is not LandedState.UNDEFINED:
+        return v.landed_state is LandedState.IN_AIR and alt is not None and alt > 0.5 * alt_m
+    return alt is not None and alt >= UP_FRACTION * alt_m
+
+
+def preflight_problems(m: Ctx) -> dict[int, tuple[NotReady, ...]]:
+    """Vehicles that are not ready, with why; empty when all are."""
+    out = {s: m.obs[s].not_ready if m.obs[s].heard else (NotReady.NOT_HEARD,) for s in m.roster.sysids}
+    if not m.obs.frame_known:
+        out[m.roster.leader] = (*out[m.roster.leader], NotReady.NO_FRAME)
+    return {s: why for s, why in out.items() if why}
+
+
+class Connect(Unit):
+    def __init__(self, m: Ctx, entry: Entry, now_s: float) -> None:
+        pass
+
+    def tick(self, m: Ctx, now_s: float) -> Go | None:
+        missing = [s for s in m.roster.sysids if not m.obs[s].heard]
+        unsupported = [v for v in m.obs if v.heard and v.autopilot_error is not None]
+        if unsupported:
+            v = unsupported[0]
+            return failed(Failure(FailureKind.UNSUPPORTED_AUTOPILOT, v.sysid, {"error": v.autopilot_error}))
+        if not missing:
+            m.notice(NoticeKind.ALL_HEARD, n=len(m.roster.sysids))
+            return Go(Trigger.ALL_HEARD)
+        if m.elapsed_s(now_s) > m.plan.connect_timeout_s:
+            return failed(Failure(FailureKind.NOT_HEARD, data={"missing": missing,
+                                                               "timeout_s": m.plan.connect_timeout_s}))
+        return None
+
+
+class Preflight(Unit):
+    def __init__(self, m: Ctx, entry: Entry, now_s: float) -> None:
+        self.waiting_for: dict[int, tuple[NotReady, ...]] = {}  # what was said last
+        self.said_s = -math.inf
+
+    def tick(self, m: Ctx, now_s: float) -> Go | None:
+        problems = preflight_problems(m)
+        airborne = [s for s in m.roster.sysids if m.obs[s].heard and not m.obs[s].is_down]
+        if airborne and all(m.obs[s].heard for s in m.roster.sysids) and m.obs.frame_known:
+            return _reacquire(m, airborne)
+        if not problems:
+            m.emit(LockFrame())
+            m.notice(NoticeKind.PREFLIGHT_PASSED, waiting=m.target(Trigger.PREFLIGHT_PASSED) is Phase.READY)
+            return Go(Trigger.PREFLIGHT_PASSED)
+        if m.started_s is not None and now_s - m.started_s > m.plan.preflight_timeout_s:
+            return failed(Failure(FailureKind.PREFLIGHT_TIMEOUT, data={"problems": problems,
+                                                                       "timeout_s": m.plan.preflight_timeout_s}))
+        if problems != self.waiting_for and now_s - self.said_s >= WAITING_EVERY_S:
+            # Say what the fleet is waiting for when it changes (a cold start takes ~40 s); at most
+            # once a second, so vehicles a tick apart do not print the same line twice.
+            m.notice(NoticeKind.WAITING, problems=problems)
+            self.waiting_for, self.said_s = problems, now_s
+        return None
+
+
+def _reacquire(m: Ctx, airborne: list[int]) -> Go:
+    """A fleet already in the air (the ground station restarted): the plan says what then (hold,
+    land, or fly the formation when every vehicle is up); the operator's mission waits airborne."""
+    m.emit(LockFrame())
+    trigger = {"land": Trigger.FOUND_AIRBORNE_LAND, "hold": Trigger.FOUND_AIRBORNE}.get(m.plan.reacquire) or (
+        Trigger.FOUND_AIRBORNE_FLY if len(airborne) == len(m.roster.sysids) else Trigger.FOUND_AIRBORNE)
+    then = m.target(trigger)
+    m.notice(NoticeKind.REACQUIRED, severity=Severity.WARNING, airborne=airborne, then=then)
+    land = LandOrder(False, Failure(FailureKind.OPERATOR_LAND, data={"rtl": False, "cause": LandCause.REACQUIRED}))
+    announce = Notice(NoticeKind.LANDING, Severity.INFO, None, {"rtl": False, "cause": LandCause.REACQUIRED})
+    return Go(trigger, Entry(hold=HoldOrder(HoldCause.REACQUIRED), land=land,
+                             announce=announce if then is Phase.LAND else None))
+
+
+class Waiting(Unit):
+    """Ready, armed or airborne: the operator's mission waits for a request; no command pending."""
+
+    def __init__(self, m: Ctx, entry: Entry, now_s: float) -> None:
+        m.commands.set_phase({}, m.obs, now_s)
+
+
+class Ready(Waiting):
+    def __init__(self, m: Ctx, entry: Entry, now_s: float) -> None:
+        super().__init__(m, entry, now_s)
+        m.result = None
+
+
+class Armed(Waiting):
+    def tick(self, m: Ctx, now_s: float) -> Go | None:
+        disarmed = [s for s in m.roster.sysids if not m.obs[s].armed]
+        if disarmed:
+            m.notice(NoticeKind.DISARMED_ON_GROUND, sysids=disarmed)
+            return Go(Trigger.DISARMED)
+        return None
+
+
+class Arm(Unit):
+    retry = Retry.STARTING_UP
+
+    def __init__(self, m: Ctx, entry: Entry, now_s: float) -> None:
+        self.then_takeoff = entry.then_takeoff  # the operator asked to take off: go on once armed
+        self.takeoff_alt_m = entry.takeoff_alt_m
+        m.result = None
+        m.commands.set_phase({s: act.ARM_STEPS for s in m.roster.sysids}, m.obs, now_s)
+
+    def tick(self, m: Ctx, now_s: float) -> Go | None:
+        if m.commands.all_done() and all(m.obs[s].armed for s in m.roster.sysids):
+            m.notice(NoticeKind.ALL_ARMED, n=len(m.roster.sysids))
+            return Go(Trigger.ARMED_FOR_TAKEOFF if self.then_takeoff else Trigger.ARMED,
+                      Entry(takeoff_alt_m=self.takeoff_alt_m))
+        if m.elapsed_s(now_s) > m.plan.takeoff_timeout_s:
+            return failed(Failure(FailureKind.ARM_TIMEOUT, data={"timeout_s": m.plan.takeoff_timeout_s,
+                                                                 "refusals": m.commands.refusals()}))
+        return None
+
+
+class Takeoff(Unit):
+    retry = Retry.STARTING_UP
+
+    def __init__(self, m: Ctx, entry: Entry, now_s: float) -> None:
+        self.alt_m: Mapping[int, float] = dict(entry.takeoff_alt_m or m.plan.takeoff_alt_m)
+        self.up: set[int] = set()
+        self.left_ground: set[int] = set()  # seen taking off
+        # Armed, in the take-off mode (ARM_STEPS). ARM again right before NAV_TAKEOFF (accepted at
+        # once when still armed): with a long stagger a vehicle may have auto-disarmed meanwhile
+        # (DISARM_DELAY, 10 s on ArduCopter), and its take-off would be refused.
+        sysids = m.roster.sysids
+        m.commands.set_phase({s: (act.ARM, act.takeoff(self.alt_m[s])) for s in sysids}, m.obs, now_s,
+                             {s: now_s + m.plan.takeoff_delay_s.get(s, 0.0) for s in sysids})
+
+    def tick(self, m: Ctx, now_s: float) -> Go | None:
+        for s in m.roster.sysids:
+            chain = m.commands.phase.get(s)
+            v = m.obs[s]
+            if chain is None or not chain.done:
+                continue
+            if v.armed and v.landed_state in (LandedState.TAKEOFF, LandedState.IN_AIR):
+                self.left_ground.add(s)
+            elif s in self.left_ground and (not v.armed or v.landed_state is LandedState.LANDING):
+                # Up and then down again (a failsafe, a pilot, a force-disarm): say so now, not
+                # after the take-off timeout.
+                how = FellOut.DISARMED if not v.armed else FellOut.LANDING
+                return failed(fell_out_failure(m.roster, s, how, m.obs, in_takeoff=True))
+            if s not in self.up and is_up(v, self.alt_m[s]):
+                self.up.add(s)
+                m.notice(NoticeKind.VEHICLE_UP, s, alt_m=v.relative_alt_m)
+        if len(self.up) == len(m.roster.sysids):
+            m.notice(NoticeKind.ALL_UP, waiting=m.target(Trigger.ALL_UP) is Phase.AIRBORNE)
+            return Go(Trigger.ALL_UP)
+        if m.elapsed_s(now_s) > m.plan.takeoff_timeout_s:
+            down = sorted(set(m.roster.sysids) - self.up)
+            return failed(Failure(FailureKind.TAKEOFF_TIMEOUT, data={"down": down, "refusals": m.commands.refusals(),
+                                                                     "timeout_s": m.plan.takeoff_timeout_s}))
+        return None
