@@ -342,7 +342,8 @@ class StationBridge:
         if not reply.ok:
             # The mission refused it (nothing sent), or what it sent failed.
             tried = reply.kind in (Answer.COMMAND_FAILED, Answer.MISSION_FAILED)
-            return CommandReply.failure(request, reply_text(reply), kind=ReplyKind.FAILED if tried else ReplyKind.REFUSED)
+            kind = ReplyKind.FAILED if tried else ReplyKind.REFUSED
+            return CommandReply.failure(request, reply_text(reply), kind=kind)
         return CommandReply(ok=True, verb=request.verb, sysid=request.sysid, message=self._message(request, reply))
 
     async def _ask(self, make: Callable[[int], mev.Request], verb: str) -> Reply:
