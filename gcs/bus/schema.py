@@ -12,8 +12,8 @@ Key space (``<fleet>`` defaults to ``default``; ``<sysid>`` is the MAVLink syste
 Every payload is one UTF-8 JSON object with ``"v": 1``. Units are in the field names; the
 position, velocity and attitude are in the formation frame (NED metres about the leader's
 home, yaw from north, clockwise positive). A non-finite number is sent as ``null`` and
-decodes as NaN (unknown). Decoding validates types and required fields and
-raises ``SchemaError`` (a ``ValueError``) naming the offending field; it never returns a
+decodes as NaN (unknown). Decoding (``gcs.bus.payload``) validates types and required fields
+and raises ``SchemaError`` (a ``ValueError``) naming the offending field; it never returns a
 half-decoded object. Unknown fields are ignored (forward compatible within a version); a
 different ``v`` is an error.
 
@@ -33,14 +33,14 @@ their string values; the flight mode is the autopilot's own name for it (an open
 from __future__ import annotations
 
 import enum
-import json
 import math
-import types
-import typing
-from dataclasses import MISSING, asdict, dataclass, field, fields, is_dataclass
-from typing import Any, ClassVar, Self, Union, get_args, get_origin, get_type_hints
+from dataclasses import dataclass, field
+from typing import ClassVar
 
-SCHEMA_VERSION = 1
+from gcs.bus.payload import SCHEMA_VERSION as SCHEMA_VERSION
+from gcs.bus.payload import Payload, coerce_enum
+from gcs.bus.payload import SchemaError as SchemaError
+
 ROOT = "skein"
 DEFAULT_FLEET = "default"
 
@@ -111,10 +111,6 @@ class ReplyKind(enum.StrEnum):
     NO_STATION = "no_station"  # (client) nobody serves the key
     NOT_SERVED = "not_served"  # (client) a station is there but serves this bus identity no commands
     BUS_ERROR = "bus_error"  # (client) the query itself failed, or the reply did not decode
-
-
-class SchemaError(ValueError):
-    """A payload that is not valid JSON or does not match the schema."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -194,197 +190,7 @@ def parse_key(key: str) -> tuple[str, str, int | None]:
 
 
 # ---------------------------------------------------------------------------------------------
-# generic validating codec for the dataclasses below
-
-
-def _type_name(tp: Any) -> str:
-    return getattr(tp, "__name__", str(tp))
-
-
-def _decode_value(tp: Any, value: Any, where: str) -> Any:
-    origin = get_origin(tp)
-    if origin in (Union, types.UnionType):
-        args = get_args(tp)
-        if value is None:
-            if type(None) in args:
-                return None
-            raise SchemaError(f"{where}: must not be null")
-        (inner,) = [a for a in args if a is not type(None)]
-        return _decode_value(inner, value, where)
-    if tp is Any:
-        return value
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise SchemaError(f"{where}: expected a boolean, got {value!r}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise SchemaError(f"{where}: expected an integer, got {value!r}")
-        return value
-    if tp is float:
-        if value is None:  # the encoder writes non-finite numbers as null: "unknown"
-            return math.nan
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise SchemaError(f"{where}: expected a number, got {value!r}")
-        return float(value)
-    if isinstance(tp, type) and issubclass(tp, enum.StrEnum):
-        if not isinstance(value, str):
-            raise SchemaError(f"{where}: expected a string, got {value!r}")
-        try:
-            return tp(value)
-        except ValueError:
-            raise SchemaError(f"{where}: {value!r} is not one of {', '.join(tp)}") from None
-    if tp is str:
-        if not isinstance(value, str):
-            raise SchemaError(f"{where}: expected a string, got {value!r}")
-        return value
-    if origin in (list, tuple):
-        if not isinstance(value, (list, tuple)):
-            raise SchemaError(f"{where}: expected a list, got {value!r}")
-        args = get_args(tp)
-        if origin is tuple and not (len(args) == 2 and args[1] is Ellipsis):
-            if len(value) != len(args):
-                raise SchemaError(f"{where}: expected {len(args)} items, got {len(value)}")
-            return tuple(_decode_value(a, v, f"{where}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=True)))
-        item = args[0]
-        out = [_decode_value(item, v, f"{where}[{i}]") for i, v in enumerate(value)]
-        return tuple(out) if origin is tuple else out
-    if origin is dict:
-        if not isinstance(value, dict):
-            raise SchemaError(f"{where}: expected an object, got {value!r}")
-        _, vt = get_args(tp)
-        return {str(k): _decode_value(vt, v, f"{where}.{k}") for k, v in value.items()}
-    if isinstance(tp, type) and is_dataclass(tp):
-        return _decode_dataclass(tp, value, where)
-    raise SchemaError(f"{where}: unsupported type {_type_name(tp)}")  # pragma: no cover
-
-
-_HINTS: dict[type, dict[str, Any]] = {}
-
-
-def _decode_dataclass(cls: type, data: Any, where: str) -> Any:
-    if not isinstance(data, dict):
-        raise SchemaError(f"{where}: expected an object, got {type(data).__name__}")
-    hints = _HINTS.get(cls)
-    if hints is None:
-        hints = _HINTS[cls] = get_type_hints(cls)
-    kwargs: dict[str, Any] = {}
-    for f in fields(cls):
-        if not f.init:
-            continue
-        if f.name not in data:
-            has_default = f.default is not MISSING or f.default_factory is not MISSING
-            if has_default:
-                continue
-            raise SchemaError(f"{where}: missing field {f.name!r}")
-        kwargs[f.name] = _decode_value(hints[f.name], data[f.name], f"{where}.{f.name}")
-    try:
-        obj = cls(**kwargs)
-    except (TypeError, ValueError) as exc:
-        raise SchemaError(f"{where}: {exc}") from exc
-    return obj
-
-
-
-MAX_PAYLOAD_BYTES = 1 << 16  # no payload of ours is anywhere near this; a bigger one is refused unread
-
-
-def _no_constant(name: str) -> Any:
-    raise ValueError(f"{name} is not a JSON number")
-
-
-def _loads(payload: bytes | str, what: str) -> dict[str, Any]:
-    if len(payload) > MAX_PAYLOAD_BYTES:
-        raise SchemaError(f"{what}: payload of {len(payload)} bytes (at most {MAX_PAYLOAD_BYTES})")
-    try:
-        text = payload.decode("utf-8") if isinstance(payload, (bytes, bytearray, memoryview)) else payload
-        data = json.loads(text, parse_constant=_no_constant)  # NaN / Infinity are not JSON
-    except (UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError is a ValueError
-        raise SchemaError(f"{what}: not valid JSON ({exc})") from exc
-    except RecursionError:
-        raise SchemaError(f"{what}: JSON nested too deep") from None
-    if not isinstance(data, dict):
-        raise SchemaError(f"{what}: expected a JSON object, got {type(data).__name__}")
-    if "v" not in data:
-        raise SchemaError(f"{what}: missing schema version field 'v'")
-    if data["v"] != SCHEMA_VERSION:
-        raise SchemaError(f"{what}: unsupported schema version {data['v']!r} (this build speaks {SCHEMA_VERSION})")
-    return data
-
-
-def _finite(obj: Any) -> Any:
-    """Strict JSON: NaN and infinities become null (decoded back as NaN: "unknown")."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    return obj
-
-
-_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
-
-
-def _json_value(obj: Any) -> Any:
-    """``_finite(asdict(obj))`` in one pass without copies (what ``to_json`` serialises): a
-    dataclass becomes a dict of its fields, tuples lists, NaN and infinities null. At 100
-    vehicles and 10 Hz, ``asdict``'s deep copies were most of the bus publisher's CPU."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if obj is None or isinstance(obj, (str, int)):
-        return obj
-    cls = type(obj)
-    names = _FIELD_NAMES.get(cls)
-    if names is None and is_dataclass(obj) and not isinstance(obj, type):
-        names = _FIELD_NAMES[cls] = tuple(f.name for f in fields(obj))
-    if names is not None:
-        return {n: _json_value(getattr(obj, n)) for n in names}
-    if isinstance(obj, dict):
-        return {k: _json_value(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_value(v) for v in obj]
-    return obj
-
-
-class _Payload:
-    """Mixin: ``to_json()`` / ``from_json()`` / ``to_dict()`` / ``from_dict()`` with ``"v": 1``."""
-
-    WHAT: ClassVar[str] = "payload"
-
-    def to_dict(self) -> dict[str, Any]:
-        d = asdict(typing.cast(Any, self))
-        return {"v": SCHEMA_VERSION, **d}
-
-    def to_json(self) -> str:
-        return json.dumps({"v": SCHEMA_VERSION, **_json_value(self)}, separators=(",", ":"), allow_nan=False)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> Self:
-        if not isinstance(data, dict):
-            raise SchemaError(f"{cls.WHAT}: expected an object")
-        if data.get("v") != SCHEMA_VERSION:
-            raise SchemaError(f"{cls.WHAT}: unsupported or missing schema version {data.get('v')!r}")
-        return typing.cast(Self, _decode_dataclass(cls, data, cls.WHAT))
-
-    @classmethod
-    def from_json(cls, payload: bytes | str) -> Self:
-        return typing.cast(Self, _decode_dataclass(cls, _loads(payload, cls.WHAT), cls.WHAT))
-
-
-# ---------------------------------------------------------------------------------------------
 # payloads
-
-
-_E = typing.TypeVar("_E", bound=enum.StrEnum)
-
-
-def _coerce(obj: object, name: str, kind: type[_E]) -> None:
-    """A frozen payload's enum field given as its string value (as code and tests may write it):
-    stored as the member (an unknown value is a ValueError)."""
-    value = getattr(obj, name)
-    if not isinstance(value, kind):
-        object.__setattr__(obj, name, kind(value))
 
 
 @dataclass(frozen=True)
@@ -402,7 +208,7 @@ class LinkInfo:
 
 
 @dataclass(frozen=True)
-class VehicleState(_Payload):
+class VehicleState(Payload):
     """``skein/<fleet>/vehicle/<sysid>/state``: one vehicle, 10 Hz."""
 
     WHAT: ClassVar[str] = "VehicleState"
@@ -438,8 +244,8 @@ class VehicleState(_Payload):
     def __post_init__(self) -> None:
         if not 1 <= self.sysid <= 255:
             raise ValueError(f"sysid {self.sysid} out of range 1..255")
-        _coerce(self, "autopilot", Autopilot)
-        _coerce(self, "landed_state", LandedState)
+        coerce_enum(self, "autopilot", Autopilot)
+        coerce_enum(self, "landed_state", LandedState)
 
     @property
     def alt_m(self) -> float:
@@ -472,7 +278,7 @@ class FollowerStatus:
 
 
 @dataclass(frozen=True)
-class FormationStatus(_Payload):
+class FormationStatus(Payload):
     """``skein/<fleet>/formation/status``: the mission and the formation law, 10 Hz."""
 
     WHAT: ClassVar[str] = "FormationStatus"
@@ -489,11 +295,11 @@ class FormationStatus(_Payload):
     rms_settled_m: float | None = None  # fleet RMS from formation start + settle_s (metrics.json); None before
 
     def __post_init__(self) -> None:
-        _coerce(self, "phase", MissionPhase)
+        coerce_enum(self, "phase", MissionPhase)
 
 
 @dataclass(frozen=True)
-class Event(_Payload):
+class Event(Payload):
     """``skein/<fleet>/events``: STATUSTEXT, command results, warnings, as they happen."""
 
     WHAT: ClassVar[str] = "Event"
@@ -505,7 +311,7 @@ class Event(_Payload):
     sysid: int | None = None  # None: ground station / fleet-wide
 
     def __post_init__(self) -> None:
-        _coerce(self, "kind", EventKind)
+        coerce_enum(self, "kind", EventKind)
         if not 0 <= self.severity <= 7:
             raise ValueError(f"severity {self.severity} out of range 0..7")
 
@@ -516,7 +322,7 @@ MAX_TEXT = 64
 
 
 @dataclass(frozen=True)
-class CommandRequest(_Payload):
+class CommandRequest(Payload):
     """Query payload on ``skein/<fleet>/cmd/<verb>``. ``sysid`` None means fleet-wide."""
 
     WHAT: ClassVar[str] = "CommandRequest"
@@ -569,7 +375,7 @@ class CommandRequest(_Payload):
 
 
 @dataclass(frozen=True)
-class CommandReply(_Payload):
+class CommandReply(Payload):
     """Reply to a CommandRequest: ``ok`` with a message, or ``ok`` false with an ``error``; ``kind``
     says which failure (``ReplyKind.OK`` exactly when ``ok``; a failure without a kind is FAILED)."""
 
@@ -583,7 +389,7 @@ class CommandReply(_Payload):
     kind: ReplyKind = ReplyKind.OK
 
     def __post_init__(self) -> None:
-        _coerce(self, "kind", ReplyKind)
+        coerce_enum(self, "kind", ReplyKind)
         if self.ok != (self.kind is ReplyKind.OK):
             if self.ok:
                 raise ValueError(f"an ok reply of kind {self.kind}")

@@ -192,7 +192,7 @@ def test_hostile_command_payloads_get_a_clear_error_never_a_traceback():
 def test_to_json_is_the_finite_asdict_it_always_was():
     """``to_json`` serialises in one pass (no ``asdict`` copies): byte for byte what
     ``_finite(to_dict())`` gives, NaN and infinities as null, tuples as lists, nested payloads."""
-    from gcs.bus.schema import _finite
+    from gcs.bus.payload import _finite
 
     nan, inf = float("nan"), float("inf")
     payloads = [
