@@ -42,8 +42,8 @@ from formation.metrics import FollowerMetrics, follower_metrics
 from formation.mission import AUTOMATIC, Mission, MissionPlan, Phase
 from formation.mission.actions import Action, ActionKind
 from formation.mission.effects import Command, Effect, Notice, Setpoint, SetpointFrame, TimedNotice
-from formation.mission.events import CommandResult, Tick
-from formation.mission.observation import FleetObs, LandedState, NotReady, Pose, VehicleObs
+from formation.mission.events import RETRYABLE_RESULTS, CommandResult, Tick
+from formation.mission.observation import STATUS_TEXT_RECENT_S, FleetObs, LandedState, NotReady, Pose, VehicleObs
 from formation.mission.plan import MissionSection
 from formation.mission.text import describe, result_text
 from formation.report import ErrorSeries, FlightReport, Track, report_events
@@ -62,7 +62,6 @@ __all__ = ["FollowerSeries", "InProcessLink", "OfflineError", "OfflineResult", "
 
 TYPE_MASK_VEL_YAW_RATE = 1479  # velocity + yaw rate, as the gcs sends (ignore pos, accel, yaw)
 FRAME = mavlink2.MAV_FRAME_LOCAL_NED
-STATUS_TEXT_RECENT_S = 5.0
 
 Progress = Callable[[float, float], None]
 
@@ -382,7 +381,7 @@ class InProcessLink:
         self.results.append(CommandResult(
             cmd.cmd_id, cmd.sysid, a, accepted, name, "" if accepted else detail, result,
             said=None if accepted else said,
-            retryable=result in (mavlink2.MAV_RESULT_FAILED, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED)))
+            retryable=result in RETRYABLE_RESULTS))
 
     def _said(self, sysid: int, v: Vehicle) -> str | None:
         """What the vehicle just said (its reason for a refusal), kept for the observations too."""

@@ -20,6 +20,10 @@ from formation.mission.effects import InterruptCause
 from formation.mission.observation import FleetObs
 from formation.shapes import Offset
 
+RETRYABLE_RESULTS = frozenset({1, 4})
+"""MAV_RESULT codes (TEMPORARILY_REJECTED, FAILED) of a refusal that may pass later, an autopilot
+still starting up: ``CommandResult.retryable``, as both shells set it."""
+
 
 @dataclass(frozen=True)
 class Tick:
@@ -42,7 +46,7 @@ class CommandResult:
     detail: str = ""
     result: int | None = None  # MAV_RESULT, None when never acknowledged
     said: str | None = None  # the vehicle's own reason (its STATUSTEXT with the refusal)
-    retryable: bool = False  # a refusal that may pass later (FAILED / TEMPORARILY_REJECTED: still starting up)
+    retryable: bool = False  # a refusal that may pass later (result in RETRYABLE_RESULTS)
 
 
 @dataclass(frozen=True)

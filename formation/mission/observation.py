@@ -14,6 +14,10 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import NamedTuple
 
+STATUS_TEXT_RECENT_S = 5.0
+"""A vehicle's STATUSTEXT this recent (s) is its ``VehicleObs.recent_status_text``: quoted when it
+refuses a command or leaves its mode (both shells)."""
+
 
 class LandedState(enum.IntEnum):
     """MAV_LANDED_STATE numbers (EXTENDED_SYS_STATE.landed_state)."""
@@ -82,7 +86,7 @@ class VehicleObs(NamedTuple):
     not_ready: tuple[NotReady, ...] = ()
     last_heartbeat_s: float = -math.inf  # receipt time
     position_rx_s: float = -math.inf  # receipt time of the latest position
-    recent_status_text: str | None = None  # the latest STATUSTEXT of the last few seconds
+    recent_status_text: str | None = None  # the latest STATUSTEXT of the last STATUS_TEXT_RECENT_S
     latency_s: float | None = None  # measured round trip of its link: telemetry age + setpoint delay
 
     @property

@@ -25,7 +25,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.mission import events as ev
 from formation.mission.effects import Command, Effect, LockFrame, Notice, Reply, Setpoint, TimedNotice
-from formation.mission.events import CommandResult, Tick
+from formation.mission.events import RETRYABLE_RESULTS, CommandResult, Tick
 from formation.mission.machine import Mission
 from gcs.mavlink.actions import UnknownModeError, command_spec, confirmed_by_telemetry, setpoint_message
 from gcs.mavlink.codec import Message
@@ -38,7 +38,6 @@ logger = logging.getLogger(__name__)
 
 ToVehicle = tuple[int, Message]
 """A setpoint for one vehicle: (sysid, message)."""
-RETRYABLE_RESULTS = frozenset({mavlink2.MAV_RESULT_FAILED, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED})
 CONFIRM_WAIT_S = 1.5  # an unacknowledged command waits this long for a HEARTBEAT showing it done
 MAX_REASONS = 3  # at most this many of a refusal's texts are quoted
 MODE_CONFIRM_WAIT_S = 2.5  # a provisional mode ACK (PX4) waits this long for the HEARTBEAT or the real ACK

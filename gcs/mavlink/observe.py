@@ -8,12 +8,11 @@ from __future__ import annotations
 
 import math
 
-from formation.mission.observation import FleetObs, LandedState, Pose, VehicleObs
+from formation.mission.observation import STATUS_TEXT_RECENT_S, FleetObs, LandedState, Pose, VehicleObs
 from gcs.mavlink.adapters import is_armed
 from gcs.mavlink.fleet import MAX_EXTRAPOLATION_S, Fleet, VehicleProxy
 from gcs.mavlink.frames import MM_PER_M
 
-STATUS_TEXT_RECENT_S = 5.0  # a STATUSTEXT this recent is quoted when a vehicle leaves its mode
 _LANDED = {int(s): s for s in LandedState}
 
 

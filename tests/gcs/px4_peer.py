@@ -11,7 +11,7 @@ from mavsign.px4mode import custom_mode as px4_custom_mode
 from mavsign.px4mode import main_sub
 from tests.support.scripted_peer import REF_ALT_M, ScriptedVehicle
 
-# The gcs's PX4 mode table (checked against the reference by tests/test_mode_tables.py), not a copy.
+# The gcs's PX4 mode table (checked against the reference by tests/test_wire_facts.py), not a copy.
 MAIN_POSCTL, MAIN_AUTO, MAIN_OFFBOARD = Px4MainMode.POSCTL, Px4MainMode.AUTO, Px4MainMode.OFFBOARD
 SUB_TAKEOFF, SUB_LOITER = Px4AutoSubMode.TAKEOFF, Px4AutoSubMode.LOITER
 SUB_RTL, SUB_LAND = Px4AutoSubMode.RTL, Px4AutoSubMode.LAND

@@ -1,4 +1,5 @@
-"""The two sides' mode tables against the autopilots' own numbers, read from the project's reference
+"""Facts each side keeps in its own words, checked against their source. The two sides' mode tables
+against the autopilots' own numbers, read from the project's reference
 (shared/reference/mavlink-autopilots.md: §1.5 ArduCopter's ``mode.h``, §3 PX4's
 ``px4_custom_mode.h`` with the custom_mode values measured for the modes the mission uses).
 
@@ -100,3 +101,12 @@ def test_px4_custom_mode_values_are_the_measured_ones():
         assert gcs.custom_mode == value and Px4Mode.from_custom_mode(value) == gcs
         assert PX4Adapter().mode_name(value) == gcs.name
         assert sim_px4.custom_mode(nav[(main, sub)]) == value   # what the simulator's HEARTBEAT says
+
+
+def test_retryable_results_are_mavlinks_temporarily_rejected_and_failed():
+    """The mission's autopilot-neutral copy of the two MAV_RESULT codes both shells mark retryable."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+    from formation.mission.events import RETRYABLE_RESULTS
+
+    assert frozenset({mavlink2.MAV_RESULT_TEMPORARILY_REJECTED, mavlink2.MAV_RESULT_FAILED}) == RETRYABLE_RESULTS
