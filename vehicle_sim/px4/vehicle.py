@@ -40,6 +40,7 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from mavsign import px4mode
 from vehicle_sim import autopilot as ap
 from vehicle_sim.flight_modes.rtl import RtlPhase
 from vehicle_sim.frame import FrameParams
@@ -357,7 +358,7 @@ class Px4Vehicle:
 
     def set_mode(self, mode: int) -> int:
         """SET_MODE / a HEARTBEAT-style custom_mode (main in byte 2, sub in byte 3)."""
-        return self.set_px4_mode((mode >> 16) & 0xFF, (mode >> 24) & 0xFF)
+        return self.set_px4_mode(*px4mode.main_sub(mode))
 
     def set_px4_mode(self, main: int, sub: int, announce: bool = True) -> int:
         """DO_SET_MODE with the custom-mode flag: ``main``/``sub`` as param2/param3. ``announce``:
