@@ -8,6 +8,7 @@ Times in the results are seconds after `start_s`.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,6 +17,7 @@ from numpy.typing import ArrayLike
 
 __all__ = [
     "FollowerMetrics",
+    "RunningRms",
     "YawBand",
     "chatter_rms",
     "convergence_time",
@@ -181,3 +183,51 @@ def follower_metrics(
         yaw_band=yaw_band_check(t, e, start_s=start_s),
         chatter_rms_m_s2=chatter,
     )
+
+
+class RunningRms:
+    """Each follower's RMS position error |(ex, ey)| (m) over one flight's growing series, kept up
+    as samples are added (each ``update`` reads only the new ones: a status polled at the
+    station's rate over a 100-vehicle fleet must not recompute every series).
+
+    Two figures: over every sample since formation start (``update``'s result), and, as
+    ``follower_metrics`` computes ``rms_m``, over the samples at t ≥ ``settle_s`` (``settled``; a
+    follower is absent until it has one). As ``FlightRecord.metrics``, only a series as long as
+    the times counts towards ``settled``. ``flight`` identifies the flight (a new one starts over).
+    """
+
+    def __init__(self) -> None:
+        self.settled: dict[int, float] = {}
+        self._flight: object | None = None
+        self._n: dict[int, int] = {}
+        self._sum_sq: dict[int, float] = {}
+        self._n_late: dict[int, int] = {}
+        self._sum_sq_late: dict[int, float] = {}
+
+    def update(self, flight: object, t_s: Sequence[float], errors: Mapping[int, Sequence[Sequence[float]]],
+               settle_s: float) -> dict[int, float]:
+        """``t_s``: sample times (s from formation start); ``errors``: per follower (ex, ey, eψ)."""
+        if flight is not self._flight:
+            self._flight, self._n, self._sum_sq = flight, {}, {}
+            self._n_late, self._sum_sq_late, self.settled = {}, {}, {}
+        out = {}
+        for s, errs in errors.items():
+            n = self._n.get(s, 0)
+            acc = self._sum_sq.get(s, 0.0)
+            n_late = self._n_late.get(s, 0)
+            acc_late = self._sum_sq_late.get(s, 0.0)
+            aligned = len(errs) == len(t_s)
+            for i in range(n, len(errs)):
+                ex, ey = errs[i][0], errs[i][1]
+                sq = ex * ex + ey * ey
+                acc += sq
+                if aligned and t_s[i] >= settle_s:
+                    acc_late += sq
+                    n_late += 1
+            self._n[s], self._sum_sq[s] = len(errs), acc
+            self._n_late[s], self._sum_sq_late[s] = n_late, acc_late
+            if errs:
+                out[s] = math.sqrt(acc / len(errs))
+            if n_late:
+                self.settled[s] = math.sqrt(acc_late / n_late)
+        return out

@@ -31,6 +31,7 @@ from collections.abc import Callable, Sequence
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.kinematics import body_to_ned
+from formation.metrics import RunningRms
 from formation.mission import actions as act
 from formation.mission import events as mev
 from formation.mission.effects import Reply, Severity
@@ -140,51 +141,6 @@ def slot_ne(leader_ne: tuple[float, float], leader_yaw_rad: float, offset: Offse
     return (leader_ne[0] + dn, leader_ne[1] + de)
 
 
-class RmsTracker:
-    """Running RMS of each follower's position error over a FlightRecord (incremental), in the
-    two definitions the operator sees: since formation start (``update``'s result) and, as
-    ``formation.metrics`` computes metrics.json's ``rms_m``, from formation start + ``settle_s``
-    on (``settled``, filled by ``update``; a follower is absent until it has such samples)."""
-
-    def __init__(self, settle_s: float | None = None) -> None:
-        self.settle_s = settle_s  # None: the mission plan's
-        self.settled: dict[int, float] = {}
-        self._record: object | None = None
-        self._n: dict[int, int] = {}
-        self._sum_sq: dict[int, float] = {}
-        self._n_late: dict[int, int] = {}
-        self._sum_sq_late: dict[int, float] = {}
-
-    def update(self, mission: Mission) -> dict[int, float]:
-        rec = mission.record
-        settle_s = mission.plan.settle_s if self.settle_s is None else self.settle_s
-        if rec is not self._record:  # a new formation flight
-            self._record, self._n, self._sum_sq = rec, {}, {}
-            self._n_late, self._sum_sq_late, self.settled = {}, {}, {}
-        out = {}
-        times = rec.t_s
-        for s, errs in rec.errors.items():
-            n = self._n.get(s, 0)
-            acc = self._sum_sq.get(s, 0.0)
-            n_late = self._n_late.get(s, 0)
-            acc_late = self._sum_sq_late.get(s, 0.0)
-            aligned = len(errs) == len(times)  # as FlightRecord.metrics: only a complete series counts
-            for i in range(n, len(errs)):
-                ex, ey, _ = errs[i]
-                sq = ex * ex + ey * ey
-                acc += sq
-                if aligned and times[i] >= settle_s:
-                    acc_late += sq
-                    n_late += 1
-            self._n[s], self._sum_sq[s] = len(errs), acc
-            self._n_late[s], self._sum_sq_late[s] = n_late, acc_late
-            if errs:
-                out[s] = math.sqrt(acc / len(errs))
-            if n_late:
-                self.settled[s] = math.sqrt(acc_late / n_late)
-        return out
-
-
 def _fleet_rms(rms: dict[int, float]) -> float | None:
     return math.sqrt(sum(r * r for r in rms.values()) / len(rms)) if rms else None
 
@@ -205,7 +161,7 @@ def fly_elapsed_s(mission: Mission, now_s: float) -> float:
 def formation_status(mission: Mission, fleet: Fleet, now_s: float, shape: str,
                      rms: dict[int, float], rms_settled: dict[int, float] | None = None) -> FormationStatus:
     """The mission as a FormationStatus. ``rms``: per follower since formation start;
-    ``rms_settled``: after the plan's ``settle_s`` (``RmsTracker.settled``)."""
+    ``rms_settled``: after the plan's ``settle_s`` (``formation.metrics.RunningRms.settled``)."""
     plan, roster = mission.plan, mission.roster
     settled = rms_settled or {}
     active = mission.phase in ACTIVE_CONTROL or mission.phase is Phase.HOLD
@@ -279,7 +235,7 @@ class StationBridge:
         self.shape: str = self.base_shape.kind
         self.command_wait_s = command_wait_s
         self.rate_window_s = rate_window_s
-        self._rms = RmsTracker()
+        self._rms = RunningRms()
         self._disarms = AutoDisarmWatch()
         self._mission_events_seen = 0
         self._texts_seen: dict[int, int] = {}
@@ -305,7 +261,8 @@ class StationBridge:
         return out
 
     def formation_status(self) -> FormationStatus:
-        rms = self._rms.update(self.mission)
+        rec = self.mission.record
+        rms = self._rms.update(rec, rec.t_s, rec.errors, self.mission.plan.settle_s)
         return formation_status(self.mission, self.fleet, self.clock(), self.shape, rms, self._rms.settled)
 
     def drain_events(self) -> list[Event]:
@@ -461,5 +418,5 @@ class StationBridge:
                                                takeoff_alt_m=alt_m)
 
 
-__all__ = ["SHAPE_ALIASES", "SHAPE_KINDS", "BridgeError", "RmsTracker", "StationBridge", "autopilot_name",
+__all__ = ["SHAPE_ALIASES", "SHAPE_KINDS", "BridgeError", "StationBridge", "autopilot_name",
            "fly_elapsed_s", "formation_status", "shape_offsets", "slot_ne", "vehicle_state"]

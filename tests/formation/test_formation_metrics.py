@@ -10,6 +10,7 @@ import pytest
 
 from formation.metrics import (
     FollowerMetrics,
+    RunningRms,
     chatter_rms,
     convergence_time,
     follower_metrics,
@@ -110,3 +111,16 @@ def test_reports_never_write_nan(tmp_path):
                                                                                    "c": "x"}
     (tmp_path / "m.json").write_text(_json.dumps(_json_safe({"rms_m": float("nan")}), allow_nan=False))
     assert _json.loads((tmp_path / "m.json").read_text()) == {"rms_m": None}
+
+
+def test_running_rms_kept_up_in_pieces_is_follower_metrics_rms():
+    rng = np.random.default_rng(3)
+    t = list(np.arange(0.0, 20.0, 0.05))
+    errs = [tuple(e) for e in rng.normal(0.0, 0.3, (len(t), 3))]
+    running, flight = RunningRms(), object()
+    for upto in (1, 7, 150, len(t)):   # as a status poll sees the record grow
+        whole = running.update(flight, t[:upto], {2: errs[:upto]}, 5.0)
+    batch = follower_metrics(t, [e[0] for e in errs], [e[1] for e in errs], [e[2] for e in errs], settle_s=5.0)
+    assert running.settled[2] == pytest.approx(batch.rms_m, rel=1e-12)
+    assert whole[2] == pytest.approx(math.sqrt(np.mean([e[0] ** 2 + e[1] ** 2 for e in errs])), rel=1e-12)
+    assert running.update(object(), t[:10], {2: errs[:10]}, 5.0) and running.settled == {}   # a new flight

@@ -7,9 +7,10 @@ import math
 
 import pytest
 
+from formation.metrics import RunningRms
 from formation.mission import Phase
 from formation.shapes import ShapeConfig
-from gcs.bus.bridge import RmsTracker, StationBridge
+from gcs.bus.bridge import StationBridge
 from gcs.bus.schema import FormationStatus
 
 
@@ -48,14 +49,14 @@ def test_settled_rms_is_the_metrics_rms_and_the_timer_stops_after_the_flight(mak
     assert later.elapsed_s == final.elapsed_s and later.phase in ("land", "done")
 
 
-def test_rms_tracker_settle_threshold(make_world):
+def test_running_rms_settle_threshold(make_world):
     w = make_world(duration_s=12.0)
     w.run(60.0, stop_at=Phase.FLY)
     w.run(w.net.now_s + 4.0)
-    whole = RmsTracker(settle_s=0.0)
-    never = RmsTracker(settle_s=1e9)
-    assert whole.update(w.mission) == pytest.approx(whole.settled)  # settle 0: the same figure
-    never.update(w.mission)
+    rec = w.mission.record
+    whole, never = RunningRms(), RunningRms()
+    assert whole.update(rec, rec.t_s, rec.errors, 0.0) == pytest.approx(whole.settled)  # settle 0: the same figure
+    never.update(rec, rec.t_s, rec.errors, 1e9)
     assert never.settled == {}
 
 
