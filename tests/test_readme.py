@@ -213,12 +213,6 @@ def test_every_readme_command_is_accepted_by_its_program(tmp_path, monkeypatch):
     assert all(done.values()), done
 
 
-def _free_udp_port() -> int:
-    from gcs.shell.spawn import free_udp_port
-
-    return free_udp_port()
-
-
 @pytest.mark.e2e
 def test_readme_main_command_runs(tmp_path):
     """`.venv/bin/gcs --headless --spawn`, as the README shows it, with a short flight and this test's
@@ -227,7 +221,7 @@ def test_readme_main_command_runs(tmp_path):
     cmd = next(c for c in readme_commands() if " ".join(c) == ".venv/bin/gcs --headless --spawn")
     gcs = Path(sys.executable).parent / "gcs"
     r = subprocess.run([str(gcs), *cmd[1:], "--speedup", "10", "--duration", "3",
-                        "--listen", f"udpin:127.0.0.1:{_free_udp_port()}"], cwd=tmp_path,
+                        "--listen", "udpin:127.0.0.1:0"], cwd=tmp_path,
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
     metrics = json.loads((tmp_path / "logs" / "default" / "latest" / "metrics.json").read_text())

@@ -14,7 +14,7 @@ import math
 import subprocess
 import sys
 import time
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator
 from pathlib import Path
 
 import pytest
@@ -33,7 +33,8 @@ from gcs.bus.schema import (
     cmd_key,
     state_key,
 )
-from tests.support.wire import free_tcp_port
+from tests.support.procs import free_port
+from tests.support.wait import eventually_async
 
 HERE = Path(__file__).parent
 TEST_DEADLINE_S = 20.0
@@ -64,15 +65,6 @@ class RecordingSink:
         if callable(result):
             return result(request)
         return result
-
-
-async def until(pred: Callable[[], bool], timeout_s: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        await asyncio.sleep(0.01)
-    return pred()
 
 
 @contextlib.asynccontextmanager
@@ -146,7 +138,7 @@ def test_normalize_result():
 @pytest.mark.asyncio
 @with_deadline
 async def test_state_formation_and_events_arrive():
-    port = free_tcp_port()
+    port = free_port()
     board = SnapshotBoard()
     for i in (1, 2, 3):
         board.set_vehicle(vstate(i))
@@ -154,8 +146,9 @@ async def test_state_formation_and_events_arrive():
     board.set_formation(FormationStatus(t_s=1.0, phase="fly", leader=1, followers=followers))
     board.add_event(Event(t_s=1.0, kind="statustext", text="EKF3 IMU0 is using GPS", sysid=2))
     async with running_gcs(board, RecordingSink(), port) as bus, client_for(port) as client:
-        assert await until(lambda: len(client.snapshot().vehicles) == 3 and client.snapshot().formation is not None)
-        assert await until(lambda: client.snapshot().events_total >= 1)
+        await eventually_async(
+            lambda: len(client.snapshot().vehicles) == 3 and client.snapshot().formation is not None, 10.0, poll_s=0.01)
+        await eventually_async(lambda: client.snapshot().events_total >= 1, 10.0, poll_s=0.01)
         snap = client.snapshot()
         assert isinstance(snap, BusSnapshot)
         assert snap.vehicles[2].mode == "GUIDED" and snap.vehicles[3].n_m == 3.0
@@ -164,7 +157,7 @@ async def test_state_formation_and_events_arrive():
         assert snap.age_s(1) < 1.0 and math.isinf(snap.age_s(9))
         # updates coalesce: the store holds only the newest state
         board.set_vehicle(vstate(2, mode="LAND"))
-        assert await until(lambda: client.snapshot().vehicles[2].mode == "LAND")
+        await eventually_async(lambda: client.snapshot().vehicles[2].mode == "LAND", 10.0, poll_s=0.01)
         assert bus.published > 0
         assert client.snapshot().decode_errors == 0
 
@@ -173,7 +166,7 @@ async def test_state_formation_and_events_arrive():
 @pytest.mark.asyncio
 @with_deadline
 async def test_commands_ok_error_and_async_sink_run_on_the_loop():
-    port = free_tcp_port()
+    port = free_port()
     board = SnapshotBoard()
 
     async def slow_takeoff(req: CommandRequest):
@@ -202,7 +195,7 @@ async def test_commands_ok_error_and_async_sink_run_on_the_loop():
         assert sink.requests[4].offsets == [(5.0, 5.0), (-5.0, -5.0)]
         assert set(sink.threads) == {"MainThread"}  # the sink ran on the event loop, not a zenoh thread
         # command results are also published as events
-        assert await until(lambda: client.snapshot().events_total >= 5)
+        await eventually_async(lambda: client.snapshot().events_total >= 5, 10.0, poll_s=0.01)
         texts = [e.text for e in client.snapshot().events if e.kind == "command"]
         assert any("arm → vehicle 1 FAILED: PreArm: Need 3D Fix" in t for t in texts)
         assert bus.commands_served == 5
@@ -222,7 +215,7 @@ async def raw_query(client: BusClient, key: str, payload: str) -> list[CommandRe
 @pytest.mark.asyncio
 @with_deadline
 async def test_bad_request_payload_gets_clear_error_reply():
-    port = free_tcp_port()
+    port = free_port()
     sink = RecordingSink()
     key = cmd_key("t", "set_mode")
     async with running_gcs(SnapshotBoard(), sink, port), client_for(port) as client:
@@ -239,7 +232,7 @@ async def test_bad_request_payload_gets_clear_error_reply():
 @pytest.mark.asyncio
 @with_deadline
 async def test_a_request_with_an_unknown_verb_gets_a_typed_answer_not_silence():
-    port = free_tcp_port()
+    port = free_port()
     sink = RecordingSink()
     async with running_gcs(SnapshotBoard(), sink, port), client_for(port) as client:
         payload = '{"v": 1, "verb": "selfdestruct"}'
@@ -258,7 +251,7 @@ async def test_a_request_with_an_unknown_verb_gets_a_typed_answer_not_silence():
 @pytest.mark.asyncio
 @with_deadline
 async def test_sink_slower_than_gcs_timeout_replies_error():
-    port = free_tcp_port()
+    port = free_port()
 
     async def stuck(req):
         await asyncio.sleep(30)
@@ -275,7 +268,7 @@ async def test_sink_slower_than_gcs_timeout_replies_error():
 @pytest.mark.asyncio
 @with_deadline
 async def test_no_ground_station_is_a_clear_error_quickly():
-    port = free_tcp_port()
+    port = free_port()
     async with client_for(port) as client:
         t0 = time.monotonic()
         r = await client.send(CommandRequest("arm"), timeout_s=3.0)
@@ -288,7 +281,7 @@ async def test_no_ground_station_is_a_clear_error_quickly():
 
 @pytest.mark.e2e
 def test_sync_sink_without_loop_is_served_on_the_zenoh_thread():
-    port = free_tcp_port()
+    port = free_port()
     sink = RecordingSink()
     bus = GcsBus(SnapshotBoard(), sink, BusConfig(fleet="t", listen=(f"tcp/127.0.0.1:{port}",)))
     try:
@@ -305,39 +298,41 @@ def test_sync_sink_without_loop_is_served_on_the_zenoh_thread():
 @pytest.mark.asyncio
 @with_deadline
 async def test_liveliness_gcs_and_vehicles_appear_and_disappear():
-    port = free_tcp_port()
+    port = free_port()
     board = SnapshotBoard()
     board.set_vehicle(vstate(1))
     board.set_vehicle(vstate(2))
     async with client_for(port) as client:
         async with running_gcs(board, RecordingSink(), port):
-            assert await until(lambda: client.snapshot().gcs_alive and client.snapshot().alive_vehicles == {1, 2})
+            await eventually_async(
+                lambda: client.snapshot().gcs_alive and client.snapshot().alive_vehicles == {1, 2}, 10.0, poll_s=0.01)
             board.set_vehicle(vstate(2, heard_s=9.0))  # link lost: its token goes
-            assert await until(lambda: client.snapshot().alive_vehicles == {1})
+            await eventually_async(lambda: client.snapshot().alive_vehicles == {1}, 10.0, poll_s=0.01)
             board.remove_vehicle(1)
-            assert await until(lambda: client.snapshot().alive_vehicles == frozenset())
+            await eventually_async(lambda: client.snapshot().alive_vehicles == frozenset(), 10.0, poll_s=0.01)
             board.set_vehicle(vstate(1))
-            assert await until(lambda: client.snapshot().alive_vehicles == {1})
+            await eventually_async(lambda: client.snapshot().alive_vehicles == {1}, 10.0, poll_s=0.01)
         # the ground station closed its session: all tokens vanish
-        assert await until(lambda: not client.snapshot().gcs_alive and not client.snapshot().alive_vehicles)
+        await eventually_async(
+            lambda: not client.snapshot().gcs_alive and not client.snapshot().alive_vehicles, 10.0, poll_s=0.01)
 
 
 @pytest.mark.e2e
 @pytest.mark.asyncio
 @with_deadline
 async def test_late_client_sees_existing_tokens_and_bad_payloads_are_counted():
-    port = free_tcp_port()
+    port = free_port()
     board = SnapshotBoard()
     board.set_vehicle(vstate(5))
     async with running_gcs(board, RecordingSink(), port) as bus:
-        await asyncio.sleep(0.1)
+        await eventually_async(lambda: bus.published >= 1, 10.0, "the bus's first state put", poll_s=0.01)
         async with client_for(port) as client:
             # alive (liveliness token) and its state received (the 10 Hz put): both, before the junk
-            assert await until(lambda: client.snapshot().gcs_alive and 5 in client.snapshot().alive_vehicles
-                               and 5 in client.snapshot().vehicles)
+            await eventually_async(lambda: client.snapshot().gcs_alive and 5 in client.snapshot().alive_vehicles
+                               and 5 in client.snapshot().vehicles, 10.0, poll_s=0.01)
             bus.session.put(state_key("t", 6), '{"v": 1, "sysid": "six"}')
             bus.session.put(state_key("t", 7), b"\x00garbage")
-            assert await until(lambda: client.snapshot().decode_errors >= 2)
+            await eventually_async(lambda: client.snapshot().decode_errors >= 2, 10.0, poll_s=0.01)
             snap = client.snapshot()
             assert "sysid" in snap.last_error or "JSON" in snap.last_error
             assert set(snap.vehicles) == {5}
@@ -347,7 +342,7 @@ async def test_late_client_sees_existing_tokens_and_bad_payloads_are_counted():
 @pytest.mark.asyncio
 @with_deadline
 async def test_remote_client_in_another_process_sees_fleet_and_commands():
-    port = free_tcp_port()
+    port = free_port()
     board = SnapshotBoard()
     for i in (1, 2, 3):
         board.set_vehicle(vstate(i, mode="GUIDED"))
@@ -390,7 +385,7 @@ async def test_a_failing_publish_round_is_logged_rate_limited_and_publishing_goe
     source = _FailingSource()
     bus = GcsBus(source, RecordingSink(), session=object())  # type: ignore[arg-type]
     task = asyncio.create_task(bus.run(0.005))
-    assert await until(lambda: source.calls >= 5)
+    await eventually_async(lambda: source.calls >= 5, 10.0, poll_s=0.01)
     bus.close()
     await asyncio.wait_for(task, 5.0)  # run() ends when the bus is closed, not with the first error
     assert bus.publish_errors >= 5

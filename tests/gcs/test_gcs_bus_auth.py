@@ -27,7 +27,8 @@ from gcs.bus.node import BusConfig, GcsBus, SnapshotBoard
 from gcs.cli import main as gcs_main
 from gcs.cli import parse_options
 from tests.gcs.test_gcs_bus import RecordingSink, vstate
-from tests.support.wire import free_tcp_port
+from tests.support.procs import free_port
+from tests.support.wait import eventually_async
 
 HERE = Path(__file__).parent
 FLEET = "sec"
@@ -177,7 +178,7 @@ async def test_user_password_bus(tmp_path: Path) -> None:
         f = tmp_path / f"{user}-{password}.txt"
         f.write_text(f"{user}:{password}\n")
         creds[(user, password)] = str(f)
-    port = free_tcp_port()
+    port = free_port()
     listen = f"tcp/0.0.0.0:{port}"  # beyond loopback: allowed because every peer must log in
     ep = f"tcp/127.0.0.1:{port}"
     auth = BusAuth(users_file=users, commanders=("ops",), observers=("viewer",))
@@ -221,7 +222,7 @@ def make_pki(d: Path) -> dict[str, tuple[str, str]]:
 async def test_mutual_tls_bus(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     certs = make_pki(tmp_path)
     ca = str(tmp_path / "ca.pem")
-    port = free_tcp_port()
+    port = free_port()
     ep = f"tls/127.0.0.1:{port}"
     auth = BusAuth(tls_ca_file=ca, tls_cert_file=certs["gcs"][0], tls_key_file=certs["gcs"][1],
                    commanders=("ops",), observers=("viewer",))
@@ -253,13 +254,12 @@ async def test_the_in_process_tui_needs_no_credentials_on_a_secured_bus(tmp_path
     sees the fleet and its commands are answered, while the bus admits only logged-in peers."""
     from gcs.bus.schema import CommandRequest
     from gcs.config import load_config
-    from gcs.shell.spawn import free_udp_port
     from gcs.shell.station import GroundStation, RunOptions
     from gcs.shell.with_app import run_station_with_app
 
     auth = BusAuth(users_file=users_file(tmp_path), commanders=("alice",))
-    bus = BusConfig(fleet=FLEET, listen=(f"tcp/0.0.0.0:{free_tcp_port()}",), auth=auth)
-    opts = RunOptions(speedup=5.0, log_dir=tmp_path / "run", listen=f"udpin:127.0.0.1:{free_udp_port()}",
+    bus = BusConfig(fleet=FLEET, listen=(f"tcp/0.0.0.0:{free_port()}",), auth=auth)
+    opts = RunOptions(speedup=5.0, log_dir=tmp_path / "run", listen="udpin:127.0.0.1:0",
                       spawn=True, bus=bus, operator=True)
     station = GroundStation(load_config(None), opts, printer=lambda _line: None)
     seen: dict = {}
@@ -273,12 +273,8 @@ async def test_the_in_process_tui_needs_no_credentials_on_a_secured_bus(tmp_path
             self.return_value = result
 
     async def script(app: App) -> None:
-        deadline = asyncio.get_running_loop().time() + 30
-        while asyncio.get_running_loop().time() < deadline:
-            snap = app.client.snapshot()
-            if snap.gcs_alive and len(snap.vehicles) == 3:
-                break
-            await asyncio.sleep(0.05)
+        await eventually_async(lambda: (s := app.client.snapshot()).gcs_alive and len(s.vehicles) == 3, 30,
+                               "the station and its three vehicles on the bus", poll_s=0.05)
         seen["vehicles"] = sorted(app.client.snapshot().vehicles)
         seen["reply"] = await app.client.send(CommandRequest(verb="start_formation"), timeout_s=10)
         app.exit(None)

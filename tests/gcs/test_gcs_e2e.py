@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 
 from gcs.config import load_config
-from gcs.shell.spawn import free_udp_port, vehicle_command
-from tests.support.procs import stop
+from gcs.shell.spawn import vehicle_command
+from tests.support.procs import GCS_LISTENING, Child, start, stop
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 SPEEDUP = 5.0
@@ -44,22 +44,18 @@ def _tlog_summary(path: Path) -> tuple[dict[int, Counter[str]], dict[int, int]]:
 @pytest.mark.slow
 def test_paper_scenario_over_udp(tmp_path):
     cfg = load_config(CONFIGS / "paper.toml")
-    gcs_port = free_udp_port()
     log_dir = tmp_path / "logs"
-    procs: list[subprocess.Popen] = []
+    procs: list[Child] = []
     try:
-        gcs = subprocess.Popen(
-            [sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIGS / "paper.toml"),
-             "--speedup", str(SPEEDUP), "--duration", "60", "--log-dir", str(log_dir),
-             "--listen", f"udpin:127.0.0.1:{gcs_port}"],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        )
+        gcs = start([sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIGS / "paper.toml"),
+                     "--speedup", str(SPEEDUP), "--duration", "60", "--log-dir", str(log_dir),
+                     "--listen", "udpin:127.0.0.1:0"], ready=GCS_LISTENING, merge=True)
         procs.append(gcs)
+        assert gcs.port is not None
         for v in cfg.fleet.vehicles:
-            cmd = vehicle_command(cfg, v.sysid, "127.0.0.1", gcs_port, free_udp_port(), SPEEDUP)
-            procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        out, _ = gcs.communicate(timeout=90)
-        assert gcs.returncode == 0, out
+            cmd = vehicle_command(cfg, v.sysid, "127.0.0.1", gcs.port, 0, SPEEDUP)
+            procs.append(Child(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        assert gcs.finish(90) == 0, gcs.out
     finally:
         stop(procs)
 
@@ -103,7 +99,7 @@ def test_spawn_flies_the_v5_and_leaves_no_process(tmp_path):
     gcs = subprocess.Popen(
         [sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIGS / "v5.toml"), "--spawn",
          "--speedup", "8", "--duration", "30", "--log-dir", str(log_dir),
-         "--listen", f"udpin:127.0.0.1:{free_udp_port()}"],
+         "--listen", "udpin:127.0.0.1:0"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )
     try:

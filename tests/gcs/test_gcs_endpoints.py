@@ -12,9 +12,10 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs.config import ENDPOINT_KINDS, parse_endpoint
 from gcs.mavlink.link import LinkConfig, LinkManager
-from gcs.shell.spawn import free_udp_port
 from gcs.shell.udp import UdpLink
+from tests.support.procs import GCS_LISTENING, start
 from tests.support.scripted_peer import ArduPilotPeer
+from tests.support.wait import eventually, eventually_async
 
 
 def test_parse_stream_endpoints():
@@ -44,10 +45,7 @@ async def test_tcp_endpoint_discovers_a_vehicle_and_targets_it():
         await loop.sock_sendall(conn, peer.heartbeat())
         rx = mavlink2.MAVLink(None)
         seen: list[str] = []
-        for _ in range(100):
-            await asyncio.sleep(0.02)
-            if 7 in link.vehicles:
-                break
+        await eventually_async(lambda: 7 in link.vehicles, 5.0, "vehicle 7's heartbeat over tcp")
         assert link.vehicles[7].peer_id == peer_id
         gcs.send_to(7, mavlink2.MAVLink_command_long_message(7, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
         for _ in range(100):
@@ -76,7 +74,7 @@ def test_out_forwards_every_vehicles_traffic(tmp_path):
     try:
         proc = subprocess.run(
             [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", "10", "--duration", "3",
-             "--log-dir", str(tmp_path), "--listen", f"udpin:127.0.0.1:{free_udp_port()}",
+             "--log-dir", str(tmp_path), "--listen", "udpin:127.0.0.1:0",
              "--out", f"udp:127.0.0.1:{port}"],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60,
         )
@@ -117,10 +115,7 @@ async def test_tcp_endpoint_reconnects_after_the_peer_drops_without_blocking_the
     rx = mavlink2.MAVLink(None)
 
     async def wait_for(predicate, what: str, timeout_s: float = 5.0) -> None:
-        end = loop.time() + timeout_s
-        while not predicate():
-            assert loop.time() < end, f"timed out waiting for {what}; events {events}"
-            await asyncio.sleep(0.01)
+        await eventually_async(predicate, timeout_s, what, poll_s=0.01, detail=lambda: f"events {events}")
 
     async def command_arrives(reader) -> bool:
         gcs.send_to(7, mavlink2.MAVLink_command_long_message(7, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
@@ -181,37 +176,29 @@ def test_out_routes_both_ways_a_station_there_reads_a_vehicles_parameter(tmp_pat
     qgc = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     qgc.bind(("127.0.0.1", 0))
     qgc.settimeout(0.2)
-    gcs_port = free_udp_port()
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", "5", "--duration", "20",
-         "--log-dir", str(tmp_path), "--listen", f"udpin:127.0.0.1:{gcs_port}",
-         "--out", f"udp:127.0.0.1:{qgc.getsockname()[1]}"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = start([sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", "5", "--duration", "20",
+                  "--log-dir", str(tmp_path), "--listen", "udpin:127.0.0.1:0",
+                  "--out", f"udp:127.0.0.1:{qgc.getsockname()[1]}"], ready=GCS_LISTENING, merge=True)
     try:
         mav = mavlink2.MAVLink(None, srcSystem=250, srcComponent=190)  # another station, not the gcs
         rx = mavlink2.MAVLink(None)
-        got = None
-        deadline = time.monotonic() + 40
+        got: list[mavlink2.MAVLink_message] = []
         next_ask = 0.0
-        while got is None and time.monotonic() < deadline:
+
+        def ask_and_receive() -> None:
+            nonlocal next_ask
             if time.monotonic() >= next_ask:
                 next_ask = time.monotonic() + 0.5
                 req = mav.param_request_read_encode(2, 1, b"WPNAV_SPEED", -1)
-                qgc.sendto(req.pack(mav), ("127.0.0.1", gcs_port))
+                qgc.sendto(req.pack(mav), ("127.0.0.1", proc.port))
             try:
                 data = qgc.recv(65536)
             except TimeoutError:
-                continue
-            for m in rx.parse_buffer(data) or []:
-                if m.get_type() == "PARAM_VALUE" and m.get_srcSystem() == 2 and m.param_id == "WPNAV_SPEED":
-                    got = m
-        assert got is not None, "no PARAM_VALUE from vehicle 2 came back through --out"
-        assert got.param_value > 0
+                return
+            got.extend(m for m in rx.parse_buffer(data) or []
+                       if m.get_type() == "PARAM_VALUE" and m.get_srcSystem() == 2 and m.param_id == "WPNAV_SPEED")
+        eventually(lambda: got, 40, "a PARAM_VALUE from vehicle 2 back through --out", between=ask_and_receive)
+        assert got[0].param_value > 0
     finally:
-        proc.terminate()  # lands what flies, then stops its vehicles (a kill would orphan them)
-        try:
-            proc.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=10)
+        proc.stop(grace_s=60)  # SIGTERM: lands what flies, then stops its vehicles (a kill would orphan them)
         qgc.close()

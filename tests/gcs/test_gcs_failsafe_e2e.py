@@ -8,15 +8,13 @@ import json
 import socket
 import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from gcs.shell.spawn import free_udp_port
-from tests.support.procs import stop
+from tests.support.procs import GCS_LISTENING, start, stop
+from tests.support.wait import eventually
 
 pytestmark = pytest.mark.e2e
 SPEEDUP = 5.0
@@ -36,29 +34,24 @@ def _vehicle_pids(port: int) -> list[int]:
 
 
 def test_sigkill_of_the_gcs_mid_formation_lands_every_vehicle_by_its_own_failsafe(tmp_path):
-    port = free_udp_port()
-    gcs = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", str(SPEEDUP), "--duration", "60",
-         "--log-dir", str(tmp_path), "--listen", f"udpin:127.0.0.1:{port}"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(line.rstrip() for line in gcs.stdout or ()), daemon=True)
-    reader.start()
+    gcs = start([sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", str(SPEEDUP), "--duration",
+                 "60", "--log-dir", str(tmp_path), "--listen", "udpin:127.0.0.1:0"], ready=GCS_LISTENING, merge=True)
+    port = gcs.port
+    lines = gcs.out_lines
     pids: list[int] = []
     sock = None
     try:
-        deadline = time.monotonic() + 60
         def flying_for(n: int) -> bool:  # n status lines (5 s of sim time apart) since the formation flies
+            assert gcs.poll() is None, lines
             return any("phase fly" in line for line in lines) and sum(
                 " fly " in line for line in lines[next(i for i, t in enumerate(lines) if "phase fly" in t):]) >= n
 
-        while not flying_for(3):  # long enough for settled metrics in the rebuilt reports
-            assert gcs.poll() is None and time.monotonic() < deadline, lines
-            time.sleep(0.05)
+        # long enough for settled metrics in the rebuilt reports
+        eventually(lambda: flying_for(3), 60, "three status lines of formation flight", detail=lambda: lines[-5:])
         pids = _vehicle_pids(port)
         assert len(pids) == 3, pids
-        gcs.kill()  # no landing, no goodbye
-        gcs.wait(timeout=10)
+        gcs.proc.kill()  # no landing, no goodbye
+        gcs.finish(10)
         # Listen where the gcs was: the vehicles keep sending their telemetry there.
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.bind(("127.0.0.1", port))
@@ -66,8 +59,8 @@ def test_sigkill_of_the_gcs_mid_formation_lands_every_vehicle_by_its_own_failsaf
         parser = mavlink2.MAVLink(None)
         landed_mode: set[int] = set()
         disarmed: set[int] = set()
-        deadline = time.monotonic() + 40
-        while len(disarmed) < 3 and time.monotonic() < deadline:
+
+        def receive() -> None:
             with contextlib.suppress(TimeoutError):
                 data, _ = sock.recvfrom(65536)
                 for msg in parser.parse_buffer(data) or []:
@@ -78,6 +71,8 @@ def test_sigkill_of_the_gcs_mid_formation_lands_every_vehicle_by_its_own_failsaf
                         landed_mode.add(s)
                     if s in landed_mode and not msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED:
                         disarmed.add(s)
+        eventually(lambda: len(disarmed) == 3, 40, "every vehicle in LAND, then disarmed", between=receive,
+                   detail=lambda: f"in LAND {landed_mode}, disarmed after {disarmed}")
         assert landed_mode == {1, 2, 3} and disarmed == {1, 2, 3}, (landed_mode, disarmed)
         # The killed gcs wrote no reports; its tlog and journal rebuild them.
         assert not (tmp_path / "metrics.json").exists()
@@ -92,7 +87,7 @@ def test_sigkill_of_the_gcs_mid_formation_lands_every_vehicle_by_its_own_failsaf
         assert rows[0] == "t_s,sysid,n_m,e_m,d_m,yaw_rad" and len(rows) > 3 * 20, rows[:3]
     finally:
         if gcs.poll() is None:
-            gcs.kill()
+            gcs.proc.kill()
         if sock is not None:
             sock.close()
         stop(pids, grace_s=10)

@@ -20,15 +20,15 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from gcs.config import load_config
 from gcs.shell.spawn import vehicle_command
-from tests.support.procs import stop
+from tests.support.procs import Child, stop
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -83,8 +83,8 @@ class HostNet:
             _ip("netns", "del", ns)
         self.made.clear()
 
-    def popen(self, host: str, cmd: list[str], **kw: object) -> subprocess.Popen[str]:
-        return subprocess.Popen(["ip", "netns", "exec", self.ns(host), *cmd], text=True, **kw)  # type: ignore[call-overload]
+    def popen(self, host: str, cmd: list[str], **kw: Any) -> Child:
+        return Child(["ip", "netns", "exec", self.ns(host), *cmd], **kw)
 
 
 @pytest.fixture
@@ -105,20 +105,6 @@ def net() -> Iterator[HostNet]:
         n.delete()
 
 
-def _wait_line(p: subprocess.Popen[str], text: str, timeout_s: float) -> str:
-    assert p.stdout is not None
-    deadline = time.monotonic() + timeout_s
-    seen = []
-    while time.monotonic() < deadline:
-        line = p.stdout.readline()
-        if not line:
-            break
-        seen.append(line)
-        if text in line:
-            return line
-    raise AssertionError(f"no {text!r} from {p.args}: {seen}")
-
-
 def test_v5_formation_across_four_hosts_with_an_observer_through_a_router(net: HostNet, tmp_path: Path) -> None:
     cfg = load_config(CONFIGS / "v5.toml")
     gcs_addr, router = net.addr("gc"), f"tcp/{net.addr('ob')}:7447"
@@ -127,31 +113,29 @@ def test_v5_formation_across_four_hosts_with_an_observer_through_a_router(net: H
     (tmp_path / "viewer.txt").write_text("viewer:viewer-secret\n")
     for secret in ("users.txt", "gcs.txt", "viewer.txt"):
         (tmp_path / secret).chmod(0o600)
-    procs: list[subprocess.Popen[str]] = []
+    procs: list[Child] = []
     try:
         r = net.popen("ob", [sys.executable, "-m", "gcs.cli", "router", "--listen", router,
                              "--bus-users", str(tmp_path / "users.txt"), "--bus-station", "gcs",
                              "--bus-observer", "viewer"],
-                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+                      merge=True)
         procs.append(r)
-        _wait_line(r, "routing on", 20)
+        r.wait_line("routing on", 20)
         gcs = net.popen("gc", [sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIGS / "v5.toml"),
                                "--speedup", str(SPEEDUP), "--duration", "20", "--log-dir", str(tmp_path / "logs"),
                                "--listen", f"udpin:{gcs_addr}:14550", "--bus", "--bus-connect", router,
-                               "--bus-credentials", str(tmp_path / "gcs.txt")],
-                        stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+                               "--bus-credentials", str(tmp_path / "gcs.txt")], merge=True)
         procs.append(gcs)
         watch = net.popen("ob", [sys.executable, str(WATCH), router, "5", "120",
-                                 "--bus-credentials", str(tmp_path / "viewer.txt")],
-                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+                                 "--bus-credentials", str(tmp_path / "viewer.txt")], merge=True)
         procs.append(watch)
         for v in cfg.fleet.vehicles:
             host = "va" if v.sysid <= 3 else "vb"
             cmd = vehicle_command(cfg, v.sysid, gcs_addr, 14550, 14560 + v.sysid, SPEEDUP, bind_host=net.addr(host))
             procs.append(net.popen(host, cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        out, _ = gcs.communicate(timeout=150)
-        assert gcs.returncode == 0, out
-        seen, _ = watch.communicate(timeout=30)
+        assert gcs.finish(150) == 0, gcs.out
+        watch.finish(30)
+        out, seen = gcs.out, watch.out
     finally:
         stop(procs)
     metrics = json.loads((tmp_path / "logs" / "metrics.json").read_text())

@@ -6,8 +6,6 @@ known exactly; delays are checked against their bounds."""
 
 from __future__ import annotations
 
-import contextlib
-import os
 import re
 import select
 import signal
@@ -24,6 +22,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs.mavlink.impairment import ImpairedPath, Impairment
 from gcs.shell import linkem
+from tests.support.procs import Child, stop
+from tests.support.wait import eventually
 
 LOOPBACK = "127.0.0.1"
 READY_TIMEOUT_S = 10.0
@@ -85,13 +85,13 @@ def test_flags_make_one_impairment_per_direction():
 # --- real UDP through the command ----------------------------------------------------------------
 
 class Proxy:
-    """A running ``python -m gcs.shell.linkem``; its stdout read line by line without blocking."""
+    """A running ``python -m gcs.shell.linkem`` (a ``Child``): its start-up lines and its port; the
+    lines it prints later are taken in order (``next_lines``)."""
 
-    def __init__(self, proc: subprocess.Popen[bytes]) -> None:
-        self.proc = proc
-        self._buf = b""
-        deadline = time.monotonic() + READY_TIMEOUT_S
-        self.lines = [self.read_line(deadline) for _ in range(3)]
+    def __init__(self, child: Child) -> None:
+        self.child = child
+        self._taken = 0
+        self.lines = self.next_lines(3)
         m = re.match(r"linkem: listening on 127\.0\.0\.1:(\d+) ", self.lines[0])
         assert m, self.lines
         self.port = int(m.group(1))
@@ -100,45 +100,38 @@ class Proxy:
     def addr(self) -> tuple[str, int]:
         return (LOOPBACK, self.port)
 
-    def read_line(self, deadline: float) -> str:
-        assert self.proc.stdout is not None
-        fd = self.proc.stdout.fileno()
-        while b"\n" not in self._buf:
-            if not select.select([fd], [], [], max(0.0, deadline - time.monotonic()))[0]:
-                raise AssertionError(f"linkem printed no line in time: {self._buf!r}")
-            chunk = os.read(fd, 65536)
-            assert chunk, f"linkem exited ({self.proc.poll()}): {self._buf!r}"
-            self._buf += chunk
-        line, self._buf = self._buf.split(b"\n", 1)
-        return line.decode()
+    def next_lines(self, n: int, timeout_s: float = READY_TIMEOUT_S) -> list[str]:
+        """The next ``n`` lines it prints (AssertionError if it exits or ``timeout_s`` passes first)."""
+        want = self._taken + n
+
+        def printed() -> bool:
+            assert len(self.child.out_lines) >= want or self.child.poll() is None, (
+                f"linkem exited ({self.child.returncode}): {self.child.out}")
+            return len(self.child.out_lines) >= want
+        eventually(printed, timeout_s, f"{n} more line(s) from linkem", detail=lambda: self.child.out)
+        lines, self._taken = self.child.out_lines[self._taken:want], want
+        return lines
 
     def stop(self, sig: int = signal.SIGTERM) -> str:
-        """SIGTERM (or ``sig``); what it printed since (it must exit 0)."""
-        self.proc.send_signal(sig)
-        out, _ = self.proc.communicate(timeout=10)
-        assert self.proc.returncode == 0, out
-        return (self._buf + out).decode()
+        """SIGTERM (or ``sig``); what it printed since the lines taken (it must exit 0)."""
+        self.child.send_signal(sig)
+        assert self.child.finish(10) == 0, self.child.out
+        return "\n".join(self.child.out_lines[self._taken:])
 
 
 @pytest.fixture
 def start_proxy() -> Iterator:
-    procs: list[subprocess.Popen[bytes]] = []
+    children: list[Child] = []
 
     def start(to_port: int, *flags: str) -> Proxy:
-        proc = subprocess.Popen([sys.executable, "-m", "gcs.shell.linkem", "--listen", f"{LOOPBACK}:0",
-                                 "--to", f"{LOOPBACK}:{to_port}", *flags],
-                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-        procs.append(proc)
-        return Proxy(proc)
+        children.append(Child([sys.executable, "-m", "gcs.shell.linkem", "--listen", f"{LOOPBACK}:0",
+                               "--to", f"{LOOPBACK}:{to_port}", *flags], merge=True))
+        return Proxy(children[-1])
 
     try:
         yield start
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-            with contextlib.suppress(Exception):
-                p.communicate(timeout=5)
+        stop(children)
 
 
 @pytest.fixture
@@ -283,13 +276,13 @@ def test_a_blackout_drops_everything_and_sigusr1_prints_the_counters(start_proxy
     for i in range(100):
         vehicle.sendto(b"%d" % i, proxy.addr)
     # No sleep for correctness: ask for the counters until the proxy has seen all 100.
-    deadline = time.monotonic() + 10.0
-    while True:
-        proxy.proc.send_signal(signal.SIGUSR1)
-        lines = [proxy.read_line(deadline) for _ in range(3)]
-        up = counters("\n".join(lines), "up")
-        if up["received"] == 100:
-            break
+    up: dict[str, int] = {}
+
+    def seen_all() -> bool:
+        proxy.child.send_signal(signal.SIGUSR1)
+        up.update(counters("\n".join(proxy.next_lines(3)), "up"))
+        return up["received"] == 100
+    eventually(seen_all, 10.0, "the proxy's counters showing all 100 received", detail=lambda: up)
     assert up["dropped"] == up["blackout"] == 100 and up["delivered"] == 0
     assert not select.select([gcs], [], [], 0.0)[0]
     out = proxy.stop()
@@ -303,13 +296,10 @@ def test_vehicle_sim_through_20_percent_loss_still_heartbeats_and_arms(start_pro
     gcs = sockets()
     proxy = start_proxy(gcs.getsockname()[1], "--loss", "0.2", "--delay-ms", "20", "--jitter-ms", "5",
                         "--seed", "5")
-    vsim_port = sockets()
-    port = vsim_port.getsockname()[1]
-    vsim_port.close()
     # --speedup 4: the vehicle refuses to arm until its GPS fix, ~5 sim seconds after boot
-    vsim = subprocess.Popen([sys.executable, "-m", "vehicle_sim.cli", "--sysid", "1", "--port", str(port),
-                             "--bind", LOOPBACK, "--gcs", f"{LOOPBACK}:{proxy.port}", "--speedup", "4"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    vsim = Child([sys.executable, "-m", "vehicle_sim.cli", "--sysid", "1", "--port", "0", "--bind", LOOPBACK,
+                  "--gcs", f"{LOOPBACK}:{proxy.port}", "--speedup", "4"], stdout=subprocess.DEVNULL,
+                 stderr=subprocess.DEVNULL)
     try:
         mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=mavlink2.MAV_COMP_ID_MISSIONPLANNER)
         parser = mavlink2.MAVLink(None)
@@ -339,12 +329,7 @@ def test_vehicle_sim_through_20_percent_loss_still_heartbeats_and_arms(start_pro
                         acks.append(msg.result)
         assert heartbeats >= 1 and peer != proxy.addr
     finally:
-        vsim.terminate()
-        try:
-            vsim.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            vsim.kill()
-            vsim.wait()
+        vsim.stop()
     out = proxy.stop()
     up, down = counters(out, "up"), counters(out, "down")
     assert up["dropped"] > 0 and up["delivered"] > 0 and down["received"] >= attempts
@@ -356,11 +341,9 @@ def test_spawn_puts_the_emulator_between_its_vehicles_and_the_gcs(tmp_path):
     """``gcs --spawn --link-emulator FLAGS``: the spawned vehicles reach the gcs only through the
     emulator (it dropped some of their datagrams), the mission flies through 10 % loss, and the
     emulator's counters end up in vehicles.log."""
-    from gcs.shell.spawn import free_udp_port
-
     r = subprocess.run(
         [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", "5", "--duration", "15",
-         "--log-dir", str(tmp_path), "--listen", f"udpin:127.0.0.1:{free_udp_port()}",
+         "--log-dir", str(tmp_path), "--listen", "udpin:127.0.0.1:0",
          "--link-emulator", "--loss 0.1 --delay-ms 10 --jitter-ms 3 --seed 2"],
         capture_output=True, text=True, timeout=240)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr

@@ -24,7 +24,8 @@ from gcs.mavlink.link import LinkConfig, LinkManager
 from gcs.shell.udp import TIMER_PEER, UdpLink
 from gcs.tui.__main__ import HeldRecords, tui_main
 from mavsign import key_from_passphrase
-from tests.support.wire import fake_vehicle, free_tcp_port, heartbeat, packet
+from tests.support.procs import free_port
+from tests.support.wire import fake_vehicle, heartbeat, packet
 
 LINK_LOGGER = "gcs.mavlink.link"
 PEER = ("10.0.0.5", 14561)
@@ -325,7 +326,7 @@ def test_tui_held_records_come_out_after_the_terminal_is_restored(capsys):
 @pytest.mark.usefixtures("restore_logging")
 def test_tui_without_a_station_one_line_and_with_debug_a_traceback(capsys):
     """Client mode against a port nobody listens on: zenoh refuses at once."""
-    argv = ["--mode", "client", "--connect", f"tcp/127.0.0.1:{free_tcp_port()}"]
+    argv = ["--mode", "client", "--connect", f"tcp/127.0.0.1:{free_port()}"]
     assert tui_main(argv) == 1
     err = capsys.readouterr().err
     assert err.startswith("gcs tui: ") and err.count("\n") == 1 and "Traceback" not in err

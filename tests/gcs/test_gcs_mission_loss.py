@@ -10,6 +10,7 @@ from formation.mission import events as ev
 from formation.mission.text import reply_text, result_text
 from tests.gcs.px4_peer import MAIN_AUTO, SUB_LOITER, KinematicPX4, px4_custom_mode
 from tests.support.mission_peer import KinematicCopter
+from tests.support.wait import wait_phase
 
 PX4_LOITER = px4_custom_mode(MAIN_AUTO, SUB_LOITER)
 ARDUPILOT = {1: KinematicCopter, 2: KinematicCopter, 3: KinematicCopter}
@@ -22,11 +23,6 @@ def flying(make_world, peer_cls):
     assert w.mission.phase is Phase.FLY, w.log()
     w.run(w.net.now_s + 2.0)
     return w
-
-
-def wait_phase(w, phase: Phase, within_s: float = 60.0) -> None:
-    w.run(w.net.now_s + within_s, stop_at=phase)
-    assert w.mission.phase is phase, (w.mission.phase, w.log()[-5:])
 
 
 def holding(peer: KinematicCopter) -> bool:

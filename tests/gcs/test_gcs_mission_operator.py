@@ -7,11 +7,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.mission import Arm, FailureKind, Hold, Land, NoticeKind, Phase, StartFormation, Takeoff
 from formation.mission.text import describe, reply_text, result_text
-
-
-def wait_phase(w, phase: Phase, within_s: float = 60.0) -> None:
-    w.run(w.net.now_s + within_s, stop_at=phase)
-    assert w.mission.phase is phase, (w.mission.phase, w.log()[-5:])
+from tests.support.wait import wait_phase
 
 
 def test_operator_mission_waits_then_arms_takes_off_flies_holds_lands_and_is_ready_again(make_world):

@@ -15,10 +15,7 @@ import asyncio
 import json
 import re
 import signal
-import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
 
 import pytest
@@ -27,11 +24,10 @@ from formation.mission.text import result_text
 from gcs.bus.node import BusClient, BusConfig
 from gcs.bus.schema import CommandRequest
 from gcs.config import load_config
-from gcs.shell.spawn import free_udp_port
 from gcs.shell.station import QUIT_LAND, QUIT_LEAVE, GroundStation, RunOptions
 from gcs.shell.with_app import run_station_with_app
-from tests.support.procs import alive, stop
-from tests.support.wire import free_tcp_port
+from tests.support.procs import Child, alive, free_port, stop
+from tests.support.wait import eventually_async
 
 SPEEDUP = 5.0
 pytestmark = pytest.mark.e2e
@@ -49,12 +45,8 @@ class FakeApp:
 
 
 async def _wait(client: BusClient, pred, timeout_s: float, what: str) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if pred(client.snapshot()):
-            return
-        await asyncio.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}: {client.snapshot().vehicles}")
+    await eventually_async(lambda: pred(client.snapshot()), timeout_s, what, poll_s=0.05,
+                           detail=lambda: client.snapshot().vehicles)
 
 
 def _airborne(snap) -> bool:
@@ -62,8 +54,8 @@ def _airborne(snap) -> bool:
 
 
 async def _fly_then_quit(tmp_path: Path, how: str) -> tuple[GroundStation, object, list[str]]:
-    opts = RunOptions(speedup=SPEEDUP, log_dir=tmp_path, listen=f"udpin:127.0.0.1:{free_udp_port()}", spawn=True,
-                      bus=BusConfig(fleet="quit", listen=(f"tcp/127.0.0.1:{free_tcp_port()}",)), operator=True)
+    opts = RunOptions(speedup=SPEEDUP, log_dir=tmp_path, listen="udpin:127.0.0.1:0", spawn=True,
+                      bus=BusConfig(fleet="quit", listen=(f"tcp/127.0.0.1:{free_port()}",)), operator=True)
     lines: list[str] = []
     after: list[str] = []
     station = GroundStation(load_config(None), opts, printer=lines.append)
@@ -118,71 +110,36 @@ async def test_land_and_quit_waits_until_the_fleet_is_down(tmp_path):
     assert kinds == [e["kind"] for e in original["events"]], (kinds, [e["kind"] for e in original["events"]])
 
 
-class Headless:
-    def __init__(self, tmp_path: Path, *extra: str) -> None:
-        self.p = subprocess.Popen(
-            [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", str(SPEEDUP), "--log-dir",
-             str(tmp_path), "--listen", f"udpin:127.0.0.1:{free_udp_port()}", *extra],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        self.lines: list[str] = []
-        self.reader = threading.Thread(target=self._read, daemon=True)
-        self.reader.start()
-
-    def finish(self, timeout_s: float) -> int:
-        rc = self.p.wait(timeout=timeout_s)
-        self.reader.join(timeout=5)  # the last lines
-        return rc
-
-    def _read(self) -> None:
-        assert self.p.stdout is not None
-        for line in self.p.stdout:
-            self.lines.append(line.rstrip("\n"))
-
-    def wait_line(self, text: str, timeout_s: float = 30.0) -> None:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if any(text in line for line in self.lines):
-                return
-            if self.p.poll() is not None:
-                break
-            time.sleep(0.05)
-        raise AssertionError(f"no line with {text!r}: {self.lines}")
-
-    def stop(self) -> None:
-        if self.p.poll() is None:
-            self.p.kill()
-            self.p.wait(timeout=10)
+def headless(tmp_path: Path, *extra: str) -> Child:
+    return Child([sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", str(SPEEDUP), "--log-dir",
+                  str(tmp_path), "--listen", "udpin:127.0.0.1:0", *extra], merge=True)
 
 
 def test_headless_second_ctrl_c_leaves_the_airborne_vehicles_running(tmp_path):
-    gcs = Headless(tmp_path)
+    gcs = headless(tmp_path)
     pids: list[int] = []
     try:
         gcs.wait_line("all vehicles up")
-        gcs.p.send_signal(signal.SIGINT)
+        gcs.send_signal(signal.SIGINT)
         gcs.wait_line("phase land")
-        gcs.p.send_signal(signal.SIGINT)
-        assert gcs.finish(30) == 130, gcs.lines
-        text = "\n".join(gcs.lines)
+        gcs.send_signal(signal.SIGINT)
+        assert gcs.finish(30) == 130, gcs.out_lines
+        text = gcs.out
         pids = [int(p) for p in re.findall(r"vehicle_sim pid (\d+)", text)]
         assert len(pids) == 3, text
         assert all(alive(pid) for pid in pids), text  # still flying (landing by themselves)
         assert "were told to land and land by themselves" in text, text
         assert "gcs: interrupted: interrupted before the landing finished (3 vehicles left in the air)" in text
     finally:
-        gcs.stop()
-        stop(pids)
+        stop(gcs, pids)
 
 
 def test_headless_sigterm_lands_first_and_then_stops_the_vehicles(tmp_path):
-    gcs = Headless(tmp_path, "--duration", "60")
-    try:
+    with headless(tmp_path, "--duration", "60") as gcs:
         gcs.wait_line("all vehicles up")
-        gcs.p.send_signal(signal.SIGTERM)
-        assert gcs.finish(60) == 130, gcs.lines
-    finally:
-        gcs.stop()
-    text = "\n".join(gcs.lines)
+        gcs.send_signal(signal.SIGTERM)
+        assert gcs.finish(60) == 130, gcs.out_lines
+    text = gcs.out
     assert "SIGTERM: landing the fleet; exiting when it is down" in text, text
     assert "left running" not in text, text
     assert (tmp_path / "vehicles.log").read_text().count("stopped at sim time") == 3

@@ -7,24 +7,31 @@ import asyncio
 import subprocess
 import sys
 import threading
+from collections.abc import Callable
 
 import pytest
 import zenoh
 
 from gcs.bus.node import BusConfig
-from tests.support.wire import free_tcp_port
+from tests.support.procs import Child, free_port, on_a_free_port, start
 
 pytestmark = pytest.mark.e2e
 
 
+def router_on_a_free_port(endpoint: Callable[[int], str], *args: str) -> tuple[Child, str]:
+    """``gcs router --listen ENDPOINT`` once it routes (again on another port if that one was taken
+    before the router could listen), and the endpoint."""
+    def attempt(port: int) -> tuple[Child, str]:
+        ep = endpoint(port)
+        return start([sys.executable, "-m", "gcs.cli", "router", "--listen", ep, *args], ready="routing on",
+                     merge=True), ep
+    return on_a_free_port(attempt)
+
+
 def test_two_clients_talk_through_the_router():
-    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
-    r = subprocess.Popen([sys.executable, "-m", "gcs.cli", "router", "--listen", ep],
-                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    r, ep = router_on_a_free_port(lambda port: f"tcp/127.0.0.1:{port}")
     try:
-        assert r.stdout is not None
-        first = r.stdout.readline()
-        assert f"routing on {ep}" in first, first
+        assert f"routing on {ep}" in r.out_lines[0], r.out
         conf = BusConfig.client(ep, mode="client").to_zenoh()
         got = threading.Event()
         with zenoh.open(conf) as sub_session, zenoh.open(BusConfig.client(ep, mode="client").to_zenoh()) as pub:
@@ -35,8 +42,8 @@ def test_two_clients_talk_through_the_router():
                     break
         assert got.is_set()
     finally:
-        r.terminate()
-        assert r.wait(timeout=10) == 0
+        r.stop(grace_s=10)
+    assert r.returncode == 0, r.out
 
 
 def test_a_router_that_cannot_listen_is_one_line_and_status_2():
@@ -78,19 +85,15 @@ async def test_behind_an_authenticating_router_observers_only_watch_and_stranger
         creds[user] = tmp_path / f"{user}.txt"
         creds[user].write_text(f"{user}:{user[0]}-secret\n")
         creds[user].chmod(0o600)
-    port = free_tcp_port()
-    router = f"tcp/127.0.0.1:{port}"
-    r = subprocess.Popen([sys.executable, "-m", "gcs.cli", "router", "--listen", f"tcp/0.0.0.0:{port}",
-                          "--fleet", FLEET, "--bus-users", str(tmp_path / "users.txt"), "--bus-station", "gcs",
-                          "--bus-commander", "ops", "--bus-observer", "viewer"],
-                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    r, listen = router_on_a_free_port(lambda port: f"tcp/0.0.0.0:{port}", "--fleet", FLEET, "--bus-users",
+                                      str(tmp_path / "users.txt"), "--bus-station", "gcs", "--bus-commander", "ops",
+                                      "--bus-observer", "viewer")
+    router = listen.replace("0.0.0.0", "127.0.0.1")
     try:
-        assert r.stdout is not None
-        first = r.stdout.readline()
-        assert "routing on" in first, first
+        assert "routing on" in r.out_lines[0], r.out
         # The station: its own bus on loopback (no auth there), logged in to the router as "gcs".
         station_auth = BusAuth(credentials_file=str(creds["gcs"]))
-        async with station_bus(f"tcp/127.0.0.1:{free_tcp_port()}", station_auth, connect=(router,)) as (_bus, sink):
+        async with station_bus(f"tcp/127.0.0.1:{free_port()}", station_auth, connect=(router,)) as (_bus, sink):
             observer, stranger, idle = await asyncio.gather(
                 peer(router, "--mode", "client", "--bus-credentials", str(creds["viewer"]), wait_s=6.0),
                 peer(router, "--mode", "client", wait_s=2.0),
@@ -102,5 +105,4 @@ async def test_behind_an_authenticating_router_observers_only_watch_and_stranger
             assert_commands(await peer(router, "--mode", "client", "--bus-credentials", str(creds["ops"]), wait_s=6.0))
             assert [(q.verb, q.sysid) for q in sink.requests] == [("land", 1)]
     finally:
-        r.terminate()
-        r.wait(timeout=10)
+        r.stop(grace_s=10)

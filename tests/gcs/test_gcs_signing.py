@@ -16,7 +16,6 @@ from gcs.config import ConfigError, GcsSection, default_config_text, load_config
 from gcs.mavlink.codec import PeerCodec
 from gcs.mavlink.commands import CommandSpec
 from gcs.mavlink.link import LinkConfig, LinkManager
-from gcs.shell.spawn import free_udp_port
 from mavsign import NEW_STREAM_MAX_BEHIND, Signing, key_from_passphrase, wall_timestamp
 
 M = mavlink2
@@ -207,10 +206,9 @@ def test_spawned_signed_fleet_flies(tmp_path):
     import subprocess
     import sys
 
-    port = free_udp_port()
     r = subprocess.run(
         [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", "10", "--duration", "10",
-         "--log-dir", str(tmp_path), "--listen", f"udpin:127.0.0.1:{port}", "--signing-key", "swarm passphrase"],
+         "--log-dir", str(tmp_path), "--listen", "udpin:127.0.0.1:0", "--signing-key", "swarm passphrase"],
         capture_output=True, text=True, timeout=120,
     )
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]

@@ -35,7 +35,9 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs.config import load_config
-from gcs.shell.spawn import free_udp_port, vehicle_command
+from gcs.shell.spawn import vehicle_command
+from tests.support.procs import GCS_LISTENING, Child, start, stop
+from tests.support.wait import eventually
 
 pytestmark = pytest.mark.e2e
 
@@ -181,51 +183,41 @@ def test_relayed_and_replayed_signed_packets_divert_nothing_and_command_nothing(
     keyfile = tmp_path / "swarm.key"
     keyfile.write_text(PASSPHRASE + "\n")
     cfg = load_config(None)
-    gcs_port = free_udp_port()
-    wire = TappedWire((LOOP, gcs_port))
     replayed = 0
     out = OutStation()
-    vehicles: dict[int, subprocess.Popen[str]] = {}
-    gcs = None
+    vehicles: dict[int, Child] = {}
+    gcs = wire = None
     try:
-        wire.start()
         out.start()
+        gcs = start([sys.executable, "-m", "gcs.cli", "--headless", "--listen", f"udpin:{LOOP}:0",
+                     "--speedup", f"{SPEEDUP:g}", "--duration", "15", "--log-dir", str(tmp_path / "run"),
+                     "--signing-key-file", str(keyfile), "--out", f"udp:{LOOP}:{out.port}"], ready=GCS_LISTENING)
+        assert gcs.port is not None
+        wire = TappedWire((LOOP, gcs.port))
+        wire.start()
         for v in cfg.fleet.vehicles:
-            to_port = wire.vehicle_side.getsockname()[1] if v.sysid == 2 else gcs_port
-            cmd = vehicle_command(cfg, v.sysid, LOOP, to_port, free_udp_port(), SPEEDUP)
-            vehicles[v.sysid] = subprocess.Popen([*cmd, "--signing-key-file", str(keyfile)], text=True,
-                                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-        gcs = subprocess.Popen(
-            [sys.executable, "-m", "gcs.cli", "--headless", "--listen", f"udpin:{LOOP}:{gcs_port}",
-             "--speedup", f"{SPEEDUP:g}", "--duration", "15", "--log-dir", str(tmp_path / "run"),
-             "--signing-key-file", str(keyfile), "--out", f"udp:{LOOP}:{out.port}"],
-            text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-        gcs_out, gcs_err = gcs.communicate(timeout=240)
-        assert gcs.returncode == 0, gcs_out[-3000:] + gcs_err[-2000:]  # the formation flew and landed
+            to_port = wire.vehicle_side.getsockname()[1] if v.sysid == 2 else gcs.port
+            cmd = vehicle_command(cfg, v.sysid, LOOP, to_port, 0, SPEEDUP)
+            vehicles[v.sysid] = Child([*cmd, "--signing-key-file", str(keyfile)])
+        assert gcs.finish(240) == 0, gcs.out[-3000:] + gcs.err[-2000:]  # the formation flew and landed
 
         # Vehicle 2 is down and disarmed: the captured ARM / take-off / mode commands, replayed.
         assert wire.vehicle_armed and not wire.vehicle_armed[-1][1]
         replayed = wire.replay_commands()
         assert replayed >= 3  # mode, arm, take-off at least
         t0 = time.monotonic()
-        deadline = t0 + 3.0
-        while time.monotonic() < deadline:
-            time.sleep(0.05)
-        after = [armed for t, armed in wire.vehicle_armed if t > t0]
-        assert len(after) >= 3 and not any(after), after  # heard it, still disarmed
+
+        def after() -> list[bool]:
+            return [armed for t, armed in wire.vehicle_armed if t > t0]
+        # three heartbeats of vehicle 2 sent after the replays: it has handled them (commands at once)
+        eventually(lambda: len(after()) >= 3, 20.0, "three heartbeats of vehicle 2 after the replay",
+                   detail=after)
+        assert not any(after()), after()  # heard it, still disarmed
     finally:
-        if gcs is not None and gcs.poll() is None:
-            gcs.kill()
-            gcs.communicate()
-        outputs = {}
-        for sysid, p in vehicles.items():
-            p.terminate()
-            try:
-                outputs[sysid] = p.communicate(timeout=10)[0]
-            except subprocess.TimeoutExpired:
-                p.kill()
-                outputs[sysid] = p.communicate()[0]
-        wire.close()
+        stop(gcs or [], *vehicles.values(), grace_s=10)  # SIGTERM: each vehicle prints its counters
+        outputs = {sysid: p.out for sysid, p in vehicles.items()}
+        if wire is not None:
+            wire.close()
         out.close()
 
     m2 = re.search(r"dropped (\d+) unsigned, (\d+) badly signed, (\d+) replayed packets", outputs[2])
@@ -239,7 +231,8 @@ def test_relayed_and_replayed_signed_packets_divert_nothing_and_command_nothing(
     assert m2 and int(m2.group(3)) >= wire.sent["replayed to vehicle"] * 0.9, outputs[2]
     # The gcs logged the attacker's replays and the out station's unsigned packets, once each.
     attacker = f"('127.0.0.1', {wire.attacker_port})"
-    lines = [ln for ln in gcs_out.splitlines() if "signing: dropping" in ln]
+    assert gcs is not None and wire is not None
+    lines = [ln for ln in gcs.out_lines if "signing: dropping" in ln]
     assert sum(attacker in ln and "replayed" in ln for ln in lines) == 1, lines
     assert sum(f"('127.0.0.1', {out.port})" in ln and "unsigned" in ln for ln in lines) == 1, lines
     # What was forwarded to the out station was signed with the key; its LANDs did nothing.
@@ -266,7 +259,7 @@ def test_what_an_unsigned_out_station_may_send_is_configured(tmp_path: Path, mod
     ask = mav.param_request_read_encode(1, 1, b"FOLL_DIST_MAX", -1)
     got: Counter[str] = Counter()
     gcs = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--listen", f"udpin:{LOOP}:{free_udp_port()}",
+        [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--listen", f"udpin:{LOOP}:0",
          "--speedup", f"{SPEEDUP:g}", "--duration", "5", "--log-dir", str(tmp_path / "run"),
          *(["--signing-key-file", str(keyfile)] if signing else []),
          "--out", f"udp:{LOOP}:{port}", "--out-commands", mode],

@@ -6,13 +6,15 @@ counts."""
 from __future__ import annotations
 
 import os
+import socket
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
 from gcs.config import load_config
-from gcs.shell.spawn import SpawnedFleet, free_udp_port
+from gcs.shell.spawn import SpawnedFleet
+from tests.support.procs import free_port
 
 
 def autogroup(pid: int) -> str | None:
@@ -26,7 +28,7 @@ def autogroup(pid: int) -> str | None:
 def test_spawned_vehicles_run_at_the_configured_lower_priority(increment: int) -> None:
     cfg = load_config(None)
     cfg = replace(cfg, fleet=replace(cfg.fleet, spawn_nice=increment))
-    fleet = SpawnedFleet.start(cfg, free_udp_port(), 1.0)
+    fleet = SpawnedFleet.start(cfg, free_port(socket.SOCK_DGRAM), 1.0)  # where they send: nobody listens
     try:
         ours = os.getpriority(os.PRIO_PROCESS, 0)
         assert len(fleet.processes) == len(cfg.fleet.vehicles)

@@ -8,58 +8,24 @@ connect), which is all a second one needs to collide with.
 from __future__ import annotations
 
 import os
-import re
 import signal
 import socket
 import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from gcs.shell.rundir import LATEST_NAME, LOCK_NAME, RunDirInUse, claim_run_dir, run_name
-from gcs.shell.spawn import free_udp_port
+from tests.support.procs import GCS_LISTENING, Child, start
 
 GCS = [sys.executable, "-m", "gcs.cli", "--headless"]
 
 
-class Proc:
-    """A gcs process whose output lines are collected by a thread (waits poll with a deadline)."""
-
-    def __init__(self, args: list[str], cwd: Path) -> None:
-        self.p = subprocess.Popen([*GCS, *args], cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                  text=True)
-        self.lines: list[str] = []
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        assert self.p.stdout is not None
-        for line in self.p.stdout:
-            self.lines.append(line.rstrip("\n"))
-
-    def wait_line(self, pattern: str, timeout_s: float = 20.0) -> re.Match[str]:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            for line in list(self.lines):
-                if m := re.search(pattern, line):
-                    return m
-            if self.p.poll() is not None and not self._reader.is_alive():
-                break
-            time.sleep(0.05)
-        raise AssertionError(f"no line matching {pattern!r}: {self.lines}")
-
-    def finish(self, timeout_s: float = 30.0) -> int:
-        rc = self.p.wait(timeout=timeout_s)
-        self._reader.join(timeout=5)
-        return rc
-
-    def stop(self) -> None:
-        if self.p.poll() is None:
-            self.p.kill()
-            self.p.wait(timeout=10)
+def gcs(args: list[str], cwd: Path, **kw: Any) -> Child:
+    """A headless gcs process in ``cwd`` (its output read as it comes)."""
+    return start([*GCS, *args], cwd=cwd, merge=True, **kw)
 
 
 def _refused(args: list[str], cwd: Path) -> str:
@@ -78,13 +44,13 @@ def _snapshot(d: Path) -> dict[str, tuple[int, int]]:
 
 @pytest.mark.e2e
 def test_a_second_gcs_that_cannot_start_leaves_the_first_runs_files_alone(tmp_path):
-    port = free_udp_port()
-    first = Proc(["--listen", f"udpin:127.0.0.1:{port}"], cwd=tmp_path)  # the default log dir: logs/default
+    first = gcs(["--listen", "udpin:127.0.0.1:0"], cwd=tmp_path, ready=GCS_LISTENING)  # log dir: logs/default
+    port = first.port
     try:
         run_dir = tmp_path / first.wait_line(r"logs in (\S+)").group(1)
         assert run_dir.parent == tmp_path / "logs" / "default"
         assert (tmp_path / "logs" / "default" / LATEST_NAME).resolve() == run_dir.resolve()
-        assert (run_dir / LOCK_NAME).read_text().split() == [str(first.p.pid)]
+        assert (run_dir / LOCK_NAME).read_text().split() == [str(first.pid)]
         before = _snapshot(run_dir)
 
         # The same listener: refused before anything is opened for writing.
@@ -92,14 +58,14 @@ def test_a_second_gcs_that_cannot_start_leaves_the_first_runs_files_alone(tmp_pa
         assert line == (f"gcs: error: udpin:127.0.0.1:{port} is in use — another gcs, QGC or MAVProxy? "
                         "use --listen udpin:127.0.0.1:PORT")
         # Its log directory, explicitly: refused by the lock.
-        line = _refused(["--listen", f"udpin:127.0.0.1:{free_udp_port()}", "--log-dir", str(run_dir)], cwd=tmp_path)
-        assert f"log directory {run_dir} is in use by another gcs (pid {first.p.pid})" in line
+        line = _refused(["--listen", "udpin:127.0.0.1:0", "--log-dir", str(run_dir)], cwd=tmp_path)
+        assert f"log directory {run_dir} is in use by another gcs (pid {first.pid})" in line
         # A taken bus port: one line, not zenoh's text with Rust source paths.
         with socket.socket() as taken:
             taken.bind(("127.0.0.1", 0))
             taken.listen()
             bus_port = taken.getsockname()[1]
-            line = _refused(["--listen", f"udpin:127.0.0.1:{free_udp_port()}", "--bus",
+            line = _refused(["--listen", "udpin:127.0.0.1:0", "--bus",
                              "--bus-listen", f"tcp/127.0.0.1:{bus_port}"], cwd=tmp_path)
         assert line == (f"gcs: error: fleet bus endpoint tcp/127.0.0.1:{bus_port} is in use — another gcs "
                         "(with its TUI or --bus)? use --bus-listen tcp/127.0.0.1:PORT")
@@ -107,18 +73,18 @@ def test_a_second_gcs_that_cannot_start_leaves_the_first_runs_files_alone(tmp_pa
         assert sorted(p.name for p in (tmp_path / "logs" / "default").iterdir()) == sorted([LATEST_NAME, run_dir.name])
 
         # A second station that can run gets its own directory, and `latest` follows it.
-        second = Proc(["--listen", f"udpin:127.0.0.1:{free_udp_port()}"], cwd=tmp_path)
+        second = gcs(["--listen", "udpin:127.0.0.1:0"], cwd=tmp_path)
         try:
             run_dir2 = tmp_path / second.wait_line(r"logs in (\S+)").group(1)
             assert run_dir2 != run_dir and run_dir2.parent == run_dir.parent
             assert (tmp_path / "logs" / "default" / LATEST_NAME).resolve() == run_dir2.resolve()
-            second.p.send_signal(signal.SIGINT)
-            assert second.finish() == 130, second.lines
+            second.send_signal(signal.SIGINT)
+            assert second.finish(30) == 130, second.out_lines
         finally:
             second.stop()
         assert _snapshot(run_dir) == before
-        first.p.send_signal(signal.SIGINT)
-        assert first.finish() == 130, first.lines
+        first.send_signal(signal.SIGINT)
+        assert first.finish(30) == 130, first.out_lines
     finally:
         first.stop()
     for d in (run_dir, run_dir2):
@@ -129,11 +95,11 @@ def test_a_second_gcs_that_cannot_start_leaves_the_first_runs_files_alone(tmp_pa
 def test_explicit_log_dir_is_used_as_given_and_free_again_after_the_run(tmp_path):
     log_dir = tmp_path / "mine"
     for _ in range(2):  # the lock dies with its process: the same directory works for the next run
-        proc = Proc(["--listen", f"udpin:127.0.0.1:{free_udp_port()}", "--log-dir", str(log_dir)], cwd=tmp_path)
+        proc = gcs(["--listen", "udpin:127.0.0.1:0", "--log-dir", str(log_dir)], cwd=tmp_path)
         try:
             assert Path(proc.wait_line(r"logs in (\S+)").group(1)) == log_dir
-            proc.p.send_signal(signal.SIGINT)
-            assert proc.finish() == 130, proc.lines
+            proc.send_signal(signal.SIGINT)
+            assert proc.finish(30) == 130, proc.out_lines
         finally:
             proc.stop()
         assert (log_dir / "metrics.json").is_file() and not (log_dir / LATEST_NAME).exists()
@@ -158,15 +124,10 @@ def test_claim_run_dir_rules(tmp_path):
 def test_a_lock_held_by_another_process_refuses_and_names_its_pid(tmp_path):
     code = ("import sys; from pathlib import Path; from gcs.shell.rundir import claim_run_dir; "
             "claim_run_dir(Path(sys.argv[1]), per_run=False); print('held', flush=True); sys.stdin.read()")
-    holder = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdin=subprocess.PIPE,
-                              stdout=subprocess.PIPE, text=True)
-    try:
-        assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+    with Child([sys.executable, "-c", code, str(tmp_path)], stdin=subprocess.PIPE) as holder:
+        holder.wait_line(r"^held$")
         with pytest.raises(RunDirInUse, match=f"pid {holder.pid}"):
             claim_run_dir(tmp_path, per_run=False)
-    finally:
-        holder.kill()
-        holder.wait(timeout=10)
     claim_run_dir(tmp_path, per_run=False).release()  # the kernel dropped the dead holder's lock
 
 

@@ -8,6 +8,7 @@ import math
 import socket
 
 import pytest
+from textual.command import CommandList, CommandPalette
 from textual.widgets import Input, RichLog, Static
 
 from gcs.bus.node import BusClient, BusConfig, BusSnapshot, GcsBus, SnapshotBoard
@@ -26,6 +27,7 @@ from gcs.tui.panes import FollowerPanel, FormationMap
 from gcs.tui.render import render_map, vehicle_health
 from gcs.tui.screens import ConfirmScreen, HelpScreen
 from gcs.tui.widgets import FleetTable
+from tests.support.tui import next_frame, until
 
 SIZE = (140, 45)
 WIDE = (180, 45)  # wide enough for every fleet column and the map
@@ -103,14 +105,14 @@ async def test_table_shows_fleet_state():
         assert cell(app, 1, "ap") == "ardupilot"
         # new state arrives: the next UI frame shows it
         client.vehicles[2] = vs(2, mode="LAND", d_m=-3.5, armed=False)
-        await pilot.pause(0.25)
+        await next_frame(pilot, app)
         assert cell(app, 2, "mode") == "LAND" and cell(app, 2, "alt").strip() == "3.5"
         assert cell(app, 2, "armed") == "disarmed"
         # a vehicle appears
         client.vehicles[4] = vs(4)
         client.received[4] = client.now
         client.alive.add(4)
-        await pilot.pause(0.25)
+        await next_frame(pilot, app)
         assert table.row_count == 4 and cell(app, 4, "status") == "OK"
         assert app.frames >= 2
 
@@ -201,11 +203,11 @@ async def test_stale_lost_and_failsafe_vehicles_stand_out():
         assert "need attention" in str(app.query_one("#status", Static).render())
         # it recovers
         client.received[2] = client.now
-        await pilot.pause(0.25)
+        await next_frame(pilot, app)
         assert cell(app, 2, "status") == "OK"
         # the ground station disappears: everything is LOST and the status bar says so
         client.gcs_alive = False
-        await pilot.pause(0.25)
+        await next_frame(pilot, app)
         assert {cell(app, i, "status") for i in (1, 2, 3, 4)} == {"LOST"}
         status = app.query_one("#status", Static)
         assert "NO GROUND STATION" in str(status.render()) and status.has_class("nogcs")
@@ -217,7 +219,7 @@ async def test_formation_panel_map_and_log():
     client.events.append(Event(t_s=1.0, kind="statustext", text="PreArm: Compass not calibrated", severity=4, sysid=2))
     app = GroundStationApp(client)
     async with app.run_test(size=SIZE) as pilot:
-        await pilot.pause(0.3)
+        await next_frame(pilot, app)
         header = str(app.query_one("#formation-header", Static).render())
         assert "FLY" in header and "vee" in header
         followers = app.query_one("#followers", FollowerPanel)
@@ -226,7 +228,7 @@ async def test_formation_panel_map_and_log():
         assert followers.follower_text(3).rstrip("▁▂▃▄▅▆▇█").rstrip().endswith("✓")
         for k in range(5):
             client.formation = formation(t_s=2.0 + k, ex=0.5 + k)
-            await pilot.pause(0.12)
+            await next_frame(pilot, app)
         data = list(followers.history[2])
         assert len(data) >= 4 and max(data) > 3.0
         # the sparkline on screen: the growing error ends in a full bar
@@ -237,7 +239,7 @@ async def test_formation_panel_map_and_log():
         log = app.query_one("#log", RichLog)
         assert any("PreArm: Compass not calibrated" in line.text for line in log.lines)
         client.events.append(Event(t_s=2.0, kind="command", text="arm FAILED", severity=4))
-        await pilot.pause(0.25)
+        await next_frame(pilot, app)
         texts = [line.text for line in log.lines]
         assert sum("PreArm: Compass" in t for t in texts) == 1 and any("arm FAILED" in t for t in texts)
 
@@ -262,9 +264,14 @@ async def test_command_palette_runs_actions():
     async with app.run_test(size=SIZE) as pilot:
         await pilot.pause()
         await pilot.press("ctrl+p")
-        await pilot.pause(0.2)
+        await until(pilot, lambda: isinstance(app.screen, CommandPalette), what="the command palette")
         await pilot.press(*"Land al")
-        await pilot.pause(0.4)
+
+        def land_all_highlighted() -> bool:  # the search has run (in a worker) and put "Land all" first
+            found = app.screen.query_one(CommandList)
+            return found.highlighted is not None and "Land all" in str(
+                found.get_option_at_index(found.highlighted).prompt)
+        await until(pilot, land_all_highlighted, what="'Land all' highlighted")
         await pilot.press("enter")
         await settle(app, pilot)
         assert sent(client) == [("land", None)]
@@ -346,10 +353,8 @@ async def test_tui_over_the_real_bus_in_process():
         client.open()
         app = GroundStationApp(client)
         async with app.run_test(size=SIZE) as pilot:
-            for _ in range(50):
-                await pilot.pause(0.1)
-                if app.query_one("#fleet", FleetTable).row_count == 3 and "OK" in cell(app, 3, "status"):
-                    break
+            await until(pilot, lambda: app.query_one("#fleet", FleetTable).row_count == 3
+                        and "OK" in cell(app, 3, "status"), 5.0, "three vehicles over the bus")
             assert cell(app, 3, "status") == "OK"
             await pilot.press("t")
             await asyncio.wait_for(app.workers.wait_for_complete(), 10)
@@ -398,14 +403,14 @@ async def test_fleet_table_draws_rows_cursor_and_highlights():
         assert "yellow" in screen_row(table, 2)[1][0]  # the health colour stays readable under the cursor
         # new values are drawn in the next frame
         client.vehicles[3] = vs(3, mode="LOITER")
-        await pilot.pause(0.25)
+        await next_frame(pilot, app)
         assert screen_row(table, 3)[0].startswith(" 3    ardupilot  LOITER ")
         # a vehicle disappears: the cursor stays on the same vehicle
         await pilot.press("down")
         await pilot.pause()
         assert app.selected == 3
         del client.vehicles[1]
-        await pilot.pause(0.25)
+        await next_frame(pilot, app)
         assert table.row_keys == [2, 3, 4] and table.cursor_row == 1 and app.selected == 3
         assert screen_row(table, 1)[0].startswith(" 2 ")
 
@@ -456,12 +461,15 @@ async def test_the_log_follows_its_newest_line_and_its_scroll_bar_keeps_up():
     client = ScriptedClient()
     app = GroundStationApp(client)
     async with app.run_test(size=SIZE) as pilot:
-        await pilot.pause(0.2)
+        await next_frame(pilot, app)
         log = app.query_one("#log", RichLog)
         for k in range(30):
             client.events.append(Event(t_s=2.0 + k, kind="statustext", text=f"line {k}", sysid=1))
-            await pilot.pause(0.12 if k % 10 == 9 else 0.0)
-        await pilot.pause(0.3)
+            if k % 10 == 9:  # ten lines to a frame
+                await next_frame(pilot, app)
+            else:
+                await pilot.pause()
+        await next_frame(pilot, app)
         assert any("line 29" in line.text for line in log.lines)
         assert log.show_vertical_scrollbar
         assert log.vertical_scrollbar.window_virtual_size == len(log.lines) > log.scrollable_content_region.height
@@ -478,16 +486,14 @@ async def test_a_big_fleet_draws_its_panes_in_turns_and_every_pane_keeps_up():
     client = ScriptedClient(30)
     app = GroundStationApp(client)
     async with app.run_test(size=SIZE) as pilot:
-        await pilot.pause(0.3)
+        await next_frame(pilot, app)
         followers = app.query_one("#followers", FollowerPanel)
         before = len(followers.history[2])
         for k in range(6):  # one new formation sample (and a moved vehicle 1) per UI frame
             client.formation = formation(t_s=10.0 + k, ex=1.0 + k)
             client.vehicles[1] = vs(1, n_m=100.0 + k, d_m=-10.0 - k)
-            frames = app.frames
-            while app.frames == frames:
-                await pilot.pause(0.01)
-        await pilot.pause(0.25)  # two more frames: every pane has had its turn
+            await next_frame(pilot, app)
+        await next_frame(pilot, app, 2)  # two more frames: every pane has had its turn
         assert len(followers.history[2]) - before == 6  # no sample was skipped on the frames not drawn
         assert "ex  +6.00" in followers.follower_text(2)
         assert cell(app, 1, "alt").strip() == "15.0"  # the table

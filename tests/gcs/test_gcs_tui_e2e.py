@@ -19,10 +19,8 @@ import math
 import os
 import re
 import shutil
-import socket
 import subprocess
 import sys
-import time
 import uuid
 import warnings
 from pathlib import Path
@@ -31,12 +29,12 @@ import pytest
 
 from gcs.bus.node import BusConfig
 from gcs.config import load_config
-from gcs.shell.spawn import free_udp_port
 from gcs.shell.station import GroundStation, RunOptions
 from gcs.shell.with_app import run_station_with_app
 from gcs.tui.app import GroundStationApp
 from gcs.tui.widgets import FleetTable
-from tests.support.wire import free_tcp_port
+from tests.support.procs import GCS_BUS_LISTENING, Child, free_port, on_a_free_port, start, stop
+from tests.support.wait import eventually, eventually_async
 
 HERE = Path(__file__).parent
 SPEEDUP = 5.0
@@ -60,39 +58,27 @@ def vehicle_sims_of(pid: int) -> list[int]:
     return out
 
 
-def stop_process(p: subprocess.Popen) -> None:
-    """SIGTERM, then SIGKILL after 10 s: nothing a test started outlives it."""
-    if p.poll() is None:
-        p.terminate()
-        try:
-            p.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
+def headless_with_bus(tmp_path: Path, *extra: str) -> tuple[Child, str]:
+    """``gcs --headless --spawn --bus`` on a bus port of its own (again on another if that one was
+    taken before the station could listen), once its bus is open; and the bus endpoint."""
+    def attempt(port: int) -> tuple[Child, str]:
+        endpoint = f"tcp/127.0.0.1:{port}"
+        return start([sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", str(SPEEDUP),
+                      "--log-dir", str(tmp_path), "--listen", "udpin:127.0.0.1:0", "--bus", "--bus-listen", endpoint,
+                      *extra], ready=GCS_BUS_LISTENING, merge=True), endpoint
+    return on_a_free_port(attempt)
 
 
-def wait_tcp(port: int, timeout_s: float) -> None:
-    """Until something listens on 127.0.0.1:port (the station's bus)."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return
-        time.sleep(0.05)
-    raise AssertionError(f"nothing listens on port {port} after {timeout_s} s")
+def pane(sock: str, target: str) -> str:
+    return _tmux(sock, "capture-pane", "-p", "-t", target)
 
 
 async def wait_for(app, pred, timeout_s: float, what: str) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
+    def seen() -> str:
         snap = app.snap
-        if snap is not None and pred(snap):
-            return
-        await asyncio.sleep(0.1)
-    snap = app.snap
-    phase = snap.formation.phase if snap and snap.formation else None
-    events = [e.text for e in snap.events[-8:]] if snap else []
-    raise AssertionError(f"timed out waiting for {what}: phase {phase}, events {events}")
+        phase = snap.formation.phase if snap and snap.formation else None
+        return f"phase {phase}, events {[e.text for e in snap.events[-8:]] if snap else []}"
+    await eventually_async(lambda: app.snap is not None and pred(app.snap), timeout_s, what, poll_s=0.1, detail=seen)
 
 
 def phase_is(*phases: str):
@@ -103,8 +89,8 @@ def phase_is(*phases: str):
 @pytest.mark.asyncio
 async def test_tui_keys_fly_three_spawned_vehicles(tmp_path):
     cfg = load_config(None)  # leader 1, followers 2 and 3 in a V (slots (-4, ±4) m)
-    port = free_tcp_port()
-    opts = RunOptions(speedup=SPEEDUP, log_dir=tmp_path, listen=f"udpin:127.0.0.1:{free_udp_port()}", spawn=True,
+    port = free_port()
+    opts = RunOptions(speedup=SPEEDUP, log_dir=tmp_path, listen="udpin:127.0.0.1:0", spawn=True,
                       duration_s=60.0, bus=BusConfig(fleet="e2e", listen=(f"tcp/127.0.0.1:{port}",)),
                       operator=True)
     lines: list[str] = []
@@ -149,19 +135,10 @@ async def test_tui_keys_fly_three_spawned_vehicles(tmp_path):
 
 @pytest.mark.e2e
 def test_headless_bus_remote_process_commands_and_plain_zenoh_watch(tmp_path):
-    port = free_tcp_port()
-    endpoint = f"tcp/127.0.0.1:{port}"
-    gcs = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", str(SPEEDUP), "--duration", "60",
-         "--log-dir", str(tmp_path), "--listen", f"udpin:127.0.0.1:{free_udp_port()}",
-         "--bus", "--bus-listen", endpoint, "--fleet", "remote"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-    )
+    gcs, endpoint = headless_with_bus(tmp_path, "--duration", "60", "--fleet", "remote")
     procs = [gcs]
     try:
-        wait_tcp(port, 15.0)
-        watch = subprocess.Popen([sys.executable, str(HERE / "watch_fleet.py"), endpoint, "10"],
-                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        watch = Child([sys.executable, str(HERE / "watch_fleet.py"), endpoint, "10"], merge=True)
         procs.append(watch)
         remote = subprocess.run(
             [sys.executable, str(HERE / "bus_remote_commander.py"), endpoint, "remote", "3", "3.0", "land"],
@@ -171,16 +148,13 @@ def test_headless_bus_remote_process_commands_and_plain_zenoh_watch(tmp_path):
         assert seen["seen"] and seen["sysids"] == [1, 2, 3] and seen["alive"] == [1, 2, 3], seen
         assert seen["reply"]["ok"], seen
         assert "LAND accepted by every vehicle" in seen["reply"]["message"], seen
-        out, _ = gcs.communicate(timeout=40)
         # The headless mission landed early on the remote request: not "flown", so exit status 1.
-        assert gcs.returncode == 1, out
-        assert "land requested by the operator" in out, out
-        wout, _ = watch.communicate(timeout=10)
-        assert watch.returncode == 0, wout
-        assert "skein/remote/vehicle/1/state" in wout and "armed=True" in wout, wout[-2000:]
+        assert gcs.finish(40) == 1, gcs.out
+        assert "land requested by the operator" in gcs.out, gcs.out
+        assert watch.finish(10) == 0, watch.out
+        assert "skein/remote/vehicle/1/state" in watch.out and "armed=True" in watch.out, watch.out[-2000:]
     finally:
-        for p in procs:
-            stop_process(p)
+        stop(procs, grace_s=10)
 
 
 def table_sysids(screen: str) -> list[int]:
@@ -200,30 +174,29 @@ def test_real_gcs_command_in_tmux(tmp_path):
     sock = f"skein-{uuid.uuid4().hex[:8]}"
     gcs_bin = shutil.which("gcs", path=str(Path(sys.executable).parent)) or "gcs"
     done = tmp_path / "exit_status"
-    cmd = (f"{gcs_bin} --spawn --speedup {SPEEDUP:g} --log-dir {tmp_path} --listen udpin:127.0.0.1:{free_udp_port()} "
-           f"--bus-listen tcp/127.0.0.1:{free_tcp_port()}; echo $? > {done}; sleep 30")
+    cmd = (f"{gcs_bin} --spawn --speedup {SPEEDUP:g} --log-dir {tmp_path} --listen udpin:127.0.0.1:0 "
+           f"--bus-listen tcp/127.0.0.1:{free_port()}; echo $? > {done}; sleep 30")
     env = {**os.environ, "TERM": "xterm-256color"}
     subprocess.run(["tmux", "-L", sock, "new-session", "-d", "-x", "160", "-y", "48", "-s", "gcs", cmd],
                    check=True, env=env, timeout=10)
     try:
         pane_pid = int(_tmux(sock, "display-message", "-p", "-t", "gcs", "#{pane_pid}").strip())
-        deadline = time.monotonic() + 25
-        screen = ""
-        while time.monotonic() < deadline:
-            screen = _tmux(sock, "capture-pane", "-p", "-t", "gcs")
-            if table_sysids(screen) == [1, 2, 3] and "phase READY" in screen:
-                break
-            time.sleep(0.3)
-        (tmp_path / "capture.txt").write_text(screen)
+        shown: list[str] = [""]
+
+        def ready() -> bool:
+            shown[0] = screen = pane(sock, "gcs")
+            return table_sysids(screen) == [1, 2, 3] and "phase READY" in screen
+        def kept() -> str:  # the screen, kept for a look after the run
+            (tmp_path / "capture.txt").write_text(shown[0])
+            return shown[0]
+        eventually(ready, 25, "three vehicles, phase READY", poll_s=0.3, detail=kept)
+        screen = kept()
         assert "skein ground station" in screen and "phase READY" in screen, screen
         assert table_sysids(screen) == [1, 2, 3], screen
         gcs_pids = [int(p) for p in subprocess.run(["pgrep", "-P", str(pane_pid)], capture_output=True,
                                                    text=True).stdout.split()]
         _tmux(sock, "send-keys", "-t", "gcs", "q")
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline and not done.exists():
-            time.sleep(0.2)
-        assert done.exists(), _tmux(sock, "capture-pane", "-p", "-t", "gcs")
+        eventually(done.exists, 20, "the gcs's exit status", poll_s=0.2, detail=lambda: pane(sock, "gcs"))
         assert done.read_text().strip() == "0", _tmux(sock, "capture-pane", "-p", "-t", "gcs")
         assert not any(vehicle_sims_of(p) for p in gcs_pids)
         log = (tmp_path / "vehicles.log").read_text()
@@ -242,7 +215,7 @@ async def test_readme_plain_zenoh_snippet_sees_the_fleet():
     readme = (HERE.parents[1] / "README.md").read_text()
     block = readme.split("Watching the fleet from plain zenoh Python", 1)[1].split("```python\n", 1)[1]
     code = block.split("```", 1)[0]
-    port = free_tcp_port()
+    port = free_port()
     code = code.replace("tcp/127.0.0.1:7447", f"tcp/127.0.0.1:{port}").replace("time.sleep(10)", "time.sleep(2)")
     board = SnapshotBoard()
     board.set_vehicle(VehicleState(sysid=2, t_s=0.0, mode="GUIDED", armed=True, d_m=-7.5,
@@ -273,42 +246,29 @@ async def test_readme_plain_zenoh_snippet_sees_the_fleet():
 @pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is not installed")
 def test_remote_tui_process_in_tmux_sees_the_fleet_and_lands_it(tmp_path):
     """`gcs tui --connect` in its own process and terminal, against a headless station."""
-    port = free_tcp_port()
-    endpoint = f"tcp/127.0.0.1:{port}"
-    station = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", str(SPEEDUP), "--duration", "120",
-         "--log-dir", str(tmp_path), "--listen", f"udpin:127.0.0.1:{free_udp_port()}",
-         "--bus", "--bus-listen", endpoint],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-    )
+    station, endpoint = headless_with_bus(tmp_path, "--duration", "120")
     sock = f"skein-{uuid.uuid4().hex[:8]}"
     gcs_bin = shutil.which("gcs", path=str(Path(sys.executable).parent)) or "gcs"
     done = tmp_path / "tui_exit_status"
     env = {**os.environ, "TERM": "xterm-256color"}
     try:
-        wait_tcp(port, 15.0)
         cmd = f"{gcs_bin} tui --connect {endpoint}; echo $? > {done}; sleep 30"
         subprocess.run(["tmux", "-L", sock, "new-session", "-d", "-x", "160", "-y", "48", "-s", "tui", cmd],
                        check=True, env=env, timeout=10)
-        deadline = time.monotonic() + 40
-        screen = ""
-        while time.monotonic() < deadline:
-            screen = _tmux(sock, "capture-pane", "-p", "-t", "tui")
-            if table_sysids(screen) == [1, 2, 3] and "ARMED" in screen:  # the automatic mission is flying
-                break
-            time.sleep(0.3)
-        assert table_sysids(screen) == [1, 2, 3] and "ARMED" in screen, screen
+        def flying() -> bool:  # the automatic mission is flying
+            screen = pane(sock, "tui")
+            return table_sysids(screen) == [1, 2, 3] and "ARMED" in screen
+        eventually(flying, 40, "three armed vehicles in the remote TUI", poll_s=0.3, detail=lambda: pane(sock, "tui"))
         _tmux(sock, "send-keys", "-t", "tui", "l")  # land the fleet, from the remote terminal
-        out, _ = station.communicate(timeout=60)
+        rc = station.finish(60)
+        out = station.out
         assert "land requested by the operator" in out, out[-3000:]
-        assert station.returncode == 1, out[-3000:]  # landed early on request: not "flown"
+        assert rc == 1, out[-3000:]  # landed early on request: not "flown"
         if "left running in the air" in out:  # seen in CI 2 runs in ~6 (a LeftRunning warning); not diagnosed yet
             warnings.warn(f"the station left landed vehicles running; its last lines: {out[-2500:]}", stacklevel=1)
         _tmux(sock, "send-keys", "-t", "tui", "q")
-        deadline = time.monotonic() + 15
-        while time.monotonic() < deadline and not done.exists():
-            time.sleep(0.2)
+        eventually(done.exists, 15, "the TUI's exit status", poll_s=0.2, detail=lambda: pane(sock, "tui"))
         assert done.exists() and done.read_text().strip() == "0", _tmux(sock, "capture-pane", "-p", "-t", "tui")
     finally:
         subprocess.run(["tmux", "-L", sock, "kill-server"], capture_output=True, timeout=10)
-        stop_process(station)
+        stop(station, grace_s=10)

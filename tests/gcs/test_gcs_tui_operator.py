@@ -21,6 +21,7 @@ from gcs.tui.screens import SHAPE_NAMES_TEXT, HelpScreen, QuitScreen, help_text
 from gcs.tui.watch import DisarmWatch, airborne
 from gcs.tui.widgets import FleetTable
 from tests.gcs.test_gcs_tui import ScriptedClient, settle, vs
+from tests.support.tui import next_frame, until
 
 SIZE = (120, 40)
 
@@ -137,19 +138,19 @@ async def test_armed_on_the_ground_shows_the_stations_countdown_then_logs_its_au
     on_ground(client, armed=True, disarm_in_s=10.0)
     app = GroundStationApp(client)
     async with app.run_test(size=SIZE) as pilot:
-        await _next_frame(pilot, app)
+        await next_frame(pilot, app)
         assert app.banner_text == "armed on the ground: auto-disarm in 10 s — take off (t) or disarm (d)"
         assert app.query_one("#banner", Static).display
         on_ground(client, armed=True, disarm_in_s=7.0)  # the station counts (sim seconds)
-        await _next_frame(pilot, app)
+        await next_frame(pilot, app)
         assert app.banner_text == "armed on the ground: auto-disarm in 7 s — take off (t) or disarm (d)"
         # the station saw them disarm by themselves; a STATUSTEXT saying so is only logged as such
         on_ground(client, armed=False)
         client.events += [Event(t_s=30.0, kind=EventKind.AUTO_DISARM, text="disarmed itself", severity=5, sysid=i)
                           for i in (1, 2, 3)]
         client.events += [Event(t_s=30.0, kind=EventKind.STATUSTEXT, text="Auto disarmed", severity=6, sysid=1)]
-        await _next_frame(pilot, app)
-        await _next_frame(pilot, app)  # and one more: nothing is logged twice
+        await next_frame(pilot, app)
+        await next_frame(pilot, app)  # and one more: nothing is logged twice
         assert app.banner_text == "" and not app.query_one("#banner", Static).display
         log = log_text(app)
         assert log.count("vehicles 1, 2, 3 disarmed on the ground (auto-disarm after 10 s)") == 1, log
@@ -179,21 +180,6 @@ def test_disarm_watch_gathers_the_vehicles_of_one_auto_disarm_until_none_counts_
 
 
 # -- 3. no ground station ------------------------------------------------------------------------
-async def _until(pilot, predicate, timeout_s: float = 5.0) -> None:
-    """Let the app run until ``predicate()`` holds (its refresh is a 10 Hz timer), with a deadline."""
-    import time
-
-    deadline = time.monotonic() + timeout_s
-    while not predicate() and time.monotonic() < deadline:
-        await pilot.pause(0.05)
-
-
-async def _next_frame(pilot, app) -> None:
-    """Until the app has drawn a frame from what the client holds now (its 10 Hz refresh)."""
-    frames = app.frames
-    await _until(pilot, lambda: app.frames > frames)
-
-
 @pytest.mark.asyncio
 async def test_no_ground_station_says_where_and_retries_then_times_out():
     client = ScriptedClient(0)
@@ -201,16 +187,16 @@ async def test_no_ground_station_says_where_and_retries_then_times_out():
     client.formation = None
     app = GroundStationApp(client, endpoint="tcp/127.0.0.1:1", station_timeout_s=5.0)
     async with app.run_test(size=SIZE) as pilot:
-        await _until(pilot, lambda: app.banner_text.startswith("no ground station"))
+        await until(pilot, lambda: app.banner_text.startswith("no ground station"))
         assert app.banner_text == "no ground station answers at tcp/127.0.0.1:1 — retrying (0 s)"
         status = str(app.query_one("#status", Static).render())
         assert status.startswith("NO GROUND STATION") and app.query_one("#status").has_class("nogcs")
         assert "no ground station answers at tcp/127.0.0.1:1" in app.query_one(FormationMap).plain
         client.now += 3.0
-        await _until(pilot, lambda: "(3 s)" in app.banner_text)  # the next UI refresh (10 Hz)
+        await until(pilot, lambda: "(3 s)" in app.banner_text)  # the next UI refresh (10 Hz)
         assert app.banner_text == "no ground station answers at tcp/127.0.0.1:1 — retrying (3 s)"
         client.now += 2.5
-        await _until(pilot, lambda: app.return_value is not None)
+        await until(pilot, lambda: app.return_value is not None)
     assert app.return_value == QUIT_NO_STATION
 
 
@@ -219,13 +205,13 @@ async def test_station_lost_later_is_said_and_does_not_time_out():
     client = ScriptedClient()
     app = GroundStationApp(client, endpoint="tcp/10.0.0.5:7447", station_timeout_s=1.0)
     async with app.run_test(size=SIZE) as pilot:
-        await _next_frame(pilot, app)
+        await next_frame(pilot, app)
         assert app.banner_text == ""
         client.gcs_alive = False
         client.now += 30.0
-        await _next_frame(pilot, app)
+        await next_frame(pilot, app)
         client.now += 2.0
-        await _next_frame(pilot, app)
+        await next_frame(pilot, app)
         assert app.banner_text == "ground station at tcp/10.0.0.5:7447 lost — retrying (2 s)"
         assert app.is_running  # the timeout is for the first answer only
         await pilot.press("q")  # no station: nothing could be commanded, so no question

@@ -22,7 +22,8 @@ import pytest
 
 from gcs.bus.node import BusConfig, GcsBus, SnapshotBoard
 from gcs.bus.schema import CommandRequest, LinkInfo, VehicleState
-from tests.support.wire import free_tcp_port
+from tests.support.procs import free_port
+from tests.support.wait import eventually, eventually_async
 
 GCS = shutil.which("gcs", path=str(Path(sys.executable).parent)) or "gcs"
 needs_tmux = pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is not installed")
@@ -33,7 +34,7 @@ def _tmux(sock: str, *args: str) -> str:
 
 
 def unused_endpoint() -> str:
-    return f"tcp/127.0.0.1:{free_tcp_port()}"  # nothing listens there
+    return f"tcp/127.0.0.1:{free_port()}"  # nothing listens there
 
 
 @pytest.mark.e2e
@@ -59,21 +60,23 @@ def test_no_station_in_a_terminal_says_where_retries_then_times_out(tmp_path):
     subprocess.run(["tmux", "-L", sock, "new-session", "-d", "-x", "120", "-y", "40", "-s", "tui", cmd],
                    check=True, env=env, timeout=10)
     try:
-        deadline = time.monotonic() + 15
-        screen = ""
-        while time.monotonic() < deadline and "retrying (" not in screen:
-            screen = _tmux(sock, "capture-pane", "-p", "-t", "tui")
-            time.sleep(0.2)
+        def pane() -> str:
+            return _tmux(sock, "capture-pane", "-p", "-t", "tui")
+        screen = eventually(lambda: showing(pane(), "retrying ("), 15, "'retrying' on screen", poll_s=0.2,
+                            detail=pane)
         assert f"no ground station answers at {ep} — retrying (" in screen, screen
         assert "NO GROUND STATION" in screen, screen
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline and not done.exists():
-            time.sleep(0.2)
-        screen = _tmux(sock, "capture-pane", "-p", "-t", "tui")
+        eventually(done.exists, 20, "the TUI's exit status", poll_s=0.2, detail=pane)
+        screen = pane()
         assert done.exists() and done.read_text().strip() == "1", screen
         assert f"gcs tui: no ground station answers at {ep} (fleet 'default') after 4 s" in screen, screen
     finally:
         subprocess.run(["tmux", "-L", sock, "kill-server"], capture_output=True, timeout=10)
+
+
+def showing(screen: str, text: str, *, absent: bool = False) -> str:
+    """``screen`` if ``text`` is on it (or, ``absent``, is not), else "" (for a wait)."""
+    return screen if (text in screen) != absent else ""
 
 
 def flying(sysid: int) -> VehicleState:
@@ -86,7 +89,7 @@ def flying(sysid: int) -> VehicleState:
 @needs_tmux
 @pytest.mark.asyncio
 async def test_remote_quit_while_flying_asks_then_lands_and_waits_for_the_reply(tmp_path):
-    port = free_tcp_port()
+    port = free_port()
     ep = f"tcp/127.0.0.1:{port}"
     board = SnapshotBoard()
     for i in (1, 2, 3):
@@ -113,32 +116,32 @@ async def test_remote_quit_while_flying_asks_then_lands_and_waits_for_the_reply(
         subprocess.run(["tmux", "-L", sock, "new-session", "-d", "-x", "120", "-y", "40", "-s", "tui", cmd],
                        check=True, env=env, timeout=10)
 
-        async def screen_with(text: str, timeout_s: float) -> str:
-            deadline = time.monotonic() + timeout_s
-            screen = ""
-            while time.monotonic() < deadline:
-                screen = _tmux(sock, "capture-pane", "-p", "-t", "tui")
-                if text in screen:
-                    return screen
-                await asyncio.sleep(0.2)
+        def pane() -> str:
+            return _tmux(sock, "capture-pane", "-p", "-t", "tui")
+
+        def seen() -> str:
             log = tui_log.read_text() if tui_log.exists() else "(no TUI log)"
-            raise AssertionError(f"{text!r} not on screen:\n{screen}\nTUI log:\n{log[-3000:]}")
+            return f"screen:\n{pane()}\nTUI log:\n{log[-3000:]}"
+
+        async def screen_with(text: str, timeout_s: float, *, absent: bool = False) -> str:
+            """The screen once ``text`` is on it (or, ``absent``, gone from it)."""
+            return await eventually_async(lambda: showing(pane(), text, absent=absent), timeout_s,
+                                          f"{text!r} {'gone from' if absent else 'on'} screen", poll_s=0.2,
+                                          detail=seen)
 
         await screen_with("station connected", 20)
         await screen_with(" IN_AIR", 20)  # the detail pane fills with the next state (slow on a loaded machine)
         _tmux(sock, "send-keys", "-t", "tui", "q")
         await screen_with("3 vehicles airborne (1, 2, 3): land and quit / quit and leave them flying", 5)
         assert received == []  # asking commands nothing
-        _tmux(sock, "send-keys", "-t", "tui", "c")  # cancel: still running
-        await asyncio.sleep(0.5)
-        assert not done.exists() and received == []
-        _tmux(sock, "send-keys", "-t", "tui", "q")
+        _tmux(sock, "send-keys", "-t", "tui", "c")  # cancel: the question goes, the TUI keeps running
+        await screen_with("land and quit", 5, absent=True)
+        _tmux(sock, "send-keys", "-t", "tui", "q")  # it asks again: it still runs, and "c" sent nothing
         await screen_with("land and quit", 5)
+        assert not done.exists() and received == []
         _tmux(sock, "send-keys", "-t", "tui", "l")
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline and not done.exists():
-            await asyncio.sleep(0.2)
-        screen = _tmux(sock, "capture-pane", "-p", "-t", "tui")
+        await eventually_async(done.exists, 20, "the TUI's exit status", poll_s=0.2, detail=seen)
+        screen = pane()
         assert done.exists() and done.read_text().strip() == "0", screen
         assert [(r.verb, r.sysid) for r in received] == [("land", None)]
         assert "gcs tui: land → all: LAND accepted by every vehicle" in screen, screen

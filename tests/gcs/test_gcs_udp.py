@@ -11,6 +11,7 @@ from gcs.mavlink.commands import CommandTransaction
 from gcs.mavlink.link import LinkConfig, LinkManager
 from gcs.shell.udp import UdpLink
 from tests.support.scripted_peer import ArduPilotPeer
+from tests.support.wait import eventually_async
 
 
 @pytest.mark.e2e
@@ -34,10 +35,7 @@ async def test_arm_over_udp_loopback():
                     sock.sendto(reply, gcs_addr)
 
         server = loop.create_task(serve())
-        for _ in range(100):
-            if 2 in gcs.link.vehicles:
-                break
-            await asyncio.sleep(0.01)
+        await eventually_async(lambda: 2 in gcs.link.vehicles, 5.0, "vehicle 2's heartbeat", poll_s=0.01)
         async def command() -> CommandTransaction:  # the link's transaction, its ACK over real UDP
             done: asyncio.Future[CommandTransaction] = loop.create_future()
             txn = gcs.link.submit_command(2, ArduPilotAdapter().arm(), gcs.clock())

@@ -40,6 +40,7 @@ T = TypeVar("T")
 
 VEHICLE_LISTENING = r"on udp [^\s:]+:(?P<port>\d+) "          # vehicle_sim's start-up line (stdout)
 GCS_LISTENING = r"\[gcs\] listening on [^\s:]+:(?P<port>\d+),"  # the gcs's (stdout)
+GCS_BUS_LISTENING = r"\[gcs\] fleet bus '[^']*': listening on "  # the gcs's bus is open (--bus, the TUI)
 TAKEN_STATUS = 2        # every skein program: a port in use is bad input, exit status 2 ...
 TAKEN_TEXT = "in use"   # ... with one line that says so
 ATTEMPTS = 5

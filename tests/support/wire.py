@@ -2,19 +2,11 @@
 
 from __future__ import annotations
 
-import socket
 from collections.abc import Iterable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs.mavlink.link import Outgoing
-
-
-def free_tcp_port() -> int:
-    """A TCP port on 127.0.0.1 nobody listens on now (the OS picks it), for zenoh endpoints."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def fake_vehicle(sysid: int, compid: int = mavlink2.MAV_COMP_ID_AUTOPILOT1) -> mavlink2.MAVLink:

@@ -12,6 +12,7 @@ import pytest
 from pymavlink.dialects.v10 import ardupilotmega as mavlink1
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from tests.support.wait import eventually
 from vehicle_sim import steer
 from vehicle_sim.endpoint import DEFERRABLE, Endpoint
 from vehicle_sim.udp import UdpSocket
@@ -60,11 +61,13 @@ Addr = tuple[str, int]
 def _wait_for(sock: UdpSocket, n: int) -> tuple[list[tuple[bytes, Addr]], list[tuple[bytes, Addr, float]]]:
     main: list[tuple[bytes, Addr]] = []
     quiet: list[tuple[bytes, Addr, float]] = []
-    deadline = time.monotonic() + 5.0
-    while len(main) + len(quiet) < n and time.monotonic() < deadline:
+
+    def receive() -> None:
         time.sleep(0.01)
-        main += sock.recv_all()
-        quiet += sock.recv_quiet()
+        main.extend(sock.recv_all())
+        quiet.extend(sock.recv_quiet())
+    eventually(lambda: len(main) + len(quiet) >= n, 5.0, f"{n} datagrams", between=receive,
+               detail=lambda: (len(main), len(quiet)))
     return main, quiet
 
 
@@ -78,7 +81,7 @@ def test_kernel_steers_exactly_the_deferrable_frames_to_the_quiet_socket(steered
         # a moment later (a deferred switch; until then it stamps at the read): warm up.
         tx.sendto(samples[1], steered.address)
         assert len(_wait_for(steered, 1)[1]) == 1
-        time.sleep(0.1)
+        time.sleep(0.1)  # the switch has no state to wait for: only later stamps tell (the assertion below)
         before = time.monotonic()
         for d in samples:
             tx.sendto(d, steered.address)
@@ -95,6 +98,12 @@ def test_socket_filters_keep_one_kind_each() -> None:
     """What a datagram delivered to both sockets (broadcast, multicast) meets: one of them keeps it."""
     ep = Endpoint(Vehicle(1), 1)
     samples = _samples()
+    # Sent last, kept by the socket under test (each keeps its own kind): once it is read, every
+    # sample before it was either kept (and read) or dropped by the filter.
+    other = M.MAVLink(None, srcSystem=254, srcComponent=190)
+    end = {False: b"end", True: bytes(other.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                              M.MAV_STATE_ACTIVE).pack(other))}
+    assert ep.deferrable(end[True]) and not ep.deferrable(end[False]) and end[True] not in samples
     got: dict[bool, list[bytes]] = {}
     socks = []
     try:
@@ -111,18 +120,17 @@ def test_socket_filters_keep_one_kind_each() -> None:
             with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
                 for d in samples:
                     tx.sendto(d, s.getsockname())
-                tx.sendto(b"end", s.getsockname())
+                tx.sendto(end[quiet], s.getsockname())
             got[quiet] = []
-            deadline = time.monotonic() + 5.0
-            while time.monotonic() < deadline:
+
+            def receive(s: socket.socket = s, into: list[bytes] = got[quiet]) -> None:
                 try:
-                    data = s.recv(65535)
+                    into.append(s.recv(65535))
                 except BlockingIOError:
                     time.sleep(0.01)
-                    continue
-                if data == b"end":
-                    break
-                got[quiet].append(data)
+            eventually(lambda into=got[quiet], marker=end[quiet]: into[-1:] == [marker], 5.0, "the end marker",
+                       between=receive)
+            got[quiet].pop()
     finally:
         for s in socks:
             s.close()
