@@ -58,6 +58,7 @@ from gcs.mavlink.streams import (
     StreamState,
     streams_for,
 )
+from gcs.mavlink.timesync import Timesync
 from mavsign import Signing
 
 __all__ = [  # what the station and the tests import from here (the streams' and drops' own names too)
@@ -68,8 +69,6 @@ __all__ = [  # what the station and the tests import from here (the streams' and
 logger = logging.getLogger(__name__)
 
 MAX_STRANGERS = 1024  # unconfigured sysids counted one by one (beyond: only the drop log counts them)
-
-NS_PER_S = 1_000_000_000
 
 NOT_VEHICLE_TYPES = frozenset(
     {
@@ -143,6 +142,12 @@ class LinkStats:
         expected = self.rx_messages + self.lost_messages
         return self.lost_messages / expected if expected else 0.0
 
+    def note_rtt(self, rtt_s: float, smoothing: float) -> None:
+        """A measured round trip; the smoothed one follows it by ``smoothing`` (0..1) each time."""
+        self.rtt_s = rtt_s
+        prev = self.rtt_smoothed_s
+        self.rtt_smoothed_s = rtt_s if prev is None else (1 - smoothing) * prev + smoothing * rtt_s
+
     def message_rate_hz(self, now_s: float, window_s: float) -> float:
         self._trim(now_s, window_s)
         return len(self._rx_times_s) / window_s
@@ -205,7 +210,7 @@ class LinkManager:
         self._outbox: list[tuple[PeerId, Message]] = []
         self._next_heartbeat_s = -math.inf
         self._next_timesync_s = -math.inf
-        self._timesync_sent: dict[int, float] = {}  # ts1 ns -> sent at (s)
+        self._timesync = Timesync(cfg.timesync_max_age_s)
         self._connected: set[int] = set()
         self._now_s = -math.inf
         self._handlers: dict[str, Callable[[PeerId, Message, float], None]] = {
@@ -364,28 +369,16 @@ class LinkManager:
         self._connected.add(sysid)
 
     def _on_timesync(self, peer_id: PeerId, msg: Message, now_s: float) -> None:
-        if msg.tc1 == 0:
+        if self._timesync.is_request(msg):
             allowed = self.config.vehicle_sysids
             if allowed is not None and msg.get_srcSystem() not in allowed:
                 return  # a stranger gets nothing back
-            # A request from the vehicle (PX4 sends these): answer on the same peer.
-            reply = mavlink2.MAVLink_timesync_message(_ns(now_s), msg.ts1)
-            self._outbox.append((peer_id, reply))
+            self._outbox.append((peer_id, self._timesync.answer(msg, now_s)))  # on the same peer
             return
-        if msg.ts1 not in self._timesync_sent:
-            return  # a reply to somebody else's request
         vehicle = self.vehicles.get(msg.get_srcSystem())
-        if vehicle is None:
-            return
-        rtt_s = now_s - msg.ts1 / NS_PER_S
-        if rtt_s < 0:
-            return
-        stats = vehicle.stats
-        stats.rtt_s = rtt_s
-        alpha = self.config.rtt_smoothing
-        stats.rtt_smoothed_s = (
-            rtt_s if stats.rtt_smoothed_s is None else ((1 - alpha) * stats.rtt_smoothed_s + alpha * rtt_s)
-        )
+        rtt_s = self._timesync.round_trip_s(msg, now_s)
+        if vehicle is not None and rtt_s is not None:
+            vehicle.stats.note_rtt(rtt_s, self.config.rtt_smoothing)
 
     # -- send -------------------------------------------------------------------------------------
     def send_to(self, sysid: int, msg: Message) -> Outgoing:
@@ -483,14 +476,6 @@ class LinkManager:
                 self.commands.cancel_vehicle(sysid, "link lost (no HEARTBEAT)")
 
     def _send_timesync(self, now_s: float) -> None:
-        cutoff_s = now_s - self.config.timesync_max_age_s
-        self._timesync_sent = {ts: t for ts, t in self._timesync_sent.items() if t >= cutoff_s}
-        ts1 = _ns(now_s)
-        self._timesync_sent[ts1] = now_s
-        request = mavlink2.MAVLink_timesync_message(0, ts1)
+        request = self._timesync.request(now_s)
         for peer_id in sorted({self.vehicles[s].peer_id for s in self._connected}, key=repr):
             self._outbox.append((peer_id, request))
-
-
-def _ns(now_s: float) -> int:
-    return round(now_s * NS_PER_S)
