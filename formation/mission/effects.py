@@ -173,7 +173,6 @@ class ReplyKind(enum.Enum):
     FORMATION_STARTED = "formation_started"  # resumed, followers, leader
     OFFSETS_SET = "offsets_set"
     READMITTED = "readmitted"  # sysid, slot (dx, dy)
-    STOPPED = "stopped"  # the mission stopped on the hold (it was over)
     # refused
     AUTOMATIC = "automatic"  # request: the automatic mission does not take it
     NOT_READY = "not_ready"  # request, missing (not heard) or problems {sysid: (NotReady, ...)}

@@ -7,7 +7,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.mission import FailureKind, NoticeKind, Phase, StartFormation, Takeoff
 from formation.mission import events as ev
-from formation.mission.text import reply_text, result_text
+from formation.mission.effects import FellOut, ReplyKind
 from tests.gcs.px4_peer import MAIN_AUTO, SUB_LOITER, KinematicPX4, px4_custom_mode
 from tests.support.mission_peer import KinematicCopter
 from tests.support.wait import wait_phase
@@ -48,8 +48,7 @@ def test_leader_link_lost_every_follower_holds(make_world, peer_cls):
     # HEARTBEAT timeout: the followers must not chase a leader nobody hears.
     assert r.failure.kind is FailureKind.POSITION_STALE and r.failure.sysid == 1
     assert r.failure.uncommanded == () and 1.0 <= r.failure.data["age_s"] <= 1.2
-    assert result_text(r).startswith("leader 1 position telemetry stale (no GLOBAL_POSITION_INT for 1.")
-    assert "s, last HEARTBEAT " in result_text(r) and result_text(r).endswith(" s ago); every follower holds")
+    assert r.failure.data["leader"] and r.failure.data["heartbeat_age_s"] < 3.5  # heard lately: stale, not lost
     failed_at = w.failed_at()
     assert 1.0 <= failed_at - lost_at <= 1.0 + 0.2
     for s in (2, 3):
@@ -67,9 +66,9 @@ def test_leader_leaving_its_mode_holds_the_followers_and_not_the_leader(make_wor
     w.run(w.net.now_s + 5.0)
     r = w.mission.result
     assert r is not None and not r.ok
-    expected = "leader 1 left OFFBOARD (now AUTO.LOITER)" if px4 else "leader 1 left GUIDED (now LOITER)"
-    assert r.failure.kind is FailureKind.LEFT_MODE and r.failure.uncommanded == (1,)
-    assert result_text(r) == expected + "; every follower holds"
+    assert r.failure.kind is FailureKind.LEFT_MODE and r.failure.uncommanded == (1,) and r.failure.data["leader"]
+    wanted, now = ("OFFBOARD", "AUTO.LOITER") if px4 else ("GUIDED", "LOITER")
+    assert (r.failure.data["wanted"], r.failure.data["mode"]) == (wanted, now)
     for s in (2, 3):
         assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
     # The leader is left to whoever changed its mode: no command, no more setpoints.
@@ -83,8 +82,9 @@ def test_follower_link_lost_holds_the_whole_fleet(make_world):
     w.run(w.net.now_s + 10.0)
     r = w.mission.result
     assert r is not None and not r.ok
-    assert result_text(r).startswith("follower 3 position telemetry stale (no GLOBAL_POSITION_INT for 1.")
-    assert result_text(r).endswith(" s ago); the fleet holds")
+    f = r.failure
+    assert f.kind is FailureKind.POSITION_STALE and f.sysid == 3 and f.data["role"] == "follower"
+    assert not f.data["leader"] and 1.0 <= f.data["age_s"] <= 1.2
     for s in (1, 2):
         assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
 
@@ -112,8 +112,9 @@ def test_leader_position_stream_stopping_holds_the_followers(make_world):
     w.run(w.net.now_s + 5.0)
     r = w.mission.result
     assert r is not None and not r.ok
-    assert result_text(r).startswith("leader 1 position telemetry stale (no GLOBAL_POSITION_INT for 1.")
-    assert result_text(r).endswith(" s ago); every follower holds")  # its HEARTBEATs still come
+    f = r.failure
+    assert f.kind is FailureKind.POSITION_STALE and f.sysid == 1 and f.data["leader"]
+    assert f.data["heartbeat_age_s"] <= 1.5  # its HEARTBEATs still come
     failed_at = w.failed_at()
     assert 1.0 <= failed_at - stopped_at <= 1.0 + 0.2
     for s in (2, 3):
@@ -140,7 +141,7 @@ def test_heartbeat_timeout_outside_the_formation(make_world):
     wait_phase(w, Phase.FAILED, 10.0)
     f = w.mission.result.failure
     assert f.kind is FailureKind.LINK_LOST and f.sysid == 1 and f.data["leader"] and f.uncommanded == (1,)
-    assert result_text(w.mission.result) == "leader 1 lost (nothing heard for 3.5 s); every follower holds"
+    assert f.data["silent_s"] == 3.5 and not f.data["position_too"]  # the HEARTBEAT timeout
     failed_at = w.failed_at()
     assert 3.5 - 1.0 <= failed_at - lost_at <= 3.5 + 0.1  # the timeout after the last (1 Hz) HEARTBEAT
 
@@ -155,8 +156,9 @@ def test_silent_vehicle_reported_lost_when_the_stale_limit_is_longer_than_two_he
     del w.net.peers[("veh", 1)]
     w.run(w.net.now_s + 6.0)
     r = w.mission.result
-    assert r is not None and result_text(r).startswith("leader 1 lost (no HEARTBEAT or position for 2.2")
-    assert result_text(r).endswith("; every follower holds")
+    f = r.failure if r is not None else None
+    assert f is not None and f.kind is FailureKind.LINK_LOST and f.sysid == 1 and f.data["leader"]
+    assert f.data["position_too"] and 2.2 <= f.data["silent_s"] <= 2.4
     failed_at = w.failed_at()
     assert 2.2 <= failed_at - lost_at <= 2.2 + 0.2
     for s in (2, 3):
@@ -172,7 +174,8 @@ def test_a_follower_force_disarmed_in_the_formation_holds_the_fleet_at_once(make
     w.run(w.net.now_s + 3.0)
     r = w.mission.result
     assert r is not None and not r.ok and r.failure.kind is FailureKind.FELL_OUT and r.failure.sysid == 3
-    assert result_text(r).startswith("follower 3 disarmed in the formation; the fleet holds"), result_text(r)
+    assert r.failure.data["what"] is FellOut.DISARMED and not r.failure.data["in_takeoff"]
+    assert r.failure.data["role"] == "follower" and r.failure.uncommanded == (3,)
     assert w.failed_at() - disarmed_at <= 1.2  # the next HEARTBEAT (1 Hz) shows it
     for s in (1, 2):
         assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
@@ -220,14 +223,14 @@ def test_a_returned_follower_is_readmitted_on_operator_command_and_flies_to_its_
     w.run(w.net.now_s + 5.0)
     assert w.mission.roster.followers == (2,)
     refused = w.request(lambda rid: ev.Readmit(3, request_id=rid))
-    assert refused is not None and not refused.ok and "link lost" in reply_text(refused), refused
+    assert refused is not None and not refused.ok and refused.kind is ReplyKind.LINK_LOST, refused
     in_it = w.request(lambda rid: ev.Readmit(2, request_id=rid))
-    assert in_it is not None and not in_it.ok and "vehicle 2 is in the formation" in reply_text(in_it), in_it
+    assert in_it is not None and not in_it.ok and in_it.kind is ReplyKind.IN_FORMATION, in_it
     w.net.peers[("veh", 3)] = gone  # it comes back (link restored)
     w.run(w.net.now_s + 3.0)
     assert w.mission.roster.followers == (2,)  # never re-admitted by itself
     reply = w.request(lambda rid: ev.Readmit(3, request_id=rid))
-    assert reply is not None and reply.ok and "vehicle 3 re-admitted" in reply_text(reply), reply
+    assert reply is not None and reply.ok and reply.kind is ReplyKind.READMITTED and reply.data["sysid"] == 3
     assert w.mission.roster.followers == (2, 3) and w.mission.roster.offsets[3] == w.cfg.offsets[3]
     assert any(n.kind is NoticeKind.FOLLOWER_READMITTED and n.sysid == 3 for n in w.notices)
     w.run(w.net.now_s + 15.0)
@@ -254,6 +257,7 @@ def test_a_vehicle_that_lands_during_the_take_off_fails_it_at_once_with_what_it_
     w.run(t + 5.0)
     r = w.mission.result
     assert r is not None and not r.ok and r.failure.kind is FailureKind.FELL_OUT, w.log()[-4:]
-    assert result_text(r).startswith("follower 2 landing in the take-off"), result_text(r)
-    assert 'vehicle 2 said "GCS Failsafe"' in result_text(r), result_text(r)
+    f = r.failure
+    assert f.sysid == 2 and f.data["what"] is FellOut.LANDING and f.data["in_takeoff"], f
+    assert f.data["said"] == "GCS Failsafe"  # what the vehicle said, quoted in the reason
     assert w.failed_at() - t < 2.0

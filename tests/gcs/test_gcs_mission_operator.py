@@ -6,7 +6,8 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.mission import Arm, FailureKind, Hold, Land, NoticeKind, Phase, StartFormation, Takeoff
-from formation.mission.text import describe, reply_text, result_text
+from formation.mission.effects import LandCause, PhaseRefusal, ReplyKind
+from formation.mission.text import describe
 from tests.support.wait import wait_phase
 
 
@@ -18,7 +19,8 @@ def test_operator_mission_waits_then_arms_takes_off_flies_holds_lands_and_is_rea
     assert w.request(Arm) is None  # answered once every vehicle is armed
     rid = w.last_request_id
     wait_phase(w, Phase.ARMED, 10.0)
-    assert w.replies[rid].ok and reply_text(w.replies[rid]) == "arming 3 vehicles: all vehicles armed"
+    r = w.replies[rid]
+    assert r.ok and r.kind is ReplyKind.DONE and r.data == {"request": "arm", "n": 3}
     assert all(p.armed for p in w.peers.values())
     w.request(lambda rid: Takeoff(4.0, request_id=rid))
     wait_phase(w, Phase.AIRBORNE, 30.0)
@@ -57,11 +59,12 @@ def test_operator_requests_out_of_order_are_refused_with_reasons(make_world):
     w = make_world(operator=True)
     w.run(0.1)
     r = w.request(Arm)
-    assert r is not None and not r.ok and "not ready" in reply_text(r)
+    assert r is not None and not r.ok and r.kind is ReplyKind.NOT_READY
     wait_phase(w, Phase.READY, 20.0)
-    for event, why in ((StartFormation, "take off first"), (Land, "nothing to land"), (Hold, "nothing is flying")):
+    for event, why in ((StartFormation, PhaseRefusal.NOT_AIRBORNE), (Land, PhaseRefusal.NOTHING_TO_LAND),
+                       (Hold, PhaseRefusal.NOTHING_FLYING)):
         r = w.request(event)
-        assert r is not None and not r.ok and why in reply_text(r), (event, r)
+        assert r is not None and not r.ok and r.kind is ReplyKind.WRONG_PHASE and r.data["why"] is why, (event, r)
     assert w.mission.phase is Phase.READY
 
 
@@ -69,12 +72,12 @@ def test_automatic_mission_refuses_operator_phase_requests_but_lands_early(make_
     w = make_world(duration_s=60.0)
     w.run(60.0, stop_at=Phase.FLY)
     r = w.request(Takeoff)
-    assert r is not None and not r.ok and "automatically" in reply_text(r)
+    assert r is not None and not r.ok and r.kind is ReplyKind.AUTOMATIC
     w.request(Land)
     w.run(w.net.now_s + 60.0)
     r = w.mission.result
     assert w.mission.phase is Phase.DONE and r is not None and not r.ok and r.failure.kind is FailureKind.OPERATOR_LAND
-    assert "land requested" in result_text(r)
+    assert r.failure.data == {"rtl": False, "cause": LandCause.OPERATOR}
 
 
 def test_every_transition_is_in_the_table_and_each_policy_decides_every_decision():
@@ -99,7 +102,7 @@ def test_a_hold_pauses_the_automatic_mission_and_start_formation_resumes_where_i
     assert all(p.mode_changes[-1] == mavlink2.COPTER_MODE_BRAKE for p in w.peers.values())
     assert w.mission.phase is Phase.HOLD and not w.mission.finished
     r = w.request(StartFormation)
-    assert r.ok and reply_text(r).startswith("formation resumed"), r
+    assert r.ok and r.kind is ReplyKind.FORMATION_STARTED and r.data["resumed"], r
     w.run(w.net.now_s + 60.0)
     r = w.mission.result
     assert r is not None and r.ok and w.mission.phase is Phase.DONE, w.log()[-6:]
@@ -121,7 +124,7 @@ def test_an_automatic_mission_held_with_no_command_lands_after_the_hold_timeout(
     w.run(w.net.now_s + 60.0)
     r = w.mission.result
     assert w.mission.phase is Phase.DONE and r is not None and not r.ok
-    assert r.failure.kind is FailureKind.HOLD_TIMEOUT and result_text(r) == "held 5 s with no command: landed"
+    assert r.failure.kind is FailureKind.HOLD_TIMEOUT and r.failure.data["timeout_s"] == 5.0
     land_at = next(e.t_s for e in w.core.events if e.notice.kind is NoticeKind.PHASE
                    and e.notice.data["phase"] == "land")
     assert 5.0 <= land_at - held_at <= 5.2

@@ -7,8 +7,7 @@ import itertools
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from formation.mission import Phase
-from formation.mission.text import result_text
+from formation.mission import FailureKind, Phase
 from tests.gcs.px4_peer import (
     MAIN_AUTO,
     MAIN_OFFBOARD,
@@ -22,6 +21,11 @@ from tests.gcs.px4_peer import (
 from tests.support.mission_peer import KinematicCopter
 
 OFFBOARD = px4_custom_mode(MAIN_OFFBOARD)
+
+
+def refusals(f):
+    """The command refusals a failure carries: itself (a failed command) or those a timeout still retried."""
+    return [f] if f.kind is FailureKind.COMMAND_FAILED else list(f.data.get("refusals", ()))
 LOITER = px4_custom_mode(MAIN_AUTO, SUB_LOITER)
 TAKEOFF = px4_custom_mode(MAIN_AUTO, SUB_TAKEOFF)
 LAND = px4_custom_mode(MAIN_AUTO, SUB_LAND)
@@ -91,8 +95,9 @@ def test_px4_refusing_offboard_is_not_taken_for_its_first_ack(make_world):
     w.run(150.0)
     r = w.mission.result
     assert r is not None and not r.ok, w.log()
-    assert "Switching to Offboard is currently not available" in result_text(r), result_text(r)
-    assert "MAV_RESULT_TEMPORARILY_REJECTED" in result_text(r), result_text(r)
+    (refusal,) = refusals(r.failure)
+    assert refusal.sysid == 2 and refusal.data["said"] == "Switching to Offboard is currently not available", refusal
+    assert refusal.data["result"] == mavlink2.MAV_RESULT_TEMPORARILY_REJECTED, refusal
     results = [res for _t, res, _n in w.peers[2].offboard_requests]
     assert results and set(results) == {mavlink2.MAV_RESULT_TEMPORARILY_REJECTED}, results
     assert w.peers[2].custom_mode != px4_custom_mode(MAIN_OFFBOARD)
@@ -108,8 +113,10 @@ def test_px4_follower_falling_out_of_offboard_holds_the_fleet_and_says_why(make_
     assert follower.left_offboard_at_s is not None
     r = w.mission.result
     assert r is not None and not r.ok
-    assert result_text(r).startswith("follower 3 left OFFBOARD (now AUTO.RTL); the fleet holds"), result_text(r)
-    assert "Failsafe activated" in result_text(r)  # the vehicle's own STATUSTEXT is quoted
+    f = r.failure
+    assert f.kind is FailureKind.LEFT_MODE and f.sysid == 3
+    assert (f.data["wanted"], f.data["mode"]) == ("OFFBOARD", "AUTO.RTL")
+    assert "Failsafe activated" in f.data["said"]  # the vehicle's own STATUSTEXT, quoted in the reason
     assert w.mission.phase is Phase.FAILED
     # The others hold: the PX4 leader in AUTO.LOITER, the ArduPilot follower in BRAKE; both got
     # a zero-velocity setpoint first.
@@ -135,6 +142,7 @@ def test_a_px4_that_answers_arm_late_is_heard_and_quoted(make_world):
     w.run(60.0)
     r = w.mission.result
     assert r is not None and not r.ok, w.log()
-    assert "vehicle 1 refused to arm: Arm auth: No response" in result_text(r), result_text(r)
-    assert "TEMPORARILY_REJECTED" in result_text(r) and "no COMMAND_ACK" not in result_text(r), result_text(r)
+    arm = [f for f in refusals(r.failure) if f.sysid == 1]
+    assert arm and arm[0].data["action"] == "arm" and arm[0].data["said"].startswith("Arm auth: No response"), arm
+    assert arm[0].data["result"] == mavlink2.MAV_RESULT_TEMPORARILY_REJECTED, arm  # answered late, not "no ACK"
     assert not any(p.armed for p in w.peers.values())
