@@ -60,7 +60,7 @@ from vehicle_sim.commands import Command, CommandedVehicle, CommandSet, RecentCo
 from vehicle_sim.messages import BUILDERS, Builder, Context, Message
 from vehicle_sim.paramproto import ALL_PEERS, ParamProtocol
 from vehicle_sim.params import ParamStore
-from vehicle_sim.peers import Addr, Peer, Peers
+from vehicle_sim.peers import Addr, Datagrams, Peer, Peers
 from vehicle_sim.ratelog import RateLimitedLog
 from vehicle_sim.setpoint import GuidedCommand, Stop, decode_local_ned
 from vehicle_sim.streams import EPS_S, StreamSchedule, group_rates_from_params
@@ -69,7 +69,6 @@ from vehicle_sim.telemetry import Telemetry
 logger = logging.getLogger(__name__)
 
 M = mavlink2
-Outgoing = list[tuple[bytes, Addr]]
 
 COMPONENT_ID = M.MAV_COMP_ID_AUTOPILOT1
 
@@ -193,7 +192,7 @@ class Endpoint:
     def peer_schedule(self, addr: Addr) -> StreamSchedule:
         return self._peers[addr].schedule
 
-    def receive(self, data: bytes, addr: Addr, now_s: float) -> Outgoing:
+    def receive(self, data: bytes, addr: Addr, now_s: float) -> Datagrams:
         """One datagram from ``addr``; returns the replies it causes."""
         st = self.stats
         st.rx_datagrams += 1
@@ -213,7 +212,7 @@ class Endpoint:
             self._dispatch(msg, peer, now_s)
         return self._flush()
 
-    def tick(self, now_s: float) -> Outgoing:
+    def tick(self, now_s: float) -> Datagrams:
         """Telemetry, heartbeats, STATUSTEXT and paced parameter downloads due at ``now_s``."""
         if self.params.version != self._params_version:
             self._params_version = self.params.version
@@ -283,8 +282,8 @@ class Endpoint:
         peer.seq = (peer.seq + 1) & 0xFF
         return buf
 
-    def _flush(self) -> Outgoing:
-        out: Outgoing = []
+    def _flush(self) -> Datagrams:
+        out: Datagrams = []
         for msg, dest in self._out:
             if dest is ALL_PEERS:
                 out.extend((self._pack(msg, p), p.addr) for p in self._peers.values())

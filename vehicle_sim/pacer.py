@@ -39,11 +39,12 @@ from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
+from vehicle_sim.peers import Datagrams
+
 EPS_S = 1e-9               # sim-time tolerance: a deadline within 1 ns of a step counts as reached
 NEVER = 1 << 62            # "no step count": nothing scheduled
 MIN_TICK_WALL_S = 0.002    # at most 500 endpoint ticks per wall second, whatever the speedup
 
-Outgoing = list[tuple[bytes, Hashable]]
 
 
 def steps_due(steps_done: int, anchor_step: int, anchor_wall_s: float, wall_now_s: float,
@@ -119,9 +120,9 @@ class Steppable(Protocol):
 class Tickable(Protocol):
     """What the loop needs of the endpoint (:class:`~vehicle_sim.endpoint.Endpoint` is one)."""
 
-    def tick(self, now_s: float) -> Outgoing: ...
+    def tick(self, now_s: float) -> Datagrams: ...
 
-    def receive(self, data: bytes, addr: Hashable, now_s: float) -> Outgoing: ...
+    def receive(self, data: bytes, addr: Hashable, now_s: float) -> Datagrams: ...
 
     def next_due_s(self) -> float: ...
 
@@ -157,7 +158,7 @@ class Runner:
         """Sim time of the next tick that has work: the endpoint's deadline, spaced by min_tick_sim_s."""
         return max(self.endpoint.next_due_s(), self._last_tick_s + self.min_tick_sim_s)
 
-    def _tick(self, out: Outgoing) -> None:
+    def _tick(self, out: Datagrams) -> None:
         now_s = self.vehicle.time_s
         sent = self.endpoint.tick(now_s)
         if sent:   # a tick that sent nothing does not hold the next one back
@@ -165,10 +166,10 @@ class Runner:
             self._last_tick_s = now_s
         self.ticks += 1
 
-    def catch_up(self, wall_now_s: float) -> Outgoing:
+    def catch_up(self, wall_now_s: float) -> Datagrams:
         """Run the steps due by ``wall_now_s``, ticking the endpoint at the step of each deadline;
         deferred datagrams are handled on the way, each at the step it arrived at."""
-        out: Outgoing = []
+        out: Datagrams = []
         pacer = self.pacer
         target = pacer.steps_done + pacer.due(wall_now_s)
         if self._deferred:
@@ -179,7 +180,7 @@ class Runner:
         self._run(target - pacer.steps_done, out)
         return out
 
-    def _run(self, n: int, out: Outgoing) -> None:
+    def _run(self, n: int, out: Datagrams) -> None:
         """``n`` steps (none if n <= 0), split at the endpoint's deadlines, ticking at each."""
         vehicle, dt = self.vehicle, self.dt_s
         ticked = False
@@ -199,7 +200,7 @@ class Runner:
             n -= k
             ticked = False
 
-    def on_datagrams(self, datagrams: Sequence[tuple[bytes, Hashable]], wall_now_s: float) -> Outgoing:
+    def on_datagrams(self, datagrams: Sequence[tuple[bytes, Hashable]], wall_now_s: float) -> Datagrams:
         """Datagrams that arrived by ``wall_now_s``. If every one is deferrable (the endpoint would
         send nothing back: setpoints, heartbeats, other vehicles' positions) they are only noted
         with the step they arrived at and handled at the next wake-up, at that step — the same
@@ -220,7 +221,7 @@ class Runner:
             self._tick(out)
         return out
 
-    def note(self, datagrams: Sequence[tuple[bytes, Hashable, float]], wall_now_s: float) -> Outgoing:
+    def note(self, datagrams: Sequence[tuple[bytes, Hashable, float]], wall_now_s: float) -> Datagrams:
         """Deferrable datagrams read late, each with the wall time it arrived (the kernel's receive
         time, on the caller's clock; :mod:`vehicle_sim.steer`): noted with the step due at its
         arrival — not before a step already run, not after the steps due now — and handled at the

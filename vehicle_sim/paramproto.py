@@ -31,7 +31,8 @@ INDEX_NONE = 0xFFFF       # PARAM_VALUE.param_index for "not a list reply" (−1
 PARAMS_PER_BURST = 10     # PARAM_VALUEs per burst of a list download
 BURST_INTERVAL_S = 0.01   # sim seconds between bursts (≈ 1000 params/s)
 
-Outgoing = list[tuple[Message, Hashable | None]]
+Replies = list[tuple[Message, Hashable | None]]
+"""Parameter-protocol answers: each message with the peer it goes to (None: every peer)."""
 
 
 class ParamProtocol:
@@ -47,12 +48,12 @@ class ParamProtocol:
                                                     len(self.store), index)
 
     # --- handlers -------------------------------------------------------------------------
-    def on_request_list(self, asker: Hashable, now_s: float) -> Outgoing:
+    def on_request_list(self, asker: Hashable, now_s: float) -> Replies:
         self._queues[asker] = deque(range(len(self.store)))
         self._next_burst_s[asker] = now_s
         return [(statustext(mavlink2.MAV_SEVERITY_INFO, line), asker) for line in BANNER]
 
-    def on_request_read(self, msg: Message, asker: Hashable) -> Outgoing:
+    def on_request_read(self, msg: Message, asker: Hashable) -> Replies:
         index = msg.param_index
         if index == -1:
             name = msg.param_id
@@ -64,7 +65,7 @@ class ParamProtocol:
             return []
         return [(self.value_message(name, index), asker)]
 
-    def on_set(self, msg: Message, asker: Hashable) -> Outgoing:
+    def on_set(self, msg: Message, asker: Hashable) -> Replies:
         name, value = msg.param_id, msg.param_value
         if name not in self.store or not math.isfinite(value):
             return []
@@ -84,8 +85,8 @@ class ParamProtocol:
     def next_due_s(self) -> float:
         return min(self._next_burst_s.values()) if self._next_burst_s else math.inf
 
-    def tick(self, now_s: float) -> Outgoing:
-        out: Outgoing = []
+    def tick(self, now_s: float) -> Replies:
+        out: Replies = []
         for peer, queue in list(self._queues.items()):
             if now_s < self._next_burst_s[peer]:
                 continue

@@ -20,6 +20,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from vehicle_sim.streams import StreamSchedule
 
 Addr = Hashable
+Datagrams = list[tuple[bytes, Addr]]
+"""What an endpoint sends: each datagram with the address it goes to."""
 MAX_LEARNED_PEERS = 16
 MAX_STRANGER_PARSERS = 64
 MAX_CHANNEL = 3

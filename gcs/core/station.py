@@ -35,7 +35,7 @@ from formation.mission import OPERATOR, POSITION_STALE_S, Mission
 from formation.mission import events as ev
 from formation.mission.effects import Reply, TimedNotice
 from gcs.config import GcsConfig
-from gcs.mavlink.adapters import SetpointFrame
+from gcs.mavlink.adapters import MavFrame
 from gcs.mavlink.codec import Message
 from gcs.mavlink.commands import DEFAULT_RETRY_INTERVAL_S
 from gcs.mavlink.driver import MissionDriver
@@ -103,7 +103,7 @@ class StationCore:
         slow = max(1.0, speedup)
         link = LinkManager(station_link_config(cfg, speedup=speedup, signing_key=signing_key,
                                                unused_streams_off=unused_streams_off))
-        frame = SetpointFrame.LOCAL_NED if cfg.gcs.setpoint_frame == "local_ned" else SetpointFrame.BODY_NED
+        frame = MavFrame.LOCAL_NED if cfg.gcs.setpoint_frame == "local_ned" else MavFrame.BODY_NED
         fleet = Fleet(link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid, frame)
         # Link-health limits are wall-clock properties of the radio link: scaled like the HEARTBEAT timeout.
         plan = replace(cfg.mission_plan(), position_stale_s=POSITION_STALE_S * slow)

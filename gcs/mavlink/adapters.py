@@ -39,8 +39,9 @@ VELOCITY_YAW_RATE_TYPE_MASK = (
 assert VELOCITY_YAW_RATE_TYPE_MASK == 1479
 
 
-class SetpointFrame(enum.IntEnum):
-    """The two frames both autopilots accept for velocity setpoints."""
+class MavFrame(enum.IntEnum):
+    """The MAV_FRAME a velocity setpoint goes out in (the two both autopilots accept). Not the
+    mission's ``effects.SetpointFrame``, which says in which axes the mission gives a velocity."""
 
     LOCAL_NED = mavlink2.MAV_FRAME_LOCAL_NED
     BODY_NED = mavlink2.MAV_FRAME_BODY_NED
@@ -172,7 +173,7 @@ class AutopilotAdapter(ABC):
     # a vehicle may be configured otherwise). ArduPilot: DISARM_DELAY; PX4: COM_DISARM_PRFLT.
     auto_disarm_delay_s: float = 10.0
 
-    def __init__(self, setpoint_frame: SetpointFrame = SetpointFrame.LOCAL_NED) -> None:
+    def __init__(self, setpoint_frame: MavFrame = MavFrame.LOCAL_NED) -> None:
         self.setpoint_frame = setpoint_frame
 
     # -- commands ----------------------------------------------------------------------------
@@ -254,7 +255,7 @@ class AutopilotAdapter(ABC):
         LOCAL_NED: rotated here by the follower's measured yaw. BODY_NED: sent as is; the
         autopilot rotates it by its own heading at receipt.
         """
-        if self.setpoint_frame is SetpointFrame.LOCAL_NED:
+        if self.setpoint_frame is MavFrame.LOCAL_NED:
             vx, vy = body_to_ned(forward_m_s, right_m_s, measured_yaw_rad)
         else:
             vx, vy = forward_m_s, right_m_s
@@ -273,11 +274,11 @@ class AutopilotAdapter(ABC):
         target_component: int = mavlink2.MAV_COMP_ID_AUTOPILOT1,
     ) -> Message:
         """NED velocity + yaw rate, always in LOCAL_NED."""
-        return self._setpoint(target_system, target_component, time_boot_ms, SetpointFrame.LOCAL_NED,
+        return self._setpoint(target_system, target_component, time_boot_ms, MavFrame.LOCAL_NED,
                               north_m_s, east_m_s, down_m_s, yaw_rate_rad_s)
 
     @staticmethod
-    def _setpoint(target_system: int, target_component: int, time_boot_ms: int, frame: SetpointFrame,
+    def _setpoint(target_system: int, target_component: int, time_boot_ms: int, frame: MavFrame,
                   vx: float, vy: float, vz: float, yaw_rate_rad_s: float) -> Message:
         return mavlink2.MAVLink_set_position_target_local_ned_message(
             time_boot_ms, target_system, target_component, int(frame), VELOCITY_YAW_RATE_TYPE_MASK,
@@ -413,7 +414,7 @@ _ADAPTERS: dict[int, type[AutopilotAdapter]] = {
 }
 
 
-def adapter_for(autopilot: int, setpoint_frame: SetpointFrame = SetpointFrame.LOCAL_NED) -> AutopilotAdapter:
+def adapter_for(autopilot: int, setpoint_frame: MavFrame = MavFrame.LOCAL_NED) -> AutopilotAdapter:
     """The adapter for HEARTBEAT.autopilot; ``UnsupportedAutopilotError`` names the autopilot."""
     cls = _ADAPTERS.get(autopilot)
     if cls is None:

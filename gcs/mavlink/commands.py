@@ -30,8 +30,8 @@ DEFAULT_RETRY_INTERVAL_S = 0.5
 DEFAULT_MAX_ATTEMPTS = 3
 DEFAULT_IN_PROGRESS_TIMEOUT_S = 5.0
 
-Outgoing = tuple[int, Message]
-"""(target sysid, message to send to it)."""
+ToVehicle = tuple[int, Message]
+"""A message for one vehicle: (target sysid, message); the link frames it for that vehicle."""
 
 
 Params = tuple[float, float, float, float, float, float, float]
@@ -267,14 +267,14 @@ class CommandQueue:
         self._active: dict[tuple[int, int], CommandTransaction] = {}
         self._waiting: dict[tuple[int, int], deque[CommandTransaction]] = {}
 
-    def submit(self, txn: CommandTransaction, now_s: float) -> list[Outgoing]:
+    def submit(self, txn: CommandTransaction, now_s: float) -> list[ToVehicle]:
         if txn.key in self._active:
             self._waiting.setdefault(txn.key, deque()).append(txn)
             return []
         self._active[txn.key] = txn
         return [(txn.target_system, txn.start(now_s))]
 
-    def on_message(self, msg: Message, now_s: float) -> list[Outgoing]:
+    def on_message(self, msg: Message, now_s: float) -> list[ToVehicle]:
         if msg.get_type() != "COMMAND_ACK":
             return []
         txn = self._active.get((msg.get_srcSystem(), msg.command))
@@ -282,8 +282,8 @@ class CommandQueue:
             return []
         return self._advance(txn.key, now_s)
 
-    def poll(self, now_s: float) -> list[Outgoing]:
-        out: list[Outgoing] = []
+    def poll(self, now_s: float) -> list[ToVehicle]:
+        out: list[ToVehicle] = []
         for key, txn in list(self._active.items()):
             resend = txn.poll(now_s)
             if resend is not None:
@@ -301,7 +301,7 @@ class CommandQueue:
     def in_flight(self, sysid: int | None = None) -> list[CommandTransaction]:
         return [t for k, t in self._active.items() if sysid is None or k[0] == sysid]
 
-    def _advance(self, key: tuple[int, int], now_s: float) -> list[Outgoing]:
+    def _advance(self, key: tuple[int, int], now_s: float) -> list[ToVehicle]:
         del self._active[key]
         waiting = self._waiting.get(key)
         if not waiting:

@@ -28,16 +28,13 @@ from formation.mission.effects import Command, Effect, LockFrame, Notice, Reply,
 from formation.mission.events import RETRYABLE_RESULTS, CommandResult, Tick
 from formation.mission.machine import Mission
 from gcs.mavlink.actions import UnknownModeError, command_spec, confirmed_by_telemetry, setpoint_message
-from gcs.mavlink.codec import Message
-from gcs.mavlink.commands import DEFAULT_RETRY_INTERVAL_S, CommandSpec, CommandTransaction, result_name
+from gcs.mavlink.commands import DEFAULT_RETRY_INTERVAL_S, CommandSpec, CommandTransaction, ToVehicle, result_name
 from gcs.mavlink.fleet import Fleet, VehicleProxy
 from gcs.mavlink.link import UnknownVehicleError
 from gcs.mavlink.observe import observe
 
 logger = logging.getLogger(__name__)
 
-ToVehicle = tuple[int, Message]
-"""A setpoint for one vehicle: (sysid, message)."""
 CONFIRM_WAIT_S = 1.5  # an unacknowledged command waits this long for a HEARTBEAT showing it done
 MAX_REASONS = 3  # at most this many of a refusal's texts are quoted
 MODE_CONFIRM_WAIT_S = 2.5  # a provisional mode ACK (PX4) waits this long for the HEARTBEAT or the real ACK

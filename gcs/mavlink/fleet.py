@@ -30,7 +30,7 @@ from formation.geodesy import LocalTangentPlane
 from formation.mission.observation import NotReady
 from gcs.mavlink.adapters import (
     AutopilotAdapter,
-    SetpointFrame,
+    MavFrame,
     UnsupportedAutopilotError,
     adapter_for,
     is_armed,
@@ -80,7 +80,7 @@ class Geodetic:
 class VehicleProxy:
     """What the ground station knows about one vehicle, and what it can ask of it."""
 
-    def __init__(self, sysid: int, setpoint_frame: SetpointFrame = SetpointFrame.LOCAL_NED) -> None:
+    def __init__(self, sysid: int, setpoint_frame: MavFrame = MavFrame.LOCAL_NED) -> None:
         self.sysid = sysid
         self.setpoint_frame = setpoint_frame
         self.adapter: AutopilotAdapter | None = None
@@ -311,7 +311,7 @@ class Fleet:
         link: LinkManager,
         sysids: list[int] | tuple[int, ...],
         leader_sysid: int,
-        setpoint_frame: SetpointFrame = SetpointFrame.LOCAL_NED,
+        setpoint_frame: MavFrame = MavFrame.LOCAL_NED,
     ) -> None:
         if leader_sysid not in sysids:
             raise ValueError(f"leader {leader_sysid} is not one of the vehicles {list(sysids)}")

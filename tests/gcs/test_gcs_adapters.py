@@ -7,10 +7,10 @@ from gcs.mavlink.adapters import (
     VELOCITY_YAW_RATE_TYPE_MASK,
     ArduPilotAdapter,
     CopterMode,
+    MavFrame,
     PX4Adapter,
     Px4MainMode,
     Px4Mode,
-    SetpointFrame,
     UnsupportedAutopilotError,
     adapter_for,
 )
@@ -37,7 +37,7 @@ def quiet_net(net):
 
 def test_adapter_for_heartbeat_autopilot():
     assert isinstance(adapter_for(mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA), ArduPilotAdapter)
-    assert isinstance(adapter_for(mavlink2.MAV_AUTOPILOT_PX4, SetpointFrame.BODY_NED), PX4Adapter)
+    assert isinstance(adapter_for(mavlink2.MAV_AUTOPILOT_PX4, MavFrame.BODY_NED), PX4Adapter)
     with pytest.raises(UnsupportedAutopilotError, match="MAV_AUTOPILOT_GENERIC"):
         adapter_for(mavlink2.MAV_AUTOPILOT_GENERIC)
 
@@ -174,7 +174,7 @@ def test_px4_arm_and_takeoff_goes_to_auto_takeoff(quiet_net):
 # -- setpoints ---------------------------------------------------------------------------------------
 @pytest.mark.parametrize("adapter_cls", [ArduPilotAdapter, PX4Adapter])
 def test_local_ned_setpoint_rotates_body_velocity_by_measured_yaw(adapter_cls):
-    sp = adapter_cls(SetpointFrame.LOCAL_NED).velocity_setpoint(3, 1234, 2.0, 1.0, -0.5, 0.1, math.pi / 2)
+    sp = adapter_cls(MavFrame.LOCAL_NED).velocity_setpoint(3, 1234, 2.0, 1.0, -0.5, 0.1, math.pi / 2)
     assert sp.type_mask == VELOCITY_YAW_RATE_TYPE_MASK == 1479
     assert sp.coordinate_frame == mavlink2.MAV_FRAME_LOCAL_NED
     assert (sp.vx, sp.vy, sp.vz) == pytest.approx((-1.0, 2.0, -0.5))  # facing east: forward → east
@@ -182,13 +182,13 @@ def test_local_ned_setpoint_rotates_body_velocity_by_measured_yaw(adapter_cls):
 
 
 def test_body_ned_setpoint_is_sent_unrotated():
-    sp = ArduPilotAdapter(SetpointFrame.BODY_NED).velocity_setpoint(3, 0, 2.0, 1.0, 0.0, -0.2, math.pi / 2)
+    sp = ArduPilotAdapter(MavFrame.BODY_NED).velocity_setpoint(3, 0, 2.0, 1.0, 0.0, -0.2, math.pi / 2)
     assert sp.coordinate_frame == mavlink2.MAV_FRAME_BODY_NED
     assert (sp.vx, sp.vy, sp.yaw_rate) == pytest.approx((2.0, 1.0, -0.2))
 
 
 def test_ned_setpoint():
-    sp = PX4Adapter(SetpointFrame.BODY_NED).velocity_setpoint_ned(2, 0, 1.0, -1.0, 0.2, 0.0)
+    sp = PX4Adapter(MavFrame.BODY_NED).velocity_setpoint_ned(2, 0, 1.0, -1.0, 0.2, 0.0)
     assert sp.coordinate_frame == mavlink2.MAV_FRAME_LOCAL_NED and (sp.vx, sp.vy, sp.vz) == pytest.approx((1, -1, 0.2))
 
 

@@ -30,11 +30,11 @@ from collections.abc import Hashable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from vehicle_sim.commands import Command
-from vehicle_sim.endpoint import Endpoint, Outgoing
+from vehicle_sim.endpoint import Endpoint
 from vehicle_sim.messages import Message
 from vehicle_sim.paramproto import INDEX_NONE, ParamProtocol
 from vehicle_sim.params import INT32
-from vehicle_sim.peers import Peer
+from vehicle_sim.peers import Datagrams, Peer
 from vehicle_sim.px4 import messages as px4_messages
 from vehicle_sim.px4.commands import Px4CommandSet
 from vehicle_sim.px4.startup import Stage
@@ -119,12 +119,12 @@ class Px4Endpoint(Endpoint):
     def _mavlink_up(self) -> bool:
         return self.px4.stage >= Stage.MAVLINK
 
-    def receive(self, data: bytes, addr: Hashable, now_s: float) -> Outgoing:
+    def receive(self, data: bytes, addr: Hashable, now_s: float) -> Datagrams:
         if not self._mavlink_up():
             return []   # no socket yet: the datagram is lost
         return super().receive(data, addr, now_s)
 
-    def tick(self, now_s: float) -> Outgoing:
+    def tick(self, now_s: float) -> Datagrams:
         if not self._mavlink_up():
             self.px4.pop_status_texts()
             return []
