@@ -11,7 +11,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from formation.mission import Phase
 from formation.shapes import Offset, ShapeConfig
 from gcs.bus.bridge import BridgeError, StationBridge, shape_offsets, slot_ne
-from gcs.bus.schema import CommandRequest, Event, FormationStatus, VehicleState
+from gcs.bus.schema import Autopilot, CommandRequest, Event, FormationStatus, LandedState, VehicleState
 from gcs.mavlink.actions import UnknownModeError, mode_spec
 from gcs.mavlink.adapters import ArduPilotAdapter, CopterMode, PX4Adapter
 from tests.support.mission_peer import NoTakeoffCopter
@@ -29,7 +29,9 @@ def test_state_and_formation_status_in_flight_are_valid_payloads(make_world):
     states = {s.sysid: s for s in b.vehicle_states()}
     assert set(states) == {1, 2, 3}
     lead = states[1]
-    assert lead.autopilot == "ardupilot" and lead.armed and lead.mode == "GUIDED" and lead.alt_m > 4.0
+    assert lead.autopilot is Autopilot.ARDUPILOT and lead.armed and lead.mode == "GUIDED" and lead.alt_m > 4.0
+    assert all(v.airborne and v.landed_state is LandedState.IN_AIR and v.auto_disarm_in_s is None
+               for v in states.values())
     assert lead.link.rate_hz > 0 and lead.link.last_heard_s is not None and lead.link.last_heard_s < 1.0
     assert VehicleState.from_json(lead.to_json()) == lead
     status = b.formation_status()
