@@ -28,7 +28,7 @@ from formation.report import report_from_mission, write_reports
 from gcs.config import ConfigError, load_config
 from gcs.core.station import StationCore
 from gcs.shell.journal import CONFIG_NAME, RunStart, read_requests, read_start, read_ticks
-from gcs.shell.station import TLOG_NAME
+from gcs.shell.runfiles import TLOG_NAME
 from gcs.shell.tlog import read_tlog
 from mavsign.header import source_system
 

@@ -1,16 +1,17 @@
 """The headless ground station: the asyncio shell around the station core (``gcs.core.station``).
 
-One UDP listener (``udpin``), extra ``udpout``/``tcp``/``serial`` endpoints, optional ``--out`` forwarding,
-a control loop on a clock scaled by ``speedup`` (sim seconds), a .tlog of everything in both
+One UDP listener (``udpin``), extra ``udpout``/``tcp``/``serial`` endpoints, optional ``--out``
+forwarding, a control loop on a clock scaled by ``speedup`` (sim seconds), a .tlog of everything in both
 directions, and the reports at the end. The control tick runs as soon as the leader's fresh
 GLOBAL_POSITION_INT has been decoded, at most at the configured rate, with a timer as the fallback
 when that telemetry is late or missing (``gcs.mavlink.trigger.ControlTrigger``). What the core
 returns is sent as it returns it, in its order (the order rule is the core's).
 
 Start-up order: bind the listener, resolve the endpoints, open the bus, and only then claim the
-run directory (``gcs.shell.rundir``: locked, per run unless ``RunOptions.per_run_dir`` is off)
-and open the tlog, then spawn: a station that cannot run (``StartupError``: a port in use, a
-host that does not resolve, a directory another gcs holds) has written nothing.
+run directory and open the tlog and the journal (``gcs.shell.runfiles``; the directory is locked,
+per run unless ``RunOptions.per_run_dir`` is off), then spawn (``gcs.shell.spawned``): a station
+that cannot run (``StartupError``: a port in use, a host that does not resolve, a directory
+another gcs holds) has written nothing.
 
 Quitting never kills a spawned vehicle in the air (``stop(how)``, ``gcs.shell.quitting``):
 ``"land"`` lands the fleet and exits once every heard vehicle is down; ``"leave"`` exits at once
@@ -39,32 +40,31 @@ import time
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO
 
 from formation.mission import Interrupt, MissionResult, Phase, VehicleExited
 from formation.mission import events as ev
 from formation.mission.effects import InterruptCause, Notice, NoticeKind, Reply
 from formation.mission.text import describe, status_line
-from formation.report import report_from_mission, write_reports
+from formation.report import report_from_mission
 from gcs.bus.bridge import StationBridge
 from gcs.bus.node import BusConfig, BusEndpointInUse, GcsBus
-from gcs.config import ENDPOINT_KINDS, GcsConfig, default_config_text, parse_endpoint
+from gcs.config import ENDPOINT_KINDS, GcsConfig, parse_endpoint
 from gcs.core.station import StationCore
 from gcs.mavlink.codec import Message
 from gcs.mavlink.link import Outgoing
 from gcs.shell.collector import no_collection, release_heap, settle_heap
-from gcs.shell.journal import Journal, RunStart
+from gcs.shell.journal import RunStart
 from gcs.shell.outputs import OutStations
 from gcs.shell.quitting import QUIT_LAND, QUIT_LEAVE, QUIT_MARGIN_S, Quit, left_flying_lines
-from gcs.shell.rundir import RunDir, RunDirInUse, claim_run_dir
-from gcs.shell.spawn import SpawnConfigError, SpawnedEmulator, SpawnedFleet, check_vehicle_config
-from gcs.shell.tlog import TlogWriter
+from gcs.shell.rundir import RunDirInUse, claim_run_dir
+from gcs.shell.runfiles import RunFiles
+from gcs.shell.spawn import SpawnConfigError, SpawnedFleet, check_vehicle_config
+from gcs.shell.spawned import SpawnedRun
 from gcs.shell.udp import UdpLink
 
 logger = logging.getLogger(__name__)
 
 PROGRESS_EVERY_S = 5.0  # sim seconds between status lines
-TLOG_NAME = "flight.tlog"
 
 
 def _settle(fut: asyncio.Future[bool], value: bool) -> None:
@@ -125,17 +125,15 @@ class GroundStation:
         self.core = StationCore.build(cfg, speedup=opts.speedup, operator=opts.operator, duration_s=opts.duration_s,
                                       signing_key=opts.signing_key, unused_streams_off=not opts.out)
         self.link, self.fleet, self.mission = self.core.link, self.core.fleet, self.core.mission
-        self.journal: Journal | None = None
         self._wake: asyncio.Future[bool] | None = None  # the control loop's wait; set by fresh leader telemetry
         self.bus: GcsBus | None = None
         self.bridge: StationBridge | None = None
         self.bus_ready = asyncio.Event()  # set once the bus is open (or failed to open: see bus_error)
         self.bus_error: BaseException | None = None
         self.udp: UdpLink | None = None
-        self.tlog: TlogWriter | None = None
-        self.spawned: SpawnedFleet | None = None
-        self.emulator: SpawnedEmulator | None = None  # --link-emulator: between spawned vehicles and us
-        self.run_dir: RunDir | None = None
+        self.spawn: SpawnedRun | None = None  # --spawn: the vehicles (and a link emulator) this run started
+        self.spawned: SpawnedFleet | None = None  # their processes
+        self.files: RunFiles | None = None  # the run's directory, once claimed, and what is written there
         self.log_dir: Path | None = None  # where this run writes, once claimed
         self.started = asyncio.Event()  # start-up is over: running, or failed (then run() raises)
         self.on_log_dir: Callable[[Path], None] | None = None  # called once the run directory is claimed
@@ -143,7 +141,6 @@ class GroundStation:
         self.left_flying: dict[int, tuple[int, int]] = {}  # sysid -> (pid, UDP port) of spawned vehicles left running
         self.outs: OutStations | None = None  # --out: other ground stations served both ways
         self.quit = Quit()
-        self._vehicle_log: BinaryIO | None = None
 
     # -- plumbing --------------------------------------------------------------------------------
     @property
@@ -253,17 +250,17 @@ class GroundStation:
                                    f"use --listen udpin:{host}:PORT") from exc
             raise StartupError(f"cannot listen on {where}: {exc.strerror or exc}") from exc
 
-    def _claim_log_dir(self) -> Path:
+    def _claim_log_dir(self) -> RunFiles:
         try:
-            self.run_dir = claim_run_dir(self.opts.log_dir, per_run=self.opts.per_run_dir)
+            self.files = RunFiles(claim_run_dir(self.opts.log_dir, per_run=self.opts.per_run_dir))
         except RunDirInUse as exc:
             raise StartupError(str(exc)) from exc
         except OSError as exc:
             raise StartupError(f"cannot use the log directory {self.opts.log_dir}: {exc.strerror or exc}") from exc
-        self.log_dir = self.run_dir.path
+        self.log_dir = self.files.path
         if self.on_log_dir is not None:
             self.on_log_dir(self.log_dir)
-        return self.log_dir
+        return self.files
 
     async def run(self) -> MissionResult:
         loop = asyncio.get_running_loop()
@@ -293,10 +290,12 @@ class GroundStation:
                 except SpawnConfigError as exc:
                     raise StartupError(str(exc)) from exc
             bus_task = self._open_bus(loop)
-            log_dir = self._claim_log_dir()
-            self.tlog = TlogWriter(log_dir / TLOG_NAME)
-            self.udp.tlog = self.tlog
-            self._open_journal(log_dir)
+            files = self._claim_log_dir()
+            log_dir = files.path
+            files.open(self.cfg, RunStart(self.clock.t0_unix_s, opts.speedup, opts.operator, opts.duration_s,
+                                          self.cfg.gcs.sysid))
+            self.udp.tlog = files.tlog
+            self.core.driver.journal = files.journal
             for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # SIGHUP: the terminal went away
                 with contextlib.suppress(NotImplementedError, RuntimeError):
                     loop.add_signal_handler(sig, self._on_signal, sig)
@@ -305,18 +304,10 @@ class GroundStation:
                        f"speedup {opts.speedup:g}, logs in {log_dir}"
                        + (", MAVLink signing on" if opts.signing_key is not None else ""))
             if opts.spawn:
-                self._vehicle_log = (log_dir / "vehicles.log").open("wb")
-                vehicles_port = bound_port
-                if opts.link_emulator is not None:
-                    self.emulator = SpawnedEmulator.start(opts.link_emulator, bound_port)
-                    vehicles_port = self.emulator.port
-                    self.print(f"[gcs] link emulator between the vehicles and the gcs: UDP 127.0.0.1:"
-                               f"{vehicles_port} -> {bound_port} ({' '.join(opts.link_emulator) or 'transparent'}; "
-                               f"its delays are wall-clock)")
-                self.spawned = SpawnedFleet.start(self.cfg, vehicles_port, opts.speedup, log=self._vehicle_log,
-                                                  signing_passphrase=opts.signing_passphrase,
-                                                  log_level=logging.getLevelName(opts.log_level))
-                self.print(f"[gcs] spawned vehicle_sim for sysids {sorted(self.spawned.processes)}")
+                self.spawn = SpawnedRun.start(self.cfg, log_dir, bound_port, opts.speedup, self.print,
+                                              link_emulator=opts.link_emulator,
+                                              signing_passphrase=opts.signing_passphrase, log_level=opts.log_level)
+                self.spawned = self.spawn.fleet
             self.started.set()
             settle_heap()  # start-up's objects are never walked by the collector again
             return await self._control_loop()
@@ -340,69 +331,22 @@ class GroundStation:
                 self.bus.close()
             for sig in installed:
                 loop.remove_signal_handler(sig)
-            if self.spawned is not None:
-                self._stop_spawned()
-            if self.emulator is not None:
-                self._stop_emulator()
-            if self._vehicle_log is not None:
-                self._vehicle_log.close()
+            if self.spawn is not None:
+                self._stop_spawned(self.spawn)
             if self.udp is not None:
                 self.udp.close()
-            if self.tlog is not None:
-                self.tlog.close()
-            if self.journal is not None:
-                self.journal.close()
-            if self.log_dir is not None:
-                self._write_reports(self.log_dir)
-            if self.run_dir is not None:
-                self.run_dir.release()
+            if self.files is not None:
+                self.files.close(report_from_mission(self.mission, self.core.events),
+                                 {"config": self.cfg.source, "speedup": opts.speedup}, self.print)
 
-    def _stop_emulator(self) -> None:
-        """Stop the link emulator with the vehicles, its counters into vehicles.log; left running
-        while vehicles it carries are left flying (their only way to the next gcs)."""
-        assert self.emulator is not None
-        if self.left_flying:
-            self.print(f"[gcs] the link emulator (pid {self.emulator.process.pid}) is left running too: the vehicles "
-                       f"left flying send to it (UDP 127.0.0.1:{self.emulator.port})")
-            return
-        counters = self.emulator.stop()
-        if self._vehicle_log is not None and not self._vehicle_log.closed:
-            self._vehicle_log.write(counters.encode())
-
-    def _open_journal(self, log_dir: Path) -> None:
-        """start.json, config.toml and requests.jsonl: with the tlog, what ``gcs rebuild`` needs."""
-        try:
-            text = (default_config_text() if self.cfg.source.startswith("<")
-                    else Path(self.cfg.source).read_text(encoding="utf-8"))
-        except OSError as exc:  # the file went away since it was loaded: the rebuild needs --config then
-            logger.warning("config %s not copied to the run directory: %s", self.cfg.source, exc)
-            text = None
-        start = RunStart(self.clock.t0_unix_s, self.opts.speedup, self.opts.operator, self.opts.duration_s,
-                         self.cfg.gcs.sysid)
-        self.journal = Journal(log_dir, start, text)
-        self.core.driver.journal = self.journal
-
-    def _stop_spawned(self) -> None:
+    def _stop_spawned(self, spawn: SpawnedRun) -> None:
         """Stop the spawned vehicles on the ground; leave those in the air running, and say how to reach them."""
-        assert self.spawned is not None
-        up = set(self.airborne())
-        self.left_flying = self.spawned.detach([s for s in self.spawned.alive() if s in up])
-        self.spawned.stop()
+        self.left_flying = spawn.stop_vehicles(set(self.airborne()))
         for line in left_flying_lines(self.left_flying, self.listen_addr, config_source=self.cfg.source,
                                       speedup=self.opts.speedup, autopilot=self.cfg.fleet.autopilot,
                                       told_to_land=self.mission.interrupted):
             self.print(line)
-
-    def _write_reports(self, log_dir: Path) -> None:
-        opts = self.opts
-        try:
-            written = write_reports(report_from_mission(self.mission, self.core.events), log_dir,
-                                    extra={"config": self.cfg.source, "speedup": opts.speedup})
-        except OSError as exc:  # a full disk must not hide why the run ended; the tlog is already closed
-            logger.debug("writing the reports failed", exc_info=True)
-            self.print(f"[gcs] could not write the reports to {log_dir}: {exc}")
-            return
-        self.print(f"[gcs] wrote {', '.join(p.name for p in written)} and {TLOG_NAME} to {log_dir}")
+        spawn.stop_emulator(self.print)
 
     async def _control_loop(self) -> MissionResult:
         assert self.udp is not None
@@ -417,10 +361,8 @@ class GroundStation:
             now = self.clock()
             with no_collection():  # a collection inside the tick would delay all its setpoints
                 self.udp.flush(core.tick(now, by_telemetry=by_telemetry))
-            if self.tlog is not None:
-                self.tlog.flush()  # a SIGKILL loses at most this tick: `gcs rebuild` replays up to here
-            if self.journal is not None:
-                self.journal.flush()
+            if self.files is not None:
+                self.files.flush()  # a SIGKILL loses at most this tick: `gcs rebuild` replays up to here
             for text in self.link.pop_warnings():
                 self.print(f"[gcs] warning: {text}")
             if self.spawned is not None and mission.result is None:
