@@ -137,6 +137,18 @@ NEEDS_MISSION = frozenset({Nav.AUTO_MISSION})
 NEEDS_OFFBOARD = frozenset({Nav.OFFBOARD})
 PREVENTS_ARMING = frozenset({Nav.AUTO_RTL, Nav.DESCEND, Nav.TERMINATION, Nav.AUTO_LAND, Nav.AUTO_PRECLAND})
 
+
+def requirements_met(nav: Nav, have_position: bool, offboard_signal: bool) -> bool:
+    """Whether ``nav`` can run now (mode_requirements.cpp, reduced): never a stick mode (no RC)
+    or a mission (none simulated); a position estimate where needed (and a home, which comes with
+    it here); OFFBOARD only with setpoints arriving (``offboard_signal``)."""
+    if nav in MANUAL_CONTROL or nav in NEEDS_MISSION:
+        return False
+    if (nav in NEEDS_POSITION or nav in NEEDS_HOME) and not have_position:
+        return False
+    return not (nav in NEEDS_OFFBOARD and not offboard_signal)
+
+
 _AUTO = frozenset({Nav.AUTO_MISSION, Nav.AUTO_LOITER, Nav.AUTO_RTL, Nav.AUTO_TAKEOFF, Nav.AUTO_LAND,
                    Nav.AUTO_PRECLAND, Nav.DESCEND})
 _ATTITUDE = frozenset(Nav) - {Nav.ACRO, Nav.TERMINATION, Nav.MANUAL}

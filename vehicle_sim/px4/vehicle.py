@@ -51,17 +51,13 @@ from vehicle_sim.px4 import navigator, startup
 from vehicle_sim.px4.failsafe import Cause, Failsafe, link_loss_action, offboard_loss_action
 from vehicle_sim.px4.modes import (
     FLIGHT_MODE,
-    MANUAL_CONTROL,
     NAMES,
-    NEEDS_HOME,
-    NEEDS_MISSION,
-    NEEDS_OFFBOARD,
-    NEEDS_POSITION,
     PREVENTS_ARMING,
     Nav,
     UnsupportedMode,
     custom_mode,
     requested_nav,
+    requirements_met,
 )
 from vehicle_sim.px4.params import inner_values, px4_store, sync_inner
 from vehicle_sim.px4.startup import Stage
@@ -160,15 +156,8 @@ class Px4Vehicle:
         return now < self._setpoint_s + self.params["COM_OF_LOSS_T"]
 
     def can_run(self, nav: Nav) -> bool:
-        """Whether ``nav``'s requirements are met now (mode_requirements.cpp, reduced)."""
-        if nav in MANUAL_CONTROL or nav in NEEDS_MISSION:
-            return False   # no RC, no missions in this simulator
-        have_position = self.stage >= Stage.POSITION
-        if nav in NEEDS_POSITION and not have_position:
-            return False
-        if nav in NEEDS_HOME and not have_position:
-            return False
-        return not (nav in NEEDS_OFFBOARD and not self.offboard_signal())
+        """Whether ``nav``'s requirements are met now (vehicle_sim.px4.modes.requirements_met)."""
+        return requirements_met(nav, self.stage >= Stage.POSITION, self.offboard_signal())
 
     def can_arm(self) -> bool:
         if self.params["NAV_DLL_ACT"] and (self._gcs_heard_s is None or self._gcs_lost):
