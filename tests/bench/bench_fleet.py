@@ -42,7 +42,7 @@ from typing import IO
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from mavsign.header import message_id
+from mavsign.header import MAGIC_V2, MIN_FRAME_V2, message_id
 
 M = mavlink2
 CLK_TCK = os.sysconf("SC_CLK_TCK")
@@ -172,7 +172,7 @@ class LoadGen:
             except BlockingIOError:
                 return
             self.rx_packets += 1
-            if len(data) < 12 or data[0] != 0xFD:
+            if len(data) < MIN_FRAME_V2 or data[0] != MAGIC_V2:
                 continue
             peer = self.peers.get(data[5])
             if peer is None:

@@ -8,6 +8,7 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from gcs.mavlink.adapters import Px4AutoSubMode, Px4MainMode
 from tests.gcs.px4_peer import KinematicPX4
 from vehicle_sim.px4.endpoint import Px4Endpoint
 from vehicle_sim.px4.vehicle import Px4Vehicle
@@ -76,10 +77,10 @@ def _script(vehicle) -> list[tuple[str, list[int], list[str]]]:
     vehicle.become_ready(True)
     vehicle.send(pack(mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)))
     out.append(step("arm", cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, 0)))
-    out.append(step("offboard without setpoints", cmd(M.MAV_CMD_DO_SET_MODE, 1, 6, 0)))
+    out.append(step("offboard without setpoints", cmd(M.MAV_CMD_DO_SET_MODE, 1, Px4MainMode.OFFBOARD, 0)))
     vehicle.send(pack(setpoint))
-    out.append(step("offboard after a setpoint", cmd(M.MAV_CMD_DO_SET_MODE, 1, 6, 0)))
-    out.append(step("land", cmd(M.MAV_CMD_DO_SET_MODE, 1, 4, 6)))
+    out.append(step("offboard after a setpoint", cmd(M.MAV_CMD_DO_SET_MODE, 1, Px4MainMode.OFFBOARD, 0)))
+    out.append(step("land", cmd(M.MAV_CMD_DO_SET_MODE, 1, Px4MainMode.AUTO, Px4AutoSubMode.LAND)))
     return out
 
 

@@ -15,7 +15,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from tests.support.vsim_wire import GCS_ADDR, decode, of_type
 from vehicle_sim.px4.endpoint import Px4Endpoint, bytewise
-from vehicle_sim.px4.modes import Nav, custom_mode
+from vehicle_sim.px4.modes import Main, Nav, custom_mode
 from vehicle_sim.px4.params import px4_store
 from vehicle_sim.px4.vehicle import Px4Vehicle
 
@@ -140,14 +140,14 @@ def test_an_early_arm_is_temporarily_rejected_with_px4s_text_in_chunks():
 def test_do_set_mode_is_acked_twice_and_offboard_needs_setpoints_first():
     s = Px4Sim()
     s.airborne()
-    r = s.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0)
+    r = s.command(M.MAV_CMD_DO_SET_MODE, 1, Main.OFFBOARD, 0)
     assert s.results(r, M.MAV_CMD_DO_SET_MODE) == [M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_TEMPORARILY_REJECTED]
     assert s.texts(r) == ["Switching to Offboard is currently not available\t"]
     s.run(1.0)
     assert s.heartbeat().custom_mode == LOITER
     s.streaming = True
     s.run(1.0)
-    r = s.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0)
+    r = s.command(M.MAV_CMD_DO_SET_MODE, 1, Main.OFFBOARD, 0)
     assert s.results(r, M.MAV_CMD_DO_SET_MODE) == [M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_ACCEPTED]
     s.run(1.5)
     hb = s.heartbeat()
@@ -159,7 +159,7 @@ def test_losing_the_setpoints_is_a_failsafe_return_then_landing_and_disarm():
     s.airborne()
     s.streaming = True
     s.run(1.0)
-    s.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0)
+    s.command(M.MAV_CMD_DO_SET_MODE, 1, Main.OFFBOARD, 0)
     s.run(1.0)
     assert s.heartbeat().custom_mode == OFFBOARD
     s.streaming = False
