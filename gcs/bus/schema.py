@@ -52,16 +52,12 @@ SEVERITY_WARNING, SEVERITY_NOTICE, SEVERITY_INFO, SEVERITY_DEBUG = 4, 5, 6, 7
 SEVERITY_NAMES = ("EMERG", "ALERT", "CRIT", "ERROR", "WARN", "NOTICE", "INFO", "DEBUG")
 
 
-
 class EventKind(enum.StrEnum):
     STATUSTEXT = "statustext"  # a vehicle's STATUSTEXT, as it sent it
     COMMAND = "command"  # a command's result (every CommandReply the station gives)
     WARNING = "warning"  # the mission's warnings and failures
     INFO = "info"  # the mission's progress
     AUTO_DISARM = "auto_disarm"  # the station saw a vehicle disarm by itself, armed on the ground too long
-
-
-EVENT_KINDS = tuple(EventKind)
 
 
 class LandedState(enum.StrEnum):
