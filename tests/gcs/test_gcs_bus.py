@@ -33,6 +33,7 @@ from gcs.bus.schema import (
     cmd_key,
     state_key,
 )
+from tests.support.bus import open_on_a_free_port
 from tests.support.procs import free_port
 from tests.support.wait import eventually_async
 
@@ -68,12 +69,21 @@ class RecordingSink:
 
 
 @contextlib.asynccontextmanager
-async def running_gcs(board: SnapshotBoard, sink, port: int, fleet: str = "t", **kw) -> AsyncIterator[GcsBus]:
-    bus = GcsBus(board, sink, BusConfig(fleet=fleet, listen=(f"tcp/127.0.0.1:{port}",)), **kw)
-    bus.open()
+async def running_gcs(board: SnapshotBoard, sink, port: int | None = None, fleet: str = "t",
+                      **kw) -> AsyncIterator[tuple[GcsBus, int]]:
+    """A running GcsBus listening on 127.0.0.1:``port`` and that port; without ``port``, on a free
+    one (another if that one was taken before the bus could listen)."""
+    def make(endpoint: str) -> GcsBus:
+        return GcsBus(board, sink, BusConfig(fleet=fleet, listen=(endpoint,)), **kw)
+    if port is None:
+        bus, endpoint = open_on_a_free_port(make)
+        port = int(endpoint.rsplit(":", 1)[1])
+    else:
+        bus = make(f"tcp/127.0.0.1:{port}")
+        bus.open()
     task = asyncio.create_task(bus.run(0.02))
     try:
-        yield bus
+        yield bus, port
     finally:
         task.cancel()
         with contextlib.suppress(asyncio.CancelledError):
@@ -138,14 +148,13 @@ def test_normalize_result():
 @pytest.mark.asyncio
 @with_deadline
 async def test_state_formation_and_events_arrive():
-    port = free_port()
     board = SnapshotBoard()
     for i in (1, 2, 3):
         board.set_vehicle(vstate(i))
     followers = [FollowerStatus(2, 0.1, 0.2, 0.0), FollowerStatus(3, -0.1, 0.0, 0.0)]
     board.set_formation(FormationStatus(t_s=1.0, phase="fly", leader=1, followers=followers))
     board.add_event(Event(t_s=1.0, kind="statustext", text="EKF3 IMU0 is using GPS", sysid=2))
-    async with running_gcs(board, RecordingSink(), port) as bus, client_for(port) as client:
+    async with running_gcs(board, RecordingSink()) as (bus, port), client_for(port) as client:
         await eventually_async(
             lambda: len(client.snapshot().vehicles) == 3 and client.snapshot().formation is not None, 10.0, poll_s=0.01)
         await eventually_async(lambda: client.snapshot().events_total >= 1, 10.0, poll_s=0.01)
@@ -166,7 +175,6 @@ async def test_state_formation_and_events_arrive():
 @pytest.mark.asyncio
 @with_deadline
 async def test_commands_ok_error_and_async_sink_run_on_the_loop():
-    port = free_port()
     board = SnapshotBoard()
 
     async def slow_takeoff(req: CommandRequest):
@@ -179,7 +187,7 @@ async def test_commands_ok_error_and_async_sink_run_on_the_loop():
         "takeoff": slow_takeoff,
         "hold": CommandReply(ok=True, verb="hold", message="holding"),
     })
-    async with running_gcs(board, sink, port) as bus, client_for(port) as client:
+    async with running_gcs(board, sink) as (bus, port), client_for(port) as client:
         ok = await client.send(CommandRequest("takeoff", alt_m=12.0))
         assert ok.ok and ok.message == "climbing to 12 m" and ok.verb == "takeoff"
         refused = await client.send(CommandRequest("arm", sysid=1))
@@ -215,10 +223,9 @@ async def raw_query(client: BusClient, key: str, payload: str) -> list[CommandRe
 @pytest.mark.asyncio
 @with_deadline
 async def test_bad_request_payload_gets_clear_error_reply():
-    port = free_port()
     sink = RecordingSink()
     key = cmd_key("t", "set_mode")
-    async with running_gcs(SnapshotBoard(), sink, port), client_for(port) as client:
+    async with running_gcs(SnapshotBoard(), sink) as (_, port), client_for(port) as client:
         (r1,) = await raw_query(client, key, "{not json")
         assert not r1.ok and r1.kind is ReplyKind.BAD_REQUEST and "not valid JSON" in r1.error
         (r2,) = await raw_query(client, key, '{"v":1,"verb":"set_mode"}')
@@ -232,9 +239,8 @@ async def test_bad_request_payload_gets_clear_error_reply():
 @pytest.mark.asyncio
 @with_deadline
 async def test_a_request_with_an_unknown_verb_gets_a_typed_answer_not_silence():
-    port = free_port()
     sink = RecordingSink()
-    async with running_gcs(SnapshotBoard(), sink, port), client_for(port) as client:
+    async with running_gcs(SnapshotBoard(), sink) as (_, port), client_for(port) as client:
         payload = '{"v": 1, "verb": "selfdestruct"}'
         t0 = time.monotonic()
         (reply,) = await raw_query(client, "skein/t/cmd/selfdestruct", payload)
@@ -251,12 +257,10 @@ async def test_a_request_with_an_unknown_verb_gets_a_typed_answer_not_silence():
 @pytest.mark.asyncio
 @with_deadline
 async def test_sink_slower_than_gcs_timeout_replies_error():
-    port = free_port()
-
     async def stuck(req):
         await asyncio.sleep(30)
 
-    async with running_gcs(SnapshotBoard(), RecordingSink({"rtl": stuck}), port, command_timeout_s=0.2), \
+    async with running_gcs(SnapshotBoard(), RecordingSink({"rtl": stuck}), command_timeout_s=0.2) as (_, port), \
             client_for(port) as client:
         t0 = time.monotonic()
         r = await client.send(CommandRequest("rtl"), timeout_s=3.0)
@@ -321,10 +325,9 @@ async def test_liveliness_gcs_and_vehicles_appear_and_disappear():
 @pytest.mark.asyncio
 @with_deadline
 async def test_late_client_sees_existing_tokens_and_bad_payloads_are_counted():
-    port = free_port()
     board = SnapshotBoard()
     board.set_vehicle(vstate(5))
-    async with running_gcs(board, RecordingSink(), port) as bus:
+    async with running_gcs(board, RecordingSink()) as (bus, port):
         await eventually_async(lambda: bus.published >= 1, 10.0, "the bus's first state put", poll_s=0.01)
         async with client_for(port) as client:
             # alive (liveliness token) and its state received (the 10 Hz put): both, before the junk
@@ -342,12 +345,11 @@ async def test_late_client_sees_existing_tokens_and_bad_payloads_are_counted():
 @pytest.mark.asyncio
 @with_deadline
 async def test_remote_client_in_another_process_sees_fleet_and_commands():
-    port = free_port()
     board = SnapshotBoard()
     for i in (1, 2, 3):
         board.set_vehicle(vstate(i, mode="GUIDED"))
     sink = RecordingSink({"land": lambda req: f"vehicle {req.sysid} landing"})
-    async with running_gcs(board, sink, port, fleet="remote"):
+    async with running_gcs(board, sink, fleet="remote") as (_, port):
         proc = await asyncio.create_subprocess_exec(
             sys.executable, str(HERE / "bus_remote_client.py"), f"tcp/127.0.0.1:{port}", "remote", "3",
             stdout=subprocess.PIPE, stderr=subprocess.PIPE,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import socket
 import subprocess
 import sys
@@ -48,15 +49,12 @@ async def test_tcp_endpoint_discovers_a_vehicle_and_targets_it():
         await eventually_async(lambda: 7 in link.vehicles, 5.0, "vehicle 7's heartbeat over tcp")
         assert link.vehicles[7].peer_id == peer_id
         gcs.send_to(7, mavlink2.MAVLink_command_long_message(7, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
-        for _ in range(100):
-            try:
+        async def receive() -> None:
+            with contextlib.suppress(TimeoutError):
                 data = await asyncio.wait_for(loop.sock_recv(conn, 4096), 0.1)
-            except TimeoutError:
-                continue
-            seen += [m.get_type() for m in rx.parse_buffer(data) or []]
-            if "COMMAND_LONG" in seen and "HEARTBEAT" in seen:
-                break
-        assert "HEARTBEAT" in seen and "COMMAND_LONG" in seen, seen
+                seen.extend(m.get_type() for m in rx.parse_buffer(data) or [])
+        await eventually_async(lambda: "COMMAND_LONG" in seen and "HEARTBEAT" in seen, 10.0,
+                               "the command and the gcs's heartbeat over tcp", between=receive, detail=lambda: seen)
         conn.close()
     finally:
         gcs.close()
@@ -119,14 +117,13 @@ async def test_tcp_endpoint_reconnects_after_the_peer_drops_without_blocking_the
 
     async def command_arrives(reader) -> bool:
         gcs.send_to(7, mavlink2.MAVLink_command_long_message(7, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
-        for _ in range(50):
-            try:
+        got: list[str] = []
+
+        async def receive() -> None:
+            with contextlib.suppress(TimeoutError):
                 data = await asyncio.wait_for(reader.read(4096), 0.1)
-            except TimeoutError:
-                continue
-            if any(m.get_type() == "COMMAND_LONG" for m in rx.parse_buffer(data) or []):
-                return True
-        return False
+                got.extend(m.get_type() for m in rx.parse_buffer(data) or [])
+        return await eventually_async(lambda: "COMMAND_LONG" in got, 5.0, "the command over tcp", between=receive)
 
     try:
         peer_id = gcs.add_stream("tcp", "127.0.0.1", port)

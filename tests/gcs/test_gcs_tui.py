@@ -5,7 +5,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
-import socket
 
 import pytest
 from textual.command import CommandList, CommandPalette
@@ -27,6 +26,7 @@ from gcs.tui.panes import FollowerPanel, FormationMap
 from gcs.tui.render import render_map, vehicle_health
 from gcs.tui.screens import ConfirmScreen, HelpScreen
 from gcs.tui.widgets import FleetTable
+from tests.support.bus import open_on_a_free_port
 from tests.support.tui import next_frame, until
 
 SIZE = (140, 45)
@@ -331,9 +331,6 @@ def test_parse_shape_and_health_and_map_units():
 @pytest.mark.asyncio
 async def test_tui_over_the_real_bus_in_process():
     """The same app, fed by a real GcsBus + BusClient over loopback zenoh TCP."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
     board = SnapshotBoard()
     for i in (1, 2, 3):
         board.set_vehicle(vs(i))
@@ -344,11 +341,10 @@ async def test_tui_over_the_real_bus_in_process():
         received.append(req)
         return f"{req.verb} ok"
 
-    bus = GcsBus(board, sink, BusConfig(fleet="tui", listen=(f"tcp/127.0.0.1:{port}",)))
-    client = BusClient(BusConfig.client(f"tcp/127.0.0.1:{port}", fleet="tui"), source="tui-test")
+    bus, endpoint = open_on_a_free_port(lambda ep: GcsBus(board, sink, BusConfig(fleet="tui", listen=(ep,))))
+    client = BusClient(BusConfig.client(endpoint, fleet="tui"), source="tui-test")
     task = None
     try:
-        bus.open()
         task = asyncio.create_task(bus.run(0.05))
         client.open()
         app = GroundStationApp(client)

@@ -33,6 +33,7 @@ from gcs.shell.station import GroundStation, RunOptions
 from gcs.shell.with_app import run_station_with_app
 from gcs.tui.app import GroundStationApp
 from gcs.tui.widgets import FleetTable
+from tests.support.bus import open_on_a_free_port
 from tests.support.procs import GCS_BUS_LISTENING, Child, free_port, on_a_free_port, start, stop
 from tests.support.wait import eventually, eventually_async
 
@@ -215,13 +216,12 @@ async def test_readme_plain_zenoh_snippet_sees_the_fleet():
     readme = (HERE.parents[1] / "README.md").read_text()
     block = readme.split("Watching the fleet from plain zenoh Python", 1)[1].split("```python\n", 1)[1]
     code = block.split("```", 1)[0]
-    port = free_port()
-    code = code.replace("tcp/127.0.0.1:7447", f"tcp/127.0.0.1:{port}").replace("time.sleep(10)", "time.sleep(2)")
     board = SnapshotBoard()
     board.set_vehicle(VehicleState(sysid=2, t_s=0.0, mode="GUIDED", armed=True, d_m=-7.5,
                                    link=LinkInfo(last_heard_s=0.1)))
-    bus = GcsBus(board, lambda req: "ok", BusConfig(fleet="readme", listen=(f"tcp/127.0.0.1:{port}",)))
-    bus.open()
+    bus, endpoint = open_on_a_free_port(lambda ep: GcsBus(board, lambda req: "ok",
+                                                          BusConfig(fleet="readme", listen=(ep,))))
+    code = code.replace("tcp/127.0.0.1:7447", endpoint).replace("time.sleep(10)", "time.sleep(2)")
     task = asyncio.create_task(bus.run(0.05))
     try:
         proc = await asyncio.create_subprocess_exec(sys.executable, "-c", code, stdout=asyncio.subprocess.PIPE,

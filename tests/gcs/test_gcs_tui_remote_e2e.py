@@ -22,6 +22,7 @@ import pytest
 
 from gcs.bus.node import BusConfig, GcsBus, SnapshotBoard
 from gcs.bus.schema import CommandRequest, LinkInfo, VehicleState
+from tests.support.bus import open_on_a_free_port
 from tests.support.procs import free_port
 from tests.support.wait import eventually, eventually_async
 
@@ -89,8 +90,6 @@ def flying(sysid: int) -> VehicleState:
 @needs_tmux
 @pytest.mark.asyncio
 async def test_remote_quit_while_flying_asks_then_lands_and_waits_for_the_reply(tmp_path):
-    port = free_port()
-    ep = f"tcp/127.0.0.1:{port}"
     board = SnapshotBoard()
     for i in (1, 2, 3):
         board.set_vehicle(flying(i))
@@ -102,12 +101,11 @@ async def test_remote_quit_while_flying_asks_then_lands_and_waits_for_the_reply(
         return "LAND accepted by every vehicle"
 
     fleet = f"quit-{uuid.uuid4().hex[:6]}"  # its own fleet name: no other test's station can be seen
-    bus = GcsBus(board, sink, BusConfig(fleet=fleet, listen=(ep,)))
+    bus, ep = open_on_a_free_port(lambda endpoint: GcsBus(board, sink, BusConfig(fleet=fleet, listen=(endpoint,))))
     sock = f"skein-{uuid.uuid4().hex[:8]}"
     done = tmp_path / "status"
     task = None
     try:
-        bus.open()
         task = asyncio.create_task(bus.run(0.05))
         # the line printed after the TUI exits is read from the pane
         tui_log = tmp_path / "tui.log"
