@@ -14,6 +14,7 @@ import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
+from formation.mission import failures as fd
 from formation.mission.actions import ARM, Action, ActionKind
 from formation.mission.effects import Command, Effect, Failure, FailureKind
 from formation.mission.events import CommandResult
@@ -64,9 +65,8 @@ class Retried:
 
 
 def command_failure(r: CommandResult) -> Failure:
-    return Failure(FailureKind.COMMAND_FAILED, r.sysid, {"command": r.command or str(r.action), "detail": r.detail,
-                                                         "action": r.action.kind.value, "result": r.result,
-                                                         "said": r.said})
+    return Failure(FailureKind.COMMAND_FAILED, r.sysid, fd.CommandFailed(r.command or str(r.action), r.detail,
+                                                                          r.action.kind.value, r.result, r.said))
 
 
 class Commands:

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 from formation.mission.actions import Action
+from formation.mission.failures import Failure, FailureKind, FellOut, InterruptCause, LandCause
 
 
 class SetpointFrame(enum.Enum):
@@ -82,37 +83,6 @@ class NoticeKind(enum.Enum):
     FINISHED = "finished"  # ok, reason
 
 
-class FailureKind(enum.Enum):
-    NOT_HEARD = "not_heard"  # missing, timeout_s
-    UNSUPPORTED_AUTOPILOT = "unsupported_autopilot"  # sysid, error
-    PREFLIGHT_TIMEOUT = "preflight_timeout"  # problems {sysid: (NotReady, ...)}, timeout_s
-    ARM_TIMEOUT = "arm_timeout"
-    TAKEOFF_TIMEOUT = "takeoff_timeout"  # down, timeout_s
-    FORM_UP_TIMEOUT = "form_up_timeout"  # worst sysid, error_m, timeout_s
-    LAND_TIMEOUT = "land_timeout"  # airborne, timeout_s
-    COMMAND_FAILED = "command_failed"  # sysid, command, detail
-    LINK_LOST = "link_lost"  # sysid, leader, why
-    POSITION_STALE = "position_stale"  # sysid, role, age_s, heartbeat_age_s
-    LEFT_MODE = "left_mode"  # sysid, role, wanted, mode, said
-    TOO_CLOSE = "too_close"  # sysid, other, distance_m, soon_m, limit_m: the separation guard
-    FELL_OUT = "fell_out"  # sysid, role, what (disarmed / landing / on the ground / falling), said
-    VEHICLE_EXITED = "vehicle_exited"  # sysid, returncode
-    OPERATOR_LAND = "operator_land"  # rtl, cause (LandCause): the automatic mission landed early
-    INTERRUPTED = "interrupted"  # cause (InterruptCause), signal
-    HOLD_TIMEOUT = "hold_timeout"  # timeout_s: held that long with no word (the automatic run lands)
-    QUIT = "quit"  # the ground station stopped on request (its shell's): cause, signal, phase, airborne,
-    #                leave (nothing commanded), landed_first, waited_s (still airborne after that long)
-
-
-class FellOut(enum.Enum):
-    """How a vehicle stopped flying (``FailureKind.FELL_OUT``'s ``what``)."""
-
-    DISARMED = "disarmed"
-    ON_GROUND = "on_ground"
-    LANDING = "landing"
-    FALLING = "falling"  # descending faster than supervision.FALLING_M_S (data ``down_m_s``)
-
-
 class HoldCause(enum.Enum):
     """Why the fleet holds (``NoticeKind.HOLD``'s ``cause``)."""
 
@@ -120,30 +90,6 @@ class HoldCause(enum.Enum):
     TAKEN_OVER = "taken_over"  # the operator commands vehicles directly (data: sysids, action)
     FLIGHT_COMPLETE = "flight_complete"  # the operator's mission after the formation flight
     REACQUIRED = "reacquired"  # vehicles found flying when the ground station started
-
-
-class LandCause(enum.Enum):
-    """Why the fleet lands early (``NoticeKind.LANDING``, ``FailureKind.OPERATOR_LAND``)."""
-
-    OPERATOR = "operator"  # a land / RTL request
-    REACQUIRED = "reacquired"  # the plan lands a fleet found flying
-    HOLD_TIMEOUT = "hold_timeout"  # held ``timeout_s`` with no command (the automatic mission)
-
-
-class InterruptCause(enum.Enum):
-    SIGNAL = "signal"  # SIGINT / SIGTERM (data: signal name)
-    QUIT = "quit"  # the operator quit the ground station
-    UI_STOPPED = "ui_stopped"  # the TUI stopped (its window closed) under a running station
-
-
-@dataclass(frozen=True)
-class Failure:
-    """Why the mission stopped (or is about to): typed, rendered by ``text.failure_text``."""
-
-    kind: FailureKind
-    sysid: int | None = None
-    data: Mapping[str, Any] = field(default_factory=dict)
-    uncommanded: tuple[int, ...] = ()  # vehicles the hold must not command (lost, or not ours to fight)
 
 
 @dataclass(frozen=True)
@@ -220,3 +166,7 @@ class LockFrame:
 
 
 Effect = Setpoint | Command | Notice | Reply | LockFrame
+
+__all__ = ["Command", "Effect", "Failure", "FailureKind", "FellOut", "HoldCause", "InterruptCause", "LandCause",
+           "LockFrame", "Notice", "NoticeKind", "PhaseRefusal", "Reply", "ReplyKind", "Setpoint", "SetpointFrame",
+           "Severity", "TimedNotice"]

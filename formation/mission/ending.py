@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 from formation.mission import actions as act
+from formation.mission import failures as fd
 from formation.mission.commands import Retry
 from formation.mission.context import Ctx, Entry, Go, LandOrder, MissionResult, Unit
 from formation.mission.control import stop_setpoints
@@ -39,7 +40,7 @@ class Hold(Unit):
         self.paused = None  # held too long to resume: a start is a new formation
         timeout_s = m.plan.hold_timeout_s
         rtl = m.plan.end_action == "rtl"
-        cause = Failure(FailureKind.HOLD_TIMEOUT, data={"timeout_s": timeout_s})
+        cause = Failure(FailureKind.HOLD_TIMEOUT, None, fd.HoldTimeout(timeout_s))
         announce = Notice(NoticeKind.LANDING, Severity.WARNING, None,
                           {"rtl": rtl, "cause": LandCause.HOLD_TIMEOUT, "timeout_s": timeout_s})
         return Go(Trigger.HOLD_TIMEOUT, Entry(land=LandOrder(rtl, cause), announce=announce))
@@ -68,8 +69,8 @@ class Land(Unit):
         if m.elapsed_s(now_s) > m.plan.land_timeout_s:
             airborne = [s for s in m.roster.sysids if not m.obs[s].is_down]
             stays = m.target(Trigger.LAND_TIMEOUT) is Phase.FAILED  # the operator's: held, not over
-            return Go(Trigger.LAND_TIMEOUT, Entry(failure=Failure(FailureKind.LAND_TIMEOUT, data={
-                "airborne": airborne, "timeout_s": m.plan.land_timeout_s if stays else None})))
+            return Go(Trigger.LAND_TIMEOUT, Entry(failure=Failure(FailureKind.LAND_TIMEOUT, None, fd.LandTimeout(
+                tuple(airborne), m.plan.land_timeout_s if stays else None))))
         return None
 
 

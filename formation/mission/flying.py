@@ -20,6 +20,7 @@ import math
 from collections.abc import Mapping
 
 from formation.mission import actions as act
+from formation.mission import failures as fd
 from formation.mission.commands import Retry
 from formation.mission.context import Ctx, Entry, Flight, Go, HoldOrder, Pause, Unit, failed
 from formation.mission.control import control, stop_setpoints
@@ -95,8 +96,8 @@ class FormUp(Unit):
             return Go(Trigger.FORMED, Entry(pause=self.resume))
         if elapsed > m.plan.form_up_timeout_s:
             worst = max(errors.items(), key=lambda kv: kv[1]) if errors else (None, math.nan)
-            return failed(Failure(FailureKind.FORM_UP_TIMEOUT, worst[0], {"error_m": worst[1],
-                                                                          "timeout_s": m.plan.form_up_timeout_s}))
+            return failed(Failure(FailureKind.FORM_UP_TIMEOUT, worst[0],
+                                  fd.FormUpTimeout(worst[1], m.plan.form_up_timeout_s)))
         return None
 
 

@@ -20,6 +20,7 @@ import math
 from collections.abc import Mapping
 
 from formation.mission import actions as act
+from formation.mission import failures as fd
 from formation.mission.commands import Retry
 from formation.mission.context import Ctx, Entry, Go, HoldOrder, LandOrder, Unit, failed
 from formation.mission.effects import (
@@ -66,13 +67,13 @@ class Connect(Unit):
         unsupported = [v for v in m.obs if v.heard and v.autopilot_error is not None]
         if unsupported:
             v = unsupported[0]
-            return failed(Failure(FailureKind.UNSUPPORTED_AUTOPILOT, v.sysid, {"error": v.autopilot_error}))
+            return failed(Failure(FailureKind.UNSUPPORTED_AUTOPILOT, v.sysid,
+                                  fd.UnsupportedAutopilot(v.autopilot_error or "")))
         if not missing:
             m.notice(NoticeKind.ALL_HEARD, n=len(m.roster.sysids))
             return Go(Trigger.ALL_HEARD)
         if m.elapsed_s(now_s) > m.plan.connect_timeout_s:
-            return failed(Failure(FailureKind.NOT_HEARD, data={"missing": missing,
-                                                               "timeout_s": m.plan.connect_timeout_s}))
+            return failed(Failure(FailureKind.NOT_HEARD, None, fd.NotHeard(tuple(missing), m.plan.connect_timeout_s)))
         return None
 
 
@@ -91,8 +92,8 @@ class Preflight(Unit):
             m.notice(NoticeKind.PREFLIGHT_PASSED, waiting=m.target(Trigger.PREFLIGHT_PASSED) is Phase.READY)
             return Go(Trigger.PREFLIGHT_PASSED)
         if m.started_s is not None and now_s - m.started_s > m.plan.preflight_timeout_s:
-            return failed(Failure(FailureKind.PREFLIGHT_TIMEOUT, data={"problems": problems,
-                                                                       "timeout_s": m.plan.preflight_timeout_s}))
+            return failed(Failure(FailureKind.PREFLIGHT_TIMEOUT, None,
+                                  fd.PreflightTimeout(problems, m.plan.preflight_timeout_s)))
         if problems != self.waiting_for and now_s - self.said_s >= WAITING_EVERY_S:
             # Say what the fleet is waiting for when it changes (a cold start takes ~40 s); at most
             # once a second, so vehicles a tick apart do not print the same line twice.
@@ -109,7 +110,7 @@ def _reacquire(m: Ctx, airborne: list[int]) -> Go:
         Trigger.FOUND_AIRBORNE_FLY if len(airborne) == len(m.roster.sysids) else Trigger.FOUND_AIRBORNE)
     then = m.target(trigger)
     m.notice(NoticeKind.REACQUIRED, severity=Severity.WARNING, airborne=airborne, then=then)
-    land = LandOrder(False, Failure(FailureKind.OPERATOR_LAND, data={"rtl": False, "cause": LandCause.REACQUIRED}))
+    land = LandOrder(False, Failure(FailureKind.OPERATOR_LAND, None, fd.OperatorLand(False, LandCause.REACQUIRED)))
     announce = Notice(NoticeKind.LANDING, Severity.INFO, None, {"rtl": False, "cause": LandCause.REACQUIRED})
     return Go(trigger, Entry(hold=HoldOrder(HoldCause.REACQUIRED), land=land,
                              announce=announce if then is Phase.LAND else None))
@@ -152,8 +153,8 @@ class Arm(Unit):
             return Go(Trigger.ARMED_FOR_TAKEOFF if self.then_takeoff else Trigger.ARMED,
                       Entry(takeoff_alt_m=self.takeoff_alt_m))
         if m.elapsed_s(now_s) > m.plan.takeoff_timeout_s:
-            return failed(Failure(FailureKind.ARM_TIMEOUT, data={"timeout_s": m.plan.takeoff_timeout_s,
-                                                                 "refusals": m.commands.refusals()}))
+            return failed(Failure(FailureKind.ARM_TIMEOUT, None,
+                                  fd.ArmTimeout(m.plan.takeoff_timeout_s, tuple(m.commands.refusals()))))
         return None
 
 
@@ -192,6 +193,6 @@ class Takeoff(Unit):
             return Go(Trigger.ALL_UP)
         if m.elapsed_s(now_s) > m.plan.takeoff_timeout_s:
             down = sorted(set(m.roster.sysids) - self.up)
-            return failed(Failure(FailureKind.TAKEOFF_TIMEOUT, data={"down": down, "refusals": m.commands.refusals(),
-                                                                     "timeout_s": m.plan.takeoff_timeout_s}))
+            return failed(Failure(FailureKind.TAKEOFF_TIMEOUT, None, fd.TakeoffTimeout(
+                tuple(down), tuple(m.commands.refusals()), m.plan.takeoff_timeout_s)))
         return None

@@ -24,6 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
+from formation.mission import failures as fd
 from formation.mission.commands import Commands, command_failure
 from formation.mission.context import Ctx, Entry, Flight, Go, LandOrder, MissionResult, Unit, failed
 from formation.mission.effects import Effect, Failure, FailureKind, Notice, NoticeKind, Severity
@@ -194,14 +195,14 @@ class Mission(Ctx):
 
     def _on_exited(self, ev: VehicleExited, now_s: float) -> None:
         if self.result is None:
-            self.go(failed(Failure(FailureKind.VEHICLE_EXITED, ev.sysid, {"returncode": ev.returncode},
+            self.go(failed(Failure(FailureKind.VEHICLE_EXITED, ev.sysid, fd.VehicleExited(ev.returncode),
                                    uncommanded=(ev.sysid,))), now_s)
 
     def _on_interrupt(self, ev: Interrupt, now_s: float) -> None:
         """Ctrl-C / SIGTERM / quit: land the fleet (or stop if nothing has left the ground yet)."""
         self.interrupted = True
         why = {"cause": ev.cause, "signal": ev.signal}
-        failure = Failure(FailureKind.INTERRUPTED, data=why)
+        failure = Failure(FailureKind.INTERRUPTED, None, fd.Interrupted(ev.cause, ev.signal))
         if self.phase in (Phase.CONNECT, Phase.PREFLIGHT):
             self.go(Go(Trigger.INTERRUPT, Entry(failure=failure)), now_s)
         elif self.phase not in (Phase.LAND, Phase.DONE):

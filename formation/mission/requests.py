@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from formation.mission import actions as act
+from formation.mission import failures as fd
 from formation.mission.commands import Chain, command_failure
 from formation.mission.context import Ctx, Entry, Go, HoldOrder, LandOrder, Pause
 from formation.mission.effects import (
@@ -173,7 +174,9 @@ def on_land(m: Ctx, waiters: list[Waiter], ev: Land, now_s: float) -> None:
         m.reply(ev.request_id, True, ReplyKind.ALREADY, request=request, phase=m.phase)
         return
     why = {"rtl": ev.rtl, "cause": LandCause.OPERATOR}
-    cause = Failure(FailureKind.OPERATOR_LAND, data=why) if m.policy.finishes else None
+    cause = None
+    if m.policy.finishes:  # the automatic run ends with it
+        cause = Failure(FailureKind.OPERATOR_LAND, None, fd.OperatorLand(ev.rtl, LandCause.OPERATOR))
     m.result = None
     m.go(Go(Trigger.REQ_LAND, Entry(land=LandOrder(ev.rtl, cause),
                                     announce=Notice(NoticeKind.LANDING, Severity.INFO, None, why))), now_s)

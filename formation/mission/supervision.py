@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Collection
 
+from formation.mission import failures as fd
 from formation.mission.effects import Failure, FailureKind, FellOut
 from formation.mission.observation import FleetObs, LandedState
 from formation.mission.plan import MissionPlan
@@ -41,8 +42,8 @@ def link_lost(roster: Roster, obs: FleetObs) -> Failure | None:
 def _lost(roster: Roster, lost: list[int], silent_s: float, *, position_too: bool) -> Failure:
     """``silent_s``: nothing heard for that long (``position_too``: no position either)."""
     s = roster.leader if roster.leader in lost else lost[0]
-    return Failure(FailureKind.LINK_LOST, s, {"leader": s == roster.leader, "silent_s": silent_s,
-                                              "position_too": position_too}, uncommanded=tuple(lost))
+    return Failure(FailureKind.LINK_LOST, s, fd.LinkLost(s == roster.leader, silent_s, position_too),
+                   uncommanded=tuple(lost))
 
 
 def position_stale(plan: MissionPlan, roster: Roster, obs: FleetObs, now_s: float) -> Failure | None:
@@ -59,8 +60,7 @@ def position_stale(plan: MissionPlan, roster: Roster, obs: FleetObs, now_s: floa
         return _lost(roster, [s], age, position_too=True)
     # HEARTBEATs come at 1 Hz: too soon to tell a dead link from a dead stream, so report what
     # is known and hold now rather than wait for the link timeout.
-    return Failure(FailureKind.POSITION_STALE, s, {"role": roster.role(s), "age_s": age, "heartbeat_age_s": hb_age,
-                                                   "leader": s == roster.leader})
+    return Failure(FailureKind.POSITION_STALE, s, fd.PositionStale(roster.role(s), age, hb_age, s == roster.leader))
 
 
 FALLING_M_S = 3.0  # descending faster than this in the formation is not flying it (the law never asks for it)
@@ -89,9 +89,9 @@ def fell_out_failure(roster: Roster, sysid: int, what: FellOut, obs: FleetObs, *
     """``sysid`` stopped flying (``in_takeoff``: during the take-off, not the formation)."""
     v = obs[sysid]
     down = v.pose.vd_m_s if v.pose is not None else None
-    return Failure(FailureKind.FELL_OUT, sysid, {"role": roster.role(sysid), "what": what, "down_m_s": down,
-                                                 "in_takeoff": in_takeoff, "said": v.recent_status_text,
-                                                 "leader": sysid == roster.leader}, uncommanded=(sysid,))
+    return Failure(FailureKind.FELL_OUT, sysid, fd.FellOutOf(roster.role(sysid), what, down, in_takeoff,
+                                                             v.recent_status_text, sysid == roster.leader),
+                   uncommanded=(sysid,))
 
 
 SEPARATION_LOOKAHEAD_S = 0.5  # closing vehicles are stopped this long before they would be too close
@@ -115,8 +115,7 @@ def too_close(plan: MissionPlan, roster: Roster, obs: FleetObs) -> Failure | Non
         now_m = math.dist(now_pts[i], now_pts[j])
         soon_m = math.dist(ahead_pts[i], ahead_pts[j])
         if now_m < limit or soon_m < limit:
-            return Failure(FailureKind.TOO_CLOSE, known[i][0], {"other": known[j][0], "distance_m": now_m,
-                                                                "soon_m": soon_m, "limit_m": limit})
+            return Failure(FailureKind.TOO_CLOSE, known[i][0], fd.TooClose(known[j][0], now_m, soon_m, limit))
     return None
 
 
@@ -149,7 +148,7 @@ def left_mode(roster: Roster, obs: FleetObs, settling: Collection[int]) -> Failu
             continue
         v = obs[s]
         if not v.in_velocity_control:
-            return Failure(FailureKind.LEFT_MODE, s, {"role": roster.role(s), "wanted": v.velocity_mode_name,
-                                                      "mode": v.mode_name, "said": v.recent_status_text,
-                                                      "leader": s == roster.leader}, uncommanded=(s,))
+            return Failure(FailureKind.LEFT_MODE, s, fd.LeftMode(roster.role(s), v.velocity_mode_name, v.mode_name,
+                                                                 v.recent_status_text, s == roster.leader),
+                           uncommanded=(s,))
     return None

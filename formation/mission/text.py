@@ -7,6 +7,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from formation.mission import failures as fd
 from formation.mission.actions import Action, ActionKind
 from formation.mission.context import Ctx, MissionResult
 from formation.mission.effects import (
@@ -22,6 +23,7 @@ from formation.mission.effects import (
     Reply,
     ReplyKind,
 )
+from formation.mission.failures import data_as
 from formation.mission.phases import ACTIVE_CONTROL, ALTITUDE_PHASES, Phase
 
 HOLD_SAYING = frozenset({FailureKind.LINK_LOST, FailureKind.POSITION_STALE, FailureKind.LEFT_MODE, FailureKind.FELL_OUT,
@@ -39,38 +41,40 @@ VERBS = {"arm": "arm", "disarm": "disarm", "takeoff": "take off", "takeoff_mode"
 
 
 def _command_failed(f: Failure) -> str:
-    d = f.data
-    if d.get("said"):  # the vehicle's own reason first: that is what the operator can act on
-        verb = VERBS.get(str(d.get("action")), "do it")
-        return f"vehicle {f.sysid} refused to {verb}: {d['said']} ({d['command']}: {d['detail']})"
-    return f"vehicle {f.sysid}: {d['command']} failed: {d['detail']}"
+    d = data_as(f, fd.CommandFailed)
+    if d.said:  # the vehicle's own reason first: that is what the operator can act on
+        verb = VERBS.get(d.action, "do it")
+        return f"vehicle {f.sysid} refused to {verb}: {d.said} ({d.command}: {d.detail})"
+    return f"vehicle {f.sysid}: {d.command} failed: {d.detail}"
 
 
-def _still(f: Failure) -> str:
-    refusals = f.data.get("refusals") or []
+def _still(refusals: Sequence[Failure]) -> str:
     return "".join(f"; {_command_failed(r)}" for r in refusals)
 
 
 def _link_lost(f: Failure) -> str:
-    s, d = f.sysid, f.data
-    why = (f"no HEARTBEAT or position for {d['silent_s']:.1f} s" if d["position_too"]
-           else f"nothing heard for {d['silent_s']:.1f} s")
-    if d["leader"]:
+    s, d = f.sysid, data_as(f, fd.LinkLost)
+    why = (f"no HEARTBEAT or position for {d.silent_s:.1f} s" if d.position_too
+           else f"nothing heard for {d.silent_s:.1f} s")
+    if d.leader:
         return f"leader {s} lost ({why}); every follower holds"
     return f"vehicle {s}: link lost ({why}); follower {s} cannot be commanded, the whole fleet holds"
 
 
 def _stale(f: Failure) -> str:
-    d, hb = f.data, f.data["heartbeat_age_s"]
-    heard = f"last HEARTBEAT {hb:.1f} s ago" if hb != float("inf") else "no HEARTBEAT"
-    return (f"{d['role']} {f.sysid} position telemetry stale (no GLOBAL_POSITION_INT for {d['age_s']:.1f} s, "
-            f"{heard}); {_who(d['leader'])}")
+    d = data_as(f, fd.PositionStale)
+    heard = f"last HEARTBEAT {d.heartbeat_age_s:.1f} s ago" if d.heartbeat_age_s != float("inf") else "no HEARTBEAT"
+    return (f"{d.role} {f.sysid} position telemetry stale (no GLOBAL_POSITION_INT for {d.age_s:.1f} s, "
+            f"{heard}); {_who(d.leader)}")
+
+
+def _said(f: Failure, said: str | None) -> str:
+    return f'; vehicle {f.sysid} said "{said}"' if said else ""
 
 
 def _left_mode(f: Failure) -> str:
-    d = f.data
-    text = f"{d['role']} {f.sysid} left {d['wanted']} (now {d['mode']}); {_who(d['leader'])}"
-    return text + (f'; vehicle {f.sysid} said "{d["said"]}"' if d.get("said") else "")
+    d = data_as(f, fd.LeftMode)
+    return f"{d.role} {f.sysid} left {d.wanted} (now {d.mode}); {_who(d.leader)}{_said(f, d.said)}"
 
 
 FELL_OUT_TEXT = {FellOut.DISARMED: "disarmed", FellOut.ON_GROUND: "on the ground", FellOut.LANDING: "landing",
@@ -78,13 +82,12 @@ FELL_OUT_TEXT = {FellOut.DISARMED: "disarmed", FellOut.ON_GROUND: "on the ground
 
 
 def _fell_out(f: Failure) -> str:
-    d = f.data
-    what = FELL_OUT_TEXT[d["what"]]
-    if d["what"] is FellOut.FALLING and d.get("down_m_s") is not None:
-        what += f" ({d['down_m_s']:.1f} m/s down)"
-    where = "in the take-off" if d.get("in_takeoff") else "in the formation"
-    said = f'; vehicle {f.sysid} said "{d["said"]}"' if d.get("said") else ""
-    return f"{d['role']} {f.sysid} {what} {where}; {_who(d['leader'])}{said}"
+    d = data_as(f, fd.FellOutOf)
+    what = FELL_OUT_TEXT[d.what]
+    if d.what is FellOut.FALLING and d.down_m_s is not None:
+        what += f" ({d.down_m_s:.1f} m/s down)"
+    where = "in the take-off" if d.in_takeoff else "in the formation"
+    return f"{d.role} {f.sysid} {what} {where}; {_who(d.leader)}{_said(f, d.said)}"
 
 
 def _land_cause(d: Mapping[str, Any]) -> str:
@@ -97,58 +100,94 @@ def _land_cause(d: Mapping[str, Any]) -> str:
     return f"{what} requested by the operator"
 
 
-def _interrupt(d: Mapping[str, Any]) -> str:
-    cause = d["cause"]
+def _interrupt(cause: InterruptCause, signal: str | None) -> str:
     if cause is InterruptCause.SIGNAL:
-        return f"interrupted ({d['signal']})"
+        return f"interrupted ({signal})"
     return "the TUI stopped" if cause is InterruptCause.UI_STOPPED else "operator quit"
 
 
 def _quit(f: Failure) -> str:
-    d = f.data
-    up = list(d.get("airborne", ()))
-    if d.get("leave"):
+    d = data_as(f, fd.Quit)
+    up = list(d.airborne)
+    if d.leave:
         what = f"{len(up)} vehicle{'s' if len(up) != 1 else ''} left in the air" if up else "nothing airborne"
-        if d.get("by_signal"):
+        if d.by_signal:
             return f"interrupted before the landing finished ({what})"
-        return f"operator quit in phase {d['phase'].value} ({what})"
-    if d.get("waited_s") is not None:
-        return (f"{_interrupt(d)}: vehicle(s) {', '.join(map(str, up))} still airborne after {d['waited_s']:.0f} s "
-                "of landing")
-    landed = ": the fleet landed first" if d.get("landed_first") else ""
-    return f"{_interrupt(d)} in phase {d['phase'].value}{landed}"
+        return f"operator quit in phase {d.phase.value} ({what})"
+    if d.waited_s is not None:
+        return (f"{_interrupt(d.cause, d.signal)}: vehicle(s) {', '.join(map(str, up))} still airborne after "
+                f"{d.waited_s:.0f} s of landing")
+    landed = ": the fleet landed first" if d.landed_first else ""
+    return f"{_interrupt(d.cause, d.signal)} in phase {d.phase.value}{landed}"
 
 
 def _land_timeout(f: Failure) -> str:
-    within = f" within {f.data['timeout_s']:.0f} s" if f.data.get("timeout_s") is not None else ""
-    return f"landing not complete{within}: vehicles {list(f.data['airborne'])}"
+    d = data_as(f, fd.LandTimeout)
+    within = f" within {d.timeout_s:.0f} s" if d.timeout_s is not None else ""
+    return f"landing not complete{within}: vehicles {list(d.airborne)}"
+
+
+def _not_heard(f: Failure) -> str:
+    d = data_as(f, fd.NotHeard)
+    return f"vehicles {list(d.missing)} not heard within {d.timeout_s:.0f} s"
+
+
+def _preflight(f: Failure) -> str:
+    d = data_as(f, fd.PreflightTimeout)
+    return f"preflight not passed within {d.timeout_s:.0f} s: {problems_text(dict(d.problems))}"
+
+
+def _arm_timeout(f: Failure) -> str:
+    d = data_as(f, fd.ArmTimeout)
+    return f"arming did not complete within {d.timeout_s:.0f} s{_still(d.refusals)}"
+
+
+def _takeoff_timeout(f: Failure) -> str:
+    d = data_as(f, fd.TakeoffTimeout)
+    return f"takeoff not complete within {d.timeout_s:.0f} s: vehicles {list(d.down)}{_still(d.refusals)}"
+
+
+def _form_up_timeout(f: Failure) -> str:
+    d = data_as(f, fd.FormUpTimeout)
+    return f"form-up not reached within {d.timeout_s:.0f} s (vehicle {f.sysid} |e|={d.error_m:.2f} m)"
+
+
+def _too_close(f: Failure) -> str:
+    d = data_as(f, fd.TooClose)
+    return (f"vehicles {f.sysid} and {d.other} {d.distance_m:.2f} m apart ({d.soon_m:.2f} m in 0.5 s; "
+            f"min_separation_m {d.limit_m:g}): the fleet holds")
+
+
+def _operator_land(f: Failure) -> str:
+    d = data_as(f, fd.OperatorLand)
+    return f"{_land_cause({'rtl': d.rtl, 'cause': d.cause})} before the formation flight ended"
+
+
+def _interrupted(f: Failure) -> str:
+    d = data_as(f, fd.Interrupted)
+    return _interrupt(d.cause, d.signal)
 
 
 FAILURE_TEXT: dict[FailureKind, Callable[[Failure], str]] = {
-    FailureKind.NOT_HEARD: lambda f: f"vehicles {list(f.data['missing'])} not heard within {f.data['timeout_s']:.0f} s",
-    FailureKind.UNSUPPORTED_AUTOPILOT: lambda f: f"vehicle {f.sysid}: {f.data['error']}",
-    FailureKind.PREFLIGHT_TIMEOUT: lambda f: (f"preflight not passed within {f.data['timeout_s']:.0f} s: "
-                                              f"{problems_text(f.data['problems'])}"),
-    FailureKind.ARM_TIMEOUT: lambda f: "arming did not complete" + (
-        f" within {f.data['timeout_s']:.0f} s" if f.data.get("timeout_s") is not None else "") + _still(f),
-    FailureKind.TAKEOFF_TIMEOUT: lambda f: (f"takeoff not complete within {f.data['timeout_s']:.0f} s: "
-                                            f"vehicles {list(f.data['down'])}{_still(f)}"),
-    FailureKind.FORM_UP_TIMEOUT: lambda f: (f"form-up not reached within {f.data['timeout_s']:.0f} s "
-                                            f"(vehicle {f.sysid} |e|={f.data['error_m']:.2f} m)"),
+    FailureKind.NOT_HEARD: _not_heard,
+    FailureKind.UNSUPPORTED_AUTOPILOT: lambda f: f"vehicle {f.sysid}: {data_as(f, fd.UnsupportedAutopilot).error}",
+    FailureKind.PREFLIGHT_TIMEOUT: _preflight,
+    FailureKind.ARM_TIMEOUT: _arm_timeout,
+    FailureKind.TAKEOFF_TIMEOUT: _takeoff_timeout,
+    FailureKind.FORM_UP_TIMEOUT: _form_up_timeout,
     FailureKind.LAND_TIMEOUT: _land_timeout,
-    FailureKind.COMMAND_FAILED: lambda f: _command_failed(f),
+    FailureKind.COMMAND_FAILED: _command_failed,
     FailureKind.LINK_LOST: _link_lost,
     FailureKind.POSITION_STALE: _stale,
     FailureKind.LEFT_MODE: _left_mode,
-    FailureKind.TOO_CLOSE: lambda f: (f"vehicles {f.sysid} and {f.data['other']} {f.data['distance_m']:.2f} m apart "
-                                      f"({f.data['soon_m']:.2f} m in 0.5 s; min_separation_m "
-                                      f"{f.data['limit_m']:g}): the fleet holds"),
+    FailureKind.TOO_CLOSE: _too_close,
     FailureKind.FELL_OUT: _fell_out,
-    FailureKind.VEHICLE_EXITED: lambda f: f"vehicle_sim {f.sysid} exited with status {f.data['returncode']}",
-    FailureKind.OPERATOR_LAND: lambda f: f"{_land_cause(f.data)} before the formation flight ended",
-    FailureKind.INTERRUPTED: lambda f: _interrupt(f.data),
+    FailureKind.VEHICLE_EXITED: lambda f: (f"vehicle_sim {f.sysid} exited with status "
+                                           f"{data_as(f, fd.VehicleExited).returncode}"),
+    FailureKind.OPERATOR_LAND: _operator_land,
+    FailureKind.INTERRUPTED: _interrupted,
     FailureKind.QUIT: _quit,
-    FailureKind.HOLD_TIMEOUT: lambda f: f"held {f.data['timeout_s']:.0f} s with no command: landed",
+    FailureKind.HOLD_TIMEOUT: lambda f: f"held {data_as(f, fd.HoldTimeout).timeout_s:.0f} s with no command: landed",
 }
 
 
@@ -216,7 +255,7 @@ NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
         f"; landing in {n.data['timeout_s']:.0f} s unless told (start_formation resumes, land lands)"
         if n.data.get("timeout_s") is not None else ""),
     NoticeKind.LANDING: lambda n: _land_cause(n.data),
-    NoticeKind.INTERRUPTED: lambda n: f"{_interrupt(n.data)}: landing the fleet",
+    NoticeKind.INTERRUPTED: lambda n: f"{_interrupt(n.data['cause'], n.data['signal'])}: landing the fleet",
     NoticeKind.OFFSETS: _offsets,
     NoticeKind.WAITING: lambda n: "waiting: " + (problems_text(n.data["problems"]) or "nothing"),
     NoticeKind.REFUSED: lambda n: f"{_command_failed(n.data['refusal'])}; retrying in {n.data['retry_in_s']:g} s",

@@ -11,10 +11,12 @@ take it over.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from formation.mission import Interrupt, Mission, MissionResult
 from formation.mission.effects import Failure, FailureKind
+from formation.mission.failures import Quit as QuitData
 
 QUIT_LAND = "land"  # the TUI's "land and quit" (App.exit("land")); also the default with anything airborne
 QUIT_LEAVE = "leave"  # the TUI's "quit and leave them flying" (App.exit("leave"))
@@ -39,10 +41,13 @@ class Quit:
         self.how, self.why, self.started_s = how, why, now_s
         return True
 
-    def _result(self, ok: bool, mission: Mission, flag: bool, **data: object) -> MissionResult:
+    def _result(self, ok: bool, mission: Mission, flag: bool, *, leave: bool = False, by_signal: bool = False,
+                airborne: Sequence[int] = (), landed_first: bool = False,
+                waited_s: float | None = None) -> MissionResult:
         """``FailureKind.QUIT``: how the stop ended the run (``text`` words it)."""
-        return MissionResult(ok, Failure(FailureKind.QUIT, data={
-            "cause": self.why.cause, "signal": self.why.signal, "phase": mission.phase, **data}), interrupted=flag)
+        data = QuitData(self.why.cause, self.why.signal, mission.phase, leave, by_signal, tuple(airborne),
+                        landed_first, waited_s)
+        return MissionResult(ok, Failure(FailureKind.QUIT, None, data), interrupted=flag)
 
     @property
     def leaving_by_signal(self) -> bool:

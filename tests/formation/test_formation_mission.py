@@ -163,7 +163,7 @@ def test_a_refused_command_is_a_typed_failure_naming_the_command() -> None:
     assert m.phase is Phase.FAILED
     f = m.result.failure
     assert f.kind is FailureKind.COMMAND_FAILED and f.sysid == 2
-    assert (f.data["command"], f.data["detail"], f.data["result"]) == ("MAV_CMD_DO_SET_MODE", "MAV_RESULT_DENIED", 2)
+    assert (f.data.command, f.data.detail, f.data.result) == ("MAV_CMD_DO_SET_MODE", "MAV_RESULT_DENIED", 2)
 
 
 def test_operator_requests_get_exactly_one_reply() -> None:
@@ -197,8 +197,8 @@ def test_two_vehicles_too_close_hold_the_fleet_and_close_slots_are_refused() -> 
     near = {**up, "pose": Pose(0.0, 1.0, -5.0, 0, 0, 0, 0.0, 0.0)}  # follower 3 1 m from the leader
     out = m.handle(Tick(fleet(1.0, v1={**up, "pose": Pose(0.0, 0.0, -5.0, 0, 0, 0, 0.0, 0.0)}, v2=up, v3=near)), 1.0)
     assert m.phase is Phase.FAILED and m.result.failure.kind is FailureKind.TOO_CLOSE
-    assert {m.result.failure.sysid, m.result.failure.data["other"]} == {1, 3}
-    assert m.result.failure.data["distance_m"] == 1.0 and any(isinstance(e, Setpoint) for e in out)
+    assert {m.result.failure.sysid, m.result.failure.data.other} == {1, 3}
+    assert m.result.failure.data.distance_m == 1.0 and any(isinstance(e, Setpoint) for e in out)
     m2 = Mission(PLAN, OPERATOR)
     out = m2.handle(SetOffsets({2: Offset(-4, 4), 3: Offset(-4, 4.5)}, request_id=3), 0.0)
     (reply,) = [e for e in out if isinstance(e, Reply)]

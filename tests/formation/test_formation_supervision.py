@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from formation.mission import FleetObs, MissionPlan, Pose, VehicleObs
 from formation.mission.effects import Failure, FailureKind
+from formation.mission.failures import TooClose
 from formation.mission.roster import Roster
 from formation.mission.supervision import SEPARATION_LOOKAHEAD_S
 from formation.mission.supervision import too_close as too_close_of_roster
@@ -38,8 +39,7 @@ def every_pair(p: MissionPlan, obs: FleetObs) -> Failure | None:
             soon_m = math.dist([x + v * h for x, v in zip(pa.pos_ned_m, pa.vel_ned_m_s, strict=True)],
                                [x + v * h for x, v in zip(pb.pos_ned_m, pb.vel_ned_m_s, strict=True)])
             if now_m < limit or soon_m < limit:
-                return Failure(FailureKind.TOO_CLOSE, a, {"other": b, "distance_m": now_m, "soon_m": soon_m,
-                                                          "limit_m": limit})
+                return Failure(FailureKind.TOO_CLOSE, a, TooClose(b, now_m, soon_m, limit))
     return None
 
 
@@ -65,4 +65,4 @@ def test_a_hundred_in_a_line_are_apart_and_one_out_of_place_is_found() -> None:
     poses[70] = Pose(0.5, 5.0 * 40 + 1.0, -5.0, 1.0, 0.0, 0.0, 0.0, 0.0)  # 1.1 m from vehicle 40
     poses[90] = Pose(0.0, float("nan"), -5.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # never close to anything
     f = too_close(p, FleetObs({s: VehicleObs(s, pose=q) for s, q in poses.items()}))
-    assert f is not None and (f.sysid, f.data["other"]) == (40, 70)
+    assert f is not None and (f.sysid, f.data.other) == (40, 70)

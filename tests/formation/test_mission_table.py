@@ -39,6 +39,7 @@ from formation.mission import (
 from formation.mission import actions as act
 from formation.mission.context import Entry, Go
 from formation.mission.effects import Failure
+from formation.mission.failures import VehicleExited as VehicleExitedData
 from formation.mission.machine import UNITS
 from formation.mission.phases import STAY, Decision, Trigger
 from formation.mission.text import describe, reply_text
@@ -47,6 +48,7 @@ from formation.shapes import Offset
 PLAN = MissionPlan(leader=1, followers=(2, 3), offsets={2: Offset(-4, 4), 3: Offset(-4, -4)},
                    takeoff_alt_m={1: 5.0, 2: 5.0, 3: 5.0}, takeoff_delay_s={1: 0.0, 2: 0.0, 3: 0.0}, duration_s=10.0)
 POLICIES = [AUTOMATIC, OPERATOR]
+EXITED = Failure(FailureKind.VEHICLE_EXITED, 3, VehicleExitedData(1))
 GROUND = frozenset({Phase.CONNECT, Phase.PREFLIGHT, Phase.READY, Phase.ARM, Phase.ARMED, Phase.DONE})
 
 
@@ -78,7 +80,7 @@ def at(phase: Phase, policy, *, flying: bool | None = None) -> Mission:
     m = Mission(PLAN, policy)
     flying = phase not in GROUND if flying is None else flying
     m.handle(Tick(fleet(0.0, flying=flying)), 0.0)  # connect
-    m._enter(phase, Entry(failure=Failure(FailureKind.VEHICLE_EXITED, 3, {"returncode": 1})), 0.0)
+    m._enter(phase, Entry(failure=EXITED), 0.0)
     if phase is Phase.FLY:
         m.flight.formation_start_s = m.flight.fly_start_s = 0.0  # as form-up would have left it
     m._out.clear()
@@ -90,7 +92,7 @@ def at(phase: Phase, policy, *, flying: bool | None = None) -> Mission:
                          ids=lambda v: v.value)
 def test_every_transition_of_the_table_enters_its_phase_with_its_unit(phase, trigger, policy):
     m = at(phase, policy)
-    entry = Entry(failure=Failure(FailureKind.VEHICLE_EXITED, 3, {"returncode": 1}))
+    entry = Entry(failure=EXITED)
     assert m.go(Go(trigger, entry), 1.0)
     want = resolved(phase, trigger, policy)
     assert m.phase is want and type(m.unit) is UNITS[want] if want is not phase else m.phase is phase

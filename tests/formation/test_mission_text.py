@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 
 from formation.mission import actions as act
+from formation.mission import failures as fd
 from formation.mission.context import MissionResult
 from formation.mission.effects import (
     Failure,
@@ -32,62 +33,64 @@ from formation.mission.text import (
     result_text,
 )
 
-REFUSAL = Failure(FailureKind.COMMAND_FAILED, 3, {"command": "MAV_CMD_NAV_TAKEOFF", "detail": "MAV_RESULT_FAILED",
-                                                  "action": "takeoff", "result": 4, "said": None})
-SAID = Failure(FailureKind.COMMAND_FAILED, 1, {"command": "MAV_CMD_COMPONENT_ARM_DISARM",
-                                               "detail": "MAV_RESULT_TEMPORARILY_REJECTED", "action": "arm",
-                                               "result": 1, "said": "Arm auth: No response"})
-FELL = {"role": "follower", "down_m_s": 4.25, "said": None, "leader": False}
+REFUSAL = Failure(FailureKind.COMMAND_FAILED, 3, fd.CommandFailed("MAV_CMD_NAV_TAKEOFF", "MAV_RESULT_FAILED",
+                                                                   "takeoff", 4, None))
+SAID = Failure(FailureKind.COMMAND_FAILED, 1, fd.CommandFailed("MAV_CMD_COMPONENT_ARM_DISARM",
+                                                               "MAV_RESULT_TEMPORARILY_REJECTED", "arm", 1,
+                                                               "Arm auth: No response"))
+
+
+def fell(what: FellOut, *, in_takeoff: bool = False, said: str | None = None) -> fd.FellOutOf:
+    return fd.FellOutOf("follower", what, 4.25, in_takeoff, said, leader=False)
+
 
 FAILURES = [
-    (Failure(FailureKind.NOT_HEARD, data={"missing": [2, 3], "timeout_s": 30.0}),
-     "vehicles [2, 3] not heard within 30 s"),
-    (Failure(FailureKind.UNSUPPORTED_AUTOPILOT, 2, {"error": "unknown autopilot 8"}), "vehicle 2: unknown autopilot 8"),
-    (Failure(FailureKind.PREFLIGHT_TIMEOUT, data={"problems": {2: (NotReady.PREARM_FAILING,)}, "timeout_s": 5.0}),
+    (Failure(FailureKind.NOT_HEARD, None, fd.NotHeard((2, 3), 30.0)), "vehicles [2, 3] not heard within 30 s"),
+    (Failure(FailureKind.UNSUPPORTED_AUTOPILOT, 2, fd.UnsupportedAutopilot("unknown autopilot 8")),
+     "vehicle 2: unknown autopilot 8"),
+    (Failure(FailureKind.PREFLIGHT_TIMEOUT, None, fd.PreflightTimeout({2: (NotReady.PREARM_FAILING,)}, 5.0)),
      "preflight not passed within 5 s: vehicle 2: pre-arm checks failing"),
-    (Failure(FailureKind.ARM_TIMEOUT, data={"timeout_s": 60.0, "refusals": [SAID]}),
+    (Failure(FailureKind.ARM_TIMEOUT, None, fd.ArmTimeout(60.0, (SAID,))),
      "arming did not complete within 60 s; vehicle 1 refused to arm: Arm auth: No response "
      "(MAV_CMD_COMPONENT_ARM_DISARM: MAV_RESULT_TEMPORARILY_REJECTED)"),
-    (Failure(FailureKind.TAKEOFF_TIMEOUT, data={"down": [3], "refusals": [REFUSAL], "timeout_s": 10.0}),
+    (Failure(FailureKind.TAKEOFF_TIMEOUT, None, fd.TakeoffTimeout((3,), (REFUSAL,), 10.0)),
      "takeoff not complete within 10 s: vehicles [3]; vehicle 3: MAV_CMD_NAV_TAKEOFF failed: MAV_RESULT_FAILED"),
-    (Failure(FailureKind.FORM_UP_TIMEOUT, 2, {"error_m": 0.5, "timeout_s": 30.0}),
+    (Failure(FailureKind.FORM_UP_TIMEOUT, 2, fd.FormUpTimeout(0.5, 30.0)),
      "form-up not reached within 30 s (vehicle 2 |e|=0.50 m)"),
-    (Failure(FailureKind.LAND_TIMEOUT, data={"airborne": [1], "timeout_s": None}),
-     "landing not complete: vehicles [1]"),
+    (Failure(FailureKind.LAND_TIMEOUT, None, fd.LandTimeout((1,), None)), "landing not complete: vehicles [1]"),
     (REFUSAL, "vehicle 3: MAV_CMD_NAV_TAKEOFF failed: MAV_RESULT_FAILED"),
-    (Failure(FailureKind.LINK_LOST, 1, {"leader": True, "silent_s": 3.5, "position_too": False}),
+    (Failure(FailureKind.LINK_LOST, 1, fd.LinkLost(True, 3.5, False)),
      "leader 1 lost (nothing heard for 3.5 s); every follower holds"),
-    (Failure(FailureKind.LINK_LOST, 3, {"leader": False, "silent_s": 2.2, "position_too": True}),
+    (Failure(FailureKind.LINK_LOST, 3, fd.LinkLost(False, 2.2, True)),
      "vehicle 3: link lost (no HEARTBEAT or position for 2.2 s); follower 3 cannot be commanded, "
      "the whole fleet holds"),
-    (Failure(FailureKind.POSITION_STALE, 2, {"role": "follower", "age_s": 1.05, "heartbeat_age_s": 0.4,
-                                             "leader": False}),
+    (Failure(FailureKind.POSITION_STALE, 2, fd.PositionStale("follower", 1.05, 0.4, False)),
      "follower 2 position telemetry stale (no GLOBAL_POSITION_INT for 1.1 s, last HEARTBEAT 0.4 s ago); "
      "the fleet holds"),
-    (Failure(FailureKind.LEFT_MODE, 3, {"role": "follower", "wanted": "OFFBOARD", "mode": "AUTO.RTL",
-                                        "said": "Failsafe activated", "leader": False}),
+    (Failure(FailureKind.LEFT_MODE, 3, fd.LeftMode("follower", "OFFBOARD", "AUTO.RTL", "Failsafe activated", False)),
      'follower 3 left OFFBOARD (now AUTO.RTL); the fleet holds; vehicle 3 said "Failsafe activated"'),
-    (Failure(FailureKind.TOO_CLOSE, 1, {"other": 3, "distance_m": 1.0, "soon_m": 0.9, "limit_m": 1.5}),
+    (Failure(FailureKind.TOO_CLOSE, 1, fd.TooClose(3, 1.0, 0.9, 1.5)),
      "vehicles 1 and 3 1.00 m apart (0.90 m in 0.5 s; min_separation_m 1.5): the fleet holds"),
-    (Failure(FailureKind.FELL_OUT, 3, {**FELL, "what": FellOut.DISARMED, "in_takeoff": False}),
-     "follower 3 disarmed in the formation; the fleet holds"),
-    (Failure(FailureKind.FELL_OUT, 2, {**FELL, "what": FellOut.FALLING, "in_takeoff": False}),
+    (Failure(FailureKind.FELL_OUT, 3, fell(FellOut.DISARMED)), "follower 3 disarmed in the formation; the fleet holds"),
+    (Failure(FailureKind.FELL_OUT, 2, fell(FellOut.FALLING)),
      "follower 2 falling (4.2 m/s down) in the formation; the fleet holds"),
-    (Failure(FailureKind.FELL_OUT, 2, {**FELL, "what": FellOut.LANDING, "in_takeoff": True, "said": "GCS Failsafe"}),
+    (Failure(FailureKind.FELL_OUT, 2, fell(FellOut.LANDING, in_takeoff=True, said="GCS Failsafe")),
      'follower 2 landing in the take-off; the fleet holds; vehicle 2 said "GCS Failsafe"'),
-    (Failure(FailureKind.VEHICLE_EXITED, 2, {"returncode": -9}), "vehicle_sim 2 exited with status -9"),
-    (Failure(FailureKind.OPERATOR_LAND, data={"rtl": True, "cause": LandCause.OPERATOR}),
+    (Failure(FailureKind.VEHICLE_EXITED, 2, fd.VehicleExited(-9)), "vehicle_sim 2 exited with status -9"),
+    (Failure(FailureKind.OPERATOR_LAND, None, fd.OperatorLand(True, LandCause.OPERATOR)),
      "RTL requested by the operator before the formation flight ended"),
-    (Failure(FailureKind.INTERRUPTED, data={"cause": InterruptCause.SIGNAL, "signal": "SIGTERM"}),
-     "interrupted (SIGTERM)"),
-    (Failure(FailureKind.HOLD_TIMEOUT, data={"timeout_s": 5.0}), "held 5 s with no command: landed"),
-    (Failure(FailureKind.QUIT, data={"cause": InterruptCause.QUIT, "signal": None, "phase": Phase.FLY, "leave": True,
-                                     "by_signal": False, "airborne": [1, 2]}),
+    (Failure(FailureKind.INTERRUPTED, None, fd.Interrupted(InterruptCause.SIGNAL, "SIGTERM")), "interrupted (SIGTERM)"),
+    (Failure(FailureKind.HOLD_TIMEOUT, None, fd.HoldTimeout(5.0)), "held 5 s with no command: landed"),
+    (Failure(FailureKind.QUIT, None, fd.Quit(InterruptCause.QUIT, None, Phase.FLY, leave=True, airborne=(1, 2))),
      "operator quit in phase fly (2 vehicles left in the air)"),
-    (Failure(FailureKind.QUIT, data={"cause": InterruptCause.SIGNAL, "signal": "SIGINT", "phase": Phase.READY,
-                                     "landed_first": True}),
+    (Failure(FailureKind.QUIT, None, fd.Quit(InterruptCause.SIGNAL, "SIGINT", Phase.READY, landed_first=True)),
      "interrupted (SIGINT) in phase ready: the fleet landed first"),
 ]
+
+
+def test_a_failure_carries_the_data_of_its_kind():
+    with pytest.raises(TypeError):
+        Failure(FailureKind.LINK_LOST, 1, fd.HoldTimeout(5.0))
 
 
 @pytest.mark.parametrize(("failure", "text"), FAILURES, ids=lambda v: getattr(getattr(v, "kind", None), "value", ""))
@@ -115,7 +118,7 @@ NOTICES = [
      "found vehicles 1, 2 already flying: taken over as they are (start formation, hold or land)"),
     (Notice(NoticeKind.FINISHED, data={"ok": True, "landed": 3}), "OK: formation flown, 3 vehicles landed"),
     (Notice(NoticeKind.FINISHED, data={"ok": False, "landed": 0},
-            failure=Failure(FailureKind.HOLD_TIMEOUT, data={"timeout_s": 5.0})),
+            failure=Failure(FailureKind.HOLD_TIMEOUT, None, fd.HoldTimeout(5.0))),
      "stopped: held 5 s with no command: landed"),
 ]
 

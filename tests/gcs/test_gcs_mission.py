@@ -9,6 +9,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.mission import FailureKind, Interrupt, NoticeKind, NotReady, Phase, formed_up, is_up
 from formation.mission.effects import InterruptCause, ReplyKind
+from formation.mission.failures import Interrupted
 from formation.mission.text import altitudes_text, describe, status_line
 from gcs.mavlink.observe import observe
 from tests.support.mission_peer import KinematicCopter, NoTakeoffCopter
@@ -50,10 +51,10 @@ def test_refused_takeoff_is_retried_then_fails_the_mission_and_every_vehicle_bra
     r = w.mission.result
     assert r is not None and not r.ok
     f = r.failure
-    assert f.kind is FailureKind.TAKEOFF_TIMEOUT and f.data["down"] == [3]
-    (refusal,) = f.data["refusals"]
-    assert refusal.data["command"] == "MAV_CMD_NAV_TAKEOFF" and refusal.data["result"] == mavlink2.MAV_RESULT_FAILED
-    assert refusal.sysid == 3 and f.data["timeout_s"] == 10.0
+    assert f.kind is FailureKind.TAKEOFF_TIMEOUT and f.data.down == (3,)
+    (refusal,) = f.data.refusals
+    assert refusal.data.command == "MAV_CMD_NAV_TAKEOFF" and refusal.data.result == mavlink2.MAV_RESULT_FAILED
+    assert refusal.sysid == 3 and f.data.timeout_s == 10.0
     # Retried with backoff (1, 2, 4, 4 s) while the phase lasted, each refusal reported.
     refused = [n for n in w.notices if n.kind is NoticeKind.REFUSED]
     assert [n.data["retry_in_s"] for n in refused][:4] == [1.0, 2.0, 4.0, 4.0]
@@ -80,7 +81,7 @@ def test_failing_prearm_stops_in_preflight_naming_the_vehicle(make_world):
     w.run(20.0)
     r = w.mission.result
     assert r is not None and not r.ok and r.failure.kind is FailureKind.PREFLIGHT_TIMEOUT
-    assert r.failure.data["problems"] == {2: (NotReady.PREARM_FAILING,)}
+    assert r.failure.data.problems == {2: (NotReady.PREARM_FAILING,)}
     assert not any(p.armed for p in w.peers.values())
 
 
@@ -91,7 +92,7 @@ def test_interrupt_lands_the_fleet(make_world):
     w.run(w.net.now_s + 60.0)
     r = w.mission.result
     assert r is not None and not r.ok and r.interrupted and r.failure.kind is FailureKind.INTERRUPTED
-    assert r.failure.data == {"cause": InterruptCause.SIGNAL, "signal": "SIGINT"}
+    assert r.failure.data == Interrupted(InterruptCause.SIGNAL, "SIGINT")
     assert w.mission.phase is Phase.DONE
     assert all(p.mode_changes[-1] == mavlink2.COPTER_MODE_LAND and not p.armed for p in w.peers.values())
 
@@ -161,8 +162,8 @@ def test_a_command_to_an_unheard_vehicle_comes_back_as_a_typed_failure(make_worl
     r = w.replies[max(w.replies)]
     assert not r.ok and r.kind is ReplyKind.COMMAND_FAILED
     (f,) = r.data["failures"]
-    assert f.sysid == 2 and f.data["command"] == "MAV_CMD_DO_SET_MODE" and f.data["result"] is None, f
-    assert f.data["detail"] == "no vehicle with sysid 2 has been heard"
+    assert f.sysid == 2 and f.data.command == "MAV_CMD_DO_SET_MODE" and f.data.result is None, f
+    assert f.data.detail == "no vehicle with sysid 2 has been heard"
 
 
 class SlowEkfCopter(KinematicCopter):
@@ -196,7 +197,7 @@ def test_ardupilot_readiness_waits_for_the_ekf_position_estimate(make_world):
     w.run(20.0)
     r = w.mission.result
     assert r is not None and r.failure.kind is FailureKind.PREFLIGHT_TIMEOUT
-    assert r.failure.data["problems"] == {2: (NotReady.NO_POSITION_ESTIMATE,)}
+    assert r.failure.data.problems == {2: (NotReady.NO_POSITION_ESTIMATE,)}
 
 
 def test_a_land_whose_acks_are_lost_is_sent_again_and_never_becomes_a_hold(make_world):

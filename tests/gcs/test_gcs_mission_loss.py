@@ -47,8 +47,8 @@ def test_leader_link_lost_every_follower_holds(make_world, peer_cls):
     # In the formation, silence trips the position-staleness check, long before the 3.5 s
     # HEARTBEAT timeout: the followers must not chase a leader nobody hears.
     assert r.failure.kind is FailureKind.POSITION_STALE and r.failure.sysid == 1
-    assert r.failure.uncommanded == () and 1.0 <= r.failure.data["age_s"] <= 1.2
-    assert r.failure.data["leader"] and r.failure.data["heartbeat_age_s"] < 3.5  # heard lately: stale, not lost
+    assert r.failure.uncommanded == () and 1.0 <= r.failure.data.age_s <= 1.2
+    assert r.failure.data.leader and r.failure.data.heartbeat_age_s < 3.5  # heard lately: stale, not lost
     failed_at = w.failed_at()
     assert 1.0 <= failed_at - lost_at <= 1.0 + 0.2
     for s in (2, 3):
@@ -66,9 +66,9 @@ def test_leader_leaving_its_mode_holds_the_followers_and_not_the_leader(make_wor
     w.run(w.net.now_s + 5.0)
     r = w.mission.result
     assert r is not None and not r.ok
-    assert r.failure.kind is FailureKind.LEFT_MODE and r.failure.uncommanded == (1,) and r.failure.data["leader"]
+    assert r.failure.kind is FailureKind.LEFT_MODE and r.failure.uncommanded == (1,) and r.failure.data.leader
     wanted, now = ("OFFBOARD", "AUTO.LOITER") if px4 else ("GUIDED", "LOITER")
-    assert (r.failure.data["wanted"], r.failure.data["mode"]) == (wanted, now)
+    assert (r.failure.data.wanted, r.failure.data.mode) == (wanted, now)
     for s in (2, 3):
         assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
     # The leader is left to whoever changed its mode: no command, no more setpoints.
@@ -83,8 +83,8 @@ def test_follower_link_lost_holds_the_whole_fleet(make_world):
     r = w.mission.result
     assert r is not None and not r.ok
     f = r.failure
-    assert f.kind is FailureKind.POSITION_STALE and f.sysid == 3 and f.data["role"] == "follower"
-    assert not f.data["leader"] and 1.0 <= f.data["age_s"] <= 1.2
+    assert f.kind is FailureKind.POSITION_STALE and f.sysid == 3 and f.data.role == "follower"
+    assert not f.data.leader and 1.0 <= f.data.age_s <= 1.2
     for s in (1, 2):
         assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
 
@@ -113,8 +113,8 @@ def test_leader_position_stream_stopping_holds_the_followers(make_world):
     r = w.mission.result
     assert r is not None and not r.ok
     f = r.failure
-    assert f.kind is FailureKind.POSITION_STALE and f.sysid == 1 and f.data["leader"]
-    assert f.data["heartbeat_age_s"] <= 1.5  # its HEARTBEATs still come
+    assert f.kind is FailureKind.POSITION_STALE and f.sysid == 1 and f.data.leader
+    assert f.data.heartbeat_age_s <= 1.5  # its HEARTBEATs still come
     failed_at = w.failed_at()
     assert 1.0 <= failed_at - stopped_at <= 1.0 + 0.2
     for s in (2, 3):
@@ -140,8 +140,8 @@ def test_heartbeat_timeout_outside_the_formation(make_world):
     del w.net.peers[("veh", 1)]
     wait_phase(w, Phase.FAILED, 10.0)
     f = w.mission.result.failure
-    assert f.kind is FailureKind.LINK_LOST and f.sysid == 1 and f.data["leader"] and f.uncommanded == (1,)
-    assert f.data["silent_s"] == 3.5 and not f.data["position_too"]  # the HEARTBEAT timeout
+    assert f.kind is FailureKind.LINK_LOST and f.sysid == 1 and f.data.leader and f.uncommanded == (1,)
+    assert f.data.silent_s == 3.5 and not f.data.position_too  # the HEARTBEAT timeout
     failed_at = w.failed_at()
     assert 3.5 - 1.0 <= failed_at - lost_at <= 3.5 + 0.1  # the timeout after the last (1 Hz) HEARTBEAT
 
@@ -157,8 +157,8 @@ def test_silent_vehicle_reported_lost_when_the_stale_limit_is_longer_than_two_he
     w.run(w.net.now_s + 6.0)
     r = w.mission.result
     f = r.failure if r is not None else None
-    assert f is not None and f.kind is FailureKind.LINK_LOST and f.sysid == 1 and f.data["leader"]
-    assert f.data["position_too"] and 2.2 <= f.data["silent_s"] <= 2.4
+    assert f is not None and f.kind is FailureKind.LINK_LOST and f.sysid == 1 and f.data.leader
+    assert f.data.position_too and 2.2 <= f.data.silent_s <= 2.4
     failed_at = w.failed_at()
     assert 2.2 <= failed_at - lost_at <= 2.2 + 0.2
     for s in (2, 3):
@@ -174,8 +174,8 @@ def test_a_follower_force_disarmed_in_the_formation_holds_the_fleet_at_once(make
     w.run(w.net.now_s + 3.0)
     r = w.mission.result
     assert r is not None and not r.ok and r.failure.kind is FailureKind.FELL_OUT and r.failure.sysid == 3
-    assert r.failure.data["what"] is FellOut.DISARMED and not r.failure.data["in_takeoff"]
-    assert r.failure.data["role"] == "follower" and r.failure.uncommanded == (3,)
+    assert r.failure.data.what is FellOut.DISARMED and not r.failure.data.in_takeoff
+    assert r.failure.data.role == "follower" and r.failure.uncommanded == (3,)
     assert w.failed_at() - disarmed_at <= 1.2  # the next HEARTBEAT (1 Hz) shows it
     for s in (1, 2):
         assert holding(w.peers[s]) and stopped_first(w.peers[s]), s
@@ -258,6 +258,6 @@ def test_a_vehicle_that_lands_during_the_take_off_fails_it_at_once_with_what_it_
     r = w.mission.result
     assert r is not None and not r.ok and r.failure.kind is FailureKind.FELL_OUT, w.log()[-4:]
     f = r.failure
-    assert f.sysid == 2 and f.data["what"] is FellOut.LANDING and f.data["in_takeoff"], f
-    assert f.data["said"] == "GCS Failsafe"  # what the vehicle said, quoted in the reason
+    assert f.sysid == 2 and f.data.what is FellOut.LANDING and f.data.in_takeoff, f
+    assert f.data.said == "GCS Failsafe"  # what the vehicle said, quoted in the reason
     assert w.failed_at() - t < 2.0

@@ -7,6 +7,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.mission import Arm, FailureKind, Hold, Land, NoticeKind, Phase, StartFormation, Takeoff
 from formation.mission.effects import LandCause, PhaseRefusal, ReplyKind
+from formation.mission.failures import OperatorLand
 from formation.mission.text import describe
 from tests.support.wait import wait_phase
 
@@ -77,7 +78,7 @@ def test_automatic_mission_refuses_operator_phase_requests_but_lands_early(make_
     w.run(w.net.now_s + 60.0)
     r = w.mission.result
     assert w.mission.phase is Phase.DONE and r is not None and not r.ok and r.failure.kind is FailureKind.OPERATOR_LAND
-    assert r.failure.data == {"rtl": False, "cause": LandCause.OPERATOR}
+    assert r.failure.data == OperatorLand(rtl=False, cause=LandCause.OPERATOR)
 
 
 def test_every_transition_is_in_the_table_and_each_policy_decides_every_decision():
@@ -124,7 +125,7 @@ def test_an_automatic_mission_held_with_no_command_lands_after_the_hold_timeout(
     w.run(w.net.now_s + 60.0)
     r = w.mission.result
     assert w.mission.phase is Phase.DONE and r is not None and not r.ok
-    assert r.failure.kind is FailureKind.HOLD_TIMEOUT and r.failure.data["timeout_s"] == 5.0
+    assert r.failure.kind is FailureKind.HOLD_TIMEOUT and r.failure.data.timeout_s == 5.0
     land_at = next(e.t_s for e in w.core.events if e.notice.kind is NoticeKind.PHASE
                    and e.notice.data["phase"] == "land")
     assert 5.0 <= land_at - held_at <= 5.2

@@ -25,7 +25,7 @@ OFFBOARD = px4_custom_mode(MAIN_OFFBOARD)
 
 def refusals(f):
     """The command refusals a failure carries: itself (a failed command) or those a timeout still retried."""
-    return [f] if f.kind is FailureKind.COMMAND_FAILED else list(f.data.get("refusals", ()))
+    return [f] if f.kind is FailureKind.COMMAND_FAILED else list(getattr(f.data, "refusals", ()))
 LOITER = px4_custom_mode(MAIN_AUTO, SUB_LOITER)
 TAKEOFF = px4_custom_mode(MAIN_AUTO, SUB_TAKEOFF)
 LAND = px4_custom_mode(MAIN_AUTO, SUB_LAND)
@@ -96,8 +96,8 @@ def test_px4_refusing_offboard_is_not_taken_for_its_first_ack(make_world):
     r = w.mission.result
     assert r is not None and not r.ok, w.log()
     (refusal,) = refusals(r.failure)
-    assert refusal.sysid == 2 and refusal.data["said"] == "Switching to Offboard is currently not available", refusal
-    assert refusal.data["result"] == mavlink2.MAV_RESULT_TEMPORARILY_REJECTED, refusal
+    assert refusal.sysid == 2 and refusal.data.said == "Switching to Offboard is currently not available", refusal
+    assert refusal.data.result == mavlink2.MAV_RESULT_TEMPORARILY_REJECTED, refusal
     results = [res for _t, res, _n in w.peers[2].offboard_requests]
     assert results and set(results) == {mavlink2.MAV_RESULT_TEMPORARILY_REJECTED}, results
     assert w.peers[2].custom_mode != px4_custom_mode(MAIN_OFFBOARD)
@@ -115,8 +115,8 @@ def test_px4_follower_falling_out_of_offboard_holds_the_fleet_and_says_why(make_
     assert r is not None and not r.ok
     f = r.failure
     assert f.kind is FailureKind.LEFT_MODE and f.sysid == 3
-    assert (f.data["wanted"], f.data["mode"]) == ("OFFBOARD", "AUTO.RTL")
-    assert "Failsafe activated" in f.data["said"]  # the vehicle's own STATUSTEXT, quoted in the reason
+    assert (f.data.wanted, f.data.mode) == ("OFFBOARD", "AUTO.RTL")
+    assert "Failsafe activated" in f.data.said  # the vehicle's own STATUSTEXT, quoted in the reason
     assert w.mission.phase is Phase.FAILED
     # The others hold: the PX4 leader in AUTO.LOITER, the ArduPilot follower in BRAKE; both got
     # a zero-velocity setpoint first.
@@ -143,6 +143,6 @@ def test_a_px4_that_answers_arm_late_is_heard_and_quoted(make_world):
     r = w.mission.result
     assert r is not None and not r.ok, w.log()
     arm = [f for f in refusals(r.failure) if f.sysid == 1]
-    assert arm and arm[0].data["action"] == "arm" and arm[0].data["said"].startswith("Arm auth: No response"), arm
-    assert arm[0].data["result"] == mavlink2.MAV_RESULT_TEMPORARILY_REJECTED, arm  # answered late, not "no ACK"
+    assert arm and arm[0].data.action == "arm" and arm[0].data.said.startswith("Arm auth: No response"), arm
+    assert arm[0].data.result == mavlink2.MAV_RESULT_TEMPORARILY_REJECTED, arm  # answered late, not "no ACK"
     assert not any(p.armed for p in w.peers.values())
