@@ -37,7 +37,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from gcs.shell.spawn import free_udp_port
+from tests.support.procs import GCS_LISTENING
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -117,13 +117,12 @@ def fuzz(datagrams: int, addresses: int, *, speedup: float = 5.0, seed: int = 1,
          batch: int = 500, duration_s: float = 60.0, rate_hz: float | None = None) -> FuzzResult:
     rng = random.Random(seed)
     frames = _frames(rng)
-    gcs_port = free_udp_port()
     log_dir.mkdir(parents=True, exist_ok=True)
     out_path = log_dir.parent / f"{log_dir.name}-gcs.out"  # a file, not a pipe: a pipe nobody reads blocks the gcs
     out_file = out_path.open("w")
     gcs = subprocess.Popen(
         [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", f"{speedup:g}",
-         "--duration", f"{duration_s:g}", "--log-dir", str(log_dir), "--listen", f"udpin:127.0.0.1:{gcs_port}"],
+         "--duration", f"{duration_s:g}", "--log-dir", str(log_dir), "--listen", "udpin:127.0.0.1:0"],
         stdout=out_file, stderr=subprocess.STDOUT, text=True, cwd=REPO)
     t0 = time.monotonic()
     back_gcs = back_vehicle = 0
@@ -136,6 +135,9 @@ def fuzz(datagrams: int, addresses: int, *, speedup: float = 5.0, seed: int = 1,
             if gcs.poll() is not None or time.monotonic() > deadline:
                 raise RuntimeError("gcs did not fly the formation: " + out_path.read_text()[-2000:])
             time.sleep(0.1)
+        listening = re.search(GCS_LISTENING, out_path.read_text())  # the port it bound (no bind race)
+        assert listening is not None, "the gcs's port not in its output"
+        gcs_port = int(listening["port"])
         m = re.search(r"sysid 1 \(\w+\) on udp 127\.0\.0\.1:(\d+) ", (log_dir / "vehicles.log").read_text())
         assert m is not None, "vehicle 1's port not in vehicles.log"
         vport = int(m.group(1))
