@@ -1,0 +1,113 @@
+"""The words for the mission's notices (``describe``) and the progress line (``status_line``)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from formation.mission.context import Ctx, MissionResult
+from formation.mission.effects import HoldCause, Notice, NoticeKind
+from formation.mission.phases import ACTIVE_CONTROL, ALTITUDE_PHASES, Phase
+from formation.mission.text.failures import (
+    HOLD_SAYING,
+    command_failed_text,
+    failure_text,
+    interrupt_text,
+    land_cause_text,
+    problems_text,
+    result_text,
+    verb,
+)
+
+
+def _hold_cause(n: Notice) -> str:
+    d, cause = n.data, n.data["cause"]
+    if cause is HoldCause.TAKEN_OVER:
+        sysids, v = d["sysids"], verb(d["action"])
+        return (f"vehicle {sysids[0]} taken over by the operator ({v})" if len(sysids) == 1
+                else f"{v} for every vehicle by the operator")
+    return {HoldCause.OPERATOR: "requested by the operator",
+            HoldCause.FLIGHT_COMPLETE: "the formation holds (land, RTL or start again)",
+            HoldCause.REACQUIRED: "vehicles found flying when the ground station started"}[cause]
+
+
+THEN_TEXT = {Phase.HOLD: "hold", Phase.LAND: "land", Phase.FORM_UP: "formation",
+             Phase.AIRBORNE: "start formation, hold or land"}
+
+
+def _failed(n: Notice) -> str:
+    assert n.failure is not None
+    quiet = n.failure.kind in HOLD_SAYING or n.data.get("holding") == []  # said, or nothing flies to hold
+    return f"FAILED: {failure_text(n.failure)}" + ("" if quiet else "; every vehicle holds")
+
+
+def _offsets(n: Notice) -> str:
+    return "offsets now " + ", ".join(f"{s}: ({dx:g}, {dy:g})" for s, (dx, dy) in sorted(n.data["offsets"].items()))
+
+
+NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
+    NoticeKind.PHASE: lambda n: f"phase {n.data['phase']}",
+    NoticeKind.ALL_HEARD: lambda n: f"all {n.data['n']} vehicles heard",
+    NoticeKind.PREFLIGHT_PASSED: lambda n: ("preflight passed: ready (arm, take off)" if n.data.get("waiting")
+                                            else "preflight passed"),
+    NoticeKind.ALL_ARMED: lambda n: f"all {n.data['n']} vehicles armed",
+    NoticeKind.VEHICLE_UP: lambda n: f"vehicle {n.sysid} up at {n.data['alt_m']:.1f} m",
+    NoticeKind.ALL_UP: lambda n: ("all vehicles up: airborne (start formation, hold, land)" if n.data.get("waiting")
+                                  else "all vehicles up"),
+    NoticeKind.FLIGHT_COMPLETE: lambda n: f"formation flight of {n.data['duration_s']:.0f} s complete",
+    NoticeKind.ALL_DOWN: lambda n: f"all {n.data['n']} vehicles down: ready",
+    NoticeKind.DISARMED_ON_GROUND: lambda n: (f"vehicle{'s' if len(n.data['sysids']) > 1 else ''} "
+                                              f"{', '.join(map(str, n.data['sysids']))} disarmed on the ground: ready"),
+    NoticeKind.LINK_LOST_WAITING: lambda n: f"vehicle {n.sysid}: link lost (no HEARTBEAT); waiting for the fleet",
+    NoticeKind.HOLD: lambda n: f"hold: {_hold_cause(n)}" + (
+        f"; landing in {n.data['timeout_s']:.0f} s unless told (start_formation resumes, land lands)"
+        if n.data.get("timeout_s") is not None else ""),
+    NoticeKind.LANDING: lambda n: land_cause_text(n.data),
+    NoticeKind.INTERRUPTED: lambda n: f"{interrupt_text(n.data['cause'], n.data['signal'])}: landing the fleet",
+    NoticeKind.OFFSETS: _offsets,
+    NoticeKind.WAITING: lambda n: "waiting: " + (problems_text(n.data["problems"]) or "nothing"),
+    NoticeKind.REFUSED: lambda n: f"{command_failed_text(n.data['refusal'])}; retrying in {n.data['retry_in_s']:g} s",
+    NoticeKind.REACQUIRED: lambda n: (f"found vehicles {', '.join(map(str, n.data['airborne']))} already flying: "
+                                      f"taken over as they are ({THEN_TEXT.get(n.data['then'], 'hold')})"),
+    NoticeKind.LEADER_CHANGED: lambda n: (f"leader {n.data['old']} out of the formation "
+                                          f"({n.data['failure'].kind.value.replace('_', ' ')}): vehicle "
+                                          f"{n.data['new']} leads, followers {n.data['followers']} form up around it"),
+    NoticeKind.FOLLOWER_DROPPED: lambda n: (f"follower {n.sysid} out of the formation "
+                                            f"({n.data['failure'].kind.value.replace('_', ' ')}): its slot stays "
+                                            f"empty, followers {n.data['followers']} fly on"),
+    NoticeKind.FOLLOWER_READMITTED: lambda n: (f"vehicle {n.sysid} re-admitted as a follower: its slot is "
+                                               f"({n.data['slot'][0]:g}, {n.data['slot'][1]:g}) m, followers "
+                                               f"{n.data['followers']}"),
+    NoticeKind.FAILED: _failed,
+    NoticeKind.FINISHED: lambda n: ("OK: " if n.data["ok"] else "stopped: ") + result_text(
+        MissionResult(n.data["ok"], n.failure, landed=n.data["landed"])),
+}
+
+
+def describe(n: Notice) -> str:
+    """One line for a mission event."""
+    return NOTICE_TEXT[n.kind](n)
+
+
+def altitudes_text(mission: Ctx) -> str:
+    """Per-vehicle altitude above home for progress lines: ``v1 3.2m v2 3.0m v3 -``."""
+    out = []
+    for s in mission.roster.sysids:
+        alt = mission.obs[s].relative_alt_m
+        out.append(f"v{s} -" if alt is None else f"v{s} {max(alt, 0.0) + 0.0:.1f}m")
+    return " ".join(out)
+
+
+def status_line(mission: Ctx, now_s: float) -> str:
+    """The progress line: time, phase, formation time and errors, or altitudes."""
+    t = 0.0 if mission.started_s is None else now_s - mission.started_s
+    parts = [f"t={t:7.1f}s", f"{mission.phase.value:<9}"]
+    active = mission.phase in ACTIVE_CONTROL
+    start = mission.flight.formation_start_s
+    if start is not None and active:
+        parts.append(f"formation {now_s - start:6.1f}s")
+    for s, e in sorted(mission.flight.record.latest_error_m(mission.roster.followers).items()) if active else ():
+        parts.append(f"f{s} |e|={e:6.3f}m")
+    if mission.phase in ALTITUDE_PHASES:
+        parts.append(altitudes_text(mission))
+    return "  ".join(parts)
+
