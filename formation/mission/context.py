@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from formation.mission.commands import Commands, Retry
-from formation.mission.effects import Effect, Failure, HoldCause, Notice, NoticeKind, Reply, Severity
+from formation.mission.effects import Effect, Failure, HoldCause, Notice, NoticeKind, Reply, ReplyKind, Severity
 from formation.mission.observation import FleetObs
 from formation.mission.phases import TRANSITIONS, Decision, Phase, Trigger
 from formation.mission.plan import MissionPlan
@@ -141,7 +141,7 @@ class Ctx:
                **data: Any) -> None:
         self._out.append(Notice(kind, severity, sysid, data))
 
-    def reply(self, request_id: int, ok: bool, kind: Any, **data: Any) -> None:
+    def reply(self, request_id: int, ok: bool, kind: ReplyKind, **data: Any) -> None:
         if request_id:
             self._out.append(Reply(request_id, ok, kind, data))
 
