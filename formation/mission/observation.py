@@ -91,8 +91,14 @@ class VehicleObs(NamedTuple):
 
     @property
     def is_down(self) -> bool:
-        """On the ground: disarmed, or the autopilot says so."""
-        return (not self.armed) or self.landed_state is LandedState.ON_GROUND
+        """On the ground (``is_down``, the one definition)."""
+        return is_down(self.armed, self.landed_state)
+
+
+def is_down(armed: bool, landed_state: LandedState | None) -> bool:
+    """On the ground: disarmed, or the autopilot says so (EXTENDED_SYS_STATE ON_GROUND). THE definition
+    of "airborne" (its negation) for the mission, the station's bus and the TUI."""
+    return (not armed) or landed_state is LandedState.ON_GROUND
 
 
 @dataclass(frozen=True)

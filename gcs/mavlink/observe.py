@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from formation.mission.observation import STATUS_TEXT_RECENT_S, FleetObs, LandedState, Pose, VehicleObs
+from formation.mission.observation import STATUS_TEXT_RECENT_S, FleetObs, LandedState, Pose, VehicleObs, is_down
 from gcs.mavlink.adapters import is_armed
 from gcs.mavlink.fleet import MAX_EXTRAPOLATION_S, Fleet, VehicleProxy
 from gcs.mavlink.frames import MM_PER_M
@@ -36,12 +36,10 @@ def landed_state(p: VehicleProxy) -> LandedState | None:
 
 
 def is_airborne(p: VehicleProxy) -> bool:
-    """Heard and not down, as the mission counts a vehicle airborne: ``VehicleObs.is_down``, the
-    one definition, on what the vehicle reports (its HEARTBEAT's armed flag and landed state)."""
+    """Heard and not down, as the mission counts a vehicle airborne (``observation.is_down``, the one
+    definition), on what the vehicle reports: its HEARTBEAT's armed flag and landed state."""
     hb = p.heartbeat
-    if hb is None:
-        return False
-    return not VehicleObs(p.sysid, heard=True, armed=is_armed(hb), landed_state=landed_state(p)).is_down
+    return hb is not None and not is_down(is_armed(hb), landed_state(p))
 
 
 def observe_vehicle(fleet: Fleet, p: VehicleProxy, now_s: float, timeout_s: float | None = None) -> VehicleObs:
