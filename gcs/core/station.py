@@ -18,9 +18,8 @@ The order rule is the core's, not its shells': what one call returns is what the
 before the call, then the call's setpoints, then its commands (a vehicle told to stop and hold
 gets the zero velocity while it still obeys setpoints, then the hold mode; PX4 sees setpoints
 before it is asked for OFFBOARD). Each datagram was packed in the order of the list, and nothing
-packed is kept for later. A signing peer rejects a timestamp
-older than one it has seen (a "replay"), so a shell only has to send each list in order, before
-it packs anything else.
+packed is kept for later. A signing peer rejects a timestamp older than one it has seen (a
+"replay"), so a shell only has to send each list in order, before it packs anything else.
 """
 
 from __future__ import annotations
