@@ -46,7 +46,7 @@ from gcs.bus.node import DEFAULT_ENDPOINT, BusConfig
 from gcs.bus.schema import DEFAULT_FLEET
 from gcs.config import ENDPOINT_KINDS, ConfigError, GcsConfig, load_config, parse_endpoint
 from gcs.logs import add_logging_arguments, configure_logging, level_of
-from mavsign import CMDLINE_WARNING, ENV_VAR, key_from_passphrase, loose_permissions, read_passphrase_file
+from mavwire import CMDLINE_WARNING, ENV_VAR, key_from_passphrase, loose_permissions, read_passphrase_file
 
 if TYPE_CHECKING:
     from gcs.shell.station import RunOptions

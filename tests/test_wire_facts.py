@@ -6,7 +6,7 @@ against the autopilots' own numbers, read from the project's reference
 The gcs (gcs.mavlink.adapters) and the simulator (vehicle_sim.modes, vehicle_sim.px4.modes) keep
 their own tables on purpose, so that the simulator cannot hide a gcs mistake; each is checked here
 against the reference instead of against the other. The custom_mode encoding itself is one shared
-function (mavsign.px4mode).
+function (mavwire.px4mode).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from gcs.mavlink.adapters import CopterMode, PX4Adapter, Px4AutoSubMode, Px4MainMode, Px4Mode
-from mavsign import px4mode
+from mavwire import px4mode
 from vehicle_sim.modes import Mode
 from vehicle_sim.px4 import modes as sim_px4
 

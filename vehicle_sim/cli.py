@@ -26,7 +26,7 @@ from pathlib import Path
 from types import FrameType
 from typing import NoReturn
 
-from mavsign import CMDLINE_WARNING, ENV_VAR, Signing, key_from_passphrase, loose_permissions, read_passphrase_file
+from mavwire import CMDLINE_WARNING, ENV_VAR, Signing, key_from_passphrase, loose_permissions, read_passphrase_file
 from vehicle_sim import kernels
 from vehicle_sim.endpoint import DEFERRABLE, Endpoint
 from vehicle_sim.pacer import Pacer

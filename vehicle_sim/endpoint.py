@@ -14,7 +14,7 @@ Parsing (:mod:`vehicle_sim.inbound`, the receive path): one pymavlink parser per
 (:mod:`vehicle_sim.peers`) with robust parsing; each UDP datagram is framed on its own (a
 partial packet at its end is dropped, never glued to the next one); a datagram that is exactly
 one frame (the usual case) goes straight to the parser's ``decode``.
-Framing out: :class:`~mavsign.framing.Framer` (pymavlink's bytes, without its per-frame objects).
+Framing out: :class:`~mavwire.framing.Framer` (pymavlink's bytes, without its per-frame objects).
 BAD_DATA, parser exceptions and handler exceptions are counted in ``stats``, never raised, and
 logged (module logger; at most one line per kind per 5 s of wall time, with the count since the
 last line; a handler's traceback at DEBUG).
@@ -25,7 +25,7 @@ Other systems: every GLOBAL_POSITION_INT and FOLLOW_TARGET not from our own sysi
 ``vehicle.follow_target`` (FOLLOW mode's leader estimate, §4.3), as ArduCopter passes every
 message to AP_Follow.
 
-Signing (``signing=Signing(key)``, :mod:`mavsign`, shared with the gcs): every packet we send is signed
+Signing (``signing=Signing(key)``, :mod:`mavwire`, shared with the gcs): every packet we send is signed
 (link_id = the peer's channel); incoming unsigned packets (RADIO_STATUS and RADIO excepted),
 badly signed ones and replays are dropped and counted, and never make an address a peer.
 SETUP_SIGNING is handled like ArduPilot: refused while armed, an all-zero key with timestamp 0
@@ -51,9 +51,9 @@ from typing import Protocol, runtime_checkable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from mavsign import KEY_LEN, Signing
-from mavsign.framing import Framer
-from mavsign.header import frame_length, message_id
+from mavwire import KEY_LEN, Signing
+from mavwire.framing import Framer
+from mavwire.header import frame_length, message_id
 from vehicle_sim import inbound, messages, missionproto
 from vehicle_sim.autopilot import Estimate
 from vehicle_sim.commands import Command, CommandedVehicle, CommandSet, RecentCommands

@@ -6,7 +6,7 @@ in each datagram) goes straight to the parser's ``decode``; anything else is par
 a partial packet at its end is dropped, never glued to the next datagram (a packet never spans
 UDP datagrams). Dropped and counted (``stats``) and logged (rate-limited, ``log``), never raised:
 parser exceptions, partial packets, BAD_DATA (CRC, prefix, unknown id …) and, with signing on
-(:mod:`mavsign`), unsigned packets (RADIO_STATUS and RADIO excepted), badly signed ones and
+(:mod:`mavwire`), unsigned packets (RADIO_STATUS and RADIO excepted), badly signed ones and
 replays.
 """
 
@@ -18,8 +18,8 @@ from typing import Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from mavsign import BAD_SIGNATURE, UNSIGNED, Signing
-from mavsign.header import frame_length
+from mavwire import BAD_SIGNATURE, UNSIGNED, Signing
+from mavwire.header import frame_length
 from vehicle_sim.messages import Message
 from vehicle_sim.ratelog import RateLimitedLog
 

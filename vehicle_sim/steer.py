@@ -13,7 +13,7 @@ quiet socket is read at every wake-up with the kernel's receive timestamp of eac
 A datagram delivered to every socket of the port (broadcast, multicast) must still be handled
 once: each socket also gets a plain socket filter (``SO_ATTACH_FILTER``) that keeps only its own
 kind. The test is the same as :meth:`vehicle_sim.endpoint.Endpoint.deferrable`, with the header
-facts of :mod:`mavsign.header`: MAVLink 2 — length = 12 + payload length (+ 13 if signed), id from
+facts of :mod:`mavwire.header`: MAVLink 2 — length = 12 + payload length (+ 13 if signed), id from
 bytes 7–9; MAVLink 1 — length = 8 + payload length, id from byte 5. Pure: builds the programs;
 :mod:`vehicle_sim.udp` attaches them.
 """
@@ -25,7 +25,7 @@ import struct
 from collections.abc import Collection
 from dataclasses import dataclass
 
-from mavsign.header import (
+from mavwire.header import (
     IFLAG_SIGNED,
     INCOMPAT_OFFSET,
     LEN_OFFSET,

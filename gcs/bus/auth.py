@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mavsign import loose_permissions
+from mavwire import loose_permissions
 
 logger = logging.getLogger(__name__)
 

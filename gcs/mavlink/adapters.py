@@ -22,7 +22,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from formation.kinematics import body_to_ned
 from gcs.mavlink.codec import Message
 from gcs.mavlink.commands import CommandSpec
-from mavsign import px4mode
+from mavwire import px4mode
 
 NAN = math.nan
 PREARM_BIT = mavlink2.MAV_SYS_STATUS_PREARM_CHECK

@@ -5,7 +5,7 @@ Each peer gets its own pymavlink parser, because the parser keeps framing state,
 own outgoing sequence counter, so that every vehicle sees a gap-free ``seq`` from us
 (the receiver's loss counter is per (sysid, compid) stream).
 
-MAVLink 2 signing (``signing=Signing(key)``, :mod:`mavsign`'s, shared with vehicle_sim;
+MAVLink 2 signing (``signing=Signing(key)``, :mod:`mavwire`'s, shared with vehicle_sim;
 one state shared by all peers of a link manager):
 outgoing packets are signed with the peer's ``link_id``; incoming unsigned (except RADIO_STATUS
 and RADIO, as ArduPilot and MAVProxy accept), badly signed and replayed packets are dropped,
@@ -28,9 +28,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs.mavlink.drops import SIGNING_REJECTS, DropKind
 from gcs.mavlink.fastdecode import decode_frame
-from mavsign import Signing
-from mavsign.framing import Framer
-from mavsign.header import IFLAG_SIGNED, INCOMPAT_OFFSET, MAGIC_V2, MIN_FRAME_V2, frame_length
+from mavwire import Signing
+from mavwire.framing import Framer
+from mavwire.header import IFLAG_SIGNED, INCOMPAT_OFFSET, MAGIC_V2, MIN_FRAME_V2, frame_length
 
 GCS_SYSTEM_ID = 255
 """QGC/Mission Planner convention; ArduPilot's MAV_GCS_SYSID defaults to it."""

@@ -16,7 +16,7 @@ from collections import Counter, OrderedDict
 from collections.abc import Hashable
 from dataclasses import dataclass
 
-import mavsign
+import mavwire
 
 logger = logging.getLogger(__name__)
 
@@ -33,10 +33,10 @@ class DropKind(enum.StrEnum):
     UNKNOWN_ID = "unknown message id"  # not in the ardupilotmega dialect: its CRC cannot be checked
     TRUNCATED = "truncated"  # a datagram that ends inside a packet
     DECODE_ERROR = "decode error"  # pymavlink raised while parsing (the rest of that chunk is lost)
-    # The codec, with signing on (mavsign's reasons).
-    UNSIGNED = mavsign.UNSIGNED
-    BAD_SIGNATURE = mavsign.BAD_SIGNATURE
-    REPLAY = mavsign.REPLAY
+    # The codec, with signing on (mavwire's reasons).
+    UNSIGNED = mavwire.UNSIGNED
+    BAD_SIGNATURE = mavwire.BAD_SIGNATURE
+    REPLAY = mavwire.REPLAY
     # The link.
     HANDLER_ERROR = "handler error"  # a message handler (or a command's done callback) raised
     NOT_OURS = "unconfigured sysid"  # a HEARTBEAT from a sysid that is not one of our vehicles
@@ -56,11 +56,11 @@ _FAILURES = frozenset({DropKind.DECODE_ERROR, DropKind.HANDLER_ERROR, DropKind.S
                        DropKind.READ_ERROR, DropKind.TICK_ERROR})
 
 SIGNING_REJECTS: dict[str, DropKind] = {
-    mavsign.UNSIGNED: DropKind.UNSIGNED,
-    mavsign.BAD_SIGNATURE: DropKind.BAD_SIGNATURE,
-    mavsign.REPLAY: DropKind.REPLAY,
+    mavwire.UNSIGNED: DropKind.UNSIGNED,
+    mavwire.BAD_SIGNATURE: DropKind.BAD_SIGNATURE,
+    mavwire.REPLAY: DropKind.REPLAY,
 }
-"""``mavsign.Signing.check``'s reasons as drop kinds."""
+"""``mavwire.Signing.check``'s reasons as drop kinds."""
 
 DROP_LOG_INTERVAL_S = 5.0
 DROP_LOG_LEVELS: dict[DropKind, int] = {DropKind.UNKNOWN_ID: logging.INFO, DropKind.HANDLER_ERROR: logging.ERROR}

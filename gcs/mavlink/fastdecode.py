@@ -13,7 +13,7 @@ message id outside the dialect and for messages with ``char`` fields (pymavlink 
 ``str`` in the generated constructors); the caller hands such a frame to pymavlink, which says why
 it is bad (the same reason text and counters as before). Signed frames are decoded as pymavlink
 decodes them without a key (``_signed`` False); the signature is checked by the caller
-(``mavsign``), as for pymavlink's messages.
+(``mavwire``), as for pymavlink's messages.
 """
 
 from __future__ import annotations
@@ -25,8 +25,8 @@ from typing import Any, TypeAlias
 from fastcrc import crc16
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from mavsign.framing import HEADER
-from mavsign.header import HEADER_LEN_V2, message_id
+from mavwire.framing import HEADER
+from mavwire.header import HEADER_LEN_V2, message_id
 
 Message: TypeAlias = mavlink2.MAVLink_message
 

@@ -59,7 +59,7 @@ from gcs.mavlink.streams import (
     streams_for,
 )
 from gcs.mavlink.timesync import Timesync
-from mavsign import Signing
+from mavwire import Signing
 
 __all__ = [  # what the station and the tests import from here (the streams' and drops' own names too)
     "DEFAULT_STREAMS", "DROP_LOG_INTERVAL_S", "UNUSED_STREAMS", "LinkConfig", "LinkManager", "LinkStats",

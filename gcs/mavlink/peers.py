@@ -15,8 +15,8 @@ from collections.abc import Callable, Iterator
 
 from gcs.mavlink.codec import Message, PeerCodec
 from gcs.mavlink.drops import PeerId
-from mavsign import Signing
-from mavsign.framing import Framer
+from mavwire import Signing
+from mavwire.framing import Framer
 
 MAX_FORWARDED_SOURCES = 16  # stations whose packets signed_copy re-signs: a handful; never unbounded
 

@@ -30,7 +30,7 @@ from gcs.core.station import StationCore
 from gcs.shell.journal import CONFIG_NAME, RunStart, read_requests, read_start, read_ticks
 from gcs.shell.runfiles import TLOG_NAME
 from gcs.shell.tlog import read_tlog
-from mavsign.header import source_system
+from mavwire.header import source_system
 
 
 def replay(run_dir: Path, *, config: Path | None = None) -> tuple[StationCore, RunStart, float]:

@@ -16,7 +16,7 @@ from types import TracebackType
 from typing import BinaryIO
 
 from gcs.mavlink.codec import Message
-from mavsign.header import frame_length
+from mavwire.header import frame_length
 
 logger = logging.getLogger(__name__)
 

@@ -42,7 +42,7 @@ from typing import IO
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from mavsign.header import MAGIC_V2, MIN_FRAME_V2, message_id
+from mavwire.header import MAGIC_V2, MIN_FRAME_V2, message_id
 
 M = mavlink2
 CLK_TCK = os.sysconf("SC_CLK_TCK")

@@ -49,7 +49,7 @@ from formation.mission import Phase
 from gcs.config import default_config_text, load_config
 from gcs.core.station import StationCore
 from gcs.shell.collector import no_collection, settle_heap
-from mavsign.header import MAGIC_V2, frame_length
+from mavwire.header import MAGIC_V2, frame_length
 from tests.support.mission_peer import KinematicCopter
 
 CONTROL_DT_S = 0.05

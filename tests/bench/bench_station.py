@@ -39,7 +39,7 @@ import threading
 import time
 from pathlib import Path
 
-from mavsign.header import HEADER_LEN_V2, MAGIC_V2, frame_length, message_id, source_system
+from mavwire.header import HEADER_LEN_V2, MAGIC_V2, frame_length, message_id, source_system
 from tests.bench.bench_fleet import cpu_ticks, free_udp_ports, percentile
 
 REPO = Path(__file__).resolve().parents[2]

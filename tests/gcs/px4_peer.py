@@ -7,8 +7,8 @@ import math
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs.mavlink.adapters import Px4AutoSubMode, Px4MainMode
-from mavsign.px4mode import custom_mode as px4_custom_mode
-from mavsign.px4mode import main_sub
+from mavwire.px4mode import custom_mode as px4_custom_mode
+from mavwire.px4mode import main_sub
 from tests.support.scripted_peer import REF_ALT_M, ScriptedVehicle
 
 # The gcs's PX4 mode table (checked against the reference by tests/test_wire_facts.py), not a copy.

@@ -148,8 +148,8 @@ def test_a_coalesced_datagram_gives_every_frame_and_a_bad_one_drops_only_itself(
     assert [m.get_type() for m in got] == ["HEARTBEAT"] and codec.stats.rx_truncated == 1
 
 
-# -- the other way: the frames the codec packs (mavsign.framing, shared with vehicle_sim) ---------
-from mavsign.framing import Framer  # noqa: E402
+# -- the other way: the frames the codec packs (mavwire.framing, shared with vehicle_sim) ---------
+from mavwire.framing import Framer  # noqa: E402
 
 _INT_RANGES = {"int8_t": (-128, 127), "uint8_t": (0, 255), "int16_t": (-2**15, 2**15 - 1), "uint16_t": (0, 2**16 - 1),
                "int32_t": (-2**31, 2**31 - 1), "uint32_t": (0, 2**32 - 1), "int64_t": (-2**63, 2**63 - 1),

@@ -23,7 +23,7 @@ from gcs.mavlink.drops import DropKind
 from gcs.mavlink.link import LinkConfig, LinkManager
 from gcs.shell.udp import TIMER_PEER, UdpLink
 from gcs.tui.__main__ import HeldRecords, tui_main
-from mavsign import key_from_passphrase
+from mavwire import key_from_passphrase
 from tests.support.procs import free_port
 from tests.support.wire import fake_vehicle, heartbeat, packet
 

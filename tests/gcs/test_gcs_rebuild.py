@@ -16,7 +16,7 @@ from formation.shapes import Offset
 from gcs.cli import main
 from gcs.shell.journal import Journal, RunStart, decode_event, encode_event, read_requests, read_start, read_ticks
 from gcs.shell.tlog import TlogWriter, read_tlog
-from mavsign.header import source_system
+from mavwire.header import source_system
 
 EVENTS = [
     ev.Arm(request_id=3), ev.Takeoff(alt_m=4.5), ev.Takeoff(), ev.StartFormation(7),

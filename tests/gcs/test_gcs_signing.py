@@ -16,7 +16,7 @@ from gcs.config import ConfigError, GcsSection, default_config_text, load_config
 from gcs.mavlink.codec import PeerCodec
 from gcs.mavlink.commands import CommandSpec
 from gcs.mavlink.link import LinkConfig, LinkManager
-from mavsign import NEW_STREAM_MAX_BEHIND, Signing, key_from_passphrase, wall_timestamp
+from mavwire import NEW_STREAM_MAX_BEHIND, Signing, key_from_passphrase, wall_timestamp
 
 M = mavlink2
 KEY = key_from_passphrase("swarm-passphrase")

@@ -1,4 +1,4 @@
-"""mavsign.framing: byte-identical to pymavlink's pack for every message of the dialect."""
+"""mavwire.framing: byte-identical to pymavlink's pack for every message of the dialect."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import struct
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from mavsign import Signing, wall_timestamp
-from mavsign.framing import Framer
+from mavwire import Signing, wall_timestamp
+from mavwire.framing import Framer
 from vehicle_sim.endpoint import COMPONENT_ID, Endpoint
 from vehicle_sim.vehicle import Vehicle
 
@@ -91,10 +91,10 @@ def test_framing_leaves_the_message_alone_and_pymavlink_parses_it() -> None:
     assert got.time_boot_ms == msg.time_boot_ms and got.lat == msg.lat and got.hdg == msg.hdg
 
 
-# -- what the header says (mavsign.header, read by both sides) ---------------------------------------
+# -- what the header says (mavwire.header, read by both sides) ---------------------------------------
 @pytest.mark.parametrize("signed", [False, True])
 def test_header_reads_length_id_and_sender_of_pymavlinks_frames(signed: bool) -> None:
-    from mavsign.header import frame_length, message_id, source_system
+    from mavwire.header import frame_length, message_id, source_system
 
     v2 = mavlink2.MAVLink(None, srcSystem=42, srcComponent=1)
     if signed:

@@ -92,7 +92,7 @@ def test_handler_exceptions_are_counted_logged_and_traced_at_debug(caplog: pytes
 
 def test_unsigned_packets_are_logged_when_signing_is_on(caplog: pytest.LogCaptureFixture,
                                                           fake_clock: FakeClock) -> None:
-    from mavsign import Signing, key_from_passphrase
+    from mavwire import Signing, key_from_passphrase
 
     sim = Sim(log_clock=fake_clock)
     sim.endpoint.signing = Signing(key_from_passphrase("k"))

@@ -12,7 +12,7 @@ import itertools
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from mavsign import NEW_STREAM_MAX_BEHIND, Signing, key_from_passphrase, wall_timestamp
+from mavwire import NEW_STREAM_MAX_BEHIND, Signing, key_from_passphrase, wall_timestamp
 from tests.support.vsim_wire import GCS_ADDR, FakeClock, Gcs, Sim, decode, of_type
 from vehicle_sim.endpoint import Endpoint
 

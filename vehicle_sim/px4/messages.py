@@ -19,7 +19,7 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from mavsign import px4mode
+from mavwire import px4mode
 from vehicle_sim import messages as ap
 from vehicle_sim.messages import Builder, Context, Message
 from vehicle_sim.px4.modes import Nav, base_mode, requested_nav

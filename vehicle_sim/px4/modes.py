@@ -2,7 +2,7 @@
 
 Numbers and names are PX4's (``msg/VehicleStatus.msg`` NAVIGATION_STATE_*, ``src/lib/modes/ui.hpp``
 ``nav_state_names``); the custom-mode encoding (main mode in byte 2, sub mode in byte 3 of
-HEARTBEAT.custom_mode) is :mod:`mavsign.px4mode`, shared with the gcs. Requirements follow
+HEARTBEAT.custom_mode) is :mod:`mavwire.px4mode`, shared with the gcs. Requirements follow
 ``commander/ModeUtil/mode_requirements.cpp`` for a multicopter, reduced to what this simulator
 has: a position estimate, a home, an offboard signal, manual control (never: no RC here), a
 mission (never: missions are not simulated); base_mode flags follow ``mavlink/streams/HEARTBEAT.hpp``
@@ -15,7 +15,7 @@ from enum import IntEnum
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from mavsign import px4mode
+from mavwire import px4mode
 from vehicle_sim.modes import Mode
 
 M = mavlink2

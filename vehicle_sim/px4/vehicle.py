@@ -40,7 +40,7 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from mavsign import px4mode
+from mavwire import px4mode
 from vehicle_sim import autopilot as ap
 from vehicle_sim.flight_modes.rtl import RtlPhase
 from vehicle_sim.frame import FrameParams

@@ -6,7 +6,7 @@ frame, trims trailing zeros one byte at a time and mutates the message (its ``_h
 :class:`Framer` compiles once per message class the payload struct and a getter of its fields in
 wire order, and writes header, payload (MAVLink 2 trailing-zero truncation, at least one byte
 kept) and CRC-16/MCRF4XX with the message's CRC extra in one go; the message is not touched.
-A signed frame gets its signature block from :meth:`mavsign.Signing.sign`.
+A signed frame gets its signature block from :meth:`mavwire.Signing.sign`.
 
 Byte-identical to pymavlink's ``pack`` for every message (tests/vehicle_sim/test_framing.py).
 Pure: no IO. Shared by vehicle_sim's endpoint and the gcs's codec (neither imports the other).
@@ -21,7 +21,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from mavsign import Signing
+from mavwire import Signing
 
 HEADER = struct.Struct("<BBBBBBBHB")   # magic, len, incompat, compat, seq, sysid, compid, id low 16, id high 8
 MAGIC_V2 = mavlink2.PROTOCOL_MARKER_V2

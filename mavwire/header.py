@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from mavsign import SIGNATURE_BLOCK_LEN
+from mavwire import SIGNATURE_BLOCK_LEN
 
 MAGIC_V1: int = mavlink2.PROTOCOL_MARKER_V1   # 0xFE
 MAGIC_V2: int = mavlink2.PROTOCOL_MARKER_V2   # 0xFD

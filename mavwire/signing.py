@@ -1,4 +1,4 @@
-"""MAVLink 2 message signing, shared by the vehicle and the ground station (no IO).
+"""MAVLink 2 message signing, shared by the vehicle and the ground station (no IO; ``mavwire`` re-exports it).
 
 The rules are the MAVLink spec's (mavlink.io "Message signing") as ArduPilot applies them
 (``GCS_Signing.cpp``; shared/reference/mavlink-autopilots.md §5):
