@@ -28,7 +28,6 @@ class Hold(Unit):
     def __init__(self, m: Ctx, entry: Entry, now_s: float) -> None:
         self.order = entry.hold
         self.paused = entry.pause  # the formation flight to resume (start_formation), if any
-        m.flight.velocity_mode_at_s = {}
         m.commands.set_phase({s: (act.HOLD,) for s in m.flying_reachable(self.order.exclude)}, m.obs, now_s)
         lands = m.target(Trigger.HOLD_TIMEOUT) is Phase.LAND
         m.notice(NoticeKind.HOLD, cause=self.order.cause, **self.order.data,
@@ -51,7 +50,6 @@ class Land(Unit):
 
     def __init__(self, m: Ctx, entry: Entry, now_s: float) -> None:
         self.order = entry.land
-        m.flight.velocity_mode_at_s = {}
         action = act.RTL if self.order.rtl else act.LAND
         # Every armed vehicle, on the ground too: one that was told to take off may still be on the
         # ground (a land asked for a moment after NAV_TAKEOFF), and would climb and hover after it
@@ -87,7 +85,6 @@ class Failed(Unit):
         if entry.previous in ACTIVE_CONTROL:
             # Stop at once (the hold modes follow when acknowledged): zero velocity and yaw rate.
             m.emit(*stop_setpoints(s for s in holders if m.obs[s].in_velocity_control))
-        m.flight.velocity_mode_at_s = {}
         self.hold_until_s = now_s + HOLD_WAIT_S
 
 

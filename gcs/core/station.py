@@ -48,6 +48,7 @@ from gcs.mavlink.link import (
     Outgoing,
     UnknownVehicleError,
 )
+from gcs.mavlink.observe import is_airborne
 from gcs.mavlink.trigger import ControlTrigger
 
 WALL_HEARTBEAT_TIMEOUT_S = 3.5  # QGC's comm-lost time, in wall seconds
@@ -189,9 +190,9 @@ class StationCore:
         return self.trigger.deadline_s()
 
     def airborne(self) -> list[int]:
-        """Heard vehicles that are not on the ground (by their last telemetry)."""
-        obs = self.mission.obs
-        return [s for s in self.fleet.sysids if self.fleet[s].heard and not obs[s].is_down]
+        """Heard vehicles that are not on the ground, by their latest HEARTBEAT and landed state (the
+        rule the bus publishes, ``observe.is_airborne``)."""
+        return [s for s in self.fleet.sysids if is_airborne(self.fleet[s])]
 
 
 __all__ = ["STREAM_MIN_STALE_S", "WALL_HEARTBEAT_TIMEOUT_S", "StationCore", "station_link_config"]

@@ -3,8 +3,7 @@ notices and replies share (``problems_text``, ``verb``, the land and interrupt c
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from collections.abc import Callable, Sequence
 
 from formation.mission import failures as fd
 from formation.mission.actions import Action, ActionKind
@@ -76,11 +75,10 @@ def _fell_out(f: Failure) -> str:
     return f"{d.role} {f.sysid} {what} {where}; {_who(d.leader)}{_said(f, d.said)}"
 
 
-def land_cause_text(d: Mapping[str, Any]) -> str:
-    what = "RTL" if d["rtl"] else "land"
-    cause = d["cause"]
+def land_cause_text(rtl: bool, cause: LandCause, timeout_s: float | None = None) -> str:
+    what = "RTL" if rtl else "land"
     if cause is LandCause.HOLD_TIMEOUT:
-        return f"{what} after {d['timeout_s']:.0f} s held with no command"
+        return f"{what} after {timeout_s:.0f} s held with no command"
     if cause is LandCause.REACQUIRED:
         return f"{what} after taking over a flying fleet"
     return f"{what} requested by the operator"
@@ -146,7 +144,7 @@ def _too_close(f: Failure) -> str:
 
 def _operator_land(f: Failure) -> str:
     d = data_as(f, fd.OperatorLand)
-    return f"{land_cause_text({'rtl': d.rtl, 'cause': d.cause})} before the formation flight ended"
+    return f"{land_cause_text(d.rtl, d.cause)} before the formation flight ended"
 
 
 def _interrupted(f: Failure) -> str:

@@ -61,7 +61,7 @@ NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
     NoticeKind.HOLD: lambda n: f"hold: {_hold_cause(n)}" + (
         f"; landing in {n.data['timeout_s']:.0f} s unless told (start_formation resumes, land lands)"
         if n.data.get("timeout_s") is not None else ""),
-    NoticeKind.LANDING: lambda n: land_cause_text(n.data),
+    NoticeKind.LANDING: lambda n: land_cause_text(n.data["rtl"], n.data["cause"], n.data.get("timeout_s")),
     NoticeKind.INTERRUPTED: lambda n: f"{interrupt_text(n.data['cause'], n.data['signal'])}: landing the fleet",
     NoticeKind.OFFSETS: _offsets,
     NoticeKind.WAITING: lambda n: "waiting: " + (problems_text(n.data["problems"]) or "nothing"),
