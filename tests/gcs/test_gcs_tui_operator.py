@@ -322,5 +322,6 @@ async def test_layout_at_100x30_drops_the_map_and_columns_never_cuts():
         # wider again: the columns and the map come back
         await pilot.resize_terminal(180, 45)
         await settle(app, pilot)
+        await next_frame(pilot, app)  # the formation header is worded for the new width on the next frame
         assert app.query_one(FormationMap).display and table.column_keys[:3] == ["sysid", "ap", "mode"]
         fits_whole(app, 180, 45)
