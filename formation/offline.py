@@ -182,7 +182,7 @@ def mission_plan(sc: Scenario, duration_s: float | None = None) -> MissionPlan:
     """The gcs's plan for scenario `sc` (its [gcs] table's end action and timeouts if given)."""
     mission = MissionSection.from_table(sc.gcs, source=sc.source)
     if sc.sim.start == "common":  # the paper's start: everyone at one point (they overlap, offline only)
-        sc = replace(sc, formation=replace(sc.formation, min_separation_m=0.0))
+        sc = replace(sc, formation=replace(sc.formation, min_separation_m=0.0, safety_filter=False))
     return MissionPlan.build(
         sc.fleet, sc.formation, leader=sc.leader, trajectory=sc.trajectory,
         duration_s=sc.flight_duration_s() if duration_s is None else duration_s, mission=mission,

@@ -183,10 +183,21 @@ class FormationConfig:
     # two vehicles getting this close (or about to) hold the fleet. 0 turns the guard off.
     min_separation_m: float = 1.5
     max_offset_m: float = 100.0  # a slot farther than this from the leader is refused
+    # The collision-avoidance filter between the law and the wire (formation.safety): every
+    # velocity setpoint is changed as little as needed to keep every pair of vehicles at least
+    # safety_radius_m apart (3-D, the latency-predicted poses); the min_separation_m guard stays
+    # behind it as the last line, so the radius must be larger. false: setpoints go out as made.
+    safety_radius_m: float = 2.0
+    safety_filter: bool = True
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.min_separation_m <= 50.0:
             raise ValueError(f"min_separation_m must be in [0, 50], got {self.min_separation_m}")
+        if not 0.0 < self.safety_radius_m <= 50.0:
+            raise ValueError(f"safety_radius_m must be in (0, 50], got {self.safety_radius_m}")
+        if self.min_separation_m > 0.0 and not self.safety_radius_m > self.min_separation_m:
+            raise ValueError(f"safety_radius_m ({self.safety_radius_m:g}) must be > min_separation_m"
+                             f" ({self.min_separation_m:g}): the guard is the filter's last line")
         if not 0.0 < self.max_offset_m <= 1000.0:
             raise ValueError(f"max_offset_m must be in (0, 1000], got {self.max_offset_m}")
         if not 0.0 <= self.latency_max_s <= 2.0:

@@ -85,6 +85,8 @@ class MissionPlan:
     drop_lost_followers: bool = False  # a lost follower leaves its slot empty (else the fleet holds)
     shape: ShapeConfig = field(default_factory=ShapeConfig)  # to recompute the slots after a failover
     min_separation_m: float = 1.5  # no two vehicles closer (3-D); 0: no guard
+    safety_radius_m: float = 2.0  # the safety filter keeps every pair this far apart (3-D), m
+    safety_filter: bool = True  # false: the setpoints go out as the law made them
     reacquire: Literal["hold", "land", "formation"] = _MISSION.reacquire
     max_offset_m: float = 100.0
 
@@ -139,5 +141,7 @@ class MissionPlan:
             drop_lost_followers=formation.drop_lost_followers,
             shape=formation.shape,
             min_separation_m=formation.min_separation_m,
+            safety_radius_m=formation.safety_radius_m,
+            safety_filter=formation.safety_filter,
             max_offset_m=formation.max_offset_m,
         )

@@ -58,6 +58,10 @@ home_ne_m = [0.0, 5.0]
         ("[gcs]\ncontrol_rate_hz = 0\n", "gcs: control_rate_hz must be in [1, 100]"),
         ("[link]\nlisten = 'tcp:1:2'\n", "link: endpoint 'tcp:1:2'"),
         ("[fleet]\nspawn_nice = 25\n", "fleet: spawn_nice must be 0..19, got 25"),
+        ("[formation]\nsafety_radius_m = 1.5\n", "formation: safety_radius_m (1.5) must be > min_separation_m (1.5)"),
+        ("[formation]\nsafety_radius_m = 0\n", "formation: safety_radius_m must be in (0, 50], got 0"),
+        ("[formation]\nsafety_radius_m = 'far'\n", "formation.safety_radius_m: expected a number"),
+        ("[formation]\nsafety_filter = 1\n", "formation.safety_filter: expected true or false"),
     ],
 )
 def test_errors_name_the_key_and_the_file(tmp_path, extra, message):
@@ -89,6 +93,28 @@ def test_vehicles_at_one_point_are_refused(tmp_path):
     p = _write(tmp_path, BASE.replace("home_ne_m = [0.0, 5.0]", "home_ne_m = [0.0, 0.5]"))
     with pytest.raises(ConfigError, match=r"start 0\.5 m apart"):
         load_config(p)
+
+
+def test_the_safety_keys_reach_both_plans(tmp_path):
+    """[formation] safety_radius_m / safety_filter: defaults 2.0 / true; set, both shells' plans
+    carry them; without the separation guard (0) any radius > 0 is accepted."""
+    from formation.offline import mission_plan
+    from formation.scenario import load_scenario
+
+    default = load_config(_write(tmp_path, BASE)).mission_plan()
+    assert (default.safety_radius_m, default.safety_filter) == (2.0, True)
+    p = _write(tmp_path, BASE + "[formation]\nsafety_radius_m = 3.5\nsafety_filter = false\n")
+    for plan in (load_config(p).mission_plan(), mission_plan(load_scenario(p))):
+        assert (plan.safety_radius_m, plan.safety_filter) == (3.5, False)
+    p = _write(tmp_path, BASE + "[formation]\nmin_separation_m = 0\nsafety_radius_m = 0.5\n")
+    assert load_config(p).mission_plan().safety_radius_m == 0.5
+
+
+def test_cli_bad_safety_radius_is_one_line_exit_2(tmp_path, capsys):
+    p = _write(tmp_path, BASE + "[formation]\nmin_separation_m = 2.5\n")  # the default radius (2 m) is inside
+    assert main(["--headless", "--config", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "safety_radius_m" in err and str(p) in err and "Traceback" not in err
 
 
 def test_cli_bad_config_is_one_line_exit_2(tmp_path, capsys):
