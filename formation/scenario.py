@@ -41,9 +41,11 @@ __all__ = [
     "FleetConfig",
     "FormationConfig",
     "Scenario",
+    "ShapeChange",
     "SimConfig",
     "TimingConfig",
     "VehicleConfig",
+    "changes_problem",
     "load_scenario",
     "scenario_from_mapping",
 ]
@@ -152,6 +154,22 @@ class FleetConfig:
 
 
 @dataclass(frozen=True)
+class ShapeChange:
+    """One ``[[formation.changes]]`` entry: at ``at_s`` the formation takes ``shape`` (the same
+    table as ``[formation.shape]``, explicit offsets included), as if the operator had asked for it
+    (``set_shape``), without one. ``at_s`` is the flight's own clock: seconds since the fly phase
+    started (the leader's path clock; time held does not count), so a change comes at the same
+    point of the path however long the form-up took."""
+
+    at_s: float
+    shape: ShapeConfig
+
+    def __post_init__(self) -> None:
+        if self.at_s < 0.0:
+            raise ValueError(f"at_s must be >= 0, got {self.at_s}")
+
+
+@dataclass(frozen=True)
 class FormationConfig:
     """``[formation]`` (same keys as the gcs)."""
 
@@ -189,8 +207,14 @@ class FormationConfig:
     # behind it as the last line, so the radius must be larger. false: setpoints go out as made.
     safety_radius_m: float = 2.0
     safety_filter: bool = True
+    # A schedule of shape changes in flight, in order of at_s (see ShapeChange).
+    changes: tuple[ShapeChange, ...] = ()
 
     def __post_init__(self) -> None:
+        for i in range(1, len(self.changes)):
+            a, b = self.changes[i - 1].at_s, self.changes[i].at_s
+            if not b > a:
+                raise ValueError(f"changes[{i}].at_s: {b:g} s is not after changes[{i - 1}].at_s ({a:g} s)")
         if not 0.0 <= self.min_separation_m <= 50.0:
             raise ValueError(f"min_separation_m must be in [0, 50], got {self.min_separation_m}")
         if not 0.0 < self.safety_radius_m <= 50.0:
@@ -277,7 +301,25 @@ def follower_offsets(fleet: FleetConfig, formation: FormationConfig) -> dict[int
     problem = slot_problem(slots, formation.min_separation_m, formation.max_offset_m)
     if problem is not None:
         raise ValueError(f"formation.shape: {problem}")
-    return {v.sysid: o for v, o in zip(fol, offsets_for(formation.shape, len(fol)), strict=True)}
+    for i, change in enumerate(formation.changes):
+        try:
+            change_slots = offsets_for(change.shape, len(fol))
+        except ValueError as exc:
+            raise ValueError(f"formation.changes[{i}].shape: {exc}") from None
+        problem = slot_problem(change_slots, formation.min_separation_m, formation.max_offset_m)
+        if problem is not None:
+            raise ValueError(f"formation.changes[{i}].shape: {problem}")
+    return {v.sysid: o for v, o in zip(fol, slots, strict=True)}
+
+
+def changes_problem(formation: FormationConfig, duration_s: float) -> str | None:
+    """Why the schedule of shape changes cannot be flown in a flight of ``duration_s`` (None: it
+    can): a change at or after the flight's end would never come."""
+    for i, change in enumerate(formation.changes):
+        if change.at_s >= duration_s:
+            return (f"formation.changes[{i}].at_s: {change.at_s:g} s is not within the flight "
+                    f"({duration_s:g} s, gcs.duration_s or the trajectory's)")
+    return None
 
 
 def slot_problem(offsets: Sequence[Offset], min_separation_m: float, max_offset_m: float) -> str | None:
@@ -353,6 +395,9 @@ def scenario_from_mapping(data: Any, source: str) -> Scenario:
     sc = from_mapping(Scenario, data, source=source)
     sc = replace(sc, source=source)
     sc.timing  # noqa: B018 - validates gcs.control_rate_hz / gcs.duration_s now
+    problem = changes_problem(sc.formation, sc.flight_duration_s())
+    if problem is not None:
+        raise ConfigError(f"{source}: {problem}")
     return sc
 
 

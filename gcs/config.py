@@ -37,7 +37,14 @@ from typing import Any, Literal
 from formation.config import ConfigError, from_mapping, load_toml
 from formation.leader import LeaderParams
 from formation.mission.plan import MissionPlan, MissionSection
-from formation.scenario import FleetConfig, FormationConfig, VehicleConfig, flight_duration_s, follower_offsets
+from formation.scenario import (
+    FleetConfig,
+    FormationConfig,
+    VehicleConfig,
+    changes_problem,
+    flight_duration_s,
+    follower_offsets,
+)
 from formation.shapes import Offset
 from formation.trajectory import TrajectoryConfig
 
@@ -187,6 +194,9 @@ class GcsConfig:
 
 def _from_mapping(data: object, source: str) -> GcsConfig:
     cfg = from_mapping(GcsConfig, data, source=source)
+    problem = changes_problem(cfg.formation, cfg.flight_duration_s())
+    if problem is not None:
+        raise ConfigError(f"{source}: {problem}")
     return _with_source(cfg, source)
 
 

@@ -95,6 +95,7 @@ class Flight:
     velocity_mode_at_s: dict[int, float] = field(default_factory=dict)  # when to ask for GUIDED/OFFBOARD
     held_s: float = 0.0
     traj_t0_s: float = 0.0
+    changes_done: int = 0  # the plan's shape changes flown so far (the next is changes[changes_done])
 
     def traj_time_s(self, now_s: float) -> float:
         return self.traj_t0_s + (0.0 if self.fly_start_s is None else now_s - self.fly_start_s)

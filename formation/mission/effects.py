@@ -73,6 +73,7 @@ class NoticeKind(enum.Enum):
     LANDING = "landing"  # rtl, cause (LandCause), timeout_s (HOLD_TIMEOUT)
     INTERRUPTED = "interrupted"  # cause (InterruptCause), signal
     OFFSETS = "offsets"  # offsets: {sysid: (dx, dy)}
+    SHAPE_CHANGED = "shape_changed"  # index, of, at_s, shape (kind): the plan's scheduled change, due now
     REACQUIRED = "reacquired"  # airborne, then (Phase): vehicles found already flying (taken over as they are)
     LEADER_CHANGED = "leader_changed"  # old, new, failure, followers: a failover
     FOLLOWER_DROPPED = "follower_dropped"  # sysid, failure, followers: its slot is left empty

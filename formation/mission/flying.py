@@ -27,6 +27,7 @@ from formation.mission.control import control, stop_setpoints
 from formation.mission.effects import Failure, FailureKind, HoldCause, NoticeKind, Severity
 from formation.mission.phases import ACTIVE_CONTROL, Phase, Trigger
 from formation.mission.record import FlightRecord
+from formation.mission.slots import current_shape, fly_due_changes
 from formation.mission.supervision import fell_out, left_mode, too_close
 from formation.trajectory import Trajectory, TrajectorySample
 
@@ -110,6 +111,7 @@ class Fly(Unit):
             m.flight.traj_t0_s = 0.0  # held during the first form-up: the trajectory starts now
 
     def tick(self, m: Ctx, now_s: float) -> Go | None:
+        fly_due_changes(m, now_s)
         go = step(m, now_s, m.flight.traj_time_s(now_s))
         if go is not None:
             return go
@@ -187,7 +189,7 @@ def _failover(m: Ctx, new: int, failure: Failure, now_s: float) -> Go:
     assert pose is not None
     f.trajectory = Shifted(f.trajectory, (pose.n_m - ref.pos_ned_m[0], pose.e_m - ref.pos_ned_m[1],
                                           pose.d_m - ref.pos_ned_m[2]))
-    m.roster = m.roster.led_by(new, m.plan.shape)
+    m.roster = m.roster.led_by(new, current_shape(m))
     m.notice(NoticeKind.LEADER_CHANGED, new, Severity.WARNING, old=old, new=new, failure=failure,
              followers=list(m.roster.followers))
     m.emit(*stop_setpoints(m.roster.sysids))  # everyone stops while the slots change

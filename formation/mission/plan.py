@@ -10,7 +10,7 @@ from typing import Any, Literal
 
 from formation.config import from_mapping
 from formation.leader import LeaderParams
-from formation.scenario import FleetConfig, FormationConfig, follower_offsets
+from formation.scenario import FleetConfig, FormationConfig, ShapeChange, follower_offsets
 from formation.shapes import Offset, ShapeConfig
 from formation.sliding_mode import SlidingModeParams
 from formation.trajectory import TrajectoryConfig
@@ -89,6 +89,7 @@ class MissionPlan:
     safety_filter: bool = True  # false: the setpoints go out as the law made them
     reacquire: Literal["hold", "land", "formation"] = _MISSION.reacquire
     max_offset_m: float = 100.0
+    changes: tuple[ShapeChange, ...] = ()  # shape changes in flight, by the flight's clock (at_s)
 
     @property
     def sysids(self) -> tuple[int, ...]:
@@ -144,4 +145,5 @@ class MissionPlan:
             safety_radius_m=formation.safety_radius_m,
             safety_filter=formation.safety_filter,
             max_offset_m=formation.max_offset_m,
+            changes=tuple(formation.changes),
         )

@@ -34,6 +34,7 @@ from formation.mission.events import Arm, Hold, Land, Readmit, SetOffsets, Start
 from formation.mission.ground import Arm as Arming
 from formation.mission.ground import preflight_problems
 from formation.mission.phases import ACTIVE_CONTROL, TRANSITIONS, Phase, Trigger
+from formation.mission.slots import current_shape, set_slots
 from formation.scenario import slot_problem
 from formation.shapes import Offset
 
@@ -194,8 +195,7 @@ def on_offsets(m: Ctx, waiters: list[Waiter], ev: SetOffsets, now_s: float) -> N
     if problem is not None:
         m.reply(ev.request_id, False, ReplyKind.BAD_SLOTS, request="set_shape", problem=problem)
         return
-    m.roster = m.roster.with_offsets(offsets)
-    m.notice(NoticeKind.OFFSETS, offsets={s: (o.dx_m, o.dy_m) for s, o in offsets.items()})
+    set_slots(m, offsets)
     m.reply(ev.request_id, True, ReplyKind.OFFSETS_SET)
 
 
@@ -214,7 +214,7 @@ def on_readmit(m: Ctx, waiters: list[Waiter], ev: Readmit, now_s: float) -> None
     elif v.is_down or v.pose is None:
         m.reply(rid, False, ReplyKind.NOT_FLYING, sysid=s)
     else:
-        roster = m.roster.readmitted(s, m.plan.shape, m.plan.min_separation_m, m.plan.max_offset_m)
+        roster = m.roster.readmitted(s, current_shape(m), m.plan.min_separation_m, m.plan.max_offset_m)
         if isinstance(roster, str):
             m.reply(rid, False, ReplyKind.BAD_SLOTS, request="readmit", sysid=s, problem=roster)
             return

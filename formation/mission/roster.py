@@ -24,6 +24,9 @@ class Roster:
     offsets: Mapping[int, Offset]  # follower → slot in the leader's body frame (m)
     successors: tuple[int, ...] = ()  # who leads next if the leader is lost, in order
     lost: tuple[int, ...] = ()  # configured vehicles out of the formation (failover, dropped)
+    # The shape the slots were last made from by the plan's schedule (None: the plan's own): a
+    # failover or a readmit recomputes the slots from it.
+    shape: ShapeConfig | None = None
 
     @property
     def sysids(self) -> tuple[int, ...]:
@@ -43,10 +46,11 @@ class Roster:
         recomputed for the remaining followers in their order."""
         followers = tuple(f for f in self.followers if f != new)
         return Roster(new, followers, dict(zip(followers, offsets_for(shape, len(followers)), strict=True)),
-                      tuple(c for c in self.successors if c != new), (*self.lost, self.leader))
+                      tuple(c for c in self.successors if c != new), (*self.lost, self.leader), self.shape)
 
-    def with_offsets(self, offsets: Mapping[int, Offset]) -> Roster:
-        return replace(self, offsets=dict(offsets))
+    def with_offsets(self, offsets: Mapping[int, Offset], shape: ShapeConfig | None = None) -> Roster:
+        """New slots; ``shape``: the shape they were made from (None: the plan's)."""
+        return replace(self, offsets=dict(offsets), shape=shape)
 
     def readmitted(self, sysid: int, shape: ShapeConfig, min_separation_m: float,
                    max_offset_m: float) -> Roster | str:

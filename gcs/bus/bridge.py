@@ -263,7 +263,9 @@ class StationBridge:
     def formation_status(self) -> FormationStatus:
         rec = self.mission.record
         rms = self._rms.update(rec, rec.t_s, rec.errors, self.mission.plan.settle_s)
-        return formation_status(self.mission, self.fleet, self.clock(), self.shape, rms, self._rms.settled)
+        scheduled = self.mission.roster.shape  # the plan's schedule changed it last (None: the operator or the plan)
+        shape = self.shape if scheduled is None else scheduled.kind
+        return formation_status(self.mission, self.fleet, self.clock(), shape, rms, self._rms.settled)
 
     def drain_events(self) -> list[Event]:
         out, self._pending = self._pending, []

@@ -64,6 +64,8 @@ NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
     NoticeKind.LANDING: lambda n: land_cause_text(n.data["rtl"], n.data["cause"], n.data.get("timeout_s")),
     NoticeKind.INTERRUPTED: lambda n: f"{interrupt_text(n.data['cause'], n.data['signal'])}: landing the fleet",
     NoticeKind.OFFSETS: _offsets,
+    NoticeKind.SHAPE_CHANGED: lambda n: (f"shape change {n.data['index']} of {n.data['of']} at "
+                                         f"{n.data['at_s']:g} s of the flight: {n.data['shape']}"),
     NoticeKind.WAITING: lambda n: "waiting: " + (problems_text(n.data["problems"]) or "nothing"),
     NoticeKind.REFUSED: lambda n: f"{command_failed_text(n.data['refusal'])}; retrying in {n.data['retry_in_s']:g} s",
     NoticeKind.REACQUIRED: lambda n: (f"found vehicles {', '.join(map(str, n.data['airborne']))} already flying: "
