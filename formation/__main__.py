@@ -149,7 +149,8 @@ def _run(args: argparse.Namespace) -> int:
         if sc.fleet.autopilot != "ardupilot":
             raise ConfigError(f"{sc.source}: fleet.autopilot: the offline simulator flies the ArduPilot "
                               f"personality only, got {sc.fleet.autopilot!r} (gcs --spawn flies it)")
-        vehicle_params(sc)  # [fleet.params] against vehicle_sim's table, before anything runs
+        for v in sc.fleet.vehicles:  # [fleet.params] and each vehicle's own against vehicle_sim's table, first
+            vehicle_params(sc, v)
     except ConfigError as exc:
         print(f"python -m formation: {exc}", file=sys.stderr)
         return 2

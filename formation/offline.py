@@ -47,7 +47,7 @@ from formation.mission.observation import STATUS_TEXT_RECENT_S, FleetObs, Landed
 from formation.mission.plan import MissionSection
 from formation.mission.text import describe, result_text
 from formation.report import ErrorSeries, FlightReport, Track, report_events
-from formation.scenario import Scenario
+from formation.scenario import Scenario, VehicleConfig
 from vehicle_sim import kernels
 from vehicle_sim.modes import Mode
 from vehicle_sim.params import ParamStore
@@ -158,24 +158,34 @@ class OfflineResult:
         }
 
 
-def vehicle_params(sc: Scenario) -> dict[str, float]:
-    """Parameter overrides for every simulated vehicle: ``[fleet.params]`` plus the SIM_*
-    noise/wind settings of ``[sim]``, checked against vehicle_sim's parameter table.
-    Raises ConfigError naming the key and the scenario file."""
-    out = dict(sc.fleet.params)
-    for name, value in sc.sim.sim_params().items():
-        if name in out:
-            raise ConfigError(f"{sc.source}: fleet.params.{name}: set it with the [sim] key instead")
-        out[name] = value
+def vehicle_params(sc: Scenario, v: VehicleConfig | None = None) -> dict[str, float]:
+    """Parameter overrides for simulated vehicle ``v`` (None: the fleet's): ``[fleet.params]``, its
+    own ``params`` over them, plus the SIM_* noise/wind settings of ``[sim]``, checked against
+    vehicle_sim's parameter table. Raises ConfigError naming the key and the scenario file."""
+    fleet = dict(sc.fleet.params)
+    own = {} if v is None else dict(v.params)
+    sims = sc.sim.sim_params()
+    for name in sims:
+        if name in fleet or name in own:
+            raise ConfigError(f"{sc.source}: {_param_key(sc, v, name)}: set it with the [sim] key instead")
+    out = {**fleet, **own, **sims}
     store = ParamStore()
     for name, value in out.items():
         try:
             store.force(name, value)
         except KeyError:
-            raise ConfigError(f"{sc.source}: fleet.params.{name}: unknown vehicle parameter") from None
+            raise ConfigError(f"{sc.source}: {_param_key(sc, v, name)}: unknown vehicle parameter") from None
         except ValueError as exc:
-            raise ConfigError(f"{sc.source}: fleet.params.{name}: {exc}") from None
+            raise ConfigError(f"{sc.source}: {_param_key(sc, v, name)}: {exc}") from None
     return out
+
+
+def _param_key(sc: Scenario, v: VehicleConfig | None, name: str) -> str:
+    """The dotted key that set parameter ``name``: the vehicle's own table (naming the vehicle) if
+    it is there, else ``[fleet.params]``."""
+    if v is not None and name in v.params:
+        return f"fleet.vehicles[{sc.fleet.vehicles.index(v)}].params.{name} (vehicle {v.sysid})"
+    return f"fleet.params.{name}"
 
 
 def mission_plan(sc: Scenario, duration_s: float | None = None) -> MissionPlan:
@@ -200,14 +210,13 @@ class _Sim:
     def __init__(self, sc: Scenario) -> None:
         self.sc = sc
         sim = sc.sim
-        overrides = vehicle_params(sc)
         self.cfgs = list(sc.fleet.vehicles)
         self.homes = {v.sysid: sc.home_ne_of(v) for v in self.cfgs}
         # Compiled physics and autopilot where numba is installed (SKEIN_JIT=0: pure Python; same flight).
         k = kernels.select(True)
         self.vehicles = {
-            v.sysid: Vehicle(v.sysid, _home(sc, self.homes[v.sysid], v.home_hdg_deg), ParamStore(overrides), sim.seed,
-                             kernels=k)
+            v.sysid: Vehicle(v.sysid, _home(sc, self.homes[v.sysid], v.home_hdg_deg), ParamStore(vehicle_params(sc, v)),
+                             sim.seed, kernels=k)
             for v in self.cfgs
         }
         self._order = [self.vehicles[v.sysid] for v in self.cfgs]

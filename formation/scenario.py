@@ -11,7 +11,8 @@ The offline simulator (:mod:`formation.offline`) reads the SAME files as the gro
   every other key in them is ignored;
 - ``[sim]`` (offline only, optional): seed, GPS-like noise, wind, command delay and drops,
   the paper's common start point, recording rate. Vehicle parameter overrides are
-  ``[fleet.params]``, shared with the gcs (it passes them to the vehicles it spawns).
+  ``[fleet.params]`` and, per vehicle, ``[[fleet.vehicles]] params``, shared with the gcs (it passes
+  them to the vehicles it spawns).
 
 The fleet and formation dataclasses here are THE definition: ``gcs/config.py`` imports them.
 
@@ -61,6 +62,9 @@ class VehicleConfig:
     home_hdg_deg: float = 0.0
     takeoff_alt_m: float | None = None  # default: fleet.takeoff_alt_m
     takeoff_delay_s: float | None = None  # default: index × fleet.takeoff_stagger_s
+    # This vehicle's parameter overrides, over [fleet.params] (a simulated vehicle only: e.g. a slower
+    # airframe, SIM_SPEED_MAX = 1.0); checked and passed like [fleet.params].
+    params: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not 1 <= self.sysid <= 250:
@@ -135,6 +139,10 @@ class FleetConfig:
     @property
     def followers(self) -> tuple[VehicleConfig, ...]:
         return tuple(v for v in self.vehicles if v.role == "follower")
+
+    def params_of(self, v: VehicleConfig) -> dict[str, float]:
+        """Vehicle ``v``'s parameter overrides: ``[fleet.params]`` with its own ``params`` over them."""
+        return {**self.params, **v.params}
 
     def takeoff_alt_of(self, v: VehicleConfig) -> float:
         return self.takeoff_alt_m if v.takeoff_alt_m is None else v.takeoff_alt_m

@@ -21,6 +21,7 @@ Frames: NED metres about home; angles rad; body rates rad/s (FRD).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -96,7 +97,8 @@ class Gains:
             angle_rate_max_rad_s=math.radians(p["ATC_RATE_RP_MAX"]),
             angle_max_rad=math.radians(p["ANGLE_MAX"] / 100.0),
             accel_tilt_max_m_s2=GRAVITY_M_S2 * math.tan(math.radians(p["ANGLE_MAX"] / 100.0)),
-            speed_xy_m_s=p["WPNAV_SPEED"] / 100.0, speed_up_m_s=p["WPNAV_SPEED_UP"] / 100.0,
+            speed_xy_m_s=min(p["WPNAV_SPEED"] / 100.0, airframe_speed_max(p)),
+            speed_up_m_s=p["WPNAV_SPEED_UP"] / 100.0,
             speed_dn_m_s=p["WPNAV_SPEED_DN"] / 100.0,
             accel_xy_m_s2=p["WPNAV_ACCEL"] / 100.0, accel_z_m_s2=p["WPNAV_ACCEL_Z"] / 100.0,
             jerk_xy_m_s3=p["PSC_JERK_XY"], jerk_z_m_s3=p["PSC_JERK_Z"],
@@ -104,6 +106,12 @@ class Gains:
             int_lim_xy=p["PSC_POSXY_IMAX"] / 100.0 / p["PSC_POSXY_I"] if p["PSC_POSXY_I"] > 0.0 else math.inf,
             int_lim_z=p["PSC_POSZ_IMAX"] / 100.0 / p["PSC_POSZ_I"] if p["PSC_POSZ_I"] > 0.0 else math.inf,
         )
+
+
+def airframe_speed_max(p: ParamStore | Mapping[str, float]) -> float:
+    """The airframe's top horizontal speed (SIM_SPEED_MAX, m/s; inf when 0): every mode's limit."""
+    cap = p["SIM_SPEED_MAX"]
+    return cap if cap > 0.0 else math.inf
 
 
 class Request(NamedTuple):

@@ -68,7 +68,10 @@ PARAM_DEFS: tuple[ParamDef, ...] = (
     _p("FS_GCS_TIMEOUT", 5.0, REAL32, 2.0, 120.0, "GCS heartbeat loss before the failsafe, s"),
     _p("DISARM_DELAY", 10, INT8, 0, 127, "Auto-disarm after this long landed and armed, s (0 = never)"),
     _p("ANGLE_MAX", 3000, INT16, 1000, 8000, "Maximum lean angle, cdeg"),
-    _p("WPNAV_SPEED", 1000.0, REAL32, 20.0, 2000.0, "Maximum horizontal speed in auto/guided, cm/s"),
+    # ArduCopter 4.7 limits position targets (LOITER, RTL, GUIDED positions) to WPNAV_SPEED, not a GUIDED
+    # velocity target: with WPNAV_SPEED 200 a 6 m/s GUIDED velocity flies at 6.0 m/s (measured on its SITL).
+    _p("WPNAV_SPEED", 1000.0, REAL32, 20.0, 2000.0,
+       "Maximum horizontal speed to a position target (auto, RTL, guided positions), cm/s"),
     _p("WPNAV_SPEED_UP", 250.0, REAL32, 10.0, 1000.0, "Maximum climb rate, cm/s"),
     _p("WPNAV_SPEED_DN", 150.0, REAL32, 10.0, 500.0, "Maximum descent rate, cm/s"),
     _p("WPNAV_ACCEL", 250.0, REAL32, 50.0, 1000.0, "Horizontal acceleration limit, cm/s²"),
@@ -130,6 +133,9 @@ PARAM_DEFS: tuple[ParamDef, ...] = (
     _p("SIM_WIND_DIR", 0.0, REAL32, 0.0, 360.0, "Direction the wind blows from, deg (0 = from north)"),
     _p("SIM_WIND_TURB", 0.0, REAL32, 0.0, 10.0, "Gust σ per horizontal axis, m/s"),
     _p("SIM_WIND_T", 2.0, REAL32, 0.1, 60.0, "Gust correlation time, s"),
+    _p("SIM_SPEED_MAX", 0.0, REAL32, 0.0, 50.0,
+       "The airframe's top horizontal speed, m/s (0 = none): no mode flies it faster, whatever it is asked "
+       "(a slower airframe; real ArduCopter clamps no GUIDED velocity target)"),
     _p("SIM_BATT_VOLTAGE", 12.6, REAL32, 1.0, 60.0, "Full-charge battery voltage, V (3S)"),
     _p("SIM_BATT_RES", 0.02, REAL32, 0.0, 1.0, "Battery internal resistance, ohm"),
     *_stream_params(),

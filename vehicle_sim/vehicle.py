@@ -105,6 +105,9 @@ class Vehicle(MainLoop):
         # ArduCopter disarms the moment LAND/RTL touches down; a personality with its own rule
         # (PX4: COM_DISARM_LAND after the land detector) turns this off and disarms itself.
         self.disarm_on_landing = True
+        # ArduCopter flies a GUIDED velocity target at the speed asked (WPNAV_SPEED limits position
+        # targets only); PX4 limits offboard velocity to MPC_XY_VEL_MAX: its personality sets this.
+        self.guided_velocity_limited = False
         self._ground_s = 0.0
         self._landed_armed_s = 0.0
         self._gcs_heard_s: float | None = None
@@ -193,7 +196,7 @@ class Vehicle(MainLoop):
             if done:
                 self._takeoff_d_m = None
             return req
-        self._guided, req = guided.request(self._guided, inp)
+        self._guided, req = guided.request(self._guided, inp, self.guided_velocity_limited)
         return req
 
     def _rtl_request(self, inp: Inputs) -> ap.Request:

@@ -2,8 +2,8 @@
 
 gcs never imports vehicle_sim (it must fly real vehicles); it only runs it as a separate
 program, ``python -m vehicle_sim.cli``. Each process gets its sysid, home, speedup and seed
-from the config, the ``[fleet.params]`` parameter overrides, a free local UDP port, and
-``--gcs`` pointing at our listener. ``stop()``
+from the config, the ``[fleet.params]`` parameter overrides (with the vehicle's own ``params``
+over them), a free local UDP port, and ``--gcs`` pointing at our listener. ``stop()``
 terminates them (SIGTERM, then SIGKILL after a grace period) and is safe to call twice; an
 ``atexit`` hook makes sure no process outlives gcs, except those ``detach``ed on purpose (the
 station never kills a vehicle in the air: it leaves it running and says how to reach it).
@@ -69,8 +69,9 @@ def vehicle_command(cfg: GcsConfig, sysid: int, gcs_host: str, gcs_port: int, po
         "--speedup", f"{speedup:g}",
         "--seed", str(sysid),
         "--autopilot", cfg.fleet.autopilot,   # [fleet] autopilot: which personality
-        # [fleet.params]: the simulated airframe's tuning (vehicle_sim checks the names).
-        *(f"--param={name}={value:g}" for name, value in cfg.fleet.params.items()),
+        # [fleet.params], this vehicle's own params over them: the simulated airframe's tuning
+        # (vehicle_sim checks the names).
+        *(f"--param={name}={value!r}" for name, value in cfg.fleet.params_of(v).items()),
     ]
 
 
@@ -97,10 +98,18 @@ class SpawnConfigError(ValueError):
 
 
 def check_vehicle_config(cfg: GcsConfig, timeout_s: float = 30.0) -> None:
-    """Run ``vehicle_sim --check`` with what the first vehicle would get ([fleet] autopilot,
-    [fleet.params]): a parameter the personality does not have is an error naming the key and the
-    config file before anything is spawned (gcs may not import vehicle_sim: it asks the program)."""
-    v = cfg.fleet.vehicles[0]
+    """Run ``vehicle_sim --check`` with what the vehicles would get ([fleet] autopilot, [fleet.params],
+    each vehicle's own ``params``): a parameter the personality does not have, or a bad value, is
+    an error naming the key, the vehicle and the config file before anything is spawned (gcs may
+    not import vehicle_sim: it asks the program). One check for the fleet's parameters (the first
+    vehicle), one more per vehicle with parameters of its own."""
+    for i, v in enumerate(cfg.fleet.vehicles):
+        if i == 0 or v.params:
+            _check_vehicle(cfg, i, timeout_s)
+
+
+def _check_vehicle(cfg: GcsConfig, index: int, timeout_s: float) -> None:
+    v = cfg.fleet.vehicles[index]
     cmd = [*vehicle_command(cfg, v.sysid, "127.0.0.1", 14550, 0, 1.0), "--check"]
     proc = subprocess.run(cmd, stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=timeout_s)
     if proc.returncode == 0:
@@ -109,9 +118,11 @@ def check_vehicle_config(cfg: GcsConfig, timeout_s: float = 30.0) -> None:
     reason = reason.removeprefix("vehicle_sim: error: ")
     name = reason.split(":")[0].removeprefix("--param").strip().split("=")[0]
     if name and " " not in name:
-        raise SpawnConfigError(f"{cfg.source}: fleet.params.{name}: {reason.partition(': ')[2] or reason} "
+        key = (f"fleet.vehicles[{index}].params.{name} (vehicle {v.sysid})" if name in v.params
+               else f"fleet.params.{name}")
+        raise SpawnConfigError(f"{cfg.source}: {key}: {reason.partition(': ')[2] or reason} "
                                f"(fleet.autopilot = {cfg.fleet.autopilot!r})")
-    raise SpawnConfigError(f"{cfg.source}: vehicle_sim would not start: {reason}")
+    raise SpawnConfigError(f"{cfg.source}: vehicle_sim {v.sysid} would not start: {reason}")
 
 
 @dataclass

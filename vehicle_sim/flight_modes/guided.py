@@ -1,7 +1,9 @@
 """GUIDED (ModeGuided): the user takeoff, then SET_POSITION_TARGET_LOCAL_NED targets.
 
 A position target is flown to and held (nose toward it when farther than 2 m, unless yaw is
-given). A velocity target is flown as the reference velocity; an acceleration-only target is
+given), at most at WPNAV_SPEED. A velocity target is flown as the reference velocity, at the speed
+asked: ArduCopter 4.7 limits it by no parameter (measured on its SITL: WPNAV_SPEED 200, 6 m/s
+asked, 6.0 m/s flown), only the airframe does (SIM_SPEED_MAX); an acceleration-only target is
 integrated over the control period into one. A velocity or acceleration target older than
 GUID_TIMEOUT is replaced by zero velocity (hover, stay in GUIDED). With no target: hold.
 
@@ -14,7 +16,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from vehicle_sim.autopilot import AutopilotState, Request
+from vehicle_sim.autopilot import AutopilotState, Request, airframe_speed_max
 from vehicle_sim.flight_modes.common import Inputs, Vec3, hold
 from vehicle_sim.setpoint import GuidedCommand, Yaw, YawMode
 
@@ -54,7 +56,10 @@ def takeoff(s: GuidedState, target_d_m: float, ref: AutopilotState,
     return s, done, Request(vel_ne_m_s=(0.0, 0.0), pos_d_m=target_d_m)
 
 
-def request(s: GuidedState, inp: Inputs) -> tuple[GuidedState, Request]:
+def request(s: GuidedState, inp: Inputs, velocity_limited: bool = False) -> tuple[GuidedState, Request]:
+    """``velocity_limited``: a velocity target is limited to the position controller's speed
+    (WPNAV_SPEED; PX4's MPC_XY_VEL_MAX limits offboard velocity so); False, as ArduCopter: flown at
+    the speed asked, up to the airframe's (SIM_SPEED_MAX)."""
     cmd = s.cmd
     if cmd is None:
         return s, hold()
@@ -88,7 +93,8 @@ def request(s: GuidedState, inp: Inputs) -> tuple[GuidedState, Request]:
         vn, ve, vd = v
     if cmd.yaw.mode is YawMode.DEFAULT and math.hypot(vn, ve) > YAW_FOLLOWS_VEL_FRACTION * inp.gains.speed_xy_m_s:
         yaw_rad = math.atan2(ve, vn)
-    req = Request(vel_ne_m_s=(vn, ve), vel_d_m_s=vd, yaw_rad=yaw_rad, yaw_rate_rad_s=yaw_rate)
+    req = Request(vel_ne_m_s=(vn, ve), vel_d_m_s=vd, yaw_rad=yaw_rad, yaw_rate_rad_s=yaw_rate,
+                  speed_xy_m_s=None if velocity_limited else airframe_speed_max(inp.p))
     if cmd.vel_ned_m_s is not None:  # a function of cmd and gains only: keep it
         s = s._replace(cache=(cmd, req))
     return s, req

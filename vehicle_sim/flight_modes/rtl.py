@@ -11,7 +11,7 @@ from collections.abc import Mapping
 from enum import Enum
 from typing import NamedTuple
 
-from vehicle_sim.autopilot import Estimate, Request
+from vehicle_sim.autopilot import Estimate, Request, airframe_speed_max
 from vehicle_sim.flight_modes import land
 from vehicle_sim.flight_modes.common import Inputs
 
@@ -47,7 +47,7 @@ def request(s: RtlState, inp: Inputs) -> tuple[RtlState, Request]:
             s = s._replace(phase=RtlPhase.RETURN)
         return s, Request(vel_ne_m_s=(0.0, 0.0), pos_d_m=-s.alt_m)
     if phase is RtlPhase.RETURN:
-        speed = inp.p["RTL_SPEED"] / 100.0 or None
+        speed = min(inp.p["RTL_SPEED"] / 100.0, airframe_speed_max(inp.p)) or None
         ref = inp.ref
         if (math.hypot(est.n_m, est.e_m) < HOME_RADIUS_M
                 and math.hypot(ref.ref_vn_m_s, ref.ref_ve_m_s) < HOME_SPEED_M_S):

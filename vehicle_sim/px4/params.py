@@ -28,7 +28,7 @@ def _p(name: str, default: float, ptype: int, lo: float, hi: float, doc: str, re
 
 _AP = {d.name: d for d in ap_params.PARAM_DEFS}
 SHARED_SIM = ("SIM_SPEEDUP", "SIM_RATE_HZ", "SIM_POS_NOISE", "SIM_VEL_NOISE", "SIM_ATT_NOISE", "SIM_WIND_SPD",
-              "SIM_WIND_DIR", "SIM_WIND_TURB", "SIM_WIND_T", "SIM_BATT_VOLTAGE", "SIM_BATT_RES")
+              "SIM_WIND_DIR", "SIM_WIND_TURB", "SIM_WIND_T", "SIM_SPEED_MAX", "SIM_BATT_VOLTAGE", "SIM_BATT_RES")
 
 PX4_DEFS: tuple[ParamDef, ...] = (
     _p("MAV_SYS_ID", 1, INT32, 1, 250, "This vehicle's MAVLink system id (set by --sysid)", readonly=True),

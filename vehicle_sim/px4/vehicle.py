@@ -84,6 +84,7 @@ class Px4Vehicle:
         self.params.force("MAV_SYS_ID", sysid)
         self.inner = Vehicle(sysid, home, ParamStore(inner_values(self.params)), seed, frame, kernels)
         self.inner.disarm_on_landing = False
+        self.inner.guided_velocity_limited = True  # MPC_XY_VEL_MAX limits offboard velocity setpoints
         self._params_version = self.params.version
         self.sysid = sysid
         self.home = self.inner.home
