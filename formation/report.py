@@ -7,7 +7,8 @@ their run into a ``FlightReport``; ``write_reports`` writes the same files with 
   yaw_max_abs_rad`` (``formation.metrics``), nothing else at that level;
 - ``run.json``: the outcome (``ok``, ``reason``, ``interrupted``, ``final_phase``), the times
   (``formation_start_s``, ``fly_start_s``, ``end_s``), the per-follower extra figures (yaw band,
-  chattering), the mission's events (typed: ``t_s, kind, severity, sysid, text``) and the run's
+  chattering), the mission's events (typed: ``t_s, kind, severity, sysid, text``; a
+  ``slots_assigned`` event also its ``assignment``: cause, slots, moved, costs) and the run's
   own extras (speedup, config, setpoints sent/dropped...);
 - ``trajectory.csv``: ``t_s,sysid,n_m,e_m,d_m,yaw_rad``, formation frame (NED about the leader's
   home), ``t_s`` in seconds since formation start;
@@ -32,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from formation.metrics import PAPER_YAW_BAND_RAD, FollowerMetrics
-from formation.mission.effects import TimedNotice
+from formation.mission.effects import Notice, NoticeKind, TimedNotice
 from formation.mission.machine import Mission
 from formation.mission.text import describe, result_text
 
@@ -68,6 +69,8 @@ class ReportEvent:
     severity: int
     sysid: int | None
     text: str
+    # slots_assigned: {cause, slots {sysid: [dx_m, dy_m, dalt_m]}, moved, cost_m2, given_cost_m2}
+    assignment: Mapping[str, Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -98,8 +101,17 @@ def _a(values: Sequence[float]) -> np.ndarray:
 
 def report_events(events: Sequence[TimedNotice], started_s: float | None) -> list[ReportEvent]:
     t0 = started_s or 0.0
-    return [ReportEvent(e.t_s - t0, e.notice.kind.value, int(e.notice.severity), e.notice.sysid, describe(e.notice))
+    return [ReportEvent(e.t_s - t0, e.notice.kind.value, int(e.notice.severity), e.notice.sysid, describe(e.notice),
+                        _assignment(e.notice))
             for e in events]
+
+
+def _assignment(n: Notice) -> dict[str, Any] | None:
+    if n.kind is not NoticeKind.SLOTS_ASSIGNED:
+        return None
+    d = n.data
+    return {"cause": d["cause"].value, "slots": {str(s): list(o) for s, o in sorted(d["slots"].items())},
+            "moved": list(d["moved"]), "cost_m2": d["cost_m2"], "given_cost_m2": d["given_cost_m2"]}
 
 
 def report_from_mission(mission: Mission, events: Sequence[TimedNotice] = (), *,
@@ -159,8 +171,8 @@ def _run(r: FlightReport, path: Path, extra: Mapping[str, Any] | None) -> Path:
         "ok": r.ok, "reason": r.reason, "interrupted": r.interrupted, "final_phase": r.final_phase,
         "formation_start_s": r.formation_start_s, "fly_start_s": r.fly_start_s, "end_s": r.end_s,
         "followers": {str(s): m.extras_json_dict() for s, m in sorted(r.metrics.items())},
-        "events": [{"t_s": e.t_s, "kind": e.kind, "severity": e.severity, "sysid": e.sysid, "text": e.text}
-                   for e in r.events],
+        "events": [{"t_s": e.t_s, "kind": e.kind, "severity": e.severity, "sysid": e.sysid, "text": e.text,
+                    **({} if e.assignment is None else {"assignment": e.assignment})} for e in r.events],
         "extras": {**r.extras, **(extra or {})},
     }
     path.write_text(json.dumps(_json_safe(doc), indent=2, default=str, allow_nan=False) + "\n")

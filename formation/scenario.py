@@ -217,6 +217,11 @@ class FormationConfig:
     safety_filter: bool = True
     # A schedule of shape changes in flight, in order of at_s (see ShapeChange).
     changes: tuple[ShapeChange, ...] = ()
+    # Who flies to which slot, at form-up, at every shape change (schedule or operator), after a
+    # failover and on a readmit: "optimal" gives the followers the slots that make the total
+    # squared distance from where they are least (formation.assignment; paths then do not cross
+    # when they need not); "fixed": follower k (in config order) takes slot k, always.
+    assign_slots: Literal["optimal", "fixed"] = "optimal"
 
     def __post_init__(self) -> None:
         for i in range(1, len(self.changes)):

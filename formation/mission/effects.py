@@ -73,6 +73,9 @@ class NoticeKind(enum.Enum):
     LANDING = "landing"  # rtl, cause (LandCause), timeout_s (HOLD_TIMEOUT)
     INTERRUPTED = "interrupted"  # cause (InterruptCause), signal
     OFFSETS = "offsets"  # offsets: {sysid: (dx, dy)}
+    # cause (AssignCause), slots {sysid: (dx, dy, dalt)}, moved (sysids not in the slot they were
+    # given), cost_m2 / given_cost_m2 (total squared distance to the slots, this / as given): optimal
+    SLOTS_ASSIGNED = "slots_assigned"
     SHAPE_CHANGED = "shape_changed"  # index, of, at_s, shape (kind): the plan's scheduled change, due now
     REACQUIRED = "reacquired"  # airborne, then (Phase): vehicles found already flying (taken over as they are)
     LEADER_CHANGED = "leader_changed"  # old, new, failure, followers: a failover
@@ -91,6 +94,16 @@ class HoldCause(enum.Enum):
     TAKEN_OVER = "taken_over"  # the operator commands vehicles directly (data: sysids, action)
     FLIGHT_COMPLETE = "flight_complete"  # the operator's mission after the formation flight
     REACQUIRED = "reacquired"  # vehicles found flying when the ground station started
+
+
+class AssignCause(enum.Enum):
+    """Why the followers were assigned slots (``NoticeKind.SLOTS_ASSIGNED``'s ``cause``)."""
+
+    FORM_UP = "form_up"  # a new formation
+    SHAPE_CHANGE = "shape_change"  # the plan's schedule
+    OPERATOR = "operator"  # set_shape
+    FAILOVER = "failover"  # a new leader, the slots recomputed
+    READMIT = "readmit"  # a vehicle back in
 
 
 @dataclass(frozen=True)

@@ -24,10 +24,10 @@ from formation.mission import failures as fd
 from formation.mission.commands import Retry
 from formation.mission.context import Ctx, Entry, Flight, Go, HoldOrder, Pause, Unit, failed
 from formation.mission.control import control, stop_setpoints
-from formation.mission.effects import Failure, FailureKind, HoldCause, NoticeKind, Severity
+from formation.mission.effects import AssignCause, Failure, FailureKind, HoldCause, NoticeKind, Severity
 from formation.mission.phases import ACTIVE_CONTROL, Phase, Trigger
 from formation.mission.record import FlightRecord
-from formation.mission.slots import current_shape, fly_due_changes
+from formation.mission.slots import current_shape, fly_due_changes, reassign
 from formation.mission.supervision import fell_out, left_mode, too_close
 from formation.trajectory import Trajectory, TrajectorySample
 
@@ -74,6 +74,8 @@ class FormUp(Unit):
             f.traj_t0_s = self.resume.traj_t_s
         else:
             f = m.flight = Flight(f.trajectory, formation_start_s=now_s, record=FlightRecord(m.roster.followers))
+            start = f.trajectory.sample(f.trajectory.t0_s - 1.0)  # where the leader holds during the form-up
+            reassign(m, AssignCause.FORM_UP, (*start.pos_ned_m, start.yaw_rad))
         f.fly_start_s = None
         f.law_states = {}
         f.last_control = None
@@ -190,6 +192,7 @@ def _failover(m: Ctx, new: int, failure: Failure, now_s: float) -> Go:
     f.trajectory = Shifted(f.trajectory, (pose.n_m - ref.pos_ned_m[0], pose.e_m - ref.pos_ned_m[1],
                                           pose.d_m - ref.pos_ned_m[2]))
     m.roster = m.roster.led_by(new, current_shape(m))
+    reassign(m, AssignCause.FAILOVER, (pose.n_m, pose.e_m, pose.d_m, pose.yaw_rad))
     m.notice(NoticeKind.LEADER_CHANGED, new, Severity.WARNING, old=old, new=new, failure=failure,
              followers=list(m.roster.followers))
     m.emit(*stop_setpoints(m.roster.sysids))  # everyone stops while the slots change

@@ -90,6 +90,7 @@ class MissionPlan:
     reacquire: Literal["hold", "land", "formation"] = _MISSION.reacquire
     max_offset_m: float = 100.0
     changes: tuple[ShapeChange, ...] = ()  # shape changes in flight, by the flight's clock (at_s)
+    assign_slots: Literal["optimal", "fixed"] = "optimal"  # who takes which slot (FormationConfig)
 
     @property
     def sysids(self) -> tuple[int, ...]:
@@ -146,4 +147,5 @@ class MissionPlan:
             safety_filter=formation.safety_filter,
             max_offset_m=formation.max_offset_m,
             changes=tuple(formation.changes),
+            assign_slots=formation.assign_slots,
         )

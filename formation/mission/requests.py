@@ -17,6 +17,7 @@ from formation.mission import failures as fd
 from formation.mission.commands import Chain, command_failure
 from formation.mission.context import Ctx, Entry, Go, HoldOrder, LandOrder, Pause
 from formation.mission.effects import (
+    AssignCause,
     Failure,
     FailureKind,
     HoldCause,
@@ -34,7 +35,7 @@ from formation.mission.events import Arm, Hold, Land, Readmit, SetOffsets, Start
 from formation.mission.ground import Arm as Arming
 from formation.mission.ground import preflight_problems
 from formation.mission.phases import ACTIVE_CONTROL, TRANSITIONS, Phase, Trigger
-from formation.mission.slots import current_shape, set_slots
+from formation.mission.slots import current_shape, reassign, set_slots
 from formation.scenario import slot_problem
 from formation.shapes import Offset
 
@@ -195,7 +196,7 @@ def on_offsets(m: Ctx, waiters: list[Waiter], ev: SetOffsets, now_s: float) -> N
     if problem is not None:
         m.reply(ev.request_id, False, ReplyKind.BAD_SLOTS, request="set_shape", problem=problem)
         return
-    set_slots(m, offsets)
+    set_slots(m, offsets, AssignCause.OPERATOR)
     m.reply(ev.request_id, True, ReplyKind.OFFSETS_SET)
 
 
@@ -219,10 +220,11 @@ def on_readmit(m: Ctx, waiters: list[Waiter], ev: Readmit, now_s: float) -> None
             m.reply(rid, False, ReplyKind.BAD_SLOTS, request="readmit", sysid=s, problem=roster)
             return
         m.roster = roster
+        reassign(m, AssignCause.READMIT)
         m.flight.law_states.pop(s, None)
         if m.phase in ACTIVE_CONTROL:  # (a held formation asks for the mode when it resumes)
             m.flight.velocity_mode_at_s[s] = now_s + v.prestream_s
-        slot = roster.offsets[s]
+        slot = m.roster.offsets[s]
         m.notice(NoticeKind.FOLLOWER_READMITTED, s, slot=(slot.dx_m, slot.dy_m), followers=list(roster.followers))
         m.reply(rid, True, ReplyKind.READMITTED, sysid=s, slot=(slot.dx_m, slot.dy_m))
 

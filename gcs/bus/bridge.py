@@ -34,7 +34,7 @@ from formation.kinematics import body_to_ned
 from formation.metrics import RunningRms
 from formation.mission import actions as act
 from formation.mission import events as mev
-from formation.mission.effects import Reply, Severity
+from formation.mission.effects import Notice, NoticeKind, Reply, Severity
 from formation.mission.effects import ReplyKind as Answer
 from formation.mission.machine import Mission
 from formation.mission.phases import ACTIVE_CONTROL, Phase
@@ -43,6 +43,7 @@ from formation.shapes import GENERATED_SHAPES, SHAPE_ALIASES, Offset, ShapeConfi
 from gcs.bus.schema import (
     SEVERITY_INFO,
     SEVERITY_NOTICE,
+    AssignCause,
     Autopilot,
     CommandReply,
     CommandRequest,
@@ -54,6 +55,8 @@ from gcs.bus.schema import (
     LinkInfo,
     MissionPhase,
     ReplyKind,
+    SlotAssignment,
+    SlotsAssigned,
     VehicleState,
 )
 from gcs.core.station import StationCore
@@ -193,6 +196,16 @@ def formation_status(mission: Mission, fleet: Fleet, now_s: float, shape: str,
     )
 
 
+def slots_assigned(n: Notice) -> SlotsAssigned:
+    """The bus's typed form of a ``SLOTS_ASSIGNED`` notice."""
+    d = n.data
+    moved = set(d["moved"])
+    return SlotsAssigned(AssignCause(d["cause"].value),
+                         [SlotAssignment(s, dx, dy, dalt, s in moved)
+                          for s, (dx, dy, dalt) in sorted(d["slots"].items())],
+                         d["cost_m2"], d["given_cost_m2"])
+
+
 def shape_offsets(request: CommandRequest, base: ShapeConfig, n_followers: int,
                   current: list[Offset]) -> tuple[str, list[Offset]]:
     """(shape label, offsets per follower slot) for a set_shape request."""
@@ -274,7 +287,8 @@ class StationBridge:
             n = e.notice
             warn = n.severity <= Severity.WARNING
             out.append(Event(t_s=e.t_s, kind=EventKind.WARNING if warn else EventKind.INFO, text=describe(n),
-                             severity=int(n.severity), sysid=n.sysid))
+                             severity=int(n.severity), sysid=n.sysid, notice=n.kind.value,
+                             assignment=slots_assigned(n) if n.kind is NoticeKind.SLOTS_ASSIGNED else None))
         self._mission_events_seen = len(events)
         for p in self.fleet:
             new = p.status_text_count - self._texts_seen.get(p.sysid, 0)
@@ -421,4 +435,5 @@ class StationBridge:
 
 
 __all__ = ["SHAPE_ALIASES", "SHAPE_KINDS", "BridgeError", "StationBridge", "autopilot_name",
-           "fly_elapsed_s", "formation_status", "shape_offsets", "slot_ne", "vehicle_state"]
+           "fly_elapsed_s", "formation_status", "shape_offsets", "slot_ne", "slots_assigned",
+           "vehicle_state"]

@@ -294,6 +294,41 @@ class FormationStatus(Payload):
         coerce_enum(self, "phase", MissionPhase)
 
 
+class AssignCause(enum.StrEnum):
+    """Why the followers were given slots (``formation.mission.effects.AssignCause``'s values)."""
+
+    FORM_UP = "form_up"  # a new formation
+    SHAPE_CHANGE = "shape_change"  # the plan's schedule ([[formation.changes]])
+    OPERATOR = "operator"  # set_shape
+    FAILOVER = "failover"  # a new leader, the slots recomputed
+    READMIT = "readmit"  # a vehicle back in
+
+
+@dataclass(frozen=True)
+class SlotAssignment:
+    """One follower's slot after an assignment: leader body frame (forward, right, up), m."""
+
+    sysid: int
+    dx_m: float
+    dy_m: float
+    dalt_m: float = 0.0
+    moved: bool = False  # another slot than it was given (the config's order, the request's)
+
+
+@dataclass(frozen=True)
+class SlotsAssigned:
+    """An assignment of slots (``[formation] assign_slots = "optimal"``): least total squared
+    distance from where the followers were to the slots."""
+
+    cause: AssignCause
+    slots: list[SlotAssignment]
+    cost_m2: float  # total squared distance to the slots assigned
+    given_cost_m2: float  # ... to the slots as given
+
+    def __post_init__(self) -> None:
+        coerce_enum(self, "cause", AssignCause)
+
+
 @dataclass(frozen=True)
 class Event(Payload):
     """``skein/<fleet>/events``: STATUSTEXT, command results, warnings, as they happen."""
@@ -305,6 +340,8 @@ class Event(Payload):
     text: str
     severity: int = SEVERITY_INFO  # MAV_SEVERITY 0 (emergency) .. 7 (debug)
     sysid: int | None = None  # None: ground station / fleet-wide
+    notice: str = ""  # the mission's notice kind (run.json's event kind) for INFO/WARNING; else ""
+    assignment: SlotsAssigned | None = None  # notice "slots_assigned": the slots, typed
 
     def __post_init__(self) -> None:
         coerce_enum(self, "kind", EventKind)

@@ -224,3 +224,23 @@ def test_the_typed_fields_decode_as_their_enums_and_refuse_unknown_values():
     assert CommandReply.from_json('{"v":1,"ok":true,"verb":"arm"}').kind is ReplyKind.OK
     with pytest.raises(ValueError):
         CommandReply(ok=True, verb="arm", kind=ReplyKind.TIMEOUT)
+
+
+def test_a_slot_assignment_travels_typed_and_its_causes_are_the_missions():
+    from formation.mission.effects import AssignCause as MissionCause
+    from formation.mission.effects import Notice, NoticeKind
+    from gcs.bus.bridge import slots_assigned
+    from gcs.bus.schema import AssignCause, SlotAssignment
+
+    assert {c.value for c in AssignCause} == {c.value for c in MissionCause}
+    n = Notice(NoticeKind.SLOTS_ASSIGNED, data={"cause": MissionCause.READMIT, "moved": [3],
+                                                "slots": {3: (0.0, -5.0, 1.0), 2: (0.0, 5.0, 0.0)},
+                                                "cost_m2": 2.0, "given_cost_m2": 200.0})
+    e = Event(t_s=3.0, kind="info", text="slots", notice="slots_assigned", assignment=slots_assigned(n))
+    back = Event.from_json(e.to_json())
+    assert back == e and back.assignment is not None and back.assignment.cause is AssignCause.READMIT
+    assert back.assignment.slots == [SlotAssignment(2, 0.0, 5.0, 0.0, False), SlotAssignment(3, 0.0, -5.0, 1.0, True)]
+    assert Event.from_json('{"v":1,"t_s":0,"kind":"info","text":"x"}').assignment is None  # an older station
+    with pytest.raises(SchemaError, match="cause"):
+        Event.from_json('{"v":1,"t_s":0,"kind":"info","text":"x","assignment":{"cause":"luck","slots":[],'
+                        '"cost_m2":0,"given_cost_m2":0}}')

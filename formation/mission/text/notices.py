@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from formation.mission.context import Ctx, MissionResult
-from formation.mission.effects import HoldCause, Notice, NoticeKind
+from formation.mission.effects import AssignCause, HoldCause, Notice, NoticeKind
 from formation.mission.phases import ACTIVE_CONTROL, ALTITUDE_PHASES, Phase
 from formation.mission.text.failures import (
     HOLD_SAYING,
@@ -40,6 +40,24 @@ def _failed(n: Notice) -> str:
     return f"FAILED: {failure_text(n.failure)}" + ("" if quiet else "; every vehicle holds")
 
 
+ASSIGN_CAUSE_TEXT = {AssignCause.FORM_UP: "form-up", AssignCause.SHAPE_CHANGE: "shape change",
+                     AssignCause.OPERATOR: "set_shape", AssignCause.FAILOVER: "failover",
+                     AssignCause.READMIT: "readmit"}
+SHOWN_MOVES = 8  # a 100-vehicle fleet's notice names this many moved followers, then counts the rest
+
+
+def _slots_assigned(n: Notice) -> str:
+    d = n.data
+    head = f"slots assigned ({ASSIGN_CAUSE_TEXT[d['cause']]}, least total squared distance)"
+    moved = d["moved"]
+    if not moved:
+        return f"{head}: every follower keeps its slot ({d['cost_m2']:.0f} m²)"
+    shown = ", ".join(f"{s} → ({d['slots'][s][0]:g}, {d['slots'][s][1]:g})" for s in moved[:SHOWN_MOVES])
+    more = f" and {len(moved) - SHOWN_MOVES} more" if len(moved) > SHOWN_MOVES else ""
+    return (f"{head}: {shown}{more} ({len(moved)} of {len(d['slots'])} followers in another slot than given; "
+            f"{d['cost_m2']:.0f} m² instead of {d['given_cost_m2']:.0f} m²)")
+
+
 def _offsets(n: Notice) -> str:
     return "offsets now " + ", ".join(f"{s}: ({dx:g}, {dy:g})" for s, (dx, dy) in sorted(n.data["offsets"].items()))
 
@@ -64,6 +82,7 @@ NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
     NoticeKind.LANDING: lambda n: land_cause_text(n.data["rtl"], n.data["cause"], n.data.get("timeout_s")),
     NoticeKind.INTERRUPTED: lambda n: f"{interrupt_text(n.data['cause'], n.data['signal'])}: landing the fleet",
     NoticeKind.OFFSETS: _offsets,
+    NoticeKind.SLOTS_ASSIGNED: _slots_assigned,
     NoticeKind.SHAPE_CHANGED: lambda n: (f"shape change {n.data['index']} of {n.data['of']} at "
                                          f"{n.data['at_s']:g} s of the flight: {n.data['shape']}"),
     NoticeKind.WAITING: lambda n: "waiting: " + (problems_text(n.data["problems"]) or "nothing"),
