@@ -28,7 +28,7 @@ from typing import Any, NoReturn, TextIO
 from formation.config import ConfigError
 from formation.offline import OfflineError, offline_report, simulate, vehicle_params
 from formation.report import write_reports
-from formation.scenario import load_scenario
+from formation.scenario import load_scenario, route_warnings
 
 LEVEL_NAMES = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
 
@@ -130,6 +130,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _run(args: argparse.Namespace) -> int:
     try:
         sc = load_scenario(args.config)
+        for warning in route_warnings(sc.trajectory, sc.fleet):  # a planner file's items that are not flown
+            print(f"python -m formation: warning: {warning}", file=sys.stderr)
         sim_changes: dict[str, Any] = {}
         for opt, key in (("start", "start"), ("seed", "seed"), ("pos_noise_m", "pos_noise_m"),
                          ("vel_noise_m_s", "vel_noise_m_s"), ("delay_s", "command_delay_s"),

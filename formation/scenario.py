@@ -32,10 +32,12 @@ from typing import Any, Literal
 from formation.config import ConfigError, from_mapping, load_toml
 from formation.geodesy import LocalTangentPlane
 from formation.leader import LeaderParams
+from formation.route.config import build_from_spec
+from formation.route.feasible import fleet_limits, route_problem
 from formation.shapes import Offset, ShapeConfig, offsets_for
 from formation.shapes import min_separation_m as min_separation_m_of
 from formation.sliding_mode import SlidingModeParams
-from formation.trajectory import TrajectoryConfig
+from formation.trajectory import TrajectoryConfig, make_trajectory, resolve_route_file
 
 __all__ = [
     "ConfigError",
@@ -48,6 +50,8 @@ __all__ = [
     "VehicleConfig",
     "changes_problem",
     "load_scenario",
+    "placed_trajectory",
+    "route_warnings",
     "scenario_from_mapping",
 ]
 
@@ -351,11 +355,57 @@ def slot_problem(offsets: Sequence[Offset], min_separation_m: float, max_offset_
 
 
 def flight_duration_s(duration_s: float | None, trajectory: TrajectoryConfig) -> float:
-    """Formation flight time from formation start: the configured one, else the S-curve's own
-    length, else 60 s."""
+    """Formation flight time from formation start: the configured one, else the S-curve's or the
+    route's own length, else 60 s."""
     if duration_s is not None:
         return duration_s
+    if trajectory.kind == "waypoints":
+        return float(make_trajectory(trajectory).duration_s)
     return trajectory.duration_s if trajectory.kind == "s_curve" else 60.0
+
+
+def placed_trajectory(trajectory: TrajectoryConfig, fleet: FleetConfig, formation: FormationConfig,
+                      leader: LeaderParams) -> TrajectoryConfig:
+    """`trajectory` ready to fly: a route (kind "waypoints") placed about the leader's home (where
+    gcs --spawn and the offline simulator put it: the fleet origin + the leader's home_ne_m, at
+    the origin's altitude) and checked against the fleet (formation.route.feasible: corners for
+    the followers' slots and acceleration limit, altitudes, speeds). Other kinds: unchanged.
+    ValueError (``trajectory: ...``) names the waypoint and the limit."""
+    if trajectory.kind != "waypoints":
+        return trajectory
+    lat, lon = fleet.home_lat_lon(fleet.leader.home_ne_m)
+    plane = LocalTangentPlane(lat, lon, fleet.origin_alt_m)
+    try:
+        route = build_from_spec(trajectory, plane)
+    except ValueError as exc:
+        raise ValueError(f"trajectory: {exc}") from None
+    limits = fleet_limits(fleet.params, fleet.autopilot, formation.law.max_speed_m_s, leader.max_speed_m_s,
+                          trajectory.min_altitude_m)
+    problem = route_problem(route, follower_offsets(fleet, formation), limits)
+    if problem is not None:
+        raise ValueError(f"trajectory: {problem}")
+    placed = replace(trajectory)
+    object.__setattr__(placed, "route", route)
+    return placed
+
+
+def route_warnings(trajectory: TrajectoryConfig, fleet: FleetConfig) -> list[str]:
+    """What a route's mission file had that is not flown (one line each), and a planner's home far
+    from the leader's."""
+    spec = trajectory.spec
+    if spec is None:
+        return []
+    out = list(spec.warnings)
+    if spec.planned_home is not None and all(math.isfinite(v) for v in spec.planned_home):
+        lat, lon = fleet.home_lat_lon(fleet.leader.home_ne_m)
+        n, e, _ = LocalTangentPlane(lat, lon, fleet.origin_alt_m).to_ned(*spec.planned_home)
+        if math.hypot(n, e) > PLANNED_HOME_TOLERANCE_M:
+            out.append(f"{spec.source}: its planned home is {math.hypot(n, e):.0f} m from the leader's home "
+                       f"(fleet.origin_* and the leader's home_ne_m); the route's positions are kept as planned")
+    return out
+
+
+PLANNED_HOME_TOLERANCE_M = 10.0
 
 
 @dataclass(frozen=True)
@@ -373,6 +423,8 @@ class Scenario:
 
     def __post_init__(self) -> None:
         follower_offsets(self.fleet, self.formation)
+        object.__setattr__(self, "trajectory", placed_trajectory(self.trajectory, self.fleet, self.formation,
+                                                                 self.leader))
 
     @property
     def timing(self) -> TimingConfig:
@@ -405,7 +457,7 @@ def scenario_from_mapping(data: Any, source: str) -> Scenario:
     """Build a `Scenario` from a parsed TOML table; errors are `ConfigError` naming file + key."""
     if isinstance(data, dict) and "source" in data:
         raise ConfigError(f"{source}: unknown key 'source'")
-    sc = from_mapping(Scenario, data, source=source)
+    sc = from_mapping(Scenario, resolve_route_file(data, source), source=source)
     sc = replace(sc, source=source)
     sc.timing  # noqa: B018 - validates gcs.control_rate_hz / gcs.duration_s now
     problem = changes_problem(sc.formation, sc.flight_duration_s())

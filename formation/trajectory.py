@@ -11,10 +11,12 @@ tangent, so yaw = atan2(v_east, v_north) and the yaw rate is the tangent's turn 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Literal, Protocol
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
 
 from formation.kinematics import Vec3
+from formation.trajectory_sample import Trajectory, TrajectorySample
 
 __all__ = [
     "Circle",
@@ -25,25 +27,8 @@ __all__ = [
     "TrajectoryConfig",
     "TrajectorySample",
     "make_trajectory",
+    "resolve_route_file",
 ]
-
-
-@dataclass(frozen=True)
-class TrajectorySample:
-    """Reference state at one instant: NED position/velocity/acceleration, yaw and yaw rate."""
-
-    pos_ned_m: Vec3
-    vel_ned_m_s: Vec3
-    acc_ned_m_s2: Vec3
-    yaw_rad: float
-    yaw_rate_rad_s: float
-
-
-class Trajectory(Protocol):
-    @property
-    def t0_s(self) -> float: ...  # before t0 the trajectory holds its start pose at rest
-
-    def sample(self, t_s: float) -> TrajectorySample: ...
 
 
 _ZERO: Vec3 = (0.0, 0.0, 0.0)
@@ -223,14 +208,22 @@ class TrajectoryConfig:
 
     Angles are in degrees here (for people editing TOML); the trajectory objects use radians.
     Parameters that `kind` does not use must be left at their defaults.
+
+    kind "waypoints" (formation.route): `waypoints` (NED m about the leader's home, or with
+    `frame = "global_relative_alt"` [lat deg, lon deg, m above home]) or `file` (a QGroundControl
+    .plan or QGC WPL 110 .waypoints file; relative to the config file), flown at `speed_m_s`
+    (horizontal) with corners of `corner_radius_m`, speed changes at `accel_m_s2`, climbs at most
+    `climb_m_s`, `yaw` "path" (along the path) or degrees (fixed). Global coordinates are placed
+    about the leader's home by formation.scenario (`placed`), which also checks that the fleet can
+    fly it (formation.route.feasible).
     """
 
-    kind: Literal["hover", "line", "circle", "s_curve"] = "s_curve"
+    kind: Literal["hover", "line", "circle", "s_curve", "waypoints"] = "s_curve"
     t0_s: float = 0.0
     start_ned_m: Vec3 = (0.0, 0.0, -5.0)  # hover point / line start / S-curve start (5 m up: never the ground)
     yaw_deg: float = 0.0  # hover
     heading_deg: float = -67.5  # line, s_curve
-    speed_m_s: float = 1.0  # line, circle
+    speed_m_s: float = 1.0  # line, circle, waypoints
     centre_ned_m: Vec3 = (0.0, 0.0, -10.0)  # circle
     radius_m: float = 10.0  # circle
     phase_deg: float = 0.0  # circle
@@ -240,21 +233,52 @@ class TrajectoryConfig:
     climb_s: float = 20.0  # s_curve
     ramp_s: float = 20.0  # s_curve
     duration_s: float = 250.0  # s_curve
+    waypoints: tuple[Vec3, ...] = ()  # waypoints: the points, in `frame`
+    frame: Literal["local_ned", "global_relative_alt"] = "local_ned"  # waypoints
+    file: str | None = None  # waypoints: a .plan / .waypoints file instead of `waypoints`
+    corner_radius_m: float = 10.0  # waypoints
+    accel_m_s2: float = 1.0  # waypoints: peak acceleration of a speed change (start, stop, new speed)
+    climb_m_s: float = 1.5  # waypoints: vertical speed limit
+    yaw: Any = "path"  # waypoints: "path" or degrees from north
+    min_altitude_m: float = 2.0  # every kind: the lowest the trajectory may go above the leader's home
+    # kind "waypoints": the points as given, and once placed about the leader's home the route.
+    spec: Any = field(default=None, init=False, repr=False, compare=False)
+    route: Any = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         defaults = TrajectoryConfig.__dataclass_fields__
-        used = _PARAMS_OF_KIND[self.kind] | {"kind", "t0_s"}
+        used = _PARAMS_OF_KIND[self.kind] | {"kind", "t0_s", "min_altitude_m", "spec", "route"}
         for name, f in defaults.items():
             if name not in used and getattr(self, name) != f.default:
                 raise ValueError(f"{name} is not a parameter of kind {self.kind!r}")
+        if not self.min_altitude_m > 0.0:
+            raise ValueError(f"min_altitude_m must be > 0, got {self.min_altitude_m}")
+        if self.kind == "waypoints":
+            from formation.route.config import route_spec
+
+            object.__setattr__(self, "spec", route_spec(self))
+            if self.spec.needs_home:
+                return  # placed (and checked) about the leader's home by the scenario
         traj = make_trajectory(self)  # let the trajectory's own checks run at load time
-        lowest = lowest_altitude_m(traj)
-        if lowest < MIN_ALTITUDE_M:
+        lowest = traj.lowest_altitude_m() if self.kind == "waypoints" else lowest_altitude_m(traj)
+        if lowest < self.min_altitude_m:
             raise ValueError(f"the trajectory goes down to {lowest:.1f} m above home; it must stay at least "
-                             f"{MIN_ALTITUDE_M:g} m up (NED: down is positive, so start_ned_m z = -5.0 is 5 m up)")
+                             f"{self.min_altitude_m:g} m up (NED: down is positive, so start_ned_m z = -5.0 is 5 m up)")
 
 
-MIN_ALTITUDE_M = 2.0  # the lowest a trajectory may go above the leader's home
+def resolve_route_file(data: Any, source: str) -> Any:
+    """The parsed config with a relative ``[trajectory] file`` made relative to the config file's
+    directory (as the loaders read it); anything else unchanged."""
+    traj = data.get("trajectory") if isinstance(data, dict) else None
+    if not isinstance(traj, dict):
+        return data
+    f = traj.get("file")
+    if not isinstance(f, str) or not f or Path(f).is_absolute() or source.startswith("<"):
+        return data
+    return {**data, "trajectory": {**traj, "file": str(Path(source).parent / f)}}
+
+
+MIN_ALTITUDE_M = TrajectoryConfig.min_altitude_m  # the default lowest a trajectory may go above the leader's home
 CHECK_HORIZON_S = 600.0  # how much of an endless trajectory the altitude check samples
 
 
@@ -273,11 +297,21 @@ _PARAMS_OF_KIND: dict[str, frozenset[str]] = {
     "s_curve": frozenset(
         {"start_ned_m", "heading_deg", "altitude_m", "length_m", "amplitude_m", "climb_s", "ramp_s", "duration_s"}
     ),
+    "waypoints": frozenset(
+        {"waypoints", "frame", "file", "speed_m_s", "corner_radius_m", "accel_m_s2", "climb_m_s", "yaw"}
+    ),
 }
 
 
-def make_trajectory(cfg: TrajectoryConfig) -> Hover | Line | Circle | SCurve:
-    """Build the trajectory object that `cfg` describes."""
+def make_trajectory(cfg: TrajectoryConfig) -> Any:
+    """Build the trajectory object that `cfg` describes (Hover, Line, Circle, SCurve or a
+    formation.route Route)."""
+    if cfg.kind == "waypoints":
+        if cfg.route is not None:
+            return cfg.route
+        from formation.route.config import build_from_spec
+
+        return build_from_spec(cfg, None)
     if cfg.kind == "hover":
         return Hover(cfg.start_ned_m, math.radians(cfg.yaw_deg), cfg.t0_s)
     if cfg.kind == "line":

@@ -41,6 +41,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
+from formation.scenario import route_warnings
 from gcs.bus import auth as bus_auth
 from gcs.bus.node import DEFAULT_ENDPOINT, BusConfig
 from gcs.bus.schema import DEFAULT_FLEET
@@ -264,6 +265,8 @@ def parse_options(argv: Sequence[str]) -> tuple[GcsConfig, RunOptions, bool]:
     configure_logging(level_of(args))
     tui = _wants_tui(args)
     cfg = load_config(args.config)
+    for warning in route_warnings(cfg.trajectory, cfg.fleet):  # a planner file's items that are not flown
+        print(f"gcs: warning: {warning}", file=sys.stderr)
     speedup = cfg.gcs.speedup if args.speedup is None else args.speedup
     if not speedup > 0 or speedup > 1000:
         raise UsageError(f"--speedup must be in (0, 1000], got {speedup:g}")

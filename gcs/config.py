@@ -44,9 +44,10 @@ from formation.scenario import (
     changes_problem,
     flight_duration_s,
     follower_offsets,
+    placed_trajectory,
 )
 from formation.shapes import Offset
-from formation.trajectory import TrajectoryConfig
+from formation.trajectory import TrajectoryConfig, resolve_route_file
 
 __all__ = [
     "BusSection",
@@ -176,6 +177,9 @@ class GcsConfig:
 
     def __post_init__(self) -> None:
         follower_offsets(self.fleet, self.formation)  # every follower needs a slot
+        # A route placed about the leader's home and checked against the fleet (formation.scenario).
+        object.__setattr__(self, "trajectory", placed_trajectory(self.trajectory, self.fleet, self.formation,
+                                                                 self.leader))
 
     @property
     def offsets(self) -> dict[int, Offset]:
@@ -193,7 +197,7 @@ class GcsConfig:
 
 
 def _from_mapping(data: object, source: str) -> GcsConfig:
-    cfg = from_mapping(GcsConfig, data, source=source)
+    cfg = from_mapping(GcsConfig, resolve_route_file(data, source), source=source)
     problem = changes_problem(cfg.formation, cfg.flight_duration_s())
     if problem is not None:
         raise ConfigError(f"{source}: {problem}")

@@ -138,4 +138,4 @@ def test_existing_configs_keep_their_meaning() -> None:
     root = Path(__file__).parents[2] / "configs"
     kinds = {p.name: load_scenario(p).formation.shape.kind for p in sorted(root.glob("*.toml"))}
     assert kinds == {"line7.toml": "line_abreast", "line100.toml": "line_abreast", "paper.toml": "paper",
-                     "shapes7.toml": "line_abreast", "v5.toml": "v"}
+                     "route_square.toml": "v", "shapes7.toml": "line_abreast", "v5.toml": "v"}
