@@ -117,7 +117,11 @@ class Fly(Unit):
         go = step(m, now_s, m.flight.traj_time_s(now_s))
         if go is not None:
             return go
-        if m.flight.flown_s(now_s) >= m.plan.duration_s:
+        # A route ends where it ends: its duration counts on the trajectory's clock (the form-up
+        # before it does not shorten it); other kinds count formation flight time.
+        route = m.plan.trajectory.kind == "waypoints"
+        flown = m.flight.traj_time_s(now_s) - m.flight.trajectory.t0_s if route else m.flight.flown_s(now_s)
+        if flown >= m.plan.duration_s:
             m.notice(NoticeKind.FLIGHT_COMPLETE, duration_s=m.plan.duration_s)
             return Go(Trigger.FLIGHT_COMPLETE, Entry(hold=HoldOrder(HoldCause.FLIGHT_COMPLETE)))
         return None

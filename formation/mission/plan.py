@@ -61,7 +61,7 @@ class MissionPlan:
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
     law: SlidingModeParams = field(default_factory=SlidingModeParams)
     leader_params: LeaderParams = field(default_factory=LeaderParams)
-    duration_s: float = 60.0  # formation flight time from formation start
+    duration_s: float = 60.0  # formation flight time from formation start (a route: trajectory time)
     # MissionSection's, flat (what the mission reads); build() fills them from one.
     end_action: Literal["land", "rtl"] = _MISSION.end_action
     connect_timeout_s: float = _MISSION.connect_timeout_s

@@ -6,6 +6,8 @@ station claims the directory only after everything that may refuse has passed.""
 from __future__ import annotations
 
 import logging
+import os
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -33,6 +35,22 @@ def config_text(cfg: GcsConfig) -> str | None:
         return None
 
 
+def copy_route_file(cfg: GcsConfig, run_dir: Path) -> None:
+    """A route's mission file beside the copied config, at the same relative path (so ``gcs
+    rebuild`` of the run finds it); a file outside the config's directory is left where it is."""
+    f = cfg.trajectory.file
+    if f is None or cfg.source.startswith("<"):
+        return
+    rel = os.path.relpath(f, Path(cfg.source).parent)
+    if rel.startswith("..") or os.path.isabs(rel):
+        return
+    try:
+        (run_dir / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(f, run_dir / rel)
+    except OSError as exc:
+        logger.warning("route file %s not copied to the run directory: %s", f, exc)
+
+
 class RunFiles:
     def __init__(self, run_dir: RunDir) -> None:
         self.run_dir = run_dir
@@ -44,6 +62,7 @@ class RunFiles:
         """The tlog, and the journal: start.json, config.toml, requests.jsonl, ticks.f64."""
         self.tlog = TlogWriter(self.path / TLOG_NAME)
         self.journal = Journal(self.path, start, config_text(cfg))
+        copy_route_file(cfg, self.path)
 
     def flush(self) -> None:
         """To the disk now: a SIGKILL loses at most what came since (``gcs rebuild`` replays up to here)."""
@@ -68,4 +87,4 @@ class RunFiles:
         self.run_dir.release()
 
 
-__all__ = ["TLOG_NAME", "RunFiles", "config_text"]
+__all__ = ["TLOG_NAME", "RunFiles", "config_text", "copy_route_file"]

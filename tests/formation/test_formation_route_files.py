@@ -196,3 +196,25 @@ def test_the_planner_files_fly_as_routes_offline(tmp_path, mission):
             ref = route.sample(t - r.fly_start_s).pos_ned_m
             errs.append(math.dist(ref, (n, e, d)))
     assert max(errs) < 1.0 and sum(x * x for x in errs) / len(errs) < 0.3**2
+    # ... all of it: at the end of the formation flight the leader is at the route's end (the form-up
+    # before it did not cut it short).
+    i = min(range(len(lead.t_s)), key=lambda k: abs(lead.t_s[k] - r.end_s))
+    end = route.sample(route.t0_s + route.duration_s).pos_ned_m
+    assert math.dist(end, (lead.n_m[i], lead.e_m[i], lead.d_m[i])) < 0.5
+    assert r.end_s - r.fly_start_s == pytest.approx(route.duration_s, abs=0.2)
+
+
+def test_a_run_directory_keeps_the_route_file_beside_its_config_copy(tmp_path):
+    from gcs.config import load_config
+    from gcs.shell.runfiles import copy_route_file
+
+    (tmp_path / "cfg" / "missions").mkdir(parents=True)
+    (tmp_path / "cfg" / "missions" / "square.plan").write_text(PLAN.read_text())
+    p = tmp_path / "cfg" / "route.toml"
+    p.write_text(BASE)
+    run = tmp_path / "run"
+    run.mkdir()
+    copy_route_file(load_config(p), run)
+    assert (run / "missions" / "square.plan").read_text() == PLAN.read_text()
+    (run / "config.toml").write_text(BASE)  # what gcs rebuild loads: it finds the route again
+    assert load_config(run / "config.toml").trajectory.route is not None
