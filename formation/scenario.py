@@ -379,8 +379,11 @@ def placed_trajectory(trajectory: TrajectoryConfig, fleet: FleetConfig, formatio
         route = build_from_spec(trajectory, plane)
     except ValueError as exc:
         raise ValueError(f"trajectory: {exc}") from None
-    limits = fleet_limits(fleet.params, fleet.autopilot, formation.law.max_speed_m_s, leader.max_speed_m_s,
-                          trajectory.min_altitude_m)
+    # The fleet's lowest acceleration limit: any follower may fly any slot.
+    limits = min((fleet_limits(fleet.params_of(v), fleet.autopilot, formation.law.max_speed_m_s, leader.max_speed_m_s,
+                               trajectory.min_altitude_m,
+                               f"vehicle {v.sysid}'s params" if v.params else "[fleet.params]")
+                  for v in fleet.vehicles), key=lambda lim: lim.accel_m_s2)
     problem = route_problem(route, follower_offsets(fleet, formation), limits)
     if problem is not None:
         raise ValueError(f"trajectory: {problem}")

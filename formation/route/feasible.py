@@ -11,8 +11,9 @@ the turn rate changes, which adds the tangential v²·(dκ/ds)·|slot|. Both are
 formation swinging about the leader), for the leader (slot 0, 0) and every follower:
 
 - the horizontal acceleration must not exceed the followers' acceleration limit: the vehicles'
-  own (ArduPilot WPNAV_ACCEL, PX4 MPC_ACC_HOR from ``[fleet.params]``, else the autopilot's default:
-  2.5 and 3 m/s²) — a vehicle's velocity controller cannot turn harder, and the law then lags;
+  own (ArduPilot WPNAV_ACCEL, PX4 MPC_ACC_HOR from ``[fleet.params]`` or a vehicle's ``params``, the
+  fleet's lowest, as any follower may fly any slot; else the autopilot's default: 2.5 and 3 m/s²) —
+  a vehicle's velocity controller cannot turn harder, and the law then lags;
 - the speed must not exceed ``[formation.law] max_speed_m_s`` (a follower's setpoints are clipped
   there) and the leader's legs ``[leader] max_speed_m_s``.
 
@@ -53,11 +54,12 @@ class Limits:
 
 
 def fleet_limits(params: Mapping[str, float], autopilot: str, follower_speed_m_s: float, leader_speed_m_s: float,
-                 min_altitude_m: float) -> Limits:
+                 min_altitude_m: float, set_in: str = "[fleet.params]") -> Limits:
+    """The limits of a vehicle with these parameter overrides (`set_in` names where they were set)."""
     name, default, scale, unit = PX4_ACCEL if autopilot == "px4" else ARDUPILOT_ACCEL
     value = params.get(name)
     default_is = "PX4's default" if autopilot == "px4" else "ArduCopter's default"
-    where = "[fleet.params]" if value is not None else default_is
+    where = set_in if value is not None else default_is
     v = default if value is None else float(value)
     return Limits(v * scale, f"{name} {v:g} {unit}, {where}", follower_speed_m_s, leader_speed_m_s, min_altitude_m)
 
@@ -95,7 +97,8 @@ def _turn_peak(p: Piece, o: Offset) -> tuple[float, float]:
 
 
 def _slot_text(sysid: int | None, o: Offset) -> str:
-    return "the leader" if sysid is None else f"follower {sysid} (slot {o.dx_m:g}, {o.dy_m:g} m)"
+    # Any follower may fly any slot (assign_slots = "optimal"): the slot is what is named.
+    return "the leader" if sysid is None else f"a follower in slot ({o.dx_m:g}, {o.dy_m:g} m)"
 
 
 def _radius_needed(c: Corner, v: float, o: Offset, path_yaw: bool, lim: Limits, speed_limit: float) -> float | None:

@@ -15,7 +15,9 @@ Rows (each is one of the benchmark scripts next to this file, called as a functi
   (bench_gcs.bench): latency, setpoint gaps, the receive path's messages per CPU second;
 - ``offline``: the offline simulator (formation.offline.simulate): sim s per wall s, for the
   paper's 3 vehicles and configs/line100.toml cut to N;
-- ``tui``: the Textual TUI rendering N moving vehicles at 10 Hz (bench_tui.measure): CPU.
+- ``tui``: the Textual TUI rendering N moving vehicles at 10 Hz (bench_tui.measure): CPU;
+- ``route``: a route's sample(t) CPU cost and configs/route_square.toml flown offline on its .plan
+  and .waypoints (bench_route.measure): the followers' RMS.
 
 Figures are wall-clock measurements on whatever machine runs this: other load changes them
 (the load average is printed). Nothing here asserts a timing.
@@ -37,7 +39,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
 
-SECTIONS = ("vehicle", "fleet", "gcs", "offline", "tui")
+SECTIONS = ("vehicle", "fleet", "gcs", "offline", "tui", "route")
 
 
 @dataclass
@@ -162,6 +164,17 @@ def tui_rows(sizes: list[int], seconds: float) -> list[Row]:
     return rows
 
 
+def route_rows(with_offline: bool) -> list[Row]:
+    from tests.bench import bench_route
+
+    r = bench_route.measure(with_offline)
+    notes = f"sample(t) {r['route_sample_us']:.1f} µs CPU (S-curve {r['s_curve_sample_us']:.1f})"
+    if not with_offline:
+        return [Row("route", 3, notes=notes)]
+    return [Row("route", 3, rms_m=r[f"{m}:rms_m"], notes=f"{m} offline, leader off route max "
+                f"{r[f'{m}:leader_max_m']:.2f} m; {notes}") for m in bench_route.MISSIONS]
+
+
 def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> list[Row]:
     plan: list[tuple[str, Callable[[], list[Row]]]] = [
         ("vehicle", lambda: vehicle_rows(args.speedups, args.vehicle_wall_s)),
@@ -169,6 +182,7 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> list[Ro
         ("gcs", lambda: gcs_rows(args.gcs, args.gcs_fly_s)),
         ("offline", lambda: offline_rows(args.offline, args.offline_s)),
         ("tui", lambda: tui_rows(args.tui, args.tui_s)),
+        ("route", lambda: route_rows(args.route_offline)),
     ]
     rows: list[Row] = []
     for name, make in plan:
@@ -198,13 +212,15 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--offline-s", type=float, default=None, help="offline: formation flight, sim s (default: config)")
     ap.add_argument("--tui", type=int, nargs="*", default=[3, 100], help="TUI: vehicles")
     ap.add_argument("--tui-s", type=float, default=5.0, help="TUI: wall seconds per size")
+    ap.add_argument("--no-route-offline", dest="route_offline", action="store_false",
+                    help="route: only the sample cost, not the offline flights")
     ap.add_argument("--skip", nargs="*", default=[], choices=SECTIONS, help="sections to leave out")
     return ap
 
 
 SMOKE = {"speedups": [50.0], "vehicle_wall_s": 2.0, "fleet": [2], "flight_s": 12.0, "fleet_speedup": 4.0,
          "gcs": [3], "gcs_fly_s": 2.0,
-         "offline": [3, 4], "offline_s": 3.0, "tui": [3], "tui_s": 1.0}
+         "offline": [3, 4], "offline_s": 3.0, "tui": [3], "tui_s": 1.0, "route_offline": False}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -173,7 +173,7 @@ def test_a_corner_too_tight_for_the_outside_follower_is_refused_with_a_radius_th
     wide = {2: Offset(-5.0, 15.0), 3: Offset(-5.0, -15.0)}
     msg = route_problem(r, wide, LIMITS)
     assert msg is not None and msg.startswith("wp1: the corner (90° right, radius 10 m at 3.00 m/s) is too tight")
-    assert "follower 3 (slot -5, -15 m) needs 2.85 m/s², above the followers' acceleration limit 2.5 m/s² " \
+    assert "a follower in slot (-5, -15 m) needs 2.85 m/s², above the followers' acceleration limit 2.5 m/s² " \
            "(WPNAV_ACCEL 250 cm/s², ArduCopter's default) and flies at" in msg
     radius = float(msg.split("corner_radius_m ≥ ")[1])
     assert route_problem(route(big, 3.0, corner_radius_m=radius + 0.1), wide, LIMITS) is None

@@ -118,7 +118,7 @@ def test_a_corner_too_tight_for_the_slots_is_refused_naming_the_waypoint_and_the
     p = config(tmp_path, f'kind = "waypoints"\nfile = "{WPL}"\nspeed_m_s = 3.0\ncorner_radius_m = 8.0\n')
     offline, gcs = refusal(capsys, p)
     assert f"{WPL} item 2 (line 4) (NAV_WAYPOINT): the corner (90° right, radius 8 m at 3.00 m/s) is too tight: " \
-           "follower 3 (slot -5, -5 m) needs 2.53 m/s², above the followers' acceleration limit 2.5 m/s² " \
+           "a follower in slot (-5, -5 m) needs 2.53 m/s², above the followers' acceleration limit 2.5 m/s² " \
            "(WPNAV_ACCEL 250 cm/s², ArduCopter's default)" in gcs
     assert gcs.startswith(f"gcs: error: {p}: trajectory: ") and "corner_radius_m ≥ 8.8" in gcs
     assert offline.startswith(f"python -m formation: {p}: trajectory: {WPL} item 2")
