@@ -224,11 +224,13 @@ class _Builder:
     def turn_s(self, dyaw: float, speed: float) -> float:
         return _QUINTIC_PEAK * abs(dyaw) * self.p.corner_radius_m / max(speed, 0.1)
 
-    def dwell(self, k: int, yaw0: float, yaw1: float, speed_next: float) -> None:
+    def dwell(self, k: int, yaw0: float, yaw1: float, speed_next: float) -> float:
+        """Stop at point k: hold, turning from yaw0 to yaw1 (the shorter way); the yaw after it."""
         dyaw = 0.0 if self.p.yaw_rad is not None else wrap_pi(yaw1 - yaw0)
         T = max(self.pts[k].hold_s, self.turn_s(dyaw, speed_next) if dyaw else 0.0)
         if T > 0.0:
             self.add(Piece("dwell", self.t, T, self.pts[k].label, at=self.pts[k].ned_m, yaw0=yaw0, dyaw=dyaw))
+        return yaw0 + dyaw
 
     def climb(self, k: int, yaw: float) -> None:
         a, b = self.pts[k].ned_m, self.pts[k + 1].ned_m
@@ -237,11 +239,15 @@ class _Builder:
         if T > 0.0:
             self.add(Piece("climb", self.t, T, self.pts[k + 1].label, at=a, yaw0=yaw, dz=dz))
 
-    def run(self, i: int, j: int) -> None:
-        """Points i..j (i < j, all legs horizontal, stops only at i and j) as one run."""
+    def run(self, i: int, j: int, yaw: float) -> float:
+        """Points i..j (i < j, all legs horizontal, stops only at i and j) as one run, its headings
+        unwrapped from `yaw` (the yaw before it: no 2π jump); returns the heading it ends with."""
         pts, R = self.pts, self.p.corner_radius_m
         ned = [p.ned_m for p in pts[i:j + 1]]
-        heads = [_heading(ned[k], ned[k + 1]) for k in range(len(ned) - 1)]
+        heads: list[float] = []
+        for k in range(len(ned) - 1):
+            prev = heads[-1] if heads else yaw
+            heads.append(prev + wrap_pi(_heading(ned[k], ned[k + 1]) - prev))
         lens = [_hdist(ned[k], ned[k + 1]) for k in range(len(ned) - 1)]
         corners: list[Corner | None] = [None]
         for k in range(1, len(ned) - 1):
@@ -311,6 +317,7 @@ class _Builder:
             if c is not None and k + 1 < len(lens):
                 self.add(Piece("move", self.t, c.length_m / vc[k + 1], pts[i + k + 1].label, run=run,
                                s0=span[k + 1][0], v0=vc[k + 1], corner=c))
+        return heads[-1]
 
     def _straight(self, run: _Run, s0: float, length: float, v_in: float, v: float, v_out: float, label: str) -> None:
         acc = self.p.accel_m_s2
@@ -372,14 +379,12 @@ def build_route(points: Sequence[RoutePoint], params: RouteParams) -> Route:
             j = k + 1
             while j < len(pts) - 1 and pts[j].hold_s <= 0.0 and _hdist(ned[j], ned[j + 1]) >= _VERTICAL_M:
                 j += 1
-            b.run(k, j)
+            end_heading = b.run(k, j, yaw)
             k = j
             if params.yaw_rad is None:
-                yaw = _heading(ned[j - 1], ned[j])
+                yaw = end_heading
         nxt = _first_heading(ned, k) if params.yaw_rad is None else None
         if k < len(pts) - 1 or pts[k].hold_s > 0.0:
-            b.dwell(k, yaw, yaw if nxt is None else nxt, pts[min(k + 1, len(pts) - 1)].speed_m_s)
-            if nxt is not None:
-                yaw = nxt
+            yaw = b.dwell(k, yaw, yaw if nxt is None else nxt, pts[min(k + 1, len(pts) - 1)].speed_m_s)
     end = Kinematics(ned[-1], (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), yaw, 0.0, 0.0)
     return Route(b.pieces, start, end, pts, params)

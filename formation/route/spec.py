@@ -4,7 +4,8 @@ planner's mission file, in the frame they were given in, with per-leg speeds and
 Mission items, as a route flies them (decided here, documented in the README):
 
 - honoured: NAV_TAKEOFF (the route's start: over its position, or the leader's home if it has
-  none, at its altitude; only as the first item that moves), NAV_WAYPOINT (param1 > 0: stop and
+  none, at its altitude; only as the first item that moves; without one the route starts over
+  the leader's home at the first waypoint's altitude), NAV_WAYPOINT (param1 > 0: stop and
   hold that long), NAV_SPLINE_WAYPOINT (a waypoint: every corner is smooth here), NAV_LOITER_TIME
   (stop and hold param1 s at the point; the loiter radius is not flown), DO_CHANGE_SPEED (param2
   m/s from the next leg on; −2 back to `speed_m_s`; −1/0 unchanged; a climb or descent speed,
@@ -178,4 +179,10 @@ def spec_from_file(f: MissionFile, speed_m_s: float) -> RouteSpec:
             raise ValueError(f"{label}: not flown as part of a route ({why}); remove it from the mission")
         else:
             warnings.append(f"{label}: does not move the vehicle: ignored")
+    if points and not any(i.command == _TAKEOFF for i in f.items) and points[0].at == "given":
+        # No take-off item: the route starts over the leader's home (where the fleet took off) at
+        # the first waypoint's altitude, as an autopilot's AUTO flies from where it is to item 1.
+        first = points[0]
+        points.insert(0, SpecPoint(first.frame, first.values, first.speed_m_s, 0.0,
+                                   f"the start over the leader's home (before {first.label})", at="home"))
     return RouteSpec(tuple(points), f.path, f.home, tuple(warnings))

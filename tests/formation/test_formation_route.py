@@ -56,7 +56,8 @@ def test_a_clothoid_position_is_the_integral_of_its_heading():
 
 
 def test_velocity_acceleration_and_yaw_rate_are_the_derivatives_and_continuous():
-    r = route(SQUARE, 5.0, holds={2: 3.0})
+    # Twice round the square, a hold on the way: the yaw passes ±π and turns 4π in all.
+    r = route(SQUARE + SQUARE[1:], 5.0, holds={2: 3.0})
     dt = 1e-4
     top_a = 0.0
     for t in times(r, 0.05):
@@ -66,6 +67,7 @@ def test_velocity_acceleration_and_yaw_rate_are_the_derivatives_and_continuous()
                 0.5 * (a.vel_ned_m_s[i] + b.vel_ned_m_s[i]), abs=1e-6), t
             assert (b.vel_ned_m_s[i] - a.vel_ned_m_s[i]) / dt == pytest.approx(
                 0.5 * (a.acc_ned_m_s2[i] + b.acc_ned_m_s2[i]), abs=2e-3), t
+        assert abs(b.yaw_rad - a.yaw_rad) < 0.01, t  # no 2π jumps: the yaw is continuous, unwrapped
         assert wrap_pi(b.yaw_rad - a.yaw_rad) / dt == pytest.approx(
             0.5 * (a.yaw_rate_rad_s + b.yaw_rate_rad_s), abs=2e-3), t
         top_a = max(top_a, math.hypot(*a.acc_ned_m_s2[:2]))

@@ -89,6 +89,15 @@ def test_the_plan_is_flown_as_its_items_say():
     assert r.sample(r.t0_s + r.duration_s).pos_ned_m == pytest.approx((0.0, 0.0, -12.0), abs=1e-3)
 
 
+def test_without_a_take_off_item_the_route_starts_over_the_leaders_home(tmp_path):
+    p = plan(tmp_path, [item(16, -35.362901501, 149.165237, alt=12), item(16, -35.362901501, 149.165677085, alt=12)])
+    r = load_scenario(config(tmp_path, f'kind = "waypoints"\nfile = "{p}"\n')).trajectory.route
+    start = r.points[0]
+    assert start.label == f"the start over the leader's home (before {p} mission item 1 (NAV_WAYPOINT))"
+    assert start.ned_m == pytest.approx((0.0, 0.0, -12.0), abs=1e-6)
+    assert [round(x) for x in r.points[1].ned_m] == [40, 0, -12]
+
+
 def test_waypoints_in_the_config_in_ned_or_lat_lon(tmp_path):
     ned = load_scenario(config(tmp_path, 'kind = "waypoints"\nspeed_m_s = 2.0\nwaypoints = [[0, 0, -8], '
                                           '[30, 0, -8], [30, 30, -8]]\n'))
