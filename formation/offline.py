@@ -31,34 +31,34 @@ import math
 import random
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from formation.config import ConfigError
 from formation.kinematics import body_to_ned, formation_error
 from formation.metrics import FollowerMetrics, follower_metrics
-from formation.mission import AUTOMATIC, Mission, MissionPlan, Phase
+from formation.mission import AUTOMATIC, Mission, Phase
 from formation.mission.actions import Action, ActionKind
 from formation.mission.effects import Command, Effect, Notice, Setpoint, SetpointFrame, TimedNotice
 from formation.mission.events import RETRYABLE_RESULTS, CommandResult, Tick
 from formation.mission.observation import STATUS_TEXT_RECENT_S, FleetObs, LandedState, NotReady, Pose, VehicleObs
-from formation.mission.plan import MissionSection
 from formation.mission.text import describe, result_text
+from formation.offline_setup import home as _home
+from formation.offline_setup import mission_plan, vehicle_params
 from formation.report import ErrorSeries, FlightReport, Track, report_events
-from formation.scenario import Scenario, VehicleConfig
+from formation.scenario import Scenario
 from vehicle_sim import kernels
+from vehicle_sim.gpsbias import ZERO
 from vehicle_sim.modes import Mode
 from vehicle_sim.params import ParamStore
 from vehicle_sim.setpoint import GuidedCommand, Stop, decode_local_ned
-from vehicle_sim.telemetry import Home
 from vehicle_sim.vehicle import Vehicle
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["FollowerSeries", "InProcessLink", "OfflineError", "OfflineResult", "VehicleSeries", "offline_report",
-           "simulate"]
+__all__ = ["FollowerSeries", "InProcessLink", "OfflineError", "OfflineResult", "VehicleSeries", "mission_plan",
+           "offline_report", "simulate", "vehicle_params"]
 
 TYPE_MASK_VEL_YAW_RATE = 1479  # velocity + yaw rate, as the gcs sends (ignore pos, accel, yaw)
 FRAME = mavlink2.MAV_FRAME_LOCAL_NED
@@ -156,52 +156,6 @@ class OfflineResult:
             )
             for sysid, s in self.followers.items()
         }
-
-
-def vehicle_params(sc: Scenario, v: VehicleConfig | None = None) -> dict[str, float]:
-    """Parameter overrides for simulated vehicle ``v`` (None: the fleet's): ``[fleet.params]``, its
-    own ``params`` over them, plus the SIM_* noise/wind settings of ``[sim]``, checked against
-    vehicle_sim's parameter table. Raises ConfigError naming the key and the scenario file."""
-    fleet = dict(sc.fleet.params)
-    own = {} if v is None else dict(v.params)
-    sims = sc.sim.sim_params()
-    for name in sims:
-        if name in fleet or name in own:
-            raise ConfigError(f"{sc.source}: {_param_key(sc, v, name)}: set it with the [sim] key instead")
-    out = {**fleet, **own, **sims}
-    store = ParamStore()
-    for name, value in out.items():
-        try:
-            store.force(name, value)
-        except KeyError:
-            raise ConfigError(f"{sc.source}: {_param_key(sc, v, name)}: unknown vehicle parameter") from None
-        except ValueError as exc:
-            raise ConfigError(f"{sc.source}: {_param_key(sc, v, name)}: {exc}") from None
-    return out
-
-
-def _param_key(sc: Scenario, v: VehicleConfig | None, name: str) -> str:
-    """The dotted key that set parameter ``name``: the vehicle's own table (naming the vehicle) if
-    it is there, else ``[fleet.params]``."""
-    if v is not None and name in v.params:
-        return f"fleet.vehicles[{sc.fleet.vehicles.index(v)}].params.{name} (vehicle {v.sysid})"
-    return f"fleet.params.{name}"
-
-
-def mission_plan(sc: Scenario, duration_s: float | None = None) -> MissionPlan:
-    """The gcs's plan for scenario `sc` (its [gcs] table's end action and timeouts if given)."""
-    mission = MissionSection.from_table(sc.gcs, source=sc.source)
-    if sc.sim.start == "common":  # the paper's start: everyone at one point (they overlap, offline only)
-        sc = replace(sc, formation=replace(sc.formation, min_separation_m=0.0, safety_filter=False))
-    return MissionPlan.build(
-        sc.fleet, sc.formation, leader=sc.leader, trajectory=sc.trajectory,
-        duration_s=sc.flight_duration_s() if duration_s is None else duration_s, mission=mission,
-    )
-
-
-def _home(sc: Scenario, ne: tuple[float, float], hdg_deg: float) -> Home:
-    lat, lon = sc.fleet.home_lat_lon(ne)
-    return Home(lat, lon, sc.fleet.origin_alt_m, hdg_deg)
 
 
 class _Sim:
@@ -307,6 +261,7 @@ class InProcessLink:
     def __init__(self, sim: _Sim, leader: int) -> None:
         self.sim = sim
         self.origin = sim.homes[leader]  # the formation frame: NED about the leader's home
+        self._leader = sim.vehicles[leader]   # whose reported home (a GPS bias moves it) the gcs's frame is about
         self.results: list[CommandResult] = []
         cfg = sim.sc.sim
         self.telemetry_delay_s = cfg.telemetry_delay_s
@@ -333,18 +288,26 @@ class InProcessLink:
         for _sev, text in v.pop_status_texts():
             texts.append((now_s, text))
         recent = texts[-1][1] if texts and now_s - texts[-1][0] <= STATUS_TEXT_RECENT_S else None
-        if v.position_ok:
+        ready = v.position_ok
+        if ready or v.gps_origin_fixed:   # a position from the EKF origin on, as GLOBAL_POSITION_INT
             est = v.estimate
             hn, he = self.sim.homes[sysid]
             on, oe = self.origin
-            pose: Pose | None = _tuple_new(Pose, (est.n_m + hn - on, est.e_m + he - oe, est.d_m, est.vn_m_s,
-                                                  est.ve_m_s, est.vd_m_s, est.yaw_rad, est.r_rad_s))
+            n, e, d = est.n_m + hn - on, est.e_m + he - oe, est.d_m
+            b, lb = v.home_offset_ned_m, self._leader.home_offset_ned_m
+            if b is not ZERO or lb is not ZERO:   # a GPS bias: where it says it is, about the leader's reported home
+                n, e, d = n + b[0] - lb[0], e + b[1] - lb[1], d + b[2] - lb[2]
+            pose: Pose | None = _tuple_new(Pose, (n, e, d, est.vn_m_s, est.ve_m_s, est.vd_m_s, est.yaw_rad,
+                                                  est.r_rad_s))
             alt_m: float | None = -est.d_m
-            not_ready: tuple[NotReady, ...] = _PREARM_FAILING if v.prearm_failures() else ()
             position_rx_s = now_s
         else:
             pose = alt_m = None
-            not_ready, position_rx_s = _NO_POSITION, -math.inf
+            position_rx_s = -math.inf
+        if ready:
+            not_ready: tuple[NotReady, ...] = _PREARM_FAILING if v.prearm_failures() else ()
+        else:
+            not_ready = _NO_POSITION
         mode = v.mode
         return _tuple_new(VehicleObs, (sysid, True, True, None, v.armed, _MODE_NAME[mode], mode == Mode.GUIDED,
                                        "GUIDED", 0.0, _LANDED[v.landed_state()], alt_m, pose, not_ready, now_s,
@@ -473,8 +436,6 @@ def _record_tick(rows: dict[int, list[tuple[float, ...]]], sim: _Sim, mission: M
         rows[sysid].append((now, ex, ey, ep, mx, my, mpsi, sp.vx_m_s, sp.vy_m_s, sp.yaw_rate_rad_s, sp.vz_m_s))
 
 
-
-
 def offline_report(r: OfflineResult) -> FlightReport:
     """The run as ``formation.report`` writes it: true states from formation start, formation frame."""
     sc = r.scenario
@@ -497,5 +458,6 @@ def offline_report(r: OfflineResult) -> FlightReport:
         formation_start_s=r.formation_start_s, fly_start_s=r.fly_start_s, end_s=r.end_s,
         metrics=r.metrics(), tracks=tracks, errors=errors, law=sc.formation.law.switching, events=events,
         extras={"setpoints_sent": r.setpoints_sent, "setpoints_dropped": r.setpoints_dropped,
-                "settle_s": sc.formation.settle_s, "source": sc.source},
+                "settle_s": sc.formation.settle_s, "source": sc.source,
+                "frame_alignment": m.datum.summary() if m is not None else None},
     )

@@ -134,7 +134,8 @@ def report_from_mission(mission: Mission, events: Sequence[TimedNotice] = (), *,
         reason=result_text(result) if result else "not finished", interrupted=mission.interrupted,
         final_phase=mission.phase.value, formation_start_s=mission.formation_start_s,
         fly_start_s=mission.fly_start_s, end_s=end, metrics=mission.metrics(), tracks=tracks, errors=errors,
-        law=mission.plan.law.switching, events=report_events(events, mission.started_s), extras=dict(extras or {}),
+        law=mission.plan.law.switching, events=report_events(events, mission.started_s),
+        extras={"frame_alignment": mission.datum.summary(), **(extras or {})},
     )
 
 

@@ -109,6 +109,15 @@ class FleetConfig:
     # (--param NAME=VALUE), the offline simulator to its in-process vehicles; real vehicles
     # keep their own parameters.
     params: dict[str, float] = field(default_factory=dict)
+    # One datum for the fleet (formation.mission.datum): before take-off, on the ground at their
+    # homes, each vehicle's position against the leader's is measured over align_window_s and the
+    # difference from the configured homes removed from what the gcs sees of it (false: not aligned);
+    # a vertical disagreement above max_altitude_disagreement_m, or a horizontal one above
+    # max_home_disagreement_m (not standing at its home?), is refused before anything takes off.
+    align_frames: bool = True
+    align_window_s: float = 1.0
+    max_altitude_disagreement_m: float = 3.0
+    max_home_disagreement_m: float = 3.0
 
     def __post_init__(self) -> None:
         if not -90.0 <= self.origin_lat_deg <= 90.0 or not -180.0 <= self.origin_lon_deg <= 180.0:
@@ -117,6 +126,10 @@ class FleetConfig:
             raise ValueError("takeoff_alt_m must be > 0")
         if self.takeoff_stagger_s < 0.0:
             raise ValueError("takeoff_stagger_s must be >= 0")
+        if not self.align_window_s > 0.0:
+            raise ValueError(f"align_window_s must be > 0, got {self.align_window_s}")
+        if not (self.max_altitude_disagreement_m > 0.0 and self.max_home_disagreement_m > 0.0):
+            raise ValueError("max_altitude_disagreement_m and max_home_disagreement_m must be > 0")
         if not 0 <= self.spawn_nice <= 19:
             raise ValueError(f"spawn_nice must be 0..19, got {self.spawn_nice}")
         sysids = [v.sysid for v in self.vehicles]

@@ -19,6 +19,7 @@ from __future__ import annotations
 import random
 
 from vehicle_sim import autopilot as ap
+from vehicle_sim import gpsbias
 from vehicle_sim.battery import BatteryState, battery_step_at_rotors
 from vehicle_sim.control_period import PeriodConstants
 from vehicle_sim.dynamics import RigidBodyState, at_rest, step_constants
@@ -34,8 +35,17 @@ class MainLoop:
     read by the loop: armed, motors the firmware stops spin at idle, and the battery is drawn."""
 
     def __init__(self, params: ParamStore, rng: random.Random, yaw_rad: float = 0.0,
-                 frame: FrameParams | None = None, kernels: Kernels = PURE) -> None:
+                 frame: FrameParams | None = None, kernels: Kernels = PURE,
+                 gps_rng: random.Random | None = None) -> None:
         self.params = params
+        # The GPS bias (vehicle_sim.gpsbias) draws from its own generator, so turning it on leaves
+        # the wind and noise sequences as they were.
+        self._gps_rng = gps_rng or random.Random(0)
+        self._gps = gpsbias.GpsBias()
+        self.gps_constant_ned_m = gpsbias.ZERO   # ArduPilot's constant offsets (set by the firmware: home)
+        self.gps_bias_ned_m = gpsbias.ZERO       # the whole bias b(t) now, NED m
+        self.gps_origin_ned_m = gpsbias.ZERO     # b at the EKF origin: the estimate is truth + b - this
+        self.gps_origin_fixed = False            # the firmware fixed the origin (then the bias applies)
         self.frame = frame or FrameParams()
         self.dt_s = 1.0 / self.params["SIM_RATE_HZ"]
         self._step_consts = step_constants(self.frame, self.dt_s)
@@ -145,6 +155,8 @@ class MainLoop:
         else:
             self._noise, self._est = estimate(clean, self._noise, p["SIM_POS_NOISE"], p["SIM_VEL_NOISE"],
                                               p["SIM_ATT_NOISE"], self._rng, now_s)
+        if self._gps_on:
+            self._est = self._gps_biased(p, now_s)
         req = self._decide(p, now_s, dt)
         if req is not None and n > 0:
             period = self._period   # update, battery, physics, clean estimate (vehicle_sim.control_period)
@@ -187,7 +199,19 @@ class MainLoop:
         # No SIM_*_NOISE: ``estimate`` adds nothing to a clean estimate (while no noise is held).
         self._noiseless = not (p["SIM_POS_NOISE"] > 0.0 or p["SIM_VEL_NOISE"] > 0.0 or p["SIM_ATT_NOISE"] > 0.0)
         self._windy = p["SIM_WIND_SPD"] > 0.0 or p["SIM_WIND_TURB"] > 0.0
+        self._gps_on = gpsbias.enabled(p)
         self._gains_version = self.params.version
+
+    def _gps_biased(self, p: dict[str, float], now_s: float) -> ap.Estimate:
+        """The estimate with the GPS bias since the EKF origin (none before the origin is fixed):
+        the autopilot flies on it and the telemetry reports it, as a real EKF's."""
+        self._gps = gpsbias.step(self._gps, p, self._gps_rng, now_s)
+        self.gps_bias_ned_m = b = gpsbias.bias_ned_m(self._gps, p, self.gps_constant_ned_m, now_s)
+        if not self.gps_origin_fixed:
+            return self._est
+        on, oe, od = self.gps_origin_ned_m
+        e = self._est
+        return e._replace(n_m=e.n_m + b[0] - on, e_m=e.e_m + b[1] - oe, d_m=e.d_m + b[2] - od)
 
     def _estimate(self) -> tuple[NoiseState, ap.Estimate]:
         p = self.params.values

@@ -152,6 +152,17 @@ def local_position_ned(t: Telemetry, ctx: Context) -> Message | None:
     return mavlink2.MAVLink_local_position_ned_message(t.time_boot_ms, *t.pos_ned_m, *t.vel_ned_m_s)
 
 
+def sim_state(t: Telemetry, ctx: Context) -> Message | None:
+    """SIM_STATE: the TRUE state, as ArduPilot SITL sends it with ATTITUDE (SRn_EXTRA1): its float
+    lat/lon carry degE7 (SIM::sim_state_send), lat_int/lon_int the same as integers; no accelerations."""
+    if t.truth is None:
+        return None
+    s = t.truth()
+    lat, lon = s.lat_deg * 1e7, s.lon_deg * 1e7
+    return mavlink2.MAVLink_sim_state_message(*s.quat, *s.attitude_rad, 0.0, 0.0, 0.0, *s.rates_rad_s, lat, lon,
+                                              s.alt_msl_m, 0.0, 0.0, *s.vel_ned_m_s, _i32(lat), _i32(lon))
+
+
 def attitude(t: Telemetry, ctx: Context) -> Message:
     return mavlink2.MAVLink_attitude_message(t.time_boot_ms, *t.attitude_rad, *t.rates_rad_s)
 
@@ -239,6 +250,7 @@ BUILDERS: dict[int, Builder] = {
     mavlink2.MAVLINK_MSG_ID_SYSTEM_TIME: system_time,
     mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT: gps_raw_int,
     mavlink2.MAVLINK_MSG_ID_ATTITUDE: attitude,
+    mavlink2.MAVLINK_MSG_ID_SIM_STATE: sim_state,
     mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: local_position_ned,
     mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: global_position_int,
     mavlink2.MAVLINK_MSG_ID_VFR_HUD: vfr_hud,

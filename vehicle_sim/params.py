@@ -136,6 +136,18 @@ PARAM_DEFS: tuple[ParamDef, ...] = (
     _p("SIM_SPEED_MAX", 0.0, REAL32, 0.0, 50.0,
        "The airframe's top horizontal speed, m/s (0 = none): no mode flies it faster, whatever it is asked "
        "(a slower airframe; real ArduCopter clamps no GUIDED velocity target)"),
+    # GPS position bias (vehicle_sim.gpsbias), off by default. ArduPilot SITL's names and units where
+    # it has them (SIM_GPS.cpp): GLTCH_X/Y in degrees of latitude/longitude, the altitude ones in m.
+    _p("SIM_GPS1_GLTCH_X", 0.0, REAL32, -1.0, 1.0, "GPS glitch offset added to the latitude, deg"),
+    _p("SIM_GPS1_GLTCH_Y", 0.0, REAL32, -1.0, 1.0, "GPS glitch offset added to the longitude, deg"),
+    _p("SIM_GPS1_GLTCH_Z", 0.0, REAL32, -1000.0, 1000.0, "GPS glitch offset added to the altitude, m"),
+    _p("SIM_GPS1_ALT_OFS", 0.0, REAL32, -1000.0, 1000.0, "GPS altitude offset, m"),
+    _p("SIM_GPS1_NOISE", 0.0, REAL32, 0.0, 100.0, "Amplitude of the GPS altitude error sin(0.5 t), m"),
+    _p("SIM_GPS1_DRFTALT", 0.0, REAL32, 0.0, 100.0, "Amplitude of the GPS altitude drift sin(0.02 t), m"),
+    _p("SIM_GPS_BIAS_H", 0.0, REAL32, 0.0, 100.0,
+       "σ of the wandering GPS bias per horizontal axis (Gauss-Markov, seeded per vehicle), m"),
+    _p("SIM_GPS_BIAS_V", 0.0, REAL32, 0.0, 100.0, "σ of the wandering GPS bias, vertical, m"),
+    _p("SIM_GPS_BIAS_T", 300.0, REAL32, 1.0, 100000.0, "Time constant of the wandering GPS bias, s"),
     _p("SIM_BATT_VOLTAGE", 12.6, REAL32, 1.0, 60.0, "Full-charge battery voltage, V (3S)"),
     _p("SIM_BATT_RES", 0.02, REAL32, 0.0, 1.0, "Battery internal resistance, ohm"),
     *_stream_params(),

@@ -6,7 +6,8 @@ true physical state, exactly as a real flight controller's telemetry is.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -20,6 +21,20 @@ class Home:
     lon_deg: float = 149.165237
     alt_msl_m: float = 584.0
     heading_deg: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class TrueState:
+    """Where the vehicle really is (what ArduPilot SITL's SIM_STATE reports): WGS-84 degrees, m MSL,
+    NED m/s, the body→NED quaternion (w, x, y, z), roll/pitch/yaw rad, body rates rad/s."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_msl_m: float
+    vel_ned_m_s: tuple[float, float, float]
+    quat: tuple[float, float, float, float]
+    attitude_rad: tuple[float, float, float]
+    rates_rad_s: tuple[float, float, float]
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,6 +68,8 @@ class Telemetry:
     home: Home
     ekf_flags: int = 0x033F         # EKF_STATUS_REPORT.flags (vehicle_sim.startup)
     origin_set: bool = True         # EKF origin and home set: HOME_POSITION / GPS_GLOBAL_ORIGIN exist
+    # The true state, made when SIM_STATE is built (a snapshot is made per send; the truth is rarely asked).
+    truth: Callable[[], TrueState] | None = field(default=None, compare=False, repr=False)
 
     @property
     def base_mode(self) -> int:

@@ -42,8 +42,9 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from vehicle_sim import autopilot as ap
-from vehicle_sim import checks, geodesy, land_detector, startup
+from vehicle_sim import checks, geodesy, gpsbias, land_detector, startup
 from vehicle_sim.battery import remaining_pct
+from vehicle_sim.environment import clean_estimate
 from vehicle_sim.flight_modes import follow, guided, land, loiter, rtl
 from vehicle_sim.flight_modes.common import Inputs
 from vehicle_sim.flight_modes.follow import FollowState, LeaderEstimate
@@ -56,7 +57,7 @@ from vehicle_sim.modes import Mode
 from vehicle_sim.params import ParamStore
 from vehicle_sim.setpoint import GuidedCommand, Stop
 from vehicle_sim.startup import Stage
-from vehicle_sim.telemetry import Home, Telemetry
+from vehicle_sim.telemetry import Home, Telemetry, TrueState
 
 logger = logging.getLogger(__name__)
 
@@ -78,6 +79,7 @@ FIX_NONE: int = mavlink2.GPS_FIX_TYPE_NO_FIX
 FIX_NO_GPS: int = mavlink2.GPS_FIX_TYPE_NO_GPS
 
 N_STARTUP_EVENTS = len(startup.EVENTS)
+ORIGIN_EVENT = next(i for i, e in enumerate(startup.EVENTS) if e.stage == Stage.ORIGIN)
 
 _tuple_new = tuple.__new__
 
@@ -93,11 +95,14 @@ class Vehicle(MainLoop):
         if not 1 <= sysid <= 250:
             raise ValueError(f"sysid {sysid} outside 1..250")
         self.sysid = sysid
-        self.home = home or Home()
+        # Where the vehicle really is at boot (the local frame of ``truth``); ``home`` is what it
+        # reports: the same, unless a GPS bias moves the EKF origin (``_fix_origin``).
+        self.true_home = self.home = home or Home()
         params = params or ParamStore()
         params.force("MAV_SYSID", sysid)
         super().__init__(params, random.Random(f"{seed}:{sysid}"), math.radians(self.home.heading_deg), frame,
-                         kernels)
+                         kernels, random.Random(f"{seed}:{sysid}:gps"))
+        self.gps_constant_ned_m = gpsbias.constant_ned_m(self.params.values, self.true_home)
         self.mode = Mode.STABILIZE
         self.armed = False
         self.landed = True
@@ -139,6 +144,8 @@ class Vehicle(MainLoop):
                                                     self.home.alt_msl_m)
             for text in texts:
                 self._say(SEV_INFO, text)
+            if not self.gps_origin_fixed and self._startup_next > ORIGIN_EVENT:
+                self._fix_origin()
         self._supervise(p, dt)
         if not self.armed or (self.landed and self._takeoff_d_m is None):
             return None
@@ -148,6 +155,22 @@ class Vehicle(MainLoop):
 
     def _params_changed(self) -> None:
         self._guided = self._guided._replace(cache=None)
+        self.gps_constant_ned_m = gpsbias.constant_ned_m(self.params.values, self.true_home)
+
+    def _fix_origin(self) -> None:
+        """The EKF origin is set where the GPS says the vehicle is (ArduPilot: the first good fix);
+        home is the origin. From now on the estimate carries the bias's change since (the local
+        frame is about the origin) and what the vehicle reports globally carries the whole bias."""
+        self.gps_origin_fixed = True
+        self.gps_origin_ned_m = b = self.gps_bias_ned_m
+        if b != gpsbias.ZERO:
+            h = self.true_home
+            self.home = Home(*geodesy.geodetic(h, *b), h.heading_deg)
+
+    @property
+    def home_offset_ned_m(self) -> tuple[float, float, float]:
+        """Where the reported home is about the true one (NED m): the GPS bias at the origin."""
+        return self.gps_origin_ned_m
 
     def _supervise(self, p: dict[str, float], dt: float) -> None:
         """Land detector, auto-disarm, GCS failsafe, battery warning (``p``: parameter values)."""
@@ -396,8 +419,16 @@ class Vehicle(MainLoop):
             battery_voltage_v=b.voltage_v, battery_current_a=b.current_a,
             battery_remaining_pct=remaining_pct(b, self.params["BATT_CAPACITY"]), battery_consumed_mah=b.consumed_mah,
             prearm_ok=not self.prearm_failures(), position_ok=locked, target_vel_ned_m_s=target, home=self.home,
-            ekf_flags=startup.ekf_flags(stage), origin_set=stage >= Stage.ORIGIN,
+            ekf_flags=startup.ekf_flags(stage), origin_set=stage >= Stage.ORIGIN, truth=self.true_state,
         )
+
+    def true_state(self) -> TrueState:
+        """Where the vehicle really is (SIM_STATE): the physics' state about the true home."""
+        s = self.truth
+        lat, lon, alt = geodesy.geodetic(self.true_home, s.n_m, s.e_m, s.d_m)
+        c = clean_estimate(s)
+        return TrueState(lat, lon, alt, (s.vn_m_s, s.ve_m_s, s.vd_m_s), (s.qw, s.qx, s.qy, s.qz),
+                         (c.roll_rad, c.pitch_rad, c.yaw_rad), (s.p_rad_s, s.q_rad_s, s.r_rad_s))
 
 
 def _no_request(inp: Inputs) -> None:

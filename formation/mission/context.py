@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from formation.mission.commands import Commands, Retry
+from formation.mission.datum import Datum
 from formation.mission.effects import Effect, Failure, HoldCause, Notice, NoticeKind, Reply, ReplyKind, Severity
 from formation.mission.observation import FleetObs
 from formation.mission.phases import TRANSITIONS, Decision, Phase, Trigger
@@ -124,6 +125,7 @@ class Ctx:
     obs: FleetObs
     commands: Commands
     flight: Flight
+    datum: Datum
     phase: Phase
     phase_started_s: float | None
     started_s: float | None

@@ -83,6 +83,8 @@ class NoticeKind(enum.Enum):
     FOLLOWER_READMITTED = "follower_readmitted"  # sysid, slot (dx, dy), followers: back in, flying to its slot
     WAITING = "waiting"  # problems: {sysid: (NotReady, ...)}: what preflight still waits for
     REFUSED = "refused"  # sysid, refusal (a COMMAND_FAILED failure), retry_in_s: a start-up refusal, retried
+    FRAMES_ALIGNED = "frames_aligned"  # corrections {sysid: (n, e, d)}, measured (same), window_s, samples
+    FRAMES_NOT_ALIGNED = "frames_not_aligned"  # why ("off", "airborne"), measured {sysid: (n, e, d)} (off)
     FAILED = "failed"  # failure
     FINISHED = "finished"  # ok, reason
 

@@ -32,6 +32,7 @@ class FailureKind(enum.Enum):
     INTERRUPTED = "interrupted"
     HOLD_TIMEOUT = "hold_timeout"  # held that long with no word (the automatic run lands)
     QUIT = "quit"  # the ground station stopped on request (its shell's)
+    FRAME_DISAGREES = "frame_disagrees"  # a vehicle's position on the ground disagrees with its home (datum)
 
 
 class FellOut(enum.Enum):
@@ -187,9 +188,18 @@ class Quit:
     waited_s: float | None = None  # still airborne after this long of landing
 
 
+@dataclass(frozen=True)
+class FrameDisagrees:
+    """Measured on the ground against the leader (``datum``): how far off, on which axis, the limit."""
+
+    vertical: bool  # the altitude (else the horizontal distance from the configured home)
+    metres: float  # signed up (vertical), or the distance
+    limit_m: float
+
+
 FailureData = (NotHeard | UnsupportedAutopilot | PreflightTimeout | ArmTimeout | TakeoffTimeout | FormUpTimeout
                | LandTimeout | CommandFailed | LinkLost | PositionStale | LeftMode | TooClose | FellOutOf
-               | VehicleExited | OperatorLand | Interrupted | HoldTimeout | Quit)
+               | VehicleExited | OperatorLand | Interrupted | HoldTimeout | Quit | FrameDisagrees)
 
 DATA_OF: dict[FailureKind, type] = {
     FailureKind.NOT_HEARD: NotHeard, FailureKind.UNSUPPORTED_AUTOPILOT: UnsupportedAutopilot,
@@ -200,6 +210,7 @@ DATA_OF: dict[FailureKind, type] = {
     FailureKind.TOO_CLOSE: TooClose, FailureKind.FELL_OUT: FellOutOf, FailureKind.VEHICLE_EXITED: VehicleExited,
     FailureKind.OPERATOR_LAND: OperatorLand, FailureKind.INTERRUPTED: Interrupted,
     FailureKind.HOLD_TIMEOUT: HoldTimeout, FailureKind.QUIT: Quit,
+    FailureKind.FRAME_DISAGREES: FrameDisagrees,
 }
 """Each kind's data type."""
 

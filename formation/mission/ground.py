@@ -88,6 +88,9 @@ class Preflight(Unit):
         if airborne and all(m.obs[s].heard for s in m.roster.sysids) and m.obs.frame_known:
             return _reacquire(m, airborne)
         if not problems:
+            aligned = _align(m, now_s)
+            if aligned is not True:
+                return aligned or None
             m.emit(LockFrame())
             m.notice(NoticeKind.PREFLIGHT_PASSED, waiting=m.target(Trigger.PREFLIGHT_PASSED) is Phase.READY)
             return Go(Trigger.PREFLIGHT_PASSED)
@@ -102,9 +105,30 @@ class Preflight(Unit):
         return None
 
 
+def _align(m: Ctx, now_s: float) -> Go | bool:
+    """The fleet's frames measured on the ground (``datum``): True when done (and said), False while
+    the window fills, or the failure of a vehicle whose position disagrees beyond the limits."""
+    d = m.datum
+    if d.settled:
+        return True
+    outcome = d.settle(m.roster.leader, now_s)
+    if isinstance(outcome, Failure):
+        return failed(outcome)
+    if outcome and d.plan is not None:
+        if d.plan.align:
+            m.notice(NoticeKind.FRAMES_ALIGNED, corrections=dict(d.applied), measured=dict(d.measured or {}),
+                     window_s=d.plan.window_s, samples=len(d.samples))
+        else:
+            m.notice(NoticeKind.FRAMES_NOT_ALIGNED, why="off", measured=dict(d.measured or {}))
+    return outcome
+
+
 def _reacquire(m: Ctx, airborne: list[int]) -> Go:
     """A fleet already in the air (the ground station restarted): the plan says what then (hold,
     land, or fly the formation when every vehicle is up); the operator's mission waits airborne."""
+    if not m.datum.settled and m.datum.plan is not None:
+        m.datum.settled = True   # nothing on the ground to measure: each flies on its own datum
+        m.notice(NoticeKind.FRAMES_NOT_ALIGNED, severity=Severity.WARNING, why="airborne")
     m.emit(LockFrame())
     trigger = {"land": Trigger.FOUND_AIRBORNE_LAND, "hold": Trigger.FOUND_AIRBORNE}.get(m.plan.reacquire) or (
         Trigger.FOUND_AIRBORNE_FLY if len(airborne) == len(m.roster.sysids) else Trigger.FOUND_AIRBORNE)

@@ -27,6 +27,7 @@ from typing import Any, ClassVar
 from formation.mission import failures as fd
 from formation.mission.commands import Commands, command_failure
 from formation.mission.context import Ctx, Entry, Flight, Go, LandOrder, MissionResult, Unit, failed
+from formation.mission.datum import Datum, corrected
 from formation.mission.effects import Effect, Failure, FailureKind, Notice, NoticeKind, Severity
 from formation.mission.ending import Done, Failed, Hold, Land
 from formation.mission.events import CommandResult, Event, Interrupt, Tick, VehicleExited
@@ -81,6 +82,7 @@ class Mission(Ctx):
         self.flight = Flight(make_trajectory(self.plan.trajectory), record=FlightRecord(self.plan.followers))
         self._out = []
         self.commands = Commands(self._out.append)
+        self.datum = Datum(self.plan.datum)
         self.unit: Unit = Unit()  # until the first tick enters CONNECT
         self._waiters: list[Waiter] = []
         self._now_s = float("-inf")
@@ -155,7 +157,10 @@ class Mission(Ctx):
 
     # -- events ----------------------------------------------------------------------------------
     def _on_tick(self, ev: Tick, now_s: float) -> None:
-        self.obs = ev.obs
+        datum = self.datum
+        if not datum.settled and self.phase in (Phase.CONNECT, Phase.PREFLIGHT):
+            datum.sample(ev.obs, self.roster.sysids, now_s)
+        self.obs = corrected(ev.obs, datum.applied) if datum.applied else ev.obs
         if self.started_s is None:
             self.started_s = now_s
             self._enter(Phase.CONNECT, Entry(), now_s)

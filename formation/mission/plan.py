@@ -10,6 +10,7 @@ from typing import Any, Literal
 
 from formation.config import from_mapping
 from formation.leader import LeaderParams
+from formation.mission.datum import DatumPlan
 from formation.scenario import FleetConfig, FormationConfig, ShapeChange, follower_offsets
 from formation.shapes import Offset, ShapeConfig
 from formation.sliding_mode import SlidingModeParams
@@ -91,6 +92,7 @@ class MissionPlan:
     max_offset_m: float = 100.0
     changes: tuple[ShapeChange, ...] = ()  # shape changes in flight, by the flight's clock (at_s)
     assign_slots: Literal["optimal", "fixed"] = "optimal"  # who takes which slot (FormationConfig)
+    datum: DatumPlan | None = None  # the fleet's frames aligned on the ground (None: not measured)
 
     @property
     def sysids(self) -> tuple[int, ...]:
@@ -109,10 +111,13 @@ class MissionPlan:
         trajectory: TrajectoryConfig,
         duration_s: float,
         mission: MissionSection = _MISSION,
+        homes_ne_m: Mapping[int, tuple[float, float]] | None = None,
     ) -> MissionPlan:
         """The plan of a scenario (the gcs's config and the offline scenario share these tables).
-        The preflight timeout is at least the connect timeout (both count from the start)."""
+        The preflight timeout is at least the connect timeout (both count from the start).
+        ``homes_ne_m``: where the vehicles stand (default: their configured homes)."""
         m = mission
+        homes = {v.sysid: v.home_ne_m for v in fleet.vehicles} if homes_ne_m is None else dict(homes_ne_m)
         return cls(
             leader=fleet.leader.sysid,
             followers=tuple(v.sysid for v in fleet.followers),
@@ -148,4 +153,6 @@ class MissionPlan:
             max_offset_m=formation.max_offset_m,
             changes=tuple(formation.changes),
             assign_slots=formation.assign_slots,
+            datum=DatumPlan(homes, fleet.align_frames, fleet.align_window_s, fleet.max_altitude_disagreement_m,
+                            fleet.max_home_disagreement_m),
         )

@@ -90,10 +90,13 @@ def bus_landed_state(proxy: VehicleProxy) -> LandedState:
 
 
 def vehicle_state(fleet: Fleet, sysid: int, now_s: float, speedup: float = 1.0,
-                  rate_window_s: float = 2.0, auto_disarm_in_s: float | None = None) -> VehicleState:
+                  rate_window_s: float = 2.0, auto_disarm_in_s: float | None = None,
+                  correction: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> VehicleState:
     """One vehicle's bus state at ``now_s`` (sim seconds); link times and rates per wall second.
-    ``auto_disarm_in_s``: the station's countdown (``AutoDisarmWatch``), sim seconds."""
+    ``auto_disarm_in_s``: the station's countdown (``AutoDisarmWatch``), sim seconds; ``correction``:
+    what the fleet's alignment removes from its position (``formation.mission.datum``), NED m."""
     p = fleet[sysid]
+    cn, ce, cd = correction
     st = fleet.state(sysid, now_s)
     att = p.attitude
     yaw = fleet.yaw(sysid, now_s)
@@ -117,9 +120,9 @@ def vehicle_state(fleet: Fleet, sysid: int, now_s: float, speedup: float = 1.0,
         armed=p.armed,
         landed_state=bus_landed_state(p),
         airborne=is_airborne(p),
-        n_m=st.north_m if st else NAN,
-        e_m=st.east_m if st else NAN,
-        d_m=st.down_m if st else NAN,
+        n_m=st.north_m - cn if st else NAN,
+        e_m=st.east_m - ce if st else NAN,
+        d_m=st.down_m - cd if st else NAN,
         vn_m_s=st.vn_m_s if st else NAN,
         ve_m_s=st.ve_m_s if st else NAN,
         vd_m_s=st.vd_m_s if st else NAN,
@@ -270,7 +273,8 @@ class StationBridge:
             if countdown.auto_disarmed:
                 self._pending.append(Event(t_s=now, kind=EventKind.AUTO_DISARM, severity=SEVERITY_NOTICE, sysid=s,
                                            text=f"disarmed itself on the ground (auto-disarm after {delay_s:g} s)"))
-            out.append(vehicle_state(self.fleet, s, now, self.speedup, self.rate_window_s, countdown.remaining_s))
+            out.append(vehicle_state(self.fleet, s, now, self.speedup, self.rate_window_s, countdown.remaining_s,
+                                     self.mission.datum.applied.get(s, (0.0, 0.0, 0.0))))
         return out
 
     def formation_status(self) -> FormationStatus:

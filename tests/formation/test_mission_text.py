@@ -85,6 +85,14 @@ FAILURES = [
      "operator quit in phase fly (2 vehicles left in the air)"),
     (Failure(FailureKind.QUIT, None, fd.Quit(InterruptCause.SIGNAL, "SIGINT", Phase.READY, landed_first=True)),
      "interrupted (SIGINT) in phase ready: the fleet landed first"),
+    (Failure(FailureKind.FRAME_DISAGREES, 3, fd.FrameDisagrees(True, -6.0, 3.0)),
+     "vehicle 3 not taken off: on the ground its altitude reads 6.00 m below the leader's (limit 3 m, [fleet] "
+     "max_altitude_disagreement_m): it would fly that much off the formation's height; check its GPS/baro, or that "
+     "it stands level with the leader"),
+    (Failure(FailureKind.FRAME_DISAGREES, 2, fd.FrameDisagrees(False, 4.5, 3.0)),
+     "vehicle 2 not taken off: it reads 4.50 m from its configured home relative to the leader (limit 3 m, [fleet] "
+     "max_home_disagreement_m): place it at its home_ne_m, or set [fleet] align_frames = false if the homes are not "
+     "where the vehicles stand"),
 ]
 
 
@@ -116,6 +124,17 @@ NOTICES = [
      "the TUI stopped: landing the fleet"),
     (Notice(NoticeKind.REACQUIRED, data={"airborne": [1, 2], "then": Phase.AIRBORNE}),
      "found vehicles 1, 2 already flying: taken over as they are (start formation, hold or land)"),
+    (Notice(NoticeKind.FRAMES_ALIGNED, data={"corrections": {2: (1.0, -0.25, -2.0)}, "window_s": 1.0, "samples": 20}),
+     "frames aligned to the leader's (20 samples over 1 s on the ground): vehicle 2 read 1.00 m north, 0.25 m west, "
+     "2.00 m above where it stands, corrected"),
+    (Notice(NoticeKind.FRAMES_ALIGNED, data={"corrections": {}, "window_s": 1.0, "samples": 20}),
+     "frames aligned to the leader's (20 samples over 1 s on the ground): every vehicle agrees with its home within "
+     "0.1 m, nothing corrected"),
+    (Notice(NoticeKind.FRAMES_NOT_ALIGNED, data={"why": "off", "measured": {2: (0.0, 0.0, 2.0), 3: (0.0, 0.0, 0.0)}}),
+     "frames not aligned ([fleet] align_frames = false): each vehicle flies on its own GPS datum; measured on the "
+     "ground: vehicle 2 reads 0.00 m north, 0.00 m east, 2.00 m below its home"),
+    (Notice(NoticeKind.FRAMES_NOT_ALIGNED, data={"why": "airborne"}),
+     "frames not aligned: the fleet was found flying (each vehicle flies on its own GPS datum)"),
     (Notice(NoticeKind.FINISHED, data={"ok": True, "landed": 3}), "OK: formation flown, 3 vehicles landed"),
     (Notice(NoticeKind.FINISHED, data={"ok": False, "landed": 0},
             failure=Failure(FailureKind.HOLD_TIMEOUT, None, fd.HoldTimeout(5.0))),

@@ -152,6 +152,18 @@ def _interrupted(f: Failure) -> str:
     return interrupt_text(d.cause, d.signal)
 
 
+def _frame_disagrees(f: Failure) -> str:
+    d = data_as(f, fd.FrameDisagrees)
+    if d.vertical:
+        where = "above" if d.metres > 0 else "below"
+        return (f"vehicle {f.sysid} not taken off: on the ground its altitude reads {abs(d.metres):.2f} m {where} "
+                f"the leader's (limit {d.limit_m:g} m, [fleet] max_altitude_disagreement_m): it would fly that much "
+                f"off the formation's height; check its GPS/baro, or that it stands level with the leader")
+    return (f"vehicle {f.sysid} not taken off: it reads {d.metres:.2f} m from its configured home relative to the "
+            f"leader (limit {d.limit_m:g} m, [fleet] max_home_disagreement_m): place it at its home_ne_m, or set "
+            f"[fleet] align_frames = false if the homes are not where the vehicles stand")
+
+
 FAILURE_TEXT: dict[FailureKind, Callable[[Failure], str]] = {
     FailureKind.NOT_HEARD: _not_heard,
     FailureKind.UNSUPPORTED_AUTOPILOT: lambda f: f"vehicle {f.sysid}: {data_as(f, fd.UnsupportedAutopilot).error}",
@@ -171,6 +183,7 @@ FAILURE_TEXT: dict[FailureKind, Callable[[Failure], str]] = {
     FailureKind.OPERATOR_LAND: _operator_land,
     FailureKind.INTERRUPTED: _interrupted,
     FailureKind.QUIT: _quit,
+    FailureKind.FRAME_DISAGREES: _frame_disagrees,
     FailureKind.HOLD_TIMEOUT: lambda f: f"held {data_as(f, fd.HoldTimeout).timeout_s:.0f} s with no command: landed",
 }
 

@@ -62,6 +62,30 @@ def _offsets(n: Notice) -> str:
     return "offsets now " + ", ".join(f"{s}: ({dx:g}, {dy:g})" for s, (dx, dy) in sorted(n.data["offsets"].items()))
 
 
+def _ned_text(c: tuple[float, float, float]) -> str:
+    n, e, d = c
+    return f"{abs(n):.2f} m {'north' if n >= 0 else 'south'}, {abs(e):.2f} m {'east' if e >= 0 else 'west'}, " \
+           f"{abs(d):.2f} m {'below' if d > 0 else 'above'}"
+
+
+def _aligned(n: Notice) -> str:
+    corr = n.data["corrections"]
+    head = f"frames aligned to the leader's ({n.data['samples']} samples over {n.data['window_s']:g} s on the ground)"
+    if not corr:
+        return f"{head}: every vehicle agrees with its home within 0.1 m, nothing corrected"
+    return f"{head}: " + "; ".join(f"vehicle {s} read {_ned_text(c)} where it stands, corrected"
+                                    for s, c in sorted(corr.items()))
+
+
+def _not_aligned(n: Notice) -> str:
+    if n.data["why"] == "airborne":
+        return "frames not aligned: the fleet was found flying (each vehicle flies on its own GPS datum)"
+    measured = "; ".join(f"vehicle {s} reads {_ned_text(c)} its home" for s, c in sorted(n.data["measured"].items())
+                         if any(abs(x) > 0.1 for x in c))
+    return ("frames not aligned ([fleet] align_frames = false): each vehicle flies on its own GPS datum"
+            + (f"; measured on the ground: {measured}" if measured else ""))
+
+
 NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
     NoticeKind.PHASE: lambda n: f"phase {n.data['phase']}",
     NoticeKind.ALL_HEARD: lambda n: f"all {n.data['n']} vehicles heard",
@@ -98,6 +122,8 @@ NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
     NoticeKind.FOLLOWER_READMITTED: lambda n: (f"vehicle {n.sysid} re-admitted as a follower: its slot is "
                                                f"({n.data['slot'][0]:g}, {n.data['slot'][1]:g}) m, followers "
                                                f"{n.data['followers']}"),
+    NoticeKind.FRAMES_ALIGNED: _aligned,
+    NoticeKind.FRAMES_NOT_ALIGNED: _not_aligned,
     NoticeKind.FAILED: _failed,
     NoticeKind.FINISHED: lambda n: ("OK: " if n.data["ok"] else "stopped: ") + result_text(
         MissionResult(n.data["ok"], n.failure, landed=n.data["landed"])),
