@@ -1,0 +1,128 @@
+"""One datum for the fleet over UDP (ardupilot#7871): ``gcs --spawn --speedup 5`` flies three
+vehicle_sim processes whose GPSs disagree (followers 2 m above/below and 1 m off the leader, plus a
+seeded wander); the formation's TRUE error comes from the vehicles' own truth (SIM_STATE, which
+they stream with ATTITUDE as ArduPilot SITL does, recorded in flight.tlog): small with the frames
+aligned, metres without; a vehicle 5 m off is refused before anything takes off."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from formation.geodesy import LocalTangentPlane
+from formation.kinematics import formation_error
+from formation.scenario import follower_offsets
+from gcs.config import load_config
+from tests.support.procs import stop
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+SPEEDUP = 5.0
+SETTLE_S = 10.0   # sim s after the first follower setpoint
+DEG_PER_M = 1.0 / 110_946.0   # latitude degrees per metre at CMAC (SIM_GPS1_GLTCH_X is degrees)
+BIASES = {
+    "[0.0, 4.0]": "{ SIM_GPS1_GLTCH_X = %.9f, SIM_GPS1_ALT_OFS = 2.0 }" % DEG_PER_M,
+    "[0.0, -4.0]": "{ SIM_GPS1_GLTCH_Y = %.9f, SIM_GPS1_ALT_OFS = -2.0 }" % (-DEG_PER_M / np.cos(np.radians(-35.363262))),
+}
+
+
+def _config(tmp_path: Path, *, align: bool = True, biases: dict[str, str] = BIASES) -> Path:
+    """configs/paper.toml with per-vehicle GPS biases, a seeded wander and SIM_STATE at 20 Hz."""
+    text = (CONFIGS / "paper.toml").read_text()
+    for home, params in biases.items():
+        old = f"home_ne_m = {home}\nhome_hdg_deg = 0.0\n"
+        assert old in text
+        text = text.replace(old, f"{old}params = {params}\n")
+    text = text.replace("takeoff_stagger_s = 0.0\n", f"takeoff_stagger_s = 0.0\nalign_frames = {str(align).lower()}\n")
+    text = text.replace("[fleet.params]\n", "[fleet.params]\nSIM_GPS_BIAS_H = 0.1\nSIM_GPS_BIAS_V = 0.1\n"
+                                            "SIM_GPS_BIAS_T = 600.0\nSR0_EXTRA1 = 20\n")
+    path = tmp_path / "biased.toml"
+    path.write_text(text)
+    return path
+
+
+def _fly(cfg: Path, log_dir: Path, duration_s: float = 40.0) -> tuple[int, str]:
+    gcs = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "--headless", "--config", str(cfg), "--spawn", "--speedup", str(SPEEDUP),
+         "--duration", str(duration_s), "--log-dir", str(log_dir), "--listen", "udpin:127.0.0.1:0"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        out, _ = gcs.communicate(timeout=180)
+    finally:
+        stop(gcs)
+    return gcs.returncode, out
+
+
+def true_errors(cfg_path: Path, tlog: Path) -> tuple[float, float]:
+    """Worst follower's true horizontal formation RMS and vertical RMS against the leader, from
+    SIM_STATE (interpolated onto the leader's samples by the tlog's receive times), from SETTLE_S
+    after the first follower setpoint to the last one."""
+    from pymavlink import mavutil
+
+    cfg = load_config(cfg_path)
+    plane = LocalTangentPlane(cfg.fleet.origin_lat_deg, cfg.fleet.origin_lon_deg, cfg.fleet.origin_alt_m)
+    truth: dict[int, list[tuple[float, ...]]] = {}
+    setpoint_t: list[float] = []
+    followers = [v.sysid for v in cfg.fleet.followers]
+    log = mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
+    while (m := log.recv_match()) is not None:
+        kind = m.get_type()
+        if kind == "SIM_STATE":
+            n, e, d = plane.to_ned(m.lat_int / 1e7, m.lon_int / 1e7, m.alt)
+            truth.setdefault(m.get_srcSystem(), []).append((m._timestamp, n, e, d, m.yaw))
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED" and m.get_srcSystem() == 255 and m.target_system in followers:
+            setpoint_t.append(m._timestamp)
+    lead = np.asarray(truth[cfg.fleet.leader.sysid])
+    keep = (lead[:, 0] >= setpoint_t[0] + SETTLE_S / SPEEDUP) & (lead[:, 0] <= setpoint_t[-1])
+    lead = lead[keep]
+    assert len(lead) > 100, len(lead)
+    offsets = follower_offsets(cfg.fleet, cfg.formation)
+    worst_h = worst_v = 0.0
+    for s in followers:
+        f = np.asarray(truth[s])
+        fn, fe, fd, fy = (np.interp(lead[:, 0], f[:, 0], f[:, k]) for k in (1, 2, 3, 4))
+        err = [formation_error((ln, le), ly, (n, e), y, offsets[s].xy)
+               for (_, ln, le, _, ly), n, e, y in zip(lead, fn, fe, fy, strict=True)]
+        h = float(np.sqrt(np.mean([ex * ex + ey * ey for ex, ey, _ in err])))
+        v = float(np.sqrt(np.mean((fd - lead[:, 3]) ** 2)))
+        worst_h, worst_v = max(worst_h, h), max(worst_v, v)
+    return worst_h, worst_v
+
+
+@pytest.mark.e2e
+@pytest.mark.slow
+@pytest.mark.parametrize("align", [True, False], ids=["aligned", "not_aligned"])
+def test_gps_biases_over_udp_true_error(tmp_path: Path, align: bool) -> None:
+    cfg = _config(tmp_path, align=align)
+    log_dir = tmp_path / "logs"
+    code, out = _fly(cfg, log_dir)
+    assert code == 0, out
+    h, v = true_errors(cfg, log_dir / "flight.tlog")
+    run = json.loads((log_dir / "run.json").read_text())
+    frames = run["extras"]["frame_alignment"]
+    print(f"{'aligned' if align else 'not aligned'}: true horizontal RMS {h:.3f} m, vertical {v:.3f} m; {frames}")
+    if align:
+        assert h <= 0.2 and v <= 0.2, (h, v)
+        assert frames["aligned"] is True
+        assert frames["corrections_m"]["2"] == pytest.approx([1.0, 0.0, -2.0], abs=0.35), frames
+        assert frames["corrections_m"]["3"] == pytest.approx([0.0, -1.0, 2.0], abs=0.35), frames
+        assert "frames aligned to the leader's" in out and "vehicle 2 read" in out, out
+    else:
+        assert h > 0.7 and v > 1.7, (h, v)   # the biases, flown
+        assert frames["aligned"] is False and "frames not aligned ([fleet] align_frames = false)" in out, out
+
+
+@pytest.mark.e2e
+def test_a_vehicle_5_m_off_is_refused_before_take_off(tmp_path: Path) -> None:
+    cfg = _config(tmp_path, biases={"[0.0, -4.0]": "{ SIM_GPS1_ALT_OFS = -5.0 }"})
+    log_dir = tmp_path / "logs"
+    code, out = _fly(cfg, log_dir, duration_s=10.0)
+    assert code == 1, out
+    assert "vehicle 3 not taken off" in out and "below the leader's (limit 3 m" in out, out
+    run = json.loads((log_dir / "run.json").read_text())
+    assert not run["ok"] and "vehicle 3 not taken off" in run["reason"], run
+    assert not any(e["kind"] == "all_armed" for e in run["events"]), run["events"]
