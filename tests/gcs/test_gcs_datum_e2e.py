@@ -24,9 +24,10 @@ CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 SPEEDUP = 5.0
 SETTLE_S = 10.0   # sim s after the first follower setpoint
 DEG_PER_M = 1.0 / 110_946.0   # latitude degrees per metre at CMAC (SIM_GPS1_GLTCH_X is degrees)
+DEG_PER_M_LON = DEG_PER_M / np.cos(np.radians(-35.363262))
 BIASES = {
-    "[0.0, 4.0]": "{ SIM_GPS1_GLTCH_X = %.9f, SIM_GPS1_ALT_OFS = 2.0 }" % DEG_PER_M,
-    "[0.0, -4.0]": "{ SIM_GPS1_GLTCH_Y = %.9f, SIM_GPS1_ALT_OFS = -2.0 }" % (-DEG_PER_M / np.cos(np.radians(-35.363262))),
+    "[0.0, 4.0]": f"{{ SIM_GPS1_GLTCH_X = {DEG_PER_M:.9f}, SIM_GPS1_ALT_OFS = 2.0 }}",
+    "[0.0, -4.0]": f"{{ SIM_GPS1_GLTCH_Y = {-DEG_PER_M_LON:.9f}, SIM_GPS1_ALT_OFS = -2.0 }}",
 }
 
 
