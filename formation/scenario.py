@@ -33,7 +33,7 @@ from formation.config import ConfigError, from_mapping, load_toml
 from formation.geodesy import LocalTangentPlane
 from formation.leader import LeaderParams
 from formation.route.config import build_from_spec
-from formation.route.feasible import fleet_limits, route_problem
+from formation.route.feasible import fleet_limits, lowest, route_problem
 from formation.shapes import Offset, ShapeConfig, offsets_for
 from formation.shapes import min_separation_m as min_separation_m_of
 from formation.sliding_mode import SlidingModeParams
@@ -393,10 +393,10 @@ def placed_trajectory(trajectory: TrajectoryConfig, fleet: FleetConfig, formatio
     except ValueError as exc:
         raise ValueError(f"trajectory: {exc}") from None
     # The fleet's lowest acceleration limit: any follower may fly any slot.
-    limits = min((fleet_limits(fleet.params_of(v), fleet.autopilot, formation.law.max_speed_m_s, leader.max_speed_m_s,
-                               trajectory.min_altitude_m,
-                               f"vehicle {v.sysid}'s params" if v.params else "[fleet.params]")
-                  for v in fleet.vehicles), key=lambda lim: lim.accel_m_s2)
+    limits = lowest([fleet_limits(fleet.params_of(v), fleet.autopilot, formation.law.max_speed_m_s,
+                                  leader.max_speed_m_s, trajectory.min_altitude_m,
+                                  f"vehicle {v.sysid}'s params" if v.params else "[fleet.params]")
+                     for v in fleet.vehicles])
     problem = route_problem(route, follower_offsets(fleet, formation), limits)
     if problem is not None:
         raise ValueError(f"trajectory: {problem}")

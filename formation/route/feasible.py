@@ -22,25 +22,29 @@ A corner's acceleration scales as v² (its shape is fixed), so the message says 
 it would fly, and the smallest corner_radius_m that would.
 
 Also: every waypoint at least ``min_altitude_m`` above the leader's home (a leg at or below the
-ground is refused; a leg's altitude lies between its ends'), and a speed change's accel_m_s2
-within the acceleration limit.
+ground is refused; a leg's altitude lies between its ends'), a speed change's accel_m_s2 within
+the acceleration limit, and the vertical acceleration of the altitude changes (blended over the
+corners, or a vertical leg) within the vertical limit (WPNAV_ACCEL_Z, default 1 m/s²; PX4
+MPC_ACC_DOWN_MAX, default 3 m/s²).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from formation.route.geometry import Corner, corner
 from formation.route.route import Kinematics, Piece, Route
 from formation.shapes import Offset
 
-__all__ = ["Limits", "fleet_limits", "route_problem"]
+__all__ = ["Limits", "fleet_limits", "lowest", "route_problem"]
 
 # The autopilots' documented defaults, used when [fleet.params] does not set the limit.
 ARDUPILOT_ACCEL = ("WPNAV_ACCEL", 250.0, 0.01, "cm/s²")
 PX4_ACCEL = ("MPC_ACC_HOR", 3.0, 1.0, "m/s²")
+ARDUPILOT_ACCEL_Z = ("WPNAV_ACCEL_Z", 100.0, 0.01, "cm/s²")
+PX4_ACCEL_Z = ("MPC_ACC_DOWN_MAX", 3.0, 1.0, "m/s²")  # the lower of PX4's up (4) and down (3) limits
 _SAMPLES = 48  # points per corner segment / stop turn
 
 
@@ -51,17 +55,33 @@ class Limits:
     follower_speed_m_s: float
     leader_speed_m_s: float
     min_altitude_m: float
+    accel_z_m_s2: float = math.inf
+    accel_z_source: str = ""
+
+
+def _limit(params: Mapping[str, float], which: tuple[str, float, float, str], default_is: str,
+           set_in: str) -> tuple[float, str]:
+    name, default, scale, unit = which
+    value = params.get(name)
+    v = default if value is None else float(value)
+    return v * scale, f"{name} {v:g} {unit}, {set_in if value is not None else default_is}"
 
 
 def fleet_limits(params: Mapping[str, float], autopilot: str, follower_speed_m_s: float, leader_speed_m_s: float,
                  min_altitude_m: float, set_in: str = "[fleet.params]") -> Limits:
     """The limits of a vehicle with these parameter overrides (`set_in` names where they were set)."""
-    name, default, scale, unit = PX4_ACCEL if autopilot == "px4" else ARDUPILOT_ACCEL
-    value = params.get(name)
-    default_is = "PX4's default" if autopilot == "px4" else "ArduCopter's default"
-    where = set_in if value is not None else default_is
-    v = default if value is None else float(value)
-    return Limits(v * scale, f"{name} {v:g} {unit}, {where}", follower_speed_m_s, leader_speed_m_s, min_altitude_m)
+    px4 = autopilot == "px4"
+    default_is = "PX4's default" if px4 else "ArduCopter's default"
+    acc, acc_src = _limit(params, PX4_ACCEL if px4 else ARDUPILOT_ACCEL, default_is, set_in)
+    acc_z, acc_z_src = _limit(params, PX4_ACCEL_Z if px4 else ARDUPILOT_ACCEL_Z, default_is, set_in)
+    return Limits(acc, acc_src, follower_speed_m_s, leader_speed_m_s, min_altitude_m, acc_z, acc_z_src)
+
+
+def lowest(limits: list[Limits]) -> Limits:
+    """The fleet's limits: each the lowest of its vehicles'."""
+    h = min(limits, key=lambda lim: lim.accel_m_s2)
+    z = min(limits, key=lambda lim: lim.accel_z_m_s2)
+    return replace(h, accel_z_m_s2=z.accel_z_m_s2, accel_z_source=z.accel_z_source)
 
 
 def _follower(k: Kinematics, o: Offset) -> tuple[float, float]:
@@ -138,6 +158,14 @@ def route_problem(route: Route, offsets: Mapping[int, Offset], lim: Limits) -> s
     if route.params.accel_m_s2 > lim.accel_m_s2:
         return (f"trajectory.accel_m_s2 {route.params.accel_m_s2:g} is above the followers' acceleration limit "
                 f"{lim.accel_m_s2:g} m/s² ({lim.accel_source})")
+    for piece in route.pieces:
+        if piece.kind == "dwell":
+            continue
+        az = max(abs(piece.kin(piece.duration_s * i / 16).acc[2]) for i in range(17))
+        if az > lim.accel_z_m_s2 + 1e-9:
+            return (f"{piece.label}: the altitude change there needs {az:.2f} m/s² vertically, above the vertical "
+                    f"acceleration limit {lim.accel_z_m_s2:g} m/s² ({lim.accel_z_source}): a gentler climb, a longer "
+                    f"leg or a lower speed")
     path_yaw = route.params.yaw_rad is None
     slots: list[tuple[int | None, Offset]] = [(None, Offset(0.0, 0.0)), *offsets.items()]
     for piece in route.pieces:

@@ -16,7 +16,7 @@ How it is flown:
 - Altitude along a run is linear between the waypoints and blended by a parabola over each corner
   (over `corner_radius_m` where the legs are collinear), so the vertical velocity is continuous;
   a climbing leg is flown slower if needed so that it climbs at most `climb_m_s`. A vertical leg
-  climbs with a quintic smoothstep, peak `climb_m_s`.
+  climbs with a quintic smoothstep, at most `climb_m_s` and `accel_m_s2`.
 - Yaw is the path's heading (`yaw = None`) or fixed. With the path's heading, the leader turns at
   a stop to the next leg's heading (quintic smoothstep) at the corners' yaw rate
   (speed / corner_radius_m) or slower: a hold lasts at least that turn.
@@ -42,6 +42,7 @@ __all__ = ["Kinematics", "Piece", "Route", "RouteError", "RouteParams", "RoutePo
 _VERTICAL_M = 0.01  # a leg shorter than this horizontally is a vertical leg
 _QUINTIC_PEAK = 15.0 / 8.0  # peak slope of the quintic smoothstep
 _CUBIC_PEAK = 1.5  # peak slope of the cubic smoothstep
+_QUINTIC_ACC_PEAK = 10.0 / math.sqrt(3.0)  # peak |second derivative| of the quintic smoothstep
 
 
 class RouteError(ValueError):
@@ -235,7 +236,8 @@ class _Builder:
     def climb(self, k: int, yaw: float) -> None:
         a, b = self.pts[k].ned_m, self.pts[k + 1].ned_m
         dz = b[2] - a[2]
-        T = _QUINTIC_PEAK * abs(dz) / self.p.climb_m_s
+        # At most climb_m_s, and at most accel_m_s2 (the quintic's peak d²/dx² is 10/√3).
+        T = max(_QUINTIC_PEAK * abs(dz) / self.p.climb_m_s, math.sqrt(_QUINTIC_ACC_PEAK * abs(dz) / self.p.accel_m_s2))
         if T > 0.0:
             self.add(Piece("climb", self.t, T, self.pts[k + 1].label, at=a, yaw0=yaw, dz=dz))
 

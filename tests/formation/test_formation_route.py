@@ -140,6 +140,9 @@ def test_climbs_keep_within_climb_m_s_and_a_vertical_leg_climbs_in_place():
     assert top <= 1.5 + 1e-9 and top > 1.4
     mid = r.sample(r.t0_s + climb[0].t_s + 0.5 * climb[0].duration_s)
     assert mid.pos_ned_m[:2] == pytest.approx((0.0, 0.0)) and mid.pos_ned_m[2] == pytest.approx(-10.0)
+    assert max(abs(r.sample(t).acc_ned_m_s2[2]) for t in times(r, 0.02)) > 0.0
+    short = route([(0.0, 0.0, -5.0), (0.0, 0.0, -6.0), (30.0, 0.0, -6.0)], 5.0, climb_m_s=1.5, accel_m_s2=0.5)
+    assert max(abs(short.sample(t).acc_ned_m_s2[2]) for t in times(short, 0.005)) <= 0.5 + 1e-6  # a 1 m climb
     # The sloped leg (10 m up over 30 m) is flown at 4.5 m/s so that it climbs at 1.5 m/s.
     assert min(r.sample(t).pos_ned_m[2] for t in times(r, 0.1)) >= -25.0 - 1e-9
 
@@ -188,6 +191,15 @@ def test_a_corner_too_tight_for_the_outside_follower_is_refused_with_a_radius_th
     # The leader alone: v²/R against the limit.
     msg = route_problem(route(big, 5.0, corner_radius_m=8.0), {}, LIMITS)
     assert msg is not None and "the leader needs 3.1" in msg and "corner_radius_m ≥ 10.0" in msg
+
+
+def test_a_climb_too_sharp_for_the_vertical_limit_is_refused():
+    steep = [(0, 0, -10), (30, 0, -10), (60, 0, -25), (90, 0, -25)]  # 15 m up over 30 m, collinear
+    lim = Limits(2.5, "", 5.0, 5.0, 2.0, 1.0, "WPNAV_ACCEL_Z 100 cm/s², ArduCopter's default")
+    msg = route_problem(route(steep, 5.0, climb_m_s=5.0), {}, lim)
+    assert msg is not None and msg.startswith("wp1: the altitude change there needs ")
+    assert "above the vertical acceleration limit 1 m/s² (WPNAV_ACCEL_Z 100 cm/s², ArduCopter's default)" in msg
+    assert route_problem(route(steep, 4.0, climb_m_s=5.0), {}, lim) is None  # 0.8 m/s²
 
 
 def test_a_leg_at_or_below_the_ground_is_refused():
