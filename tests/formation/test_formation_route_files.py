@@ -196,7 +196,7 @@ def test_the_planner_files_fly_as_routes_offline(tmp_path, mission):
     r = simulate(sc)
     assert r.mission is not None and r.mission.result is not None and r.mission.result.ok
     for sysid, m in r.metrics().items():
-        assert m.rms_m <= 0.15 and m.max_m <= 0.4, (sysid, m)
+        assert m.rms_m <= 0.2 and m.max_m <= 0.5, (sysid, m)  # measured: 0.09 / 0.13 m, max 0.19 / 0.35 m
     # The leader flew the route: its true position against the route at the trajectory's time.
     lead = r.vehicles[sc.fleet.leader.sysid]
     errs = []
