@@ -213,3 +213,17 @@ def test_a_leg_at_or_below_the_ground_is_refused():
 def test_path_lookup_clamps_to_its_ends():
     p = Path(list(corner((5.0, 0.0), 0.0, 1.0, 3.0).segments))  # type: ignore[union-attr]
     assert p.at(-1.0) == p.at(0.0) and p.at(p.length_m + 1.0) == p.at(p.length_m)
+
+
+def test_the_acceleration_limits_are_the_autopilots_parameters_in_their_units():
+    from formation.route.feasible import fleet_limits, lowest
+
+    ap = fleet_limits({}, "ardupilot", 3.0, 5.0, 2.0)
+    assert (ap.accel_m_s2, ap.accel_source) == (2.5, "WPNAV_ACCEL 250 cm/s², ArduCopter's default")
+    assert (ap.accel_z_m_s2, ap.accel_z_source) == (1.0, "WPNAV_ACCEL_Z 100 cm/s², ArduCopter's default")
+    assert fleet_limits({"WPNAV_ACCEL": 350.0}, "ardupilot", 3.0, 5.0, 2.0).accel_m_s2 == pytest.approx(3.5)
+    px4 = fleet_limits({"MPC_ACC_HOR": 4.0}, "px4", 3.0, 5.0, 2.0, "vehicle 3's params")
+    assert (px4.accel_m_s2, px4.accel_source) == (4.0, "MPC_ACC_HOR 4 m/s², vehicle 3's params")
+    assert px4.accel_z_m_s2 == 3.0 and "PX4's default" in px4.accel_z_source
+    fleet = lowest([px4, ap])
+    assert (fleet.accel_m_s2, fleet.accel_z_m_s2) == (2.5, 1.0)
