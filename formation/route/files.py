@@ -45,7 +45,7 @@ class MissionFile:
 def read_mission_file(path: str | Path) -> MissionFile:
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = p.read_text(encoding="utf-8-sig")  # a byte-order mark (Windows editors) is not content
     except FileNotFoundError:
         raise ValueError(f"file {p}: not found") from None
     except UnicodeDecodeError:

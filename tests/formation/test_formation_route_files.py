@@ -71,6 +71,14 @@ def test_the_plan_fixture_reads_as_its_items():
     assert w.home == (-35.363262, 149.165237, 584.0)
 
 
+def test_a_windows_saved_file_reads_the_same(tmp_path):
+    crlf = tmp_path / "square.waypoints"
+    crlf.write_bytes(b"\xef\xbb\xbf" + WPL.read_text().replace("\n", "\r\n").replace("\t", " ").encode())
+    got, want = read_mission_file(crlf), read_mission_file(WPL)
+    assert [(i.command, i.frame, i.params) for i in got.items] == [(i.command, i.frame, i.params) for i in want.items]
+    assert got.home == want.home
+
+
 def test_the_plan_is_flown_as_its_items_say():
     sc = load_scenario(CONFIGS / "route_square.toml")
     r = sc.trajectory.route
