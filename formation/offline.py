@@ -48,6 +48,7 @@ from formation.offline_setup import home as _home
 from formation.offline_setup import mission_plan, vehicle_params
 from formation.report import ErrorSeries, FlightReport, Track, report_events
 from formation.scenario import Scenario
+from formation.separation import separation_of
 from vehicle_sim import kernels
 from vehicle_sim.gpsbias import ZERO
 from vehicle_sim.modes import Mode
@@ -460,4 +461,8 @@ def offline_report(r: OfflineResult) -> FlightReport:
         extras={"setpoints_sent": r.setpoints_sent, "setpoints_dropped": r.setpoints_dropped,
                 "settle_s": sc.formation.settle_s, "source": sc.source,
                 "frame_alignment": m.datum.summary() if m is not None else None},
+        # The whole recorded run (from boot, true states; every vehicle recorded at the same instants).
+        separation=separation_of(r.vehicles[lid].t_s, {s: (v.n_m, v.e_m, v.d_m) for s, v in r.vehicles.items()},
+                                 sc.formation.safety_radius_m),
+        min_separation_m=sc.formation.min_separation_m,
     )

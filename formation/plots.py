@@ -11,6 +11,7 @@ imported lazily with the Agg backend (no display needed); importing this module 
   `window_s` seconds after formation start.
 - `yaw_errors` (Fig 8): eψ(t), whole run and the first seconds.
 - `command_traces`: commanded velocities, e.g. sign() against the boundary layer (chattering).
+- `separation`: the closest pair's distance over time against the safety radius and the guard.
 Times are seconds after formation start (the caller subtracts it).
 """
 
@@ -23,7 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["command_traces", "formation_errors", "trajectories_3d", "trajectories_xy", "yaw_errors"]
+__all__ = ["command_traces", "formation_errors", "separation", "trajectories_3d", "trajectories_xy", "yaw_errors"]
 
 Track = tuple[ArrayLike, ArrayLike, ArrayLike]  # n_m, e_m, d_m (NED)
 Series = tuple[ArrayLike, ArrayLike]  # t_s, value
@@ -155,6 +156,32 @@ def command_traces(series: Mapping[str, Series], path: str | Path, *, ylabel: st
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
     ax.set_title(title)
+    ax.legend(loc="upper right")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def separation(t_s: ArrayLike, closest_m: ArrayLike, path: str | Path, *, radius_m: float,
+               min_separation_m: float = 0.0, closest: tuple[float, float, str] | None = None) -> Path:
+    """The distance between the closest two airborne vehicles at each instant (m), the safety
+    radius (dashed) and the guard's limit (dotted); ``closest`` = (t, distance, "a–b") marks the
+    run's closest approach."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.5, 4.0))
+    ax.plot(np.asarray(t_s), np.asarray(closest_m), linewidth=1.0, label="closest pair")
+    ax.axhline(radius_m, linestyle="--", color="tab:orange", linewidth=1.0, label=f"safety radius {radius_m:g} m")
+    if min_separation_m > 0.0:
+        ax.axhline(min_separation_m, linestyle=":", color="tab:red", linewidth=1.0,
+                   label=f"min_separation_m {min_separation_m:g} m")
+    if closest is not None:
+        t, d, pair = closest
+        ax.plot([t], [d], "v", color="tab:red")
+        ax.annotate(f"{pair}: {d:.2f} m", (t, d), textcoords="offset points", xytext=(6, -12), fontsize=9)
+    ax.set_xlabel("time since formation start (s)")
+    ax.set_ylabel("distance (m, 3-D)")
+    ax.set_ylim(bottom=0.0)
+    ax.grid(True, alpha=0.3)
+    ax.set_title("Closest pair of vehicles")
     ax.legend(loc="upper right")
     fig.tight_layout()
     return _save(fig, path)

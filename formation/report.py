@@ -16,7 +16,14 @@ their run into a ``FlightReport``; ``write_reports`` writes the same files with 
   tick (plus the law's own measured errors when they differ from the reported ones);
 - with matplotlib: the paper's Figs 5–8 (``fig5_trajectories_3d.png``, ``fig6_trajectories_xy.png``,
   ``fig7_errors_xy.png``, ``fig8_yaw_error.png``) and ``commands_vx.png`` (``formation.plots``:
-  east right, north up, altitude up).
+  east right, north up, altitude up), and ``separation.png`` (the closest pair's distance over
+  the run, against the safety radius and the guard's limit).
+
+``run.json``'s ``separation`` (``formation.separation``): the run's minimum pairwise 3-D distance
+between airborne vehicles (``min_m``), the ``pair``, when (``at_s``, since formation start:
+negative in the take-off), the ``radius_m`` (``[formation] safety_radius_m``) and ``inside``, per
+pair that came within it, ``inside_s`` and its own ``min_m``. The ground station measures it on
+its observations (every control tick), the offline simulator on the true states.
 """
 
 from __future__ import annotations
@@ -36,6 +43,7 @@ from formation.metrics import PAPER_YAW_BAND_RAD, FollowerMetrics
 from formation.mission.effects import Notice, NoticeKind, TimedNotice
 from formation.mission.machine import Mission
 from formation.mission.text import describe, result_text
+from formation.separation import SeparationReport
 
 
 @dataclass(frozen=True)
@@ -90,6 +98,8 @@ class FlightReport:
     law: str = ""
     events: Sequence[ReportEvent] = ()
     extras: Mapping[str, Any] = field(default_factory=dict)
+    separation: SeparationReport | None = None  # how close the vehicles came (the whole run, airborne)
+    min_separation_m: float = 0.0  # the guard's limit, drawn in the separation figure
 
     def label(self, sysid: int) -> str:
         return f"{'leader' if sysid == self.leader else 'follower'} {sysid}"
@@ -115,7 +125,8 @@ def _assignment(n: Notice) -> dict[str, Any] | None:
 
 
 def report_from_mission(mission: Mission, events: Sequence[TimedNotice] = (), *,
-                        extras: Mapping[str, Any] | None = None) -> FlightReport:
+                        extras: Mapping[str, Any] | None = None,
+                        separation: SeparationReport | None = None) -> FlightReport:
     """The report of a mission flown from telemetry (the law's own measurements)."""
     rec = mission.record
     tracks = {}
@@ -136,6 +147,7 @@ def report_from_mission(mission: Mission, events: Sequence[TimedNotice] = (), *,
         fly_start_s=mission.fly_start_s, end_s=end, metrics=mission.metrics(), tracks=tracks, errors=errors,
         law=mission.plan.law.switching, events=report_events(events, mission.started_s),
         extras={"frame_alignment": mission.datum.summary(), **(extras or {})},
+        separation=separation, min_separation_m=mission.plan.min_separation_m,
     )
 
 
@@ -175,6 +187,7 @@ def _run(r: FlightReport, path: Path, extra: Mapping[str, Any] | None) -> Path:
         "events": [{"t_s": e.t_s, "kind": e.kind, "severity": e.severity, "sysid": e.sysid, "text": e.text,
                     **({} if e.assignment is None else {"assignment": e.assignment})} for e in r.events],
         "extras": {**r.extras, **(extra or {})},
+        "separation": None if r.separation is None else r.separation.to_json(r.formation_start_s or 0.0),
     }
     path.write_text(json.dumps(_json_safe(doc), indent=2, default=str, allow_nan=False) + "\n")
     return path
@@ -217,6 +230,15 @@ def write_figures(r: FlightReport, out: Path) -> list[Path]:
     yaws = {r.label(s): (e.t_s, e.epsi_rad) for s, e in sorted(r.errors.items())}
     cmds = {r.label(s): (e.t_s, e.vx_cmd_m_s) for s, e in sorted(r.errors.items())}
     law = f", law {r.law}" if r.law else ""
+    sep = r.separation
+    extra = []
+    if sep is not None and sep.t_s:
+        t0 = r.formation_start_s or 0.0
+        c = sep.closest
+        assert c is not None
+        extra.append(plots.separation(
+            np.asarray(sep.t_s) - t0, np.asarray(sep.closest_m), out / "separation.png", radius_m=sep.radius_m,
+            min_separation_m=r.min_separation_m, closest=(c.t_s - t0, c.distance_m, f"{c.a}–{c.b}")))
     return [
         plots.trajectories_3d(tracks, out / "fig5_trajectories_3d.png"),
         plots.trajectories_xy(tracks, out / "fig6_trajectories_xy.png"),
@@ -224,6 +246,7 @@ def write_figures(r: FlightReport, out: Path) -> list[Path]:
         plots.yaw_errors(yaws, out / "fig8_yaw_error.png", band_rad=PAPER_YAW_BAND_RAD, detail_s=10.0,
                          title=f"Yaw error $e_\\psi$ (dashed: the paper's first-5-s band){law}"),
         plots.command_traces(cmds, out / "commands_vx.png", title=f"Follower forward-velocity command{law}"),
+        *extra,
     ]
 
 

@@ -14,7 +14,7 @@ at most ``max_gap_s`` (a gap in the samples is not time spent close).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -51,16 +51,20 @@ class SeparationReport:
     radius_m: float
     closest: Closest | None  # the run's closest approach (None: never two vehicles airborne together)
     inside: tuple[PairInside, ...]  # every pair that came within radius_m, closest first
+    # Each snapshot's closest distance over time (the figure's curve): times s, distances m.
+    t_s: tuple[float, ...] = field(default=(), compare=False, repr=False)
+    closest_m: tuple[float, ...] = field(default=(), compare=False, repr=False)
 
     @property
     def min_m(self) -> float:
         return self.closest.distance_m if self.closest is not None else float("inf")
 
-    def to_json(self) -> dict[str, Any]:
-        """run.json's ``separation``: min_m, pair, at_s, radius_m, inside (pairs below the radius)."""
+    def to_json(self, t0_s: float = 0.0) -> dict[str, Any]:
+        """run.json's ``separation``: min_m, pair, at_s (since ``t0_s``), radius_m, inside (the
+        pairs that came within the radius: pair, inside_s, min_m)."""
         c = self.closest
         return {"min_m": None if c is None else c.distance_m, "pair": None if c is None else [c.a, c.b],
-                "at_s": None if c is None else c.t_s, "radius_m": self.radius_m,
+                "at_s": None if c is None else c.t_s - t0_s, "radius_m": self.radius_m,
                 "inside": [{"pair": [p.a, p.b], "inside_s": p.inside_s, "min_m": p.min_m} for p in self.inside]}
 
 
@@ -75,6 +79,8 @@ class SeparationMonitor:
         self._inside: dict[tuple[int, int], list[float]] = {}  # pair -> [seconds inside, min m]
         self._last_t: float | None = None
         self._last_inside: list[tuple[tuple[int, int], float]] = []
+        self._t: list[float] = []
+        self._d: list[float] = []
 
     def update(self, t_s: float, sysids: Sequence[int], positions: Any) -> Closest | None:
         """A snapshot at ``t_s``: the airborne vehicles ``sysids`` at ``positions`` (N×3, m).
@@ -94,6 +100,8 @@ class SeparationMonitor:
         i, j = _pair_index(len(sysids), k)
         a, b = sorted((sysids[i], sysids[j]))
         self.now = Closest(a, b, float(d[k]), t_s)
+        self._t.append(t_s)
+        self._d.append(self.now.distance_m)
         if self.closest is None or self.now.distance_m < self.closest.distance_m:
             self.closest = self.now
         for kk in np.flatnonzero(d < self.radius_m):
@@ -108,7 +116,7 @@ class SeparationMonitor:
     def report(self) -> SeparationReport:
         inside = sorted((PairInside(a, b, s, m) for (a, b), (s, m) in self._inside.items()),
                         key=lambda p: (p.min_m, p.a, p.b))
-        return SeparationReport(self.radius_m, self.closest, tuple(inside))
+        return SeparationReport(self.radius_m, self.closest, tuple(inside), tuple(self._t), tuple(self._d))
 
 
 def _pair_index(n: int, k: int) -> tuple[int, int]:

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import asyncio
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -39,12 +39,14 @@ from formation.mission.effects import ReplyKind as Answer
 from formation.mission.machine import Mission
 from formation.mission.phases import ACTIVE_CONTROL, Phase
 from formation.mission.text import describe, reply_text
+from formation.separation import Closest, SeparationMonitor
 from formation.shapes import GENERATED_SHAPES, SHAPE_ALIASES, Offset, ShapeConfig, offsets_for, shape_kind
 from gcs.bus.schema import (
     SEVERITY_INFO,
     SEVERITY_NOTICE,
     AssignCause,
     Autopilot,
+    ClosestPair,
     CommandReply,
     CommandRequest,
     Event,
@@ -165,9 +167,13 @@ def fly_elapsed_s(mission: Mission, now_s: float) -> float:
 
 
 def formation_status(mission: Mission, fleet: Fleet, now_s: float, shape: str,
-                     rms: dict[int, float], rms_settled: dict[int, float] | None = None) -> FormationStatus:
+                     rms: dict[int, float], rms_settled: dict[int, float] | None = None,
+                     separation: SeparationMonitor | None = None,
+                     interventions: Mapping[int, int] | None = None) -> FormationStatus:
     """The mission as a FormationStatus. ``rms``: per follower since formation start;
-    ``rms_settled``: after the plan's ``settle_s`` (``formation.metrics.RunningRms.settled``)."""
+    ``rms_settled``: after the plan's ``settle_s`` (``formation.metrics.RunningRms.settled``);
+    ``separation``: the station's (closest pair now and in the run); ``interventions``: the
+    safety filter's per-vehicle counts."""
     plan, roster = mission.plan, mission.roster
     settled = rms_settled or {}
     active = mission.phase in ACTIVE_CONTROL or mission.phase is Phase.HOLD
@@ -196,7 +202,15 @@ def formation_status(mission: Mission, fleet: Fleet, now_s: float, shape: str,
         followers=followers,
         settle_s=plan.settle_s,
         rms_settled_m=_fleet_rms(settled),
+        closest=_pair(separation.now if separation is not None else None),
+        closest_run=_pair(separation.closest if separation is not None else None),
+        safety_radius_m=plan.safety_radius_m,
+        interventions={str(s): n for s, n in sorted((interventions or {}).items())},
     )
+
+
+def _pair(c: Closest | None) -> ClosestPair | None:
+    return None if c is None else ClosestPair(c.a, c.b, c.distance_m, c.t_s)
 
 
 def slots_assigned(n: Notice) -> SlotsAssigned:
@@ -282,7 +296,8 @@ class StationBridge:
         rms = self._rms.update(rec, rec.t_s, rec.errors, self.mission.plan.settle_s)
         scheduled = self.mission.roster.shape  # the plan's schedule changed it last (None: the operator or the plan)
         shape = self.shape if scheduled is None else scheduled.kind
-        return formation_status(self.mission, self.fleet, self.clock(), shape, rms, self._rms.settled)
+        return formation_status(self.mission, self.fleet, self.clock(), shape, rms, self._rms.settled,
+                                self.core.separation)
 
     def drain_events(self) -> list[Event]:
         out, self._pending = self._pending, []

@@ -274,6 +274,16 @@ class FollowerStatus:
 
 
 @dataclass(frozen=True)
+class ClosestPair:
+    """Two vehicles (``a`` < ``b``) and their 3-D distance (m); ``t_s``: when (station clock)."""
+
+    a: int
+    b: int
+    distance_m: float
+    t_s: float = 0.0
+
+
+@dataclass(frozen=True)
 class FormationStatus(Payload):
     """``skein/<fleet>/formation/status``: the mission and the formation law, 10 Hz."""
 
@@ -289,6 +299,13 @@ class FormationStatus(Payload):
     followers: list[FollowerStatus] = field(default_factory=list)
     settle_s: float = 5.0  # the metrics' settling time after formation start
     rms_settled_m: float | None = None  # fleet RMS from formation start + settle_s (metrics.json); None before
+    # Separation of the airborne vehicles (3-D, as the station observes them): the closest pair now
+    # and the run's closest approach (None: fewer than two airborne), against the safety radius.
+    closest: ClosestPair | None = None
+    closest_run: ClosestPair | None = None
+    safety_radius_m: float = 0.0
+    # The safety filter's interventions per vehicle (sysid as a string -> setpoints it changed).
+    interventions: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         coerce_enum(self, "phase", MissionPhase)

@@ -33,6 +33,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from formation.mission import OPERATOR, POSITION_STALE_S, Mission
 from formation.mission import events as ev
 from formation.mission.effects import Reply, TimedNotice
+from formation.separation import AIRBORNE_ALT_M, SeparationMonitor
 from gcs.config import GcsConfig
 from gcs.mavlink.adapters import MavFrame
 from gcs.mavlink.codec import Message
@@ -92,6 +93,9 @@ class StationCore:
         self.trigger = ControlTrigger(control_period_s)
         self.due = False  # the leader's fresh position arrived since the last tick
         self._leader = fleet.leader_sysid
+        # How close the airborne vehicles come (every control tick, what the mission observed):
+        # the TUI's closest pair, run.json's separation.
+        self.separation = SeparationMonitor(mission.plan.safety_radius_m)
 
     @classmethod
     def build(cls, cfg: GcsConfig, *, speedup: float = 1.0, operator: bool = False, duration_s: float | None = None,
@@ -143,7 +147,17 @@ class StationCore:
         self.trigger.ran(now_s, by_telemetry=by_telemetry)
         self.due = False
         self.driver.tick(now_s)
+        self._watch_separation(now_s)
         return self._output(out)
+
+    def _watch_separation(self, now_s: float) -> None:
+        ids, pos = [], []
+        for v in self.mission.obs:
+            p = v.pose
+            if p is not None and v.relative_alt_m is not None and v.relative_alt_m > AIRBORNE_ALT_M:
+                ids.append(v.sysid)
+                pos.append((p.n_m, p.e_m, p.d_m))
+        self.separation.update(now_s, ids, pos)
 
     def request(self, make: Callable[[int], ev.Request], now_s: float,
                 on_reply: Callable[[Reply], None] | None = None) -> list[Outgoing]:

@@ -85,7 +85,8 @@ def rebuild(run_dir: Path, out: Path | None = None, *, config: Path | None = Non
     mission = core.mission
     extras = {"rebuilt_from": TLOG_NAME, "recorded_until_s": last_s, "speedup": start.speedup,
               "config": str(config or run_dir / CONFIG_NAME)}
-    written = write_reports(report_from_mission(mission, core.events), out or run_dir, extra=extras)
+    report = report_from_mission(mission, core.events, separation=core.separation.report())
+    written = write_reports(report, out or run_dir, extra=extras)
     outcome = result_text(mission.result) if mission.result else f"not finished (phase {mission.phase.value})"
     printer(f"[gcs] rebuilt from {run_dir / TLOG_NAME} up to sim time {last_s:.1f} s: {outcome}; "
             f"wrote {', '.join(p.name for p in written)} to {out or run_dir}")

@@ -336,7 +336,8 @@ class GroundStation:
             if self.udp is not None:
                 self.udp.close()
             if self.files is not None:
-                self.files.close(report_from_mission(self.mission, self.core.events),
+                self.files.close(report_from_mission(self.mission, self.core.events,
+                                                     separation=self.core.separation.report()),
                                  {"config": self.cfg.source, "speedup": opts.speedup}, self.print)
 
     def _stop_spawned(self, spawn: SpawnedRun) -> None:

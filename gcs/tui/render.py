@@ -259,8 +259,9 @@ def _pack(groups: list[list[Runs]], width: int) -> Text:
 
 def formation_header(status: FormationStatus | None, width: int = 200) -> Text:
     """Phase, leader, shape, formation timer, convergence; then the two RMS figures, labelled
-    (since formation start; after ``settle_s``, as metrics.json computes ``rms_m``). Packed into
-    lines of ``width`` columns (the pane's), a field never split."""
+    (since formation start; after ``settle_s``, as metrics.json computes ``rms_m``); then the
+    closest pair (now, in the run) and the safety filter's interventions (``separation_runs``).
+    Packed into lines of ``width`` columns (the pane's), a field never split."""
     if status is None:
         return Text("formation: no status from the ground station", style="dim")
     conv: Runs = (("CONVERGED", "bold black on green"),) if status.converged else (("forming", "yellow"),)
@@ -275,7 +276,22 @@ def formation_header(status: FormationStatus | None, width: int = 200) -> Text:
         (("RMS since start ", "dim"), (f"{_num(status.rms_m, '.2f')} m", "")),
         ((f"RMS settled (after {status.settle_s:g} s) ", "dim"), (f"{_num(status.rms_settled_m, '.2f')} m", "bold")),
     ]
-    return _pack([fields, rms], width)
+    return _pack([fields, rms, separation_runs(status)], width)
+
+
+def separation_runs(status: FormationStatus) -> list[Runs]:
+    """``closest 2–3 4.1 m  run min 1–2 3.6 m`` (red inside the safety radius); the safety
+    filter's interventions per vehicle when it made any (``filter 2:14 3:9``)."""
+    out: list[Runs] = []
+    r = status.safety_radius_m
+    for label, c in (("closest ", status.closest), ("run min ", status.closest_run)):
+        if c is not None:
+            style = "bold white on red" if r and c.distance_m < r else ""
+            out.append(((label, "dim"), (f"{c.a}–{c.b} {c.distance_m:.1f} m", style)))
+    if status.interventions:
+        shown = " ".join(f"{s}:{n}" for s, n in sorted(status.interventions.items(), key=lambda kv: -kv[1])[:6])
+        out.append((("filter ", "dim"), (shown, "yellow")))
+    return out
 
 
 

@@ -75,3 +75,29 @@ def test_set_shape_takes_the_same_names_as_the_config():
     assert str(err.value) == ("set_shape: unknown shape 'blob'; one of paper, v (vee, wedge), line_abreast "
                               "(line, abreast, line-abreast), column (file, single_file), diamond "
                               "(or offsets x,y per follower)")
+
+
+def test_the_closest_pair_is_on_the_bus_live_and_the_tui_header_shows_it(make_world):
+    from gcs.tui.render import formation_header
+
+    w = make_world(duration_s=12.0)
+    b = bridge_for(w)
+    on_ground = b.formation_status()
+    assert on_ground.closest is None and on_ground.closest_run is None  # nobody airborne yet
+    w.run(60.0, stop_at=Phase.FLY)
+    w.run(w.net.now_s + 2.0)
+    status = b.formation_status()
+    assert FormationStatus.from_json(status.to_json()) == status
+    assert status.safety_radius_m == w.mission.plan.safety_radius_m and status.interventions == {}
+    c, run_min = status.closest, status.closest_run
+    assert c is not None and run_min is not None and run_min.distance_m <= c.distance_m
+    # The closest pair now is what the station observes.
+    obs = w.mission.obs
+    poses = {s: obs[s].pose for s in (c.a, c.b)}
+    assert c.distance_m == pytest.approx(math.dist(poses[c.a][:3], poses[c.b][:3]), abs=0.5)
+    header = formation_header(status, 200).plain
+    assert f"closest {c.a}–{c.b} {c.distance_m:.1f} m" in header and "run min " in header
+    inside = FormationStatus.from_dict({**status.to_dict(), "safety_radius_m": 50.0, "interventions": {"3": 7}})
+    text = formation_header(inside, 200)
+    assert "filter 3:7" in text.plain
+    assert any("red" in str(span.style) for span in text.spans)  # inside the radius: drawn red
