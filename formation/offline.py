@@ -82,13 +82,14 @@ _ACTION_COMMAND = {
 
 _LANDED = {int(s): s for s in LandedState}   # MAV_LANDED_STATE_* -> LandedState without the enum call
 _MODE_NAME = {m: m.name for m in Mode}   # without the enum's name property, every tick
+_LANDING_MODES = frozenset({Mode.LAND, Mode.RTL})  # VehicleObs.in_landing_mode: the autopilot lands it
 _NO_POSITION = (NotReady.NO_GPS_FIX, NotReady.NO_POSITION)
 _PREARM_FAILING = (NotReady.PREARM_FAILING,)
 _tuple_new = tuple.__new__   # a NamedTuple without its Python-level __new__ (per vehicle per tick)
 # The fields _observe gives, in this order (the rest keep their defaults).
 _OBS_FIELDS = ("sysid", "heard", "connected", "autopilot_error", "armed", "mode_name", "in_velocity_control",
                "velocity_mode_name", "prestream_s", "landed_state", "relative_alt_m", "pose", "not_ready",
-               "last_heartbeat_s", "position_rx_s", "recent_status_text", "latency_s")
+               "last_heartbeat_s", "position_rx_s", "recent_status_text", "latency_s", "in_landing_mode")
 assert VehicleObs._fields == _OBS_FIELDS, "formation.offline._observe builds VehicleObs by position: update it"
 
 
@@ -312,7 +313,7 @@ class InProcessLink:
         mode = v.mode
         return _tuple_new(VehicleObs, (sysid, True, True, None, v.armed, _MODE_NAME[mode], mode == Mode.GUIDED,
                                        "GUIDED", 0.0, _LANDED[v.landed_state()], alt_m, pose, not_ready, now_s,
-                                       position_rx_s, recent, self.latency_s))
+                                       position_rx_s, recent, self.latency_s, mode in _LANDING_MODES))
 
     def apply(self, effects: list[Effect]) -> None:
         for e in effects:

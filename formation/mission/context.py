@@ -33,6 +33,7 @@ class MissionResult:
     failure: Failure | None = None
     interrupted: bool = False
     landed: int = 0  # vehicles landed, for the success line
+    left_to_land: int = 0  # ... of which found landing by themselves (left to land, watched until down)
 
 
 @dataclass(frozen=True)
@@ -132,6 +133,9 @@ class Ctx:
     result: MissionResult | None
     interrupted: bool
     unit: Unit
+    # Vehicles found landing or returning by themselves (a failsafe, a pilot, another station) when
+    # the mission took the fleet over: never commanded, watched until landed and disarmed.
+    left_to_land: frozenset[int]
     _out: list[Effect]
 
     def go(self, step: Go, now_s: float) -> bool:  # pragma: no cover - the machine's
@@ -160,15 +164,23 @@ class Ctx:
         return t if isinstance(t, Phase) else None
 
     def flying_reachable(self, exclude: tuple[int, ...] = (), *, need_down_check: bool = True) -> list[int]:
-        """Vehicles of the formation a hold can command: armed, connected, not ``exclude`` (and not
-        on the ground)."""
+        """Vehicles of the formation a hold can command: armed, connected, not ``exclude`` nor left
+        to land by themselves (and not on the ground)."""
         out = []
         for s in self.roster.sysids:
             v = self.obs[s]
             if v.autopilot_error is None and v.heard and v.armed and v.connected and s not in exclude and (
-                    not need_down_check or not v.is_down):
+                    s not in self.left_to_land) and (not need_down_check or not v.is_down):
                 out.append(s)
         return out
+
+    def uncommanded(self) -> tuple[int, ...]:
+        """Configured vehicles in the air that the mission does not command now, in the plan's order:
+        those left to land by themselves (``left_to_land``) and those out of the formation
+        (``roster.lost``: a failover's old leader, a dropped follower). Obstacles, with their own
+        velocity, for whatever moves the others (their poses are ``obs[s].pose``)."""
+        out = self.left_to_land | frozenset(self.roster.lost)
+        return tuple(s for s in self.plan.sysids if s in out and self.obs[s].heard and not self.obs[s].is_down)
 
     def all_down(self) -> bool:
         return all(self.obs[s].is_down for s in self.roster.sysids)

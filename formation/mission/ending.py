@@ -3,8 +3,9 @@
 - hold: every flying vehicle of the formation that can be reached stops (BRAKE / AUTO.LOITER); a
   held formation flight can be resumed where it was; the automatic mission lands after
   ``hold_timeout_s`` with no word;
-- land: LAND (or RTL) on every armed vehicle of the formation, sent again until it is down; then
-  done (or, in the operator's mission, ready again);
+- land: LAND (or RTL) on every armed vehicle of the formation, sent again until it is down, but
+  those left to land by themselves (found landing or returning), which are watched until landed and
+  disarmed; then done (or, in the operator's mission, ready again);
 - failed: every airborne vehicle that can be reached holds (zero-velocity setpoints at once when
   the formation was flying, then BRAKE / AUTO.LOITER); the automatic mission ends once the holds
   are acknowledged (or after ``HOLD_WAIT_S``);
@@ -54,13 +55,17 @@ class Land(Unit):
         # Every armed vehicle, on the ground too: one that was told to take off may still be on the
         # ground (a land asked for a moment after NAV_TAKEOFF), and would climb and hover after it
         # (seen in CI: two vehicles at 5 m for the whole land timeout). LAND on the ground lands at once.
+        # Not those left to land by themselves (found landing or returning): their autopilot lands them.
         m.commands.set_phase({s: (action,) for s in m.roster.sysids
-                              if m.obs[s].autopilot_error is None and m.obs[s].heard and m.obs[s].armed},
+                              if m.obs[s].autopilot_error is None and m.obs[s].heard and m.obs[s].armed
+                              and s not in m.left_to_land},
                              m.obs, now_s)
 
     def tick(self, m: Ctx, now_s: float) -> Go | None:
-        # Down, and every armed vehicle's LAND/RTL taken (an armed one on the ground may be taking off).
-        if m.all_down() and all(c.done or not m.obs[c.sysid].armed for c in m.commands.phase.values()):
+        # Down, and every armed vehicle's LAND/RTL taken (an armed one on the ground may be taking off);
+        # those left to land by themselves, disarmed too (their autopilot has finished).
+        if m.all_down() and all(c.done or not m.obs[c.sysid].armed for c in m.commands.phase.values()) and (
+                not any(m.obs[s].armed for s in m.left_to_land)):
             if m.target(Trigger.ALL_DOWN) is Phase.READY:
                 m.notice(NoticeKind.ALL_DOWN, n=len(m.roster.sysids))
             return Go(Trigger.ALL_DOWN, Entry(land=self.order))
@@ -97,7 +102,8 @@ class Done(Unit):
             m.result = MissionResult(False, entry.failure, m.interrupted)
         elif m.result is None:
             cause = entry.land.cause
-            m.result = MissionResult(cause is None, cause, m.interrupted, landed=len(m.roster.sysids))
+            m.result = MissionResult(cause is None, cause, m.interrupted, landed=len(m.roster.sysids),
+                                     left_to_land=len(m.left_to_land))
         r = m.result
         m.emit(Notice(NoticeKind.FINISHED, Severity.INFO if r.ok else Severity.WARNING, None,
-                      {"ok": r.ok, "landed": r.landed}, failure=r.failure))
+                      {"ok": r.ok, "landed": r.landed, "left_to_land": r.left_to_land}, failure=r.failure))

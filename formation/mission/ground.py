@@ -124,20 +124,32 @@ def _align(m: Ctx, now_s: float) -> Go | bool:
 
 
 def _reacquire(m: Ctx, airborne: list[int]) -> Go:
-    """A fleet already in the air (the ground station restarted): the plan says what then (hold,
-    land, or fly the formation when every vehicle is up); the operator's mission waits airborne."""
+    """A fleet already in the air (the ground station restarted): a vehicle its autopilot lands or
+    returns (a failsafe, a pilot, another station) is left to finish, not commanded, and watched until
+    down; for the rest the plan says what then (hold, land, or fly the formation when every vehicle
+    hovers); with nobody else in the air the mission lands (it watches them land). The operator's
+    mission waits airborne."""
     if not m.datum.settled and m.datum.plan is not None:
         m.datum.settled = True   # nothing on the ground to measure: each flies on its own datum
         m.notice(NoticeKind.FRAMES_NOT_ALIGNED, severity=Severity.WARNING, why="airborne")
     m.emit(LockFrame())
-    trigger = {"land": Trigger.FOUND_AIRBORNE_LAND, "hold": Trigger.FOUND_AIRBORNE}.get(m.plan.reacquire) or (
-        Trigger.FOUND_AIRBORNE_FLY if len(airborne) == len(m.roster.sysids) else Trigger.FOUND_AIRBORNE)
+    landing = [s for s in airborne if m.obs[s].in_landing_mode]
+    m.left_to_land = frozenset(landing)
+    hovering = [s for s in airborne if s not in m.left_to_land]
+    if not hovering:
+        trigger = Trigger.FOUND_AIRBORNE_LAND
+    else:
+        trigger = {"land": Trigger.FOUND_AIRBORNE_LAND, "hold": Trigger.FOUND_AIRBORNE}.get(m.plan.reacquire) or (
+            Trigger.FOUND_AIRBORNE_FLY if len(hovering) == len(m.roster.sysids) else Trigger.FOUND_AIRBORNE)
     then = m.target(trigger)
-    m.notice(NoticeKind.REACQUIRED, severity=Severity.WARNING, airborne=airborne, then=then)
+    m.notice(NoticeKind.REACQUIRED, severity=Severity.WARNING, airborne=airborne, then=then,
+             landing={s: m.obs[s].mode_name for s in landing})
     land = LandOrder(False, Failure(FailureKind.OPERATOR_LAND, None, fd.OperatorLand(False, LandCause.REACQUIRED)))
+    if not hovering:
+        land = LandOrder(False)  # nothing the station decides: the vehicles land as they were landing
     announce = Notice(NoticeKind.LANDING, Severity.INFO, None, {"rtl": False, "cause": LandCause.REACQUIRED})
     return Go(trigger, Entry(hold=HoldOrder(HoldCause.REACQUIRED), land=land,
-                             announce=announce if then is Phase.LAND else None))
+                             announce=announce if then is Phase.LAND and hovering else None))
 
 
 class Waiting(Unit):

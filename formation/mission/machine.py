@@ -77,6 +77,7 @@ class Mission(Ctx):
         self.started_s = None
         self.result = None
         self.interrupted = False
+        self.left_to_land = frozenset()
         self.obs = FleetObs({})
         self.roster = Roster(self.plan.leader, self.plan.followers, dict(self.plan.offsets), self.plan.successors)
         self.flight = Flight(make_trajectory(self.plan.trajectory), record=FlightRecord(self.plan.followers))
@@ -199,9 +200,16 @@ class Mission(Ctx):
                         refusal=command_failure(ev))
 
     def _on_exited(self, ev: VehicleExited, now_s: float) -> None:
-        if self.result is None:
-            self.go(failed(Failure(FailureKind.VEHICLE_EXITED, ev.sysid, fd.VehicleExited(ev.returncode),
-                                   uncommanded=(ev.sysid,))), now_s)
+        """A vehicle process the shell started is gone: a lost vehicle like any other (in the
+        formation a successor leads, or its slot stays empty, as the plan says; else the fleet
+        holds). One already out of the formation changes nothing."""
+        if self.result is not None or ev.sysid not in self.roster.sysids:
+            return
+        failure = Failure(FailureKind.VEHICLE_EXITED, ev.sysid, fd.VehicleExited(ev.returncode),
+                          uncommanded=(ev.sysid,))
+        step = degrade(self, failure, now_s)
+        if step is not None:
+            self.go(step, now_s)
 
     def _on_interrupt(self, ev: Interrupt, now_s: float) -> None:
         """Ctrl-C / SIGTERM / quit: land the fleet (or stop if nothing has left the ground yet)."""

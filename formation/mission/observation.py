@@ -88,6 +88,9 @@ class VehicleObs(NamedTuple):
     position_rx_s: float = -math.inf  # receipt time of the latest position
     recent_status_text: str | None = None  # the latest STATUSTEXT of the last STATUS_TEXT_RECENT_S
     latency_s: float | None = None  # measured round trip of its link: telemetry age + setpoint delay
+    # Its autopilot is landing or returning it (ArduPilot LAND, RTL, SMART_RTL, AUTO_RTL; PX4
+    # AUTO.LAND, AUTO.RTL, AUTO.PRECLAND): a failsafe's, a pilot's or another station's decision.
+    in_landing_mode: bool = False
 
     @property
     def is_down(self) -> bool:

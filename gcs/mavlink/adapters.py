@@ -137,6 +137,8 @@ class Px4Mode:
 
 PX4_OFFBOARD = Px4Mode(Px4MainMode.OFFBOARD)
 PX4_TAKEOFF = Px4Mode(Px4MainMode.AUTO, Px4AutoSubMode.TAKEOFF)
+COPTER_LANDING_MODES = frozenset({CopterMode.LAND, CopterMode.RTL, CopterMode.SMART_RTL, CopterMode.AUTO_RTL})
+PX4_LANDING_SUBMODES = frozenset({Px4AutoSubMode.LAND, Px4AutoSubMode.RTL, Px4AutoSubMode.PRECLAND})
 PX4_LAND = Px4Mode(Px4MainMode.AUTO, Px4AutoSubMode.LAND)
 PX4_RTL = Px4Mode(Px4MainMode.AUTO, Px4AutoSubMode.RTL)
 PX4_LOITER = Px4Mode(Px4MainMode.AUTO, Px4AutoSubMode.LOITER)
@@ -212,6 +214,11 @@ class AutopilotAdapter(ABC):
 
     @abstractmethod
     def in_velocity_control(self, heartbeat: Message) -> bool: ...
+
+    @abstractmethod
+    def in_landing_mode(self, heartbeat: Message) -> bool:
+        """The autopilot lands or returns the vehicle (LAND, RTL and their kin): someone else's
+        decision the station leaves to finish."""
 
     # -- readiness -----------------------------------------------------------------------------
     def prearm_ok(self, sys_status: Message) -> bool | None:
@@ -340,6 +347,10 @@ class ArduPilotAdapter(AutopilotAdapter):
     def in_velocity_control(self, heartbeat: Message) -> bool:
         return self.is_guided(heartbeat)
 
+    def in_landing_mode(self, heartbeat: Message) -> bool:
+        return bool(heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) and (
+            heartbeat.custom_mode in COPTER_LANDING_MODES)
+
     def is_guided(self, heartbeat: Message) -> bool:
         return bool(heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) and (
             heartbeat.custom_mode == CopterMode.GUIDED
@@ -402,6 +413,11 @@ class PX4Adapter(AutopilotAdapter):
         return bool(heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) and (
             self.decode_mode(heartbeat.custom_mode).main == Px4MainMode.OFFBOARD
         )
+
+    def in_landing_mode(self, heartbeat: Message) -> bool:
+        mode = self.decode_mode(heartbeat.custom_mode)
+        return bool(heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) and (
+            mode.main == Px4MainMode.AUTO and mode.sub in PX4_LANDING_SUBMODES)
 
 
 class UnsupportedAutopilotError(ValueError):

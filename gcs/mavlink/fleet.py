@@ -109,7 +109,7 @@ class VehicleProxy:
         self.ack_count = 0
         self.clock_offset_s: float | None = None  # our clock − time_boot_ms, minimum seen
         self.state_cache: tuple[Message, LocalTangentPlane, FormationState] | None = None  # Fleet.state's
-        self._hb_cache: tuple[Message | None, AutopilotAdapter | None, tuple[str, bool]] | None = None
+        self._hb_cache: tuple[Message | None, AutopilotAdapter | None, tuple[str, bool, bool]] | None = None
         self._dispatch: dict[str, Callable[[Message, float], None]] = {
             "HEARTBEAT": self._on_heartbeat,
             "GLOBAL_POSITION_INT": self._on_global_position_int,
@@ -225,19 +225,20 @@ class VehicleProxy:
     def mode_name(self) -> str:
         return self._heartbeat_decoded()[0]
 
-    def _heartbeat_decoded(self) -> tuple[str, bool]:
-        """(mode name, in velocity control) of the last HEARTBEAT, decoded once per HEARTBEAT
-        (the control tick asks for them for every vehicle 20 times a second)."""
+    def _heartbeat_decoded(self) -> tuple[str, bool, bool]:
+        """(mode name, in velocity control, in a landing mode) of the last HEARTBEAT, decoded once
+        per HEARTBEAT (the control tick asks for them for every vehicle 20 times a second)."""
         hb, adapter = self.heartbeat, self.adapter
         cached = self._hb_cache
         if cached is not None and cached[0] is hb and cached[1] is adapter:
             return cached[2]
         if hb is None:
-            out = ("-", False)
+            out = ("-", False, False)
         elif adapter is None:
-            out = (f"MODE_{hb.custom_mode}", False)
+            out = (f"MODE_{hb.custom_mode}", False, False)
         else:
-            out = (adapter.heartbeat_mode_name(hb), bool(adapter.in_velocity_control(hb)))
+            out = (adapter.heartbeat_mode_name(hb), bool(adapter.in_velocity_control(hb)),
+                   bool(adapter.in_landing_mode(hb)))
         self._hb_cache = (hb, adapter, out)
         return out
 

@@ -52,7 +52,7 @@ def observe_vehicle(fleet: Fleet, p: VehicleProxy, now_s: float, timeout_s: floa
     adapter = p.adapter
     hb = p.heartbeat
     heard = hb is not None
-    mode_name, in_velocity_control = p._heartbeat_decoded()
+    mode_name, in_velocity_control, in_landing_mode = p._heartbeat_decoded()
     gpi = p.global_position
     return VehicleObs(
         sysid=p.sysid,
@@ -72,6 +72,7 @@ def observe_vehicle(fleet: Fleet, p: VehicleProxy, now_s: float, timeout_s: floa
         position_rx_s=p.global_position_rx_s,
         recent_status_text=recent,
         latency_s=None if link is None else link.stats.rtt_smoothed_s,  # TIMESYNC round trip, sim s
+        in_landing_mode=in_landing_mode,
     )
 
 

@@ -133,6 +133,7 @@ class GroundStation:
         self.udp: UdpLink | None = None
         self.spawn: SpawnedRun | None = None  # --spawn: the vehicles (and a link emulator) this run started
         self.spawned: SpawnedFleet | None = None  # their processes
+        self.exits_told: set[int] = set()  # spawned vehicles whose exit the mission was told (once each)
         self.files: RunFiles | None = None  # the run's directory, once claimed, and what is written there
         self.log_dir: Path | None = None  # where this run writes, once claimed
         self.started = asyncio.Event()  # start-up is over: running, or failed (then run() raises)
@@ -367,10 +368,12 @@ class GroundStation:
             for text in self.link.pop_warnings():
                 self.print(f"[gcs] warning: {text}")
             if self.spawned is not None and mission.result is None:
-                dead = self.spawned.dead()
-                if dead:
-                    s, rc = next(iter(dead.items()))
-                    self._send(core.send(VehicleExited(s, rc), now))
+                # A spawned vehicle's exit is a lost vehicle (failover, an empty slot, or the fleet
+                # holds, as the plan says), told once; a vehicle out of the formation changes nothing.
+                for s, rc in self.spawned.dead().items():
+                    if s not in self.exits_told:
+                        self.exits_told.add(s)
+                        self._send(core.send(VehicleExited(s, rc), now))
             for e in core.events[shown_events:]:
                 if e.notice.kind is NoticeKind.FINISHED:
                     continue  # the final "OK: ..." is the CLI's last line (once)

@@ -196,6 +196,8 @@ def result_text(r: MissionResult) -> str:
     """Why the mission ended: its failure, or how many vehicles it landed."""
     if r.failure is not None:
         return failure_text(r.failure)
+    if r.left_to_land:  # found landing by themselves: nothing was flown
+        return f"{r.landed} vehicles landed ({r.left_to_land} found landing by themselves, watched until down)"
     return f"formation flown, {r.landed} vehicles landed"
 
 

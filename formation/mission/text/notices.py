@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from formation.mission.context import Ctx, MissionResult
-from formation.mission.effects import AssignCause, HoldCause, Notice, NoticeKind
+from formation.mission.effects import AssignCause, Failure, FailureKind, HoldCause, Notice, NoticeKind
 from formation.mission.phases import ACTIVE_CONTROL, ALTITUDE_PHASES, Phase
 from formation.mission.text.failures import (
     HOLD_SAYING,
@@ -32,6 +32,23 @@ def _hold_cause(n: Notice) -> str:
 
 THEN_TEXT = {Phase.HOLD: "hold", Phase.LAND: "land", Phase.FORM_UP: "formation",
              Phase.AIRBORNE: "start formation, hold or land"}
+
+
+def _out_why(f: Failure) -> str:
+    """Why a vehicle left the formation, short: its failure's kind (an exited process: its status)."""
+    return failure_text(f) if f.kind is FailureKind.VEHICLE_EXITED else f.kind.value.replace("_", " ")
+
+
+def _reacquired(n: Notice) -> str:
+    airborne, landing = n.data["airborne"], n.data.get("landing", {})
+    said = f"found vehicles {', '.join(map(str, airborne))} already flying: "
+    if landing:
+        modes = ", ".join(f"{s} in {mode}" for s, mode in landing.items())
+        said += f"{modes}: left to land by themselves, watched until down"
+        if len(landing) == len(airborne):
+            return said
+        said += "; the others "
+    return said + f"taken over as they are ({THEN_TEXT.get(n.data['then'], 'hold')})"
 
 
 def _failed(n: Notice) -> str:
@@ -111,13 +128,12 @@ NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
                                          f"{n.data['at_s']:g} s of the flight: {n.data['shape']}"),
     NoticeKind.WAITING: lambda n: "waiting: " + (problems_text(n.data["problems"]) or "nothing"),
     NoticeKind.REFUSED: lambda n: f"{command_failed_text(n.data['refusal'])}; retrying in {n.data['retry_in_s']:g} s",
-    NoticeKind.REACQUIRED: lambda n: (f"found vehicles {', '.join(map(str, n.data['airborne']))} already flying: "
-                                      f"taken over as they are ({THEN_TEXT.get(n.data['then'], 'hold')})"),
+    NoticeKind.REACQUIRED: lambda n: _reacquired(n),
     NoticeKind.LEADER_CHANGED: lambda n: (f"leader {n.data['old']} out of the formation "
-                                          f"({n.data['failure'].kind.value.replace('_', ' ')}): vehicle "
+                                          f"({_out_why(n.data['failure'])}): vehicle "
                                           f"{n.data['new']} leads, followers {n.data['followers']} form up around it"),
     NoticeKind.FOLLOWER_DROPPED: lambda n: (f"follower {n.sysid} out of the formation "
-                                            f"({n.data['failure'].kind.value.replace('_', ' ')}): its slot stays "
+                                            f"({_out_why(n.data['failure'])}): its slot stays "
                                             f"empty, followers {n.data['followers']} fly on"),
     NoticeKind.FOLLOWER_READMITTED: lambda n: (f"vehicle {n.sysid} re-admitted as a follower: its slot is "
                                                f"({n.data['slot'][0]:g}, {n.data['slot'][1]:g}) m, followers "
@@ -126,7 +142,7 @@ NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
     NoticeKind.FRAMES_NOT_ALIGNED: _not_aligned,
     NoticeKind.FAILED: _failed,
     NoticeKind.FINISHED: lambda n: ("OK: " if n.data["ok"] else "stopped: ") + result_text(
-        MissionResult(n.data["ok"], n.failure, landed=n.data["landed"])),
+        MissionResult(n.data["ok"], n.failure, landed=n.data["landed"], left_to_land=n.data.get("left_to_land", 0))),
 }
 
 
