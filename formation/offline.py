@@ -366,9 +366,10 @@ class InProcessLink:
 
 
 def simulate(sc: Scenario, *, duration_s: float | None = None, progress: Progress | None = None,
-             progress_every_s: float = 10.0, land: bool = True) -> OfflineResult:
+             progress_every_s: float = 10.0, land: bool = True, record_landing: bool = False) -> OfflineResult:
     """Fly scenario `sc` offline through the gcs's mission; `duration_s` overrides the formation
-    flight time. With ``land=False`` the run stops when the formation flight ends (no landing)."""
+    flight time. With ``land=False`` the run stops when the formation flight ends (no landing);
+    ``record_landing``: the vehicles' true states are recorded through the landing too."""
     plan = mission_plan(sc, duration_s)
     mission = Mission(plan, AUTOMATIC)
     sim = _Sim(sc)
@@ -400,7 +401,7 @@ def simulate(sc: Scenario, *, duration_s: float | None = None, progress: Progres
         if end_s is None and mission.formation_start_s is not None and mission.phase not in (Phase.FORM_UP,
                                                                                               Phase.FLY):
             end_s = now
-            sim.recording = False
+            sim.recording = record_landing
             if not land:
                 break
         sim.advance(n_ctrl)

@@ -103,9 +103,10 @@ class Commands:
         self.phase = {s: Chain(s, list(a), (not_before_s or {}).get(s, -math.inf)) for s, a in chains.items()}
         self.advance(self.phase.values(), obs, now_s)
 
-    def add_phase(self, sysid: int, actions: Sequence[Action], obs: FleetObs, now_s: float) -> None:
+    def add_phase(self, sysid: int, actions: Sequence[Action], obs: FleetObs, now_s: float,
+                  not_before_s: float = -math.inf) -> None:
         """One more chain of the phase's (replacing that vehicle's)."""
-        self.phase[sysid] = c = Chain(sysid, list(actions))
+        self.phase[sysid] = c = Chain(sysid, list(actions), not_before_s)
         self.advance([c], obs, now_s)
 
     def request(self, sysids: Sequence[int], steps: Callable[[int], Sequence[Action]], obs: FleetObs,

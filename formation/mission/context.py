@@ -136,6 +136,7 @@ class Ctx:
     # Vehicles found landing or returning by themselves (a failsafe, a pilot, another station) when
     # the mission took the fleet over: never commanded, watched until landed and disarmed.
     left_to_land: frozenset[int]
+    homes: dict[int, tuple[float, float]]  # where each vehicle stood at preflight (north, east, m): RTL's way home
     _out: list[Effect]
 
     def go(self, step: Go, now_s: float) -> bool:  # pragma: no cover - the machine's

@@ -85,6 +85,7 @@ class NoticeKind(enum.Enum):
     REFUSED = "refused"  # sysid, refusal (a COMMAND_FAILED failure), retry_in_s: a start-up refusal, retried
     FRAMES_ALIGNED = "frames_aligned"  # corrections {sysid: (n, e, d)}, measured (same), window_s, samples
     FRAMES_NOT_ALIGNED = "frames_not_aligned"  # why ("off", "airborne"), measured {sysid: (n, e, d)} (off)
+    STAGED = "staged"  # what ("takeoff", "land", "rtl"), layers {sysid: layer}, layer_m, waiting [sysids]
     FAILED = "failed"  # failure
     FINISHED = "finished"  # ok, reason
 

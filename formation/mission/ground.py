@@ -36,6 +36,7 @@ from formation.mission.effects import (
 )
 from formation.mission.observation import LandedState, NotReady, VehicleObs
 from formation.mission.phases import Phase, Trigger
+from formation.mission.staging import layer_released, takeoff_layers
 from formation.mission.supervision import fell_out_failure
 
 UP_FRACTION = 0.95  # take-off done at this fraction of the altitude when there is no landed state
@@ -92,6 +93,7 @@ class Preflight(Unit):
             if aligned is not True:
                 return aligned or None
             m.emit(LockFrame())
+            m.homes = {s: (p.n_m, p.e_m) for s in m.roster.sysids if (p := m.obs[s].pose) is not None}
             m.notice(NoticeKind.PREFLIGHT_PASSED, waiting=m.target(Trigger.PREFLIGHT_PASSED) is Phase.READY)
             return Go(Trigger.PREFLIGHT_PASSED)
         if m.started_s is not None and now_s - m.started_s > m.plan.preflight_timeout_s:
@@ -152,6 +154,16 @@ def _reacquire(m: Ctx, airborne: list[int]) -> Go:
                              announce=announce if then is Phase.LAND and hovering else None))
 
 
+def takeoff_layers_of(m: Ctx) -> dict[int, int]:
+    """Each vehicle's take-off layer (``staging.takeoff_layers``) from where it stands now; empty when
+    the safety filter is off (the paper's common start: everyone at one point) or the homes are
+    unknown."""
+    homes = {s: (p.n_m, p.e_m) for s in m.roster.sysids if (p := m.obs[s].pose) is not None}
+    if not m.plan.safety_filter or len(homes) != len(m.roster.sysids):
+        return {}
+    return takeoff_layers(homes, m.plan.safety_radius_m)
+
+
 class Waiting(Unit):
     """Ready, armed or airborne: the operator's mission waits for a request; no command pending."""
 
@@ -198,17 +210,39 @@ class Takeoff(Unit):
     retry = Retry.STARTING_UP
 
     def __init__(self, m: Ctx, entry: Entry, now_s: float) -> None:
-        self.alt_m: Mapping[int, float] = dict(entry.takeoff_alt_m or m.plan.takeoff_alt_m)
+        alt_m = dict(entry.takeoff_alt_m or m.plan.takeoff_alt_m)
         self.up: set[int] = set()
         self.left_ground: set[int] = set()  # seen taking off
+        # Homes closer than the safety radius: take off in layers, the highest first (staging).
+        self.layers = takeoff_layers_of(m)
+        layer_m = m.plan.safety_radius_m
+        self.alt_m: Mapping[int, float] = {s: a + self.layers.get(s, 0) * layer_m for s, a in alt_m.items()}
+        self.waiting = set(self.layers)  # layers not yet released
+        if any(self.layers.values()):
+            m.notice(NoticeKind.STAGED, what="takeoff", layers=dict(self.layers), layer_m=layer_m)
         # Armed, in the take-off mode (ARM_STEPS). ARM again right before NAV_TAKEOFF (accepted at
         # once when still armed): with a long stagger a vehicle may have auto-disarmed meanwhile
         # (DISARM_DELAY, 10 s on ArduCopter), and its take-off would be refused.
-        sysids = m.roster.sysids
-        m.commands.set_phase({s: (act.ARM, act.takeoff(self.alt_m[s])) for s in sysids}, m.obs, now_s,
-                             {s: now_s + m.plan.takeoff_delay_s.get(s, 0.0) for s in sysids})
+        m.commands.set_phase({}, m.obs, now_s)
+        self._release(m, now_s)
+
+    def _release(self, m: Ctx, now_s: float) -> None:
+        """Take-off for every vehicle whose layer may go now (all of them without layers); each after
+        its own delay from the phase's start."""
+        start = m.phase_started_s if m.phase_started_s is not None else now_s
+        up = {s: m.obs[s].relative_alt_m for s in self.layers}
+        for s in m.roster.sysids:
+            if s in self.waiting and not layer_released(self.layers[s], self.layers, up, m.plan.safety_radius_m):
+                continue
+            if s in self.waiting or s not in self.layers:
+                self.waiting.discard(s)
+                if s not in m.commands.phase:
+                    m.commands.add_phase(s, (act.ARM, act.takeoff(self.alt_m[s])), m.obs, now_s,
+                                         start + m.plan.takeoff_delay_s.get(s, 0.0))
 
     def tick(self, m: Ctx, now_s: float) -> Go | None:
+        if self.waiting:
+            self._release(m, now_s)
         for s in m.roster.sysids:
             chain = m.commands.phase.get(s)
             v = m.obs[s]

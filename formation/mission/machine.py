@@ -78,6 +78,7 @@ class Mission(Ctx):
         self.result = None
         self.interrupted = False
         self.left_to_land = frozenset()
+        self.homes = {}
         self.obs = FleetObs({})
         self.roster = Roster(self.plan.leader, self.plan.followers, dict(self.plan.offsets), self.plan.successors)
         self.flight = Flight(make_trajectory(self.plan.trajectory), record=FlightRecord(self.plan.followers))

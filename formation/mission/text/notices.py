@@ -34,6 +34,20 @@ THEN_TEXT = {Phase.HOLD: "hold", Phase.LAND: "land", Phase.FORM_UP: "formation",
              Phase.AIRBORNE: "start formation, hold or land"}
 
 
+def _staged(n: Notice) -> str:
+    d = n.data
+    if d["what"] == "takeoff":
+        layers = d["layers"]
+        top = max(layers.values())
+        higher = ", ".join(f"{s} +{k * d['layer_m']:g} m" for s, k in layers.items() if k)
+        return (f"take-off in {top + 1} layers, the highest first (homes closer than the safety radius "
+                f"{d['layer_m']:g} m): {higher}")
+    waiting = ", ".join(map(str, d["waiting"]))
+    if d["what"] == "rtl":
+        return f"RTL in turns: vehicles {waiting} hold until their way home is clear of the others"
+    return f"landing in turns: vehicles {waiting} hold until nobody below them is within the safety radius"
+
+
 def _out_why(f: Failure) -> str:
     """Why a vehicle left the formation, short: its failure's kind (an exited process: its status)."""
     return failure_text(f) if f.kind is FailureKind.VEHICLE_EXITED else f.kind.value.replace("_", " ")
@@ -140,6 +154,7 @@ NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
                                                f"{n.data['followers']}"),
     NoticeKind.FRAMES_ALIGNED: _aligned,
     NoticeKind.FRAMES_NOT_ALIGNED: _not_aligned,
+    NoticeKind.STAGED: lambda n: _staged(n),
     NoticeKind.FAILED: _failed,
     NoticeKind.FINISHED: lambda n: ("OK: " if n.data["ok"] else "stopped: ") + result_text(
         MissionResult(n.data["ok"], n.failure, landed=n.data["landed"], left_to_land=n.data.get("left_to_land", 0))),
