@@ -209,6 +209,12 @@ class FormationConfig:
     # pose to when its setpoint will act, by the link's measured latency (round trip), up to this.
     latency_compensation: bool = True
     latency_max_s: float = 0.5
+    # With each velocity setpoint, the reference point (where the vehicle should be: the leader's
+    # trajectory point, a follower's slot) and the laws' acceleration (formation.feedforward), for
+    # autopilots whose own position loop takes them (PX4: SET_POSITION_TARGET_GLOBAL_INT; its
+    # velocity-only offboard control is a plain PID, ~0.5 s behind a changing command). ArduPilot
+    # flies the velocity alone either way. false: velocity only, to every autopilot.
+    reference_setpoints: bool = True
     # A slow link (a follower's measured round trip at least slow_link_rtt_s) flies that follower
     # with the law's boundary layer widened to slow_link_boundary_phi: the fast gains that meet the
     # paper's 5 s convergence on a good link fall into a ~4 s, ±1–2 m limit cycle once delay

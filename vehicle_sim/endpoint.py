@@ -74,7 +74,8 @@ COMPONENT_ID = M.MAV_COMP_ID_AUTOPILOT1
 
 # Messages that are never answered (no ACK, no reply, no STATUSTEXT of their own): the process
 # loop may handle them at its next wake-up, at the sim time they arrived (pacer.Runner).
-DEFERRABLE = frozenset({M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED, M.MAVLINK_MSG_ID_HEARTBEAT,
+DEFERRABLE = frozenset({M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
+                        M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT, M.MAVLINK_MSG_ID_HEARTBEAT,
                         M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_FOLLOW_TARGET})
 
 

@@ -63,13 +63,17 @@ class GuidedCommand:
     """A decoded GUIDED target in the vehicle's local NED frame about home.
 
     ``pos_ned_m`` None means position is not controlled; ``vel_ned_m_s`` None likewise;
-    ``acc_ned_m_s2`` is a feed-forward (zero when ignored).
+    ``acc_ned_m_s2`` is a feed-forward (zero when ignored). ``pos_gain_1_s`` (horizontal,
+    vertical; 1/s): with a position and a velocity, fly the velocity plus this gain times the
+    position error, as PX4's position controller does (None: ArduCopter's rule, fly to the
+    position).
     """
 
     pos_ned_m: Vec3 | None
     vel_ned_m_s: Vec3 | None
     acc_ned_m_s2: Vec3
     yaw: Yaw
+    pos_gain_1_s: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True, slots=True)

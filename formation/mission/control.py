@@ -1,11 +1,16 @@
 """One control tick of the formation: the leader tracks the trajectory, the followers run the
 paper's sliding-mode law fed with the leader's MEASURED position, velocity (rotated to its
-body frame), yaw and yaw rate. Pure: observations in, setpoints out."""
+body frame), yaw and yaw rate. Pure: observations in, setpoints out.
+
+With ``plan.reference_setpoints`` each setpoint also carries its reference point (the leader's
+trajectory point; a follower's slot, from the same predicted leader pose the law saw), kept within
+``feedforward.LEASH_M`` of the vehicle, and the law's acceleration (``formation.feedforward``)."""
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 
+from formation.feedforward import follower_acceleration, leader_acceleration, leashed, slot_position
 from formation.leader import leader_command
 from formation.mission.effects import Setpoint, SetpointFrame
 from formation.mission.observation import FleetObs, Pose
@@ -64,7 +69,12 @@ def control(
     lpos = lp.pos_ned_m  # recorded as measured
     lnow = predicted(lp, lead_h)
     lc = leader_command(ref, lnow.pos_ned_m, lnow.yaw_rad, plan.leader_params)
-    setpoints = [Setpoint(roster.leader, SetpointFrame.NED, *lc.vel_ned_m_s, lc.yaw_rate_rad_s)]
+    lvel = (lp.vn_m_s, lp.ve_m_s, lp.vd_m_s)
+    reference = plan.reference_setpoints
+    lacc, lyaw_acc = (leader_acceleration(lc, trajectory, t_traj_s, lnow.pos_ned_m, lvel, lnow.yaw_rad,
+                                          lp.yaw_rate_rad_s, plan.leader_params) if reference else (None, 0.0))
+    setpoints = [Setpoint(roster.leader, SetpointFrame.NED, *lc.vel_ned_m_s, lc.yaw_rate_rad_s, 0.0, lacc,
+                          leashed(ref.pos_ned_m, lnow.pos_ned_m) if reference else None)]
     new_states = dict(law_states)
     errors: dict[int, tuple[float, float, float]] = {}
     cmd_body: dict[int, tuple[float, float]] = {}
@@ -96,13 +106,21 @@ def control(
         else:
             fa_pos, fa_yaw = (fp.n_m, fp.e_m, fp.d_m), fp.yaw_rad
         leader_in = LeaderInput.from_ned(la_pos, (lvn, lve, lvd), la_yaw, lrate)
-        cmd, new_states[sysid] = follower_command(
+        law = law_for(plan, fobs.latency_s)
+        cmd, state = follower_command(
             law_states.get(sysid, FRESH_LAW_STATE), leader_in, FollowerInput(fa_pos, fa_yaw),
-            offsets[sysid], law_for(plan, fobs.latency_s), law_time_s,
+            offsets[sysid], law, law_time_s,
         )
+        new_states[sysid] = state
+        facc = slot = None
+        if lacc is not None:  # the reference point: the slot where the law takes the follower, and its acceleration
+            facc = follower_acceleration(cmd, state, la_pos, lvel, lacc, la_yaw, lrate, lyaw_acc, fa_pos,
+                                         (fp.vn_m_s, fp.ve_m_s, fp.vd_m_s), fa_yaw, fp.yaw_rate_rad_s,
+                                         offsets[sysid], law, law_time_s)
+            slot = leashed(slot_position(la_pos, la_yaw, offsets[sysid]), fa_pos)
         # tuple.__new__: the NamedTuple without its Python-level __new__, every field in order.
         setpoints.append(_tuple_new(Setpoint, (sysid, SetpointFrame.BODY, cmd.vx_body_m_s, cmd.vy_body_m_s,
-                                               cmd.vz_ned_m_s, cmd.yaw_rate_rad_s, fa_yaw)))
+                                               cmd.vz_ned_m_s, cmd.yaw_rate_rad_s, fa_yaw, facc, slot)))
         errors[sysid] = (cmd.ex_m, cmd.ey_m, cmd.epsi_rad)
         cmd_body[sysid] = (cmd.vx_body_m_s, cmd.vy_body_m_s)
         positions[sysid] = (fp.n_m, fp.e_m, fp.d_m, fp.yaw_rad)

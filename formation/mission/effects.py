@@ -27,7 +27,14 @@ class SetpointFrame(enum.Enum):
 
 
 class Setpoint(NamedTuple):
-    """One velocity setpoint (a named tuple: one per vehicle per tick on the control path)."""
+    """One velocity setpoint (a named tuple: one per vehicle per tick on the control path).
+
+    ``acc_ned_m_s2``: the law's acceleration feed-forward, NED m/s² (the time derivative of the
+    velocity command, ``formation.feedforward``); ``pos_ned_m``: the reference point, formation-frame
+    NED m (where the vehicle should be: the leader's trajectory point, a follower's slot). None: none
+    (a stop; ``reference_setpoints`` off). An autopilot adapter sends them where the autopilot's own
+    position loop takes them (PX4) and leaves them out where it does not (ArduPilot).
+    """
 
     sysid: int
     frame: SetpointFrame
@@ -36,6 +43,8 @@ class Setpoint(NamedTuple):
     vz_m_s: float
     yaw_rate_rad_s: float
     yaw_rad: float = 0.0  # the vehicle's measured yaw (BODY → NED rotation)
+    acc_ned_m_s2: tuple[float, float, float] | None = None
+    pos_ned_m: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True)

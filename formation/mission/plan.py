@@ -80,6 +80,7 @@ class MissionPlan:
     position_stale_s: float = POSITION_STALE_S
     latency_compensation: bool = True  # predict poses to when the setpoints act (see control)
     latency_max_s: float = 0.5
+    reference_setpoints: bool = True  # reference point + acceleration with each setpoint (see control)
     slow_link_rtt_s: float = 0.0  # a follower whose round trip is at least this flies with slow_law (0: never)
     slow_law: SlidingModeParams | None = None
     successors: tuple[int, ...] = ()  # who leads if the leader is lost in the formation, in order
@@ -142,6 +143,7 @@ class MissionPlan:
             settle_s=formation.settle_s,
             latency_compensation=formation.latency_compensation,
             latency_max_s=formation.latency_max_s,
+            reference_setpoints=formation.reference_setpoints,
             slow_link_rtt_s=formation.slow_link_rtt_s,
             slow_law=replace(formation.law, boundary_phi=formation.slow_link_boundary_phi),
             successors=tuple(formation.successors),

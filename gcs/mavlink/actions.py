@@ -3,13 +3,17 @@
 ``command_spec`` turns a ``formation.mission.actions.Action`` into the ``CommandSpec`` this
 vehicle's autopilot wants (or None: nothing to send, e.g. PX4 has no separate take-off mode);
 ``setpoint_message`` turns a ``formation.mission.effects.Setpoint`` into its
-SET_POSITION_TARGET_LOCAL_NED (type_mask 1479); ``mode_spec`` sets a mode by name.
+SET_POSITION_TARGET_LOCAL_NED (velocity + yaw rate, type_mask 1479), or, for an autopilot that
+takes the reference point (PX4), its SET_POSITION_TARGET_GLOBAL_INT (position, velocity,
+acceleration, yaw rate); ``mode_spec`` sets a mode by name.
 """
 
 from __future__ import annotations
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from formation.geodesy import LocalTangentPlane
+from formation.kinematics import body_to_ned
 from formation.mission.actions import Action, ActionKind
 from formation.mission.effects import Setpoint, SetpointFrame
 from gcs.mavlink.adapters import (
@@ -116,13 +120,24 @@ def confirmed_by_telemetry(proxy: VehicleProxy, action: Action, spec: CommandSpe
     return int(hb.custom_mode) == int(spec.params[1])
 
 
-def setpoint_message(proxy: VehicleProxy, sp: Setpoint) -> Message | None:
-    """The SET_POSITION_TARGET_LOCAL_NED for ``sp`` (None if the autopilot is unknown)."""
+def setpoint_message(proxy: VehicleProxy, sp: Setpoint, plane: LocalTangentPlane | None = None) -> Message | None:
+    """The SET_POSITION_TARGET_* for ``sp`` (None if the autopilot is unknown): with a reference point
+    and an autopilot that takes one (PX4), its position (through ``plane``, the formation frame),
+    velocity and acceleration; otherwise the velocity (LOCAL_NED / BODY_NED, as configured)."""
     adapter = proxy.adapter
     if adapter is None:
         return None
+    if (adapter.takes_reference and sp.pos_ned_m is not None and sp.acc_ned_m_s2 is not None
+            and plane is not None):
+        if sp.frame is SetpointFrame.NED:
+            vel = (sp.vx_m_s, sp.vy_m_s, sp.vz_m_s)
+        else:  # the law's body velocity, turned by the follower's measured yaw as for LOCAL_NED
+            vel = (*body_to_ned(sp.vx_m_s, sp.vy_m_s, sp.yaw_rad), sp.vz_m_s)
+        return adapter.reference_setpoint(sp.sysid, proxy.time_boot_ms, plane.to_geodetic(*sp.pos_ned_m), vel,
+                                          sp.acc_ned_m_s2, sp.yaw_rate_rad_s)
     if sp.frame is SetpointFrame.NED:
         return adapter.velocity_setpoint_ned(sp.sysid, proxy.time_boot_ms, sp.vx_m_s, sp.vy_m_s, sp.vz_m_s,
-                                             sp.yaw_rate_rad_s)
+                                             sp.yaw_rate_rad_s, acc_ned_m_s2=sp.acc_ned_m_s2)
     return adapter.velocity_setpoint(sp.sysid, proxy.time_boot_ms, sp.vx_m_s, sp.vy_m_s, sp.vz_m_s,
-                                     sp.yaw_rate_rad_s, sp.yaw_rad)
+                                     sp.yaw_rate_rad_s, sp.yaw_rad, acc_ned_m_s2=sp.acc_ned_m_s2)
+

@@ -3,7 +3,9 @@
 An adapter turns intentions (velocity control mode, arm, take off to ``alt_m``, land,
 return, hold) into ``CommandSpec``s, decodes HEARTBEAT.custom_mode into named modes, and
 builds the velocity + yaw-rate setpoint (SET_POSITION_TARGET_LOCAL_NED, type_mask 1479)
-that both autopilots accept in LOCAL_NED and BODY_NED. Pick one with ``adapter_for``.
+that both autopilots accept in LOCAL_NED and BODY_NED. PX4 (``takes_reference``) gets the law's
+acceleration too, and with a reference point SET_POSITION_TARGET_GLOBAL_INT (position + velocity +
+acceleration), so that its own position loop closes at its rate. Pick one with ``adapter_for``.
 
 The mission layer must respect ``setpoint_prestream`` before ``velocity_control_mode``:
 PX4 refuses OFFBOARD unless setpoints are already streaming (≥ 2 Hz, "proof of life").
@@ -37,6 +39,13 @@ VELOCITY_YAW_RATE_TYPE_MASK = (
     | mavlink2.POSITION_TARGET_TYPEMASK_YAW_IGNORE
 )
 assert VELOCITY_YAW_RATE_TYPE_MASK == 1479
+VELOCITY_ACCEL_YAW_RATE_TYPE_MASK = VELOCITY_YAW_RATE_TYPE_MASK & ~(
+    mavlink2.POSITION_TARGET_TYPEMASK_AX_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_AY_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+)
+assert VELOCITY_ACCEL_YAW_RATE_TYPE_MASK == 1031
+REFERENCE_TYPE_MASK = mavlink2.POSITION_TARGET_TYPEMASK_YAW_IGNORE  # position, velocity, acceleration, yaw rate
 
 
 class MavFrame(enum.IntEnum):
@@ -171,6 +180,11 @@ class AutopilotAdapter(ABC):
     # The autopilot may answer a command after the ground station's retries gave up.
     late_acks: bool = False
     velocity_mode_name: str  # the mode ``velocity_control_mode`` asks for, for messages
+    # Whether setpoints carry the reference point and the law's acceleration (``reference_setpoint``):
+    # PX4, whose velocity-only offboard control is a plain PID (~0.5 s behind a changing command,
+    # measured on PX4 SITL), not ArduPilot, whose GUIDED velocity control shapes and integrates the
+    # velocity into its own position target (its path is left as it was).
+    takes_reference: bool = False
     # Armed on the ground without taking off this long, the autopilot disarms itself (its default;
     # a vehicle may be configured otherwise). ArduPilot: DISARM_DELAY; PX4: COM_DISARM_PRFLT.
     auto_disarm_delay_s: float = 10.0
@@ -256,18 +270,22 @@ class AutopilotAdapter(ABC):
         measured_yaw_rad: float,
         *,
         target_component: int = mavlink2.MAV_COMP_ID_AUTOPILOT1,
+        acc_ned_m_s2: tuple[float, float, float] | None = None,
     ) -> Message:
         """Body-frame (forward, right, down) velocity + yaw rate, in the configured frame.
 
         LOCAL_NED: rotated here by the follower's measured yaw. BODY_NED: sent as is; the
-        autopilot rotates it by its own heading at receipt.
+        autopilot rotates it by its own heading at receipt. ``acc_ned_m_s2``: see ``_acceleration``.
         """
-        if self.setpoint_frame is MavFrame.LOCAL_NED:
+        acc = self._acceleration(acc_ned_m_s2)
+        if self.setpoint_frame is MavFrame.LOCAL_NED or acc is not None:
             vx, vy = body_to_ned(forward_m_s, right_m_s, measured_yaw_rad)
+            frame = MavFrame.LOCAL_NED
         else:
             vx, vy = forward_m_s, right_m_s
-        return self._setpoint(target_system, target_component, time_boot_ms, self.setpoint_frame,
-                              vx, vy, down_m_s, yaw_rate_rad_s)
+            frame = self.setpoint_frame
+        return self._setpoint(target_system, target_component, time_boot_ms, frame,
+                              vx, vy, down_m_s, yaw_rate_rad_s, acc)
 
     def velocity_setpoint_ned(
         self,
@@ -279,17 +297,35 @@ class AutopilotAdapter(ABC):
         yaw_rate_rad_s: float,
         *,
         target_component: int = mavlink2.MAV_COMP_ID_AUTOPILOT1,
+        acc_ned_m_s2: tuple[float, float, float] | None = None,
     ) -> Message:
         """NED velocity + yaw rate, always in LOCAL_NED."""
         return self._setpoint(target_system, target_component, time_boot_ms, MavFrame.LOCAL_NED,
-                              north_m_s, east_m_s, down_m_s, yaw_rate_rad_s)
+                              north_m_s, east_m_s, down_m_s, yaw_rate_rad_s, self._acceleration(acc_ned_m_s2))
+
+    def _acceleration(self, acc_ned_m_s2: tuple[float, float, float] | None) -> tuple[float, float, float] | None:
+        """The acceleration feed-forward to send (NED, m/s²), None to send velocity alone."""
+        return None
+
+    def reference_setpoint(self, target_system: int, time_boot_ms: int, geodetic: tuple[float, float, float],
+                           vel_ned_m_s: tuple[float, float, float], acc_ned_m_s2: tuple[float, float, float],
+                           yaw_rate_rad_s: float, *, target_component: int = mavlink2.MAV_COMP_ID_AUTOPILOT1,
+                           ) -> Message:
+        """Position + velocity + acceleration setpoint (only where ``takes_reference``)."""
+        raise NotImplementedError(f"{self.name}: no reference setpoints")
 
     @staticmethod
     def _setpoint(target_system: int, target_component: int, time_boot_ms: int, frame: MavFrame,
-                  vx: float, vy: float, vz: float, yaw_rate_rad_s: float) -> Message:
+                  vx: float, vy: float, vz: float, yaw_rate_rad_s: float,
+                  acc: tuple[float, float, float] | None = None) -> Message:
+        if acc is None:
+            return mavlink2.MAVLink_set_position_target_local_ned_message(
+                time_boot_ms, target_system, target_component, int(frame), VELOCITY_YAW_RATE_TYPE_MASK,
+                0.0, 0.0, 0.0, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, yaw_rate_rad_s,
+            )
         return mavlink2.MAVLink_set_position_target_local_ned_message(
-            time_boot_ms, target_system, target_component, int(frame), VELOCITY_YAW_RATE_TYPE_MASK,
-            0.0, 0.0, 0.0, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, yaw_rate_rad_s,
+            time_boot_ms, target_system, target_component, int(frame), VELOCITY_ACCEL_YAW_RATE_TYPE_MASK,
+            0.0, 0.0, 0.0, vx, vy, vz, acc[0], acc[1], acc[2], 0.0, yaw_rate_rad_s,
         )
 
 
@@ -366,6 +402,7 @@ class PX4Adapter(AutopilotAdapter):
     # send_ack left true), then the commander sends its own result, e.g. TEMPORARILY_REJECTED with
     # "Switching to Offboard is currently not available" (both seen on PX4 SITL's wire).
     provisional_mode_ack = True
+    takes_reference = True
     # PX4 queues commands: with arm authorization (COM_ARM_AUTH_REQ) each ARM is answered ~2 s later
     # (after COM_ARM_AUTH_TO), one after the other (measured on SITL): wait for such a late answer.
     late_acks = True
@@ -384,6 +421,33 @@ class PX4Adapter(AutopilotAdapter):
     def set_mode(self, mode: Px4Mode) -> CommandSpec:
         return self._cmd(mavlink2.MAV_CMD_DO_SET_MODE, mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                          int(mode.main), int(mode.sub))
+
+    def _acceleration(self, acc_ned_m_s2: tuple[float, float, float] | None) -> tuple[float, float, float] | None:
+        return acc_ned_m_s2
+
+    def reference_setpoint(
+        self,
+        target_system: int,
+        time_boot_ms: int,
+        geodetic: tuple[float, float, float],
+        vel_ned_m_s: tuple[float, float, float],
+        acc_ned_m_s2: tuple[float, float, float],
+        yaw_rate_rad_s: float,
+        *,
+        target_component: int = mavlink2.MAV_COMP_ID_AUTOPILOT1,
+    ) -> Message:
+        """SET_POSITION_TARGET_GLOBAL_INT, frame GLOBAL_INT (altitude AMSL): the reference point
+        ``geodetic`` (lat deg, lon deg, alt m), the law's NED velocity and acceleration and the yaw
+        rate (type_mask 1024: yaw ignored). PX4's position controller then flies the velocity plus
+        MPC_XY_P / MPC_Z_P × the position error, with the acceleration as feed-forward, at its own
+        rate. GLOBAL_INT, not LOCAL_NED: PX4 projects the point into its local frame itself, with
+        the same projection its GLOBAL_POSITION_INT comes from (the formation frame is built from
+        those), so no vehicle's local origin is needed (1e-7° ≈ 1 cm resolution)."""
+        lat, lon, alt = geodetic
+        return mavlink2.MAVLink_set_position_target_global_int_message(
+            time_boot_ms, target_system, target_component, mavlink2.MAV_FRAME_GLOBAL_INT, REFERENCE_TYPE_MASK,
+            round(lat * 1e7), round(lon * 1e7), alt, *vel_ned_m_s, *acc_ned_m_s2, 0.0, yaw_rate_rad_s,
+        )
 
     def velocity_control_mode(self) -> CommandSpec:
         return self.set_mode(PX4_OFFBOARD)

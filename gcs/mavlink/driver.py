@@ -106,7 +106,7 @@ class MissionDriver:
     def _run(self, effects: list[Effect], now_s: float) -> None:
         for e in effects:
             if isinstance(e, Setpoint):
-                msg = setpoint_message(self.fleet[e.sysid], e)
+                msg = setpoint_message(self.fleet[e.sysid], e, self.fleet.plane)
                 if msg is not None:
                     self._setpoints.append((e.sysid, msg))
             elif isinstance(e, Command):

@@ -16,6 +16,14 @@ MAIN_POSCTL, MAIN_AUTO, MAIN_OFFBOARD = Px4MainMode.POSCTL, Px4MainMode.AUTO, Px
 SUB_TAKEOFF, SUB_LOITER = Px4AutoSubMode.TAKEOFF, Px4AutoSubMode.LOITER
 SUB_RTL, SUB_LAND = Px4AutoSubMode.RTL, Px4AutoSubMode.LAND
 SUPPORTED_FRAMES = (mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_BODY_NED)
+GLOBAL_FRAMES = (mavlink2.MAV_FRAME_GLOBAL_INT, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+
+
+def frame_supported(msg: mavlink2.MAVLink_message) -> bool:
+    """PX4's frames: LOCAL_NED / BODY_NED for SET_POSITION_TARGET_LOCAL_NED, GLOBAL_INT /
+    GLOBAL_RELATIVE_ALT_INT for SET_POSITION_TARGET_GLOBAL_INT (velocity NED in both)."""
+    ok = GLOBAL_FRAMES if msg.get_type() == "SET_POSITION_TARGET_GLOBAL_INT" else SUPPORTED_FRAMES
+    return msg.coordinate_frame in ok
 
 PROOF_OF_LIFE_MAX_GAP_S = 0.5  # >= 2 Hz
 PROOF_OF_LIFE_MIN_SPAN_S = 0.5
@@ -40,7 +48,7 @@ class PX4Peer(ScriptedVehicle):
         return main_sub(self.custom_mode)[1]
 
     def setpoint(self, msg: mavlink2.MAVLink_message, now_s: float) -> None:
-        if msg.coordinate_frame not in SUPPORTED_FRAMES:
+        if not frame_supported(msg):
             self.rejected_frames.append(msg.coordinate_frame)
             return
         self.setpoint_times_s.append(now_s)
@@ -213,7 +221,7 @@ class KinematicPX4(KinematicCopter):
         return ScriptedVehicle.command(self, msg, now_s)
 
     def setpoint(self, msg, now_s):
-        if msg.coordinate_frame not in SUPPORTED_FRAMES:
+        if not frame_supported(msg):
             self.rejected_frames.append(msg.coordinate_frame)
             return
         if self.deaf_to_setpoints:

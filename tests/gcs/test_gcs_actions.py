@@ -7,6 +7,7 @@ import math
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from formation.geodesy import LocalTangentPlane
 from formation.mission import actions as act
 from formation.mission.effects import Setpoint, SetpointFrame
 from gcs.mavlink.actions import UnknownModeError, command_spec, hold_spec, mode_spec, setpoint_message, takeoff_spec
@@ -44,3 +45,23 @@ def test_setpoints_are_1479_in_the_configured_frame():
     body = setpoint_message(p, Setpoint(2, SetpointFrame.BODY, 1.0, 0.0, 0.0, 0.1, yaw_rad=math.pi / 2))
     assert body.type_mask == 1479 and body.coordinate_frame == mavlink2.MAV_FRAME_LOCAL_NED
     assert body.vx == pytest.approx(0.0, abs=1e-9) and body.vy == pytest.approx(1.0) and body.yaw_rate == 0.1
+
+
+def test_px4_gets_the_reference_point_velocity_and_acceleration_in_global_int_ardupilot_the_velocity():
+    plane = LocalTangentPlane(-35.363262, 149.165237, 584.0)
+    sp = Setpoint(2, SetpointFrame.BODY, 1.0, 0.0, -0.2, 0.1, math.pi / 2, (0.3, -0.4, 0.1), (12.0, -3.0, -20.0))
+    px4 = VehicleProxy(2)
+    px4.adapter = PX4Adapter()
+    m = setpoint_message(px4, sp, plane)
+    assert m.get_type() == "SET_POSITION_TARGET_GLOBAL_INT"
+    assert (m.coordinate_frame, m.type_mask) == (mavlink2.MAV_FRAME_GLOBAL_INT, 1024)   # yaw ignored only
+    assert plane.to_ned(m.lat_int / 1e7, m.lon_int / 1e7, m.alt) == pytest.approx((12.0, -3.0, -20.0), abs=0.01)
+    assert (m.vx, m.vy, m.vz) == pytest.approx((0.0, 1.0, -0.2), abs=1e-6)   # body → NED by the yaw
+    assert (m.afx, m.afy, m.afz, m.yaw_rate) == pytest.approx((0.3, -0.4, 0.1, 0.1))
+    # Without a formation frame yet: velocity + acceleration in LOCAL_NED.
+    m = setpoint_message(px4, sp, None)
+    assert (m.get_type(), m.type_mask, m.afx) == ("SET_POSITION_TARGET_LOCAL_NED", 1031, pytest.approx(0.3))
+    ap = VehicleProxy(2)
+    ap.adapter = ArduPilotAdapter()
+    plain = Setpoint(2, SetpointFrame.BODY, 1.0, 0.0, -0.2, 0.1, math.pi / 2)
+    assert setpoint_message(ap, sp, plane).to_dict() == setpoint_message(ap, plain, plane).to_dict()   # 1479, as before

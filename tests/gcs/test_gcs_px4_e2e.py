@@ -10,6 +10,7 @@ fails the mission with the vehicle's own words.
 
 from __future__ import annotations
 
+import bisect
 import json
 import math
 import subprocess
@@ -17,6 +18,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from pymavlink.dialects.v20 import ardupilotmega as M
 
 from gcs.mavlink.adapters import Px4MainMode, Px4Mode
 
@@ -32,6 +34,71 @@ def _gcs(config: Path, log_dir: Path, timeout_s: float) -> subprocess.CompletedP
          "--speedup", str(SPEEDUP), "--log-dir", str(log_dir), "--listen", "udpin:127.0.0.1:0"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=timeout_s,
     )
+
+
+def _setpoints(path: Path) -> tuple[dict[int, list], dict[int, list], dict[int, list]]:
+    """Per vehicle: the gcs's SET_POSITION_TARGET_GLOBAL_INT (stamp, message), and the vehicle's
+    GLOBAL_POSITION_INT and ATTITUDE (stamp, message), in tlog order."""
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    sps: dict[int, list] = {}
+    gpi: dict[int, list] = {}
+    att: dict[int, list] = {}
+    while (msg := log.recv_match(type=["SET_POSITION_TARGET_GLOBAL_INT", "SET_POSITION_TARGET_LOCAL_NED",
+                                       "GLOBAL_POSITION_INT", "ATTITUDE"])) is not None:
+        src, t = msg.get_srcSystem(), msg._timestamp
+        if src == 255:
+            sps.setdefault(msg.target_system, []).append((t, msg))
+        elif msg.get_type() == "GLOBAL_POSITION_INT":
+            gpi.setdefault(src, []).append((t, msg))
+        elif msg.get_type() == "ATTITUDE":
+            att.setdefault(src, []).append((t, msg))
+    return sps, gpi, att
+
+
+def _latest(rows: list, t: float):
+    """The newest (stamp, message) of ``rows`` at or before ``t``."""
+    k = bisect.bisect_right([r[0] for r in rows], t)
+    return rows[k - 1][1] if k else None
+
+
+def _check_reference_setpoints(path: Path) -> None:
+    """In formation flight the gcs sends each PX4 SET_POSITION_TARGET_GLOBAL_INT with a position,
+    the law's velocity and its acceleration: the followers' positions are their slots (the leader's
+    position plus the offset turned by its yaw, from the leader's own telemetry at the time), the
+    accelerations are the velocity commands' rate of change."""
+    from formation.geodesy import LocalTangentPlane
+
+    sps, gpi, att = _setpoints(path)
+    plane = LocalTangentPlane(-35.363262, 149.165237, HOME_ALT_M)
+    offsets = {2: (5.0, 5.0), 3: (-5.0, -5.0)}
+    for sysid in (1, 2, 3):
+        flying = [(t, m) for t, m in sps[sysid] if m.get_type() == "SET_POSITION_TARGET_GLOBAL_INT"]
+        assert len(flying) > 20 * 20, (sysid, len(flying))   # > 20 s of formation flight at 20 Hz
+        assert {(m.coordinate_frame, m.type_mask) for _, m in flying} == {
+            (M.MAV_FRAME_GLOBAL_INT, M.POSITION_TARGET_TYPEMASK_YAW_IGNORE)}
+        flying = flying[100:-20]   # settled: 5 s after the formation started, until just before the landing
+        slot_err, acc_err = [], []
+        for k in range(len(flying) - 20):   # windows of 20 setpoints (1 s)
+            a, b, window = flying[k][1], flying[k + 20][1], [m for _, m in flying[k:k + 20]]
+            dt = (b.time_boot_ms - a.time_boot_ms) / 1e3   # the vehicle's clock (sim s), as the gcs stamps it
+            mean_acc = [sum(getattr(m, f) for m in window) / len(window) for f in ("afx", "afy", "afz")]
+            rate = [(b.vx - a.vx) / dt, (b.vy - a.vy) / dt, (b.vz - a.vz) / dt]
+            acc_err.append(math.dist(mean_acc, rate))
+        for t, m in flying[::10]:
+            sent = plane.to_ned(m.lat_int / 1e7, m.lon_int / 1e7, m.alt)
+            if sysid == 1:
+                continue
+            lead, yaw = _latest(gpi[1], t), _latest(att[1], t).yaw
+            ln, le, ld = plane.to_ned(lead.lat / 1e7, lead.lon / 1e7, lead.alt / 1e3)
+            dx, dy = offsets[sysid]
+            slot = (ln + math.cos(yaw) * dx - math.sin(yaw) * dy, le + math.sin(yaw) * dx + math.cos(yaw) * dy, ld)
+            slot_err.append(math.dist(sent, slot))
+        acc_rms = math.sqrt(sum(x * x for x in acc_err) / len(acc_err))
+        assert acc_rms < 0.1, (sysid, acc_rms)   # m/s²
+        if slot_err:
+            assert max(slot_err) < 0.1, (sysid, max(slot_err))   # m
 
 
 def _tlog(path: Path) -> tuple[dict[int, set[int]], list]:
@@ -74,6 +141,7 @@ def test_paper_scenario_flown_on_three_px4_vehicles(tmp_path: Path) -> None:
     for t in takeoffs:
         assert t.param7 == pytest.approx(HOME_ALT_M + 5.0, abs=0.5)   # AMSL, not above home
         assert math.isnan(t.param1)                                    # PX4 style: unused params NaN
+    _check_reference_setpoints(log_dir / "flight.tlog")
 
 
 @pytest.mark.e2e

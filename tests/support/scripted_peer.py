@@ -90,7 +90,7 @@ class ScriptedVehicle:
             return said + self.pack(ack)
         if kind == "TIMESYNC" and msg.tc1 == 0:
             return self.pack(self.mav.timesync_encode(int(now_s * 1e9) + 12345, msg.ts1))
-        if kind == "SET_POSITION_TARGET_LOCAL_NED":
+        if kind in ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"):
             self.setpoint(msg, now_s)
         return b""
 

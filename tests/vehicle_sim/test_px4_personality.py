@@ -36,6 +36,7 @@ class Px4Sim:
         self.mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
         self.got: list[M.MAVLink_message] = []
         self.streaming = False
+        self.setpoint = None   # what is streamed (None: zero velocity in LOCAL_NED, mask 1479)
         self.gcs_alive = True
 
     def run(self, seconds: float) -> list[M.MAVLink_message]:
@@ -46,7 +47,7 @@ class Px4Sim:
             if i % 8 == 0:   # 50 Hz
                 out += self.endpoint.tick(self.vehicle.time_s)
                 if self.streaming and i % 20 == 0:
-                    self.send(self.mav.set_position_target_local_ned_encode(
+                    self.send(self.setpoint or self.mav.set_position_target_local_ned_encode(
                         0, 1, 1, M.MAV_FRAME_LOCAL_NED, 1479, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0))
             if i % 400 == 0 and self.gcs_alive:
                 self.send(self.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0))
@@ -275,3 +276,54 @@ def test_with_nav_dll_act_arming_needs_a_ground_station_heard():
     assert s.results(r, 400) == [M.MAV_RESULT_TEMPORARILY_REJECTED]
     s.hello()
     assert s.results(s.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1), 400) == [M.MAV_RESULT_ACCEPTED]
+
+
+def _offboard(s: Px4Sim) -> None:
+    s.airborne()
+    s.streaming = True
+    s.run(1.0)
+    s.command(M.MAV_CMD_DO_SET_MODE, 1, Main.OFFBOARD, 0)
+    s.run(1.0)
+    assert s.heartbeat().custom_mode == OFFBOARD
+
+
+def _global_setpoint(s: Px4Sim, north_m: float, east_m: float, vel_ned: tuple[float, float, float],
+                     frame: int = M.MAV_FRAME_GLOBAL_INT, mask: int = M.POSITION_TARGET_TYPEMASK_YAW_IGNORE):
+    """SET_POSITION_TARGET_GLOBAL_INT at (north, east) m from home, 5 m up (alt AMSL), with a velocity."""
+    lat, lon, alt = s.vehicle.inner.geodetic(north_m, east_m, -5.0)
+    return s.mav.set_position_target_global_int_encode(0, 1, 1, frame, mask, round(lat * 1e7), round(lon * 1e7),
+                                                       alt, *vel_ned, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def test_a_global_position_with_a_velocity_is_flown_as_px4s_p_loop_around_the_velocity():
+    """PX4 PositionControl: velocity setpoint = feed-forward + MPC_XY_P × position error. A position
+    alone is reached; the same position with a steady velocity feed-forward is held where the two
+    balance, v / MPC_XY_P beyond it (ArduCopter's rule, fly to the position, would sit on it)."""
+    s = Px4Sim()
+    _offboard(s)
+    s.setpoint = _global_setpoint(s, 3.0, 0.0, (0.0, 0.0, 0.0))
+    s.run(10.0)
+    est = s.vehicle.estimate
+    assert (est.n_m, est.e_m, est.d_m) == pytest.approx((3.0, 0.0, -5.0), abs=0.05)
+    s.setpoint = _global_setpoint(s, 3.0, 0.0, (0.0, 0.4, 0.0))
+    s.run(12.0)
+    est = s.vehicle.estimate
+    beyond = 0.4 / s.vehicle.params["MPC_XY_P"]
+    assert (est.n_m, est.e_m) == pytest.approx((3.0, beyond), abs=0.05)
+    assert math.hypot(est.vn_m_s, est.ve_m_s) < 0.05   # at rest there
+    s.vehicle.params.set("MPC_XY_P", 0.5)
+    s.run(12.0)
+    assert s.vehicle.estimate.e_m == pytest.approx(0.4 / 0.5, abs=0.05)
+
+
+def test_global_setpoints_in_frames_px4_does_not_take_are_dropped():
+    s = Px4Sim()
+    s.run(2.0)
+    s.hello()
+    r = s.send(_global_setpoint(s, 0.0, 0.0, (0.0, 0.0, 0.0), frame=M.MAV_FRAME_LOCAL_NED))
+    assert s.texts(r) == ["SET_POSITION_TARGET_GLOBAL_INT invalid coordinate frame 1\t"]
+    r = s.send(_global_setpoint(s, 0.0, 0.0, (0.0, 0.0, 0.0), frame=M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT))
+    assert s.texts(r) == []                      # no terrain estimate: dropped without a word
+    assert not s.vehicle.offboard_signal()
+    s.send(_global_setpoint(s, 0.0, 0.0, (0.0, 0.0, 0.0), frame=M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT))
+    assert s.vehicle.offboard_signal()           # a valid one is proof of life

@@ -1,11 +1,13 @@
 """GUIDED (ModeGuided): the user takeoff, then SET_POSITION_TARGET_LOCAL_NED targets.
 
 A position target is flown to and held (nose toward it when farther than 2 m, unless yaw is
-given), at most at WPNAV_SPEED. A velocity target is flown as the reference velocity, at the speed
-asked: ArduCopter 4.7 limits it by no parameter (measured on its SITL: WPNAV_SPEED 200, 6 m/s
-asked, 6.0 m/s flown), only the airframe does (SIM_SPEED_MAX); an acceleration-only target is
-integrated over the control period into one. A velocity or acceleration target older than
-GUID_TIMEOUT is replaced by zero velocity (hover, stay in GUIDED). With no target: hold.
+given), at most at WPNAV_SPEED; with a velocity and a position gain as well (PX4's rule), the
+velocity is flown plus the gain times the position error, re-read every control step. A velocity
+target is flown as the reference velocity, at the speed asked: ArduCopter 4.7 limits it by no
+parameter (measured on its SITL: WPNAV_SPEED 200, 6 m/s asked, 6.0 m/s flown), only the airframe
+does (SIM_SPEED_MAX); an acceleration-only target is integrated over the control period into one.
+A velocity or acceleration target older than GUID_TIMEOUT is replaced by zero velocity (hover,
+stay in GUIDED). With no target: hold.
 
 The takeoff climbs to its target height; when the reference has arrived (within 1 cm, at rest)
 it ends and a position hold there becomes the target.
@@ -76,6 +78,11 @@ def request(s: GuidedState, inp: Inputs, velocity_limited: bool = False) -> tupl
     elif cmd.yaw.mode is YawMode.RATE:
         yaw_rate = cmd.yaw.value
     est = inp.est
+    if cmd.pos_ned_m is not None and cmd.vel_ned_m_s is not None and cmd.pos_gain_1_s is not None:
+        # PX4 PositionControl::_positionControl: velocity feed-forward + P on the position error.
+        (n, e, d), (vn, ve, vd), (kxy, kz) = cmd.pos_ned_m, cmd.vel_ned_m_s, cmd.pos_gain_1_s
+        return s, Request(vel_ne_m_s=(vn + kxy * (n - est.n_m), ve + kxy * (e - est.e_m)),
+                          vel_d_m_s=vd + kz * (d - est.d_m), yaw_rad=yaw_rad, yaw_rate_rad_s=yaw_rate)
     if cmd.pos_ned_m is not None:
         n, e, d = cmd.pos_ned_m
         if cmd.yaw.mode is YawMode.DEFAULT:

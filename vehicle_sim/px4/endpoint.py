@@ -12,8 +12,10 @@ commands):
 - COM_ARM_AUTH_REQ = 1 (no authorizer): each ARM answered TEMPORARILY_REJECTED 2 × COM_ARM_AUTH_TO
   later, one after the other, with "Arm auth: No response" (as measured);
 - SET_POSITION_TARGET_LOCAL_NED: LOCAL_NED and BODY_NED only (else "SET_POSITION_TARGET_LOCAL_NED
-  coordinate frame N unsupported"), no FORCE with acceleration, something to control; every valid
-  one is offboard proof of life, flown only in OFFBOARD;
+  coordinate frame N unsupported"), no FORCE with acceleration, something to control; and
+  SET_POSITION_TARGET_GLOBAL_INT as PX4 reads it (:mod:`vehicle_sim.px4.offboard`); every valid
+  one is offboard proof of life, flown only in OFFBOARD (a position with a velocity: PX4's P loop
+  around the velocity);
 - STATUSTEXT: an id per text, chunks of 50, only while a ground station's HEARTBEAT is heard
   (``is_gcs_connected``; here: within 5 s), texts older than 5 s dropped;
 - parameters: PX4's names, INT32 values encoded bytewise in the float field (as PX4's
@@ -37,6 +39,7 @@ from vehicle_sim.params import INT32
 from vehicle_sim.peers import Datagrams, Peer
 from vehicle_sim.px4 import messages as px4_messages
 from vehicle_sim.px4.commands import Px4CommandSet
+from vehicle_sim.px4.offboard import decode_global_int
 from vehicle_sim.px4.startup import Stage
 from vehicle_sim.px4.vehicle import Px4Vehicle
 from vehicle_sim.setpoint import ACC_BITS, FORCE_SET, POS_BITS, VEL_BITS
@@ -113,6 +116,7 @@ class Px4Endpoint(Endpoint):
         self._scheduled: list[tuple[float, Message | None, tuple[int, str] | None, Peer]] = []
         self._arm_busy_until_s = -math.inf
         self._messages[M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED] = self._px4_setpoint
+        self._messages[M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT] = self._px4_setpoint_global
         del self._messages[M.MAVLINK_MSG_ID_REQUEST_DATA_STREAM]   # PX4 has no stream groups: ignored
 
     # --- start-up: PX4's MAVLink module is not running yet ----------------------------------
@@ -183,6 +187,17 @@ class Px4Endpoint(Endpoint):
             self.px4._say(M.MAV_SEVERITY_CRITICAL, "SET_POSITION_TARGET_LOCAL_NED invalid")
             return
         self.px4.guided_setpoint(self._setpoint(msg))
+
+    def _px4_setpoint_global(self, msg: Message, peer: Peer, now_s: float) -> None:
+        if not (msg.target_system in (0, self.sysid) and msg.target_component in (0, 1)):
+            return
+        cmd = decode_global_int(msg.coordinate_frame, msg.type_mask, msg.lat_int, msg.lon_int, msg.alt,
+                                (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz), msg.yaw, msg.yaw_rate,
+                                self.px4.inner.local_ned, self.px4.home.alt_msl_m)
+        if isinstance(cmd, str):
+            self.px4._say(M.MAV_SEVERITY_CRITICAL, cmd)
+        elif cmd is not None:
+            self.px4.guided_setpoint(cmd)
 
     # --- commands -----------------------------------------------------------------------------
     def _run_command(self, cmd: Command, peer: Peer, now_s: float) -> None:

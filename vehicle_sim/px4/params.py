@@ -57,6 +57,9 @@ PX4_DEFS: tuple[ParamDef, ...] = (
        "Arm authorization timeout, s: each arm is answered 2 × this later, one after the other (measured)"),
     _p("COM_TAKEOFF_ACT", 0, INT32, 0, 0, "After a takeoff: 0 Hold (missions are not simulated)"),
     _p("MIS_TAKEOFF_ALT", 2.5, REAL32, 0.0, 10000.0, "Takeoff altitude above home when NAV_TAKEOFF param7 is NaN, m"),
+    # Read by the offboard position loop (vehicle_sim.px4.offboard): PX4's defaults and ranges.
+    _p("MPC_XY_P", 0.95, REAL32, 0.0, 2.0, "Horizontal position P gain around an offboard velocity, 1/s"),
+    _p("MPC_Z_P", 1.0, REAL32, 0.1, 1.5, "Vertical position P gain around an offboard velocity, 1/s"),
     _p("MPC_XY_VEL_MAX", 12.0, REAL32, 0.2, 20.0, "Maximum horizontal velocity, m/s"),
     _p("MPC_Z_VEL_MAX_UP", 3.0, REAL32, 0.5, 8.0, "Maximum ascent velocity, m/s"),
     _p("MPC_Z_VEL_MAX_DN", 1.5, REAL32, 0.5, 4.0, "Maximum descent velocity, m/s"),

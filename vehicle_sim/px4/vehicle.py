@@ -31,7 +31,8 @@ failsafe/failsafe.cpp, framework.cpp; navigator/takeoff.cpp):
   healthy) never gets an answer: "Arm auth: No response", then the arming denial (the endpoint
   answers that ARM late, as PX4 does: :mod:`vehicle_sim.px4.endpoint`).
 Not modelled: RC/manual control, missions, geofence, battery failsafes, PX4's own controllers
-(MPC_*/MC_* gains), the land detector's stages (maybe-landed), the events interface.
+(MPC_*/MC_* gains; only an offboard position + velocity setpoint's MPC_XY_P / MPC_Z_P loop is,
+:mod:`vehicle_sim.px4.offboard`), the land detector's stages (maybe-landed), the events interface.
 """
 
 from __future__ import annotations
@@ -59,6 +60,7 @@ from vehicle_sim.px4.modes import (
     requested_nav,
     requirements_met,
 )
+from vehicle_sim.px4.offboard import with_position_loop
 from vehicle_sim.px4.params import inner_values, px4_store, sync_inner
 from vehicle_sim.px4.startup import Stage
 from vehicle_sim.setpoint import GuidedCommand, Stop, Yaw, YawMode
@@ -408,8 +410,9 @@ class Px4Vehicle:
         return self._request(Nav.AUTO_LOITER)
 
     def guided_setpoint(self, cmd: GuidedCommand | Stop) -> None:
-        """A valid SET_POSITION_TARGET_LOCAL_NED (LOCAL_NED / BODY_NED): proof of life in any mode,
-        flown only in OFFBOARD. Neither yaw nor yaw rate: the heading is held."""
+        """A valid SET_POSITION_TARGET_LOCAL_NED (LOCAL_NED / BODY_NED) or _GLOBAL_INT: proof of life in
+        any mode, flown only in OFFBOARD (a position with a velocity: PX4's position P loop around the
+        velocity). Neither yaw nor yaw rate: the heading is held."""
         if isinstance(cmd, Stop):
             return
         self._setpoint_s = self.time_s
@@ -417,7 +420,7 @@ class Px4Vehicle:
             return
         if cmd.yaw.mode is YawMode.DEFAULT:
             cmd = GuidedCommand(cmd.pos_ned_m, cmd.vel_ned_m_s, cmd.acc_ned_m_s2, Yaw(YawMode.RATE, 0.0))
-        self.inner.guided_setpoint(cmd)
+        self.inner.guided_setpoint(with_position_loop(cmd, self.params))
 
     def gcs_heartbeat(self, sysid: int) -> None:
         """A HEARTBEAT of type GCS (from any system, as PX4's telemetry status)."""

@@ -1,0 +1,240 @@
+"""The formation's error as an outsider measures it, from a run's flight.tlog and its config.
+
+    python -m tests.bench.tlog_rms RUN_DIR/flight.tlog --config configs/paper.toml [--settle 10]
+
+Nothing of the gcs's own bookkeeping is used: only what the vehicles said (GLOBAL_POSITION_INT
+for position, ATTITUDE for the leader's yaw) and what the ground station sent (its commands mark
+the end of the formation flight), with the slots taken from the config (``[formation.shape]``,
+the leader's body frame: forward, right). So it measures real autopilots and vehicle_sim alike.
+
+- Positions: each vehicle's lat/lon/alt as NED metres about the config's origin (WGS-84).
+- Time: each sample at its vehicle's own clock (``time_boot_ms``), put on the ground station's
+  clock per 5 s chunk by a least-squares fit of the tlog's receive stamps, shifted to the
+  fastest packet of the chunk (a PX4 SITL's boot clock drifts against the host's; receive times
+  alone carry the link's and the scheduler's jitter). ``--align recv`` uses the stamps as they are.
+- Window: from ``--settle`` s after every vehicle is at the take-off altitude (relative_alt at
+  least ``takeoff_alt_m`` − 0.3 m), until the first landing/return/hold command the ground station
+  sends after that (or its last setpoint to a follower, if earlier).
+- Error: the follower's horizontal distance from its slot (the leader's position, interpolated
+  to the follower's sample time, plus the offset rotated by the leader's yaw); also its two
+  components in the leader's body frame (ex forward, ey right), the altitude error, and how
+  often ex, ey cross zero (an oscillation's frequency is half that rate).
+"""
+
+from __future__ import annotations
+
+import argparse
+import bisect
+import itertools
+import math
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink import mavutil
+
+from formation.geodesy import LocalTangentPlane
+from formation.scenario import load_scenario
+
+CHUNK_S = 5.0  # boot-clock chunk over which the receive stamps are fitted
+ALT_MARGIN_M = 0.3
+# Commands that end the formation flight (the gcs's land, return and hold).
+END_COMMANDS = {mavutil.mavlink.MAV_CMD_DO_SET_MODE, mavutil.mavlink.MAV_CMD_NAV_LAND,
+                mavutil.mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH}
+
+
+@dataclass
+class Track:
+    """One vehicle's samples: time (s, ground clock), NED (m), relative altitude (m)."""
+
+    t: list[float]
+    ned: list[tuple[float, float, float]]
+    rel_alt: list[float]
+
+
+@dataclass(frozen=True)
+class FollowerError:
+    sysid: int
+    n: int
+    rms_m: float
+    max_m: float
+    rms_ex_m: float
+    rms_ey_m: float
+    mean_ex_m: float
+    mean_ey_m: float
+    rms_alt_m: float
+    crossings_hz: float  # zero crossings of ex and ey per second (mean of the two)
+
+
+def _align(recv: list[float], boot_s: list[float]) -> list[float]:
+    """Boot-clock times on the receive clock: per CHUNK_S of boot time, recv ≈ a + b·boot fitted,
+    then a lowered to the chunk's fastest packet (the least delayed)."""
+    out: list[float] = []
+    i, n = 0, len(boot_s)
+    while i < n:
+        j = i
+        while j < n and boot_s[j] - boot_s[i] < CHUNK_S:
+            j += 1
+        xs, ys = boot_s[i:j], recv[i:j]
+        if len(xs) >= 3 and xs[-1] > xs[0]:
+            mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
+            b = sum((x - mx) * (y - my) for x, y in zip(xs, ys, strict=True)) / sum((x - mx) ** 2 for x in xs)
+        else:
+            b, mx, my = 1.0, xs[0], ys[0]
+        a = min(y - b * x for x, y in zip(xs, ys, strict=True))
+        out += [a + b * x for x in xs]
+        i = j
+    return out
+
+
+def read_run(tlog: Path, gcs_sysid: int, plane: LocalTangentPlane, align: str = "boot") -> tuple[
+        dict[int, Track], dict[int, tuple[list[float], list[float]]], list[float], dict[int, list[float]]]:
+    """Tracks per vehicle, (t, yaw) per vehicle, the gcs's end-command times, setpoint times per target."""
+    conn = mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
+    raw: dict[int, list[tuple[float, float, tuple[float, float, float], float]]] = {}
+    att: dict[int, list[tuple[float, float, float]]] = {}
+    ends: list[float] = []
+    sps: dict[int, list[float]] = {}
+    while True:
+        m = conn.recv_match(type=["GLOBAL_POSITION_INT", "ATTITUDE", "COMMAND_LONG", "COMMAND_INT",
+                                  "SET_POSITION_TARGET_LOCAL_NED"])
+        if m is None:
+            break
+        t, src, kind = m._timestamp, m.get_srcSystem(), m.get_type()
+        if src == gcs_sysid:
+            if kind in ("COMMAND_LONG", "COMMAND_INT") and m.command in END_COMMANDS:
+                ends.append(t)
+            elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+                sps.setdefault(m.target_system, []).append(t)
+        elif kind == "GLOBAL_POSITION_INT" and (m.lat or m.lon):
+            ned = plane.to_ned(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3)
+            raw.setdefault(src, []).append((t, m.time_boot_ms * 1e-3, ned, m.relative_alt * 1e-3))
+        elif kind == "ATTITUDE":
+            att.setdefault(src, []).append((t, m.time_boot_ms * 1e-3, m.yaw))
+    tracks: dict[int, Track] = {}
+    clocks: dict[int, tuple[list[float], list[float]]] = {}
+    for s, rows in raw.items():
+        rows.sort(key=lambda r: r[1])
+        recv, boot = [r[0] for r in rows], [r[1] for r in rows]
+        t = _align(recv, boot) if align == "boot" else recv
+        tracks[s] = Track(t, [r[2] for r in rows], [r[3] for r in rows])
+        clocks[s] = (boot, t)
+    yaws: dict[int, tuple[list[float], list[float]]] = {}
+    for s, arows in att.items():
+        arows.sort(key=lambda r: r[1])
+        if align == "boot" and s in clocks:
+            boot, t = clocks[s]
+            ts = [_interp(boot, t, b) for _, b, _ in arows]
+        else:
+            ts = [r[0] for r in arows]
+        yaws[s] = (ts, [r[2] for r in arows])
+    return tracks, yaws, ends, sps
+
+
+def _interp(xs: list[float], ys: list[float], x: float) -> float:
+    """Linear interpolation (extrapolation at the ends) of ys(xs) at x."""
+    k = min(max(bisect.bisect_left(xs, x), 1), len(xs) - 1)
+    x0, x1 = xs[k - 1], xs[k]
+    w = 0.0 if x1 == x0 else (x - x0) / (x1 - x0)
+    return ys[k - 1] + w * (ys[k] - ys[k - 1])
+
+
+def _interp_angle(xs: list[float], ys: list[float], x: float) -> float:
+    k = min(max(bisect.bisect_left(xs, x), 1), len(xs) - 1)
+    x0, x1 = xs[k - 1], xs[k]
+    w = 0.0 if x1 == x0 else (x - x0) / (x1 - x0)
+    d = math.remainder(ys[k] - ys[k - 1], 2.0 * math.pi)
+    return ys[k - 1] + w * d
+
+
+def window(tracks: dict[int, Track], takeoff_alt_m: float, settle_s: float, ends: list[float],
+           sps: dict[int, list[float]], followers: list[int]) -> tuple[float, float]:
+    """(start, end) of the measurement on the ground clock (see the module docstring)."""
+    up = []
+    for tr in tracks.values():
+        k = next((i for i, a in enumerate(tr.rel_alt) if a >= takeoff_alt_m - ALT_MARGIN_M), None)
+        if k is None:
+            raise SystemExit("a vehicle never reached the take-off altitude")
+        up.append(tr.t[k])
+    t0 = max(up) + settle_s
+    end = next((t for t in sorted(ends) if t > t0), math.inf)
+    last_sp = min((max(sps[f]) for f in followers if sps.get(f)), default=math.inf)
+    t1 = min(end, last_sp)
+    if not t1 > t0:
+        raise SystemExit(f"no formation flight after the settling time (window {t0:.1f} .. {t1:.1f})")
+    return t0, t1
+
+
+def follower_errors(scenario_path: str, tlog: Path, settle_s: float = 10.0, align: str = "boot",
+                    gcs_sysid: int | None = None) -> tuple[list[FollowerError], float, float]:
+    sc = load_scenario(scenario_path)
+    fleet = sc.fleet
+    plane = LocalTangentPlane(fleet.origin_lat_deg, fleet.origin_lon_deg, fleet.origin_alt_m)
+    gcs = int(sc.gcs.get("sysid", 255)) if gcs_sysid is None else gcs_sysid
+    tracks, yaws, ends, sps = read_run(tlog, gcs, plane, align)
+    leader = fleet.leader.sysid
+    offsets = sc.offsets
+    followers = [v.sysid for v in fleet.followers if v.sysid in tracks]
+    t0, t1 = window(tracks, fleet.takeoff_alt_m, settle_s, ends, sps, followers)
+    lt, lyaw = tracks[leader], yaws[leader]
+    ln = [p[0] for p in lt.ned]
+    le = [p[1] for p in lt.ned]
+    ld = [p[2] for p in lt.ned]
+    out = []
+    for f in followers:
+        off = offsets[f]
+        tr = tracks[f]
+        norms, exs, eys, alts, ts = [], [], [], [], []
+        for t, (n, e, d) in zip(tr.t, tr.ned, strict=True):
+            if not t0 <= t <= t1:
+                continue
+            pn, pe, pd = _interp(lt.t, ln, t), _interp(lt.t, le, t), _interp(lt.t, ld, t)
+            psi = _interp_angle(lyaw[0], lyaw[1], t)
+            c, s = math.cos(psi), math.sin(psi)
+            # follower relative to the leader, in the leader's body frame; error = slot − that
+            dn, de = n - pn, e - pe
+            fx, fy = c * dn + s * de, -s * dn + c * de
+            ex, ey = off.dx_m - fx, off.dy_m - fy
+            exs.append(ex)
+            eys.append(ey)
+            norms.append(math.hypot(ex, ey))
+            alts.append((pd - off.dalt_m) - d)
+            ts.append(t)
+        if len(norms) < 2:
+            continue
+        span = ts[-1] - ts[0]
+
+        def crossings(xs: list[float]) -> int:
+            m = sum(xs) / len(xs)
+            return sum(1 for a, b in itertools.pairwise(xs) if (a - m) * (b - m) < 0.0)
+
+        out.append(FollowerError(
+            f, len(norms), math.sqrt(sum(x * x for x in norms) / len(norms)), max(norms),
+            math.sqrt(sum(x * x for x in exs) / len(exs)), math.sqrt(sum(x * x for x in eys) / len(eys)),
+            sum(exs) / len(exs), sum(eys) / len(eys), math.sqrt(sum(x * x for x in alts) / len(alts)),
+            (crossings(exs) + crossings(eys)) / 2.0 / span if span > 0 else math.nan))
+    return out, t0, t1
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("tlog", type=Path)
+    ap.add_argument("--config", required=True, help="the config the run flew (slots, homes, origin)")
+    ap.add_argument("--settle", type=float, default=10.0, help="s after all are at altitude (default 10)")
+    ap.add_argument("--align", choices=("boot", "recv"), default="boot")
+    args = ap.parse_args(argv)
+    rows, t0, t1 = follower_errors(args.config, args.tlog, args.settle, args.align)
+    print(f"{args.tlog}: window {t1 - t0:.1f} s (from {args.settle:g} s after all at altitude to the landing)")
+    print(f"{'sysid':>5} {'n':>6} {'RMS m':>7} {'max m':>7} {'ex RMS':>7} {'ey RMS':>7} {'ex mean':>8} "
+          f"{'ey mean':>8} {'alt RMS':>7} {'x-ings/s':>8}")
+    for r in rows:
+        print(f"{r.sysid:>5} {r.n:>6} {r.rms_m:>7.3f} {r.max_m:>7.3f} {r.rms_ex_m:>7.3f} {r.rms_ey_m:>7.3f} "
+              f"{r.mean_ex_m:>8.3f} {r.mean_ey_m:>8.3f} {r.rms_alt_m:>7.3f} {r.crossings_hz:>8.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
