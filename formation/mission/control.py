@@ -127,6 +127,21 @@ def control(
     return ControlOutput(setpoints, new_states, errors, cmd_body, positions, ref.pos_ned_m)
 
 
+def in_vehicle_frames(setpoints: list[Setpoint],
+                      corrections: Mapping[int, tuple[float, float, float]]) -> list[Setpoint]:
+    """``setpoints`` with each reference point moved back by its vehicle's datum correction
+    (``datum.corrected`` removed it from what the law saw): the point as the vehicle's own GPS frame
+    has it, the frame it flies a position in. Velocities and accelerations are the same in both."""
+    if not corrections:
+        return setpoints
+    out = []
+    for sp in setpoints:
+        c = corrections.get(sp.sysid)
+        p = sp.pos_ned_m
+        out.append(sp if c is None or p is None else sp._replace(pos_ned_m=(p[0] + c[0], p[1] + c[1], p[2] + c[2])))
+    return out
+
+
 def stop_setpoints(sysids: Iterable[int]) -> list[Setpoint]:
     """Zero velocity and yaw rate: PX4's proof of life before OFFBOARD, a stop on ArduPilot."""
     return [Setpoint(s, SetpointFrame.NED, 0.0, 0.0, 0.0, 0.0) for s in sysids]

@@ -8,8 +8,9 @@ should be its home relative to the leader's home. The mean difference over ``win
 (``disagreements``, pure) is that vehicle's bias against the leader (the leader's own bias shifts
 the whole frame, which is about the leader's reported home, and moves nobody relative to anybody).
 It is subtracted from the vehicle's observed position for the rest of the run (``corrected``):
-formation frame, NED metres. The gcs sends only velocities, so nothing it commands is in position
-terms; a vehicle's take-off, RTL and land use its own frame, which its own bias does not disturb.
+formation frame, NED metres. What the gcs commands in position terms, a setpoint's reference point
+(PX4), goes out moved back by the correction (``control.in_vehicle_frames``); a vehicle's take-off,
+RTL and land use its own frame, which its own bias does not disturb.
 
 Checked before anything flies: a vertical disagreement beyond ``max_altitude_m`` (aligned or not:
 far off, the vehicle is not where it is thought to be, or its sensors are wrong), or, when aligning,

@@ -23,7 +23,7 @@ from formation.mission import actions as act
 from formation.mission import failures as fd
 from formation.mission.commands import Retry
 from formation.mission.context import Ctx, Entry, Flight, Go, HoldOrder, Pause, Unit, failed
-from formation.mission.control import control, stop_setpoints
+from formation.mission.control import control, in_vehicle_frames, stop_setpoints
 from formation.mission.effects import AssignCause, Failure, FailureKind, HoldCause, NoticeKind, Severity
 from formation.mission.phases import ACTIVE_CONTROL, Phase, Trigger
 from formation.mission.record import FlightRecord
@@ -154,7 +154,7 @@ def step(m: Ctx, now_s: float, t_traj_s: float, trajectory: Trajectory | None = 
     f.law_states = out.law_states
     f.last_control = out
     f.record.add(now_s - f.formation_start_s, out)
-    m.emit(*out.setpoints)
+    m.emit(*in_vehicle_frames(out.setpoints, m.datum.applied))
     return None
 
 

@@ -39,7 +39,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
 
-SECTIONS = ("vehicle", "fleet", "gcs", "offline", "tui", "route")
+SECTIONS = ("vehicle", "fleet", "gcs", "offline", "tui", "route", "real")
 
 
 @dataclass
@@ -175,6 +175,28 @@ def route_rows(with_offline: bool) -> list[Row]:
                 f"{r[f'{m}:leader_max_m']:.2f} m; {notes}") for m in bench_route.MISSIONS]
 
 
+def real_rows(sitl: Path, runs: int) -> list[Row]:
+    from tests.bench import bench_real_sitl
+
+    rows = []
+    for k in range(runs):
+        a = argparse.Namespace(sitl=sitl, autopilot="px4", config=REPO / "configs" / "paper.toml", duration=40.0,
+                               speedup=1.0, param=[], timeout=900.0)
+        with tempfile.TemporaryDirectory() as tmp:
+            r = bench_real_sitl.one_run(a, Path(tmp))
+        fol = r["followers"]
+        assert isinstance(fol, list)
+        if not fol:
+            rows.append(Row("real px4", 3, notes=f"run {k}: FAILED (gcs exit {r['rc']}) {r.get('error', '')}"))
+            continue
+        worst = max(fol, key=lambda f: f["rms_m"])
+        rows.append(Row("real px4", 3, rms_m=worst["rms_m"],
+                        notes=f"run {k}: paper.toml on PX4 SITL SIH, cold start, gcs exit {r['rc']}, worst follower "
+                              f"{worst['sysid']} max {worst['max_m']:.2f} m (tlog, outsider), "
+                              f"load {os.getloadavg()[0]:.1f}"))
+    return rows
+
+
 def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> list[Row]:
     plan: list[tuple[str, Callable[[], list[Row]]]] = [
         ("vehicle", lambda: vehicle_rows(args.speedups, args.vehicle_wall_s)),
@@ -184,6 +206,8 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> list[Ro
         ("tui", lambda: tui_rows(args.tui, args.tui_s)),
         ("route", lambda: route_rows(args.route_offline)),
     ]
+    if args.real_sitl is not None:
+        plan.append(("real", lambda: real_rows(args.real_sitl, args.real_runs)))
     rows: list[Row] = []
     for name, make in plan:
         if name in args.skip:
@@ -214,6 +238,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--tui-s", type=float, default=5.0, help="TUI: wall seconds per size")
     ap.add_argument("--no-route-offline", dest="route_offline", action="store_false",
                     help="route: only the sample cost, not the offline flights")
+    ap.add_argument("--real-sitl", type=Path, default=None, metavar="DIR",
+                    help="real: the directory with run-px4 (e.g. ../shared/sitl); without it no real row")
+    ap.add_argument("--real-runs", type=int, default=3, help="real: cold-start runs")
     ap.add_argument("--skip", nargs="*", default=[], choices=SECTIONS, help="sections to leave out")
     return ap
 

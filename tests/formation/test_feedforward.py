@@ -62,3 +62,18 @@ def test_a_follower_in_its_slot_of_a_turning_leader_is_fed_the_slots_acceleratio
 def test_a_reference_point_is_kept_within_the_leash():
     assert leashed((3.0, 4.0, -1.0), (0.0, 0.0, 0.0)) == pytest.approx((0.3, 0.4, -LEASH_M))
     assert leashed((0.1, -0.2, 0.3), (0.0, 0.0, 0.0)) == (0.1, -0.2, 0.3)
+
+
+def test_reference_points_go_out_in_each_vehicles_own_frame():
+    """The datum's correction, removed from what the law saw of a vehicle, is added back to its
+    reference point (the frame its autopilot flies a position in); nothing else changes."""
+    from formation.mission.control import in_vehicle_frames
+    from formation.mission.effects import Setpoint, SetpointFrame
+
+    sps = [Setpoint(1, SetpointFrame.NED, 1.0, 0.0, 0.0, 0.0, 0.0, (0.1, 0.0, 0.0), (10.0, 0.0, -5.0)),
+           Setpoint(2, SetpointFrame.BODY, 1.0, 0.0, 0.0, 0.0, 0.3, (0.1, 0.0, 0.0), (5.0, 5.0, -5.0)),
+           Setpoint(3, SetpointFrame.NED, 0.0, 0.0, 0.0, 0.0)]
+    out = in_vehicle_frames(sps, {2: (0.2, -0.3, 0.5), 3: (1.0, 1.0, 1.0)})
+    assert out[0] == sps[0] and out[2] == sps[2]
+    assert out[1] == sps[1]._replace(pos_ned_m=pytest.approx((5.2, 4.7, -4.5)))
+    assert in_vehicle_frames(sps, {}) is sps
