@@ -27,7 +27,7 @@ from pathlib import Path
 from formation.scenario import load_scenario
 from tests.bench.bench_fleet import free_udp_ports
 from tests.bench.bench_station import gcs_command
-from tests.bench.tlog_rms import follower_errors
+from tests.bench.tlog_rms import follower_errors, published_corrections
 
 REPO = Path(__file__).resolve().parents[2]
 SHARED_SITL = REPO.parent / "shared" / "sitl"
@@ -85,7 +85,12 @@ def one_run(args: argparse.Namespace, run_dir: Path) -> dict[str, object]:
         row["error"] = str(exc)
         return row
     row["window_s"] = w1 - w0
+    run_json = run_dir / "gcs" / "run.json"
+    corr = published_corrections(run_json) if run_json.exists() else {}
+    aligned = {e.sysid: e for e in follower_errors(str(args.config), run_dir / "gcs" / "flight.tlog",
+                                                   corrections=corr)[0]} if corr else {}
     row["followers"] = [{"sysid": e.sysid, "rms_m": e.rms_m, "max_m": e.max_m, "rms_alt_m": e.rms_alt_m,
+                         "aligned_rms_m": aligned[e.sysid].rms_m if e.sysid in aligned else e.rms_m,
                          "gcs_rms_m": (metrics.get(str(e.sysid)) or {}).get("rms_m")} for e in errors]
     return row
 
@@ -108,7 +113,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--sitl {args.sitl}: no SITL scripts there")
     print(f"real {args.autopilot} SITL, {args.config.name}, --duration {args.duration:g} --speedup {args.speedup:g}, "
           f"{args.runs} run(s); load {os.getloadavg()[0]:.2f}", flush=True)
-    print(f"{'run':>3} {'rc':>3} {'sysid':>5} {'RMS m':>7} {'max m':>7} {'alt RMS':>7} {'gcs RMS':>7}  load")
+    print(f"{'run':>3} {'rc':>3} {'sysid':>5} {'RMS m':>7} {'max m':>7} {'alt RMS':>7} {'aligned':>7} "
+          f"{'gcs RMS':>7}  load")
     with tempfile.TemporaryDirectory(prefix="bench_real_sitl") as tmp:
         base = args.keep or Path(tmp)
         for k in range(args.runs):
@@ -120,9 +126,12 @@ def main(argv: list[str] | None = None) -> int:
             for f in row["followers"]:  # type: ignore[attr-defined]
                 g = f["gcs_rms_m"]
                 print(f"{k:>3} {row['rc']:>3} {f['sysid']:>5} {f['rms_m']:>7.3f} {f['max_m']:>7.3f} "
-                      f"{f['rms_alt_m']:>7.3f} {g if g is None else f'{g:.3f}':>7}  {load:.2f}", flush=True)
-    print("RMS/max: horizontal distance from the slot (tlog, as an outsider: tests.bench.tlog_rms); alt RMS: "
-          "vertical; gcs RMS: the gcs's own metrics.json (the law's errors after settle_s); load: 1-min load average.")
+                      f"{f['rms_alt_m']:>7.3f} {f['aligned_rms_m']:>7.3f} {g if g is None else f'{g:.3f}':>7}  "
+                      f"{load:.2f}", flush=True)
+    print("RMS/max: horizontal distance from the slot (tlog, as an outsider: tests.bench.tlog_rms, the positions the "
+          "vehicles reported); alt RMS: vertical; aligned: RMS with the gcs's published frame corrections removed "
+          "(run.json: the frame it flew); gcs RMS: its own metrics.json (the law's errors after settle_s); load: 1-min "
+          "load average.")
     return 0
 
 

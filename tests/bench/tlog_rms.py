@@ -7,7 +7,9 @@ for position, ATTITUDE for the leader's yaw) and what the ground station sent (i
 the end of the formation flight), with the slots taken from the config (``[formation.shape]``,
 the leader's body frame: forward, right). So it measures real autopilots and vehicle_sim alike.
 
-- Positions: each vehicle's lat/lon/alt as NED metres about the config's origin (WGS-84).
+- Positions: each vehicle's lat/lon/alt as NED metres about the config's origin (WGS-84); with
+  ``--aligned`` (or ``corrections``) minus the frame corrections the gcs published in the run's
+  run.json (``extras.frame_alignment.corrections_m``): the error in the frame the gcs flew.
 - Time: each sample at its vehicle's own clock (``time_boot_ms``), put on the ground station's
   clock per 5 s chunk by a least-squares fit of the tlog's receive stamps, shifted to the
   fastest packet of the chunk (a PX4 SITL's boot clock drifts against the host's; receive times
@@ -90,7 +92,17 @@ def _align(recv: list[float], boot_s: list[float]) -> list[float]:
     return out
 
 
-def read_run(tlog: Path, gcs_sysid: int, plane: LocalTangentPlane, align: str = "boot") -> tuple[
+def published_corrections(run_json: Path) -> dict[int, tuple[float, float, float]]:
+    """The gcs's frame corrections (NED m per vehicle) from a run.json; none if it has none."""
+    import json
+
+    data = json.loads(run_json.read_text())
+    fa = (data.get("extras") or {}).get("frame_alignment") or {}
+    return {int(k): (v[0], v[1], v[2]) for k, v in (fa.get("corrections_m") or {}).items()}
+
+
+def read_run(tlog: Path, gcs_sysid: int, plane: LocalTangentPlane, align: str = "boot",
+             corrections: dict[int, tuple[float, float, float]] | None = None) -> tuple[
         dict[int, Track], dict[int, tuple[list[float], list[float]]], list[float], dict[int, list[float]]]:
     """Tracks per vehicle, (t, yaw) per vehicle, the gcs's end-command times, setpoint times per target."""
     conn = mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
@@ -111,6 +123,9 @@ def read_run(tlog: Path, gcs_sysid: int, plane: LocalTangentPlane, align: str = 
                 sps.setdefault(m.target_system, []).append(t)
         elif kind == "GLOBAL_POSITION_INT" and (m.lat or m.lon):
             ned = plane.to_ned(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3)
+            c = (corrections or {}).get(src)
+            if c is not None:
+                ned = (ned[0] - c[0], ned[1] - c[1], ned[2] - c[2])
             raw.setdefault(src, []).append((t, m.time_boot_ms * 1e-3, ned, m.relative_alt * 1e-3))
         elif kind == "ATTITUDE":
             att.setdefault(src, []).append((t, m.time_boot_ms * 1e-3, m.yaw))
@@ -169,12 +184,13 @@ def window(tracks: dict[int, Track], takeoff_alt_m: float, settle_s: float, ends
 
 
 def follower_errors(scenario_path: str, tlog: Path, settle_s: float = 10.0, align: str = "boot",
-                    gcs_sysid: int | None = None) -> tuple[list[FollowerError], float, float]:
+                    gcs_sysid: int | None = None, corrections: dict[int, tuple[float, float, float]] | None = None,
+                    ) -> tuple[list[FollowerError], float, float]:
     sc = load_scenario(scenario_path)
     fleet = sc.fleet
     plane = LocalTangentPlane(fleet.origin_lat_deg, fleet.origin_lon_deg, fleet.origin_alt_m)
     gcs = int(sc.gcs.get("sysid", 255)) if gcs_sysid is None else gcs_sysid
-    tracks, yaws, ends, sps = read_run(tlog, gcs, plane, align)
+    tracks, yaws, ends, sps = read_run(tlog, gcs, plane, align, corrections)
     leader = fleet.leader.sysid
     offsets = sc.offsets
     followers = [v.sysid for v in fleet.followers if v.sysid in tracks]
@@ -225,8 +241,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", required=True, help="the config the run flew (slots, homes, origin)")
     ap.add_argument("--settle", type=float, default=10.0, help="s after all are at altitude (default 10)")
     ap.add_argument("--align", choices=("boot", "recv"), default="boot")
+    ap.add_argument("--aligned", action="store_true",
+                    help="remove the frame corrections the gcs published (run.json beside the tlog)")
     args = ap.parse_args(argv)
-    rows, t0, t1 = follower_errors(args.config, args.tlog, args.settle, args.align)
+    corr = published_corrections(args.tlog.with_name("run.json")) if args.aligned else None
+    rows, t0, t1 = follower_errors(args.config, args.tlog, args.settle, args.align, corrections=corr)
     print(f"{args.tlog}: window {t1 - t0:.1f} s (from {args.settle:g} s after all at altitude to the landing)")
     print(f"{'sysid':>5} {'n':>6} {'RMS m':>7} {'max m':>7} {'ex RMS':>7} {'ey RMS':>7} {'ex mean':>8} "
           f"{'ey mean':>8} {'alt RMS':>7} {'x-ings/s':>8}")
