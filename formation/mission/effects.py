@@ -33,7 +33,10 @@ class Setpoint(NamedTuple):
     velocity command, ``formation.feedforward``); ``pos_ned_m``: the reference point, formation-frame
     NED m (where the vehicle should be: the leader's trajectory point, a follower's slot). None: none
     (a stop; ``reference_setpoints`` off). An autopilot adapter sends them where the autopilot's own
-    position loop takes them (PX4) and leaves them out where it does not (ArduPilot).
+    position loop takes them (PX4) and leaves them out where it does not (ArduPilot). Whatever changes
+    a setpoint's velocity between the law and the wire (a safety filter) must drop both
+    (``_replace(acc_ned_m_s2=None, pos_ned_m=None)``: velocity only) or move them with it: PX4 flies
+    toward the reference point.
     """
 
     sysid: int
