@@ -38,7 +38,9 @@ def _config(tmp_path: Path, *, align: bool = True, biases: dict[str, str] = BIAS
         old = f"home_ne_m = {home}\nhome_hdg_deg = 0.0\n"
         assert old in text
         text = text.replace(old, f"{old}params = {params}\n")
-    text = text.replace("takeoff_stagger_s = 0.0\n", f"takeoff_stagger_s = 0.0\nalign_frames = {str(align).lower()}\n")
+    # spawn_nice 0: the vehicles at the gcs's priority (this measures the datum, not the scheduler).
+    text = text.replace("takeoff_stagger_s = 0.0\n", f"takeoff_stagger_s = 0.0\nalign_frames = {str(align).lower()}\n"
+                                                    "spawn_nice = 0\n")
     text = text.replace("[fleet.params]\n", "[fleet.params]\nSIM_GPS_BIAS_H = 0.1\nSIM_GPS_BIAS_V = 0.1\n"
                                             "SIM_GPS_BIAS_T = 600.0\nSR0_EXTRA1 = 20\n")
     path = tmp_path / "biased.toml"
@@ -58,10 +60,10 @@ def _fly(cfg: Path, log_dir: Path, duration_s: float = 40.0) -> tuple[int, str]:
     return gcs.returncode, out
 
 
-def true_errors(cfg_path: Path, tlog: Path) -> tuple[float, float]:
+def true_errors(cfg_path: Path, tlog: Path, flown_s: float) -> tuple[float, float]:
     """Worst follower's true horizontal formation RMS and vertical RMS against the leader, from
-    SIM_STATE (interpolated onto the leader's samples by the tlog's receive times), from SETTLE_S
-    after the first follower setpoint to the last one."""
+    SIM_STATE (interpolated onto the leader's samples by the tlog's receive times, wall s), from
+    SETTLE_S after the first follower setpoint (the law's first tick) to ``flown_s`` (sim s) after it."""
     from pymavlink import mavutil
 
     cfg = load_config(cfg_path)
@@ -78,7 +80,7 @@ def true_errors(cfg_path: Path, tlog: Path) -> tuple[float, float]:
         elif kind == "SET_POSITION_TARGET_LOCAL_NED" and m.get_srcSystem() == 255 and m.target_system in followers:
             setpoint_t.append(m._timestamp)
     lead = np.asarray(truth[cfg.fleet.leader.sysid])
-    keep = (lead[:, 0] >= setpoint_t[0] + SETTLE_S / SPEEDUP) & (lead[:, 0] <= setpoint_t[-1])
+    keep = (lead[:, 0] >= setpoint_t[0] + SETTLE_S / SPEEDUP) & (lead[:, 0] <= setpoint_t[0] + flown_s / SPEEDUP)
     lead = lead[keep]
     assert len(lead) > 100, len(lead)
     offsets = follower_offsets(cfg.fleet, cfg.formation)
@@ -102,10 +104,12 @@ def test_gps_biases_over_udp_true_error(tmp_path: Path, align: bool) -> None:
     log_dir = tmp_path / "logs"
     code, out = _fly(cfg, log_dir)
     assert code == 0, out
-    h, v = true_errors(cfg, log_dir / "flight.tlog")
     run = json.loads((log_dir / "run.json").read_text())
+    h, v = true_errors(cfg, log_dir / "flight.tlog", run["end_s"] - run["formation_start_s"])
+    gcs_rms = {s: m["rms_m"] for s, m in json.loads((log_dir / "metrics.json").read_text()).items()}
     frames = run["extras"]["frame_alignment"]
-    print(f"{'aligned' if align else 'not aligned'}: true horizontal RMS {h:.3f} m, vertical {v:.3f} m; {frames}")
+    print(f"{'aligned' if align else 'not aligned'}: true horizontal RMS {h:.3f} m, vertical {v:.3f} m "
+          f"(the gcs's own: {gcs_rms}); {frames}")
     if align:
         assert h <= 0.2 and v <= 0.2, (h, v)
         assert frames["aligned"] is True

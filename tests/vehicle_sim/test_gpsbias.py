@@ -120,3 +120,14 @@ def test_a_wandering_bias_moves_the_estimate_by_its_change_since_the_origin() ->
     lat, _, alt = geodesy.geodetic(v.home, est.n_m, est.e_m, est.d_m)
     t = v.telemetry()
     assert (t.lat_deg, t.alt_msl_m) == pytest.approx((lat, alt))
+
+
+def test_the_px4_personality_takes_the_same_bias() -> None:
+    from vehicle_sim.px4.params import px4_store
+    from vehicle_sim.px4.vehicle import Px4Vehicle
+
+    v = Px4Vehicle(2, HOME, px4_store({"SIM_GPS1_ALT_OFS": 2.0}), seed=1)
+    v.run(6.0)
+    t = v.telemetry()
+    assert v.home.alt_msl_m == pytest.approx(586.0) and t.home.alt_msl_m == pytest.approx(586.0)
+    assert t.alt_msl_m == pytest.approx(586.0, abs=0.05) and -v.inner.truth.d_m == pytest.approx(0.0, abs=0.05)

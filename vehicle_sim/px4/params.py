@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+from vehicle_sim import gpsbias
 from vehicle_sim import params as ap_params
 from vehicle_sim.params import INT32, REAL32, ParamDef, ParamStore
 from vehicle_sim.px4.startup import REALISTIC_READY_S
@@ -28,7 +29,8 @@ def _p(name: str, default: float, ptype: int, lo: float, hi: float, doc: str, re
 
 _AP = {d.name: d for d in ap_params.PARAM_DEFS}
 SHARED_SIM = ("SIM_SPEEDUP", "SIM_RATE_HZ", "SIM_POS_NOISE", "SIM_VEL_NOISE", "SIM_ATT_NOISE", "SIM_WIND_SPD",
-              "SIM_WIND_DIR", "SIM_WIND_TURB", "SIM_WIND_T", "SIM_SPEED_MAX", "SIM_BATT_VOLTAGE", "SIM_BATT_RES")
+              "SIM_WIND_DIR", "SIM_WIND_TURB", "SIM_WIND_T", "SIM_SPEED_MAX", "SIM_BATT_VOLTAGE", "SIM_BATT_RES",
+              *gpsbias.NAMES, "SIM_GPS_BIAS_T")
 
 PX4_DEFS: tuple[ParamDef, ...] = (
     _p("MAV_SYS_ID", 1, INT32, 1, 250, "This vehicle's MAVLink system id (set by --sysid)", readonly=True),

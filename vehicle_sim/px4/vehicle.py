@@ -89,7 +89,6 @@ class Px4Vehicle:
         self.inner.guided_velocity_limited = True  # MPC_XY_VEL_MAX limits offboard velocity setpoints
         self._params_version = self.params.version
         self.sysid = sysid
-        self.home = self.inner.home
         self.dt_s = self.inner.dt_s
         self.nav = Nav.AUTO_LOITER          # what HEARTBEAT shows (UserModeIntention's initial state)
         self.intent = Nav.AUTO_LOITER       # the user's choice (differs during a failsafe)
@@ -110,6 +109,11 @@ class Px4Vehicle:
         self._rtl_landing = False
         self.inner.set_mode(FLIGHT_MODE[self.nav])
         self.inner.pop_status_texts()
+
+    @property
+    def home(self) -> Home:
+        """The airframe's home: where its GPS put it when the origin was set (vehicle_sim.gpsbias)."""
+        return self.inner.home
 
     # ------------------------------------------------------------------ time
     @property
