@@ -152,9 +152,20 @@ def local_position_ned(t: Telemetry, ctx: Context) -> Message | None:
     return mavlink2.MAVLink_local_position_ned_message(t.time_boot_ms, *t.pos_ned_m, *t.vel_ned_m_s)
 
 
+def simstate(t: Telemetry, ctx: Context) -> Message | None:
+    """SIMSTATE (164): the TRUE attitude, rates and position (degE7, no altitude), as ArduPilot SITL
+    sends it with ATTITUDE in SRn_EXTRA1 (seen on ArduCopter 4.7 SITL); no accelerations modelled."""
+    if t.truth is None:
+        return None
+    s = t.truth()
+    return mavlink2.MAVLink_simstate_message(*s.attitude_rad, 0.0, 0.0, 0.0, *s.rates_rad_s, _i32(s.lat_deg * 1e7),
+                                             _i32(s.lon_deg * 1e7))
+
+
 def sim_state(t: Telemetry, ctx: Context) -> Message | None:
-    """SIM_STATE: the TRUE state, as ArduPilot SITL sends it with ATTITUDE (SRn_EXTRA1): its float
-    lat/lon carry degE7 (SIM::sim_state_send), lat_int/lon_int the same as integers; no accelerations."""
+    """SIM_STATE (108): the TRUE state with the altitude, sent when asked (SET_MESSAGE_INTERVAL, as
+    ArduCopter 4.7 SITL answers it): its float lat/lon carry degE7 as ArduPilot's do, lat_int/lon_int
+    the same as integers, alt m MSL; no accelerations modelled."""
     if t.truth is None:
         return None
     s = t.truth()
@@ -251,6 +262,7 @@ BUILDERS: dict[int, Builder] = {
     mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT: gps_raw_int,
     mavlink2.MAVLINK_MSG_ID_ATTITUDE: attitude,
     mavlink2.MAVLINK_MSG_ID_SIM_STATE: sim_state,
+    mavlink2.MAVLINK_MSG_ID_SIMSTATE: simstate,
     mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: local_position_ned,
     mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: global_position_int,
     mavlink2.MAVLINK_MSG_ID_VFR_HUD: vfr_hud,

@@ -1,14 +1,18 @@
 """One datum for the fleet over UDP (ardupilot#7871): ``gcs --spawn --speedup 5`` flies three
 vehicle_sim processes whose GPSs disagree (followers 2 m above/below and 1 m off the leader, plus a
-seeded wander); the formation's TRUE error comes from the vehicles' own truth (SIM_STATE, which
-they stream with ATTITUDE as ArduPilot SITL does, recorded in flight.tlog): small with the frames
-aligned, metres without; a vehicle 5 m off is refused before anything takes off."""
+seeded wander); the formation's TRUE error comes from the vehicles' own truth: SIM_STATE, which a
+second station on the gcs's ``--out`` asks each vehicle for (SET_MESSAGE_INTERVAL, as one asks
+ArduPilot SITL; the gcs forwards it), so the vehicles stream it to the gcs and it is in flight.tlog.
+Small with the frames aligned, metres without; a vehicle 5 m off is refused before anything takes off."""
 
 from __future__ import annotations
 
 import json
+import socket
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +36,7 @@ BIASES = {
 
 
 def _config(tmp_path: Path, *, align: bool = True, biases: dict[str, str] = BIASES) -> Path:
-    """configs/paper.toml with per-vehicle GPS biases, a seeded wander and SIM_STATE at 20 Hz."""
+    """configs/paper.toml with per-vehicle GPS biases and a seeded wander."""
     text = (CONFIGS / "paper.toml").read_text()
     for home, params in biases.items():
         old = f"home_ne_m = {home}\nhome_hdg_deg = 0.0\n"
@@ -42,43 +46,96 @@ def _config(tmp_path: Path, *, align: bool = True, biases: dict[str, str] = BIAS
     text = text.replace("takeoff_stagger_s = 0.0\n", f"takeoff_stagger_s = 0.0\nalign_frames = {str(align).lower()}\n"
                                                     "spawn_nice = 0\n")
     text = text.replace("[fleet.params]\n", "[fleet.params]\nSIM_GPS_BIAS_H = 0.1\nSIM_GPS_BIAS_V = 0.1\n"
-                                            "SIM_GPS_BIAS_T = 600.0\nSR0_EXTRA1 = 20\n")
+                                            "SIM_GPS_BIAS_T = 600.0\n")
     path = tmp_path / "biased.toml"
     path.write_text(text)
     return path
 
 
+class TruthStation(threading.Thread):
+    """A ground station on the gcs's ``--out`` (MAVLink system 250) asking every vehicle for
+    SIM_STATE at 20 Hz until it comes (the gcs forwards the request to the vehicle's link)."""
+
+    def __init__(self, sysids: list[int]) -> None:
+        super().__init__(daemon=True)
+        from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+        self.m = mavlink2
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.2)
+        self.port = self.sock.getsockname()[1]
+        self.missing = set(sysids)
+        self.done = threading.Event()
+
+    def run(self) -> None:
+        mav = self.m.MAVLink(None, srcSystem=250, srcComponent=190)
+        mav.robust_parsing = True
+        asked: dict[int, float] = {}
+        with self.sock:
+            while not self.done.is_set():
+                try:
+                    data, gcs = self.sock.recvfrom(65536)
+                except TimeoutError:
+                    continue
+                for msg in mav.parse_buffer(data) or []:
+                    if msg.get_type() == "SIM_STATE":
+                        self.missing.discard(msg.get_srcSystem())
+                now = time.monotonic()
+                for s in list(self.missing):
+                    if now - asked.get(s, -10.0) >= 1.0:
+                        asked[s] = now
+                        cmd = mav.command_long_encode(s, 1, self.m.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                                      self.m.MAVLINK_MSG_ID_SIM_STATE, 50_000, 0, 0, 0, 0, 0)
+                        self.sock.sendto(cmd.pack(mav), gcs)
+
+
 def _fly(cfg: Path, log_dir: Path, duration_s: float = 40.0) -> tuple[int, str]:
+    station = TruthStation([1, 2, 3])
+    station.start()
     gcs = subprocess.Popen(
         [sys.executable, "-m", "gcs.cli", "--headless", "--config", str(cfg), "--spawn", "--speedup", str(SPEEDUP),
-         "--duration", str(duration_s), "--log-dir", str(log_dir), "--listen", "udpin:127.0.0.1:0"],
+         "--duration", str(duration_s), "--log-dir", str(log_dir), "--listen", "udpin:127.0.0.1:0",
+         "--out", f"udp:127.0.0.1:{station.port}"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        out, _ = gcs.communicate(timeout=180)
+        out, _ = gcs.communicate(timeout=240)
     finally:
         stop(gcs)
+        station.done.set()
+        station.join(5.0)
     return gcs.returncode, out
 
 
 def true_errors(cfg_path: Path, tlog: Path, flown_s: float) -> tuple[float, float]:
     """Worst follower's true horizontal formation RMS and vertical RMS against the leader, from
-    SIM_STATE (interpolated onto the leader's samples by the tlog's receive times, wall s), from
-    SETTLE_S after the first follower setpoint (the law's first tick) to ``flown_s`` (sim s) after it."""
+    SIM_STATE, from SETTLE_S after the first follower setpoint (the law's first tick) to ``flown_s``
+    (sim s) after it. Each SIM_STATE takes the ``time_boot_ms`` of its vehicle's GLOBAL_POSITION_INT
+    sent at the same instant (both at 20 Hz on the same grid), put on the tlog's clock by the vehicle's
+    least-delayed sample (receive times alone carry the station's read batching), then interpolated
+    onto the leader's samples."""
     from pymavlink import mavutil
 
     cfg = load_config(cfg_path)
     plane = LocalTangentPlane(cfg.fleet.origin_lat_deg, cfg.fleet.origin_lon_deg, cfg.fleet.origin_alt_m)
-    truth: dict[int, list[tuple[float, ...]]] = {}
+    rows: dict[int, list[tuple[float, ...]]] = {}
+    boot: dict[int, float] = {}   # the latest GLOBAL_POSITION_INT's time_boot_ms per vehicle (sim s)
+    offset: dict[int, float] = {}   # tlog wall s - sim s / SPEEDUP, least delayed
     setpoint_t: list[float] = []
     followers = [v.sysid for v in cfg.fleet.followers]
     log = mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
     while (m := log.recv_match()) is not None:
-        kind = m.get_type()
-        if kind == "SIM_STATE":
+        kind, src = m.get_type(), m.get_srcSystem()
+        if kind == "GLOBAL_POSITION_INT":
+            boot[src] = m.time_boot_ms / 1000.0
+            offset[src] = min(offset.get(src, np.inf), m._timestamp - boot[src] / SPEEDUP)
+        elif kind == "SIM_STATE" and src in boot:
             n, e, d = plane.to_ned(m.lat_int / 1e7, m.lon_int / 1e7, m.alt)
-            truth.setdefault(m.get_srcSystem(), []).append((m._timestamp, n, e, d, m.yaw))
-        elif kind == "SET_POSITION_TARGET_LOCAL_NED" and m.get_srcSystem() == 255 and m.target_system in followers:
+            rows.setdefault(src, []).append((boot[src], n, e, d, m.yaw))
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED" and src == 255 and m.target_system in followers:
             setpoint_t.append(m._timestamp)
+    truth = {s: [(offset[s] + r[0] / SPEEDUP, *r[1:]) for r in v] for s, v in rows.items()}
+    assert set(truth) == {v.sysid for v in cfg.fleet.vehicles}, f"SIM_STATE only from {sorted(truth)}"
     lead = np.asarray(truth[cfg.fleet.leader.sysid])
     keep = (lead[:, 0] >= setpoint_t[0] + SETTLE_S / SPEEDUP) & (lead[:, 0] <= setpoint_t[0] + flown_s / SPEEDUP)
     lead = lead[keep]

@@ -99,8 +99,10 @@ def test_every_position_report_carries_the_bias_and_sim_state_the_truth() -> Non
     # Its own frame (LOCAL_POSITION_NED) is about the origin: a constant bias does not move it.
     lp = _fields(v, 32)
     assert (lp.x, lp.y, lp.z) == pytest.approx((0.0, 0.0, 0.0), abs=1e-6)
-    ss = _fields(v, 108)
+    ss, s164 = _fields(v, 108), _fields(v, 164)   # SIM_STATE (asked for), SIMSTATE (SRn_EXTRA1)
     assert (ss.lat_int / 1e7, ss.lon_int / 1e7, ss.alt) == pytest.approx((HOME.lat_deg, HOME.lon_deg, 584.0), abs=1e-6)
+    assert ss.lat == pytest.approx(HOME.lat_deg * 1e7, abs=10.0)   # degE7 in the float, as ArduPilot's
+    assert (s164.lat, s164.lng) == (ss.lat_int, ss.lon_int)
     # It flies on its estimate: take-off to 5 m above home is 5 m above the ground, truly.
     assert v.set_mode(Mode.GUIDED) == 0 and v.arm() == 0 and v.takeoff(5.0) == 0
     v.run(12.0)

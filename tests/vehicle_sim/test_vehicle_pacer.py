@@ -54,7 +54,7 @@ def test_schedule_groups_overrides_and_no_bursts() -> None:
     assert s.interval_s(M.MAVLINK_MSG_ID_ATTITUDE) == 0.25
     assert s.interval_s(M.MAVLINK_MSG_ID_HEARTBEAT) == 1.0
     assert s.interval_s(M.MAVLINK_MSG_ID_VFR_HUD) == STOPPED
-    extra1 = {M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_SIM_STATE}  # SITL's truth rides with ATTITUDE
+    extra1 = {M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_SIMSTATE}  # SITL's truth rides with ATTITUDE
     assert set(s.due(0.0)) == {*extra1, M.MAVLINK_MSG_ID_HEARTBEAT}
     assert s.due(0.1) == []
     assert set(s.due(10.0)) == {*extra1, M.MAVLINK_MSG_ID_HEARTBEAT}
