@@ -138,3 +138,11 @@ def test_the_correction_is_in_the_report(flights: dict[str, OfflineResult]) -> N
     extras = offline_report(flights["aligned"]).extras["frame_alignment"]
     assert extras["aligned"] is True and set(extras["corrections_m"]) == {"2", "3"}
     assert deque(extras["corrections_m"]["2"])[2] == pytest.approx(-2.0, abs=0.3)
+
+
+def test_bad_alignment_keys_name_the_key_and_the_file() -> None:
+    from formation.scenario import ConfigError
+
+    for key, value in (("align_window_s", 0.0), ("max_altitude_disagreement_m", -1.0), ("align_frames", "yes")):
+        with pytest.raises(ConfigError, match=rf"paper.toml: fleet.*{key}"):
+            biased(**{key: value})
