@@ -20,11 +20,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Container
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from vehicle_sim.messages import Message
+from vehicle_sim.mission_store import MissionStore
 from vehicle_sim.modes import Mode
 from vehicle_sim.streams import StreamSchedule, interval_from_request_us
 
@@ -36,7 +37,8 @@ RETRY_WINDOW_S = 5.0        # a retry (confirmation > 0) of the same command wit
 
 # Commands that change the vehicle's state: a retry is answered from the cache, not re-run.
 STATEFUL_COMMANDS = frozenset({M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_NAV_TAKEOFF,
-                               M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_CMD_NAV_LOITER_UNLIM})
+                               M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_CMD_NAV_LOITER_UNLIM,
+                               M.MAV_CMD_MISSION_START})
 
 Reply = tuple[int, list[Message]]   # (MAV_RESULT, messages to send to the asker after the ACK)
 Handler = Callable[["Command", StreamSchedule, float], Reply]   # (command, the asker's streams, sim s)
@@ -53,6 +55,19 @@ class CommandedVehicle(Protocol):
     def set_mode(self, mode: int) -> int: ...
 
     def takeoff(self, alt_rel_m: float) -> int: ...
+
+
+@runtime_checkable
+class MissionVehicle(Protocol):
+    """A vehicle that flies missions (ArduCopter's AUTO): its store, the messages its mission
+    sends to every peer, MAV_CMD_MISSION_START."""
+
+    @property
+    def mission(self) -> MissionStore: ...
+
+    def pop_mission_messages(self) -> list[Message]: ...
+
+    def mission_start(self) -> int: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -124,6 +139,7 @@ class CommandSet:
             M.MAV_CMD_NAV_LAND: self.mode_command(Mode.LAND),
             M.MAV_CMD_NAV_RETURN_TO_LAUNCH: self.mode_command(Mode.RTL),
             M.MAV_CMD_NAV_LOITER_UNLIM: self.mode_command(Mode.LOITER),
+            M.MAV_CMD_MISSION_START: self.mission_start,
             M.MAV_CMD_REQUEST_MESSAGE: self.request_message,
             M.MAV_CMD_SET_MESSAGE_INTERVAL: self.set_message_interval,
             M.MAV_CMD_GET_MESSAGE_INTERVAL: self.get_message_interval,
@@ -167,6 +183,12 @@ class CommandSet:
         if not math.isfinite(alt_m):
             return M.MAV_RESULT_DENIED, []
         return self.vehicle.takeoff(alt_m), []
+
+    def mission_start(self, cmd: Command, schedule: StreamSchedule, now_s: float) -> Reply:
+        # ArduCopter ignores first/last item (params 1, 2): the mission starts or resumes.
+        if not isinstance(self.vehicle, MissionVehicle):
+            return M.MAV_RESULT_UNSUPPORTED, []
+        return self.vehicle.mission_start(), []
 
     def mode_command(self, mode: Mode) -> Handler:
         def handler(cmd: Command, schedule: StreamSchedule, now_s: float) -> Reply:

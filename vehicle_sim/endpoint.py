@@ -36,7 +36,9 @@ needs of it, no more); :class:`~vehicle_sim.vehicle.Vehicle` is one.
 
 Behaviour follows shared/reference/mavlink-autopilots.md §1, §2 and §7; the message dispatch
 table below and the command table (:mod:`vehicle_sim.commands`) are the whole of it; the
-mission protocol and FTP are answered by :mod:`vehicle_sim.missionproto`.
+mission protocol is :mod:`vehicle_sim.missionproto` (on the vehicle's mission store, if it flies
+missions: :class:`~vehicle_sim.commands.MissionVehicle`; what the mission itself sends,
+MISSION_CURRENT and MISSION_ITEM_REACHED, goes to every peer), FTP :mod:`vehicle_sim.ftp`.
 """
 
 from __future__ import annotations
@@ -54,9 +56,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from mavwire import KEY_LEN, Signing
 from mavwire.framing import Framer
 from mavwire.header import frame_length, message_id
-from vehicle_sim import inbound, messages, missionproto
+from vehicle_sim import ftp, inbound, messages, missionproto
 from vehicle_sim.autopilot import Estimate
-from vehicle_sim.commands import Command, CommandedVehicle, CommandSet, RecentCommands
+from vehicle_sim.commands import Command, CommandedVehicle, CommandSet, MissionVehicle, RecentCommands
 from vehicle_sim.messages import BUILDERS, Builder, Context, Message
 from vehicle_sim.paramproto import ALL_PEERS, ParamProtocol
 from vehicle_sim.params import ParamStore
@@ -162,6 +164,9 @@ class Endpoint:
         self._recent = RecentCommands()
         self._commands = self.command_set(vehicle, self._build, self._builders)
         self._home_announced = False
+        store = vehicle.mission if self.home_is_mission_item and isinstance(vehicle, MissionVehicle) else None
+        self._missions: missionproto.MissionProtocol[Peer] = missionproto.MissionProtocol(
+            store, lambda: self.vehicle.telemetry().home)
         for addr in outputs:
             self._peers.add(addr, channel=0, configured=True)
 
@@ -183,7 +188,7 @@ class Endpoint:
             M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._on_global_position_int,
             M.MAVLINK_MSG_ID_FOLLOW_TARGET: self._on_follow_target,
         }
-        self._messages.update(dict.fromkeys(missionproto.MISSION_REQUESTS, self._on_mission))
+        self._messages.update(dict.fromkeys(missionproto.MESSAGES, self._on_mission))
 
     # ================================================================== public API
     @property
@@ -221,6 +226,7 @@ class Endpoint:
                 self._refresh_defaults(peer, now_s)
         self._queue_status_texts()
         self._announce_home(now_s)
+        self._queue_mission(now_s)
         if self._paramproto.next_due_s() <= now_s:
             self._queue_params(self._paramproto.tick(now_s))
         cache: dict[int, Message | None] = {}
@@ -249,7 +255,7 @@ class Endpoint:
 
     def next_due_s(self) -> float:
         """Earliest sim time at which ``tick`` has scheduled work (STATUSTEXT excepted)."""
-        t = self._paramproto.next_due_s()
+        t = min(self._paramproto.next_due_s(), self._missions.next_due_s())
         for p in self._peers.values():   # a plain loop: asked several times per wake-up
             d = p.schedule.next_due_s()
             if d < t:
@@ -388,13 +394,22 @@ class Endpoint:
             self._reply(M.MAVLink_timesync_message(int(now_s * 1e9), msg.ts1), peer)
 
     def _on_ftp(self, msg: Message, peer: Peer, now_s: float) -> None:
-        reply = missionproto.ftp_answer(msg)
+        reply = ftp.ftp_answer(msg)
         if reply is not None:
             self._reply(reply, peer)
 
     def _on_mission(self, msg: Message, peer: Peer, now_s: float) -> None:
-        home = (lambda: self.vehicle.telemetry().home) if self.home_is_mission_item else None
-        self._reply(missionproto.answer(msg, home), peer)
+        self._queue_status_texts()   # what came before goes first
+        for reply, dest in self._missions.handle(msg, peer, now_s):
+            self._out.append((reply, dest))
+
+    def _queue_mission(self, now_s: float) -> None:
+        """An upload's resent request or timeout; what the mission said (MISSION_CURRENT,
+        MISSION_ITEM_REACHED) to every peer."""
+        for reply, dest in self._missions.tick(now_s):
+            self._out.append((reply, dest))
+        if self._missions.store is not None and isinstance(self.vehicle, MissionVehicle):
+            self._out.extend((msg, ALL_PEERS) for msg in self.vehicle.pop_mission_messages())
 
     def _on_autopilot_version_request(self, msg: Message, peer: Peer, now_s: float) -> None:
         self._reply(self._build(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, now_s), peer)

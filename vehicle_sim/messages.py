@@ -53,7 +53,7 @@ ALWAYS_ENABLED = (S.MAV_SYS_STATUS_SENSOR_3D_GYRO | S.MAV_SYS_STATUS_SENSOR_3D_A
                   | S.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | S.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
                   | S.MAV_SYS_STATUS_SENSOR_YAW_POSITION | S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
                   | S.MAV_SYS_STATUS_AHRS | S.MAV_SYS_STATUS_SENSOR_BATTERY)
-XY_MODES = frozenset({Mode.GUIDED, Mode.LOITER, Mode.RTL, Mode.LAND, Mode.BRAKE, Mode.FOLLOW})
+XY_MODES = frozenset({Mode.GUIDED, Mode.LOITER, Mode.RTL, Mode.LAND, Mode.BRAKE, Mode.FOLLOW, Mode.AUTO})
 Z_MODES = XY_MODES  # every implemented mode except STABILIZE runs the altitude controller
 
 
@@ -220,6 +220,13 @@ def position_target_local_ned(t: Telemetry, ctx: Context) -> Message | None:
         *t.target_vel_ned_m_s, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
+def mission_current(t: Telemetry, ctx: Context) -> Message | None:
+    m = t.mission
+    if m is None:
+        return None
+    return mavlink2.MAVLink_mission_current_message(m.seq, m.total, m.state, int(m.in_auto))
+
+
 def _home_lla(home: Home) -> tuple[int, int, int]:
     return _i32(home.lat_deg * 1e7), _i32(home.lon_deg * 1e7), _i32(home.alt_msl_m * 1000.0)
 
@@ -273,4 +280,5 @@ BUILDERS: dict[int, Builder] = {
     mavlink2.MAVLINK_MSG_ID_HOME_POSITION: home_position,
     mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: gps_global_origin,
     mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: extended_sys_state,
+    mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT: mission_current,
 }

@@ -75,6 +75,8 @@ PARAM_DEFS: tuple[ParamDef, ...] = (
     _p("WPNAV_SPEED_UP", 250.0, REAL32, 10.0, 1000.0, "Maximum climb rate, cm/s"),
     _p("WPNAV_SPEED_DN", 150.0, REAL32, 10.0, 500.0, "Maximum descent rate, cm/s"),
     _p("WPNAV_ACCEL", 250.0, REAL32, 50.0, 1000.0, "Horizontal acceleration limit, cm/s²"),
+    _p("WPNAV_RADIUS", 200.0, REAL32, 5.0, 1000.0, "Waypoint radius: reached within it, corners rounded from it, cm"),
+    _p("MIS_RESTART", 0, INT8, 0, 1, "AUTO entered again: 0 resume the mission, 1 restart it"),
     _p("WPNAV_ACCEL_Z", 100.0, REAL32, 50.0, 500.0, "Vertical acceleration limit, cm/s²"),
     _p("LAND_SPEED", 50, INT16, 30, 200, "Final descent rate in LAND, cm/s"),
     _p("LAND_ALT_LOW", 1000, INT16, 100, 10000, "Below this altitude LAND slows to LAND_SPEED, cm"),

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -21,6 +22,16 @@ class Home:
     lon_deg: float = 149.165237
     alt_msl_m: float = 584.0
     heading_deg: float = 0.0
+
+
+class MissionStatus(NamedTuple):
+    """What MISSION_CURRENT reports: the current navigation command's seq, the number of items
+    without home, MISSION_STATE_*, and whether the vehicle flies it (AUTO)."""
+
+    seq: int
+    total: int
+    state: int
+    in_auto: bool
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,6 +81,7 @@ class Telemetry:
     origin_set: bool = True         # EKF origin and home set: HOME_POSITION / GPS_GLOBAL_ORIGIN exist
     # The true state, made when SIM_STATE is built (a snapshot is made per send; the truth is rarely asked).
     truth: Callable[[], TrueState] | None = field(default=None, compare=False, repr=False)
+    mission: MissionStatus | None = None   # None: no mission kept (no MISSION_CURRENT)
 
     @property
     def base_mode(self) -> int:

@@ -29,6 +29,9 @@ small pure unit in :mod:`vehicle_sim.flight_modes`, picked from one dispatch tab
   (FOLL_OFS_*, NED or rotated by the leader's heading; all zero at entry: the offset at the first
   valid estimate is captured and kept until the mode is left). No valid estimate, or a leader
   beyond FOLL_DIST_MAX: hold position. Not armable (as ArduCopter).
+- AUTO (ModeAuto, AP_Mission): flies the mission uploaded over the mission protocol
+  (vehicle_sim.mission_runner, vehicle_sim.flight_modes.auto); MAV_CMD_MISSION_START enters it
+  and auto-arms the vehicle (a NAV_TAKEOFF on the ground then lifts off). Not armable.
 - Auto-disarm after DISARM_DELAY landed and armed; GCS failsafe per FS_GCS_ENABLE.
 """
 
@@ -53,6 +56,9 @@ from vehicle_sim.flight_modes.rtl import RtlPhase, RtlState
 from vehicle_sim.frame import FrameParams
 from vehicle_sim.kernels import PURE, Kernels
 from vehicle_sim.mainloop import MainLoop
+from vehicle_sim.messages import Message
+from vehicle_sim.mission_runner import MissionRunner
+from vehicle_sim.mission_store import MissionStore
 from vehicle_sim.modes import Mode
 from vehicle_sim.params import ParamStore
 from vehicle_sim.setpoint import GuidedCommand, Stop
@@ -124,6 +130,7 @@ class Vehicle(MainLoop):
         self._guided = GuidedState()
         self._rtl = RtlState()
         self._follow = FollowState()
+        self.missions = MissionRunner(self.home, self._say)
         # What each mode asks of the autopilot (armed, flying or taking off); STABILIZE: nothing.
         self._mode_requests: dict[Mode, Callable[[Inputs], ap.Request | None]] = {
             Mode.STABILIZE: _no_request,
@@ -133,6 +140,7 @@ class Vehicle(MainLoop):
             Mode.LAND: land.request,
             Mode.RTL: self._rtl_request,
             Mode.FOLLOW: self._follow_request,
+            Mode.AUTO: self._auto_request,
         }
 
     # ------------------------------------------------------------ the main loop's decision
@@ -147,11 +155,15 @@ class Vehicle(MainLoop):
             if not self.gps_origin_fixed and self._startup_next > ORIGIN_EVENT:
                 self._fix_origin()
         self._supervise(p, dt)
+        if self.mode == Mode.AUTO and self.landed and self._takeoff_d_m is None:
+            self._auto_liftoff()
         if not self.armed or (self.landed and self._takeoff_d_m is None):
             return None
+        return self._mode_requests[self.mode](self._inputs(p, now_s, dt))
+
+    def _inputs(self, p: dict[str, float], now_s: float, dt: float) -> Inputs:
         # tuple.__new__ builds the NamedTuple without its Python-level __new__ (every control step).
-        inp = _tuple_new(Inputs, (self._est, self._ap, p, self._gains, now_s, dt))
-        return self._mode_requests[self.mode](inp)
+        return _tuple_new(Inputs, (self._est, self._ap, p, self._gains, now_s, dt))
 
     def _params_changed(self) -> None:
         self._guided = self._guided._replace(cache=None)
@@ -180,6 +192,10 @@ class Vehicle(MainLoop):
             self._takeoff_d_m = None
             if self.armed and self.disarm_on_landing and (self.mode == Mode.LAND or self.mode == Mode.RTL):
                 self._disarm("Landed")
+            elif self.armed and self.mode == Mode.AUTO and self.missions.touchdown(self._inputs(p, self.time_s, dt)):
+                self._disarm("Landed")   # ModeAuto::exit_mission on the ground
+        elif self.armed and not self.landed:
+            self.missions.auto_armed = True
         if self.armed and self.landed and self._takeoff_d_m is None:
             self._landed_armed_s += dt
             delay = p["DISARM_DELAY"]
@@ -225,6 +241,38 @@ class Vehicle(MainLoop):
     def _rtl_request(self, inp: Inputs) -> ap.Request:
         self._rtl, req = rtl.request(self._rtl, inp)
         return req
+
+    def _auto_request(self, inp: Inputs) -> ap.Request:
+        req = self.missions.request(inp)
+        if self._takeoff_d_m is not None and not self.missions.takeoff_pending():
+            self._takeoff_d_m = None
+        return req
+
+    def _auto_liftoff(self) -> None:
+        """On the ground in AUTO: a pending NAV_TAKEOFF lifts off once armed and auto-armed."""
+        if self.armed and self.missions.auto_armed and self.missions.takeoff_pending():
+            self._takeoff_d_m = self.missions.takeoff_alt_d()
+            self._ap = ap.reset(self._est)
+
+    @property
+    def mission(self) -> MissionStore:
+        """The stored mission (the mission protocol's)."""
+        return self.missions.store
+
+    def pop_mission_messages(self) -> list[Message]:
+        """MISSION_CURRENT / MISSION_ITEM_REACHED the mission caused since the last call, for every peer."""
+        return self.missions.pop_messages()
+
+    def mission_start(self) -> int:
+        """MAV_CMD_MISSION_START (GCS_MAVLINK_Copter): AUTO, auto-armed, the mission started
+        unless it runs."""
+        if self._enter_mode(Mode.AUTO) != ACCEPTED:
+            return FAILED
+        self.missions.auto_armed = True
+        m = self.missions
+        if not m.started or m.state.complete:
+            m.enter(self._inputs(self.params.values, self.time_s, self.dt_s * self.control_every))
+        return ACCEPTED
 
     def _follow_request(self, inp: Inputs) -> ap.Request:
         self._follow, req = follow.request(self._follow, inp)
@@ -309,6 +357,7 @@ class Vehicle(MainLoop):
         self.armed = False
         self._takeoff_d_m = None
         self._guided = self._guided._replace(cmd=None)
+        self.missions.auto_armed = False
         self._say(SEV_INFO, why)
 
     def set_mode(self, mode: int) -> int:
@@ -327,6 +376,13 @@ class Vehicle(MainLoop):
         if refusal is not None:
             self._say(SEV_WARNING, refusal)
             return FAILED
+        if new == Mode.AUTO:
+            auto_refusal = self.missions.refusal(self.armed, self.landed)
+            if auto_refusal is not None:
+                self._say(*auto_refusal)
+                return FAILED
+        if self.mode == Mode.AUTO:
+            self.missions.leave()
         self.mode = new
         self._takeoff_d_m = None
         self._guided = self._guided._replace(cmd=None)
@@ -334,6 +390,8 @@ class Vehicle(MainLoop):
         if new == Mode.RTL:
             self._rtl = rtl.enter(self.params.values, self._est)
         self._say(SEV_INFO, f"Mode {new.name}")
+        if new == Mode.AUTO:
+            self.missions.enter(self._inputs(self.params.values, self.time_s, self.dt_s * self.control_every))
         return ACCEPTED
 
     def takeoff(self, alt_rel_m: float) -> int:
@@ -342,6 +400,7 @@ class Vehicle(MainLoop):
             return FAILED
         self._takeoff_d_m = -alt_rel_m
         self._guided = self._guided._replace(cmd=None)
+        self.missions.auto_armed = True
         self._ap = ap.reset(self._est)
         self._say(SEV_INFO, f"Takeoff to {alt_rel_m:.1f} m")
         return ACCEPTED
@@ -377,7 +436,8 @@ class Vehicle(MainLoop):
             return LANDED_ON_GROUND
         if taking_off:
             return LANDED_TAKEOFF
-        if self.mode == Mode.LAND or (self.mode == Mode.RTL and self._rtl.phase is RtlPhase.LAND):
+        if (self.mode == Mode.LAND or (self.mode == Mode.RTL and self._rtl.phase is RtlPhase.LAND)
+                or (self.mode == Mode.AUTO and self.missions.landing())):
             return LANDED_LANDING
         return LANDED_IN_AIR
 
@@ -420,6 +480,7 @@ class Vehicle(MainLoop):
             battery_remaining_pct=remaining_pct(b, self.params["BATT_CAPACITY"]), battery_consumed_mah=b.consumed_mah,
             prearm_ok=not self.prearm_failures(), position_ok=locked, target_vel_ned_m_s=target, home=self.home,
             ekf_flags=startup.ekf_flags(stage), origin_set=stage >= Stage.ORIGIN, truth=self.true_state,
+            mission=self.missions.status(),
         )
 
     def true_state(self) -> TrueState:

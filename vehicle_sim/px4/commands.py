@@ -36,6 +36,7 @@ class Px4CommandSet(CommandSet):
         super().__init__(vehicle, build, known)
         self.px4 = vehicle
         del self.handlers[M.MAV_CMD_NAV_LOITER_UNLIM]
+        del self.handlers[M.MAV_CMD_MISSION_START]   # no missions flown: UNSUPPORTED
         self.handlers.update({
             M.MAV_CMD_NAV_LAND: lambda c, s, t: (self.px4.land(), []),
             M.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda c, s, t: (self.px4.return_to_launch(), []),
