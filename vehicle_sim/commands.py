@@ -70,6 +70,15 @@ class MissionVehicle(Protocol):
     def mission_start(self) -> int: ...
 
 
+@runtime_checkable
+class PilotedVehicle(Protocol):
+    """A vehicle a pilot can fly over MAVLink (RC_CHANNELS_OVERRIDE, MANUAL_CONTROL)."""
+
+    def rc_override(self, sysid: int, channels: tuple[int, ...]) -> None: ...
+
+    def manual_control(self, sysid: int, x: int, y: int, z: int, r: int) -> None: ...
+
+
 @dataclass(frozen=True, slots=True)
 class Command:
     """COMMAND_LONG and COMMAND_INT in one shape. For COMMAND_INT, params[4:6] are x, y

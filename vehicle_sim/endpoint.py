@@ -58,7 +58,7 @@ from mavwire.framing import Framer
 from mavwire.header import frame_length, message_id
 from vehicle_sim import ftp, inbound, messages, missionproto
 from vehicle_sim.autopilot import Estimate
-from vehicle_sim.commands import Command, CommandedVehicle, CommandSet, MissionVehicle, RecentCommands
+from vehicle_sim.commands import Command, CommandedVehicle, CommandSet, MissionVehicle, PilotedVehicle, RecentCommands
 from vehicle_sim.messages import BUILDERS, Builder, Context, Message
 from vehicle_sim.paramproto import ALL_PEERS, ParamProtocol
 from vehicle_sim.params import ParamStore
@@ -188,6 +188,9 @@ class Endpoint:
             M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._on_global_position_int,
             M.MAVLINK_MSG_ID_FOLLOW_TARGET: self._on_follow_target,
         }
+        if isinstance(vehicle, PilotedVehicle):
+            self._messages[M.MAVLINK_MSG_ID_RC_CHANNELS_OVERRIDE] = self._on_rc_override
+            self._messages[M.MAVLINK_MSG_ID_MANUAL_CONTROL] = self._on_manual_control
         self._messages.update(dict.fromkeys(missionproto.MESSAGES, self._on_mission))
 
     # ================================================================== public API
@@ -375,6 +378,16 @@ class Endpoint:
             hdg = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
         self.vehicle.follow_target(msg.get_srcSystem(), msg.lat / 1e7, msg.lon / 1e7, msg.alt,
                                    vn, ve, vd, hdg, now_s)
+
+    # --- a pilot (vehicle_sim.pilot): never answered ---
+    def _on_rc_override(self, msg: Message, peer: Peer, now_s: float) -> None:
+        assert isinstance(self.vehicle, PilotedVehicle)
+        self.vehicle.rc_override(msg.get_srcSystem(), (msg.chan1_raw, msg.chan2_raw, msg.chan3_raw, msg.chan4_raw))
+
+    def _on_manual_control(self, msg: Message, peer: Peer, now_s: float) -> None:
+        assert isinstance(self.vehicle, PilotedVehicle)
+        if msg.target in (0, self.sysid):
+            self.vehicle.manual_control(msg.get_srcSystem(), msg.x, msg.y, msg.z, msg.r)
 
     def _on_param_request_list(self, msg: Message, peer: Peer, now_s: float) -> None:
         self._queue_params(self._paramproto.on_request_list(peer.addr, now_s))

@@ -18,7 +18,8 @@ small pure unit in :mod:`vehicle_sim.flight_modes`, picked from one dispatch tab
 - GUIDED: takeoff (NAV_TAKEOFF), then SET_POSITION_TARGET_LOCAL_NED targets; a velocity or
   acceleration target older than GUID_TIMEOUT is replaced by zero velocity (hover, stay in
   GUIDED); a setpoint during takeoff abandons the takeoff; setpoints outside GUIDED are dropped.
-- LOITER: stop and hold position. BRAKE: the same with a higher deceleration.
+- LOITER: stop and hold position, or fly a pilot's sticks (RC_CHANNELS_OVERRIDE, MANUAL_CONTROL from
+  MAV_GCS_SYSID; vehicle_sim.pilot). BRAKE: stop and hold with a higher deceleration.
 - LAND: hold horizontal position, descend at WPNAV_SPEED_DN above LAND_ALT_LOW, then at
   LAND_SPEED; disarm on touchdown.
 - RTL: climb to RTL_ALT (or stay higher), fly home, loiter RTL_LOIT_TIME, land, disarm.
@@ -45,7 +46,7 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from vehicle_sim import autopilot as ap
-from vehicle_sim import checks, geodesy, gpsbias, land_detector, startup
+from vehicle_sim import checks, geodesy, gpsbias, land_detector, pilot, startup
 from vehicle_sim.battery import remaining_pct
 from vehicle_sim.environment import clean_estimate
 from vehicle_sim.flight_modes import follow, guided, land, loiter, rtl
@@ -131,11 +132,12 @@ class Vehicle(MainLoop):
         self._rtl = RtlState()
         self._follow = FollowState()
         self.missions = MissionRunner(self.home, self._say)
+        self._rc = pilot.RcState()
         # What each mode asks of the autopilot (armed, flying or taking off); STABILIZE: nothing.
         self._mode_requests: dict[Mode, Callable[[Inputs], ap.Request | None]] = {
             Mode.STABILIZE: _no_request,
             Mode.GUIDED: self._guided_request,
-            Mode.LOITER: loiter.loiter,
+            Mode.LOITER: self._loiter_request,
             Mode.BRAKE: loiter.brake,
             Mode.LAND: land.request,
             Mode.RTL: self._rtl_request,
@@ -241,6 +243,19 @@ class Vehicle(MainLoop):
     def _rtl_request(self, inp: Inputs) -> ap.Request:
         self._rtl, req = rtl.request(self._rtl, inp)
         return req
+
+    def _loiter_request(self, inp: Inputs) -> ap.Request:
+        return loiter.loiter(inp, pilot.sticks(self._rc, inp.now_s, inp.p))
+
+    def rc_override(self, sysid: int, channels: tuple[int, ...]) -> None:
+        """RC_CHANNELS_OVERRIDE chan1_raw.. from system ``sysid`` (only MAV_GCS_SYSID's count)."""
+        if sysid == int(self.params["MAV_GCS_SYSID"]):
+            self._rc = pilot.override(self._rc, channels, self.time_s)
+
+    def manual_control(self, sysid: int, x: int, y: int, z: int, r: int) -> None:
+        """MANUAL_CONTROL from system ``sysid`` (only MAV_GCS_SYSID's count)."""
+        if sysid == int(self.params["MAV_GCS_SYSID"]):
+            self._rc = pilot.manual_control(self._rc, x, y, z, r, self.time_s)
 
     def _auto_request(self, inp: Inputs) -> ap.Request:
         req = self.missions.request(inp)
