@@ -25,8 +25,9 @@ from typing import Protocol, runtime_checkable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from vehicle_sim.messages import Message
-from vehicle_sim.mission_store import MissionStore
+from vehicle_sim.mission_runner import MissionRunner
 from vehicle_sim.modes import Mode
+from vehicle_sim.pilot import Pilot
 from vehicle_sim.streams import StreamSchedule, interval_from_request_us
 
 M = mavlink2
@@ -59,13 +60,11 @@ class CommandedVehicle(Protocol):
 
 @runtime_checkable
 class MissionVehicle(Protocol):
-    """A vehicle that flies missions (ArduCopter's AUTO): its store, the messages its mission
-    sends to every peer, MAV_CMD_MISSION_START."""
+    """A vehicle that flies missions (ArduCopter's AUTO): its mission (the store the protocol
+    writes, the messages the mission sends to every peer), MAV_CMD_MISSION_START."""
 
     @property
-    def mission(self) -> MissionStore: ...
-
-    def pop_mission_messages(self) -> list[Message]: ...
+    def missions(self) -> MissionRunner: ...
 
     def mission_start(self) -> int: ...
 
@@ -74,9 +73,8 @@ class MissionVehicle(Protocol):
 class PilotedVehicle(Protocol):
     """A vehicle a pilot can fly over MAVLink (RC_CHANNELS_OVERRIDE, MANUAL_CONTROL)."""
 
-    def rc_override(self, sysid: int, channels: tuple[int, ...]) -> None: ...
-
-    def manual_control(self, sysid: int, x: int, y: int, z: int, r: int) -> None: ...
+    @property
+    def pilot(self) -> Pilot: ...
 
 
 @dataclass(frozen=True, slots=True)

@@ -164,7 +164,7 @@ class Endpoint:
         self._recent = RecentCommands()
         self._commands = self.command_set(vehicle, self._build, self._builders)
         self._home_announced = False
-        store = vehicle.mission if self.home_is_mission_item and isinstance(vehicle, MissionVehicle) else None
+        store = vehicle.missions.store if self.home_is_mission_item and isinstance(vehicle, MissionVehicle) else None
         self._missions: missionproto.MissionProtocol[Peer] = missionproto.MissionProtocol(
             store, lambda: self.vehicle.telemetry().home)
         for addr in outputs:
@@ -382,12 +382,13 @@ class Endpoint:
     # --- a pilot (vehicle_sim.pilot): never answered ---
     def _on_rc_override(self, msg: Message, peer: Peer, now_s: float) -> None:
         assert isinstance(self.vehicle, PilotedVehicle)
-        self.vehicle.rc_override(msg.get_srcSystem(), (msg.chan1_raw, msg.chan2_raw, msg.chan3_raw, msg.chan4_raw))
+        self.vehicle.pilot.rc_override(msg.get_srcSystem(), (msg.chan1_raw, msg.chan2_raw, msg.chan3_raw,
+                                                             msg.chan4_raw))
 
     def _on_manual_control(self, msg: Message, peer: Peer, now_s: float) -> None:
         assert isinstance(self.vehicle, PilotedVehicle)
         if msg.target in (0, self.sysid):
-            self.vehicle.manual_control(msg.get_srcSystem(), msg.x, msg.y, msg.z, msg.r)
+            self.vehicle.pilot.manual_control(msg.get_srcSystem(), msg.x, msg.y, msg.z, msg.r)
 
     def _on_param_request_list(self, msg: Message, peer: Peer, now_s: float) -> None:
         self._queue_params(self._paramproto.on_request_list(peer.addr, now_s))
@@ -422,7 +423,7 @@ class Endpoint:
         for reply, dest in self._missions.tick(now_s):
             self._out.append((reply, dest))
         if self._missions.store is not None and isinstance(self.vehicle, MissionVehicle):
-            self._out.extend((msg, ALL_PEERS) for msg in self.vehicle.pop_mission_messages())
+            self._out.extend((msg, ALL_PEERS) for msg in self.vehicle.missions.pop_messages())
 
     def _on_autopilot_version_request(self, msg: Message, peer: Peer, now_s: float) -> None:
         self._reply(self._build(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, now_s), peer)

@@ -16,8 +16,10 @@ RC2_DZ 20, RC4_DZ 20 µs; the throttle's THR_DZ around mid-stick): roll, pitch, 
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import NamedTuple
+
+from vehicle_sim.params import ParamStore
 
 PWM_MIN, PWM_TRIM, PWM_MAX = 1100, 1500, 1900
 DEAD_ZONE_US = (20, 20, 0, 20)          # RC1_DZ, RC2_DZ, (throttle: THR_DZ), RC4_DZ
@@ -81,6 +83,28 @@ def sticks(s: RcState, now_s: float, p: Mapping[str, float]) -> Sticks | None:
     yaw = _centred(live[3], DEAD_ZONE_US[3]) if live[3] else 0.0
     thr = max(0.0, min(1.0, (live[2] - PWM_MIN) / (PWM_MAX - PWM_MIN))) if live[2] else 0.5
     return Sticks(roll, pitch, thr, yaw)
+
+
+class Pilot:
+    """The pilot input of one vehicle: what its ground station (MAV_GCS_SYSID) sends, on the
+    vehicle's clock ``clock()`` (sim s)."""
+
+    def __init__(self, params: ParamStore, clock: Callable[[], float]) -> None:
+        self._params, self._clock = params, clock
+        self.rc = RcState()
+
+    def rc_override(self, sysid: int, channels: tuple[int, ...]) -> None:
+        """RC_CHANNELS_OVERRIDE chan1_raw.. from system ``sysid``."""
+        if sysid == int(self._params["MAV_GCS_SYSID"]):
+            self.rc = override(self.rc, channels, self._clock())
+
+    def manual_control(self, sysid: int, x: int, y: int, z: int, r: int) -> None:
+        """MANUAL_CONTROL from system ``sysid``."""
+        if sysid == int(self._params["MAV_GCS_SYSID"]):
+            self.rc = manual_control(self.rc, x, y, z, r, self._clock())
+
+    def sticks(self, now_s: float) -> Sticks | None:
+        return sticks(self.rc, now_s, self._params.values)
 
 
 def climb_rate_m_s(throttle: float, p: Mapping[str, float]) -> float:

@@ -57,9 +57,7 @@ from vehicle_sim.flight_modes.rtl import RtlPhase, RtlState
 from vehicle_sim.frame import FrameParams
 from vehicle_sim.kernels import PURE, Kernels
 from vehicle_sim.mainloop import MainLoop
-from vehicle_sim.messages import Message
 from vehicle_sim.mission_runner import MissionRunner
-from vehicle_sim.mission_store import MissionStore
 from vehicle_sim.modes import Mode
 from vehicle_sim.params import ParamStore
 from vehicle_sim.setpoint import GuidedCommand, Stop
@@ -132,7 +130,7 @@ class Vehicle(MainLoop):
         self._rtl = RtlState()
         self._follow = FollowState()
         self.missions = MissionRunner(self.home, self._say)
-        self._rc = pilot.RcState()
+        self.pilot = pilot.Pilot(self.params, lambda: self.time_s)
         # What each mode asks of the autopilot (armed, flying or taking off); STABILIZE: nothing.
         self._mode_requests: dict[Mode, Callable[[Inputs], ap.Request | None]] = {
             Mode.STABILIZE: _no_request,
@@ -245,17 +243,7 @@ class Vehicle(MainLoop):
         return req
 
     def _loiter_request(self, inp: Inputs) -> ap.Request:
-        return loiter.loiter(inp, pilot.sticks(self._rc, inp.now_s, inp.p))
-
-    def rc_override(self, sysid: int, channels: tuple[int, ...]) -> None:
-        """RC_CHANNELS_OVERRIDE chan1_raw.. from system ``sysid`` (only MAV_GCS_SYSID's count)."""
-        if sysid == int(self.params["MAV_GCS_SYSID"]):
-            self._rc = pilot.override(self._rc, channels, self.time_s)
-
-    def manual_control(self, sysid: int, x: int, y: int, z: int, r: int) -> None:
-        """MANUAL_CONTROL from system ``sysid`` (only MAV_GCS_SYSID's count)."""
-        if sysid == int(self.params["MAV_GCS_SYSID"]):
-            self._rc = pilot.manual_control(self._rc, x, y, z, r, self.time_s)
+        return loiter.loiter(inp, self.pilot.sticks(inp.now_s))
 
     def _auto_request(self, inp: Inputs) -> ap.Request:
         req = self.missions.request(inp)
@@ -268,15 +256,6 @@ class Vehicle(MainLoop):
         if self.armed and self.missions.auto_armed and self.missions.takeoff_pending():
             self._takeoff_d_m = self.missions.takeoff_alt_d()
             self._ap = ap.reset(self._est)
-
-    @property
-    def mission(self) -> MissionStore:
-        """The stored mission (the mission protocol's)."""
-        return self.missions.store
-
-    def pop_mission_messages(self) -> list[Message]:
-        """MISSION_CURRENT / MISSION_ITEM_REACHED the mission caused since the last call, for every peer."""
-        return self.missions.pop_messages()
 
     def mission_start(self) -> int:
         """MAV_CMD_MISSION_START (GCS_MAVLINK_Copter): AUTO, auto-armed, the mission started
