@@ -31,7 +31,7 @@ from formation.sliding_mode import (
 )
 from formation.trajectory import Trajectory
 
-__all__ = ["FF_STEP_S", "LEASH_M", "MAX_ACC_XY_M_S2", "MAX_ACC_Z_M_S2", "follower_acceleration",
+__all__ = ["FF_STEP_S", "LEASH_M", "MAX_ACC_XY_M_S2", "MAX_ACC_Z_M_S2", "fade", "follower_acceleration",
            "leader_acceleration", "leashed", "slot_position"]
 
 FF_STEP_S = 0.005  # s: the differencing step (its error, K·a·h/2 for a law of gain K, ~1 % here; far above float noise)
@@ -39,10 +39,14 @@ FF_STEP_S = 0.005  # s: the differencing step (its error, K·a·h/2 for a law of
 # MPC_ACC_HOR_MAX default (5 m/s²) and a vertical bound well above any trajectory's.
 MAX_ACC_XY_M_S2 = 5.0
 MAX_ACC_Z_M_S2 = 3.0
-# A reference point is sent at most this far from the vehicle (horizontally and vertically): PX4
-# adds MPC_XY_P (0.95 1/s) × the distance to the law's velocity, so a slot 7 m away (the paper's
-# form-up) would add 6.6 m/s beyond the law's speed limit; 0.5 m adds at most ~0.5 m/s, and in
-# formation flight (errors of centimetres) it never binds.
+# A reference point holds a vehicle where it should be, it does not take it there: PX4 adds
+# MPC_XY_P (0.95 1/s) × the distance to the law's velocity, so a slot 7 m away (the paper's form-up)
+# would add 6.6 m/s beyond the law's speed limit, and a cascade whose velocity is rate-limited (the
+# simulated airframe's jerk-limited shaping) falls into a limit cycle when that gain is added to
+# the law's. So the point's pull fades out with the distance: in full within LEASH_M / 2, none
+# beyond LEASH_M (the point is then the vehicle's own position: the law's velocity and
+# acceleration alone), linear between; horizontal and vertical apart. In formation flight
+# (errors of centimetres) it is always in full.
 LEASH_M = 0.5
 
 
@@ -53,14 +57,21 @@ def slot_position(leader_pos_ned_m: Vec3, leader_yaw_rad: float, offset: Offset)
 
 
 def leashed(target_ned_m: Vec3, vehicle_ned_m: Vec3, leash_m: float = LEASH_M) -> Vec3:
-    """``target`` moved to within ``leash_m`` of the vehicle (horizontal distance, then vertical)."""
+    """The reference point sent for ``target``: the vehicle's position plus ``fade`` × the offset
+    (horizontal distance and vertical apart; see LEASH_M)."""
     dn, de, dd = (target_ned_m[0] - vehicle_ned_m[0], target_ned_m[1] - vehicle_ned_m[1],
                   target_ned_m[2] - vehicle_ned_m[2])
-    h = math.sqrt(dn * dn + de * de)
-    if h > leash_m:
-        dn, de = dn * leash_m / h, de * leash_m / h
-    dd = max(-leash_m, min(leash_m, dd))
-    return (vehicle_ned_m[0] + dn, vehicle_ned_m[1] + de, vehicle_ned_m[2] + dd)
+    wh = fade(math.sqrt(dn * dn + de * de), leash_m)
+    wv = fade(abs(dd), leash_m)
+    return (vehicle_ned_m[0] + wh * dn, vehicle_ned_m[1] + wh * de, vehicle_ned_m[2] + wv * dd)
+
+
+def fade(distance_m: float, leash_m: float = LEASH_M) -> float:
+    """1 within leash/2, 0 beyond the leash, linear between."""
+    half = 0.5 * leash_m
+    if distance_m <= half:
+        return 1.0
+    return max(0.0, (leash_m - distance_m) / half)
 
 
 def _bounded(an: float, ae: float, ad: float) -> Vec3:

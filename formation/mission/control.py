@@ -3,8 +3,11 @@ paper's sliding-mode law fed with the leader's MEASURED position, velocity (rota
 body frame), yaw and yaw rate. Pure: observations in, setpoints out.
 
 With ``plan.reference_setpoints`` each setpoint also carries its reference point (the leader's
-trajectory point; a follower's slot, from the same predicted leader pose the law saw), kept within
-``feedforward.LEASH_M`` of the vehicle, and the law's acceleration (``formation.feedforward``)."""
+trajectory point; for a follower, its position now plus the law's error, slot minus follower as
+both are predicted: not the predicted slot itself, which would lead the vehicle by its velocity ×
+the latency horizon and, through the autopilot's position gain, push it beyond the law's command),
+kept within ``feedforward.LEASH_M`` of the vehicle, and the law's acceleration
+(``formation.feedforward``)."""
 
 from __future__ import annotations
 
@@ -74,7 +77,7 @@ def control(
     lacc, lyaw_acc = (leader_acceleration(lc, trajectory, t_traj_s, lnow.pos_ned_m, lvel, lnow.yaw_rad,
                                           lp.yaw_rate_rad_s, plan.leader_params) if reference else (None, 0.0))
     setpoints = [Setpoint(roster.leader, SetpointFrame.NED, *lc.vel_ned_m_s, lc.yaw_rate_rad_s, 0.0, lacc,
-                          leashed(ref.pos_ned_m, lnow.pos_ned_m) if reference else None)]
+                          leashed(ref.pos_ned_m, lpos) if reference else None)]
     new_states = dict(law_states)
     errors: dict[int, tuple[float, float, float]] = {}
     cmd_body: dict[int, tuple[float, float]] = {}
@@ -117,7 +120,12 @@ def control(
             facc = follower_acceleration(cmd, state, la_pos, lvel, lacc, la_yaw, lrate, lyaw_acc, fa_pos,
                                          (fp.vn_m_s, fp.ve_m_s, fp.vd_m_s), fa_yaw, fp.yaw_rate_rad_s,
                                          offsets[sysid], law, law_time_s)
-            slot = leashed(slot_position(la_pos, la_yaw, offsets[sysid]), fa_pos)
+            # The law's error (slot − follower, both as predicted) from where the follower is now:
+            # the autopilot's P loop compares the point with its position from the moment it arrives.
+            sn, se, sd = slot_position(la_pos, la_yaw, offsets[sysid])
+            now_pos = (fp.n_m, fp.e_m, fp.d_m)
+            slot = leashed((sn - fa_pos[0] + now_pos[0], se - fa_pos[1] + now_pos[1], sd - fa_pos[2] + now_pos[2]),
+                           now_pos)
         # tuple.__new__: the NamedTuple without its Python-level __new__, every field in order.
         setpoints.append(_tuple_new(Setpoint, (sysid, SetpointFrame.BODY, cmd.vx_body_m_s, cmd.vy_body_m_s,
                                                cmd.vz_ned_m_s, cmd.yaw_rate_rad_s, fa_yaw, facc, slot)))

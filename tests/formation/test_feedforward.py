@@ -59,9 +59,14 @@ def test_a_follower_in_its_slot_of_a_turning_leader_is_fed_the_slots_acceleratio
     assert acc[2] == pytest.approx(0.0, abs=1e-9)
 
 
-def test_a_reference_point_is_kept_within_the_leash():
-    assert leashed((3.0, 4.0, -1.0), (0.0, 0.0, 0.0)) == pytest.approx((0.3, 0.4, -LEASH_M))
-    assert leashed((0.1, -0.2, 0.3), (0.0, 0.0, 0.0)) == (0.1, -0.2, 0.3)
+def test_a_reference_points_pull_fades_out_beyond_the_leash():
+    """In full within LEASH_M / 2, none beyond LEASH_M (the vehicle's own position: velocity and
+    acceleration alone), linear between; horizontal and vertical apart."""
+    assert leashed((3.0, 4.0, -1.0), (0.0, 0.0, 0.0)) == (0.0, 0.0, 0.0)
+    assert leashed((0.1, -0.2, 0.2), (0.05, -0.1, 0.1)) == pytest.approx((0.1, -0.2, 0.2))
+    d = 0.75 * LEASH_M   # halfway through the fade
+    assert leashed((d, 0.0, 0.0), (0.0, 0.0, 0.0)) == pytest.approx((0.5 * d, 0.0, 0.0))
+    assert leashed((0.0, 0.0, -d), (0.0, 0.0, 0.0)) == pytest.approx((0.0, 0.0, -0.5 * d))
 
 
 def test_reference_points_go_out_in_each_vehicles_own_frame():

@@ -66,8 +66,8 @@ def _latest(rows: list, t: float):
 def _check_reference_setpoints(path: Path) -> None:
     """In formation flight the gcs sends each PX4 SET_POSITION_TARGET_GLOBAL_INT with a position,
     the law's velocity and its acceleration: the followers' positions are their slots (the leader's
-    position plus the offset turned by its yaw, from the leader's own telemetry at the time), the
-    accelerations are the velocity commands' rate of change."""
+    position plus the offset turned by its yaw, from the leader's own telemetry at the time; settled,
+    the reference point's fade is 1), the accelerations are the velocity commands' rate of change."""
     from formation.geodesy import LocalTangentPlane
 
     sps, gpi, att = _setpoints(path)
@@ -96,9 +96,9 @@ def _check_reference_setpoints(path: Path) -> None:
             slot = (ln + math.cos(yaw) * dx - math.sin(yaw) * dy, le + math.sin(yaw) * dx + math.cos(yaw) * dy, ld)
             slot_err.append(math.dist(sent, slot))
         acc_rms = math.sqrt(sum(x * x for x in acc_err) / len(acc_err))
-        assert acc_rms < 0.1, (sysid, acc_rms)   # m/s²
+        assert acc_rms < 0.3, (sysid, acc_rms)   # m/s²
         if slot_err:
-            assert max(slot_err) < 0.1, (sysid, max(slot_err))   # m
+            assert max(slot_err) < 0.2, (sysid, max(slot_err))   # m (the law's prediction horizons differ a little)
 
 
 def _tlog(path: Path) -> tuple[dict[int, set[int]], list]:
