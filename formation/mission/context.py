@@ -14,9 +14,21 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
+from formation.mission.avoidance import SafetyLog, safe
 from formation.mission.commands import Commands, Retry
+from formation.mission.control import in_vehicle_frames
 from formation.mission.datum import Datum
-from formation.mission.effects import Effect, Failure, HoldCause, Notice, NoticeKind, Reply, ReplyKind, Severity
+from formation.mission.effects import (
+    Effect,
+    Failure,
+    HoldCause,
+    Notice,
+    NoticeKind,
+    Reply,
+    ReplyKind,
+    Setpoint,
+    Severity,
+)
 from formation.mission.observation import FleetObs
 from formation.mission.phases import TRANSITIONS, Decision, Phase, Trigger
 from formation.mission.plan import MissionPlan
@@ -137,6 +149,7 @@ class Ctx:
     # the mission took the fleet over: never commanded, watched until landed and disarmed.
     left_to_land: frozenset[int]
     homes: dict[int, tuple[float, float]]  # where each vehicle stood at preflight (north, east, m): RTL's way home
+    safety: SafetyLog  # what the safety filter did (interventions per vehicle)
     _out: list[Effect]
 
     def go(self, step: Go, now_s: float) -> bool:  # pragma: no cover - the machine's
@@ -144,6 +157,12 @@ class Ctx:
 
     def emit(self, *effects: Effect) -> None:
         self._out.extend(effects)
+
+    def emit_setpoints(self, setpoints: list[Setpoint], now_s: float) -> None:
+        """Velocity setpoints out, through the safety filter (formation frame), then each reference
+        point to its vehicle's own frame: the only way the mission sends them."""
+        self._out.extend(in_vehicle_frames(safe(self.plan, self.obs, setpoints, self.safety, now_s),
+                                           self.datum.applied))
 
     def notice(self, kind: NoticeKind, sysid: int | None = None, severity: Severity = Severity.INFO,
                **data: Any) -> None:

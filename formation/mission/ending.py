@@ -138,7 +138,7 @@ class Failed(Unit):
         m.commands.set_phase({s: (act.HOLD,) for s in holders}, m.obs, now_s)
         if entry.previous in ACTIVE_CONTROL:
             # Stop at once (the hold modes follow when acknowledged): zero velocity and yaw rate.
-            m.emit(*stop_setpoints(s for s in holders if m.obs[s].in_velocity_control))
+            m.emit_setpoints(stop_setpoints(s for s in holders if m.obs[s].in_velocity_control), now_s)
         self.hold_until_s = now_s + HOLD_WAIT_S
 
 

@@ -10,8 +10,8 @@ vehicle of the formation is lost (failover and empty slots).
 - a lost leader is replaced by the next successor that can lead, a lost follower leaves its slot
   empty, when the plan says so (``degrade``); otherwise the fleet holds.
 
-THE place between the law and the wire is ``step``: what ``control.control`` returns is what the
-vehicles are sent.
+THE place between the law and the wire is ``step``: what ``control.control`` returns passes the
+safety filter (``avoidance``, ``Ctx.emit_setpoints``) and is what the vehicles are sent.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from formation.mission import actions as act
 from formation.mission import failures as fd
 from formation.mission.commands import Retry
 from formation.mission.context import Ctx, Entry, Flight, Go, HoldOrder, Pause, Unit, failed
-from formation.mission.control import control, in_vehicle_frames, stop_setpoints
+from formation.mission.control import control, stop_setpoints
 from formation.mission.effects import AssignCause, Failure, FailureKind, HoldCause, NoticeKind, Severity
 from formation.mission.phases import ACTIVE_CONTROL, Phase, Trigger
 from formation.mission.record import FlightRecord
@@ -149,12 +149,12 @@ def step(m: Ctx, now_s: float, t_traj_s: float, trajectory: Trajectory | None = 
     out = control(m.plan, m.roster, m.obs, trajectory or f.trajectory, t_traj_s, f.law_states,
                   now_s - f.formation_start_s)
     if out is None:
-        m.emit(*stop_setpoints(s for s in m.roster.sysids if m.obs[s].autopilot_error is None))
+        m.emit_setpoints(stop_setpoints(s for s in m.roster.sysids if m.obs[s].autopilot_error is None), now_s)
         return None
     f.law_states = out.law_states
     f.last_control = out
     f.record.add(now_s - f.formation_start_s, out)
-    m.emit(*in_vehicle_frames(out.setpoints, m.datum.applied))
+    m.emit_setpoints(out.setpoints, now_s)  # through the safety filter, to the vehicles' frames
     return None
 
 
@@ -199,5 +199,5 @@ def _failover(m: Ctx, new: int, failure: Failure, now_s: float) -> Go:
     reassign(m, AssignCause.FAILOVER, (pose.n_m, pose.e_m, pose.d_m, pose.yaw_rad))
     m.notice(NoticeKind.LEADER_CHANGED, new, Severity.WARNING, old=old, new=new, failure=failure,
              followers=list(m.roster.followers))
-    m.emit(*stop_setpoints(m.roster.sysids))  # everyone stops while the slots change
+    m.emit_setpoints(stop_setpoints(m.roster.sysids), now_s)  # everyone stops while the slots change
     return Go(Trigger.FAILOVER, Entry(pause=Pause(traj_t, now_s, flying=flying)))

@@ -25,6 +25,7 @@ from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
 from formation.mission import failures as fd
+from formation.mission.avoidance import SafetyLog
 from formation.mission.commands import Commands, command_failure
 from formation.mission.context import Ctx, Entry, Flight, Go, LandOrder, MissionResult, Unit, failed
 from formation.mission.datum import Datum, corrected
@@ -83,6 +84,7 @@ class Mission(Ctx):
         self.roster = Roster(self.plan.leader, self.plan.followers, dict(self.plan.offsets), self.plan.successors)
         self.flight = Flight(make_trajectory(self.plan.trajectory), record=FlightRecord(self.plan.followers))
         self._out = []
+        self.safety = SafetyLog()
         self.commands = Commands(self._out.append)
         self.datum = Datum(self.plan.datum)
         self.unit: Unit = Unit()  # until the first tick enters CONNECT

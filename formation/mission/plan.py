@@ -17,6 +17,7 @@ from formation.sliding_mode import SlidingModeParams
 from formation.trajectory import TrajectoryConfig
 
 POSITION_STALE_S = 1.0  # default MissionPlan.position_stale_s (sim s)
+DEFAULT_ACCEL_M_S2 = 2.5  # ArduCopter's WPNAV_ACCEL default (250 cm/s²): its velocity loop's limit
 TIMEOUT_NAMES = ("connect_timeout_s", "preflight_timeout_s", "takeoff_timeout_s", "land_timeout_s", "hold_timeout_s")
 
 
@@ -89,6 +90,9 @@ class MissionPlan:
     min_separation_m: float = 1.5  # no two vehicles closer (3-D); 0: no guard
     safety_radius_m: float = 2.0  # the safety filter keeps every pair this far apart (3-D), m
     safety_filter: bool = True  # false: the setpoints go out as the law made them
+    # Each vehicle's horizontal acceleration limit (m/s²; the safety filter's braking), when its
+    # parameters say (WPNAV_ACCEL / MPC_ACC_HOR); others DEFAULT_ACCEL_M_S2.
+    accel_limit_m_s2: Mapping[int, float] = field(default_factory=dict)
     reacquire: Literal["hold", "land", "formation"] = _MISSION.reacquire
     max_offset_m: float = 100.0
     changes: tuple[ShapeChange, ...] = ()  # shape changes in flight, by the flight's clock (at_s)
@@ -152,9 +156,21 @@ class MissionPlan:
             min_separation_m=formation.min_separation_m,
             safety_radius_m=formation.safety_radius_m,
             safety_filter=formation.safety_filter,
+            accel_limit_m_s2={v.sysid: a for v in fleet.vehicles
+                              if (a := accel_limit_of(fleet.params, fleet.autopilot)) is not None},
             max_offset_m=formation.max_offset_m,
             changes=tuple(formation.changes),
             assign_slots=formation.assign_slots,
             datum=DatumPlan(homes, fleet.align_frames, fleet.align_window_s, fleet.max_altitude_disagreement_m,
                             fleet.max_home_disagreement_m),
         )
+
+
+def accel_limit_of(params: Mapping[str, float], autopilot: str) -> float | None:
+    """The horizontal acceleration limit (m/s²) a vehicle's parameters set, if they do: ArduPilot's
+    WPNAV_ACCEL (cm/s²; GUIDED's velocity control uses it), PX4's MPC_ACC_HOR (m/s²)."""
+    if autopilot == "px4":
+        v = params.get("MPC_ACC_HOR")
+        return None if v is None else float(v)
+    v = params.get("WPNAV_ACCEL")
+    return None if v is None else float(v) / 100.0

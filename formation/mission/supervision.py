@@ -28,6 +28,7 @@ from formation.mission.effects import Failure, FailureKind, FellOut
 from formation.mission.observation import FleetObs, LandedState
 from formation.mission.plan import MissionPlan
 from formation.mission.roster import Roster
+from formation.safety.grid import neighbours
 
 HEARTBEAT_SILENT_S = 2.0  # two missed 1 Hz HEARTBEATs: the vehicle is silent, not just its position stream
 
@@ -111,33 +112,12 @@ def too_close(plan: MissionPlan, roster: Roster, obs: FleetObs) -> Failure | Non
     known = [(s, p) for s in roster.sysids if (p := obs[s].pose) is not None]
     now_pts = [p.pos_ned_m for _, p in known]
     ahead_pts = [(p.n_m + p.vn_m_s * h, p.e_m + p.ve_m_s * h, p.d_m + p.vd_m_s * h) for _, p in known]
-    for i, j in sorted(_neighbours(now_pts, limit) | _neighbours(ahead_pts, limit)):
+    for i, j in sorted(neighbours(now_pts, limit) | neighbours(ahead_pts, limit)):
         now_m = math.dist(now_pts[i], now_pts[j])
         soon_m = math.dist(ahead_pts[i], ahead_pts[j])
         if now_m < limit or soon_m < limit:
             return Failure(FailureKind.TOO_CLOSE, known[i][0], fd.TooClose(known[j][0], now_m, soon_m, limit))
     return None
-
-
-def _neighbours(points: list[tuple[float, float, float]], cell_m: float) -> set[tuple[int, int]]:
-    """Index pairs ``(i, j)``, ``i < j``, of points in the same or adjacent north-east cells of
-    ``cell_m``: every pair closer than ``cell_m`` is among them. Points that are not finite are
-    never close to anything (their distances are NaN) and are left out."""
-    cells: dict[tuple[int, int], list[int]] = {}
-    isfinite, floor = math.isfinite, math.floor
-    for i, (n, e, d) in enumerate(points):
-        if isfinite(n) and isfinite(e) and isfinite(d):
-            cells.setdefault((floor(n / cell_m), floor(e / cell_m)), []).append(i)
-    pairs: set[tuple[int, int]] = set()
-    for (cn, ce), members in cells.items():
-        if len(members) > 1:
-            pairs.update((i, j) for k, i in enumerate(members) for j in members[k + 1:])  # indices ascend
-        # Half of the 8 neighbouring cells: each pair of cells is visited once.
-        for key in ((cn, ce + 1), (cn + 1, ce - 1), (cn + 1, ce), (cn + 1, ce + 1)):
-            others = cells.get(key)
-            if others is not None:
-                pairs.update((i, j) if i < j else (j, i) for i in members for j in others)
-    return pairs
 
 
 def left_mode(roster: Roster, obs: FleetObs, settling: Collection[int]) -> Failure | None:

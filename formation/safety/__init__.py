@@ -1,0 +1,9 @@
+"""Collision avoidance between the law and the wire: a fleet-wide control-barrier-function
+safety filter (``filter``), its barrier (``barrier``) and the neighbour grid (``grid``). Pure
+(arrays in, arrays out); the mission applies it to every velocity setpoint it emits
+(``formation.mission.avoidance``)."""
+
+from formation.safety.barrier import SafetyParams
+from formation.safety.filter import Filtered, FleetState, barrier_slack_m_s, filter_velocities, interaction_range_m
+
+__all__ = ["Filtered", "FleetState", "SafetyParams", "barrier_slack_m_s", "filter_velocities", "interaction_range_m"]

@@ -1,0 +1,265 @@
+"""The fleet-wide safety filter: the velocity setpoints closest to the desired ones that keep
+every pair of vehicles outside the safety radius (``barrier``), solved as one sparse QP with OSQP.
+
+    minimise   Σ_i |u_i - u_des,i|²                      (only the vehicles involved: see below)
+    subject to n_ij·(u_i - u_j) >= -alpha(h_ij)          every candidate pair with one of them involved
+               |u_i| inside the speed limits              (an octagon inscribed in the horizontal
+                                                           speed circle, and |u_z| <= max_vz)
+
+Who is involved: the grid (``grid.neighbours``, cells as wide as the largest distance at which
+any pair's barrier can bind at the fleet's speeds) gives the candidate pairs; a pair whose
+desired velocities already satisfy its row costs nothing. Only the commanded vehicles of the
+pairs that do not are the QP's variables; every other vehicle is held at what it will do (a
+commanded one at its desired velocity, an uncommanded one, the obstacle, at its measured
+velocity) and enters the involved vehicles' rows as a constant. So with nobody closing in, the
+output IS the input (no solve), and a conflict moves only the vehicles in it. If that QP is
+infeasible, it is solved again with the commanded neighbours of the involved vehicles free too;
+if that fails as well (a crowd the speed limits cannot clear, the solver's failure) the involved
+vehicles brake: zero velocity. The ``min_separation_m`` guard (the mission's ``too_close``) stays
+the last line behind it.
+
+Pure: arrays in (NED, m and m/s), arrays out; no state but the warm start the caller passes back.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from formation.safety.barrier import BoolArray, FloatArray, PairRows, SafetyParams, pair_rows
+from formation.safety.grid import neighbours
+
+__all__ = ["Filtered", "FleetState", "barrier_slack_m_s", "filter_velocities", "interaction_range_m"]
+
+_OCTAGON = np.array([[math.cos(a), math.sin(a), 0.0] for a in np.arange(4) * math.pi / 4.0])
+_INSCRIBED = math.cos(math.pi / 8.0)  # the octagon's apothem / the circle's radius: never faster than the limit
+_VERTICAL = np.array([[0.0, 0.0, 1.0]])
+_SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+_CHECK_M_S = 1e-3  # a solution may miss a row by the solver's tolerance, not more
+
+
+@dataclass(frozen=True)
+class FleetState:
+    """Every vehicle the filter must keep apart, one row each (NED; m, m/s, m/s²).
+
+    ``pos_m`` are the poses predicted to when the setpoints act (the law's); ``vel_m_s`` the
+    measured velocities; ``desired_m_s`` the setpoints (ignored where not ``commanded``: those
+    vehicles are obstacles flying their measured velocity). Limits are per vehicle: horizontal
+    speed, vertical speed, acceleration."""
+
+    pos_m: FloatArray
+    vel_m_s: FloatArray
+    desired_m_s: FloatArray
+    commanded: BoolArray
+    max_speed_m_s: FloatArray
+    max_vz_m_s: FloatArray
+    max_accel_m_s2: FloatArray
+
+    @property
+    def n(self) -> int:
+        return len(self.commanded)
+
+
+@dataclass(frozen=True)
+class Filtered:
+    """The filter's answer: ``velocity_m_s`` (N, 3) NED; where ``changed`` is False it is the
+    desired row itself. ``braked``: no safe setpoint was found, the vehicle stops. ``solved``: a QP
+    ran this tick."""
+
+    velocity_m_s: FloatArray
+    changed: BoolArray
+    braked: BoolArray
+    solved: bool
+
+
+def interaction_range_m(state: FleetState, params: SafetyParams) -> float:
+    """Beyond this distance no pair's row can bind: the closing speed of the two fastest vehicles
+    is allowed by ``alpha`` at that gap even if only the slower-braking one brakes."""
+    w = _acting(state)
+    top = _top_speed(state, w)
+    closing = float(top[state.commanded].max(initial=0.0)) + float(top.max(initial=0.0))
+    cmd = state.max_accel_m_s2[state.commanded]
+    # Two commanded vehicles both brake; against an obstacle only one does.
+    sides = 1.0 if not state.commanded.all() else 2.0
+    brake = params.brake_fraction * sides * float(cmd.min()) if cmd.size else 1.0
+    reach = max(closing / params.gamma_per_s, closing * closing / (2.0 * brake))
+    return params.radius_m + reach + closing * params.lookahead_s + 1e-6
+
+
+def _top_speed(state: FleetState, w: FloatArray) -> FloatArray:
+    """The fastest each vehicle can go (3-D): a commanded one within its limits, an obstacle as it flies."""
+    limit = np.hypot(state.max_speed_m_s, state.max_vz_m_s)
+    speed = np.sqrt(np.einsum("ij,ij->i", w, w))
+    return np.asarray(np.where(state.commanded, np.maximum(limit, speed), speed), dtype=np.float64)
+
+
+def _select(rows: PairRows, keep: BoolArray) -> PairRows:
+    return PairRows(rows.i[keep], rows.j[keep], rows.normal[keep], rows.bound_m_s[keep])
+
+
+def _ahead(state: FleetState, params: SafetyParams) -> FloatArray:
+    """The poses ``lookahead_s`` ahead at the measured velocities (where the barrier is taken)."""
+    return np.asarray(state.pos_m + state.vel_m_s * params.lookahead_s, dtype=np.float64)
+
+
+def _acting(state: FleetState) -> FloatArray:
+    """What each vehicle will fly if left alone: its setpoint, or (uncommanded) its velocity."""
+    return np.asarray(np.where(state.commanded[:, None], state.desired_m_s, state.vel_m_s), dtype=np.float64)
+
+
+def filter_velocities(state: FleetState, params: SafetyParams, warm_m_s: FloatArray | None = None) -> Filtered:
+    """The safe setpoints for ``state`` (see the module). ``warm_m_s``: last tick's answer per
+    row (NaN where unknown), the solver's warm start."""
+    n = state.n
+    same = np.zeros(n, dtype=bool)
+    if n < 2 or not state.commanded.any():
+        return Filtered(state.desired_m_s, same, same, False)
+    rows = _rows(state, params)
+    if rows is None:
+        return Filtered(state.desired_m_s, same, same, False)
+    w = _acting(state)
+    # A row that no velocity within the limits can reach never binds: left out of the QP.
+    reach = _top_speed(state, w)
+    rows = _select(rows, -rows.bound_m_s < reach[rows.i] + reach[rows.j])
+    slack = np.einsum("ij,ij->i", rows.normal, w[rows.i] - w[rows.j]) - rows.bound_m_s + params.margin_m_s
+    violated = slack < 0.0
+    if not violated.any():
+        return Filtered(state.desired_m_s, same, same, False)
+    involved = np.zeros(n, dtype=bool)
+    involved[rows.i[violated]] = True
+    involved[rows.j[violated]] = True
+    involved &= state.commanded
+    target = _tie_break(state, rows, violated, slack, params)
+    x = _solve(state, target, rows, w, involved, params, warm_m_s)
+    if x is None:  # the neighbours free too: they may make room
+        near = rows.i[involved[rows.j]], rows.j[involved[rows.i]]
+        wider = involved.copy()
+        wider[near[0]] = True
+        wider[near[1]] = True
+        wider &= state.commanded
+        if (wider != involved).any():
+            involved = wider
+            x = _solve(state, target, rows, w, involved, params, warm_m_s)
+    out = state.desired_m_s.copy()
+    braked = np.zeros(n, dtype=bool)
+    if x is None:
+        out[involved] = 0.0
+        braked = involved
+    else:
+        out[involved] = x
+    changed = involved & np.any(out != state.desired_m_s, axis=1)
+    return Filtered(out, changed, braked, True)
+
+
+def _tie_break(state: FleetState, rows: PairRows, violated: BoolArray, slack: FloatArray,
+               params: SafetyParams) -> FloatArray:
+    """The velocities the QP stays closest to: the desired ones, each vehicle of a violated pair
+    nudged sideways (horizontally, a quarter turn clockwise seen from above from the direction
+    away from the other) by ``sidestep`` of the closing speed the barrier takes off. Without it,
+    two vehicles meeting head-on on one line (a line reversing) only slow down along it and stop
+    face to face at the radius: the certificate's known deadlock. Every pair turns the same way,
+    so the fleet goes round like traffic on a roundabout; the constraints themselves are exact."""
+    target = state.desired_m_s.copy()
+    if params.sidestep <= 0.0:
+        return target
+    i, j, normal = rows.i[violated], rows.j[violated], rows.normal[violated]
+    side = np.stack([-normal[:, 1], normal[:, 0], np.zeros(len(i))], axis=1)
+    norm = np.sqrt(np.einsum("ij,ij->i", side, side))
+    flat = norm > 1e-6  # a pair one above the other has no horizontal side
+    push = np.where(flat, params.sidestep * -slack[violated] / np.where(flat, norm, 1.0), 0.0)[:, None] * side
+    np.add.at(target, i, push)
+    np.add.at(target, j, -push)
+    return target
+
+
+def _solve(state: FleetState, target: FloatArray, rows: PairRows, w: FloatArray, free: BoolArray,
+           params: SafetyParams, warm_m_s: FloatArray | None) -> NDArray[np.float64] | None:
+    """The QP over the ``free`` vehicles (the others held at ``w``) closest to ``target``: their
+    velocities (k, 3), or None if infeasible, unsolved, or the solution misses a row."""
+    index = np.full(state.n, -1, dtype=np.intp)
+    who = np.flatnonzero(free)
+    k = len(who)
+    index[who] = np.arange(k)
+    vi, vj = index[rows.i], index[rows.j]
+    use = (vi >= 0) | (vj >= 0)
+    vi, vj, normal, bound = vi[use], vj[use], rows.normal[use], rows.bound_m_s[use].copy()
+    # A held vehicle's velocity is a constant of the row: n·u_i - n·w_j >= bound.
+    held_i, held_j = vi < 0, vj < 0
+    bound[held_j] += np.einsum("ij,ij->i", normal[held_j], w[rows.j[use][held_j]])
+    bound[held_i] -= np.einsum("ij,ij->i", normal[held_i], w[rows.i[use][held_i]])
+    p = len(bound)
+    r_idx, c_idx, vals = [], [], []
+    for side, sign in ((vi, 1.0), (vj, -1.0)):
+        on = side >= 0
+        rr = np.flatnonzero(on)
+        for axis in range(3):
+            r_idx.append(rr)
+            c_idx.append(3 * side[on] + axis)
+            vals.append(sign * normal[on, axis])
+    # Speed rows: 4 octagon directions and the vertical, per free vehicle.
+    limits = np.concatenate([_OCTAGON, _VERTICAL])
+    for d, direction in enumerate(limits):
+        rr = p + d * k + np.arange(k)
+        for axis in range(3):
+            if direction[axis] != 0.0:
+                r_idx.append(rr)
+                c_idx.append(3 * np.arange(k) + axis)
+                vals.append(np.full(k, direction[axis]))
+    # Reach rows: only velocities the vehicle can fly within ``reach_s`` of its measured one (its
+    # acceleration limit): a setpoint it cannot follow in time would make the barrier a promise.
+    base = p + len(limits) * k
+    r_idx.append(base + np.arange(3 * k))
+    c_idx.append(np.arange(3 * k))
+    vals.append(np.ones(3 * k))
+    m = base + 3 * k
+    a = sp.csc_matrix((np.concatenate(vals), (np.concatenate(r_idx), np.concatenate(c_idx))), shape=(m, 3 * k))
+    speed = np.concatenate([np.tile(state.max_speed_m_s[who] * _INSCRIBED, 4), state.max_vz_m_s[who]])
+    vel = state.vel_m_s[who].reshape(-1)
+    reach = np.repeat(state.max_accel_m_s2[who] * params.reach_s, 3)
+    lower = np.concatenate([bound, -speed, vel - reach])
+    upper = np.concatenate([np.full(p, np.inf), speed, vel + reach])
+    desired = target[who].reshape(-1)
+    solver = osqp.OSQP()
+    solver.setup(sp.identity(3 * k, format="csc"), -desired, a, lower, upper, verbose=False, polishing=True,
+                 eps_abs=1e-4, eps_rel=1e-4, max_iter=4000, warm_starting=True)
+    if warm_m_s is not None:
+        x0 = warm_m_s[who].reshape(-1)
+        solver.warm_start(x=np.where(np.isfinite(x0), x0, desired))
+    res = solver.solve(raise_error=False)
+    if res.info.status_val != _SOLVED or res.x is None or not np.all(np.isfinite(res.x)):
+        return None
+    x = np.asarray(res.x, dtype=np.float64)
+    if np.any(a @ x < lower - _CHECK_M_S) or np.any(a @ x > upper + _CHECK_M_S):
+        return None
+    return x.reshape(k, 3)
+
+
+def barrier_slack_m_s(state: FleetState, velocity_m_s: FloatArray, params: SafetyParams) -> FloatArray:
+    """Each barrier row's ``n·(u_i - u_j) + alpha(h)`` for the velocities ``velocity_m_s`` (an
+    uncommanded vehicle's own): >= 0 where the barrier holds. For tests and the benchmark."""
+    rows = _rows(state, params)
+    if rows is None:
+        return np.zeros(0)
+    v = np.where(state.commanded[:, None], velocity_m_s, state.vel_m_s)
+    return np.asarray(np.einsum("ij,ij->i", rows.normal, v[rows.i] - v[rows.j]) - rows.bound_m_s
+                      + params.margin_m_s)
+
+
+def _rows(state: FleetState, params: SafetyParams) -> PairRows | None:
+    """The barrier rows of every candidate pair (None: no pair near): taken at the poses now
+    and ``lookahead_s`` ahead, since either may be the closer (closing, or passing side by side)."""
+    cell = interaction_range_m(state, params)
+    pairs = neighbours([tuple(p) for p in state.pos_m.tolist()], cell)
+    if not pairs:
+        return None
+    ij = np.array(sorted(pairs), dtype=np.intp)
+    i, j = ij[:, 0], ij[:, 1]
+    now = pair_rows(state.pos_m, state.commanded, state.max_accel_m_s2, i, j, params)
+    ahead = pair_rows(_ahead(state, params), state.commanded, state.max_accel_m_s2, i, j, params)
+    return PairRows(np.concatenate([now.i, ahead.i]), np.concatenate([now.j, ahead.j]),
+                    np.concatenate([now.normal, ahead.normal]), np.concatenate([now.bound_m_s, ahead.bound_m_s]))
