@@ -224,7 +224,7 @@ def _solve(state: FleetState, target: FloatArray, rows: PairRows, w: FloatArray,
     lower = np.concatenate([bound, -speed, vel - reach])
     upper = np.concatenate([np.full(p, np.inf), speed, vel + reach])
     desired = target[who].reshape(-1)
-    solver = osqp.OSQP()
+    solver = osqp.OSQP(algebra="builtin")  # named: else each call probes (and fails to import) the CUDA and MKL builds
     solver.setup(sp.identity(3 * k, format="csc"), -desired, a, lower, upper, verbose=False, polishing=True,
                  eps_abs=1e-4, eps_rel=1e-4, max_iter=4000, warm_starting=True)
     if warm_m_s is not None:

@@ -15,6 +15,8 @@ Rows (each is one of the benchmark scripts next to this file, called as a functi
   (bench_gcs.bench): latency, setpoint gaps, the receive path's messages per CPU second;
 - ``offline``: the offline simulator (formation.offline.simulate): sim s per wall s, for the
   paper's 3 vehicles and configs/line100.toml cut to N;
+- ``safety``: the safety filter per control tick (bench_safety.filter_cost): CPU, N vehicles
+  flying the formation (no QP) and reversing their line through itself (a QP each tick);
 - ``tui``: the Textual TUI rendering N moving vehicles at 10 Hz (bench_tui.measure): CPU;
 - ``route``: a route's sample(t) CPU cost and configs/route_square.toml flown offline on its .plan
   and .waypoints (bench_route.measure): the followers' RMS.
@@ -39,7 +41,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
 
-SECTIONS = ("vehicle", "fleet", "gcs", "offline", "tui", "route", "real")
+SECTIONS = ("vehicle", "fleet", "gcs", "offline", "safety", "tui", "route", "real")
 
 
 @dataclass
@@ -153,6 +155,19 @@ def offline_rows(sizes: list[int], duration_s: float | None) -> list[Row]:
     return rows
 
 
+def safety_rows(sizes: list[int], ticks: int) -> list[Row]:
+    from tests.bench import bench_safety
+
+    rows = []
+    for n in sizes:
+        calm = bench_safety.filter_cost(n, ticks, crossing=False)
+        cross = bench_safety.filter_cost(n, ticks, crossing=True)
+        rows.append(Row("safety", n, notes=f"filter CPU/tick: formation {calm['cpu_ms']:.2f} ms (no QP), line "
+                                          f"reversing {cross['cpu_ms']:.2f} ms (QP on {cross['solved']}/{ticks}), "
+                                          f"closest {cross['closest_m']:.2f} m"))
+    return rows
+
+
 def tui_rows(sizes: list[int], seconds: float) -> list[Row]:
     from tests.bench import bench_tui
 
@@ -203,6 +218,7 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> list[Ro
         ("fleet", lambda: fleet_rows(args.fleet, args.flight_s, args.bus, args.fleet_speedup)),
         ("gcs", lambda: gcs_rows(args.gcs, args.gcs_fly_s)),
         ("offline", lambda: offline_rows(args.offline, args.offline_s)),
+        ("safety", lambda: safety_rows(args.safety, args.safety_ticks)),
         ("tui", lambda: tui_rows(args.tui, args.tui_s)),
         ("route", lambda: route_rows(args.route_offline)),
     ]
@@ -234,6 +250,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--gcs-fly-s", type=float, default=10.0, help="gcs core: wall seconds of FLY per size")
     ap.add_argument("--offline", type=int, nargs="*", default=[3, 100], help="offline simulator: sizes (3 = paper)")
     ap.add_argument("--offline-s", type=float, default=None, help="offline: formation flight, sim s (default: config)")
+    ap.add_argument("--safety", type=int, nargs="*", default=[10, 100], help="safety filter: vehicles")
+    ap.add_argument("--safety-ticks", type=int, default=600, help="safety filter: control ticks per case")
     ap.add_argument("--tui", type=int, nargs="*", default=[3, 100], help="TUI: vehicles")
     ap.add_argument("--tui-s", type=float, default=5.0, help="TUI: wall seconds per size")
     ap.add_argument("--no-route-offline", dest="route_offline", action="store_false",
@@ -247,7 +265,8 @@ def parser() -> argparse.ArgumentParser:
 
 SMOKE = {"speedups": [50.0], "vehicle_wall_s": 2.0, "fleet": [2], "flight_s": 12.0, "fleet_speedup": 4.0,
          "gcs": [3], "gcs_fly_s": 2.0,
-         "offline": [3, 4], "offline_s": 3.0, "tui": [3], "tui_s": 1.0, "route_offline": False}
+         "offline": [3, 4], "offline_s": 3.0, "safety": [10], "safety_ticks": 40, "tui": [3], "tui_s": 1.0,
+         "route_offline": False}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -35,10 +35,13 @@ PLAN = MissionPlan(leader=1, followers=(2, 3), offsets={2: Offset(-4, 4), 3: Off
                    takeoff_alt_m={1: 5.0, 2: 5.0, 3: 5.0}, takeoff_delay_s={1: 0.0, 2: 0.0, 3: 0.0}, duration_s=10.0)
 
 
+HOME_E_M = {1: 0.0, 2: 4.0, 3: -4.0}  # each follower 4 m in front of its slot: nobody's path crosses another's
+
+
 def vehicle(sysid: int, now_s: float, **kw: object) -> VehicleObs:
     base = VehicleObs(sysid, heard=True, connected=True, mode_name="GUIDED", velocity_mode_name="GUIDED",
                       landed_state=LandedState.ON_GROUND, relative_alt_m=0.0, last_heartbeat_s=now_s,
-                      position_rx_s=now_s, pose=Pose(0.0, 4.0 * (sysid - 2), 0.0, 0, 0, 0, 0.0, 0.0))
+                      position_rx_s=now_s, pose=Pose(0.0, HOME_E_M[sysid], 0.0, 0, 0, 0, 0.0, 0.0))
     return base._replace(**kw)  # type: ignore[arg-type]
 
 
