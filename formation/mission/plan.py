@@ -11,6 +11,7 @@ from typing import Any, Literal
 from formation.config import from_mapping
 from formation.leader import LeaderParams
 from formation.mission.datum import DatumPlan
+from formation.route.feasible import fleet_limits
 from formation.scenario import FleetConfig, FormationConfig, ShapeChange, follower_offsets
 from formation.shapes import Offset, ShapeConfig
 from formation.sliding_mode import SlidingModeParams
@@ -90,8 +91,9 @@ class MissionPlan:
     min_separation_m: float = 1.5  # no two vehicles closer (3-D); 0: no guard
     safety_radius_m: float = 2.0  # the safety filter keeps every pair this far apart (3-D), m
     safety_filter: bool = True  # false: the setpoints go out as the law made them
-    # Each vehicle's horizontal acceleration limit (m/s²; the safety filter's braking), when its
-    # parameters say (WPNAV_ACCEL / MPC_ACC_HOR); others DEFAULT_ACCEL_M_S2.
+    # Each vehicle's horizontal acceleration limit (m/s²; the safety filter's braking): its
+    # parameters' WPNAV_ACCEL / MPC_ACC_HOR, or the autopilot's default; a plan built without
+    # them: DEFAULT_ACCEL_M_S2.
     accel_limit_m_s2: Mapping[int, float] = field(default_factory=dict)
     reacquire: Literal["hold", "land", "formation"] = _MISSION.reacquire
     max_offset_m: float = 100.0
@@ -156,8 +158,8 @@ class MissionPlan:
             min_separation_m=formation.min_separation_m,
             safety_radius_m=formation.safety_radius_m,
             safety_filter=formation.safety_filter,
-            accel_limit_m_s2={v.sysid: a for v in fleet.vehicles
-                              if (a := accel_limit_of(fleet.params, fleet.autopilot)) is not None},
+            accel_limit_m_s2={v.sysid: fleet_limits(fleet.params_of(v), fleet.autopilot, 0.0, 0.0, 0.0).accel_m_s2
+                              for v in fleet.vehicles},
             max_offset_m=formation.max_offset_m,
             changes=tuple(formation.changes),
             assign_slots=formation.assign_slots,
@@ -165,12 +167,3 @@ class MissionPlan:
                             fleet.max_home_disagreement_m),
         )
 
-
-def accel_limit_of(params: Mapping[str, float], autopilot: str) -> float | None:
-    """The horizontal acceleration limit (m/s²) a vehicle's parameters set, if they do: ArduPilot's
-    WPNAV_ACCEL (cm/s²; GUIDED's velocity control uses it), PX4's MPC_ACC_HOR (m/s²)."""
-    if autopilot == "px4":
-        v = params.get("MPC_ACC_HOR")
-        return None if v is None else float(v)
-    v = params.get("WPNAV_ACCEL")
-    return None if v is None else float(v) / 100.0

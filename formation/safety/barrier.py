@@ -46,7 +46,7 @@ class SafetyParams:
     lookahead_s: float = 0.5
     # The QP asks each vehicle only for velocities within its acceleration limit x reach_s of
     # its measured one (per axis): what it can fly before the look-ahead runs out, about.
-    reach_s: float = 1.0
+    reach_s: float = 0.5
     sidestep: float = 0.5  # the tie-break: sideways speed per m/s of closing the barrier removes (filter)
 
     def __post_init__(self) -> None:

@@ -5,29 +5,25 @@ the mission completes; with it off, the same flight ends in the separation guard
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from formation.offline import OfflineError, OfflineResult, simulate
 from formation.scenario import load_scenario
+from formation.separation import separation_of
 
 CROSSING = Path(__file__).resolve().parents[2] / "configs" / "crossing12.toml"
 
 
-def min_separation_m(r: OfflineResult) -> float:
-    """The smallest 3-D distance between two vehicles' true positions over the recorded flight."""
+def min_separation_m(r: OfflineResult, radius_m: float = 2.0) -> float:
+    """The smallest 3-D distance between two airborne vehicles' true positions over the recorded
+    flight (formation.separation, as run.json reports it)."""
     v = r.vehicles
-    worst = np.inf
-    for a, b in itertools.combinations(sorted(v), 2):
-        n = min(len(v[a].t_s), len(v[b].t_s))
-        d = np.sqrt((v[a].n_m[:n] - v[b].n_m[:n]) ** 2 + (v[a].e_m[:n] - v[b].e_m[:n]) ** 2
-                    + (v[a].d_m[:n] - v[b].d_m[:n]) ** 2)
-        worst = min(worst, float(d.min()))
-    return worst
+    n = min(len(s.t_s) for s in v.values())  # recorded in lockstep: the same times
+    t = next(iter(v.values())).t_s[:n]
+    return separation_of(t, {s: (x.n_m[:n], x.e_m[:n], x.d_m[:n]) for s, x in v.items()}, radius_m).min_m
 
 
 def test_the_crossing_flies_through_with_the_filter():

@@ -32,7 +32,7 @@ def allowed_closing(d_m, accel_m_s2, p=DEFAULT):
     return float(alpha(np.array([d_m - p.radius_m]), np.array([p.brake_fraction * accel_m_s2]), p.gamma_per_s)[0])
 
 
-PLAIN = SafetyParams(sidestep=0.0)  # no tie-break: the QP's own minimum
+PLAIN = SafetyParams(sidestep=0.0, reach_s=10.0)  # no tie-break, any velocity reachable: the barrier alone
 
 
 def test_head_on_both_slow_by_half_the_excess():
@@ -84,6 +84,21 @@ def test_a_stationary_obstacle_is_approached_no_faster_than_it_can_be_braked_for
     out = filter_velocities(s, PLAIN)
     assert out.velocity_m_s[0, 0] == pytest.approx(allowed_closing(5.0, A) - PLAIN.margin_m_s, abs=1e-3)
     assert out.velocity_m_s[0, 0] < 3.0
+
+
+def test_a_vehicle_is_asked_only_for_what_it_can_reach_soon():
+    """Flying 3 m/s north at an obstacle 6 m ahead, the barrier's speed is within reach: asked
+    for it. At 4 m it would take a reversal no acceleration limit allows within reach_s: the
+    filter does not pretend, it brakes (zero velocity)."""
+    p = SafetyParams(sidestep=0.0)
+    far = fleet([[0, 0, -5], [6, 0, -5]], [[3, 0, 0], [0, 0, 0]], [[3, 0, 0], [0, 0, 0]], commanded=[True, False])
+    out = filter_velocities(far, p)
+    ahead = 6.0 - 3.0 * p.lookahead_s
+    assert out.velocity_m_s[0, 0] == pytest.approx(allowed_closing(ahead, A) - p.margin_m_s, abs=1e-3)
+    assert out.velocity_m_s[0, 0] >= 3.0 - A * p.reach_s and not out.braked[0]
+    near = fleet([[0, 0, -5], [4, 0, -5]], [[3, 0, 0], [0, 0, 0]], [[3, 0, 0], [0, 0, 0]], commanded=[True, False])
+    out = filter_velocities(near, p)
+    assert out.braked[0] and (out.velocity_m_s[0] == 0.0).all()
 
 
 def test_infeasible_crowding_brakes_the_vehicles_involved():
