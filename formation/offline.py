@@ -462,7 +462,8 @@ def offline_report(r: OfflineResult) -> FlightReport:
         metrics=r.metrics(), tracks=tracks, errors=errors, law=sc.formation.law.switching, events=events,
         extras={"setpoints_sent": r.setpoints_sent, "setpoints_dropped": r.setpoints_dropped,
                 "settle_s": sc.formation.settle_s, "source": sc.source,
-                "frame_alignment": m.datum.summary() if m is not None else None},
+                "frame_alignment": m.datum.summary() if m is not None else None,
+                "safety_filter": m.safety.summary() if m is not None else None},
         # The whole recorded run (from boot, true states; every vehicle recorded at the same instants).
         separation=separation_of(r.vehicles[lid].t_s, {s: (v.n_m, v.e_m, v.d_m) for s, v in r.vehicles.items()},
                                  sc.formation.safety_radius_m),

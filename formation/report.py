@@ -146,7 +146,8 @@ def report_from_mission(mission: Mission, events: Sequence[TimedNotice] = (), *,
         final_phase=mission.phase.value, formation_start_s=mission.formation_start_s,
         fly_start_s=mission.fly_start_s, end_s=end, metrics=mission.metrics(), tracks=tracks, errors=errors,
         law=mission.plan.law.switching, events=report_events(events, mission.started_s),
-        extras={"frame_alignment": mission.datum.summary(), **(extras or {})},
+        extras={"frame_alignment": mission.datum.summary(), "safety_filter": mission.safety.summary(),
+                **(extras or {})},
         separation=separation, min_separation_m=mission.plan.min_separation_m,
     )
 

@@ -49,6 +49,12 @@ class SafetyLog:
     sent: dict[int, tuple[float, float, float]] = field(default_factory=dict)  # last setpoint out, NED m/s
     lagging_since_s: dict[int, float] = field(default_factory=dict)  # measured velocity far from it since
 
+    def summary(self) -> dict[str, dict[str, int]]:
+        """run.json's ``extras.safety_filter``: per vehicle (sysid as a string), the ticks whose
+        setpoint the filter changed and those it braked on."""
+        return {"interventions": {str(s): n for s, n in sorted(self.interventions.items())},
+                "braked": {str(s): n for s, n in sorted(self.braked.items())}}
+
     def unresponsive(self, sysid: int, vel: tuple[float, float, float], now_s: float) -> bool:
         """Whether ``sysid`` has not flown what it was sent for ``UNRESPONSIVE_S`` (measured
         velocity more than ``UNRESPONSIVE_M_S`` from its last setpoint all that time)."""

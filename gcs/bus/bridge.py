@@ -297,7 +297,7 @@ class StationBridge:
         scheduled = self.mission.roster.shape  # the plan's schedule changed it last (None: the operator or the plan)
         shape = self.shape if scheduled is None else scheduled.kind
         return formation_status(self.mission, self.fleet, self.clock(), shape, rms, self._rms.settled,
-                                self.core.separation)
+                                self.core.separation, self.mission.safety.interventions)
 
     def drain_events(self) -> list[Event]:
         out, self._pending = self._pending, []

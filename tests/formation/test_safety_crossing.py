@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from formation.mission.effects import NoticeKind
-from formation.offline import OfflineError, OfflineResult, simulate
+from formation.offline import OfflineError, OfflineResult, offline_report, simulate
 from formation.scenario import load_scenario
 from formation.separation import separation_of
 
@@ -38,6 +38,8 @@ def test_the_crossing_flies_through_with_the_filter():
     assert changed == ["v", "column"], changed
     counts = r.mission.safety.interventions
     assert set(counts) == {v.sysid for v in sc.fleet.vehicles} and min(counts.values()) > 0
+    reported = offline_report(r).extras["safety_filter"]  # run.json's extras.safety_filter
+    assert reported["interventions"] == {str(s): n for s, n in sorted(counts.items())}
 
 
 def test_without_the_filter_the_same_crossing_ends_in_the_separation_hold():
