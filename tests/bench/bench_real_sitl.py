@@ -80,7 +80,7 @@ def one_run(args: argparse.Namespace, run_dir: Path) -> dict[str, object]:
     metrics_path = run_dir / "gcs" / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
     try:
-        errors, w0, w1 = follower_errors(str(args.config), run_dir / "gcs" / "flight.tlog")
+        errors, w0, w1 = follower_errors(str(args.config), run_dir / "gcs" / "flight.tlog", speedup=args.speedup)
     except SystemExit as exc:
         row["error"] = str(exc)
         return row
@@ -88,7 +88,7 @@ def one_run(args: argparse.Namespace, run_dir: Path) -> dict[str, object]:
     run_json = run_dir / "gcs" / "run.json"
     corr = published_corrections(run_json) if run_json.exists() else {}
     aligned = {e.sysid: e for e in follower_errors(str(args.config), run_dir / "gcs" / "flight.tlog",
-                                                   corrections=corr)[0]} if corr else {}
+                                                   corrections=corr, speedup=args.speedup)[0]} if corr else {}
     row["followers"] = [{"sysid": e.sysid, "rms_m": e.rms_m, "max_m": e.max_m, "rms_alt_m": e.rms_alt_m,
                          "aligned_rms_m": aligned[e.sysid].rms_m if e.sysid in aligned else e.rms_m,
                          "gcs_rms_m": (metrics.get(str(e.sysid)) or {}).get("rms_m")} for e in errors]

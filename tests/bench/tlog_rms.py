@@ -185,7 +185,8 @@ def window(tracks: dict[int, Track], takeoff_alt_m: float, settle_s: float, ends
 
 def follower_errors(scenario_path: str, tlog: Path, settle_s: float = 10.0, align: str = "boot",
                     gcs_sysid: int | None = None, corrections: dict[int, tuple[float, float, float]] | None = None,
-                    ) -> tuple[list[FollowerError], float, float]:
+                    speedup: float = 1.0) -> tuple[list[FollowerError], float, float]:
+    """``speedup``: the run's --speedup (the tlog's stamps are wall time: ``settle_s`` is sim s)."""
     sc = load_scenario(scenario_path)
     fleet = sc.fleet
     plane = LocalTangentPlane(fleet.origin_lat_deg, fleet.origin_lon_deg, fleet.origin_alt_m)
@@ -194,7 +195,7 @@ def follower_errors(scenario_path: str, tlog: Path, settle_s: float = 10.0, alig
     leader = fleet.leader.sysid
     offsets = sc.offsets
     followers = [v.sysid for v in fleet.followers if v.sysid in tracks]
-    t0, t1 = window(tracks, fleet.takeoff_alt_m, settle_s, ends, sps, followers)
+    t0, t1 = window(tracks, fleet.takeoff_alt_m, settle_s / speedup, ends, sps, followers)
     lt, lyaw = tracks[leader], yaws[leader]
     ln = [p[0] for p in lt.ned]
     le = [p[1] for p in lt.ned]
@@ -241,11 +242,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", required=True, help="the config the run flew (slots, homes, origin)")
     ap.add_argument("--settle", type=float, default=10.0, help="s after all are at altitude (default 10)")
     ap.add_argument("--align", choices=("boot", "recv"), default="boot")
+    ap.add_argument("--speedup", type=float, default=1.0, help="the run's --speedup (settle is in sim s)")
     ap.add_argument("--aligned", action="store_true",
                     help="remove the frame corrections the gcs published (run.json beside the tlog)")
     args = ap.parse_args(argv)
     corr = published_corrections(args.tlog.with_name("run.json")) if args.aligned else None
-    rows, t0, t1 = follower_errors(args.config, args.tlog, args.settle, args.align, corrections=corr)
+    rows, t0, t1 = follower_errors(args.config, args.tlog, args.settle, args.align, corrections=corr,
+                                   speedup=args.speedup)
     print(f"{args.tlog}: window {t1 - t0:.1f} s (from {args.settle:g} s after all at altitude to the landing)")
     print(f"{'sysid':>5} {'n':>6} {'RMS m':>7} {'max m':>7} {'ex RMS':>7} {'ey RMS':>7} {'ex mean':>8} "
           f"{'ey mean':>8} {'alt RMS':>7} {'x-ings/s':>8}")
