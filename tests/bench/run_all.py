@@ -19,7 +19,10 @@ Rows (each is one of the benchmark scripts next to this file, called as a functi
   flying the formation (no QP) and reversing their line through itself (a QP each tick);
 - ``tui``: the Textual TUI rendering N moving vehicles at 10 Hz (bench_tui.measure): CPU;
 - ``route``: a route's sample(t) CPU cost and configs/route_square.toml flown offline on its .plan
-  and .waypoints (bench_route.measure): the followers' RMS.
+  and .waypoints (bench_route.measure): the followers' RMS;
+- ``separation``: a line whose followers start on the mirror side of their slots, flown offline
+  with optimal and with fixed slot assignment (bench_separation.measure): the minimum pairwise
+  separation, the pairs inside 2 m; the station's per-tick separation measure at 10 and 100 vehicles.
 
 Figures are wall-clock measurements on whatever machine runs this: other load changes them
 (the load average is printed). Nothing here asserts a timing.
@@ -41,7 +44,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
 
-SECTIONS = ("vehicle", "fleet", "gcs", "offline", "safety", "tui", "route", "real")
+SECTIONS = ("vehicle", "fleet", "gcs", "offline", "safety", "tui", "route", "separation", "real")
 
 
 @dataclass
@@ -212,6 +215,15 @@ def real_rows(sitl: Path, runs: int) -> list[Row]:
     return rows
 
 
+def separation_rows(n: int, duration_s: float) -> list[Row]:
+    from tests.bench import bench_separation
+
+    r = bench_separation.measure(n, duration_s)
+    return [Row("separation", n, notes=(
+        f"min {r['optimal:min_m']:.2f} m optimal, {r['fixed:min_m']:.2f} m fixed "
+        f"({r['fixed:pairs_inside']:.0f} pairs inside 2 m); measure {r['monitor_100_us']:.0f} µs/tick at 100"))]
+
+
 def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> list[Row]:
     plan: list[tuple[str, Callable[[], list[Row]]]] = [
         ("vehicle", lambda: vehicle_rows(args.speedups, args.vehicle_wall_s)),
@@ -221,6 +233,7 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> list[Ro
         ("safety", lambda: safety_rows(args.safety, args.safety_ticks)),
         ("tui", lambda: tui_rows(args.tui, args.tui_s)),
         ("route", lambda: route_rows(args.route_offline)),
+        ("separation", lambda: separation_rows(args.separation, args.separation_s)),
     ]
     if args.real_sitl is not None:
         plan.append(("real", lambda: real_rows(args.real_sitl, args.real_runs)))
@@ -259,6 +272,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--real-sitl", type=Path, default=None, metavar="DIR",
                     help="real: the directory with run-px4 (e.g. ../shared/sitl); without it no real row")
     ap.add_argument("--real-runs", type=int, default=3, help="real: cold-start runs")
+    ap.add_argument("--separation", type=int, default=7, help="separation: vehicles of the mirrored line (2..7)")
+    ap.add_argument("--separation-s", type=float, default=20.0, help="separation: formation flight, sim s")
     ap.add_argument("--skip", nargs="*", default=[], choices=SECTIONS, help="sections to leave out")
     return ap
 
@@ -266,7 +281,7 @@ def parser() -> argparse.ArgumentParser:
 SMOKE = {"speedups": [50.0], "vehicle_wall_s": 2.0, "fleet": [2], "flight_s": 12.0, "fleet_speedup": 4.0,
          "gcs": [3], "gcs_fly_s": 2.0,
          "offline": [3, 4], "offline_s": 3.0, "safety": [10], "safety_ticks": 40, "tui": [3], "tui_s": 1.0,
-         "route_offline": False}
+         "route_offline": False, "separation": 3, "separation_s": 2.0}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -22,7 +22,7 @@ def test_run_all_smoke_prints_a_row_for_every_benchmark():
     rows = [line.split() for line in lines[head + 2:] if line and not line.startswith(("RTF:", "load average"))]
     got = [(r[0] if r[0] != "gcs" else "gcs core", r[1] if r[0] != "gcs" else r[2]) for r in rows]
     assert got == [("vehicle", "1"), ("fleet", "2"), ("gcs core", "3"), ("offline", "3"), ("offline", "4"),
-                   ("safety", "10"), ("tui", "3"), ("route", "3")], proc.stdout
+                   ("safety", "10"), ("tui", "3"), ("route", "3"), ("separation", "3")], proc.stdout
     fleet = next(line for line in lines[head:] if line.startswith("fleet"))
     assert "FAILED" not in fleet, fleet  # two vehicles flew the formation and landed
     assert "2 processes" in fleet
