@@ -61,3 +61,24 @@ def test_the_words_of_an_assignment_that_keeps_every_slot_and_of_one_that_moves_
                                                    "given_cost_m2": 900.0})
     text = describe(many)
     assert "(failover," in text and "9 → (0, 45) and 12 more (20 of 98 followers" in text and "10 →" not in text
+
+
+def test_a_failover_and_a_readmit_assign_the_slots_anew_and_say_so():
+    from formation.mission import Readmit
+    from tests.formation.test_mission_table import PLAN as TABLE_PLAN
+    from tests.formation.test_mission_table import fleet as table_fleet
+    from tests.formation.test_mission_table import flying_mission
+
+    m, t = flying_mission(replace(TABLE_PLAN, successors=(2,)))
+    out = m.handle(Tick(table_fleet(t, flying=True, v1={"connected": False})), t)
+    (n,) = [e for e in out if isinstance(e, Notice) and e.kind is NoticeKind.SLOTS_ASSIGNED]
+    assert n.data["cause"] is AssignCause.FAILOVER and set(n.data["slots"]) == {3} == set(m.roster.offsets)
+
+    m, t = flying_mission(replace(TABLE_PLAN, drop_lost_followers=True))
+    m.handle(Tick(table_fleet(t, flying=True, v3={"connected": False})), t)
+    m.handle(Tick(table_fleet(t + 0.05, flying=True)), t + 0.05)
+    out = m.handle(Readmit(3, request_id=7), t + 0.05)
+    (n,) = [e for e in out if isinstance(e, Notice) and e.kind is NoticeKind.SLOTS_ASSIGNED]
+    assert n.data["cause"] is AssignCause.READMIT and set(n.data["slots"]) == {2, 3}
+    (r,) = [e for e in out if isinstance(e, Reply)]
+    assert r.ok and r.data["slot"] == (m.roster.offsets[3].dx_m, m.roster.offsets[3].dy_m)
