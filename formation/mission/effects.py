@@ -100,6 +100,9 @@ class NoticeKind(enum.Enum):
     STAGED = "staged"  # what ("takeoff", "land", "rtl"), layers {sysid: layer}, layer_m, waiting [sysids]
     FAILED = "failed"  # failure
     FINISHED = "finished"  # ok, reason
+    # The station's, not the mission's (gcs.core.realtime): vehicles' clocks run behind the requested
+    # speedup. sysids, n (vehicles with an estimate), slowest, fastest_behind (RTF), speedup, spawned, for_s
+    BEHIND_REAL_TIME = "behind_real_time"
 
 
 class HoldCause(enum.Enum):

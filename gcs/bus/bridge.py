@@ -112,6 +112,7 @@ def vehicle_state(fleet: Fleet, sysid: int, now_s: float, speedup: float = 1.0,
             loss_pct=100.0 * stats.loss_ratio,
             last_heard_s=None if math.isinf(heard) else max(0.0, (now_s - heard) / speedup),
             rtt_ms=None if rtt is None else 1000.0 * rtt / speedup,
+            rtf=None if (rate := p.clock_rate.rate()) is None else rate * speedup,
         )
     system_status = p.heartbeat.system_status if p.heartbeat is not None else None
     return VehicleState(

@@ -197,6 +197,9 @@ class LinkInfo:
     loss_pct: float = 0.0  # from MAVLink sequence gaps
     last_heard_s: float | None = None  # seconds since anything was heard (at snapshot time); None: never
     rtt_ms: float | None = None  # command round trip (last COMMAND_ACK), None if unknown
+    # The vehicle's clock against the station's wall clock, from its telemetry stamps (1: real time;
+    # a simulator asked for --speedup X runs at X when it keeps up); None until a few seconds heard
+    rtf: float | None = None
 
     def __post_init__(self) -> None:
         if self.last_heard_s is not None and self.last_heard_s < 0:

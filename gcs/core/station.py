@@ -35,6 +35,7 @@ from formation.mission import events as ev
 from formation.mission.effects import Reply, TimedNotice
 from formation.separation import AIRBORNE_ALT_M, SeparationMonitor
 from gcs.config import GcsConfig
+from gcs.core.realtime import RATE_WINDOW_WALL_S, RealTimeWatch
 from gcs.mavlink.adapters import MavFrame
 from gcs.mavlink.codec import Message
 from gcs.mavlink.commands import DEFAULT_RETRY_INTERVAL_S
@@ -85,7 +86,8 @@ class StationCore:
     reports); what leaves goes only through the return values of the inputs."""
 
     def __init__(self, link: LinkManager, fleet: Fleet, mission: Mission, *,
-                 retry_interval_s: float = DEFAULT_RETRY_INTERVAL_S, control_period_s: float = 0.05) -> None:
+                 retry_interval_s: float = DEFAULT_RETRY_INTERVAL_S, control_period_s: float = 0.05,
+                 realtime: RealTimeWatch | None = None) -> None:
         self.link = link
         self.fleet = fleet
         self.mission = mission
@@ -96,19 +98,23 @@ class StationCore:
         # How close the airborne vehicles come (every control tick, what the mission observed):
         # the TUI's closest pair, run.json's separation.
         self.separation = SeparationMonitor(mission.plan.safety_radius_m)
+        self.realtime = realtime or RealTimeWatch(1.0)  # every vehicle's real-time factor, and the overload notice
+        self._next_rtf_check_s = 0.0
 
     @classmethod
     def build(cls, cfg: GcsConfig, *, speedup: float = 1.0, operator: bool = False, duration_s: float | None = None,
               signing_key: bytes | None = None, unused_streams_off: bool = True,
-              plan_changes: dict[str, Any] | None = None) -> StationCore:
+              plan_changes: dict[str, Any] | None = None, spawned: bool = False) -> StationCore:
         """The station's core for ``cfg`` at ``speedup`` (sim seconds per wall second): the
         automatic mission or, with ``operator``, the TUI's. ``plan_changes`` replace fields of
-        the configured plan (the tests')."""
+        the configured plan (the tests'). ``spawned``: this station started the vehicles (the
+        overload notice then says what to change)."""
         slow = max(1.0, speedup)
         link = LinkManager(station_link_config(cfg, speedup=speedup, signing_key=signing_key,
                                                unused_streams_off=unused_streams_off))
         frame = MavFrame.LOCAL_NED if cfg.gcs.setpoint_frame == "local_ned" else MavFrame.BODY_NED
-        fleet = Fleet(link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid, frame)
+        fleet = Fleet(link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid, frame,
+                      clock_window_s=RATE_WINDOW_WALL_S * speedup)
         # Link-health limits are wall-clock properties of the radio link: scaled like the HEARTBEAT timeout.
         plan = replace(cfg.mission_plan(), position_stale_s=POSITION_STALE_S * slow)
         if duration_s is not None:
@@ -118,7 +124,8 @@ class StationCore:
         mission = Mission(plan, OPERATOR) if operator else Mission(plan)
         # Commands are retried every 0.5 s of wall time.
         return cls(link, fleet, mission, retry_interval_s=DEFAULT_RETRY_INTERVAL_S * slow,
-                   control_period_s=1.0 / cfg.gcs.control_rate_hz)
+                   control_period_s=1.0 / cfg.gcs.control_rate_hz,
+                   realtime=RealTimeWatch(speedup, spawned=spawned))
 
     # -- what arrives ------------------------------------------------------------------------------
     def heard(self, msg: Message, now_s: float) -> bool:
@@ -148,6 +155,8 @@ class StationCore:
         self.due = False
         self.driver.tick(now_s)
         self._watch_separation(now_s)
+        if now_s >= self._next_rtf_check_s:
+            self._check_real_time(now_s)
         return self._output(out)
 
     def _watch_separation(self, now_s: float) -> None:
@@ -192,6 +201,14 @@ class StationCore:
                 continue  # not heard (yet, or any more): nowhere to send its setpoint
         out += self.link.data_to_send()
         return out
+
+    def _check_real_time(self, now_s: float) -> None:
+        """Once a (wall) second: every vehicle's real-time factor; the overload notice when due."""
+        watch = self.realtime
+        self._next_rtf_check_s = now_s + watch.speedup
+        notice = watch.check({p.sysid: p.clock_rate.rate() for p in self.fleet}, now_s)
+        if notice is not None:
+            self.driver.events.append(TimedNotice(now_s, notice))
 
     # -- queries -----------------------------------------------------------------------------------
     @property

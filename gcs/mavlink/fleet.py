@@ -35,6 +35,7 @@ from gcs.mavlink.adapters import (
     adapter_for,
     is_armed,
 )
+from gcs.mavlink.clockrate import ClockRate
 from gcs.mavlink.codec import Message
 from gcs.mavlink.frames import (
     CM_PER_M,
@@ -50,6 +51,7 @@ PREARM_BIT = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
 MAX_EXTRAPOLATION_S = 0.25  # never push a sample further than this
 OFFSET_RELAX = 0.02  # how fast the telemetry clock offset may grow (drift, pacer slips)
 STATUS_TEXTS_KEPT = 50
+CLOCK_WINDOW_S = 6.0  # the clock-rate estimate's window, our seconds
 
 LANDED_STATE_NAMES = {
     mavlink2.MAV_LANDED_STATE_UNDEFINED: "UNDEFINED",
@@ -80,7 +82,8 @@ class Geodetic:
 class VehicleProxy:
     """What the ground station knows about one vehicle, and what it can ask of it."""
 
-    def __init__(self, sysid: int, setpoint_frame: MavFrame = MavFrame.LOCAL_NED) -> None:
+    def __init__(self, sysid: int, setpoint_frame: MavFrame = MavFrame.LOCAL_NED, *,
+                 clock_window_s: float = CLOCK_WINDOW_S) -> None:
         self.sysid = sysid
         self.setpoint_frame = setpoint_frame
         self.adapter: AutopilotAdapter | None = None
@@ -108,6 +111,8 @@ class VehicleProxy:
         self.command_acks: deque[tuple[int, int, int]] = deque(maxlen=STATUS_TEXTS_KEPT)  # (n, command, result)
         self.ack_count = 0
         self.clock_offset_s: float | None = None  # our clock − time_boot_ms, minimum seen
+        # d(time_boot_ms)/d(our clock): its real-time factor over our speedup (gcs.core.realtime)
+        self.clock_rate = ClockRate(clock_window_s, bucket_s=clock_window_s / 24, min_span_s=clock_window_s / 2)
         self.state_cache: tuple[Message, LocalTangentPlane, FormationState] | None = None  # Fleet.state's
         self._hb_cache: tuple[Message | None, AutopilotAdapter | None, tuple[str, bool, bool]] | None = None
         self._dispatch: dict[str, Callable[[Message, float], None]] = {
@@ -205,7 +210,9 @@ class VehicleProxy:
         return [r for n, c, r in self.command_acks if n > count and c == command]
 
     def _observe_clock(self, time_boot_ms: int, now_s: float) -> None:
-        offset = now_s - time_boot_ms / MS_PER_S
+        boot_s = time_boot_ms / MS_PER_S
+        self.clock_rate.add(boot_s, now_s)
+        offset = now_s - boot_s
         prev = self.clock_offset_s
         if prev is None or offset < prev or offset - prev > 1.0:
             self.clock_offset_s = offset  # smallest delay seen (or the vehicle rebooted)
@@ -313,12 +320,15 @@ class Fleet:
         sysids: list[int] | tuple[int, ...],
         leader_sysid: int,
         setpoint_frame: MavFrame = MavFrame.LOCAL_NED,
+        *,
+        clock_window_s: float = CLOCK_WINDOW_S,
     ) -> None:
         if leader_sysid not in sysids:
             raise ValueError(f"leader {leader_sysid} is not one of the vehicles {list(sysids)}")
         self.link = link
         self.leader_sysid = leader_sysid
-        self.proxies: dict[int, VehicleProxy] = {s: VehicleProxy(s, setpoint_frame) for s in sysids}
+        self.proxies: dict[int, VehicleProxy] = {
+            s: VehicleProxy(s, setpoint_frame, clock_window_s=clock_window_s) for s in sysids}
         self.plane: LocalTangentPlane | None = None
         self.reference_locked = False
         self._plane_from_home = False

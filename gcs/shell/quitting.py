@@ -11,7 +11,7 @@ take it over.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from formation.mission import Interrupt, Mission, MissionResult
@@ -71,26 +71,58 @@ class Quit:
         return None
 
 
+FEW = 8  # up to this many vehicles left running are named one by one (pid, port); more by sysid
+
+
+def _sysid_ranges(sysids: Sequence[int]) -> str:
+    """``1-5, 7, 9-12``."""
+    out: list[tuple[int, int]] = []
+    for s in sorted(sysids):
+        if out and out[-1][1] == s - 1:
+            out[-1] = (out[-1][0], s)
+        else:
+            out.append((s, s))
+    return ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in out)
+
+
+def _on_their_own(autopilot: str, params: Mapping[str, float]) -> str:
+    """What a vehicle left running does once this gcs is silent, by its (effective) parameters."""
+    if autopilot == "px4":
+        dll = int(params.get("NAV_DLL_ACT", 0))
+        if dll:
+            return (f"hold (AUTO.LOITER), and NAV_DLL_ACT {dll} (3: Land) COM_DL_LOSS_T "
+                    f"({params.get('COM_DL_LOSS_T', 10):g} s) after this gcs went silent")
+        return ("hold (AUTO.LOITER; in OFFBOARD without setpoints for COM_OF_LOSS_T they fail safe: "
+                "NAV_RCL_ACT, Return by default; no GCS failsafe: NAV_DLL_ACT 0)")
+    fs = int(params.get("FS_GCS_ENABLE", 0))
+    if fs:
+        action = "land" if fs in (4, 5) else "return (RTL)"
+        return (f"{action} by themselves FS_GCS_TIMEOUT ({params.get('FS_GCS_TIMEOUT', 5):g} s) after this gcs "
+                f"went silent (their GCS failsafe, FS_GCS_ENABLE {fs})")
+    return "hover in GUIDED (zero velocity after GUID_TIMEOUT; no GCS failsafe: FS_GCS_ENABLE 0)"
+
+
 def left_flying_lines(left: dict[int, tuple[int, int]], listen_addr: tuple[str, int] | None, *, config_source: str,
-                      speedup: float, autopilot: str, told_to_land: bool) -> list[str]:
+                      speedup: float, autopilot: str, told_to_land: bool,
+                      params: Mapping[str, float] | None = None) -> list[str]:
     """What to tell the operator about spawned vehicles left running in the air (``left``: sysid ->
-    (pid, UDP port)) at the station's exit: where they are, what they do, how to take them over."""
+    (pid, UDP port)) at the station's exit: how many, which, what they do on their own (by their
+    ``params``: the GCS failsafe), how to take them over or stop them."""
     if not left:
         return []
     host, port = listen_addr or ("127.0.0.1", 14550)
     listen = f"udpin:{host}:{port}"
     mav_host = "127.0.0.1" if host in ("0.0.0.0", "") else host
-    where = "[gcs] left running in the air (never killed while flying): " + ", ".join(
-        f"vehicle {s} (vehicle_sim pid {pid}, UDP 127.0.0.1:{vport})" for s, (pid, vport) in sorted(left.items()))
+    n = len(left)
+    which = (", ".join(f"vehicle {s} (vehicle_sim pid {pid}, UDP 127.0.0.1:{vport})"
+                       for s, (pid, vport) in sorted(left.items())) if n <= FEW
+             else f"sysids {_sysid_ranges(list(left))}")
+    where = (f"[gcs] {n} spawned vehicle{'s' if n > 1 else ''} still running, left in the air "
+             f"(never killed while flying): {which}")
     again = ("" if config_source.startswith("<") else f" --config {config_source}") + (
         f" --speedup {speedup:g}" if speedup != 1.0 else "")
-    if told_to_land:
-        doing = "were told to land and land by themselves"
-    elif autopilot == "px4":
-        doing = ("hold (AUTO.LOITER; in OFFBOARD without setpoints for COM_OF_LOSS_T they fail safe: "
-                 "NAV_RCL_ACT, Return by default)")
-    else:
-        doing = "hover in GUIDED (zero velocity after GUID_TIMEOUT; no GCS failsafe unless FS_GCS_ENABLE is set)"
+    doing = ("were told to land and land by themselves" if told_to_land
+             else _on_their_own(autopilot, params or {}))
     return [where, f"[gcs] they keep sending telemetry to UDP {mav_host}:{port} and {doing}; "
                    f"take them over with 'gcs --listen {listen}{again}' (the TUI: select each, L lands it) or "
                    f"'mavproxy.py --master=udpin:{mav_host}:{port}' (then 'mode LAND'); "

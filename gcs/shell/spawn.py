@@ -25,12 +25,19 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import IO
 
-from gcs.config import GcsConfig, spawn_home
+from gcs.config import GcsConfig, VehicleConfig, spawn_home
 
 logger = logging.getLogger(__name__)
 
 STOP_GRACE_S = 3.0
 SIGNING_ENV = "SKEIN_SIGNING_PASSPHRASE"  # how a spawned vehicle gets the passphrase (not argv: ps shows argv)
+
+# What a spawned vehicle does when its gcs goes silent, unless [fleet.params] sets it (0: off): it
+# lands where it is, so a failed or killed run's fleet never hovers on with nobody in charge (and
+# takes the machine from the next run). ArduCopter: FS_GCS_ENABLE 5 (Land) once no HEARTBEAT of
+# MAV_GCS_SYSID came for FS_GCS_TIMEOUT (5 s by default); PX4: NAV_DLL_ACT 3 (Land) after
+# COM_DL_LOSS_T (10 s) and a Hold of COM_FAIL_ACT_T (5 s). Both only once a GCS was heard.
+GCS_FAILSAFE: dict[str, tuple[str, float]] = {"ardupilot": ("FS_GCS_ENABLE", 5), "px4": ("NAV_DLL_ACT", 3)}
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:
@@ -55,6 +62,13 @@ def _hold_udp_ports(n: int, host: str = "127.0.0.1") -> list[socket.socket]:
     return held
 
 
+def spawn_params(cfg: GcsConfig, v: VehicleConfig) -> dict[str, float]:
+    """The parameters spawned vehicle ``v`` gets: ``[fleet.params]`` with its own over them, and
+    the GCS failsafe (``GCS_FAILSAFE``) where they do not set it."""
+    name, value = GCS_FAILSAFE[cfg.fleet.autopilot]
+    return {name: value, **cfg.fleet.params_of(v)}
+
+
 def vehicle_command(cfg: GcsConfig, sysid: int, gcs_host: str, gcs_port: int, port: int, speedup: float, *,
                     bind_host: str = "127.0.0.1") -> list[str]:
     v = next(v for v in cfg.fleet.vehicles if v.sysid == sysid)
@@ -70,8 +84,8 @@ def vehicle_command(cfg: GcsConfig, sysid: int, gcs_host: str, gcs_port: int, po
         "--seed", str(sysid),
         "--autopilot", cfg.fleet.autopilot,   # [fleet] autopilot: which personality
         # [fleet.params], this vehicle's own params over them: the simulated airframe's tuning
-        # (vehicle_sim checks the names).
-        *(f"--param={name}={value!r}" for name, value in cfg.fleet.params_of(v).items()),
+        # (vehicle_sim checks the names), and the GCS failsafe unless they set it.
+        *(f"--param={name}={value!r}" for name, value in spawn_params(cfg, v).items()),
     ]
 
 

@@ -58,7 +58,7 @@ from gcs.shell.outputs import OutStations
 from gcs.shell.quitting import QUIT_LAND, QUIT_LEAVE, QUIT_MARGIN_S, Quit, left_flying_lines
 from gcs.shell.rundir import RunDirInUse, claim_run_dir
 from gcs.shell.runfiles import RunFiles
-from gcs.shell.spawn import SpawnConfigError, SpawnedFleet, check_vehicle_config
+from gcs.shell.spawn import SpawnConfigError, SpawnedFleet, check_vehicle_config, spawn_params
 from gcs.shell.spawned import SpawnedRun
 from gcs.shell.udp import UdpLink
 
@@ -123,7 +123,8 @@ class GroundStation:
         self._printer = printer
         self.clock = ScaledClock(opts.speedup)
         self.core = StationCore.build(cfg, speedup=opts.speedup, operator=opts.operator, duration_s=opts.duration_s,
-                                      signing_key=opts.signing_key, unused_streams_off=not opts.out)
+                                      signing_key=opts.signing_key, unused_streams_off=not opts.out,
+                                      spawned=opts.spawn)
         self.link, self.fleet, self.mission = self.core.link, self.core.fleet, self.core.mission
         self._wake: asyncio.Future[bool] | None = None  # the control loop's wait; set by fresh leader telemetry
         self.bus: GcsBus | None = None
@@ -339,14 +340,15 @@ class GroundStation:
             if self.files is not None:
                 self.files.close(report_from_mission(self.mission, self.core.events,
                                                      separation=self.core.separation.report()),
-                                 {"config": self.cfg.source, "speedup": opts.speedup}, self.print)
+                                 {"config": self.cfg.source, "speedup": opts.speedup,
+                                  "real_time_factor": self.core.realtime.report()}, self.print)
 
     def _stop_spawned(self, spawn: SpawnedRun) -> None:
         """Stop the spawned vehicles on the ground; leave those in the air running, and say how to reach them."""
         self.left_flying = spawn.stop_vehicles(set(self.airborne()))
         for line in left_flying_lines(self.left_flying, self.listen_addr, config_source=self.cfg.source,
                                       speedup=self.opts.speedup, autopilot=self.cfg.fleet.autopilot,
-                                      told_to_land=self.mission.interrupted):
+                                      told_to_land=self.mission.interrupted, params=spawn_params(self.cfg, self.cfg.fleet.vehicles[0])):
             self.print(line)
         spawn.stop_emulator(self.print)
 

@@ -117,6 +117,25 @@ def _not_aligned(n: Notice) -> str:
             + (f"; measured on the ground: {measured}" if measured else ""))
 
 
+def _sysids_text(sysids: list[int], most: int = 8) -> str:
+    shown = ", ".join(map(str, sysids[:most]))
+    return shown + (f" and {len(sysids) - most} more" if len(sysids) > most else "")
+
+
+def _behind_real_time(n: Notice) -> str:
+    d = n.data
+    sysids, speedup = d["sysids"], d["speedup"]
+    lo, hi = d["slowest"], d["fastest_behind"]
+    at = f"{lo:.2f}x" if len(sysids) == 1 or hi - lo < 0.005 else f"{lo:.2f}-{hi:.2f}x"
+    who = (f"vehicle {sysids[0]}" if len(sysids) == 1
+           else f"{len(sysids)} of {d['n']} vehicles ({_sysids_text(sysids)})")
+    said = (f"{who} behind real time: {at} for {d['for_s']:.0f} s and more, asked {speedup:g}x")
+    if not d["spawned"]:
+        return said + " (by their telemetry clocks)"
+    return (said + "; this machine cannot run them this fast: fly fewer vehicles, or "
+            f"--speedup {speedup / 2:g}, or a higher [fleet] spawn_nice (the followers yield to the gcs and leader)")
+
+
 NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
     NoticeKind.PHASE: lambda n: f"phase {n.data['phase']}",
     NoticeKind.ALL_HEARD: lambda n: f"all {n.data['n']} vehicles heard",
@@ -156,6 +175,7 @@ NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
     NoticeKind.FRAMES_NOT_ALIGNED: _not_aligned,
     NoticeKind.STAGED: lambda n: _staged(n),
     NoticeKind.FAILED: _failed,
+    NoticeKind.BEHIND_REAL_TIME: _behind_real_time,
     NoticeKind.FINISHED: lambda n: ("OK: " if n.data["ok"] else "stopped: ") + result_text(
         MissionResult(n.data["ok"], n.failure, landed=n.data["landed"], left_to_land=n.data.get("left_to_land", 0))),
 }
