@@ -290,9 +290,10 @@ class LoadGen:
         for p in self.peers.values():
             p.cpu1 = cpu_s(p.proc.pid)
         cpus = [100.0 * (p.cpu1 - p.cpu0) / wall for p in self.peers.values()]
-        rtfs, rates, gaps, speeds = [], [], [], []
+        rtfs, rates, gaps, speeds, per_sim = [], [], [], [], []
         for p in self.peers.values():
             if len(p.gpi) < 3:
+                per_sim.append(math.inf)
                 rtfs.append(0.0)
                 rates.append(0.0)
                 gaps.append(math.inf)
@@ -300,12 +301,16 @@ class LoadGen:
                 continue
             (w0, b0, _), (w1, b1, _) = p.gpi[0], p.gpi[-1]
             rtfs.append((b1 - b0) / 1000.0 / (w1 - w0))
+            # CPU-seconds per sim-second: what a vehicle costs whatever the machine's load (a starved
+            # vehicle runs less sim time on less CPU); sim time over the GLOBAL_POSITION_INTs of the window.
+            per_sim.append((p.cpu1 - p.cpu0) / max((b1 - b0) / 1000.0, 1e-9))
             rates.append((len(p.gpi) - 1) / (w1 - w0))
             gaps.append(percentile([b[0] - a[0] for a, b in zip(p.gpi, p.gpi[1:], strict=False)], 99) * 1e3)
             speeds.append(statistics.fmean(vx for _, _, vx in p.gpi[len(p.gpi) // 4:]) / 100.0)
         rtts = [r * 1e3 for p in self.peers.values() for r in p.rtts_s]
         return {"n": len(self.peers), "wall_s": wall,
                 "cpu_mean": statistics.fmean(cpus), "cpu_max": max(cpus), "cpu_sum": sum(cpus),
+                "cpu_per_sim_s_mean": statistics.fmean(per_sim), "cpu_per_sim_s_max": max(per_sim),
                 "loadgen_cpu": 100.0 * ((me1.user - me0.user) + (me1.system - me0.system)) / wall,
                 "rtf_min": min(rtfs), "rtf_mean": statistics.fmean(rtfs),
                 "gpi_hz_min": min(rates), "gpi_hz_mean": statistics.fmean(rates), "gap_p99_ms_worst": max(gaps),
@@ -354,6 +359,7 @@ def run_fleet(n: int, window_s: float, speedup: float = 1.0, settle_s: float = 3
 def print_row(r: dict[str, float]) -> None:
     print(f"N={r['n']:4.0f}  CPU/vehicle mean {r['cpu_mean']:5.2f} % max {r['cpu_max']:5.2f} % "
           f"(all {r['cpu_sum']:5.1f} %, load generator {r['loadgen_cpu']:4.1f} %)  "
+          f"CPU-s per sim-s mean {r['cpu_per_sim_s_mean']:.5f} max {r['cpu_per_sim_s_max']:.5f}  "
           f"RTF min {r['rtf_min']:.4f} mean {r['rtf_mean']:.4f}  "
           f"GPI {r['gpi_hz_min']:4.1f}-{r['gpi_hz_mean']:4.1f} Hz, worst p99 gap {r['gap_p99_ms_worst']:5.1f} ms  "
           f"speed err {r['speed_worst_err']:.3f} m/s  "

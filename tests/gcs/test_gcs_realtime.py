@@ -8,7 +8,10 @@ import pytest
 
 from formation.mission.effects import NoticeKind, Severity
 from formation.mission.text import describe
+from gcs.bus.bridge import vehicle_state
 from gcs.core.realtime import BEHIND_FOR_WALL_S, REARM_WALL_S, RealTimeWatch
+from tests.gcs.mission_world import World
+from tests.support.mission_peer import KinematicCopter
 
 
 def run(watch: RealTimeWatch, rates: dict[int, float | None], t0: float, wall_s: float):
@@ -67,3 +70,27 @@ def test_said_again_only_after_the_fleet_kept_time() -> None:
     assert run(w, {1: 1.0}, 50.0, REARM_WALL_S + 2.0) == []
     assert len(run(w, {1: 0.9}, 100.0, 10.0)) == 1
     assert w.report()["behind_said"] == 2
+
+
+class SlowClockCopter(KinematicCopter):
+    """A copter whose telemetry clock (time_boot_ms) runs at 0.9 of the station's: a simulator
+    that cannot keep up."""
+
+    def telemetry(self, msg_id, now_s):
+        return super().telemetry(msg_id, now_s * 0.9)
+
+
+def test_the_station_core_estimates_every_vehicle_and_says_when_one_falls_behind() -> None:
+    world = World(duration_s=30.0, peer_cls={3: SlowClockCopter})
+    world.run(20.0)
+    behind = [e for e in world.core.events if e.notice.kind is NoticeKind.BEHIND_REAL_TIME]
+    assert len(behind) == 1 and behind[0].notice.data["sysids"] == [3], world.log()
+    # Half a window to estimate, then behind for BEHIND_FOR_WALL_S: said within ~7 s of its first telemetry.
+    assert BEHIND_FOR_WALL_S + 3.0 <= behind[0].t_s <= BEHIND_FOR_WALL_S + 5.0, behind
+    rtf = world.core.realtime
+    assert rtf.rtf(3) == pytest.approx(0.9, abs=0.01)
+    assert rtf.rtf(1) == pytest.approx(1.0, abs=0.01) and rtf.rtf(2) == pytest.approx(1.0, abs=0.01)
+    state = vehicle_state(world.fleet, 3, world.net.now_s)
+    assert state.link.rtf == pytest.approx(0.9, abs=0.01)
+    assert "spawn_nice" not in describe(behind[0].notice)  # not spawned by this station
+    assert world.core.realtime.report()["lowest"]["3"] == pytest.approx(0.9, abs=0.02)

@@ -1,0 +1,40 @@
+"""``--speedup`` below 1 flies a whole spawned fleet: the V of five at half real time takes off,
+forms up, flies and lands (every timeout in sim seconds scales with it: the station's
+supervision, the stream rates, the mission's timeouts, the vehicles' own), and the station's
+real-time watch measures every vehicle (at 0.5, or slower where the machine starves it: said)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.support.procs import Child, stop
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+pytestmark = [pytest.mark.e2e, pytest.mark.slow]
+
+
+def test_a_spawned_fleet_at_half_real_time_completes(tmp_path: Path) -> None:
+    log_dir = tmp_path / "logs"
+    gcs = Child([sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIGS / "v5.toml"), "--spawn",
+                 "--speedup", "0.5", "--duration", "10", "--log-dir", str(log_dir),
+                 "--listen", "udpin:127.0.0.1:0"], merge=True)
+    try:
+        assert gcs.finish(300) == 0, gcs.out
+    finally:
+        stop(gcs)
+    run = json.loads((log_dir / "run.json").read_text())
+    assert run["ok"] and run["final_phase"] == "done", gcs.out
+    rtf = run["extras"]["real_time_factor"]
+    assert rtf["speedup"] == 0.5
+    # Every vehicle measured, at most as fast as asked (a starved one may be slower: then it is said).
+    assert set(rtf["latest"]) == {"1", "2", "3", "4", "5"}, rtf
+    assert all(0.0 < r <= 0.51 for r in rtf["latest"].values()), rtf
+    assert (rtf["behind_said"] > 0) == ("behind real time" in gcs.out), gcs.out
+    metrics = json.loads((log_dir / "metrics.json").read_text())
+    assert set(metrics) == {"2", "3", "4", "5"}
+    assert all(m["rms_m"] is not None and m["rms_m"] <= 0.1 for m in metrics.values()), metrics
+    assert (log_dir / "vehicles.log").read_text().count("stopped at sim time") == 5
