@@ -116,7 +116,12 @@ class StationCore:
         fleet = Fleet(link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid, frame,
                       clock_window_s=RATE_WINDOW_WALL_S * speedup)
         # Link-health limits are wall-clock properties of the radio link: scaled like the HEARTBEAT timeout.
-        plan = replace(cfg.mission_plan(), position_stale_s=POSITION_STALE_S * slow)
+        plan = cfg.mission_plan()
+        # Hearing every vehicle is wall time too (processes start, links come up): at --speedup 5 the
+        # 30 s to connect were 6 wall seconds, and a busy machine starts 100 spawned vehicles slower.
+        connect_s = plan.connect_timeout_s * slow
+        plan = replace(plan, position_stale_s=POSITION_STALE_S * slow, connect_timeout_s=connect_s,
+                       preflight_timeout_s=max(plan.preflight_timeout_s, connect_s))
         if duration_s is not None:
             plan = replace(plan, duration_s=duration_s)
         if plan_changes:

@@ -4,9 +4,10 @@
 
 For each N: N ``vehicle_sim`` OS processes (``--speedup`` 1 unless told), all sending to one UDP
 socket of this script — a lightweight load generator standing in for the gcs. Per vehicle it
-asks for the gcs's streams (SET_MESSAGE_INTERVAL: GLOBAL_POSITION_INT and ATTITUDE at 20 Hz,
-SYS_STATUS, GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION at 1 Hz; the channel-0 SR0_* defaults
-stay on for the rest, as with ``gcs --spawn``), sends a GCS HEARTBEAT at 1 Hz, puts the vehicle
+asks for the gcs's streams (SET_MESSAGE_INTERVAL, from gcs.mavlink.streams: GLOBAL_POSITION_INT
+and ATTITUDE at 20 Hz, SYS_STATUS, GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION and
+EKF_STATUS_REPORT at 1 Hz, and off the channel-0 SR0_* defaults nothing in the gcs reads, as
+``gcs --spawn`` does without an --out station), sends a GCS HEARTBEAT at 1 Hz, puts the vehicle
 in GUIDED, arms, takes off to 10 m and then streams SET_POSITION_TARGET_LOCAL_NED velocity +
 yaw-rate setpoints (type_mask 1479, 1 m/s north) at 20 Hz, plus one COMMAND_LONG probe per vehicle
 every 2 s (its ACK round trip shows how soon a datagram is handled). Incoming packets are read
@@ -42,14 +43,16 @@ from typing import IO
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from gcs.mavlink.streams import DEFAULT_STREAMS, UNUSED_STREAMS
 from mavwire.header import MAGIC_V2, MIN_FRAME_V2, message_id
 
 M = mavlink2
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 GUIDED = 4
-STREAMS_US = {M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 50_000, M.MAVLINK_MSG_ID_ATTITUDE: 50_000,
-              M.MAVLINK_MSG_ID_SYS_STATUS: 1_000_000, M.MAVLINK_MSG_ID_GPS_RAW_INT: 1_000_000,
-              M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1_000_000, M.MAVLINK_MSG_ID_HOME_POSITION: 1_000_000}
+# What the gcs asks of an ArduPilot vehicle (gcs.mavlink.streams: its streams, and the channel-0
+# SR0_* defaults it reads nothing of turned off, as with no --out station).
+STREAMS_US = {s.msg_id: s.interval_us for s in DEFAULT_STREAMS + UNUSED_STREAMS
+              if s.wanted_from(M.MAV_AUTOPILOT_ARDUPILOTMEGA)}
 SETPOINT_HZ = 20.0
 PROBE_EVERY_S = 2.0
 CRUISE_N_M_S = 1.0

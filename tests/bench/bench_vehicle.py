@@ -243,7 +243,8 @@ def main(argv: list[str] | None = None) -> None:
               f"flying at {p['alt_m']:.1f} m", flush=True)
     if args.rt_window > 0:
         f = bench_fleet.run_fleet(1, args.rt_window)
-        print(f"process at real time, gcs stream rates + 20 Hz setpoints: CPU {f['cpu_mean']:.2f} % of a core, "
+        print(f"process at real time, gcs stream rates + 20 Hz setpoints: CPU {f['cpu_mean']:.2f} % of a core "
+              f"({f['cpu_per_sim_s_mean']:.5f} CPU-s per sim-s), "
               f"RTF {f['rtf_min']:.4f}, GLOBAL_POSITION_INT {f['gpi_hz_mean']:.1f} Hz (p99 gap "
               f"{f['gap_p99_ms_worst']:.1f} ms), ACK RTT p50 {f['rtt_p50_ms']:.2f} ms p99 {f['rtt_p99_ms']:.2f} ms",
               flush=True)

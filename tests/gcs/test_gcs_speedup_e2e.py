@@ -6,17 +6,21 @@ real-time watch measures every vehicle (at 0.5, or slower where the machine star
 from __future__ import annotations
 
 import json
+import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from tests.support.procs import Child, stop
+from gcs.config import load_config
+from gcs.shell.spawn import vehicle_command
+from tests.support.procs import GCS_LISTENING, Child, start, stop
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
-pytestmark = [pytest.mark.e2e, pytest.mark.slow]
+pytestmark = pytest.mark.e2e
 
 
+@pytest.mark.slow
 def test_a_spawned_fleet_at_half_real_time_completes(tmp_path: Path) -> None:
     log_dir = tmp_path / "logs"
     gcs = Child([sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIGS / "v5.toml"), "--spawn",
@@ -38,3 +42,24 @@ def test_a_spawned_fleet_at_half_real_time_completes(tmp_path: Path) -> None:
     assert set(metrics) == {"2", "3", "4", "5"}
     assert all(m["rms_m"] is not None and m["rms_m"] <= 0.1 for m in metrics.values()), metrics
     assert (log_dir / "vehicles.log").read_text().count("stopped at sim time") == 5
+
+
+def test_a_vehicle_slower_than_asked_is_said_by_its_telemetry_clock(tmp_path: Path) -> None:
+    """Vehicles the station did not spawn, one of them running at 0.9 of the speedup asked: the
+    station says which, at what real-time factor, and no remedy about spawning (not its own)."""
+    cfg = load_config(None)
+    procs: list[Child] = []
+    try:
+        gcs = start([sys.executable, "-m", "gcs.cli", "--headless", "--speedup", "4", "--log-dir", str(tmp_path),
+                     "--listen", "udpin:127.0.0.1:0"], ready=GCS_LISTENING, merge=True)
+        procs.append(gcs)
+        assert gcs.port is not None
+        for v in cfg.fleet.vehicles:
+            speedup = 3.6 if v.sysid == 3 else 4.0  # vehicle 3 runs at 0.9 of what the station asked
+            procs.append(Child(vehicle_command(cfg, v.sysid, "127.0.0.1", gcs.port, 0, speedup),
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        line = gcs.wait_line(r"behind real time", 120).string
+        assert "vehicle 3 behind real time: 3.6" in line and "asked 4x" in line, line
+        assert "(by their telemetry clocks)" in line and "spawn_nice" not in line and "--speedup" not in line, line
+    finally:
+        stop(procs)
