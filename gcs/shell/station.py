@@ -346,9 +346,10 @@ class GroundStation:
     def _stop_spawned(self, spawn: SpawnedRun) -> None:
         """Stop the spawned vehicles on the ground; leave those in the air running, and say how to reach them."""
         self.left_flying = spawn.stop_vehicles(set(self.airborne()))
+        params = spawn_params(self.cfg, self.cfg.fleet.vehicles[0])  # the GCS failsafe they were given
         for line in left_flying_lines(self.left_flying, self.listen_addr, config_source=self.cfg.source,
                                       speedup=self.opts.speedup, autopilot=self.cfg.fleet.autopilot,
-                                      told_to_land=self.mission.interrupted, params=spawn_params(self.cfg, self.cfg.fleet.vehicles[0])):
+                                      told_to_land=self.mission.interrupted, params=params):
             self.print(line)
         spawn.stop_emulator(self.print)
 
