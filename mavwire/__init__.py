@@ -4,6 +4,7 @@ vehicle_sim nor gcs nor formation):
 - ``signing``: MAVLink 2 message signing (the key, timestamps, the per-stream check); its names are
   re-exported here;
 - ``framing``: pymavlink's frame bytes without its per-frame objects;
+- ``fastdecode``: a MAVLink 2 frame decoded to pymavlink's message without its byte parser;
 - ``header``: frame length, message id and sender read from the header bytes;
 - ``px4mode``: PX4's custom_mode encoding (main mode in byte 2, sub mode in byte 3).
 """

@@ -19,6 +19,7 @@ from typing import Protocol
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from mavwire import BAD_SIGNATURE, UNSIGNED, Signing
+from mavwire.fastdecode import decode_frame
 from mavwire.header import frame_length
 from vehicle_sim.messages import Message
 from vehicle_sim.ratelog import RateLimitedLog
@@ -61,10 +62,14 @@ def frames(data: bytes, addr: Hashable, parser: mavlink2.MAVLink, stats: RxCount
     caller handles each before the next is looked at, as pymavlink's own loop would)."""
     msgs = None
     if one_frame(data):   # the usual datagram: decoded directly, without pymavlink's byte-wise framing
-        try:
-            msgs = [parser.decode(bytearray(data))]
-        except Exception:  # a bad CRC, signature …: the general path below gives the same verdict
-            msgs = None
+        fast = decode_frame(data, 0, len(data)) if data[0] == mavlink2.PROTOCOL_MARKER_V2 else None
+        if fast is not None:
+            msgs = [fast]
+        else:
+            try:
+                msgs = [parser.decode(bytearray(data))]
+            except Exception:  # a bad CRC, signature …: the general path below gives the same verdict
+                msgs = None
     if msgs is None:
         try:
             msgs = parser.parse_buffer(data) or []

@@ -27,8 +27,8 @@ from typing import TypeAlias
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs.mavlink.drops import SIGNING_REJECTS, DropKind
-from gcs.mavlink.fastdecode import decode_frame
 from mavwire import Signing
+from mavwire.fastdecode import decode_frame
 from mavwire.framing import Framer
 from mavwire.header import IFLAG_SIGNED, INCOMPAT_OFFSET, MAGIC_V2, MIN_FRAME_V2, frame_length
 
@@ -206,7 +206,7 @@ class PeerCodec:
     def _frames(self, data: bytes) -> list[Message] | None:
         """A datagram split into its MAVLink 2 frames by their length bytes (a vehicle may pack all
         the messages due at one instant into one datagram, as ArduPilot SITL does over UDP), each
-        decoded without pymavlink's byte-stream parser (``gcs.mavlink.fastdecode``; a frame it
+        decoded without pymavlink's byte-stream parser (``mavwire.fastdecode``; a frame it
         cannot answer exactly, e.g. a bad CRC, goes to pymavlink's ``decode``): the same messages,
         bad-data reasons and counters as ``parse_buffer``. Whatever does not start with a complete
         MAVLink 2 frame with known flags (a MAVLink 1 frame, garbage, a frame cut short) is left to

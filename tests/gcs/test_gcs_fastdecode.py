@@ -1,4 +1,4 @@
-"""The datagram fast path (gcs.mavlink.fastdecode, PeerCodec._frames) against pymavlink's own
+"""The datagram fast path (mavwire.fastdecode, PeerCodec._frames) against pymavlink's own
 decoder and byte parser: every message it decodes is the object pymavlink builds, and a datagram
 of any frames (valid, signed, zero-truncated, corrupted, cut, mixed with garbage and MAVLink 1)
 gives the same messages, counters and drop reasons as the parser."""
@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs.mavlink.codec import PeerCodec
-from gcs.mavlink.fastdecode import decode_frame, layout
+from mavwire.fastdecode import decode_frame, layout
 
 ALL_IDS = sorted(mavlink2.mavlink_map)
 FAST_IDS = [i for i in ALL_IDS if layout(i) is not None]
