@@ -1,6 +1,6 @@
 """Benchmark N vehicle_sim processes at real time, driven like the gcs drives them.
 
-    python -m tests.bench.bench_fleet [--sizes 10 25 50 100] [--window 20] [--speedup 1]
+    python -m tests.bench.bench_fleet [--sizes 10 25 50 100] [--window 20] [--speedup 1] [--trees A B]
 
 For each N: N ``vehicle_sim`` OS processes (``--speedup`` 1 unless told), all sending to one UDP
 socket of this script — a lightweight load generator standing in for the gcs. Per vehicle it
@@ -20,7 +20,13 @@ Figures, over a measurement window of ``--window`` wall seconds after every vehi
 - real-time factor per vehicle: sim time (time_boot_ms of GLOBAL_POSITION_INT) / wall time;
 - GLOBAL_POSITION_INT rate per vehicle and the worst p99 gap between two of them (wall ms);
 - setpoint → telemetry: how well the vehicles fly the setpoints (north speed in telemetry vs the
-  1 m/s asked, worst vehicle), and the command ACK round trip p50/p99/max (ms) over the fleet.
+  1 m/s asked, worst vehicle), and the command ACK round trip p50/p99/max (ms) over the fleet;
+- CPU-seconds per sim-second per vehicle (CPU over the window / sim time it advanced): what a
+  vehicle costs, less dependent on the machine's load than a percentage of wall time.
+
+``--trees A B``: the vehicles alternate between source trees A and B (e.g. a worktree of main and
+this one), and the CPU per sim-second is printed for each: a before/after comparison under one
+and the same load.
 """
 
 from __future__ import annotations
@@ -138,7 +144,8 @@ class Peer:
 
 
 class LoadGen:
-    def __init__(self, n: int, speedup: float = 1.0, base_sysid: int = 1, quiet: bool = False) -> None:
+    def __init__(self, n: int, speedup: float = 1.0, base_sysid: int = 1, quiet: bool = False,
+                 trees: tuple[str, ...] = (REPO,)) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 23)
@@ -151,15 +158,17 @@ class LoadGen:
         self.max_late_s = 0.0
         gcs_port = self.sock.getsockname()[1]
         ports = free_udp_ports(n)
-        env = dict(os.environ, PYTHONPATH=REPO + os.pathsep + os.environ.get("PYTHONPATH", ""))
+        self.trees = trees
         for i in range(n):
             sysid = base_sysid + i
+            tree = trees[i % len(trees)]  # an A/B run: the vehicles alternate between source trees
+            env = dict(os.environ, PYTHONPATH=tree + os.pathsep + os.environ.get("PYTHONPATH", ""))
             cmd = [sys.executable, "-m", "vehicle_sim.cli", "--sysid", str(sysid), "--port", str(ports[i]),
                    "--bind", "127.0.0.1", "--gcs", f"127.0.0.1:{gcs_port}", "--speedup", f"{speedup:g}",
                    "--seed", str(sysid)]
             log = tempfile.TemporaryFile()  # noqa: SIM115  (closed in close(); shown if the vehicle does not fly)
             proc = subprocess.Popen([*cmd, "--log-level", "INFO"], stdout=subprocess.DEVNULL, stderr=log, env=env,
-                                    cwd=REPO)
+                                    cwd=tree)
             mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
             self.peers[sysid] = Peer(sysid, ports[i], proc, mav, log=log)
         hb = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
@@ -293,6 +302,7 @@ class LoadGen:
         for p in self.peers.values():
             p.cpu1 = cpu_s(p.proc.pid)
         cpus = [100.0 * (p.cpu1 - p.cpu0) / wall for p in self.peers.values()]
+        by_tree: dict[str, list[float]] = {}
         rtfs, rates, gaps, speeds, per_sim = [], [], [], [], []
         for p in self.peers.values():
             if len(p.gpi) < 3:
@@ -307,6 +317,7 @@ class LoadGen:
             # CPU-seconds per sim-second: what a vehicle costs whatever the machine's load (a starved
             # vehicle runs less sim time on less CPU); sim time over the GLOBAL_POSITION_INTs of the window.
             per_sim.append((p.cpu1 - p.cpu0) / max((b1 - b0) / 1000.0, 1e-9))
+            by_tree.setdefault(self.trees[(p.sysid - min(self.peers)) % len(self.trees)], []).append(per_sim[-1])
             rates.append((len(p.gpi) - 1) / (w1 - w0))
             gaps.append(percentile([b[0] - a[0] for a, b in zip(p.gpi, p.gpi[1:], strict=False)], 99) * 1e3)
             speeds.append(statistics.fmean(vx for _, _, vx in p.gpi[len(p.gpi) // 4:]) / 100.0)
@@ -314,6 +325,7 @@ class LoadGen:
         return {"n": len(self.peers), "wall_s": wall,
                 "cpu_mean": statistics.fmean(cpus), "cpu_max": max(cpus), "cpu_sum": sum(cpus),
                 "cpu_per_sim_s_mean": statistics.fmean(per_sim), "cpu_per_sim_s_max": max(per_sim),
+                **({f"cpu_per_sim_s {t}": statistics.fmean(v) for t, v in by_tree.items()} if len(by_tree) > 1 else {}),
                 "loadgen_cpu": 100.0 * ((me1.user - me0.user) + (me1.system - me0.system)) / wall,
                 "rtf_min": min(rtfs), "rtf_mean": statistics.fmean(rtfs),
                 "gpi_hz_min": min(rates), "gpi_hz_mean": statistics.fmean(rates), "gap_p99_ms_worst": max(gaps),
@@ -346,9 +358,10 @@ class LoadGen:
 
 
 def run_fleet(n: int, window_s: float, speedup: float = 1.0, settle_s: float = 3.0,
-              startup_timeout_s: float = 180.0) -> dict[str, float]:
-    """Start ``n`` vehicles, fly them, measure for ``window_s`` wall seconds; the figures."""
-    gen = LoadGen(n, speedup)
+              startup_timeout_s: float = 180.0, trees: tuple[str, ...] = (REPO,)) -> dict[str, float]:
+    """Start ``n`` vehicles (alternating between the source ``trees``), fly them, measure for
+    ``window_s`` wall seconds; the figures."""
+    gen = LoadGen(n, speedup, trees=trees)
     try:
         gen.run_until(lambda: all(p.stage == 3 for p in gen.peers.values()), startup_timeout_s, "take-off")
         t = time.monotonic()
@@ -369,6 +382,9 @@ def print_row(r: dict[str, float]) -> None:
           f"ACK RTT p50 {r['rtt_p50_ms']:.2f} p99 {r['rtt_p99_ms']:.2f} max {r['rtt_max_ms']:.2f} ms "
           f"({r['probes']:.0f}); {r['retries']:.0f} take-off retries; load generator woke up to "
           f"{r['loadgen_late_ms']:.0f} ms late", flush=True)
+    for key, v in r.items():
+        if key.startswith("cpu_per_sim_s "):
+            print(f"        vehicles of {key.removeprefix('cpu_per_sim_s ')}: CPU-s per sim-s mean {v:.5f}", flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -378,13 +394,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--window", type=float, default=20.0, help="measurement window, wall seconds (default 20)")
     ap.add_argument("--settle", type=float, default=3.0, help="wall seconds after take-off before measuring")
     ap.add_argument("--speedup", type=float, default=1.0, help="--speedup of every vehicle (default 1)")
+    ap.add_argument("--trees", nargs="+", default=[REPO], metavar="DIR",
+                    help="source trees the vehicles alternate between (an A/B comparison under one load: "
+                         "e.g. a worktree of main and this one); default: this repository")
     args = ap.parse_args(argv)
     print(f"vehicle_sim fleet at {args.speedup:g}x on {os.cpu_count()} CPUs; gcs-like streams and 20 Hz setpoints; "
           f"{args.window:g} s window", flush=True)
     for n in args.sizes:
         if n > 250:
             raise SystemExit("at most 250 vehicles (MAVLink system ids)")
-        print_row(run_fleet(n, args.window, args.speedup, args.settle))
+        print_row(run_fleet(n, args.window, args.speedup, args.settle, trees=tuple(args.trees)))
     return 0
 
 
