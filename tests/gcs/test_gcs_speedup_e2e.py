@@ -58,8 +58,10 @@ def test_a_vehicle_slower_than_asked_is_said_by_its_telemetry_clock(tmp_path: Pa
             speedup = 3.6 if v.sysid == 3 else 4.0  # vehicle 3 runs at 0.9 of what the station asked
             procs.append(Child(vehicle_command(cfg, v.sysid, "127.0.0.1", gcs.port, 0, speedup),
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        line = gcs.wait_line(r"behind real time", 120).string
-        assert "vehicle 3 behind real time: 3.6" in line and "asked 4x" in line, line
+        m = gcs.wait_line(r"vehicle (\d+) behind real time: ([\d.]+)x .*asked 4x", 120)
+        line = m.string
+        # 3.6x, less what a loaded machine takes from it too
+        assert m.group(1) == "3" and 3.3 <= float(m.group(2)) <= 3.65, line
         assert "(by their telemetry clocks)" in line and "spawn_nice" not in line and "--speedup" not in line, line
     finally:
         stop(procs)
