@@ -24,7 +24,7 @@ pytestmark = pytest.mark.e2e
 def test_a_spawned_fleet_at_half_real_time_completes(tmp_path: Path) -> None:
     log_dir = tmp_path / "logs"
     gcs = Child([sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIGS / "v5.toml"), "--spawn",
-                 "--speedup", "0.5", "--duration", "10", "--log-dir", str(log_dir),
+                 "--speedup", "0.5", "--duration", "20", "--log-dir", str(log_dir),
                  "--listen", "udpin:127.0.0.1:0"], merge=True)
     try:
         assert gcs.finish(300) == 0, gcs.out
