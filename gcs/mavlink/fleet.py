@@ -377,7 +377,10 @@ class Fleet:
         """Formation-frame state of ``sysid``; extrapolated to ``now_s`` by its velocity if given."""
         proxy = self.proxies[sysid]
         msg = proxy.global_position
-        if msg is None or self.plane is None:
+        if msg is None or self.plane is None or not (msg.lat or msg.lon):
+            # 0, 0 is ArduCopter's "no position yet" (EKF origin not set), not a place: read as a
+            # place it put a vehicle thousands of km from the fleet (and its ground height 1800 km
+            # below the leader's, which the datum refused).
             return None
         cached = proxy.state_cache
         if cached is not None and cached[0] is msg and cached[1] is self.plane:

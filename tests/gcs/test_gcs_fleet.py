@@ -83,3 +83,8 @@ def test_fleet_frame_is_the_leaders_home_and_states_extrapolate():
     assert later.north_m == pytest.approx(0.1, abs=1e-6) and later.east_m == pytest.approx(-0.05, abs=1e-6)
     assert fleet.yaw(1, now_s=1.1) == pytest.approx(math.pi / 2 + 0.01)
     assert fleet.state(2) is None
+    mav2 = fake_vehicle(2)  # vehicle 2 heard, but its EKF origin not set yet: 0, 0 is no position
+    m = mav2.global_position_int_encode(1000, 0, 0, 0, 0, 0, 0, 0, 65535)
+    m.pack(mav2)
+    fleet.on_message(m, 1.0)
+    assert fleet.state(2) is None and fleet.state(2, now_s=1.1) is None
