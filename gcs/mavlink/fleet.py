@@ -79,6 +79,12 @@ class Geodetic:
     alt_m: float  # MSL
 
 
+def has_position(msg: Message) -> bool:
+    """A GLOBAL_POSITION_INT that holds a place: not 0, 0, which ArduCopter reports until its EKF
+    origin is set (read as a place, it put a vehicle thousands of km from the fleet)."""
+    return bool(msg.lat or msg.lon)
+
+
 class VehicleProxy:
     """What the ground station knows about one vehicle, and what it can ask of it."""
 
@@ -150,8 +156,7 @@ class VehicleProxy:
     def _on_global_position_int(self, msg: Message, now_s: float) -> None:
         self.global_position = msg
         self.global_position_rx_s = now_s
-        if self.first_position is None and (msg.lat or msg.lon):
-            # Not 0, 0: ArduCopter reports that until its EKF origin is set (no position yet).
+        if self.first_position is None and has_position(msg):
             self.first_position = Geodetic(msg.lat / DEG_E7, msg.lon / DEG_E7, msg.alt / MM_PER_M)
         self._observe_clock(msg.time_boot_ms, now_s)
 
@@ -377,10 +382,7 @@ class Fleet:
         """Formation-frame state of ``sysid``; extrapolated to ``now_s`` by its velocity if given."""
         proxy = self.proxies[sysid]
         msg = proxy.global_position
-        if msg is None or self.plane is None or not (msg.lat or msg.lon):
-            # 0, 0 is ArduCopter's "no position yet" (EKF origin not set), not a place: read as a
-            # place it put a vehicle thousands of km from the fleet (and its ground height 1800 km
-            # below the leader's, which the datum refused).
+        if msg is None or self.plane is None or not has_position(msg):
             return None
         cached = proxy.state_cache
         if cached is not None and cached[0] is msg and cached[1] is self.plane:
