@@ -96,14 +96,16 @@ class FleetConfig:
     # same airframe either way; [fleet.params] then uses that personality's parameter names
     # (PX4's, e.g. MPC_ACC_HOR, NAV_DLL_ACT). The offline simulator flies "ardupilot" only.
     autopilot: Literal["ardupilot", "px4"] = "ardupilot"
-    # gcs --spawn runs its vehicle_sim processes this much nicer (lower CPU priority, as nice(1))
-    # than itself, 0..19: on a machine the fleet fills, the
-    # station's control loop stays on time. The vehicles' physics is paced in sim time and only
-    # needs its share; a station held up is late for every vehicle at once. The leader keeps the
-    # gcs's priority: its telemetry triggers every control tick. 100 vehicles on 2 cores (the
-    # gcs waiting for a CPU / worst setpoint gap p99): 0: 34 % / 76 ms; 10: 14 % / 66 ms; 19: 7 % /
-    # 53-55 ms (configs/line100.toml). 0: the same priority as the gcs.
-    spawn_nice: int = 10
+    # gcs --spawn runs its follower vehicle_sim processes this much nicer (lower CPU priority, as
+    # nice(1)) than itself, 0..19: on a machine the fleet fills, the station's control loop stays
+    # on time. The vehicles' physics is paced in sim time and only needs its share; a station held
+    # up is late for every vehicle at once. The leader keeps the gcs's priority: its telemetry
+    # triggers every control tick. 100 vehicles on 2 cores (the gcs waiting for a CPU / worst
+    # setpoint gap p99): 0: 34 % / 76 ms; 10: 14 % / 66 ms; 19: 7 % / 53-55 ms (configs/line100.toml).
+    # Unset: gcs.shell.spawn.spawn_increment decides, 10 only for a fleet that would take half the
+    # machine, else 0 (a nicer vehicle waits tens of ms for a CPU whenever the gcs runs, which at
+    # --speedup 8 is a half-second hole in its telemetry).
+    spawn_nice: int | None = None
     # [fleet.params]: vehicle parameter overrides for every simulated vehicle (ArduPilot names,
     # e.g. WPNAV_ACCEL). The gcs passes them to the vehicle_sim processes it spawns
     # (--param NAME=VALUE), the offline simulator to its in-process vehicles; real vehicles
@@ -130,7 +132,7 @@ class FleetConfig:
             raise ValueError(f"align_window_s must be > 0, got {self.align_window_s}")
         if not (self.max_altitude_disagreement_m > 0.0 and self.max_home_disagreement_m > 0.0):
             raise ValueError("max_altitude_disagreement_m and max_home_disagreement_m must be > 0")
-        if not 0 <= self.spawn_nice <= 19:
+        if self.spawn_nice is not None and not 0 <= self.spawn_nice <= 19:
             raise ValueError(f"spawn_nice must be 0..19, got {self.spawn_nice}")
         sysids = [v.sysid for v in self.vehicles]
         if len(set(sysids)) != len(sysids):

@@ -48,7 +48,7 @@ from gcs.mavlink.link import LinkManager, LinkStats
 
 MS_PER_S = 1000.0
 PREARM_BIT = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
-MAX_EXTRAPOLATION_S = 0.25  # never push a sample further than this
+MAX_EXTRAPOLATION_S = 0.5  # never push a sample further than this (the law's latency_max_s)
 OFFSET_RELAX = 0.02  # how fast the telemetry clock offset may grow (drift, pacer slips)
 STATUS_TEXTS_KEPT = 50
 CLOCK_WINDOW_S = 6.0  # the clock-rate estimate's window, our seconds

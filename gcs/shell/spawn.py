@@ -89,8 +89,34 @@ def vehicle_command(cfg: GcsConfig, sysid: int, gcs_host: str, gcs_port: int, po
     ]
 
 
+# The share of one core a vehicle_sim takes at real time with the gcs's streams (README, "where a
+# vehicle's CPU goes"): what ``spawn_increment`` expects a spawned fleet to need.
+VEHICLE_CORE_SHARE = 0.015
+AUTO_NICE = 10
+
+
+def usable_cpus() -> int | None:
+    """The cores this process may run on (its affinity: a container's share), else the machine's."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count()
+
+
+def spawn_increment(cfg: GcsConfig, speedup: float, cpu_count: int | None) -> int:
+    """How much nicer than the gcs its spawned followers run: ``[fleet] spawn_nice`` if set; unset,
+    ``AUTO_NICE`` when the fleet would take at least half of the machine's ``cpu_count`` cores
+    (vehicles × speedup × ``VEHICLE_CORE_SHARE``), else 0. A nicer process waits behind the gcs for
+    a CPU (tens of ms under Linux's EEVDF whenever the gcs runs): the price of a gcs on time at 100
+    vehicles, but for a handful of vehicles at --speedup 8 it only made holes of up to 0.8 sim s
+    in their telemetry, and the formation swung (configs/v5.toml, 3 runs of 5: up to 0.42 m RMS against 0.007 m)."""
+    if cfg.fleet.spawn_nice is not None:
+        return cfg.fleet.spawn_nice
+    need = len(cfg.fleet.vehicles) * max(speedup, 1.0) * VEHICLE_CORE_SHARE
+    return AUTO_NICE if need >= 0.5 * max(1, cpu_count or 1) else 0
+
+
 def _lower_priority(pid: int, increment: int) -> None:
-    """Make process ``pid`` ``increment`` nicer than this one (``[fleet] spawn_nice``), capped at
+    """Make process ``pid`` ``increment`` nicer than this one (``spawn_increment``), capped at
     19. Set from here, right after the start, rather than in the child (a pre-exec hook is not
     safe in a process with threads: zenoh's); a vehicle that runs a few ms at our priority first
     loses nothing. Raising niceness needs no privilege; where it fails the vehicle keeps ours.
@@ -157,6 +183,7 @@ class SpawnedFleet:
         # over at once can be chosen again by the next pick (random ephemeral ports: with 100
         # vehicles two picks collided about once in five fleets); each is let go just before its
         # vehicle starts.
+        increment = spawn_increment(cfg, speedup, usable_cpus())
         held = _hold_udp_ports(len(cfg.fleet.vehicles))
         try:
             for v, sock in zip(cfg.fleet.vehicles, held, strict=True):
@@ -178,7 +205,7 @@ class SpawnedFleet:
                 # The leader's telemetry clocks every follower's setpoint (it triggers the control
                 # tick): a late leader sample delays the whole formation, so it keeps our priority.
                 if v.role != "leader":
-                    _lower_priority(proc.pid, cfg.fleet.spawn_nice)
+                    _lower_priority(proc.pid, increment)
                 logger.info("vehicle_sim %d started: pid %d, UDP port %d", v.sysid, proc.pid, port)
                 fleet.processes[v.sysid] = proc
                 fleet.ports[v.sysid] = port

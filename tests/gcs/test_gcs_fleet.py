@@ -88,3 +88,22 @@ def test_fleet_frame_is_the_leaders_home_and_states_extrapolate():
     m.pack(mav2)
     fleet.on_message(m, 1.0)
     assert fleet.state(2) is None and fleet.state(2, now_s=1.1) is None
+
+
+def test_a_late_sample_is_carried_forward_by_its_age_up_to_the_cap():
+    """A burst of late telemetry (a starved vehicle process, a radio that buffers) is flown on as
+    where the vehicle is now, not where it was: carried forward by its age up to
+    MAX_EXTRAPOLATION_S (at --speedup 8 a 60 ms wall hole is 0.5 sim s)."""
+    from gcs.mavlink.fleet import MAX_EXTRAPOLATION_S
+
+    assert MAX_EXTRAPOLATION_S == 0.5
+    link = LinkManager()
+    fleet = Fleet(link, [1], 1)
+    mav, msgs = _msgs(1)
+    for m in msgs:
+        m.pack(mav)
+        fleet.on_message(m, 1.0)
+    fleet.lock_reference()
+    assert fleet.state(1, now_s=1.4).north_m == pytest.approx(0.4, abs=1e-6)  # 1 m/s north, 0.4 s late
+    assert fleet.state(1, now_s=3.0).north_m == pytest.approx(0.5, abs=1e-6)  # 2 s late: no further than the cap
+    assert fleet.yaw(1, now_s=1.4) == pytest.approx(math.pi / 2 + 0.04)

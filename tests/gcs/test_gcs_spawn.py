@@ -41,3 +41,15 @@ def test_spawned_vehicles_run_at_the_configured_lower_priority(increment: int) -
     finally:
         fleet.stop()
     assert not fleet.alive()
+
+
+def test_unset_spawn_nice_lowers_the_followers_only_for_a_fleet_that_fills_the_machine() -> None:
+    from gcs.shell.spawn import AUTO_NICE, spawn_increment
+
+    cfg = load_config(None)  # three vehicles
+    assert spawn_increment(cfg, 8.0, 2) == 0  # 3 × 8 × 1.5 % = 0.36 of a core: the gcs's priority
+    assert spawn_increment(cfg, 30.0, 2) == AUTO_NICE  # 1.35 cores of 2
+    assert spawn_increment(cfg, 30.0, 16) == 0
+    assert spawn_increment(cfg, 0.5, 2) == 0  # below real time: counted as real time
+    assert spawn_increment(replace(cfg, fleet=replace(cfg.fleet, spawn_nice=3)), 1.0, 2) == 3
+    assert spawn_increment(replace(cfg, fleet=replace(cfg.fleet, spawn_nice=0)), 100.0, 2) == 0
