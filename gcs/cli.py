@@ -82,7 +82,8 @@ the TUI, against a ground station elsewhere (see 'gcs tui --help')."""
 EPILOG = """\
 log directory:
   Each run writes flight.tlog (all MAVLink traffic), metrics.json, run.json, trajectory.csv,
-  errors.csv, with --spawn vehicles.log, with the TUI gcs.log and, with matplotlib, PNG figures.
+  errors.csv, with --spawn vehicles.log, with the TUI gcs.log and, with matplotlib, PNG figures
+  (not with SKEIN_NO_PLOTS=1 in the environment).
   --log-dir DIR: exactly DIR (a later run replaces the files; refused while another gcs holds
   DIR/gcs.lock). Without --log-dir: a new directory per run, <gcs.log_dir>/<UTC time>-<pid>/
   (gcs.log_dir is e.g. logs/default), and <gcs.log_dir>/latest links to the newest run.

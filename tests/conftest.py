@@ -9,6 +9,9 @@ is seen and never piles up over a suite run.
 
 A test not marked ``e2e`` may start no process and open no network socket (the README's promise
 for ``-m "not e2e"``; ``tests.support.fast_set``): trying fails it with ``NotMarkedE2e``.
+
+Every test runs with ``SKEIN_NO_PLOTS=1``: the gcs runs it starts draw no PNG figures (a test that
+checks them deletes it).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from pathlib import Path
 
 import pytest
 
+from gcs.shell.runfiles import NO_PLOTS_ENV
 from tests.support.fast_set import forbid_processes_and_sockets
 from tests.support.procs import stop
 
@@ -32,6 +36,13 @@ GRACE_S = 2.0  # a process still exiting when the test ends is not a leak
 
 class LeftRunning(UserWarning):
     """A test left processes running (they were stopped)."""
+
+
+@pytest.fixture(autouse=True)
+def _no_figures(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A gcs run here draws no PNG figures (~2.5 s of matplotlib per run, and no test looks at
+    them) unless its test asks with ``monkeypatch.delenv(NO_PLOTS_ENV)``, as the paper over UDP does."""
+    monkeypatch.setenv(NO_PLOTS_ENV, "1")
 
 
 @pytest.fixture(autouse=True)

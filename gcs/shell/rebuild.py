@@ -28,7 +28,7 @@ from formation.report import report_from_mission, write_reports
 from gcs.config import ConfigError, load_config
 from gcs.core.station import StationCore
 from gcs.shell.journal import CONFIG_NAME, RunStart, read_requests, read_start, read_ticks
-from gcs.shell.runfiles import TLOG_NAME
+from gcs.shell.runfiles import TLOG_NAME, figures_wanted
 from gcs.shell.tlog import read_tlog
 from mavwire.header import source_system
 
@@ -86,7 +86,7 @@ def rebuild(run_dir: Path, out: Path | None = None, *, config: Path | None = Non
     extras = {"rebuilt_from": TLOG_NAME, "recorded_until_s": last_s, "speedup": start.speedup,
               "config": str(config or run_dir / CONFIG_NAME)}
     report = report_from_mission(mission, core.events, separation=core.separation.report())
-    written = write_reports(report, out or run_dir, extra=extras)
+    written = write_reports(report, out or run_dir, extra=extras, plots=figures_wanted())
     outcome = result_text(mission.result) if mission.result else f"not finished (phase {mission.phase.value})"
     printer(f"[gcs] rebuilt from {run_dir / TLOG_NAME} up to sim time {last_s:.1f} s: {outcome}; "
             f"wrote {', '.join(p.name for p in written)} to {out or run_dir}")

@@ -21,6 +21,14 @@ from gcs.shell.tlog import TlogWriter
 logger = logging.getLogger(__name__)
 
 TLOG_NAME = "flight.tlog"
+# Set to anything but "" or "0": a run (and ``gcs rebuild``) writes no PNG figures (~2.5 s of
+# matplotlib at the end of a short run; the test suite sets it where it does not look at them).
+NO_PLOTS_ENV = "SKEIN_NO_PLOTS"
+
+
+def figures_wanted() -> bool:
+    """Whether the reports include the PNG figures (``NO_PLOTS_ENV`` unset, empty or 0)."""
+    return os.environ.get(NO_PLOTS_ENV, "") in ("", "0")
 
 
 def config_text(cfg: GcsConfig) -> str | None:
@@ -78,7 +86,7 @@ class RunFiles:
         if self.journal is not None:
             self.journal.close()
         try:
-            written = write_reports(report, self.path, extra=extra)
+            written = write_reports(report, self.path, extra=extra, plots=figures_wanted())
         except OSError as exc:  # a full disk must not hide why the run ended; the tlog is already closed
             logger.debug("writing the reports failed", exc_info=True)
             say(f"[gcs] could not write the reports to {self.path}: {exc}")
@@ -87,4 +95,4 @@ class RunFiles:
         self.run_dir.release()
 
 
-__all__ = ["TLOG_NAME", "RunFiles", "config_text", "copy_route_file"]
+__all__ = ["NO_PLOTS_ENV", "TLOG_NAME", "RunFiles", "config_text", "copy_route_file", "figures_wanted"]

@@ -221,6 +221,22 @@ def test_the_planner_files_fly_as_routes_offline(tmp_path, mission):
     assert r.end_s - r.fly_start_s == pytest.approx(route.duration_s, abs=0.2)
 
 
+@pytest.mark.parametrize("mission", [PLAN, WPL], ids=["plan", "waypoints"])
+def test_the_gcs_reads_a_planner_file_as_the_route_the_offline_simulator_flies(tmp_path, mission):
+    """One planner file is flown over UDP (tests/gcs/test_gcs_route_e2e.py); both are flown
+    offline above: the gcs's config must hold the same route for either."""
+    from gcs.config import load_config
+
+    path = config(tmp_path, **{"missions/square.plan": str(mission)})
+    offline, gcs = load_scenario(path).trajectory.route, load_config(path).trajectory.route
+    assert offline is not None and gcs is not None
+    assert [(p.label, p.ned_m, p.speed_m_s, p.hold_s) for p in gcs.points] == [
+        (p.label, p.ned_m, p.speed_m_s, p.hold_s) for p in offline.points]
+    assert gcs.duration_s == offline.duration_s and len(gcs.points) == 5
+    for t in (0.0, 10.0, 33.3, gcs.duration_s):
+        assert gcs.sample(gcs.t0_s + t).pos_ned_m == offline.sample(offline.t0_s + t).pos_ned_m
+
+
 def test_a_run_directory_keeps_the_route_file_beside_its_config_copy(tmp_path):
     from gcs.config import load_config
     from gcs.shell.runfiles import copy_route_file

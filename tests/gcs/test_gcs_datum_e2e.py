@@ -90,7 +90,7 @@ class TruthStation(threading.Thread):
                         self.sock.sendto(cmd.pack(mav), gcs)
 
 
-def _fly(cfg: Path, log_dir: Path, duration_s: float = 40.0) -> tuple[int, str]:
+def _fly(cfg: Path, log_dir: Path, duration_s: float = 25.0) -> tuple[int, str]:
     station = TruthStation([1, 2, 3])
     station.start()
     gcs = subprocess.Popen(

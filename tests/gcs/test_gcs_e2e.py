@@ -1,6 +1,6 @@
 """End to end: vehicle_sim processes + the gcs process over real UDP on 127.0.0.1.
 
-The paper scenario at --speedup 5 for 60 s of formation flight (sim time): convergence
+The paper scenario at --speedup 5 for 25 s of formation flight (sim time): convergence
 ≤ 5 s after formation start, RMS ≤ 0.1 m after settling, and a tlog that pymavlink reads,
 with every vehicle's telemetry and our setpoints. The test starts and stops everything.
 """
@@ -16,11 +16,15 @@ from pathlib import Path
 import pytest
 
 from gcs.config import load_config
+from gcs.shell.runfiles import NO_PLOTS_ENV
 from gcs.shell.spawn import vehicle_command
 from tests.support.procs import GCS_LISTENING, Child, start, stop
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 SPEEDUP = 5.0
+FIGURES = ("fig5_trajectories_3d.png", "fig6_trajectories_xy.png", "fig7_errors_xy.png", "fig8_yaw_error.png",
+           "commands_vx.png", "separation.png")
+PAPER_FLIGHT_S = 25  # s of formation flight: converged within 5 s, then RMS over the 20 s after settle_s (5 s)
 
 
 def _tlog_summary(path: Path) -> tuple[dict[int, Counter[str]], dict[int, int]]:
@@ -42,13 +46,14 @@ def _tlog_summary(path: Path) -> tuple[dict[int, Counter[str]], dict[int, int]]:
 
 @pytest.mark.e2e
 @pytest.mark.slow
-def test_paper_scenario_over_udp(tmp_path):
+def test_paper_scenario_over_udp(tmp_path, monkeypatch):
+    monkeypatch.delenv(NO_PLOTS_ENV)  # this run draws its figures (the suite's other runs do not)
     cfg = load_config(CONFIGS / "paper.toml")
     log_dir = tmp_path / "logs"
     procs: list[Child] = []
     try:
         gcs = start([sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIGS / "paper.toml"),
-                     "--speedup", str(SPEEDUP), "--duration", "60", "--log-dir", str(log_dir),
+                     "--speedup", str(SPEEDUP), "--duration", str(PAPER_FLIGHT_S), "--log-dir", str(log_dir),
                      "--listen", "udpin:127.0.0.1:0"], ready=GCS_LISTENING, merge=True)
         procs.append(gcs)
         assert gcs.port is not None
@@ -67,11 +72,13 @@ def test_paper_scenario_over_udp(tmp_path):
         assert m["rms_m"] <= 0.1, (sysid, m)
     run = json.loads((log_dir / "run.json").read_text())
     assert run["ok"] and run["final_phase"] == "done"
+    for figure in FIGURES:
+        assert (log_dir / figure).read_bytes()[:4] == b"\x89PNG", figure
 
     types, setpoints = _tlog_summary(log_dir / "flight.tlog")
     for sysid in (1, 2, 3):
         assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE", "SYS_STATUS", "EXTENDED_SYS_STATE"} <= set(types[sysid])
-        assert setpoints.get(sysid, 0) >= 60 * 20 * 0.9  # 20 Hz for the 60 s formation flight
+        assert setpoints.get(sysid, 0) >= PAPER_FLIGHT_S * 20 * 0.9  # 20 Hz for the whole formation flight
         # Streams nothing here reads were turned off (no --out): only what came before the request.
         for unused in ("LOCAL_POSITION_NED", "VFR_HUD", "BATTERY_STATUS", "SYSTEM_TIME"):
             assert types[sysid][unused] <= 0.02 * types[sysid]["GLOBAL_POSITION_INT"], (sysid, types[sysid])

@@ -13,7 +13,7 @@ pytestmark = pytest.mark.e2e
 
 
 def test_a_flood_of_junk_and_spoofed_sysids_changes_nothing(tmp_path):
-    r = fuzz(20_000, 2_000, speedup=2.0, log_dir=tmp_path, duration_s=40.0, rate_hz=4000.0)
+    r = fuzz(20_000, 2_000, speedup=2.0, log_dir=tmp_path, duration_s=24.0, rate_hz=4000.0)
     assert r.datagrams >= 20_000 and r.addresses == 2_000, r
     assert r.gcs_alive_after and r.vehicle_alive_after, r.tail
     assert r.back_from_gcs == 0, r  # strangers get nothing from the gcs

@@ -1,7 +1,10 @@
-"""End to end: routes from the planners' files flown by `gcs --headless --spawn --speedup 5`
-(real vehicle_sim processes over UDP): configs/route_square.toml with its QGroundControl .plan,
-and the same fleet on the QGC WPL 110 .waypoints; the formation flies the route and lands, exit 0.
-A route the fleet cannot fly is refused before anything is spawned: exit 2, the waypoint named."""
+"""End to end: a route from a planner's file flown by `gcs --headless --spawn --speedup 5`
+(real vehicle_sim processes over UDP): configs/route_square.toml with its QGroundControl .plan
+(a speed change and a loiter on the way); the formation flies the route and lands, exit 0. The
+QGC WPL 110 .waypoints is the same route code from another reader: it is flown offline
+(tests/formation/test_formation_route_files.py, which also checks the gcs reads both files as the
+offline simulator does), and read by the gcs here in the refusal: a route the fleet cannot fly is
+refused before anything is spawned: exit 2, the waypoint named."""
 
 from __future__ import annotations
 
@@ -41,8 +44,8 @@ def _tlog_leader_track(path: Path) -> list[tuple[float, float, float]]:
 
 @pytest.mark.e2e
 @pytest.mark.slow
-@pytest.mark.parametrize("mission", ["square.plan", "square.waypoints"])
-def test_a_planner_file_flies_as_a_route_over_udp(tmp_path: Path, mission: str) -> None:
+def test_a_planner_file_flies_as_a_route_over_udp(tmp_path: Path) -> None:
+    mission = "square.plan"
     config = tmp_path / "route.toml"
     # spawn_nice 0: on a machine loaded by other work, followers started at the lowest priority can
     # take longer than the connect timeout to start at all (seen: "vehicles [2, 3] not heard").

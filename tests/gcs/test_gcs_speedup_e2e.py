@@ -15,16 +15,22 @@ import pytest
 from gcs.config import load_config
 from gcs.shell.spawn import vehicle_command
 from tests.support.procs import GCS_LISTENING, Child, start, stop
+from tests.support.short_flights import V5, V5_IN_ITS_SLOTS, edited
 
-CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 pytestmark = pytest.mark.e2e
+
+# The V of five, flown short: every sim second is two wall seconds here. Each follower takes off
+# at its slot and the formation flies 8 s, settled after 3 (the RMS is over the last 5 s).
+SHORT_V5 = (*V5_IN_ITS_SLOTS, ("settle_s = 15.0", "settle_s = 3.0"))
+SHORT_V5_DURATION_S = "8"
 
 
 @pytest.mark.slow
 def test_a_spawned_fleet_at_half_real_time_completes(tmp_path: Path) -> None:
     log_dir = tmp_path / "logs"
-    gcs = Child([sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIGS / "v5.toml"), "--spawn",
-                 "--speedup", "0.5", "--duration", "20", "--log-dir", str(log_dir),
+    config = edited(V5, tmp_path, SHORT_V5)
+    gcs = Child([sys.executable, "-m", "gcs.cli", "--headless", "--config", str(config), "--spawn",
+                 "--speedup", "0.5", "--duration", SHORT_V5_DURATION_S, "--log-dir", str(log_dir),
                  "--listen", "udpin:127.0.0.1:0"], merge=True)
     try:
         assert gcs.finish(300) == 0, gcs.out

@@ -1,0 +1,36 @@
+"""Scenario files cut down for e2e flights that need only part of what a config flies.
+
+``edited(path, tmp_path, edits)`` writes ``path``'s text with each ``(old, new)`` replaced (each
+``old`` must occur exactly once: a config that changed under the test fails loudly, not silently
+unedited). ``V5_IN_ITS_SLOTS``: configs/v5.toml with every follower taking off at its slot of the
+V and the fleet (and its line) at 3 m instead of 6, for tests whose point is not the V's form-up
+from a line abreast (flown at full length by tests/gcs/test_gcs_e2e.py's spawned V of five).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+V5 = CONFIGS / "v5.toml"
+
+V5_IN_ITS_SLOTS: tuple[tuple[str, str], ...] = (
+    ("takeoff_alt_m = 6.0", "takeoff_alt_m = 3.0"),
+    ("start_ned_m = [0.0, 0.0, -6.0]", "start_ned_m = [0.0, 0.0, -3.0]"),
+    ("home_ne_m = [0.0, 4.0]", "home_ne_m = [-5.0, 5.0]"),
+    ("home_ne_m = [0.0, -4.0]", "home_ne_m = [-5.0, -5.0]"),
+    ("home_ne_m = [0.0, 8.0]", "home_ne_m = [-10.0, 10.0]"),
+    ("home_ne_m = [0.0, -8.0]", "home_ne_m = [-10.0, -10.0]"),
+)
+
+
+def edited(path: Path, tmp_path: Path, edits: Iterable[tuple[str, str]], name: str | None = None) -> Path:
+    """``path``'s text with each (old, new) of ``edits`` applied once, written to ``tmp_path``."""
+    text = path.read_text()
+    for old, new in edits:
+        assert text.count(old) == 1, f"{path.name}: {old!r} occurs {text.count(old)} times, not once"
+        text = text.replace(old, new)
+    out = tmp_path / (name or path.name)
+    out.write_text(text)
+    return out
