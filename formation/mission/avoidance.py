@@ -28,11 +28,14 @@ from formation.safety import FleetState, SafetyParams, filter_velocities
 
 __all__ = ["SafetyLog", "safe"]
 
-# A vehicle whose measured velocity stays this far from its setpoint for this long does not do
-# what it is told (a slower airframe, wind, a stalled process): the filter stops counting on it
-# and treats it as an obstacle flying its measured velocity, which the others go around. Longer
-# than the velocity loop needs to turn round at its acceleration limit (6 m/s at 2.5 m/s²: 2.4 s,
-# the last 1 m/s of it inside the band).
+# A vehicle whose measured velocity stays this far from what it would fly if it followed its
+# setpoints, for this long, does not do what it is told (a slower airframe, wind, a stalled
+# process): the filter stops counting on it and treats it as an obstacle flying its measured
+# velocity, which the others go around. "What it would fly": the setpoints it was sent, followed
+# at its acceleration limit (the velocity loop's reference model), not the last setpoint itself:
+# a filter that turns a vehicle round sends setpoints its velocity needs seconds to reach, and
+# compared with those every vehicle in a crowd looked unresponsive (then flew its law's raw
+# command into the others: the crossing over UDP).
 UNRESPONSIVE_M_S = 1.0
 UNRESPONSIVE_S = 2.0
 
@@ -47,6 +50,8 @@ class SafetyLog:
     braked: dict[int, int] = field(default_factory=dict)
     last: dict[int, tuple[float, float, float]] = field(default_factory=dict)
     sent: dict[int, tuple[float, float, float]] = field(default_factory=dict)  # last setpoint out, NED m/s
+    # The velocity each vehicle would have if it followed what it was sent (NED m/s) and when.
+    expected: dict[int, tuple[tuple[float, float, float], float]] = field(default_factory=dict)
     lagging_since_s: dict[int, float] = field(default_factory=dict)  # measured velocity far from it since
 
     def summary(self) -> dict[str, dict[str, int]]:
@@ -55,14 +60,33 @@ class SafetyLog:
         return {"interventions": {str(s): n for s, n in sorted(self.interventions.items())},
                 "braked": {str(s): n for s, n in sorted(self.braked.items())}}
 
-    def unresponsive(self, sysid: int, vel: tuple[float, float, float], now_s: float) -> bool:
-        """Whether ``sysid`` has not flown what it was sent for ``UNRESPONSIVE_S`` (measured
-        velocity more than ``UNRESPONSIVE_M_S`` from its last setpoint all that time)."""
+    def unresponsive(self, sysid: int, vel: tuple[float, float, float], now_s: float,
+                     accel_m_s2: float = DEFAULT_ACCEL_M_S2) -> bool:
+        """Whether ``sysid`` has not flown what it was sent for ``UNRESPONSIVE_S``: its measured
+        velocity more than ``UNRESPONSIVE_M_S`` from its expected one all that time (the sent
+        setpoints followed at ``accel_m_s2``, from its measured velocity when first sent one)."""
         sent = self.sent.get(sysid)
-        if sent is None or math.dist(sent, vel) <= UNRESPONSIVE_M_S:
+        if sent is None:
+            self.expected.pop(sysid, None)
+            self.lagging_since_s.pop(sysid, None)
+            return False
+        prev = self.expected.get(sysid)
+        exp = vel if prev is None else _towards(prev[0], sent, accel_m_s2 * max(0.0, now_s - prev[1]))
+        self.expected[sysid] = (exp, now_s)
+        if math.dist(exp, vel) <= UNRESPONSIVE_M_S:
             self.lagging_since_s.pop(sysid, None)
             return False
         return now_s - self.lagging_since_s.setdefault(sysid, now_s) >= UNRESPONSIVE_S
+
+
+def _towards(v: tuple[float, float, float], target: tuple[float, float, float],
+             step: float) -> tuple[float, float, float]:
+    """``v`` moved towards ``target`` by at most ``step`` (m/s, the vector's length)."""
+    gap = math.dist(v, target)
+    if gap <= step:
+        return target
+    k = step / gap
+    return (v[0] + (target[0] - v[0]) * k, v[1] + (target[1] - v[1]) * k, v[2] + (target[2] - v[2]) * k)
 
 
 def _ned(sp: Setpoint) -> tuple[float, float, float]:
@@ -108,12 +132,12 @@ def _filtered(plan: MissionPlan, obs: FleetObs, setpoints: Sequence[Setpoint], l
     n = len(rows)
     desired = np.zeros((n, 3))
     is_cmd = np.zeros(n, dtype=bool)
+    lim = np.array([limits(plan, s) for s, _, _ in rows]).reshape(n, 3)
     for sp in setpoints:
         k = index.get(sp.sysid)
-        if k is not None and not log.unresponsive(sp.sysid, rows[k][2], now_s):
+        if k is not None and not log.unresponsive(sp.sysid, rows[k][2], now_s, float(lim[k, 2])):
             desired[k] = _ned(sp)
             is_cmd[k] = True
-    lim = np.array([limits(plan, s) for s, _, _ in rows]).reshape(n, 3)
     state = FleetState(np.array([r[1] for r in rows]).reshape(n, 3), np.array([r[2] for r in rows]).reshape(n, 3),
                        desired, is_cmd, lim[:, 0], lim[:, 1], lim[:, 2])
     warm = np.array([log.last.get(s, (math.nan,) * 3) for s, _, _ in rows]).reshape(n, 3)

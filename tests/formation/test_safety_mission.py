@@ -68,9 +68,27 @@ def test_a_vehicle_that_does_not_fly_its_setpoints_is_avoided_as_an_obstacle():
     log = SafetyLog()
     far = FleetObs({2: flying(2, 0, -40), 3: flying(3, 0, 0, vn=0.5)})
     north = Setpoint(3, SetpointFrame.NED, 3.0, 0.0, 0.0, 0.0)
-    for t in (0.0, 0.1, UNRESPONSIVE_S + 0.2):
-        safe(PLAN, far, [north, Setpoint(2, SetpointFrame.NED, 0.0, 0.0, 0.0, 0.0)], log, t)
-    assert log.unresponsive(3, (0.5, 0.0, 0.0), UNRESPONSIVE_S + 0.3)
+    ticks = [k * 0.05 for k in range(int((UNRESPONSIVE_S + 1.0) / 0.05))]  # 20 Hz
+    for t in ticks:
+        assert safe(PLAN, far, [north, Setpoint(2, SetpointFrame.NED, 0.0, 0.0, 0.0, 0.0)], log, t)[0] is north
+    now = ticks[-1] + 0.05
+    assert log.unresponsive(3, (0.5, 0.0, 0.0), now)
     near = FleetObs({2: flying(2, 0.25, -3.5, ve=2.0), 3: flying(3, 0.25, 0, vn=0.5)})
-    out = safe(PLAN, near, [north, Setpoint(2, SetpointFrame.NED, 0.0, 3.0, 0.0, 0.0)], log, UNRESPONSIVE_S + 0.4)
+    out = safe(PLAN, near, [north, Setpoint(2, SetpointFrame.NED, 0.0, 3.0, 0.0, 0.0)], log, now + 0.05)
     assert out[0] is north and out[1].vy_m_s < 3.0 and 2 in log.interventions and 3 not in log.interventions
+
+
+def test_a_vehicle_turned_round_by_the_filter_is_not_unresponsive():
+    """Sent 3 m/s south while flying 3 m/s north, a vehicle needs 2.4 s at 2.5 m/s² to get there:
+    following at its acceleration limit it is doing what it was told (the velocity loop's
+    reference model), however far its velocity is from the last setpoint."""
+    log = SafetyLog()
+    log.sent[3] = (-3.0, 0.0, 0.0)
+    t, v = 0.0, 3.0
+    while t < 2.4:
+        assert not log.unresponsive(3, (v, 0.0, 0.0), t, 2.5), t
+        t, v = t + 0.05, max(-3.0, v - 2.5 * 0.05 * 0.9)  # a little slower than the limit
+    stuck = SafetyLog()
+    stuck.sent[3] = (-3.0, 0.0, 0.0)
+    flags = [stuck.unresponsive(3, (3.0, 0.0, 0.0), k * 0.05, 2.5) for k in range(70)]
+    assert not flags[0] and flags[-1]  # not turning at all: unresponsive after UNRESPONSIVE_S

@@ -130,7 +130,8 @@ def test_homes_2_m_apart_take_off_and_land_a_radius_apart_offline() -> None:
     in_air, anyhow = _min_in_air(r, *w["takeoff"])
     assert in_air >= 3.0 - 0.1 and anyhow >= 2.0 - 0.05, (in_air, anyhow)  # on the ground: their homes' 2 m
     in_air, anyhow = _min_in_air(r, *w["land"])
-    assert in_air >= 3.0 - 0.1 and anyhow >= 2.5 - 0.1, (in_air, anyhow)  # landed at their slots, 2.5 m apart
+    # Landed where they hovered: at their slots 2.5 m apart, each within the form-up tolerance (0.3 m).
+    assert in_air >= 3.0 - 0.1 and anyhow >= 2.5 - 2 * 0.3, (in_air, anyhow)
     staged = [n.data for n in texts if n.data["what"] == "land"]
     assert staged == [{"what": "land", "waiting": [2, 4]}], staged
 
