@@ -2,7 +2,7 @@
 
 tests/gcs/configs/agreement.toml (3-vehicle V flying north, ideal conditions) is flown by
 ``formation.offline.simulate`` and by gcs + three vehicle_sim processes over UDP on 127.0.0.1
-(``--spawn --speedup 10``, 35 s of formation flight). Both fly the same mission
+(``--spawn --speedup 5``, 35 s of formation flight). Both fly the same mission
 (``formation.mission``), so they form up by the same rule: the trajectory clock starts within
 ``FLY_START_TOLERANCE_S`` of formation start in both. From fly start on, per follower, the
 trajectories (aligned on the trajectory clock) never differ by more than ``PATH_MAX_M``; after
@@ -33,7 +33,7 @@ from formation.scenario import load_scenario
 
 CONFIG = Path(__file__).resolve().parent / "configs" / "agreement.toml"
 DURATION_S = 35.0
-SPEEDUP = 10.0
+SPEEDUP = 5.0  # 10 was more than 2 cores hold steadily: holes of up to 6 sim s in the telemetry under load
 SETTLED_S = 10.0  # since formation start
 TOLERANCE_M = 0.05  # measured 0.012-0.013 m on a quiet machine; CPU contention adds timing noise
 PATH_MAX_M = 0.25
@@ -45,7 +45,7 @@ def _gcs_run(log_dir: Path) -> tuple[dict, dict[int, np.ndarray]]:
         [sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIG), "--spawn",
          "--speedup", str(SPEEDUP), "--duration", str(DURATION_S), "--log-dir", str(log_dir),
          "--listen", "udpin:127.0.0.1:0"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60,
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=120,
     )
     assert proc.returncode == 0, proc.stdout
     run = json.loads((log_dir / "run.json").read_text())

@@ -102,10 +102,12 @@ def test_paper_scenario_over_udp(tmp_path, monkeypatch):
 @pytest.mark.e2e
 @pytest.mark.slow
 def test_spawn_flies_the_v5_and_leaves_no_process(tmp_path):
+    # --speedup 5, as the config says: at 8 the five processes and the gcs left the followers'
+    # telemetry with holes of up to 0.8 sim s when anything else ran (RMS up to 0.2 m).
     log_dir = tmp_path / "logs"
     gcs = subprocess.Popen(
         [sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIGS / "v5.toml"), "--spawn",
-         "--speedup", "8", "--duration", "30", "--log-dir", str(log_dir),
+         "--speedup", "5", "--duration", "30", "--log-dir", str(log_dir),
          "--listen", "udpin:127.0.0.1:0"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )
