@@ -134,7 +134,7 @@ class MainLoop:
                 truth = self.truth
                 for _ in range(k):
                     self._wind, self.wind_ned_m_s = wind_step(self._wind, p["SIM_WIND_SPD"], p["SIM_WIND_DIR"],
-                                                              p["SIM_WIND_TURB"], p["SIM_WIND_T"], self._rng, dt)
+                                                              p["SIM_WIND_TURB"], p["SIM_WIND_TC"], self._rng, dt)
                     truth = integrate(truth, self._rotors, consts, self.wind_ned_m_s, 1)
                 self.truth = truth
             else:

@@ -139,9 +139,11 @@ PARAM_DEFS: tuple[ParamDef, ...] = (
     _p("SIM_VEL_NOISE", 0.0, REAL32, 0.0, 5.0, "Velocity noise σ, m/s (held at 10 Hz)"),
     _p("SIM_ATT_NOISE", 0.0, REAL32, 0.0, 0.2, "Attitude noise σ, rad (per control step)"),
     _p("SIM_WIND_SPD", 0.0, REAL32, 0.0, 40.0, "Mean wind speed, m/s"),
-    _p("SIM_WIND_DIR", 0.0, REAL32, 0.0, 360.0, "Direction the wind blows from, deg (0 = from north)"),
+    # Defaults as real ArduCopter SITL's (4.7: SIM_WIND_DIR 180, SIM_WIND_TC 5; its SIM_WIND_T is the
+    # wind's altitude profile type, which this model does not have).
+    _p("SIM_WIND_DIR", 180.0, REAL32, 0.0, 360.0, "Direction the wind blows from, deg (0 = from north)"),
     _p("SIM_WIND_TURB", 0.0, REAL32, 0.0, 10.0, "Gust σ per horizontal axis, m/s"),
-    _p("SIM_WIND_T", 2.0, REAL32, 0.1, 60.0, "Gust correlation time, s"),
+    _p("SIM_WIND_TC", 5.0, REAL32, 0.1, 60.0, "Gust correlation time (turbulence time constant), s"),
     _p("SIM_SPEED_MAX", 0.0, REAL32, 0.0, 50.0,
        "The airframe's top horizontal speed, m/s (0 = none): no mode flies it faster, whatever it is asked "
        "(a slower airframe; real ArduCopter clamps no GUIDED velocity target)"),

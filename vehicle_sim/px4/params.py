@@ -29,7 +29,7 @@ def _p(name: str, default: float, ptype: int, lo: float, hi: float, doc: str, re
 
 _AP = {d.name: d for d in ap_params.PARAM_DEFS}
 SHARED_SIM = ("SIM_SPEEDUP", "SIM_RATE_HZ", "SIM_POS_NOISE", "SIM_VEL_NOISE", "SIM_ATT_NOISE", "SIM_WIND_SPD",
-              "SIM_WIND_DIR", "SIM_WIND_TURB", "SIM_WIND_T", "SIM_SPEED_MAX", "SIM_BATT_VOLTAGE", "SIM_BATT_RES",
+              "SIM_WIND_DIR", "SIM_WIND_TURB", "SIM_WIND_TC", "SIM_SPEED_MAX", "SIM_BATT_VOLTAGE", "SIM_BATT_RES",
               *gpsbias.NAMES, "SIM_GPS_BIAS_T")
 
 PX4_DEFS: tuple[ParamDef, ...] = (
