@@ -46,7 +46,8 @@ def positions_from_tlog(path: str | os.PathLike[str]) -> dict[int, np.ndarray]:
         start = HEADER_LEN_V2 if frame[0] == MAGIC_V2 else HEADER_LEN_V1
         payload = frame[start:start + frame[1]].ljust(_GPI.size, b"\0")  # MAVLink 2 trims trailing zeros
         _, lat, lon, alt, rel = _GPI.unpack_from(payload)
-        raw.setdefault(sysid, []).append((t, lat, lon, alt, rel))
+        if lat or lon:  # 0, 0: ArduCopter's "no position yet" (gcs.mavlink.fleet.has_position), not a place
+            raw.setdefault(sysid, []).append((t, lat, lon, alt, rel))
     if not raw:
         return {}
     _, lat0, lon0, alt0, _ = next(iter(raw.values()))[0]

@@ -16,11 +16,11 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from formation.scenario import load_scenario
-from formation.separation import separation_of
+from gcs.shell.tlog_separation import separation_from_tlog
+from tests.support.configs import first_vehicles
 from tests.support.procs import stop
 
 CONFIG = Path(__file__).resolve().parents[2] / "configs" / "crossing12.toml"
@@ -51,35 +51,12 @@ def _config(tmp_path: Path, extra: str = "") -> Path:
     """crossing12.toml with its first ``VEHICLES`` vehicles, long start-up timeouts (sim s: on a
     loaded machine the processes can take longer than the defaults to start) and ``extra`` in
     [formation]."""
-    head, *blocks = CONFIG.read_text().split("[[fleet.vehicles]]")
-    after = blocks[-1].index("[fleet.params]")  # what follows the last vehicle
-    rest, blocks[-1] = blocks[-1][after:], blocks[-1][:after]
-    text = "[[fleet.vehicles]]".join([head, *blocks[:VEHICLES]]) + rest
+    text = first_vehicles(CONFIG.read_text(), VEHICLES)
     p = tmp_path / "crossing.toml"
     p.write_text(text.replace("[gcs]\n", "[gcs]\nconnect_timeout_s = 300.0\npreflight_timeout_s = 400.0\n")
                  .replace("[formation]\n", "[formation]\n" + extra))
     assert len(load_scenario(p).fleet.vehicles) == VEHICLES
     return p
-
-
-def tlog_separation_m(path: Path, radius_m: float) -> float:
-    """The closest two airborne vehicles came (3-D, m), from the tlog's GLOBAL_POSITION_INT: each
-    vehicle's track on the tangent plane of the fleet origin, interpolated to common times."""
-    from pymavlink import mavutil
-
-    from formation.geodesy import LocalTangentPlane
-
-    plane = LocalTangentPlane(-35.363262, 149.165237, 584.0)
-    raw: dict[int, list[tuple[float, float, float, float]]] = {}
-    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
-    while (msg := log.recv_match(type="GLOBAL_POSITION_INT")) is not None:
-        n, e, _ = plane.to_ned(msg.lat / 1e7, msg.lon / 1e7, 584.0)
-        raw.setdefault(msg.get_srcSystem(), []).append((msg._timestamp, n, e, -msg.relative_alt / 1000.0))
-    tracks = {s: np.array(r) for s, r in raw.items() if s != 255}
-    t = np.unique(np.concatenate([a[:, 0] for a in tracks.values()]))
-    t = t[(t >= max(a[0, 0] for a in tracks.values())) & (t <= min(a[-1, 0] for a in tracks.values()))]
-    aligned = {s: tuple(np.interp(t, a[:, 0], a[:, k]) for k in (1, 2, 3)) for s, a in tracks.items()}
-    return separation_of(t, aligned, radius_m, max_gap_s=1.0).min_m
 
 
 @pytest.mark.e2e
@@ -93,7 +70,7 @@ def test_the_crossing_flies_through_over_udp_with_the_filter(tmp_path: Path) -> 
         _stop_left_in_the_air(proc.stdout)
     assert proc.returncode == 0, proc.stdout
     assert f"OK: formation flown, {VEHICLES} vehicles landed" in proc.stdout, proc.stdout
-    closest = tlog_separation_m(log_dir / "flight.tlog", radius)
+    closest = separation_from_tlog(log_dir / "flight.tlog", radius).min_m  # what the vehicles reported
     assert closest >= radius, closest
 
 

@@ -61,3 +61,19 @@ def test_a_vehicle_whose_reports_stop_is_no_longer_where_it_was_and_the_cli_prin
     doc = json.loads(capsys.readouterr().out)
     assert doc["pair"] == [1, 2] and doc["radius_m"] == 1.5
     assert main([str(tmp_path / "missing.tlog")]) == 2
+
+
+def test_a_no_position_yet_report_at_0_0_is_not_a_place(tmp_path):
+    """ArduCopter reports lat, lon 0, 0 until its EKF origin is set: not a vehicle at 0°, 0°, and
+    not the tangent plane's origin (the first report heard)."""
+    mav = mavlink2.MAVLink(None, srcSystem=2, srcComponent=1)
+    w = TlogWriter(tmp_path / "flight.tlog")
+    w.write_packet(bytes(mav.global_position_int_encode(500, 0, 0, 0, 0, 0, 0, 0, 65535).pack(mav)), 1_700_000_000.0)
+    for k in range(10):
+        w.write_packet(_gpi(1, 1.0 + k / 10, 0.0, 0.0, 5.0), 1_700_000_001.0 + k / 10)
+        w.write_packet(_gpi(2, 1.0 + k / 10, 3.0, 4.0, 5.0), 1_700_000_001.0 + k / 10)
+    w.close()
+    tracks = positions_from_tlog(tmp_path / "flight.tlog")
+    assert tracks[2].shape == (10, 5)
+    assert abs(tracks[1][0, 1]) < 1e-6 and abs(tracks[1][0, 2]) < 1e-6  # the origin: vehicle 1's first place
+    assert separation_from_tlog(tmp_path / "flight.tlog", 2.0).min_m == pytest.approx(5.0, abs=0.01)
