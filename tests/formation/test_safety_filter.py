@@ -176,3 +176,26 @@ def test_a_line_reversing_through_itself_keeps_the_radius_and_arrives():
     goals[3] = starts[3]
     closest, missed = _fly(starts, goals, steps=800)
     assert closest >= SafetyParams().radius_m * 0.98 and missed < 0.05
+
+
+def test_the_candidate_pairs_are_every_pair_closer_than_the_cell_whichever_way_found(monkeypatch) -> None:
+    """All distances at once (numpy) up to DENSE_MAX vehicles, the grid beyond: the former is
+    exactly the pairs closer than the cell (3-D), the latter a superset; a NaN position is close
+    to nothing."""
+    import itertools
+
+    import formation.safety.filter as filt
+
+    rng = np.random.default_rng(7)
+    pos = rng.uniform(-40.0, 40.0, size=(60, 3)) * np.array([1.0, 1.0, 0.1])
+    pos[5] = np.nan
+    cell = 9.0
+    want = {(a, b) for a, b in itertools.combinations(range(60), 2)
+            if np.isfinite(pos[[a, b]]).all() and np.linalg.norm(pos[a] - pos[b]) < cell}
+    i, j = filt._candidate_pairs(pos, cell)
+    assert list(zip(i.tolist(), j.tolist(), strict=True)) == sorted(want)
+    monkeypatch.setattr(filt, "DENSE_MAX", 10)
+    gi, gj = filt._candidate_pairs(pos, cell)
+    grid = set(zip(gi.tolist(), gj.tolist(), strict=True))
+    assert want <= grid and all(5 not in p for p in grid)
+    assert filt._candidate_pairs(np.array([[0.0, 0.0, 0.0], [50.0, 0.0, 0.0]]), cell) is None
