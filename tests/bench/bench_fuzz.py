@@ -114,7 +114,8 @@ def _address(i: int) -> str:
 
 
 def fuzz(datagrams: int, addresses: int, *, speedup: float = 5.0, seed: int = 1, log_dir: Path,
-         batch: int = 500, duration_s: float = 60.0, rate_hz: float | None = None) -> FuzzResult:
+         batch: int = 500, duration_s: float = 60.0, rate_hz: float | None = None,
+         config: Path | None = None) -> FuzzResult:
     rng = random.Random(seed)
     frames = _frames(rng)
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -122,7 +123,8 @@ def fuzz(datagrams: int, addresses: int, *, speedup: float = 5.0, seed: int = 1,
     out_file = out_path.open("w")
     gcs = subprocess.Popen(
         [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", f"{speedup:g}",
-         "--duration", f"{duration_s:g}", "--log-dir", str(log_dir), "--listen", "udpin:127.0.0.1:0"],
+         "--duration", f"{duration_s:g}", "--log-dir", str(log_dir), "--listen", "udpin:127.0.0.1:0",
+         *(["--config", str(config)] if config is not None else [])],
         stdout=out_file, stderr=subprocess.STDOUT, text=True, cwd=REPO)
     t0 = time.monotonic()
     back_gcs = back_vehicle = 0

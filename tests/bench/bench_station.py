@@ -51,8 +51,9 @@ ID_SETPOINT = 84  # SET_POSITION_TARGET_LOCAL_NED
 TLOG_STAMP = struct.Struct(">Q")
 
 
-def config_text(n: int, duration_s: float, spawn_nice: int | None = None) -> str:
-    """configs/line100.toml cut to its first ``n`` vehicles, settle and form-up times scaled to n."""
+def config_text(n: int, duration_s: float, spawn_nice: int | None = None, window_s: float = 15.0) -> str:
+    """configs/line100.toml cut to its first ``n`` vehicles, settle and form-up times scaled to n,
+    flown for ``duration_s`` but at least ``window_s`` after settling (the RMS's window)."""
     text = LINE100.read_text()
     head, *blocks = text.split("[[fleet.vehicles]]")
     last = blocks[-1]
@@ -62,7 +63,7 @@ def config_text(n: int, duration_s: float, spawn_nice: int | None = None) -> str
         raise SystemExit(f"--sizes: 2..{len(blocks)} vehicles")
     settle_s = 8.0 + 0.32 * n  # the outermost slot is ~n/2 m from where it starts (3 m/s, then settling)
     tail = re.sub(r"(?m)^settle_s = .*$", f"settle_s = {settle_s:.0f}", tail)
-    head = re.sub(r"(?m)^duration_s = .*$", f"duration_s = {max(duration_s, settle_s + 15.0):.0f}", head)
+    head = re.sub(r"(?m)^duration_s = .*$", f"duration_s = {max(duration_s, settle_s + window_s):.0f}", head)
     head = re.sub(r'(?m)^log_dir = .*$', 'log_dir = "logs/bench_station"', head)
     if spawn_nice is not None:
         head = re.sub(r"(?m)^spawn_nice = .*\n", "", head)
@@ -183,11 +184,11 @@ def analyse(tlog: Path, t0: float, t1: float, leader: int) -> dict[str, float]:
 
 def run_station(n: int, duration_s: float, *, bus: bool = False, speedup: float = 1.0,
                 py_spy: str | None = None, keep: Path | None = None, quiet: bool = True,
-                spawn_nice: int | None = None) -> dict[str, float]:
+                spawn_nice: int | None = None, window_s: float = 15.0) -> dict[str, float]:
     with tempfile.TemporaryDirectory(prefix="bench_station") as tmpd:
         tmp = Path(tmpd)
         cfg = tmp / f"line{n}.toml"
-        cfg.write_text(config_text(n, duration_s, spawn_nice))
+        cfg.write_text(config_text(n, duration_s, spawn_nice, window_s))
         log_dir = (keep or tmp) / f"run{n}"
         port = free_udp_ports(1)[0]
         cmd = [*gcs_command(), "--headless", "--spawn", "--config", str(cfg), "--log-dir", str(log_dir),

@@ -99,13 +99,14 @@ def vehicle_rows(speedups: list[float], wall_s: float) -> list[Row]:
     return rows
 
 
-def fleet_rows(sizes: list[int], flight_s: float, bus: bool, speedup: float = 1.0) -> list[Row]:
+def fleet_rows(sizes: list[int], flight_s: float, bus: bool, speedup: float = 1.0,
+               window_s: float = 15.0) -> list[Row]:
     from tests.bench import bench_station
 
     rows = []
     for n in sizes:
         try:
-            r = bench_station.run_station(n, flight_s, bus=bus, speedup=speedup)
+            r = bench_station.run_station(n, flight_s, bus=bus, speedup=speedup, window_s=window_s)
         except RuntimeError as exc:  # the mission failed: say so in the table, go on with the others
             rows.append(Row("fleet", n, notes=f"FAILED: {str(exc).splitlines()[-1][:100]}"))
             continue
@@ -227,7 +228,7 @@ def separation_rows(n: int, duration_s: float) -> list[Row]:
 def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> list[Row]:
     plan: list[tuple[str, Callable[[], list[Row]]]] = [
         ("vehicle", lambda: vehicle_rows(args.speedups, args.vehicle_wall_s)),
-        ("fleet", lambda: fleet_rows(args.fleet, args.flight_s, args.bus, args.fleet_speedup)),
+        ("fleet", lambda: fleet_rows(args.fleet, args.flight_s, args.bus, args.fleet_speedup, args.fleet_window_s)),
         ("gcs", lambda: gcs_rows(args.gcs, args.gcs_fly_s)),
         ("offline", lambda: offline_rows(args.offline, args.offline_s)),
         ("safety", lambda: safety_rows(args.safety, args.safety_ticks)),
@@ -256,6 +257,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--vehicle-wall-s", type=float, default=5.0, help="single vehicle: wall seconds per speedup")
     ap.add_argument("--fleet", type=int, nargs="*", default=[10, 25, 50, 100], help="fleet sizes (real processes)")
     ap.add_argument("--flight-s", type=float, default=60.0, help="fleet: formation flight, sim s")
+    ap.add_argument("--fleet-window-s", type=float, default=15.0,
+                    help="fleet: fly at least this long after settling (sim s; the RMS's window)")
     ap.add_argument("--bus", action="store_true", help="fleet: open the zenoh fleet bus too")
     ap.add_argument("--fleet-speedup", type=float, default=1.0,
                     help="fleet: --speedup of the gcs and its vehicles (default 1: the real-time figures)")
@@ -279,6 +282,7 @@ def parser() -> argparse.ArgumentParser:
 
 
 SMOKE = {"speedups": [50.0], "vehicle_wall_s": 2.0, "fleet": [2], "flight_s": 12.0, "fleet_speedup": 4.0,
+         "fleet_window_s": 3.0,
          "gcs": [3], "gcs_fly_s": 2.0,
          "offline": [3, 4], "offline_s": 3.0, "safety": [10], "safety_ticks": 40, "tui": [3], "tui_s": 1.0,
          "route_offline": False, "separation": 3, "separation_s": 2.0}

@@ -45,8 +45,9 @@ def _config(tmp_path: Path, *, align: bool = True, biases: dict[str, str] = BIAS
     # spawn_nice 0: the vehicles at the gcs's priority (this measures the datum, not the scheduler).
     text = text.replace("takeoff_stagger_s = 0.0\n", f"takeoff_stagger_s = 0.0\nalign_frames = {str(align).lower()}\n"
                                                     "spawn_nice = 0\n")
+    # (LAND_SPEED 150: the landing, after what is measured, at 1.5 m/s instead of 0.5)
     text = text.replace("[fleet.params]\n", "[fleet.params]\nSIM_GPS_BIAS_H = 0.1\nSIM_GPS_BIAS_V = 0.1\n"
-                                            "SIM_GPS_BIAS_T = 600.0\n")
+                                            "SIM_GPS_BIAS_T = 600.0\nLAND_SPEED = 150\n")
     path = tmp_path / "biased.toml"
     path.write_text(text)
     return path

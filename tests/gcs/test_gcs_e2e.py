@@ -8,6 +8,7 @@ with every vehicle's telemetry and our setpoints. The test starts and stops ever
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from collections import Counter
@@ -47,7 +48,7 @@ def _tlog_summary(path: Path) -> tuple[dict[int, Counter[str]], dict[int, int]]:
 @pytest.mark.e2e
 @pytest.mark.slow
 def test_paper_scenario_over_udp(tmp_path, monkeypatch):
-    monkeypatch.delenv(NO_PLOTS_ENV)  # this run draws its figures (the suite's other runs do not)
+    monkeypatch.delenv(NO_PLOTS_ENV)  # this flight draws its figures (the suite's other runs do not)
     cfg = load_config(CONFIGS / "paper.toml")
     log_dir = tmp_path / "logs"
     procs: list[Child] = []
@@ -87,7 +88,7 @@ def test_paper_scenario_over_udp(tmp_path, monkeypatch):
     # The same reports rebuilt from the tlog and the journal alone (what a SIGKILLed run needs).
     again = tmp_path / "rebuilt"
     r = subprocess.run([sys.executable, "-m", "gcs.cli", "rebuild", str(log_dir), "--out", str(again)],
-                       capture_output=True, text=True, timeout=120)
+                       capture_output=True, text=True, timeout=120, env={**os.environ, NO_PLOTS_ENV: "1"})
     assert r.returncode == 0, r.stdout + r.stderr
     rebuilt = json.loads((again / "metrics.json").read_text())
     assert set(rebuilt) == set(metrics), r.stdout

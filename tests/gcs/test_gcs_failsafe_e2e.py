@@ -14,6 +14,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from tests.support.procs import GCS_LISTENING, start, stop
+from tests.support.short_flights import FAST_LANDING, default_with
 from tests.support.wait import eventually
 
 pytestmark = pytest.mark.e2e
@@ -34,8 +35,10 @@ def _vehicle_pids(port: int) -> list[int]:
 
 
 def test_sigkill_of_the_gcs_mid_formation_lands_every_vehicle_by_its_own_failsafe(tmp_path):
-    gcs = start([sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", str(SPEEDUP), "--duration",
-                 "60", "--log-dir", str(tmp_path), "--listen", "udpin:127.0.0.1:0"], ready=GCS_LISTENING, merge=True)
+    config = default_with(tmp_path / "config", FAST_LANDING)  # the default fleet, landing at 1.5 m/s
+    gcs = start([sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--config", str(config), "--speedup",
+                 str(SPEEDUP), "--duration", "60", "--log-dir", str(tmp_path), "--listen", "udpin:127.0.0.1:0"],
+                ready=GCS_LISTENING, merge=True)
     port = gcs.port
     lines = gcs.out_lines
     pids: list[int] = []

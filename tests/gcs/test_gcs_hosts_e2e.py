@@ -29,9 +29,9 @@ import pytest
 from gcs.config import load_config
 from gcs.shell.spawn import vehicle_command
 from tests.support.procs import Child, stop
+from tests.support.short_flights import FAST_LANDING, V5, V5_IN_ITS_SLOTS, edited
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
-CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 WATCH = Path(__file__).with_name("watch_airborne.py")
 SPEEDUP = 4.0
 HOSTS = ("va", "vb", "gc", "ob")  # vehicles-a, vehicles-b, gcs, observer: host i has 10.R.0.(i+1)
@@ -106,7 +106,10 @@ def net() -> Iterator[HostNet]:
 
 
 def test_v5_formation_across_four_hosts_with_an_observer_through_a_router(net: HostNet, tmp_path: Path) -> None:
-    cfg = load_config(CONFIGS / "v5.toml")
+    # The V of five taking off in its slots, landing at 1.5 m/s (its form-up from a line abreast and
+    # its landing speed are not what this is about): 12 s of formation, settled after 5.
+    config = edited(V5, tmp_path, (*V5_IN_ITS_SLOTS, *FAST_LANDING, ("settle_s = 15.0", "settle_s = 5.0")))
+    cfg = load_config(config)
     gcs_addr, router = net.addr("gc"), f"tcp/{net.addr('ob')}:7447"
     (tmp_path / "users.txt").write_text("gcs:station-secret\nviewer:viewer-secret\n")
     (tmp_path / "gcs.txt").write_text("gcs:station-secret\n")
@@ -121,8 +124,8 @@ def test_v5_formation_across_four_hosts_with_an_observer_through_a_router(net: H
                       merge=True)
         procs.append(r)
         r.wait_line("routing on", 20)
-        gcs = net.popen("gc", [sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIGS / "v5.toml"),
-                               "--speedup", str(SPEEDUP), "--duration", "20", "--log-dir", str(tmp_path / "logs"),
+        gcs = net.popen("gc", [sys.executable, "-m", "gcs.cli", "--headless", "--config", str(config),
+                               "--speedup", str(SPEEDUP), "--duration", "12", "--log-dir", str(tmp_path / "logs"),
                                "--listen", f"udpin:{gcs_addr}:14550", "--bus", "--bus-connect", router,
                                "--bus-credentials", str(tmp_path / "gcs.txt")], merge=True)
         procs.append(gcs)

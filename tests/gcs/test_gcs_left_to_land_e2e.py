@@ -25,11 +25,12 @@ ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
 
 
 def _config(tmp_path: Path) -> Path:
-    """The embedded default flown at 20 m, landing slowly (0.5 m/s, 0.3 m/s below 10 m: ~50 s of sim
-    time from 20 m) so that the second gcs surely starts while they descend."""
+    """The embedded default flown at 12 m, landing slowly (0.5 m/s, 0.3 m/s below 10 m: ~37 s of sim
+    time from 12 m, 27 s of it before 3 m, the lowest first altitude the second gcs may see) so that
+    the second gcs surely starts while they descend."""
     text = default_config_text()
-    for old, new in (("takeoff_alt_m = 5.0", "takeoff_alt_m = 20.0"),
-                     ("start_ned_m = [0.0, 0.0, -5.0]", "start_ned_m = [0.0, 0.0, -20.0]"),
+    for old, new in (("takeoff_alt_m = 5.0", "takeoff_alt_m = 12.0"),
+                     ("start_ned_m = [0.0, 0.0, -5.0]", "start_ned_m = [0.0, 0.0, -12.0]"),
                      ("duration_s = 40.0",
                       "duration_s = 300.0\nconnect_timeout_s = 300.0\npreflight_timeout_s = 300.0"),
                      ("form_up_tolerance_m = 0.3", "form_up_tolerance_m = 0.3\nform_up_timeout_s = 120.0"),

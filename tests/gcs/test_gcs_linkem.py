@@ -23,6 +23,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from gcs.mavlink.impairment import ImpairedPath, Impairment
 from gcs.shell import linkem
 from tests.support.procs import Child, stop
+from tests.support.short_flights import FAST_LANDING, default_with
 from tests.support.wait import eventually
 
 LOOPBACK = "127.0.0.1"
@@ -341,9 +342,10 @@ def test_spawn_puts_the_emulator_between_its_vehicles_and_the_gcs(tmp_path):
     """``gcs --spawn --link-emulator FLAGS``: the spawned vehicles reach the gcs only through the
     emulator (it dropped some of their datagrams), the mission flies through 10 % loss, and the
     emulator's counters end up in vehicles.log."""
+    config = default_with(tmp_path / "config", FAST_LANDING)  # the default fleet, landing at 1.5 m/s
     r = subprocess.run(
-        [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", "5", "--duration", "15",
-         "--log-dir", str(tmp_path), "--listen", "udpin:127.0.0.1:0",
+        [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--config", str(config), "--speedup", "5",
+         "--duration", "15", "--log-dir", str(tmp_path), "--listen", "udpin:127.0.0.1:0",
          "--link-emulator", "--loss 0.1 --delay-ms 10 --jitter-ms 3 --seed 2"],
         capture_output=True, text=True, timeout=240)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr

@@ -27,6 +27,7 @@ from gcs.config import load_config
 from gcs.shell.station import QUIT_LAND, QUIT_LEAVE, GroundStation, RunOptions
 from gcs.shell.with_app import run_station_with_app
 from tests.support.procs import Child, alive, free_port, stop
+from tests.support.short_flights import FAST_LANDING, default_with
 from tests.support.wait import eventually_async
 
 SPEEDUP = 5.0
@@ -58,7 +59,8 @@ async def _fly_then_quit(tmp_path: Path, how: str) -> tuple[GroundStation, objec
                       bus=BusConfig(fleet="quit", listen=(f"tcp/127.0.0.1:{free_port()}",)), operator=True)
     lines: list[str] = []
     after: list[str] = []
-    station = GroundStation(load_config(None), opts, printer=lines.append)
+    config = default_with(tmp_path / "config", FAST_LANDING)  # the default fleet, landing at 1.5 m/s
+    station = GroundStation(load_config(config), opts, printer=lines.append)
 
     async def script(app: FakeApp) -> None:
         await _wait(app.client, lambda s: s.formation is not None and s.formation.phase == "ready", 20, "ready")
@@ -135,7 +137,8 @@ def test_headless_second_ctrl_c_leaves_the_airborne_vehicles_running(tmp_path):
 
 
 def test_headless_sigterm_lands_first_and_then_stops_the_vehicles(tmp_path):
-    with headless(tmp_path, "--duration", "60") as gcs:
+    config = default_with(tmp_path / "config", FAST_LANDING)  # the default fleet, landing at 1.5 m/s
+    with headless(tmp_path, "--duration", "60", "--config", str(config)) as gcs:
         gcs.wait_line("all vehicles up")
         gcs.send_signal(signal.SIGTERM)
         assert gcs.finish(60) == 130, gcs.out_lines

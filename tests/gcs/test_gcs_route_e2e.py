@@ -49,8 +49,10 @@ def test_a_planner_file_flies_as_a_route_over_udp(tmp_path: Path) -> None:
     config = tmp_path / "route.toml"
     # spawn_nice 0: on a machine loaded by other work, followers started at the lowest priority can
     # take longer than the connect timeout to start at all (seen: "vehicles [2, 3] not heard").
+    # LAND_SPEED 150: after the route, the last 10 m down at 1.5 m/s instead of 0.5.
     config.write_text(CONFIG.read_text().replace('"missions/square.plan"', f'"{CONFIGS / "missions" / mission}"')
-                      .replace("takeoff_alt_m = 6.0", "takeoff_alt_m = 6.0\nspawn_nice = 0"))
+                      .replace("takeoff_alt_m = 6.0", "takeoff_alt_m = 6.0\nspawn_nice = 0")
+                      .replace("[fleet.params]\n", "[fleet.params]\nLAND_SPEED = 150\n"))
     route = load_scenario(config).trajectory.route
     log_dir = tmp_path / "logs"
     proc = _gcs(config, log_dir, timeout_s=240)

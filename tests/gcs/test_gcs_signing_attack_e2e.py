@@ -37,6 +37,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from gcs.config import load_config
 from gcs.shell.spawn import vehicle_command
 from tests.support.procs import GCS_LISTENING, Child, start, stop
+from tests.support.short_flights import FAST_LANDING, default_with
 from tests.support.wait import eventually
 
 pytestmark = pytest.mark.e2e
@@ -182,16 +183,18 @@ class OutStation(threading.Thread):
 def test_relayed_and_replayed_signed_packets_divert_nothing_and_command_nothing(tmp_path: Path) -> None:
     keyfile = tmp_path / "swarm.key"
     keyfile.write_text(PASSPHRASE + "\n")
-    cfg = load_config(None)
+    config = default_with(tmp_path, FAST_LANDING)  # the default fleet, landing at 1.5 m/s
+    cfg = load_config(config)
     replayed = 0
     out = OutStation()
     vehicles: dict[int, Child] = {}
     gcs = wire = None
     try:
         out.start()
-        gcs = start([sys.executable, "-m", "gcs.cli", "--headless", "--listen", f"udpin:{LOOP}:0",
-                     "--speedup", f"{SPEEDUP:g}", "--duration", "15", "--log-dir", str(tmp_path / "run"),
-                     "--signing-key-file", str(keyfile), "--out", f"udp:{LOOP}:{out.port}"], ready=GCS_LISTENING)
+        gcs = start([sys.executable, "-m", "gcs.cli", "--headless", "--config", str(config),
+                     "--listen", f"udpin:{LOOP}:0", "--speedup", f"{SPEEDUP:g}", "--duration", "15",
+                     "--log-dir", str(tmp_path / "run"), "--signing-key-file", str(keyfile),
+                     "--out", f"udp:{LOOP}:{out.port}"], ready=GCS_LISTENING)
         assert gcs.port is not None
         wire = TappedWire((LOOP, gcs.port))
         wire.start()
@@ -258,9 +261,11 @@ def test_what_an_unsigned_out_station_may_send_is_configured(tmp_path: Path, mod
     mav = mavlink2.MAVLink(None, srcSystem=250, srcComponent=190)
     ask = mav.param_request_read_encode(1, 1, b"FOLL_DIST_MAX", -1)
     got: Counter[str] = Counter()
+    config = default_with(tmp_path, FAST_LANDING)  # the default fleet, landing at 1.5 m/s
     gcs = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--listen", f"udpin:{LOOP}:0",
-         "--speedup", f"{SPEEDUP:g}", "--duration", "5", "--log-dir", str(tmp_path / "run"),
+        [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--config", str(config),
+         "--listen", f"udpin:{LOOP}:0", "--speedup", f"{SPEEDUP:g}", "--duration", "5",
+         "--log-dir", str(tmp_path / "run"),
          *(["--signing-key-file", str(keyfile)] if signing else []),
          "--out", f"udp:{LOOP}:{port}", "--out-commands", mode],
         text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)

@@ -21,6 +21,7 @@ from gcs.config import load_config
 from gcs.shell.quitting import left_flying_lines
 from gcs.shell.spawn import GCS_FAILSAFE, spawn_params, vehicle_command
 from tests.support.procs import Child, alive, stop
+from tests.support.short_flights import FAST_LANDING
 from tests.support.wait import eventually
 
 
@@ -71,7 +72,8 @@ def test_a_fleet_left_behind_by_a_killed_gcs_lands_by_itself(tmp_path: Path) -> 
     text = (Path(__file__).parents[2] / "gcs" / "default.toml").read_text()
     assert "FS_GCS_ENABLE = 5" in text
     config = tmp_path / "no_failsafe.toml"
-    config.write_text(text.replace("FS_GCS_ENABLE = 5", ""))  # the config sets no GCS failsafe
+    # the config sets no GCS failsafe; its vehicles land at 1.5 m/s (tests.support.short_flights)
+    config.write_text(text.replace("FS_GCS_ENABLE = 5", "").replace(*FAST_LANDING[0]))
     gcs = Child([sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", "5", "--config", str(config),
                  "--log-dir", str(tmp_path / "logs"), "--listen", "udpin:127.0.0.1:0"], merge=True)
     pids: list[int] = []

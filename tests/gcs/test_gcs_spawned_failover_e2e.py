@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from tests.support.procs import GCS_LISTENING, start, stop
-from tests.support.short_flights import V5, V5_IN_ITS_SLOTS, edited
+from tests.support.short_flights import FAST_LANDING, V5, V5_IN_ITS_SLOTS, edited
 from tests.support.wait import eventually
 
 pytestmark = pytest.mark.e2e
@@ -35,10 +35,11 @@ def spawned_pid(port: int, sysid: int) -> int | None:
 
 
 def test_the_spawned_leader_sigkilled_in_flight_fails_over_to_its_successor(tmp_path: Path) -> None:
-    # The V of five taking off in its slots at 3 m, 15 s of formation flight: the point is the
-    # failover (the V's own form-up from a line abreast is flown elsewhere). Long connect and
-    # form-up timeouts: on a loaded machine vehicle processes fall behind the sim clock.
-    config = edited(V5, tmp_path, (*V5_IN_ITS_SLOTS, ("[formation]\n", "[formation]\nsuccessors = [2, 3]\n"),
+    # The V of five taking off in its slots at 3 m, 15 s of formation flight, landing at 1.5 m/s:
+    # the point is the failover (the V's own form-up from a line abreast is flown elsewhere). Long
+    # connect and form-up timeouts: on a loaded machine vehicle processes fall behind the sim clock.
+    config = edited(V5, tmp_path, (*V5_IN_ITS_SLOTS, *FAST_LANDING,
+                                   ("[formation]\n", "[formation]\nsuccessors = [2, 3]\n"),
                                    ("[gcs]\n", "[gcs]\nconnect_timeout_s = 300.0\npreflight_timeout_s = 300.0\n"),
                                    ("form_up_timeout_s = 30.0", "form_up_timeout_s = 120.0"),
                                    ("duration_s = 60.0", f"duration_s = {DURATION_S}")), "v5_successors.toml")

@@ -15,14 +15,15 @@ import pytest
 from gcs.config import load_config
 from gcs.shell.spawn import vehicle_command
 from tests.support.procs import GCS_LISTENING, Child, start, stop
-from tests.support.short_flights import V5, V5_IN_ITS_SLOTS, edited
+from tests.support.short_flights import FAST_LANDING, V5, V5_IN_ITS_SLOTS, edited
 
 pytestmark = pytest.mark.e2e
 
 # The V of five, flown short: every sim second is two wall seconds here. Each follower takes off
-# at its slot and the formation flies 8 s, settled after 3 (the RMS is over the last 5 s).
-SHORT_V5 = (*V5_IN_ITS_SLOTS, ("settle_s = 15.0", "settle_s = 3.0"))
-SHORT_V5_DURATION_S = "8"
+# at its slot, the formation flies 9 s, settled after 4 (the leader's start from the hover is
+# converged after ~3.1 s; the RMS is over the last 5 s, 100 samples), and the fleet lands at 1.5 m/s.
+SHORT_V5 = (*V5_IN_ITS_SLOTS, *FAST_LANDING, ("settle_s = 15.0", "settle_s = 4.0"))
+SHORT_V5_DURATION_S = "9"
 
 
 @pytest.mark.slow

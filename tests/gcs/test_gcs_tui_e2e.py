@@ -35,6 +35,7 @@ from gcs.tui.app import GroundStationApp
 from gcs.tui.widgets import FleetTable
 from tests.support.bus import open_on_a_free_port
 from tests.support.procs import GCS_BUS_LISTENING, Child, free_port, on_a_free_port, start, stop
+from tests.support.short_flights import FAST_LANDING, default_with
 from tests.support.wait import eventually, eventually_async
 
 HERE = Path(__file__).parent
@@ -64,7 +65,9 @@ def headless_with_bus(tmp_path: Path, *extra: str) -> tuple[Child, str]:
     taken before the station could listen), once its bus is open; and the bus endpoint."""
     def attempt(port: int) -> tuple[Child, str]:
         endpoint = f"tcp/127.0.0.1:{port}"
-        return start([sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--speedup", str(SPEEDUP),
+        config = default_with(tmp_path / "config", FAST_LANDING)  # the default fleet, landing at 1.5 m/s
+        return start([sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--config", str(config),
+                      "--speedup", str(SPEEDUP),
                       "--log-dir", str(tmp_path), "--listen", "udpin:127.0.0.1:0", "--bus", "--bus-listen", endpoint,
                       *extra], ready=GCS_BUS_LISTENING, merge=True), endpoint
     return on_a_free_port(attempt)
@@ -89,7 +92,8 @@ def phase_is(*phases: str):
 @pytest.mark.e2e
 @pytest.mark.asyncio
 async def test_tui_keys_fly_three_spawned_vehicles(tmp_path):
-    cfg = load_config(None)  # leader 1, followers 2 and 3 in a V (slots (-4, ±4) m)
+    # the default: leader 1, followers 2 and 3 in a V (slots (-4, ±4) m); landing at 1.5 m/s
+    cfg = load_config(default_with(tmp_path / "config", FAST_LANDING))
     port = free_port()
     opts = RunOptions(speedup=SPEEDUP, log_dir=tmp_path, listen="udpin:127.0.0.1:0", spawn=True,
                       duration_s=60.0, bus=BusConfig(fleet="e2e", listen=(f"tcp/127.0.0.1:{port}",)),

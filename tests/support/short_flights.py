@@ -5,12 +5,17 @@
 unedited). ``V5_IN_ITS_SLOTS``: configs/v5.toml with every follower taking off at its slot of the
 V and the fleet (and its line) at 3 m instead of 6, for tests whose point is not the V's form-up
 from a line abreast (flown at full length by tests/gcs/test_gcs_e2e.py's spawned V of five).
+``default_with(tmp_path, edits)``: the embedded default config (gcs.config) with ``edits`` applied.
+``FAST_LANDING``: any config's vehicles land at 1.5 m/s instead of 0.5 (LAND_SPEED 150 cm/s, within
+ArduCopter's 30..200): flown to touchdown and disarm as before, in a third of the sim time.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
 from pathlib import Path
+
+from gcs.config import default_config_text
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 V5 = CONFIGS / "v5.toml"
@@ -24,6 +29,8 @@ V5_IN_ITS_SLOTS: tuple[tuple[str, str], ...] = (
     ("home_ne_m = [0.0, -8.0]", "home_ne_m = [-10.0, -10.0]"),
 )
 
+FAST_LANDING: tuple[tuple[str, str], ...] = (("[fleet.params]\n", "[fleet.params]\nLAND_SPEED = 150\n"),)
+
 
 def edited(path: Path, tmp_path: Path, edits: Iterable[tuple[str, str]], name: str | None = None) -> Path:
     """``path``'s text with each (old, new) of ``edits`` applied once, written to ``tmp_path``."""
@@ -34,3 +41,11 @@ def edited(path: Path, tmp_path: Path, edits: Iterable[tuple[str, str]], name: s
     out = tmp_path / (name or path.name)
     out.write_text(text)
     return out
+
+
+def default_with(tmp_path: Path, edits: Iterable[tuple[str, str]], name: str = "default.toml") -> Path:
+    """The embedded default config with each (old, new) of ``edits`` applied once, in ``tmp_path``."""
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    plain = tmp_path / f"plain-{name}"
+    plain.write_text(default_config_text())
+    return edited(plain, tmp_path, edits, name)

@@ -93,7 +93,7 @@ def _plan(home: Home) -> MissionPlan:
     """The square as MAVSDK's mission items. This MAVSDK sends its first item as mission item 0,
     which ArduCopter keeps as home, not as a waypoint (vehicle_sim does the same): a placeholder
     at home goes first, as users of MAVSDK with ArduPilot write it."""
-    corners = [(0.0, 0.0), (40.0, 0.0), (40.0, 40.0), (0.0, 40.0), (0.0, 0.0)]
+    corners = [(0.0, 0.0), (20.0, 0.0), (20.0, 20.0), (0.0, 20.0), (0.0, 0.0)]  # 20 m legs: 16 s at 5 m/s
     items = []
     for n, e in corners:
         item = missions.at(home, n, e, 10.0)
