@@ -1,11 +1,11 @@
 """End to end: `gcs --headless --spawn` flying three PX4-personality vehicles (real processes).
 
 The paper scenario (configs/paper.toml with ``[fleet] autopilot = "px4"`` and PX4 parameter
-names: tests/gcs/configs/paper_px4.toml) at --speedup 10: the gcs waits for PX4's readiness
+names: tests/gcs/configs/paper_px4.toml), its first 40 s at --speedup 5: the gcs waits for PX4's readiness
 (STANDBY, the pre-arm bit in ``_health``), arms, takes off with NAV_TAKEOFF param7 AMSL, streams
 setpoints before asking for OFFBOARD, flies the formation and lands; exit 0. And a PX4 that
 refuses to arm for a reason its pre-arm bit does not show (COM_ARM_AUTH_REQ with no authorizer)
-fails the mission with the vehicle's own words.
+fails the mission with the vehicle's own words (at --speedup 10: it flies nothing).
 """
 
 from __future__ import annotations
@@ -24,14 +24,17 @@ from gcs.mavlink.adapters import Px4MainMode, Px4Mode
 
 CONFIG = Path(__file__).resolve().parent / "configs" / "paper_px4.toml"
 SPEEDUP = 10.0
+FLYING_SPEEDUP = 5.0  # three processes and the gcs at 10x left holes in the telemetry under any other load
 OFFBOARD = Px4Mode(Px4MainMode.OFFBOARD).custom_mode
 HOME_ALT_M = 584.0
+FLIGHT_S = 40.0  # of the paper's 250 s S-curve
 
 
-def _gcs(config: Path, log_dir: Path, timeout_s: float) -> subprocess.CompletedProcess[str]:
+def _gcs(config: Path, log_dir: Path, timeout_s: float, *extra: str,
+         speedup: float = SPEEDUP) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "gcs.cli", "--headless", "--spawn", "--config", str(config),
-         "--speedup", str(SPEEDUP), "--log-dir", str(log_dir), "--listen", "udpin:127.0.0.1:0"],
+         "--speedup", str(speedup), "--log-dir", str(log_dir), "--listen", "udpin:127.0.0.1:0", *extra],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=timeout_s,
     )
 
@@ -122,7 +125,10 @@ def _tlog(path: Path) -> tuple[dict[int, set[int]], list]:
 @pytest.mark.slow
 def test_paper_scenario_flown_on_three_px4_vehicles(tmp_path: Path) -> None:
     log_dir = tmp_path / "logs"
-    proc = _gcs(CONFIG, log_dir, timeout_s=150)
+    # 40 s of the paper's 250 s S-curve: what is checked here is PX4's side of it (readiness,
+    # AMSL take-off, OFFBOARD, the setpoints' content, the formation held): > 20 s of it flown
+    # settled. The whole S-curve's figures are the offline paper reproduction's.
+    proc = _gcs(CONFIG, log_dir, 150, "--duration", str(FLIGHT_S), speedup=FLYING_SPEEDUP)
     out = proc.stdout
     assert proc.returncode == 0, out
     assert "OK: formation flown, 3 vehicles landed" in out, out
