@@ -22,9 +22,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
-__all__ = ["TIE_M2", "Assignment", "assign"]
+__all__ = ["TIE_M2", "Assignment", "assign", "warm_up"]
 
 TIE_M2 = 1e-6
 """Two assignments whose total squared distances differ by less than this (m²) are equally good."""
@@ -49,6 +48,12 @@ class Assignment(tuple[int, ...]):
         return tuple(k for k, j in enumerate(self) if j != k)
 
 
+def warm_up() -> None:
+    """Import the solver now (scipy.optimize, ~0.2 s), which the first assignment would otherwise
+    do: a ground station calls this at start, while its vehicles boot, not at a failover in the air."""
+    import scipy.optimize  # noqa: F401
+
+
 def _costs(positions: Sequence[Vec3], slots: Sequence[Vec3]) -> np.ndarray:
     p = np.asarray(positions, dtype=float).reshape(-1, 3)
     q = np.asarray(slots, dtype=float).reshape(-1, 3)
@@ -68,6 +73,8 @@ def assign(positions: Sequence[Vec3], slots: Sequence[Vec3]) -> Assignment:
         return Assignment((), 0.0, 0.0)
     c = _costs(positions, slots)
     incumbent = float(np.trace(c[:, :n]))
+    from scipy.optimize import linear_sum_assignment  # here, not at import: see warm_up
+
     rows, cols = linear_sum_assignment(c)
     best = float(c[rows, cols].sum())
     if incumbent <= best + TIE_M2:

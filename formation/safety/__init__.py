@@ -4,6 +4,14 @@ safety filter (``filter``), its barrier (``barrier``) and the neighbour grid (``
 (``formation.mission.avoidance``)."""
 
 from formation.safety.barrier import SafetyParams
-from formation.safety.filter import Filtered, FleetState, barrier_slack_m_s, filter_velocities, interaction_range_m
+from formation.safety.filter import (
+    Filtered,
+    FleetState,
+    barrier_slack_m_s,
+    filter_velocities,
+    interaction_range_m,
+    warm_up,
+)
 
-__all__ = ["Filtered", "FleetState", "SafetyParams", "barrier_slack_m_s", "filter_velocities", "interaction_range_m"]
+__all__ = ["Filtered", "FleetState", "SafetyParams", "barrier_slack_m_s", "filter_velocities", "interaction_range_m",
+           "warm_up"]

@@ -27,19 +27,16 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import osqp
-import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from formation.safety.barrier import BoolArray, FloatArray, IntArray, PairRows, SafetyParams, pair_rows
 from formation.safety.grid import neighbours
 
-__all__ = ["Filtered", "FleetState", "barrier_slack_m_s", "filter_velocities", "interaction_range_m"]
+__all__ = ["Filtered", "FleetState", "barrier_slack_m_s", "filter_velocities", "interaction_range_m", "warm_up"]
 
 _OCTAGON = np.array([[math.cos(a), math.sin(a), 0.0] for a in np.arange(4) * math.pi / 4.0])
 _INSCRIBED = math.cos(math.pi / 8.0)  # the octagon's apothem / the circle's radius: never faster than the limit
 _VERTICAL = np.array([[0.0, 0.0, 1.0]])
-_SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 _CHECK_M_S = 1e-3  # a solution may miss a row by the solver's tolerance, not more
 
 
@@ -75,6 +72,13 @@ class Filtered:
     changed: BoolArray
     braked: BoolArray
     solved: bool
+
+
+def warm_up() -> None:
+    """Import the solver now (~0.2 s), which the first solve would otherwise do: a ground station
+    calls this at start, while its vehicles boot, not at its first conflict in the air."""
+    import osqp  # noqa: F401
+    import scipy.sparse  # noqa: F401
 
 
 def interaction_range_m(state: FleetState, params: SafetyParams) -> float:
@@ -217,6 +221,11 @@ def _solve(state: FleetState, target: FloatArray, rows: PairRows, w: FloatArray,
     c_idx.append(np.arange(3 * k))
     vals.append(np.ones(3 * k))
     m = base + 3 * k
+    # OSQP and scipy.sparse are imported on the first solve, not with the module: a run in which
+    # nobody comes near never pays their ~0.2 s of import (every gcs start did).
+    import osqp
+    import scipy.sparse as sp
+
     a = sp.csc_matrix((np.concatenate(vals), (np.concatenate(r_idx), np.concatenate(c_idx))), shape=(m, 3 * k))
     speed = np.concatenate([np.tile(state.max_speed_m_s[who] * _INSCRIBED, 4), state.max_vz_m_s[who]])
     vel = state.vel_m_s[who].reshape(-1)
@@ -231,7 +240,7 @@ def _solve(state: FleetState, target: FloatArray, rows: PairRows, w: FloatArray,
         x0 = warm_m_s[who].reshape(-1)
         solver.warm_start(x=np.where(np.isfinite(x0), x0, desired))
     res = solver.solve(raise_error=False)
-    if res.info.status_val != _SOLVED or res.x is None or not np.all(np.isfinite(res.x)):
+    if res.info.status_val != int(osqp.SolverStatus.OSQP_SOLVED) or res.x is None or not np.all(np.isfinite(res.x)):
         return None
     x = np.asarray(res.x, dtype=np.float64)
     if np.any(a @ x < lower - _CHECK_M_S) or np.any(a @ x > upper + _CHECK_M_S):

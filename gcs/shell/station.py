@@ -41,11 +41,13 @@ from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from formation.assignment import warm_up as assignment_warm_up
 from formation.mission import Interrupt, MissionResult, Phase, VehicleExited
 from formation.mission import events as ev
 from formation.mission.effects import InterruptCause, Notice, NoticeKind, Reply
 from formation.mission.text import describe, status_line
 from formation.report import report_from_mission
+from formation.safety import warm_up as safety_warm_up
 from gcs.bus.bridge import StationBridge
 from gcs.bus.node import BusConfig, BusEndpointInUse, GcsBus
 from gcs.config import ENDPOINT_KINDS, GcsConfig, parse_endpoint
@@ -187,6 +189,16 @@ class GroundStation:
         """Heard vehicles that are not on the ground (by their last telemetry)."""
         return self.core.airborne()
 
+    def _warm_up(self) -> None:
+        """The solvers this mission will use imported now, while the vehicles boot, rather than at
+        their first use in the air (~0.2 s each: a control loop held that long at a conflict or a
+        failover); the modules do not import them, so a gcs that uses neither starts faster."""
+        f = self.cfg.formation
+        if f.safety_filter:
+            safety_warm_up()
+        if f.assign_slots == "optimal":
+            assignment_warm_up()
+
     def _on_signal(self, signum: int) -> None:
         self.quit.signals += 1
         name = signal.Signals(signum).name
@@ -310,6 +322,7 @@ class GroundStation:
                                               link_emulator=opts.link_emulator,
                                               signing_passphrase=opts.signing_passphrase, log_level=opts.log_level)
                 self.spawned = self.spawn.fleet
+            self._warm_up()
             self.started.set()
             settle_heap()  # start-up's objects are never walked by the collector again
             return await self._control_loop()
