@@ -22,13 +22,14 @@ from formation.scenario import load_scenario
 from gcs.shell.tlog_separation import separation_from_tlog
 from tests.support.configs import first_vehicles
 from tests.support.procs import stop
+from tests.support.short_flights import FAST_LANDING
 
 CONFIG = Path(__file__).resolve().parents[2] / "configs" / "crossing12.toml"
 
 
 VEHICLES = 7
 SPEEDUP = 3
-DURATION_S = 50.0  # from formation start: the form-up (~19 s) and the V at 20 s of flight
+DURATION_S = 25.0  # from formation start: the crossing form-up (~19 s), then a few seconds of flight
 
 
 def _gcs(config: Path, log_dir: Path, timeout_s: float) -> subprocess.CompletedProcess[str]:
@@ -48,14 +49,17 @@ def _stop_left_in_the_air(stdout: str) -> None:
 
 
 def _config(tmp_path: Path, extra: str = "") -> Path:
-    """crossing12.toml with its first ``VEHICLES`` vehicles, long start-up timeouts (sim s: on a
-    loaded machine the processes can take longer than the defaults to start) and ``extra`` in
-    [formation]."""
+    """crossing12.toml with its first ``VEHICLES`` vehicles, landing at 1.5 m/s, long start-up
+    timeouts (sim s: on a loaded machine the processes can take longer than the defaults to start)
+    and ``extra`` in [formation]."""
     text = first_vehicles(CONFIG.read_text(), VEHICLES)
     p = tmp_path / "crossing.toml"
+    for a, b in FAST_LANDING:  # the landing is not what is tested: at 1.5 m/s
+        text = text.replace(a, b)
     p.write_text(text.replace("[gcs]\n", "[gcs]\nconnect_timeout_s = 300.0\npreflight_timeout_s = 400.0\n")
                  .replace("[formation]\n", "[formation]\n" + extra))
-    assert len(load_scenario(p).fleet.vehicles) == VEHICLES
+    sc = load_scenario(p)
+    assert len(sc.fleet.vehicles) == VEHICLES and sc.fleet.params["LAND_SPEED"] == 150
     return p
 
 
