@@ -32,7 +32,7 @@ from gcs.shell.tlog_separation import separation_from_tlog
 from tests.bench.bench_fleet import free_udp_ports
 from tests.bench.bench_station import gcs_command
 from tests.bench.tlog_rms import follower_errors, published_corrections
-from tests.support.configs import first_vehicles
+from tests.support.short_flights import first_vehicles
 
 REPO = Path(__file__).resolve().parents[2]
 SHARED_SITL = REPO.parent / "shared" / "sitl"

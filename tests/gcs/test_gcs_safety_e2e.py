@@ -20,9 +20,8 @@ import pytest
 
 from formation.scenario import load_scenario
 from gcs.shell.tlog_separation import separation_from_tlog
-from tests.support.configs import first_vehicles
 from tests.support.procs import stop
-from tests.support.short_flights import FAST_LANDING
+from tests.support.short_flights import FAST_LANDING, apply, first_vehicles
 
 CONFIG = Path(__file__).resolve().parents[2] / "configs" / "crossing12.toml"
 
@@ -52,12 +51,11 @@ def _config(tmp_path: Path, extra: str = "") -> Path:
     """crossing12.toml with its first ``VEHICLES`` vehicles, landing at 1.5 m/s, long start-up
     timeouts (sim s: on a loaded machine the processes can take longer than the defaults to start)
     and ``extra`` in [formation]."""
-    text = first_vehicles(CONFIG.read_text(), VEHICLES)
+    edits = [*FAST_LANDING,  # the landing is not what is tested: at 1.5 m/s
+             ("[gcs]\n", "[gcs]\nconnect_timeout_s = 300.0\npreflight_timeout_s = 400.0\n"),
+             ("[formation]\n", "[formation]\n" + extra)]
     p = tmp_path / "crossing.toml"
-    for a, b in FAST_LANDING:  # the landing is not what is tested: at 1.5 m/s
-        text = text.replace(a, b)
-    p.write_text(text.replace("[gcs]\n", "[gcs]\nconnect_timeout_s = 300.0\npreflight_timeout_s = 400.0\n")
-                 .replace("[formation]\n", "[formation]\n" + extra))
+    p.write_text(apply(first_vehicles(CONFIG.read_text(), VEHICLES), edits, CONFIG.name))
     sc = load_scenario(p)
     assert len(sc.fleet.vehicles) == VEHICLES and sc.fleet.params["LAND_SPEED"] == 150
     return p

@@ -8,6 +8,8 @@ from a line abreast (flown at full length by tests/gcs/test_gcs_e2e.py's spawned
 ``default_with(tmp_path, edits)``: the embedded default config (gcs.config) with ``edits`` applied.
 ``FAST_LANDING``: any config's vehicles land at 1.5 m/s instead of 0.5 (LAND_SPEED 150 cm/s, within
 ArduCopter's 30..200): flown to touchdown and disarm as before, in a third of the sim time.
+``first_vehicles(text, n)``: a config's text with only its first ``n`` vehicles (a smaller fleet of
+the same scenario); ``apply(text, edits, where)``: the edits as ``edited`` applies them.
 """
 
 from __future__ import annotations
@@ -34,13 +36,32 @@ FAST_LANDING: tuple[tuple[str, str], ...] = (("[fleet.params]\n", "[fleet.params
 
 def edited(path: Path, tmp_path: Path, edits: Iterable[tuple[str, str]], name: str | None = None) -> Path:
     """``path``'s text with each (old, new) of ``edits`` applied once, written to ``tmp_path``."""
-    text = path.read_text()
-    for old, new in edits:
-        assert text.count(old) == 1, f"{path.name}: {old!r} occurs {text.count(old)} times, not once"
-        text = text.replace(old, new)
     out = tmp_path / (name or path.name)
-    out.write_text(text)
+    out.write_text(apply(path.read_text(), edits, path.name))
     return out
+
+
+def apply(text: str, edits: Iterable[tuple[str, str]], where: str) -> str:
+    """``text`` with each (old, new) of ``edits`` applied; each ``old`` must occur exactly once."""
+    for old, new in edits:
+        assert text.count(old) == 1, f"{where}: {old!r} occurs {text.count(old)} times, not once"
+        text = text.replace(old, new)
+    return text
+
+
+VEHICLE_TABLE = "[[fleet.vehicles]]"
+
+
+def first_vehicles(text: str, n: int) -> str:
+    """The config ``text`` with only its first ``n`` ``[[fleet.vehicles]]`` tables (in file order;
+    everything else as written). The vehicle tables must be consecutive, as in configs/."""
+    head, *blocks = text.split(VEHICLE_TABLE)
+    if len(blocks) < n:
+        raise ValueError(f"the config has {len(blocks)} vehicles, not {n}")
+    last = blocks[-1]
+    end = last.find("\n[", 1)  # the table after the last vehicle's (its keys end there)
+    rest, blocks[-1] = ("", last) if end < 0 else (last[end + 1:], last[:end + 1])
+    return VEHICLE_TABLE.join([head, *blocks[:n]]) + rest
 
 
 def default_with(tmp_path: Path, edits: Iterable[tuple[str, str]], name: str = "default.toml") -> Path:
