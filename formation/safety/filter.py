@@ -29,8 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from formation.safety.barrier import BoolArray, FloatArray, IntArray, PairRows, SafetyParams, pair_rows
-from formation.safety.grid import neighbours
+from formation.safety.barrier import BoolArray, FloatArray, PairRows, SafetyParams, pair_rows
+from formation.safety.grid import close_pairs
 
 __all__ = ["Filtered", "FleetState", "barrier_slack_m_s", "filter_velocities", "interaction_range_m", "warm_up"]
 
@@ -259,34 +259,10 @@ def barrier_slack_m_s(state: FleetState, velocity_m_s: FloatArray, params: Safet
                       + params.margin_m_s)
 
 
-DENSE_MAX = 400  # up to this many vehicles the pairs come from all distances at once (numpy), beyond from the grid
-
-
-def _candidate_pairs(pos_m: FloatArray, cell_m: float) -> tuple[IntArray, IntArray] | None:
-    """Index pairs ``(i, j)``, ``i < j``, in ascending order, of every two vehicles closer than
-    ``cell_m`` (3-D; the grid's candidates beyond ``DENSE_MAX`` vehicles, a superset); None if
-    none. Vehicles at a non-finite position are close to nothing. All n² distances in numpy
-    cost ~0.05 ms at 100 vehicles where the grid's Python sets cost ~0.6 ms."""
-    n = len(pos_m)
-    if n > DENSE_MAX:
-        pairs = neighbours([tuple(p) for p in pos_m.tolist()], cell_m)
-        if not pairs:
-            return None
-        ij = np.array(sorted(pairs), dtype=np.intp)
-        return ij[:, 0], ij[:, 1]
-    delta = pos_m[:, None, :] - pos_m[None, :, :]
-    with np.errstate(invalid="ignore"):
-        near = np.einsum("ijk,ijk->ij", delta, delta) < cell_m * cell_m  # NaN compares False
-    i, j = np.nonzero(np.triu(near, k=1))
-    if len(i) == 0:
-        return None
-    return i.astype(np.intp), j.astype(np.intp)
-
-
 def _rows(state: FleetState, params: SafetyParams) -> PairRows | None:
     """The barrier rows of every candidate pair (None: no pair near): taken at the poses now
     and ``lookahead_s`` ahead, since either may be the closer (closing, or passing side by side)."""
-    found = _candidate_pairs(state.pos_m, interaction_range_m(state, params))
+    found = close_pairs(state.pos_m, interaction_range_m(state, params))
     if found is None:
         return None
     i, j = found

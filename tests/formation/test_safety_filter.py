@@ -184,7 +184,7 @@ def test_the_candidate_pairs_are_every_pair_closer_than_the_cell_whichever_way_f
     to nothing."""
     import itertools
 
-    import formation.safety.filter as filt
+    import formation.safety.grid as grid
 
     rng = np.random.default_rng(7)
     pos = rng.uniform(-40.0, 40.0, size=(60, 3)) * np.array([1.0, 1.0, 0.1])
@@ -192,10 +192,10 @@ def test_the_candidate_pairs_are_every_pair_closer_than_the_cell_whichever_way_f
     cell = 9.0
     want = {(a, b) for a, b in itertools.combinations(range(60), 2)
             if np.isfinite(pos[[a, b]]).all() and np.linalg.norm(pos[a] - pos[b]) < cell}
-    i, j = filt._candidate_pairs(pos, cell)
+    i, j = grid.close_pairs(pos, cell)
     assert list(zip(i.tolist(), j.tolist(), strict=True)) == sorted(want)
-    monkeypatch.setattr(filt, "DENSE_MAX", 10)
-    gi, gj = filt._candidate_pairs(pos, cell)
+    monkeypatch.setattr(grid, "DENSE_MAX", 10)
+    gi, gj = grid.close_pairs(pos, cell)
     grid = set(zip(gi.tolist(), gj.tolist(), strict=True))
     assert want <= grid and all(5 not in p for p in grid)
-    assert filt._candidate_pairs(np.array([[0.0, 0.0, 0.0], [50.0, 0.0, 0.0]]), cell) is None
+    assert grid.close_pairs(np.array([[0.0, 0.0, 0.0], [50.0, 0.0, 0.0]]), cell) is None
