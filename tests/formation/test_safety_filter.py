@@ -196,6 +196,6 @@ def test_the_candidate_pairs_are_every_pair_closer_than_the_cell_whichever_way_f
     assert list(zip(i.tolist(), j.tolist(), strict=True)) == sorted(want)
     monkeypatch.setattr(grid, "DENSE_MAX", 10)
     gi, gj = grid.close_pairs(pos, cell)
-    grid = set(zip(gi.tolist(), gj.tolist(), strict=True))
-    assert want <= grid and all(5 not in p for p in grid)
+    found = set(zip(gi.tolist(), gj.tolist(), strict=True))
+    assert want <= found and all(5 not in p for p in found)
     assert grid.close_pairs(np.array([[0.0, 0.0, 0.0], [50.0, 0.0, 0.0]]), cell) is None
