@@ -157,12 +157,7 @@ def test_do_set_mode_is_acked_twice_and_offboard_needs_setpoints_first():
 
 def test_losing_the_setpoints_is_a_failsafe_return_then_landing_and_disarm():
     s = Px4Sim()
-    s.airborne()
-    s.streaming = True
-    s.run(1.0)
-    s.command(M.MAV_CMD_DO_SET_MODE, 1, Main.OFFBOARD, 0)
-    s.run(1.0)
-    assert s.heartbeat().custom_mode == OFFBOARD
+    _offboard(s)
     s.streaming = False
     got = s.run(2.5)                             # COM_OF_LOSS_T 1 s, no RC: NAV_RCL_ACT = Return
     assert "Failsafe activated\t" in s.texts(got)

@@ -58,14 +58,7 @@ async def test_mavsdk_arm_takeoff_offboard(mavsdk_port: int) -> None:
     async with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as sdk:
         system = await _ready(sdk, mavsdk_port)
         action, tel, offboard = ActionAsync(system), TelemetryAsync(system), OffboardAsync(system)
-        await action.set_takeoff_altitude(5.0)
-        await action.arm()
-        await action.takeoff()
-
-        async def at_altitude() -> bool:
-            return (await tel.position()).relative_altitude_m > 4.5
-
-        await eventually_async(at_altitude, 20.0, "takeoff altitude")
+        await _take_off(action, tel, 5.0, 20.0)
 
         async def in_air() -> bool:
             return (await tel.landed_state()).name == "IN_AIR"
@@ -87,6 +80,18 @@ async def test_mavsdk_arm_takeoff_offboard(mavsdk_port: int) -> None:
             return not await tel.armed()
 
         await eventually_async(landed, 40.0, "landed and disarmed")
+
+
+async def _take_off(action: ActionAsync, tel: TelemetryAsync, alt_m: float, timeout_s: float) -> None:
+    """Arm, take off to ``alt_m`` and wait (up to ``timeout_s``) until within 0.5 m of it."""
+    await action.set_takeoff_altitude(alt_m)
+    await action.arm()
+    await action.takeoff()
+
+    async def at_altitude() -> bool:
+        return (await tel.position()).relative_altitude_m > alt_m - 0.5
+
+    await eventually_async(at_altitude, timeout_s, "takeoff altitude")
 
 
 def _plan(home: Home) -> MissionPlan:
@@ -118,14 +123,7 @@ async def test_mavsdk_mission_upload_download_fly(mavsdk_port: int) -> None:
             assert (got.x, got.y) == (round(sent.latitude_deg * 1e7), round(sent.longitude_deg * 1e7))
             assert got.frame == M.MAV_FRAME_GLOBAL_RELATIVE_ALT and got.z == pytest.approx(10.0)
         assert all(i.param2 == pytest.approx(5.0) for i in raw if i.command == M.MAV_CMD_DO_CHANGE_SPEED)
-        await action.set_takeoff_altitude(10.0)
-        await action.arm()
-        await action.takeoff()
-
-        async def at_altitude() -> bool:
-            return (await tel.position()).relative_altitude_m > 9.5
-
-        await eventually_async(at_altitude, 30.0, "takeoff altitude")
+        await _take_off(action, tel, 10.0, 30.0)
         await mission.start_mission()
 
         async def finished() -> bool:
