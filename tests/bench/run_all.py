@@ -20,6 +20,10 @@ Rows (each is one of the benchmark scripts next to this file, called as a functi
 - ``tui``: the Textual TUI rendering N moving vehicles at 10 Hz (bench_tui.measure): CPU;
 - ``route``: a route's sample(t) CPU cost and configs/route_square.toml flown offline on its .plan
   and .waypoints (bench_route.measure): the followers' RMS;
+- ``real px4`` and ``follow`` (only with ``--real-sitl DIR``): the paper scenario on real PX4 SITL
+  (bench_real_sitl.one_run); ArduCopter's FOLLOW mode and skein's followers around a leader flying
+  its own AUTO square on real ArduCopter SITL (bench_follow.run): the worst follower's RMS on the
+  straight legs;
 - ``separation``: a line whose followers start on the mirror side of their slots, flown offline
   with optimal and with fixed slot assignment (bench_separation.measure): the minimum pairwise
   separation, the pairs inside 2 m; the station's per-tick separation measure at 10 and 100 vehicles.
@@ -44,7 +48,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
 
-SECTIONS = ("vehicle", "fleet", "gcs", "offline", "safety", "tui", "route", "separation", "real")
+SECTIONS = ("vehicle", "fleet", "gcs", "offline", "safety", "tui", "route", "separation", "real", "follow")
 
 
 @dataclass
@@ -216,6 +220,25 @@ def real_rows(sitl: Path, runs: int) -> list[Row]:
     return rows
 
 
+def follow_rows(sitl: Path) -> list[Row]:
+    from tests.bench import bench_follow
+
+    rows = []
+    for r in bench_follow.run(bench_follow.parser().parse_args(["--sitl", str(sitl)])):
+        if not isinstance(r, bench_follow.Result):
+            rows.append(Row("follow", 3, notes=f"{r[0]}: {r[1]}"))
+            continue
+        if not r.errors:
+            rows.append(Row("follow", 3, notes=f"{r.method}: no samples on the straight legs ({r.note})"))
+            continue
+        worst = max(r.errors, key=lambda e: e.rms_m)
+        rows.append(Row("follow", 3, rms_m=worst.rms_m, notes=(
+            f"{r.method} ({r.note}): square mission on real ArduCopter SITL, straight legs, worst follower "
+            f"{worst.sysid} max {worst.max_m:.2f} m (tlog, outsider), leader {r.rate_hz:.0f} Hz, "
+            f"load {os.getloadavg()[0]:.1f}")))
+    return rows
+
+
 def separation_rows(n: int, duration_s: float) -> list[Row]:
     from tests.bench import bench_separation
 
@@ -238,6 +261,7 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> list[Ro
     ]
     if args.real_sitl is not None:
         plan.append(("real", lambda: real_rows(args.real_sitl, args.real_runs)))
+        plan.append(("follow", lambda: follow_rows(args.real_sitl)))
     rows: list[Row] = []
     for name, make in plan:
         if name in args.skip:
@@ -273,7 +297,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-route-offline", dest="route_offline", action="store_false",
                     help="route: only the sample cost, not the offline flights")
     ap.add_argument("--real-sitl", type=Path, default=None, metavar="DIR",
-                    help="real: the directory with run-px4 (e.g. ../shared/sitl); without it no real row")
+                    help="real, follow: the directory with run-px4 and run-ardupilot (e.g. ../shared/sitl); "
+                         "without it no real rows")
     ap.add_argument("--real-runs", type=int, default=3, help="real: cold-start runs")
     ap.add_argument("--separation", type=int, default=7, help="separation: vehicles of the mirrored line (2..7)")
     ap.add_argument("--separation-s", type=float, default=20.0, help="separation: formation flight, sim s")

@@ -31,6 +31,7 @@ import itertools
 import math
 import os
 import sys
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,6 +41,7 @@ from pymavlink import mavutil
 
 from formation.geodesy import LocalTangentPlane
 from formation.scenario import load_scenario
+from formation.shapes import Offset
 
 CHUNK_S = 5.0  # boot-clock chunk over which the receive stamps are fitted
 ALT_MARGIN_M = 0.3
@@ -183,19 +185,12 @@ def window(tracks: dict[int, Track], takeoff_alt_m: float, settle_s: float, ends
     return t0, t1
 
 
-def follower_errors(scenario_path: str, tlog: Path, settle_s: float = 10.0, align: str = "boot",
-                    gcs_sysid: int | None = None, corrections: dict[int, tuple[float, float, float]] | None = None,
-                    speedup: float = 1.0) -> tuple[list[FollowerError], float, float]:
-    """``speedup``: the run's --speedup (the tlog's stamps are wall time: ``settle_s`` is sim s)."""
-    sc = load_scenario(scenario_path)
-    fleet = sc.fleet
-    plane = LocalTangentPlane(fleet.origin_lat_deg, fleet.origin_lon_deg, fleet.origin_alt_m)
-    gcs = int(sc.gcs.get("sysid", 255)) if gcs_sysid is None else gcs_sysid
-    tracks, yaws, ends, sps = read_run(tlog, gcs, plane, align, corrections)
-    leader = fleet.leader.sysid
-    offsets = sc.offsets
-    followers = [v.sysid for v in fleet.followers if v.sysid in tracks]
-    t0, t1 = window(tracks, fleet.takeoff_alt_m, settle_s / speedup, ends, sps, followers)
+def slot_errors(tracks: dict[int, Track], yaws: dict[int, tuple[list[float], list[float]]], leader: int,
+                offsets: Mapping[int, Offset], followers: list[int],
+                keep: Callable[[float], bool]) -> list[FollowerError]:
+    """Each follower's error from its slot over the samples whose time ``keep`` accepts (see the
+    module docstring: the leader interpolated to the follower's sample time, the offset rotated
+    by the leader's yaw)."""
     lt, lyaw = tracks[leader], yaws[leader]
     ln = [p[0] for p in lt.ned]
     le = [p[1] for p in lt.ned]
@@ -206,7 +201,7 @@ def follower_errors(scenario_path: str, tlog: Path, settle_s: float = 10.0, alig
         tr = tracks[f]
         norms, exs, eys, alts, ts = [], [], [], [], []
         for t, (n, e, d) in zip(tr.t, tr.ned, strict=True):
-            if not t0 <= t <= t1:
+            if not keep(t):
                 continue
             pn, pe, pd = _interp(lt.t, ln, t), _interp(lt.t, le, t), _interp(lt.t, ld, t)
             psi = _interp_angle(lyaw[0], lyaw[1], t)
@@ -233,7 +228,22 @@ def follower_errors(scenario_path: str, tlog: Path, settle_s: float = 10.0, alig
             math.sqrt(sum(x * x for x in exs) / len(exs)), math.sqrt(sum(x * x for x in eys) / len(eys)),
             sum(exs) / len(exs), sum(eys) / len(eys), math.sqrt(sum(x * x for x in alts) / len(alts)),
             (crossings(exs) + crossings(eys)) / 2.0 / span if span > 0 else math.nan))
-    return out, t0, t1
+    return out
+
+
+def follower_errors(scenario_path: str, tlog: Path, settle_s: float = 10.0, align: str = "boot",
+                    gcs_sysid: int | None = None, corrections: dict[int, tuple[float, float, float]] | None = None,
+                    speedup: float = 1.0) -> tuple[list[FollowerError], float, float]:
+    """``speedup``: the run's --speedup (the tlog's stamps are wall time: ``settle_s`` is sim s)."""
+    sc = load_scenario(scenario_path)
+    fleet = sc.fleet
+    plane = LocalTangentPlane(fleet.origin_lat_deg, fleet.origin_lon_deg, fleet.origin_alt_m)
+    gcs = int(sc.gcs.get("sysid", 255)) if gcs_sysid is None else gcs_sysid
+    tracks, yaws, ends, sps = read_run(tlog, gcs, plane, align, corrections)
+    leader = fleet.leader.sysid
+    followers = [v.sysid for v in fleet.followers if v.sysid in tracks]
+    t0, t1 = window(tracks, fleet.takeoff_alt_m, settle_s / speedup, ends, sps, followers)
+    return slot_errors(tracks, yaws, leader, sc.offsets, followers, lambda t: t0 <= t <= t1), t0, t1
 
 
 def main(argv: list[str] | None = None) -> int:
