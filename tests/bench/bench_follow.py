@@ -40,14 +40,16 @@ reported positions (closest approach to each corner of the square, in order).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -152,40 +154,46 @@ def parse_params(text: str) -> dict[str, float]:
     return out
 
 
-def fly_follow(args: argparse.Namespace, sc: Scenario, run_dir: Path, extra: dict[str, float]) -> Result:
-    leader = sc.fleet.leader.sysid
-    followers = [v.sysid for v in sc.fleet.followers]
-    _, items, land_seq = mission(sc, args)
+@contextlib.contextmanager
+def sitl_fleet(args: argparse.Namespace, sc: Scenario, run_dir: Path) -> Iterator[int]:
+    """A fresh real ArduCopter fleet at the config's homes for one run (its UDP port), stopped however
+    the run ends (with --keep its DataFlash logs copied first)."""
     port = free_udp_ports(1)[0]
-    fleet = start_fleet(args.sitl, "ardupilot", port, homes(sc), args.speedup, run_dir / "sitl.log", {})
-    tlog = run_dir / "follow.tlog"
+    proc = start_fleet(args.sitl, "ardupilot", port, homes(sc), args.speedup, run_dir / "sitl.log", {})
     try:
-        with Station(port, tlog) as st:
-            boot(st, [leader, *followers])
-            fwd = Forward(leader, "GLOBAL_POSITION_INT", tuple(followers), args.follow_hz)
-            st.forwards.append(fwd)
-            for f in followers:
-                off = sc.offsets[f]
-                params = {**FOLL_EXAMPLE, "FOLL_SYSID": leader, "FOLL_OFS_X": off.dx_m, "FOLL_OFS_Y": off.dy_m,
-                          "FOLL_OFS_Z": -off.dalt_m, **extra}
-                for name, value in params.items():
-                    got = st.set_param(f, name, float(value))
-                    if abs(got - float(value)) > 1e-3:
-                        raise RuntimeError(f"vehicle {f}: {name} = {value} not taken ({got})")
-            take_off(st, followers, args.alt)
-            start_leader(st, leader, items)
-            st.wait("the leader at the mission's altitude", lambda: st.rel_alt_m(leader) > args.alt - 0.5, 60.0)
-            for f in followers:
-                if st.set_mode(f, FOLLOW) != 0:
-                    raise RuntimeError(f"vehicle {f}: FOLLOW refused: {st.texts[-4:]}")
-            st.wait("the leader's NAV_LAND", lambda: on_mission_item(st, leader, land_seq), args.timeout)
-            for f in followers:
-                st.set_mode(f, LAND)
-            st.wait("every vehicle landed and disarmed",
-                    lambda: not any(st.armed(s) for s in [leader, *followers]), 90.0)
+        yield port
     finally:
         keep_autopilot_logs(run_dir, args.keep)
-        stop_fleet(fleet)
+        stop_fleet(proc)
+
+
+def fly_follow(args: argparse.Namespace, sc: Scenario, run_dir: Path, extra: dict[str, float]) -> Result:
+    leader, followers = sc.fleet.leader.sysid, [v.sysid for v in sc.fleet.followers]
+    _, items, land_seq = mission(sc, args)
+    tlog = run_dir / "follow.tlog"
+    with sitl_fleet(args, sc, run_dir) as port, Station(port, tlog) as st:
+        boot(st, [leader, *followers])
+        fwd = Forward(leader, "GLOBAL_POSITION_INT", tuple(followers), args.follow_hz)
+        st.forwards.append(fwd)
+        for f in followers:
+            off = sc.offsets[f]
+            params = {**FOLL_EXAMPLE, "FOLL_SYSID": leader, "FOLL_OFS_X": off.dx_m, "FOLL_OFS_Y": off.dy_m,
+                      "FOLL_OFS_Z": -off.dalt_m, **extra}
+            for name, value in params.items():
+                got = st.set_param(f, name, float(value))
+                if abs(got - float(value)) > 1e-3:
+                    raise RuntimeError(f"vehicle {f}: {name} = {value} not taken ({got})")
+        take_off(st, followers, args.alt)
+        start_leader(st, leader, items)
+        st.wait("the leader at the mission's altitude", lambda: st.rel_alt_m(leader) > args.alt - 0.5, 60.0)
+        for f in followers:
+            if st.set_mode(f, FOLLOW) != 0:
+                raise RuntimeError(f"vehicle {f}: FOLLOW refused: {st.texts[-4:]}")
+        st.wait("the leader's NAV_LAND", lambda: on_mission_item(st, leader, land_seq), args.timeout)
+        for f in followers:
+            st.set_mode(f, LAND)
+        st.wait("every vehicle landed and disarmed",
+                lambda: not any(st.armed(s) for s in [leader, *followers]), 90.0)
     errors, legs = measure(args, sc, [tlog])
     return Result("ArduCopter FOLLOW", errors, fwd.rate_hz(), legs,
                   note="example's FOLL_*" + "".join(f", {k}={v:g}" for k, v in extra.items()))
@@ -208,13 +216,10 @@ def fly_skein(args: argparse.Namespace, sc: Scenario, run_dir: Path) -> Result |
         load_scenario(config)
     except (ValueError, KeyError, SystemExit):
         return "not available (kind = external not on main)"
-    leader = sc.fleet.leader.sysid
-    followers = [v.sysid for v in sc.fleet.followers]
+    leader, followers = sc.fleet.leader.sysid, [v.sysid for v in sc.fleet.followers]
     _, items, _ = mission(sc, args)
-    port = free_udp_ports(1)[0]
-    fleet = start_fleet(args.sitl, "ardupilot", port, homes(sc), args.speedup, run_dir / "sitl.log", {})
     before = run_dir / "before.tlog"
-    try:
+    with sitl_fleet(args, sc, run_dir) as port:
         with Station(port, before) as st:   # the other ground station: the mission, then it leaves the link
             boot(st, [leader, *followers])
             start_leader(st, leader, items)
@@ -226,9 +231,6 @@ def fly_skein(args: argparse.Namespace, sc: Scenario, run_dir: Path) -> Result |
         with (run_dir / "gcs.log").open("w") as out:
             rc = subprocess.run(["nice", "-n", "10", *cmd], stdout=out, stderr=subprocess.STDOUT, cwd=REPO,
                                 timeout=args.timeout, check=False).returncode
-    finally:
-        keep_autopilot_logs(run_dir, args.keep)
-        stop_fleet(fleet)
     tlog = run_dir / "gcs" / "flight.tlog"
     if not tlog.exists():
         return f"FAILED: gcs exit {rc}, no tlog (see {run_dir / 'gcs.log'})"
@@ -321,6 +323,7 @@ def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> list[Re
 def main(argv: list[str] | None = None) -> int:
     ap = parser()
     args = ap.parse_args(argv)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # a kill stops the fleets too (the finally blocks)
     if not (args.sitl / "run-ardupilot").exists():
         ap.error(f"--sitl {args.sitl}: no run-ardupilot there")
     print(f"bench_follow: {' '.join(sys.argv)}\nload {os.getloadavg()[0]:.2f}; square {args.leg:g} m x "
