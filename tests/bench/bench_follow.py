@@ -194,8 +194,8 @@ def fly_follow(args: argparse.Namespace, sc: Scenario, run_dir: Path, extra: dic
             st.set_mode(f, LAND)
         st.wait("every vehicle landed and disarmed",
                 lambda: not any(st.armed(s) for s in [leader, *followers]), 90.0)
-    errors, legs = measure(args, sc, [tlog])
-    return Result("ArduCopter FOLLOW", errors, fwd.rate_hz(), legs,
+    errors, spans = measure(args, sc, [tlog])
+    return Result("ArduCopter FOLLOW", errors, fwd.rate_hz(), len(spans),
                   note="example's FOLL_*" + "".join(f", {k}={v:g}" for k, v in extra.items()))
 
 
@@ -234,9 +234,10 @@ def fly_skein(args: argparse.Namespace, sc: Scenario, run_dir: Path) -> Result |
     tlog = run_dir / "gcs" / "flight.tlog"
     if not tlog.exists():
         return f"FAILED: gcs exit {rc}, no tlog (see {run_dir / 'gcs.log'})"
-    errors, legs = measure(args, sc, [before, tlog])
-    tracks = read_run(tlog, int(sc.gcs.get("sysid", 255)), plane_of(sc))[0]
-    return Result("skein", errors, follow_legs.rate_hz(tracks[leader].t), legs, note=f"gcs exit {rc}")
+    errors, spans = measure(args, sc, [before, tlog])
+    heard = read_run(tlog, int(sc.gcs.get("sysid", 255)), plane_of(sc))[0][leader].t
+    rate = follow_legs.rate_hz(heard, spans[0][0], spans[-1][1]) if spans else follow_legs.rate_hz(heard)
+    return Result("skein", errors, rate, len(spans), note=f"gcs exit {rc}")
 
 
 def keep_autopilot_logs(run_dir: Path, keep: Path | None) -> None:
@@ -259,7 +260,8 @@ def plane_of(sc: Scenario) -> LocalTangentPlane:
     return LocalTangentPlane(f.origin_lat_deg, f.origin_lon_deg, f.origin_alt_m)
 
 
-def measure(args: argparse.Namespace, sc: Scenario, tlogs: list[Path]) -> tuple[list[FollowerError], int]:
+def measure(args: argparse.Namespace, sc: Scenario,
+            tlogs: list[Path]) -> tuple[list[FollowerError], list[tuple[float, float]]]:
     """Slot errors over the straight legs, from the tlogs of the run (in order; the leader's track
     joined across them, the followers' from any)."""
     gcs = int(sc.gcs.get("sysid", 255))
@@ -272,7 +274,7 @@ def measure(args: argparse.Namespace, sc: Scenario, tlogs: list[Path]) -> tuple[
     spans = follow_legs.straight_spans(times, args.skip_legs, args.after_corner, args.before_corner)
     followers = [v.sysid for v in sc.fleet.followers if v.sysid in tracks]
     return slot_errors(tracks, yaws, leader, sc.offsets, followers,
-                       lambda t: any(a <= t <= b for a, b in spans)), len(spans)
+                       lambda t: any(a <= t <= b for a, b in spans)), spans
 
 
 def parser() -> argparse.ArgumentParser:
