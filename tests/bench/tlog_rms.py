@@ -233,8 +233,11 @@ def slot_errors(tracks: dict[int, Track], yaws: dict[int, tuple[list[float], lis
 
 def follower_errors(scenario_path: str, tlog: Path, settle_s: float = 10.0, align: str = "boot",
                     gcs_sysid: int | None = None, corrections: dict[int, tuple[float, float, float]] | None = None,
-                    speedup: float = 1.0) -> tuple[list[FollowerError], float, float]:
-    """``speedup``: the run's --speedup (the tlog's stamps are wall time: ``settle_s`` is sim s)."""
+                    speedup: float = 1.0, keep: Callable[[float], bool] | None = None,
+                    ) -> tuple[list[FollowerError], float, float]:
+    """``speedup``: the run's --speedup (the tlog's stamps are wall time: ``settle_s`` is sim s);
+    ``keep``: which sample times (the tlog's clock) of the window count (None: all; e.g. the straight
+    legs of a route)."""
     sc = load_scenario(scenario_path)
     fleet = sc.fleet
     plane = LocalTangentPlane(fleet.origin_lat_deg, fleet.origin_lon_deg, fleet.origin_alt_m)
@@ -243,7 +246,8 @@ def follower_errors(scenario_path: str, tlog: Path, settle_s: float = 10.0, alig
     leader = fleet.leader.sysid
     followers = [v.sysid for v in fleet.followers if v.sysid in tracks]
     t0, t1 = window(tracks, fleet.takeoff_alt_m, settle_s / speedup, ends, sps, followers)
-    return slot_errors(tracks, yaws, leader, sc.offsets, followers, lambda t: t0 <= t <= t1), t0, t1
+    return slot_errors(tracks, yaws, leader, sc.offsets, followers,
+                       lambda t: t0 <= t <= t1 and (keep is None or keep(t))), t0, t1
 
 
 def main(argv: list[str] | None = None) -> int:
