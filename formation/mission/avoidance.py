@@ -24,7 +24,7 @@ from formation.mission.control import horizon_s, predicted
 from formation.mission.effects import Setpoint, SetpointFrame
 from formation.mission.observation import FleetObs
 from formation.mission.plan import DEFAULT_ACCEL_M_S2, MissionPlan
-from formation.safety import FleetState, SafetyParams, filter_velocities
+from formation.safety import FleetState, SafetyParams, SolverCache, filter_velocities
 
 __all__ = ["SafetyLog", "safe"]
 
@@ -53,6 +53,7 @@ class SafetyLog:
     # The velocity each vehicle would have if it followed what it was sent (NED m/s) and when.
     expected: dict[int, tuple[tuple[float, float, float], float]] = field(default_factory=dict)
     lagging_since_s: dict[int, float] = field(default_factory=dict)  # measured velocity far from it since
+    solvers: SolverCache = field(default_factory=SolverCache)  # the filter's QP solver, kept between ticks
 
     def summary(self) -> dict[str, dict[str, int]]:
         """run.json's ``extras.safety_filter``: per vehicle (sysid as a string), the ticks whose
@@ -141,7 +142,7 @@ def _filtered(plan: MissionPlan, obs: FleetObs, setpoints: Sequence[Setpoint], l
     state = FleetState(np.array([r[1] for r in rows]).reshape(n, 3), np.array([r[2] for r in rows]).reshape(n, 3),
                        desired, is_cmd, lim[:, 0], lim[:, 1], lim[:, 2])
     warm = np.array([log.last.get(s, (math.nan,) * 3) for s, _, _ in rows]).reshape(n, 3)
-    out = filter_velocities(state, SafetyParams(radius_m=plan.safety_radius_m), warm)
+    out = filter_velocities(state, SafetyParams(radius_m=plan.safety_radius_m), warm, log.solvers)
     if not out.solved:
         log.last.clear()
         return list(setpoints)  # (the very objects: a setpoint nobody had to change is passed on as made)

@@ -18,12 +18,12 @@ if that fails as well (a crowd the speed limits cannot clear, the solver's failu
 vehicles brake: zero velocity. The ``min_separation_m`` guard (the mission's ``too_close``) stays
 the last line behind it.
 
-Pure: arrays in (NED, m and m/s), arrays out; no state but the warm start the caller passes back.
+Pure: arrays in (NED, m and m/s), arrays out; no state but what the caller passes back: the warm
+start and, optionally, its ``qp.SolverCache`` (which changes only how fast an answer is found).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,13 +31,10 @@ from numpy.typing import NDArray
 
 from formation.safety.barrier import BoolArray, FloatArray, PairRows, SafetyParams, pair_rows
 from formation.safety.grid import close_pairs
+from formation.safety.qp import SolverCache, assemble, solve
 
 __all__ = ["Filtered", "FleetState", "barrier_slack_m_s", "filter_velocities", "interaction_range_m", "warm_up"]
 
-_OCTAGON = np.array([[math.cos(a), math.sin(a), 0.0] for a in np.arange(4) * math.pi / 4.0])
-_INSCRIBED = math.cos(math.pi / 8.0)  # the octagon's apothem / the circle's radius: never faster than the limit
-_VERTICAL = np.array([[0.0, 0.0, 1.0]])
-_CHECK_M_S = 1e-3  # a solution may miss a row by the solver's tolerance, not more
 
 
 @dataclass(frozen=True)
@@ -116,9 +113,12 @@ def _acting(state: FleetState) -> FloatArray:
     return np.asarray(np.where(state.commanded[:, None], state.desired_m_s, state.vel_m_s), dtype=np.float64)
 
 
-def filter_velocities(state: FleetState, params: SafetyParams, warm_m_s: FloatArray | None = None) -> Filtered:
+def filter_velocities(state: FleetState, params: SafetyParams, warm_m_s: FloatArray | None = None,
+                      cache: SolverCache | None = None) -> Filtered:
     """The safe setpoints for ``state`` (see the module). ``warm_m_s``: last tick's answer per
-    row (NaN where unknown), the solver's warm start."""
+    row (NaN where unknown), the solver's warm start. ``cache``: the caller's solver kept between
+    its ticks (``qp.SolverCache``; it changes how fast the answer is found, not the answer beyond
+    the solver's tolerance); None: a fresh solver for every solve."""
     n = state.n
     same = np.zeros(n, dtype=bool)
     if n < 2 or not state.commanded.any():
@@ -139,7 +139,7 @@ def filter_velocities(state: FleetState, params: SafetyParams, warm_m_s: FloatAr
     involved[rows.j[violated]] = True
     involved &= state.commanded
     target = _tie_break(state, rows, violated, slack, params)
-    x = _solve(state, target, rows, w, involved, params, warm_m_s)
+    x = _solve(state, target, rows, w, involved, params, warm_m_s, cache)
     if x is None:  # the neighbours free too: they may make room
         near = rows.i[involved[rows.j]], rows.j[involved[rows.i]]
         wider = involved.copy()
@@ -148,7 +148,7 @@ def filter_velocities(state: FleetState, params: SafetyParams, warm_m_s: FloatAr
         wider &= state.commanded
         if (wider != involved).any():
             involved = wider
-            x = _solve(state, target, rows, w, involved, params, warm_m_s)
+            x = _solve(state, target, rows, w, involved, params, warm_m_s, cache)
     out = state.desired_m_s.copy()
     braked = np.zeros(n, dtype=bool)
     if x is None:
@@ -182,13 +182,12 @@ def _tie_break(state: FleetState, rows: PairRows, violated: BoolArray, slack: Fl
 
 
 def _solve(state: FleetState, target: FloatArray, rows: PairRows, w: FloatArray, free: BoolArray,
-           params: SafetyParams, warm_m_s: FloatArray | None) -> NDArray[np.float64] | None:
+           params: SafetyParams, warm_m_s: FloatArray | None, cache: SolverCache | None) -> NDArray[np.float64] | None:
     """The QP over the ``free`` vehicles (the others held at ``w``) closest to ``target``: their
     velocities (k, 3), or None if infeasible, unsolved, or the solution misses a row."""
     index = np.full(state.n, -1, dtype=np.intp)
     who = np.flatnonzero(free)
-    k = len(who)
-    index[who] = np.arange(k)
+    index[who] = np.arange(len(who))
     vi, vj = index[rows.i], index[rows.j]
     use = (vi >= 0) | (vj >= 0)
     vi, vj, normal, bound = vi[use], vj[use], rows.normal[use], rows.bound_m_s[use].copy()
@@ -196,56 +195,21 @@ def _solve(state: FleetState, target: FloatArray, rows: PairRows, w: FloatArray,
     held_i, held_j = vi < 0, vj < 0
     bound[held_j] += np.einsum("ij,ij->i", normal[held_j], w[rows.j[use][held_j]])
     bound[held_i] -= np.einsum("ij,ij->i", normal[held_i], w[rows.i[use][held_i]])
-    p = len(bound)
-    r_idx, c_idx, vals = [], [], []
-    for side, sign in ((vi, 1.0), (vj, -1.0)):
-        on = side >= 0
-        rr = np.flatnonzero(on)
-        for axis in range(3):
-            r_idx.append(rr)
-            c_idx.append(3 * side[on] + axis)
-            vals.append(sign * normal[on, axis])
-    # Speed rows: 4 octagon directions and the vertical, per free vehicle.
-    limits = np.concatenate([_OCTAGON, _VERTICAL])
-    for d, direction in enumerate(limits):
-        rr = p + d * k + np.arange(k)
-        for axis in range(3):
-            if direction[axis] != 0.0:
-                r_idx.append(rr)
-                c_idx.append(3 * np.arange(k) + axis)
-                vals.append(np.full(k, direction[axis]))
     # Reach rows: only velocities the vehicle can fly within ``reach_s`` of its measured one (its
     # acceleration limit): a setpoint it cannot follow in time would make the barrier a promise.
-    base = p + len(limits) * k
-    r_idx.append(base + np.arange(3 * k))
-    c_idx.append(np.arange(3 * k))
-    vals.append(np.ones(3 * k))
-    m = base + 3 * k
-    # OSQP and scipy.sparse are imported on the first solve, not with the module: a run in which
-    # nobody comes near never pays their ~0.2 s of import (every gcs start did).
-    import osqp
-    import scipy.sparse as sp
-
-    a = sp.csc_matrix((np.concatenate(vals), (np.concatenate(r_idx), np.concatenate(c_idx))), shape=(m, 3 * k))
-    speed = np.concatenate([np.tile(state.max_speed_m_s[who] * _INSCRIBED, 4), state.max_vz_m_s[who]])
-    vel = state.vel_m_s[who].reshape(-1)
-    reach = np.repeat(state.max_accel_m_s2[who] * params.reach_s, 3)
-    lower = np.concatenate([bound, -speed, vel - reach])
-    upper = np.concatenate([np.full(p, np.inf), speed, vel + reach])
-    desired = target[who].reshape(-1)
-    solver = osqp.OSQP(algebra="builtin")  # named: else each call probes (and fails to import) the CUDA and MKL builds
-    solver.setup(sp.identity(3 * k, format="csc"), -desired, a, lower, upper, verbose=False, polishing=True,
-                 eps_abs=1e-4, eps_rel=1e-4, max_iter=4000, warm_starting=True)
-    if warm_m_s is not None:
-        x0 = warm_m_s[who].reshape(-1)
-        solver.warm_start(x=np.where(np.isfinite(x0), x0, desired))
-    res = solver.solve(raise_error=False)
-    if res.info.status_val != int(osqp.SolverStatus.OSQP_SOLVED) or res.x is None or not np.all(np.isfinite(res.x)):
-        return None
-    x = np.asarray(res.x, dtype=np.float64)
-    if np.any(a @ x < lower - _CHECK_M_S) or np.any(a @ x > upper + _CHECK_M_S):
-        return None
-    return x.reshape(k, 3)
+    # A barrier row that holds everywhere in those boxes is implied by them: left out, the QP and
+    # its answer are the same, only smaller (most candidate pairs of a crowd are far apart).
+    reach = state.max_accel_m_s2[who] * params.reach_s
+    span = np.abs(normal).sum(axis=1)
+    low = np.zeros(len(bound))
+    for side, sign in ((vi, 1.0), (vj, -1.0)):
+        on = side >= 0
+        low[on] += sign * np.einsum("ij,ij->i", normal[on], state.vel_m_s[who[side[on]]]) - span[on] * reach[side[on]]
+    binds = low < bound
+    vi, vj, normal, bound = vi[binds], vj[binds], normal[binds], bound[binds]
+    qp = assemble(vi, vj, normal, bound, state.max_speed_m_s[who], state.max_vz_m_s[who], state.vel_m_s[who],
+                  reach, target[who])
+    return solve(qp, None if warm_m_s is None else warm_m_s[who], cache)
 
 
 def barrier_slack_m_s(state: FleetState, velocity_m_s: FloatArray, params: SafetyParams) -> FloatArray:

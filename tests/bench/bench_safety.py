@@ -3,7 +3,8 @@
     python -m tests.bench.bench_safety                 # 10 and 100 vehicles, and the crossing
     python -m tests.bench.bench_safety --sizes 10 --ticks 100 --no-crossing
 
-- cost: ``formation.safety.filter_velocities`` per control tick (wall median and p99, mean CPU),
+- cost: ``formation.safety.filter_velocities`` per control tick (wall median and p99, mean CPU;
+  one ``SolverCache`` per flight, as the mission keeps it),
   for N vehicles line abreast 5 m apart (a) flying the formation (nobody closing: the
   passthrough) and (b) reversing the line through itself (each flies to the mirror of its
   place: the worst crossing), flown as double integrators (velocity follows the filtered
@@ -30,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from formation.safety import FleetState, SafetyParams, filter_velocities
+from formation.safety import FleetState, SafetyParams, SolverCache, filter_velocities
 
 REPO = Path(__file__).resolve().parents[2]
 A_M_S2, V_M_S, DT_S = 2.5, 3.0, 0.05
@@ -50,13 +51,14 @@ def filter_cost(n: int, ticks: int, *, crossing: bool) -> dict[str, float]:
     goals = p * np.array([1.0, -1.0, 1.0]) if crossing else p + np.array([1000.0, 0.0, 0.0])
     v = np.zeros_like(p) if crossing else np.tile([1.0, 0.0, 0.0], (n, 1))
     states, solved, closest = [], 0, math.inf
+    cache = SolverCache()  # one per flight, as the mission keeps it
     for _ in range(ticks):
         to_goal = goals - p
         dist = np.linalg.norm(to_goal, axis=1, keepdims=True)
         desired = to_goal / np.maximum(dist, 1e-9) * np.minimum(V_M_S * 0.99 if crossing else 1.0, dist)
         state = FleetState(p, v, desired, np.ones(n, bool), np.full(n, V_M_S), np.full(n, 1.0), np.full(n, A_M_S2))
         states.append(state)
-        out = filter_velocities(state, params)
+        out = filter_velocities(state, params, cache=cache)
         solved += out.solved
         dv = out.velocity_m_s - v
         norm = np.linalg.norm(dv, axis=1, keepdims=True)
@@ -65,10 +67,11 @@ def filter_cost(n: int, ticks: int, *, crossing: bool) -> dict[str, float]:
         d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2) + np.eye(n) * 1e9
         closest = min(closest, float(d.min()))
     walls = []
+    cache = SolverCache()
     cpu0 = time.process_time()
     for state in states:
         t0 = time.perf_counter()
-        filter_velocities(state, params)
+        filter_velocities(state, params, cache=cache)
         walls.append(time.perf_counter() - t0)
     cpu_ms = (time.process_time() - cpu0) / ticks * 1e3
     ms = np.array(walls) * 1e3
