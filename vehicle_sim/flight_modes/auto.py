@@ -225,7 +225,7 @@ def _fly(s: AutoState, cmds: tuple[Cmd, ...], inp: Inputs) -> tuple[AutoState, R
         next_leg = wpnav.Leg(leg.target_ne, leg.target_d, nxt.ne or leg.target_ne,
                              leg.target_d if nxt.d is None else nxt.d)
     end_speed = wpnav.corner_speed(leg, next_leg, speed, accel, radius)
-    return s, wpnav.request(leg, pos, est.yaw_rad, speed, accel, end_speed)
+    return s, wpnav.request(leg, pos, est.yaw_rad, speed, accel, end_speed, (ref.ref_vn_m_s, ref.ref_ve_m_s))
 
 
 def touchdown(s: AutoState, cmds: tuple[Cmd, ...], inp: Inputs) -> tuple[AutoState, list[Event]]:

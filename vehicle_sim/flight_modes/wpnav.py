@@ -4,7 +4,11 @@ The request along a leg from ``origin`` to ``target`` (NED about home, m): speed
 ``speed`` (m/s), slowed with ``accel`` (m/s²) so that it reaches ``end_speed`` at the target;
 the cross-track error is flown back to the line by pursuing a point on it LOOKAHEAD_S ahead
 (the approach to the line slows as it closes: no overshoot of a corner's new leg); the altitude is interpolated
-along the leg; the nose points along the leg (WP_YAW_BEHAVIOR 2, "face the next waypoint").
+along the leg; the nose points along the path (WP_YAW_BEHAVIOR 2): the direction of the
+autopilot's shaped reference velocity once it is at least YAW_VEL_MIN_M_S, else the leg's bearing.
+Real ArduCopter 4.7 SITL through the square's first corner (5 m/s, 2026-12-21): the yaw follows the
+course (44.6° while flying 48°), peak 59°/s; a nose turned to the next leg at the handover, as
+before, led the course by ~35° at 119°/s, and a formation in the leader's body frame swung with it.
 The autopilot's own shaping (jerk- and acceleration-limited reference) turns these requests
 into a smooth path.
 
@@ -33,6 +37,7 @@ PROFILE_ACCEL = 0.5      # the slow-down plans with this fraction of ``accel``: 
                          # shaping lags the plan, and a plan at the full limit overshoots
 FINAL_APPROACH_M = 1.0   # a stop waypoint closer than this is flown as a position target
 YAW_MIN_LEG_M = 2.0      # legs shorter than this keep the heading
+YAW_VEL_MIN_M_S = 1.0    # slower than this, the nose points at the waypoint, not along the velocity
 
 
 class Leg(NamedTuple):
@@ -75,11 +80,14 @@ def handover_m(radius: float) -> float:
 
 
 def request(leg: Leg, pos_ne: tuple[float, float], yaw_rad: float, speed: float, accel: float,
-            end_speed: float) -> Request:
-    """The request that flies ``leg`` from ``pos_ne`` (see module docstring)."""
+            end_speed: float, ref_vel_ne: tuple[float, float] = (0.0, 0.0)) -> Request:
+    """The request that flies ``leg`` from ``pos_ne`` (see module docstring); ``ref_vel_ne``: the
+    autopilot's reference velocity (m/s), whose direction the nose follows."""
     length = leg.length_m()
     rem = remaining_m(leg, pos_ne)
     yaw = leg.bearing_rad() if length >= YAW_MIN_LEG_M else yaw_rad
+    if math.hypot(*ref_vel_ne) >= YAW_VEL_MIN_M_S:
+        yaw = math.atan2(ref_vel_ne[1], ref_vel_ne[0])
     if length < 1e-6 or (end_speed <= 0.0 and rem < FINAL_APPROACH_M):
         return Request(pos_ne_m=leg.target_ne, pos_d_m=leg.target_d, yaw_rad=yaw, speed_xy_m_s=speed)
     un, ue = (leg.target_ne[0] - leg.origin_ne[0]) / length, (leg.target_ne[1] - leg.origin_ne[1]) / length
