@@ -44,6 +44,7 @@ from formation.mission.effects import Command, Effect, Notice, Setpoint, Setpoin
 from formation.mission.events import RETRYABLE_RESULTS, CommandResult, Tick
 from formation.mission.observation import STATUS_TEXT_RECENT_S, FleetObs, LandedState, NotReady, Pose, VehicleObs
 from formation.mission.text import describe, result_text
+from formation.offline_leader import LeaderFlyer, OfflineLeaderError
 from formation.offline_setup import home as _home
 from formation.offline_setup import mission_plan, vehicle_params
 from formation.report import ErrorSeries, FlightReport, Track, report_events
@@ -89,7 +90,8 @@ _tuple_new = tuple.__new__   # a NamedTuple without its Python-level __new__ (pe
 # The fields _observe gives, in this order (the rest keep their defaults).
 _OBS_FIELDS = ("sysid", "heard", "connected", "autopilot_error", "armed", "mode_name", "in_velocity_control",
                "velocity_mode_name", "prestream_s", "landed_state", "relative_alt_m", "pose", "not_ready",
-               "last_heartbeat_s", "position_rx_s", "recent_status_text", "latency_s", "in_landing_mode")
+               "last_heartbeat_s", "position_rx_s", "recent_status_text", "latency_s", "in_landing_mode",
+               "accel_ned_m_s2")
 assert VehicleObs._fields == _OBS_FIELDS, "formation.offline._observe builds VehicleObs by position: update it"
 
 
@@ -313,7 +315,7 @@ class InProcessLink:
         mode = v.mode
         return _tuple_new(VehicleObs, (sysid, True, True, None, v.armed, _MODE_NAME[mode], mode == Mode.GUIDED,
                                        "GUIDED", 0.0, _LANDED[v.landed_state()], alt_m, pose, not_ready, now_s,
-                                       position_rx_s, recent, self.latency_s, mode in _LANDING_MODES))
+                                       position_rx_s, recent, self.latency_s, mode in _LANDING_MODES, None))
 
     def apply(self, effects: list[Effect]) -> None:
         for e in effects:
@@ -374,6 +376,7 @@ def simulate(sc: Scenario, *, duration_s: float | None = None, progress: Progres
     mission = Mission(plan, AUTOMATIC)
     sim = _Sim(sc)
     link = InProcessLink(sim, plan.leader)
+    flyer = _leader_flyer(sc, sim, plan.leader) if plan.external_leader else None
     n_ctrl = max(1, round(1.0 / (sc.timing.control_rate_hz * sim.dt_s)))
     rows: dict[int, list[tuple[float, ...]]] = {s: [] for s in plan.followers}
     next_progress = progress_every_s
@@ -382,6 +385,8 @@ def simulate(sc: Scenario, *, duration_s: float | None = None, progress: Progres
     notices: list[TimedNotice] = []
     while not mission.finished:
         now = sim.time_s
+        if flyer is not None:
+            flyer.tick(now)
         results, link.results = link.results, []
         effects = [e for r in results for e in mission.handle(r, now)]
         effects += mission.handle(Tick(link.observe(now)), now)
@@ -424,6 +429,18 @@ def simulate(sc: Scenario, *, duration_s: float | None = None, progress: Progres
         setpoints_sent=sim.sent, setpoints_dropped=sim.dropped, mission=mission, events=tuple(notices),
         sim_time_s=sim.time_s,
     )
+
+
+def _leader_flyer(sc: Scenario, sim: _Sim, leader: int) -> LeaderFlyer:
+    """The leader's own ground station (kind "external"): its ``[sim] leader_mission``, started."""
+    path = sc.sim.leader_mission
+    if path is None:
+        raise OfflineError(f"{sc.source}: [trajectory] kind = \"external\": the offline simulator flies the leader's "
+                           "own mission: set [sim] leader_mission (a .plan or .waypoints file)")
+    try:
+        return LeaderFlyer(sim.vehicles[leader], path)
+    except OfflineLeaderError as exc:
+        raise OfflineError(f"{sc.source}: sim.leader_mission: {exc}") from None
 
 
 def _record_tick(rows: dict[int, list[tuple[float, ...]]], sim: _Sim, mission: Mission, now: float) -> None:

@@ -247,6 +247,11 @@ class FormationConfig:
     # squared distance from where they are least (formation.assignment; paths then do not cross
     # when they need not); "fixed": follower k (in config order) takes slot k, always.
     assign_slots: Literal["optimal", "fixed"] = "optimal"
+    # A leader the gcs does not command ([trajectory] kind = "external") that lands, is landing or
+    # disarms: "land": the followers land too (the end of the flight, as its own mission ends);
+    # "hold": as any vehicle that falls out of the formation: the next of successors leads, else the
+    # fleet holds.
+    leader_landed: Literal["land", "hold"] = "land"
 
     def __post_init__(self) -> None:
         for i in range(1, len(self.changes)):
@@ -308,6 +313,10 @@ class SimConfig:
     telemetry_delay_s: float = 0.0  # the ground station sees each vehicle this much late (uplink)
     drop_probability: float = 0.0  # each setpoint is lost with this probability (seeded)
     record_rate_hz: float = 20.0  # true-state recording rate (≥ 10 Hz)
+    # [trajectory] kind = "external": the mission the leader flies by itself (AUTO), a QGroundControl
+    # .plan or QGC WPL 110 .waypoints file (relative to the scenario file), started as its own ground
+    # station would (formation.offline_leader).
+    leader_mission: str | None = None
 
     def __post_init__(self) -> None:
         for name in ("pos_noise_m", "vel_noise_m_s", "att_noise_rad", "wind_speed_m_s", "wind_turb_m_s",

@@ -20,6 +20,7 @@ from formation.trajectory_sample import Trajectory, TrajectorySample
 
 __all__ = [
     "Circle",
+    "External",
     "Hover",
     "Line",
     "SCurve",
@@ -44,6 +45,14 @@ class Hover:
 
     def sample(self, t_s: float) -> TrajectorySample:
         return TrajectorySample(self.pos_ned_m, _ZERO, _ZERO, self.yaw_rad, 0.0)
+
+
+@dataclass(frozen=True)
+class External(Hover):
+    """``kind = "external"``: the leader flies itself (its own AUTO mission, a pilot, another ground
+    station) and the followers follow its estimated state, not this. It is what the formation flies
+    only if the gcs has to lead with another vehicle (a failover's successor): hold where that one
+    is (the failover re-anchors the trajectory on it, ``flying.Shifted``)."""
 
 
 @dataclass(frozen=True)
@@ -216,9 +225,13 @@ class TrajectoryConfig:
     `climb_m_s`, `yaw` "path" (along the path) or degrees (fixed). Global coordinates are placed
     about the leader's home by formation.scenario (`placed`), which also checks that the fleet can
     fly it (formation.route.feasible).
+
+    kind "external": no parameters. The gcs does not command the leader (no arm, take-off, mode or
+    setpoint): it follows the leader's state estimated from its telemetry (formation.leader_estimate),
+    wherever its own mission, a pilot or another ground station flies it.
     """
 
-    kind: Literal["hover", "line", "circle", "s_curve", "waypoints"] = "s_curve"
+    kind: Literal["hover", "line", "circle", "s_curve", "waypoints", "external"] = "s_curve"
     t0_s: float = 0.0
     start_ned_m: Vec3 = (0.0, 0.0, -5.0)  # hover point / line start / S-curve start (5 m up: never the ground)
     yaw_deg: float = 0.0  # hover
@@ -259,6 +272,8 @@ class TrajectoryConfig:
             object.__setattr__(self, "spec", route_spec(self))
             if self.spec.needs_home:
                 return  # placed (and checked) about the leader's home by the scenario
+        if self.kind == "external":
+            return  # wherever its flyer takes it: nothing to check before take-off
         traj = make_trajectory(self)  # let the trajectory's own checks run at load time
         lowest = traj.lowest_altitude_m() if self.kind == "waypoints" else lowest_altitude_m(traj)
         if lowest < self.min_altitude_m:
@@ -266,16 +281,23 @@ class TrajectoryConfig:
                              f"{self.min_altitude_m:g} m up (NED: down is positive, so start_ned_m z = -5.0 is 5 m up)")
 
 
+# The file keys read relative to the config file: (table, key).
+_FILE_KEYS = (("trajectory", "file"), ("sim", "leader_mission"))
+
+
 def resolve_route_file(data: Any, source: str) -> Any:
-    """The parsed config with a relative ``[trajectory] file`` made relative to the config file's
-    directory (as the loaders read it); anything else unchanged."""
-    traj = data.get("trajectory") if isinstance(data, dict) else None
-    if not isinstance(traj, dict):
+    """The parsed config with a relative ``[trajectory] file`` (and ``[sim] leader_mission``) made
+    relative to the config file's directory (as the loaders read it); anything else unchanged."""
+    if not isinstance(data, dict) or source.startswith("<"):
         return data
-    f = traj.get("file")
-    if not isinstance(f, str) or not f or Path(f).is_absolute() or source.startswith("<"):
-        return data
-    return {**data, "trajectory": {**traj, "file": str(Path(source).parent / f)}}
+    for table, key in _FILE_KEYS:
+        t = data.get(table)
+        if not isinstance(t, dict):
+            continue
+        f = t.get(key)
+        if isinstance(f, str) and f and not Path(f).is_absolute():
+            data = {**data, table: {**t, key: str(Path(source).parent / f)}}
+    return data
 
 
 MIN_ALTITUDE_M = TrajectoryConfig.min_altitude_m  # the default lowest a trajectory may go above the leader's home
@@ -300,11 +322,12 @@ _PARAMS_OF_KIND: dict[str, frozenset[str]] = {
     "waypoints": frozenset(
         {"waypoints", "frame", "file", "speed_m_s", "corner_radius_m", "accel_m_s2", "climb_m_s", "yaw"}
     ),
+    "external": frozenset(),
 }
 
 
 def make_trajectory(cfg: TrajectoryConfig) -> Any:
-    """Build the trajectory object that `cfg` describes (Hover, Line, Circle, SCurve or a
+    """Build the trajectory object that `cfg` describes (Hover, Line, Circle, SCurve, External or a
     formation.route Route)."""
     if cfg.kind == "waypoints":
         if cfg.route is not None:
@@ -312,6 +335,8 @@ def make_trajectory(cfg: TrajectoryConfig) -> Any:
         from formation.route.config import build_from_spec
 
         return build_from_spec(cfg, None)
+    if cfg.kind == "external":
+        return External(yaw_rad=0.0, t0_s=cfg.t0_s)
     if cfg.kind == "hover":
         return Hover(cfg.start_ned_m, math.radians(cfg.yaw_deg), cfg.t0_s)
     if cfg.kind == "line":

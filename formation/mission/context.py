@@ -187,7 +187,7 @@ class Ctx:
         """Vehicles of the formation a hold can command: armed, connected, not ``exclude`` nor left
         to land by themselves (and not on the ground)."""
         out = []
-        for s in self.roster.sysids:
+        for s in self.roster.commanded:  # never an external leader: it is not ours to stop
             v = self.obs[s]
             if v.autopilot_error is None and v.heard and v.armed and v.connected and s not in exclude and (
                     s not in self.left_to_land) and (not need_down_check or not v.is_down):
@@ -203,5 +203,7 @@ class Ctx:
         return tuple(s for s in self.plan.sysids if s in out and self.obs[s].heard and not self.obs[s].is_down)
 
     def all_down(self) -> bool:
-        return all(self.obs[s].is_down for s in self.roster.sysids)
+        """Every vehicle of the formation the mission commands is on the ground (an external leader
+        may fly on)."""
+        return all(self.obs[s].is_down for s in self.roster.commanded)
 

@@ -61,23 +61,32 @@ def control(
     law_states: Mapping[int, LawState],
     law_time_s: float,
 ) -> ControlOutput | None:
-    """Setpoints for every vehicle of ``roster`` at trajectory time ``t_traj_s`` (the plan's law and
-    latency settings); None if a pose is missing."""
+    """Setpoints for every vehicle of ``roster`` the mission commands at trajectory time ``t_traj_s``
+    (the plan's law and latency settings); None if a pose is missing. An external leader
+    (``roster.external_leader``) gets none: the followers follow its estimated pose, velocity and
+    acceleration (``VehicleObs.accel_ned_m_s2``), and the trajectory is not read."""
     lobs = obs[roster.leader]
     lp = lobs.pose
     if lp is None:
         return None
     lead_h = horizon_s(plan, lobs.latency_s)
-    ref = trajectory.sample(t_traj_s)
     lpos = lp.pos_ned_m  # recorded as measured
-    lnow = predicted(lp, lead_h)
-    lc = leader_command(ref, lnow.pos_ned_m, lnow.yaw_rad, plan.leader_params)
     lvel = (lp.vn_m_s, lp.ve_m_s, lp.vd_m_s)
     reference = plan.reference_setpoints
-    lacc, lyaw_acc = (leader_acceleration(lc, trajectory, t_traj_s, lnow.pos_ned_m, lvel, lnow.yaw_rad,
-                                          lp.yaw_rate_rad_s, plan.leader_params) if reference else (None, 0.0))
-    setpoints = [Setpoint(roster.leader, SetpointFrame.NED, *lc.vel_ned_m_s, lc.yaw_rate_rad_s, 0.0, lacc,
-                          leashed(ref.pos_ned_m, lpos) if reference else None)]
+    setpoints: list[Setpoint] = []
+    if roster.external_leader:
+        ref_pos = lpos
+        lacc = (lobs.accel_ned_m_s2 or (0.0, 0.0, 0.0)) if reference else None
+        lyaw_acc = 0.0
+    else:
+        ref = trajectory.sample(t_traj_s)
+        ref_pos = ref.pos_ned_m
+        lnow = predicted(lp, lead_h)
+        lc = leader_command(ref, lnow.pos_ned_m, lnow.yaw_rad, plan.leader_params)
+        lacc, lyaw_acc = (leader_acceleration(lc, trajectory, t_traj_s, lnow.pos_ned_m, lvel, lnow.yaw_rad,
+                                              lp.yaw_rate_rad_s, plan.leader_params) if reference else (None, 0.0))
+        setpoints.append(Setpoint(roster.leader, SetpointFrame.NED, *lc.vel_ned_m_s, lc.yaw_rate_rad_s, 0.0, lacc,
+                                  leashed(ref.pos_ned_m, lpos) if reference else None))
     new_states = dict(law_states)
     errors: dict[int, tuple[float, float, float]] = {}
     cmd_body: dict[int, tuple[float, float]] = {}
@@ -132,7 +141,7 @@ def control(
         errors[sysid] = (cmd.ex_m, cmd.ey_m, cmd.epsi_rad)
         cmd_body[sysid] = (cmd.vx_body_m_s, cmd.vy_body_m_s)
         positions[sysid] = (fp.n_m, fp.e_m, fp.d_m, fp.yaw_rad)
-    return ControlOutput(setpoints, new_states, errors, cmd_body, positions, ref.pos_ned_m)
+    return ControlOutput(setpoints, new_states, errors, cmd_body, positions, ref_pos)
 
 
 def in_vehicle_frames(setpoints: list[Setpoint],

@@ -61,7 +61,7 @@ class Land(Unit):
         # ground (a land asked for a moment after NAV_TAKEOFF), and would climb and hover after it
         # (seen in CI: two vehicles at 5 m for the whole land timeout). LAND on the ground lands at once.
         # Not those left to land by themselves (found landing or returning): their autopilot lands them.
-        todo = [s for s in m.roster.sysids if m.obs[s].autopilot_error is None and m.obs[s].heard
+        todo = [s for s in m.roster.commanded if m.obs[s].autopilot_error is None and m.obs[s].heard
                 and m.obs[s].armed and s not in m.left_to_land]
         # With the safety filter on, in turns (formation.mission.staging): a vehicle lands once nobody
         # below it is within the safety radius, returns once its way home is clear; the others hold.
@@ -116,10 +116,10 @@ class Land(Unit):
         if m.all_down() and all(c.done or not m.obs[c.sysid].armed for c in m.commands.phase.values()) and (
                 not any(m.obs[s].armed for s in m.left_to_land)):
             if m.target(Trigger.ALL_DOWN) is Phase.READY:
-                m.notice(NoticeKind.ALL_DOWN, n=len(m.roster.sysids))
+                m.notice(NoticeKind.ALL_DOWN, n=len(m.roster.commanded))
             return Go(Trigger.ALL_DOWN, Entry(land=self.order))
         if m.elapsed_s(now_s) > m.plan.land_timeout_s:
-            airborne = [s for s in m.roster.sysids if not m.obs[s].is_down]
+            airborne = [s for s in m.roster.commanded if not m.obs[s].is_down]
             stays = m.target(Trigger.LAND_TIMEOUT) is Phase.FAILED  # the operator's: held, not over
             return Go(Trigger.LAND_TIMEOUT, Entry(failure=Failure(FailureKind.LAND_TIMEOUT, None, fd.LandTimeout(
                 tuple(airborne), m.plan.land_timeout_s if stays else None))))
@@ -151,7 +151,7 @@ class Done(Unit):
             m.result = MissionResult(False, entry.failure, m.interrupted)
         elif m.result is None:
             cause = entry.land.cause
-            m.result = MissionResult(cause is None, cause, m.interrupted, landed=len(m.roster.sysids),
+            m.result = MissionResult(cause is None, cause, m.interrupted, landed=len(m.roster.commanded),
                                      left_to_land=len(m.left_to_land))
         r = m.result
         m.emit(Notice(NoticeKind.FINISHED, Severity.INFO if r.ok else Severity.WARNING, None,

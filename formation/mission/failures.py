@@ -50,6 +50,7 @@ class LandCause(enum.Enum):
     OPERATOR = "operator"  # a land / RTL request
     REACQUIRED = "reacquired"  # the plan lands a fleet found flying
     HOLD_TIMEOUT = "hold_timeout"  # held ``timeout_s`` with no command (the automatic mission)
+    LEADER_LANDED = "leader_landed"  # an external leader landed or disarmed (plan.leader_landed "land")
 
 
 class InterruptCause(enum.Enum):

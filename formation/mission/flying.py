@@ -22,9 +22,19 @@ from collections.abc import Mapping
 from formation.mission import actions as act
 from formation.mission import failures as fd
 from formation.mission.commands import Retry
-from formation.mission.context import Ctx, Entry, Flight, Go, HoldOrder, Pause, Unit, failed
+from formation.mission.context import Ctx, Entry, Flight, Go, HoldOrder, LandOrder, Pause, Unit, failed
 from formation.mission.control import control, stop_setpoints
-from formation.mission.effects import AssignCause, Failure, FailureKind, HoldCause, NoticeKind, Severity
+from formation.mission.effects import (
+    AssignCause,
+    Failure,
+    FailureKind,
+    FellOut,
+    HoldCause,
+    LandCause,
+    Notice,
+    NoticeKind,
+    Severity,
+)
 from formation.mission.phases import ACTIVE_CONTROL, Phase, Trigger
 from formation.mission.record import FlightRecord
 from formation.mission.slots import current_shape, fly_due_changes, reassign
@@ -74,12 +84,11 @@ class FormUp(Unit):
             f.traj_t0_s = self.resume.traj_t_s
         else:
             f = m.flight = Flight(f.trajectory, formation_start_s=now_s, record=FlightRecord(m.roster.followers))
-            start = f.trajectory.sample(f.trajectory.t0_s - 1.0)  # where the leader holds during the form-up
-            reassign(m, AssignCause.FORM_UP, (*start.pos_ned_m, start.yaw_rad))
+            reassign(m, AssignCause.FORM_UP, _leader_start(m))
         f.fly_start_s = None
         f.law_states = {}
         f.last_control = None
-        f.velocity_mode_at_s = {s: now_s + m.obs[s].prestream_s for s in m.roster.sysids
+        f.velocity_mode_at_s = {s: now_s + m.obs[s].prestream_s for s in m.roster.commanded
                                 if not m.obs[s].in_velocity_control}
 
     def tick(self, m: Ctx, now_s: float) -> Go | None:
@@ -94,7 +103,7 @@ class FormUp(Unit):
             return go
         elapsed = m.elapsed_s(now_s)
         errors = f.record.latest_error_m(m.roster.followers)
-        in_control = not f.velocity_mode_at_s and all(m.obs[s].in_velocity_control for s in m.roster.sysids)
+        in_control = not f.velocity_mode_at_s and all(m.obs[s].in_velocity_control for s in m.roster.commanded)
         if elapsed >= m.plan.form_up_min_s and in_control and formed_up(errors, m.plan.form_up_tolerance_m):
             return Go(Trigger.FORMED, Entry(pause=self.resume))
         if elapsed > m.plan.form_up_timeout_s:
@@ -102,6 +111,16 @@ class FormUp(Unit):
             return failed(Failure(FailureKind.FORM_UP_TIMEOUT, worst[0],
                                   fd.FormUpTimeout(worst[1], m.plan.form_up_timeout_s)))
         return None
+
+
+def _leader_start(m: Ctx) -> tuple[float, float, float, float]:
+    """Where the leader is during the form-up (north, east, down m; yaw rad): the trajectory's start,
+    or an external leader's pose now (it flies on: the slots are given from where it is)."""
+    pose = m.obs[m.roster.leader].pose
+    if m.roster.external_leader and pose is not None:
+        return (pose.n_m, pose.e_m, pose.d_m, pose.yaw_rad)
+    start = m.flight.trajectory.sample(m.flight.trajectory.t0_s - 1.0)
+    return (*start.pos_ned_m, start.yaw_rad)
 
 
 class Fly(Unit):
@@ -145,17 +164,28 @@ def step(m: Ctx, now_s: float, t_traj_s: float, trajectory: Trajectory | None = 
         return failed(close)  # never degraded: nobody may fly on into a collision
     out_of_it = fell_out(m.roster, m.obs, settling) or left_mode(m.roster, m.obs, settling)
     if out_of_it is not None:
-        return degrade(m, out_of_it, now_s)
+        return _leader_down(m, out_of_it) or degrade(m, out_of_it, now_s)
     out = control(m.plan, m.roster, m.obs, trajectory or f.trajectory, t_traj_s, f.law_states,
                   now_s - f.formation_start_s)
     if out is None:
-        m.emit_setpoints(stop_setpoints(s for s in m.roster.sysids if m.obs[s].autopilot_error is None), now_s)
+        m.emit_setpoints(stop_setpoints(s for s in m.roster.commanded if m.obs[s].autopilot_error is None), now_s)
         return None
     f.law_states = out.law_states
     f.last_control = out
     f.record.add(now_s - f.formation_start_s, out)
     m.emit_setpoints(out.setpoints, now_s)  # through the safety filter, to the vehicles' frames
     return None
+
+
+def _leader_down(m: Ctx, failure: Failure) -> Go | None:
+    """An external leader that lands, is on the ground or disarmed (its mission ended, its pilot landed
+    it): the followers land when the plan says so (a normal end); None: handled as any fall-out."""
+    r = m.roster
+    down = isinstance(failure.data, fd.FellOutOf) and failure.data.what is not FellOut.FALLING
+    if not (r.external_leader and failure.sysid == r.leader and down and m.plan.leader_landed == "land"):
+        return None
+    announce = Notice(NoticeKind.LANDING, Severity.INFO, None, {"rtl": False, "cause": LandCause.LEADER_LANDED})
+    return Go(Trigger.LEADER_LANDED, Entry(land=LandOrder(False), announce=announce))
 
 
 # -- losing a vehicle in the formation: failover and gaps ------------------------------------------

@@ -51,9 +51,16 @@ def is_up(v: VehicleObs, alt_m: float) -> bool:
     return alt is not None and alt >= UP_FRACTION * alt_m
 
 
+# What the mission needs of a leader it does not command (kind "external"): to see it, not to arm it.
+_SEEING = frozenset({NotReady.NOT_HEARD, NotReady.UNKNOWN_AUTOPILOT, NotReady.NO_POSITION, NotReady.NO_ATTITUDE})
+
+
 def preflight_problems(m: Ctx) -> dict[int, tuple[NotReady, ...]]:
-    """Vehicles that are not ready, with why; empty when all are."""
+    """Vehicles that are not ready, with why; empty when all are. An external leader need only be
+    seen (heard, with a position and an attitude): it is not armed by the mission."""
     out = {s: m.obs[s].not_ready if m.obs[s].heard else (NotReady.NOT_HEARD,) for s in m.roster.sysids}
+    if m.roster.external_leader:
+        out[m.roster.leader] = tuple(w for w in out[m.roster.leader] if w in _SEEING)
     if not m.obs.frame_known:
         out[m.roster.leader] = (*out[m.roster.leader], NotReady.NO_FRAME)
     return {s: why for s, why in out.items() if why}
@@ -85,13 +92,16 @@ class Preflight(Unit):
 
     def tick(self, m: Ctx, now_s: float) -> Go | None:
         problems = preflight_problems(m)
-        airborne = [s for s in m.roster.sysids if m.obs[s].heard and not m.obs[s].is_down]
+        airborne = [s for s in m.roster.commanded if m.obs[s].heard and not m.obs[s].is_down]
         if airborne and all(m.obs[s].heard for s in m.roster.sysids) and m.obs.frame_known:
             return _reacquire(m, airborne)
         if not problems:
             aligned = _align(m, now_s)
             if aligned is not True:
                 return aligned or None
+            if m.roster.external_leader and m.obs[m.roster.leader].is_down:
+                problems = {m.roster.leader: (NotReady.NOT_AIRBORNE,)}  # its flyer takes it off; then ours
+        if not problems:
             m.emit(LockFrame())
             m.homes = {s: (p.n_m, p.e_m) for s in m.roster.sysids if (p := m.obs[s].pose) is not None}
             m.notice(NoticeKind.PREFLIGHT_PASSED, waiting=m.target(Trigger.PREFLIGHT_PASSED) is Phase.READY)
@@ -112,6 +122,10 @@ def _align(m: Ctx, now_s: float) -> Go | bool:
     the window fills, or the failure of a vehicle whose position disagrees beyond the limits."""
     d = m.datum
     if d.settled:
+        return True
+    if m.roster.external_leader and not m.obs[m.roster.leader].is_down and d.plan is not None:
+        d.settled = True  # the leader already flies: nothing on the ground to measure it against
+        m.notice(NoticeKind.FRAMES_NOT_ALIGNED, severity=Severity.WARNING, why="leader_airborne")
         return True
     outcome = d.settle(m.roster.leader, now_s)
     if isinstance(outcome, Failure):
@@ -142,7 +156,7 @@ def _reacquire(m: Ctx, airborne: list[int]) -> Go:
         trigger = Trigger.FOUND_AIRBORNE_LAND
     else:
         trigger = {"land": Trigger.FOUND_AIRBORNE_LAND, "hold": Trigger.FOUND_AIRBORNE}.get(m.plan.reacquire) or (
-            Trigger.FOUND_AIRBORNE_FLY if len(hovering) == len(m.roster.sysids) else Trigger.FOUND_AIRBORNE)
+            Trigger.FOUND_AIRBORNE_FLY if len(hovering) == len(m.roster.commanded) else Trigger.FOUND_AIRBORNE)
     then = m.target(trigger)
     m.notice(NoticeKind.REACQUIRED, severity=Severity.WARNING, airborne=airborne, then=then,
              landing={s: m.obs[s].mode_name for s in landing})
@@ -158,8 +172,8 @@ def takeoff_layers_of(m: Ctx) -> dict[int, int]:
     """Each vehicle's take-off layer (``staging.takeoff_layers``) from where it stands now; empty when
     the safety filter is off (the paper's common start: everyone at one point) or the homes are
     unknown."""
-    homes = {s: (p.n_m, p.e_m) for s in m.roster.sysids if (p := m.obs[s].pose) is not None}
-    if not m.plan.safety_filter or len(homes) != len(m.roster.sysids):
+    homes = {s: (p.n_m, p.e_m) for s in m.roster.commanded if (p := m.obs[s].pose) is not None}
+    if not m.plan.safety_filter or len(homes) != len(m.roster.commanded):
         return {}
     return takeoff_layers(homes, m.plan.safety_radius_m)
 
@@ -179,7 +193,7 @@ class Ready(Waiting):
 
 class Armed(Waiting):
     def tick(self, m: Ctx, now_s: float) -> Go | None:
-        disarmed = [s for s in m.roster.sysids if not m.obs[s].armed]
+        disarmed = [s for s in m.roster.commanded if not m.obs[s].armed]
         if disarmed:
             m.notice(NoticeKind.DISARMED_ON_GROUND, sysids=disarmed)
             return Go(Trigger.DISARMED)
@@ -193,11 +207,11 @@ class Arm(Unit):
         self.then_takeoff = entry.then_takeoff  # the operator asked to take off: go on once armed
         self.takeoff_alt_m = entry.takeoff_alt_m
         m.result = None
-        m.commands.set_phase({s: act.ARM_STEPS for s in m.roster.sysids}, m.obs, now_s)
+        m.commands.set_phase({s: act.ARM_STEPS for s in m.roster.commanded}, m.obs, now_s)
 
     def tick(self, m: Ctx, now_s: float) -> Go | None:
-        if m.commands.all_done() and all(m.obs[s].armed for s in m.roster.sysids):
-            m.notice(NoticeKind.ALL_ARMED, n=len(m.roster.sysids))
+        if m.commands.all_done() and all(m.obs[s].armed for s in m.roster.commanded):
+            m.notice(NoticeKind.ALL_ARMED, n=len(m.roster.commanded))
             return Go(Trigger.ARMED_FOR_TAKEOFF if self.then_takeoff else Trigger.ARMED,
                       Entry(takeoff_alt_m=self.takeoff_alt_m))
         if m.elapsed_s(now_s) > m.plan.takeoff_timeout_s:
@@ -231,7 +245,7 @@ class Takeoff(Unit):
         its own delay from the phase's start."""
         start = m.phase_started_s if m.phase_started_s is not None else now_s
         up = {s: m.obs[s].relative_alt_m for s in self.layers}
-        for s in m.roster.sysids:
+        for s in m.roster.commanded:
             if s in self.waiting and not layer_released(self.layers[s], self.layers, up, m.plan.safety_radius_m):
                 continue
             if s in self.waiting or s not in self.layers:
@@ -243,7 +257,7 @@ class Takeoff(Unit):
     def tick(self, m: Ctx, now_s: float) -> Go | None:
         if self.waiting:
             self._release(m, now_s)
-        for s in m.roster.sysids:
+        for s in m.roster.commanded:
             chain = m.commands.phase.get(s)
             v = m.obs[s]
             if chain is None or not chain.done:
@@ -258,11 +272,11 @@ class Takeoff(Unit):
             if s not in self.up and is_up(v, self.alt_m[s]):
                 self.up.add(s)
                 m.notice(NoticeKind.VEHICLE_UP, s, alt_m=v.relative_alt_m)
-        if len(self.up) == len(m.roster.sysids):
+        if len(self.up) == len(m.roster.commanded):
             m.notice(NoticeKind.ALL_UP, waiting=m.target(Trigger.ALL_UP) is Phase.AIRBORNE)
             return Go(Trigger.ALL_UP)
         if m.elapsed_s(now_s) > m.plan.takeoff_timeout_s:
-            down = sorted(set(m.roster.sysids) - self.up)
+            down = sorted(set(m.roster.commanded) - self.up)
             return failed(Failure(FailureKind.TAKEOFF_TIMEOUT, None, fd.TakeoffTimeout(
                 tuple(down), tuple(m.commands.refusals()), m.plan.takeoff_timeout_s)))
         return None

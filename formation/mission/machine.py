@@ -81,7 +81,8 @@ class Mission(Ctx):
         self.left_to_land = frozenset()
         self.homes = {}
         self.obs = FleetObs({})
-        self.roster = Roster(self.plan.leader, self.plan.followers, dict(self.plan.offsets), self.plan.successors)
+        self.roster = Roster(self.plan.leader, self.plan.followers, dict(self.plan.offsets), self.plan.successors,
+                             external_leader=self.plan.external_leader)
         self.flight = Flight(make_trajectory(self.plan.trajectory), record=FlightRecord(self.plan.followers))
         self._out = []
         self.safety = SafetyLog()

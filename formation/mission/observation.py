@@ -42,6 +42,7 @@ class NotReady(enum.Enum):
     BOOTING = "autopilot still booting"
     NO_ATTITUDE = "no ATTITUDE yet"
     NO_FRAME = "formation frame unknown (leader home)"
+    NOT_AIRBORNE = "not airborne yet (an external leader: the followers take off once it flies)"
 
 
 class Pose(NamedTuple):
@@ -91,6 +92,9 @@ class VehicleObs(NamedTuple):
     # Its autopilot is landing or returning it (ArduPilot LAND, RTL, SMART_RTL, AUTO_RTL; PX4
     # AUTO.LAND, AUTO.RTL, AUTO.PRECLAND): a failsafe's, a pilot's or another station's decision.
     in_landing_mode: bool = False
+    # The acceleration of an estimated pose (m/s² NED; an external leader's, formation.leader_estimate):
+    # None where the shell reports position and velocity only.
+    accel_ned_m_s2: tuple[float, float, float] | None = None
 
     @property
     def is_down(self) -> bool:

@@ -60,6 +60,7 @@ class Trigger(enum.Enum):
     FOUND_AIRBORNE_LAND = "found_airborne_land"  # ... and the plan lands them
     FOUND_AIRBORNE_FLY = "found_airborne_fly"  # ... all of them, and the plan flies the formation
     FAILOVER = "failover"  # the leader was lost and a successor leads: form up again around it
+    LEADER_LANDED = "leader_landed"  # an external leader is down and the plan lands the followers
     FAILURE = "failure"
     INTERRUPT = "interrupt"
     REQ_ARM = "arm"
@@ -118,6 +119,8 @@ def _table() -> dict[tuple[Phase, Trigger], Target]:
         (Phase.FORM_UP, Trigger.FORMED): Phase.FLY,
         (Phase.FORM_UP, Trigger.FAILOVER): Phase.FORM_UP,
         (Phase.FLY, Trigger.FAILOVER): Phase.FORM_UP,
+        (Phase.FORM_UP, Trigger.LEADER_LANDED): Phase.LAND,
+        (Phase.FLY, Trigger.LEADER_LANDED): Phase.LAND,
         (Phase.FLY, Trigger.FLIGHT_COMPLETE): Decision.AFTER_FLIGHT,
         (Phase.LAND, Trigger.ALL_DOWN): Decision.AFTER_LANDING,
         (Phase.LAND, Trigger.LAND_TIMEOUT): Decision.ON_LAND_TIMEOUT,

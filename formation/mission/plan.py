@@ -99,11 +99,17 @@ class MissionPlan:
     max_offset_m: float = 100.0
     changes: tuple[ShapeChange, ...] = ()  # shape changes in flight, by the flight's clock (at_s)
     assign_slots: Literal["optimal", "fixed"] = "optimal"  # who takes which slot (FormationConfig)
+    leader_landed: Literal["land", "hold"] = "land"  # an external leader down: the followers land or hold
     datum: DatumPlan | None = None  # the fleet's frames aligned on the ground (None: not measured)
 
     @property
     def sysids(self) -> tuple[int, ...]:
         return (self.leader, *self.followers)
+
+    @property
+    def external_leader(self) -> bool:
+        """The leader flies itself (``[trajectory] kind = "external"``): the mission sends it nothing."""
+        return self.trajectory.kind == "external"
 
     def role(self, sysid: int) -> str:
         return "leader" if sysid == self.leader else "follower"
@@ -163,6 +169,7 @@ class MissionPlan:
             max_offset_m=formation.max_offset_m,
             changes=tuple(formation.changes),
             assign_slots=formation.assign_slots,
+            leader_landed=formation.leader_landed,
             datum=DatumPlan(homes, fleet.align_frames, fleet.align_window_s, fleet.max_altitude_disagreement_m,
                             fleet.max_home_disagreement_m),
         )

@@ -27,11 +27,19 @@ class Roster:
     # The shape the slots were last made from by the plan's schedule (None: the plan's own): a
     # failover or a readmit recomputes the slots from it.
     shape: ShapeConfig | None = None
+    # The leader flies itself (``[trajectory] kind = "external"``): the mission never arms, takes off,
+    # moves, holds or lands it; a failover's successor is the mission's own again.
+    external_leader: bool = False
 
     @property
     def sysids(self) -> tuple[int, ...]:
         """The vehicles flying the formation: the leader first."""
         return (self.leader, *self.followers)
+
+    @property
+    def commanded(self) -> tuple[int, ...]:
+        """The vehicles of the formation the mission commands: all of them, but an external leader."""
+        return self.followers if self.external_leader else self.sysids
 
     def role(self, sysid: int) -> str:
         return "leader" if sysid == self.leader else "follower"
@@ -43,7 +51,7 @@ class Roster:
 
     def led_by(self, new: int, shape: ShapeConfig) -> Roster:
         """A failover: ``new`` (a follower) leads, the old leader is lost, and the shape's slots are
-        recomputed for the remaining followers in their order."""
+        recomputed for the remaining followers in their order. The mission commands the new leader."""
         followers = tuple(f for f in self.followers if f != new)
         return Roster(new, followers, dict(zip(followers, offsets_for(shape, len(followers)), strict=True)),
                       tuple(c for c in self.successors if c != new), (*self.lost, self.leader), self.shape)

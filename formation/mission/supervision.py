@@ -122,8 +122,9 @@ def too_close(plan: MissionPlan, roster: Roster, obs: FleetObs) -> Failure | Non
 
 def left_mode(roster: Roster, obs: FleetObs, settling: Collection[int]) -> Failure | None:
     """The first vehicle not in velocity control, but those in ``settling`` (their mode command
-    is still in flight or was just accepted: the next HEARTBEAT shows it)."""
-    for s in roster.sysids:
+    is still in flight or was just accepted: the next HEARTBEAT shows it) and an external leader
+    (its mode is its flyer's)."""
+    for s in roster.commanded:
         if s in settling:
             continue
         v = obs[s]

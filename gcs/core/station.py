@@ -114,7 +114,7 @@ class StationCore:
                                                unused_streams_off=unused_streams_off))
         frame = MavFrame.LOCAL_NED if cfg.gcs.setpoint_frame == "local_ned" else MavFrame.BODY_NED
         fleet = Fleet(link, [v.sysid for v in cfg.fleet.vehicles], cfg.fleet.leader.sysid, frame,
-                      clock_window_s=RATE_WINDOW_WALL_S * speedup)
+                      clock_window_s=RATE_WINDOW_WALL_S * speedup, track_leader=cfg.trajectory.kind == "external")
         # Link-health limits are wall-clock properties of the radio link: scaled like the HEARTBEAT timeout.
         plan = cfg.mission_plan()
         # Hearing every vehicle is wall time too (processes start, links come up): at --speedup 5 the

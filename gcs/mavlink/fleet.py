@@ -44,6 +44,7 @@ from gcs.mavlink.frames import (
     FormationState,
     formation_state,
 )
+from gcs.mavlink.leader_track import LeaderTrack
 from gcs.mavlink.link import LinkManager, LinkStats
 
 MS_PER_S = 1000.0
@@ -327,7 +328,10 @@ class Fleet:
         setpoint_frame: MavFrame = MavFrame.LOCAL_NED,
         *,
         clock_window_s: float = CLOCK_WINDOW_S,
+        track_leader: bool = False,
     ) -> None:
+        """``track_leader``: estimate the leader's state from its telemetry (``leader_track``: a
+        leader the station does not command)."""
         if leader_sysid not in sysids:
             raise ValueError(f"leader {leader_sysid} is not one of the vehicles {list(sysids)}")
         self.link = link
@@ -337,6 +341,7 @@ class Fleet:
         self.plane: LocalTangentPlane | None = None
         self.reference_locked = False
         self._plane_from_home = False
+        self.leader_track: LeaderTrack | None = LeaderTrack() if track_leader else None
 
     def __getitem__(self, sysid: int) -> VehicleProxy:
         return self.proxies[sysid]
@@ -362,7 +367,11 @@ class Fleet:
         if msg is proxy.global_position and self.plane is not None:
             # Converted to the formation frame as it arrives, not in the control tick: the tick
             # (run the moment the leader's sample is in) then only reads it.
-            self.state(proxy.sysid)
+            st = self.state(proxy.sysid)
+            track, att = self.leader_track, proxy.attitude
+            if (track is not None and st is not None and proxy.sysid == self.leader_sysid and att is not None
+                    and proxy.attitude_time_boot_ms is not None):
+                track.fold(st, att.yaw_rad, att.yaw_rate_rad_s, proxy.attitude_time_boot_ms)
 
     def _update_reference(self, leader: VehicleProxy) -> None:
         # The leader's HOME_POSITION; until it comes, where the leader was first heard.

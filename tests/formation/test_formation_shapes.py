@@ -137,5 +137,6 @@ def test_existing_configs_keep_their_meaning() -> None:
 
     root = Path(__file__).parents[2] / "configs"
     kinds = {p.name: load_scenario(p).formation.shape.kind for p in sorted(root.glob("*.toml"))}
-    assert kinds == {"crossing12.toml": "line_abreast", "line7.toml": "line_abreast", "line100.toml": "line_abreast",
+    assert kinds == {"crossing12.toml": "line_abreast", "external_square.toml": "v", "line7.toml": "line_abreast",
+                     "line100.toml": "line_abreast",
                      "paper.toml": "paper", "route_square.toml": "v", "shapes7.toml": "line_abreast", "v5.toml": "v"}

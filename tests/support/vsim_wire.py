@@ -262,13 +262,13 @@ def start_vehicle(*args: str, **popen: Any) -> Child:
 
 
 class Client:
-    """A GCS (255/190) on its own UDP socket; the vehicle is started with --gcs pointing here."""
+    """A GCS (``sysid``/190) on its own UDP socket; the vehicle is started with --gcs pointing here."""
 
-    def __init__(self) -> None:
+    def __init__(self, sysid: int = 255) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.port = self.sock.getsockname()[1]
-        self.mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+        self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=190)
         self.rx = mavlink2.MAVLink(None)
         self.rx.robust_parsing = True
         self.latest: dict[str, mavlink2.MAVLink_message] = {}

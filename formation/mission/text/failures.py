@@ -81,6 +81,8 @@ def land_cause_text(rtl: bool, cause: LandCause, timeout_s: float | None = None)
         return f"{what} after {timeout_s:.0f} s held with no command"
     if cause is LandCause.REACQUIRED:
         return f"{what} after taking over a flying fleet"
+    if cause is LandCause.LEADER_LANDED:
+        return f"the external leader is down: the followers {what}"
     return f"{what} requested by the operator"
 
 

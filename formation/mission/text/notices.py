@@ -111,6 +111,9 @@ def _aligned(n: Notice) -> str:
 def _not_aligned(n: Notice) -> str:
     if n.data["why"] == "airborne":
         return "frames not aligned: the fleet was found flying (each vehicle flies on its own GPS datum)"
+    if n.data["why"] == "leader_airborne":
+        return ("frames not aligned: the external leader was already flying (each vehicle flies on its own "
+                "GPS datum; start the gcs before the leader takes off to align them)")
     measured = "; ".join(f"vehicle {s} reads {_ned_text(c)} its home" for s, c in sorted(n.data["measured"].items())
                          if any(abs(x) > 0.1 for x in c))
     return ("frames not aligned ([fleet] align_frames = false): each vehicle flies on its own GPS datum"
