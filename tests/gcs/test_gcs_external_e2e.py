@@ -8,9 +8,13 @@ end of its mission lands them. Measured from the gcs's tlog as an outsider would
 
 from __future__ import annotations
 
+import contextlib
+import itertools
 import math
 import subprocess
 import sys
+import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -27,6 +31,7 @@ from tests.support import missions
 from tests.support.procs import GCS_LISTENING, Child, start, stop
 from tests.support.short_flights import FAST_LANDING, edited
 from tests.support.vsim_wire import Client
+from vehicle_sim.pilot import UINT16_MAX
 from vehicle_sim.telemetry import Home
 
 pytestmark = pytest.mark.e2e
@@ -84,10 +89,13 @@ def _straight(t: float, track, speed: float, half_s: float) -> bool:
     return fast and abs(math.remainder(a - b, math.tau)) < math.radians(3.0)
 
 
-def test_followers_follow_a_leader_flying_its_own_auto_mission(tmp_path: Path) -> None:
-    config = edited(CONFIG, tmp_path, FAST_LANDING)
-    # the leader's own mission, where the config says (relative to it)
-    (tmp_path / "missions").mkdir()
+@contextlib.contextmanager
+def _fleet(tmp_path: Path, edits: tuple[tuple[str, str], ...] = ()) -> Iterator[tuple[Child, Client, Path]]:
+    """The gcs (headless, external_square.toml with ``edits`` and the fast landing) and three
+    vehicle_sim processes; the leader also talks to ``Client``, its own ground station (250). Yields
+    (gcs, client, log dir) once the gcs waits for the leader to fly; everything stopped afterwards."""
+    config = edited(CONFIG, tmp_path, (*FAST_LANDING, *edits))
+    (tmp_path / "missions").mkdir()   # the leader's own mission, where the config says (relative to it)
     (tmp_path / "missions" / "leader_square.waypoints").write_text(
         (CONFIG.parent / "missions" / "leader_square.waypoints").read_text())
     cfg = load_config(config)
@@ -107,13 +115,37 @@ def test_followers_follow_a_leader_flying_its_own_auto_mission(tmp_path: Path) -
         client.wait("the leader's position", lambda: "GLOBAL_POSITION_INT" in client.latest
                     and "EKF_STATUS_REPORT" in client.latest, 30.0)
         gcs.wait_line(r"waiting: vehicle 1: not airborne yet", 30.0)   # the gcs waits for the leader's flyer
+        yield gcs, client, log_dir
+    finally:
+        stop(procs)
+        client.close()
+
+
+def _arm(client: Client, mode: int = M.COPTER_MODE_GUIDED) -> None:
+    assert client.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode) == M.MAV_RESULT_ACCEPTED
+    client.wait("armed", lambda: client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED, 20.0)
+
+
+def _sent_to_leader(tlog: Path) -> list[str]:
+    """What the gcs sent the leader beyond asking for telemetry (its tlog)."""
+    conn = mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
+    out: list[str] = []
+    while (m := conn.recv_match()) is not None:
+        if m.get_srcSystem() == 255 and getattr(m, "target_system", None) == LEADER:
+            if m.get_type() in ("COMMAND_LONG", "COMMAND_INT") and m.command in TELEMETRY_COMMANDS:
+                continue
+            if m.get_type() in ("REQUEST_DATA_STREAM", "TIMESYNC", "PARAM_REQUEST_READ", "PARAM_REQUEST_LIST"):
+                continue
+            out.append(m.get_type() + (f" {m.command}" if hasattr(m, "command") else ""))
+    return out
+
+
+def test_followers_follow_a_leader_flying_its_own_auto_mission(tmp_path: Path) -> None:
+    with _fleet(tmp_path) as (gcs, client, log_dir):
+        cfg = load_config(tmp_path / CONFIG.name)
         lat, lon, alt, _ = spawn_home(cfg.fleet, cfg.fleet.leader)
-        items = _mission(Home(lat, lon, alt))
-        assert missions.upload(_replies(client), items) == M.MAV_MISSION_ACCEPTED
-        assert client.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                              M.COPTER_MODE_GUIDED) == M.MAV_RESULT_ACCEPTED
-        client.wait("armed", lambda: client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED,
-                    20.0)
+        assert missions.upload(_replies(client), _mission(Home(lat, lon, alt))) == M.MAV_MISSION_ACCEPTED
+        _arm(client)
         assert client.command(M.MAV_CMD_MISSION_START) == M.MAV_RESULT_ACCEPTED
         reached: set[int] = set()
 
@@ -123,36 +155,23 @@ def test_followers_follow_a_leader_flying_its_own_auto_mission(tmp_path: Path) -
                 reached.add(r.seq)
         client.wait("the gcs done", lambda: gcs.poll() is not None, 150.0, every=note_reached)
         assert gcs.finish(10) == 0, gcs.out
-    finally:
-        stop(procs)
-        client.close()
     out = gcs.out
     assert "the external leader is down: the followers land" in out, out
     assert "OK: formation flown, 2 vehicles landed" in out, out
     assert {4, 5, 6, 7} <= reached, reached   # the square's corners and back at the start
-
-    # The gcs never commanded the leader: no setpoint, no mode, no arm, no take-off, no land.
-    conn = mavutil.mavlink_connection(str(log_dir / "flight.tlog"), dialect="ardupilotmega")
-    to_leader: list[str] = []
-    while (m := conn.recv_match()) is not None:
-        if m.get_srcSystem() == 255 and getattr(m, "target_system", None) == LEADER:
-            if m.get_type() in ("COMMAND_LONG", "COMMAND_INT") and m.command in TELEMETRY_COMMANDS:
-                continue
-            if m.get_type() in ("REQUEST_DATA_STREAM", "TIMESYNC", "PARAM_REQUEST_READ", "PARAM_REQUEST_LIST"):
-                continue
-            to_leader.append(m.get_type() + (f" {m.command}" if hasattr(m, "command") else ""))
-    assert not to_leader, sorted(set(to_leader))
+    tlog = log_dir / "flight.tlog"
+    assert not _sent_to_leader(tlog)   # no setpoint, mode, arm, take-off or land: nothing that flies it
 
     # From the tlog: formed up about the hovering leader, then through the square. At each corner the
     # leader's nose swings 90° at up to 60°/s (as real ArduCopter's: it follows the path), the outer
     # slot 5.7 m out swings with it faster than a follower of the same airframe (2.5 m/s²) can fly,
     # and the followers catch up on the next leg (40 m: not long enough to settle).
-    tlog = log_dir / "flight.tlog"
     lead = read_run(tlog, 255, _plane(cfg))[0][LEADER]
     leaves = _departure(lead)   # the last 3 s of the hover: formed up
-    hover, _, _ = follower_errors(str(config), tlog, settle_s=0.0, speedup=SPEEDUP,
+    config = str(tmp_path / CONFIG.name)
+    hover, _, _ = follower_errors(config, tlog, settle_s=0.0, speedup=SPEEDUP,
                                   keep=lambda t: leaves - 3.5 / SPEEDUP <= t <= leaves - 0.5 / SPEEDUP)
-    legs, _, _ = follower_errors(str(config), tlog, settle_s=8.0, speedup=SPEEDUP,
+    legs, _, _ = follower_errors(config, tlog, settle_s=8.0, speedup=SPEEDUP,
                                  keep=lambda t: _straight(t, lead, 5.0 * SPEEDUP, 3.0 / SPEEDUP))
     print("hover:", hover, "straight legs:", legs)
     assert {e.sysid for e in hover} == {e.sysid for e in legs} == {2, 3}, (hover, legs)
@@ -160,6 +179,59 @@ def test_followers_follow_a_leader_flying_its_own_auto_mission(tmp_path: Path) -
         assert e.n >= 20 and e.rms_m <= 0.1, e   # seconds of hover in the slots
     for e in legs:
         assert e.n >= 100 and e.rms_m <= STRAIGHT_RMS_M, e   # tens of seconds of straight flight
+
+
+# A pilot's program (sim s from the formation flying, PWM µs: roll, pitch, throttle, yaw), ramped
+# between the rows as a thumb moves a stick: ahead at ~3 m/s, a turn to the right at ~20°/s, ahead,
+# then the sticks let go (LOITER stops and holds).
+PILOT = ((0.0, 1500, 1500, 1500, 1500), (3.0, 1500, 1390, 1500, 1500), (9.0, 1500, 1390, 1500, 1500),
+         (11.0, 1500, 1390, 1500, 1560), (17.0, 1500, 1390, 1500, 1560), (19.0, 1500, 1390, 1500, 1500),
+         (24.0, 1500, 1390, 1500, 1500), (27.0, 1500, 1500, 1500, 1500), (32.0, 1500, 1500, 1500, 1500))
+
+
+def _sticks(t: float) -> list[int]:
+    for (t0, *a), (t1, *b) in itertools.pairwise(PILOT):
+        if t <= t1:
+            w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
+            return [round(x + w * (y - x)) for x, y in zip(a, b, strict=True)]
+    return list(PILOT[-1][1:])
+
+
+def test_followers_follow_a_pilot_flying_the_leader_in_loiter(tmp_path: Path) -> None:
+    # The pilot is the test's ground station: RC overrides are taken from MAV_GCS_SYSID only.
+    edits = (("home_ne_m = [0.0, 0.0]", "home_ne_m = [0.0, 0.0]\nparams = { MAV_GCS_SYSID = 250 }"),)
+    with _fleet(tmp_path, edits) as (gcs, client, log_dir):
+        _arm(client)
+        assert client.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10.0) == M.MAV_RESULT_ACCEPTED
+        client.wait("the leader up", lambda: client.rel_alt_m() > 9.5, 30.0)
+        assert client.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                              M.COPTER_MODE_LOITER) == M.MAV_RESULT_ACCEPTED
+        # (pumping the pilot's link meanwhile: its HEARTBEATs keep the leader's GCS failsafe away)
+        client.wait("the formation flying", lambda: any("phase fly" in line for line in gcs.out_lines), 60.0)
+        t0 = time.monotonic()
+
+        def fly() -> None:
+            pwm = _sticks((time.monotonic() - t0) * SPEEDUP)
+            client.send(client.mav.rc_channels_override_encode(LEADER, 1, *pwm, *[UINT16_MAX] * 4))
+        client.wait("the pilot's program", lambda: (time.monotonic() - t0) * SPEEDUP > PILOT[-1][0], 60.0,
+                    every=fly)
+        assert client.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                              M.COPTER_MODE_LAND) == M.MAV_RESULT_ACCEPTED
+        client.wait("the gcs done", lambda: gcs.poll() is not None, 60.0)
+        assert gcs.finish(10) == 0, gcs.out
+    assert "OK: formation flown, 2 vehicles landed" in gcs.out, gcs.out
+    tlog = log_dir / "flight.tlog"
+    assert not _sent_to_leader(tlog)
+    cfg = load_config(tmp_path / CONFIG.name)
+    lead = read_run(tlog, 255, _plane(cfg))[0][LEADER]
+    flew = sum(math.dist(a[:2], b[:2]) for a, b in itertools.pairwise(lead.ned))
+    assert flew > 40.0, flew   # the pilot took it somewhere (~3 m/s for ~20 s, round a bend)
+    errors, _, _ = follower_errors(str(tmp_path / CONFIG.name), tlog, settle_s=10.0, speedup=SPEEDUP)
+    print("pilot:", errors)
+    assert {e.sysid for e in errors} == {2, 3}, errors
+    for e in errors:
+        assert e.n >= 100 and e.rms_m <= 0.5, e
+
 
 def _plane(cfg) -> LocalTangentPlane:
     f = cfg.fleet
