@@ -35,7 +35,7 @@ from vehicle_sim.pilot import UINT16_MAX
 from vehicle_sim.telemetry import Home
 
 pytestmark = pytest.mark.e2e
-SPEEDUP = 2.0
+SPEEDUP = 4.0
 M = mavutil.mavlink
 LEADER = 1
 # The followers' RMS over the straight legs (m), where they catch up after each corner. Measured
