@@ -39,7 +39,9 @@ class SafetyParams:
     radius_m: float = 2.0  # keep every pair at least this far apart (3-D), m
     gamma_per_s: float = 1.0  # closing speed allowed per metre of gap near the radius, 1/s
     brake_fraction: float = 0.35  # of the vehicles' acceleration limits the barrier counts on braking with
-    margin_m_s: float = 1e-3  # each row is asked this much more than the barrier (the solver's tolerance)
+    # Each row is asked this much more than the barrier (the solver's tolerance); desired velocities
+    # that miss a row by less are no conflict (the filter).
+    margin_m_s: float = 1e-3
     # The velocity loop takes time to fly a new setpoint (its acceleration and jerk limits): the
     # barrier is taken at the poses this far ahead at the measured velocities, so a pair closing
     # fast is slowed that much sooner (and the guard's own look-ahead never sees a breach).

@@ -8,10 +8,13 @@ every pair of vehicles outside the safety radius (``barrier``), solved as one sp
 
 Who is involved: the grid (``grid.neighbours``, cells as wide as the largest distance at which
 any pair's barrier can bind at the fleet's speeds) gives the candidate pairs; a pair whose
-desired velocities already satisfy its row costs nothing. Only the commanded vehicles of the
-pairs that do not are the QP's variables; every other vehicle is held at what it will do (a
-commanded one at its desired velocity, an uncommanded one, the obstacle, at its measured
-velocity) and enters the involved vehicles' rows as a constant. So with nobody closing in, the
+desired velocities already satisfy its row (to ``margin_m_s``, the solver's own tolerance: a
+line of vehicles setting off together one radius apart misses its rows by micrometres per
+second, and the pairs drift at most margin/gamma, 1 mm, inside the radius before they count)
+costs nothing. Only the commanded vehicles of the pairs that do not are the QP's variables;
+every other vehicle is held at what it will do (a commanded one at its desired velocity, an
+uncommanded one, the obstacle, at its measured velocity) and enters the involved vehicles' rows
+as a constant. So with nobody closing in, the
 output IS the input (no solve), and a conflict moves only the vehicles in it. If that QP is
 infeasible, it is solved again with the commanded neighbours of the involved vehicles free too;
 if that fails as well (a crowd the speed limits cannot clear, the solver's failure) the involved
@@ -131,7 +134,7 @@ def filter_velocities(state: FleetState, params: SafetyParams, warm_m_s: FloatAr
     reach = _top_speed(state, w)
     rows = _select(rows, -rows.bound_m_s < reach[rows.i] + reach[rows.j])
     slack = np.einsum("ij,ij->i", rows.normal, w[rows.i] - w[rows.j]) - rows.bound_m_s + params.margin_m_s
-    violated = slack < 0.0
+    violated = slack < -params.margin_m_s  # (a miss by less than the solver's tolerance is no conflict)
     if not violated.any():
         return Filtered(state.desired_m_s, same, same, False)
     involved = np.zeros(n, dtype=bool)

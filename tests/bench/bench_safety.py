@@ -4,12 +4,13 @@
     python -m tests.bench.bench_safety --sizes 10 --ticks 100 --no-crossing
 
 - cost: ``formation.safety.filter_velocities`` per control tick (wall median and p99, mean CPU;
-  one ``SolverCache`` per flight, as the mission keeps it),
-  for N vehicles line abreast 5 m apart (a) flying the formation (nobody closing: the
-  passthrough) and (b) reversing the line through itself (each flies to the mirror of its
-  place: the worst crossing), flown as double integrators (velocity follows the filtered
-  setpoint at 2.5 m/s² at most) at 20 Hz; with the ticks that solved a QP and the smallest
-  pairwise distance flown;
+  one ``SolverCache`` per flight, as the mission keeps it), for N vehicles line abreast 5 m
+  apart (a) flying the formation (nobody closing: the passthrough), (b) reversing the line
+  through itself (each flies to the mirror of its place: the worst crossing), (c) forming up to
+  that line from homes 2 m apart (every neighbour pair starts at the radius: configs/line100.toml
+  with its homes closer; ``-uneven``: the vehicles accelerating differently), flown as double
+  integrators (velocity follows the filtered setpoint at 2.5 m/s² at most) at 20 Hz; with the
+  ticks that solved a QP and that braked somebody, and the smallest pairwise distance flown;
 - the crossing scenario offline (configs/crossing12.toml, the simulated vehicles): the smallest
   3-D distance between two vehicles' true positions with the filter, and without it and without
   the separation guard (what the fleet would have flown into), and the form-up time.
@@ -42,27 +43,57 @@ def _line(n: int, spacing_m: float = 5.0) -> np.ndarray:
     return np.stack([np.zeros(n), e, np.full(n, -6.0)], axis=1)
 
 
-def filter_cost(n: int, ticks: int, *, crossing: bool) -> dict[str, float]:
-    """Per-tick cost of the filter (ms: wall p50 and p99, CPU mean), the ticks that solved a QP,
-    the closest pair flown (m). The flight is flown first, its filter inputs kept; the cost is
-    then measured on those inputs alone (the flight's own arithmetic outside the clock)."""
+CASES = {
+    "passthrough": "formation flight (passthrough)",
+    "reversing": "line reversing through itself",
+    "formup2m": "form-up from homes 2 m apart",
+    "formup2m-uneven": "the same, uneven accelerations",
+}
+
+
+def _case(case: str, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
+    """Start poses, start velocities, goals (NED m, m/s), the speed the law asks for (m/s) and
+    each vehicle's true acceleration (m/s², the filter counts on A_M_S2). ``formup2m``:
+    configs/line100.toml's geometry with every home 2 m from the next (every neighbour pair at
+    the 2 m radius), each vehicle flying from its take-off altitude (6 m, give or take 4 cm:
+    take-offs never end level) to its slot 5 m from the next, at the slots' altitude;
+    ``formup2m-uneven`` with each vehicle accelerating at 80-100 % of the limit the filter counts
+    on (airframes and links differ: neighbours that set off together drift into each other)."""
+    full = np.full(n, A_M_S2)
+    if case == "passthrough":
+        p = _line(n)
+        return p, np.tile([1.0, 0.0, 0.0], (n, 1)), p + np.array([1000.0, 0.0, 0.0]), 1.0, full
+    if case == "reversing":
+        p = _line(n)
+        return p, np.zeros_like(p), p * np.array([1.0, -1.0, 1.0]), V_M_S * 0.99, full
+    rng = np.random.default_rng(19)
+    p = _line(n, 2.0)
+    p[:, 2] += rng.uniform(-0.04, 0.04, n)
+    uneven = rng.uniform(0.8, 1.0, n) if case == "formup2m-uneven" else np.ones(n)
+    return p, np.zeros_like(p), _line(n, 5.0), V_M_S * 0.99, full * uneven
+
+
+def filter_cost(n: int, ticks: int, *, case: str) -> dict[str, float]:
+    """Per-tick cost of the filter (ms: wall p50 and p99, CPU mean), the ticks that solved a QP
+    and that braked somebody, the closest pair flown (m), the farthest any vehicle ends from its
+    goal (m). The flight is flown first, its filter inputs kept; the cost is then measured on
+    those inputs alone (the flight's own arithmetic outside the clock)."""
     params = SafetyParams()
-    p = _line(n)
-    goals = p * np.array([1.0, -1.0, 1.0]) if crossing else p + np.array([1000.0, 0.0, 0.0])
-    v = np.zeros_like(p) if crossing else np.tile([1.0, 0.0, 0.0], (n, 1))
-    states, solved, closest = [], 0, math.inf
+    p, v, goals, speed, accel = _case(case, n)
+    states, solved, braked, closest = [], 0, 0, math.inf
     cache = SolverCache()  # one per flight, as the mission keeps it
     for _ in range(ticks):
         to_goal = goals - p
         dist = np.linalg.norm(to_goal, axis=1, keepdims=True)
-        desired = to_goal / np.maximum(dist, 1e-9) * np.minimum(V_M_S * 0.99 if crossing else 1.0, dist)
+        desired = to_goal / np.maximum(dist, 1e-9) * np.minimum(speed, dist)
         state = FleetState(p, v, desired, np.ones(n, bool), np.full(n, V_M_S), np.full(n, 1.0), np.full(n, A_M_S2))
         states.append(state)
         out = filter_velocities(state, params, cache=cache)
         solved += out.solved
+        braked += bool(out.braked.any())
         dv = out.velocity_m_s - v
         norm = np.linalg.norm(dv, axis=1, keepdims=True)
-        v = v + dv * np.minimum(1.0, A_M_S2 * DT_S / np.maximum(norm, 1e-12))
+        v = v + dv * np.minimum(1.0, accel[:, None] * DT_S / np.maximum(norm, 1e-12))
         p = p + v * DT_S
         d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2) + np.eye(n) * 1e9
         closest = min(closest, float(d.min()))
@@ -75,8 +106,9 @@ def filter_cost(n: int, ticks: int, *, crossing: bool) -> dict[str, float]:
         walls.append(time.perf_counter() - t0)
     cpu_ms = (time.process_time() - cpu0) / ticks * 1e3
     ms = np.array(walls) * 1e3
+    missed = float(np.linalg.norm(goals - p, axis=1).max()) if case != "passthrough" else 0.0
     return {"p50_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99)), "cpu_ms": cpu_ms,
-            "solved": solved, "ticks": ticks, "closest_m": closest}
+            "solved": solved, "braked": braked, "ticks": ticks, "closest_m": closest, "missed_m": missed}
 
 
 def crossing_separation() -> dict[str, float]:
@@ -101,16 +133,17 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="*", default=[10, 100])
     ap.add_argument("--ticks", type=int, default=600, help="control ticks per case (20 Hz)")
+    ap.add_argument("--cases", nargs="*", choices=list(CASES), default=list(CASES))  # (-uneven: slow, ~40 ms/tick)
     ap.add_argument("--no-crossing", action="store_true", help="skip the offline crossing scenario")
     args = ap.parse_args(argv)
     print(f"safety filter on {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
     for n in args.sizes:
-        for crossing in (False, True):
-            r = filter_cost(n, args.ticks, crossing=crossing)
-            what = "line reversing through itself" if crossing else "formation flight (passthrough)"
-            print(f"N={n:4d} {what:31s} filter per tick: wall p50 {r['p50_ms']:.3f} ms  p99 {r['p99_ms']:.3f} ms  "
-                  f"CPU mean {r['cpu_ms']:.3f} ms  QP on {r['solved']}/{r['ticks']} ticks  "
-                  f"closest {r['closest_m']:.2f} m")
+        for case in args.cases:
+            r = filter_cost(n, args.ticks, case=case)
+            print(f"N={n:4d} {CASES[case]:31s} filter per tick: wall p50 {r['p50_ms']:.3f} ms  "
+                  f"p99 {r['p99_ms']:.3f} ms  "
+                  f"CPU mean {r['cpu_ms']:.3f} ms  QP on {r['solved']}/{r['ticks']} ticks, braking on {r['braked']}  "
+                  f"closest {r['closest_m']:.2f} m  farthest from goal at the end {r['missed_m']:.2f} m")
     if not args.no_crossing:
         c = crossing_separation()
         print(f"crossing12 offline: closest pair {c['with_m']:.2f} m with the filter (radius {c['radius_m']:g} m, "

@@ -16,7 +16,8 @@ Rows (each is one of the benchmark scripts next to this file, called as a functi
 - ``offline``: the offline simulator (formation.offline.simulate): sim s per wall s, for the
   paper's 3 vehicles and configs/line100.toml cut to N;
 - ``safety``: the safety filter per control tick (bench_safety.filter_cost): CPU, N vehicles
-  flying the formation (no QP) and reversing their line through itself (a QP each tick);
+  flying the formation (no QP), reversing their line through itself (a QP each tick) and forming
+  up from homes 2 m apart (every neighbour pair at the radius);
 - ``tui``: the Textual TUI rendering N moving vehicles at 10 Hz (bench_tui.measure): CPU;
 - ``route``: a route's sample(t) CPU cost and configs/route_square.toml flown offline on its .plan
   and .waypoints (bench_route.measure): the followers' RMS;
@@ -168,11 +169,14 @@ def safety_rows(sizes: list[int], ticks: int) -> list[Row]:
 
     rows = []
     for n in sizes:
-        calm = bench_safety.filter_cost(n, ticks, crossing=False)
-        cross = bench_safety.filter_cost(n, ticks, crossing=True)
+        calm = bench_safety.filter_cost(n, ticks, case="passthrough")
+        cross = bench_safety.filter_cost(n, ticks, case="reversing")
+        tight = bench_safety.filter_cost(n, ticks, case="formup2m")
         rows.append(Row("safety", n, notes=f"filter CPU/tick: formation {calm['cpu_ms']:.2f} ms (no QP), line "
                                           f"reversing {cross['cpu_ms']:.2f} ms (QP on {cross['solved']}/{ticks}), "
-                                          f"closest {cross['closest_m']:.2f} m"))
+                                          f"closest {cross['closest_m']:.2f} m; form-up from homes 2 m apart "
+                                          f"{tight['cpu_ms']:.2f} ms (p99 {tight['p99_ms']:.2f} ms, braking on "
+                                          f"{tight['braked']}/{ticks})"))
     return rows
 
 

@@ -199,3 +199,22 @@ def test_the_candidate_pairs_are_every_pair_closer_than_the_cell_whichever_way_f
     found = set(zip(gi.tolist(), gj.tolist(), strict=True))
     assert want <= found and all(5 not in p for p in found)
     assert grid.close_pairs(np.array([[0.0, 0.0, 0.0], [50.0, 0.0, 0.0]]), cell) is None
+
+
+
+def test_a_line_at_the_radius_setting_off_together_is_left_alone():
+    """Homes one radius apart (to the float: a hair inside, as measured poses are), everybody at
+    rest asked for the same speed along the line (a form-up): no pair closes, the rows miss by
+    micrometres per second, less than the solver's tolerance: no QP, the setpoints go out as
+    made. (Taking such misses for conflicts solved one QP over the whole line at every tick,
+    and it braked everybody: a hundred vehicles never formed up.)"""
+    n = 8
+    pos = [[0.0, k * (DEFAULT.radius_m - 1e-5), -5.0] for k in range(n)]
+    s = fleet(pos, [[0.0, 0.0, 0.0]] * n, [[0.0, 2.9, 0.0]] * n)
+    out = filter_velocities(s, DEFAULT)
+    assert out.velocity_m_s is s.desired_m_s and not out.solved
+    # A miss of more than the tolerance is a conflict: the rear pair closing at 1 cm/s.
+    closing = fleet(pos, [[0.0, 0.0, 0.0]] * n, [[0.0, 2.91, 0.0]] + [[0.0, 2.9, 0.0]] * (n - 1))
+    out = filter_velocities(closing, DEFAULT)
+    assert out.solved and out.changed[0] and not out.braked.any()
+    assert (barrier_slack_m_s(closing, out.velocity_m_s, DEFAULT) >= -1e-3).all()
