@@ -54,6 +54,7 @@ from gcs.bus.schema import (
     FollowerStatus,
     FormationStatus,
     LandedState,
+    LeaderEstimate,
     LinkInfo,
     MissionPhase,
     ReplyKind,
@@ -141,7 +142,19 @@ def vehicle_state(fleet: Fleet, sysid: int, now_s: float, speedup: float = 1.0,
         link=link,
         auto_disarm_in_s=auto_disarm_in_s,
         auto_disarm_delay_s=None if p.adapter is None else p.adapter.auto_disarm_delay_s,
+        estimate=leader_estimate(fleet, sysid, now_s, correction),
     )
+
+
+def leader_estimate(fleet: Fleet, sysid: int, now_s: float,
+                    correction: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> LeaderEstimate | None:
+    """The tracked (external) leader's estimate at ``now_s`` as the law sees it; None for the others."""
+    est = fleet.leader_estimate(now_s) if sysid == fleet.leader_sysid else None
+    if est is None:
+        return None
+    (n, e, d), (vn, ve, vd), (an, ae, ad) = est.pos_ned_m, est.vel_ned_m_s, est.acc_ned_m_s2
+    cn, ce, cd = correction
+    return LeaderEstimate(n - cn, e - ce, d - cd, vn, ve, vd, an, ae, ad, est.yaw_rad, est.yaw_rate_rad_s, est.age_s)
 
 
 def slot_ne(leader_ne: tuple[float, float], leader_yaw_rad: float, offset: Offset) -> tuple[float, float]:

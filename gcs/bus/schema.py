@@ -190,6 +190,26 @@ def parse_key(key: str) -> tuple[str, str, int | None]:
 
 
 @dataclass(frozen=True)
+class LeaderEstimate:
+    """A leader the station does not command (``[trajectory] kind = "external"``): its state as the
+    station estimates it from its telemetry (formation frame NED m, m/s, m/s²; rad, rad/s) and how
+    far ahead of its last sample that is (``age_s``, sim s)."""
+
+    n_m: float
+    e_m: float
+    d_m: float
+    vn_m_s: float
+    ve_m_s: float
+    vd_m_s: float
+    an_m_s2: float
+    ae_m_s2: float
+    ad_m_s2: float
+    yaw_rad: float
+    yaw_rate_rad_s: float
+    age_s: float
+
+
+@dataclass(frozen=True)
 class LinkInfo:
     """Link statistics of one vehicle as the ground station sees them."""
 
@@ -239,6 +259,7 @@ class VehicleState(Payload):
     # delay, e.g. ArduPilot's DISARM_DELAY, less the time it has been so); None otherwise.
     auto_disarm_in_s: float | None = None
     auto_disarm_delay_s: float | None = None  # the autopilot's auto-disarm delay; None: unknown
+    estimate: LeaderEstimate | None = None  # an external leader's estimated state; None for the others
 
     def __post_init__(self) -> None:
         if not 1 <= self.sysid <= 255:

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from formation.geodesy import LocalTangentPlane
+from formation.leader_estimate import LeaderEstimate
 from formation.mission.observation import NotReady
 from gcs.mavlink.adapters import (
     AutopilotAdapter,
@@ -412,6 +413,14 @@ class Fleet:
             vd_m_s=st.vd_m_s,
             heading_rad=st.heading_rad,
         )
+
+    def leader_estimate(self, now_s: float) -> LeaderEstimate | None:
+        """A tracked leader's estimated state at ``now_s`` (the station's clock, on the leader's:
+        ``leader_track``), as the law sees it; None without tracking or before its first sample."""
+        track, p = self.leader_track, self.leader
+        if track is None:
+            return None
+        return track.at(None if p.clock_offset_s is None else now_s - p.clock_offset_s)
 
     def yaw(self, sysid: int, now_s: float | None = None) -> float | None:
         """Measured yaw (ATTITUDE), extrapolated to ``now_s`` by the yaw rate if given."""

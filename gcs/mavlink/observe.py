@@ -17,9 +17,8 @@ _LANDED = {int(s): s for s in LandedState}
 
 
 def _pose(fleet: Fleet, p: VehicleProxy, now_s: float) -> Pose | None:
-    track = fleet.leader_track
-    if track is not None and p.sysid == fleet.leader_sysid:
-        est = track.at(None if p.clock_offset_s is None else now_s - p.clock_offset_s)
+    if fleet.leader_track is not None and p.sysid == fleet.leader_sysid:
+        est = fleet.leader_estimate(now_s)
         return None if est is None else Pose(*est.pos_ned_m, *est.vel_ned_m_s, est.yaw_rad, est.yaw_rate_rad_s)
     att = p.attitude
     if p.adapter is None or att is None:
@@ -83,10 +82,7 @@ def observe_vehicle(fleet: Fleet, p: VehicleProxy, now_s: float, timeout_s: floa
 
 def _estimated_accel(fleet: Fleet, p: VehicleProxy, now_s: float) -> tuple[float, float, float] | None:
     """A tracked leader's estimated acceleration (m/s² NED); None for the others."""
-    track = fleet.leader_track
-    if track is None or p.sysid != fleet.leader_sysid:
-        return None
-    est = track.at(None if p.clock_offset_s is None else now_s - p.clock_offset_s)
+    est = fleet.leader_estimate(now_s) if p.sysid == fleet.leader_sysid else None
     return None if est is None else est.acc_ned_m_s2
 
 

@@ -198,7 +198,6 @@ def detail_text(snap: BusSnapshot, v: VehicleState | None) -> Text:
     if v is None:
         return Text("no vehicle selected", style="dim")
     h = vehicle_health(snap, v)
-    deg = math.degrees
     lines: list[tuple[tuple[str, str], ...]] = [
         ((f"Vehicle {v.sysid}  ({v.autopilot})", "bold"),),
         (("status   ", ""), (h.status, h.style or "green"), (f"  {v.landed_state}", "")),
@@ -207,7 +206,7 @@ def detail_text(snap: BusSnapshot, v: VehicleState | None) -> Text:
           f"{_num(v.d_m, '+8.2f', '       —')} m", ""),),
         ((f"vel NED {_num(v.vn_m_s, '+8.2f', '       —')}{_num(v.ve_m_s, '+8.2f', '       —')}"
           f"{_num(v.vd_m_s, '+8.2f', '       —')} m/s", ""),),
-        ((f"att   roll {_num(deg(v.roll_rad), '+5.1f')}° pitch {_num(deg(v.pitch_rad), '+5.1f')}°", ""),),
+        _estimate_or_attitude(v),
         ((f"hdg      {_num(_heading_deg_0_359(v.heading_deg), '3.0f')}°   gps {GPS_FIX_NAMES.get(v.gps_fix, v.gps_fix)}"
           f" {v.gps_sats} sats", ""),),
         ((f"battery  {_num(v.battery_v, '.2f')} V  {_num(v.battery_pct, '.0f')} %   prearm "
@@ -224,6 +223,17 @@ def detail_text(snap: BusSnapshot, v: VehicleState | None) -> Text:
         for run, style in runs:
             text.append(run, style=style)
     return text
+
+
+def _estimate_or_attitude(v: VehicleState) -> tuple[tuple[str, str], ...]:
+    """A leader the station does not command: what it estimates (the acceleration telemetry lacks,
+    how far ahead of its last sample); any other vehicle: its attitude."""
+    e = v.estimate
+    if e is None:
+        deg = math.degrees
+        return ((f"att   roll {_num(deg(v.roll_rad), '+5.1f')}° pitch {_num(deg(v.pitch_rad), '+5.1f')}°", ""),)
+    acc = f"{_num(e.an_m_s2, '+5.1f')}{_num(e.ae_m_s2, '+5.1f')}"
+    return ((f"est acc {acc} m/s² age {_num(e.age_s, '.2f')} s", "cyan"),)
 
 
 def _rms_text(x: float | None) -> str:

@@ -107,3 +107,35 @@ def test_a_late_sample_is_carried_forward_by_its_age_up_to_the_cap():
     assert fleet.state(1, now_s=1.4).north_m == pytest.approx(0.4, abs=1e-6)  # 1 m/s north, 0.4 s late
     assert fleet.state(1, now_s=3.0).north_m == pytest.approx(0.5, abs=1e-6)  # 2 s late: no further than the cap
     assert fleet.yaw(1, now_s=1.4) == pytest.approx(math.pi / 2 + 0.04)
+
+
+def test_a_tracked_leader_is_observed_and_published_as_estimated_others_as_reported():
+    """kind "external": the leader's pose in the observations and on the bus is its estimate (with
+    the acceleration its telemetry lacks and the estimate's age); a follower's is its telemetry."""
+    from gcs.bus.bridge import vehicle_state
+    from gcs.mavlink.observe import observe
+
+    link = LinkManager()
+    fleet = Fleet(link, [1, 2], 1, track_leader=True)
+    mav, msgs = _msgs(1)
+    for m in msgs[:5]:
+        m.pack(mav)
+        fleet.on_message(m, 1.0)
+    for k in range(30):   # north at 1 + 2t m/s, 10 Hz on the leader's clock, received 20 ms later
+        t = 0.1 * k
+        att = mav.attitude_encode(1000 + round(t * 1000), 0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0)
+        n = 1.0 * t + t * t
+        gpi = mav.global_position_int_encode(1000 + round(t * 1000), -353632620 + round(n / 111_320 * 1e7),
+                                             1491652370, 594000, 10000, round(100 * (1.0 + 2.0 * t)), 0, 0, 9000)
+        for m in (att, gpi):
+            m.pack(mav)
+            fleet.on_message(m, 1.02 + t)
+    leader = observe(fleet, 1.02 + 2.9 + 0.1).vehicles[1]   # 0.1 s after the last sample
+    assert leader.accel_ned_m_s2 is not None and leader.accel_ned_m_s2[0] == pytest.approx(2.0, abs=0.2)
+    assert leader.pose is not None and leader.pose.vn_m_s == pytest.approx(1.0 + 2.0 * 3.0, abs=0.1)
+    bus = vehicle_state(fleet, 1, 1.02 + 3.0)
+    assert bus.estimate is not None and bus.estimate.an_m_s2 == pytest.approx(2.0, abs=0.2)
+    assert bus.estimate.age_s == pytest.approx(0.1, abs=0.03)
+    assert vehicle_state(fleet, 2, 1.02 + 3.0).estimate is None
+    untracked = Fleet(LinkManager(), [1, 2], 1)
+    assert untracked.leader_estimate(1.0) is None

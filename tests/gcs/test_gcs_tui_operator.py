@@ -248,6 +248,21 @@ def test_detail_heading_is_0_to_359():
     assert "hdg      359°" in detail_text(client.snapshot(), vs(1, yaw_rad=math.radians(359.4))).plain
 
 
+def test_detail_shows_an_external_leaders_estimate_in_place_of_its_attitude():
+    from dataclasses import replace
+
+    from gcs.bus.schema import LeaderEstimate
+    from gcs.tui.render import DETAIL_WIDTH
+
+    client = ScriptedClient()
+    plain = detail_text(client.snapshot(), vs(1)).plain
+    assert "att   roll" in plain and "est acc" not in plain
+    est = LeaderEstimate(1.0, 2.0, -10.0, 5.0, 0.0, 0.0, -1.8, 1.8, 0.0, 1.5, 0.3, 0.05)
+    text = detail_text(client.snapshot(), replace(vs(1), estimate=est)).plain
+    assert "est acc  -1.8 +1.8 m/s² age 0.05 s" in text and "att   roll" not in text
+    assert len(text.splitlines()) == 10 and max(map(len, text.splitlines())) <= DETAIL_WIDTH
+
+
 # -- 6. the layout fits ---------------------------------------------------------------------------
 def fits_whole(app, width: int, height: int) -> None:
     """Every pane inside the screen; every line of text inside its pane (nothing cut)."""
