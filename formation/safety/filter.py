@@ -233,7 +233,8 @@ def _rows(state: FleetState, params: SafetyParams) -> PairRows | None:
     if found is None:
         return None
     i, j = found
-    now = pair_rows(state.pos_m, state.commanded, state.max_accel_m_s2, i, j, params)
-    ahead = pair_rows(_ahead(state, params), state.commanded, state.max_accel_m_s2, i, j, params)
-    return PairRows(np.concatenate([now.i, ahead.i]), np.concatenate([now.j, ahead.j]),
-                    np.concatenate([now.normal, ahead.normal]), np.concatenate([now.bound_m_s, ahead.bound_m_s]))
+    n = state.n
+    # Both sets of rows from one call: the poses now are vehicles 0..n-1, those ahead n..2n-1.
+    both = pair_rows(np.concatenate([state.pos_m, _ahead(state, params)]), np.tile(state.commanded, 2),
+                     np.tile(state.max_accel_m_s2, 2), np.concatenate([i, i + n]), np.concatenate([j, j + n]), params)
+    return PairRows(both.i % n, both.j % n, both.normal, both.bound_m_s)

@@ -41,7 +41,7 @@ def close_pairs(pos_m: NDArray[np.float64], cell_m: float) -> tuple[NDArray[np.i
     """Index pairs ``(i, j)``, ``i < j``, in ascending order, of every two vehicles closer than
     ``cell_m`` (3-D; the grid's candidates beyond ``DENSE_MAX`` vehicles, a superset); None if
     none. Vehicles at a non-finite position are close to nothing. All n² distances in numpy
-    cost ~0.05 ms at 100 vehicles where the grid's Python sets cost ~0.6 ms."""
+    cost ~0.1 ms at 100 vehicles where the grid's Python sets cost ~0.6 ms."""
     n = len(pos_m)
     if n > DENSE_MAX:
         pairs = neighbours([tuple(p) for p in pos_m.tolist()], cell_m)
@@ -49,9 +49,13 @@ def close_pairs(pos_m: NDArray[np.float64], cell_m: float) -> tuple[NDArray[np.i
             return None
         ij = np.array(sorted(pairs), dtype=np.intp)
         return ij[:, 0], ij[:, 1]
-    delta = pos_m[:, None, :] - pos_m[None, :, :]
+    square = np.zeros((n, n))
+    for axis in range(3):  # (axis by axis: one (n, n, 3) array of differences cost twice as much)
+        x = pos_m[:, axis]
+        delta = x[:, None] - x[None, :]
+        square += delta * delta
     with np.errstate(invalid="ignore"):
-        near = np.einsum("ijk,ijk->ij", delta, delta) < cell_m * cell_m  # NaN compares False
+        near = square < cell_m * cell_m  # NaN compares False
     i, j = np.nonzero(np.triu(near, k=1))
     if len(i) == 0:
         return None

@@ -8,7 +8,7 @@
   apart (a) flying the formation (nobody closing: the passthrough), (b) reversing the line
   through itself (each flies to the mirror of its place: the worst crossing), (c) forming up to
   that line from homes 2 m apart (every neighbour pair starts at the radius: configs/line100.toml
-  with its homes closer; ``-uneven``: the vehicles accelerating differently), flown as double
+  with its homes closer; ``-late``: a setpoint in five a tick late), flown as double
   integrators (velocity follows the filtered setpoint at 2.5 m/s² at most) at 20 Hz; with the
   ticks that solved a QP and that braked somebody, and the smallest pairwise distance flown;
 - the crossing scenario offline (configs/crossing12.toml, the simulated vehicles): the smallest
@@ -47,30 +47,27 @@ CASES = {
     "passthrough": "formation flight (passthrough)",
     "reversing": "line reversing through itself",
     "formup2m": "form-up from homes 2 m apart",
-    "formup2m-uneven": "the same, uneven accelerations",
+    "formup2m-late": "the same, setpoints late",
 }
 
 
-def _case(case: str, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
-    """Start poses, start velocities, goals (NED m, m/s), the speed the law asks for (m/s) and
-    each vehicle's true acceleration (m/s², the filter counts on A_M_S2). ``formup2m``:
+def _case(case: str, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Start poses, start velocities, goals (NED m, m/s) and the speed the law asks for (m/s). ``formup2m``:
     configs/line100.toml's geometry with every home 2 m from the next (every neighbour pair at
     the 2 m radius), each vehicle flying from its take-off altitude (6 m, give or take 4 cm:
-    take-offs never end level) to its slot 5 m from the next, at the slots' altitude;
-    ``formup2m-uneven`` with each vehicle accelerating at 80-100 % of the limit the filter counts
-    on (airframes and links differ: neighbours that set off together drift into each other)."""
-    full = np.full(n, A_M_S2)
+    take-offs never end level) to its slot 5 m from the next, at the slots' altitude.
+    ``formup2m-late``: the same, each setpoint reaching its vehicle a tick late one time in five
+    (a loaded link or station: neighbours that set off together drift into each other)."""
     if case == "passthrough":
         p = _line(n)
-        return p, np.tile([1.0, 0.0, 0.0], (n, 1)), p + np.array([1000.0, 0.0, 0.0]), 1.0, full
+        return p, np.tile([1.0, 0.0, 0.0], (n, 1)), p + np.array([1000.0, 0.0, 0.0]), 1.0
     if case == "reversing":
         p = _line(n)
-        return p, np.zeros_like(p), p * np.array([1.0, -1.0, 1.0]), V_M_S * 0.99, full
+        return p, np.zeros_like(p), p * np.array([1.0, -1.0, 1.0]), V_M_S * 0.99
     rng = np.random.default_rng(19)
     p = _line(n, 2.0)
     p[:, 2] += rng.uniform(-0.04, 0.04, n)
-    uneven = rng.uniform(0.8, 1.0, n) if case == "formup2m-uneven" else np.ones(n)
-    return p, np.zeros_like(p), _line(n, 5.0), V_M_S * 0.99, full * uneven
+    return p, np.zeros_like(p), _line(n, 5.0), V_M_S * 0.99
 
 
 def filter_cost(n: int, ticks: int, *, case: str) -> dict[str, float]:
@@ -79,8 +76,10 @@ def filter_cost(n: int, ticks: int, *, case: str) -> dict[str, float]:
     goal (m). The flight is flown first, its filter inputs kept; the cost is then measured on
     those inputs alone (the flight's own arithmetic outside the clock)."""
     params = SafetyParams()
-    p, v, goals, speed, accel = _case(case, n)
+    p, v, goals, speed = _case(case, n)
     states, solved, braked, closest = [], 0, 0, math.inf
+    late = np.random.default_rng(20) if case.endswith("-late") else None
+    flown = v.copy()  # the setpoints the vehicles follow (NED m/s)
     cache = SolverCache()  # one per flight, as the mission keeps it
     for _ in range(ticks):
         to_goal = goals - p
@@ -91,9 +90,11 @@ def filter_cost(n: int, ticks: int, *, case: str) -> dict[str, float]:
         out = filter_velocities(state, params, cache=cache)
         solved += out.solved
         braked += bool(out.braked.any())
-        dv = out.velocity_m_s - v
+        on_time = np.ones(n, bool) if late is None else late.uniform(size=n) >= 0.2
+        flown = np.where(on_time[:, None], out.velocity_m_s, flown)
+        dv = flown - v
         norm = np.linalg.norm(dv, axis=1, keepdims=True)
-        v = v + dv * np.minimum(1.0, accel[:, None] * DT_S / np.maximum(norm, 1e-12))
+        v = v + dv * np.minimum(1.0, A_M_S2 * DT_S / np.maximum(norm, 1e-12))
         p = p + v * DT_S
         d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2) + np.eye(n) * 1e9
         closest = min(closest, float(d.min()))
@@ -133,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="*", default=[10, 100])
     ap.add_argument("--ticks", type=int, default=600, help="control ticks per case (20 Hz)")
-    ap.add_argument("--cases", nargs="*", choices=list(CASES), default=list(CASES))  # (-uneven: slow, ~40 ms/tick)
+    ap.add_argument("--cases", nargs="*", choices=list(CASES), default=list(CASES))
     ap.add_argument("--no-crossing", action="store_true", help="skip the offline crossing scenario")
     args = ap.parse_args(argv)
     print(f"safety filter on {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
