@@ -14,7 +14,8 @@ second, and the pairs drift at most margin/gamma, 1 mm, inside the radius before
 costs nothing. Only the commanded vehicles of the pairs that do not are the QP's variables;
 every other vehicle is held at what it will do (a commanded one at its desired velocity, an
 uncommanded one, the obstacle, at its measured velocity) and enters the involved vehicles' rows
-as a constant. So with nobody closing in, the
+as a constant; a held commanded vehicle that would close on a free one faster than the free one
+can get away within its reach is freed too (``_pinned``). So with nobody closing in, the
 output IS the input (no solve), and a conflict moves only the vehicles in it. If that QP is
 infeasible, it is solved again with the commanded neighbours of the involved vehicles free too;
 if that fails as well (a crowd the speed limits cannot clear, the solver's failure) the involved
@@ -142,6 +143,7 @@ def filter_velocities(state: FleetState, params: SafetyParams, warm_m_s: FloatAr
     involved[rows.j[violated]] = True
     involved &= state.commanded
     target = _tie_break(state, rows, violated, slack, params)
+    involved = _pinned(state, rows, w, involved, params)
     x = _solve(state, target, rows, w, involved, params, warm_m_s, cache)
     if x is None:  # the neighbours free too: they may make room
         near = rows.i[involved[rows.j]], rows.j[involved[rows.i]]
@@ -161,6 +163,34 @@ def filter_velocities(state: FleetState, params: SafetyParams, warm_m_s: FloatAr
         out[involved] = x
     changed = involved & np.any(out != state.desired_m_s, axis=1)
     return Filtered(out, changed, braked, True)
+
+
+def _pinned(state: FleetState, rows: PairRows, w: FloatArray, free: BoolArray, params: SafetyParams) -> BoolArray:
+    """``free`` and every commanded vehicle that must be free too: one held at ``w`` with a row no
+    velocity in its free neighbour's reach box can satisfy (a line at the radius: the vehicle
+    behind one that slows down must slow down too, and the one behind it...), repeated until
+    none is left. Without it such a QP was set up, found infeasible after a thousand iterations
+    (~15 ms at 100 vehicles), then widened; with it the first QP is the one to solve."""
+    free = free.copy()
+    top = state.max_accel_m_s2 * params.reach_s
+    span = np.abs(rows.normal).sum(axis=1)
+    along_i = np.einsum("ij,ij->i", rows.normal, state.vel_m_s[rows.i])  # n·vel, each side's
+    along_j = np.einsum("ij,ij->i", rows.normal, state.vel_m_s[rows.j])
+    held_i = np.einsum("ij,ij->i", rows.normal, w[rows.i])  # n·w, each side's
+    held_j = np.einsum("ij,ij->i", rows.normal, w[rows.j])
+    # The row n·(u_i - u_j) >= bound with one side free in its box and the other held at w:
+    # unreachable when the free side's best is short of it.
+    short_j = along_i + span * top[rows.i] - held_j < rows.bound_m_s  # i free cannot make it: free j
+    short_i = -along_j + span * top[rows.j] + held_i < rows.bound_m_s  # j free cannot make it: free i
+    for _ in range(state.n):
+        grow = np.zeros(state.n, dtype=bool)
+        grow[rows.j[free[rows.i] & ~free[rows.j] & short_j]] = True
+        grow[rows.i[free[rows.j] & ~free[rows.i] & short_i]] = True
+        grow &= state.commanded & ~free
+        if not grow.any():
+            break
+        free |= grow
+    return free
 
 
 def _tie_break(state: FleetState, rows: PairRows, violated: BoolArray, slack: FloatArray,

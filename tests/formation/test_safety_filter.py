@@ -218,3 +218,26 @@ def test_a_line_at_the_radius_setting_off_together_is_left_alone():
     out = filter_velocities(closing, DEFAULT)
     assert out.solved and out.changed[0] and not out.braked.any()
     assert (barrier_slack_m_s(closing, out.velocity_m_s, DEFAULT) >= -1e-3).all()
+
+
+def test_a_vehicle_held_behind_one_that_must_slow_is_freed_before_the_solve():
+    """Three vehicles at rest one radius apart on an east-west line: the west one asked to stay,
+    the other two to fly west at 3 m/s. The middle one closes on the west one (a conflict); the
+    east one, held at its 3 m/s, would close on the middle one faster than the middle one can
+    go within its reach box: it is freed with them before the QP (``_pinned``), and the answer
+    slows all three, nobody braked, every row kept."""
+    from formation.safety.filter import _acting, _pinned, _rows
+
+    r = DEFAULT.radius_m
+    s = fleet([[0, 0, -5], [0, r, -5], [0, 2 * r, -5]], [[0, 0, 0]] * 3, [[0, 0, 0], [0, -3, 0], [0, -3, 0]])
+    rows = _rows(s, DEFAULT)
+    assert rows is not None
+    assert _pinned(s, rows, _acting(s), np.array([True, True, False]), DEFAULT).tolist() == [True, True, True]
+    # Far enough behind, the east one is no constraint the middle one cannot meet: left held.
+    far = fleet([[0, 0, -5], [0, r, -5], [0, 30, -5]], [[0, 0, 0]] * 3, [[0, 0, 0], [0, -3, 0], [0, -3, 0]])
+    far_rows = _rows(far, DEFAULT)
+    assert far_rows is not None
+    assert _pinned(far, far_rows, _acting(far), np.array([True, True, False]), DEFAULT).tolist() == [True, True, False]
+    out = filter_velocities(s, DEFAULT)
+    assert out.solved and not out.braked.any() and out.changed[1:].all()
+    assert (barrier_slack_m_s(s, out.velocity_m_s, DEFAULT) >= -1e-3).all()
