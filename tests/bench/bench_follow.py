@@ -8,8 +8,9 @@ Needs the prebuilt SITL of ``../shared/sitl`` (``--sitl DIR``); nothing here is 
 method, a fresh fleet of three ArduCopters at the config's homes (``bench_real_sitl.start_fleet``;
 sysid 1 the leader, 2 and 3 the followers), and this script as the other ground station
 (``tests.bench.sitl_station``): it uploads to the leader the square (``tests.support.missions``:
-NAV_TAKEOFF, DO_CHANGE_SPEED, four NAV_WAYPOINTs back to the start, flown ``--laps`` times, then
-NAV_LAND) and starts it (GUIDED, arm, mode AUTO, MAV_CMD_MISSION_START, as a MAVProxy user would).
+NAV_TAKEOFF, a ``--hover`` s NAV_LOITER_TIME for the followers to take off and form up, DO_CHANGE_SPEED,
+four NAV_WAYPOINTs back to the start, flown ``--laps`` times, then NAV_LAND) and starts it (GUIDED,
+arm, mode AUTO, MAV_CMD_MISSION_START, as a MAVProxy user would).
 
 - ``follow``: the followers take off in GUIDED to the mission's altitude and, once the leader is
   up, enter FOLLOW with the FOLL_* parameters of ArduPilot's own example
@@ -25,9 +26,13 @@ NAV_LAND) and starts it (GUIDED, arm, mode AUTO, MAV_CMD_MISSION_START, as a MAV
   point's velocity is fed forward with the wrong sign and |offset| times too large, and at every
   corner the followers fly off at WPNAV_SPEED (tens of metres; the FOLL log shows the leader's
   estimate itself is fine).
-- ``skein``: the mission started, ``gcs --headless`` flies the config with ``[trajectory] kind =
-  "external"`` (the leader not commanded, estimated from its telemetry): it takes off the followers
-  and flies the formation around the leader until the leader lands (or ``--duration``).
+- ``skein``: the mission started, this station leaves the link and ``gcs --headless`` flies the
+  config with ``[trajectory] kind = "external"`` (the leader not commanded, estimated from its
+  telemetry) and the law's speed limit ``--skein-max-speed``, by default FOLLOW's (WPNAV_SPEED,
+  10 m/s: paper.toml's 3 m/s cannot keep up with a 5 m/s leader, and at 6 m/s a V follower 7 m
+  from the leader, whose slot swings ~10 m at each 90° corner, is not back before the next): it
+  takes off the followers once the leader flies and flies the formation around it until the leader
+  lands (or ``--duration``).
 
 The error is measured as an outsider would, from the tlogs (``tests.bench.tlog_rms.slot_errors``:
 each follower sample against the leader's interpolated position plus the slot rotated by its yaw),
@@ -89,13 +94,16 @@ class Result:
 
 
 def mission(sc: Scenario, args: argparse.Namespace) -> tuple[Home, list[missions.Item], int]:
-    """The leader's home, the items (the square ``--laps`` times, then NAV_LAND), the NAV_LAND's seq."""
+    """The leader's home, the items (take-off, ``--hover`` s NAV_LOITER_TIME over the start — the
+    followers' take-off and form-up, either method —, the square ``--laps`` times, NAV_LAND), the
+    NAV_LAND's seq."""
     fleet = sc.fleet
     plane = LocalTangentPlane(fleet.origin_lat_deg, fleet.origin_lon_deg, fleet.origin_alt_m)
     lat, lon, alt = plane.to_geodetic(fleet.leader.home_ne_m[0], fleet.leader.home_ne_m[1], 0.0)
     home = Home(lat, lon, alt)
     lap = missions.square(home, args.leg, args.speed, args.alt)     # home, takeoff, speed, 4 waypoints
-    items = lap + lap[-4:] * (args.laps - 1) + [missions.Item(M.MAV_CMD_NAV_LAND)]
+    hover = missions.at(home, 0.0, 0.0, args.alt, M.MAV_CMD_NAV_LOITER_TIME, hold_s=args.hover)
+    items = [*lap[:2], hover, *lap[2:], *lap[-4:] * (args.laps - 1), missions.Item(M.MAV_CMD_NAV_LAND)]
     return home, items, len(items) - 1
 
 
@@ -130,9 +138,11 @@ def take_off(st: Station, ids: list[int], alt_m: float) -> None:
 
 
 def start_leader(st: Station, leader: int, items: list[missions.Item]) -> None:
-    ack = st.upload(leader, items)
-    if ack != M.MAV_MISSION_ACCEPTED:
-        raise RuntimeError(f"leader: mission refused (MISSION_ACK {ack})")
+    deadline = time.monotonic() + BOOT_S
+    while (ack := st.upload(leader, items)) != M.MAV_MISSION_ACCEPTED:   # NO_SPACE while it boots
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"leader: mission refused (MISSION_ACK {ack})")
+        st.pump(2.0)
     arm(st, leader)
     if st.set_mode(leader, AUTO) != 0 or st.command(leader, M.MAV_CMD_MISSION_START) != 0:
         raise RuntimeError(f"leader: AUTO / MISSION_START refused: {st.texts[-4:]}")
@@ -199,19 +209,41 @@ def fly_follow(args: argparse.Namespace, sc: Scenario, run_dir: Path, extra: dic
                   note="example's FOLL_*" + "".join(f", {k}={v:g}" for k, v in extra.items()))
 
 
-def skein_config(sc_path: Path, out: Path) -> Path:
-    """The config with its [trajectory] table replaced by ``kind = "external"`` alone."""
-    text = sc_path.read_text()
-    head, sep, tail = text.partition("\n[trajectory]\n")
-    if not sep:
-        raise SystemExit(f"{sc_path}: no [trajectory] table")
-    rest = tail.split("\n[", 1)
-    out.write_text(head + '\n[trajectory]\nkind = "external"\n' + ("\n[" + rest[1] if len(rest) > 1 else ""))
+def set_table(text: str, table: str, body: dict[str, str], replace: bool = False) -> str:
+    """The TOML ``text`` with ``[table]``'s keys set to ``body`` (TOML values as written); with
+    ``replace`` the table holds only those. The table is added at the end if absent."""
+    lines = text.splitlines()
+    head = next((k for k, ln in enumerate(lines) if ln.strip() == f"[{table}]"), None)
+    if head is None:
+        return text.rstrip("\n") + f"\n\n[{table}]\n" + "".join(f"{k} = {v}\n" for k, v in body.items())
+    end = next((k for k in range(head + 1, len(lines)) if re.match(r"\s*\[", lines[k])), len(lines))
+    keep = [] if replace else [ln for ln in lines[head + 1:end]
+                               if not any(re.match(rf"\s*{re.escape(k)}\s*=", ln) for k in body)]
+    table_lines = [lines[head], *[f"{k} = {v}" for k, v in body.items()], *keep, ""]
+    return "\n".join([*lines[:head], *table_lines, *lines[end:]]) + "\n"
+
+
+def flown_config(args: argparse.Namespace, out: Path) -> Path:
+    """The config both methods fly: ``--config`` with its shape's kind ``--shape`` (default a V: both
+    followers behind the leader; paper.toml's (5, 5) slot sits on the inside of the square's right
+    turns, in the leader's way: FOLLOW flew it within 1.4 m of the leader, skein's guard holds)."""
+    text = args.config.read_text()
+    if args.shape != "config":
+        text = set_table(text, "formation.shape", {"kind": f'"{args.shape}"'})
+    out.write_text(text)
+    return out
+
+
+def skein_config(args: argparse.Namespace, out: Path) -> Path:
+    """The flown config with ``[trajectory] kind = "external"`` alone and the law's speed limit above
+    the leader's (paper.toml's 3 m/s could not keep up with a 5 m/s leader)."""
+    text = set_table(args.flown.read_text(), "trajectory", {"kind": '"external"'}, replace=True)
+    out.write_text(set_table(text, "formation.law", {"max_speed_m_s": repr(float(args.skein_max_speed))}))
     return out
 
 
 def fly_skein(args: argparse.Namespace, sc: Scenario, run_dir: Path) -> Result | str:
-    config = skein_config(args.config, run_dir / "external.toml")
+    config = skein_config(args, run_dir / "external.toml")
     try:
         load_scenario(config)
     except (ValueError, KeyError, SystemExit):
@@ -223,11 +255,9 @@ def fly_skein(args: argparse.Namespace, sc: Scenario, run_dir: Path) -> Result |
         with Station(port, before) as st:   # the other ground station: the mission, then it leaves the link
             boot(st, [leader, *followers])
             start_leader(st, leader, items)
-            st.wait("the leader at the mission's altitude", lambda: st.rel_alt_m(leader) > args.alt - 0.5, 60.0)
         cmd = [*gcs_command(), "--headless", "--config", str(config), "--listen", f"udpin:127.0.0.1:{port}",
                "--speedup", f"{args.speedup:g}", "--log-dir", str(run_dir / "gcs")]
-        if args.duration:
-            cmd += ["--duration", f"{args.duration:g}"]
+        cmd += ["--duration", f"{args.duration:g}"]
         with (run_dir / "gcs.log").open("w") as out:
             rc = subprocess.run(["nice", "-n", "10", *cmd], stdout=out, stderr=subprocess.STDOUT, cwd=REPO,
                                 timeout=args.timeout, check=False).returncode
@@ -280,13 +310,15 @@ def measure(args: argparse.Namespace, sc: Scenario,
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--methods", nargs="+", choices=("follow", "skein"), default=["follow", "skein"])
-    ap.add_argument("--config", type=Path, default=REPO / "configs" / "paper.toml", help="homes, slots, origin")
+    ap.add_argument("--config", type=Path, default=REPO / "configs" / "paper.toml", help="homes, slots, origin, law")
+    ap.add_argument("--shape", default="v", help="[formation.shape] kind both methods fly ('config': the config's)")
     ap.add_argument("--sitl", type=Path, default=SHARED_SITL, help="directory with run-ardupilot")
     ap.add_argument("--speedup", type=float, default=1.0, help="ArduCopter SITL --speedup (and the gcs's)")
     ap.add_argument("--alt", type=float, default=10.0, help="mission altitude above home, m")
     ap.add_argument("--leg", type=float, default=40.0, help="square's side, m")
     ap.add_argument("--speed", type=float, default=5.0, help="DO_CHANGE_SPEED, m/s")
     ap.add_argument("--laps", type=int, default=3)
+    ap.add_argument("--hover", type=float, default=15.0, help="s the leader hovers after its take-off")
     ap.add_argument("--skip-legs", type=int, default=4, help="legs not measured (the form-up)")
     ap.add_argument("--after-corner", type=float, default=4.0, help="s after a corner not measured")
     ap.add_argument("--before-corner", type=float, default=1.0, help="s before a corner not measured")
@@ -295,7 +327,10 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--follow", action="append", type=parse_params, metavar="NAME=VALUE,...",
                     help="FOLLOW: one run with these parameters beside the example's (repeatable; \"\": the example "
                          f"alone; default: {' and '.join(repr(v) for v in FOLLOW_RUNS)})")
-    ap.add_argument("--duration", type=float, default=0.0, help="skein: gcs --duration (0: until the leader lands)")
+    ap.add_argument("--skein-max-speed", type=float, default=10.0,
+                    help="skein: [formation.law] max_speed_m_s (m/s; default FOLLOW's limit, ArduCopter's WPNAV_SPEED)")
+    ap.add_argument("--duration", type=float, default=900.0,
+                    help="skein: gcs --duration, s (the leader's landing ends the flight before)")
     ap.add_argument("--timeout", type=float, default=600.0, help="wall s for the mission")
     ap.add_argument("--keep", type=Path, help="keep the runs' directories under this directory")
     return ap
@@ -304,10 +339,14 @@ def parser() -> argparse.ArgumentParser:
 def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> list[Result | tuple[str, str]]:
     """Every run asked (a fresh fleet each): a Result, or (run name, why there is none)."""
     args.follow = args.follow or [parse_params(v) for v in FOLLOW_RUNS]
-    sc = load_scenario(args.config)
     results: list[Result | tuple[str, str]] = []
     with tempfile.TemporaryDirectory(prefix="bench_follow") as tmp:
         base = args.keep or Path(tmp)
+        base.mkdir(parents=True, exist_ok=True)
+        args.flown = flown_config(args, base / "flown.toml")
+        sc = load_scenario(args.flown)
+        slots = (f"{s}: ({o.dx_m:g}, {o.dy_m:g}, {o.dalt_m:g})" for s, o in sorted(sc.offsets.items()))
+        out(f"slots (forward, right, up m): {', '.join(slots)}")
         runs = [(f"follow{k}", p) for k, p in enumerate(args.follow)] if "follow" in args.methods else []
         runs += [("skein", {})] if "skein" in args.methods else []
         for name, extra in runs:
