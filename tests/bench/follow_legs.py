@@ -3,7 +3,8 @@ an outsider's segmentation, no mission messages needed (the gcs's tlog may lack 
 
 Corners are passed in order (the square's four, ``laps`` times); a corner is passed at the leader's
 closest approach while within ``NEAR_M`` of it (ArduCopter rounds a 90° corner 1.7 m inside it at
-5 m/s). Leg k runs from corner k−1 (leg 0: from the leader at the mission's altitude) to corner k.
+5 m/s), at the mission's altitude (not in the landing). Leg k runs from corner k−1 (leg 0: from the
+leader at the mission's altitude) to corner k.
 """
 
 from __future__ import annotations
@@ -30,7 +31,10 @@ def corner_times(leader: Track, corners: list[tuple[float, float]], alt_m: float
     if k is None:
         raise RuntimeError("the leader never reached the mission's altitude")
     out = [leader.t[k]]
-    i, n = k, len(leader.t)
+    # the flight at the mission's altitude ends at the landing (the last corner is the start point,
+    # where the leader then descends: its closest approach must not be looked for in the descent)
+    n = next((j for j in range(k, len(leader.t)) if leader.rel_alt[j] < alt_m - ALT_MARGIN_M), len(leader.t))
+    i = k
     for cn, ce in corners:
         def dist(j: int, cn: float = cn, ce: float = ce) -> float:
             return math.hypot(leader.ned[j][0] - cn, leader.ned[j][1] - ce)
