@@ -17,6 +17,14 @@ the leader's body frame: forward, right). So it measures real autopilots and veh
 - Window: from ``--settle`` s after every vehicle is at the take-off altitude (relative_alt at
   least ``takeoff_alt_m`` − 0.3 m), until the first landing/return/hold command the ground station
   sends after that (or its last setpoint to a follower, if earlier).
+- Slots: those in force at each sample time (``SlotSchedule``). The config's first shape's from
+  the start; a ``[[formation.changes]]`` shape's (the product's own config and shape code:
+  ``load_scenario``, ``offsets_for``, dealt to the followers in the config's order as the
+  ``fixed`` rule does) from the moment the gcs took it, its ``shape_changed`` event in the run's
+  run.json; the slots of a ``slots_assigned`` event (the ``optimal`` rule: at form-up, a change,
+  a failover, a readmit) from its time. The events' times are put on the tlog's clock by the
+  run's start.json and ticks.f64 (the mission's clock starts at its first tick). Not seen: a
+  failover's slots under the ``fixed`` rule (no event carries them).
 - Error: the follower's horizontal distance from its slot (the leader's position, interpolated
   to the follower's sample time, plus the offset rotated by the leader's yaw); also its two
   components in the leader's body frame (ex forward, ey right), the altitude error, and how
@@ -40,8 +48,9 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 
 from formation.geodesy import LocalTangentPlane
-from formation.scenario import load_scenario
-from formation.shapes import Offset
+from formation.scenario import Scenario, load_scenario
+from formation.shapes import Offset, offsets_for
+from gcs.shell.journal import read_start, read_ticks
 
 CHUNK_S = 5.0  # boot-clock chunk over which the receive stamps are fitted
 ALT_MARGIN_M = 0.3
@@ -71,6 +80,51 @@ class FollowerError:
     mean_ey_m: float
     rms_alt_m: float
     crossings_hz: float  # zero crossings of ex and ey per second (mean of the two)
+
+
+@dataclass(frozen=True)
+class SlotSchedule:
+    """The followers' slots over a run: ``first`` from the start, then each ``(from_s, slots)`` of
+    ``later`` (the tlog's clock, UNIX s, ascending) from its time on."""
+
+    first: Mapping[int, Offset]
+    later: tuple[tuple[float, Mapping[int, Offset]], ...] = ()
+
+    def at(self, t_s: float) -> Mapping[int, Offset]:
+        k = bisect.bisect_right([t for t, _ in self.later], t_s)
+        return self.first if k == 0 else self.later[k - 1][1]
+
+
+def slot_schedule(sc: Scenario, run_dir: Path) -> SlotSchedule:
+    """The slots in force over the run in ``run_dir`` (see the module docstring). A config without
+    shape changes needs no run files (its slots are the first shape's, unless run.json says the
+    gcs assigned others); one with changes needs run.json and start.json beside the tlog."""
+    first = dict(sc.offsets)
+    run_json = run_dir / "run.json"
+    if not sc.formation.changes and not run_json.is_file():
+        return SlotSchedule(first)
+    for need in (run_json, run_dir / "start.json"):
+        if not need.is_file():
+            raise SystemExit(f"{need}: missing; the config's [[formation.changes]] need the run's times")
+    import json
+
+    start = read_start(run_dir)
+    ticks = read_ticks(run_dir)
+    mission_t0 = ticks[0] if ticks else 0.0  # run.json's times are since the mission's first tick
+    followers = [v.sysid for v in sc.fleet.followers]
+    later: list[tuple[float, Mapping[int, Offset]]] = []
+    changes = 0
+    for e in json.loads(run_json.read_text())["events"]:
+        slots: Mapping[int, Offset] | None = None
+        if e["kind"] == "shape_changed" and changes < len(sc.formation.changes):
+            shape = sc.formation.changes[changes].shape
+            changes += 1
+            slots = dict(zip(followers, offsets_for(shape, len(followers)), strict=True))
+        elif e["kind"] == "slots_assigned" and e.get("assignment"):
+            slots = {int(k): Offset(*v) for k, v in e["assignment"]["slots"].items()}
+        if slots is not None:
+            later.append((start.t0_unix_s + (mission_t0 + e["t_s"]) / start.speedup, slots))
+    return SlotSchedule(first, tuple(later))
 
 
 def _align(recv: list[float], boot_s: list[float]) -> list[float]:
@@ -186,22 +240,24 @@ def window(tracks: dict[int, Track], takeoff_alt_m: float, settle_s: float, ends
 
 
 def slot_errors(tracks: dict[int, Track], yaws: dict[int, tuple[list[float], list[float]]], leader: int,
-                offsets: Mapping[int, Offset], followers: list[int],
+                offsets: Mapping[int, Offset] | SlotSchedule, followers: list[int],
                 keep: Callable[[float], bool]) -> list[FollowerError]:
     """Each follower's error from its slot over the samples whose time ``keep`` accepts (see the
     module docstring: the leader interpolated to the follower's sample time, the offset rotated
-    by the leader's yaw)."""
+    by the leader's yaw); ``offsets``: the slots, or a schedule of them (the slot in force at
+    each sample's time; a sample while the follower has none is left out)."""
+    schedule = offsets if isinstance(offsets, SlotSchedule) else SlotSchedule(offsets)
     lt, lyaw = tracks[leader], yaws[leader]
     ln = [p[0] for p in lt.ned]
     le = [p[1] for p in lt.ned]
     ld = [p[2] for p in lt.ned]
     out = []
     for f in followers:
-        off = offsets[f]
         tr = tracks[f]
         norms, exs, eys, alts, ts = [], [], [], [], []
         for t, (n, e, d) in zip(tr.t, tr.ned, strict=True):
-            if not keep(t):
+            off = schedule.at(t).get(f)
+            if off is None or not keep(t):
                 continue
             pn, pe, pd = _interp(lt.t, ln, t), _interp(lt.t, le, t), _interp(lt.t, ld, t)
             psi = _interp_angle(lyaw[0], lyaw[1], t)
@@ -246,7 +302,7 @@ def follower_errors(scenario_path: str, tlog: Path, settle_s: float = 10.0, alig
     leader = fleet.leader.sysid
     followers = [v.sysid for v in fleet.followers if v.sysid in tracks]
     t0, t1 = window(tracks, fleet.takeoff_alt_m, settle_s / speedup, ends, sps, followers)
-    return slot_errors(tracks, yaws, leader, sc.offsets, followers,
+    return slot_errors(tracks, yaws, leader, slot_schedule(sc, tlog.parent), followers,
                        lambda t: t0 <= t <= t1 and (keep is None or keep(t))), t0, t1
 
 
