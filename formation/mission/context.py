@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from formation.mission.avoidance import SafetyLog, safe
 from formation.mission.commands import Commands, Retry
@@ -37,6 +37,9 @@ from formation.mission.record import ControlOutput, FlightRecord
 from formation.mission.roster import Roster
 from formation.sliding_mode import LawState
 from formation.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from formation.mission.stick import Stick
 
 
 @dataclass(frozen=True)
@@ -110,6 +113,7 @@ class Flight:
     held_s: float = 0.0
     traj_t0_s: float = 0.0
     changes_done: int = 0  # the plan's shape changes flown so far (the next is changes[changes_done])
+    stick: Stick | None = None  # the virtual stick flies the leader (None: the trajectory does)
 
     def traj_time_s(self, now_s: float) -> float:
         return self.traj_t0_s + (0.0 if self.fly_start_s is None else now_s - self.fly_start_s)

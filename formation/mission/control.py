@@ -60,11 +60,14 @@ def control(
     t_traj_s: float,
     law_states: Mapping[int, LawState],
     law_time_s: float,
+    leader_override: tuple[float, float, float, float] | None = None,
 ) -> ControlOutput | None:
     """Setpoints for every vehicle of ``roster`` the mission commands at trajectory time ``t_traj_s``
     (the plan's law and latency settings); None if a pose is missing. An external leader
     (``roster.external_leader``) gets none: the followers follow its estimated pose, velocity and
-    acceleration (``VehicleObs.accel_ned_m_s2``), and the trajectory is not read."""
+    acceleration (``VehicleObs.accel_ned_m_s2``), and the trajectory is not read. ``leader_override``:
+    the virtual stick's NED velocity (m/s) and yaw rate (rad/s) for the leader instead of the
+    trajectory's (``stick``)."""
     lobs = obs[roster.leader]
     lp = lobs.pose
     if lp is None:
@@ -78,6 +81,10 @@ def control(
         ref_pos = lpos
         lacc = (lobs.accel_ned_m_s2 or (0.0, 0.0, 0.0)) if reference else None
         lyaw_acc = 0.0
+    elif leader_override is not None:
+        ref_pos = lpos
+        lacc, lyaw_acc = ((0.0, 0.0, 0.0) if reference else None), 0.0
+        setpoints.append(Setpoint(roster.leader, SetpointFrame.NED, *leader_override, 0.0))
     else:
         ref = trajectory.sample(t_traj_s)
         ref_pos = ref.pos_ned_m

@@ -92,6 +92,7 @@ class NoticeKind(enum.Enum):
     REACQUIRED = "reacquired"  # airborne, then (Phase): vehicles found already flying (taken over as they are)
     LEADER_CHANGED = "leader_changed"  # old, new, failure, followers: a failover
     FOLLOWER_DROPPED = "follower_dropped"  # sysid, failure, followers: its slot is left empty
+    STICK = "stick"  # taken (bool): the virtual stick took the leader (the trajectory paused) / let it go
     FOLLOWER_READMITTED = "follower_readmitted"  # sysid, slot (dx, dy), followers: back in, flying to its slot
     WAITING = "waiting"  # problems: {sysid: (NotReady, ...)}: what preflight still waits for
     REFUSED = "refused"  # sysid, refusal (a COMMAND_FAILED failure), retry_in_s: a start-up refusal, retried
@@ -151,6 +152,7 @@ class ReplyKind(enum.Enum):
     FORMATION_STARTED = "formation_started"  # resumed, followers, leader
     OFFSETS_SET = "offsets_set"
     READMITTED = "readmitted"  # sysid, slot (dx, dy)
+    NUDGED = "nudged"  # sysid: the virtual stick flies the leader
     # refused
     AUTOMATIC = "automatic"  # request: the automatic mission does not take it
     NOT_READY = "not_ready"  # request, missing (not heard) or problems {sysid: (NotReady, ...)}
@@ -168,6 +170,7 @@ class ReplyKind(enum.Enum):
     NOT_FLYING = "not_flying"  # sysid: take it off first
     COMMAND_FAILED = "command_failed"  # failures (COMMAND_FAILED failures)
     MISSION_FAILED = "mission_failed"  # failure (None: failed)
+    LEADER_EXTERNAL = "leader_external"  # request, sysid: the leader flies itself (kind "external")
 
 
 class PhaseRefusal(enum.Enum):

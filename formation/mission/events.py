@@ -3,7 +3,7 @@
 - ``Tick``: the control clock ticked; here is what the fleet looks like now;
 - ``CommandResult``: a command the mission asked for (``effects.Command``) was answered;
 - operator requests (``Arm``, ``Takeoff``, ``StartFormation``, ``Hold``, ``Land``,
-  ``SetOffsets``, ``VehicleCommands``, ``Readmit``) and ``Interrupt`` (Ctrl-C / SIGTERM / quit);
+  ``SetOffsets``, ``VehicleCommands``, ``Readmit``, ``Nudge``) and ``Interrupt`` (Ctrl-C / SIGTERM / quit);
 - ``VehicleExited``: a vehicle process the shell started is gone.
 
 A request with a non-zero ``request_id`` is answered by exactly one ``effects.Reply`` with that
@@ -109,6 +109,18 @@ class Readmit:
 
 
 @dataclass(frozen=True)
+class Nudge:
+    """The virtual stick (``formation.mission.stick``): the leader at this velocity in its body frame
+    (forward, right, up; m/s) and yaw rate (rad/s, clockwise +) for ``stick.NUDGE_HOLD_S``."""
+
+    forward_m_s: float = 0.0
+    right_m_s: float = 0.0
+    up_m_s: float = 0.0
+    yaw_rate_rad_s: float = 0.0
+    request_id: int = 0
+
+
+@dataclass(frozen=True)
 class Interrupt:
     """Ctrl-C / SIGTERM (``signal``: its name) or the operator quit: land the fleet."""
 
@@ -122,5 +134,5 @@ class VehicleExited:
     returncode: int
 
 
-Request = Arm | Takeoff | StartFormation | Hold | Land | SetOffsets | VehicleCommands | Readmit
+Request = Arm | Takeoff | StartFormation | Hold | Land | SetOffsets | VehicleCommands | Readmit | Nudge
 Event = Tick | CommandResult | Request | Interrupt | VehicleExited

@@ -38,6 +38,7 @@ from formation.mission.effects import (
 from formation.mission.phases import ACTIVE_CONTROL, Phase, Trigger
 from formation.mission.record import FlightRecord
 from formation.mission.slots import current_shape, fly_due_changes, reassign
+from formation.mission.stick import Stick, leader_velocity
 from formation.mission.supervision import fell_out, left_mode, too_close
 from formation.trajectory import Trajectory, TrajectorySample
 
@@ -88,11 +89,13 @@ class FormUp(Unit):
         f.fly_start_s = None
         f.law_states = {}
         f.last_control = None
+        f.stick = None
         f.velocity_mode_at_s = {s: now_s + m.obs[s].prestream_s for s in m.roster.commanded
                                 if not m.obs[s].in_velocity_control}
 
     def tick(self, m: Ctx, now_s: float) -> Go | None:
         f = m.flight
+        _stick(m, now_s)
         if self.resume is not None and self.resume.flying:
             # A resumed flight forms up where its trajectory was, at rest.
             go = step(m, now_s, 0.0, AtRest(f.trajectory, self.resume.traj_t_s))
@@ -133,8 +136,9 @@ class Fly(Unit):
 
     def tick(self, m: Ctx, now_s: float) -> Go | None:
         fly_due_changes(m, now_s)
-        go = step(m, now_s, m.flight.traj_time_s(now_s))
-        if go is not None:
+        stick = _stick(m, now_s)
+        go = step(m, now_s, m.flight.traj_time_s(now_s) if stick is None else stick.traj_t_s)
+        if go is not None or stick is not None:   # (the stick's time is not formation flight)
             return go
         # A route ends where it ends: its duration counts on the trajectory's clock (the form-up
         # before it does not shorten it); other kinds count formation flight time.
@@ -165,8 +169,10 @@ def step(m: Ctx, now_s: float, t_traj_s: float, trajectory: Trajectory | None = 
     out_of_it = fell_out(m.roster, m.obs, settling) or left_mode(m.roster, m.obs, settling)
     if out_of_it is not None:
         return _leader_down(m, out_of_it) or degrade(m, out_of_it, now_s)
+    lp = m.obs[m.roster.leader].pose
+    override = leader_velocity(f.stick, lp.yaw_rad) if f.stick is not None and lp is not None else None
     out = control(m.plan, m.roster, m.obs, trajectory or f.trajectory, t_traj_s, f.law_states,
-                  now_s - f.formation_start_s)
+                  now_s - f.formation_start_s, override)
     if out is None:
         m.emit_setpoints(stop_setpoints(s for s in m.roster.commanded if m.obs[s].autopilot_error is None), now_s)
         return None
@@ -174,6 +180,25 @@ def step(m: Ctx, now_s: float, t_traj_s: float, trajectory: Trajectory | None = 
     f.last_control = out
     f.record.add(now_s - f.formation_start_s, out)
     m.emit_setpoints(out.setpoints, now_s)  # through the safety filter, to the vehicles' frames
+    return None
+
+
+def _stick(m: Ctx, now_s: float) -> Stick | None:
+    """The virtual stick in force (``stick``), or None; once its last nudge lapses the trajectory
+    is re-anchored on where the leader is, at the time it paused at, and resumes from there."""
+    f = m.flight
+    st = f.stick
+    if st is None or now_s < st.until_s:
+        return st
+    f.stick = None
+    pose = m.obs[m.roster.leader].pose
+    if pose is not None:
+        ref = f.trajectory.sample(st.traj_t_s).pos_ned_m
+        f.trajectory = Shifted(f.trajectory, (pose.n_m - ref[0], pose.e_m - ref[1], pose.d_m - ref[2]))
+    if f.fly_start_s is not None:
+        f.traj_t0_s, f.fly_start_s = st.traj_t_s, now_s
+    f.held_s += now_s - st.since_s
+    m.notice(NoticeKind.STICK, m.roster.leader, taken=False)
     return None
 
 

@@ -31,11 +31,22 @@ from formation.mission.effects import (
 )
 from formation.mission.ending import Hold as Holding
 from formation.mission.ending import Land as Landing
-from formation.mission.events import Arm, Hold, Land, Readmit, SetOffsets, StartFormation, Takeoff, VehicleCommands
+from formation.mission.events import (
+    Arm,
+    Hold,
+    Land,
+    Nudge,
+    Readmit,
+    SetOffsets,
+    StartFormation,
+    Takeoff,
+    VehicleCommands,
+)
 from formation.mission.ground import Arm as Arming
 from formation.mission.ground import preflight_problems
 from formation.mission.phases import ACTIVE_CONTROL, TRANSITIONS, Phase, Trigger
 from formation.mission.slots import current_shape, reassign, set_slots
+from formation.mission.stick import on_nudge
 from formation.scenario import slot_problem
 from formation.shapes import Offset
 
@@ -278,6 +289,7 @@ HANDLERS: dict[type, Callable[[Ctx, list[Waiter], Any, float], None]] = {
     SetOffsets: on_offsets,
     Readmit: on_readmit,
     VehicleCommands: on_vehicle_commands,
+    Nudge: on_nudge,
 }
 
 __all__ = ["HANDLERS", "Waiter", "answer_waiters", "hold"]

@@ -423,6 +423,10 @@ class StationBridge:
             self.shape = label
             table = dict(zip(m.roster.followers, offsets, strict=True))
             return lambda rid: mev.SetOffsets(table, request_id=rid)
+        if verb == "nudge":
+            assert req.stick is not None
+            fwd, right, up, yaw_deg_s = req.stick
+            return lambda rid: mev.Nudge(fwd, right, up, math.radians(yaw_deg_s), request_id=rid)
         if verb in ("disarm", "set_mode"):
             heard = [p.sysid for p in self.fleet if p.heard]
             if not heard:

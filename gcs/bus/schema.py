@@ -19,7 +19,8 @@ different ``v`` is an error.
 
 Command verbs: ``arm``, ``disarm``, ``takeoff`` (``alt_m`` optional), ``start_formation``,
 ``hold``, ``land``, ``rtl``, ``set_mode`` (``mode`` required), ``set_shape`` (``shape`` and/or
-``offsets`` required), ``readmit`` (``sysid`` required). ``sysid`` null means fleet-wide. Every
+``offsets`` required), ``readmit`` (``sysid`` required), ``nudge`` (the virtual stick: ``stick`` =
+[forward, right, up m/s, yaw rate deg/s] for the leader, half a second). ``sysid`` null means fleet-wide. Every
 request gets a ``CommandReply`` whose ``kind`` (``ReplyKind``) says what happened; a request on
 an unknown ``cmd/<verb>`` key too (``ReplyKind.UNKNOWN_VERB``).
 
@@ -44,7 +45,10 @@ from gcs.bus.payload import SchemaError as SchemaError
 ROOT = "skein"
 DEFAULT_FLEET = "default"
 
-VERBS = ("arm", "disarm", "takeoff", "start_formation", "hold", "land", "rtl", "set_mode", "set_shape", "readmit")
+VERBS = ("arm", "disarm", "takeoff", "start_formation", "hold", "land", "rtl", "set_mode", "set_shape", "readmit",
+         "nudge")
+MAX_STICK_M_S = 20.0  # nudge: the stick's speeds (m/s) ...
+MAX_STICK_DEG_S = 200.0  # ... and yaw rate (deg/s) at most
 
 # MAV_SEVERITY values, for Event.severity
 SEVERITY_EMERGENCY, SEVERITY_ALERT, SEVERITY_CRITICAL, SEVERITY_ERROR = 0, 1, 2, 3
@@ -407,6 +411,7 @@ class CommandRequest(Payload):
     mode: str | None = None  # set_mode
     shape: str | None = None  # set_shape: a named shape from the config
     offsets: list[tuple[float, float]] | None = None  # set_shape: follower (x, y) offsets, leader body frame
+    stick: tuple[float, float, float, float] | None = None  # nudge: forward, right, up (m/s), yaw rate (deg/s)
     source: str = ""  # who sent it (for the log), e.g. "tui@host"
 
     def __post_init__(self) -> None:
@@ -422,6 +427,15 @@ class CommandRequest(Payload):
             raise ValueError("set_shape needs 'shape' or 'offsets'")
         if self.verb == "readmit" and self.sysid is None:
             raise ValueError("readmit needs 'sysid': the vehicle to take back into the formation")
+        if self.verb == "nudge":
+            if self.stick is None or self.sysid is not None:
+                raise ValueError("nudge needs 'stick' [forward, right, up m/s, yaw rate deg/s] and no sysid "
+                                 "(it flies the leader)")
+            *speeds, yaw = self.stick
+            if not all(math.isfinite(x) and abs(x) <= MAX_STICK_M_S for x in speeds) or not (
+                    math.isfinite(yaw) and abs(yaw) <= MAX_STICK_DEG_S):
+                raise ValueError(f"nudge: stick {self.stick} must be finite, speeds within ±{MAX_STICK_M_S:g} m/s "
+                                 f"and the yaw rate within ±{MAX_STICK_DEG_S:g} deg/s")
         for x, y in self.offsets or ():
             if not (math.isfinite(x) and math.isfinite(y)) or max(abs(x), abs(y)) > MAX_OFFSET_M:
                 raise ValueError(f"set_shape offset ({x}, {y}) must be finite and within ±{MAX_OFFSET_M:g} m")
@@ -445,6 +459,8 @@ class CommandRequest(Payload):
             extra += f" {self.shape}"
         if self.offsets:
             extra += " " + " ".join(f"({x:g},{y:g})" for x, y in self.offsets)
+        if self.stick:
+            extra += " ({:g}, {:g}, {:g} m/s, {:g} deg/s)".format(*self.stick)
         return f"{self.verb}{extra} → {target}"
 
 

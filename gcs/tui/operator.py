@@ -25,6 +25,7 @@ from textual.widgets import RichLog
 from gcs.bus.node import BusSnapshot
 from gcs.bus.schema import CommandReply, CommandRequest, SchemaError
 from gcs.tui.screens import SHAPE_NAMES_TEXT, AskScreen, ConfirmScreen, HelpScreen, QuitScreen
+from gcs.tui.stick import StickScreen
 from gcs.tui.watch import QUIT_LAND, QUIT_LEAVE, airborne
 
 logger = logging.getLogger(__name__)
@@ -52,6 +53,7 @@ class OperatorApp(App[str | None]):
         Binding("d", "disarm_all", "Disarm!"),
         Binding("m", "set_mode", "Mode"),
         Binding("s", "set_shape", "Shape"),
+        Binding("v", "stick", "Stick"),
         Binding("A", "arm_selected", "Arm sel", show=False),
         Binding("T", "takeoff_selected", "Takeoff sel", show=False),
         Binding("H", "hold_selected", "Hold sel", show=False),
@@ -155,6 +157,23 @@ class OperatorApp(App[str | None]):
     def action_land_selected(self) -> None:
         self._do("land", True)
 
+    def action_stick(self) -> None:
+        """The virtual stick: keys fly the leader until Escape (``gcs.tui.stick``)."""
+        self.log_line("virtual stick: W/S A/D Q/E R/F (arrows too) fly the leader; Esc ends", "cyan")
+        self.push_screen(StickScreen(self.nudge))
+
+    def nudge(self, request: CommandRequest) -> None:
+        """One stick nudge: sent without a log line each (a held key repeats them); a refusal is said."""
+        async def send() -> None:
+            try:
+                reply = await self.client.send(request, self.command_timeout_s)
+            except Exception as exc:  # a broken client must not kill the UI
+                reply = CommandReply.failure(request, f"{type(exc).__name__}: {exc}")
+            self.replies.append(reply)
+            if not reply.ok:
+                self.notify(f"stick: {reply.error}", severity="error", timeout=4)
+        self.run_worker(send(), group="stick")
+
     def action_readmit_selected(self) -> None:
         self._do("readmit", True)
 
@@ -237,6 +256,7 @@ class OperatorApp(App[str | None]):
         yield SystemCommand("Rejoin selected", "Take the selected vehicle (dropped from the formation, flying) back in",
                             self.action_readmit_selected)
         yield SystemCommand("Set mode", "Set the flight mode of the selected vehicle", self.action_set_mode)
+        yield SystemCommand("Virtual stick", "Fly the leader by hand (W/S A/D Q/E R/F, Esc ends)", self.action_stick)
         yield SystemCommand("Set shape", "Change the formation shape or offsets", self.action_set_shape)
         yield SystemCommand("Help", "Keys and symbols", self.action_help)
 

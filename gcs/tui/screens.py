@@ -143,6 +143,8 @@ Lower-case keys act on the [b]whole fleet[/b]; Shift acts on the [b]selected veh
   [b]m[/b]       set the flight mode of the selected vehicle (e.g. GUIDED, LOITER)
   [b]s[/b]       set the formation shape: {shapes}
           or offsets "5,5 -5,-5" (x forward, y right, m, one pair per follower)
+  [b]v[/b]       virtual stick: W/S A/D (or the arrows) Q/E R/F fly the leader, the formation follows;
+          let go and the trajectory resumes from where the leader is; Esc ends it
   [b]ctrl+p[/b]  command palette (every action, searchable)
   [b]?[/b]       this help
 

@@ -97,3 +97,16 @@ def test_a_leader_that_never_takes_off_times_the_preflight_out(scenario, monkeyp
     monkeypatch.setattr(offline.LeaderFlyer, "tick", lambda self, now_s: None)
     with pytest.raises(OfflineError, match="vehicle 1: not airborne yet"):
         simulate(replace(scenario, gcs={**scenario.gcs, "preflight_timeout_s": 20.0}))
+
+
+def test_the_virtual_stick_does_not_fly_a_leader_that_flies_itself(scenario) -> None:
+    from formation.mission import AUTOMATIC, Mission, Nudge, Phase
+    from formation.mission.effects import Reply, ReplyKind
+    from formation.mission.stick import on_nudge
+    from formation.offline_setup import mission_plan
+
+    m = Mission(mission_plan(scenario), AUTOMATIC)
+    m.phase = Phase.FLY   # as if flying the formation: the leader is still its own pilot's
+    on_nudge(m, [], Nudge(forward_m_s=1.0, request_id=7), 0.0)
+    (reply,) = [e for e in m._out if isinstance(e, Reply)]
+    assert not reply.ok and reply.kind is ReplyKind.LEADER_EXTERNAL and m.flight.stick is None

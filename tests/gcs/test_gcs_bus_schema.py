@@ -62,7 +62,8 @@ def test_other_payloads_round_trip():
     assert CommandReply.from_json(r.to_json()) == r
     for verb in VERBS:
         extra = {"mode": "GUIDED"} if verb == "set_mode" else {"shape": "line"} if verb == "set_shape" else {}
-        req = CommandRequest(verb, sysid=2, **extra)
+        extra = {"stick": (1.0, -0.5, 0.0, 15.0), "sysid": None} if verb == "nudge" else {"sysid": 2, **extra}
+        req = CommandRequest(verb, **extra)
         assert CommandRequest.from_json(req.to_json()) == req
         assert verb in req.describe()
 
@@ -244,3 +245,12 @@ def test_a_slot_assignment_travels_typed_and_its_causes_are_the_missions():
     with pytest.raises(SchemaError, match="cause"):
         Event.from_json('{"v":1,"t_s":0,"kind":"info","text":"x","assignment":{"cause":"luck","slots":[],'
                         '"cost_m2":0,"given_cost_m2":0}}')
+
+
+def test_a_nudge_is_the_leaders_and_bounded():
+    req = CommandRequest.from_json(CommandRequest("nudge", stick=(2.0, 0.0, -0.5, 30.0)).to_json())
+    assert req.stick == (2.0, 0.0, -0.5, 30.0) and "(2, 0, -0.5 m/s, 30 deg/s)" in req.describe()
+    for bad in ({"stick": None}, {"stick": (1.0, 0.0, 0.0, 0.0), "sysid": 2}, {"stick": (25.0, 0.0, 0.0, 0.0)},
+                {"stick": (0.0, 0.0, 0.0, 500.0)}, {"stick": (math.nan, 0.0, 0.0, 0.0)}):
+        with pytest.raises(ValueError, match="nudge"):
+            CommandRequest("nudge", **bad)

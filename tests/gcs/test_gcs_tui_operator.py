@@ -125,6 +125,28 @@ async def test_help_says_what_quit_does():
         await pilot.press("escape")
 
 
+@pytest.mark.asyncio
+async def test_the_virtual_stick_turns_keys_into_nudges_until_escape():
+    from gcs.tui.stick import SPEED_M_S, YAW_DEG_S, StickScreen
+
+    client = ScriptedClient()
+    app = GroundStationApp(client)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("v")
+        await until(pilot, lambda: isinstance(app.screen, StickScreen))
+        for key in ("w", "w", "right", "e"):
+            await pilot.press(key)
+        await until(pilot, lambda: len(client.sent) == 4)
+        assert [r.verb for r in client.sent] == ["nudge"] * 4 and all(r.sysid is None for r in client.sent)
+        assert [r.stick for r in client.sent] == [(SPEED_M_S, 0, 0, 0), (SPEED_M_S, 0, 0, 0), (0, SPEED_M_S, 0, 0),
+                                                 (0, 0, 0, YAW_DEG_S)]
+        await pilot.press("escape")
+        await until(pilot, lambda: not isinstance(app.screen, StickScreen))
+        await pilot.press("a")   # the keys are the fleet's again: a arms
+        await until(pilot, lambda: len(client.sent) == 5)
+        assert client.sent[-1].verb == "arm"
+
+
 # -- 2. auto-disarm ------------------------------------------------------------------------------
 def on_ground(client: ScriptedClient, armed: bool, disarm_in_s: float | None = None) -> None:
     for i in client.vehicles:

@@ -171,6 +171,8 @@ NOTICE_TEXT: dict[NoticeKind, Callable[[Notice], str]] = {
     NoticeKind.FOLLOWER_DROPPED: lambda n: (f"follower {n.sysid} out of the formation "
                                             f"({_out_why(n.data['failure'])}): its slot stays "
                                             f"empty, followers {n.data['followers']} fly on"),
+    NoticeKind.STICK: lambda n: ("virtual stick: the leader flown by hand, the trajectory paused" if n.data["taken"]
+                                 else "virtual stick let go: the trajectory resumes from where the leader is"),
     NoticeKind.FOLLOWER_READMITTED: lambda n: (f"vehicle {n.sysid} re-admitted as a follower: its slot is "
                                                f"({n.data['slot'][0]:g}, {n.data['slot'][1]:g}) m, followers "
                                                f"{n.data['followers']}"),

@@ -53,6 +53,9 @@ REPLY_TEXT: dict[ReplyKind, Callable[[Mapping[str, Any]], str]] = {
     ReplyKind.FORMATION_STARTED: lambda d: (f"{'formation resumed' if d['resumed'] else 'formation started'}: "
                                             f"{d['followers']} followers forming up on leader {d['leader']}"),
     ReplyKind.OFFSETS_SET: lambda d: "offsets set",
+    ReplyKind.NUDGED: lambda d: f"leader {d['sysid']} flown by the virtual stick",
+    ReplyKind.LEADER_EXTERNAL: lambda d: (f"{d['request']}: leader {d['sysid']} flies itself (kind \"external\"): "
+                                          "its own pilot or mission flies it"),
     ReplyKind.READMITTED: lambda d: (f"vehicle {d['sysid']} re-admitted: flying to its slot "
                                      f"({d['slot'][0]:g}, {d['slot'][1]:g}) m"),
     ReplyKind.AUTOMATIC: lambda d: (f"{_REQUEST[d['request']]}: the mission runs automatically (headless); "
