@@ -381,6 +381,8 @@ class GcsBus(SessionUser):
                 untyped: Any = query  # zenoh's stub leaves drop() unannotated
                 untyped.drop()
         self.commands_served += 1
+        if reply.ok and reply.verb == "nudge":
+            return   # the stick's nudges come at key-repeat rate: the mission says when it takes and lets go
         req_text = reply.verb if reply.sysid is None else f"{reply.verb} → vehicle {reply.sysid}"
         text = f"{req_text}: {reply.message or 'ok'}" if reply.ok else f"{req_text} FAILED: {reply.error}"
         with best_effort("publishing the command event"):
