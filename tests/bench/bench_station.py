@@ -17,6 +17,8 @@ After the run, from the run's own files:
   (the sample that triggers the control tick), p50/p99;
 - formation: the worst follower's RMS and max error after settling (metrics.json).
 
+``--busy F`` runs another process beside them for the whole run, at nice 0, taking the fraction F
+of one core (a duty-cycled busy loop: a user's browser or video call), issue 21's "busy machine".
 ``--bus`` opens the zenoh fleet bus as well (its 10 Hz publisher is part of the gcs's CPU).
 ``--py-spy FILE`` records the gcs with py-spy (``--format raw``: collapsed stacks) if installed.
 """
@@ -182,9 +184,32 @@ def analyse(tlog: Path, t0: float, t1: float, leader: int) -> dict[str, float]:
     }
 
 
+BUSY_PERIOD_S = 0.01
+
+
+def busy_loop(fraction: float) -> subprocess.Popen[bytes]:
+    """Another process at nice 0 taking ``fraction`` of one core: spin for that part of every 10 ms."""
+    code = (f"import time\nf, p = {fraction!r}, {BUSY_PERIOD_S!r}\nwhile True:\n    t = time.monotonic()\n"
+            "    while time.monotonic() - t < f * p: pass\n    time.sleep(max(0.0, p - (time.monotonic() - t)))\n")
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
 def run_station(n: int, duration_s: float, *, bus: bool = False, speedup: float = 1.0,
                 py_spy: str | None = None, keep: Path | None = None, quiet: bool = True,
-                spawn_nice: int | None = None, window_s: float = 15.0) -> dict[str, float]:
+                spawn_nice: int | None = None, window_s: float = 15.0, busy: float = 0.0) -> dict[str, float]:
+    busy_proc = busy_loop(busy) if busy > 0.0 else None
+    try:
+        return _run_station(n, duration_s, bus=bus, speedup=speedup, py_spy=py_spy, keep=keep, quiet=quiet,
+                            spawn_nice=spawn_nice, window_s=window_s, busy=busy, busy_pid=busy_proc and busy_proc.pid)
+    finally:
+        if busy_proc is not None:
+            busy_proc.kill()
+            busy_proc.wait()
+
+
+def _run_station(n: int, duration_s: float, *, bus: bool, speedup: float, py_spy: str | None, keep: Path | None,
+                 quiet: bool, spawn_nice: int | None, window_s: float, busy: float,
+                 busy_pid: int | None) -> dict[str, float]:
     with tempfile.TemporaryDirectory(prefix="bench_station") as tmpd:
         tmp = Path(tmpd)
         cfg = tmp / f"line{n}.toml"
@@ -236,7 +261,13 @@ def run_station(n: int, duration_s: float, *, bus: bool = False, speedup: float 
         metrics = json.loads((log_dir / "metrics.json").read_text())
         rms = [m["rms_m"] for m in metrics.values() if m.get("rms_m") is not None]
         mx = [m["max_m"] for m in metrics.values() if m.get("max_m") is not None]
-        row = {"n": n, "bus": bus, "rc": rc, "window_s": end_t - fly_t, "gcs_cpu": gcs_cpu,
+        busy_cpu = math.nan
+        if busy_pid is not None:
+            with contextlib.suppress(OSError):
+                busy_cpu = cpu_ticks(busy_pid) / CLK_TCK / max(1e-9, time.time() - fly_t)  # a lower bound
+        tlog_rms = _tlog_rms(cfg, log_dir / "flight.tlog", speedup)
+        row = {"n": n, "bus": bus, "rc": rc, "window_s": end_t - fly_t, "gcs_cpu": gcs_cpu, "busy": busy,
+               "busy_cpu": busy_cpu, "tlog_rms_worst_m": tlog_rms,
                "gcs_wait": sampler.wait(fly_t, end_t),
                "veh_cpu_mean": sum(kids) / len(kids) if kids else math.nan, "veh_cpu_max": max(kids, default=math.nan),
                "processes": len(kids), "rms_worst_m": max(rms, default=math.nan),
@@ -245,19 +276,36 @@ def run_station(n: int, duration_s: float, *, bus: bool = False, speedup: float 
         return row
 
 
-HEADER = (f"{'vehicles':>8} {'bus':>4} {'window':>7} {'RTF min':>8} {'veh CPU':>8} {'veh max':>8} {'gcs CPU':>8} "
+def _tlog_rms(cfg: Path, tlog: Path, speedup: float) -> float:
+    """The worst follower's RMS after settling as an outsider measures it (tests.bench.tlog_rms)."""
+    from formation.scenario import load_scenario
+    from tests.bench.tlog_rms import follower_errors
+
+    try:
+        errors, _, _ = follower_errors(str(cfg), tlog, settle_s=load_scenario(cfg).formation.settle_s,
+                                       speedup=speedup)
+    except (SystemExit, ValueError, KeyError):
+        return math.nan
+    return max((e.rms_m for e in errors), default=math.nan)
+
+
+HEADER = (f"{'vehicles':>8} {'bus':>4} {'busy':>5} {'window':>7} {'RTF min':>8} {'veh CPU':>8} {'veh max':>8} "
+          f"{'gcs CPU':>8} "
           f"{'gcs wait':>8} {'sp rate':>8} {'gap p99':>8} "
-          f"{'gap max':>8} {'lat p50':>8} {'lat p99':>8} {'RMS':>7} {'max':>7}")
-UNITS = (f"{'':>8} {'':>4} {'s':>7} {'':>8} {'% core':>8} {'% core':>8} {'% core':>8} {'% wall':>8} {'min Hz':>8} "
-         f"{'worst ms':>8} {'ms':>8} {'ms':>8} {'ms':>8} {'worst m':>7} {'worst m':>7}")
+          f"{'gap max':>8} {'lat p50':>8} {'lat p99':>8} {'RMS':>7} {'max':>7} {'tlog RMS':>8}")
+UNITS = (f"{'':>8} {'':>4} {'core':>5} {'s':>7} {'':>8} {'% core':>8} {'% core':>8} {'% core':>8} {'% wall':>8} "
+         f"{'min Hz':>8} "
+         f"{'worst ms':>8} {'ms':>8} {'ms':>8} {'ms':>8} {'worst m':>7} {'worst m':>7} {'worst m':>8}")
 
 
 def format_row(r: dict[str, float]) -> str:
-    return (f"{r['n']:>8} {'on' if r['bus'] else 'off':>4} {r['window_s']:>7.1f} {r['rtf_min']:>8.3f} "
+    return (f"{r['n']:>8} {'on' if r['bus'] else 'off':>4} {r['busy']:>5.2f} {r['window_s']:>7.1f} "
+            f"{r['rtf_min']:>8.3f} "
             f"{100 * r['veh_cpu_mean']:>8.2f} {100 * r['veh_cpu_max']:>8.2f} {100 * r['gcs_cpu']:>8.1f} "
             f"{100 * r['gcs_wait']:>8.1f} {r['sp_rate_min_hz']:>8.2f} {r['gap_p99_worst_ms']:>8.1f} "
             f"{r['gap_max_ms']:>8.1f} "
-            f"{r['lat_p50_ms']:>8.2f} {r['lat_p99_ms']:>8.2f} {r['rms_worst_m']:>7.3f} {r['max_worst_m']:>7.3f}")
+            f"{r['lat_p50_ms']:>8.2f} {r['lat_p99_ms']:>8.2f} {r['rms_worst_m']:>7.3f} {r['max_worst_m']:>7.3f} "
+            f"{r['tlog_rms_worst_m']:>8.3f}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -269,22 +317,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--py-spy", metavar="FILE", help="record the gcs with py-spy (raw collapsed stacks) to FILE")
     ap.add_argument("--keep", type=Path, help="keep the runs' directories under this directory")
     ap.add_argument("--spawn-nice", type=int, help="[fleet] spawn_nice for the run (default: the config's)")
+    ap.add_argument("--busy", type=float, nargs="+", default=[0.0], metavar="F",
+                    help="another process at nice 0 taking F of a core meanwhile; several: one run each (0: none)")
     ap.add_argument("-v", "--verbose", action="store_true", help="show the gcs's lines")
     args = ap.parse_args(argv)
     print(f"gcs --headless --spawn, line abreast (configs/line100.toml cut to N), speedup {args.speedup:g}, "
           f"CPU over the FLY phase; load: {os.getloadavg()[0]:.2f}")
     print(HEADER)
     print(UNITS)
-    for n in args.sizes:
+    for n, busy in itertools.product(args.sizes, args.busy):
         spy = f"{args.py_spy}.{n}" if args.py_spy and len(args.sizes) > 1 else args.py_spy
-        r = run_station(n, args.duration, bus=args.bus, speedup=args.speedup, py_spy=spy, keep=args.keep,
-                        quiet=not args.verbose, spawn_nice=args.spawn_nice)
+        try:
+            r = run_station(n, args.duration, bus=args.bus, speedup=args.speedup, py_spy=spy, keep=args.keep,
+                            quiet=not args.verbose, spawn_nice=args.spawn_nice, busy=busy)
+        except RuntimeError as exc:
+            print(f"{n:>8} busy {busy:g}: FAILED: {exc}", flush=True)
+            continue
         print(format_row(r), flush=True)
     print("RTF = sim time / wall time per vehicle (worst); CPU from /proc over the FLY phase; gcs wait = the "
           "gcs runnable but waiting for a CPU (schedstat); sp = setpoints "
           "per vehicle (worst rate, worst vehicle's p99 gap, largest gap); lat = setpoint sent − the leader's "
           "newest GLOBAL_POSITION_INT received (gcs wall clock, from the tlog); RMS/max after settling "
-          "(metrics.json, worst follower).")
+          "(metrics.json, worst follower); tlog RMS: the same measured from the tlog (tests.bench.tlog_rms); busy: "
+          "another process at nice 0 taking that share of a core.")
     return 0
 
 

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import itertools
 import math
 import os
 import sys
@@ -105,20 +106,22 @@ def vehicle_rows(speedups: list[float], wall_s: float) -> list[Row]:
 
 
 def fleet_rows(sizes: list[int], flight_s: float, bus: bool, speedup: float = 1.0,
-               window_s: float = 15.0) -> list[Row]:
+               window_s: float = 15.0, busy: tuple[float, ...] = (0.0,)) -> list[Row]:
     from tests.bench import bench_station
 
     rows = []
-    for n in sizes:
+    for n, load in itertools.product(sizes, busy):
         try:
-            r = bench_station.run_station(n, flight_s, bus=bus, speedup=speedup, window_s=window_s)
+            r = bench_station.run_station(n, flight_s, bus=bus, speedup=speedup, window_s=window_s, busy=load)
         except RuntimeError as exc:  # the mission failed: say so in the table, go on with the others
             rows.append(Row("fleet", n, notes=f"FAILED: {str(exc).splitlines()[-1][:100]}"))
             continue
         rows.append(Row("fleet", n, rtf=r["rtf_min"], veh_cpu_pct=100 * r["veh_cpu_mean"], cpu_pct=100 * r["gcs_cpu"],
                         sp_hz=r["sp_rate_min_hz"], gap_p99_ms=r["gap_p99_worst_ms"], lat_p50_ms=r["lat_p50_ms"],
                         lat_p99_ms=r["lat_p99_ms"], rms_m=r["rms_worst_m"],
-                        notes=f"{r['processes']} processes, vehicle CPU max {100 * r['veh_cpu_max']:.2f} %, "
+                        notes=(f"busy loop {load:g} core, " if load else "")
+                        + f"{r['processes']} processes, vehicle CPU max {100 * r['veh_cpu_max']:.2f} %, "
+                              f"tlog RMS worst {r['tlog_rms_worst_m']:.3f} m, "
                               f"gcs waiting for a CPU {100 * r['gcs_wait']:.0f} % of the time, "
                               f"{r['window_s']:.0f} s of FLY" + (", bus on" if bus else "")
                               + (f", at --speedup {speedup:g}" if speedup != 1.0 else "")))
@@ -255,7 +258,8 @@ def separation_rows(n: int, duration_s: float) -> list[Row]:
 def run(args: argparse.Namespace, out: Callable[[str], None] = print) -> list[Row]:
     plan: list[tuple[str, Callable[[], list[Row]]]] = [
         ("vehicle", lambda: vehicle_rows(args.speedups, args.vehicle_wall_s)),
-        ("fleet", lambda: fleet_rows(args.fleet, args.flight_s, args.bus, args.fleet_speedup, args.fleet_window_s)),
+        ("fleet", lambda: fleet_rows(args.fleet, args.flight_s, args.bus, args.fleet_speedup, args.fleet_window_s,
+                                     tuple(args.fleet_busy))),
         ("gcs", lambda: gcs_rows(args.gcs, args.gcs_fly_s)),
         ("offline", lambda: offline_rows(args.offline, args.offline_s)),
         ("safety", lambda: safety_rows(args.safety, args.safety_ticks)),
@@ -288,6 +292,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--fleet-window-s", type=float, default=15.0,
                     help="fleet: fly at least this long after settling (sim s; the RMS's window)")
     ap.add_argument("--bus", action="store_true", help="fleet: open the zenoh fleet bus too")
+    ap.add_argument("--fleet-busy", type=float, nargs="+", default=[0.0, 0.5], metavar="F",
+                    help="fleet: each size once per F, with another process at nice 0 taking F of a core "
+                         "(issue 21: 0 and 0.5)")
     ap.add_argument("--fleet-speedup", type=float, default=1.0,
                     help="fleet: --speedup of the gcs and its vehicles (default 1: the real-time figures)")
     ap.add_argument("--gcs", type=int, nargs="*", default=[3, 20, 100], help="gcs core: sizes")
@@ -311,6 +318,7 @@ def parser() -> argparse.ArgumentParser:
 
 
 SMOKE = {"speedups": [50.0], "vehicle_wall_s": 2.0, "fleet": [2], "flight_s": 12.0, "fleet_speedup": 4.0,
+         "fleet_busy": [0.5],   # one run, through the busy loop too
          "fleet_window_s": 3.0,
          "gcs": [3], "gcs_fly_s": 2.0,
          "offline": [3, 4], "offline_s": 3.0, "safety": [10], "safety_ticks": 40, "tui": [3], "tui_s": 1.0,
