@@ -84,19 +84,22 @@ def error_drift(
     leader_vel_body_m_s: Vec2,
     leader_yaw_rate_rad_s: float,
     offset_rate_xy_m_s: Vec2 = (0.0, 0.0),
+    turn_rate_rad_s: float | None = None,
 ) -> Vec3:
     """Drift term F(e) of ė = F + G u (eqs 34, 36–37), with η1 = vLx − ωL δyd, η2 = vLy + ωL δxd.
 
     `offset_rate_xy_m_s` generalises the paper to a time-varying desired offset: it adds
-    (δ̇xd, δ̇yd) to the first two rows (zero reproduces the paper).
+    (δ̇xd, δ̇yd) to the first two rows (zero reproduces the paper). `turn_rate_rad_s`: the leader's
+    turn as the first two rows see it (the slot's swing ω×δ and the error frame's rotation), where
+    it differs from the yaw rate the third row follows (None: the same, the paper).
     """
-    w = leader_yaw_rate_rad_s
+    w = leader_yaw_rate_rad_s if turn_rate_rad_s is None else turn_rate_rad_s
     eta1 = leader_vel_body_m_s[0] - w * offset_xy[1]
     eta2 = leader_vel_body_m_s[1] + w * offset_xy[0]
     return (
         e[1] * w + eta1 + offset_rate_xy_m_s[0],
         -e[0] * w + eta2 + offset_rate_xy_m_s[1],
-        -w,
+        -leader_yaw_rate_rad_s,
     )
 
 

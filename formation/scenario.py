@@ -252,6 +252,12 @@ class FormationConfig:
     # "hold": as any vehicle that falls out of the formation: the next of successors leads, else the
     # fleet holds.
     leader_landed: Literal["land", "hold"] = "land"
+    # An external leader's turn fed forward to the followers' slots (the paper's ω×δ swing): true
+    # (the paper) suits a leader that turns steadily (a pilot's bends); false feeds forward its
+    # velocity alone, as ArduCopter's FOLLOW does, for a leader whose nose swings round a corner
+    # faster than the followers can fly the swing (an AUTO mission's 90° corners at 60°/s: the
+    # outer slot 5.7 m out is carried metres outward; measured in configs/external_square.toml).
+    external_turn_feedforward: bool = True
 
     def __post_init__(self) -> None:
         for i in range(1, len(self.changes)):

@@ -96,12 +96,14 @@ class LeaderInput(NamedTuple):
     yaw_rad: float
     yaw_rate_rad_s: float
     vz_ned_m_s: float = 0.0
+    turn_rate_rad_s: float | None = None  # the turn the slots swing with (None: yaw_rate_rad_s; kinematics.error_drift)
 
     @classmethod
-    def from_ned(cls, pos_ned_m: Vec3, vel_ned_m_s: Vec3, yaw_rad: float, yaw_rate_rad_s: float) -> LeaderInput:
+    def from_ned(cls, pos_ned_m: Vec3, vel_ned_m_s: Vec3, yaw_rad: float, yaw_rate_rad_s: float,
+                 turn_rate_rad_s: float | None = None) -> LeaderInput:
         """Build from an NED velocity, as telemetry (LOCAL_POSITION_NED) reports it."""
         vb = ned_to_body(vel_ned_m_s[0], vel_ned_m_s[1], yaw_rad)
-        return cls(pos_ned_m, vb, yaw_rad, yaw_rate_rad_s, vel_ned_m_s[2])
+        return cls(pos_ned_m, vb, yaw_rad, yaw_rate_rad_s, vel_ned_m_s[2], turn_rate_rad_s)
 
 
 class FollowerInput(NamedTuple):
@@ -191,7 +193,7 @@ def follower_command(
         follower.yaw_rad,
         offset.xy,
     )
-    f = error_drift(e, offset.xy, leader.vel_body_m_s, leader.yaw_rate_rad_s)
+    f = error_drift(e, offset.xy, leader.vel_body_m_s, leader.yaw_rate_rad_s, turn_rate_rad_s=leader.turn_rate_rad_s)
     dt = 0.0 if state.t_prev_s is None else max(0.0, now_s - state.t_prev_s)
 
     l0, l1, l2 = params.integral_limit

@@ -104,6 +104,8 @@ def control(
     ln, le, ld, lvn, lve, lvd, lyaw, lrate = lp.n_m, lp.e_m, lp.d_m, lp.vn_m_s, lp.ve_m_s, lp.vd_m_s, lp.yaw_rad, \
         lp.yaw_rate_rad_s
     lead_measured = lobs.latency_s is not None
+    # An external leader's turn is fed forward to the slots only if the plan says so (FormationConfig).
+    turn = 0.0 if roster.external_leader and not plan.external_turn_feedforward else None
     offsets = roster.offsets
     for sysid in roster.followers:
         fobs = obs[sysid]
@@ -124,7 +126,7 @@ def control(
             fa_yaw = fp.yaw_rad + fp.yaw_rate_rad_s * h
         else:
             fa_pos, fa_yaw = (fp.n_m, fp.e_m, fp.d_m), fp.yaw_rad
-        leader_in = LeaderInput.from_ned(la_pos, (lvn, lve, lvd), la_yaw, lrate)
+        leader_in = LeaderInput.from_ned(la_pos, (lvn, lve, lvd), la_yaw, lrate, turn)
         law = law_for(plan, fobs.latency_s)
         cmd, state = follower_command(
             law_states.get(sysid, FRESH_LAW_STATE), leader_in, FollowerInput(fa_pos, fa_yaw),

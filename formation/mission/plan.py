@@ -100,6 +100,7 @@ class MissionPlan:
     changes: tuple[ShapeChange, ...] = ()  # shape changes in flight, by the flight's clock (at_s)
     assign_slots: Literal["optimal", "fixed"] = "optimal"  # who takes which slot (FormationConfig)
     leader_landed: Literal["land", "hold"] = "land"  # an external leader down: the followers land or hold
+    external_turn_feedforward: bool = True  # an external leader's turn fed forward to the slots (FormationConfig)
     datum: DatumPlan | None = None  # the fleet's frames aligned on the ground (None: not measured)
 
     @property
@@ -170,6 +171,7 @@ class MissionPlan:
             changes=tuple(formation.changes),
             assign_slots=formation.assign_slots,
             leader_landed=formation.leader_landed,
+            external_turn_feedforward=formation.external_turn_feedforward,
             datum=DatumPlan(homes, fleet.align_frames, fleet.align_window_s, fleet.max_altitude_disagreement_m,
                             fleet.max_home_disagreement_m),
         )

@@ -110,3 +110,24 @@ def test_the_virtual_stick_does_not_fly_a_leader_that_flies_itself(scenario) -> 
     on_nudge(m, [], Nudge(forward_m_s=1.0, request_id=7), 0.0)
     (reply,) = [e for e in m._out if isinstance(e, Reply)]
     assert not reply.ok and reply.kind is ReplyKind.LEADER_EXTERNAL and m.flight.stick is None
+
+
+def test_feeding_the_leaders_velocity_alone_keeps_the_followers_closer_round_auto_corners(scenario) -> None:
+    """The square's corners: the leader's nose swings at up to 60°/s; fed forward to the slots, that
+    swing carries the outer follower metres outward (the config feeds the velocity alone)."""
+    assert scenario.formation.external_turn_feedforward is False
+    swung = replace(scenario, formation=replace(scenario.formation, external_turn_feedforward=True))
+    worst = {}
+    for label, sc in (("velocity", scenario), ("turn", swung)):
+        r = simulate(sc)
+        worst[label] = max(float(np.hypot(f.ex_m, f.ey_m).max()) for f in r.followers.values())
+    assert worst["velocity"] < 0.6 * worst["turn"], worst
+
+
+def test_the_turn_the_slots_swing_with_is_the_first_two_rows_only() -> None:
+    from formation.kinematics import error_drift
+
+    paper = error_drift((1.0, 2.0, 0.1), (-4.0, -4.0), (5.0, 0.0), 0.5)
+    alone = error_drift((1.0, 2.0, 0.1), (-4.0, -4.0), (5.0, 0.0), 0.5, turn_rate_rad_s=0.0)
+    assert paper == (2.0 * 0.5 + 5.0 - 0.5 * -4.0, -1.0 * 0.5 + 0.0 + 0.5 * -4.0, -0.5)
+    assert alone == (5.0, 0.0, -0.5)   # no swing, no error-frame rotation; the yaw still follows

@@ -39,9 +39,10 @@ SPEEDUP = 4.0
 M = mavutil.mavlink
 LEADER = 1
 # The followers' RMS over the straight legs (m), where they catch up after each corner. Measured
-# here and offline alike: inner follower ~2.3 m, outer ~5.5 m. Issue 20 asks 0.3 m; the paper's law
-# on followers of the leader's airframe does not settle within a 40 m leg (see the closing note).
-STRAIGHT_RMS_M = 7.0
+# here and offline alike: ~1.1 / 1.3 m with the leader's velocity alone fed forward (the config's
+# external_turn_feedforward = false), 2.3 / 5.7 m with its turn too. Issue 20 asks 0.3 m: a 40 m
+# leg is too short for followers of the leader's airframe to settle after a corner.
+STRAIGHT_RMS_M = 1.8
 # What a ground station may send a vehicle it does not command: asking for telemetry, nothing else.
 TELEMETRY_COMMANDS = {M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_GET_HOME_POSITION,
                       M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_REQUEST_PROTOCOL_VERSION}
@@ -163,9 +164,9 @@ def test_followers_follow_a_leader_flying_its_own_auto_mission(tmp_path: Path) -
     assert not _sent_to_leader(tlog)   # no setpoint, mode, arm, take-off or land: nothing that flies it
 
     # From the tlog: formed up about the hovering leader, then through the square. At each corner the
-    # leader's nose swings 90° at up to 60°/s (as real ArduCopter's: it follows the path), the outer
-    # slot 5.7 m out swings with it faster than a follower of the same airframe (2.5 m/s²) can fly,
-    # and the followers catch up on the next leg (40 m: not long enough to settle).
+    # leader's nose swings 90° at up to 60°/s (as real ArduCopter's: it follows the path); the slots
+    # swing with it faster than a follower of the same airframe (2.5 m/s²) can fly, and the followers
+    # catch up on the next leg (40 m: not long enough to settle).
     lead = read_run(tlog, 255, _plane(cfg))[0][LEADER]
     leaves = _departure(lead)   # the last 3 s of the hover: formed up
     config = str(tmp_path / CONFIG.name)
@@ -199,7 +200,9 @@ def _sticks(t: float) -> list[int]:
 
 def test_followers_follow_a_pilot_flying_the_leader_in_loiter(tmp_path: Path) -> None:
     # The pilot is the test's ground station: RC overrides are taken from MAV_GCS_SYSID only.
-    edits = (("home_ne_m = [0.0, 0.0]", "home_ne_m = [0.0, 0.0]\nparams = { MAV_GCS_SYSID = 250 }"),)
+    # A pilot's steady bend: its turn fed forward to the slots (the config's false suits AUTO's corners).
+    edits = (("home_ne_m = [0.0, 0.0]", "home_ne_m = [0.0, 0.0]\nparams = { MAV_GCS_SYSID = 250 }"),
+             ("external_turn_feedforward = false", "external_turn_feedforward = true"))
     with _fleet(tmp_path, edits) as (gcs, client, log_dir):
         _arm(client)
         assert client.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10.0) == M.MAV_RESULT_ACCEPTED
