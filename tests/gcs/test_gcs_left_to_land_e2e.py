@@ -20,7 +20,7 @@ from tests.support.procs import GCS_LISTENING, start, stop
 from tests.support.wait import eventually
 
 pytestmark = pytest.mark.e2e
-SPEEDUP = 2.0
+SPEEDUP = 3.0  # the descent before 3 m (27 sim s) is still 9 s wall for the second gcs to start in
 ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
 
 

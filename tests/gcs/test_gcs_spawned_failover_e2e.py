@@ -17,7 +17,7 @@ from tests.support.short_flights import FAST_LANDING, V5, V5_IN_ITS_SLOTS, edite
 from tests.support.wait import eventually
 
 pytestmark = pytest.mark.e2e
-SPEEDUP = 2.0
+SPEEDUP = 3.0  # five processes at 3x: the V of five flies at 5 in test_gcs_e2e
 DURATION_S = 15.0
 
 

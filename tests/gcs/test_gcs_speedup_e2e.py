@@ -22,7 +22,10 @@ pytestmark = pytest.mark.e2e
 # The V of five, flown short: every sim second is two wall seconds here. Each follower takes off
 # at its slot, the formation flies 9 s, settled after 4 (the leader's start from the hover is
 # converged after ~3.1 s; the RMS is over the last 5 s, 100 samples), and the fleet lands at 1.5 m/s.
-SHORT_V5 = (*V5_IN_ITS_SLOTS, *FAST_LANDING, ("settle_s = 15.0", "settle_s = 4.0"))
+# The vehicles' start-up to the EKF's position estimate takes 0.5 sim s (SIM_EKF_WARMUP_S, default 2:
+# 3 s wall here; the start-up's stages are tests/gcs/test_gcs_cold_start_e2e.py's).
+SHORT_V5 = (*V5_IN_ITS_SLOTS, *FAST_LANDING, ("settle_s = 15.0", "settle_s = 4.0"),
+            ("[fleet.params]\n", "[fleet.params]\nSIM_EKF_WARMUP_S = 0.5\n"))
 SHORT_V5_DURATION_S = "9"
 
 
