@@ -5,6 +5,7 @@ No sleeps for correctness: every wait polls telemetry against a wall-clock deadl
 
 from __future__ import annotations
 
+import contextlib
 import math
 import random
 import signal
@@ -89,7 +90,12 @@ def test_signal_shuts_down_cleanly(client: Client, vehicle_proc: Child, sig: int
 
 def _one_line_error(*args: str) -> str:
     with start_vehicle(*args) as proc:
-        assert proc.finish(20) == 2, proc.output
+        return _the_error_line(proc)
+
+
+def _the_error_line(proc: Child) -> str:
+    """A vehicle_sim that exited 2 with one line on stderr naming what was wrong: that line."""
+    assert proc.finish(20) == 2, proc.output
     err = proc.err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("vehicle_sim: error:"), err
@@ -97,26 +103,32 @@ def _one_line_error(*args: str) -> str:
 
 
 def test_bad_command_lines_exit_2(tmp_path) -> None:
-    assert "1..250" in _one_line_error("--sysid", "0")
-    assert "1..250" in _one_line_error("--sysid", "251")
-    assert "--sysid" in _one_line_error("--sysid", "one")
-    assert "--home" in _one_line_error("--home", "1,2,3")
-    assert "--home" in _one_line_error("--home", "95,0,0,0")
-    assert "--gcs" in _one_line_error("--gcs", "nohostport")
-    assert "--speedup" in _one_line_error("--speedup", "0")
-    bad = tmp_path / "bad.toml"
-    bad.write_text("[params]\nNO_SUCH_PARAM = 1\n")
-    assert "bad.toml" in (line := _one_line_error("--config", str(bad))) and "NO_SUCH_PARAM" in line
-    bad.write_text("[params]\nGUID_TIMEOUT = 99\n")
-    assert "GUID_TIMEOUT" in _one_line_error("--config", str(bad))
-    bad.write_text("[params]\nGUID_TIMEOUT = 'fast'\n")
-    assert "GUID_TIMEOUT" in _one_line_error("--config", str(bad))
-    bad.write_text("[parameters]\nGUID_TIMEOUT = 1\n")
-    assert "parameters" in _one_line_error("--config", str(bad))
-    bad.write_text("[params\n")
-    assert "bad.toml" in _one_line_error("--config", str(bad))
-    assert "missing.toml" in _one_line_error("--config", str(tmp_path / "missing.toml"))
-    assert "FOO" in _one_line_error("--param", "FOO=1")
+    def bad(case: str, text: str) -> str:   # each case's own file, every one named bad.toml
+        (tmp_path / case).mkdir()
+        (path := tmp_path / case / "bad.toml").write_text(text)
+        return str(path)
+    # (arguments, what the one error line must name); all started at once: each case is a process start-up
+    cases = [
+        (("--sysid", "0"), ("1..250",)),
+        (("--sysid", "251"), ("1..250",)),
+        (("--sysid", "one"), ("--sysid",)),
+        (("--home", "1,2,3"), ("--home",)),
+        (("--home", "95,0,0,0"), ("--home",)),
+        (("--gcs", "nohostport"), ("--gcs",)),
+        (("--speedup", "0"), ("--speedup",)),
+        (("--config", bad("unknown", "[params]\nNO_SUCH_PARAM = 1\n")), ("bad.toml", "NO_SUCH_PARAM")),
+        (("--config", bad("range", "[params]\nGUID_TIMEOUT = 99\n")), ("GUID_TIMEOUT",)),
+        (("--config", bad("type", "[params]\nGUID_TIMEOUT = 'fast'\n")), ("GUID_TIMEOUT",)),
+        (("--config", bad("table", "[parameters]\nGUID_TIMEOUT = 1\n")), ("parameters",)),
+        (("--config", bad("syntax", "[params\n")), ("bad.toml",)),
+        (("--config", str(tmp_path / "missing.toml")), ("missing.toml",)),
+        (("--param", "FOO=1"), ("FOO",)),
+    ]
+    with contextlib.ExitStack() as stack:
+        procs = [stack.enter_context(start_vehicle(*args)) for args, _ in cases]
+        for (args, names), proc in zip(cases, procs, strict=True):
+            line = _the_error_line(proc)
+            assert all(n in line for n in names), (args, line)
 
 
 def test_port_in_use_exits_2() -> None:
