@@ -16,7 +16,8 @@ pytestmark = pytest.mark.e2e
 def test_a_flood_of_junk_and_spoofed_sysids_changes_nothing(tmp_path):
     # The embedded default fleet, landing at 1.5 m/s after the flood (tests.support.short_flights)
     config = default_with(tmp_path, FAST_LANDING)
-    r = fuzz(20_000, 2_000, speedup=2.0, log_dir=tmp_path / "run", duration_s=24.0, rate_hz=4000.0, config=config)
+    # The flood (~5 s wall, 10 sim s from "phase fly" on) inside 18 s of formation flight (measured 10.1 s)
+    r = fuzz(20_000, 2_000, speedup=2.0, log_dir=tmp_path / "run", duration_s=18.0, rate_hz=4000.0, config=config)
     assert r.datagrams >= 20_000 and r.addresses == 2_000, r
     assert r.gcs_alive_after and r.vehicle_alive_after, r.tail
     assert r.back_from_gcs == 0, r  # strangers get nothing from the gcs
