@@ -20,6 +20,7 @@ from gcs.config import load_config
 from gcs.shell.runfiles import NO_PLOTS_ENV
 from gcs.shell.spawn import vehicle_command
 from tests.support.procs import GCS_LISTENING, Child, start, stop
+from tests.support.short_flights import FAST_LANDING, V5, edited
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 SPEEDUP = 5.0
@@ -49,11 +50,13 @@ def _tlog_summary(path: Path) -> tuple[dict[int, Counter[str]], dict[int, int]]:
 @pytest.mark.slow
 def test_paper_scenario_over_udp(tmp_path, monkeypatch):
     monkeypatch.delenv(NO_PLOTS_ENV)  # this flight draws its figures (the suite's other runs do not)
-    cfg = load_config(CONFIGS / "paper.toml")
+    # paper.toml landing at 1.5 m/s below 10 m (was 0.5: 28 of the run's 65 sim s were the landing)
+    config = edited(CONFIGS / "paper.toml", tmp_path, FAST_LANDING)
+    cfg = load_config(config)
     log_dir = tmp_path / "logs"
     procs: list[Child] = []
     try:
-        gcs = start([sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIGS / "paper.toml"),
+        gcs = start([sys.executable, "-m", "gcs.cli", "--headless", "--config", str(config),
                      "--speedup", str(SPEEDUP), "--duration", str(PAPER_FLIGHT_S), "--log-dir", str(log_dir),
                      "--listen", "udpin:127.0.0.1:0"], ready=GCS_LISTENING, merge=True)
         procs.append(gcs)
@@ -104,10 +107,12 @@ def test_paper_scenario_over_udp(tmp_path, monkeypatch):
 @pytest.mark.slow
 def test_spawn_flies_the_v5_and_leaves_no_process(tmp_path):
     # --speedup 5, as the config says: at 8 the five processes and the gcs left the followers'
-    # telemetry with holes of up to 0.8 sim s when anything else ran (RMS up to 0.2 m).
+    # telemetry with holes of up to 0.8 sim s when anything else ran (RMS up to 0.2 m). Landing at
+    # 1.5 m/s (tests.support.short_flights): the form-up from a line abreast is the point.
     log_dir = tmp_path / "logs"
+    config = edited(V5, tmp_path, FAST_LANDING)
     gcs = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIGS / "v5.toml"), "--spawn",
+        [sys.executable, "-m", "gcs.cli", "--headless", "--config", str(config), "--spawn",
          "--speedup", "5", "--duration", "30", "--log-dir", str(log_dir),
          "--listen", "udpin:127.0.0.1:0"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
