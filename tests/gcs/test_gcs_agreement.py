@@ -30,6 +30,7 @@ import pytest
 from formation.kinematics import formation_error
 from formation.offline import simulate
 from formation.scenario import load_scenario
+from tests.support.short_flights import edited
 
 CONFIG = Path(__file__).resolve().parent / "configs" / "agreement.toml"
 DURATION_S = 35.0
@@ -40,9 +41,13 @@ PATH_MAX_M = 0.25
 FLY_START_TOLERANCE_S = 0.15
 
 
-def _gcs_run(log_dir: Path) -> tuple[dict, dict[int, np.ndarray]]:
+# The landing, after what is compared (the offline run ends with the formation flight), at 1.5 m/s.
+LANDING_AT_1_5_M_S = (("[formation]\n", "[fleet.params]\nLAND_SPEED = 150\n\n[formation]\n"),)
+
+
+def _gcs_run(config: Path, log_dir: Path) -> tuple[dict, dict[int, np.ndarray]]:
     proc = subprocess.run(
-        [sys.executable, "-m", "gcs.cli", "--headless", "--config", str(CONFIG), "--spawn",
+        [sys.executable, "-m", "gcs.cli", "--headless", "--config", str(config), "--spawn",
          "--speedup", str(SPEEDUP), "--duration", str(DURATION_S), "--log-dir", str(log_dir),
          "--listen", "udpin:127.0.0.1:0"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=120,
@@ -64,9 +69,11 @@ def _rms(x: np.ndarray) -> float:
 @pytest.mark.e2e
 @pytest.mark.slow
 def test_offline_and_gcs_over_udp_agree(tmp_path):
-    sc = load_scenario(CONFIG)
+    config = edited(CONFIG, tmp_path, LANDING_AT_1_5_M_S)
+    sc = load_scenario(config)
+    assert sc.fleet.params["LAND_SPEED"] == 150
     off = simulate(sc, duration_s=DURATION_S)
-    run, g = _gcs_run(tmp_path / "logs")
+    run, g = _gcs_run(config, tmp_path / "logs")
     assert run["ok"], run["reason"]
     gcs_fly_s = run["fly_start_s"] - run["formation_start_s"]  # trajectory.csv t_s: since formation start
     assert abs(gcs_fly_s - (off.fly_start_s - off.formation_start_s)) <= FLY_START_TOLERANCE_S
