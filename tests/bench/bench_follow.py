@@ -43,10 +43,11 @@ reported positions (closest approach to each corner of the square, in order).
 
 Measured 2026-12-21 (defaults: paper.toml's law, a V of 5 m, 3 laps, 20 Hz; load 1.1-3.9), RMS / max
 per follower: FOLLOW as the example sets it 44.6 / 68 and 39.3 / 57 m (the #33038 bug); FOLLOW with
-FOLL_ACCEL_H 0 0.50 / 0.78 and 0.68 / 1.7 m; skein 25.2 / 30 and 22.3 / 27 m, its guard holding the
-fleet after 7 legs (at each corner the inner rear slot backs up, the law brakes the follower to a
-stop and it re-accelerates at 2.5 m/s²: 15 m behind when the next corner comes; with
-configs/external_square.toml, 6 m/s: 18.8 / 13.3 m, mission completed).
+FOLL_ACCEL_H 0 0.50 / 0.78 and 0.68 / 1.7 m (the leader forwarded at 4 Hz: 0.51 / 0.80 and
+0.84 / 2.2 m); skein 25.2 / 30 and 22.3 / 27 m, its guard holding the fleet after 7 legs (at each
+corner the inner rear slot backs up, the law brakes the follower to a stop and it re-accelerates at
+2.5 m/s²: 15 m behind when the next corner comes; with configs/external_square.toml, 6 m/s:
+18.8 / 13.3 m, mission completed).
 """
 
 from __future__ import annotations
