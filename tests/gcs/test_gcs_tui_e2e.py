@@ -143,7 +143,8 @@ def test_headless_bus_remote_process_commands_and_plain_zenoh_watch(tmp_path):
     gcs, endpoint = headless_with_bus(tmp_path, "--duration", "60", "--fleet", "remote")
     procs = [gcs]
     try:
-        watch = Child([sys.executable, str(HERE / "watch_fleet.py"), endpoint, "10"], merge=True)
+        # 6 s of watching (was 10: it outlived the mission by 5 s): the fleet arms ~1 s after the bus opens
+        watch = Child([sys.executable, str(HERE / "watch_fleet.py"), endpoint, "6"], merge=True)
         procs.append(watch)
         remote = subprocess.run(
             [sys.executable, str(HERE / "bus_remote_commander.py"), endpoint, "remote", "3", "3.0", "land"],
