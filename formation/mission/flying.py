@@ -35,6 +35,7 @@ from formation.mission.effects import (
     NoticeKind,
     Severity,
 )
+from formation.mission.observation import Pose
 from formation.mission.phases import ACTIVE_CONTROL, Phase, Trigger
 from formation.mission.record import FlightRecord
 from formation.mission.slots import current_shape, fly_due_changes, reassign
@@ -59,6 +60,13 @@ class Shifted:
         p, d = s.pos_ned_m, self._shift
         return TrajectorySample((p[0] + d[0], p[1] + d[1], p[2] + d[2]), s.vel_ned_m_s, s.acc_ned_m_s2, s.yaw_rad,
                                 s.yaw_rate_rad_s)
+
+
+def anchored(trajectory: Trajectory, t_s: float, pose: Pose) -> Shifted:
+    """``trajectory`` moved so that its point at ``t_s`` is where ``pose`` is (a failover's new
+    leader, the leader the virtual stick let go): nobody flies back to where it was."""
+    ref = trajectory.sample(t_s).pos_ned_m
+    return Shifted(trajectory, (pose.n_m - ref[0], pose.e_m - ref[1], pose.d_m - ref[2]))
 
 
 class AtRest:
@@ -193,8 +201,7 @@ def _stick(m: Ctx, now_s: float) -> Stick | None:
     f.stick = None
     pose = m.obs[m.roster.leader].pose
     if pose is not None:
-        ref = f.trajectory.sample(st.traj_t_s).pos_ned_m
-        f.trajectory = Shifted(f.trajectory, (pose.n_m - ref[0], pose.e_m - ref[1], pose.d_m - ref[2]))
+        f.trajectory = anchored(f.trajectory, st.traj_t_s, pose)
     if f.fly_start_s is not None:
         f.traj_t0_s, f.fly_start_s = st.traj_t_s, now_s
     f.held_s += now_s - st.since_s
@@ -245,11 +252,9 @@ def _failover(m: Ctx, new: int, failure: Failure, now_s: float) -> Go:
     f, old = m.flight, m.roster.leader
     flying = m.phase is Phase.FLY
     traj_t = f.traj_time_s(now_s) if flying else f.trajectory.t0_s - 1.0
-    ref = f.trajectory.sample(traj_t)
     pose = m.obs[new].pose
     assert pose is not None
-    f.trajectory = Shifted(f.trajectory, (pose.n_m - ref.pos_ned_m[0], pose.e_m - ref.pos_ned_m[1],
-                                          pose.d_m - ref.pos_ned_m[2]))
+    f.trajectory = anchored(f.trajectory, traj_t, pose)
     m.roster = m.roster.led_by(new, current_shape(m))
     reassign(m, AssignCause.FAILOVER, (pose.n_m, pose.e_m, pose.d_m, pose.yaw_rad))
     m.notice(NoticeKind.LEADER_CHANGED, new, Severity.WARNING, old=old, new=new, failure=failure,

@@ -15,10 +15,10 @@ own pilot or mission flies it (a pilot over MAVLink: RC_CHANNELS_OVERRIDE or MAN
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
+from formation.kinematics import body_to_ned
 from formation.mission.context import Ctx
 from formation.mission.effects import NoticeKind, PhaseRefusal, ReplyKind
 from formation.mission.events import Nudge
@@ -63,6 +63,5 @@ def on_nudge(m: Ctx, waiters: list[Any], ev: Nudge, now_s: float) -> None:
 
 def leader_velocity(stick: Stick, yaw_rad: float) -> tuple[float, float, float, float]:
     """The stick's setpoint for a leader at ``yaw_rad``: NED velocity (m/s) and yaw rate (rad/s)."""
-    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-    return (c * stick.forward_m_s - s * stick.right_m_s, s * stick.forward_m_s + c * stick.right_m_s,
-            -stick.up_m_s, stick.yaw_rate_rad_s)
+    vn, ve = body_to_ned(stick.forward_m_s, stick.right_m_s, yaw_rad)
+    return (vn, ve, -stick.up_m_s, stick.yaw_rate_rad_s)

@@ -17,9 +17,6 @@ _LANDED = {int(s): s for s in LandedState}
 
 
 def _pose(fleet: Fleet, p: VehicleProxy, now_s: float) -> Pose | None:
-    if fleet.leader_track is not None and p.sysid == fleet.leader_sysid:
-        est = fleet.leader_estimate(now_s)
-        return None if est is None else Pose(*est.pos_ned_m, *est.vel_ned_m_s, est.yaw_rad, est.yaw_rate_rad_s)
     att = p.attitude
     if p.adapter is None or att is None:
         return None
@@ -57,6 +54,13 @@ def observe_vehicle(fleet: Fleet, p: VehicleProxy, now_s: float, timeout_s: floa
     heard = hb is not None
     mode_name, in_velocity_control, in_landing_mode = p._heartbeat_decoded()
     gpi = p.global_position
+    # A tracked (external) leader: its pose and acceleration are the estimate's, read once.
+    tracked = fleet.leader_track is not None and p.sysid == fleet.leader_sysid
+    est = fleet.leader_estimate(now_s) if tracked else None
+    if tracked:
+        pose = None if est is None else Pose(*est.pos_ned_m, *est.vel_ned_m_s, est.yaw_rad, est.yaw_rate_rad_s)
+    else:
+        pose = _pose(fleet, p, now_s)
     return VehicleObs(
         sysid=p.sysid,
         heard=heard,
@@ -69,21 +73,15 @@ def observe_vehicle(fleet: Fleet, p: VehicleProxy, now_s: float, timeout_s: floa
         prestream_s=adapter.setpoint_prestream.duration_s if adapter is not None else 0.0,
         landed_state=landed_state(p),
         relative_alt_m=None if gpi is None else gpi.relative_alt / MM_PER_M,
-        pose=_pose(fleet, p, now_s),
+        pose=pose,
         not_ready=p.not_ready(),
         last_heartbeat_s=link.last_heartbeat_s if link is not None else -math.inf,
         position_rx_s=p.global_position_rx_s,
         recent_status_text=recent,
         latency_s=None if link is None else link.stats.rtt_smoothed_s,  # TIMESYNC round trip, sim s
         in_landing_mode=in_landing_mode,
-        accel_ned_m_s2=_estimated_accel(fleet, p, now_s),
+        accel_ned_m_s2=None if est is None else est.acc_ned_m_s2,
     )
-
-
-def _estimated_accel(fleet: Fleet, p: VehicleProxy, now_s: float) -> tuple[float, float, float] | None:
-    """A tracked leader's estimated acceleration (m/s² NED); None for the others."""
-    est = fleet.leader_estimate(now_s) if p.sysid == fleet.leader_sysid else None
-    return None if est is None else est.acc_ned_m_s2
 
 
 def observe(fleet: Fleet, now_s: float) -> FleetObs:
