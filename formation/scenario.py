@@ -333,6 +333,8 @@ class SimConfig:
             raise ValueError(f"drop_probability must be in [0, 1), got {self.drop_probability}")
         if not 10.0 <= self.record_rate_hz <= 400.0:
             raise ValueError(f"record_rate_hz must be in [10, 400], got {self.record_rate_hz}")
+        if self.leader_mission is not None and not Path(self.leader_mission).is_file():
+            raise ValueError(f"leader_mission: file {self.leader_mission}: not found")
 
     def sim_params(self) -> dict[str, float]:
         """The vehicles' SIM_* parameters for the noise and wind settings (non-zero ones)."""

@@ -131,3 +131,13 @@ def test_the_turn_the_slots_swing_with_is_the_first_two_rows_only() -> None:
     alone = error_drift((1.0, 2.0, 0.1), (-4.0, -4.0), (5.0, 0.0), 0.5, turn_rate_rad_s=0.0)
     assert paper == (2.0 * 0.5 + 5.0 - 0.5 * -4.0, -1.0 * 0.5 + 0.0 + 0.5 * -4.0, -0.5)
     assert alone == (5.0, 0.0, -0.5)   # no swing, no error-frame rotation; the yaw still follows
+
+
+def test_a_leader_mission_that_is_not_there_is_a_config_error(tmp_path: Path) -> None:
+    text = CONFIG.read_text().replace('"missions/leader_square.waypoints"', '"missions/nope.waypoints"')
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    from formation.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"sim.*leader_mission: file .*nope.waypoints: not found"):
+        load_scenario(bad)
